@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Run the whole test suite in the pinned environment (creates it on first use).
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+py="$("$here/scripts/bootstrap.sh" | tail -n 1)"
+cd "$here"
+# Blender's user folders go somewhere disposable
+export BLENDER_USER_RESOURCES="$(mktemp -d)"
+trap 'rm -rf "$BLENDER_USER_RESOURCES"' EXIT
+exec "$py" -m pytest "$@"

@@ -1,0 +1,49 @@
+"""Pure core of the simplex mesh add-on: numpy, scipy and trimesh only, never bpy."""
+
+from .convert import (
+    CENTER_METHODS,
+    PLACEMENTS,
+    DualInfo,
+    face_centers,
+    from_polygons,
+    from_triangles,
+    to_polygons,
+    to_triangles,
+    to_triangulation,
+    triangulate_polygons,
+)
+from .errors import MeshInputError, ParameterError, SimplexError, TopologyError
+from .geometry import (
+    LocalGeometry,
+    component_volumes,
+    height_from_angle,
+    local_geometry,
+    mesh_area,
+    mesh_volume,
+)
+from .mesh import MeshCounts, SimplexMesh
+
+__all__ = [
+    "CENTER_METHODS",
+    "PLACEMENTS",
+    "DualInfo",
+    "LocalGeometry",
+    "MeshCounts",
+    "MeshInputError",
+    "ParameterError",
+    "SimplexError",
+    "SimplexMesh",
+    "TopologyError",
+    "component_volumes",
+    "face_centers",
+    "from_polygons",
+    "from_triangles",
+    "height_from_angle",
+    "local_geometry",
+    "mesh_area",
+    "mesh_volume",
+    "to_polygons",
+    "to_triangles",
+    "to_triangulation",
+    "triangulate_polygons",
+]

@@ -1,0 +1,727 @@
+"""Conversion between triangle meshes and simplex meshes (SIMPLEX_MATH.md section 1).
+
+- :func:`from_triangles`: the dual of a triangulation. One node per triangle,
+  neighbours across edges ``(v0 v1), (v1 v2), (v2 v0)`` in that order, one face
+  per vertex. Every boundary edge of an open mesh gets a node of its own at its
+  midpoint; those nodes are linked around their loop, and each loop is an
+  *end* (an empty face) so every node keeps three neighbours.
+- :func:`from_polygons`: read a polygon mesh whose vertices all have degree 3
+  (a simplex mesh edited in Blender) back, its holes becoming ends.
+- :func:`to_polygons`, :func:`to_triangles`, :func:`to_triangulation`: back to
+  renderable geometry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import MeshInputError
+from .mesh import SimplexMesh, _label_cycles, next_corners, trace_faces
+
+__all__ = [
+    "DualInfo",
+    "from_triangles",
+    "from_polygons",
+    "triangulate_polygons",
+    "to_polygons",
+    "to_triangles",
+    "to_triangulation",
+    "face_centers",
+    "PLACEMENTS",
+    "CENTER_METHODS",
+]
+
+PLACEMENTS = ("centroid", "incenter", "circumcenter")
+CENTER_METHODS = ("centroid", "sphere", "inverse")
+
+
+@dataclass(frozen=True)
+class DualInfo:
+    """Where the parts of a dual came from.
+
+    Attributes
+    ----------
+    node_triangles : (n,) int32
+        Source triangle of each node; ``-1`` for the nodes made on boundary edges.
+    boundary_edges : (b, 2) int32
+        For node ``n_triangles + i``: the boundary edge (vertex pair, in the
+        triangles' direction) it sits on.
+    face_vertices_source : (f,) int32
+        Source vertex of each face; ``-1`` for ends.
+    n_unreferenced : int
+        Vertices no triangle uses (they have no face and are left out).
+    n_boundary_loops : int
+    """
+
+    node_triangles: np.ndarray
+    boundary_edges: np.ndarray
+    face_vertices_source: np.ndarray
+    n_unreferenced: int
+    n_boundary_loops: int
+
+
+def _fmt(p) -> str:
+    return "(" + ", ".join(f"{float(x):.6g}" for x in p) + ")"
+
+
+def _check_vertices(vertices) -> np.ndarray:
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise MeshInputError(f"vertices must have shape (m, 3); got {v.shape}")
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise MeshInputError(
+            f"vertex coordinates are not finite: {int(bad.sum())} vertices with NaN or "
+            f"infinite coordinates (first: vertex {i} at {_fmt(v[i])})"
+        )
+    return np.ascontiguousarray(v)
+
+
+def _check_triangles(triangles, n_vertices: int) -> np.ndarray:
+    t = np.asarray(triangles)
+    if t.size == 0:
+        raise MeshInputError("mesh is empty: 0 triangles")
+    if t.ndim != 2 or t.shape[1] != 3:
+        raise MeshInputError(f"triangles must have shape (t, 3); got {t.shape}")
+    if not np.issubdtype(t.dtype, np.integer):
+        raise MeshInputError(f"triangle indices must be integers; got {t.dtype}")
+    t = t.astype(np.int64)
+    bad = (t < 0) | (t >= n_vertices)
+    if bad.any():
+        i = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise MeshInputError(
+            f"triangle vertex index out of range: {int(bad.any(axis=1).sum())} triangles use "
+            f"indices outside [0, {n_vertices}) (first: triangle {i} = {t[i].tolist()})"
+        )
+    rep = (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 2] == t[:, 0])
+    if rep.any():
+        i = int(np.flatnonzero(rep)[0])
+        raise MeshInputError(
+            f"degenerate triangles: {int(rep.sum())} triangles repeat a vertex "
+            f"(first: triangle {i} = {t[i].tolist()})"
+        )
+    return t
+
+
+def _triangle_areas2(v, t):
+    """Twice the area of every triangle, (t,) float64."""
+    return np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
+
+
+def _diagnose_edges(t: np.ndarray) -> None:
+    """Slow path: say exactly what is wrong with the edges. Always raises."""
+    he = np.stack([t, np.roll(t, -1, axis=1)], axis=2).reshape(-1, 2)
+    und = np.sort(he, axis=1)
+    uniq, inv, cnt = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    over = cnt > 2
+    if over.any():
+        e = int(np.flatnonzero(over)[0])
+        raise MeshInputError(
+            f"mesh is not manifold: {int(over.sum())} edges shared by more than two triangles "
+            f"(first: vertices {uniq[e, 0]}-{uniq[e, 1]}, in {int(cnt[e])} triangles); "
+            "non-manifold geometry cannot be repaired automatically"
+        )
+    # every edge now has one or two half-edges; two in the same direction is a winding flip
+    order = np.argsort(inv, kind="stable")
+    grp = inv[order]
+    first = order[np.r_[True, grp[1:] != grp[:-1]]]
+    pairs = cnt == 2
+    starts = np.flatnonzero(np.r_[True, grp[1:] != grp[:-1]])
+    two = starts[pairs[grp[starts]]]
+    a, b = order[two], order[two + 1]
+    same = he[a, 0] == he[b, 0]
+    if same.any():
+        k = int(np.flatnonzero(same)[0])
+        u, w = he[a[k]]
+        raise MeshInputError(
+            f"inconsistent winding: {int(same.sum())} edges are used twice in the same direction "
+            f"(first: vertices {u}-{w}, triangles {a[k] // 3} and {b[k] // 3}); "
+            "use the repair option (make winding consistent)"
+        )
+    del first
+    # duplicate identical half-edge without an over-shared edge cannot happen; be explicit anyway
+    raise MeshInputError("mesh edges are inconsistent (duplicate half-edges)")
+
+
+def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
+    """Opposite half-edge of every half-edge, or -1 on the boundary.
+
+    Half-edge ``3 i + k`` of triangle ``i`` runs from ``t[i, k]`` to ``t[i, k+1]``.
+
+    Parameters
+    ----------
+    edge_ids : (3 t,) int, optional
+        Id of the undirected edge of each half-edge (Blender's ``.corner_edge``
+        for an all-triangle mesh). Pairs then come from an O(n) scatter instead
+        of a sort.
+    """
+    src = t.ravel()
+    dst = np.roll(t, -1, axis=1).ravel()
+    h = len(src)
+    if edge_ids is not None:
+        e = np.asarray(edge_ids, dtype=np.int64).ravel()
+        n_e = int(e.max()) + 1
+        cnt = np.bincount(e, minlength=n_e)
+        if cnt.max() > 2:
+            _diagnose_edges(t)
+        idx = np.arange(h, dtype=np.float64)
+        sums = np.bincount(e, weights=idx, minlength=n_e)  # exact below 2**53
+        opp = (sums[e] - idx).astype(np.int64)
+        opp[cnt[e] == 1] = -1
+        paired = opp >= 0
+        if (src[opp[paired]] != dst[paired]).any():
+            _diagnose_edges(t)
+        return opp
+    key = src * n_vertices + dst
+    order = np.argsort(key)
+    ks = key[order]
+    if (ks[1:] == ks[:-1]).any():
+        _diagnose_edges(t)
+    rev = dst * n_vertices + src
+    pos = np.searchsorted(ks, rev)
+    pos_c = np.minimum(pos, h - 1)
+    found = ks[pos_c] == rev
+    opp = np.where(found, order[pos_c], -1)
+    return opp
+
+
+def from_triangles(
+    vertices,
+    triangles,
+    *,
+    placement: str = "centroid",
+    edge_ids=None,
+    return_info: bool = False,
+    check_orientation: bool = True,
+):
+    """The simplex mesh dual to a triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (m, 3) array-like of float
+    triangles : (t, 3) array-like of int
+        Counter-clockwise seen from outside (consistent winding).
+    placement : {"centroid", "incenter", "circumcenter"}
+        Where each triangle's node goes. Boundary-edge nodes sit at the edge
+        midpoint whatever the choice.
+    edge_ids : (3 t,) array-like of int, optional
+        Undirected edge id of half-edge ``(t[i, k], t[i, k+1])`` at ``3 i + k``
+        (Blender's ``.corner_edge``); skips the sort that pairs half-edges.
+    return_info : bool
+        Also return a :class:`DualInfo`.
+    check_orientation : bool
+        Refuse closed components whose normals point inward.
+
+    Returns
+    -------
+    SimplexMesh, or (SimplexMesh, DualInfo)
+        Nodes ``0 .. t-1`` are the triangles in order; nodes ``t ..`` sit on the
+        boundary edges. Faces ``0 .. u-1`` are the referenced vertices in
+        increasing order, then one end per boundary loop.
+
+    Raises
+    ------
+    MeshInputError
+        Empty mesh, non-finite coordinates, indices out of range, degenerate or
+        zero-area triangles, non-manifold edges or vertices, inconsistent
+        winding, unwelded duplicate vertices along a boundary, inward normals,
+        vertices with fewer than three triangles in a closed fan.
+    """
+    if placement not in PLACEMENTS:
+        raise MeshInputError(f"unknown node placement {placement!r}; choose one of {', '.join(PLACEMENTS)}")
+    v = _check_vertices(vertices)
+    t = _check_triangles(triangles, len(v))
+    n_tri = len(t)
+    m = len(v)
+
+    area2 = _triangle_areas2(v, t)
+    used = np.zeros(m, dtype=bool)
+    used[t.ravel()] = True
+    extent = np.ptp(v[used], axis=0).max() if used.any() else 0.0
+    tiny = area2 <= (1e-12 * extent) ** 2 if extent > 0 else np.ones(n_tri, dtype=bool)
+    if tiny.any():
+        i = int(np.flatnonzero(tiny)[0])
+        raise MeshInputError(
+            f"zero-area triangles: {int(tiny.sum())} triangles have no area "
+            f"(first: triangle {i} = {t[i].tolist()} at {_fmt(v[t[i]].mean(axis=0))}); "
+            "use the repair option (remove degenerate triangles)"
+        )
+
+    opp = _pair_half_edges(t, m, edge_ids)
+    boundary = np.flatnonzero(opp < 0)
+    n_b = len(boundary)
+    n = n_tri + n_b
+    if n % 2:
+        raise MeshInputError(f"the dual would have an odd number of nodes ({n}); the mesh is not a surface")
+
+    neighbors = np.empty((n, 3), dtype=np.int32)
+    nb_flat = neighbors[:n_tri].reshape(-1)
+    nb_flat[:] = np.where(opp >= 0, opp // 3, 0)
+    corner_faces = np.empty((n, 3), dtype=np.int64)
+    # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
+    corner_faces[:n_tri] = t[:, [1, 2, 0]]
+
+    n_loops = 0
+    bedges = np.zeros((0, 2), dtype=np.int32)
+    end_labels = None
+    if n_b:
+        src = t.ravel()[boundary]
+        dst = np.roll(t, -1, axis=1).ravel()[boundary]
+        bnode = n_tri + np.arange(n_b)
+        nb_flat[boundary] = bnode
+        # each boundary vertex must start exactly one boundary half-edge and end one
+        starts = np.bincount(src, minlength=m)
+        if starts.max() > 1:
+            vtx = int(np.flatnonzero(starts > 1)[0])
+            raise MeshInputError(
+                f"mesh is not manifold: {int((starts > 1).sum())} vertices where several boundary "
+                f"loops touch (first: vertex {vtx} at {_fmt(v[vtx])}); split or weld them first"
+            )
+        by_start = np.full(m, -1, dtype=np.int64)
+        by_start[src] = np.arange(n_b)
+        nxt = by_start[dst]
+        by_end = np.full(m, -1, dtype=np.int64)
+        by_end[dst] = np.arange(n_b)
+        prv = by_end[src]
+        if (nxt < 0).any() or (prv < 0).any():  # cannot happen for a consistent winding
+            raise MeshInputError("boundary loops are broken: a boundary edge has no successor")
+        # counter-clockwise from outside around a boundary node: its triangle, then the
+        # previous boundary node, then the next (SIMPLEX_MATH.md section 1)
+        neighbors[n_tri:, 0] = boundary // 3
+        neighbors[n_tri:, 1] = bnode[prv]
+        neighbors[n_tri:, 2] = bnode[nxt]
+        # loops: cycles of the successor map
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        g = coo_matrix((np.ones(n_b, dtype=np.int8), (np.arange(n_b), nxt)), shape=(n_b, n_b))
+        n_loops, end_labels = connected_components(g, directed=True, connection="weak")
+        corner_faces[n_tri:, 0] = src
+        corner_faces[n_tri:, 2] = dst
+        bedges = np.stack([src, dst], axis=1).astype(np.int32)
+
+        # duplicate vertices along the boundary are unwelded seams: refuse them
+        _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
+
+    # faces: referenced vertices (compacted, in order), then one end per loop
+    vertex_face = np.cumsum(used) - 1
+    n_vfaces = int(used.sum())
+    corner_faces[:n_tri] = vertex_face[corner_faces[:n_tri]]
+    if n_b:
+        corner_faces[n_tri:, 0] = vertex_face[corner_faces[n_tri:, 0]]
+        corner_faces[n_tri:, 2] = vertex_face[corner_faces[n_tri:, 2]]
+        corner_faces[n_tri:, 1] = n_vfaces + end_labels
+    n_faces = n_vfaces + n_loops
+    face_is_end = np.zeros(n_faces, dtype=bool)
+    face_is_end[n_vfaces:] = True
+
+    # each vertex's corners must form one fan: otherwise the vertex is non-manifold
+    nxt_c = next_corners(neighbors)
+    labels = corner_faces.ravel().astype(np.int32)
+    _, _, ok = trace_faces(nxt_c, labels, n_faces)
+    if not ok:
+        cyc = _label_cycles(nxt_c)
+        n_cyc = np.bincount(np.unique(np.stack([labels, cyc], 1), axis=0)[:, 0], minlength=n_faces)
+        bad = np.flatnonzero(n_cyc > 1)
+        src_vertex = np.flatnonzero(used)
+        vtx = int(src_vertex[bad[0]]) if len(bad) and bad[0] < n_vfaces else -1
+        raise MeshInputError(
+            f"mesh is not manifold: {len(bad)} vertices where separate fans of triangles meet "
+            f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'})"
+        )
+    fsize = np.bincount(labels, minlength=n_faces)
+    small = fsize[:n_vfaces] < 3
+    if small.any():
+        j = int(np.flatnonzero(small)[0])
+        vtx = int(np.flatnonzero(used)[j])
+        raise MeshInputError(
+            f"vertices in fewer than three triangles of a closed fan: {int(small.sum())} "
+            f"(first: vertex {vtx} at {_fmt(v[vtx])}, in {int(fsize[j])} triangles); "
+            "their dual face would have fewer than three nodes"
+        )
+
+    # node positions
+    points = np.empty((n, 3), dtype=np.float64)
+    points[:n_tri] = _place_nodes(v, t, placement)
+    if n_b:
+        points[n_tri:] = 0.5 * (v[bedges[:, 0]] + v[bedges[:, 1]])
+
+    mesh = SimplexMesh.__new__(SimplexMesh)
+    mesh.points = points
+    mesh.neighbors = neighbors
+    mesh.corner_faces = corner_faces.astype(np.int32)
+    mesh.face_is_end = face_is_end
+    mesh._cache = {}
+    if check_orientation:
+        _check_outward(mesh, v, t)
+    if not return_info:
+        return mesh
+    node_tri = np.full(n, -1, dtype=np.int32)
+    node_tri[:n_tri] = np.arange(n_tri, dtype=np.int32)
+    fsrc = np.full(n_faces, -1, dtype=np.int32)
+    fsrc[:n_vfaces] = np.flatnonzero(used).astype(np.int32)
+    info = DualInfo(node_tri, bedges, fsrc, int(m - n_vfaces), int(n_loops))
+    return mesh, info
+
+
+def _place_nodes(v, t, placement):
+    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    if placement == "centroid":
+        return (a + b + c) / 3.0
+    if placement == "incenter":
+        la = np.linalg.norm(b - c, axis=1)[:, None]
+        lb = np.linalg.norm(c - a, axis=1)[:, None]
+        lc = np.linalg.norm(a - b, axis=1)[:, None]
+        return (la * a + lb * b + lc * c) / (la + lb + lc)
+    # circumcenter (SIMPLEX_MATH.md 2), falling back to the centroid on obtuse-degenerate cases
+    e1, e2 = b - a, c - a
+    w = np.cross(e1, e2)
+    ww = np.einsum("ij,ij->i", w, w)[:, None]
+    cc = a + np.cross(np.einsum("ij,ij->i", e1, e1)[:, None] * e2 - np.einsum("ij,ij->i", e2, e2)[:, None] * e1, w) / (2 * ww)
+    return cc
+
+
+def _check_boundary_duplicates(v, bverts, extent):
+    """Refuse boundary vertices that coincide with another boundary vertex (unwelded seams)."""
+    if len(bverts) < 2:
+        return
+    from scipy.spatial import cKDTree
+
+    tol = max(1e-9 * extent, 1e-12)
+    pairs = cKDTree(v[bverts]).query_pairs(tol, output_type="ndarray")
+    if len(pairs):
+        i, j = bverts[pairs[0, 0]], bverts[pairs[0, 1]]
+        n_dup = len(np.unique(pairs.ravel()))
+        raise MeshInputError(
+            f"unwelded duplicate vertices: {n_dup} boundary vertices coincide with another "
+            f"(first: vertices {min(i, j)} and {max(i, j)} at {_fmt(v[i])}); "
+            "use the repair option (weld by distance)"
+        )
+
+
+def _check_outward(mesh: SimplexMesh, v, t):
+    """Closed components must enclose positive volume (outward normals)."""
+    k, lab = mesh.components()
+    n_tri = len(t)
+    # closed components: no boundary node in them
+    has_end = np.zeros(k, dtype=bool)
+    if mesh.n_nodes > n_tri:
+        has_end[lab[n_tri:]] = True
+    if has_end.all():
+        return
+    # volume from the source triangles (exact, cheap), per component of the dual
+    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    o = v[t[:, 0]].mean(axis=0)
+    six = np.einsum("ij,ij->i", a - o, np.cross(b - o, c - o))
+    vol = np.bincount(lab[:n_tri], weights=six, minlength=k) / 6.0
+    neg = (vol <= 0) & ~has_end
+    if neg.any():
+        ci = int(np.flatnonzero(neg)[0])
+        tri = int(np.flatnonzero(lab[:n_tri] == ci)[0])
+        raise MeshInputError(
+            f"normals point inward: {int(neg.sum())} closed components enclose negative volume "
+            f"(first: the component of triangle {tri}, volume {vol[ci]:.6g}); "
+            "use the repair option (make winding consistent) to flip them"
+        )
+
+
+def triangulate_polygons(face_offsets, face_vertices):
+    """Fan-triangulate polygons given in compressed rows.
+
+    Parameters
+    ----------
+    face_offsets : (f + 1,) int
+    face_vertices : (k,) int
+
+    Returns
+    -------
+    triangles : (k - 2 f, 3) int64
+    polygon_of_triangle : (k - 2 f,) int64
+
+    Raises
+    ------
+    MeshInputError
+        A polygon with fewer than three vertices.
+    """
+    off = np.asarray(face_offsets, dtype=np.int64)
+    fv = np.asarray(face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    if (sizes < 3).any():
+        j = int(np.flatnonzero(sizes < 3)[0])
+        raise MeshInputError(
+            f"polygons with fewer than three vertices: {int((sizes < 3).sum())} (first: polygon {j})"
+        )
+    n_t = sizes - 2
+    poly = np.repeat(np.arange(len(sizes)), n_t)
+    k = np.arange(n_t.sum()) - np.repeat(np.cumsum(n_t) - n_t, n_t)
+    base = off[:-1][poly]
+    tris = np.stack([fv[base], fv[base + k + 1], fv[base + k + 2]], axis=1)
+    return tris, poly
+
+
+def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMesh:
+    """Read a polygon mesh whose vertices all have degree 3 as a simplex mesh.
+
+    Polygons are the faces; every cycle of the rotation that no polygon covers
+    (a hole) becomes an end.
+
+    Parameters
+    ----------
+    points : (n, 3) array-like of float
+    face_offsets : (f + 1,) array-like of int
+    face_vertices : (k,) array-like of int
+        Polygons counter-clockwise from outside.
+    edges : (3 n / 2, 2) array-like of int, optional
+        All edges (Blender's edge list). Needed when an edge lies between two
+        holes; derived from the polygons otherwise.
+
+    Returns
+    -------
+    SimplexMesh
+        Node ``i`` is vertex ``i``; face ``j < f`` is polygon ``j``; ends follow.
+
+    Raises
+    ------
+    MeshInputError
+        A vertex whose degree is not 3, a vertex in no polygon, polygons whose
+        orientations disagree, a polygon that is not a cycle of the rotation.
+    """
+    p = _check_vertices(points)
+    n = len(p)
+    off = np.asarray(face_offsets, dtype=np.int64)
+    fv = np.asarray(face_vertices, dtype=np.int64)
+    if n == 0 or len(off) < 2:
+        raise MeshInputError(f"mesh is empty: {n} vertices, {max(len(off) - 1, 0)} polygons")
+    sizes = np.diff(off)
+    if (sizes < 3).any():
+        j = int(np.flatnonzero(sizes < 3)[0])
+        raise MeshInputError(f"polygons with fewer than three vertices: {int((sizes < 3).sum())} (first: polygon {j})")
+    if fv.min() < 0 or fv.max() >= n:
+        raise MeshInputError(f"polygon vertex index out of range [0, {n})")
+    poly = np.repeat(np.arange(len(sizes)), sizes)
+    pos = np.arange(len(fv)) - off[:-1][poly]
+    nxt = fv[off[:-1][poly] + (pos + 1) % sizes[poly]]
+    prv = fv[off[:-1][poly] + (pos - 1) % sizes[poly]]
+    if edges is None:
+        e = np.unique(np.sort(np.stack([fv, nxt], axis=1), axis=1), axis=0)
+    else:
+        e = np.unique(np.sort(np.asarray(edges, dtype=np.int64).reshape(-1, 2), axis=1), axis=0)
+    deg = np.bincount(e.ravel(), minlength=n)
+    if (deg != 3).any():
+        bad = np.flatnonzero(deg != 3)
+        i = int(bad[0])
+        raise MeshInputError(
+            f"not a simplex mesh: {len(bad)} vertices do not have exactly 3 neighbours "
+            f"(first: vertex {i} has {int(deg[i])} at {_fmt(p[i])})"
+        )
+    both = np.concatenate([e, e[:, ::-1]])
+    both = both[np.argsort(both[:, 0], kind="stable")]
+    nbset = both[:, 1].reshape(n, 3)
+    # rotation: at the corner of vertex v in a polygon, v's successor comes right before
+    # its predecessor counter-clockwise (mesh.py: corner k lies between slots k and k+1)
+    first_corner = np.full(n, -1, dtype=np.int64)
+    first_corner[fv[::-1]] = np.arange(len(fv))[::-1]
+    none = first_corner < 0
+    if none.any():
+        i = int(np.flatnonzero(none)[0])
+        raise MeshInputError(f"vertices in no polygon: {int(none.sum())} (first: vertex {i}); delete loose edges")
+    a = nxt[first_corner]
+    b = prv[first_corner]
+    c = nbset.sum(axis=1) - a - b
+    neighbors = np.stack([a, b, c], axis=1).astype(np.int32)
+    # every corner of every polygon must agree with that rotation
+    rows = neighbors[fv]
+    k_next = np.argmax(rows == nxt[:, None], axis=1)
+    ok = (rows[np.arange(len(fv)), k_next] == nxt) & (rows[np.arange(len(fv)), (k_next + 1) % 3] == prv)
+    if not ok.all():
+        j = int(np.flatnonzero(~ok)[0])
+        raise MeshInputError(
+            f"polygons disagree on orientation: {int((~ok).sum())} polygon corners "
+            f"(first: vertex {int(fv[j])} in polygon {int(poly[j])}); recalculate normals first"
+        )
+    flat_corner = 3 * fv + k_next
+    labels = np.full(3 * n, -1, dtype=np.int64)
+    labels[flat_corner] = poly
+    nxt_c = next_corners(neighbors)
+    cyc = _label_cycles(nxt_c)
+    # each polygon must be exactly one cycle of the rotation
+    pc = cyc[flat_corner]
+    pairs = np.unique(np.stack([poly, pc], axis=1), axis=0)
+    cycle_sizes = np.bincount(cyc)
+    if (
+        len(pairs) != len(sizes)
+        or len(np.unique(pairs[:, 1])) != len(sizes)
+        or (cycle_sizes[pc] != sizes[poly]).any()
+    ):
+        raise MeshInputError(
+            "polygons are not faces of the rotation: a polygon does not close up around its vertices"
+        )
+    free = labels < 0
+    n_poly = len(sizes)
+    if free.any():
+        cycle_ids, end_rank = np.unique(cyc[free], return_inverse=True)
+        labels[free] = n_poly + end_rank.ravel()
+        n_ends = len(cycle_ids)
+    else:
+        n_ends = 0
+    face_is_end = np.zeros(n_poly + n_ends, dtype=bool)
+    face_is_end[n_poly:] = True
+    mesh = SimplexMesh(p, neighbors, labels.reshape(n, 3), face_is_end)
+    return mesh
+
+
+def to_polygons(mesh: SimplexMesh):
+    """The non-end faces as polygons (what Blender shows; ends are holes).
+
+    Returns
+    -------
+    points : (n, 3) float64
+    face_offsets : (g + 1,) int32
+    face_vertices : (k,) int32
+    face_ids : (g,) int32
+        The simplex face each polygon is.
+    """
+    off = mesh.face_offsets
+    fv = mesh.face_vertices
+    keep = ~mesh.face_is_end
+    if keep.all():
+        return mesh.points.copy(), off.copy(), fv.copy(), np.arange(mesh.n_faces, dtype=np.int32)
+    sizes = np.diff(off)
+    keep_corner = np.repeat(keep, sizes)
+    new_off = np.zeros(int(keep.sum()) + 1, dtype=np.int32)
+    np.cumsum(sizes[keep], out=new_off[1:])
+    return mesh.points.copy(), new_off, fv[keep_corner].copy(), np.flatnonzero(keep).astype(np.int32)
+
+
+def face_centers(mesh: SimplexMesh, method: str = "sphere", points=None) -> np.ndarray:
+    """A centre point for every face.
+
+    Parameters
+    ----------
+    method : {"centroid", "sphere", "inverse"}
+        ``centroid``: mean of the face's nodes (the paper; lies below a curved
+        surface, so fans and duals made from it shrink).
+        ``sphere``: the centroid lifted along the face normal by the sagitta of
+        the sphere of the face nodes' mean curvature (local, no shrinkage on a
+        sphere).
+        ``inverse``: the least-squares inverse of the dual: positions whose
+        triangle centroids (edge midpoints for boundary nodes) are the nodes.
+        Exact for a dual made with centroid placement.
+
+    Returns
+    -------
+    (f, 3) float64
+        Centres of every face, ends included (for ``inverse`` the ends get
+        their centroid).
+    """
+    from .geometry import face_centroids, local_geometry
+
+    p = mesh.points if points is None else np.asarray(points, dtype=np.float64)
+    cen = face_centroids(p, mesh.face_offsets, mesh.face_vertices)
+    if method == "centroid":
+        return cen
+    if method == "sphere":
+        off, fv = mesh.face_offsets, mesh.face_vertices
+        sizes = np.diff(off)
+        fid = np.repeat(np.arange(len(sizes)), sizes)
+        nxt = off[:-1][fid] + (np.arange(len(fv)) - off[:-1][fid] + 1) % sizes[fid]
+        rel = p[fv] - cen[fid]
+        # Newell normal of each face
+        nrm = np.add.reduceat(np.cross(rel, p[fv[nxt]] - cen[fid]), off[:-1], axis=0)
+        nlen = np.linalg.norm(nrm, axis=1)
+        nrm = nrm / np.where(nlen > 0, nlen, 1.0)[:, None]
+        rho2 = np.add.reduceat(np.einsum("ij,ij->i", rel, rel), off[:-1]) / sizes
+        hcurv = local_geometry(p, mesh.neighbors).mean_curvature
+        hf = np.add.reduceat(np.nan_to_num(hcurv[fv]), off[:-1]) / sizes
+        with np.errstate(divide="ignore", invalid="ignore"):
+            R = 1.0 / np.abs(hf)
+            sag = np.where(np.abs(hf) > 0, R - np.sqrt(np.maximum(R * R - rho2, 0.0)), 0.0)
+        sag = np.nan_to_num(sag) * np.sign(hf)
+        return cen + sag[:, None] * nrm
+    if method == "inverse":
+        return _inverse_centers(mesh, p, cen)
+    raise MeshInputError(f"unknown face centre method {method!r}; choose one of {', '.join(CENTER_METHODS)}")
+
+
+def _inverse_centers(mesh, p, cen, reg: float = 1e-9):
+    """Least-squares face positions whose node averages reproduce the nodes.
+
+    Solves ``min |A c - P|^2 + reg |c - c0|^2`` where row i of A averages the
+    non-end faces at node i's corners. The small Tikhonov term picks the
+    centroid-nearest solution where A is rank deficient (3-colourable
+    triangulations) and keeps the system positive definite.
+    """
+    from scipy.sparse import csr_matrix, identity
+    from scipy.sparse.linalg import splu
+
+    cf = mesh.corner_faces
+    f = mesh.n_faces
+    real = ~mesh.face_is_end[cf]  # (n, 3)
+    cnt = real.sum(axis=1)
+    rows_ok = cnt > 0
+    w = np.where(real, 1.0 / np.maximum(cnt, 1)[:, None], 0.0)
+    r = np.repeat(np.arange(mesh.n_nodes), 3)
+    A = csr_matrix((w.ravel(), (r, cf.ravel())), shape=(mesh.n_nodes, f))
+    A = A[rows_ok]
+    AtA = (A.T @ A).tocsc()
+    scale = AtA.diagonal().mean()
+    M = (AtA + reg * scale * identity(f, format="csc")).tocsc()
+    rhs = A.T @ p[rows_ok] + reg * scale * cen
+    lu = splu(M)
+    out = lu.solve(rhs)
+    out[mesh.face_is_end] = cen[mesh.face_is_end]
+    return out
+
+
+def to_triangles(mesh: SimplexMesh, centers: str = "sphere"):
+    """Render a simplex mesh as triangles: a fan from each face's centre.
+
+    Parameters
+    ----------
+    centers : {"centroid", "sphere", "inverse"}
+        See :func:`face_centers`. ``centroid`` is the paper's method; it
+        flattens the shape slightly.
+
+    Returns
+    -------
+    vertices : (n + g, 3) float64
+        The nodes, then one centre per non-end face.
+    triangles : (k, 3) int64
+        ``(centre, v_i, v_i+1)`` for every non-end face, counter-clockwise.
+    """
+    from .geometry import fan_triangles
+
+    c = face_centers(mesh, centers)
+    keep = ~mesh.face_is_end
+    corners, fid = fan_triangles(mesh.face_offsets, mesh.face_vertices, keep)
+    center_index = np.cumsum(keep) - 1 + mesh.n_nodes
+    tris = np.stack([center_index[fid], corners[:, 0], corners[:, 1]], axis=1)
+    verts = np.concatenate([mesh.points, c[keep]])
+    return verts, tris
+
+
+def to_triangulation(mesh: SimplexMesh, centers: str = "inverse"):
+    """The dual of a simplex mesh: a triangle per node, a vertex per non-end face.
+
+    Nodes that touch an end (the boundary-edge nodes of an open mesh) make no
+    triangle. With ``centers="inverse"`` this undoes :func:`from_triangles`
+    exactly (centroid placement): same triangles, same positions to round-off.
+
+    Returns
+    -------
+    vertices : (g, 3) float64
+    triangles : (t, 3) int64
+        Vertex ``j`` is the ``j``-th non-end face.
+    """
+    c = face_centers(mesh, centers)
+    keep = ~mesh.face_is_end
+    remap = np.cumsum(keep) - 1
+    cf = mesh.corner_faces
+    whole = keep[cf].all(axis=1)
+    # corner k sits at triangle vertex k+1 (from_triangles), so vertex order is corners 2, 0, 1
+    tris = remap[cf[whole][:, [2, 0, 1]]]
+    return c[keep], tris.astype(np.int64)

@@ -1,0 +1,36 @@
+"""Exceptions raised by the core.
+
+Every message says what is wrong, how many times and where (the first
+offending element), e.g. ``"mesh is not manifold: 3 edges shared by more than
+two triangles (first: vertices 12-40)"``. Operators turn these into
+``self.report({'ERROR'}, str(exc))``.
+"""
+
+from __future__ import annotations
+
+
+class SimplexError(Exception):
+    """Base class of every error the core raises on purpose."""
+
+    def __str__(self) -> str:  # plain text, never repr() (users see it)
+        return " ".join(str(a) for a in self.args) if self.args else ""
+
+
+class MeshInputError(SimplexError, ValueError):
+    """The input geometry cannot be converted as it is."""
+
+
+class TopologyError(SimplexError):
+    """A simplex mesh breaks an invariant, or an edit would break one."""
+
+
+class ParameterError(SimplexError, ValueError):
+    """A parameter is outside its documented range."""
+
+
+def first_where(mask, limit: int = 1):
+    """Indices of the first ``limit`` True entries of a boolean mask."""
+    import numpy as np
+
+    idx = np.flatnonzero(mask)
+    return idx[:limit]

@@ -1,0 +1,234 @@
+"""Local geometry of a simplex mesh (SIMPLEX_MATH.md section 2).
+
+At node P with neighbours P1, P2, P3 (counter-clockwise from outside):
+
+- ``a = P2 - P1``, ``b = P3 - P1``, ``w = a x b``, normal ``n = w / |w|``;
+- circumcentre ``C = P1 + ((|a|^2 b - |b|^2 a) x w) / (2 |w|^2)``, radius ``r``;
+- signed height ``h = (P - P1) . n``, foot ``F = P - h n``, ``d = |F - C|``;
+- metric parameters ``eps``: barycentric coordinates of ``F`` (they sum to 1);
+- simplex angle ``phi = atan2(2 r h, r^2 - d^2 - h^2)`` (no division, no branch);
+- mean curvature ``H = sin(phi) / r``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "LocalGeometry",
+    "local_geometry",
+    "height_from_angle",
+    "fan_triangles",
+    "face_centroids",
+    "mesh_area",
+    "mesh_volume",
+    "component_volumes",
+]
+
+
+@dataclass(frozen=True)
+class LocalGeometry:
+    """Per-node local geometry; every array has one row per node.
+
+    Attributes
+    ----------
+    normals : (n, 3) float64
+        Unit normals of the neighbour planes (outward).
+    centers : (n, 3) float64
+        Circumcentres of the neighbour triangles.
+    radii : (n,) float64
+        Circumradii ``r``.
+    heights : (n,) float64
+        Signed heights ``h`` of the node above its neighbours' plane.
+    d : (n,) float64
+        Distance from the foot ``F`` to the circumcentre.
+    eps : (n, 3) float64
+        Metric parameters (barycentric coordinates of the foot).
+    phi : (n,) float64
+        Simplex angles in ``(-pi, pi]``.
+    mean_curvature : (n,) float64
+        ``sin(phi) / r``; ``1/R`` on a sphere of radius R, positive where convex.
+    """
+
+    normals: np.ndarray
+    centers: np.ndarray
+    radii: np.ndarray
+    heights: np.ndarray
+    d: np.ndarray
+    eps: np.ndarray
+    phi: np.ndarray
+    mean_curvature: np.ndarray
+
+    @property
+    def circumsphere_radii(self) -> np.ndarray:
+        """(n,) float64: radius R of the sphere through P, P1, P2, P3 (``r / |sin phi|``)."""
+        with np.errstate(divide="ignore"):
+            return self.radii / np.abs(np.sin(self.phi))
+
+
+def local_geometry(points, neighbors) -> LocalGeometry:
+    """Compute normals, circumcircles, heights, metric parameters and simplex angles.
+
+    Parameters
+    ----------
+    points : (n, 3) array-like of float64
+    neighbors : (n, 3) array-like of int
+
+    Returns
+    -------
+    LocalGeometry
+
+    Notes
+    -----
+    Degenerate neighbour triangles (collinear neighbours, ``|w| = 0``) give
+    non-finite values for that node only; callers that must stay finite
+    (the solver) guard against them.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    nb = np.asarray(neighbors)
+    p1 = p[nb[:, 0]]
+    a = p[nb[:, 1]] - p1
+    b = p[nb[:, 2]] - p1
+    w = np.cross(a, b)
+    ww = np.einsum("ij,ij->i", w, w)
+    aa = np.einsum("ij,ij->i", a, a)
+    bb = np.einsum("ij,ij->i", b, b)
+    ab = np.einsum("ij,ij->i", a, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wn = np.sqrt(ww)
+        normals = w / wn[:, None]
+        rel_c = np.cross(aa[:, None] * b - bb[:, None] * a, w) / (2.0 * ww)[:, None]
+        centers = p1 + rel_c
+        radii = np.sqrt(np.einsum("ij,ij->i", rel_c, rel_c))
+        q = p - p1
+        heights = np.einsum("ij,ij->i", q, normals)
+        f = q - heights[:, None] * normals  # foot, relative to P1
+        # barycentric coordinates of the foot: f = e2 a + e3 b (Gram system)
+        fa = np.einsum("ij,ij->i", f, a)
+        fb = np.einsum("ij,ij->i", f, b)
+        det = ww  # aa*bb - ab^2 == |a x b|^2
+        e2 = (bb * fa - ab * fb) / det
+        e3 = (aa * fb - ab * fa) / det
+        eps = np.stack([1.0 - e2 - e3, e2, e3], axis=1)
+        fc = f - rel_c
+        d = np.sqrt(np.einsum("ij,ij->i", fc, fc))
+        phi = np.arctan2(2.0 * radii * heights, radii * radii - d * d - heights * heights)
+        mean_curvature = np.sin(phi) / radii
+    return LocalGeometry(normals, centers, radii, heights, d, eps, phi, mean_curvature)
+
+
+def height_from_angle(r, d, phi):
+    """Height of a node above its neighbours' plane given its simplex angle.
+
+    ``L(r, d, phi) = (r^2 - d^2) sin(phi) / (r cos(phi) + sqrt(r^2 - d^2 sin^2(phi)))``
+    (the paper's eq. 8 without its ``tan`` and sign branch; SIMPLEX_MATH.md 2).
+
+    Parameters
+    ----------
+    r, d, phi : array-like of float64, broadcastable
+        Circumradius, distance of the foot from the circumcentre, simplex angle.
+
+    Returns
+    -------
+    ndarray of float64
+        The signed height. Meaningful for ``d < r`` (foot inside the
+        circumcircle); for ``d > r`` the angle does not determine the height.
+    """
+    r = np.asarray(r, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
+    phi = np.asarray(phi, dtype=np.float64)
+    s = np.sin(phi)
+    disc = np.maximum(r * r - d * d * s * s, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (r * r - d * d) * s / (r * np.cos(phi) + np.sqrt(disc))
+
+
+def face_centroids(points, face_offsets, face_vertices) -> np.ndarray:
+    """(f, 3) float64: mean of each face's nodes (compressed-row faces)."""
+    p = np.asarray(points, dtype=np.float64)
+    off = np.asarray(face_offsets)
+    fv = np.asarray(face_vertices)
+    sizes = np.diff(off)
+    sums = np.add.reduceat(p[fv], off[:-1], axis=0) if len(fv) else np.zeros((0, 3))
+    return sums / sizes[:, None]
+
+
+def fan_triangles(face_offsets, face_vertices, face_mask=None):
+    """Triangle fans of polygon faces around an extra centre vertex per face.
+
+    Parameters
+    ----------
+    face_offsets : (f + 1,) int
+    face_vertices : (k,) int
+    face_mask : (f,) bool, optional
+        Faces to keep (default: all).
+
+    Returns
+    -------
+    corners : (t, 2) int64
+        For fan triangle ``(centre, v_i, v_i+1)``: the node ids ``v_i``, ``v_i+1``.
+    face_of_triangle : (t,) int64
+        The face each triangle belongs to (index into the input faces).
+    """
+    off = np.asarray(face_offsets, dtype=np.int64)
+    fv = np.asarray(face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    face_id = np.repeat(np.arange(len(sizes)), sizes)
+    pos = np.arange(len(fv)) - off[:-1][face_id]
+    nxt = off[:-1][face_id] + (pos + 1) % sizes[face_id]
+    corners = np.stack([fv, fv[nxt]], axis=1)
+    if face_mask is not None:
+        keep = np.asarray(face_mask, dtype=bool)[face_id]
+        return corners[keep], face_id[keep]
+    return corners, face_id
+
+
+def _fan_volume_terms(points, mesh, face_mask=None):
+    p = np.asarray(points, dtype=np.float64)
+    centroids = face_centroids(p, mesh.face_offsets, mesh.face_vertices)
+    corners, fid = fan_triangles(mesh.face_offsets, mesh.face_vertices, face_mask)
+    c = centroids[fid]
+    a = p[corners[:, 0]]
+    b = p[corners[:, 1]]
+    return c, a, b, fid
+
+
+def mesh_area(mesh, points=None, include_ends: bool = False) -> float:
+    """Surface area of a simplex mesh, faces fanned from their centroids.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    points : (n, 3) array-like, optional
+        Positions to use instead of ``mesh.points``.
+    include_ends : bool
+        Count the end faces (holes) too.
+    """
+    p = mesh.points if points is None else points
+    mask = None if include_ends else ~mesh.face_is_end
+    c, a, b, _ = _fan_volume_terms(p, mesh, mask)
+    return float(0.5 * np.linalg.norm(np.cross(a - c, b - c), axis=1).sum())
+
+
+def component_volumes(mesh, points=None) -> np.ndarray:
+    """(c,) float64: signed volume enclosed by each component (ends closed by fans).
+
+    Positive when normals point outward. Uses the divergence theorem on the
+    centroid fans of every face, end faces included, so open meshes are
+    measured as if their holes were capped.
+    """
+    p = mesh.points if points is None else points
+    c, a, b, fid = _fan_volume_terms(p, mesh)
+    # origin at the mesh centroid keeps the sum well conditioned far from 0
+    o = np.asarray(p).mean(axis=0)
+    six_v = np.einsum("ij,ij->i", c - o, np.cross(a - o, b - o))
+    k, lab = mesh.components()
+    comp = lab[np.asarray(mesh.face_vertices)[np.asarray(mesh.face_offsets)[:-1]]][fid]
+    return np.bincount(comp, weights=six_v, minlength=k) / 6.0
+
+
+def mesh_volume(mesh, points=None) -> float:
+    """Signed volume enclosed by the mesh (sum over components, ends capped)."""
+    return float(component_volumes(mesh, points).sum())
