@@ -47,3 +47,7 @@ __all__ = [
     "to_triangulation",
     "triangulate_polygons",
 ]
+
+from .repair import RepairReport, repair_triangles  # noqa: E402
+
+__all__ += ["RepairReport", "repair_triangles"]
