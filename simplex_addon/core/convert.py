@@ -197,6 +197,7 @@ def from_triangles(
     edge_ids=None,
     return_info: bool = False,
     check_orientation: bool = True,
+    allow_seams: bool = False,
 ):
     """The simplex mesh dual to a triangle mesh.
 
@@ -215,12 +216,19 @@ def from_triangles(
         Also return a :class:`DualInfo`.
     check_orientation : bool
         Refuse closed components whose normals point inward.
+    allow_seams : bool
+        Accept boundary vertices that coincide with other boundary vertices
+        (a mesh cut along seams on purpose). By default they are refused as
+        unwelded duplicates.
 
     Returns
     -------
     SimplexMesh, or (SimplexMesh, DualInfo)
         Nodes ``0 .. t-1`` are the triangles in order; nodes ``t ..`` sit on the
-        boundary edges. Faces ``0 .. u-1`` are the referenced vertices in
+        boundary edges (their neighbours: their triangle, the previous and the
+        next boundary node; the three are nearly collinear along a smooth
+        border, so a boundary node's local normal is not a surface normal:
+        these nodes form the end's contour and follow the contour's force). Faces ``0 .. u-1`` are the referenced vertices in
         increasing order, then one end per boundary loop.
 
     Raises
@@ -242,7 +250,8 @@ def from_triangles(
     used = np.zeros(m, dtype=bool)
     used[t.ravel()] = True
     extent = np.ptp(v[used], axis=0).max() if used.any() else 0.0
-    tiny = area2 <= (1e-12 * extent) ** 2 if extent > 0 else np.ones(n_tri, dtype=bool)
+    # relative to the mesh size: round-off of a cross product of unit vectors is ~1e-16
+    tiny = area2 <= 1e-12 * extent * extent if extent > 0 else np.ones(n_tri, dtype=bool)
     if tiny.any():
         i = int(np.flatnonzero(tiny)[0])
         raise MeshInputError(
@@ -305,7 +314,8 @@ def from_triangles(
         bedges = np.stack([src, dst], axis=1).astype(np.int32)
 
         # duplicate vertices along the boundary are unwelded seams: refuse them
-        _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
+        if not allow_seams:
+            _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
 
     # faces: referenced vertices (compacted, in order), then one end per loop
     vertex_face = np.cumsum(used) - 1

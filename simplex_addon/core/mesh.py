@@ -395,7 +395,13 @@ class SimplexMesh:
             from .geometry import component_volumes
 
             vols = component_volumes(self)
-            neg = vols <= 0
+            # an open component's capped volume can be ~0 (a flat disk): only closed
+            # components (no end face) have an orientation the volume can judge
+            k, lab = self.components()
+            has_end = np.zeros(k, dtype=bool)
+            end_nodes = self.face_vertices[np.repeat(self.face_is_end, self.face_sizes)]
+            has_end[lab[end_nodes]] = True
+            neg = (vols <= 0) & ~has_end
             if neg.any():
                 c = int(np.flatnonzero(neg)[0])
                 _, lab = self.components()
