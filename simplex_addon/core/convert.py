@@ -106,11 +106,6 @@ def _check_triangles(triangles, n_vertices: int) -> np.ndarray:
     return t
 
 
-def _triangle_areas2(v, t):
-    """Twice the area of every triangle, (t,) float64."""
-    return np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
-
-
 def _diagnose_edges(t: np.ndarray) -> None:
     """Slow path: say exactly what is wrong with the edges. Always raises."""
     he = np.stack([t, np.roll(t, -1, axis=1)], axis=2).reshape(-1, 2)
@@ -176,16 +171,21 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
         if (src[opp[paired]] != dst[paired]).any():
             _diagnose_edges(t)
         return opp
-    key = src * n_vertices + dst
+    # undirected keys: the two half-edges of an edge sort next to each other
+    lo = np.minimum(src, dst)
+    key = lo * n_vertices + (src + dst - lo)
     order = np.argsort(key)
     ks = key[order]
-    if (ks[1:] == ks[:-1]).any():
+    same = ks[1:] == ks[:-1]
+    if (same[1:] & same[:-1]).any():  # three half-edges on one edge
         _diagnose_edges(t)
-    rev = dst * n_vertices + src
-    pos = np.searchsorted(ks, rev)
-    pos_c = np.minimum(pos, h - 1)
-    found = ks[pos_c] == rev
-    opp = np.where(found, order[pos_c], -1)
+    a = order[:-1][same]
+    b = order[1:][same]
+    if (src[a] != dst[b]).any():  # the two sides run the same way
+        _diagnose_edges(t)
+    opp = np.full(h, -1, dtype=np.int64)
+    opp[a] = b
+    opp[b] = a
     return opp
 
 
@@ -246,7 +246,10 @@ def from_triangles(
     n_tri = len(t)
     m = len(v)
 
-    area2 = _triangle_areas2(v, t)
+    # one cross product per triangle serves the area check and the volume check
+    a0 = v[t[:, 0]]
+    tri_cross = _cross(v[t[:, 1]] - a0, v[t[:, 2]] - a0)
+    area2 = np.sqrt(np.einsum("ij,ij->i", tri_cross, tri_cross))
     used = np.zeros(m, dtype=bool)
     used[t.ravel()] = True
     extent = np.ptp(v[used], axis=0).max() if used.any() else 0.0
@@ -270,7 +273,11 @@ def from_triangles(
     neighbors = np.empty((n, 3), dtype=np.int32)
     nb_flat = neighbors[:n_tri].reshape(-1)
     nb_flat[:] = np.where(opp >= 0, opp // 3, 0)
-    corner_faces = np.empty((n, 3), dtype=np.int64)
+    # back slots come free from the pairing: half-edge 3 j + s is slot s of node j
+    back = np.empty((n, 3), dtype=np.int32)
+    back_flat = back[:n_tri].reshape(-1)
+    back_flat[:] = np.where(opp >= 0, opp % 3, 0)  # a boundary node holds its triangle in slot 0
+    corner_faces = np.empty((n, 3), dtype=np.int32)
     # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
     corner_faces[:n_tri] = t[:, [1, 2, 0]]
 
@@ -303,6 +310,9 @@ def from_triangles(
         neighbors[n_tri:, 0] = boundary // 3
         neighbors[n_tri:, 1] = bnode[prv]
         neighbors[n_tri:, 2] = bnode[nxt]
+        back[n_tri:, 0] = boundary % 3
+        back[n_tri:, 1] = 2  # I am my predecessor's successor (its slot 2) ...
+        back[n_tri:, 2] = 1  # ... and my successor's predecessor (its slot 1)
         # loops: cycles of the successor map
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
@@ -318,21 +328,24 @@ def from_triangles(
             _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
 
     # faces: referenced vertices (compacted, in order), then one end per loop
-    vertex_face = np.cumsum(used) - 1
     n_vfaces = int(used.sum())
-    corner_faces[:n_tri] = vertex_face[corner_faces[:n_tri]]
+    if n_vfaces < m:  # unreferenced vertices get no face: renumber the others densely
+        vertex_face = (np.cumsum(used) - 1).astype(np.int32)
+        corner_faces[:n_tri] = vertex_face[corner_faces[:n_tri]]
+        if n_b:
+            corner_faces[n_tri:, 0] = vertex_face[corner_faces[n_tri:, 0]]
+            corner_faces[n_tri:, 2] = vertex_face[corner_faces[n_tri:, 2]]
     if n_b:
-        corner_faces[n_tri:, 0] = vertex_face[corner_faces[n_tri:, 0]]
-        corner_faces[n_tri:, 2] = vertex_face[corner_faces[n_tri:, 2]]
         corner_faces[n_tri:, 1] = n_vfaces + end_labels
     n_faces = n_vfaces + n_loops
     face_is_end = np.zeros(n_faces, dtype=bool)
     face_is_end[n_vfaces:] = True
 
     # each vertex's corners must form one fan: otherwise the vertex is non-manifold
-    nxt_c = next_corners(neighbors)
-    labels = corner_faces.ravel().astype(np.int32)
-    _, _, ok = trace_faces(nxt_c, labels, n_faces)
+    nxt_c = next_corners(neighbors, back)
+    labels = corner_faces.ravel()
+    faces = trace_faces(nxt_c, labels, n_faces)
+    ok = faces[2]
     if not ok:
         cyc = _label_cycles(nxt_c)
         n_cyc = np.bincount(np.unique(np.stack([labels, cyc], 1), axis=0)[:, 0], minlength=n_faces)
@@ -363,11 +376,12 @@ def from_triangles(
     mesh = SimplexMesh.__new__(SimplexMesh)
     mesh.points = points
     mesh.neighbors = neighbors
-    mesh.corner_faces = corner_faces.astype(np.int32)
+    mesh.corner_faces = labels.reshape(n, 3)
     mesh.face_is_end = face_is_end
-    mesh._cache = {}
+    mesh._cache = {"back": back, "faces": faces}
     if check_orientation:
-        _check_outward(mesh, v, t)
+        o = a0.mean(axis=0)  # origin near the mesh keeps the volume sum well conditioned
+        _check_outward(mesh, np.einsum("ij,ij->i", a0 - o, tri_cross), n_tri)
     if not return_info:
         return mesh
     node_tri = np.full(n, -1, dtype=np.int32)
@@ -413,21 +427,20 @@ def _check_boundary_duplicates(v, bverts, extent):
         )
 
 
-def _check_outward(mesh: SimplexMesh, v, t):
-    """Closed components must enclose positive volume (outward normals)."""
+def _check_outward(mesh: SimplexMesh, six_volumes, n_tri):
+    """Closed components must enclose positive volume (outward normals).
+
+    ``six_volumes[i]`` is six times the signed volume of the tetrahedron from
+    a common origin to source triangle ``i`` (node ``i``).
+    """
     k, lab = mesh.components()
-    n_tri = len(t)
     # closed components: no boundary node in them
     has_end = np.zeros(k, dtype=bool)
     if mesh.n_nodes > n_tri:
         has_end[lab[n_tri:]] = True
     if has_end.all():
         return
-    # volume from the source triangles (exact, cheap), per component of the dual
-    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
-    o = v[t[:, 0]].mean(axis=0)
-    six = np.einsum("ij,ij->i", a - o, np.cross(b - o, c - o))
-    vol = np.bincount(lab[:n_tri], weights=six, minlength=k) / 6.0
+    vol = np.bincount(lab[:n_tri], weights=six_volumes, minlength=k) / 6.0
     neg = (vol <= 0) & ~has_end
     if neg.any():
         ci = int(np.flatnonzero(neg)[0])
@@ -437,6 +450,15 @@ def _check_outward(mesh: SimplexMesh, v, t):
             f"(first: the component of triangle {tri}, volume {vol[ci]:.6g}); "
             "use the repair option (make winding consistent) to flip them"
         )
+
+
+def _cross(a, b):
+    """Row-wise cross product; faster than np.cross for (n, 3) float64."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def triangulate_polygons(face_offsets, face_vertices):

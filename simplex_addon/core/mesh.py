@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .errors import TopologyError
@@ -249,8 +249,11 @@ class SimplexMesh:
             if n == 0:
                 self._cache["components"] = (0, np.zeros(0, dtype=np.int32))
             else:
-                e = self.edges
-                g = coo_matrix((np.ones(len(e), dtype=np.int8), (e[:, 0], e[:, 1])), shape=(n, n))
+                # the neighbour rows are already a symmetric adjacency list: CSR as is
+                g = csr_matrix(
+                    (np.ones(3 * n, dtype=np.int8), self.neighbors.ravel(), np.arange(0, 3 * n + 1, 3)),
+                    shape=(n, n),
+                )
                 k, lab = connected_components(g, directed=False)
                 self._cache["components"] = (int(k), lab.astype(np.int32))
         return self._cache["components"]
