@@ -1,0 +1,33 @@
+"""The Blender half of the add-on: operators, panel, settings (imports bpy)."""
+
+from __future__ import annotations
+
+import bpy
+
+from . import bridge, mesh_ops, panel, settings
+
+classes = (
+    settings.SIMPLEX_PG_settings,
+    mesh_ops.OBJECT_OT_simplex_convert,
+    mesh_ops.OBJECT_OT_simplex_to_triangles,
+    mesh_ops.OBJECT_OT_simplex_refresh,
+    panel.VIEW3D_PT_simplex,
+)
+
+__all__ = ["bridge", "classes", "register", "unregister"]
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    settings.register_settings()
+    bpy.types.VIEW3D_MT_object.append(mesh_ops.menu_func)
+
+
+def unregister():
+    """Remove everything :func:`register` added, in reverse order."""
+    bpy.types.VIEW3D_MT_object.remove(mesh_ops.menu_func)
+    settings.unregister_settings()
+    for cls in reversed(classes):
+        if getattr(cls, "is_registered", False):
+            bpy.utils.unregister_class(cls)

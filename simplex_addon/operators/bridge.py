@@ -1,0 +1,379 @@
+"""All traffic between Blender data and numpy arrays.
+
+Every read and write goes through ``foreach_get``/``foreach_set`` on buffers
+of Blender's own dtypes (float32 positions, int32 indices), converted in numpy
+afterwards: a float64 or int64 buffer is hundreds of times slower
+(BLENDER_NOTES.md, "Fast data paths"). Nothing here loops over vertices or
+faces in Python.
+
+The rest of the add-on never touches mesh elements: operators call these
+functions and the core, and pass numpy arrays between them.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+
+from .. import core
+
+# --------------------------------------------------------------------------- names
+# Everything the add-on stores on a mesh, in one place. Changing a name breaks files
+# saved by earlier versions: add a new name instead and read both.
+PROP_MARK = "simplex_mesh"  # int custom property on the Mesh: layout version, 1
+PROP_COUNTS = "simplex_counts"  # group custom property on the Mesh: cached counts
+ATTR_PHI = "simplex_phi"  # FLOAT, POINT: simplex angle (radians)
+ATTR_MEAN_CURVATURE = "simplex_mean_curvature"  # FLOAT, POINT: sin(phi) / r
+ATTR_SOURCE_TRIANGLE = "simplex_source_triangle"  # INT, POINT: source triangle, -1 on boundary nodes
+LAYOUT_VERSION = 1
+
+__all__ = [
+    "ATTR_MEAN_CURVATURE",
+    "ATTR_PHI",
+    "ATTR_SOURCE_TRIANGLE",
+    "PROP_COUNTS",
+    "PROP_MARK",
+    "MeshArrays",
+    "cached_counts",
+    "evaluated_mesh",
+    "is_simplex",
+    "link_object_like",
+    "mark_simplex",
+    "mesh_signature",
+    "read_mesh_arrays",
+    "read_point_attribute",
+    "read_simplex_mesh",
+    "read_triangles",
+    "write_point_attributes",
+    "write_polygons",
+    "write_triangles",
+]
+
+
+@dataclass(frozen=True)
+class MeshArrays:
+    """A Blender mesh as arrays (Blender's layout, numpy dtypes of the core).
+
+    Attributes
+    ----------
+    points : (n, 3) float64
+    face_offsets : (f + 1,) int32
+        ``loop_start`` plus the total number of corners.
+    face_vertices : (k,) int32
+        ``.corner_vert``.
+    corner_edges : (k,) int32
+        ``.corner_edge``: the edge from each corner to the next one of its face.
+    edges : (e, 2) int32
+        ``.edge_verts``.
+    """
+
+    points: np.ndarray
+    face_offsets: np.ndarray
+    face_vertices: np.ndarray
+    corner_edges: np.ndarray
+    edges: np.ndarray
+
+    @property
+    def face_sizes(self) -> np.ndarray:
+        return np.diff(self.face_offsets)
+
+    @property
+    def all_triangles(self) -> bool:
+        """True if every face has three corners (vacuously true with no faces)."""
+        return len(self.face_vertices) == 3 * (len(self.face_offsets) - 1)
+
+
+def _mesh_of(obj_or_mesh) -> bpy.types.Mesh:
+    if isinstance(obj_or_mesh, bpy.types.Mesh):
+        return obj_or_mesh
+    if isinstance(obj_or_mesh, bpy.types.Object):
+        if obj_or_mesh.type != "MESH":
+            raise core.MeshInputError(
+                f"object {obj_or_mesh.name!r} is a {obj_or_mesh.type.lower()}, not a mesh"
+            )
+        if obj_or_mesh.mode == "EDIT":
+            obj_or_mesh.update_from_editmode()  # edit-mode changes live in the BMesh until then
+        return obj_or_mesh.data
+    raise TypeError(f"expected a bpy Object or Mesh, got {type(obj_or_mesh).__name__}")
+
+
+def _get_attr(mesh, name, dtype, width, field, size):
+    """One attribute as a numpy array of ``dtype`` (empty if the attribute is absent)."""
+    out = np.empty(size * width, dtype=dtype)
+    if size:
+        mesh.attributes[name].data.foreach_get(field, out)
+    return out.reshape(-1, width) if width > 1 else out
+
+
+def read_mesh_arrays(obj_or_mesh) -> MeshArrays:
+    """Read positions, faces, corner edges and edges of a mesh.
+
+    Parameters
+    ----------
+    obj_or_mesh : bpy.types.Object or bpy.types.Mesh
+        An object must be a mesh object; in edit mode its edits are flushed first.
+
+    Returns
+    -------
+    MeshArrays
+
+    Raises
+    ------
+    MeshInputError
+        The object is not a mesh.
+    """
+    mesh = _mesh_of(obj_or_mesh)
+    n, k, f, e = len(mesh.vertices), len(mesh.loops), len(mesh.polygons), len(mesh.edges)
+    points = _get_attr(mesh, "position", np.float32, 3, "vector", n).astype(np.float64)
+    corner_verts = _get_attr(mesh, ".corner_vert", np.int32, 1, "value", k)
+    corner_edges = _get_attr(mesh, ".corner_edge", np.int32, 1, "value", k)
+    edges = _get_attr(mesh, ".edge_verts", np.int32, 2, "value", e)
+    offsets = np.empty(f + 1, dtype=np.int32)
+    if f:
+        mesh.polygons.foreach_get("loop_start", offsets[:-1])
+    offsets[-1] = k
+    return MeshArrays(points, offsets, corner_verts, corner_edges, edges)
+
+
+def read_triangles(obj_or_mesh):
+    """A mesh as triangles, with Blender's edge ids when no triangulation was needed.
+
+    Parameters
+    ----------
+    obj_or_mesh : bpy.types.Object or bpy.types.Mesh
+
+    Returns
+    -------
+    points : (m, 3) float64
+    triangles : (t, 3) int32
+        Faces with three corners as they are; larger faces split by Blender's
+        own ``loop_triangles`` (which handles concave n-gons), keeping winding.
+    edge_ids : (3 t,) int32 or None
+        ``.corner_edge`` when the mesh is all triangles (the fast path of
+        :func:`core.from_triangles`), else None.
+    """
+    mesh = _mesh_of(obj_or_mesh)
+    arrays = read_mesh_arrays(mesh)
+    if arrays.all_triangles:
+        return arrays.points, arrays.face_vertices.reshape(-1, 3), arrays.corner_edges
+    tris = np.empty(3 * len(mesh.loop_triangles), dtype=np.int32)
+    if len(tris):
+        mesh.loop_triangles.foreach_get("vertices", tris)
+    return arrays.points, tris.reshape(-1, 3), None
+
+
+def read_point_attribute(obj_or_mesh, name):
+    """A point-domain scalar attribute as float64 (FLOAT), int32 (INT, INT8) or bool, or None if absent."""
+    mesh = _mesh_of(obj_or_mesh)
+    attr = mesh.attributes.get(name)
+    if attr is None or attr.domain != "POINT":
+        return None
+    dtype = {"FLOAT": np.float32, "INT": np.int32, "INT8": np.int8, "BOOLEAN": bool}.get(attr.data_type)
+    if dtype is None:
+        raise ValueError(f"attribute {name!r} is {attr.data_type}; expected a scalar FLOAT or INT")
+    out = np.empty(len(mesh.vertices), dtype=dtype)
+    if len(out):
+        attr.data.foreach_get("value", out)
+    if dtype is np.float32:
+        return out.astype(np.float64)
+    return out.astype(np.int32) if dtype is np.int8 else out
+
+
+@contextmanager
+def evaluated_mesh(obj, depsgraph):
+    """The object's mesh after modifiers, freed when the block ends.
+
+    Yields
+    ------
+    bpy.types.Mesh
+        A temporary mesh owned by the evaluated object (``to_mesh``); do not
+        keep references to it after the block.
+    """
+    obj_eval = obj.evaluated_get(depsgraph)
+    mesh = obj_eval.to_mesh()
+    try:
+        yield mesh
+    finally:
+        obj_eval.to_mesh_clear()
+
+
+def _new_mesh(name, points, face_offsets, face_vertices):
+    points = np.asarray(points)
+    off = np.asarray(face_offsets)
+    fv = np.asarray(face_vertices)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(points))
+    mesh.loops.add(len(fv))
+    mesh.polygons.add(len(off) - 1)
+    if len(points):
+        mesh.attributes["position"].data.foreach_set("vector", points.astype(np.float32, copy=False).ravel())
+    if len(fv):
+        mesh.attributes[".corner_vert"].data.foreach_set("value", fv.astype(np.int32, copy=False))
+        mesh.polygons.foreach_set("loop_start", off[:-1].astype(np.int32, copy=False))
+    mesh.update(calc_edges=True)
+    return mesh
+
+
+def write_polygons(name, points, face_offsets, face_vertices) -> bpy.types.Mesh:
+    """A new mesh data-block from polygons in compressed rows.
+
+    Parameters
+    ----------
+    name : str
+    points : (n, 3) array-like of float
+    face_offsets : (f + 1,) array-like of int
+    face_vertices : (k,) array-like of int
+
+    Returns
+    -------
+    bpy.types.Mesh
+        Edges computed by Blender (``update(calc_edges=True)``).
+    """
+    return _new_mesh(name, points, face_offsets, face_vertices)
+
+
+def write_triangles(name, points, triangles) -> bpy.types.Mesh:
+    """A new mesh data-block from an ``(t, 3)`` triangle array."""
+    t = np.asarray(triangles).reshape(-1, 3)
+    off = np.arange(0, 3 * len(t) + 1, 3, dtype=np.int32)
+    return _new_mesh(name, points, off, t.ravel())
+
+
+def write_point_attributes(mesh, float_attrs=None, int_attrs=None) -> None:
+    """Create (or overwrite) point-domain attributes.
+
+    Parameters
+    ----------
+    mesh : bpy.types.Mesh
+    float_attrs, int_attrs : dict of str -> (n,) array-like
+        Stored as FLOAT (float32; non-finite values become 0) and INT (int32).
+    """
+    n = len(mesh.vertices)
+    for kind, attrs in (("FLOAT", float_attrs or {}), ("INT", int_attrs or {})):
+        for name, values in attrs.items():
+            values = np.asarray(values)
+            if values.shape != (n,):
+                raise ValueError(f"attribute {name!r} has shape {values.shape}; the mesh has {n} vertices")
+            old = mesh.attributes.get(name)
+            if old is not None:
+                mesh.attributes.remove(old)
+            attr = mesh.attributes.new(name, kind, "POINT")
+            if kind == "FLOAT":
+                buf = np.nan_to_num(values.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+            else:
+                buf = values.astype(np.int32)
+            attr.data.foreach_set("value", buf)
+
+
+def mesh_signature(mesh) -> tuple[int, int, int, int]:
+    """(vertices, edges, faces, corners) counts: cheap, changes with any topology edit."""
+    return (len(mesh.vertices), len(mesh.edges), len(mesh.polygons), len(mesh.loops))
+
+
+def mark_simplex(mesh, simplex: core.SimplexMesh) -> dict:
+    """Mark a mesh as a simplex mesh and cache its counts in custom properties.
+
+    The counts go with a :func:`mesh_signature` so a later edit is detected
+    without recomputing anything (the panel must not walk a 1M-node mesh on
+    every redraw).
+
+    Returns
+    -------
+    dict
+        The cached counts (``nodes``, ``faces``, ``ends``, ``genus``,
+        ``components``): ``faces`` counts the shown faces, ends excluded.
+    """
+    c = simplex.counts
+    counts = {
+        "nodes": int(c.n_nodes),
+        "faces": int(c.n_faces - c.n_ends),
+        "ends": int(c.n_ends),
+        "genus": int(c.genus),
+        "components": int(c.n_components),
+        "signature": list(mesh_signature(mesh)),
+    }
+    mesh[PROP_MARK] = LAYOUT_VERSION
+    mesh[PROP_COUNTS] = counts
+    return counts
+
+
+def is_simplex(obj_or_mesh) -> bool:
+    """True if the mesh carries the simplex mark (set by the add-on)."""
+    mesh = getattr(obj_or_mesh, "data", obj_or_mesh)
+    return isinstance(mesh, bpy.types.Mesh) and mesh.get(PROP_MARK) is not None
+
+
+def cached_counts(obj_or_mesh):
+    """The cached counts and whether they still describe the mesh.
+
+    Returns
+    -------
+    (dict, bool) or (None, False)
+        The counts stored by :func:`mark_simplex`, and True if the mesh's
+        signature is unchanged since.
+    """
+    mesh = getattr(obj_or_mesh, "data", obj_or_mesh)
+    if not isinstance(mesh, bpy.types.Mesh):
+        return None, False
+    group = mesh.get(PROP_COUNTS)
+    if group is None:
+        return None, False
+    counts = group.to_dict() if hasattr(group, "to_dict") else dict(group)
+    sig = tuple(int(x) for x in counts.get("signature", ()))
+    return counts, sig == mesh_signature(mesh)
+
+
+def read_simplex_mesh(obj_or_mesh) -> core.SimplexMesh:
+    """Read a Blender mesh whose vertices all have degree 3 as a simplex mesh.
+
+    Polygons are faces, holes become ends, so a converted mesh can be edited
+    in Blender (in edit mode too: edits are flushed first) and read again.
+
+    Parameters
+    ----------
+    obj_or_mesh : bpy.types.Object or bpy.types.Mesh
+
+    Returns
+    -------
+    core.SimplexMesh
+        Node ``i`` is vertex ``i``; face ``j`` is polygon ``j`` for every
+        polygon, then the ends.
+
+    Raises
+    ------
+    core.MeshInputError
+        Not a mesh, an empty mesh, a vertex whose degree is not 3, polygons
+        whose orientations disagree (see :func:`core.from_polygons`).
+    """
+    a = read_mesh_arrays(obj_or_mesh)
+    return core.from_polygons(a.points, a.face_offsets, a.face_vertices, a.edges)
+
+
+def link_object_like(context, source, name, mesh) -> bpy.types.Object:
+    """A new object holding ``mesh`` in the source's collections, with its transform.
+
+    The new object gets the source's parent and local transform, is linked in
+    every collection the source is in (the scene's active collection if none),
+    and becomes the only selected, active object.
+    """
+    obj = bpy.data.objects.new(name, mesh)
+    collections = list(source.users_collection) or [context.collection]
+    for coll in collections:
+        coll.objects.link(obj)
+    obj.parent = source.parent
+    obj.parent_type = source.parent_type
+    if source.parent is not None and source.parent_type == "BONE":
+        obj.parent_bone = source.parent_bone
+    obj.matrix_parent_inverse = source.matrix_parent_inverse.copy()
+    obj.rotation_mode = source.rotation_mode  # before the matrix: setting the mode converts
+    obj.matrix_basis = source.matrix_basis.copy()
+    view_layer = context.view_layer
+    for other in context.selected_objects:
+        other.select_set(False)
+    if obj.name in view_layer.objects:
+        obj.select_set(True)
+        view_layer.objects.active = obj
+    return obj

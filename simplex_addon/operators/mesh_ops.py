@@ -1,0 +1,232 @@
+"""Operators: read Blender data into arrays (bridge), call the core, write arrays back.
+
+Core errors (:class:`core.SimplexError`) become ``{'ERROR'}`` reports and
+``{'CANCELLED'}``; everything that can fail runs before any data-block is
+created, so a failed operator leaves the file as it was. Context problems (no
+active object, not a mesh, edit mode) are ``poll()`` failures with a message.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty
+
+from .. import core
+from . import bridge
+from .settings import CENTER_ITEMS, METHOD_ITEMS, placement_property, repair_properties
+
+# above this many triangles the window manager shows progress (no-op headless)
+PROGRESS_THRESHOLD = 50_000
+
+
+def poll_mesh_object(cls, context) -> bool:
+    """Shared poll: an active mesh object in Object Mode, else a message saying what is missing."""
+    obj = context.active_object
+    if obj is None:
+        cls.poll_message_set("No active object: select a mesh object")
+        return False
+    if obj.type != "MESH":
+        cls.poll_message_set(f"Active object {obj.name!r} is a {obj.type.lower()}, not a mesh")
+        return False
+    if context.mode != "OBJECT":
+        cls.poll_message_set("Switch to Object Mode first")
+        return False
+    return True
+
+
+def counts_text(counts: dict) -> str:
+    """``"20 nodes, 12 faces, 0 ends, genus 0"`` from :func:`bridge.mark_simplex` counts."""
+    text = f"{counts['nodes']} nodes, {counts['faces']} faces, {counts['ends']} ends, genus {counts['genus']}"
+    if counts.get("components", 1) > 1:
+        text += f" ({counts['components']} components)"
+    return text
+
+
+def node_attributes(simplex: core.SimplexMesh, info: core.DualInfo | None = None):
+    """The per-node attributes the add-on stores: float and int dicts for the bridge."""
+    geo = core.local_geometry(simplex.points, simplex.neighbors)
+    floats = {bridge.ATTR_PHI: geo.phi, bridge.ATTR_MEAN_CURVATURE: geo.mean_curvature}
+    ints = {bridge.ATTR_SOURCE_TRIANGLE: info.node_triangles} if info is not None else {}
+    return floats, ints
+
+
+class _Progress:
+    """wm.progress_* around a block, only for big inputs (a no-op headless anyway)."""
+
+    def __init__(self, context, size, steps):
+        self.wm = context.window_manager if size >= PROGRESS_THRESHOLD else None
+        self.steps = steps
+
+    def __enter__(self):
+        if self.wm:
+            self.wm.progress_begin(0, self.steps)
+        return self
+
+    def step(self, i):
+        if self.wm:
+            self.wm.progress_update(i)
+
+    def __exit__(self, *exc):
+        if self.wm:
+            self.wm.progress_end()
+        return False
+
+
+class OBJECT_OT_simplex_convert(bpy.types.Operator):
+    """Make a simplex mesh (the dual of the triangles) as a new object beside the active one"""
+
+    bl_idname = "object.simplex_convert"
+    bl_label = "Convert to Simplex Mesh"
+    bl_options = {"REGISTER", "UNDO"}
+
+    placement: placement_property()
+    apply_modifiers: BoolProperty(
+        name="Apply Modifiers", default=True, description="Convert the mesh as evaluated, modifiers applied"
+    )
+    repair: repair_properties()["repair"]
+    weld: repair_properties()["weld"]
+    weld_distance: repair_properties()["weld_distance"]
+    fix_winding: repair_properties()["fix_winding"]
+    remove_degenerate: repair_properties()["remove_degenerate"]
+
+    @classmethod
+    def poll(cls, context):
+        return poll_mesh_object(cls, context)
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.prop(self, "placement")
+        layout.prop(self, "apply_modifiers")
+        layout.prop(self, "repair")
+        col = layout.column()
+        col.enabled = self.repair
+        row = col.row(heading="Weld")
+        row.prop(self, "weld", text="")
+        sub = row.row()
+        sub.enabled = self.weld
+        sub.prop(self, "weld_distance", text="")
+        col.prop(self, "fix_winding")
+        col.prop(self, "remove_degenerate")
+
+    def _read(self, context, obj):
+        # the evaluated mesh is a copy: take it only when it can differ (modifiers, shape keys)
+        if self.apply_modifiers and (len(obj.modifiers) or obj.data.shape_keys):
+            with bridge.evaluated_mesh(obj, context.evaluated_depsgraph_get()) as mesh:
+                return bridge.read_triangles(mesh)
+        return bridge.read_triangles(obj)
+
+    def execute(self, context):
+        obj = context.active_object
+        messages = []
+        with _Progress(context, len(obj.data.polygons), 4) as progress:
+            try:
+                points, triangles, edge_ids = self._read(context, obj)
+                progress.step(1)
+                if self.repair:
+                    points, triangles, rep = core.repair_triangles(
+                        points,
+                        triangles,
+                        weld_distance=self.weld_distance if self.weld else None,
+                        fix_winding=self.fix_winding,
+                        remove_degenerate=self.remove_degenerate,
+                    )
+                    edge_ids = None  # the triangles may have changed: pair edges by sorting
+                    messages.append(rep.summary())
+                simplex, info = core.from_triangles(
+                    points, triangles, placement=self.placement, edge_ids=edge_ids, return_info=True
+                )
+                progress.step(2)
+                floats, ints = node_attributes(simplex, info)
+                pts, offsets, face_vertices, _ = core.to_polygons(simplex)
+                progress.step(3)
+            except core.SimplexError as exc:
+                self.report({"ERROR"}, f"Cannot convert {obj.name!r}: {exc}")
+                return {"CANCELLED"}
+            # nothing above touched the file; from here on nothing is expected to fail
+            mesh = bridge.write_polygons(obj.name + "_simplex", pts, offsets, face_vertices)
+            bridge.write_point_attributes(mesh, floats, ints)
+            counts = bridge.mark_simplex(mesh, simplex)
+            new = bridge.link_object_like(context, obj, obj.name + "_simplex", mesh)
+            progress.step(4)
+        for m in messages:
+            self.report({"INFO"}, m)
+        self.report({"INFO"}, f"{new.name}: {counts_text(counts)}")
+        return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_to_triangles(bpy.types.Operator):
+    """Make a triangle mesh from the active simplex mesh as a new object"""
+
+    bl_idname = "object.simplex_to_triangles"
+    bl_label = "Simplex Mesh to Triangles"
+    bl_options = {"REGISTER", "UNDO"}
+
+    method: EnumProperty(name="Method", items=METHOD_ITEMS, default="DUAL")
+    fan_centers: EnumProperty(
+        name="Centers", items=CENTER_ITEMS, default="sphere", description="Centre of each face's fan"
+    )
+    dual_centers: EnumProperty(
+        name="Centers", items=CENTER_ITEMS, default="inverse", description="Position of each face's vertex"
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return poll_mesh_object(cls, context)
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.prop(self, "method")
+        layout.prop(self, "fan_centers" if self.method == "FAN" else "dual_centers")
+
+    def execute(self, context):
+        obj = context.active_object
+        with _Progress(context, len(obj.data.vertices), 3) as progress:
+            try:
+                simplex = bridge.read_simplex_mesh(obj)
+                progress.step(1)
+                if self.method == "FAN":
+                    verts, tris = core.to_triangles(simplex, centers=self.fan_centers)
+                else:
+                    verts, tris = core.to_triangulation(simplex, centers=self.dual_centers)
+                progress.step(2)
+            except core.SimplexError as exc:
+                self.report({"ERROR"}, f"Cannot triangulate {obj.name!r}: {exc}")
+                return {"CANCELLED"}
+            mesh = bridge.write_triangles(obj.name + "_tris", verts, tris)
+            new = bridge.link_object_like(context, obj, obj.name + "_tris", mesh)
+            progress.step(3)
+        self.report({"INFO"}, f"{new.name}: {len(verts)} vertices, {len(tris)} triangles")
+        return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_refresh(bpy.types.Operator):
+    """Read the active mesh as a simplex mesh: check it, recount it, recompute its node attributes"""
+
+    bl_idname = "object.simplex_refresh"
+    bl_label = "Refresh Simplex Mesh"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return poll_mesh_object(cls, context)
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            simplex = bridge.read_simplex_mesh(obj)
+            floats, _ = node_attributes(simplex)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"{obj.name!r} is not a simplex mesh: {exc}")
+            return {"CANCELLED"}
+        bridge.write_point_attributes(obj.data, floats)
+        counts = bridge.mark_simplex(obj.data, simplex)
+        self.report({"INFO"}, f"{obj.name}: {counts_text(counts)}")
+        return {"FINISHED"}
+
+
+def menu_func(self, context):
+    self.layout.separator()
+    self.layout.operator(OBJECT_OT_simplex_convert.bl_idname, icon="MESH_ICOSPHERE")
+    self.layout.operator(OBJECT_OT_simplex_to_triangles.bl_idname)

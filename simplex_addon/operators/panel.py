@@ -1,0 +1,87 @@
+"""The "Simplex" tab of the 3D viewport's sidebar."""
+
+from __future__ import annotations
+
+import bpy
+
+from . import bridge
+from .mesh_ops import (
+    OBJECT_OT_simplex_convert,
+    OBJECT_OT_simplex_refresh,
+    OBJECT_OT_simplex_to_triangles,
+    counts_text,
+)
+from .settings import SETTINGS_ATTR
+
+
+class VIEW3D_PT_simplex(bpy.types.Panel):
+    """Convert meshes to simplex meshes and back; show the active simplex mesh's counts."""
+
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Simplex"
+    bl_label = "Simplex Mesh"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = getattr(context.scene, SETTINGS_ATTR)
+        obj = context.active_object
+
+        box = layout.box()
+        if obj is None or obj.type != "MESH":
+            box.label(text="No active mesh", icon="INFO")
+        elif bridge.is_simplex(obj):
+            # cached counts only: never recompute a big mesh on redraw
+            counts, fresh = bridge.cached_counts(obj)
+            col = box.column(align=True)
+            col.label(text=obj.name, icon="MESH_ICOSPHERE")
+            if counts:
+                for key in ("nodes", "faces", "ends", "genus"):
+                    row = col.row()
+                    row.label(text=key.capitalize())
+                    row.label(text=str(counts[key]))
+            if not fresh or context.mode != "OBJECT":
+                col.label(text="Edited since counted", icon="ERROR")
+            col.operator(OBJECT_OT_simplex_refresh.bl_idname, icon="FILE_REFRESH", text="Refresh")
+        else:
+            box.label(text=f"{obj.name}: not a simplex mesh", icon="MESH_DATA")
+            box.label(text=f"{len(obj.data.vertices)} vertices, {len(obj.data.polygons)} faces")
+
+        col = layout.column()
+        col.use_property_split = True
+        col.use_property_decorate = False
+        col.prop(settings, "placement")
+        col.prop(settings, "apply_modifiers")
+        col.prop(settings, "repair")
+        sub = col.column()
+        sub.enabled = settings.repair
+        row = sub.row(heading="Weld")
+        row.prop(settings, "weld", text="")
+        rs = row.row()
+        rs.enabled = settings.weld
+        rs.prop(settings, "weld_distance", text="")
+        sub.prop(settings, "fix_winding")
+        sub.prop(settings, "remove_degenerate")
+        op = layout.operator(OBJECT_OT_simplex_convert.bl_idname, icon="MESH_ICOSPHERE", text="Convert")
+        for name in ("placement", "apply_modifiers", "repair", "weld", "weld_distance", "fix_winding",
+                     "remove_degenerate"):
+            setattr(op, name, getattr(settings, name))
+
+        layout.separator()
+        col = layout.column()
+        col.use_property_split = True
+        col.use_property_decorate = False
+        col.prop(settings, "triangles_method")
+        col.prop(settings, "fan_centers" if settings.triangles_method == "FAN" else "dual_centers")
+        op = layout.operator(OBJECT_OT_simplex_to_triangles.bl_idname, icon="MESH_DATA", text="To Triangles")
+        op.method = settings.triangles_method
+        op.fan_centers = settings.fan_centers
+        op.dual_centers = settings.dual_centers
+
+
+def counts_label(obj) -> str:
+    """The panel's counts line for an object, from the cache (for tests and tooltips)."""
+    counts, fresh = bridge.cached_counts(obj)
+    if counts is None:
+        return ""
+    return counts_text(counts) + ("" if fresh else " (edited since counted)")

@@ -1,0 +1,80 @@
+"""Per-scene settings of the Simplex panel (``scene.simplex_settings``)."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty
+
+from .. import core
+
+PLACEMENT_ITEMS = [
+    ("centroid", "Centroid", "Node at the triangle's centroid (exactly invertible)"),
+    ("incenter", "Incenter", "Node at the centre of the triangle's inscribed circle"),
+    ("circumcenter", "Circumcenter", "Node at the centre of the triangle's circumscribed circle"),
+]
+CENTER_ITEMS = [
+    ("centroid", "Centroid", "Mean of the face's nodes (the paper's method; shrinks curved shapes)"),
+    ("sphere", "Sphere", "Centroid lifted onto the sphere of the face's mean curvature"),
+    ("inverse", "Inverse", "Least-squares inverse of the dual (exact for a centroid conversion)"),
+]
+METHOD_ITEMS = [
+    ("FAN", "Fan", "A triangle fan from a centre point of every face"),
+    ("DUAL", "Dual", "One triangle per node, one vertex per face: the inverse of the conversion"),
+]
+# the enums must stay in step with the core's accepted values
+assert tuple(i[0] for i in PLACEMENT_ITEMS) == core.PLACEMENTS
+assert tuple(i[0] for i in CENTER_ITEMS) == core.CENTER_METHODS
+
+
+def placement_property(**kw):
+    return EnumProperty(name="Node Placement", items=PLACEMENT_ITEMS, default="centroid", **kw)
+
+
+def repair_properties():
+    """The repair options shared by the settings and the convert operator."""
+    return {
+        "repair": BoolProperty(
+            name="Repair", default=False, description="Repair the triangles before converting"
+        ),
+        "weld": BoolProperty(name="Weld", default=True, description="Merge vertices closer than the distance"),
+        "weld_distance": FloatProperty(
+            name="Distance", default=1e-4, min=0.0, soft_max=0.1, precision=6, subtype="DISTANCE",
+            unit="LENGTH", description="Merge vertices closer than this (object space)",
+        ),
+        "fix_winding": BoolProperty(
+            name="Fix Winding", default=True,
+            description="Make the winding consistent and the normals of closed bodies point outward",
+        ),
+        "remove_degenerate": BoolProperty(
+            name="Remove Degenerate", default=True, description="Remove zero-area and duplicate triangles"
+        ),
+    }
+
+
+class SIMPLEX_PG_settings(bpy.types.PropertyGroup):
+    """Options the Simplex panel passes to its operators."""
+
+    placement: placement_property()
+    apply_modifiers: BoolProperty(
+        name="Apply Modifiers", default=True, description="Convert the mesh as evaluated, modifiers applied"
+    )
+    repair: repair_properties()["repair"]
+    weld: repair_properties()["weld"]
+    weld_distance: repair_properties()["weld_distance"]
+    fix_winding: repair_properties()["fix_winding"]
+    remove_degenerate: repair_properties()["remove_degenerate"]
+    triangles_method: EnumProperty(name="Method", items=METHOD_ITEMS, default="DUAL")
+    fan_centers: EnumProperty(name="Centers", items=CENTER_ITEMS, default="sphere")
+    dual_centers: EnumProperty(name="Centers", items=CENTER_ITEMS, default="inverse")
+
+
+SETTINGS_ATTR = "simplex_settings"  # bpy.types.Scene.<this>
+
+
+def register_settings():
+    bpy.types.Scene.simplex_settings = bpy.props.PointerProperty(type=SIMPLEX_PG_settings)
+
+
+def unregister_settings():
+    if hasattr(bpy.types.Scene, SETTINGS_ATTR):
+        delattr(bpy.types.Scene, SETTINGS_ATTR)
