@@ -108,6 +108,13 @@ def _get_attr(mesh, name, dtype, width, field, size):
     return out.reshape(-1, width) if width > 1 else out
 
 
+def _get_elem(collection, dtype, width, field, size):
+    out = np.empty(size * width, dtype=dtype)
+    if size:
+        collection.foreach_get(field, out)
+    return out.reshape(-1, width) if width > 1 else out
+
+
 def read_mesh_arrays(obj_or_mesh) -> MeshArrays:
     """Read positions, faces, corner edges and edges of a mesh.
 
@@ -127,10 +134,18 @@ def read_mesh_arrays(obj_or_mesh) -> MeshArrays:
     """
     mesh = _mesh_of(obj_or_mesh)
     n, k, f, e = len(mesh.vertices), len(mesh.loops), len(mesh.polygons), len(mesh.edges)
-    points = _get_attr(mesh, "position", np.float32, 3, "vector", n).astype(np.float64)
-    corner_verts = _get_attr(mesh, ".corner_vert", np.int32, 1, "value", k)
-    corner_edges = _get_attr(mesh, ".corner_edge", np.int32, 1, "value", k)
-    edges = _get_attr(mesh, ".edge_verts", np.int32, 2, "value", e)
+    if mesh.is_editmode:
+        # in edit mode `attributes` lists the BMesh layers (no "position"); the element
+        # collections hold what update_from_editmode() just wrote, same dtypes
+        points = _get_elem(mesh.vertices, np.float32, 3, "co", n).astype(np.float64)
+        corner_verts = _get_elem(mesh.loops, np.int32, 1, "vertex_index", k)
+        corner_edges = _get_elem(mesh.loops, np.int32, 1, "edge_index", k)
+        edges = _get_elem(mesh.edges, np.int32, 2, "vertices", e)
+    else:
+        points = _get_attr(mesh, "position", np.float32, 3, "vector", n).astype(np.float64)
+        corner_verts = _get_attr(mesh, ".corner_vert", np.int32, 1, "value", k)
+        corner_edges = _get_attr(mesh, ".corner_edge", np.int32, 1, "value", k)
+        edges = _get_attr(mesh, ".edge_verts", np.int32, 2, "value", e)
     offsets = np.empty(f + 1, dtype=np.int32)
     if f:
         mesh.polygons.foreach_get("loop_start", offsets[:-1])
