@@ -1,0 +1,94 @@
+"""Render the README's pictures (run with the venv's python; needs bpy and software EGL).
+
+    .venv/bin/python scripts/make_pictures.py [--out docs/images]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import bpy  # noqa: E402
+
+from simplex_addon.core import from_triangles, to_polygons, to_triangulation  # noqa: E402
+from simplex_addon.core.io import load_triangle_mesh  # noqa: E402
+from simplex_addon.operators import bridge, render  # noqa: E402
+
+
+def add_object(name, mesh, location=(0, 0, 0), y_up=True):
+    ob = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(ob)
+    ob.location = location
+    if y_up:  # OBJ files are Y-up; Blender is Z-up
+        ob.rotation_euler = (math.pi / 2, 0, 0)
+    bpy.context.view_layer.update()
+    return ob
+
+
+def picture_convert(out: Path, width=1200, height=440):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    v, t = load_triangle_mesh(REPO / "examples/data/spot_triangulated.obj")
+    tri_mesh = bridge.write_triangles("spot", v, t)
+    m = from_triangles(v, t)
+    p, off, fv, _ = to_polygons(m)
+    simplex_mesh = bridge.write_polygons("spot_simplex", p, off, fv)
+    back_v, back_t = to_triangulation(m, centers="inverse")
+    back_mesh = bridge.write_triangles("spot_back", back_v, back_t)
+    for me in (tri_mesh, simplex_mesh, back_mesh):
+        render.ensure_face_colors(me)
+    objs = [add_object("spot", tri_mesh, (-1.25, 0, 0)), add_object("spot_simplex", simplex_mesh, (0, 0, 0)),
+            add_object("spot_back", back_mesh, (1.25, 0, 0))]
+    for ob in objs:
+        ob.rotation_euler = (math.pi / 2, 0, math.radians(-35))
+    sc = bpy.context.scene
+    render.setup_render(sc, "WORKBENCH", (width, height))
+    cam, pivot = render.setup_turntable(sc, objs, n_frames=1, elevation_deg=12, lens=60, margin=0.92)
+    sc.frame_set(1)
+    render.render_still(sc, out / "spot_convert.png")
+
+
+def picture_genus(out: Path, width=1200, height=400):
+    shared = REPO.parent / "shared" / "data" / "closed"
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    objs = []
+    x = 0.0
+    for name in ("torus.off", "eight.off", "fertility.off"):
+        path = shared / name
+        if not path.exists():
+            print(f"skip {name}: ../shared/data not here")
+            continue
+        v, t = load_triangle_mesh(path)
+        v = (v - v.mean(axis=0)) / (v.max(axis=0) - v.min(axis=0)).max()
+        m = from_triangles(v, t)
+        p, off, fv, _ = to_polygons(m)
+        me = bridge.write_polygons(name.split(".")[0] + "_simplex", p, off, fv)
+        render.ensure_face_colors(me)
+        objs.append(add_object(me.name, me, (x, 0, 0), y_up=False))
+        x += 1.2
+    if not objs:
+        return
+    objs[0].rotation_euler = (math.radians(60), 0, 0)
+    sc = bpy.context.scene
+    render.setup_render(sc, "WORKBENCH", (width, height))
+    render.setup_turntable(sc, objs, n_frames=1, elevation_deg=35, lens=60)
+    sc.frame_set(1)
+    render.render_still(sc, out / "genus_duals.png")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=REPO / "docs" / "images")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    picture_convert(args.out)
+    picture_genus(args.out)
+    print(f"pictures in {args.out}")
+
+
+if __name__ == "__main__":
+    main()

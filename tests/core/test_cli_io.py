@@ -1,0 +1,100 @@
+"""The command line and the n-gon writers, run for real in subprocesses and in-process."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from simplex_addon.core import from_polygons, from_triangles, to_polygons
+from simplex_addon.core.io import load_triangle_mesh, read_polygons, write_polygons
+from tests.conftest import REPO
+
+SPOT = REPO / "examples" / "data" / "spot_triangulated.obj"
+
+
+def run_cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "simplex_addon.cli", *map(str, args)], cwd=REPO, capture_output=True, text=True
+    )
+
+
+def canonical(tris):
+    """Rotate every triangle so its smallest index comes first (keeps orientation)."""
+    k = np.argmin(tris, axis=1)
+    idx = (k[:, None] + np.arange(3)) % 3
+    return np.take_along_axis(tris, idx, axis=1)
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply"])
+def test_polygon_files_round_trip(tmp_path, suffix):
+    ico = trimesh.creation.icosphere(subdivisions=2)
+    mesh = from_triangles(ico.vertices, ico.faces)
+    p, off, fv, _ = to_polygons(mesh)
+    path = write_polygons(tmp_path / f"m{suffix}", p, off, fv)
+    p2, off2, fv2 = read_polygons(path)
+    assert np.array_equal(off2, off) and np.array_equal(fv2, fv)
+    assert np.abs(p2 - p).max() < 1e-6  # float32 in PLY, 9 digits in OBJ
+
+
+def test_bundled_model_is_the_documented_one():
+    v, t = load_triangle_mesh(SPOT)
+    assert (len(v), len(t)) == (2930, 5856)  # as the data README says, position indices as stored
+    assert (REPO / "examples" / "data" / "spot_README.txt").exists()
+
+
+def test_cli_convert_then_triangulate_gives_the_input_back(tmp_path):
+    out = tmp_path / "spot_simplex.obj"
+    r = run_cli("--json", "convert", SPOT, out)
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert (info["nodes"], info["faces"], info["ends"], info["genus"]) == (5856, 2930, 0, 0)
+    p, off, fv = read_polygons(out)
+    mesh = from_polygons(p, off, fv)
+    assert mesh.validate().counts.genus == 0
+    back = tmp_path / "back.ply"
+    r = run_cli("triangulate", out, back, "--method", "dual")
+    assert r.returncode == 0, r.stderr
+    tm = trimesh.load(back, process=False)
+    v, t = load_triangle_mesh(SPOT)
+    # the same triangles in the same order and orientation (each up to a cyclic shift:
+    # a polygon file does not say which neighbour comes first)
+    assert np.array_equal(canonical(np.asarray(tm.faces)), canonical(t))
+    assert np.abs(np.asarray(tm.vertices) - v).max() < 1e-5 * np.ptp(v)
+
+
+def test_cli_reports_bad_input_and_writes_nothing(tmp_path):
+    bad = tmp_path / "flipped.off"
+    ico = trimesh.creation.icosphere(subdivisions=1)
+    faces = ico.faces.copy()
+    faces[3] = faces[3, ::-1]
+    trimesh.Trimesh(ico.vertices, faces, process=False).export(bad)
+    out = tmp_path / "never.obj"
+    r = run_cli("convert", bad, out)
+    assert r.returncode == 2
+    assert r.stderr.splitlines()[-1].startswith("error: inconsistent winding: 3 edges")
+    assert not out.exists()
+
+
+def test_cli_repair_fixes_winding(tmp_path):
+    bad = tmp_path / "flipped.off"
+    ico = trimesh.creation.icosphere(subdivisions=1)
+    faces = ico.faces.copy()
+    faces[3] = faces[3, ::-1]
+    trimesh.Trimesh(ico.vertices, faces, process=False).export(bad)
+    r = run_cli("--json", "convert", bad, tmp_path / "fixed.ply", "--repair")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["nodes"] == 80 and info["genus"] == 0
+    assert "repair" in info
+
+
+def test_writer_refuses_unknown_format(tmp_path):
+    from simplex_addon.core import MeshInputError
+
+    with pytest.raises(MeshInputError, match="use one of .obj, .ply"):
+        write_polygons(tmp_path / "x.stl", np.zeros((3, 3)), [0, 3], [0, 1, 2])
