@@ -1,0 +1,141 @@
+"""object.simplex_convert versus Geometry Nodes' Dual Mesh node, in the same process.
+
+    BLENDER_USER_RESOURCES=$(mktemp -d) .venv/bin/python benchmarks/bench_operator.py [--sizes 5 6 7] [--repeat 3]
+
+The input is trimesh's icosphere (subdivisions 7 = 327,680 triangles) written
+into a Blender mesh with foreach_set. Rows:
+
+- ``simplex_convert``: the whole operator through ``bpy.ops`` (read with
+  foreach_get, core dual, local geometry for the stored attributes, write a new
+  mesh and object), and its parts timed separately;
+- ``GN dual (eval)``: a modifier whose node group holds ``GeometryNodeDualMesh``,
+  re-evaluated through the depsgraph (the evaluated mesh is not a data-block);
+- ``GN dual (eval + new mesh)``: the same plus ``bpy.data.meshes.new_from_object``
+  so the result is a real mesh the user keeps, as the operator's is.
+
+Best of ``--repeat`` runs; ratios against the GN evaluation of the same mesh.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="simplex-bench-"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
+
+import simplex_addon  # noqa: E402
+from simplex_addon import core  # noqa: E402
+from simplex_addon.operators import bridge, mesh_ops  # noqa: E402
+
+
+def best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def dual_mesh_group():
+    ng = bpy.data.node_groups.new("DualMesh", "GeometryNodeTree")
+    ng.interface.new_socket(name="Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    ng.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    gin = ng.nodes.new("NodeGroupInput")
+    gout = ng.nodes.new("NodeGroupOutput")
+    dual = ng.nodes.new("GeometryNodeDualMesh")
+    ng.links.new(gin.outputs[0], dual.inputs["Mesh"])
+    ng.links.new(dual.outputs["Dual Mesh"], gout.inputs[0])
+    return ng
+
+
+def run(subdivisions, repeat):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    m = trimesh.creation.icosphere(subdivisions=subdivisions)
+    v, t = np.asarray(m.vertices), np.asarray(m.faces)
+    scene = bpy.context.scene
+    src = bpy.data.objects.new("Sphere", bridge.write_triangles("Sphere", v, t))
+    scene.collection.objects.link(src)
+    view_layer = bpy.context.view_layer
+    rows = {}
+
+    def convert():
+        view_layer.objects.active = src
+        bpy.ops.object.simplex_convert()
+
+    rows["simplex_convert (operator)"] = best(convert, repeat)
+    made = [o for o in bpy.data.objects if o.name.startswith("Sphere_simplex")]
+    n_nodes = len(made[0].data.vertices)
+    for o in made:
+        bpy.data.meshes.remove(o.data)
+
+    # parts of the operator
+    rows["  read (foreach_get)"] = best(lambda: bridge.read_triangles(src), repeat)
+    pts, tris, eids = bridge.read_triangles(src)
+    rows["  core.from_triangles"] = best(
+        lambda: core.from_triangles(pts, tris, edge_ids=eids, return_info=True), repeat)
+    simplex, info = core.from_triangles(pts, tris, edge_ids=eids, return_info=True)
+    rows["  node attributes (local_geometry)"] = best(lambda: mesh_ops.node_attributes(simplex, info), repeat)
+    out = core.to_polygons(simplex)
+
+    def write():
+        me = bridge.write_polygons("tmp", *out[:3])
+        bpy.data.meshes.remove(me)
+
+    rows["  write (foreach_set + calc_edges)"] = best(write, repeat)
+    rows["  core.from_triangles, no edge ids (sort)"] = best(lambda: core.from_triangles(pts, tris), repeat)
+
+    # Geometry Nodes' Dual Mesh on the same mesh
+    gn = bpy.data.objects.new("GN", bpy.data.meshes.new_from_object(src))
+    scene.collection.objects.link(gn)
+    mod = gn.modifiers.new("Dual", "NODES")
+    mod.node_group = dual_mesh_group()
+    dg = bpy.context.evaluated_depsgraph_get()
+    dg.update()
+
+    def gn_eval():
+        gn.data.update_tag()
+        dg.update()
+        return len(gn.evaluated_get(dg).data.vertices)
+
+    gn_nodes = gn_eval()
+    rows["GN dual (eval)"] = best(gn_eval, repeat)
+
+    def gn_keep():
+        gn_eval()
+        me = bpy.data.meshes.new_from_object(gn.evaluated_get(dg))
+        bpy.data.meshes.remove(me)
+
+    rows["GN dual (eval + new mesh)"] = best(gn_keep, repeat)
+    assert gn_nodes == n_nodes == len(t), (gn_nodes, n_nodes, len(t))
+    return len(t), rows
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[5, 6, 7], help="icosphere subdivisions")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    simplex_addon.register()
+    print(f"bpy {bpy.app.version_string}, numpy {np.__version__}, best of {args.repeat}")
+    for s in args.sizes:
+        n_tri, rows = run(s, args.repeat)
+        base = rows["GN dual (eval)"]
+        print(f"\nicosphere subdivisions={s}: {n_tri:,} triangles -> {n_tri:,} nodes")
+        print(f"{'step':44s} {'ms':>10s} {'x GN eval':>10s}")
+        for name, sec in rows.items():
+            print(f"{name:44s} {1e3 * sec:10.1f} {sec / base:10.2f}")
+    simplex_addon.unregister()
+
+
+if __name__ == "__main__":
+    main()
