@@ -3,6 +3,7 @@
     python -m simplex_addon.cli convert IN OUT [--placement centroid] [--repair]
     python -m simplex_addon.cli triangulate IN OUT [--method dual|fan] [--centers ...]
     python -m simplex_addon.cli info IN
+    python -m simplex_addon.cli turntable IN OUT_DIR [--frames 36] [--mp4] [--contact-sheet PNG]
 
 ``convert`` reads any triangle mesh trimesh reads and writes its simplex dual
 as n-gons (``.obj`` or ``.ply``; ends are left out as holes). ``triangulate``
@@ -103,7 +104,57 @@ def cmd_info(args) -> dict:
     return out
 
 
+def cmd_turntable(args) -> dict:
+    """Render a turntable of a .blend or a mesh file (needs the bpy module)."""
+    import os
+    import tempfile
+
+    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="simplex-blender-"))
+    try:
+        import bpy  # noqa: F401
+    except ImportError as exc:
+        from .core import SimplexError as _E
+
+        raise _E(f"turntable needs Blender's Python module (pip install bpy==5.0.1): {exc}") from exc
+    from .operators import render
+
+    w, h = _resolution(args.resolution)
+    res = render.turntable_job(
+        args.input,
+        args.output,
+        n_frames=args.frames,
+        resolution=(w, h),
+        engine=args.engine,
+        samples=args.samples,
+        png=not args.no_png,
+        mp4=args.mp4,
+        sheet=args.contact_sheet,
+        object_names=args.object,
+        elevation=args.elevation,
+        up=args.up,
+        progress=(None if args.quiet else lambda i, n: _log(args, f"frame {i}/{n}")),
+    )
+    _log(args, f"rendered {len(res['frames'])} frames to {args.output}" + (f", video {res['video']}" if res["video"] else ""))
+    return {k: (str(v) if v is not None and not isinstance(v, list) else [str(x) for x in v] if isinstance(v, list) else None)
+            for k, v in res.items()}
+
+
+def _resolution(text: str):
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        from .core import ParameterError
+
+        raise ParameterError(f"resolution must look like 640x480; got {text!r}") from None
+    if w < 16 or h < 16 or w > 8192 or h > 8192:
+        from .core import ParameterError
+
+        raise ParameterError(f"resolution {w}x{h} is outside 16..8192 pixels")
+    return w, h
+
+
 COMMANDS = {
+    "turntable": cmd_turntable,
     "convert": cmd_convert,
     "triangulate": cmd_triangulate,
     "info": cmd_info,
@@ -132,6 +183,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser("info", help="counts of a mesh file")
     i.add_argument("input", type=Path)
+
+    r = sub.add_parser("turntable", help="render a turntable (PNG frames, MP4, contact sheet); needs bpy")
+    r.add_argument("input", type=Path, help=".blend, or a mesh file (simplex .obj/.ply n-gons, or any trimesh format)")
+    r.add_argument("output", type=Path, help="folder for frame_####.png and turntable_*.mp4")
+    r.add_argument("--frames", type=int, default=36)
+    r.add_argument("--resolution", default="640x480")
+    r.add_argument("--engine", choices=("WORKBENCH", "CYCLES"), default="WORKBENCH")
+    r.add_argument("--samples", type=int, default=16, help="Cycles samples")
+    r.add_argument("--mp4", action="store_true", help="also write an H.264 MP4")
+    r.add_argument("--no-png", action="store_true", help="no PNG frames (with --mp4)")
+    r.add_argument("--contact-sheet", type=Path, default=None, help="tile the frames into this PNG")
+    r.add_argument("--object", action="append", default=None, help="object(s) to frame in a .blend (default: all meshes)")
+    r.add_argument("--elevation", type=float, default=20.0, help="camera elevation in degrees")
+    r.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help="up axis of a mesh file (auto: Y for .obj)")
 
     _extend_parser(sub)
     return ap

@@ -257,3 +257,78 @@ def contact_sheet(paths, out_path, columns=6):
     finally:
         bpy.data.images.remove(img)
     return Path(out_path)
+
+
+def load_scene_objects(path, object_names=None, up="auto"):
+    """Open a .blend (its mesh objects) or load a mesh file into an empty scene.
+
+    ``up`` is the mesh file's up axis: ``"Y"`` (OBJ's convention, turned to
+    Blender's Z up as Blender's OBJ importer does), ``"Z"``, or ``"auto"`` (Y for
+    ``.obj``, Z otherwise).
+
+    Returns the list of objects to frame.
+    """
+    from pathlib import Path as _P
+
+    from .. import core
+    from ..core.io import load_triangle_mesh, read_polygons
+    from . import bridge
+
+    p = _P(path)
+    if not p.exists():
+        raise core.MeshInputError(f"input not found: {p}")
+    if p.suffix.lower() == ".blend":
+        bpy.ops.wm.open_mainfile(filepath=str(p))
+        scene = bpy.context.scene
+        obs = [ob for ob in scene.objects if ob.type == "MESH" and ob.visible_get()]
+        if object_names:
+            missing = [n for n in object_names if n not in bpy.data.objects]
+            if missing:
+                raise core.MeshInputError(f"objects not in {p.name}: {', '.join(missing)}")
+            obs = [bpy.data.objects[n] for n in object_names]
+        if not obs:
+            raise core.MeshInputError(f"{p.name} has no visible mesh object to render")
+        # a turntable rig of an earlier run is replaced, not stacked
+        for name in ("simplex_turntable_camera", "simplex_turntable_pivot"):
+            ob = bpy.data.objects.get(name)
+            if ob is not None:
+                bpy.data.objects.remove(ob)
+        return obs
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    try:
+        pts, off, fv = read_polygons(p)
+        mesh = bridge.write_polygons(p.stem, pts, off, fv)
+    except (core.SimplexError, ValueError, KeyError, StopIteration):
+        v, t = load_triangle_mesh(p)
+        mesh = bridge.write_triangles(p.stem, v, t)
+    ob = bpy.data.objects.new(p.stem, mesh)
+    bpy.context.scene.collection.objects.link(ob)
+    if (up == "auto" and p.suffix.lower() == ".obj") or up == "Y":
+        ob.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    ensure_face_colors(mesh)
+    return [ob]
+
+
+def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WORKBENCH", samples=16,
+                  png=True, mp4=False, sheet=None, object_names=None, elevation=20.0, progress=None, up="auto"):
+    """Load, rig, render: the ``turntable`` command (see :mod:`simplex_addon.cli`)."""
+    from .. import core
+
+    if n_frames < 1:
+        raise core.ParameterError(f"a turntable needs at least 1 frame; got {n_frames}")
+    if not png and not mp4:
+        raise core.ParameterError("nothing to write: PNG frames are off and --mp4 is not set")
+    obs = load_scene_objects(path, object_names, up)
+    scene = bpy.context.scene
+    for ob in obs:
+        if ob.type == "MESH" and ob.data.color_attributes.get(FACE_COLOR_ATTRIBUTE) is None:
+            ensure_face_colors(ob.data)
+    setup_render(scene, engine, resolution, samples)
+    setup_turntable(scene, obs, n_frames=n_frames, elevation_deg=elevation)
+    res = render_frames(scene, out_dir, mp4=mp4, png=png or sheet is not None, progress=progress)
+    res["contact_sheet"] = None
+    if sheet is not None:
+        cols = max(1, min(6, int(np.ceil(np.sqrt(len(res["frames"]))))))
+        res["contact_sheet"] = contact_sheet(res["frames"], sheet, columns=cols)
+    return res
