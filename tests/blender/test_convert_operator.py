@@ -273,3 +273,20 @@ def test_repair_removes_zero_area_triangles(ico, capfd):
     bpy.ops.object.simplex_convert(repair=True)
     assert "removed 1 zero-area triangle" in capfd.readouterr().out
     assert len(bpy.data.objects["Sliver_simplex"].data.vertices) == 20
+
+
+def test_repair_refuses_a_moebius_band():
+    n = 12
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    top = np.c_[np.cos(a) * (1 + 0.3 * np.cos(a / 2)), np.sin(a) * (1 + 0.3 * np.cos(a / 2)), 0.3 * np.sin(a / 2)]
+    bot = np.c_[np.cos(a) * (1 - 0.3 * np.cos(a / 2)), np.sin(a) * (1 - 0.3 * np.cos(a / 2)), -0.3 * np.sin(a / 2)]
+    v = np.r_[top, bot]
+    i = np.arange(n - 1)
+    t = np.r_[np.c_[i, i + 1, n + i], np.c_[i + 1, n + i + 1, n + i]]
+    # the half twist: the last quad joins top n-1 to bottom 0 and bottom n-1 to top 0
+    t = np.r_[t, [[n - 1, n, 2 * n - 1], [n, 0, 2 * n - 1]]]
+    add_mesh_object("Moebius", v, t)
+    state = scene_state()
+    with pytest.raises(RuntimeError, match=r"Error: Cannot convert 'Moebius': surface is not orientable"):
+        bpy.ops.object.simplex_convert(repair=True)
+    assert scene_state() == state
