@@ -51,3 +51,4 @@ __all__ = [
 from .repair import RepairReport, repair_triangles  # noqa: E402
 
 __all__ += ["RepairReport", "repair_triangles"]
+from .solver import RestShape, RunResult, Solver, SolverParams, StepInfo, averaging_matrix, capture_rest_shape, relax  # noqa: E402

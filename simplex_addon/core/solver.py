@@ -1,0 +1,1041 @@
+"""Deformation of simplex meshes: the explicit Newtonian scheme (SIMPLEX_MATH.md section 3).
+
+Every node P with neighbours P1, P2, P3 moves by
+
+    P(t+1) = P(t) + (1 - gamma) (P(t) - P(t-1)) + F_int + F_ext
+
+with ``F_int = alpha_t (T* - F) + alpha_n (L(r, d*, phi*) - h) n``: the
+internal force ``alpha (P* - P)`` of the paper split into its tangential part
+(the foot ``F`` pulled to the target foot ``T* = sum eps*_j P_j``) and its
+normal part (the height ``h`` pulled to the height ``L`` that gives the target
+simplex angle ``phi*``), each with its own weight. ``P* = T* + L n``.
+
+Targets are chosen per node (vectorised through int8 kind arrays):
+
+- ``phi*``: ``"continuity"`` (mean of ``phi`` over the rigidity-``s``
+  neighbourhood, a sparse averaging matrix built once), ``"rest"`` (shape
+  memory), ``"user"`` (a value per node: sharp edges, conic points),
+  ``"flat"`` (0);
+- ``eps*``: ``"even"`` (1/3 each), ``"current"`` (no tangential motion),
+  ``"rest"`` (shape memory).
+
+Nodes can be nailed (never move) or dragged (prescribed positions, reached
+over a number of steps); the rest of the surface follows. External forces are
+plugged in through :attr:`Solver.extra_forces` (the data force of
+:mod:`.fitting`, the contour forces of another module).
+
+The hot path works on structure-of-arrays ``(3, n)`` buffers allocated once,
+computes the local geometry inline from scalar Gram products (no general
+:class:`~.geometry.LocalGeometry`), and never loops over nodes in Python.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import ParameterError
+
+__all__ = [
+    "SolverParams",
+    "RestShape",
+    "StepInfo",
+    "RunResult",
+    "Solver",
+    "relax",
+    "capture_rest_shape",
+    "averaging_matrix",
+    "PHI_KINDS",
+    "EPS_KINDS",
+]
+
+#: ``phi*`` choices, in the order of their int8 codes.
+PHI_KINDS = ("continuity", "rest", "user", "flat")
+#: ``eps*`` choices, in the order of their int8 codes.
+EPS_KINDS = ("even", "current", "rest")
+
+_PHI_CONT, _PHI_REST, _PHI_USER, _PHI_FLAT = range(4)
+_EPS_EVEN, _EPS_CURRENT, _EPS_REST = range(3)
+
+# |phi*| is kept below pi - PHI_MARGIN: L grows like 2 r / |sin phi*| near +-pi
+# (an infinitely tall spike), so the bound keeps |L| <= ~40 r.
+PHI_MARGIN = 0.05
+# d* is kept below (1 - D_MARGIN) r: beyond the circumcircle the angle does not
+# determine the height (SIMPLEX_MATH.md 2) and L's denominator can vanish.
+D_MARGIN = 1e-3
+# Neighbour triangles with |a x b|^2 <= DEGENERATE |a|^2 |b|^2 (angle below
+# ~1e-4 rad, or coincident neighbours, r ~ 0) have no usable normal or
+# circumcircle; their nodes get the plain Laplacian pull instead.
+DEGENERATE = 1e-8
+# The per-step clamp never exceeds max_step * REF_FACTOR mean edge lengths of the
+# state given to the solver (construction or set_points), whatever the local edges.
+REF_FACTOR = 4.0
+
+
+def _check_range(name, value, lo, hi, integer=False):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}") from None
+    if not np.isfinite(v) or v < lo or v > hi:
+        raise ParameterError(f"{name} must be in [{lo}, {hi}]; got {value!r}")
+    if integer and v != int(v):
+        raise ParameterError(f"{name} must be an integer in [{lo}, {hi}]; got {value!r}")
+    return int(v) if integer else v
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """Parameters of the explicit scheme; validated on construction.
+
+    Attributes
+    ----------
+    alpha_tangent : float in [0, 0.5]
+        Weight of the tangential (``eps*``) part of the internal force.
+    alpha_normal : float in [0, 0.5]
+        Weight of the normal (``phi*``) part of the internal force.
+    gamma : float in [0, 1]
+        Damping: ``1 - gamma`` of the last step's velocity is kept.
+        ``gamma = 0`` conserves momentum (oscillates, never settles).
+    rigidity : int in [1, 10]
+        Neighbourhood size ``s`` of the curvature-continuity mean: 1 is the
+        three neighbours, each increment adds a ring.
+    continuity : {"curvature", "angle"}
+        What the continuity constraint averages. ``"angle"`` is the paper's
+        literal rule, ``phi* = mean(phi_j)``; a sphere is then at rest only if
+        every circumradius ``r`` is the same (an icosphere dual, whose ``r``
+        varies by 13%, settles with a 1.2% radius spread). ``"curvature"``
+        averages the mean curvature ``H = sin(phi) / r`` and sets
+        ``sin(phi*) = r H*`` (``cos phi*`` keeps the sign of ``cos phi``):
+        the same constraint where ``r`` is uniform, and any sphere is at rest.
+    phi_target : {"continuity", "rest", "user", "flat"}
+        Default ``phi*`` of every node (per-node overrides: :meth:`Solver.set_phi_target`).
+    eps_target : {"even", "current", "rest"}
+        Default ``eps*`` of every node.
+    max_step : float in (0, 1], optional
+        A node moves at most ``max_step`` times its local edge length per step.
+        The explicit scheme is only conditionally stable under the strongly
+        non-linear normal force (and under large external forces); the clamp
+        keeps triangles from inverting in a single step. The clamp length is
+        also capped at ``REF_FACTOR = 4`` mean edge lengths of the state the
+        solver was given, so even an unstable configuration (e.g. a remembered
+        folded shape) grows at most linearly, never to overflow. ``None``
+        disables both.
+    height_limit : float in (0, 100]
+        ``|L|`` is clamped to ``height_limit`` local edge lengths: near-collinear
+        neighbours have a huge circumradius, and with it a huge ``L``.
+
+    Raises
+    ------
+    ParameterError
+        A value outside its range, or an unknown target name.
+    """
+
+    alpha_tangent: float = 0.3
+    alpha_normal: float = 0.3
+    gamma: float = 0.35
+    rigidity: int = 1
+    continuity: str = "curvature"
+    phi_target: str = "continuity"
+    eps_target: str = "even"
+    max_step: float | None = 0.5
+    height_limit: float = 4.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "alpha_tangent", _check_range("alpha_tangent", self.alpha_tangent, 0.0, 0.5))
+        object.__setattr__(self, "alpha_normal", _check_range("alpha_normal", self.alpha_normal, 0.0, 0.5))
+        object.__setattr__(self, "gamma", _check_range("gamma", self.gamma, 0.0, 1.0))
+        object.__setattr__(self, "rigidity", _check_range("rigidity", self.rigidity, 1, 10, integer=True))
+        if self.continuity not in ("curvature", "angle"):
+            raise ParameterError(f"unknown continuity {self.continuity!r}; choose curvature or angle")
+        if self.phi_target not in PHI_KINDS:
+            raise ParameterError(f"unknown phi_target {self.phi_target!r}; choose one of {', '.join(PHI_KINDS)}")
+        if self.eps_target not in EPS_KINDS:
+            raise ParameterError(f"unknown eps_target {self.eps_target!r}; choose one of {', '.join(EPS_KINDS)}")
+        if self.max_step is not None:
+            v = _check_range("max_step", self.max_step, 0.0, 1.0)
+            if v == 0.0:
+                raise ParameterError("max_step must be in (0, 1] or None; got 0")
+            object.__setattr__(self, "max_step", v)
+        v = _check_range("height_limit", self.height_limit, 0.0, 100.0)
+        if v == 0.0:
+            raise ParameterError("height_limit must be in (0, 100]; got 0")
+        object.__setattr__(self, "height_limit", v)
+
+
+@dataclass(frozen=True)
+class RestShape:
+    """A shape free of position, orientation and scale (SIMPLEX_MATH.md 7).
+
+    Attributes
+    ----------
+    eps : (n, 3) float64
+        Metric parameters of every node (rows sum to 1).
+    phi : (n,) float64
+        Simplex angles.
+    """
+
+    eps: np.ndarray
+    phi: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """Figures of one step, all relative to the mean local edge length ``l``.
+
+    Attributes
+    ----------
+    step : int
+        Steps done so far.
+    residual : float
+        RMS node displacement of this step / ``l``.
+    max_move : float
+        Largest node displacement of this step / ``l``.
+    energy : float
+        Mean squared internal force / ``l^2`` (0 at equilibrium of the
+        internal force alone).
+    n_clamped : int
+        Nodes whose displacement hit ``max_step``.
+    n_degenerate : int
+        Nodes with degenerate neighbour triangles this step.
+    """
+
+    step: int
+    residual: float
+    max_move: float
+    energy: float
+    n_clamped: int
+    n_degenerate: int
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Outcome of :meth:`Solver.run`.
+
+    Attributes
+    ----------
+    steps : int
+        Steps done by this call.
+    converged : bool
+        The residual fell below the tolerance.
+    last : StepInfo
+    residuals : (steps,) float64
+    """
+
+    steps: int
+    converged: bool
+    last: StepInfo
+    residuals: np.ndarray
+
+
+def _ring_neighbourhood(neighbors: np.ndarray, s: int) -> sp.csr_matrix:
+    n = len(neighbors)
+    rows = np.repeat(np.arange(n), 3)
+    adj = sp.csr_matrix((np.ones(3 * n, dtype=np.float64), (rows, neighbors.ravel())), shape=(n, n))
+    reach = adj.copy()
+    for _ in range(s - 1):
+        reach = reach + reach @ adj
+        reach.data[:] = 1.0
+    reach = reach.tocsr()
+    reach.setdiag(0.0)
+    reach.eliminate_zeros()
+    reach.data[:] = 1.0
+    return reach
+
+
+def averaging_matrix(neighbors, rigidity: int = 1) -> sp.csr_matrix:
+    """Row-stochastic matrix averaging over each node's ``s``-neighbourhood.
+
+    Parameters
+    ----------
+    neighbors : (n, 3) array-like of int
+    rigidity : int in [1, 10]
+        ``s``: nodes at graph distance ``1 .. s`` (the node itself excluded).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, (n, n) float64
+        ``(A @ phi)[i]`` is the mean of ``phi`` over node ``i``'s neighbourhood.
+
+    Raises
+    ------
+    ParameterError
+        ``rigidity`` outside [1, 10].
+    """
+    s = _check_range("rigidity", rigidity, 1, 10, integer=True)
+    nb = np.asarray(neighbors, dtype=np.int64).reshape(-1, 3)
+    m = _ring_neighbourhood(nb, s)
+    counts = np.diff(m.indptr)
+    m.data = (1.0 / np.repeat(counts, counts)).astype(np.float64)
+    return m
+
+
+def _node_geometry(points, neighbors):
+    from .geometry import local_geometry
+
+    return local_geometry(points, neighbors)
+
+
+def capture_rest_shape(mesh_or_points, neighbors=None) -> RestShape:
+    """Record the current shape's ``(eps, phi)`` as a rest shape.
+
+    Parameters
+    ----------
+    mesh_or_points : SimplexMesh or (n, 3) array-like of float
+    neighbors : (n, 3) array-like of int, optional
+        Needed when points are given.
+
+    Returns
+    -------
+    RestShape
+        Invariant under rotation, translation and uniform scaling of the input.
+
+    Raises
+    ------
+    ParameterError
+        Points given without neighbours, or shapes that disagree, or nodes
+        whose neighbour triangle is degenerate (no angle can be recorded).
+    """
+    if neighbors is None:
+        if not hasattr(mesh_or_points, "neighbors"):
+            raise ParameterError("capture_rest_shape needs neighbors when given bare points")
+        points, neighbors = mesh_or_points.points, mesh_or_points.neighbors
+    else:
+        points = mesh_or_points
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    nb = np.asarray(neighbors).reshape(-1, 3)
+    if len(p) != len(nb):
+        raise ParameterError(f"points and neighbors disagree: {len(p)} points, {len(nb)} neighbour rows")
+    with np.errstate(all="ignore"):
+        g = _node_geometry(p, nb)
+    bad = ~(np.isfinite(g.phi) & np.isfinite(g.eps).all(axis=1))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ParameterError(
+            f"cannot record a rest shape: {int(bad.sum())} nodes have degenerate neighbour "
+            f"triangles (first: node {i}, neighbours {nb[i].tolist()})"
+        )
+    return RestShape(eps=g.eps.copy(), phi=g.phi.copy())
+
+
+ExtraForce = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+class Solver:
+    """Explicit simplex-mesh deformation (SIMPLEX_MATH.md 3) with per-node constraints.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+        Structure and initial positions (copied; the mesh is never modified).
+    params : SolverParams, optional
+    rest : RestShape, optional
+        Shape memory; defaults to the initial shape (:func:`capture_rest_shape`),
+        captured lazily the first time a ``"rest"`` target is used.
+    chunk : int
+        Nodes processed per block in the hot path. The ~150 vectorised passes
+        of a step run on block-sized buffers that stay in the CPU cache; only
+        the gather, a dozen per-node results and the update touch whole
+        arrays. 16384 measured best on the 2 MiB-L2 machine of the benchmarks.
+
+    Attributes
+    ----------
+    params : SolverParams
+    extra_forces : list of callables ``f(points, prev_points, normals) -> (n, 3)``
+        External displacements added to every step (``F_ext``). ``points`` and
+        ``prev_points`` are ``P(t)`` and ``P(t-1)``, ``normals`` the unit
+        normals at ``t``; all ``(n, 3)`` float64 read-only views (copy them
+        before keeping them). The result may be any ``(n, 3)`` array-like.
+    external_only : (n,) bool
+        Nodes whose internal surface force is replaced by the external term
+        (e.g. contour nodes driven by their contour's own force).
+    step_count : int
+
+    Notes
+    -----
+    Nailed nodes keep their position. Dragged nodes move linearly to their
+    target over the given number of steps and stay there (they act as nails
+    afterwards until released). Both have their velocity reset.
+    """
+
+    def __init__(
+        self, mesh, params: SolverParams | None = None, rest: RestShape | None = None, chunk: int = 16384
+    ):
+        self.chunk = int(chunk)
+        self.params = params if params is not None else SolverParams()
+        if not isinstance(self.params, SolverParams):
+            raise ParameterError(f"params must be a SolverParams; got {type(self.params).__name__}")
+        nb = np.asarray(mesh.neighbors)
+        n = len(nb)
+        self.n = n
+        self.neighbors = np.array(nb, dtype=np.int32)
+        # gather index, slot-major: node i's k-th neighbour at k * n + i
+        self._nbflat = np.ascontiguousarray(nb.T.astype(np.intp)).ravel()
+        pts = np.asarray(mesh.points, dtype=np.float64)
+        self._X = np.ascontiguousarray(pts.T)  # (3, n) P(t)
+        self._Xp = self._X.copy()  # (3, n) P(t-1)
+        self._rest = rest
+        if rest is not None:
+            self._check_rest(rest)
+        self.extra_forces: list[ExtraForce] = []
+        self.external_only = np.zeros(n, dtype=bool)
+        self.step_count = 0
+        self.last_info: StepInfo | None = None
+        self._phi_kind = np.full(n, PHI_KINDS.index(self.params.phi_target), dtype=np.int8)
+        self._phi_user = np.zeros(n, dtype=np.float64)
+        self._eps_kind = np.full(n, EPS_KINDS.index(self.params.eps_target), dtype=np.int8)
+        self._nailed = np.zeros(n, dtype=bool)
+        self._drag_idx = np.zeros(0, dtype=np.intp)
+        self._drag_target = np.zeros((3, 0))
+        self._drag_left = np.zeros(0, dtype=np.int64)
+        self._A = None
+        self._A_rigidity = None
+        self._dirty = True
+        self._alloc()
+        self._set_reference_length()
+
+    # ---------------------------------------------------------------- set-up
+    def _alloc(self):
+        n = self.n
+        c = max(1, min(n, self.chunk))
+        self._chunks = [(lo, min(lo + c, n)) for lo in range(0, n, c)]
+        nbT = self.neighbors.T.astype(np.intp)
+        # gather index of each chunk, slot-major: chunk node j's k-th neighbour at k * c + j
+        self._chunk_gather = [np.ascontiguousarray(nbT[:, lo:hi]).ravel() for lo, hi in self._chunks]
+        e = np.empty
+        # chunk workspace: small enough to stay in cache between the ~150 passes
+        self._wG = e((3, 3 * c))
+        self._wv = {k: e((3, c)) for k in ("a", "b", "q", "w", "t")}
+        self._ws = {k: e(c) for k in "aa bb ab ww qa qb qw e2 e3 c2 c3 u2 u3 d2 y x s1 s2 s3 s4".split()}
+        # per-node values carried from the geometry pass to the update pass
+        self._Ft, self._N = e((3, n)), e((3, n))
+        self._h, self._r, self._r2, self._ds2 = e(n), e(n), e(n), e(n)
+        self._hlim, self._l2, self._H = e(n), e(n), e(n)
+        self._xneg = np.zeros(n, dtype=bool)
+        self._E = None
+
+    def _check_rest(self, rest: RestShape):
+        if rest.eps.shape != (self.n, 3) or rest.phi.shape != (self.n,):
+            raise ParameterError(
+                f"rest shape has {len(rest.phi)} nodes (eps {rest.eps.shape}); the mesh has {self.n}"
+            )
+
+    @property
+    def rest(self) -> RestShape:
+        """The shape memory (captured from the initial positions if never set)."""
+        if self._rest is None:
+            self._rest = capture_rest_shape(self._X.T, self.neighbors)
+        return self._rest
+
+    def set_rest_shape(self, rest: RestShape | None = None, points=None) -> RestShape:
+        """Set the shape memory from a :class:`RestShape`, from points, or from the current state.
+
+        Parameters
+        ----------
+        rest : RestShape, optional
+        points : (n, 3) array-like, optional
+            Positions to capture from (any similar copy gives the same rest).
+
+        Returns
+        -------
+        RestShape
+
+        Raises
+        ------
+        ParameterError
+            Wrong number of nodes, or degenerate nodes in the captured state.
+        """
+        if rest is None:
+            src = self._X.T if points is None else points
+            rest = capture_rest_shape(src, self.neighbors)
+        self._check_rest(rest)
+        self._rest = rest
+        self._dirty = True
+        return rest
+
+    def _nodes(self, nodes):
+        if nodes is None:
+            return np.arange(self.n)
+        idx = np.asarray(nodes)
+        if idx.dtype == bool:
+            if idx.shape != (self.n,):
+                raise ParameterError(f"node mask has shape {idx.shape}; expected ({self.n},)")
+            return np.flatnonzero(idx)
+        idx = idx.astype(np.int64).ravel()
+        bad = (idx < 0) | (idx >= self.n)
+        if bad.any():
+            raise ParameterError(
+                f"node index out of range: {int(bad.sum())} indices outside [0, {self.n}) "
+                f"(first: {int(idx[bad][0])})"
+            )
+        return idx
+
+    def set_phi_target(self, kind: str, nodes=None, values=None) -> None:
+        """Choose ``phi*`` for some nodes.
+
+        Parameters
+        ----------
+        kind : {"continuity", "rest", "user", "flat"}
+        nodes : (k,) int or (n,) bool, optional
+            Default: every node.
+        values : float or (k,) float, optional
+            Required for ``"user"``: angles in radians, ``|value| < pi``.
+
+        Raises
+        ------
+        ParameterError
+        """
+        if kind not in PHI_KINDS:
+            raise ParameterError(f"unknown phi target {kind!r}; choose one of {', '.join(PHI_KINDS)}")
+        idx = self._nodes(nodes)
+        if kind == "user":
+            if values is None:
+                raise ParameterError("phi target 'user' needs values (one angle per node, radians)")
+            v = np.broadcast_to(np.asarray(values, dtype=np.float64), idx.shape)
+            bad = ~np.isfinite(v) | (np.abs(v) >= np.pi)
+            if bad.any():
+                raise ParameterError(
+                    f"user angles must be finite with |phi| < pi: {int(bad.sum())} values outside "
+                    f"(first: {float(v[bad][0])!r} at node {int(idx[bad][0])})"
+                )
+            self._phi_user[idx] = v
+        self._phi_kind[idx] = PHI_KINDS.index(kind)
+        self._dirty = True
+
+    def set_eps_target(self, kind: str, nodes=None) -> None:
+        """Choose ``eps*`` (``"even"``, ``"current"`` or ``"rest"``) for some nodes.
+
+        Raises
+        ------
+        ParameterError
+        """
+        if kind not in EPS_KINDS:
+            raise ParameterError(f"unknown eps target {kind!r}; choose one of {', '.join(EPS_KINDS)}")
+        self._eps_kind[self._nodes(nodes)] = EPS_KINDS.index(kind)
+        self._dirty = True
+
+    def use_rest_shape(self, nodes=None) -> None:
+        """Shape memory at some nodes: ``phi*`` and ``eps*`` from the rest shape."""
+        self.set_phi_target("rest", nodes)
+        self.set_eps_target("rest", nodes)
+
+    @property
+    def phi_kind(self) -> np.ndarray:
+        """(n,) int8 codes into :data:`PHI_KINDS` (a copy; change with :meth:`set_phi_target`)."""
+        return self._phi_kind.copy()
+
+    @property
+    def eps_kind(self) -> np.ndarray:
+        """(n,) int8 codes into :data:`EPS_KINDS` (a copy)."""
+        return self._eps_kind.copy()
+
+    def nail(self, nodes, nailed: bool = True) -> None:
+        """Nail (or, with ``nailed=False``, release) nodes: they do not move."""
+        self._nailed[self._nodes(nodes)] = nailed
+        self._dirty = True
+
+    @property
+    def nailed(self) -> np.ndarray:
+        """(n,) bool: nailed nodes (a copy)."""
+        return self._nailed.copy()
+
+    def drag(self, nodes, targets, steps: int = 1) -> None:
+        """Move nodes to prescribed positions, linearly over ``steps`` steps.
+
+        Parameters
+        ----------
+        nodes : (k,) int
+        targets : (k, 3) array-like of float
+        steps : int >= 1
+
+        Raises
+        ------
+        ParameterError
+        """
+        idx = self._nodes(nodes)
+        t = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
+        if len(t) != len(idx):
+            raise ParameterError(f"drag got {len(idx)} nodes but {len(t)} targets")
+        if not np.isfinite(t).all():
+            raise ParameterError("drag targets must be finite")
+        steps = _check_range("steps", steps, 1, 10**9, integer=True)
+        keep = ~np.isin(self._drag_idx, idx)
+        self._drag_idx = np.concatenate([self._drag_idx[keep], idx]).astype(np.intp)
+        self._drag_target = np.concatenate([self._drag_target[:, keep], t.T], axis=1)
+        self._drag_left = np.concatenate([self._drag_left[keep], np.full(len(idx), steps)])
+
+    def release(self, nodes=None) -> None:
+        """Stop dragging nodes (all by default)."""
+        if nodes is None:
+            keep = np.zeros(len(self._drag_idx), dtype=bool)
+        else:
+            keep = ~np.isin(self._drag_idx, self._nodes(nodes))
+        self._drag_idx = self._drag_idx[keep]
+        self._drag_target = self._drag_target[:, keep]
+        self._drag_left = self._drag_left[keep]
+
+    # ---------------------------------------------------------------- state
+    @property
+    def points(self) -> np.ndarray:
+        """(n, 3) float64: current positions (a new array)."""
+        return np.ascontiguousarray(self._X.T)
+
+    @property
+    def prev_points(self) -> np.ndarray:
+        """(n, 3) float64: positions one step ago (a new array)."""
+        return np.ascontiguousarray(self._Xp.T)
+
+    def set_points(self, points, keep_velocity: bool = False) -> None:
+        """Replace the positions (velocity reset unless ``keep_velocity``).
+
+        Raises
+        ------
+        ParameterError
+            Wrong shape or non-finite values.
+        """
+        p = np.asarray(points, dtype=np.float64)
+        if p.shape != (self.n, 3):
+            raise ParameterError(f"points have shape {p.shape}; expected ({self.n}, 3)")
+        if not np.isfinite(p).all():
+            raise ParameterError("points must be finite")
+        v = self._X - self._Xp
+        self._X[...] = p.T
+        self._Xp[...] = self._X - v if keep_velocity else self._X
+        self._set_reference_length()
+
+    def _set_reference_length(self):
+        e = self.neighbors
+        d = self._X[:, e[:, 0]] - self._X
+        mean_edge = float(np.sqrt(np.einsum("ij,ij->j", d, d)).mean()) if self.n else 0.0
+        self._ref_l2 = (REF_FACTOR * mean_edge) ** 2
+
+    def set_params(self, **changes) -> None:
+        """Change parameters (validated); per-node kind overrides are kept."""
+        self.params = replace(self.params, **changes)
+        self._dirty = True
+
+    # ---------------------------------------------------------------- groups
+    def _prepare(self):
+        if not self._dirty:
+            return
+        p = self.params
+        pk, ek = self._phi_kind, self._eps_kind
+        n = self.n
+        need_rest = (pk == _PHI_REST).any() or (ek == _EPS_REST).any()
+        rest = self.rest if need_rest else None
+        # static parts of the targets; dynamic nodes are filled each step
+        phs = np.zeros(n)
+        if rest is not None:
+            m = pk == _PHI_REST
+            phs[m] = rest.phi[m]
+        m = pk == _PHI_USER
+        phs[m] = self._phi_user[m]
+        lim = np.pi - PHI_MARGIN
+        phs = np.clip(phs, -lim, lim)
+        self._sin_static = np.sin(phs)
+        self._cos_static = np.cos(phs)
+        cont = pk == _PHI_CONT
+        self._has_cont = bool(cont.any())
+        self._cont_all = bool(cont.all())
+        if self._has_cont and (self._A is None or self._A_rigidity != p.rigidity):
+            self._A = averaging_matrix(self.neighbors, p.rigidity)
+            self._A_rigidity = p.rigidity
+        e2 = np.full(n, 1.0 / 3.0)
+        e3 = np.full(n, 1.0 / 3.0)
+        if rest is not None:
+            m = ek == _EPS_REST
+            e2[m] = rest.eps[m, 1]
+            e3[m] = rest.eps[m, 2]
+        self._e2_static, self._e3_static = e2, e3
+        # Remembered eps* may be negative (a foot outside its triangle). The tangential
+        # operator then has row sums kappa = sum |eps*_j| > 1 and the explicit scheme can
+        # diverge (Gershgorin: |lambda| <= 1 + kappa). Dividing alpha_t by kappa keeps
+        # every row inside the stable disk; the equilibria are unchanged.
+        kappa = np.abs(e2) + np.abs(e3) + np.abs(1.0 - e2 - e3)
+        self._at = None
+        if (kappa > 1.0 + 1e-12).any():
+            self._at = p.alpha_tangent / np.maximum(kappa, 1.0)
+        cur = ek == _EPS_CURRENT
+        # chunk-local index lists (empty for the common uniform cases)
+        self._cl_cur, self._cl_static, self._cl_cont = [], [], []
+        for lo, hi in self._chunks:
+            self._cl_cur.append(np.flatnonzero(cur[lo:hi]))
+            self._cl_static.append(np.flatnonzero(~cont[lo:hi]) if self._has_cont else None)
+            self._cl_cont.append(np.flatnonzero(cont[lo:hi]))
+        self._nail_idx = np.flatnonzero(self._nailed)
+        self._dirty = False
+
+    # ---------------------------------------------------------------- step
+    def _geometry(self, ci: int):
+        """Pass 1 on chunk ``ci``: inline local geometry, tangential force, curvature.
+
+        Fills ``_Ft`` (alpha_t-weighted tangential force), ``_N`` (unit
+        normals), ``_h``, ``_r``, ``_r2``, ``_ds2`` (d*^2, clamped),
+        ``_xneg`` (cos phi < 0), ``_hlim``, ``_l2`` and ``_H`` (mean curvature
+        or angle, for the continuity means) for the chunk's nodes.
+        Returns the number of degenerate nodes.
+        """
+        lo, hi = self._chunks[ci]
+        c = hi - lo
+        p = self.params
+        X = self._X
+        mul, add, sub, ein = np.multiply, np.add, np.subtract, np.einsum
+        v, s = self._wv, self._ws
+        G = self._wG[:, : 3 * c]
+        a, b, q, w, t = (v[k][:, :c] for k in ("a", "b", "q", "w", "t"))
+        aa, bb, ab, ww, qa, qb, qw = (s[k][:c] for k in ("aa", "bb", "ab", "ww", "qa", "qb", "qw"))
+        e2, e3, c2, c3, u2, u3, d2 = (s[k][:c] for k in ("e2", "e3", "c2", "c3", "u2", "u3", "d2"))
+        y, x, s1, s2, s3, s4 = (s[k][:c] for k in ("y", "x", "s1", "s2", "s3", "s4"))
+        np.take(X, self._chunk_gather[ci], axis=1, out=G)  # the three neighbours of every node
+        P1, P2, P3 = G[:, :c], G[:, c : 2 * c], G[:, 2 * c :]
+        sub(P2, P1, out=a)
+        sub(P3, P1, out=b)
+        sub(X[:, lo:hi], P1, out=q)
+        # w = a x b (unnormalised normal, SIMPLEX_MATH.md 2)
+        mul(a[1], b[2], out=w[0]); mul(a[2], b[1], out=t[0]); sub(w[0], t[0], out=w[0])
+        mul(a[2], b[0], out=w[1]); mul(a[0], b[2], out=t[1]); sub(w[1], t[1], out=w[1])
+        mul(a[0], b[1], out=w[2]); mul(a[1], b[0], out=t[2]); sub(w[2], t[2], out=w[2])
+        ein("ij,ij->j", a, a, out=aa)
+        ein("ij,ij->j", b, b, out=bb)
+        ein("ij,ij->j", a, b, out=ab)
+        ein("ij,ij->j", w, w, out=ww)
+        ein("ij,ij->j", q, a, out=qa)
+        ein("ij,ij->j", q, b, out=qb)
+        ein("ij,ij->j", q, w, out=qw)
+        # degenerate neighbour triangles: collinear or coincident neighbours
+        mul(aa, bb, out=s1)
+        mul(s1, DEGENERATE, out=s2)
+        deg = np.flatnonzero(np.less_equal(ww, s2))
+        if len(deg):
+            ww[deg] = 1.0  # finite placeholder; these nodes are overwritten below
+        inv_ww = np.divide(1.0, ww, out=s4)
+        l2 = self._l2[lo:hi]
+        # local edge length^2: mean of |a|^2, |b|^2, |a - b|^2
+        add(aa, bb, out=s2); sub(s2, ab, out=l2); mul(l2, 2.0 / 3.0, out=l2)
+        # circumradius^2 = |a|^2 |b|^2 |a - b|^2 / (4 |w|^2)
+        r2 = self._r2[lo:hi]
+        sub(s2, ab, out=s2); sub(s2, ab, out=s2)  # |a - b|^2
+        mul(s1, s2, out=r2); mul(r2, inv_ww, out=r2); mul(r2, 0.25, out=r2)
+        # barycentric coordinates of the foot (e2, e3) and of the circumcentre (c2, c3)
+        mul(bb, qa, out=e2); mul(ab, qb, out=s2); sub(e2, s2, out=e2); mul(e2, inv_ww, out=e2)
+        mul(aa, qb, out=e3); mul(ab, qa, out=s2); sub(e3, s2, out=e3); mul(e3, inv_ww, out=e3)
+        sub(aa, ab, out=c2); mul(c2, bb, out=c2); mul(c2, inv_ww, out=c2); mul(c2, 0.5, out=c2)
+        sub(bb, ab, out=c3); mul(c3, aa, out=c3); mul(c3, inv_ww, out=c3); mul(c3, 0.5, out=c3)
+        inv_wn = np.sqrt(inv_ww, out=s3)
+        h = mul(qw, inv_wn, out=self._h[lo:hi])  # signed height (P - P1).n
+        r = np.sqrt(r2, out=self._r[lo:hi])
+        mul(w, inv_wn, out=self._N[:, lo:hi])
+
+        def dist2(u2, u3, out):
+            # |u2 a + u3 b|^2 from the Gram products
+            mul(u2, u2, out=out); mul(out, aa, out=out)
+            mul(u3, u3, out=s1); mul(s1, bb, out=s1); add(out, s1, out=out)
+            mul(u2, u3, out=s1); mul(s1, ab, out=s1); add(out, s1, out=out); add(out, s1, out=out)
+            return out
+
+        if self._has_cont:
+            sub(e2, c2, out=u2)
+            sub(e3, c3, out=u3)
+            dist2(u2, u3, d2)
+            # phi = atan2(2 r h, r^2 - d^2 - h^2) (SIMPLEX_MATH.md 2)
+            mul(h, h, out=s1); sub(r2, d2, out=x); sub(x, s1, out=x)
+            mul(r, h, out=y); mul(y, 2.0, out=y)
+            np.less(x, 0.0, out=self._xneg[lo:hi])
+            Hc = self._H[lo:hi]
+            if p.continuity == "curvature":
+                # H = sin(phi) / r = 2 h / sqrt((2 r h)^2 + (r^2 - d^2 - h^2)^2)
+                mul(y, y, out=s1); mul(x, x, out=s2); add(s1, s2, out=s1); np.sqrt(s1, out=s1)
+                np.divide(h, s1, out=Hc); mul(Hc, 2.0, out=Hc)
+            else:
+                np.arctan2(y, x, out=Hc)
+            if len(deg):
+                Hc[deg] = 0.0  # keep the neighbours' means clean
+        # target foot: eps* -> d* = |sum eps*_j P_j - C|
+        sub(self._e2_static[lo:hi], c2, out=u2)
+        sub(self._e3_static[lo:hi], c3, out=u3)
+        cl = self._cl_cur[ci]
+        if len(cl):
+            u2[cl] = e2[cl] - c2[cl]
+            u3[cl] = e3[cl] - c3[cl]
+        ds2 = dist2(u2, u3, self._ds2[lo:hi])
+        # d* < r (1 - D_MARGIN): L is single-valued only inside the circumcircle
+        mul(r2, (1.0 - D_MARGIN) ** 2, out=s1)
+        np.minimum(ds2, s1, out=ds2)
+        # F_t = alpha_t ((e2* - e2) a + (e3* - e3) b) = alpha_t (T* - F)
+        at = p.alpha_tangent if self._at is None else self._at[lo:hi]
+        sub(u2, e2, out=u2); add(u2, c2, out=u2); mul(u2, at, out=u2)
+        sub(u3, e3, out=u3); add(u3, c3, out=u3); mul(u3, at, out=u3)
+        Ft = self._Ft[:, lo:hi]
+        mul(a, u2, out=Ft)
+        mul(b, u3, out=t); add(Ft, t, out=Ft)
+        # |L| <= height_limit * local edge length (near-collinear neighbours: r -> inf)
+        hl = np.sqrt(l2, out=self._hlim[lo:hi])
+        mul(hl, p.height_limit, out=hl)
+        if len(deg):
+            # no normal, no circumcircle: plain Laplacian pull to the neighbours' centroid
+            gi = deg + lo
+            cen = (P1[:, deg] + P2[:, deg] + P3[:, deg]) / 3.0
+            self._Ft[:, gi] = p.alpha_tangent * (cen - X[:, gi])
+            self._N[:, gi] = 0.0
+            self._h[gi] = 0.0
+            self._r[gi] = 1.0
+            self._r2[gi] = 1.0
+            self._ds2[gi] = 0.0
+            self._hlim[gi] = 0.0
+            self._xneg[gi] = False
+        return len(deg)
+
+    def _advance(self, ci: int, hs, out_force=None):
+        """Pass 2 on chunk ``ci``: normal force, then the explicit update into ``_Xp``.
+
+        Returns (sum |F_int|^2, sum |dP|^2, max |dP|^2, clamped count).
+        """
+        lo, hi = self._chunks[ci]
+        c = hi - lo
+        p = self.params
+        mul, add, sub = np.multiply, np.add, np.subtract
+        s, v = self._ws, self._wv
+        sn, cs, den, L, m2 = (s[k][:c] for k in ("e2", "e3", "c2", "c3", "u2"))
+        F, D = v["a"][:, :c], v["b"][:, :c]
+        r, r2, ds2, h = self._r[lo:hi], self._r2[lo:hi], self._ds2[lo:hi], self._h[lo:hi]
+        # phi* as (sin phi*, cos phi*)
+        if self._has_cont:
+            if p.continuity == "curvature":
+                # sin(phi*) = r H*, cos(phi*) >= 0: the smooth surface through the
+                # neighbours. (Keeping the sign of the current cos(phi) lets a folded node,
+                # past its local sphere's equator, keep demanding a spike: measured, it
+                # inflated a noisy mesh without bound.)
+                mul(hs[lo:hi], r, out=sn)
+                np.clip(sn, -1.0, 1.0, out=sn)
+                mul(sn, sn, out=cs); sub(1.0, cs, out=cs); np.sqrt(cs, out=cs)
+            else:
+                lim = np.pi - PHI_MARGIN
+                np.clip(hs[lo:hi], -lim, lim, out=den)
+                np.sin(den, out=sn)
+                np.cos(den, out=cs)
+            sl = self._cl_static[ci]
+            if len(sl):
+                sn[sl] = self._sin_static[lo:hi][sl]
+                cs[sl] = self._cos_static[lo:hi][sl]
+        else:
+            np.copyto(sn, self._sin_static[lo:hi])
+            np.copyto(cs, self._cos_static[lo:hi])
+        # L(r, d*, phi*) = (r^2 - d*^2) sin / (r cos + sqrt(r^2 - d*^2 sin^2))
+        mul(cs, r, out=cs)
+        mul(sn, sn, out=den); mul(den, ds2, out=den); sub(r2, den, out=den)
+        np.maximum(den, 0.0, out=den); np.sqrt(den, out=den); add(den, cs, out=den)
+        sub(r2, ds2, out=L); mul(L, sn, out=L)
+        np.divide(L, den, out=L)
+        hl = self._hlim[lo:hi]
+        np.minimum(L, hl, out=L); np.negative(hl, out=cs); np.maximum(L, cs, out=L)
+        # F_int = F_t + alpha_n (L - h) n
+        sub(L, h, out=L); mul(L, p.alpha_normal, out=L)
+        mul(self._N[:, lo:hi], L, out=F)
+        add(F, self._Ft[:, lo:hi], out=F)
+        if self._eo_idx is not None:
+            eo = self._eo_local[ci]
+            if len(eo):
+                F[:, eo] = 0.0
+        if not np.isfinite(F).all():
+            # last-resort guard: a node whose geometry under- or overflowed (e.g. a mesh
+            # collapsed to a point at float resolution) gets no internal force this step
+            F[~np.isfinite(F)] = 0.0
+        if out_force is not None:
+            out_force[:, lo:hi] = F
+            return 0.0, 0.0, 0.0, 0
+        e_sum = float(np.einsum("ij,ij->", F, F))
+        X, Xp = self._X[:, lo:hi], self._Xp[:, lo:hi]
+        # P(t+1) - P(t) = (1 - gamma)(P(t) - P(t-1)) + F_int + F_ext (SIMPLEX_MATH.md 3)
+        sub(X, Xp, out=D)
+        mul(D, 1.0 - p.gamma, out=D)
+        add(D, F, out=D)
+        if self._E is not None:
+            add(D, self._E[:, lo:hi], out=D)
+        np.einsum("ij,ij->j", D, D, out=m2)
+        n_clamped = 0
+        if p.max_step is not None:
+            # at most max_step local edge lengths per step, and never more than
+            # max_step * REF_FACTOR reference edges: an unstable mode can then grow at most
+            # linearly, never exponentially to overflow
+            lim2 = np.minimum(self._l2[lo:hi], self._ref_l2, out=den)
+            mul(lim2, p.max_step**2, out=lim2)
+            over = np.flatnonzero(~(m2 <= lim2))  # NaN counts as over
+            n_clamped = len(over)
+            if n_clamped:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    fac = np.sqrt(lim2[over] / m2[over])
+                fac[~np.isfinite(fac)] = 0.0
+                D[:, over] *= fac
+                m2[over] *= fac * fac
+        add(X, D, out=Xp)  # P(t+1) overwrites P(t-1)
+        return e_sum, float(m2.sum()), float(m2.max()), n_clamped
+
+    def _forces_setup(self):
+        self._prepare()
+        eo = self.external_only
+        if eo.any():
+            self._eo_idx = np.flatnonzero(eo)
+            self._eo_local = [np.flatnonzero(eo[lo:hi]) for lo, hi in self._chunks]
+        else:
+            self._eo_idx = None
+        n_deg = 0
+        for ci in range(len(self._chunks)):
+            n_deg += self._geometry(ci)
+        hs = self._A @ self._H if self._has_cont else None
+        return n_deg, hs
+
+    def _one_step(self) -> StepInfo:
+        p = self.params
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            n_deg, hs = self._forces_setup()
+            X, Xp = self._X, self._Xp
+            self._E = None
+            if self.extra_forces:
+                # read-only (n, 3) views of the (3, n) buffers
+                nrm, pv, ppv = self._N.T, X.T, Xp.T
+                for arr in (nrm, pv, ppv):
+                    arr.flags.writeable = False
+                E = np.zeros((3, self.n))
+                for f in self.extra_forces:
+                    ext = np.asarray(f(pv, ppv, nrm), dtype=np.float64)
+                    if ext.shape != (self.n, 3):
+                        raise ParameterError(
+                            f"extra force {getattr(f, '__name__', f)!r} returned shape {ext.shape}; "
+                            f"expected ({self.n}, 3)"
+                        )
+                    E += ext.T
+                self._E = E
+            e_sum = m_sum = m_max = 0.0
+            n_clamped = 0
+            for ci in range(len(self._chunks)):
+                es, ms, mm, nc = self._advance(ci, hs)
+                e_sum += es
+                m_sum += ms
+                m_max = max(m_max, mm)
+                n_clamped += nc
+        # roll the buffers: the new positions were written over P(t-1)
+        self._X, self._Xp = Xp, X
+        new, old = self._X, self._Xp
+        if len(self._nail_idx):
+            new[:, self._nail_idx] = old[:, self._nail_idx]
+        if len(self._drag_idx):
+            di, left = self._drag_idx, self._drag_left
+            new[:, di] = old[:, di] + (self._drag_target - old[:, di]) / left
+            arrived = left <= 1
+            # targets reached are set exactly (no round-off drift)
+            new[:, di[arrived]] = self._drag_target[:, arrived]
+            self._drag_left = np.maximum(left - 1, 1)
+        if len(self._nail_idx):
+            old[:, self._nail_idx] = new[:, self._nail_idx]  # no velocity
+        self.step_count += 1
+        mean_l2 = float(self._l2.mean())
+        info = StepInfo(
+            step=self.step_count,
+            residual=float(np.sqrt(m_sum / self.n / mean_l2)),
+            max_move=float(np.sqrt(m_max / mean_l2)),
+            energy=e_sum / self.n / mean_l2,
+            n_clamped=n_clamped,
+            n_degenerate=n_deg,
+        )
+        self.last_info = info
+        return info
+
+    def step(self, k: int = 1) -> StepInfo:
+        """Advance ``k`` steps.
+
+        Returns
+        -------
+        StepInfo
+            Figures of the last step.
+
+        Raises
+        ------
+        ParameterError
+            ``k < 1``, or an extra force returned a wrong shape.
+        """
+        k = _check_range("k", k, 1, 10**12, integer=True)
+        info = None
+        for _ in range(k):
+            info = self._one_step()
+        return info
+
+    def run(self, max_steps: int = 1000, tol: float = 1e-6, callback=None, check_every: int = 1) -> RunResult:
+        """Step until the residual (RMS displacement / mean edge) is below ``tol``.
+
+        Parameters
+        ----------
+        max_steps : int >= 1
+        tol : float >= 0
+        callback : callable ``f(info: StepInfo) -> bool | None``, optional
+            Called after every step; returning True stops the run.
+        check_every : int >= 1
+            (Kept for callers that want fewer callback calls.)
+
+        Returns
+        -------
+        RunResult
+
+        Raises
+        ------
+        ParameterError
+        """
+        max_steps = _check_range("max_steps", max_steps, 1, 10**12, integer=True)
+        tol = _check_range("tol", tol, 0.0, np.inf)
+        res = np.empty(max_steps)
+        info = None
+        converged = False
+        i = 0
+        for i in range(max_steps):
+            info = self._one_step()
+            res[i] = info.residual
+            if callback is not None and i % check_every == 0 and callback(info):
+                break
+            if info.residual <= tol:
+                converged = True
+                break
+        return RunResult(steps=i + 1, converged=converged, last=info, residuals=res[: i + 1].copy())
+
+    # ---------------------------------------------------------------- diagnostics
+    def internal_force(self) -> np.ndarray:
+        """(n, 3) float64: ``F_int`` at the current positions (no step taken)."""
+        out = np.empty((3, self.n))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            _, hs = self._forces_setup()
+            for ci in range(len(self._chunks)):
+                self._advance(ci, hs, out_force=out)
+        return np.ascontiguousarray(out.T)
+
+    def normals(self) -> np.ndarray:
+        """(n, 3) float64: unit normals at the current positions (0 at degenerate nodes)."""
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            self._forces_setup()
+        return np.ascontiguousarray(self._N.T)
+
+
+def relax(mesh, params: SolverParams | None = None, steps: int = 100, rest: RestShape | None = None) -> np.ndarray:
+    """Run the explicit scheme for ``steps`` steps; one-shot form of :class:`Solver`.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+        Not modified.
+    params : SolverParams, optional
+    steps : int >= 1
+    rest : RestShape, optional
+        Shape memory (default: the mesh's own shape).
+
+    Returns
+    -------
+    (n, 3) float64
+        The relaxed positions.
+
+    Raises
+    ------
+    ParameterError
+    """
+    s = Solver(mesh, params, rest)
+    s.step(steps)
+    return s.points
