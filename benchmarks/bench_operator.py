@@ -6,8 +6,9 @@ The input is trimesh's icosphere (subdivisions 7 = 327,680 triangles) written
 into a Blender mesh with foreach_set. Rows:
 
 - ``simplex_convert``: the whole operator through ``bpy.ops`` (read with
-  foreach_get, core dual, local geometry for the stored attributes, write a new
-  mesh and object), and its parts timed separately;
+  foreach_get, core dual, write a new mesh with our own edges and an object),
+  with its defaults and with ``store_curvature=True`` (one more local-geometry
+  pass for the curvature attributes), and its parts timed separately;
 - ``GN dual (eval)``: a modifier whose node group holds ``GeometryNodeDualMesh``,
   re-evaluated through the depsgraph (the evaluated mesh is not a data-block);
 - ``GN dual (eval + new mesh)``: the same plus ``bpy.data.meshes.new_from_object``
@@ -72,7 +73,13 @@ def run(subdivisions, repeat):
         view_layer.objects.active = src
         bpy.ops.object.simplex_convert()
 
-    rows["simplex_convert (operator)"] = best(convert, repeat)
+    rows["simplex_convert (operator, defaults)"] = best(convert, repeat)
+
+    def convert_curv():
+        view_layer.objects.active = src
+        bpy.ops.object.simplex_convert(store_curvature=True)
+
+    rows["simplex_convert (store_curvature=True)"] = best(convert_curv, repeat)
     made = [o for o in bpy.data.objects if o.name.startswith("Sphere_simplex")]
     n_nodes = len(made[0].data.vertices)
     for o in made:
@@ -86,12 +93,20 @@ def run(subdivisions, repeat):
     simplex, info = core.from_triangles(pts, tris, edge_ids=eids, return_info=True)
     rows["  node attributes (local_geometry)"] = best(lambda: mesh_ops.node_attributes(simplex, info), repeat)
     out = core.to_polygons(simplex)
+    rows["  polygons and edges (to_polygons, to_polygon_edges)"] = best(
+        lambda: (core.to_polygons(simplex), core.to_polygon_edges(simplex)), repeat)
+    edges = core.to_polygon_edges(simplex)
 
     def write():
+        me = bridge.write_polygons("tmp", *out[:3], *edges)
+        bpy.data.meshes.remove(me)
+
+    def write_calc():
         me = bridge.write_polygons("tmp", *out[:3])
         bpy.data.meshes.remove(me)
 
-    rows["  write (foreach_set + calc_edges)"] = best(write, repeat)
+    rows["  write (foreach_set, our edges)"] = best(write, repeat)
+    rows["  write (foreach_set + calc_edges, for comparison)"] = best(write_calc, repeat)
     rows["  core.from_triangles, no edge ids (sort)"] = best(lambda: core.from_triangles(pts, tris), repeat)
 
     # Geometry Nodes' Dual Mesh on the same mesh
@@ -131,9 +146,9 @@ def main():
         n_tri, rows = run(s, args.repeat)
         base = rows["GN dual (eval)"]
         print(f"\nicosphere subdivisions={s}: {n_tri:,} triangles -> {n_tri:,} nodes")
-        print(f"{'step':44s} {'ms':>10s} {'x GN eval':>10s}")
+        print(f"{'step':52s} {'ms':>10s} {'x GN eval':>10s}")
         for name, sec in rows.items():
-            print(f"{name:44s} {1e3 * sec:10.1f} {sec / base:10.2f}")
+            print(f"{name:52s} {1e3 * sec:10.1f} {sec / base:10.2f}")
     simplex_addon.unregister()
 
 

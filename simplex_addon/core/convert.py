@@ -26,6 +26,7 @@ __all__ = [
     "from_polygons",
     "triangulate_polygons",
     "to_polygons",
+    "to_polygon_edges",
     "to_triangles",
     "to_triangulation",
     "face_centers",
@@ -246,13 +247,14 @@ def from_triangles(
     n_tri = len(t)
     m = len(v)
 
-    # one cross product per triangle serves the area check and the volume check
-    a0 = v[t[:, 0]]
-    tri_cross = _cross(v[t[:, 1]] - a0, v[t[:, 2]] - a0)
+    # gather the corners once: they serve the area check, the volume check and placement
+    a0, a1, a2 = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    tri_cross = _cross(a1 - a0, a2 - a0)
     area2 = np.sqrt(np.einsum("ij,ij->i", tri_cross, tri_cross))
     used = np.zeros(m, dtype=bool)
     used[t.ravel()] = True
-    extent = np.ptp(v[used], axis=0).max() if used.any() else 0.0
+    all_used = bool(used.all())
+    extent = np.ptp(v if all_used else v[used], axis=0).max()
     # relative to the mesh size: round-off of a cross product of unit vectors is ~1e-16
     tiny = area2 <= 1e-12 * extent * extent if extent > 0 else np.ones(n_tri, dtype=bool)
     if tiny.any():
@@ -279,7 +281,9 @@ def from_triangles(
     back_flat[:] = np.where(opp >= 0, opp % 3, 0)  # a boundary node holds its triangle in slot 0
     corner_faces = np.empty((n, 3), dtype=np.int32)
     # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
-    corner_faces[:n_tri] = t[:, [1, 2, 0]]
+    corner_faces[:n_tri, 0] = t[:, 1]  # column copies: far cheaper than a fancy column reorder
+    corner_faces[:n_tri, 1] = t[:, 2]
+    corner_faces[:n_tri, 2] = t[:, 0]
 
     n_loops = 0
     bedges = np.zeros((0, 2), dtype=np.int32)
@@ -328,7 +332,7 @@ def from_triangles(
             _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
 
     # faces: referenced vertices (compacted, in order), then one end per loop
-    n_vfaces = int(used.sum())
+    n_vfaces = m if all_used else int(used.sum())
     if n_vfaces < m:  # unreferenced vertices get no face: renumber the others densely
         vertex_face = (np.cumsum(used) - 1).astype(np.int32)
         corner_faces[:n_tri] = vertex_face[corner_faces[:n_tri]]
@@ -344,7 +348,8 @@ def from_triangles(
     # each vertex's corners must form one fan: otherwise the vertex is non-manifold
     nxt_c = next_corners(neighbors, back)
     labels = corner_faces.ravel()
-    faces = trace_faces(nxt_c, labels, n_faces)
+    # labels are vertex ids carried across consistently paired edges: only cycles need checking
+    faces = trace_faces(nxt_c, labels, n_faces, trust_labels=True)
     ok = faces[2]
     if not ok:
         cyc = _label_cycles(nxt_c)
@@ -369,7 +374,7 @@ def from_triangles(
 
     # node positions
     points = np.empty((n, 3), dtype=np.float64)
-    points[:n_tri] = _place_nodes(v, t, placement)
+    points[:n_tri] = _place_nodes(a0, a1, a2, placement)
     if n_b:
         points[n_tri:] = 0.5 * (v[bedges[:, 0]] + v[bedges[:, 1]])
 
@@ -392,10 +397,13 @@ def from_triangles(
     return mesh, info
 
 
-def _place_nodes(v, t, placement):
-    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+def _place_nodes(a, b, c, placement):
+    """Node positions from the triangles' corner positions a, b, c (each (t, 3))."""
     if placement == "centroid":
-        return (a + b + c) / 3.0
+        out = a + b
+        out += c
+        out /= 3.0
+        return out
     if placement == "incenter":
         la = np.linalg.norm(b - c, axis=1)[:, None]
         lb = np.linalg.norm(c - a, axis=1)[:, None]
@@ -627,6 +635,37 @@ def to_polygons(mesh: SimplexMesh):
     new_off = np.zeros(int(keep.sum()) + 1, dtype=np.int32)
     np.cumsum(sizes[keep], out=new_off[1:])
     return mesh.points.copy(), new_off, fv[keep_corner].copy(), np.flatnonzero(keep).astype(np.int32)
+
+
+def to_polygon_edges(mesh: SimplexMesh):
+    """Every edge once, and the edge of every polygon corner of :func:`to_polygons`.
+
+    Handing these to Blender (``.edge_verts``, ``.corner_edge``) spares it the
+    edge hashing of ``mesh.update(calc_edges=True)``.
+
+    Returns
+    -------
+    edges : (3 n / 2, 2) int32
+        Same order as :attr:`SimplexMesh.edges` (smaller node first).
+    corner_edges : (k,) int32
+        For corner ``c`` of the polygons (``to_polygons``' ``face_vertices``
+        order), the edge from its node to the next node of its polygon.
+    """
+    n = mesh.n_nodes
+    i = np.repeat(np.arange(n, dtype=np.int64), 3)
+    j = mesh.neighbors.ravel().astype(np.int64)
+    fwd = i < j
+    # dart (i, k) runs from i to neighbors[i, k]; the reverse dart is (j, back[i, k])
+    dart_edge = np.empty(3 * n, dtype=np.int64)
+    dart_edge[fwd] = np.arange(int(fwd.sum()))
+    rev = ~fwd
+    dart_edge[rev] = dart_edge[3 * j[rev] + mesh.back.ravel()[rev]]
+    corners = mesh._faces()[1]  # flat corner ids 3 i + k, face after face
+    keep = ~mesh.face_is_end
+    if not keep.all():
+        corners = corners[np.repeat(keep, mesh.face_sizes)]
+    # walking a face from corner (i, k) goes to neighbors[i, k]: the corner's edge is dart (i, k)
+    return mesh.edges, dart_edge[corners].astype(np.int32)
 
 
 def face_centers(mesh: SimplexMesh, method: str = "sphere", points=None) -> np.ndarray:

@@ -67,7 +67,7 @@ def next_corners(neighbors: np.ndarray, back: np.ndarray | None = None) -> np.nd
     return (3 * neighbors.astype(np.int64) + (back + 2) % 3).ravel()
 
 
-def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int):
+def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int, trust_labels: bool = False):
     """Order the corners of every face into compressed rows.
 
     Parameters
@@ -77,6 +77,10 @@ def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int):
     labels : (3 n,) int32
         Face id of each corner, in ``[0, n_faces)``.
     n_faces : int
+    trust_labels : bool
+        The caller guarantees that a corner and its successor always have the
+        same label (true of a dual built from consistently paired triangles);
+        only the one-cycle-per-face condition is checked then.
 
     Returns
     -------
@@ -85,8 +89,8 @@ def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int):
         Flat corner ids, face after face, each face in counter-clockwise
         order starting from an arbitrary corner.
     consistent : bool
-        False if a walk left its face or did not close after visiting all the
-        face's corners exactly once (the labels are not the faces' cycles).
+        False if a walk left its face or did not visit all the face's corners
+        exactly once before closing (the labels are not the faces' cycles).
     """
     sizes = np.bincount(labels, minlength=n_faces)
     offsets = np.zeros(n_faces + 1, dtype=np.int64)
@@ -95,7 +99,8 @@ def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int):
     start[labels] = np.arange(len(labels), dtype=np.int64)  # any corner of each face
     order = np.argsort(-sizes, kind="stable")  # long faces first: active set is a prefix
     sorted_sizes = sizes[order]
-    cur = start[order]
+    first = start[order]
+    cur = first.copy()
     base = offsets[:-1][order]
     face_corners = np.empty(len(labels), dtype=np.int64)
     consistent = True
@@ -105,15 +110,14 @@ def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int):
     for step in range(max_size):
         m = int(active[step])
         c = cur[:m]
+        if step and consistent and (c == first[:m]).any():
+            consistent = False  # a walk closed before it met all its face's corners
         face_corners[base[:m] + step] = c
         cur[:m] = next_corner[c]
-    # every walk must have returned to its start, visiting each corner once
     if n_faces:
-        if not np.array_equal(cur, start[order]):
+        if not np.array_equal(cur, first):
             consistent = False
-        elif not np.array_equal(labels[face_corners], np.repeat(np.arange(n_faces), sizes)):
-            consistent = False
-        elif np.bincount(face_corners, minlength=len(labels)).max(initial=0) > 1:
+        elif not trust_labels and not np.array_equal(labels[face_corners], np.repeat(np.arange(n_faces), sizes)):
             consistent = False
     return offsets.astype(np.int32), face_corners, consistent
 
@@ -254,7 +258,9 @@ class SimplexMesh:
                     (np.ones(3 * n, dtype=np.int8), self.neighbors.ravel(), np.arange(0, 3 * n + 1, 3)),
                     shape=(n, n),
                 )
-                k, lab = connected_components(g, directed=False)
+                # the graph is symmetric: strong components are the components, and
+                # directed=True spares scipy a transpose
+                k, lab = connected_components(g, directed=True, connection="strong")
                 self._cache["components"] = (int(k), lab.astype(np.int32))
         return self._cache["components"]
 

@@ -215,7 +215,7 @@ def evaluated_mesh(obj, depsgraph):
         obj_eval.to_mesh_clear()
 
 
-def _new_mesh(name, points, face_offsets, face_vertices):
+def _new_mesh(name, points, face_offsets, face_vertices, edges=None, corner_edges=None):
     points = np.asarray(points)
     off = np.asarray(face_offsets)
     fv = np.asarray(face_vertices)
@@ -228,11 +228,20 @@ def _new_mesh(name, points, face_offsets, face_vertices):
     if len(fv):
         mesh.attributes[".corner_vert"].data.foreach_set("value", fv.astype(np.int32, copy=False))
         mesh.polygons.foreach_set("loop_start", off[:-1].astype(np.int32, copy=False))
-    mesh.update(calc_edges=True)
+    if edges is not None and corner_edges is not None:
+        # our own edges: three times faster than Blender hashing them (calc_edges)
+        mesh.edges.add(len(edges))
+        mesh.attributes[".edge_verts"].data.foreach_set("value", np.asarray(edges, dtype=np.int32).ravel())
+        if ".corner_edge" not in mesh.attributes:
+            mesh.attributes.new(".corner_edge", "INT", "CORNER")
+        mesh.attributes[".corner_edge"].data.foreach_set("value", np.asarray(corner_edges, dtype=np.int32))
+        mesh.update()
+    else:
+        mesh.update(calc_edges=True)
     return mesh
 
 
-def write_polygons(name, points, face_offsets, face_vertices) -> bpy.types.Mesh:
+def write_polygons(name, points, face_offsets, face_vertices, edges=None, corner_edges=None) -> bpy.types.Mesh:
     """A new mesh data-block from polygons in compressed rows.
 
     Parameters
@@ -241,13 +250,17 @@ def write_polygons(name, points, face_offsets, face_vertices) -> bpy.types.Mesh:
     points : (n, 3) array-like of float
     face_offsets : (f + 1,) array-like of int
     face_vertices : (k,) array-like of int
+    edges : (e, 2) array-like of int, optional
+    corner_edges : (k,) array-like of int, optional
+        Every edge, and the edge of each corner (to its polygon's next corner),
+        e.g. from :func:`core.to_polygon_edges`. Without them Blender computes
+        the edges (``update(calc_edges=True)``).
 
     Returns
     -------
     bpy.types.Mesh
-        Edges computed by Blender (``update(calc_edges=True)``).
     """
-    return _new_mesh(name, points, face_offsets, face_vertices)
+    return _new_mesh(name, points, face_offsets, face_vertices, edges, corner_edges)
 
 
 def write_triangles(name, points, triangles) -> bpy.types.Mesh:

@@ -42,10 +42,17 @@ def counts_text(counts: dict) -> str:
     return text
 
 
-def node_attributes(simplex: core.SimplexMesh, info: core.DualInfo | None = None):
-    """The per-node attributes the add-on stores: float and int dicts for the bridge."""
-    geo = core.local_geometry(simplex.points, simplex.neighbors)
-    floats = {bridge.ATTR_PHI: geo.phi, bridge.ATTR_MEAN_CURVATURE: geo.mean_curvature}
+def node_attributes(simplex: core.SimplexMesh, info: core.DualInfo | None = None, curvature: bool = True):
+    """The per-node attributes the add-on stores: float and int dicts for the bridge.
+
+    ``curvature`` adds the simplex angle and mean curvature; they take a full
+    local-geometry pass (about as long as the conversion itself on a big mesh),
+    so the convert operator stores them only when asked, and Refresh does.
+    """
+    floats = {}
+    if curvature:
+        geo = core.local_geometry(simplex.points, simplex.neighbors)
+        floats = {bridge.ATTR_PHI: geo.phi, bridge.ATTR_MEAN_CURVATURE: geo.mean_curvature}
     ints = {bridge.ATTR_SOURCE_TRIANGLE: info.node_triangles} if info is not None else {}
     return floats, ints
 
@@ -88,6 +95,11 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
     weld_distance: repair_properties()["weld_distance"]
     fix_winding: repair_properties()["fix_winding"]
     remove_degenerate: repair_properties()["remove_degenerate"]
+    store_curvature: BoolProperty(
+        name="Store Curvature", default=False,
+        description="Also store each node's simplex angle and mean curvature as attributes "
+        "(a second pass over the mesh; Refresh computes them later too)",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -98,6 +110,7 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
         layout.use_property_split = True
         layout.prop(self, "placement")
         layout.prop(self, "apply_modifiers")
+        layout.prop(self, "store_curvature")
         layout.prop(self, "repair")
         col = layout.column()
         col.enabled = self.repair
@@ -137,14 +150,15 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
                     points, triangles, placement=self.placement, edge_ids=edge_ids, return_info=True
                 )
                 progress.step(2)
-                floats, ints = node_attributes(simplex, info)
+                floats, ints = node_attributes(simplex, info, curvature=self.store_curvature)
                 pts, offsets, face_vertices, _ = core.to_polygons(simplex)
+                edges, corner_edges = core.to_polygon_edges(simplex)
                 progress.step(3)
             except core.SimplexError as exc:
                 self.report({"ERROR"}, f"Cannot convert {obj.name!r}: {exc}")
                 return {"CANCELLED"}
             # nothing above touched the file; from here on nothing is expected to fail
-            mesh = bridge.write_polygons(obj.name + "_simplex", pts, offsets, face_vertices)
+            mesh = bridge.write_polygons(obj.name + "_simplex", pts, offsets, face_vertices, edges, corner_edges)
             bridge.write_point_attributes(mesh, floats, ints)
             counts = bridge.mark_simplex(mesh, simplex)
             new = bridge.link_object_like(context, obj, obj.name + "_simplex", mesh)

@@ -18,7 +18,7 @@ def degrees(obj):
 
 def test_icosahedron_becomes_dodecahedron(ico):
     src = add_mesh_object("Ico", *ico)
-    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    assert bpy.ops.object.simplex_convert(store_curvature=True) == {"FINISHED"}
     obj = bpy.data.objects["Ico_simplex"]
     mesh = obj.data
     assert bpy.context.active_object == obj and obj.select_get() and not src.select_get()
@@ -290,3 +290,22 @@ def test_repair_refuses_a_moebius_band():
     with pytest.raises(RuntimeError, match=r"Error: Cannot convert 'Moebius': surface is not orientable"):
         bpy.ops.object.simplex_convert(repair=True)
     assert scene_state() == state
+
+
+def test_default_convert_writes_its_own_edges_and_no_curvature(ico):
+    add_mesh_object("Ico", *ico)
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    obj = bpy.data.objects["Ico_simplex"]
+    assert not obj.data.validate(verbose=False)
+    names = {a.name for a in obj.data.attributes}
+    assert bridge.ATTR_SOURCE_TRIANGLE in names and bridge.ATTR_PHI not in names
+    # the edges we hand to Blender are the ones it would have computed itself
+    a = bridge.read_mesh_arrays(obj)
+    ref = bridge.write_polygons("ref", a.points, a.face_offsets, a.face_vertices)
+    b = bridge.read_mesh_arrays(ref)
+    assert {tuple(sorted(e)) for e in a.edges.tolist()} == {tuple(sorted(e)) for e in b.edges.tolist()}
+    # each corner's edge joins it to the next corner of its polygon
+    fid = np.repeat(np.arange(len(a.face_offsets) - 1), np.diff(a.face_offsets))
+    nxt = a.face_offsets[:-1][fid] + (np.arange(len(a.face_vertices)) - a.face_offsets[:-1][fid] + 1) % np.diff(a.face_offsets)[fid]
+    pairs = np.sort(np.stack([a.face_vertices, a.face_vertices[nxt]], 1), axis=1)
+    np.testing.assert_array_equal(np.sort(a.edges[a.corner_edges], axis=1), pairs)

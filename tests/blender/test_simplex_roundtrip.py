@@ -61,7 +61,7 @@ def test_to_triangles_refuses_a_non_simplex_mesh(ico):
 
 def test_save_reopen_keeps_counts_and_attributes(tmp_path):
     v, t = icosphere(1)
-    obj = converted(v, t, name="Sphere")
+    obj = converted(v, t, name="Sphere", store_curvature=True)
     phi = bridge.read_point_attribute(obj, bridge.ATTR_PHI)
     h = bridge.read_point_attribute(obj, bridge.ATTR_MEAN_CURVATURE)
     src = bridge.read_point_attribute(obj, bridge.ATTR_SOURCE_TRIANGLE)
@@ -114,7 +114,7 @@ def test_deleting_a_face_in_edit_mode_makes_an_end(ico):
 
 
 def test_refresh_adopts_a_degree_three_mesh(ico):
-    obj = converted(*ico)
+    obj = converted(*ico, store_curvature=True)
     for key in (bridge.PROP_MARK, bridge.PROP_COUNTS):
         del obj.data[key]
     obj.data.attributes.remove(obj.data.attributes[bridge.ATTR_PHI])
