@@ -54,3 +54,21 @@ from .repair import RepairReport, repair_triangles  # noqa: E402
 
 __all__ += ["RepairReport", "repair_triangles"]
 from .solver import RestShape, RunResult, Solver, SolverParams, StepInfo, averaging_matrix, capture_rest_shape, relax  # noqa: E402
+from .fitting import (  # noqa: E402
+    DataForce,
+    FitResult,
+    FitStage,
+    MeshTarget,
+    PointCloudTarget,
+    closest_points_on_triangles,
+    fit,
+    initial_mesh,
+    load_points,
+    load_range_scans,
+    load_target_mesh,
+    transfer_to_finer,
+)
+
+__all__ += ["RestShape", "RunResult", "Solver", "SolverParams", "StepInfo", "averaging_matrix", "capture_rest_shape", "relax"]
+__all__ += ["DataForce", "FitResult", "FitStage", "MeshTarget", "PointCloudTarget", "closest_points_on_triangles", "fit",
+            "initial_mesh", "load_points", "load_range_scans", "load_target_mesh", "transfer_to_finer"]

@@ -1,0 +1,786 @@
+"""Fitting simplex meshes to data (SIMPLEX_MATH.md section 4).
+
+- Targets answer closest-point queries: :class:`PointCloudTarget` (a cKDTree
+  over the points) and :class:`MeshTarget` (the closest point on the surface
+  of a triangle mesh: candidate triangles from a cKDTree over triangle
+  centroids, then a vectorised point-to-triangle projection).
+- :class:`DataForce` is the external force
+  ``F_ext = beta G(|Q - P| / D) ((Q - P).n) n`` (G = 1 on [0, 1], a short
+  quadratic tail to 0 at ``1 + tail``, 0 beyond), plugged into
+  :attr:`Solver.extra_forces`; optionally each data point also pulls its
+  closest node (``attraction``), which is what draws a shrinking surface into
+  thin protrusions.
+- Loaders for point clouds, target meshes and the Stanford range scans
+  aligned by their ``.conf`` file; initial shapes (sphere, box or PCA
+  ellipsoid, as the dual of an icosphere); coarse-to-fine transfer;
+  :func:`fit`, the one-shot driver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import MeshInputError, ParameterError
+from .solver import Solver, SolverParams, _check_range
+
+__all__ = [
+    "PointCloudTarget",
+    "MeshTarget",
+    "DataForce",
+    "FitStage",
+    "FitResult",
+    "closest_points_on_triangles",
+    "load_points",
+    "load_range_scans",
+    "load_target_mesh",
+    "initial_mesh",
+    "transfer_to_finer",
+    "fit",
+    "data_range_function",
+    "mean_edge_length",
+]
+
+
+# ----------------------------------------------------------------------------- geometry
+def closest_points_on_triangles(points, a, b, c):
+    """Closest point of each triangle to each point (row by row).
+
+    Parameters
+    ----------
+    points, a, b, c : (k, 3) array-like of float64
+        Query points and the corners of one triangle per query.
+
+    Returns
+    -------
+    closest : (k, 3) float64
+    bary : (k, 3) float64
+        Barycentric coordinates of ``closest`` in ``(a, b, c)``.
+    dist2 : (k,) float64
+        Squared distances.
+
+    Notes
+    -----
+    Ericson's region classification (Real-Time Collision Detection, 5.1.5),
+    vectorised: vertex regions, edge regions, then the face. Degenerate
+    triangles fall into an edge or vertex region and stay finite.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    c = np.asarray(c, dtype=np.float64)
+    ab, ac, ap = b - a, c - a, p - a
+    dot = lambda u, v: np.einsum("ij,ij->i", u, v)  # noqa: E731
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp = p - b
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    cp = p - c
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    k = len(p)
+    v = np.zeros(k)
+    w = np.zeros(k)
+    done = np.zeros(k, dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # vertex a
+        m = (d1 <= 0) & (d2 <= 0)
+        done |= m
+        # vertex b
+        m = ~done & (d3 >= 0) & (d4 <= d3)
+        v[m] = 1.0
+        done |= m
+        # edge ab
+        m = ~done & (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        v[m] = d1[m] / (d1[m] - d3[m])
+        done |= m
+        # vertex c
+        m = ~done & (d6 >= 0) & (d5 <= d6)
+        w[m] = 1.0
+        done |= m
+        # edge ac
+        m = ~done & (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        w[m] = d2[m] / (d2[m] - d6[m])
+        done |= m
+        # edge bc
+        m = ~done & (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
+        t = (d4[m] - d3[m]) / ((d4[m] - d3[m]) + (d5[m] - d6[m]))
+        v[m] = 1.0 - t
+        w[m] = t
+        done |= m
+        # face
+        m = ~done
+        den = va[m] + vb[m] + vc[m]
+        v[m] = vb[m] / den
+        w[m] = vc[m] / den
+    bad = ~(np.isfinite(v) & np.isfinite(w))
+    v[bad] = 0.0
+    w[bad] = 0.0
+    q = a + v[:, None] * ab + w[:, None] * ac
+    diff = p - q
+    return q, np.stack([1.0 - v - w, v, w], axis=1), dot(diff, diff)
+
+
+class PointCloudTarget:
+    """Closest data points from a cKDTree.
+
+    Parameters
+    ----------
+    points : (m, 3) array-like of float
+        Finite data points (at least one).
+
+    Raises
+    ------
+    MeshInputError
+        Empty, wrongly shaped or non-finite data.
+    """
+
+    def __init__(self, points):
+        self.points = _check_points(points, "data points")
+        self.tree = cKDTree(self.points)
+
+    def closest(self, queries, workers: int = 0):
+        """Closest data point of each query (``workers=0``: threads only for large queries).
+
+        Parameters
+        ----------
+        queries : (k, 3) array-like of float64
+
+        Returns
+        -------
+        closest : (k, 3) float64
+        dist : (k,) float64
+        """
+        q = np.asarray(queries, dtype=np.float64)
+        d, i = self.tree.query(q, workers=workers or _workers(len(q)))
+        return self.points[i], d
+
+
+class MeshTarget:
+    """Closest points on the surface of a triangle mesh (not only its vertices).
+
+    Parameters
+    ----------
+    vertices : (v, 3) array-like of float
+    triangles : (t, 3) array-like of int
+    candidates : int
+        Triangles tried per query: the ``candidates`` with the nearest
+        centroids, plus every triangle around the nearest vertex. Exact unless
+        a far-centred large triangle is closer than all of them (long slivers
+        next to small triangles); raise it for such meshes.
+
+    Raises
+    ------
+    MeshInputError
+        Empty or invalid arrays.
+    """
+
+    def __init__(self, vertices, triangles, candidates: int = 8):
+        self.vertices = _check_points(vertices, "mesh vertices")
+        t = np.asarray(triangles)
+        if t.ndim != 2 or t.shape[1] != 3 or len(t) == 0 or not np.issubdtype(t.dtype, np.integer):
+            raise MeshInputError(f"triangles must be a non-empty (t, 3) integer array; got {t.shape} {t.dtype}")
+        if t.min() < 0 or t.max() >= len(self.vertices):
+            bad = int(((t < 0) | (t >= len(self.vertices))).any(axis=1).sum())
+            raise MeshInputError(f"triangle indices out of range: {bad} triangles use indices outside [0, {len(self.vertices)})")
+        self.triangles = t.astype(np.int64)
+        self.candidates = int(min(max(1, candidates), len(t)))
+        v = self.vertices
+        self._a, self._b, self._c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+        self.tree = cKDTree((self._a + self._b + self._c) / 3.0)
+        self.vertex_tree = cKDTree(v)
+        # triangles around every vertex, compressed rows
+        flat = self.triangles.ravel()
+        order = np.argsort(flat, kind="stable")
+        self._vt = order // 3
+        self._vt_off = np.zeros(len(v) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(flat, minlength=len(v)), out=self._vt_off[1:])
+
+    def closest(self, queries, workers: int = 0, return_triangles: bool = False):
+        """Closest surface point of each query.
+
+        Parameters
+        ----------
+        queries : (k, 3) array-like of float64
+        return_triangles : bool
+            Also return the triangle index and barycentric coordinates.
+
+        Returns
+        -------
+        closest : (k, 3) float64
+        dist : (k,) float64
+        triangle : (k,) int64, only with ``return_triangles``
+        bary : (k, 3) float64, only with ``return_triangles``
+        """
+        q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
+        k = len(q)
+        workers = workers or _workers(k)
+        _, cand = self.tree.query(q, k=self.candidates, workers=workers)
+        cand = np.asarray(cand).reshape(k, -1)
+        # the ring of the nearest vertex: catches large triangles whose centroid is far
+        _, vi = self.vertex_tree.query(q, workers=workers)
+        deg = self._vt_off[vi + 1] - self._vt_off[vi]
+        width = int(deg.max())
+        ring = np.full((k, width), -1, dtype=np.int64)
+        col = np.arange(width)
+        take = col[None, :] < deg[:, None]
+        ring[take] = self._vt[np.repeat(self._vt_off[vi], deg) + (np.arange(int(deg.sum())) - np.repeat(np.cumsum(deg) - deg, deg))]
+        ring = np.where(take, ring, cand[:, :1])
+        allc = np.concatenate([cand, ring], axis=1)
+        m = allc.shape[1]
+        rows = np.repeat(np.arange(k), m)
+        tri = allc.ravel()
+        cp, bary, d2 = closest_points_on_triangles(q[rows], self._a[tri], self._b[tri], self._c[tri])
+        d2 = d2.reshape(k, m)
+        best = np.argmin(d2, axis=1)
+        sel = np.arange(k) * m + best
+        out = cp[sel]
+        dist = np.sqrt(d2[np.arange(k), best])
+        if return_triangles:
+            return out, dist, tri[sel], bary[sel]
+        return out, dist
+
+
+def _workers(k: int) -> int:
+    # cKDTree's thread pool costs ~1 ms a call: worth it only for large batches
+    return -1 if k > 20000 else 1
+
+
+def _check_points(points, what: str) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise MeshInputError(f"{what} must have shape (m, 3); got {p.shape}")
+    if len(p) == 0:
+        raise MeshInputError(f"{what}: none given (0 points)")
+    bad = ~np.isfinite(p).all(axis=1)
+    if bad.any():
+        raise MeshInputError(
+            f"{what} are not finite: {int(bad.sum())} points with NaN or infinite coordinates "
+            f"(first: point {int(np.flatnonzero(bad)[0])})"
+        )
+    return np.ascontiguousarray(p)
+
+
+def mean_edge_length(points, neighbors) -> float:
+    """Mean length of the simplex mesh's edges (each counted twice, which is harmless)."""
+    p = np.asarray(points, dtype=np.float64)
+    nb = np.asarray(neighbors)
+    return float(np.linalg.norm(p[nb] - p[:, None, :], axis=2).mean())
+
+
+def data_range_function(x, tail: float = 0.5):
+    """The range function G of the data force.
+
+    ``G = 1`` on ``[0, 1]``, ``(1 - (x - 1) / tail)^2`` on ``[1, 1 + tail]``,
+    0 beyond: bounded range (outliers and far data do not pull) and C1 at the
+    cut-off. (n,) float64 in, (n,) float64 out.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    t = np.clip((x - 1.0) / tail, 0.0, 1.0)
+    return (1.0 - t) ** 2
+
+
+# ----------------------------------------------------------------------------- force
+class DataForce:
+    """External force pulling a simplex mesh onto data (SIMPLEX_MATH.md 4).
+
+    ``F_ext = beta G(|Q - P| / D) ((Q - P).n) n`` at every node, ``Q`` its
+    closest data point, plus optionally ``attraction`` times the mean of
+    ``Q_j - P`` over the data points ``Q_j`` whose closest node ``P`` is.
+
+    Parameters
+    ----------
+    target : PointCloudTarget or MeshTarget
+    beta : float in [0, 1]
+        Weight of the node-to-data force. Above 1 a step would overshoot.
+    range_edges : float > 0
+        ``D = range_edges`` times the mesh's mean edge length, re-measured at
+        every closest-point update (the range follows the mesh's resolution).
+        Data farther than ``1.5 D`` does not pull.
+    attraction : float in [0, 1]
+        Weight of the data-to-node force (0: off). Its range is ``D`` too.
+    attraction_points : (m, 3) array-like, optional
+        Data used for the attraction (default: the target's points; for a
+        :class:`MeshTarget`, its vertices).
+    requery : float
+        Closest points are looked up again for the nodes that moved more than
+        ``requery`` mean edge lengths since their last query (0: every step).
+        The attraction is refreshed every ``attraction_every`` calls.
+    attraction_every : int >= 1
+    tail : float > 0
+        Width of G's fall-off beyond 1.
+
+    Raises
+    ------
+    ParameterError
+    """
+
+    def __init__(
+        self,
+        target,
+        beta: float = 0.3,
+        range_edges: float = 3.0,
+        attraction: float = 0.0,
+        attraction_points=None,
+        requery: float = 0.1,
+        attraction_every: int = 5,
+        tail: float = 0.5,
+    ):
+        self.target = target
+        self.beta = _check_range("beta", beta, 0.0, 1.0)
+        self.range_edges = _check_range("range_edges", range_edges, 1e-9, 1e9)
+        self.attraction = _check_range("attraction", attraction, 0.0, 1.0)
+        self.requery = _check_range("requery", requery, 0.0, 1e9)
+        self.attraction_every = _check_range("attraction_every", attraction_every, 1, 10**9, integer=True)
+        self.tail = _check_range("tail", tail, 1e-9, 1e9)
+        if attraction_points is None:
+            attraction_points = target.points if hasattr(target, "points") else target.vertices
+        self.attraction_points = _check_points(attraction_points, "attraction points")
+        self.neighbors = None  # set by attach(); needed for the mean edge length
+        self._q = None
+        self._at = None
+        self._calls = 0
+        self.n_queries = 0
+
+    def attach(self, solver: Solver) -> "DataForce":
+        """Register on a solver (appends to its ``extra_forces``) and return self."""
+        self.neighbors = solver.neighbors
+        self._q = None
+        self._at = None
+        solver.extra_forces.append(self)
+        return self
+
+    def mean_edge(self, points) -> float:
+        nb = self.neighbors
+        return float(np.linalg.norm(points[nb[:, 0]] - points, axis=1).mean())
+
+    def __call__(self, points, prev_points, normals):
+        """(n, 3) float64 displacement for the current positions (see class doc)."""
+        p = np.ascontiguousarray(points)
+        n = len(p)
+        edge = self.mean_edge(p) if self.neighbors is not None else 1.0
+        D = self.range_edges * edge
+        # closest points, refreshed where the node moved
+        if self._q is None or len(self._q) != n:
+            self._qp = p.copy()
+            self._q, _ = self.target.closest(p)
+            self.n_queries += n
+        elif self.requery <= 0:
+            self._qp = p.copy()
+            self._q, _ = self.target.closest(p)
+            self.n_queries += n
+        else:
+            moved = np.einsum("ij,ij->i", p - self._qp, p - self._qp) > (self.requery * edge) ** 2
+            if moved.any():
+                idx = np.flatnonzero(moved)
+                self._q[idx], _ = self.target.closest(p[idx])
+                self._qp[idx] = p[idx]
+                self.n_queries += len(idx)
+        diff = self._q - p
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        g = data_range_function(dist / D, self.tail)
+        # ((Q - P).n) n, weighted (SIMPLEX_MATH.md 4)
+        proj = np.einsum("ij,ij->i", diff, normals) * (self.beta * g)
+        force = normals * proj[:, None]
+        if self.attraction > 0:
+            if self._at is None or self._calls % self.attraction_every == 0:
+                self._at = self._attraction(p, D)
+            force += self._at
+        self._calls += 1
+        return force
+
+    def _attraction(self, p, D):
+        """Each data point pulls its closest node: mean of (Q_j - P) per node."""
+        d, node = cKDTree(p).query(self.attraction_points, workers=_workers(len(self.attraction_points)))
+        w = data_range_function(d / D, self.tail)
+        keep = w > 0
+        node, w = node[keep], w[keep]
+        diff = self.attraction_points[keep] - p[node]
+        cnt = np.bincount(node, weights=w, minlength=len(p))
+        out = np.zeros_like(p)
+        for k in range(3):
+            out[:, k] = np.bincount(node, weights=w * diff[:, k], minlength=len(p))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out /= np.maximum(cnt, 1e-300)[:, None]
+        out[cnt == 0] = 0.0
+        return self.attraction * out
+
+    def distances(self, points) -> np.ndarray:
+        """(n,) float64: distance of every node to its closest data point (fresh query)."""
+        return self.target.closest(np.asarray(points, dtype=np.float64))[1]
+
+
+# ----------------------------------------------------------------------------- loaders
+def load_points(path) -> np.ndarray:
+    """Points of a point cloud or mesh file (PLY, PCD-as-PLY, OBJ, OFF, ... via trimesh).
+
+    Returns
+    -------
+    (m, 3) float64
+
+    Raises
+    ------
+    MeshInputError
+        Unreadable file, or no points in it.
+    """
+    import trimesh
+
+    try:
+        geom = trimesh.load(str(path), process=False)
+    except Exception as exc:  # trimesh raises many types
+        raise MeshInputError(f"cannot read {path}: {exc}") from exc
+    if isinstance(geom, trimesh.Scene):
+        parts = [g.vertices for g in geom.geometry.values() if hasattr(g, "vertices")]
+        verts = np.concatenate(parts) if parts else np.zeros((0, 3))
+    else:
+        verts = getattr(geom, "vertices", np.zeros((0, 3)))
+    return _check_points(verts, f"points of {Path(path).name}")
+
+
+def load_target_mesh(path):
+    """Vertices and triangles of a mesh file, as stored (``process=False``).
+
+    Returns
+    -------
+    vertices : (v, 3) float64
+    triangles : (t, 3) int64
+
+    Raises
+    ------
+    MeshInputError
+    """
+    import trimesh
+
+    try:
+        geom = trimesh.load(str(path), process=False, force="mesh")
+    except Exception as exc:
+        raise MeshInputError(f"cannot read {path}: {exc}") from exc
+    faces = np.asarray(getattr(geom, "faces", np.zeros((0, 3))), dtype=np.int64)
+    if len(faces) == 0:
+        raise MeshInputError(f"{path} has no triangles (0 faces); load it as a point cloud instead")
+    return _check_points(geom.vertices, f"vertices of {Path(path).name}"), faces
+
+
+def load_range_scans(conf_path, names=None, return_parts: bool = False):
+    """Range images listed in a Stanford ``.conf`` file, aligned to one frame.
+
+    Each line ``bmesh <file> tx ty tz qx qy qz qw`` places its scan by
+    ``p_world = R(q)^T p + t`` with ``R = Rotation.from_quat([qx, qy, qz, qw])``
+    (the conjugate rotation: checked on the bunny scans, where the plain
+    ``R p + t`` does not line up). Files listed but missing are skipped.
+
+    Parameters
+    ----------
+    conf_path : path
+    names : iterable of str, optional
+        Only these files (default: every listed file present).
+    return_parts : bool
+        Also return the list of per-scan arrays.
+
+    Returns
+    -------
+    points : (m, 3) float64
+    parts : list of (m_i, 3) float64, only with ``return_parts``
+
+    Raises
+    ------
+    MeshInputError
+        Unreadable conf, or no scan found.
+    """
+    from scipy.spatial.transform import Rotation
+
+    conf_path = Path(conf_path)
+    try:
+        lines = conf_path.read_text().splitlines()
+    except OSError as exc:
+        raise MeshInputError(f"cannot read {conf_path}: {exc}") from exc
+    wanted = None if names is None else set(names)
+    parts = []
+    for ln, line in enumerate(lines, 1):
+        f = line.split()
+        if not f or f[0] != "bmesh":
+            continue
+        if len(f) != 9:
+            raise MeshInputError(f"{conf_path.name} line {ln}: expected 'bmesh file tx ty tz qx qy qz qw', got {line!r}")
+        if wanted is not None and f[1] not in wanted:
+            continue
+        path = conf_path.parent / f[1]
+        if not path.exists():
+            continue
+        t = np.array(f[2:5], dtype=np.float64)
+        rot = Rotation.from_quat(np.array(f[5:9], dtype=np.float64)).as_matrix()
+        p = load_points(path)
+        parts.append(p @ rot + t)  # row form of R^T p + t
+    if not parts:
+        raise MeshInputError(f"no range scans found from {conf_path} (names: {sorted(wanted) if wanted else 'all'})")
+    pts = np.concatenate(parts)
+    return (pts, parts) if return_parts else pts
+
+
+# ----------------------------------------------------------------------------- initial shapes
+def _icosphere(subdivisions):
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=int(subdivisions))
+    return np.asarray(ico.vertices, dtype=np.float64), np.asarray(ico.faces, dtype=np.int64)
+
+
+def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: float = 1.1, center=None, radius=None):
+    """A closed sphere-like simplex mesh to start a fit from.
+
+    The dual of ``trimesh.creation.icosphere(subdivisions)`` (``20 * 4^s``
+    nodes), its vertices on the unit sphere, mapped to:
+
+    - ``"sphere"``: centre and radius given, or the data's centroid and
+      ``scale`` times its largest distance from it;
+    - ``"box"``: the ellipsoid through the corners of the data's axis-aligned
+      box... scaled by ``scale`` (the box's half-extents times ``sqrt(3)``);
+    - ``"pca"``: the ellipsoid on the data's principal axes whose semi-axes
+      are ``scale`` times the largest extent along each axis (encloses the data).
+
+    Parameters
+    ----------
+    points : (m, 3) array-like, optional
+        The data (needed unless ``shape="sphere"`` with centre and radius).
+    subdivisions : int in [0, 9]
+    shape : {"sphere", "box", "pca"}
+    scale : float > 0
+    center : (3,) array-like, optional
+    radius : float, optional
+
+    Returns
+    -------
+    SimplexMesh
+        Nodes at the centroids of the mapped icosphere triangles.
+
+    Raises
+    ------
+    ParameterError
+    """
+    from .convert import from_triangles
+
+    s = _check_range("subdivisions", subdivisions, 0, 9, integer=True)
+    scale = _check_range("scale", scale, 1e-9, 1e9)
+    v, f = _icosphere(s)
+    if shape == "sphere":
+        if points is not None:
+            p = _check_points(points, "data points")
+            c = p.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
+            r = scale * np.linalg.norm(p - c, axis=1).max() if radius is None else float(radius)
+        else:
+            if center is None or radius is None:
+                raise ParameterError("shape 'sphere' needs data points, or both center and radius")
+            c, r = np.asarray(center, dtype=np.float64), float(radius)
+        verts = c + r * v
+    elif shape in ("box", "pca"):
+        if points is None:
+            raise ParameterError(f"shape {shape!r} needs data points")
+        p = _check_points(points, "data points")
+        if shape == "box":
+            lo, hi = p.min(axis=0), p.max(axis=0)
+            c = 0.5 * (lo + hi)
+            verts = c + v * (0.5 * (hi - lo) * np.sqrt(3.0) * scale)
+        else:
+            c = p.mean(axis=0)
+            _, _, axes = np.linalg.svd(p - c, full_matrices=False)
+            if np.linalg.det(axes) < 0:
+                axes[2] *= -1.0  # a rotation keeps the icosphere's outward orientation
+            loc = (p - c) @ axes.T
+            ext = np.abs(loc).max(axis=0)
+            # the ellipsoid with these semi-axes through the box corner would need sqrt(3);
+            # the data of a blob lies well inside, so the extents themselves, scaled
+            semi = np.maximum(ext, 1e-12 * ext.max()) * scale
+            c = c + 0.5 * (loc.max(axis=0) + loc.min(axis=0)) @ axes  # centre of the extents
+            loc = (p - c) @ axes.T
+            semi = np.maximum(np.abs(loc).max(axis=0), 1e-12) * scale
+            # enlarge until every data point is inside (ellipsoid norm <= 1)
+            worst = np.sqrt(((loc / semi) ** 2).sum(axis=1)).max()
+            semi = semi * max(1.0, worst)
+            verts = c + (v * semi) @ axes
+    else:
+        raise ParameterError(f"unknown initial shape {shape!r}; choose sphere, box or pca")
+    return from_triangles(verts, f)
+
+
+def transfer_to_finer(coarse_mesh, coarse_subdivisions: int, fine_subdivisions: int):
+    """Initialise a finer icosphere dual from a fitted coarse one.
+
+    The fitted coarse simplex mesh is turned back into its triangle mesh
+    (:func:`~.convert.to_triangulation`, the exact inverse of the dual, so its
+    vertices are the coarse icosphere's). Every vertex of the finer icosphere
+    is located on the coarse unit icosphere by closest-point projection
+    (triangle and barycentric coordinates) and mapped to the same barycentric
+    point of the fitted coarse triangles; the finer dual is built on those
+    vertices. The map follows the sphere's parametrisation, so it does not
+    fold where the fit is not convex (ears).
+
+    Parameters
+    ----------
+    coarse_mesh : SimplexMesh
+        A fit started from ``initial_mesh(..., subdivisions=coarse_subdivisions)``.
+    coarse_subdivisions, fine_subdivisions : int, fine > coarse
+
+    Returns
+    -------
+    SimplexMesh
+
+    Raises
+    ------
+    ParameterError
+        The coarse mesh does not have ``20 * 4^coarse_subdivisions`` nodes, or
+        fine <= coarse.
+    """
+    from .convert import from_triangles, to_triangulation
+
+    cs = _check_range("coarse_subdivisions", coarse_subdivisions, 0, 9, integer=True)
+    fs = _check_range("fine_subdivisions", fine_subdivisions, 0, 9, integer=True)
+    if fs <= cs:
+        raise ParameterError(f"fine_subdivisions ({fs}) must exceed coarse_subdivisions ({cs})")
+    if coarse_mesh.n_nodes != 20 * 4**cs:
+        raise ParameterError(
+            f"coarse mesh has {coarse_mesh.n_nodes} nodes; an icosphere dual of subdivision {cs} has {20 * 4**cs}"
+        )
+    cv, cf = _icosphere(cs)
+    fitted_v, fitted_t = to_triangulation(coarse_mesh, centers="inverse")
+    if not np.array_equal(np.asarray(fitted_t), cf):
+        raise ParameterError("coarse mesh is not the dual of an icosphere (its triangulation differs)")
+    fv, ff = _icosphere(fs)
+    _, _, tri, bary = MeshTarget(cv, cf).closest(fv, return_triangles=True)
+    corners = fitted_v[cf[tri]]  # (k, 3, 3)
+    verts = np.einsum("ij,ijk->ik", bary, corners)
+    return from_triangles(verts, ff, check_orientation=False)
+
+
+# ----------------------------------------------------------------------------- driver
+@dataclass(frozen=True)
+class FitStage:
+    """One resolution of a coarse-to-fine fit.
+
+    Attributes
+    ----------
+    subdivisions : int
+        Icosphere subdivision (``20 * 4^s`` nodes).
+    steps : int
+    beta, range_edges, attraction : float
+        See :class:`DataForce`.
+    params : SolverParams
+    """
+
+    subdivisions: int
+    steps: int = 200
+    beta: float = 0.3
+    range_edges: float = 3.0
+    attraction: float = 0.0
+    params: SolverParams = field(default_factory=lambda: SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3, rigidity=1))
+
+
+@dataclass
+class FitResult:
+    """Outcome of :func:`fit`.
+
+    Attributes
+    ----------
+    mesh : SimplexMesh
+        The fitted mesh (the last stage's resolution).
+    stages : list of dict
+        Per stage: subdivisions, nodes, steps, seconds, mean and max node-to-data distance.
+    seconds : float
+    """
+
+    mesh: object
+    stages: list
+    seconds: float
+
+
+def default_stages():
+    """Stages that fit the Stanford bunny (3 -> 5 subdivisions, ears included).
+
+    A coarse, strongly attracted stage pulls the enclosing ellipsoid into the
+    ears; finer stages with a shorter range and weaker attraction fit the detail.
+    """
+    rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
+    soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.15, gamma=0.3, rigidity=1)
+    return [
+        FitStage(3, steps=400, beta=0.3, range_edges=30.0, attraction=0.5, params=rigid),
+        FitStage(4, steps=200, beta=0.4, range_edges=6.0, attraction=0.3, params=soft),
+        FitStage(5, steps=150, beta=0.5, range_edges=3.0, attraction=0.2, params=soft),
+    ]
+
+
+def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback: Callable | None = None, mesh=None):
+    """Fit a sphere-like simplex mesh to data, coarse to fine.
+
+    Parameters
+    ----------
+    data : (m, 3) array-like of float, PointCloudTarget or MeshTarget
+        Points (a cloud, or aligned range scans) or a target surface.
+    stages : list of FitStage, optional
+        Resolutions and forces, coarse first (default :func:`default_stages`).
+        Subdivisions must increase.
+    initial : {"pca", "box", "sphere"}
+        Initial shape (see :func:`initial_mesh`), unless ``mesh`` is given.
+    scale : float
+    callback : callable ``f(stage_index, step, n_steps, info) -> bool | None``, optional
+        Progress, called every 10 steps and at each stage's end; True stops.
+    mesh : SimplexMesh, optional
+        Start from this mesh instead (then only one stage is allowed, or the
+        first stage's subdivisions must match it for coarse-to-fine).
+
+    Returns
+    -------
+    FitResult
+
+    Raises
+    ------
+    ParameterError
+        Bad stages.
+    MeshInputError
+        Bad data.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    if isinstance(data, (PointCloudTarget, MeshTarget)):
+        target = data
+        pts = target.points if isinstance(target, PointCloudTarget) else target.vertices
+    else:
+        target = PointCloudTarget(data)
+        pts = target.points
+    stages = default_stages() if stages is None else list(stages)
+    if not stages:
+        raise ParameterError("fit needs at least one stage")
+    subs = [st.subdivisions for st in stages]
+    if any(b <= a for a, b in zip(subs, subs[1:])):
+        raise ParameterError(f"stage subdivisions must increase; got {subs}")
+    current = mesh if mesh is not None else initial_mesh(pts, stages[0].subdivisions, initial, scale)
+    report = []
+    stop = False
+    for si, st in enumerate(stages):
+        ts = time.perf_counter()
+        if si > 0:
+            current = transfer_to_finer(current, stages[si - 1].subdivisions, st.subdivisions)
+        solver = Solver(current, st.params)
+        force = DataForce(target, beta=st.beta, range_edges=st.range_edges, attraction=st.attraction).attach(solver)
+        done = 0
+        for k in range(st.steps):
+            info = solver.step()
+            done = k + 1
+            if callback is not None and (done % 10 == 0 or done == st.steps):
+                if callback(si, done, st.steps, info):
+                    stop = True
+                    break
+        current = current.copy()
+        current.points[:] = solver.points
+        d = force.distances(current.points)
+        report.append(
+            dict(subdivisions=st.subdivisions, nodes=current.n_nodes, steps=done, seconds=time.perf_counter() - ts,
+                 mean_distance=float(d.mean()), max_distance=float(d.max()), queries=force.n_queries)
+        )
+        if stop:
+            break
+    return FitResult(mesh=current, stages=report, seconds=time.perf_counter() - t0)
