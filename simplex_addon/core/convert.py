@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import MeshInputError
+from .tolerances import COINCIDENT, ZERO_AREA
 from .mesh import SimplexMesh, _label_cycles, next_corners, trace_faces
 
 __all__ = [
@@ -255,8 +256,7 @@ def from_triangles(
     used[t.ravel()] = True
     all_used = bool(used.all())
     extent = np.ptp(v if all_used else v[used], axis=0).max()
-    # relative to the mesh size: round-off of a cross product of unit vectors is ~1e-16
-    tiny = area2 <= 1e-12 * extent * extent if extent > 0 else np.ones(n_tri, dtype=bool)
+    tiny = area2 <= ZERO_AREA * extent * extent if extent > 0 else np.ones(n_tri, dtype=bool)
     if tiny.any():
         i = int(np.flatnonzero(tiny)[0])
         raise MeshInputError(
@@ -423,7 +423,7 @@ def _check_boundary_duplicates(v, bverts, extent):
         return
     from scipy.spatial import cKDTree
 
-    tol = max(1e-9 * extent, 1e-12)
+    tol = max(COINCIDENT * extent, 1e-300)
     pairs = cKDTree(v[bverts]).query_pairs(tol, output_type="ndarray")
     if len(pairs):
         i, j = bverts[pairs[0, 0]], bverts[pairs[0, 1]]

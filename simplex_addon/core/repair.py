@@ -21,6 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .errors import MeshInputError, ParameterError
+from .tolerances import ZERO_AREA
 
 __all__ = ["RepairReport", "repair_triangles"]
 
@@ -99,7 +100,7 @@ def repair_triangles(vertices, triangles, weld_distance=None, fix_winding=True, 
     remove_degenerate : bool
         Remove triangles that repeat a vertex or have no area (relative
         tolerance ``1e-12`` of the bounding box, the same the conversion
-        refuses), and duplicates of another triangle.
+        refuses: :data:`.tolerances.ZERO_AREA`), and duplicates of another triangle.
 
     Returns
     -------
@@ -158,7 +159,7 @@ def repair_triangles(vertices, triangles, weld_distance=None, fix_winding=True, 
         used = np.unique(t)
         extent = np.ptp(v[used], axis=0).max() if len(used) else 0.0
         a2 = np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
-        tiny = rep | (a2 <= (1e-12 * extent) ** 2 if extent > 0 else True)
+        tiny = rep | (a2 <= ZERO_AREA * extent * extent if extent > 0 else True)
         n_degenerate = int(tiny.sum())
         t = t[~tiny]
         if len(t):
