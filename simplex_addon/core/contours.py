@@ -289,23 +289,23 @@ def _plane_weights(mesh, dist, scale):
     return length * (1.0 + 4.0 * (dist[e[:, 0]] + dist[e[:, 1]]) / scale) ** 2
 
 
-def contour_from_plane(mesh, origin, normal, near=None, n_picks: int = 12) -> Contour:
+def contour_from_plane(mesh, origin, normal, near=None) -> Contour:
     """A contour following the section of the mesh by a plane.
 
-    The nodes within one mean edge length of the plane are grouped into
-    connected pieces (a plane can cut a torus in two loops); the piece nearest
-    ``near`` (default: the largest) is ordered by angle around its centre in
-    the plane, ``n_picks`` of its nodes closest to the plane are picked
-    at even angles and joined by shortest paths whose edge weights grow with
-    the distance from the plane, so the contour hugs the section and is a
-    valid closed path.
+    The plane crosses a cyclic chain of faces. In each crossed face the
+    nodes on the positive side (``(P - origin) . normal > 0``) form arcs of
+    consecutive neighbours; the arcs of the chain, joined where consecutive
+    faces share a crossing edge, make a closed walk on the positive side
+    that hugs the section. Repeated nodes are shortcut (a repeated node is
+    adjacent to the node after its second visit), which leaves a valid
+    closed path. A plane can cut a mesh in several loops (a torus through
+    its axis): the loop nearest ``near`` is returned, by default the longest.
 
     Parameters
     ----------
     mesh : SimplexMesh
     origin, normal : (3,) array-like of float
     near : (3,) array-like of float, optional
-    n_picks : int
 
     Returns
     -------
@@ -313,12 +313,12 @@ def contour_from_plane(mesh, origin, normal, near=None, n_picks: int = 12) -> Co
 
     Raises
     ------
+    ParameterError
+        Zero normal.
     ContourError
-        The plane misses the mesh, or the section cannot be made a path.
+        The plane misses the mesh, or the loop is shorter than 3 nodes
+        after shortcutting.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     o = np.asarray(origin, dtype=np.float64)
     nrm = np.asarray(normal, dtype=np.float64)
     nl = np.linalg.norm(nrm)
@@ -326,46 +326,81 @@ def contour_from_plane(mesh, origin, normal, near=None, n_picks: int = 12) -> Co
         raise ParameterError("plane normal must be a non-zero vector")
     nrm = nrm / nl
     p = mesh.points
-    s = (p - o) @ nrm
-    e = mesh.edges
-    h = float(np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1).mean())
-    crossing = (s[e[:, 0]] > 0) != (s[e[:, 1]] > 0)
-    if not crossing.any():
+    pos = (p - o) @ nrm > 0
+    off = mesh.face_offsets
+    fv = mesh.face_vertices
+    sizes = np.diff(off)
+    fid = np.repeat(np.arange(len(sizes)), sizes)
+    nxt = fv[off[:-1][fid] + (np.arange(len(fv)) - off[:-1][fid] + 1) % sizes[fid]]
+    cross_corner = pos[fv] != pos[nxt]
+    if not cross_corner.any():
         raise ContourError("the plane does not cut the mesh: all nodes lie on one side")
-    band = np.abs(s) <= h
-    band[e[crossing].ravel()] = True
-    be = e[band[e[:, 0]] & band[e[:, 1]]]
-    n = mesh.n_nodes
-    g = coo_matrix((np.ones(len(be)), (be[:, 0], be[:, 1])), shape=(n, n))
-    _, lab = connected_components(g, directed=False)
-    pieces = np.unique(lab[band])
+    # positive arcs of every crossed face, keyed by the crossing edges they start / end at
+    starts: dict = {}
+    arcs = []
+    for f in np.unique(fid[cross_corner]):
+        ring = fv[off[f] : off[f + 1]].tolist()
+        m = len(ring)
+        flags = pos[ring]
+        for k in range(m):
+            if flags[k] and not flags[k - 1]:  # an arc starts at ring[k], entered from ring[k-1]
+                arc = [ring[k]]
+                j = k
+                while flags[(j + 1) % m]:
+                    j += 1
+                    arc.append(ring[j % m])
+                end_key = (ring[j % m], ring[(j + 1) % m])  # leaves over this crossing edge
+                starts[(ring[k - 1], ring[k])] = len(arcs)
+                arcs.append((arc, end_key))
+    # follow arcs across shared crossing edges (traversed the other way in the next face)
+    seen = np.zeros(len(arcs), dtype=bool)
+    loops = []
+    for a0 in range(len(arcs)):
+        if seen[a0]:
+            continue
+        walk = []
+        a = a0
+        while not seen[a]:
+            seen[a] = True
+            arc, (x, y) = arcs[a]
+            walk.extend(arc if not walk or walk[-1] != arc[0] else arc[1:])
+            a = starts.get((y, x), a0)
+        if len(walk) > 1 and walk[-1] == walk[0]:
+            walk.pop()
+        loops.append(_shortcut(walk))
+    loops = [lp for lp in loops if len(lp) >= 3]
+    if not loops:
+        raise ContourError("the section is too small to make a contour (fewer than 3 nodes on every loop)")
     if near is None:
-        sizes = np.bincount(lab[band])
-        piece = int(np.argmax(sizes))
+        best = max(loops, key=len)
     else:
         q = np.asarray(near, dtype=np.float64)
-        idx = np.flatnonzero(band)
-        piece = int(lab[idx[np.argmin(np.linalg.norm(p[idx] - q, axis=1))]])
-    del pieces
-    nodes = np.flatnonzero(band & (lab == piece))
-    # in-plane frame
-    u = np.cross(nrm, [1.0, 0.0, 0.0])
-    if np.linalg.norm(u) < 1e-6:
-        u = np.cross(nrm, [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(nrm, u)
-    c = p[nodes].mean(axis=0)
-    ang = np.arctan2((p[nodes] - c) @ v, (p[nodes] - c) @ u)
-    bins = np.floor((ang + np.pi) / (2 * np.pi) * n_picks).astype(int) % n_picks
-    picks = []
-    for b in range(n_picks):
-        inb = np.flatnonzero(bins == b)
-        if len(inb):
-            picks.append(int(nodes[inb[np.argmin(np.abs(s[nodes[inb]]))]]))
-    if len(picks) < 3:
-        raise ContourError(f"the section near the plane is too small to make a contour ({len(nodes)} nodes)")
-    w = _plane_weights(mesh, np.abs(s), h)
-    return validate_contour(mesh, _shortest_cycle_through(mesh, picks, w))
+        best = min(loops, key=lambda lp: float(np.linalg.norm(p[lp] - q, axis=1).min()))
+    return validate_contour(mesh, best)
+
+
+def _shortcut(walk):
+    """Split a closed walk at repeated nodes and keep the longest simple cycle.
+
+    At a node visited at positions ``i < j`` the closed walk is two closed
+    walks, ``walk[i:j]`` and ``walk[j:] + walk[:i]``; the shorter one is an
+    excursion (a node touching several crossed faces) and is dropped.
+    """
+    w = list(walk)
+    while True:
+        where: dict = {}
+        rep = None
+        for k, x in enumerate(w):
+            if x in where:
+                rep = (where[x], k)
+                break
+            where[x] = k
+        if rep is None:
+            return w
+        i, j = rep
+        inner = w[i:j]
+        outer = w[j:] + w[:i]
+        w = inner if len(inner) > len(outer) else outer
 
 
 def interpolate_closed_curve(control_points, n_samples: int = 200) -> np.ndarray:
@@ -528,7 +563,7 @@ def contour_geometry(points, contour, twist_rigidity: int = 3) -> _ContourFrame:
 
     At node ``P`` with contour neighbours ``P-``, ``P+``: chord midpoint
     ``M``, ``r = |P+ - P-| / 2``, unit chord ``t``; the local plane normal
-    ``b`` is the normal of the plane ``(P-, P, P+)`` oriented along the
+    ``b`` is the normal of the plane ``(P(i-k), P, P(i+k))`` oriented along the
     contour's Newell normal and averaged over ``2 twist_rigidity + 1`` nodes
     (the twist smoothing); ``n = t x b`` is the in-plane chord normal
     (outward for a counter-clockwise contour). ``P - M = e t + h n + w b``;
@@ -539,6 +574,11 @@ def contour_geometry(points, contour, twist_rigidity: int = 3) -> _ContourFrame:
     -------
     frame with (l, 3) ``tangent``, ``binormal``, ``normal``, ``midpoint`` and
     (l,) ``r``, ``e``, ``h``, ``w``, ``phi``, and the (3,) ``axis``.
+
+    Notes
+    -----
+    The plane normal before averaging is that of ``(P(i-k), P(i), P(i+k))``
+    with ``k = ceil(twist_rigidity / 2)`` (at least 1).
     """
     c = _nodes_of(contour)
     P = np.asarray(points, dtype=np.float64)[c]
@@ -559,8 +599,10 @@ def contour_geometry(points, contour, twist_rigidity: int = 3) -> _ContourFrame:
         axis = vt[-1]
     else:
         axis = axis / al
-    qp = q - np.einsum("ij,ij->i", q, t)[:, None] * t
-    b_raw = np.cross(qp, t)
+    # the local plane through P(i-k), P(i), P(i+k): a stencil wider than one node so
+    # that a zig-zag (a contour on a dual mesh) does not tilt it on its side
+    k = min(max(1, (int(twist_rigidity) + 1) // 2), max(1, (len(P) - 1) // 2))
+    b_raw = np.cross(P - np.roll(P, k, axis=0), np.roll(P, -k, axis=0) - P)
     bl = np.linalg.norm(b_raw, axis=1)
     sign = np.where(b_raw @ axis < 0, -1.0, 1.0)
     # straight nodes have no plane of their own: they take the contour's axis
@@ -730,8 +772,9 @@ class TangentConstraint:
     surface_nodes : (l,) int32
         The off-contour neighbour of every contour node.
     targets : (l, 3) float64
-        Where those neighbours go for the requested angle (same distance from
-        the contour node as now).
+        Where those neighbours go for the requested angle: their offset along
+        the contour is kept, the rest is turned about the contour direction
+        into the wanted tangent plane (same length).
     """
 
     nodes: np.ndarray
@@ -740,7 +783,9 @@ class TangentConstraint:
     targets: np.ndarray
 
 
-def tangent_constraint(mesh, contour, angle: float, points=None, twist_rigidity: int = 3) -> TangentConstraint:
+def tangent_constraint(
+    mesh, contour, angle: float, points=None, local: bool = False, twist_rigidity: int = 3
+) -> TangentConstraint:
     """Set the angle between the surface's tangent plane and the contour's normal.
 
     At contour node ``P`` with off-contour neighbour ``Q``, the wanted
@@ -758,6 +803,14 @@ def tangent_constraint(mesh, contour, angle: float, points=None, twist_rigidity:
     angle : float
         Radians, in ``[0, pi/2]``.
     points : (n, 3) array-like, optional
+    local : bool
+        The contour's normal ``b``: False (default) its Newell normal, one
+        plane for the whole contour (right for planar contours, and robust on
+        the zig-zag contours of a dual mesh, whose 3-node planes are tilted
+        on their side); True the twist-smoothed local plane normals of
+        :func:`contour_geometry` (strongly non-planar contours, smooth ones).
+    twist_rigidity : int
+        Smoothing window of the local normals (``local=True``).
 
     Returns
     -------
@@ -784,12 +837,23 @@ def tangent_constraint(mesh, contour, angle: float, points=None, twist_rigidity:
     slot = np.argmax(off, axis=1)
     q = nb[np.arange(len(c)), slot]
     g = contour_geometry(p, c, twist_rigidity)
+    if local:
+        t, b, nc = g.tangent, g.binormal, g.normal
+    else:
+        b = np.broadcast_to(g.axis, g.tangent.shape)
+        t = g.tangent - np.einsum("ij,j->i", g.tangent, g.axis)[:, None] * g.axis
+        t = t / np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
+        nc = np.cross(t, b)
     d = p[q] - p[c]
-    dist = np.linalg.norm(d, axis=1)
-    sb = np.where(np.einsum("ij,ij->i", d, g.binormal) < 0, -1.0, 1.0)
-    sn = np.where(np.einsum("ij,ij->i", d, g.normal) < 0, -1.0, 1.0)
-    u = np.cos(angle) * sb[:, None] * g.binormal + np.sin(angle) * sn[:, None] * g.normal
-    targets = p[c] + dist[:, None] * u
+    # keep Q's offset along the contour; turn the rest of it about the contour
+    # direction into the wanted tangent plane
+    along = np.einsum("ij,ij->i", d, t)
+    d_perp = d - along[:, None] * t
+    dist = np.linalg.norm(d_perp, axis=1)
+    sb = np.where(np.einsum("ij,ij->i", d, b) < 0, -1.0, 1.0)
+    sn = np.where(np.einsum("ij,ij->i", d, nc) < 0, -1.0, 1.0)
+    u = np.cos(angle) * sb[:, None] * b + np.sin(angle) * sn[:, None] * nc
+    targets = p[c] + along[:, None] * t + dist[:, None] * u
     # simplex angle of each contour node with its neighbour Q moved to its target
     L = len(c)
     loc = np.empty((4 * L, 3))
