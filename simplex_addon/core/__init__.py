@@ -72,3 +72,37 @@ from .fitting import (  # noqa: E402
 __all__ += ["RestShape", "RunResult", "Solver", "SolverParams", "StepInfo", "averaging_matrix", "capture_rest_shape", "relax"]
 __all__ += ["DataForce", "FitResult", "FitStage", "MeshTarget", "PointCloudTarget", "closest_points_on_triangles", "fit",
             "initial_mesh", "load_points", "load_range_scans", "load_target_mesh", "transfer_to_finer"]
+# topology operators, recorded transformations, contours (issue 4)
+from .topology import IdMap, MeshEditor, Operation  # noqa: E402
+from .transform import Transformation, adapt, adapt_resolution, apply_transformation, refinement_criterion  # noqa: E402
+from .contours import (  # noqa: E402
+    Contour,
+    ContourError,
+    ContourParams,
+    TangentConstraint,
+    contour_extra_force,
+    contour_force,
+    contour_from_control_points,
+    contour_from_loop,
+    contour_from_nodes,
+    contour_from_plane,
+    curvature_constraint,
+    curve_targets,
+    enclosed_face,
+    interpolate_closed_curve,
+    isoperimetric_ratio,
+    mark_enclosed_end,
+    relax_contour,
+    rigid_motion,
+    rotation_matrix,
+    tangent_constraint,
+    validate_contour,
+    validate_contours,
+)
+
+__all__ += ["IdMap", "MeshEditor", "Operation", "Transformation", "adapt", "adapt_resolution", "apply_transformation",
+            "refinement_criterion", "Contour", "ContourError", "ContourParams", "TangentConstraint",
+            "contour_extra_force", "contour_force", "contour_from_control_points", "contour_from_loop",
+            "contour_from_nodes", "contour_from_plane", "curvature_constraint", "curve_targets", "enclosed_face",
+            "interpolate_closed_curve", "isoperimetric_ratio", "mark_enclosed_end", "relax_contour", "rigid_motion",
+            "rotation_matrix", "tangent_constraint", "validate_contour", "validate_contours"]
