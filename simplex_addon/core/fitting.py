@@ -539,9 +539,10 @@ def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: 
     - ``"sphere"``: centre and radius given, or the data's centroid and
       ``scale`` times its largest distance from it;
     - ``"box"``: the ellipsoid through the corners of the data's axis-aligned
-      box... scaled by ``scale`` (the box's half-extents times ``sqrt(3)``);
-    - ``"pca"``: the ellipsoid on the data's principal axes whose semi-axes
-      are ``scale`` times the largest extent along each axis (encloses the data).
+      box (semi-axes: half-extents times ``sqrt(3)``), times ``scale``;
+    - ``"pca"``: the ellipsoid on the data's principal axes, centred on the
+      middle of the extents, semi-axes ``scale`` times the extents along each
+      axis, enlarged until it contains every data point.
 
     Parameters
     ----------
@@ -591,10 +592,6 @@ def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: 
             if np.linalg.det(axes) < 0:
                 axes[2] *= -1.0  # a rotation keeps the icosphere's outward orientation
             loc = (p - c) @ axes.T
-            ext = np.abs(loc).max(axis=0)
-            # the ellipsoid with these semi-axes through the box corner would need sqrt(3);
-            # the data of a blob lies well inside, so the extents themselves, scaled
-            semi = np.maximum(ext, 1e-12 * ext.max()) * scale
             c = c + 0.5 * (loc.max(axis=0) + loc.min(axis=0)) @ axes  # centre of the extents
             loc = (p - c) @ axes.T
             semi = np.maximum(np.abs(loc).max(axis=0), 1e-12) * scale
