@@ -414,7 +414,6 @@ class Solver:
         self._Ft, self._N = e((3, n)), e((3, n))
         self._h, self._r, self._r2, self._ds2 = e(n), e(n), e(n), e(n)
         self._hlim, self._l2, self._H = e(n), e(n), e(n)
-        self._xneg = np.zeros(n, dtype=bool)
         self._E = None
 
     def _check_rest(self, rest: RestShape):
@@ -674,7 +673,7 @@ class Solver:
 
         Fills ``_Ft`` (alpha_t-weighted tangential force), ``_N`` (unit
         normals), ``_h``, ``_r``, ``_r2``, ``_ds2`` (d*^2, clamped),
-        ``_xneg`` (cos phi < 0), ``_hlim``, ``_l2`` and ``_H`` (mean curvature
+        ``_hlim``, ``_l2`` and ``_H`` (mean curvature
         or angle, for the continuity means) for the chunk's nodes.
         Returns the number of degenerate nodes.
         """
@@ -743,7 +742,6 @@ class Solver:
             # phi = atan2(2 r h, r^2 - d^2 - h^2) (SIMPLEX_MATH.md 2)
             mul(h, h, out=s1); sub(r2, d2, out=x); sub(x, s1, out=x)
             mul(r, h, out=y); mul(y, 2.0, out=y)
-            np.less(x, 0.0, out=self._xneg[lo:hi])
             Hc = self._H[lo:hi]
             if p.continuity == "curvature":
                 # H = sin(phi) / r = 2 h / sqrt((2 r h)^2 + (r^2 - d^2 - h^2)^2)
@@ -785,7 +783,6 @@ class Solver:
             self._r2[gi] = 1.0
             self._ds2[gi] = 0.0
             self._hlim[gi] = 0.0
-            self._xneg[gi] = False
         return len(deg)
 
     def _advance(self, ci: int, hs, out_force=None):
