@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import bridge, mesh_ops, panel, settings
+from . import bridge, mesh_ops, panel, settings, solve_ops, solve_panel, solve_settings
 
 classes = (
     settings.SIMPLEX_PG_settings,
@@ -12,6 +12,9 @@ classes = (
     mesh_ops.OBJECT_OT_simplex_to_triangles,
     mesh_ops.OBJECT_OT_simplex_refresh,
     panel.VIEW3D_PT_simplex,
+    solve_settings.SIMPLEX_PG_solver,
+    *solve_ops.classes,
+    solve_panel.VIEW3D_PT_simplex_solve,  # after its parent VIEW3D_PT_simplex
 )
 
 __all__ = ["bridge", "classes", "register", "unregister"]
@@ -21,12 +24,14 @@ def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     settings.register_settings()
+    solve_settings.register_settings()
     bpy.types.VIEW3D_MT_object.append(mesh_ops.menu_func)
 
 
 def unregister():
     """Remove everything :func:`register` added, in reverse order."""
     bpy.types.VIEW3D_MT_object.remove(mesh_ops.menu_func)
+    solve_settings.unregister_settings()
     settings.unregister_settings()
     for cls in reversed(classes):
         if getattr(cls, "is_registered", False):

@@ -28,10 +28,20 @@ PROP_COUNTS = "simplex_counts"  # group custom property on the Mesh: cached coun
 ATTR_PHI = "simplex_phi"  # FLOAT, POINT: simplex angle (radians)
 ATTR_MEAN_CURVATURE = "simplex_mean_curvature"  # FLOAT, POINT: sin(phi) / r
 ATTR_SOURCE_TRIANGLE = "simplex_source_triangle"  # INT, POINT: source triangle, -1 on boundary nodes
+# rest shape (shape memory), written by object.simplex_capture_rest; eps3 = 1 - eps1 - eps2
+ATTR_REST_EPS1 = "simplex_rest_eps1"  # FLOAT, POINT
+ATTR_REST_EPS2 = "simplex_rest_eps2"  # FLOAT, POINT
+ATTR_REST_PHI = "simplex_rest_phi"  # FLOAT, POINT: radians
+PROP_REST = "simplex_rest"  # group custom property on the Mesh: mesh_signature at capture
+ATTR_CURVATURE_COLOR = "simplex_curvature_color"  # FLOAT_COLOR, POINT
 LAYOUT_VERSION = 1
 
 __all__ = [
+    "ATTR_CURVATURE_COLOR",
     "ATTR_MEAN_CURVATURE",
+    "ATTR_REST_EPS1",
+    "ATTR_REST_EPS2",
+    "ATTR_REST_PHI",
     "ATTR_PHI",
     "ATTR_SOURCE_TRIANGLE",
     "PROP_COUNTS",
@@ -45,11 +55,19 @@ __all__ = [
     "mesh_signature",
     "read_mesh_arrays",
     "read_point_attribute",
+    "read_positions32",
+    "read_rest_shape",
     "read_simplex_mesh",
     "read_triangles",
+    "read_vertex_group_weights",
     "write_point_attributes",
+    "write_point_colors",
     "write_polygons",
+    "write_positions",
+    "write_rest_shape",
     "write_triangles",
+    "write_vertex_group",
+    "world_matrix",
 ]
 
 
@@ -405,3 +423,181 @@ def link_object_like(context, source, name, mesh) -> bpy.types.Object:
         obj.select_set(True)
         view_layer.objects.active = obj
     return obj
+
+
+# --------------------------------------------------------------------------- solver traffic
+def read_positions32(obj_or_mesh) -> np.ndarray:
+    """Vertex positions exactly as Blender stores them: ``(n, 3) float32`` (a new array).
+
+    Writing this array back with :func:`write_positions` restores the mesh bit
+    for bit (the modal solver's cancel relies on it).
+    """
+    mesh = _mesh_of(obj_or_mesh)
+    n = len(mesh.vertices)
+    out = np.empty(3 * n, dtype=np.float32)
+    if n:
+        mesh.attributes["position"].data.foreach_get("vector", out)
+    return out.reshape(n, 3)
+
+
+def write_positions(obj, points, update: bool = True) -> None:
+    """Set the vertex positions of a mesh object (object space), one ``foreach_set``.
+
+    Parameters
+    ----------
+    obj : bpy.types.Object
+        A mesh object in Object Mode.
+    points : (n, 3) array-like of float
+        Converted to float32 once (no copy if it already is C-contiguous float32).
+    update : bool
+        Call ``mesh.update()`` so the viewport and the depsgraph see the change.
+
+    Notes
+    -----
+    With shape keys the evaluated mesh is the key mix, not the ``position``
+    attribute, so the reference key (the Basis) gets the same positions: the
+    change is visible, and keys whose values sum to one (a bake) are unaffected.
+    """
+    mesh = obj.data
+    buf = np.ascontiguousarray(points, dtype=np.float32).reshape(-1)
+    n = len(mesh.vertices)
+    if len(buf) != 3 * n:
+        raise ValueError(f"got {len(buf) // 3} positions; {mesh.name!r} has {n} vertices")
+    if n:
+        mesh.attributes["position"].data.foreach_set("vector", buf)
+        keys = mesh.shape_keys
+        if keys is not None and keys.reference_key is not None:
+            keys.reference_key.data.foreach_set("co", buf)
+    if update:
+        mesh.update()
+
+
+def read_vertex_group_weights(obj, name: str) -> np.ndarray:
+    """Weights of one vertex group, ``(n,) float64``, 0 where a vertex is not in it.
+
+    Raises
+    ------
+    core.MeshInputError
+        No vertex group of that name on the object.
+
+    Notes
+    -----
+    Blender 4.x/5.0 do not expose vertex-group weights as attributes to Python
+    (``mesh.attributes`` does not list them, in the original or the evaluated
+    mesh), and there is no ``foreach_get`` for them. The only direct path is
+    ``vertex.groups``, one Python iteration per vertex: about 0.1-0.2 s per
+    100k vertices (``benchmarks/bench_modal.py`` measures it). The solver
+    operators read their groups once when they start, never per tick. (A
+    Geometry Nodes "Store Named Attribute" modifier would turn the group into
+    an evaluated attribute readable in bulk, at the cost of a temporary
+    modifier and a depsgraph evaluation; not worth it at operator start.)
+    """
+    vg = obj.vertex_groups.get(name)
+    if vg is None:
+        have = ", ".join(repr(g.name) for g in obj.vertex_groups) or "none"
+        raise core.MeshInputError(f"{obj.name!r} has no vertex group {name!r} (groups: {have})")
+    gi = vg.index
+    mesh = obj.data
+    n = len(mesh.vertices)
+    # one flat pass, no per-vertex function calls beyond the collection iteration
+    pairs = [(v.index, g.weight) for v in mesh.vertices for g in v.groups if g.group == gi]
+    weights = np.zeros(n, dtype=np.float64)
+    if pairs:
+        idx, w = zip(*pairs)
+        weights[np.fromiter(idx, dtype=np.int64, count=len(idx))] = np.fromiter(w, dtype=np.float64, count=len(w))
+    return weights
+
+
+def write_vertex_group(obj, name: str, weights) -> bpy.types.VertexGroup:
+    """Create or replace a vertex group from ``(n,)`` weights (vertices with weight 0 left out).
+
+    One ``vg.add(indices, weight, 'REPLACE')`` per distinct weight.
+    """
+    w = np.asarray(weights, dtype=np.float64).ravel()
+    n = len(obj.data.vertices)
+    if w.shape != (n,):
+        raise ValueError(f"weights have shape {w.shape}; {obj.name!r} has {n} vertices")
+    vg = obj.vertex_groups.get(name)
+    if vg is not None:
+        obj.vertex_groups.remove(vg)
+    vg = obj.vertex_groups.new(name=name)
+    w32 = w.astype(np.float32)
+    for value in np.unique(w32[w32 > 0]):
+        vg.add(np.flatnonzero(w32 == value).tolist(), float(value), "REPLACE")
+    return vg
+
+
+def write_rest_shape(mesh, rest) -> None:
+    """Store a :class:`core.RestShape` as three FLOAT point attributes, with the mesh signature.
+
+    ``eps3`` is not stored: ``eps1 + eps2 + eps3 = 1``. Values are float32
+    (Blender's attribute type).
+    """
+    write_point_attributes(
+        mesh, {ATTR_REST_EPS1: rest.eps[:, 0], ATTR_REST_EPS2: rest.eps[:, 1], ATTR_REST_PHI: rest.phi}
+    )
+    mesh[PROP_REST] = {"signature": list(mesh_signature(mesh))}
+
+
+def read_rest_shape(obj_or_mesh):
+    """The rest shape stored by :func:`write_rest_shape`.
+
+    Returns
+    -------
+    core.RestShape
+
+    Raises
+    ------
+    core.MeshInputError
+        None stored, or the mesh's vertices, edges, faces or corners changed
+        since it was captured.
+    """
+    mesh = _mesh_of(obj_or_mesh)
+    names = (ATTR_REST_EPS1, ATTR_REST_EPS2, ATTR_REST_PHI)
+    values = [read_point_attribute(mesh, nm) for nm in names]
+    missing = [nm for nm, v in zip(names, values) if v is None]
+    if missing:
+        raise core.MeshInputError(
+            f"{mesh.name!r} has no rest shape (missing attribute{'s' if len(missing) > 1 else ''} "
+            f"{', '.join(missing)}): capture one first (Capture Rest Shape)"
+        )
+    stored = mesh.get(PROP_REST)
+    sig = tuple(int(x) for x in stored.get("signature", ())) if stored is not None else ()
+    now = mesh_signature(mesh)
+    if sig != now:
+        was = f"{sig[0]} vertices, {sig[1]} edges, {sig[2]} faces" if len(sig) == 4 else "an unknown mesh"
+        raise core.MeshInputError(
+            f"the rest shape of {mesh.name!r} was captured on {was}; the mesh now has {now[0]} vertices, "
+            f"{now[1]} edges, {now[2]} faces: capture it again"
+        )
+    e1, e2, phi = values
+    eps = np.stack([e1, e2, 1.0 - e1 - e2], axis=1)
+    return core.RestShape(eps=eps, phi=phi)
+
+
+def write_point_colors(mesh, name: str, colors, make_active: bool = True) -> None:
+    """Create (or overwrite) a point-domain FLOAT_COLOR attribute from ``(n, 4)`` RGBA.
+
+    With ``make_active`` it becomes the active and the rendered colour attribute.
+    """
+    n = len(mesh.vertices)
+    c = np.ascontiguousarray(colors, dtype=np.float32)
+    if c.shape != (n, 4):
+        raise ValueError(f"colors have shape {c.shape}; {mesh.name!r} needs ({n}, 4)")
+    old = mesh.attributes.get(name)
+    if old is not None:
+        mesh.attributes.remove(old)
+    attr = mesh.attributes.new(name, "FLOAT_COLOR", "POINT")
+    if n:
+        attr.data.foreach_set("color", c.ravel())
+    if make_active:
+        mesh.color_attributes.active_color_name = name
+        idx = mesh.color_attributes.find(name)
+        if idx >= 0:
+            mesh.color_attributes.render_color_index = idx
+    mesh.update()
+
+
+def world_matrix(obj) -> np.ndarray:
+    """``obj.matrix_world`` as a ``(4, 4) float64`` array."""
+    return np.array(obj.matrix_world, dtype=np.float64)

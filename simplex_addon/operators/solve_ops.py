@@ -1,0 +1,635 @@
+"""Operators that deform simplex meshes: solve, fit, bake, rest shape, curvature colours.
+
+All of them read the active object through :mod:`.bridge`, build a
+:class:`core.Solver` from the object's :class:`~.solve_settings.SIMPLEX_PG_solver`
+settings, and write positions (or attributes, or shape keys) back.
+
+Interactive solves (``invoke`` in the UI) are modal timer operators: every
+TIMER event runs ``Steps per Tick`` steps and writes the positions back; ESC
+or right-click restores the original positions bit for bit; Enter or
+left-click keeps the shape; the solve also ends by itself after ``Steps``
+steps. Other events pass through, so the Drag Target can be moved (G) while
+the solver runs, and the dragged nodes follow it. From scripts and in the
+background (where ``invoke`` runs ``execute`` and timers never fire)
+``execute`` runs the steps synchronously. Both go through the same
+:func:`advance`.
+
+Dragging, kept simple: the nodes of the Drag Group are moved so that the
+group's centroid (of the positions when the solve started) goes to the Drag
+Target's origin, each node by that displacement times its group weight,
+reached over ``Drag Steps`` steps (:meth:`core.Solver.drag`). When the target
+moves during an interactive solve the targets are recomputed from the
+original positions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
+
+from .. import core
+from ..core import fitting
+from . import bridge
+from .bake import bake_shape_keys
+from .mesh_ops import poll_mesh_object
+from .solve_settings import SOLVER_ATTR
+
+__all__ = [
+    "SolveSession",
+    "advance",
+    "build_session",
+    "solver_params",
+    "node_constraints",
+    "curvature_colors",
+    "OBJECT_OT_simplex_solve",
+    "OBJECT_OT_simplex_fit",
+    "OBJECT_OT_simplex_capture_rest",
+    "OBJECT_OT_simplex_bake",
+    "OBJECT_OT_simplex_init_sphere",
+    "OBJECT_OT_simplex_show_curvature",
+]
+
+TIMER_STEP = 1.0 / 60.0  # seconds between TIMER events of an interactive solve
+
+
+# =============================================================================== session
+def solver_params(settings) -> core.SolverParams:
+    """:class:`core.SolverParams` from an object's settings (validated: raises ParameterError)."""
+    return core.SolverParams(
+        alpha_tangent=settings.alpha_tangent,
+        alpha_normal=settings.alpha_normal,
+        gamma=settings.gamma,
+        rigidity=settings.rigidity,
+        continuity=settings.continuity,
+        phi_target=settings.phi_target,
+        eps_target=settings.eps_target,
+        max_step=settings.max_step,
+    )
+
+
+@dataclass(frozen=True)
+class NodeConstraints:
+    """Per-node constraints read from the object's vertex groups (all index arrays int64).
+
+    Attributes
+    ----------
+    nailed : (k,) int
+    angle_nodes : (m,) int
+    angle_values : (m,) float64
+        User ``phi*`` (radians) of ``angle_nodes``.
+    drag_nodes : (d,) int
+    drag_weights : (d,) float64
+    """
+
+    nailed: np.ndarray
+    angle_nodes: np.ndarray
+    angle_values: np.ndarray
+    drag_nodes: np.ndarray
+    drag_weights: np.ndarray
+
+
+def _group(obj, name):
+    return bridge.read_vertex_group_weights(obj, name) if name else None
+
+
+def node_constraints(obj, settings) -> NodeConstraints:
+    """Read the nailed, angle and drag vertex groups named in the settings.
+
+    With ``phi_target = "user"`` every node gets the mapped angle (``Angle
+    Min`` where it is not in the Angle Group); otherwise only the group's
+    nodes (weight > 0) do.
+
+    Raises
+    ------
+    core.MeshInputError
+        A group name that is not a vertex group of the object.
+    core.ParameterError
+        Angle Min/Max outside (-pi, pi) (possible only through ID properties).
+    """
+    n = len(obj.data.vertices)
+    empty = np.zeros(0, dtype=np.int64)
+    w = _group(obj, settings.nail_group)
+    nailed = empty if w is None else np.flatnonzero(w > 0)
+    w = _group(obj, settings.angle_group)
+    lo, hi = float(settings.angle_min), float(settings.angle_max)
+    for label, v in (("angle_min", lo), ("angle_max", hi)):
+        if not np.isfinite(v) or abs(v) >= np.pi:
+            raise core.ParameterError(f"{label} must be in (-180, 180) degrees; got {np.degrees(v):.6g}")
+    if settings.phi_target == "user":
+        weights = np.zeros(n) if w is None else w
+        angle_nodes = np.arange(n)
+    elif w is not None:
+        angle_nodes = np.flatnonzero(w > 0)
+        weights = w
+    else:
+        angle_nodes, weights = empty, np.zeros(n)
+    angle_values = lo + weights[angle_nodes] * (hi - lo)
+    w = _group(obj, settings.drag_group)
+    drag_nodes = empty if w is None else np.flatnonzero(w > 0)
+    drag_weights = np.zeros(0) if w is None else w[drag_nodes]
+    return NodeConstraints(nailed, angle_nodes, angle_values, drag_nodes, drag_weights)
+
+
+class DragHandle:
+    """The Drag Group following the Drag Target (see the module docstring)."""
+
+    def __init__(self, obj, target, nodes, weights, points, steps):
+        self.obj_name = obj.name
+        self.target = target
+        self.nodes = nodes
+        self.weights = weights
+        self.base = points[nodes].copy()  # object space, at the start of the solve
+        self.centroid = self.base.mean(axis=0)
+        self.steps = int(steps)
+        self.last_location = None
+
+    def target_location(self, obj) -> np.ndarray:
+        """The Drag Target's origin in the simplex object's space, (3,) float64."""
+        m = np.linalg.inv(bridge.world_matrix(obj)) @ bridge.world_matrix(self.target)
+        return m[:3, 3].copy()
+
+    def update(self, obj, solver, force: bool = False) -> bool:
+        """Re-target the dragged nodes if the target moved (or ``force``); True if it did."""
+        loc = self.target_location(obj)
+        if not force and self.last_location is not None and np.array_equal(loc, self.last_location):
+            return False
+        self.last_location = loc
+        targets = self.base + self.weights[:, None] * (loc - self.centroid)[None, :]
+        solver.drag(self.nodes, targets, steps=self.steps)
+        return True
+
+
+class SolveSession:
+    """One solve or fit of one object: the solver, the original positions, the drag handle.
+
+    Attributes
+    ----------
+    obj : bpy.types.Object
+    solver : core.Solver
+    original : (n, 3) float32
+        The positions as Blender stored them before the solve (restored exactly by :meth:`restore`).
+    data_force : fitting.DataForce or None
+    drag : DragHandle or None
+    """
+
+    def __init__(self, obj, solver, original, data_force=None, drag=None):
+        self.obj = obj
+        self.solver = solver
+        self.original = original
+        self.data_force = data_force
+        self.drag = drag
+
+    def restore(self) -> None:
+        bridge.write_positions(self.obj, self.original)
+
+    def distance(self) -> float:
+        """Mean node-to-data distance (fits only; NaN otherwise)."""
+        if self.data_force is None:
+            return float("nan")
+        return float(self.data_force.distances(self.solver.points).mean())
+
+
+def advance(session: SolveSession, k: int, write: bool = True) -> core.StepInfo:
+    """THE solver step of the operators: follow the drag target, ``k`` steps, write positions back.
+
+    Shared by ``modal()`` (one call per TIMER event) and ``execute()`` (one call).
+    """
+    if session.drag is not None:
+        session.drag.update(session.obj, session.solver)
+    info = session.solver.step(int(k))
+    if write:
+        bridge.write_positions(session.obj, session.solver.points)
+    return info
+
+
+def fit_target_data(context, obj, target):
+    """The fit target as a core target in ``obj``'s object space.
+
+    A mesh with faces becomes a :class:`fitting.MeshTarget` (closest surface
+    point), one without faces a :class:`fitting.PointCloudTarget` of its
+    vertices. The target is read as evaluated (modifiers applied).
+
+    Raises
+    ------
+    core.MeshInputError
+        No target, a target that is not a mesh, the object itself, or no vertices.
+    """
+    if target is None:
+        raise core.MeshInputError("no Fit Target: choose a mesh in the Simplex panel (Fit Target)")
+    if target.type != "MESH":
+        raise core.MeshInputError(f"Fit Target {target.name!r} is a {target.type.lower()}, not a mesh")
+    if target == obj:
+        raise core.MeshInputError(f"Fit Target {target.name!r} is the object being fitted")
+    with bridge.evaluated_mesh(target, context.evaluated_depsgraph_get()) as mesh:
+        points, triangles, _ = bridge.read_triangles(mesh)
+    if len(points) == 0:
+        raise core.MeshInputError(f"Fit Target {target.name!r} has no vertices")
+    m = np.linalg.inv(bridge.world_matrix(obj)) @ bridge.world_matrix(target)
+    local = points @ m[:3, :3].T + m[:3, 3]
+    if len(triangles):
+        return fitting.MeshTarget(local, triangles)
+    return fitting.PointCloudTarget(local)
+
+
+def build_session(context, obj, fit: bool = False) -> SolveSession:
+    """Everything a solve needs, read and checked before anything is written.
+
+    Raises
+    ------
+    core.SimplexError
+        Not a simplex mesh, bad parameters, a missing vertex group, no rest
+        shape when a rest target is chosen, a bad fit target.
+    """
+    settings = getattr(obj, SOLVER_ATTR)
+    simplex = bridge.read_simplex_mesh(obj)
+    params = solver_params(settings)
+    rest = None
+    if params.phi_target == "rest" or params.eps_target == "rest":
+        rest = bridge.read_rest_shape(obj)
+    cons = node_constraints(obj, settings)
+    target = fit_target_data(context, obj, settings.fit_target) if fit else None
+    drag_target = settings.drag_target
+    if len(cons.drag_nodes) and drag_target is None:
+        raise core.ParameterError(
+            f"Drag Group {settings.drag_group!r} has {len(cons.drag_nodes)} nodes but no Drag Target is set"
+        )
+    if drag_target is not None and drag_target == obj:
+        raise core.ParameterError(f"Drag Target {drag_target.name!r} is the object being solved")
+    solver = core.Solver(simplex, params, rest)
+    if len(cons.angle_nodes):
+        solver.set_phi_target("user", cons.angle_nodes, cons.angle_values)
+    if len(cons.nailed):
+        solver.nail(cons.nailed)
+    force = None
+    if target is not None:
+        force = fitting.DataForce(
+            target, beta=settings.beta, range_edges=settings.data_range, attraction=settings.attraction
+        ).attach(solver)
+    drag = None
+    if len(cons.drag_nodes) and drag_target is not None:
+        drag = DragHandle(obj, drag_target, cons.drag_nodes, cons.drag_weights, simplex.points, settings.drag_steps)
+    return SolveSession(obj, solver, bridge.read_positions32(obj), force, drag)
+
+
+# =============================================================================== modal solve
+def _status_text(session, info, total, verb):
+    if info is None:
+        text = f"Simplex {verb}: starting"
+    else:
+        text = f"Simplex {verb}: step {info.step}/{total}, residual {info.residual:.3e}"
+        if session.data_force is not None:
+            text += f", distance {session.distance():.4g}"
+    return text + "   Enter/LMB: keep   Esc/RMB: cancel"
+
+
+def _set_status(context, text):
+    area = getattr(context, "area", None)
+    if area is not None:
+        area.header_text_set(text)
+    ws = getattr(context, "workspace", None)
+    if ws is not None:
+        ws.status_text_set(text)
+
+
+class _SolverOperator:
+    """Shared by solve and fit: ``execute`` (synchronous), ``invoke`` (modal), ``modal``."""
+
+    bl_options = {"REGISTER", "UNDO"}
+    use_fit = False
+    verb = "solve"
+
+    steps: IntProperty(
+        name="Steps", default=0, min=0, soft_max=5000, description="Steps to run (0: the object's Steps setting)"
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return poll_mesh_object(cls, context)
+
+    def _total_steps(self, obj):
+        return self.steps if self.steps > 0 else getattr(obj, SOLVER_ATTR).steps
+
+    def _start(self, context):
+        obj = context.active_object
+        try:
+            return build_session(context, obj, fit=self.use_fit)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot {self.verb} {obj.name!r}: {exc}")
+            return None
+
+    def _done_report(self, session, info):
+        text = f"{session.obj.name}: {info.step} steps, residual {info.residual:.3e}"
+        if session.data_force is not None:
+            text += f", mean distance to {getattr(session.obj, SOLVER_ATTR).fit_target.name} {session.distance():.4g}"
+        self.report({"INFO"}, text)
+
+    def execute(self, context):
+        session = self._start(context)
+        if session is None:
+            return {"CANCELLED"}
+        try:
+            info = advance(session, self._total_steps(session.obj))
+        except core.SimplexError as exc:
+            session.restore()
+            self.report({"ERROR"}, f"Cannot {self.verb} {session.obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        self._done_report(session, info)
+        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        if bpy.app.background:
+            return self.execute(context)  # no events, no timers: run synchronously
+        if not self.prepare_modal(context):
+            return {"CANCELLED"}
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_STEP, window=context.window)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def prepare_modal(self, context) -> bool:
+        """The modal state without the window manager's timer and handler (tests drive ``modal`` with it)."""
+        session = self._start(context)
+        if session is None:
+            return False
+        self._session = session
+        self._total = self._total_steps(session.obj)
+        self._timer = None
+        self._last_info = None
+        _set_status(context, _status_text(session, None, self._total, self.verb))
+        return True
+
+    def modal(self, context, event):
+        session = self._session
+        if event.type == "TIMER":
+            left = self._total - session.solver.step_count
+            try:
+                info = advance(session, min(getattr(session.obj, SOLVER_ATTR).steps_per_tick, max(left, 1)))
+            except core.SimplexError as exc:
+                self.report({"ERROR"}, f"Cannot {self.verb} {session.obj.name!r}: {exc}")
+                return self._end(context, keep=False)
+            self._last_info = info
+            _set_status(context, _status_text(session, info, self._total, self.verb))
+            if session.solver.step_count >= self._total:
+                return self._end(context, keep=True)
+            return {"RUNNING_MODAL"}
+        if event.value == "PRESS" and event.type in {"ESC", "RIGHTMOUSE"}:
+            return self._end(context, keep=False)
+        if event.value == "PRESS" and event.type in {"RET", "NUMPAD_ENTER", "LEFTMOUSE"}:
+            return self._end(context, keep=True)
+        return {"PASS_THROUGH"}
+
+    def _end(self, context, keep: bool):
+        session = self._session
+        timer = getattr(self, "_timer", None)
+        if timer is not None:
+            context.window_manager.event_timer_remove(timer)
+            self._timer = None
+        _set_status(context, None)
+        if not keep:
+            session.restore()
+            self.report({"INFO"}, f"{session.obj.name}: {self.verb} cancelled, original positions restored")
+            return {"CANCELLED"}
+        info = self._last_info
+        if info is not None:
+            self._done_report(session, info)
+        return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_solve(_SolverOperator, bpy.types.Operator):
+    """Deform the active simplex mesh with its solver settings (interactive: Enter keeps, Esc cancels)"""
+
+    bl_idname = "object.simplex_solve"
+    bl_label = "Solve Simplex Mesh"
+    use_fit = False
+    verb = "solve"
+
+
+class OBJECT_OT_simplex_fit(_SolverOperator, bpy.types.Operator):
+    """Fit the active simplex mesh to its Fit Target with the data force (interactive: Enter keeps, Esc cancels)"""
+
+    bl_idname = "object.simplex_fit"
+    bl_label = "Fit Simplex Mesh"
+    use_fit = True
+    verb = "fit"
+
+
+# =============================================================================== rest shape
+class OBJECT_OT_simplex_capture_rest(bpy.types.Operator):
+    """Remember the active simplex mesh's current shape (metric parameters and angles) as its rest shape"""
+
+    bl_idname = "object.simplex_capture_rest"
+    bl_label = "Capture Rest Shape"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return poll_mesh_object(cls, context)
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            simplex = bridge.read_simplex_mesh(obj)
+            rest = core.capture_rest_shape(simplex)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot capture the rest shape of {obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        bridge.write_rest_shape(obj.data, rest)
+        self.report({"INFO"}, f"{obj.name}: rest shape of {len(rest.phi)} nodes stored")
+        return {"FINISHED"}
+
+
+# =============================================================================== bake
+class OBJECT_OT_simplex_bake(bpy.types.Operator):
+    """Record the solver's evolution as shape keys played back on the timeline"""
+
+    bl_idname = "object.simplex_bake"
+    bl_label = "Bake Simplex Solve"
+    bl_options = {"REGISTER", "UNDO"}
+
+    steps: IntProperty(name="Steps", default=0, min=0, description="Steps to run (0: the object's Steps)")
+    every: IntProperty(name="Every", default=0, min=0, description="Record every k steps (0: the object's Bake Every)")
+    frame_start: IntProperty(name="Frame Start", default=1, description="Frame of the initial state")
+    frame_step: IntProperty(name="Frame Step", default=1, min=1, description="Frames between recorded states")
+    use_fit: BoolProperty(name="Fit", default=False, description="Bake a fit to the Fit Target (data force on)")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_mesh_object(cls, context)
+
+    def execute(self, context):
+        obj = context.active_object
+        settings = getattr(obj, SOLVER_ATTR)
+        steps = self.steps or settings.steps
+        every = self.every or settings.bake_every
+        verb = "fit" if self.use_fit else "solve"
+        try:
+            if steps < every:
+                raise core.ParameterError(f"steps ({steps}) is less than bake every ({every}): nothing to record")
+            session = build_session(context, obj, fit=self.use_fit)
+            n_rec = steps // every
+            states = np.empty((n_rec + 1, session.solver.n, 3), dtype=np.float32)
+            states[0] = session.original
+            wm = context.window_manager
+            wm.progress_begin(0, n_rec)
+            try:
+                for k in range(1, n_rec + 1):
+                    advance(session, every, write=False)
+                    states[k] = session.solver.points
+                    wm.progress_update(k)
+            finally:
+                wm.progress_end()
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot bake the {verb} of {obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        names = bake_shape_keys(obj, states, frame_start=self.frame_start, frame_step=self.frame_step)
+        scene = context.scene
+        scene.frame_start = self.frame_start
+        scene.frame_end = self.frame_start + self.frame_step * n_rec
+        self.report(
+            {"INFO"},
+            f"{obj.name}: {len(names)} states ({n_rec * every} steps, every {every}) baked to frames "
+            f"{scene.frame_start}-{scene.frame_end}",
+        )
+        return {"FINISHED"}
+
+
+# =============================================================================== initial shape
+INIT_SHAPE_ITEMS = [
+    ("pca", "Ellipsoid (PCA)", "Ellipsoid on the target's principal axes, enclosing it"),
+    ("box", "Ellipsoid (Box)", "Ellipsoid through the corners of the target's bounding box"),
+    ("sphere", "Sphere", "Sphere around the target's centroid, enclosing it"),
+]
+
+
+class OBJECT_OT_simplex_init_sphere(bpy.types.Operator):
+    """Make a new simplex sphere/ellipsoid around the active mesh, set up to be fitted to it"""
+
+    bl_idname = "object.simplex_init_sphere"
+    bl_label = "Simplex Sphere Around Target"
+    bl_options = {"REGISTER", "UNDO"}
+
+    subdivisions: IntProperty(
+        name="Subdivisions", default=3, min=0, max=7, description="Icosphere subdivisions of the dual (20 * 4^s nodes)"
+    )
+    shape: EnumProperty(name="Shape", items=INIT_SHAPE_ITEMS, default="pca")
+    scale: FloatProperty(name="Scale", default=1.1, min=0.01, soft_max=3.0, description="Enlargement of the shape")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_mesh_object(cls, context)
+
+    def execute(self, context):
+        target = context.active_object
+        try:
+            with bridge.evaluated_mesh(target, context.evaluated_depsgraph_get()) as mesh:
+                points = bridge.read_mesh_arrays(mesh).points
+            if len(points) == 0:
+                raise core.MeshInputError(f"{target.name!r} has no vertices")
+            m = bridge.world_matrix(target)
+            world = points @ m[:3, :3].T + m[:3, 3]
+            simplex = fitting.initial_mesh(world, self.subdivisions, self.shape, self.scale)
+            pts, offsets, face_vertices, _ = core.to_polygons(simplex)
+            edges, corner_edges = core.to_polygon_edges(simplex)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot make a sphere around {target.name!r}: {exc}")
+            return {"CANCELLED"}
+        name = target.name + "_fit"
+        mesh = bridge.write_polygons(name, pts, offsets, face_vertices, edges, corner_edges)
+        counts = bridge.mark_simplex(mesh, simplex)
+        obj = bpy.data.objects.new(name, mesh)  # world-space points: identity transform
+        for coll in list(target.users_collection) or [context.collection]:
+            coll.objects.link(obj)
+        for other in context.selected_objects:
+            other.select_set(False)
+        obj.select_set(True)
+        context.view_layer.objects.active = obj
+        getattr(obj, SOLVER_ATTR).fit_target = target
+        self.report({"INFO"}, f"{obj.name}: {counts['nodes']} nodes around {target.name} (Fit Target set)")
+        return {"FINISHED"}
+
+
+# =============================================================================== colours
+COLOR_MODE_ITEMS = [
+    ("CURVATURE", "Mean Curvature", "Diverging colours: blue concave, white flat, red convex (2nd-98th percentile)"),
+    ("CONSTRAINT", "Constraint", "One colour per constraint kind: nailed, dragged, user angle, or the angle target"),
+]
+# RGBA per constraint kind
+KIND_COLORS = {
+    "continuity": (0.35, 0.75, 0.35, 1.0),
+    "rest": (0.25, 0.45, 0.95, 1.0),
+    "user": (0.70, 0.30, 0.85, 1.0),
+    "flat": (0.95, 0.60, 0.15, 1.0),
+    "nailed": (0.15, 0.15, 0.15, 1.0),
+    "dragged": (0.95, 0.90, 0.10, 1.0),
+}
+_BLUE = np.array([0.23, 0.30, 0.75])
+_WHITE = np.array([0.87, 0.87, 0.87])
+_RED = np.array([0.71, 0.02, 0.15])
+
+
+def curvature_colors(values, percentile: float = 98.0) -> np.ndarray:
+    """A diverging colormap (blue - white - red) centred at 0, ``(n, 4) float32`` RGBA.
+
+    The scale is the ``percentile`` of ``|values|`` (robust: a few spikes do
+    not wash out the rest); values beyond it saturate. Non-finite values are white.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(v)
+    scale = float(np.percentile(np.abs(v[finite]), percentile)) if finite.any() else 0.0
+    t = np.zeros_like(v)
+    if scale > 0:
+        t[finite] = np.clip(v[finite] / scale, -1.0, 1.0)
+    pos = np.maximum(t, 0.0)[:, None]
+    neg = np.maximum(-t, 0.0)[:, None]
+    rgb = _WHITE + pos * (_RED - _WHITE) + neg * (_BLUE - _WHITE)
+    out = np.ones((len(v), 4), dtype=np.float32)
+    out[:, :3] = rgb
+    return out
+
+
+class OBJECT_OT_simplex_show_curvature(bpy.types.Operator):
+    """Colour the nodes by mean curvature or by constraint kind (the active colour attribute)"""
+
+    bl_idname = "object.simplex_show_curvature"
+    bl_label = "Show Curvature / Constraints"
+    bl_options = {"REGISTER", "UNDO"}
+
+    mode: EnumProperty(name="Colour By", items=COLOR_MODE_ITEMS, default="CURVATURE")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_mesh_object(cls, context)
+
+    def execute(self, context):
+        obj = context.active_object
+        settings = getattr(obj, SOLVER_ATTR)
+        try:
+            simplex = bridge.read_simplex_mesh(obj)
+            if self.mode == "CURVATURE":
+                geo = core.local_geometry(simplex.points, simplex.neighbors)
+                colors = curvature_colors(geo.mean_curvature)
+            else:
+                cons = node_constraints(obj, settings)
+                colors = np.tile(np.array(KIND_COLORS[settings.phi_target], dtype=np.float32), (simplex.n_nodes, 1))
+                colors[cons.angle_nodes] = KIND_COLORS["user"]
+                colors[cons.drag_nodes] = KIND_COLORS["dragged"]
+                colors[cons.nailed] = KIND_COLORS["nailed"]
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot colour {obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        bridge.write_point_colors(obj.data, bridge.ATTR_CURVATURE_COLOR, colors)
+        self.report({"INFO"}, f"{obj.name}: {bridge.ATTR_CURVATURE_COLOR} ({self.mode.lower()}) is the active colour")
+        return {"FINISHED"}
+
+
+classes = (
+    OBJECT_OT_simplex_solve,
+    OBJECT_OT_simplex_fit,
+    OBJECT_OT_simplex_capture_rest,
+    OBJECT_OT_simplex_bake,
+    OBJECT_OT_simplex_init_sphere,
+    OBJECT_OT_simplex_show_curvature,
+)
