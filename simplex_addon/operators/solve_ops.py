@@ -153,7 +153,10 @@ class DragHandle:
 
     def update(self, obj, solver, force: bool = False) -> bool:
         """Re-target the dragged nodes if the target moved (or ``force``); True if it did."""
-        loc = self.target_location(obj)
+        try:
+            loc = self.target_location(obj)
+        except ReferenceError:  # the target was deleted during an interactive solve: hold the last targets
+            return False
         if not force and self.last_location is not None and np.array_equal(loc, self.last_location):
             return False
         self.last_location = loc
@@ -190,6 +193,18 @@ class SolveSession:
         if self.data_force is None:
             return float("nan")
         return float(self.data_force.distances(self.solver.points).mean())
+
+
+def _why_stop(session) -> str:
+    """Why an interactive solve cannot go on ("" if it can): the object is gone or left Object Mode."""
+    try:
+        obj = session.obj
+        mode = obj.mode
+    except ReferenceError:
+        return "the object was deleted"
+    if mode != "OBJECT":
+        return f"{obj.name!r} left Object Mode (the shape so far is kept)"
+    return ""
 
 
 def advance(session: SolveSession, k: int, write: bool = True) -> core.StepInfo:
@@ -364,6 +379,11 @@ class _SolverOperator:
     def modal(self, context, event):
         session = self._session
         if event.type == "TIMER":
+            stop = _why_stop(session)
+            if stop:
+                # the mesh cannot be written (or restored) any more: keep what was done
+                self.report({"WARNING"}, f"Simplex {self.verb} stopped at step {session.solver.step_count}: {stop}")
+                return self._end(context, keep=True, restore_possible=False)
             left = self._total - session.solver.step_count
             try:
                 info = advance(session, min(getattr(session.obj, SOLVER_ATTR).steps_per_tick, max(left, 1)))
@@ -381,13 +401,15 @@ class _SolverOperator:
             return self._end(context, keep=True)
         return {"PASS_THROUGH"}
 
-    def _end(self, context, keep: bool):
+    def _end(self, context, keep: bool, restore_possible: bool = True):
         session = self._session
         timer = getattr(self, "_timer", None)
         if timer is not None:
             context.window_manager.event_timer_remove(timer)
             self._timer = None
         _set_status(context, None)
+        if not restore_possible:
+            return {"FINISHED"}
         if not keep:
             session.restore()
             self.report({"INFO"}, f"{session.obj.name}: {self.verb} cancelled, original positions restored")

@@ -159,6 +159,19 @@ def test_modal_enter_keeps_and_it_ends_after_steps():
     assert op.modal(bpy.context, Event("LEFTMOUSE", "PRESS")) == {"FINISHED"}
 
 
+def test_modal_stops_cleanly_when_the_object_leaves_object_mode():
+    obj = simplex_object(noise=0.02)
+    op = DrivenSolve(steps=50)
+    op.prepare_modal(bpy.context)
+    op.modal(bpy.context, Event("TIMER"))
+    kept = positions(obj)
+    bpy.ops.object.mode_set(mode="EDIT")  # the modal passes Tab through
+    assert op.modal(bpy.context, Event("TIMER")) == {"FINISHED"}
+    assert any(k == {"WARNING"} and "stopped at step 1" in t and "left Object Mode" in t for k, t in op.reports)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    np.testing.assert_array_equal(positions(obj), kept)
+
+
 def test_invoke_in_background_runs_execute():
     obj = simplex_object(noise=0.02)
     obj.simplex_solver.steps = 7
@@ -474,3 +487,4 @@ def test_unregister_removes_the_settings_and_register_restores_them():
         simplex_addon.register()
     assert bpy.ops.object.simplex_solve() == {"FINISHED"}
     assert obj.simplex_solver.steps == 5  # the stored values come back with the property
+    assert bpy.types.VIEW3D_PT_simplex_solve.bl_parent_id == "VIEW3D_PT_simplex"
