@@ -330,10 +330,18 @@ class _SolverOperator:
     def _start(self, context):
         obj = context.active_object
         try:
-            return build_session(context, obj, fit=self.use_fit)
+            session = build_session(context, obj, fit=self.use_fit)
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot {self.verb} {obj.name!r}: {exc}")
             return None
+        keys = obj.data.shape_keys
+        if keys is not None and len(keys.key_blocks) > 1:
+            self.report(
+                {"WARNING"},
+                f"{obj.name!r} has {len(keys.key_blocks) - 1} shape keys besides the Basis: the result is written to "
+                "the Basis, and the viewport shows the keys' mix (zero their values or remove a bake to see it)",
+            )
+        return session
 
     def _done_report(self, session, info):
         text = f"{session.obj.name}: {info.step} steps, residual {info.residual:.3e}"

@@ -42,8 +42,8 @@ ANGLE_LIMIT = math.pi - 1e-3
 
 
 def _poll_fit_target(self, obj):
-    # meshes, with faces (closest surface point) or without (a point cloud)
-    return obj.type == "MESH"
+    # meshes, with faces (closest surface point) or without (a point cloud); not the object itself
+    return obj.type == "MESH" and obj != self.id_data
 
 
 class SIMPLEX_PG_solver(bpy.types.PropertyGroup):

@@ -488,3 +488,42 @@ def test_unregister_removes_the_settings_and_register_restores_them():
     assert bpy.ops.object.simplex_solve() == {"FINISHED"}
     assert obj.simplex_solver.steps == 5  # the stored values come back with the property
     assert bpy.types.VIEW3D_PT_simplex_solve.bl_parent_id == "VIEW3D_PT_simplex"
+    for op in (bpy.types.OBJECT_OT_simplex_solve, bpy.types.OBJECT_OT_simplex_fit, bpy.types.OBJECT_OT_simplex_bake):
+        assert {"REGISTER", "UNDO"} <= set(op.bl_options)  # one solve, one undo step
+
+
+def test_panel_draws_only_settings_that_exist():
+    # the panel cannot be drawn headless (no region); check every name it draws instead
+    import inspect
+    import re
+
+    from simplex_addon.operators import solve_panel
+
+    src = inspect.getsource(solve_panel.VIEW3D_PT_simplex_solve.draw)
+    names = set(re.findall(r'prop(?:_search)?\(s, "(\w+)"', src))
+    assert len(names) > 15
+    props = bpy.types.Object.bl_rna.properties["simplex_solver"].fixed_type.properties
+    assert names <= set(props.keys()), names - set(props.keys())
+
+
+def test_fit_target_poll_offers_meshes_but_not_the_object_itself():
+    obj = simplex_object(subdivisions=1)
+    other = add_mesh_object("Other", *icosphere(0))
+    bpy.ops.object.empty_add()
+    from simplex_addon.operators.solve_settings import _poll_fit_target
+
+    s = obj.simplex_solver
+    assert _poll_fit_target(s, other) and not _poll_fit_target(s, obj)
+    assert not _poll_fit_target(s, bpy.context.active_object)
+
+
+def test_solve_after_a_bake_warns_that_shape_keys_show(capfd):
+    obj = simplex_object(noise=0.02)
+    bpy.ops.object.simplex_bake(steps=4, every=2)
+    bpy.ops.object.simplex_solve(steps=2)
+    out = capfd.readouterr().out
+    assert "has 3 shape keys besides the Basis" in out
+    # the Basis got the solved positions, like the mesh
+    co = np.empty(3 * len(obj.data.vertices), dtype=np.float32)
+    obj.data.shape_keys.reference_key.data.foreach_get("co", co)
+    np.testing.assert_array_equal(co.reshape(-1, 3), positions(obj))
