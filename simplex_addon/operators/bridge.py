@@ -485,8 +485,9 @@ def read_vertex_group_weights(obj, name: str) -> np.ndarray:
     Blender 4.x/5.0 do not expose vertex-group weights as attributes to Python
     (``mesh.attributes`` does not list them, in the original or the evaluated
     mesh), and there is no ``foreach_get`` for them. The only direct path is
-    ``vertex.groups``, one Python iteration per vertex: about 0.1-0.2 s per
-    100k vertices (``benchmarks/bench_modal.py`` measures it). The solver
+    ``vertex.groups``, one Python iteration per vertex: 60-80 ms per 100k
+    vertices on the 2-core test machine (``benchmarks/bench_modal.py``
+    measures it; BLENDER_NOTES.md's 0.2 s was a plainer loop). The solver
     operators read their groups once when they start, never per tick. (A
     Geometry Nodes "Store Named Attribute" modifier would turn the group into
     an evaluated attribute readable in bulk, at the cost of a temporary
