@@ -784,7 +784,7 @@ class TangentConstraint:
 
 
 def tangent_constraint(
-    mesh, contour, angle: float, points=None, local: bool = False, twist_rigidity: int = 3
+    mesh, contour, angle: float, points=None, local: bool = False, twist_rigidity: int = 3, signed: bool = False
 ) -> TangentConstraint:
     """Set the angle between the surface's tangent plane and the contour's normal.
 
@@ -796,12 +796,22 @@ def tangent_constraint(
     surface leaves the contour along its normal (a cylinder on a circle);
     ``pi/2``: it continues in the contour's plane.
 
+    With ``signed=True`` the angle is in ``[-pi/2, pi/2]`` and says which
+    way the surface opens: ``u = s (cos(angle) b + sin(angle) n)`` with
+    ``n`` the outward in-plane normal (away from the contour's centre) and
+    ``s = +-1`` the side ``Q`` is on along ``b`` (``b`` by the right-hand
+    rule on the node order). Positive: going along ``+b`` the surface
+    widens (a cone opening towards ``+b``), and it narrows on the ``-b``
+    side, so one smooth surface crosses the contour with that slope (C1
+    across it). Reversing the node order flips ``b`` and so the meaning of
+    the sign.
+
     Parameters
     ----------
     mesh : SimplexMesh
     contour : Contour or (l,) int
     angle : float
-        Radians, in ``[0, pi/2]``.
+        Radians, in ``[0, pi/2]`` (``[-pi/2, pi/2]`` when ``signed``).
     points : (n, 3) array-like, optional
     local : bool
         The contour's normal ``b``: False (default) its Newell normal, one
@@ -811,6 +821,8 @@ def tangent_constraint(
         :func:`contour_geometry` (strongly non-planar contours, smooth ones).
     twist_rigidity : int
         Smoothing window of the local normals (``local=True``).
+    signed : bool
+        Signed angle, one smooth surface across the contour (see above).
 
     Returns
     -------
@@ -819,12 +831,14 @@ def tangent_constraint(
     Raises
     ------
     ParameterError
-        Angle outside ``[0, pi/2]``.
+        Angle outside ``[0, pi/2]`` (``[-pi/2, pi/2]`` when ``signed``).
     ContourError
         A contour node whose three neighbours are all on the contour.
     """
-    if not (0.0 <= angle <= np.pi / 2):
-        raise ParameterError(f"tangent angle must be in [0, pi/2] radians; got {angle}")
+    lo = -np.pi / 2 if signed else 0.0
+    if not (lo <= angle <= np.pi / 2):
+        span = "[-pi/2, pi/2]" if signed else "[0, pi/2]"
+        raise ParameterError(f"tangent angle must be in {span} radians; got {angle}")
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
     c = _nodes_of(contour)
     nb = mesh.neighbors[c]  # (l, 3)
@@ -851,7 +865,11 @@ def tangent_constraint(
     d_perp = d - along[:, None] * t
     dist = np.linalg.norm(d_perp, axis=1)
     sb = np.where(np.einsum("ij,ij->i", d, b) < 0, -1.0, 1.0)
-    sn = np.where(np.einsum("ij,ij->i", d, nc) < 0, -1.0, 1.0)
+    if signed:
+        # one surface through the contour: the in-plane part flips with the side along b
+        sn = sb
+    else:
+        sn = np.where(np.einsum("ij,ij->i", d, nc) < 0, -1.0, 1.0)
     u = np.cos(angle) * sb[:, None] * b + np.sin(angle) * sn[:, None] * nc
     targets = p[c] + along[:, None] * t + dist[:, None] * u
     # simplex angle of each contour node with its neighbour Q moved to its target
