@@ -4,7 +4,18 @@ from __future__ import annotations
 
 import bpy
 
-from . import bridge, mesh_ops, panel, settings, solve_ops, solve_panel, solve_settings
+from . import (
+    bridge,
+    contour_ops,
+    mesh_ops,
+    panel,
+    settings,
+    solve_ops,
+    solve_panel,
+    solve_settings,
+    topology_ops,
+    topology_panel,
+)
 
 classes = (
     settings.SIMPLEX_PG_settings,
@@ -15,6 +26,9 @@ classes = (
     solve_settings.SIMPLEX_PG_solver,
     *solve_ops.classes,
     solve_panel.VIEW3D_PT_simplex_solve,  # after its parent VIEW3D_PT_simplex
+    *contour_ops.classes,
+    *topology_ops.classes,
+    topology_panel.VIEW3D_PT_simplex_topology,  # after its parent VIEW3D_PT_simplex
 )
 
 __all__ = ["bridge", "classes", "register", "unregister"]

@@ -602,3 +602,149 @@ def write_point_colors(mesh, name: str, colors, make_active: bool = True) -> Non
 def world_matrix(obj) -> np.ndarray:
     """``obj.matrix_world`` as a ``(4, 4) float64`` array."""
     return np.array(obj.matrix_world, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- topology traffic
+# (topology_ops.py, contour_ops.py: selections, every carried attribute, in-place rewrites)
+_FIELD = {"FLOAT": "value", "INT": "value", "INT8": "value", "BOOLEAN": "value",
+          "FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color"}
+_DTYPE = {"FLOAT": (np.float32, 1), "INT": (np.int32, 1), "INT8": (np.int8, 1), "BOOLEAN": (bool, 1),
+          "FLOAT_VECTOR": (np.float32, 3), "FLOAT_COLOR": (np.float32, 4)}
+
+
+@dataclass(frozen=True)
+class AttributeData:
+    """One generic attribute read by :func:`read_attributes` (values in Blender's dtype, ``(size, width)``)."""
+
+    name: str
+    domain: str
+    data_type: str
+    values: np.ndarray
+
+
+def read_selection(obj_or_mesh, domain: str) -> np.ndarray:
+    """Selection flags of ``'VERT'``, ``'EDGE'`` or ``'FACE'`` elements, ``(size,) bool``.
+
+    In edit mode the BMesh selection is flushed first (:func:`_mesh_of`).
+    """
+    mesh = _mesh_of(obj_or_mesh)
+    coll = {"VERT": mesh.vertices, "EDGE": mesh.edges, "FACE": mesh.polygons}[domain]
+    out = np.zeros(len(coll), dtype=bool)
+    if len(coll):
+        coll.foreach_get("select", out)
+    return out
+
+
+def read_attributes(mesh, domain: str, skip=()) -> tuple[list, list]:
+    """Every user attribute of one domain that a topology edit can carry.
+
+    Returns
+    -------
+    carried : list of AttributeData
+        Scalar, vector and colour attributes of the domain (``POINT`` or
+        ``FACE``), internal ones (``.name``, ``position``) and ``skip`` left out.
+    other : list of str
+        Names of user attributes of that domain whose type cannot be carried.
+    """
+    size = len(mesh.vertices) if domain == "POINT" else len(mesh.polygons)
+    carried, other = [], []
+    for attr in mesh.attributes:
+        if attr.domain != domain or attr.name.startswith(".") or attr.name == "position" or attr.name in skip:
+            continue
+        spec = _DTYPE.get(attr.data_type)
+        if spec is None:
+            other.append(attr.name)
+            continue
+        dtype, width = spec
+        buf = np.empty(size * width, dtype=dtype)
+        if size:
+            attr.data.foreach_get(_FIELD[attr.data_type], buf)
+        carried.append(AttributeData(attr.name, domain, attr.data_type, buf.reshape(size, width)))
+    return carried, other
+
+
+def user_attribute_names(mesh, domains=("EDGE", "CORNER")) -> list:
+    """Names of user (non-internal) attributes in the given domains (UV maps, face-corner colours, creases)."""
+    return [a.name for a in mesh.attributes if a.domain in domains and not a.name.startswith(".")]
+
+
+def write_attribute(mesh, name: str, domain: str, data_type: str, values) -> None:
+    """Create (or overwrite) one attribute from ``(size,)`` or ``(size, width)`` values, in Blender's dtype."""
+    dtype, width = _DTYPE[data_type]
+    size = len(mesh.vertices) if domain == "POINT" else len(mesh.polygons)
+    buf = np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+    if len(buf) != size * width:
+        raise ValueError(f"attribute {name!r} has {len(buf) // width} values; the {domain} domain has {size}")
+    old = mesh.attributes.get(name)
+    if old is not None:
+        mesh.attributes.remove(old)
+    attr = mesh.attributes.new(name, data_type, domain)
+    if size:
+        attr.data.foreach_set(_FIELD[data_type], buf)
+
+
+def read_face_ints(obj_or_mesh, name: str):
+    """An INT face attribute as ``(f,) int32``, or None if absent."""
+    mesh = _mesh_of(obj_or_mesh)
+    attr = mesh.attributes.get(name)
+    if attr is None or attr.domain != "FACE" or attr.data_type != "INT":
+        return None
+    out = np.empty(len(mesh.polygons), dtype=np.int32)
+    if len(out):
+        attr.data.foreach_get("value", out)
+    return out
+
+
+def read_vertex_groups(obj) -> tuple[list, np.ndarray]:
+    """Names of all vertex groups and their weights, ``(n, g) float64`` (0 where a vertex is not in a group).
+
+    One pass over ``vertex.groups`` (no bulk path exists: see :func:`read_vertex_group_weights`).
+    """
+    names = [g.name for g in obj.vertex_groups]
+    mesh = obj.data
+    weights = np.zeros((len(mesh.vertices), len(names)), dtype=np.float64)
+    if names:
+        triples = [(v.index, g.group, g.weight) for v in mesh.vertices for g in v.groups]
+        if triples:
+            vi, gi, w = zip(*triples)
+            weights[np.asarray(vi, dtype=np.int64), np.asarray(gi, dtype=np.int64)] = np.asarray(w)
+    return names, weights
+
+
+def write_vertex_groups(obj, names, weights) -> None:
+    """Create (or replace) vertex groups from ``(n, g)`` weights, one ``vg.add`` per distinct weight."""
+    w = np.asarray(weights, dtype=np.float64).reshape(len(obj.data.vertices), len(names))
+    for k, name in enumerate(names):
+        write_vertex_group(obj, name, w[:, k])
+
+
+def rewrite_simplex_mesh(obj, simplex: core.SimplexMesh) -> np.ndarray:
+    """Replace the object's mesh geometry in place by a simplex mesh (same Mesh data-block).
+
+    The object, its transform, its materials and the mesh's custom
+    properties stay; the geometry, every attribute and the vertex groups'
+    weights (and names) are cleared, so the caller writes back what it carries.
+    Node ``i`` becomes vertex ``i``; the non-end faces become the polygons.
+
+    Returns
+    -------
+    (g,) int32
+        The simplex face of every polygon (:func:`core.to_polygons`).
+    """
+    mesh = obj.data
+    pts, off, fv, face_ids = core.to_polygons(simplex)
+    edges, corner_edges = core.to_polygon_edges(simplex)
+    mesh.clear_geometry()
+    mesh.vertices.add(len(pts))
+    mesh.loops.add(len(fv))
+    mesh.polygons.add(len(off) - 1)
+    mesh.attributes["position"].data.foreach_set("vector", pts.astype(np.float32).ravel())
+    mesh.attributes[".corner_vert"].data.foreach_set("value", fv.astype(np.int32))
+    mesh.polygons.foreach_set("loop_start", off[:-1].astype(np.int32))
+    mesh.edges.add(len(edges))
+    mesh.attributes[".edge_verts"].data.foreach_set("value", np.asarray(edges, dtype=np.int32).ravel())
+    if ".corner_edge" not in mesh.attributes:
+        mesh.attributes.new(".corner_edge", "INT", "CORNER")
+    mesh.attributes[".corner_edge"].data.foreach_set("value", np.asarray(corner_edges, dtype=np.int32))
+    mesh.update()
+    return face_ids

@@ -34,6 +34,7 @@ from .. import core
 from ..core import fitting
 from . import bridge
 from .bake import bake_shape_keys
+from .contour_ops import contour_solver_hooks
 from .mesh_ops import poll_mesh_object
 from .solve_settings import SOLVER_ATTR
 
@@ -278,6 +279,7 @@ def build_session(context, obj, fit: bool = False) -> SolveSession:
         solver.set_phi_target("user", cons.angle_nodes, cons.angle_values)
     if len(cons.nailed):
         solver.nail(cons.nailed)
+    contour_solver_hooks(obj, simplex, solver)  # stored contours: their forces and constraints
     force = None
     if target is not None:
         force = fitting.DataForce(

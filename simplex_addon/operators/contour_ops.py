@@ -1,0 +1,547 @@
+"""Contours in Blender: stored on the mesh, edited by operators, honoured by the solver.
+
+Storage (kept in the .blend, follows topology edits through the id maps):
+
+- the mesh custom property ``simplex_contours``, an IDProperty group
+  ``name -> {"nodes": [ordered vertex indices], "constraint": "none" |
+  "curvature" | "tangent", "angle": radians, "end": bool}``; the order of the
+  nodes is the contour's, the order of the names is the order they were added;
+- a vertex group ``contour.<name>`` per contour (weight 1 on its nodes), kept
+  in sync with ``nodes`` by :func:`save_contours`: it shows the contour in
+  Blender and lets the user select it, but the property is the truth (a
+  vertex group has no order).
+
+``angle`` means: for ``curvature`` the simplex angle ``phi*`` imposed on the
+surface nodes next to the contour (C0 with that curvature); for ``tangent``
+the signed angle between the surface's tangent plane and the contour's
+normal (C1; :func:`core.tangent_constraint` with ``signed=True``). ``end`` is
+True when the contour is the boundary of an end face (a hole).
+
+:func:`contour_solver_hooks` is the one call ``object.simplex_solve`` makes
+to honour them (see :func:`install_contour_constraints`).
+"""
+
+from __future__ import annotations
+
+import math
+from contextlib import contextmanager
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
+
+from .. import core
+from ..core import contours as core_contours
+from . import bridge
+
+__all__ = [
+    "PROP_CONTOURS",
+    "GROUP_PREFIX",
+    "CONSTRAINTS",
+    "load_contours",
+    "save_contours",
+    "contour_solver_hooks",
+    "install_contour_constraints",
+    "object_mode",
+    "classes",
+]
+
+PROP_CONTOURS = "simplex_contours"  # IDProperty group on the Mesh
+GROUP_PREFIX = "contour."  # vertex group of each contour: contour.<name>
+CONSTRAINTS = ("none", "curvature", "tangent")
+CONSTRAINT_ITEMS = [
+    ("none", "None", "The contour follows its own force only"),
+    ("curvature", "Curvature", "Fix the simplex angle of the surface nodes next to the contour (C0)"),
+    ("tangent", "Tangent", "Fix the angle between the surface's tangent plane and the contour's normal (C1)"),
+]
+#: weight of the pull of a tangent constraint's surface nodes towards their targets
+TANGENT_BETA = 0.5
+#: weight of the pull of a contour towards its control curve (contours made from control points)
+CURVE_BETA = 0.3
+
+
+# =============================================================================== storage
+def load_contours(obj_or_mesh) -> dict:
+    """The stored contours: ``name -> {"nodes": (l,) int32, "constraint", "angle", "end", ...}`` in order.
+
+    Extra keys (e.g. ``"curve"``, a control curve as a flat float list) are kept.
+    """
+    mesh = getattr(obj_or_mesh, "data", obj_or_mesh)
+    group = mesh.get(PROP_CONTOURS)
+    if group is None:
+        return {}
+    raw = group.to_dict() if hasattr(group, "to_dict") else dict(group)
+    out = {}
+    for name, spec in raw.items():
+        d = dict(spec)
+        d["nodes"] = np.asarray(d.get("nodes", []), dtype=np.int32)
+        d.setdefault("constraint", "none")
+        d["angle"] = float(d.get("angle", 0.0))
+        d["end"] = bool(d.get("end", False))
+        out[name] = d
+    return out
+
+
+def contours_to_json(contours: dict) -> dict:
+    """Plain-JSON copy of a contour dict (for the transformation log's snapshots)."""
+    out = {}
+    for name, spec in contours.items():
+        d = {k: v for k, v in spec.items() if k != "nodes"}
+        d["nodes"] = [int(x) for x in np.asarray(spec["nodes"]).tolist()]
+        if "curve" in d:
+            d["curve"] = [float(x) for x in np.asarray(d["curve"]).ravel().tolist()]
+        out[name] = d
+    return out
+
+
+def save_contours(obj, contours: dict) -> None:
+    """Store the contours on the mesh and rewrite their ``contour.<name>`` vertex groups.
+
+    Groups of contours no longer present are removed; other vertex groups are left alone.
+    """
+    mesh = obj.data
+    mesh[PROP_CONTOURS] = contours_to_json(contours)
+    n = len(mesh.vertices)
+    for vg in list(obj.vertex_groups):
+        if vg.name.startswith(GROUP_PREFIX) and vg.name[len(GROUP_PREFIX):] not in contours:
+            obj.vertex_groups.remove(vg)
+    for name, spec in contours.items():
+        w = np.zeros(n)
+        w[np.asarray(spec["nodes"], dtype=np.int64)] = 1.0
+        bridge.write_vertex_group(obj, GROUP_PREFIX + name, w)
+
+
+def contour_list(contours: dict) -> list:
+    """The contours as :class:`core.Contour` objects, in order."""
+    return [core.Contour(spec["nodes"]) for spec in contours.values()]
+
+
+def validate_stored(mesh: core.SimplexMesh, contours: dict) -> None:
+    """Check every stored contour against the mesh and the ones before it.
+
+    Raises
+    ------
+    core.ContourError
+        Naming the contour.
+    """
+    seen = []
+    for name, spec in contours.items():
+        try:
+            seen.append(core.validate_contour(mesh, spec["nodes"], seen))
+        except core.ContourError as exc:
+            raise core.ContourError(f"contour {name!r}: {exc}") from None
+        if spec["constraint"] not in CONSTRAINTS:
+            raise core.ContourError(
+                f"contour {name!r}: unknown constraint {spec['constraint']!r}; expected one of {', '.join(CONSTRAINTS)}"
+            )
+
+
+def _is_end(mesh: core.SimplexMesh, nodes) -> bool:
+    f = core.enclosed_face(mesh, nodes)
+    return bool(f >= 0 and mesh.face_is_end[f])
+
+
+# =============================================================================== solver
+def install_contour_constraints(mesh: core.SimplexMesh, solver: core.Solver, contours: dict,
+                                params: core.ContourParams | None = None) -> list:
+    """Make a solver honour contours (bpy-free; the examples call it directly).
+
+    Every contour's nodes follow the contour's own force
+    (:func:`core.contour_extra_force`, ``solver.external_only``), pulled
+    towards their control curve if they have one (``spec["curve"]``).
+    ``curvature``: ``phi*`` of the surface nodes next to the contour is set to
+    ``angle`` (``set_phi_target("user", ...)``). ``tangent``: the off-contour
+    neighbour of every contour node is driven to its
+    :func:`core.tangent_constraint` target (signed angle), recomputed from
+    the current positions at every step; those neighbours follow that pull
+    only (``external_only``), so the angle is what the constraint asks.
+
+    Returns
+    -------
+    list of str
+        The names of the contours installed.
+
+    Raises
+    ------
+    core.ContourError, core.ParameterError
+        A stored contour that is no longer valid, a bad angle.
+    """
+    validate_stored(mesh, contours)
+    n = mesh.n_nodes
+    prm = params if params is not None else core.ContourParams()
+    names = []
+    for name, spec in contours.items():
+        c = core.Contour(spec["nodes"])
+        targets = None
+        if spec.get("curve") is not None and len(spec["curve"]):
+            curve = np.asarray(spec["curve"], dtype=np.float64).reshape(-1, 3)
+            targets = core.curve_targets(solver.points, c, curve)
+        solver.external_only[c.nodes] = True
+        solver.extra_forces.append(
+            core.contour_extra_force(c, n, prm, targets=targets, beta=CURVE_BETA if targets is not None else 0.0)
+        )
+        kind, angle = spec["constraint"], float(spec["angle"])
+        if kind == "curvature":
+            nodes, phi = core.curvature_constraint(mesh, c, phi=angle)
+            solver.set_phi_target("user", nodes, phi)
+        elif kind == "tangent":
+            tc = core.tangent_constraint(mesh, c, angle, points=solver.points, signed=True)  # checks the angle
+            solver.external_only[tc.surface_nodes] = True
+            solver.extra_forces.append(_tangent_force(mesh, c, angle, n))
+        names.append(name)
+    return names
+
+
+def _tangent_force(mesh, contour, angle, n):
+    def force(points, prev_points, normals):
+        tc = core.tangent_constraint(mesh, contour, angle, points=points, signed=True)
+        out = np.zeros((n, 3))
+        out[tc.surface_nodes] = TANGENT_BETA * (tc.targets - points[tc.surface_nodes])
+        return out
+
+    return force
+
+
+def contour_solver_hooks(obj, mesh: core.SimplexMesh, solver: core.Solver) -> list:
+    """The hook ``object.simplex_solve`` calls: install the object's stored contours (see above)."""
+    contours = load_contours(obj)
+    if not contours:
+        return []
+    return install_contour_constraints(mesh, solver, contours)
+
+
+def tangent_angles(mesh: core.SimplexMesh, nodes, points=None) -> np.ndarray:
+    """Measured signed tangent angle (radians) at every contour node, the quantity the tangent constraint sets."""
+    p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
+    c = np.asarray(nodes, dtype=np.int64)
+    tc = core.tangent_constraint(mesh, c, 0.0, points=p, signed=True)
+    g = core_contours.contour_geometry(p, c)
+    b = g.axis
+    t = g.tangent - np.outer(g.tangent @ b, b)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    nc = np.cross(t, b)
+    d = p[tc.surface_nodes] - p[c]
+    d = d - np.einsum("ij,ij->i", d, t)[:, None] * t
+    sb = np.where(d @ b < 0, -1.0, 1.0)
+    return np.arctan2(sb * np.einsum("ij,ij->i", d, nc), np.abs(d @ b))
+
+
+# =============================================================================== operators
+def poll_simplex_object(cls, context, edit_ok: bool = True) -> bool:
+    """An active simplex-mesh object in Object Mode (or Edit Mode when ``edit_ok``)."""
+    obj = context.active_object
+    if obj is None:
+        cls.poll_message_set("No active object: select a simplex mesh")
+        return False
+    if obj.type != "MESH":
+        cls.poll_message_set(f"Active object {obj.name!r} is a {obj.type.lower()}, not a mesh")
+        return False
+    modes = ("OBJECT", "EDIT_MESH") if edit_ok else ("OBJECT",)
+    if context.mode not in modes:
+        cls.poll_message_set("Switch to Object Mode" + (" or Edit Mode" if edit_ok else "") + " first")
+        return False
+    if not bridge.is_simplex(obj):
+        cls.poll_message_set(f"{obj.name!r} is not a simplex mesh: convert it first")
+        return False
+    return True
+
+
+@contextmanager
+def object_mode(context, obj):
+    """Run a block in Object Mode (edit-mode changes and selection flushed), back to Edit Mode after."""
+    was_edit = obj.mode == "EDIT"
+    if was_edit:
+        with context.temp_override(active_object=obj, object=obj):
+            bpy.ops.object.mode_set(mode="OBJECT")
+    try:
+        yield
+    finally:
+        if was_edit:
+            with context.temp_override(active_object=obj, object=obj):
+                bpy.ops.object.mode_set(mode="EDIT")
+
+
+def parse_nodes(text: str) -> np.ndarray:
+    """Node ids from ``"3, 17, 40"`` (the operators' ``nodes`` property, for scripts).
+
+    Raises
+    ------
+    core.ParameterError
+    """
+    parts = [p for p in text.replace(",", " ").split() if p]
+    try:
+        return np.asarray([int(p) for p in parts], dtype=np.int64)
+    except ValueError:
+        raise core.ParameterError(f"nodes must be integers separated by commas or spaces; got {text!r}") from None
+
+
+def order_loop(n_vertices: int, edges: np.ndarray) -> np.ndarray:
+    """The vertices of selected edges that form one closed loop, in loop order.
+
+    Parameters
+    ----------
+    edges : (e, 2) int
+        The selected edges.
+
+    Raises
+    ------
+    core.ContourError
+        Fewer than 3 edges, a vertex with other than two selected edges, or several loops.
+    """
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if len(e) < 3:
+        raise core.ContourError(f"select a closed edge loop: {len(e)} edges selected, at least 3 needed")
+    deg = np.bincount(e.ravel(), minlength=n_vertices)
+    bad = np.flatnonzero((deg != 0) & (deg != 2))
+    if len(bad):
+        raise core.ContourError(
+            f"the selected edges are not one closed loop: {len(bad)} vertices have {int(deg[bad[0]])} selected "
+            f"edges instead of 2 (first: vertex {int(bad[0])})"
+        )
+    # each loop vertex has two partners: walk them (a loop of l vertices, l steps)
+    half = np.concatenate([e, e[:, ::-1]])
+    half = half[np.argsort(half[:, 0], kind="stable")]
+    verts = half[0::2, 0]
+    partners = half[:, 1].reshape(-1, 2)
+    slot = np.full(n_vertices, -1, dtype=np.int64)
+    slot[verts] = np.arange(len(verts))
+    loop = [int(verts[0])]
+    prev, cur = -1, int(verts[0])
+    for _ in range(len(verts)):
+        a, b = partners[slot[cur]]
+        nxt = int(b if a == prev else a)
+        if nxt == loop[0]:
+            break
+        loop.append(nxt)
+        prev, cur = cur, nxt
+    if len(loop) != len(verts):
+        raise core.ContourError(
+            f"the selected edges form several loops: one has {len(loop)} of the {len(verts)} selected vertices"
+        )
+    return np.asarray(loop, dtype=np.int64)
+
+
+def order_by_angle(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Picked nodes ordered by angle about their centroid, in their best-fit plane."""
+    q = points[nodes] - points[nodes].mean(axis=0)
+    _, _, vt = np.linalg.svd(q, full_matrices=False)
+    ang = np.arctan2(q @ vt[1], q @ vt[0])
+    return nodes[np.argsort(ang, kind="stable")]
+
+
+SOURCE_ITEMS = [
+    ("LOOP", "Edge Loop", "The selected edges, one closed loop, in loop order"),
+    ("NODES", "Picked Nodes", "The selected vertices joined by shortest mesh paths (ordered by angle about their centre)"),
+    ("FACE", "Face Boundary", "The boundary of the one selected face"),
+]
+
+
+class OBJECT_OT_simplex_contour_add(bpy.types.Operator):
+    """Add a contour from the selected edge loop, picked nodes or face (validated)"""
+
+    bl_idname = "object.simplex_contour_add"
+    bl_label = "Add Contour"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Name", default="contour", description="Name of the contour (made unique)")
+    source: EnumProperty(name="From", items=SOURCE_ITEMS, default="LOOP")
+    nodes: StringProperty(
+        name="Nodes", default="",
+        description="Node ids instead of the selection, e.g. '3, 17, 40' (the loop in order, or the picks in order)",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context)
+
+    def execute(self, context):
+        obj = context.active_object
+        with object_mode(context, obj):
+            try:
+                simplex = bridge.read_simplex_mesh(obj)
+                contours = load_contours(obj)
+                nodes = self._nodes(obj, simplex)
+                c = core.validate_contour(simplex, nodes, contour_list(contours))
+            except core.SimplexError as exc:
+                self.report({"ERROR"}, f"Cannot add a contour to {obj.name!r}: {exc}")
+                return {"CANCELLED"}
+            name = _unique(self.name.strip() or "contour", contours)
+            contours[name] = {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": _is_end(simplex, c.nodes)}
+            save_contours(obj, contours)
+        self.report({"INFO"}, f"{obj.name}: contour {name!r} of {len(c)} nodes")
+        return {"FINISHED"}
+
+    def _nodes(self, obj, simplex):
+        given = parse_nodes(self.nodes) if self.nodes.strip() else None
+        if self.source == "NODES":
+            picks = given
+            if picks is None:
+                picks = np.flatnonzero(bridge.read_selection(obj, "VERT"))
+                if len(picks) < 2:
+                    raise core.ContourError(f"select at least 2 nodes to join; {len(picks)} selected")
+                picks = order_by_angle(simplex.points, picks)
+            return core.contour_from_nodes(simplex, picks).nodes
+        if self.source == "FACE":
+            sel = np.flatnonzero(bridge.read_selection(obj, "FACE"))
+            if len(sel) != 1:
+                raise core.ContourError(f"select exactly one face; {len(sel)} selected")
+            f = int(sel[0])
+            return simplex.face_vertices[simplex.face_offsets[f]:simplex.face_offsets[f + 1]]
+        if given is not None:
+            return core.contour_from_loop(simplex, given).nodes
+        edges = bridge.read_mesh_arrays(obj).edges[bridge.read_selection(obj, "EDGE")]
+        return order_loop(simplex.n_nodes, edges)
+
+
+def _unique(name, contours):
+    if name not in contours:
+        return name
+    k = 1
+    while f"{name}.{k:03d}" in contours:
+        k += 1
+    return f"{name}.{k:03d}"
+
+
+def _need_contour(contours, name):
+    if name not in contours:
+        have = ", ".join(repr(k) for k in contours) or "none"
+        raise core.ContourError(f"no contour named {name!r} (contours: {have})")
+    return contours[name]
+
+
+class OBJECT_OT_simplex_contour_remove(bpy.types.Operator):
+    """Remove a contour (and its vertex group)"""
+
+    bl_idname = "object.simplex_contour_remove"
+    bl_label = "Remove Contour"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Contour", default="")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context, edit_ok=False)
+
+    def execute(self, context):
+        obj = context.active_object
+        contours = load_contours(obj)
+        try:
+            _need_contour(contours, self.name)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot remove: {exc}")
+            return {"CANCELLED"}
+        del contours[self.name]
+        save_contours(obj, contours)
+        self.report({"INFO"}, f"{obj.name}: contour {self.name!r} removed")
+        return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
+    """Set a contour's boundary condition for the solver: none, curvature (C0) or tangent (C1)"""
+
+    bl_idname = "object.simplex_contour_set_constraint"
+    bl_label = "Set Contour Constraint"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Contour", default="")
+    constraint: EnumProperty(name="Constraint", items=CONSTRAINT_ITEMS, default="curvature")
+    angle: FloatProperty(
+        name="Angle", default=0.0, min=-math.pi / 2, max=math.pi / 2, subtype="ANGLE",
+        description="Curvature: the simplex angle of the surface next to the contour; tangent: the signed "
+        "angle of the surface's tangent plane from the contour's normal (positive: opens along the normal)",
+    )
+    use_current: BoolProperty(
+        name="Use Current", default=False,
+        description="Curvature: take the mean simplex angle the surface next to the contour has now",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context, edit_ok=False)
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            contours = load_contours(obj)
+            spec = _need_contour(contours, self.name)
+            angle = float(self.angle)
+            simplex = bridge.read_simplex_mesh(obj)
+            c = core.validate_contour(simplex, spec["nodes"])
+            if self.constraint == "curvature" and self.use_current:
+                _, phi = core.curvature_constraint(simplex, c)
+                angle = float(phi.mean())
+            if self.constraint == "tangent":
+                core.tangent_constraint(simplex, c, angle, signed=True)  # the core checks node and angle
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot constrain contour {self.name!r}: {exc}")
+            return {"CANCELLED"}
+        spec["constraint"] = self.constraint
+        spec["angle"] = angle
+        save_contours(obj, contours)
+        self.report({"INFO"}, f"{obj.name}: contour {self.name!r} {self.constraint} {math.degrees(angle):.2f} deg")
+        return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_contour_move(bpy.types.Operator):
+    """Move a contour as a whole (translate, rotate about its centre); the surface follows in a later solve"""
+
+    bl_idname = "object.simplex_contour_move"
+    bl_label = "Move Contour"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Contour", default="")
+    translation: FloatVectorProperty(name="Translate", size=3, default=(0.0, 0.0, 0.0), subtype="TRANSLATION")
+    axis: FloatVectorProperty(name="Axis", size=3, default=(0.0, 0.0, 1.0), subtype="DIRECTION")
+    angle: FloatProperty(name="Angle", default=0.0, subtype="ANGLE")
+    follow_steps: IntProperty(
+        name="Follow Steps", default=0, min=0, soft_max=2000,
+        description="Then solve this many steps with the moved contour held (0: leave it to a later Solve)",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context, edit_ok=False)
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            contours = load_contours(obj)
+            spec = _need_contour(contours, self.name)
+            simplex = bridge.read_simplex_mesh(obj)
+            c = core.validate_contour(simplex, spec["nodes"])
+            R = None
+            if self.angle:
+                if np.linalg.norm(self.axis) == 0:
+                    raise core.ParameterError("the rotation axis is the zero vector")
+                R = core.rotation_matrix(np.asarray(self.axis), float(self.angle))
+            disp = core.rigid_motion(simplex.points, c, rotation=R, translation=np.asarray(self.translation))
+            points = simplex.points.copy()
+            points[c.nodes] += disp
+            if self.follow_steps:
+                points = self._follow(obj, simplex, points, c, contours)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot move contour {self.name!r}: {exc}")
+            return {"CANCELLED"}
+        bridge.write_positions(obj, points)
+        self.report({"INFO"}, f"{obj.name}: contour {self.name!r} moved")
+        return {"FINISHED"}
+
+    def _follow(self, obj, simplex, points, c, contours):
+        """A solve from the moved state with the object's settings; the moved contour is nailed."""
+        from .solve_ops import solver_params
+        from .solve_settings import SOLVER_ATTR
+
+        moved = core.SimplexMesh(points, simplex.neighbors, simplex.corner_faces, simplex.face_is_end)
+        solver = core.Solver(moved, solver_params(getattr(obj, SOLVER_ATTR)))
+        install_contour_constraints(moved, solver, contours)
+        solver.nail(c.nodes)
+        solver.step(int(self.follow_steps))
+        return solver.points
+
+
+classes = (
+    OBJECT_OT_simplex_contour_add,
+    OBJECT_OT_simplex_contour_remove,
+    OBJECT_OT_simplex_contour_set_constraint,
+    OBJECT_OT_simplex_contour_move,
+)

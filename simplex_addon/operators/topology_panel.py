@@ -1,0 +1,100 @@
+"""The "Topology" sub-panel of the Simplex sidebar tab: contours, topology operators, the log."""
+
+from __future__ import annotations
+
+import math
+
+import bpy
+
+from . import bridge
+from .contour_ops import (
+    OBJECT_OT_simplex_contour_add,
+    OBJECT_OT_simplex_contour_move,
+    OBJECT_OT_simplex_contour_remove,
+    OBJECT_OT_simplex_contour_set_constraint,
+    load_contours,
+)
+from .topology_ops import (
+    OBJECT_OT_simplex_adapt,
+    OBJECT_OT_simplex_coarsen,
+    OBJECT_OT_simplex_connect,
+    OBJECT_OT_simplex_cut,
+    OBJECT_OT_simplex_log_clear,
+    OBJECT_OT_simplex_log_replay,
+    OBJECT_OT_simplex_log_undo,
+    OBJECT_OT_simplex_refine,
+    log_groups,
+)
+
+#: at most this many log entries are listed (the newest)
+LOG_LINES = 8
+
+
+def contour_rows(obj) -> list:
+    """``(name, nodes, constraint, angle in degrees, end)`` per stored contour: what the panel lists."""
+    return [(name, len(spec["nodes"]), spec["constraint"], math.degrees(spec["angle"]), spec["end"])
+            for name, spec in load_contours(obj).items()]
+
+
+class VIEW3D_PT_simplex_topology(bpy.types.Panel):
+    """Contours, topology operators (T3-T6, adaptive resolution) and the transformation log."""
+
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Simplex"
+    bl_label = "Topology"
+    bl_parent_id = "VIEW3D_PT_simplex"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == "MESH"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        if not bridge.is_simplex(obj):
+            layout.label(text="Not a simplex mesh: convert it first", icon="INFO")
+            return
+        # contours: a plain column (a stored dict, not a collection property: no UIList)
+        box = layout.box()
+        box.label(text="Contours", icon="CURVE_BEZCIRCLE")
+        rows = contour_rows(obj)
+        if not rows:
+            box.label(text="none")
+        for name, n, kind, deg, end in rows:
+            row = box.row(align=True)
+            row.label(text=f"{name} ({n}{', end' if end else ''})")
+            row.label(text=kind if kind == "none" else f"{kind} {deg:.1f}\u00b0")
+            op = row.operator(OBJECT_OT_simplex_contour_set_constraint.bl_idname, text="", icon="CON_ROTLIMIT")
+            op.name = name
+            op = row.operator(OBJECT_OT_simplex_cut.bl_idname, text="", icon="SCULPTMODE_HLT")
+            op.contour = name
+            op = row.operator(OBJECT_OT_simplex_contour_move.bl_idname, text="", icon="ORIENTATION_GLOBAL")
+            op.name = name
+            op = row.operator(OBJECT_OT_simplex_contour_remove.bl_idname, text="", icon="X")
+            op.name = name
+        row = box.row(align=True)
+        row.operator(OBJECT_OT_simplex_contour_add.bl_idname, text="Loop").source = "LOOP"
+        row.operator(OBJECT_OT_simplex_contour_add.bl_idname, text="Nodes").source = "NODES"
+        row.operator(OBJECT_OT_simplex_contour_add.bl_idname, text="Face").source = "FACE"
+
+        box = layout.box()
+        box.label(text="Operators (selected faces)", icon="MOD_TRIANGULATE")
+        row = box.row(align=True)
+        row.operator(OBJECT_OT_simplex_refine.bl_idname, text="Refine")
+        row.operator(OBJECT_OT_simplex_coarsen.bl_idname, text="Coarsen")
+        row = box.row(align=True)
+        row.operator(OBJECT_OT_simplex_connect.bl_idname, text="Connect")
+        row.operator(OBJECT_OT_simplex_adapt.bl_idname, text="Adapt")
+
+        box = layout.box()
+        groups = log_groups(obj)
+        box.label(text=f"Log: {len(groups)} steps", icon="TEXT")
+        for label in groups[-LOG_LINES:]:
+            box.label(text=label)
+        row = box.row(align=True)
+        row.operator(OBJECT_OT_simplex_log_undo.bl_idname, text="Undo Step", icon="LOOP_BACK")
+        row.operator(OBJECT_OT_simplex_log_replay.bl_idname, text="Replay", icon="PLAY")
+        row.operator(OBJECT_OT_simplex_log_clear.bl_idname, text="", icon="TRASH")
