@@ -111,6 +111,28 @@ def _end_keys(mesh: core.SimplexMesh):
     return keys, ends
 
 
+def check_log_fresh(obj) -> dict:
+    """The object's log, checked against the mesh's signature (before the mesh is even read).
+
+    Raises
+    ------
+    LogError
+        No log, or the mesh was edited by other means since its last logged step.
+    """
+    doc = load_log(obj)
+    if not doc or not doc["groups"]:
+        raise LogError(f"{obj.name!r} has no logged topology steps")
+    sig = tuple(int(x) for x in doc.get("signature", ()))
+    now = bridge.mesh_signature(obj.data)
+    if sig != now:
+        raise LogError(
+            f"{obj.name!r} was edited since its last logged operation (the log expects {sig[0] if sig else '?'} "
+            f"vertices and {sig[2] if sig else '?'} faces, the mesh has {now[0]} and {now[2]}): its log of "
+            f"{len(doc['groups'])} steps no longer applies"
+        )
+    return doc
+
+
 class EditorState:
     """Editor ids of a Blender simplex mesh: from its log, or fresh (its own indices)."""
 
@@ -151,13 +173,7 @@ def editor_state(obj, simplex, strict: bool) -> EditorState:
         doc = load_log(mesh)
         if doc is None or not doc["groups"]:
             return fresh
-        sig = tuple(int(x) for x in doc.get("signature", ()))
-        if sig != bridge.mesh_signature(mesh):
-            raise LogError(
-                f"{obj.name!r} was edited since its last logged operation (the log expects "
-                f"{sig[0] if sig else '?'} vertices, the mesh has {len(mesh.vertices)}): its log of "
-                f"{len(doc['groups'])} steps no longer applies"
-            )
+        check_log_fresh(obj)
         node_ids = bridge.read_point_attribute(mesh, ATTR_NODE_ID)
         poly_ids = bridge.read_face_ints(mesh, ATTR_FACE_ID)
         if node_ids is None or poly_ids is None:
@@ -643,6 +659,7 @@ class OBJECT_OT_simplex_log_undo(bpy.types.Operator):
     def execute(self, context):
         obj = context.active_object
         try:
+            check_log_fresh(obj)
             simplex = bridge.read_simplex_mesh(obj)
             state = editor_state(obj, simplex, strict=True)
             doc = state.doc
@@ -686,7 +703,7 @@ class OBJECT_OT_simplex_log_replay(bpy.types.Operator):
     def execute(self, context):
         src = context.active_object
         try:
-            doc = load_log(src)
+            doc = check_log_fresh(src)
             ops = []
             for g in doc["groups"]:
                 ops.extend(core.Transformation.from_json(json.dumps(g["transformation"])).operations)
