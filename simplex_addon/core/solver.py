@@ -26,7 +26,10 @@ plugged in through :attr:`Solver.extra_forces` (the data force of
 
 The hot path works on structure-of-arrays ``(3, n)`` buffers allocated once,
 computes the local geometry inline from scalar Gram products (no general
-:class:`~.geometry.LocalGeometry`), and never loops over nodes in Python.
+:class:`~.geometry.LocalGeometry`, no circumcentre), and never loops over
+nodes in Python. Without continuity nodes and extra forces both passes run on
+each block in turn. ``tests/core/test_solver_equivalence.py`` holds the step
+to the pre-optimisation one (``tests/core/solver_reference.py``) at round-off.
 """
 
 from __future__ import annotations
@@ -336,10 +339,12 @@ class Solver:
         Shape memory; defaults to the initial shape (:func:`capture_rest_shape`),
         captured lazily the first time a ``"rest"`` target is used.
     chunk : int
-        Nodes processed per block in the hot path. The ~150 vectorised passes
-        of a step run on block-sized buffers that stay in the CPU cache; only
-        the gather, a dozen per-node results and the update touch whole
-        arrays. 16384 measured best on the 2 MiB-L2 machine of the benchmarks.
+        Nodes processed per block in the hot path. The ~130 vectorised passes
+        of a step run on block-sized buffers (~28 doubles per node, 3.5 MiB
+        at 16384) that stay in the CPU cache; only the gather, ten per-node
+        results and the update touch whole arrays. 8192 and 16384 measured
+        the same on the 2 MiB-L2-per-core machine of the benchmarks (4096:
+        +15%, the per-call overhead of ~130 ufunc calls per block; 32768: +7%).
 
     Attributes
     ----------
@@ -408,12 +413,14 @@ class Solver:
         e = np.empty
         # chunk workspace: small enough to stay in cache between the ~150 passes
         self._wG = e((3, 3 * c))
-        self._wv = {k: e((3, c)) for k in ("a", "b", "q", "w", "t")}
-        self._ws = {k: e(c) for k in "aa bb ab ww qa qb qw e2 e3 c2 c3 u2 u3 d2 y x s1 s2 s3 s4".split()}
-        # per-node values carried from the geometry pass to the update pass
+        self._wv = {k: e((3, c)) for k in ("w", "t")}
+        self._ws = {k: e(c) for k in "aa bb ab ww qa qb qw e2 e3 x s1 s2 s3".split()}
+        # per-node values carried from the geometry pass to the update pass (as few as
+        # possible: they are the step's main-memory traffic; r and the height limit are
+        # recomputed from r^2 and l^2 in pass 2)
         self._Ft, self._N = e((3, n)), e((3, n))
-        self._h, self._r, self._r2, self._ds2 = e(n), e(n), e(n), e(n)
-        self._hlim, self._l2, self._H = e(n), e(n), e(n)
+        self._h, self._r2, self._ds2 = e(n), e(n), e(n)
+        self._l2, self._H = e(n), e(n)
         self._E = None
 
     def _check_rest(self, rest: RestShape):
@@ -649,6 +656,9 @@ class Solver:
             e2[m] = rest.eps[m, 1]
             e3[m] = rest.eps[m, 2]
         self._e2_static, self._e3_static = e2, e3
+        # d*^2 = r^2 + ka |a|^2 + kb |b|^2 + kab a.b (see _geometry); even eps*: r^2 - l^2 / 3
+        self._eps_uniform_even = not (ek == _EPS_REST).any()
+        self._dk = None if self._eps_uniform_even else (e2 * (e2 - 1.0), e3 * (e3 - 1.0), 2.0 * e2 * e3)
         # Remembered eps* may be negative (a foot outside its triangle). The tangential
         # operator then has row sums kappa = sum |eps*_j| > 1 and the explicit scheme can
         # diverge (Gershgorin: |lambda| <= 1 + kappa). Dividing alpha_t by kappa keeps
@@ -664,6 +674,11 @@ class Solver:
             self._cl_cur.append(np.flatnonzero(cur[lo:hi]))
             self._cl_static.append(np.flatnonzero(~cont[lo:hi]) if self._has_cont else None)
             self._cl_cont.append(np.flatnonzero(cont[lo:hi]))
+        # phi* means over the continuity nodes' rows only (rest and user nodes need none)
+        self._A_rows = self._cont_idx = None
+        if self._has_cont and not self._cont_all:
+            self._cont_idx = np.flatnonzero(cont)
+            self._A_rows = self._A[self._cont_idx]
         self._nail_idx = np.flatnonzero(self._nailed)
         self._dirty = False
 
@@ -672,10 +687,18 @@ class Solver:
         """Pass 1 on chunk ``ci``: inline local geometry, tangential force, curvature.
 
         Fills ``_Ft`` (alpha_t-weighted tangential force), ``_N`` (unit
-        normals), ``_h``, ``_r``, ``_r2``, ``_ds2`` (d*^2, clamped),
-        ``_hlim``, ``_l2`` and ``_H`` (mean curvature
-        or angle, for the continuity means) for the chunk's nodes.
-        Returns the number of degenerate nodes.
+        normals), ``_h``, ``_r2``, ``_ds2`` (d*^2, clamped), ``_l2`` and
+        ``_H`` (mean curvature or angle, for the continuity means) for the
+        chunk's nodes. Returns the number of degenerate nodes.
+
+        Every quantity comes from the Gram products of ``a = P2 - P1``,
+        ``b = P3 - P1``, ``q = P - P1`` and ``w = a x b``. The circumcentre
+        ``C`` is never formed: it projects onto the midpoints of the chords,
+        ``(C - P1).a = |a|^2 / 2`` and ``(C - P1).b = |b|^2 / 2``, so every
+        product with ``C - P1`` of a vector ``u a + v b`` of the plane is
+        ``(u |a|^2 + v |b|^2) / 2``. That gives ``r^2 - d^2 - h^2 =
+        r^2 - |P - C|^2`` (Pythagoras) and ``d*^2`` as a quadratic form in
+        the Gram products.
         """
         lo, hi = self._chunks[ci]
         c = hi - lo
@@ -684,12 +707,15 @@ class Solver:
         mul, add, sub, ein = np.multiply, np.add, np.subtract, np.einsum
         v, s = self._wv, self._ws
         G = self._wG[:, : 3 * c]
-        a, b, q, w, t = (v[k][:, :c] for k in ("a", "b", "q", "w", "t"))
+        w, t = v["w"][:, :c], v["t"][:, :c]
         aa, bb, ab, ww, qa, qb, qw = (s[k][:c] for k in ("aa", "bb", "ab", "ww", "qa", "qb", "qw"))
-        e2, e3, c2, c3, u2, u3, d2 = (s[k][:c] for k in ("e2", "e3", "c2", "c3", "u2", "u3", "d2"))
-        y, x, s1, s2, s3, s4 = (s[k][:c] for k in ("y", "x", "s1", "s2", "s3", "s4"))
-        np.take(X, self._chunk_gather[ci], axis=1, out=G)  # the three neighbours of every node
+        e2, e3, x, s1, s2, s3 = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
+        g = self._chunk_gather[ci]
+        for k in range(3):  # the three neighbours of every node (1-D takes: faster than axis=1)
+            np.take(X[k], g, out=G[k])
         P1, P2, P3 = G[:, :c], G[:, c : 2 * c], G[:, 2 * c :]
+        # a, b, q overwrite P2, P3, P1 (a small workspace stays in cache)
+        a, b, q = P2, P3, P1
         sub(P2, P1, out=a)
         sub(P3, P1, out=b)
         sub(X[:, lo:hi], P1, out=q)
@@ -710,7 +736,7 @@ class Solver:
         deg = np.flatnonzero(np.less_equal(ww, s2))
         if len(deg):
             ww[deg] = 1.0  # finite placeholder; these nodes are overwritten below
-        inv_ww = np.divide(1.0, ww, out=s4)
+        inv_ww = np.divide(1.0, ww, out=s3)
         l2 = self._l2[lo:hi]
         # local edge length^2: mean of |a|^2, |b|^2, |a - b|^2
         add(aa, bb, out=s2); sub(s2, ab, out=l2); mul(l2, 2.0 / 3.0, out=l2)
@@ -718,71 +744,76 @@ class Solver:
         r2 = self._r2[lo:hi]
         sub(s2, ab, out=s2); sub(s2, ab, out=s2)  # |a - b|^2
         mul(s1, s2, out=r2); mul(r2, inv_ww, out=r2); mul(r2, 0.25, out=r2)
-        # barycentric coordinates of the foot (e2, e3) and of the circumcentre (c2, c3)
-        mul(bb, qa, out=e2); mul(ab, qb, out=s2); sub(e2, s2, out=e2); mul(e2, inv_ww, out=e2)
-        mul(aa, qb, out=e3); mul(ab, qa, out=s2); sub(e3, s2, out=e3); mul(e3, inv_ww, out=e3)
-        sub(aa, ab, out=c2); mul(c2, bb, out=c2); mul(c2, inv_ww, out=c2); mul(c2, 0.5, out=c2)
-        sub(bb, ab, out=c3); mul(c3, aa, out=c3); mul(c3, inv_ww, out=c3); mul(c3, 0.5, out=c3)
-        inv_wn = np.sqrt(inv_ww, out=s3)
+        inv_wn = np.sqrt(inv_ww, out=s2)
         h = mul(qw, inv_wn, out=self._h[lo:hi])  # signed height (P - P1).n
-        r = np.sqrt(r2, out=self._r[lo:hi])
         mul(w, inv_wn, out=self._N[:, lo:hi])
-
-        def dist2(u2, u3, out):
-            # |u2 a + u3 b|^2 from the Gram products
-            mul(u2, u2, out=out); mul(out, aa, out=out)
-            mul(u3, u3, out=s1); mul(s1, bb, out=s1); add(out, s1, out=out)
-            mul(u2, u3, out=s1); mul(s1, ab, out=s1); add(out, s1, out=out); add(out, s1, out=out)
-            return out
-
+        cl = self._cl_cur[ci]
+        if self._has_cont or len(cl):
+            # x = (r^2 - d^2 - h^2) / 2 = (r^2 - |P - C|^2) / 2 = (P - P1).(C - P1) - |P - P1|^2 / 2,
+            # with (P - P1).(C - P1) = (F - P1).(C - P1) = (e2 |a|^2 + e3 |b|^2) / 2 and the foot's
+            # barycentric e2 = (|b|^2 q.a - a.b q.b) / |w|^2, e3 = (|a|^2 q.b - a.b q.a) / |w|^2:
+            # 2 x = (|a|^2 |b|^2 (q.a + q.b) - a.b (|a|^2 q.b + |b|^2 q.a)) / |w|^2 - |q|^2
+            add(qa, qb, out=x); mul(x, s1, out=x)
+            mul(aa, qb, out=s1); mul(bb, qa, out=e2); add(s1, e2, out=s1); mul(s1, ab, out=s1)
+            sub(x, s1, out=x); mul(x, inv_ww, out=x)
+            ein("ij,ij->j", q, q, out=s1)
+            sub(x, s1, out=x); mul(x, 0.5, out=x)
         if self._has_cont:
-            sub(e2, c2, out=u2)
-            sub(e3, c3, out=u3)
-            dist2(u2, u3, d2)
-            # phi = atan2(2 r h, r^2 - d^2 - h^2) (SIMPLEX_MATH.md 2)
-            mul(h, h, out=s1); sub(r2, d2, out=x); sub(x, s1, out=x)
-            mul(r, h, out=y); mul(y, 2.0, out=y)
             Hc = self._H[lo:hi]
             if p.continuity == "curvature":
-                # H = sin(phi) / r = 2 h / sqrt((2 r h)^2 + (r^2 - d^2 - h^2)^2)
-                mul(y, y, out=s1); mul(x, x, out=s2); add(s1, s2, out=s1); np.sqrt(s1, out=s1)
-                np.divide(h, s1, out=Hc); mul(Hc, 2.0, out=Hc)
+                # H = sin(phi) / r = 2 h / sqrt((2 r h)^2 + (2 x)^2) = h / sqrt(r^2 h^2 + x^2)
+                mul(h, h, out=s1); mul(s1, r2, out=s1); mul(x, x, out=e2); add(s1, e2, out=s1)
+                np.sqrt(s1, out=s1)
+                np.divide(h, s1, out=Hc)
             else:
-                np.arctan2(y, x, out=Hc)
+                # phi = atan2(2 r h, r^2 - d^2 - h^2) (SIMPLEX_MATH.md 2), both halved
+                np.sqrt(r2, out=s1); mul(s1, h, out=s1)
+                np.arctan2(s1, x, out=Hc)
             if len(deg):
                 Hc[deg] = 0.0  # keep the neighbours' means clean
-        # target foot: eps* -> d* = |sum eps*_j P_j - C|
-        sub(self._e2_static[lo:hi], c2, out=u2)
-        sub(self._e3_static[lo:hi], c3, out=u3)
-        cl = self._cl_cur[ci]
+        # target foot T* = P1 + e2* a + e3* b: d*^2 = |T* - C|^2
+        #   = r^2 + (e2*^2 - e2*) |a|^2 + (e3*^2 - e3*) |b|^2 + 2 e2* e3* a.b
+        # (even eps*: d*^2 = r^2 - l^2 / 3)
+        ds2 = self._ds2[lo:hi]
+        if self._eps_uniform_even:
+            mul(l2, 1.0 / 3.0, out=s1); sub(r2, s1, out=ds2)
+        else:
+            ka, kb, kab = self._dk[0][lo:hi], self._dk[1][lo:hi], self._dk[2][lo:hi]
+            mul(ka, aa, out=ds2); add(ds2, r2, out=ds2)
+            mul(kb, bb, out=s1); add(ds2, s1, out=ds2)
+            mul(kab, ab, out=s1); add(ds2, s1, out=ds2)
         if len(cl):
-            u2[cl] = e2[cl] - c2[cl]
-            u3[cl] = e3[cl] - c3[cl]
-        ds2 = dist2(u2, u3, self._ds2[lo:hi])
+            # eps* = eps ("current"): d* = d = |F - C|, d^2 = r^2 - h^2 - 2 x
+            ds2[cl] = r2[cl] - h[cl] * h[cl] - 2.0 * x[cl]
         # d* < r (1 - D_MARGIN): L is single-valued only inside the circumcircle
         mul(r2, (1.0 - D_MARGIN) ** 2, out=s1)
         np.minimum(ds2, s1, out=ds2)
-        # F_t = alpha_t ((e2* - e2) a + (e3* - e3) b) = alpha_t (T* - F)
-        at = p.alpha_tangent if self._at is None else self._at[lo:hi]
-        sub(u2, e2, out=u2); add(u2, c2, out=u2); mul(u2, at, out=u2)
-        sub(u3, e3, out=u3); add(u3, c3, out=u3); mul(u3, at, out=u3)
+        # _Ft = alpha_t (T* - P). The tangential force alpha_t (T* - F) = _Ft + alpha_t h n
+        # (F = P - h n) is completed in pass 2, where it joins the normal term.
         Ft = self._Ft[:, lo:hi]
-        mul(a, u2, out=Ft)
-        mul(b, u3, out=t); add(Ft, t, out=Ft)
-        # |L| <= height_limit * local edge length (near-collinear neighbours: r -> inf)
-        hl = np.sqrt(l2, out=self._hlim[lo:hi])
-        mul(hl, p.height_limit, out=hl)
+        if self._eps_uniform_even:
+            at = p.alpha_tangent  # (per-node weights only come with remembered eps*)
+            add(a, b, out=t); mul(t, at / 3.0, out=t)  # T* - P1 = (a + b) / 3
+            mul(q, at, out=Ft); sub(t, Ft, out=Ft)
+        else:
+            at = p.alpha_tangent if self._at is None else self._at[lo:hi]
+            mul(a, self._e2_static[lo:hi], out=t); mul(b, self._e3_static[lo:hi], out=Ft)
+            add(Ft, t, out=Ft); sub(Ft, q, out=Ft); mul(Ft, at, out=Ft)
+        if len(cl):
+            # no tangential motion: T* = F, alpha_t (T* - P) = -alpha_t h n
+            atc = at if np.ndim(at) == 0 else at[cl]
+            Ft[:, cl] = -(atc * h[cl]) * self._N[:, lo:hi][:, cl]
         if len(deg):
             # no normal, no circumcircle: plain Laplacian pull to the neighbours' centroid
+            # (N = 0 makes the normal and the h n terms vanish in pass 2)
             gi = deg + lo
-            cen = (P1[:, deg] + P2[:, deg] + P3[:, deg]) / 3.0
+            nbd = self.neighbors[gi]  # (P1, P2, P3 were overwritten by a, b, q)
+            cen = (X[:, nbd[:, 0]] + X[:, nbd[:, 1]] + X[:, nbd[:, 2]]) / 3.0
             self._Ft[:, gi] = p.alpha_tangent * (cen - X[:, gi])
             self._N[:, gi] = 0.0
             self._h[gi] = 0.0
-            self._r[gi] = 1.0
             self._r2[gi] = 1.0
             self._ds2[gi] = 0.0
-            self._hlim[gi] = 0.0
         return len(deg)
 
     def _advance(self, ci: int, hs, out_force=None):
@@ -795,55 +826,63 @@ class Solver:
         p = self.params
         mul, add, sub = np.multiply, np.add, np.subtract
         s, v = self._ws, self._wv
-        sn, cs, den, L, m2 = (s[k][:c] for k in ("e2", "e3", "c2", "c3", "u2"))
-        F, D = v["a"][:, :c], v["b"][:, :c]
-        r, r2, ds2, h = self._r[lo:hi], self._r2[lo:hi], self._ds2[lo:hi], self._h[lo:hi]
+        sn, cs, den, L, m2, r = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
+        F, D = self._wG[:, :c], self._wG[:, c : 2 * c]
+        r2, ds2, h = self._r2[lo:hi], self._ds2[lo:hi], self._h[lo:hi]
+        np.sqrt(r2, out=r)
         # phi* as (sin phi*, cos phi*)
         if self._has_cont:
+            hsc = hs[lo:hi]
             if p.continuity == "curvature":
                 # sin(phi*) = r H*, cos(phi*) >= 0: the smooth surface through the
                 # neighbours. (Keeping the sign of the current cos(phi) lets a folded node,
                 # past its local sphere's equator, keep demanding a spike: measured, it
                 # inflated a noisy mesh without bound.)
-                mul(hs[lo:hi], r, out=sn)
+                mul(hsc, r, out=sn)
                 np.clip(sn, -1.0, 1.0, out=sn)
                 mul(sn, sn, out=cs); sub(1.0, cs, out=cs); np.sqrt(cs, out=cs)
             else:
                 lim = np.pi - PHI_MARGIN
-                np.clip(hs[lo:hi], -lim, lim, out=den)
+                np.clip(hsc, -lim, lim, out=den)
                 np.sin(den, out=sn)
                 np.cos(den, out=cs)
             sl = self._cl_static[ci]
             if len(sl):
                 sn[sl] = self._sin_static[lo:hi][sl]
                 cs[sl] = self._cos_static[lo:hi][sl]
+            mul(cs, r, out=cs)
         else:
-            np.copyto(sn, self._sin_static[lo:hi])
-            np.copyto(cs, self._cos_static[lo:hi])
-        # L(r, d*, phi*) = (r^2 - d*^2) sin / (r cos + sqrt(r^2 - d*^2 sin^2))
-        mul(cs, r, out=cs)
+            sn = self._sin_static[lo:hi]  # read only
+            mul(self._cos_static[lo:hi], r, out=cs)
+        # L(r, d*, phi*) = (r^2 - d*^2) sin / (r cos + sqrt(r^2 - d*^2 sin^2)); cs = r cos here.
+        # The root's argument is >= r^2 - d*^2 > 0 (d* clamped below r, |sin| <= 1): no clamp.
         mul(sn, sn, out=den); mul(den, ds2, out=den); sub(r2, den, out=den)
-        np.maximum(den, 0.0, out=den); np.sqrt(den, out=den); add(den, cs, out=den)
+        np.sqrt(den, out=den); add(den, cs, out=den)
         sub(r2, ds2, out=L); mul(L, sn, out=L)
         np.divide(L, den, out=L)
-        hl = self._hlim[lo:hi]
+        # |L| <= height_limit * local edge length (near-collinear neighbours: r -> inf)
+        hl = np.sqrt(self._l2[lo:hi], out=r)
+        mul(hl, p.height_limit, out=hl)
         np.minimum(L, hl, out=L); np.negative(hl, out=cs); np.maximum(L, cs, out=L)
-        # F_int = F_t + alpha_n (L - h) n
+        # F_int = alpha_t (T* - F) + alpha_n (L - h) n = _Ft + (alpha_t h + alpha_n (L - h)) n
         sub(L, h, out=L); mul(L, p.alpha_normal, out=L)
+        at = p.alpha_tangent if self._at is None else self._at[lo:hi]
+        mul(h, at, out=den); add(L, den, out=L)
         mul(self._N[:, lo:hi], L, out=F)
         add(F, self._Ft[:, lo:hi], out=F)
         if self._eo_idx is not None:
             eo = self._eo_local[ci]
             if len(eo):
                 F[:, eo] = 0.0
-        if not np.isfinite(F).all():
+        e_sum = float(np.einsum("ij,ij->", F, F))
+        if not np.isfinite(e_sum):
             # last-resort guard: a node whose geometry under- or overflowed (e.g. a mesh
             # collapsed to a point at float resolution) gets no internal force this step
             F[~np.isfinite(F)] = 0.0
+            e_sum = float(np.einsum("ij,ij->", F, F))
         if out_force is not None:
             out_force[:, lo:hi] = F
             return 0.0, 0.0, 0.0, 0
-        e_sum = float(np.einsum("ij,ij->", F, F))
         X, Xp = self._X[:, lo:hi], self._Xp[:, lo:hi]
         # P(t+1) - P(t) = (1 - gamma)(P(t) - P(t-1)) + F_int + F_ext (SIMPLEX_MATH.md 3)
         sub(X, Xp, out=D)
@@ -870,7 +909,7 @@ class Solver:
         add(X, D, out=Xp)  # P(t+1) overwrites P(t-1)
         return e_sum, float(m2.sum()), float(m2.max()), n_clamped
 
-    def _forces_setup(self):
+    def _forces_setup(self, geometry: bool = True):
         self._prepare()
         eo = self.external_only
         if eo.any():
@@ -878,18 +917,45 @@ class Solver:
             self._eo_local = [np.flatnonzero(eo[lo:hi]) for lo, hi in self._chunks]
         else:
             self._eo_idx = None
+        if not geometry:
+            return 0, None
         n_deg = 0
         for ci in range(len(self._chunks)):
             n_deg += self._geometry(ci)
-        hs = self._A @ self._H if self._has_cont else None
-        return n_deg, hs
+        return n_deg, self._phi_means()
+
+    def _phi_means(self):
+        """(n,) means of ``_H`` for the continuity nodes (0 elsewhere), or None."""
+        if not self._has_cont:
+            return None
+        if self._A_rows is None:
+            return self._A @ self._H
+        hs = np.zeros(self.n)
+        hs[self._cont_idx] = self._A_rows @ self._H
+        return hs
 
     def _one_step(self) -> StepInfo:
         p = self.params
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            n_deg, hs = self._forces_setup()
             X, Xp = self._X, self._Xp
             self._E = None
+            self._prepare()
+            if not self._has_cont and not self.extra_forces:
+                # nothing couples the chunks between the passes: run both on each chunk
+                # while its intermediates are in cache (P(t+1) goes to _Xp, P(t) is intact)
+                self._forces_setup(geometry=False)
+                n_deg = 0
+                e_sum = m_sum = m_max = 0.0
+                n_clamped = 0
+                for ci in range(len(self._chunks)):
+                    n_deg += self._geometry(ci)
+                    es, ms, mm, nc = self._advance(ci, None)
+                    e_sum += es
+                    m_sum += ms
+                    m_max = max(m_max, mm)
+                    n_clamped += nc
+                return self._finish_step(X, Xp, n_deg, e_sum, m_sum, m_max, n_clamped)
+            n_deg, hs = self._forces_setup()
             if self.extra_forces:
                 # read-only (n, 3) views of the (3, n) buffers
                 nrm, pv, ppv = self._N.T, X.T, Xp.T
@@ -913,6 +979,9 @@ class Solver:
                 m_sum += ms
                 m_max = max(m_max, mm)
                 n_clamped += nc
+        return self._finish_step(X, Xp, n_deg, e_sum, m_sum, m_max, n_clamped)
+
+    def _finish_step(self, X, Xp, n_deg, e_sum, m_sum, m_max, n_clamped) -> StepInfo:
         # roll the buffers: the new positions were written over P(t-1)
         self._X, self._Xp = Xp, X
         new, old = self._X, self._Xp

@@ -1,0 +1,137 @@
+"""The optimised solver step agrees with the pre-optimisation step to round-off.
+
+The reference (``solver_reference.ReferenceSolver``) is the hot path as it was
+before issue 3's performance work. The new step rewrites the geometry (no
+circumcentre, Pythagoras for ``r^2 - d^2 - h^2``, ``d*^2`` from the Gram
+products, the tangential force completed in pass 2), so results may differ
+at round-off level only: every step taken from the same state must agree to
+1e-12 mean edge lengths (1e-12 circumradii at nodes whose neighbours are
+nearly collinear), and so must the internal force and the normals.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from simplex_addon.core import from_triangles, local_geometry
+from simplex_addon.core.solver import Solver, SolverParams, capture_rest_shape
+
+from tests.core.solver_reference import ReferenceSolver
+
+TOL = 1e-12  # in mean edge lengths
+
+
+def sphere_mesh(subdivisions=3):
+    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
+    return from_triangles(ico.vertices, ico.faces)
+
+
+def mean_edge(m, p):
+    return float(np.linalg.norm(p[m.neighbors[:, 0]] - p, axis=1).mean())
+
+
+def mixed_kinds(s, n):
+    s.set_phi_target("rest", np.arange(0, n, 5))
+    s.set_phi_target("user", np.arange(2, n, 9), values=0.3)
+    s.set_phi_target("flat", np.arange(4, n, 13))
+    s.set_eps_target("current", np.arange(1, n, 7))
+    s.set_eps_target("rest", np.arange(3, n, 11))
+    s.nail([3, 50])
+    s.external_only[[11, 12]] = True
+    s.drag([20], [[0.0, 0.0, 2.0]], steps=10)
+
+
+CASES = {
+    "curvature": (dict(), None),
+    "angle": (dict(continuity="angle"), None),
+    "rigidity 3": (dict(rigidity=3), None),
+    "shape memory": (dict(phi_target="rest", eps_target="rest"), None),
+    "current eps, flat": (dict(phi_target="flat", eps_target="current"), None),
+    "mixed kinds, small chunks": (dict(rigidity=2), "mixed"),
+    "mixed kinds, angle": (dict(continuity="angle", alpha_tangent=0.5, gamma=0.1), "mixed"),
+    "extra force": (dict(), "extra"),
+    "degenerate nodes": (dict(), "degenerate"),
+    "no clamp": (dict(max_step=None, alpha_normal=0.5), None),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_step_matches_the_reference_step(case):
+    kw, extra = CASES[case]
+    m = sphere_mesh(3)
+    rng = np.random.default_rng(0)
+    start = m.points * [1.0, 0.8, 0.6] + rng.normal(size=m.points.shape) * 0.2 * mean_edge(m, m.points)
+    if extra == "degenerate":
+        nb = m.neighbors
+        start[nb[0]] = start[nb[0, 0]]  # coincident neighbours
+        start[nb[5, 1]] = 0.5 * (start[nb[5, 0]] + start[nb[5, 2]])  # collinear
+    # a folded remembered shape: eps* outside the triangle (kappa > 1, per-node alpha_t)
+    rest = capture_rest_shape(m.points * [1, 0.7, 0.5] + rng.normal(size=m.points.shape) * 0.3 * mean_edge(m, m.points), m.neighbors)
+    chunk = 97 if extra == "mixed" else 16384
+    solvers = [cls(m, SolverParams(**kw), rest=rest, chunk=chunk) for cls in (ReferenceSolver, Solver)]
+    for s in solvers:
+        s.set_points(start)
+        if extra == "mixed":
+            mixed_kinds(s, m.n_nodes)
+        if extra == "extra":
+            s.extra_forces.append(lambda p, pp, n: 0.01 * n + 0.001 * (pp - p))
+    ref, new = solvers
+    edge = mean_edge(m, start)
+    for k in range(12):
+        # the same state in both (private buffers: there is no public way to set a velocity)
+        new._X[...] = ref._X
+        new._Xp[...] = ref._Xp
+        tol = node_tolerance(m, ref.points, edge)
+        if k % 4 == 0:
+            assert_close(new.internal_force(), ref.internal_force(), tol)
+            np.testing.assert_allclose(new.normals(), ref.normals(), rtol=0, atol=1e-12)
+        a, b = ref.step(), new.step()
+        assert_close(new.points, ref.points, tol)
+        assert (a.n_clamped, a.n_degenerate) == (b.n_clamped, b.n_degenerate)
+        np.testing.assert_allclose([b.residual, b.max_move, b.energy], [a.residual, a.max_move, a.energy], rtol=1e-9)
+    if extra == "degenerate":
+        assert ref.last_info.n_degenerate >= 0
+
+
+def node_tolerance(m, points, edge):
+    """(n,) TOL mean edge lengths, or TOL circumradii where the neighbours are near collinear.
+
+    The old and the new formulas round differently in terms of size r^2 (the
+    circumradius squared), so a node whose neighbours are nearly collinear (r of
+    tens of edges, e.g. under a folded remembered shape) differs by TOL * r.
+    """
+    with np.errstate(all="ignore"):
+        r = local_geometry(points, m.neighbors).radii
+    return TOL * np.maximum(edge, np.nan_to_num(r, nan=edge, posinf=edge))
+
+
+def assert_close(x, y, tol):
+    err = np.abs(x - y).max(axis=1)
+    bad = ~(err <= tol)
+    assert not bad.any(), f"{int(bad.sum())} nodes differ beyond round-off; worst {float((err / tol).max()):.3g} x tolerance"
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(continuity="angle"), dict(phi_target="rest", eps_target="rest")])
+def test_well_conditioned_steps_agree_to_1e_12_edges(kw):
+    # no near-collinear neighbours: a plain 1e-12 mean edge lengths, every node, 20 steps
+    m = sphere_mesh(3)
+    rng = np.random.default_rng(1)
+    edge = mean_edge(m, m.points)
+    rest = capture_rest_shape(m.points * [1, 0.8, 0.6], m.neighbors)
+    start = m.points * [1.0, 0.7, 0.5] + rng.normal(size=m.points.shape) * 0.05 * edge
+    ref, new = (cls(m, SolverParams(**kw), rest=rest) for cls in (ReferenceSolver, Solver))
+    for s in (ref, new):
+        s.set_points(start)
+    for _ in range(20):
+        ref.step()
+        new.step()
+        np.testing.assert_allclose(new.points, ref.points, rtol=0, atol=TOL * edge)
+
+
+def test_reference_is_the_old_code():
+    # guard against the reference silently using the new step
+    assert ReferenceSolver._geometry is not Solver._geometry
+    assert ReferenceSolver._advance is not Solver._advance
+    assert ReferenceSolver._one_step is not Solver._one_step
