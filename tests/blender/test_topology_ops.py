@@ -394,3 +394,36 @@ def test_a_mesh_edited_outside_the_log_refuses_undo():
     bpy.ops.object.mode_set(mode="OBJECT")
     with pytest.raises(RuntimeError, match="was edited since its last logged operation"):
         bpy.ops.object.simplex_log_undo()
+
+
+# ------------------------------------------------------------------ the examples
+def _example(name):
+    import importlib
+    import sys
+
+    from conftest_paths import REPO
+
+    sys.path.insert(0, str(REPO / "examples"))
+    return importlib.import_module(name)
+
+
+def _non_empty(path, shape):
+    from simplex_addon.operators import render
+
+    img = render.read_png(path)
+    assert img.shape[:2] == shape
+    assert np.ptp(img[..., :3]) > 0.2
+
+
+def test_sphere_to_torus_example_has_genus_one(tmp_path):
+    r = _example("sphere_to_torus").main(tmp_path / "t.png", 64, 48, steps=200)
+    assert (r["genus"], r["components"]) == (1, 1)
+    assert r["log"] == ["T3 handle (0 equalising T2)"]
+    _non_empty(r["image"], (48, 64))
+
+
+def test_cut_in_two_example_gives_two_spheres(tmp_path):
+    r = _example("cut_in_two").main(tmp_path / "c.png", 64, 48, steps=100)
+    assert r["fused"] == {"components": 1, "genus": 0}
+    assert r["cut"]["components"] == 2 and r["cut"]["genus_per_component"] == [0, 0]
+    _non_empty(r["image"], (48, 64))

@@ -1,0 +1,36 @@
+"""Render the topology examples' stills (vase, sphere to torus, cut in two) into docs/images.
+
+    .venv/bin/python scripts/make_topology_pictures.py [--out docs/images]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "examples"))
+sys.path.insert(0, str(REPO))
+
+import _common  # noqa: E402,F401  (Blender user folder, sys.path)
+import cut_in_two  # noqa: E402
+import sphere_to_torus  # noqa: E402
+import vase  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=REPO / "docs" / "images")
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    r = vase.main(args.out / "vase.png", 960, 540)
+    print("vase:", {k: v for k, v in r.items() if k != "image"})
+    r = sphere_to_torus.main(args.out / "sphere_to_torus.png", 960, 480)
+    print("sphere_to_torus:", {k: v for k, v in r.items() if k != "image"})
+    r = cut_in_two.main(args.out / "cut_in_two.png", 960, 400)
+    print("cut_in_two:", {k: v for k, v in r.items() if k != "image"})
+
+
+if __name__ == "__main__":
+    main()
