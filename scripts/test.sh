@@ -3,6 +3,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 py="$("$here/scripts/bootstrap.sh" | tail -n 1)"
+"$here/scripts/system_deps.sh"  # software EGL for the render tests
 cd "$here"
 # Blender's user folders go somewhere disposable
 export BLENDER_USER_RESOURCES="$(mktemp -d)"

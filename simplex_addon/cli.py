@@ -3,6 +3,7 @@
     python -m simplex_addon.cli convert IN OUT [--placement centroid] [--repair]
     python -m simplex_addon.cli triangulate IN OUT [--method dual|fan] [--centers ...]
     python -m simplex_addon.cli info IN
+    python -m simplex_addon.cli fit OUT --scans CONF|--points F..|--target MESH [--resolution 5] [--blend B]
     python -m simplex_addon.cli turntable IN OUT_DIR [--frames 36] [--mp4] [--contact-sheet PNG]
 
 ``convert`` reads any triangle mesh trimesh reads and writes its simplex dual
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -132,11 +134,140 @@ def cmd_turntable(args) -> dict:
         object_names=args.object,
         elevation=args.elevation,
         up=args.up,
+        color=args.color,
         progress=(None if args.quiet else lambda i, n: _log(args, f"frame {i}/{n}")),
     )
     _log(args, f"rendered {len(res['frames'])} frames to {args.output}" + (f", video {res['video']}" if res["video"] else ""))
     return {k: (str(v) if v is not None and not isinstance(v, list) else [str(x) for x in v] if isinstance(v, list) else None)
             for k, v in res.items()}
+
+
+def _fit_stages(resolution: int, steps=None, schedule: str = "smooth"):
+    """The bunny stages (``accurate`` or ``smooth``), cut or extended to end at ``resolution``."""
+    from dataclasses import replace
+
+    from .core import ParameterError
+    from .core.fitting import default_stages, smooth_stages
+
+    if not 1 <= resolution <= 7:
+        raise ParameterError(f"resolution must be an icosphere subdivision in 1..7; got {resolution}")
+    base = default_stages() if schedule == "accurate" else smooth_stages()
+    stages = [st for st in base if st.subdivisions <= resolution]
+    if not stages:
+        stages = [replace(base[0], subdivisions=resolution)]
+    while stages[-1].subdivisions < resolution:  # finer than the defaults: shorter range, less pull
+        last = stages[-1]
+        stages.append(replace(last, subdivisions=last.subdivisions + 1, steps=max(last.steps // 2, 50),
+                              range_edges=max(last.range_edges * 0.75, 2.0), attraction=last.attraction * 0.5))
+    if steps is not None:
+        if steps < 1:
+            raise ParameterError(f"steps must be at least 1; got {steps}")
+        stages = [replace(st, steps=int(steps)) for st in stages]
+    return stages
+
+
+def cmd_fit(args) -> dict:
+    """Fit a sphere (or a given mesh) to range scans, point clouds or a target mesh."""
+    import numpy as np
+
+    from .core import SimplexError, from_polygons, from_triangles, to_polygons
+    from .core.fitting import MeshTarget, PointCloudTarget, fit, load_points, load_range_scans, load_target_mesh
+    from .core.io import load_triangle_mesh, read_polygons, write_polygons
+
+    sources = [x for x in (args.scans, args.points, args.target) if x]
+    if len(sources) != 1:
+        raise SimplexError("give exactly one data source: --scans CONF, --points FILE [FILE ...] or --target MESH")
+    if args.scans:
+        pts = load_range_scans(args.scans, names=args.names)
+        data = PointCloudTarget(pts)
+        what = f"{len(pts)} scan points from {args.scans}"
+    elif args.points:
+        pts = np.concatenate([load_points(p) for p in args.points])
+        data = PointCloudTarget(pts)
+        what = f"{len(pts)} points from {len(args.points)} file(s)"
+    else:
+        tv, tt = load_target_mesh(args.target)
+        data = MeshTarget(tv, tt)
+        what = f"the surface of {args.target} ({len(tt)} triangles)"
+    _log(args, f"fit to {what}")
+    start = None
+    if args.init_mesh:
+        try:
+            p, off, fv = read_polygons(args.init_mesh)
+            start = from_polygons(p, off, fv)
+        except (SimplexError, ValueError, KeyError, StopIteration):
+            v, t = load_triangle_mesh(args.init_mesh)
+            start = from_triangles(v, t)
+        stages = _fit_stages(args.resolution, args.steps, args.schedule)[-1:]  # a given mesh keeps its resolution
+    else:
+        stages = _fit_stages(args.resolution, args.steps, args.schedule)
+
+    def progress(stage, step, n_steps, info):
+        if step % 50 == 0 or step == n_steps:
+            _log(args, f"stage {stage + 1}/{len(stages)}: step {step}/{n_steps}, residual {info.residual:.3g}")
+
+    record = args.bake_every if args.blend else 0
+    res = fit(data, stages, initial=args.initial, callback=progress, mesh=start, record_every=record)
+    mesh = res.mesh
+    points, off, fv, _ = to_polygons(mesh)
+    write_polygons(args.output, points, off, fv)
+    out = {"output": str(args.output), "nodes": mesh.n_nodes, "seconds": round(res.seconds, 2),
+           "stages": res.stages}
+    _log(args, f"wrote {args.output}: {mesh.n_nodes} nodes, fit in {res.seconds:.1f} s, "
+               f"mean node-to-data distance {res.stages[-1]['mean_distance']:.4g}")
+    if args.blend:
+        out["blend"] = str(_bake_fit_blend(args, res, stages, start is not None))
+    return out
+
+
+def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
+    """Write a .blend whose shape keys replay the fit (needs bpy)."""
+    import math
+    import os
+    import tempfile
+
+    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="simplex-blender-"))
+    try:
+        import bpy
+    except ImportError as exc:
+        from .core import SimplexError as _E
+
+        raise _E(f"--blend needs Blender's Python module (pip install bpy==5.0.1): {exc}") from exc
+    import numpy as np
+
+    from .core import to_polygon_edges, to_polygons
+    from .core.fit_evolution import lift_fit_states
+    from .operators import bridge, render
+    from .operators.bake import bake_shape_keys
+
+    if from_given_mesh:
+        states = np.stack([s[2] for s in res.states])
+    else:
+        states = lift_fit_states(res.states, [st.subdivisions for st in stages])
+    _log(args, f"baking {len(states)} states to shape keys")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    mesh = res.mesh.copy()
+    mesh.points[:] = states[0]
+    pts, off, fv, _ = to_polygons(mesh)
+    edges, corner_edges = to_polygon_edges(mesh)
+    me = bridge.write_polygons(args.output.stem, pts, off, fv, edges, corner_edges)
+    bridge.mark_simplex(me, mesh)
+    render.ensure_face_colors(me)
+    ob = bpy.data.objects.new(args.output.stem, me)
+    bpy.context.scene.collection.objects.link(ob)
+    if args.up == "Y":  # the data's up axis is Y (scans, OBJ): stand the object up in Blender's Z-up world
+        ob.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    bake_shape_keys(ob, states, frame_start=1, frame_step=args.frame_step)
+    scene = bpy.context.scene
+    scene.frame_start = 1
+    scene.frame_end = 1 + args.frame_step * (len(states) - 1)
+    scene.frame_set(scene.frame_end)
+    path = args.blend.resolve()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    bpy.context.preferences.filepaths.save_version = 0  # no .blend1 backup beside the output
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
+    _log(args, f"wrote {path}: frames 1-{scene.frame_end} play the fit")
+    return path
 
 
 def _resolution(text: str):
@@ -154,6 +285,7 @@ def _resolution(text: str):
 
 
 COMMANDS = {
+    "fit": cmd_fit,
     "turntable": cmd_turntable,
     "convert": cmd_convert,
     "triangulate": cmd_triangulate,
@@ -184,6 +316,23 @@ def build_parser() -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="counts of a mesh file")
     i.add_argument("input", type=Path)
 
+    fp = sub.add_parser("fit", help="fit a sphere (or a mesh) to range scans, points or a mesh; optional .blend bake")
+    fp.add_argument("output", type=Path, help="fitted simplex mesh, .obj or .ply")
+    fp.add_argument("--scans", type=Path, help="a Stanford .conf alignment file; its scans are read beside it")
+    fp.add_argument("--names", nargs="+", default=None, help="only these scans of the .conf")
+    fp.add_argument("--points", type=Path, nargs="+", help="point clouds (.ply, .pcd, ...) in one frame")
+    fp.add_argument("--target", type=Path, help="a target mesh: fit to its surface")
+    fp.add_argument("--init-mesh", type=Path, default=None, help="start from this mesh (simplex or triangles)")
+    fp.add_argument("--initial", choices=("pca", "box", "sphere"), default="pca", help="initial shape from the data")
+    fp.add_argument("--resolution", type=int, default=5, help="final icosphere subdivision (5: 20,480 nodes)")
+    fp.add_argument("--steps", type=int, default=None, help="steps per stage (default: the stage defaults)")
+    fp.add_argument("--schedule", choices=("smooth", "accurate"), default="smooth",
+                    help="smooth: intermediate shapes stay smooth (for a bake); accurate: the closest final fit")
+    fp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the fit")
+    fp.add_argument("--bake-every", type=int, default=25, help="record a state every k steps for the bake")
+    fp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
+    fp.add_argument("--up", choices=("Y", "Z"), default="Z", help="the data's up axis, for the .blend")
+
     r = sub.add_parser("turntable", help="render a turntable (PNG frames, MP4, contact sheet); needs bpy")
     r.add_argument("input", type=Path, help=".blend, or a mesh file (simplex .obj/.ply n-gons, or any trimesh format)")
     r.add_argument("output", type=Path, help="folder for frame_####.png and turntable_*.mp4")
@@ -197,6 +346,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--object", action="append", default=None, help="object(s) to frame in a .blend (default: all meshes)")
     r.add_argument("--elevation", type=float, default=20.0, help="camera elevation in degrees")
     r.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help="up axis of a mesh file (auto: Y for .obj)")
+    r.add_argument("--color", choices=("auto", "FACES", "PLAIN"), default="auto",
+                   help="random colour per face, or plain (auto: faces up to 6,000 faces)")
 
     _extend_parser(sub)
     return ap
@@ -213,11 +364,38 @@ def _extend_parser(sub) -> None:
         COMMANDS[name] = run
 
 
+class _StdoutToStderr:
+    """Send file descriptor 1 to stderr for a while: Blender prints on the C level
+    (``Info: Saved as ...``), which would corrupt ``--json`` output on stdout."""
+
+    def __enter__(self):
+        sys.stdout.flush()
+        self.py_stdout, sys.stdout = sys.stdout, sys.stderr  # reports printed through Python
+        try:
+            self.saved = os.dup(1)
+            os.dup2(2, 1)  # and printf from Blender's C code
+        except OSError:  # no real descriptors (embedded use): nothing more to protect
+            self.saved = None
+        return self
+
+    def __exit__(self, *exc):
+        sys.stdout.flush()
+        sys.stdout = self.py_stdout
+        if self.saved is not None:
+            os.dup2(self.saved, 1)
+            os.close(self.saved)
+        return False
+
+
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     try:
-        result = COMMANDS[args.command](args)
+        if args.json:
+            with _StdoutToStderr():
+                result = COMMANDS[args.command](args)
+        else:
+            result = COMMANDS[args.command](args)
     except SimplexError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -27,6 +27,8 @@ __all__ = [
 
 ENGINES = ("WORKBENCH", "CYCLES")
 FACE_COLOR_ATTRIBUTE = "simplex_face_color"
+#: above this many faces, ``color="auto"`` renders a plain colour: face colours would be noise
+FACE_COLOR_LIMIT = 6000
 
 
 def _world_bounds(objects):
@@ -93,7 +95,7 @@ def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, c
     if engine == "WORKBENCH":
         sh = scene.display.shading
         sh.light = "STUDIO"
-        sh.color_type = "VERTEX" if color == "FACES" else "OBJECT"
+        sh.color_type = "VERTEX" if color == "FACES" else "MATERIAL"
         sh.show_cavity = True
         sh.cavity_type = "WORLD"
         sh.show_object_outline = True
@@ -244,7 +246,8 @@ def contact_sheet(paths, out_path, columns=6):
         raise ValueError("contact sheet needs at least one frame")
     h, w, _ = tiles[0].shape
     rows = math.ceil(len(tiles) / columns)
-    sheet = np.ones((rows * h, columns * w, 4), dtype=np.float32)
+    sheet = np.empty((rows * h, columns * w, 4), dtype=np.float32)
+    sheet[:] = tiles[0][0, 0]  # empty tiles take the background colour
     for k, t in enumerate(tiles):  # a few dozen tiles, not a hot path
         r, c = divmod(k, columns)
         sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = t
@@ -306,12 +309,12 @@ def load_scene_objects(path, object_names=None, up="auto"):
     if (up == "auto" and p.suffix.lower() == ".obj") or up == "Y":
         ob.rotation_euler = (math.pi / 2, 0.0, 0.0)
     bpy.context.view_layer.update()
-    ensure_face_colors(mesh)
     return [ob]
 
 
 def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WORKBENCH", samples=16,
-                  png=True, mp4=False, sheet=None, object_names=None, elevation=20.0, progress=None, up="auto"):
+                  png=True, mp4=False, sheet=None, object_names=None, elevation=20.0, progress=None, up="auto",
+                  color="auto"):
     """Load, rig, render: the ``turntable`` command (see :mod:`simplex_addon.cli`)."""
     from .. import core
 
@@ -321,10 +324,12 @@ def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WOR
         raise core.ParameterError("nothing to write: PNG frames are off and --mp4 is not set")
     obs = load_scene_objects(path, object_names, up)
     scene = bpy.context.scene
+    if color == "auto":  # face colours show the structure of small meshes; on big ones they are noise
+        color = "FACES" if sum(len(ob.data.polygons) for ob in obs if ob.type == "MESH") <= FACE_COLOR_LIMIT else "PLAIN"
     for ob in obs:
-        if ob.type == "MESH" and ob.data.color_attributes.get(FACE_COLOR_ATTRIBUTE) is None:
+        if color == "FACES" and ob.type == "MESH" and ob.data.color_attributes.get(FACE_COLOR_ATTRIBUTE) is None:
             ensure_face_colors(ob.data)
-    setup_render(scene, engine, resolution, samples)
+    setup_render(scene, engine, resolution, samples, color=color)
     setup_turntable(scene, obs, n_frames=n_frames, elevation_deg=elevation)
     res = render_frames(scene, out_dir, mp4=mp4, png=png or sheet is not None, progress=progress)
     res["contact_sheet"] = None
@@ -332,3 +337,31 @@ def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WOR
         cols = max(1, min(6, int(np.ceil(np.sqrt(len(res["frames"]))))))
         res["contact_sheet"] = contact_sheet(res["frames"], sheet, columns=cols)
     return res
+
+
+def evolution_sheet(blend_path, out_png, n_tiles=6, resolution=(320, 240), columns=None, object_names=None,
+                    elevation=15.0):
+    """Render a baked .blend at ``n_tiles`` evenly spaced frames from one camera, tiled in a row.
+
+    Returns the PNG path.
+    """
+    import tempfile
+    from pathlib import Path as _P
+
+    obs = load_scene_objects(blend_path, object_names)
+    scene = bpy.context.scene
+    first, last = scene.frame_start, scene.frame_end
+    frames = np.unique(np.round(np.linspace(first, last, n_tiles)).astype(int))
+    setup_render(scene, "WORKBENCH", resolution, color="PLAIN")
+    scene.frame_set(last)  # frame the final shape
+    bpy.context.view_layer.update()
+    cam, pivot = setup_turntable(scene, obs, n_frames=1, elevation_deg=elevation)
+    # one fixed camera: drop the turn
+    pivot.animation_data_clear()
+    pivot.rotation_euler = (0.0, 0.0, 0.0)
+    tmp = _P(tempfile.mkdtemp(prefix="simplex-evolution-"))
+    paths = []
+    for f in frames:  # a handful of stills
+        scene.frame_set(int(f))
+        paths.append(render_still(scene, tmp / f"f{int(f):04d}.png"))
+    return contact_sheet(paths, out_png, columns=columns or len(paths))

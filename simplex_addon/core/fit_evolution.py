@@ -1,0 +1,117 @@
+"""The evolution of a coarse-to-fine fit, expressed at its final resolution.
+
+A fit (:func:`.fitting.fit`) runs at increasing icosphere resolutions, so the
+states it records (``record_every``) have different node counts. To bake them
+as shape keys of one mesh, every state is lifted to the final resolution the
+way :func:`.fitting.transfer_to_finer` moves a fit from one stage to the next:
+back to its triangle mesh through the exact inverse of the dual, then through
+the sphere parametrisation onto the finer icosphere, then dual again.
+
+The per-resolution parts (the inverse-dual factorisation, the finer vertices'
+barycentric coordinates on the coarse icosphere) depend only on the
+resolutions, so they are computed once and reused for every state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = ["StateLifter", "lift_fit_states"]
+
+
+class StateLifter:
+    """Maps node positions of an icosphere dual of subdivision ``cs`` to one of ``fs >= cs``.
+
+    Parameters
+    ----------
+    coarse_subdivisions, fine_subdivisions : int
+
+    Notes
+    -----
+    With ``cs == fs`` the positions are returned unchanged.
+    """
+
+    def __init__(self, coarse_subdivisions: int, fine_subdivisions: int):
+        from scipy.sparse import csr_matrix, identity
+        from scipy.sparse.linalg import splu
+
+        from .convert import from_triangles
+        from .fitting import MeshTarget, _icosphere
+
+        cs, fs = int(coarse_subdivisions), int(fine_subdivisions)
+        if fs < cs:
+            raise ParameterError(f"fine subdivisions ({fs}) must be at least the coarse ones ({cs})")
+        self.cs, self.fs = cs, fs
+        if cs == fs:
+            return
+        cv, cf = _icosphere(cs)
+        coarse = from_triangles(cv, cf)
+        n, m = coarse.n_nodes, len(cv)
+        # node i is the centroid of coarse triangle i: A (n x m) averages its 3 vertices
+        A = csr_matrix((np.full(3 * n, 1.0 / 3.0), (np.repeat(np.arange(n), 3), cf.ravel())), shape=(n, m))
+        AtA = (A.T @ A).tocsc()
+        reg = 1e-9 * AtA.diagonal().mean()  # the Tikhonov term of convert._inverse_centers
+        self._A_T = A.T.tocsr()
+        self._reg = reg
+        self._lu = splu((AtA + reg * identity(m, format="csc")).tocsc(), permc_spec="MMD_AT_PLUS_A")
+        self._cf = cf
+        fv, ff = _icosphere(fs)
+        _, _, tri, bary = MeshTarget(cv, cf).closest(fv, return_triangles=True)
+        self._tri, self._bary = tri, bary
+        self._fine_faces = ff
+        fine = from_triangles(fv, ff)
+        self.n_fine = fine.n_nodes
+
+    def lift(self, points) -> np.ndarray:
+        """(n_fine, 3) float64: the state ``points`` (coarse nodes) at the fine resolution."""
+        p = np.asarray(points, dtype=np.float64)
+        if self.cs == self.fs:
+            return p.copy()
+        # coarse vertex positions whose triangle centroids are the nodes (exact inverse dual)
+        t = self._cf
+        cen = np.zeros((len(self._A_T.indptr) - 1, 3))
+        np.add.at(cen, t.ravel(), np.repeat(p, 3, axis=0))
+        cen /= np.bincount(t.ravel(), minlength=len(cen))[:, None]
+        verts = self._lu.solve(self._A_T @ p + self._reg * cen)
+        fine_verts = np.einsum("ij,ijk->ik", self._bary, verts[t[self._tri]])
+        ft = self._fine_faces
+        return (fine_verts[ft[:, 0]] + fine_verts[ft[:, 1]] + fine_verts[ft[:, 2]]) / 3.0
+
+
+def lift_fit_states(states, stage_subdivisions) -> np.ndarray:
+    """Every recorded fit state at the last stage's resolution.
+
+    Parameters
+    ----------
+    states : list of (stage_index, step, (n_s, 3) points)
+        ``FitResult.states``.
+    stage_subdivisions : sequence of int
+        Icosphere subdivision of each stage, in stage order.
+
+    Returns
+    -------
+    (k, n, 3) float64
+
+    Raises
+    ------
+    ParameterError
+        No states, or a state whose node count does not fit its stage.
+    """
+    if not states:
+        raise ParameterError("no recorded states to lift (run the fit with record_every > 0)")
+    subs = list(stage_subdivisions)
+    last = subs[max(s for s, _, _ in states)]
+    lifters = {}
+    out = []
+    for si, step, pts in states:  # dozens of states; each lift is vectorised
+        cs = subs[si]
+        if len(pts) != 20 * 4**cs:
+            raise ParameterError(
+                f"state of stage {si} step {step} has {len(pts)} nodes; subdivision {cs} has {20 * 4**cs}"
+            )
+        if cs not in lifters:
+            lifters[cs] = StateLifter(cs, last)
+        out.append(lifters[cs].lift(pts))
+    return np.stack(out)

@@ -1,0 +1,63 @@
+"""The fit command for real: bundled scans in, a simplex mesh and a baked .blend out."""
+
+from __future__ import annotations
+
+import json
+
+import bpy
+import numpy as np
+import pytest
+
+from simplex_addon.cli import _fit_stages, main
+from simplex_addon.core import ParameterError, from_polygons
+from simplex_addon.core.io import read_polygons
+from simplex_addon.operators import bridge
+from simplex_addon.operators.bake import baked_key_names
+from tests.conftest import REPO
+
+CONF = REPO / "examples" / "data" / "bunny_scans" / "bun.conf"
+
+
+def test_fit_scans_writes_mesh_and_a_blend_that_replays_the_fit(tmp_path, capsys):
+    out = tmp_path / "bunny.ply"
+    blend = tmp_path / "bunny.blend"
+    argv = ["--json", "fit", str(out), "--scans", str(CONF), "--names", "bun000.ply", "bun045.ply",
+            "--resolution", "3", "--steps", "30", "--blend", str(blend), "--bake-every", "10", "--up", "Y"]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["nodes"] == 1280 and len(result["stages"]) == 1
+    p, off, fv = read_polygons(out)
+    fitted = from_polygons(p, off, fv).validate(check_orientation=False)
+    assert fitted.n_nodes == 1280
+    assert not (tmp_path / "bunny.blend1").exists()
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    ob = bpy.data.objects["bunny"]
+    assert bridge.is_simplex(ob)
+    assert len(baked_key_names(ob)) == 4  # steps 0, 10, 20, 30
+    scene = bpy.context.scene
+    scene.frame_set(scene.frame_end)
+    dg = bpy.context.evaluated_depsgraph_get()
+    with bridge.evaluated_mesh(ob, dg) as me:
+        final = bridge.read_mesh_arrays(me).points
+    np.testing.assert_allclose(final, p, atol=1e-5)  # the last baked frame is the written fit
+    # the fit moved the nodes toward the data: the last state differs from the first
+    scene.frame_set(scene.frame_start)
+    with bridge.evaluated_mesh(ob, bpy.context.evaluated_depsgraph_get()) as me:
+        first = bridge.read_mesh_arrays(me).points
+    assert np.abs(final - first).max() > 1e-3
+
+
+def test_fit_stage_schedules():
+    assert [s.subdivisions for s in _fit_stages(5)] == [3, 4, 5]
+    assert [s.subdivisions for s in _fit_stages(6, schedule="accurate")] == [3, 4, 5, 6]
+    assert [s.subdivisions for s in _fit_stages(2)] == [2]
+    assert all(s.steps == 7 for s in _fit_stages(4, steps=7))
+    with pytest.raises(ParameterError, match="resolution must be an icosphere subdivision in 1..7; got 9"):
+        _fit_stages(9)
+
+
+def test_fit_errors_are_one_line(tmp_path, capsys):
+    assert main(["fit", str(tmp_path / "x.obj")]) == 2
+    assert "exactly one data source" in capsys.readouterr().err
+    assert main(["fit", str(tmp_path / "x.obj"), "--scans", str(tmp_path / "none.conf")]) == 2
+    assert "cannot read" in capsys.readouterr().err
