@@ -3,8 +3,8 @@
     .venv/bin/python benchmarks/bench_modal.py [--ticks 30] [--repeat 3]
 
 A tick is :func:`solve_ops.advance` with one solver step: the drag check, one
-``Solver.step``, ``solver.points`` cast to float32, one ``foreach_set`` on the
-``position`` attribute, then ``mesh.update()``. Meshes (simplex meshes made by
+``Solver.step``, ``Solver.copy_points_to`` into the session's float32 buffer,
+one ``foreach_set`` on the ``position`` attribute, then ``mesh.update()``. Meshes (simplex meshes made by
 ``object.simplex_convert`` in this process):
 
 - the dual of ``trimesh.creation.icosphere(subdivisions=6)``: 81,920 nodes;
@@ -78,7 +78,7 @@ def time_ticks(obj, ticks, fit=False):
         t0 = time.perf_counter()
         session.solver.step(1)
         t1 = time.perf_counter()
-        bridge.write_positions(obj, session.solver.points, update=False)
+        bridge.write_positions(obj, session.solver.copy_points_to(session.positions32), update=False)
         t2 = time.perf_counter()
         mesh.update()
         t3 = time.perf_counter()

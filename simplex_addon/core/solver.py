@@ -589,6 +589,31 @@ class Solver:
         """(n, 3) float64: current positions (a new array)."""
         return np.ascontiguousarray(self._X.T)
 
+    def copy_points_to(self, out: np.ndarray) -> np.ndarray:
+        """Write the current positions into a caller's buffer (no new array).
+
+        Parameters
+        ----------
+        out : (n, 3) ndarray of float32 or float64
+            E.g. Blender's own float32 position buffer: the cast happens in the
+            same pass as the transposition of the solver's ``(3, n)`` state.
+
+        Returns
+        -------
+        out
+
+        Raises
+        ------
+        ParameterError
+            ``out`` is not an ``(n, 3)`` float32 or float64 array.
+        """
+        if not isinstance(out, np.ndarray) or out.shape != (self.n, 3) or out.dtype not in (np.float32, np.float64):
+            got = f"{out.shape} {out.dtype}" if isinstance(out, np.ndarray) else type(out).__name__
+            raise ParameterError(f"copy_points_to needs an ({self.n}, 3) float32 or float64 array; got {got}")
+        for k in range(3):  # one strided column per coordinate row: 3x faster than copyto(out, X.T)
+            np.copyto(out[:, k], self._X[k], casting="same_kind")
+        return out
+
     @property
     def prev_points(self) -> np.ndarray:
         """(n, 3) float64: positions one step ago (a new array)."""

@@ -183,6 +183,7 @@ class SolveSession:
         self.obj = obj
         self.solver = solver
         self.original = original
+        self.positions32 = np.empty_like(original)  # write-back buffer (Solver.copy_points_to)
         self.data_force = data_force
         self.drag = drag
 
@@ -217,7 +218,7 @@ def advance(session: SolveSession, k: int, write: bool = True) -> core.StepInfo:
         session.drag.update(session.obj, session.solver)
     info = session.solver.step(int(k))
     if write:
-        bridge.write_positions(session.obj, session.solver.points)
+        bridge.write_positions(session.obj, session.solver.copy_points_to(session.positions32))
     return info
 
 
@@ -509,7 +510,7 @@ class OBJECT_OT_simplex_bake(bpy.types.Operator):
             try:
                 for k in range(1, n_rec + 1):
                     advance(session, every, write=False)
-                    states[k] = session.solver.points
+                    session.solver.copy_points_to(states[k])
                     wm.progress_update(k)
             finally:
                 wm.progress_end()

@@ -346,3 +346,18 @@ def test_relax_does_not_modify_the_mesh():
     out = relax(m, SolverParams(), 50)
     np.testing.assert_array_equal(m.points, before)
     assert out.shape == before.shape and not np.allclose(out, before)
+
+
+def test_copy_points_to_writes_the_callers_buffer():
+    m = sphere_mesh(2)
+    sol = Solver(m)
+    sol.set_points(noisy(m.points, 0.1 * mean_edge(m)))
+    sol.step(3)
+    buf32 = np.empty((m.n_nodes, 3), dtype=np.float32)
+    assert sol.copy_points_to(buf32) is buf32
+    np.testing.assert_array_equal(buf32, sol.points.astype(np.float32))
+    buf64 = np.empty((m.n_nodes, 3))
+    np.testing.assert_array_equal(sol.copy_points_to(buf64), sol.points)
+    for bad in (np.empty((m.n_nodes, 3), dtype=np.int32), np.empty((m.n_nodes - 1, 3)), [[0.0, 0.0, 0.0]]):
+        with pytest.raises(ParameterError, match="copy_points_to"):
+            sol.copy_points_to(bad)
