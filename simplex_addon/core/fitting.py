@@ -198,6 +198,7 @@ class MeshTarget:
         # lower bound of the distance to the triangle (used to skip hopeless candidates)
         self._radius = np.sqrt(np.max([np.einsum("ij,ij->i", x - centroids, x - centroids) for x in (self._a, self._b, self._c)], axis=0))
         self.vertex_tree = cKDTree(v)
+        self._prune = True
         # triangles around every vertex, compressed rows
         flat = self.triangles.ravel()
         order = np.argsort(flat, kind="stable")
@@ -250,6 +251,8 @@ class MeshTarget:
         lb = dc - self._radius[cand]
         keep_cand = (lb <= ub[:, None] + 1e-9 * (dc + ub[:, None])) | same.any(axis=1)
         keep = np.concatenate([keep_cand, keep_ring], axis=1)
+        if not self._prune:  # every pair (tests compare the two)
+            keep[:] = True
         rows, cols = np.nonzero(keep)  # row-major: each row's pairs in [cand, ring] order
         tri = np.concatenate([cand, ring], axis=1)[rows, cols]
         cp, bary, d2 = closest_points_on_triangles(q[rows], self._a[tri], self._b[tri], self._c[tri])

@@ -177,3 +177,29 @@ def test_load_target_mesh(shared):
     assert v.shape == (3485, 3) and t.shape == (6966, 3)
     with pytest.raises(MeshInputError, match="no triangles"):
         load_target_mesh(shared("range_scans/stanford_bunny/bun000.ply"))
+
+
+def test_mesh_target_pruned_search_gives_the_unpruned_answer():
+    # candidates are skipped by a bound (|Q - centroid| - radius > distance to the nearest
+    # vertex) and repeated ring entries dropped: the answer must be bit for bit the one of
+    # testing every candidate, also with a stray vertex (no triangle: no upper bound) and a sliver
+    v, f = ellipsoid_surface(2)
+    rng = np.random.default_rng(4)
+    v = np.concatenate([v, [[0.0, 0.0, 0.0], [0.3, 0.2, 0.1]]])  # two vertices used by no triangle
+    f = np.concatenate([f, [[0, 1, len(v) - 1]]])  # a long thin triangle into the inside
+    q = np.concatenate([rng.normal(size=(1500, 3)) * 0.7, v[::7] + rng.normal(size=(len(v[::7]), 3)) * 0.01])
+    for candidates in (1, 4, 8):
+        tgt = MeshTarget(v, f, candidates=candidates)
+        pruned = tgt.closest(q, return_triangles=True)
+        tgt._prune = False
+        full = tgt.closest(q, return_triangles=True)
+        for a, b in zip(pruned, full):
+            np.testing.assert_array_equal(a, b)
+    # without the sliver the search is exact (brute force over every triangle)
+    v, f = ellipsoid_surface(2)
+    v = np.concatenate([v, [[0.0, 0.0, 0.0]]])
+    d = MeshTarget(v, f).closest(q)[1]
+    rows = np.repeat(np.arange(len(q)), len(f))
+    t = np.tile(np.arange(len(f)), len(q))
+    _, _, d2 = closest_points_on_triangles(q[rows], v[f[t, 0]], v[f[t, 1]], v[f[t, 2]])
+    np.testing.assert_allclose(d, np.sqrt(d2.reshape(len(q), len(f)).min(axis=1)), atol=1e-12)
