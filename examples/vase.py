@@ -117,6 +117,7 @@ def main(out=None, width=960, height=540, steps=1500, render=True):
     import bpy
 
     import simplex_addon
+    from simplex_addon import core
     from simplex_addon.operators import bridge, contour_ops
 
     if not hasattr(bpy.types, "OBJECT_OT_simplex_solve"):
@@ -135,10 +136,23 @@ def main(out=None, width=960, height=540, steps=1500, render=True):
             bpy.ops.object.simplex_contour_set_constraint(name=name, constraint="curvature", use_current=True)
         elif name in tangent:
             bpy.ops.object.simplex_contour_set_constraint(name=name, constraint="tangent", angle=tangent[name])
+    # the mean curvature each curvature ring has when its constraint is set (its target)
+    start = bridge.read_simplex_mesh(obj)
+    start_geo = core.local_geometry(start.points, start.neighbors)
+    ring_H = {}
+    for name, spec in contour_ops.load_contours(obj).items():
+        if spec["constraint"] == "curvature":
+            nodes, _ = core.curvature_constraint(start, core.Contour(spec["nodes"]))
+            ring_H[name] = float(start_geo.mean_curvature[nodes].mean())
     obj.simplex_solver.steps = int(steps)
     bpy.ops.object.simplex_solve()
     solved = bridge.read_simplex_mesh(obj)
     result = measure(solved, contour_ops.load_contours(obj), solved.points)
+    geo = core.local_geometry(solved.points, solved.neighbors)
+    for name, h0 in ring_H.items():
+        nodes, _ = core.curvature_constraint(solved, core.Contour(contour_ops.load_contours(obj)[name]["nodes"]))
+        # the ring's mean curvature at rest against the one it was constrained to
+        result[name]["H_mean_rel_change"] = float(abs(geo.mean_curvature[nodes].mean() - h0) / abs(h0))
     for name, r in result.items():
         print(name, {k: round(v, 5) for k, v in r.items()})
     if render:

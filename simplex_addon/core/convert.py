@@ -546,10 +546,11 @@ def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMes
     pos = np.arange(len(fv)) - off[:-1][poly]
     nxt = fv[off[:-1][poly] + (pos + 1) % sizes[poly]]
     prv = fv[off[:-1][poly] + (pos - 1) % sizes[poly]]
-    if edges is None:
-        e = np.unique(np.sort(np.stack([fv, nxt], axis=1), axis=1), axis=0)
-    else:
-        e = np.unique(np.sort(np.asarray(edges, dtype=np.int64).reshape(-1, 2), axis=1), axis=0)
+    raw = np.stack([fv, nxt], axis=1) if edges is None else np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    lo = raw.min(axis=1)
+    hi = raw.max(axis=1)
+    key = np.unique(lo * n + hi)  # 1-D keys: far cheaper than np.unique(axis=0)
+    e = np.stack([key // n, key % n], axis=1)
     deg = np.bincount(e.ravel(), minlength=n)
     if (deg != 3).any():
         bad = np.flatnonzero(deg != 3)
@@ -590,12 +591,12 @@ def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMes
     cyc = _label_cycles(nxt_c)
     # each polygon must be exactly one cycle of the rotation
     pc = cyc[flat_corner]
-    pairs = np.unique(np.stack([poly, pc], axis=1), axis=0)
+    first_pc = pc[off[:-1]]  # the cycle of each polygon's first corner
     cycle_sizes = np.bincount(cyc)
     if (
-        len(pairs) != len(sizes)
-        or len(np.unique(pairs[:, 1])) != len(sizes)
-        or (cycle_sizes[pc] != sizes[poly]).any()
+        (pc != first_pc[poly]).any()  # a polygon spread over several cycles
+        or len(np.unique(first_pc)) != len(sizes)  # two polygons on one cycle
+        or (cycle_sizes[pc] != sizes[poly]).any()  # a cycle longer than its polygon
     ):
         raise MeshInputError(
             "polygons are not faces of the rotation: a polygon does not close up around its vertices"
@@ -718,16 +719,20 @@ def face_centers(mesh: SimplexMesh, method: str = "sphere", points=None) -> np.n
     raise MeshInputError(f"unknown face centre method {method!r}; choose one of {', '.join(CENTER_METHODS)}")
 
 
-def _inverse_centers(mesh, p, cen, reg: float = 1e-9):
+def _inverse_centers(mesh, p, cen, reg: float = 1e-9, rtol: float = 1e-11, maxiter: int = 5000):
     """Least-squares face positions whose node averages reproduce the nodes.
 
     Solves ``min |A c - P|^2 + reg |c - c0|^2`` where row i of A averages the
-    non-end faces at node i's corners. The small Tikhonov term picks the
-    centroid-nearest solution where A is rank deficient (3-colourable
-    triangulations) and keeps the system positive definite.
+    non-end faces at node i's corners and ``c0`` are the face centroids. The
+    small Tikhonov term picks the centroid-nearest solution where A is rank
+    deficient (3-colourable triangulations) and keeps the system positive
+    definite. The normal equations are solved by scipy's Jacobi-preconditioned
+    conjugate gradients started from the centroids, one coordinate at a time:
+    a direct factorisation fills in badly on these matrices (minutes and
+    gigabytes at 160k faces); CG takes a few hundred sparse products.
     """
-    from scipy.sparse import csr_matrix, identity
-    from scipy.sparse.linalg import splu
+    from scipy.sparse import csr_matrix, diags, identity
+    from scipy.sparse.linalg import cg
 
     cf = mesh.corner_faces
     f = mesh.n_faces
@@ -738,12 +743,14 @@ def _inverse_centers(mesh, p, cen, reg: float = 1e-9):
     r = np.repeat(np.arange(mesh.n_nodes), 3)
     A = csr_matrix((w.ravel(), (r, cf.ravel())), shape=(mesh.n_nodes, f))
     A = A[rows_ok]
-    AtA = (A.T @ A).tocsc()
+    AtA = (A.T @ A).tocsr()
     scale = AtA.diagonal().mean()
-    M = (AtA + reg * scale * identity(f, format="csc")).tocsc()
+    M = (AtA + reg * scale * identity(f, format="csr")).tocsr()
     rhs = A.T @ p[rows_ok] + reg * scale * cen
-    lu = splu(M)
-    out = lu.solve(rhs)
+    jacobi = diags(1.0 / M.diagonal())
+    out = np.empty_like(cen)
+    for k in range(3):
+        out[:, k], _ = cg(M, rhs[:, k], x0=cen[:, k], rtol=rtol, maxiter=maxiter, M=jacobi)
     out[mesh.face_is_end] = cen[mesh.face_is_end]
     return out
 
