@@ -20,8 +20,10 @@ evaluated mesh, normals) and ticks per second including it. The target
 (issue 3) is 30 ticks/s at ~100k nodes. The viewport redraw after the update
 (GPU upload) cannot be measured headless and is not included.
 
-The last row is a fit tick (``object.simplex_fit``): the step includes the
-data force (closest points on a target mesh, re-queried for nodes that moved).
+The last rows are fit ticks (``object.simplex_fit``): the step includes the
+data force (closest points on a target mesh, re-queried for nodes that moved),
+once with the target beyond every node's data range (the force is 0; lookups
+are skipped) and once with every node in range.
 
 A second table times the one-off costs at operator start: building the
 session (read, SolverParams, Solver) and reading a vertex group through
@@ -131,13 +133,17 @@ def main():
         step, write, update, dg, whole = time_ticks(obj, args.ticks)
         rows.append((label, n, step, write, update, whole, 1e3 / whole, dg, 1e3 / (whole + dg)))
         if name == "uv":
-            # the same tick with the data force of a fit (closest points on a 5,120-triangle sphere)
+            # the same tick with the data force of a fit (closest points on a 5,120-triangle sphere):
+            # radius 0.8, 20% inside the mesh, beyond the data range (3 edges) of every node, so
+            # lookups are skipped (DataForce.requery); radius 0.99, every node in range
             t = trimesh.creation.icosphere(subdivisions=4)
-            target = bpy.data.objects.new("target", bridge.write_triangles("target", t.vertices * 0.8, t.faces))
-            bpy.context.scene.collection.objects.link(target)
-            obj.simplex_solver.fit_target = target
-            step, write, update, dg, whole = time_ticks(obj, args.ticks, fit=True)
-            rows.append((label + ", fit", n, step, write, update, whole, 1e3 / whole, dg, 1e3 / (whole + dg)))
+            for scale, what in ((0.8, "fit, data out of range"), (0.99, "fit, data in range")):
+                tname = f"target{scale}"
+                target = bpy.data.objects.new(tname, bridge.write_triangles(tname, t.vertices * scale, t.faces))
+                bpy.context.scene.collection.objects.link(target)
+                obj.simplex_solver.fit_target = target
+                step, write, update, dg, whole = time_ticks(obj, args.ticks, fit=True)
+                rows.append((f"{label}, {what}", n, step, write, update, whole, 1e3 / whole, dg, 1e3 / (whole + dg)))
         starts.append((label, n, *time_start(obj, args.repeat)))
     print(f"bpy {bpy.app.version_string}, numpy {np.__version__}; median of {args.ticks} ticks, one solver step per tick")
     print()

@@ -335,6 +335,13 @@ class DataForce:
     requery : float
         Closest points are looked up again for the nodes that moved more than
         ``requery`` mean edge lengths since their last query (0: every step).
+        A node provably out of range is not looked up until it may come in
+        range: the distance is 1-Lipschitz, so ``|Q - P|`` stays above the
+        last exact distance minus the distance moved since; while that bound
+        exceeds ``(1 + tail) D`` the force is exactly 0 whatever ``Q`` is, and
+        the lookup, when needed, is done at the position where it was due. The
+        forces are the same as with every due lookup done; only
+        :attr:`n_queries` is smaller.
         The attraction is refreshed every ``attraction_every`` calls.
     attraction_every : int >= 1
     tail : float > 0
@@ -405,25 +412,39 @@ class DataForce:
         edge = self.mean_edge(points) if self.neighbors is not None else 1.0
         D = self.range_edges * edge
         # closest points, refreshed where the node moved
-        if self._q is None or len(self._q) != n:
+        pending = None
+        if self._q is None or len(self._q) != n or self.requery <= 0:
             self._qp = p.copy()
-            self._q, _ = self.target.closest(p)
-            self.n_queries += n
-        elif self.requery <= 0:
-            self._qp = p.copy()
-            self._q, _ = self.target.closest(p)
+            self._q, self._qd = self.target.closest(p)
+            self._qok = np.ones(n, dtype=bool)
             self.n_queries += n
         else:
             step = p - self._qp
-            moved = np.einsum("ij,ij->i", step, step) > (self.requery * edge) ** 2
-            if moved.any():
-                idx = np.flatnonzero(moved)
-                self._q[idx], _ = self.target.closest(p[idx])
-                self._qp[idx] = p[idx]
-                self.n_queries += len(idx)
+            m2 = np.einsum("ij,ij->i", step, step)
+            moved = np.flatnonzero(m2 > (self.requery * edge) ** 2)
+            if len(moved):
+                # a lookup is due at p: postponed, with a lower bound of the distance there
+                self._qd[moved] -= np.sqrt(m2[moved])
+                self._qp[moved] = p[moved]
+                self._qok[moved] = False
+                m2[moved] = 0.0  # qp = p now
+            pending = np.flatnonzero(~self._qok)
+            if len(pending):
+                sep = np.sqrt(m2[pending])
+                low = self._qd[pending] - sep  # <= |Q - P| whatever Q the lookup gives
+                reach = (1.0 + self.tail) * D
+                need = low <= reach + 1e-9 * (reach + np.abs(self._qd[pending]) + sep)
+                idx = pending[need]
+                if len(idx):
+                    self._q[idx], self._qd[idx] = self.target.closest(self._qp[idx])
+                    self._qok[idx] = True
+                    self.n_queries += len(idx)
+                pending = pending[~need]
         diff = self._q - p
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         g = data_range_function(dist / D, self.tail)
+        if pending is not None and len(pending):
+            g[pending] = 0.0  # out of range (their Q is stale, the force is 0 either way)
         # ((Q - P).n) n, weighted (SIMPLEX_MATH.md 4)
         proj = np.einsum("ij,ij->i", diff, normals) * (self.beta * g)
         force = normals * proj[:, None]

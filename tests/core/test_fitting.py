@@ -203,3 +203,46 @@ def test_mesh_target_pruned_search_gives_the_unpruned_answer():
     t = np.tile(np.arange(len(f)), len(q))
     _, _, d2 = closest_points_on_triangles(q[rows], v[f[t, 0]], v[f[t, 1]], v[f[t, 2]])
     np.testing.assert_allclose(d, np.sqrt(d2.reshape(len(q), len(f)).min(axis=1)), atol=1e-12)
+
+
+def reference_data_force(force, target, points_seq, normals):
+    """The data force with every due lookup done (the rule before out-of-range lookups were skipped)."""
+    q = qp = None
+    out = []
+    for p in points_seq:
+        edge = force.mean_edge(p)
+        D = force.range_edges * edge
+        if q is None:
+            qp, (q, _) = p.copy(), target.closest(p)
+        else:
+            moved = np.einsum("ij,ij->i", p - qp, p - qp) > (force.requery * edge) ** 2
+            idx = np.flatnonzero(moved)
+            if len(idx):
+                q[idx] = target.closest(p[idx])[0]
+                qp[idx] = p[idx]
+        diff = q - p
+        g = data_range_function(np.sqrt(np.einsum("ij,ij->i", diff, diff)) / D, force.tail)
+        out.append(normals * (np.einsum("ij,ij->i", diff, normals) * (force.beta * g))[:, None])
+    return out
+
+
+def test_data_force_skips_lookups_only_where_the_force_is_zero():
+    # a sphere shrinking onto a smaller ellipsoid: nodes come into range one by one
+    m = initial_mesh(center=[0, 0, 0], radius=1.0, shape="sphere", subdivisions=3)
+    v, f = ellipsoid_surface(3)
+    tgt = MeshTarget(v * 0.9, f)
+    sol = Solver(m, SolverParams(alpha_tangent=0, alpha_normal=0, gamma=1))
+    force = DataForce(tgt, beta=0.5, range_edges=2.0).attach(sol)
+    nrm = sol.normals()
+    rng = np.random.default_rng(2)
+    seq = [m.points * (1.0 - 0.012 * k) + rng.normal(size=m.points.shape) * 0.002 for k in range(50)]
+    ref = reference_data_force(force, tgt, seq, nrm)
+    got = [force(p, p, nrm) for p in seq]
+    for a, b in zip(got, ref):
+        np.testing.assert_array_equal(a, b)
+    zero = [int((np.abs(a).max(axis=1) == 0).sum()) for a in got]
+    assert zero[0] > 0.5 * len(m.points) and zero[-1] < zero[0]  # most out of range, then coming in
+    every_due = len(seq[0]) + sum(  # lookups the old rule made
+        int((np.einsum("ij,ij->i", s - t, s - t) > 0).sum()) for s, t in zip(seq[1:], seq[:-1])
+    )
+    assert force.n_queries < every_due
