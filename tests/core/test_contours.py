@@ -291,3 +291,13 @@ def test_solver_hook_keeps_a_contour_on_its_own_force():
     after = isoperimetric_ratio(np.asarray(s.points)[c.nodes])
     assert after > before and after > 0.995
     assert np.isfinite(np.asarray(s.points)).all()
+
+
+def test_the_issue_claim_literally_at_moderate_noise():
+    # noise of 10% of the node spacing on an ellipse lying on a saddle: the noisy contour
+    # itself is the reference for the length, as the issue words it
+    base, P = _noisy_loop(noise=0.008, seed=4)
+    assert isoperimetric_ratio(P) < 0.99
+    Q = relax_contour(P, np.arange(len(P)), ContourParams(rigidity=10, twist_rigidity=10), steps=2500)
+    assert isoperimetric_ratio(Q) >= 0.999
+    assert abs(_length(Q) / _length(P) - 1) < 0.05
