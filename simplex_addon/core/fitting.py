@@ -142,7 +142,7 @@ class PointCloudTarget:
 
     def __init__(self, points):
         self.points = _check_points(points, "data points")
-        self.tree = cKDTree(self.points)
+        self.tree = cKDTree(self.points, **_FAR_QUERY_TREE)
 
     def closest(self, queries, workers: int = 0):
         """Closest data point of each query (``workers=0``: threads only for large queries).
@@ -269,6 +269,13 @@ class MeshTarget:
         if return_triangles:
             return out, dist, tri[sel], bary[sel]
         return out, dist
+
+
+# cKDTree build options for trees queried from afar (nodes of a coarse mesh far from a
+# dense scan; dense data against a coarse mesh): without node compaction and median
+# splits, 1280 far queries into the 218k bunny scan points ran 2.5x faster (23 -> 9 ms),
+# near queries the same, answers identical. (Neutral for MeshTarget's trees: not used.)
+_FAR_QUERY_TREE = dict(balanced_tree=False, compact_nodes=False)
 
 
 def _workers(k: int) -> int:
@@ -457,7 +464,7 @@ class DataForce:
 
     def _attraction(self, p, D):
         """Each data point pulls its closest node: mean of (Q_j - P) per node."""
-        d, node = cKDTree(p).query(self.attraction_points, workers=_workers(len(self.attraction_points)))
+        d, node = cKDTree(p, **_FAR_QUERY_TREE).query(self.attraction_points, workers=_workers(len(self.attraction_points)))
         w = data_range_function(d / D, self.tail)
         keep = w > 0
         node, w = node[keep], w[keep]
@@ -727,6 +734,14 @@ class FitStage:
     beta, range_edges, attraction : float
         See :class:`DataForce`.
     params : SolverParams
+    attraction_sample : int >= 0
+        At most about this many data points per node pull in the attraction:
+        every ``k``-th data point, ``k = ceil(m / (attraction_sample * nodes))``
+        (0: every point). The attraction is a mean over the points closest
+        to each node; where the data are much denser than the mesh (a coarse
+        stage) a strided subset gives nearly the same mean at a fraction of
+        the cost (one cKDTree query per data point every ``attraction_every``
+        steps). The closest points of the data force always use all the data.
     """
 
     subdivisions: int
@@ -735,6 +750,7 @@ class FitStage:
     range_edges: float = 3.0
     attraction: float = 0.0
     params: SolverParams = field(default_factory=lambda: SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3, rigidity=1))
+    attraction_sample: int = 0
 
 
 @dataclass
@@ -768,7 +784,9 @@ def default_stages():
     rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
     soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.15, gamma=0.3, rigidity=1)
     return [
-        FitStage(3, steps=400, beta=0.3, range_edges=30.0, attraction=0.5, params=rigid),
+        # ~64 attracting points per node: the bunny's 218k points are 170 per coarse node;
+        # every 3rd point kept the accuracy (bench_fit_bunny) at a third of the stage's cost
+        FitStage(3, steps=400, beta=0.3, range_edges=30.0, attraction=0.5, params=rigid, attraction_sample=64),
         FitStage(4, steps=200, beta=0.4, range_edges=6.0, attraction=0.3, params=soft),
         FitStage(5, steps=150, beta=0.5, range_edges=3.0, attraction=0.2, params=soft),
     ]
@@ -857,7 +875,12 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         if si > 0:
             current = transfer_to_finer(current, stages[si - 1].subdivisions, st.subdivisions)
         solver = Solver(current, st.params)
-        force = DataForce(target, beta=st.beta, range_edges=st.range_edges, attraction=st.attraction).attach(solver)
+        apts = None
+        if st.attraction > 0 and st.attraction_sample > 0:
+            k = int(np.ceil(len(pts) / (st.attraction_sample * current.n_nodes)))
+            apts = pts[::k] if k > 1 else None
+        force = DataForce(target, beta=st.beta, range_edges=st.range_edges, attraction=st.attraction,
+                          attraction_points=apts).attach(solver)
         done = 0
         if record_every > 0:
             states.append((si, 0, solver.points))
