@@ -5,7 +5,7 @@ Baseline, measured in the same run on the same arrays: ``points[neighbors]``
 Meshes: duals of trimesh icospheres, subdivisions 5..8 (20480, 81920, 327680,
 1310720 nodes).
 
-    .venv/bin/python benchmarks/bench_solver.py [--max-subdiv 8] [--repeat 5]
+    .venv/bin/python benchmarks/bench_solver.py [--max-subdiv 8] [--repeat 10]
 
 Targets (issue 3): a step within 3x of the gather at ~330k nodes, and under
 0.15 us per node per step.
@@ -26,14 +26,18 @@ from simplex_addon.core import from_triangles  # noqa: E402
 from simplex_addon.core.solver import Solver, SolverParams  # noqa: E402
 
 
-def best_of(fn, repeat):
-    fn()
-    ts = []
-    for _ in range(repeat):
-        t = time.perf_counter()
+def best_of_interleaved(fns, repeat):
+    """Best time of each function over ``repeat`` rounds, the functions taking turns in
+    every round (the machine is shared: a slow spell then hits all of them, not one)."""
+    for fn in fns.values():
         fn()
-        ts.append(time.perf_counter() - t)
-    return min(ts)
+    best = {k: float("inf") for k in fns}
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            best[k] = min(best[k], time.perf_counter() - t)
+    return best
 
 
 def main():
@@ -42,27 +46,36 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--min-subdiv", type=int, default=5)
     ap.add_argument("--max-subdiv", type=int, default=8)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=10)
     args = ap.parse_args()
     configs = [
         ("continuity (curvature), even", SolverParams()),
         ("continuity (angle), even", SolverParams(continuity="angle")),
         ("shape memory", SolverParams(phi_target="rest", eps_target="rest")),
     ]
-    print("| nodes | gather ms | config | step ms | ratio to gather | us / node |")
-    print("|---|---|---|---|---|---|")
+    print("Targets (issue 3) at ~330k nodes: step / gather < 3, and < 0.15 us per node per step.")
+    print(f"best of {args.repeat} interleaved rounds (gather and the three configs take turns)")
+    print()
+    print("| nodes | gather ms | config | step ms | ratio to gather | us / node | targets (330k) |")
+    print("|---|---|---|---|---|---|---|")
     for k in range(args.min_subdiv, args.max_subdiv + 1):
         ico = trimesh.creation.icosphere(subdivisions=k)
         mesh = from_triangles(ico.vertices, ico.faces)
         p, nb = mesh.points, mesh.neighbors
         n = len(p)
         rep = args.repeat if n < 10**6 else max(2, args.repeat // 2)
-        g = best_of(lambda: p[nb], rep)
+        fns = {"gather": lambda: p[nb]}
         for name, prm in configs:
-            sol = Solver(mesh, prm)
-            t = best_of(sol.step, rep)
-            print(f"| {n} | {g * 1e3:.2f} | {name} | {t * 1e3:.2f} | {t / g:.2f} | {t / n * 1e6:.3f} |", flush=True)
-            del sol
+            fns[name] = Solver(mesh, prm).step
+        best = best_of_interleaved(fns, rep)
+        g = best.pop("gather")
+        for name, t in best.items():
+            ratio, us = t / g, t / n * 1e6
+            verdict = ""
+            if 300_000 <= n <= 400_000:
+                verdict = f"ratio {'met' if ratio < 3 else 'MISSED'}, us/node {'met' if us < 0.15 else 'MISSED'}"
+            print(f"| {n} | {g * 1e3:.2f} | {name} | {t * 1e3:.2f} | {ratio:.2f} | {us:.3f} | {verdict} |", flush=True)
+        del fns
 
 
 if __name__ == "__main__":

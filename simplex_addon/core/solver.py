@@ -76,6 +76,7 @@ DEGENERATE = 1e-8
 # The per-step clamp never exceeds max_step * REF_FACTOR mean edge lengths of the
 # state given to the solver (construction or set_points), whatever the local edges.
 REF_FACTOR = 4.0
+_NO_NODES = np.zeros(0, dtype=np.intp)
 
 
 def _check_range(name, value, lo, hi, integer=False):
@@ -340,11 +341,12 @@ class Solver:
         captured lazily the first time a ``"rest"`` target is used.
     chunk : int
         Nodes processed per block in the hot path. The ~130 vectorised passes
-        of a step run on block-sized buffers (~28 doubles per node, 3.5 MiB
-        at 16384) that stay in the CPU cache; only the gather, ten per-node
-        results and the update touch whole arrays. 8192 and 16384 measured
-        the same on the 2 MiB-L2-per-core machine of the benchmarks (4096:
-        +15%, the per-call overhead of ~130 ufunc calls per block; 32768: +7%).
+        of a step run on block-sized buffers (~28 doubles per node, 1.8 MiB
+        at 8192) that stay in the CPU cache; only the gather, ten per-node
+        results and the update touch whole arrays. On the 2 MiB-L2-per-core
+        machine of the benchmarks 8192-10240 measured best at 330k nodes
+        (16384: +3%, 32768: +10%; 4096: +15%, the per-call overhead of ~100
+        ufunc calls per block).
 
     Attributes
     ----------
@@ -367,7 +369,7 @@ class Solver:
     """
 
     def __init__(
-        self, mesh, params: SolverParams | None = None, rest: RestShape | None = None, chunk: int = 16384
+        self, mesh, params: SolverParams | None = None, rest: RestShape | None = None, chunk: int = 8192
     ):
         self.chunk = int(chunk)
         self.params = params if params is not None else SolverParams()
@@ -413,6 +415,7 @@ class Solver:
         e = np.empty
         # chunk workspace: small enough to stay in cache between the ~150 passes
         self._wG = e((3, 3 * c))
+        self._wb = np.empty(c, dtype=bool)
         self._wv = {k: e((3, c)) for k in ("w", "t")}
         self._ws = {k: e(c) for k in "aa bb ab ww qa qb qw e2 e3 x s1 s2 s3".split()}
         # per-node values carried from the geometry pass to the update pass (as few as
@@ -731,7 +734,7 @@ class Solver:
         X = self._X
         mul, add, sub, ein = np.multiply, np.add, np.subtract, np.einsum
         v, s = self._wv, self._ws
-        G = self._wG[:, : 3 * c]
+        G = self._wG[:3, : 3 * c]
         w, t = v["w"][:, :c], v["t"][:, :c]
         aa, bb, ab, ww, qa, qb, qw = (s[k][:c] for k in ("aa", "bb", "ab", "ww", "qa", "qb", "qw"))
         e2, e3, x, s1, s2, s3 = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
@@ -758,7 +761,8 @@ class Solver:
         # degenerate neighbour triangles: collinear or coincident neighbours
         mul(aa, bb, out=s1)
         mul(s1, DEGENERATE, out=s2)
-        deg = np.flatnonzero(np.less_equal(ww, s2))
+        bw = np.less_equal(ww, s2, out=self._wb[:c])
+        deg = np.flatnonzero(bw) if bw.any() else _NO_NODES
         if len(deg):
             ww[deg] = 1.0  # finite placeholder; these nodes are overwritten below
         inv_ww = np.divide(1.0, ww, out=s3)
@@ -852,7 +856,7 @@ class Solver:
         mul, add, sub = np.multiply, np.add, np.subtract
         s, v = self._ws, self._wv
         sn, cs, den, L, m2, r = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
-        F, D = self._wG[:, :c], self._wG[:, c : 2 * c]
+        F, D = self._wG[:3, :c], self._wG[:3, c : 2 * c]
         r2, ds2, h = self._r2[lo:hi], self._ds2[lo:hi], self._h[lo:hi]
         np.sqrt(r2, out=r)
         # phi* as (sin phi*, cos phi*)
@@ -864,13 +868,17 @@ class Solver:
                 # past its local sphere's equator, keep demanding a spike: measured, it
                 # inflated a noisy mesh without bound.)
                 mul(hsc, r, out=sn)
-                np.clip(sn, -1.0, 1.0, out=sn)
+                np.minimum(sn, 1.0, out=sn); np.maximum(sn, -1.0, out=sn)  # (np.clip: 4x slower)
                 mul(sn, sn, out=cs); sub(1.0, cs, out=cs); np.sqrt(cs, out=cs)
             else:
                 lim = np.pi - PHI_MARGIN
-                np.clip(hsc, -lim, lim, out=den)
-                np.sin(den, out=sn)
-                np.cos(den, out=cs)
+                np.minimum(hsc, lim, out=den); np.maximum(den, -lim, out=den)
+                # sin and cos from t = tan(phi*/2): numpy's tan is vectorised, its sin and cos
+                # are ~8x slower; 2t / (1 + t^2) and (1 - t^2) / (1 + t^2) are within 3e-16
+                mul(den, 0.5, out=den); np.tan(den, out=den)
+                mul(den, den, out=L); add(L, 1.0, out=m2); np.divide(1.0, m2, out=m2)
+                mul(den, m2, out=sn); mul(sn, 2.0, out=sn)
+                sub(1.0, L, out=cs); mul(cs, m2, out=cs)
             sl = self._cl_static[ci]
             if len(sl):
                 sn[sl] = self._sin_static[lo:hi][sl]
@@ -885,14 +893,21 @@ class Solver:
         np.sqrt(den, out=den); add(den, cs, out=den)
         sub(r2, ds2, out=L); mul(L, sn, out=L)
         np.divide(L, den, out=L)
-        # |L| <= height_limit * local edge length (near-collinear neighbours: r -> inf)
-        hl = np.sqrt(self._l2[lo:hi], out=r)
-        mul(hl, p.height_limit, out=hl)
-        np.minimum(L, hl, out=L); np.negative(hl, out=cs); np.maximum(L, cs, out=L)
+        # |L| <= height_limit * local edge length (near-collinear neighbours: r -> inf);
+        # few nodes exceed it, so the test is on squares and the root taken for those only
+        l2c = self._l2[lo:hi]
+        mul(L, L, out=cs); mul(l2c, p.height_limit**2, out=r)
+        high = np.flatnonzero(np.greater(cs, r, out=self._wb[:c]))
+        if len(high):
+            L[high] = np.copysign(np.sqrt(l2c[high]) * p.height_limit, L[high])
         # F_int = alpha_t (T* - F) + alpha_n (L - h) n = _Ft + (alpha_t h + alpha_n (L - h)) n
-        sub(L, h, out=L); mul(L, p.alpha_normal, out=L)
-        at = p.alpha_tangent if self._at is None else self._at[lo:hi]
-        mul(h, at, out=den); add(L, den, out=L)
+        if self._at is None:
+            mul(L, p.alpha_normal, out=L)  # alpha_n L + (alpha_t - alpha_n) h
+            mul(h, p.alpha_tangent - p.alpha_normal, out=den)
+        else:
+            sub(L, h, out=L); mul(L, p.alpha_normal, out=L)
+            mul(h, self._at[lo:hi], out=den)
+        add(L, den, out=L)
         mul(self._N[:, lo:hi], L, out=F)
         add(F, self._Ft[:, lo:hi], out=F)
         if self._eo_idx is not None:
