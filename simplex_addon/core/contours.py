@@ -757,6 +757,49 @@ def curvature_constraint(mesh, contour, phi=None, rings: int = 1, points=None):
     return nodes, vals
 
 
+def ring_curvature_target(mesh, contour, H=None, rings: int = 1, points=None):
+    """Curvature constraint held as a mean curvature: the ring nodes and their ``H*``.
+
+    The paper's curvature constraint fixes the simplex angle of the surface
+    nodes around a contour. A fixed angle holds the mean curvature only while
+    the circumradii stay as they were (``H = sin(phi) / r``); as the surface
+    relaxes they change, and the ring's curvature drifts with them (5-7 % on
+    the vase's rings). Holding ``H*`` instead, with ``sin(phi*) = r H*``
+    recomputed every step (:meth:`.solver.Solver.set_curvature_target`), keeps
+    the ring's mean curvature where it was set.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    contour : Contour or (l,) int
+    H : None or float
+        None: the ring's current mean curvature (its mean over the ring nodes),
+        the same for every ring node; a number: that mean curvature (1/length).
+    rings : int >= 1
+    points : (n, 3) array-like, optional
+
+    Returns
+    -------
+    nodes : (k,) int32
+    H : (k,) float64
+
+    Raises
+    ------
+    ParameterError
+        ``rings < 1`` or a non-finite ``H``.
+    """
+    nodes, _ = curvature_constraint(mesh, contour, phi=0.0, rings=rings)
+    if H is None:
+        p = mesh.points if points is None else points
+        h = local_geometry(p, mesh.neighbors).mean_curvature[nodes]
+        value = float(np.nanmean(h))
+    else:
+        value = float(H)
+    if not np.isfinite(value):
+        raise ParameterError(f"mean curvature target must be finite; got {value!r}")
+    return nodes, np.full(len(nodes), value)
+
+
 @dataclass(frozen=True)
 class TangentConstraint:
     """Tangent constraint at a contour (C1 across it).

@@ -393,6 +393,7 @@ class Solver:
         self.last_info: StepInfo | None = None
         self._phi_kind = np.full(n, PHI_KINDS.index(self.params.phi_target), dtype=np.int8)
         self._phi_user = np.zeros(n, dtype=np.float64)
+        self._H_target = np.full(n, np.nan)  # per-node mean-curvature targets (set_curvature_target)
         self._eps_kind = np.full(n, EPS_KINDS.index(self.params.eps_target), dtype=np.int8)
         self._nailed = np.zeros(n, dtype=bool)
         self._drag_idx = np.zeros(0, dtype=np.intp)
@@ -512,6 +513,40 @@ class Solver:
                 )
             self._phi_user[idx] = v
         self._phi_kind[idx] = PHI_KINDS.index(kind)
+        self._H_target[idx] = np.nan  # the last call decides a node's target
+        self._dirty = True
+
+    def set_curvature_target(self, nodes, values) -> None:
+        """Hold a mean curvature ``H*`` at some nodes (a curvature constraint).
+
+        ``phi*`` follows from ``sin(phi*) = r H*`` with the current circumradius
+        ``r`` every step (``cos(phi*) >= 0``, as for curvature continuity), so
+        the mean curvature is held while the neighbours move; a fixed ``phi*``
+        would let it drift with ``r``. The nodes count as ``"user"`` nodes
+        (:attr:`phi_kind`); a later :meth:`set_phi_target` on them replaces this.
+
+        Parameters
+        ----------
+        nodes : (k,) int or (n,) bool
+        values : float or (k,) float
+            Mean curvatures (1 / length, positive where convex).
+
+        Raises
+        ------
+        ParameterError
+            Non-finite values or bad nodes.
+        """
+        idx = self._nodes(nodes)
+        v = np.broadcast_to(np.asarray(values, dtype=np.float64), idx.shape)
+        bad = ~np.isfinite(v)
+        if bad.any():
+            raise ParameterError(
+                f"mean curvature targets must be finite: {int(bad.sum())} values are not "
+                f"(first at node {int(idx[bad][0])})"
+            )
+        self._phi_kind[idx] = _PHI_USER
+        self._phi_user[idx] = 0.0  # placeholder: replaced every step from r H*
+        self._H_target[idx] = v
         self._dirty = True
 
     def set_eps_target(self, kind: str, nodes=None) -> None:
@@ -707,6 +742,9 @@ class Solver:
         if self._has_cont and not self._cont_all:
             self._cont_idx = np.flatnonzero(cont)
             self._A_rows = self._A[self._cont_idx]
+        curv = np.isfinite(self._H_target) & (pk == _PHI_USER)
+        self._has_curv = bool(curv.any())
+        self._cl_curv = [np.flatnonzero(curv[lo:hi]) for lo, hi in self._chunks] if self._has_curv else None
         self._nail_idx = np.flatnonzero(self._nailed)
         self._dirty = False
 
@@ -883,9 +921,21 @@ class Solver:
             if len(sl):
                 sn[sl] = self._sin_static[lo:hi][sl]
                 cs[sl] = self._cos_static[lo:hi][sl]
-            mul(cs, r, out=cs)
+        elif self._has_curv:
+            np.copyto(sn, self._sin_static[lo:hi])
+            np.copyto(cs, self._cos_static[lo:hi])
         else:
             sn = self._sin_static[lo:hi]  # read only
+        if self._has_curv:
+            cc = self._cl_curv[ci]
+            if len(cc):
+                # held mean curvature: sin(phi*) = r H*, cos(phi*) >= 0 (set_curvature_target)
+                sv = np.minimum(np.maximum(r[cc] * self._H_target[lo:hi][cc], -1.0), 1.0)
+                sn[cc] = sv
+                cs[cc] = np.sqrt(1.0 - sv * sv)
+        if self._has_cont or self._has_curv:
+            mul(cs, r, out=cs)
+        else:
             mul(self._cos_static[lo:hi], r, out=cs)
         # L(r, d*, phi*) = (r^2 - d*^2) sin / (r cos + sqrt(r^2 - d*^2 sin^2)); cs = r cos here.
         # The root's argument is >= r^2 - d*^2 > 0 (d* clamped below r, |sin| <= 1): no clamp.

@@ -149,8 +149,8 @@ def install_contour_constraints(mesh: core.SimplexMesh, solver: core.Solver, con
     Every contour's nodes follow the contour's own force
     (:func:`core.contour_extra_force`, ``solver.external_only``), pulled
     towards their control curve if they have one (``spec["curve"]``).
-    ``curvature``: ``phi*`` of the surface nodes next to the contour is set to
-    ``angle`` (``set_phi_target("user", ...)``). ``tangent``: the off-contour
+    ``curvature``: the surface nodes next to the contour hold the stored mean
+    curvature (``Solver.set_curvature_target``: ``sin phi* = r H*`` every step). ``tangent``: the off-contour
     neighbour of every contour node is driven to its
     :func:`core.tangent_constraint` target (signed angle), recomputed from
     the current positions at every step; those neighbours follow that pull
@@ -181,7 +181,10 @@ def install_contour_constraints(mesh: core.SimplexMesh, solver: core.Solver, con
             core.contour_extra_force(c, n, prm, targets=targets, beta=CURVE_BETA if targets is not None else 0.0)
         )
         kind, angle = spec["constraint"], float(spec["angle"])
-        if kind == "curvature":
+        if kind == "curvature" and "curvature" in spec:
+            nodes, hs = core.ring_curvature_target(mesh, c, H=float(spec["curvature"]))
+            solver.set_curvature_target(nodes, hs)
+        elif kind == "curvature":  # stored by an earlier version: a fixed simplex angle
             nodes, phi = core.curvature_constraint(mesh, c, phi=angle)
             solver.set_phi_target("user", nodes, phi)
         elif kind == "tangent":
@@ -452,7 +455,12 @@ class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
     )
     use_current: BoolProperty(
         name="Use Current", default=False,
-        description="Curvature: take the mean simplex angle the surface next to the contour has now",
+        description="Curvature: hold the mean curvature the surface next to the contour has now",
+    )
+    curvature: FloatProperty(
+        name="Mean Curvature", default=0.0, soft_min=-100.0, soft_max=100.0,
+        description="Curvature: the mean curvature (1 / length, positive where convex) the surface next to "
+        "the contour holds; 0 makes it flat there",
     )
 
     @classmethod
@@ -467,9 +475,14 @@ class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
             angle = float(self.angle)
             simplex = bridge.read_simplex_mesh(obj)
             c = core.validate_contour(simplex, spec["nodes"])
-            if self.constraint == "curvature" and self.use_current:
+            curvature = None
+            if self.constraint == "curvature":
+                # held as a mean curvature (sin phi* = r H*, every step): a fixed angle
+                # lets the ring's curvature drift as the circumradii change
+                _, hs = core.ring_curvature_target(simplex, c, H=None if self.use_current else self.curvature)
+                curvature = float(hs[0]) if len(hs) else 0.0
                 _, phi = core.curvature_constraint(simplex, c)
-                angle = float(phi.mean())
+                angle = float(phi.mean())  # shown for information
             if self.constraint == "tangent":
                 core.tangent_constraint(simplex, c, angle, signed=True)  # the core checks node and angle
         except core.SimplexError as exc:
@@ -477,8 +490,14 @@ class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
             return {"CANCELLED"}
         spec["constraint"] = self.constraint
         spec["angle"] = angle
+        if curvature is not None:
+            spec["curvature"] = curvature
+            what = f"mean curvature {curvature:.4g}"
+        else:
+            spec.pop("curvature", None)
+            what = f"{math.degrees(angle):.2f} deg"
         save_contours(obj, contours)
-        self.report({"INFO"}, f"{obj.name}: contour {self.name!r} {self.constraint} {math.degrees(angle):.2f} deg")
+        self.report({"INFO"}, f"{obj.name}: contour {self.name!r} {self.constraint} {what}")
         return {"FINISHED"}
 
 

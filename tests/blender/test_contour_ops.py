@@ -104,6 +104,11 @@ def test_set_constraint_remove_and_unknown_names():
     spec = contour_ops.load_contours(obj)["eq"]
     _, phi = core.curvature_constraint(m, core.Contour(eq))
     assert spec["constraint"] == "curvature" and spec["angle"] == pytest.approx(phi.mean())
+    ring, h = core.ring_curvature_target(m, core.Contour(eq))
+    geo = core.local_geometry(m.points, m.neighbors)
+    assert spec["curvature"] == pytest.approx(geo.mean_curvature[ring].mean()) == pytest.approx(h[0])
+    bpy.ops.object.simplex_contour_set_constraint(name="eq", constraint="curvature", curvature=0.25)
+    assert contour_ops.load_contours(obj)["eq"]["curvature"] == pytest.approx(0.25)
     bpy.ops.object.simplex_contour_set_constraint(name="eq", constraint="tangent", angle=-0.5)
     spec = contour_ops.load_contours(obj)["eq"]
     assert spec["constraint"] == "tangent" and spec["angle"] == pytest.approx(-0.5)
@@ -182,7 +187,7 @@ def test_vase_example_claims_at_rest(tmp_path):
         assert abs(r[name]["mean_deg"] - r[name]["target_deg"]) < 2.0
         assert r[name]["max_error_deg"] < 2.0
     for name in ("circle1", "circle2", "circle3"):
-        assert r[name]["phi_max_rel_error"] < 0.02  # ring simplex angle within 2% of phi*
+        assert r[name]["H_mean_rel_change"] < 0.02  # the ring's mean curvature held within 2%
     img = render.read_png(r["image"])
     assert img.shape[:2] == (48, 64)
     assert np.ptp(img[..., :3]) > 0.2  # not a blank frame
