@@ -808,7 +808,7 @@ def smooth_stages():
     mid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
     soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.15, gamma=0.3, rigidity=1)
     return [
-        FitStage(3, steps=400, beta=0.3, range_edges=30.0, attraction=0.25, params=firm),
+        FitStage(3, steps=400, beta=0.3, range_edges=30.0, attraction=0.25, params=firm, attraction_sample=64),
         FitStage(4, steps=200, beta=0.4, range_edges=6.0, attraction=0.2, params=mid),
         FitStage(5, steps=150, beta=0.5, range_edges=3.0, attraction=0.2, params=soft),
     ]
