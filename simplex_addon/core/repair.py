@@ -20,6 +20,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .convert import _check_vertices
 from .errors import MeshInputError, ParameterError
 from .tolerances import ZERO_AREA
 
@@ -123,16 +124,7 @@ def repair_triangles(vertices, triangles, weld_distance=None, fix_winding=True, 
     Non-manifold edges (shared by three or more triangles) are left alone:
     no automatic choice is right for them, and the conversion reports them.
     """
-    v = np.asarray(vertices, dtype=np.float64)
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise MeshInputError(f"vertices must have shape (m, 3); got {v.shape}")
-    bad = ~np.isfinite(v).all(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise MeshInputError(
-            f"vertex coordinates are not finite: {int(bad.sum())} vertices with NaN or infinite "
-            f"coordinates (first: vertex {i}); repair cannot guess them"
-        )
+    v = _check_vertices(vertices)  # the conversion's own check: repair cannot guess coordinates
     t = np.asarray(triangles)
     if t.size == 0:
         return v.copy(), np.zeros((0, 3), dtype=np.int64), RepairReport()
