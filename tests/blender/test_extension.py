@@ -42,7 +42,7 @@ def test_zip_contents(built_zip):
     assert "simplex_addon/operators/bridge.py" in names and "simplex_addon/core/convert.py" in names
     for w in manifest["wheels"]:
         assert w.removeprefix("./") in names
-    for bad in ("tests/", "benchmarks/", "scripts/", ".venv/", ".git/", "dist/", "__pycache__"):
+    for bad in ("tests/", "benchmarks/", "scripts/", "examples/", "docs/", ".venv/", ".git/", "dist/", "__pycache__"):
         assert not any(bad in n for n in names), bad
     assert not any(n.endswith((".pyc", ".zip")) for n in names)
     assert len(manifest["tagline"]) <= 64 and not manifest["tagline"].endswith(".")
