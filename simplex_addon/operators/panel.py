@@ -14,6 +14,21 @@ from .mesh_ops import (
 from .settings import SETTINGS_ATTR
 
 
+class SimplexSubPanel:
+    """What the Simplex tab's sub-panels share: placement, closed by default, mesh objects only."""
+
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Simplex"
+    bl_parent_id = "VIEW3D_PT_simplex"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == "MESH"
+
+
 class VIEW3D_PT_simplex(bpy.types.Panel):
     """Convert meshes to simplex meshes and back; show the active simplex mesh's counts."""
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import bpy
 
 from . import bridge
+from .panel import SimplexSubPanel
 from .solve_ops import (
     OBJECT_OT_simplex_bake,
     OBJECT_OT_simplex_capture_rest,
@@ -16,20 +17,10 @@ from .solve_ops import (
 from .solve_settings import SOLVER_ATTR
 
 
-class VIEW3D_PT_simplex_solve(bpy.types.Panel):
+class VIEW3D_PT_simplex_solve(SimplexSubPanel, bpy.types.Panel):
     """Deform the active simplex mesh: solver parameters, constraints, fitting, baking."""
 
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Simplex"
     bl_label = "Deform"
-    bl_parent_id = "VIEW3D_PT_simplex"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        obj = context.active_object
-        return obj is not None and obj.type == "MESH"
 
     def draw(self, context):
         layout = self.layout

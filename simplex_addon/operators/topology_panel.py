@@ -7,6 +7,7 @@ import math
 import bpy
 
 from . import bridge
+from .panel import SimplexSubPanel
 from .contour_ops import (
     OBJECT_OT_simplex_contour_add,
     OBJECT_OT_simplex_contour_move,
@@ -36,20 +37,10 @@ def contour_rows(obj) -> list:
             for name, spec in load_contours(obj).items()]
 
 
-class VIEW3D_PT_simplex_topology(bpy.types.Panel):
+class VIEW3D_PT_simplex_topology(SimplexSubPanel, bpy.types.Panel):
     """Contours, topology operators (T3-T6, adaptive resolution) and the transformation log."""
 
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Simplex"
     bl_label = "Topology"
-    bl_parent_id = "VIEW3D_PT_simplex"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        obj = context.active_object
-        return obj is not None and obj.type == "MESH"
 
     def draw(self, context):
         layout = self.layout
