@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,6 +73,8 @@ def _check_vertices(vertices) -> np.ndarray:
     v = np.asarray(vertices, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3:
         raise MeshInputError(f"vertices must have shape (m, 3); got {v.shape}")
+    if np.isfinite(v.sum()):  # one pass, no temporary; NaN and inf propagate (or overflow)
+        return np.ascontiguousarray(v)
     bad = ~np.isfinite(v).all(axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
@@ -90,15 +93,18 @@ def _check_triangles(triangles, n_vertices: int) -> np.ndarray:
         raise MeshInputError(f"triangles must have shape (t, 3); got {t.shape}")
     if not np.issubdtype(t.dtype, np.integer):
         raise MeshInputError(f"triangle indices must be integers; got {t.dtype}")
-    t = t.astype(np.int64)
-    bad = (t < 0) | (t >= n_vertices)
-    if bad.any():
+    if t.min() < 0 or t.max() >= n_vertices:
+        bad = (t < 0) | (t >= n_vertices)
         i = int(np.flatnonzero(bad.any(axis=1))[0])
         raise MeshInputError(
             f"triangle vertex index out of range: {int(bad.any(axis=1).sum())} triangles use "
             f"indices outside [0, {n_vertices}) (first: triangle {i} = {t[i].tolist()})"
         )
-    rep = (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 2] == t[:, 0])
+    # 32-bit indices where they fit: half the memory traffic of everything downstream
+    t = np.ascontiguousarray(t, dtype=np.int32 if max(n_vertices, 3 * len(t)) < 2**31 else np.int64)
+    rep = t[:, 0] == t[:, 1]
+    rep |= t[:, 1] == t[:, 2]
+    rep |= t[:, 2] == t[:, 0]
     if rep.any():
         i = int(np.flatnonzero(rep)[0])
         raise MeshInputError(
@@ -144,6 +150,14 @@ def _diagnose_edges(t: np.ndarray) -> None:
     raise MeshInputError("mesh edges are inconsistent (duplicate half-edges)")
 
 
+def _next_in_triangle(t: np.ndarray) -> np.ndarray:
+    """``t`` rolled by one corner: ``out[i, k] = t[i, (k + 1) % 3]`` (column copies, no fancy index)."""
+    out = np.empty_like(t)
+    out[:, :2] = t[:, 1:]
+    out[:, 2] = t[:, 0]
+    return out
+
+
 def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
     """Opposite half-edge of every half-edge, or -1 on the boundary.
 
@@ -151,31 +165,51 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
 
     Parameters
     ----------
+    t : (t, 3) int32 or int64
     edge_ids : (3 t,) int, optional
         Id of the undirected edge of each half-edge (Blender's ``.corner_edge``
-        for an all-triangle mesh). Pairs then come from an O(n) scatter instead
-        of a sort.
+        for an all-triangle mesh). Pairs then come from an O(n) scatter
+        instead of a sort.
+
+    Returns
+    -------
+    opp : (3 t,) array of t's dtype
+    table : (2 e,) array of t's dtype, or None without edge ids
+        ``table[2 j + d]``: the half-edge along edge ``j`` whose start vertex is
+        the larger (``d = 1``) or smaller (``d = 0``) of the two, or -1.
     """
     src = t.ravel()
-    dst = np.roll(t, -1, axis=1).ravel()
+    dst = _next_in_triangle(t).ravel()
     h = len(src)
     if edge_ids is not None:
-        e = np.asarray(edge_ids, dtype=np.int64).ravel()
+        e = np.asarray(edge_ids).ravel()
+        if e.shape != (h,) or not np.issubdtype(e.dtype, np.integer):
+            raise MeshInputError(f"edge ids must be {h} integers, one per half-edge; got {e.dtype} {e.shape}")
+        if e.min() < 0:
+            raise MeshInputError(f"edge ids must not be negative (first: half-edge {int(np.argmin(e))})")
         n_e = int(e.max()) + 1
-        cnt = np.bincount(e, minlength=n_e)
-        if cnt.max() > 2:
-            _diagnose_edges(t)
-        idx = np.arange(h, dtype=np.float64)
-        sums = np.bincount(e, weights=idx, minlength=n_e)  # exact below 2**53
-        opp = (sums[e] - idx).astype(np.int64)
-        opp[cnt[e] == 1] = -1
-        paired = opp >= 0
-        if (src[opp[paired]] != dst[paired]).any():
-            _diagnose_edges(t)
-        return opp
+        # Each edge has two slots, one per direction (from its smaller vertex or not).
+        # On a manifold, consistently wound mesh every slot holds one half-edge at
+        # most; the other slot of an edge holds the opposite half-edge (or -1).
+        slot = e.astype(t.dtype, copy=True)
+        slot *= 2
+        slot += src > dst
+        table = np.full(2 * n_e, -1, dtype=t.dtype)
+        idx = np.arange(h, dtype=t.dtype)
+        table[slot] = idx
+        if not (table.take(slot) == idx).all():
+            _diagnose_edges(t)  # two half-edges one way along an edge: a winding flip, or > 2 sides
+        slot ^= 1
+        opp = table.take(slot)
+        ok = src.take(opp) == dst  # boundary entries (-1) read the last vertex: excused below
+        ok |= opp < 0
+        if not ok.all():
+            _diagnose_edges(t)  # ids that do not match the vertices
+        return opp, table
     # undirected keys: the two half-edges of an edge sort next to each other
-    lo = np.minimum(src, dst)
-    key = lo * n_vertices + (src + dst - lo)
+    lo = np.minimum(src, dst).astype(np.int64)
+    key = lo * n_vertices
+    key += np.maximum(src, dst)
     order = np.argsort(key)
     ks = key[order]
     same = ks[1:] == ks[:-1]
@@ -185,10 +219,10 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
     b = order[1:][same]
     if (src[a] != dst[b]).any():  # the two sides run the same way
         _diagnose_edges(t)
-    opp = np.full(h, -1, dtype=np.int64)
+    opp = np.full(h, -1, dtype=t.dtype)
     opp[a] = b
     opp[b] = a
-    return opp
+    return opp, None
 
 
 def from_triangles(
@@ -248,135 +282,139 @@ def from_triangles(
     n_tri = len(t)
     m = len(v)
 
-    # gather the corners once: they serve the area check, the volume check and placement
-    a0, a1, a2 = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
-    tri_cross = _cross(a1 - a0, a2 - a0)
-    area2 = np.sqrt(np.einsum("ij,ij->i", tri_cross, tri_cross))
-    used = np.zeros(m, dtype=bool)
-    used[t.ravel()] = True
+    # valence of every vertex: which are used, and the size of their dual faces
+    valence = np.bincount(t.ravel(), minlength=m)
+    used = valence > 0
     all_used = bool(used.all())
-    extent = np.ptp(v if all_used else v[used], axis=0).max()
-    tiny = area2 <= ZERO_AREA * extent * extent if extent > 0 else np.ones(n_tri, dtype=bool)
-    if tiny.any():
-        i = int(np.flatnonzero(tiny)[0])
-        raise MeshInputError(
-            f"zero-area triangles: {int(tiny.sum())} triangles have no area "
-            f"(first: triangle {i} = {t[i].tolist()} at {_fmt(v[t[i]].mean(axis=0))}); "
-            "use the repair option (remove degenerate triangles)"
-        )
+    vt = np.ascontiguousarray(v.T)  # (3, m): coordinates as rows, for fast reductions and gathers
+    box = vt if all_used else vt[:, used]
+    lo, hi = box.min(axis=1), box.max(axis=1)
+    extent = float((hi - lo).max())
+    # one blocked pass over the corners (area check, volume check, placement) runs on a
+    # second core while this one pairs the edges and walks the faces
+    geometry = _in_background(_triangle_geometry, vt, t, placement, 0.5 * (lo + hi), big=n_tri >= _THREAD_MIN)
+    try:
+        opp, edge_table = _pair_half_edges(t, m, edge_ids)
+        boundary = np.flatnonzero(opp < 0)
+        n_b = len(boundary)
+        n = n_tri + n_b
+        if n % 2:
+            raise MeshInputError(f"the dual would have an odd number of nodes ({n}); the mesh is not a surface")
 
-    opp = _pair_half_edges(t, m, edge_ids)
-    boundary = np.flatnonzero(opp < 0)
-    n_b = len(boundary)
-    n = n_tri + n_b
-    if n % 2:
-        raise MeshInputError(f"the dual would have an odd number of nodes ({n}); the mesh is not a surface")
-
-    neighbors = np.empty((n, 3), dtype=np.int32)
-    nb_flat = neighbors[:n_tri].reshape(-1)
-    nb_flat[:] = np.where(opp >= 0, opp // 3, 0)
-    # back slots come free from the pairing: half-edge 3 j + s is slot s of node j
-    back = np.empty((n, 3), dtype=np.int32)
-    back_flat = back[:n_tri].reshape(-1)
-    back_flat[:] = np.where(opp >= 0, opp % 3, 0)  # a boundary node holds its triangle in slot 0
-    corner_faces = np.empty((n, 3), dtype=np.int32)
-    # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
-    corner_faces[:n_tri, 0] = t[:, 1]  # column copies: far cheaper than a fancy column reorder
-    corner_faces[:n_tri, 1] = t[:, 2]
-    corner_faces[:n_tri, 2] = t[:, 0]
-
-    n_loops = 0
-    bedges = np.zeros((0, 2), dtype=np.int32)
-    end_labels = None
-    if n_b:
-        src = t.ravel()[boundary]
-        dst = np.roll(t, -1, axis=1).ravel()[boundary]
-        bnode = n_tri + np.arange(n_b)
-        nb_flat[boundary] = bnode
-        # each boundary vertex must start exactly one boundary half-edge and end one
-        starts = np.bincount(src, minlength=m)
-        if starts.max() > 1:
-            vtx = int(np.flatnonzero(starts > 1)[0])
-            raise MeshInputError(
-                f"mesh is not manifold: {int((starts > 1).sum())} vertices where several boundary "
-                f"loops touch (first: vertex {vtx} at {_fmt(v[vtx])}); split or weld them first"
-            )
-        by_start = np.full(m, -1, dtype=np.int64)
-        by_start[src] = np.arange(n_b)
-        nxt = by_start[dst]
-        by_end = np.full(m, -1, dtype=np.int64)
-        by_end[dst] = np.arange(n_b)
-        prv = by_end[src]
-        if (nxt < 0).any() or (prv < 0).any():  # cannot happen for a consistent winding
-            raise MeshInputError("boundary loops are broken: a boundary edge has no successor")
-        # counter-clockwise from outside around a boundary node: its triangle, then the
-        # previous boundary node, then the next (SIMPLEX_MATH.md section 1)
-        neighbors[n_tri:, 0] = boundary // 3
-        neighbors[n_tri:, 1] = bnode[prv]
-        neighbors[n_tri:, 2] = bnode[nxt]
-        back[n_tri:, 0] = boundary % 3
-        back[n_tri:, 1] = 2  # I am my predecessor's successor (its slot 2) ...
-        back[n_tri:, 2] = 1  # ... and my successor's predecessor (its slot 1)
-        # loops: cycles of the successor map
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        g = coo_matrix((np.ones(n_b, dtype=np.int8), (np.arange(n_b), nxt)), shape=(n_b, n_b))
-        n_loops, end_labels = connected_components(g, directed=True, connection="weak")
-        corner_faces[n_tri:, 0] = src
-        corner_faces[n_tri:, 2] = dst
-        bedges = np.stack([src, dst], axis=1).astype(np.int32)
-
-        # duplicate vertices along the boundary are unwelded seams: refuse them
-        if not allow_seams:
-            _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
-
-    # faces: referenced vertices (compacted, in order), then one end per loop
-    n_vfaces = m if all_used else int(used.sum())
-    if n_vfaces < m:  # unreferenced vertices get no face: renumber the others densely
-        vertex_face = (np.cumsum(used) - 1).astype(np.int32)
-        corner_faces[:n_tri] = vertex_face[corner_faces[:n_tri]]
+        neighbors = np.empty((n, 3), dtype=np.int32)
+        nb_flat = neighbors[:n_tri].reshape(-1)
+        # back slots come free from the pairing: half-edge 3 j + s is slot s of node j
+        back = np.empty((n, 3), dtype=np.int32)
+        back_flat = back[:n_tri].reshape(-1)
+        np.divmod(opp, 3, out=(nb_flat, back_flat))
         if n_b:
-            corner_faces[n_tri:, 0] = vertex_face[corner_faces[n_tri:, 0]]
-            corner_faces[n_tri:, 2] = vertex_face[corner_faces[n_tri:, 2]]
-    if n_b:
-        corner_faces[n_tri:, 1] = n_vfaces + end_labels
-    n_faces = n_vfaces + n_loops
-    face_is_end = np.zeros(n_faces, dtype=bool)
-    face_is_end[n_vfaces:] = True
+            back_flat[opp < 0] = 0  # a boundary node holds its triangle in slot 0 (nb_flat is set below)
+        corner_faces = np.empty((n, 3), dtype=np.int32)
+        # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
+        corner_faces[:n_tri, 0] = t[:, 1]  # column copies: far cheaper than a fancy column reorder
+        corner_faces[:n_tri, 1] = t[:, 2]
+        corner_faces[:n_tri, 2] = t[:, 0]
 
-    # each vertex's corners must form one fan: otherwise the vertex is non-manifold
-    nxt_c = next_corners(neighbors, back)
-    labels = corner_faces.ravel()
-    # labels are vertex ids carried across consistently paired edges: only cycles need checking
-    faces = trace_faces(nxt_c, labels, n_faces, trust_labels=True)
-    ok = faces[2]
-    if not ok:
-        cyc = _label_cycles(nxt_c)
-        n_cyc = np.bincount(np.unique(np.stack([labels, cyc], 1), axis=0)[:, 0], minlength=n_faces)
-        bad = np.flatnonzero(n_cyc > 1)
-        src_vertex = np.flatnonzero(used)
-        vtx = int(src_vertex[bad[0]]) if len(bad) and bad[0] < n_vfaces else -1
-        raise MeshInputError(
-            f"mesh is not manifold: {len(bad)} vertices where separate fans of triangles meet "
-            f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'})"
-        )
-    fsize = np.bincount(labels, minlength=n_faces)
-    small = fsize[:n_vfaces] < 3
-    if small.any():
-        j = int(np.flatnonzero(small)[0])
-        vtx = int(np.flatnonzero(used)[j])
-        raise MeshInputError(
-            f"vertices in fewer than three triangles of a closed fan: {int(small.sum())} "
-            f"(first: vertex {vtx} at {_fmt(v[vtx])}, in {int(fsize[j])} triangles); "
-            "their dual face would have fewer than three nodes"
-        )
+        n_loops = 0
+        bedges = np.zeros((0, 2), dtype=np.int32)
+        end_labels = None
+        if n_b:
+            src = t.ravel()[boundary]
+            dst = _next_in_triangle(t).ravel()[boundary]
+            bnode = n_tri + np.arange(n_b)
+            nb_flat[boundary] = bnode
+            # each boundary vertex must start exactly one boundary half-edge and end one
+            starts = np.bincount(src, minlength=m)
+            if starts.max() > 1:
+                vtx = int(np.flatnonzero(starts > 1)[0])
+                raise MeshInputError(
+                    f"mesh is not manifold: {int((starts > 1).sum())} vertices where several boundary "
+                    f"loops touch (first: vertex {vtx} at {_fmt(v[vtx])}); split or weld them first"
+                )
+            by_start = np.full(m, -1, dtype=np.int64)
+            by_start[src] = np.arange(n_b)
+            nxt = by_start[dst]
+            by_end = np.full(m, -1, dtype=np.int64)
+            by_end[dst] = np.arange(n_b)
+            prv = by_end[src]
+            if (nxt < 0).any() or (prv < 0).any():  # cannot happen for a consistent winding
+                raise MeshInputError("boundary loops are broken: a boundary edge has no successor")
+            # counter-clockwise from outside around a boundary node: its triangle, then the
+            # previous boundary node, then the next (SIMPLEX_MATH.md section 1)
+            neighbors[n_tri:, 0] = boundary // 3
+            neighbors[n_tri:, 1] = bnode[prv]
+            neighbors[n_tri:, 2] = bnode[nxt]
+            back[n_tri:, 0] = boundary % 3
+            back[n_tri:, 1] = 2  # I am my predecessor's successor (its slot 2) ...
+            back[n_tri:, 2] = 1  # ... and my successor's predecessor (its slot 1)
+            # loops: cycles of the successor map
+            from scipy.sparse import coo_matrix
+            from scipy.sparse.csgraph import connected_components
+
+            g = coo_matrix((np.ones(n_b, dtype=np.int8), (np.arange(n_b), nxt)), shape=(n_b, n_b))
+            n_loops, end_labels = connected_components(g, directed=True, connection="weak")
+            corner_faces[n_tri:, 0] = src
+            corner_faces[n_tri:, 2] = dst
+            bedges = np.stack([src, dst], axis=1).astype(np.int32)
+
+            # duplicate vertices along the boundary are unwelded seams: refuse them
+            if not allow_seams:
+                _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
+
+        # faces: referenced vertices (compacted, in order), then one end per loop
+        n_vfaces = m if all_used else int(used.sum())
+        if n_vfaces < m:  # unreferenced vertices get no face: renumber the others densely
+            vertex_face = (np.cumsum(used) - 1).astype(np.int32)
+            corner_faces[:n_tri] = vertex_face[corner_faces[:n_tri]]
+            if n_b:
+                corner_faces[n_tri:, 0] = vertex_face[corner_faces[n_tri:, 0]]
+                corner_faces[n_tri:, 2] = vertex_face[corner_faces[n_tri:, 2]]
+        if n_b:
+            corner_faces[n_tri:, 1] = n_vfaces + end_labels
+        n_faces = n_vfaces + n_loops
+        face_is_end = np.zeros(n_faces, dtype=bool)
+        face_is_end[n_vfaces:] = True
+
+        # each vertex's corners must form one fan: otherwise the vertex is non-manifold
+        nxt_c = next_corners(neighbors, back)
+        labels = corner_faces.ravel()
+        # labels are vertex ids carried across consistently paired edges: only cycles need checking
+        if n_b:  # boundary vertices also hold a corner of each of their two boundary nodes
+            fsize = np.bincount(labels, minlength=n_faces)
+        else:  # one corner per triangle at the vertex
+            fsize = valence if all_used else valence[used]
+        faces = trace_faces(nxt_c, labels, n_faces, trust_labels=True, sizes=fsize)
+        ok = faces[2]
+        if not ok:
+            cyc = _label_cycles(nxt_c)
+            n_cyc = np.bincount(np.unique(np.stack([labels, cyc], 1), axis=0)[:, 0], minlength=n_faces)
+            bad = np.flatnonzero(n_cyc > 1)
+            src_vertex = np.flatnonzero(used)
+            vtx = int(src_vertex[bad[0]]) if len(bad) and bad[0] < n_vfaces else -1
+            raise MeshInputError(
+                f"mesh is not manifold: {len(bad)} vertices where separate fans of triangles meet "
+                f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'})"
+            )
+        small = fsize[:n_vfaces] < 3
+        if small.any():
+            j = int(np.flatnonzero(small)[0])
+            vtx = int(np.flatnonzero(used)[j])
+            raise MeshInputError(
+                f"vertices in fewer than three triangles of a closed fan: {int(small.sum())} "
+                f"(first: vertex {vtx} at {_fmt(v[vtx])}, in {int(fsize[j])} triangles); "
+                "their dual face would have fewer than three nodes"
+            )
+    except MeshInputError:
+        # zero-area triangles are the first thing to report, as if checked first
+        _check_areas(geometry.result()[0], extent, t, v)
+        raise
+    area2, six_volumes, tri_points = geometry.result()
+    _check_areas(area2, extent, t, v)
 
     # node positions
-    points = np.empty((n, 3), dtype=np.float64)
-    points[:n_tri] = _place_nodes(a0, a1, a2, placement)
+    points = tri_points
     if n_b:
-        points[n_tri:] = 0.5 * (v[bedges[:, 0]] + v[bedges[:, 1]])
+        points = np.concatenate([tri_points, 0.5 * (v[bedges[:, 0]] + v[bedges[:, 1]])])
 
     mesh = SimplexMesh.__new__(SimplexMesh)
     mesh.points = points
@@ -384,9 +422,13 @@ def from_triangles(
     mesh.corner_faces = labels.reshape(n, 3)
     mesh.face_is_end = face_is_end
     mesh._cache = {"back": back, "faces": faces}
+    if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
+        # every source edge is an edge of a triangle: dual edge j crosses source edge j
+        mesh._cache["dart_edges"] = _dual_edges_from_source(
+            edge_table, edge_ids, n_tri, boundary, (prv, nxt) if n_b else None
+        )
     if check_orientation:
-        o = a0.mean(axis=0)  # origin near the mesh keeps the volume sum well conditioned
-        _check_outward(mesh, np.einsum("ij,ij->i", a0 - o, tri_cross), n_tri)
+        _check_outward(mesh, six_volumes, n_tri)
     if not return_info:
         return mesh
     node_tri = np.full(n, -1, dtype=np.int32)
@@ -395,6 +437,163 @@ def from_triangles(
     fsrc[:n_vfaces] = np.flatnonzero(used).astype(np.int32)
     info = DualInfo(node_tri, bedges, fsrc, int(m - n_vfaces), int(n_loops))
     return mesh, info
+
+
+#: Below this many triangles the geometry pass stays on the calling thread.
+_THREAD_MIN = 50_000
+_POOL = None
+
+
+class _Done:
+    """A finished result with the ``result()`` of a future."""
+
+    def __init__(self, value):
+        self._value = value
+
+    def result(self):
+        return self._value
+
+
+def _in_background(fn, *args, big: bool):
+    """Run ``fn(*args)`` on the core's one worker thread if ``big`` and there is a second core.
+
+    numpy releases the GIL in its loops, so pure-array work overlaps with the
+    caller's. The worker touches nothing but the arrays it is given.
+    """
+    global _POOL
+    if not big or (os.cpu_count() or 1) < 2:
+        return _Done(fn(*args))
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="simplex-core")
+    return _POOL.submit(fn, *args)
+
+
+def _check_areas(area2, extent, t, v) -> None:
+    """Refuse zero-area triangles (doubled area at most ``ZERO_AREA * extent**2``)."""
+    tiny = area2 <= ZERO_AREA * extent * extent if extent > 0 else np.ones(len(t), dtype=bool)
+    if tiny.any():
+        i = int(np.flatnonzero(tiny)[0])
+        raise MeshInputError(
+            f"zero-area triangles: {int(tiny.sum())} triangles have no area "
+            f"(first: triangle {i} = {t[i].tolist()} at {_fmt(v[t[i]].mean(axis=0))}); "
+            "use the repair option (remove degenerate triangles)"
+        )
+
+
+def _dual_edges_from_source(table, edge_ids, n_tri, boundary, loops):
+    """The dual's edges numbered like the source's (Blender's ``.corner_edge``).
+
+    Dual edge ``j < e`` crosses source edge ``j``; edge ``e + b`` joins boundary
+    node ``b`` to the next node of its loop.
+
+    Parameters
+    ----------
+    table : (2 e,) int
+        From :func:`_pair_half_edges`; every source edge used by a triangle.
+    edge_ids : (3 t,) int
+    boundary : (b,) int
+        The boundary half-edges (node ``t + b`` sits on ``boundary[b]``).
+    loops : ((b,) int, (b,) int) or None
+        Previous and next boundary node of each boundary node, as indices into
+        ``boundary``; None without a boundary.
+
+    Returns
+    -------
+    edges : (e + b, 2) int32
+    dart_edge : (3 n,) int32
+        Edge of dart ``(i, k)`` (from node ``i`` to ``neighbors[i, k]``) at ``3 i + k``.
+    """
+    n_e = len(table) // 2
+    n_b = len(boundary)
+    e = np.asarray(edge_ids).ravel().astype(np.int32, copy=False)
+    edges = np.empty((n_e + n_b, 2), dtype=np.int32)
+    np.floor_divide(table.reshape(n_e, 2), 3, out=edges[:n_e])  # half-edge -> its triangle's node
+    dart_edge = np.empty(3 * (n_tri + n_b), dtype=np.int32)
+    dart_edge[: 3 * n_tri] = e
+    if n_b:
+        j = np.arange(n_b, dtype=np.int32)
+        bnode = n_tri + j
+        eb = e[boundary]
+        # the empty side of a boundary edge (-1 // 3 == -1) is the boundary node on it
+        flat = edges[:n_e].reshape(-1)
+        side = 2 * eb.astype(np.int64)
+        side += flat[2 * eb] >= 0
+        flat[side] = bnode
+        edges[n_e:, 0] = bnode
+        prv, nxt = loops
+        edges[n_e:, 1] = bnode[nxt]
+        darts = dart_edge[3 * n_tri:].reshape(n_b, 3)
+        darts[:, 0] = eb
+        darts[:, 1] = n_e + prv
+        darts[:, 2] = n_e + j
+    return edges, dart_edge
+
+
+#: Triangles per block in :func:`_triangle_geometry`: the block's temporaries stay
+#: in cache, which on a memory-bound machine is worth 3x over whole-array numpy.
+_BLOCK = 8192
+
+
+def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np.ndarray):
+    """Doubled areas, six signed volumes and node positions of all triangles, blockwise.
+
+    Parameters
+    ----------
+    vt : (3, m) float64, C-contiguous
+        The vertex coordinates as rows (``v.T``): each gather is one contiguous take.
+    t : (n, 3) int
+    placement : one of PLACEMENTS
+    origin : (3,) float64
+        Apex of the volume tetrahedra (near the mesh keeps the sum well conditioned).
+
+    Returns
+    -------
+    area2 : (n,) float64
+        ``|(b - a) x (c - a)|``.
+    six_volumes : (n,) float64
+        ``(a - origin) . ((b - a) x (c - a))``.
+    points : (n, 3) float64
+        Node positions (:func:`_place_nodes`).
+    """
+    n = len(t)
+    tt = np.ascontiguousarray(t.T)
+    area2 = np.empty(n)
+    six = np.empty(n)
+    points = np.empty((n, 3))
+    for s in range(0, n, _BLOCK):
+        sl = slice(s, s + _BLOCK)
+        idx = tt[:, sl]
+        x, y, z = vt[0].take(idx), vt[1].take(idx), vt[2].take(idx)  # (3, b): corners as rows
+        ux, uy, uz = x[1:] - x[0], y[1:] - y[0], z[1:] - z[0]  # edges from corner 0, (2, b)
+        cx = uy[0] * uz[1]
+        cx -= uz[0] * uy[1]
+        cy = uz[0] * ux[1]
+        cy -= ux[0] * uz[1]
+        cz = ux[0] * uy[1]
+        cz -= uy[0] * ux[1]
+        a = area2[sl]
+        np.multiply(cx, cx, out=a)
+        a += cy * cy
+        a += cz * cz
+        np.sqrt(a, out=a)
+        x0 = x[0] - origin[0]
+        vol = six[sl]
+        np.multiply(x0, cx, out=vol)
+        vol += (y[0] - origin[1]) * cy
+        vol += (z[0] - origin[2]) * cz
+        p = points[sl]
+        if placement == "centroid":
+            np.add.reduce(x, axis=0, out=p[:, 0])
+            np.add.reduce(y, axis=0, out=p[:, 1])
+            np.add.reduce(z, axis=0, out=p[:, 2])
+        else:
+            corners = np.stack([x, y, z], axis=2)  # (3, b, 3)
+            p[:] = _place_nodes(corners[0], corners[1], corners[2], placement)
+    if placement == "centroid":
+        points /= 3.0
+    return area2, six, points
 
 
 def _place_nodes(a, b, c, placement):
@@ -615,8 +814,11 @@ def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMes
     return mesh
 
 
-def to_polygons(mesh: SimplexMesh):
+def to_polygons(mesh: SimplexMesh, copy: bool = True):
     """The non-end faces as polygons (what Blender shows; ends are holes).
+
+    ``copy=False`` may return the mesh's own arrays (for a caller that only
+    reads them, such as a write to Blender).
 
     Returns
     -------
@@ -630,12 +832,15 @@ def to_polygons(mesh: SimplexMesh):
     fv = mesh.face_vertices
     keep = ~mesh.face_is_end
     if keep.all():
+        if not copy:
+            return mesh.points, off, fv, np.arange(mesh.n_faces, dtype=np.int32)
         return mesh.points.copy(), off.copy(), fv.copy(), np.arange(mesh.n_faces, dtype=np.int32)
     sizes = np.diff(off)
     keep_corner = np.repeat(keep, sizes)
     new_off = np.zeros(int(keep.sum()) + 1, dtype=np.int32)
     np.cumsum(sizes[keep], out=new_off[1:])
-    return mesh.points.copy(), new_off, fv[keep_corner].copy(), np.flatnonzero(keep).astype(np.int32)
+    points = mesh.points.copy() if copy else mesh.points
+    return points, new_off, fv[keep_corner], np.flatnonzero(keep).astype(np.int32)
 
 
 def to_polygon_edges(mesh: SimplexMesh):
@@ -647,26 +852,40 @@ def to_polygon_edges(mesh: SimplexMesh):
     Returns
     -------
     edges : (3 n / 2, 2) int32
-        Same order as :attr:`SimplexMesh.edges` (smaller node first).
+        Every edge once. For a mesh fresh from :func:`from_triangles` with
+        ``edge_ids`` (and no loose source edges), dual edge ``j`` crosses source
+        edge ``j`` and the boundary loops' edges follow; otherwise the order of
+        :attr:`SimplexMesh.edges` (smaller node first).
     corner_edges : (k,) int32
         For corner ``c`` of the polygons (``to_polygons``' ``face_vertices``
         order), the edge from its node to the next node of its polygon.
     """
-    n = mesh.n_nodes
-    i = np.repeat(np.arange(n, dtype=np.int64), 3)
-    j = mesh.neighbors.ravel().astype(np.int64)
-    fwd = i < j
-    # dart (i, k) runs from i to neighbors[i, k]; the reverse dart is (j, back[i, k])
-    dart_edge = np.empty(3 * n, dtype=np.int64)
-    dart_edge[fwd] = np.arange(int(fwd.sum()))
-    rev = ~fwd
-    dart_edge[rev] = dart_edge[3 * j[rev] + mesh.back.ravel()[rev]]
+    cached = mesh._cache.get("dart_edges")
+    if cached is not None:
+        edges, dart_edge = cached
+    else:
+        edges, dart_edge = mesh.edges, _dart_edges(mesh)
     corners = mesh._faces()[1]  # flat corner ids 3 i + k, face after face
     keep = ~mesh.face_is_end
     if not keep.all():
         corners = corners[np.repeat(keep, mesh.face_sizes)]
     # walking a face from corner (i, k) goes to neighbors[i, k]: the corner's edge is dart (i, k)
-    return mesh.edges, dart_edge[corners].astype(np.int32)
+    return edges, dart_edge.take(corners)
+
+
+def _dart_edges(mesh: SimplexMesh) -> np.ndarray:
+    """(3 n,) int32: the :attr:`SimplexMesh.edges` row of every dart ``3 i + k``."""
+    n = mesh.n_nodes
+    j = mesh.neighbors.ravel()
+    # dart (i, k) runs from i to j = neighbors[i, k]; it is the edge's first dart when i < j
+    fwd = np.repeat(np.arange(n, dtype=np.int32), 3) < j
+    dart_edge = np.cumsum(fwd, dtype=np.int32)
+    dart_edge -= 1  # a forward dart's edge number (edges numbered in dart order)
+    # the reverse dart (i, k) takes the number of its partner (j, back[i, k])
+    partner = j * 3  # int32: 3 n < 2**31 for any mesh Blender holds
+    partner += mesh.back.ravel()
+    np.copyto(dart_edge, dart_edge.take(partner), where=~fwd)
+    return dart_edge
 
 
 def face_centers(mesh: SimplexMesh, method: str = "sphere", points=None) -> np.ndarray:

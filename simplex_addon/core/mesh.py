@@ -60,19 +60,27 @@ def next_corners(neighbors: np.ndarray, back: np.ndarray | None = None) -> np.nd
 
     Returns
     -------
-    (3 n,) int64
+    (3 n,) int32 (int64 above 715 million nodes)
     """
     if back is None:
         back = back_slots(neighbors)
-    return (3 * neighbors.astype(np.int64) + (back + 2) % 3).ravel()
+    dtype = np.int32 if 3 * len(neighbors) < 2**31 else np.int64
+    out = neighbors.astype(dtype).ravel()
+    out *= 3
+    slot = back.astype(dtype).ravel()
+    slot += 2
+    slot %= 3
+    out += slot
+    return out
 
 
-def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int, trust_labels: bool = False):
+def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int, trust_labels: bool = False,
+                sizes: np.ndarray | None = None):
     """Order the corners of every face into compressed rows.
 
     Parameters
     ----------
-    next_corner : (3 n,) int64
+    next_corner : (3 n,) int
         Successor of each corner (see :func:`next_corners`).
     labels : (3 n,) int32
         Face id of each corner, in ``[0, n_faces)``.
@@ -81,44 +89,58 @@ def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int, trust
         The caller guarantees that a corner and its successor always have the
         same label (true of a dual built from consistently paired triangles);
         only the one-cycle-per-face condition is checked then.
+    sizes : (n_faces,) int, optional
+        ``np.bincount(labels, minlength=n_faces)`` if the caller has it.
 
     Returns
     -------
     face_offsets : (n_faces + 1,) int32
-    face_corners : (3 n,) int64
+    face_corners : (3 n,) int, the dtype of ``next_corner``
         Flat corner ids, face after face, each face in counter-clockwise
         order starting from an arbitrary corner.
     consistent : bool
         False if a walk left its face or did not visit all the face's corners
         exactly once before closing (the labels are not the faces' cycles).
     """
-    sizes = np.bincount(labels, minlength=n_faces)
+    if sizes is None:
+        sizes = np.bincount(labels, minlength=n_faces)
+    dtype = next_corner.dtype
     offsets = np.zeros(n_faces + 1, dtype=np.int64)
     np.cumsum(sizes, out=offsets[1:])
-    start = np.empty(n_faces, dtype=np.int64)
-    start[labels] = np.arange(len(labels), dtype=np.int64)  # any corner of each face
-    order = np.argsort(-sizes, kind="stable")  # long faces first: active set is a prefix
-    sorted_sizes = sizes[order]
-    first = start[order]
-    cur = first.copy()
-    base = offsets[:-1][order]
-    face_corners = np.empty(len(labels), dtype=np.int64)
+    face_corners = np.empty(len(labels), dtype=dtype)
+    if n_faces == 0:
+        return offsets.astype(np.int32), face_corners, True
+    first = np.empty(n_faces, dtype=dtype)
+    first[labels] = np.arange(len(labels), dtype=dtype)  # any corner of each face
     consistent = True
-    max_size = int(sorted_sizes[0]) if n_faces else 0
-    # number of faces longer than `step`, for every step (sizes sorted descending)
-    active = np.searchsorted(-sorted_sizes, -np.arange(max_size), side="left")
+    # Walk all faces a step at a time. While every face is still walking, the
+    # write positions are the face starts plus the step (in order: cache
+    # friendly); past the smallest face, only the faces still open walk.
+    faces = None  # None: all faces
+    cur = first.copy()
+    pos = offsets[:-1].copy()
+    head = first
+    min_size, max_size = int(sizes.min()), int(sizes.max())
     for step in range(max_size):
-        m = int(active[step])
-        c = cur[:m]
-        if step and consistent and (c == first[:m]).any():
+        if step >= min_size:
+            keep = sizes[faces] > step if faces is not None else sizes > step
+            if not keep.all():
+                done = ~keep
+                if consistent and not np.array_equal(cur[done], head[done]):
+                    consistent = False  # a finished walk is not back where it began
+                faces = np.flatnonzero(keep) if faces is None else faces[keep]
+                cur, pos, head = cur[keep], pos[keep], head[keep]
+        if step and consistent and (cur == head).any():
             consistent = False  # a walk closed before it met all its face's corners
-        face_corners[base[:m] + step] = c
-        cur[:m] = next_corner[c]
-    if n_faces:
-        if not np.array_equal(cur, first):
-            consistent = False
-        elif not trust_labels and not np.array_equal(labels[face_corners], np.repeat(np.arange(n_faces), sizes)):
-            consistent = False
+        face_corners[pos] = cur
+        pos += 1
+        cur = next_corner.take(cur)
+    # every walk still open must be back where it began
+    if not np.array_equal(cur, head):
+        consistent = False
+    if consistent and not trust_labels and not np.array_equal(
+            labels[face_corners], np.repeat(np.arange(n_faces), sizes)):
+        consistent = False
     return offsets.astype(np.int32), face_corners, consistent
 
 
@@ -222,7 +244,7 @@ class SimplexMesh:
     def face_vertices(self) -> np.ndarray:
         """(k,) int32: nodes of every face, counter-clockwise from outside."""
         if "face_vertices" not in self._cache:
-            self._cache["face_vertices"] = (self._faces()[1] // 3).astype(np.int32)
+            self._cache["face_vertices"] = (self._faces()[1] // 3).astype(np.int32, copy=False)
         return self._cache["face_vertices"]
 
     @property
@@ -237,7 +259,10 @@ class SimplexMesh:
             i = np.repeat(np.arange(self.n_nodes, dtype=np.int32), 3)
             j = self.neighbors.ravel()
             keep = i < j
-            self._cache["edges"] = np.stack([i[keep], j[keep]], axis=1)
+            edges = np.empty((int(np.count_nonzero(keep)), 2), dtype=np.int32)
+            np.compress(keep, i, out=edges[:, 0])
+            np.compress(keep, j, out=edges[:, 1])
+            self._cache["edges"] = edges
         return self._cache["edges"]
 
     def components(self) -> tuple[int, np.ndarray]:
@@ -255,7 +280,8 @@ class SimplexMesh:
             else:
                 # the neighbour rows are already a symmetric adjacency list: CSR as is
                 g = csr_matrix(
-                    (np.ones(3 * n, dtype=np.int8), self.neighbors.ravel(), np.arange(0, 3 * n + 1, 3)),
+                    # float64 data: scipy's csgraph converts anything else first (a copy)
+                    (np.ones(3 * n), self.neighbors.ravel(), np.arange(0, 3 * n + 1, 3, dtype=self.neighbors.dtype)),
                     shape=(n, n),
                 )
                 # the graph is symmetric: strong components are the components, and
@@ -287,7 +313,9 @@ class SimplexMesh:
             n_ends=self.n_ends,
             n_components=k,
             euler_characteristic=int(chi),
-            genus=int(self.genus_per_component().sum()) if k else 0,
+            # each component is a closed orientable surface (ends count as faces), so the
+            # genera sum to k - chi / 2: no per-component pass needed
+            genus=int(k - chi // 2) if k else 0,
         )
 
     @property

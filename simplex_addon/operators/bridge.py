@@ -164,10 +164,16 @@ def read_mesh_arrays(obj_or_mesh) -> MeshArrays:
         corner_verts = _get_attr(mesh, ".corner_vert", np.int32, 1, "value", k)
         corner_edges = _get_attr(mesh, ".corner_edge", np.int32, 1, "value", k)
         edges = _get_attr(mesh, ".edge_verts", np.int32, 2, "value", e)
-    offsets = np.empty(f + 1, dtype=np.int32)
-    if f:
-        mesh.polygons.foreach_get("loop_start", offsets[:-1])
-    offsets[-1] = k
+    if k == 3 * f:
+        # every face has three corners or more, so k == 3 f means all are triangles, and
+        # Blender keeps faces' corners in order: the offsets are known without reading
+        # loop_start (a per-face RNA read, the slowest part of reading a big mesh)
+        offsets = np.arange(0, k + 1, 3, dtype=np.int32)
+    else:
+        offsets = np.empty(f + 1, dtype=np.int32)
+        if f:
+            mesh.polygons.foreach_get("loop_start", offsets[:-1])
+        offsets[-1] = k
     return MeshArrays(points, offsets, corner_verts, corner_edges, edges)
 
 

@@ -151,7 +151,7 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
                 )
                 progress.step(2)
                 floats, ints = node_attributes(simplex, info, curvature=self.store_curvature)
-                pts, offsets, face_vertices, _ = core.to_polygons(simplex)
+                pts, offsets, face_vertices, _ = core.to_polygons(simplex, copy=False)  # read-only below
                 edges, corner_edges = core.to_polygon_edges(simplex)
                 progress.step(3)
             except core.SimplexError as exc:

@@ -133,6 +133,8 @@ def test_shared_data(rel, genus, ends):
     counts, fresh = bridge.cached_counts(obj)
     assert fresh and counts["genus"] == genus and counts["ends"] == ends
     assert (degrees(obj) == 3).all()
+    # the edges (numbered like the source's, boundary loops after) are a valid Blender mesh
+    assert not obj.data.validate(verbose=False)
     s = bridge.read_simplex_mesh(obj)
     assert (s.genus, s.n_ends, s.n_nodes) == (genus, ends, counts["nodes"])
 
@@ -309,3 +311,16 @@ def test_default_convert_writes_its_own_edges_and_no_curvature(ico):
     nxt = a.face_offsets[:-1][fid] + (np.arange(len(a.face_vertices)) - a.face_offsets[:-1][fid] + 1) % np.diff(a.face_offsets)[fid]
     pairs = np.sort(np.stack([a.face_vertices, a.face_vertices[nxt]], 1), axis=1)
     np.testing.assert_array_equal(np.sort(a.edges[a.corner_edges], axis=1), pairs)
+
+
+def test_triangle_mesh_offsets_are_read_without_loop_start(ico):
+    """All-triangle meshes skip the per-face loop_start read: the offsets must be Blender's."""
+    tri = add_mesh_object("Ico", *ico)
+    quad = bpy.data.meshes.new("Mixed")
+    quad.from_pydata([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (2, 0, 0)], [], [(0, 1, 2, 3), (1, 4, 2)])
+    for mesh in (tri.data, quad):
+        starts = np.empty(len(mesh.polygons), dtype=np.int32)
+        mesh.polygons.foreach_get("loop_start", starts)
+        off = bridge.read_mesh_arrays(mesh).face_offsets
+        np.testing.assert_array_equal(off[:-1], starts)
+        assert off[-1] == len(mesh.loops)
