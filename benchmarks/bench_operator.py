@@ -1,6 +1,6 @@
 """object.simplex_convert versus Geometry Nodes' Dual Mesh node, in the same process.
 
-    BLENDER_USER_RESOURCES=$(mktemp -d) .venv/bin/python benchmarks/bench_operator.py [--sizes 5 6 7] [--repeat 3]
+    BLENDER_USER_RESOURCES=$(mktemp -d) .venv/bin/python benchmarks/bench_operator.py [--sizes 5 6 7 8] [--repeat 3]
 
 The input is trimesh's icosphere (subdivisions 7 = 327,680 triangles) written
 into a Blender mesh with foreach_set. Rows:
@@ -14,7 +14,9 @@ into a Blender mesh with foreach_set. Rows:
 - ``GN dual (eval + new mesh)``: the same plus ``bpy.data.meshes.new_from_object``
   so the result is a real mesh the user keeps, as the operator's is.
 
-Best of ``--repeat`` runs; ratios against the GN evaluation of the same mesh.
+Best of ``--repeat`` runs after one warm-up (the operator's new object is
+deleted, untimed, after each run); ratios against the GN evaluation of the
+same mesh.
 """
 
 from __future__ import annotations
@@ -38,13 +40,23 @@ from simplex_addon import core  # noqa: E402
 from simplex_addon.operators import bridge, mesh_ops  # noqa: E402
 
 
-def best(fn, repeat):
+def best(fn, repeat, cleanup=None):
+    """Best of ``repeat`` timed calls after one untimed warm-up; ``cleanup`` runs untimed after each."""
     times = []
-    for _ in range(repeat):
+    for i in range(repeat + 1):
         t = time.perf_counter()
         fn()
-        times.append(time.perf_counter() - t)
+        if i:
+            times.append(time.perf_counter() - t)
+        if cleanup is not None:
+            cleanup()
     return min(times)
+
+
+def remove_results(prefix):
+    """Delete the operator's new objects so every timed call sees the same file."""
+    for o in [o for o in bpy.data.objects if o.name.startswith(prefix)]:
+        bpy.data.meshes.remove(o.data)
 
 
 def dual_mesh_group():
@@ -73,17 +85,17 @@ def run(subdivisions, repeat):
         view_layer.objects.active = src
         bpy.ops.object.simplex_convert()
 
-    rows["simplex_convert (operator, defaults)"] = best(convert, repeat)
+    convert()
+    n_nodes = len(bpy.data.objects["Sphere_simplex"].data.vertices)
+    remove_results("Sphere_simplex")
+    rows["simplex_convert (operator, defaults)"] = best(convert, repeat, lambda: remove_results("Sphere_simplex"))
 
     def convert_curv():
         view_layer.objects.active = src
         bpy.ops.object.simplex_convert(store_curvature=True)
 
-    rows["simplex_convert (store_curvature=True)"] = best(convert_curv, repeat)
-    made = [o for o in bpy.data.objects if o.name.startswith("Sphere_simplex")]
-    n_nodes = len(made[0].data.vertices)
-    for o in made:
-        bpy.data.meshes.remove(o.data)
+    rows["simplex_convert (store_curvature=True)"] = best(
+        convert_curv, repeat, lambda: remove_results("Sphere_simplex"))
 
     # parts of the operator
     rows["  read (foreach_get)"] = best(lambda: bridge.read_triangles(src), repeat)
@@ -137,7 +149,7 @@ def run(subdivisions, repeat):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[5, 6, 7], help="icosphere subdivisions")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[5, 6, 7, 8], help="icosphere subdivisions")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     simplex_addon.register()

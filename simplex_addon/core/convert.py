@@ -177,6 +177,11 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
     table : (2 e,) array of t's dtype, or None without edge ids
         ``table[2 j + d]``: the half-edge along edge ``j`` whose start vertex is
         the larger (``d = 1``) or smaller (``d = 0``) of the two, or -1.
+    verify : callable or None
+        With edge ids, the consistency checks are left to the caller (to run
+        beside other work): ``verify()`` raises :class:`MeshInputError` if the
+        pairing is wrong, in which case ``opp`` is meaningless (but in range).
+        Without edge ids they ran already.
     """
     src = t.ravel()
     dst = _next_in_triangle(t).ravel()
@@ -197,15 +202,17 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
         table = np.full(2 * n_e, -1, dtype=t.dtype)
         idx = np.arange(h, dtype=t.dtype)
         table[slot] = idx
-        if not (table.take(slot) == idx).all():
-            _diagnose_edges(t)  # two half-edges one way along an edge: a winding flip, or > 2 sides
-        slot ^= 1
-        opp = table.take(slot)
-        ok = src.take(opp) == dst  # boundary entries (-1) read the last vertex: excused below
-        ok |= opp < 0
-        if not ok.all():
-            _diagnose_edges(t)  # ids that do not match the vertices
-        return opp, table
+        opp = table.take(slot ^ 1)  # always in range, right or wrong: verify() says which
+
+        def verify():
+            if not (table.take(slot) == idx).all():
+                _diagnose_edges(t)  # two half-edges one way along an edge: a winding flip, or > 2 sides
+            ok = src.take(opp) == dst  # boundary entries (-1) read the last vertex: excused below
+            ok |= opp < 0
+            if not ok.all():
+                _diagnose_edges(t)  # ids that do not match the vertices
+
+        return opp, table, verify
     # undirected keys: the two half-edges of an edge sort next to each other
     lo = np.minimum(src, dst).astype(np.int64)
     key = lo * n_vertices
@@ -222,7 +229,7 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
     opp = np.full(h, -1, dtype=t.dtype)
     opp[a] = b
     opp[b] = a
-    return opp, None
+    return opp, None, None
 
 
 def from_triangles(
@@ -293,8 +300,11 @@ def from_triangles(
     # one blocked pass over the corners (area check, volume check, placement) runs on a
     # second core while this one pairs the edges and walks the faces
     geometry = _in_background(_triangle_geometry, vt, t, placement, 0.5 * (lo + hi), big=n_tri >= _THREAD_MIN)
+    pairing_checked = None
     try:
-        opp, edge_table = _pair_half_edges(t, m, edge_ids)
+        opp, edge_table, verify = _pair_half_edges(t, m, edge_ids)
+        if verify is not None:
+            pairing_checked = _in_background(verify, big=n_tri >= _THREAD_MIN)
         boundary = np.flatnonzero(opp < 0)
         n_b = len(boundary)
         n = n_tri + n_b
@@ -404,12 +414,16 @@ def from_triangles(
                 f"(first: vertex {vtx} at {_fmt(v[vtx])}, in {int(fsize[j])} triangles); "
                 "their dual face would have fewer than three nodes"
             )
-    except MeshInputError:
-        # zero-area triangles are the first thing to report, as if checked first
+    except (MeshInputError, IndexError, ValueError):
+        # report in the order of a serial run: zero-area triangles, then the pairing
         _check_areas(geometry.result()[0], extent, t, v)
+        if pairing_checked is not None:
+            pairing_checked.result()
         raise
     area2, six_volumes, tri_points = geometry.result()
     _check_areas(area2, extent, t, v)
+    if pairing_checked is not None:
+        pairing_checked.result()
 
     # node positions
     points = tri_points

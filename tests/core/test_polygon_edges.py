@@ -118,7 +118,13 @@ def test_geometry_on_the_worker_thread_matches_the_inline_pass(monkeypatch):
     bad_v[t[7, 0]] = bad_v[t[7, 1]]  # triangle 7 collapses ...
     bad_t = t.copy()
     bad_t[3] = bad_t[3, ::-1]  # ... and triangle 3 is wound the other way
-    with pytest.raises(MeshInputError, match="zero-area"):
-        from_triangles(bad_v, bad_t)
-    with pytest.raises(MeshInputError, match="inconsistent winding"):
-        from_triangles(v, bad_t)
+    bad_ids = _source_edge_ids(bad_t)
+    for ids in (None, bad_ids):  # sort pairing, and the scatter pairing checked on the worker
+        with pytest.raises(MeshInputError, match="zero-area"):
+            from_triangles(bad_v, bad_t, edge_ids=ids)
+        with pytest.raises(MeshInputError, match="inconsistent winding"):
+            from_triangles(v, bad_t, edge_ids=ids)
+    wrong = _source_edge_ids(t)
+    wrong[[0, 1]] = wrong[[1, 0]]
+    with pytest.raises(MeshInputError):
+        from_triangles(v, t, edge_ids=wrong)
