@@ -67,11 +67,11 @@ def next_corners(neighbors: np.ndarray, back: np.ndarray | None = None) -> np.nd
     dtype = np.int32 if 3 * len(neighbors) < 2**31 else np.int64
     out = neighbors.astype(dtype).ravel()
     out *= 3
-    slot = back.astype(dtype).ravel()
-    slot += 2
-    slot %= 3
-    out += slot
+    out += _PREV_SLOT.astype(dtype).take(back.ravel())  # (s + 2) % 3 by table: no modulo
     return out
+
+
+_PREV_SLOT = np.array([2, 0, 1], dtype=np.int32)
 
 
 def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int, trust_labels: bool = False,
