@@ -16,7 +16,8 @@ into a Blender mesh with foreach_set. Rows:
 
 Best of ``--repeat`` runs after one warm-up (the operator's new object is
 deleted, untimed, after each run); ratios against the GN evaluation of the
-same mesh.
+same mesh. The operator's default run and the GN evaluation take turns, round
+after round, so a slow stretch of the shared machine hits both.
 """
 
 from __future__ import annotations
@@ -53,6 +54,24 @@ def best(fn, repeat, cleanup=None):
     return min(times)
 
 
+def interleaved(fns, repeat):
+    """Best time of each ``(fn, cleanup)`` over ``repeat`` rounds, the fns taking turns.
+
+    Taking turns keeps a slow stretch of a shared machine from landing on one
+    side of a ratio only. Round 0 is a warm-up.
+    """
+    times = [[] for _ in fns]
+    for i in range(repeat + 1):
+        for k, (fn, cleanup) in enumerate(fns):
+            t = time.perf_counter()
+            fn()
+            if i:
+                times[k].append(time.perf_counter() - t)
+            if cleanup is not None:
+                cleanup()
+    return [min(ts) for ts in times]
+
+
 def remove_results(prefix):
     """Delete the operator's new objects so every timed call sees the same file."""
     for o in [o for o in bpy.data.objects if o.name.startswith(prefix)]:
@@ -81,6 +100,21 @@ def run(subdivisions, repeat):
     view_layer = bpy.context.view_layer
     rows = {}
 
+    # Geometry Nodes' Dual Mesh on the same mesh
+    gn = bpy.data.objects.new("GN", bpy.data.meshes.new_from_object(src))
+    scene.collection.objects.link(gn)
+    mod = gn.modifiers.new("Dual", "NODES")
+    mod.node_group = dual_mesh_group()
+    dg = bpy.context.evaluated_depsgraph_get()
+    dg.update()
+
+    def gn_eval():
+        gn.data.update_tag()
+        dg.update()
+        return len(gn.evaluated_get(dg).data.vertices)
+
+    gn_nodes = gn_eval()
+
     def convert():
         view_layer.objects.active = src
         bpy.ops.object.simplex_convert()
@@ -88,7 +122,9 @@ def run(subdivisions, repeat):
     convert()
     n_nodes = len(bpy.data.objects["Sphere_simplex"].data.vertices)
     remove_results("Sphere_simplex")
-    rows["simplex_convert (operator, defaults)"] = best(convert, repeat, lambda: remove_results("Sphere_simplex"))
+    # the headline ratio: the operator and Dual Mesh taking turns
+    op_time, gn_time = interleaved([(convert, lambda: remove_results("Sphere_simplex")), (gn_eval, None)], repeat)
+    rows["simplex_convert (operator, defaults)"] = op_time
 
     def convert_curv():
         view_layer.objects.active = src
@@ -121,27 +157,12 @@ def run(subdivisions, repeat):
     rows["  write (foreach_set + calc_edges, for comparison)"] = best(write_calc, repeat)
     rows["  core.from_triangles, no edge ids (sort)"] = best(lambda: core.from_triangles(pts, tris), repeat)
 
-    # Geometry Nodes' Dual Mesh on the same mesh
-    gn = bpy.data.objects.new("GN", bpy.data.meshes.new_from_object(src))
-    scene.collection.objects.link(gn)
-    mod = gn.modifiers.new("Dual", "NODES")
-    mod.node_group = dual_mesh_group()
-    dg = bpy.context.evaluated_depsgraph_get()
-    dg.update()
-
-    def gn_eval():
-        gn.data.update_tag()
-        dg.update()
-        return len(gn.evaluated_get(dg).data.vertices)
-
-    gn_nodes = gn_eval()
-    rows["GN dual (eval)"] = best(gn_eval, repeat)
-
     def gn_keep():
         gn_eval()
         me = bpy.data.meshes.new_from_object(gn.evaluated_get(dg))
         bpy.data.meshes.remove(me)
 
+    rows["GN dual (eval)"] = gn_time
     rows["GN dual (eval + new mesh)"] = best(gn_keep, repeat)
     assert gn_nodes == n_nodes == len(t), (gn_nodes, n_nodes, len(t))
     return len(t), rows
