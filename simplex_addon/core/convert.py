@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import MeshInputError
+from .geometry import _dot, cross_rows
 from .tolerances import COINCIDENT, ZERO_AREA
 from .mesh import SimplexMesh, _label_cycles, next_corners, trace_faces
 
@@ -579,24 +580,12 @@ def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np
     for s in range(0, n, _BLOCK):
         sl = slice(s, s + _BLOCK)
         idx = tt[:, sl]
-        x, y, z = vt[0].take(idx), vt[1].take(idx), vt[2].take(idx)  # (3, b): corners as rows
-        ux, uy, uz = x[1:] - x[0], y[1:] - y[0], z[1:] - z[0]  # edges from corner 0, (2, b)
-        cx = uy[0] * uz[1]
-        cx -= uz[0] * uy[1]
-        cy = uz[0] * ux[1]
-        cy -= ux[0] * uz[1]
-        cz = ux[0] * uy[1]
-        cz -= uy[0] * ux[1]
-        a = area2[sl]
-        np.multiply(cx, cx, out=a)
-        a += cy * cy
-        a += cz * cz
-        np.sqrt(a, out=a)
-        x0 = x[0] - origin[0]
-        vol = six[sl]
-        np.multiply(x0, cx, out=vol)
-        vol += (y[0] - origin[1]) * cy
-        vol += (z[0] - origin[2]) * cz
+        g = np.stack([vt[0].take(idx), vt[1].take(idx), vt[2].take(idx)])  # g[coordinate, corner, triangle]
+        c0 = g[:, 0]
+        cr = cross_rows(g[:, 1] - c0, g[:, 2] - c0)
+        np.sqrt(_dot(cr, cr), out=area2[sl])
+        six[sl] = _dot(c0 - origin[:, None], cr)
+        x, y, z = g
         p = points[sl]
         if placement == "centroid":
             np.add.reduce(x, axis=0, out=p[:, 0])

@@ -118,26 +118,14 @@ def local_geometry(points, neighbors) -> LocalGeometry:
             a = g[:, 1] - p1
             b = g[:, 2] - p1
             q = pt[:, sl] - p1
-            w = np.empty_like(a)
-            np.multiply(a[1], b[2], out=w[0])
-            w[0] -= a[2] * b[1]
-            np.multiply(a[2], b[0], out=w[1])
-            w[1] -= a[0] * b[2]
-            np.multiply(a[0], b[1], out=w[2])
-            w[2] -= a[1] * b[0]
+            w = cross_rows(a, b)
             ww = _dot(w, w)
             aa = _dot(a, a)
             bb = _dot(b, b)
             ab = _dot(a, b)
             nrm = w / np.sqrt(ww)  # (divisions, not reciprocals: the same rounding as the whole-array form)
             u = aa * b - bb * a  # circumcentre C - P1 = (u x w) / (2 |w|^2)
-            rel_c = np.empty_like(u)
-            np.multiply(u[1], w[2], out=rel_c[0])
-            rel_c[0] -= u[2] * w[1]
-            np.multiply(u[2], w[0], out=rel_c[1])
-            rel_c[1] -= u[0] * w[2]
-            np.multiply(u[0], w[1], out=rel_c[2])
-            rel_c[2] -= u[1] * w[0]
+            rel_c = cross_rows(u, w)
             rel_c /= 2.0 * ww
             r = np.sqrt(_dot(rel_c, rel_c))
             h = _dot(q, nrm)
@@ -167,6 +155,18 @@ def local_geometry(points, neighbors) -> LocalGeometry:
             y /= hyp
             np.divide(y, r, out=mean_curvature[sl])
     return LocalGeometry(normals, centers, radii, heights, d, eps, phi, mean_curvature)
+
+
+def cross_rows(u, v):
+    """Cross products of vectors stored as coordinate rows: ``(3, b) x (3, b) -> (3, b)``."""
+    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
+    np.multiply(u[1], v[2], out=out[0])
+    out[0] -= u[2] * v[1]
+    np.multiply(u[2], v[0], out=out[1])
+    out[1] -= u[0] * v[2]
+    np.multiply(u[0], v[1], out=out[2])
+    out[2] -= u[1] * v[0]
+    return out
 
 
 def _dot(u, v):
