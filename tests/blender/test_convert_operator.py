@@ -324,3 +324,20 @@ def test_triangle_mesh_offsets_are_read_without_loop_start(ico):
         off = bridge.read_mesh_arrays(mesh).face_offsets
         np.testing.assert_array_equal(off[:-1], starts)
         assert off[-1] == len(mesh.loops)
+
+
+def test_loose_edges_of_the_source_do_not_reach_the_dual(ico):
+    """A wire edge beside the triangles: the dual's edges are still exactly its own."""
+    v, t = ico
+    src = add_mesh_object("Ico", v, t)
+    me = src.data
+    me.vertices.add(2)
+    me.vertices[-2].co = (3.0, 0.0, 0.0)
+    me.vertices[-1].co = (4.0, 0.0, 0.0)
+    me.edges.add(1)
+    me.edges[-1].vertices = (len(me.vertices) - 2, len(me.vertices) - 1)
+    me.update()
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    obj = bpy.data.objects["Ico_simplex"]
+    assert (len(obj.data.vertices), len(obj.data.edges), len(obj.data.polygons)) == (20, 30, 12)
+    assert not obj.data.validate(verbose=False)

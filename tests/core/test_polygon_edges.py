@@ -128,3 +128,13 @@ def test_geometry_on_the_worker_thread_matches_the_inline_pass(monkeypatch):
     wrong[[0, 1]] = wrong[[1, 0]]
     with pytest.raises(MeshInputError):
         from_triangles(v, t, edge_ids=wrong)
+
+
+def test_source_edge_ids_with_unused_ids_fall_back_to_the_dual_numbering():
+    """Loose source edges (ids no triangle uses) leave gaps: the dual numbers its own edges."""
+    m = trimesh.creation.icosphere(subdivisions=2)
+    v, t = np.asarray(m.vertices), np.asarray(m.faces)
+    mesh = from_triangles(v, t, edge_ids=2 * _source_edge_ids(t) + 1)
+    assert "dart_edges" not in mesh._cache
+    _check_polygon_edges(mesh)
+    np.testing.assert_array_equal(mesh.neighbors, from_triangles(v, t).neighbors)
