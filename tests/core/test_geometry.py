@@ -127,3 +127,22 @@ def test_fan_face_centres_and_volume_loss():
     assert abs(loss["inverse"]) < 0.0025
     c = face_centers(mesh, "sphere")
     assert np.abs(np.linalg.norm(c, axis=1) - 1).max() < 1e-3
+
+
+def test_inverse_centres_of_noisy_nodes_stop_once_the_fit_settles():
+    """Noisy nodes have no exact inverse: CG stops at a fit within 0.1 % of the optimum."""
+    from simplex_addon.core import convert, face_centers, from_triangles
+
+    tm = trimesh.creation.icosphere(subdivisions=4)
+    mesh = from_triangles(tm.vertices, tm.faces)
+    mesh.points[:] += 1e-3 * np.random.default_rng(3).standard_normal(mesh.points.shape)
+
+    def misfit(c):
+        # every node is the mean of its three faces' positions (closed mesh: no ends)
+        return float(np.linalg.norm(c[mesh.corner_faces].mean(axis=1) - mesh.points))
+
+    settled = face_centers(mesh, "inverse")
+    cen = face_centers(mesh, "centroid")
+    optimum = convert._inverse_centers(mesh, mesh.points, cen, settle=0.0, rtol=1e-12)
+    assert misfit(optimum) <= misfit(settled) <= 1.001 * misfit(optimum)
+    assert misfit(settled) < 0.5 * misfit(cen)  # far better than the centroids it started from
