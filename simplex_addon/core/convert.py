@@ -921,16 +921,19 @@ def face_centers(mesh: SimplexMesh, method: str = "sphere", points=None) -> np.n
     if method == "sphere":
         off, fv = mesh.face_offsets, mesh.face_vertices
         sizes = np.diff(off)
-        fid = np.repeat(np.arange(len(sizes)), sizes)
-        nxt = off[:-1][fid] + (np.arange(len(fv)) - off[:-1][fid] + 1) % sizes[fid]
-        rel = p[fv] - cen[fid]
+        # each corner's next corner in its face (the last wraps to the first)
+        nxt = np.arange(1, len(fv) + 1)
+        nxt[off[1:] - 1] = off[:-1]
+        # corners relative to their face's centroid, coordinates as rows (take, not fancy indexing)
+        rel = np.ascontiguousarray(p.T).take(fv, axis=1)
+        rel -= np.repeat(np.ascontiguousarray(cen.T), sizes, axis=1)
         # Newell normal of each face
-        nrm = np.add.reduceat(np.cross(rel, p[fv[nxt]] - cen[fid]), off[:-1], axis=0)
+        nrm = np.add.reduceat(cross_rows(rel, rel.take(nxt, axis=1)), off[:-1], axis=1).T
         nlen = np.linalg.norm(nrm, axis=1)
         nrm = nrm / np.where(nlen > 0, nlen, 1.0)[:, None]
-        rho2 = np.add.reduceat(np.einsum("ij,ij->i", rel, rel), off[:-1]) / sizes
+        rho2 = np.add.reduceat(_dot(rel, rel), off[:-1]) / sizes
         hcurv = local_geometry(p, mesh.neighbors).mean_curvature
-        hf = np.add.reduceat(np.nan_to_num(hcurv[fv]), off[:-1]) / sizes
+        hf = np.add.reduceat(np.nan_to_num(hcurv.take(fv)), off[:-1]) / sizes
         with np.errstate(divide="ignore", invalid="ignore"):
             R = 1.0 / np.abs(hf)
             sag = np.where(np.abs(hf) > 0, R - np.sqrt(np.maximum(R * R - rho2, 0.0)), 0.0)

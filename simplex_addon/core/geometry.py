@@ -209,8 +209,11 @@ def face_centroids(points, face_offsets, face_vertices) -> np.ndarray:
     off = np.asarray(face_offsets)
     fv = np.asarray(face_vertices)
     sizes = np.diff(off)
-    sums = np.add.reduceat(p[fv], off[:-1], axis=0) if len(fv) else np.zeros((0, 3))
-    return sums / sizes[:, None]
+    if not len(fv):
+        return np.zeros((0, 3))
+    # coordinates as rows: the gather and the per-face sums run along contiguous memory
+    sums = np.add.reduceat(np.ascontiguousarray(p.T).take(fv, axis=1), off[:-1], axis=1)
+    return np.ascontiguousarray((sums / sizes).T)
 
 
 def fan_triangles(face_offsets, face_vertices, face_mask=None):
@@ -234,9 +237,9 @@ def fan_triangles(face_offsets, face_vertices, face_mask=None):
     fv = np.asarray(face_vertices, dtype=np.int64)
     sizes = np.diff(off)
     face_id = np.repeat(np.arange(len(sizes)), sizes)
-    pos = np.arange(len(fv)) - off[:-1][face_id]
-    nxt = off[:-1][face_id] + (pos + 1) % sizes[face_id]
-    corners = np.stack([fv, fv[nxt]], axis=1)
+    nxt = np.arange(1, len(fv) + 1)  # each corner's successor in its face ...
+    nxt[off[1:][sizes > 0] - 1] = off[:-1][sizes > 0]  # ... the last wrapping to the first
+    corners = np.stack([fv, fv.take(nxt)], axis=1)
     if face_mask is not None:
         keep = np.asarray(face_mask, dtype=bool)[face_id]
         return corners[keep], face_id[keep]
