@@ -21,7 +21,7 @@ import numpy as np
 from .errors import MeshInputError
 from .geometry import _dot, cross_rows
 from .tolerances import COINCIDENT, ZERO_AREA
-from .mesh import SimplexMesh, _label_cycles, next_corners, trace_faces
+from .mesh import SimplexMesh, _label_cycles, back_slots, next_corners, trace_faces
 
 __all__ = [
     "DualInfo",
@@ -718,8 +718,8 @@ def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMes
     face_vertices : (k,) array-like of int
         Polygons counter-clockwise from outside.
     edges : (3 n / 2, 2) array-like of int, optional
-        All edges (Blender's edge list). Needed when an edge lies between two
-        holes; derived from the polygons otherwise.
+        All edges, each once (Blender's edge list). Needed when an edge lies
+        between two holes; derived from the polygons otherwise.
 
     Returns
     -------
@@ -729,8 +729,15 @@ def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMes
     Raises
     ------
     MeshInputError
-        A vertex whose degree is not 3, a vertex in no polygon, polygons whose
-        orientations disagree, a polygon that is not a cycle of the rotation.
+        A vertex whose degree is not 3, a vertex in no polygon, a repeated
+        edge, polygons whose orientations disagree, a polygon that is not a
+        cycle of the rotation.
+
+    Notes
+    -----
+    Linear time, no sort with Blender's edges: each vertex's third neighbour
+    is the sum of its neighbours less the two its first polygon corner names,
+    and the polygons are checked against the rotation corner by corner.
     """
     p = _check_vertices(points)
     n = len(p)
@@ -744,15 +751,25 @@ def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMes
         raise MeshInputError(f"polygons with fewer than three vertices: {int((sizes < 3).sum())} (first: polygon {j})")
     if fv.min() < 0 or fv.max() >= n:
         raise MeshInputError(f"polygon vertex index out of range [0, {n})")
-    poly = np.repeat(np.arange(len(sizes)), sizes)
-    pos = np.arange(len(fv)) - off[:-1][poly]
-    nxt = fv[off[:-1][poly] + (pos + 1) % sizes[poly]]
-    prv = fv[off[:-1][poly] + (pos - 1) % sizes[poly]]
-    raw = np.stack([fv, nxt], axis=1) if edges is None else np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    lo = raw.min(axis=1)
-    hi = raw.max(axis=1)
-    key = np.unique(lo * n + hi)  # 1-D keys: far cheaper than np.unique(axis=0)
-    e = np.stack([key // n, key % n], axis=1)
+    n_poly = len(sizes)
+    k = len(fv)
+    poly = np.repeat(np.arange(n_poly), sizes)
+    # position of each corner's successor and predecessor in its polygon (wrapping around)
+    nxt_pos = np.arange(1, k + 1)
+    nxt_pos[off[1:] - 1] = off[:-1]
+    prv_pos = np.arange(-1, k - 1)
+    prv_pos[off[:-1]] = off[1:] - 1
+    nxt = fv.take(nxt_pos)
+    prv = fv.take(prv_pos)
+    if edges is None:
+        # every edge of a polygon, each once (an edge between two polygons appears twice)
+        lo = np.minimum(fv, nxt)
+        key = np.unique(lo * n + (fv + nxt - lo))  # 1-D keys: far cheaper than np.unique(axis=0)
+        e = np.stack([key // n, key % n], axis=1)
+    else:
+        e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if len(e) and (e.min() < 0 or e.max() >= n):
+        raise MeshInputError(f"edge vertex index out of range [0, {n})")
     deg = np.bincount(e.ravel(), minlength=n)
     if (deg != 3).any():
         bad = np.flatnonzero(deg != 3)
@@ -761,59 +778,65 @@ def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMes
             f"not a simplex mesh: {len(bad)} vertices do not have exactly 3 neighbours "
             f"(first: vertex {i} has {int(deg[i])} at {_fmt(p[i])})"
         )
-    both = np.concatenate([e, e[:, ::-1]])
-    both = both[np.argsort(both[:, 0], kind="stable")]
-    nbset = both[:, 1].reshape(n, 3)
+    # the sum of each vertex's three neighbours (exact in float64 below 2**53)
+    nbsum = np.bincount(e[:, 0], weights=e[:, 1], minlength=n)
+    nbsum += np.bincount(e[:, 1], weights=e[:, 0], minlength=n)
     # rotation: at the corner of vertex v in a polygon, v's successor comes right before
     # its predecessor counter-clockwise (mesh.py: corner k lies between slots k and k+1)
     first_corner = np.full(n, -1, dtype=np.int64)
-    first_corner[fv[::-1]] = np.arange(len(fv))[::-1]
+    first_corner[fv[::-1]] = np.arange(k)[::-1]
     none = first_corner < 0
     if none.any():
         i = int(np.flatnonzero(none)[0])
         raise MeshInputError(f"vertices in no polygon: {int(none.sum())} (first: vertex {i}); delete loose edges")
-    a = nxt[first_corner]
-    b = prv[first_corner]
-    c = nbset.sum(axis=1) - a - b
+    a = nxt.take(first_corner)
+    b = prv.take(first_corner)
+    c = nbsum.astype(np.int64) - a - b
+    bad = (a == b) | (c == a) | (c == b) | (c < 0) | (c >= n)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise MeshInputError(
+            f"not a simplex mesh: {int(bad.sum())} vertices whose edges repeat or miss a polygon's side "
+            f"(first: vertex {i} at {_fmt(p[i])}); merge repeated edges first"
+        )
     neighbors = np.stack([a, b, c], axis=1).astype(np.int32)
-    # every corner of every polygon must agree with that rotation
-    rows = neighbors[fv]
-    k_next = np.argmax(rows == nxt[:, None], axis=1)
-    ok = (rows[np.arange(len(fv)), k_next] == nxt) & (rows[np.arange(len(fv)), (k_next + 1) % 3] == prv)
+    # every corner of every polygon must agree with that rotation: its successor in slot s,
+    # its predecessor in slot s + 1
+    r0, r1, r2 = (neighbors[:, s].take(fv) for s in range(3))
+    in0, in1 = r0 == nxt, r1 == nxt
+    slot = np.where(in0, 0, np.where(in1, 1, 2))
+    want_prv = np.where(in0, r1, np.where(in1, r2, r0))
+    ok = (in0 | in1 | (r2 == nxt)) & (want_prv == prv)
     if not ok.all():
         j = int(np.flatnonzero(~ok)[0])
         raise MeshInputError(
             f"polygons disagree on orientation: {int((~ok).sum())} polygon corners "
             f"(first: vertex {int(fv[j])} in polygon {int(poly[j])}); recalculate normals first"
         )
-    flat_corner = 3 * fv + k_next
+    flat_corner = 3 * fv + slot
     labels = np.full(3 * n, -1, dtype=np.int64)
     labels[flat_corner] = poly
-    nxt_c = next_corners(neighbors)
-    cyc = _label_cycles(nxt_c)
-    # each polygon must be exactly one cycle of the rotation
-    pc = cyc[flat_corner]
-    first_pc = pc[off[:-1]]  # the cycle of each polygon's first corner
-    cycle_sizes = np.bincount(cyc)
-    if (
-        (pc != first_pc[poly]).any()  # a polygon spread over several cycles
-        or len(np.unique(first_pc)) != len(sizes)  # two polygons on one cycle
-        or (cycle_sizes[pc] != sizes[poly]).any()  # a cycle longer than its polygon
-    ):
+    back = back_slots(neighbors)
+    nxt_c = next_corners(neighbors, back)
+    # each polygon must be exactly one cycle of the rotation: each corner's successor is
+    # the corner of the polygon's next vertex, and no two polygons claim one corner
+    if not ((nxt_c.take(flat_corner) == flat_corner.take(nxt_pos)).all() and (labels.take(flat_corner) == poly).all()):
         raise MeshInputError(
             "polygons are not faces of the rotation: a polygon does not close up around its vertices"
         )
-    free = labels < 0
-    n_poly = len(sizes)
-    if free.any():
-        cycle_ids, end_rank = np.unique(cyc[free], return_inverse=True)
-        labels[free] = n_poly + end_rank.ravel()
-        n_ends = len(cycle_ids)
-    else:
-        n_ends = 0
+    free = np.flatnonzero(labels < 0)
+    n_ends = 0
+    if len(free):
+        # the corners no polygon covers are closed under the rotation: their cycles are the ends
+        where = np.full(3 * n, -1, dtype=np.int64)
+        where[free] = np.arange(len(free))
+        ends = _label_cycles(where.take(nxt_c.take(free)))  # numbered by first corner
+        labels[free] = n_poly + ends
+        n_ends = int(ends.max()) + 1
     face_is_end = np.zeros(n_poly + n_ends, dtype=bool)
     face_is_end[n_poly:] = True
     mesh = SimplexMesh(p, neighbors, labels.reshape(n, 3), face_is_end)
+    mesh._cache["back"] = back
     return mesh
 
 

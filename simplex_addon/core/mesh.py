@@ -45,11 +45,12 @@ def back_slots(neighbors: np.ndarray) -> np.ndarray:
         Where the relation is not symmetric the value is ``-1``.
     """
     n = len(neighbors)
-    rows = neighbors[neighbors]  # (n, 3, 3): the rows of the neighbours
-    eq = rows == np.arange(n, dtype=neighbors.dtype)[:, None, None]
-    back = np.argmax(eq, axis=2).astype(np.int32)
-    back[~eq.any(axis=2)] = -1
-    return back
+    nb = neighbors.ravel()
+    me = np.repeat(np.arange(n, dtype=neighbors.dtype), 3)
+    # column s of the neighbours' rows, one column at a time (take: no (n, 3, 3) temporary)
+    at0, at1, at2 = (neighbors[:, s].take(nb) == me for s in range(3))
+    back = np.where(at0, 0, np.where(at1, 1, np.where(at2, 2, -1))).astype(np.int32)
+    return back.reshape(n, 3)
 
 
 def next_corners(neighbors: np.ndarray, back: np.ndarray | None = None) -> np.ndarray:

@@ -286,3 +286,30 @@ def test_mesh_cut_along_seams_converts_when_allowed():
         from_triangles(v, t)
     mesh = from_triangles(v, t, allow_seams=True)
     assert_simplex_invariants(mesh, genus=0, ends=4)
+
+
+def test_from_polygons_refuses_bad_edge_lists():
+    from simplex_addon.core import MeshInputError
+
+    ico = trimesh.creation.icosphere(subdivisions=1)
+    mesh = from_triangles(ico.vertices, ico.faces)
+    pts, off, fv, _ = to_polygons(mesh)
+    edges = mesh.edges.copy()
+    back = from_polygons(pts, off, fv, edges=edges)  # the right list reads back
+    np.testing.assert_array_equal(np.sort(back.neighbors, 1), np.sort(mesh.neighbors, 1))
+    # one edge listed twice in place of another: degrees change
+    dup = edges.copy()
+    dup[1] = dup[0]
+    with pytest.raises(MeshInputError, match="exactly 3 neighbours"):
+        from_polygons(pts, off, fv, edges=dup)
+    # a triangle of repeated edges keeps every degree at 3 but names a neighbour twice
+    u, w = edges[0]
+    rep = edges.copy()
+    rep[np.flatnonzero((edges == w).any(1) & ~(edges == u).any(1))[0]] = (u, w)
+    rep[np.flatnonzero((edges == u).any(1) & ~(edges == w).any(1))[0]] = (u, w)
+    with pytest.raises(MeshInputError):
+        from_polygons(pts, off, fv, edges=rep)
+    bad = edges.copy()
+    bad[0, 0] = len(pts)
+    with pytest.raises(MeshInputError, match="out of range"):
+        from_polygons(pts, off, fv, edges=bad)
