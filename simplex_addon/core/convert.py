@@ -13,11 +13,11 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import parallel
 from .errors import MeshInputError
 from .geometry import _dot, cross_rows
 from .tolerances import COINCIDENT, ZERO_AREA
@@ -300,12 +300,12 @@ def from_triangles(
     extent = float((hi - lo).max())
     # one blocked pass over the corners (area check, volume check, placement) runs on a
     # second core while this one pairs the edges and walks the faces
-    geometry = _in_background(_triangle_geometry, vt, t, placement, 0.5 * (lo + hi), big=n_tri >= _THREAD_MIN)
+    geometry = parallel.submit(_triangle_geometry, vt, t, placement, 0.5 * (lo + hi), big=n_tri >= _THREAD_MIN)
     pairing_checked = None
     try:
         opp, edge_table, verify = _pair_half_edges(t, m, edge_ids)
         if verify is not None:
-            pairing_checked = _in_background(verify, big=n_tri >= _THREAD_MIN)
+            pairing_checked = parallel.submit(verify, big=n_tri >= _THREAD_MIN)
         boundary = np.flatnonzero(opp < 0)
         n_b = len(boundary)
         n = n_tri + n_b
@@ -456,33 +456,6 @@ def from_triangles(
 
 #: Below this many triangles the geometry pass stays on the calling thread.
 _THREAD_MIN = 50_000
-_POOL = None
-
-
-class _Done:
-    """A finished result with the ``result()`` of a future."""
-
-    def __init__(self, value):
-        self._value = value
-
-    def result(self):
-        return self._value
-
-
-def _in_background(fn, *args, big: bool):
-    """Run ``fn(*args)`` on the core's one worker thread if ``big`` and there is a second core.
-
-    numpy releases the GIL in its loops, so pure-array work overlaps with the
-    caller's. The worker touches nothing but the arrays it is given.
-    """
-    global _POOL
-    if not big or (os.cpu_count() or 1) < 2:
-        return _Done(fn(*args))
-    if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="simplex-core")
-    return _POOL.submit(fn, *args)
 
 
 def _check_areas(area2, extent, t, v) -> None:

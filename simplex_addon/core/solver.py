@@ -40,6 +40,7 @@ from typing import Callable, Sequence
 import numpy as np
 import scipy.sparse as sp
 
+from . import parallel
 from .errors import ParameterError
 
 __all__ = [
@@ -328,6 +329,23 @@ def capture_rest_shape(mesh_or_points, neighbors=None) -> RestShape:
 ExtraForce = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
+#: Meshes with at least this many nodes step their chunks on two threads.
+THREAD_MIN_NODES = 50_000
+#: Nodes per chunk on one thread, and on two (see :class:`Solver`'s ``chunk``).
+SERIAL_CHUNK = 8192
+THREAD_CHUNK = 32768
+
+
+class _Workspace:
+    """Scratch arrays for one chunk of ``c`` nodes (one per thread working on chunks)."""
+
+    def __init__(self, c: int):
+        self.G = np.empty((3, 3 * c))
+        self.b = np.empty(c, dtype=bool)
+        self.v = {k: np.empty((3, c)) for k in ("w", "t")}
+        self.s = {k: np.empty(c) for k in "aa bb ab ww qa qb qw e2 e3 x s1 s2 s3".split()}
+
+
 class Solver:
     """Explicit simplex-mesh deformation (SIMPLEX_MATH.md 3) with per-node constraints.
 
@@ -339,14 +357,18 @@ class Solver:
     rest : RestShape, optional
         Shape memory; defaults to the initial shape (:func:`capture_rest_shape`),
         captured lazily the first time a ``"rest"`` target is used.
-    chunk : int
+    chunk : int, optional
         Nodes processed per block in the hot path. The ~130 vectorised passes
         of a step run on block-sized buffers (~28 doubles per node, 1.8 MiB
         at 8192) that stay in the CPU cache; only the gather, ten per-node
         results and the update touch whole arrays. On the 2 MiB-L2-per-core
-        machine of the benchmarks 8192-10240 measured best at 330k nodes
-        (16384: +3%, 32768: +10%; 4096: +15%, the per-call overhead of ~100
-        ufunc calls per block).
+        machine of the benchmarks 8192-10240 measured best at 330k nodes on
+        one thread (16384: +3%, 32768: +10%; 4096: +15%, the per-call
+        overhead of ~100 ufunc calls per block). Meshes of
+        :data:`THREAD_MIN_NODES` nodes or more step their blocks on two
+        threads (numpy releases the GIL in its loops); there larger blocks,
+        32768, measured best (fewer hand-overs of the GIL): 1.5 times the
+        one-thread step at 330k nodes. Default: 8192, or 32768 on two threads.
 
     Attributes
     ----------
@@ -369,9 +391,9 @@ class Solver:
     """
 
     def __init__(
-        self, mesh, params: SolverParams | None = None, rest: RestShape | None = None, chunk: int = 8192
+        self, mesh, params: SolverParams | None = None, rest: RestShape | None = None, chunk: int | None = None
     ):
-        self.chunk = int(chunk)
+        self._chunk_arg = chunk
         self.params = params if params is not None else SolverParams()
         if not isinstance(self.params, SolverParams):
             raise ParameterError(f"params must be a SolverParams; got {type(self.params).__name__}")
@@ -408,17 +430,21 @@ class Solver:
     # ---------------------------------------------------------------- set-up
     def _alloc(self):
         n = self.n
+        # chunks go to two threads on big meshes (disjoint slices, results in chunk order)
+        self._threaded = n >= THREAD_MIN_NODES and parallel.available()
+        if self._chunk_arg is not None:
+            self.chunk = int(self._chunk_arg)
+        else:
+            self.chunk = THREAD_CHUNK if self._threaded else SERIAL_CHUNK
         c = max(1, min(n, self.chunk))
         self._chunks = [(lo, min(lo + c, n)) for lo in range(0, n, c)]
         nbT = self.neighbors.T.astype(np.intp)
         # gather index of each chunk, slot-major: chunk node j's k-th neighbour at k * c + j
         self._chunk_gather = [np.ascontiguousarray(nbT[:, lo:hi]).ravel() for lo, hi in self._chunks]
         e = np.empty
-        # chunk workspace: small enough to stay in cache between the ~150 passes
-        self._wG = e((3, 3 * c))
-        self._wb = np.empty(c, dtype=bool)
-        self._wv = {k: e((3, c)) for k in ("w", "t")}
-        self._ws = {k: e(c) for k in "aa bb ab ww qa qb qw e2 e3 x s1 s2 s3".split()}
+        # chunk workspaces, one per thread: small enough to stay in cache between the
+        # ~150 passes over a chunk
+        self._work = [_Workspace(c) for _ in range(2 if self._threaded else 1)]
         # per-node values carried from the geometry pass to the update pass (as few as
         # possible: they are the step's main-memory traffic; r and the height limit are
         # recomputed from r^2 and l^2 in pass 2)
@@ -749,7 +775,7 @@ class Solver:
         self._dirty = False
 
     # ---------------------------------------------------------------- step
-    def _geometry(self, ci: int):
+    def _geometry(self, ci: int, wi: int = 0):
         """Pass 1 on chunk ``ci``: inline local geometry, tangential force, curvature.
 
         Fills ``_Ft`` (alpha_t-weighted tangential force), ``_N`` (unit
@@ -771,8 +797,9 @@ class Solver:
         p = self.params
         X = self._X
         mul, add, sub, ein = np.multiply, np.add, np.subtract, np.einsum
-        v, s = self._wv, self._ws
-        G = self._wG[:3, : 3 * c]
+        work = self._work[wi]
+        v, s = work.v, work.s
+        G = work.G[:3, : 3 * c]
         w, t = v["w"][:, :c], v["t"][:, :c]
         aa, bb, ab, ww, qa, qb, qw = (s[k][:c] for k in ("aa", "bb", "ab", "ww", "qa", "qb", "qw"))
         e2, e3, x, s1, s2, s3 = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
@@ -799,7 +826,7 @@ class Solver:
         # degenerate neighbour triangles: collinear or coincident neighbours
         mul(aa, bb, out=s1)
         mul(s1, DEGENERATE, out=s2)
-        bw = np.less_equal(ww, s2, out=self._wb[:c])
+        bw = np.less_equal(ww, s2, out=work.b[:c])
         deg = np.flatnonzero(bw) if bw.any() else _NO_NODES
         if len(deg):
             ww[deg] = 1.0  # finite placeholder; these nodes are overwritten below
@@ -883,7 +910,7 @@ class Solver:
             self._ds2[gi] = 0.0
         return len(deg)
 
-    def _advance(self, ci: int, hs, out_force=None):
+    def _advance(self, ci: int, hs, out_force=None, wi: int = 0):
         """Pass 2 on chunk ``ci``: normal force, then the explicit update into ``_Xp``.
 
         Returns (sum |F_int|^2, sum |dP|^2, max |dP|^2, clamped count).
@@ -892,9 +919,10 @@ class Solver:
         c = hi - lo
         p = self.params
         mul, add, sub = np.multiply, np.add, np.subtract
-        s, v = self._ws, self._wv
+        work = self._work[wi]
+        s = work.s
         sn, cs, den, L, m2, r = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
-        F, D = self._wG[:3, :c], self._wG[:3, c : 2 * c]
+        F, D = work.G[:3, :c], work.G[:3, c : 2 * c]
         r2, ds2, h = self._r2[lo:hi], self._ds2[lo:hi], self._h[lo:hi]
         np.sqrt(r2, out=r)
         # phi* as (sin phi*, cos phi*)
@@ -947,7 +975,7 @@ class Solver:
         # few nodes exceed it, so the test is on squares and the root taken for those only
         l2c = self._l2[lo:hi]
         mul(L, L, out=cs); mul(l2c, p.height_limit**2, out=r)
-        high = np.flatnonzero(np.greater(cs, r, out=self._wb[:c]))
+        high = np.flatnonzero(np.greater(cs, r, out=work.b[:c]))
         if len(high):
             L[high] = np.copysign(np.sqrt(l2c[high]) * p.height_limit, L[high])
         # F_int = alpha_t (T* - F) + alpha_n (L - h) n = _Ft + (alpha_t h + alpha_n (L - h)) n
@@ -1009,9 +1037,7 @@ class Solver:
             self._eo_idx = None
         if not geometry:
             return 0, None
-        n_deg = 0
-        for ci in range(len(self._chunks)):
-            n_deg += self._geometry(ci)
+        n_deg = sum(parallel.split(self._in_errstate(self._geometry), range(len(self._chunks)), big=self._threaded))
         return n_deg, self._phi_means()
 
     def _phi_means(self):
@@ -1034,17 +1060,13 @@ class Solver:
                 # nothing couples the chunks between the passes: run both on each chunk
                 # while its intermediates are in cache (P(t+1) goes to _Xp, P(t) is intact)
                 self._forces_setup(geometry=False)
-                n_deg = 0
-                e_sum = m_sum = m_max = 0.0
-                n_clamped = 0
-                for ci in range(len(self._chunks)):
-                    n_deg += self._geometry(ci)
-                    es, ms, mm, nc = self._advance(ci, None)
-                    e_sum += es
-                    m_sum += ms
-                    m_max = max(m_max, mm)
-                    n_clamped += nc
-                return self._finish_step(X, Xp, n_deg, e_sum, m_sum, m_max, n_clamped)
+
+                def both(ci, wi):
+                    return self._geometry(ci, wi), self._advance(ci, None, wi=wi)
+
+                done = parallel.split(self._in_errstate(both), range(len(self._chunks)), big=self._threaded)
+                n_deg = sum(d for d, _ in done)
+                return self._finish_step(X, Xp, n_deg, *self._totals([r for _, r in done]))
             n_deg, hs = self._forces_setup()
             if self.extra_forces:
                 # read-only (n, 3) views of the (3, n) buffers
@@ -1061,15 +1083,33 @@ class Solver:
                         )
                     E += ext.T
                 self._E = E
-            e_sum = m_sum = m_max = 0.0
-            n_clamped = 0
-            for ci in range(len(self._chunks)):
-                es, ms, mm, nc = self._advance(ci, hs)
-                e_sum += es
-                m_sum += ms
-                m_max = max(m_max, mm)
-                n_clamped += nc
-        return self._finish_step(X, Xp, n_deg, e_sum, m_sum, m_max, n_clamped)
+            done = parallel.split(
+                self._in_errstate(lambda ci, wi: self._advance(ci, hs, wi=wi)), range(len(self._chunks)),
+                big=self._threaded,
+            )
+        return self._finish_step(X, Xp, n_deg, *self._totals(done))
+
+    @staticmethod
+    def _totals(per_chunk):
+        """Sum the chunks' (energy, squared moves, max squared move, clamped) in chunk order."""
+        e_sum = m_sum = m_max = 0.0
+        n_clamped = 0
+        for es, ms, mm, nc in per_chunk:
+            e_sum += es
+            m_sum += ms
+            m_max = max(m_max, mm)
+            n_clamped += nc
+        return e_sum, m_sum, m_max, n_clamped
+
+    @staticmethod
+    def _in_errstate(fn):
+        """``fn`` under the step's floating-point error state (numpy keeps it per thread)."""
+
+        def run(*args, **kwargs):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                return fn(*args, **kwargs)
+
+        return run
 
     def _finish_step(self, X, Xp, n_deg, e_sum, m_sum, m_max, n_clamped) -> StepInfo:
         # roll the buffers: the new positions were written over P(t-1)

@@ -25,11 +25,12 @@ class ReferenceSolver(Solver):
         self._wv = {k: e((3, c)) for k in ("a", "b", "q", "w", "t")}
         self._ws = {k: e(c) for k in "aa bb ab ww qa qb qw e2 e3 c2 c3 u2 u3 d2 y x s1 s2 s3 s4".split()}
         self._r, self._hlim = e(n), e(n)
+        self._threaded = False  # one workspace: never on two threads
 
     def _phi_means(self):
         return self._A @ self._H if self._has_cont else None
 
-    def _geometry(self, ci: int):
+    def _geometry(self, ci: int, wi: int = 0):
         """Pass 1 on chunk ``ci``: inline local geometry, tangential force, curvature.
 
         Fills ``_Ft`` (alpha_t-weighted tangential force), ``_N`` (unit
@@ -146,7 +147,7 @@ class ReferenceSolver(Solver):
             self._hlim[gi] = 0.0
         return len(deg)
 
-    def _advance(self, ci: int, hs, out_force=None):
+    def _advance(self, ci: int, hs, out_force=None, wi: int = 0):
         """Pass 2 on chunk ``ci``: normal force, then the explicit update into ``_Xp``.
 
         Returns (sum |F_int|^2, sum |dP|^2, max |dP|^2, clamped count).

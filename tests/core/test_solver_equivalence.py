@@ -135,3 +135,32 @@ def test_reference_is_the_old_code():
     assert ReferenceSolver._geometry is not Solver._geometry
     assert ReferenceSolver._advance is not Solver._advance
     assert ReferenceSolver._one_step is not Solver._one_step
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_two_threads_give_the_one_thread_numbers_exactly(case, monkeypatch):
+    """Big meshes step their chunks on two threads: the very same bits as one thread."""
+    from simplex_addon.core import parallel, solver
+
+    kw, extra = CASES[case]
+    m = sphere_mesh(3)
+    rng = np.random.default_rng(0)
+    start = m.points * [1.0, 0.8, 0.6] + rng.normal(size=m.points.shape) * 0.2 * mean_edge(m, m.points)
+    if extra == "degenerate":
+        start[m.neighbors[0]] = start[m.neighbors[0, 0]]
+    rest = capture_rest_shape(m.points * [1, 0.7, 0.5], m.neighbors)
+    runs = []
+    for threaded in (False, True):
+        monkeypatch.setattr(solver, "THREAD_MIN_NODES", 0 if threaded else 10**9)
+        s = Solver(m, SolverParams(**kw), rest=rest, chunk=97)  # 14 chunks: both threads busy
+        assert s._threaded == (threaded and parallel.available())
+        s.set_points(start)
+        if extra == "mixed":
+            mixed_kinds(s, m.n_nodes)
+        if extra == "extra":
+            s.extra_forces.append(lambda p, pp, n: 0.01 * n + 0.001 * (pp - p))
+        infos = [s.step() for _ in range(8)]
+        runs.append((s.points.copy(), infos))
+    (p1, i1), (p2, i2) = runs
+    np.testing.assert_array_equal(p1, p2)
+    assert i1 == i2

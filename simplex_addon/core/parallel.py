@@ -1,0 +1,67 @@
+"""One worker thread beside the caller for the core's array passes.
+
+numpy releases the GIL inside its loops, so two threads working on disjoint
+blocks of arrays overlap on a second core. The worker only ever touches the
+arrays it is handed (never bpy), and every result comes back in a fixed order,
+so a threaded run gives exactly the serial run's numbers.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["available", "submit", "split"]
+
+_POOL = None
+
+
+def available() -> bool:
+    """True where a second core can take work."""
+    return (os.cpu_count() or 1) >= 2
+
+
+class _Done:
+    """A finished result with the ``result()`` of a future."""
+
+    def __init__(self, value):
+        self._value = value
+
+    def result(self):
+        return self._value
+
+
+def _pool():
+    global _POOL
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="simplex-core")
+    return _POOL
+
+
+def submit(fn, *args, big: bool = True):
+    """``fn(*args)`` on the worker when ``big`` and a second core is there; else at once.
+
+    Returns an object whose ``result()`` gives the value (or raises the error).
+    """
+    if not big or not available():
+        return _Done(fn(*args))
+    return _pool().submit(fn, *args)
+
+
+def split(fn, items, big: bool = True) -> list:
+    """``[fn(item, w) for item in items]``, the odd items on the worker (``w = 1``).
+
+    The caller takes the even items (``w = 0``); ``w`` lets ``fn`` pick a
+    scratch space of its own. Results come back in the order of ``items``.
+    """
+    items = list(items)
+    if not big or len(items) < 2 or not available():
+        return [fn(item, 0) for item in items]
+    theirs = _pool().submit(lambda: [fn(item, 1) for item in items[1::2]])
+    mine = [fn(item, 0) for item in items[0::2]]
+    other = theirs.result()
+    out = [None] * len(items)
+    out[0::2] = mine
+    out[1::2] = other
+    return out
