@@ -16,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from . import parallel
 from .errors import MeshInputError
@@ -326,51 +328,11 @@ def from_triangles(
         corner_faces[:n_tri, 1] = t[:, 2]
         corner_faces[:n_tri, 2] = t[:, 0]
 
-        n_loops = 0
-        bedges = np.zeros((0, 2), dtype=np.int32)
-        end_labels = None
+        n_loops, end_labels, bedges, loops = 0, None, np.zeros((0, 2), dtype=np.int32), None
         if n_b:
-            src = t.ravel()[boundary]
-            dst = _next_in_triangle(t).ravel()[boundary]
-            bnode = n_tri + np.arange(n_b)
-            nb_flat[boundary] = bnode
-            # each boundary vertex must start exactly one boundary half-edge and end one
-            starts = np.bincount(src, minlength=m)
-            if starts.max() > 1:
-                vtx = int(np.flatnonzero(starts > 1)[0])
-                raise MeshInputError(
-                    f"mesh is not manifold: {int((starts > 1).sum())} vertices where several boundary "
-                    f"loops touch (first: vertex {vtx} at {_fmt(v[vtx])}); split or weld them first"
-                )
-            by_start = np.full(m, -1, dtype=np.int64)
-            by_start[src] = np.arange(n_b)
-            nxt = by_start[dst]
-            by_end = np.full(m, -1, dtype=np.int64)
-            by_end[dst] = np.arange(n_b)
-            prv = by_end[src]
-            if (nxt < 0).any() or (prv < 0).any():  # cannot happen for a consistent winding
-                raise MeshInputError("boundary loops are broken: a boundary edge has no successor")
-            # counter-clockwise from outside around a boundary node: its triangle, then the
-            # previous boundary node, then the next (SIMPLEX_MATH.md section 1)
-            neighbors[n_tri:, 0] = boundary // 3
-            neighbors[n_tri:, 1] = bnode[prv]
-            neighbors[n_tri:, 2] = bnode[nxt]
-            back[n_tri:, 0] = boundary % 3
-            back[n_tri:, 1] = 2  # I am my predecessor's successor (its slot 2) ...
-            back[n_tri:, 2] = 1  # ... and my successor's predecessor (its slot 1)
-            # loops: cycles of the successor map
-            from scipy.sparse import coo_matrix
-            from scipy.sparse.csgraph import connected_components
-
-            g = coo_matrix((np.ones(n_b, dtype=np.int8), (np.arange(n_b), nxt)), shape=(n_b, n_b))
-            n_loops, end_labels = connected_components(g, directed=True, connection="weak")
-            corner_faces[n_tri:, 0] = src
-            corner_faces[n_tri:, 2] = dst
-            bedges = np.stack([src, dst], axis=1).astype(np.int32)
-
-            # duplicate vertices along the boundary are unwelded seams: refuse them
-            if not allow_seams:
-                _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
+            n_loops, end_labels, bedges, loops = _link_boundary_nodes(
+                t, boundary, v, neighbors, back, corner_faces, extent, allow_seams
+            )
 
         # faces: referenced vertices (compacted, in order), then one end per loop
         n_vfaces = m if all_used else int(used.sum())
@@ -395,26 +357,7 @@ def from_triangles(
         else:  # one corner per triangle at the vertex
             fsize = valence if all_used else valence[used]
         faces = trace_faces(nxt_c, labels, n_faces, trust_labels=True, sizes=fsize)
-        ok = faces[2]
-        if not ok:
-            cyc = _label_cycles(nxt_c)
-            n_cyc = np.bincount(np.unique(np.stack([labels, cyc], 1), axis=0)[:, 0], minlength=n_faces)
-            bad = np.flatnonzero(n_cyc > 1)
-            src_vertex = np.flatnonzero(used)
-            vtx = int(src_vertex[bad[0]]) if len(bad) and bad[0] < n_vfaces else -1
-            raise MeshInputError(
-                f"mesh is not manifold: {len(bad)} vertices where separate fans of triangles meet "
-                f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'})"
-            )
-        small = fsize[:n_vfaces] < 3
-        if small.any():
-            j = int(np.flatnonzero(small)[0])
-            vtx = int(np.flatnonzero(used)[j])
-            raise MeshInputError(
-                f"vertices in fewer than three triangles of a closed fan: {int(small.sum())} "
-                f"(first: vertex {vtx} at {_fmt(v[vtx])}, in {int(fsize[j])} triangles); "
-                "their dual face would have fewer than three nodes"
-            )
+        _check_fans(faces[2], nxt_c, labels, fsize, used, n_vfaces, v)
     except (MeshInputError, IndexError, ValueError):
         # report in the order of a serial run: zero-area triangles, then the pairing
         _check_areas(geometry.result()[0], extent, t, v)
@@ -440,7 +383,7 @@ def from_triangles(
     if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
         # every source edge is an edge of a triangle: dual edge j crosses source edge j
         mesh._cache["dart_edges"] = _dual_edges_from_source(
-            edge_table, edge_ids, n_tri, boundary, (prv, nxt) if n_b else None
+            edge_table, edge_ids, n_tri, boundary, loops
         )
     if check_orientation:
         _check_outward(mesh, six_volumes, n_tri)
@@ -452,6 +395,107 @@ def from_triangles(
     fsrc[:n_vfaces] = np.flatnonzero(used).astype(np.int32)
     info = DualInfo(node_tri, bedges, fsrc, int(m - n_vfaces), int(n_loops))
     return mesh, info
+
+
+def _link_boundary_nodes(t, boundary, v, neighbors, back, corner_faces, extent, allow_seams):
+    """Fill in the nodes on the boundary edges (rows ``n_tri ..``) and find their loops.
+
+    Node ``n_tri + b`` sits on boundary half-edge ``boundary[b]``; its neighbours
+    are its triangle, then the previous and the next boundary node
+    (counter-clockwise from outside, SIMPLEX_MATH.md section 1). Writes the
+    boundary rows of ``neighbors``, ``back`` and ``corner_faces`` (corner 1, the
+    end, is left to the caller) and the triangles' slots that face the boundary.
+
+    Returns
+    -------
+    n_loops : int
+    end_labels : (b,) int32
+        Loop of each boundary node.
+    bedges : (b, 2) int32
+        Source vertices (start, end) of each node's boundary edge.
+    loops : ((b,) int, (b,) int)
+        Previous and next boundary node of each, as indices into ``boundary``.
+
+    Raises
+    ------
+    MeshInputError
+        Boundary loops touching at a vertex; unwelded duplicate boundary
+        vertices (unless ``allow_seams``).
+    """
+    n_tri = len(t)
+    m = len(v)
+    n_b = len(boundary)
+    nb_flat = neighbors[:n_tri].reshape(-1)
+    src = t.ravel()[boundary]
+    dst = _next_in_triangle(t).ravel()[boundary]
+    bnode = n_tri + np.arange(n_b)
+    nb_flat[boundary] = bnode
+    # each boundary vertex must start exactly one boundary half-edge and end one
+    starts = np.bincount(src, minlength=m)
+    if starts.max() > 1:
+        vtx = int(np.flatnonzero(starts > 1)[0])
+        raise MeshInputError(
+            f"mesh is not manifold: {int((starts > 1).sum())} vertices where several boundary "
+            f"loops touch (first: vertex {vtx} at {_fmt(v[vtx])}); split or weld them first"
+        )
+    by_start = np.full(m, -1, dtype=np.int64)
+    by_start[src] = np.arange(n_b)
+    nxt = by_start[dst]
+    by_end = np.full(m, -1, dtype=np.int64)
+    by_end[dst] = np.arange(n_b)
+    prv = by_end[src]
+    if (nxt < 0).any() or (prv < 0).any():  # cannot happen for a consistent winding
+        raise MeshInputError("boundary loops are broken: a boundary edge has no successor")
+    # counter-clockwise from outside around a boundary node: its triangle, then the
+    # previous boundary node, then the next (SIMPLEX_MATH.md section 1)
+    neighbors[n_tri:, 0] = boundary // 3
+    neighbors[n_tri:, 1] = bnode[prv]
+    neighbors[n_tri:, 2] = bnode[nxt]
+    back[n_tri:, 0] = boundary % 3
+    back[n_tri:, 1] = 2  # I am my predecessor's successor (its slot 2) ...
+    back[n_tri:, 2] = 1  # ... and my successor's predecessor (its slot 1)
+    # loops: cycles of the successor map
+    g = coo_matrix((np.ones(n_b, dtype=np.int8), (np.arange(n_b), nxt)), shape=(n_b, n_b))
+    n_loops, end_labels = connected_components(g, directed=True, connection="weak")
+    corner_faces[n_tri:, 0] = src
+    corner_faces[n_tri:, 2] = dst
+    bedges = np.stack([src, dst], axis=1).astype(np.int32)
+
+    # duplicate vertices along the boundary are unwelded seams: refuse them
+    if not allow_seams:
+        _check_boundary_duplicates(v, np.unique(np.r_[src, dst]), extent)
+    return n_loops, end_labels, bedges, (prv, nxt)
+
+
+def _check_fans(walks_ok, next_corner, labels, sizes, used, n_vfaces, v) -> None:
+    """Each used vertex's corners must form one fan of three triangles or more.
+
+    Raises
+    ------
+    MeshInputError
+        A vertex where separate fans of triangles meet (its corners form
+        several cycles: ``walks_ok`` is False), or a vertex in fewer than three
+        triangles of a closed fan.
+    """
+    if not walks_ok:
+        cyc = _label_cycles(next_corner)
+        n_cyc = np.bincount(np.unique(np.stack([labels, cyc], 1), axis=0)[:, 0], minlength=len(sizes))
+        bad = np.flatnonzero(n_cyc > 1)
+        src_vertex = np.flatnonzero(used)
+        vtx = int(src_vertex[bad[0]]) if len(bad) and bad[0] < n_vfaces else -1
+        raise MeshInputError(
+            f"mesh is not manifold: {len(bad)} vertices where separate fans of triangles meet "
+            f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'})"
+        )
+    small = sizes[:n_vfaces] < 3
+    if small.any():
+        j = int(np.flatnonzero(small)[0])
+        vtx = int(np.flatnonzero(used)[j])
+        raise MeshInputError(
+            f"vertices in fewer than three triangles of a closed fan: {int(small.sum())} "
+            f"(first: vertex {vtx} at {_fmt(v[vtx])}, in {int(sizes[j])} triangles); "
+            "their dual face would have fewer than three nodes"
+        )
 
 
 #: Below this many triangles the geometry pass stays on the calling thread.
