@@ -9,6 +9,7 @@ so a threaded run gives exactly the serial run's numbers.
 from __future__ import annotations
 
 import os
+from concurrent.futures import wait
 
 __all__ = ["available", "submit", "split"]
 
@@ -59,7 +60,11 @@ def split(fn, items, big: bool = True) -> list:
     if not big or len(items) < 2 or not available():
         return [fn(item, 0) for item in items]
     theirs = _pool().submit(lambda: [fn(item, 1) for item in items[1::2]])
-    mine = [fn(item, 0) for item in items[0::2]]
+    try:
+        mine = [fn(item, 0) for item in items[0::2]]
+    except BaseException:
+        wait([theirs])  # never leave the worker writing into the caller's arrays
+        raise
     other = theirs.result()
     out = [None] * len(items)
     out[0::2] = mine

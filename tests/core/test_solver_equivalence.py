@@ -164,3 +164,26 @@ def test_two_threads_give_the_one_thread_numbers_exactly(case, monkeypatch):
     (p1, i1), (p2, i2) = runs
     np.testing.assert_array_equal(p1, p2)
     assert i1 == i2
+
+
+def test_split_waits_for_the_worker_when_the_caller_fails():
+    import threading
+    import time
+
+    from simplex_addon.core import parallel
+
+    if not parallel.available():
+        pytest.skip("one core: split runs everything on the caller")
+    done = threading.Event()
+
+    def work(item, wi):
+        if wi == 0:
+            raise RuntimeError("caller's half failed")
+        time.sleep(0.05)
+        done.set()
+        return item
+
+    with pytest.raises(RuntimeError, match="caller's half"):
+        parallel.split(work, range(4))
+    assert done.is_set()  # the worker's half had finished before split returned
+    assert parallel.split(lambda i, w: (i, w), range(5)) == [(0, 0), (1, 1), (2, 0), (3, 1), (4, 0)]
