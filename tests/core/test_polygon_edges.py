@@ -138,3 +138,41 @@ def test_source_edge_ids_with_unused_ids_fall_back_to_the_dual_numbering():
     assert "dart_edges" not in mesh._cache
     _check_polygon_edges(mesh)
     np.testing.assert_array_equal(mesh.neighbors, from_triangles(v, t).neighbors)
+
+
+def test_pairing_paths_agree_on_cut_and_flipped_spheres(monkeypatch):
+    """Sort pairing, scatter pairing, one thread or two: the same dual or the same refusal."""
+    from simplex_addon.core import convert
+
+    rng = np.random.default_rng(1)
+    ico = trimesh.creation.icosphere(subdivisions=2)
+    v, tris = np.asarray(ico.vertices), np.asarray(ico.faces)
+    centroids = v[tris].mean(axis=1)
+    outcomes = set()
+    for trial in range(60):
+        dirs = rng.normal(size=(rng.integers(1, 4), 3))
+        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        t = tris[((centroids @ dirs.T) < rng.uniform(0.3, 0.95)).all(axis=1)].copy()  # caps cut off
+        if trial % 3 == 0:
+            flip = rng.random(len(t)) < 0.02
+            t[flip] = t[flip][:, ::-1]
+        ids = _source_edge_ids(t)
+        results = []
+        for threads in (False, True):
+            monkeypatch.setattr(convert, "_THREAD_MIN", 0 if threads else 10**9)
+            for e in (None, ids):
+                try:
+                    results.append(from_triangles(v, t, edge_ids=e, allow_seams=True))
+                except MeshInputError as exc:
+                    results.append(str(exc).split(":")[0])
+        if isinstance(results[0], str):
+            assert results == [results[0]] * 4, results
+            outcomes.add(results[0])
+            continue
+        for other in results[1:]:
+            np.testing.assert_array_equal(other.neighbors, results[0].neighbors)
+            np.testing.assert_array_equal(other.corner_faces, results[0].corner_faces)
+            np.testing.assert_array_equal(other.points, results[0].points)
+        _check_polygon_edges(results[1])
+        outcomes.add("ok")
+    assert "ok" in outcomes and len(outcomes) > 1  # both kinds of case were met
