@@ -8,7 +8,9 @@ Meshes: duals of trimesh icospheres, subdivisions 5..8 (20480, 81920, 327680,
     .venv/bin/python benchmarks/bench_solver.py [--max-subdiv 8] [--repeat 10]
 
 Targets (issue 3): a step within 3x of the gather at ~330k nodes, and under
-0.15 us per node per step.
+0.15 us per node per step. From 50,000 nodes the step runs its blocks on two
+threads (the gather is one numpy call on one); the "one thread" row is the
+same step forced onto one thread, for comparison.
 """
 
 from __future__ import annotations
@@ -49,9 +51,10 @@ def main():
     ap.add_argument("--repeat", type=int, default=10)
     args = ap.parse_args()
     configs = [
-        ("continuity (curvature), even", SolverParams()),
-        ("continuity (angle), even", SolverParams(continuity="angle")),
-        ("shape memory", SolverParams(phi_target="rest", eps_target="rest")),
+        ("continuity (curvature), even", SolverParams(), None),
+        ("continuity (angle), even", SolverParams(continuity="angle"), None),
+        ("shape memory", SolverParams(phi_target="rest", eps_target="rest"), None),
+        ("continuity (curvature), one thread", SolverParams(), 1),
     ]
     print("Targets (issue 3) at ~330k nodes: step / gather < 3, and < 0.15 us per node per step.")
     print(f"best of {args.repeat} interleaved rounds (gather and the three configs take turns)")
@@ -65,14 +68,14 @@ def main():
         n = len(p)
         rep = args.repeat if n < 10**6 else max(2, args.repeat // 2)
         fns = {"gather": lambda: p[nb]}
-        for name, prm in configs:
-            fns[name] = Solver(mesh, prm).step
+        for name, prm, threads in configs:
+            fns[name] = Solver(mesh, prm, threads=threads).step
         best = best_of_interleaved(fns, rep)
         g = best.pop("gather")
         for name, t in best.items():
             ratio, us = t / g, t / n * 1e6
-            verdict = ""
-            if 300_000 <= n <= 400_000:
+            verdict = "(comparison)" if "one thread" in name else ""
+            if 300_000 <= n <= 400_000 and "one thread" not in name:
                 verdict = f"ratio {'met' if ratio < 3 else 'MISSED'}, us/node {'met' if us < 0.15 else 'MISSED'}"
             print(f"| {n} | {g * 1e3:.2f} | {name} | {t * 1e3:.2f} | {ratio:.2f} | {us:.3f} | {verdict} |", flush=True)
         del fns

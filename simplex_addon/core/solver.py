@@ -369,6 +369,10 @@ class Solver:
         threads (numpy releases the GIL in its loops); there larger blocks,
         32768, measured best (fewer hand-overs of the GIL): 1.5 times the
         one-thread step at 330k nodes. Default: 8192, or 32768 on two threads.
+    threads : {None, 1, 2}, optional
+        Threads stepping the chunks; None: two from :data:`THREAD_MIN_NODES`
+        nodes up where there is a second core, else one. Either way the
+        results are the same to the bit.
 
     Attributes
     ----------
@@ -391,9 +395,17 @@ class Solver:
     """
 
     def __init__(
-        self, mesh, params: SolverParams | None = None, rest: RestShape | None = None, chunk: int | None = None
+        self,
+        mesh,
+        params: SolverParams | None = None,
+        rest: RestShape | None = None,
+        chunk: int | None = None,
+        threads: int | None = None,
     ):
         self._chunk_arg = chunk
+        if threads not in (None, 1, 2):
+            raise ParameterError(f"threads must be 1, 2 or None (automatic); got {threads!r}")
+        self._threads_arg = threads
         self.params = params if params is not None else SolverParams()
         if not isinstance(self.params, SolverParams):
             raise ParameterError(f"params must be a SolverParams; got {type(self.params).__name__}")
@@ -431,7 +443,10 @@ class Solver:
     def _alloc(self):
         n = self.n
         # chunks go to two threads on big meshes (disjoint slices, results in chunk order)
-        self._threaded = n >= THREAD_MIN_NODES and parallel.available()
+        if self._threads_arg is None:
+            self._threaded = n >= THREAD_MIN_NODES and parallel.available()
+        else:
+            self._threaded = self._threads_arg == 2 and parallel.available()
         if self._chunk_arg is not None:
             self.chunk = int(self._chunk_arg)
         else:

@@ -138,9 +138,9 @@ def test_reference_is_the_old_code():
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_two_threads_give_the_one_thread_numbers_exactly(case, monkeypatch):
+def test_two_threads_give_the_one_thread_numbers_exactly(case):
     """Big meshes step their chunks on two threads: the very same bits as one thread."""
-    from simplex_addon.core import parallel, solver
+    from simplex_addon.core import parallel
 
     kw, extra = CASES[case]
     m = sphere_mesh(3)
@@ -151,8 +151,7 @@ def test_two_threads_give_the_one_thread_numbers_exactly(case, monkeypatch):
     rest = capture_rest_shape(m.points * [1, 0.7, 0.5], m.neighbors)
     runs = []
     for threaded in (False, True):
-        monkeypatch.setattr(solver, "THREAD_MIN_NODES", 0 if threaded else 10**9)
-        s = Solver(m, SolverParams(**kw), rest=rest, chunk=97)  # 14 chunks: both threads busy
+        s = Solver(m, SolverParams(**kw), rest=rest, chunk=97, threads=2 if threaded else 1)  # 14 chunks
         assert s._threaded == (threaded and parallel.available())
         s.set_points(start)
         if extra == "mixed":
@@ -187,3 +186,14 @@ def test_split_waits_for_the_worker_when_the_caller_fails():
         parallel.split(work, range(4))
     assert done.is_set()  # the worker's half had finished before split returned
     assert parallel.split(lambda i, w: (i, w), range(5)) == [(0, 0), (1, 1), (2, 0), (3, 1), (4, 0)]
+
+
+def test_threads_default_by_size_and_refuse_nonsense():
+    from simplex_addon.core import ParameterError, parallel, solver
+
+    small = Solver(sphere_mesh(2))
+    assert not small._threaded and small.chunk == solver.SERIAL_CHUNK
+    big = Solver(sphere_mesh(6))  # 81,920 nodes
+    assert big._threaded == parallel.available()
+    with pytest.raises(ParameterError, match="threads must be"):
+        Solver(sphere_mesh(1), threads=3)
