@@ -716,6 +716,26 @@ class Solver:
         self._Xp[...] = self._X - v if keep_velocity else self._X
         self._set_reference_length()
 
+    def scale(self, factor: float, center=None) -> None:
+        """Scale the mesh about ``center`` (default: the node centroid), velocity included.
+
+        ``P(t)`` and ``P(t-1)`` scale alike, so the motion carries on at the new
+        size (used to hold a volume or area while the shape changes).
+
+        Raises
+        ------
+        ParameterError
+            A factor that is not positive and finite.
+        """
+        if not (np.isfinite(factor) and factor > 0):
+            raise ParameterError(f"scale factor must be positive and finite; got {factor!r}")
+        c = self._X.mean(axis=1, keepdims=True) if center is None else np.asarray(center, dtype=np.float64).reshape(3, 1)
+        for X in (self._X, self._Xp):
+            X -= c
+            X *= factor
+            X += c
+        self._set_reference_length()
+
     def _set_reference_length(self):
         e = self.neighbors
         d = self._X[:, e[:, 0]] - self._X

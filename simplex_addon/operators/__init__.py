@@ -8,6 +8,7 @@ from . import (
     bridge,
     contour_ops,
     mesh_ops,
+    morph_ops,
     panel,
     settings,
     solve_ops,
@@ -25,6 +26,7 @@ classes = (
     panel.VIEW3D_PT_simplex,
     solve_settings.SIMPLEX_PG_solver,
     *solve_ops.classes,
+    *morph_ops.classes,
     solve_panel.VIEW3D_PT_simplex_solve,  # after its parent VIEW3D_PT_simplex
     *contour_ops.classes,
     *topology_ops.classes,

@@ -14,6 +14,7 @@ from .solve_ops import (
     OBJECT_OT_simplex_show_curvature,
     OBJECT_OT_simplex_solve,
 )
+from .morph_ops import OBJECT_OT_simplex_morph
 from .solve_settings import SOLVER_ATTR
 
 
@@ -76,6 +77,17 @@ class VIEW3D_PT_simplex_solve(SimplexSubPanel, bpy.types.Panel):
         row = box.row(align=True)
         row.operator(OBJECT_OT_simplex_init_sphere.bl_idname, icon="MESH_UVSPHERE", text="Sphere Around")
         row.operator(OBJECT_OT_simplex_fit.bl_idname, icon="PLAY", text="Fit")
+
+        box = layout.box()
+        box.label(text="Morph", icon="MOD_SIMPLEDEFORM")
+        col = box.column()
+        col.use_property_split = True
+        col.use_property_decorate = False
+        col.prop(s, "morph_target")
+        col.prop(s, "morph_hold")
+        col.prop(s, "morph_steps")
+        col.prop(s, "morph_every")
+        box.operator(OBJECT_OT_simplex_morph.bl_idname, icon="SHAPEKEY_DATA")
 
         box = layout.box()
         box.label(text="Bake and Show", icon="SHAPEKEY_DATA")

@@ -127,6 +127,26 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         name="Attraction", default=0.0, min=0.0, max=1.0,
         description="Each data point also pulls its closest node (draws the surface into thin parts)",
     )
+    # ---- metamorphosis (core.morph)
+    morph_target: PointerProperty(
+        name="Morph Target", type=bpy.types.Object, poll=_poll_fit_target,
+        description="Simplex mesh with this object's structure whose shape this object takes on",
+    )
+    morph_hold: EnumProperty(
+        name="Hold", default="volume",
+        items=[
+            ("volume", "Volume", "Keep this object's enclosed volume while its shape changes"),
+            ("area", "Area", "Keep this object's surface area while its shape changes"),
+            ("none", "Nothing", "Let the size drift (shape parameters do not fix it)"),
+        ],
+    )
+    morph_steps: IntProperty(
+        name="Morph Steps", default=1500, min=1, soft_max=20000,
+        description="At most this many solver steps (the morph stops early once at rest)",
+    )
+    morph_every: IntProperty(
+        name="Morph Every", default=25, min=1, soft_max=500, description="Record a shape key every k steps"
+    )
     # ---- bake
     bake_every: IntProperty(
         name="Bake Every", default=5, min=1, soft_max=100, description="Record a shape key every k steps"

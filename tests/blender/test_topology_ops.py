@@ -427,3 +427,11 @@ def test_cut_in_two_example_gives_two_spheres(tmp_path):
     assert r["fused"] == {"components": 1, "genus": 0}
     assert r["cut"]["components"] == 2 and r["cut"]["genus_per_component"] == [0, 0]
     _non_empty(r["image"], (48, 64))
+
+
+def test_morph_example_brings_the_blob_back_towards_spot_at_constant_volume(tmp_path):
+    r = _example("morph").main(["--out", str(tmp_path / "m.png"), "--width", "64", "--height", "48"], steps=240)
+    d = r["distances"]
+    assert d[-1] < 0.5 * d[0] and (np.diff(d) < 0).all()  # closer to Spot's shape at every recorded state
+    np.testing.assert_allclose(r["volumes"], 1.0, rtol=1e-9)
+    _non_empty(r["image"], (48, 64))

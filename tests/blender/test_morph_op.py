@@ -1,0 +1,99 @@
+"""object.simplex_morph under the real bpy: a sphere takes on another object's shape, baked to shape keys."""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+import pytest
+from blender_helpers import add_mesh_object, assert_same, icosphere, scene_state, snapshot
+
+from simplex_addon import core
+from simplex_addon.operators import bridge
+from simplex_addon.operators.bake import BAKE_PREFIX, bake_shape_keys, baked_key_names
+from simplex_addon.operators.morph_ops import MORPH_PREFIX
+
+
+def evaluated_points(obj):
+    dg = bpy.context.evaluated_depsgraph_get()
+    with bridge.evaluated_mesh(obj, dg) as me:
+        return bridge.read_mesh_arrays(me).points
+
+
+def simplex_object(name, v, t):
+    add_mesh_object(name, v, t)
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    return bpy.data.objects[name + "_simplex"]
+
+
+def world_points(obj):
+    m = bridge.world_matrix(obj)
+    p = bridge.read_mesh_arrays(obj).points
+    return p @ m[:3, :3].T + m[:3, 3]
+
+
+@pytest.fixture
+def sphere_and_egg():
+    v, t = icosphere(3)
+    a = simplex_object("Ball", v, t)
+    u = v / np.linalg.norm(v, axis=1)[:, None]
+    egg = v * (1.0 + 0.3 * u[:, 2:3]) * [1.0, 0.8, 1.2]  # same triangles, another shape
+    b = simplex_object("Egg", egg, t)
+    b.rotation_euler = (0.4, 0.0, 1.1)  # the target may sit anywhere, turned and scaled
+    b.scale = (2.0, 2.0, 2.0)
+    b.location = (5.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    bpy.context.view_layer.objects.active = a
+    return a, b
+
+
+def test_sphere_takes_on_the_targets_shape_at_its_own_volume(sphere_and_egg, capfd):
+    a, b = sphere_and_egg
+    s = a.simplex_solver
+    s.morph_target = b
+    s.morph_steps, s.morph_every = 3000, 100
+    a_mesh = bridge.read_simplex_mesh(a)
+    v0 = core.mesh_volume(a_mesh)
+    assert bpy.ops.object.simplex_morph(frame_start=1, frame_step=2) == {"FINISHED"}
+    names = baked_key_names(a, MORPH_PREFIX)
+    assert len(names) >= 3 and a.data.shape_keys.key_blocks[0].name == "Basis"
+    scene = bpy.context.scene
+    assert (scene.frame_start, scene.frame_end) == (1, 1 + 2 * (len(names) - 1))
+    # at the last frame the mesh is the target's shape (world space: its turn and scale do not matter)
+    scene.frame_set(scene.frame_end)
+    last = evaluated_points(a)
+    assert core.shape_distance(last, world_points(b)) < 1e-6
+    assert core.mesh_volume(a_mesh, last) == pytest.approx(v0, rel=1e-5)  # float32 shape keys
+    scene.frame_set(1)
+    np.testing.assert_allclose(evaluated_points(a), a_mesh.points, atol=1e-6)
+    assert "morphed into Egg_simplex's shape" in capfd.readouterr().out
+
+
+def test_morph_keeps_other_shape_keys_and_rebakes_its_own(sphere_and_egg):
+    a, b = sphere_and_egg
+    a.simplex_solver.morph_target = b
+    a.simplex_solver.morph_steps, a.simplex_solver.morph_every = 200, 50
+    p = bridge.read_mesh_arrays(a).points
+    solve_keys = bake_shape_keys(a, np.stack([p, p * 1.1]))  # a solve bake already there
+    a.shape_key_add(name="mine", from_mix=False)
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    first = baked_key_names(a, MORPH_PREFIX)
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}  # again: replaces its own keys only
+    assert baked_key_names(a, MORPH_PREFIX) == first
+    assert baked_key_names(a, BAKE_PREFIX) == solve_keys
+    assert "mine" in a.data.shape_keys.key_blocks
+
+
+def test_refusals_leave_the_object_untouched(sphere_and_egg):
+    a, _ = sphere_and_egg
+    before, state = snapshot(a), scene_state()
+    with pytest.raises(RuntimeError, match="Cannot morph 'Ball_simplex': choose a Morph Target"):
+        bpy.ops.object.simplex_morph()
+    v, t = icosphere(2)
+    other = simplex_object("Small", v, t)  # another structure: 320 nodes, not 1280
+    bpy.context.view_layer.objects.active = a
+    a.simplex_solver.morph_target = other
+    state = scene_state()
+    with pytest.raises(RuntimeError, match="different structures: the mesh has 1280 nodes, the target 320"):
+        bpy.ops.object.simplex_morph()
+    assert a.data.shape_keys is None and scene_state() == state
+    assert_same(before, snapshot(a))

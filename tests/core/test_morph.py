@@ -1,0 +1,107 @@
+"""Metamorphosis through shape parameters: fixed points, known answers, held sizes, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from simplex_addon.core import (
+    ParameterError,
+    TopologyError,
+    from_triangles,
+    mesh_area,
+    mesh_volume,
+    morph,
+    shape_distance,
+)
+from simplex_addon.core.solver import capture_rest_shape
+
+
+def sphere(subdivisions=3):
+    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
+    return from_triangles(ico.vertices, ico.faces)
+
+
+def bumpy(points):
+    u = points / np.linalg.norm(points, axis=1)[:, None]
+    return points * (1.0 + 0.25 * (4.0 * u[:, 0] * u[:, 1] + u[:, 2] ** 2))[:, None]
+
+
+def test_shape_distance_ignores_similarities_only():
+    p = sphere(2).points * [1.0, 0.7, 0.5]
+    moved = 3.0 * Rotation.from_rotvec([0.3, -1.1, 0.4]).apply(p) + [5.0, -2.0, 1.0]
+    assert shape_distance(p, moved) < 1e-20
+    assert shape_distance(p, p * [1.0, 1.0, 0.9]) > 1e-4
+
+
+def test_a_shape_morphed_into_itself_does_not_move():
+    mesh = sphere(2)
+    mesh.points[:] = bumpy(mesh.points)
+    res = morph(mesh, mesh.points * 2.0, steps=50, record_every=10)  # the same shape, twice as big
+    assert np.abs(res.states - mesh.points).max() < 1e-12 * np.ptp(mesh.points)
+    assert res.converged and res.steps == 1 and res.distance < 1e-20
+
+
+@pytest.mark.parametrize("hold", ["volume", "area"])
+def test_sphere_becomes_the_target_shape_at_its_own_size(hold):
+    a = sphere(3)
+    b_points = bumpy(a.points) * [1.0, 0.8, 0.6]
+    b_points = Rotation.from_rotvec([0.2, 0.5, -0.3]).apply(b_points) * 1.7 + 4.0  # anywhere, any size
+    size = mesh_volume if hold == "volume" else mesh_area
+    s0 = size(a)
+    res = morph(a, b_points, steps=3000, record_every=100, hold=hold, tol=1e-9)
+    assert res.distance < 1e-8  # B's shape up to a similarity
+    for state in res.states:  # A's size held at every recorded state
+        assert size(a, state) == pytest.approx(s0, rel=1e-10)
+    assert np.array_equal(res.states[0], a.points)
+    assert res.distance < shape_distance(a.points, b_points) * 1e-5
+
+
+def test_without_a_hold_the_size_is_free_and_the_shape_still_arrives():
+    a = sphere(2)
+    res = morph(a, a.points * [1.0, 0.7, 0.5], steps=3000, hold="none", tol=1e-9)
+    assert res.converged and res.distance < 1e-8
+
+
+def test_target_as_mesh_or_rest_shape():
+    a = sphere(2)
+    b = sphere(2)
+    b.points[:] = b.points * [1.0, 0.7, 0.5]
+    via_mesh = morph(a, b, steps=200, record_every=50)
+    via_rest = morph(a, capture_rest_shape(b), steps=200, record_every=50)
+    np.testing.assert_array_equal(via_mesh.states, via_rest.states)
+    assert np.isnan(via_rest.distance) and via_mesh.distance < shape_distance(a.points, b.points)
+    assert len(via_mesh.states) == 1 + 200 // 50
+
+
+def test_callback_can_stop_the_morph():
+    a = sphere(2)
+    seen = []
+    res = morph(a, a.points * [1.0, 0.7, 0.5], steps=1000, record_every=10,
+                callback=lambda k, state: seen.append(k) or k >= 30)
+    assert seen == [10, 20, 30] and res.steps == 30 and len(res.states) == 4
+
+
+def test_refusals():
+    a = sphere(2)
+    other = sphere(1)
+    with pytest.raises(TopologyError, match="different structures: the mesh has 320 nodes, the target 80"):
+        morph(a, other)
+    swapped = sphere(2)
+    swapped.neighbors[[0]] = swapped.neighbors[[0]][:, [1, 2, 0]]  # a row rotated: the same structure
+    morph(swapped, a, steps=1)
+    swapped.neighbors[5] = swapped.neighbors[5][::-1]  # a row reversed: another orientation
+    with pytest.raises(TopologyError, match=r"different structures: 1 nodes have other neighbours .*first: node 5"):
+        morph(a, swapped)
+    with pytest.raises(ParameterError, match="hold must be one of"):
+        morph(a, a.points, hold="mass")
+    with pytest.raises(ParameterError, match="at least 1"):
+        morph(a, a.points, steps=0)
+    with pytest.raises(ParameterError, match="expected"):
+        morph(a, a.points[:10])
+    flat = a.points.copy()
+    flat[a.neighbors[0]] = flat[a.neighbors[0, 0]]  # a degenerate target node
+    with pytest.raises(ParameterError, match="cannot record a rest shape"):
+        morph(a, flat)
