@@ -18,13 +18,15 @@ import numpy as np
 from scipy.spatial import procrustes
 
 from .errors import ParameterError, TopologyError
-from .geometry import mesh_area, mesh_volume
+from .geometry import _dot, cross_rows, fan_triangles
 from .solver import RestShape, Solver, SolverParams, capture_rest_shape
 
 __all__ = ["HOLDS", "MorphResult", "morph", "shape_distance"]
 
 #: What :func:`morph` keeps constant: A's enclosed volume, its area, or nothing.
 HOLDS = ("volume", "area", "none")
+#: Steps between restorations of the held size (and at every recorded state).
+HOLD_EVERY = 10
 
 
 @dataclass(frozen=True)
@@ -69,8 +71,33 @@ def _cyclic_canonical(neighbors) -> np.ndarray:
     return np.take_along_axis(nb, idx, axis=1)
 
 
-def _size(mesh, points, hold):
-    return mesh_volume(mesh, points) if hold == "volume" else mesh_area(mesh, points)
+class _FanSize:
+    """Volume (ends capped) or area (ends left out) of one structure at many positions.
+
+    The same centroid fans as :func:`mesh_volume` and :func:`mesh_area`, with the
+    fan indices worked out once: a morph measures its size after every step.
+    """
+
+    def __init__(self, mesh, hold: str):
+        self.hold = hold
+        mask = None if hold == "volume" else ~mesh.face_is_end
+        self.off = np.asarray(mesh.face_offsets)
+        self.fv = np.asarray(mesh.face_vertices)
+        self.sizes = np.diff(self.off)
+        corners, fid = fan_triangles(self.off, self.fv, mask)
+        self.a, self.b, self.fid = corners[:, 0], corners[:, 1], fid
+
+    def __call__(self, points) -> float:
+        pt = np.ascontiguousarray(np.asarray(points, dtype=np.float64).T)  # (3, n) coordinate rows
+        cen = np.add.reduceat(pt.take(self.fv, axis=1), self.off[:-1], axis=1) / self.sizes
+        c = cen.take(self.fid, axis=1)
+        a = pt.take(self.a, axis=1)
+        b = pt.take(self.b, axis=1)
+        if self.hold == "volume":
+            o = pt.mean(axis=1, keepdims=True)  # a near origin keeps the sum well conditioned
+            return float(_dot(c - o, cross_rows(a - o, b - o)).sum() / 6.0)
+        w = cross_rows(a - c, b - c)
+        return float(0.5 * np.sqrt(_dot(w, w)).sum())
 
 
 def morph(
@@ -98,8 +125,9 @@ def morph(
     record_every : int
         Record a state every this many steps (the last step is always recorded).
     hold : {"volume", "area", "none"}
-        Rescale about the centroid after every step so A's enclosed volume
-        (ends capped) or area stays what it was; "none" lets the size drift.
+        Rescale about the centroid (every :data:`HOLD_EVERY` steps and at
+        every recorded state) so A's enclosed volume (ends capped) or area
+        stays what it was; "none" lets the size drift.
     tol : float
         Stop once the step's residual (RMS displacement / mean edge) is below.
     params : SolverParams, optional
@@ -160,7 +188,8 @@ def morph(
     solver = Solver(mesh, prm, rest=rest)
     start = np.asarray(mesh.points, dtype=np.float64)
     solver.set_points(start)
-    size0 = _size(mesh, start, hold) if hold != "none" else None
+    measure = _FanSize(mesh, hold) if hold != "none" else None
+    size0 = measure(start) if measure is not None else None
     if size0 is not None and not size0 > 0:
         raise ParameterError(f"the mesh's {hold} is {size0:.6g}: nothing to hold")
     states = [start.copy()]
@@ -168,8 +197,12 @@ def morph(
     k = 0
     for k in range(1, int(steps) + 1):
         info = solver.step()
-        if size0 is not None:
-            size = _size(mesh, solver.points, hold)
+        converged = info.residual < tol
+        record = converged or k % int(record_every) == 0 or k == int(steps)
+        # the parameters leave the size free but it drifts slowly: measured and restored
+        # every HOLD_EVERY steps and exactly at every recorded state
+        if size0 is not None and (record or k % HOLD_EVERY == 0):
+            size = measure(solver.points)
             if not size > 0:  # NaN too
                 raise ParameterError(
                     f"the morph turned the mesh inside out at step {k} ({hold} {size:.6g}): the target's "
@@ -177,8 +210,7 @@ def morph(
                     "relax the target first, or use smaller weights"
                 )
             solver.scale((size0 / size) ** (1.0 / 3.0 if hold == "volume" else 0.5))
-        converged = info.residual < tol
-        if converged or k % int(record_every) == 0 or k == int(steps):
+        if record:
             states.append(solver.points.copy())
             if callback is not None and callback(k, states[-1]):
                 break
