@@ -4,6 +4,7 @@
     python -m simplex_addon.cli triangulate IN OUT [--method dual|fan] [--centers ...]
     python -m simplex_addon.cli info IN
     python -m simplex_addon.cli fit OUT --scans CONF|--points F..|--target MESH [--resolution 5] [--blend B]
+    python -m simplex_addon.cli morph START TARGET OUT [--steps 2000] [--hold volume|area|none] [--blend B]
     python -m simplex_addon.cli turntable IN OUT_DIR [--frames 36] [--mp4] [--contact-sheet PNG]
 
 ``convert`` reads any triangle mesh trimesh reads and writes its simplex dual
@@ -170,9 +171,9 @@ def cmd_fit(args) -> dict:
     """Fit a sphere (or a given mesh) to range scans, point clouds or a target mesh."""
     import numpy as np
 
-    from .core import SimplexError, from_polygons, from_triangles, to_polygons
+    from .core import SimplexError, to_polygons
     from .core.fitting import MeshTarget, PointCloudTarget, fit, load_points, load_range_scans, load_target_mesh
-    from .core.io import load_triangle_mesh, read_polygons, write_polygons
+    from .core.io import write_polygons
 
     sources = [x for x in (args.scans, args.points, args.target) if x]
     if len(sources) != 1:
@@ -192,12 +193,7 @@ def cmd_fit(args) -> dict:
     _log(args, f"fit to {what}")
     start = None
     if args.init_mesh:
-        try:
-            p, off, fv = read_polygons(args.init_mesh)
-            start = from_polygons(p, off, fv)
-        except (SimplexError, ValueError, KeyError, StopIteration):
-            v, t = load_triangle_mesh(args.init_mesh)
-            start = from_triangles(v, t)
+        start = _read_simplex_or_dual(args.init_mesh)
         stages = _fit_stages(args.resolution, args.steps, args.schedule)[-1:]  # a given mesh keeps its resolution
     else:
         stages = _fit_stages(args.resolution, args.steps, args.schedule)
@@ -220,8 +216,63 @@ def cmd_fit(args) -> dict:
     return out
 
 
+def _read_simplex_or_dual(path):
+    """A simplex mesh file (n-gons, holes as ends), or else the dual of a triangle mesh file."""
+    from .core import from_polygons, from_triangles
+    from .core.io import load_triangle_mesh, read_polygons
+
+    try:
+        p, off, fv = read_polygons(path)
+        return from_polygons(p, off, fv)
+    except (SimplexError, ValueError, KeyError, StopIteration):
+        v, t = load_triangle_mesh(path)
+        return from_triangles(v, t)
+
+
+def cmd_morph(args) -> dict:
+    """Morph a simplex mesh into the shape of another with the same structure."""
+    from .core import morph, to_polygons
+    from .core.io import write_polygons
+
+    start = _read_simplex_or_dual(args.start)
+    target = _read_simplex_or_dual(args.target)
+    _log(args, f"morph {args.start} ({start.n_nodes} nodes) into the shape of {args.target}")
+
+    def progress(step, state):
+        if step % (10 * args.every) == 0:
+            _log(args, f"step {step}/{args.steps}")
+
+    t0 = time.perf_counter()
+    res = morph(start, target, steps=args.steps, record_every=args.every, hold=args.hold, callback=progress)
+    seconds = time.perf_counter() - t0
+    mesh = start.copy()
+    mesh.points[:] = res.states[-1]
+    points, off, fv, _ = to_polygons(mesh)
+    write_polygons(args.output, points, off, fv)
+    _log(args, f"wrote {args.output}: {res.steps} steps in {seconds:.1f} s, shape distance {res.distance:.3g}"
+               f"{'' if res.converged else ' (not yet at rest)'}")
+    out = {"output": str(args.output), "nodes": start.n_nodes, "steps": res.steps, "converged": res.converged,
+           "shape_distance": res.distance, "states": len(res.states), "seconds": round(seconds, 2)}
+    if args.blend:
+        out["blend"] = str(_write_bake_blend(args, mesh, res.states, "the morph"))
+    return out
+
+
 def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
     """Write a .blend whose shape keys replay the fit (needs bpy)."""
+    import numpy as np
+
+    from .core.fit_evolution import lift_fit_states
+
+    if from_given_mesh:
+        states = np.stack([s[2] for s in res.states])
+    else:
+        states = lift_fit_states(res.states, [st.subdivisions for st in stages])
+    return _write_bake_blend(args, res.mesh, states, "the fit")
+
+
+def _write_bake_blend(args, simplex, states, what: str):
+    """Write ``args.blend``: one object with ``simplex``'s structure whose shape keys play ``states``."""
     import math
     import os
     import tempfile
@@ -236,17 +287,13 @@ def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
     import numpy as np
 
     from .core import to_polygon_edges, to_polygons
-    from .core.fit_evolution import lift_fit_states
     from .operators import bridge, render
     from .operators.bake import bake_shape_keys
 
-    if from_given_mesh:
-        states = np.stack([s[2] for s in res.states])
-    else:
-        states = lift_fit_states(res.states, [st.subdivisions for st in stages])
+    states = np.asarray(states)
     _log(args, f"baking {len(states)} states to shape keys")
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    mesh = res.mesh.copy()
+    mesh = simplex.copy()
     mesh.points[:] = states[0]
     pts, off, fv, _ = to_polygons(mesh)
     edges, corner_edges = to_polygon_edges(mesh)
@@ -266,7 +313,7 @@ def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
     path.parent.mkdir(parents=True, exist_ok=True)
     bpy.context.preferences.filepaths.save_version = 0  # no .blend1 backup beside the output
     bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
-    _log(args, f"wrote {path}: frames 1-{scene.frame_end} play the fit")
+    _log(args, f"wrote {path}: frames 1-{scene.frame_end} play {what}")
     return path
 
 
@@ -286,6 +333,7 @@ def _resolution(text: str):
 
 COMMANDS = {
     "fit": cmd_fit,
+    "morph": cmd_morph,
     "turntable": cmd_turntable,
     "convert": cmd_convert,
     "triangulate": cmd_triangulate,
@@ -332,6 +380,17 @@ def build_parser() -> argparse.ArgumentParser:
     fp.add_argument("--bake-every", type=int, default=25, help="record a state every k steps for the bake")
     fp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
     fp.add_argument("--up", choices=("Y", "Z"), default="Z", help="the data's up axis, for the .blend")
+
+    mp = sub.add_parser("morph", help="morph a simplex mesh into another's shape (same structure); optional .blend bake")
+    mp.add_argument("start", type=Path, help="simplex mesh (.obj/.ply n-gons) or a triangle mesh (its dual)")
+    mp.add_argument("target", type=Path, help="the shape to take on: a mesh of the same structure")
+    mp.add_argument("output", type=Path, help="the final shape, .obj or .ply")
+    mp.add_argument("--steps", type=int, default=2000, help="at most this many steps (stops early at rest)")
+    mp.add_argument("--every", type=int, default=25, help="record a state every k steps")
+    mp.add_argument("--hold", choices=("volume", "area", "none"), default="volume", help="what stays constant")
+    mp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the morph")
+    mp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
+    mp.add_argument("--up", choices=("Y", "Z"), default="Z", help="the data's up axis, for the .blend")
 
     r = sub.add_parser("turntable", help="render a turntable (PNG frames, MP4, contact sheet); needs bpy")
     r.add_argument("input", type=Path, help=".blend, or a mesh file (simplex .obj/.ply n-gons, or any trimesh format)")

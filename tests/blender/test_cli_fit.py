@@ -61,3 +61,24 @@ def test_fit_errors_are_one_line(tmp_path, capsys):
     assert "exactly one data source" in capsys.readouterr().err
     assert main(["fit", str(tmp_path / "x.obj"), "--scans", str(tmp_path / "none.conf")]) == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+def test_morph_blend_replays_the_morph(tmp_path, capsys):
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=2)
+    ball, egg = tmp_path / "ball.ply", tmp_path / "egg.ply"
+    trimesh.Trimesh(m.vertices, m.faces, process=False).export(ball)
+    trimesh.Trimesh(m.vertices * [1.0, 0.7, 0.5], m.faces, process=False).export(egg)
+    out, blend = tmp_path / "morphed.obj", tmp_path / "morph.blend"
+    assert main(["--json", "morph", str(ball), str(egg), str(out), "--steps", "400", "--every", "100",
+                 "--blend", str(blend), "--frame-step", "1"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    ob = bpy.data.objects["morphed"]
+    assert len(baked_key_names(ob)) == result["states"] == 5  # steps 0, 100, 200, 300, 400
+    scene = bpy.context.scene
+    scene.frame_set(scene.frame_end)
+    with bridge.evaluated_mesh(ob, bpy.context.evaluated_depsgraph_get()) as me:
+        final = bridge.read_mesh_arrays(me).points
+    np.testing.assert_allclose(final, read_polygons(out)[0], atol=1e-5)

@@ -98,3 +98,24 @@ def test_writer_refuses_unknown_format(tmp_path):
 
     with pytest.raises(MeshInputError, match="use one of .obj, .ply"):
         write_polygons(tmp_path / "x.stl", np.zeros((3, 3)), [0, 3], [0, 1, 2])
+
+
+def test_cli_morph_gives_the_target_shape_or_one_clear_error(tmp_path):
+    m = trimesh.creation.icosphere(subdivisions=2)
+    ball, egg, small = tmp_path / "ball.ply", tmp_path / "egg.ply", tmp_path / "small.ply"
+    trimesh.Trimesh(m.vertices, m.faces, process=False).export(ball)
+    trimesh.Trimesh(m.vertices * [1.0, 0.7, 0.5], m.faces, process=False).export(egg)
+    out = tmp_path / "morphed.obj"
+    r = run_cli("--json", "morph", ball, egg, out, "--steps", "3000")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["converged"] and info["shape_distance"] < 1e-8 and info["nodes"] == 320
+    p, off, fv = read_polygons(out)
+    from simplex_addon.core import shape_distance
+
+    assert shape_distance(p, from_triangles(m.vertices * [1.0, 0.7, 0.5], m.faces).points) < 1e-8
+    s = trimesh.creation.icosphere(subdivisions=1)
+    trimesh.Trimesh(s.vertices, s.faces, process=False).export(small)
+    r = run_cli("morph", ball, small, tmp_path / "no.obj")
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: different structures")
+    assert not (tmp_path / "no.obj").exists()
