@@ -1086,7 +1086,6 @@ class Solver:
         return hs
 
     def _one_step(self) -> StepInfo:
-        p = self.params
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             X, Xp = self._X, self._Xp
             self._E = None

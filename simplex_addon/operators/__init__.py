@@ -7,6 +7,7 @@ import bpy
 from . import (
     bridge,
     contour_ops,
+    joint_ops,
     mesh_ops,
     morph_ops,
     panel,
@@ -27,6 +28,7 @@ classes = (
     solve_settings.SIMPLEX_PG_solver,
     *solve_ops.classes,
     *morph_ops.classes,
+    *joint_ops.classes,
     solve_panel.VIEW3D_PT_simplex_solve,  # after its parent VIEW3D_PT_simplex
     *contour_ops.classes,
     *topology_ops.classes,

@@ -14,8 +14,26 @@ from .solve_ops import (
     OBJECT_OT_simplex_show_curvature,
     OBJECT_OT_simplex_solve,
 )
+from .joint_ops import (
+    OBJECT_OT_simplex_joint_add,
+    OBJECT_OT_simplex_joint_bake,
+    OBJECT_OT_simplex_joint_remove,
+    load_joints,
+)
 from .morph_ops import OBJECT_OT_simplex_morph
 from .solve_settings import SOLVER_ATTR
+
+
+def _settings_box(layout, title, icon, settings, names):
+    """A titled box with the settings ``names`` in split layout; returns the box for its buttons."""
+    box = layout.box()
+    box.label(text=title, icon=icon)
+    col = box.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    for name in names:
+        col.prop(settings, name)
+    return box
 
 
 class VIEW3D_PT_simplex_solve(SimplexSubPanel, bpy.types.Panel):
@@ -65,36 +83,27 @@ class VIEW3D_PT_simplex_solve(SimplexSubPanel, bpy.types.Panel):
 
         layout.operator(OBJECT_OT_simplex_solve.bl_idname, icon="PLAY", text="Solve")
 
-        box = layout.box()
-        box.label(text="Fit", icon="SNAP_FACE")
-        col = box.column()
-        col.use_property_split = True
-        col.use_property_decorate = False
-        col.prop(s, "fit_target")
-        col.prop(s, "beta")
-        col.prop(s, "data_range")
-        col.prop(s, "attraction")
+        box = _settings_box(layout, "Fit", "SNAP_FACE", s, ("fit_target", "beta", "data_range", "attraction"))
         row = box.row(align=True)
         row.operator(OBJECT_OT_simplex_init_sphere.bl_idname, icon="MESH_UVSPHERE", text="Sphere Around")
         row.operator(OBJECT_OT_simplex_fit.bl_idname, icon="PLAY", text="Fit")
 
-        box = layout.box()
-        box.label(text="Morph", icon="MOD_SIMPLEDEFORM")
-        col = box.column()
-        col.use_property_split = True
-        col.use_property_decorate = False
-        col.prop(s, "morph_target")
-        col.prop(s, "morph_hold")
-        col.prop(s, "morph_steps")
-        col.prop(s, "morph_every")
+        box = _settings_box(layout, "Morph", "MOD_SIMPLEDEFORM", s,
+                            ("morph_target", "morph_hold", "morph_steps", "morph_every"))
         box.operator(OBJECT_OT_simplex_morph.bl_idname, icon="SHAPEKEY_DATA")
 
         box = layout.box()
-        box.label(text="Bake and Show", icon="SHAPEKEY_DATA")
-        col = box.column()
-        col.use_property_split = True
-        col.use_property_decorate = False
-        col.prop(s, "bake_every")
+        box.label(text="Joints", icon="BONE_DATA")
+        for j in load_joints(obj):
+            row = box.row(align=True)
+            row.label(text=f"{j['name']}: {j['moving']} / {j['reference']}", icon="CON_KINEMATIC")
+            row.operator(OBJECT_OT_simplex_joint_remove.bl_idname, text="", icon="X").name = j["name"]
+        row = box.row(align=True)
+        row.operator_context = "INVOKE_DEFAULT"
+        row.operator(OBJECT_OT_simplex_joint_add.bl_idname, icon="ADD")
+        row.operator(OBJECT_OT_simplex_joint_bake.bl_idname, icon="SHAPEKEY_DATA")
+
+        box = _settings_box(layout, "Bake and Show", "SHAPEKEY_DATA", s, ("bake_every",))
         row = box.row(align=True)
         row.operator(OBJECT_OT_simplex_bake.bl_idname, text="Bake Solve").use_fit = False
         row.operator(OBJECT_OT_simplex_bake.bl_idname, text="Bake Fit").use_fit = True

@@ -1,0 +1,275 @@
+"""Articulated joints in Blender: contours as hinges, exposed as armature bones, baked to shape keys.
+
+Storage (kept in the .blend): the mesh custom property ``simplex_joints``, a
+list of ``{"name", "moving", "reference", "axis": [a, b], "bone"}`` (contour
+names as in ``simplex_contours``, axis node ids), and the object property
+``simplex_joint_armature`` pointing at the armature object
+``<object>_joints`` whose bone per joint sits at the crease's centre, pointing
+at the moving side, its local X axis along the hinge. Turning a bone about
+its X axis (pose mode, keyframes as usual) turns the joint; `Bake Joints`
+samples the bones' angles frame by frame, poses the mesh with
+:func:`core.pose_joints` and bakes the result as shape keys
+``simplex_joint.*`` (the user's keys and the other bakes are left alone).
+"""
+
+from __future__ import annotations
+
+import math
+
+import bpy
+import numpy as np
+from bpy.props import IntProperty, StringProperty
+from mathutils import Vector
+
+from .. import core
+from . import bridge
+from .bake import bake_shape_keys
+from .contour_ops import GROUP_PREFIX, load_contours, poll_simplex_object
+from .solve_ops import solver_params
+from .solve_settings import SOLVER_ATTR
+
+PROP_JOINTS = "simplex_joints"  # on the Mesh
+PROP_ARMATURE = "simplex_joint_armature"  # on the Object: the armature object
+JOINT_PREFIX = "simplex_joint"
+
+
+def load_joints(obj) -> list:
+    raw = obj.data.get(PROP_JOINTS)
+    return [dict(j) for j in (raw.to_list() if hasattr(raw, "to_list") else raw or [])]
+
+
+def save_joints(obj, joints: list) -> None:
+    obj.data[PROP_JOINTS] = [
+        {"name": j["name"], "moving": j["moving"], "reference": j["reference"],
+         "axis": [int(x) for x in j["axis"]], "bone": j["bone"]}
+        for j in joints
+    ]
+
+
+def core_joints(obj, joints: list) -> list:
+    """The stored joints as :class:`core.Joint` (their contours read from the mesh)."""
+    contours = load_contours(obj)
+    out = []
+    for j in joints:
+        for key in ("moving", "reference"):
+            if j[key] not in contours:
+                raise core.ContourError(f"joint {j['name']!r}: its {key} contour {j[key]!r} is gone")
+        out.append(core.Joint(core.Contour(contours[j["moving"]]["nodes"]),
+                              core.Contour(contours[j["reference"]]["nodes"]), tuple(j["axis"]), j["name"]))
+    return out
+
+
+def _contour_name(text: str) -> str:
+    return text[len(GROUP_PREFIX):] if text.startswith(GROUP_PREFIX) else text
+
+
+def joint_armature(context, obj):
+    """The object's joint armature, made (at the object's transform, in its collections) if missing."""
+    arm = obj.get(PROP_ARMATURE)
+    if arm is not None and arm.name in bpy.data.objects:
+        return arm
+    data = bpy.data.armatures.new(obj.name + "_joints")
+    arm = bpy.data.objects.new(obj.name + "_joints", data)
+    for coll in list(obj.users_collection) or [context.collection]:
+        coll.objects.link(arm)
+    arm.matrix_world = obj.matrix_world.copy()
+    arm.show_in_front = True
+    obj[PROP_ARMATURE] = arm
+    return arm
+
+
+def add_bone(context, arm, name, head, tail, x_axis) -> str:
+    """An edit bone from ``head`` to ``tail`` whose local X axis is ``x_axis`` (armature space)."""
+    view_layer = context.view_layer
+    active, selected = view_layer.objects.active, list(context.selected_objects)
+    view_layer.objects.active = arm
+    try:
+        with context.temp_override(active_object=arm, object=arm):
+            bpy.ops.object.mode_set(mode="EDIT")
+        eb = arm.data.edit_bones.new(name)
+        eb.head, eb.tail = Vector(head), Vector(tail)
+        y = np.asarray(tail, dtype=float) - np.asarray(head, dtype=float)
+        eb.align_roll(Vector(np.cross(x_axis, y)))  # Z = X x Y: the roll that puts X on the hinge
+        bone = eb.name
+        with context.temp_override(active_object=arm, object=arm):
+            bpy.ops.object.mode_set(mode="OBJECT")
+    finally:
+        view_layer.objects.active = active
+        for o in selected:
+            o.select_set(True)
+    pb = arm.pose.bones[bone]
+    pb.rotation_mode = "XYZ"  # the angle is rotation_euler.x; other axes are ignored by the bake
+    return bone
+
+
+def bone_angle(pose_bone) -> float:
+    """The bone's turn about its own X axis (the twist part of its pose rotation)."""
+    q = pose_bone.matrix_basis.to_quaternion()
+    return 2.0 * math.atan2(q.x, q.w)
+
+
+class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
+    """Make a joint from two contours: the Moving one turns by half the angle, the Reference one holds"""
+
+    bl_idname = "object.simplex_joint_add"
+    bl_label = "Add Joint"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Name", default="joint")
+    moving: StringProperty(name="Moving Contour", description="The crease (a contour's name or its vertex group)")
+    reference: StringProperty(name="Reference Contour", description="Holds still; bounds the relaxed band")
+    axis_offset: IntProperty(
+        name="Axis Node", default=0, min=0,
+        description="The hinge runs from this node of the moving contour to the one halfway round",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context, edit_ok=False)
+
+    def invoke(self, context, event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        obj = context.active_object
+        layout.prop(self, "name")
+        layout.prop_search(self, "moving", obj, "vertex_groups")
+        layout.prop_search(self, "reference", obj, "vertex_groups")
+        layout.prop(self, "axis_offset")
+
+    def execute(self, context):
+        obj = context.active_object
+        moving, reference = _contour_name(self.moving), _contour_name(self.reference)
+        joints = load_joints(obj)
+        try:
+            if any(j["name"] == self.name for j in joints):
+                raise core.ParameterError(f"a joint named {self.name!r} exists; pick another name")
+            contours = load_contours(obj)
+            for key, cname in (("moving", moving), ("reference", reference)):
+                if cname not in contours:
+                    have = ", ".join(contours) or "none"
+                    raise core.ContourError(f"no {key} contour {cname!r} (contours: {have})")
+            nodes = contours[moving]["nodes"]
+            k = self.axis_offset % len(nodes)
+            axis = (int(nodes[k]), int(nodes[(k + len(nodes) // 2) % len(nodes)]))
+            spec = {"name": self.name, "moving": moving, "reference": reference, "axis": axis, "bone": ""}
+            mesh = bridge.read_simplex_mesh(obj)
+            (joint,) = core_joints(obj, [spec])
+            reg = core.joint_regions(mesh, joint)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot add joint to {obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        p = mesh.points
+        head = p[reg.crease].mean(axis=0)
+        far = p[reg.moving_side]
+        direction = far.mean(axis=0) - head
+        length = 0.5 * float(np.linalg.norm(far - head, axis=1).max())
+        u = p[axis[1]] - p[axis[0]]
+        u -= (u @ direction) / (direction @ direction) * direction  # square to the bone
+        arm = joint_armature(context, obj)
+        spec["bone"] = add_bone(context, arm, self.name, head, head + length * direction / np.linalg.norm(direction),
+                                u / np.linalg.norm(u))
+        save_joints(obj, joints + [spec])
+        self.report({"INFO"}, f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
+                              f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}")
+        return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_joint_remove(bpy.types.Operator):
+    """Remove a joint and its bone"""
+
+    bl_idname = "object.simplex_joint_remove"
+    bl_label = "Remove Joint"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Name")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context, edit_ok=False)
+
+    def execute(self, context):
+        obj = context.active_object
+        joints = load_joints(obj)
+        keep = [j for j in joints if j["name"] != self.name]
+        if len(keep) == len(joints):
+            self.report({"ERROR"}, f"{obj.name!r} has no joint {self.name!r}")
+            return {"CANCELLED"}
+        arm = obj.get(PROP_ARMATURE)
+        gone = next(j for j in joints if j["name"] == self.name)
+        if arm is not None and gone["bone"] in arm.data.bones:
+            view_layer = context.view_layer
+            active = view_layer.objects.active
+            view_layer.objects.active = arm
+            with context.temp_override(active_object=arm, object=arm):
+                bpy.ops.object.mode_set(mode="EDIT")
+                arm.data.edit_bones.remove(arm.data.edit_bones[gone["bone"]])
+                bpy.ops.object.mode_set(mode="OBJECT")
+            view_layer.objects.active = active
+        save_joints(obj, keep)
+        self.report({"INFO"}, f"{obj.name}: joint {self.name!r} removed")
+        return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
+    """Pose the mesh from its joint bones frame by frame and bake the poses as shape keys"""
+
+    bl_idname = "object.simplex_joint_bake"
+    bl_label = "Bake Joints"
+    bl_options = {"REGISTER", "UNDO"}
+
+    relax_steps: IntProperty(name="Relax Steps", default=200, min=0, soft_max=2000,
+                             description="Shape-memory steps of the band around each crease, every frame")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context, edit_ok=False)
+
+    def execute(self, context):
+        obj = context.active_object
+        scene = context.scene
+        specs = load_joints(obj)
+        arm = obj.get(PROP_ARMATURE)
+        try:
+            if not specs or arm is None:
+                raise core.ParameterError("no joints: add one from two contours first")
+            missing = [j["bone"] for j in specs if j["bone"] not in arm.pose.bones]
+            if missing:
+                raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")
+            mesh = bridge.read_simplex_mesh(obj)
+            joints = core_joints(obj, specs)
+            regions = [core.joint_regions(mesh, j) for j in joints]
+            rest = core.capture_rest_shape(mesh)
+            params = solver_params(getattr(obj, SOLVER_ATTR))
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot bake the joints of {obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        frames = list(range(scene.frame_start, scene.frame_end + 1))
+        keep_frame = scene.frame_current
+        states, poses = [], {}
+        wm = context.window_manager
+        wm.progress_begin(0, len(frames))
+        try:
+            for i, f in enumerate(frames):
+                scene.frame_set(f)
+                angles = tuple(round(bone_angle(arm.pose.bones[j["bone"]]), 12) for j in specs)
+                if angles not in poses:  # held poses are computed once
+                    poses[angles] = core.pose_joints(mesh, joints, angles, rest=rest, relax_steps=self.relax_steps,
+                                                     params=params, regions=regions)
+                states.append(poses[angles])
+                wm.progress_update(i)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot bake the joints of {obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+            scene.frame_set(keep_frame)
+        names = bake_shape_keys(obj, np.stack(states), frame_start=frames[0], frame_step=1, prefix=JOINT_PREFIX)
+        self.report({"INFO"}, f"{obj.name}: {len(specs)} joint(s) baked to {len(names)} shape keys, "
+                              f"frames {frames[0]}-{frames[-1]} ({len(poses)} distinct poses)")
+        return {"FINISHED"}
+
+
+classes = (OBJECT_OT_simplex_joint_add, OBJECT_OT_simplex_joint_remove, OBJECT_OT_simplex_joint_bake)
