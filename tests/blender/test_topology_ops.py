@@ -435,3 +435,14 @@ def test_morph_example_brings_the_blob_back_towards_spot_at_constant_volume(tmp_
     assert d[-1] < 0.5 * d[0] and (np.diff(d) < 0).all()  # closer to Spot's shape at every recorded state
     np.testing.assert_allclose(r["volumes"], 1.0, rtol=1e-9)
     _non_empty(r["image"], (48, 64))
+
+
+def test_finger_example_creases_turn_by_half_their_joints(tmp_path):
+    r = _example("finger").main(["--out", str(tmp_path / "f.png"), "--width", "64", "--height", "48"],
+                                max_edge=0.3, relax_steps=30)
+    (s0, s1), (b0, b1), (c0, c1) = r["turns"]
+    assert (s0, s1) == (0.0, 0.0)
+    assert b0 == pytest.approx(25.0, abs=1e-6) and b1 == pytest.approx(50.0, abs=1e-6)  # carried by the lower
+    assert c0 == pytest.approx(25.0, abs=1e-6) and c1 == pytest.approx(75.0, abs=1e-6)
+    assert 0.95 < min(r["volumes"]) <= max(r["volumes"]) <= 1.0
+    _non_empty(r["image"], (48, 64))
