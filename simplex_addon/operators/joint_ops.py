@@ -1,8 +1,10 @@
 """Articulated joints in Blender: contours as hinges, exposed as armature bones, baked to shape keys.
 
 Storage (kept in the .blend): the mesh custom property ``simplex_joints``, a
-list of ``{"name", "moving", "reference", "axis": [a, b], "bone"}`` (contour
-names as in ``simplex_contours``, axis node ids), and the object property
+list of ``{"name", "moving", "reference", "axis_offset", "bone"}`` (contour
+names as in ``simplex_contours``; the hinge runs from the moving contour's node
+``axis_offset`` to the one halfway round, so it follows the contour through
+topology edits), and the object property
 ``simplex_joint_armature`` pointing at the armature object
 ``<object>_joints`` whose bone per joint sits at the crease's centre, pointing
 at the moving side, its local X axis along the hinge. Turning a bone about
@@ -41,9 +43,15 @@ def load_joints(obj) -> list:
 def save_joints(obj, joints: list) -> None:
     obj.data[PROP_JOINTS] = [
         {"name": j["name"], "moving": j["moving"], "reference": j["reference"],
-         "axis": [int(x) for x in j["axis"]], "bone": j["bone"]}
+         "axis_offset": int(j["axis_offset"]), "bone": j["bone"]}
         for j in joints
     ]
+
+
+def axis_nodes(nodes, offset: int) -> tuple:
+    """The hinge's two nodes on a contour: node ``offset`` and the one halfway round."""
+    k = int(offset) % len(nodes)
+    return int(nodes[k]), int(nodes[(k + len(nodes) // 2) % len(nodes)])
 
 
 def core_joints(obj, joints: list) -> list:
@@ -54,8 +62,9 @@ def core_joints(obj, joints: list) -> list:
         for key in ("moving", "reference"):
             if j[key] not in contours:
                 raise core.ContourError(f"joint {j['name']!r}: its {key} contour {j[key]!r} is gone")
-        out.append(core.Joint(core.Contour(contours[j["moving"]]["nodes"]),
-                              core.Contour(contours[j["reference"]]["nodes"]), tuple(j["axis"]), j["name"]))
+        moving = contours[j["moving"]]["nodes"]
+        out.append(core.Joint(core.Contour(moving), core.Contour(contours[j["reference"]]["nodes"]),
+                              axis_nodes(moving, j["axis_offset"]), j["name"]))
     return out
 
 
@@ -151,10 +160,8 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
                 if cname not in contours:
                     have = ", ".join(contours) or "none"
                     raise core.ContourError(f"no {key} contour {cname!r} (contours: {have})")
-            nodes = contours[moving]["nodes"]
-            k = self.axis_offset % len(nodes)
-            axis = (int(nodes[k]), int(nodes[(k + len(nodes) // 2) % len(nodes)]))
-            spec = {"name": self.name, "moving": moving, "reference": reference, "axis": axis, "bone": ""}
+            spec = {"name": self.name, "moving": moving, "reference": reference,
+                    "axis_offset": self.axis_offset, "bone": ""}
             mesh = bridge.read_simplex_mesh(obj)
             (joint,) = core_joints(obj, [spec])
             reg = core.joint_regions(mesh, joint)
@@ -166,7 +173,8 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
         far = p[reg.moving_side]
         direction = far.mean(axis=0) - head
         length = 0.5 * float(np.linalg.norm(far - head, axis=1).max())
-        u = p[axis[1]] - p[axis[0]]
+        a, b = joint.axis_nodes
+        u = p[b] - p[a]
         u -= (u @ direction) / (direction @ direction) * direction  # square to the bone
         arm = joint_armature(context, obj)
         spec["bone"] = add_bone(context, arm, self.name, head, head + length * direction / np.linalg.norm(direction),
@@ -233,8 +241,10 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
         specs = load_joints(obj)
         arm = obj.get(PROP_ARMATURE)
         try:
-            if not specs or arm is None:
+            if not specs:
                 raise core.ParameterError("no joints: add one from two contours first")
+            if arm is None or arm.name not in bpy.data.objects:
+                raise core.ParameterError("the joint armature is gone: remove the joints and add them again")
             missing = [j["bone"] for j in specs if j["bone"] not in arm.pose.bones]
             if missing:
                 raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")

@@ -46,7 +46,8 @@ def test_joint_makes_a_bone_on_the_hinge_and_its_keyframes_bake(finger, capfd):
     arm = obj[PROP_ARMATURE]
     assert arm.type == "ARMATURE" and bpy.context.active_object == obj
     bone = arm.data.bones[spec["bone"]]
-    a, b = spec["axis"]
+    (joint,) = core_joints(obj, [spec])
+    a, b = joint.axis_nodes
     hinge = mesh.points[b] - mesh.points[a]
     x_axis = np.array(bone.matrix_local.col[0][:3])
     along = np.array(bone.matrix_local.col[1][:3])
@@ -85,3 +86,24 @@ def test_joint_refusals_leave_the_object_alone(finger):
     assert [j["name"] for j in load_joints(obj)] == ["j"] and obj.data.shape_keys is None
     assert bpy.ops.object.simplex_joint_remove(name="j") == {"FINISHED"}
     assert load_joints(obj) == [] and len(obj[PROP_ARMATURE].data.bones) == 0
+
+
+def test_joints_follow_a_topology_edit(finger):
+    """A refinement elsewhere renumbers nodes: the joint, kept by contour names, still bakes."""
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    a = bridge.read_mesh_arrays(obj)
+    centres = np.add.reduceat(a.points[a.face_vertices], a.face_offsets[:-1]) / np.diff(a.face_offsets)[:, None]
+    sel = np.zeros(len(a.face_offsets) - 1, dtype=bool)
+    sel[np.argsort(centres[:, 2])[-3:]] = True  # three faces at the tip, far from the joint
+    obj.data.polygons.foreach_set("select", sel)
+    assert bpy.ops.object.simplex_refine() == {"FINISHED"}
+    refined = bridge.read_simplex_mesh(obj)
+    assert refined.n_nodes == mesh.n_nodes + 6
+    (joint,) = core_joints(obj, load_joints(obj))
+    core.joint_regions(refined, joint)  # still cuts the refined mesh in three
+    pb = obj[PROP_ARMATURE].pose.bones["knuckle"]
+    pb.rotation_euler = (0.5, 0.0, 0.0)
+    bpy.context.scene.frame_start = bpy.context.scene.frame_end = 1
+    assert bpy.ops.object.simplex_joint_bake(relax_steps=10) == {"FINISHED"}
+    assert len(baked_key_names(obj, JOINT_PREFIX)) == 1
