@@ -97,3 +97,40 @@ def test_refusals_leave_the_object_untouched(sphere_and_egg):
         bpy.ops.object.simplex_morph()
     assert a.data.shape_keys is None and scene_state() == state
     assert_same(before, snapshot(a))
+
+
+def test_sphere_into_torus_replay_the_handle_then_morph():
+    """The whole workflow across topologies: T3 on a copy, replay its log on the sphere, morph."""
+    import sys
+
+    from conftest_paths import REPO
+
+    sys.path.insert(0, str(REPO / "examples"))
+    import sphere_to_torus as st
+
+    v, t = icosphere(2)
+    ball = simplex_object("Ball", v, t)
+    torus = simplex_object("Torus", v, t)
+    mesh = st.press_poles(bridge.read_simplex_mesh(torus))
+    bridge.write_positions(torus, mesh.points)
+    f1, f2 = st.opposite_faces(mesh)
+    sel = np.zeros(len(torus.data.polygons), dtype=bool)
+    sel[[f1, f2]] = True
+    torus.data.polygons.foreach_set("select", sel)
+    view_layer = bpy.context.view_layer
+    view_layer.objects.active = torus
+    assert bpy.ops.object.simplex_connect() == {"FINISHED"}  # T3: a handle, logged
+    torus.simplex_solver.steps = 600
+    assert bpy.ops.object.simplex_solve() == {"FINISHED"}
+    for o in view_layer.objects:
+        o.select_set(o in (ball, torus))
+    view_layer.objects.active = torus
+    assert bpy.ops.object.simplex_log_replay() == {"FINISHED"}  # the ball gets the same handle
+    assert bridge.read_simplex_mesh(ball).counts.genus == 1
+    view_layer.objects.active = ball
+    ball.simplex_solver.morph_target = torus
+    ball.simplex_solver.morph_steps, ball.simplex_solver.morph_every = 4000, 200
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    scene = bpy.context.scene
+    scene.frame_set(scene.frame_end)
+    assert core.shape_distance(evaluated_points(ball), world_points(torus)) < 1e-5

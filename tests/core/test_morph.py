@@ -105,3 +105,34 @@ def test_refusals():
     flat[a.neighbors[0]] = flat[a.neighbors[0, 0]]  # a degenerate target node
     with pytest.raises(ParameterError, match="cannot record a rest shape"):
         morph(a, flat)
+
+
+def test_a_round_sphere_becomes_a_torus_through_the_recorded_handle():
+    """Different topology: replay T(A -> B) on A so it has B's structure, then morph (section 7)."""
+    from simplex_addon.core.solver import Solver, SolverParams
+    from simplex_addon.core.topology import MeshEditor
+
+    ball = sphere(2)
+    # B: a copy pressed at the poles, the polar faces joined by T3 (a handle), relaxed into a torus
+    pressed = ball.points.copy()
+    pressed[:, 2] *= 1.0 - 0.8 * np.exp(-(pressed[:, 0] ** 2 + pressed[:, 1] ** 2) / 0.45**2)
+    from simplex_addon.core import SimplexMesh
+
+    b0 = SimplexMesh(pressed, ball.neighbors, ball.corner_faces, ball.face_is_end)
+    six = np.flatnonzero(b0.face_sizes == 6)
+    cz = np.array([pressed[b0.face_vertices[b0.face_offsets[f]:b0.face_offsets[f + 1]]].mean(axis=0) for f in six])
+    top, bottom = six[np.argmax(cz[:, 2])], six[np.argmin(cz[:, 2])]
+    ed = MeshEditor(b0)
+    ed.join_faces_equalized(int(top), int(bottom))
+    torus, _ = ed.to_mesh()
+    relaxed = Solver(torus, SolverParams())
+    relaxed.step(1000)
+    target = SimplexMesh(relaxed.points, torus.neighbors, torus.corner_faces, torus.face_is_end)
+    assert target.counts.genus == 1
+    with pytest.raises(TopologyError, match="different structures"):
+        morph(ball, target)  # a sphere cannot take a torus's parameters as it is
+    a, _ = ed.transformation().apply(ball)  # the round sphere gets the same handle
+    assert a.counts.genus == 1
+    res = morph(a, target, steps=4000, hold="volume", tol=1e-9)
+    assert res.converged and res.distance < 1e-8
+    assert shape_distance(a.points, target.points) > 0.05  # it started far from the torus
