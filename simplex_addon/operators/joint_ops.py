@@ -17,6 +17,7 @@ samples the bones' angles frame by frame, poses the mesh with
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import bpy
 import numpy as np
@@ -87,25 +88,34 @@ def joint_armature(context, obj):
     return arm
 
 
-def add_bone(context, arm, name, head, tail, x_axis) -> str:
-    """An edit bone from ``head`` to ``tail`` whose local X axis is ``x_axis`` (armature space)."""
+@contextmanager
+def armature_edit(context, arm):
+    """The armature's edit bones for a block; the user's active object and selection come back after."""
     view_layer = context.view_layer
     active, selected = view_layer.objects.active, list(context.selected_objects)
     view_layer.objects.active = arm
     try:
         with context.temp_override(active_object=arm, object=arm):
             bpy.ops.object.mode_set(mode="EDIT")
-        eb = arm.data.edit_bones.new(name)
-        eb.head, eb.tail = Vector(head), Vector(tail)
-        y = np.asarray(tail, dtype=float) - np.asarray(head, dtype=float)
-        eb.align_roll(Vector(np.cross(x_axis, y)))  # Z = X x Y: the roll that puts X on the hinge
-        bone = eb.name
-        with context.temp_override(active_object=arm, object=arm):
-            bpy.ops.object.mode_set(mode="OBJECT")
+        try:
+            yield arm.data.edit_bones
+        finally:
+            with context.temp_override(active_object=arm, object=arm):
+                bpy.ops.object.mode_set(mode="OBJECT")
     finally:
         view_layer.objects.active = active
         for o in selected:
             o.select_set(True)
+
+
+def add_bone(context, arm, name, head, tail, x_axis) -> str:
+    """An edit bone from ``head`` to ``tail`` whose local X axis is ``x_axis`` (armature space)."""
+    with armature_edit(context, arm) as bones:
+        eb = bones.new(name)
+        eb.head, eb.tail = Vector(head), Vector(tail)
+        y = np.asarray(tail, dtype=float) - np.asarray(head, dtype=float)
+        eb.align_roll(Vector(np.cross(x_axis, y)))  # Z = X x Y: the roll that puts X on the hinge
+        bone = eb.name
     pb = arm.pose.bones[bone]
     pb.rotation_mode = "XYZ"  # the angle is rotation_euler.x; other axes are ignored by the bake
     return bone
@@ -208,14 +218,8 @@ class OBJECT_OT_simplex_joint_remove(bpy.types.Operator):
         arm = obj.get(PROP_ARMATURE)
         gone = next(j for j in joints if j["name"] == self.name)
         if arm is not None and gone["bone"] in arm.data.bones:
-            view_layer = context.view_layer
-            active = view_layer.objects.active
-            view_layer.objects.active = arm
-            with context.temp_override(active_object=arm, object=arm):
-                bpy.ops.object.mode_set(mode="EDIT")
-                arm.data.edit_bones.remove(arm.data.edit_bones[gone["bone"]])
-                bpy.ops.object.mode_set(mode="OBJECT")
-            view_layer.objects.active = active
+            with armature_edit(context, arm) as bones:
+                bones.remove(bones[gone["bone"]])
         save_joints(obj, keep)
         self.report({"INFO"}, f"{obj.name}: joint {self.name!r} removed")
         return {"FINISHED"}
