@@ -108,10 +108,15 @@ def armature_edit(context, arm):
             o.select_set(True)
 
 
-def add_bone(context, arm, name, head, tail, x_axis) -> str:
-    """An edit bone from ``head`` to ``tail`` whose local X axis is ``x_axis`` (armature space)."""
+def add_bone(context, arm, name, head, tail, x_axis, parent: str = "") -> str:
+    """An edit bone from ``head`` to ``tail`` whose local X axis is ``x_axis`` (armature space).
+
+    ``parent``: the bone it follows (a joint further along a chain follows the one it sits beyond).
+    """
     with armature_edit(context, arm) as bones:
         eb = bones.new(name)
+        if parent:
+            eb.parent = bones[parent]
         eb.head, eb.tail = Vector(head), Vector(tail)
         y = np.asarray(tail, dtype=float) - np.asarray(head, dtype=float)
         eb.align_roll(Vector(np.cross(x_axis, y)))  # Z = X x Y: the roll that puts X on the hinge
@@ -175,6 +180,11 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
             mesh = bridge.read_simplex_mesh(obj)
             (joint,) = core_joints(obj, [spec])
             reg = core.joint_regions(mesh, joint)
+            # the joint this one sits beyond (the last such): its bone carries this one's
+            parent = ""
+            for other, jt in zip(joints, core_joints(obj, joints)):
+                if core.joint_regions(mesh, jt).moving_side[reg.crease].all():
+                    parent = other["bone"]
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot add joint to {obj.name!r}: {exc}")
             return {"CANCELLED"}
@@ -188,7 +198,7 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
         u -= (u @ direction) / (direction @ direction) * direction  # square to the bone
         arm = joint_armature(context, obj)
         spec["bone"] = add_bone(context, arm, self.name, head, head + length * direction / np.linalg.norm(direction),
-                                u / np.linalg.norm(u))
+                                u / np.linalg.norm(u), parent=parent)
         save_joints(obj, joints + [spec])
         self.report({"INFO"}, f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
                               f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}")

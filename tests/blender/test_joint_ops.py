@@ -34,7 +34,9 @@ def finger():
     mesh = bridge.read_simplex_mesh(obj)
     spec = lambda c: {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": False}  # noqa: E731
     save_contours(obj, {"knuckle": spec(contour_from_plane(mesh, [0, 0, 0], [0, 0, 1])),
-                        "palm": spec(contour_from_plane(mesh, [0, 0, -0.8], [0, 0, 1]))})
+                        "palm": spec(contour_from_plane(mesh, [0, 0, -0.8], [0, 0, 1])),
+                        "middle": spec(contour_from_plane(mesh, [0, 0, 1.2], [0, 0, 1])),
+                        "below_middle": spec(contour_from_plane(mesh, [0, 0, 0.6], [0, 0, 1]))})
     return obj, mesh
 
 
@@ -107,3 +109,11 @@ def test_joints_follow_a_topology_edit(finger):
     bpy.context.scene.frame_start = bpy.context.scene.frame_end = 1
     assert bpy.ops.object.simplex_joint_bake(relax_steps=10) == {"FINISHED"}
     assert len(baked_key_names(obj, JOINT_PREFIX)) == 1
+
+
+def test_a_joint_beyond_another_follows_its_bone(finger):
+    obj, _ = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(name="middle", moving="middle", reference="below_middle") == {"FINISHED"}
+    bones = obj[PROP_ARMATURE].data.bones
+    assert bones["middle"].parent == bones["knuckle"] and bones["knuckle"].parent is None
