@@ -110,6 +110,6 @@ __all__ += ["IdMap", "MeshEditor", "Operation", "Transformation", "adapt", "adap
 from .morph import HOLDS, MorphResult, morph, shape_distance  # noqa: E402
 
 __all__ += ["HOLDS", "MorphResult", "morph", "shape_distance"]
-from .joints import Joint, JointRegions, joint_regions, pose_joints  # noqa: E402
+from .joints import Joint, JointRegions, joint_bone, joint_regions, pose_joints  # noqa: E402
 
-__all__ += ["Joint", "JointRegions", "joint_regions", "pose_joints"]
+__all__ += ["Joint", "JointRegions", "joint_bone", "joint_regions", "pose_joints"]

@@ -28,7 +28,7 @@ from .contours import Contour, ContourError
 from .errors import ParameterError
 from .solver import RestShape, Solver, SolverParams, capture_rest_shape
 
-__all__ = ["Joint", "JointRegions", "joint_regions", "pose_joints"]
+__all__ = ["Joint", "JointRegions", "joint_bone", "joint_regions", "pose_joints"]
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,38 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
         band[nxt] = True
         front = nxt
     return JointRegions(side, m, band)
+
+
+def joint_bone(mesh, joint: Joint, regions: JointRegions | None = None):
+    """Where a joint's bone goes: from the crease's centre along the moving part, X on the hinge.
+
+    Returns
+    -------
+    head, tail : (3,) float64
+        The bone runs from the crease's centroid towards the moving part's
+        centroid, half as long as the moving part reaches.
+    x_axis : (3,) float64
+        The hinge direction made square to the bone (a unit vector): turning
+        the bone about its X axis by ``theta`` is turning the joint by ``theta``.
+
+    Raises
+    ------
+    ParameterError
+        A degenerate hinge (axis nodes coincide, or the hinge runs along the bone).
+    """
+    reg = joint_regions(mesh, joint) if regions is None else regions
+    p = np.asarray(mesh.points, dtype=np.float64)
+    head = p[reg.crease].mean(axis=0)
+    far = p[reg.moving_side]
+    direction = far.mean(axis=0) - head
+    direction /= np.linalg.norm(direction)
+    length = 0.5 * float(np.linalg.norm(far - head, axis=1).max())
+    a, b = joint.axis_nodes
+    u = p[b] - p[a]
+    u -= (u @ direction) * direction
+    if not np.linalg.norm(u) > 1e-12 * length:
+        raise ParameterError(f"joint {joint.name!r}: its hinge runs along the bone; pick other axis nodes")
+    return head, head + length * direction, u / np.linalg.norm(u)
 
 
 def pose_joints(

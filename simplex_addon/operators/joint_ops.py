@@ -185,20 +185,12 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
             for other, jt in zip(joints, core_joints(obj, joints)):
                 if core.joint_regions(mesh, jt).moving_side[reg.crease].all():
                     parent = other["bone"]
+            head, tail, x_axis = core.joint_bone(mesh, joint, reg)
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot add joint to {obj.name!r}: {exc}")
             return {"CANCELLED"}
-        p = mesh.points
-        head = p[reg.crease].mean(axis=0)
-        far = p[reg.moving_side]
-        direction = far.mean(axis=0) - head
-        length = 0.5 * float(np.linalg.norm(far - head, axis=1).max())
-        a, b = joint.axis_nodes
-        u = p[b] - p[a]
-        u -= (u @ direction) / (direction @ direction) * direction  # square to the bone
         arm = joint_armature(context, obj)
-        spec["bone"] = add_bone(context, arm, self.name, head, head + length * direction / np.linalg.norm(direction),
-                                u / np.linalg.norm(u), parent=parent)
+        spec["bone"] = add_bone(context, arm, self.name, head, tail, x_axis, parent=parent)
         save_joints(obj, joints + [spec])
         self.report({"INFO"}, f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
                               f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}")

@@ -104,3 +104,14 @@ def test_refusals(finger):
     m1 = contour_from_plane(two, [3, 0, 0], [0, 0, 1], near=[3, 0, 0])
     with pytest.raises(ContourError, match="three parts"):
         joint_regions(two, Joint(m0, m1, (int(m0.nodes[0]), int(m0.nodes[5])), "apart"))
+
+
+def test_bone_sits_on_the_crease_along_the_moving_part(finger):
+    from simplex_addon.core import joint_bone
+
+    mesh, j, _ = finger
+    head, tail, x_axis = joint_bone(mesh, j)
+    np.testing.assert_allclose(head, mesh.points[j.moving.nodes].mean(axis=0))
+    bone = (tail - head) / np.linalg.norm(tail - head)
+    assert bone[2] > 0.99 and abs(bone @ x_axis) < 1e-12 and abs(np.linalg.norm(x_axis) - 1) < 1e-12
+    assert abs(x_axis[1]) > 0.99  # the hinge: along y, as its axis nodes
