@@ -27,6 +27,10 @@ __all__ = ["HOLDS", "MorphResult", "morph", "shape_distance"]
 HOLDS = ("volume", "area", "none")
 #: Steps between restorations of the held size (and at every recorded state).
 HOLD_EVERY = 10
+#: Default damping of a morph: a long glide wants less than a live solve (0.35). Measured on
+#: the Spot example, 3,000 steps: 0.35 leaves a shape distance of 1.8e-3, 0.1 of 3.9e-4,
+#: 0.05 of 8.9e-5; 0.02 diverges there.
+MORPH_GAMMA = 0.1
 
 
 @dataclass(frozen=True)
@@ -132,6 +136,7 @@ def morph(
         Stop once the step's residual (RMS displacement / mean edge) is below.
     params : SolverParams, optional
         Weights and damping; the targets are always B's shape (``rest``).
+        Default: the solver's weights with damping :data:`MORPH_GAMMA`.
     callback : callable, optional
         ``callback(step, state)`` after each recorded state; return True to stop.
 
@@ -184,7 +189,7 @@ def morph(
             if target_points.shape != (n, 3):
                 raise ParameterError(f"target points have shape {target_points.shape}; expected ({n}, 3)")
         rest = capture_rest_shape(target_points, mesh.neighbors)
-    prm = replace(params or SolverParams(), phi_target="rest", eps_target="rest")
+    prm = replace(params or SolverParams(gamma=MORPH_GAMMA), phi_target="rest", eps_target="rest")
     solver = Solver(mesh, prm, rest=rest)
     start = np.asarray(mesh.points, dtype=np.float64)
     solver.set_points(start)

@@ -8,6 +8,8 @@ or area; this operator bakes the evolution as shape keys ``simplex_morph.*``
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import bpy
 import numpy as np
 
@@ -58,7 +60,7 @@ class OBJECT_OT_simplex_morph(bpy.types.Operator):
             # the target's shape seen from this object's space (the core checks the structures)
             goal = core.SimplexMesh(target_points_in(obj, target, goal), goal.neighbors,
                                     goal.corner_faces, goal.face_is_end)
-            params = solver_params(s)
+            params = replace(solver_params(s), gamma=s.morph_damping)
             res = core.morph(
                 mesh, goal, steps=s.morph_steps, record_every=s.morph_every, hold=s.morph_hold,
                 params=params, callback=lambda k, state: wm.progress_update(k // s.morph_every) and False,

@@ -140,6 +140,10 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
             ("none", "Nothing", "Let the size drift (shape parameters do not fix it)"),
         ],
     )
+    morph_damping: FloatProperty(
+        name="Morph Damping", default=0.1, min=0.0, max=1.0,
+        description="Damping gamma of the morph (lower glides there faster; below about 0.05 it can oscillate)",
+    )
     morph_steps: IntProperty(
         name="Morph Steps", default=1500, min=1, soft_max=20000,
         description="At most this many solver steps (the morph stops early once at rest)",

@@ -76,7 +76,8 @@ def test_morph_blend_replays_the_morph(tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     ob = bpy.data.objects["morphed"]
-    assert len(baked_key_names(ob)) == result["states"] == 5  # steps 0, 100, 200, 300, 400
+    # the start, every 100 steps, and the step it came to rest (before 400 here)
+    assert len(baked_key_names(ob)) == result["states"] == 2 + (result["steps"] - 1) // 100
     scene = bpy.context.scene
     scene.frame_set(scene.frame_end)
     with bridge.evaluated_mesh(ob, bpy.context.evaluated_depsgraph_get()) as me:
