@@ -679,15 +679,6 @@ def _check_outward(mesh: SimplexMesh, six_volumes, n_tri):
         )
 
 
-def _cross(a, b):
-    """Row-wise cross product; faster than np.cross for (n, 3) float64."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
-
-
 def triangulate_polygons(face_offsets, face_vertices):
     """Fan-triangulate polygons given in compressed rows.
 

@@ -25,6 +25,7 @@ __all__ = [
     "mesh_area",
     "mesh_volume",
     "component_volumes",
+    "FanMeasure",
 ]
 
 
@@ -256,6 +257,36 @@ def _fan_volume_terms(points, mesh, face_mask=None):
     return c, a, b, fid
 
 
+class FanMeasure:
+    """Area or enclosed volume of one structure at many positions, fan indices worked out once.
+
+    Faces are fanned from their centroids. ``kind="volume"``: the signed volume
+    by the divergence theorem, end faces included (holes capped); ``"area"``:
+    the surface area, end faces left out unless ``include_ends``.
+    """
+
+    def __init__(self, mesh, kind: str, include_ends: bool = False):
+        self.kind = kind
+        mask = None if kind == "volume" or include_ends else ~mesh.face_is_end
+        self.off = np.asarray(mesh.face_offsets)
+        self.fv = np.asarray(mesh.face_vertices)
+        self.sizes = np.diff(self.off)
+        corners, fid = fan_triangles(self.off, self.fv, mask)
+        self.a, self.b, self.fid = corners[:, 0], corners[:, 1], fid
+
+    def __call__(self, points) -> float:
+        pt = np.ascontiguousarray(np.asarray(points, dtype=np.float64).T)  # (3, n) coordinate rows
+        cen = np.add.reduceat(pt.take(self.fv, axis=1), self.off[:-1], axis=1) / self.sizes
+        c = cen.take(self.fid, axis=1)
+        a = pt.take(self.a, axis=1)
+        b = pt.take(self.b, axis=1)
+        if self.kind == "volume":
+            o = pt.mean(axis=1, keepdims=True)  # a near origin keeps the sum well conditioned
+            return float(_dot(c - o, cross_rows(a - o, b - o)).sum() / 6.0)
+        w = cross_rows(a - c, b - c)
+        return float(0.5 * np.sqrt(_dot(w, w)).sum())
+
+
 def mesh_area(mesh, points=None, include_ends: bool = False) -> float:
     """Surface area of a simplex mesh, faces fanned from their centroids.
 
@@ -267,10 +298,7 @@ def mesh_area(mesh, points=None, include_ends: bool = False) -> float:
     include_ends : bool
         Count the end faces (holes) too.
     """
-    p = mesh.points if points is None else points
-    mask = None if include_ends else ~mesh.face_is_end
-    c, a, b, _ = _fan_volume_terms(p, mesh, mask)
-    return float(0.5 * np.linalg.norm(np.cross(a - c, b - c), axis=1).sum())
+    return FanMeasure(mesh, "area", include_ends)(mesh.points if points is None else points)
 
 
 def component_volumes(mesh, points=None) -> np.ndarray:
@@ -292,4 +320,4 @@ def component_volumes(mesh, points=None) -> np.ndarray:
 
 def mesh_volume(mesh, points=None) -> float:
     """Signed volume enclosed by the mesh (sum over components, ends capped)."""
-    return float(component_volumes(mesh, points).sum())
+    return FanMeasure(mesh, "volume")(mesh.points if points is None else points)

@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial import procrustes
 
 from .errors import ParameterError, TopologyError
-from .geometry import _dot, cross_rows, fan_triangles
+from .geometry import FanMeasure
 from .solver import RestShape, Solver, SolverParams, capture_rest_shape
 
 __all__ = ["HOLDS", "MorphResult", "morph", "shape_distance"]
@@ -73,35 +73,6 @@ def _cyclic_canonical(neighbors) -> np.ndarray:
     first = np.argmin(nb, axis=1)
     idx = (first[:, None] + np.arange(3)) % 3
     return np.take_along_axis(nb, idx, axis=1)
-
-
-class _FanSize:
-    """Volume (ends capped) or area (ends left out) of one structure at many positions.
-
-    The same centroid fans as :func:`mesh_volume` and :func:`mesh_area`, with the
-    fan indices worked out once: a morph measures its size after every step.
-    """
-
-    def __init__(self, mesh, hold: str):
-        self.hold = hold
-        mask = None if hold == "volume" else ~mesh.face_is_end
-        self.off = np.asarray(mesh.face_offsets)
-        self.fv = np.asarray(mesh.face_vertices)
-        self.sizes = np.diff(self.off)
-        corners, fid = fan_triangles(self.off, self.fv, mask)
-        self.a, self.b, self.fid = corners[:, 0], corners[:, 1], fid
-
-    def __call__(self, points) -> float:
-        pt = np.ascontiguousarray(np.asarray(points, dtype=np.float64).T)  # (3, n) coordinate rows
-        cen = np.add.reduceat(pt.take(self.fv, axis=1), self.off[:-1], axis=1) / self.sizes
-        c = cen.take(self.fid, axis=1)
-        a = pt.take(self.a, axis=1)
-        b = pt.take(self.b, axis=1)
-        if self.hold == "volume":
-            o = pt.mean(axis=1, keepdims=True)  # a near origin keeps the sum well conditioned
-            return float(_dot(c - o, cross_rows(a - o, b - o)).sum() / 6.0)
-        w = cross_rows(a - c, b - c)
-        return float(0.5 * np.sqrt(_dot(w, w)).sum())
 
 
 def morph(
@@ -193,7 +164,7 @@ def morph(
     solver = Solver(mesh, prm, rest=rest)
     start = np.asarray(mesh.points, dtype=np.float64)
     solver.set_points(start)
-    measure = _FanSize(mesh, hold) if hold != "none" else None
+    measure = FanMeasure(mesh, hold) if hold != "none" else None
     size0 = measure(start) if measure is not None else None
     if size0 is not None and not size0 > 0:
         raise ParameterError(f"the mesh's {hold} is {size0:.6g}: nothing to hold")
