@@ -11,7 +11,10 @@ A re-bake with the same prefix removes that prefix's keys and F-curves first
 and leaves every other shape key (the user's) and its animation alone.
 
 Blender 4.4+ stores F-curves in channel bags of slotted actions
-(``Action.fcurves`` is gone in 5.0); 4.2-4.3 use ``Action.fcurves``.
+(``Action.fcurves`` is gone in 5.0); 4.2-4.3 use ``Action.fcurves``. 5.0 has
+helpers for the channel bag in ``bpy_extras.anim_utils``; 4.4 and 4.5 lack
+``action_ensure_channelbag_for_slot``, so there the bag is reached through the
+action's first layer and keyframe strip, as that helper does.
 """
 
 from __future__ import annotations
@@ -60,9 +63,25 @@ def _channelbag(key, create: bool):
             return None
         slot = action.slots.new(id_type="KEY", name=key.name)
         ad.action_slot = slot
-    if create:
-        return anim_utils.action_ensure_channelbag_for_slot(action, slot)
-    return anim_utils.action_get_channelbag_for_slot(action, slot)
+    if hasattr(anim_utils, "action_ensure_channelbag_for_slot"):  # 5.0+
+        if create:
+            return anim_utils.action_ensure_channelbag_for_slot(action, slot)
+        return anim_utils.action_get_channelbag_for_slot(action, slot)
+    return _channelbag_44(action, slot, create)
+
+
+def _channelbag_44(action, slot, create: bool):
+    """Blender 4.4/4.5: the slot's channel bag, found in any strip or made in the first one."""
+    for layer in action.layers:
+        for strip in layer.strips:
+            bag = strip.channelbag(slot)
+            if bag is not None:
+                return bag
+    if not create:
+        return None
+    layer = action.layers[0] if len(action.layers) else action.layers.new("Layer")
+    strip = layer.strips[0] if len(layer.strips) else layer.strips.new(type="KEYFRAME")
+    return strip.channelbag(slot, ensure=True)
 
 
 def action_fcurves(key) -> list:
