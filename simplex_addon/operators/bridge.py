@@ -613,9 +613,18 @@ def world_matrix(obj) -> np.ndarray:
 # --------------------------------------------------------------------------- topology traffic
 # (topology_ops.py, contour_ops.py: selections, every carried attribute, in-place rewrites)
 _FIELD = {"FLOAT": "value", "INT": "value", "INT8": "value", "BOOLEAN": "value",
-          "FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color"}
+          "FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color", "FLOAT2": "vector", "INT32_2D": "value",
+          "INT16_2D": "value", "QUATERNION": "value", "FLOAT4X4": "value", "BYTE_COLOR": "color"}
 _DTYPE = {"FLOAT": (np.float32, 1), "INT": (np.int32, 1), "INT8": (np.int8, 1), "BOOLEAN": (bool, 1),
-          "FLOAT_VECTOR": (np.float32, 3), "FLOAT_COLOR": (np.float32, 4)}
+          "FLOAT_VECTOR": (np.float32, 3), "FLOAT_COLOR": (np.float32, 4), "FLOAT2": (np.float32, 2),
+          "INT32_2D": (np.int32, 2), "INT16_2D": (np.int32, 2), "QUATERNION": (np.float32, 4),
+          "FLOAT4X4": (np.float32, 16), "BYTE_COLOR": (np.float32, 4)}
+
+
+def domain_size(mesh, domain: str) -> int:
+    """Number of elements of an attribute domain (``POINT``, ``EDGE``, ``FACE``, ``CORNER``)."""
+    return {"POINT": len(mesh.vertices), "EDGE": len(mesh.edges), "FACE": len(mesh.polygons),
+            "CORNER": len(mesh.loops)}[domain]
 
 
 @dataclass(frozen=True)
@@ -647,12 +656,13 @@ def read_attributes(mesh, domain: str, skip=()) -> tuple[list, list]:
     Returns
     -------
     carried : list of AttributeData
-        Scalar, vector and colour attributes of the domain (``POINT`` or
-        ``FACE``), internal ones (``.name``, ``position``) and ``skip`` left out.
+        Scalar, vector, colour, UV (``FLOAT2``), quaternion and matrix
+        attributes of the domain (``POINT``, ``EDGE``, ``FACE`` or ``CORNER``),
+        internal ones (``.name``, ``position``) and ``skip`` left out.
     other : list of str
-        Names of user attributes of that domain whose type cannot be carried.
+        Names of user attributes of that domain whose type cannot be carried (strings).
     """
-    size = len(mesh.vertices) if domain == "POINT" else len(mesh.polygons)
+    size = domain_size(mesh, domain)
     carried, other = [], []
     for attr in mesh.attributes:
         if attr.domain != domain or attr.name.startswith(".") or attr.name == "position" or attr.name in skip:
@@ -677,7 +687,7 @@ def user_attribute_names(mesh, domains=("EDGE", "CORNER")) -> list:
 def write_attribute(mesh, name: str, domain: str, data_type: str, values) -> None:
     """Create (or overwrite) one attribute from ``(size,)`` or ``(size, width)`` values, in Blender's dtype."""
     dtype, width = _DTYPE[data_type]
-    size = len(mesh.vertices) if domain == "POINT" else len(mesh.polygons)
+    size = domain_size(mesh, domain)
     buf = np.ascontiguousarray(values, dtype=dtype).reshape(-1)
     if len(buf) != size * width:
         raise ValueError(f"attribute {name!r} has {len(buf) // width} values; the {domain} domain has {size}")

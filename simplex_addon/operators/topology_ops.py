@@ -8,8 +8,16 @@ vertex groups are carried through the edit's :class:`core.IdMap` (created
 nodes get the mean of their neighbours' values, or the first neighbour's for
 integers and flags; created faces get 0); contours are remapped
 (:meth:`core.Contour.remap`) and their nodes are locked against T1/T2 while
-the edit runs. Edge- and corner-domain attributes (UV maps, face-corner
-colours) cannot follow a topology change and are dropped, with a warning.
+the edit runs. Corner attributes (UV maps, face-corner colours) keep their
+value on every (face, node) corner that survives; a new corner takes the mean
+of its polygon's surviving corners (or else of its node's). Edge attributes
+(creases, seams) stay on edges whose two nodes survive as an edge; new edges
+get 0. Only string attributes cannot follow (dropped, with a warning).
+
+A fuse (``object.simplex_connect`` on two objects) gives the fused object a
+new mesh; the object it swallowed and the active object's mesh as they were
+are kept out of the scene, held by ID pointers in ``mesh["simplex_fuse_sources"]``,
+and ``simplex_log_undo`` of the fuse gives both back exactly.
 
 The log (kept in the .blend)
 ----------------------------
@@ -35,6 +43,7 @@ the other selected objects (recorded there as one group).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 
 import bpy
 import numpy as np
@@ -64,6 +73,7 @@ __all__ = [
 ]
 
 PROP_LOG = "simplex_log"  # string custom property on the Mesh (JSON)
+PROP_FUSE = "simplex_fuse_sources"  # group on the Mesh: log group -> the objects a fuse was made of (ID pointers)
 ATTR_NODE_ID = "simplex_node_id"  # INT, POINT: editor id of every node
 ATTR_FACE_ID = "simplex_face_id"  # INT, FACE: editor id of every polygon
 _FORMAT = "simplex-log"
@@ -239,45 +249,162 @@ def _carry_points(values, idm, neighbors, dtype_is_float):
     return fill_created(out, idm.node_new_to_old >= 0, neighbors, mean=dtype_is_float)
 
 
-def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdMap, contours: dict, doc: dict) -> list:
+@dataclass
+class Carried:
+    """Everything per element a topology edit carries, read from the mesh before the edit.
+
+    Rows are in the old simplex mesh's order: nodes; faces (polygons first,
+    then the ends, as :func:`bridge.read_simplex_mesh` numbers them); corners
+    and edges as Blender stores them, with the old face and node of every
+    corner and the old nodes of every edge (their keys through the id map).
+    """
+
+    points: list
+    faces: list
+    corners: list
+    corner_faces: np.ndarray
+    corner_nodes: np.ndarray
+    edges: list
+    edge_nodes: np.ndarray
+    group_names: list
+    weights: np.ndarray
+    had_rest: bool
+    not_carried: list
+    active: dict = field(default_factory=dict)
+
+
+def _pad_faces(a, n_faces):
+    vals = np.zeros((n_faces,) + a.values.shape[1:], dtype=a.values.dtype)
+    vals[: len(a.values)] = a.values
+    return bridge.AttributeData(a.name, a.domain, a.data_type, vals)
+
+
+def read_carried(obj, old: core.SimplexMesh) -> Carried:
+    """Read every attribute, vertex group and UV map of ``obj`` (whose mesh is ``old``)."""
+    mesh = obj.data
+    points, o1 = bridge.read_attributes(mesh, "POINT", skip=(ATTR_NODE_ID,))
+    faces, o2 = bridge.read_attributes(mesh, "FACE", skip=(ATTR_FACE_ID,))
+    corners, o3 = bridge.read_attributes(mesh, "CORNER")
+    edges, o4 = bridge.read_attributes(mesh, "EDGE")
+    arrays = bridge.read_mesh_arrays(mesh)
+    sizes = np.diff(arrays.face_offsets)
+    names, weights = bridge.read_vertex_groups(obj)
+    active = {
+        "uv": mesh.uv_layers.active.name if mesh.uv_layers.active else None,
+        "uv_render": next((u.name for u in mesh.uv_layers if u.active_render), None),
+        "color": mesh.color_attributes.active_color_name or None,
+        "color_render": (mesh.color_attributes[mesh.color_attributes.render_color_index].name
+                         if 0 <= mesh.color_attributes.render_color_index < len(mesh.color_attributes) else None),
+    }
+    return Carried(
+        points=points, faces=[_pad_faces(a, old.n_faces) for a in faces], corners=corners,
+        corner_faces=np.repeat(np.arange(len(sizes), dtype=np.int64), sizes),
+        corner_nodes=arrays.face_vertices.astype(np.int64), edges=edges, edge_nodes=arrays.edges.astype(np.int64),
+        group_names=names, weights=weights, had_rest=mesh.get(bridge.PROP_REST) is not None,
+        not_carried=o1 + o2 + o3 + o4, active=active,
+    )
+
+
+def _lookup(old_keys, new_keys, valid):
+    """Row of ``old_keys`` equal to each of ``new_keys`` (``-1`` where none or not ``valid``)."""
+    order = np.argsort(old_keys, kind="stable")
+    sk = old_keys[order]
+    pos = np.searchsorted(sk, new_keys)
+    pos_c = np.minimum(pos, max(len(sk) - 1, 0))
+    hit = valid & (pos < len(sk))
+    if len(sk):
+        hit &= sk[pos_c] == new_keys
+    return np.where(hit, order[pos_c] if len(sk) else -1, -1)
+
+
+def _carry_corners(carried, idm, n_old, face_ids_of_polys, new_off, new_fv):
+    """Corner values (UV maps, corner colours) after an edit: kept where a (face, node) corner survives.
+
+    A new corner takes the mean of the surviving corners of its polygon, or
+    else of the surviving corners at its node; integers and flags take 0.
+    """
+    sizes = np.diff(new_off).astype(np.int64)
+    poly = np.repeat(np.arange(len(sizes), dtype=np.int64), sizes)
+    of = idm.face_new_to_old[face_ids_of_polys[poly]].astype(np.int64)
+    on = idm.node_new_to_old[new_fv].astype(np.int64)
+    old_keys = carried.corner_faces * n_old + carried.corner_nodes
+    src = _lookup(old_keys, of * n_old + on, (of >= 0) & (on >= 0))
+    hit = src >= 0
+    out = []
+    for a in carried.corners:
+        vals = np.zeros((len(new_fv),) + a.values.shape[1:], dtype=a.values.dtype)
+        vals[hit] = a.values[src[hit]]
+        if a.values.dtype.kind == "f" and not hit.all():
+            for group in (poly, new_fv.astype(np.int64)):  # same polygon first, then same node
+                cnt = np.bincount(group[hit], minlength=group.max() + 1 if len(group) else 0).astype(np.float64)
+                sums = np.zeros((len(cnt), vals.shape[1]))
+                np.add.at(sums, group[hit], vals[hit])
+                fill = ~hit & (cnt[group] > 0)
+                vals[fill] = (sums[group[fill]] / cnt[group[fill], None]).astype(vals.dtype)
+                hit = hit | fill
+            hit = src >= 0
+        out.append((a, vals))
+    return out
+
+
+def _carry_edges(carried, idm, n_old, new_edges):
+    """Edge values (creases, seams, sharp flags) after an edit: kept on edges whose two old nodes survive as an edge."""
+    e_old = np.sort(carried.edge_nodes, axis=1)
+    ends = idm.node_new_to_old[np.asarray(new_edges, dtype=np.int64)].astype(np.int64)
+    ends.sort(axis=1)
+    src = _lookup(e_old[:, 0] * n_old + e_old[:, 1], ends[:, 0] * n_old + ends[:, 1], (ends >= 0).all(axis=1))
+    hit = src >= 0
+    out = []
+    for a in carried.edges:
+        vals = np.zeros((len(ends),) + a.values.shape[1:], dtype=a.values.dtype)
+        vals[hit] = a.values[src[hit]]
+        out.append((a, vals))
+    return out
+
+
+def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdMap, contours: dict, doc: dict,
+                carried: Carried = None) -> list:
     """Rewrite the object's mesh as ``out``: geometry, carried data, contours, ids and log.
+
+    ``carried`` is what the mesh held before the edit (read from ``obj`` if not given; the
+    fuse gives the union of both objects').
 
     Returns
     -------
     list of str
-        Names of attributes that could not be carried (edge/corner domain).
+        Names of attributes that could not be carried (string attributes).
     """
     mesh = obj.data
-    points, _ = bridge.read_attributes(mesh, "POINT", skip=(ATTR_NODE_ID,))
-    faces, _ = bridge.read_attributes(mesh, "FACE", skip=(ATTR_FACE_ID,))
-    dropped = bridge.user_attribute_names(mesh)
-    names, weights = bridge.read_vertex_groups(obj)
-    had_rest = mesh.get(bridge.PROP_REST) is not None
-    n_poly_old = len(mesh.polygons)
+    if carried is None:
+        carried = read_carried(obj, old)
+    names, weights = carried.group_names, carried.weights
     # carry, before the geometry is cleared
     nb = out.neighbors
-    new_points = [(a, _carry_points(a.values, idm, nb, a.data_type.startswith("FLOAT"))) for a in points]
+    new_points = [(a, _carry_points(a.values, idm, nb, a.data_type.startswith("FLOAT"))) for a in carried.points]
     new_weights = _carry_points(weights, idm, nb, True) if names else weights
-    face_ids_of_polys = None
     new_faces = []
-    for a in faces:
-        # old simplex faces: polygons first, then ends (bridge.read_simplex_mesh)
-        old_vals = np.zeros((old.n_faces,) + a.values.shape[1:], dtype=a.values.dtype)
-        old_vals[:n_poly_old] = a.values
+    keep = idm.face_new_to_old >= 0
+    for a in carried.faces:
         f_out = np.zeros((out.n_faces,) + a.values.shape[1:], dtype=a.values.dtype)
-        keep = idm.face_new_to_old >= 0
-        f_out[keep] = old_vals[idm.face_new_to_old[keep]]
+        f_out[keep] = a.values[idm.face_new_to_old[keep]]
         new_faces.append((a, f_out))
     # ---- write
     face_ids_of_polys = bridge.rewrite_simplex_mesh(obj, out)
+    arrays = bridge.read_mesh_arrays(mesh)
     for a, vals in new_points:
         bridge.write_attribute(mesh, a.name, "POINT", a.data_type, vals)
     for a, vals in new_faces:
         bridge.write_attribute(mesh, a.name, "FACE", a.data_type, vals[face_ids_of_polys])
+    for a, vals in _carry_corners(carried, idm, old.n_nodes, face_ids_of_polys, arrays.face_offsets,
+                                  arrays.face_vertices):
+        bridge.write_attribute(mesh, a.name, "CORNER", a.data_type, vals)
+    for a, vals in _carry_edges(carried, idm, old.n_nodes, arrays.edges):
+        bridge.write_attribute(mesh, a.name, "EDGE", a.data_type, vals)
+    _restore_active(mesh, carried.active)
     keep_groups = [k for k, nm in enumerate(names) if not nm.startswith(GROUP_PREFIX)]
     bridge.write_vertex_groups(obj, [names[k] for k in keep_groups], new_weights[:, keep_groups])
     save_contours(obj, contours)
-    if had_rest:
+    if carried.had_rest:
         mesh[bridge.PROP_REST] = {"signature": list(bridge.mesh_signature(mesh))}
     if mesh.attributes.get(bridge.ATTR_PHI) is not None:
         geo = core.local_geometry(out.points, out.neighbors)
@@ -299,8 +426,92 @@ def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdM
                 mesh.attributes.remove(attr)
         if PROP_LOG in mesh:
             del mesh[PROP_LOG]
+    _prune_fuse_sources(mesh, doc)
     bridge.mark_simplex(mesh, out)
-    return dropped
+    return list(carried.not_carried)
+
+
+def _restore_active(mesh, active: dict) -> None:
+    """The active and rendered UV map and colour attribute, as they were (names; recreated layers lose the flags)."""
+    uv = mesh.uv_layers
+    if active.get("uv") and uv.get(active["uv"]) is not None:
+        uv.active = uv[active["uv"]]
+    if active.get("uv_render") and uv.get(active["uv_render"]) is not None:
+        uv[active["uv_render"]].active_render = True
+    ca = mesh.color_attributes
+    if active.get("color") and ca.get(active["color"]) is not None:
+        ca.active_color_name = active["color"]
+    if active.get("color_render") and ca.get(active["color_render"]) is not None:
+        ca.render_color_index = ca.find(active["color_render"])
+
+
+def merge_carried(ca: Carried, cb: Carried, a: core.SimplexMesh, b: core.SimplexMesh) -> tuple:
+    """The data of two objects for their union (``a``'s nodes and faces first, then ``b``'s).
+
+    An attribute only one of them has gets zeros on the other, except the rest
+    shape: the one without gets its current shape as rest (what the solver
+    would remember if it had captured one). An attribute both have with
+    different types takes the active one's type.
+
+    Returns
+    -------
+    (Carried, list of str)
+        The union's data and notes on what was filled or converted.
+    """
+    notes = []
+    rest_names = (bridge.ATTR_REST_EPS1, bridge.ATTR_REST_EPS2, bridge.ATTR_REST_PHI)
+
+    def rest_rows(mesh, name):
+        r = core.capture_rest_shape(mesh)
+        col = {bridge.ATTR_REST_EPS1: r.eps[:, 0], bridge.ATTR_REST_EPS2: r.eps[:, 1], bridge.ATTR_REST_PHI: r.phi}
+        return col[name].astype(np.float32)[:, None]
+
+    def merge(la, lb, na, nb, domain, mesh_a=None, mesh_b=None):
+        da, db = {x.name: x for x in la}, {x.name: x for x in lb}
+        merged = []
+        for name in list(da) + [n for n in db if n not in da]:
+            xa, xb = da.get(name), db.get(name)
+            ref = xa or xb
+            dtype, width = ref.values.dtype, ref.values.shape[1]
+
+            def side(x, n, mesh, which):
+                if x is not None and x.values.shape[1] == width:
+                    if x.data_type != ref.data_type:
+                        notes.append(f"{name!r} of {which} converted to {ref.data_type}")
+                    return x.values.astype(dtype)
+                if name in rest_names and mesh is not None:
+                    notes.append(f"{which} had no rest shape: its current shape is its rest")
+                    return rest_rows(mesh, name)
+                if x is not None:
+                    notes.append(f"{name!r} of {which} has another width; set to 0")
+                else:
+                    notes.append(f"{name!r} set to 0 on {which}'s {domain.lower()}s")
+                return np.zeros((n, width), dtype=dtype)
+
+            vals = np.concatenate([side(xa, na, mesh_a, "the active object"), side(xb, nb, mesh_b, "the other")])
+            merged.append(bridge.AttributeData(name, domain, ref.data_type, vals))
+        return merged
+
+    groups = ca.group_names + [g for g in cb.group_names if g not in ca.group_names]
+    w = np.zeros((a.n_nodes + b.n_nodes, len(groups)))
+    for k, g in enumerate(groups):
+        if g in ca.group_names:
+            w[: a.n_nodes, k] = ca.weights[:, ca.group_names.index(g)]
+        if g in cb.group_names:
+            w[a.n_nodes:, k] = cb.weights[:, cb.group_names.index(g)]
+    union = Carried(
+        points=merge(ca.points, cb.points, a.n_nodes, b.n_nodes, "POINT", a, b),
+        faces=merge(ca.faces, cb.faces, a.n_faces, b.n_faces, "FACE"),
+        corners=merge(ca.corners, cb.corners, len(ca.corner_nodes), len(cb.corner_nodes), "CORNER"),
+        corner_faces=np.r_[ca.corner_faces, cb.corner_faces + a.n_faces],
+        corner_nodes=np.r_[ca.corner_nodes, cb.corner_nodes + a.n_nodes],
+        edges=merge(ca.edges, cb.edges, len(ca.edge_nodes), len(cb.edge_nodes), "EDGE"),
+        edge_nodes=np.r_[ca.edge_nodes, cb.edge_nodes + a.n_nodes].reshape(-1, 2),
+        group_names=groups, weights=w, had_rest=ca.had_rest or cb.had_rest,
+        not_carried=ca.not_carried + [n for n in cb.not_carried if n not in ca.not_carried],
+        active=ca.active,
+    )
+    return union, list(dict.fromkeys(notes))
 
 
 def remap_contours(contours: dict, idm: core.IdMap, out: core.SimplexMesh) -> dict:
@@ -586,34 +797,93 @@ class OBJECT_OT_simplex_connect(bpy.types.Operator):
             out, idm = ed.to_mesh()
             out.validate()
             new_contours = remap_contours(contours, idm, out)
+            carried, notes = merge_carried(read_carried(obj, a), read_carried(other, b), a, b)
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot fuse {obj.name!r} and {other.name!r}: {exc}")
             return {"CANCELLED"}
-        # the union is the log's new start: the active object's mesh becomes it first
-        names_a, w_a = bridge.read_vertex_groups(obj)
-        names_b, w_b = bridge.read_vertex_groups(other)
-        names = names_a + [n for n in names_b if n not in names_a and not n.startswith(GROUP_PREFIX)]
-        w = np.zeros((union.n_nodes, len(names)))
-        for k, nm in enumerate(names):
-            if nm in names_a:
-                w[: a.n_nodes, k] = w_a[:, names_a.index(nm)]
-            if nm in names_b:
-                w[a.n_nodes:, k] = w_b[:, names_b.index(nm)]
-        bridge.rewrite_simplex_mesh(obj, union)
-        bridge.write_vertex_groups(obj, names, w)
+        # the union is the log's new start; the two objects as they were are kept (out of the
+        # scene, held by an ID property of the fused mesh) so that undo gives them back exactly
+        before = obj.data
+        fused = before.copy()
+        mesh_name = before.name
+        before.name = mesh_name + ".before_fuse"
+        fused.name = mesh_name
+        collections = [c.name for c in other.users_collection]
+        obj.data = fused
+        for coll in list(other.users_collection):
+            coll.objects.unlink(other)
         doc = _fresh_doc(union)
         doc["groups"].append({"label": f"T3 fuse with {other.name!r}",
                               "transformation": json.loads(ed.transformation().to_json()),
-                              "contours": contours_to_json(contours)})
-        other_name = other.name
-        bpy.data.objects.remove(other)
-        dropped = write_state(obj, union, out, idm, new_contours, doc)
+                              "contours": contours_to_json(contours),
+                              "fuse": {"object": other.name, "mesh": mesh_name}})
+        if PROP_FUSE in fused:
+            del fused[PROP_FUSE]  # the copy's own history belongs to `before`
+        dropped = write_state(obj, union, out, idm, new_contours, doc, carried=carried)
+        fused[PROP_FUSE] = {"0": {"object": other, "mesh": before, "mesh_name": mesh_name,
+                                  "collections": collections}}
         if dropped:
-            self.report({"WARNING"}, f"attributes dropped: {', '.join(dropped)}")
+            self.report({"WARNING"}, f"attributes that cannot follow a topology edit were dropped: {', '.join(dropped)}")
+        if notes:
+            self.report({"WARNING"}, "; ".join(notes))
         c = out.counts
-        self.report({"INFO"}, f"{obj.name}: fused with {other_name}: {c.n_nodes} nodes, genus {c.genus}, "
+        self.report({"INFO"}, f"{obj.name}: fused with {other.name}: {c.n_nodes} nodes, genus {c.genus}, "
                     f"{c.n_components} component{'s' if c.n_components > 1 else ''}")
         return {"FINISHED"}
+
+
+def _prune_fuse_sources(mesh, doc) -> None:
+    """Drop the held pre-fuse objects whose fuse is no longer in the log (a new log, a clear)."""
+    held = mesh.get(PROP_FUSE)
+    if held is None:
+        return
+    groups = doc["groups"]
+    stale = [k for k in held.keys() if not (k.isdigit() and int(k) < len(groups) and "fuse" in groups[int(k)])]
+    for k in stale:
+        del held[k]
+    if not len(held.keys()):
+        del mesh[PROP_FUSE]
+
+
+def undo_fuse(context, obj, doc) -> str:
+    """Give back the two objects a fuse (the log's last group) was made from.
+
+    Returns
+    -------
+    str
+        The other object's name.
+
+    Raises
+    ------
+    LogError
+        The objects as they were before the fuse are no longer stored.
+    """
+    fused = obj.data
+    k = str(len(doc["groups"]) - 1)
+    held = fused.get(PROP_FUSE, {}).get(k) if hasattr(fused.get(PROP_FUSE, {}), "get") else None
+    before = held.get("mesh") if held is not None else None
+    other = held.get("object") if held is not None else None
+    if not isinstance(before, bpy.types.Mesh) or not isinstance(other, bpy.types.Object):
+        raise LogError(f"{obj.name!r}: the two objects as they were before the fuse are no longer stored "
+                       f"(key {PROP_FUSE!r} of the mesh); undo cannot give them back")
+    mesh_name = str(held.get("mesh_name", before.name))
+    names = list(held.get("collections", []))
+    fused.name = mesh_name + ".fused"
+    obj.data = before
+    before.name = mesh_name
+    linked = 0
+    for name in names:
+        coll = bpy.data.collections.get(name)
+        if coll is None:
+            coll = next((s.collection for s in bpy.data.scenes if s.collection.name == name), None)
+        if coll is not None and other.name not in coll.objects:
+            coll.objects.link(other)
+            linked += 1
+    if not linked:
+        context.scene.collection.objects.link(other)
+    if fused.users == 0:
+        bpy.data.meshes.remove(fused)
+    return other.name
 
 
 def _one_selected(obj) -> int:
@@ -664,6 +934,10 @@ class OBJECT_OT_simplex_log_undo(bpy.types.Operator):
             state = editor_state(obj, simplex, strict=True)
             doc = state.doc
             group = doc["groups"][-1]
+            if "fuse" in group:
+                other = undo_fuse(context, obj, doc)
+                self.report({"INFO"}, f"{obj.name}: undid {group['label']}: {other} is back")
+                return {"FINISHED"}
             T = core.Transformation.from_json(json.dumps(group["transformation"]))
             ed = state.editor()
             ed.record = False
@@ -762,8 +1036,9 @@ class OBJECT_OT_simplex_log_clear(bpy.types.Operator):
             attr = mesh.attributes.get(nm)
             if attr is not None:
                 mesh.attributes.remove(attr)
-        if PROP_LOG in mesh:
-            del mesh[PROP_LOG]
+        for prop in (PROP_LOG, PROP_FUSE):  # the objects held for undoing a fuse are let go too
+            if prop in mesh:
+                del mesh[prop]
         return {"FINISHED"}
 
 

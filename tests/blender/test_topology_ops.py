@@ -281,9 +281,13 @@ def test_cut_with_an_unknown_contour_or_a_non_zigzag_is_an_error():
     assert_same_state(state(obj), before)
 
 
-def test_fuse_two_objects_into_one_and_cut_them_apart_again():
+def fuse_pair(decorate=None):
+    """Two converted balls A (active) and B, one facing face selected on each; ``decorate(obj)`` first."""
     a = ball(2, "A")
     b = ball(2, "B", offset=(2.6, 0.0, 0.0))
+    for o in (a, b):
+        if decorate is not None:
+            decorate(o)
     ma, mb = bridge.read_simplex_mesh(a), bridge.read_simplex_mesh(b)
     ca = face_centroids(ma.points, ma.face_offsets, ma.face_vertices)
     cb = face_centroids(mb.points, mb.face_offsets, mb.face_vertices)
@@ -292,15 +296,119 @@ def test_fuse_two_objects_into_one_and_cut_them_apart_again():
     select_faces(a, [int(six_a[np.argmax(ca[six_a, 0])])])
     select_faces(b, [int(six_b[np.argmin(cb[six_b, 0])])])
     make_active(a, b)
+    return a, b, ma, mb
+
+
+def test_fuse_two_objects_into_one_and_cut_them_apart_again():
+    a, b, ma, mb = fuse_pair()
+    pa = bridge.read_mesh_arrays(a).points
+    pb = bridge.read_mesh_arrays(b).points  # (same object transform: B's nodes are in A's space)
     assert bpy.ops.object.simplex_connect() == {"FINISHED"}
-    assert "B_simplex" not in bpy.data.objects
+    assert "B_simplex" not in bpy.context.scene.objects
     c = counts(a)
     assert (c.n_components, c.genus, c.n_nodes) == (1, 0, ma.n_nodes + mb.n_nodes)
+    # every node of both is still there, where it was: the T3 moves none, it adds the tube's nodes
+    q = bridge.read_mesh_arrays(a).points
+    assert len(q) == ma.n_nodes + mb.n_nodes
+    ids = bridge.read_point_attribute(a, topology_ops.ATTR_NODE_ID)
+    old = ids < ma.n_nodes + mb.n_nodes
+    np.testing.assert_allclose(q[old], np.r_[pa, pb][ids[old]], atol=1e-5)
     zig = log_nodes_of_undo_contour(a)
     bpy.ops.object.simplex_contour_add(name="neck", nodes=",".join(map(str, zig)))
     assert bpy.ops.object.simplex_cut(contour="neck") == {"FINISHED"}
     c = counts(a)
     assert (c.n_components, c.genus) == (2, 0)
+
+
+def _decorate(obj):
+    """A rest shape, a user point attribute, a face attribute, a UV map and a vertex group."""
+    n = len(obj.data.vertices)
+    p = bridge.read_mesh_arrays(obj).points
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.object.simplex_capture_rest() == {"FINISHED"}
+    bridge.write_point_attributes(obj.data, {"my_weight": p[:, 2] + (10.0 if obj.name.startswith("B") else 0.0)})
+    nf = len(obj.data.polygons)
+    bridge.write_attribute(obj.data, "my_face", "FACE", "INT", np.arange(nf) + (1000 if obj.name.startswith("B") else 0))
+    uv = obj.data.uv_layers.new(name="UVMap")
+    k = len(obj.data.loops)
+    uv.data.foreach_set("uv", np.random.default_rng(len(obj.name)).random(2 * k).astype(np.float32))
+    bridge.write_vertex_group(obj, "top", (p[:, 2] > 0.5).astype(float))
+
+
+def _snapshot(obj):
+    """Everything per element the user had: attributes of every domain, vertex groups, rest."""
+    m = obj.data
+    out = {"state": state(obj)}
+    for dom in ("POINT", "FACE", "CORNER", "EDGE"):
+        carried, _ = bridge.read_attributes(m, dom)
+        for a in carried:
+            out[(dom, a.name)] = a.values.copy()
+    names, w = bridge.read_vertex_groups(obj)
+    out["groups"] = (names, w)
+    return out
+
+
+def test_fuse_keeps_every_attribute_uv_and_group_and_undo_gives_both_objects_back(tmp_path):
+    a, b, ma, mb = fuse_pair(_decorate)
+    before_a, before_b = _snapshot(a), _snapshot(b)
+    assert bpy.ops.object.simplex_connect() == {"FINISHED"}
+    n = ma.n_nodes + mb.n_nodes
+    names = {x.name for x in a.data.attributes}
+    assert {"my_weight", "my_face", "UVMap", bridge.ATTR_REST_PHI} <= names
+    ids = bridge.read_point_attribute(a, topology_ops.ATTR_NODE_ID)
+    w = bridge.read_point_attribute(a, "my_weight")
+    wa, wb = before_a[("POINT", "my_weight")][:, 0], before_b[("POINT", "my_weight")][:, 0]
+    old = ids < n
+    np.testing.assert_allclose(w[old], np.r_[wa, wb][ids[old]], atol=1e-6)  # B's values (offset 10) kept
+    assert np.isfinite(w).all() and (w[~old] != 0).all()  # the tube's nodes got their neighbours' mean
+    faces = bridge.read_face_ints(a, "my_face")
+    assert set(before_b[("FACE", "my_face")][:, 0].tolist()) - set(faces.tolist()) <= {
+        int(x) for x in before_b[("FACE", "my_face")][:, 0]}  # (the joined face is gone)
+    assert (faces >= 1000).sum() >= mb.n_faces - 1 and (faces < 1000).sum() >= ma.n_faces - 1
+    rest = bridge.read_rest_shape(a)  # carried and signed for the union: a solve with it runs
+    assert len(rest.phi) == len(a.data.vertices) and np.isfinite(rest.phi).all()
+    top = bridge.read_vertex_group_weights(a, "top")
+    assert top[old].sum() == before_a["groups"][1].sum() + before_b["groups"][1].sum()
+    q_fused = bridge.read_positions32(a)
+    uv = a.data.uv_layers["UVMap"]
+    assert a.data.uv_layers.active.name == "UVMap" and len(uv.data) == len(a.data.loops)
+    s = a.simplex_solver  # a solve with the rest target runs on the fused mesh (it failed: no rest shape)
+    s.phi_target, s.eps_target, s.steps = "rest", "rest", 5
+    assert bpy.ops.object.simplex_solve() == {"FINISHED"}
+    bridge.write_positions(a, q_fused)  # the solve moved nodes; put them back so the log still applies
+    # undo: both objects as they were, every attribute, group and UV bit for bit
+    assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}
+    b2 = bpy.data.objects["B_simplex"]
+    assert b2.name in bpy.context.scene.objects
+    for obj, snap in ((a, before_a), (b2, before_b)):
+        now = _snapshot(obj)
+        assert set(now) == set(snap)
+        for key in snap:
+            if key == "state":
+                assert_same_state(now[key], snap[key])
+            elif key == "groups":
+                assert now[key][0] == snap[key][0]
+                np.testing.assert_array_equal(now[key][1], snap[key][1])
+            else:
+                np.testing.assert_array_equal(now[key], snap[key], err_msg=str(key))
+        bridge.read_rest_shape(obj)
+    assert topology_ops.log_groups(a) == []
+
+
+def test_fuse_then_save_and_reopen_then_undo(tmp_path):
+    a, b, ma, mb = fuse_pair(_decorate)
+    before_b = _snapshot(b)
+    assert bpy.ops.object.simplex_connect() == {"FINISHED"}
+    path = tmp_path / "fused.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    a = bpy.data.objects["A_simplex"]
+    make_active(a)
+    assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}
+    b2 = bpy.data.objects["B_simplex"]
+    now = _snapshot(b2)
+    np.testing.assert_array_equal(now[("POINT", "my_weight")], before_b[("POINT", "my_weight")])
+    assert counts(a).n_nodes == ma.n_nodes
 
 
 # ------------------------------------------------------------------ adapt
