@@ -329,22 +329,43 @@ def _carry_corners(carried, idm, n_old, face_ids_of_polys, new_off, new_fv):
     on = idm.node_new_to_old[new_fv].astype(np.int64)
     old_keys = carried.corner_faces * n_old + carried.corner_nodes
     src = _lookup(old_keys, of * n_old + on, (of >= 0) & (on >= 0))
-    hit = src >= 0
+    hit0 = src >= 0
+    lost = np.ones(len(old_keys), dtype=bool)
+    lost[src[hit0]] = False
     out = []
     for a in carried.corners:
         vals = np.zeros((len(new_fv),) + a.values.shape[1:], dtype=a.values.dtype)
-        vals[hit] = a.values[src[hit]]
-        if a.values.dtype.kind == "f" and not hit.all():
-            for group in (poly, new_fv.astype(np.int64)):  # same polygon first, then same node
-                cnt = np.bincount(group[hit], minlength=group.max() + 1 if len(group) else 0).astype(np.float64)
-                sums = np.zeros((len(cnt), vals.shape[1]))
-                np.add.at(sums, group[hit], vals[hit])
-                fill = ~hit & (cnt[group] > 0)
-                vals[fill] = (sums[group[fill]] / cnt[group[fill], None]).astype(vals.dtype)
-                hit = hit | fill
-            hit = src >= 0
+        vals[hit0] = a.values[src[hit0]]
+        hit = hit0.copy()
+        if not hit.all():
+            # a node's corner that moved to a new face (a split face's part) keeps its value: the
+            # old corners lost at the same node first, then the polygon's kept corners, then the node's
+            n_new = len(idm.node_new_to_old)
+            on_safe = np.where(on >= 0, on, 0)
+            passes = [(carried.corner_nodes[lost], a.values[lost], on_safe, on >= 0, n_old)]
+            if a.values.dtype.kind == "f":
+                passes += [(poly, None, poly, None, len(sizes)), (new_fv.astype(np.int64), None,
+                                                                 new_fv.astype(np.int64), None, n_new)]
+            for keys_src, vals_src, keys_dst, ok, size in passes:
+                if vals_src is None:
+                    keys_src, vals_src = keys_dst[hit], vals[hit]
+                if not len(keys_src):
+                    continue
+                cnt = np.bincount(keys_src, minlength=size).astype(np.float64)
+                sums = np.zeros((size, vals.shape[1]))
+                np.add.at(sums, keys_src, vals_src.astype(np.float64))
+                fill = ~hit & (cnt[keys_dst] > 0)
+                if ok is not None:
+                    fill &= ok
+                if vals.dtype.kind == "f":
+                    vals[fill] = (sums[keys_dst[fill]] / cnt[keys_dst[fill], None]).astype(vals.dtype)
+                else:  # integers and flags: any one of them (the last written), not a mean
+                    pick = np.zeros(size, dtype=np.int64)
+                    pick[keys_src] = np.arange(len(keys_src))
+                    vals[fill] = vals_src[pick[keys_dst[fill]]]
+                hit |= fill
         out.append((a, vals))
-    return out
+    return out, src
 
 
 def _carry_edges(carried, idm, n_old, new_edges):
@@ -359,15 +380,76 @@ def _carry_edges(carried, idm, n_old, new_edges):
         vals = np.zeros((len(ends),) + a.values.shape[1:], dtype=a.values.dtype)
         vals[hit] = a.values[src[hit]]
         out.append((a, vals))
-    return out
+    return out, src
+
+
+def _lost_record(carried, idm, old_ids, corner_src, edge_src) -> dict:
+    """What an edit deletes (values by editor id), so that its undo puts them back exactly."""
+    node_ids, face_ids = old_ids
+    gone_n = np.flatnonzero(idm.node_old_to_new < 0)
+    gone_f = np.flatnonzero(idm.face_old_to_new < 0)
+    gone_c = np.ones(len(carried.corner_nodes), dtype=bool)
+    gone_c[corner_src[corner_src >= 0]] = False
+    gone_c = np.flatnonzero(gone_c)
+    gone_e = np.ones(len(carried.edge_nodes), dtype=bool)
+    gone_e[edge_src[edge_src >= 0]] = False
+    gone_e = np.flatnonzero(gone_e)
+
+    def values(attrs, rows):
+        return {a.name: a.values[rows].astype(np.float64 if a.values.dtype.kind == "f" else np.int64).tolist()
+                for a in attrs}
+
+    return {
+        "points": {"ids": node_ids[gone_n].tolist(), "attrs": values(carried.points, gone_n),
+                   "groups": {g: carried.weights[gone_n, k].tolist() for k, g in enumerate(carried.group_names)}},
+        "faces": {"ids": face_ids[gone_f].tolist(), "attrs": values(carried.faces, gone_f)},
+        "corners": {"keys": np.stack([face_ids[carried.corner_faces[gone_c]],
+                                      node_ids[carried.corner_nodes[gone_c]]], axis=1).tolist(),
+                    "attrs": values(carried.corners, gone_c)},
+        "edges": {"keys": np.sort(node_ids[carried.edge_nodes[gone_e]], axis=1).tolist(),
+                  "attrs": values(carried.edges, gone_e)},
+    }
+
+
+def _restore_lost(vals_by_name, lost_part, new_keys, keys_of_lost):
+    """Put the recorded values back on the elements whose ids (or id pairs) match."""
+    if not lost_part or not len(keys_of_lost):
+        return
+    src = _lookup(keys_of_lost, new_keys, np.ones(len(new_keys), dtype=bool))
+    hit = src >= 0
+    if not hit.any():
+        return
+    for name, rows in lost_part.get("attrs", {}).items():
+        target = vals_by_name.get(name)
+        if target is None:
+            continue
+        stored = np.asarray(rows, dtype=np.float64).reshape(len(keys_of_lost), -1)
+        if stored.shape[1] != target.reshape(len(target), -1).shape[1]:
+            continue
+        target.reshape(len(target), -1)[hit] = stored[src[hit]].astype(target.dtype)
+
+
+def _pair_keys(pairs, base):
+    p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    return p[:, 0] * base + p[:, 1]
 
 
 def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdMap, contours: dict, doc: dict,
-                carried: Carried = None) -> list:
+                carried: Carried = None, old_ids=None, restore: dict = None) -> list:
     """Rewrite the object's mesh as ``out``: geometry, carried data, contours, ids and log.
 
-    ``carried`` is what the mesh held before the edit (read from ``obj`` if not given; the
-    fuse gives the union of both objects').
+    Parameters
+    ----------
+    carried : Carried, optional
+        What the mesh held before the edit (read from ``obj`` if not given; the
+        fuse gives the union of both objects').
+    old_ids : (node_ids, face_ids), optional
+        Editor ids of the old mesh's nodes and faces (default: their indices).
+        With a new log group (``doc["groups"][-1]`` without ``"lost"``), the
+        values of every element the edit deletes are recorded there by id.
+    restore : dict, optional
+        The ``"lost"`` record of an undone group: those values go back on the
+        elements the undo recreated, so undo restores every attribute exactly.
 
     Returns
     -------
@@ -377,6 +459,9 @@ def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdM
     mesh = obj.data
     if carried is None:
         carried = read_carried(obj, old)
+    if old_ids is None:
+        old_ids = (np.arange(old.n_nodes, dtype=np.int64), np.arange(old.n_faces, dtype=np.int64))
+    old_ids = (np.asarray(old_ids[0], dtype=np.int64), np.asarray(old_ids[1], dtype=np.int64))
     names, weights = carried.group_names, carried.weights
     # carry, before the geometry is cleared
     nb = out.neighbors
@@ -391,14 +476,39 @@ def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdM
     # ---- write
     face_ids_of_polys = bridge.rewrite_simplex_mesh(obj, out)
     arrays = bridge.read_mesh_arrays(mesh)
+    new_corners, corner_src = _carry_corners(carried, idm, old.n_nodes, face_ids_of_polys, arrays.face_offsets,
+                                             arrays.face_vertices)
+    new_edges, edge_src = _carry_edges(carried, idm, old.n_nodes, arrays.edges)
+    if doc["groups"] and "lost" not in doc["groups"][-1] and "fuse" not in doc["groups"][-1]:
+        doc["groups"][-1]["lost"] = _lost_record(carried, idm, old_ids, corner_src, edge_src)
+    if restore:
+        nid = idm.node_ids.astype(np.int64)
+        fid = idm.face_ids.astype(np.int64)
+        base = int(max(idm.n_node_ids, idm.n_face_ids, nid.max(initial=0) + 1, fid.max(initial=0) + 1)) + 1
+        pts = restore.get("points", {})
+        _restore_lost({a.name: v for a, v in new_points}, pts, nid, np.asarray(pts.get("ids", []), dtype=np.int64))
+        if names and pts.get("groups"):
+            _restore_lost({"w": new_weights}, {"attrs": {"w": np.array(
+                [pts["groups"].get(g, [0.0] * len(pts.get("ids", []))) for g in names]).T.tolist()}},
+                nid, np.asarray(pts.get("ids", []), dtype=np.int64))
+        fc = restore.get("faces", {})
+        _restore_lost({a.name: v for a, v in new_faces}, fc, fid, np.asarray(fc.get("ids", []), dtype=np.int64))
+        sizes = np.diff(arrays.face_offsets)
+        poly = np.repeat(np.arange(len(sizes)), sizes)
+        cn = restore.get("corners", {})
+        ckeys = fid[face_ids_of_polys[poly]] * base + nid[arrays.face_vertices]
+        _restore_lost({a.name: v for a, v in new_corners}, cn, ckeys, _pair_keys(cn.get("keys", []), base))
+        ed_ = restore.get("edges", {})
+        ekeys = np.sort(nid[np.asarray(arrays.edges, dtype=np.int64)], axis=1)
+        _restore_lost({a.name: v for a, v in new_edges}, ed_, ekeys[:, 0] * base + ekeys[:, 1],
+                      _pair_keys(ed_.get("keys", []), base))
     for a, vals in new_points:
         bridge.write_attribute(mesh, a.name, "POINT", a.data_type, vals)
     for a, vals in new_faces:
         bridge.write_attribute(mesh, a.name, "FACE", a.data_type, vals[face_ids_of_polys])
-    for a, vals in _carry_corners(carried, idm, old.n_nodes, face_ids_of_polys, arrays.face_offsets,
-                                  arrays.face_vertices):
+    for a, vals in new_corners:
         bridge.write_attribute(mesh, a.name, "CORNER", a.data_type, vals)
-    for a, vals in _carry_edges(carried, idm, old.n_nodes, arrays.edges):
+    for a, vals in new_edges:
         bridge.write_attribute(mesh, a.name, "EDGE", a.data_type, vals)
     _restore_active(mesh, carried.active)
     keep_groups = [k for k, nm in enumerate(names) if not nm.startswith(GROUP_PREFIX)]
@@ -602,7 +712,8 @@ class _TopologyOperator:
             doc = state.doc
             doc["groups"].append({"label": label, "transformation": json.loads(ed.transformation().to_json()),
                                   "contours": contours_to_json(contours)})
-            dropped = write_state(obj, simplex, out, idm, new_contours, doc)
+            dropped = write_state(obj, simplex, out, idm, new_contours, doc,
+                                  old_ids=(state.node_ids, state.face_ids))
         if dropped:
             self.report({"WARNING"}, f"attributes that cannot follow a topology edit were dropped: {', '.join(dropped)}")
         c = out.counts
@@ -950,7 +1061,8 @@ class OBJECT_OT_simplex_log_undo(bpy.types.Operator):
             self.report({"ERROR"}, f"Cannot undo on {obj.name!r}: {exc}")
             return {"CANCELLED"}
         doc["groups"].pop()
-        write_state(obj, simplex, out, idm, contours, doc)
+        write_state(obj, simplex, out, idm, contours, doc, old_ids=(state.node_ids, state.face_ids),
+                    restore=group.get("lost"))
         self.report({"INFO"}, f"{obj.name}: undid {group['label']}; {len(doc['groups'])} logged steps left")
         return {"FINISHED"}
 
@@ -1014,7 +1126,7 @@ class OBJECT_OT_simplex_log_replay(bpy.types.Operator):
             tdoc["groups"].append({"label": f"replay of {len(doc['groups'])} steps of {src.name!r}",
                                    "transformation": json.loads(ed.transformation().to_json()),
                                    "contours": contours_to_json(contours)})
-            write_state(tgt, simplex, out, idm, new_contours, tdoc)
+            write_state(tgt, simplex, out, idm, new_contours, tdoc, old_ids=(state.node_ids, state.face_ids))
         self.report({"INFO"}, f"replayed {len(T)} operations of {src.name} on {len(plans)} objects")
         return {"FINISHED"}
 

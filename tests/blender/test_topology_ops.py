@@ -196,6 +196,66 @@ def test_attributes_vertex_groups_and_rest_shape_follow_a_refine():
     assert m.n_nodes == len(q)
 
 
+def test_uv_map_and_edge_crease_follow_a_refine_and_undo():
+    obj = ball(2)
+    me = obj.data
+    k = len(me.loops)
+    uv = me.uv_layers.new(name="UVMap")
+    uvs = np.random.default_rng(1).random(2 * k).astype(np.float32)
+    uv.data.foreach_set("uv", uvs)
+    crease = np.random.default_rng(2).random(len(me.edges)).astype(np.float32)
+    bridge.write_attribute(me, "crease_edge", "EDGE", "FLOAT", crease)
+    a0 = bridge.read_mesh_arrays(obj)
+    corner_key = {(int(f), int(v)): tuple(uvs.reshape(-1, 2)[c])
+                  for c, (f, v) in enumerate(zip(np.repeat(np.arange(len(me.polygons)), np.diff(a0.face_offsets)),
+                                                 a0.face_vertices))}
+    edge_key = {tuple(sorted(map(int, e))): float(w) for e, w in zip(a0.edges, crease)}
+    select_faces(obj, [0, 7])
+    assert bpy.ops.object.simplex_refine() == {"FINISHED"}
+    a1 = bridge.read_mesh_arrays(obj)
+    fid = bridge.read_face_ints(obj, topology_ops.ATTR_FACE_ID)
+    uv1 = np.empty(2 * len(me.loops), dtype=np.float32)
+    me.uv_layers["UVMap"].data.foreach_get("uv", uv1)
+    uv1 = uv1.reshape(-1, 2)
+    polys = np.repeat(np.arange(len(me.polygons)), np.diff(a1.face_offsets))
+    kept = 0
+    for c, (p, v) in enumerate(zip(polys, a1.face_vertices)):  # (test code: a loop is fine)
+        key = (int(fid[p]), int(v))
+        if key in corner_key:
+            assert tuple(uv1[c]) == corner_key[key]
+            kept += 1
+    assert kept >= k - 20 and np.isfinite(uv1).all()
+    cr = bridge.read_attributes(me, "EDGE")[0]
+    cr = next(x for x in cr if x.name == "crease_edge").values[:, 0]
+    same = [cr[j] == edge_key[tuple(sorted(map(int, e)))] for j, e in enumerate(a1.edges)
+            if tuple(sorted(map(int, e))) in edge_key]
+    assert len(same) >= len(edge_key) - 10 and all(same)
+    assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}
+    uv2 = np.empty(2 * k, dtype=np.float32)
+    me.uv_layers["UVMap"].data.foreach_get("uv", uv2)
+    np.testing.assert_array_equal(uv2, uvs)  # undo: every corner of the original mesh is back with its UV
+
+
+def test_coarsen_then_undo_gives_back_the_deleted_nodes_and_faces_values():
+    obj = ball(2)
+    me = obj.data
+    rng = np.random.default_rng(5)
+    n, nf = len(me.vertices), len(me.polygons)
+    bridge.write_point_attributes(me, {"my_weight": rng.random(n)}, {"label": np.arange(n)})
+    bridge.write_attribute(me, "my_face", "FACE", "FLOAT", rng.random(nf))
+    bridge.write_vertex_group(obj, "g", rng.random(n).round(2))
+    before = _snapshot(obj)
+    select_faces(obj, [3, 40])
+    assert bpy.ops.object.simplex_coarsen() == {"FINISHED"}
+    assert len(me.vertices) < n
+    assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}
+    now = _snapshot(obj)
+    for key in ("POINT", "my_weight"), ("POINT", "label"), ("FACE", "my_face"):
+        np.testing.assert_array_equal(now[key], before[key], err_msg=str(key))
+    assert now["groups"][0] == before["groups"][0]
+    np.testing.assert_allclose(now["groups"][1], before["groups"][1], atol=1e-7)
+
+
 def test_a_contour_survives_a_refine_and_is_locked_against_coarsening():
     obj = ball(2)
     m = bridge.read_simplex_mesh(obj)
