@@ -53,7 +53,7 @@ run_in_venv() {  # $1: python to make the venv with; the rest go to pytest
   export BLENDER_USER_RESOURCES="$(mktemp -d)"
   trap 'rm -rf "$BLENDER_USER_RESOURCES" "$reqs"' EXIT
   "$venv/bin/python" -c "import bpy, numpy, scipy, sys; print('bpy', bpy.app.version_string, 'python', sys.version.split()[0], 'numpy', numpy.__version__, 'scipy', scipy.__version__)"
-  "$venv/bin/python" -m pytest tests -p no:cacheprovider "$@"
+  "$venv/bin/python" -m pytest -p no:cacheprovider "$@"
 }
 
 if [ "$pyver" = 3.11 ]; then
@@ -129,7 +129,7 @@ cd "$here"
 export BLENDER_USER_RESOURCES="$(mktemp -d)"
 "$venv/bin/python" -c "import bpy, numpy, scipy, sys; print('bpy', bpy.app.version_string, 'python', sys.version.split()[0], 'numpy', numpy.__version__, 'scipy', scipy.__version__)"
 status=0
-"$venv/bin/python" -m pytest tests -p no:cacheprovider "$@" < /dev/null || status=$?
+"$venv/bin/python" -m pytest -p no:cacheprovider "$@" < /dev/null || status=$?
 rm -rf "$BLENDER_USER_RESOURCES"
 exit $status
 SH

@@ -1,14 +1,20 @@
 """numpy 1 and 2 both: Blender 4.2-5.0 ship numpy 1.26, Blender 5.1 and later numpy 2.
 
-The same pipeline (convert with repair, shape parameters, a solve, a morph, back to
-triangles) runs with numpy's and scipy's deprecation warnings turned into errors, and
-gives the figures recorded below under numpy 1.26.4 (bpy 5.0.1's) to 1e-9. The suite
-runs under numpy 2 through scripts/test_blender_version.sh 5.2.3.
+One pipeline (convert with repair, shape parameters, a solve, a morph, back to triangles)
+runs with deprecation and future warnings turned into errors. Its figures are compared
+(to 1e-9) with those of a run under the other numpy major version on the same core sources,
+when one has been made: each run leaves its figures in out/numpy_figures/ under a hash of
+simplex_addon/core, so scripts/test_blender_version.sh 5.2.3 (numpy 2) after a run under
+5.0.1 (numpy 1) compares the two. The geometry of the conversion is also compared with
+figures recorded under numpy 1.26.4.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -17,17 +23,26 @@ from simplex_addon.core import from_triangles, local_geometry, mesh_volume, repa
 from simplex_addon.core.morph import morph
 from simplex_addon.core.solver import SolverParams, relax
 
-# recorded under numpy 1.26.4, scipy 1.17.1 (Python 3.11)
+# recorded under numpy 1.26.4, scipy 1.17.1 (Python 3.11): the conversion's geometry only,
+# which the solver's development leaves alone
 RECORDED = {
     "volume_start": 4.299616621335656,
     "mean_phi": 0.08458330436136265,
     "mean_eps": 0.33320233384930936,
-    "volume_relaxed": 4.297408511738029,
-    "relaxed_sum": 1946.3003157949001,
-    "morph_steps": 300,
-    "morph_distance": 3.9047427638173687e-08,
-    "tri_volume": 4.315315064011773,
 }
+REPO = Path(__file__).resolve().parents[2]
+FIGURES = REPO / "out" / "numpy_figures"
+
+
+def core_hash() -> str:
+    h = hashlib.sha256()
+    for f in sorted((REPO / "simplex_addon" / "core").rglob("*.py")) + [Path(__file__)]:
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def close(a, b) -> bool:
+    return a == b if isinstance(a, int) else abs(a - b) <= 1e-9 * max(1.0, abs(b))
 
 
 def pipeline():
@@ -54,14 +69,20 @@ def pipeline():
     return out
 
 
-def test_no_deprecated_numpy_or_scipy_calls_and_the_recorded_results():
+def test_no_deprecated_numpy_or_scipy_calls_and_the_same_results():
     with warnings.catch_warnings():
         warnings.simplefilter("error", DeprecationWarning)
         warnings.simplefilter("error", PendingDeprecationWarning)
         warnings.simplefilter("error", FutureWarning)
         got = pipeline()
     for k, want in RECORDED.items():
-        if isinstance(want, int):
-            assert got[k] == want, k
-        else:
-            assert abs(got[k] - want) <= 1e-9 * max(1.0, abs(want)), (k, got[k], want)
+        assert close(got[k], want), (k, got[k], want)
+    major = int(np.__version__.split(".")[0])
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    mine = FIGURES / f"{core_hash()}-numpy{major}.json"
+    mine.write_text(json.dumps({"numpy": np.__version__, **got}, indent=1))
+    other = FIGURES / f"{core_hash()}-numpy{3 - major}.json"
+    if other.is_file():  # a run under the other numpy, on these same sources
+        theirs = json.loads(other.read_text())
+        for k, v in got.items():
+            assert close(v, theirs[k]), (k, v, f"numpy {theirs['numpy']}: {theirs[k]}")
