@@ -18,9 +18,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
+import tempfile
 import time
+import traceback
 from pathlib import Path
+
+import numpy as np
 
 from .core import CENTER_METHODS, PLACEMENTS, SimplexError
 
@@ -48,6 +53,10 @@ def cmd_convert(args) -> dict:
         )
         _log(args, f"repair: {repair_report}")
     mesh, info = from_triangles(vertices, triangles, placement=args.placement, return_info=True)
+    if info.n_unreferenced:
+        loose = np.setdiff1d(np.arange(len(vertices)), np.asarray(triangles).ravel())
+        _log(args, f"warning: {info.n_unreferenced} vertices are used by no face and were left out "
+                   f"(first: vertex {int(loose[0]) if len(loose) else '?'}; loose points or edges)")
     points, off, fv, _ = to_polygons(mesh)
     write_polygons(args.output, points, off, fv)
     c = mesh.counts
@@ -72,10 +81,12 @@ def cmd_convert(args) -> dict:
     return result
 
 
+TRIANGLE_FORMATS = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf", ".3mf", ".dae")
+
+
 def cmd_triangulate(args) -> dict:
     from .core import from_polygons, to_triangles, to_triangulation
-    from .core.io import read_polygons
-    import trimesh
+    from .core.io import read_polygons, write_polygons
 
     points, off, fv = read_polygons(args.input)
     mesh = from_polygons(points, off, fv)
@@ -83,27 +94,53 @@ def cmd_triangulate(args) -> dict:
         verts, tris = to_triangulation(mesh, centers=args.centers or "inverse")
     else:
         verts, tris = to_triangles(mesh, centers=args.centers or "sphere")
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    trimesh.Trimesh(verts, tris, process=False).export(args.output)
+    suffix = args.output.suffix.lower()
+    if suffix in (".obj", ".ply"):  # float64 positions: the round trip is exact
+        write_polygons(args.output, verts, np.arange(0, 3 * len(tris) + 1, 3), np.asarray(tris).ravel())
+    else:
+        _export_trimesh(args.output, verts, tris)
     _log(args, f"wrote {args.output}: {len(verts)} vertices, {len(tris)} triangles")
     return {"input": str(args.input), "output": str(args.output), "vertices": len(verts), "triangles": len(tris)}
 
 
-def cmd_info(args) -> dict:
-    from .core import from_triangles
-    from .core.io import load_triangle_mesh, read_polygons
-    from .core import from_polygons
+def _export_trimesh(path, verts, tris) -> None:
+    """Other formats through trimesh, refused where its float32 storage cannot hold the positions."""
+    import trimesh
 
-    try:
-        pts, off, fv = read_polygons(args.input)
-        mesh = from_polygons(pts, off, fv)
-        kind = "simplex"
-    except (SimplexError, ValueError, KeyError, StopIteration):
+    from .core import MeshInputError
+    from .core.io import atomic_path
+
+    suffix = path.suffix.lower()
+    if suffix in (".stl", ".glb", ".gltf", ".3mf"):
+        big = np.abs(verts).max(initial=0.0)
+        if not big < np.finfo(np.float32).max:
+            raise MeshInputError(f"cannot write {path.name}: {suffix} stores float32 positions and the largest "
+                                 f"coordinate is {big:.3g}; use .ply or .obj (float64)")
+    with atomic_path(path) as tmp:
+        trimesh.Trimesh(verts, tris, process=False).export(str(tmp), file_type=suffix[1:])
+
+
+def cmd_info(args) -> dict:
+    from .core import from_polygons, from_triangles
+    from .core.io import load_triangle_mesh, read_polygons
+
+    kind = "simplex"
+    mesh = None
+    if args.input.suffix.lower() in (".obj", ".ply"):
+        pts, off, fv = read_polygons(args.input)  # malformed files are refused here, with the place
+        try:
+            mesh = from_polygons(pts, off, fv)
+        except SimplexError:
+            mesh = None
+    if mesh is None:
         v, t = load_triangle_mesh(args.input)
         mesh = from_triangles(v, t)
         kind = "triangles (dual shown)"
     c = mesh.counts
     out = {"input": str(args.input), "kind": kind, **c.__dict__}
+    if not args.json:
+        print(f"{args.input}: {kind}: {c.n_nodes} nodes, {c.n_faces} faces ({c.n_ends} ends), "
+              f"{c.n_components} component(s), genus {c.genus}")
     return out
 
 
@@ -175,19 +212,28 @@ def cmd_fit(args) -> dict:
     from .core.fitting import MeshTarget, PointCloudTarget, fit, load_points, load_range_scans, load_target_mesh
     from .core.io import write_polygons
 
+    from .core.fitting import check_fit_points
+
     sources = [x for x in (args.scans, args.points, args.target) if x]
     if len(sources) != 1:
         raise SimplexError("give exactly one data source: --scans CONF, --points FILE [FILE ...] or --target MESH")
+    if args.names and not args.scans:
+        raise SimplexError("--names picks scans of a --scans .conf file; no --scans given")
     if args.scans:
-        pts = load_range_scans(args.scans, names=args.names)
-        data = PointCloudTarget(pts)
-        what = f"{len(pts)} scan points from {args.scans}"
+        missing = []
+        pts = load_range_scans(args.scans, names=args.names, missing=missing)
+        if missing:
+            _log(args, f"warning: {len(missing)} scans listed in {args.scans.name} are not there and were left out: "
+                       f"{', '.join(missing)}")
+        data = PointCloudTarget(check_fit_points(pts, f"the scans of {args.scans.name}"))
+        what = f"{len(pts)} scan points from {args.scans}" + (f" ({len(missing)} listed scans missing)" if missing else "")
     elif args.points:
         pts = np.concatenate([load_points(p) for p in args.points])
-        data = PointCloudTarget(pts)
+        data = PointCloudTarget(check_fit_points(pts, f"--points ({', '.join(p.name for p in args.points)})"))
         what = f"{len(pts)} points from {len(args.points)} file(s)"
     else:
         tv, tt = load_target_mesh(args.target)
+        check_fit_points(tv[np.unique(tt)], f"--target {args.target.name}")
         data = MeshTarget(tv, tt)
         what = f"the surface of {args.target} ({len(tt)} triangles)"
     _log(args, f"fit to {what}")
@@ -209,6 +255,8 @@ def cmd_fit(args) -> dict:
     write_polygons(args.output, points, off, fv)
     out = {"output": str(args.output), "nodes": mesh.n_nodes, "seconds": round(res.seconds, 2),
            "stages": res.stages}
+    if args.scans:
+        out["missing_scans"] = missing
     _log(args, f"wrote {args.output}: {mesh.n_nodes} nodes, fit in {res.seconds:.1f} s, "
                f"mean node-to-data distance {res.stages[-1]['mean_distance']:.4g}")
     if args.blend:
@@ -342,10 +390,18 @@ COMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m simplex_addon.cli", description=__doc__.split("\n\n")[0])
-    ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
-    ap.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
-    sub = ap.add_subparsers(dest="command", required=True)
+    ap = _Parser(prog="python -m simplex_addon.cli", description=__doc__.split("\n\n")[0])
+    common = argparse.ArgumentParser(add_help=False)  # also accepted after the command
+    for parser, default in ((ap, False), (common, argparse.SUPPRESS)):
+        parser.add_argument("-q", "--quiet", action="store_true", default=default, help="no progress lines on stderr")
+        parser.add_argument("--json", action="store_true", default=default,
+                            help="print the result (or the error) as JSON on stdout")
+        parser.add_argument("--debug", action="store_true", default=default, help="show the traceback of an error")
+        parser.add_argument("--overwrite", action="store_true", default=default,
+                            help="allow an output to be one of the inputs")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add = sub.add_parser
+    sub.add_parser = lambda *a, **k: _add(*a, parents=[common], **k)
 
     c = sub.add_parser("convert", help="triangle mesh -> simplex mesh (n-gons)")
     c.add_argument("input", type=Path)
@@ -446,18 +502,184 @@ class _StdoutToStderr:
         return False
 
 
-def main(argv=None) -> int:
-    ap = build_parser()
-    args = ap.parse_args(argv)
-    try:
+class UsageError(SimplexError):
+    """Bad command line (argparse's complaint, as one line)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage block: main prints it
+        raise UsageError(message)
+
+
+#: arguments that name files read, and files or folders written, by attribute
+_INPUTS = {"input": "IN", "start": "START", "target": "--target", "scans": "--scans",
+           "points": "--points", "init_mesh": "--init-mesh"}
+_OUTPUTS = {"output": "OUT", "blend": "--blend", "contact_sheet": "--contact-sheet"}
+_SUFFIXES = {
+    ("convert", "output"): (".obj", ".ply"), ("fit", "output"): (".obj", ".ply"),
+    ("morph", "output"): (".obj", ".ply"), ("triangulate", "output"): None,  # filled below
+    ("fit", "blend"): (".blend",), ("morph", "blend"): (".blend",), ("turntable", "contact_sheet"): (".png",),
+}
+_POSITIVE = {"steps": "--steps", "every": "--every", "frame_step": "--frame-step", "bake_every": "--bake-every",
+             "frames": "--frames", "samples": "--samples"}
+
+
+def _paths(value):
+    if value is None:
+        return []
+    return list(value) if isinstance(value, (list, tuple)) else [value]
+
+
+def _check_args(args) -> None:
+    """Refuse bad arguments before anything is read or written, naming the flag or file."""
+    from .core import ParameterError
+
+    for attr, flag in _POSITIVE.items():
+        v = getattr(args, attr, None)
+        if v is not None and v < 1:
+            raise ParameterError(f"{flag} must be at least 1; got {v}")
+    wd = getattr(args, "weld_distance", None)
+    if wd is not None and not (np.isfinite(wd) and wd >= 0):
+        raise ParameterError(f"--weld-distance must be a finite distance >= 0; got {wd}")
+    inputs = []
+    for attr, flag in _INPUTS.items():
+        if attr == "target":
+            flag = "TARGET" if args.command == "morph" else "--target"
+        for path in _paths(getattr(args, attr, None)):
+            if not path.exists():
+                raise SimplexError(f"{flag}: file not found: {path}")
+            if path.is_dir():
+                raise SimplexError(f"{flag}: {path} is a directory, not a file")
+            inputs.append(path.resolve())
+    for attr, flag in _OUTPUTS.items():
+        for path in _paths(getattr(args, attr, None)):
+            allowed = _SUFFIXES.get((args.command, attr))
+            if (args.command, attr) == ("triangulate", "output"):
+                allowed = TRIANGLE_FORMATS
+            if allowed and path.suffix.lower() not in allowed:
+                raise ParameterError(f"{flag}: cannot write {path.name}: use one of {', '.join(allowed)}")
+            if path.resolve() in inputs and not args.overwrite:
+                raise SimplexError(f"{flag}: {path} is also an input; it is not overwritten (give --overwrite)")
+            if attr == "output" and args.command == "turntable":
+                if path.exists() and not path.is_dir():
+                    raise SimplexError(f"{flag}: {path} is a file, not a folder")
+            elif path.is_dir():
+                raise SimplexError(f"{flag}: {path} is a directory")
+            for parent in path.parents:
+                if parent.exists():
+                    if not parent.is_dir():
+                        raise SimplexError(f"{flag}: cannot write {path}: {parent} is a file, not a folder")
+                    if not os.access(parent, os.W_OK | os.X_OK):
+                        raise SimplexError(f"{flag}: cannot write {path}: {parent} is not writable")
+                    break
+
+
+class _Staged:
+    """Every output file of a command written in a hidden folder beside it, renamed into place at the end.
+
+    A command that fails leaves none of its outputs (nor a half set of them);
+    the file names stay the same (a .blend's object is named after OUT).
+    """
+
+    def __init__(self, args):
+        self.args = args
+        self.moves = []
+
+    def __enter__(self):
+        for attr in _OUTPUTS:
+            path = getattr(self.args, attr, None)
+            if path is None or (attr == "output" and self.args.command == "turntable"):
+                continue
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmpdir = Path(tempfile.mkdtemp(prefix=".simplex-tmp-", dir=path.parent))
+            except OSError as exc:
+                self.__exit__()
+                raise SimplexError(f"{_OUTPUTS[attr]}: cannot write {path}: {exc.strerror or exc}") from None
+            staged = tmpdir / path.name
+            self.moves.append((staged, path, tmpdir))
+            setattr(self.args, attr, staged)
+        return self
+
+    def commit(self, result):
+        for staged, final, _ in self.moves:
+            if staged.exists():
+                os.replace(staged, final)
+        return _replace_paths(result, {str(st): str(fi) for st, fi, _ in self.moves}
+                              | {str(st.resolve()): str(fi.resolve()) for st, fi, _ in self.moves})
+
+    def __exit__(self, *exc):
+        for staged, final, tmpdir in self.moves:
+            shutil.rmtree(tmpdir, ignore_errors=True)
+        for attr in _OUTPUTS:  # the names the user gave, for messages
+            for staged, final, _ in self.moves:
+                if getattr(self.args, attr, None) == staged:
+                    setattr(self.args, attr, final)
+        return False
+
+
+def _replace_paths(obj, mapping):
+    if isinstance(obj, dict):
+        return {k: _replace_paths(v, mapping) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_replace_paths(v, mapping) for v in obj]
+    if isinstance(obj, str):
+        for a, b in mapping.items():
+            obj = obj.replace(a, b)
+    return obj
+
+
+def _error(message: str, as_json: bool) -> int:
+    message = " ".join(str(message).split())  # one line, whatever the message held
+    if as_json:
+        print(json.dumps({"error": message}))
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _run(args):
+    _check_args(args)
+    with _Staged(args) as staged:
         if args.json:
             with _StdoutToStderr():
                 result = COMMANDS[args.command](args)
         else:
             result = COMMANDS[args.command](args)
+        return staged.commit(result)
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    as_json = "--json" in argv
+    debug = "--debug" in argv
+    ap = build_parser()
+    try:
+        args = ap.parse_args(argv)
+    except UsageError as exc:
+        return _error(f"{exc} (see --help)", as_json)
+    try:
+        result = _run(args)
     except SimplexError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        if debug:
+            traceback.print_exc()
+        return _error(str(exc), as_json)
+    except OSError as exc:
+        if debug:
+            traceback.print_exc()
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        return _error(f"{where}{exc.strerror or exc}", as_json)
+    except MemoryError:
+        if debug:
+            traceback.print_exc()
+        return _error("out of memory (the input or a size parameter is too large)", as_json)
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug, or a library's failure on odd input: one line, the traceback behind --debug
+        if debug:
+            traceback.print_exc()
+        return _error(f"{args.command} failed: {type(exc).__name__}: {exc} (run with --debug for the traceback)",
+                      as_json)
     if args.json:
         print(json.dumps(result, indent=2))
     return 0
