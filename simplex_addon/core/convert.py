@@ -1004,6 +1004,11 @@ def _inverse_centers(mesh, p, cen, reg: float = 1e-9, rtol: float = 1e-10, maxit
     from scipy.sparse import csr_matrix, diags, identity
     from scipy.sparse.linalg import cg
 
+    # solve about the mesh's middle: CG's tolerances are relative to the right-hand side, which
+    # a mesh far from the origin would fill with its offset (a sphere at 4e6 came back 5e-3 off)
+    origin = 0.5 * (p.min(axis=0) + p.max(axis=0)) if len(p) else np.zeros(3)
+    p = p - origin
+    cen = cen - origin
     cf = mesh.corner_faces
     f = mesh.n_faces
     real = ~mesh.face_is_end[cf]  # (n, 3)
@@ -1039,7 +1044,7 @@ def _inverse_centers(mesh, p, cen, reg: float = 1e-9, rtol: float = 1e-10, maxit
         except _Settled:
             out[:, k] = state["x"]
     out[mesh.face_is_end] = cen[mesh.face_is_end]
-    return out
+    return out + origin
 
 
 def to_triangles(mesh: SimplexMesh, centers: str = "sphere"):

@@ -298,6 +298,36 @@ def _check_points(points, what: str) -> np.ndarray:
     return np.ascontiguousarray(p)
 
 
+def check_fit_points(points, what: str = "the data") -> np.ndarray:
+    """Data a closed surface can be fitted to: at least 4 points, not all in one plane.
+
+    Returns
+    -------
+    (m, 3) float64
+
+    Raises
+    ------
+    MeshInputError
+        Too few points, all coincident, on one line or in one plane (a fit to
+        them would collapse to a point, a needle or a flat sheet).
+    """
+    p = _check_points(points, what)
+    if len(p) < 4:
+        raise MeshInputError(f"{what}: {len(p)} point{'s' if len(p) != 1 else ''}; a fit needs at least 4, "
+                             "not all in one plane")
+    centred = p - p.mean(axis=0)
+    sv = np.linalg.svd(centred[:: max(1, len(p) // 100000)], compute_uv=False)
+    size = float(np.abs(centred).max())
+    if size == 0 or sv[0] <= 1e-12 * size:
+        raise MeshInputError(f"{what}: all {len(p)} points coincide (at {p[0].tolist()}): nothing to fit a surface to")
+    shape = ["one line", "one plane"]
+    for k, name in ((1, shape[0]), (2, shape[1])):
+        if sv[k] <= 1e-9 * sv[0]:
+            raise MeshInputError(f"{what}: all {len(p)} points lie in {name}; a closed surface fitted to them "
+                                 "would be flat")
+    return p
+
+
 def mean_edge_length(points, neighbors) -> float:
     """Mean length of the simplex mesh's edges (each counted twice, which is harmless)."""
     p = np.asarray(points, dtype=np.float64)
@@ -498,10 +528,14 @@ def load_points(path) -> np.ndarray:
     """
     import trimesh
 
+    if Path(path).is_dir():
+        raise MeshInputError(f"{path} is a directory, not a point file")
+    if not Path(path).exists():
+        raise MeshInputError(f"point file not found: {path}")
     try:
         geom = trimesh.load(str(path), process=False)
     except Exception as exc:  # trimesh raises many types
-        raise MeshInputError(f"cannot read {path}: {exc}") from exc
+        raise MeshInputError(f"cannot read {path}: {' '.join(str(exc).split()) or type(exc).__name__}") from exc
     if isinstance(geom, trimesh.Scene):
         parts = [g.vertices for g in geom.geometry.values() if hasattr(g, "vertices")]
         verts = np.concatenate(parts) if parts else np.zeros((0, 3))
@@ -522,25 +556,27 @@ def load_target_mesh(path):
     ------
     MeshInputError
     """
-    import trimesh
+    from .io import load_triangle_mesh
 
     try:
-        geom = trimesh.load(str(path), process=False, force="mesh")
-    except Exception as exc:
-        raise MeshInputError(f"cannot read {path}: {exc}") from exc
-    faces = np.asarray(getattr(geom, "faces", np.zeros((0, 3))), dtype=np.int64)
-    if len(faces) == 0:
-        raise MeshInputError(f"{path} has no triangles (0 faces); load it as a point cloud instead")
-    return _check_points(geom.vertices, f"vertices of {Path(path).name}"), faces
+        v, faces = load_triangle_mesh(path)
+    except MeshInputError as exc:
+        if "holds no faces" in str(exc):
+            raise MeshInputError(f"{path} has no triangles (0 faces); load it as a point cloud instead") from None
+        raise
+    return _check_points(v, f"vertices of {Path(path).name}"), faces
 
 
-def load_range_scans(conf_path, names=None, return_parts: bool = False):
+def load_range_scans(conf_path, names=None, return_parts: bool = False, missing: list | None = None):
     """Range images listed in a Stanford ``.conf`` file, aligned to one frame.
 
     Each line ``bmesh <file> tx ty tz qx qy qz qw`` places its scan by
     ``p_world = R(q)^T p + t`` with ``R = Rotation.from_quat([qx, qy, qz, qw])``
     (the conjugate rotation: checked on the bunny scans, where the plain
-    ``R p + t`` does not line up). Files listed but missing are skipped.
+    ``R p + t`` does not line up). A listed file that is missing is an
+    error (naming it) unless ``missing`` is given (the published ``bun.conf``
+    lists ten scans of which six are distributed); a name in ``names`` that
+    the file does not list, or that is missing, is always an error.
 
     Parameters
     ----------
@@ -549,6 +585,9 @@ def load_range_scans(conf_path, names=None, return_parts: bool = False):
         Only these files (default: every listed file present).
     return_parts : bool
         Also return the list of per-scan arrays.
+    missing : list, optional
+        Skip listed files that are not there, appending their names here (the
+        caller reports them).
 
     Returns
     -------
@@ -558,34 +597,70 @@ def load_range_scans(conf_path, names=None, return_parts: bool = False):
     Raises
     ------
     MeshInputError
-        Unreadable conf, or no scan found.
+        Unreadable or binary conf, a malformed line (naming it), a zero
+        quaternion, a missing scan, an unknown name, or no scan listed.
     """
     from scipy.spatial.transform import Rotation
 
     conf_path = Path(conf_path)
+    if conf_path.is_dir():
+        raise MeshInputError(f"{conf_path} is a directory, not a .conf file")
     try:
-        lines = conf_path.read_text().splitlines()
+        data = conf_path.read_bytes()
     except OSError as exc:
-        raise MeshInputError(f"cannot read {conf_path}: {exc}") from exc
-    wanted = None if names is None else set(names)
-    parts = []
+        raise MeshInputError(f"cannot read {conf_path}: {exc.strerror or exc}") from None
+    if b"\0" in data[:65536]:
+        raise MeshInputError(f"cannot read {conf_path}: it is a binary file, not a .conf alignment file")
+    try:
+        lines = data.decode("utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise MeshInputError(f"cannot read {conf_path}: not text (byte {exc.start} is not UTF-8)") from None
+    wanted = None if names is None else list(dict.fromkeys(names))
+    entries = []
     for ln, line in enumerate(lines, 1):
         f = line.split()
         if not f or f[0] != "bmesh":
             continue
         if len(f) != 9:
             raise MeshInputError(f"{conf_path.name} line {ln}: expected 'bmesh file tx ty tz qx qy qz qw', got {line!r}")
-        if wanted is not None and f[1] not in wanted:
-            continue
-        path = conf_path.parent / f[1]
-        if not path.exists():
-            continue
-        t = np.array(f[2:5], dtype=np.float64)
-        rot = Rotation.from_quat(np.array(f[5:9], dtype=np.float64)).as_matrix()
-        p = load_points(path)
+        try:
+            t = np.array(f[2:5], dtype=np.float64)
+            q = np.array(f[5:9], dtype=np.float64)
+        except ValueError:
+            raise MeshInputError(f"{conf_path.name} line {ln}: the translation and quaternion must be numbers; "
+                                 f"got {' '.join(f[2:])!r}") from None
+        if not (np.isfinite(t).all() and np.isfinite(q).all()):
+            raise MeshInputError(f"{conf_path.name} line {ln}: a value is not finite ({' '.join(f[2:])})")
+        nq = float(np.linalg.norm(q))
+        if nq < 1e-12:
+            raise MeshInputError(f"{conf_path.name} line {ln}: the quaternion ({' '.join(f[5:9])}) is zero: "
+                                 "it is no rotation")
+        entries.append((ln, f[1], t, q / nq))
+    listed = [e[1] for e in entries]
+    if wanted is not None:
+        unknown = [n for n in wanted if n not in listed]
+        if unknown:
+            raise MeshInputError(f"--names: {len(unknown)} name{'s' if len(unknown) > 1 else ''} not in "
+                                 f"{conf_path.name}: {', '.join(unknown)} (it lists: {', '.join(listed) or 'none'})")
+        entries = [e for e in entries if e[1] in wanted]
+    gone = [(ln, name) for ln, name, _, _ in entries if not (conf_path.parent / name).is_file()]
+    if gone and (missing is None or wanted is not None or len(gone) == len(entries)):
+        missing = gone
+        raise MeshInputError(
+            f"{len(missing)} of the {len(entries)} scans in {conf_path.name} are missing (first: {missing[0][1]}, "
+            f"line {missing[0][0]}, looked for in {conf_path.parent})"
+            + ("" if wanted is not None else "; pass --names to fit the others")
+        )
+    if gone:
+        missing.extend(name for _, name in gone)
+        entries = [e for e in entries if (conf_path.parent / e[1]).is_file()]
+    parts = []
+    for ln, name, t, q in entries:
+        rot = Rotation.from_quat(q).as_matrix()
+        p = load_points(conf_path.parent / name)
         parts.append(p @ rot + t)  # row form of R^T p + t
     if not parts:
-        raise MeshInputError(f"no range scans found from {conf_path} (names: {sorted(wanted) if wanted else 'all'})")
+        raise MeshInputError(f"no range scans listed in {conf_path} (no 'bmesh' lines)")
     pts = np.concatenate(parts)
     return (pts, parts) if return_parts else pts
 

@@ -300,7 +300,14 @@ def load_scene_objects(path, object_names=None, up="auto"):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     try:
         pts, off, fv = read_polygons(p)
+        if len(off) < 2:  # nothing to render: say so instead of rendering blank frames
+            raise core.MeshInputError(f"{p} holds no faces ({len(pts)} vertices, 0 faces): nothing to render")
         mesh = bridge.write_polygons(p.stem, pts, off, fv)
+    except core.MeshInputError as exc:
+        if "holds no faces" in str(exc) or p.suffix.lower() in (".obj", ".ply"):
+            raise
+        v, t = load_triangle_mesh(p)
+        mesh = bridge.write_triangles(p.stem, v, t)
     except (core.SimplexError, ValueError, KeyError, StopIteration):
         v, t = load_triangle_mesh(p)
         mesh = bridge.write_triangles(p.stem, v, t)

@@ -159,7 +159,7 @@ def test_bad_inputs_raise():
         DataForce(PointCloudTarget(np.zeros((1, 3))), beta=2.0)
     with pytest.raises(ParameterError, match="increase"):
         fit(np.random.default_rng(0).normal(size=(100, 3)), [FitStage(3), FitStage(3)])
-    with pytest.raises(MeshInputError, match="cannot read"):
+    with pytest.raises(MeshInputError, match="not found: /nonexistent/file.ply"):
         load_points("/nonexistent/file.ply")
 
 
