@@ -317,8 +317,8 @@ def check_fit_points(points, what: str = "the data") -> np.ndarray:
                              "not all in one plane")
     centred = p - p.mean(axis=0)
     sv = np.linalg.svd(centred[:: max(1, len(p) // 100000)], compute_uv=False)
-    size = float(np.abs(centred).max())
-    if size == 0 or sv[0] <= 1e-12 * size:
+    scale = float(np.abs(p).max()) * np.sqrt(len(p))  # round-off of the mean is relative to the coordinates
+    if sv[0] <= 1e-12 * scale:
         raise MeshInputError(f"{what}: all {len(p)} points coincide (at {p[0].tolist()}): nothing to fit a surface to")
     shape = ["one line", "one plane"]
     for k, name in ((1, shape[0]), (2, shape[1])):
