@@ -525,4 +525,9 @@ def read_polygons(path):
             pts, off, fv = _read_ply(p)
     except OSError as exc:
         raise MeshInputError(f"cannot read {p}: {exc.strerror or exc}") from None
+    sizes = np.diff(off)
+    if (sizes < 3).any():  # (Blender crashes on a polygon of two corners: refuse it here)
+        j = int(np.flatnonzero(sizes < 3)[0])
+        raise MeshInputError(f"cannot read {p}: {int((sizes < 3).sum())} faces have fewer than three vertices "
+                             f"(first: face {j}, {int(sizes[j])} vertices)")
     return pts, off, fv.astype(np.int32)
