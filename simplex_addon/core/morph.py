@@ -1,36 +1,55 @@
-"""Metamorphosis through shape parameters (SIMPLEX_MATH.md section 7).
+"""Metamorphosis through shape parameters (SIMPLEX_MATH.md section 7, docs/MATH.md).
 
 A shape is the mesh structure plus ``(eps1, eps2, phi)`` at every node: ``3 n``
 numbers free of position, orientation and scale. To morph A into B, A must
 have B's structure (the same rotation system; a recorded transformation
-replayed on A gets it there); every node then gets B's parameters as its rest
-shape, and the shape-memory force carries A to B. The parameters fix the shape
-but not its size, so the volume (or the area) can be held at A's along the way.
+replayed on A gets it there); every node then takes B's shape as its rest
+shape and shape memory carries A there. The shape fixes everything but the
+size, so the volume (or the area) is held at A's along the way, or grows into
+B's.
 
-:func:`morph` runs that and records states to bake as shape keys.
+How the mesh gets there. Carried by shape memory's force from A alone (the
+paper's explicit scheme), a far target is reached slowly or not at all: the
+slowest modes of any local force (a limb swinging) decay over thousands of
+steps, and the paper's ``(eps, phi)`` force diverges on irregular targets
+(SIMPLEX_MATH.md 7a). So the rest shape itself travels: at step ``k`` of
+``N`` every node's star (the node and its three neighbours) is given its
+shape at time ``t_k`` between A's and B's (rotation angles grow and stretches
+blend, :class:`~.shape_memory.MorphPath`), and the mesh is the best fit of
+all stars, solved exactly each step (one factorised sparse matrix). At
+``t = 1`` the stars are B's and the mesh is B: the morph lands on the target
+exactly (shape distance at round-off), the size held at every step.
+
+:func:`morph` runs that, records the states to bake as shape keys, and picks
+them densely enough that the linear blends between two keys (the frames in
+between) hold the size too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import warnings
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import procrustes
 
 from .errors import ParameterError, TopologyError
 from .geometry import FanMeasure
-from .solver import RestShape, Solver, SolverParams, capture_rest_shape
+from .shape_memory import MorphPath, ShapeMemory
+from .solver import RestShape
 
 __all__ = ["HOLDS", "MorphResult", "morph", "shape_distance"]
 
-#: What :func:`morph` keeps constant: A's enclosed volume, its area, or nothing.
-HOLDS = ("volume", "area", "none")
-#: Steps between restorations of the held size (and at every recorded state).
-HOLD_EVERY = 10
-#: Default damping of a morph: a long glide wants less than a live solve (0.35). Measured on
-#: the Spot example, 3,000 steps: 0.35 leaves a shape distance of 1.8e-3, 0.1 of 3.9e-4,
-#: 0.05 of 8.9e-5; 0.02 diverges there.
-MORPH_GAMMA = 0.1
+#: What :func:`morph` holds: A's enclosed volume, A's area, the target's size (A's size
+#: growing into B's along the way), or nothing (the stars' own size).
+HOLDS = ("volume", "area", "target", "none")
+#: Largest relative size error of the linear blend between two recorded states (a frame
+#: between two shape keys); :func:`morph` records states densely enough to stay below it.
+BLEND_TOL = 5e-4
+#: At most this many bytes of recorded states (a 20k-node morph of 200 steps takes 96 MB).
+MAX_STATE_BYTES = 2 << 30
+#: Shape-memory iterations after the path when it did not land (degenerate stars).
+POLISH_ITERATIONS = 200
 
 
 @dataclass(frozen=True)
@@ -44,16 +63,32 @@ class MorphResult:
     steps : int
         Steps taken.
     converged : bool
-        The step's residual fell below the tolerance.
+        The last state's shape distance to the target is at most ``tol``.
     distance : float
-        :func:`shape_distance` of the last state to the target (NaN when
-        the target was given as a bare :class:`RestShape`).
+        :func:`shape_distance` of the last state to the target.
+    size_error : float
+        Largest relative error of the held size over every step (0 for ``hold="none"``).
+    blend_error : float
+        Largest relative size error of the linear blends between consecutive
+        recorded states (the frames between two baked keys), checked at a
+        quarter, a half and three quarters.
+    recorded : (k,) int
+        The step of each recorded state.
+    distances : (steps + 1,) float64
+        The shape distance at every step.
+    warnings : tuple of str
+        What did not go as asked (stopped early, not landed).
     """
 
     states: np.ndarray
     steps: int
     converged: bool
     distance: float
+    size_error: float = 0.0
+    blend_error: float = 0.0
+    recorded: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    distances: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    warnings: tuple = ()
 
 
 def shape_distance(points_a, points_b) -> float:
@@ -75,16 +110,91 @@ def _cyclic_canonical(neighbors) -> np.ndarray:
     return np.take_along_axis(nb, idx, axis=1)
 
 
+def _smoothstep(u: float) -> float:
+    return u * u * (3.0 - 2.0 * u)
+
+
+class _Size:
+    """The size a morph holds at time ``t`` and the rescaling that gets a state there."""
+
+    def __init__(self, mesh, hold, start, target):
+        self.hold = hold
+        self.kind = "area" if hold == "area" else "volume"
+        self.measure = None if hold == "none" else FanMeasure(mesh, self.kind)
+        self.power = 2.0 if self.kind == "area" else 3.0
+        if self.measure is None:
+            return
+        self.a = self.measure(start)
+        if not self.a > 0:
+            raise ParameterError(f"the mesh's {self.kind} is {self.a:.6g}: nothing to hold")
+        self.b = self.a
+        if hold == "target":
+            self.b = self.measure(target)
+            if not self.b > 0:
+                raise ParameterError(f"the target's {self.kind} is {self.b:.6g}: its size cannot be matched")
+
+    def want(self, t: float) -> float:
+        """Size at time ``t``: A's, or A's growing linearly in length into B's."""
+        la, lb = self.a ** (1.0 / self.power), self.b ** (1.0 / self.power)
+        return ((1.0 - t) * la + t * lb) ** self.power
+
+    def apply(self, x: np.ndarray, t: float, step: int) -> np.ndarray:
+        if self.measure is None:
+            return x
+        size = self.measure(x)
+        if not size > 0:  # NaN too
+            raise ParameterError(
+                f"the morph turned the mesh inside out at step {step} ({self.kind} {size:.6g}): "
+                "the target is folded (nodes whose neighbour triangles flip); relax the target first"
+            )
+        c = x.mean(axis=0)
+        return (x - c) * (self.want(t) / size) ** (1.0 / self.power) + c
+
+    def error(self, x: np.ndarray, t: float) -> float:
+        if self.measure is None:
+            return 0.0
+        return abs(self.measure(x) / self.want(t) - 1.0)
+
+
+def _pick_states(states, times, size: _Size, record_every: int, blend_tol: float):
+    """Indices of the states to record: at most ``record_every`` apart, and closer where the
+    linear blend of two neighbours (the frames between two keys) would miss the held size."""
+    last = len(states) - 1
+    keep = [0]
+    worst = 0.0
+    j = 0
+    while j < last:
+        k = min(j + record_every, last)
+        while True:
+            err = 0.0
+            if size.measure is not None and k > j + 1:
+                for u in (0.25, 0.5, 0.75):
+                    blend = (1.0 - u) * states[j] + u * states[k]
+                    err = max(err, size.error(blend, (1.0 - u) * times[j] + u * times[k]))
+            if err <= blend_tol or k == j + 1:
+                break
+            k = j + max(1, (k - j) // 2)
+        if k == j + 1 and size.measure is not None:
+            for u in (0.25, 0.5, 0.75):
+                blend = (1.0 - u) * states[j] + u * states[k]
+                err = max(err, size.error(blend, (1.0 - u) * times[j] + u * times[k]))
+        worst = max(worst, err)
+        keep.append(k)
+        j = k
+    return np.asarray(keep, dtype=np.int64), worst
+
+
 def morph(
     mesh,
     target,
     *,
-    steps: int = 2000,
-    record_every: int = 50,
+    steps: int = 200,
+    record_every: int = 10,
     hold: str = "volume",
-    tol: float = 1e-6,
-    params: SolverParams | None = None,
+    tol: float = 1e-8,
+    params=None,
     callback=None,
+    blend_tol: float = BLEND_TOL,
 ) -> MorphResult:
     """Carry a simplex mesh into the shape of another with the same structure.
 
@@ -93,23 +203,26 @@ def morph(
     mesh : SimplexMesh
         A, starting from ``mesh.points`` (not modified).
     target : SimplexMesh, (n, 3) array-like, or RestShape
-        B: a mesh with A's rotation system, its node positions, or its shape
-        parameters.
-    steps : int
-        At most this many steps.
-    record_every : int
-        Record a state every this many steps (the last step is always recorded).
-    hold : {"volume", "area", "none"}
-        Rescale about the centroid (every :data:`HOLD_EVERY` steps and at
-        every recorded state) so A's enclosed volume (ends capped) or area
-        stays what it was; "none" lets the size drift.
-    tol : float
-        Stop once the step's residual (RMS displacement / mean edge) is below.
-    params : SolverParams, optional
-        Weights and damping; the targets are always B's shape (``rest``).
-        Default: the solver's weights with damping :data:`MORPH_GAMMA`.
+        B: a mesh with A's rotation system, its node positions, or a rest
+        shape with its points (:func:`~.solver.capture_rest_shape`). It may
+        sit anywhere, turned and scaled.
+    steps : int >= 1
+        Steps of the path from A to B (one exact solve each); the last lands on B.
+    record_every : int >= 1
+        Record a state at least every this many steps (and more densely where
+        the blend between two keys would miss the held size by ``blend_tol``).
+    hold : {"volume", "area", "target", "none"}
+        Held at every step: A's enclosed volume (ends capped), A's area, the
+        target's size (A's volume growing into B's), or nothing.
+    tol : float > 0
+        The morph has landed (``converged``) when the last state's shape
+        distance to B is at most this.
+    params : ignored
+        Accepted for compatibility; the path needs no weights or damping.
     callback : callable, optional
-        ``callback(step, state)`` after each recorded state; return True to stop.
+        ``callback(step, state)`` after every step; return True to stop (the
+        states so far are kept, with a warning).
+    blend_tol : float > 0
 
     Returns
     -------
@@ -122,75 +235,116 @@ def morph(
         neighbours): replay the transformation that made B on A first.
     ParameterError
         Bad ``steps``, ``record_every``, ``hold`` or ``tol``, a target of the
-        wrong shape, or one whose shape cannot be recorded (degenerate nodes),
-        or a start of zero size.
+        wrong shape, non-finite or of zero size, a rest shape without points,
+        a start of zero size, more states than memory allows, or a morph that
+        turned the mesh inside out.
     """
     if hold not in HOLDS:
         raise ParameterError(f"hold must be one of {', '.join(HOLDS)}; got {hold!r}")
-    if int(steps) < 1 or int(record_every) < 1:
-        raise ParameterError(f"steps and record_every must be at least 1; got {steps} and {record_every}")
-    if not tol > 0:
-        raise ParameterError(f"tol must be positive; got {tol!r}")
+    for name, v in (("steps", steps), ("record_every", record_every)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ParameterError(f"{name} must be a whole number of at least 1; got {v!r}")
+    if not (isinstance(tol, (int, float)) and tol > 0) or not (blend_tol > 0):
+        raise ParameterError(f"tol and blend_tol must be positive; got {tol!r} and {blend_tol!r}")
+    if params is not None:
+        warnings.warn("morph(params=...) is ignored: the morph's path needs no weights or damping",
+                      DeprecationWarning, stacklevel=2)
     n = mesh.n_nodes
-    target_points = None
+    need = (int(steps) + 1) * n * 24
+    if need > MAX_STATE_BYTES:
+        raise ParameterError(
+            f"{steps} steps of {n} nodes would hold {need / 2**30:.1f} GiB of states "
+            f"(at most {MAX_STATE_BYTES / 2**30:.0f} GiB): use fewer steps"
+        )
     if isinstance(target, RestShape):
-        rest = target
-        if rest.phi.shape != (n,):
-            raise ParameterError(f"the target shape has {len(rest.phi)} nodes; the mesh has {n}")
+        if target.phi.shape != (n,):
+            raise ParameterError(f"the target shape has {len(target.phi)} nodes; the mesh has {n}")
+        if target.points is None:
+            raise ParameterError("the target rest shape has no points: capture it from a shape "
+                                 "(capture_rest_shape) so the morph can realise it")
+        target_points = target.points
+    elif hasattr(target, "neighbors"):
+        if target.n_nodes != n:
+            raise TopologyError(
+                f"different structures: the mesh has {n} nodes, the target {target.n_nodes}; "
+                "replay the target's transformation on the mesh first"
+            )
+        # the same rotation system: each node's neighbours in the same cyclic order
+        differ = np.flatnonzero((_cyclic_canonical(target.neighbors) != _cyclic_canonical(mesh.neighbors)).any(axis=1))
+        if len(differ):
+            i = int(differ[0])
+            raise TopologyError(
+                f"different structures: {len(differ)} nodes have other neighbours in the target "
+                f"(first: node {i}, {mesh.neighbors[i].tolist()} here, "
+                f"{np.asarray(target.neighbors)[i].tolist()} there); "
+                "replay the target's transformation on the mesh first"
+            )
+        target_points = np.asarray(target.points, dtype=np.float64)
     else:
-        if hasattr(target, "neighbors"):
-            if target.n_nodes != n:
-                raise TopologyError(
-                    f"different structures: the mesh has {n} nodes, the target {target.n_nodes}; "
-                    "replay the target's transformation on the mesh first"
-                )
-            # the same rotation system: each node's neighbours in the same cyclic order
-            differ = np.flatnonzero((_cyclic_canonical(target.neighbors) != _cyclic_canonical(mesh.neighbors)).any(axis=1))
-            if len(differ):
-                i = int(differ[0])
-                raise TopologyError(
-                    f"different structures: {len(differ)} nodes have other neighbours in the target "
-                    f"(first: node {i}, {mesh.neighbors[i].tolist()} here, "
-                    f"{np.asarray(target.neighbors)[i].tolist()} there); "
-                    "replay the target's transformation on the mesh first"
-                )
-            target_points = np.asarray(target.points, dtype=np.float64)
-        else:
-            target_points = np.asarray(target, dtype=np.float64)
-            if target_points.shape != (n, 3):
-                raise ParameterError(f"target points have shape {target_points.shape}; expected ({n}, 3)")
-        rest = capture_rest_shape(target_points, mesh.neighbors)
-    prm = replace(params or SolverParams(gamma=MORPH_GAMMA), phi_target="rest", eps_target="rest")
-    solver = Solver(mesh, prm, rest=rest)
+        target_points = np.asarray(target, dtype=np.float64)
+        if target_points.shape != (n, 3):
+            raise ParameterError(f"target points have shape {target_points.shape}; expected ({n}, 3)")
+    if not np.isfinite(target_points).all():
+        bad = np.flatnonzero(~np.isfinite(target_points).all(axis=1))
+        raise ParameterError(f"the target has {len(bad)} non-finite node positions (first: node {int(bad[0])})")
+    if not np.ptp(target_points, axis=0).max() > 0:
+        raise ParameterError("the target has zero size: every node is at one point")
     start = np.asarray(mesh.points, dtype=np.float64)
-    solver.set_points(start)
-    measure = FanMeasure(mesh, hold) if hold != "none" else None
-    size0 = measure(start) if measure is not None else None
-    if size0 is not None and not size0 > 0:
-        raise ParameterError(f"the mesh's {hold} is {size0:.6g}: nothing to hold")
+    size = _Size(mesh, hold, start, target_points)
     states = [start.copy()]
-    converged = False
+    times = [0.0]
+    dist = [shape_distance(start, target_points)]
+    if dist[0] <= tol and (hold != "target" or size.error(start, 1.0) <= 1e-12):
+        # already the target's shape (and size): nothing to do
+        return MorphResult(states=np.stack(states), steps=0, converged=True, distance=dist[0],
+                           recorded=np.zeros(1, dtype=np.int64), distances=np.asarray(dist))
+    path = MorphPath(mesh.neighbors, start, target_points)
+    size_err = 0.0
+    notes = []
     k = 0
     for k in range(1, int(steps) + 1):
-        info = solver.step()
-        converged = info.residual < tol
-        record = converged or k % int(record_every) == 0 or k == int(steps)
-        # the parameters leave the size free but it drifts slowly: measured and restored
-        # every HOLD_EVERY steps and exactly at every recorded state
-        if size0 is not None and (record or k % HOLD_EVERY == 0):
-            size = measure(solver.points)
-            if not size > 0:  # NaN too
-                raise ParameterError(
-                    f"the morph turned the mesh inside out at step {k} ({hold} {size:.6g}): the target's "
-                    "shape parameters are too far from this start (folded or very irregular nodes); "
-                    "relax the target first, or use smaller weights"
-                )
-            solver.scale((size0 / size) ** (1.0 / 3.0 if hold == "volume" else 0.5))
-        if record:
-            states.append(solver.points.copy())
-            if callback is not None and callback(k, states[-1]):
-                break
-        if converged:
+        t = _smoothstep(k / int(steps))
+        x = size.apply(path.shape(t), t, k)
+        size_err = max(size_err, size.error(x, t))
+        states.append(x)
+        times.append(t)
+        dist.append(shape_distance(x, target_points))
+        if callback is not None and callback(k, x):
+            if k < int(steps):
+                notes.append(f"stopped at step {k} of {steps}: the shape is part of the way there")
             break
-    distance = shape_distance(states[-1], target_points) if target_points is not None else float("nan")
-    return MorphResult(np.stack(states), k, bool(converged), distance)
+    distance = dist[-1]
+    if k == int(steps) and distance > tol:
+        # degenerate stars (a collapsed neighbour triangle in A or B) make the path miss B: shape
+        # memory of B from where it ended, the best state kept
+        memory = ShapeMemory(mesh.neighbors, target_points)
+        x = states[-1]
+        best = (distance, x)
+        for _ in range(POLISH_ITERATIONS):
+            xt = np.ascontiguousarray(x.T)
+            x = size.apply(np.ascontiguousarray(memory.implicit_step(xt, xt, 1e3).T), 1.0, k)
+            d = shape_distance(x, target_points)
+            if d < best[0]:
+                best = (d, x)
+            if d <= tol:
+                break
+        if best[0] < distance:
+            states[-1] = best[1]
+            distance = best[0]
+            dist[-1] = distance
+            size_err = max(size_err, size.error(best[1], 1.0))
+        if distance > tol:
+            notes.append(f"did not land on the target: shape distance {distance:.3g} (asked {tol:.3g}); "
+                         "the target has degenerate nodes (collinear neighbours)")
+    picked, blend_err = _pick_states(states, times, size, int(record_every), float(blend_tol))
+    return MorphResult(
+        states=np.stack([states[i] for i in picked]),
+        steps=k,
+        converged=bool(distance <= tol),
+        distance=float(distance),
+        size_error=float(size_err),
+        blend_error=float(blend_err),
+        recorded=picked,
+        distances=np.asarray(dist),
+        warnings=tuple(notes),
+    )

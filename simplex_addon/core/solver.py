@@ -181,10 +181,27 @@ class RestShape:
         Metric parameters of every node (rows sum to 1).
     phi : (n,) float64
         Simplex angles.
+    points : (n, 3) float64, optional
+        A copy of the shape the parameters were read from (any similar copy
+        gives the same rest shape). With it, shape memory pulls every node
+        to the goal of its rotation-fitted stars (:mod:`.shape_memory`),
+        which holds any shape exactly and stably; without it (a rest shape
+        given by parameters only) the paper's ``(eps*, phi*)`` targets are
+        used, exact only where every foot lies inside its circumcircle.
+    ratio : (n,) float64, optional
+        Signed height ratio ``h / r``: free of position, orientation and
+        scale like ``phi`` and, unlike ``phi``, one-to-one in the height
+        even where ``d > r`` (SIMPLEX_MATH.md 7a). Recorded with the points.
     """
 
     eps: np.ndarray
     phi: np.ndarray
+    points: np.ndarray | None = None
+    ratio: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.points is not None:
+            object.__setattr__(self, "points", np.array(self.points, dtype=np.float64).reshape(-1, 3))
 
 
 @dataclass(frozen=True)
@@ -296,7 +313,9 @@ def capture_rest_shape(mesh_or_points, neighbors=None) -> RestShape:
     Returns
     -------
     RestShape
-        Invariant under rotation, translation and uniform scaling of the input.
+        Its parameters (``eps``, ``phi``, ``h / r``) are invariant under
+        rotation, translation and uniform scaling of the input; the points
+        are kept as the copy shape memory matches its stars to.
 
     Raises
     ------
@@ -323,7 +342,7 @@ def capture_rest_shape(mesh_or_points, neighbors=None) -> RestShape:
             f"cannot record a rest shape: {int(bad.sum())} nodes have degenerate neighbour "
             f"triangles (first: node {i}, neighbours {nb[i].tolist()})"
         )
-    return RestShape(eps=g.eps.copy(), phi=g.phi.copy())
+    return RestShape(eps=g.eps.copy(), phi=g.phi.copy(), points=p.copy(), ratio=g.heights / g.radii)
 
 
 ExtraForce = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -435,6 +454,8 @@ class Solver:
         self._drag_left = np.zeros(0, dtype=np.int64)
         self._A = None
         self._A_rigidity = None
+        self._sm = self._sm_rest = None
+        self._star_mask = None
         self._dirty = True
         self._alloc()
         self._set_reference_length()
@@ -473,6 +494,8 @@ class Solver:
             raise ParameterError(
                 f"rest shape has {len(rest.phi)} nodes (eps {rest.eps.shape}); the mesh has {self.n}"
             )
+        if rest.points is not None and rest.points.shape != (self.n, 3):
+            raise ParameterError(f"rest shape points have shape {rest.points.shape}; the mesh has {self.n} nodes")
 
     @property
     def rest(self) -> RestShape:
@@ -715,6 +738,8 @@ class Solver:
         self._X[...] = p.T
         self._Xp[...] = self._X - v if keep_velocity else self._X
         self._set_reference_length()
+        if self._sm is not None:
+            self._sm.reset()  # the stars' rotations start afresh from the new positions
 
     def scale(self, factor: float, center=None) -> None:
         """Scale the mesh about ``center`` (default: the node centroid), velocity included.
@@ -756,6 +781,16 @@ class Solver:
         n = self.n
         need_rest = (pk == _PHI_REST).any() or (ek == _EPS_REST).any()
         rest = self.rest if need_rest else None
+        # shape memory by stars wherever the rest shape comes with its points (any node, any
+        # shape); the paper's (eps*, phi*) targets only for rest shapes given by parameters
+        self._star_mask = None
+        if rest is not None and rest.points is not None and (pk == _PHI_REST).any():
+            from .shape_memory import ShapeMemory
+
+            if self._sm is None or self._sm_rest is not rest:
+                self._sm = ShapeMemory(self.neighbors, rest.points)
+                self._sm_rest = rest
+            self._star_mask = pk == _PHI_REST
         # static parts of the targets; dynamic nodes are filled each step
         phs = np.zeros(n)
         if rest is not None:
@@ -802,7 +837,20 @@ class Solver:
         self._A_rows = self._cont_idx = None
         if self._has_cont and not self._cont_all:
             self._cont_idx = np.flatnonzero(cont)
-            self._A_rows = self._A[self._cont_idx]
+            # Constrained nodes (rest, user angles, flat, held curvature) stay out of the means:
+            # their curvature would keep feeding their neighbours' targets, so a conic point or a
+            # ridge never settles (measured: a conic point's volume grew 1.2x -> 6.3x between 2k
+            # and 18k steps). Each row is renormalised over its continuity neighbours; a node whose
+            # neighbourhood holds none keeps the plain mean.
+            rows = self._A[self._cont_idx].tocsc()
+            kept = rows[:, self._cont_idx]
+            sums = np.asarray(kept.sum(axis=1)).ravel()
+            lone = sums <= 0
+            kept = sp.diags(1.0 / np.where(lone, 1.0, sums)) @ kept
+            self._A_rows = kept.tocsr()
+            self._A_lone = None
+            if lone.any():
+                self._A_lone = (np.flatnonzero(lone), rows[np.flatnonzero(lone)].tocsr())
         curv = np.isfinite(self._H_target) & (pk == _PHI_USER)
         self._has_curv = bool(curv.any())
         self._cl_curv = [np.flatnonzero(curv[lo:hi]) for lo, hi in self._chunks] if self._has_curv else None
@@ -1065,6 +1113,9 @@ class Solver:
     def _forces_setup(self, geometry: bool = True):
         self._prepare()
         eo = self.external_only
+        if self._star_mask is not None:
+            # shape-memory nodes take their internal force from the stars (_star_force)
+            eo = eo | self._star_mask
         if eo.any():
             self._eo_idx = np.flatnonzero(eo)
             self._eo_local = [np.flatnonzero(eo[lo:hi]) for lo, hi in self._chunks]
@@ -1082,7 +1133,10 @@ class Solver:
         if self._A_rows is None:
             return self._A @ self._H
         hs = np.zeros(self.n)
-        hs[self._cont_idx] = self._A_rows @ self._H
+        hs[self._cont_idx] = self._A_rows @ self._H[self._cont_idx]
+        if self._A_lone is not None:
+            li, rows = self._A_lone
+            hs[self._cont_idx[li]] = rows @ self._H
         return hs
 
     def _one_step(self) -> StepInfo:
@@ -1090,7 +1144,7 @@ class Solver:
             X, Xp = self._X, self._Xp
             self._E = None
             self._prepare()
-            if not self._has_cont and not self.extra_forces:
+            if not self._has_cont and not self.extra_forces and self._star_mask is None:
                 # nothing couples the chunks between the passes: run both on each chunk
                 # while its intermediates are in cache (P(t+1) goes to _Xp, P(t) is intact)
                 self._forces_setup(geometry=False)
@@ -1117,6 +1171,9 @@ class Solver:
                         )
                     E += ext.T
                 self._E = E
+            if self._star_mask is not None:
+                sf = self._star_force()
+                self._E = sf if self._E is None else self._E + sf
             done = parallel.split(
                 self._in_errstate(lambda ci, wi: self._advance(ci, hs, wi=wi)), range(len(self._chunks)),
                 big=self._threaded,
@@ -1236,7 +1293,26 @@ class Solver:
             _, hs = self._forces_setup()
             for ci in range(len(self._chunks)):
                 self._advance(ci, hs, out_force=out)
+            if self._star_mask is not None:
+                out += self._star_force()
         return np.ascontiguousarray(out.T)
+
+    def _star_force(self) -> np.ndarray:
+        """(3, n): shape memory's force at its nodes, 0 elsewhere (needs this step's normals).
+
+        ``alpha_t (g - P)_tangent + alpha_n (g - P)_normal`` with ``g`` the
+        goal of the node's rotation-fitted stars (:meth:`.ShapeMemory.goals`):
+        the paper's two weights, split along the neighbour-plane normal.
+        """
+        p = self.params
+        d = self._sm.goals(self._X)
+        d -= self._X
+        nrm = self._N
+        dn = np.einsum("ij,ij->j", d, nrm)
+        d *= p.alpha_tangent
+        d += (p.alpha_normal - p.alpha_tangent) * dn * nrm
+        d[:, ~self._star_mask] = 0.0
+        return d
 
     def normals(self) -> np.ndarray:
         """(n, 3) float64: unit normals at the current positions (0 at degenerate nodes)."""

@@ -27,8 +27,8 @@ class ReferenceSolver(Solver):
         self._r, self._hlim = e(n), e(n)
         self._threaded = False  # one workspace: never on two threads
 
-    def _phi_means(self):
-        return self._A @ self._H if self._has_cont else None
+    # _phi_means is the current Solver's: constrained nodes stay out of the continuity means
+    # (issue 8), a change of the targets, not of the step this reference holds
 
     def _geometry(self, ci: int, wi: int = 0):
         """Pass 1 on chunk ``ci``: inline local geometry, tangential force, curvature.

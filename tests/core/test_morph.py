@@ -41,7 +41,7 @@ def test_a_shape_morphed_into_itself_does_not_move():
     mesh.points[:] = bumpy(mesh.points)
     res = morph(mesh, mesh.points * 2.0, steps=50, record_every=10)  # the same shape, twice as big
     assert np.abs(res.states - mesh.points).max() < 1e-12 * np.ptp(mesh.points)
-    assert res.converged and res.steps == 1 and res.distance < 1e-20
+    assert res.converged and res.steps == 0 and res.distance < 1e-20  # already there: no step
 
 
 @pytest.mark.parametrize("hold", ["volume", "area"])
@@ -72,8 +72,10 @@ def test_target_as_mesh_or_rest_shape():
     via_mesh = morph(a, b, steps=200, record_every=50)
     via_rest = morph(a, capture_rest_shape(b), steps=200, record_every=50)
     np.testing.assert_array_equal(via_mesh.states, via_rest.states)
-    assert np.isnan(via_rest.distance) and via_mesh.distance < shape_distance(a.points, b.points)
-    assert len(via_mesh.states) == 1 + 200 // 50
+    assert via_rest.distance == via_mesh.distance < 1e-16 < shape_distance(a.points, b.points)
+    # recorded at least every 50 steps, start and end included
+    assert via_mesh.recorded[0] == 0 and via_mesh.recorded[-1] == 200 and np.diff(via_mesh.recorded).max() <= 50
+    assert len(via_mesh.states) == len(via_mesh.recorded)
 
 
 def test_callback_can_stop_the_morph():
@@ -81,7 +83,8 @@ def test_callback_can_stop_the_morph():
     seen = []
     res = morph(a, a.points * [1.0, 0.7, 0.5], steps=1000, record_every=10,
                 callback=lambda k, state: seen.append(k) or k >= 30)
-    assert seen == [10, 20, 30] and res.steps == 30 and len(res.states) == 4
+    assert seen == list(range(1, 31)) and res.steps == 30 and res.recorded[-1] == 30
+    assert not res.converged and "stopped at step 30 of 1000" in res.warnings[0]
 
 
 def test_refusals():
@@ -101,10 +104,25 @@ def test_refusals():
         morph(a, a.points, steps=0)
     with pytest.raises(ParameterError, match="expected"):
         morph(a, a.points[:10])
-    flat = a.points.copy()
-    flat[a.neighbors[0]] = flat[a.neighbors[0, 0]]  # a degenerate target node
-    with pytest.raises(ParameterError, match="cannot record a rest shape"):
-        morph(a, flat)
+    with pytest.raises(ParameterError, match="steps must be a whole number"):
+        morph(a, a.points, steps=True)
+    with pytest.raises(ParameterError, match="2 non-finite node positions"):
+        bad = a.points * 2.0
+        bad[[3, 9]] = np.nan
+        morph(a, bad)
+    with pytest.raises(ParameterError, match="zero size"):
+        morph(a, np.zeros_like(a.points))
+    with pytest.raises(ParameterError, match="GiB of states"):
+        morph(a, a.points * [1.0, 0.5, 1.0], steps=10**7)
+
+
+def test_a_target_with_collapsed_nodes_is_reached_or_said_not_to_be():
+    a = sphere(2)
+    flat = a.points * [1.0, 0.8, 0.6]
+    flat[a.neighbors[0]] = flat[a.neighbors[0, 0]]  # node 0's neighbours at one point
+    res = morph(a, flat, steps=50)
+    assert np.isfinite(res.states).all()
+    assert res.converged or ("did not land" in res.warnings[-1] and res.distance < 1e-3)
 
 
 def test_a_round_sphere_becomes_a_torus_through_the_recorded_handle():

@@ -16,7 +16,7 @@ import pytest
 import trimesh
 
 from simplex_addon.core import from_triangles, local_geometry
-from simplex_addon.core.solver import Solver, SolverParams, capture_rest_shape
+from simplex_addon.core.solver import Solver, SolverParams, RestShape, capture_rest_shape
 
 from tests.core.solver_reference import ReferenceSolver
 
@@ -69,6 +69,9 @@ def test_step_matches_the_reference_step(case):
         start[nb[5, 1]] = 0.5 * (start[nb[5, 0]] + start[nb[5, 2]])  # collinear
     # a folded remembered shape: eps* outside the triangle (kappa > 1, per-node alpha_t)
     rest = capture_rest_shape(m.points * [1, 0.7, 0.5] + rng.normal(size=m.points.shape) * 0.3 * mean_edge(m, m.points), m.neighbors)
+    # given by its parameters only: the paper's (eps*, phi*) kernel, which the reference holds
+    # (a rest shape with its points takes shape memory's star force: tests/core/test_shape_memory.py)
+    rest = RestShape(eps=rest.eps, phi=rest.phi)
     chunk = 97 if extra == "mixed" else 16384
     solvers = [cls(m, SolverParams(**kw), rest=rest, chunk=chunk) for cls in (ReferenceSolver, Solver)]
     for s in solvers:
@@ -84,15 +87,19 @@ def test_step_matches_the_reference_step(case):
         new._X[...] = ref._X
         new._Xp[...] = ref._Xp
         tol = node_tolerance(m, ref.points, edge)
+        if kw.get("continuity") == "angle":
+            # the angle means go through tan(phi*/2), which amplifies round-off by up to
+            # 1 / cos^2(phi*/2) ~ 1600 near the clamp pi - PHI_MARGIN; seen: 2.4x the plain tolerance
+            tol = tol * 10.0
         if k % 4 == 0:
             assert_close(new.internal_force(), ref.internal_force(), tol)
             np.testing.assert_allclose(new.normals(), ref.normals(), rtol=0, atol=1e-12)
         a, b = ref.step(), new.step()
+        if extra == "degenerate" and k == 0:
+            assert a.n_degenerate > 0  # the case does exercise degenerate nodes
         assert_close(new.points, ref.points, tol)
         assert (a.n_clamped, a.n_degenerate) == (b.n_clamped, b.n_degenerate)
         np.testing.assert_allclose([b.residual, b.max_move, b.energy], [a.residual, a.max_move, a.energy], rtol=1e-9)
-    if extra == "degenerate":
-        assert ref.last_info.n_degenerate >= 0
 
 
 def node_tolerance(m, points, edge):
@@ -119,7 +126,8 @@ def test_well_conditioned_steps_agree_to_1e_12_edges(kw):
     m = sphere_mesh(3)
     rng = np.random.default_rng(1)
     edge = mean_edge(m, m.points)
-    rest = capture_rest_shape(m.points * [1, 0.8, 0.6], m.neighbors)
+    r = capture_rest_shape(m.points * [1, 0.8, 0.6], m.neighbors)
+    rest = RestShape(eps=r.eps, phi=r.phi)  # the paper's kernel (see above)
     start = m.points * [1.0, 0.7, 0.5] + rng.normal(size=m.points.shape) * 0.05 * edge
     ref, new = (cls(m, SolverParams(**kw), rest=rest) for cls in (ReferenceSolver, Solver))
     for s in (ref, new):

@@ -1,0 +1,437 @@
+"""Shape memory that holds any shape: rotation-fitted node stars (docs/MATH.md, shape memory).
+
+The paper remembers a shape as ``(eps1, eps2, phi)`` per node and pulls every
+node to ``P* = sum eps*_j P_j + L(r, d*, phi*) n``. That target is exact only
+where the node's foot lies inside its neighbour triangle's circumcircle; real
+meshes and every fit of real data have nodes outside it (an ``eps`` below 0,
+``d > r``), and there the explicit scheme does not hold the rest shape
+(SIMPLEX_MATH.md 7a): ``phi`` is two-to-one in the height, and the height
+offset along the current neighbour-triangle normal amplifies tilts.
+
+This module remembers the shape by its **stars** instead: the star of node
+``i`` is the node and its three neighbours, ``(P_i, P_N1, P_N2, P_N3)``, the
+very tetrahedron the paper's parameters describe (the foot's barycentric
+``eps`` and the height over the neighbour triangle, plus the triangle
+itself). Each star's rest offsets from its centroid, ``y_cj``, are matched to
+the current ones, ``x_cj``, by the best rotation ``R_c`` (the polar factor of
+``M_c = sum_j x_cj y_cj^T``) and one global scale ``s``; every node's goal is
+the mean over the four stars it belongs to (its own and its three
+neighbours') of ``xbar_c + s R_c y_ci``:
+
+    goal_i = 1/4 sum_{c ∋ i} (xbar_c + s R_c y_ci)
+
+- **Exact.** A similar copy of the rest shape has every ``R_c`` equal to its
+  rotation and ``s`` to its scale, so every goal is the node itself: the
+  rest shape is a fixed point, whatever its nodes look like (``eps < 0``,
+  ``d > r``, saddles, nodes on the ring of an end).
+- **Stable.** For fixed rotations, ``goal(x) = A x + b(R)`` with ``A`` a
+  symmetric averaging operator (``I - A`` is positive semi-definite, its
+  null space the translations): ``x + alpha (goal - x)`` contracts every
+  non-rigid mode for ``0 < alpha <= 1``. The rotations are a projection
+  (the local step of as-rigid-as-possible deformation), which cannot add
+  energy.
+- **Free of position, orientation and scale**, like the paper's parameters:
+  ``s = sqrt(sum |x_c|^2 / sum |y_c|^2)`` (the stars' RMS spread) follows the
+  current size, so shape memory does not shrink or grow a mesh; a morph
+  holds the size it wants on top.
+- **Fast.** The rotations come from a vectorised iteration on coordinate
+  rows (Müller et al. 2016, "A robust method to extract the rotational part
+  of deformations"), warm-started from the last step's: one to three
+  iterations a step, no batched LAPACK.
+
+Two ways to move towards the goals share the stars:
+
+- :meth:`ShapeMemory.goals`, explicit: the solver's internal force at shape
+  memory nodes becomes ``alpha (goal - P)``. Local, stable, cheap, but slow
+  to undo large deformations (information spreads a ring a step).
+- :meth:`ShapeMemory.implicit_step`, the same force taken implicitly in its
+  linear part (projective dynamics): ``(I + alpha (I - A)) x' = rhs +
+  alpha b(R)``, with the sparse matrix factorised once per ``alpha``. With a
+  large ``alpha`` it is the as-rigid-as-possible local/global iteration and
+  converges in tens to hundreds of steps; a morph uses it.
+
+The paper's parameters stay what a shape *is* (:class:`~.solver.RestShape`
+keeps ``eps`` and ``phi`` beside the star offsets, and a morph transfers B's
+parameters): the stars are the reconstruction of those parameters' shape
+that the force works with, taken from any similar copy of it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from .errors import ParameterError
+from .mesh import back_slots
+
+__all__ = ["ShapeMemory", "fit_rotations", "star_offsets"]
+
+#: At most this many iterations of the rotation fit per call; warm-started from the last
+#: call's rotations, one to three are the rule.
+MAX_ITERATIONS = 40
+# The iteration stops once every rotation's update angle is below this (radians).
+ROTATION_TOL = 1e-12
+
+
+def star_offsets(points_t: np.ndarray, stars: np.ndarray):
+    """Star centroids and the offsets of each star's four nodes from them.
+
+    Parameters
+    ----------
+    points_t : (3, n) float64
+        Coordinates as rows.
+    stars : (4, n) intp
+        Star ``c``'s nodes ``stars[:, c]`` (the node first, then its neighbours).
+
+    Returns
+    -------
+    centroids : (3, n) float64
+    offsets : (4, 3, n) float64
+        ``offsets[j, :, c]`` = node ``stars[j, c]`` minus star ``c``'s centroid.
+    """
+    g = np.stack([points_t.take(stars[j], axis=1) for j in range(4)])  # (4, 3, n)
+    cen = g.sum(axis=0)
+    cen *= 0.25
+    g -= cen
+    return cen, g
+
+
+def _covariances(x_off: np.ndarray, y_off: np.ndarray) -> np.ndarray:
+    """(3, 3, n): ``M_c = sum_j x_cj y_cj^T`` for every star."""
+    return np.einsum("jan,jbn->abn", x_off, y_off, optimize=False)
+
+
+def fit_rotations(m: np.ndarray, r: np.ndarray | None = None, iterations: int = MAX_ITERATIONS) -> np.ndarray:
+    """Best rotations ``R_c`` maximising ``tr(R_c^T M_c)``, for many 3x3 matrices at once.
+
+    The rotational part of the polar decomposition of each ``M_c``, by the
+    iteration of Müller, Bender, Chentanez and Macklin (2016): with ``r_k``
+    the columns of ``R`` and ``m_k`` those of ``M``, turn ``R`` by the
+    rotation vector ``omega = sum_k r_k x m_k / (|sum_k r_k . m_k| + tiny)``.
+    Every step is vectorised over the matrices (coordinate rows, no batched
+    LAPACK), and the result is always a proper rotation; degenerate ``M``
+    (a flat or collapsed star) keeps the starting rotation in the directions
+    it does not determine.
+
+    Parameters
+    ----------
+    m : (3, 3, n) float64
+    r : (3, 3, n) float64, optional
+        Starting rotations (warm start; default: identities). Not modified.
+    iterations : int
+        At most this many iterations (stops earlier once converged).
+
+    Returns
+    -------
+    (3, 3, n) float64
+        Rotations, ``R[:, k, c]`` the k-th column of star c's.
+    """
+    n = m.shape[2]
+    if r is None:
+        r = np.zeros((3, 3, n))
+        r[0, 0] = r[1, 1] = r[2, 2] = 1.0
+    else:
+        r = r.copy()
+    scale = np.sqrt(np.einsum("abn,abn->n", m, m)) + 1e-300
+    tiny = 1e-9 * scale
+    for _ in range(iterations):
+        # omega = sum_k r_k x m_k, denominator |sum_k r_k . m_k|
+        om = np.zeros((3, n))
+        den = np.zeros(n)
+        for k in range(3):
+            rk, mk = r[:, k], m[:, k]
+            om[0] += rk[1] * mk[2] - rk[2] * mk[1]
+            om[1] += rk[2] * mk[0] - rk[0] * mk[2]
+            om[2] += rk[0] * mk[1] - rk[1] * mk[0]
+            den += rk[0] * mk[0] + rk[1] * mk[1] + rk[2] * mk[2]
+        om /= np.abs(den) + tiny
+        ang = np.sqrt(om[0] ** 2 + om[1] ** 2 + om[2] ** 2)
+        big = ang > ROTATION_TOL
+        if not big.any():
+            break
+        # Rodrigues: Q = I + sin(a) K + (1 - cos(a)) K^2, K the cross matrix of the unit axis
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ax = np.where(big, om / np.where(big, ang, 1.0), 0.0)
+        sa, ca = np.sin(ang), 1.0 - np.cos(ang)
+        x, y, z = ax
+        q = np.empty((3, 3, n))
+        q[0, 0] = 1.0 - ca * (y * y + z * z)
+        q[1, 1] = 1.0 - ca * (x * x + z * z)
+        q[2, 2] = 1.0 - ca * (x * x + y * y)
+        q[0, 1] = ca * x * y - sa * z
+        q[1, 0] = ca * x * y + sa * z
+        q[0, 2] = ca * x * z + sa * y
+        q[2, 0] = ca * x * z - sa * y
+        q[1, 2] = ca * y * z - sa * x
+        q[2, 1] = ca * y * z + sa * x
+        r = np.einsum("abn,bcn->acn", q, r, optimize=False)
+    return r
+
+
+class ShapeMemory:
+    """The shape memory of one structure: rest stars, rotations, goals and implicit steps.
+
+    Parameters
+    ----------
+    neighbors : (n, 3) array-like of int
+        The rotation system (each node's three neighbours).
+    rest_points : (n, 3) array-like of float
+        Any similar copy of the shape to remember.
+
+    Raises
+    ------
+    ParameterError
+        Shapes that disagree, non-finite rest points, or a rest shape of zero size.
+    """
+
+    def __init__(self, neighbors, rest_points):
+        nb = np.asarray(neighbors).reshape(-1, 3)
+        y = np.asarray(rest_points, dtype=np.float64)
+        n = len(nb)
+        if y.shape != (n, 3):
+            raise ParameterError(f"rest points have shape {y.shape}; the mesh has {n} nodes")
+        if not np.isfinite(y).all():
+            bad = np.flatnonzero(~np.isfinite(y).all(axis=1))
+            raise ParameterError(f"rest points must be finite: {len(bad)} are not (first: node {int(bad[0])})")
+        self.n = n
+        self.neighbors = nb.astype(np.intp)
+        self.stars = np.ascontiguousarray(np.vstack([np.arange(n, dtype=np.intp), self.neighbors.T]))  # (4, n)
+        # node i sits in its own star (slot 0) and in star N_k(i) at slot 1 + back[i, k]
+        back = back_slots(self.neighbors.astype(np.int32)).astype(np.intp)
+        self._slot = np.vstack([np.zeros((1, n), dtype=np.intp), 1 + back.T])  # (4, n)
+        self._star_of = self.stars  # star c_k(i): i itself (k = 0), then N_k(i)
+        self.set_rest(y)
+        self._r = None  # (3, 3, n) rotations, warm start
+        self._lu = {}
+        self._P = None
+
+    # ---------------------------------------------------------------- rest
+    def set_rest(self, rest_points) -> None:
+        """Remember another shape of the same structure (rotations reset)."""
+        y = np.ascontiguousarray(np.asarray(rest_points, dtype=np.float64).T)
+        self._y_points = y
+        _, self._y_off = star_offsets(y, self.stars)
+        self._y2 = float(np.einsum("jan,jan->", self._y_off, self._y_off))
+        if not self._y2 > 0:
+            raise ParameterError("the rest shape has zero size: every node is at one point")
+        # each node's rest offset in each of its four stars, (4, 3, n): k = 0 its own star
+        self._y_node = np.stack([self._y_off[self._slot[k], :, self._star_of[k]].T for k in range(4)])
+        self._r = None
+
+    @property
+    def rest_spread(self) -> float:
+        """RMS distance of the rest stars' nodes from their centroids."""
+        return float(np.sqrt(self._y2 / (4 * self.n)))
+
+    # ---------------------------------------------------------------- local step
+    def fit(self, points_t: np.ndarray, iterations: int | None = None):
+        """Fit every star's rotation and the global scale to the current positions.
+
+        Parameters
+        ----------
+        points_t : (3, n) float64
+            Current positions, coordinates as rows.
+        iterations : int, optional
+            At most this many rotation iterations (default :data:`MAX_ITERATIONS`;
+            the fit stops once converged).
+
+        Returns
+        -------
+        centroids : (3, n) float64
+        scale : float
+        """
+        cen, x_off = star_offsets(points_t, self.stars)
+        m = _covariances(x_off, self._y_off)
+        if iterations is None:
+            iterations = MAX_ITERATIONS
+        if self._r is None:
+            # cold start from the best rotation of the whole shape (one 3x3 SVD): a far turn
+            # of every star at once would take the iteration many steps
+            self._r = np.broadcast_to(self._global_rotation(points_t)[:, :, None], (3, 3, self.n)).copy()
+        self._r = fit_rotations(m, self._r, iterations)
+        x2 = float(np.einsum("jan,jan->", x_off, x_off))
+        return cen, float(np.sqrt(x2 / self._y2))
+
+    def reset(self) -> None:
+        """Forget the warm start (after a jump of the positions)."""
+        self._r = None
+
+    def _global_rotation(self, points_t: np.ndarray) -> np.ndarray:
+        x = points_t - points_t.mean(axis=1, keepdims=True)
+        y = self._y_points - self._y_points.mean(axis=1, keepdims=True)
+        u, _, vt = np.linalg.svd(x @ y.T)
+        d = np.sign(np.linalg.det(u @ vt)) or 1.0
+        u[:, -1] *= d
+        return u @ vt
+
+    def _rotated_sum(self, scale: float) -> np.ndarray:
+        """(3, n): ``s sum_{c ∋ i} R_c y_ci`` for every node (the right-hand side ``b``)."""
+        r = self._r
+        out = np.zeros((3, self.n))
+        for k in range(4):
+            c = self._star_of[k]
+            rc = r if k == 0 else r.take(c, axis=2)
+            yk = self._y_node[k]
+            out += np.einsum("abn,bn->an", rc, yk, optimize=False)
+        out *= scale
+        return out
+
+    def goals(self, points_t: np.ndarray, iterations: int | None = None) -> np.ndarray:
+        """(3, n) float64: every node's goal, ``1/4 sum_{c ∋ i} (xbar_c + s R_c y_ci)``."""
+        cen, s = self.fit(points_t, iterations)
+        g = self._rotated_sum(s)
+        g += cen
+        for k in range(1, 4):
+            g += cen.take(self._star_of[k], axis=1)
+        g *= 0.25
+        return g
+
+    # ---------------------------------------------------------------- global step
+    def _incidence(self):
+        if self._P is None:
+            n = self.n
+            rows = np.repeat(np.arange(n), 4)
+            self._P = sp.csr_matrix((np.ones(4 * n), (rows, self.stars.T.ravel())), shape=(n, n))
+        return self._P
+
+    def averaging_operator(self) -> sp.csr_matrix:
+        """(n, n) ``A`` with ``goal(x) = A x + b(R) / 4`` (symmetric; rows sum to 1)."""
+        p = self._incidence()
+        return (p.T @ p).tocsr() / 16.0
+
+    def _factor(self, alpha: float):
+        key = float(alpha)
+        if key not in self._lu:
+            a = self.averaging_operator()
+            m = (1.0 + alpha) * sp.identity(self.n, format="csc") - alpha * a.tocsc()
+            # symmetric positive definite; MMD on A^T + A is the ordering for symmetric matrices
+            self._lu[key] = splu(m.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        return self._lu[key]
+
+    def implicit_step(self, points_t: np.ndarray, rhs_t: np.ndarray, alpha: float, scale: float | None = None,
+                      iterations: int | None = None) -> np.ndarray:
+        """Solve ``x' + alpha (x' - goal(x')) = rhs`` with the rotations fitted at ``points_t``.
+
+        ``goal(x') = A x' + s b(R) / 4``: linear in ``x'`` once the rotations
+        are fixed, so ``(I + alpha (I - A)) x' = rhs + alpha s b(R) / 4`` with
+        the matrix factorised once per ``alpha``.
+
+        Parameters
+        ----------
+        points_t : (3, n) float64
+            Positions the rotations are fitted to.
+        rhs_t : (3, n) float64
+            The explicit part (e.g. ``P + (1 - gamma) v + F_ext``).
+        alpha : float > 0
+        scale : float, optional
+            Global scale ``s``; default: fitted (the stars' RMS spread).
+        iterations : int, optional
+
+        Returns
+        -------
+        (3, n) float64
+        """
+        if not alpha > 0:
+            raise ParameterError(f"alpha must be positive; got {alpha!r}")
+        _, s = self.fit(points_t, iterations)
+        if scale is not None:
+            s = float(scale)
+        b = self._rotated_sum(s)
+        b *= 0.25 * alpha
+        b += rhs_t
+        lu = self._factor(alpha)
+        return np.ascontiguousarray(lu.solve(np.ascontiguousarray(b.T)).T)
+
+
+def _similarity_onto(fixed: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """``moving`` turned and shifted onto ``fixed`` (best rotation, no scale, no reflection)."""
+    a = fixed - fixed.mean(axis=0)
+    b = moving - moving.mean(axis=0)
+    u, _, vt = np.linalg.svd(b.T @ a)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    u[:, -1] *= d
+    return b @ (u @ vt) + fixed.mean(axis=0)
+
+
+class MorphPath:
+    """Shapes between A and B of one structure, star by star (as-rigid-as-possible interpolation).
+
+    B is first turned onto A (the best rotation of the whole), so the path
+    neither spins nor drifts. Every star's map from A to B, ``T_c`` (exact:
+    four centred points determine a 3x3 map), is split into its rotation and
+    stretch, ``T_c = R_c S_c`` (polar decomposition). At time ``t`` the
+    star's rest offsets are ``R_c^t ((1 - t) I + t S_c) y_A,c``: rotation
+    angles grow linearly, stretches blend linearly (Alexa, Cohen-Or and
+    Levin 2000). The shape at ``t`` is the least-squares fit of all stars,
+    the global step of :class:`ShapeMemory` (the same matrix ``K = 4 (I - A)``,
+    factorised once). At ``t = 0`` it is A, at ``t = 1`` B itself: the path
+    ends on the target exactly, not near it.
+
+    Parameters
+    ----------
+    neighbors : (n, 3) array-like of int
+    start, target : (n, 3) array-like of float
+        A and B (B anywhere, turned and scaled).
+
+    Raises
+    ------
+    ParameterError
+        Shapes that disagree, non-finite points, or A or B of zero size.
+    """
+
+    def __init__(self, neighbors, start, target):
+        a = np.asarray(start, dtype=np.float64)
+        b = np.asarray(target, dtype=np.float64)
+        self.memory = ShapeMemory(neighbors, a)
+        if b.shape != a.shape or not np.isfinite(b).all():
+            raise ParameterError(f"target points must be finite with shape {a.shape}; got {b.shape}")
+        if not np.ptp(b, axis=0).max() > 0:
+            raise ParameterError("the target has zero size: every node is at one point")
+        from scipy.spatial.transform import Rotation
+
+        n = len(a)
+        self.n = n
+        self.center = a.mean(axis=0)
+        stars = self.memory.stars
+        self._ya = self.memory._y_off  # (4, 3, n)
+        _, yb = star_offsets(np.ascontiguousarray(_similarity_onto(a, b).T), stars)
+        # T_c = Y_B Y_A^T (Y_A Y_A^T)^-1, regularised where a star of A is flat
+        cov = np.einsum("jan,jbn->nab", self._ya, self._ya)
+        cross = np.einsum("jan,jbn->nab", yb, self._ya)
+        tr = np.trace(cov, axis1=1, axis2=2)[:, None, None]
+        t = cross @ np.linalg.inv(cov + 1e-12 * tr * np.eye(3) + 1e-300 * np.eye(3))
+        u, s, vt = np.linalg.svd(t)
+        d = np.sign(np.linalg.det(u @ vt))
+        u[:, :, -1] *= d[:, None]
+        s[:, -1] *= d
+        self._rotvec = Rotation.from_matrix(u @ vt).as_rotvec()
+        self._stretch = np.einsum("nba,nb,nbc->nac", vt, s, vt)  # V diag(s) V^T
+        self._Rotation = Rotation
+        p = self.memory._incidence()
+        k = (4.0 * sp.identity(n) - (p.T @ p) / 4.0).tocsc()
+        # K's null space is the translations: a tiny ridge pins the centroid (set exactly after)
+        self._reg = 1e-10 * 4.0
+        self._lu = splu((k + self._reg * sp.identity(n, format="csc")).tocsc(), permc_spec="MMD_AT_PLUS_A")
+        self._a = a
+        self._b0 = self._rhs(0.0)
+
+    def _rhs(self, t: float) -> np.ndarray:
+        r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()
+        m = r @ ((1.0 - t) * np.eye(3) + t * self._stretch)  # (n, 3, 3)
+        off = np.einsum("nab,jbn->jan", m, self._ya, optimize=False)  # (4, 3, n)
+        idx = self.memory.stars.ravel()
+        return np.stack([np.bincount(idx, weights=off[:, a, :].ravel(), minlength=self.n) for a in range(3)], axis=1)
+
+    def shape(self, t: float) -> np.ndarray:
+        """(n, 3) float64: the shape at time ``t`` in [0, 1], centred on A's centroid.
+
+        Its size is the stars' own (A's at 0, B's at 1, between them on the
+        way): a morph holds the size it wants by scaling the result.
+        """
+        t = float(min(max(t, 0.0), 1.0))
+        # A fits its own stars exactly (K A = b(0)), so x = A + K^-1 (b(t) - b(0)): A itself at t = 0
+        x = self._lu.solve(self._rhs(t) - self._b0)
+        x += self._a
+        x += self.center - x.mean(axis=0)
+        return x
