@@ -942,6 +942,14 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
     current = mesh if mesh is not None else initial_mesh(pts, stages[0].subdivisions, initial, scale)
     if record_every < 0:
         raise ParameterError(f"record_every must be >= 0; got {record_every}")
+    if record_every > 0:  # the recorded states, and the lifted ones a bake makes of them (finest size)
+        from .limits import check_allocation
+
+        n_fine = 20 * 4 ** int(stages[-1].subdivisions) if mesh is None else current.n_nodes
+        n_fine = max(n_fine, current.n_nodes)
+        n_states = sum(st.steps // record_every + 2 for st in stages)
+        check_allocation(2.0 * n_states * 2 * n_fine * 24, f"recording {n_states:,} states of up to {n_fine:,} nodes",
+                         "record fewer states (a larger record_every / --bake-every)")
     report = []
     states = []
     stop = False

@@ -166,6 +166,12 @@ class IdMap:
         return out
 
 
+def _format_bytes(n):
+    from .limits import format_bytes
+
+    return format_bytes(n)
+
+
 def _grow(arr: np.ndarray, need: int, fill) -> np.ndarray:
     """Return ``arr`` with at least ``need`` rows, doubling (amortised O(1) per row)."""
     cap = len(arr)
@@ -265,6 +271,11 @@ class MeshEditor:
 
     def _reserve(self, n_ids: int, nf_ids: int) -> None:
         """Mark ids below the given counts as allocated (dead unless live already)."""
+        from .limits import check_allocation
+
+        check_allocation(50.0 * max(n_ids - self._n, 0) + 18.0 * max(nf_ids - self._nf, 0),
+                         f"reserving {n_ids:,} node ids and {nf_ids:,} face ids (a stored log's counts)",
+                         "the record is damaged")
         if n_ids > self._n:
             self._pts = _grow(self._pts, n_ids, 0.0)
             self._nb = _grow(self._nb, n_ids, 0)
@@ -299,6 +310,14 @@ class MeshEditor:
             if i < self._n and self._alive[i]:
                 raise TopologyError(f"new node id {i} is in use by a live node")
         need = max(ids) + 1
+        if need > self._n + 2:
+            # an editor hands out the next two fresh ids, or dead ones: a recorded id beyond those
+            # comes from another mesh or a damaged record (and could ask for gigabytes)
+            raise TopologyError(
+                f"new node ids {ids[0]}, {ids[1]} skip past the next free id {self._n}: the recorded operation "
+                f"does not belong to this mesh (it would allocate {max(ids) - self._n + 1:,} nodes, "
+                f"{_format_bytes(50.0 * (max(ids) - self._n + 1))})"
+            )
         if need > len(self._alive):
             self._pts = _grow(self._pts, need, 0.0)
             self._nb = _grow(self._nb, need, 0)
@@ -318,6 +337,12 @@ class MeshEditor:
         if fid < self._nf and self._falive[fid]:
             raise TopologyError(f"new face id {fid} is in use by a live face")
         need = fid + 1
+        if need > self._nf + 2:
+            raise TopologyError(
+                f"new face id {fid} skips past the next free id {self._nf}: the recorded operation does not "
+                f"belong to this mesh (it would allocate {fid - self._nf + 1:,} faces, "
+                f"{_format_bytes(18.0 * (fid - self._nf + 1))})"
+            )
         if need > len(self._falive):
             self._fend = _grow(self._fend, need, False)
             self._falive = _grow(self._falive, need, False)
@@ -692,6 +717,10 @@ class MeshEditor:
             p = self._pts
             pos = np.stack([p[x1] + t1 * (p[y1] - p[x1]), p[x2] + t2 * (p[y2] - p[x2])])
             place = {"at": [t1, t2]}
+        if not np.isfinite(pos).all():
+            bad = "u" if not np.isfinite(pos[0]).all() else "v"
+            raise TopologyError(f"T2 refused: the position of new node {bad} is not finite "
+                                f"({pos[0 if bad == 'u' else 1].tolist()}, from {place})")
         eM = bool(self._fend[M])
         e1, e2 = (eM, eM) if ends is None else (bool(ends[0]), bool(ends[1]))
         # allocation may grow arrays; it is the last step that can refuse
@@ -902,6 +931,7 @@ class MeshEditor:
         f2 = self._need_face(face2, "T3")
         out = []
         prev = self._group
+        mark = (self._n, self._nf, len(self.log))
         self._group = "T3"
         try:
             while int(self._fsize[f1]) != int(self._fsize[f2]):
@@ -909,9 +939,24 @@ class MeshEditor:
                 other = f2 if small == f1 else f1
                 out.append(self._grow_face(small, other))
             out.append(self.join_faces(f1, f2, start=start))
+        except TopologyError:
+            self._roll_back(out, mark)  # all or nothing: the equalising T2s are taken back
+            raise
         finally:
             self._group = prev
         return out
+
+    def _roll_back(self, ops, mark) -> None:
+        """Undo ``ops`` (applied last, in order) and forget them: the editor is as at ``mark``."""
+        record, self.record = self.record, False
+        try:
+            for op in reversed(ops):
+                self.apply(op.inverse())
+        finally:
+            self.record = record
+        n, nf, n_log = mark
+        del self.log[n_log:]
+        self._n, self._nf = n, nf
 
     def _grow_face(self, f, avoid) -> Operation:
         """One T2 in a neighbour of f that inserts a node on f's longest edge."""
