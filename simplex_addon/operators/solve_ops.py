@@ -503,6 +503,11 @@ class OBJECT_OT_simplex_bake(bpy.types.Operator):
                 raise core.ParameterError(f"steps ({steps}) is less than bake every ({every}): nothing to record")
             session = build_session(context, obj, fit=self.use_fit)
             n_rec = steps // every
+            from ..core.limits import check_allocation  # (sizes checked before allocating)
+
+            check_allocation(2.0 * (n_rec + 1) * session.solver.n * 12, f"the bake of {n_rec + 1:,} states of "
+                             f"{session.solver.n:,} nodes (the states and their shape keys)",
+                             "record fewer states (raise Every, or lower Steps)")
             states = np.empty((n_rec + 1, session.solver.n, 3), dtype=np.float32)
             states[0] = session.original
             wm = context.window_manager
