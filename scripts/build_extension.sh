@@ -26,10 +26,14 @@ ver="$(ls -d "$bpy_dir"/[0-9]*.[0-9]* | head -n 1)"
 ext="$ver/scripts/addons_core/bl_pkg/cli/blender_ext.py"
 tags="$ver/scripts/modules/_bpy_internal/extensions/tags.py"
 
-# pinned like requirements.txt
-compiled="scipy==1.17.1"
+# Pinned; the compiled ones per Python. The cp311 wheel must carry the higher version: Blender
+# 4.2.0 (up to some 4.2 patch release before 4.2.13) does not filter wheels by Python version,
+# it installs one wheel per distribution, the highest version (on a tie, the greatest file name,
+# which is cp313's). With scipy 1.17.1 for cp311 and 1.17.0 for cp313, 4.2.0 installs the cp311
+# wheel it can load; Blender 4.2.13+ picks the wheel of its own Python (test_extension.py
+# checks both choices with Blender's own functions).
+compiled="3.11:scipy==1.17.1 3.13:scipy==1.17.0"
 pure="trimesh==5.2.4"
-pythons="3.11 3.13"
 # pip's platform tags for each Blender platform: the oldest system each wheel may need
 # (Blender 4.2+ needs glibc 2.28 and macOS 11.2; scipy's oldest arm64 wheel is for macOS 12)
 pip_platforms() {
@@ -66,10 +70,10 @@ if [ -n "$missing" ]; then
   fetch="$(mktemp -d)"
   trap 'rm -rf "$fetch"' EXIT
   for p in $platforms; do
-    for v in $pythons; do
+    for pin in $compiled; do
       # shellcheck disable=SC2046
-      "$py" -m pip download --quiet --only-binary=:all: --no-deps --python-version "$v" \
-        $(pip_platforms "$p") --dest "$fetch" "$compiled" >&2
+      "$py" -m pip download --quiet --only-binary=:all: --no-deps --python-version "${pin%%:*}" \
+        $(pip_platforms "$p") --dest "$fetch" "${pin#*:}" >&2
     done
   done
   "$py" -m pip download --quiet --only-binary=:all: --no-deps --dest "$fetch" "$pure" >&2

@@ -56,6 +56,7 @@ import scipy  # noqa: E402
 import trimesh  # noqa: E402
 
 result["scipy"] = scipy.__file__
+result["scipy_version"] = scipy.__version__
 result["trimesh"] = trimesh.__file__
 bridge = sys.modules[PKG + ".simplex_addon.operators.bridge"]
 bake = sys.modules[PKG + ".simplex_addon.operators.bake"]

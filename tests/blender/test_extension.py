@@ -46,6 +46,13 @@ def wheels_for(platform):
     return [w for w in MANIFEST["wheels"] if BE.blender_platform_compatible_with_wheel_platform_from_filepath(platform, w)]
 
 
+def python_versions(wheels):
+    """The Pythons Blender admits a zip with these wheels for (4.2.0's builder knows none)."""
+    if not hasattr(BE, "python_versions_from_wheels"):
+        return set(PYTHONS)
+    return BE.python_versions_from_wheels(wheels)
+
+
 def build(platforms, out_dir):
     had_wheels = all((REPO / w).is_file() for p in platforms for w in wheels_for(p))
     env = dict(os.environ, PYTHON=sys.executable, OUT_DIR=str(out_dir))
@@ -84,7 +91,7 @@ def check_platform_zip(path, platform):
     for w in carried:  # every wheel is for this platform (or any)
         assert BE.blender_platform_compatible_with_wheel_platform_from_filepath(platform, w), w
     # Blender installs the zip where the Python it embeds is among its wheels' versions
-    assert set(PYTHONS) <= BE.python_versions_from_wheels(carried)
+    assert set(PYTHONS) <= python_versions(carried)
     for dist in COMPILED:
         for py in PYTHONS:
             tag = f"cp{py[0]}{py[1]}"
@@ -105,8 +112,26 @@ def test_manifest_has_a_compiled_wheel_for_every_platform_and_python():
                 tag = f"cp{py[0]}{py[1]}"
                 hits = [w for w in wheels_for(p) if Path(w).name.startswith(dist + "-") and f"-{tag}-{tag}-" in w]
                 assert len(hits) == 1, (p, dist, tag)
-        assert BE.python_versions_from_wheels(wheels_for(p)) >= set(PYTHONS)
+        assert python_versions(wheels_for(p)) >= set(PYTHONS)
     assert not BE.pkg_manifest_validate_field_wheels(MANIFEST["wheels"], True)
+
+
+def test_blender_4_2_0_installs_the_cp311_scipy():
+    """Blender 4.2.0 filters wheels by platform only, then keeps one wheel a distribution.
+
+    Its choice (the highest version; on a tie the greatest file name) must be the cp311
+    wheel, the Python it embeds. Later Blenders filter by Python first (checked above: one
+    scipy for each Python).
+    """
+    wm = importlib.import_module("_bpy_internal.extensions.wheel_manager")
+    for p in PLATFORMS:
+        wheels = wheels_for(p)
+        skip = wm.wheel_list_deduplicate_as_skip_set([("simplex_mesh", wheels)])
+        kept = [Path(w).name for w in wheels if w not in skip]
+        assert len(kept) == len({k.split("-")[0] for k in kept})
+        for dist in COMPILED:
+            (chosen,) = [k for k in kept if k.startswith(dist + "-")]
+            assert "-cp311-cp311-" in chosen, (p, chosen)
 
 
 def test_zip_contents(linux_zip):
@@ -142,6 +167,9 @@ def test_installed_extension_runs(linux_zip, tmp_path):
     assert r["operator_module"].startswith("bl_ext.user_default.simplex_mesh.simplex_addon.operators")
     ext_site = str(tmp_path / "user" / "extensions" / ".local")
     assert r["scipy"].startswith(ext_site) and r["trimesh"].startswith(ext_site)  # the bundled wheels
+    tag = f"cp{sys.version_info[0]}{sys.version_info[1]}"
+    (wheel,) = [w for w in wheels_for("linux-x64") if Path(w).name.startswith("scipy-") and f"-{tag}-" in w]
+    assert r["scipy_version"] == Path(wheel).name.split("-")[1]  # the wheel for this Python
     # convert
     assert r["convert"] == ["FINISHED"] and r["name"] == "Icosphere_simplex"
     assert {k: r["counts"][k] for k in ("nodes", "faces", "ends", "genus")} == {
