@@ -129,7 +129,7 @@ def _diagnose_edges(t: np.ndarray) -> None:
         raise MeshInputError(
             f"mesh is not manifold: {int(over.sum())} edges shared by more than two triangles "
             f"(first: vertices {uniq[e, 0]}-{uniq[e, 1]}, in {int(cnt[e])} triangles); "
-            "non-manifold geometry cannot be repaired automatically"
+            "use the repair option (splits non-manifold edges into separate sheets)"
         )
     # every edge now has one or two half-edges; two in the same direction is a winding flip
     order = np.argsort(inv, kind="stable")
@@ -436,7 +436,7 @@ def _link_boundary_nodes(t, boundary, v, neighbors, back, corner_faces, extent, 
         vtx = int(np.flatnonzero(starts > 1)[0])
         raise MeshInputError(
             f"mesh is not manifold: {int((starts > 1).sum())} vertices where several boundary "
-            f"loops touch (first: vertex {vtx} at {_fmt(v[vtx])}); split or weld them first"
+            f"loops touch (first: vertex {vtx} at {_fmt(v[vtx])}); use the repair option (splits such vertices)"
         )
     by_start = np.full(m, -1, dtype=np.int64)
     by_start[src] = np.arange(n_b)
@@ -485,7 +485,7 @@ def _check_fans(walks_ok, next_corner, labels, sizes, used, n_vfaces, v) -> None
         vtx = int(src_vertex[bad[0]]) if len(bad) and bad[0] < n_vfaces else -1
         raise MeshInputError(
             f"mesh is not manifold: {len(bad)} vertices where separate fans of triangles meet "
-            f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'})"
+            f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'}); use the repair option (splits such vertices)"
         )
     small = sizes[:n_vfaces] < 3
     if small.any():

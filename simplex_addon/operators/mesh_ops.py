@@ -140,14 +140,15 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
                     points, triangles, rep = core.repair_triangles(
                         points,
                         triangles,
-                        weld_distance=self.weld_distance if self.weld else None,
+                        weld_distance=self.weld_distance if self.weld else 0.0,
                         fix_winding=self.fix_winding,
                         remove_degenerate=self.remove_degenerate,
                     )
                     edge_ids = None  # the triangles may have changed: pair edges by sorting
                     messages.append(rep.summary())
                 simplex, info = core.from_triangles(
-                    points, triangles, placement=self.placement, edge_ids=edge_ids, return_info=True
+                    points, triangles, placement=self.placement, edge_ids=edge_ids, return_info=True,
+                    allow_seams=bool(self.repair and rep.split),  # split sheets meet at coincident vertices
                 )
                 progress.step(2)
                 floats, ints = node_attributes(simplex, info, curvature=self.store_curvature)

@@ -277,7 +277,7 @@ def test_repair_removes_zero_area_triangles(ico, capfd):
     assert len(bpy.data.objects["Sliver_simplex"].data.vertices) == 20
 
 
-def test_repair_refuses_a_moebius_band():
+def test_repair_cuts_a_moebius_band_open(capfd):
     n = 12
     a = np.linspace(0, 2 * np.pi, n, endpoint=False)
     top = np.c_[np.cos(a) * (1 + 0.3 * np.cos(a / 2)), np.sin(a) * (1 + 0.3 * np.cos(a / 2)), 0.3 * np.sin(a / 2)]
@@ -288,10 +288,13 @@ def test_repair_refuses_a_moebius_band():
     # the half twist: the last quad joins top n-1 to bottom 0 and bottom n-1 to top 0
     t = np.r_[t, [[n - 1, n, 2 * n - 1], [n, 0, 2 * n - 1]]]
     add_mesh_object("Moebius", v, t)
-    state = scene_state()
-    with pytest.raises(RuntimeError, match=r"Error: Cannot convert 'Moebius': surface is not orientable"):
-        bpy.ops.object.simplex_convert(repair=True)
-    assert scene_state() == state
+    with pytest.raises(RuntimeError, match=r"Error: Cannot convert 'Moebius': inconsistent winding"):
+        bpy.ops.object.simplex_convert(repair=False)
+    capfd.readouterr()
+    assert bpy.ops.object.simplex_convert(repair=True) == {"FINISHED"}
+    assert "cut 1 edge open to orient a one-sided band" in capfd.readouterr().out
+    c = bridge.read_simplex_mesh(bpy.data.objects["Moebius_simplex"]).validate().counts
+    assert (c.n_components, c.n_ends) == (1, 1)
 
 
 def test_default_convert_writes_its_own_edges_and_no_curvature(ico):
@@ -341,3 +344,22 @@ def test_loose_edges_of_the_source_do_not_reach_the_dual(ico):
     obj = bpy.data.objects["Ico_simplex"]
     assert (len(obj.data.vertices), len(obj.data.edges), len(obj.data.polygons)) == (20, 30, 12)
     assert not obj.data.validate(verbose=False)
+
+
+@pytest.mark.parametrize("rel", ["open/teapot.obj", "open/bun_zipper_res4.ply", "open/eight.open.off"])
+def test_panel_repair_makes_refused_real_meshes_convertible(rel, capfd):
+    from simplex_addon.core.io import load_triangle_mesh
+    from tests.conftest import shared_file
+
+    v, t = load_triangle_mesh(shared_file(rel))
+    src = add_mesh_object("Real", v, t)
+    before = snapshot(src)
+    with pytest.raises(RuntimeError, match="not manifold|unwelded"):
+        bpy.ops.object.simplex_convert(repair=False)
+    capfd.readouterr()
+    assert bpy.ops.object.simplex_convert(repair=True) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "repair: " in out and "(first: " in out  # every change, with its first place
+    m = bridge.read_simplex_mesh(bpy.data.objects["Real_simplex"]).validate()
+    assert m.n_nodes >= len(t) - 50
+    assert_same(before, snapshot(src))

@@ -61,7 +61,7 @@ def test_zero_area_and_duplicate_triangles_are_removed():
     assert len(t3) == len(t)
 
 
-def test_moebius_band_is_refused():
+def test_moebius_band_is_cut_open_and_converts():
     # a strip of 10 triangles closed with a half twist: no consistent winding exists
     k = 5
     top = np.arange(k)
@@ -73,8 +73,13 @@ def test_moebius_band_is_refused():
     ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
     v = np.concatenate([np.stack([np.cos(ang), np.sin(ang), np.full(k, 0.2)], 1),
                         np.stack([np.cos(ang), np.sin(ang), np.full(k, -0.2)], 1)])
-    with pytest.raises(MeshInputError, match="(?i)moebius|orientable"):
-        repair_triangles(v, np.array(tris))
+    with pytest.raises(MeshInputError, match="winding"):
+        from_triangles(v, np.array(tris))
+    v2, t2, rep = repair_triangles(v, np.array(tris))
+    assert rep.n_cut_edges == 1 and "one-sided band" in rep.summary()
+    assert len(t2) == len(tris)  # nothing deleted
+    c = from_triangles(v2, t2, allow_seams=rep.split).validate().counts
+    assert c.n_components == 1 and c.n_ends == 1  # an open strip: one boundary loop
 
 
 def test_bad_arguments():
@@ -89,10 +94,90 @@ def test_bad_arguments():
 
 def test_teapot_repair_then_conversion_says_what_is_left():
     v, t = load_triangle_mesh(shared_file("open/teapot.obj"))
-    v2, t2, rep = repair_triangles(v, t, weld_distance=1e-6 * np.ptp(v))
-    assert rep.changed
-    # what the repair cannot fix (non-manifold vertices of the unwelded patches) still gets a clear error
-    try:
-        from_triangles(v2, t2)
-    except MeshInputError as exc:
-        assert "first:" in str(exc)
+    with pytest.raises(MeshInputError, match="not manifold"):
+        from_triangles(v, t)
+    v2, t2, rep = repair_triangles(v, t)
+    assert rep.changed and rep.n_split_vertices > 0 and "first:" in rep.summary()
+    c = from_triangles(v2, t2, allow_seams=rep.split).validate().counts
+    assert c.n_nodes >= len(t2)
+
+
+def _assert_manifold_and_converts(v, t, rep, n_in):
+    mesh = from_triangles(v, t, allow_seams=rep.split)
+    mesh.validate()
+    assert len(t) == n_in - rep.n_degenerate - rep.n_duplicates - rep.n_collapsed  # nothing else deleted
+    return mesh.counts
+
+
+def test_three_and_four_triangles_on_an_edge_become_separate_sheets():
+    v, t = ico()
+    for extra in (1, 2):  # a fin (3 triangles on the edge), then two fins (4)
+        a, b = t[0, 0], t[0, 1]
+        vv = np.vstack([v] + [[[3.0 + k, 3.0, 3.0]] for k in range(extra)])
+        fins = np.array([[a, b, len(v) + k] for k in range(extra)])
+        tt = np.vstack([t, fins])
+        with pytest.raises(MeshInputError, match="not manifold"):
+            from_triangles(vv, tt)
+        v2, t2, rep = repair_triangles(vv, tt)
+        assert rep.n_split_edges == 1 and f"non-manifold edge {a}-{b} ({2 + extra} triangles)" in rep.summary()
+        c = _assert_manifold_and_converts(v2, t2, rep, len(tt))
+        assert c.n_components == 1 + extra
+
+
+def test_bowtie_and_two_tetrahedra_sharing_a_vertex_are_split():
+    vb = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], dtype=float)
+    tb = np.array([[0, 1, 2], [0, 3, 4]])
+    v2, t2, rep = repair_triangles(vb, tb)
+    assert rep.n_split_vertices == 1 and "vertex 0 split" in rep.summary()
+    assert _assert_manifold_and_converts(v2, t2, rep, 2).n_components == 2
+    a = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    ta = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    v = np.vstack([a, -a[1:]])
+    tb = np.array([[0, 5, 6], [0, 4, 5], [0, 6, 4], [4, 6, 5]])[:, [0, 2, 1]]
+    v2, t2, rep = repair_triangles(v, np.vstack([ta, tb]))
+    assert rep.n_split_vertices == 1
+    c = _assert_manifold_and_converts(v2, t2, rep, 8)
+    assert (c.n_components, c.genus, c.n_ends) == (2, 0, 0)  # two closed tetrahedra
+
+
+def test_unwelded_duplicates_are_welded_at_a_distance_relative_to_the_size():
+    v, t = ico()
+    for scale in (1e-3, 1.0, 1e4):
+        vs = v * scale
+        fan = np.flatnonzero((t == 0).any(axis=1))[:2]
+        v2 = np.vstack([vs, vs[0] + 1e-9 * scale])  # a copy of vertex 0, a hair away
+        t2 = t.copy()
+        t2[fan] = np.where(t2[fan] == 0, len(v), t2[fan])
+        v3, t3, rep = repair_triangles(v2, t2)
+        assert rep.n_welded == 1 and rep.weld_distance == pytest.approx(1e-7 * np.linalg.norm(np.ptp(vs, axis=0)))
+        assert from_triangles(v3, t3).validate().counts.genus == 0
+
+
+REAL = ["closed/armadillo_1k.off", "closed/bunny.off", "closed/eight.off", "closed/fertility.off",
+        "closed/hand_surface.off", "closed/kitten.nf20k.off", "closed/torus.off", "closed/blub_triangulated.obj",
+        "closed/bob_tri.obj", "closed/spot_triangulated.obj", "open/eight.hole.off", "open/eight.open.off",
+        "open/halftunnel.off", "open/lion.off", "open/face.obj", "open/teapot.obj", "open/bun_zipper.ply",
+        "open/bun_zipper_res4.ply", "open/tum_rabbit.ply"]
+
+
+@pytest.mark.parametrize("rel", REAL)
+def test_every_real_mesh_converts_after_repair(rel):
+    v, t = load_triangle_mesh(shared_file(rel))
+    v2, t2, rep = repair_triangles(v, t)
+    _assert_manifold_and_converts(v2, t2, rep, len(t))
+
+
+@pytest.mark.parametrize("rel", ["open/teapot.obj", "open/bun_zipper_res4.ply", "open/eight.open.off"])
+def test_cli_repair_converts_what_it_refused_and_reports_every_change(rel, tmp_path, capfd):
+    from simplex_addon import cli
+
+    src = shared_file(rel)
+    assert cli.main(["convert", str(src), str(tmp_path / "a.obj")]) == 2  # without --repair: the clear refusal
+    assert "error: " in capfd.readouterr().err and not (tmp_path / "a.obj").exists()
+    assert cli.main(["--json", "convert", str(src), str(tmp_path / "b.obj"), "--repair"]) == 0
+    cap = capfd.readouterr()
+    import json
+
+    info = json.loads(cap.out)
+    assert info["repair"].startswith("repair: ") and "(first: " in info["repair"]
+    assert (tmp_path / "b.obj").exists()
