@@ -52,7 +52,9 @@ def cmd_convert(args) -> dict:
             vertices, triangles, weld_distance=args.weld_distance, fix_winding=True, remove_degenerate=True
         )
         _log(args, f"repair: {repair_report}")
-    mesh, info = from_triangles(vertices, triangles, placement=args.placement, return_info=True)
+    # a repair that split vertices leaves coincident boundary vertices on purpose (separate sheets)
+    seams = repair_report is not None and repair_report.split
+    mesh, info = from_triangles(vertices, triangles, placement=args.placement, return_info=True, allow_seams=seams)
     if info.n_unreferenced:
         loose = np.setdiff1d(np.arange(len(vertices)), np.asarray(triangles).ravel())
         _log(args, f"warning: {info.n_unreferenced} vertices are used by no face and were left out "
@@ -407,8 +409,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("input", type=Path)
     c.add_argument("output", type=Path, help=".obj or .ply")
     c.add_argument("--placement", choices=PLACEMENTS, default="centroid", help="where each triangle's node goes")
-    c.add_argument("--repair", action="store_true", help="weld duplicates, fix winding, drop zero-area triangles")
-    c.add_argument("--weld-distance", type=float, default=None, help="weld vertices closer than this (implies --repair)")
+    c.add_argument("--repair", action="store_true",
+                   help="weld duplicates (within 1e-7 of the size), drop zero-area and duplicate triangles, split "
+                        "non-manifold edges and vertices into separate sheets, fix winding; every change reported")
+    c.add_argument("--weld-distance", type=float, default=None,
+                   help="weld vertices closer than this (at least 1e-7 of the size; implies --repair)")
 
     t = sub.add_parser("triangulate", help="simplex mesh (.obj/.ply n-gons) -> triangles")
     t.add_argument("input", type=Path)
