@@ -349,7 +349,8 @@ class _SolverOperator:
     def _done_report(self, session, info):
         text = f"{session.obj.name}: {info.step} steps, residual {info.residual:.3e}"
         if session.data_force is not None:
-            text += f", mean distance to {getattr(session.obj, SOLVER_ATTR).fit_target.name} {session.distance():.4g}"
+            target = getattr(session.obj, SOLVER_ATTR).fit_target  # None once the target is deleted
+            text += f", mean distance to {target.name if target is not None else 'the fit target'} {session.distance():.4g}"
         self.report({"INFO"}, text)
 
     def execute(self, context):
