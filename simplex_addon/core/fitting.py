@@ -705,6 +705,9 @@ def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: 
     Raises
     ------
     ParameterError
+    MeshInputError
+        Data a shape cannot be put around: fewer than 4 points, coincident,
+        on a line or in a plane (box, pca); coincident points (sphere).
     """
     from .convert import from_triangles
 
@@ -716,6 +719,9 @@ def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: 
             p = _check_points(points, "data points")
             c = p.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
             r = scale * np.linalg.norm(p - c, axis=1).max() if radius is None else float(radius)
+            if not (np.isfinite(r) and r > 0):
+                raise MeshInputError(f"data points: a sphere around {len(p)} coincident point"
+                                     f"{'s' if len(p) != 1 else ''} has no size (radius {r:g})")
         else:
             if center is None or radius is None:
                 raise ParameterError("shape 'sphere' needs data points, or both center and radius")
@@ -724,7 +730,8 @@ def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: 
     elif shape in ("box", "pca"):
         if points is None:
             raise ParameterError(f"shape {shape!r} needs data points")
-        p = _check_points(points, "data points")
+        # an ellipsoid on one or two points, or on flat data, has no thickness (and the PCA no axes)
+        p = check_fit_points(points, "data points")
         if shape == "box":
             lo, hi = p.min(axis=0), p.max(axis=0)
             c = 0.5 * (lo + hi)

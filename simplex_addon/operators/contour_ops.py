@@ -65,18 +65,43 @@ def load_contours(obj_or_mesh) -> dict:
     """The stored contours: ``name -> {"nodes": (l,) int32, "constraint", "angle", "end", ...}`` in order.
 
     Extra keys (e.g. ``"curve"``, a control curve as a flat float list) are kept.
+
+    Raises
+    ------
+    core.ContourError
+        Stored data that does not validate (a wrong type, a node out of range), naming the contour.
     """
     mesh = getattr(obj_or_mesh, "data", obj_or_mesh)
     group = mesh.get(PROP_CONTOURS)
     if group is None:
         return {}
-    raw = group.to_dict() if hasattr(group, "to_dict") else dict(group)
+    def damaged(what):
+        return core.ContourError(f"{mesh.name!r}: the stored contours ({PROP_CONTOURS!r}) are damaged: {what}; "
+                                 "remove the property or the contour")
+
+    try:
+        raw = group.to_dict() if hasattr(group, "to_dict") else dict(group)
+    except (TypeError, ValueError):
+        raise damaged(f"a {type(group).__name__}, not a group of contours") from None
     out = {}
+    n = len(mesh.vertices)
     for name, spec in raw.items():
+        if not hasattr(spec, "keys"):
+            raise damaged(f"contour {name!r} is a {type(spec).__name__}")
         d = dict(spec)
-        d["nodes"] = np.asarray(d.get("nodes", []), dtype=np.int32)
+        try:
+            nodes = np.asarray(d.get("nodes", []))
+            if nodes.ndim != 1 or (nodes.size and nodes.dtype.kind not in "iu"):
+                raise ValueError
+            d["nodes"] = nodes.astype(np.int32)
+            d["angle"] = float(d.get("angle", 0.0))
+        except (TypeError, ValueError):
+            raise damaged(f"contour {name!r} has nodes or an angle that are not numbers") from None
+        if len(d["nodes"]) and (d["nodes"].min() < 0 or d["nodes"].max() >= n):
+            raise damaged(f"contour {name!r} names node {int(d['nodes'].max())} of {n}")
         d.setdefault("constraint", "none")
-        d["angle"] = float(d.get("angle", 0.0))
+        if d["constraint"] not in CONSTRAINTS:
+            raise damaged(f"contour {name!r} has an unknown constraint {d['constraint']!r}")
         d["end"] = bool(d.get("end", False))
         out[name] = d
     return out

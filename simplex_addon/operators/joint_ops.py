@@ -36,7 +36,46 @@ PROP_ARMATURE = "simplex_joint_armature"  # on the Object: the armature object
 JOINT_PREFIX = "simplex_joint"
 
 
-def load_joints(obj) -> list:
+_JOINT_KEYS = {"name": str, "moving": str, "reference": str, "axis_offset": int, "bone": str}
+
+
+def joint_problem(obj) -> str:
+    """What is wrong with the stored joints ("" if they validate)."""
+    raw = obj.data.get(PROP_JOINTS)
+    if raw is None:
+        return ""
+    try:
+        items = raw.to_list() if hasattr(raw, "to_list") else list(raw)
+    except TypeError:
+        return f"{obj.name!r}: {PROP_JOINTS!r} is a {type(raw).__name__}, not a list of joints"
+    for k, j in enumerate(items):
+        if not hasattr(j, "keys"):
+            return f"{obj.name!r}: joint {k} is a {type(j).__name__}, not a joint"
+        for key, kind in _JOINT_KEYS.items():
+            if not isinstance(j.get(key), kind) or isinstance(j.get(key), bool):
+                return f"{obj.name!r}: joint {k}: {key!r} is {'missing' if key not in j else repr(j[key])}"
+    return ""
+
+
+def load_joints(obj, strict: bool = False) -> list:
+    """The stored joints; damaged entries are left out (``strict``: a damaged store raises).
+
+    Raises
+    ------
+    core.ParameterError
+        With ``strict``, stored joints that do not validate (see :func:`joint_problem`).
+    """
+    problem = joint_problem(obj)
+    if problem:
+        if strict:
+            raise core.ParameterError(f"the stored joints are damaged: {problem}; remove the {PROP_JOINTS!r} property")
+        raw = obj.data.get(PROP_JOINTS)
+        try:
+            items = raw.to_list() if hasattr(raw, "to_list") else list(raw)
+        except TypeError:
+            return []
+        return [dict(j) for j in items if hasattr(j, "keys") and all(
+            isinstance(j.get(k), t) and not isinstance(j.get(k), bool) for k, t in _JOINT_KEYS.items())]
     raw = obj.data.get(PROP_JOINTS)
     return [dict(j) for j in (raw.to_list() if hasattr(raw, "to_list") else raw or [])]
 
@@ -73,11 +112,51 @@ def _contour_name(text: str) -> str:
     return text[len(GROUP_PREFIX):] if text.startswith(GROUP_PREFIX) else text
 
 
-def joint_armature(context, obj):
-    """The object's joint armature, made (at the object's transform, in its collections) if missing."""
+def stored_armature(context, obj):
+    """The object's joint armature as stored, checked (None if there is none).
+
+    An armature unlinked from the scene is linked back into the object's
+    collections (edit mode needs it in the view layer).
+
+    Returns
+    -------
+    (bpy.types.Object or None, str)
+        The armature and a note for the user ("" if nothing was done).
+
+    Raises
+    ------
+    core.ParameterError
+        The stored pointer names something that is not an armature.
+    """
     arm = obj.get(PROP_ARMATURE)
-    if arm is not None and arm.name in bpy.data.objects:
-        return arm
+    if arm is None:
+        return None, ""
+    if not isinstance(arm, bpy.types.Object):
+        raise core.ParameterError(f"{obj.name!r}: its {PROP_ARMATURE!r} property is a {type(arm).__name__}, "
+                                  "not an armature object; delete the property to start the joints' armature anew")
+    if arm.type != "ARMATURE":
+        raise core.ParameterError(f"{obj.name!r}: its joint armature {arm.name!r} is a {arm.type.lower()} object, not "
+                                  f"an armature; delete the {PROP_ARMATURE!r} property or point it at the armature")
+    note = ""
+    if arm.name not in context.view_layer.objects:
+        for coll in list(obj.users_collection) or [context.scene.collection]:
+            if arm.name not in coll.objects:
+                coll.objects.link(arm)
+        note = f"the joint armature {arm.name!r} was not in the scene: linked it back"
+    return arm, note
+
+
+def joint_armature(context, obj):
+    """The object's joint armature (checked, linked back if it was unlinked), made if missing.
+
+    Returns
+    -------
+    (bpy.types.Object, str)
+        The armature and a note for the user.
+    """
+    arm, note = stored_armature(context, obj)
+    if arm is not None:
+        return arm, note
     data = bpy.data.armatures.new(obj.name + "_joints")
     arm = bpy.data.objects.new(obj.name + "_joints", data)
     for coll in list(obj.users_collection) or [context.collection]:
@@ -85,7 +164,7 @@ def joint_armature(context, obj):
     arm.matrix_world = obj.matrix_world.copy()
     arm.show_in_front = True
     obj[PROP_ARMATURE] = arm
-    return arm
+    return arm, ""
 
 
 @contextmanager
@@ -166,8 +245,8 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
     def execute(self, context):
         obj = context.active_object
         moving, reference = _contour_name(self.moving), _contour_name(self.reference)
-        joints = load_joints(obj)
         try:
+            joints = load_joints(obj, strict=True)
             if any(j["name"] == self.name for j in joints):
                 raise core.ParameterError(f"a joint named {self.name!r} exists; pick another name")
             contours = load_contours(obj)
@@ -186,10 +265,15 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
                 if core.joint_regions(mesh, jt).moving_side[reg.crease].all():
                     parent = other["bone"]
             head, tail, x_axis = core.joint_bone(mesh, joint, reg)
+            arm, note = joint_armature(context, obj)
+            if parent and parent not in arm.data.bones:
+                raise core.ParameterError(f"the armature {arm.name!r} lost bone {parent!r} of the joint this one "
+                                          "sits beyond")
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot add joint to {obj.name!r}: {exc}")
             return {"CANCELLED"}
-        arm = joint_armature(context, obj)
+        if note:
+            self.report({"WARNING"}, note)
         spec["bone"] = add_bone(context, arm, self.name, head, tail, x_axis, parent=parent)
         save_joints(obj, joints + [spec])
         self.report({"INFO"}, f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
@@ -217,8 +301,14 @@ class OBJECT_OT_simplex_joint_remove(bpy.types.Operator):
         if len(keep) == len(joints):
             self.report({"ERROR"}, f"{obj.name!r} has no joint {self.name!r}")
             return {"CANCELLED"}
-        arm = obj.get(PROP_ARMATURE)
         gone = next(j for j in joints if j["name"] == self.name)
+        try:
+            arm, note = stored_armature(context, obj)
+        except core.SimplexError as exc:
+            # the joint goes; the object the pointer names is not ours to edit
+            arm, note = None, f"{exc}; the joint is removed, no bone was touched"
+        if note:
+            self.report({"WARNING"}, note)
         if arm is not None and gone["bone"] in arm.data.bones:
             with armature_edit(context, arm) as bones:
                 bones.remove(bones[gone["bone"]])
@@ -244,13 +334,15 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
     def execute(self, context):
         obj = context.active_object
         scene = context.scene
-        specs = load_joints(obj)
-        arm = obj.get(PROP_ARMATURE)
         try:
+            specs = load_joints(obj, strict=True)
             if not specs:
                 raise core.ParameterError("no joints: add one from two contours first")
-            if arm is None or arm.name not in bpy.data.objects:
+            arm, note = stored_armature(context, obj)
+            if arm is None:
                 raise core.ParameterError("the joint armature is gone: remove the joints and add them again")
+            if note:
+                self.report({"WARNING"}, note)
             missing = [j["bone"] for j in specs if j["bone"] not in arm.pose.bones]
             if missing:
                 raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")

@@ -68,6 +68,7 @@ __all__ = [
     "LogError",
     "load_log",
     "log_groups",
+    "log_problem",
     "fill_created",
     "classes",
 ]
@@ -97,11 +98,56 @@ def load_log(obj_or_mesh):
         raise LogError(f"{mesh.name!r}: the transformation log is not valid JSON ({exc})") from None
     if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
         raise LogError(f"{mesh.name!r}: {PROP_LOG!r} is not a transformation log")
+    problem = _log_problem(doc)
+    if problem:
+        raise LogError(f"{mesh.name!r}: the transformation log is damaged: {problem}; clear it (Clear Topology Log)")
     return doc
 
 
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _log_problem(doc: dict) -> str:
+    """What is wrong with a log document ("" if it validates): the keys and types every reader relies on."""
+    groups = doc.get("groups")
+    if not isinstance(groups, list):
+        return f"'groups' is {type(groups).__name__ if 'groups' in doc else 'missing'}, not a list"
+    for k, g in enumerate(groups):
+        if not isinstance(g, dict):
+            return f"group {k} is a {type(g).__name__}, not an object"
+        for key, kind in (("label", str), ("transformation", dict), ("contours", dict)):
+            if not isinstance(g.get(key), kind):
+                what = "missing" if key not in g else f"a {type(g[key]).__name__}"
+                return f"group {k}: {key!r} is {what}, not a {kind.__name__}"
+        ops = g["transformation"].get("operations")
+        if not isinstance(ops, list) or not all(isinstance(op, dict) for op in ops):
+            return f"group {k}: its transformation has no list of operations"
+    for key in ("n_node_ids", "n_face_ids"):
+        if not _is_int(doc.get(key)) or doc[key] < 0:
+            return f"{key!r} is {doc.get(key)!r}, not a count"
+    ends = doc.get("end_faces")
+    if not isinstance(ends, list) or not all(isinstance(e, list) and len(e) == 3 and all(map(_is_int, e)) for e in ends):
+        return "'end_faces' is not a list of [node, node, face] ids"
+    sig = doc.get("signature")
+    if not isinstance(sig, list) or not all(map(_is_int, sig)) or len(sig) not in (0, 4):
+        return "'signature' is not a list of 4 counts"
+    if not isinstance(doc.get("start"), dict):
+        return "'start' is missing"
+    return ""
+
+
+def log_problem(obj_or_mesh) -> str:
+    """Why the stored log cannot be used ("" if it can, or there is none): for panels and polls."""
+    try:
+        load_log(obj_or_mesh)
+    except LogError as exc:
+        return str(exc)
+    return ""
+
+
 def log_groups(obj_or_mesh) -> list:
-    """Labels of the logged operator runs, oldest first ([] without a log)."""
+    """Labels of the logged operator runs, oldest first ([] without a log, or with a damaged one)."""
     try:
         doc = load_log(obj_or_mesh)
     except LogError:
@@ -1032,6 +1078,10 @@ class OBJECT_OT_simplex_log_undo(bpy.types.Operator):
     def poll(cls, context):
         if not poll_simplex_object(cls, context, edit_ok=False):
             return False
+        problem = log_problem(context.active_object)
+        if problem:
+            cls.poll_message_set(problem)
+            return False
         if not log_groups(context.active_object):
             cls.poll_message_set("The transformation log is empty")
             return False
@@ -1077,6 +1127,10 @@ class OBJECT_OT_simplex_log_replay(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         if not poll_simplex_object(cls, context, edit_ok=False):
+            return False
+        problem = log_problem(context.active_object)
+        if problem:
+            cls.poll_message_set(problem)
             return False
         if not log_groups(context.active_object):
             cls.poll_message_set("The active object's transformation log is empty")

@@ -6,6 +6,7 @@ import math
 
 import bpy
 
+from .. import core
 from . import bridge
 from .panel import SimplexSubPanel
 from .contour_ops import (
@@ -25,6 +26,7 @@ from .topology_ops import (
     OBJECT_OT_simplex_log_undo,
     OBJECT_OT_simplex_refine,
     log_groups,
+    log_problem,
 )
 
 #: at most this many log entries are listed (the newest)
@@ -51,7 +53,11 @@ class VIEW3D_PT_simplex_topology(SimplexSubPanel, bpy.types.Panel):
         # contours: a plain column (a stored dict, not a collection property: no UIList)
         box = layout.box()
         box.label(text="Contours", icon="CURVE_BEZCIRCLE")
-        rows = contour_rows(obj)
+        try:
+            rows = contour_rows(obj)
+        except core.SimplexError as exc:
+            box.label(text=str(exc), icon="ERROR")
+            rows = []
         if not rows:
             box.label(text="none")
         for name, n, kind, deg, end in rows:
@@ -82,6 +88,9 @@ class VIEW3D_PT_simplex_topology(SimplexSubPanel, bpy.types.Panel):
 
         box = layout.box()
         groups = log_groups(obj)
+        problem = log_problem(obj)
+        if problem:  # stored data that does not validate: say so, never break the panel
+            box.label(text=problem, icon="ERROR")
         box.label(text=f"Log: {len(groups)} steps", icon="TEXT")
         for label in groups[-LOG_LINES:]:
             box.label(text=label)

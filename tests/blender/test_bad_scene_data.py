@@ -1,0 +1,171 @@
+"""Odd scenes and damaged stored data in Blender: a clear message, never a traceback or a broken panel."""
+
+from __future__ import annotations
+
+import json
+
+import bpy
+import numpy as np
+import pytest
+from blender_helpers import add_mesh_object, icosphere
+from test_joint_ops import finger  # noqa: F401  (fixture)
+from test_solve_ops import DrivenSolve, Event, simplex_object
+
+from simplex_addon.operators import bridge, topology_ops
+from simplex_addon.operators.joint_ops import PROP_ARMATURE, PROP_JOINTS, load_joints
+from simplex_addon.operators.topology_panel import VIEW3D_PT_simplex_topology
+
+
+class _Layout:
+    """Stand-in for a panel's layout: records labels, accepts every call."""
+
+    def __init__(self, labels):
+        self.labels = labels
+
+    def label(self, text="", icon="NONE", **k):
+        self.labels.append((text, icon))
+
+    def __getattr__(self, name):
+        return lambda *a, **k: _Layout(self.labels)
+
+
+def draw_topology_panel():
+    """The panel's own draw code, run with a stand-in ``self`` (bpy panels exist only while drawing)."""
+    labels = []
+
+    class Self:
+        layout = _Layout(labels)
+
+    VIEW3D_PT_simplex_topology.draw(Self(), bpy.context)
+    return labels
+
+
+# ------------------------------------------------------------------ modal fit whose target is deleted
+def test_deleting_the_fit_target_during_a_modal_fit_ends_cleanly():
+    target_v, target_t = icosphere(2)
+    add_mesh_object("Egg", target_v * [1.3, 1.0, 0.8], target_t)
+    egg = bpy.data.objects["Egg"]
+    obj = simplex_object(noise=0.01)
+    obj.simplex_solver.fit_target = egg
+    obj.simplex_solver.steps_per_tick = 2
+    op = DrivenSolve(fit=True, steps=50)
+    assert op.prepare_modal(bpy.context)
+    assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    bpy.data.objects.remove(egg)
+    assert obj.simplex_solver.fit_target is None
+    op.modal(bpy.context, Event("TIMER"))
+    assert op.modal(bpy.context, Event("RET", "PRESS")) == {"FINISHED"}
+    assert any("steps, residual" in text for _, text in op.reports)
+
+
+# ------------------------------------------------------------------ sphere around a target of one or two vertices
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_sphere_around_one_two_or_three_vertices_is_refused_clearly(n):
+    me = bpy.data.meshes.new("Few")
+    me.vertices.add(n)
+    me.attributes["position"].data.foreach_set("vector", np.eye(3)[:n].astype(np.float32).ravel())
+    ob = bpy.data.objects.new("Few", me)
+    bpy.context.scene.collection.objects.link(ob)
+    bpy.context.view_layer.objects.active = ob
+    ob.select_set(True)
+    n_objects = len(bpy.data.objects)
+    with pytest.raises(RuntimeError, match=rf"Cannot make a sphere around 'Few': data points: {n} point"):
+        bpy.ops.object.simplex_init_sphere()
+    assert len(bpy.data.objects) == n_objects
+
+
+# ------------------------------------------------------------------ joints with an odd armature
+def _add_joint():
+    return bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm")
+
+
+def test_joint_armature_unlinked_from_the_scene_is_linked_back(finger, capfd):  # noqa: F811
+    obj, _ = finger
+    assert _add_joint() == {"FINISHED"}
+    arm = obj[PROP_ARMATURE]
+    for c in list(arm.users_collection):
+        c.objects.unlink(arm)
+    capfd.readouterr()
+    assert bpy.ops.object.simplex_joint_add(name="mid", moving="middle", reference="below_middle") == {"FINISHED"}
+    assert "was not in the scene: linked it back" in capfd.readouterr().out
+    assert arm.name in bpy.context.view_layer.objects and "mid" in arm.data.bones
+    for c in list(arm.users_collection):
+        c.objects.unlink(arm)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.object.simplex_joint_remove(name="mid") == {"FINISHED"}
+    assert "mid" not in arm.data.bones
+
+
+def test_a_mesh_where_the_armature_should_be_is_refused_and_left_alone(finger):  # noqa: F811
+    obj, _ = finger
+    assert _add_joint() == {"FINISHED"}
+    v, t = icosphere(1)
+    add_mesh_object("NotAnArmature", v, t)
+    imposter = bpy.data.objects["NotAnArmature"]
+    obj[PROP_ARMATURE] = imposter
+    bpy.context.view_layer.objects.active = obj
+    with pytest.raises(RuntimeError, match="joint armature 'NotAnArmature' is a mesh object, not an armature"):
+        bpy.ops.object.simplex_joint_add(name="mid", moving="middle", reference="below_middle")
+    with pytest.raises(RuntimeError, match="is a mesh object, not an armature"):
+        bpy.ops.object.simplex_joint_bake()
+    n_verts = len(imposter.data.vertices)
+    assert bpy.ops.object.simplex_joint_remove(name="knuckle") == {"FINISHED"}  # the joint goes, the mesh stays
+    assert load_joints(obj) == [] and len(imposter.data.vertices) == n_verts
+
+
+def test_damaged_joints_store_is_a_clear_error_and_the_panel_lists_what_validates(finger):  # noqa: F811
+    obj, _ = finger
+    obj.data[PROP_JOINTS] = [{"name": "x", "moving": 3}]
+    assert load_joints(obj) == []  # the panel's listing: no exception
+    with pytest.raises(RuntimeError, match="stored joints are damaged: .*joint 0: 'moving' is 3"):
+        bpy.ops.object.simplex_joint_bake()
+
+
+# ------------------------------------------------------------------ a damaged transformation log
+def _logged_ball():
+    v, t = icosphere(2)
+    add_mesh_object("Ball", v, t)
+    bpy.ops.object.simplex_convert()
+    obj = bpy.data.objects["Ball_simplex"]
+    obj.data.polygons.foreach_set("select", np.eye(1, len(obj.data.polygons), 0, dtype=bool).ravel())
+    assert bpy.ops.object.simplex_refine() == {"FINISHED"}
+    return obj
+
+
+@pytest.mark.parametrize("damage", [
+    lambda d: d.pop("groups"),
+    lambda d: d.update(groups="three"),
+    lambda d: d["groups"][0].pop("label"),
+    lambda d: d["groups"][0].update(label=7),
+    lambda d: d["groups"][0].update(transformation=[]),
+    lambda d: d.update(n_node_ids="many"),
+    lambda d: d.update(end_faces=[[1, 2]]),
+    lambda d: d.update(signature=None),
+])
+def test_a_damaged_log_gives_a_poll_message_and_the_panel_still_draws(damage):
+    obj = _logged_ball()
+    doc = json.loads(obj.data[topology_ops.PROP_LOG])
+    damage(doc)
+    obj.data[topology_ops.PROP_LOG] = json.dumps(doc)
+    assert topology_ops.log_groups(obj) == []
+    problem = topology_ops.log_problem(obj)
+    assert "the transformation log is damaged" in problem and "Clear Topology Log" in problem
+    assert not bpy.ops.object.simplex_log_undo.poll()
+    assert not bpy.ops.object.simplex_log_replay.poll()
+    labels = draw_topology_panel()
+    assert (problem, "ERROR") in labels
+    # a new edit starts a new log (with a warning), and clearing works
+    obj.data.polygons.foreach_set("select", np.eye(1, len(obj.data.polygons), 3, dtype=bool).ravel())
+    assert bpy.ops.object.simplex_refine() == {"FINISHED"}
+    assert topology_ops.log_groups(obj) != [] and topology_ops.log_problem(obj) == ""
+
+
+def test_a_log_of_the_wrong_type_and_damaged_contours_do_not_break_the_panel():
+    obj = _logged_ball()
+    obj.data[topology_ops.PROP_LOG] = 42
+    assert "not valid JSON" in topology_ops.log_problem(obj) or "not a transformation log" in topology_ops.log_problem(obj)
+    obj.data["simplex_contours"] = {"ring": {"nodes": "abc"}}
+    labels = draw_topology_panel()
+    assert any("stored contours" in text and icon == "ERROR" for text, icon in labels)
+    with pytest.raises(RuntimeError, match="stored contours .* are damaged: contour 'ring'"):
+        bpy.ops.object.simplex_refine()
