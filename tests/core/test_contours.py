@@ -274,7 +274,8 @@ def test_contours_follow_topology_edits_through_the_id_map():
 
 
 def test_solver_hook_keeps_a_contour_on_its_own_force():
-    solver_mod = pytest.importorskip("simplex_addon.core.solver")
+    from simplex_addon.core import solver as solver_mod  # the project's own module: an import error must fail
+
     m = sphere(3)
     c = _equator(m)
     rng = np.random.default_rng(0)
