@@ -28,6 +28,13 @@ class ParameterError(SimplexError, ValueError):
     """A parameter is outside its documented range."""
 
 
+class DivergenceError(SimplexError):
+    """A solve, fit or morph blew up: grew past twice its size, turned inside out, or went non-finite.
+
+    The message names the step, what was seen and the setting to change.
+    """
+
+
 def first_where(mask, limit: int = 1):
     """Indices of the first ``limit`` True entries of a boolean mask."""
     import numpy as np

@@ -358,12 +358,14 @@ class MorphPath:
     """Shapes between A and B of one structure, star by star (as-rigid-as-possible interpolation).
 
     B is first turned onto A (the best rotation of the whole), so the path
-    neither spins nor drifts. Every star's map from A to B, ``T_c`` (exact:
-    four centred points determine a 3x3 map), is split into its rotation and
-    stretch, ``T_c = R_c S_c`` (polar decomposition). At time ``t`` the
-    star's rest offsets are ``R_c^t ((1 - t) I + t S_c) y_A,c``: rotation
-    angles grow linearly, stretches blend linearly (Alexa, Cohen-Or and
-    Levin 2000). The shape at ``t`` is the least-squares fit of all stars,
+    neither spins nor drifts. Every star's best rotation from A to B,
+    ``R_c`` (the polar factor of ``Y_B Y_A^T``), turns B's star back into A's
+    frame, ``q_c = R_c^T y_B,c``. At time ``t`` the star's rest offsets are
+    ``R_c^t ((1 - t) y_A,c + t q_c)``: rotation angles grow linearly, the
+    rest of the change blends linearly (as-rigid-as-possible interpolation,
+    Alexa, Cohen-Or and Levin 2000; blending the turned-back stars rather
+    than a linear map keeps it exact where a star of A is flat and B's is
+    not). The shape at ``t`` is the least-squares fit of all stars,
     the global step of :class:`ShapeMemory` (the same matrix ``K = 4 (I - A)``,
     factorised once). At ``t = 0`` it is A, at ``t = 1`` B itself: the path
     ends on the target exactly, not near it.
@@ -396,30 +398,28 @@ class MorphPath:
         stars = self.memory.stars
         self._ya = self.memory._y_off  # (4, 3, n)
         _, yb = star_offsets(np.ascontiguousarray(_similarity_onto(a, b).T), stars)
-        # T_c = Y_B Y_A^T (Y_A Y_A^T)^-1, regularised where a star of A is flat
-        cov = np.einsum("jan,jbn->nab", self._ya, self._ya)
-        cross = np.einsum("jan,jbn->nab", yb, self._ya)
-        tr = np.trace(cov, axis1=1, axis2=2)[:, None, None]
-        t = cross @ np.linalg.inv(cov + 1e-12 * tr * np.eye(3) + 1e-300 * np.eye(3))
-        u, s, vt = np.linalg.svd(t)
+        # each star's best rotation from A to B (the polar factor of M_c = Y_B Y_A^T), and B's star
+        # turned back by it: q_c = R_c^T y_B,c
+        m = np.einsum("jan,jbn->nab", yb, self._ya)
+        u, _, vt = np.linalg.svd(m)
         d = np.sign(np.linalg.det(u @ vt))
         u[:, :, -1] *= d[:, None]
-        s[:, -1] *= d
-        self._rotvec = Rotation.from_matrix(u @ vt).as_rotvec()
-        self._stretch = np.einsum("nba,nb,nbc->nac", vt, s, vt)  # V diag(s) V^T
+        rot = u @ vt  # (n, 3, 3)
+        self._rotvec = Rotation.from_matrix(rot).as_rotvec()
+        self._q = np.einsum("nba,jbn->jan", rot, yb, optimize=False)  # R^T y_B, (4, 3, n)
         self._Rotation = Rotation
         p = self.memory._incidence()
         k = (4.0 * sp.identity(n) - (p.T @ p) / 4.0).tocsc()
         # K's null space is the translations: a tiny ridge pins the centroid (set exactly after)
-        self._reg = 1e-10 * 4.0
+        self._reg = 1e-13 * 4.0
         self._lu = splu((k + self._reg * sp.identity(n, format="csc")).tocsc(), permc_spec="MMD_AT_PLUS_A")
         self._a = a
         self._b0 = self._rhs(0.0)
 
     def _rhs(self, t: float) -> np.ndarray:
-        r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()
-        m = r @ ((1.0 - t) * np.eye(3) + t * self._stretch)  # (n, 3, 3)
-        off = np.einsum("nab,jbn->jan", m, self._ya, optimize=False)  # (4, 3, n)
+        r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()  # (n, 3, 3)
+        blend = (1.0 - t) * self._ya + t * self._q
+        off = np.einsum("nab,jbn->jan", r, blend, optimize=False)  # (4, 3, n)
         idx = self.memory.stars.ravel()
         return np.stack([np.bincount(idx, weights=off[:, a, :].ravel(), minlength=self.n) for a in range(3)], axis=1)
 

@@ -41,7 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import parallel
-from .errors import ParameterError
+from .errors import DivergenceError, ParameterError
 
 __all__ = [
     "SolverParams",
@@ -77,10 +77,18 @@ DEGENERATE = 1e-8
 # The per-step clamp never exceeds max_step * REF_FACTOR mean edge lengths of the
 # state given to the solver (construction or set_points), whatever the local edges.
 REF_FACTOR = 4.0
+#: Least damping the explicit scheme accepts (SolverParams.gamma).
+MIN_GAMMA = 0.01
+#: A solve stops with a DivergenceError once the mesh's bounding box grows past this many times
+#: its size at the start (or at the last set_points / scale), checked every HEALTH_EVERY steps.
+GROWTH_LIMIT = 2.0
+HEALTH_EVERY = 16
 _NO_NODES = np.zeros(0, dtype=np.intp)
 
 
 def _check_range(name, value, lo, hi, integer=False):
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -102,9 +110,11 @@ class SolverParams:
         Weight of the tangential (``eps*``) part of the internal force.
     alpha_normal : float in [0, 0.5]
         Weight of the normal (``phi*``) part of the internal force.
-    gamma : float in [0, 1]
+    gamma : float in [MIN_GAMMA, 1]
         Damping: ``1 - gamma`` of the last step's velocity is kept.
-        ``gamma = 0`` conserves momentum (oscillates, never settles).
+        Below :data:`MIN_GAMMA` the explicit scheme keeps nearly all its
+        momentum and never settles (measured: damping 0 grew a mesh 19x in
+        3,000 steps), so such values are refused.
     rigidity : int in [1, 10]
         Neighbourhood size ``s`` of the curvature-continuity mean: 1 is the
         three neighbours, each increment adds a ring.
@@ -153,6 +163,11 @@ class SolverParams:
         object.__setattr__(self, "alpha_tangent", _check_range("alpha_tangent", self.alpha_tangent, 0.0, 0.5))
         object.__setattr__(self, "alpha_normal", _check_range("alpha_normal", self.alpha_normal, 0.0, 0.5))
         object.__setattr__(self, "gamma", _check_range("gamma", self.gamma, 0.0, 1.0))
+        if self.gamma < MIN_GAMMA:
+            raise ParameterError(
+                f"gamma (damping) must be at least {MIN_GAMMA} with the explicit scheme; got {self.gamma!r}: "
+                "without damping it keeps its momentum and never settles"
+            )
         object.__setattr__(self, "rigidity", _check_range("rigidity", self.rigidity, 1, 10, integer=True))
         if self.continuity not in ("curvature", "angle"):
             raise ParameterError(f"unknown continuity {self.continuity!r}; choose curvature or angle")
@@ -456,6 +471,16 @@ class Solver:
         self._A_rigidity = None
         self._sm = self._sm_rest = None
         self._star_mask = None
+        #: Stop with a DivergenceError when the state blows up (see GROWTH_LIMIT); False disables.
+        self.check_health = True
+        self._volume = None
+        if hasattr(mesh, "face_offsets") and n:
+            from .geometry import FanMeasure
+
+            try:
+                self._volume = FanMeasure(mesh, "volume")
+            except Exception:  # a bare structure without faces: size checks only
+                self._volume = None
         self._dirty = True
         self._alloc()
         self._set_reference_length()
@@ -762,6 +787,8 @@ class Solver:
         self._set_reference_length()
 
     def _set_reference_length(self):
+        self._ref_diag = float(np.sqrt((np.ptp(self._X, axis=1) ** 2).sum())) if self.n else 0.0
+        self._ref_volume = None
         e = self.neighbors
         d = self._X[:, e[:, 0]] - self._X
         mean_edge = float(np.sqrt(np.einsum("ij,ij->j", d, d)).mean()) if self.n else 0.0
@@ -1218,6 +1245,8 @@ class Solver:
         if len(self._nail_idx):
             old[:, self._nail_idx] = new[:, self._nail_idx]  # no velocity
         self.step_count += 1
+        if self.check_health and (self.step_count % HEALTH_EVERY == 0 or not np.isfinite(m_sum)):
+            self._check_health()
         mean_l2 = float(self._l2.mean())
         info = StepInfo(
             step=self.step_count,
@@ -1229,6 +1258,39 @@ class Solver:
         )
         self.last_info = info
         return info
+
+    def _check_health(self):
+        """Raise :class:`DivergenceError` when the state blew up (see :data:`GROWTH_LIMIT`)."""
+        X = self._X
+        p = self.params
+        hint = (f"raise the damping (gamma {p.gamma:g}) or lower the weights (alpha {p.alpha_tangent:g} / "
+                f"{p.alpha_normal:g})")
+        if not np.isfinite(X).all():
+            bad = np.flatnonzero(~np.isfinite(X).all(axis=0))
+            raise DivergenceError(
+                f"the solve diverged at step {self.step_count}: {len(bad)} node positions are not finite "
+                f"(first: node {int(bad[0])}); {hint}"
+            )
+        lo, hi = X.min(axis=1), X.max(axis=1)
+        if len(self._drag_idx):  # where nodes are dragged to counts as part of the size
+            lo = np.minimum(lo, self._drag_target.min(axis=1))
+            hi = np.maximum(hi, self._drag_target.max(axis=1))
+        diag = float(np.sqrt(((hi - lo) ** 2).sum()))
+        if self._ref_diag > 0 and diag > GROWTH_LIMIT * self._ref_diag:
+            raise DivergenceError(
+                f"the solve diverged at step {self.step_count}: the mesh grew to {diag / self._ref_diag:.2f} "
+                f"times its size; {hint}"
+            )
+        if self._volume is not None and not self.extra_forces:
+            # (only for the internal force alone: a fit's data may crumple the mesh on the way)
+            v = self._volume(X.T)
+            if self._ref_volume is None:
+                self._ref_volume = v
+            elif self._ref_volume > 0 and not v > 0:
+                raise DivergenceError(
+                    f"the solve turned the mesh inside out at step {self.step_count} (volume {v:.3g}, was "
+                    f"{self._ref_volume:.3g}); {hint}"
+                )
 
     def step(self, k: int = 1) -> StepInfo:
         """Advance ``k`` steps.

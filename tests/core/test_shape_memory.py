@@ -1,0 +1,181 @@
+"""Shape memory that holds any shape (issue 8): fixed points, stability, conic points, divergence.
+
+The meshes are real ones from ../shared/data, and fits of them: their nodes have feet
+outside the neighbour triangle (eps < 0) and outside the circumcircle (d > r), where the
+paper's (eps, phi) shape memory does not hold the rest shape.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from simplex_addon.core import (
+    FitStage,
+    MeshTarget,
+    ParameterError,
+    Solver,
+    SolverParams,
+    capture_rest_shape,
+    fit,
+    from_triangles,
+    local_geometry,
+    mesh_volume,
+)
+from simplex_addon.core.errors import DivergenceError
+from simplex_addon.core.io import load_triangle_mesh
+from simplex_addon.core.shape_memory import MorphPath, ShapeMemory, fit_rotations
+from tests.conftest import shared_file
+
+MEMORY = SolverParams(phi_target="rest", eps_target="rest")
+
+
+def converted(rel):
+    v, f = load_triangle_mesh(shared_file(rel))
+    return from_triangles(v, f)
+
+
+def mean_edge(m, p=None):
+    p = m.points if p is None else p
+    return float(np.linalg.norm(p[m.neighbors[:, 0]] - p, axis=1).mean())
+
+
+def aligned_deviation(x, y):
+    """Largest node distance between ``x`` and the best similarity image of it onto ``y``."""
+    xc, yc = x - x.mean(0), y - y.mean(0)
+    u, s, vt = np.linalg.svd(xc.T @ yc)
+    d = np.sign(np.linalg.det(u @ vt))
+    u[:, -1] *= d
+    s[-1] *= d
+    return float(np.abs((s.sum() / (xc * xc).sum()) * xc @ (u @ vt) - yc).max())
+
+
+@pytest.fixture(scope="module")
+def fitted_sphere():
+    """A 1,280-node sphere fitted to Spot: many nodes with eps < 0 and d > r."""
+    v, f = load_triangle_mesh(shared_file("closed/spot_triangulated.obj"))
+    res = fit(MeshTarget(v, f), [FitStage(2, steps=300, attraction=0.5, range_edges=30.0),
+                                 FitStage(3, steps=300, attraction=0.3, range_edges=6.0)])
+    return res.mesh
+
+
+def test_rotation_fit_recovers_rotations_from_any_start():
+    rng = np.random.default_rng(3)
+    true = Rotation.random(500, random_state=rng).as_matrix()  # (k, 3, 3)
+    stretch = np.eye(3) + 0.2 * rng.normal(size=(500, 3, 3))
+    stretch = stretch @ stretch.transpose(0, 2, 1)  # symmetric positive: polar factor is `true`
+    m = np.moveaxis(true @ stretch, 0, -1)
+    r = fit_rotations(m, iterations=200)
+    np.testing.assert_allclose(np.moveaxis(r, -1, 0), true, atol=1e-9)
+
+
+@pytest.mark.parametrize("rel", ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/bob_tri.obj",
+                                 "closed/fertility.off", "closed/hand_surface.off", "open/face.obj",
+                                 "open/halftunnel.off"])
+def test_a_captured_shape_is_at_rest_and_comes_back_from_a_perturbation(rel):
+    m = converted(rel)
+    edge = mean_edge(m)
+    sol = Solver(m, MEMORY)
+    assert np.abs(sol.internal_force()).max() < 1e-12 * edge  # a fixed point, every node
+    rng = np.random.default_rng(0)
+    sol.set_points(m.points + 1e-6 * edge * rng.uniform(-1.0, 1.0, m.points.shape))
+    before = aligned_deviation(sol.points, m.points)
+    # an open sheet bends softly (its slowest modes decay over thousands of steps)
+    sol.step(1000 if m.n_ends else 300)
+    after = aligned_deviation(sol.points, m.points)
+    assert np.isfinite(sol.points).all()
+    assert after < 0.6 * before, (before / edge, after / edge)  # it decays, never drifts
+
+
+def test_a_fit_of_real_data_holds_its_own_shape(fitted_sphere):
+    m = fitted_sphere
+    g = local_geometry(m.points, m.neighbors)
+    assert (g.eps.min(axis=1) < 0).sum() > 20 and (g.d > g.radii).sum() > 0  # the nodes the paper cannot hold
+    edge = mean_edge(m)
+    sol = Solver(m, MEMORY)
+    assert np.abs(sol.internal_force()).max() < 1e-12 * edge
+    sol.set_points(m.points + 1e-6 * edge * np.random.default_rng(1).uniform(-1, 1, m.points.shape))
+    before = aligned_deviation(sol.points, m.points)
+    sol.step(500)
+    assert aligned_deviation(sol.points, m.points) < 0.5 * before  # the paper's force drifted hundreds of edges
+
+
+def test_shape_memory_brings_a_dragged_fit_back_and_is_free_of_similarity(fitted_sphere):
+    m = fitted_sphere
+    rot = Rotation.from_rotvec([0.4, -1.2, 2.0]).as_matrix()
+    moved = 2.5 * m.points @ rot.T + [3.0, -1.0, 7.0]
+    sol = Solver(m, MEMORY, rest=capture_rest_shape(m))
+    sol.set_points(moved)
+    assert np.abs(sol.internal_force()).max() < 1e-11 * mean_edge(m, moved)  # any similar copy is at rest
+    pulled = moved.copy()
+    pulled[:40] += 2.0 * mean_edge(m, moved) * np.array([0.3, 0.5, 0.8])  # a patch dragged off
+    sol.set_points(pulled)
+    d0 = aligned_deviation(pulled, m.points)
+    sol.step(500)
+    d1 = aligned_deviation(sol.points, m.points)
+    sol.step(1000)
+    d2 = aligned_deviation(sol.points, m.points)
+    # the local force undoes a large drag over thousands of steps (its slowest modes swing whole
+    # parts), but steadily: measured 0.154 -> 0.025 in 1,500 steps
+    assert d2 < d1 < 0.5 * d0 and d2 < 0.25 * d0
+
+
+def test_a_conic_point_and_a_ridge_settle():
+    """User angles stay out of the continuity means: the volume stays bounded and stops changing.
+
+    Before, the constrained nodes fed their neighbours' means: a conic point's volume grew
+    1.2x -> 6.3x between 2k and 18k steps, a phi* = 0.6 ridge's radius 4.6 -> 90 in 2k steps.
+    """
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    m = from_triangles(ico.vertices, ico.faces)
+    m.points[:] /= np.linalg.norm(m.points, axis=1)[:, None]
+    g0 = local_geometry(m.points, m.neighbors)
+    v0 = mesh_volume(m)
+    ridge = np.flatnonzero(np.abs(m.points[:, 2]) < 0.08)
+    for nodes, values, settles in (([0], g0.phi[[0]] + 0.6, False), (ridge, 0.6, True)):
+        sol = Solver(m, SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.2))
+        sol.set_phi_target("user", nodes, values=values)
+        res = sol.run(18000, tol=1e-6)
+        v1 = mesh_volume(m, sol.points)
+        assert 0.9 * v0 < v1 < 2.0 * v0
+        if settles:
+            assert res.converged, res.last.residual  # an equilibrium, not a transient
+        sol.step(2000)
+        assert mesh_volume(m, sol.points) == pytest.approx(v1, rel=2e-4)  # and it stays there
+        g = local_geometry(sol.points, m.neighbors)
+        assert np.abs(g.phi[nodes] - values).max() < 0.05
+
+
+def test_unstable_settings_are_refused_or_stopped():
+    ico = trimesh.creation.icosphere(subdivisions=2)
+    m = from_triangles(ico.vertices, ico.faces)
+    with pytest.raises(ParameterError, match="gamma \\(damping\\) must be at least"):
+        SolverParams(gamma=0.0)
+    with pytest.raises(ParameterError, match="must be a number"):
+        SolverParams(alpha_normal=True)
+    with pytest.raises(ParameterError, match="must be a number"):
+        SolverParams(rigidity="2")
+    # a remembered shape that is folded (nodes pushed through their neighbours) with no step clamp
+    rest = m.points * np.where(np.arange(m.n_nodes) % 3 == 0, -0.5, 1.0)[:, None]
+    sol = Solver(m, SolverParams(phi_target="rest", eps_target="even", gamma=0.01, max_step=None,
+                                 alpha_normal=0.5, alpha_tangent=0.5),
+                 rest=capture_rest_shape(rest, m.neighbors))
+    sol.external_only[:] = False
+    sol.extra_forces.append(lambda p, pp, n: 0.05 * (p - p.mean(0)))  # a force that blows it up
+    with pytest.raises(DivergenceError, match="raise the damping"):
+        sol.step(3000)
+
+
+def test_the_morph_path_starts_and_ends_exactly():
+    m = converted("closed/armadillo_1k.off")
+    sphere = m.points - m.points.mean(0)
+    sphere /= np.linalg.norm(sphere, axis=1)[:, None]
+    target = 3.0 * m.points @ Rotation.from_rotvec([0.5, 0.2, -1.0]).as_matrix().T + 10.0
+    path = MorphPath(m.neighbors, sphere, target)
+    np.testing.assert_allclose(path.shape(0.0), sphere, atol=1e-12)
+    assert aligned_deviation(path.shape(1.0), m.points) < 1e-9 * np.ptp(m.points)
+    memory = ShapeMemory(m.neighbors, m.points)
+    pt = np.ascontiguousarray(path.shape(1.0).T)
+    np.testing.assert_allclose(memory.goals(pt), pt, atol=1e-10)
