@@ -4,7 +4,7 @@
     python -m simplex_addon.cli triangulate IN OUT [--method dual|fan] [--centers ...]
     python -m simplex_addon.cli info IN
     python -m simplex_addon.cli fit OUT --scans CONF|--points F..|--target MESH [--resolution 5] [--blend B]
-    python -m simplex_addon.cli morph START TARGET OUT [--steps 2000] [--hold volume|area|none] [--blend B]
+    python -m simplex_addon.cli morph START TARGET OUT [--steps 200] [--hold volume|area|target|none] [--blend B]
     python -m simplex_addon.cli turntable IN OUT_DIR [--frames 36] [--mp4] [--contact-sheet PNG]
 
 ``convert`` reads any triangle mesh trimesh reads and writes its simplex dual
@@ -289,20 +289,23 @@ def cmd_morph(args) -> dict:
     _log(args, f"morph {args.start} ({start.n_nodes} nodes) into the shape of {args.target}")
 
     def progress(step, state):
-        if step % (10 * args.every) == 0:
+        if step % max(1, args.steps // 10) == 0:
             _log(args, f"step {step}/{args.steps}")
 
     t0 = time.perf_counter()
     res = morph(start, target, steps=args.steps, record_every=args.every, hold=args.hold, callback=progress)
+    for w in res.warnings:
+        _log(args, f"warning: {w}")
     seconds = time.perf_counter() - t0
     mesh = start.copy()
     mesh.points[:] = res.states[-1]
     points, off, fv, _ = to_polygons(mesh)
     write_polygons(args.output, points, off, fv)
     _log(args, f"wrote {args.output}: {res.steps} steps in {seconds:.1f} s, shape distance {res.distance:.3g}"
-               f"{'' if res.converged else ' (not yet at rest)'}")
+               f"{'' if res.converged else ' (not landed)'}, size error {res.size_error:.1e}")
     out = {"output": str(args.output), "nodes": start.n_nodes, "steps": res.steps, "converged": res.converged,
-           "shape_distance": res.distance, "states": len(res.states), "seconds": round(seconds, 2)}
+           "shape_distance": res.distance, "size_error": res.size_error, "blend_error": res.blend_error,
+           "states": len(res.states), "seconds": round(seconds, 2), "warnings": list(res.warnings)}
     if args.blend:
         out["blend"] = str(_write_bake_blend(args, mesh, res.states, "the morph"))
     return out
@@ -446,9 +449,10 @@ def build_parser() -> argparse.ArgumentParser:
     mp.add_argument("start", type=Path, help="simplex mesh (.obj/.ply n-gons) or a triangle mesh (its dual)")
     mp.add_argument("target", type=Path, help="the shape to take on: a mesh of the same structure")
     mp.add_argument("output", type=Path, help="the final shape, .obj or .ply")
-    mp.add_argument("--steps", type=int, default=2000, help="at most this many steps (stops early at rest)")
-    mp.add_argument("--every", type=int, default=25, help="record a state every k steps")
-    mp.add_argument("--hold", choices=("volume", "area", "none"), default="volume", help="what stays constant")
+    mp.add_argument("--steps", type=int, default=200, help="steps from the start's shape to the target's (the last lands on it)")
+    mp.add_argument("--every", type=int, default=10, help="record a state at least every k steps (denser where blends need it)")
+    mp.add_argument("--hold", choices=("volume", "area", "target", "none"), default="volume",
+                    help="held at every step: the start's volume or area, the target's size, or nothing")
     mp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the morph")
     mp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
     mp.add_argument("--up", choices=("Y", "Z"), default="Z", help="the data's up axis, for the .blend")
