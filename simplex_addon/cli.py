@@ -344,6 +344,10 @@ def _write_bake_blend(args, simplex, states, what: str):
     from .operators.bake import bake_shape_keys
 
     states = np.asarray(states)
+    big = float(np.abs(states).max(initial=0.0))
+    if not big < np.finfo(np.float32).max:  # Blender stores float32: such positions would become inf
+        raise SimplexError(f"--blend: the states reach {big:.3g}, beyond Blender's float32 positions; "
+                           "scale the data down or leave --blend out")
     _log(args, f"baking {len(states)} states to shape keys")
     bpy.ops.wm.read_factory_settings(use_empty=True)
     mesh = simplex.copy()
