@@ -169,3 +169,12 @@ def test_a_log_of_the_wrong_type_and_damaged_contours_do_not_break_the_panel():
     assert any("stored contours" in text and icon == "ERROR" for text, icon in labels)
     with pytest.raises(RuntimeError, match="stored contours .* are damaged: contour 'ring'"):
         bpy.ops.object.simplex_refine()
+
+
+# ------------------------------------------------------------------ sizes checked before allocating
+def test_a_bake_of_a_billion_recorded_steps_is_refused_with_the_figure():
+    obj = simplex_object()
+    with pytest.raises(RuntimeError, match=r"the bake of 1,000,000,001 states of 320 nodes .* would need 7\.\d TiB; "
+                                           r"this machine can spare"):
+        bpy.ops.object.simplex_bake(steps=10**9, every=1)
+    assert obj.data.shape_keys is None  # nothing was started
