@@ -39,16 +39,14 @@ def blob_of(mesh, iterations=300):
     return core.SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
 
 
-def main(argv=None, steps=3000):
+def main(argv=None, steps=200):
     args = _common.parse_args("morph.png", argv)
     from simplex_addon import core
     from simplex_addon.core.io import load_triangle_mesh
 
     spot = core.from_triangles(*load_triangle_mesh(SPOT))
     blob = blob_of(spot)
-    # lighter damping and the largest weights: a long glide (see core.morph.MORPH_GAMMA)
-    glide = core.SolverParams(alpha_tangent=0.5, alpha_normal=0.5, gamma=0.05)
-    res = core.morph(blob, spot, steps=steps, record_every=max(1, steps // 120), hold="volume", params=glide)
+    res = core.morph(blob, spot, steps=steps, record_every=max(1, steps // 60), hold="volume")
     v0 = core.mesh_volume(blob)
     volumes = np.array([core.mesh_volume(blob, s) / v0 for s in res.states])
     distances = np.array([core.shape_distance(s, spot.points) for s in res.states])

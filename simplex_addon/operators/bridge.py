@@ -32,6 +32,7 @@ ATTR_SOURCE_TRIANGLE = "simplex_source_triangle"  # INT, POINT: source triangle,
 ATTR_REST_EPS1 = "simplex_rest_eps1"  # FLOAT, POINT
 ATTR_REST_EPS2 = "simplex_rest_eps2"  # FLOAT, POINT
 ATTR_REST_PHI = "simplex_rest_phi"  # FLOAT, POINT: radians
+ATTR_REST_POSITION = "simplex_rest_position"  # FLOAT_VECTOR, POINT: the captured shape (shape memory's stars)
 PROP_REST = "simplex_rest"  # group custom property on the Mesh: mesh_signature at capture
 ATTR_CURVATURE_COLOR = "simplex_curvature_color"  # FLOAT_COLOR, POINT
 LAYOUT_VERSION = 1
@@ -543,6 +544,14 @@ def write_rest_shape(mesh, rest) -> None:
     write_point_attributes(
         mesh, {ATTR_REST_EPS1: rest.eps[:, 0], ATTR_REST_EPS2: rest.eps[:, 1], ATTR_REST_PHI: rest.phi}
     )
+    if rest.points is not None:
+        attr = mesh.attributes.get(ATTR_REST_POSITION)
+        if attr is not None and (attr.data_type != "FLOAT_VECTOR" or attr.domain != "POINT"):
+            mesh.attributes.remove(attr)
+            attr = None
+        if attr is None:
+            attr = mesh.attributes.new(ATTR_REST_POSITION, "FLOAT_VECTOR", "POINT")
+        attr.data.foreach_set("vector", np.ascontiguousarray(rest.points, dtype=np.float32).ravel())
     mesh[PROP_REST] = {"signature": list(mesh_signature(mesh))}
 
 
@@ -579,7 +588,15 @@ def read_rest_shape(obj_or_mesh):
         )
     e1, e2, phi = values
     eps = np.stack([e1, e2, 1.0 - e1 - e2], axis=1)
-    return core.RestShape(eps=eps, phi=phi)
+    points = None
+    attr = mesh.attributes.get(ATTR_REST_POSITION)
+    if attr is not None and attr.data_type == "FLOAT_VECTOR" and attr.domain == "POINT":
+        buf = np.empty(3 * len(mesh.vertices), dtype=np.float32)
+        attr.data.foreach_get("vector", buf)
+        points = buf.reshape(-1, 3).astype(np.float64)
+    # without the positions (a rest shape stored before they were kept) shape memory falls
+    # back to the paper's (eps, phi) targets
+    return core.RestShape(eps=eps, phi=phi, points=points)
 
 
 def write_point_colors(mesh, name: str, colors, make_active: bool = True) -> None:

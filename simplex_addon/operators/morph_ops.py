@@ -8,8 +8,6 @@ or area; this operator bakes the evolution as shape keys ``simplex_morph.*``
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import bpy
 import numpy as np
 
@@ -17,7 +15,6 @@ from .. import core
 from . import bridge
 from .bake import bake_shape_keys
 from .mesh_ops import poll_mesh_object
-from .solve_ops import solver_params
 from .solve_settings import SOLVER_ATTR
 
 MORPH_PREFIX = "simplex_morph"
@@ -60,10 +57,9 @@ class OBJECT_OT_simplex_morph(bpy.types.Operator):
             # the target's shape seen from this object's space (the core checks the structures)
             goal = core.SimplexMesh(target_points_in(obj, target, goal), goal.neighbors,
                                     goal.corner_faces, goal.face_is_end)
-            params = replace(solver_params(s), gamma=s.morph_damping)
             res = core.morph(
                 mesh, goal, steps=s.morph_steps, record_every=s.morph_every, hold=s.morph_hold,
-                params=params, callback=lambda k, state: wm.progress_update(k // s.morph_every) and False,
+                callback=lambda k, state: wm.progress_update(k // s.morph_every) and False,
             )
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot morph {obj.name!r} into {target.name!r}: {exc}")
@@ -75,13 +71,16 @@ class OBJECT_OT_simplex_morph(bpy.types.Operator):
         scene = context.scene
         scene.frame_start = self.frame_start
         scene.frame_end = self.frame_start + self.frame_step * (len(names) - 1)
-        held = {"volume": "volume held", "area": "area held", "none": "size free"}[s.morph_hold]
-        state = "at rest" if res.converged else "not yet at rest"
-        self.report(
-            {"INFO"},
-            f"{obj.name}: morphed into {target.name}'s shape in {res.steps} steps ({state}, shape distance "
-            f"{res.distance:.2e}, {held}); {len(names)} states baked to frames {scene.frame_start}-{scene.frame_end}",
-        )
+        held = {"volume": "volume held", "area": "area held", "target": "grown to the target's size",
+                "none": "size free"}[s.morph_hold]
+        state = "landed" if res.converged else "not landed"
+        msg = (f"{obj.name}: morphed into {target.name}'s shape in {res.steps} steps ({state}, shape distance "
+               f"{res.distance:.2e}, {held}, size error {res.size_error:.1e}); {len(names)} states baked to frames "
+               f"{scene.frame_start}-{scene.frame_end}")
+        if res.warnings:
+            self.report({"WARNING"}, msg + "; " + "; ".join(res.warnings))
+        else:
+            self.report({"INFO"}, msg)
         return {"FINISHED"}
 
 

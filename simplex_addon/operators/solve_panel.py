@@ -89,7 +89,7 @@ class VIEW3D_PT_simplex_solve(SimplexSubPanel, bpy.types.Panel):
         row.operator(OBJECT_OT_simplex_fit.bl_idname, icon="PLAY", text="Fit")
 
         box = _settings_box(layout, "Morph", "MOD_SIMPLEDEFORM", s,
-                            ("morph_target", "morph_hold", "morph_damping", "morph_steps", "morph_every"))
+                            ("morph_target", "morph_hold", "morph_steps", "morph_every"))
         box.operator(OBJECT_OT_simplex_morph.bl_idname, icon="SHAPEKEY_DATA")
 
         box = layout.box()

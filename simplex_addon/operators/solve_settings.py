@@ -59,7 +59,7 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         description="Weight of the normal (simplex angle) part of the internal force",
     )
     gamma: FloatProperty(
-        name="Damping", default=0.35, min=0.0, max=1.0,
+        name="Damping", default=0.35, min=core_solver.MIN_GAMMA, max=1.0,
         description="Damping gamma: 1 - gamma of the last step's velocity is kept",
     )
     rigidity: IntProperty(
@@ -137,19 +137,17 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         items=[
             ("volume", "Volume", "Keep this object's enclosed volume while its shape changes"),
             ("area", "Area", "Keep this object's surface area while its shape changes"),
-            ("none", "Nothing", "Let the size drift (shape parameters do not fix it)"),
+            ("target", "Target's Size", "Grow (or shrink) from this object's volume into the target's"),
+            ("none", "Nothing", "Let the size follow the shape (no correction)"),
         ],
     )
-    morph_damping: FloatProperty(
-        name="Morph Damping", default=0.1, min=0.0, max=1.0,
-        description="Damping gamma of the morph (lower glides there faster; below about 0.05 it can oscillate)",
-    )
     morph_steps: IntProperty(
-        name="Morph Steps", default=1500, min=1, soft_max=20000,
-        description="At most this many solver steps (the morph stops early once at rest)",
+        name="Morph Steps", default=200, min=1, soft_max=2000,
+        description="Steps from this shape to the target's; the last lands on it exactly",
     )
     morph_every: IntProperty(
-        name="Morph Every", default=25, min=1, soft_max=500, description="Record a shape key every k steps"
+        name="Morph Every", default=10, min=1, soft_max=500,
+        description="Record a shape key at least every k steps (more often where a blend would miss the held size)",
     )
     # ---- bake
     bake_every: IntProperty(

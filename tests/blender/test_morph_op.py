@@ -50,7 +50,7 @@ def test_sphere_takes_on_the_targets_shape_at_its_own_volume(sphere_and_egg, cap
     a, b = sphere_and_egg
     s = a.simplex_solver
     s.morph_target = b
-    s.morph_steps, s.morph_every = 3000, 100
+    s.morph_steps, s.morph_every = 200, 20
     a_mesh = bridge.read_simplex_mesh(a)
     v0 = core.mesh_volume(a_mesh)
     assert bpy.ops.object.simplex_morph(frame_start=1, frame_step=2) == {"FINISHED"}
@@ -66,6 +66,22 @@ def test_sphere_takes_on_the_targets_shape_at_its_own_volume(sphere_and_egg, cap
     scene.frame_set(1)
     np.testing.assert_allclose(evaluated_points(a), a_mesh.points, atol=1e-6)
     assert "morphed into Egg_simplex's shape" in capfd.readouterr().out
+    # every frame, those between two keys included, holds the volume within 0.1 %
+    for f in range(scene.frame_start, scene.frame_end + 1):
+        scene.frame_set(f)
+        assert core.mesh_volume(a_mesh, evaluated_points(a)) == pytest.approx(v0, rel=1e-3), f
+
+
+def test_a_captured_rest_shape_keeps_its_points_and_holds_in_a_solve():
+    v, t = icosphere(3)
+    u = v / np.linalg.norm(v, axis=1)[:, None]
+    a = simplex_object("Lump", v * (1.0 + 0.4 * u[:, 0:1] * u[:, 1:2]) * [1.0, 0.6, 1.3], t)
+    assert bpy.ops.object.simplex_capture_rest() == {"FINISHED"}
+    rest = bridge.read_rest_shape(a)
+    np.testing.assert_array_equal(rest.points, bridge.read_mesh_arrays(a).points)
+    mesh = bridge.read_simplex_mesh(a)
+    sol = core.Solver(mesh, core.SolverParams(phi_target="rest", eps_target="rest"), rest=rest)
+    assert np.abs(sol.internal_force()).max() < 1e-9  # float32 positions: at rest to round-off
 
 
 def test_morph_keeps_other_shape_keys_and_rebakes_its_own(sphere_and_egg):
@@ -129,7 +145,7 @@ def test_sphere_into_torus_replay_the_handle_then_morph():
     assert bridge.read_simplex_mesh(ball).counts.genus == 1
     view_layer.objects.active = ball
     ball.simplex_solver.morph_target = torus
-    ball.simplex_solver.morph_steps, ball.simplex_solver.morph_every = 4000, 200
+    ball.simplex_solver.morph_steps, ball.simplex_solver.morph_every = 200, 20
     assert bpy.ops.object.simplex_morph() == {"FINISHED"}
     scene = bpy.context.scene
     scene.frame_set(scene.frame_end)
