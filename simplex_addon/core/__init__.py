@@ -82,6 +82,8 @@ from .contours import (  # noqa: E402
     TangentConstraint,
     contour_extra_force,
     contour_force,
+    end_contour_specs,
+    install_contours,
     contour_from_control_points,
     contour_from_loop,
     contour_from_nodes,
@@ -103,7 +105,7 @@ from .contours import (  # noqa: E402
 
 __all__ += ["IdMap", "MeshEditor", "Operation", "Transformation", "adapt", "adapt_resolution", "apply_transformation",
             "refinement_criterion", "Contour", "ContourError", "ContourParams", "TangentConstraint",
-            "contour_extra_force", "contour_force", "contour_from_control_points", "contour_from_loop",
+            "contour_extra_force", "contour_force", "end_contour_specs", "install_contours", "contour_from_control_points", "contour_from_loop",
             "contour_from_nodes", "contour_from_plane", "curvature_constraint", "ring_curvature_target", "curve_targets", "enclosed_face",
             "interpolate_closed_curve", "isoperimetric_ratio", "mark_enclosed_end", "relax_contour", "rigid_motion",
             "rotation_matrix", "tangent_constraint", "validate_contour", "validate_contours"]

@@ -1047,3 +1047,141 @@ def contour_extra_force(contour, n_nodes: int, params: ContourParams | None = No
         return out
 
     return force
+
+
+# =============================================================================== stored contours
+#: What a stored contour may impose on the surface around it (see :func:`install_contours`).
+CONSTRAINTS = ("none", "curvature", "tangent")
+#: Weight of the pull of a tangent constraint's surface nodes towards their targets.
+TANGENT_BETA = 0.5
+#: Weight of the pull of a contour towards its control curve (contours made from control points).
+CURVE_BETA = 0.3
+#: Name of the contour of end ``k`` (the vertex group ``contour.end.<k>`` in Blender).
+END_PREFIX = "end."
+
+
+def validate_specs(mesh, specs: dict) -> None:
+    """Check every contour spec (``name -> {"nodes", "constraint", ...}``) against the mesh and the ones before it.
+
+    Raises
+    ------
+    ContourError
+        Naming the contour.
+    """
+    seen = []
+    for name, spec in specs.items():
+        try:
+            seen.append(validate_contour(mesh, spec["nodes"], seen))
+        except ContourError as exc:
+            raise ContourError(f"contour {name!r}: {exc}") from None
+        if spec.get("constraint", "none") not in CONSTRAINTS:
+            raise ContourError(
+                f"contour {name!r}: unknown constraint {spec['constraint']!r}; expected one of {', '.join(CONSTRAINTS)}"
+            )
+
+
+def end_contour_specs(mesh, points=None) -> dict:
+    """The contours that drive an open mesh's ends, as stored specs.
+
+    Every end face's ring of nodes (in the face's order) becomes the contour
+    ``end.<k>`` with a curvature constraint at the ring's current mean
+    curvature (:func:`ring_curvature_target`). Without them a solve under
+    curvature continuity has nothing holding the rim, and an open mesh
+    collapses (measured: a converted hemisphere kept 0.1 % of its area after
+    1,000 steps; the face scan of ../shared/data 33 %).
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    points : (n, 3) array-like, optional
+
+    Returns
+    -------
+    dict
+        ``"end.<k>" -> {"nodes": (l,) int32, "constraint": "curvature", "angle": 0.0,
+        "curvature": H, "end": True}``, in the order of the end faces (empty for a closed mesh).
+    """
+    off = np.asarray(mesh.face_offsets)
+    fv = np.asarray(mesh.face_vertices)
+    out = {}
+    for k, f in enumerate(np.flatnonzero(mesh.face_is_end)):
+        nodes = fv[off[f]:off[f + 1]].astype(np.int32)
+        _, hs = ring_curvature_target(mesh, nodes, points=points)
+        out[f"{END_PREFIX}{k}"] = {"nodes": nodes, "constraint": "curvature", "angle": 0.0,
+                                   "curvature": float(hs[0]) if len(hs) else 0.0, "end": True}
+    return out
+
+
+def install_contours(mesh, solver, specs: dict, params: ContourParams | None = None) -> list:
+    """Make a solver honour stored contours.
+
+    Every contour's nodes follow the contour's own force
+    (:func:`contour_extra_force`, ``solver.external_only``), pulled towards
+    their control curve if they have one (``spec["curve"]``).
+    ``curvature``: the surface nodes next to the contour hold the stored mean
+    curvature (``Solver.set_curvature_target``: ``sin phi* = r H*`` every
+    step). ``tangent``: the off-contour neighbour of every contour node is
+    driven to its :func:`tangent_constraint` target (signed angle),
+    recomputed from the current positions at every step; those neighbours
+    follow that pull only (``external_only``), so the angle is what the
+    constraint asks.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    solver : Solver
+    specs : dict
+        ``name -> {"nodes", "constraint", "angle", ["curvature"], ["curve"]}``
+        (the layout Blender stores, :func:`end_contour_specs`).
+    params : ContourParams, optional
+
+    Returns
+    -------
+    list of str
+        The names of the contours installed.
+
+    Raises
+    ------
+    ContourError, ParameterError
+        A contour that is not valid on the mesh, a bad angle.
+    """
+    validate_specs(mesh, specs)
+    n = mesh.n_nodes
+    prm = params if params is not None else ContourParams()
+    names = []
+    for name, spec in specs.items():
+        c = Contour(spec["nodes"])
+        targets = None
+        if spec.get("curve") is not None and len(spec["curve"]):
+            curve = np.asarray(spec["curve"], dtype=np.float64).reshape(-1, 3)
+            targets = curve_targets(solver.points, c, curve)
+        solver.external_only[c.nodes] = True
+        solver.extra_forces.append(
+            contour_extra_force(c, n, prm, targets=targets, beta=CURVE_BETA if targets is not None else 0.0)
+        )
+        kind, angle = spec.get("constraint", "none"), float(spec.get("angle", 0.0))
+        if kind == "curvature" and "curvature" in spec:
+            nodes, hs = ring_curvature_target(mesh, c, H=float(spec["curvature"]))
+            solver.set_curvature_target(nodes, hs)
+        elif kind == "curvature":  # stored by an earlier version: a fixed simplex angle
+            nodes, phi = curvature_constraint(mesh, c, phi=angle)
+            solver.set_phi_target("user", nodes, phi)
+        elif kind == "tangent":
+            tc = tangent_constraint(mesh, c, angle, points=solver.points, signed=True)  # checks the angle
+            solver.external_only[tc.surface_nodes] = True
+            solver.extra_forces.append(_tangent_force(mesh, c, angle, n))
+        names.append(name)
+    return names
+
+
+def _tangent_force(mesh, contour, angle, n):
+    def force(points, prev_points, normals):
+        tc = tangent_constraint(mesh, contour, angle, points=points, signed=True)
+        out = np.zeros((n, 3))
+        out[tc.surface_nodes] = TANGENT_BETA * (tc.targets - points[tc.surface_nodes])
+        return out
+
+    return force
+
+
+__all__ += ["CONSTRAINTS", "END_PREFIX", "validate_specs", "end_contour_specs", "install_contours"]

@@ -48,16 +48,14 @@ __all__ = [
 
 PROP_CONTOURS = "simplex_contours"  # IDProperty group on the Mesh
 GROUP_PREFIX = "contour."  # vertex group of each contour: contour.<name>
-CONSTRAINTS = ("none", "curvature", "tangent")
+CONSTRAINTS = core_contours.CONSTRAINTS
 CONSTRAINT_ITEMS = [
     ("none", "None", "The contour follows its own force only"),
     ("curvature", "Curvature", "Fix the simplex angle of the surface nodes next to the contour (C0)"),
     ("tangent", "Tangent", "Fix the angle between the surface's tangent plane and the contour's normal (C1)"),
 ]
-#: weight of the pull of a tangent constraint's surface nodes towards their targets
-TANGENT_BETA = 0.5
-#: weight of the pull of a contour towards its control curve (contours made from control points)
-CURVE_BETA = 0.3
+TANGENT_BETA = core_contours.TANGENT_BETA
+CURVE_BETA = core_contours.CURVE_BETA
 
 
 # =============================================================================== storage
@@ -141,24 +139,8 @@ def contour_list(contours: dict) -> list:
     return [core.Contour(spec["nodes"]) for spec in contours.values()]
 
 
-def validate_stored(mesh: core.SimplexMesh, contours: dict) -> None:
-    """Check every stored contour against the mesh and the ones before it.
-
-    Raises
-    ------
-    core.ContourError
-        Naming the contour.
-    """
-    seen = []
-    for name, spec in contours.items():
-        try:
-            seen.append(core.validate_contour(mesh, spec["nodes"], seen))
-        except core.ContourError as exc:
-            raise core.ContourError(f"contour {name!r}: {exc}") from None
-        if spec["constraint"] not in CONSTRAINTS:
-            raise core.ContourError(
-                f"contour {name!r}: unknown constraint {spec['constraint']!r}; expected one of {', '.join(CONSTRAINTS)}"
-            )
+# the stored contours' checks and their solver hooks are pure: they live in the core
+validate_stored = core_contours.validate_specs
 
 
 def _is_end(mesh: core.SimplexMesh, nodes) -> bool:
@@ -167,67 +149,7 @@ def _is_end(mesh: core.SimplexMesh, nodes) -> bool:
 
 
 # =============================================================================== solver
-def install_contour_constraints(mesh: core.SimplexMesh, solver: core.Solver, contours: dict,
-                                params: core.ContourParams | None = None) -> list:
-    """Make a solver honour contours (bpy-free; the examples call it directly).
-
-    Every contour's nodes follow the contour's own force
-    (:func:`core.contour_extra_force`, ``solver.external_only``), pulled
-    towards their control curve if they have one (``spec["curve"]``).
-    ``curvature``: the surface nodes next to the contour hold the stored mean
-    curvature (``Solver.set_curvature_target``: ``sin phi* = r H*`` every step). ``tangent``: the off-contour
-    neighbour of every contour node is driven to its
-    :func:`core.tangent_constraint` target (signed angle), recomputed from
-    the current positions at every step; those neighbours follow that pull
-    only (``external_only``), so the angle is what the constraint asks.
-
-    Returns
-    -------
-    list of str
-        The names of the contours installed.
-
-    Raises
-    ------
-    core.ContourError, core.ParameterError
-        A stored contour that is no longer valid, a bad angle.
-    """
-    validate_stored(mesh, contours)
-    n = mesh.n_nodes
-    prm = params if params is not None else core.ContourParams()
-    names = []
-    for name, spec in contours.items():
-        c = core.Contour(spec["nodes"])
-        targets = None
-        if spec.get("curve") is not None and len(spec["curve"]):
-            curve = np.asarray(spec["curve"], dtype=np.float64).reshape(-1, 3)
-            targets = core.curve_targets(solver.points, c, curve)
-        solver.external_only[c.nodes] = True
-        solver.extra_forces.append(
-            core.contour_extra_force(c, n, prm, targets=targets, beta=CURVE_BETA if targets is not None else 0.0)
-        )
-        kind, angle = spec["constraint"], float(spec["angle"])
-        if kind == "curvature" and "curvature" in spec:
-            nodes, hs = core.ring_curvature_target(mesh, c, H=float(spec["curvature"]))
-            solver.set_curvature_target(nodes, hs)
-        elif kind == "curvature":  # stored by an earlier version: a fixed simplex angle
-            nodes, phi = core.curvature_constraint(mesh, c, phi=angle)
-            solver.set_phi_target("user", nodes, phi)
-        elif kind == "tangent":
-            tc = core.tangent_constraint(mesh, c, angle, points=solver.points, signed=True)  # checks the angle
-            solver.external_only[tc.surface_nodes] = True
-            solver.extra_forces.append(_tangent_force(mesh, c, angle, n))
-        names.append(name)
-    return names
-
-
-def _tangent_force(mesh, contour, angle, n):
-    def force(points, prev_points, normals):
-        tc = core.tangent_constraint(mesh, contour, angle, points=points, signed=True)
-        out = np.zeros((n, 3))
-        out[tc.surface_nodes] = TANGENT_BETA * (tc.targets - points[tc.surface_nodes])
-        return out
-
-    return force
+install_contour_constraints = core_contours.install_contours
 
 
 def contour_solver_hooks(obj, mesh: core.SimplexMesh, solver: core.Solver) -> list:

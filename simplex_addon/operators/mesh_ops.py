@@ -152,6 +152,9 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
                 )
                 progress.step(2)
                 floats, ints = node_attributes(simplex, info, curvature=self.store_curvature)
+                # every end is driven by its ring (contour force, curvature held): without it a solve
+                # lets an open mesh collapse
+                ends = core.end_contour_specs(simplex)
                 pts, offsets, face_vertices, _ = core.to_polygons(simplex, copy=False)  # read-only below
                 edges, corner_edges = core.to_polygon_edges(simplex)
                 progress.step(3)
@@ -163,6 +166,13 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
             bridge.write_point_attributes(mesh, floats, ints)
             counts = bridge.mark_simplex(mesh, simplex)
             new = bridge.link_object_like(context, obj, obj.name + "_simplex", mesh)
+            if ends:
+                from .contour_ops import save_contours
+
+                save_contours(new, ends)
+                messages.append(f"{len(ends)} end{'s' if len(ends) > 1 else ''} stored as contours "
+                                f"({', '.join('contour.' + k for k in list(ends)[:3])}{', ...' if len(ends) > 3 else ''})"
+                                " with their curvature held")
             progress.step(4)
         for m in messages:
             self.report({"INFO"}, m)

@@ -527,3 +527,24 @@ def test_solve_after_a_bake_warns_that_shape_keys_show(capfd):
     co = np.empty(3 * len(obj.data.vertices), dtype=np.float32)
     obj.data.shape_keys.reference_key.data.foreach_get("co", co)
     np.testing.assert_array_equal(co.reshape(-1, 3), positions(obj))
+
+
+def test_a_converted_open_mesh_keeps_its_ends_as_contours_and_its_area_in_a_default_solve():
+    v, t = icosphere(3)
+    keep = v[t].mean(axis=1)[:, 2] > 0.0
+    used = np.unique(t[keep])
+    remap = np.full(len(v), -1)
+    remap[used] = np.arange(len(used))
+    add_mesh_object("Cap", v[used], remap[t[keep]])
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    obj = bpy.data.objects["Cap_simplex"]
+    assert "contour.end.0" in obj.vertex_groups
+    from simplex_addon.operators.contour_ops import load_contours
+
+    stored = load_contours(obj)
+    assert list(stored) == ["end.0"] and stored["end.0"]["end"] and stored["end.0"]["constraint"] == "curvature"
+    mesh = bridge.read_simplex_mesh(obj)
+    a0 = core.mesh_area(mesh)
+    obj.simplex_solver.steps = 1000
+    assert bpy.ops.object.simplex_solve() == {"FINISHED"}
+    assert core.mesh_area(mesh, positions(obj)) == pytest.approx(a0, rel=0.01)

@@ -179,3 +179,46 @@ def test_the_morph_path_starts_and_ends_exactly():
     memory = ShapeMemory(m.neighbors, m.points)
     pt = np.ascontiguousarray(path.shape(1.0).T)
     np.testing.assert_allclose(memory.goals(pt), pt, atol=1e-10)
+
+
+def hemisphere():
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    keep = ico.vertices[ico.faces].mean(axis=1)[:, 2] > 0.0
+    sub = trimesh.Trimesh(ico.vertices, ico.faces[keep], process=False)
+    sub.remove_unreferenced_vertices()
+    return from_triangles(sub.vertices, sub.faces)
+
+
+def solve_open(m, with_ends: bool, steps=1000):
+    from simplex_addon.core import end_contour_specs, install_contours, mesh_area
+
+    sol = Solver(m, SolverParams())
+    if with_ends:
+        specs = end_contour_specs(m)
+        assert list(specs) == [f"end.{k}" for k in range(m.n_ends)]
+        assert install_contours(m, sol, specs) == list(specs)
+    sol.step(steps)
+    return mesh_area(m, sol.points) / mesh_area(m)
+
+
+def test_ends_driven_by_their_contours_keep_an_open_mesh():
+    m = hemisphere()
+    assert m.n_ends == 1
+    assert solve_open(m, False) < 0.5  # nothing holds the rim: it collapses
+    assert solve_open(m, True) == pytest.approx(1.0, abs=0.01)
+
+
+@pytest.mark.parametrize("rel, within", [("open/halftunnel.off", 0.01), ("open/face.obj", 0.06),
+                                         ("open/tum_rabbit.ply", 0.06)])
+def test_real_open_meshes_no_longer_collapse(rel, within):
+    """With its ends driven, a real scan loses only what curvature continuity smooths away.
+
+    The face and the rabbit lose about 4.5 % of their area in 1,000 default steps with their
+    rims held, as much as with the rims nailed: that is the smoothing of their detail, not the
+    ends (without the contours: 67 % and 16 % lost).
+    """
+    m = converted(rel)
+    assert m.n_ends >= 1
+    kept = solve_open(m, True)
+    assert abs(kept - 1.0) < within
+    assert solve_open(m, False, steps=300) < kept  # the rims were what held them
