@@ -60,7 +60,7 @@ def test_fit_errors_are_one_line(tmp_path, capsys):
     assert main(["fit", str(tmp_path / "x.obj")]) == 2
     assert "exactly one data source" in capsys.readouterr().err
     assert main(["fit", str(tmp_path / "x.obj"), "--scans", str(tmp_path / "none.conf")]) == 2
-    assert "cannot read" in capsys.readouterr().err
+    assert "--scans: file not found" in capsys.readouterr().err
 
 
 def test_morph_blend_replays_the_morph(tmp_path, capsys):
