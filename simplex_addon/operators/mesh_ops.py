@@ -9,6 +9,7 @@ active object, not a mesh, edit mode) are ``poll()`` failures with a message.
 from __future__ import annotations
 
 import bpy
+import numpy as np
 from bpy.props import BoolProperty, EnumProperty
 
 from .. import core
@@ -176,6 +177,12 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
             progress.step(4)
         for m in messages:
             self.report({"INFO"}, m)
+        if info.n_unreferenced:  # loose vertices and edges have no triangle: say they were left out
+            used = np.zeros(len(points), dtype=bool)
+            used[np.asarray(triangles).ravel()] = True
+            first = int(np.flatnonzero(~used)[0]) if (~used).any() else -1
+            self.report({"WARNING"}, f"{info.n_unreferenced} vertices of {obj.name!r} are in no face (loose vertices "
+                                     f"or edges; first: vertex {first}) and were left out")
         self.report({"INFO"}, f"{new.name}: {counts_text(counts)}")
         return {"FINISHED"}
 

@@ -363,3 +363,15 @@ def test_panel_repair_makes_refused_real_meshes_convertible(rel, capfd):
     m = bridge.read_simplex_mesh(bpy.data.objects["Real_simplex"]).validate()
     assert m.n_nodes >= len(t) - 50
     assert_same(before, snapshot(src))
+
+
+def test_loose_vertices_and_edges_beside_faces_are_reported(ico, capfd):
+    v, t = ico
+    add_mesh_object("Loose", np.vstack([v, [[5.0, 5.0, 5.0], [6.0, 5.0, 5.0]]]), t)
+    src = bpy.data.objects["Loose"]
+    src.data.edges.add(1)
+    src.data.edges[-1].vertices = (len(v), len(v) + 1)  # a loose edge between the two extra vertices
+    capfd.readouterr()
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "2 vertices of 'Loose' are in no face (loose vertices or edges; first: vertex 12) and were left out" in out
