@@ -374,8 +374,13 @@ def cached_counts(obj_or_mesh):
     group = mesh.get(PROP_COUNTS)
     if group is None:
         return None, False
-    counts = group.to_dict() if hasattr(group, "to_dict") else dict(group)
-    sig = tuple(int(x) for x in counts.get("signature", ()))
+    try:  # stored data that does not validate counts as no cache (the panel offers Refresh)
+        counts = group.to_dict() if hasattr(group, "to_dict") else dict(group)
+        sig = tuple(int(x) for x in counts.get("signature", ()))
+        if not all(isinstance(counts.get(k), int) for k in ("nodes", "faces", "ends", "genus", "components")):
+            return None, False
+    except (TypeError, ValueError):
+        return None, False
     return counts, sig == mesh_signature(mesh)
 
 
@@ -578,7 +583,10 @@ def read_rest_shape(obj_or_mesh):
             f"{', '.join(missing)}): capture one first (Capture Rest Shape)"
         )
     stored = mesh.get(PROP_REST)
-    sig = tuple(int(x) for x in stored.get("signature", ())) if stored is not None else ()
+    try:
+        sig = tuple(int(x) for x in stored.get("signature", ())) if stored is not None else ()
+    except (AttributeError, TypeError, ValueError):  # damaged: treated as captured on an unknown mesh
+        sig = ()
     now = mesh_signature(mesh)
     if sig != now:
         was = f"{sig[0]} vertices, {sig[1]} edges, {sig[2]} faces" if len(sig) == 4 else "an unknown mesh"

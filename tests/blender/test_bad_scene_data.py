@@ -178,3 +178,18 @@ def test_a_bake_of_a_billion_recorded_steps_is_refused_with_the_figure():
                                            r"this machine can spare"):
         bpy.ops.object.simplex_bake(steps=10**9, every=1)
     assert obj.data.shape_keys is None  # nothing was started
+
+
+def test_damaged_counts_cache_and_rest_signature_are_handled():
+    from simplex_addon.operators.panel import counts_label
+
+    obj = simplex_object()
+    obj.data[bridge.PROP_COUNTS] = "garbage"
+    assert bridge.cached_counts(obj) == (None, False) and counts_label(obj) == ""
+    obj.data[bridge.PROP_COUNTS] = {"nodes": 3}
+    assert bridge.cached_counts(obj) == (None, False)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.object.simplex_capture_rest() == {"FINISHED"}
+    obj.data[bridge.PROP_REST] = 5
+    with pytest.raises(Exception, match="was captured on an unknown mesh"):
+        bridge.read_rest_shape(obj)
