@@ -181,3 +181,17 @@ def test_cli_repair_converts_what_it_refused_and_reports_every_change(rel, tmp_p
     info = json.loads(cap.out)
     assert info["repair"].startswith("repair: ") and "(first: " in info["repair"]
     assert (tmp_path / "b.obj").exists()
+
+
+def test_any_triangle_soup_converts_after_repair():
+    # random soups: non-manifold edges and vertices, flips, duplicates, coincident vertices, one-sided bands
+    rng = np.random.default_rng(0)
+    for trial in range(100):
+        m = int(rng.integers(3, 30))
+        v = rng.normal(size=(m, 3))
+        if trial % 3 == 0:
+            v = np.round(v, 1)  # coincident and nearly coincident vertices
+        t = np.array([rng.choice(m, 3, replace=False) for _ in range(int(rng.integers(1, 60)))])
+        v2, t2, rep = repair_triangles(v, t)
+        if len(t2):
+            _assert_manifold_and_converts(v2, t2, rep, len(t))
