@@ -38,7 +38,7 @@ from .geometry import FanMeasure
 from .shape_memory import MorphPath, ShapeMemory
 from .solver import RestShape
 
-__all__ = ["HOLDS", "MorphResult", "morph", "shape_distance"]
+__all__ = ["HOLDS", "Morph", "MorphResult", "morph", "shape_distance"]
 
 #: What :func:`morph` holds: A's enclosed volume, A's area, the target's size (A's size
 #: growing into B's along the way), or nothing (the stars' own size).
@@ -184,6 +184,174 @@ def _pick_states(states, times, size: _Size, record_every: int, blend_tol: float
     return np.asarray(keep, dtype=np.int64), worst
 
 
+class Morph:
+    """A morph of one mesh into another's shape, one step at a time (for a live viewport).
+
+    The stateful form of :func:`morph` (which runs it to the end): build it,
+    call :meth:`step` until :attr:`done`, then :meth:`result`. The parameters,
+    checks and errors are :func:`morph`'s.
+
+    Attributes
+    ----------
+    k : int
+        Steps taken.
+    steps : int
+        Steps of the whole path.
+    state : (n, 3) float64
+        The current shape (read only).
+    distance : float
+        Its shape distance to the target.
+    """
+
+    def __init__(self, mesh, target, *, steps: int = 200, record_every: int = 10, hold: str = "volume",
+                 tol: float = 1e-8, blend_tol: float = BLEND_TOL):
+        n, target_points = _check_morph(mesh, target, steps, record_every, hold, tol, blend_tol)
+        self.mesh = mesh
+        self.steps = int(steps)
+        self.record_every = int(record_every)
+        self.tol = float(tol)
+        self.blend_tol = float(blend_tol)
+        self.target_points = target_points
+        start = np.asarray(mesh.points, dtype=np.float64)
+        self._size = _Size(mesh, hold, start, target_points)
+        self._states = [start.copy()]
+        self._times = [0.0]
+        self._dist = [shape_distance(start, target_points)]
+        self._size_err = 0.0
+        self._notes = []
+        self.k = 0
+        self._path = None
+        self._finished = self._dist[0] <= tol and (hold != "target" or self._size.error(start, 1.0) <= 1e-12)
+
+    @property
+    def done(self) -> bool:
+        """The path is at its end (or there was nothing to do)."""
+        return self._finished
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._states[-1]
+
+    @property
+    def distance(self) -> float:
+        return self._dist[-1]
+
+    def step(self, k: int = 1) -> np.ndarray:
+        """Advance ``k`` steps (no further than the end); returns the current shape."""
+        for _ in range(int(k)):
+            if self._finished:
+                break
+            if self._path is None:
+                self._path = MorphPath(self.mesh.neighbors, self._states[0], self.target_points)
+            self.k += 1
+            t = _smoothstep(self.k / self.steps)
+            x = self._size.apply(self._path.shape(t), t, self.k)
+            self._size_err = max(self._size_err, self._size.error(x, t))
+            self._states.append(x)
+            self._times.append(t)
+            self._dist.append(shape_distance(x, self.target_points))
+            if self.k == self.steps:
+                self._polish()
+                self._finished = True
+        return self.state
+
+    def _polish(self):
+        distance = self._dist[-1]
+        if distance <= self.tol:
+            return
+        # degenerate stars (a collapsed neighbour triangle in A or B) make the path miss B: shape
+        # memory of B from where it ended, the best state kept
+        memory = ShapeMemory(self.mesh.neighbors, self.target_points)
+        x = self._states[-1]
+        best = (distance, x)
+        for _ in range(POLISH_ITERATIONS):
+            xt = np.ascontiguousarray(x.T)
+            x = self._size.apply(np.ascontiguousarray(memory.implicit_step(xt, xt, 1e3).T), 1.0, self.k)
+            d = shape_distance(x, self.target_points)
+            if d < best[0]:
+                best = (d, x)
+            if d <= self.tol:
+                break
+        if best[0] < distance:
+            self._states[-1] = best[1]
+            self._dist[-1] = best[0]
+            self._size_err = max(self._size_err, self._size.error(best[1], 1.0))
+        if self._dist[-1] > self.tol:
+            self._notes.append(f"did not land on the target: shape distance {self._dist[-1]:.3g} (asked "
+                               f"{self.tol:.3g}); the target has degenerate nodes (collinear neighbours)")
+
+    def result(self) -> MorphResult:
+        """The states so far (recorded as :func:`morph` records them) and the figures."""
+        notes = list(self._notes)
+        if not self._finished:
+            notes.insert(0, f"stopped at step {self.k} of {self.steps}: the shape is part of the way there")
+        picked, blend_err = _pick_states(self._states, self._times, self._size, self.record_every, self.blend_tol)
+        distance = self._dist[-1]
+        return MorphResult(
+            states=np.stack([self._states[i] for i in picked]),
+            steps=self.k,
+            converged=bool(distance <= self.tol),
+            distance=float(distance),
+            size_error=float(self._size_err),
+            blend_error=float(blend_err),
+            recorded=picked,
+            distances=np.asarray(self._dist),
+            warnings=tuple(notes),
+        )
+
+
+def _check_morph(mesh, target, steps, record_every, hold, tol, blend_tol):
+    """Validate :func:`morph`'s arguments; returns ``(n, target_points)``."""
+    if hold not in HOLDS:
+        raise ParameterError(f"hold must be one of {', '.join(HOLDS)}; got {hold!r}")
+    for name, v in (("steps", steps), ("record_every", record_every)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ParameterError(f"{name} must be a whole number of at least 1; got {v!r}")
+    if not (isinstance(tol, (int, float)) and tol > 0) or not (blend_tol > 0):
+        raise ParameterError(f"tol and blend_tol must be positive; got {tol!r} and {blend_tol!r}")
+    n = mesh.n_nodes
+    need = (int(steps) + 1) * n * 24
+    if need > MAX_STATE_BYTES:
+        raise ParameterError(
+            f"{steps} steps of {n} nodes would hold {need / 2**30:.1f} GiB of states "
+            f"(at most {MAX_STATE_BYTES / 2**30:.0f} GiB): use fewer steps"
+        )
+    if isinstance(target, RestShape):
+        if target.phi.shape != (n,):
+            raise ParameterError(f"the target shape has {len(target.phi)} nodes; the mesh has {n}")
+        if target.points is None:
+            raise ParameterError("the target rest shape has no points: capture it from a shape "
+                                 "(capture_rest_shape) so the morph can realise it")
+        target_points = target.points
+    elif hasattr(target, "neighbors"):
+        if target.n_nodes != n:
+            raise TopologyError(
+                f"different structures: the mesh has {n} nodes, the target {target.n_nodes}; "
+                "replay the target's transformation on the mesh first"
+            )
+        # the same rotation system: each node's neighbours in the same cyclic order
+        differ = np.flatnonzero((_cyclic_canonical(target.neighbors) != _cyclic_canonical(mesh.neighbors)).any(axis=1))
+        if len(differ):
+            i = int(differ[0])
+            raise TopologyError(
+                f"different structures: {len(differ)} nodes have other neighbours in the target "
+                f"(first: node {i}, {mesh.neighbors[i].tolist()} here, "
+                f"{np.asarray(target.neighbors)[i].tolist()} there); "
+                "replay the target's transformation on the mesh first"
+            )
+        target_points = np.asarray(target.points, dtype=np.float64)
+    else:
+        target_points = np.asarray(target, dtype=np.float64)
+        if target_points.shape != (n, 3):
+            raise ParameterError(f"target points have shape {target_points.shape}; expected ({n}, 3)")
+    if not np.isfinite(target_points).all():
+        bad = np.flatnonzero(~np.isfinite(target_points).all(axis=1))
+        raise ParameterError(f"the target has {len(bad)} non-finite node positions (first: node {int(bad[0])})")
+    if not np.ptp(target_points, axis=0).max() > 0:
+        raise ParameterError("the target has zero size: every node is at one point")
+    return n, target_points
+
+
 def morph(
     mesh,
     target,
@@ -239,112 +407,12 @@ def morph(
         a start of zero size, more states than memory allows, or a morph that
         turned the mesh inside out.
     """
-    if hold not in HOLDS:
-        raise ParameterError(f"hold must be one of {', '.join(HOLDS)}; got {hold!r}")
-    for name, v in (("steps", steps), ("record_every", record_every)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ParameterError(f"{name} must be a whole number of at least 1; got {v!r}")
-    if not (isinstance(tol, (int, float)) and tol > 0) or not (blend_tol > 0):
-        raise ParameterError(f"tol and blend_tol must be positive; got {tol!r} and {blend_tol!r}")
     if params is not None:
         warnings.warn("morph(params=...) is ignored: the morph's path needs no weights or damping",
                       DeprecationWarning, stacklevel=2)
-    n = mesh.n_nodes
-    need = (int(steps) + 1) * n * 24
-    if need > MAX_STATE_BYTES:
-        raise ParameterError(
-            f"{steps} steps of {n} nodes would hold {need / 2**30:.1f} GiB of states "
-            f"(at most {MAX_STATE_BYTES / 2**30:.0f} GiB): use fewer steps"
-        )
-    if isinstance(target, RestShape):
-        if target.phi.shape != (n,):
-            raise ParameterError(f"the target shape has {len(target.phi)} nodes; the mesh has {n}")
-        if target.points is None:
-            raise ParameterError("the target rest shape has no points: capture it from a shape "
-                                 "(capture_rest_shape) so the morph can realise it")
-        target_points = target.points
-    elif hasattr(target, "neighbors"):
-        if target.n_nodes != n:
-            raise TopologyError(
-                f"different structures: the mesh has {n} nodes, the target {target.n_nodes}; "
-                "replay the target's transformation on the mesh first"
-            )
-        # the same rotation system: each node's neighbours in the same cyclic order
-        differ = np.flatnonzero((_cyclic_canonical(target.neighbors) != _cyclic_canonical(mesh.neighbors)).any(axis=1))
-        if len(differ):
-            i = int(differ[0])
-            raise TopologyError(
-                f"different structures: {len(differ)} nodes have other neighbours in the target "
-                f"(first: node {i}, {mesh.neighbors[i].tolist()} here, "
-                f"{np.asarray(target.neighbors)[i].tolist()} there); "
-                "replay the target's transformation on the mesh first"
-            )
-        target_points = np.asarray(target.points, dtype=np.float64)
-    else:
-        target_points = np.asarray(target, dtype=np.float64)
-        if target_points.shape != (n, 3):
-            raise ParameterError(f"target points have shape {target_points.shape}; expected ({n}, 3)")
-    if not np.isfinite(target_points).all():
-        bad = np.flatnonzero(~np.isfinite(target_points).all(axis=1))
-        raise ParameterError(f"the target has {len(bad)} non-finite node positions (first: node {int(bad[0])})")
-    if not np.ptp(target_points, axis=0).max() > 0:
-        raise ParameterError("the target has zero size: every node is at one point")
-    start = np.asarray(mesh.points, dtype=np.float64)
-    size = _Size(mesh, hold, start, target_points)
-    states = [start.copy()]
-    times = [0.0]
-    dist = [shape_distance(start, target_points)]
-    if dist[0] <= tol and (hold != "target" or size.error(start, 1.0) <= 1e-12):
-        # already the target's shape (and size): nothing to do
-        return MorphResult(states=np.stack(states), steps=0, converged=True, distance=dist[0],
-                           recorded=np.zeros(1, dtype=np.int64), distances=np.asarray(dist))
-    path = MorphPath(mesh.neighbors, start, target_points)
-    size_err = 0.0
-    notes = []
-    k = 0
-    for k in range(1, int(steps) + 1):
-        t = _smoothstep(k / int(steps))
-        x = size.apply(path.shape(t), t, k)
-        size_err = max(size_err, size.error(x, t))
-        states.append(x)
-        times.append(t)
-        dist.append(shape_distance(x, target_points))
-        if callback is not None and callback(k, x):
-            if k < int(steps):
-                notes.append(f"stopped at step {k} of {steps}: the shape is part of the way there")
+    m = Morph(mesh, target, steps=steps, record_every=record_every, hold=hold, tol=tol, blend_tol=blend_tol)
+    while not m.done:
+        x = m.step()
+        if callback is not None and callback(m.k, x):
             break
-    distance = dist[-1]
-    if k == int(steps) and distance > tol:
-        # degenerate stars (a collapsed neighbour triangle in A or B) make the path miss B: shape
-        # memory of B from where it ended, the best state kept
-        memory = ShapeMemory(mesh.neighbors, target_points)
-        x = states[-1]
-        best = (distance, x)
-        for _ in range(POLISH_ITERATIONS):
-            xt = np.ascontiguousarray(x.T)
-            x = size.apply(np.ascontiguousarray(memory.implicit_step(xt, xt, 1e3).T), 1.0, k)
-            d = shape_distance(x, target_points)
-            if d < best[0]:
-                best = (d, x)
-            if d <= tol:
-                break
-        if best[0] < distance:
-            states[-1] = best[1]
-            distance = best[0]
-            dist[-1] = distance
-            size_err = max(size_err, size.error(best[1], 1.0))
-        if distance > tol:
-            notes.append(f"did not land on the target: shape distance {distance:.3g} (asked {tol:.3g}); "
-                         "the target has degenerate nodes (collinear neighbours)")
-    picked, blend_err = _pick_states(states, times, size, int(record_every), float(blend_tol))
-    return MorphResult(
-        states=np.stack([states[i] for i in picked]),
-        steps=k,
-        converged=bool(distance <= tol),
-        distance=float(distance),
-        size_error=float(size_err),
-        blend_error=float(blend_err),
-        recorded=picked,
-        distances=np.asarray(dist),
-        warnings=tuple(notes),
-    )
+    return m.result()

@@ -15,6 +15,7 @@ from .. import core
 from . import bridge
 from .bake import bake_shape_keys
 from .mesh_ops import poll_mesh_object
+from .solve_ops import TIMER_STEP, _set_status
 from .solve_settings import SOLVER_ATTR
 
 MORPH_PREFIX = "simplex_morph"
@@ -27,13 +28,28 @@ def target_points_in(obj, target, target_mesh) -> np.ndarray:
     return p @ to_local[:3, :3].T + to_local[:3, 3]
 
 
-class OBJECT_OT_simplex_morph(bpy.types.Operator):
-    """Morph the active simplex mesh into the Morph Target's shape and bake it as shape keys"""
+HOLD_ITEMS = [
+    ("OBJECT", "Object's Setting", "The Hold of the object's Morph settings"),
+    ("volume", "Volume", "Keep this object's enclosed volume while its shape changes"),
+    ("area", "Area", "Keep this object's surface area while its shape changes"),
+    ("target", "Target's Size", "Grow (or shrink) from this object's volume into the target's"),
+    ("none", "Nothing", "Let the size follow the shape (no correction)"),
+]
+#: Path steps per timer tick of the interactive morph.
+STEPS_PER_TICK = 2
 
-    bl_idname = "object.simplex_morph"
-    bl_label = "Morph to Target"
+
+class _MorphOperator:
+    """The morph operator's code: ``execute`` (synchronous), ``invoke`` and ``modal`` (live)."""
+
     bl_options = {"REGISTER", "UNDO"}
 
+    steps: bpy.props.IntProperty(
+        name="Steps", default=0, min=0, soft_max=2000,
+        description="Steps from this shape to the target's (0: the object's Morph Steps)",
+    )
+    hold: bpy.props.EnumProperty(name="Hold", items=HOLD_ITEMS, default="OBJECT",
+                                 description="What stays constant along the morph")
     frame_start: bpy.props.IntProperty(name="Frame Start", default=1, description="Frame of the start shape")
     frame_step: bpy.props.IntProperty(name="Frame Step", default=1, min=1, description="Frames between states")
 
@@ -41,40 +57,42 @@ class OBJECT_OT_simplex_morph(bpy.types.Operator):
     def poll(cls, context):
         return poll_mesh_object(cls, context)
 
-    def execute(self, context):
+    # ------------------------------------------------------------------ shared
+    def _begin(self, context):
+        """The core Morph for the active object, or None (reported)."""
         obj = context.active_object
         s = getattr(obj, SOLVER_ATTR)
         target = s.morph_target
         if target is None:
             self.report({"ERROR"}, f"Cannot morph {obj.name!r}: choose a Morph Target in the Deform panel")
-            return {"CANCELLED"}
-        wm = context.window_manager
-        n_rec = -(-s.morph_steps // s.morph_every)
-        wm.progress_begin(0, n_rec)
+            return None
         try:
             mesh = bridge.read_simplex_mesh(obj)
             goal = bridge.read_simplex_mesh(target)
             # the target's shape seen from this object's space (the core checks the structures)
             goal = core.SimplexMesh(target_points_in(obj, target, goal), goal.neighbors,
                                     goal.corner_faces, goal.face_is_end)
-            res = core.morph(
-                mesh, goal, steps=s.morph_steps, record_every=s.morph_every, hold=s.morph_hold,
-                callback=lambda k, state: wm.progress_update(k // s.morph_every) and False,
-            )
+            hold = s.morph_hold if self.hold == "OBJECT" else self.hold
+            steps = self.steps if self.steps > 0 else s.morph_steps
+            m = core.Morph(mesh, goal, steps=steps, record_every=s.morph_every, hold=hold)
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot morph {obj.name!r} into {target.name!r}: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
+            return None
+        self._obj, self._target_name, self._hold = obj, target.name, hold
+        return m
+
+    def _bake(self, context, m):
+        obj = self._obj
+        res = m.result()
         names = bake_shape_keys(obj, res.states, frame_start=self.frame_start, frame_step=self.frame_step,
                                 prefix=MORPH_PREFIX)
         scene = context.scene
         scene.frame_start = self.frame_start
         scene.frame_end = self.frame_start + self.frame_step * (len(names) - 1)
         held = {"volume": "volume held", "area": "area held", "target": "grown to the target's size",
-                "none": "size free"}[s.morph_hold]
+                "none": "size free"}[self._hold]
         state = "landed" if res.converged else "not landed"
-        msg = (f"{obj.name}: morphed into {target.name}'s shape in {res.steps} steps ({state}, shape distance "
+        msg = (f"{obj.name}: morphed into {self._target_name}'s shape in {res.steps} steps ({state}, shape distance "
                f"{res.distance:.2e}, {held}, size error {res.size_error:.1e}); {len(names)} states baked to frames "
                f"{scene.frame_start}-{scene.frame_end}")
         if res.warnings:
@@ -82,6 +100,102 @@ class OBJECT_OT_simplex_morph(bpy.types.Operator):
         else:
             self.report({"INFO"}, msg)
         return {"FINISHED"}
+
+    # ------------------------------------------------------------------ synchronous
+    def execute(self, context):
+        m = self._begin(context)
+        if m is None:
+            return {"CANCELLED"}
+        wm = context.window_manager
+        wm.progress_begin(0, m.steps)
+        try:
+            while not m.done:
+                m.step()
+                wm.progress_update(m.k)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot morph {self._obj.name!r} into {self._target_name!r}: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        return self._bake(context, m)
+
+    # ------------------------------------------------------------------ interactive
+    def invoke(self, context, event):
+        if bpy.app.background:
+            return self.execute(context)  # no events, no timers: run synchronously
+        if not self.prepare_modal(context):
+            return {"CANCELLED"}
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_STEP, window=context.window)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def prepare_modal(self, context) -> bool:
+        """The modal state without the window manager's timer and handler (tests drive ``modal`` with it)."""
+        m = self._begin(context)
+        if m is None:
+            return False
+        self._morph = m
+        self._original = bridge.read_positions32(self._obj)
+        self._buffer = np.empty_like(self._original)
+        self._timer = None
+        _set_status(context, self._status())
+        return True
+
+    def _status(self):
+        m = self._morph
+        return (f"Simplex morph: step {m.k}/{m.steps}, shape distance {m.distance:.2e}"
+                "   Enter/LMB: keep and bake   Esc/RMB: cancel")
+
+    def modal(self, context, event):
+        m = self._morph
+        if event.type == "TIMER":
+            try:
+                obj_mode = self._obj.mode
+            except ReferenceError:
+                self.report({"WARNING"}, "Simplex morph stopped: the object was deleted")
+                return self._end(context, keep=False, restore=False)
+            if obj_mode != "OBJECT":
+                self.report({"WARNING"}, f"Simplex morph stopped: {self._obj.name!r} left Object Mode")
+                return self._end(context, keep=False)
+            try:
+                m.step(STEPS_PER_TICK)
+            except core.SimplexError as exc:
+                self.report({"ERROR"}, f"Cannot morph {self._obj.name!r}: {exc}")
+                return self._end(context, keep=False)
+            np.copyto(self._buffer, m.state, casting="same_kind")
+            bridge.write_positions(self._obj, self._buffer)  # live: the Basis shows the shape
+            _set_status(context, self._status())
+            if m.done:
+                return self._end(context, keep=True)
+            return {"RUNNING_MODAL"}
+        if event.value == "PRESS" and event.type in {"ESC", "RIGHTMOUSE"}:
+            return self._end(context, keep=False)
+        if event.value == "PRESS" and event.type in {"RET", "NUMPAD_ENTER", "LEFTMOUSE"}:
+            return self._end(context, keep=True)
+        return {"PASS_THROUGH"}
+
+    def _end(self, context, keep: bool, restore: bool = True):
+        timer = getattr(self, "_timer", None)
+        if timer is not None:
+            context.window_manager.event_timer_remove(timer)
+            self._timer = None
+        _set_status(context, None)
+        if not restore:
+            return {"CANCELLED"}
+        # the Basis goes back to the start shape either way: a kept morph lives in its shape keys
+        bridge.write_positions(self._obj, self._original)
+        if not keep:
+            self.report({"INFO"}, f"{self._obj.name}: morph cancelled, original positions restored")
+            return {"CANCELLED"}
+        return self._bake(context, self._morph)
+
+
+class OBJECT_OT_simplex_morph(_MorphOperator, bpy.types.Operator):
+    """Morph the active simplex mesh into the Morph Target's shape and bake it as shape keys (interactive: Enter keeps and bakes, Esc cancels)"""
+
+    bl_idname = "object.simplex_morph"
+    bl_label = "Morph to Target"
 
 
 classes = (OBJECT_OT_simplex_morph,)

@@ -10,6 +10,7 @@ from blender_helpers import add_mesh_object, assert_same, icosphere, scene_state
 from simplex_addon import core
 from simplex_addon.operators import bridge
 from simplex_addon.operators.bake import BAKE_PREFIX, bake_shape_keys, baked_key_names
+from simplex_addon.operators import morph_ops
 from simplex_addon.operators.morph_ops import MORPH_PREFIX
 
 
@@ -150,3 +151,52 @@ def test_sphere_into_torus_replay_the_handle_then_morph():
     scene = bpy.context.scene
     scene.frame_set(scene.frame_end)
     assert core.shape_distance(evaluated_points(ball), world_points(torus)) < 1e-5
+
+
+class Event:
+    """Stand-in for bpy.types.Event: only what modal() reads."""
+
+    def __init__(self, type, value="NOTHING"):
+        self.type, self.value = type, value
+
+
+class DrivenMorph(morph_ops._MorphOperator):
+    """The morph operator's own invoke/modal code on a plain object (reports collected)."""
+
+    def __init__(self, steps=0, hold="OBJECT"):
+        self.steps, self.hold, self.frame_start, self.frame_step = steps, hold, 1, 1
+        self.reports = []
+
+    def report(self, kind, text):
+        self.reports.append((set(kind), text))
+
+
+def test_the_live_morph_updates_the_mesh_escape_restores_and_enter_bakes(sphere_and_egg):
+    a, b = sphere_and_egg
+    a.simplex_solver.morph_target = b
+    original = bridge.read_positions32(a).copy()
+    op = DrivenMorph(steps=20, hold="area")
+    assert op.prepare_modal(bpy.context)
+    assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    assert op._morph.k == morph_ops.STEPS_PER_TICK
+    live = bridge.read_positions32(a)
+    assert np.abs(live - original).max() > 1e-4  # the viewport shows the shape on its way
+    assert op.modal(bpy.context, Event("MOUSEMOVE")) == {"PASS_THROUGH"}
+    assert op.modal(bpy.context, Event("ESC", "PRESS")) == {"CANCELLED"}
+    np.testing.assert_array_equal(bridge.read_positions32(a), original)  # nothing changed
+    assert not baked_key_names(a, MORPH_PREFIX)
+    # Enter part of the way: the Basis is the start again and the states so far are baked
+    op = DrivenMorph(steps=20)
+    op.prepare_modal(bpy.context)
+    for _ in range(3):
+        op.modal(bpy.context, Event("TIMER"))
+    assert op.modal(bpy.context, Event("RET", "PRESS")) == {"FINISHED"}
+    np.testing.assert_array_equal(bridge.read_positions32(a), original)
+    assert len(baked_key_names(a, MORPH_PREFIX)) >= 2
+    assert any("stopped at step 6 of 20" in text for kinds, text in op.reports if "WARNING" in kinds)
+    # to the end by itself: it lands
+    op = DrivenMorph(steps=6)
+    op.prepare_modal(bpy.context)
+    results = [op.modal(bpy.context, Event("TIMER")) for _ in range(3)]
+    assert results == [{"RUNNING_MODAL"}, {"RUNNING_MODAL"}, {"FINISHED"}]
+    assert any("landed" in text and "not landed" not in text for _, text in op.reports)

@@ -154,3 +154,23 @@ def test_a_round_sphere_becomes_a_torus_through_the_recorded_handle():
     res = morph(a, target, steps=4000, hold="volume", tol=1e-9)
     assert res.converged and res.distance < 1e-8
     assert shape_distance(a.points, target.points) > 0.05  # it started far from the torus
+
+
+def test_the_stepwise_morph_is_the_one_shot_morph():
+    from simplex_addon.core import Morph
+
+    a = sphere(2)
+    target = bumpy(a.points) * [1.0, 0.8, 0.6]
+    whole = morph(a, target, steps=40, record_every=5)
+    m = Morph(a, target, steps=40, record_every=5)
+    while not m.done:
+        m.step(3)  # any number of steps a tick
+    assert m.k == 40 and m.distance < 1e-16
+    part = m.result()
+    np.testing.assert_array_equal(part.states, whole.states)
+    np.testing.assert_array_equal(part.recorded, whole.recorded)
+    # the held volume at every step, not only at recorded ones (nothing rescales between them)
+    v0 = mesh_volume(a)
+    assert whole.size_error < 1e-12
+    assert max(abs(mesh_volume(a, s) / v0 - 1.0) for s in whole.states) < 1e-12
+    assert whole.blend_error < 5e-4  # the frames between two keys too
