@@ -461,6 +461,10 @@ def _binary_lists(p, data, pos, name, count, props, order):
                 fv = block[:, ct.itemsize:].copy().view(it).reshape(-1).astype(np.int64)
                 off = np.arange(0, n0 * count + 1, n0, dtype=np.int64) if n0 else np.zeros(count + 1, dtype=np.int64)
                 return pos + row * count, off, fv
+    min_row = sum(scalar_size.values()) + sum(ct.itemsize for _, ct, _ in lists)
+    if count * max(min_row, 1) > len(data) - pos:  # before allocating: a header can claim anything
+        raise MeshInputError(f"cannot read {p}: the header promises {count:,} rows of element {name!r}; "
+                             f"the file holds at most {(len(data) - pos) // max(min_row, 1):,}")
     sizes = np.zeros(count, dtype=np.int64)
     starts = np.zeros(count, dtype=np.int64)
     view = memoryview(data)

@@ -272,3 +272,38 @@ def test_loose_vertices_beside_faces_are_reported(tmp_path, capfd):
 def test_no_temporary_folder_is_left_beside_outputs(tmp_path, capfd, good):
     assert run_main(capfd, ["-q", "triangulate", good / "ball.obj", tmp_path / "t.stl"])[0] == 0
     assert sorted(os.listdir(tmp_path)) == ["t.stl"]
+
+
+def test_mutated_files_give_a_mesh_or_a_simplex_error_never_another_exception(tmp_path):
+    import random
+
+    from simplex_addon.core import SimplexError
+
+    ico = trimesh.creation.icosphere(subdivisions=1)
+    off, fv = np.arange(0, 3 * len(ico.faces) + 1, 3), ico.faces.ravel()
+    write_polygons(tmp_path / "b.ply", ico.vertices, off, fv)
+    write_polygons(tmp_path / "b.obj", ico.vertices, off, fv)
+    _write_ply(tmp_path / "a.ply", ico.vertices, ico.faces)
+    seeds = [(p.suffix, p.read_bytes()) for p in (tmp_path / "b.ply", tmp_path / "b.obj", tmp_path / "a.ply")]
+    rng = random.Random(0)
+    for trial in range(600):
+        suffix, data = rng.choice(seeds)
+        data = bytearray(data)
+        for _ in range(rng.randint(1, 8)):  # flip, cut, insert digits and keywords, truncate
+            i = rng.randrange(max(len(data), 1))
+            r = rng.random()
+            if r < 0.4 and data:
+                data[i] = rng.randrange(256)
+            elif r < 0.6:
+                del data[i:i + rng.randint(1, 50)]
+            elif r < 0.8:
+                data[i:i] = bytes(rng.choice(b"0123456789 -.\n\tnaninfe/\\") for _ in range(rng.randint(1, 10)))
+            else:
+                data = data[:i]
+        f = tmp_path / f"m{suffix}"
+        f.write_bytes(bytes(data))
+        for read in (read_polygons, load_triangle_mesh):
+            try:
+                read(f)
+            except SimplexError:
+                pass  # anything else escapes and fails the test, with the trial in the traceback
