@@ -351,6 +351,11 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
             regions = [core.joint_regions(mesh, j) for j in joints]
             rest = core.capture_rest_shape(mesh)
             params = solver_params(getattr(obj, SOLVER_ATTR))
+            from ..core.limits import check_allocation
+
+            n_frames = scene.frame_end - scene.frame_start + 1
+            check_allocation(2.0 * n_frames * mesh.n_nodes * 24, f"baking {n_frames:,} frames of {mesh.n_nodes:,} nodes",
+                             "shorten the scene's frame range")
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot bake the joints of {obj.name!r}: {exc}")
             return {"CANCELLED"}

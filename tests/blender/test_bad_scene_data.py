@@ -193,3 +193,13 @@ def test_damaged_counts_cache_and_rest_signature_are_handled():
     obj.data[bridge.PROP_REST] = 5
     with pytest.raises(Exception, match="was captured on an unknown mesh"):
         bridge.read_rest_shape(obj)
+
+
+def test_a_joint_bake_over_a_million_frames_is_refused_with_the_figure(finger):  # noqa: F811
+    obj, _ = finger
+    assert _add_joint() == {"FINISHED"}
+    bpy.context.view_layer.objects.active = obj
+    bpy.context.scene.frame_end = 1_000_000
+    with pytest.raises(RuntimeError, match=r"baking 1,000,000 frames of \d[\d,]* nodes would need .*shorten"):
+        bpy.ops.object.simplex_joint_bake()
+    assert obj.data.shape_keys is None
