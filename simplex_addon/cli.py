@@ -590,8 +590,9 @@ def _check_args(args) -> None:
 class _Staged:
     """Every output file of a command written in a hidden folder beside it, renamed into place at the end.
 
-    A command that fails leaves none of its outputs (nor a half set of them);
-    the file names stay the same (a .blend's object is named after OUT).
+    A command that fails leaves none of its outputs (nor a half set of them:
+    a turntable's frames too); the file names stay the same (a .blend's
+    object is named after OUT).
     """
 
     def __init__(self, args):
@@ -601,7 +602,7 @@ class _Staged:
     def __enter__(self):
         for attr in _OUTPUTS:
             path = getattr(self.args, attr, None)
-            if path is None or (attr == "output" and self.args.command == "turntable"):
+            if path is None:
                 continue
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
@@ -616,7 +617,11 @@ class _Staged:
 
     def commit(self, result):
         for staged, final, _ in self.moves:
-            if staged.exists():
+            if staged.is_dir():  # a folder of outputs (turntable frames): its files join the folder given
+                final.mkdir(parents=True, exist_ok=True)
+                for child in sorted(staged.iterdir()):
+                    os.replace(child, final / child.name)
+            elif staged.exists():
                 os.replace(staged, final)
         return _replace_paths(result, {str(st): str(fi) for st, fi, _ in self.moves}
                               | {str(st.resolve()): str(fi.resolve()) for st, fi, _ in self.moves})
