@@ -34,6 +34,8 @@ __all__ = ["main", "build_parser"]
 
 def _log(args, msg: str) -> None:
     if not getattr(args, "quiet", False):
+        for staged, final in getattr(args, "staged_names", {}).items():  # the user's names, not the staging
+            msg = msg.replace(staged, final)
         print(msg, file=sys.stderr, flush=True)
 
 
@@ -51,7 +53,7 @@ def cmd_convert(args) -> dict:
         vertices, triangles, repair_report = repair_triangles(
             vertices, triangles, weld_distance=args.weld_distance, fix_winding=True, remove_degenerate=True
         )
-        _log(args, f"repair: {repair_report}")
+        _log(args, repair_report.summary())
     # a repair that split vertices leaves coincident boundary vertices on purpose (separate sheets)
     seams = repair_report is not None and repair_report.split
     mesh, info = from_triangles(vertices, triangles, placement=args.placement, return_info=True, allow_seams=seams)
@@ -613,6 +615,9 @@ class _Staged:
             staged = tmpdir / path.name
             self.moves.append((staged, path, tmpdir))
             setattr(self.args, attr, staged)
+            names = getattr(self.args, "staged_names", {})
+            names.update({str(staged.resolve()): str(path.resolve()), str(staged): str(path)})
+            self.args.staged_names = names
         return self
 
     def commit(self, result):

@@ -307,3 +307,8 @@ def test_mutated_files_give_a_mesh_or_a_simplex_error_never_another_exception(tm
                 read(f)
             except SimplexError:
                 pass  # anything else escapes and fails the test, with the trial in the traceback
+
+
+def test_progress_lines_name_the_output_given_not_the_staging(tmp_path, capfd, good):
+    code, _, err = run_main(capfd, ["triangulate", good / "ball.obj", tmp_path / "t.obj"])
+    assert code == 0 and f"wrote {tmp_path / 't.obj'}:" in err and ".simplex-tmp" not in err
