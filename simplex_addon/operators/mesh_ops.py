@@ -141,7 +141,8 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
                     points, triangles, rep = core.repair_triangles(
                         points,
                         triangles,
-                        weld_distance=self.weld_distance if self.weld else 0.0,
+                        # off: no weld; 0: relative to the mesh's size; else at least that
+                        weld_distance=(self.weld_distance or None) if self.weld else 0.0,
                         fix_winding=self.fix_winding,
                         remove_degenerate=self.remove_degenerate,
                     )

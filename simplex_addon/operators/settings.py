@@ -38,8 +38,9 @@ def repair_properties():
         ),
         "weld": BoolProperty(name="Weld", default=True, description="Merge vertices closer than the distance"),
         "weld_distance": FloatProperty(
-            name="Distance", default=1e-4, min=0.0, soft_max=0.1, precision=6, subtype="DISTANCE",
-            unit="LENGTH", description="Merge vertices closer than this (object space)",
+            name="Distance", default=0.0, min=0.0, soft_max=0.1, precision=6, subtype="DISTANCE",
+            unit="LENGTH", description="Merge vertices closer than this (object space); 0: 1e-7 of the mesh's "
+            "size (an absolute default would weld a small mesh into a point)",
         ),
         "fix_winding": BoolProperty(
             name="Fix Winding", default=True,

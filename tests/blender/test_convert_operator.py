@@ -375,3 +375,13 @@ def test_loose_vertices_and_edges_beside_faces_are_reported(ico, capfd):
     assert bpy.ops.object.simplex_convert() == {"FINISHED"}
     out = capfd.readouterr().out
     assert "2 vertices of 'Loose' are in no face (loose vertices or edges; first: vertex 12) and were left out" in out
+
+
+def test_panel_weld_default_is_relative_to_the_mesh_size(capfd):
+    v, t = icosphere(2)
+    tiny = v * 1e-5  # a mesh a hundred thousandth of a unit across: an absolute 1e-4 weld made it a point
+    add_mesh_object("Tiny", tiny, t)
+    capfd.readouterr()
+    assert bpy.ops.object.simplex_convert(repair=True) == {"FINISHED"}
+    assert "nothing to repair" in capfd.readouterr().out
+    assert len(bpy.data.objects["Tiny_simplex"].data.vertices) == len(t)
