@@ -1017,7 +1017,8 @@ def undo_fuse(context, obj, doc) -> str:
     """
     fused = obj.data
     k = str(len(doc["groups"]) - 1)
-    held = fused.get(PROP_FUSE, {}).get(k) if hasattr(fused.get(PROP_FUSE, {}), "get") else None
+    store = fused.get(PROP_FUSE)
+    held = store.get(k) if hasattr(store, "get") else None
     before = held.get("mesh") if held is not None else None
     other = held.get("object") if held is not None else None
     if not isinstance(before, bpy.types.Mesh) or not isinstance(other, bpy.types.Object):

@@ -614,3 +614,14 @@ def test_finger_example_creases_turn_by_half_their_joints(tmp_path):
     assert c0 == pytest.approx(25.0, abs=1e-6) and c1 == pytest.approx(75.0, abs=1e-6)
     assert 0.95 < min(r["volumes"]) <= max(r["volumes"]) <= 1.0
     _non_empty(r["image"], (48, 64))
+
+
+def test_undo_of_a_fuse_whose_kept_objects_are_gone_is_refused_clearly():
+    a, b, ma, mb = fuse_pair()
+    assert bpy.ops.object.simplex_connect() == {"FINISHED"}
+    del a.data[topology_ops.PROP_FUSE]
+    before = state(a)
+    with pytest.raises(RuntimeError, match="the two objects as they were before the fuse are no longer stored"):
+        bpy.ops.object.simplex_log_undo()
+    assert_same_state(state(a), before)
+    assert bpy.ops.object.simplex_log_clear() == {"FINISHED"}
