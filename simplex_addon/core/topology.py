@@ -166,6 +166,10 @@ class IdMap:
         return out
 
 
+#: fresh ids a recorded operation may skip past the editor's next free one (undone edits leave gaps)
+_MAX_ID_GAP = 1_000_000
+
+
 def _format_bytes(n):
     from .limits import format_bytes
 
@@ -310,9 +314,10 @@ class MeshEditor:
             if i < self._n and self._alive[i]:
                 raise TopologyError(f"new node id {i} is in use by a live node")
         need = max(ids) + 1
-        if need > self._n + 2:
-            # an editor hands out the next two fresh ids, or dead ones: a recorded id beyond those
-            # comes from another mesh or a damaged record (and could ask for gigabytes)
+        if need - self._n > max(_MAX_ID_GAP, 8 * self._n):
+            # an editor hands out the next fresh ids or dead ones; a recorded log skips ids only where
+            # its own edits were undone, never by millions: such an id comes from a damaged record
+            # (and would ask for gigabytes)
             raise TopologyError(
                 f"new node ids {ids[0]}, {ids[1]} skip past the next free id {self._n}: the recorded operation "
                 f"does not belong to this mesh (it would allocate {max(ids) - self._n + 1:,} nodes, "
@@ -337,7 +342,7 @@ class MeshEditor:
         if fid < self._nf and self._falive[fid]:
             raise TopologyError(f"new face id {fid} is in use by a live face")
         need = fid + 1
-        if need > self._nf + 2:
+        if need - self._nf > max(_MAX_ID_GAP, 8 * self._nf):
             raise TopologyError(
                 f"new face id {fid} skips past the next free id {self._nf}: the recorded operation does not "
                 f"belong to this mesh (it would allocate {fid - self._nf + 1:,} faces, "

@@ -96,3 +96,22 @@ def test_a_fit_recording_every_step_of_a_huge_run_is_refused_before_it_starts():
     pts = np.random.default_rng(0).normal(size=(500, 3))
     with pytest.raises(ParameterError, match=r"recording 1,000,000,00\d states of up to 1,280 nodes would need .* TiB"):
         fit(pts, [FitStage(3, steps=10**9)], record_every=1)
+
+
+def test_a_log_with_gaps_from_undone_edits_still_replays():
+    # refine, refine, undo the second, refine again: the last T5's ids skip the undone ones
+    m = ball()
+    ed = MeshEditor(m)
+    ed.refine_face(0)
+    mark = len(ed.log)
+    ed.refine_face(9)
+    ed._roll_back(ed.log[mark:], (ed.n_node_ids, ed.n_face_ids, mark))  # undone, its ids stay allocated
+    ed.refine_face(30)
+    T = ed.transformation()
+    ids = [op.args["new_nodes"] for op in T.operations if "new_nodes" in op.args]
+    assert ids[-1][0] > ids[0][1] + 1  # a gap
+    target = MeshEditor(m)
+    T.apply(target)
+    a, _ = ed.to_mesh()
+    b, _ = target.to_mesh()
+    np.testing.assert_array_equal(a.neighbors, b.neighbors)
