@@ -374,7 +374,20 @@ class OBJECT_OT_simplex_contour_remove(bpy.types.Operator):
 
     def execute(self, context):
         obj = context.active_object
-        contours = load_contours(obj)
+        try:
+            contours = load_contours(obj)
+        except core.ContourError as exc:
+            # a damaged store: the named entry can still go (that is how the user repairs it)
+            group = obj.data.get(PROP_CONTOURS)
+            if hasattr(group, "keys") and self.name in group.keys():
+                del group[self.name]
+                vg = obj.vertex_groups.get(GROUP_PREFIX + self.name)
+                if vg is not None:
+                    obj.vertex_groups.remove(vg)
+                self.report({"INFO"}, f"{obj.name}: damaged contour {self.name!r} removed")
+                return {"FINISHED"}
+            self.report({"ERROR"}, f"Cannot remove: {exc}")
+            return {"CANCELLED"}
         try:
             _need_contour(contours, self.name)
         except core.SimplexError as exc:

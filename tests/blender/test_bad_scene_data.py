@@ -203,3 +203,14 @@ def test_a_joint_bake_over_a_million_frames_is_refused_with_the_figure(finger): 
     with pytest.raises(RuntimeError, match=r"baking 1,000,000 frames of \d[\d,]* nodes would need .*shorten"):
         bpy.ops.object.simplex_joint_bake()
     assert obj.data.shape_keys is None
+
+
+def test_a_damaged_contour_can_be_removed_and_then_everything_works():
+    obj = _logged_ball()
+    obj.data["simplex_contours"] = {"ring": {"nodes": "abc"}}
+    bpy.context.view_layer.objects.active = obj
+    with pytest.raises(RuntimeError, match="stored contours .* are damaged"):
+        bpy.ops.object.simplex_contour_set_constraint(name="ring")
+    assert bpy.ops.object.simplex_contour_remove(name="ring") == {"FINISHED"}
+    obj.data.polygons.foreach_set("select", np.eye(1, len(obj.data.polygons), 2, dtype=bool).ravel())
+    assert bpy.ops.object.simplex_refine() == {"FINISHED"}
