@@ -214,3 +214,45 @@ def test_a_damaged_contour_can_be_removed_and_then_everything_works():
     assert bpy.ops.object.simplex_contour_remove(name="ring") == {"FINISHED"}
     obj.data.polygons.foreach_set("select", np.eye(1, len(obj.data.polygons), 2, dtype=bool).ravel())
     assert bpy.ops.object.simplex_refine() == {"FINISHED"}
+
+
+# ------------------------------------------------------------------ every operator, every odd scene
+def _odd_scene(kind):
+    if kind == "camera active":
+        cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+        bpy.context.scene.collection.objects.link(cam)
+        bpy.context.view_layer.objects.active = cam
+        cam.select_set(True)
+    elif kind == "empty mesh":
+        ob = bpy.data.objects.new("E", bpy.data.meshes.new("E"))
+        bpy.context.scene.collection.objects.link(ob)
+        bpy.context.view_layer.objects.active = ob
+        ob.select_set(True)
+    elif kind != "empty scene":
+        v, t = icosphere(1)
+        add_mesh_object("T", v, t)
+        if kind != "triangle mesh":
+            bpy.ops.object.simplex_convert()
+        if kind == "simplex in edit mode":
+            bpy.ops.object.mode_set(mode="EDIT")
+        if kind == "simplex with damaged data":
+            me = bpy.context.active_object.data
+            me["simplex_log"], me["simplex_contours"], me["simplex_joints"] = "{bad", 5, "x"
+            me["simplex_counts"], me["simplex_rest"] = 1, [1]
+
+
+@pytest.mark.parametrize("kind", ["empty scene", "camera active", "empty mesh", "triangle mesh", "simplex mesh",
+                                  "simplex in edit mode", "simplex with damaged data"])
+def test_every_operator_in_an_odd_scene_refuses_in_one_line_never_a_traceback(kind, capfd):
+    ops = sorted(n for n in dir(bpy.ops.object) if n.startswith("simplex_"))
+    assert len(ops) >= 20
+    for op in ops:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        _odd_scene(kind)
+        fn = getattr(bpy.ops.object, op)
+        try:
+            if fn.poll():
+                fn()
+        except RuntimeError as exc:  # a report({'ERROR'}): fine, unless it carries a Python traceback
+            assert "Traceback" not in str(exc) and "Python:" not in str(exc), (kind, op, str(exc))
+        assert "Traceback" not in capfd.readouterr().err, (kind, op)
