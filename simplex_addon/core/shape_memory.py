@@ -68,10 +68,24 @@ from .mesh import back_slots
 __all__ = ["ShapeMemory", "fit_rotations", "star_offsets"]
 
 #: At most this many iterations of the rotation fit per call; warm-started from the last
-#: call's rotations, one to three are the rule.
-MAX_ITERATIONS = 40
-# The iteration stops once every rotation's update angle is below this (radians).
+#: call's rotations, one to three are the rule. Stars still turning after them get the exact
+#: polar factor by SVD (the iteration converges slowly for far turns of stretched stars).
+MAX_ITERATIONS = 8
+# The iteration stops once every rotation's update angle is below ROTATION_TOL (radians);
+# stars whose last update is still above SVD_TOL then get the SVD.
 ROTATION_TOL = 1e-12
+SVD_TOL = 1e-9
+
+
+def _factorise(m):
+    """LU of a symmetric positive (semi-)definite sparse matrix, ordered and pivoted as one.
+
+    SuperLU's symmetric mode (minimum degree on ``A^T + A``, diagonal pivots) keeps the fill
+    of a mesh Laplacian small: 0.4 s and a 19 ms solve at 20,000 nodes, where the default
+    threshold pivoting took 15 s and 260 ms with the same ordering.
+    """
+    return splu(sp.csc_matrix(m), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                options=dict(SymmetricMode=True))
 
 
 def star_offsets(points_t: np.ndarray, stars: np.ndarray):
@@ -98,8 +112,26 @@ def star_offsets(points_t: np.ndarray, stars: np.ndarray):
 
 
 def _covariances(x_off: np.ndarray, y_off: np.ndarray) -> np.ndarray:
-    """(3, 3, n): ``M_c = sum_j x_cj y_cj^T`` for every star."""
-    return np.einsum("jan,jbn->abn", x_off, y_off, optimize=False)
+    """(3, 3, n): ``M_c = sum_j x_cj y_cj^T`` for every star (row products: 3x faster than einsum)."""
+    m = np.empty((3, 3, x_off.shape[2]))
+    t = np.empty(x_off.shape[2])
+    for a in range(3):
+        for b in range(3):
+            out = m[a, b]
+            np.multiply(x_off[0, a], y_off[0, b], out=out)
+            for j in range(1, 4):
+                np.multiply(x_off[j, a], y_off[j, b], out=t)
+                out += t
+    return m
+
+
+def _rotate_rows(r: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+    """``out += R v`` for (3, 3, n) rotations and (3, n) vectors, row by row."""
+    t = np.empty(v.shape[1])
+    for a in range(3):
+        for b in range(3):
+            np.multiply(r[a, b], v[b], out=t)
+            out[a] += t
 
 
 def fit_rotations(m: np.ndarray, r: np.ndarray | None = None, iterations: int = MAX_ITERATIONS) -> np.ndarray:
@@ -110,9 +142,9 @@ def fit_rotations(m: np.ndarray, r: np.ndarray | None = None, iterations: int = 
     the columns of ``R`` and ``m_k`` those of ``M``, turn ``R`` by the
     rotation vector ``omega = sum_k r_k x m_k / (|sum_k r_k . m_k| + tiny)``.
     Every step is vectorised over the matrices (coordinate rows, no batched
-    LAPACK), and the result is always a proper rotation; degenerate ``M``
-    (a flat or collapsed star) keeps the starting rotation in the directions
-    it does not determine.
+    LAPACK), and the result is always a proper rotation. Matrices whose
+    rotation still changes after ``iterations`` get the exact polar factor
+    by SVD, so the result is the best rotation to round-off either way.
 
     Parameters
     ----------
@@ -166,7 +198,22 @@ def fit_rotations(m: np.ndarray, r: np.ndarray | None = None, iterations: int = 
         q[1, 2] = ca * y * z - sa * x
         q[2, 1] = ca * y * z + sa * x
         r = np.einsum("abn,bcn->acn", q, r, optimize=False)
+    else:
+        # not converged within the iterations (a far turn, or a strongly stretched star, where
+        # the iteration is slow): those stars get the exact polar factor by SVD
+        left = np.flatnonzero(ang > SVD_TOL)
+        if len(left):
+            r[:, :, left] = _polar_svd(m[:, :, left])
     return r
+
+
+def _polar_svd(m: np.ndarray) -> np.ndarray:
+    """(3, 3, k): the rotation factor of each ``M_c`` by SVD (``U diag(1, 1, det) V^T``)."""
+    u, _, vt = np.linalg.svd(np.moveaxis(m, -1, 0))
+    d = np.sign(np.linalg.det(u @ vt))
+    d[d == 0] = 1.0
+    u[:, :, -1] *= d[:, None]
+    return np.moveaxis(u @ vt, 0, -1)
 
 
 class ShapeMemory:
@@ -246,10 +293,9 @@ class ShapeMemory:
         if iterations is None:
             iterations = MAX_ITERATIONS
         if self._r is None:
-            # cold start from the best rotation of the whole shape (one 3x3 SVD): a far turn
-            # of every star at once would take the iteration many steps
-            self._r = np.broadcast_to(self._global_rotation(points_t)[:, :, None], (3, 3, self.n)).copy()
-        self._r = fit_rotations(m, self._r, iterations)
+            self._r = _polar_svd(m)  # cold start: exact
+        else:
+            self._r = fit_rotations(m, self._r, iterations)
         x2 = float(np.einsum("jan,jan->", x_off, x_off))
         return cen, float(np.sqrt(x2 / self._y2))
 
@@ -270,10 +316,8 @@ class ShapeMemory:
         r = self._r
         out = np.zeros((3, self.n))
         for k in range(4):
-            c = self._star_of[k]
-            rc = r if k == 0 else r.take(c, axis=2)
-            yk = self._y_node[k]
-            out += np.einsum("abn,bn->an", rc, yk, optimize=False)
+            rc = r if k == 0 else r.take(self._star_of[k], axis=2)
+            _rotate_rows(rc, self._y_node[k], out)
         out *= scale
         return out
 
@@ -305,8 +349,7 @@ class ShapeMemory:
         if key not in self._lu:
             a = self.averaging_operator()
             m = (1.0 + alpha) * sp.identity(self.n, format="csc") - alpha * a.tocsc()
-            # symmetric positive definite; MMD on A^T + A is the ordering for symmetric matrices
-            self._lu[key] = splu(m.tocsc(), permc_spec="MMD_AT_PLUS_A")
+            self._lu[key] = _factorise(m)
         return self._lu[key]
 
     def implicit_step(self, points_t: np.ndarray, rhs_t: np.ndarray, alpha: float, scale: float | None = None,
@@ -412,7 +455,7 @@ class MorphPath:
         k = (4.0 * sp.identity(n) - (p.T @ p) / 4.0).tocsc()
         # K's null space is the translations: a tiny ridge pins the centroid (set exactly after)
         self._reg = 1e-13 * 4.0
-        self._lu = splu((k + self._reg * sp.identity(n, format="csc")).tocsc(), permc_spec="MMD_AT_PLUS_A")
+        self._lu = _factorise(k + self._reg * sp.identity(n, format="csc"))
         self._a = a
         self._b0 = self._rhs(0.0)
 

@@ -473,6 +473,8 @@ class Solver:
         self._star_mask = None
         #: Stop with a DivergenceError when the state blows up (see GROWTH_LIMIT); False disables.
         self.check_health = True
+        #: With no nails, drags or outside forces, keep the centroid's momentum (see _finish_step).
+        self.hold_centroid = True
         self._volume = None
         if hasattr(mesh, "face_offsets") and n:
             from .geometry import FanMeasure
@@ -484,6 +486,7 @@ class Solver:
         self._dirty = True
         self._alloc()
         self._set_reference_length()
+        self._prev_centroid = self._X.mean(axis=1)
 
     # ---------------------------------------------------------------- set-up
     def _alloc(self):
@@ -763,6 +766,7 @@ class Solver:
         self._X[...] = p.T
         self._Xp[...] = self._X - v if keep_velocity else self._X
         self._set_reference_length()
+        self._prev_centroid = self._Xp.mean(axis=1)
         if self._sm is not None:
             self._sm.reset()  # the stars' rotations start afresh from the new positions
 
@@ -784,6 +788,7 @@ class Solver:
             X -= c
             X *= factor
             X += c
+        self._prev_centroid = (self._prev_centroid - c.ravel()) * factor + c.ravel()
         self._set_reference_length()
 
     def _set_reference_length(self):
@@ -1244,6 +1249,17 @@ class Solver:
             self._drag_left = np.maximum(left - 1, 1)
         if len(self._nail_idx):
             old[:, self._nail_idx] = new[:, self._nail_idx]  # no velocity
+        elif self.hold_centroid and not len(self._drag_idx) and not self.extra_forces and not self.external_only.any():
+            # Nothing outside the mesh acts on it, but the paper's internal force need not sum to
+            # zero (a one-sided constraint, a conic point, pushes the whole mesh along): measured,
+            # a conic point's sphere swam at 4.6e-7 edges a step for ever. The centroid moves on
+            # with its own velocity only (momentum is conserved), the shape is untouched.
+            c_old, c_new = old.mean(axis=1), new.mean(axis=1)
+            shift = (c_old - self._prev_centroid) * (1.0 - self.params.gamma) + c_old - c_new
+            new += shift[:, None]
+            # the step's figures after the shift: sum |D + s|^2 = sum |D|^2 + 2 s . n (c_new - c_old) + n |s|^2
+            m_sum = max(0.0, m_sum + self.n * (2.0 * float(shift @ (c_new - c_old)) + float(shift @ shift)))
+        self._prev_centroid = old.mean(axis=1)
         self.step_count += 1
         if self.check_health and (self.step_count % HEALTH_EVERY == 0 or not np.isfinite(m_sum)):
             self._check_health()

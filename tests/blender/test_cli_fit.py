@@ -76,8 +76,9 @@ def test_morph_blend_replays_the_morph(tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     ob = bpy.data.objects["morphed"]
-    # the start, every 100 steps, and the step it came to rest (before 400 here)
-    assert len(baked_key_names(ob)) == result["states"] == 2 + (result["steps"] - 1) // 100
+    # the start, at least every 100 steps (closer where a blend would miss the volume), the end
+    assert len(baked_key_names(ob)) == result["states"] >= 1 + 400 // 100
+    assert result["steps"] == 400 and result["converged"] and result["blend_error"] < 5e-4
     scene = bpy.context.scene
     scene.frame_set(scene.frame_end)
     with bridge.evaluated_mesh(ob, bpy.context.evaluated_depsgraph_get()) as me:

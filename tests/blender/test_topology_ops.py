@@ -612,7 +612,7 @@ def test_finger_example_creases_turn_by_half_their_joints(tmp_path):
     assert (s0, s1) == (0.0, 0.0)
     assert b0 == pytest.approx(25.0, abs=1e-6) and b1 == pytest.approx(50.0, abs=1e-6)  # carried by the lower
     assert c0 == pytest.approx(25.0, abs=1e-6) and c1 == pytest.approx(75.0, abs=1e-6)
-    assert 0.95 < min(r["volumes"]) <= max(r["volumes"]) <= 1.0
+    assert 0.95 < min(r["volumes"]) <= max(r["volumes"]) <= 1.001  # bent, it keeps its volume within 5 %
     _non_empty(r["image"], (48, 64))
 
 

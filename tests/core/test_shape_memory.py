@@ -67,7 +67,7 @@ def test_rotation_fit_recovers_rotations_from_any_start():
     stretch = np.eye(3) + 0.2 * rng.normal(size=(500, 3, 3))
     stretch = stretch @ stretch.transpose(0, 2, 1)  # symmetric positive: polar factor is `true`
     m = np.moveaxis(true @ stretch, 0, -1)
-    r = fit_rotations(m, iterations=200)
+    r = fit_rotations(m, iterations=6)  # the iteration, then SVD where it has not converged
     np.testing.assert_allclose(np.moveaxis(r, -1, 0), true, atol=1e-9)
 
 
@@ -137,13 +137,14 @@ def test_a_conic_point_and_a_ridge_settle():
     for nodes, values, settles in (([0], g0.phi[[0]] + 0.6, False), (ridge, 0.6, True)):
         sol = Solver(m, SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.2))
         sol.set_phi_target("user", nodes, values=values)
-        res = sol.run(18000, tol=1e-6)
+        res = sol.run(30000 if settles else 18000, tol=1e-6)
         v1 = mesh_volume(m, sol.points)
         assert 0.9 * v0 < v1 < 2.0 * v0
         if settles:
             assert res.converged, res.last.residual  # an equilibrium, not a transient
         sol.step(2000)
-        assert mesh_volume(m, sol.points) == pytest.approx(v1, rel=2e-4)  # and it stays there
+        # and it stays there (a residual of 1e-6 edges a step moves the volume by ~2e-4 in 2,000)
+        assert mesh_volume(m, sol.points) == pytest.approx(v1, rel=1e-3)
         g = local_geometry(sol.points, m.neighbors)
         assert np.abs(g.phi[nodes] - values).max() < 0.05
 

@@ -125,8 +125,11 @@ def test_bump_stays_without_the_normal_term():
     m = sphere_mesh(3)
     p = bump(m)
     sol = Solver(m, SolverParams(alpha_tangent=0.5, alpha_normal=0.0, gamma=0.1, rigidity=2))
+    # Without the normal term nothing restores the surface: measured, the mesh's box grows 10x
+    # in 800 steps, which a solve now stops as divergence (DivergenceError). Over the first 100
+    # steps, while it is still whole, the bump stays where the normal term flattens it.
     sol.set_points(p)
-    sol.step(800)
+    sol.step(100)
     q = sol.points
     c = q.mean(0)
     h1 = np.linalg.norm(q[0] - c) - np.median(np.linalg.norm(q - c, axis=1))

@@ -1,0 +1,224 @@
+"""Shape memory and metamorphosis on real meshes (issue 8): morph pairs, stability, constraints, open meshes.
+
+    .venv/bin/python benchmarks/bench_morph.py [--quick]
+
+Tables:
+
+1. Morph pairs from ../shared/data, three kinds: a blob -> the shape (the shape smoothed
+   under curvature continuity), the shape -> a cast blob (nodes pushed 80 % of the way onto
+   their bounding sphere), a sphere -> a fit of the shape (same structure). Shape distance at
+   the start and the end, steps, seconds, the cost of a step against a solver step measured in
+   the same run, and the largest volume error over every step and over every frame between
+   two baked keys.
+2. Stability: the largest drift (after the best similarity, in mean edges) after 1,000 steps
+   of shape memory from a 1e-6-edge perturbation of each converted mesh's own shape.
+3. A conic point and a ridge under curvature continuity: residual and volume.
+4. Open meshes: area after 1,000 default steps, with the ends driven by their contours and
+   without.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+DATA = REPO.parent / "shared" / "data"
+
+from simplex_addon import core  # noqa: E402
+from simplex_addon.core.io import load_triangle_mesh  # noqa: E402
+
+
+def converted(rel):
+    v, f = load_triangle_mesh(DATA / rel)
+    return core.from_triangles(v, f)
+
+
+def mean_edge(m, p=None):
+    p = m.points if p is None else p
+    return float(np.linalg.norm(p[m.neighbors[:, 0]] - p, axis=1).mean())
+
+
+def aligned_deviation(x, y):
+    xc, yc = x - x.mean(0), y - y.mean(0)
+    u, s, vt = np.linalg.svd(xc.T @ yc)
+    d = np.sign(np.linalg.det(u @ vt))
+    u[:, -1] *= d
+    s[-1] *= d
+    return float(np.abs((s.sum() / (xc * xc).sum()) * xc @ (u @ vt) - yc).max())
+
+
+def blob_of(m, steps=300):
+    s = core.Solver(m, core.SolverParams())
+    s.step(steps)
+    return core.SimplexMesh(s.points, m.neighbors, m.corner_faces, m.face_is_end)
+
+
+def cast_of(m, factor=0.8):
+    p = m.points
+    c = p.mean(0)
+    d = p - c
+    r = np.linalg.norm(d, axis=1)
+    radius = r.max()
+    q = c + d * ((1.0 - factor) + factor * radius / r)[:, None]
+    return core.SimplexMesh(q, m.neighbors, m.corner_faces, m.face_is_end)
+
+
+def sphere_and_fit(rel):
+    v, f = load_triangle_mesh(DATA / rel)
+    stages = [core.FitStage(2, steps=300, attraction=0.5, range_edges=30.0),
+              core.FitStage(3, steps=300, attraction=0.3, range_edges=6.0),
+              core.FitStage(4, steps=300, attraction=0.2, range_edges=3.0)]
+    res = core.fit(core.MeshTarget(v, f), stages)
+    sphere = core.initial_mesh(res.mesh.points, 4, "sphere")
+    return sphere, res.mesh
+
+
+def solver_step_seconds(m, repeat=50):
+    s = core.Solver(m, core.SolverParams())
+    s.step(3)
+    t0 = time.perf_counter()
+    s.step(repeat)
+    return (time.perf_counter() - t0) / repeat
+
+
+def morph_row(kind, name, a, b, steps):
+    v0 = core.mesh_volume(a)
+    t0 = time.perf_counter()
+    res = core.morph(a, b, steps=steps, record_every=10)
+    sec = time.perf_counter() - t0
+    # the held volume, measured independently at every recorded state and at every blended frame
+    vols = [abs(core.mesh_volume(a, s) / v0 - 1.0) for s in res.states]
+    d0 = res.distances[0]
+    per_step = sec / max(res.steps, 1)
+    return dict(kind=kind, name=name, nodes=a.n_nodes, d0=d0, d1=res.distance, steps=res.steps, sec=sec,
+                ratio=per_step / solver_step_seconds(a), step_err=res.size_error, frame_err=res.blend_error,
+                rec_err=max(vols), keys=len(res.states))
+
+
+def table_morphs(quick: bool):
+    rows = []
+    steps = 200
+    shapes = ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/bob_tri.obj",
+              "closed/kitten.nf20k.off", "closed/fertility.off", "closed/hand_surface.off"]
+    if quick:
+        shapes = shapes[:2]
+    for rel in shapes:
+        m = converted(rel)
+        name = Path(rel).stem
+        rows.append(morph_row("blob -> shape", name, blob_of(m), m, steps))
+        rows.append(morph_row("shape -> cast", name, m, cast_of(m), steps))
+    for rel in ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/hand_surface.off"][: 1 if quick else 3]:
+        sphere, fitted = sphere_and_fit(rel)
+        rows.append(morph_row("sphere -> fit", Path(rel).stem, sphere, fitted, steps))
+    print("\n## Morph pairs (core.morph, hold volume, 200 steps)\n")
+    print("| kind | mesh | nodes | distance start | distance end | steps | seconds | step / solver step "
+          "| volume error, every step | every key | every frame between keys | keys |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['kind']} | {r['name']} | {r['nodes']:,} | {r['d0']:.2e} | {r['d1']:.1e} | {r['steps']} | "
+              f"{r['sec']:.2f} | {r['ratio']:.1f} | {r['step_err']:.1e} | {r['rec_err']:.1e} | {r['frame_err']:.1e} | "
+              f"{r['keys']} |")
+    return rows
+
+
+def table_stability(quick: bool):
+    rels = ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/bob_tri.obj",
+            "closed/kitten.nf20k.off", "closed/fertility.off", "closed/hand_surface.off", "closed/torus.off",
+            "closed/eight.off", "closed/bunny.off", "closed/blub_triangulated.obj",
+            "open/face.obj", "open/halftunnel.off", "open/lion.off", "open/tum_rabbit.ply"]
+    if quick:
+        rels = rels[:2]
+    print("\n## Stability of shape memory (1e-6-edge perturbation, 1,000 steps, default weights)\n")
+    print("| mesh | nodes | nodes eps < 0 | nodes d > r | force at rest / edge | drift at start | drift after 1,000 | "
+          "ms / step |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for rel in rels:
+        m = converted(rel)
+        g = core.local_geometry(m.points, m.neighbors)
+        e = mean_edge(m)
+        s = core.Solver(m, core.SolverParams(phi_target="rest", eps_target="rest"))
+        f = np.abs(s.internal_force()).max() / e
+        s.set_points(m.points + 1e-6 * e * np.random.default_rng(0).uniform(-1, 1, m.points.shape))
+        d0 = aligned_deviation(s.points, m.points) / e
+        t0 = time.perf_counter()
+        s.step(1000)
+        ms = (time.perf_counter() - t0)
+        d1 = aligned_deviation(s.points, m.points) / e
+        print(f"| {Path(rel).stem} | {m.n_nodes:,} | {int((g.eps.min(1) < 0).sum())} | {int((g.d > g.radii).sum())} "
+              f"| {f:.1e} | {d0:.1e} | {d1:.1e} | {ms:.2f} |")
+
+
+def table_constraints():
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    m = core.from_triangles(ico.vertices, ico.faces)
+    m.points[:] /= np.linalg.norm(m.points, axis=1)[:, None]
+    g0 = core.local_geometry(m.points, m.neighbors)
+    v0 = core.mesh_volume(m)
+    ridge = np.flatnonzero(np.abs(m.points[:, 2]) < 0.08)
+    print("\n## A conic point and a ridge (curvature continuity, alpha 0.3 / 0.5, damping 0.2)\n")
+    print("| constraint | steps | residual | volume / start: 2k | 10k | 20k |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for name, nodes, values in (("conic point (phi* + 0.6)", [0], g0.phi[[0]] + 0.6),
+                                ("equatorial ridge (phi* = 0.6)", ridge, 0.6)):
+        s = core.Solver(m, core.SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.2))
+        s.set_phi_target("user", nodes, values=values)
+        vols = []
+        info = None
+        for k in (2000, 8000, 10000):
+            info = s.step(k)
+            vols.append(core.mesh_volume(m, s.points) / v0)
+        print(f"| {name} | 20,000 | {info.residual:.1e} | {vols[0]:.4f} | {vols[1]:.4f} | {vols[2]:.4f} |")
+
+
+def table_open():
+    print("\n## Open meshes: area after 1,000 default steps\n")
+    print("| mesh | nodes | ends | no contours | ends as contours (convert's default) | rims nailed |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for rel in ["open/face.obj", "open/halftunnel.off", "open/lion.off", "open/tum_rabbit.ply", "open/eight.hole.off",
+                "open/bun_zipper.ply"]:
+        try:
+            m = converted(rel)
+        except core.SimplexError as exc:
+            print(f"| {Path(rel).stem} | refused: {exc} | | | | |")
+            continue
+        a0 = core.mesh_area(m)
+        out = []
+        for mode in ("none", "contours", "nailed"):
+            s = core.Solver(m, core.SolverParams())
+            if mode == "contours":
+                core.install_contours(m, s, core.end_contour_specs(m))
+            elif mode == "nailed":
+                for spec in core.end_contour_specs(m).values():
+                    s.nail(spec["nodes"])
+            s.step(1000)
+            out.append(f"{core.mesh_area(m, s.points) / a0 - 1.0:+.2%}")
+        print(f"| {Path(rel).stem} | {m.n_nodes:,} | {m.n_ends} | " + " | ".join(out) + " |")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="two meshes per table")
+    ap.add_argument("--only", choices=("morph", "stability", "constraints", "open"), default=None)
+    args = ap.parse_args()
+    if not DATA.is_dir():
+        sys.exit(f"needs ../shared/data beside the repository ({DATA} is missing)")
+    if args.only in (None, "morph"):
+        table_morphs(args.quick)
+    if args.only in (None, "stability"):
+        table_stability(args.quick)
+    if args.only in (None, "constraints"):
+        table_constraints()
+    if args.only in (None, "open"):
+        table_open()
+
+
+if __name__ == "__main__":
+    main()
