@@ -59,7 +59,8 @@ def main(argv=None, steps=200):
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     last = len(res.states) - 1
-    picks = sorted({0, last // 60, last // 15, last // 4, last})
+    # the recorded states nearest to five evenly spaced steps of the path
+    picks = sorted({int(np.argmin(np.abs(res.recorded - k))) for k in np.linspace(0, res.steps, 5)})
     width = float(np.ptp(spot.points[:, 0]))
     objects = []
     for j, k in enumerate(picks):
