@@ -74,8 +74,8 @@ class MorphResult:
         quarter, a half and three quarters.
     recorded : (k,) int
         The step of each recorded state.
-    distances : (steps + 1,) float64
-        The shape distance at every step.
+    distances : (k,) float64
+        The shape distance of each recorded state.
     warnings : tuple of str
         What did not go as asked (stopped early, not landed).
     """
@@ -234,7 +234,12 @@ class Morph:
 
     @property
     def distance(self) -> float:
-        return self._dist[-1]
+        return self._distance_at(len(self._states) - 1)
+
+    def _distance_at(self, i: int) -> float:
+        if self._dist[i] is None:
+            self._dist[i] = shape_distance(self._states[i], self.target_points)
+        return self._dist[i]
 
     def step(self, k: int = 1) -> np.ndarray:
         """Advance ``k`` steps (no further than the end); returns the current shape."""
@@ -249,14 +254,14 @@ class Morph:
             self._size_err = max(self._size_err, self._size.error(x, t))
             self._states.append(x)
             self._times.append(t)
-            self._dist.append(shape_distance(x, self.target_points))
+            self._dist.append(None)  # measured when asked (distance, result): a third of a step's cost
             if self.k == self.steps:
                 self._polish()
                 self._finished = True
         return self.state
 
     def _polish(self):
-        distance = self._dist[-1]
+        distance = self.distance
         if distance <= self.tol:
             return
         # degenerate stars (a collapsed neighbour triangle in A or B) make the path miss B: shape
@@ -286,7 +291,7 @@ class Morph:
         if not self._finished:
             notes.insert(0, f"stopped at step {self.k} of {self.steps}: the shape is part of the way there")
         picked, blend_err = _pick_states(self._states, self._times, self._size, self.record_every, self.blend_tol)
-        distance = self._dist[-1]
+        distance = self.distance
         return MorphResult(
             states=np.stack([self._states[i] for i in picked]),
             steps=self.k,
@@ -295,7 +300,7 @@ class Morph:
             size_error=float(self._size_err),
             blend_error=float(blend_err),
             recorded=picked,
-            distances=np.asarray(self._dist),
+            distances=np.asarray([self._distance_at(int(i)) for i in picked]),
             warnings=tuple(notes),
         )
 
