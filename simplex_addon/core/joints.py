@@ -238,7 +238,12 @@ def pose_joints(
         band |= reg.band
     if relax_steps and band.any() and np.any(angles != 0):
         prm = replace(params or SolverParams(), phi_target="rest", eps_target="rest")
-        solver = Solver(mesh, prm, rest=rest if rest is not None else capture_rest_shape(mesh))
+        # The band relaxes under the paper's (eps, phi) targets (the rest shape's parameters
+        # only): the star shape memory holds any shape, but on the finger's flat stars its
+        # rotation fits need an SVD every step (30 s a pose at 49k nodes, against 1.1 s). Which
+        # holds the band best at finger-like angles is for the joints' own work.
+        full = rest if rest is not None else capture_rest_shape(mesh)
+        solver = Solver(mesh, prm, rest=RestShape(eps=full.eps, phi=full.phi))
         solver.set_points(p)
         solver.nail(np.flatnonzero(~band))
         for jt, reg in zip(joints, regions):

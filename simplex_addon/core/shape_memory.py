@@ -74,7 +74,7 @@ MAX_ITERATIONS = 8
 # The iteration stops once every rotation's update angle is below ROTATION_TOL (radians);
 # stars whose last update is still above SVD_TOL then get the SVD.
 ROTATION_TOL = 1e-12
-SVD_TOL = 1e-9
+SVD_TOL = 1e-6
 
 
 def _factorise(m):
