@@ -182,13 +182,20 @@ def table_open():
     print("\n## Open meshes: area after 1,000 default steps\n")
     print("| mesh | nodes | ends | no contours | ends as contours (convert's default) | rims nailed |")
     print("|---|---:|---:|---:|---:|---:|")
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    keep = ico.vertices[ico.faces].mean(axis=1)[:, 2] > 0.0
+    cap = trimesh.Trimesh(ico.vertices, ico.faces[keep], process=False)
+    cap.remove_unreferenced_vertices()
+    meshes = [("hemisphere (icosphere 3)", core.from_triangles(cap.vertices, cap.faces))]
     for rel in ["open/face.obj", "open/halftunnel.off", "open/lion.off", "open/tum_rabbit.ply", "open/eight.hole.off",
                 "open/bun_zipper.ply"]:
         try:
-            m = converted(rel)
+            meshes.append((Path(rel).stem, converted(rel)))
         except core.SimplexError as exc:
             print(f"| {Path(rel).stem} | refused: {exc} | | | | |")
-            continue
+    for name, m in meshes:
         a0 = core.mesh_area(m)
         out = []
         for mode in ("none", "contours", "nailed"):
@@ -200,7 +207,7 @@ def table_open():
                     s.nail(spec["nodes"])
             s.step(1000)
             out.append(f"{core.mesh_area(m, s.points) / a0 - 1.0:+.2%}")
-        print(f"| {Path(rel).stem} | {m.n_nodes:,} | {m.n_ends} | " + " | ".join(out) + " |")
+        print(f"| {name} | {m.n_nodes:,} | {m.n_ends} | " + " | ".join(out) + " |")
 
 
 def main():

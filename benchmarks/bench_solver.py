@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from simplex_addon.core import from_triangles  # noqa: E402
-from simplex_addon.core.solver import Solver, SolverParams  # noqa: E402
+from simplex_addon.core.solver import RestShape, Solver, SolverParams, capture_rest_shape  # noqa: E402
 
 
 def best_of_interleaved(fns, repeat):
@@ -53,7 +53,8 @@ def main():
     configs = [
         ("continuity (curvature), even", SolverParams(), None),
         ("continuity (angle), even", SolverParams(continuity="angle"), None),
-        ("shape memory", SolverParams(phi_target="rest", eps_target="rest"), None),
+        ("shape memory (stars)", SolverParams(phi_target="rest", eps_target="rest"), None),
+        ("shape memory (paper's targets)", SolverParams(phi_target="rest", eps_target="rest"), "params"),
         ("continuity (curvature), one thread", SolverParams(), 1),
     ]
     print("Targets (issue 3) at ~330k nodes: step / gather < 3, and < 0.15 us per node per step.")
@@ -69,7 +70,11 @@ def main():
         rep = args.repeat if n < 10**6 else max(2, args.repeat // 2)
         fns = {"gather": lambda: p[nb]}
         for name, prm, threads in configs:
-            fns[name] = Solver(mesh, prm, threads=threads).step
+            if threads == "params":  # a rest shape given by its parameters only: the paper's kernel
+                r = capture_rest_shape(mesh)
+                fns[name] = Solver(mesh, prm, rest=RestShape(eps=r.eps, phi=r.phi)).step
+            else:
+                fns[name] = Solver(mesh, prm, threads=threads).step
         best = best_of_interleaved(fns, rep)
         g = best.pop("gather")
         for name, t in best.items():
