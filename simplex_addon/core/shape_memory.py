@@ -248,6 +248,8 @@ class ShapeMemory:
         back = back_slots(self.neighbors.astype(np.int32)).astype(np.intp)
         self._slot = np.vstack([np.zeros((1, n), dtype=np.intp), 1 + back.T])  # (4, n)
         self._star_of = self.stars  # star c_k(i): i itself (k = 0), then N_k(i)
+        # flat index of node i's offset in star c_k(i), coordinate a, into a (4, 3, n) array
+        self._gather = [(self._slot * 3 + a) * n + self._star_of for a in range(3)]
         self.set_rest(y)
         self._r = None  # (3, 3, n) rotations, warm start
         self._lu = {}
@@ -314,10 +316,19 @@ class ShapeMemory:
     def _rotated_sum(self, scale: float) -> np.ndarray:
         """(3, n): ``s sum_{c ∋ i} R_c y_ci`` for every node (the right-hand side ``b``)."""
         r = self._r
-        out = np.zeros((3, self.n))
-        for k in range(4):
-            rc = r if k == 0 else r.take(self._star_of[k], axis=2)
-            _rotate_rows(rc, self._y_node[k], out)
+        n = self.n
+        # every star's four rotated rest offsets R_c y_cj, (4, 3, n), then each node gathers its own
+        # from its four stars (three coordinates a star, where gathering R would take nine)
+        rot = np.zeros((4, 3, n))
+        for j in range(4):
+            _rotate_rows(r, self._y_off[j], rot[j])
+        flat = rot.reshape(-1)
+        out = np.empty((3, n))
+        for a in range(3):
+            idx = self._gather[a]
+            np.take(flat, idx[0], out=out[a])
+            for k in range(1, 4):
+                out[a] += flat.take(idx[k])
         out *= scale
         return out
 
