@@ -53,13 +53,21 @@ def python_versions(wheels):
     return BE.python_versions_from_wheels(wheels)
 
 
+#: What pip prints when it cannot reach the index (name resolution, refused or timed-out connections).
+NETWORK_ERRORS = ("NewConnectionError", "Failed to establish a new connection", "Temporary failure in name resolution",
+                  "Name or service not known", "ConnectTimeoutError", "Network is unreachable", "ProxyError")
+
+
 def build(platforms, out_dir):
     had_wheels = all((REPO / w).is_file() for p in platforms for w in wheels_for(p))
     env = dict(os.environ, PYTHON=sys.executable, OUT_DIR=str(out_dir))
     proc = subprocess.run([str(REPO / "scripts" / "build_extension.sh"), *platforms], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=600)
-    if proc.returncode and not had_wheels and "pip" in proc.stderr.lower():
-        pytest.skip(f"could not download the wheels from PyPI:\n{proc.stderr[-2000:]}")
+    # Skip only where PyPI could not be reached (a developer offline), never in CI, and never for
+    # any other build failure that happens to mention pip.
+    offline = any(s in proc.stderr for s in NETWORK_ERRORS)
+    if proc.returncode and not had_wheels and offline and not os.environ.get("CI"):
+        pytest.skip(f"could not reach PyPI to download the wheels:\n{proc.stderr[-2000:]}")
     assert proc.returncode == 0, proc.stderr
     zips = [Path(line) for line in proc.stdout.split()]
     stem = f"{MANIFEST['id']}-{MANIFEST['version']}"
