@@ -67,6 +67,8 @@ from .mesh import back_slots
 
 __all__ = ["ShapeMemory", "fit_rotations", "star_offsets"]
 
+#: Stars per block in :meth:`ShapeMemory.fit` (a block's temporaries stay in cache).
+BLOCK = 8192
 #: At most this many iterations of the rotation fit per call; warm-started from the last
 #: call's rotations, one to three are the rule. Stars still turning after them get the exact
 #: polar factor by SVD (the iteration converges slowly for far turns of stretched stars).
@@ -104,7 +106,10 @@ def star_offsets(points_t: np.ndarray, stars: np.ndarray):
     offsets : (4, 3, n) float64
         ``offsets[j, :, c]`` = node ``stars[j, c]`` minus star ``c``'s centroid.
     """
-    g = np.stack([points_t.take(stars[j], axis=1) for j in range(4)])  # (4, 3, n)
+    g = np.empty((4, 3, stars.shape[1]))
+    for j in range(4):  # 1-D takes row by row: faster than take(axis=1)
+        for a in range(3):
+            np.take(points_t[a], stars[j], out=g[j, a])
     cen = g.sum(axis=0)
     cen *= 0.25
     g -= cen
@@ -290,39 +295,44 @@ class ShapeMemory:
         centroids : (3, n) float64
         scale : float
         """
-        cen, x_off = star_offsets(points_t, self.stars)
-        m = _covariances(x_off, self._y_off)
         if iterations is None:
             iterations = MAX_ITERATIONS
-        if self._r is None:
-            self._r = _polar_svd(m)  # cold start: exact
-        else:
-            self._r = fit_rotations(m, self._r, iterations)
-        x2 = float(np.einsum("jan,jan->", x_off, x_off))
+        n = self.n
+        cen = np.empty((3, n))
+        cold = self._r is None
+        if cold:
+            self._r = np.empty((3, 3, n))
+        self._rot = rot = np.empty((4, 3, n))
+        x2 = 0.0
+        # blocks of stars: the offsets, covariances and rotation iterations of a block stay in
+        # cache, and each block's iteration stops as soon as its own stars have converged
+        for lo in range(0, n, BLOCK):
+            hi = min(lo + BLOCK, n)
+            c, x_off = star_offsets(points_t, self.stars[:, lo:hi])
+            cen[:, lo:hi] = c
+            y_off = self._y_off[:, :, lo:hi]
+            m = _covariances(x_off, y_off)
+            if cold:
+                r = _polar_svd(m)  # cold start: exact
+            else:
+                r = fit_rotations(m, self._r[:, :, lo:hi], iterations)
+            self._r[:, :, lo:hi] = r
+            for j in range(4):
+                rot[j, :, lo:hi] = 0.0
+                _rotate_rows(r, y_off[j], rot[j, :, lo:hi])
+            x2 += float(np.einsum("jan,jan->", x_off, x_off))
         return cen, float(np.sqrt(x2 / self._y2))
 
     def reset(self) -> None:
         """Forget the warm start (after a jump of the positions)."""
         self._r = None
 
-    def _global_rotation(self, points_t: np.ndarray) -> np.ndarray:
-        x = points_t - points_t.mean(axis=1, keepdims=True)
-        y = self._y_points - self._y_points.mean(axis=1, keepdims=True)
-        u, _, vt = np.linalg.svd(x @ y.T)
-        d = np.sign(np.linalg.det(u @ vt)) or 1.0
-        u[:, -1] *= d
-        return u @ vt
-
     def _rotated_sum(self, scale: float) -> np.ndarray:
         """(3, n): ``s sum_{c ∋ i} R_c y_ci`` for every node (the right-hand side ``b``)."""
-        r = self._r
         n = self.n
-        # every star's four rotated rest offsets R_c y_cj, (4, 3, n), then each node gathers its own
-        # from its four stars (three coordinates a star, where gathering R would take nine)
-        rot = np.zeros((4, 3, n))
-        for j in range(4):
-            _rotate_rows(r, self._y_off[j], rot[j])
-        flat = rot.reshape(-1)
+        # every star's four rotated rest offsets R_c y_cj (made by fit), then each node gathers its
+        # own from its four stars (three coordinates a star, where gathering R would take nine)
+        flat = self._rot.reshape(-1)
         out = np.empty((3, n))
         for a in range(3):
             idx = self._gather[a]
@@ -338,7 +348,9 @@ class ShapeMemory:
         g = self._rotated_sum(s)
         g += cen
         for k in range(1, 4):
-            g += cen.take(self._star_of[k], axis=1)
+            idx = self._star_of[k]
+            for a in range(3):
+                g[a] += cen[a].take(idx)
         g *= 0.25
         return g
 
