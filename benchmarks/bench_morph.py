@@ -44,15 +44,6 @@ def mean_edge(m, p=None):
     return float(np.linalg.norm(p[m.neighbors[:, 0]] - p, axis=1).mean())
 
 
-def aligned_deviation(x, y):
-    xc, yc = x - x.mean(0), y - y.mean(0)
-    u, s, vt = np.linalg.svd(xc.T @ yc)
-    d = np.sign(np.linalg.det(u @ vt))
-    u[:, -1] *= d
-    s[-1] *= d
-    return float(np.abs((s.sum() / (xc * xc).sum()) * xc @ (u @ vt) - yc).max())
-
-
 def blob_of(m, steps=300):
     s = core.Solver(m, core.SolverParams())
     s.step(steps)
@@ -145,11 +136,11 @@ def table_stability(quick: bool):
         s = core.Solver(m, core.SolverParams(phi_target="rest", eps_target="rest"))
         f = np.abs(s.internal_force()).max() / e
         s.set_points(m.points + 1e-6 * e * np.random.default_rng(0).uniform(-1, 1, m.points.shape))
-        d0 = aligned_deviation(s.points, m.points) / e
+        d0 = core.similarity_deviation(s.points, m.points) / e
         t0 = time.perf_counter()
         s.step(1000)
         ms = (time.perf_counter() - t0)
-        d1 = aligned_deviation(s.points, m.points) / e
+        d1 = core.similarity_deviation(s.points, m.points) / e
         print(f"| {Path(rel).stem} | {m.n_nodes:,} | {int((g.eps.min(1) < 0).sum())} | {int((g.d > g.radii).sum())} "
               f"| {f:.1e} | {d0:.1e} | {d1:.1e} | {ms:.2f} |")
 

@@ -109,9 +109,9 @@ __all__ += ["IdMap", "MeshEditor", "Operation", "Transformation", "adapt", "adap
             "contour_from_nodes", "contour_from_plane", "curvature_constraint", "ring_curvature_target", "curve_targets", "enclosed_face",
             "interpolate_closed_curve", "isoperimetric_ratio", "mark_enclosed_end", "relax_contour", "rigid_motion",
             "rotation_matrix", "tangent_constraint", "validate_contour", "validate_contours"]
-from .morph import HOLDS, Morph, MorphResult, morph, shape_distance  # noqa: E402
+from .morph import HOLDS, Morph, MorphResult, morph, shape_distance, similarity_deviation  # noqa: E402
 
-__all__ += ["HOLDS", "Morph", "MorphResult", "morph", "shape_distance"]
+__all__ += ["HOLDS", "Morph", "MorphResult", "morph", "shape_distance", "similarity_deviation"]
 from .joints import Joint, JointRegions, joint_bone, joint_regions, pose_joints  # noqa: E402
 
 __all__ += ["Joint", "JointRegions", "joint_bone", "joint_regions", "pose_joints"]

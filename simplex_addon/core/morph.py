@@ -38,7 +38,7 @@ from .geometry import FanMeasure
 from .shape_memory import MorphPath, ShapeMemory
 from .solver import RestShape
 
-__all__ = ["HOLDS", "Morph", "MorphResult", "morph", "shape_distance"]
+__all__ = ["HOLDS", "Morph", "MorphResult", "morph", "shape_distance", "similarity_deviation"]
 
 #: What :func:`morph` holds: A's enclosed volume, A's area, the target's size (A's size
 #: growing into B's along the way), or nothing (the stars' own size).
@@ -100,6 +100,28 @@ def shape_distance(points_a, points_b) -> float:
     most 1.
     """
     return float(procrustes(np.asarray(points_a, dtype=np.float64), np.asarray(points_b, dtype=np.float64))[2])
+
+
+def similarity_deviation(points, reference) -> float:
+    """Largest node distance from ``reference`` to the best similarity image of ``points``.
+
+    ``points`` is centred, turned (no reflection) and scaled onto ``reference``
+    by least squares (Umeyama). The result is in ``reference``'s units: 0 for
+    a similar copy, and, unlike :func:`shape_distance`, not normalised, so it
+    can be read in edge lengths.
+
+    Parameters
+    ----------
+    points, reference : (n, 3) array-like of float
+    """
+    x = np.asarray(points, dtype=np.float64)
+    y = np.asarray(reference, dtype=np.float64)
+    xc, yc = x - x.mean(axis=0), y - y.mean(axis=0)
+    u, s, vt = np.linalg.svd(xc.T @ yc)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    u[:, -1] *= d
+    s[-1] *= d
+    return float(np.abs((s.sum() / (xc * xc).sum()) * xc @ (u @ vt) - yc).max())
 
 
 def _cyclic_canonical(neighbors) -> np.ndarray:

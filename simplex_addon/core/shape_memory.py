@@ -264,13 +264,10 @@ class ShapeMemory:
     def set_rest(self, rest_points) -> None:
         """Remember another shape of the same structure (rotations reset)."""
         y = np.ascontiguousarray(np.asarray(rest_points, dtype=np.float64).T)
-        self._y_points = y
         _, self._y_off = star_offsets(y, self.stars)
         self._y2 = float(np.einsum("jan,jan->", self._y_off, self._y_off))
         if not self._y2 > 0:
             raise ParameterError("the rest shape has zero size: every node is at one point")
-        # each node's rest offset in each of its four stars, (4, 3, n): k = 0 its own star
-        self._y_node = np.stack([self._y_off[self._slot[k], :, self._star_of[k]].T for k in range(4)])
         self._r = None
 
     @property

@@ -15,7 +15,7 @@ from .. import core
 from . import bridge
 from .bake import bake_shape_keys
 from .mesh_ops import poll_mesh_object
-from .solve_ops import TIMER_STEP, _set_status
+from .solve_ops import TimerModal, _set_status
 from .solve_settings import SOLVER_ATTR
 
 MORPH_PREFIX = "simplex_morph"
@@ -39,7 +39,7 @@ HOLD_ITEMS = [
 STEPS_PER_TICK = 2
 
 
-class _MorphOperator:
+class _MorphOperator(TimerModal):
     """The morph operator's code: ``execute`` (synchronous), ``invoke`` and ``modal`` (live)."""
 
     bl_options = {"REGISTER", "UNDO"}
@@ -119,17 +119,7 @@ class _MorphOperator:
             wm.progress_end()
         return self._bake(context, m)
 
-    # ------------------------------------------------------------------ interactive
-    def invoke(self, context, event):
-        if bpy.app.background:
-            return self.execute(context)  # no events, no timers: run synchronously
-        if not self.prepare_modal(context):
-            return {"CANCELLED"}
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(TIMER_STEP, window=context.window)
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
+    # ------------------------------------------------------------------ interactive (TimerModal)
     def prepare_modal(self, context) -> bool:
         """The modal state without the window manager's timer and handler (tests drive ``modal`` with it)."""
         m = self._begin(context)
@@ -147,40 +137,30 @@ class _MorphOperator:
         return (f"Simplex morph: step {m.k}/{m.steps}, shape distance {m.distance:.2e}"
                 "   Enter/LMB: keep and bake   Esc/RMB: cancel")
 
-    def modal(self, context, event):
+    def _tick(self, context):
         m = self._morph
-        if event.type == "TIMER":
-            try:
-                obj_mode = self._obj.mode
-            except ReferenceError:
-                self.report({"WARNING"}, "Simplex morph stopped: the object was deleted")
-                return self._end(context, keep=False, restore=False)
-            if obj_mode != "OBJECT":
-                self.report({"WARNING"}, f"Simplex morph stopped: {self._obj.name!r} left Object Mode")
-                return self._end(context, keep=False)
-            try:
-                m.step(STEPS_PER_TICK)
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot morph {self._obj.name!r}: {exc}")
-                return self._end(context, keep=False)
-            np.copyto(self._buffer, m.state, casting="same_kind")
-            bridge.write_positions(self._obj, self._buffer)  # live: the Basis shows the shape
-            _set_status(context, self._status())
-            if m.done:
-                return self._end(context, keep=True)
-            return {"RUNNING_MODAL"}
-        if event.value == "PRESS" and event.type in {"ESC", "RIGHTMOUSE"}:
+        try:
+            obj_mode = self._obj.mode
+        except ReferenceError:
+            self.report({"WARNING"}, "Simplex morph stopped: the object was deleted")
+            return self._end(context, keep=False, restore=False)
+        if obj_mode != "OBJECT":
+            self.report({"WARNING"}, f"Simplex morph stopped: {self._obj.name!r} left Object Mode")
             return self._end(context, keep=False)
-        if event.value == "PRESS" and event.type in {"RET", "NUMPAD_ENTER", "LEFTMOUSE"}:
+        try:
+            m.step(STEPS_PER_TICK)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot morph {self._obj.name!r}: {exc}")
+            return self._end(context, keep=False)
+        np.copyto(self._buffer, m.state, casting="same_kind")
+        bridge.write_positions(self._obj, self._buffer)  # live: the Basis shows the shape
+        _set_status(context, self._status())
+        if m.done:
             return self._end(context, keep=True)
-        return {"PASS_THROUGH"}
+        return {"RUNNING_MODAL"}
 
     def _end(self, context, keep: bool, restore: bool = True):
-        timer = getattr(self, "_timer", None)
-        if timer is not None:
-            context.window_manager.event_timer_remove(timer)
-            self._timer = None
-        _set_status(context, None)
+        self._stop_timer(context)
         if not restore:
             return {"CANCELLED"}
         # the Basis goes back to the start shape either way: a kept morph lives in its shape keys

@@ -312,8 +312,45 @@ def _set_status(context, text):
         ws.status_text_set(text)
 
 
-class _SolverOperator:
-    """Shared by solve and fit: ``execute`` (synchronous), ``invoke`` (modal), ``modal``."""
+class TimerModal:
+    """What every interactive operator shares: ``invoke``, the timer and the keys.
+
+    Headless, ``invoke`` runs ``execute`` (no events, no timers there). In a
+    window it calls ``prepare_modal`` (the state, without the window manager's
+    timer and handler, so tests can drive ``modal`` with stand-in events),
+    then adds the timer: every TIMER event calls ``_tick``; Esc or right-click
+    calls ``_end(keep=False)``, Enter or left-click ``_end(keep=True)``.
+    """
+
+    def invoke(self, context, event):
+        if bpy.app.background:
+            return self.execute(context)  # no events, no timers: run synchronously
+        if not self.prepare_modal(context):
+            return {"CANCELLED"}
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_STEP, window=context.window)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "TIMER":
+            return self._tick(context)
+        if event.value == "PRESS" and event.type in {"ESC", "RIGHTMOUSE"}:
+            return self._end(context, keep=False)
+        if event.value == "PRESS" and event.type in {"RET", "NUMPAD_ENTER", "LEFTMOUSE"}:
+            return self._end(context, keep=True)
+        return {"PASS_THROUGH"}
+
+    def _stop_timer(self, context) -> None:
+        timer = getattr(self, "_timer", None)
+        if timer is not None:
+            context.window_manager.event_timer_remove(timer)
+            self._timer = None
+        _set_status(context, None)
+
+
+class _SolverOperator(TimerModal):
+    """Shared by solve and fit: ``execute`` (synchronous), the interactive ``_tick`` and ``_end``."""
 
     bl_options = {"REGISTER", "UNDO"}
     use_fit = False
@@ -366,16 +403,6 @@ class _SolverOperator:
         self._done_report(session, info)
         return {"FINISHED"}
 
-    def invoke(self, context, event):
-        if bpy.app.background:
-            return self.execute(context)  # no events, no timers: run synchronously
-        if not self.prepare_modal(context):
-            return {"CANCELLED"}
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(TIMER_STEP, window=context.window)
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
     def prepare_modal(self, context) -> bool:
         """The modal state without the window manager's timer and handler (tests drive ``modal`` with it)."""
         session = self._start(context)
@@ -388,38 +415,28 @@ class _SolverOperator:
         _set_status(context, _status_text(session, None, self._total, self.verb))
         return True
 
-    def modal(self, context, event):
+    def _tick(self, context):
         session = self._session
-        if event.type == "TIMER":
-            stop = _why_stop(session)
-            if stop:
-                # the mesh cannot be written (or restored) any more: keep what was done
-                self.report({"WARNING"}, f"Simplex {self.verb} stopped at step {session.solver.step_count}: {stop}")
-                return self._end(context, keep=True, restore_possible=False)
-            left = self._total - session.solver.step_count
-            try:
-                info = advance(session, min(getattr(session.obj, SOLVER_ATTR).steps_per_tick, max(left, 1)))
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot {self.verb} {session.obj.name!r}: {exc}")
-                return self._end(context, keep=False)
-            self._last_info = info
-            _set_status(context, _status_text(session, info, self._total, self.verb))
-            if session.solver.step_count >= self._total:
-                return self._end(context, keep=True)
-            return {"RUNNING_MODAL"}
-        if event.value == "PRESS" and event.type in {"ESC", "RIGHTMOUSE"}:
+        stop = _why_stop(session)
+        if stop:
+            # the mesh cannot be written (or restored) any more: keep what was done
+            self.report({"WARNING"}, f"Simplex {self.verb} stopped at step {session.solver.step_count}: {stop}")
+            return self._end(context, keep=True, restore_possible=False)
+        left = self._total - session.solver.step_count
+        try:
+            info = advance(session, min(getattr(session.obj, SOLVER_ATTR).steps_per_tick, max(left, 1)))
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot {self.verb} {session.obj.name!r}: {exc}")
             return self._end(context, keep=False)
-        if event.value == "PRESS" and event.type in {"RET", "NUMPAD_ENTER", "LEFTMOUSE"}:
+        self._last_info = info
+        _set_status(context, _status_text(session, info, self._total, self.verb))
+        if session.solver.step_count >= self._total:
             return self._end(context, keep=True)
-        return {"PASS_THROUGH"}
+        return {"RUNNING_MODAL"}
 
     def _end(self, context, keep: bool, restore_possible: bool = True):
         session = self._session
-        timer = getattr(self, "_timer", None)
-        if timer is not None:
-            context.window_manager.event_timer_remove(timer)
-            self._timer = None
-        _set_status(context, None)
+        self._stop_timer(context)
         if not restore_possible:
             return {"FINISHED"}
         if not keep:

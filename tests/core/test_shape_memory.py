@@ -23,6 +23,7 @@ from simplex_addon.core import (
     from_triangles,
     local_geometry,
     mesh_volume,
+    similarity_deviation,
 )
 from simplex_addon.core.errors import DivergenceError
 from simplex_addon.core.io import load_triangle_mesh
@@ -40,16 +41,6 @@ def converted(rel):
 def mean_edge(m, p=None):
     p = m.points if p is None else p
     return float(np.linalg.norm(p[m.neighbors[:, 0]] - p, axis=1).mean())
-
-
-def aligned_deviation(x, y):
-    """Largest node distance between ``x`` and the best similarity image of it onto ``y``."""
-    xc, yc = x - x.mean(0), y - y.mean(0)
-    u, s, vt = np.linalg.svd(xc.T @ yc)
-    d = np.sign(np.linalg.det(u @ vt))
-    u[:, -1] *= d
-    s[-1] *= d
-    return float(np.abs((s.sum() / (xc * xc).sum()) * xc @ (u @ vt) - yc).max())
 
 
 @pytest.fixture(scope="module")
@@ -81,10 +72,10 @@ def test_a_captured_shape_is_at_rest_and_comes_back_from_a_perturbation(rel):
     assert np.abs(sol.internal_force()).max() < 1e-12 * edge  # a fixed point, every node
     rng = np.random.default_rng(0)
     sol.set_points(m.points + 1e-6 * edge * rng.uniform(-1.0, 1.0, m.points.shape))
-    before = aligned_deviation(sol.points, m.points)
+    before = similarity_deviation(sol.points, m.points)
     # an open sheet bends softly (its slowest modes decay over thousands of steps)
     sol.step(1000 if m.n_ends else 300)
-    after = aligned_deviation(sol.points, m.points)
+    after = similarity_deviation(sol.points, m.points)
     assert np.isfinite(sol.points).all()
     assert after < 0.6 * before, (before / edge, after / edge)  # it decays, never drifts
 
@@ -97,9 +88,9 @@ def test_a_fit_of_real_data_holds_its_own_shape(fitted_sphere):
     sol = Solver(m, MEMORY)
     assert np.abs(sol.internal_force()).max() < 1e-12 * edge
     sol.set_points(m.points + 1e-6 * edge * np.random.default_rng(1).uniform(-1, 1, m.points.shape))
-    before = aligned_deviation(sol.points, m.points)
+    before = similarity_deviation(sol.points, m.points)
     sol.step(500)
-    assert aligned_deviation(sol.points, m.points) < 0.5 * before  # the paper's force drifted hundreds of edges
+    assert similarity_deviation(sol.points, m.points) < 0.5 * before  # the paper's force drifted hundreds of edges
 
 
 def test_shape_memory_brings_a_dragged_fit_back_and_is_free_of_similarity(fitted_sphere):
@@ -112,11 +103,11 @@ def test_shape_memory_brings_a_dragged_fit_back_and_is_free_of_similarity(fitted
     pulled = moved.copy()
     pulled[:40] += 2.0 * mean_edge(m, moved) * np.array([0.3, 0.5, 0.8])  # a patch dragged off
     sol.set_points(pulled)
-    d0 = aligned_deviation(pulled, m.points)
+    d0 = similarity_deviation(pulled, m.points)
     sol.step(500)
-    d1 = aligned_deviation(sol.points, m.points)
+    d1 = similarity_deviation(sol.points, m.points)
     sol.step(1000)
-    d2 = aligned_deviation(sol.points, m.points)
+    d2 = similarity_deviation(sol.points, m.points)
     # the local force undoes a large drag over thousands of steps (its slowest modes swing whole
     # parts), but steadily: measured 0.154 -> 0.025 in 1,500 steps
     assert d2 < d1 < 0.5 * d0 and d2 < 0.25 * d0
@@ -176,7 +167,7 @@ def test_the_morph_path_starts_and_ends_exactly():
     target = 3.0 * m.points @ Rotation.from_rotvec([0.5, 0.2, -1.0]).as_matrix().T + 10.0
     path = MorphPath(m.neighbors, sphere, target)
     np.testing.assert_allclose(path.shape(0.0), sphere, atol=1e-12)
-    assert aligned_deviation(path.shape(1.0), m.points) < 1e-9 * np.ptp(m.points)
+    assert similarity_deviation(path.shape(1.0), m.points) < 1e-9 * np.ptp(m.points)
     memory = ShapeMemory(m.neighbors, m.points)
     pt = np.ascontiguousarray(path.shape(1.0).T)
     np.testing.assert_allclose(memory.goals(pt), pt, atol=1e-10)
