@@ -34,10 +34,12 @@ neighbours') of ``xbar_c + s R_c y_ci``:
   ``s = sqrt(sum |x_c|^2 / sum |y_c|^2)`` (the stars' RMS spread) follows the
   current size, so shape memory does not shrink or grow a mesh; a morph
   holds the size it wants on top.
-- **Fast.** The rotations come from a vectorised iteration on coordinate
-  rows (Müller et al. 2016, "A robust method to extract the rotational part
-  of deformations"), warm-started from the last step's: one to three
-  iterations a step, no batched LAPACK.
+- **Fast where it can be.** The rotations come from a vectorised iteration on
+  coordinate rows (Müller et al. 2016, "A robust method to extract the
+  rotational part of deformations"), warm-started from the last step's and
+  run on blocks of stars: one to three iterations a step in a settling
+  solve. Stars still turning after :data:`MAX_ITERATIONS` (far turns, flat
+  stars) and a cold start get the exact polar factor by batched SVD.
 
 Two ways to move towards the goals share the stars:
 
@@ -47,13 +49,16 @@ Two ways to move towards the goals share the stars:
 - :meth:`ShapeMemory.implicit_step`, the same force taken implicitly in its
   linear part (projective dynamics): ``(I + alpha (I - A)) x' = rhs +
   alpha b(R)``, with the sparse matrix factorised once per ``alpha``. With a
-  large ``alpha`` it is the as-rigid-as-possible local/global iteration and
-  converges in tens to hundreds of steps; a morph uses it.
+  large ``alpha`` it is the as-rigid-as-possible local/global iteration (a
+  morph polishes with it where its path misses the target).
 
-The paper's parameters stay what a shape *is* (:class:`~.solver.RestShape`
-keeps ``eps`` and ``phi`` beside the star offsets, and a morph transfers B's
-parameters): the stars are the reconstruction of those parameters' shape
-that the force works with, taken from any similar copy of it.
+:class:`MorphPath` moves the rest shape itself from one shape to another,
+star by star (see :mod:`.morph`).
+
+The paper's parameters stay what a shape is described by
+(:class:`~.solver.RestShape` keeps ``eps``, ``phi`` and ``h / r`` beside the
+points); the stars are the form of that shape the force works with, taken
+from any similar copy of it.
 """
 
 from __future__ import annotations
@@ -65,7 +70,7 @@ from scipy.sparse.linalg import splu
 from .errors import ParameterError
 from .mesh import back_slots
 
-__all__ = ["ShapeMemory", "fit_rotations", "star_offsets"]
+__all__ = ["MorphPath", "ShapeMemory", "fit_rotations", "star_offsets"]
 
 #: Stars per block in :meth:`ShapeMemory.fit` (a block's temporaries stay in cache).
 BLOCK = 8192
@@ -321,7 +326,7 @@ class ShapeMemory:
         return cen, float(np.sqrt(x2 / self._y2))
 
     def reset(self) -> None:
-        """Forget the warm start (after a jump of the positions)."""
+        """Forget the warm start (after a jump of the positions): the next fit starts with an SVD."""
         self._r = None
 
     def _rotated_sum(self, scale: float) -> np.ndarray:
