@@ -475,14 +475,11 @@ class Solver:
         self.check_health = True
         #: With no nails, drags or outside forces, keep the centroid's momentum (see _finish_step).
         self.hold_centroid = True
-        self._volume = None
-        if hasattr(mesh, "face_offsets") and n:
+        self._volume = None  # a bare structure without faces gets the size checks only
+        if hasattr(mesh, "face_offsets") and hasattr(mesh, "face_is_end") and n:
             from .geometry import FanMeasure
 
-            try:
-                self._volume = FanMeasure(mesh, "volume")
-            except Exception:  # a bare structure without faces: size checks only
-                self._volume = None
+            self._volume = FanMeasure(mesh, "volume")
         self._dirty = True
         self._alloc()
         self._set_reference_length()
