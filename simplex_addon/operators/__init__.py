@@ -5,6 +5,7 @@ from __future__ import annotations
 import bpy
 
 from . import (
+    bake,
     bridge,
     contour_ops,
     joint_ops,
@@ -27,6 +28,7 @@ classes = (
     panel.VIEW3D_PT_simplex,
     solve_settings.SIMPLEX_PG_solver,
     *solve_ops.classes,
+    *bake.classes,
     *morph_ops.classes,
     *joint_ops.classes,
     solve_panel.VIEW3D_PT_simplex_solve,  # after its parent VIEW3D_PT_simplex

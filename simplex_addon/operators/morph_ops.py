@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import core
 from . import bridge
-from .bake import bake_shape_keys
+from .bake import bake_frame_properties, bake_shape_keys, bake_start_frame, finish_bake_range
 from .mesh_ops import poll_mesh_object
 from .solve_ops import TimerModal, _set_status
 from .solve_settings import SOLVER_ATTR
@@ -50,8 +50,9 @@ class _MorphOperator(TimerModal):
     )
     hold: bpy.props.EnumProperty(name="Hold", items=HOLD_ITEMS, default="OBJECT",
                                  description="What stays constant along the morph")
-    frame_start: bpy.props.IntProperty(name="Frame Start", default=1, description="Frame of the start shape")
-    frame_step: bpy.props.IntProperty(name="Frame Step", default=1, min=1, description="Frames between states")
+    frame_start: bake_frame_properties()["frame_start"]
+    frame_step: bake_frame_properties()["frame_step"]
+    extend_range: bake_frame_properties()["extend_range"]
 
     @classmethod
     def poll(cls, context):
@@ -79,22 +80,21 @@ class _MorphOperator(TimerModal):
             self.report({"ERROR"}, f"Cannot morph {obj.name!r} into {target.name!r}: {exc}")
             return None
         self._obj, self._target_name, self._hold = obj, target.name, hold
+        self._start_frame = bake_start_frame(self, context.scene)
         return m
 
     def _bake(self, context, m):
         obj = self._obj
         res = m.result()
-        names = bake_shape_keys(obj, res.states, frame_start=self.frame_start, frame_step=self.frame_step,
-                                prefix=MORPH_PREFIX)
-        scene = context.scene
-        scene.frame_start = self.frame_start
-        scene.frame_end = self.frame_start + self.frame_step * (len(names) - 1)
+        first = self._start_frame
+        names = bake_shape_keys(obj, res.states, frame_start=first, frame_step=self.frame_step, prefix=MORPH_PREFIX)
+        frames = finish_bake_range(self, context.scene, first, first + self.frame_step * (len(names) - 1))
         held = {"volume": "volume held", "area": "area held", "target": "grown to the target's size",
                 "none": "size free"}[self._hold]
         state = "landed" if res.converged else "not landed"
         msg = (f"{obj.name}: morphed into {self._target_name}'s shape in {res.steps} steps ({state}, shape distance "
-               f"{res.distance:.2e}, {held}, size error {res.size_error:.1e}); {len(names)} states baked to frames "
-               f"{scene.frame_start}-{scene.frame_end}")
+               f"{res.distance:.2e}, {held}, size error {res.size_error:.1e}); {len(names)} states baked to "
+               f"{frames}")
         if res.warnings:
             self.report({"WARNING"}, msg + "; " + "; ".join(res.warnings))
         else:

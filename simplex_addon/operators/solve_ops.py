@@ -32,7 +32,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
 from .. import core
 from ..core import fitting
-from . import bridge
+from . import bake, bridge
 from .bake import bake_shape_keys
 from .contour_ops import contour_solver_hooks
 from .mesh_ops import poll_mesh_object
@@ -493,8 +493,8 @@ class OBJECT_OT_simplex_capture_rest(bpy.types.Operator):
 
 
 # =============================================================================== bake
-class OBJECT_OT_simplex_bake(bpy.types.Operator):
-    """Record the solver's evolution as shape keys played back on the timeline"""
+class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
+    """Record the solver's evolution as shape keys played back from the current frame (interactive: Esc cancels, Enter bakes what is recorded)"""
 
     bl_idname = "object.simplex_bake"
     bl_label = "Bake Simplex Solve"
@@ -502,20 +502,27 @@ class OBJECT_OT_simplex_bake(bpy.types.Operator):
 
     steps: IntProperty(name="Steps", default=0, min=0, description="Steps to run (0: the object's Steps)")
     every: IntProperty(name="Every", default=0, min=0, description="Record every k steps (0: the object's Bake Every)")
-    frame_start: IntProperty(name="Frame Start", default=1, description="Frame of the initial state")
-    frame_step: IntProperty(name="Frame Step", default=1, min=1, description="Frames between recorded states")
+    frame_start: bake.bake_frame_properties()["frame_start"]
+    frame_step: bake.bake_frame_properties()["frame_step"]
+    extend_range: bake.bake_frame_properties()["extend_range"]
     use_fit: BoolProperty(name="Fit", default=False, description="Bake a fit to the Fit Target (data force on)")
+    clean: BoolProperty(
+        name="Clean Re-bake", default=False,
+        description="Remove every simplex bake of the object first (solve, fit, morph, joints) and start from its "
+        "Basis; off: only this kind's bake is replaced and the bake starts from the shape shown at its first frame",
+    )
 
     @classmethod
     def poll(cls, context):
         return poll_mesh_object(cls, context)
 
-    def execute(self, context):
+    def _prepare(self, context) -> bool:
+        """Session, states buffer and first state; False (reported) if the bake cannot start."""
         obj = context.active_object
         settings = getattr(obj, SOLVER_ATTR)
         steps = self.steps or settings.steps
         every = self.every or settings.bake_every
-        verb = "fit" if self.use_fit else "solve"
+        self._verb = "fit" if self.use_fit else "solve"
         try:
             if steps < every:
                 raise core.ParameterError(f"steps ({steps}) is less than bake every ({every}): nothing to record")
@@ -526,30 +533,91 @@ class OBJECT_OT_simplex_bake(bpy.types.Operator):
             check_allocation(2.0 * (n_rec + 1) * session.solver.n * 12, f"the bake of {n_rec + 1:,} states of "
                              f"{session.solver.n:,} nodes (the states and their shape keys)",
                              "record fewer states (raise Every, or lower Steps)")
+            self._start_frame = bake.bake_start_frame(self, context.scene)
             states = np.empty((n_rec + 1, session.solver.n, 3), dtype=np.float32)
             states[0] = session.original
-            wm = context.window_manager
-            wm.progress_begin(0, n_rec)
-            try:
-                for k in range(1, n_rec + 1):
-                    advance(session, every, write=False)
-                    session.solver.copy_points_to(states[k])
-                    wm.progress_update(k)
-            finally:
-                wm.progress_end()
+            if not self.clean and obj.data.shape_keys is not None:
+                # the shape the other bakes show at the first frame: this bake goes on from it
+                shown = bake.shape_at_frame(obj, self._start_frame, exclude_prefix=bake.BAKE_PREFIX)
+                if not np.array_equal(shown, session.original):
+                    session.solver.set_points(shown)
+                    states[0] = shown
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot bake the {verb} of {obj.name!r}: {exc}")
-            return {"CANCELLED"}
-        names = bake_shape_keys(obj, states, frame_start=self.frame_start, frame_step=self.frame_step)
-        scene = context.scene
-        scene.frame_start = self.frame_start
-        scene.frame_end = self.frame_start + self.frame_step * n_rec
-        self.report(
-            {"INFO"},
-            f"{obj.name}: {len(names)} states ({n_rec * every} steps, every {every}) baked to frames "
-            f"{scene.frame_start}-{scene.frame_end}",
-        )
+            self.report({"ERROR"}, f"Cannot bake the {self._verb} of {obj.name!r}: {exc}")
+            return False
+        self._session, self._states, self._every, self._k = session, states, every, 0
+        return True
+
+    def _record(self) -> None:
+        """Run ``every`` steps and record the next state."""
+        advance(self._session, self._every, write=False)
+        self._k += 1
+        self._session.solver.copy_points_to(self._states[self._k])
+
+    def _finish(self, context):
+        obj = self._session.obj
+        states = self._states[: self._k + 1]
+        if self.clean:
+            bake.remove_all_bakes(obj)
+        names = bake_shape_keys(obj, states, frame_start=self._start_frame, frame_step=self.frame_step)
+        first = self._start_frame
+        frames = bake.finish_bake_range(self, context.scene, first, first + self.frame_step * self._k)
+        self.report({"INFO"}, f"{obj.name}: {len(names)} states ({self._k * self._every} steps, every "
+                              f"{self._every}) baked to {frames}")
         return {"FINISHED"}
+
+    def execute(self, context):
+        if not self._prepare(context):
+            return {"CANCELLED"}
+        n_rec = len(self._states) - 1
+        wm = context.window_manager
+        wm.progress_begin(0, n_rec)
+        try:
+            while self._k < n_rec:
+                self._record()
+                wm.progress_update(self._k)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot bake the {self._verb} of {self._session.obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        return self._finish(context)
+
+    # ------------------------------------------------------------------ interactive (TimerModal)
+    def prepare_modal(self, context) -> bool:
+        """The modal state without the window manager's timer and handler (tests drive ``modal`` with it)."""
+        if not self._prepare(context):
+            return False
+        self._timer = None
+        _set_status(context, self._status())
+        return True
+
+    def _status(self) -> str:
+        n_rec = len(self._states) - 1
+        return (f"Simplex bake ({self._verb}): state {self._k}/{n_rec}, step {self._k * self._every}"
+                "   Esc/RMB: cancel (nothing is baked)   Enter: bake the states so far")
+
+    def _tick(self, context):
+        stop = _why_stop(self._session)
+        if stop:
+            self.report({"WARNING"}, f"Simplex bake stopped: {stop}; nothing was baked")
+            return self._end(context, keep=False)
+        try:
+            self._record()
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot bake the {self._verb} of {self._session.obj.name!r}: {exc}")
+            return self._end(context, keep=False)
+        _set_status(context, self._status())
+        if self._k >= len(self._states) - 1:
+            return self._end(context, keep=True)
+        return {"RUNNING_MODAL"}
+
+    def _end(self, context, keep: bool):
+        self._stop_timer(context)
+        if not keep or self._k == 0:
+            self.report({"INFO"}, f"{self._session.obj.name}: bake cancelled, nothing changed")
+            return {"CANCELLED"}
+        return self._finish(context)
 
 
 # =============================================================================== initial shape

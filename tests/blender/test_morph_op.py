@@ -58,9 +58,10 @@ def test_sphere_takes_on_the_targets_shape_at_its_own_volume(sphere_and_egg, cap
     names = baked_key_names(a, MORPH_PREFIX)
     assert len(names) >= 3 and a.data.shape_keys.key_blocks[0].name == "Basis"
     scene = bpy.context.scene
-    assert (scene.frame_start, scene.frame_end) == (1, 1 + 2 * (len(names) - 1))
+    assert (scene.frame_start, scene.frame_end) == (1, 250)  # the shot's range is left alone
+    last_frame = 1 + 2 * (len(names) - 1)
     # at the last frame the mesh is the target's shape (world space: its turn and scale do not matter)
-    scene.frame_set(scene.frame_end)
+    scene.frame_set(last_frame)
     last = evaluated_points(a)
     assert core.shape_distance(last, world_points(b)) < 1e-6
     assert core.mesh_volume(a_mesh, last) == pytest.approx(v0, rel=1e-5)  # float32 shape keys
@@ -68,7 +69,7 @@ def test_sphere_takes_on_the_targets_shape_at_its_own_volume(sphere_and_egg, cap
     np.testing.assert_allclose(evaluated_points(a), a_mesh.points, atol=1e-6)
     assert "morphed into Egg_simplex's shape" in capfd.readouterr().out
     # every frame, those between two keys included, holds the volume within 0.1 %
-    for f in range(scene.frame_start, scene.frame_end + 1):
+    for f in range(1, last_frame + 1):
         scene.frame_set(f)
         assert core.mesh_volume(a_mesh, evaluated_points(a)) == pytest.approx(v0, rel=1e-3), f
 

@@ -345,7 +345,7 @@ def test_bake_frames_show_the_solver_states():
         states.append(solver.points.astype(np.float32))
     assert bpy.ops.object.simplex_bake(steps=12, every=4, frame_start=5, frame_step=2) == {"FINISHED"}
     scene = bpy.context.scene
-    assert (scene.frame_start, scene.frame_end) == (5, 11)
+    assert (scene.frame_start, scene.frame_end) == (1, 250)  # the shot's range is left alone
     for k, state in enumerate(states):
         scene.frame_set(5 + 2 * k)
         np.testing.assert_allclose(evaluated_points(obj), state, atol=1e-6)
@@ -357,7 +357,7 @@ def test_bake_frames_show_the_solver_states():
     s.fit_target, s.steps, s.bake_every = target, 6, 3
     assert bpy.ops.object.simplex_bake(use_fit=True) == {"FINISHED"}
     assert len(obj.data.shape_keys.key_blocks) == 1 + 3  # Basis and the re-bake's keys only
-    assert (scene.frame_start, scene.frame_end) == (1, 3)
+    assert (scene.frame_start, scene.frame_end) == (1, 250)
 
 
 def test_bake_with_fewer_steps_than_every_is_an_error():
