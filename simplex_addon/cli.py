@@ -177,10 +177,11 @@ def cmd_turntable(args) -> dict:
         elevation=args.elevation,
         up=args.up,
         color=args.color,
+        frame=args.frame,
         progress=(None if args.quiet else lambda i, n: _log(args, f"frame {i}/{n}")),
     )
     _log(args, f"rendered {len(res['frames'])} frames to {args.output}" + (f", video {res['video']}" if res["video"] else ""))
-    return {k: (str(v) if v is not None and not isinstance(v, list) else [str(x) for x in v] if isinstance(v, list) else None)
+    return {k: ([str(x) for x in v] if isinstance(v, list) else str(v) if isinstance(v, Path) else v)
             for k, v in res.items()}
 
 
@@ -189,11 +190,13 @@ def _fit_stages(resolution: int, steps=None, schedule: str = "smooth"):
     from dataclasses import replace
 
     from .core import ParameterError
-    from .core.fitting import default_stages, smooth_stages
+    from .core.fitting import adaptive_stages, default_stages, smooth_stages
 
     if not 1 <= resolution <= 7:
         raise ParameterError(f"resolution must be an icosphere subdivision in 1..7; got {resolution}")
-    base = default_stages() if schedule == "accurate" else smooth_stages()
+    base = {"accurate": default_stages, "adaptive": adaptive_stages}.get(schedule, smooth_stages)()
+    if schedule == "adaptive" and resolution != 5:  # the refinement starts from 20,480 nodes; elsewhere uniform
+        base = [st for st in base if st.adapt_nodes == 0]
     stages = [st for st in base if st.subdivisions <= resolution]
     if not stages:
         stages = [replace(base[0], subdivisions=resolution)]
@@ -361,7 +364,7 @@ def _write_bake_blend(args, simplex, states, what: str):
     render.ensure_face_colors(me)
     ob = bpy.data.objects.new(args.output.stem, me)
     bpy.context.scene.collection.objects.link(ob)
-    if args.up == "Y":  # the data's up axis is Y (scans, OBJ): stand the object up in Blender's Z-up world
+    if _data_up(args) == "Y":  # the data's up axis is Y (scans, OBJ): stand the object up in Blender's Z-up world
         ob.rotation_euler = (math.pi / 2, 0.0, 0.0)
     bake_shape_keys(ob, states, frame_start=1, frame_step=args.frame_step)
     scene = bpy.context.scene
@@ -398,6 +401,30 @@ COMMANDS = {
     "triangulate": cmd_triangulate,
     "info": cmd_info,
 }
+
+
+UP_HELP = ("the data's up axis in the .blend or render (auto: Z for STL, 3MF and .blend, Y for every other file: "
+           "OBJ, glTF, PLY, OFF, scans; a Y-up object is stood up by +90 degrees about X)")
+
+
+def _shape_frame(text: str):
+    """``--frame``: an int, ``final`` or ``play``."""
+    if text in ("final", "play"):
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a frame number, final or play; got {text!r}") from None
+
+
+def _data_up(args) -> str:
+    """The up axis of a command's data (:func:`core.io.up_axis` of its first input)."""
+    from .core.io import up_axis
+
+    source = next((x for x in (getattr(args, "start", None), args.__dict__.get("scans"), args.__dict__.get("target"),
+                               (args.__dict__.get("points") or [None])[0], args.__dict__.get("init_mesh"))
+                   if x is not None), None)
+    return up_axis(source if source is not None else "data.ply", args.up)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -444,12 +471,13 @@ def build_parser() -> argparse.ArgumentParser:
     fp.add_argument("--initial", choices=("pca", "box", "sphere"), default="pca", help="initial shape from the data")
     fp.add_argument("--resolution", type=int, default=5, help="final icosphere subdivision (5: 20,480 nodes)")
     fp.add_argument("--steps", type=int, default=None, help="steps per stage (default: the stage defaults)")
-    fp.add_argument("--schedule", choices=("smooth", "accurate"), default="smooth",
-                    help="smooth: intermediate shapes stay smooth (for a bake); accurate: the closest final fit")
+    fp.add_argument("--schedule", choices=("smooth", "accurate", "adaptive"), default="smooth",
+                    help="smooth: intermediate shapes stay smooth (for a bake); accurate: the closest fit on the "
+                         "icosphere; adaptive: refined (T5) where the fit asks, about 45,000 nodes from --resolution 5")
     fp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the fit")
     fp.add_argument("--bake-every", type=int, default=25, help="record a state every k steps for the bake")
     fp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
-    fp.add_argument("--up", choices=("Y", "Z"), default="Z", help="the data's up axis, for the .blend")
+    fp.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help=UP_HELP)
 
     mp = sub.add_parser("morph", help="morph a simplex mesh into another's shape (same structure); optional .blend bake")
     mp.add_argument("start", type=Path, help="simplex mesh (.obj/.ply n-gons) or a triangle mesh (its dual)")
@@ -461,23 +489,27 @@ def build_parser() -> argparse.ArgumentParser:
                     help="held at every step: the start's volume or area, the target's size, or nothing")
     mp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the morph")
     mp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
-    mp.add_argument("--up", choices=("Y", "Z"), default="Z", help="the data's up axis, for the .blend")
+    mp.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help=UP_HELP)
 
     r = sub.add_parser("turntable", help="render a turntable (PNG frames, MP4, contact sheet); needs bpy")
     r.add_argument("input", type=Path, help=".blend, or a mesh file (simplex .obj/.ply n-gons, or any trimesh format)")
     r.add_argument("output", type=Path, help="folder for frame_####.png and turntable_*.mp4")
     r.add_argument("--frames", type=int, default=36)
     r.add_argument("--resolution", default="640x480")
-    r.add_argument("--engine", choices=("WORKBENCH", "CYCLES"), default="WORKBENCH")
+    r.add_argument("--engine", choices=("WORKBENCH", "CYCLES", "EEVEE"), default="WORKBENCH",
+                   help="Workbench (fast), Cycles on the CPU, or EEVEE (slow without a GPU)")
     r.add_argument("--samples", type=int, default=16, help="Cycles samples")
     r.add_argument("--mp4", action="store_true", help="also write an H.264 MP4")
     r.add_argument("--no-png", action="store_true", help="no PNG frames (with --mp4)")
     r.add_argument("--contact-sheet", type=Path, default=None, help="tile the frames into this PNG")
     r.add_argument("--object", action="append", default=None, help="object(s) to frame in a .blend (default: all meshes)")
     r.add_argument("--elevation", type=float, default=20.0, help="camera elevation in degrees")
-    r.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help="up axis of a mesh file (auto: Y for .obj)")
+    r.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help=UP_HELP)
     r.add_argument("--color", choices=("auto", "FACES", "PLAIN"), default="auto",
-                   help="random colour per face, or plain (auto: faces up to 6,000 faces)")
+                   help="random colour per face, or plain clay (auto: faces up to 6,000 faces)")
+    r.add_argument("--frame", type=_shape_frame, default="final",
+                   help="the shape shown while the camera turns: a frame number, final (the end of the "
+                        "file's bake or shape animation) or play (the animation plays during the turn)")
 
     _extend_parser(sub)
     return ap

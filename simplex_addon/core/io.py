@@ -18,7 +18,8 @@ import numpy as np
 
 from .errors import MeshInputError
 
-__all__ = ["load_triangle_mesh", "write_polygons", "read_polygons", "atomic_path", "POLYGON_FORMATS"]
+__all__ = ["load_triangle_mesh", "write_polygons", "read_polygons", "atomic_path", "POLYGON_FORMATS", "up_axis",
+           "Z_UP_SUFFIXES"]
 
 POLYGON_FORMATS = (".obj", ".ply")
 
@@ -535,3 +536,32 @@ def read_polygons(path):
         raise MeshInputError(f"cannot read {p}: {int((sizes < 3).sum())} faces have fewer than three vertices "
                              f"(first: face {j}, {int(sizes[j])} vertices)")
     return pts, off, fv.astype(np.int32)
+
+
+#: file kinds whose up axis is Z (CAD formats, Blender's own); every other mesh, scan and point file is Y-up
+Z_UP_SUFFIXES = (".stl", ".3mf", ".blend")
+
+
+def up_axis(path, stated: str = "auto") -> str:
+    """The up axis of a data file: one rule for every command (``fit``, ``morph``, ``turntable``).
+
+    ``stated`` ``"Y"`` or ``"Z"`` is used as given. ``"auto"`` is ``"Z"`` for
+    STL, 3MF and .blend files and ``"Y"`` for everything else: OBJ and glTF
+    are Y-up by their specifications (Blender's importers turn them the same
+    way), and the scanned and benchmark data sets (Stanford PLY and ``.conf``
+    range scans, OFF meshes such as the bunny, the armadillo, the kitten) are
+    Y-up by custom. A Y-up object is stood up in Blender's Z-up world by a
+    +90 degree turn about X.
+
+    Raises
+    ------
+    ParameterError
+        ``stated`` is not ``"auto"``, ``"Y"`` or ``"Z"``.
+    """
+    if stated in ("Y", "Z"):
+        return stated
+    if stated != "auto":
+        from .errors import ParameterError
+
+        raise ParameterError(f"up axis must be auto, Y or Z; got {stated!r}")
+    return "Z" if Path(path).suffix.lower() in Z_UP_SUFFIXES else "Y"

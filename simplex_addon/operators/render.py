@@ -25,10 +25,20 @@ __all__ = [
     "ENGINES",
 ]
 
-ENGINES = ("WORKBENCH", "CYCLES")
+ENGINES = ("WORKBENCH", "CYCLES", "EEVEE")
 FACE_COLOR_ATTRIBUTE = "simplex_face_color"
 #: above this many faces, ``color="auto"`` renders a plain colour: face colours would be noise
-FACE_COLOR_LIMIT = 6000
+FACE_COLOR_LIMIT = 6000  # (the look's, :data:`look.FACE_COLOR_LIMIT`)
+
+
+def _engine_id(scene, engine: str) -> str:
+    """Blender's name of an engine: EEVEE is BLENDER_EEVEE_NEXT in 4.2-4.5 and BLENDER_EEVEE from 5.0."""
+    if engine == "WORKBENCH":
+        return "BLENDER_WORKBENCH"
+    if engine == "CYCLES":
+        return "CYCLES"
+    names = {item.identifier for item in scene.render.bl_rna.properties["engine"].enum_items}
+    return "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in names else "BLENDER_EEVEE"
 
 
 def _world_bounds(objects):
@@ -39,6 +49,27 @@ def _world_bounds(objects):
     pts = np.concatenate(pts)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     return lo, hi
+
+
+def _world_points(objects) -> np.ndarray:
+    """World positions of the objects' evaluated vertices (shape keys and modifiers applied), (n, 3) float64.
+
+    Objects without vertices (empties, lights) give their bounding-box corners.
+    """
+    from . import bridge
+
+    dg = bpy.context.evaluated_depsgraph_get()
+    parts = []
+    for ob in objects:
+        if ob.type == "MESH":
+            with bridge.evaluated_mesh(ob, dg) as me:
+                p = bridge.read_positions32(me).astype(np.float64)
+            if len(p):
+                m = bridge.world_matrix(ob)
+                parts.append(p @ m[:3, :3].T + m[:3, 3])
+                continue
+        parts.append(np.array([ob.matrix_world @ _vec(c) for c in ob.bound_box], dtype=np.float64))
+    return np.concatenate(parts)
 
 
 def _vec(c):
@@ -81,11 +112,15 @@ def ensure_face_colors(mesh, seed: int = 0, saturation: float = 0.55, value: flo
     return FACE_COLOR_ATTRIBUTE
 
 
-def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, color="FACES"):
-    """Engine, resolution and look; Workbench by default (fast, software EGL works)."""
+def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, color="FACES", objects=None):
+    """Engine and resolution; with ``objects``, the presentation look around them (:mod:`.look`).
+
+    Workbench by default (fast, software EGL works). Without ``objects`` only
+    the world colour and the Workbench shading are set (the older, bare look).
+    """
     if engine not in ENGINES:
         raise ValueError(f"unknown render engine {engine!r}; choose one of {', '.join(ENGINES)}")
-    scene.render.engine = "BLENDER_WORKBENCH" if engine == "WORKBENCH" else "CYCLES"
+    scene.render.engine = _engine_id(scene, engine)
     scene.render.resolution_x, scene.render.resolution_y = int(resolution[0]), int(resolution[1])
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = False
@@ -100,23 +135,36 @@ def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, c
         sh.cavity_type = "WORLD"
         sh.show_object_outline = True
         scene.display.render_aa = "8"
-    else:
+    elif engine == "CYCLES":
         scene.cycles.device = "CPU"
         scene.cycles.samples = int(samples)
+    elif hasattr(scene, "eevee"):
+        scene.eevee.taa_render_samples = int(samples)
     scene.view_settings.view_transform = "Standard"
+    if objects is not None:
+        from . import look
+
+        return look.apply_look(scene, objects, engine, "auto" if color not in ("FACES", "PLAIN") else color)
+    return color
 
 
-def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, margin=1.0):
+def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, margin=1.0, frame_start=1):
     """Camera on an empty that turns once around the objects over ``n_frames`` frames.
+
+    The turn takes frames ``frame_start .. frame_start + n_frames - 1`` (stored
+    on the pivot as ``simplex_frames``); the scene's frame range (the shot's) is
+    left alone: :func:`render_frames` renders the turntable's own frames.
 
     Returns
     -------
     (camera_object, pivot_empty)
     """
-    lo, hi = _world_bounds(objects)
+    pts = _world_points(objects)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
     center = 0.5 * (lo + hi)
-    # the objects turn about Z: what must fit is a cylinder of radius r_xy and half-height h_z
-    r_xy = 0.5 * float(np.hypot(hi[0] - lo[0], hi[1] - lo[1])) or 1.0
+    # the objects turn about Z: what must fit is a cylinder of radius r_xy (of the points themselves, not of
+    # the bounding box's corners: tight) and half-height h_z
+    r_xy = float(np.sqrt(((pts[:, :2] - center[:2]) ** 2).sum(axis=1).max())) or 1.0
     h_z = 0.5 * float(hi[2] - lo[2])
     radius = float(np.hypot(r_xy, h_z))
     cam_data = bpy.data.cameras.new("simplex_turntable_camera")
@@ -142,14 +190,23 @@ def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, 
     cam_data.clip_end = dist + 3 * radius
     scene.camera = cam
     # one full turn over n_frames + 1 keys, the last equal to the first
-    scene.frame_start = 1
-    scene.frame_end = n_frames
+    first = int(frame_start)
+    pivot["simplex_frames"] = [first, first + int(n_frames) - 1]
     pivot.rotation_euler = (0.0, 0.0, 0.0)
-    pivot.keyframe_insert("rotation_euler", index=2, frame=1)
+    pivot.keyframe_insert("rotation_euler", index=2, frame=first)
     pivot.rotation_euler = (0.0, 0.0, 2 * math.pi)
-    pivot.keyframe_insert("rotation_euler", index=2, frame=n_frames + 1)
+    pivot.keyframe_insert("rotation_euler", index=2, frame=first + n_frames)
     _set_linear(pivot)
     return cam, pivot
+
+
+def turntable_frames(scene) -> list:
+    """The frames of the scene's turntable rig (its pivot's ``simplex_frames``), else the scene's range."""
+    pivot = bpy.data.objects.get("simplex_turntable_pivot")
+    if pivot is not None and "simplex_frames" in pivot:
+        first, last = (int(x) for x in pivot["simplex_frames"])
+        return list(range(first, last + 1))
+    return list(range(scene.frame_start, scene.frame_end + 1))
 
 
 def _fcurves(action):
@@ -175,8 +232,12 @@ def _set_linear(ob):
             kp.interpolation = "LINEAR"
 
 
-def render_frames(scene, out_dir, mp4=False, png=True, progress=None):
-    """Render the scene's frame range to ``out_dir/frame_####.png`` and/or ``turntable.mp4``.
+def render_frames(scene, out_dir, mp4=False, png=True, progress=None, frames=None):
+    """Render ``frames`` (default: the turntable's, see :func:`turntable_frames`) to
+    ``out_dir/frame_####.png`` (numbered from 1) and/or ``turntable_*.mp4``.
+
+    The scene's frame range and current frame are the same afterwards (the
+    MP4 is rendered with the range set to the frames and then put back).
 
     Returns
     -------
@@ -184,32 +245,47 @@ def render_frames(scene, out_dir, mp4=False, png=True, progress=None):
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    frames = []
+    todo = list(turntable_frames(scene) if frames is None else frames)
+    paths = []
     r = scene.render
-    if png:
-        _set_png(r)
-        for f in range(scene.frame_start, scene.frame_end + 1):
-            scene.frame_set(f)
-            path = out / f"frame_{f:04d}.png"
-            r.filepath = str(path)
-            bpy.ops.render.render(write_still=True, scene=scene.name)
-            frames.append(path)
-            if progress:
-                progress(f - scene.frame_start + 1, scene.frame_end - scene.frame_start + 1)
-    video = None
-    if mp4:
-        if hasattr(r.image_settings, "media_type"):  # Blender 5.0: pick video first
-            r.image_settings.media_type = "VIDEO"
-        r.image_settings.file_format = "FFMPEG"
-        r.ffmpeg.format = "MPEG4"
-        r.ffmpeg.codec = "H264"
-        r.ffmpeg.constant_rate_factor = "MEDIUM"
-        r.filepath = str(out / "turntable_")
+    shot = (scene.frame_start, scene.frame_end, scene.frame_current)
+    try:
+        if png:
+            _set_png(r)
+            for i, f in enumerate(todo, 1):
+                scene.frame_set(f)
+                path = out / f"frame_{i:04d}.png"
+                r.filepath = str(path)
+                bpy.ops.render.render(write_still=True, scene=scene.name)
+                paths.append(path)
+                if progress:
+                    progress(i, len(todo))
+        video = None
+        if mp4:
+            scene.frame_start, scene.frame_end = todo[0], todo[-1]
+            video = _render_video(scene, out)
+    finally:
+        scene.frame_start, scene.frame_end = shot[0], shot[1]
+        scene.frame_set(shot[2])
+    return {"frames": paths, "video": video}
+
+
+def _render_video(scene, out):
+    """The scene's frame range as an H.264 MP4 in ``out``; its path (None if ffmpeg wrote nothing)."""
+    r = scene.render
+    if hasattr(r.image_settings, "media_type"):  # Blender 5.0: pick video first
+        r.image_settings.media_type = "VIDEO"
+    r.image_settings.file_format = "FFMPEG"
+    r.ffmpeg.format = "MPEG4"
+    r.ffmpeg.codec = "H264"
+    r.ffmpeg.constant_rate_factor = "MEDIUM"
+    r.filepath = str(out / "turntable_")
+    try:
         bpy.ops.render.render(animation=True, scene=scene.name)
-        found = sorted(out.glob("turntable_*.mp4"))
-        video = found[-1] if found else None
+    finally:
         _set_png(r)
-    return {"frames": frames, "video": video}
+    found = sorted(out.glob("turntable_*.mp4"))
+    return found[-1] if found else None
 
 
 def _set_png(r):
@@ -265,9 +341,9 @@ def contact_sheet(paths, out_path, columns=6):
 def load_scene_objects(path, object_names=None, up="auto"):
     """Open a .blend (its mesh objects) or load a mesh file into an empty scene.
 
-    ``up`` is the mesh file's up axis: ``"Y"`` (OBJ's convention, turned to
-    Blender's Z up as Blender's OBJ importer does), ``"Z"``, or ``"auto"`` (Y for
-    ``.obj``, Z otherwise).
+    ``up`` is the mesh file's up axis: ``"Y"`` (turned to Blender's Z up, as
+    Blender's OBJ importer does), ``"Z"``, or ``"auto"``: the one rule of every
+    command, :func:`core.io.up_axis` (Z for STL and 3MF, Y for other files).
 
     Returns the list of objects to frame.
     """
@@ -313,33 +389,90 @@ def load_scene_objects(path, object_names=None, up="auto"):
         mesh = bridge.write_triangles(p.stem, v, t)
     ob = bpy.data.objects.new(p.stem, mesh)
     bpy.context.scene.collection.objects.link(ob)
-    if (up == "auto" and p.suffix.lower() == ".obj") or up == "Y":
+    from ..core.io import up_axis
+
+    if up_axis(p, up) == "Y":
         ob.rotation_euler = (math.pi / 2, 0.0, 0.0)
     bpy.context.view_layer.update()
     return [ob]
 
 
+def shape_animation_end(objects):
+    """The last frame of the objects' shape animation: the end of their simplex bakes, else
+    their shape keys' last keyframe (None if nothing animates their shape)."""
+    from .bake import action_fcurves, final_bake_frame
+
+    ends = []
+    for ob in objects:
+        if ob.type != "MESH" or ob.data.shape_keys is None:
+            continue
+        f = final_bake_frame(ob)
+        if f is None:
+            frames = [kp.co[0] for fc in action_fcurves(ob.data.shape_keys) for kp in fc.keyframe_points]
+            f = max(frames) if frames else None
+        if f is not None:
+            ends.append(int(math.ceil(f)))
+    return max(ends) if ends else None
+
+
+def pin_shapes(scene, objects, frame) -> int:
+    """Hold every object's shape at ``frame`` while other frames render (the camera's turn).
+
+    The shape-key values are set to their values at ``frame`` and the
+    F-curves that animate them are muted (nothing is deleted). Returns the frame.
+    """
+    from .bake import action_fcurves
+
+    scene.frame_set(int(frame))
+    for ob in objects:
+        keys = ob.data.shape_keys if ob.type == "MESH" else None
+        if keys is None:
+            continue
+        values = [kb.value for kb in keys.key_blocks]
+        for fc in action_fcurves(keys):
+            fc.mute = True
+        for kb, v in zip(keys.key_blocks, values):
+            kb.value = v
+    return int(frame)
+
+
 def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WORKBENCH", samples=16,
                   png=True, mp4=False, sheet=None, object_names=None, elevation=20.0, progress=None, up="auto",
-                  color="auto"):
-    """Load, rig, render: the ``turntable`` command (see :mod:`simplex_addon.cli`)."""
+                  color="auto", frame="final"):
+    """Load, rig, render: the ``turntable`` command (see :mod:`simplex_addon.cli`).
+
+    ``frame`` is the shape shown while the camera turns: ``"final"`` (the end
+    of the shape animation, a bake's final shape; the current frame of a file
+    without one), a frame number, or ``"play"`` (the animation plays during
+    the turn, from the scene's first frame). The turn renders its own frames
+    (``1 .. n_frames``, or from the scene's start with ``"play"``).
+    """
     from .. import core
+    from . import look
 
     if n_frames < 1:
         raise core.ParameterError(f"a turntable needs at least 1 frame; got {n_frames}")
     if not png and not mp4:
         raise core.ParameterError("nothing to write: PNG frames are off and --mp4 is not set")
+    if frame not in ("final", "play") and not isinstance(frame, int):
+        raise core.ParameterError(f"--frame must be a frame number, final or play; got {frame!r}")
     obs = load_scene_objects(path, object_names, up)
     scene = bpy.context.scene
-    if color == "auto":  # face colours show the structure of small meshes; on big ones they are noise
-        color = "FACES" if sum(len(ob.data.polygons) for ob in obs if ob.type == "MESH") <= FACE_COLOR_LIMIT else "PLAIN"
-    for ob in obs:
-        if color == "FACES" and ob.type == "MESH" and ob.data.color_attributes.get(FACE_COLOR_ATTRIBUTE) is None:
-            ensure_face_colors(ob.data)
+    start = 1
+    shown = None
+    if frame == "play":
+        start = scene.frame_start
+    else:
+        shown = frame if isinstance(frame, int) else (shape_animation_end(obs) or scene.frame_current)
+        pin_shapes(scene, obs, shown)
+    bpy.context.view_layer.update()
     setup_render(scene, engine, resolution, samples, color=color)
-    setup_turntable(scene, obs, n_frames=n_frames, elevation_deg=elevation)
+    used = look.apply_look(scene, obs, engine, color)
+    setup_turntable(scene, obs, n_frames=n_frames, elevation_deg=elevation, frame_start=start)
     res = render_frames(scene, out_dir, mp4=mp4, png=png or sheet is not None, progress=progress)
     res["contact_sheet"] = None
+    res["shape_frame"] = shown
+    res["color"] = used
     if sheet is not None:
         cols = max(1, min(6, int(np.ceil(np.sqrt(len(res["frames"]))))))
         res["contact_sheet"] = contact_sheet(res["frames"], sheet, columns=cols)
@@ -357,11 +490,14 @@ def evolution_sheet(blend_path, out_png, n_tiles=6, resolution=(320, 240), colum
 
     obs = load_scene_objects(blend_path, object_names)
     scene = bpy.context.scene
-    first, last = scene.frame_start, scene.frame_end
+    first, last = scene.frame_start, shape_animation_end(obs) or scene.frame_end
     frames = np.unique(np.round(np.linspace(first, last, n_tiles)).astype(int))
     setup_render(scene, "WORKBENCH", resolution, color="PLAIN")
     scene.frame_set(last)  # frame the final shape
     bpy.context.view_layer.update()
+    from . import look
+
+    look.apply_look(scene, obs, "WORKBENCH", "PLAIN")
     cam, pivot = setup_turntable(scene, obs, n_frames=1, elevation_deg=elevation)
     # one fixed camera: drop the turn
     pivot.animation_data_clear()
