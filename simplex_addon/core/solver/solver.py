@@ -1,383 +1,45 @@
-"""Deformation of simplex meshes: the explicit Newtonian scheme (SIMPLEX_MATH.md section 3).
+"""The :class:`Solver`: per-node targets and constraints, steps, runs and health checks.
 
-Every node P with neighbours P1, P2, P3 moves by
-
-    P(t+1) = P(t) + (1 - gamma) (P(t) - P(t-1)) + F_int + F_ext
-
-with ``F_int = alpha_t (T* - F) + alpha_n (L(r, d*, phi*) - h) n``: the
-internal force ``alpha (P* - P)`` of the paper split into its tangential part
-(the foot ``F`` pulled to the target foot ``T* = sum eps*_j P_j``) and its
-normal part (the height ``h`` pulled to the height ``L`` that gives the target
-simplex angle ``phi*``), each with its own weight. ``P* = T* + L n``.
-
-Targets are chosen per node (vectorised through int8 kind arrays):
-
-- ``phi*``: ``"continuity"`` (mean of ``phi`` over the rigidity-``s``
-  neighbourhood, a sparse averaging matrix built once), ``"rest"`` (shape
-  memory), ``"user"`` (a value per node: sharp edges, conic points),
-  ``"flat"`` (0);
-- ``eps*``: ``"even"`` (1/3 each), ``"current"`` (no tangential motion),
-  ``"rest"`` (shape memory).
-
-Nodes can be nailed (never move) or dragged (prescribed positions, reached
-over a number of steps); the rest of the surface follows. External forces are
-plugged in through :attr:`Solver.extra_forces` (the data force of
-:mod:`.fitting`, the contour forces of another module).
-
-The hot path works on structure-of-arrays ``(3, n)`` buffers allocated once,
-computes the local geometry inline from scalar Gram products (no general
-:class:`~.geometry.LocalGeometry`, no circumcentre), and never loops over
-nodes in Python. Without continuity nodes and extra forces both passes run on
-each block in turn. ``tests/core/test_solver_equivalence.py`` holds the step
-to the pre-optimisation one (``tests/core/solver_reference.py``) at round-off.
+The hot path of a step is in :mod:`.kernel`; the parameters in :mod:`.params`;
+rest shapes in :mod:`.rest`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from typing import Callable, Sequence
+from dataclasses import replace
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 
-from . import parallel
-from .errors import DivergenceError, ParameterError
+from .. import parallel
+from ..errors import DivergenceError, ParameterError
+from ..geometry import FanMeasure
+from ..shape_memory import ShapeMemory
+from . import kernel as _kernel
+from .kernel import SERIAL_CHUNK, THREAD_CHUNK, THREAD_MIN_NODES, Workspace as _Workspace
+from .params import (
+    _EPS_CURRENT,
+    _EPS_REST,
+    _PHI_CONT,
+    _PHI_REST,
+    _PHI_USER,
+    EPS_KINDS,
+    GROWTH_LIMIT,
+    HEALTH_EVERY,
+    PHI_KINDS,
+    PHI_MARGIN,
+    REF_FACTOR,
+    RunResult,
+    SolverParams,
+    StepInfo,
+    _check_range,
+)
+from .rest import RestShape, averaging_matrix, capture_rest_shape
 
-__all__ = [
-    "SolverParams",
-    "RestShape",
-    "StepInfo",
-    "RunResult",
-    "Solver",
-    "relax",
-    "capture_rest_shape",
-    "averaging_matrix",
-    "PHI_KINDS",
-    "EPS_KINDS",
-]
-
-#: ``phi*`` choices, in the order of their int8 codes.
-PHI_KINDS = ("continuity", "rest", "user", "flat")
-#: ``eps*`` choices, in the order of their int8 codes.
-EPS_KINDS = ("even", "current", "rest")
-
-_PHI_CONT, _PHI_REST, _PHI_USER, _PHI_FLAT = range(4)
-_EPS_EVEN, _EPS_CURRENT, _EPS_REST = range(3)
-
-# |phi*| is kept below pi - PHI_MARGIN: L grows like 2 r / |sin phi*| near +-pi
-# (an infinitely tall spike), so the bound keeps |L| <= ~40 r.
-PHI_MARGIN = 0.05
-# d* is kept below (1 - D_MARGIN) r: beyond the circumcircle the angle does not
-# determine the height (SIMPLEX_MATH.md 2) and L's denominator can vanish.
-D_MARGIN = 1e-3
-# Neighbour triangles with |a x b|^2 <= DEGENERATE |a|^2 |b|^2 (angle below
-# ~1e-4 rad, or coincident neighbours, r ~ 0) have no usable normal or
-# circumcircle; their nodes get the plain Laplacian pull instead.
-DEGENERATE = 1e-8
-# The per-step clamp never exceeds max_step * REF_FACTOR mean edge lengths of the
-# state given to the solver (construction or set_points), whatever the local edges.
-REF_FACTOR = 4.0
-#: Least damping the explicit scheme accepts (SolverParams.gamma).
-MIN_GAMMA = 0.01
-#: A solve stops with a DivergenceError once the mesh's bounding box grows past this many times
-#: its size at the start (or at the last set_points / scale), checked every HEALTH_EVERY steps.
-GROWTH_LIMIT = 2.0
-HEALTH_EVERY = 16
-_NO_NODES = np.zeros(0, dtype=np.intp)
-
-
-def _check_range(name, value, lo, hi, integer=False):
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}") from None
-    if not np.isfinite(v) or v < lo or v > hi:
-        raise ParameterError(f"{name} must be in [{lo}, {hi}]; got {value!r}")
-    if integer and v != int(v):
-        raise ParameterError(f"{name} must be an integer in [{lo}, {hi}]; got {value!r}")
-    return int(v) if integer else v
-
-
-@dataclass(frozen=True)
-class SolverParams:
-    """Parameters of the explicit scheme; validated on construction.
-
-    Attributes
-    ----------
-    alpha_tangent : float in [0, 0.5]
-        Weight of the tangential (``eps*``) part of the internal force.
-    alpha_normal : float in [0, 0.5]
-        Weight of the normal (``phi*``) part of the internal force.
-    gamma : float in [MIN_GAMMA, 1]
-        Damping: ``1 - gamma`` of the last step's velocity is kept.
-        Below :data:`MIN_GAMMA` the explicit scheme keeps nearly all its
-        momentum and never settles (measured: damping 0 grew a mesh 19x in
-        3,000 steps), so such values are refused.
-    rigidity : int in [1, 10]
-        Neighbourhood size ``s`` of the curvature-continuity mean: 1 is the
-        three neighbours, each increment adds a ring.
-    continuity : {"curvature", "angle"}
-        What the continuity constraint averages. ``"angle"`` is the paper's
-        literal rule, ``phi* = mean(phi_j)``; a sphere is then at rest only if
-        every circumradius ``r`` is the same (an icosphere dual, whose ``r``
-        varies by 13%, settles with a 1.2% radius spread). ``"curvature"``
-        averages the mean curvature ``H = sin(phi) / r`` and sets
-        ``sin(phi*) = r H*`` (``cos phi*`` keeps the sign of ``cos phi``):
-        the same constraint where ``r`` is uniform, and any sphere is at rest.
-    phi_target : {"continuity", "rest", "user", "flat"}
-        Default ``phi*`` of every node (per-node overrides: :meth:`Solver.set_phi_target`).
-    eps_target : {"even", "current", "rest"}
-        Default ``eps*`` of every node.
-    max_step : float in (0, 1], optional
-        A node moves at most ``max_step`` times its local edge length per step.
-        The explicit scheme is only conditionally stable under the strongly
-        non-linear normal force (and under large external forces); the clamp
-        keeps triangles from inverting in a single step. The clamp length is
-        also capped at ``REF_FACTOR = 4`` mean edge lengths of the state the
-        solver was given, so even an unstable configuration (e.g. a remembered
-        folded shape) grows at most linearly, never to overflow. ``None``
-        disables both.
-    height_limit : float in (0, 100]
-        ``|L|`` is clamped to ``height_limit`` local edge lengths: near-collinear
-        neighbours have a huge circumradius, and with it a huge ``L``.
-
-    Raises
-    ------
-    ParameterError
-        A value outside its range, or an unknown target name.
-    """
-
-    alpha_tangent: float = 0.3
-    alpha_normal: float = 0.3
-    gamma: float = 0.35
-    rigidity: int = 1
-    continuity: str = "curvature"
-    phi_target: str = "continuity"
-    eps_target: str = "even"
-    max_step: float | None = 0.5
-    height_limit: float = 4.0
-
-    def __post_init__(self):
-        object.__setattr__(self, "alpha_tangent", _check_range("alpha_tangent", self.alpha_tangent, 0.0, 0.5))
-        object.__setattr__(self, "alpha_normal", _check_range("alpha_normal", self.alpha_normal, 0.0, 0.5))
-        object.__setattr__(self, "gamma", _check_range("gamma", self.gamma, 0.0, 1.0))
-        if self.gamma < MIN_GAMMA:
-            raise ParameterError(
-                f"gamma (damping) must be at least {MIN_GAMMA} with the explicit scheme; got {self.gamma!r}: "
-                "without damping it keeps its momentum and never settles"
-            )
-        object.__setattr__(self, "rigidity", _check_range("rigidity", self.rigidity, 1, 10, integer=True))
-        if self.continuity not in ("curvature", "angle"):
-            raise ParameterError(f"unknown continuity {self.continuity!r}; choose curvature or angle")
-        if self.phi_target not in PHI_KINDS:
-            raise ParameterError(f"unknown phi_target {self.phi_target!r}; choose one of {', '.join(PHI_KINDS)}")
-        if self.eps_target not in EPS_KINDS:
-            raise ParameterError(f"unknown eps_target {self.eps_target!r}; choose one of {', '.join(EPS_KINDS)}")
-        if self.max_step is not None:
-            v = _check_range("max_step", self.max_step, 0.0, 1.0)
-            if v == 0.0:
-                raise ParameterError("max_step must be in (0, 1] or None; got 0")
-            object.__setattr__(self, "max_step", v)
-        v = _check_range("height_limit", self.height_limit, 0.0, 100.0)
-        if v == 0.0:
-            raise ParameterError("height_limit must be in (0, 100]; got 0")
-        object.__setattr__(self, "height_limit", v)
-
-
-@dataclass(frozen=True)
-class RestShape:
-    """A shape free of position, orientation and scale (SIMPLEX_MATH.md 7).
-
-    Attributes
-    ----------
-    eps : (n, 3) float64
-        Metric parameters of every node (rows sum to 1).
-    phi : (n,) float64
-        Simplex angles.
-    points : (n, 3) float64, optional
-        A copy of the shape the parameters were read from (any similar copy
-        gives the same rest shape). With it, shape memory pulls every node
-        to the goal of its rotation-fitted stars (:mod:`.shape_memory`),
-        which holds any shape exactly and stably; without it (a rest shape
-        given by parameters only) the paper's ``(eps*, phi*)`` targets are
-        used, exact only where every foot lies inside its circumcircle.
-    ratio : (n,) float64, optional
-        Signed height ratio ``h / r``: free of position, orientation and
-        scale like ``phi`` and, unlike ``phi``, one-to-one in the height
-        even where ``d > r`` (SIMPLEX_MATH.md 7a). Recorded with the points.
-    """
-
-    eps: np.ndarray
-    phi: np.ndarray
-    points: np.ndarray | None = None
-    ratio: np.ndarray | None = None
-
-    def __post_init__(self):
-        if self.points is not None:
-            object.__setattr__(self, "points", np.array(self.points, dtype=np.float64).reshape(-1, 3))
-
-
-@dataclass(frozen=True)
-class StepInfo:
-    """Figures of one step, all relative to the mean local edge length ``l``.
-
-    Attributes
-    ----------
-    step : int
-        Steps done so far.
-    residual : float
-        RMS node displacement of this step / ``l``.
-    max_move : float
-        Largest node displacement of this step / ``l``.
-    energy : float
-        Mean squared internal force / ``l^2`` (0 at equilibrium of the
-        internal force alone).
-    n_clamped : int
-        Nodes whose displacement hit ``max_step``.
-    n_degenerate : int
-        Nodes with degenerate neighbour triangles this step.
-    """
-
-    step: int
-    residual: float
-    max_move: float
-    energy: float
-    n_clamped: int
-    n_degenerate: int
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """Outcome of :meth:`Solver.run`.
-
-    Attributes
-    ----------
-    steps : int
-        Steps done by this call.
-    converged : bool
-        The residual fell below the tolerance.
-    last : StepInfo
-    residuals : (steps,) float64
-    """
-
-    steps: int
-    converged: bool
-    last: StepInfo
-    residuals: np.ndarray
-
-
-def _ring_neighbourhood(neighbors: np.ndarray, s: int) -> sp.csr_matrix:
-    n = len(neighbors)
-    rows = np.repeat(np.arange(n), 3)
-    adj = sp.csr_matrix((np.ones(3 * n, dtype=np.float64), (rows, neighbors.ravel())), shape=(n, n))
-    reach = adj.copy()
-    for _ in range(s - 1):
-        reach = reach + reach @ adj
-        reach.data[:] = 1.0
-    reach = reach.tocsr()
-    reach.setdiag(0.0)
-    reach.eliminate_zeros()
-    reach.data[:] = 1.0
-    return reach
-
-
-def averaging_matrix(neighbors, rigidity: int = 1) -> sp.csr_matrix:
-    """Row-stochastic matrix averaging over each node's ``s``-neighbourhood.
-
-    Parameters
-    ----------
-    neighbors : (n, 3) array-like of int
-    rigidity : int in [1, 10]
-        ``s``: nodes at graph distance ``1 .. s`` (the node itself excluded).
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix, (n, n) float64
-        ``(A @ phi)[i]`` is the mean of ``phi`` over node ``i``'s neighbourhood.
-
-    Raises
-    ------
-    ParameterError
-        ``rigidity`` outside [1, 10].
-    """
-    s = _check_range("rigidity", rigidity, 1, 10, integer=True)
-    nb = np.asarray(neighbors, dtype=np.int64).reshape(-1, 3)
-    m = _ring_neighbourhood(nb, s)
-    counts = np.diff(m.indptr)
-    m.data = (1.0 / np.repeat(counts, counts)).astype(np.float64)
-    return m
-
-
-def _node_geometry(points, neighbors):
-    from .geometry import local_geometry
-
-    return local_geometry(points, neighbors)
-
-
-def capture_rest_shape(mesh_or_points, neighbors=None) -> RestShape:
-    """Record the current shape's ``(eps, phi)`` as a rest shape.
-
-    Parameters
-    ----------
-    mesh_or_points : SimplexMesh or (n, 3) array-like of float
-    neighbors : (n, 3) array-like of int, optional
-        Needed when points are given.
-
-    Returns
-    -------
-    RestShape
-        Its parameters (``eps``, ``phi``, ``h / r``) are invariant under
-        rotation, translation and uniform scaling of the input; the points
-        are kept as the copy shape memory matches its stars to.
-
-    Raises
-    ------
-    ParameterError
-        Points given without neighbours, or shapes that disagree, or nodes
-        whose neighbour triangle is degenerate (no angle can be recorded).
-    """
-    if neighbors is None:
-        if not hasattr(mesh_or_points, "neighbors"):
-            raise ParameterError("capture_rest_shape needs neighbors when given bare points")
-        points, neighbors = mesh_or_points.points, mesh_or_points.neighbors
-    else:
-        points = mesh_or_points
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    nb = np.asarray(neighbors).reshape(-1, 3)
-    if len(p) != len(nb):
-        raise ParameterError(f"points and neighbors disagree: {len(p)} points, {len(nb)} neighbour rows")
-    with np.errstate(all="ignore"):
-        g = _node_geometry(p, nb)
-    bad = ~(np.isfinite(g.phi) & np.isfinite(g.eps).all(axis=1))
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ParameterError(
-            f"cannot record a rest shape: {int(bad.sum())} nodes have degenerate neighbour "
-            f"triangles (first: node {i}, neighbours {nb[i].tolist()})"
-        )
-    return RestShape(eps=g.eps.copy(), phi=g.phi.copy(), points=p.copy(), ratio=g.heights / g.radii)
-
+__all__ = ["Solver", "relax", "ExtraForce"]
 
 ExtraForce = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-
-
-#: Meshes with at least this many nodes step their chunks on two threads.
-THREAD_MIN_NODES = 50_000
-#: Nodes per chunk on one thread, and on two (see :class:`Solver`'s ``chunk``).
-SERIAL_CHUNK = 8192
-THREAD_CHUNK = 32768
-
-
-class _Workspace:
-    """Scratch arrays for one chunk of ``c`` nodes (one per thread working on chunks)."""
-
-    def __init__(self, c: int):
-        self.G = np.empty((3, 3 * c))
-        self.b = np.empty(c, dtype=bool)
-        self.v = {k: np.empty((3, c)) for k in ("w", "t")}
-        self.s = {k: np.empty(c) for k in "aa bb ab ww qa qb qw e2 e3 x s1 s2 s3".split()}
 
 
 class Solver:
@@ -477,8 +139,6 @@ class Solver:
         self.hold_centroid = True
         self._volume = None  # a bare structure without faces gets the size checks only
         if hasattr(mesh, "face_offsets") and hasattr(mesh, "face_is_end") and n:
-            from .geometry import FanMeasure
-
             self._volume = FanMeasure(mesh, "volume")
         self._dirty = True
         self._alloc()
@@ -814,8 +474,6 @@ class Solver:
         # shape); the paper's (eps*, phi*) targets only for rest shapes given by parameters
         self._star_mask = None
         if rest is not None and rest.points is not None and (pk == _PHI_REST).any():
-            from .shape_memory import ShapeMemory
-
             if self._sm is None or self._sm_rest is not rest:
                 self._sm = ShapeMemory(self.neighbors, rest.points)
                 self._sm_rest = rest
@@ -887,257 +545,10 @@ class Solver:
         self._dirty = False
 
     # ---------------------------------------------------------------- step
-    def _geometry(self, ci: int, wi: int = 0):
-        """Pass 1 on chunk ``ci``: inline local geometry, tangential force, curvature.
+    # ---------------------------------------------------------------- the kernel (kernel.py)
+    _geometry = _kernel.block_geometry
+    _advance = _kernel.block_advance
 
-        Fills ``_Ft`` (alpha_t-weighted tangential force), ``_N`` (unit
-        normals), ``_h``, ``_r2``, ``_ds2`` (d*^2, clamped), ``_l2`` and
-        ``_H`` (mean curvature or angle, for the continuity means) for the
-        chunk's nodes. Returns the number of degenerate nodes.
-
-        Every quantity comes from the Gram products of ``a = P2 - P1``,
-        ``b = P3 - P1``, ``q = P - P1`` and ``w = a x b``. The circumcentre
-        ``C`` is never formed: it projects onto the midpoints of the chords,
-        ``(C - P1).a = |a|^2 / 2`` and ``(C - P1).b = |b|^2 / 2``, so every
-        product with ``C - P1`` of a vector ``u a + v b`` of the plane is
-        ``(u |a|^2 + v |b|^2) / 2``. That gives ``r^2 - d^2 - h^2 =
-        r^2 - |P - C|^2`` (Pythagoras) and ``d*^2`` as a quadratic form in
-        the Gram products.
-        """
-        lo, hi = self._chunks[ci]
-        c = hi - lo
-        p = self.params
-        X = self._X
-        mul, add, sub, ein = np.multiply, np.add, np.subtract, np.einsum
-        work = self._work[wi]
-        v, s = work.v, work.s
-        G = work.G[:3, : 3 * c]
-        w, t = v["w"][:, :c], v["t"][:, :c]
-        aa, bb, ab, ww, qa, qb, qw = (s[k][:c] for k in ("aa", "bb", "ab", "ww", "qa", "qb", "qw"))
-        e2, e3, x, s1, s2, s3 = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
-        g = self._chunk_gather[ci]
-        for k in range(3):  # the three neighbours of every node (1-D takes: faster than axis=1)
-            np.take(X[k], g, out=G[k])
-        P1, P2, P3 = G[:, :c], G[:, c : 2 * c], G[:, 2 * c :]
-        # a, b, q overwrite P2, P3, P1 (a small workspace stays in cache)
-        a, b, q = P2, P3, P1
-        sub(P2, P1, out=a)
-        sub(P3, P1, out=b)
-        sub(X[:, lo:hi], P1, out=q)
-        # w = a x b (unnormalised normal, SIMPLEX_MATH.md 2)
-        mul(a[1], b[2], out=w[0]); mul(a[2], b[1], out=t[0]); sub(w[0], t[0], out=w[0])
-        mul(a[2], b[0], out=w[1]); mul(a[0], b[2], out=t[1]); sub(w[1], t[1], out=w[1])
-        mul(a[0], b[1], out=w[2]); mul(a[1], b[0], out=t[2]); sub(w[2], t[2], out=w[2])
-        ein("ij,ij->j", a, a, out=aa)
-        ein("ij,ij->j", b, b, out=bb)
-        ein("ij,ij->j", a, b, out=ab)
-        ein("ij,ij->j", w, w, out=ww)
-        ein("ij,ij->j", q, a, out=qa)
-        ein("ij,ij->j", q, b, out=qb)
-        ein("ij,ij->j", q, w, out=qw)
-        # degenerate neighbour triangles: collinear or coincident neighbours
-        mul(aa, bb, out=s1)
-        mul(s1, DEGENERATE, out=s2)
-        bw = np.less_equal(ww, s2, out=work.b[:c])
-        deg = np.flatnonzero(bw) if bw.any() else _NO_NODES
-        if len(deg):
-            ww[deg] = 1.0  # finite placeholder; these nodes are overwritten below
-        inv_ww = np.divide(1.0, ww, out=s3)
-        l2 = self._l2[lo:hi]
-        # local edge length^2: mean of |a|^2, |b|^2, |a - b|^2
-        add(aa, bb, out=s2); sub(s2, ab, out=l2); mul(l2, 2.0 / 3.0, out=l2)
-        # circumradius^2 = |a|^2 |b|^2 |a - b|^2 / (4 |w|^2)
-        r2 = self._r2[lo:hi]
-        sub(s2, ab, out=s2); sub(s2, ab, out=s2)  # |a - b|^2
-        mul(s1, s2, out=r2); mul(r2, inv_ww, out=r2); mul(r2, 0.25, out=r2)
-        inv_wn = np.sqrt(inv_ww, out=s2)
-        h = mul(qw, inv_wn, out=self._h[lo:hi])  # signed height (P - P1).n
-        mul(w, inv_wn, out=self._N[:, lo:hi])
-        cl = self._cl_cur[ci]
-        if self._has_cont or len(cl):
-            # x = (r^2 - d^2 - h^2) / 2 = (r^2 - |P - C|^2) / 2 = (P - P1).(C - P1) - |P - P1|^2 / 2,
-            # with (P - P1).(C - P1) = (F - P1).(C - P1) = (e2 |a|^2 + e3 |b|^2) / 2 and the foot's
-            # barycentric e2 = (|b|^2 q.a - a.b q.b) / |w|^2, e3 = (|a|^2 q.b - a.b q.a) / |w|^2:
-            # 2 x = (|a|^2 |b|^2 (q.a + q.b) - a.b (|a|^2 q.b + |b|^2 q.a)) / |w|^2 - |q|^2
-            add(qa, qb, out=x); mul(x, s1, out=x)
-            mul(aa, qb, out=s1); mul(bb, qa, out=e2); add(s1, e2, out=s1); mul(s1, ab, out=s1)
-            sub(x, s1, out=x); mul(x, inv_ww, out=x)
-            ein("ij,ij->j", q, q, out=s1)
-            sub(x, s1, out=x); mul(x, 0.5, out=x)
-        if self._has_cont:
-            Hc = self._H[lo:hi]
-            if p.continuity == "curvature":
-                # H = sin(phi) / r = 2 h / sqrt((2 r h)^2 + (2 x)^2) = h / sqrt(r^2 h^2 + x^2)
-                mul(h, h, out=s1); mul(s1, r2, out=s1); mul(x, x, out=e2); add(s1, e2, out=s1)
-                np.sqrt(s1, out=s1)
-                np.divide(h, s1, out=Hc)
-            else:
-                # phi = atan2(2 r h, r^2 - d^2 - h^2) (SIMPLEX_MATH.md 2), both halved
-                np.sqrt(r2, out=s1); mul(s1, h, out=s1)
-                np.arctan2(s1, x, out=Hc)
-            if len(deg):
-                Hc[deg] = 0.0  # keep the neighbours' means clean
-        # target foot T* = P1 + e2* a + e3* b: d*^2 = |T* - C|^2
-        #   = r^2 + (e2*^2 - e2*) |a|^2 + (e3*^2 - e3*) |b|^2 + 2 e2* e3* a.b
-        # (even eps*: d*^2 = r^2 - l^2 / 3)
-        ds2 = self._ds2[lo:hi]
-        if self._eps_uniform_even:
-            mul(l2, 1.0 / 3.0, out=s1); sub(r2, s1, out=ds2)
-        else:
-            ka, kb, kab = self._dk[0][lo:hi], self._dk[1][lo:hi], self._dk[2][lo:hi]
-            mul(ka, aa, out=ds2); add(ds2, r2, out=ds2)
-            mul(kb, bb, out=s1); add(ds2, s1, out=ds2)
-            mul(kab, ab, out=s1); add(ds2, s1, out=ds2)
-        if len(cl):
-            # eps* = eps ("current"): d* = d = |F - C|, d^2 = r^2 - h^2 - 2 x
-            ds2[cl] = r2[cl] - h[cl] * h[cl] - 2.0 * x[cl]
-        # d* < r (1 - D_MARGIN): L is single-valued only inside the circumcircle
-        mul(r2, (1.0 - D_MARGIN) ** 2, out=s1)
-        np.minimum(ds2, s1, out=ds2)
-        # _Ft = alpha_t (T* - P). The tangential force alpha_t (T* - F) = _Ft + alpha_t h n
-        # (F = P - h n) is completed in pass 2, where it joins the normal term.
-        Ft = self._Ft[:, lo:hi]
-        if self._eps_uniform_even:
-            at = p.alpha_tangent  # (per-node weights only come with remembered eps*)
-            add(a, b, out=t); mul(t, at / 3.0, out=t)  # T* - P1 = (a + b) / 3
-            mul(q, at, out=Ft); sub(t, Ft, out=Ft)
-        else:
-            at = p.alpha_tangent if self._at is None else self._at[lo:hi]
-            mul(a, self._e2_static[lo:hi], out=t); mul(b, self._e3_static[lo:hi], out=Ft)
-            add(Ft, t, out=Ft); sub(Ft, q, out=Ft); mul(Ft, at, out=Ft)
-        if len(cl):
-            # no tangential motion: T* = F, alpha_t (T* - P) = -alpha_t h n
-            atc = at if np.ndim(at) == 0 else at[cl]
-            Ft[:, cl] = -(atc * h[cl]) * self._N[:, lo:hi][:, cl]
-        if len(deg):
-            # no normal, no circumcircle: plain Laplacian pull to the neighbours' centroid
-            # (N = 0 makes the normal and the h n terms vanish in pass 2)
-            gi = deg + lo
-            nbd = self.neighbors[gi]  # (P1, P2, P3 were overwritten by a, b, q)
-            cen = (X[:, nbd[:, 0]] + X[:, nbd[:, 1]] + X[:, nbd[:, 2]]) / 3.0
-            self._Ft[:, gi] = p.alpha_tangent * (cen - X[:, gi])
-            self._N[:, gi] = 0.0
-            self._h[gi] = 0.0
-            self._r2[gi] = 1.0
-            self._ds2[gi] = 0.0
-        return len(deg)
-
-    def _advance(self, ci: int, hs, out_force=None, wi: int = 0):
-        """Pass 2 on chunk ``ci``: normal force, then the explicit update into ``_Xp``.
-
-        Returns (sum |F_int|^2, sum |dP|^2, max |dP|^2, clamped count).
-        """
-        lo, hi = self._chunks[ci]
-        c = hi - lo
-        p = self.params
-        mul, add, sub = np.multiply, np.add, np.subtract
-        work = self._work[wi]
-        s = work.s
-        sn, cs, den, L, m2, r = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
-        F, D = work.G[:3, :c], work.G[:3, c : 2 * c]
-        r2, ds2, h = self._r2[lo:hi], self._ds2[lo:hi], self._h[lo:hi]
-        np.sqrt(r2, out=r)
-        # phi* as (sin phi*, cos phi*)
-        if self._has_cont:
-            hsc = hs[lo:hi]
-            if p.continuity == "curvature":
-                # sin(phi*) = r H*, cos(phi*) >= 0: the smooth surface through the
-                # neighbours. (Keeping the sign of the current cos(phi) lets a folded node,
-                # past its local sphere's equator, keep demanding a spike: measured, it
-                # inflated a noisy mesh without bound.)
-                mul(hsc, r, out=sn)
-                np.minimum(sn, 1.0, out=sn); np.maximum(sn, -1.0, out=sn)  # (np.clip: 4x slower)
-                mul(sn, sn, out=cs); sub(1.0, cs, out=cs); np.sqrt(cs, out=cs)
-            else:
-                lim = np.pi - PHI_MARGIN
-                np.minimum(hsc, lim, out=den); np.maximum(den, -lim, out=den)
-                # sin and cos from t = tan(phi*/2): numpy's tan is vectorised, its sin and cos
-                # are ~8x slower; 2t / (1 + t^2) and (1 - t^2) / (1 + t^2) are within 3e-16
-                mul(den, 0.5, out=den); np.tan(den, out=den)
-                mul(den, den, out=L); add(L, 1.0, out=m2); np.divide(1.0, m2, out=m2)
-                mul(den, m2, out=sn); mul(sn, 2.0, out=sn)
-                sub(1.0, L, out=cs); mul(cs, m2, out=cs)
-            sl = self._cl_static[ci]
-            if len(sl):
-                sn[sl] = self._sin_static[lo:hi][sl]
-                cs[sl] = self._cos_static[lo:hi][sl]
-        elif self._has_curv:
-            np.copyto(sn, self._sin_static[lo:hi])
-            np.copyto(cs, self._cos_static[lo:hi])
-        else:
-            sn = self._sin_static[lo:hi]  # read only
-        if self._has_curv:
-            cc = self._cl_curv[ci]
-            if len(cc):
-                # held mean curvature: sin(phi*) = r H*, cos(phi*) >= 0 (set_curvature_target)
-                sv = np.minimum(np.maximum(r[cc] * self._H_target[lo:hi][cc], -1.0), 1.0)
-                sn[cc] = sv
-                cs[cc] = np.sqrt(1.0 - sv * sv)
-        if self._has_cont or self._has_curv:
-            mul(cs, r, out=cs)
-        else:
-            mul(self._cos_static[lo:hi], r, out=cs)
-        # L(r, d*, phi*) = (r^2 - d*^2) sin / (r cos + sqrt(r^2 - d*^2 sin^2)); cs = r cos here.
-        # The root's argument is >= r^2 - d*^2 > 0 (d* clamped below r, |sin| <= 1): no clamp.
-        mul(sn, sn, out=den); mul(den, ds2, out=den); sub(r2, den, out=den)
-        np.sqrt(den, out=den); add(den, cs, out=den)
-        sub(r2, ds2, out=L); mul(L, sn, out=L)
-        np.divide(L, den, out=L)
-        # |L| <= height_limit * local edge length (near-collinear neighbours: r -> inf);
-        # few nodes exceed it, so the test is on squares and the root taken for those only
-        l2c = self._l2[lo:hi]
-        mul(L, L, out=cs); mul(l2c, p.height_limit**2, out=r)
-        high = np.flatnonzero(np.greater(cs, r, out=work.b[:c]))
-        if len(high):
-            L[high] = np.copysign(np.sqrt(l2c[high]) * p.height_limit, L[high])
-        # F_int = alpha_t (T* - F) + alpha_n (L - h) n = _Ft + (alpha_t h + alpha_n (L - h)) n
-        if self._at is None:
-            mul(L, p.alpha_normal, out=L)  # alpha_n L + (alpha_t - alpha_n) h
-            mul(h, p.alpha_tangent - p.alpha_normal, out=den)
-        else:
-            sub(L, h, out=L); mul(L, p.alpha_normal, out=L)
-            mul(h, self._at[lo:hi], out=den)
-        add(L, den, out=L)
-        mul(self._N[:, lo:hi], L, out=F)
-        add(F, self._Ft[:, lo:hi], out=F)
-        if self._eo_idx is not None:
-            eo = self._eo_local[ci]
-            if len(eo):
-                F[:, eo] = 0.0
-        e_sum = float(np.einsum("ij,ij->", F, F))
-        if not np.isfinite(e_sum):
-            # last-resort guard: a node whose geometry under- or overflowed (e.g. a mesh
-            # collapsed to a point at float resolution) gets no internal force this step
-            F[~np.isfinite(F)] = 0.0
-            e_sum = float(np.einsum("ij,ij->", F, F))
-        if out_force is not None:
-            out_force[:, lo:hi] = F
-            return 0.0, 0.0, 0.0, 0
-        X, Xp = self._X[:, lo:hi], self._Xp[:, lo:hi]
-        # P(t+1) - P(t) = (1 - gamma)(P(t) - P(t-1)) + F_int + F_ext (SIMPLEX_MATH.md 3)
-        sub(X, Xp, out=D)
-        mul(D, 1.0 - p.gamma, out=D)
-        add(D, F, out=D)
-        if self._E is not None:
-            add(D, self._E[:, lo:hi], out=D)
-        np.einsum("ij,ij->j", D, D, out=m2)
-        n_clamped = 0
-        if p.max_step is not None:
-            # at most max_step local edge lengths per step, and never more than
-            # max_step * REF_FACTOR reference edges: an unstable mode can then grow at most
-            # linearly, never exponentially to overflow
-            lim2 = np.minimum(self._l2[lo:hi], self._ref_l2, out=den)
-            mul(lim2, p.max_step**2, out=lim2)
-            over = np.flatnonzero(~(m2 <= lim2))  # NaN counts as over
-            n_clamped = len(over)
-            if n_clamped:
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    fac = np.sqrt(lim2[over] / m2[over])
-                fac[~np.isfinite(fac)] = 0.0
-                D[:, over] *= fac
-                m2[over] *= fac * fac
-        add(X, D, out=Xp)  # P(t+1) overwrites P(t-1)
-        return e_sum, float(m2.sum()), float(m2.max()), n_clamped
 
     def _forces_setup(self, geometry: bool = True):
         self._prepare()

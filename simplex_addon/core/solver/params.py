@@ -1,0 +1,190 @@
+"""The solver's parameters and what a step and a run report."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+
+__all__ = ["SolverParams", "StepInfo", "RunResult", "PHI_KINDS", "EPS_KINDS", "MIN_GAMMA"]
+
+#: ``phi*`` choices, in the order of their int8 codes.
+PHI_KINDS = ("continuity", "rest", "user", "flat")
+#: ``eps*`` choices, in the order of their int8 codes.
+EPS_KINDS = ("even", "current", "rest")
+
+_PHI_CONT, _PHI_REST, _PHI_USER, _PHI_FLAT = range(4)
+_EPS_EVEN, _EPS_CURRENT, _EPS_REST = range(3)
+
+# |phi*| is kept below pi - PHI_MARGIN: L grows like 2 r / |sin phi*| near +-pi
+# (an infinitely tall spike), so the bound keeps |L| <= ~40 r.
+PHI_MARGIN = 0.05
+# d* is kept below (1 - D_MARGIN) r: beyond the circumcircle the angle does not
+# determine the height (SIMPLEX_MATH.md 2) and L's denominator can vanish.
+D_MARGIN = 1e-3
+# Neighbour triangles with |a x b|^2 <= DEGENERATE |a|^2 |b|^2 (angle below
+# ~1e-4 rad, or coincident neighbours, r ~ 0) have no usable normal or
+# circumcircle; their nodes get the plain Laplacian pull instead.
+DEGENERATE = 1e-8
+# The per-step clamp never exceeds max_step * REF_FACTOR mean edge lengths of the
+# state given to the solver (construction or set_points), whatever the local edges.
+REF_FACTOR = 4.0
+#: Least damping the explicit scheme accepts (SolverParams.gamma).
+MIN_GAMMA = 0.01
+#: A solve stops with a DivergenceError once the mesh's bounding box grows past this many times
+#: its size at the start (or at the last set_points / scale), checked every HEALTH_EVERY steps.
+GROWTH_LIMIT = 2.0
+HEALTH_EVERY = 16
+_NO_NODES = np.zeros(0, dtype=np.intp)
+
+
+
+def _check_range(name, value, lo, hi, integer=False):
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}") from None
+    if not np.isfinite(v) or v < lo or v > hi:
+        raise ParameterError(f"{name} must be in [{lo}, {hi}]; got {value!r}")
+    if integer and v != int(v):
+        raise ParameterError(f"{name} must be an integer in [{lo}, {hi}]; got {value!r}")
+    return int(v) if integer else v
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """Parameters of the explicit scheme; validated on construction.
+
+    Attributes
+    ----------
+    alpha_tangent : float in [0, 0.5]
+        Weight of the tangential (``eps*``) part of the internal force.
+    alpha_normal : float in [0, 0.5]
+        Weight of the normal (``phi*``) part of the internal force.
+    gamma : float in [MIN_GAMMA, 1]
+        Damping: ``1 - gamma`` of the last step's velocity is kept.
+        Below :data:`MIN_GAMMA` the explicit scheme keeps nearly all its
+        momentum and never settles (measured: damping 0 grew a mesh 19x in
+        3,000 steps), so such values are refused.
+    rigidity : int in [1, 10]
+        Neighbourhood size ``s`` of the curvature-continuity mean: 1 is the
+        three neighbours, each increment adds a ring.
+    continuity : {"curvature", "angle"}
+        What the continuity constraint averages. ``"angle"`` is the paper's
+        literal rule, ``phi* = mean(phi_j)``; a sphere is then at rest only if
+        every circumradius ``r`` is the same (an icosphere dual, whose ``r``
+        varies by 13%, settles with a 1.2% radius spread). ``"curvature"``
+        averages the mean curvature ``H = sin(phi) / r`` and sets
+        ``sin(phi*) = r H*`` (``cos phi*`` keeps the sign of ``cos phi``):
+        the same constraint where ``r`` is uniform, and any sphere is at rest.
+    phi_target : {"continuity", "rest", "user", "flat"}
+        Default ``phi*`` of every node (per-node overrides: :meth:`Solver.set_phi_target`).
+    eps_target : {"even", "current", "rest"}
+        Default ``eps*`` of every node.
+    max_step : float in (0, 1], optional
+        A node moves at most ``max_step`` times its local edge length per step.
+        The explicit scheme is only conditionally stable under the strongly
+        non-linear normal force (and under large external forces); the clamp
+        keeps triangles from inverting in a single step. The clamp length is
+        also capped at ``REF_FACTOR = 4`` mean edge lengths of the state the
+        solver was given, so even an unstable configuration (e.g. a remembered
+        folded shape) grows at most linearly, never to overflow. ``None``
+        disables both.
+    height_limit : float in (0, 100]
+        ``|L|`` is clamped to ``height_limit`` local edge lengths: near-collinear
+        neighbours have a huge circumradius, and with it a huge ``L``.
+
+    Raises
+    ------
+    ParameterError
+        A value outside its range, or an unknown target name.
+    """
+
+    alpha_tangent: float = 0.3
+    alpha_normal: float = 0.3
+    gamma: float = 0.35
+    rigidity: int = 1
+    continuity: str = "curvature"
+    phi_target: str = "continuity"
+    eps_target: str = "even"
+    max_step: float | None = 0.5
+    height_limit: float = 4.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "alpha_tangent", _check_range("alpha_tangent", self.alpha_tangent, 0.0, 0.5))
+        object.__setattr__(self, "alpha_normal", _check_range("alpha_normal", self.alpha_normal, 0.0, 0.5))
+        object.__setattr__(self, "gamma", _check_range("gamma", self.gamma, 0.0, 1.0))
+        if self.gamma < MIN_GAMMA:
+            raise ParameterError(
+                f"gamma (damping) must be at least {MIN_GAMMA} with the explicit scheme; got {self.gamma!r}: "
+                "without damping it keeps its momentum and never settles"
+            )
+        object.__setattr__(self, "rigidity", _check_range("rigidity", self.rigidity, 1, 10, integer=True))
+        if self.continuity not in ("curvature", "angle"):
+            raise ParameterError(f"unknown continuity {self.continuity!r}; choose curvature or angle")
+        if self.phi_target not in PHI_KINDS:
+            raise ParameterError(f"unknown phi_target {self.phi_target!r}; choose one of {', '.join(PHI_KINDS)}")
+        if self.eps_target not in EPS_KINDS:
+            raise ParameterError(f"unknown eps_target {self.eps_target!r}; choose one of {', '.join(EPS_KINDS)}")
+        if self.max_step is not None:
+            v = _check_range("max_step", self.max_step, 0.0, 1.0)
+            if v == 0.0:
+                raise ParameterError("max_step must be in (0, 1] or None; got 0")
+            object.__setattr__(self, "max_step", v)
+        v = _check_range("height_limit", self.height_limit, 0.0, 100.0)
+        if v == 0.0:
+            raise ParameterError("height_limit must be in (0, 100]; got 0")
+        object.__setattr__(self, "height_limit", v)
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """Figures of one step, all relative to the mean local edge length ``l``.
+
+    Attributes
+    ----------
+    step : int
+        Steps done so far.
+    residual : float
+        RMS node displacement of this step / ``l``.
+    max_move : float
+        Largest node displacement of this step / ``l``.
+    energy : float
+        Mean squared internal force / ``l^2`` (0 at equilibrium of the
+        internal force alone).
+    n_clamped : int
+        Nodes whose displacement hit ``max_step``.
+    n_degenerate : int
+        Nodes with degenerate neighbour triangles this step.
+    """
+
+    step: int
+    residual: float
+    max_move: float
+    energy: float
+    n_clamped: int
+    n_degenerate: int
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Outcome of :meth:`Solver.run`.
+
+    Attributes
+    ----------
+    steps : int
+        Steps done by this call.
+    converged : bool
+        The residual fell below the tolerance.
+    last : StepInfo
+    residuals : (steps,) float64
+    """
+
+    steps: int
+    converged: bool
+    last: StepInfo
+    residuals: np.ndarray
