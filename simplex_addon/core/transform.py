@@ -1,4 +1,8 @@
-"""Recorded transformations: ordered lists of topology operators (SIMPLEX_MATH.md 6).
+"""Adaptive refinement by T5/T6, and the recorded transformations (SIMPLEX_MATH.md 6).
+
+:class:`Transformation` and :func:`apply_transformation` live in
+:mod:`simplex_addon.core.topology` (beside the editor that records them) and
+are re-exported here.
 
 A :class:`Transformation` is what a :class:`~simplex_addon.core.topology.MeshEditor`
 recorded: primitive operators T1..T4 with the arguments to replay them (in
@@ -14,15 +18,12 @@ did as a Transformation.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from .errors import ParameterError, TopologyError
 from .geometry import local_geometry
 from .mesh import SimplexMesh
-from .topology import IdMap, MeshEditor, Operation
+from .topology import MeshEditor, Transformation, apply_transformation
 
 __all__ = [
     "Transformation",
@@ -31,120 +32,6 @@ __all__ = [
     "adapt_resolution",
     "adapt",
 ]
-
-_FORMAT = "simplex-transformation"
-_VERSION = 1
-
-
-@dataclass
-class Transformation:
-    """An ordered list of applied topology operators.
-
-    Parameters
-    ----------
-    operations : list of Operation
-    """
-
-    operations: list = field(default_factory=list)
-
-    def __len__(self) -> int:
-        return len(self.operations)
-
-    def __iter__(self):
-        return iter(self.operations)
-
-    def __getitem__(self, i):
-        return self.operations[i]
-
-    def __add__(self, other: "Transformation") -> "Transformation":
-        return Transformation(list(self.operations) + list(other.operations))
-
-    @property
-    def kinds(self) -> np.ndarray:
-        """(m,) int8: operator kind (1..4) of every step."""
-        return np.array([op.kind for op in self.operations], dtype=np.int8)
-
-    def inverse(self) -> "Transformation":
-        """The reversed list with every step inverted (Inv(1)=2, Inv(2)=1, Inv(3)=4, Inv(4)=3)."""
-        return Transformation([op.inverse() for op in reversed(self.operations)])
-
-    def to_json(self, indent=None) -> str:
-        """Serialise (ids, edge parameters and restored positions as plain JSON)."""
-        return json.dumps(
-            {"format": _FORMAT, "version": _VERSION, "operations": [op.to_dict() for op in self.operations]},
-            indent=indent,
-        )
-
-    @classmethod
-    def from_json(cls, text: str) -> "Transformation":
-        """Read :meth:`to_json` output.
-
-        Raises
-        ------
-        TopologyError
-            Not a transformation document, or an unknown operator kind.
-        """
-        try:
-            doc = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise TopologyError(f"transformation is not valid JSON: {exc}") from None
-        if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
-            raise TopologyError(f"not a transformation document (format must be {_FORMAT!r})")
-        if int(doc.get("version", 0)) > _VERSION:
-            raise TopologyError(f"transformation version {doc.get('version')} is newer than {_VERSION}")
-        return cls([Operation.from_dict(d) for d in doc["operations"]])
-
-    def apply(self, target, id_map: IdMap | None = None):
-        """Replay on a mesh of the same structure, or on an editor in place.
-
-        Parameters
-        ----------
-        target : SimplexMesh or MeshEditor
-            A mesh whose node and face ids are those the transformation was
-            recorded against (the editor's starting mesh; or the compacted
-            output of an edit together with its ``id_map``).
-        id_map : IdMap, optional
-            With a SimplexMesh target: the ids its nodes and faces had in the
-            recording editor (needed to apply an inverse to ``to_mesh`` output).
-
-        Returns
-        -------
-        (SimplexMesh, IdMap) for a mesh target; the editor for an editor target.
-
-        Raises
-        ------
-        TopologyError
-            A step does not apply (the mesh has another structure); for a
-            mesh target nothing is modified, for an editor target the steps
-            before the failing one remain applied (the message says which).
-        """
-        if isinstance(target, MeshEditor):
-            _replay(target, self.operations)
-            return target
-        if not isinstance(target, SimplexMesh):
-            raise TopologyError(f"cannot apply a transformation to {type(target).__name__}")
-        ed = MeshEditor(target) if id_map is None else MeshEditor.from_id_map(target, id_map)
-        _replay(ed, self.operations)
-        return ed.to_mesh()
-
-
-def _replay(ed: MeshEditor, operations) -> None:
-    for i, op in enumerate(operations):
-        try:
-            ed.apply(op)
-        except TopologyError as exc:
-            raise TopologyError(f"step {i} of {len(operations)} does not apply: {exc}") from None
-
-
-def apply_transformation(mesh: SimplexMesh, transformation: Transformation, id_map: IdMap | None = None):
-    """One-shot form of :meth:`Transformation.apply` on a mesh.
-
-    Returns
-    -------
-    mesh : SimplexMesh
-    id_map : IdMap
-    """
-    return transformation.apply(mesh, id_map)
 
 
 def refinement_criterion(points, neighbors, alive=None) -> np.ndarray:
