@@ -1,5 +1,46 @@
-"""Pure core of the simplex mesh add-on: numpy, scipy and trimesh only, never bpy."""
+"""Pure core of the simplex mesh add-on: numpy, scipy and trimesh only, never bpy.
 
+The public names, by task (each group's module holds the details):
+
+- **structure** (:mod:`.mesh`, :mod:`.errors`): the mesh and the errors every call raises;
+- **conversion** (:mod:`.convert`, :mod:`.repair`): triangles to simplex meshes and back;
+- **geometry** (:mod:`.geometry`): each node's parameters, areas and volumes;
+- **deformation** (:mod:`.solver`, :mod:`.shape_memory`): the explicit scheme, its targets and rest shapes;
+- **fitting** (:mod:`.fitting`): data forces, targets, schedules;
+- **topology** (:mod:`.topology`, :mod:`.transform`): T1-T6, recorded transformations, adaptation;
+- **contours** (:mod:`.contours`): closed curves of nodes, their forces and boundary conditions;
+- **metamorphosis** (:mod:`.morph`) and **joints** (:mod:`.joints`).
+
+The mathematics, with the section numbers the code cites, is in ``docs/MATH.md``.
+"""
+
+from .contours import (
+    Contour,
+    ContourError,
+    ContourParams,
+    TangentConstraint,
+    contour_extra_force,
+    contour_force,
+    contour_from_control_points,
+    contour_from_loop,
+    contour_from_nodes,
+    contour_from_plane,
+    curvature_constraint,
+    curve_targets,
+    enclosed_face,
+    end_contour_specs,
+    install_contours,
+    interpolate_closed_curve,
+    isoperimetric_ratio,
+    mark_enclosed_end,
+    relax_contour,
+    rigid_motion,
+    ring_curvature_target,
+    rotation_matrix,
+    tangent_constraint,
+    validate_contour,
+    validate_contours,
+)
 from .convert import (
     CENTER_METHODS,
     PLACEMENTS,
@@ -14,47 +55,7 @@ from .convert import (
     triangulate_polygons,
 )
 from .errors import MeshInputError, ParameterError, SimplexError, TopologyError
-from .geometry import (
-    LocalGeometry,
-    component_volumes,
-    height_from_angle,
-    local_geometry,
-    mesh_area,
-    mesh_volume,
-)
-from .mesh import MeshCounts, SimplexMesh
-
-__all__ = [
-    "CENTER_METHODS",
-    "PLACEMENTS",
-    "DualInfo",
-    "LocalGeometry",
-    "MeshCounts",
-    "MeshInputError",
-    "ParameterError",
-    "SimplexError",
-    "SimplexMesh",
-    "TopologyError",
-    "component_volumes",
-    "face_centers",
-    "from_polygons",
-    "from_triangles",
-    "height_from_angle",
-    "local_geometry",
-    "mesh_area",
-    "mesh_volume",
-    "to_polygon_edges",
-    "to_polygons",
-    "to_triangles",
-    "to_triangulation",
-    "triangulate_polygons",
-]
-
-from .repair import RepairReport, repair_triangles  # noqa: E402
-
-__all__ += ["RepairReport", "repair_triangles"]
-from .solver import RestShape, RunResult, Solver, SolverParams, StepInfo, averaging_matrix, capture_rest_shape, relax  # noqa: E402
-from .fitting import (  # noqa: E402
+from .fitting import (
     DataForce,
     FitResult,
     FitStage,
@@ -68,50 +69,129 @@ from .fitting import (  # noqa: E402
     load_target_mesh,
     transfer_to_finer,
 )
-
-__all__ += ["RestShape", "RunResult", "Solver", "SolverParams", "StepInfo", "averaging_matrix", "capture_rest_shape", "relax"]
-__all__ += ["DataForce", "FitResult", "FitStage", "MeshTarget", "PointCloudTarget", "closest_points_on_triangles", "fit",
-            "initial_mesh", "load_points", "load_range_scans", "load_target_mesh", "transfer_to_finer"]
-# topology operators, recorded transformations, contours (issue 4)
-from .topology import IdMap, MeshEditor, Operation  # noqa: E402
-from .transform import Transformation, adapt, adapt_resolution, apply_transformation, refinement_criterion  # noqa: E402
-from .contours import (  # noqa: E402
-    Contour,
-    ContourError,
-    ContourParams,
-    TangentConstraint,
-    contour_extra_force,
-    contour_force,
-    end_contour_specs,
-    install_contours,
-    contour_from_control_points,
-    contour_from_loop,
-    contour_from_nodes,
-    contour_from_plane,
-    curvature_constraint,
-    ring_curvature_target,
-    curve_targets,
-    enclosed_face,
-    interpolate_closed_curve,
-    isoperimetric_ratio,
-    mark_enclosed_end,
-    relax_contour,
-    rigid_motion,
-    rotation_matrix,
-    tangent_constraint,
-    validate_contour,
-    validate_contours,
+from .geometry import (
+    LocalGeometry,
+    component_volumes,
+    height_from_angle,
+    local_geometry,
+    mesh_area,
+    mesh_volume,
 )
+from .joints import Joint, JointRegions, joint_bone, joint_regions, pose_joints
+from .mesh import MeshCounts, SimplexMesh
+from .morph import HOLDS, Morph, MorphResult, morph, shape_distance, similarity_deviation
+from .repair import RepairReport, repair_triangles
+from .solver import (
+    RestShape,
+    RunResult,
+    Solver,
+    SolverParams,
+    StepInfo,
+    averaging_matrix,
+    capture_rest_shape,
+    relax,
+)
+from .topology import IdMap, MeshEditor, Operation, Transformation, apply_transformation
+from .transform import adapt, adapt_resolution, refinement_criterion
 
-__all__ += ["IdMap", "MeshEditor", "Operation", "Transformation", "adapt", "adapt_resolution", "apply_transformation",
-            "refinement_criterion", "Contour", "ContourError", "ContourParams", "TangentConstraint",
-            "contour_extra_force", "contour_force", "end_contour_specs", "install_contours", "contour_from_control_points", "contour_from_loop",
-            "contour_from_nodes", "contour_from_plane", "curvature_constraint", "ring_curvature_target", "curve_targets", "enclosed_face",
-            "interpolate_closed_curve", "isoperimetric_ratio", "mark_enclosed_end", "relax_contour", "rigid_motion",
-            "rotation_matrix", "tangent_constraint", "validate_contour", "validate_contours"]
-from .morph import HOLDS, Morph, MorphResult, morph, shape_distance, similarity_deviation  # noqa: E402
-
-__all__ += ["HOLDS", "Morph", "MorphResult", "morph", "shape_distance", "similarity_deviation"]
-from .joints import Joint, JointRegions, joint_bone, joint_regions, pose_joints  # noqa: E402
-
-__all__ += ["Joint", "JointRegions", "joint_bone", "joint_regions", "pose_joints"]
+#: The public names, grouped by task.
+__all__ = [
+    # structure
+    "SimplexMesh",
+    "MeshCounts",
+    "SimplexError",
+    "MeshInputError",
+    "ParameterError",
+    "TopologyError",
+    # conversion
+    "from_triangles",
+    "from_polygons",
+    "to_triangles",
+    "to_triangulation",
+    "to_polygons",
+    "to_polygon_edges",
+    "triangulate_polygons",
+    "face_centers",
+    "DualInfo",
+    "CENTER_METHODS",
+    "PLACEMENTS",
+    "repair_triangles",
+    "RepairReport",
+    # geometry
+    "local_geometry",
+    "LocalGeometry",
+    "height_from_angle",
+    "mesh_area",
+    "mesh_volume",
+    "component_volumes",
+    # deformation
+    "Solver",
+    "SolverParams",
+    "StepInfo",
+    "RunResult",
+    "relax",
+    "RestShape",
+    "capture_rest_shape",
+    "averaging_matrix",
+    # fitting
+    "fit",
+    "FitResult",
+    "FitStage",
+    "DataForce",
+    "MeshTarget",
+    "PointCloudTarget",
+    "initial_mesh",
+    "transfer_to_finer",
+    "load_points",
+    "load_range_scans",
+    "load_target_mesh",
+    "closest_points_on_triangles",
+    # topology
+    "MeshEditor",
+    "Operation",
+    "IdMap",
+    "Transformation",
+    "apply_transformation",
+    "adapt",
+    "adapt_resolution",
+    "refinement_criterion",
+    # contours
+    "Contour",
+    "ContourError",
+    "ContourParams",
+    "TangentConstraint",
+    "contour_from_nodes",
+    "contour_from_loop",
+    "contour_from_plane",
+    "contour_from_control_points",
+    "validate_contour",
+    "validate_contours",
+    "contour_force",
+    "contour_extra_force",
+    "relax_contour",
+    "curve_targets",
+    "curvature_constraint",
+    "tangent_constraint",
+    "ring_curvature_target",
+    "end_contour_specs",
+    "install_contours",
+    "enclosed_face",
+    "mark_enclosed_end",
+    "interpolate_closed_curve",
+    "isoperimetric_ratio",
+    "rigid_motion",
+    "rotation_matrix",
+    # metamorphosis
+    "morph",
+    "Morph",
+    "MorphResult",
+    "HOLDS",
+    "shape_distance",
+    "similarity_deviation",
+    # joints
+    "Joint",
+    "JointRegions",
+    "pose_joints",
+    "joint_regions",
+    "joint_bone",
+]
