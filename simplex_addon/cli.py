@@ -428,7 +428,8 @@ def _data_up(args) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="python -m simplex_addon.cli", description=__doc__.split("\n\n")[0])
+    prog = "simplex" if Path(sys.argv[0]).name == "simplex" else "python -m simplex_addon.cli"
+    ap = _Parser(prog=prog, description=__doc__.split("\n\n")[0], formatter_class=_HelpFormatter)
     common = argparse.ArgumentParser(add_help=False)  # also accepted after the command
     for parser, default in ((ap, False), (common, argparse.SUPPRESS)):
         parser.add_argument("-q", "--quiet", action="store_true", default=default, help="no progress lines on stderr")
@@ -439,7 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
                             help="allow an output to be one of the inputs")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add = sub.add_parser
-    sub.add_parser = lambda *a, **k: _add(*a, parents=[common], **k)
+    sub.add_parser = lambda *a, **k: _add(*a, parents=[common], formatter_class=_HelpFormatter, **k)
 
     c = sub.add_parser("convert", help="triangle mesh -> simplex mesh (n-gons)")
     c.add_argument("input", type=Path)
@@ -456,7 +457,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("output", type=Path, help="any format trimesh writes (.obj, .ply, .stl, .glb)")
     t.add_argument("--method", choices=("dual", "fan"), default="dual",
                    help="dual: a triangle per node (exact inverse of convert); fan: fan from each face centre")
-    t.add_argument("--centers", choices=CENTER_METHODS, default=None)
+    t.add_argument("--centers", choices=CENTER_METHODS, default=None,
+                   help="where each face's point goes (default: inverse for dual, sphere for fan)")
 
     i = sub.add_parser("info", help="counts of a mesh file")
     i.add_argument("input", type=Path)
@@ -494,8 +496,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("turntable", help="render a turntable (PNG frames, MP4, contact sheet); needs bpy")
     r.add_argument("input", type=Path, help=".blend, or a mesh file (simplex .obj/.ply n-gons, or any trimesh format)")
     r.add_argument("output", type=Path, help="folder for frame_####.png and turntable_*.mp4")
-    r.add_argument("--frames", type=int, default=36)
-    r.add_argument("--resolution", default="640x480")
+    r.add_argument("--frames", type=int, default=36, help="frames of one full turn")
+    r.add_argument("--resolution", default="640x480", help="width x height in pixels")
     r.add_argument("--engine", choices=("WORKBENCH", "CYCLES", "EEVEE"), default="WORKBENCH",
                    help="Workbench (fast), Cycles on the CPU, or EEVEE (slow without a GPU)")
     r.add_argument("--samples", type=int, default=16, help="Cycles samples")
@@ -547,6 +549,44 @@ class _StdoutToStderr:
             os.dup2(self.saved, 1)
             os.close(self.saved)
         return False
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """``--help`` shows every option's default (those that have one)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if (action.option_strings and "%(default)" not in text and default is not None
+                and default is not argparse.SUPPRESS and default is not False):
+            text += f" (default: {default})"
+        return text
+
+    def _format_action(self, action):
+        if action.help is None and action.option_strings:  # give it a help line, to carry its default
+            action.help = ""
+        return super()._format_action(action)
+
+
+#: the core's words for what the command line calls by a flag (error messages name the flag)
+_FLAG_WORDS = (
+    (r"(?<![-\w])record_every\b", "--every"),
+    (r"\bthe repair option\b", "--repair"),
+    (r"(?<![-\w])weld[ _]distance\b", "--weld-distance"),
+    (r"^resolution must\b", "--resolution must"),
+    (r"^steps must\b", "--steps must"),
+    (r"(?<![-\w])frame[ _]step\b", "--frame-step"),
+    (r"(?<![-\w])bake[ _]every\b", "--bake-every"),
+)
+
+
+def flag_words(message: str) -> str:
+    """A core error message in the command line's words: its flags, not the code's parameter names."""
+    import re
+
+    for pattern, flag in _FLAG_WORDS:
+        message = re.sub(pattern, flag, message)
+    return message
 
 
 class UsageError(SimplexError):
@@ -717,7 +757,7 @@ def main(argv=None) -> int:
     except SimplexError as exc:
         if debug:
             traceback.print_exc()
-        return _error(str(exc), as_json)
+        return _error(flag_words(str(exc)), as_json)
     except OSError as exc:
         if debug:
             traceback.print_exc()
