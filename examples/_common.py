@@ -47,14 +47,15 @@ def add_simplex_object(name, simplex, location=(0.0, 0.0, 0.0), rotation=(0.0, 0
     return obj
 
 
-def render_objects(objects, out: Path, width: int, height: int, elevation=25.0, lens=55.0, margin=1.05):
-    """A Workbench still of the objects (face colours, cavity, outline) to ``out``."""
+def render_objects(objects, out: Path, width: int, height: int, elevation=25.0, lens=55.0, margin=1.05,
+                   engine="WORKBENCH", color="auto"):
+    """A still of the objects in the add-on's shared look (:mod:`simplex_addon.operators.look`) to ``out``."""
     import bpy
 
     from simplex_addon.operators import render
 
     scene = bpy.context.scene
-    render.setup_render(scene, "WORKBENCH", (width, height))
+    render.setup_render(scene, engine, (width, height), color=color, objects=objects)
     scene.display.shading.show_backface_culling = False
     render.setup_turntable(scene, objects, n_frames=1, elevation_deg=elevation, lens=lens, margin=margin)
     scene.frame_set(1)

@@ -16,15 +16,15 @@ sys.path.insert(0, str(REPO))
 import bpy  # noqa: E402
 
 from simplex_addon.core import from_triangles, to_polygons, to_triangulation  # noqa: E402
-from simplex_addon.core.io import load_triangle_mesh  # noqa: E402
+from simplex_addon.core.io import load_triangle_mesh, up_axis  # noqa: E402
 from simplex_addon.operators import bridge, render  # noqa: E402
 
 
-def add_object(name, mesh, location=(0, 0, 0), y_up=True):
+def add_object(name, mesh, location=(0, 0, 0), source="data.obj"):
     ob = bpy.data.objects.new(name, mesh)
     bpy.context.scene.collection.objects.link(ob)
     ob.location = location
-    if y_up:  # OBJ files are Y-up; Blender is Z-up
+    if up_axis(source) == "Y":  # the add-on's one rule: Y-up files are stood up in Blender's Z-up world
         ob.rotation_euler = (math.pi / 2, 0, 0)
     bpy.context.view_layer.update()
     return ob
@@ -46,7 +46,7 @@ def picture_convert(out: Path, width=1200, height=440):
     for ob in objs:
         ob.rotation_euler = (math.pi / 2, 0, math.radians(-35))
     sc = bpy.context.scene
-    render.setup_render(sc, "WORKBENCH", (width, height))
+    render.setup_render(sc, "WORKBENCH", (width, height), color="FACES", objects=objs)  # the shared look
     cam, pivot = render.setup_turntable(sc, objs, n_frames=1, elevation_deg=12, lens=60, margin=0.92)
     sc.frame_set(1)
     render.render_still(sc, out / "spot_convert.png")
@@ -68,13 +68,13 @@ def picture_genus(out: Path, width=1200, height=400):
         p, off, fv, _ = to_polygons(m)
         me = bridge.write_polygons(name.split(".")[0] + "_simplex", p, off, fv)
         render.ensure_face_colors(me)
-        objs.append(add_object(me.name, me, (x, 0, 0), y_up=False))
+        objs.append(add_object(me.name, me, (x, 0, 0), source=name))
         x += 1.2
     if not objs:
         return
     objs[0].rotation_euler = (math.radians(60), 0, 0)
     sc = bpy.context.scene
-    render.setup_render(sc, "WORKBENCH", (width, height))
+    render.setup_render(sc, "WORKBENCH", (width, height), color="FACES", objects=objs)  # the shared look
     render.setup_turntable(sc, objs, n_frames=1, elevation_deg=35, lens=60)
     sc.frame_set(1)
     render.render_still(sc, out / "genus_duals.png")
