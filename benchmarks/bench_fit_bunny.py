@@ -1,13 +1,37 @@
-"""Fit the six Stanford bunny range scans and measure against Stanford's own reconstruction.
+"""Fit the Stanford bunny range scans and measure against Stanford's reconstruction and screened Poisson.
 
-For every vertex of ``open/bun_zipper.ply`` that has scan data within 1 mm, its
-distance to the fitted surface (the simplex mesh rendered as triangle fans
-from sphere-lifted face centres, :func:`to_triangles`). Prints mean and 95th
-percentile as fractions of the bunny's bounding-box diagonal, and the time.
+The scans are read through the original ``bun.conf`` exactly as
+``cli fit --scans`` reads them (the scans it lists that are not distributed
+are left out, as the CLI does with a warning), the stages are the CLI's
+(``cli._fit_stages(resolution, None, schedule)``), and the fit is
+:func:`simplex_addon.core.fitting.fit`, all in this process.
 
-    .venv/bin/python benchmarks/bench_fit_bunny.py [--stages 3,4,5]
+Metric (issues 3 and 15): for every vertex of ``open/bun_zipper.ply`` that
+has scan data within 1 mm, its distance to the fitted surface (the simplex
+mesh rendered as triangle fans from sphere-lifted face centres,
+:func:`to_triangles`; Poisson's triangles as they are). Mean and 95th
+percentile as fractions of the bunny's bounding-box diagonal.
 
-Targets (issue 3): mean < 0.3% of the diagonal, p95 < 1%, total < 2 min.
+Screened Poisson (Open3D, a benchmark-only dependency: ``.venv/bin/pip install
+open3d-cpu``; never imported by the add-on or the tests) runs on the same
+points in the same process, at depths 7 and 8. Normals from the scans: each
+scan's normals by Open3D's default estimate (30 nearest neighbours), turned
+toward that scan's viewing direction (the scanner's +z axis in the world
+frame, ``R(q)^T e_z``). Without Open3D the Poisson rows are skipped with a
+message.
+
+Per fit stage it prints the time by part: the move to the stage's resolution
+(transfer, or T5/T6 refinement), closest-point lookups, the data-to-node
+attraction, and the solver steps without the data force. With ``--folds`` the
+fit records a state every 25 steps (what a bake records) and counts folded
+nodes (:func:`fold_count`) in every one.
+
+    .venv/bin/python benchmarks/bench_fit_bunny.py [--schedules adaptive,accurate] [--resolution 5]
+        [--depths 7,8] [--folds] [--no-poisson]
+
+Targets (issue 15, never asserted in tests): at most 50,000 nodes, mean <=
+0.032 % and p95 <= 0.074 % of the diagonal, time <= 5x Poisson depth 7's in
+the same run; every baked state free of folds.
 """
 
 from __future__ import annotations
@@ -22,70 +46,178 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from simplex_addon.cli import _fit_stages  # noqa: E402
 from simplex_addon.core import to_triangles  # noqa: E402
 from simplex_addon.core.fitting import (  # noqa: E402
-    FitStage,
     MeshTarget,
     PointCloudTarget,
-    default_stages,
+    check_fit_points,
     fit,
+    fold_count,
     load_points,
     load_range_scans,
 )
 
 DATA = REPO.parent / "shared" / "data"
+TARGET_MEAN, TARGET_P95, TARGET_NODES, TARGET_TIME_RATIO = 0.032, 0.074, 50_000, 5.0
+
+
+class Metric:
+    """Distances from Stanford's reconstruction (vertices with scan data within 1 mm) to a surface."""
+
+    def __init__(self, data: Path, scans: np.ndarray):
+        import trimesh
+
+        z = trimesh.load(str(data / "open" / "bun_zipper.ply"), process=False)
+        zv = load_points(data / "open" / "bun_zipper.ply")[np.unique(np.asarray(z.faces).ravel())]
+        self.diag = float(np.linalg.norm(np.ptp(zv, axis=0)))
+        self.n_all = len(zv)
+        self.vertices = zv[PointCloudTarget(scans).closest(zv)[1] <= 1e-3]
+
+    def __call__(self, vertices, triangles):
+        d = MeshTarget(vertices, triangles).closest(self.vertices)[1]
+        return 100 * d.mean() / self.diag, 100 * np.percentile(d, 95) / self.diag
+
+
+def read_conf(conf: Path):
+    """(name, t, q) of the conf's scans that are present, in file order."""
+    out = []
+    for line in conf.read_text().splitlines():
+        f = line.split()
+        if f and f[0] == "bmesh" and (conf.parent / f[1]).is_file():
+            out.append((f[1], np.array(f[2:5], float), np.array(f[5:9], float)))
+    return out
+
+
+def poisson_rows(conf: Path, parts, depths, metric):
+    try:
+        import open3d as o3d
+    except ImportError as exc:
+        print(f"Poisson skipped: Open3D is not installed ({exc}); `.venv/bin/pip install open3d-cpu` "
+              "(a benchmark-only dependency)")
+        return []
+    from scipy.spatial.transform import Rotation
+
+    t0 = time.perf_counter()
+    cloud = o3d.geometry.PointCloud()
+    for (name, _, q), part in zip(read_conf(conf), parts):
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(part))
+        pc.estimate_normals()
+        # the scanner looks along its -z: normals toward its +z axis, in the world frame (row form of R^T e_z)
+        pc.orient_normals_to_align_with_direction(Rotation.from_quat(q / np.linalg.norm(q)).as_matrix()[2])
+        cloud += pc
+    t_normals = time.perf_counter() - t0
+    rows = []
+    for depth in depths:
+        t1 = time.perf_counter()
+        m, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=depth)
+        t = time.perf_counter() - t1
+        v, tri = np.asarray(m.vertices), np.asarray(m.triangles)
+        mean, p95 = metric(v, tri)
+        rows.append(dict(name=f"screened Poisson, Open3D {o3d.__version__}, depth {depth}", size=len(v),
+                         mean=mean, p95=p95, seconds=t, normals=t_normals, depth=depth))
+    return rows
+
+
+def fit_row(schedule, resolution, data_target, metric, folds: bool):
+    stages = _fit_stages(resolution, None, schedule)
+    t0 = time.perf_counter()
+    res = fit(data_target, stages, initial="pca", scale=1.1, record_every=25 if folds else 0)
+    t = time.perf_counter() - t0
+    v, tri = to_triangles(res.mesh, centers="sphere")
+    mean, p95 = metric(v, tri)
+    row = dict(name=f"this project, `--schedule {schedule} --resolution {resolution}`", size=res.mesh.n_nodes,
+               mean=mean, p95=p95, seconds=t, stages=res.stages, final_folds=fold_count(res.mesh.points, res.mesh.neighbors))
+    if folds:
+        per_stage = {}
+        for si, step, p in res.states:
+            per_stage.setdefault(si, []).append(fold_count(p, _stage_neighbors(res, stages, si)))
+        row["folds"] = per_stage
+    return row
+
+
+_NB_CACHE = {}
+
+
+def _stage_neighbors(res, stages, si):
+    """Neighbours of stage ``si``'s mesh (an icosphere dual, or the adapted mesh of an adaptive stage)."""
+    from simplex_addon.core.fitting import initial_mesh
+
+    if stages[si].adapt_nodes > 0:
+        return res.stage_neighbors[si]
+    s = stages[si].subdivisions
+    if s not in _NB_CACHE:
+        _NB_CACHE[s] = initial_mesh(None, s, "sphere", center=(0, 0, 0), radius=1.0).neighbors
+    return _NB_CACHE[s]
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(DATA))
-    ap.add_argument("--extra-stage", type=int, default=0, help="append a stage at this subdivision (e.g. 6)")
+    ap.add_argument("--schedules", default="adaptive,accurate", help="comma-separated CLI schedules")
+    ap.add_argument("--resolution", type=int, default=5, help="the CLI's --resolution")
+    ap.add_argument("--depths", default="7,8", help="Poisson octree depths")
+    ap.add_argument("--no-poisson", action="store_true")
+    ap.add_argument("--folds", action="store_true", help="record every 25 steps and count folded nodes per state")
     args = ap.parse_args()
     data = Path(args.data)
+    conf = data / "range_scans" / "stanford_bunny" / "bun.conf"
     t0 = time.perf_counter()
-    scans = load_range_scans(data / "range_scans" / "stanford_bunny" / "bun.conf")
+    missing = []
+    scans, parts = load_range_scans(conf, missing=missing, return_parts=True)
     t_load = time.perf_counter() - t0
-    stages = default_stages()
-    if args.extra_stage:
-        last = stages[-1]
-        stages.append(FitStage(args.extra_stage, steps=100, beta=0.5, range_edges=3.0, attraction=0.0, params=last.params))
-
-    def progress(si, step, n, info):
-        if step == n:
-            print(f"  stage {si}: {n} steps, residual {info.residual:.2e}, clamped {info.n_clamped}", flush=True)
-
-    t1 = time.perf_counter()
-    res = fit(scans, stages, initial="pca", scale=1.1, callback=progress)
-    t_fit = time.perf_counter() - t1
-
-    zip_v = load_points(data / "open" / "bun_zipper.ply")
-    import trimesh
-
-    z = trimesh.load(str(data / "open" / "bun_zipper.ply"), process=False)
-    used = np.unique(np.asarray(z.faces).ravel())
-    zip_v = zip_v[used]
-    diag = float(np.linalg.norm(np.ptp(zip_v, axis=0)))
-    near = PointCloudTarget(scans).closest(zip_v)[1] <= 1e-3
-    verts, tris = to_triangles(res.mesh, centers="sphere")
-    t2 = time.perf_counter()
-    d = MeshTarget(verts, tris).closest(zip_v[near])[1]
-    t_eval = time.perf_counter() - t2
-    total = time.perf_counter() - t0
-
-    print(f"scan points: {len(scans)}   bun_zipper vertices used: {int(near.sum())} of {len(zip_v)}   diagonal {diag * 1000:.1f} mm")
+    metric = Metric(data, scans)
+    print(f"{len(parts)} scans, {len(scans):,} points (bun.conf lists {len(parts) + len(missing)}; not distributed: "
+          f"{', '.join(missing) or 'none'}); loaded in {t_load:.1f} s")
+    print(f"metric: {len(metric.vertices):,} of {metric.n_all:,} bun_zipper vertices have scan data within 1 mm; "
+          f"diagonal {metric.diag * 1000:.1f} mm")
     print()
-    print("| stage | subdiv | nodes | steps | time s | mean node-data mm | max node-data mm |")
-    print("|---|---|---|---|---|---|---|")
-    for i, s in enumerate(res.stages):
-        print(f"| {i} | {s['subdivisions']} | {s['nodes']} | {s['steps']} | {s['seconds']:.1f} | "
-              f"{s['mean_distance'] * 1000:.3f} | {s['max_distance'] * 1000:.2f} |")
-    print()
-    print("| measure | value | fraction of diagonal | target |")
-    print("|---|---|---|---|")
-    print(f"| mean distance | {d.mean() * 1000:.3f} mm | {d.mean() / diag * 100:.3f}% | < 0.3% |")
-    print(f"| 95th percentile | {np.percentile(d, 95) * 1000:.3f} mm | {np.percentile(d, 95) / diag * 100:.3f}% | < 1% |")
-    print(f"| max | {d.max() * 1000:.2f} mm | {d.max() / diag * 100:.2f}% | - |")
-    print(f"| time: load {t_load:.1f} s, fit {t_fit:.1f} s, evaluate {t_eval:.1f} s, total | {total:.1f} s | | < 120 s |")
+    rows = [] if args.no_poisson else poisson_rows(conf, parts, [int(x) for x in args.depths.split(",")], metric)
+    for schedule in args.schedules.split(","):
+        target = PointCloudTarget(check_fit_points(scans, "the scans"))  # a fresh tree each fit, as the CLI builds
+        rows.append(fit_row(schedule, args.resolution, target, metric, args.folds))
+    p7 = next((r for r in rows if r.get("depth") == 7), None)
+
+    print("| fit | nodes / vertices | mean | p95 | time | time / Poisson d7 |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for r in rows:
+        ratio = f"{r['seconds'] / p7['seconds']:.1f}x" if p7 else "-"
+        print(f"| {r['name']} | {r['size']:,} | {r['mean']:.4f} % | {r['p95']:.4f} % | {r['seconds']:.1f} s | {ratio} |")
+    if p7:
+        print(f"\n(Poisson times are the reconstruction alone; the normals took {p7['normals']:.1f} s more.)")
+    for r in rows:
+        if "stages" not in r:
+            continue
+        print(f"\n{r['name']}: time by stage and part (s)")
+        print("| stage | subdiv | nodes | data points | steps | total | transfer / refine (T5, T6) | closest points "
+              "(lookups) | attraction | solver | mean node-data mm |")
+        print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        for i, s in enumerate(r["stages"]):
+            move = (f"{s['refine_seconds']:.2f} ({s['refined']}, {s['coarsened']})" if s["refined"] or s["coarsened"]
+                    else f"{s['transfer_seconds']:.2f}")
+            print(f"| {i} | {s['subdivisions']} | {s['nodes']:,} | {s['data_points']:,} | {s['steps']} | {s['seconds']:.2f} "
+                  f"| {move} | {s['data_seconds']:.2f} ({s['queries']:,}) | {s['attraction_seconds']:.2f} "
+                  f"| {s['solver_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |")
+        tot = {k: sum(s[k] for s in r["stages"]) for k in ("transfer_seconds", "refine_seconds", "data_seconds",
+                                                          "attraction_seconds", "solver_seconds")}
+        print("| all | | | | | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | |".format(
+            r["seconds"], tot["transfer_seconds"] + tot["refine_seconds"], tot["data_seconds"],
+            tot["attraction_seconds"], tot["solver_seconds"]))
+        print(f"folded nodes in the final mesh: {r['final_folds']}")
+        if "folds" in r:
+            print("folded nodes in the recorded states, per stage: "
+                  + "; ".join(f"stage {si}: max {max(v)} over {len(v)} states" for si, v in r["folds"].items()))
+    print("\n| target (issue 15) | " + " | ".join(r["name"].split("`")[1] if "`" in r["name"] else r["name"]
+                                             for r in rows if "stages" in r) + " |")
+    fits = [r for r in rows if "stages" in r]
+    print("|---|" + "---|" * len(fits))
+    print(f"| nodes <= {TARGET_NODES:,} | " + " | ".join("yes" if r["size"] <= TARGET_NODES else "no" for r in fits) + " |")
+    print(f"| mean <= {TARGET_MEAN} % | " + " | ".join("yes" if r["mean"] <= TARGET_MEAN else "no" for r in fits) + " |")
+    print(f"| p95 <= {TARGET_P95} % | " + " | ".join("yes" if r["p95"] <= TARGET_P95 else "no" for r in fits) + " |")
+    if p7:
+        print(f"| time <= {TARGET_TIME_RATIO:g}x Poisson d7 | "
+              + " | ".join("yes" if r["seconds"] <= TARGET_TIME_RATIO * p7["seconds"] else "no" for r in fits) + " |")
+    print(f"\ntotal {time.perf_counter() - t0:.1f} s")
 
 
 if __name__ == "__main__":

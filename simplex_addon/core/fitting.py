@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from time import perf_counter as _perf
 from typing import Callable
 
 import numpy as np
@@ -35,12 +36,16 @@ __all__ = [
     "FitStage",
     "FitResult",
     "closest_points_on_triangles",
+    "subsample_points",
+    "fold_count",
     "load_points",
     "load_range_scans",
     "load_target_mesh",
     "initial_mesh",
     "transfer_to_finer",
     "fit",
+    "adaptive_stages",
+    "adaptation_criterion",
     "data_range_function",
     "mean_edge_length",
 ]
@@ -143,6 +148,23 @@ class PointCloudTarget:
     def __init__(self, points):
         self.points = _check_points(points, "data points")
         self.tree = cKDTree(self.points, **_FAR_QUERY_TREE)
+
+    def subsampled(self, n_max: int) -> "PointCloudTarget":
+        """This cloud thinned to at most about ``n_max`` voxel means (cached per size).
+
+        The tree of every size is built once and kept, so the stages of a fit
+        that ask for the same size share it. ``n_max >= len(points)``: self.
+        """
+        n_max = int(n_max)
+        if n_max >= len(self.points):
+            return self
+        cache = self.__dict__.setdefault("_subsamples", {})
+        if n_max not in cache:
+            pts, counts = subsample_points(self.points, n_max)
+            sub = PointCloudTarget(pts)
+            sub.weights = counts
+            cache[n_max] = sub
+        return cache[n_max]
 
     def closest(self, queries, workers: int = 0):
         """Closest data point of each query (``workers=0``: threads only for large queries).
@@ -271,6 +293,65 @@ class MeshTarget:
         return out, dist
 
 
+def subsample_points(points, n_max: int):
+    """Voxel means of a point cloud: at most about ``n_max`` points, evenly spread.
+
+    The cube size is chosen (a few passes of ``np.unique`` over integer cell
+    coordinates) so that about ``n_max`` cells are occupied; each occupied
+    cell gives the mean of its points. Means average the scanner's noise
+    where the points are dense, and move a surface by at most the cell size
+    squared over the radius of curvature.
+
+    Parameters
+    ----------
+    points : (m, 3) array-like of float64
+    n_max : int >= 1
+
+    Returns
+    -------
+    means : (k, 3) float64, ``k <= max(n_max, ...)`` (within a few percent of n_max)
+    counts : (k,) int64
+        Points in each cell.
+
+    Raises
+    ------
+    ParameterError
+        ``n_max < 1``.
+    MeshInputError
+        Bad points.
+    """
+    p = _check_points(points, "points to subsample")
+    n_max = _check_range("n_max", n_max, 1, 10**12, integer=True)
+    if n_max >= len(p):
+        return p.copy(), np.ones(len(p), dtype=np.int64)
+    lo = p.min(axis=0)
+    ext = float(np.ptp(p, axis=0).max()) or 1.0
+
+    def occupied(h):
+        cells = np.floor((p - lo) / h).astype(np.int64)
+        key = (cells[:, 0] * 2097152 + cells[:, 1]) * 2097152 + cells[:, 2]
+        return np.unique(key, return_inverse=True, return_counts=True)
+
+    # bisection on the cube size (log scale) between one that gives too many cells and one that gives few enough
+    small, big = ext * 1e-6, ext * 2.0
+    h = ext * np.sqrt(6.0 / n_max)  # a surface sampled by n_max cells: about sqrt(area / n_max)
+    best = occupied(big)
+    for _ in range(12):
+        cur = occupied(h)
+        k = len(cur[0])
+        if k > n_max:
+            small = h
+        else:
+            big, best = h, cur
+            if k >= 0.95 * n_max:
+                break
+        h = np.sqrt(small * big)
+    uniq, inv, counts = best
+    means = np.stack([np.bincount(inv, weights=p[:, j], minlength=len(uniq)) for j in range(3)], axis=1)
+    means /= counts[:, None]
+    return means, counts.astype(np.int64)
+
+
 # cKDTree build options for trees queried from afar (nodes of a coarse mesh far from a
 # dense scan; dense data against a coarse mesh): without node compaction and median
 # splits, 1280 far queries into the 218k bunny scan points ran 2.5x faster (23 -> 9 ms),
@@ -328,6 +409,49 @@ def check_fit_points(points, what: str = "the data") -> np.ndarray:
     return p
 
 
+def fold_count(points, neighbors, max_turn: float = np.pi / 2) -> int:
+    """Folded nodes of a closed simplex mesh: where the surface turns back on itself.
+
+    A node is folded when its normal (of its neighbour triangle, SIMPLEX_MATH.md
+    2) and a neighbour's make an angle above ``max_turn`` (default 90 degrees:
+    ``n_i . n_j < 0``), or its normal is undefined (a degenerate neighbour
+    triangle). On a smooth surface sampled finely enough neighbouring normals
+    differ by about the edge length times the curvature, far below a right
+    angle; a crumpled or inside-out patch flips them.
+
+    Parameters
+    ----------
+    points : (n, 3) array-like of float64
+    neighbors : (n, 3) array-like of int
+    max_turn : float in (0, pi]
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ParameterError
+        ``max_turn`` out of range, or arrays of the wrong shapes.
+    """
+    max_turn = _check_range("max_turn", max_turn, 1e-9, np.pi)
+    p = np.asarray(points, dtype=np.float64)
+    nb = np.asarray(neighbors)
+    if p.ndim != 2 or p.shape[1] != 3 or nb.shape != (len(p), 3):
+        raise ParameterError(f"fold_count needs (n, 3) points and (n, 3) neighbours; got {p.shape} and {nb.shape}")
+    if len(p) == 0:
+        return 0
+    p1, p2, p3 = p[nb[:, 0]], p[nb[:, 1]], p[nb[:, 2]]
+    w = np.cross(p2 - p1, p3 - p1)
+    ln = np.linalg.norm(w, axis=1)
+    good = ln > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nrm = w / ln[:, None]
+    cos = np.einsum("ijk,ik->ij", nrm[nb], nrm)  # (n, 3): each node's normal against its neighbours'
+    folded = ~good | (~np.isfinite(cos)).any(axis=1) | (cos < np.cos(max_turn)).any(axis=1)
+    return int(folded.sum())
+
+
 def mean_edge_length(points, neighbors) -> float:
     """Mean length of the simplex mesh's edges (each counted twice, which is harmless)."""
     p = np.asarray(points, dtype=np.float64)
@@ -380,9 +504,29 @@ class DataForce:
         forces are the same as with every due lookup done; only
         :attr:`n_queries` is smaller.
         The attraction is refreshed every ``attraction_every`` calls.
+    requery_fraction : float in [0, 1)
+        Also keep a node's closest point while it has moved less than this
+        fraction of its distance ``d`` to the data at its last lookup
+        (0: off, the ``requery`` rule alone). Bounded error: if the node moved
+        ``m <= c d`` since, its true closest distance ``d'`` is within
+        ``[d - m, d + m]`` and the kept point is at most ``d + m`` away, so the
+        distance used is too long by at most ``2 m <= 2c/(1 - c) d'``; the
+        force's direction is the node's normal either way. Far nodes (a
+        coarse stage's first steps) are then looked up every few steps
+        instead of every step.
+    attraction_weights : (m,) array-like of float, optional
+        Weight of each attraction point (e.g. the counts of voxel means).
     attraction_every : int >= 1
     tail : float > 0
         Width of G's fall-off beyond 1.
+
+    Attributes
+    ----------
+    n_queries : int
+        Closest-point lookups made.
+    seconds : dict
+        Time spent, by part: ``"query"`` (closest points), ``"attraction"``
+        (the data-to-node term), ``"total"`` (every call).
 
     Raises
     ------
@@ -399,6 +543,8 @@ class DataForce:
         requery: float = 0.1,
         attraction_every: int = 5,
         tail: float = 0.5,
+        requery_fraction: float = 0.0,
+        attraction_weights=None,
     ):
         self.target = target
         self.beta = _check_range("beta", beta, 0.0, 1.0)
@@ -410,6 +556,15 @@ class DataForce:
         if attraction_points is None:
             attraction_points = target.points if hasattr(target, "points") else target.vertices
         self.attraction_points = _check_points(attraction_points, "attraction points")
+        self.requery_fraction = _check_range("requery_fraction", requery_fraction, 0.0, 0.99)
+        if attraction_weights is not None:
+            w = np.asarray(attraction_weights, dtype=np.float64).ravel()
+            if len(w) != len(self.attraction_points) or not (np.isfinite(w).all() and (w >= 0).all()):
+                raise ParameterError(f"attraction_weights must be {len(self.attraction_points)} finite values >= 0; "
+                                     f"got {len(w)}")
+            attraction_weights = w
+        self.attraction_weights = attraction_weights
+        self.seconds = {"query": 0.0, "attraction": 0.0, "total": 0.0}
         self.neighbors = None  # set by attach(); needed for the mean edge length
         self._nb0 = None
         self._q = None
@@ -444,6 +599,7 @@ class DataForce:
 
     def __call__(self, points, prev_points, normals):
         """(n, 3) float64 displacement for the current positions (see class doc)."""
+        t_call = _perf()
         p = np.ascontiguousarray(points)
         n = len(p)
         edge = self.mean_edge(points) if self.neighbors is not None else 1.0
@@ -451,14 +607,20 @@ class DataForce:
         # closest points, refreshed where the node moved
         pending = None
         if self._q is None or len(self._q) != n or self.requery <= 0:
+            t = _perf()
             self._qp = p.copy()
             self._q, self._qd = self.target.closest(p)
+            self._qd0 = self._qd.copy()
             self._qok = np.ones(n, dtype=bool)
             self.n_queries += n
+            self.seconds["query"] += _perf() - t
         else:
             step = p - self._qp
             m2 = np.einsum("ij,ij->i", step, step)
-            moved = np.flatnonzero(m2 > (self.requery * edge) ** 2)
+            allowed = self.requery * edge
+            if self.requery_fraction > 0:  # bounded relative error (class doc)
+                allowed = np.maximum(allowed, self.requery_fraction * self._qd0)
+            moved = np.flatnonzero(m2 > allowed * allowed)
             if len(moved):
                 # a lookup is due at p: postponed, with a lower bound of the distance there
                 self._qd[moved] -= np.sqrt(m2[moved])
@@ -473,9 +635,12 @@ class DataForce:
                 need = low <= reach + 1e-9 * (reach + np.abs(self._qd[pending]) + sep)
                 idx = pending[need]
                 if len(idx):
+                    t = _perf()
                     self._q[idx], self._qd[idx] = self.target.closest(self._qp[idx])
+                    self._qd0[idx] = self._qd[idx]
                     self._qok[idx] = True
                     self.n_queries += len(idx)
+                    self.seconds["query"] += _perf() - t
                 pending = pending[~need]
         diff = self._q - p
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
@@ -487,15 +652,20 @@ class DataForce:
         force = normals * proj[:, None]
         if self.attraction > 0:
             if self._at is None or self._calls % self.attraction_every == 0:
+                t = _perf()
                 self._at = self._attraction(p, D)
+                self.seconds["attraction"] += _perf() - t
             force += self._at
         self._calls += 1
+        self.seconds["total"] += _perf() - t_call
         return force
 
     def _attraction(self, p, D):
         """Each data point pulls its closest node: mean of (Q_j - P) per node."""
         d, node = cKDTree(p, **_FAR_QUERY_TREE).query(self.attraction_points, workers=_workers(len(self.attraction_points)))
         w = data_range_function(d / D, self.tail)
+        if self.attraction_weights is not None:
+            w = w * self.attraction_weights
         keep = w > 0
         node, w = node[keep], w[keep]
         diff = self.attraction_points[keep] - p[node]
@@ -811,9 +981,11 @@ class FitStage:
     Attributes
     ----------
     subdivisions : int
-        Icosphere subdivision (``20 * 4^s`` nodes).
+        Icosphere subdivision (``20 * 4^s`` nodes). An adaptive stage
+        (``adapt_nodes > 0``) keeps the previous stage's subdivision (its
+        mesh is the previous one, refined); only adaptive stages may follow it.
     steps : int
-    beta, range_edges, attraction : float
+    beta, range_edges, attraction, requery_fraction : float
         See :class:`DataForce`.
     params : SolverParams
     attraction_sample : int >= 0
@@ -823,7 +995,22 @@ class FitStage:
         to each node; where the data are much denser than the mesh (a coarse
         stage) a strided subset gives nearly the same mean at a fraction of
         the cost (one cKDTree query per data point every ``attraction_every``
-        steps). The closest points of the data force always use all the data.
+        steps). Ignored where ``data_sample`` thins the data already.
+    data_sample : int >= 0
+        Fit this stage to the voxel means of the data, about ``data_sample``
+        points per node (:meth:`PointCloudTarget.subsampled`, built once per
+        size), for the closest points and the attraction (weighted by the
+        points each mean stands for). 0: all the data. Point clouds only.
+    adapt_nodes : int >= 0
+        Before stepping, refine the previous stage's mesh by T5 (faces whose
+        nodes have the highest criterion first) until it has about this many
+        nodes; the criterion is the surface's turn per edge
+        (:func:`~.transform.refinement_criterion`) plus the node's distance
+        to the data along its normal in edge lengths. Recorded in
+        :attr:`FitResult.transformation`.
+    adapt_coarsen : float >= 0
+        With ``adapt_nodes``: also remove (T6) faces all of whose nodes have a
+        criterion below this (flat, and the data agree).
     """
 
     subdivisions: int
@@ -833,6 +1020,10 @@ class FitStage:
     attraction: float = 0.0
     params: SolverParams = field(default_factory=lambda: SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3, rigidity=1))
     attraction_sample: int = 0
+    data_sample: int = 0
+    requery_fraction: float = 0.0
+    adapt_nodes: int = 0
+    adapt_coarsen: float = 0.0
 
 
 @dataclass
@@ -844,17 +1035,36 @@ class FitResult:
     mesh : SimplexMesh
         The fitted mesh (the last stage's resolution).
     stages : list of dict
-        Per stage: subdivisions, nodes, steps, seconds, mean and max node-to-data distance.
+        Per stage: subdivisions, nodes, steps, seconds, mean and max
+        node-to-data distance, queries, and the time by part: ``transfer_seconds``
+        (moving to the stage's resolution), ``refine_seconds`` (T5/T6 of an
+        adaptive stage), ``data_seconds`` (closest points), ``attraction_seconds``,
+        ``force_seconds`` (the whole data force), ``solver_seconds`` (the steps
+        without the data force), ``refined``/``coarsened`` (T5/T6 counts).
     seconds : float
     states : list of (int, int, (n_s, 3) float64)
         ``(stage_index, step, points)`` recorded with ``record_every``; the
         node count is that of the stage's resolution.
+    transformation : Transformation
+        The T5/T6 steps of the adaptive stages, in the ids of the editor that
+        made them: replayed on the last icosphere stage's mesh
+        (``Transformation.apply``) it gives the final mesh's structure.
+    adapt_maps : dict of int to scipy.sparse.csr_matrix
+        For each adaptive stage, the linear map from the previous stage's node
+        positions to its own (new nodes on edges, removed nodes dropped): how
+        a recorded state is carried through the refinement
+        (:func:`~.fit_evolution.lift_fit_states`).
+    stage_neighbors : dict of int to (n_s, 3) int32
+        The neighbours of every adaptive stage's mesh (its states' structure).
     """
 
     mesh: object
     stages: list
     seconds: float
     states: list = field(default_factory=list)
+    transformation: object = None
+    adapt_maps: dict = field(default_factory=dict)
+    stage_neighbors: dict = field(default_factory=dict)
 
 
 def default_stages():
@@ -896,6 +1106,31 @@ def smooth_stages():
     ]
 
 
+def adaptive_stages():
+    """Stages for the closest fit in the fewest nodes: icosphere 3 -> 5, then T5/T6 where the fit asks.
+
+    The coarse stages fit voxel means of the data (about 16 and 8 per node,
+    :meth:`PointCloudTarget.subsampled`) and keep a node's closest point
+    while it moves less than a quarter of its distance to the data
+    (``requery_fraction``). At 20,480 nodes the mesh is refined (T5) where
+    the surface turns or the data are far along the normal, up to about
+    45,000 nodes, and the last stage holds the nodes close to the data (a
+    weak normal smoothing against a strong data force). The refinement is
+    recorded in :attr:`FitResult.transformation`.
+    """
+    rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
+    soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.15, gamma=0.3, rigidity=1)
+    close = SolverParams(alpha_tangent=0.3, alpha_normal=0.03, gamma=0.3, rigidity=1)
+    return [
+        FitStage(3, steps=400, beta=0.3, range_edges=30.0, attraction=0.5, params=rigid, data_sample=16,
+                 requery_fraction=0.25),
+        FitStage(4, steps=200, beta=0.4, range_edges=6.0, attraction=0.3, params=soft, data_sample=8,
+                 requery_fraction=0.25),
+        FitStage(5, steps=150, beta=0.5, range_edges=3.0, attraction=0.2, params=soft, requery_fraction=0.25),
+        FitStage(5, steps=150, beta=0.8, range_edges=3.0, attraction=0.2, params=close, adapt_nodes=45000),
+    ]
+
+
 def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback: Callable | None = None, mesh=None,
         record_every: int = 0):
     """Fit a sphere-like simplex mesh to data, coarse to fine.
@@ -906,7 +1141,8 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         Points (a cloud, or aligned range scans) or a target surface.
     stages : list of FitStage, optional
         Resolutions and forces, coarse first (default :func:`default_stages`).
-        Subdivisions must increase.
+        Subdivisions must increase, except that adaptive stages keep the one
+        before them (and come last).
     initial : {"pca", "box", "sphere"}
         Initial shape (see :func:`initial_mesh`), unless ``mesh`` is given.
     scale : float
@@ -933,6 +1169,8 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
     """
     import time
 
+    from .topology import MeshEditor, Transformation
+
     t0 = time.perf_counter()
     if isinstance(data, (PointCloudTarget, MeshTarget)):
         target = data
@@ -944,8 +1182,22 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
     if not stages:
         raise ParameterError("fit needs at least one stage")
     subs = [st.subdivisions for st in stages]
-    if any(b <= a for a, b in zip(subs, subs[1:])):
-        raise ParameterError(f"stage subdivisions must increase; got {subs}")
+    adaptive = [st.adapt_nodes > 0 for st in stages]
+    for i in range(1, len(stages)):
+        if adaptive[i]:
+            if subs[i] != subs[i - 1]:
+                raise ParameterError(f"stage {i} is adaptive (adapt_nodes {stages[i].adapt_nodes}): it refines the "
+                                     f"previous mesh, so its subdivisions must be the previous stage's "
+                                     f"({subs[i - 1]}); got {subs[i]}")
+        elif adaptive[i - 1]:
+            raise ParameterError(f"stage {i} follows an adaptive stage: an adapted mesh has no finer icosphere; "
+                                 "put the adaptive stages last")
+        elif subs[i] <= subs[i - 1]:
+            raise ParameterError(f"stage subdivisions must increase; got {subs}")
+    if adaptive[0] and mesh is None:
+        raise ParameterError("the first stage cannot be adaptive without a starting mesh (it refines a fit)")
+    if any(st.data_sample > 0 for st in stages) and not isinstance(target, PointCloudTarget):
+        raise ParameterError("data_sample thins point clouds; the target is a mesh surface")
     current = mesh if mesh is not None else initial_mesh(pts, stages[0].subdivisions, initial, scale)
     if record_every < 0:
         raise ParameterError(f"record_every must be >= 0; got {record_every}")
@@ -953,29 +1205,70 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         from .limits import check_allocation
 
         n_fine = 20 * 4 ** int(stages[-1].subdivisions) if mesh is None else current.n_nodes
-        n_fine = max(n_fine, current.n_nodes)
+        n_fine = max(n_fine, current.n_nodes, max(st.adapt_nodes for st in stages))
         n_states = sum(st.steps // record_every + 2 for st in stages)
         check_allocation(2.0 * n_states * 2 * n_fine * 24, f"recording {n_states:,} states of up to {n_fine:,} nodes",
                          "record fewer states (a larger record_every / --bake-every)")
     report = []
     states = []
+    transformation = Transformation()
+    adapt_maps = {}
+    stage_neighbors = {}
+    id_map = None
     stop = False
     for si, st in enumerate(stages):
         ts = time.perf_counter()
-        if si > 0:
+        stage_target = target
+        if st.data_sample > 0:
+            stage_target = target.subsampled(st.data_sample * current.n_nodes)
+        t_transfer = t_refine = 0.0
+        n_refined = n_coarsened = 0
+        if si > 0 and not adaptive[si]:
             current = transfer_to_finer(current, stages[si - 1].subdivisions, st.subdivisions)
+            t_transfer = time.perf_counter() - ts
+        elif adaptive[si]:
+            tr = time.perf_counter()
+            ed = MeshEditor(current) if id_map is None else MeshEditor.from_id_map(current, id_map)
+            ids_before = np.arange(current.n_nodes) if id_map is None else np.asarray(id_map.node_ids)
+            crit = adaptation_criterion(current.points, current.neighbors, stage_target)
+            by_id = np.zeros(ed.n_node_ids)
+            by_id[ids_before] = crit
+            n_t5 = max(0, (int(st.adapt_nodes) - current.n_nodes) // 2)
+            from .transform import adapt_resolution
+
+            step_tr = Transformation()
+            if n_t5:
+                step_tr = adapt_resolution(ed, refine_above=float(np.percentile(crit, 25)), residual=by_id,
+                                           max_operations=n_t5)
+            if st.adapt_coarsen > 0:
+                by_id = np.full(ed.n_node_ids, np.inf)  # nodes made by the refinement stay
+                by_id[ids_before] = crit
+                step_tr = step_tr + _coarsen_flat(ed, by_id, st.adapt_coarsen)
+            n_refined = int(sum(1 for op in step_tr if op.group == "T5"))
+            n_coarsened = int(sum(1 for op in step_tr if op.group == "T6"))
+            current, id_map = ed.to_mesh()
+            adapt_maps[si] = _adaptation_map(step_tr, ids_before, np.asarray(id_map.node_ids))
+            stage_neighbors[si] = np.asarray(current.neighbors, dtype=np.int32)
+            transformation = transformation + step_tr
+            t_refine = time.perf_counter() - tr
         solver = Solver(current, st.params)
-        apts = None
-        if st.attraction > 0 and st.attraction_sample > 0:
+        apts, aw = None, None
+        if st.data_sample > 0 and stage_target is not target:
+            apts, aw = stage_target.points, getattr(stage_target, "weights", None)
+        elif st.attraction > 0 and st.attraction_sample > 0:
             k = int(np.ceil(len(pts) / (st.attraction_sample * current.n_nodes)))
             apts = pts[::k] if k > 1 else None
-        force = DataForce(target, beta=st.beta, range_edges=st.range_edges, attraction=st.attraction,
-                          attraction_points=apts).attach(solver)
+        force = DataForce(stage_target, beta=st.beta, range_edges=st.range_edges, attraction=st.attraction,
+                          attraction_points=apts, attraction_weights=aw,
+                          requery_fraction=st.requery_fraction).attach(solver)
         done = 0
+        t_steps = 0.0
         if record_every > 0:
             states.append((si, 0, solver.points))
         for k in range(st.steps):
+            tk = time.perf_counter()
             info = solver.step()
+            t_steps += time.perf_counter() - tk
             done = k + 1
             if record_every > 0 and (done % record_every == 0 or done == st.steps):
                 states.append((si, done, solver.points))
@@ -988,8 +1281,113 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         d = force.distances(current.points)
         report.append(
             dict(subdivisions=st.subdivisions, nodes=current.n_nodes, steps=done, seconds=time.perf_counter() - ts,
-                 mean_distance=float(d.mean()), max_distance=float(d.max()), queries=force.n_queries)
+                 mean_distance=float(d.mean()), max_distance=float(d.max()), queries=force.n_queries,
+                 data_points=len(stage_target.points) if isinstance(stage_target, PointCloudTarget) else len(pts),
+                 transfer_seconds=t_transfer, refine_seconds=t_refine, refined=n_refined, coarsened=n_coarsened,
+                 data_seconds=force.seconds["query"], attraction_seconds=force.seconds["attraction"],
+                 force_seconds=force.seconds["total"], solver_seconds=t_steps - force.seconds["total"])
         )
         if stop:
             break
-    return FitResult(mesh=current, stages=report, seconds=time.perf_counter() - t0, states=states)
+    return FitResult(mesh=current, stages=report, seconds=time.perf_counter() - t0, states=states,
+                     transformation=transformation, adapt_maps=adapt_maps, stage_neighbors=stage_neighbors)
+
+
+def adaptation_criterion(points, neighbors, target) -> np.ndarray:
+    """Where a fit asks for more resolution: turn per edge plus residual per edge.
+
+    ``|H| l + |(Q - P).n| / l`` per node: the surface's turn over one edge
+    (:func:`~.transform.refinement_criterion`) and the node's distance to its
+    closest data point along its normal, in edge lengths ``l`` (the mean of
+    its three edges). Both are free of scale; both are small where the
+    surface is flat and the data agree.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    neighbors : (n, 3) int
+    target : PointCloudTarget or MeshTarget
+
+    Returns
+    -------
+    (n,) float64, finite (0 where the geometry is degenerate)
+    """
+    from .geometry import local_geometry
+    from .transform import refinement_criterion
+
+    p = np.asarray(points, dtype=np.float64)
+    nb = np.asarray(neighbors)
+    curv = refinement_criterion(p, nb)
+    q, _ = target.closest(p)
+    with np.errstate(all="ignore"):
+        n = local_geometry(p, nb).normals
+        lengths = np.linalg.norm(p[nb] - p[:, None, :], axis=2).mean(axis=1)
+        res = np.abs(np.einsum("ij,ij->i", q - p, n)) / lengths
+    res = np.where(np.isfinite(res), res, 0.0)
+    return curv + res
+
+
+def _coarsen_flat(editor, crit_by_id, below: float):
+    """T6 on faces all of whose nodes are below ``below`` (lowest first), away from this pass's edits."""
+    from .errors import TopologyError
+    from .topology import Transformation
+
+    start = len(editor.log)
+    cf = editor.corner_faces
+    alive = editor.alive_nodes()
+    ids = np.flatnonzero(alive)
+    nf = editor.n_face_ids
+    fmax = np.full(nf, -np.inf)
+    np.maximum.at(fmax, cf[ids].ravel(), np.repeat(crit_by_id[ids], 3))
+    ok = editor.alive_faces().copy() & ~editor.face_is_end & (fmax < below)
+    touched = np.zeros(editor.n_node_ids, dtype=bool)
+    for f in np.flatnonzero(ok)[np.argsort(fmax[ok], kind="stable")]:  # one T6 per face: editor calls
+        f = int(f)
+        if not editor.is_face(f):
+            continue
+        ring = editor.face_nodes(f)
+        if touched[ring].any():
+            continue
+        try:
+            rec = editor.coarsen_face(f)
+        except TopologyError:
+            continue
+        touched[rec.undo["edge1"] + rec.undo["edge2"]] = True
+        touched[ring] = True
+    return Transformation(list(editor.log[start:]))
+
+
+def _adaptation_map(transformation, ids_before, ids_after):
+    """Sparse (n_after, n_before) map of node positions through T5 (T2 at fixed fractions) and T6 (T1) steps.
+
+    Raises
+    ------
+    ParameterError
+        A step that is not a T1 or a T2 with ``at`` fractions (its positions
+        would not be a linear function of the old ones).
+    """
+    from scipy.sparse import csr_matrix
+
+    rows = {int(i): {k: 1.0} for k, i in enumerate(np.asarray(ids_before))}
+    for op in transformation:  # one entry per T5/T6 (thousands), each a few dict updates
+        if op.kind == 1:
+            continue  # T1 deletes two nodes; the others keep their positions
+        if op.kind != 2 or "at" not in op.args:
+            raise ParameterError(f"cannot carry positions through a T{op.kind} step with explicit positions")
+        (x1, y1), (x2, y2) = op.args["edge1"], op.args["edge2"]
+        t1, t2 = op.args["at"]
+        for u, x, y, t in ((op.args["new_nodes"][0], x1, y1, t1), (op.args["new_nodes"][1], x2, y2, t2)):
+            row = {}
+            for src, w in ((x, 1.0 - t), (y, t)):
+                for k, v in rows[int(src)].items():
+                    row[k] = row.get(k, 0.0) + w * v
+            rows[int(u)] = row
+    indptr = [0]
+    cols, vals = [], []
+    for i in np.asarray(ids_after):
+        r = rows[int(i)]
+        cols.extend(r.keys())
+        vals.extend(r.values())
+        indptr.append(len(cols))
+    return csr_matrix((np.array(vals, dtype=np.float64), np.array(cols, dtype=np.int64), np.array(indptr)),
+                      shape=(len(ids_after), len(ids_before)))
