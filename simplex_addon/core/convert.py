@@ -1,4 +1,4 @@
-"""Conversion between triangle meshes and simplex meshes (SIMPLEX_MATH.md section 1).
+"""Conversion between triangle meshes and simplex meshes (docs/MATH.md 1).
 
 - :func:`from_triangles`: the dual of a triangulation. One node per triangle,
   neighbours across edges ``(v0 v1), (v1 v2), (v2 v0)`` in that order, one face
@@ -402,7 +402,7 @@ def _link_boundary_nodes(t, boundary, v, neighbors, back, corner_faces, extent, 
 
     Node ``n_tri + b`` sits on boundary half-edge ``boundary[b]``; its neighbours
     are its triangle, then the previous and the next boundary node
-    (counter-clockwise from outside, SIMPLEX_MATH.md section 1). Writes the
+    (counter-clockwise from outside, docs/MATH.md 1). Writes the
     boundary rows of ``neighbors``, ``back`` and ``corner_faces`` (corner 1, the
     end, is left to the caller) and the triangles' slots that face the boundary.
 
@@ -447,7 +447,7 @@ def _link_boundary_nodes(t, boundary, v, neighbors, back, corner_faces, extent, 
     if (nxt < 0).any() or (prv < 0).any():  # cannot happen for a consistent winding
         raise MeshInputError("boundary loops are broken: a boundary edge has no successor")
     # counter-clockwise from outside around a boundary node: its triangle, then the
-    # previous boundary node, then the next (SIMPLEX_MATH.md section 1)
+    # previous boundary node, then the next (docs/MATH.md 1)
     neighbors[n_tri:, 0] = boundary // 3
     neighbors[n_tri:, 1] = bnode[prv]
     neighbors[n_tri:, 2] = bnode[nxt]
@@ -628,7 +628,7 @@ def _place_nodes(a, b, c, placement):
         lb = np.linalg.norm(c - a, axis=1)[:, None]
         lc = np.linalg.norm(a - b, axis=1)[:, None]
         return (la * a + lb * b + lc * c) / (la + lb + lc)
-    # circumcenter (SIMPLEX_MATH.md 2), falling back to the centroid on obtuse-degenerate cases
+    # circumcenter (docs/MATH.md 2), falling back to the centroid on obtuse-degenerate cases
     e1, e2 = b - a, c - a
     w = np.cross(e1, e2)
     ww = np.einsum("ij,ij->i", w, w)[:, None]

@@ -1,4 +1,4 @@
-"""Local geometry of a simplex mesh (SIMPLEX_MATH.md section 2).
+"""Local geometry of a simplex mesh (docs/MATH.md 2).
 
 At node P with neighbours P1, P2, P3 (counter-clockwise from outside):
 
@@ -182,7 +182,7 @@ def height_from_angle(r, d, phi):
     """Height of a node above its neighbours' plane given its simplex angle.
 
     ``L(r, d, phi) = (r^2 - d^2) sin(phi) / (r cos(phi) + sqrt(r^2 - d^2 sin^2(phi)))``
-    (the paper's eq. 8 without its ``tan`` and sign branch; SIMPLEX_MATH.md 2).
+    (the paper's eq. 8 without its ``tan`` and sign branch; docs/MATH.md 2).
 
     Parameters
     ----------

@@ -3,7 +3,7 @@
 A simplex mesh is stored as a *rotation system*: every node ``i`` has exactly
 three neighbours ``neighbors[i] = (N1, N2, N3)``, ordered counter-clockwise
 seen from outside, so that ``normalize((P_N2 - P_N1) x (P_N3 - P_N1))`` points
-out (SIMPLEX_MATH.md section 1).
+out (docs/MATH.md 1).
 
 The faces follow from that order alone. Node ``i`` has three *corners*;
 corner ``k`` lies between neighbour slots ``k`` and ``(k + 1) % 3``. Walking a

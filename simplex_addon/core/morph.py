@@ -1,4 +1,4 @@
-"""Metamorphosis through shape parameters (SIMPLEX_MATH.md section 7, docs/MATH.md).
+"""Metamorphosis through shape parameters (docs/MATH.md 7, 7.4).
 
 A shape is the mesh structure plus ``(eps1, eps2, phi)`` at every node: ``3 n``
 numbers free of position, orientation and scale. To morph A into B, A must
@@ -12,7 +12,7 @@ How the mesh gets there. Carried by shape memory's force from A alone (the
 paper's explicit scheme), a far target is reached slowly or not at all: the
 slowest modes of any local force (a limb swinging) decay over thousands of
 steps, and the paper's ``(eps, phi)`` force diverges on irregular targets
-(SIMPLEX_MATH.md 7a). So the rest shape itself travels: at step ``k`` of
+(docs/MATH.md 7a). So the rest shape itself travels: at step ``k`` of
 ``N`` every node's star (the node and its three neighbours) is given its
 shape at time ``t_k`` between A's and B's (rotation angles grow and stretches
 blend, :class:`~.shape_memory.MorphPath`), and the mesh is the best fit of

@@ -1,11 +1,11 @@
-"""Shape memory that holds any shape: rotation-fitted node stars (docs/MATH.md, shape memory).
+"""Shape memory that holds any shape: rotation-fitted node stars (docs/MATH.md 7.3).
 
 The paper remembers a shape as ``(eps1, eps2, phi)`` per node and pulls every
 node to ``P* = sum eps*_j P_j + L(r, d*, phi*) n``. That target is exact only
 where the node's foot lies inside its neighbour triangle's circumcircle; real
 meshes and every fit of real data have nodes outside it (an ``eps`` below 0,
 ``d > r``), and there the explicit scheme does not hold the rest shape
-(SIMPLEX_MATH.md 7a): ``phi`` is two-to-one in the height, and the height
+(docs/MATH.md 7a): ``phi`` is two-to-one in the height, and the height
 offset along the current neighbour-triangle normal amplifies tilts.
 
 This module remembers the shape by its **stars** instead: the star of node

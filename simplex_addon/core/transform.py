@@ -1,4 +1,4 @@
-"""Adaptive refinement by T5/T6, and the recorded transformations (SIMPLEX_MATH.md 6).
+"""Adaptive refinement by T5/T6, and the recorded transformations (docs/MATH.md 6).
 
 :class:`Transformation` and :func:`apply_transformation` live in
 :mod:`simplex_addon.core.topology` (beside the editor that records them) and
@@ -37,7 +37,7 @@ __all__ = [
 def refinement_criterion(points, neighbors, alive=None) -> np.ndarray:
     """Dimensionless local under-resolution: ``|H| * l`` per node.
 
-    ``H = sin(phi) / r`` is the mean curvature (SIMPLEX_MATH.md 2) and ``l`` the
+    ``H = sin(phi) / r`` is the mean curvature (docs/MATH.md 2) and ``l`` the
     mean length of the node's three edges, so the value is roughly the angle
     (radians) the surface turns over one edge: independent of scale, large
     where the mesh is coarse for its curvature.

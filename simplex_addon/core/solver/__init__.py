@@ -1,4 +1,4 @@
-"""Deformation of simplex meshes: the explicit Newtonian scheme (SIMPLEX_MATH.md section 3).
+"""Deformation of simplex meshes: the explicit Newtonian scheme (docs/MATH.md 3).
 
 Every node P with neighbours P1, P2, P3 moves by
 

@@ -70,7 +70,7 @@ def block_geometry(slv, ci: int, wi: int = 0):
     sub(P2, P1, out=a)
     sub(P3, P1, out=b)
     sub(X[:, lo:hi], P1, out=q)
-    # w = a x b (unnormalised normal, SIMPLEX_MATH.md 2)
+    # w = a x b (unnormalised normal, docs/MATH.md 2)
     mul(a[1], b[2], out=w[0]); mul(a[2], b[1], out=t[0]); sub(w[0], t[0], out=w[0])
     mul(a[2], b[0], out=w[1]); mul(a[0], b[2], out=t[1]); sub(w[1], t[1], out=w[1])
     mul(a[0], b[1], out=w[2]); mul(a[1], b[0], out=t[2]); sub(w[2], t[2], out=w[2])
@@ -118,7 +118,7 @@ def block_geometry(slv, ci: int, wi: int = 0):
             np.sqrt(s1, out=s1)
             np.divide(h, s1, out=Hc)
         else:
-            # phi = atan2(2 r h, r^2 - d^2 - h^2) (SIMPLEX_MATH.md 2), both halved
+            # phi = atan2(2 r h, r^2 - d^2 - h^2) (docs/MATH.md 2), both halved
             np.sqrt(r2, out=s1); mul(s1, h, out=s1)
             np.arctan2(s1, x, out=Hc)
         if len(deg):
@@ -261,7 +261,7 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
         out_force[:, lo:hi] = F
         return 0.0, 0.0, 0.0, 0
     X, Xp = slv._X[:, lo:hi], slv._Xp[:, lo:hi]
-    # P(t+1) - P(t) = (1 - gamma)(P(t) - P(t-1)) + F_int + F_ext (SIMPLEX_MATH.md 3)
+    # P(t+1) - P(t) = (1 - gamma)(P(t) - P(t-1)) + F_int + F_ext (docs/MATH.md 3)
     sub(X, Xp, out=D)
     mul(D, 1.0 - p.gamma, out=D)
     add(D, F, out=D)

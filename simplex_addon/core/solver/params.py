@@ -22,7 +22,7 @@ _EPS_EVEN, _EPS_CURRENT, _EPS_REST = range(3)
 # (an infinitely tall spike), so the bound keeps |L| <= ~40 r.
 PHI_MARGIN = 0.05
 # d* is kept below (1 - D_MARGIN) r: beyond the circumcircle the angle does not
-# determine the height (SIMPLEX_MATH.md 2) and L's denominator can vanish.
+# determine the height (docs/MATH.md 2) and L's denominator can vanish.
 D_MARGIN = 1e-3
 # Neighbour triangles with |a x b|^2 <= DEGENERATE |a|^2 |b|^2 (angle below
 # ~1e-4 rad, or coincident neighbours, r ~ 0) have no usable normal or

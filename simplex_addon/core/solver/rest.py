@@ -16,7 +16,7 @@ __all__ = ["RestShape", "capture_rest_shape", "averaging_matrix"]
 
 @dataclass(frozen=True)
 class RestShape:
-    """A shape free of position, orientation and scale (SIMPLEX_MATH.md 7).
+    """A shape free of position, orientation and scale (docs/MATH.md 7).
 
     Attributes
     ----------
@@ -34,7 +34,7 @@ class RestShape:
     ratio : (n,) float64, optional
         Signed height ratio ``h / r``: free of position, orientation and
         scale like ``phi`` and, unlike ``phi``, one-to-one in the height
-        even where ``d > r`` (SIMPLEX_MATH.md 7a). Recorded with the points.
+        even where ``d > r`` (docs/MATH.md 7a). Recorded with the points.
     """
 
     eps: np.ndarray

@@ -43,7 +43,7 @@ ExtraForce = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
 class Solver:
-    """Explicit simplex-mesh deformation (SIMPLEX_MATH.md 3) with per-node constraints.
+    """Explicit simplex-mesh deformation (docs/MATH.md 3) with per-node constraints.
 
     Parameters
     ----------
