@@ -25,6 +25,7 @@ classes = (
     mesh_ops.OBJECT_OT_simplex_convert,
     mesh_ops.OBJECT_OT_simplex_to_triangles,
     mesh_ops.OBJECT_OT_simplex_refresh,
+    mesh_ops.VIEW3D_MT_simplex,
     panel.VIEW3D_PT_simplex,
     solve_settings.SIMPLEX_PG_solver,
     *solve_ops.classes,

@@ -14,7 +14,7 @@ from bpy.props import BoolProperty, EnumProperty
 
 from .. import core
 from . import bridge
-from .settings import CENTER_ITEMS, METHOD_ITEMS, placement_property, repair_properties
+from .settings import CENTER_ITEMS, METHOD_ITEMS, ORIGINAL_ITEMS, placement_property, repair_properties
 
 # above this many triangles the window manager shows progress (no-op headless)
 PROGRESS_THRESHOLD = 50_000
@@ -56,6 +56,47 @@ def node_attributes(simplex: core.SimplexMesh, info: core.DualInfo | None = None
         floats = {bridge.ATTR_PHI: geo.phi, bridge.ATTR_MEAN_CURVATURE: geo.mean_curvature}
     ints = {bridge.ATTR_SOURCE_TRIANGLE: info.node_triangles} if info is not None else {}
     return floats, ints
+
+
+def looks_like_simplex(obj) -> bool:
+    """An unmarked mesh whose every vertex has three neighbours and some faces have five sides or more.
+
+    That is a simplex mesh brought in from elsewhere (an OBJ the command line
+    wrote, say: pentagons and hexagons): Refresh makes it one of the add-on's;
+    converting it would make the dual of the dual. Meshes of degree-3
+    vertices with only triangles or quads (a tetrahedron, a cube, a box) are
+    what a user converts: they are not counted.
+    Cheap enough for a panel (two ``foreach_get`` and a ``bincount``).
+    """
+    if obj is None or obj.type != "MESH" or bridge.is_simplex(obj):
+        return False
+    mesh = obj.data
+    n, n_edges, n_faces = len(mesh.vertices), len(mesh.edges), len(mesh.polygons)
+    if n < 4 or n_faces == 0 or 2 * n_edges != 3 * n:  # three edges a vertex: 3n/2 edges
+        return False
+    ev = np.empty(2 * n_edges, dtype=np.int32)
+    mesh.edges.foreach_get("vertices", ev)
+    if not (np.bincount(ev, minlength=n) == 3).all():
+        return False
+    sizes = np.empty(n_faces, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    return bool((sizes >= 5).any())
+
+
+def place_result(context, original, new, how: str) -> str:
+    """Hide the original or move the new object aside (see :data:`ORIGINAL_ITEMS`); a few words for a report."""
+    if how == "HIDE":
+        original.hide_set(True)
+        return f"{original.name} hidden"
+    if how == "OFFSET":
+        from mathutils import Matrix, Vector
+
+        corners = [original.matrix_world @ Vector(c) for c in original.bound_box]
+        width = max(c.x for c in corners) - min(c.x for c in corners)
+        dx = 1.25 * (width or 1.0)
+        new.matrix_world = Matrix.Translation((dx, 0.0, 0.0)) @ new.matrix_world
+        return f"moved {dx:.3g} along X"
+    return ""
 
 
 class _Progress:
@@ -101,6 +142,15 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
         description="Also store each node's simplex angle and mean curvature as attributes "
         "(a second pass over the mesh; Refresh computes them later too)",
     )
+    original: EnumProperty(
+        name="Original", items=ORIGINAL_ITEMS, default="HIDE",
+        description="What happens to the original object, which the simplex mesh would overlap",
+    )
+    convert_simplex: BoolProperty(
+        name="Convert a Simplex Mesh", default=False,
+        description="Convert even a mesh that is already a simplex mesh (every vertex has three neighbours): "
+        "the result is the dual of the dual, a triangle-like mesh; off: such a mesh is refused (use Refresh)",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -112,6 +162,7 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
         layout.prop(self, "placement")
         layout.prop(self, "apply_modifiers")
         layout.prop(self, "store_curvature")
+        layout.prop(self, "original")
         layout.prop(self, "repair")
         col = layout.column()
         col.enabled = self.repair
@@ -133,6 +184,11 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
     def execute(self, context):
         obj = context.active_object
         messages = []
+        if not self.convert_simplex and (bridge.is_simplex(obj) or looks_like_simplex(obj)):
+            self.report({"ERROR"}, f"Cannot convert {obj.name!r}: it is a simplex mesh already (every vertex has "
+                                   "three neighbours), and converting it would make the dual of the dual; use Refresh "
+                                   "to work on it as a simplex mesh, or turn on Convert a Simplex Mesh")
+            return {"CANCELLED"}
         with _Progress(context, len(obj.data.polygons), 4) as progress:
             try:
                 points, triangles, edge_ids = self._read(context, obj)
@@ -175,6 +231,9 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
                 messages.append(f"{len(ends)} end{'s' if len(ends) > 1 else ''} stored as contours "
                                 f"({', '.join('contour.' + k for k in list(ends)[:3])}{', ...' if len(ends) > 3 else ''})"
                                 " with their curvature held")
+            placed = place_result(context, obj, new, self.original)
+            if placed:
+                messages.append(placed)
             progress.step(4)
         for m in messages:
             self.report({"INFO"}, m)
@@ -259,7 +318,50 @@ class OBJECT_OT_simplex_refresh(bpy.types.Operator):
         return {"FINISHED"}
 
 
+#: the Simplex menu's sections: (heading, operator modules), in order
+MENU_SECTIONS = (
+    ("Mesh", ("mesh_ops",)),
+    ("Deform", ("solve_ops", "morph_ops")),
+    ("Bake", ("bake",)),
+    ("Contours and Joints", ("contour_ops", "joint_ops")),
+    ("Topology", ("topology_ops",)),
+)
+
+
+def menu_operators() -> list:
+    """``(section, bl_idname, label)`` of every operator the add-on registers, in the menu's order."""
+    from . import classes
+
+    ops = [c for c in classes if issubclass(c, bpy.types.Operator)]
+    rows, seen = [], set()
+    for heading, modules in MENU_SECTIONS:
+        for cls in ops:
+            if cls.__module__.rsplit(".", 1)[-1] in modules:
+                rows.append((heading, cls.bl_idname, cls.bl_label))
+                seen.add(cls)
+    rows += [("Other", c.bl_idname, c.bl_label) for c in ops if c not in seen]  # none left out
+    return rows
+
+
+class VIEW3D_MT_simplex(bpy.types.Menu):
+    """Every operator of the Simplex Mesh add-on (Object > Simplex)"""
+
+    bl_idname = "VIEW3D_MT_simplex"
+    bl_label = "Simplex"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.operator_context = "INVOKE_DEFAULT"  # operators with a dialog open it
+        last = None
+        for heading, idname, label in menu_operators():
+            if heading != last:
+                if last is not None:
+                    layout.separator()
+                layout.label(text=heading)
+                last = heading
+            layout.operator(idname, text=label)
+
+
 def menu_func(self, context):
     self.layout.separator()
-    self.layout.operator(OBJECT_OT_simplex_convert.bl_idname, icon="MESH_ICOSPHERE")
-    self.layout.operator(OBJECT_OT_simplex_to_triangles.bl_idname)
+    self.layout.menu(VIEW3D_MT_simplex.bl_idname, icon="MESH_ICOSPHERE")

@@ -10,6 +10,7 @@ from .mesh_ops import (
     OBJECT_OT_simplex_refresh,
     OBJECT_OT_simplex_to_triangles,
     counts_text,
+    looks_like_simplex,
 )
 from .settings import SETTINGS_ATTR
 
@@ -58,6 +59,10 @@ class VIEW3D_PT_simplex(bpy.types.Panel):
             if not fresh or context.mode != "OBJECT":
                 col.label(text="Edited since counted", icon="ERROR")
             col.operator(OBJECT_OT_simplex_refresh.bl_idname, icon="FILE_REFRESH", text="Refresh")
+        elif looks_like_simplex(obj):  # brought in from a file: every vertex has three neighbours
+            box.label(text=f"{obj.name}: a simplex mesh from a file?", icon="QUESTION")
+            box.label(text=f"{len(obj.data.vertices)} nodes, {len(obj.data.polygons)} faces")
+            box.operator(OBJECT_OT_simplex_refresh.bl_idname, icon="FILE_REFRESH", text="Refresh: Use as Simplex")
         else:
             box.label(text=f"{obj.name}: not a simplex mesh", icon="MESH_DATA")
             box.label(text=f"{len(obj.data.vertices)} vertices, {len(obj.data.polygons)} faces")
@@ -66,6 +71,7 @@ class VIEW3D_PT_simplex(bpy.types.Panel):
         col.use_property_split = True
         col.use_property_decorate = False
         col.prop(settings, "placement")
+        col.prop(settings, "convert_original")
         col.prop(settings, "apply_modifiers")
         col.prop(settings, "repair")
         sub = col.column()
@@ -81,6 +87,7 @@ class VIEW3D_PT_simplex(bpy.types.Panel):
         for name in ("placement", "apply_modifiers", "repair", "weld", "weld_distance", "fix_winding",
                      "remove_degenerate"):
             setattr(op, name, getattr(settings, name))
+        op.original = settings.convert_original
 
         layout.separator()
         col = layout.column()

@@ -26,7 +26,15 @@ assert tuple(i[0] for i in PLACEMENT_ITEMS) == core.PLACEMENTS
 assert tuple(i[0] for i in CENTER_ITEMS) == core.CENTER_METHODS
 
 
+ORIGINAL_ITEMS = [
+    ("HIDE", "Hide Original", "Hide the original object (it stays in the file, unchanged): the two would overlap"),
+    ("OFFSET", "Move Result Aside", "Put the simplex mesh beside the original, 1.25 of its width along X"),
+    ("KEEP", "Keep Both in Place", "Leave both where they are (they overlap and z-fight in the viewport)"),
+]
+
+
 def placement_property(**kw):
+    kw.setdefault("description", "Where each triangle's node goes (the paper puts it at the centroid)")
     return EnumProperty(name="Node Placement", items=PLACEMENT_ITEMS, default="centroid", **kw)
 
 
@@ -64,9 +72,20 @@ class SIMPLEX_PG_settings(bpy.types.PropertyGroup):
     weld_distance: repair_properties()["weld_distance"]
     fix_winding: repair_properties()["fix_winding"]
     remove_degenerate: repair_properties()["remove_degenerate"]
-    triangles_method: EnumProperty(name="Method", items=METHOD_ITEMS, default="DUAL")
-    fan_centers: EnumProperty(name="Centers", items=CENTER_ITEMS, default="sphere")
-    dual_centers: EnumProperty(name="Centers", items=CENTER_ITEMS, default="inverse")
+    convert_original: EnumProperty(
+        name="Original", items=ORIGINAL_ITEMS, default="HIDE",
+        description="What Convert does with the original object, which the simplex mesh would overlap",
+    )
+    triangles_method: EnumProperty(
+        name="Method", items=METHOD_ITEMS, default="DUAL", description="How To Triangles makes its triangles"
+    )
+    fan_centers: EnumProperty(
+        name="Centers", items=CENTER_ITEMS, default="sphere", description="Centre of each face's triangle fan"
+    )
+    dual_centers: EnumProperty(
+        name="Centers", items=CENTER_ITEMS, default="inverse",
+        description="Position of the triangle vertex each face becomes",
+    )
 
 
 SETTINGS_ATTR = "simplex_settings"  # bpy.types.Scene.<this>
