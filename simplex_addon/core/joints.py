@@ -1,55 +1,154 @@
-"""Articulated joints defined by contours (SIMPLEX_MATH.md section 7).
+"""Articulated joints as the paper defines them (SIMPLEX_MATH.md section 7).
 
-A joint is a *moving* contour (the crease), a *reference* contour on the fixed
-side, and two nodes giving the hinge axis. Turning the joint by ``theta``
-rotates every node on the moving side (beyond the moving contour, away from
-the reference one) by ``theta`` about the axis, and the moving contour by
-``theta / 2`` about the same axis through its own centre, so it bisects the
-angle like the crease of a bent finger. The surface between the reference
-contour and the moving one, and as many rings beyond the moving contour, then
-relaxes under shape memory (it keeps the curvature it had); everything else
-holds still.
+A joint is two contours, one face and two vertices:
 
-The axis runs along ``P[axis_nodes[1]] - P[axis_nodes[0]]`` through the moving
-contour's centroid, both taken from the current positions, so joints applied in
-order along a chain (a finger's three joints) carry each other's axes along.
+- the *moving* contour, where the surface bends (the crease);
+- the *reference* contour, on the part that holds still;
+- a *face* on the moving side, which says which side moves;
+- two *axis vertices*: the hinge is the line through them.
+
+The articulation angle (:func:`articulation_angle`) is the angle at the
+moving contour's centre between the segments to the face's centre and to the
+reference contour's centre (about 180 degrees on a straight limb). Turning
+the joint by ``dtheta`` turns every node of the moving side by ``dtheta``
+about the hinge line, and the moving contour by ``dtheta / 2``, so it bisects
+the angle. The contour's half turn is taken about the hinge line too (its
+orientation is the paper's "about its centre"; about the hinge its centre
+follows the bend, which keeps the band continuous where the hinge is off the
+contour's centre).
+
+The band (the nodes between the two contours, and as many rings beyond the
+moving contour) blends between the two: each band node turns by ``w dtheta``
+with ``w`` harmonic on the band's node graph (0 at the reference contour,
+1/2 at the crease, 1 where the moving side turns rigidly). The band then
+keeps its shape, by one of (``relax``):
+
+- ``"laplacian"`` (default): the rest shape's Laplacian coordinates (each
+  node's offset from its neighbours' mean: the discrete mean-curvature
+  vector), turned with their nodes, are solved for in one sparse solve of
+  the band's nodes, crease included, factorised once per rig. The crease
+  comes out in the bisecting plane (measured, not imposed) but its centre
+  slides into the bend (about half a radius at 60 degrees on a capsule
+  whose hinge runs through the centre); holding it kinks the band. This is
+  the relaxation that holds without folds where the others fold:
+  ``benchmarks/bench_joints.py`` measures them side by side;
+- ``"none"``: the blend alone;
+- ``"paper"``: the paper's kernel, ``relax_steps`` explicit steps of
+  :class:`~.solver.Solver` under the rest ``(eps, phi)`` targets, everything
+  but the band nailed;
+- ``"star"``: the same steps under the star shape memory
+  (:mod:`.shape_memory`, the rest shape with its points).
+
+``Joint.tangent`` is the paper's tangent end condition at the moving contour:
+the ring of nodes either side of the crease turns with it (by exactly half the
+angle) and holds, so the surface leaves the crease square to the contour's
+plane and creases sharply (wrinkles), where the default leaves it free.
+
+:class:`JointRig` precomputes regions, weights and the factorisation for a set
+of joints (the live viewport update and the bake pose with it);
+:func:`pose_joints` is the one-shot function.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import math
+import warnings
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.sparse import csr_matrix
+from scipy.sparse import csr_matrix, diags
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial.transform import Rotation
+from scipy.sparse.linalg import splu
 
 from .contours import Contour, ContourError
 from .errors import ParameterError
 from .solver import RestShape, Solver, SolverParams, capture_rest_shape
 
-__all__ = ["Joint", "JointRegions", "joint_bone", "joint_regions", "pose_joints"]
+__all__ = [
+    "Joint",
+    "JointRegions",
+    "JointRig",
+    "RELAX_KINDS",
+    "DEFAULT_LIMITS",
+    "articulation_angle",
+    "axis_vertices_along",
+    "joint_bone",
+    "joint_regions",
+    "pose_joints",
+    "propose_axis_vertices",
+]
+
+RELAX_KINDS = ("laplacian", "none", "paper", "star")
+DEFAULT_LIMITS = (-2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0)  # radians: the turns checked fold-free
+
+
+def _nodes(c) -> np.ndarray:
+    return np.asarray(c.nodes if isinstance(c, Contour) else c, dtype=np.int64)
 
 
 @dataclass(frozen=True)
 class Joint:
-    """A hinge between two parts of a simplex mesh.
+    """A hinge between two parts of a simplex mesh (the paper's five items).
 
     Attributes
     ----------
     moving : Contour
         The crease: turns by half the joint's angle.
     reference : Contour
-        Bounds the relaxed band on the fixed side; it and what lies beyond hold still.
-    axis_nodes : (int, int)
-        The hinge runs along ``P[b] - P[a]`` (through the moving contour's centroid).
+        On the part that holds still; bounds the band on that side.
+    face : int or None
+        A face of the moving side (it says which side moves). ``None``: the
+        side beyond the moving contour, away from the reference one.
+    axis_vertices : (int, int)
+        The hinge is the line through these two nodes (current positions, so
+        a joint further along a chain has its hinge carried by the ones before).
+    limits : (float, float)
+        Lowest and highest turn (radians); poses are clamped to them.
     name : str
+    tangent : bool
+        Tangent end condition at the moving contour (a sharp crease).
+
+    Notes
+    -----
+    The former signature ``Joint(moving, reference, axis_nodes, name)`` still
+    works (with a :class:`DeprecationWarning`): a pair in third place is read
+    as the axis vertices.
     """
 
     moving: Contour
     reference: Contour
-    axis_nodes: tuple
+    face: int | None = None
+    axis_vertices: tuple | None = None
+    limits: tuple = DEFAULT_LIMITS
     name: str = "joint"
+    tangent: bool = False
+
+    def __post_init__(self):
+        face, axis = self.face, self.axis_vertices
+        if face is not None and not isinstance(face, (int, np.integer)) and np.size(face) == 2:
+            warnings.warn("Joint(moving, reference, axis_nodes, name) is deprecated: use "
+                          "Joint(moving, reference, face, axis_vertices=(a, b), name=...)", DeprecationWarning,
+                          stacklevel=3)
+            if isinstance(axis, str):
+                object.__setattr__(self, "name", axis)
+            axis, face = face, None
+        if axis is None or np.size(axis) != 2:
+            raise ParameterError(f"joint {self.name!r}: axis_vertices must be two node indices; got {axis!r}")
+        object.__setattr__(self, "axis_vertices", (int(axis[0]), int(axis[1])))
+        object.__setattr__(self, "face", None if face is None else int(face))
+        lo, hi = (float(x) for x in self.limits)
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise ParameterError(f"joint {self.name!r}: limits must be finite with low <= high; got {lo}, {hi}")
+        object.__setattr__(self, "limits", (lo, hi))
+        for key in ("moving", "reference"):
+            c = getattr(self, key)
+            if not isinstance(c, Contour):
+                object.__setattr__(self, key, Contour(np.asarray(c)))
+
+    @property
+    def axis_nodes(self) -> tuple:
+        """Deprecated name of :attr:`axis_vertices`."""
+        return self.axis_vertices
 
 
 @dataclass(frozen=True)
@@ -59,50 +158,85 @@ class JointRegions:
     Attributes
     ----------
     moving_side : (n,) bool
-        Turned by the full angle (the moving contour excluded).
+        The moving side (the moving contour excluded).
     crease : (l,) int
         The moving contour's nodes (turned by half the angle).
     band : (n,) bool
-        Relaxed after turning: between the two contours, the moving contour,
+        Blended and relaxed: between the two contours, the moving contour,
         and as many rings beyond it.
+    weights : (n,) float64
+        Fraction of the turn each node takes: 0 on the fixed side, harmonic in
+        the band, 1/2 on the crease, 1 on the moving side beyond the band.
+    held : (n,) bool
+        Band nodes held at their blended pose (the crease; with the tangent
+        condition the rings either side too).
     """
 
     moving_side: np.ndarray
     crease: np.ndarray
     band: np.ndarray
+    weights: np.ndarray = field(default=None)
+    held: np.ndarray = field(default=None)
 
 
-def _nodes(c) -> np.ndarray:
-    return np.asarray(c.nodes if isinstance(c, Contour) else c, dtype=np.int64)
+def _graph(nb: np.ndarray, keep: np.ndarray | None = None) -> csr_matrix:
+    n = len(nb)
+    i = np.repeat(np.arange(n), 3)
+    j = nb.ravel()
+    if keep is not None:
+        ok = keep[i] & keep[j]
+        i, j = i[ok], j[ok]
+    return csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+
+
+def _face_nodes(mesh, f: int) -> np.ndarray:
+    off = mesh.face_offsets
+    return np.asarray(mesh.face_vertices[off[f] : off[f + 1]], dtype=np.int64)
+
+
+def _harmonic(nb: np.ndarray, free: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` with its ``free`` entries replaced by the graph-harmonic interpolation of the rest."""
+    out = values.astype(np.float64).copy()
+    idx = np.flatnonzero(free)
+    if not len(idx):
+        return out
+    n = len(nb)
+    col = np.full(n, -1, dtype=np.int64)
+    col[idx] = np.arange(len(idx))
+    rows = np.repeat(np.arange(len(idx)), 3)
+    nbr = nb[idx].ravel()
+    inside = col[nbr] >= 0
+    a = csr_matrix((np.full(int(inside.sum()), -1.0), (rows[inside], col[nbr[inside]])), shape=(len(idx),) * 2)
+    a = a + diags(np.full(len(idx), 3.0))
+    rhs = np.bincount(rows[~inside], weights=out[nbr[~inside]], minlength=len(idx))
+    out[idx] = splu(a.tocsc()).solve(rhs)
+    return out
 
 
 def joint_regions(mesh, joint: Joint) -> JointRegions:
-    """Split the mesh by the joint's two contours.
+    """Split the mesh by the joint's two contours; the band's blend weights.
 
     Raises
     ------
     ContourError
-        The contours share nodes, or do not cut the mesh into a moving side
-        (touching the moving contour only), a band between them and a fixed side.
+        The contours share nodes, do not cut the mesh into a moving side, a
+        band between them and a fixed side, or the face is not on the moving side.
     ParameterError
-        Axis nodes that are not two different nodes of the mesh.
+        Axis vertices that are not two different nodes of the mesh, or a face
+        that is not a face of the mesh.
     """
     n = mesh.n_nodes
-    nb = np.asarray(mesh.neighbors)
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
     m, r = _nodes(joint.moving), _nodes(joint.reference)
-    a, b = (int(x) for x in joint.axis_nodes)
+    a, b = joint.axis_vertices
     if a == b or not (0 <= a < n and 0 <= b < n):
-        raise ParameterError(f"joint {joint.name!r}: axis nodes must be two different nodes of [0, {n}); got {a}, {b}")
+        raise ParameterError(f"joint {joint.name!r}: axis vertices must be two different nodes of [0, {n}); "
+                             f"got {a}, {b}")
     if np.intersect1d(m, r).size:
         raise ContourError(f"joint {joint.name!r}: its moving and reference contours share nodes")
     barrier = np.zeros(n, dtype=bool)
     barrier[m] = barrier[r] = True
-    # components of the node graph with both contours taken out
-    i = np.repeat(np.arange(n), 3)
-    j = nb.ravel()
-    keep = ~barrier[i] & ~barrier[j]
-    g = csr_matrix((np.ones(int(keep.sum())), (i[keep], j[keep])), shape=(n, n))
-    _, lab = connected_components(g, directed=False)
+    _, lab = connected_components(_graph(nb, ~barrier), directed=False)
     lab = np.where(barrier, -1, lab)
 
     def touching(nodes):
@@ -112,6 +246,18 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
     at_m, at_r = touching(m), touching(r)
     between = at_m & at_r
     beyond_m = at_m - at_r
+    if joint.face is not None:
+        n_faces = len(mesh.face_offsets) - 1
+        if not 0 <= joint.face < n_faces:
+            raise ParameterError(f"joint {joint.name!r}: face {joint.face} is not a face of the mesh "
+                                 f"(it has {n_faces})")
+        fl = set(np.unique(lab[_face_nodes(mesh, joint.face)]).tolist()) - {-1}
+        side_labels = fl & beyond_m
+        if not side_labels:
+            where = "between the contours" if fl & between else "on the reference side"
+            raise ContourError(f"joint {joint.name!r}: face {joint.face} lies {where}, not on the moving side "
+                               "(beyond the moving contour, away from the reference one)")
+        beyond_m = side_labels
     if len(beyond_m) != 1 or not between:
         raise ContourError(
             f"joint {joint.name!r}: the contours must cut the mesh into three parts (beyond the moving "
@@ -119,12 +265,12 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
             f"the moving contour and {len(between)} between"
         )
     side = lab == beyond_m.pop()
-    band = np.isin(lab, list(between)) | barrier
+    inside = np.isin(lab, list(between))
+    band = inside | barrier
     band[r] = False
     # as many rings beyond the crease as the band has between the contours
     depth, front, seen = 0, m, np.zeros(n, dtype=bool)
     seen[m] = True
-    inside = np.isin(lab, list(between))
     while True:
         nxt = np.unique(nb[front].ravel())
         nxt = nxt[inside[nxt] & ~seen[nxt]]
@@ -138,7 +284,275 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
         nxt = nxt[side[nxt] & ~band[nxt]]
         band[nxt] = True
         front = nxt
-    return JointRegions(side, m, band)
+    held = np.zeros(n, dtype=bool)
+    held[m] = True
+    if joint.tangent:
+        ring = np.unique(nb[m].ravel())
+        held[ring[band[ring]]] = True
+    values = np.where(side & ~band, 1.0, 0.0)
+    values[held] = 0.5
+    weights = _harmonic(nb, band & ~held, values)
+    return JointRegions(side, m, band, weights, held)
+
+
+def _rotate(points, origin, u, angles):
+    """Rodrigues: ``points`` turned about the line ``origin + t u`` by per-point ``angles``."""
+    v = points - origin
+    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    return origin + v * c + np.cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
+
+
+def _rotate_vectors(v, u, angles):
+    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    return v * c + np.cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
+
+
+def articulation_angle(mesh, joint: Joint, points=None, regions: JointRegions | None = None) -> float:
+    """The paper's articulation angle (radians, in [0, pi]).
+
+    The angle at the moving contour's centre between the segments to the
+    face's centre and to the reference contour's centre. A joint without a
+    face uses the centroid of its moving side instead.
+    """
+    p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
+    cm = p[_nodes(joint.moving)].mean(axis=0)
+    cr = p[_nodes(joint.reference)].mean(axis=0)
+    if joint.face is not None:
+        cf = p[_face_nodes(mesh, joint.face)].mean(axis=0)
+    else:
+        reg = joint_regions(mesh, joint) if regions is None else regions
+        cf = p[reg.moving_side].mean(axis=0)
+    x, y = cf - cm, cr - cm
+    return float(math.atan2(np.linalg.norm(np.cross(x, y)), float(x @ y)))
+
+
+def _order(joints, regions):
+    """Indices of the joints, those nearer the body first (a joint whose crease another turns comes after it)."""
+    k = len(joints)
+    after = [[j for j in range(k) if j != i and regions[j].moving_side[regions[i].crease].any()] for i in range(k)]
+    done, order = set(), []
+    while len(order) < k:
+        ready = [i for i in range(k) if i not in done and all(j in done for j in after[i])]
+        if not ready:  # a cycle (contours nested both ways): keep the given order for the rest
+            ready = [i for i in range(k) if i not in done]
+        for i in ready[:1]:
+            done.add(i)
+            order.append(i)
+    return order
+
+
+class JointRig:
+    """Joints of one mesh, precomputed for fast posing (the live update, the bake).
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+        At its bind pose.
+    joints : sequence of Joint
+    relax : str
+        One of :data:`RELAX_KINDS` (see the module's docstring).
+    relax_steps : int
+        Steps of the ``"paper"`` and ``"star"`` relaxations.
+    params : SolverParams, optional
+        Their weights and damping.
+    rest : RestShape, optional
+        Their rest shape (default: the bind pose's).
+    regions : sequence of JointRegions, optional
+        Precomputed :func:`joint_regions`.
+
+    Raises
+    ------
+    ParameterError
+        An unknown ``relax``; see also :func:`joint_regions`.
+    ContourError
+        See :func:`joint_regions`.
+    """
+
+    def __init__(self, mesh, joints, relax: str = "laplacian", relax_steps: int = 200,
+                 params: SolverParams | None = None, rest: RestShape | None = None, regions=None):
+        if relax not in RELAX_KINDS:
+            raise ParameterError(f"relax must be one of {', '.join(RELAX_KINDS)}; got {relax!r}")
+        self.mesh = mesh
+        self.joints = list(joints)
+        self.relax, self.relax_steps, self.params, self.rest = relax, int(relax_steps), params, rest
+        self.regions = list(regions) if regions is not None else [joint_regions(mesh, j) for j in self.joints]
+        self.order = _order(self.joints, self.regions)
+        self.bind = np.array(mesh.points, dtype=np.float64)
+        n = mesh.n_nodes
+        self.affected = [np.flatnonzero(reg.weights > 0) for reg in self.regions]
+        self.turns = [reg.weights[idx] for reg, idx in zip(self.regions, self.affected)]
+        band = np.zeros(n, dtype=bool)
+        held = np.zeros(n, dtype=bool)
+        for reg in self.regions:
+            band |= reg.band
+            held |= reg.held
+        self.band, self.held = band, held
+        self._lu = None
+        if relax == "laplacian" and len(self.joints):
+            self._factorise()
+
+    def _factorise(self):
+        nb = np.asarray(self.mesh.neighbors, dtype=np.int64)
+        n = len(nb)
+        # the crease is solved for too: its turned Laplacian coordinates lay it in the bisecting
+        # plane (measured in bench_joints.py) and a held crease kinks the band; the tangent
+        # condition holds it and the rings either side
+        held = np.zeros(n, dtype=bool)
+        for jt, reg in zip(self.joints, self.regions):
+            if jt.tangent:
+                held |= reg.held
+        free = self.band & ~held
+        idx = np.flatnonzero(free)
+        self.free = idx
+        col = np.full(n, -1, dtype=np.int64)
+        col[idx] = np.arange(len(idx))
+        rows = np.repeat(np.arange(len(idx)), 3)
+        nbr = nb[idx].ravel()
+        inside = col[nbr] >= 0
+        # (I - A/3) restricted to the free nodes, the known neighbours moved to the right side
+        a = csr_matrix((np.full(int(inside.sum()), -1.0 / 3.0), (rows[inside], col[nbr[inside]])),
+                       shape=(len(idx),) * 2) + diags(np.ones(len(idx)))
+        self._lu = splu(a.tocsc()) if len(idx) else None
+        self._known_rows, self._known_cols = rows[~inside], nbr[~inside]
+        # the rest shape's Laplacian coordinates of the free nodes (each node's offset from its
+        # neighbours' mean), turned with their nodes by the blend
+        self.delta = self.bind[idx] - self.bind[nb[idx]].mean(axis=1)
+        self.node_turns = []
+        for reg in self.regions:
+            w = reg.weights[idx]
+            e = np.flatnonzero(w > 0)
+            self.node_turns.append((e, w[e]))
+
+    def clamp(self, angles) -> np.ndarray:
+        """The angles clamped to each joint's limits."""
+        a = np.asarray(angles, dtype=np.float64).ravel()
+        lo = np.array([j.limits[0] for j in self.joints])
+        hi = np.array([j.limits[1] for j in self.joints])
+        return np.clip(a, lo, hi)
+
+    def pose(self, angles, clamp: bool = True) -> np.ndarray:
+        """Node positions at the joint turns ``angles`` (radians, one per joint, in the rig's joint order).
+
+        Returns
+        -------
+        (n, 3) float64
+
+        Raises
+        ------
+        ParameterError
+            Angles of the wrong count or not finite; a hinge whose two vertices coincide.
+        """
+        angles = np.asarray(angles, dtype=np.float64).ravel()
+        if len(angles) != len(self.joints):
+            raise ParameterError(f"{len(self.joints)} joints but {len(angles)} angles")
+        if not np.isfinite(angles).all():
+            bad = np.flatnonzero(~np.isfinite(angles))
+            raise ParameterError(f"joint angles must be finite: {len(bad)} are not (first: joint "
+                                 f"{self.joints[int(bad[0])].name!r})")
+        if clamp:
+            angles = self.clamp(angles)
+        p = self.bind.copy()
+        if not np.any(angles != 0):
+            return p  # a straight rig moves nothing (exactly)
+        lap = self._lu is not None
+        d = self.delta.copy() if lap else None
+        for k in self.order:
+            theta = angles[k]
+            if theta == 0.0:
+                continue
+            jt = self.joints[k]
+            a, b = jt.axis_vertices
+            u = p[b] - p[a]
+            length = np.linalg.norm(u)
+            if not length > 0:
+                raise ParameterError(f"joint {jt.name!r}: its axis vertices {a} and {b} coincide")
+            u = u / length
+            idx, w = self.affected[k], self.turns[k]
+            ang = theta * w
+            p[idx] = _rotate(p[idx], p[a].copy(), u, ang)
+            if lap:
+                e, we = self.node_turns[k]
+                d[e] = _rotate_vectors(d[e], u, theta * we)
+        if lap:
+            rhs = d.copy()
+            np.add.at(rhs, self._known_rows, p[self._known_cols] / 3.0)
+            p[self.free] = self._lu.solve(rhs)
+        elif self.relax in ("paper", "star") and self.relax_steps > 0:
+            p = self._relax_explicit(p)
+        return p
+
+    def _relax_explicit(self, p):
+        prm = replace(self.params or SolverParams(), phi_target="rest", eps_target="rest")
+        full = self.rest if self.rest is not None else capture_rest_shape(self.mesh)
+        rest = full if self.relax == "star" else RestShape(eps=full.eps, phi=full.phi)
+        solver = Solver(self.mesh, prm, rest=rest)
+        solver.set_points(p)
+        solver.nail(np.flatnonzero(~self.band | self.held))
+        solver.step(self.relax_steps)
+        return solver.points.copy()
+
+    def articulation_angles(self, points=None) -> np.ndarray:
+        """The paper's articulation angle of every joint (radians) at ``points`` (default: the bind pose)."""
+        p = self.bind if points is None else points
+        return np.array([articulation_angle(self.mesh, j, p, r) for j, r in zip(self.joints, self.regions)])
+
+
+def pose_joints(
+    mesh,
+    joints,
+    angles,
+    *,
+    rest: RestShape | None = None,
+    relax_steps: int = 200,
+    params: SolverParams | None = None,
+    regions=None,
+    relax: str = "laplacian",
+    clamp: bool = True,
+) -> np.ndarray:
+    """The mesh with its joints turned by ``angles`` (radians), the bands keeping their shape.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+        At its bind pose (``mesh.points`` is not modified).
+    joints : sequence of Joint
+        Any order: a joint whose crease another joint's moving side holds is
+        turned after that one (a chain from the body out).
+    angles : sequence of float
+        One turn per joint, clamped to its limits unless ``clamp`` is False.
+    rest : RestShape, optional
+        The shape the ``"paper"`` and ``"star"`` relaxations keep (default: the bind pose's).
+    relax_steps : int
+        Steps of those relaxations (0: the blend alone).
+    params : SolverParams, optional
+        Their weights and damping.
+    regions : sequence of JointRegions, optional
+        :func:`joint_regions` of each joint, if already computed.
+    relax : str
+        One of :data:`RELAX_KINDS`.
+
+    Returns
+    -------
+    (n, 3) float64
+
+    Raises
+    ------
+    ParameterError
+        Joints and angles of different lengths, angles that are not finite, a
+        degenerate axis, an unknown ``relax``.
+    ContourError
+        See :func:`joint_regions`.
+    """
+    joints = list(joints)
+    angles = np.asarray(angles, dtype=np.float64).ravel()
+    if len(angles) != len(joints):
+        raise ParameterError(f"{len(joints)} joints but {len(angles)} angles")
+    if not np.isfinite(angles).all():
+        raise ParameterError("joint angles must be finite")
+    if not np.any(angles != 0):
+        return np.array(mesh.points, dtype=np.float64)
+    rig = JointRig(mesh, joints, relax=relax, relax_steps=relax_steps, params=params, rest=rest, regions=regions)
+    return rig.pose(angles, clamp=clamp)
 
 
 def joint_bone(mesh, joint: Joint, regions: JointRegions | None = None):
@@ -156,7 +570,7 @@ def joint_bone(mesh, joint: Joint, regions: JointRegions | None = None):
     Raises
     ------
     ParameterError
-        A degenerate hinge (axis nodes coincide, or the hinge runs along the bone).
+        A degenerate hinge (axis vertices coincide, or the hinge runs along the bone).
     """
     reg = joint_regions(mesh, joint) if regions is None else regions
     p = np.asarray(mesh.points, dtype=np.float64)
@@ -165,89 +579,85 @@ def joint_bone(mesh, joint: Joint, regions: JointRegions | None = None):
     direction = far.mean(axis=0) - head
     direction /= np.linalg.norm(direction)
     length = 0.5 * float(np.linalg.norm(far - head, axis=1).max())
-    a, b = joint.axis_nodes
+    a, b = joint.axis_vertices
     u = p[b] - p[a]
     u -= (u @ direction) * direction
     if not np.linalg.norm(u) > 1e-12 * length:
-        raise ParameterError(f"joint {joint.name!r}: its hinge runs along the bone; pick other axis nodes")
+        raise ParameterError(f"joint {joint.name!r}: its hinge runs along the bone; pick other axis vertices")
     return head, head + length * direction, u / np.linalg.norm(u)
 
 
-def pose_joints(
-    mesh,
-    joints,
-    angles,
-    *,
-    rest: RestShape | None = None,
-    relax_steps: int = 200,
-    params: SolverParams | None = None,
-    regions=None,
-) -> np.ndarray:
-    """The mesh with its joints turned by ``angles`` (radians), relaxed around the creases.
+def axis_vertices_along(points, contour, direction, offset=None) -> tuple:
+    """Two nodes of ``contour`` whose line runs closest to ``direction`` (a hinge from a bone's roll).
 
-    Parameters
-    ----------
-    mesh : SimplexMesh
-        At its bind pose (``mesh.points`` is not modified).
-    joints : sequence of Joint
-        Applied in this order (a chain: the joint nearest the body first).
-    angles : sequence of float
-    rest : RestShape, optional
-        The shape the bands keep (default: the bind pose's).
-    relax_steps : int
-        Shape-memory steps of the bands (0: no relaxation).
-    params : SolverParams, optional
-        Weights and damping; the targets are always the rest shape.
-    regions : sequence of JointRegions, optional
-        :func:`joint_regions` of each joint, if already computed (a bake reuses them).
+    The chord is taken across the contour's plane, through the point
+    ``centre + offset`` (default: the centre): of all pairs of contour nodes,
+    the pair on the contour's two sides along ``direction`` projected into
+    its plane, nearest the line through that point.
 
     Returns
     -------
-    (n, 3) float64
+    (int, int)
+        Ordered so that ``P[b] - P[a]`` points along ``direction``.
 
     Raises
     ------
     ParameterError
-        Joints and angles of different lengths, angles that are not finite, or
-        a degenerate axis.
-    ContourError
-        See :func:`joint_regions`.
+        A direction along the contour's normal (no hinge across it).
     """
-    joints = list(joints)
-    angles = np.asarray(angles, dtype=np.float64).ravel()
-    if len(angles) != len(joints):
-        raise ParameterError(f"{len(joints)} joints but {len(angles)} angles")
-    if not np.isfinite(angles).all():
-        raise ParameterError("joint angles must be finite")
-    if regions is None:
-        regions = [joint_regions(mesh, jt) for jt in joints]
-    p = np.array(mesh.points, dtype=np.float64)
-    band = np.zeros(mesh.n_nodes, dtype=bool)
-    for jt, reg, theta in zip(joints, regions, angles):
-        if theta == 0.0:
-            continue  # a straight joint moves nothing (exactly)
-        a, b = (int(x) for x in jt.axis_nodes)
-        u = p[b] - p[a]
-        length = np.linalg.norm(u)
-        if not length > 0:
-            raise ParameterError(f"joint {jt.name!r}: its axis nodes {a} and {b} coincide")
-        u /= length
-        c = p[reg.crease].mean(axis=0)
-        p[reg.moving_side] = Rotation.from_rotvec(theta * u).apply(p[reg.moving_side] - c) + c
-        p[reg.crease] = Rotation.from_rotvec(0.5 * theta * u).apply(p[reg.crease] - c) + c
-        band |= reg.band
-    if relax_steps and band.any() and np.any(angles != 0):
-        prm = replace(params or SolverParams(), phi_target="rest", eps_target="rest")
-        # The band relaxes under the paper's (eps, phi) targets (the rest shape's parameters
-        # only): the star shape memory holds any shape, but on the finger's flat stars its
-        # rotation fits need an SVD every step (30 s a pose at 49k nodes, against 1.1 s). Which
-        # holds the band best at finger-like angles is for the joints' own work.
-        full = rest if rest is not None else capture_rest_shape(mesh)
-        solver = Solver(mesh, prm, rest=RestShape(eps=full.eps, phi=full.phi))
-        solver.set_points(p)
-        solver.nail(np.flatnonzero(~band))
-        for jt, reg in zip(joints, regions):
-            solver.nail(reg.crease)  # the creases hold their bisecting pose
-        solver.step(int(relax_steps))
-        p = solver.points.copy()
-    return p
+    p = np.asarray(points, dtype=np.float64)
+    nodes = _nodes(contour)
+    q = p[nodes]
+    c = q.mean(axis=0)
+    nrm = np.cross(q - c, np.roll(q, -1, axis=0) - c).sum(axis=0)
+    nrm /= np.linalg.norm(nrm)
+    d = np.asarray(direction, dtype=np.float64)
+    d = d - (d @ nrm) * nrm
+    if not np.linalg.norm(d) > 1e-9 * max(np.linalg.norm(direction), 1e-300):
+        raise ParameterError("the hinge direction runs along the contour's normal: no hinge across the contour")
+    d /= np.linalg.norm(d)
+    o = c if offset is None else c + np.asarray(offset, dtype=np.float64)
+    side = np.cross(nrm, d)  # in the plane, square to the hinge
+    x = (q - o) @ d
+    y = (q - o) @ side
+    # nearest the line on either end (small |y| relative to the contour's size), far along it
+    size = np.ptp(x) + 1e-300
+    score_a = np.abs(y) / size - 0.05 * (-x) / size
+    score_b = np.abs(y) / size - 0.05 * x / size
+    ia = int(np.argmin(np.where(x < 0, score_a, np.inf)))
+    ib = int(np.argmin(np.where(x > 0, score_b, np.inf)))
+    return int(nodes[ia]), int(nodes[ib])
+
+
+def propose_axis_vertices(mesh, moving, reference, face=None, bend=None, offset: float = 0.0) -> tuple:
+    """The axis vertices a "joint from selection" proposes: across the limb, square to its bending plane.
+
+    The limb runs from the reference contour's centre to the moving one's
+    (and on to the face). The bending plane contains the limb and ``bend``,
+    the direction the limb bends towards (default: the one of least spread
+    of the moving contour, its thinner way, as a finger bends towards its palm).
+    The hinge is square to that plane, on the moving contour, moved by
+    ``offset`` (a fraction of the contour's radius) towards the bend.
+
+    Returns
+    -------
+    (int, int)
+    """
+    p = np.asarray(mesh.points, dtype=np.float64)
+    m = _nodes(moving)
+    q = p[m]
+    c = q.mean(axis=0)
+    limb = c - p[_nodes(reference)].mean(axis=0)
+    if face is not None:
+        limb = limb + (p[_face_nodes(mesh, int(face))].mean(axis=0) - c)
+    limb /= np.linalg.norm(limb)
+    flat = (q - c) - np.outer((q - c) @ limb, limb)
+    if bend is None:
+        _, _, vt = np.linalg.svd(flat, full_matrices=False)
+        bend = vt[-1] if vt.shape[0] >= 2 else vt[0]
+    bend = np.asarray(bend, dtype=np.float64)
+    bend = bend - (bend @ limb) * limb
+    bend /= np.linalg.norm(bend)
+    hinge = np.cross(limb, bend)
+    radius = float(np.linalg.norm(flat, axis=1).mean())
+    return axis_vertices_along(p, m, hinge, offset=offset * radius * bend)

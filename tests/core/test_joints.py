@@ -1,117 +1,267 @@
-"""Articulated joints: regions cut by contours, the turn, the bisecting crease, the relaxed band."""
+"""Articulated joints (the paper's five items): regions, the hinge line, the bisecting crease, no folds."""
 
 from __future__ import annotations
+
+import math
+import sys
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from simplex_addon.core import ContourError, Joint, ParameterError, from_triangles, joint_regions, pose_joints
+from simplex_addon.core import ContourError, ParameterError, from_triangles
 from simplex_addon.core.contours import contour_from_plane
+from simplex_addon.core.joint_checks import fit_rotation, joint_report, plane_normal
+from simplex_addon.core.joints import (
+    Joint,
+    JointRig,
+    articulation_angle,
+    axis_vertices_along,
+    joint_bone,
+    joint_regions,
+    pose_joints,
+    propose_axis_vertices,
+)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _joint_fixtures import capsule_mesh  # noqa: E402
+
+R = 0.5
 
 
 @pytest.fixture(scope="module")
-def finger():
-    """A capsule along z (radius 0.5, 5 long) with two joints: z = 0 (reference z = -0.6) and z = 1.2."""
-    cap = trimesh.creation.capsule(height=4.0, radius=0.5, count=[24, 24])
-    v, f = trimesh.remesh.subdivide_to_size(cap.vertices, cap.faces, max_edge=0.2)
-    m = trimesh.Trimesh(v, f, process=True)
-    mesh = from_triangles(m.vertices, m.faces)
-
-    def joint(z_moving, z_reference, name):
-        moving = contour_from_plane(mesh, [0, 0, z_moving], [0, 0, 1])
-        ref = contour_from_plane(mesh, [0, 0, z_reference], [0, 0, 1])
-        pm = mesh.points[moving.nodes]
-        axis = (int(moving.nodes[np.argmin(pm[:, 1])]), int(moving.nodes[np.argmax(pm[:, 1])]))  # along +y
-        return Joint(moving, ref, axis, name)
-
-    return mesh, joint(0.0, -0.6, "knuckle"), joint(1.2, 0.7, "middle")
+def capsule():
+    """A 9,312-node capsule along z (radius 0.5); a joint at z = 0.5, its band 1.2 radii each side."""
+    mesh = capsule_mesh()
+    moving = contour_from_plane(mesh, [0, 0, 0.5], [0, 0, 1])
+    ref = contour_from_plane(mesh, [0, 0, 0.5 - 1.2 * R], [0, 0, 1])
+    face = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])  # at the top: the moving side
+    return mesh, moving, ref, face
 
 
-def crease_normal(p, nodes):
-    c = p[nodes].mean(axis=0)
-    n = np.cross(p[nodes] - c, np.roll(p[nodes], -1, axis=0) - c).sum(axis=0)
-    return n / np.linalg.norm(n)
+def capsule_joint(capsule, offset=0.5, **kw):
+    mesh, moving, ref, face = capsule
+    axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], offset=offset)
+    return Joint(moving, ref, face, axis_vertices=axis, **kw)
 
 
-def test_regions_split_the_mesh_in_three(finger):
-    mesh, j, _ = finger
+def test_regions_split_the_mesh_in_three(capsule):
+    mesh, moving, ref, face = capsule
+    j = capsule_joint(capsule)
     reg = joint_regions(mesh, j)
     z = mesh.points[:, 2]
-    assert (z[reg.moving_side] > -0.05).all() and reg.moving_side.sum() > 0.3 * mesh.n_nodes
+    assert (z[reg.moving_side] > 0.45).all() and reg.moving_side.sum() > 0.3 * mesh.n_nodes
     assert not reg.moving_side[reg.crease].any() and reg.band[reg.crease].all()
-    assert not reg.band[j.reference.nodes].any()
-    fixed = ~reg.moving_side & ~reg.band
-    assert (z[fixed] < -0.45).all()  # the reference contour (just above its plane) and beyond
-    assert (reg.band & reg.moving_side).any()  # rings beyond the crease relax too
+    assert not reg.band[ref.nodes].any()
+    assert (reg.weights[reg.crease] == 0.5).all()
+    assert (reg.weights[~reg.moving_side & ~reg.band] == 0).all()
+    assert (reg.weights[reg.moving_side & ~reg.band] == 1).all()
+    w = reg.weights[reg.band]
+    assert 0 < w.min() and w.max() < 1
+    # the face names the side: a face at the bottom makes the bottom move ... and is refused
+    bottom = int(mesh.corner_faces[int(np.argmin(z)), 0])
+    with pytest.raises(ContourError, match="reference side"):
+        joint_regions(mesh, Joint(moving, ref, bottom, axis_vertices=j.axis_vertices, name="low"))
 
 
-def test_a_straight_joint_moves_nothing(finger):
-    mesh, j, k = finger
-    np.testing.assert_array_equal(pose_joints(mesh, [j, k], [0.0, 0.0]), mesh.points)
-
-
-def test_turn_rotates_the_moving_side_and_the_crease_bisects(finger):
-    mesh, j, _ = finger
+def test_the_hinge_is_the_line_through_the_two_vertices(capsule):
+    """The rigid part turns about the two-vertex line (here off the crease's centre by half a radius)."""
+    mesh = capsule[0]
+    j = capsule_joint(capsule, offset=0.5)
     reg = joint_regions(mesh, j)
-    theta = np.pi / 2
-    p = pose_joints(mesh, [j], [theta], relax_steps=100)
+    a, b = (mesh.points[i] for i in j.axis_vertices)
+    centre = mesh.points[reg.crease].mean(axis=0)
+    u = (b - a) / np.linalg.norm(b - a)
+    off = np.linalg.norm(np.cross(centre - a, u))
+    assert off > 0.2 * R  # the hinge is not through the centre: the test can tell the two apart
+    theta = math.radians(70)
+    p = pose_joints(mesh, [j], [theta])
+    rigid = reg.moving_side & ~reg.band
+    want = Rotation.from_rotvec(theta * u).apply(mesh.points[rigid] - a) + a
+    np.testing.assert_allclose(p[rigid], want, atol=1e-12)
     fixed = ~reg.moving_side & ~reg.band
     np.testing.assert_array_equal(p[fixed], mesh.points[fixed])
-    # beyond the band the moving side turned rigidly: every node 90 degrees about +y through the crease
-    rigid = reg.moving_side & ~reg.band
-    c = mesh.points[reg.crease].mean(axis=0)
-    u = mesh.points[j.axis_nodes[1]] - mesh.points[j.axis_nodes[0]]
-    want = Rotation.from_rotvec(theta * u / np.linalg.norm(u)).apply(mesh.points[rigid] - c) + c
-    np.testing.assert_allclose(p[rigid], want, atol=1e-12)
-    # the crease lies in the bisecting plane: its normal turned by 45 degrees
-    n0, n1 = crease_normal(mesh.points, j.moving.nodes), crease_normal(p, j.moving.nodes)
-    assert np.degrees(np.arccos(np.clip(n0 @ n1, -1, 1))) == pytest.approx(45.0, abs=1e-6)
-    # the band relaxed smoothly: no node left behind, no fold (every node still has a neighbour nearby)
-    e = np.linalg.norm(p[mesh.neighbors] - p[:, None], axis=2)
-    e0 = np.linalg.norm(mesh.points[mesh.neighbors] - mesh.points[:, None], axis=2)
-    assert e.max() < 3 * e0.max() and e.min() > 0.2 * e0.min()
+    # the two vertices stay on the hinge line and the part turned towards the bend (+x)
+    assert p[rigid, 0].mean() > mesh.points[rigid, 0].mean() + 0.5
 
 
-def test_a_chain_adds_its_angles(finger):
-    mesh, j, k = finger
+@pytest.mark.parametrize("degrees", [30, 60, 90, 120])
+def test_no_folds_and_the_crease_bisects_on_a_capsule(capsule, degrees):
+    mesh = capsule[0]
+    j = capsule_joint(capsule)
+    rig = JointRig(mesh, [j])
+    p = rig.pose([math.radians(degrees)])
+    rep = joint_report(mesh, mesh.points, p, [j], rig.regions)
+    assert rep["n_folded"] == 0
+    assert rep["turn_deg"][0] == pytest.approx(degrees, abs=1e-6)  # fitted from positions
+    assert rep["bisection_deg"][0] < 0.5
+    assert rep["roughness_deg"] < 30.0  # the band stays smooth (rest: a few degrees)
+
+
+def test_the_fold_check_sees_folds(capsule):
+    """The same joint with a short band and the hinge through the centre folds at 120 degrees."""
+    mesh, moving, _, face = capsule
+    short = contour_from_plane(mesh, [0, 0, 0.5 - 0.6 * R], [0, 0, 1])
+    axis = propose_axis_vertices(mesh, moving, short, face, bend=[1, 0, 0], offset=0.0)
+    j = Joint(moving, short, face, axis_vertices=axis)
+    rig = JointRig(mesh, [j], relax="none")
+    rep = joint_report(mesh, mesh.points, rig.pose([math.radians(120)]), [j], rig.regions)
+    assert rep["n_folded"] > 50
+    # two neighbours of a node swapped: its neighbour triangle turns over, one fold far from the joint
+    p = mesh.points.copy()
+    k = int(np.argmin(np.abs(mesh.points[:, 2] + 1.5)))
+    n1, n2 = mesh.neighbors[k, :2]
+    p[[n1, n2]] = p[[n2, n1]]
+    rep = joint_report(mesh, mesh.points, p, [j], rig.regions)
+    assert rep["folded"][k] and 1 <= rep["n_folded"] <= 10
+
+
+def test_bisection_error_is_measured_not_assumed(capsule):
+    """Turn the crease by a third instead of a half: the check reports the difference."""
+    mesh = capsule[0]
+    j = capsule_joint(capsule)
+    rig = JointRig(mesh, [j], relax="none")
+    theta = math.radians(60)
+    p = rig.pose([theta])
+    reg = rig.regions[0]
+    a = p[j.axis_vertices[0]]
+    u = p[j.axis_vertices[1]] - a
+    u /= np.linalg.norm(u)
+    q = p.copy()
+    q[reg.crease] = Rotation.from_rotvec(-theta / 6 * u).apply(p[reg.crease] - a) + a
+    rep = joint_report(mesh, mesh.points, q, [j], rig.regions)
+    assert rep["bisection_deg"][0] == pytest.approx(10.0, abs=0.5)
+
+
+def test_articulation_angle_as_the_paper_measures_it(capsule):
+    mesh = capsule[0]
+    j = capsule_joint(capsule, offset=0.0)
+    rest = articulation_angle(mesh, j)
+    assert math.degrees(rest) == pytest.approx(180.0, abs=3.0)  # a straight limb (the face a hair off the axis)
+    p = pose_joints(mesh, [j], [math.radians(60)], relax="none")
+    # the face turned by 60 degrees about a hinge through (nearly) the crease's centre (the blend
+    # keeps the crease's centre on the hinge; the Laplacian solve lets it slide into the bend)
+    assert math.degrees(articulation_angle(mesh, j, p)) == pytest.approx(120.0, abs=3.0)
+
+
+def test_limits_clamp_and_relax_kinds(capsule):
+    mesh = capsule[0]
+    j = capsule_joint(capsule, limits=(-0.2, 0.5))
+    rig = JointRig(mesh, [j], relax="none")
+    np.testing.assert_array_equal(rig.pose([2.0]), rig.pose([0.5]))
+    assert not np.array_equal(rig.pose([2.0], clamp=False), rig.pose([0.5]))
+    with pytest.raises(ParameterError, match="limits"):
+        capsule_joint(capsule, limits=(1.0, -1.0))
+    with pytest.raises(ParameterError, match="relax must be one of"):
+        JointRig(mesh, [j], relax="springs")
+    # the paper's kernel relaxes the band (nodes move off the blend) and leaves the rest alone
+    reg = rig.regions[0]
+    blend = rig.pose([0.5])
+    paper = JointRig(mesh, [j], relax="paper", relax_steps=20).pose([0.5])
+    assert np.abs(paper[reg.band] - blend[reg.band]).max() > 1e-6
+    np.testing.assert_array_equal(paper[~reg.band], blend[~reg.band])
+
+
+def test_tangent_condition_holds_the_rings_by_the_crease(capsule):
+    mesh = capsule[0]
+    j = capsule_joint(capsule, tangent=True)
+    rig = JointRig(mesh, [j])
+    reg = rig.regions[0]
+    assert reg.held.sum() > len(reg.crease)
+    theta = math.radians(60)
+    p = rig.pose([theta])
+    a = mesh.points[j.axis_vertices[0]]
+    u = mesh.points[j.axis_vertices[1]] - a
+    u /= np.linalg.norm(u)
+    want = Rotation.from_rotvec(0.5 * theta * u).apply(mesh.points[reg.held] - a) + a
+    np.testing.assert_allclose(p[reg.held], want, atol=1e-12)  # the rings turn with the crease, rigidly
+    free = JointRig(mesh, [capsule_joint(capsule)]).pose([theta])
+    assert np.abs(free[reg.held] - p[reg.held]).max() > 1e-4
+
+
+def test_a_chain_adds_its_angles_in_any_order(capsule):
+    mesh, moving, ref, face = capsule
+    j = capsule_joint(capsule, offset=0.0)
+    m2 = contour_from_plane(mesh, [0, 0, 1.6], [0, 0, 1])
+    r2 = contour_from_plane(mesh, [0, 0, 1.25], [0, 0, 1])
+    k = Joint(m2, r2, face, axis_vertices=propose_axis_vertices(mesh, m2, r2, face, bend=[1, 0, 0]), name="k")
     tip = int(np.argmax(mesh.points[:, 2]))
-    both = pose_joints(mesh, [j, k], [0.4, 0.5], relax_steps=0)
-    # the distal segment (beyond both joints) turned by 0.4 + 0.5 about the two (parallel) axes,
-    # the second axis carried along by the first turn
-    before = mesh.points[tip] - mesh.points[k.moving.nodes].mean(axis=0)
-    after = both[tip] - both[k.moving.nodes].mean(axis=0)
+    both = pose_joints(mesh, [k, j], [0.5, 0.4], relax="none")  # listed distal first: ordered by the rig
+    before = mesh.points[tip] - mesh.points[m2.nodes].mean(axis=0)
+    after = both[tip] - both[m2.nodes].mean(axis=0)
     turned = np.arccos(before @ after / np.linalg.norm(before) / np.linalg.norm(after))
-    assert turned == pytest.approx(0.9, abs=1e-4)  # (the axis nodes are a hair off the y axis)
-    assert np.linalg.norm(after) == pytest.approx(np.linalg.norm(before), rel=1e-12)  # rigid beyond the crease
+    assert turned == pytest.approx(0.9, abs=5e-3)  # the two hinges are a hair off parallel (polygon vertices)
+    rig = JointRig(mesh, [k, j])
+    assert rig.order == [1, 0]
 
 
-def test_refusals(finger):
-    mesh, j, k = finger
+def test_old_joints_still_load_with_a_warning(capsule):
+    mesh, moving, ref, _ = capsule
+    pm = mesh.points[moving.nodes]
+    axis = (int(moving.nodes[np.argmin(pm[:, 1])]), int(moving.nodes[np.argmax(pm[:, 1])]))
+    with pytest.warns(DeprecationWarning, match="deprecated"):
+        old = Joint(moving, ref, axis, "knuckle")
+    assert old.axis_vertices == axis and old.axis_nodes == axis and old.name == "knuckle" and old.face is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        new = Joint(moving, ref, None, axis_vertices=axis, name="knuckle")
+    np.testing.assert_array_equal(pose_joints(mesh, [old], [0.7]), pose_joints(mesh, [new], [0.7]))
+    np.testing.assert_array_equal(pose_joints(mesh, [old], [0.0]), mesh.points)
+
+
+def test_refusals(capsule):
+    mesh, moving, ref, face = capsule
+    j = capsule_joint(capsule)
     with pytest.raises(ParameterError, match="2 joints but 1 angles"):
-        pose_joints(mesh, [j, k], [0.1])
+        pose_joints(mesh, [j, j], [0.1, 0.2][:1])
     with pytest.raises(ParameterError, match="finite"):
         pose_joints(mesh, [j], [np.nan])
     with pytest.raises(ParameterError, match="two different nodes"):
-        joint_regions(mesh, Joint(j.moving, j.reference, (3, 3), "bad"))
+        joint_regions(mesh, Joint(moving, ref, face, axis_vertices=(3, 3), name="bad"))
+    with pytest.raises(ParameterError, match="two node indices"):
+        Joint(moving, ref, face, axis_vertices=(3,), name="bad")
+    with pytest.raises(ParameterError, match="not a face of the mesh"):
+        joint_regions(mesh, Joint(moving, ref, 10**6, axis_vertices=j.axis_vertices))
     with pytest.raises(ContourError, match="share nodes"):
-        joint_regions(mesh, Joint(j.moving, j.moving, j.axis_nodes, "same"))
-    # contours on two separate spheres: nothing lies between them
+        joint_regions(mesh, Joint(moving, moving, face, axis_vertices=j.axis_vertices, name="same"))
     a = trimesh.creation.icosphere(subdivisions=2)
     two = from_triangles(np.vstack([a.vertices, a.vertices + [3, 0, 0]]), np.vstack([a.faces, a.faces + len(a.vertices)]))
     m0 = contour_from_plane(two, [0, 0, 0], [0, 0, 1], near=[0, 0, 0])
     m1 = contour_from_plane(two, [3, 0, 0], [0, 0, 1], near=[3, 0, 0])
     with pytest.raises(ContourError, match="three parts"):
-        joint_regions(two, Joint(m0, m1, (int(m0.nodes[0]), int(m0.nodes[5])), "apart"))
+        joint_regions(two, Joint(m0, m1, None, axis_vertices=(int(m0.nodes[0]), int(m0.nodes[5])), name="apart"))
+    with pytest.raises(ParameterError, match="normal"):
+        axis_vertices_along(mesh.points, moving, [0, 0, 1])
 
 
-def test_bone_sits_on_the_crease_along_the_moving_part(finger):
-    from simplex_addon.core import joint_bone
+def test_axis_from_a_direction_follows_it(capsule):
+    """A bone's roll turns the hinge: the two vertices picked along any direction across the contour."""
+    mesh, moving, _, _ = capsule
+    for deg in (0, 30, 90, 135):
+        d = np.array([math.cos(math.radians(deg)), math.sin(math.radians(deg)), 0.0])
+        a, b = axis_vertices_along(mesh.points, moving, d)
+        u = mesh.points[b] - mesh.points[a]
+        assert u @ d / np.linalg.norm(u) > math.cos(math.radians(6))
 
-    mesh, j, _ = finger
+
+def test_bone_sits_on_the_crease_along_the_moving_part(capsule):
+    mesh = capsule[0]
+    j = capsule_joint(capsule, offset=0.0)
     head, tail, x_axis = joint_bone(mesh, j)
     np.testing.assert_allclose(head, mesh.points[j.moving.nodes].mean(axis=0))
     bone = (tail - head) / np.linalg.norm(tail - head)
     assert bone[2] > 0.99 and abs(bone @ x_axis) < 1e-12 and abs(np.linalg.norm(x_axis) - 1) < 1e-12
-    assert abs(x_axis[1]) > 0.99  # the hinge: along y, as its axis nodes
+    assert abs(x_axis[1]) > 0.99
+
+
+def test_fit_rotation_and_plane_normal_known_answers():
+    rng = np.random.default_rng(1)
+    pts = rng.normal(size=(30, 3))
+    rot = Rotation.from_rotvec([0.3, -0.2, 0.9]).as_matrix()
+    np.testing.assert_allclose(fit_rotation(pts, pts @ rot.T + 5.0), rot, atol=1e-12)
+    t = np.linspace(0, 2 * np.pi, 13)[:-1]
+    ring = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)
+    np.testing.assert_allclose(plane_normal(ring, np.arange(12)), [0, 0, 1], atol=1e-12)

@@ -1,0 +1,135 @@
+"""Measures of a posed mesh, from positions alone: folds, the crease's bisection, smoothness.
+
+These do not use the code that poses (:mod:`.joints`): each rigid part's
+motion is fitted from its nodes' positions (Kabsch), and the checks compare
+the posed surface with those fits.
+
+- A node is *folded* when its neighbour triangle (the triangle of its three
+  neighbours, whose normal is the node's surface normal) points against its
+  region's rigid motion: ``n_posed . (R n_rest) < 0``, with ``R`` the fitted
+  rotation of its rigid part, or, for a band node, the rotation halfway
+  between the fits of the parts either side of its joint (the bisecting
+  motion: a band turned by up to 120 degrees has every true normal within
+  60 degrees of it). A node whose normal points against the mean of its
+  three neighbours' normals is folded too (a crumple smaller than a region).
+- The *bisection error* of a joint is the angle between the posed crease's
+  plane normal and the rest one turned by that halfway rotation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial.transform import Rotation, Slerp
+
+__all__ = ["fit_rotation", "neighbour_normals", "plane_normal", "joint_report"]
+
+
+def neighbour_normals(points, neighbors) -> np.ndarray:
+    """Unit normals of every node's neighbour triangle ``(P_N2 - P_N1) x (P_N3 - P_N1)``; (n, 3)."""
+    p = np.asarray(points, dtype=np.float64)
+    nb = np.asarray(neighbors)
+    w = np.cross(p[nb[:, 1]] - p[nb[:, 0]], p[nb[:, 2]] - p[nb[:, 0]])
+    return w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-300)
+
+
+def fit_rotation(src, dst) -> np.ndarray:
+    """The rotation (3, 3) best taking the centred ``src`` points onto the centred ``dst`` (Kabsch)."""
+    a = np.asarray(src, dtype=np.float64)
+    b = np.asarray(dst, dtype=np.float64)
+    h = (a - a.mean(axis=0)).T @ (b - b.mean(axis=0))
+    u, _, vt = np.linalg.svd(h)
+    s = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+    return vt.T @ s @ u.T
+
+
+def plane_normal(points, nodes) -> np.ndarray:
+    """Newell normal of a closed polygon of nodes (unit)."""
+    q = np.asarray(points, dtype=np.float64)[np.asarray(nodes)]
+    c = q.mean(axis=0)
+    n = np.cross(q - c, np.roll(q, -1, axis=0) - c).sum(axis=0)
+    return n / np.linalg.norm(n)
+
+
+def _angle(x, y) -> float:
+    return float(np.degrees(np.arctan2(np.linalg.norm(np.cross(x, y)), float(x @ y))))
+
+
+def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
+    """Folds, bisection errors and roughness of a posed mesh.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    rest_points, posed_points : (n, 3) array-like
+    joints, regions : sequences of Joint and JointRegions (only the regions'
+        masks and the contours' nodes are used: the topology, not the pose)
+
+    Returns
+    -------
+    dict
+        ``folded`` (n,) bool; ``n_folded``; ``bisection_deg`` per joint (the
+        crease normal against the halfway motion); ``turn_deg`` per joint (the
+        fitted turn of the moving part against the fixed one);
+        ``roughness_deg``: the largest angle between the normals of two
+        neighbouring band nodes, ``rest_roughness_deg`` the same at rest.
+    """
+    p0 = np.asarray(rest_points, dtype=np.float64)
+    p1 = np.asarray(posed_points, dtype=np.float64)
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    n = len(nb)
+    band = np.zeros(n, dtype=bool)
+    for reg in regions:
+        band |= reg.band
+    i = np.repeat(np.arange(n), 3)
+    j = nb.ravel()
+    ok = ~band[i] & ~band[j]
+    _, seg = connected_components(csr_matrix((np.ones(int(ok.sum())), (i[ok], j[ok])), shape=(n, n)), directed=False)
+    seg = np.where(band, -1, seg)
+    rot = {}
+    for s in np.unique(seg[seg >= 0]):
+        idx = np.flatnonzero(seg == s)
+        rot[int(s)] = fit_rotation(p0[idx], p1[idx]) if len(idx) >= 3 else np.eye(3)
+    n0, n1 = neighbour_normals(p0, nb), neighbour_normals(p1, nb)
+    expected = np.empty_like(n0)
+    mask = seg >= 0
+    for s, r in rot.items():
+        sel = seg == s
+        expected[sel] = n0[sel] @ r.T
+    bis, turns = [], []
+    done = np.zeros(n, dtype=bool)
+
+    def label_of(nodes):
+        lab = seg[nodes]
+        lab = lab[lab >= 0]
+        return int(np.bincount(lab).argmax()) if len(lab) else None
+
+    for jt, reg in zip(joints, regions):
+        ref = label_of(np.asarray(jt.reference.nodes))
+        outer = reg.moving_side & ~reg.band
+        edge = np.flatnonzero(outer & band[nb].any(axis=1))
+        mov = label_of(edge) if len(edge) else label_of(np.flatnonzero(outer))
+        ra = rot.get(ref, np.eye(3)) if ref is not None else np.eye(3)
+        rb = rot.get(mov, ra) if mov is not None else ra
+        half = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([ra, rb])))([0.5]).as_matrix()[0]
+        sel = reg.band & ~done
+        expected[sel] = n0[sel] @ half.T
+        done |= reg.band
+        mask |= sel
+        c0, c1 = plane_normal(p0, reg.crease), plane_normal(p1, reg.crease)
+        bis.append(_angle(c1, half @ c0))
+        turns.append(float(np.degrees(Rotation.from_matrix(ra.T @ rb).magnitude())))
+    flipped = mask & (np.einsum("ij,ij->i", n1, expected) < 0)
+    local = np.einsum("ij,ij->i", n1, n1[nb].mean(axis=1)) < 0
+    folded = flipped | local
+
+    def rough(nrm):
+        e = band[i] & band[j]
+        if not e.any():
+            return 0.0
+        c = np.clip(np.einsum("ij,ij->i", nrm[i[e]], nrm[j[e]]), -1.0, 1.0)
+        return float(np.degrees(np.arccos(c)).max())
+
+    return {"folded": folded, "n_folded": int(folded.sum()), "bisection_deg": bis, "turn_deg": turns,
+            "roughness_deg": rough(n1), "rest_roughness_deg": rough(n0)}
