@@ -8,11 +8,12 @@ import trimesh
 from simplex_addon.core import from_triangles
 from simplex_addon.core.errors import TopologyError
 from simplex_addon.core.mesh import SimplexMesh
+from tests.meshes import open_sphere  # noqa: F401  (re-exported to the topology tests)
+from tests.meshes import sphere as _sphere
 
 
 def sphere(subdivisions: int = 2) -> SimplexMesh:
-    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
-    return from_triangles(ico.vertices, ico.faces)
+    return _sphere(subdivisions)
 
 
 def torus() -> SimplexMesh:
@@ -25,10 +26,6 @@ def annulus() -> SimplexMesh:
     return from_triangles(a.vertices, a.faces)
 
 
-def open_sphere() -> SimplexMesh:
-    """A sphere with one triangle removed: one end with 3 nodes."""
-    ico = trimesh.creation.icosphere(subdivisions=1)
-    return from_triangles(ico.vertices, ico.faces[1:])
 
 
 def union(a: SimplexMesh, b: SimplexMesh) -> SimplexMesh:

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
 
 from simplex_addon.core import MeshInputError, SimplexError, from_triangles
 from simplex_addon.core.io import load_triangle_mesh
 from tests.conftest import shared_file
+from tests.meshes import ico_triangles
 
 
 def sphere():
-    ico = trimesh.creation.icosphere(subdivisions=1)
-    return ico.vertices.copy(), ico.faces.copy()
+    return ico_triangles(1)
 
 
 def test_empty_mesh():

@@ -16,14 +16,11 @@ from simplex_addon.core import (
     mesh_volume,
     to_triangles,
 )
+from tests.meshes import sphere
 
 
 def sphere_mesh(subdivisions=3, radius=1.0):
-    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
-    mesh = from_triangles(ico.vertices, ico.faces)
-    # nodes exactly on the sphere
-    mesh.points[:] = radius * mesh.points / np.linalg.norm(mesh.points, axis=1, keepdims=True)
-    return mesh
+    return sphere(subdivisions, radius=radius)  # nodes exactly on the sphere
 
 
 @pytest.mark.parametrize("radius", [0.01, 1.0, 250.0])

@@ -4,24 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
 from scipy.spatial.transform import Rotation
 
 from simplex_addon.core import (
     ParameterError,
     TopologyError,
-    from_triangles,
     mesh_area,
     mesh_volume,
     morph,
     shape_distance,
 )
 from simplex_addon.core.solver import capture_rest_shape
+from tests.meshes import sphere
 
 
-def sphere(subdivisions=3):
-    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
-    return from_triangles(ico.vertices, ico.faces)
 
 
 def bumpy(points):

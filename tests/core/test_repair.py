@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
 
 from simplex_addon.core import MeshInputError, ParameterError, from_triangles, repair_triangles
 from simplex_addon.core.io import load_triangle_mesh
 from tests.conftest import shared_file
+from tests.meshes import ico_triangles
 
 
 def ico(sub=1):
-    m = trimesh.creation.icosphere(subdivisions=sub)
-    return np.asarray(m.vertices), np.asarray(m.faces)
+    return ico_triangles(sub)
 
 
 def test_clean_mesh_is_left_as_it_is():

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
 from scipy.spatial.transform import Rotation
 
-from simplex_addon.core import ParameterError, from_triangles, local_geometry, mesh_volume
+from simplex_addon.core import ParameterError, local_geometry, mesh_volume
 from simplex_addon.core.solver import (
     RestShape,
     Solver,
@@ -16,13 +15,11 @@ from simplex_addon.core.solver import (
     capture_rest_shape,
     relax,
 )
+from tests.meshes import sphere
 
 
 def sphere_mesh(subdivisions=3, radius=1.0):
-    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
-    m = from_triangles(ico.vertices, ico.faces)
-    m.points[:] = radius * m.points / np.linalg.norm(m.points, axis=1)[:, None]
-    return m
+    return sphere(subdivisions, radius=radius)
 
 
 def mean_edge(m, points=None):

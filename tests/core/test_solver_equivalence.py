@@ -13,19 +13,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
 
-from simplex_addon.core import from_triangles, local_geometry
+from simplex_addon.core import local_geometry
 from simplex_addon.core.solver import Solver, SolverParams, RestShape, capture_rest_shape
 
 from tests.core.solver_reference import ReferenceSolver
+from tests.meshes import sphere
 
 TOL = 1e-12  # in mean edge lengths
 
 
 def sphere_mesh(subdivisions=3):
-    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
-    return from_triangles(ico.vertices, ico.faces)
+    return sphere(subdivisions)
 
 
 def mean_edge(m, p):

@@ -1,0 +1,43 @@
+"""Meshes the tests share: icospheres (as triangles and as simplex meshes) and converted shared data.
+
+Import them as ``from tests.meshes import sphere`` (pytest runs with the repository on the path).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from simplex_addon.core import SimplexMesh, from_triangles
+from simplex_addon.core.io import load_triangle_mesh
+
+from .conftest import shared_file
+
+
+def ico_triangles(subdivisions: int = 1):
+    """An icosphere's ``(vertices, faces)`` as fresh arrays (unit radius)."""
+    ico = trimesh.creation.icosphere(subdivisions=subdivisions)
+    return np.array(ico.vertices, dtype=np.float64), np.array(ico.faces, dtype=np.int64)
+
+
+def sphere(subdivisions: int = 3, radius: float | None = None) -> SimplexMesh:
+    """The dual of an icosphere.
+
+    With ``radius`` every node is moved onto the sphere of that radius (by default the nodes
+    stay at the triangle centroids, slightly inside the unit sphere).
+    """
+    m = from_triangles(*ico_triangles(subdivisions))
+    if radius is not None:
+        m.points[:] = radius * m.points / np.linalg.norm(m.points, axis=1, keepdims=True)
+    return m
+
+
+def open_sphere() -> SimplexMesh:
+    """An icosphere (1 subdivision) with one triangle removed: one end of 3 nodes."""
+    v, f = ico_triangles(1)
+    return from_triangles(v, f[1:])
+
+
+def converted(rel: str) -> SimplexMesh:
+    """The simplex dual of a mesh in ../shared/data (the test is skipped without the data)."""
+    return from_triangles(*load_triangle_mesh(shared_file(rel)))
