@@ -21,7 +21,7 @@ from scipy.sparse.csgraph import connected_components
 
 from . import parallel
 from .errors import MeshInputError
-from .geometry import _dot, cross_rows
+from .geometry import _dot, cross_rows, face_centroids, fan_triangles, local_geometry
 from .tolerances import COINCIDENT, ZERO_AREA
 from .mesh import SimplexMesh, _label_cycles, back_slots, next_corners, trace_faces
 
@@ -943,8 +943,6 @@ def face_centers(mesh: SimplexMesh, method: str = "sphere", points=None) -> np.n
         Centres of every face, ends included (for ``inverse`` the ends get
         their centroid).
     """
-    from .geometry import face_centroids, local_geometry
-
     p = mesh.points if points is None else np.asarray(points, dtype=np.float64)
     cen = face_centroids(p, mesh.face_offsets, mesh.face_vertices)
     if method == "centroid":
@@ -1063,8 +1061,6 @@ def to_triangles(mesh: SimplexMesh, centers: str = "sphere"):
     triangles : (k, 3) int64
         ``(centre, v_i, v_i+1)`` for every non-end face, counter-clockwise.
     """
-    from .geometry import fan_triangles
-
     c = face_centers(mesh, centers)
     keep = ~mesh.face_is_end
     corners, fid = fan_triangles(mesh.face_offsets, mesh.face_vertices, keep)

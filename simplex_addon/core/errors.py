@@ -8,6 +8,8 @@ two triangles (first: vertices 12-40)"``. Operators turn these into
 
 from __future__ import annotations
 
+import numpy as np
+
 
 class SimplexError(Exception):
     """Base class of every error the core raises on purpose."""
@@ -37,7 +39,5 @@ class DivergenceError(SimplexError):
 
 def first_where(mask, limit: int = 1):
     """Indices of the first ``limit`` True entries of a boolean mask."""
-    import numpy as np
-
     idx = np.flatnonzero(mask)
     return idx[:limit]

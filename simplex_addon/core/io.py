@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshInputError
+from .convert import triangulate_polygons
+from .errors import MeshInputError, ParameterError
 
 __all__ = ["load_triangle_mesh", "write_polygons", "read_polygons", "atomic_path", "POLYGON_FORMATS", "up_axis",
            "Z_UP_SUFFIXES"]
@@ -55,14 +56,12 @@ def load_triangle_mesh(path):
         line or element), holds no faces (a point cloud), or holds several
         meshes that cannot be concatenated.
     """
-    import trimesh
+    import trimesh  # lazily: 0.45 s to import, and Blender registers the add-on without it
 
     p = Path(path)
     _check_input_file(p)
     if p.suffix.lower() in POLYGON_FORMATS:
         # trimesh splits OBJ vertices along UV and normal seams; read position indices as stored
-        from .convert import triangulate_polygons
-
         pts, off, fv = read_polygons(p)
         if len(off) < 2:
             raise MeshInputError(f"{p} holds no faces (0 triangles): it is a point cloud or empty, not a mesh")
@@ -561,7 +560,5 @@ def up_axis(path, stated: str = "auto") -> str:
     if stated in ("Y", "Z"):
         return stated
     if stated != "auto":
-        from .errors import ParameterError
-
         raise ParameterError(f"up axis must be auto, Y or Z; got {stated!r}")
     return "Z" if Path(path).suffix.lower() in Z_UP_SUFFIXES else "Y"

@@ -27,6 +27,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .errors import TopologyError
+from .geometry import component_volumes
 
 __all__ = ["SimplexMesh", "next_corners", "back_slots", "trace_faces", "MeshCounts"]
 
@@ -430,8 +431,6 @@ class SimplexMesh:
                 f"faces with fewer than 3 nodes: {int(small.sum())} (first: face {j} with {int(sizes[j])})"
             )
         if check_orientation:
-            from .geometry import component_volumes
-
             vols = component_volumes(self)
             # an open component's capped volume can be ~0 (a flat disk): only closed
             # components (no end face) have an orientation the volume can judge

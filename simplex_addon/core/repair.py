@@ -477,7 +477,7 @@ def _consistent_flips(t):
 
 def _outward_flips(v, t):
     """Triangles to reverse so every closed, consistently wound body encloses positive volume."""
-    import trimesh
+    import trimesh  # lazily: 0.45 s to import, needed only by a repair
 
     tm = trimesh.Trimesh(vertices=v, faces=t.copy(), process=False)
     before = tm.faces.view(np.ndarray).copy()
