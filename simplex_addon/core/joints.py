@@ -642,15 +642,27 @@ def propose_axis_vertices(mesh, moving, reference, face=None, bend=None, offset:
     Returns
     -------
     (int, int)
+
+    Raises
+    ------
+    ContourError
+        The two contours share nodes.
+    ParameterError
+        No limb to go across (the contours' centres and the face's coincide).
     """
     p = np.asarray(mesh.points, dtype=np.float64)
     m = _nodes(moving)
+    if np.intersect1d(m, _nodes(reference)).size:
+        raise ContourError("the moving and reference contours share nodes")
     q = p[m]
     c = q.mean(axis=0)
     limb = c - p[_nodes(reference)].mean(axis=0)
     if face is not None:
         limb = limb + (p[_face_nodes(mesh, int(face))].mean(axis=0) - c)
-    limb /= np.linalg.norm(limb)
+    size = np.linalg.norm(limb)
+    if not size > 1e-12 * (np.ptp(q, axis=0).max() + 1e-300):
+        raise ParameterError("no limb to propose a hinge across: the contours' centres coincide")
+    limb /= size
     flat = (q - c) - np.outer((q - c) @ limb, limb)
     if bend is None:
         _, _, vt = np.linalg.svd(flat, full_matrices=False)

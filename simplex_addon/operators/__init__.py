@@ -46,12 +46,14 @@ def register():
         bpy.utils.register_class(cls)
     settings.register_settings()
     solve_settings.register_settings()
+    joint_ops.register_live()
     bpy.types.VIEW3D_MT_object.append(mesh_ops.menu_func)
 
 
 def unregister():
     """Remove everything :func:`register` added, in reverse order."""
     bpy.types.VIEW3D_MT_object.remove(mesh_ops.menu_func)
+    joint_ops.unregister_live()
     solve_settings.unregister_settings()
     settings.unregister_settings()
     for cls in reversed(classes):

@@ -1,17 +1,28 @@
 """Articulated joints in Blender: contours as hinges, exposed as armature bones, baked to shape keys.
 
 Storage (kept in the .blend): the mesh custom property ``simplex_joints``, a
-list of ``{"name", "moving", "reference", "axis_offset", "bone"}`` (contour
-names as in ``simplex_contours``; the hinge runs from the moving contour's node
-``axis_offset`` to the one halfway round, so it follows the contour through
-topology edits), and the object property
+list of ``{"name", "moving", "reference", "bone"}`` (contour names as in
+``simplex_contours``) with, since the paper's joint, ``"axis"`` (the two axis
+vertices as positions along the moving contour, so they follow the contour
+through topology edits), ``"face"`` (a polygon of the moving side, -1: the
+side away from the reference contour), ``"limits"`` (radians) and
+``"tangent"``. Older entries have ``"axis_offset"`` instead of ``"axis"``
+(the hinge from that node to the one halfway round): they still load, and
+Edit Joint rewrites them. The object property
 ``simplex_joint_armature`` pointing at the armature object
 ``<object>_joints`` whose bone per joint sits at the crease's centre, pointing
 at the moving side, its local X axis along the hinge. Turning a bone about
 its X axis (pose mode, keyframes as usual) turns the joint; `Bake Joints`
 samples the bones' angles frame by frame, poses the mesh with
-:func:`core.pose_joints` and bakes the result as shape keys
-``simplex_joint.*`` (the user's keys and the other bakes are left alone).
+:class:`core.joints.JointRig` and bakes one shape key ``simplex_joint.*`` per
+distinct pose, keyed on the frames where the pose changes (the user's keys
+and the other bakes are left alone).
+
+Live: with the object's ``simplex_joints_live`` on, a frame-change and a
+depsgraph handler pose the mesh whenever a joint bone's angle changes (posing
+in pose mode, keyframes, playback) into the shape key ``simplex_joint_live``;
+the mesh's own positions stay the bind pose. Rolling a bone in edit mode turns
+its joint's hinge: the axis vertices are picked again along the bone's X axis.
 """
 
 from __future__ import annotations
@@ -21,10 +32,11 @@ from contextlib import contextmanager
 
 import bpy
 import numpy as np
-from bpy.props import IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from mathutils import Vector
 
 from .. import core
+from ..core.joints import DEFAULT_LIMITS, JointRig, axis_vertices_along, propose_axis_vertices
 from . import bridge
 from .bake import bake_shape_keys
 from .contour_ops import GROUP_PREFIX, load_contours, poll_simplex_object
@@ -34,9 +46,30 @@ from .solve_settings import SOLVER_ATTR
 PROP_JOINTS = "simplex_joints"  # on the Mesh
 PROP_ARMATURE = "simplex_joint_armature"  # on the Object: the armature object
 JOINT_PREFIX = "simplex_joint"
+LIVE_KEY = "simplex_joint_live"  # the shape key the live update writes
+LIVE_ATTR = "simplex_joints_live"  # BoolProperty on Object
 
 
-_JOINT_KEYS = {"name": str, "moving": str, "reference": str, "axis_offset": int, "bone": str}
+_JOINT_KEYS = {"name": str, "moving": str, "reference": str, "bone": str}
+_OPTIONAL_KEYS = {"axis_offset": int, "face": int, "tangent": int}  # bools are stored as ints
+
+
+def _entry_problem(j) -> str:
+    for key, kind in _JOINT_KEYS.items():
+        if not isinstance(j.get(key), kind) or isinstance(j.get(key), bool):
+            return f"{key!r} is {'missing' if key not in j else repr(j[key])}"
+    for key, kind in _OPTIONAL_KEYS.items():
+        if key in j and not isinstance(j[key], (kind, bool)):
+            return f"{key!r} is {j[key]!r}"
+    for key in ("axis", "limits"):
+        if key in j:
+            v = j[key]
+            v = v.to_list() if hasattr(v, "to_list") else v
+            if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(isinstance(x, (int, float)) for x in v):
+                return f"{key!r} is {v!r}, not two numbers"
+    if "axis" not in j and "axis_offset" not in j:
+        return "neither 'axis' nor 'axis_offset' is stored"
+    return ""
 
 
 def joint_problem(obj) -> str:
@@ -51,9 +84,9 @@ def joint_problem(obj) -> str:
     for k, j in enumerate(items):
         if not hasattr(j, "keys"):
             return f"{obj.name!r}: joint {k} is a {type(j).__name__}, not a joint"
-        for key, kind in _JOINT_KEYS.items():
-            if not isinstance(j.get(key), kind) or isinstance(j.get(key), bool):
-                return f"{obj.name!r}: joint {k}: {key!r} is {'missing' if key not in j else repr(j[key])}"
+        problem = _entry_problem(j)
+        if problem:
+            return f"{obj.name!r}: joint {k}: {problem}"
     return ""
 
 
@@ -74,18 +107,32 @@ def load_joints(obj, strict: bool = False) -> list:
             items = raw.to_list() if hasattr(raw, "to_list") else list(raw)
         except TypeError:
             return []
-        return [dict(j) for j in items if hasattr(j, "keys") and all(
-            isinstance(j.get(k), t) and not isinstance(j.get(k), bool) for k, t in _JOINT_KEYS.items())]
+        return [_plain(j) for j in items if hasattr(j, "keys") and not _entry_problem(j)]
     raw = obj.data.get(PROP_JOINTS)
-    return [dict(j) for j in (raw.to_list() if hasattr(raw, "to_list") else raw or [])]
+    return [_plain(j) for j in (raw.to_list() if hasattr(raw, "to_list") else raw or [])]
+
+
+def _plain(j) -> dict:
+    d = dict(j)
+    for key in ("axis", "limits"):
+        if key in d and hasattr(d[key], "to_list"):
+            d[key] = d[key].to_list()
+    return d
 
 
 def save_joints(obj, joints: list) -> None:
-    obj.data[PROP_JOINTS] = [
-        {"name": j["name"], "moving": j["moving"], "reference": j["reference"],
-         "axis_offset": int(j["axis_offset"]), "bone": j["bone"]}
-        for j in joints
-    ]
+    out = []
+    for j in joints:
+        d = {"name": j["name"], "moving": j["moving"], "reference": j["reference"], "bone": j["bone"]}
+        if "axis" in j:
+            d["axis"] = [int(x) for x in j["axis"]]
+        else:
+            d["axis_offset"] = int(j["axis_offset"])  # an old entry stays as it was
+        d["face"] = int(j.get("face", -1))
+        d["limits"] = [float(x) for x in j.get("limits", DEFAULT_LIMITS)]
+        d["tangent"] = int(bool(j.get("tangent", 0)))
+        out.append(d)
+    obj.data[PROP_JOINTS] = out
 
 
 def axis_nodes(nodes, offset: int) -> tuple:
@@ -94,18 +141,43 @@ def axis_nodes(nodes, offset: int) -> tuple:
     return int(nodes[k]), int(nodes[(k + len(nodes) // 2) % len(nodes)])
 
 
-def core_joints(obj, joints: list) -> list:
-    """The stored joints as :class:`core.Joint` (their contours read from the mesh)."""
+def spec_axis(spec, moving_nodes) -> tuple:
+    """A stored joint's two axis vertices (node indices) on its moving contour."""
+    if "axis" in spec:
+        k = len(moving_nodes)
+        return tuple(int(moving_nodes[int(x) % k]) for x in spec["axis"])
+    return axis_nodes(moving_nodes, spec["axis_offset"])
+
+
+def core_joints(obj, joints: list, n_faces: int | None = None) -> list:
+    """The stored joints as :class:`core.Joint` (their contours read from the mesh).
+
+    A stored face beyond ``n_faces`` (a topology edit renumbered the faces)
+    falls back to the side away from the reference contour.
+    """
     contours = load_contours(obj)
+    n_faces = len(obj.data.polygons) if n_faces is None else n_faces
     out = []
     for j in joints:
         for key in ("moving", "reference"):
             if j[key] not in contours:
                 raise core.ContourError(f"joint {j['name']!r}: its {key} contour {j[key]!r} is gone")
         moving = contours[j["moving"]]["nodes"]
+        face = int(j.get("face", -1))
         out.append(core.Joint(core.Contour(moving), core.Contour(contours[j["reference"]]["nodes"]),
-                              axis_nodes(moving, j["axis_offset"]), j["name"]))
+                              face if 0 <= face < n_faces else None,
+                              axis_vertices=spec_axis(j, moving), limits=tuple(j.get("limits", DEFAULT_LIMITS)),
+                              name=j["name"], tangent=bool(j.get("tangent", 0))))
     return out
+
+
+def axis_positions(moving_nodes, a: int, b: int) -> list:
+    """Node indices ``a``, ``b`` as positions along the moving contour (what is stored)."""
+    where = {int(n): k for k, n in enumerate(moving_nodes)}
+    missing = [x for x in (a, b) if int(x) not in where]
+    if missing:
+        raise core.ParameterError(f"axis vertex {missing[0]} is not on the moving contour ({len(moving_nodes)} nodes)")
+    return [where[int(a)], where[int(b)]]
 
 
 def _contour_name(text: str) -> str:
@@ -211,19 +283,97 @@ def bone_angle(pose_bone) -> float:
     return 2.0 * math.atan2(q.x, q.w)
 
 
-class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
-    """Make a joint from two contours: the Moving one turns by half the angle, the Reference one holds"""
+def bone_hinge(arm, obj, bone: str) -> np.ndarray:
+    """A joint bone's rest X axis in the mesh object's space (the hinge its roll sets)."""
+    x = arm.matrix_world.to_3x3() @ arm.data.bones[bone].matrix_local.to_3x3().col[0]
+    return np.asarray(obj.matrix_world.to_3x3().inverted() @ x, dtype=np.float64)
+
+
+def sync_axes_from_bones(obj, arm, specs: list, points) -> list:
+    """Names of the joints whose hinge was turned to follow their bone's roll (the specs are updated).
+
+    A bone rolled in edit mode no longer has its X axis on its joint's hinge:
+    the axis vertices are picked again on the moving contour along the bone's
+    X axis (:func:`core.joints.axis_vertices_along`).
+    """
+    contours = load_contours(obj)
+    changed = []
+    for j in specs:
+        if j["bone"] not in arm.data.bones or j["moving"] not in contours:
+            continue
+        moving = contours[j["moving"]]["nodes"]
+        a, b = spec_axis(j, moving)
+        x = bone_hinge(arm, obj, j["bone"])
+        u = points[b] - points[a]
+        n = np.linalg.norm(u) * np.linalg.norm(x)
+        if n > 0 and abs(u @ x) / n > math.cos(math.radians(8)):
+            continue  # the hinge still runs along the bone's X axis (within the contour's spacing)
+        try:
+            a, b = axis_vertices_along(points, moving, x)
+        except core.SimplexError:
+            continue
+        j["axis"] = axis_positions(moving, a, b)
+        j.pop("axis_offset", None)
+        changed.append(j["name"])
+    return changed
+
+
+def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
+    """The spec with the operator's face, axis, limits and tangent applied (axis -1: proposed)."""
+    moving = contours[spec["moving"]]["nodes"]
+    spec["face"] = int(op.face)
+    spec["limits"] = [float(op.limit_min), float(op.limit_max)]
+    spec["tangent"] = int(bool(op.tangent))
+    if op.axis_a >= 0 and op.axis_b >= 0:
+        spec["axis"] = axis_positions(moving, op.axis_a, op.axis_b)
+    elif "axis" not in spec and "axis_offset" not in spec or op.axis_a == -2:
+        face = spec["face"] if 0 <= spec["face"] < len(mesh.face_offsets) - 1 else None
+        a, b = propose_axis_vertices(mesh, core.Contour(moving), core.Contour(contours[spec["reference"]]["nodes"]),
+                                     face, offset=float(op.axis_shift))
+        spec["axis"] = axis_positions(moving, a, b)
+    spec.pop("axis_offset", None) if "axis" in spec else None
+    return spec
+
+
+class _JointProps:
+    face: IntProperty(
+        name="Face", default=-1, min=-1,
+        description="A face (polygon index) on the moving side: it says which side turns. -1: the side beyond "
+                    "the moving contour, away from the reference one")
+    axis_a: IntProperty(
+        name="Axis Vertex A", default=-1, min=-2,
+        description="First of the two vertices (on the moving contour) whose line is the hinge. -1 keeps the "
+                    "stored axis or proposes one for a new joint; -2 proposes one again from the limb's geometry")
+    axis_b: IntProperty(name="Axis Vertex B", default=-1, min=-1,
+                        description="Second hinge vertex (on the moving contour); -1 with Axis Vertex A")
+    axis_shift: FloatProperty(
+        name="Hinge Shift", default=0.5, soft_min=-1.0, soft_max=1.0,
+        description="Where a proposed hinge crosses the limb: 0 through its centre, 1 at its surface on the "
+                    "side it bends towards (fingers hinge nearer the palm; keeps the crease from folding)")
+    limit_min: FloatProperty(name="Min Angle", default=DEFAULT_LIMITS[0], subtype="ANGLE", soft_min=-math.pi,
+                             soft_max=math.pi, description="Lowest turn of the joint: poses are clamped to it")
+    limit_max: FloatProperty(name="Max Angle", default=DEFAULT_LIMITS[1], subtype="ANGLE", soft_min=-math.pi,
+                             soft_max=math.pi, description="Highest turn of the joint: poses are clamped to it")
+    tangent: BoolProperty(
+        name="Tangent Ends", default=False,
+        description="Tangent end condition at the moving contour: the rings either side turn with it, "
+                    "a sharp crease (wrinkles) instead of a smooth bend")
+
+
+class OBJECT_OT_simplex_joint_add(_JointProps, bpy.types.Operator):
+    """Make a joint from two contours, a face and two axis vertices: the Moving contour turns by half the angle, the Reference one holds"""
 
     bl_idname = "object.simplex_joint_add"
     bl_label = "Add Joint"
     bl_options = {"REGISTER", "UNDO"}
 
-    name: StringProperty(name="Name", default="joint")
+    name: StringProperty(name="Name", default="joint", description="The joint's name (its bone is named after it)")
     moving: StringProperty(name="Moving Contour", description="The crease (a contour's name or its vertex group)")
     reference: StringProperty(name="Reference Contour", description="Holds still; bounds the relaxed band")
     axis_offset: IntProperty(
-        name="Axis Node", default=0, min=0,
-        description="The hinge runs from this node of the moving contour to the one halfway round",
+        name="Axis Node (old)", default=-1, min=-1,
+        description="Deprecated: the hinge from this node of the moving contour to the one halfway round "
+                    "(-1: use the axis vertices or propose them)",
     )
 
     @classmethod
@@ -240,7 +390,8 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
         layout.prop(self, "name")
         layout.prop_search(self, "moving", obj, "vertex_groups")
         layout.prop_search(self, "reference", obj, "vertex_groups")
-        layout.prop(self, "axis_offset")
+        for key in ("face", "axis_a", "axis_b", "axis_shift", "limit_min", "limit_max", "tangent"):
+            layout.prop(self, key)
 
     def execute(self, context):
         obj = context.active_object
@@ -254,10 +405,12 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
                 if cname not in contours:
                     have = ", ".join(contours) or "none"
                     raise core.ContourError(f"no {key} contour {cname!r} (contours: {have})")
-            spec = {"name": self.name, "moving": moving, "reference": reference,
-                    "axis_offset": self.axis_offset, "bone": ""}
             mesh = bridge.read_simplex_mesh(obj)
-            (joint,) = core_joints(obj, [spec])
+            spec = {"name": self.name, "moving": moving, "reference": reference, "bone": ""}
+            if self.axis_offset >= 0:
+                spec["axis_offset"] = int(self.axis_offset)
+            spec = _props_to_spec(self, spec, mesh, contours)
+            (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1)
             reg = core.joint_regions(mesh, joint)
             # the joint this one sits beyond (the last such): its bone carries this one's
             parent = ""
@@ -276,8 +429,76 @@ class OBJECT_OT_simplex_joint_add(bpy.types.Operator):
             self.report({"WARNING"}, note)
         spec["bone"] = add_bone(context, arm, self.name, head, tail, x_axis, parent=parent)
         save_joints(obj, joints + [spec])
+        _RIGS.clear()
         self.report({"INFO"}, f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
                               f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}")
+        return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_joint_edit(_JointProps, bpy.types.Operator):
+    """Change a joint (contours, face, hinge, limits, tangent ends) without removing it; its bone follows"""
+
+    bl_idname = "object.simplex_joint_edit"
+    bl_label = "Edit Joint"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Joint", description="The joint to change")
+    moving: StringProperty(name="Moving Contour", description="New moving contour (empty: keep)")
+    reference: StringProperty(name="Reference Contour", description="New reference contour (empty: keep)")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context, edit_ok=False)
+
+    def invoke(self, context, event):
+        spec = next((j for j in load_joints(context.active_object) if j["name"] == self.name), None)
+        if spec is not None:  # the dialog starts from the joint as it is
+            self.face = int(spec.get("face", -1))
+            lo, hi = spec.get("limits", DEFAULT_LIMITS)
+            self.limit_min, self.limit_max = lo, hi
+            self.tangent = bool(spec.get("tangent", 0))
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            joints = load_joints(obj, strict=True)
+            k = next((i for i, j in enumerate(joints) if j["name"] == self.name), None)
+            if k is None:
+                have = ", ".join(repr(j["name"]) for j in joints) or "none"
+                raise core.ParameterError(f"no joint {self.name!r} (joints: {have})")
+            spec = dict(joints[k])
+            contours = load_contours(obj)
+            for key in ("moving", "reference"):
+                new = _contour_name(getattr(self, key))
+                if new:
+                    if new not in contours:
+                        raise core.ContourError(f"no {key} contour {new!r} (contours: {', '.join(contours) or 'none'})")
+                    if new != spec[key] and key == "moving" and self.axis_a == -1:
+                        spec.pop("axis", None)
+                        spec.pop("axis_offset", None)  # a new crease: its hinge is proposed anew
+                    spec[key] = new
+            mesh = bridge.read_simplex_mesh(obj)
+            spec = _props_to_spec(self, spec, mesh, contours)
+            (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1)
+            reg = core.joint_regions(mesh, joint)
+            head, tail, x_axis = core.joint_bone(mesh, joint, reg)
+            arm, note = stored_armature(context, obj)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot edit joint {self.name!r} of {obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        if note:
+            self.report({"WARNING"}, note)
+        if arm is not None and spec["bone"] in arm.data.bones:
+            with armature_edit(context, arm) as bones:
+                eb = bones[spec["bone"]]
+                eb.head, eb.tail = Vector(head), Vector(tail)
+                eb.align_roll(Vector(np.cross(x_axis, np.asarray(tail) - np.asarray(head))))
+        joints[k] = spec
+        save_joints(obj, joints)
+        _RIGS.clear()
+        self.report({"INFO"}, f"{obj.name}: joint {self.name!r} changed ({int(reg.moving_side.sum())} nodes turn, "
+                              f"{int(reg.band.sum())} relax)")
         return {"FINISHED"}
 
 
@@ -288,7 +509,7 @@ class OBJECT_OT_simplex_joint_remove(bpy.types.Operator):
     bl_label = "Remove Joint"
     bl_options = {"REGISTER", "UNDO"}
 
-    name: StringProperty(name="Name")
+    name: StringProperty(name="Name", description="The joint to remove")
 
     @classmethod
     def poll(cls, context):
@@ -313,76 +534,361 @@ class OBJECT_OT_simplex_joint_remove(bpy.types.Operator):
             with armature_edit(context, arm) as bones:
                 bones.remove(bones[gone["bone"]])
         save_joints(obj, keep)
+        _RIGS.clear()
         self.report({"INFO"}, f"{obj.name}: joint {self.name!r} removed")
         return {"FINISHED"}
 
 
+# =============================================================================== posing (live and bake)
+_RIGS: dict = {}  # object name -> (key, JointRig, specs); rebuilt when the joints or the mesh change
+_LAST: dict = {}  # object name -> the angles last written live
+_BUSY = [False]
+
+
+def _rig_for(obj, arm, relax: str = "laplacian"):
+    """The object's cached rig, its joint specs and the armature (rebuilt when anything it depends on changed).
+
+    Raises
+    ------
+    core.SimplexError
+        Damaged joints, a lost armature or bone, contours that do not cut the mesh.
+    """
+    specs = load_joints(obj, strict=True)
+    if not specs:
+        raise core.ParameterError("no joints: add one from two contours first")
+    missing = [j["bone"] for j in specs if j["bone"] not in arm.pose.bones]
+    if missing:
+        raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")
+    mesh = bridge.read_simplex_mesh(obj)
+    if sync_axes_from_bones(obj, arm, specs, mesh.points):
+        save_joints(obj, specs)
+    key = (bridge.mesh_signature(obj.data), repr(specs), repr(obj.data.get("simplex_contours")), relax)
+    hit = _RIGS.get(obj.name)
+    if hit is not None and hit[0] == key:
+        return hit[1], hit[2]
+    joints = core_joints(obj, specs, len(mesh.face_offsets) - 1)
+    rig = JointRig(mesh, joints, relax=relax)
+    _RIGS[obj.name] = (key, rig, specs)
+    return rig, specs
+
+
+def bone_angles(arm, specs) -> np.ndarray:
+    return np.array([bone_angle(arm.pose.bones[j["bone"]]) for j in specs])
+
+
+def _live_key(obj):
+    if obj.data.shape_keys is None:
+        obj.shape_key_add(name="Basis", from_mix=False)
+    kb = obj.data.shape_keys.key_blocks.get(LIVE_KEY)
+    if kb is None:
+        kb = obj.shape_key_add(name=LIVE_KEY, from_mix=False)
+        kb.relative_key = obj.data.shape_keys.reference_key
+    kb.value = 1.0
+    return kb
+
+
+def live_update(obj, force: bool = False) -> bool:
+    """Pose ``obj`` from its joint bones into the live shape key; True if the mesh was written.
+
+    Nothing is written when no bone's angle changed since the last write
+    (so the depsgraph update that the write causes stops here).
+
+    Raises
+    ------
+    core.SimplexError
+        See :func:`_rig_for`.
+    """
+    arm, _ = stored_armature(bpy.context, obj)
+    if arm is None:
+        raise core.ParameterError("the joint armature is gone: remove the joints and add them again")
+    rig, specs = _rig_for(obj, arm)
+    angles = rig.clamp(bone_angles(arm, specs))
+    last = _LAST.get(obj.name)
+    if not force and last is not None and last.shape == angles.shape and np.array_equal(last, angles):
+        return False
+    p = rig.pose(angles, clamp=False)
+    kb = _live_key(obj)
+    kb.data.foreach_set("co", p.astype(np.float32).ravel())
+    obj.data.update()
+    _LAST[obj.name] = angles
+    return True
+
+
+def _live_objects(scene):
+    return [o for o in scene.objects if o.type == "MESH" and getattr(o, LIVE_ATTR, False)]
+
+
+@bpy.app.handlers.persistent
+def _on_change(scene, depsgraph=None):
+    if _BUSY[0]:
+        return
+    _BUSY[0] = True
+    try:
+        for obj in _live_objects(scene):
+            try:
+                live_update(obj)
+            except core.SimplexError as exc:  # a broken rig turns live off and says why, once
+                setattr(obj, LIVE_ATTR, False)
+                print(f"simplex joints: live posing of {obj.name!r} stopped: {exc}")
+    finally:
+        _BUSY[0] = False
+
+
+def _live_toggled(self, context):
+    _LAST.pop(self.name, None)
+    if not getattr(self, LIVE_ATTR):
+        keys = self.data.shape_keys
+        if keys is not None and LIVE_KEY in keys.key_blocks:
+            self.shape_key_remove(keys.key_blocks[LIVE_KEY])  # back to the bind pose
+        return
+    try:
+        live_update(self, force=True)
+    except core.SimplexError as exc:
+        print(f"simplex joints: cannot pose {self.name!r} live: {exc}")
+
+
+def register_live():
+    """The Object property and the two handlers of live posing (called by the add-on's register)."""
+    setattr(bpy.types.Object, LIVE_ATTR, BoolProperty(
+        name="Live Joints", default=False, update=_live_toggled,
+        description="Pose the mesh from its joint bones as they move (pose mode, keyframes, playback), "
+                    "into the shape key 'simplex_joint_live'; off: back to the bind pose"))
+    for h in (bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
+        if _on_change not in h:
+            h.append(_on_change)
+
+
+def unregister_live():
+    for h in (bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
+        while _on_change in h:
+            h.remove(_on_change)
+    if hasattr(bpy.types.Object, LIVE_ATTR):
+        delattr(bpy.types.Object, LIVE_ATTR)
+    _RIGS.clear()
+    _LAST.clear()
+
+
+def distinct_pose_keys(pose_ids) -> list:
+    """Per distinct pose, the frame offsets and values (0/1) its key is keyed at.
+
+    ``pose_ids[f]`` is the pose shown at frame offset ``f``; each pose's value
+    is keyed at the ends of every run where it shows and where it stops
+    showing, so LINEAR interpolation holds it through a run and blends
+    between consecutive frames where the pose changes.
+    """
+    ids = np.asarray(pose_ids)
+    out = []
+    for k in range(int(ids.max()) + 1 if len(ids) else 0):
+        v = (ids == k).astype(np.float32)
+        keep = np.ones(len(v), dtype=bool)
+        keep[1:-1] = (v[1:-1] != v[:-2]) | (v[1:-1] != v[2:])
+        f = np.flatnonzero(keep)
+        out.append((f, v[f]))
+    return out
+
+
+def bake_distinct_poses(obj, poses, pose_ids, frame_start: int) -> list:
+    """Shape keys ``simplex_joint.kkkk``, one per distinct pose, keyed where the poses change.
+
+    Returns the new keys' names.
+    """
+    from .bake import _channelbag, remove_baked_keys
+
+    remove_baked_keys(obj, JOINT_PREFIX)
+    if obj.data.shape_keys is None:
+        obj.shape_key_add(name="Basis", from_mix=False)
+    keys = obj.data.shape_keys
+    names = []
+    for k, p in enumerate(poses):
+        kb = obj.shape_key_add(name=f"{JOINT_PREFIX}.{k:04d}", from_mix=False)
+        kb.relative_key = keys.reference_key
+        kb.data.foreach_set("co", np.asarray(p, dtype=np.float32).ravel())
+        kb.value = 0.0
+        names.append(kb.name)
+    bag = _channelbag(keys, create=True)
+    for name, (f, v) in zip(names, distinct_pose_keys(pose_ids)):
+        fc = bag.fcurves.new(f'key_blocks["{name}"].value')
+        fc.keyframe_points.add(len(f))
+        fc.keyframe_points.foreach_set("co", np.stack([f + frame_start, v], axis=1).astype(np.float32).ravel())
+        for kp in fc.keyframe_points:
+            kp.interpolation = "LINEAR"
+        fc.update()
+    return names
+
+
 class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
-    """Pose the mesh from its joint bones frame by frame and bake the poses as shape keys"""
+    """Pose the mesh from its joint bones over the scene's frames and bake one shape key per distinct pose (Esc cancels)"""
 
     bl_idname = "object.simplex_joint_bake"
     bl_label = "Bake Joints"
     bl_options = {"REGISTER", "UNDO"}
 
     relax_steps: IntProperty(name="Relax Steps", default=200, min=0, soft_max=2000,
-                             description="Shape-memory steps of the band around each crease, every frame")
+                             description="Steps of the Paper and Star relaxations of each band, every pose")
+    relax: EnumProperty(
+        name="Relax", default="laplacian",
+        items=[("laplacian", "Laplacian", "The band keeps its rest Laplacian coordinates, turned with it: one "
+                "prefactorised sparse solve a pose (holds to 120 degrees without folds)"),
+               ("none", "Blend", "The band's nodes turn by their harmonic share of the angle, nothing more"),
+               ("paper", "Paper", "The paper's (eps, phi) shape memory, Relax Steps explicit steps"),
+               ("star", "Star", "The star shape memory, Relax Steps explicit steps (slow)")],
+        description="How the band around each crease keeps its shape")
 
     @classmethod
     def poll(cls, context):
         return poll_simplex_object(cls, context, edit_ok=False)
 
-    def execute(self, context):
+    def _start(self, context):
         obj = context.active_object
         scene = context.scene
-        try:
-            specs = load_joints(obj, strict=True)
-            if not specs:
-                raise core.ParameterError("no joints: add one from two contours first")
-            arm, note = stored_armature(context, obj)
-            if arm is None:
-                raise core.ParameterError("the joint armature is gone: remove the joints and add them again")
-            if note:
-                self.report({"WARNING"}, note)
-            missing = [j["bone"] for j in specs if j["bone"] not in arm.pose.bones]
-            if missing:
-                raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")
-            mesh = bridge.read_simplex_mesh(obj)
-            joints = core_joints(obj, specs)
-            regions = [core.joint_regions(mesh, j) for j in joints]
-            rest = core.capture_rest_shape(mesh)
-            params = solver_params(getattr(obj, SOLVER_ATTR))
-            from ..core.limits import check_allocation
+        specs = load_joints(obj, strict=True)
+        if not specs:
+            raise core.ParameterError("no joints: add one from two contours first")
+        arm, note = stored_armature(context, obj)
+        if arm is None:
+            raise core.ParameterError("the joint armature is gone: remove the joints and add them again")
+        if note:
+            self.report({"WARNING"}, note)
+        rig, specs = _rig_for(obj, arm, self.relax)
+        if self.relax in ("paper", "star"):
+            rig.relax_steps = int(self.relax_steps)
+            rig.params = solver_params(getattr(obj, SOLVER_ATTR))
+        from ..core.limits import check_allocation
 
-            n_frames = scene.frame_end - scene.frame_start + 1
-            check_allocation(2.0 * n_frames * mesh.n_nodes * 24, f"baking {n_frames:,} frames of {mesh.n_nodes:,} nodes",
-                             "shorten the scene's frame range")
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot bake the joints of {obj.name!r}: {exc}")
-            return {"CANCELLED"}
-        frames = list(range(scene.frame_start, scene.frame_end + 1))
-        keep_frame = scene.frame_current
-        states, poses = [], {}
-        wm = context.window_manager
-        wm.progress_begin(0, len(frames))
-        try:
-            for i, f in enumerate(frames):
-                scene.frame_set(f)
-                angles = tuple(round(bone_angle(arm.pose.bones[j["bone"]]), 12) for j in specs)
-                if angles not in poses:  # held poses are computed once
-                    poses[angles] = core.pose_joints(mesh, joints, angles, rest=rest, relax_steps=self.relax_steps,
-                                                     params=params, regions=regions)
-                states.append(poses[angles])
-                wm.progress_update(i)
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot bake the joints of {obj.name!r}: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-            scene.frame_set(keep_frame)
-        names = bake_shape_keys(obj, np.stack(states), frame_start=frames[0], frame_step=1, prefix=JOINT_PREFIX)
-        self.report({"INFO"}, f"{obj.name}: {len(specs)} joint(s) baked to {len(names)} shape keys, "
-                              f"frames {frames[0]}-{frames[-1]} ({len(poses)} distinct poses)")
+        n_frames = scene.frame_end - scene.frame_start + 1
+        check_allocation(2.0 * n_frames * rig.mesh.n_nodes * 24, f"baking {n_frames:,} frames of "
+                         f"{rig.mesh.n_nodes:,} nodes", "shorten the scene's frame range")
+        self._obj, self._arm, self._rig, self._specs = obj, arm, rig, specs
+        self._frames = list(range(scene.frame_start, scene.frame_end + 1))
+        self._keep_frame = scene.frame_current
+        self._i, self._poses, self._index, self._ids = 0, [], {}, []
+
+    def _tick(self, context) -> bool:
+        """One frame; True when all are done."""
+        scene = context.scene
+        f = self._frames[self._i]
+        scene.frame_set(f)
+        angles = tuple(np.round(self._rig.clamp(bone_angles(self._arm, self._specs)), 12).tolist())
+        if angles not in self._index:  # held poses are computed once
+            self._index[angles] = len(self._poses)
+            self._poses.append(self._rig.pose(angles, clamp=False))
+        self._ids.append(self._index[angles])
+        self._i += 1
+        context.window_manager.progress_update(self._i)
+        return self._i >= len(self._frames)
+
+    def _finish(self, context):
+        context.window_manager.progress_end()
+        context.scene.frame_set(self._keep_frame)
+        obj = self._obj
+        keys = obj.data.shape_keys
+        live = keys.key_blocks.get(LIVE_KEY) if keys is not None else None
+        if live is not None:
+            setattr(obj, LIVE_ATTR, False)  # the bake plays the poses; live posing would add them twice
+        names = bake_distinct_poses(obj, self._poses, self._ids, self._frames[0])
+        self.report({"INFO"}, f"{obj.name}: {len(self._specs)} joint(s) baked to {len(names)} shape keys "
+                              f"(one per distinct pose), frames {self._frames[0]}-{self._frames[-1]}")
         return {"FINISHED"}
 
+    def execute(self, context):
+        try:
+            self._start(context)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot bake the joints of {context.active_object.name!r}: {exc}")
+            return {"CANCELLED"}
+        context.window_manager.progress_begin(0, len(self._frames))
+        try:
+            while not self._tick(context):
+                pass
+        except core.SimplexError as exc:
+            context.window_manager.progress_end()
+            context.scene.frame_set(self._keep_frame)
+            self.report({"ERROR"}, f"Cannot bake the joints of {self._obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        return self._finish(context)
 
-classes = (OBJECT_OT_simplex_joint_add, OBJECT_OT_simplex_joint_remove, OBJECT_OT_simplex_joint_bake)
+    def invoke(self, context, event):
+        if bpy.app.background:
+            return self.execute(context)
+        try:
+            self._start(context)
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot bake the joints of {context.active_object.name!r}: {exc}")
+            return {"CANCELLED"}
+        wm = context.window_manager
+        wm.progress_begin(0, len(self._frames))
+        self._timer = wm.event_timer_add(0.001, window=context.window)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self._stop(context)
+            context.window_manager.progress_end()
+            context.scene.frame_set(self._keep_frame)
+            self.report({"WARNING"}, f"joint bake cancelled at frame {self._frames[self._i - 1] if self._i else '-'}: "
+                                     "nothing was baked, the earlier bake (if any) is kept")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        try:
+            done = self._tick(context)
+        except core.SimplexError as exc:
+            self._stop(context)
+            context.window_manager.progress_end()
+            context.scene.frame_set(self._keep_frame)
+            self.report({"ERROR"}, f"Cannot bake the joints of {self._obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        if done:
+            self._stop(context)
+            return self._finish(context)
+        return {"RUNNING_MODAL"}
+
+    def _stop(self, context):
+        timer = getattr(self, "_timer", None)
+        if timer is not None:
+            context.window_manager.event_timer_remove(timer)
+            self._timer = None
+
+
+def draw_joints(layout, context) -> None:
+    """The Joints panel's body: each joint with its paper articulation angle, limits, edit and remove; add, live, bake.
+
+    For the Simplex tab's Joints sub-panel (any panel may call it).
+    """
+    obj = context.active_object
+    if obj is None or obj.type != "MESH":
+        layout.label(text="No active mesh", icon="INFO")
+        return
+    problem = joint_problem(obj)
+    if problem:
+        layout.label(text=problem, icon="ERROR")
+    hit = _RIGS.get(obj.name)
+    points = None
+    if hit is not None and obj.data.shape_keys is not None and LIVE_KEY in obj.data.shape_keys.key_blocks:
+        points = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
+        obj.data.shape_keys.key_blocks[LIVE_KEY].data.foreach_get("co", points)
+        points = points.reshape(-1, 3).astype(np.float64)
+    for k, j in enumerate(load_joints(obj)):
+        row = layout.row(align=True)
+        text = f"{j['name']}: {j['moving']} / {j['reference']}"
+        if hit is not None and k < len(hit[1].joints):  # the cached rig: no recomputation on redraw
+            angle = hit[1].articulation_angles(points)[k] if points is not None else None
+            lo, hi = j.get("limits", DEFAULT_LIMITS)
+            if angle is not None:
+                text += f"  {math.degrees(angle):.0f}°"
+            text += f"  [{math.degrees(lo):.0f}°, {math.degrees(hi):.0f}°]"
+        row.label(text=text, icon="CON_KINEMATIC")
+        op = row.operator(OBJECT_OT_simplex_joint_edit.bl_idname, text="", icon="GREASEPENCIL")
+        op.name = j["name"]
+        row.operator(OBJECT_OT_simplex_joint_remove.bl_idname, text="", icon="X").name = j["name"]
+    row = layout.row(align=True)
+    row.operator_context = "INVOKE_DEFAULT"
+    row.operator(OBJECT_OT_simplex_joint_add.bl_idname, icon="ADD")
+    row.operator(OBJECT_OT_simplex_joint_bake.bl_idname, icon="SHAPEKEY_DATA")
+    if hasattr(obj, LIVE_ATTR):
+        layout.prop(obj, LIVE_ATTR, icon="PLAY")
+
+
+classes = (OBJECT_OT_simplex_joint_add, OBJECT_OT_simplex_joint_edit, OBJECT_OT_simplex_joint_remove,
+           OBJECT_OT_simplex_joint_bake)
