@@ -832,11 +832,21 @@ class OBJECT_OT_simplex_cut(_TopologyOperator, bpy.types.Operator):
     contour: StringProperty(name="Contour", default="", description="Name of the contour to cut along")
     open_ends: BoolProperty(name="Open", default=False, description="Make the two new faces ends (holes)")
 
+    def invoke(self, context, event):  # a cut acts at once otherwise: confirm it, with its options
+        return context.window_manager.invoke_props_dialog(self)
+
     def edit(self, context, obj, state, ed):
         contours = load_contours(obj)
         if self.contour not in contours:
             have = ", ".join(repr(k) for k in contours) or "none"
             raise core.ContourError(f"no contour named {self.contour!r} (contours: {have})")
+        from .joint_ops import load_joints  # (joint_ops imports this module's neighbours)
+
+        users = [j["name"] for j in load_joints(obj) if self.contour in (j["moving"], j["reference"])]
+        if users:
+            raise core.TopologyError(f"the cut would consume contour {self.contour!r}, which joint "
+                                     f"{users[0]!r} uses{f' (and {len(users) - 1} more)' if len(users) > 1 else ''}; "
+                                     "remove or edit the joint first")
         nodes = state.node_ids[contours[self.contour]["nodes"]]
         self._rec = ed.cut_contour(nodes.tolist(), ends=(self.open_ends, self.open_ends))
         return f"T4 cut along {self.contour!r}"
@@ -875,7 +885,8 @@ class OBJECT_OT_simplex_adapt(_TopologyOperator, bpy.types.Operator):
         name="Coarsen Below", default=0.0, min=0.0, soft_max=1.0, precision=3,
         description="Coarsen faces whose nodes are all below this (0: no coarsening)",
     )
-    passes: IntProperty(name="Passes", default=1, min=1, max=10)
+    passes: IntProperty(name="Passes", default=1, min=1, max=10,
+                        description="Refine/coarsen rounds, each on the mesh the last one left")
     max_operations: IntProperty(name="Max Operations", default=0, min=0, description="0: no limit")
 
     def edit(self, context, obj, state, ed):
@@ -1197,8 +1208,18 @@ class OBJECT_OT_simplex_log_clear(bpy.types.Operator):
     def poll(cls, context):
         return poll_simplex_object(cls, context, edit_ok=False)
 
+    def invoke(self, context, event):
+        return context.window_manager.invoke_confirm(self, event)
+
     def execute(self, context):
-        mesh = context.active_object.data
+        obj = context.active_object
+        mesh = obj.data
+        n_steps = None if log_problem(obj) else len(log_groups(obj))  # a damaged log is cleared all the same
+        had = [nm for nm in (ATTR_NODE_ID, ATTR_FACE_ID) if mesh.attributes.get(nm) is not None]
+        had += [p for p in (PROP_LOG, PROP_FUSE) if p in mesh]
+        if not had:
+            self.report({"INFO"}, f"{obj.name}: no topology log to clear")
+            return {"CANCELLED"}
         for nm in (ATTR_NODE_ID, ATTR_FACE_ID):
             attr = mesh.attributes.get(nm)
             if attr is not None:
@@ -1206,6 +1227,9 @@ class OBJECT_OT_simplex_log_clear(bpy.types.Operator):
         for prop in (PROP_LOG, PROP_FUSE):  # the objects held for undoing a fuse are let go too
             if prop in mesh:
                 del mesh[prop]
+        steps = "a damaged log" if n_steps is None else f"{n_steps} step{'s' if n_steps != 1 else ''}"
+        self.report({"INFO"}, f"{obj.name}: topology log cleared ({steps}; node and face ids removed, the mesh "
+                              "is unchanged)")
         return {"FINISHED"}
 
 

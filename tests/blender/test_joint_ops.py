@@ -117,3 +117,168 @@ def test_a_joint_beyond_another_follows_its_bone(finger):
     assert bpy.ops.object.simplex_joint_add(name="middle", moving="middle", reference="below_middle") == {"FINISHED"}
     bones = obj[PROP_ARMATURE].data.bones
     assert bones["middle"].parent == bones["knuckle"] and bones["knuckle"].parent is None
+
+
+# ------------------------------------------------------------------ the paper's joint, live, bake, edit
+from mathutils import Vector  # noqa: E402
+
+from simplex_addon.operators import joint_ops  # noqa: E402
+from simplex_addon.operators.joint_ops import LIVE_ATTR, LIVE_KEY, save_joints  # noqa: E402
+
+
+def _rig(obj):
+    arm = obj[PROP_ARMATURE]
+    return joint_ops._rig_for(obj, arm)
+
+
+def test_live_posing_follows_the_bone_and_playback_without_a_bake(finger):
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    arm = obj[PROP_ARMATURE]
+    setattr(obj, LIVE_ATTR, True)
+    assert LIVE_KEY in obj.data.shape_keys.key_blocks
+    np.testing.assert_allclose(evaluated_points(obj), mesh.points, atol=1e-6)  # straight: the bind pose
+    pb = arm.pose.bones["knuckle"]
+    for frame, angle in ((1, 0.0), (11, math.radians(80))):
+        pb.rotation_euler = (angle, 0.0, 0.0)
+        pb.keyframe_insert("rotation_euler", frame=frame)
+    scene = bpy.context.scene
+    scene.frame_set(11)  # the frame-change handler poses the mesh: no bake
+    rig, _ = _rig(obj)
+    want = rig.pose([math.radians(80)])
+    np.testing.assert_allclose(evaluated_points(obj), want, atol=1e-5)
+    scene.frame_set(6)
+    got = joint_ops.bone_angle(pb)
+    np.testing.assert_allclose(evaluated_points(obj), rig.pose([got]), atol=1e-5)
+    assert 0.1 < got < math.radians(80)
+    # posing by hand (no keyframe change): the depsgraph handler writes the new pose
+    pb.rotation_euler = (math.radians(30), 0.0, 0.0)
+    bpy.context.view_layer.update()
+    np.testing.assert_allclose(evaluated_points(obj), rig.pose([math.radians(30)]), atol=1e-5)
+    np.testing.assert_array_equal(bridge.read_mesh_arrays(obj).points, mesh.points.astype(np.float32))  # bind kept
+    setattr(obj, LIVE_ATTR, False)  # off: the live key goes, the bind pose shows
+    assert obj.data.shape_keys is None or LIVE_KEY not in obj.data.shape_keys.key_blocks
+    np.testing.assert_allclose(evaluated_points(obj), mesh.points, atol=1e-6)
+
+
+def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm",
+                                            limit_min=-0.2, limit_max=0.6) == {"FINISHED"}
+    arm = obj[PROP_ARMATURE]
+    setattr(obj, LIVE_ATTR, True)
+    arm.pose.bones["knuckle"].rotation_euler = (1.5, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    rig, _ = _rig(obj)
+    np.testing.assert_allclose(evaluated_points(obj), rig.pose([0.6], clamp=False), atol=1e-5)
+    bone_before = np.array(arm.data.bones["knuckle"].head_local)
+    assert bpy.ops.object.simplex_joint_edit(name="knuckle", moving="middle", reference="below_middle",
+                                             limit_min=-1.0, limit_max=1.0, tangent=True) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert spec["moving"] == "middle" and spec["limits"] == [-1.0, 1.0] and spec["tangent"] == 1
+    assert spec["bone"] == "knuckle" and np.linalg.norm(np.array(arm.data.bones["knuckle"].head_local)
+                                                        - bone_before) > 0.5  # the bone moved to the new crease
+    with pytest.raises(RuntimeError, match="no joint 'nope'"):
+        bpy.ops.object.simplex_joint_edit(name="nope")
+    with pytest.raises(RuntimeError, match="not on the moving contour"):
+        bpy.ops.object.simplex_joint_edit(name="knuckle", axis_a=0, axis_b=1)
+    assert load_joints(obj) == [spec]  # a refused edit changes nothing
+
+
+def test_rolling_the_bone_turns_the_hinge(finger):
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    arm = obj[PROP_ARMATURE]
+    (joint,) = core_joints(obj, load_joints(obj))
+    a, b = joint.axis_vertices
+    before = mesh.points[b] - mesh.points[a]
+    with joint_ops.armature_edit(bpy.context, arm) as bones:
+        bones["knuckle"].roll += math.radians(90)
+    x = joint_ops.bone_hinge(arm, obj, "knuckle")
+    assert abs(x @ before) / np.linalg.norm(before) < 0.2  # the bone's X axis now runs across the old hinge
+    setattr(obj, LIVE_ATTR, True)  # the live rig picks the hinge again along the rolled bone
+    (joint,) = core_joints(obj, load_joints(obj))
+    a, b = joint.axis_vertices
+    after = mesh.points[b] - mesh.points[a]
+    assert abs(after @ x) / np.linalg.norm(after) > math.cos(math.radians(10))
+
+
+def test_bake_keys_one_shape_key_per_distinct_pose(finger):
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    pb = obj[PROP_ARMATURE].pose.bones["knuckle"]
+    for frame, angle in ((1, 0.0), (10, 0.0), (11, 1.0), (30, 1.0)):  # held, a jump, held
+        pb.rotation_euler = (angle, 0.0, 0.0)
+        pb.keyframe_insert("rotation_euler", frame=frame)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 30
+    assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
+    assert len(baked_key_names(obj, JOINT_PREFIX)) == 2  # two distinct poses over 30 frames
+    rig, _ = _rig(obj)
+    for f, angle in ((1, 0.0), (7, 0.0), (11, 1.0), (25, 1.0)):
+        scene.frame_set(f)
+        np.testing.assert_allclose(evaluated_points(obj), rig.pose([angle]), atol=1e-5)
+    assert joint_ops.distinct_pose_keys([0, 0, 1, 1, 1, 0])[1][0].tolist() == [0, 1, 2, 4, 5]
+
+
+def test_bake_modal_takes_esc_and_keeps_the_earlier_bake(finger):
+    obj, _ = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 3
+    assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
+    before = baked_key_names(obj, JOINT_PREFIX)
+
+    class Event:
+        def __init__(self, kind):
+            self.type = kind
+
+    op = joint_ops.OBJECT_OT_simplex_joint_bake
+
+    class Stand:  # the operator's methods on a plain object (a bpy operator cannot be made by hand)
+        _start, _tick, _finish, _stop, modal = op._start, op._tick, op._finish, op._stop, op.modal
+        relax, relax_steps = "laplacian", 0
+
+        def report(self, kind, msg):
+            pass
+
+    self = Stand()
+    self._start(bpy.context)
+    assert self.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    assert self.modal(bpy.context, Event("ESC")) == {"CANCELLED"}
+    assert baked_key_names(obj, JOINT_PREFIX) == before and scene.frame_current == 1
+
+
+def test_old_joint_entries_still_load_and_pose(finger):
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    old = {k: spec[k] for k in ("name", "moving", "reference", "bone")}
+    old["axis_offset"] = 3
+    obj.data["simplex_joints"] = [old]  # as an earlier version stored it, its bone on that hinge
+    (joint,) = core_joints(obj, load_joints(obj))
+    contour = load_contours_nodes(obj, "knuckle")
+    assert joint.axis_vertices == (int(contour[3]), int(contour[(3 + len(contour) // 2) % len(contour)]))
+    head, tail, x_axis = core.joint_bone(mesh, joint)
+    with joint_ops.armature_edit(bpy.context, obj[PROP_ARMATURE]) as bones:
+        bones["knuckle"].align_roll(Vector(np.cross(x_axis, tail - head)))
+    scene = bpy.context.scene
+    scene.frame_start = scene.frame_end = 1
+    obj[PROP_ARMATURE].pose.bones["knuckle"].rotation_euler = (0.4, 0.0, 0.0)
+    assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
+    save_joints(obj, load_joints(obj))
+    assert load_joints(obj)[0]["axis_offset"] == 3  # saved back unchanged
+
+
+def load_contours_nodes(obj, name):
+    from simplex_addon.operators.contour_ops import load_contours
+
+    return load_contours(obj)[name]["nodes"]
+
+
+def test_a_cut_that_would_consume_a_joints_contour_refuses_naming_it(finger):
+    obj, _ = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    with pytest.raises(RuntimeError, match="joint 'knuckle' uses"):
+        bpy.ops.object.simplex_cut(contour="palm")
+    assert [j["name"] for j in load_joints(obj)] == ["knuckle"]
