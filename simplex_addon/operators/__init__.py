@@ -28,11 +28,12 @@ classes = (
     mesh_ops.VIEW3D_MT_simplex,
     panel.VIEW3D_PT_simplex,
     solve_settings.SIMPLEX_PG_solver,
+    solve_settings.OBJECT_OT_simplex_preset,
     *solve_ops.classes,
     *bake.classes,
     *morph_ops.classes,
     *joint_ops.classes,
-    solve_panel.VIEW3D_PT_simplex_solve,  # after its parent VIEW3D_PT_simplex
+    *solve_panel.classes,  # after their parent VIEW3D_PT_simplex
     *contour_ops.classes,
     *topology_ops.classes,
     topology_panel.VIEW3D_PT_simplex_topology,  # after its parent VIEW3D_PT_simplex

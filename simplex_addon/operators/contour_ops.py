@@ -294,7 +294,8 @@ class OBJECT_OT_simplex_contour_add(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     name: StringProperty(name="Name", default="contour", description="Name of the contour (made unique)")
-    source: EnumProperty(name="From", items=SOURCE_ITEMS, default="LOOP")
+    source: EnumProperty(name="From", items=SOURCE_ITEMS, default="LOOP",
+                         description="What the contour is made from: a selected edge loop, nodes or a face")
     nodes: StringProperty(
         name="Nodes", default="",
         description="Node ids instead of the selection, e.g. '3, 17, 40' (the loop in order, or the picks in order)",
@@ -366,7 +367,7 @@ class OBJECT_OT_simplex_contour_remove(bpy.types.Operator):
     bl_label = "Remove Contour"
     bl_options = {"REGISTER", "UNDO"}
 
-    name: StringProperty(name="Contour", default="")
+    name: StringProperty(name="Contour", default="", description="Name of the stored contour")
 
     @classmethod
     def poll(cls, context):
@@ -406,8 +407,9 @@ class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
     bl_label = "Set Contour Constraint"
     bl_options = {"REGISTER", "UNDO"}
 
-    name: StringProperty(name="Contour", default="")
-    constraint: EnumProperty(name="Constraint", items=CONSTRAINT_ITEMS, default="curvature")
+    name: StringProperty(name="Contour", default="", description="Name of the stored contour")
+    constraint: EnumProperty(name="Constraint", items=CONSTRAINT_ITEMS, default="curvature",
+                             description="What the surface holds along the contour in a solve")
     angle: FloatProperty(
         name="Angle", default=0.0, min=-math.pi / 2, max=math.pi / 2, subtype="ANGLE",
         description="Curvature: the simplex angle of the surface next to the contour; tangent: the signed "
@@ -426,6 +428,9 @@ class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         return poll_simplex_object(cls, context, edit_ok=False)
+
+    def invoke(self, context, event):  # acts at once otherwise: choose the constraint first
+        return context.window_manager.invoke_props_dialog(self)
 
     def execute(self, context):
         obj = context.active_object
@@ -468,10 +473,12 @@ class OBJECT_OT_simplex_contour_move(bpy.types.Operator):
     bl_label = "Move Contour"
     bl_options = {"REGISTER", "UNDO"}
 
-    name: StringProperty(name="Contour", default="")
-    translation: FloatVectorProperty(name="Translate", size=3, default=(0.0, 0.0, 0.0), subtype="TRANSLATION")
-    axis: FloatVectorProperty(name="Axis", size=3, default=(0.0, 0.0, 1.0), subtype="DIRECTION")
-    angle: FloatProperty(name="Angle", default=0.0, subtype="ANGLE")
+    name: StringProperty(name="Contour", default="", description="Name of the stored contour")
+    translation: FloatVectorProperty(name="Translate", size=3, default=(0.0, 0.0, 0.0), subtype="TRANSLATION",
+                                     description="How far the contour moves (object space)")
+    axis: FloatVectorProperty(name="Axis", size=3, default=(0.0, 0.0, 1.0), subtype="DIRECTION",
+                              description="The axis the contour turns about, through its centre")
+    angle: FloatProperty(name="Angle", default=0.0, subtype="ANGLE", description="How far the contour turns")
     follow_steps: IntProperty(
         name="Follow Steps", default=0, min=0, soft_max=2000,
         description="Then solve this many steps with the moved contour held (0: leave it to a later Solve)",
@@ -481,8 +488,14 @@ class OBJECT_OT_simplex_contour_move(bpy.types.Operator):
     def poll(cls, context):
         return poll_simplex_object(cls, context, edit_ok=False)
 
+    def invoke(self, context, event):  # acts at once otherwise: ask for the move first
+        return context.window_manager.invoke_props_dialog(self)
+
     def execute(self, context):
         obj = context.active_object
+        if not any(self.translation) and not self.angle and not self.follow_steps:
+            self.report({"INFO"}, f"{obj.name}: contour {self.name!r} not moved (Translate and Angle are zero)")
+            return {"CANCELLED"}
         try:
             contours = load_contours(obj)
             spec = _need_contour(contours, self.name)

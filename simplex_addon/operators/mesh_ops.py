@@ -254,7 +254,7 @@ class OBJECT_OT_simplex_to_triangles(bpy.types.Operator):
     bl_label = "Simplex Mesh to Triangles"
     bl_options = {"REGISTER", "UNDO"}
 
-    method: EnumProperty(name="Method", items=METHOD_ITEMS, default="DUAL")
+    method: EnumProperty(name="Method", items=METHOD_ITEMS, default="DUAL", description="How the triangles are made")
     fan_centers: EnumProperty(
         name="Centers", items=CENTER_ITEMS, default="sphere", description="Centre of each face's fan"
     )

@@ -92,7 +92,10 @@ SETTINGS_ATTR = "simplex_settings"  # bpy.types.Scene.<this>
 
 
 def register_settings():
-    bpy.types.Scene.simplex_settings = bpy.props.PointerProperty(type=SIMPLEX_PG_settings)
+    bpy.types.Scene.simplex_settings = bpy.props.PointerProperty(
+        type=SIMPLEX_PG_settings, name="Simplex Settings", description="Options the Simplex panel passes to Convert "
+        "and To Triangles"
+    )
 
 
 def unregister_settings():

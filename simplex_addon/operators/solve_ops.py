@@ -638,7 +638,7 @@ class OBJECT_OT_simplex_init_sphere(bpy.types.Operator):
     subdivisions: IntProperty(
         name="Subdivisions", default=3, min=0, max=7, description="Icosphere subdivisions of the dual (20 * 4^s nodes)"
     )
-    shape: EnumProperty(name="Shape", items=INIT_SHAPE_ITEMS, default="pca")
+    shape: EnumProperty(name="Shape", items=INIT_SHAPE_ITEMS, default="pca", description="The starting shape")
     scale: FloatProperty(name="Scale", default=1.1, min=0.01, soft_max=3.0, description="Enlargement of the shape")
 
     @classmethod
@@ -721,7 +721,8 @@ class OBJECT_OT_simplex_show_curvature(bpy.types.Operator):
     bl_label = "Show Curvature / Constraints"
     bl_options = {"REGISTER", "UNDO"}
 
-    mode: EnumProperty(name="Colour By", items=COLOR_MODE_ITEMS, default="CURVATURE")
+    mode: EnumProperty(name="Colour By", items=COLOR_MODE_ITEMS, default="CURVATURE",
+                       description="What the node colours show")
 
     @classmethod
     def poll(cls, context):

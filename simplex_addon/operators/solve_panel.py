@@ -1,10 +1,27 @@
-"""The "Deform" sub-panel of the Simplex sidebar tab: solver, constraints, fit, bake."""
+"""The deforming sub-panels of the Simplex sidebar tab, one a task: Solve, Shape, Constraints, Fit, Morph,
+Joints, Bake.
+
+Labels are an artist's words; each setting's tooltip keeps the paper's term
+(alpha, beta, gamma, phi*, epsilon*, rigidity). Only what applies is drawn:
+the sub-panels after Solve show for simplex meshes only, Smooth's settings
+only with the Smooth shape target, the Angle Group's range only with an Angle
+Group (or the Angle Group target), the drag settings only with a Drag Group.
+"""
 
 from __future__ import annotations
 
 import bpy
 
-from . import bridge
+from . import bridge, joint_ops
+from .bake import OBJECT_OT_simplex_bake_apply, OBJECT_OT_simplex_bake_clear, bake_segments
+from .joint_ops import (
+    OBJECT_OT_simplex_joint_add,
+    OBJECT_OT_simplex_joint_bake,
+    OBJECT_OT_simplex_joint_remove,
+    load_joints,
+)
+from .mesh_ops import OBJECT_OT_simplex_refresh, looks_like_simplex
+from .morph_ops import OBJECT_OT_simplex_morph
 from .panel import SimplexSubPanel
 from .solve_ops import (
     OBJECT_OT_simplex_bake,
@@ -14,99 +31,200 @@ from .solve_ops import (
     OBJECT_OT_simplex_show_curvature,
     OBJECT_OT_simplex_solve,
 )
-from .joint_ops import (
-    OBJECT_OT_simplex_joint_add,
-    OBJECT_OT_simplex_joint_bake,
-    OBJECT_OT_simplex_joint_remove,
-    load_joints,
-)
-from .morph_ops import OBJECT_OT_simplex_morph
-from .solve_settings import SOLVER_ATTR
+from .solve_settings import SOLVER_ATTR, OBJECT_OT_simplex_preset
 
 
-def _settings_box(layout, title, icon, settings, names):
-    """A titled box with the settings ``names`` in split layout; returns the box for its buttons."""
-    box = layout.box()
-    box.label(text=title, icon=icon)
-    col = box.column()
+def _column(layout):
+    col = layout.column()
     col.use_property_split = True
     col.use_property_decorate = False
-    for name in names:
-        col.prop(settings, name)
-    return box
+    return col
+
+
+class _SimplexOnly(SimplexSubPanel):
+    """A sub-panel drawn for simplex meshes only (the Solve panel says what to do with other meshes)."""
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == "MESH" and bridge.is_simplex(obj)
 
 
 class VIEW3D_PT_simplex_solve(SimplexSubPanel, bpy.types.Panel):
-    """Deform the active simplex mesh: solver parameters, constraints, fitting, baking."""
+    """Run the active simplex mesh's model: presets, how long and how fast, Solve."""
 
-    bl_label = "Deform"
+    bl_label = "Solve"
 
     def draw(self, context):
         layout = self.layout
         obj = context.active_object
         s = getattr(obj, SOLVER_ATTR)
         if not bridge.is_simplex(obj):
-            layout.label(text="Not a simplex mesh: convert it first", icon="INFO")
-        col = layout.column()
-        col.use_property_split = True
-        col.use_property_decorate = False
-        col.prop(s, "alpha_tangent")
-        col.prop(s, "alpha_normal")
-        col.prop(s, "gamma")
-        col.prop(s, "max_step")
-        col.prop(s, "phi_target")
-        sub = col.column()
-        sub.enabled = s.phi_target == "continuity"
-        sub.prop(s, "continuity")
-        sub.prop(s, "rigidity")
-        col.prop(s, "eps_target")
+            if looks_like_simplex(obj):
+                layout.label(text="A simplex mesh from a file? Refresh it", icon="QUESTION")
+                layout.operator(OBJECT_OT_simplex_refresh.bl_idname, icon="FILE_REFRESH", text="Refresh")
+            else:
+                layout.label(text="Not a simplex mesh: convert it first", icon="INFO")
+            return
+        layout.operator_menu_enum(OBJECT_OT_simplex_preset.bl_idname, "preset", text="Presets", icon="PRESET")
+        col = _column(layout)
         col.prop(s, "steps")
         col.prop(s, "steps_per_tick")
+        col.prop(s, "gamma")
+        col.prop(s, "max_step")
+        layout.operator(OBJECT_OT_simplex_solve.bl_idname, icon="PLAY", text="Solve")
+        row = layout.row(align=True)
+        row.operator(OBJECT_OT_simplex_show_curvature.bl_idname, text="Show Curvature").mode = "CURVATURE"
+        row.operator(OBJECT_OT_simplex_show_curvature.bl_idname, text="Show Constraints").mode = "CONSTRAINT"
 
-        box = layout.box()
-        box.label(text="Constraints", icon="CON_PIVOT")
-        col = box.column()
-        col.use_property_split = True
-        col.use_property_decorate = False
+
+class VIEW3D_PT_simplex_shape(_SimplexOnly, bpy.types.Panel):
+    """The surface's own forces: the shape it is pulled toward, and the spacing of its nodes."""
+
+    bl_label = "Shape"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        s = getattr(obj, SOLVER_ATTR)
+        col = _column(layout)
+        col.prop(s, "phi_target")
+        col.prop(s, "alpha_normal")
+        if s.phi_target == "continuity":
+            col.prop(s, "continuity")
+            col.prop(s, "rigidity")
+        col.separator()
+        col.prop(s, "eps_target")
+        col.prop(s, "alpha_tangent")
+        if "rest" in (s.phi_target, s.eps_target):
+            row = layout.row(align=True)
+            row.operator(OBJECT_OT_simplex_capture_rest.bl_idname, icon="PINNED")
+            has_rest = obj.data.attributes.get(bridge.ATTR_REST_PHI) is not None
+            row.label(text="stored" if has_rest else "none yet", icon="CHECKMARK" if has_rest else "ERROR")
+
+
+class VIEW3D_PT_simplex_constraints(_SimplexOnly, bpy.types.Panel):
+    """Nodes that are pinned, given an angle, or dragged by another object."""
+
+    bl_label = "Constraints"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        s = getattr(obj, SOLVER_ATTR)
+        col = _column(layout)
         col.prop_search(s, "nail_group", obj, "vertex_groups")
         col.prop_search(s, "angle_group", obj, "vertex_groups")
-        sub = col.column(align=True)
-        sub.prop(s, "angle_min")
-        sub.prop(s, "angle_max")
+        if s.angle_group or s.phi_target == "user":
+            sub = col.column(align=True)
+            sub.prop(s, "angle_min")
+            sub.prop(s, "angle_max")
         col.prop_search(s, "drag_group", obj, "vertex_groups")
-        col.prop(s, "drag_target")
-        col.prop(s, "drag_steps")
-        row = box.row(align=True)
-        row.operator(OBJECT_OT_simplex_capture_rest.bl_idname, icon="PINNED")
-        has_rest = obj.data.attributes.get(bridge.ATTR_REST_PHI) is not None
-        row.label(text="stored" if has_rest else "none", icon="CHECKMARK" if has_rest else "BLANK1")
+        if s.drag_group:
+            col.prop(s, "drag_target")
+            col.prop(s, "drag_steps")
 
-        layout.operator(OBJECT_OT_simplex_solve.bl_idname, icon="PLAY", text="Solve")
 
-        box = _settings_box(layout, "Fit", "SNAP_FACE", s, ("fit_target", "beta", "data_range", "attraction"))
-        row = box.row(align=True)
-        row.operator(OBJECT_OT_simplex_init_sphere.bl_idname, icon="MESH_UVSPHERE", text="Sphere Around")
+class VIEW3D_PT_simplex_fit(SimplexSubPanel, bpy.types.Panel):
+    """Fit a simplex mesh to a mesh or a point cloud (a sphere around it to start from)."""
+
+    bl_label = "Fit"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        if not bridge.is_simplex(obj):  # any mesh can be the data: start a sphere around it
+            layout.label(text="Fit a new sphere to this mesh:")
+            layout.operator(OBJECT_OT_simplex_init_sphere.bl_idname, icon="MESH_UVSPHERE", text="Sphere Around")
+            return
+        s = getattr(obj, SOLVER_ATTR)
+        col = _column(layout)
+        col.prop(s, "fit_target")
+        col.prop(s, "beta")
+        col.prop(s, "data_range")
+        col.prop(s, "attraction")
+        row = layout.row(align=True)
+        row.enabled = s.fit_target is not None
         row.operator(OBJECT_OT_simplex_fit.bl_idname, icon="PLAY", text="Fit")
+        row.operator(OBJECT_OT_simplex_bake.bl_idname, icon="SHAPEKEY_DATA", text="Bake Fit").use_fit = True
 
-        box = _settings_box(layout, "Morph", "MOD_SIMPLEDEFORM", s,
-                            ("morph_target", "morph_hold", "morph_steps", "morph_every"))
-        box.operator(OBJECT_OT_simplex_morph.bl_idname, icon="SHAPEKEY_DATA")
 
-        box = layout.box()
-        box.label(text="Joints", icon="BONE_DATA")
-        for j in load_joints(obj):
-            row = box.row(align=True)
-            row.label(text=f"{j['name']}: {j['moving']} / {j['reference']}", icon="CON_KINEMATIC")
-            row.operator(OBJECT_OT_simplex_joint_remove.bl_idname, text="", icon="X").name = j["name"]
-        row = box.row(align=True)
-        row.operator_context = "INVOKE_DEFAULT"
-        row.operator(OBJECT_OT_simplex_joint_add.bl_idname, icon="ADD")
-        row.operator(OBJECT_OT_simplex_joint_bake.bl_idname, icon="SHAPEKEY_DATA")
+class VIEW3D_PT_simplex_morph(_SimplexOnly, bpy.types.Panel):
+    """Take on the shape of another simplex mesh of the same structure."""
 
-        box = _settings_box(layout, "Bake and Show", "SHAPEKEY_DATA", s, ("bake_every",))
-        row = box.row(align=True)
-        row.operator(OBJECT_OT_simplex_bake.bl_idname, text="Bake Solve").use_fit = False
-        row.operator(OBJECT_OT_simplex_bake.bl_idname, text="Bake Fit").use_fit = True
-        row = box.row(align=True)
-        row.operator(OBJECT_OT_simplex_show_curvature.bl_idname, text="Curvature").mode = "CURVATURE"
-        row.operator(OBJECT_OT_simplex_show_curvature.bl_idname, text="Constraints").mode = "CONSTRAINT"
+    bl_label = "Morph"
+
+    def draw(self, context):
+        layout = self.layout
+        s = getattr(context.active_object, SOLVER_ATTR)
+        col = _column(layout)
+        col.prop(s, "morph_target")
+        if s.morph_target is not None:
+            col.prop(s, "morph_hold")
+            col.prop(s, "morph_steps")
+            col.prop(s, "morph_every")
+        row = layout.row()
+        row.enabled = s.morph_target is not None
+        row.operator(OBJECT_OT_simplex_morph.bl_idname, icon="SHAPEKEY_DATA")
+
+
+def draw_joints_default(layout, context):
+    """The Joints sub-panel's body when joint_ops does not draw it itself."""
+    obj = context.active_object
+    for j in load_joints(obj):
+        row = layout.row(align=True)
+        row.label(text=f"{j['name']}: {j['moving']} / {j['reference']}", icon="CON_KINEMATIC")
+        row.operator(OBJECT_OT_simplex_joint_remove.bl_idname, text="", icon="X").name = j["name"]
+    row = layout.row(align=True)
+    row.operator_context = "INVOKE_DEFAULT"
+    row.operator(OBJECT_OT_simplex_joint_add.bl_idname, icon="ADD")
+    row.operator(OBJECT_OT_simplex_joint_bake.bl_idname, icon="SHAPEKEY_DATA")
+
+
+class VIEW3D_PT_simplex_joints(_SimplexOnly, bpy.types.Panel):
+    """Hinges made of contours, posed with armature bones (drawn by joint_ops when it provides a drawer)."""
+
+    bl_label = "Joints"
+
+    def draw(self, context):
+        draw = getattr(joint_ops, "draw_joints_panel", None) or draw_joints_default
+        draw(self.layout, context)
+
+
+class VIEW3D_PT_simplex_bake(_SimplexOnly, bpy.types.Panel):
+    """Record solves and fits as shape keys from the current frame; apply or clear the bakes."""
+
+    bl_label = "Bake"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        s = getattr(obj, SOLVER_ATTR)
+        col = _column(layout)
+        col.prop(s, "bake_every")
+        row = layout.row(align=True)
+        row.operator(OBJECT_OT_simplex_bake.bl_idname, text="Bake Solve", icon="SHAPEKEY_DATA").use_fit = False
+        sub = row.row(align=True)
+        sub.enabled = s.fit_target is not None
+        sub.operator(OBJECT_OT_simplex_bake.bl_idname, text="Bake Fit").use_fit = True
+        segments = bake_segments(obj.data.shape_keys)
+        for prefix, (start, step, m, _) in sorted(segments.items(), key=lambda kv: kv[1][0]):
+            layout.label(text=f"{prefix.replace('simplex_', '')}: frames {start}-{start + step * (m - 1)}",
+                         icon="KEYFRAME")
+        if segments:
+            row = layout.row(align=True)
+            row.operator(OBJECT_OT_simplex_bake_apply.bl_idname, text="Apply Final Shape").frame = "FINAL"
+            row.operator_context = "INVOKE_DEFAULT"  # Clear Bakes asks first
+            row.operator(OBJECT_OT_simplex_bake_clear.bl_idname, text="", icon="TRASH")
+
+
+#: in drawing order, after their parent VIEW3D_PT_simplex
+classes = (
+    VIEW3D_PT_simplex_solve,
+    VIEW3D_PT_simplex_shape,
+    VIEW3D_PT_simplex_constraints,
+    VIEW3D_PT_simplex_fit,
+    VIEW3D_PT_simplex_morph,
+    VIEW3D_PT_simplex_joints,
+    VIEW3D_PT_simplex_bake,
+)

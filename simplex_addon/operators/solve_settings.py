@@ -18,9 +18,9 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty,
 from ..core import solver as core_solver
 
 PHI_TARGET_ITEMS = [
-    ("continuity", "Continuity", "Curvature continuity: the mean over the rigidity neighbourhood"),
+    ("continuity", "Smooth", "Curvature continuity: the mean of the neighbourhood (Smoothness Reach)"),
     ("rest", "Rest Shape", "Shape memory: the captured rest shape's simplex angles"),
-    ("user", "User", "The angle of the Angle Group's weight mapping at every node (Angle Min where not in it)"),
+    ("user", "Angle Group", "The angle of the Angle Group's weight mapping at every node (Angle Min where not in it)"),
     ("flat", "Flat", "Zero angle: flatten"),
 ]
 EPS_TARGET_ITEMS = [
@@ -51,27 +51,40 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
 
     # ---- dynamics (core.SolverParams)
     alpha_tangent: FloatProperty(
-        name="Alpha Tangent", default=0.3, min=0.0, max=0.5,
-        description="Weight of the tangential (metric) part of the internal force",
+        name="Spacing Strength", default=0.3, min=0.0, max=0.5,
+        description="How strongly nodes slide along the surface toward their Spacing (the paper's alpha, "
+        "tangential weight of the internal force)",
     )
     alpha_normal: FloatProperty(
-        name="Alpha Normal", default=0.3, min=0.0, max=0.5,
-        description="Weight of the normal (simplex angle) part of the internal force",
+        name="Shape Strength", default=0.3, min=0.0, max=0.5,
+        description="How strongly the surface is pulled toward its Shape Target (the paper's alpha, normal "
+        "weight of the internal force, acting on the simplex angle)",
     )
     gamma: FloatProperty(
         name="Damping", default=0.35, min=core_solver.MIN_GAMMA, max=1.0,
-        description="Damping gamma: 1 - gamma of the last step's velocity is kept",
+        description="How quickly motion dies down: 1 - damping of the last step's velocity is kept "
+        "(the paper's gamma)",
     )
     rigidity: IntProperty(
-        name="Rigidity", default=1, min=1, max=10,
-        description="Neighbourhood size of the curvature-continuity mean (1: the three neighbours)",
+        name="Smoothness Reach", default=1, min=1, max=10,
+        description="How many rings of neighbours Smooth evens out over: larger keeps bigger features smooth "
+        "(the paper's rigidity; 1: the three neighbours)",
     )
-    continuity: EnumProperty(name="Continuity", items=CONTINUITY_ITEMS, default="curvature")
-    phi_target: EnumProperty(name="Angle Target", items=PHI_TARGET_ITEMS, default="continuity")
-    eps_target: EnumProperty(name="Metric Target", items=EPS_TARGET_ITEMS, default="even")
+    continuity: EnumProperty(
+        name="Smooth By", items=CONTINUITY_ITEMS, default="curvature",
+        description="What Smooth evens out between neighbours (the paper's curvature continuity)",
+    )
+    phi_target: EnumProperty(
+        name="Shape Target", items=PHI_TARGET_ITEMS, default="continuity",
+        description="The shape the surface is pulled toward (the paper's simplex-angle target phi*)",
+    )
+    eps_target: EnumProperty(
+        name="Spacing", items=EPS_TARGET_ITEMS, default="even",
+        description="How the nodes space out on the surface (the paper's metric-parameter target epsilon*)",
+    )
     max_step: FloatProperty(
-        name="Max Step", default=0.5, min=0.001, max=1.0,
-        description="A node moves at most this many local edge lengths per step",
+        name="Max Move", default=0.5, min=0.001, max=1.0,
+        description="The farthest a node moves in one step, in local edge lengths (a safety limit)",
     )
     # ---- run
     steps: IntProperty(
@@ -84,7 +97,8 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
     )
     # ---- per-node constraints (vertex groups)
     nail_group: StringProperty(
-        name="Nailed", default="", description="Vertex group of nodes that never move (weight > 0)"
+        name="Pinned", default="", description="Vertex group of nodes that never move (weight > 0; the paper's "
+        "nailed nodes)"
     )
     angle_group: StringProperty(
         name="Angle Group", default="",
@@ -116,16 +130,19 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         description="Mesh to fit to: its surface, or its vertices if it has no faces (a point cloud)",
     )
     beta: FloatProperty(
-        name="Beta", default=0.3, min=0.0, max=1.0,
-        description="Weight of the data force (above 1 a step would overshoot)",
+        name="Pull to Data", default=0.3, min=0.0, max=1.0,
+        description="How strongly the data pulls the surface (the paper's beta, weight of the data force; "
+        "above 1 a step would overshoot)",
     )
     data_range: FloatProperty(
-        name="Data Range", default=3.0, min=0.01, soft_max=50.0,
-        description="Range D of the data force, in mean edge lengths: data farther than 1.5 D does not pull",
+        name="Reach", default=3.0, min=0.01, soft_max=50.0,
+        description="How far the data pulls from, in mean edge lengths (the paper's range D of the data force: "
+        "data farther than 1.5 D does not pull)",
     )
     attraction: FloatProperty(
-        name="Attraction", default=0.0, min=0.0, max=1.0,
-        description="Each data point also pulls its closest node (draws the surface into thin parts)",
+        name="Fill Thin Parts", default=0.0, min=0.0, max=1.0,
+        description="Each data point also pulls its closest node, drawing the surface into thin parts "
+        "(ears, fingers)",
     )
     # ---- metamorphosis (core.morph)
     morph_target: PointerProperty(
@@ -133,7 +150,7 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         description="Simplex mesh with this object's structure whose shape this object takes on",
     )
     morph_hold: EnumProperty(
-        name="Hold", default="volume",
+        name="Hold", default="volume", description="What stays constant along the morph",
         items=[
             ("volume", "Volume", "Keep this object's enclosed volume while its shape changes"),
             ("area", "Area", "Keep this object's surface area while its shape changes"),
@@ -155,8 +172,68 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
     )
 
 
+# ------------------------------------------------------------------ presets
+#: (identifier, label, tooltip, settings); a preset sets only the settings it names
+PRESETS = (
+    ("RELAX", "Relax Without Shrinking",
+     "Even out spacing and bumps while the overall size stays (curvature continuity: any sphere is at rest)",
+     {"phi_target": "continuity", "continuity": "curvature", "eps_target": "even", "rigidity": 1,
+      "alpha_tangent": 0.3, "alpha_normal": 0.3, "gamma": 0.35}),
+    ("INFLATE", "Inflate",
+     "Blow the surface up while solving: every node's angle target is +25 degrees, bulging outward "
+     "(an Angle Group, if set, still maps its weights)",
+     {"phi_target": "user", "angle_min": 0.436332, "angle_max": 1.047198, "eps_target": "even",
+      "alpha_tangent": 0.3, "alpha_normal": 0.3, "gamma": 0.35}),
+    ("SHAPE_MEMORY", "Shape Memory",
+     "Return to the captured rest shape after a deformation (both angles and spacing remembered; "
+     "Capture Rest Shape first)",
+     {"phi_target": "rest", "eps_target": "rest", "alpha_tangent": 0.3, "alpha_normal": 0.3, "gamma": 0.35}),
+    ("FIT_SCAN", "Fit a Scan",
+     "Settings for Fit to a range scan or point cloud: a firm pull from a few edges away, smooth in between, "
+     "thin parts filled",
+     {"phi_target": "continuity", "continuity": "curvature", "eps_target": "even", "alpha_tangent": 0.3,
+      "alpha_normal": 0.3, "gamma": 0.35, "beta": 0.3, "data_range": 3.0, "attraction": 0.2}),
+    ("SHARP_EDGES", "Keep Sharp Edges",
+     "Even out the spacing while creases and corners keep their angles (the captured rest shape's angles; "
+     "Capture Rest Shape first)",
+     {"phi_target": "rest", "eps_target": "even", "alpha_tangent": 0.4, "alpha_normal": 0.3, "gamma": 0.35}),
+)
+
+
+class OBJECT_OT_simplex_preset(bpy.types.Operator):
+    """Set the active object's solver settings for a common use (only the settings the preset names change)"""
+
+    bl_idname = "object.simplex_preset"
+    bl_label = "Simplex Preset"
+    bl_options = {"REGISTER", "UNDO"}
+
+    preset: EnumProperty(name="Preset", items=[p[:3] for p in PRESETS], description="The common use to set up for")
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        if obj is None or obj.type != "MESH":
+            cls.poll_message_set("Select a mesh object")
+            return False
+        return True
+
+    def execute(self, context):
+        obj = context.active_object
+        s = getattr(obj, SOLVER_ATTR)
+        _, label, _, values = next(p for p in PRESETS if p[0] == self.preset)
+        changed = [name for name, value in values.items() if getattr(s, name) != value]
+        for name, value in values.items():
+            setattr(s, name, value)
+        self.report({"INFO"}, f"{obj.name}: preset {label} ({len(changed)} settings changed)")
+        if "rest" in (s.phi_target, s.eps_target) and obj.data.attributes.get("simplex_rest_phi") is None:
+            self.report({"WARNING"}, f"{obj.name} has no rest shape yet: Capture Rest Shape before solving")
+        return {"FINISHED"}
+
+
 def register_settings():
-    bpy.types.Object.simplex_solver = bpy.props.PointerProperty(type=SIMPLEX_PG_solver)
+    bpy.types.Object.simplex_solver = bpy.props.PointerProperty(
+        type=SIMPLEX_PG_solver, name="Simplex Solver", description="How the Simplex tools deform this object"
+    )
 
 
 def unregister_settings():

@@ -499,7 +499,7 @@ def test_panel_draws_only_settings_that_exist():
 
     from simplex_addon.operators import solve_panel
 
-    src = inspect.getsource(solve_panel.VIEW3D_PT_simplex_solve.draw)
+    src = inspect.getsource(solve_panel)  # every sub-panel of the deforming tasks
     names = set(re.findall(r'prop(?:_search)?\(s, "(\w+)"', src))
     assert len(names) > 15
     props = bpy.types.Object.bl_rna.properties["simplex_solver"].fixed_type.properties
