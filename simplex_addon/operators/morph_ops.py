@@ -50,6 +50,11 @@ class _MorphOperator(TimerModal):
     )
     hold: bpy.props.EnumProperty(name="Hold", items=HOLD_ITEMS, default="OBJECT",
                                  description="What stays constant along the morph")
+    every: bpy.props.IntProperty(
+        name="Every", default=0, min=0, soft_max=500,
+        description="Record a shape key at least every k steps (0: the object's Morph Every); the path itself "
+        "needs no damping or weights, so steps, hold and this are all it takes",
+    )
     frame_start: bake_frame_properties()["frame_start"]
     frame_step: bake_frame_properties()["frame_step"]
     extend_range: bake_frame_properties()["extend_range"]
@@ -75,7 +80,8 @@ class _MorphOperator(TimerModal):
                                     goal.corner_faces, goal.face_is_end)
             hold = s.morph_hold if self.hold == "OBJECT" else self.hold
             steps = self.steps if self.steps > 0 else s.morph_steps
-            m = core.Morph(mesh, goal, steps=steps, record_every=s.morph_every, hold=hold)
+            every = self.every if self.every > 0 else s.morph_every
+            m = core.Morph(mesh, goal, steps=steps, record_every=every, hold=hold)
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot morph {obj.name!r} into {target.name!r}: {exc}")
             return None

@@ -75,6 +75,11 @@ def test_the_morph_bakes_from_the_current_frame_and_leaves_the_range():
     assert (scene.frame_start, scene.frame_end) == (1, 120)
     start, step, m, _ = bake_segments(a.data.shape_keys)[MORPH_PREFIX]
     assert (start, step) == (40, 1) and m == len(baked_key_names(a, MORPH_PREFIX))
+    # the redo panel's steps and every override the object's
+    assert bpy.ops.object.simplex_morph(steps=30, every=15, frame_start=40) == {"FINISHED"}
+    sparse = len(baked_key_names(a, MORPH_PREFIX))
+    assert bpy.ops.object.simplex_morph(steps=30, every=3, frame_start=40) == {"FINISHED"}
+    assert len(baked_key_names(a, MORPH_PREFIX)) > sparse >= 3
 
 
 # ------------------------------------------------------------------ composition

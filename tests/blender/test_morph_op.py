@@ -165,7 +165,7 @@ class DrivenMorph(morph_ops._MorphOperator):
     """The morph operator's own invoke/modal code on a plain object (reports collected)."""
 
     def __init__(self, steps=0, hold="OBJECT"):
-        self.steps, self.hold, self.frame_start, self.frame_step = steps, hold, 1, 1
+        self.steps, self.hold, self.frame_start, self.frame_step, self.every = steps, hold, 1, 1, 0
         self.reports = []
 
     def report(self, kind, text):
