@@ -325,7 +325,7 @@ def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
     if from_given_mesh:
         states = np.stack([s[2] for s in res.states])
     else:
-        states = lift_fit_states(res.states, [st.subdivisions for st in stages])
+        states = lift_fit_states(res.states, [st.subdivisions for st in stages], res.adapt_maps)
     return _write_bake_blend(args, res.mesh, states, "the fit")
 
 

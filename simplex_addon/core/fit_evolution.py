@@ -80,7 +80,7 @@ class StateLifter:
         return (fine_verts[ft[:, 0]] + fine_verts[ft[:, 1]] + fine_verts[ft[:, 2]]) / 3.0
 
 
-def lift_fit_states(states, stage_subdivisions) -> np.ndarray:
+def lift_fit_states(states, stage_subdivisions, adapt_maps=None) -> np.ndarray:
     """Every recorded fit state at the last stage's resolution.
 
     Parameters
@@ -89,6 +89,13 @@ def lift_fit_states(states, stage_subdivisions) -> np.ndarray:
         ``FitResult.states``.
     stage_subdivisions : sequence of int
         Icosphere subdivision of each stage, in stage order.
+    adapt_maps : dict of int to sparse (n_after, n_before) matrix, optional
+        ``FitResult.adapt_maps``: the adaptive stages (the last ones of a
+        fit, each refining the mesh before it). A state of an icosphere stage
+        is lifted to the last icosphere stage's resolution, then carried
+        through every adaptive stage's map (its T5 nodes on the edges they
+        split, its T6 nodes dropped); a state of an adaptive stage through the
+        maps of the adaptive stages after it.
 
     Returns
     -------
@@ -102,16 +109,27 @@ def lift_fit_states(states, stage_subdivisions) -> np.ndarray:
     if not states:
         raise ParameterError("no recorded states to lift (run the fit with record_every > 0)")
     subs = list(stage_subdivisions)
-    last = subs[max(s for s, _, _ in states)]
+    maps = dict(adapt_maps or {})
+    last_stage = max(s for s, _, _ in states)
+    icosphere_stages = [i for i in range(len(subs)) if i not in maps and i <= last_stage]
+    last = subs[max(icosphere_stages)] if icosphere_stages else subs[0]
     lifters = {}
     out = []
     for si, step, pts in states:  # dozens of states; each lift is vectorised
         cs = subs[si]
-        if len(pts) != 20 * 4**cs:
-            raise ParameterError(
-                f"state of stage {si} step {step} has {len(pts)} nodes; subdivision {cs} has {20 * 4**cs}"
-            )
-        if cs not in lifters:
-            lifters[cs] = StateLifter(cs, last)
-        out.append(lifters[cs].lift(pts))
+        p = np.asarray(pts, dtype=np.float64)
+        if si not in maps:
+            if len(p) != 20 * 4**cs:
+                raise ParameterError(
+                    f"state of stage {si} step {step} has {len(p)} nodes; subdivision {cs} has {20 * 4**cs}"
+                )
+            if cs not in lifters:
+                lifters[cs] = StateLifter(cs, last)
+            p = lifters[cs].lift(p)
+        elif len(p) != maps[si].shape[0]:
+            raise ParameterError(f"state of adaptive stage {si} step {step} has {len(p)} nodes; the stage's mesh has "
+                                 f"{maps[si].shape[0]}")
+        for j in sorted(k for k in maps if si < k <= last_stage):
+            p = maps[j] @ p
+        out.append(p)
     return np.stack(out)

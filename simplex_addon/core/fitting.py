@@ -409,21 +409,24 @@ def check_fit_points(points, what: str = "the data") -> np.ndarray:
     return p
 
 
-def fold_count(points, neighbors, max_turn: float = np.pi / 2) -> int:
-    """Folded nodes of a closed simplex mesh: where the surface turns back on itself.
+def fold_count(mesh, points=None) -> int:
+    """Folded nodes of a simplex mesh: where its rendered surface turns back on itself.
 
-    A node is folded when its normal (of its neighbour triangle, SIMPLEX_MATH.md
-    2) and a neighbour's make an angle above ``max_turn`` (default 90 degrees:
-    ``n_i . n_j < 0``), or its normal is undefined (a degenerate neighbour
-    triangle). On a smooth surface sampled finely enough neighbouring normals
-    differ by about the edge length times the curvature, far below a right
-    angle; a crumpled or inside-out patch flips them.
+    Every non-end face is rendered as a fan of triangles from its centroid
+    (:func:`~.convert.to_triangles` with centroid centres). A fan triangle
+    is *flipped* when its normal points against its face's vector area (the
+    sum of the fan's normals), or when its face has no area; a node is
+    folded when it is a corner of a flipped triangle. A smooth surface has
+    none: its faces are nearly planar and star-shaped from their centroids.
+    A crumpled patch, a face folded over itself or a face turned inside out
+    has some.
 
     Parameters
     ----------
-    points : (n, 3) array-like of float64
-    neighbors : (n, 3) array-like of int
-    max_turn : float in (0, pi]
+    mesh : SimplexMesh
+        The structure (and the positions, unless ``points`` is given).
+    points : (n, 3) array-like of float64, optional
+        Positions to test on ``mesh``'s structure (e.g. a recorded fit state).
 
     Returns
     -------
@@ -432,23 +435,32 @@ def fold_count(points, neighbors, max_turn: float = np.pi / 2) -> int:
     Raises
     ------
     ParameterError
-        ``max_turn`` out of range, or arrays of the wrong shapes.
+        ``points`` of the wrong shape.
     """
-    max_turn = _check_range("max_turn", max_turn, 1e-9, np.pi)
-    p = np.asarray(points, dtype=np.float64)
-    nb = np.asarray(neighbors)
-    if p.ndim != 2 or p.shape[1] != 3 or nb.shape != (len(p), 3):
-        raise ParameterError(f"fold_count needs (n, 3) points and (n, 3) neighbours; got {p.shape} and {nb.shape}")
-    if len(p) == 0:
+    from .geometry import fan_triangles
+
+    p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
+    if p.shape != (mesh.n_nodes, 3):
+        raise ParameterError(f"fold_count: points must have shape ({mesh.n_nodes}, 3); got {p.shape}")
+    keep = ~np.asarray(mesh.face_is_end, dtype=bool)
+    corners, fid = fan_triangles(mesh.face_offsets, mesh.face_vertices, keep)
+    if len(corners) == 0:
         return 0
-    p1, p2, p3 = p[nb[:, 0]], p[nb[:, 1]], p[nb[:, 2]]
-    w = np.cross(p2 - p1, p3 - p1)
-    ln = np.linalg.norm(w, axis=1)
-    good = ln > 0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        nrm = w / ln[:, None]
-    cos = np.einsum("ijk,ik->ij", nrm[nb], nrm)  # (n, 3): each node's normal against its neighbours'
-    folded = ~good | (~np.isfinite(cos)).any(axis=1) | (cos < np.cos(max_turn)).any(axis=1)
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    sizes = np.diff(off)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    face_of_corner = np.repeat(np.arange(len(sizes)), sizes)
+    centres = np.stack([np.bincount(face_of_corner, weights=p[fv, j], minlength=len(sizes)) for j in range(3)], axis=1)
+    centres /= np.maximum(sizes, 1)[:, None]
+    c = centres[fid]
+    tri_n = np.cross(p[corners[:, 0]] - c, p[corners[:, 1]] - c)
+    area = np.zeros((len(sizes), 3))
+    np.add.at(area, fid, tri_n)
+    a = area[fid]
+    flat = np.einsum("ij,ij->i", a, a) <= 1e-24 * np.einsum("ij,ij->i", tri_n, tri_n).max()
+    flipped = (np.einsum("ij,ij->i", tri_n, a) < 0) | flat
+    folded = np.zeros(len(p), dtype=bool)
+    folded[corners[flipped].ravel()] = True
     return int(folded.sum())
 
 
@@ -516,6 +528,11 @@ class DataForce:
         instead of every step.
     attraction_weights : (m,) array-like of float, optional
         Weight of each attraction point (e.g. the counts of voxel means).
+    attraction_cap : float >= 0
+        Longest attraction displacement of a step, in mean edge lengths (0: no
+        cap). The data-to-node pull is strongest at the front of a
+        protrusion the mesh has not reached; uncapped it jerks those nodes
+        ahead of their neighbours and folds the faces between them.
     attraction_every : int >= 1
     tail : float > 0
         Width of G's fall-off beyond 1.
@@ -545,6 +562,7 @@ class DataForce:
         tail: float = 0.5,
         requery_fraction: float = 0.0,
         attraction_weights=None,
+        attraction_cap: float = 0.0,
     ):
         self.target = target
         self.beta = _check_range("beta", beta, 0.0, 1.0)
@@ -564,6 +582,7 @@ class DataForce:
                                      f"got {len(w)}")
             attraction_weights = w
         self.attraction_weights = attraction_weights
+        self.attraction_cap = _check_range("attraction_cap", attraction_cap, 0.0, 1e9)
         self.seconds = {"query": 0.0, "attraction": 0.0, "total": 0.0}
         self.neighbors = None  # set by attach(); needed for the mean edge length
         self._nb0 = None
@@ -654,6 +673,11 @@ class DataForce:
             if self._at is None or self._calls % self.attraction_every == 0:
                 t = _perf()
                 self._at = self._attraction(p, D)
+                if self.attraction_cap > 0:
+                    length = np.sqrt(np.einsum("ij,ij->i", self._at, self._at))
+                    cap = self.attraction_cap * edge
+                    over = length > cap
+                    self._at[over] *= (cap / length[over])[:, None]
                 self.seconds["attraction"] += _perf() - t
             force += self._at
         self._calls += 1
@@ -985,7 +1009,7 @@ class FitStage:
         (``adapt_nodes > 0``) keeps the previous stage's subdivision (its
         mesh is the previous one, refined); only adaptive stages may follow it.
     steps : int
-    beta, range_edges, attraction, requery_fraction : float
+    beta, range_edges, attraction, requery_fraction, attraction_cap : float
         See :class:`DataForce`.
     params : SolverParams
     attraction_sample : int >= 0
@@ -1024,6 +1048,7 @@ class FitStage:
     requery_fraction: float = 0.0
     adapt_nodes: int = 0
     adapt_coarsen: float = 0.0
+    attraction_cap: float = 0.0
 
 
 @dataclass
@@ -1054,8 +1079,8 @@ class FitResult:
         positions to its own (new nodes on edges, removed nodes dropped): how
         a recorded state is carried through the refinement
         (:func:`~.fit_evolution.lift_fit_states`).
-    stage_neighbors : dict of int to (n_s, 3) int32
-        The neighbours of every adaptive stage's mesh (its states' structure).
+    stage_meshes : dict of int to SimplexMesh
+        Every adaptive stage's mesh as refined, before its steps (its states' structure).
     """
 
     mesh: object
@@ -1064,7 +1089,7 @@ class FitResult:
     states: list = field(default_factory=list)
     transformation: object = None
     adapt_maps: dict = field(default_factory=dict)
-    stage_neighbors: dict = field(default_factory=dict)
+    stage_meshes: dict = field(default_factory=dict)
 
 
 def default_stages():
@@ -1109,8 +1134,9 @@ def smooth_stages():
 def adaptive_stages():
     """Stages for the closest fit in the fewest nodes: icosphere 3 -> 5, then T5/T6 where the fit asks.
 
-    The coarse stages fit voxel means of the data (about 16 and 8 per node,
-    :meth:`PointCloudTarget.subsampled`) and keep a node's closest point
+    Every stage fits voxel means of the data (about 16, 8, 4 and 2 per node,
+    :meth:`PointCloudTarget.subsampled`: fewer points, and less of the
+    scanner's noise) and keeps a node's closest point
     while it moves less than a quarter of its distance to the data
     (``requery_fraction``). At 20,480 nodes the mesh is refined (T5) where
     the surface turns or the data are far along the normal, up to about
@@ -1126,8 +1152,10 @@ def adaptive_stages():
                  requery_fraction=0.25),
         FitStage(4, steps=200, beta=0.4, range_edges=6.0, attraction=0.3, params=soft, data_sample=8,
                  requery_fraction=0.25),
-        FitStage(5, steps=150, beta=0.5, range_edges=3.0, attraction=0.2, params=soft, requery_fraction=0.25),
-        FitStage(5, steps=150, beta=0.8, range_edges=3.0, attraction=0.2, params=close, adapt_nodes=45000),
+        FitStage(5, steps=150, beta=0.6, range_edges=3.0, attraction=0.2, params=soft, data_sample=4,
+                 requery_fraction=0.25),
+        FitStage(5, steps=150, beta=0.8, range_edges=3.0, attraction=0.2, params=close, data_sample=2,
+                 adapt_nodes=45000),
     ]
 
 
@@ -1213,14 +1241,11 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
     states = []
     transformation = Transformation()
     adapt_maps = {}
-    stage_neighbors = {}
+    stage_meshes = {}
     id_map = None
     stop = False
     for si, st in enumerate(stages):
         ts = time.perf_counter()
-        stage_target = target
-        if st.data_sample > 0:
-            stage_target = target.subsampled(st.data_sample * current.n_nodes)
         t_transfer = t_refine = 0.0
         n_refined = n_coarsened = 0
         if si > 0 and not adaptive[si]:
@@ -1228,6 +1253,9 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
             t_transfer = time.perf_counter() - ts
         elif adaptive[si]:
             tr = time.perf_counter()
+            stage_target = target
+            if st.data_sample > 0:  # the criterion's data: the stage's, at the size the budget asks
+                stage_target = target.subsampled(st.data_sample * max(current.n_nodes, int(st.adapt_nodes)))
             ed = MeshEditor(current) if id_map is None else MeshEditor.from_id_map(current, id_map)
             ids_before = np.arange(current.n_nodes) if id_map is None else np.asarray(id_map.node_ids)
             crit = adaptation_criterion(current.points, current.neighbors, stage_target)
@@ -1248,9 +1276,12 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
             n_coarsened = int(sum(1 for op in step_tr if op.group == "T6"))
             current, id_map = ed.to_mesh()
             adapt_maps[si] = _adaptation_map(step_tr, ids_before, np.asarray(id_map.node_ids))
-            stage_neighbors[si] = np.asarray(current.neighbors, dtype=np.int32)
+            stage_meshes[si] = current.copy()
             transformation = transformation + step_tr
             t_refine = time.perf_counter() - tr
+        stage_target = target
+        if st.data_sample > 0:
+            stage_target = target.subsampled(st.data_sample * current.n_nodes)
         solver = Solver(current, st.params)
         apts, aw = None, None
         if st.data_sample > 0 and stage_target is not target:
@@ -1260,7 +1291,7 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
             apts = pts[::k] if k > 1 else None
         force = DataForce(stage_target, beta=st.beta, range_edges=st.range_edges, attraction=st.attraction,
                           attraction_points=apts, attraction_weights=aw,
-                          requery_fraction=st.requery_fraction).attach(solver)
+                          requery_fraction=st.requery_fraction, attraction_cap=st.attraction_cap).attach(solver)
         done = 0
         t_steps = 0.0
         if record_every > 0:
@@ -1290,7 +1321,7 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         if stop:
             break
     return FitResult(mesh=current, stages=report, seconds=time.perf_counter() - t0, states=states,
-                     transformation=transformation, adapt_maps=adapt_maps, stage_neighbors=stage_neighbors)
+                     transformation=transformation, adapt_maps=adapt_maps, stage_meshes=stage_meshes)
 
 
 def adaptation_criterion(points, neighbors, target) -> np.ndarray:

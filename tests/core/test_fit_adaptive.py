@@ -1,0 +1,201 @@
+"""Issue 15: voxel-mean data, the bounded-error re-query, adaptive stages (T5/T6 in the log), folds, time by part."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simplex_addon.core import ParameterError
+from simplex_addon.core.fit_evolution import lift_fit_states
+from simplex_addon.core.fitting import (
+    DataForce,
+    FitStage,
+    PointCloudTarget,
+    adaptation_criterion,
+    fit,
+    fold_count,
+    initial_mesh,
+    load_range_scans,
+    subsample_points,
+)
+from simplex_addon.core.solver import Solver, SolverParams
+
+PARAMS = SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3)
+
+
+def ellipsoid_points(n=4000, seed=0):
+    rng = np.random.default_rng(seed)
+    d = rng.standard_normal((n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return d * [2.0, 1.0, 0.7]
+
+
+def ellipsoid_distance(p):
+    """Approximate distance to the ellipsoid (radial, enough to compare fits)."""
+    r = np.linalg.norm(p / [2.0, 1.0, 0.7], axis=1)
+    return np.abs(r - 1.0) * np.linalg.norm(p, axis=1) / np.maximum(r, 1e-12)
+
+
+# ----------------------------------------------------------------------------- voxel means
+def test_subsample_points_on_real_scans(shared):
+    pts = load_range_scans(shared("range_scans/stanford_bunny/bun.conf"), names=["bun000.ply", "bun045.ply"])
+    for n_max in (500, 5000, 20000):
+        means, counts = subsample_points(pts, n_max)
+        assert 0.8 * n_max <= len(means) <= n_max
+        assert counts.sum() == len(pts) and (counts >= 1).all()
+        # every mean is within a cell of the data: its closest scan point is near
+        d = PointCloudTarget(pts).closest(means)[1]
+        spacing = np.sqrt(np.ptp(pts, axis=0).prod() ** (2 / 3) / n_max)
+        assert np.percentile(d, 99) < spacing
+    assert len(subsample_points(pts, 10**9)[0]) == len(pts)
+    tgt = PointCloudTarget(pts)
+    assert tgt.subsampled(1000) is tgt.subsampled(1000)  # built once
+    assert tgt.subsampled(10**9) is tgt
+    assert tgt.subsampled(1000).weights.sum() == len(pts)
+
+
+def test_subsample_refuses_bad_input():
+    with pytest.raises(ParameterError, match="n_max"):
+        subsample_points(np.zeros((5, 3)), 0)
+    with pytest.raises(Exception, match="not finite"):
+        subsample_points(np.array([[0.0, 0.0, np.nan]]), 1)
+
+
+# ----------------------------------------------------------------------------- bounded re-query
+def test_requery_fraction_error_is_bounded_and_saves_lookups():
+    pts = ellipsoid_points(20000)
+    tgt = PointCloudTarget(pts)
+    mesh = initial_mesh(pts, 3, "sphere", scale=1.6)  # far from the data at first
+    c = 0.25
+    runs = {}
+    for frac in (0.0, c):
+        sol = Solver(mesh, PARAMS)
+        force = DataForce(tgt, beta=0.3, range_edges=40.0, requery=0.1, requery_fraction=frac).attach(sol)
+        for _ in range(60):
+            sol.step()
+            # the distance the force used, against a fresh lookup where it was used (P(t), now prev_points)
+            p = sol.prev_points
+            ok = force._qok
+            used = np.linalg.norm(force._q - p, axis=1)[ok]
+            true = tgt.closest(p)[1][ok]
+            assert (used >= true - 1e-12).all()
+            # moved m <= max(0.1 edge, c d0) since the lookup: too long by at most 2 m
+            bound = 2 * np.maximum(0.1 * force.mean_edge(p), frac * force._qd0[ok])
+            assert (used - true <= bound * (1 + 1e-9) + 1e-12).all()
+        runs[frac] = (force.n_queries, sol.points.copy())
+    assert runs[c][0] < 0.9 * runs[0.0][0]  # fewer lookups (16 % fewer here; 1,280 far nodes)
+    # and the fits end up alike
+    assert np.abs(runs[c][1] - runs[0.0][1]).max() < 0.05
+
+
+# ----------------------------------------------------------------------------- folds
+def test_fold_count_known_answers():
+    sphere = initial_mesh(None, 4, "sphere", center=(0, 0, 0), radius=1.0)
+    assert fold_count(sphere) == 0
+    assert fold_count(sphere, sphere.points * [3.0, 1.0, 0.2]) == 0  # a smooth ellipsoid
+    rng = np.random.default_rng(0)
+    crumpled = sphere.points + rng.normal(scale=0.05, size=sphere.points.shape)
+    assert fold_count(sphere, crumpled) > 100
+    # two neighbours swapped: the fan triangles on their edge flip, and only around them
+    p = sphere.points.copy()
+    i, j = 7, int(sphere.neighbors[7, 0])
+    p[[i, j]] = p[[j, i]]
+    assert 2 <= fold_count(sphere, p) <= 30
+    with pytest.raises(ParameterError, match="points must have shape"):
+        fold_count(sphere, np.zeros((3, 3)))
+
+
+# ----------------------------------------------------------------------------- adaptive stages
+def adaptive_stages(n_adapt=600, coarsen=0.0):
+    return [FitStage(2, steps=60, beta=0.4, range_edges=10.0, params=PARAMS),
+            FitStage(2, steps=30, beta=0.5, range_edges=4.0, params=PARAMS, adapt_nodes=n_adapt, adapt_coarsen=coarsen)]
+
+
+def test_adaptive_stage_refines_where_asked_and_logs_a_replayable_transformation():
+    pts = ellipsoid_points()
+    res = fit(pts, adaptive_stages(), record_every=10)
+    assert 560 <= res.mesh.n_nodes <= 600  # 320 + 2 per T5, up to the budget
+    assert res.stages[1]["refined"] == (res.mesh.n_nodes - 320) // 2
+    assert {op.group for op in res.transformation} == {"T5"}
+    # the log replayed on the first stage's mesh gives the final structure
+    base = res.stage_meshes[1]
+    first = fit(pts, adaptive_stages()[:1])
+    replayed, _ = res.transformation.apply(first.mesh)
+    assert np.array_equal(replayed.neighbors, res.mesh.neighbors)
+    assert np.array_equal(replayed.neighbors, base.neighbors)
+    # the refinement went where the ellipsoid turns most: the ends of the long axis
+    crit = adaptation_criterion(first.mesh.points, first.mesh.neighbors, PointCloudTarget(pts))
+    tips = np.abs(first.mesh.points[:, 0]) > 1.5
+    assert crit[tips].mean() > 2 * crit[~tips].mean()
+    new = res.mesh.points[320:] if False else replayed.points[np.asarray(_.node_new_to_old) < 0]
+    assert (np.abs(new[:, 0]) > 1.0).mean() > (np.abs(first.mesh.points[:, 0]) > 1.0).mean()
+    # the fit is still close, at least as close as without the refinement
+    assert ellipsoid_distance(res.mesh.points).mean() <= 1.05 * ellipsoid_distance(first.mesh.points).mean()
+    # every state carried to the final structure; the last is the result
+    lifted = lift_fit_states(res.states, [2, 2], res.adapt_maps)
+    assert lifted.shape == (len(res.states), res.mesh.n_nodes, 3)
+    assert np.allclose(lifted[-1], res.mesh.points)
+    # stage 0's end, carried through the refinement, is where stage 1 started
+    i_end0 = max(k for k, (s, _, _) in enumerate(res.states) if s == 0)
+    assert np.allclose(lifted[i_end0], lifted[i_end0 + 1])
+    for s in lifted:
+        assert fold_count(res.mesh, s) <= 0.05 * res.mesh.n_nodes
+
+
+def test_adaptive_stage_coarsens_flat_regions():
+    pts = ellipsoid_points()
+    res = fit(pts, adaptive_stages(n_adapt=320, coarsen=0.08))
+    assert res.stages[1]["coarsened"] > 0
+    assert res.mesh.n_nodes == 320 - 2 * res.stages[1]["coarsened"]
+    assert {op.group for op in res.transformation} == {"T6"}
+
+
+def test_adaptive_stage_errors():
+    pts = ellipsoid_points(500)
+    with pytest.raises(ParameterError, match="cannot be adaptive without a starting mesh"):
+        fit(pts, [FitStage(2, steps=1, adapt_nodes=400)])
+    with pytest.raises(ParameterError, match="its subdivisions must be the previous stage's"):
+        fit(pts, [FitStage(2, steps=1), FitStage(3, steps=1, adapt_nodes=400)])
+    with pytest.raises(ParameterError, match="put the adaptive stages last"):
+        fit(pts, [FitStage(2, steps=1), FitStage(2, steps=1, adapt_nodes=400), FitStage(3, steps=1)])
+    with pytest.raises(ParameterError, match="adaptive stage 1 step 0 has 5 nodes"):
+        lift_fit_states([(1, 0, np.zeros((5, 3)))], [2, 2], {1: np.zeros((7, 3))})
+
+
+def test_stages_report_time_by_part_and_voxel_data():
+    pts = ellipsoid_points(20000)
+    stages = [FitStage(2, steps=20, beta=0.4, range_edges=10.0, attraction=0.3, params=PARAMS, data_sample=8),
+              FitStage(3, steps=10, beta=0.4, range_edges=4.0, params=PARAMS)]
+    res = fit(pts, stages)
+    s0, s1 = res.stages
+    assert s0["data_points"] <= 8 * 320 and s1["data_points"] == 20000
+    for s in res.stages:
+        parts = s["transfer_seconds"] + s["refine_seconds"] + s["force_seconds"] + s["solver_seconds"]
+        assert 0 <= s["data_seconds"] + s["attraction_seconds"] <= s["force_seconds"] <= s["seconds"]
+        assert parts <= s["seconds"] + 1e-6
+    assert s0["attraction_seconds"] > 0 and s1["attraction_seconds"] == 0
+    assert s1["transfer_seconds"] > 0
+
+
+def test_attraction_cap_bounds_the_pull():
+    pts = ellipsoid_points(5000)
+    mesh = initial_mesh(pts, 2, "sphere", scale=1.5)
+    forces = {}
+    for cap in (0.0, 0.1):
+        sol = Solver(mesh, PARAMS)
+        f = DataForce(PointCloudTarget(pts), beta=0.0, range_edges=40.0, attraction=1.0, attraction_cap=cap).attach(sol)
+        p = sol.points
+        forces[cap] = np.asarray(f(p, p, sol.normals()))
+        edge = f.mean_edge(p)
+    full = np.linalg.norm(forces[0.0], axis=1)
+    capped = np.linalg.norm(forces[0.1], axis=1)
+    assert full.max() > 0.1 * edge  # the cap has work to do
+    assert capped.max() <= 0.1 * edge * (1 + 1e-12)
+    # same directions; unchanged where the pull was short
+    short = full <= 0.1 * edge
+    assert np.allclose(forces[0.1][short], forces[0.0][short])
+    long_ = ~short & (full > 0)
+    cos = np.einsum("ij,ij->i", forces[0.1][long_], forces[0.0][long_]) / (capped[long_] * full[long_])
+    assert np.allclose(cos, 1.0)
+    with pytest.raises(ParameterError, match="attraction_cap"):
+        DataForce(PointCloudTarget(pts), attraction_cap=-1.0)
