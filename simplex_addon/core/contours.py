@@ -43,6 +43,7 @@ __all__ = [
     "contour_from_loop",
     "contour_from_nodes",
     "contour_from_plane",
+    "contour_from_level",
     "contour_from_control_points",
     "interpolate_closed_curve",
     "contour_geometry",
@@ -325,8 +326,41 @@ def contour_from_plane(mesh, origin, normal, near=None) -> Contour:
     if not nl > 0:
         raise ParameterError("plane normal must be a non-zero vector")
     nrm = nrm / nl
+    return contour_from_level(mesh, (mesh.points - o) @ nrm, near=near)
+
+
+def contour_from_level(mesh, values, near=None) -> Contour:
+    """A contour following the level set ``values = 0`` of a function on the nodes.
+
+    The section by a plane (:func:`contour_from_plane`) is the level set of
+    the signed distance to it; a geodesic distance from a node gives the
+    loops around a limb, the nearest of ``near``. The walk follows the
+    nodes on the positive side (``values > 0``), as :func:`contour_from_plane`
+    describes.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    values : (n,) array-like of float
+    near : (3,) array-like of float, optional
+
+    Returns
+    -------
+    Contour
+
+    Raises
+    ------
+    ParameterError
+        ``values`` of the wrong length or not finite.
+    ContourError
+        The level set misses the mesh, or every loop is shorter than 3 nodes.
+    """
+    values = np.asarray(values, dtype=np.float64).ravel()
+    if values.shape != (mesh.n_nodes,) or not np.isfinite(values).all():
+        raise ParameterError(f"level values must be {mesh.n_nodes} finite numbers (one per node); got "
+                             f"{values.size}{'' if np.isfinite(values).all() else ', not all finite'}")
     p = mesh.points
-    pos = (p - o) @ nrm > 0
+    pos = values > 0
     off = mesh.face_offsets
     fv = mesh.face_vertices
     sizes = np.diff(off)
@@ -334,7 +368,7 @@ def contour_from_plane(mesh, origin, normal, near=None) -> Contour:
     nxt = fv[off[:-1][fid] + (np.arange(len(fv)) - off[:-1][fid] + 1) % sizes[fid]]
     cross_corner = pos[fv] != pos[nxt]
     if not cross_corner.any():
-        raise ContourError("the plane does not cut the mesh: all nodes lie on one side")
+        raise ContourError("the plane (or level set) does not cut the mesh: all nodes lie on one side")
     # positive arcs of every crossed face, keyed by the crossing edges they start / end at
     starts: dict = {}
     arcs = []

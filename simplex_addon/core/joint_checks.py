@@ -108,7 +108,7 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
     for jt, reg in zip(joints, regions):
         ref = label_of(np.asarray(jt.reference.nodes))
         outer = reg.moving_side & ~reg.band
-        edge = np.flatnonzero(outer & band[nb].any(axis=1))
+        edge = np.flatnonzero(outer & reg.band[nb].any(axis=1))  # beyond this band, not a later one
         mov = label_of(edge) if len(edge) else label_of(np.flatnonzero(outer))
         ra = rot.get(ref, np.eye(3)) if ref is not None else np.eye(3)
         rb = rot.get(mov, ra) if mov is not None else ra

@@ -1,0 +1,241 @@
+"""The paper's figure 12: a twenty-joint hand from ``hand_surface.off``.
+
+    .venv/bin/python examples/hand.py --out docs/images/hand.png [--turntable out/hand_turntable.mp4]
+
+The hand is converted to a simplex mesh (9,556 nodes). Each finger and the
+thumb gets four joints, each made of the paper's five items (a moving
+contour, a reference contour, a face on the moving side, two axis vertices):
+
+- abduction at the base (the hinge along the palm's normal: the finger swings sideways);
+- flexion at the base, beyond it;
+- the two finger joints (for the thumb: its MCP and IP joints).
+
+The fingers are found from the mesh alone (:func:`find_fingers`): the tips
+are the local maxima of the geodesic distance from the wrist, and each
+finger's centre line is followed back from its tip by the geodesic distance
+from the tip. Contours are plane sections square to the centre line (the
+abduction's reference, on the palm, is the loop of nodes at one geodesic
+distance from the tip); the hinge vertices are proposed by
+:func:`propose_axis_vertices` (across the finger, square to its bending
+plane, a half radius towards the palm). Three poses (open, grasp, fist) are
+posed, checked for folds (:func:`core.joint_checks.joint_report`) and
+rendered side by side.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common  # noqa: E402  (sets sys.path and the Blender user folder)
+
+import numpy as np  # noqa: E402
+
+HAND = _common.REPO.parent / "shared" / "data" / "closed" / "hand_surface.off"
+PALM = np.array([0.0, 0.0, 1.0])  # the side the fingers flex towards (found by rendering a pose)
+FINGERS = ("thumb", "index", "middle", "ring", "little")
+
+
+def hand_mesh():
+    import trimesh
+
+    from simplex_addon import core
+
+    m = trimesh.load(HAND, process=False)
+    return core.from_triangles(np.asarray(m.vertices), np.asarray(m.faces))
+
+
+def _geodesic(mesh, sources):
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    e = mesh.edges
+    p = mesh.points
+    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    g = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
+    return dijkstra(g, directed=False, indices=np.atleast_1d(sources), min_only=True)
+
+
+def find_fingers(mesh, wrist_axis=1):
+    """Tips and centre lines of the five digits.
+
+    Returns
+    -------
+    list of dict
+        Per digit (thumb first, then across the hand): ``tip`` (node),
+        ``s`` (arc lengths from the tip), ``centres`` (centre line points at
+        those lengths), ``radius`` (the finger's mean radius), ``length``
+        (tip to where the finger meets the palm), ``dist`` (geodesic distance
+        of every node from the tip).
+    """
+    p = mesh.points
+    nb = np.asarray(mesh.neighbors)
+    wrist = int(np.argmin(p[:, wrist_axis]))
+    d = _geodesic(mesh, wrist)
+    # local maxima over five rings
+    best = d.copy()
+    for _ in range(5):
+        best = np.maximum(best, best[nb].max(axis=1))
+    cand = np.flatnonzero(d >= best)
+    cand = cand[np.argsort(-d[cand])]
+    tips, dists = [], []
+    for c in cand.tolist():  # the farthest first, each at least 0.3 along the surface from the others
+        if all(g[c] > 0.3 for g in dists):
+            tips.append(c)
+            dists.append(_geodesic(mesh, c))
+        if len(tips) == 5:
+            break
+    # each node goes to its nearest tip; a finger meets the palm at its nearest crotch, the lowest
+    # point (from its tip) of its border with another finger's nodes
+    g_all = np.stack(dists)
+    label = np.argmin(g_all, axis=0)
+    border = (label[nb] != label[:, None]).any(axis=1)
+    digits = []
+    for i, (tip, g) in enumerate(zip(tips, dists)):
+        length = float(g[border & (label == i)].min())
+        step = 0.01
+        s_values, centres, radii = [], [], []
+        for s in np.arange(step, length + 0.2, step):
+            ring = np.flatnonzero(np.abs(g - s) < 0.5 * step)
+            if len(ring) < 3:
+                continue
+            c = p[ring].mean(axis=0)
+            s_values.append(s)
+            centres.append(c)
+            radii.append(float(np.linalg.norm(p[ring] - c, axis=1).mean()))
+        s_values, centres, radii = np.array(s_values), np.array(centres), np.array(radii)
+        r0 = float(np.median(radii[(s_values > 0.25 * length) & (s_values < 0.75 * length)]))
+        digits.append({"tip": int(tip), "s": s_values, "centres": centres, "radius": r0,
+                       "length": length, "dist": g})
+    # the thumb: its tip farthest from the others'; then across the hand from it
+    tip_points = p[[dg["tip"] for dg in digits]]
+    spread = [np.linalg.norm(tp - np.delete(tip_points, k, axis=0).mean(axis=0)) for k, tp in enumerate(tip_points)]
+    thumb = int(np.argmax(spread))
+    rest = sorted((k for k in range(len(digits)) if k != thumb),
+                  key=lambda k: np.linalg.norm(tip_points[k] - tip_points[thumb]))
+    digits = [digits[thumb]] + [digits[k] for k in rest]
+    return digits
+
+
+def _centre(dg, s):
+    k = int(np.clip(np.searchsorted(dg["s"], s), 1, len(dg["s"]) - 2))
+    c = dg["centres"][k]
+    t = dg["centres"][k - 1] - dg["centres"][k + 1]  # towards the tip
+    return c, t / np.linalg.norm(t)
+
+
+def hand_joints(mesh, digits=None):
+    """The twenty joints (four a digit) and the contours they use.
+
+    Returns
+    -------
+    joints : list of core.Joint
+        Per digit: ``<digit>.abduct``, ``<digit>.base``, ``<digit>.middle``, ``<digit>.end``.
+    contours : dict
+        Name -> core.Contour.
+    """
+    from simplex_addon import core
+    from simplex_addon.core.contours import contour_from_level
+    from simplex_addon.core.joints import propose_axis_vertices
+
+    digits = find_fingers(mesh) if digits is None else digits
+    p = mesh.points
+    joints, contours = [], {}
+    index_tip = p[digits[1]["tip"]]
+    for name, dg in zip(FINGERS, digits):
+        L, R = dg["length"], dg["radius"]
+        if name == "thumb":  # its crotch (the web to the index) lies deep in the palm: its base is short of it
+            L *= 0.8
+        tip_face = int(mesh.corner_faces[dg["tip"], 0])
+        band = 0.1 * L  # each band reaches this far either side of its crease: the bands stay apart
+        # along the digit, from the palm to the tip: crease positions (arc length from the tip)
+        s_base = 0.80 * L
+        s_mid = 0.52 * L
+        s_end = 0.26 * L
+
+        g = dg["dist"]
+
+        def level(s, key):
+            """The loop around the digit at geodesic distance ``s`` from its tip."""
+            c, t = _centre(dg, s)
+            cont = contour_from_level(mesh, g - s, near=c)
+            for other, c_other in contours.items():
+                shared = np.intersect1d(cont.nodes, c_other.nodes)
+                if len(shared):
+                    raise core.ContourError(f"{name}.{key} (at {s:.3f} from the tip) shares {len(shared)} nodes "
+                                            f"with {other}")
+            contours[f"{name}.{key}"] = cont
+            return cont, t
+
+        for key, s, lim in (("base", s_base, 100), ("middle", s_mid, 120), ("end", s_end, 100)):
+            mov, t = level(s, key)
+            ref = level(s + band, key + "_ref")[0]
+            if key == "base":  # abduction: the same two contours, the hinge along the palm's normal
+                side = np.cross(t, PALM)
+                joints.append(core.Joint(mov, ref, tip_face, propose_axis_vertices(mesh, mov, ref, tip_face, bend=side),
+                                         limits=(-np.radians(30), np.radians(30)), name=f"{name}.abduct"))
+            bend = PALM
+            if name == "thumb":  # the thumb flexes across the palm, towards the index finger's tip
+                across = index_tip - p[mov.nodes].mean(axis=0)
+                bend = PALM + across / np.linalg.norm(across)
+            axis = propose_axis_vertices(mesh, mov, ref, tip_face, bend=bend, offset=0.5)
+            joints.append(core.Joint(mov, ref, tip_face, axis, limits=(-np.radians(10), np.radians(lim)),
+                                     name=f"{name}.{key}"))
+    from simplex_addon.core.contours import validate_contours
+
+    validate_contours(mesh, list(contours.values()))  # disjoint closed paths
+    return joints, contours
+
+
+POSES = {  # degrees per digit: (abduction, base, middle, end)
+    "open": {"thumb": (0, 0, 0, 0), "index": (0, 0, 0, 0), "middle": (0, 0, 0, 0), "ring": (0, 0, 0, 0),
+             "little": (0, 0, 0, 0)},
+    "grasp": {"thumb": (-10, 30, 25, 20), "index": (5, 35, 45, 30), "middle": (0, 35, 45, 30),
+              "ring": (-5, 35, 45, 30), "little": (-10, 35, 45, 30)},
+    "fist": {"thumb": (-20, 45, 60, 60), "index": (0, 85, 110, 80), "middle": (0, 90, 110, 80),
+             "ring": (0, 90, 110, 80), "little": (0, 90, 110, 80)},
+}
+
+
+def pose_angles(joints, pose: str) -> np.ndarray:
+    """The turns (radians) of ``joints`` for a named pose of :data:`POSES`."""
+    table = POSES[pose]
+    keys = ("abduct", "base", "middle", "end")
+    return np.radians([table[j.name.split(".")[0]][keys.index(j.name.split(".")[1])] for j in joints])
+
+
+def main(argv=None):
+    args = _common.parse_args("hand.png", argv)
+    from simplex_addon import core
+    from simplex_addon.core.joint_checks import joint_report
+    from simplex_addon.core.joints import JointRig
+
+    mesh = hand_mesh()
+    joints, contours = hand_joints(mesh)
+    rig = JointRig(mesh, joints)
+    states, reports = {}, {}
+    for pose in POSES:
+        states[pose] = rig.pose(pose_angles(joints, pose))
+        reports[pose] = joint_report(mesh, mesh.points, states[pose], joints, rig.regions)
+        r = reports[pose]
+        print(f"{pose:6s}: {r['n_folded']} folded nodes, crease bisection error max "
+              f"{max(r['bisection_deg']):.3f} deg, band roughness {r['roughness_deg']:.1f} deg "
+              f"(rest {r['rest_roughness_deg']:.1f})")
+    print(f"hand: {mesh.n_nodes} nodes, {len(joints)} joints, {len(contours)} contours")
+
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    objects = []
+    for k, (pose, p) in enumerate(states.items()):
+        posed = core.SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+        objects.append(_common.add_simplex_object(f"hand_{pose}", posed, location=(1.4 * k, 0.0, 0.0),
+                                                  rotation=(np.radians(75), 0.0, 0.0)))
+    _common.render_objects(objects, args.out, args.width, args.height, elevation=10.0, lens=60.0, margin=0.95)
+    print(f"wrote {args.out}")
+    return {"reports": reports, "image": args.out, "n_joints": len(joints)}
+
+
+if __name__ == "__main__":
+    main()
