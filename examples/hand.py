@@ -73,9 +73,11 @@ def find_fingers(mesh, wrist_axis=1):
     nb = np.asarray(mesh.neighbors)
     wrist = int(np.argmin(p[:, wrist_axis]))
     d = _geodesic(mesh, wrist)
-    # local maxima over five rings
+    # local maxima within about 0.15 along the surface (as many rings as that takes)
+    e = mesh.edges
+    edge = float(np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1).mean())
     best = d.copy()
-    for _ in range(5):
+    for _ in range(max(5, int(round(0.15 / edge)))):
         best = np.maximum(best, best[nb].max(axis=1))
     cand = np.flatnonzero(d >= best)
     cand = cand[np.argsort(-d[cand])]
@@ -143,34 +145,45 @@ def hand_joints(mesh, digits=None):
     p = mesh.points
     joints, contours = [], {}
     index_tip = p[digits[1]["tip"]]
+    e = mesh.edges
+    edge = float(np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1).mean())
     for name, dg in zip(FINGERS, digits):
         L, R = dg["length"], dg["radius"]
         if name == "thumb":  # its crotch (the web to the index) lies deep in the palm: its base is short of it
             L *= 0.8
         tip_face = int(mesh.corner_faces[dg["tip"], 0])
-        band = 0.1 * L  # each band reaches this far either side of its crease: the bands stay apart
+        # each band reaches this far either side of its crease (the bands stay apart); on a coarse mesh
+        # at least four edges, so that neighbouring loops never share a node
+        band = max(0.1 * L, 4.0 * edge)
         # along the digit, from the palm to the tip: crease positions (arc length from the tip)
         s_base = 0.80 * L
-        s_mid = 0.52 * L
-        s_end = 0.26 * L
+        s_mid = 0.53 * L
+        s_end = 0.24 * L
 
         g = dg["dist"]
 
-        def level(s, key):
-            """The loop around the digit at geodesic distance ``s`` from its tip."""
-            c, t = _centre(dg, s)
-            cont = contour_from_level(mesh, g - s, near=c)
-            for other, c_other in contours.items():
-                shared = np.intersect1d(cont.nodes, c_other.nodes)
-                if len(shared):
-                    raise core.ContourError(f"{name}.{key} (at {s:.3f} from the tip) shares {len(shared)} nodes "
-                                            f"with {other}")
+        def level(s, key, push=0.0):
+            """The loop around the digit at geodesic distance ``s`` from its tip.
+
+            A loop that meets one made before is moved by ``push`` (a length) either way, up to twice.
+            """
+            for k in ((0, 1, -1, 2, -2) if push else (0,)):
+                at = s + k * push
+                c, t = _centre(dg, at)
+                cont = contour_from_level(mesh, g - at, near=c)
+                clash = [(o, len(np.intersect1d(cont.nodes, co.nodes))) for o, co in contours.items()]
+                clash = [(o, m) for o, m in clash if m]
+                if not clash:
+                    break
+            else:
+                raise core.ContourError(f"{name}.{key} (at {s:.3f} from the tip) shares {clash[0][1]} nodes "
+                                        f"with {clash[0][0]}")
             contours[f"{name}.{key}"] = cont
             return cont, t
 
         for key, s, lim in (("base", s_base, 100), ("middle", s_mid, 120), ("end", s_end, 100)):
             mov, t = level(s, key)
-            ref = level(s + band, key + "_ref")[0]
+            ref = level(s + band, key + "_ref", push=edge)[0]
             if key == "base":  # abduction: the same two contours, the hinge along the palm's normal
                 side = np.cross(t, PALM)
                 joints.append(core.Joint(mov, ref, tip_face, propose_axis_vertices(mesh, mov, ref, tip_face, bend=side),

@@ -1,0 +1,258 @@
+"""Articulated joints (issue 11): folds, the crease's bisection, live posing speed, the bake.
+
+    .venv/bin/python benchmarks/bench_joints.py [--quick]
+
+Tables:
+
+1. A capsule (9,312 nodes, radius 0.5) bent at one joint by 30, 60, 90 and 120 degrees:
+   folded nodes (``core.joint_checks.joint_report``: a node's neighbour triangle turned
+   against its region's rigid motion, fitted from the positions), the crease's bisection
+   error, the band's roughness (largest angle between neighbouring normals in the band) and
+   the time of a pose, for each band relaxation (``relax``): the blend alone, the Laplacian
+   solve (the default), the paper's ``(eps, phi)`` kernel (200 steps, the previous default:
+   the time baseline) and the star shape memory (200 steps). Two joint layouts: the one the
+   issue measured (band 0.6 radius each side, hinge through the centre) and a band of 1.2
+   radii with the hinge half a radius towards the bend.
+2. The hand (``examples/hand.py``): the flexion joints of the four fingers all at 30, 60,
+   90, 120 degrees, the same measures.
+3. Live posing of the 20-joint hand at about 5k, 20k and 80k nodes (quadric decimations of
+   the subdivided hand): a pose of the rig alone and a whole live update under bpy
+   (the pose, the shape key written with ``foreach_set``, the depsgraph evaluated), updates a
+   second; the baseline is one pose by the previous default (the paper's kernel, 200 steps).
+   (about 5k: at 5,000 nodes the thumb's loops touch; the first size that fits is used.)
+4. The bake of a 250-frame keyed hand animation (open -> grasp -> fist -> open) through
+   ``object.simplex_joint_bake``: seconds and shape keys, against 10 frames baked with the
+   paper's kernel (the previous default) scaled to 250.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests" / "core"))
+sys.path.insert(0, str(REPO / "examples"))
+os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="simplex-bench-"))
+
+from _joint_fixtures import capsule_mesh  # noqa: E402
+
+from simplex_addon import core  # noqa: E402
+from simplex_addon.core.contours import contour_from_plane  # noqa: E402
+from simplex_addon.core.joint_checks import joint_report  # noqa: E402
+from simplex_addon.core.joints import Joint, JointRig, propose_axis_vertices  # noqa: E402
+
+ANGLES = (30, 60, 90, 120)
+
+
+def timed(fn, repeat=3):
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def table_capsule(quick):
+    mesh = capsule_mesh()
+    R = 0.5
+    face = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
+    moving = contour_from_plane(mesh, [0, 0, 0.5], [0, 0, 1])
+    print(f"\n1. Capsule, {mesh.n_nodes:,} nodes, one joint: folded nodes / bisection error (deg) / band "
+          "roughness (deg) / ms a pose")
+    kinds = ("none", "laplacian", "paper") if quick else ("none", "laplacian", "paper", "star")
+    for band, shift in ((0.6, 0.0), (1.2, 0.5)):
+        ref = contour_from_plane(mesh, [0, 0, 0.5 - band * R], [0, 0, 1])
+        axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], offset=shift)
+        j = Joint(moving, ref, face, axis_vertices=axis)
+        print(f"   band {band} radius each side, hinge {shift} radius towards the bend "
+              f"(rest roughness {joint_report(mesh, mesh.points, mesh.points, [j], [core.joint_regions(mesh, j)])['rest_roughness_deg']:.0f} deg)")
+        print(f"   {'relax':10s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
+        base_ms = None
+        for kind in kinds:
+            rig = JointRig(mesh, [j], relax=kind, relax_steps=200)
+            cells = []
+            for a in ANGLES:
+                dt, p = timed(lambda: rig.pose([math.radians(a)]), 1 if kind in ("paper", "star") else 3)
+                r = joint_report(mesh, mesh.points, p, [j], rig.regions)
+                cells.append(f"{r['n_folded']:5d} {r['bisection_deg'][0]:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}")
+                if kind == "paper":
+                    base_ms = base_ms or dt
+            print(f"   {kind:10s}" + "".join(f"{c:>30s}" for c in cells))
+        print(f"   (paper's kernel: {base_ms * 1e3:.0f} ms a pose, the time baseline)")
+
+
+def table_hand(quick):
+    import hand
+
+    mesh = hand.hand_mesh()
+    joints, _ = hand.hand_joints(mesh)
+    flex = np.array([j.name.split(".")[1] in ("base", "middle", "end") and not j.name.startswith("thumb")
+                     for j in joints])
+    print(f"\n2. The hand's fingers ({mesh.n_nodes:,} nodes, {len(joints)} joints): the twelve finger flexion "
+          "joints at once; folded nodes / largest bisection error (deg) / roughness (deg) / ms")
+    print(f"   {'relax':10s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
+    for kind in ("none", "laplacian") if quick else ("none", "laplacian", "paper"):
+        rig = JointRig(mesh, joints, relax=kind, relax_steps=200)
+        cells = []
+        for a in ANGLES:
+            angles = np.where(flex, math.radians(a), 0.0)
+            dt, p = timed(lambda: rig.pose(angles, clamp=False), 1 if kind == "paper" else 3)
+            r = joint_report(mesh, mesh.points, p, joints, rig.regions)
+            worst = max(b for b, f in zip(r["bisection_deg"], flex) if f)
+            cells.append(f"{r['n_folded']:5d} {worst:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}")
+        print(f"   {kind:10s}" + "".join(f"{c:>30s}" for c in cells))
+
+
+def hand_at(n_target):
+    """The hand remeshed to about ``n_target`` triangles (= simplex nodes)."""
+    import open3d as o3d
+    import trimesh
+
+    import hand
+
+    m = trimesh.load(hand.HAND, process=False)
+    v, f = trimesh.remesh.subdivide(m.vertices, m.faces)
+    v, f = trimesh.remesh.subdivide(v, f)  # 153k triangles
+    om = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f))
+    om = om.simplify_quadric_decimation(target_number_of_triangles=int(n_target))
+    tm = trimesh.Trimesh(np.asarray(om.vertices), np.asarray(om.triangles), process=True)
+    return tm.vertices, tm.faces
+
+
+def table_live(quick):
+    import bpy
+
+    import hand
+    from simplex_addon import register
+    from simplex_addon.operators import bridge, joint_ops
+    from simplex_addon.operators.contour_ops import save_contours
+
+    register()
+    print("\n3. Live posing, 20 joints (the hand remeshed): a pose / a whole live update under bpy; "
+          "updates a second; baseline: a pose by the paper's kernel (200 steps)")
+    print(f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}")
+    sizes = [5000, 20000] if quick else [5000, 20000, 80000]
+    while sizes:
+        n = sizes.pop(0)
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        v, f = hand_at(n)
+        mesh = core.from_triangles(v, f)
+        try:
+            joints, contours = hand.hand_joints(mesh)
+        except core.SimplexError as exc:
+            print(f"   {mesh.n_nodes:8,d}  the hand's joints do not fit at this resolution ({exc}); "
+                  f"{int(n * 1.4):,} instead")
+            sizes.insert(0, int(n * 1.4))
+            continue
+        obj, arm = build_hand_object(bpy, mesh, joints, contours)
+        rig, specs = joint_ops._rig_for(obj, arm)
+        grasp = hand.pose_angles(rig.joints, "grasp")
+        t_pose, _ = timed(lambda: rig.pose(grasp))
+        setattr(obj, joint_ops.LIVE_ATTR, True)
+        pbs = [arm.pose.bones[s["bone"]] for s in specs]
+        k = [0]
+
+        def one_update():
+            k[0] += 1
+            scale = 0.5 + 0.5 * math.sin(0.3 * k[0])
+            for pb, a in zip(pbs, grasp):
+                pb.rotation_euler = (scale * a, 0.0, 0.0)
+            bpy.context.view_layer.update()  # the depsgraph handler poses and writes; evaluated here
+
+        t_upd = min(timed(one_update, 1)[0] for _ in range(8))
+        paper = JointRig(mesh, rig.joints, relax="paper", relax_steps=200)
+        t = time.perf_counter()
+        try:
+            paper.pose(grasp)
+            t_paper = time.perf_counter() - t
+            base = f"{t_paper * 1e3:9.0f} {t_paper / t_upd:6.0f}x"
+        except core.SimplexError as exc:  # the explicit kernel can diverge on a finer hand
+            base = f"{'diverged':>9s} (at {time.perf_counter() - t:.1f} s: {str(exc)[:40]}...)"
+        print(f"   {mesh.n_nodes:8,d} {t_pose * 1e3:9.1f} {t_upd * 1e3:10.1f} {1.0 / t_upd:10.1f} {base}")
+
+
+def build_hand_object(bpy, mesh, joints, contours):
+    """The converted hand as a Blender object with its contours and joints added through the operators."""
+    from blender_helpers import add_mesh_object  # noqa: F401  (tests/blender on the path below)
+
+    from simplex_addon.operators import bridge
+    from simplex_addon.operators.contour_ops import save_contours
+
+    pts, off, fv, _ = core.to_polygons(mesh)
+    edges, corner_edges = core.to_polygon_edges(mesh)
+    me = bridge.write_polygons("hand", pts, off, fv, edges, corner_edges)
+    bridge.mark_simplex(me, mesh)
+    obj = bpy.data.objects.new("hand", me)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    save_contours(obj, {k: {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": False}
+                        for k, c in contours.items()})
+    names = {id(c): k for k, c in contours.items()}
+    for j in joints:
+        a, b = j.axis_vertices
+        mov = names[id(j.moving)]
+        pos = list(j.moving.nodes)
+        assert bpy.ops.object.simplex_joint_add(
+            name=j.name, moving=mov, reference=names[id(j.reference)], face=j.face,
+            axis_a=a, axis_b=b, limit_min=j.limits[0], limit_max=j.limits[1]) == {"FINISHED"}
+        del pos
+    return obj, obj["simplex_joint_armature"]
+
+
+def table_bake(quick):
+    import bpy
+
+    import hand
+    from simplex_addon.operators import joint_ops
+    from simplex_addon.operators.bake import baked_key_names
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    mesh = hand.hand_mesh()
+    joints, contours = hand.hand_joints(mesh)
+    obj, arm = build_hand_object(bpy, mesh, joints, contours)
+    specs = joint_ops.load_joints(obj)
+    keyed = {"open": 1, "grasp": 80, "fist": 160}
+    for pose, frame in list(keyed.items()) + [("open", 250)]:
+        for s, a in zip(specs, hand.pose_angles(joints, pose)):
+            pb = arm.pose.bones[s["bone"]]
+            pb.rotation_euler = (a, 0.0, 0.0)
+            pb.keyframe_insert("rotation_euler", frame=frame)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 250
+    t = time.perf_counter()
+    assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
+    t_bake = time.perf_counter() - t
+    n_keys = len(baked_key_names(obj, joint_ops.JOINT_PREFIX))
+    scene.frame_end = 10
+    t = time.perf_counter()
+    assert bpy.ops.object.simplex_joint_bake(relax="paper", relax_steps=200) == {"FINISHED"}
+    t_paper = (time.perf_counter() - t) * 25.0
+    print(f"\n4. Bake, the hand ({mesh.n_nodes:,} nodes, 20 joints), 250 keyed frames: {t_bake:.2f} s, "
+          f"{n_keys} shape keys (one per distinct pose); the paper's kernel: {t_paper:.0f} s "
+          f"(10 frames x 25), {t_paper / t_bake:.0f}x")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="fewer rows (no star memory, no 80k hand)")
+    args = ap.parse_args(argv)
+    sys.path.insert(0, str(REPO / "tests" / "blender"))
+    table_capsule(args.quick)
+    table_hand(args.quick)
+    table_live(args.quick)
+    table_bake(args.quick)
+
+
+if __name__ == "__main__":
+    main()
