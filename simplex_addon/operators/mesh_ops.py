@@ -321,7 +321,7 @@ class OBJECT_OT_simplex_refresh(bpy.types.Operator):
 #: the Simplex menu's sections: (heading, operator modules), in order
 MENU_SECTIONS = (
     ("Mesh", ("mesh_ops",)),
-    ("Deform", ("solve_ops", "morph_ops")),
+    ("Deform", ("solve_settings", "solve_ops", "morph_ops")),
     ("Bake", ("bake",)),
     ("Contours and Joints", ("contour_ops", "joint_ops")),
     ("Topology", ("topology_ops",)),
