@@ -127,28 +127,28 @@ def fit_row(schedule, resolution, data_target, metric, folds: bool):
     v, tri = to_triangles(res.mesh, centers="sphere")
     mean, p95 = metric(v, tri)
     row = dict(name=f"this project, `--schedule {schedule} --resolution {resolution}`", size=res.mesh.n_nodes,
-               mean=mean, p95=p95, seconds=t, stages=res.stages, final_folds=fold_count(res.mesh.points, res.mesh.neighbors))
+               mean=mean, p95=p95, seconds=t, stages=res.stages, final_folds=fold_count(res.mesh))
     if folds:
         per_stage = {}
         for si, step, p in res.states:
-            per_stage.setdefault(si, []).append(fold_count(p, _stage_neighbors(res, stages, si)))
+            per_stage.setdefault(si, []).append(fold_count(_stage_mesh(res, stages, si), p))
         row["folds"] = per_stage
     return row
 
 
-_NB_CACHE = {}
+_MESH_CACHE = {}
 
 
-def _stage_neighbors(res, stages, si):
-    """Neighbours of stage ``si``'s mesh (an icosphere dual, or the adapted mesh of an adaptive stage)."""
+def _stage_mesh(res, stages, si):
+    """Stage ``si``'s structure: an icosphere dual, or the adapted mesh of an adaptive stage."""
     from simplex_addon.core.fitting import initial_mesh
 
     if stages[si].adapt_nodes > 0:
-        return res.stage_neighbors[si]
+        return res.stage_meshes[si]
     s = stages[si].subdivisions
-    if s not in _NB_CACHE:
-        _NB_CACHE[s] = initial_mesh(None, s, "sphere", center=(0, 0, 0), radius=1.0).neighbors
-    return _NB_CACHE[s]
+    if s not in _MESH_CACHE:
+        _MESH_CACHE[s] = initial_mesh(None, s, "sphere", center=(0, 0, 0), radius=1.0)
+    return _MESH_CACHE[s]
 
 
 def main():

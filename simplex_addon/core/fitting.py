@@ -1134,15 +1134,15 @@ def smooth_stages():
 def adaptive_stages():
     """Stages for the closest fit in the fewest nodes: icosphere 3 -> 5, then T5/T6 where the fit asks.
 
-    Every stage fits voxel means of the data (about 16, 8, 4 and 2 per node,
-    :meth:`PointCloudTarget.subsampled`: fewer points, and less of the
-    scanner's noise) and keeps a node's closest point
-    while it moves less than a quarter of its distance to the data
-    (``requery_fraction``). At 20,480 nodes the mesh is refined (T5) where
-    the surface turns or the data are far along the normal, up to about
-    45,000 nodes, and the last stage holds the nodes close to the data (a
-    weak normal smoothing against a strong data force). The refinement is
-    recorded in :attr:`FitResult.transformation`.
+    The icosphere stages fit voxel means of the data (about 16, 8 and 4 per
+    node, :meth:`PointCloudTarget.subsampled`: fewer points, and less of the
+    scanner's noise) and keep a node's closest point while it moves less
+    than a quarter of its distance to the data (``requery_fraction``). From
+    20,480 nodes the mesh is refined three times (T5 where the surface turns
+    or the data are far along the normal) to 28,000, 37,000 and 48,000
+    nodes, each followed by a short relaxation that holds the nodes close to
+    all the data (a weak normal smoothing against a strong data force). The
+    refinement is recorded in :attr:`FitResult.transformation`.
     """
     rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
     soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.15, gamma=0.3, rigidity=1)
@@ -1154,8 +1154,12 @@ def adaptive_stages():
                  requery_fraction=0.25),
         FitStage(5, steps=150, beta=0.6, range_edges=3.0, attraction=0.2, params=soft, data_sample=4,
                  requery_fraction=0.25),
-        FitStage(5, steps=150, beta=0.8, range_edges=3.0, attraction=0.2, params=close, data_sample=2,
-                 adapt_nodes=45000),
+        # three refinements (T5 where the fit asks) with a short relaxation each: 0.0475 % / 0.107 % at
+        # 48,000 nodes, where one to 41k gave 0.065 % / 0.131 % (bench_fit_bunny); the whole data, a weak
+        # attraction (0.2 folded three times the nodes and fitted worse)
+        FitStage(5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=28000),
+        FitStage(5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=37000),
+        FitStage(5, steps=80, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=48000),
     ]
 
 
