@@ -44,6 +44,8 @@ __all__ = [
     "contour_from_nodes",
     "contour_from_plane",
     "contour_from_level",
+    "face_band_boundaries",
+    "limb_direction",
     "contour_from_control_points",
     "interpolate_closed_curve",
     "contour_geometry",
@@ -1219,3 +1221,104 @@ def _tangent_force(mesh, contour, angle, n):
 
 
 __all__ += ["CONSTRAINTS", "END_PREFIX", "validate_specs", "end_contour_specs", "install_contours"]
+
+
+def face_band_boundaries(mesh, faces) -> list:
+    """The boundary loops of a set of faces (a band of faces has two), as contours.
+
+    On a simplex mesh every node lies on three faces, so a node on the
+    boundary of a face set has exactly two boundary edges: the boundary is a
+    set of disjoint simple loops (the edge-loop reading of a band's selected
+    edges has more than one loop, which is what this answers).
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    faces : (k,) array-like of int or (f,) bool
+
+    Returns
+    -------
+    list of Contour
+        Longest first.
+
+    Raises
+    ------
+    ContourError
+        No face given, every face given, or a loop shorter than 3 nodes.
+    ParameterError
+        A face index out of range.
+    """
+    n_faces = len(mesh.face_offsets) - 1
+    f = np.asarray(faces)
+    if f.dtype == bool:
+        if f.shape != (n_faces,):
+            raise ParameterError(f"a face mask must have {n_faces} entries; got {f.size}")
+        sel = f.copy()
+    else:
+        f = f.astype(np.int64).ravel()
+        bad = f[(f < 0) | (f >= n_faces)]
+        if len(bad):
+            raise ParameterError(f"{len(bad)} face indices out of range [0, {n_faces}) (first: {int(bad[0])})")
+        sel = np.zeros(n_faces, dtype=bool)
+        sel[f] = True
+    if not sel.any() or sel.all():
+        raise ContourError(f"select some faces but not all: {int(sel.sum())} of {n_faces} selected")
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    cf = np.asarray(mesh.corner_faces, dtype=np.int64)
+    n = len(nb)
+    i = np.repeat(np.arange(n), 3)
+    j = nb.ravel()
+    fi, fj = cf[i], cf[j]  # (3n, 3): the faces of each edge's two ends
+    common = (fi[:, :, None] == fj[:, None, :]).any(axis=2)  # two of each end's faces hold the edge
+    s = np.where(common, sel[fi], False).sum(axis=1)
+    edge = (s == 1) & (i < j)  # one of the edge's two faces selected
+    a, b = i[edge], j[edge]
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    g = csr_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+    g = g + g.T
+    _, lab = connected_components(g, directed=False)
+    on = np.zeros(n, dtype=bool)
+    on[a] = on[b] = True
+    adj = {}
+    for x, y in zip(a.tolist(), b.tolist()):  # boundary edges only (a band's two rims)
+        adj.setdefault(x, []).append(y)
+        adj.setdefault(y, []).append(x)
+    loops = []
+    for comp in np.unique(lab[on]):
+        start = int(np.flatnonzero(on & (lab == comp))[0])
+        walk, prev, cur = [start], -1, start
+        while True:
+            step = [y for y in adj[cur] if y != prev]
+            if not step or step[0] == start:
+                break
+            prev, cur = cur, step[0]
+            walk.append(cur)
+        loops.append(walk)
+    loops.sort(key=len, reverse=True)
+    return [validate_contour(mesh, lp) for lp in loops]
+
+
+def limb_direction(mesh, node: int, radius: float) -> np.ndarray:
+    """The direction a limb runs at ``node``: the principal axis of the nodes within ``radius`` of it.
+
+    Returns
+    -------
+    (3,) float64, unit
+
+    Raises
+    ------
+    ParameterError
+        A node out of range, a radius that is not positive, or fewer than 3 nodes within it.
+    """
+    p = np.asarray(mesh.points, dtype=np.float64)
+    if not 0 <= int(node) < len(p):
+        raise ParameterError(f"node {node} is not a node of the mesh (it has {len(p)})")
+    if not radius > 0:
+        raise ParameterError(f"the limb radius must be positive; got {radius}")
+    near = p[np.linalg.norm(p - p[int(node)], axis=1) < radius]
+    if len(near) < 3:
+        raise ParameterError(f"only {len(near)} nodes within {radius:g} of node {node}: raise the radius")
+    _, _, vt = np.linalg.svd(near - near.mean(axis=0), full_matrices=False)
+    return vt[0]

@@ -531,9 +531,148 @@ class OBJECT_OT_simplex_contour_move(bpy.types.Operator):
         return solver.points
 
 
+PLANE_AXES = [
+    ("X", "X", "Square to the object's X axis"),
+    ("Y", "Y", "Square to the object's Y axis"),
+    ("Z", "Z", "Square to the object's Z axis"),
+    ("VIEW", "View", "Square to the 3D view's direction (needs a 3D viewport)"),
+    ("LIMB", "Across the Limb", "Square to the limb at the origin: the principal axis of the nodes within Limb Radius"),
+    ("CUSTOM", "Custom", "Square to the Direction below"),
+]
+PLANE_ORIGINS = [
+    ("CURSOR", "3D Cursor", "Through the 3D cursor"),
+    ("NODE", "Picked Node", "Through the selected node (exactly one), around the limb it is on"),
+    ("SELECTION", "Selection Centre", "Through the centre of the selected nodes"),
+]
+
+
+class OBJECT_OT_simplex_contour_from_plane(bpy.types.Operator):
+    """Add a contour following a plane section: through the 3D cursor or a picked node, along an axis, the view or across the limb"""
+
+    bl_idname = "object.simplex_contour_from_plane"
+    bl_label = "Contour from Plane"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Name", default="contour", description="Name of the contour (made unique)")
+    origin: EnumProperty(name="Through", items=PLANE_ORIGINS, default="CURSOR",
+                         description="The point the plane goes through (the loop nearest it is taken)")
+    axis: EnumProperty(name="Normal", items=PLANE_AXES, default="LIMB",
+                       description="The plane's normal: an axis, the view, across the limb, or a direction given")
+    direction: FloatVectorProperty(name="Direction", default=(0.0, 0.0, 1.0), size=3,
+                                   description="The plane's normal when Normal is Custom (object space)")
+    limb_radius: FloatProperty(name="Limb Radius", default=0.0, min=0.0,
+                               description="Across the Limb: the nodes within this distance of the origin give "
+                                           "the limb's direction (0: ten mean edge lengths)")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context)
+
+    def execute(self, context):
+        obj = context.active_object
+        with object_mode(context, obj):
+            try:
+                simplex = bridge.read_simplex_mesh(obj)
+                contours = load_contours(obj)
+                origin, node = self._origin(context, obj, simplex)
+                normal = self._normal(context, obj, simplex, origin, node)
+                c = core.contour_from_plane(simplex, origin, normal, near=origin)
+                c = core.validate_contour(simplex, c.nodes, contour_list(contours))
+            except core.SimplexError as exc:
+                self.report({"ERROR"}, f"Cannot add a contour to {obj.name!r}: {exc}")
+                return {"CANCELLED"}
+            name = _unique(self.name.strip() or "contour", contours)
+            contours[name] = {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": _is_end(simplex, c.nodes)}
+            save_contours(obj, contours)
+        self.report({"INFO"}, f"{obj.name}: contour {name!r} of {len(c)} nodes")
+        return {"FINISHED"}
+
+    def _origin(self, context, obj, simplex):
+        if self.origin == "CURSOR":
+            inv = np.asarray(obj.matrix_world.inverted(), dtype=np.float64)
+            c = np.asarray(context.scene.cursor.location, dtype=np.float64)
+            return inv[:3, :3] @ c + inv[:3, 3], None
+        sel = np.flatnonzero(bridge.read_selection(obj, "VERT"))
+        if self.origin == "NODE":
+            if len(sel) != 1:
+                raise core.ContourError(f"select exactly one node to go through; {len(sel)} selected")
+            return simplex.points[sel[0]], int(sel[0])
+        if not len(sel):
+            raise core.ContourError("select the nodes whose centre the plane goes through; none selected")
+        centre = simplex.points[sel].mean(axis=0)
+        return centre, int(sel[np.argmin(np.linalg.norm(simplex.points[sel] - centre, axis=1))])
+
+    def _normal(self, context, obj, simplex, origin, node):
+        if self.axis in ("X", "Y", "Z"):
+            return np.eye(3)["XYZ".index(self.axis)]
+        if self.axis == "CUSTOM":
+            return np.asarray(self.direction, dtype=np.float64)
+        if self.axis == "VIEW":
+            rv3d = getattr(context, "region_data", None)
+            if rv3d is None or not hasattr(rv3d, "view_rotation"):
+                raise core.ParameterError("no 3D view to take the direction from: pick an axis or Custom")
+            from mathutils import Vector
+
+            d = rv3d.view_rotation @ Vector((0.0, 0.0, -1.0))
+            return np.asarray(obj.matrix_world.to_3x3().inverted() @ d, dtype=np.float64)
+        if node is None:
+            node = int(np.argmin(np.linalg.norm(simplex.points - origin, axis=1)))
+        radius = self.limb_radius
+        if radius <= 0:
+            e = simplex.edges
+            radius = 10.0 * float(np.linalg.norm(simplex.points[e[:, 0]] - simplex.points[e[:, 1]], axis=1).mean())
+        return core_contours.limb_direction(simplex, node, radius)
+
+
+class OBJECT_OT_simplex_contour_from_band(bpy.types.Operator):
+    """Add the boundary loops of the selected faces as contours (a band of faces gives two: <name>.a and <name>.b)"""
+
+    bl_idname = "object.simplex_contour_from_band"
+    bl_label = "Contours from Face Band"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Name", default="band", description="Base name of the contours (made unique)")
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context)
+
+    def execute(self, context):
+        obj = context.active_object
+        with object_mode(context, obj):
+            try:
+                simplex = bridge.read_simplex_mesh(obj)
+                contours = load_contours(obj)
+                rims = core_contours.face_band_boundaries(simplex, bridge.read_selection(obj, "FACE"))
+                rims = core.validate_contours(simplex, contour_list(contours) + [r.nodes for r in rims])[len(contours):]
+            except core.SimplexError as exc:
+                self.report({"ERROR"}, f"Cannot add contours to {obj.name!r}: {exc}")
+                return {"CANCELLED"}
+            names = []
+            for k, c in enumerate(rims):
+                name = _unique(f"{self.name.strip() or 'band'}.{'abcdefghijklmnopqrstuvwxyz'[k % 26]}", contours)
+                contours[name] = {"nodes": c.nodes, "constraint": "none", "angle": 0.0,
+                                  "end": _is_end(simplex, c.nodes)}
+                names.append(name)
+            save_contours(obj, contours)
+        self.report({"INFO"}, f"{obj.name}: {len(names)} contour(s) {', '.join(repr(n) for n in names)} "
+                              f"({', '.join(str(len(c)) for c in rims)} nodes)")
+        return {"FINISHED"}
+
+
+def draw_contour_tools(layout, context) -> None:
+    """The contour-making buttons (for a Contours or Joints panel)."""
+    col = layout.column(align=True)
+    col.operator(OBJECT_OT_simplex_contour_add.bl_idname, icon="ADD")
+    col.operator(OBJECT_OT_simplex_contour_from_plane.bl_idname, icon="MESH_PLANE")
+    col.operator(OBJECT_OT_simplex_contour_from_band.bl_idname, icon="MOD_EDGESPLIT")
+
+
 classes = (
     OBJECT_OT_simplex_contour_add,
     OBJECT_OT_simplex_contour_remove,
     OBJECT_OT_simplex_contour_set_constraint,
     OBJECT_OT_simplex_contour_move,
+    OBJECT_OT_simplex_contour_from_plane,
+    OBJECT_OT_simplex_contour_from_band,
 )

@@ -435,6 +435,71 @@ class OBJECT_OT_simplex_joint_add(_JointProps, bpy.types.Operator):
         return {"FINISHED"}
 
 
+BEND_ITEMS = [
+    ("AUTO", "Thinner Way", "The limb bends its thinner way (the moving contour's least spread), as a finger"),
+    ("X", "X", "Towards the object's +X"), ("Y", "Y", "Towards the object's +Y"), ("Z", "Z", "Towards the object's +Z"),
+    ("NX", "-X", "Towards the object's -X"), ("NY", "-Y", "Towards the object's -Y"),
+    ("NZ", "-Z", "Towards the object's -Z"),
+]
+
+
+class OBJECT_OT_simplex_joint_from_selection(OBJECT_OT_simplex_joint_add):
+    """Make a joint from the selection: the two contours with the most selected vertices (the nearer the selected face moves), the selected face, and two selected vertices on the moving contour as the hinge, or a hinge proposed across the limb, square to its bending plane"""
+
+    bl_idname = "object.simplex_joint_from_selection"
+    bl_label = "Joint from Selection"
+    bl_options = {"REGISTER", "UNDO"}
+
+    bend: EnumProperty(name="Bends Towards", items=BEND_ITEMS, default="AUTO",
+                       description="Where a proposed hinge lets the limb bend (the hinge is square to that plane)")
+
+    def invoke(self, context, event):
+        return self.execute(context)
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            mesh = bridge.read_simplex_mesh(obj)
+            contours = load_contours(obj)
+            vsel = bridge.read_selection(obj, "VERT")
+            fsel = np.flatnonzero(bridge.read_selection(obj, "FACE"))
+            if len(fsel) > 1:  # a face selected in face mode also selects its neighbours' shared corners
+                fsel = fsel[:1]
+            counts = sorted(((int(vsel[spec["nodes"]].sum()), name) for name, spec in contours.items()), reverse=True)
+            picked = [name for k, name in counts if k > 0][:2]
+            if not self.moving or not self.reference:
+                if len(picked) < 2:
+                    raise core.ContourError(f"select vertices on two contours (the crease and the reference); "
+                                            f"{len(picked)} contour(s) have selected vertices")
+                a, b = picked
+                if len(fsel):  # the moving contour is the one nearer the selected face
+                    fc = mesh.points[mesh.face_vertices[mesh.face_offsets[fsel[0]]:mesh.face_offsets[fsel[0] + 1]]]
+                    d = [np.linalg.norm(mesh.points[contours[x]["nodes"]].mean(axis=0) - fc.mean(axis=0)) for x in (a, b)]
+                    a, b = (a, b) if d[0] <= d[1] else (b, a)
+                self.moving, self.reference = self.moving or a, self.reference or b
+            if self.face < 0 and len(fsel):
+                self.face = int(fsel[0])
+            moving = contours.get(_contour_name(self.moving))
+            if moving is not None and self.axis_a == -1:
+                on = np.asarray(moving["nodes"])[vsel[moving["nodes"]]]
+                if len(on) == 2:  # two picked vertices on the crease: they are the hinge
+                    self.axis_a, self.axis_b = int(on[0]), int(on[1])
+                elif self.bend != "AUTO" and self.moving in contours and _contour_name(self.reference) in contours:
+                    bend = {"X": (1, 0, 0), "Y": (0, 1, 0), "Z": (0, 0, 1), "NX": (-1, 0, 0), "NY": (0, -1, 0),
+                            "NZ": (0, 0, -1)}[self.bend]
+                    face = self.face if self.face >= 0 else None
+                    a, b = propose_axis_vertices(mesh, core.Contour(moving["nodes"]),
+                                                 core.Contour(contours[_contour_name(self.reference)]["nodes"]),
+                                                 face, bend=bend, offset=float(self.axis_shift))
+                    self.axis_a, self.axis_b = a, b
+            if self.name == "joint":
+                self.name = f"{_contour_name(self.moving)}"
+        except core.SimplexError as exc:
+            self.report({"ERROR"}, f"Cannot make a joint from the selection of {obj.name!r}: {exc}")
+            return {"CANCELLED"}
+        return super().execute(context)
+
+
 class OBJECT_OT_simplex_joint_edit(_JointProps, bpy.types.Operator):
     """Change a joint (contours, face, hinge, limits, tangent ends) without removing it; its bone follows"""
 
@@ -885,10 +950,11 @@ def draw_joints(layout, context) -> None:
     row = layout.row(align=True)
     row.operator_context = "INVOKE_DEFAULT"
     row.operator(OBJECT_OT_simplex_joint_add.bl_idname, icon="ADD")
+    row.operator(OBJECT_OT_simplex_joint_from_selection.bl_idname, icon="RESTRICT_SELECT_OFF", text="From Selection")
     row.operator(OBJECT_OT_simplex_joint_bake.bl_idname, icon="SHAPEKEY_DATA")
     if hasattr(obj, LIVE_ATTR):
         layout.prop(obj, LIVE_ATTR, icon="PLAY")
 
 
-classes = (OBJECT_OT_simplex_joint_add, OBJECT_OT_simplex_joint_edit, OBJECT_OT_simplex_joint_remove,
-           OBJECT_OT_simplex_joint_bake)
+classes = (OBJECT_OT_simplex_joint_add, OBJECT_OT_simplex_joint_from_selection, OBJECT_OT_simplex_joint_edit,
+           OBJECT_OT_simplex_joint_remove, OBJECT_OT_simplex_joint_bake)

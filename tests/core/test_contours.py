@@ -302,3 +302,33 @@ def test_the_issue_claim_literally_at_moderate_noise():
     Q = relax_contour(P, np.arange(len(P)), ContourParams(rigidity=10, twist_rigidity=10), steps=2500)
     assert isoperimetric_ratio(Q) >= 0.999
     assert abs(_length(Q) / _length(P) - 1) < 0.05
+
+
+def test_face_band_boundaries_and_level_sets_on_a_capsule():
+    """A band of faces has two rims; a plane is a level set; the limb's direction from one node."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from _joint_fixtures import capsule_mesh
+
+    from simplex_addon.core.contours import contour_from_level, face_band_boundaries, limb_direction
+
+    mesh = capsule_mesh()
+    off, fv = mesh.face_offsets, mesh.face_vertices
+    centres = np.add.reduceat(mesh.points[fv], off[:-1]) / np.diff(off)[:, None]
+    band = np.abs(centres[:, 2] - 0.3) < 0.2
+    rims = face_band_boundaries(mesh, np.flatnonzero(band))
+    assert len(rims) == 2
+    z = sorted(float(mesh.points[r.nodes, 2].mean()) for r in rims)
+    assert z[0] == pytest.approx(0.1, abs=0.06) and z[1] == pytest.approx(0.5, abs=0.06)
+    for r in rims:  # each rim node lies on a selected and an unselected face
+        faces = mesh.corner_faces[r.nodes]
+        assert (band[faces].any(axis=1) & ~band[faces].all(axis=1)).all()
+    with pytest.raises(ContourError, match="some faces but not all"):
+        face_band_boundaries(mesh, np.zeros(len(off) - 1, dtype=bool))
+    plane = contour_from_plane(mesh, [0, 0, 0.7], [0, 0, 1])
+    level = contour_from_level(mesh, mesh.points[:, 2] - 0.7)
+    np.testing.assert_array_equal(plane.nodes, level.nodes)
+    d = limb_direction(mesh, int(np.argmin(np.abs(mesh.points[:, 2]))), 0.8)
+    assert abs(d[2]) > 0.95
