@@ -9,7 +9,7 @@ Tables:
    against its region's rigid motion, fitted from the positions), the crease's bisection
    error, the band's roughness (largest angle between neighbouring normals in the band) and
    the time of a pose, for each band relaxation (``relax``): the blend alone, the Laplacian
-   solve (the default), the paper's ``(eps, phi)`` kernel (200 steps, the previous default:
+   solve (the default), its least-squares form with the crease held (bilaplacian), the paper's ``(eps, phi)`` kernel (200 steps, the previous default:
    the time baseline) and the star shape memory (200 steps). Two joint layouts: the one the
    issue measured (band 0.6 radius each side, hinge through the centre) and a band of 1.2
    radii with the hinge half a radius towards the bend.
@@ -69,7 +69,8 @@ def table_capsule(quick):
     moving = contour_from_plane(mesh, [0, 0, 0.5], [0, 0, 1])
     print(f"\n1. Capsule, {mesh.n_nodes:,} nodes, one joint: folded nodes / bisection error (deg) / band "
           "roughness (deg) / ms a pose")
-    kinds = ("none", "laplacian", "paper") if quick else ("none", "laplacian", "paper", "star")
+    kinds = ("none", "laplacian", "bilaplacian", "paper") if quick else ("none", "laplacian", "bilaplacian", "paper",
+                                                                         "star")
     for band, shift in ((0.6, 0.0), (1.2, 0.5)):
         ref = contour_from_plane(mesh, [0, 0, 0.5 - band * R], [0, 0, 1])
         axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], offset=shift)
@@ -101,7 +102,7 @@ def table_hand(quick):
     print(f"\n2. The hand's fingers ({mesh.n_nodes:,} nodes, {len(joints)} joints): the twelve finger flexion "
           "joints at once; folded nodes / largest bisection error (deg) / roughness (deg) / ms")
     print(f"   {'relax':10s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
-    for kind in ("none", "laplacian") if quick else ("none", "laplacian", "paper"):
+    for kind in ("none", "laplacian", "bilaplacian") if quick else ("none", "laplacian", "bilaplacian", "paper"):
         rig = JointRig(mesh, joints, relax=kind, relax_steps=200)
         cells = []
         for a in ANGLES:

@@ -17,7 +17,7 @@ from the tip. Contours are plane sections square to the centre line (the
 abduction's reference, on the palm, is the loop of nodes at one geodesic
 distance from the tip); the hinge vertices are proposed by
 :func:`propose_axis_vertices` (across the finger, square to its bending
-plane, a half radius towards the palm). Three poses (open, grasp, fist) are
+plane, 0.9 of the radius towards the palm). Three poses (open, grasp, fist) are
 posed, checked for folds (:func:`core.joint_checks.joint_report`) and
 rendered side by side.
 """
@@ -34,6 +34,8 @@ import numpy as np  # noqa: E402
 
 HAND = _common.REPO.parent / "shared" / "data" / "closed" / "hand_surface.off"
 PALM = np.array([0.0, 0.0, 1.0])  # the side the fingers flex towards (found by rendering a pose)
+BAND = 0.1  # band reach either side of a crease, a fraction of the digit
+HINGE_SHIFT = 0.9  # proposed hinges near the palm's skin, as a finger's (0: the centre; fewer folds near 1)
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 
 
@@ -154,7 +156,7 @@ def hand_joints(mesh, digits=None):
         tip_face = int(mesh.corner_faces[dg["tip"], 0])
         # each band reaches this far either side of its crease (the bands stay apart); on a coarse mesh
         # at least four edges, so that neighbouring loops never share a node
-        band = max(0.1 * L, 4.0 * edge)
+        band = max(BAND * L, 4.0 * edge)
         # along the digit, from the palm to the tip: crease positions (arc length from the tip)
         s_base = 0.80 * L
         s_mid = 0.53 * L
@@ -192,7 +194,7 @@ def hand_joints(mesh, digits=None):
             if name == "thumb":  # the thumb flexes across the palm, towards the index finger's tip
                 across = index_tip - p[mov.nodes].mean(axis=0)
                 bend = PALM + across / np.linalg.norm(across)
-            axis = propose_axis_vertices(mesh, mov, ref, tip_face, bend=bend, offset=0.5)
+            axis = propose_axis_vertices(mesh, mov, ref, tip_face, bend=bend, offset=HINGE_SHIFT)
             joints.append(core.Joint(mov, ref, tip_face, axis, limits=(-np.radians(10), np.radians(lim)),
                                      name=f"{name}.{key}"))
     from simplex_addon.core.contours import validate_contours
@@ -206,8 +208,8 @@ POSES = {  # degrees per digit: (abduction, base, middle, end)
              "little": (0, 0, 0, 0)},
     "grasp": {"thumb": (-10, 30, 25, 20), "index": (5, 35, 45, 30), "middle": (0, 35, 45, 30),
               "ring": (-5, 35, 45, 30), "little": (-10, 35, 45, 30)},
-    "fist": {"thumb": (-20, 45, 60, 60), "index": (0, 85, 110, 80), "middle": (0, 90, 110, 80),
-             "ring": (0, 90, 110, 80), "little": (0, 90, 110, 80)},
+    "fist": {"thumb": (-20, 45, 60, 60), "index": (0, 85, 100, 70), "middle": (0, 85, 100, 70),
+             "ring": (0, 85, 100, 70), "little": (0, 85, 100, 70)},
 }
 
 

@@ -32,6 +32,10 @@ keeps its shape, by one of (``relax``):
   whose hinge runs through the centre); holding it kinks the band. This is
   the relaxation that holds without folds where the others fold:
   ``benchmarks/bench_joints.py`` measures them side by side;
+- ``"bilaplacian"``: the same coordinates fitted in least squares over the
+  band and one ring around it, the crease held at its bisecting pose (exact
+  bisection, a smooth join to the rigid parts; more folds than the Laplacian
+  solve on the hand, see the benchmark);
 - ``"none"``: the blend alone;
 - ``"paper"``: the paper's kernel, ``relax_steps`` explicit steps of
   :class:`~.solver.Solver` under the rest ``(eps, phi)`` targets, everything
@@ -78,7 +82,7 @@ __all__ = [
     "propose_axis_vertices",
 ]
 
-RELAX_KINDS = ("laplacian", "none", "paper", "star")
+RELAX_KINDS = ("laplacian", "bilaplacian", "none", "paper", "star")
 DEFAULT_LIMITS = (-2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0)  # radians: the turns checked fold-free
 
 
@@ -390,6 +394,8 @@ class JointRig:
         self._lu = None
         if relax == "laplacian" and len(self.joints):
             self._factorise()
+        elif relax == "bilaplacian" and len(self.joints):
+            self._factorise_bi()
 
     def _factorise(self):
         nb = np.asarray(self.mesh.neighbors, dtype=np.int64)
@@ -420,6 +426,36 @@ class JointRig:
         self.node_turns = []
         for reg in self.regions:
             w = reg.weights[idx]
+            e = np.flatnonzero(w > 0)
+            self.node_turns.append((e, w[e]))
+
+    def _factorise_bi(self):
+        """Least squares of the turned Laplacian coordinates over the band and one ring around it,
+        the crease (and the tangent rings) held: the normal equations, factorised once."""
+        nb = np.asarray(self.mesh.neighbors, dtype=np.int64)
+        n = len(nb)
+        free = self.band & ~self.held
+        rows_mask = self.band.copy()
+        rows_mask[nb[self.band].ravel()] = True  # the ring just outside joins the rigid parts smoothly
+        r_idx = np.flatnonzero(rows_mask)
+        ri = np.repeat(np.arange(len(r_idx)), 4)
+        ci = np.concatenate([r_idx[:, None], nb[r_idx]], axis=1).ravel()
+        vals = np.tile([1.0, -1.0 / 3.0, -1.0 / 3.0, -1.0 / 3.0], len(r_idx))
+        lap = csr_matrix((vals, (ri, ci)), shape=(len(r_idx), n)).tocsc()
+        u_idx = np.flatnonzero(free)
+        known = np.ones(n, dtype=bool)
+        known[u_idx] = False
+        self.free = u_idx
+        self._bi_lu_cols = lap[:, u_idx].tocsr()
+        self._bi_known = lap[:, np.flatnonzero(known)].tocsr()
+        self._bi_known_idx = np.flatnonzero(known)
+        m = (self._bi_lu_cols.T @ self._bi_lu_cols).tocsc()
+        self._bi_lu = splu(m) if len(u_idx) else None
+        self._bi_rows = r_idx
+        self.delta = self.bind[r_idx] - self.bind[nb[r_idx]].mean(axis=1)
+        self.node_turns = []
+        for reg in self.regions:
+            w = reg.weights[r_idx]
             e = np.flatnonzero(w > 0)
             self.node_turns.append((e, w[e]))
 
@@ -454,7 +490,8 @@ class JointRig:
         p = self.bind.copy()
         if not np.any(angles != 0):
             return p  # a straight rig moves nothing (exactly)
-        lap = self._lu is not None
+        bi = getattr(self, "_bi_lu", None) is not None
+        lap = self._lu is not None or bi
         d = self.delta.copy() if lap else None
         for k in self.order:
             theta = angles[k]
@@ -473,7 +510,10 @@ class JointRig:
             if lap:
                 e, we = self.node_turns[k]
                 d[e] = _rotate_vectors(d[e], u, theta * we)
-        if lap:
+        if bi:
+            rhs = self._bi_lu_cols.T @ (d - self._bi_known @ p[self._bi_known_idx])
+            p[self.free] = self._bi_lu.solve(rhs)
+        elif lap:
             rhs = d.copy()
             np.add.at(rhs, self._known_rows, p[self._known_cols] / 3.0)
             p[self.free] = self._lu.solve(rhs)

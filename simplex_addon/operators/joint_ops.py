@@ -794,6 +794,8 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
         name="Relax", default="laplacian",
         items=[("laplacian", "Laplacian", "The band keeps its rest Laplacian coordinates, turned with it: one "
                 "prefactorised sparse solve a pose (holds to 120 degrees without folds)"),
+               ("bilaplacian", "Bi-Laplacian", "The same coordinates in least squares, the crease held where it "
+                "bisects the angle (exact bisection; more folds on a hand)"),
                ("none", "Blend", "The band's nodes turn by their harmonic share of the angle, nothing more"),
                ("paper", "Paper", "The paper's (eps, phi) shape memory, Relax Steps explicit steps"),
                ("star", "Star", "The star shape memory, Relax Steps explicit steps (slow)")],

@@ -165,6 +165,24 @@ def test_limits_clamp_and_relax_kinds(capsule):
     np.testing.assert_array_equal(paper[~reg.band], blend[~reg.band])
 
 
+def test_bilaplacian_holds_the_crease_where_it_bisects(capsule):
+    mesh = capsule[0]
+    j = capsule_joint(capsule)
+    rig = JointRig(mesh, [j], relax="bilaplacian")
+    theta = math.radians(90)
+    p = rig.pose([theta])
+    reg = rig.regions[0]
+    a = mesh.points[j.axis_vertices[0]]
+    u = mesh.points[j.axis_vertices[1]] - a
+    u /= np.linalg.norm(u)
+    want = Rotation.from_rotvec(0.5 * theta * u).apply(mesh.points[reg.crease] - a) + a
+    np.testing.assert_allclose(p[reg.crease], want, atol=1e-12)
+    rep = joint_report(mesh, mesh.points, p, [j], rig.regions)
+    assert rep["n_folded"] == 0 and rep["bisection_deg"][0] < 1e-6
+    blend = JointRig(mesh, [j], relax="none").pose([theta])
+    assert np.abs(p[reg.band] - blend[reg.band]).max() > 1e-3  # the band was solved for
+
+
 def test_tangent_condition_holds_the_rings_by_the_crease(capsule):
     mesh = capsule[0]
     j = capsule_joint(capsule, tangent=True)
