@@ -1,6 +1,9 @@
-"""Render the README's pictures (run with the venv's python; needs bpy and software EGL).
+"""Render the README's pictures in the add-on's shared look (run with the venv's python; needs bpy).
 
-    .venv/bin/python scripts/make_pictures.py [--out docs/images]
+    .venv/bin/python scripts/make_pictures.py [--out docs/images] [--engine CYCLES|WORKBENCH] [--samples 32]
+
+Cycles (on the CPU) by default: the look's lights and the ground's soft shadow are Cycles'
+(Workbench, much faster, has the studio light only).
 """
 
 from __future__ import annotations
@@ -30,6 +33,9 @@ def add_object(name, mesh, location=(0, 0, 0), source="data.obj"):
     return ob
 
 
+ENGINE = {"engine": "CYCLES", "samples": 32}
+
+
 def picture_convert(out: Path, width=1200, height=440):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     v, t = load_triangle_mesh(REPO / "examples/data/spot_triangulated.obj")
@@ -46,7 +52,7 @@ def picture_convert(out: Path, width=1200, height=440):
     for ob in objs:
         ob.rotation_euler = (math.pi / 2, 0, math.radians(-35))
     sc = bpy.context.scene
-    render.setup_render(sc, "WORKBENCH", (width, height), color="FACES", objects=objs)  # the shared look
+    render.setup_render(sc, ENGINE["engine"], (width, height), ENGINE["samples"], color="FACES", objects=objs)
     cam, pivot = render.setup_turntable(sc, objs, n_frames=1, elevation_deg=12, lens=60, margin=0.92)
     sc.frame_set(1)
     render.render_still(sc, out / "spot_convert.png")
@@ -74,7 +80,8 @@ def picture_genus(out: Path, width=1200, height=400):
         return
     objs[0].rotation_euler = (math.radians(60), 0, 0)
     sc = bpy.context.scene
-    render.setup_render(sc, "WORKBENCH", (width, height), color="FACES", objects=objs)  # the shared look
+    # dense meshes: the look's plain clay (face colours would read as camouflage)
+    render.setup_render(sc, ENGINE["engine"], (width, height), ENGINE["samples"], color="auto", objects=objs)
     render.setup_turntable(sc, objs, n_frames=1, elevation_deg=35, lens=60)
     sc.frame_set(1)
     render.render_still(sc, out / "genus_duals.png")
@@ -83,7 +90,10 @@ def picture_genus(out: Path, width=1200, height=400):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "images")
+    ap.add_argument("--engine", choices=("CYCLES", "WORKBENCH"), default="CYCLES")
+    ap.add_argument("--samples", type=int, default=32, help="Cycles samples")
     args = ap.parse_args()
+    ENGINE.update(engine=args.engine, samples=args.samples)
     args.out.mkdir(parents=True, exist_ok=True)
     picture_convert(args.out)
     picture_genus(args.out)
