@@ -8,6 +8,7 @@ import bpy
 
 from .. import core
 from . import bridge
+from .mesh_ops import OBJECT_OT_simplex_refresh, looks_like_simplex
 from .panel import SimplexSubPanel
 from .contour_ops import (
     OBJECT_OT_simplex_contour_add,
@@ -48,7 +49,11 @@ class VIEW3D_PT_simplex_topology(SimplexSubPanel, bpy.types.Panel):
         layout = self.layout
         obj = context.active_object
         if not bridge.is_simplex(obj):
-            layout.label(text="Not a simplex mesh: convert it first", icon="INFO")
+            if looks_like_simplex(obj):  # a simplex mesh read from a file: Refresh makes it one of ours
+                layout.label(text="A simplex mesh from a file? Refresh it", icon="QUESTION")
+                layout.operator(OBJECT_OT_simplex_refresh.bl_idname, icon="FILE_REFRESH", text="Refresh")
+            else:
+                layout.label(text="Not a simplex mesh: convert it first", icon="INFO")
             return
         # contours: a plain column (a stored dict, not a collection property: no UIList)
         box = layout.box()

@@ -119,6 +119,9 @@ def test_an_imported_simplex_mesh_gets_a_refresh_button(tmp_path):
     log = []
     VIEW3D_PT_simplex.draw(type("Self", (), {"layout": Layout(log)})(), bpy.context)
     assert ("op", "object.simplex_refresh") in log
+    from simplex_addon.operators.topology_panel import VIEW3D_PT_simplex_topology
+
+    assert ("op", "object.simplex_refresh") in drawn(VIEW3D_PT_simplex_topology)
 
 
 @pytest.mark.parametrize("preset", [p[0] for p in PRESETS])
