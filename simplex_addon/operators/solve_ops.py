@@ -537,8 +537,9 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
             states = np.empty((n_rec + 1, session.solver.n, 3), dtype=np.float32)
             states[0] = session.original
             if not self.clean and obj.data.shape_keys is not None:
-                # the shape the other bakes show at the first frame: this bake goes on from it
-                shown = bake.shape_at_frame(obj, self._start_frame, exclude_prefix=bake.BAKE_PREFIX)
+                # the shape the other bakes show at the first frame: this bake goes on from it (the user's
+                # own shape keys stay on top of every bake, so they are left out here)
+                shown = bake.shape_at_frame(obj, self._start_frame, exclude_prefix=bake.BAKE_PREFIX, only_bakes=True)
                 if not np.array_equal(shown, session.original):
                     session.solver.set_points(shown)
                     states[0] = shown

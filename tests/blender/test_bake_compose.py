@@ -205,3 +205,18 @@ def _driven_bake(**props):
     op.reports = []
     op.report = lambda kind, text: op.reports.append((set(kind), text))
     return op
+
+
+def test_a_users_shape_key_stays_on_top_of_a_bake_and_is_not_counted_twice():
+    obj = simplex_object(noise=0.02)
+    base = bridge.read_positions32(obj).copy()
+    obj.shape_key_add(name="Basis", from_mix=False)
+    smile = obj.shape_key_add(name="smile", from_mix=False)
+    offset = np.zeros_like(base)
+    offset[:, 2] = 0.1
+    smile.data.foreach_set("co", (base + offset).ravel())
+    smile.value = 0.5
+    shot(1, 120, current=1)
+    assert bpy.ops.object.simplex_bake(steps=4, every=2) == {"FINISHED"}
+    bpy.context.scene.frame_set(1)
+    np.testing.assert_allclose(evaluated_points(obj), base + 0.5 * offset, atol=1e-6)
