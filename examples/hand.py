@@ -2,6 +2,9 @@
 
     .venv/bin/python examples/hand.py --out docs/images/hand.png [--turntable out/hand_turntable.mp4]
 
+Everything in Blender goes through the add-on's operators (Convert, Add
+Contour, Add Joint, Bake Joints); the geometry that finds the fingers is here.
+
 The hand is converted to a simplex mesh (9,556 nodes). Each finger and the
 thumb gets four joints, each made of the paper's five items (a moving
 contour, a reference contour, a face on the moving side, two axis vertices):
@@ -17,9 +20,9 @@ from the tip. Contours are plane sections square to the centre line (the
 abduction's reference, on the palm, is the loop of nodes at one geodesic
 distance from the tip); the hinge vertices are proposed by
 :func:`propose_axis_vertices` (across the finger, square to its bending
-plane, 0.9 of the radius towards the palm). Three poses (open, grasp, fist) are
-posed, checked for folds (:func:`core.joint_checks.joint_report`) and
-rendered side by side.
+plane, 0.9 of the radius towards the palm). Three poses (open, grasp, fist)
+are keyed on the bones, baked, checked for folds
+(:func:`core.joint_checks.joint_report`),, read back at their frames, checked and rendered side by side.
 """
 
 from __future__ import annotations
@@ -220,28 +223,104 @@ def pose_angles(joints, pose: str) -> np.ndarray:
     return np.radians([table[j.name.split(".")[0]][keys.index(j.name.split(".")[1])] for j in joints])
 
 
-def main(argv=None):
-    args = _common.parse_args("hand.png", argv)
-    from simplex_addon import core
-    from simplex_addon.core.joint_checks import joint_report
-    from simplex_addon.core.joints import JointRig
+POSE_FRAMES = {"open": 1, "grasp": 20, "fist": 40}
 
-    mesh = hand_mesh()
+
+def build_in_blender(context=None):
+    """The hand rigged in Blender through the add-on's operators, its three poses keyed and baked.
+
+    Converts ``hand_surface.off`` (Convert), adds the contours (Add Contour,
+    from their node loops) and the twenty joints (Add Joint with their
+    faces, hinge vertices and limits), keys open / grasp / fist on the bones
+    at :data:`POSE_FRAMES` and bakes them (Bake Joints).
+
+    Returns
+    -------
+    obj : bpy.types.Object
+        The rigged simplex mesh (baked).
+    mesh : core.SimplexMesh
+        Its bind pose as read back from Blender.
+    joints : list of core.Joint
+        As stored (read back through the add-on).
+    """
+    import bpy
+    import trimesh
+
+    from simplex_addon.operators import bridge
+    from simplex_addon.operators.joint_ops import PROP_ARMATURE, core_joints, load_joints
+
+    context = context or bpy.context
+    m = trimesh.load(HAND, process=False)
+    me = bridge.write_triangles("hand", np.asarray(m.vertices), np.asarray(m.faces))
+    src = bpy.data.objects.new("hand", me)
+    context.scene.collection.objects.link(src)
+    context.view_layer.objects.active = src
+    src.select_set(True)
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    obj = context.view_layer.objects.active
+    mesh = bridge.read_simplex_mesh(obj)
     joints, contours = hand_joints(mesh)
-    rig = JointRig(mesh, joints)
-    states, reports = {}, {}
-    for pose in POSES:
-        states[pose] = rig.pose(pose_angles(joints, pose))
-        reports[pose] = joint_report(mesh, mesh.points, states[pose], joints, rig.regions)
-        r = reports[pose]
-        print(f"{pose:6s}: {r['n_folded']} folded nodes, crease bisection error max "
-              f"{max(r['bisection_deg']):.3f} deg, band roughness {r['roughness_deg']:.1f} deg "
-              f"(rest {r['rest_roughness_deg']:.1f})")
-    print(f"hand: {mesh.n_nodes} nodes, {len(joints)} joints, {len(contours)} contours")
+    for name, c in contours.items():
+        assert bpy.ops.object.simplex_contour_add(name=name, source="LOOP",
+                                                  nodes=", ".join(str(int(x)) for x in c.nodes)) == {"FINISHED"}
+    names = {id(c): k for k, c in contours.items()}
+    for j in joints:
+        a, b = j.axis_vertices
+        assert bpy.ops.object.simplex_joint_add(
+            name=j.name, moving=names[id(j.moving)], reference=names[id(j.reference)], face=j.face,
+            axis_a=a, axis_b=b, limit_min=j.limits[0], limit_max=j.limits[1]) == {"FINISHED"}
+    arm = obj[PROP_ARMATURE]
+    specs = load_joints(obj)
+    for pose, frame in POSE_FRAMES.items():
+        for spec, angle in zip(specs, pose_angles(joints, pose)):
+            pb = arm.pose.bones[spec["bone"]]
+            pb.rotation_euler = (float(angle), 0.0, 0.0)
+            pb.keyframe_insert("rotation_euler", frame=frame)
+    scene = context.scene
+    scene.frame_start, scene.frame_end = 1, max(POSE_FRAMES.values())
+    assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
+    return obj, mesh, core_joints(obj, load_joints(obj))
 
+
+def evaluated_points(obj):
     import bpy
 
+    from simplex_addon.operators import bridge
+
+    with bridge.evaluated_mesh(obj, bpy.context.evaluated_depsgraph_get()) as me:
+        return bridge.read_mesh_arrays(me).points.astype(np.float64)
+
+
+def main(argv=None):
+    ap = __import__("argparse").ArgumentParser(description=__doc__)
+    ap.add_argument("--out", type=Path, default=_common.REPO / "docs" / "images" / "hand.png")
+    ap.add_argument("--turntable", type=Path, default=None, help="an MP4 turntable of the fist (e.g. out/hand.mp4)")
+    ap.add_argument("--width", type=int, default=960)
+    ap.add_argument("--height", type=int, default=540)
+    args = ap.parse_args(argv)
+    import bpy
+
+    import simplex_addon
+    from simplex_addon import core
+    from simplex_addon.core.joint_checks import joint_report
+
     bpy.ops.wm.read_factory_settings(use_empty=True)
+    simplex_addon.register()
+    t = __import__("time").perf_counter()
+    obj, mesh, joints = build_in_blender()
+    print(f"hand: {mesh.n_nodes} nodes, {len(joints)} joints, rigged and baked through the operators in "
+          f"{__import__('time').perf_counter() - t:.1f} s")
+    regions = [core.joint_regions(mesh, j) for j in joints]
+    states, reports = {}, {}
+    for pose, frame in POSE_FRAMES.items():
+        bpy.context.scene.frame_set(frame)
+        states[pose] = evaluated_points(obj)
+        r = reports[pose] = joint_report(mesh, mesh.points, states[pose], joints, regions)
+        print(f"{pose:6s}: {r['n_folded']} folded nodes, crease bisection error max "
+              f"{max(r['bisection_deg']):.2f} deg, band roughness {r['roughness_deg']:.1f} deg "
+              f"(rest {r['rest_roughness_deg']:.1f})")
+    for o in list(bpy.data.objects):  # the picture: the three baked poses side by side
+        bpy.data.objects.remove(o)
     objects = []
     for k, (pose, p) in enumerate(states.items()):
         posed = core.SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
@@ -249,6 +328,25 @@ def main(argv=None):
                                                   rotation=(np.radians(75), 0.0, 0.0)))
     _common.render_objects(objects, args.out, args.width, args.height, elevation=10.0, lens=60.0, margin=0.95)
     print(f"wrote {args.out}")
+    if args.turntable is not None:
+        from simplex_addon.operators import render
+
+        for o in objects[:2]:
+            bpy.data.objects.remove(o)
+        fist = objects[2]
+        fist.location = (0.0, 0.0, 0.0)
+        scene = bpy.context.scene
+        render.setup_render(scene, "WORKBENCH", (480, 360))
+        render.setup_turntable(scene, [fist], n_frames=36, elevation_deg=15.0, lens=50.0)
+        scene.frame_start, scene.frame_end = 1, 36
+        scene.render.image_settings.media_type = "VIDEO"
+        scene.render.image_settings.file_format = "FFMPEG"
+        scene.render.ffmpeg.format = "MPEG4"
+        scene.render.ffmpeg.codec = "H264"
+        args.turntable.parent.mkdir(parents=True, exist_ok=True)
+        scene.render.filepath = str(args.turntable)
+        bpy.ops.render.render(animation=True)
+        print(f"wrote {args.turntable}")
     return {"reports": reports, "image": args.out, "n_joints": len(joints)}
 
 

@@ -304,12 +304,20 @@ def sync_axes_from_bones(obj, arm, specs: list, points) -> list:
         moving = contours[j["moving"]]["nodes"]
         a, b = spec_axis(j, moving)
         x = bone_hinge(arm, obj, j["bone"])
+        y = np.asarray(obj.matrix_world.to_3x3().inverted() @ (arm.matrix_world.to_3x3()
+                       @ arm.data.bones[j["bone"]].matrix_local.to_3x3().col[1]), dtype=np.float64)
+        y /= np.linalg.norm(y)
         u = points[b] - points[a]
+        u = u - (u @ y) * y  # the bone's X axis was made from the hinge square to the bone
         n = np.linalg.norm(u) * np.linalg.norm(x)
-        if n > 0 and abs(u @ x) / n > math.cos(math.radians(8)):
-            continue  # the hinge still runs along the bone's X axis (within the contour's spacing)
+        if n > 0 and u @ x / n > math.cos(math.radians(2)):
+            continue  # not rolled
+        # the new hinge keeps the old one's offset from the crease's centre (a hinge near the palm stays so)
+        q = points[np.asarray(moving)]
+        c = q.mean(axis=0)
+        mid = 0.5 * (points[a] + points[b])
         try:
-            a, b = axis_vertices_along(points, moving, x)
+            a, b = axis_vertices_along(points, moving, x, offset=mid - c)
         except core.SimplexError:
             continue
         j["axis"] = axis_positions(moving, a, b)
@@ -360,12 +368,9 @@ class _JointProps:
                     "a sharp crease (wrinkles) instead of a smooth bend")
 
 
-class OBJECT_OT_simplex_joint_add(_JointProps, bpy.types.Operator):
-    """Make a joint from two contours, a face and two axis vertices: the Moving contour turns by half the angle, the Reference one holds"""
-
-    bl_idname = "object.simplex_joint_add"
-    bl_label = "Add Joint"
-    bl_options = {"REGISTER", "UNDO"}
+class _JointAdd(_JointProps):
+    """What Add Joint and Joint from Selection share: their properties and the adding (a mixin: Blender
+    operators cannot subclass a registered operator)."""
 
     name: StringProperty(name="Name", default="joint", description="The joint's name (its bone is named after it)")
     moving: StringProperty(name="Moving Contour", description="The crease (a contour's name or its vertex group)")
@@ -394,6 +399,9 @@ class OBJECT_OT_simplex_joint_add(_JointProps, bpy.types.Operator):
             layout.prop(self, key)
 
     def execute(self, context):
+        return self._add(context)
+
+    def _add(self, context):
         obj = context.active_object
         moving, reference = _contour_name(self.moving), _contour_name(self.reference)
         try:
@@ -443,7 +451,15 @@ BEND_ITEMS = [
 ]
 
 
-class OBJECT_OT_simplex_joint_from_selection(OBJECT_OT_simplex_joint_add):
+class OBJECT_OT_simplex_joint_add(_JointAdd, bpy.types.Operator):
+    """Make a joint from two contours, a face and two axis vertices: the Moving contour turns by half the angle, the Reference one holds"""
+
+    bl_idname = "object.simplex_joint_add"
+    bl_label = "Add Joint"
+    bl_options = {"REGISTER", "UNDO"}
+
+
+class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
     """Make a joint from the selection: the two contours with the most selected vertices (the nearer the selected face moves), the selected face, and two selected vertices on the moving contour as the hinge, or a hinge proposed across the limb, square to its bending plane"""
 
     bl_idname = "object.simplex_joint_from_selection"
@@ -497,7 +513,7 @@ class OBJECT_OT_simplex_joint_from_selection(OBJECT_OT_simplex_joint_add):
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot make a joint from the selection of {obj.name!r}: {exc}")
             return {"CANCELLED"}
-        return super().execute(context)
+        return self._add(context)
 
 
 class OBJECT_OT_simplex_joint_edit(_JointProps, bpy.types.Operator):
