@@ -648,7 +648,24 @@ def _rig_for(obj, arm, relax: str = "laplacian"):
     if hit is not None and hit[0] == key:
         return hit[1], hit[2]
     joints = core_joints(obj, specs, len(mesh.face_offsets) - 1)
-    rig = JointRig(mesh, joints, relax=relax)
+    regions = []
+    for k, jt in enumerate(joints):
+        try:
+            regions.append(core.joint_regions(mesh, jt))
+        except (core.ContourError, core.ParameterError) as exc:
+            if jt.face is None or "face" not in str(exc):
+                raise
+            # a topology edit renumbered the faces: the side the face named is the side away from
+            # the reference contour (the only one a face on the moving side can name), so it is kept
+            from dataclasses import replace
+
+            joints[k] = replace(jt, face=None)
+            regions.append(core.joint_regions(mesh, joints[k]))
+            specs[k]["face"] = -1
+            save_joints(obj, specs)
+            print(f"simplex joints: {obj.name!r}: joint {jt.name!r}: its face {jt.face} no longer lies on the "
+                  "moving side (the faces were renumbered); the side away from the reference contour is used")
+    rig = JointRig(mesh, joints, relax=relax, regions=regions)
     _RIGS[obj.name] = (key, rig, specs)
     return rig, specs
 

@@ -276,6 +276,27 @@ def load_contours_nodes(obj, name):
     return load_contours(obj)[name]["nodes"]
 
 
+def test_a_face_renumbered_by_an_edit_falls_back_to_the_side_away_from_the_reference(finger, capfd):
+    obj, mesh = finger
+    low = int(mesh.corner_faces[int(np.argmin(mesh.points[:, 2])), 0])  # the fixed side's end
+    top = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm", face=top) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    spec["face"] = low  # as if a topology edit renumbered the faces under it
+    save_joints(obj, [spec])
+    with pytest.raises(RuntimeError, match="lies on the reference side"):
+        bpy.ops.object.simplex_joint_edit(name="knuckle", face=low)
+    obj[PROP_ARMATURE].pose.bones["knuckle"].rotation_euler = (0.5, 0.0, 0.0)
+    scene = bpy.context.scene
+    scene.frame_start = scene.frame_end = 1
+    assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
+    assert "no longer lies on the moving side" in capfd.readouterr().out
+    assert load_joints(obj)[0]["face"] == -1
+    tip = int(np.argmax(mesh.points[:, 2]))
+    scene.frame_set(1)
+    assert evaluated_points(obj)[tip, 0] != pytest.approx(mesh.points[tip, 0], abs=0.1)  # the top turned
+
+
 def test_a_cut_that_would_consume_a_joints_contour_refuses_naming_it(finger):
     obj, _ = finger
     assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
