@@ -46,7 +46,8 @@ def finger_joints(mesh):
         crease = contour_from_plane(mesh, [0, 0, z], [0, 0, 1])
         ref = contour_from_plane(mesh, [0, 0, z_ref], [0, 0, 1])
         y = mesh.points[crease.nodes, 1]
-        joints.append(core.Joint(crease, ref, (int(crease.nodes[np.argmin(y)]), int(crease.nodes[np.argmax(y)])), name))
+        axis = (int(crease.nodes[np.argmin(y)]), int(crease.nodes[np.argmax(y)]))
+        joints.append(core.Joint(crease, ref, None, axis_vertices=axis, name=name))
     return joints
 
 
@@ -71,7 +72,10 @@ def main(argv=None, max_edge=0.1, relax_steps=300):
     regions = [core.joint_regions(mesh, j) for j in joints]
     angle = np.radians(50.0)
     poses = [(0.0, 0.0), (angle, 0.0), (angle, angle)]
-    states = [core.pose_joints(mesh, joints, a, rest=rest, relax_steps=relax_steps, regions=regions) for a in poses]
+    # the paper's kernel with the creases held where they bisect (examples/hand.py uses the default
+    # Laplacian solve, which lets a crease slide into the bend)
+    states = [core.pose_joints(mesh, joints, a, rest=rest, relax_steps=relax_steps, regions=regions, relax="paper")
+              for a in poses]
     v0 = core.mesh_volume(mesh)
     volumes = [core.mesh_volume(mesh, p) / v0 for p in states]
     turns = [[crease_turn(mesh, p, j.moving) for j in joints] for p in states]
