@@ -1,6 +1,8 @@
 """Render the topology examples' stills (vase, sphere to torus, cut in two) into docs/images.
 
-    .venv/bin/python scripts/make_topology_pictures.py [--out docs/images]
+    .venv/bin/python scripts/make_topology_pictures.py [--out docs/images] [--engine CYCLES|WORKBENCH]
+
+In the add-on's shared look; Cycles (the look's lights and soft ground shadow) by default.
 """
 
 from __future__ import annotations
@@ -22,7 +24,10 @@ import vase  # noqa: E402
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "images")
+    ap.add_argument("--engine", choices=("CYCLES", "WORKBENCH"), default="CYCLES")
+    ap.add_argument("--samples", type=int, default=32, help="Cycles samples")
     args = ap.parse_args()
+    _common.RENDER.update(engine=args.engine, samples=args.samples)
     args.out.mkdir(parents=True, exist_ok=True)
     r = vase.main(args.out / "vase.png", 960, 540)
     print("vase:", {k: v for k, v in r.items() if k != "image"})
