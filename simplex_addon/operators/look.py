@@ -23,8 +23,8 @@ The look is a light grey studio:
 - **Colour**: small meshes show a soft random colour per face (the simplex
   structure reads), dense ones (more than :data:`FACE_COLOR_LIMIT` faces) a
   plain clay colour: random colours on a 5k-face hand read as camouflage.
-- **Framing**: :func:`render.setup_turntable` frames the objects' bounding
-  cylinder tightly (margin 1).
+- **Framing**: :func:`render.setup_turntable` frames the cylinder the objects'
+  evaluated vertices turn in (not their bounding box's corners), margin 1.
 
 Every object it adds is named ``simplex_look_*`` and replaced (not stacked)
 when the look is applied again. Works in Blender 4.2 to 5.2 (area lights,
