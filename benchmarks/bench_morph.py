@@ -154,19 +154,27 @@ def table_constraints():
     g0 = core.local_geometry(m.points, m.neighbors)
     v0 = core.mesh_volume(m)
     ridge = np.flatnonzero(np.abs(m.points[:, 2]) < 0.08)
+    marks = (5000, 10000, 20000, 40000)
     print("\n## A conic point and a ridge (curvature continuity, alpha 0.3 / 0.5, damping 0.2)\n")
-    print("| constraint | steps | residual | volume / start: 2k | 10k | 20k |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("residual (RMS step / edge) and volume / start after " + ", ".join(f"{k:,}" for k in marks) + " steps; "
+          "spin: the mesh's angular velocity at the end (rad a step)\n")
+    print("| constraint | " + " | ".join(f"{k // 1000}k" for k in marks) + " | spin |")
+    print("|---|" + "---:|" * (len(marks) + 1))
     for name, nodes, values in (("conic point (phi* + 0.6)", [0], g0.phi[[0]] + 0.6),
                                 ("equatorial ridge (phi* = 0.6)", ridge, 0.6)):
         s = core.Solver(m, core.SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.2))
         s.set_phi_target("user", nodes, values=values)
-        vols = []
-        info = None
-        for k in (2000, 8000, 10000):
-            info = s.step(k)
-            vols.append(core.mesh_volume(m, s.points) / v0)
-        print(f"| {name} | 20,000 | {info.residual:.1e} | {vols[0]:.4f} | {vols[1]:.4f} | {vols[2]:.4f} |")
+        cells, done = [], 0
+        for k in marks:
+            info = s.step(k - done)
+            done = k
+            cells.append(f"{info.residual:.1e} / {core.mesh_volume(m, s.points) / v0:.4f}")
+        x0 = s.points
+        s.step(1)
+        q = x0 - x0.mean(0)
+        basis = np.stack([np.cross(e, q).ravel() for e in np.eye(3)], axis=1)
+        w = np.linalg.lstsq(basis, (s.points - x0).ravel(), rcond=None)[0]
+        print(f"| {name} | " + " | ".join(cells) + f" | {np.linalg.norm(w):.0e} |")
 
 
 def table_open():

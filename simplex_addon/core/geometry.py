@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 __all__ = [
     "LocalGeometry",
@@ -271,18 +272,50 @@ class FanMeasure:
         self.off = np.asarray(mesh.face_offsets)
         self.fv = np.asarray(mesh.face_vertices)
         self.sizes = np.diff(self.off)
+        if kind == "volume":
+            self._volume_edges(mesh)
+            return
         corners, fid = fan_triangles(self.off, self.fv, mask)
         self.a, self.b, self.fid = corners[:, 0], corners[:, 1], fid
 
+    def _volume_edges(self, mesh) -> None:
+        """Every edge ``i -> j`` once (``i < j``), with the face ``f`` that runs along it that
+        way and the face ``g`` that runs back: the fan volume is then a sum over edges."""
+        nb = np.asarray(mesh.neighbors, dtype=np.int64)
+        cf = np.asarray(mesh.corner_faces, dtype=np.int64)
+        n = len(nb)
+        i = np.repeat(np.arange(n), 3)
+        j = nb.ravel()
+        once = i < j
+        i, j, f = i[once], j[once], cf.ravel()[once]
+        # g: the face at j's corner whose edge runs j -> i (the slot of i in j's row)
+        slot = np.argmax(nb[j] == i[:, None], axis=1)
+        g = cf[j, slot]
+        self.ei, self.ej, self.ef, self.eg = i, j, f, g
+        n_faces = len(self.sizes)
+        rows = np.repeat(np.arange(n_faces), self.sizes)
+        self._face_mean = sp.csr_matrix((1.0 / np.repeat(self.sizes, self.sizes), (rows, self.fv)),
+                                        shape=(n_faces, n))
+
     def __call__(self, points) -> float:
         pt = np.ascontiguousarray(np.asarray(points, dtype=np.float64).T)  # (3, n) coordinate rows
+        if self.kind == "volume":
+            # The fan of face f from its centroid c_f adds c_f . sum_i (v_i x v_i+1) / 6 (origin
+            # anywhere: the fans close the surface). Each edge i -> j runs along one face f and
+            # back along one face g, so the volume is sum over edges (c_f - c_g) . (v_i x v_j) / 6:
+            # half the terms of the fans, and no per-fan gathers.
+            o = pt.mean(axis=1, keepdims=True)  # a near origin keeps the sum well conditioned
+            q = pt - o
+            cen = (self._face_mean @ q.T).T
+            dc = cen.take(self.ef, axis=1)
+            dc -= cen.take(self.eg, axis=1)
+            a = q.take(self.ei, axis=1)
+            b = q.take(self.ej, axis=1)
+            return float(_dot(dc, cross_rows(a, b)).sum() / 6.0)
         cen = np.add.reduceat(pt.take(self.fv, axis=1), self.off[:-1], axis=1) / self.sizes
         c = cen.take(self.fid, axis=1)
         a = pt.take(self.a, axis=1)
         b = pt.take(self.b, axis=1)
-        if self.kind == "volume":
-            o = pt.mean(axis=1, keepdims=True)  # a near origin keeps the sum well conditioned
-            return float(_dot(c - o, cross_rows(a - o, b - o)).sum() / 6.0)
         w = cross_rows(a - c, b - c)
         return float(0.5 * np.sqrt(_dot(w, w)).sum())
 

@@ -82,6 +82,10 @@ MAX_ITERATIONS = 8
 # stars whose last update is still above SVD_TOL then get the SVD.
 ROTATION_TOL = 1e-12
 SVD_TOL = 1e-6
+#: Chebyshev-Lobatto node counts :class:`MorphPath` tries, in turn, until its interpolant of the
+#: path agrees with the exact solve to PATH_TOL of the shape's size.
+PATH_NODES = (15, 25)
+PATH_TOL = 1e-10
 
 
 def _factorise(m):
@@ -483,6 +487,8 @@ class MorphPath:
         self._lu = _factorise(k + self._reg * sp.identity(n, format="csc"))
         self._a = a
         self._b0 = self._rhs(0.0)
+        self._x = None
+        self._interpolate()
 
     def _rhs(self, t: float) -> np.ndarray:
         r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()  # (n, 3, 3)
@@ -491,15 +497,68 @@ class MorphPath:
         idx = self.memory.stars.ravel()
         return np.stack([np.bincount(idx, weights=off[:, a, :].ravel(), minlength=self.n) for a in range(3)], axis=1)
 
-    def shape(self, t: float) -> np.ndarray:
-        """(n, 3) float64: the shape at time ``t`` in [0, 1], centred on A's centroid.
-
-        Its size is the stars' own (A's at 0, B's at 1, between them on the
-        way): a morph holds the size it wants by scaling the result.
-        """
+    def exact(self, t: float) -> np.ndarray:
+        """(n, 3) float64: the shape at ``t`` by its own solve (what :meth:`shape` interpolates)."""
         t = float(min(max(t, 0.0), 1.0))
         # A fits its own stars exactly (K A = b(0)), so x = A + K^-1 (b(t) - b(0)): A itself at t = 0
         x = self._lu.solve(self._rhs(t) - self._b0)
         x += self._a
         x += self.center - x.mean(axis=0)
+        return x
+
+    def _interpolate(self) -> None:
+        """Solve the path at Chebyshev-Lobatto times once; check the interpolant between them."""
+        n = self.n
+        size = float(np.ptp(self._a, axis=0).max()) + float(np.ptp(self._q, axis=(0, 2)).max())
+        for m in PATH_NODES:
+            j = np.arange(m)
+            nodes = 0.5 - 0.5 * np.cos(np.pi * j / (m - 1))
+            nodes[0], nodes[-1] = 0.0, 1.0
+            w = np.where(j % 2 == 0, 1.0, -1.0)
+            w[0] *= 0.5
+            w[-1] *= 0.5
+            x = np.empty((m, n * 3))
+            x[0] = 0.0  # K^-1 (b(0) - b(0)) = 0: A itself, exactly
+            for k in range(1, m):
+                x[k] = self._lu.solve(self._rhs(nodes[k]) - self._b0).reshape(-1)
+            self._nodes, self._w, self._x = nodes, w, x
+            # the interpolant is worst between the first nodes (the widest Lebesgue gap); check
+            # there and in the middle against the path's own solve
+            err = max(float(np.abs(self._combine(t) - (self.exact(t) - self._a)).max())
+                      for t in (0.5 * (nodes[0] + nodes[1]), 0.5 * (nodes[m // 2 - 1] + nodes[m // 2])))
+            # exact() re-centres; compare shapes modulo that translation
+            if err <= PATH_TOL * size:
+                return
+        self._x = None  # never seen: the rotations are smooth in t; solve every step instead
+
+    def _combine(self, t: float) -> np.ndarray:
+        """(n, 3): ``x(t) - A`` from the solved nodes (barycentric Lagrange formula), centred as A."""
+        hit = np.flatnonzero(self._nodes == t)
+        if len(hit):
+            d = self._x[hit[0]].reshape(-1, 3).copy()
+        else:
+            c = self._w / (t - self._nodes)
+            c /= c.sum()
+            d = (c @ self._x).reshape(-1, 3)
+        d += self.center - self._a.mean(axis=0) - d.mean(axis=0)
+        return d
+
+    def shape(self, t: float) -> np.ndarray:
+        """(n, 3) float64: the shape at time ``t`` in [0, 1], centred on A's centroid.
+
+        Its size is the stars' own (A's at 0, B's at 1, between them on the
+        way): a morph holds the size it wants by scaling the result.
+
+        The path is solved exactly at :data:`PATH_NODES` Chebyshev-Lobatto
+        times (0 and 1 among them), once; in between it is their polynomial
+        interpolant, checked against the exact solve to :data:`PATH_TOL` of
+        the size when it is built. The rotations ``R_c^t`` are entire
+        functions of ``t``, so 15 nodes reach round-off; a step then costs a
+        weighted sum of 15 arrays instead of a sparse solve.
+        """
+        t = float(min(max(t, 0.0), 1.0))
+        if self._x is None:
+            return self.exact(t)
+        x = self._combine(t)
+        x += self._a
         return x

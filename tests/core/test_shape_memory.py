@@ -173,6 +173,22 @@ def test_the_morph_path_starts_and_ends_exactly():
     np.testing.assert_allclose(memory.goals(pt), pt, atol=1e-10)
 
 
+def test_the_morph_path_between_its_solved_times_is_the_exact_path():
+    # the path is solved at a few Chebyshev-Lobatto times and interpolated in between: at any
+    # time it must be the path's own solve, to round-off, on a real mesh and a far target
+    m = converted("closed/spot_triangulated.obj")
+    c = m.points.mean(0)
+    cast = c + (m.points - c) * (0.2 + 0.8 * np.linalg.norm(m.points - c, axis=1).max()
+                                 / np.linalg.norm(m.points - c, axis=1))[:, None]
+    target = cast @ Rotation.from_rotvec([2.0, -1.0, 0.5]).as_matrix().T * 0.3
+    path = MorphPath(m.neighbors, m.points, target)
+    assert path._x is not None, "the interpolant was refused"
+    size = np.ptp(m.points, axis=0).max()
+    for t in (1e-4, 0.013, 0.25, 0.5, 0.731, 0.9999):
+        np.testing.assert_allclose(path.shape(t), path.exact(t), atol=1e-10 * size, rtol=0)
+    np.testing.assert_allclose(path.shape(0.0), m.points, atol=1e-14 * size, rtol=0)  # A itself
+
+
 def hemisphere():
     ico = trimesh.creation.icosphere(subdivisions=3)
     keep = ico.vertices[ico.faces].mean(axis=1)[:, 2] > 0.0

@@ -294,6 +294,50 @@ def test_user_angle_makes_a_conic_point():
     assert np.linalg.norm(sol.points[node] - sol.points.mean(0)) > 1.05
 
 
+def _angular_velocity(x0, x1):
+    """The rigid rotation (rad a step) that best explains the step x0 -> x1."""
+    q = x0 - x0.mean(0)
+    basis = np.stack([np.cross(e, q).ravel() for e in np.eye(3)], axis=1)
+    return np.linalg.lstsq(basis, (x1 - x0).ravel(), rcond=None)[0]
+
+
+@pytest.mark.parametrize("kind", ["conic point", "flattened cap"])
+def test_one_sided_constraints_do_not_spin_a_free_mesh(kind):
+    # a conic point's internal forces exert a net torque in the discrete scheme: the sphere
+    # used to spin at 8e-7 rad a step for ever and never came to rest
+    m = sphere_mesh(2)
+    sol = Solver(m, SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.2))
+    if kind == "conic point":
+        sol.set_phi_target("user", [0], values=local_geometry(m.points, m.neighbors).phi[[0]] + 0.6)
+    else:
+        sol.set_phi_target("flat", np.flatnonzero(m.points @ [0.3, 0.5, 1.0] > 0.6))  # off every symmetry axis
+    sol.step(3000)
+    x0 = sol.points
+    sol.step(1)
+    w = _angular_velocity(x0, sol.points)
+    assert np.linalg.norm(w) < 1e-12, w
+    # the shape is untouched by the hold: the constraint still holds
+    if kind == "conic point":
+        g = local_geometry(sol.points, m.neighbors)
+        assert g.phi[0] == pytest.approx(local_geometry(m.points, m.neighbors).phi[0] + 0.6, abs=0.02)
+
+
+def test_a_free_mesh_keeps_the_spin_it_was_given():
+    # the hold keeps the angular velocity as it was, damped; it does not stop a turning mesh dead
+    m = sphere_mesh(2, radius=1.0)
+    sol = Solver(m, SolverParams(gamma=0.2))
+    sol.set_phi_target("user", [0], values=local_geometry(m.points, m.neighbors).phi[[0]])
+    turn = Rotation.from_rotvec([0.0, 0.0, 1e-3]).as_matrix()
+    sol.set_points(m.points @ turn.T, keep_velocity=False)
+    sol.set_points(m.points @ turn.T @ turn.T, keep_velocity=False)
+    p0 = sol.points
+    sol._Xp[...] = (m.points @ turn.T).T  # one step ago: turned by 1e-3 rad less
+    sol._omega = np.array([0.0, 0.0, 1e-3])
+    sol.step(1)
+    w = _angular_velocity(p0, sol.points)
+    assert w[2] == pytest.approx(1e-3 * 0.8, rel=1e-3)
+
+
 def test_flattening_and_current_eps_targets():
     m = sphere_mesh(3)
     top = np.flatnonzero(m.points[:, 2] > 0.6)

@@ -11,6 +11,7 @@ from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg.blas import daxpy as _axpy
 
 from .. import parallel
 from ..errors import DivergenceError, ParameterError
@@ -22,6 +23,7 @@ from .params import (
     _EPS_CURRENT,
     _EPS_REST,
     _PHI_CONT,
+    _PHI_FLAT,
     _PHI_REST,
     _PHI_USER,
     EPS_KINDS,
@@ -144,6 +146,7 @@ class Solver:
         self._alloc()
         self._set_reference_length()
         self._prev_centroid = self._X.mean(axis=1)
+        self._omega = np.zeros(3)  # the angular velocity kept by _hold_spin
 
     # ---------------------------------------------------------------- set-up
     def _alloc(self):
@@ -424,6 +427,13 @@ class Solver:
         self._Xp[...] = self._X - v if keep_velocity else self._X
         self._set_reference_length()
         self._prev_centroid = self._Xp.mean(axis=1)
+        self._omega = np.zeros(3)
+        if keep_velocity:
+            mom, inertia, _ = self._spin_moments(self._Xp, self._X)
+            try:
+                self._omega = np.linalg.solve(inertia, mom)
+            except np.linalg.LinAlgError:
+                pass
         if self._sm is not None:
             self._sm.reset()  # the stars' rotations start afresh from the new positions
 
@@ -542,6 +552,8 @@ class Solver:
         self._has_curv = bool(curv.any())
         self._cl_curv = [np.flatnonzero(curv[lo:hi]) for lo, hi in self._chunks] if self._has_curv else None
         self._nail_idx = np.flatnonzero(self._nailed)
+        # one-sided constraints (a user angle or curvature, flattening) can exert a net torque
+        self._one_sided = bool(((pk == _PHI_USER) | (pk == _PHI_FLAT)).any())
         self._dirty = False
 
     # ---------------------------------------------------------------- step
@@ -667,6 +679,8 @@ class Solver:
             new += shift[:, None]
             # the step's figures after the shift: sum |D + s|^2 = sum |D|^2 + 2 s . n (c_new - c_old) + n |s|^2
             m_sum = max(0.0, m_sum + self.n * (2.0 * float(shift @ (c_new - c_old)) + float(shift @ shift)))
+            if self._one_sided:
+                m_sum = self._hold_spin(old, new, m_sum)
         self._prev_centroid = old.mean(axis=1)
         self.step_count += 1
         if self.check_health and (self.step_count % HEALTH_EVERY == 0 or not np.isfinite(m_sum)):
@@ -682,6 +696,55 @@ class Solver:
         )
         self.last_info = info
         return info
+
+    def _spin_moments(self, old, new):
+        """Angular momentum ``sum q x (new - old)`` and inertia about the centroid, from row dot products."""
+        n = self.n
+        c = old.mean(axis=1)
+        cn = new.mean(axis=1)
+        d = lambda a, b: float(np.dot(a, b))  # noqa: E731
+        ox, oy, oz = old
+        nx, ny, nz = new
+        # sum (old - c) x new = sum old x new - n c x c_new (and sum (old - c) x old = 0)
+        mom = np.array([d(oy, nz) - d(oz, ny), d(oz, nx) - d(ox, nz), d(ox, ny) - d(oy, nx)]) - n * np.cross(c, cn)
+        g = np.array([[d(ox, ox), d(ox, oy), d(ox, oz)], [0.0, d(oy, oy), d(oy, oz)], [0.0, 0.0, d(oz, oz)]])
+        g = np.triu(g) + np.triu(g, 1).T - n * np.outer(c, c)  # sum q q^T
+        inertia = np.trace(g) * np.eye(3) - g
+        return mom, inertia, c
+
+    def _hold_spin(self, old, new, m_sum):
+        """Let the mesh turn on with its own damped angular velocity only (no torque from inside).
+
+        The paper's internal force is invariant under rotations, yet its discrete form need
+        not exert zero torque where a constraint is one-sided: a conic point's sphere spun at
+        3.9e-7 rad a step for ever, so it never came to rest. Like the centroid's momentum,
+        the angular velocity is kept as it was, damped; the shape is untouched. Run only with
+        one-sided constraints (user angles or curvatures, flattening), where it costs about
+        twelve dot products and six axpys of the node rows a step.
+        """
+        mom, inertia, c = self._spin_moments(old, new)
+        try:
+            omega = np.linalg.solve(inertia, mom)
+        except np.linalg.LinAlgError:
+            return m_sum  # every node on one line: no rotation to speak of
+        keep = self._omega * (1.0 - self.params.gamma)
+        dw = keep - omega
+        if not np.isfinite(dw).all():
+            return m_sum
+        # new += dw x (old - c): per row, two in-place multiply-adds and a constant
+        wx, wy, wz = (float(v) for v in dw)
+        ox, oy, oz = old
+        blas = new.flags.c_contiguous and new.dtype == np.float64  # axpy writes in place only then
+        for row, (a, u), (b, v) in ((0, (wy, oz), (-wz, oy)), (1, (wz, ox), (-wx, oz)), (2, (wx, oy), (-wy, ox))):
+            if blas:
+                _axpy(u, new[row], a=a)
+                _axpy(v, new[row], a=b)
+            else:
+                new[row] += a * u + b * v
+        new -= np.cross(dw, c)[:, None]
+        self._omega = keep
+        # |D + dw x q|^2 summed: |D|^2 + 2 dw . (q x D) + dw^T I dw, with sum q x D = mom
+        return max(0.0, m_sum + 2.0 * float(dw @ mom) + float(dw @ inertia @ dw))
 
     def _check_health(self):
         """Raise :class:`DivergenceError` when the state blew up (see :data:`GROWTH_LIMIT`)."""
