@@ -640,13 +640,21 @@ def _rig_for(obj, arm, relax: str = "laplacian"):
     missing = [j["bone"] for j in specs if j["bone"] not in arm.pose.bones]
     if missing:
         raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")
-    mesh = bridge.read_simplex_mesh(obj)
-    if sync_axes_from_bones(obj, arm, specs, mesh.points):
-        save_joints(obj, specs)
-    key = (bridge.mesh_signature(obj.data), repr(specs), repr(obj.data.get("simplex_contours")), relax)
+    def key_now():  # the bind positions' bytes too: an edit that moves vertices makes a new rig
+        return (bridge.mesh_signature(obj.data), hash(bridge.read_positions32(obj).tobytes()), repr(specs),
+                repr(obj.data.get("simplex_contours")), relax)
+
     hit = _RIGS.get(obj.name)
-    if hit is not None and hit[0] == key:
-        return hit[1], hit[2]
+    if hit is not None and hit[0] == key_now():  # the cheap path of every live update: no mesh read
+        if not sync_axes_from_bones(obj, arm, specs, hit[1].bind):
+            return hit[1], hit[2]
+        save_joints(obj, specs)
+        mesh = hit[1].mesh
+    else:
+        mesh = bridge.read_simplex_mesh(obj)
+        if sync_axes_from_bones(obj, arm, specs, mesh.points):
+            save_joints(obj, specs)
+    key = key_now()
     joints = core_joints(obj, specs, len(mesh.face_offsets) - 1)
     regions = []
     for k, jt in enumerate(joints):

@@ -161,6 +161,26 @@ def test_live_posing_follows_the_bone_and_playback_without_a_bake(finger):
     np.testing.assert_allclose(evaluated_points(obj), mesh.points, atol=1e-6)
 
 
+def test_the_live_rig_is_rebuilt_when_the_bind_pose_moves(finger):
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    setattr(obj, LIVE_ATTR, True)
+    arm = obj[PROP_ARMATURE]
+    arm.pose.bones["knuckle"].rotation_euler = (0.3, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    first, _ = _rig(obj)
+    low = int(np.argmin(mesh.points[:, 2]))  # the fixed end: moved in edit, by hand
+    moved = bridge.read_positions32(obj)
+    moved[low, 2] -= 0.2
+    obj.data.attributes["position"].data.foreach_set("vector", moved.ravel())
+    obj.data.update()
+    arm.pose.bones["knuckle"].rotation_euler = (0.4, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    second, _ = _rig(obj)
+    assert second is not first and second.bind[low, 2] == pytest.approx(mesh.points[low, 2] - 0.2, abs=1e-6)
+    np.testing.assert_allclose(evaluated_points(obj)[low], second.bind[low], atol=1e-6)
+
+
 def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
     obj, mesh = finger
     assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm",
