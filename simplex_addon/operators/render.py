@@ -148,8 +148,15 @@ def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, c
     return color
 
 
+#: a still's frame is this much larger than the objects it shows (each side)
+STILL_BORDER = 1.06
+
+
 def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, margin=1.0, frame_start=1):
     """Camera on an empty that turns once around the objects over ``n_frames`` frames.
+
+    A turntable fits the cylinder the objects turn in; a still (``n_frames``
+    1) fits the objects as its camera sees them, tightly (:data:`STILL_BORDER`).
 
     The turn takes frames ``frame_start .. frame_start + n_frames - 1`` (stored
     on the pivot as ``simplex_frames``); the scene's frame range (the shot's) is
@@ -184,6 +191,17 @@ def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, 
     half_w = r_xy
     half_h = h_z * math.cos(el) + r_xy * math.sin(el)
     dist = r_xy + margin * max(half_w / math.tan(hfov / 2), half_h / math.tan(vfov / 2))
+    if n_frames == 1:
+        # a still: the points themselves as this camera sees them fit the frame, with a border of
+        # STILL_BORDER (margins below 1, which made up for the turning fit's slack, count as 1)
+        m = max(float(margin), 1.0) * STILL_BORDER
+        rel = pts - center
+        forward = np.array([0.0, math.cos(el), -math.sin(el)])
+        up = np.array([0.0, math.sin(el), math.cos(el)])
+        depth = rel @ forward  # beyond the centre, seen from the camera
+        dist = float(max((m * np.abs(rel[:, 0]) / math.tan(hfov / 2) - depth).max(),
+                         (m * np.abs(rel @ up) / math.tan(vfov / 2) - depth).max(),
+                         (-depth).max() + 1e-3 * radius))
     cam.location = (0.0, -dist * math.cos(el), dist * math.sin(el))
     cam.rotation_euler = (math.pi / 2 - el, 0.0, 0.0)
     cam_data.clip_start = max(dist - 3 * radius, 1e-4 * dist)

@@ -116,7 +116,26 @@ def test_the_look_chooses_face_colours_or_clay_and_frames_tightly(tmp_path):
     _, mask = object_mask(res["frames"][0])
     cols, rows = np.flatnonzero(mask.any(axis=0)), np.flatnonzero(mask.any(axis=1))
     fill = max((cols[-1] - cols[0] + 1) / mask.shape[1], (rows[-1] - rows[0] + 1) / mask.shape[0])
-    assert 0.6 < fill < 1.0  # tight, and still inside the frame
+    assert 0.85 < fill < 1.0  # tight, and still inside the frame (a still: 1 / STILL_BORDER)
+
+
+def test_a_still_of_a_row_of_objects_is_framed_tightly(tmp_path):
+    obs = []
+    for k in range(3):
+        v, t = icosphere(1)
+        me = bridge.write_triangles(f"b{k}", v, t)
+        ob = bpy.data.objects.new(f"b{k}", me)
+        bpy.context.scene.collection.objects.link(ob)
+        ob.location = (2.5 * k, 0.0, 0.0)
+        obs.append(ob)
+    bpy.context.view_layer.update()
+    scene = bpy.context.scene
+    render.setup_render(scene, "WORKBENCH", (120, 40), objects=obs)
+    render.setup_turntable(scene, obs, n_frames=1, elevation_deg=20, margin=0.9)  # below 1 counts as 1
+    _, mask = object_mask(render.render_frames(scene, tmp_path / "row")["frames"][0])
+    cols, rows = np.flatnonzero(mask.any(axis=0)), np.flatnonzero(mask.any(axis=1))
+    width, height = (cols[-1] - cols[0] + 1) / mask.shape[1], (rows[-1] - rows[0] + 1) / mask.shape[0]
+    assert 0.85 < max(width, height) < 1.0 and cols[0] > 0 and rows[0] > 0
 
 
 def test_a_users_material_is_kept():
