@@ -1,5 +1,6 @@
 """The deforming sub-panels of the Simplex sidebar tab, one a task: Solve, Shape, Constraints, Fit, Morph,
-Joints, Bake.
+Joints, Bake. The Joints sub-panel's body is joint_ops' ``draw_joints`` and
+contour_ops' ``draw_contour_tools`` (their owners draw them).
 
 Labels are an artist's words; each setting's tooltip keeps the paper's term
 (alpha, beta, gamma, phi*, epsilon*, rigidity). Only what applies is drawn:
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import bridge, joint_ops
+from . import bridge, contour_ops, joint_ops
 from .bake import OBJECT_OT_simplex_bake_apply, OBJECT_OT_simplex_bake_clear, bake_segments
 from .joint_ops import (
     OBJECT_OT_simplex_joint_add,
@@ -182,13 +183,17 @@ def draw_joints_default(layout, context):
 
 
 class VIEW3D_PT_simplex_joints(_SimplexOnly, bpy.types.Panel):
-    """Hinges made of contours, posed with armature bones (drawn by joint_ops when it provides a drawer)."""
+    """Hinges made of contours, posed with armature bones (drawn by joint_ops and contour_ops)."""
 
     bl_label = "Joints"
 
     def draw(self, context):
-        draw = getattr(joint_ops, "draw_joints_panel", None) or draw_joints_default
-        draw(self.layout, context)
+        layout = self.layout
+        tools = getattr(contour_ops, "draw_contour_tools", None)
+        if tools is not None:  # the contours a joint is made of
+            tools(layout.box(), context)
+        draw = getattr(joint_ops, "draw_joints", None) or draw_joints_default
+        draw(layout, context)
 
 
 class VIEW3D_PT_simplex_bake(_SimplexOnly, bpy.types.Panel):

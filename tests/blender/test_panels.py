@@ -81,6 +81,8 @@ def test_only_the_settings_that_apply_are_drawn():
     s.drag_group, s.angle_group = "handle", "handle"
     cons = props(drawn(solve_panel.VIEW3D_PT_simplex_constraints))
     assert {"drag_target", "drag_steps", "angle_min", "angle_max"} <= cons
+    joints = drawn(solve_panel.VIEW3D_PT_simplex_joints)  # joint_ops and contour_ops draw its body
+    assert ("op", "object.simplex_joint_add") in joints and ("op", "object.simplex_contour_add") in joints
     morph = drawn(solve_panel.VIEW3D_PT_simplex_morph)
     assert props(morph) == {"morph_target"}
     assert ("op", "object.simplex_bake_apply") not in drawn(solve_panel.VIEW3D_PT_simplex_bake)  # no bake yet
@@ -98,7 +100,8 @@ def test_every_drawn_setting_exists_and_artist_labels_keep_the_papers_term():
     rna = bpy.types.Object.bl_rna.properties["simplex_solver"].fixed_type.properties
     drawn_names = set()
     for panel in solve_panel.classes:
-        drawn_names |= props(drawn(panel) or [])
+        if panel is not solve_panel.VIEW3D_PT_simplex_joints:  # joint_ops draws that one, with its own settings
+            drawn_names |= props(drawn(panel) or [])
     assert len(drawn_names) > 20 and drawn_names <= set(rna.keys()), drawn_names - set(rna.keys())
     for name, label, term in (("alpha_tangent", "Spacing Strength", "alpha"), ("alpha_normal", "Shape Strength", "alpha"),
                               ("beta", "Pull to Data", "beta"), ("gamma", "Damping", "gamma"),
