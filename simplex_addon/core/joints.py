@@ -706,7 +706,8 @@ def propose_axis_vertices(mesh, moving, reference, face=None, bend=None, offset:
     flat = (q - c) - np.outer((q - c) @ limb, limb)
     if bend is None:
         _, _, vt = np.linalg.svd(flat, full_matrices=False)
-        bend = vt[-1] if vt.shape[0] >= 2 else vt[0]
+        across = [v for v in vt if abs(v @ limb) < 0.5]  # the flattened contour has no spread along the limb
+        bend = across[-1] if across else vt[0]
     bend = np.asarray(bend, dtype=np.float64)
     bend = bend - (bend @ limb) * limb
     bend /= np.linalg.norm(bend)

@@ -283,3 +283,11 @@ def test_fit_rotation_and_plane_normal_known_answers():
     t = np.linspace(0, 2 * np.pi, 13)[:-1]
     ring = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)
     np.testing.assert_allclose(plane_normal(ring, np.arange(12)), [0, 0, 1], atol=1e-12)
+
+
+def test_a_hinge_is_proposed_on_a_round_limb_without_a_bend(capsule):
+    """A circular crease has no thinner way: any direction across it will do, never along the limb."""
+    mesh, moving, ref, face = capsule
+    a, b = propose_axis_vertices(mesh, moving, ref, face)
+    u = mesh.points[b] - mesh.points[a]
+    assert a != b and abs(u[2]) < 0.2 * np.linalg.norm(u) and np.linalg.norm(u) > 0.8  # across the 0.5 radius
