@@ -325,7 +325,8 @@ def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
     if from_given_mesh:
         states = np.stack([s[2] for s in res.states])
     else:
-        states = lift_fit_states(res.states, [st.subdivisions for st in stages], res.adapt_maps)
+        states = lift_fit_states(res.states, [st.subdivisions for st in stages], res.adapt_maps,
+                                 [st.transfer for st in stages])
     return _write_bake_blend(args, res.mesh, states, "the fit")
 
 

@@ -27,27 +27,32 @@ class StateLifter:
     Parameters
     ----------
     coarse_subdivisions, fine_subdivisions : int
+    centers : {"inverse", "centroid", "sphere"}
+        The coarse triangle mesh's vertices, as in :func:`.fitting.transfer_to_finer`.
 
     Notes
     -----
     With ``cs == fs`` the positions are returned unchanged.
     """
 
-    def __init__(self, coarse_subdivisions: int, fine_subdivisions: int):
+    def __init__(self, coarse_subdivisions: int, fine_subdivisions: int, centers: str = "inverse"):
         from scipy.sparse import csr_matrix, identity
         from scipy.sparse.linalg import splu
 
         from .convert import from_triangles
-        from .fitting import MeshTarget, _icosphere
+        from .fitting import TRANSFER_CENTERS, MeshTarget, _icosphere
 
         cs, fs = int(coarse_subdivisions), int(fine_subdivisions)
         if fs < cs:
             raise ParameterError(f"fine subdivisions ({fs}) must be at least the coarse ones ({cs})")
-        self.cs, self.fs = cs, fs
+        if centers not in TRANSFER_CENTERS:
+            raise ParameterError(f"unknown transfer centers {centers!r}; choose {', '.join(TRANSFER_CENTERS)}")
+        self.cs, self.fs, self.centers = cs, fs, centers
         if cs == fs:
             return
         cv, cf = _icosphere(cs)
         coarse = from_triangles(cv, cf)
+        self._coarse = coarse
         n, m = coarse.n_nodes, len(cv)
         # node i is the centroid of coarse triangle i: A (n x m) averages its 3 vertices
         A = csr_matrix((np.full(3 * n, 1.0 / 3.0), (np.repeat(np.arange(n), 3), cf.ravel())), shape=(n, m))
@@ -69,18 +74,23 @@ class StateLifter:
         p = np.asarray(points, dtype=np.float64)
         if self.cs == self.fs:
             return p.copy()
-        # coarse vertex positions whose triangle centroids are the nodes (exact inverse dual)
         t = self._cf
-        cen = np.zeros((len(self._A_T.indptr) - 1, 3))
-        np.add.at(cen, t.ravel(), np.repeat(p, 3, axis=0))
-        cen /= np.bincount(t.ravel(), minlength=len(cen))[:, None]
-        verts = self._lu.solve(self._A_T @ p + self._reg * cen)
+        if self.centers != "inverse":  # coarse vertices at the faces' centres (face j is vertex j)
+            from .convert import face_centers
+
+            verts = face_centers(self._coarse, self.centers, points=p)
+        else:
+            # coarse vertex positions whose triangle centroids are the nodes (exact inverse dual)
+            cen = np.zeros((len(self._A_T.indptr) - 1, 3))
+            np.add.at(cen, t.ravel(), np.repeat(p, 3, axis=0))
+            cen /= np.bincount(t.ravel(), minlength=len(cen))[:, None]
+            verts = self._lu.solve(self._A_T @ p + self._reg * cen)
         fine_verts = np.einsum("ij,ijk->ik", self._bary, verts[t[self._tri]])
         ft = self._fine_faces
         return (fine_verts[ft[:, 0]] + fine_verts[ft[:, 1]] + fine_verts[ft[:, 2]]) / 3.0
 
 
-def lift_fit_states(states, stage_subdivisions, adapt_maps=None) -> np.ndarray:
+def lift_fit_states(states, stage_subdivisions, adapt_maps=None, transfers=None) -> np.ndarray:
     """Every recorded fit state at the last stage's resolution.
 
     Parameters
@@ -96,6 +106,9 @@ def lift_fit_states(states, stage_subdivisions, adapt_maps=None) -> np.ndarray:
         through every adaptive stage's map (its T5 nodes on the edges they
         split, its T6 nodes dropped); a state of an adaptive stage through the
         maps of the adaptive stages after it.
+    transfers : sequence of str, optional
+        Each stage's ``FitStage.transfer`` (default all ``"inverse"``): a
+        state is lifted the way the fit moved out of its stage.
 
     Returns
     -------
@@ -123,9 +136,10 @@ def lift_fit_states(states, stage_subdivisions, adapt_maps=None) -> np.ndarray:
                 raise ParameterError(
                     f"state of stage {si} step {step} has {len(p)} nodes; subdivision {cs} has {20 * 4**cs}"
                 )
-            if cs not in lifters:
-                lifters[cs] = StateLifter(cs, last)
-            p = lifters[cs].lift(p)
+            how = "inverse" if transfers is None or si + 1 >= len(subs) else transfers[si + 1]
+            if (cs, how) not in lifters:
+                lifters[cs, how] = StateLifter(cs, last, how)
+            p = lifters[cs, how].lift(p)
         elif len(p) != maps[si].shape[0]:
             raise ParameterError(f"state of adaptive stage {si} step {step} has {len(p)} nodes; the stage's mesh has "
                                  f"{maps[si].shape[0]}")

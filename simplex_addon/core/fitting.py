@@ -948,12 +948,17 @@ def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: 
     return from_triangles(verts, f)
 
 
-def transfer_to_finer(coarse_mesh, coarse_subdivisions: int, fine_subdivisions: int):
+def transfer_to_finer(coarse_mesh, coarse_subdivisions: int, fine_subdivisions: int, centers: str = "inverse"):
     """Initialise a finer icosphere dual from a fitted coarse one.
 
     The fitted coarse simplex mesh is turned back into its triangle mesh
-    (:func:`~.convert.to_triangulation`, the exact inverse of the dual, so its
-    vertices are the coarse icosphere's). Every vertex of the finer icosphere
+    (:func:`~.convert.to_triangulation`; with ``centers="inverse"`` the exact
+    inverse of the dual, so its vertices are the coarse icosphere's). The
+    exact inverse undoes the dual's averaging, so it also amplifies what is
+    rough at the node scale: on the bunny's 5,120-node fit the 20,480-node
+    start had 4,378 folded nodes (:func:`fold_count`) with it, 232 with
+    ``"centroid"`` (each vertex at the mean of its face's nodes: smooth, a
+    little inside a convex surface). Every vertex of the finer icosphere
     is located on the coarse unit icosphere by closest-point projection
     (triangle and barycentric coordinates) and mapped to the same barycentric
     point of the fitted coarse triangles; the finer dual is built on those
@@ -965,6 +970,8 @@ def transfer_to_finer(coarse_mesh, coarse_subdivisions: int, fine_subdivisions: 
     coarse_mesh : SimplexMesh
         A fit started from ``initial_mesh(..., subdivisions=coarse_subdivisions)``.
     coarse_subdivisions, fine_subdivisions : int, fine > coarse
+    centers : {"inverse", "centroid", "sphere"}
+        The coarse triangle mesh's vertices (:func:`~.convert.face_centers`).
 
     Returns
     -------
@@ -974,7 +981,7 @@ def transfer_to_finer(coarse_mesh, coarse_subdivisions: int, fine_subdivisions: 
     ------
     ParameterError
         The coarse mesh does not have ``20 * 4^coarse_subdivisions`` nodes, or
-        fine <= coarse.
+        fine <= coarse, or an unknown ``centers``.
     """
     from .convert import from_triangles, to_triangulation
 
@@ -987,7 +994,9 @@ def transfer_to_finer(coarse_mesh, coarse_subdivisions: int, fine_subdivisions: 
             f"coarse mesh has {coarse_mesh.n_nodes} nodes; an icosphere dual of subdivision {cs} has {20 * 4**cs}"
         )
     cv, cf = _icosphere(cs)
-    fitted_v, fitted_t = to_triangulation(coarse_mesh, centers="inverse")
+    if centers not in TRANSFER_CENTERS:
+        raise ParameterError(f"unknown transfer centers {centers!r}; choose {', '.join(TRANSFER_CENTERS)}")
+    fitted_v, fitted_t = to_triangulation(coarse_mesh, centers=centers)
     if not np.array_equal(np.asarray(fitted_t), cf):
         raise ParameterError("coarse mesh is not the dual of an icosphere (its triangulation differs)")
     fv, ff = _icosphere(fs)
@@ -995,6 +1004,9 @@ def transfer_to_finer(coarse_mesh, coarse_subdivisions: int, fine_subdivisions: 
     corners = fitted_v[cf[tri]]  # (k, 3, 3)
     verts = np.einsum("ij,ijk->ik", bary, corners)
     return from_triangles(verts, ff, check_orientation=False)
+
+
+TRANSFER_CENTERS = ("inverse", "centroid", "sphere")
 
 
 # ----------------------------------------------------------------------------- driver
@@ -1035,6 +1047,9 @@ class FitStage:
     adapt_coarsen : float >= 0
         With ``adapt_nodes``: also remove (T6) faces all of whose nodes have a
         criterion below this (flat, and the data agree).
+    transfer : {"inverse", "centroid", "sphere"}
+        How this stage's start is made from the previous stage's fit
+        (:func:`transfer_to_finer`'s ``centers``).
     """
 
     subdivisions: int
@@ -1049,6 +1064,7 @@ class FitStage:
     adapt_nodes: int = 0
     adapt_coarsen: float = 0.0
     attraction_cap: float = 0.0
+    transfer: str = "inverse"
 
 
 @dataclass
@@ -1226,6 +1242,9 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
                                  "put the adaptive stages last")
         elif subs[i] <= subs[i - 1]:
             raise ParameterError(f"stage subdivisions must increase; got {subs}")
+    for i, st in enumerate(stages):
+        if st.transfer not in TRANSFER_CENTERS:
+            raise ParameterError(f"stage {i}: unknown transfer {st.transfer!r}; choose {', '.join(TRANSFER_CENTERS)}")
     if adaptive[0] and mesh is None:
         raise ParameterError("the first stage cannot be adaptive without a starting mesh (it refines a fit)")
     if any(st.data_sample > 0 for st in stages) and not isinstance(target, PointCloudTarget):
@@ -1253,7 +1272,7 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         t_transfer = t_refine = 0.0
         n_refined = n_coarsened = 0
         if si > 0 and not adaptive[si]:
-            current = transfer_to_finer(current, stages[si - 1].subdivisions, st.subdivisions)
+            current = transfer_to_finer(current, stages[si - 1].subdivisions, st.subdivisions, st.transfer)
             t_transfer = time.perf_counter() - ts
         elif adaptive[si]:
             tr = time.perf_counter()

@@ -199,3 +199,44 @@ def test_attraction_cap_bounds_the_pull():
     assert np.allclose(cos, 1.0)
     with pytest.raises(ParameterError, match="attraction_cap"):
         DataForce(PointCloudTarget(pts), attraction_cap=-1.0)
+
+
+@pytest.mark.parametrize("centers", ["centroid", "sphere"])
+def test_transfer_centers_and_the_lifter_agree(centers):
+    from simplex_addon.core.fit_evolution import StateLifter
+    from simplex_addon.core.fitting import transfer_to_finer
+
+    pts = ellipsoid_points()
+    coarse = initial_mesh(pts, subdivisions=2)
+    coarse.points[:] += 0.01 * np.random.default_rng(1).standard_normal(coarse.points.shape)
+    want = transfer_to_finer(coarse, 2, 4, centers).points
+    got = StateLifter(2, 4, centers).lift(coarse.points)
+    assert np.abs(got - want).max() < 1e-9 * np.ptp(want)
+    inverse = transfer_to_finer(coarse, 2, 4).points
+    assert np.abs(want - inverse).max() > 1e-4  # another placement indeed
+
+
+def test_centroid_transfer_does_not_amplify_roughness():
+    # a rough coarse fit: the exact inverse of the dual undoes the averaging and folds the finer start
+    pts = ellipsoid_points()
+    coarse = initial_mesh(pts, subdivisions=3)
+    rng = np.random.default_rng(3)
+    coarse.points[:] += 0.02 * rng.standard_normal(coarse.points.shape)
+    from simplex_addon.core.fitting import transfer_to_finer
+
+    folds = {c: fold_count(transfer_to_finer(coarse, 3, 4, c)) for c in ("inverse", "centroid")}
+    assert folds["centroid"] < 0.5 * folds["inverse"]
+    with pytest.raises(ParameterError, match="unknown transfer centers 'x'"):
+        transfer_to_finer(coarse, 3, 4, "x")
+    with pytest.raises(ParameterError, match="stage 1: unknown transfer 'x'"):
+        fit(pts, [FitStage(1, steps=1), FitStage(2, steps=1, transfer="x")])
+
+
+def test_states_lift_through_centroid_transfers():
+    stages = [FitStage(1, steps=20, beta=0.3, range_edges=10.0, params=PARAMS),
+              FitStage(2, steps=10, beta=0.4, range_edges=4.0, params=PARAMS, transfer="centroid")]
+    res = fit(ellipsoid_points(), stages, record_every=10)
+    lifted = lift_fit_states(res.states, [1, 2], None, ["inverse", "centroid"])
+    i_end0 = max(k for k, (s, _, _) in enumerate(res.states) if s == 0)
+    assert np.abs(lifted[i_end0] - lifted[i_end0 + 1]).max() < 1e-9  # stage 0's end is where stage 1 started
+    assert np.allclose(lifted[-1], res.mesh.points)
