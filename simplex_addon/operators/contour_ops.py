@@ -391,6 +391,13 @@ class OBJECT_OT_simplex_contour_remove(bpy.types.Operator):
             return {"CANCELLED"}
         try:
             _need_contour(contours, self.name)
+            from .joint_ops import load_joints  # (joint_ops imports this module)
+
+            users = [j["name"] for j in load_joints(obj) if self.name in (j["moving"], j["reference"])]
+            if users:
+                raise core.ContourError(f"joint {users[0]!r} uses contour {self.name!r}"
+                                        f"{f' (and {len(users) - 1} more joints)' if len(users) > 1 else ''}: "
+                                        "remove the joint or edit it onto another contour first")
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot remove: {exc}")
             return {"CANCELLED"}

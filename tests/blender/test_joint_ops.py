@@ -322,4 +322,9 @@ def test_a_cut_that_would_consume_a_joints_contour_refuses_naming_it(finger):
     assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
     with pytest.raises(RuntimeError, match="joint 'knuckle' uses"):
         bpy.ops.object.simplex_cut(contour="palm")
+    with pytest.raises(RuntimeError, match="joint 'knuckle' uses contour 'palm'"):
+        bpy.ops.object.simplex_contour_remove(name="palm")
     assert [j["name"] for j in load_joints(obj)] == ["knuckle"]
+    from simplex_addon.operators.contour_ops import load_contours
+
+    assert "palm" in load_contours(obj)
