@@ -1171,11 +1171,16 @@ def adaptive_stages():
         FitStage(5, steps=150, beta=0.6, range_edges=3.0, attraction=0.2, params=soft, data_sample=4,
                  requery_fraction=0.25),
         # three refinements (T5 where the fit asks) with a short relaxation each: 0.0475 % / 0.107 % at
-        # 48,000 nodes, where one to 41k gave 0.065 % / 0.131 % (bench_fit_bunny); the whole data, a weak
-        # attraction (0.2 folded three times the nodes and fitted worse)
-        FitStage(5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=28000),
-        FitStage(5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=37000),
-        FitStage(5, steps=80, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=48000),
+        # 48,000 nodes, where one to 41k gave 0.065 % / 0.131 % (bench_fit_bunny); all the data for the
+        # closest points, a weak attraction (0.2 folded three times the nodes and fitted worse) from
+        # every k-th point, about 2 a node (0.041 % / 0.098 % in the same trial, every point 0.0475 %,
+        # about 4 a node 0.067 %: the outcome moves by that much with small changes)
+        FitStage(5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=28000,
+                 attraction_sample=2),
+        FitStage(5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=37000,
+                 attraction_sample=2),
+        FitStage(5, steps=80, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=48000,
+                 attraction_sample=2),
     ]
 
 
