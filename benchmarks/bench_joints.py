@@ -77,7 +77,7 @@ def table_capsule(quick):
         j = Joint(moving, ref, face, axis_vertices=axis)
         print(f"   band {band} radius each side, hinge {shift} radius towards the bend "
               f"(rest roughness {joint_report(mesh, mesh.points, mesh.points, [j], [core.joint_regions(mesh, j)])['rest_roughness_deg']:.0f} deg)")
-        print(f"   {'relax':10s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
+        print(f"   {'relax':12s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
         base_ms = None
         for kind in kinds:
             rig = JointRig(mesh, [j], relax=kind, relax_steps=200)
@@ -88,7 +88,7 @@ def table_capsule(quick):
                 cells.append(f"{r['n_folded']:5d} {r['bisection_deg'][0]:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}")
                 if kind == "paper":
                     base_ms = base_ms or dt
-            print(f"   {kind:10s}" + "".join(f"{c:>30s}" for c in cells))
+            print(f"   {kind:12s}" + "".join(f"{c:>30s}" for c in cells))
         print(f"   (paper's kernel: {base_ms * 1e3:.0f} ms a pose, the time baseline)")
 
 
@@ -101,7 +101,7 @@ def table_hand(quick):
                      for j in joints])
     print(f"\n2. The hand's fingers ({mesh.n_nodes:,} nodes, {len(joints)} joints): the twelve finger flexion "
           "joints at once; folded nodes / largest bisection error (deg) / roughness (deg) / ms")
-    print(f"   {'relax':10s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
+    print(f"   {'relax':12s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
     for kind in ("none", "laplacian", "bilaplacian") if quick else ("none", "laplacian", "bilaplacian", "paper"):
         rig = JointRig(mesh, joints, relax=kind, relax_steps=200)
         cells = []
@@ -111,7 +111,7 @@ def table_hand(quick):
             r = joint_report(mesh, mesh.points, p, joints, rig.regions)
             worst = max(b for b, f in zip(r["bisection_deg"], flex) if f)
             cells.append(f"{r['n_folded']:5d} {worst:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}")
-        print(f"   {kind:10s}" + "".join(f"{c:>30s}" for c in cells))
+        print(f"   {kind:12s}" + "".join(f"{c:>30s}" for c in cells))
 
 
 def hand_at(n_target):
