@@ -53,23 +53,28 @@ def main():
         v, t = np.asarray(ico.vertices), np.asarray(ico.faces, dtype=np.int64)
         eids = edge_ids_of(t)
 
-        def full():
+        def full(v=v, t=t):
             m = from_triangles(v, t)
-            m.face_offsets, m.face_vertices
+            return m.face_offsets, m.face_vertices
 
-        def fast():
+        def fast(v=v, t=t, eids=eids):
             m = from_triangles(v, t, edge_ids=eids)
-            m.face_offsets, m.face_vertices
+            return m.face_offsets, m.face_vertices
 
         keys = t.ravel() * len(v) + np.roll(t, -1, axis=1).ravel()
-        base = best_of(lambda: np.argsort(keys), args.repeat)
+        base = best_of(lambda keys=keys: np.argsort(keys), args.repeat)
         rows.append((len(t), best_of(full, args.repeat), best_of(fast, args.repeat), base))
     n0, t0 = rows[0][0], rows[0][1]
-    print("| triangles | core convert (s) | with edge ids (s) | us / triangle | growth vs n log n | argsort baseline (s) | convert / argsort |")
+    print(
+        "| triangles | core convert (s) | with edge ids (s) | us / triangle | growth vs n log n "
+        "| argsort baseline (s) | convert / argsort |"
+    )
     print("|---:|---:|---:|---:|---:|---:|---:|")
     for n, tf, te, tb in rows:
         nlogn = (n * np.log(n)) / (n0 * np.log(n0))
-        print(f"| {n:,} | {tf:.3f} | {te:.3f} | {1e6 * tf / n:.2f} | {tf / t0 / nlogn:.2f} | {tb:.3f} | {tf / tb:.1f} |")
+        print(
+            f"| {n:,} | {tf:.3f} | {te:.3f} | {1e6 * tf / n:.2f} | {tf / t0 / nlogn:.2f} | {tb:.3f} | {tf / tb:.1f} |"
+        )
     print("\ntarget: core conversion of 1.3M triangles under 2 s; growth vs n log n should stay near 1")
 
 

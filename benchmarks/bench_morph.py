@@ -62,9 +62,11 @@ def cast_of(m, factor=0.8):
 
 def sphere_and_fit(rel):
     v, f = load_triangle_mesh(DATA / rel)
-    stages = [core.FitStage(2, steps=300, attraction=0.5, range_edges=30.0),
-              core.FitStage(3, steps=300, attraction=0.3, range_edges=6.0),
-              core.FitStage(4, steps=300, attraction=0.2, range_edges=3.0)]
+    stages = [
+        core.FitStage(2, steps=300, attraction=0.5, range_edges=30.0),
+        core.FitStage(3, steps=300, attraction=0.3, range_edges=6.0),
+        core.FitStage(4, steps=300, attraction=0.2, range_edges=3.0),
+    ]
     res = core.fit(core.MeshTarget(v, f), stages)
     sphere = core.initial_mesh(res.mesh.points, 4, "sphere")
     return sphere, res.mesh
@@ -87,16 +89,33 @@ def morph_row(kind, name, a, b, steps):
     vols = [abs(core.mesh_volume(a, s) / v0 - 1.0) for s in res.states]
     d0 = res.distances[0]
     per_step = sec / max(res.steps, 1)
-    return dict(kind=kind, name=name, nodes=a.n_nodes, d0=d0, d1=res.distance, steps=res.steps, sec=sec,
-                ratio=per_step / solver_step_seconds(a), step_err=res.size_error, frame_err=res.blend_error,
-                rec_err=max(vols), keys=len(res.states))
+    return dict(
+        kind=kind,
+        name=name,
+        nodes=a.n_nodes,
+        d0=d0,
+        d1=res.distance,
+        steps=res.steps,
+        sec=sec,
+        ratio=per_step / solver_step_seconds(a),
+        step_err=res.size_error,
+        frame_err=res.blend_error,
+        rec_err=max(vols),
+        keys=len(res.states),
+    )
 
 
 def table_morphs(quick: bool):
     rows = []
     steps = 200
-    shapes = ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/bob_tri.obj",
-              "closed/kitten.nf20k.off", "closed/fertility.off", "closed/hand_surface.off"]
+    shapes = [
+        "closed/spot_triangulated.obj",
+        "closed/armadillo_1k.off",
+        "closed/bob_tri.obj",
+        "closed/kitten.nf20k.off",
+        "closed/fertility.off",
+        "closed/hand_surface.off",
+    ]
     if quick:
         shapes = shapes[:2]
     for rel in shapes:
@@ -104,30 +123,50 @@ def table_morphs(quick: bool):
         name = Path(rel).stem
         rows.append(morph_row("blob -> shape", name, blob_of(m), m, steps))
         rows.append(morph_row("shape -> cast", name, m, cast_of(m), steps))
-    for rel in ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/hand_surface.off"][: 1 if quick else 3]:
+    for rel in ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/hand_surface.off"][
+        : 1 if quick else 3
+    ]:
         sphere, fitted = sphere_and_fit(rel)
         rows.append(morph_row("sphere -> fit", Path(rel).stem, sphere, fitted, steps))
     print("\n## Morph pairs (core.morph, hold volume, 200 steps)\n")
-    print("| kind | mesh | nodes | distance start | distance end | steps | seconds | step / solver step "
-          "| volume error, every step | every key | every frame between keys | keys |")
+    print(
+        "| kind | mesh | nodes | distance start | distance end | steps | seconds | step / solver step "
+        "| volume error, every step | every key | every frame between keys | keys |"
+    )
     print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['kind']} | {r['name']} | {r['nodes']:,} | {r['d0']:.2e} | {r['d1']:.1e} | {r['steps']} | "
-              f"{r['sec']:.2f} | {r['ratio']:.1f} | {r['step_err']:.1e} | {r['rec_err']:.1e} | {r['frame_err']:.1e} | "
-              f"{r['keys']} |")
+        print(
+            f"| {r['kind']} | {r['name']} | {r['nodes']:,} | {r['d0']:.2e} | {r['d1']:.1e} | {r['steps']} | "
+            f"{r['sec']:.2f} | {r['ratio']:.1f} | {r['step_err']:.1e} | {r['rec_err']:.1e} | {r['frame_err']:.1e} | "
+            f"{r['keys']} |"
+        )
     return rows
 
 
 def table_stability(quick: bool):
-    rels = ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/bob_tri.obj",
-            "closed/kitten.nf20k.off", "closed/fertility.off", "closed/hand_surface.off", "closed/torus.off",
-            "closed/eight.off", "closed/bunny.off", "closed/blub_triangulated.obj",
-            "open/face.obj", "open/halftunnel.off", "open/lion.off", "open/tum_rabbit.ply"]
+    rels = [
+        "closed/spot_triangulated.obj",
+        "closed/armadillo_1k.off",
+        "closed/bob_tri.obj",
+        "closed/kitten.nf20k.off",
+        "closed/fertility.off",
+        "closed/hand_surface.off",
+        "closed/torus.off",
+        "closed/eight.off",
+        "closed/bunny.off",
+        "closed/blub_triangulated.obj",
+        "open/face.obj",
+        "open/halftunnel.off",
+        "open/lion.off",
+        "open/tum_rabbit.ply",
+    ]
     if quick:
         rels = rels[:2]
     print("\n## Stability of shape memory (1e-6-edge perturbation, 1,000 steps, default weights)\n")
-    print("| mesh | nodes | nodes eps < 0 | nodes d > r | force at rest / edge | drift at start | drift after 1,000 | "
-          "ms / step |")
+    print(
+        "| mesh | nodes | nodes eps < 0 | nodes d > r | force at rest / edge | drift at start | drift after 1,000 | "
+        "ms / step |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for rel in rels:
         m = converted(rel)
@@ -139,10 +178,12 @@ def table_stability(quick: bool):
         d0 = core.similarity_deviation(s.points, m.points) / e
         t0 = time.perf_counter()
         s.step(1000)
-        ms = (time.perf_counter() - t0)
+        ms = time.perf_counter() - t0
         d1 = core.similarity_deviation(s.points, m.points) / e
-        print(f"| {Path(rel).stem} | {m.n_nodes:,} | {int((g.eps.min(1) < 0).sum())} | {int((g.d > g.radii).sum())} "
-              f"| {f:.1e} | {d0:.1e} | {d1:.1e} | {ms:.2f} |")
+        print(
+            f"| {Path(rel).stem} | {m.n_nodes:,} | {int((g.eps.min(1) < 0).sum())} | {int((g.d > g.radii).sum())} "
+            f"| {f:.1e} | {d0:.1e} | {d1:.1e} | {ms:.2f} |"
+        )
 
 
 def table_constraints():
@@ -156,12 +197,16 @@ def table_constraints():
     ridge = np.flatnonzero(np.abs(m.points[:, 2]) < 0.08)
     marks = (5000, 10000, 20000, 40000)
     print("\n## A conic point and a ridge (curvature continuity, alpha 0.3 / 0.5, damping 0.2)\n")
-    print("residual (RMS step / edge) and volume / start after " + ", ".join(f"{k:,}" for k in marks) + " steps; "
-          "spin: the mesh's angular velocity at the end (rad a step)\n")
+    print(
+        "residual (RMS step / edge) and volume / start after " + ", ".join(f"{k:,}" for k in marks) + " steps; "
+        "spin: the mesh's angular velocity at the end (rad a step)\n"
+    )
     print("| constraint | " + " | ".join(f"{k // 1000}k" for k in marks) + " | spin |")
     print("|---|" + "---:|" * (len(marks) + 1))
-    for name, nodes, values in (("conic point (phi* + 0.6)", [0], g0.phi[[0]] + 0.6),
-                                ("equatorial ridge (phi* = 0.6)", ridge, 0.6)):
+    for name, nodes, values in (
+        ("conic point (phi* + 0.6)", [0], g0.phi[[0]] + 0.6),
+        ("equatorial ridge (phi* = 0.6)", ridge, 0.6),
+    ):
         s = core.Solver(m, core.SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.2))
         s.set_phi_target("user", nodes, values=values)
         cells, done = [], 0
@@ -188,8 +233,14 @@ def table_open():
     cap = trimesh.Trimesh(ico.vertices, ico.faces[keep], process=False)
     cap.remove_unreferenced_vertices()
     meshes = [("hemisphere (icosphere 3)", core.from_triangles(cap.vertices, cap.faces))]
-    for rel in ["open/face.obj", "open/halftunnel.off", "open/lion.off", "open/tum_rabbit.ply", "open/eight.hole.off",
-                "open/bun_zipper.ply"]:
+    for rel in [
+        "open/face.obj",
+        "open/halftunnel.off",
+        "open/lion.off",
+        "open/tum_rabbit.ply",
+        "open/eight.hole.off",
+        "open/bun_zipper.ply",
+    ]:
         try:
             meshes.append((Path(rel).stem, converted(rel)))
         except core.SimplexError as exc:

@@ -20,8 +20,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from simplex_addon.core import from_triangles  # noqa: E402
@@ -68,7 +66,7 @@ def main():
         p, nb = mesh.points, mesh.neighbors
         n = len(p)
         rep = args.repeat if n < 10**6 else max(2, args.repeat // 2)
-        fns = {"gather": lambda: p[nb]}
+        fns = {"gather": lambda p=p, nb=nb: p[nb]}
         for name, prm, threads in configs:
             if threads == "params":  # a rest shape given by its parameters only: the paper's kernel
                 r = capture_rest_shape(mesh)

@@ -72,9 +72,7 @@ def main():
     out.validate(check_orientation=False)
     t_rebuild = time.perf_counter() - t0
     rows.append(("one rebuild: to_mesh + validate", out.n_nodes, t_rebuild, "baseline"))
-    rows.append(
-        ("  -> T2 cost / rebuild cost", "", t_t2 / n / t_rebuild, "per op, ratio")
-    )
+    rows.append(("  -> T2 cost / rebuild cost", "", t_t2 / n / t_rebuild, "per op, ratio"))
 
     crit = refinement_criterion(m.points, m.neighbors)
     thr = float(np.quantile(crit, 0.9))  # refine the 10 % most curved

@@ -22,8 +22,8 @@ from scipy.sparse.csgraph import connected_components
 from . import parallel
 from .errors import MeshInputError
 from .geometry import _dot, cross_rows, face_centroids, fan_triangles, local_geometry
-from .tolerances import COINCIDENT, ZERO_AREA
 from .mesh import SimplexMesh, _label_cycles, back_slots, next_corners, trace_faces
+from .tolerances import COINCIDENT, ZERO_AREA
 
 __all__ = [
     "DualInfo",
@@ -111,8 +111,7 @@ def _check_triangles(triangles, n_vertices: int) -> np.ndarray:
     if rep.any():
         i = int(np.flatnonzero(rep)[0])
         raise MeshInputError(
-            f"degenerate triangles: {int(rep.sum())} triangles repeat a vertex "
-            f"(first: triangle {i} = {t[i].tolist()})"
+            f"degenerate triangles: {int(rep.sum())} triangles repeat a vertex (first: triangle {i} = {t[i].tolist()})"
         )
     return t
 
@@ -274,8 +273,9 @@ def from_triangles(
         boundary edges (their neighbours: their triangle, the previous and the
         next boundary node; the three are nearly collinear along a smooth
         border, so a boundary node's local normal is not a surface normal:
-        these nodes form the end's contour and follow the contour's force). Faces ``0 .. u-1`` are the referenced vertices in
-        increasing order, then one end per boundary loop.
+        these nodes form the end's contour and follow the contour's force).
+        Faces ``0 .. u-1`` are the referenced vertices in increasing order,
+        then one end per boundary loop.
 
     Raises
     ------
@@ -382,9 +382,7 @@ def from_triangles(
     mesh._cache = {"back": back, "faces": faces}
     if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
         # every source edge is an edge of a triangle: dual edge j crosses source edge j
-        mesh._cache["dart_edges"] = _dual_edges_from_source(
-            edge_table, edge_ids, n_tri, boundary, loops
-        )
+        mesh._cache["dart_edges"] = _dual_edges_from_source(edge_table, edge_ids, n_tri, boundary, loops)
     if check_orientation:
         _check_outward(mesh, six_volumes, n_tri)
     if not return_info:
@@ -485,7 +483,8 @@ def _check_fans(walks_ok, next_corner, labels, sizes, used, n_vfaces, v) -> None
         vtx = int(src_vertex[bad[0]]) if len(bad) and bad[0] < n_vfaces else -1
         raise MeshInputError(
             f"mesh is not manifold: {len(bad)} vertices where separate fans of triangles meet "
-            f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'}); use the repair option (splits such vertices)"
+            f"(first: vertex {vtx} at {_fmt(v[vtx]) if vtx >= 0 else '?'}); "
+            "use the repair option (splits such vertices)"
         )
     small = sizes[:n_vfaces] < 3
     if small.any():
@@ -556,7 +555,7 @@ def _dual_edges_from_source(table, edge_ids, n_tri, boundary, loops):
         edges[n_e:, 0] = bnode
         prv, nxt = loops
         edges[n_e:, 1] = bnode[nxt]
-        darts = dart_edge[3 * n_tri:].reshape(n_b, 3)
+        darts = dart_edge[3 * n_tri :].reshape(n_b, 3)
         darts[:, 0] = eb
         darts[:, 1] = n_e + prv
         darts[:, 2] = n_e + j
@@ -632,7 +631,9 @@ def _place_nodes(a, b, c, placement):
     e1, e2 = b - a, c - a
     w = np.cross(e1, e2)
     ww = np.einsum("ij,ij->i", w, w)[:, None]
-    cc = a + np.cross(np.einsum("ij,ij->i", e1, e1)[:, None] * e2 - np.einsum("ij,ij->i", e2, e2)[:, None] * e1, w) / (2 * ww)
+    cc = a + np.cross(np.einsum("ij,ij->i", e1, e1)[:, None] * e2 - np.einsum("ij,ij->i", e2, e2)[:, None] * e1, w) / (
+        2 * ww
+    )
     return cc
 
 
@@ -702,9 +703,7 @@ def triangulate_polygons(face_offsets, face_vertices):
     sizes = np.diff(off)
     if (sizes < 3).any():
         j = int(np.flatnonzero(sizes < 3)[0])
-        raise MeshInputError(
-            f"polygons with fewer than three vertices: {int((sizes < 3).sum())} (first: polygon {j})"
-        )
+        raise MeshInputError(f"polygons with fewer than three vertices: {int((sizes < 3).sum())} (first: polygon {j})")
     n_t = sizes - 2
     poly = np.repeat(np.arange(len(sizes)), n_t)
     k = np.arange(n_t.sum()) - np.repeat(np.cumsum(n_t) - n_t, n_t)
@@ -829,9 +828,7 @@ def from_polygons(points, face_offsets, face_vertices, edges=None) -> SimplexMes
     # each polygon must be exactly one cycle of the rotation: each corner's successor is
     # the corner of the polygon's next vertex, and no two polygons claim one corner
     if not ((nxt_c.take(flat_corner) == flat_corner.take(nxt_pos)).all() and (labels.take(flat_corner) == poly).all()):
-        raise MeshInputError(
-            "polygons are not faces of the rotation: a polygon does not close up around its vertices"
-        )
+        raise MeshInputError("polygons are not faces of the rotation: a polygon does not close up around its vertices")
     free = np.flatnonzero(labels < 0)
     n_ends = 0
     if len(free):
@@ -977,8 +974,16 @@ class _Settled(Exception):
     """Raised from a CG callback to stop once the least-squares fit has settled."""
 
 
-def _inverse_centers(mesh, p, cen, reg: float = 1e-9, rtol: float = 1e-10, maxiter: int = 5000,
-                     check_every: int = 20, settle: float = 1e-4):
+def _inverse_centers(
+    mesh,
+    p,
+    cen,
+    reg: float = 1e-9,
+    rtol: float = 1e-10,
+    maxiter: int = 5000,
+    check_every: int = 20,
+    settle: float = 1e-4,
+):
     """Least-squares face positions whose node averages reproduce the nodes.
 
     Solves ``min |A c - P|^2 + reg |c - c0|^2`` where row i of A averages the

@@ -294,8 +294,7 @@ class FanMeasure:
         self.ei, self.ej, self.ef, self.eg = i, j, f, g
         n_faces = len(self.sizes)
         rows = np.repeat(np.arange(n_faces), self.sizes)
-        self._face_mean = sp.csr_matrix((1.0 / np.repeat(self.sizes, self.sizes), (rows, self.fv)),
-                                        shape=(n_faces, n))
+        self._face_mean = sp.csr_matrix((1.0 / np.repeat(self.sizes, self.sizes), (rows, self.fv)), shape=(n_faces, n))
 
     def __call__(self, points) -> float:
         pt = np.ascontiguousarray(np.asarray(points, dtype=np.float64).T)  # (3, n) coordinate rows

@@ -19,8 +19,15 @@ import numpy as np
 from .convert import triangulate_polygons
 from .errors import MeshInputError, ParameterError
 
-__all__ = ["load_triangle_mesh", "write_polygons", "read_polygons", "atomic_path", "POLYGON_FORMATS", "up_axis",
-           "Z_UP_SUFFIXES"]
+__all__ = [
+    "load_triangle_mesh",
+    "write_polygons",
+    "read_polygons",
+    "atomic_path",
+    "POLYGON_FORMATS",
+    "up_axis",
+    "Z_UP_SUFFIXES",
+]
 
 POLYGON_FORMATS = (".obj", ".ply")
 
@@ -123,7 +130,9 @@ def _read_obj(p: Path):
         pts = np.array(vtok, dtype=np.float64).reshape(-1, 3)
     except ValueError:
         bad = next(k for k, t in enumerate(vtok) if not _is_float(t))
-        raise MeshInputError(f"cannot read {p}: vertex {bad // 3 + 1} has a coordinate {vtok[bad]!r} that is not a number") from None
+        raise MeshInputError(
+            f"cannot read {p}: vertex {bad // 3 + 1} has a coordinate {vtok[bad]!r} that is not a number"
+        ) from None
     sizes = np.fromiter((len(f) for f in flines), dtype=np.int64, count=len(flines))
     off = np.zeros(len(flines) + 1, dtype=np.int64)
     np.cumsum(sizes, out=off[1:])
@@ -151,8 +160,10 @@ def _read_obj(p: Path):
             )
     if not np.isfinite(pts).all():
         i = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
-        raise MeshInputError(f"cannot read {p}: {int((~np.isfinite(pts).all(axis=1)).sum())} vertices are not "
-                             f"finite (first: vertex {i + 1})")
+        raise MeshInputError(
+            f"cannot read {p}: {int((~np.isfinite(pts).all(axis=1)).sum())} vertices are not "
+            f"finite (first: vertex {i + 1})"
+        )
     return pts, off.astype(np.int32), fv
 
 
@@ -261,8 +272,10 @@ def write_polygons(path, points, face_offsets, face_vertices) -> Path:
         raise MeshInputError(f"cannot write {p.name}: use one of {', '.join(POLYGON_FORMATS)}")
     bad = ~np.isfinite(pts).all(axis=1)
     if bad.any():
-        raise MeshInputError(f"cannot write {p.name}: {int(bad.sum())} positions are not finite "
-                             f"(first: node {int(np.flatnonzero(bad)[0])})")
+        raise MeshInputError(
+            f"cannot write {p.name}: {int(bad.sum())} positions are not finite "
+            f"(first: node {int(np.flatnonzero(bad)[0])})"
+        )
     sizes = np.diff(off)
     if suffix == ".ply" and len(sizes) and sizes.max() > 255:
         raise MeshInputError(
@@ -304,9 +317,24 @@ def _write_ply(tmp, pts, off, fv, sizes) -> None:
         fh.write(buf.tobytes())
 
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 def _ply_header(p: Path, data: bytes):
@@ -362,14 +390,18 @@ def _read_ply(p: Path):
             has_list = any(t is not None for _, _, t in props)
             if not has_list:
                 width = len(props)
-                chunk = tokens[pos:pos + count * width]
+                chunk = tokens[pos : pos + count * width]
                 if len(chunk) < count * width:
-                    raise MeshInputError(f"cannot read {p}: the file ends inside element {name!r} "
-                                         f"({len(chunk) // max(width, 1)} of {count} rows)")
+                    raise MeshInputError(
+                        f"cannot read {p}: the file ends inside element {name!r} "
+                        f"({len(chunk) // max(width, 1)} of {count} rows)"
+                    )
                 try:
                     rows = np.array(chunk, dtype=np.float64).reshape(count, width)
                 except ValueError:
-                    raise MeshInputError(f"cannot read {p}: element {name!r} holds a value that is not a number") from None
+                    raise MeshInputError(
+                        f"cannot read {p}: element {name!r} holds a value that is not a number"
+                    ) from None
                 pos += count * width
                 if name == "vertex":
                     pts = _xyz(p, rows, props)
@@ -378,12 +410,12 @@ def _read_ply(p: Path):
             sizes, idx = [], []
             try:
                 for _ in range(count):
-                    for pname, ptype, itype in props:
+                    for pname, _ptype, itype in props:
                         if itype is None:
                             pos += 1
                             continue
                         n = int(tokens[pos])
-                        items = tokens[pos + 1:pos + 1 + n]
+                        items = tokens[pos + 1 : pos + 1 + n]
                         if len(items) < n:
                             raise IndexError
                         if name == "face" and pname in ("vertex_indices", "vertex_index"):
@@ -391,8 +423,9 @@ def _read_ply(p: Path):
                             idx.extend(items)
                         pos += 1 + n
             except (IndexError, ValueError):
-                raise MeshInputError(f"cannot read {p}: element {name!r} is truncated or malformed "
-                                     f"(row {len(sizes)} of {count})") from None
+                raise MeshInputError(
+                    f"cannot read {p}: element {name!r} is truncated or malformed (row {len(sizes)} of {count})"
+                ) from None
             if name == "face":
                 off = np.zeros(len(sizes) + 1, dtype=np.int64)
                 np.cumsum(sizes, out=off[1:])
@@ -409,13 +442,18 @@ def _read_ply(p: Path):
                 dt = np.dtype([(f"{k}_{pn}", order + pt) for k, (pn, pt, _) in enumerate(props)])
                 need = dt.itemsize * count
                 if pos + need > len(data):
-                    raise MeshInputError(f"cannot read {p}: the file ends inside element {name!r} "
-                                         f"({(len(data) - pos) // max(dt.itemsize, 1)} of {count} rows)")
+                    raise MeshInputError(
+                        f"cannot read {p}: the file ends inside element {name!r} "
+                        f"({(len(data) - pos) // max(dt.itemsize, 1)} of {count} rows)"
+                    )
                 rec = np.frombuffer(data, dtype=dt, count=count, offset=pos)
                 pos += need
                 if name == "vertex":
-                    rows = np.stack([rec[n].astype(np.float64) for n in dt.names], axis=1) if count else \
-                        np.zeros((0, len(props)))
+                    rows = (
+                        np.stack([rec[n].astype(np.float64) for n in dt.names], axis=1)
+                        if count
+                        else np.zeros((0, len(props)))
+                    )
                     pts = _xyz(p, rows, props)
                 continue
             res = _binary_lists(p, data, pos, name, count, props, order)
@@ -426,8 +464,9 @@ def _read_ply(p: Path):
         _check_indices(p, fv, off, len(pts))
     bad = ~np.isfinite(pts).all(axis=1)
     if bad.any():
-        raise MeshInputError(f"cannot read {p}: {int(bad.sum())} vertices are not finite "
-                             f"(first: vertex {int(np.flatnonzero(bad)[0])})")
+        raise MeshInputError(
+            f"cannot read {p}: {int(bad.sum())} vertices are not finite (first: vertex {int(np.flatnonzero(bad)[0])})"
+        )
     return pts, off.astype(np.int32), fv
 
 
@@ -436,7 +475,9 @@ def _xyz(p, rows, props):
     try:
         cols = [names.index(c) for c in ("x", "y", "z")]
     except ValueError:
-        raise MeshInputError(f"cannot read {p}: the vertex element has no x, y, z (properties: {', '.join(names)})") from None
+        raise MeshInputError(
+            f"cannot read {p}: the vertex element has no x, y, z (properties: {', '.join(names)})"
+        ) from None
     return np.ascontiguousarray(rows[:, cols], dtype=np.float64)
 
 
@@ -444,8 +485,14 @@ def _binary_lists(p, data, pos, name, count, props, order):
     """Rows of a binary element with list properties: (end position, face offsets, face vertices)."""
     scalar_size = {k: np.dtype(t).itemsize for k, (_, t, it) in enumerate(props) if it is None}
     lists = [(k, np.dtype(order + t), np.dtype(order + it)) for k, (_, t, it) in enumerate(props) if it is not None]
-    want = next((k for k, (pn, _, it) in enumerate(props) if it is not None and name == "face"
-                 and pn in ("vertex_indices", "vertex_index")), None)
+    want = next(
+        (
+            k
+            for k, (pn, _, it) in enumerate(props)
+            if it is not None and name == "face" and pn in ("vertex_indices", "vertex_index")
+        ),
+        None,
+    )
     simple = len(props) == 1 and want == 0
     if simple and count:
         # one list per row (the usual face element): fixed-size rows are read in one go
@@ -456,21 +503,23 @@ def _binary_lists(p, data, pos, name, count, props, order):
         row = ct.itemsize + n0 * it.itemsize
         if pos + row * count <= len(data):
             block = np.frombuffer(data, dtype=np.uint8, count=row * count, offset=pos).reshape(count, row)
-            counts = block[:, :ct.itemsize].copy().view(ct).ravel()
+            counts = block[:, : ct.itemsize].copy().view(ct).ravel()
             if (counts == n0).all():
-                fv = block[:, ct.itemsize:].copy().view(it).reshape(-1).astype(np.int64)
+                fv = block[:, ct.itemsize :].copy().view(it).reshape(-1).astype(np.int64)
                 off = np.arange(0, n0 * count + 1, n0, dtype=np.int64) if n0 else np.zeros(count + 1, dtype=np.int64)
                 return pos + row * count, off, fv
     min_row = sum(scalar_size.values()) + sum(ct.itemsize for _, ct, _ in lists)
     if count * max(min_row, 1) > len(data) - pos:  # before allocating: a header can claim anything
-        raise MeshInputError(f"cannot read {p}: the header promises {count:,} rows of element {name!r}; "
-                             f"the file holds at most {(len(data) - pos) // max(min_row, 1):,}")
+        raise MeshInputError(
+            f"cannot read {p}: the header promises {count:,} rows of element {name!r}; "
+            f"the file holds at most {(len(data) - pos) // max(min_row, 1):,}"
+        )
     sizes = np.zeros(count, dtype=np.int64)
     starts = np.zeros(count, dtype=np.int64)
     view = memoryview(data)
     try:
         for j in range(count):  # variable rows: the counts are in the data, read in order
-            for k, (pn, t, it) in enumerate(props):
+            for k, (_pn, t, it) in enumerate(props):
                 if it is None:
                     pos += scalar_size[k]
                     continue
@@ -532,8 +581,10 @@ def read_polygons(path):
     sizes = np.diff(off)
     if (sizes < 3).any():  # (Blender crashes on a polygon of two corners: refuse it here)
         j = int(np.flatnonzero(sizes < 3)[0])
-        raise MeshInputError(f"cannot read {p}: {int((sizes < 3).sum())} faces have fewer than three vertices "
-                             f"(first: face {j}, {int(sizes[j])} vertices)")
+        raise MeshInputError(
+            f"cannot read {p}: {int((sizes < 3).sum())} faces have fewer than three vertices "
+            f"(first: face {j}, {int(sizes[j])} vertices)"
+        )
     return pts, off, fv.astype(np.int32)
 
 

@@ -76,8 +76,13 @@ def next_corners(neighbors: np.ndarray, back: np.ndarray | None = None) -> np.nd
 _PREV_SLOT = np.array([2, 0, 1], dtype=np.int32)
 
 
-def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int, trust_labels: bool = False,
-                sizes: np.ndarray | None = None):
+def trace_faces(
+    next_corner: np.ndarray,
+    labels: np.ndarray,
+    n_faces: int,
+    trust_labels: bool = False,
+    sizes: np.ndarray | None = None,
+):
     """Order the corners of every face into compressed rows.
 
     Parameters
@@ -140,8 +145,11 @@ def trace_faces(next_corner: np.ndarray, labels: np.ndarray, n_faces: int, trust
     # every walk still open must be back where it began
     if not np.array_equal(cur, head):
         consistent = False
-    if consistent and not trust_labels and not np.array_equal(
-            labels[face_corners], np.repeat(np.arange(n_faces), sizes)):
+    if (
+        consistent
+        and not trust_labels
+        and not np.array_equal(labels[face_corners], np.repeat(np.arange(n_faces), sizes))
+    ):
         consistent = False
     return offsets.astype(np.int32), face_corners, consistent
 
@@ -188,8 +196,7 @@ class SimplexMesh:
         self.neighbors = np.array(neighbors, dtype=np.int32, order="C", copy=True).reshape(-1, 3)
         if len(self.points) != len(self.neighbors):
             raise TopologyError(
-                f"points and neighbors disagree: {len(self.points)} points, "
-                f"{len(self.neighbors)} neighbour rows"
+                f"points and neighbors disagree: {len(self.points)} points, {len(self.neighbors)} neighbour rows"
             )
         self._cache: dict = {}
         if corner_faces is None:
@@ -324,7 +331,7 @@ class SimplexMesh:
     def genus(self) -> int:
         return self.counts.genus
 
-    def copy(self) -> "SimplexMesh":
+    def copy(self) -> SimplexMesh:
         return SimplexMesh(self.points, self.neighbors, self.corner_faces, self.face_is_end)
 
     def __repr__(self) -> str:
@@ -350,9 +357,7 @@ class SimplexMesh:
         selfloop = nb == np.arange(n)[:, None]
         if selfloop.any():
             i = int(np.flatnonzero(selfloop.any(axis=1))[0])
-            raise TopologyError(
-                f"node is its own neighbour: {int(selfloop.any(axis=1).sum())} nodes (first: node {i})"
-            )
+            raise TopologyError(f"node is its own neighbour: {int(selfloop.any(axis=1).sum())} nodes (first: node {i})")
         rep = (nb[:, 0] == nb[:, 1]) | (nb[:, 1] == nb[:, 2]) | (nb[:, 0] == nb[:, 2])
         if rep.any():
             i = int(np.flatnonzero(rep)[0])
@@ -371,7 +376,7 @@ class SimplexMesh:
         if n % 2:
             raise TopologyError(f"a 3-regular graph has an even number of nodes; this one has {n}")
 
-    def validate(self, check_orientation: bool = True) -> "SimplexMesh":
+    def validate(self, check_orientation: bool = True) -> SimplexMesh:
         """Check every invariant; raise :class:`TopologyError` on the first broken one.
 
         Checks: finite positions; three distinct, in-range neighbours per node;
@@ -421,9 +426,7 @@ class SimplexMesh:
         _, _, ok = self._faces()
         if not ok:
             n_cycles = int(_label_cycles(nxt).max()) + 1
-            raise TopologyError(
-                f"a face id covers several corner cycles: {n_cycles} cycles for {f} face ids"
-            )
+            raise TopologyError(f"a face id covers several corner cycles: {n_cycles} cycles for {f} face ids")
         small = sizes < 3
         if small.any():
             j = int(np.flatnonzero(small)[0])
@@ -459,9 +462,7 @@ def _label_cycles(next_corner: np.ndarray) -> np.ndarray:
     (len(next_corner),) int32
     """
     m = len(next_corner)
-    g = coo_matrix(
-        (np.ones(m, dtype=np.int8), (np.arange(m), next_corner)), shape=(m, m)
-    )
+    g = coo_matrix((np.ones(m, dtype=np.int8), (np.arange(m), next_corner)), shape=(m, m))
     _, lab = connected_components(g, directed=True, connection="weak")
     # renumber in order of first appearance so the labelling is deterministic
     _, first = np.unique(lab, return_index=True)

@@ -225,8 +225,17 @@ class Morph:
         Its shape distance to the target.
     """
 
-    def __init__(self, mesh, target, *, steps: int = 200, record_every: int = 10, hold: str = "volume",
-                 tol: float = 1e-8, blend_tol: float = BLEND_TOL):
+    def __init__(
+        self,
+        mesh,
+        target,
+        *,
+        steps: int = 200,
+        record_every: int = 10,
+        hold: str = "volume",
+        tol: float = 1e-8,
+        blend_tol: float = BLEND_TOL,
+    ):
         n, target_points = _check_morph(mesh, target, steps, record_every, hold, tol, blend_tol)
         self.mesh = mesh
         self.steps = int(steps)
@@ -304,8 +313,10 @@ class Morph:
             self._dist[-1] = best[0]
             self._size_err = max(self._size_err, self._size.error(best[1], 1.0))
         if self._dist[-1] > self.tol:
-            self._notes.append(f"did not land on the target: shape distance {self._dist[-1]:.3g} (asked "
-                               f"{self.tol:.3g}); the target has degenerate nodes (collinear neighbours)")
+            self._notes.append(
+                f"did not land on the target: shape distance {self._dist[-1]:.3g} (asked "
+                f"{self.tol:.3g}); the target has degenerate nodes (collinear neighbours)"
+            )
 
     def result(self) -> MorphResult:
         """The states so far (recorded as :func:`morph` records them) and the figures."""
@@ -347,8 +358,10 @@ def _check_morph(mesh, target, steps, record_every, hold, tol, blend_tol):
         if target.phi.shape != (n,):
             raise ParameterError(f"the target shape has {len(target.phi)} nodes; the mesh has {n}")
         if target.points is None:
-            raise ParameterError("the target rest shape has no points: capture it from a shape "
-                                 "(capture_rest_shape) so the morph can realise it")
+            raise ParameterError(
+                "the target rest shape has no points: capture it from a shape "
+                "(capture_rest_shape) so the morph can realise it"
+            )
         target_points = target.points
     elif hasattr(target, "neighbors"):
         if target.n_nodes != n:
@@ -435,8 +448,11 @@ def morph(
         turned the mesh inside out.
     """
     if params is not None:
-        warnings.warn("morph(params=...) is ignored: the morph's path needs no weights or damping",
-                      DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            "morph(params=...) is ignored: the morph's path needs no weights or damping",
+            DeprecationWarning,
+            stacklevel=2,
+        )
     m = Morph(mesh, target, steps=steps, record_every=record_every, hold=hold, tol=tol, blend_tol=blend_tol)
     while not m.done:
         x = m.step()

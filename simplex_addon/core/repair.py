@@ -82,8 +82,16 @@ class RepairReport:
     def changed(self) -> bool:
         """True if any step changed the mesh."""
         return any(
-            (self.n_welded, self.n_collapsed, self.n_degenerate, self.n_duplicates, self.n_flipped,
-             self.n_split_edges, self.n_cut_edges, self.n_split_vertices)
+            (
+                self.n_welded,
+                self.n_collapsed,
+                self.n_degenerate,
+                self.n_duplicates,
+                self.n_flipped,
+                self.n_split_edges,
+                self.n_cut_edges,
+                self.n_split_vertices,
+            )
         )
 
     @property
@@ -111,8 +119,9 @@ class RepairReport:
         if self.n_cut_edges:
             parts.append("cut " + part(self.n_cut_edges, "edge", "edges") + " open to orient a one-sided band")
         if self.n_split_vertices:
-            parts.append("split vertices into separate sheets (" + part(self.n_split_vertices, "copy", "copies")
-                         + " added)")
+            parts.append(
+                "split vertices into separate sheets (" + part(self.n_split_vertices, "copy", "copies") + " added)"
+            )
         if self.n_flipped:
             s = "flipped " + part(self.n_flipped, "triangle", "triangles")
             if self.n_inverted_bodies:
@@ -131,8 +140,9 @@ class RepairReport:
 WELD_RELATIVE = 1e-7
 
 
-def repair_triangles(vertices, triangles, weld_distance=None, fix_winding=True, remove_degenerate=True,
-                     split_nonmanifold=True):
+def repair_triangles(
+    vertices, triangles, weld_distance=None, fix_winding=True, remove_degenerate=True, split_nonmanifold=True
+):
     """Make a triangle mesh convertible: weld, drop degenerate triangles, split non-manifold parts, orient.
 
     Parameters
@@ -251,8 +261,19 @@ def repair_triangles(vertices, triangles, weld_distance=None, fix_winding=True, 
         if n_flipped:
             places.append(f"flipped triangle {int(np.flatnonzero(flip ^ flip_out)[0])}")
 
-    report = RepairReport(n_welded, n_collapsed, n_degenerate, n_duplicates, n_flipped, n_inverted,
-                          n_split_edges, n_cut, n_split_vertices, dist, tuple(places))
+    report = RepairReport(
+        n_welded,
+        n_collapsed,
+        n_degenerate,
+        n_duplicates,
+        n_flipped,
+        n_inverted,
+        n_split_edges,
+        n_cut,
+        n_split_vertices,
+        dist,
+        tuple(places),
+    )
     return v, t, report
 
 
@@ -319,8 +340,10 @@ def _orient(t, links):
     if not len(ha):
         return np.zeros(n, dtype=bool), keep, 0, ""
     s = same.astype(np.int64)
-    g = coo_matrix((np.ones(2 * len(fa), dtype=np.int8), (np.r_[fa, fa + n], np.r_[fb + n * s, fb + n * (1 - s)])),
-                   shape=(2 * n, 2 * n))
+    g = coo_matrix(
+        (np.ones(2 * len(fa), dtype=np.int8), (np.r_[fa, fa + n], np.r_[fb + n * s, fb + n * (1 - s)])),
+        shape=(2 * n, 2 * n),
+    )
     _, lab = connected_components(g, directed=False)
     gb = coo_matrix((np.ones(len(fa), dtype=np.int8), (fa, fb)), shape=(n, n)).tocsr()
     _, body = connected_components(gb, directed=False)

@@ -95,8 +95,7 @@ def _factorise(m):
     of a mesh Laplacian small: 0.4 s and a 19 ms solve at 20,000 nodes, where the default
     threshold pivoting took 15 s and 260 ms with the same ordering.
     """
-    return splu(sp.csc_matrix(m), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                options=dict(SymmetricMode=True))
+    return splu(sp.csc_matrix(m), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
 
 
 def star_offsets(points_t: np.ndarray, stars: np.ndarray):
@@ -381,8 +380,14 @@ class ShapeMemory:
             self._lu[key] = _factorise(m)
         return self._lu[key]
 
-    def implicit_step(self, points_t: np.ndarray, rhs_t: np.ndarray, alpha: float, scale: float | None = None,
-                      iterations: int | None = None) -> np.ndarray:
+    def implicit_step(
+        self,
+        points_t: np.ndarray,
+        rhs_t: np.ndarray,
+        alpha: float,
+        scale: float | None = None,
+        iterations: int | None = None,
+    ) -> np.ndarray:
         """Solve ``x' + alpha (x' - goal(x')) = rhs`` with the rotations fitted at ``points_t``.
 
         ``goal(x') = A x' + s b(R) / 4``: linear in ``x'`` once the rotations
@@ -524,8 +529,10 @@ class MorphPath:
             self._nodes, self._w, self._x = nodes, w, x
             # the interpolant is worst between the first nodes (the widest Lebesgue gap); check
             # there and in the middle against the path's own solve
-            err = max(float(np.abs(self._combine(t) - (self.exact(t) - self._a)).max())
-                      for t in (0.5 * (nodes[0] + nodes[1]), 0.5 * (nodes[m // 2 - 1] + nodes[m // 2])))
+            err = max(
+                float(np.abs(self._combine(t) - (self.exact(t) - self._a)).max())
+                for t in (0.5 * (nodes[0] + nodes[1]), 0.5 * (nodes[m // 2 - 1] + nodes[m // 2]))
+            )
             # exact() re-centres; compare shapes modulo that translation
             if err <= PATH_TOL * size:
                 return

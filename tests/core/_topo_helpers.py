@@ -26,8 +26,6 @@ def annulus() -> SimplexMesh:
     return from_triangles(a.vertices, a.faces)
 
 
-
-
 def union(a: SimplexMesh, b: SimplexMesh) -> SimplexMesh:
     """Two meshes side by side as one SimplexMesh (two components)."""
     return SimplexMesh(
@@ -55,9 +53,7 @@ def snapshot(ed):
 
 
 def same_snapshot(s1, s2) -> bool:
-    return all(
-        (np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y) for x, y in zip(s1, s2)
-    )
+    return all((np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y) for x, y in zip(s1, s2))
 
 
 def random_ops(ed, n_ops: int, rng, kinds=(1, 2, 5, 6)) -> dict:

@@ -56,9 +56,15 @@ class ReferenceSolver(Solver):
         sub(P3, P1, out=b)
         sub(X[:, lo:hi], P1, out=q)
         # w = a x b (unnormalised normal, SIMPLEX_MATH.md 2)
-        mul(a[1], b[2], out=w[0]); mul(a[2], b[1], out=t[0]); sub(w[0], t[0], out=w[0])
-        mul(a[2], b[0], out=w[1]); mul(a[0], b[2], out=t[1]); sub(w[1], t[1], out=w[1])
-        mul(a[0], b[1], out=w[2]); mul(a[1], b[0], out=t[2]); sub(w[2], t[2], out=w[2])
+        mul(a[1], b[2], out=w[0])
+        mul(a[2], b[1], out=t[0])
+        sub(w[0], t[0], out=w[0])
+        mul(a[2], b[0], out=w[1])
+        mul(a[0], b[2], out=t[1])
+        sub(w[1], t[1], out=w[1])
+        mul(a[0], b[1], out=w[2])
+        mul(a[1], b[0], out=t[2])
+        sub(w[2], t[2], out=w[2])
         ein("ij,ij->j", a, a, out=aa)
         ein("ij,ij->j", b, b, out=bb)
         ein("ij,ij->j", a, b, out=ab)
@@ -75,16 +81,33 @@ class ReferenceSolver(Solver):
         inv_ww = np.divide(1.0, ww, out=s4)
         l2 = self._l2[lo:hi]
         # local edge length^2: mean of |a|^2, |b|^2, |a - b|^2
-        add(aa, bb, out=s2); sub(s2, ab, out=l2); mul(l2, 2.0 / 3.0, out=l2)
+        add(aa, bb, out=s2)
+        sub(s2, ab, out=l2)
+        mul(l2, 2.0 / 3.0, out=l2)
         # circumradius^2 = |a|^2 |b|^2 |a - b|^2 / (4 |w|^2)
         r2 = self._r2[lo:hi]
-        sub(s2, ab, out=s2); sub(s2, ab, out=s2)  # |a - b|^2
-        mul(s1, s2, out=r2); mul(r2, inv_ww, out=r2); mul(r2, 0.25, out=r2)
+        sub(s2, ab, out=s2)
+        sub(s2, ab, out=s2)  # |a - b|^2
+        mul(s1, s2, out=r2)
+        mul(r2, inv_ww, out=r2)
+        mul(r2, 0.25, out=r2)
         # barycentric coordinates of the foot (e2, e3) and of the circumcentre (c2, c3)
-        mul(bb, qa, out=e2); mul(ab, qb, out=s2); sub(e2, s2, out=e2); mul(e2, inv_ww, out=e2)
-        mul(aa, qb, out=e3); mul(ab, qa, out=s2); sub(e3, s2, out=e3); mul(e3, inv_ww, out=e3)
-        sub(aa, ab, out=c2); mul(c2, bb, out=c2); mul(c2, inv_ww, out=c2); mul(c2, 0.5, out=c2)
-        sub(bb, ab, out=c3); mul(c3, aa, out=c3); mul(c3, inv_ww, out=c3); mul(c3, 0.5, out=c3)
+        mul(bb, qa, out=e2)
+        mul(ab, qb, out=s2)
+        sub(e2, s2, out=e2)
+        mul(e2, inv_ww, out=e2)
+        mul(aa, qb, out=e3)
+        mul(ab, qa, out=s2)
+        sub(e3, s2, out=e3)
+        mul(e3, inv_ww, out=e3)
+        sub(aa, ab, out=c2)
+        mul(c2, bb, out=c2)
+        mul(c2, inv_ww, out=c2)
+        mul(c2, 0.5, out=c2)
+        sub(bb, ab, out=c3)
+        mul(c3, aa, out=c3)
+        mul(c3, inv_ww, out=c3)
+        mul(c3, 0.5, out=c3)
         inv_wn = np.sqrt(inv_ww, out=s3)
         h = mul(qw, inv_wn, out=self._h[lo:hi])  # signed height (P - P1).n
         r = np.sqrt(r2, out=self._r[lo:hi])
@@ -92,9 +115,15 @@ class ReferenceSolver(Solver):
 
         def dist2(u2, u3, out):
             # |u2 a + u3 b|^2 from the Gram products
-            mul(u2, u2, out=out); mul(out, aa, out=out)
-            mul(u3, u3, out=s1); mul(s1, bb, out=s1); add(out, s1, out=out)
-            mul(u2, u3, out=s1); mul(s1, ab, out=s1); add(out, s1, out=out); add(out, s1, out=out)
+            mul(u2, u2, out=out)
+            mul(out, aa, out=out)
+            mul(u3, u3, out=s1)
+            mul(s1, bb, out=s1)
+            add(out, s1, out=out)
+            mul(u2, u3, out=s1)
+            mul(s1, ab, out=s1)
+            add(out, s1, out=out)
+            add(out, s1, out=out)
             return out
 
         if self._has_cont:
@@ -102,13 +131,20 @@ class ReferenceSolver(Solver):
             sub(e3, c3, out=u3)
             dist2(u2, u3, d2)
             # phi = atan2(2 r h, r^2 - d^2 - h^2) (SIMPLEX_MATH.md 2)
-            mul(h, h, out=s1); sub(r2, d2, out=x); sub(x, s1, out=x)
-            mul(r, h, out=y); mul(y, 2.0, out=y)
+            mul(h, h, out=s1)
+            sub(r2, d2, out=x)
+            sub(x, s1, out=x)
+            mul(r, h, out=y)
+            mul(y, 2.0, out=y)
             Hc = self._H[lo:hi]
             if p.continuity == "curvature":
                 # H = sin(phi) / r = 2 h / sqrt((2 r h)^2 + (r^2 - d^2 - h^2)^2)
-                mul(y, y, out=s1); mul(x, x, out=s2); add(s1, s2, out=s1); np.sqrt(s1, out=s1)
-                np.divide(h, s1, out=Hc); mul(Hc, 2.0, out=Hc)
+                mul(y, y, out=s1)
+                mul(x, x, out=s2)
+                add(s1, s2, out=s1)
+                np.sqrt(s1, out=s1)
+                np.divide(h, s1, out=Hc)
+                mul(Hc, 2.0, out=Hc)
             else:
                 np.arctan2(y, x, out=Hc)
             if len(deg):
@@ -126,11 +162,16 @@ class ReferenceSolver(Solver):
         np.minimum(ds2, s1, out=ds2)
         # F_t = alpha_t ((e2* - e2) a + (e3* - e3) b) = alpha_t (T* - F)
         at = p.alpha_tangent if self._at is None else self._at[lo:hi]
-        sub(u2, e2, out=u2); add(u2, c2, out=u2); mul(u2, at, out=u2)
-        sub(u3, e3, out=u3); add(u3, c3, out=u3); mul(u3, at, out=u3)
+        sub(u2, e2, out=u2)
+        add(u2, c2, out=u2)
+        mul(u2, at, out=u2)
+        sub(u3, e3, out=u3)
+        add(u3, c3, out=u3)
+        mul(u3, at, out=u3)
         Ft = self._Ft[:, lo:hi]
         mul(a, u2, out=Ft)
-        mul(b, u3, out=t); add(Ft, t, out=Ft)
+        mul(b, u3, out=t)
+        add(Ft, t, out=Ft)
         # |L| <= height_limit * local edge length (near-collinear neighbours: r -> inf)
         hl = np.sqrt(l2, out=self._hlim[lo:hi])
         mul(hl, p.height_limit, out=hl)
@@ -169,7 +210,9 @@ class ReferenceSolver(Solver):
                 # inflated a noisy mesh without bound.)
                 mul(hs[lo:hi], r, out=sn)
                 np.clip(sn, -1.0, 1.0, out=sn)
-                mul(sn, sn, out=cs); sub(1.0, cs, out=cs); np.sqrt(cs, out=cs)
+                mul(sn, sn, out=cs)
+                sub(1.0, cs, out=cs)
+                np.sqrt(cs, out=cs)
             else:
                 lim = np.pi - PHI_MARGIN
                 np.clip(hs[lo:hi], -lim, lim, out=den)
@@ -184,14 +227,22 @@ class ReferenceSolver(Solver):
             np.copyto(cs, self._cos_static[lo:hi])
         # L(r, d*, phi*) = (r^2 - d*^2) sin / (r cos + sqrt(r^2 - d*^2 sin^2))
         mul(cs, r, out=cs)
-        mul(sn, sn, out=den); mul(den, ds2, out=den); sub(r2, den, out=den)
-        np.maximum(den, 0.0, out=den); np.sqrt(den, out=den); add(den, cs, out=den)
-        sub(r2, ds2, out=L); mul(L, sn, out=L)
+        mul(sn, sn, out=den)
+        mul(den, ds2, out=den)
+        sub(r2, den, out=den)
+        np.maximum(den, 0.0, out=den)
+        np.sqrt(den, out=den)
+        add(den, cs, out=den)
+        sub(r2, ds2, out=L)
+        mul(L, sn, out=L)
         np.divide(L, den, out=L)
         hl = self._hlim[lo:hi]
-        np.minimum(L, hl, out=L); np.negative(hl, out=cs); np.maximum(L, cs, out=L)
+        np.minimum(L, hl, out=L)
+        np.negative(hl, out=cs)
+        np.maximum(L, cs, out=L)
         # F_int = F_t + alpha_n (L - h) n
-        sub(L, h, out=L); mul(L, p.alpha_normal, out=L)
+        sub(L, h, out=L)
+        mul(L, p.alpha_normal, out=L)
         mul(self._N[:, lo:hi], L, out=F)
         add(F, self._Ft[:, lo:hi], out=F)
         if self._eo_idx is not None:
@@ -233,7 +284,6 @@ class ReferenceSolver(Solver):
         return e_sum, float(m2.sum()), float(m2.max()), n_clamped
 
     def _one_step(self) -> StepInfo:
-        p = self.params
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             n_deg, hs = self._forces_setup()
             X, Xp = self._X, self._Xp

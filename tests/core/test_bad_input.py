@@ -56,14 +56,18 @@ def test_non_manifold_edge():
     v, t = sphere()
     extra = np.array([[t[0, 0], t[0, 1], len(v)]])
     v2 = np.vstack([v, [[3.0, 3.0, 3.0]]])
-    with pytest.raises(MeshInputError, match=r"not manifold: 1 edges shared by more than two triangles \(first: vertices"):
+    with pytest.raises(
+        MeshInputError, match=r"not manifold: 1 edges shared by more than two triangles \(first: vertices"
+    ):
         from_triangles(v2, np.vstack([t, extra]))
 
 
 def test_inconsistent_winding():
     v, t = sphere()
     t[4] = t[4, ::-1]
-    with pytest.raises(MeshInputError, match=r"inconsistent winding: 3 edges .*triangles 4 and|inconsistent winding: 3 edges"):
+    with pytest.raises(
+        MeshInputError, match=r"inconsistent winding: 3 edges .*triangles 4 and|inconsistent winding: 3 edges"
+    ):
         from_triangles(v, t)
 
 
@@ -77,7 +81,9 @@ def test_bowtie_vertex():
     # two triangles that touch at one vertex only: two boundary loops meet there
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]], dtype=float)
     t = np.array([[0, 1, 2], [0, 3, 4]])
-    with pytest.raises(MeshInputError, match=r"not manifold: 1 vertices where several boundary loops touch \(first: vertex 0"):
+    with pytest.raises(
+        MeshInputError, match=r"not manifold: 1 vertices where several boundary loops touch \(first: vertex 0"
+    ):
         from_triangles(v, t)
 
 
@@ -90,7 +96,9 @@ def test_two_closed_fans_sharing_a_vertex():
     tb = np.array([[0, 5, 6], [0, 4, 5], [0, 6, 4], [4, 6, 5]])
     # make tb's winding outward for the mirrored tetrahedron
     tb = tb[:, [0, 2, 1]]
-    with pytest.raises(MeshInputError, match=r"not manifold: 1 vertices where separate fans of triangles meet \(first: vertex 0"):
+    with pytest.raises(
+        MeshInputError, match=r"not manifold: 1 vertices where separate fans of triangles meet \(first: vertex 0"
+    ):
         from_triangles(v, np.vstack([ta, tb]))
 
 

@@ -73,7 +73,7 @@ def _cycles(root: Path) -> list[list[str]]:
         on.add(v)
         for w in sorted(graph[v]):
             if w in on:
-                cycles.append(stack[stack.index(w):] + [w])
+                cycles.append(stack[stack.index(w) :] + [w])
             elif w not in seen:
                 visit(w)
         stack.pop()
@@ -114,9 +114,18 @@ def test_core_public_names_are_grouped_and_importable():
     missing = [n for n in names if not hasattr(core, n)]
     assert not missing, missing
     # the names that existed before the packages were split are all still importable by their old paths
-    from simplex_addon.core.solver import _check_range, MIN_GAMMA, PHI_MARGIN, Solver  # noqa: F401
+    from simplex_addon.core.solver import MIN_GAMMA, PHI_MARGIN, Solver, _check_range  # noqa: F401
     from simplex_addon.core.topology import INVERSE_KIND, IdMap, MeshEditor, Operation  # noqa: F401
     from simplex_addon.core.transform import Transformation, adapt, apply_transformation  # noqa: F401
 
-    assert Transformation is core.Transformation is MeshEditor(core.from_triangles(
-        [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])).transformation().__class__
+    assert (
+        Transformation
+        is core.Transformation
+        is MeshEditor(
+            core.from_triangles(
+                [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+            )
+        )
+        .transformation()
+        .__class__
+    )

@@ -18,8 +18,6 @@ from simplex_addon.core.solver import capture_rest_shape
 from tests.meshes import sphere
 
 
-
-
 def bumpy(points):
     u = points / np.linalg.norm(points, axis=1)[:, None]
     return points * (1.0 + 0.25 * (4.0 * u[:, 0] * u[:, 1] + u[:, 2] ** 2))[:, None]
@@ -77,8 +75,9 @@ def test_target_as_mesh_or_rest_shape():
 def test_callback_can_stop_the_morph():
     a = sphere(2)
     seen = []
-    res = morph(a, a.points * [1.0, 0.7, 0.5], steps=1000, record_every=10,
-                callback=lambda k, state: seen.append(k) or k >= 30)
+    res = morph(
+        a, a.points * [1.0, 0.7, 0.5], steps=1000, record_every=10, callback=lambda k, state: seen.append(k) or k >= 30
+    )
     assert seen == list(range(1, 31)) and res.steps == 30 and res.recorded[-1] == 30
     assert not res.converged and "stopped at step 30 of 1000" in res.warnings[0]
 
@@ -134,7 +133,7 @@ def test_a_round_sphere_becomes_a_torus_through_the_recorded_handle():
 
     b0 = SimplexMesh(pressed, ball.neighbors, ball.corner_faces, ball.face_is_end)
     six = np.flatnonzero(b0.face_sizes == 6)
-    cz = np.array([pressed[b0.face_vertices[b0.face_offsets[f]:b0.face_offsets[f + 1]]].mean(axis=0) for f in six])
+    cz = np.array([pressed[b0.face_vertices[b0.face_offsets[f] : b0.face_offsets[f + 1]]].mean(axis=0) for f in six])
     top, bottom = six[np.argmax(cz[:, 2])], six[np.argmin(cz[:, 2])]
     ed = MeshEditor(b0)
     ed.join_faces_equalized(int(top), int(bottom))

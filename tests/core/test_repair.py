@@ -70,8 +70,12 @@ def test_moebius_band_is_cut_open_and_converts():
         tris += [[top[i], bot[i], top[i + 1]], [bot[i], bot[i + 1], top[i + 1]]]
     tris += [[top[-1], bot[-1], bot[0]], [bot[-1], top[0], bot[0]]]  # glue with the twist
     ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
-    v = np.concatenate([np.stack([np.cos(ang), np.sin(ang), np.full(k, 0.2)], 1),
-                        np.stack([np.cos(ang), np.sin(ang), np.full(k, -0.2)], 1)])
+    v = np.concatenate(
+        [
+            np.stack([np.cos(ang), np.sin(ang), np.full(k, 0.2)], 1),
+            np.stack([np.cos(ang), np.sin(ang), np.full(k, -0.2)], 1),
+        ]
+    )
     with pytest.raises(MeshInputError, match="winding"):
         from_triangles(v, np.array(tris))
     v2, t2, rep = repair_triangles(v, np.array(tris))
@@ -152,11 +156,27 @@ def test_unwelded_duplicates_are_welded_at_a_distance_relative_to_the_size():
         assert from_triangles(v3, t3).validate().counts.genus == 0
 
 
-REAL = ["closed/armadillo_1k.off", "closed/bunny.off", "closed/eight.off", "closed/fertility.off",
-        "closed/hand_surface.off", "closed/kitten.nf20k.off", "closed/torus.off", "closed/blub_triangulated.obj",
-        "closed/bob_tri.obj", "closed/spot_triangulated.obj", "open/eight.hole.off", "open/eight.open.off",
-        "open/halftunnel.off", "open/lion.off", "open/face.obj", "open/teapot.obj", "open/bun_zipper.ply",
-        "open/bun_zipper_res4.ply", "open/tum_rabbit.ply"]
+REAL = [
+    "closed/armadillo_1k.off",
+    "closed/bunny.off",
+    "closed/eight.off",
+    "closed/fertility.off",
+    "closed/hand_surface.off",
+    "closed/kitten.nf20k.off",
+    "closed/torus.off",
+    "closed/blub_triangulated.obj",
+    "closed/bob_tri.obj",
+    "closed/spot_triangulated.obj",
+    "open/eight.hole.off",
+    "open/eight.open.off",
+    "open/halftunnel.off",
+    "open/lion.off",
+    "open/face.obj",
+    "open/teapot.obj",
+    "open/bun_zipper.ply",
+    "open/bun_zipper_res4.ply",
+    "open/tum_rabbit.ply",
+]
 
 
 @pytest.mark.parametrize("rel", REAL)

@@ -47,8 +47,13 @@ def mean_edge(m, p=None):
 def fitted_sphere():
     """A 1,280-node sphere fitted to Spot: many nodes with eps < 0 and d > r."""
     v, f = load_triangle_mesh(shared_file("closed/spot_triangulated.obj"))
-    res = fit(MeshTarget(v, f), [FitStage(2, steps=300, attraction=0.5, range_edges=30.0),
-                                 FitStage(3, steps=300, attraction=0.3, range_edges=6.0)])
+    res = fit(
+        MeshTarget(v, f),
+        [
+            FitStage(2, steps=300, attraction=0.5, range_edges=30.0),
+            FitStage(3, steps=300, attraction=0.3, range_edges=6.0),
+        ],
+    )
     return res.mesh
 
 
@@ -62,9 +67,18 @@ def test_rotation_fit_recovers_rotations_from_any_start():
     np.testing.assert_allclose(np.moveaxis(r, -1, 0), true, atol=1e-9)
 
 
-@pytest.mark.parametrize("rel", ["closed/spot_triangulated.obj", "closed/armadillo_1k.off", "closed/bob_tri.obj",
-                                 "closed/fertility.off", "closed/hand_surface.off", "open/face.obj",
-                                 "open/halftunnel.off"])
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "closed/spot_triangulated.obj",
+        "closed/armadillo_1k.off",
+        "closed/bob_tri.obj",
+        "closed/fertility.off",
+        "closed/hand_surface.off",
+        "open/face.obj",
+        "open/halftunnel.off",
+    ],
+)
 def test_a_captured_shape_is_at_rest_and_comes_back_from_a_perturbation(rel):
     m = converted(rel)
     edge = mean_edge(m)
@@ -151,9 +165,13 @@ def test_unstable_settings_are_refused_or_stopped():
         SolverParams(rigidity="2")
     # a remembered shape that is folded (nodes pushed through their neighbours) with no step clamp
     rest = m.points * np.where(np.arange(m.n_nodes) % 3 == 0, -0.5, 1.0)[:, None]
-    sol = Solver(m, SolverParams(phi_target="rest", eps_target="even", gamma=0.01, max_step=None,
-                                 alpha_normal=0.5, alpha_tangent=0.5),
-                 rest=capture_rest_shape(rest, m.neighbors))
+    sol = Solver(
+        m,
+        SolverParams(
+            phi_target="rest", eps_target="even", gamma=0.01, max_step=None, alpha_normal=0.5, alpha_tangent=0.5
+        ),
+        rest=capture_rest_shape(rest, m.neighbors),
+    )
     sol.external_only[:] = False
     sol.extra_forces.append(lambda p, pp, n: 0.05 * (p - p.mean(0)))  # a force that blows it up
     with pytest.raises(DivergenceError, match="raise the damping"):
@@ -178,8 +196,11 @@ def test_the_morph_path_between_its_solved_times_is_the_exact_path():
     # time it must be the path's own solve, to round-off, on a real mesh and a far target
     m = converted("closed/spot_triangulated.obj")
     c = m.points.mean(0)
-    cast = c + (m.points - c) * (0.2 + 0.8 * np.linalg.norm(m.points - c, axis=1).max()
-                                 / np.linalg.norm(m.points - c, axis=1))[:, None]
+    cast = (
+        c
+        + (m.points - c)
+        * (0.2 + 0.8 * np.linalg.norm(m.points - c, axis=1).max() / np.linalg.norm(m.points - c, axis=1))[:, None]
+    )
     target = cast @ Rotation.from_rotvec([2.0, -1.0, 0.5]).as_matrix().T * 0.3
     path = MorphPath(m.neighbors, m.points, target)
     assert path._x is not None, "the interpolant was refused"
@@ -216,8 +237,9 @@ def test_ends_driven_by_their_contours_keep_an_open_mesh():
     assert solve_open(m, True) == pytest.approx(1.0, abs=0.01)
 
 
-@pytest.mark.parametrize("rel, within", [("open/halftunnel.off", 0.01), ("open/face.obj", 0.06),
-                                         ("open/tum_rabbit.ply", 0.06)])
+@pytest.mark.parametrize(
+    "rel, within", [("open/halftunnel.off", 0.01), ("open/face.obj", 0.06), ("open/tum_rabbit.ply", 0.06)]
+)
 def test_real_open_meshes_no_longer_collapse(rel, within):
     """With its ends driven, a real scan loses only what curvature continuity smooths away.
 

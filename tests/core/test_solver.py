@@ -72,7 +72,11 @@ def test_shape_memory_returns_to_rest_up_to_similarity():
     rest_points = noisy(m.points * [1.0, 0.7, 0.5], 0.004)  # an irregular, non-spherical rest shape (eps > 0)
     rest = capture_rest_shape(rest_points, m.neighbors)
     start = noisy(rest_points, 0.05 * mean_edge(m, rest_points), seed=5)
-    sol = Solver(m, SolverParams(alpha_tangent=0.5, alpha_normal=0.5, gamma=0.15, phi_target="rest", eps_target="rest"), rest=rest)
+    sol = Solver(
+        m,
+        SolverParams(alpha_tangent=0.5, alpha_normal=0.5, gamma=0.15, phi_target="rest", eps_target="rest"),
+        rest=rest,
+    )
     sol.set_points(start)
     before = similarity_residual(rest_points, start)
     sol.run(4000, tol=1e-12)
@@ -163,8 +167,11 @@ def test_random_parameters_stay_finite_and_bounded_for_10000_steps(seed):
 
 @pytest.mark.parametrize(
     "corner",
-    [dict(alpha_tangent=0.5, alpha_normal=0.5, gamma=0.01), dict(alpha_tangent=0.0, alpha_normal=0.5, gamma=0.01),
-     dict(alpha_tangent=0.5, alpha_normal=0.0, gamma=0.01)],
+    [
+        dict(alpha_tangent=0.5, alpha_normal=0.5, gamma=0.01),
+        dict(alpha_tangent=0.0, alpha_normal=0.5, gamma=0.01),
+        dict(alpha_tangent=0.5, alpha_normal=0.0, gamma=0.01),
+    ],
 )
 def test_extreme_parameters_never_produce_nan(corner):
     # Barely damped, or without one of the two restoring forces, a noisy mesh need not settle

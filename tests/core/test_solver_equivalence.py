@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 from simplex_addon.core import local_geometry
-from simplex_addon.core.solver import Solver, SolverParams, RestShape, capture_rest_shape
-
+from simplex_addon.core.solver import RestShape, Solver, SolverParams, capture_rest_shape
 from tests.core.solver_reference import ReferenceSolver
 from tests.meshes import sphere
 
@@ -67,7 +66,9 @@ def test_step_matches_the_reference_step(case):
         start[nb[0]] = start[nb[0, 0]]  # coincident neighbours
         start[nb[5, 1]] = 0.5 * (start[nb[5, 0]] + start[nb[5, 2]])  # collinear
     # a folded remembered shape: eps* outside the triangle (kappa > 1, per-node alpha_t)
-    rest = capture_rest_shape(m.points * [1, 0.7, 0.5] + rng.normal(size=m.points.shape) * 0.3 * mean_edge(m, m.points), m.neighbors)
+    rest = capture_rest_shape(
+        m.points * [1, 0.7, 0.5] + rng.normal(size=m.points.shape) * 0.3 * mean_edge(m, m.points), m.neighbors
+    )
     # given by its parameters only: the paper's (eps*, phi*) kernel, which the reference holds
     # (a rest shape with its points takes shape memory's star force: tests/core/test_shape_memory.py)
     rest = RestShape(eps=rest.eps, phi=rest.phi)
@@ -116,7 +117,9 @@ def node_tolerance(m, points, edge):
 def assert_close(x, y, tol):
     err = np.abs(x - y).max(axis=1)
     bad = ~(err <= tol)
-    assert not bad.any(), f"{int(bad.sum())} nodes differ beyond round-off; worst {float((err / tol).max()):.3g} x tolerance"
+    assert not bad.any(), (
+        f"{int(bad.sum())} nodes differ beyond round-off; worst {float((err / tol).max()):.3g} x tolerance"
+    )
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(continuity="angle"), dict(phi_target="rest", eps_target="rest")])

@@ -82,7 +82,7 @@ def test_faces_are_counter_clockwise_from_outside():
     mesh = from_triangles(ico.vertices, ico.faces)
     off, fv, p = mesh.face_offsets, mesh.face_vertices, mesh.points
     for j in range(mesh.n_faces):
-        ring = p[fv[off[j]:off[j + 1]]]
+        ring = p[fv[off[j] : off[j + 1]]]
         c = ring.mean(axis=0)
         newell = np.cross(ring - c, np.roll(ring, -1, axis=0) - c).sum(axis=0)
         assert newell @ c > 0
@@ -97,7 +97,7 @@ def test_face_j_is_vertex_j_and_node_i_is_triangle_i():
     # face j's nodes are exactly the triangles around vertex j
     off, fv = mesh.face_offsets, mesh.face_vertices
     for j in (0, 7, 41):
-        ring = set(fv[off[j]:off[j + 1]].tolist())
+        ring = set(fv[off[j] : off[j + 1]].tolist())
         assert ring == set(np.flatnonzero((ico.faces == j).any(axis=1)).tolist())
 
 
@@ -120,12 +120,12 @@ def test_open_disk_gets_one_end_bounded_by_edge_nodes():
     assert_simplex_invariants(mesh, genus=0, ends=1)
     assert mesh.n_nodes == 4 + 4  # 4 triangles + 4 boundary edges
     end = np.flatnonzero(mesh.face_is_end)[0]
-    ring = mesh.face_vertices[mesh.face_offsets[end]:mesh.face_offsets[end + 1]]
+    ring = mesh.face_vertices[mesh.face_offsets[end] : mesh.face_offsets[end + 1]]
     assert set(ring.tolist()) == set(range(4, 8))
     # boundary nodes sit at the edge midpoints
     assert np.allclose(mesh.points[4:], v[info.boundary_edges].mean(axis=1))
     # the end's nodes each have a triangle and two end neighbours
-    assert ((mesh.neighbors[4:, 1:] >= 4).all())
+    assert (mesh.neighbors[4:, 1:] >= 4).all()
     # normals of the triangle nodes point up (+z), as the triangles do. (A boundary
     # node's three neighbours are nearly collinear, so its local normal is not a
     # surface normal; such nodes are contour nodes and follow the contour's force.)
@@ -141,13 +141,24 @@ def test_single_triangle():
 
 
 CLOSED = [
-    ("bunny.off", 0), ("spot_triangulated.obj", 0), ("blub_triangulated.obj", 0), ("armadillo_1k.off", 0),
-    ("hand_surface.off", 0), ("bob_tri.obj", 1), ("kitten.nf20k.off", 1), ("torus.off", 1), ("eight.off", 2),
+    ("bunny.off", 0),
+    ("spot_triangulated.obj", 0),
+    ("blub_triangulated.obj", 0),
+    ("armadillo_1k.off", 0),
+    ("hand_surface.off", 0),
+    ("bob_tri.obj", 1),
+    ("kitten.nf20k.off", 1),
+    ("torus.off", 1),
+    ("eight.off", 2),
     ("fertility.off", 4),
 ]
 OPEN = [
-    ("bun_zipper.ply", 0, 5), ("tum_rabbit.ply", 0, 1), ("face.obj", 0, 1), ("lion.off", 0, 1),
-    ("halftunnel.off", 0, 3), ("eight.hole.off", 2, 1),
+    ("bun_zipper.ply", 0, 5),
+    ("tum_rabbit.ply", 0, 1),
+    ("face.obj", 0, 1),
+    ("lion.off", 0, 1),
+    ("halftunnel.off", 0, 3),
+    ("eight.hole.off", 2, 1),
 ]
 
 
@@ -234,13 +245,13 @@ def test_polygons_with_holes_read_back_as_ends():
     keep = np.setdiff1d(np.arange(len(off) - 1), drop)
     sizes = np.diff(off)[keep]
     new_off = np.r_[0, np.cumsum(sizes)].astype(np.int32)
-    new_fv = np.concatenate([fv[off[j]:off[j + 1]] for j in keep])
+    new_fv = np.concatenate([fv[off[j] : off[j + 1]] for j in keep])
     edges = mesh.edges
     back = from_polygons(pts, new_off, new_fv, edges=edges)
     assert_simplex_invariants(back, genus=0, ends=2)
     ends = np.flatnonzero(back.face_is_end)
-    got = {frozenset(back.face_vertices[back.face_offsets[e]:back.face_offsets[e + 1]].tolist()) for e in ends}
-    want = {frozenset(fv[off[j]:off[j + 1]].tolist()) for j in drop}
+    got = {frozenset(back.face_vertices[back.face_offsets[e] : back.face_offsets[e + 1]].tolist()) for e in ends}
+    want = {frozenset(fv[off[j] : off[j + 1]].tolist()) for j in drop}
     assert got == want
 
 
@@ -255,7 +266,7 @@ def test_from_polygons_refuses_non_simplex_meshes():
     mesh = from_triangles(ico.vertices, ico.faces)
     pts, off, fv, _ = to_polygons(mesh)
     fv = fv.copy()
-    fv[off[0]:off[1]] = fv[off[0]:off[1]][::-1]  # one face wound backwards
+    fv[off[0] : off[1]] = fv[off[0] : off[1]][::-1]  # one face wound backwards
     with pytest.raises(MeshInputError, match="disagree on orientation"):
         from_polygons(pts, off, fv)
 

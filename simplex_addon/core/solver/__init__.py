@@ -41,24 +41,23 @@ Layout
 
 from __future__ import annotations
 
-from .kernel import SERIAL_CHUNK, THREAD_CHUNK, THREAD_MIN_NODES
-from .params import (
-    D_MARGIN,
-    DEGENERATE,
-    EPS_KINDS,
-    GROWTH_LIMIT,
-    HEALTH_EVERY,
-    MIN_GAMMA,
-    PHI_KINDS,
-    PHI_MARGIN,
-    REF_FACTOR,
-    RunResult,
-    SolverParams,
-    StepInfo,
-    _check_range,
-)
+# Public names (in __all__) and, as explicit re-exports, the constants and helpers other modules
+# and the tests read from ``simplex_addon.core.solver`` since it was one module.
+from .kernel import SERIAL_CHUNK as SERIAL_CHUNK
+from .kernel import THREAD_CHUNK as THREAD_CHUNK
+from .kernel import THREAD_MIN_NODES as THREAD_MIN_NODES
+from .params import D_MARGIN as D_MARGIN
+from .params import DEGENERATE as DEGENERATE
+from .params import EPS_KINDS, PHI_KINDS, RunResult, SolverParams, StepInfo
+from .params import GROWTH_LIMIT as GROWTH_LIMIT
+from .params import HEALTH_EVERY as HEALTH_EVERY
+from .params import MIN_GAMMA as MIN_GAMMA
+from .params import PHI_MARGIN as PHI_MARGIN
+from .params import REF_FACTOR as REF_FACTOR
+from .params import _check_range as _check_range
 from .rest import RestShape, averaging_matrix, capture_rest_shape
-from .solver import ExtraForce, Solver, relax
+from .solver import ExtraForce as ExtraForce
+from .solver import Solver, relax
 
 __all__ = [
     "SolverParams",

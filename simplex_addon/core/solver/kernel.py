@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import D_MARGIN, DEGENERATE, PHI_MARGIN, _NO_NODES
+from .params import _NO_NODES, D_MARGIN, DEGENERATE, PHI_MARGIN
 
 __all__ = ["Workspace", "block_geometry", "block_advance", "THREAD_MIN_NODES", "SERIAL_CHUNK", "THREAD_CHUNK"]
 
@@ -71,9 +71,15 @@ def block_geometry(slv, ci: int, wi: int = 0):
     sub(P3, P1, out=b)
     sub(X[:, lo:hi], P1, out=q)
     # w = a x b (unnormalised normal, docs/MATH.md 2)
-    mul(a[1], b[2], out=w[0]); mul(a[2], b[1], out=t[0]); sub(w[0], t[0], out=w[0])
-    mul(a[2], b[0], out=w[1]); mul(a[0], b[2], out=t[1]); sub(w[1], t[1], out=w[1])
-    mul(a[0], b[1], out=w[2]); mul(a[1], b[0], out=t[2]); sub(w[2], t[2], out=w[2])
+    mul(a[1], b[2], out=w[0])
+    mul(a[2], b[1], out=t[0])
+    sub(w[0], t[0], out=w[0])
+    mul(a[2], b[0], out=w[1])
+    mul(a[0], b[2], out=t[1])
+    sub(w[1], t[1], out=w[1])
+    mul(a[0], b[1], out=w[2])
+    mul(a[1], b[0], out=t[2])
+    sub(w[2], t[2], out=w[2])
     ein("ij,ij->j", a, a, out=aa)
     ein("ij,ij->j", b, b, out=bb)
     ein("ij,ij->j", a, b, out=ab)
@@ -91,11 +97,16 @@ def block_geometry(slv, ci: int, wi: int = 0):
     inv_ww = np.divide(1.0, ww, out=s3)
     l2 = slv._l2[lo:hi]
     # local edge length^2: mean of |a|^2, |b|^2, |a - b|^2
-    add(aa, bb, out=s2); sub(s2, ab, out=l2); mul(l2, 2.0 / 3.0, out=l2)
+    add(aa, bb, out=s2)
+    sub(s2, ab, out=l2)
+    mul(l2, 2.0 / 3.0, out=l2)
     # circumradius^2 = |a|^2 |b|^2 |a - b|^2 / (4 |w|^2)
     r2 = slv._r2[lo:hi]
-    sub(s2, ab, out=s2); sub(s2, ab, out=s2)  # |a - b|^2
-    mul(s1, s2, out=r2); mul(r2, inv_ww, out=r2); mul(r2, 0.25, out=r2)
+    sub(s2, ab, out=s2)
+    sub(s2, ab, out=s2)  # |a - b|^2
+    mul(s1, s2, out=r2)
+    mul(r2, inv_ww, out=r2)
+    mul(r2, 0.25, out=r2)
     inv_wn = np.sqrt(inv_ww, out=s2)
     h = mul(qw, inv_wn, out=slv._h[lo:hi])  # signed height (P - P1).n
     mul(w, inv_wn, out=slv._N[:, lo:hi])
@@ -105,21 +116,31 @@ def block_geometry(slv, ci: int, wi: int = 0):
         # with (P - P1).(C - P1) = (F - P1).(C - P1) = (e2 |a|^2 + e3 |b|^2) / 2 and the foot's
         # barycentric e2 = (|b|^2 q.a - a.b q.b) / |w|^2, e3 = (|a|^2 q.b - a.b q.a) / |w|^2:
         # 2 x = (|a|^2 |b|^2 (q.a + q.b) - a.b (|a|^2 q.b + |b|^2 q.a)) / |w|^2 - |q|^2
-        add(qa, qb, out=x); mul(x, s1, out=x)
-        mul(aa, qb, out=s1); mul(bb, qa, out=e2); add(s1, e2, out=s1); mul(s1, ab, out=s1)
-        sub(x, s1, out=x); mul(x, inv_ww, out=x)
+        add(qa, qb, out=x)
+        mul(x, s1, out=x)
+        mul(aa, qb, out=s1)
+        mul(bb, qa, out=e2)
+        add(s1, e2, out=s1)
+        mul(s1, ab, out=s1)
+        sub(x, s1, out=x)
+        mul(x, inv_ww, out=x)
         ein("ij,ij->j", q, q, out=s1)
-        sub(x, s1, out=x); mul(x, 0.5, out=x)
+        sub(x, s1, out=x)
+        mul(x, 0.5, out=x)
     if slv._has_cont:
         Hc = slv._H[lo:hi]
         if p.continuity == "curvature":
             # H = sin(phi) / r = 2 h / sqrt((2 r h)^2 + (2 x)^2) = h / sqrt(r^2 h^2 + x^2)
-            mul(h, h, out=s1); mul(s1, r2, out=s1); mul(x, x, out=e2); add(s1, e2, out=s1)
+            mul(h, h, out=s1)
+            mul(s1, r2, out=s1)
+            mul(x, x, out=e2)
+            add(s1, e2, out=s1)
             np.sqrt(s1, out=s1)
             np.divide(h, s1, out=Hc)
         else:
             # phi = atan2(2 r h, r^2 - d^2 - h^2) (docs/MATH.md 2), both halved
-            np.sqrt(r2, out=s1); mul(s1, h, out=s1)
+            np.sqrt(r2, out=s1)
+            mul(s1, h, out=s1)
             np.arctan2(s1, x, out=Hc)
         if len(deg):
             Hc[deg] = 0.0  # keep the neighbours' means clean
@@ -128,12 +149,16 @@ def block_geometry(slv, ci: int, wi: int = 0):
     # (even eps*: d*^2 = r^2 - l^2 / 3)
     ds2 = slv._ds2[lo:hi]
     if slv._eps_uniform_even:
-        mul(l2, 1.0 / 3.0, out=s1); sub(r2, s1, out=ds2)
+        mul(l2, 1.0 / 3.0, out=s1)
+        sub(r2, s1, out=ds2)
     else:
         ka, kb, kab = slv._dk[0][lo:hi], slv._dk[1][lo:hi], slv._dk[2][lo:hi]
-        mul(ka, aa, out=ds2); add(ds2, r2, out=ds2)
-        mul(kb, bb, out=s1); add(ds2, s1, out=ds2)
-        mul(kab, ab, out=s1); add(ds2, s1, out=ds2)
+        mul(ka, aa, out=ds2)
+        add(ds2, r2, out=ds2)
+        mul(kb, bb, out=s1)
+        add(ds2, s1, out=ds2)
+        mul(kab, ab, out=s1)
+        add(ds2, s1, out=ds2)
     if len(cl):
         # eps* = eps ("current"): d* = d = |F - C|, d^2 = r^2 - h^2 - 2 x
         ds2[cl] = r2[cl] - h[cl] * h[cl] - 2.0 * x[cl]
@@ -145,12 +170,17 @@ def block_geometry(slv, ci: int, wi: int = 0):
     Ft = slv._Ft[:, lo:hi]
     if slv._eps_uniform_even:
         at = p.alpha_tangent  # (per-node weights only come with remembered eps*)
-        add(a, b, out=t); mul(t, at / 3.0, out=t)  # T* - P1 = (a + b) / 3
-        mul(q, at, out=Ft); sub(t, Ft, out=Ft)
+        add(a, b, out=t)
+        mul(t, at / 3.0, out=t)  # T* - P1 = (a + b) / 3
+        mul(q, at, out=Ft)
+        sub(t, Ft, out=Ft)
     else:
         at = p.alpha_tangent if slv._at is None else slv._at[lo:hi]
-        mul(a, slv._e2_static[lo:hi], out=t); mul(b, slv._e3_static[lo:hi], out=Ft)
-        add(Ft, t, out=Ft); sub(Ft, q, out=Ft); mul(Ft, at, out=Ft)
+        mul(a, slv._e2_static[lo:hi], out=t)
+        mul(b, slv._e3_static[lo:hi], out=Ft)
+        add(Ft, t, out=Ft)
+        sub(Ft, q, out=Ft)
+        mul(Ft, at, out=Ft)
     if len(cl):
         # no tangential motion: T* = F, alpha_t (T* - P) = -alpha_t h n
         atc = at if np.ndim(at) == 0 else at[cl]
@@ -193,17 +223,26 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
             # past its local sphere's equator, keep demanding a spike: measured, it
             # inflated a noisy mesh without bound.)
             mul(hsc, r, out=sn)
-            np.minimum(sn, 1.0, out=sn); np.maximum(sn, -1.0, out=sn)  # (np.clip: 4x slower)
-            mul(sn, sn, out=cs); sub(1.0, cs, out=cs); np.sqrt(cs, out=cs)
+            np.minimum(sn, 1.0, out=sn)
+            np.maximum(sn, -1.0, out=sn)  # (np.clip: 4x slower)
+            mul(sn, sn, out=cs)
+            sub(1.0, cs, out=cs)
+            np.sqrt(cs, out=cs)
         else:
             lim = np.pi - PHI_MARGIN
-            np.minimum(hsc, lim, out=den); np.maximum(den, -lim, out=den)
+            np.minimum(hsc, lim, out=den)
+            np.maximum(den, -lim, out=den)
             # sin and cos from t = tan(phi*/2): numpy's tan is vectorised, its sin and cos
             # are ~8x slower; 2t / (1 + t^2) and (1 - t^2) / (1 + t^2) are within 3e-16
-            mul(den, 0.5, out=den); np.tan(den, out=den)
-            mul(den, den, out=L); add(L, 1.0, out=m2); np.divide(1.0, m2, out=m2)
-            mul(den, m2, out=sn); mul(sn, 2.0, out=sn)
-            sub(1.0, L, out=cs); mul(cs, m2, out=cs)
+            mul(den, 0.5, out=den)
+            np.tan(den, out=den)
+            mul(den, den, out=L)
+            add(L, 1.0, out=m2)
+            np.divide(1.0, m2, out=m2)
+            mul(den, m2, out=sn)
+            mul(sn, 2.0, out=sn)
+            sub(1.0, L, out=cs)
+            mul(cs, m2, out=cs)
         sl = slv._cl_static[ci]
         if len(sl):
             sn[sl] = slv._sin_static[lo:hi][sl]
@@ -226,14 +265,19 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
         mul(slv._cos_static[lo:hi], r, out=cs)
     # L(r, d*, phi*) = (r^2 - d*^2) sin / (r cos + sqrt(r^2 - d*^2 sin^2)); cs = r cos here.
     # The root's argument is >= r^2 - d*^2 > 0 (d* clamped below r, |sin| <= 1): no clamp.
-    mul(sn, sn, out=den); mul(den, ds2, out=den); sub(r2, den, out=den)
-    np.sqrt(den, out=den); add(den, cs, out=den)
-    sub(r2, ds2, out=L); mul(L, sn, out=L)
+    mul(sn, sn, out=den)
+    mul(den, ds2, out=den)
+    sub(r2, den, out=den)
+    np.sqrt(den, out=den)
+    add(den, cs, out=den)
+    sub(r2, ds2, out=L)
+    mul(L, sn, out=L)
     np.divide(L, den, out=L)
     # |L| <= height_limit * local edge length (near-collinear neighbours: r -> inf);
     # few nodes exceed it, so the test is on squares and the root taken for those only
     l2c = slv._l2[lo:hi]
-    mul(L, L, out=cs); mul(l2c, p.height_limit**2, out=r)
+    mul(L, L, out=cs)
+    mul(l2c, p.height_limit**2, out=r)
     high = np.flatnonzero(np.greater(cs, r, out=work.b[:c]))
     if len(high):
         L[high] = np.copysign(np.sqrt(l2c[high]) * p.height_limit, L[high])
@@ -242,7 +286,8 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
         mul(L, p.alpha_normal, out=L)  # alpha_n L + (alpha_t - alpha_n) h
         mul(h, p.alpha_tangent - p.alpha_normal, out=den)
     else:
-        sub(L, h, out=L); mul(L, p.alpha_normal, out=L)
+        sub(L, h, out=L)
+        mul(L, p.alpha_normal, out=L)
         mul(h, slv._at[lo:hi], out=den)
     add(L, den, out=L)
     mul(slv._N[:, lo:hi], L, out=F)

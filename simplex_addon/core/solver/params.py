@@ -40,7 +40,6 @@ HEALTH_EVERY = 16
 _NO_NODES = np.zeros(0, dtype=np.intp)
 
 
-
 def _check_range(name, value, lo, hi, integer=False):
     if isinstance(value, (bool, np.bool_, str, bytes)):
         raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}")

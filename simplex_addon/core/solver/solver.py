@@ -6,8 +6,8 @@ rest shapes in :mod:`.rest`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -18,7 +18,8 @@ from ..errors import DivergenceError, ParameterError
 from ..geometry import FanMeasure
 from ..shape_memory import ShapeMemory
 from . import kernel as _kernel
-from .kernel import SERIAL_CHUNK, THREAD_CHUNK, THREAD_MIN_NODES, Workspace as _Workspace
+from .kernel import SERIAL_CHUNK, THREAD_CHUNK, THREAD_MIN_NODES
+from .kernel import Workspace as _Workspace
 from .params import (
     _EPS_CURRENT,
     _EPS_REST,
@@ -179,9 +180,7 @@ class Solver:
 
     def _check_rest(self, rest: RestShape):
         if rest.eps.shape != (self.n, 3) or rest.phi.shape != (self.n,):
-            raise ParameterError(
-                f"rest shape has {len(rest.phi)} nodes (eps {rest.eps.shape}); the mesh has {self.n}"
-            )
+            raise ParameterError(f"rest shape has {len(rest.phi)} nodes (eps {rest.eps.shape}); the mesh has {self.n}")
         if rest.points is not None and rest.points.shape != (self.n, 3):
             raise ParameterError(f"rest shape points have shape {rest.points.shape}; the mesh has {self.n} nodes")
 
@@ -230,8 +229,7 @@ class Solver:
         bad = (idx < 0) | (idx >= self.n)
         if bad.any():
             raise ParameterError(
-                f"node index out of range: {int(bad.sum())} indices outside [0, {self.n}) "
-                f"(first: {int(idx[bad][0])})"
+                f"node index out of range: {int(bad.sum())} indices outside [0, {self.n}) (first: {int(idx[bad][0])})"
             )
         return idx
 
@@ -450,7 +448,11 @@ class Solver:
         """
         if not (np.isfinite(factor) and factor > 0):
             raise ParameterError(f"scale factor must be positive and finite; got {factor!r}")
-        c = self._X.mean(axis=1, keepdims=True) if center is None else np.asarray(center, dtype=np.float64).reshape(3, 1)
+        c = (
+            self._X.mean(axis=1, keepdims=True)
+            if center is None
+            else np.asarray(center, dtype=np.float64).reshape(3, 1)
+        )
         for X in (self._X, self._Xp):
             X -= c
             X *= factor
@@ -561,7 +563,6 @@ class Solver:
     _geometry = _kernel.block_geometry
     _advance = _kernel.block_advance
 
-
     def _forces_setup(self, geometry: bool = True):
         self._prepare()
         eo = self.external_only
@@ -627,7 +628,8 @@ class Solver:
                 sf = self._star_force()
                 self._E = sf if self._E is None else self._E + sf
             done = parallel.split(
-                self._in_errstate(lambda ci, wi: self._advance(ci, hs, wi=wi)), range(len(self._chunks)),
+                self._in_errstate(lambda ci, wi: self._advance(ci, hs, wi=wi)),
+                range(len(self._chunks)),
                 big=self._threaded,
             )
         return self._finish_step(X, Xp, n_deg, *self._totals(done))
@@ -750,8 +752,10 @@ class Solver:
         """Raise :class:`DivergenceError` when the state blew up (see :data:`GROWTH_LIMIT`)."""
         X = self._X
         p = self.params
-        hint = (f"raise the damping (gamma {p.gamma:g}) or lower the weights (alpha {p.alpha_tangent:g} / "
-                f"{p.alpha_normal:g})")
+        hint = (
+            f"raise the damping (gamma {p.gamma:g}) or lower the weights (alpha {p.alpha_tangent:g} / "
+            f"{p.alpha_normal:g})"
+        )
         if not np.isfinite(X).all():
             bad = np.flatnonzero(~np.isfinite(X).all(axis=0))
             raise DivergenceError(

@@ -77,7 +77,12 @@ class MeshEditor:
                 f"node_ids / face_ids must have one entry per node / face: got {nid.shape} for {n_in} "
                 f"nodes and {fid.shape} for {f_in} faces"
             )
-        if len(np.unique(nid)) != n_in or len(np.unique(fid)) != f_in or (n_in and nid.min() < 0) or (f_in and fid.min() < 0):
+        if (
+            len(np.unique(nid)) != n_in
+            or len(np.unique(fid)) != f_in
+            or (n_in and nid.min() < 0)
+            or (f_in and fid.min() < 0)
+        ):
             raise TopologyError("node_ids / face_ids must be distinct non-negative ids")
         n = int(nid.max()) + 1 if n_in else 0
         f = int(fid.max()) + 1 if f_in else 0
@@ -111,7 +116,7 @@ class MeshEditor:
         self._group = ""
 
     @classmethod
-    def from_id_map(cls, mesh: SimplexMesh, id_map: IdMap, record: bool = True) -> "MeshEditor":
+    def from_id_map(cls, mesh: SimplexMesh, id_map: IdMap, record: bool = True) -> MeshEditor:
         """An editor on a compacted mesh that keeps the ids of the editor that made it.
 
         Use it to continue editing, or to apply a recorded transformation's
@@ -123,9 +128,11 @@ class MeshEditor:
 
     def _reserve(self, n_ids: int, nf_ids: int) -> None:
         """Mark ids below the given counts as allocated (dead unless live already)."""
-        check_allocation(50.0 * max(n_ids - self._n, 0) + 18.0 * max(nf_ids - self._nf, 0),
-                         f"reserving {n_ids:,} node ids and {nf_ids:,} face ids (a stored log's counts)",
-                         "the record is damaged")
+        check_allocation(
+            50.0 * max(n_ids - self._n, 0) + 18.0 * max(nf_ids - self._nf, 0),
+            f"reserving {n_ids:,} node ids and {nf_ids:,} face ids (a stored log's counts)",
+            "the record is damaged",
+        )
         if n_ids > self._n:
             self._pts = _grow(self._pts, n_ids, 0.0)
             self._nb = _grow(self._nb, n_ids, 0)
@@ -413,9 +420,7 @@ class MeshEditor:
         fids = np.flatnonzero(self._falive[:nf]).astype(np.int32)
         fremap = np.full(nf, -1, dtype=np.int32)
         fremap[fids] = np.arange(len(fids), dtype=np.int32)
-        mesh = SimplexMesh(
-            self._pts[ids], remap[self._nb[ids]], fremap[self._cf[ids]], self._fend[fids]
-        )
+        mesh = SimplexMesh(self._pts[ids], remap[self._nb[ids]], fremap[self._cf[ids]], self._fend[fids])
         # input index -> editor id -> output index, and back
         old_to_new = remap[self._input_nodes]
         inv = np.full(n, -1, dtype=np.int32)
@@ -483,7 +488,7 @@ class Transformation:
     def __getitem__(self, i):
         return self.operations[i]
 
-    def __add__(self, other: "Transformation") -> "Transformation":
+    def __add__(self, other: Transformation) -> Transformation:
         return Transformation(list(self.operations) + list(other.operations))
 
     @property
@@ -491,7 +496,7 @@ class Transformation:
         """(m,) int8: operator kind (1..4) of every step."""
         return np.array([op.kind for op in self.operations], dtype=np.int8)
 
-    def inverse(self) -> "Transformation":
+    def inverse(self) -> Transformation:
         """The reversed list with every step inverted (Inv(1)=2, Inv(2)=1, Inv(3)=4, Inv(4)=3)."""
         return Transformation([op.inverse() for op in reversed(self.operations)])
 
@@ -503,7 +508,7 @@ class Transformation:
         )
 
     @classmethod
-    def from_json(cls, text: str) -> "Transformation":
+    def from_json(cls, text: str) -> Transformation:
         """Read :meth:`to_json` output.
 
         Raises

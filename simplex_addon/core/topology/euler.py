@@ -134,6 +134,7 @@ def remove_edge(ed, a, b, *, end=None) -> Operation:
     ed._push(rec)
     return rec
 
+
 # ------------------------------------------------------------------ T2
 def split_face(
     ed,
@@ -200,9 +201,7 @@ def split_face(
         if k < 0:
             raise TopologyError(f"T2 refused: nodes {x} and {y} are not neighbours")
         if cf[3 * x + k] != M:
-            raise TopologyError(
-                f"T2 refused: {x}->{y} is not an edge of face {M} in its counter-clockwise order"
-            )
+            raise TopologyError(f"T2 refused: {x}->{y} is not an edge of face {M} in its counter-clockwise order")
         if ed._locked[x] and ed._locked[y]:
             raise TopologyError(f"T2 refused: edge {x}-{y} joins two locked (contour) nodes")
     sy1 = ed._slot(y1, x1)
@@ -210,7 +209,9 @@ def split_face(
     N1 = int(cf[3 * y1 + sy1])
     N2 = int(cf[3 * y2 + sy2])
     if N1 == M or N2 == M:
-        raise TopologyError(f"T2 refused: face {M} lies on both sides of edge {x1 if N1 == M else x2}-{y1 if N1 == M else y2}")
+        raise TopologyError(
+            f"T2 refused: face {M} lies on both sides of edge {x1 if N1 == M else x2}-{y1 if N1 == M else y2}"
+        )
     # corners of the second piece: y2 .. x1 along M
     c_start = 3 * y2 + (sy2 + 2) % 3
     c_stop = 3 * x1 + k1
@@ -237,8 +238,10 @@ def split_face(
         place = {"at": [t1, t2]}
     if not np.isfinite(pos).all():
         bad = "u" if not np.isfinite(pos[0]).all() else "v"
-        raise TopologyError(f"T2 refused: the position of new node {bad} is not finite "
-                            f"({pos[0 if bad == 'u' else 1].tolist()}, from {place})")
+        raise TopologyError(
+            f"T2 refused: the position of new node {bad} is not finite "
+            f"({pos[0 if bad == 'u' else 1].tolist()}, from {place})"
+        )
     eM = bool(ed._fend[M])
     e1, e2 = (eM, eM) if ends is None else (bool(ends[0]), bool(ends[1]))
     # allocation may grow arrays; it is the last step that can refuse
@@ -297,5 +300,6 @@ def split_face(
     rec = Operation(2, args, {"edge": [u, v], "end": eM}, ed._group)
     ed._push(rec)
     return rec
+
 
 # ------------------------------------------------------------------ T3

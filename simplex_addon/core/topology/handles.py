@@ -1,4 +1,4 @@
-"""T3 (handle creation or fusion of two faces) and T4 (cutting along a contour), each the other's inverse (docs/MATH.md 6).
+"""T3 (handle creation or fusion of two faces) and T4 (cutting along a contour), inverses (docs/MATH.md 6).
 
 Functions of a :class:`~.editor.MeshEditor` ``ed``, bound to it as its methods.
 """
@@ -26,6 +26,7 @@ def _ring(ed, f, start, op):
         c0 = 3 * start + k
     cs = ed._walk(c0)
     return [c // 3 for c in cs], [c % 3 for c in cs]
+
 
 def join_faces(ed, face1, face2, *, start=None) -> Operation:
     """T3: join two faces of equal size p into a tube (handle or fusion).
@@ -86,7 +87,7 @@ def join_faces(ed, face1, face2, *, start=None) -> Operation:
         r = int(np.argmin(cost))
         b = b[r:] + b[:r]
         db = db[r:] + db[:r]
-    nb, cf = ed._nbf, ed._cff
+    cf = ed._cff
     rows = {}
     new_cf = {}
     for k in range(p):
@@ -105,9 +106,7 @@ def join_faces(ed, face1, face2, *, start=None) -> Operation:
         h = int(cf[3 * bk + (dk + 2) % 3])
         g = int(cf[3 * ak + (ck + 2) % 3])
         if h in (f1, f2) or g in (f1, f2):
-            raise TopologyError(
-                f"T3 refused: face {f1 if g == f1 else f2} lies on both sides of one of its edges"
-            )
+            raise TopologyError(f"T3 refused: face {f1 if g == f1 else f2} lies on both sides of one of its edges")
         new_cf[3 * ak + ck] = h
         new_cf[3 * bk + dk] = g
     ed._check_rows(rows, (), op)
@@ -141,6 +140,7 @@ def join_faces(ed, face1, face2, *, start=None) -> Operation:
     )
     ed._push(rec)
     return rec
+
 
 def join_faces_equalized(ed, face1, face2, *, start=None) -> list:
     """T3 preceded by the T2 splits that give both faces the same size.
@@ -179,6 +179,7 @@ def join_faces_equalized(ed, face1, face2, *, start=None) -> list:
         ed._group = prev
     return out
 
+
 def _roll_back(ed, ops, mark) -> None:
     """Undo ``ops`` (applied last, in order) and forget them: the editor is as at ``mark``."""
     record, ed.record = ed.record, False
@@ -190,6 +191,7 @@ def _roll_back(ed, ops, mark) -> None:
     n, nf, n_log = mark
     del ed.log[n_log:]
     ed._n, ed._nf = n, nf
+
 
 def _grow_face(ed, f, avoid) -> Operation:
     """One T2 in a neighbour of f that inserts a node on f's longest edge."""
@@ -220,6 +222,7 @@ def _grow_face(ed, f, avoid) -> Operation:
             except TopologyError:
                 continue
     raise TopologyError(f"T3 refused: face {f} cannot be grown by a T2 in any neighbouring face")
+
 
 # ------------------------------------------------------------------ T4
 def cut_contour(ed, contour, *, new_faces=None, ends=(False, False)) -> Operation:
@@ -303,8 +306,7 @@ def cut_contour(ed, contour, *, new_faces=None, ends=(False, False)) -> Operatio
         if left < 3:
             kind = "end" if ed._fend[g] else "face"
             raise TopologyError(
-                f"T4 refused: {kind} {g} along the contour would drop to {left} nodes "
-                f"(it has {int(ed._fsize[g])})"
+                f"T4 refused: {kind} {g} along the contour would drop to {left} nodes (it has {int(ed._fsize[g])})"
             )
     ed._check_rows(rows, (), op)
     if new_faces is not None:
@@ -346,5 +348,6 @@ def cut_contour(ed, contour, *, new_faces=None, ends=(False, False)) -> Operatio
     )
     ed._push(rec)
     return rec
+
 
 # ------------------------------------------------------------- T5 / T6

@@ -39,7 +39,7 @@ class Operation:
     undo: dict
     group: str = ""
 
-    def inverse(self) -> "Operation":
+    def inverse(self) -> Operation:
         """The operation that undoes this one (kinds swapped, args swapped)."""
         return Operation(INVERSE_KIND[self.kind], self.undo, self.args, self.group)
 
@@ -47,7 +47,7 @@ class Operation:
         return {"kind": self.kind, "args": self.args, "undo": self.undo, "group": self.group}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Operation":
+    def from_dict(cls, d: dict) -> Operation:
         kind = int(d["kind"])
         if kind not in INVERSE_KIND:
             raise TopologyError(f"unknown operator kind {kind}; expected 1, 2, 3 or 4")

@@ -5,7 +5,6 @@ Functions of a :class:`~.editor.MeshEditor` ``ed``, bound to it as its methods.
 
 from __future__ import annotations
 
-
 from ..errors import TopologyError
 from .records import Operation
 
@@ -52,6 +51,7 @@ def refine_face(ed, face) -> Operation:
     finally:
         ed._group = prev
     raise TopologyError(f"T5 refused: face {f} ({p} nodes) has no pair of edges that can be split")
+
 
 def coarsen_face(ed, face) -> Operation:
     """T6: remove a face by one T1 on one of its edges; it merges into a neighbour.
