@@ -1,6 +1,7 @@
 """The paper's figure 12: a twenty-joint hand from ``hand_surface.off``.
 
-    .venv/bin/python examples/hand.py --out docs/images/hand.png [--turntable out/hand_turntable.mp4]
+    .venv/bin/python examples/hand.py --out docs/images/hand.png [--sheet docs/images/hand_turntable.png]
+        [--turntable out/hand_turntable.mp4]
 
 Everything in Blender goes through the add-on's operators (Convert, Add
 Contour, Add Joint, Bake Joints); the geometry that finds the fingers is here.
@@ -294,7 +295,9 @@ def evaluated_points(obj):
 def main(argv=None):
     ap = __import__("argparse").ArgumentParser(description=__doc__)
     ap.add_argument("--out", type=Path, default=_common.REPO / "docs" / "images" / "hand.png")
-    ap.add_argument("--turntable", type=Path, default=None, help="an MP4 turntable of the fist (e.g. out/hand.mp4)")
+    ap.add_argument("--turntable", type=Path, default=None, help="an MP4 turntable of the grasp (e.g. out/hand.mp4)")
+    ap.add_argument("--sheet", type=Path, default=None,
+                    help="a PNG of eight turntable frames of the grasp (e.g. docs/images/hand_turntable.png)")
     ap.add_argument("--width", type=int, default=960)
     ap.add_argument("--height", type=int, default=540)
     args = ap.parse_args(argv)
@@ -328,25 +331,31 @@ def main(argv=None):
                                                   rotation=(np.radians(75), 0.0, 0.0)))
     _common.render_objects(objects, args.out, args.width, args.height, elevation=10.0, lens=60.0, margin=0.95)
     print(f"wrote {args.out}")
-    if args.turntable is not None:
+    if args.turntable is not None or args.sheet is not None:
         from simplex_addon.operators import render
 
-        for o in objects[:2]:
-            bpy.data.objects.remove(o)
-        fist = objects[2]
-        fist.location = (0.0, 0.0, 0.0)
+        grasp = objects[1]
+        for o in list(bpy.data.objects):  # the still's camera rig too: the turntable makes its own
+            if o is not grasp:
+                bpy.data.objects.remove(o)
+        grasp.location = (0.0, 0.0, 0.0)
         scene = bpy.context.scene
-        render.setup_render(scene, "WORKBENCH", (480, 360))
-        render.setup_turntable(scene, [fist], n_frames=36, elevation_deg=15.0, lens=50.0)
-        scene.frame_start, scene.frame_end = 1, 36
-        scene.render.image_settings.media_type = "VIDEO"
-        scene.render.image_settings.file_format = "FFMPEG"
-        scene.render.ffmpeg.format = "MPEG4"
-        scene.render.ffmpeg.codec = "H264"
-        args.turntable.parent.mkdir(parents=True, exist_ok=True)
-        scene.render.filepath = str(args.turntable)
-        bpy.ops.render.render(animation=True)
-        print(f"wrote {args.turntable}")
+        render.setup_render(scene, "WORKBENCH", (320, 240) if args.turntable is None else (480, 360))
+        n = 8 if args.turntable is None else 36
+        render.setup_turntable(scene, [grasp], n_frames=n, elevation_deg=15.0, lens=50.0)
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            out = render.render_frames(scene, tmp, mp4=args.turntable is not None, png=args.sheet is not None)
+            if args.sheet is not None:
+                frames = out["frames"][:: max(1, len(out["frames"]) // 8)][:8]
+                args.sheet.parent.mkdir(parents=True, exist_ok=True)
+                render.contact_sheet(frames, args.sheet, columns=4)
+                print(f"wrote {args.sheet}")
+            if args.turntable is not None and out.get("video"):
+                args.turntable.parent.mkdir(parents=True, exist_ok=True)
+                __import__("shutil").copy(out["video"], args.turntable)
+                print(f"wrote {args.turntable}")
     return {"reports": reports, "image": args.out, "n_joints": len(joints)}
 
 
