@@ -328,3 +328,23 @@ def test_a_cut_that_would_consume_a_joints_contour_refuses_naming_it(finger):
     from simplex_addon.operators.contour_ops import load_contours
 
     assert "palm" in load_contours(obj)
+
+
+def test_the_joints_panel_shows_each_joints_articulation_angle_and_limits(finger):
+    from test_panels import Layout
+
+    obj, _ = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm",
+                                            limit_min=-0.5, limit_max=1.5) == {"FINISHED"}
+    setattr(obj, LIVE_ATTR, True)
+    obj[PROP_ARMATURE].pose.bones["knuckle"].rotation_euler = (math.radians(60), 0.0, 0.0)
+    bpy.context.view_layer.update()
+    log = []
+    joint_ops.draw_joints(Layout(log), bpy.context)
+    (label,) = [t for kind, t in log if kind == "label" and t.startswith("knuckle")]
+    assert "[-29°, 86°]" in label
+    shown = float(label.split("  ")[1].rstrip("°"))
+    rig, _ = _rig(obj)
+    want = math.degrees(rig.articulation_angles(evaluated_points(obj))[0])
+    assert shown == pytest.approx(want, abs=0.6) and shown < 170  # bent: the paper's angle is below 180
+    assert ("op", "object.simplex_joint_edit") in log and ("prop", LIVE_ATTR) in log
