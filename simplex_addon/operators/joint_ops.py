@@ -339,7 +339,8 @@ def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
         a, b = propose_axis_vertices(mesh, core.Contour(moving), core.Contour(contours[spec["reference"]]["nodes"]),
                                      face, offset=float(op.axis_shift))
         spec["axis"] = axis_positions(moving, a, b)
-    spec.pop("axis_offset", None) if "axis" in spec else None
+    if "axis" in spec:
+        spec.pop("axis_offset", None)
     return spec
 
 
@@ -866,6 +867,10 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
         n_frames = scene.frame_end - scene.frame_start + 1
         check_allocation(2.0 * n_frames * rig.mesh.n_nodes * 24, f"baking {n_frames:,} frames of "
                          f"{rig.mesh.n_nodes:,} nodes", "shorten the scene's frame range")
+        self._was_live = bool(getattr(obj, LIVE_ATTR, False))
+        if self._was_live:  # the bake plays the poses; live posing would add them twice
+            setattr(obj, LIVE_ATTR, False)
+            self.report({"INFO"}, f"{obj.name}: Live Joints turned off for the bake (its shape key removed)")
         self._obj, self._arm, self._rig, self._specs = obj, arm, rig, specs
         self._frames = list(range(scene.frame_start, scene.frame_end + 1))
         self._keep_frame = scene.frame_current
@@ -889,10 +894,6 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
         context.window_manager.progress_end()
         context.scene.frame_set(self._keep_frame)
         obj = self._obj
-        keys = obj.data.shape_keys
-        live = keys.key_blocks.get(LIVE_KEY) if keys is not None else None
-        if live is not None:
-            setattr(obj, LIVE_ATTR, False)  # the bake plays the poses; live posing would add them twice
         names = bake_distinct_poses(obj, self._poses, self._ids, self._frames[0])
         self.report({"INFO"}, f"{obj.name}: {len(self._specs)} joint(s) baked to {len(names)} shape keys "
                               f"(one per distinct pose), frames {self._frames[0]}-{self._frames[-1]}")
@@ -933,6 +934,8 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
         if event.type == "ESC":
             self._stop(context)
             context.window_manager.progress_end()
+            if getattr(self, "_was_live", False):
+                setattr(self._obj, LIVE_ATTR, True)  # as it was
             context.scene.frame_set(self._keep_frame)
             self.report({"WARNING"}, f"joint bake cancelled at frame {self._frames[self._i - 1] if self._i else '-'}: "
                                      "nothing was baked, the earlier bake (if any) is kept")

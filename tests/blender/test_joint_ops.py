@@ -263,10 +263,13 @@ def test_bake_modal_takes_esc_and_keeps_the_earlier_bake(finger):
             pass
 
     self = Stand()
+    setattr(obj, LIVE_ATTR, True)
     self._start(bpy.context)
+    assert not getattr(obj, LIVE_ATTR)  # live posing is off while the bake samples the frames
     assert self.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
     assert self.modal(bpy.context, Event("ESC")) == {"CANCELLED"}
     assert baked_key_names(obj, JOINT_PREFIX) == before and scene.frame_current == 1
+    assert getattr(obj, LIVE_ATTR)  # and back on after Esc
 
 
 def test_old_joint_entries_still_load_and_pose(finger):
