@@ -152,11 +152,14 @@ def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, c
 STILL_BORDER = 1.06
 
 
-def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, margin=1.0, frame_start=1):
+def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, margin=1.0, frame_start=1,
+                    points=None):
     """Camera on an empty that turns once around the objects over ``n_frames`` frames.
 
     A turntable fits the cylinder the objects turn in; a still (``n_frames``
     1) fits the objects as its camera sees them, tightly (:data:`STILL_BORDER`).
+    ``points`` ((n, 3) world positions) are framed instead of the objects'
+    vertices at the current frame (e.g. every shape of an evolution).
 
     The turn takes frames ``frame_start .. frame_start + n_frames - 1`` (stored
     on the pivot as ``simplex_frames``); the scene's frame range (the shot's) is
@@ -166,7 +169,7 @@ def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, 
     -------
     (camera_object, pivot_empty)
     """
-    pts = _world_points(objects)
+    pts = _world_points(objects) if points is None else np.asarray(points, dtype=np.float64).reshape(-1, 3)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     center = 0.5 * (lo + hi)
     # the objects turn about Z: what must fit is a cylinder of radius r_xy (of the points themselves, not of
@@ -511,12 +514,16 @@ def evolution_sheet(blend_path, out_png, n_tiles=6, resolution=(320, 240), colum
     first, last = scene.frame_start, shape_animation_end(obs) or scene.frame_end
     frames = np.unique(np.round(np.linspace(first, last, n_tiles)).astype(int))
     setup_render(scene, "WORKBENCH", resolution, color="PLAIN")
-    scene.frame_set(last)  # frame the final shape
+    shapes = []
+    for f in frames:  # every tile's shape must fit the one camera
+        scene.frame_set(int(f))
+        shapes.append(_world_points(obs))
+    scene.frame_set(last)
     bpy.context.view_layer.update()
     from . import look
 
     look.apply_look(scene, obs, "WORKBENCH", "PLAIN")
-    cam, pivot = setup_turntable(scene, obs, n_frames=1, elevation_deg=elevation)
+    cam, pivot = setup_turntable(scene, obs, n_frames=1, elevation_deg=elevation, points=np.concatenate(shapes))
     # one fixed camera: drop the turn
     pivot.animation_data_clear()
     pivot.rotation_euler = (0.0, 0.0, 0.0)

@@ -170,3 +170,20 @@ def test_y_up_files_stand_up_in_turntable_and_in_a_morph_blend(tmp_path, capsys)
                  "--blend", str(tmp_path / "z.blend"), "--up", "Z"]) == 0
     bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "z.blend"))
     assert tuple(bpy.data.objects["z"].rotation_euler) == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_an_evolution_sheet_frames_every_shape_not_only_the_last(tmp_path):
+    v, t = icosphere(2)
+    p, off, fv, _ = to_polygons(from_triangles(v, t))
+    ob = bpy.data.objects.new("ball", bridge.write_polygons("ball", p, off, fv))
+    bpy.context.scene.collection.objects.link(ob)
+    bake_shape_keys(ob, np.stack([p * (2.0 - k / 4) for k in range(5)]), frame_start=1, frame_step=2)  # shrinks
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 9
+    path = tmp_path / "shrink.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    sheet = render.evolution_sheet(path, tmp_path / "evo.png", n_tiles=3, resolution=(64, 64))
+    px = render.read_png(sheet)[..., :3]
+    first = px[:, :64]
+    mask = np.abs(first - first[0, 0]).max(axis=2) > 0.08
+    assert mask.any() and not (mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
