@@ -100,7 +100,7 @@ def poisson_rows(conf: Path, parts, depths, metric):
 
     t0 = time.perf_counter()
     cloud = o3d.geometry.PointCloud()
-    for (name, _, q), part in zip(read_conf(conf), parts):
+    for (_, _, q), part in zip(read_conf(conf), parts):
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(part))
         pc.estimate_normals()
         # the scanner looks along its -z: normals toward its +z axis, in the world frame (row form of R^T e_z)
@@ -130,7 +130,7 @@ def fit_row(schedule, resolution, data_target, metric, folds: bool):
                mean=mean, p95=p95, seconds=t, stages=res.stages, final_folds=fold_count(res.mesh))
     if folds:
         per_stage = {}
-        for si, step, p in res.states:
+        for si, _, p in res.states:
             per_stage.setdefault(si, []).append(fold_count(_stage_mesh(res, stages, si), p))
         row["folds"] = per_stage
     return row
@@ -182,7 +182,8 @@ def main():
     print("|---|---:|---:|---:|---:|---:|")
     for r in rows:
         ratio = f"{r['seconds'] / p7['seconds']:.1f}x" if p7 else "-"
-        print(f"| {r['name']} | {r['size']:,} | {r['mean']:.4f} % | {r['p95']:.4f} % | {r['seconds']:.1f} s | {ratio} |")
+        print(f"| {r['name']} | {r['size']:,} | {r['mean']:.4f} % | {r['p95']:.4f} % | {r['seconds']:.1f} s "
+              f"| {ratio} |")
     if p7:
         print(f"\n(Poisson times are the reconstruction alone; the normals took {p7['normals']:.1f} s more.)")
     for r in rows:
@@ -195,7 +196,8 @@ def main():
         for i, s in enumerate(r["stages"]):
             move = (f"{s['refine_seconds']:.2f} ({s['refined']}, {s['coarsened']})" if s["refined"] or s["coarsened"]
                     else f"{s['transfer_seconds']:.2f}")
-            print(f"| {i} | {s['subdivisions']} | {s['nodes']:,} | {s['data_points']:,} | {s['steps']} | {s['seconds']:.2f} "
+            print(f"| {i} | {s['subdivisions']} | {s['nodes']:,} | {s['data_points']:,} | {s['steps']} "
+                  f"| {s['seconds']:.2f} "
                   f"| {move} | {s['data_seconds']:.2f} ({s['queries']:,}) | {s['attraction_seconds']:.2f} "
                   f"| {s['solver_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |")
         tot = {k: sum(s[k] for s in r["stages"]) for k in ("transfer_seconds", "refine_seconds", "data_seconds",
@@ -211,9 +213,12 @@ def main():
                                              for r in rows if "stages" in r) + " |")
     fits = [r for r in rows if "stages" in r]
     print("|---|" + "---|" * len(fits))
-    print(f"| nodes <= {TARGET_NODES:,} | " + " | ".join("yes" if r["size"] <= TARGET_NODES else "no" for r in fits) + " |")
-    print(f"| mean <= {TARGET_MEAN} % | " + " | ".join("yes" if r["mean"] <= TARGET_MEAN else "no" for r in fits) + " |")
-    print(f"| p95 <= {TARGET_P95} % | " + " | ".join("yes" if r["p95"] <= TARGET_P95 else "no" for r in fits) + " |")
+    def line(label, ok):
+        print(f"| {label} | " + " | ".join("yes" if ok(r) else "no" for r in fits) + " |")
+
+    line(f"nodes <= {TARGET_NODES:,}", lambda r: r["size"] <= TARGET_NODES)
+    line(f"mean <= {TARGET_MEAN} %", lambda r: r["mean"] <= TARGET_MEAN)
+    line(f"p95 <= {TARGET_P95} %", lambda r: r["p95"] <= TARGET_P95)
     if p7:
         print(f"| time <= {TARGET_TIME_RATIO:g}x Poisson d7 | "
               + " | ".join("yes" if r["seconds"] <= TARGET_TIME_RATIO * p7["seconds"] else "no" for r in fits) + " |")

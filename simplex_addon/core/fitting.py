@@ -18,10 +18,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from time import perf_counter as _perf
-from typing import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -149,7 +149,7 @@ class PointCloudTarget:
         self.points = _check_points(points, "data points")
         self.tree = cKDTree(self.points, **_FAR_QUERY_TREE)
 
-    def subsampled(self, n_max: int) -> "PointCloudTarget":
+    def subsampled(self, n_max: int) -> PointCloudTarget:
         """This cloud thinned to at most about ``n_max`` voxel means (cached per size).
 
         The tree of every size is built once and kept, so the stages of a fit
@@ -591,7 +591,7 @@ class DataForce:
         self._calls = 0
         self.n_queries = 0
 
-    def attach(self, solver: Solver) -> "DataForce":
+    def attach(self, solver: Solver) -> DataForce:
         """Register on a solver (appends to its ``extra_forces``) and return self."""
         self.neighbors = solver.neighbors
         self._nb0 = None
