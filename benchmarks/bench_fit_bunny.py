@@ -27,7 +27,7 @@ fit records a state every 25 steps (what a bake records) and counts folded
 nodes (:func:`fold_count`) in every one.
 
     .venv/bin/python benchmarks/bench_fit_bunny.py [--schedules adaptive,accurate] [--resolution 5]
-        [--depths 7,8] [--folds] [--no-poisson]
+        [--depths 7,8] [--folds] [--no-poisson] [--ablation adaptive]
 
 Targets (issue 15, never asserted in tests): at most 50,000 nodes, mean <=
 0.032 % and p95 <= 0.074 % of the diagonal, time <= 5x Poisson depth 7's in
@@ -151,6 +151,43 @@ def _stage_mesh(res, stages, si):
     return _MESH_CACHE[s]
 
 
+def ablation(scans, schedule, resolution):
+    """The data-force speed-ups one at a time: each icosphere stage of ``schedule`` run alone from the same start.
+
+    Every variant starts each stage from the same mesh (the full schedule's fit of the stage before),
+    so the rows differ only in the data force's options.
+    """
+    from dataclasses import replace
+
+    stages = [st for st in _fit_stages(resolution, None, schedule) if st.adapt_nodes == 0]
+    target = PointCloudTarget(check_fit_points(scans, "the scans"))
+    from simplex_addon.core.fitting import transfer_to_finer
+
+    starts = [None]
+
+    for i in range(1, len(stages)):
+        r = fit(target, stages[:i])
+        starts.append(transfer_to_finer(r.mesh, stages[i - 1].subdivisions, stages[i].subdivisions, stages[i].transfer))
+    variants = [("all data, requery 0.1 edge", dict(data_sample=0, requery_fraction=0.0, attraction_sample=0)),
+                ("+ requery_fraction 0.25", dict(data_sample=0, requery_fraction=0.25, attraction_sample=0)),
+                ("voxel means (the stage's data_sample)", dict(requery_fraction=0.0)),
+                ("voxel means + requery_fraction 0.25", dict(requery_fraction=0.25))]
+    print(f"\ndata force, one option at a time (`--schedule {schedule}`'s icosphere stages, each from the same start)")
+    print("| stage | nodes | variant | data points | closest points s (lookups) | attraction s | force s | "
+          "mean node-data mm |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|")
+    for i, st in enumerate(stages):
+        for name, opts in variants:
+            if "data_sample" not in opts and st.data_sample == 0:
+                continue
+            one = replace(st, **opts)
+            r = fit(target, [one], mesh=starts[i]) if starts[i] is not None else fit(target, [one])
+            s = r.stages[0]
+            print(f"| {i} | {s['nodes']:,} | {name} | {s['data_points']:,} "
+                  f"| {s['data_seconds']:.2f} ({s['queries']:,}) "
+                  f"| {s['attraction_seconds']:.2f} | {s['force_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=str(DATA))
@@ -159,6 +196,8 @@ def main():
     ap.add_argument("--depths", default="7,8", help="Poisson octree depths")
     ap.add_argument("--no-poisson", action="store_true")
     ap.add_argument("--folds", action="store_true", help="record every 25 steps and count folded nodes per state")
+    ap.add_argument("--ablation", default=None, metavar="SCHEDULE",
+                    help="only time the data force's options one at a time on this schedule's icosphere stages")
     args = ap.parse_args()
     data = Path(args.data)
     conf = data / "range_scans" / "stanford_bunny" / "bun.conf"
@@ -171,6 +210,9 @@ def main():
           f"{', '.join(missing) or 'none'}); loaded in {t_load:.1f} s")
     print(f"metric: {len(metric.vertices):,} of {metric.n_all:,} bun_zipper vertices have scan data within 1 mm; "
           f"diagonal {metric.diag * 1000:.1f} mm")
+    if args.ablation:
+        ablation(scans, args.ablation, args.resolution)
+        return
     print()
     rows = [] if args.no_poisson else poisson_rows(conf, parts, [int(x) for x in args.depths.split(",")], metric)
     for schedule in args.schedules.split(","):
