@@ -21,7 +21,7 @@ if not hand.HAND.exists():  # the shared data set sits beside the repository
     pytest.skip(f"{hand.HAND} is missing", allow_module_level=True)
 
 
-def test_twenty_joint_hand_poses_without_folds():
+def test_twenty_joint_hand_open_and_grasp_fold_free_fist_bounded():
     obj, mesh, joints = hand.build_in_blender()
     assert len(joints) == 20 and len(joint_ops.load_joints(obj)) == 20
     # the bones' keys interpolate, so every one of the 40 frames is a pose of its own (a held pose
