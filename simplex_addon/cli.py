@@ -289,15 +289,41 @@ def cmd_morph(args) -> dict:
     from .core import morph, to_polygons
     from .core.io import write_polygons
 
+    import numpy as np
+
+    from .core import plan_morph, to_triangles
+
     start = _read_simplex_or_dual(args.start)
     target = _read_simplex_or_dual(args.target)
     _log(args, f"morph {args.start} ({start.n_nodes} nodes) into the shape of {args.target}")
+    plan = None
+    t0 = time.perf_counter()
+    if start.n_nodes != target.n_nodes or not np.array_equal(start.neighbors, target.neighbors):
+        # another structure: T(start -> target) by fitting the start's copy onto the target (core.plan_morph)
+        _log(args, f"the target has another structure ({target.n_nodes} nodes): fitting a copy of the start onto it")
+
+        def fit_progress(stage, step, n_steps, info):
+            if step == n_steps:
+                _log(args, f"fit stage {stage + 1}: {n_steps} steps")
+
+        tv, tt = to_triangles(target)
+        plan = plan_morph(start, tv, tt, nodes=args.nodes, callback=fit_progress)
+        acc = plan.accuracy
+        _log(args, f"T(start -> target): {len(plan.transformation)} operations, {plan.start.n_nodes} nodes; the copy "
+                   f"lies {100 * acc['mean_to_target']:.3f} % (p95 {100 * acc['p95_to_target']:.3f} %) from the "
+                   f"target and the target {100 * acc['mean_from_target']:.3f} % (p95 "
+                   f"{100 * acc['p95_from_target']:.3f} %) from it, of its diagonal ({plan.seconds:.1f} s)")
+        if args.transformation:
+            from .core.io import atomic_path
+
+            with atomic_path(args.transformation) as tmp:
+                Path(tmp).write_text(plan.transformation.to_json(indent=1))
+        start, target = plan.start, plan.target_points
 
     def progress(step, state):
         if step % max(1, args.steps // 10) == 0:
             _log(args, f"step {step}/{args.steps}")
 
-    t0 = time.perf_counter()
     res = morph(start, target, steps=args.steps, record_every=args.every, hold=args.hold, callback=progress)
     for w in res.warnings:
         _log(args, f"warning: {w}")
@@ -311,6 +337,11 @@ def cmd_morph(args) -> dict:
     out = {"output": str(args.output), "nodes": start.n_nodes, "steps": res.steps, "converged": res.converged,
            "shape_distance": res.distance, "size_error": res.size_error, "blend_error": res.blend_error,
            "states": len(res.states), "seconds": round(seconds, 2), "warnings": list(res.warnings)}
+    if plan is not None:
+        out["across_structures"] = {"operations": len(plan.transformation), "genus": plan.genus,
+                                    "fit_seconds": round(plan.seconds, 2), **plan.accuracy}
+        if args.transformation:
+            out["transformation"] = str(args.transformation)
     if args.blend:
         out["blend"] = str(_write_bake_blend(args, mesh, res.states, "the morph"))
     return out
@@ -482,9 +513,15 @@ def build_parser() -> argparse.ArgumentParser:
     fp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
     fp.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help=UP_HELP)
 
-    mp = sub.add_parser("morph", help="morph a simplex mesh into another's shape (same structure); optional .blend bake")
+    mp = sub.add_parser("morph", help="morph a simplex mesh into another's shape (any structure of the same genus); "
+                                      "optional .blend bake")
     mp.add_argument("start", type=Path, help="simplex mesh (.obj/.ply n-gons) or a triangle mesh (its dual)")
-    mp.add_argument("target", type=Path, help="the shape to take on: a mesh of the same structure")
+    mp.add_argument("target", type=Path, help="the shape to take on: a mesh of the same structure, or of another "
+                                              "structure and the same genus (a copy of the start is fitted onto it)")
+    mp.add_argument("--nodes", type=int, default=None, help="across structures: nodes of the fitted copy (default: "
+                                                            "the start's, raised towards the target's detail)")
+    mp.add_argument("--transformation", type=Path, default=None, help="across structures: write T(start -> target) "
+                                                                      "here (JSON, replayable and invertible)")
     mp.add_argument("output", type=Path, help="the final shape, .obj or .ply")
     mp.add_argument("--steps", type=int, default=200, help="steps from the start's shape to the target's (the last lands on it)")
     mp.add_argument("--every", type=int, default=10, help="record a state at least every k steps (denser where blends need it)")
@@ -602,14 +639,16 @@ class _Parser(argparse.ArgumentParser):
 #: arguments that name files read, and files or folders written, by attribute
 _INPUTS = {"input": "IN", "start": "START", "target": "--target", "scans": "--scans",
            "points": "--points", "init_mesh": "--init-mesh"}
-_OUTPUTS = {"output": "OUT", "blend": "--blend", "contact_sheet": "--contact-sheet"}
+_OUTPUTS = {"output": "OUT", "blend": "--blend", "contact_sheet": "--contact-sheet",
+            "transformation": "--transformation"}
 _SUFFIXES = {
     ("convert", "output"): (".obj", ".ply"), ("fit", "output"): (".obj", ".ply"),
     ("morph", "output"): (".obj", ".ply"), ("triangulate", "output"): None,  # filled below
     ("fit", "blend"): (".blend",), ("morph", "blend"): (".blend",), ("turntable", "contact_sheet"): (".png",),
+    ("morph", "transformation"): (".json",),
 }
 _POSITIVE = {"steps": "--steps", "every": "--every", "frame_step": "--frame-step", "bake_every": "--bake-every",
-             "frames": "--frames", "samples": "--samples"}
+             "frames": "--frames", "samples": "--samples", "nodes": "--nodes"}
 
 
 def _paths(value):

@@ -9,7 +9,7 @@ The public names, by task (each group's module holds the details):
 - **fitting** (:mod:`.fitting`): data forces, targets, schedules;
 - **topology** (:mod:`.topology`, :mod:`.transform`): T1-T6, recorded transformations, adaptation;
 - **contours** (:mod:`.contours`): closed curves of nodes, their forces and boundary conditions;
-- **metamorphosis** (:mod:`.morph`) and **joints** (:mod:`.joints`).
+- **metamorphosis** (:mod:`.morph`; across structures :mod:`.metamorphosis`) and **joints** (:mod:`.joints`).
 
 The mathematics, with the section numbers the code cites, is in ``docs/MATH.md``.
 """
@@ -22,6 +22,7 @@ from .contours import (
     contour_extra_force,
     contour_force,
     contour_from_control_points,
+    contour_from_level,
     contour_from_loop,
     contour_from_nodes,
     contour_from_plane,
@@ -29,9 +30,11 @@ from .contours import (
     curve_targets,
     enclosed_face,
     end_contour_specs,
+    face_band_boundaries,
     install_contours,
     interpolate_closed_curve,
     isoperimetric_ratio,
+    limb_direction,
     mark_enclosed_end,
     relax_contour,
     rigid_motion,
@@ -77,8 +80,19 @@ from .geometry import (
     mesh_area,
     mesh_volume,
 )
-from .joints import Joint, JointRegions, joint_bone, joint_regions, pose_joints
+from .joints import (
+    Joint,
+    JointRegions,
+    JointRig,
+    articulation_angle,
+    axis_vertices_along,
+    joint_bone,
+    joint_regions,
+    pose_joints,
+    propose_axis_vertices,
+)
 from .mesh import MeshCounts, SimplexMesh
+from .metamorphosis import MorphPlan, plan_morph, surface_distances
 from .morph import HOLDS, Morph, MorphResult, morph, shape_distance, similarity_deviation
 from .repair import RepairReport, repair_triangles
 from .solver import (
@@ -164,6 +178,9 @@ __all__ = [
     "contour_from_loop",
     "contour_from_plane",
     "contour_from_control_points",
+    "contour_from_level",
+    "face_band_boundaries",
+    "limb_direction",
     "validate_contour",
     "validate_contours",
     "contour_force",
@@ -188,10 +205,17 @@ __all__ = [
     "HOLDS",
     "shape_distance",
     "similarity_deviation",
+    "plan_morph",
+    "MorphPlan",
+    "surface_distances",
     # joints
     "Joint",
     "JointRegions",
     "pose_joints",
     "joint_regions",
     "joint_bone",
+    "JointRig",
+    "articulation_angle",
+    "propose_axis_vertices",
+    "axis_vertices_along",
 ]

@@ -114,8 +114,16 @@ def test_cli_morph_gives_the_target_shape_or_one_clear_error(tmp_path):
     from simplex_addon.core import shape_distance
 
     assert shape_distance(p, from_triangles(m.vertices * [1.0, 0.7, 0.5], m.faces).points) < 1e-8
+    # another structure of the same genus: a copy of the start is fitted onto it (core.plan_morph)
     s = trimesh.creation.icosphere(subdivisions=1)
-    trimesh.Trimesh(s.vertices, s.faces, process=False).export(small)
-    r = run_cli("morph", ball, small, tmp_path / "no.obj")
-    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: different structures")
+    trimesh.Trimesh(s.vertices * [1.0, 0.8, 0.6], s.faces, process=False).export(small)
+    r = run_cli("--json", "morph", ball, small, tmp_path / "across.obj", "--steps", "50")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["converged"] and info["across_structures"]["mean_from_target"] < 0.005
+    # another genus: one clear error, nothing written
+    torus = tmp_path / "torus.ply"
+    trimesh.creation.torus(major_radius=1.0, minor_radius=0.4, major_sections=16, minor_sections=8).export(torus)
+    r = run_cli("morph", ball, torus, tmp_path / "no.obj")
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: the mesh has genus 0")
     assert not (tmp_path / "no.obj").exists()

@@ -1,0 +1,127 @@
+"""Metamorphosis across structures: T(A -> B) computed by fitting A's copy onto B (core.plan_morph)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from simplex_addon import cli
+from simplex_addon.core import (
+    MeshInputError,
+    TopologyError,
+    Transformation,
+    from_triangles,
+    morph,
+    plan_morph,
+)
+from simplex_addon.core.fitting import fold_count
+from simplex_addon.core.io import load_triangle_mesh
+from tests.conftest import shared_file
+from tests.meshes import ico_triangles, sphere
+
+
+@pytest.fixture(scope="module")
+def spot():
+    return load_triangle_mesh(shared_file("closed/spot_triangulated.obj"))
+
+
+@pytest.fixture(scope="module")
+def plan(spot):
+    return plan_morph(sphere(3), *spot, nodes=2400)
+
+
+def test_a_sphere_takes_spots_shape_through_a_computed_transformation(plan, spot):
+    a = sphere(3)
+    # the copy renders spot closely both ways (issue 12: mean below 0.5 %, p95 below 2 % of the diagonal)
+    acc = plan.accuracy
+    assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
+    assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
+    # T is T5 steps on A's structure: replayed on A it gives the start, whose structure the copy has
+    assert len(plan.transformation) > 0 and set(plan.transformation.kinds) <= {1, 2}
+    replayed, _ = plan.transformation.apply(a)
+    np.testing.assert_array_equal(replayed.neighbors, plan.start.neighbors)
+    assert plan.start.n_nodes > a.n_nodes
+    plan.start.validate()
+    assert plan.start.counts.genus == 0 == plan.genus
+    # the start is still A's shape: the new nodes sit on A's surface (the sphere of A's nodes)
+    r = np.linalg.norm(plan.start.points - a.points.mean(0), axis=1)
+    r0 = np.linalg.norm(a.points - a.points.mean(0), axis=1)
+    assert r.min() > 0.95 * r0.min() and r.max() < 1.001 * r0.max()
+    # the copy is unfolded, so the morph has a clean target, and the morph lands on it
+    assert fold_count(plan.start, plan.target_points) == 0
+    res = morph(plan.start, plan.target_points, steps=60, record_every=10)
+    assert res.converged and res.distance < 1e-12 and res.size_error < 1e-9
+
+
+def test_the_transformation_is_invertible(plan):
+    a = sphere(3)
+    back, _ = plan.transformation.inverse().apply(plan.start, _id_map_of(plan))
+    np.testing.assert_array_equal(back.neighbors, a.neighbors)
+    np.testing.assert_allclose(back.points, a.points, atol=1e-12)
+
+
+def _id_map_of(plan):
+    # the start is the compacted output of T on A: its ids are those T's editor gave it
+    from simplex_addon.core.topology import MeshEditor
+
+    ed = MeshEditor(sphere(3))
+    plan.transformation.apply(ed)
+    return ed.to_mesh()[1]
+
+
+def test_a_target_of_another_genus_is_refused_with_both_counts():
+    torus = trimesh.creation.torus(major_radius=1.0, minor_radius=0.4, major_sections=24, minor_sections=12)
+    with pytest.raises(TopologyError, match="genus 0 and 0 ends, the target genus 1"):
+        plan_morph(sphere(2), torus.vertices, torus.faces)
+
+
+def test_a_non_manifold_target_is_refused_before_any_fit():
+    # two tetrahedra sharing one vertex: separate fans of triangles meet there
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0], [0, -1, 0], [0, 0, -1]], dtype=float)
+    tet = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    other = np.array([[0, 4, 5], [0, 6, 4], [0, 5, 6], [4, 6, 5]])
+    with pytest.raises(MeshInputError, match="not manifold"):
+        plan_morph(sphere(2), v, np.vstack([tet, other]))
+
+
+def test_open_meshes_are_refused():
+    v, f = ico_triangles(2)
+    with pytest.raises(TopologyError, match="ends"):
+        plan_morph(from_triangles(v, f[1:]), v, f)
+
+
+def test_the_command_line_morphs_across_structures(tmp_path, spot, capfd):
+    start = tmp_path / "sphere.obj"
+    trimesh.Trimesh(*ico_triangles(3), process=False).export(start)
+    target = shared_file("closed/spot_triangulated.obj")
+    out, tj = tmp_path / "out.obj", tmp_path / "t.json"
+    code = cli.main(
+        [
+            "--json",
+            "morph",
+            str(start),
+            str(target),
+            str(out),
+            "--nodes",
+            "2000",
+            "--steps",
+            "40",
+            "--transformation",
+            str(tj),
+        ]
+    )
+    text = capfd.readouterr().out
+    assert code == 0, text
+    report = json.loads(text)
+    assert report["converged"] and report["nodes"] >= 2000 - 2
+    assert report["across_structures"]["mean_to_target"] < 0.005
+    t = Transformation.from_json(tj.read_text())
+    assert len(t) == report["across_structures"]["operations"] > 0
+    # and the refusal of a genus change comes out as one clear line
+    torus = shared_file("closed/torus.off")
+    code = cli.main(["morph", str(start), str(torus), str(tmp_path / "x.obj")])
+    err = capfd.readouterr().err
+    assert code == 2 and "genus 0" in err and "genus 1" in err and not (tmp_path / "x.obj").exists()
