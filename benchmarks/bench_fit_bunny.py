@@ -93,8 +93,10 @@ def poisson_rows(conf: Path, parts, depths, metric):
     try:
         import open3d as o3d
     except ImportError as exc:
-        print(f"Poisson skipped: Open3D is not installed ({exc}); `.venv/bin/pip install open3d-cpu` "
-              "(a benchmark-only dependency)")
+        print(
+            f"Poisson skipped: Open3D is not installed ({exc}); `.venv/bin/pip install open3d-cpu` "
+            "(a benchmark-only dependency)"
+        )
         return []
     from scipy.spatial.transform import Rotation
 
@@ -114,8 +116,17 @@ def poisson_rows(conf: Path, parts, depths, metric):
         t = time.perf_counter() - t1
         v, tri = np.asarray(m.vertices), np.asarray(m.triangles)
         mean, p95 = metric(v, tri)
-        rows.append(dict(name=f"screened Poisson, Open3D {o3d.__version__}, depth {depth}", size=len(v),
-                         mean=mean, p95=p95, seconds=t, normals=t_normals, depth=depth))
+        rows.append(
+            dict(
+                name=f"screened Poisson, Open3D {o3d.__version__}, depth {depth}",
+                size=len(v),
+                mean=mean,
+                p95=p95,
+                seconds=t,
+                normals=t_normals,
+                depth=depth,
+            )
+        )
     return rows
 
 
@@ -126,8 +137,15 @@ def fit_row(schedule, resolution, data_target, metric, folds: bool):
     t = time.perf_counter() - t0
     v, tri = to_triangles(res.mesh, centers="sphere")
     mean, p95 = metric(v, tri)
-    row = dict(name=f"this project, `--schedule {schedule} --resolution {resolution}`", size=res.mesh.n_nodes,
-               mean=mean, p95=p95, seconds=t, stages=res.stages, final_folds=fold_count(res.mesh))
+    row = dict(
+        name=f"this project, `--schedule {schedule} --resolution {resolution}`",
+        size=res.mesh.n_nodes,
+        mean=mean,
+        p95=p95,
+        seconds=t,
+        stages=res.stages,
+        final_folds=fold_count(res.mesh),
+    )
     if folds:
         per_stage = {}
         for si, _, p in res.states:
@@ -168,13 +186,17 @@ def ablation(scans, schedule, resolution):
     for i in range(1, len(stages)):
         r = fit(target, stages[:i])
         starts.append(transfer_to_finer(r.mesh, stages[i - 1].subdivisions, stages[i].subdivisions, stages[i].transfer))
-    variants = [("all data, requery 0.1 edge", dict(data_sample=0, requery_fraction=0.0, attraction_sample=0)),
-                ("+ requery_fraction 0.25", dict(data_sample=0, requery_fraction=0.25, attraction_sample=0)),
-                ("voxel means (the stage's data_sample)", dict(requery_fraction=0.0)),
-                ("voxel means + requery_fraction 0.25", dict(requery_fraction=0.25))]
+    variants = [
+        ("all data, requery 0.1 edge", dict(data_sample=0, requery_fraction=0.0, attraction_sample=0)),
+        ("+ requery_fraction 0.25", dict(data_sample=0, requery_fraction=0.25, attraction_sample=0)),
+        ("voxel means (the stage's data_sample)", dict(requery_fraction=0.0)),
+        ("voxel means + requery_fraction 0.25", dict(requery_fraction=0.25)),
+    ]
     print(f"\ndata force, one option at a time (`--schedule {schedule}`'s icosphere stages, each from the same start)")
-    print("| stage | nodes | variant | data points | closest points s (lookups) | attraction s | force s | "
-          "mean node-data mm |")
+    print(
+        "| stage | nodes | variant | data points | closest points s (lookups) | attraction s | force s | "
+        "mean node-data mm |"
+    )
     print("|---|---:|---|---:|---:|---:|---:|---:|")
     for i, st in enumerate(stages):
         for name, opts in variants:
@@ -183,9 +205,11 @@ def ablation(scans, schedule, resolution):
             one = replace(st, **opts)
             r = fit(target, [one], mesh=starts[i]) if starts[i] is not None else fit(target, [one])
             s = r.stages[0]
-            print(f"| {i} | {s['nodes']:,} | {name} | {s['data_points']:,} "
-                  f"| {s['data_seconds']:.2f} ({s['queries']:,}) "
-                  f"| {s['attraction_seconds']:.2f} | {s['force_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |")
+            print(
+                f"| {i} | {s['nodes']:,} | {name} | {s['data_points']:,} "
+                f"| {s['data_seconds']:.2f} ({s['queries']:,}) "
+                f"| {s['attraction_seconds']:.2f} | {s['force_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |"
+            )
 
 
 def main():
@@ -196,8 +220,12 @@ def main():
     ap.add_argument("--depths", default="7,8", help="Poisson octree depths")
     ap.add_argument("--no-poisson", action="store_true")
     ap.add_argument("--folds", action="store_true", help="record every 25 steps and count folded nodes per state")
-    ap.add_argument("--ablation", default=None, metavar="SCHEDULE",
-                    help="only time the data force's options one at a time on this schedule's icosphere stages")
+    ap.add_argument(
+        "--ablation",
+        default=None,
+        metavar="SCHEDULE",
+        help="only time the data force's options one at a time on this schedule's icosphere stages",
+    )
     args = ap.parse_args()
     data = Path(args.data)
     conf = data / "range_scans" / "stanford_bunny" / "bun.conf"
@@ -206,10 +234,14 @@ def main():
     scans, parts = load_range_scans(conf, missing=missing, return_parts=True)
     t_load = time.perf_counter() - t0
     metric = Metric(data, scans)
-    print(f"{len(parts)} scans, {len(scans):,} points (bun.conf lists {len(parts) + len(missing)}; not distributed: "
-          f"{', '.join(missing) or 'none'}); loaded in {t_load:.1f} s")
-    print(f"metric: {len(metric.vertices):,} of {metric.n_all:,} bun_zipper vertices have scan data within 1 mm; "
-          f"diagonal {metric.diag * 1000:.1f} mm")
+    print(
+        f"{len(parts)} scans, {len(scans):,} points (bun.conf lists {len(parts) + len(missing)}; not distributed: "
+        f"{', '.join(missing) or 'none'}); loaded in {t_load:.1f} s"
+    )
+    print(
+        f"metric: {len(metric.vertices):,} of {metric.n_all:,} bun_zipper vertices have scan data within 1 mm; "
+        f"diagonal {metric.diag * 1000:.1f} mm"
+    )
     if args.ablation:
         ablation(scans, args.ablation, args.resolution)
         return
@@ -224,37 +256,59 @@ def main():
     print("|---|---:|---:|---:|---:|---:|")
     for r in rows:
         ratio = f"{r['seconds'] / p7['seconds']:.1f}x" if p7 else "-"
-        print(f"| {r['name']} | {r['size']:,} | {r['mean']:.4f} % | {r['p95']:.4f} % | {r['seconds']:.1f} s "
-              f"| {ratio} |")
+        print(
+            f"| {r['name']} | {r['size']:,} | {r['mean']:.4f} % | {r['p95']:.4f} % | {r['seconds']:.1f} s | {ratio} |"
+        )
     if p7:
         print(f"\n(Poisson times are the reconstruction alone; the normals took {p7['normals']:.1f} s more.)")
     for r in rows:
         if "stages" not in r:
             continue
         print(f"\n{r['name']}: time by stage and part (s)")
-        print("| stage | subdiv | nodes | data points | steps | total | transfer / refine (T5, T6) | closest points "
-              "(lookups) | attraction | solver | mean node-data mm |")
+        print(
+            "| stage | subdiv | nodes | data points | steps | total | transfer / refine (T5, T6) | closest points "
+            "(lookups) | attraction | solver | mean node-data mm |"
+        )
         print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for i, s in enumerate(r["stages"]):
-            move = (f"{s['refine_seconds']:.2f} ({s['refined']}, {s['coarsened']})" if s["refined"] or s["coarsened"]
-                    else f"{s['transfer_seconds']:.2f}")
-            print(f"| {i} | {s['subdivisions']} | {s['nodes']:,} | {s['data_points']:,} | {s['steps']} "
-                  f"| {s['seconds']:.2f} "
-                  f"| {move} | {s['data_seconds']:.2f} ({s['queries']:,}) | {s['attraction_seconds']:.2f} "
-                  f"| {s['solver_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |")
-        tot = {k: sum(s[k] for s in r["stages"]) for k in ("transfer_seconds", "refine_seconds", "data_seconds",
-                                                          "attraction_seconds", "solver_seconds")}
-        print("| all | | | | | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | |".format(
-            r["seconds"], tot["transfer_seconds"] + tot["refine_seconds"], tot["data_seconds"],
-            tot["attraction_seconds"], tot["solver_seconds"]))
+            move = (
+                f"{s['refine_seconds']:.2f} ({s['refined']}, {s['coarsened']})"
+                if s["refined"] or s["coarsened"]
+                else f"{s['transfer_seconds']:.2f}"
+            )
+            print(
+                f"| {i} | {s['subdivisions']} | {s['nodes']:,} | {s['data_points']:,} | {s['steps']} "
+                f"| {s['seconds']:.2f} "
+                f"| {move} | {s['data_seconds']:.2f} ({s['queries']:,}) | {s['attraction_seconds']:.2f} "
+                f"| {s['solver_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |"
+            )
+        tot = {
+            k: sum(s[k] for s in r["stages"])
+            for k in ("transfer_seconds", "refine_seconds", "data_seconds", "attraction_seconds", "solver_seconds")
+        }
+        print(
+            "| all | | | | | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | |".format(
+                r["seconds"],
+                tot["transfer_seconds"] + tot["refine_seconds"],
+                tot["data_seconds"],
+                tot["attraction_seconds"],
+                tot["solver_seconds"],
+            )
+        )
         print(f"folded nodes in the final mesh: {r['final_folds']}")
         if "folds" in r:
-            print("folded nodes in the recorded states, per stage: "
-                  + "; ".join(f"stage {si}: max {max(v)} over {len(v)} states" for si, v in r["folds"].items()))
-    print("\n| target (issue 15) | " + " | ".join(r["name"].split("`")[1] if "`" in r["name"] else r["name"]
-                                             for r in rows if "stages" in r) + " |")
+            print(
+                "folded nodes in the recorded states, per stage: "
+                + "; ".join(f"stage {si}: max {max(v)} over {len(v)} states" for si, v in r["folds"].items())
+            )
+    print(
+        "\n| target (issue 15) | "
+        + " | ".join(r["name"].split("`")[1] if "`" in r["name"] else r["name"] for r in rows if "stages" in r)
+        + " |"
+    )
     fits = [r for r in rows if "stages" in r]
     print("|---|" + "---|" * len(fits))
+
     def line(label, ok):
         print(f"| {label} | " + " | ".join("yes" if ok(r) else "no" for r in fits) + " |")
 
@@ -262,8 +316,11 @@ def main():
     line(f"mean <= {TARGET_MEAN} %", lambda r: r["mean"] <= TARGET_MEAN)
     line(f"p95 <= {TARGET_P95} %", lambda r: r["p95"] <= TARGET_P95)
     if p7:
-        print(f"| time <= {TARGET_TIME_RATIO:g}x Poisson d7 | "
-              + " | ".join("yes" if r["seconds"] <= TARGET_TIME_RATIO * p7["seconds"] else "no" for r in fits) + " |")
+        print(
+            f"| time <= {TARGET_TIME_RATIO:g}x Poisson d7 | "
+            + " | ".join("yes" if r["seconds"] <= TARGET_TIME_RATIO * p7["seconds"] else "no" for r in fits)
+            + " |"
+        )
     print(f"\ntotal {time.perf_counter() - t0:.1f} s")
 
 

@@ -9,7 +9,8 @@ Tables:
    against its region's rigid motion, fitted from the positions), the crease's bisection
    error, the band's roughness (largest angle between neighbouring normals in the band) and
    the time of a pose, for each band relaxation (``relax``): the blend alone, the Laplacian
-   solve (the default), its least-squares form with the crease held (bilaplacian), the paper's ``(eps, phi)`` kernel (200 steps, the previous default:
+   solve (the default), its least-squares form with the crease held (bilaplacian), the paper's
+   ``(eps, phi)`` kernel (200 steps, the previous default:
    the time baseline) and the star shape memory (200 steps). Two joint layouts: the one the
    issue measured (band 0.6 radius each side, hinge through the centre) and a band of 1.2
    radii with the hinge half a radius towards the bend.
@@ -67,25 +68,35 @@ def table_capsule(quick):
     R = 0.5
     face = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
     moving = contour_from_plane(mesh, [0, 0, 0.5], [0, 0, 1])
-    print(f"\n1. Capsule, {mesh.n_nodes:,} nodes, one joint: folded nodes / bisection error (deg) / band "
-          "roughness (deg) / ms a pose")
-    kinds = ("none", "laplacian", "bilaplacian", "paper") if quick else ("none", "laplacian", "bilaplacian", "paper",
-                                                                         "star")
+    print(
+        f"\n1. Capsule, {mesh.n_nodes:,} nodes, one joint: folded nodes / bisection error (deg) / band "
+        "roughness (deg) / ms a pose"
+    )
+    kinds = (
+        ("none", "laplacian", "bilaplacian", "paper")
+        if quick
+        else ("none", "laplacian", "bilaplacian", "paper", "star")
+    )
     for band, shift in ((0.6, 0.0), (1.2, 0.5)):
         ref = contour_from_plane(mesh, [0, 0, 0.5 - band * R], [0, 0, 1])
         axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], offset=shift)
         j = Joint(moving, ref, face, axis_vertices=axis)
-        print(f"   band {band} radius each side, hinge {shift} radius towards the bend "
-              f"(rest roughness {joint_report(mesh, mesh.points, mesh.points, [j], [core.joint_regions(mesh, j)])['rest_roughness_deg']:.0f} deg)")
+        rest = joint_report(mesh, mesh.points, mesh.points, [j], [core.joint_regions(mesh, j)])
+        print(
+            f"   band {band} radius each side, hinge {shift} radius towards the bend "
+            f"(rest roughness {rest['rest_roughness_deg']:.0f} deg)"
+        )
         print(f"   {'relax':12s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
         base_ms = None
         for kind in kinds:
             rig = JointRig(mesh, [j], relax=kind, relax_steps=200)
             cells = []
             for a in ANGLES:
-                dt, p = timed(lambda: rig.pose([math.radians(a)]), 1 if kind in ("paper", "star") else 3)
+                dt, p = timed(lambda rig=rig, a=a: rig.pose([math.radians(a)]), 1 if kind in ("paper", "star") else 3)
                 r = joint_report(mesh, mesh.points, p, [j], rig.regions)
-                cells.append(f"{r['n_folded']:5d} {r['bisection_deg'][0]:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}")
+                cells.append(
+                    f"{r['n_folded']:5d} {r['bisection_deg'][0]:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}"
+                )
                 if kind == "paper":
                     base_ms = base_ms or dt
             print(f"   {kind:12s}" + "".join(f"{c:>30s}" for c in cells))
@@ -97,17 +108,20 @@ def table_hand(quick):
 
     mesh = hand.hand_mesh()
     joints, _ = hand.hand_joints(mesh)
-    flex = np.array([j.name.split(".")[1] in ("base", "middle", "end") and not j.name.startswith("thumb")
-                     for j in joints])
-    print(f"\n2. The hand's fingers ({mesh.n_nodes:,} nodes, {len(joints)} joints): the twelve finger flexion "
-          "joints at once; folded nodes / largest bisection error (deg) / roughness (deg) / ms")
+    flex = np.array(
+        [j.name.split(".")[1] in ("base", "middle", "end") and not j.name.startswith("thumb") for j in joints]
+    )
+    print(
+        f"\n2. The hand's fingers ({mesh.n_nodes:,} nodes, {len(joints)} joints): the twelve finger flexion "
+        "joints at once; folded nodes / largest bisection error (deg) / roughness (deg) / ms"
+    )
     print(f"   {'relax':12s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
     for kind in ("none", "laplacian", "bilaplacian") if quick else ("none", "laplacian", "bilaplacian", "paper"):
         rig = JointRig(mesh, joints, relax=kind, relax_steps=200)
         cells = []
         for a in ANGLES:
             angles = np.where(flex, math.radians(a), 0.0)
-            dt, p = timed(lambda: rig.pose(angles, clamp=False), 1 if kind == "paper" else 3)
+            dt, p = timed(lambda rig=rig, angles=angles: rig.pose(angles, clamp=False), 1 if kind == "paper" else 3)
             r = joint_report(mesh, mesh.points, p, joints, rig.regions)
             worst = max(b for b, f in zip(r["bisection_deg"], flex) if f)
             cells.append(f"{r['n_folded']:5d} {worst:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}")
@@ -116,10 +130,9 @@ def table_hand(quick):
 
 def hand_at(n_target):
     """The hand remeshed to about ``n_target`` triangles (= simplex nodes)."""
+    import hand
     import open3d as o3d
     import trimesh
-
-    import hand
 
     m = trimesh.load(hand.HAND, process=False)
     v, f = trimesh.remesh.subdivide(m.vertices, m.faces)
@@ -132,15 +145,16 @@ def hand_at(n_target):
 
 def table_live(quick):
     import bpy
-
     import hand
+
     from simplex_addon import register
-    from simplex_addon.operators import bridge, joint_ops
-    from simplex_addon.operators.contour_ops import save_contours
+    from simplex_addon.operators import joint_ops
 
     register()
-    print("\n3. Live posing, 20 joints (the hand remeshed): a pose / a whole live update under bpy; "
-          "updates a second; baseline: a pose by the paper's kernel (200 steps)")
+    print(
+        "\n3. Live posing, 20 joints (the hand remeshed): a pose / a whole live update under bpy; "
+        "updates a second; baseline: a pose by the paper's kernel (200 steps)"
+    )
     print(f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}")
     sizes = [5000, 20000] if quick else [5000, 20000, 80000]
     while sizes:
@@ -151,19 +165,21 @@ def table_live(quick):
         try:
             joints, contours = hand.hand_joints(mesh)
         except core.SimplexError as exc:
-            print(f"   {mesh.n_nodes:8,d}  the hand's joints do not fit at this resolution ({exc}); "
-                  f"{int(n * 1.4):,} instead")
+            print(
+                f"   {mesh.n_nodes:8,d}  the hand's joints do not fit at this resolution ({exc}); "
+                f"{int(n * 1.4):,} instead"
+            )
             sizes.insert(0, int(n * 1.4))
             continue
         obj, arm = build_hand_object(bpy, mesh, joints, contours)
         rig, specs = joint_ops._rig_for(obj, arm)
         grasp = hand.pose_angles(rig.joints, "grasp")
-        t_pose, _ = timed(lambda: rig.pose(grasp))
+        t_pose, _ = timed(lambda rig=rig, grasp=grasp: rig.pose(grasp))
         setattr(obj, joint_ops.LIVE_ATTR, True)
         pbs = [arm.pose.bones[s["bone"]] for s in specs]
         k = [0]
 
-        def one_update():
+        def one_update(k=k, pbs=pbs, grasp=grasp):
             k[0] += 1
             scale = 0.5 + 0.5 * math.sin(0.3 * k[0])
             for pb, a in zip(pbs, grasp):
@@ -197,24 +213,32 @@ def build_hand_object(bpy, mesh, joints, contours):
     bpy.context.scene.collection.objects.link(obj)
     bpy.context.view_layer.objects.active = obj
     obj.select_set(True)
-    save_contours(obj, {k: {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": False}
-                        for k, c in contours.items()})
+    save_contours(
+        obj, {k: {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": False} for k, c in contours.items()}
+    )
     names = {id(c): k for k, c in contours.items()}
     for j in joints:
         a, b = j.axis_vertices
         mov = names[id(j.moving)]
         pos = list(j.moving.nodes)
         assert bpy.ops.object.simplex_joint_add(
-            name=j.name, moving=mov, reference=names[id(j.reference)], face=j.face,
-            axis_a=a, axis_b=b, limit_min=j.limits[0], limit_max=j.limits[1]) == {"FINISHED"}
+            name=j.name,
+            moving=mov,
+            reference=names[id(j.reference)],
+            face=j.face,
+            axis_a=a,
+            axis_b=b,
+            limit_min=j.limits[0],
+            limit_max=j.limits[1],
+        ) == {"FINISHED"}
         del pos
     return obj, obj["simplex_joint_armature"]
 
 
 def table_bake(quick):
     import bpy
-
     import hand
+
     from simplex_addon.operators import joint_ops
     from simplex_addon.operators.bake import baked_key_names
 
@@ -239,9 +263,11 @@ def table_bake(quick):
     t = time.perf_counter()
     assert bpy.ops.object.simplex_joint_bake(relax="paper", relax_steps=200) == {"FINISHED"}
     t_paper = (time.perf_counter() - t) * 25.0
-    print(f"\n4. Bake, the hand ({mesh.n_nodes:,} nodes, 20 joints), 250 keyed frames: {t_bake:.2f} s, "
-          f"{n_keys} shape keys (one per distinct pose); the paper's kernel: {t_paper:.0f} s "
-          f"(10 frames x 25), {t_paper / t_bake:.0f}x")
+    print(
+        f"\n4. Bake, the hand ({mesh.n_nodes:,} nodes, 20 joints), 250 keyed frames: {t_bake:.2f} s, "
+        f"{n_keys} shape keys (one per distinct pose); the paper's kernel: {t_paper:.0f} s "
+        f"(10 frames x 25), {t_paper / t_bake:.0f}x"
+    )
 
 
 def main(argv=None):

@@ -141,8 +141,9 @@ def lift_fit_states(states, stage_subdivisions, adapt_maps=None, transfers=None)
                 lifters[cs, how] = StateLifter(cs, last, how)
             p = lifters[cs, how].lift(p)
         elif len(p) != maps[si].shape[0]:
-            raise ParameterError(f"state of adaptive stage {si} step {step} has {len(p)} nodes; the stage's mesh has "
-                                 f"{maps[si].shape[0]}")
+            raise ParameterError(
+                f"state of adaptive stage {si} step {step} has {len(p)} nodes; the stage's mesh has {maps[si].shape[0]}"
+            )
         for j in sorted(k for k in maps if si < k <= last_stage):
             p = maps[j] @ p
         out.append(p)

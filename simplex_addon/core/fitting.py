@@ -209,7 +209,9 @@ class MeshTarget:
             raise MeshInputError(f"triangles must be a non-empty (t, 3) integer array; got {t.shape} {t.dtype}")
         if t.min() < 0 or t.max() >= len(self.vertices):
             bad = int(((t < 0) | (t >= len(self.vertices))).any(axis=1).sum())
-            raise MeshInputError(f"triangle indices out of range: {bad} triangles use indices outside [0, {len(self.vertices)})")
+            raise MeshInputError(
+                f"triangle indices out of range: {bad} triangles use indices outside [0, {len(self.vertices)})"
+            )
         self.triangles = t.astype(np.int64)
         self.candidates = int(min(max(1, candidates), len(t)))
         v = self.vertices
@@ -218,7 +220,9 @@ class MeshTarget:
         self.tree = cKDTree(centroids)
         # radius of each triangle's ball around its centroid: |Q - centroid| - radius is a
         # lower bound of the distance to the triangle (used to skip hopeless candidates)
-        self._radius = np.sqrt(np.max([np.einsum("ij,ij->i", x - centroids, x - centroids) for x in (self._a, self._b, self._c)], axis=0))
+        self._radius = np.sqrt(
+            np.max([np.einsum("ij,ij->i", x - centroids, x - centroids) for x in (self._a, self._b, self._c)], axis=0)
+        )
         self.vertex_tree = cKDTree(v)
         self._prune = True
         # triangles around every vertex, compressed rows
@@ -260,7 +264,9 @@ class MeshTarget:
         ring = np.full((k, width), -1, dtype=np.int64)
         col = np.arange(width)
         take = col[None, :] < deg[:, None]
-        ring[take] = self._vt[np.repeat(self._vt_off[vi], deg) + (np.arange(int(deg.sum())) - np.repeat(np.cumsum(deg) - deg, deg))]
+        ring[take] = self._vt[
+            np.repeat(self._vt_off[vi], deg) + (np.arange(int(deg.sum())) - np.repeat(np.cumsum(deg) - deg, deg))
+        ]
         ring = np.where(take, ring, cand[:, :1])
         # Pairs actually tested (the answer is the same as testing all of [cand, ring] and
         # taking the first minimum): ring entries that repeat a candidate (or pad the ring)
@@ -394,8 +400,9 @@ def check_fit_points(points, what: str = "the data") -> np.ndarray:
     """
     p = _check_points(points, what)
     if len(p) < 4:
-        raise MeshInputError(f"{what}: {len(p)} point{'s' if len(p) != 1 else ''}; a fit needs at least 4, "
-                             "not all in one plane")
+        raise MeshInputError(
+            f"{what}: {len(p)} point{'s' if len(p) != 1 else ''}; a fit needs at least 4, not all in one plane"
+        )
     centred = p - p.mean(axis=0)
     sv = np.linalg.svd(centred[:: max(1, len(p) // 100000)], compute_uv=False)
     scale = float(np.abs(p).max()) * np.sqrt(len(p))  # round-off of the mean is relative to the coordinates
@@ -404,8 +411,9 @@ def check_fit_points(points, what: str = "the data") -> np.ndarray:
     shape = ["one line", "one plane"]
     for k, name in ((1, shape[0]), (2, shape[1])):
         if sv[k] <= 1e-9 * sv[0]:
-            raise MeshInputError(f"{what}: all {len(p)} points lie in {name}; a closed surface fitted to them "
-                                 "would be flat")
+            raise MeshInputError(
+                f"{what}: all {len(p)} points lie in {name}; a closed surface fitted to them would be flat"
+            )
     return p
 
 
@@ -578,8 +586,9 @@ class DataForce:
         if attraction_weights is not None:
             w = np.asarray(attraction_weights, dtype=np.float64).ravel()
             if len(w) != len(self.attraction_points) or not (np.isfinite(w).all() and (w >= 0).all()):
-                raise ParameterError(f"attraction_weights must be {len(self.attraction_points)} finite values >= 0; "
-                                     f"got {len(w)}")
+                raise ParameterError(
+                    f"attraction_weights must be {len(self.attraction_points)} finite values >= 0; got {len(w)}"
+                )
             attraction_weights = w
         self.attraction_weights = attraction_weights
         self.attraction_cap = _check_range("attraction_cap", attraction_cap, 0.0, 1e9)
@@ -686,7 +695,9 @@ class DataForce:
 
     def _attraction(self, p, D):
         """Each data point pulls its closest node: mean of (Q_j - P) per node."""
-        d, node = cKDTree(p, **_FAR_QUERY_TREE).query(self.attraction_points, workers=_workers(len(self.attraction_points)))
+        d, node = cKDTree(p, **_FAR_QUERY_TREE).query(
+            self.attraction_points, workers=_workers(len(self.attraction_points))
+        )
         w = data_range_function(d / D, self.tail)
         if self.attraction_weights is not None:
             w = w * self.attraction_weights
@@ -816,26 +827,32 @@ def load_range_scans(conf_path, names=None, return_parts: bool = False, missing:
         if not f or f[0] != "bmesh":
             continue
         if len(f) != 9:
-            raise MeshInputError(f"{conf_path.name} line {ln}: expected 'bmesh file tx ty tz qx qy qz qw', got {line!r}")
+            raise MeshInputError(
+                f"{conf_path.name} line {ln}: expected 'bmesh file tx ty tz qx qy qz qw', got {line!r}"
+            )
         try:
             t = np.array(f[2:5], dtype=np.float64)
             q = np.array(f[5:9], dtype=np.float64)
         except ValueError:
-            raise MeshInputError(f"{conf_path.name} line {ln}: the translation and quaternion must be numbers; "
-                                 f"got {' '.join(f[2:])!r}") from None
+            raise MeshInputError(
+                f"{conf_path.name} line {ln}: the translation and quaternion must be numbers; got {' '.join(f[2:])!r}"
+            ) from None
         if not (np.isfinite(t).all() and np.isfinite(q).all()):
             raise MeshInputError(f"{conf_path.name} line {ln}: a value is not finite ({' '.join(f[2:])})")
         nq = float(np.linalg.norm(q))
         if nq < 1e-12:
-            raise MeshInputError(f"{conf_path.name} line {ln}: the quaternion ({' '.join(f[5:9])}) is zero: "
-                                 "it is no rotation")
+            raise MeshInputError(
+                f"{conf_path.name} line {ln}: the quaternion ({' '.join(f[5:9])}) is zero: it is no rotation"
+            )
         entries.append((ln, f[1], t, q / nq))
     listed = [e[1] for e in entries]
     if wanted is not None:
         unknown = [n for n in wanted if n not in listed]
         if unknown:
-            raise MeshInputError(f"--names: {len(unknown)} name{'s' if len(unknown) > 1 else ''} not in "
-                                 f"{conf_path.name}: {', '.join(unknown)} (it lists: {', '.join(listed) or 'none'})")
+            raise MeshInputError(
+                f"--names: {len(unknown)} name{'s' if len(unknown) > 1 else ''} not in "
+                f"{conf_path.name}: {', '.join(unknown)} (it lists: {', '.join(listed) or 'none'})"
+            )
         entries = [e for e in entries if e[1] in wanted]
     gone = [(ln, name) for ln, name, _, _ in entries if not (conf_path.parent / name).is_file()]
     if gone and (missing is None or wanted is not None or len(gone) == len(entries)):
@@ -849,7 +866,7 @@ def load_range_scans(conf_path, names=None, return_parts: bool = False, missing:
         missing.extend(name for _, name in gone)
         entries = [e for e in entries if (conf_path.parent / e[1]).is_file()]
     parts = []
-    for ln, name, t, q in entries:
+    for _ln, name, t, q in entries:
         rot = Rotation.from_quat(q).as_matrix()
         p = load_points(conf_path.parent / name)
         parts.append(p @ rot + t)  # row form of R^T p + t
@@ -914,8 +931,10 @@ def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: 
             c = p.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
             r = scale * np.linalg.norm(p - c, axis=1).max() if radius is None else float(radius)
             if not (np.isfinite(r) and r > 0):
-                raise MeshInputError(f"data points: a sphere around {len(p)} coincident point"
-                                     f"{'s' if len(p) != 1 else ''} has no size (radius {r:g})")
+                raise MeshInputError(
+                    f"data points: a sphere around {len(p)} coincident point"
+                    f"{'s' if len(p) != 1 else ''} has no size (radius {r:g})"
+                )
         else:
             if center is None or radius is None:
                 raise ParameterError("shape 'sphere' needs data points, or both center and radius")
@@ -1057,7 +1076,9 @@ class FitStage:
     beta: float = 0.3
     range_edges: float = 3.0
     attraction: float = 0.0
-    params: SolverParams = field(default_factory=lambda: SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3, rigidity=1))
+    params: SolverParams = field(
+        default_factory=lambda: SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3, rigidity=1)
+    )
     attraction_sample: int = 0
     data_sample: int = 0
     requery_fraction: float = 0.0
@@ -1125,7 +1146,6 @@ def default_stages():
     ]
 
 
-
 def smooth_stages():
     """Stages for a fit whose evolution is watched (baked to shape keys, shown live).
 
@@ -1164,28 +1184,49 @@ def adaptive_stages():
     soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.15, gamma=0.3, rigidity=1)
     close = SolverParams(alpha_tangent=0.3, alpha_normal=0.03, gamma=0.3, rigidity=1)
     return [
-        FitStage(3, steps=400, beta=0.3, range_edges=30.0, attraction=0.5, params=rigid, data_sample=16,
-                 requery_fraction=0.25),
-        FitStage(4, steps=200, beta=0.4, range_edges=6.0, attraction=0.3, params=soft, data_sample=8,
-                 requery_fraction=0.25),
-        FitStage(5, steps=150, beta=0.6, range_edges=3.0, attraction=0.2, params=soft, data_sample=4,
-                 requery_fraction=0.25),
+        FitStage(
+            3,
+            steps=400,
+            beta=0.3,
+            range_edges=30.0,
+            attraction=0.5,
+            params=rigid,
+            data_sample=16,
+            requery_fraction=0.25,
+        ),
+        FitStage(
+            4, steps=200, beta=0.4, range_edges=6.0, attraction=0.3, params=soft, data_sample=8, requery_fraction=0.25
+        ),
+        FitStage(
+            5, steps=150, beta=0.6, range_edges=3.0, attraction=0.2, params=soft, data_sample=4, requery_fraction=0.25
+        ),
         # three refinements (T5 where the fit asks) with a short relaxation each: 0.0475 % / 0.107 % at
         # 48,000 nodes, where one to 41k gave 0.065 % / 0.131 % (bench_fit_bunny); all the data for the
         # closest points, a weak attraction (0.2 folded three times the nodes and fitted worse) from
         # every k-th point, about 2 a node (0.041 % / 0.098 % in the same trial, every point 0.0475 %,
         # about 4 a node 0.067 %: the outcome moves by that much with small changes)
-        FitStage(5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=28000,
-                 attraction_sample=2),
-        FitStage(5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=37000,
-                 attraction_sample=2),
-        FitStage(5, steps=80, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=48000,
-                 attraction_sample=2),
+        FitStage(
+            5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=28000, attraction_sample=2
+        ),
+        FitStage(
+            5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=37000, attraction_sample=2
+        ),
+        FitStage(
+            5, steps=80, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=48000, attraction_sample=2
+        ),
     ]
 
 
-def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback: Callable | None = None, mesh=None,
-        record_every: int = 0):
+def fit(
+    data,
+    stages=None,
+    *,
+    initial: str = "pca",
+    scale: float = 1.1,
+    callback: Callable | None = None,
+    mesh=None,
+    record_every: int = 0,
+):
     """Fit a sphere-like simplex mesh to data, coarse to fine.
 
     Parameters
@@ -1239,12 +1280,16 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
     for i in range(1, len(stages)):
         if adaptive[i]:
             if subs[i] != subs[i - 1]:
-                raise ParameterError(f"stage {i} is adaptive (adapt_nodes {stages[i].adapt_nodes}): it refines the "
-                                     f"previous mesh, so its subdivisions must be the previous stage's "
-                                     f"({subs[i - 1]}); got {subs[i]}")
+                raise ParameterError(
+                    f"stage {i} is adaptive (adapt_nodes {stages[i].adapt_nodes}): it refines the "
+                    f"previous mesh, so its subdivisions must be the previous stage's "
+                    f"({subs[i - 1]}); got {subs[i]}"
+                )
         elif adaptive[i - 1]:
-            raise ParameterError(f"stage {i} follows an adaptive stage: an adapted mesh has no finer icosphere; "
-                                 "put the adaptive stages last")
+            raise ParameterError(
+                f"stage {i} follows an adaptive stage: an adapted mesh has no finer icosphere; "
+                "put the adaptive stages last"
+            )
         elif subs[i] <= subs[i - 1]:
             raise ParameterError(f"stage subdivisions must increase; got {subs}")
     for i, st in enumerate(stages):
@@ -1263,8 +1308,11 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         n_fine = 20 * 4 ** int(stages[-1].subdivisions) if mesh is None else current.n_nodes
         n_fine = max(n_fine, current.n_nodes, max(st.adapt_nodes for st in stages))
         n_states = sum(st.steps // record_every + 2 for st in stages)
-        check_allocation(2.0 * n_states * 2 * n_fine * 24, f"recording {n_states:,} states of up to {n_fine:,} nodes",
-                         "record fewer states (a larger record_every / --bake-every)")
+        check_allocation(
+            2.0 * n_states * 2 * n_fine * 24,
+            f"recording {n_states:,} states of up to {n_fine:,} nodes",
+            "record fewer states (a larger record_every / --bake-every)",
+        )
     report = []
     states = []
     transformation = Transformation()
@@ -1294,8 +1342,9 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
 
             step_tr = Transformation()
             if n_t5:
-                step_tr = adapt_resolution(ed, refine_above=float(np.percentile(crit, 25)), residual=by_id,
-                                           max_operations=n_t5)
+                step_tr = adapt_resolution(
+                    ed, refine_above=float(np.percentile(crit, 25)), residual=by_id, max_operations=n_t5
+                )
             if st.adapt_coarsen > 0:
                 by_id = np.full(ed.n_node_ids, np.inf)  # nodes made by the refinement stay
                 by_id[ids_before] = crit
@@ -1317,9 +1366,16 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         elif st.attraction > 0 and st.attraction_sample > 0:
             k = int(np.ceil(len(pts) / (st.attraction_sample * current.n_nodes)))
             apts = pts[::k] if k > 1 else None
-        force = DataForce(stage_target, beta=st.beta, range_edges=st.range_edges, attraction=st.attraction,
-                          attraction_points=apts, attraction_weights=aw,
-                          requery_fraction=st.requery_fraction, attraction_cap=st.attraction_cap).attach(solver)
+        force = DataForce(
+            stage_target,
+            beta=st.beta,
+            range_edges=st.range_edges,
+            attraction=st.attraction,
+            attraction_points=apts,
+            attraction_weights=aw,
+            requery_fraction=st.requery_fraction,
+            attraction_cap=st.attraction_cap,
+        ).attach(solver)
         done = 0
         t_steps = 0.0
         if record_every > 0:
@@ -1339,17 +1395,36 @@ def fit(data, stages=None, *, initial: str = "pca", scale: float = 1.1, callback
         current.points[:] = solver.points
         d = force.distances(current.points)
         report.append(
-            dict(subdivisions=st.subdivisions, nodes=current.n_nodes, steps=done, seconds=time.perf_counter() - ts,
-                 mean_distance=float(d.mean()), max_distance=float(d.max()), queries=force.n_queries,
-                 data_points=len(stage_target.points) if isinstance(stage_target, PointCloudTarget) else len(pts),
-                 transfer_seconds=t_transfer, refine_seconds=t_refine, refined=n_refined, coarsened=n_coarsened,
-                 data_seconds=force.seconds["query"], attraction_seconds=force.seconds["attraction"],
-                 force_seconds=force.seconds["total"], solver_seconds=t_steps - force.seconds["total"])
+            dict(
+                subdivisions=st.subdivisions,
+                nodes=current.n_nodes,
+                steps=done,
+                seconds=time.perf_counter() - ts,
+                mean_distance=float(d.mean()),
+                max_distance=float(d.max()),
+                queries=force.n_queries,
+                data_points=len(stage_target.points) if isinstance(stage_target, PointCloudTarget) else len(pts),
+                transfer_seconds=t_transfer,
+                refine_seconds=t_refine,
+                refined=n_refined,
+                coarsened=n_coarsened,
+                data_seconds=force.seconds["query"],
+                attraction_seconds=force.seconds["attraction"],
+                force_seconds=force.seconds["total"],
+                solver_seconds=t_steps - force.seconds["total"],
+            )
         )
         if stop:
             break
-    return FitResult(mesh=current, stages=report, seconds=time.perf_counter() - t0, states=states,
-                     transformation=transformation, adapt_maps=adapt_maps, stage_meshes=stage_meshes)
+    return FitResult(
+        mesh=current,
+        stages=report,
+        seconds=time.perf_counter() - t0,
+        states=states,
+        transformation=transformation,
+        adapt_maps=adapt_maps,
+        stage_meshes=stage_meshes,
+    )
 
 
 def adaptation_criterion(points, neighbors, target) -> np.ndarray:
@@ -1448,5 +1523,7 @@ def _adaptation_map(transformation, ids_before, ids_after):
         cols.extend(r.keys())
         vals.extend(r.values())
         indptr.append(len(cols))
-    return csr_matrix((np.array(vals, dtype=np.float64), np.array(cols, dtype=np.int64), np.array(indptr)),
-                      shape=(len(ids_after), len(ids_before)))
+    return csr_matrix(
+        (np.array(vals, dtype=np.float64), np.array(cols, dtype=np.int64), np.array(indptr)),
+        shape=(len(ids_after), len(ids_before)),
+    )

@@ -131,5 +131,11 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
         c = np.clip(np.einsum("ij,ij->i", nrm[i[e]], nrm[j[e]]), -1.0, 1.0)
         return float(np.degrees(np.arccos(c)).max())
 
-    return {"folded": folded, "n_folded": int(folded.sum()), "bisection_deg": bis, "turn_deg": turns,
-            "roughness_deg": rough(n1), "rest_roughness_deg": rough(n0)}
+    return {
+        "folded": folded,
+        "n_folded": int(folded.sum()),
+        "bisection_deg": bis,
+        "turn_deg": turns,
+        "roughness_deg": rough(n1),
+        "rest_roughness_deg": rough(n0),
+    }

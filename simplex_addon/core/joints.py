@@ -130,9 +130,12 @@ class Joint:
     def __post_init__(self):
         face, axis = self.face, self.axis_vertices
         if face is not None and not isinstance(face, (int, np.integer)) and np.size(face) == 2:
-            warnings.warn("Joint(moving, reference, axis_nodes, name) is deprecated: use "
-                          "Joint(moving, reference, face, axis_vertices=(a, b), name=...)", DeprecationWarning,
-                          stacklevel=3)
+            warnings.warn(
+                "Joint(moving, reference, axis_nodes, name) is deprecated: use "
+                "Joint(moving, reference, face, axis_vertices=(a, b), name=...)",
+                DeprecationWarning,
+                stacklevel=3,
+            )
             if isinstance(axis, str):
                 object.__setattr__(self, "name", axis)
             axis, face = face, None
@@ -234,8 +237,9 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
     m, r = _nodes(joint.moving), _nodes(joint.reference)
     a, b = joint.axis_vertices
     if a == b or not (0 <= a < n and 0 <= b < n):
-        raise ParameterError(f"joint {joint.name!r}: axis vertices must be two different nodes of [0, {n}); "
-                             f"got {a}, {b}")
+        raise ParameterError(
+            f"joint {joint.name!r}: axis vertices must be two different nodes of [0, {n}); got {a}, {b}"
+        )
     if np.intersect1d(m, r).size:
         raise ContourError(f"joint {joint.name!r}: its moving and reference contours share nodes")
     barrier = np.zeros(n, dtype=bool)
@@ -253,14 +257,17 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
     if joint.face is not None:
         n_faces = len(mesh.face_offsets) - 1
         if not 0 <= joint.face < n_faces:
-            raise ParameterError(f"joint {joint.name!r}: face {joint.face} is not a face of the mesh "
-                                 f"(it has {n_faces})")
+            raise ParameterError(
+                f"joint {joint.name!r}: face {joint.face} is not a face of the mesh (it has {n_faces})"
+            )
         fl = set(np.unique(lab[_face_nodes(mesh, joint.face)]).tolist()) - {-1}
         side_labels = fl & beyond_m
         if not side_labels:
             where = "between the contours" if fl & between else "on the reference side"
-            raise ContourError(f"joint {joint.name!r}: face {joint.face} lies {where}, not on the moving side "
-                               "(beyond the moving contour, away from the reference one)")
+            raise ContourError(
+                f"joint {joint.name!r}: face {joint.face} lies {where}, not on the moving side "
+                "(beyond the moving contour, away from the reference one)"
+            )
         beyond_m = side_labels
     if len(beyond_m) != 1 or not between:
         raise ContourError(
@@ -372,8 +379,16 @@ class JointRig:
         See :func:`joint_regions`.
     """
 
-    def __init__(self, mesh, joints, relax: str = "laplacian", relax_steps: int = 200,
-                 params: SolverParams | None = None, rest: RestShape | None = None, regions=None):
+    def __init__(
+        self,
+        mesh,
+        joints,
+        relax: str = "laplacian",
+        relax_steps: int = 200,
+        params: SolverParams | None = None,
+        rest: RestShape | None = None,
+        regions=None,
+    ):
         if relax not in RELAX_KINDS:
             raise ParameterError(f"relax must be one of {', '.join(RELAX_KINDS)}; got {relax!r}")
         self.mesh = mesh
@@ -416,8 +431,9 @@ class JointRig:
         nbr = nb[idx].ravel()
         inside = col[nbr] >= 0
         # (I - A/3) restricted to the free nodes, the known neighbours moved to the right side
-        a = csr_matrix((np.full(int(inside.sum()), -1.0 / 3.0), (rows[inside], col[nbr[inside]])),
-                       shape=(len(idx),) * 2) + diags(np.ones(len(idx)))
+        a = csr_matrix(
+            (np.full(int(inside.sum()), -1.0 / 3.0), (rows[inside], col[nbr[inside]])), shape=(len(idx),) * 2
+        ) + diags(np.ones(len(idx)))
         self._lu = splu(a.tocsc()) if len(idx) else None
         self._known_rows, self._known_cols = rows[~inside], nbr[~inside]
         # the rest shape's Laplacian coordinates of the free nodes (each node's offset from its
@@ -483,8 +499,9 @@ class JointRig:
             raise ParameterError(f"{len(self.joints)} joints but {len(angles)} angles")
         if not np.isfinite(angles).all():
             bad = np.flatnonzero(~np.isfinite(angles))
-            raise ParameterError(f"joint angles must be finite: {len(bad)} are not (first: joint "
-                                 f"{self.joints[int(bad[0])].name!r})")
+            raise ParameterError(
+                f"joint angles must be finite: {len(bad)} are not (first: joint {self.joints[int(bad[0])].name!r})"
+            )
         if clamp:
             angles = self.clamp(angles)
         p = self.bind.copy()

@@ -107,9 +107,7 @@ def adapt_resolution(
         ``coarsen_below >= refine_above``, or a residual of the wrong length.
     """
     if coarsen_below is not None and coarsen_below >= refine_above:
-        raise ParameterError(
-            f"coarsen_below ({coarsen_below}) must be smaller than refine_above ({refine_above})"
-        )
+        raise ParameterError(f"coarsen_below ({coarsen_below}) must be smaller than refine_above ({refine_above})")
     n = editor.n_node_ids
     alive = editor.alive_nodes()
     if residual is None:

@@ -23,10 +23,16 @@ def capsule_triangles(radius=0.5, height=4.0, sections=48):
     total = 2 * arc + height
     n_rings = int(round(total / (ds * np.sqrt(3) / 2)))
     s = np.linspace(0.0, total, n_rings + 1)[1:-1]  # without the two poles
-    z = np.where(s < arc, -height / 2 - radius * np.cos(s / radius),
-                 np.where(s > arc + height, height / 2 + radius * np.sin((s - arc - height) / radius), -height / 2 + s - arc))
-    rho = np.where(s < arc, radius * np.sin(s / radius),
-                   np.where(s > arc + height, radius * np.cos((s - arc - height) / radius), radius))
+    z = np.where(
+        s < arc,
+        -height / 2 - radius * np.cos(s / radius),
+        np.where(s > arc + height, height / 2 + radius * np.sin((s - arc - height) / radius), -height / 2 + s - arc),
+    )
+    rho = np.where(
+        s < arc,
+        radius * np.sin(s / radius),
+        np.where(s > arc + height, radius * np.cos((s - arc - height) / radius), radius),
+    )
     k = np.arange(sections)
     verts = [[0.0, 0.0, -height / 2 - radius]]
     for r_i, (zz, rr) in enumerate(zip(z, rho)):

@@ -26,7 +26,9 @@ def snapshot(ed):
 
 
 def test_check_allocation_names_the_figure():
-    with pytest.raises(ParameterError, match=r"the bake would need 14\.[0-9] TiB; this machine can spare .* record fewer"):
+    with pytest.raises(
+        ParameterError, match=r"the bake would need 14\.[0-9] TiB; this machine can spare .* record fewer"
+    ):
         check_allocation(14.3 * (1 << 40), "the bake", "record fewer")
     check_allocation(available_bytes() // 2, "half of it")  # fine
 

@@ -82,16 +82,21 @@ def test_every_bad_mesh_through_every_command(bad, good, tmp_path, capfd):
 
 @pytest.mark.parametrize("conf", CONFS, ids=[p.name for p in CONFS])
 def test_every_bad_conf(conf, tmp_path, capfd):
-    code, out, err = run_main(capfd, ["-q", "fit", tmp_path / "o.obj", "--scans", conf, "--steps", "1",
-                                      "--resolution", "1"])
+    code, out, err = run_main(
+        capfd, ["-q", "fit", tmp_path / "o.obj", "--scans", conf, "--steps", "1", "--resolution", "1"]
+    )
     assert_one_error_line(code, err, conf.name)
     assert conf.name in err or "scans" in err
     assert list(tmp_path.iterdir()) == []
 
 
 def test_conf_errors_name_the_line_and_the_problem(tmp_path, capfd):
-    expect = {"short_line.conf": "line 1: expected 'bmesh file", "zero_quaternion.conf": "quaternion (0 0 0 0) is zero",
-              "binary.conf": "binary file", "missing_scans.conf": "2 of the 2 scans in missing_scans.conf are missing"}
+    expect = {
+        "short_line.conf": "line 1: expected 'bmesh file",
+        "zero_quaternion.conf": "quaternion (0 0 0 0) is zero",
+        "binary.conf": "binary file",
+        "missing_scans.conf": "2 of the 2 scans in missing_scans.conf are missing",
+    }
     for name, text in expect.items():
         code, _, err = run_main(capfd, ["fit", tmp_path / "o.obj", "--scans", BAD / name])
         assert code == 2 and text in err, (name, err)
@@ -102,8 +107,9 @@ def test_names_with_a_typo_and_missing_scans_are_reported(tmp_path, capfd):
     code, _, err = run_main(capfd, ["fit", tmp_path / "o.obj", "--scans", conf, "--names", "bun000.ply", "bun0045.ply"])
     assert code == 2 and "--names: 1 name not in bun.conf: bun0045.ply" in err
     # the published bun.conf lists ten scans, six are distributed: the fit runs, and says so
-    code, out, err = run_main(capfd, ["--json", "fit", tmp_path / "o.obj", "--scans", conf, "--steps", "2",
-                                      "--resolution", "1"])
+    code, out, err = run_main(
+        capfd, ["--json", "fit", tmp_path / "o.obj", "--scans", conf, "--steps", "2", "--resolution", "1"]
+    )
     assert code == 0, err
     assert sorted(json.loads(out)["missing_scans"]) == ["chin.ply", "ear_back.ply", "top2.ply", "top3.ply"]
     assert "warning: 4 scans listed in bun.conf are not there" in err
@@ -124,7 +130,10 @@ def test_missing_inputs_directories_and_bad_output_places(tmp_path, capfd, good)
     for argv, flag in (
         (["triangulate", missing, tmp_path / "o.obj"], "IN: file not found"),
         (["info", missing], "IN: file not found"),
-        (["fit", tmp_path / "o.obj", "--points", good / "cloud.xyz", "--init-mesh", missing], "--init-mesh: file not found"),
+        (
+            ["fit", tmp_path / "o.obj", "--points", good / "cloud.xyz", "--init-mesh", missing],
+            "--init-mesh: file not found",
+        ),
         (["morph", missing, good / "ball.obj", tmp_path / "o.obj"], "START: file not found"),
         (["morph", good / "ball.obj", missing, tmp_path / "o.obj"], "TARGET: file not found"),
         (["info", tmp_path], "is a directory"),
@@ -132,7 +141,10 @@ def test_missing_inputs_directories_and_bad_output_places(tmp_path, capfd, good)
         (["convert", good / "ball.obj", "/proc/o.obj"], "cannot write /proc/o.obj"),
         (["triangulate", good / "ball.obj", tmp_path / "o.xyz"], "cannot write o.xyz: use one of"),
         (["convert", good / "ball.obj", tmp_path / "o.stl"], "cannot write o.stl: use one of .obj, .ply"),
-        (["morph", good / "ball.obj", good / "ball.obj", tmp_path / "o.obj", "--frame-step", "0"], "--frame-step must be"),
+        (
+            ["morph", good / "ball.obj", good / "ball.obj", tmp_path / "o.obj", "--frame-step", "0"],
+            "--frame-step must be",
+        ),
         (["convert", good / "ball.obj", good / "ball.obj"], "is also an input; it is not overwritten"),
         (["info"], "the following arguments are required"),
     ):
@@ -157,34 +169,74 @@ def test_a_failure_after_the_first_output_leaves_no_output(tmp_path, capfd, monk
         raise RuntimeError("the .blend writer broke")
 
     monkeypatch.setattr(cli, "_bake_fit_blend", broken)
-    code, _, err = run_main(capfd, ["fit", tmp_path / "o.obj", "--points", good / "cloud.xyz", "--steps", "2",
-                                    "--resolution", "1", "--blend", tmp_path / "o.blend"])
+    code, _, err = run_main(
+        capfd,
+        [
+            "fit",
+            tmp_path / "o.obj",
+            "--points",
+            good / "cloud.xyz",
+            "--steps",
+            "2",
+            "--resolution",
+            "1",
+            "--blend",
+            tmp_path / "o.blend",
+        ],
+    )
     assert code == 2 and "the .blend writer broke" in err and "--debug" in err
     assert list(tmp_path.iterdir()) == []  # the OBJ, written first, is not left alone
-    code, _, err = run_main(capfd, ["--debug", "fit", tmp_path / "o.obj", "--points", good / "cloud.xyz",
-                                    "--steps", "2", "--resolution", "1", "--blend", tmp_path / "o.blend"])
+    code, _, err = run_main(
+        capfd,
+        [
+            "--debug",
+            "fit",
+            tmp_path / "o.obj",
+            "--points",
+            good / "cloud.xyz",
+            "--steps",
+            "2",
+            "--resolution",
+            "1",
+            "--blend",
+            tmp_path / "o.blend",
+        ],
+    )
     assert code == 2 and "Traceback" in err  # the traceback is kept behind --debug
 
 
 def test_a_real_process_shows_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "simplex_addon.cli", "info", str(BAD / "nonint_index.obj")],
-                       cwd=REPO, capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "simplex_addon.cli", "info", str(BAD / "nonint_index.obj")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines() == [f"error: cannot read {BAD / 'nonint_index.obj'}: line 4: face index 'x' "
-                                             "is not an integer"]
-    r = subprocess.run([sys.executable, "-m", "simplex_addon.cli", "info", "--json", str(tmp_path / "x.obj")],
-                       cwd=REPO, capture_output=True, text=True)
+    assert r.stderr.strip().splitlines() == [
+        f"error: cannot read {BAD / 'nonint_index.obj'}: line 4: face index 'x' is not an integer"
+    ]
+    r = subprocess.run(
+        [sys.executable, "-m", "simplex_addon.cli", "info", "--json", str(tmp_path / "x.obj")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and json.loads(r.stdout) == {"error": f"IN: file not found: {tmp_path / 'x.obj'}"}
 
 
 # ------------------------------------------------------------------ files that are fine and were refused
 def _write_ply(path, v, f, fmt="ascii", vtype="float"):
     order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
-    head = (f"ply\nformat {fmt} 1.0\nelement vertex {len(v)}\n" + "".join(f"property {vtype} {c}\n" for c in "xyz")
-            + f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n").encode()
+    head = (
+        f"ply\nformat {fmt} 1.0\nelement vertex {len(v)}\n"
+        + "".join(f"property {vtype} {c}\n" for c in "xyz")
+        + f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
     if order is None:
         body = "".join(f"{a!r} {b!r} {c!r}\n" for a, b, c in v.tolist()) + "".join(
-            f"3 {a} {b} {c}\n" for a, b, c in f.tolist())
+            f"3 {a} {b} {c}\n" for a, b, c in f.tolist()
+        )
         path.write_bytes(head + body.encode())
         return
     code = {"float": "f", "double": "d"}[vtype]
@@ -193,8 +245,15 @@ def _write_ply(path, v, f, fmt="ascii", vtype="float"):
     path.write_bytes(head + body)
 
 
-@pytest.mark.parametrize("fmt,vtype", [("ascii", "float"), ("binary_little_endian", "double"),
-                                       ("binary_big_endian", "float"), ("binary_big_endian", "double")])
+@pytest.mark.parametrize(
+    "fmt,vtype",
+    [
+        ("ascii", "float"),
+        ("binary_little_endian", "double"),
+        ("binary_big_endian", "float"),
+        ("binary_big_endian", "double"),
+    ],
+)
 def test_info_reads_ascii_double_and_big_endian_ply(tmp_path, capfd, fmt, vtype):
     ico = trimesh.creation.icosphere(subdivisions=2)
     f = tmp_path / "m.ply"
@@ -286,7 +345,7 @@ def test_mutated_files_give_a_mesh_or_a_simplex_error_never_another_exception(tm
     _write_ply(tmp_path / "a.ply", ico.vertices, ico.faces)
     seeds = [(p.suffix, p.read_bytes()) for p in (tmp_path / "b.ply", tmp_path / "b.obj", tmp_path / "a.ply")]
     rng = random.Random(0)
-    for trial in range(600):
+    for _trial in range(600):
         suffix, data = rng.choice(seeds)
         data = bytearray(data)
         for _ in range(rng.randint(1, 8)):  # flip, cut, insert digits and keywords, truncate
@@ -295,7 +354,7 @@ def test_mutated_files_give_a_mesh_or_a_simplex_error_never_another_exception(tm
             if r < 0.4 and data:
                 data[i] = rng.randrange(256)
             elif r < 0.6:
-                del data[i:i + rng.randint(1, 50)]
+                del data[i : i + rng.randint(1, 50)]
             elif r < 0.8:
                 data[i:i] = bytes(rng.choice(b"0123456789 -.\n\tnaninfe/\\") for _ in range(rng.randint(1, 10)))
             else:

@@ -14,7 +14,6 @@ import numpy as np
 import trimesh
 
 from simplex_addon.cli import build_parser, flag_words, main
-from simplex_addon.core.io import write_polygons
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -68,7 +67,8 @@ def test_core_messages_are_told_in_the_flags_words():
     assert flag_words("record_every must be >= 0; got -1") == "--every must be >= 0; got -1"
     assert flag_words("resolution must be an icosphere subdivision in 1..7; got 9").startswith("--resolution must")
     assert flag_words("unwelded duplicate vertices; use the repair option (weld by distance)").endswith(
-        "use --repair (weld by distance)")
+        "use --repair (weld by distance)"
+    )
     assert flag_words("--every must be at least 1") == "--every must be at least 1"  # already a flag: unchanged
 
 
@@ -92,10 +92,18 @@ def test_a_simplex_console_command(tmp_path):
     assert project["project"]["version"] == manifest["version"]
     assert "/pyproject.toml" in manifest["build"]["paths_exclude_pattern"]  # not shipped in the extension
     f = sphere_file(tmp_path / "ball.obj")
-    run = subprocess.run([str(REPO / "scripts" / "simplex"), "info", str(f)], capture_output=True, text=True,
-                         env={"PYTHON": sys.executable, "PATH": "/usr/bin:/bin"})
+    run = subprocess.run(
+        [str(REPO / "scripts" / "simplex"), "info", str(f)],
+        capture_output=True,
+        text=True,
+        env={"PYTHON": sys.executable, "PATH": "/usr/bin:/bin"},
+    )
     assert run.returncode == 0, run.stderr
     assert "80 nodes" in run.stdout
-    run = subprocess.run([str(REPO / "scripts" / "simplex"), "--help"], capture_output=True, text=True,
-                         env={"PYTHON": sys.executable, "PATH": "/usr/bin:/bin"})
+    run = subprocess.run(
+        [str(REPO / "scripts" / "simplex"), "--help"],
+        capture_output=True,
+        text=True,
+        env={"PYTHON": sys.executable, "PATH": "/usr/bin:/bin"},
+    )
     assert run.stdout.startswith("usage: simplex ")

@@ -107,8 +107,10 @@ def test_fold_count_known_answers():
 
 # ----------------------------------------------------------------------------- adaptive stages
 def adaptive_stages(n_adapt=600, coarsen=0.0):
-    return [FitStage(2, steps=60, beta=0.4, range_edges=10.0, params=PARAMS),
-            FitStage(2, steps=30, beta=0.5, range_edges=4.0, params=PARAMS, adapt_nodes=n_adapt, adapt_coarsen=coarsen)]
+    return [
+        FitStage(2, steps=60, beta=0.4, range_edges=10.0, params=PARAMS),
+        FitStage(2, steps=30, beta=0.5, range_edges=4.0, params=PARAMS, adapt_nodes=n_adapt, adapt_coarsen=coarsen),
+    ]
 
 
 def test_adaptive_stage_refines_where_asked_and_logs_a_replayable_transformation():
@@ -164,8 +166,10 @@ def test_adaptive_stage_errors():
 
 def test_stages_report_time_by_part_and_voxel_data():
     pts = ellipsoid_points(20000)
-    stages = [FitStage(2, steps=20, beta=0.4, range_edges=10.0, attraction=0.3, params=PARAMS, data_sample=8),
-              FitStage(3, steps=10, beta=0.4, range_edges=4.0, params=PARAMS)]
+    stages = [
+        FitStage(2, steps=20, beta=0.4, range_edges=10.0, attraction=0.3, params=PARAMS, data_sample=8),
+        FitStage(3, steps=10, beta=0.4, range_edges=4.0, params=PARAMS),
+    ]
     res = fit(pts, stages)
     s0, s1 = res.stages
     assert s0["data_points"] <= 8 * 320 and s1["data_points"] == 20000
@@ -233,8 +237,10 @@ def test_centroid_transfer_does_not_amplify_roughness():
 
 
 def test_states_lift_through_centroid_transfers():
-    stages = [FitStage(1, steps=20, beta=0.3, range_edges=10.0, params=PARAMS),
-              FitStage(2, steps=10, beta=0.4, range_edges=4.0, params=PARAMS, transfer="centroid")]
+    stages = [
+        FitStage(1, steps=20, beta=0.3, range_edges=10.0, params=PARAMS),
+        FitStage(2, steps=10, beta=0.4, range_edges=4.0, params=PARAMS, transfer="centroid"),
+    ]
     res = fit(ellipsoid_points(), stages, record_every=10)
     lifted = lift_fit_states(res.states, [1, 2], None, ["inverse", "centroid"])
     i_end0 = max(k for k, (s, _, _) in enumerate(res.states) if s == 0)

@@ -34,12 +34,13 @@ def test_lifter_at_the_same_resolution_is_the_identity():
 
 def test_fit_records_states_that_lift_to_one_resolution():
     params = SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3)
-    stages = [FitStage(1, steps=20, beta=0.3, range_edges=10.0, params=params),
-              FitStage(2, steps=10, beta=0.4, range_edges=4.0, params=params)]
+    stages = [
+        FitStage(1, steps=20, beta=0.3, range_edges=10.0, params=params),
+        FitStage(2, steps=10, beta=0.4, range_edges=4.0, params=params),
+    ]
     res = fit(ellipsoid_points(), stages, record_every=5)
     # stage starts, every 5 steps, and each stage's end
-    assert [(s, k) for s, k, _ in res.states] == [(0, 0), (0, 5), (0, 10), (0, 15), (0, 20),
-                                                 (1, 0), (1, 5), (1, 10)]
+    assert [(s, k) for s, k, _ in res.states] == [(0, 0), (0, 5), (0, 10), (0, 15), (0, 20), (1, 0), (1, 5), (1, 10)]
     lifted = lift_fit_states(res.states, [1, 2])
     assert lifted.shape == (8, 320, 3)
     assert np.allclose(lifted[-1], res.mesh.points)  # the last state is the result

@@ -242,7 +242,10 @@ def test_data_force_skips_lookups_only_where_the_force_is_zero():
         np.testing.assert_array_equal(a, b)
     zero = [int((np.abs(a).max(axis=1) == 0).sum()) for a in got]
     assert zero[0] > 0.5 * len(m.points) and zero[-1] < zero[0]  # most out of range, then coming in
-    every_due = len(seq[0]) + sum(  # lookups the old rule made
-        int((np.einsum("ij,ij->i", s - t, s - t) > 0).sum()) for s, t in zip(seq[1:], seq[:-1])
+    every_due = (
+        len(seq[0])
+        + sum(  # lookups the old rule made
+            int((np.einsum("ij,ij->i", s - t, s - t) > 0).sum()) for s, t in zip(seq[1:], seq[:-1])
+        )
     )
     assert force.n_queries < every_due

@@ -246,7 +246,9 @@ def test_refusals(capsule):
     with pytest.raises(ContourError, match="share nodes"):
         joint_regions(mesh, Joint(moving, moving, face, axis_vertices=j.axis_vertices, name="same"))
     a = trimesh.creation.icosphere(subdivisions=2)
-    two = from_triangles(np.vstack([a.vertices, a.vertices + [3, 0, 0]]), np.vstack([a.faces, a.faces + len(a.vertices)]))
+    two = from_triangles(
+        np.vstack([a.vertices, a.vertices + [3, 0, 0]]), np.vstack([a.faces, a.faces + len(a.vertices)])
+    )
     m0 = contour_from_plane(two, [0, 0, 0], [0, 0, 1], near=[0, 0, 0])
     m1 = contour_from_plane(two, [3, 0, 0], [0, 0, 1], near=[3, 0, 0])
     with pytest.raises(ContourError, match="three parts"):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
 
 from simplex_addon.core import from_triangles
 from simplex_addon.core.contours import Contour, _newell, contour_from_plane, tangent_constraint
@@ -14,8 +13,10 @@ from simplex_addon.core.errors import ParameterError
 def _tube():
     m = 48
     th = np.linspace(0, 2 * np.pi, m, endpoint=False)
-    rows = [np.stack([np.cos(th + (j % 2) * np.pi / m), np.sin(th + (j % 2) * np.pi / m), np.full(m, 0.1 * j)], 1)
-            for j in range(21)]
+    rows = [
+        np.stack([np.cos(th + (j % 2) * np.pi / m), np.sin(th + (j % 2) * np.pi / m), np.full(m, 0.1 * j)], 1)
+        for j in range(21)
+    ]
     tris = []
     for j in range(20):
         for i in range(m):

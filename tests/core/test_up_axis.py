@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
+from simplex_addon.cli import build_parser
 from simplex_addon.core import ParameterError
 from simplex_addon.core.io import up_axis
-from simplex_addon.cli import build_parser
 
 
 @pytest.mark.parametrize("name", ["bunny.obj", "scan.PLY", "armadillo.off", "bun.conf", "cloud.pcd", "a.glb"])
