@@ -16,9 +16,18 @@ editing by hand. :func:`plan_morph` computes it:
    copy's structure; the copy's positions are B's shape in that structure. The
    ordinary morph (:func:`~.morph.morph`) then carries one into the other.
 
-T is made of T5 (and T6) steps only, so it keeps A's genus and ends: a pair whose
-genus or number of ends differ is refused with both counts (changing the genus
-by T3/T4 is not done here).
+4. **Handles where B has tunnels A lacks (T3, computed).** A fitted copy of a
+   genus-0 A over a torus spans B's hole with two *membranes*: patches of faces far
+   from B (against the fit's own residuals and the edge length), one on each side of
+   the hole, whose normals are opposite. :func:`find_tunnel_faces` finds them and
+   picks one face on each, the membrane's deepest face and the face of the other
+   membrane nearest to it; :meth:`~.topology.MeshEditor.join_faces_equalized` joins
+   them (T2s then T3) in the id space of the fit's T, so T stays one replayable,
+   invertible :class:`~.topology.Transformation`. A refit that keeps the structure
+   then opens the handle into B's tunnel. One round per missing handle at most.
+
+T keeps A's ends, and never lowers the genus: a target with fewer handles (a T4 cut
+and closing is not done here), or with ends, is refused with both counts.
 """
 
 from __future__ import annotations
@@ -30,12 +39,12 @@ import numpy as np
 
 from .convert import from_triangles, to_triangles
 from .errors import ParameterError, TopologyError
-from .fitting import FitStage, MeshTarget, fit
+from .fitting import FitStage, MeshTarget, fit, fold_count, mean_edge_length
 from .mesh import SimplexMesh
 from .solver import Solver, SolverParams
-from .topology import Transformation
+from .topology import MeshEditor, Transformation
 
-__all__ = ["MorphPlan", "plan_morph", "surface_distances"]
+__all__ = ["MorphPlan", "find_tunnel_faces", "plan_morph", "surface_distances"]
 
 #: Steps of curvature continuity that turn A's copy into a blob before it is stretched onto B.
 BLOB_STEPS = 300
@@ -61,10 +70,19 @@ class MorphPlan:
         ``mean_from_target``, ``p95_from_target`` (B's to the copy's): fractions of B's
         bounding-box diagonal.
     genus : int
+        B's genus, which the start has too (A's, raised by the handles).
     ends : int
     seconds : float
     stages : list of dict
-        The fit's per-stage report.
+        The fit's per-stage report (the refits after the handles included).
+    handles : list of dict
+        One per T3 handle added: ``faces`` (the two faces joined, in T's editor ids),
+        ``on_target`` (their two centroids on the fitted copy, across B's tunnel, before
+        the join), ``on_start`` (the same faces' centroids on A), ``depth`` (how far the
+        first face was from B), ``gap`` (the two faces' distance across the tunnel),
+        ``operations`` (T2 + T3 steps).
+    folds : int
+        Folded nodes of the copy (:func:`~.fitting.fold_count` of ``target_points``).
     """
 
     start: SimplexMesh
@@ -75,6 +93,8 @@ class MorphPlan:
     ends: int
     seconds: float
     stages: list = field(default_factory=list)
+    handles: list = field(default_factory=list)
+    folds: int = 0
 
 
 def _sample_surface(vertices, triangles, n: int, seed: int = 0) -> np.ndarray:
@@ -179,6 +199,122 @@ def _stages(n_nodes: int, adapt_to: int) -> list:
     return stages
 
 
+def _face_geometry(mesh: SimplexMesh, points=None):
+    """Centroid, unit normal (from the fan's vector area) and size of every face."""
+    p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    fo = np.repeat(np.arange(len(sizes)), sizes)
+    cen = np.stack([np.bincount(fo, weights=p[fv, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    cen /= sizes[:, None]
+    nxt = np.arange(1, len(fv) + 1)
+    nxt[off[1:] - 1] = off[:-1]
+    cr = np.cross(p[fv] - cen[fo], p[fv[nxt]] - cen[fo])
+    area = np.stack([np.bincount(fo, weights=cr[:, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    norm = np.linalg.norm(area, axis=1, keepdims=True)
+    return cen, area / np.maximum(norm, 1e-300), sizes
+
+
+def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1, far: float | None = None) -> list:
+    """Pairs of faces of a fitted copy that span one of B's tunnels as two facing membranes.
+
+    A face is *far* when its centroid lies farther from B than ``far`` (default: the
+    larger of the mean edge length and ten times the 75th percentile of the nodes'
+    distances to B, the fit's own residual). The far faces form patches (faces sharing
+    an edge); a tunnel of B shows as two patches with opposite mean normals, one on
+    each side of the hole. For every pair of patches with opposite normals the first
+    face is the deepest of one patch (farthest from B), the second the face of the
+    other patch nearest to it with a normal against the first's; pairs are taken
+    by their gap less both faces' depths (central and close first), each patch once.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+        The fitted copy.
+    target : MeshTarget
+        B.
+    max_pairs : int
+        At most this many pairs.
+    far : float, optional
+        The distance from B above which a face is part of a membrane.
+
+    Returns
+    -------
+    list of dict
+        ``faces`` (two face indices of ``mesh``), ``depth`` (the first face's distance
+        to B), ``gap`` (the two centroids' distance), ``centroids`` ((2, 3)), ``patches``
+        (the two patches' face counts); nearest pair first.
+    """
+    p = mesh.points
+    _, d_node = target.closest(p)
+    edge = mean_edge_length(p, mesh.neighbors)
+    if far is None:
+        far = max(edge, 10.0 * float(np.percentile(d_node, 75)))
+    cen, nrm, _ = _face_geometry(mesh)
+    _, d_face = target.closest(cen)
+    is_far = d_face > far
+    nf = len(cen)
+    if not is_far.any():
+        return []
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    cf = np.asarray(mesh.corner_faces, dtype=np.int64)
+    fa = cf.ravel()
+    fb = np.roll(cf, -1, axis=1).ravel()  # the faces on either side of one edge at a node
+    keep = is_far[fa] & is_far[fb]
+    graph = coo_matrix((np.ones(int(keep.sum())), (fa[keep], fb[keep])), shape=(nf, nf))
+    _, label = connected_components(graph, directed=False)
+    label[~is_far] = -1
+    patches = [np.flatnonzero(label == c) for c in np.unique(label[is_far])]
+    mean_n = [nrm[f].sum(axis=0) for f in patches]
+    mean_n = [v / max(np.linalg.norm(v), 1e-300) for v in mean_n]
+    candidates = []
+    for i in range(len(patches)):  # a handful of patches: a loop over pairs is cheap
+        for j in range(len(patches)):
+            if i == j or float(mean_n[i] @ mean_n[j]) > -0.3:
+                continue
+            f0 = int(patches[i][np.argmax(d_face[patches[i]])])
+            other = patches[j][nrm[patches[j]] @ nrm[f0] < 0.0]
+            if len(other) == 0:
+                continue
+            gaps = np.linalg.norm(cen[other] - cen[f0], axis=1)
+            f1 = int(other[np.argmin(gaps)])
+            gap = float(gaps.min())
+            # central and close: the membranes' middles, facing each other across the tunnel
+            candidates.append((gap - float(d_face[f0] + d_face[f1]), gap, i, j, f0, f1))
+    candidates.sort()
+    used: set = set()
+    out = []
+    for _score, gap, i, j, f0, f1 in candidates:
+        if i in used or j in used or len(out) >= max_pairs:
+            continue
+        used.update((i, j))
+        out.append(
+            dict(
+                faces=(f0, f1),
+                depth=float(d_face[f0]),
+                gap=gap,
+                centroids=cen[[f0, f1]].copy(),
+                patches=(len(patches[i]), len(patches[j])),
+            )
+        )
+    return out
+
+
+def _refit_stages() -> list:
+    """Refits that keep the structure (one stage per :func:`~.fitting.fit` call): the handle opens."""
+    firm = SolverParams(alpha_tangent=0.3, alpha_normal=0.4, gamma=0.3, rigidity=3)
+    soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3, rigidity=1)
+    spread = SolverParams(alpha_tangent=0.5, alpha_normal=0.2, gamma=0.3, rigidity=1)
+    return [
+        FitStage(0, steps=200, beta=0.4, range_edges=10.0, attraction=0.15, params=firm),
+        FitStage(0, steps=150, beta=0.5, range_edges=3.0, attraction=0.05, params=soft),
+        FitStage(0, steps=300, beta=0.5, range_edges=3.0, attraction=0.0, params=spread),
+    ]
+
+
 def plan_morph(
     mesh: SimplexMesh, target_vertices, target_triangles, *, nodes: int | None = None, callback=None
 ) -> MorphPlan:
@@ -218,27 +354,43 @@ def plan_morph(
             f"a morph across structures takes one piece each: the mesh has {ca.n_components} "
             f"components, the target {cb.n_components}"
         )
-    if ca.genus != cb.genus or ca.n_ends != cb.n_ends:
+    if ca.genus > cb.genus or ca.n_ends != cb.n_ends:
         raise TopologyError(
             f"the mesh has genus {ca.genus} and {ca.n_ends} ends, the target genus {cb.genus} and "
-            f"{cb.n_ends} ends: changing the genus or the ends (T3/T4) is not done yet; give a target of "
-            "the same topology, or a mesh with the target's structure"
+            f"{cb.n_ends} ends: removing handles (T4 cuts and closing) and opening or closing ends are not "
+            "done yet; give a target of the same or a higher genus without ends, or a mesh with the "
+            "target's structure"
         )
-    if ca.n_ends:
-        raise TopologyError(f"the mesh has {ca.n_ends} ends: a morph across structures needs closed meshes")
     n = int(nodes) if nodes is not None else int(min(4 * mesh.n_nodes, max(mesh.n_nodes, 2 * len(tb) // 3)))
     if n < mesh.n_nodes:
         raise ParameterError(f"nodes must be at least the mesh's {mesh.n_nodes}; got {n}")
+    target = MeshTarget(vb, tb)
     copy = SimplexMesh(_enclosing_blob(mesh, vb), mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-    result = fit(MeshTarget(vb, tb), _stages(mesh.n_nodes, n), mesh=copy, callback=callback)
+    result = fit(target, _stages(mesh.n_nodes, n), mesh=copy, callback=callback)
     fitted = result.mesh
+    stages = list(result.stages)
     transformation = result.transformation or Transformation()
-    start, _ = transformation.apply(mesh) if len(transformation) else (mesh.copy(), None)
+    start, id_map = transformation.apply(mesh) if len(transformation) else (mesh.copy(), None)
     if start.n_nodes != fitted.n_nodes or not np.array_equal(start.neighbors, fitted.neighbors):
         raise TopologyError(
             "the recorded transformation did not give the fitted copy's structure "
             f"({start.n_nodes} nodes against {fitted.n_nodes})"
         )
+    handles = []
+    missing = int(cb.genus - ca.genus)
+    if missing:
+        fitted, id_map, t3, handles, refit_report = _add_handles(
+            mesh, transformation, start, fitted, id_map, target, missing, callback
+        )
+        stages += refit_report
+        transformation = transformation + t3
+        start, _ = transformation.apply(mesh)
+        if not np.array_equal(start.neighbors, fitted.neighbors):
+            raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
+    start.validate()
+    genus = int(fitted.counts.genus)
+    if genus != cb.genus:
+        raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
     va, ta = to_triangles(fitted)
     accuracy = surface_distances(va, ta, vb, tb)
     return MorphPlan(
@@ -246,8 +398,63 @@ def plan_morph(
         target_points=fitted.points.copy(),
         transformation=transformation,
         accuracy=accuracy,
-        genus=int(ca.genus),
+        genus=genus,
         ends=int(ca.n_ends),
         seconds=time.perf_counter() - t0,
-        stages=result.stages,
+        stages=stages,
+        handles=handles,
+        folds=int(fold_count(fitted)),
     )
+
+
+def _add_handles(mesh, t_fit, start, fitted, id_map, target, missing: int, callback):
+    """T3 handles across B's tunnels on the fitted copy, in T's editor ids, and the refits that open them.
+
+    One round per missing handle at most: find the membrane pairs, join as many as are
+    missing (each pair spans another tunnel), refit keeping the structure, count again.
+    """
+    ops = Transformation()
+    handles = []
+    report = []
+    found_last = 0
+    for _round in range(missing):
+        pairs = find_tunnel_faces(fitted, target, max_pairs=missing - len(handles))
+        found_last = len(pairs)
+        if not pairs:
+            break
+        ed = MeshEditor(fitted) if id_map is None else MeshEditor.from_id_map(fitted, id_map)
+        face_ids = np.arange(fitted.n_faces) if id_map is None else np.asarray(id_map.face_ids)
+        # the faces' centroids on A itself (T replayed on A has the copy's structure): where the handle is on A
+        cen_a, _, _ = _face_geometry(start)
+        for pair in pairs:
+            f0, f1 = (int(face_ids[f]) for f in pair["faces"])
+            mark = len(ed.log)
+            ed.join_faces_equalized(f0, f1)
+            handles.append(
+                dict(
+                    faces=(f0, f1),
+                    on_target=pair["centroids"].tolist(),
+                    on_start=cen_a[list(pair["faces"])].tolist(),
+                    depth=pair["depth"],
+                    gap=pair["gap"],
+                    operations=len(ed.log) - mark,
+                )
+            )
+        ops = ops + ed.transformation()
+        joined, id_map = ed.to_mesh()
+        cur = joined
+        for st in _refit_stages():
+            res = fit(target, [st], mesh=cur, callback=callback)
+            cur = res.mesh
+            report += res.stages
+        fitted = cur
+        if len(handles) >= missing:
+            break
+        start, _ = (t_fit + ops).apply(mesh)
+    if len(handles) < missing:
+        raise TopologyError(
+            f"the target has {missing} more handle(s) than the mesh, but the fitted copy spans only "
+            f"{len(handles)} of its tunnels as facing membranes (found {found_last} pair(s) in the last round); "
+            "no T3 could be placed for the rest: give more nodes, or a mesh of the target's genus"
+        )
+    return fitted, id_map, ops, handles, report

@@ -19,6 +19,7 @@ from simplex_addon.core import (
 )
 from simplex_addon.core.fitting import fold_count
 from simplex_addon.core.io import load_triangle_mesh
+from simplex_addon.core.topology import MeshEditor
 from tests.conftest import shared_file
 from tests.meshes import ico_triangles, sphere
 
@@ -72,10 +73,63 @@ def _id_map_of(plan):
     return ed.to_mesh()[1]
 
 
-def test_a_target_of_another_genus_is_refused_with_both_counts():
-    torus = trimesh.creation.torus(major_radius=1.0, minor_radius=0.4, major_sections=24, minor_sections=12)
-    with pytest.raises(TopologyError, match="genus 0 and 0 ends, the target genus 1"):
-        plan_morph(sphere(2), torus.vertices, torus.faces)
+def _torus():
+    t = trimesh.creation.torus(major_radius=1.0, minor_radius=0.4, major_sections=48, minor_sections=24)
+    return np.asarray(t.vertices), np.asarray(t.faces)
+
+
+@pytest.fixture(scope="module")
+def torus_plan():
+    return plan_morph(sphere(3), *_torus(), nodes=2000)
+
+
+def test_a_sphere_gets_the_torus_handle_by_a_computed_t3(torus_plan):
+    plan, a = torus_plan, sphere(3)
+    # genus by Euler's relation on the start (T replayed on A) and on the copy's structure
+    assert plan.start.counts.genus == 1 == plan.genus
+    assert plan.start.counts.euler_characteristic == 0
+    plan.start.validate()  # every node keeps three neighbours
+    assert len(plan.handles) == 1 and plan.handles[0]["depth"] > 0
+    kinds = plan.transformation.kinds
+    assert (kinds == 3).sum() == 1 and set(kinds) <= {1, 2, 3}
+    acc = plan.accuracy
+    assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
+    assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
+    # one replayable, invertible T: its inverse brings the start back to A exactly
+    ed = MeshEditor(a)
+    plan.transformation.apply(ed)
+    back, _ = plan.transformation.inverse().apply(plan.start, ed.to_mesh()[1])
+    np.testing.assert_array_equal(back.neighbors, a.neighbors)
+    np.testing.assert_allclose(back.points, a.points, atol=1e-12)
+    # and the morph lands on the torus at constant volume
+    res = morph(plan.start, plan.target_points, steps=40, record_every=10)
+    assert res.converged and res.size_error < 1e-9
+
+
+def test_a_sphere_gets_both_handles_of_the_eight():
+    v, f = load_triangle_mesh(shared_file("closed/eight.off"))
+    plan = plan_morph(sphere(3), v, f, nodes=2000)
+    assert plan.start.counts.genus == 2 == plan.genus
+    assert plan.start.counts.euler_characteristic == -2
+    plan.start.validate()
+    assert len(plan.handles) == 2 and (plan.transformation.kinds == 3).sum() == 2
+    # the two handles are in different tunnels (the eight's holes are about 1.4 apart)
+    c = [np.mean(h["on_target"], axis=0) for h in plan.handles]
+    assert np.linalg.norm(c[0] - c[1]) > 0.5
+    # the copy is near the eight (not within the 0.5 % yet: measured 0.45 % / 0.68 % mean)
+    assert plan.accuracy["mean_to_target"] < 0.01 and plan.accuracy["mean_from_target"] < 0.01, plan.accuracy
+
+
+def test_a_target_of_a_lower_genus_is_refused_with_both_counts():
+    with pytest.raises(TopologyError, match="genus 1 and 0 ends, the target genus 0 and 0 ends: removing handles"):
+        plan_morph(from_triangles(*_torus()), *ico_triangles(3))
+
+
+def test_a_target_whose_tunnels_the_copy_does_not_span_is_refused():
+    # a torus whose hole is a slit far thinner than the copy's edges: no membrane spans it
+    t = trimesh.creation.torus(major_radius=1.0, minor_radius=0.97, major_sections=48, minor_sections=24)
+    with pytest.raises(TopologyError, match="1 more handle.*spans only 0 of its tunnels"):
+        plan_morph(sphere(2), t.vertices, t.faces, nodes=320)
 
 
 def test_a_non_manifold_target_is_refused_before_any_fit():
@@ -120,8 +174,8 @@ def test_the_command_line_morphs_across_structures(tmp_path, spot, capfd):
     assert report["across_structures"]["mean_to_target"] < 0.005
     t = Transformation.from_json(tj.read_text())
     assert len(t) == report["across_structures"]["operations"] > 0
-    # and the refusal of a genus change comes out as one clear line
+    # and the refusal of a genus lowered (no T4 yet) comes out as one clear line
     torus = shared_file("closed/torus.off")
-    code = cli.main(["morph", str(start), str(torus), str(tmp_path / "x.obj")])
+    code = cli.main(["morph", str(torus), str(start), str(tmp_path / "x.obj")])
     err = capfd.readouterr().err
-    assert code == 2 and "genus 0" in err and "genus 1" in err and not (tmp_path / "x.obj").exists()
+    assert code == 2 and "genus 1" in err and "genus 0" in err and not (tmp_path / "x.obj").exists()
