@@ -146,6 +146,7 @@ class Solver:
         self._dirty = True
         self._alloc()
         self._set_reference_length()
+        self._ones = np.ones(self.n)
         self._prev_centroid = self._X.mean(axis=1)
         self._omega = np.zeros(3)  # the angular velocity kept by _hold_spin
 
@@ -676,18 +677,20 @@ class Solver:
             # zero (a one-sided constraint, a conic point, pushes the whole mesh along): measured,
             # a conic point's sphere swam at 4.6e-7 edges a step for ever. The centroid moves on
             # with its own velocity only (momentum is conserved), the shape is untouched.
-            c_old, c_new = old.mean(axis=1), new.mean(axis=1)
+            c_old, c_new = self._centroid(old), self._centroid(new)
             shift = (c_old - self._prev_centroid) * (1.0 - self.params.gamma) + c_old - c_new
             new += shift[:, None]
             # the step's figures after the shift: sum |D + s|^2 = sum |D|^2 + 2 s . n (c_new - c_old) + n |s|^2
             m_sum = max(0.0, m_sum + self.n * (2.0 * float(shift @ (c_new - c_old)) + float(shift @ shift)))
             if self._one_sided:
                 m_sum = self._hold_spin(old, new, m_sum)
-        self._prev_centroid = old.mean(axis=1)
+            self._prev_centroid = c_old
+        else:
+            self._prev_centroid = self._centroid(old)
         self.step_count += 1
         if self.check_health and (self.step_count % HEALTH_EVERY == 0 or not np.isfinite(m_sum)):
             self._check_health()
-        mean_l2 = float(self._l2.mean())
+        mean_l2 = float(self._l2 @ self._ones) / self.n
         info = StepInfo(
             step=self.step_count,
             residual=float(np.sqrt(m_sum / self.n / mean_l2)),
@@ -699,11 +702,15 @@ class Solver:
         self.last_info = info
         return info
 
+    def _centroid(self, rows) -> np.ndarray:
+        """(3,) mean of (3, n) coordinate rows: one BLAS matrix-vector product (a third of ``mean``'s time)."""
+        return (rows @ self._ones) / self.n
+
     def _spin_moments(self, old, new):
         """Angular momentum ``sum q x (new - old)`` and inertia about the centroid, from row dot products."""
         n = self.n
-        c = old.mean(axis=1)
-        cn = new.mean(axis=1)
+        c = self._centroid(old)
+        cn = self._centroid(new)
         d = lambda a, b: float(np.dot(a, b))  # noqa: E731
         ox, oy, oz = old
         nx, ny, nz = new
