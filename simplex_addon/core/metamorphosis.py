@@ -39,10 +39,11 @@ import numpy as np
 
 from .convert import from_triangles, to_triangles
 from .errors import ParameterError, TopologyError
-from .fitting import FitStage, MeshTarget, fit, fold_count, mean_edge_length
+from .fitting import FitStage, MeshTarget, adaptation_criterion, fit, fold_count, mean_edge_length
 from .mesh import SimplexMesh
 from .solver import Solver, SolverParams
 from .topology import MeshEditor, Transformation
+from .transform import adapt_resolution
 
 __all__ = ["MorphPlan", "find_tunnel_faces", "plan_morph", "surface_distances"]
 
@@ -303,13 +304,23 @@ def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1,
     return out
 
 
-def _refit_stages() -> list:
-    """Refits that keep the structure (one stage per :func:`~.fitting.fit` call): the handle opens."""
+#: T5 rounds per handle joined, each of this fraction of the copy's nodes (as T5s): sphere -> eight
+#: reached 0.45 % / 0.68 % mean with none, 0.29 % / 0.10 % with 8 (measured, bench_metamorphosis).
+REFIT_ROUNDS = 4
+REFIT_FRACTION = 0.04
+
+
+def _open_stage() -> FitStage:
+    """One fit after a T5 round of the handles' refit: a firm surface, a wide range, some attraction."""
     firm = SolverParams(alpha_tangent=0.3, alpha_normal=0.4, gamma=0.3, rigidity=3)
+    return FitStage(0, steps=120, beta=0.4, range_edges=10.0, attraction=0.15, params=firm)
+
+
+def _refit_stages() -> list:
+    """The last refits, which keep the structure (one stage per :func:`~.fitting.fit` call)."""
     soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3, rigidity=1)
     spread = SolverParams(alpha_tangent=0.5, alpha_normal=0.2, gamma=0.3, rigidity=1)
     return [
-        FitStage(0, steps=200, beta=0.4, range_edges=10.0, attraction=0.15, params=firm),
         FitStage(0, steps=150, beta=0.5, range_edges=3.0, attraction=0.05, params=soft),
         FitStage(0, steps=300, beta=0.5, range_edges=3.0, attraction=0.0, params=spread),
     ]
@@ -442,7 +453,27 @@ def _add_handles(mesh, t_fit, start, fitted, id_map, target, missing: int, callb
             )
         ops = ops + ed.transformation()
         joined, id_map = ed.to_mesh()
+        # the handle's ring has only a face's few nodes, B's tunnel asks for many more around it:
+        # T5 rounds where the criterion is highest (in the same editor ids, so T stays one), each
+        # followed by a fit that pulls the handle open
         cur = joined
+        n0 = cur.n_nodes
+        for _k in range(REFIT_ROUNDS * len(pairs)):
+            ed = MeshEditor.from_id_map(cur, id_map)
+            crit = adaptation_criterion(cur.points, cur.neighbors, target)
+            by_id = np.zeros(ed.n_node_ids)
+            by_id[np.asarray(id_map.node_ids)] = crit
+            adapt_resolution(
+                ed,
+                refine_above=float(np.percentile(crit, 90)),
+                residual=by_id,
+                max_operations=max(1, int(REFIT_FRACTION * n0)),
+            )
+            ops = ops + ed.transformation()
+            cur, id_map = ed.to_mesh()
+            res = fit(target, [_open_stage()], mesh=cur, callback=callback)
+            cur = res.mesh
+            report += res.stages
         for st in _refit_stages():
             res = fit(target, [st], mesh=cur, callback=callback)
             cur = res.mesh

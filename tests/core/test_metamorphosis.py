@@ -116,8 +116,10 @@ def test_a_sphere_gets_both_handles_of_the_eight():
     # the two handles are in different tunnels (the eight's holes are about 1.4 apart)
     c = [np.mean(h["on_target"], axis=0) for h in plan.handles]
     assert np.linalg.norm(c[0] - c[1]) > 0.5
-    # the copy is near the eight (not within the 0.5 % yet: measured 0.45 % / 0.68 % mean)
-    assert plan.accuracy["mean_to_target"] < 0.01 and plan.accuracy["mean_from_target"] < 0.01, plan.accuracy
+    # the copy renders the eight within the tolerance both ways (measured 0.29 % / 1.5 %, 0.10 % / 0.44 %)
+    acc = plan.accuracy
+    assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
+    assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
 
 
 def test_a_target_of_a_lower_genus_is_refused_with_both_counts():

@@ -1,0 +1,167 @@
+"""Metamorphosis across structures and genus (issue 12): core.plan_morph then core.morph, pair by pair.
+
+For each pair A -> B from ../shared/data (A as the dual simplex mesh of its triangles, or an
+icosphere's dual): T(A -> B) is computed by fitting A's copy onto B, with T3 handles where B
+has tunnels A lacks; then A (T replayed on it) morphs into the copy's shape at constant volume.
+Printed as a markdown table:
+
+- nodes of A, triangles of B, nodes of the start (A in the copy's structure);
+- genus before (A) -> after (the start, by Euler's relation) and B's genus;
+- the copy's accuracy both ways, mean / p95 as % of B's bounding-box diagonal;
+- the morph's end shape distance to the copy, and the held volume's largest relative error;
+- folded nodes (core.fitting.fold_count) of the start, of the copy, and the most on any
+  recorded frame of the morph;
+- where the handles are on A (the two joined faces' centroids, as fractions of A's size);
+- time of the plan and of the morph.
+
+A pair that is refused (a genus lowered, or a tunnel no membrane spans) gets the message.
+
+Run:  .venv/bin/python benchmarks/bench_metamorphosis.py [--only NAME ...] [--steps 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+DATA = REPO.parent / "shared" / "data"
+
+from simplex_addon import core  # noqa: E402
+from simplex_addon.core.errors import SimplexError  # noqa: E402
+from simplex_addon.core.fitting import fold_count  # noqa: E402
+from simplex_addon.core.io import load_triangle_mesh  # noqa: E402
+
+
+def _icosphere(s: int):
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=s)
+    return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+def _file(rel: str):
+    return load_triangle_mesh(str(DATA / rel))
+
+
+SOURCES = {
+    "sphere": lambda: _icosphere(3),
+    "spot": lambda: _file("closed/spot_triangulated.obj"),
+    "bob": lambda: _file("closed/bob_tri.obj"),
+    "torus": lambda: _file("closed/torus.off"),
+    "eight": lambda: _file("closed/eight.off"),
+    "kitten": lambda: _file("closed/kitten.nf20k.off"),
+    "armadillo": lambda: _file("closed/armadillo_1k.off"),
+    "bunny": lambda: _file("closed/bunny.off"),
+    "fertility": lambda: _file("closed/fertility.off"),
+}
+
+#: (A, B, nodes of the copy or None for plan_morph's default)
+PAIRS = [
+    ("sphere", "torus", 2000),
+    ("sphere", "eight", 2000),
+    ("armadillo", "torus", 2000),
+    ("spot", "bob", None),
+    ("torus", "eight", None),
+    ("bob", "torus", None),
+    ("sphere", "kitten", 5000),
+    ("bunny", "spot", None),
+    ("sphere", "fertility", 5000),
+    ("torus", "sphere", None),
+]
+
+
+def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
+    va, ta = SOURCES[a_name]()
+    vb, tb = SOURCES[b_name]()
+    a = core.from_triangles(va, ta)
+    row = dict(pair=f"{a_name} -> {b_name}", a_nodes=a.n_nodes, b_tris=len(tb), g_a=a.counts.genus)
+    row["g_b"] = core.from_triangles(vb, tb).counts.genus
+    t0 = time.perf_counter()
+    try:
+        plan = core.plan_morph(a, vb, tb, nodes=nodes)
+    except core.TopologyError as exc:
+        row["refused"] = str(exc)
+        row["plan_s"] = time.perf_counter() - t0
+        return row
+    except SimplexError as exc:  # the fit itself failed (a divergence): reported, not hidden
+        row["refused"] = f"FAILED ({type(exc).__name__}) {exc}"
+        row["plan_s"] = time.perf_counter() - t0
+        return row
+    row["plan_s"] = time.perf_counter() - t0
+    row.update(start_nodes=plan.start.n_nodes, g_after=plan.start.counts.genus, acc=plan.accuracy)
+    row["folds_start"] = fold_count(plan.start)
+    row["folds_copy"] = plan.folds
+    size = float(np.linalg.norm(np.ptp(a.points, axis=0)))
+    centre = a.points.mean(axis=0)
+    row["where"] = [
+        " / ".join("(" + ", ".join(f"{x:+.2f}" for x in (np.asarray(c) - centre) / size) + ")" for c in h["on_start"])
+        for h in plan.handles
+    ]
+    t1 = time.perf_counter()
+    try:
+        res = core.morph(plan.start, plan.target_points, steps=steps, record_every=max(1, steps // 12))
+        row["morph_s"] = time.perf_counter() - t1
+        row.update(distance=res.distance, size_error=res.size_error)
+        row["folds_frames"] = max(fold_count(plan.start, s) for s in res.states)
+    except SimplexError as exc:
+        row["morph_s"] = time.perf_counter() - t1
+        row["morph_error"] = str(exc).split(":")[0]
+    return row
+
+
+def _fmt(row: dict) -> str:
+    head = f"| {row['pair']} | {row['a_nodes']:,} | {row['b_tris']:,} |"
+    if "refused" in row:
+        return (
+            head + f" - | {row['g_a']} -> - (B {row['g_b']}) | {row['refused'][:110]}... | | | | | "
+            f"{row['plan_s']:.1f} |"
+        )
+    acc = row["acc"]
+    accs = (
+        f"{100 * acc['mean_to_target']:.3f} / {100 * acc['p95_to_target']:.3f} ; "
+        f"{100 * acc['mean_from_target']:.3f} / {100 * acc['p95_from_target']:.3f}"
+    )
+    if "morph_error" in row:
+        end = f"failed: {row['morph_error']} | - "
+        frames = "-"
+    else:
+        end = f"{row['distance']:.1e} | {row['size_error']:.1e} "
+        frames = f"{row['folds_frames']}"
+    folds = f"{row['folds_start']} / {row['folds_copy']} / {frames}"
+    where = "; ".join(row["where"]) or "-"
+    return (
+        head + f" {row['start_nodes']:,} | {row['g_a']} -> {row['g_after']} (B {row['g_b']}) | {accs} | {end}| "
+        f"{folds} | {where} | {row['plan_s']:.1f} + {row['morph_s']:.1f} |"
+    )
+
+
+HEADER = (
+    "| pair | A nodes | B triangles | start nodes | genus A -> start (B) | copy -> B mean / p95 ; B -> copy mean / p95 "
+    "(% diag) | end shape distance | volume error | folds start / copy / worst frame | handles on A (centroids / "
+    "size) | time plan + morph (s) |\n|---|---|---|---|---|---|---|---|---|---|---|"
+)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="*", help="pairs as A:B (e.g. sphere:torus)")
+    ap.add_argument("--steps", type=int, default=60, help="morph steps")
+    args = ap.parse_args(argv)
+    pairs = PAIRS
+    if args.only:
+        want = {tuple(s.split(":")) for s in args.only}
+        pairs = [p for p in PAIRS if (p[0], p[1]) in want]
+    print(HEADER, flush=True)
+    for a_name, b_name, nodes in pairs:
+        print(_fmt(run_pair(a_name, b_name, nodes, args.steps)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
