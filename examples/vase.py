@@ -69,13 +69,12 @@ def wavy_points(z0, amp):
 def build(sections=48, rings=40):
     """The tube's simplex mesh and the contours as the add-on stores them (name -> spec)."""
     from simplex_addon import core
-    from simplex_addon.core.contours import _newell
 
     v, t = tube_triangles(sections, rings)
     mesh = core.from_triangles(v, t)
 
     def up(c):  # the tangent sign is relative to the contour's normal: orient them all along +z
-        return c.nodes if _newell(mesh.points[c.nodes])[2] > 0 else c.nodes[::-1].copy()
+        return c.nodes if core.newell_normal(mesh.points[c.nodes])[2] > 0 else c.nodes[::-1].copy()
 
     specs = {}
     for name, z0, amp, angle in (("lower", 0.35, WAVE, math.pi / 4), ("upper", 1.65, -WAVE, -math.pi / 4)):
@@ -94,13 +93,12 @@ def build(sections=48, rings=40):
 def measure(mesh, specs, points):
     """Tangent angles (degrees) at the tangent contours; ring angles against their targets."""
     from simplex_addon import core
-    from simplex_addon.operators.contour_ops import tangent_angles
 
     out = {}
     geo = core.local_geometry(points, mesh.neighbors)
     for name, spec in specs.items():
         if spec["constraint"] == "tangent":
-            ang = np.degrees(tangent_angles(mesh, spec["nodes"], points))
+            ang = np.degrees(core.tangent_angles(mesh, spec["nodes"], points))
             out[name] = {"target_deg": math.degrees(spec["angle"]), "mean_deg": float(ang.mean()),
                          "max_error_deg": float(np.abs(ang - math.degrees(spec["angle"])).max())}
         elif spec["constraint"] == "curvature":

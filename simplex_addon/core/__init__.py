@@ -36,10 +36,14 @@ from .contours import (
     isoperimetric_ratio,
     limb_direction,
     mark_enclosed_end,
+    newell_normal,
+    order_loop,
     relax_contour,
+    remap_contours,
     rigid_motion,
     ring_curvature_target,
     rotation_matrix,
+    tangent_angles,
     tangent_constraint,
     validate_contour,
     validate_contours,
@@ -75,6 +79,7 @@ from .fitting import (
 from .geometry import (
     LocalGeometry,
     component_volumes,
+    curvature_colors,
     height_from_angle,
     local_geometry,
     mesh_area,
@@ -105,7 +110,7 @@ from .solver import (
     capture_rest_shape,
     relax,
 )
-from .topology import IdMap, MeshEditor, Operation, Transformation, apply_transformation
+from .topology import IdMap, MeshEditor, Operation, Transformation, apply_transformation, fill_created
 from .transform import adapt, adapt_resolution, refinement_criterion
 
 #: The public names, grouped by task.
@@ -138,6 +143,7 @@ __all__ = [
     "mesh_area",
     "mesh_volume",
     "component_volumes",
+    "curvature_colors",
     # deformation
     "Solver",
     "SolverParams",
@@ -169,6 +175,7 @@ __all__ = [
     "adapt",
     "adapt_resolution",
     "refinement_criterion",
+    "fill_created",
     # contours
     "Contour",
     "ContourError",
@@ -198,6 +205,10 @@ __all__ = [
     "isoperimetric_ratio",
     "rigid_motion",
     "rotation_matrix",
+    "order_loop",
+    "newell_normal",
+    "tangent_angles",
+    "remap_contours",
     # metamorphosis
     "morph",
     "Morph",

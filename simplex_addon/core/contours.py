@@ -1221,6 +1221,7 @@ def _tangent_force(mesh, contour, angle, n):
 
 
 __all__ += ["CONSTRAINTS", "END_PREFIX", "validate_specs", "end_contour_specs", "install_contours"]
+__all__ += ["newell_normal", "order_loop", "tangent_angles", "remap_contours"]
 
 
 def face_band_boundaries(mesh, faces) -> list:
@@ -1322,3 +1323,146 @@ def limb_direction(mesh, node: int, radius: float) -> np.ndarray:
         raise ParameterError(f"only {len(near)} nodes within {radius:g} of node {node}: raise the radius")
     _, _, vt = np.linalg.svd(near - near.mean(axis=0), full_matrices=False)
     return vt[0]
+
+
+# ------------------------------------------------- loops and measures (the Blender half's tools, pure)
+def newell_normal(points) -> np.ndarray:
+    """The area vector of a closed polygon (Newell's formula): its unit is the loop's normal, its length the area.
+
+    Parameters
+    ----------
+    points : (l, 3) float
+        The polygon's corners, in order.
+
+    Returns
+    -------
+    (3,) float64
+        Right-handed about the loop's order.
+    """
+    return _newell(np.asarray(points, dtype=np.float64))
+
+
+def order_loop(n_vertices: int, edges: np.ndarray) -> np.ndarray:
+    """The vertices of selected edges that form one closed loop, in loop order.
+
+    Parameters
+    ----------
+    n_vertices : int
+        The mesh's vertex count (the edges index its vertices).
+    edges : (e, 2) int
+        The selected edges.
+
+    Returns
+    -------
+    (l,) int64
+        The loop's vertices, starting at the smallest selected vertex.
+
+    Raises
+    ------
+    ContourError
+        Fewer than 3 edges, a vertex with other than two selected edges, or several loops.
+    """
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if len(e) < 3:
+        raise ContourError(f"select a closed edge loop: {len(e)} edges selected, at least 3 needed")
+    deg = np.bincount(e.ravel(), minlength=n_vertices)
+    bad = np.flatnonzero((deg != 0) & (deg != 2))
+    if len(bad):
+        raise ContourError(
+            f"the selected edges are not one closed loop: {len(bad)} vertices have {int(deg[bad[0]])} selected "
+            f"edges instead of 2 (first: vertex {int(bad[0])})"
+        )
+    # each loop vertex has two partners: walk them (a loop of l vertices, l steps)
+    half = np.concatenate([e, e[:, ::-1]])
+    half = half[np.argsort(half[:, 0], kind="stable")]
+    verts = half[0::2, 0]
+    partners = half[:, 1].reshape(-1, 2)
+    slot = np.full(n_vertices, -1, dtype=np.int64)
+    slot[verts] = np.arange(len(verts))
+    loop = [int(verts[0])]
+    prev, cur = -1, int(verts[0])
+    for _ in range(len(verts)):
+        a, b = partners[slot[cur]]
+        nxt = int(b if a == prev else a)
+        if nxt == loop[0]:
+            break
+        loop.append(nxt)
+        prev, cur = cur, nxt
+    if len(loop) != len(verts):
+        raise ContourError(
+            f"the selected edges form several loops: one has {len(loop)} of the {len(verts)} selected vertices"
+        )
+    return np.asarray(loop, dtype=np.int64)
+
+
+def tangent_angles(mesh, nodes, points=None) -> np.ndarray:
+    """Measured signed tangent angle (radians) at every contour node, the quantity the tangent constraint sets.
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    nodes : (l,) int
+        The contour's nodes, in order.
+    points : (n, 3) float, optional
+        Positions to measure (default ``mesh.points``).
+
+    Returns
+    -------
+    (l,) float64
+        Radians, signed as :func:`tangent_constraint` with ``signed=True``.
+    """
+    p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
+    c = np.asarray(nodes, dtype=np.int64)
+    tc = tangent_constraint(mesh, c, 0.0, points=p, signed=True)
+    g = contour_geometry(p, c)
+    b = g.axis
+    t = g.tangent - np.outer(g.tangent @ b, b)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    nc = np.cross(t, b)
+    d = p[tc.surface_nodes] - p[c]
+    d = d - np.einsum("ij,ij->i", d, t)[:, None] * t
+    sb = np.where(d @ b < 0, -1.0, 1.0)
+    return np.arctan2(sb * np.einsum("ij,ij->i", d, nc), np.abs(d @ b))
+
+
+def remap_contours(contours: dict, idm, out) -> dict:
+    """Contours after an edit (node indices through the id map), validated on the new mesh.
+
+    Parameters
+    ----------
+    contours : dict
+        ``name -> spec`` with ``spec["nodes"]`` the contour's nodes before the edit (other keys kept).
+    idm : IdMap
+        The edit's id map (:class:`simplex_addon.core.IdMap`).
+    out : SimplexMesh
+        The mesh after the edit.
+
+    Returns
+    -------
+    dict
+        New specs: ``nodes`` (int32) renumbered, ``end`` whether the contour encloses an end face.
+
+    Raises
+    ------
+    TopologyError
+        A contour lost a node or is no longer a closed path (naming it).
+    """
+    new = {}
+    for name, spec in contours.items():
+        d = dict(spec)
+        try:
+            d["nodes"] = Contour(spec["nodes"]).remap(idm).nodes
+        except TopologyError as exc:
+            raise TopologyError(f"the edit would delete nodes of contour {name!r}: {exc}") from None
+        d["end"] = _encloses_end(out, d["nodes"])
+        new[name] = d
+    try:
+        validate_specs(out, new)
+    except ContourError as exc:
+        raise TopologyError(f"the edit would break a contour: {exc}") from None
+    return new
+
+
+def _encloses_end(mesh, nodes):
+    f = enclosed_face(mesh, nodes)
+    return bool(f >= 0 and mesh.face_is_end[f])

@@ -27,6 +27,7 @@ __all__ = [
     "mesh_volume",
     "component_volumes",
     "FanMeasure",
+    "curvature_colors",
 ]
 
 
@@ -353,3 +354,41 @@ def component_volumes(mesh, points=None) -> np.ndarray:
 def mesh_volume(mesh, points=None) -> float:
     """Signed volume enclosed by the mesh (sum over components, ends capped)."""
     return FanMeasure(mesh, "volume")(mesh.points if points is None else points)
+
+
+# ------------------------------------------------- colours for display
+_BLUE = np.array([0.23, 0.30, 0.75])
+_WHITE = np.array([0.87, 0.87, 0.87])
+_RED = np.array([0.71, 0.02, 0.15])
+
+
+def curvature_colors(values, percentile: float = 98.0) -> np.ndarray:
+    """A diverging colormap (blue - white - red) centred at 0, ``(n, 4) float32`` RGBA.
+
+    The scale is the ``percentile`` of ``|values|`` (robust: a few spikes do
+    not wash out the rest); values beyond it saturate. Non-finite values are white.
+
+    Parameters
+    ----------
+    values : (n,) float
+        E.g. the mean curvature of every node.
+    percentile : float
+        Of ``|values|``: the value shown fully red (positive) or blue (negative).
+
+    Returns
+    -------
+    (n, 4) float32
+        RGBA, alpha 1.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(v)
+    scale = float(np.percentile(np.abs(v[finite]), percentile)) if finite.any() else 0.0
+    t = np.zeros_like(v)
+    if scale > 0:
+        t[finite] = np.clip(v[finite] / scale, -1.0, 1.0)
+    pos = np.maximum(t, 0.0)[:, None]
+    neg = np.maximum(-t, 0.0)[:, None]
+    rgb = _WHITE + pos * (_RED - _WHITE) + neg * (_BLUE - _WHITE)
+    out = np.ones((len(v), 4), dtype=np.float32)
+    out[:, :3] = rgb
+    return out

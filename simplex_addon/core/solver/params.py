@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -103,38 +103,48 @@ class SolverParams:
         A value outside its range, or an unknown target name.
     """
 
-    alpha_tangent: float = 0.3
-    alpha_normal: float = 0.3
-    gamma: float = 0.35
-    rigidity: int = 1
-    continuity: str = "curvature"
-    phi_target: str = "continuity"
-    eps_target: str = "even"
-    max_step: float | None = 0.5
-    height_limit: float = 4.0
+    # metadata: "range" is the closed range __post_init__ checks (one source: the add-on's settings read it too);
+    # "least" a smaller value refused beyond it (an open end, or MIN_GAMMA); "choices" the accepted names
+    alpha_tangent: float = field(default=0.3, metadata={"range": (0.0, 0.5)})
+    alpha_normal: float = field(default=0.3, metadata={"range": (0.0, 0.5)})
+    gamma: float = field(default=0.35, metadata={"range": (0.0, 1.0), "least": MIN_GAMMA})
+    rigidity: int = field(default=1, metadata={"range": (1, 10)})
+    continuity: str = field(default="curvature", metadata={"choices": ("curvature", "angle")})
+    phi_target: str = field(default="continuity", metadata={"choices": PHI_KINDS})
+    eps_target: str = field(default="even", metadata={"choices": EPS_KINDS})
+    max_step: float | None = field(default=0.5, metadata={"range": (0.0, 1.0), "least": 0.001})
+    height_limit: float = field(default=4.0, metadata={"range": (0.0, 100.0)})
+
+    @classmethod
+    def bounds(cls, name: str) -> tuple:
+        """``(lo, hi)``: the closed range :class:`SolverParams` checks ``name`` against (its field's metadata)."""
+        return next(f for f in fields(cls) if f.name == name).metadata["range"]
 
     def __post_init__(self):
-        object.__setattr__(self, "alpha_tangent", _check_range("alpha_tangent", self.alpha_tangent, 0.0, 0.5))
-        object.__setattr__(self, "alpha_normal", _check_range("alpha_normal", self.alpha_normal, 0.0, 0.5))
-        object.__setattr__(self, "gamma", _check_range("gamma", self.gamma, 0.0, 1.0))
+        object.__setattr__(self, "alpha_tangent", _check_range("alpha_tangent", self.alpha_tangent,
+                                                               *self.bounds("alpha_tangent")))
+        object.__setattr__(self, "alpha_normal", _check_range("alpha_normal", self.alpha_normal,
+                                                              *self.bounds("alpha_normal")))
+        object.__setattr__(self, "gamma", _check_range("gamma", self.gamma, *self.bounds("gamma")))
         if self.gamma < MIN_GAMMA:
             raise ParameterError(
                 f"gamma (damping) must be at least {MIN_GAMMA} with the explicit scheme; got {self.gamma!r}: "
                 "without damping it keeps its momentum and never settles"
             )
-        object.__setattr__(self, "rigidity", _check_range("rigidity", self.rigidity, 1, 10, integer=True))
-        if self.continuity not in ("curvature", "angle"):
+        object.__setattr__(self, "rigidity", _check_range("rigidity", self.rigidity, *self.bounds("rigidity"),
+                                                          integer=True))
+        if self.continuity not in next(f for f in fields(self) if f.name == "continuity").metadata["choices"]:
             raise ParameterError(f"unknown continuity {self.continuity!r}; choose curvature or angle")
         if self.phi_target not in PHI_KINDS:
             raise ParameterError(f"unknown phi_target {self.phi_target!r}; choose one of {', '.join(PHI_KINDS)}")
         if self.eps_target not in EPS_KINDS:
             raise ParameterError(f"unknown eps_target {self.eps_target!r}; choose one of {', '.join(EPS_KINDS)}")
         if self.max_step is not None:
-            v = _check_range("max_step", self.max_step, 0.0, 1.0)
+            v = _check_range("max_step", self.max_step, *self.bounds("max_step"))
             if v == 0.0:
                 raise ParameterError("max_step must be in (0, 1] or None; got 0")
             object.__setattr__(self, "max_step", v)
-        v = _check_range("height_limit", self.height_limit, 0.0, 100.0)
+        v = _check_range("height_limit", self.height_limit, *self.bounds("height_limit"))
         if v == 0.0:
             raise ParameterError("height_limit must be in (0, 100]; got 0")
         object.__setattr__(self, "height_limit", v)

@@ -54,7 +54,7 @@ Adaptive refinement (a T5/T6 policy) lives in :mod:`simplex_addon.core.transform
 from __future__ import annotations
 
 from .editor import MeshEditor, Transformation, apply_transformation
-from .records import INVERSE_KIND, OP_NAMES, IdMap, Operation
+from .records import INVERSE_KIND, OP_NAMES, IdMap, Operation, fill_created
 
 __all__ = [
     "IdMap",
@@ -64,4 +64,5 @@ __all__ = [
     "apply_transformation",
     "INVERSE_KIND",
     "OP_NAMES",
+    "fill_created",
 ]

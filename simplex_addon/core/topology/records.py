@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import TopologyError
 
-__all__ = ["INVERSE_KIND", "OP_NAMES", "Operation", "IdMap"]
+__all__ = ["INVERSE_KIND", "OP_NAMES", "Operation", "IdMap", "fill_created"]
 
 #: Inverse of each primitive operator kind: Inv(1)=2, Inv(2)=1, Inv(3)=4, Inv(4)=3.
 INVERSE_KIND = {1: 2, 2: 1, 3: 4, 4: 3}
@@ -117,3 +117,46 @@ class IdMap:
         keep = self.node_new_to_old >= 0
         out[keep] = v[self.node_new_to_old[keep]]
         return out
+
+
+def fill_created(values, known, neighbors, mean: bool = True, max_rounds: int = 16):
+    """Give created nodes values from their neighbours (vectorised rounds, no loop over nodes).
+
+    Each round, every unknown node with known neighbours takes their mean
+    (``mean``) or the first known neighbour's value; nodes with no known
+    neighbour wait for the next round. Values left after ``max_rounds`` stay.
+
+    Parameters
+    ----------
+    values : (n, w) array
+    known : (n,) bool
+    neighbors : (n, 3) int
+    mean : bool
+        Average the known neighbours (else take the first known one).
+    max_rounds : int
+
+    Returns
+    -------
+    (n, w) array
+        A new array of ``values``' dtype; ``values`` is not changed.
+    """
+    v = np.array(values, copy=True)
+    known = np.array(known, dtype=bool, copy=True)
+    nb = np.asarray(neighbors, dtype=np.int64)
+    for _ in range(max_rounds):
+        todo = np.flatnonzero(~known)
+        if not len(todo):
+            break
+        kn = known[nb[todo]]  # (t, 3)
+        ok = kn.any(axis=1)
+        if not ok.any():
+            break
+        rows, cnt = todo[ok], kn[ok]
+        vals = v[nb[rows]]  # (r, 3, w)
+        if mean:
+            w = cnt[..., None].astype(np.float64)
+            v[rows] = ((vals * w).sum(axis=1) / w.sum(axis=1)).astype(v.dtype)
+        else:
+            v[rows] = vals[np.arange(len(rows)), np.argmax(cnt, axis=1)]
+        known[rows] = True
+    return v
