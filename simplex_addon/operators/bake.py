@@ -32,6 +32,10 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
+from . import bridge
+from .base import poll_mesh_object
+from .store import BAKE_PREFIX, BAKE_PREFIXES, SEGMENTS_PROP
+
 __all__ = [
     "BAKE_PREFIX",
     "BAKE_PREFIXES",
@@ -48,11 +52,6 @@ __all__ = [
     "final_bake_frame",
 ]
 
-BAKE_PREFIX = "simplex_bake"
-#: the prefixes the add-on's bakes use (solve/fit, morph, joints)
-BAKE_PREFIXES = ("simplex_bake", "simplex_morph", "simplex_joint")
-#: ID property of the Key data-block: {prefix: [first frame, frame step, states, order]}
-SEGMENTS_PROP = "simplex_bake_segments"
 SLOTTED = bpy.app.version >= (4, 4, 0)
 
 
@@ -423,7 +422,6 @@ class OBJECT_OT_simplex_bake_apply(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        from .mesh_ops import poll_mesh_object
 
         return poll_mesh_object(cls, context)
 
@@ -447,7 +445,6 @@ class OBJECT_OT_simplex_bake_apply(bpy.types.Operator):
                 kb.data.foreach_get("co", co)
                 kb.data.foreach_set("co", co + delta)
                 kept += 1
-        from . import bridge
 
         bridge.write_positions(obj, shape)
         self.report({"INFO"}, f"{obj.name}: the baked shape of frame {frame} is the mesh now; {n} baked keys "
@@ -464,7 +461,6 @@ class OBJECT_OT_simplex_bake_clear(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        from .mesh_ops import poll_mesh_object
 
         return poll_mesh_object(cls, context)
 

@@ -19,23 +19,21 @@ import bpy
 import numpy as np
 
 from .. import core
+from .store import (  # the names, declared in store.py (re-exported: this module's public face)
+    ATTR_CURVATURE_COLOR,
+    ATTR_MEAN_CURVATURE,
+    ATTR_PHI,
+    ATTR_REST_EPS1,
+    ATTR_REST_EPS2,
+    ATTR_REST_PHI,
+    ATTR_REST_POSITION,
+    ATTR_SOURCE_TRIANGLE,
+    LAYOUT_VERSION,
+    PROP_COUNTS,
+    PROP_MARK,
+    PROP_REST,
+)
 
-# --------------------------------------------------------------------------- names
-# Everything the add-on stores on a mesh, in one place. Changing a name breaks files
-# saved by earlier versions: add a new name instead and read both.
-PROP_MARK = "simplex_mesh"  # int custom property on the Mesh: layout version, 1
-PROP_COUNTS = "simplex_counts"  # group custom property on the Mesh: cached counts
-ATTR_PHI = "simplex_phi"  # FLOAT, POINT: simplex angle (radians)
-ATTR_MEAN_CURVATURE = "simplex_mean_curvature"  # FLOAT, POINT: sin(phi) / r
-ATTR_SOURCE_TRIANGLE = "simplex_source_triangle"  # INT, POINT: source triangle, -1 on boundary nodes
-# rest shape (shape memory), written by object.simplex_capture_rest; eps3 = 1 - eps1 - eps2
-ATTR_REST_EPS1 = "simplex_rest_eps1"  # FLOAT, POINT
-ATTR_REST_EPS2 = "simplex_rest_eps2"  # FLOAT, POINT
-ATTR_REST_PHI = "simplex_rest_phi"  # FLOAT, POINT: radians
-ATTR_REST_POSITION = "simplex_rest_position"  # FLOAT_VECTOR, POINT: the captured shape (shape memory's stars)
-PROP_REST = "simplex_rest"  # group custom property on the Mesh: mesh_signature at capture
-ATTR_CURVATURE_COLOR = "simplex_curvature_color"  # FLOAT_COLOR, POINT
-LAYOUT_VERSION = 1
 
 __all__ = [
     "ATTR_CURVATURE_COLOR",

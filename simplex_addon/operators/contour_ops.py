@@ -32,9 +32,15 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProp
 
 from .. import core
 from ..core import contours as core_contours
+from ..core.contours import order_loop, tangent_angles
 from . import bridge
+from .base import SimplexOperator, poll_simplex_object
+from .solve_settings import SOLVER_ATTR, solver_params
+from .store import GROUP_PREFIX, PROP_CONTOURS, contours_to_json, load_contours, load_joints
 
 __all__ = [
+    "order_loop",
+    "tangent_angles",
     "PROP_CONTOURS",
     "GROUP_PREFIX",
     "CONSTRAINTS",
@@ -46,8 +52,6 @@ __all__ = [
     "classes",
 ]
 
-PROP_CONTOURS = "simplex_contours"  # IDProperty group on the Mesh
-GROUP_PREFIX = "contour."  # vertex group of each contour: contour.<name>
 CONSTRAINTS = core_contours.CONSTRAINTS
 CONSTRAINT_ITEMS = [
     ("none", "None", "The contour follows its own force only"),
@@ -59,64 +63,6 @@ CURVE_BETA = core_contours.CURVE_BETA
 
 
 # =============================================================================== storage
-def load_contours(obj_or_mesh) -> dict:
-    """The stored contours: ``name -> {"nodes": (l,) int32, "constraint", "angle", "end", ...}`` in order.
-
-    Extra keys (e.g. ``"curve"``, a control curve as a flat float list) are kept.
-
-    Raises
-    ------
-    core.ContourError
-        Stored data that does not validate (a wrong type, a node out of range), naming the contour.
-    """
-    mesh = getattr(obj_or_mesh, "data", obj_or_mesh)
-    group = mesh.get(PROP_CONTOURS)
-    if group is None:
-        return {}
-    def damaged(what):
-        return core.ContourError(f"{mesh.name!r}: the stored contours ({PROP_CONTOURS!r}) are damaged: {what}; "
-                                 "remove the property or the contour")
-
-    try:
-        raw = group.to_dict() if hasattr(group, "to_dict") else dict(group)
-    except (TypeError, ValueError):
-        raise damaged(f"a {type(group).__name__}, not a group of contours") from None
-    out = {}
-    n = len(mesh.vertices)
-    for name, spec in raw.items():
-        if not hasattr(spec, "keys"):
-            raise damaged(f"contour {name!r} is a {type(spec).__name__}")
-        d = dict(spec)
-        try:
-            nodes = np.asarray(d.get("nodes", []))
-            if nodes.ndim != 1 or (nodes.size and nodes.dtype.kind not in "iu"):
-                raise ValueError
-            d["nodes"] = nodes.astype(np.int32)
-            d["angle"] = float(d.get("angle", 0.0))
-        except (TypeError, ValueError):
-            raise damaged(f"contour {name!r} has nodes or an angle that are not numbers") from None
-        if len(d["nodes"]) and (d["nodes"].min() < 0 or d["nodes"].max() >= n):
-            raise damaged(f"contour {name!r} names node {int(d['nodes'].max())} of {n}")
-        d.setdefault("constraint", "none")
-        if d["constraint"] not in CONSTRAINTS:
-            raise damaged(f"contour {name!r} has an unknown constraint {d['constraint']!r}")
-        d["end"] = bool(d.get("end", False))
-        out[name] = d
-    return out
-
-
-def contours_to_json(contours: dict) -> dict:
-    """Plain-JSON copy of a contour dict (for the transformation log's snapshots)."""
-    out = {}
-    for name, spec in contours.items():
-        d = {k: v for k, v in spec.items() if k != "nodes"}
-        d["nodes"] = [int(x) for x in np.asarray(spec["nodes"]).tolist()]
-        if "curve" in d:
-            d["curve"] = [float(x) for x in np.asarray(d["curve"]).ravel().tolist()]
-        out[name] = d
-    return out
-
-
 def save_contours(obj, contours: dict) -> None:
     """Store the contours on the mesh and rewrite their ``contour.<name>`` vertex groups.
 
@@ -160,42 +106,7 @@ def contour_solver_hooks(obj, mesh: core.SimplexMesh, solver: core.Solver) -> li
     return install_contour_constraints(mesh, solver, contours)
 
 
-def tangent_angles(mesh: core.SimplexMesh, nodes, points=None) -> np.ndarray:
-    """Measured signed tangent angle (radians) at every contour node, the quantity the tangent constraint sets."""
-    p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
-    c = np.asarray(nodes, dtype=np.int64)
-    tc = core.tangent_constraint(mesh, c, 0.0, points=p, signed=True)
-    g = core_contours.contour_geometry(p, c)
-    b = g.axis
-    t = g.tangent - np.outer(g.tangent @ b, b)
-    t /= np.linalg.norm(t, axis=1)[:, None]
-    nc = np.cross(t, b)
-    d = p[tc.surface_nodes] - p[c]
-    d = d - np.einsum("ij,ij->i", d, t)[:, None] * t
-    sb = np.where(d @ b < 0, -1.0, 1.0)
-    return np.arctan2(sb * np.einsum("ij,ij->i", d, nc), np.abs(d @ b))
-
-
 # =============================================================================== operators
-def poll_simplex_object(cls, context, edit_ok: bool = True) -> bool:
-    """An active simplex-mesh object in Object Mode (or Edit Mode when ``edit_ok``)."""
-    obj = context.active_object
-    if obj is None:
-        cls.poll_message_set("No active object: select a simplex mesh")
-        return False
-    if obj.type != "MESH":
-        cls.poll_message_set(f"Active object {obj.name!r} is a {obj.type.lower()}, not a mesh")
-        return False
-    modes = ("OBJECT", "EDIT_MESH") if edit_ok else ("OBJECT",)
-    if context.mode not in modes:
-        cls.poll_message_set("Switch to Object Mode" + (" or Edit Mode" if edit_ok else "") + " first")
-        return False
-    if not bridge.is_simplex(obj):
-        cls.poll_message_set(f"{obj.name!r} is not a simplex mesh: convert it first")
-        return False
-    return True
-
-
 @contextmanager
 def object_mode(context, obj):
     """Run a block in Object Mode (edit-mode changes and selection flushed), back to Edit Mode after."""
@@ -225,52 +136,6 @@ def parse_nodes(text: str) -> np.ndarray:
         raise core.ParameterError(f"nodes must be integers separated by commas or spaces; got {text!r}") from None
 
 
-def order_loop(n_vertices: int, edges: np.ndarray) -> np.ndarray:
-    """The vertices of selected edges that form one closed loop, in loop order.
-
-    Parameters
-    ----------
-    edges : (e, 2) int
-        The selected edges.
-
-    Raises
-    ------
-    core.ContourError
-        Fewer than 3 edges, a vertex with other than two selected edges, or several loops.
-    """
-    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    if len(e) < 3:
-        raise core.ContourError(f"select a closed edge loop: {len(e)} edges selected, at least 3 needed")
-    deg = np.bincount(e.ravel(), minlength=n_vertices)
-    bad = np.flatnonzero((deg != 0) & (deg != 2))
-    if len(bad):
-        raise core.ContourError(
-            f"the selected edges are not one closed loop: {len(bad)} vertices have {int(deg[bad[0]])} selected "
-            f"edges instead of 2 (first: vertex {int(bad[0])})"
-        )
-    # each loop vertex has two partners: walk them (a loop of l vertices, l steps)
-    half = np.concatenate([e, e[:, ::-1]])
-    half = half[np.argsort(half[:, 0], kind="stable")]
-    verts = half[0::2, 0]
-    partners = half[:, 1].reshape(-1, 2)
-    slot = np.full(n_vertices, -1, dtype=np.int64)
-    slot[verts] = np.arange(len(verts))
-    loop = [int(verts[0])]
-    prev, cur = -1, int(verts[0])
-    for _ in range(len(verts)):
-        a, b = partners[slot[cur]]
-        nxt = int(b if a == prev else a)
-        if nxt == loop[0]:
-            break
-        loop.append(nxt)
-        prev, cur = cur, nxt
-    if len(loop) != len(verts):
-        raise core.ContourError(
-            f"the selected edges form several loops: one has {len(loop)} of the {len(verts)} selected vertices"
-        )
-    return np.asarray(loop, dtype=np.int64)
-
-
 def order_by_angle(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
     """Picked nodes ordered by angle about their centroid, in their best-fit plane."""
     q = points[nodes] - points[nodes].mean(axis=0)
@@ -286,12 +151,13 @@ SOURCE_ITEMS = [
 ]
 
 
-class OBJECT_OT_simplex_contour_add(bpy.types.Operator):
+class OBJECT_OT_simplex_contour_add(SimplexOperator, bpy.types.Operator):
     """Add a contour from the selected edge loop, picked nodes or face (validated)"""
 
     bl_idname = "object.simplex_contour_add"
     bl_label = "Add Contour"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot add a contour to {obj.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Name", default="contour", description="Name of the contour (made unique)")
     source: EnumProperty(name="From", items=SOURCE_ITEMS, default="LOOP",
@@ -305,17 +171,13 @@ class OBJECT_OT_simplex_contour_add(bpy.types.Operator):
     def poll(cls, context):
         return poll_simplex_object(cls, context)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
         with object_mode(context, obj):
-            try:
-                simplex = bridge.read_simplex_mesh(obj)
-                contours = load_contours(obj)
-                nodes = self._nodes(obj, simplex)
-                c = core.validate_contour(simplex, nodes, contour_list(contours))
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot add a contour to {obj.name!r}: {exc}")
-                return {"CANCELLED"}
+            simplex = bridge.read_simplex_mesh(obj)
+            contours = load_contours(obj)
+            nodes = self._nodes(obj, simplex)
+            c = core.validate_contour(simplex, nodes, contour_list(contours))
             name = _unique(self.name.strip() or "contour", contours)
             contours[name] = {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": _is_end(simplex, c.nodes)}
             save_contours(obj, contours)
@@ -360,7 +222,7 @@ def _need_contour(contours, name):
     return contours[name]
 
 
-class OBJECT_OT_simplex_contour_remove(bpy.types.Operator):
+class OBJECT_OT_simplex_contour_remove(SimplexOperator, bpy.types.Operator):
     """Remove a contour (and its vertex group)"""
 
     bl_idname = "object.simplex_contour_remove"
@@ -387,32 +249,29 @@ class OBJECT_OT_simplex_contour_remove(bpy.types.Operator):
                     obj.vertex_groups.remove(vg)
                 self.report({"INFO"}, f"{obj.name}: damaged contour {self.name!r} removed")
                 return {"FINISHED"}
-            self.report({"ERROR"}, f"Cannot remove: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, "Cannot remove")
         try:
             _need_contour(contours, self.name)
-            from .joint_ops import load_joints  # (joint_ops imports this module)
-
             users = [j["name"] for j in load_joints(obj) if self.name in (j["moving"], j["reference"])]
             if users:
                 raise core.ContourError(f"joint {users[0]!r} uses contour {self.name!r}"
                                         f"{f' (and {len(users) - 1} more joints)' if len(users) > 1 else ''}: "
                                         "remove the joint or edit it onto another contour first")
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot remove: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, "Cannot remove")
         del contours[self.name]
         save_contours(obj, contours)
         self.report({"INFO"}, f"{obj.name}: contour {self.name!r} removed")
         return {"FINISHED"}
 
 
-class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
+class OBJECT_OT_simplex_contour_set_constraint(SimplexOperator, bpy.types.Operator):
     """Set a contour's boundary condition for the solver: none, curvature (C0) or tangent (C1)"""
 
     bl_idname = "object.simplex_contour_set_constraint"
     bl_label = "Set Contour Constraint"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot constrain contour {op.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Contour", default="", description="Name of the stored contour")
     constraint: EnumProperty(name="Constraint", items=CONSTRAINT_ITEMS, default="curvature",
@@ -439,27 +298,23 @@ class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
     def invoke(self, context, event):  # acts at once otherwise: choose the constraint first
         return context.window_manager.invoke_props_dialog(self)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
-        try:
-            contours = load_contours(obj)
-            spec = _need_contour(contours, self.name)
-            angle = float(self.angle)
-            simplex = bridge.read_simplex_mesh(obj)
-            c = core.validate_contour(simplex, spec["nodes"])
-            curvature = None
-            if self.constraint == "curvature":
-                # held as a mean curvature (sin phi* = r H*, every step): a fixed angle
-                # lets the ring's curvature drift as the circumradii change
-                _, hs = core.ring_curvature_target(simplex, c, H=None if self.use_current else self.curvature)
-                curvature = float(hs[0]) if len(hs) else 0.0
-                _, phi = core.curvature_constraint(simplex, c)
-                angle = float(phi.mean())  # shown for information
-            if self.constraint == "tangent":
-                core.tangent_constraint(simplex, c, angle, signed=True)  # the core checks node and angle
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot constrain contour {self.name!r}: {exc}")
-            return {"CANCELLED"}
+        contours = load_contours(obj)
+        spec = _need_contour(contours, self.name)
+        angle = float(self.angle)
+        simplex = bridge.read_simplex_mesh(obj)
+        c = core.validate_contour(simplex, spec["nodes"])
+        curvature = None
+        if self.constraint == "curvature":
+            # held as a mean curvature (sin phi* = r H*, every step): a fixed angle
+            # lets the ring's curvature drift as the circumradii change
+            _, hs = core.ring_curvature_target(simplex, c, H=None if self.use_current else self.curvature)
+            curvature = float(hs[0]) if len(hs) else 0.0
+            _, phi = core.curvature_constraint(simplex, c)
+            angle = float(phi.mean())  # shown for information
+        if self.constraint == "tangent":
+            core.tangent_constraint(simplex, c, angle, signed=True)  # the core checks node and angle
         spec["constraint"] = self.constraint
         spec["angle"] = angle
         if curvature is not None:
@@ -473,12 +328,13 @@ class OBJECT_OT_simplex_contour_set_constraint(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class OBJECT_OT_simplex_contour_move(bpy.types.Operator):
+class OBJECT_OT_simplex_contour_move(SimplexOperator, bpy.types.Operator):
     """Move a contour as a whole (translate, rotate about its centre); the surface follows in a later solve"""
 
     bl_idname = "object.simplex_contour_move"
     bl_label = "Move Contour"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot move contour {op.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Contour", default="", description="Name of the stored contour")
     translation: FloatVectorProperty(name="Translate", size=3, default=(0.0, 0.0, 0.0), subtype="TRANSLATION",
@@ -498,38 +354,31 @@ class OBJECT_OT_simplex_contour_move(bpy.types.Operator):
     def invoke(self, context, event):  # acts at once otherwise: ask for the move first
         return context.window_manager.invoke_props_dialog(self)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
         if not any(self.translation) and not self.angle and not self.follow_steps:
             self.report({"INFO"}, f"{obj.name}: contour {self.name!r} not moved (Translate and Angle are zero)")
             return {"CANCELLED"}
-        try:
-            contours = load_contours(obj)
-            spec = _need_contour(contours, self.name)
-            simplex = bridge.read_simplex_mesh(obj)
-            c = core.validate_contour(simplex, spec["nodes"])
-            R = None
-            if self.angle:
-                if np.linalg.norm(self.axis) == 0:
-                    raise core.ParameterError("the rotation axis is the zero vector")
-                R = core.rotation_matrix(np.asarray(self.axis), float(self.angle))
-            disp = core.rigid_motion(simplex.points, c, rotation=R, translation=np.asarray(self.translation))
-            points = simplex.points.copy()
-            points[c.nodes] += disp
-            if self.follow_steps:
-                points = self._follow(obj, simplex, points, c, contours)
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot move contour {self.name!r}: {exc}")
-            return {"CANCELLED"}
+        contours = load_contours(obj)
+        spec = _need_contour(contours, self.name)
+        simplex = bridge.read_simplex_mesh(obj)
+        c = core.validate_contour(simplex, spec["nodes"])
+        R = None
+        if self.angle:
+            if np.linalg.norm(self.axis) == 0:
+                raise core.ParameterError("the rotation axis is the zero vector")
+            R = core.rotation_matrix(np.asarray(self.axis), float(self.angle))
+        disp = core.rigid_motion(simplex.points, c, rotation=R, translation=np.asarray(self.translation))
+        points = simplex.points.copy()
+        points[c.nodes] += disp
+        if self.follow_steps:
+            points = self._follow(obj, simplex, points, c, contours)
         bridge.write_positions(obj, points)
         self.report({"INFO"}, f"{obj.name}: contour {self.name!r} moved")
         return {"FINISHED"}
 
     def _follow(self, obj, simplex, points, c, contours):
         """A solve from the moved state with the object's settings; the moved contour is nailed."""
-        from .solve_ops import solver_params
-        from .solve_settings import SOLVER_ATTR
-
         moved = core.SimplexMesh(points, simplex.neighbors, simplex.corner_faces, simplex.face_is_end)
         solver = core.Solver(moved, solver_params(getattr(obj, SOLVER_ATTR)))
         install_contour_constraints(moved, solver, contours)
@@ -553,12 +402,13 @@ PLANE_ORIGINS = [
 ]
 
 
-class OBJECT_OT_simplex_contour_from_plane(bpy.types.Operator):
+class OBJECT_OT_simplex_contour_from_plane(SimplexOperator, bpy.types.Operator):
     """Add a contour following a plane section: through the 3D cursor or a picked node, along an axis, the view or across the limb"""
 
     bl_idname = "object.simplex_contour_from_plane"
     bl_label = "Contour from Plane"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot add a contour to {obj.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Name", default="contour", description="Name of the contour (made unique)")
     origin: EnumProperty(name="Through", items=PLANE_ORIGINS, default="CURSOR",
@@ -575,19 +425,15 @@ class OBJECT_OT_simplex_contour_from_plane(bpy.types.Operator):
     def poll(cls, context):
         return poll_simplex_object(cls, context)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
         with object_mode(context, obj):
-            try:
-                simplex = bridge.read_simplex_mesh(obj)
-                contours = load_contours(obj)
-                origin, node = self._origin(context, obj, simplex)
-                normal = self._normal(context, obj, simplex, origin, node)
-                c = core.contour_from_plane(simplex, origin, normal, near=origin)
-                c = core.validate_contour(simplex, c.nodes, contour_list(contours))
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot add a contour to {obj.name!r}: {exc}")
-                return {"CANCELLED"}
+            simplex = bridge.read_simplex_mesh(obj)
+            contours = load_contours(obj)
+            origin, node = self._origin(context, obj, simplex)
+            normal = self._normal(context, obj, simplex, origin, node)
+            c = core.contour_from_plane(simplex, origin, normal, near=origin)
+            c = core.validate_contour(simplex, c.nodes, contour_list(contours))
             name = _unique(self.name.strip() or "contour", contours)
             contours[name] = {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": _is_end(simplex, c.nodes)}
             save_contours(obj, contours)
@@ -631,12 +477,13 @@ class OBJECT_OT_simplex_contour_from_plane(bpy.types.Operator):
         return core_contours.limb_direction(simplex, node, radius)
 
 
-class OBJECT_OT_simplex_contour_from_band(bpy.types.Operator):
+class OBJECT_OT_simplex_contour_from_band(SimplexOperator, bpy.types.Operator):
     """Add the boundary loops of the selected faces as contours (a band of faces gives two: <name>.a and <name>.b)"""
 
     bl_idname = "object.simplex_contour_from_band"
     bl_label = "Contours from Face Band"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot add contours to {obj.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Name", default="band", description="Base name of the contours (made unique)")
 
@@ -644,17 +491,13 @@ class OBJECT_OT_simplex_contour_from_band(bpy.types.Operator):
     def poll(cls, context):
         return poll_simplex_object(cls, context)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
         with object_mode(context, obj):
-            try:
-                simplex = bridge.read_simplex_mesh(obj)
-                contours = load_contours(obj)
-                rims = core_contours.face_band_boundaries(simplex, bridge.read_selection(obj, "FACE"))
-                rims = core.validate_contours(simplex, contour_list(contours) + [r.nodes for r in rims])[len(contours):]
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot add contours to {obj.name!r}: {exc}")
-                return {"CANCELLED"}
+            simplex = bridge.read_simplex_mesh(obj)
+            contours = load_contours(obj)
+            rims = core_contours.face_band_boundaries(simplex, bridge.read_selection(obj, "FACE"))
+            rims = core.validate_contours(simplex, contour_list(contours) + [r.nodes for r in rims])[len(contours):]
             names = []
             for k, c in enumerate(rims):
                 name = _unique(f"{self.name.strip() or 'band'}.{'abcdefghijklmnopqrstuvwxyz'[k % 26]}", contours)

@@ -38,102 +38,19 @@ from mathutils import Vector
 from .. import core
 from ..core.joints import DEFAULT_LIMITS, JointRig, axis_vertices_along, propose_axis_vertices
 from . import bridge
-from .bake import bake_shape_keys
+from .base import SimplexOperator
 from .contour_ops import GROUP_PREFIX, load_contours, poll_simplex_object
-from .solve_ops import solver_params
-from .solve_settings import SOLVER_ATTR
-
-PROP_JOINTS = "simplex_joints"  # on the Mesh
-PROP_ARMATURE = "simplex_joint_armature"  # on the Object: the armature object
-JOINT_PREFIX = "simplex_joint"
-LIVE_KEY = "simplex_joint_live"  # the shape key the live update writes
-LIVE_ATTR = "simplex_joints_live"  # BoolProperty on Object
-
-
-_JOINT_KEYS = {"name": str, "moving": str, "reference": str, "bone": str}
-_OPTIONAL_KEYS = {"axis_offset": int, "face": int, "tangent": int}  # bools are stored as ints
-
-
-def _entry_problem(j) -> str:
-    for key, kind in _JOINT_KEYS.items():
-        if not isinstance(j.get(key), kind) or isinstance(j.get(key), bool):
-            return f"{key!r} is {'missing' if key not in j else repr(j[key])}"
-    for key, kind in _OPTIONAL_KEYS.items():
-        if key in j and not isinstance(j[key], (kind, bool)):
-            return f"{key!r} is {j[key]!r}"
-    for key in ("axis", "limits"):
-        if key in j:
-            v = j[key]
-            v = v.to_list() if hasattr(v, "to_list") else v
-            if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(isinstance(x, (int, float)) for x in v):
-                return f"{key!r} is {v!r}, not two numbers"
-    if "axis" not in j and "axis_offset" not in j:
-        return "neither 'axis' nor 'axis_offset' is stored"
-    return ""
-
-
-def joint_problem(obj) -> str:
-    """What is wrong with the stored joints ("" if they validate)."""
-    raw = obj.data.get(PROP_JOINTS)
-    if raw is None:
-        return ""
-    try:
-        items = raw.to_list() if hasattr(raw, "to_list") else list(raw)
-    except TypeError:
-        return f"{obj.name!r}: {PROP_JOINTS!r} is a {type(raw).__name__}, not a list of joints"
-    for k, j in enumerate(items):
-        if not hasattr(j, "keys"):
-            return f"{obj.name!r}: joint {k} is a {type(j).__name__}, not a joint"
-        problem = _entry_problem(j)
-        if problem:
-            return f"{obj.name!r}: joint {k}: {problem}"
-    return ""
-
-
-def load_joints(obj, strict: bool = False) -> list:
-    """The stored joints; damaged entries are left out (``strict``: a damaged store raises).
-
-    Raises
-    ------
-    core.ParameterError
-        With ``strict``, stored joints that do not validate (see :func:`joint_problem`).
-    """
-    problem = joint_problem(obj)
-    if problem:
-        if strict:
-            raise core.ParameterError(f"the stored joints are damaged: {problem}; remove the {PROP_JOINTS!r} property")
-        raw = obj.data.get(PROP_JOINTS)
-        try:
-            items = raw.to_list() if hasattr(raw, "to_list") else list(raw)
-        except TypeError:
-            return []
-        return [_plain(j) for j in items if hasattr(j, "keys") and not _entry_problem(j)]
-    raw = obj.data.get(PROP_JOINTS)
-    return [_plain(j) for j in (raw.to_list() if hasattr(raw, "to_list") else raw or [])]
-
-
-def _plain(j) -> dict:
-    d = dict(j)
-    for key in ("axis", "limits"):
-        if key in d and hasattr(d[key], "to_list"):
-            d[key] = d[key].to_list()
-    return d
-
-
-def save_joints(obj, joints: list) -> None:
-    out = []
-    for j in joints:
-        d = {"name": j["name"], "moving": j["moving"], "reference": j["reference"], "bone": j["bone"]}
-        if "axis" in j:
-            d["axis"] = [int(x) for x in j["axis"]]
-        else:
-            d["axis_offset"] = int(j["axis_offset"])  # an old entry stays as it was
-        d["face"] = int(j.get("face", -1))
-        d["limits"] = [float(x) for x in j.get("limits", DEFAULT_LIMITS)]
-        d["tangent"] = int(bool(j.get("tangent", 0)))
-        out.append(d)
-    obj.data[PROP_JOINTS] = out
-
+from .solve_settings import SOLVER_ATTR, solver_params
+from .store import (
+    JOINT_PREFIX,
+    LIVE_ATTR,
+    LIVE_KEY,
+    PROP_ARMATURE,
+    PROP_JOINTS,  # noqa: F401  (re-exported: its old path)
+    joint_problem,
+    load_joints,
+    save_joints,
+)
 
 def axis_nodes(nodes, offset: int) -> tuple:
     """The hinge's two nodes on a contour: node ``offset`` and the one halfway round."""
@@ -369,7 +286,7 @@ class _JointProps:
                     "a sharp crease (wrinkles) instead of a smooth bend")
 
 
-class _JointAdd(_JointProps):
+class _JointAdd(SimplexOperator, _JointProps):
     """What Add Joint and Joint from Selection share: their properties and the adding (a mixin: Blender
     operators cannot subclass a registered operator)."""
 
@@ -399,7 +316,7 @@ class _JointAdd(_JointProps):
         for key in ("face", "axis_a", "axis_b", "axis_shift", "limit_min", "limit_max", "tangent"):
             layout.prop(self, key)
 
-    def execute(self, context):
+    def run(self, context):  # (SimplexOperator.execute runs it)
         return self._add(context)
 
     def _add(self, context):
@@ -432,8 +349,7 @@ class _JointAdd(_JointProps):
                 raise core.ParameterError(f"the armature {arm.name!r} lost bone {parent!r} of the joint this one "
                                           "sits beyond")
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot add joint to {obj.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot add joint to {obj.name!r}")
         if note:
             self.report({"WARNING"}, note)
         spec["bone"] = add_bone(context, arm, self.name, head, tail, x_axis, parent=parent)
@@ -466,6 +382,7 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
     bl_idname = "object.simplex_joint_from_selection"
     bl_label = "Joint from Selection"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot make a joint from the selection of {obj.name!r}"  # the error report's start (SimplexOperator)
 
     bend: EnumProperty(name="Bends Towards", items=BEND_ITEMS, default="AUTO",
                        description="Where a proposed hinge lets the limb bend (the hinge is square to that plane)")
@@ -473,56 +390,53 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
     def invoke(self, context, event):
         return self.execute(context)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
-        try:
-            mesh = bridge.read_simplex_mesh(obj)
-            contours = load_contours(obj)
-            vsel = bridge.read_selection(obj, "VERT")
-            fsel = np.flatnonzero(bridge.read_selection(obj, "FACE"))
-            if len(fsel) > 1:  # a face selected in face mode also selects its neighbours' shared corners
-                fsel = fsel[:1]
-            counts = sorted(((int(vsel[spec["nodes"]].sum()), name) for name, spec in contours.items()), reverse=True)
-            picked = [name for k, name in counts if k > 0][:2]
-            if not self.moving or not self.reference:
-                if len(picked) < 2:
-                    raise core.ContourError(f"select vertices on two contours (the crease and the reference); "
-                                            f"{len(picked)} contour(s) have selected vertices")
-                a, b = picked
-                if len(fsel):  # the moving contour is the one nearer the selected face
-                    fc = mesh.points[mesh.face_vertices[mesh.face_offsets[fsel[0]]:mesh.face_offsets[fsel[0] + 1]]]
-                    d = [np.linalg.norm(mesh.points[contours[x]["nodes"]].mean(axis=0) - fc.mean(axis=0)) for x in (a, b)]
-                    a, b = (a, b) if d[0] <= d[1] else (b, a)
-                self.moving, self.reference = self.moving or a, self.reference or b
-            if self.face < 0 and len(fsel):
-                self.face = int(fsel[0])
-            moving = contours.get(_contour_name(self.moving))
-            if moving is not None and self.axis_a == -1:
-                on = np.asarray(moving["nodes"])[vsel[moving["nodes"]]]
-                if len(on) == 2:  # two picked vertices on the crease: they are the hinge
-                    self.axis_a, self.axis_b = int(on[0]), int(on[1])
-                elif self.bend != "AUTO" and self.moving in contours and _contour_name(self.reference) in contours:
-                    bend = {"X": (1, 0, 0), "Y": (0, 1, 0), "Z": (0, 0, 1), "NX": (-1, 0, 0), "NY": (0, -1, 0),
-                            "NZ": (0, 0, -1)}[self.bend]
-                    face = self.face if self.face >= 0 else None
-                    a, b = propose_axis_vertices(mesh, core.Contour(moving["nodes"]),
-                                                 core.Contour(contours[_contour_name(self.reference)]["nodes"]),
-                                                 face, bend=bend, offset=float(self.axis_shift))
-                    self.axis_a, self.axis_b = a, b
-            if self.name == "joint":
-                self.name = f"{_contour_name(self.moving)}"
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot make a joint from the selection of {obj.name!r}: {exc}")
-            return {"CANCELLED"}
+        mesh = bridge.read_simplex_mesh(obj)
+        contours = load_contours(obj)
+        vsel = bridge.read_selection(obj, "VERT")
+        fsel = np.flatnonzero(bridge.read_selection(obj, "FACE"))
+        if len(fsel) > 1:  # a face selected in face mode also selects its neighbours' shared corners
+            fsel = fsel[:1]
+        counts = sorted(((int(vsel[spec["nodes"]].sum()), name) for name, spec in contours.items()), reverse=True)
+        picked = [name for k, name in counts if k > 0][:2]
+        if not self.moving or not self.reference:
+            if len(picked) < 2:
+                raise core.ContourError(f"select vertices on two contours (the crease and the reference); "
+                                        f"{len(picked)} contour(s) have selected vertices")
+            a, b = picked
+            if len(fsel):  # the moving contour is the one nearer the selected face
+                fc = mesh.points[mesh.face_vertices[mesh.face_offsets[fsel[0]]:mesh.face_offsets[fsel[0] + 1]]]
+                d = [np.linalg.norm(mesh.points[contours[x]["nodes"]].mean(axis=0) - fc.mean(axis=0)) for x in (a, b)]
+                a, b = (a, b) if d[0] <= d[1] else (b, a)
+            self.moving, self.reference = self.moving or a, self.reference or b
+        if self.face < 0 and len(fsel):
+            self.face = int(fsel[0])
+        moving = contours.get(_contour_name(self.moving))
+        if moving is not None and self.axis_a == -1:
+            on = np.asarray(moving["nodes"])[vsel[moving["nodes"]]]
+            if len(on) == 2:  # two picked vertices on the crease: they are the hinge
+                self.axis_a, self.axis_b = int(on[0]), int(on[1])
+            elif self.bend != "AUTO" and self.moving in contours and _contour_name(self.reference) in contours:
+                bend = {"X": (1, 0, 0), "Y": (0, 1, 0), "Z": (0, 0, 1), "NX": (-1, 0, 0), "NY": (0, -1, 0),
+                        "NZ": (0, 0, -1)}[self.bend]
+                face = self.face if self.face >= 0 else None
+                a, b = propose_axis_vertices(mesh, core.Contour(moving["nodes"]),
+                                             core.Contour(contours[_contour_name(self.reference)]["nodes"]),
+                                             face, bend=bend, offset=float(self.axis_shift))
+                self.axis_a, self.axis_b = a, b
+        if self.name == "joint":
+            self.name = f"{_contour_name(self.moving)}"
         return self._add(context)
 
 
-class OBJECT_OT_simplex_joint_edit(_JointProps, bpy.types.Operator):
+class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Operator):
     """Change a joint (contours, face, hinge, limits, tangent ends) without removing it; its bone follows"""
 
     bl_idname = "object.simplex_joint_edit"
     bl_label = "Edit Joint"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot edit joint {op.name!r} of {obj.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Joint", description="The joint to change")
     moving: StringProperty(name="Moving Contour", description="New moving contour (empty: keep)")
@@ -541,34 +455,30 @@ class OBJECT_OT_simplex_joint_edit(_JointProps, bpy.types.Operator):
             self.tangent = bool(spec.get("tangent", 0))
         return context.window_manager.invoke_props_dialog(self)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
-        try:
-            joints = load_joints(obj, strict=True)
-            k = next((i for i, j in enumerate(joints) if j["name"] == self.name), None)
-            if k is None:
-                have = ", ".join(repr(j["name"]) for j in joints) or "none"
-                raise core.ParameterError(f"no joint {self.name!r} (joints: {have})")
-            spec = dict(joints[k])
-            contours = load_contours(obj)
-            for key in ("moving", "reference"):
-                new = _contour_name(getattr(self, key))
-                if new:
-                    if new not in contours:
-                        raise core.ContourError(f"no {key} contour {new!r} (contours: {', '.join(contours) or 'none'})")
-                    if new != spec[key] and key == "moving" and self.axis_a == -1:
-                        spec.pop("axis", None)
-                        spec.pop("axis_offset", None)  # a new crease: its hinge is proposed anew
-                    spec[key] = new
-            mesh = bridge.read_simplex_mesh(obj)
-            spec = _props_to_spec(self, spec, mesh, contours)
-            (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1)
-            reg = core.joint_regions(mesh, joint)
-            head, tail, x_axis = core.joint_bone(mesh, joint, reg)
-            arm, note = stored_armature(context, obj)
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot edit joint {self.name!r} of {obj.name!r}: {exc}")
-            return {"CANCELLED"}
+        joints = load_joints(obj, strict=True)
+        k = next((i for i, j in enumerate(joints) if j["name"] == self.name), None)
+        if k is None:
+            have = ", ".join(repr(j["name"]) for j in joints) or "none"
+            raise core.ParameterError(f"no joint {self.name!r} (joints: {have})")
+        spec = dict(joints[k])
+        contours = load_contours(obj)
+        for key in ("moving", "reference"):
+            new = _contour_name(getattr(self, key))
+            if new:
+                if new not in contours:
+                    raise core.ContourError(f"no {key} contour {new!r} (contours: {', '.join(contours) or 'none'})")
+                if new != spec[key] and key == "moving" and self.axis_a == -1:
+                    spec.pop("axis", None)
+                    spec.pop("axis_offset", None)  # a new crease: its hinge is proposed anew
+                spec[key] = new
+        mesh = bridge.read_simplex_mesh(obj)
+        spec = _props_to_spec(self, spec, mesh, contours)
+        (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1)
+        reg = core.joint_regions(mesh, joint)
+        head, tail, x_axis = core.joint_bone(mesh, joint, reg)
+        arm, note = stored_armature(context, obj)
         if note:
             self.report({"WARNING"}, note)
         if arm is not None and spec["bone"] in arm.data.bones:
@@ -823,7 +733,7 @@ def bake_distinct_poses(obj, poses, pose_ids, frame_start: int) -> list:
     return names
 
 
-class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
+class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
     """Pose the mesh from its joint bones over the scene's frames and bake one shape key per distinct pose (Esc cancels)"""
 
     bl_idname = "object.simplex_joint_bake"
@@ -903,8 +813,7 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
         try:
             self._start(context)
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot bake the joints of {context.active_object.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot bake the joints of {context.active_object.name!r}")
         context.window_manager.progress_begin(0, len(self._frames))
         try:
             while not self._tick(context):
@@ -912,8 +821,7 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
         except core.SimplexError as exc:
             context.window_manager.progress_end()
             context.scene.frame_set(self._keep_frame)
-            self.report({"ERROR"}, f"Cannot bake the joints of {self._obj.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot bake the joints of {self._obj.name!r}")
         return self._finish(context)
 
     def invoke(self, context, event):
@@ -922,8 +830,7 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
         try:
             self._start(context)
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot bake the joints of {context.active_object.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot bake the joints of {context.active_object.name!r}")
         wm = context.window_manager
         wm.progress_begin(0, len(self._frames))
         self._timer = wm.event_timer_add(0.001, window=context.window)
@@ -948,8 +855,7 @@ class OBJECT_OT_simplex_joint_bake(bpy.types.Operator):
             self._stop(context)
             context.window_manager.progress_end()
             context.scene.frame_set(self._keep_frame)
-            self.report({"ERROR"}, f"Cannot bake the joints of {self._obj.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot bake the joints of {self._obj.name!r}")
         if done:
             self._stop(context)
             return self._finish(context)

@@ -38,6 +38,8 @@ import math
 import bpy
 import numpy as np
 
+from .store import CLAY_ATTRIBUTE, FACE_COLOR_ATTRIBUTE, LOOK_PREFIX
+
 __all__ = ["apply_look", "choose_color", "BACKGROUND", "CLAY", "FACE_COLOR_LIMIT", "LOOK_PREFIX"]
 
 #: linear RGB of the background (a light grey with a little blue)
@@ -46,9 +48,6 @@ BACKGROUND = (0.80, 0.81, 0.84)
 CLAY = (0.80, 0.56, 0.42)
 #: above this many faces, ``color="auto"`` is the plain colour
 FACE_COLOR_LIMIT = 6000
-LOOK_PREFIX = "simplex_look_"
-#: the plain colour as a point colour attribute (what Workbench shows)
-CLAY_ATTRIBUTE = "simplex_clay_color"
 #: (name, azimuth from the camera's side in degrees, elevation in degrees, power factor, size factor)
 RIG = (
     ("key", -40.0, 45.0, 1.0, 1.2),
@@ -113,10 +112,42 @@ def _world(scene):
     return world
 
 
+def ensure_face_colors(mesh, seed: int = 0, saturation: float = 0.55, value: float = 0.95) -> str:
+    """Give every polygon a soft random colour (a face-corner colour attribute).
+
+    Workbench shows it with ``color_type = 'VERTEX'``; it makes the faces of
+    a simplex mesh readable in a render. Returns the attribute name.
+    """
+    n_poly = len(mesh.polygons)
+    rng = np.random.default_rng(seed)
+    h = rng.random(n_poly)
+    # vectorised HSV -> RGB
+    i = np.floor(h * 6).astype(int) % 6
+    f = h * 6 - np.floor(h * 6)
+    p = value * (1 - saturation)
+    q = value * (1 - f * saturation)
+    t = value * (1 - (1 - f) * saturation)
+    v = np.full(n_poly, value)
+    table = np.stack(
+        [np.stack([v, t, np.full(n_poly, p)], 1), np.stack([q, v, np.full(n_poly, p)], 1),
+         np.stack([np.full(n_poly, p), v, t], 1), np.stack([np.full(n_poly, p), q, v], 1),
+         np.stack([t, np.full(n_poly, p), v], 1), np.stack([v, np.full(n_poly, p), q], 1)], 0
+    )
+    rgb = table[i, np.arange(n_poly)]
+    sizes = np.empty(n_poly, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    corner_rgb = np.repeat(rgb, sizes, axis=0)
+    rgba = np.concatenate([corner_rgb, np.ones((len(corner_rgb), 1))], axis=1).astype(np.float32)
+    attr = mesh.color_attributes.get(FACE_COLOR_ATTRIBUTE)
+    if attr is None:
+        attr = mesh.color_attributes.new(FACE_COLOR_ATTRIBUTE, "FLOAT_COLOR", "CORNER")
+    attr.data.foreach_set("color", rgba.ravel())
+    mesh.color_attributes.active_color = attr
+    return FACE_COLOR_ATTRIBUTE
+
+
 def _material(name, color, face_colors: bool):
     """A Principled material of ``color``, or of the face-colour attribute."""
-    from .render import FACE_COLOR_ATTRIBUTE
-
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     mat.diffuse_color = (*color, 1.0)  # Workbench's MATERIAL colour
     if bpy.app.version < (5, 0, 0) or mat.node_tree is None:  # 5.0+ materials always use their nodes
@@ -179,8 +210,6 @@ def _ground(scene, center, lo, radius, color: str):
                     [c[0] + size, c[1] + size, z], [c[0] - size, c[1] + size, z]])
     mesh = bridge.write_polygons(LOOK_PREFIX + "ground", pts, np.array([0, 4], dtype=np.int32),
                                  np.arange(4, dtype=np.int32))
-    from .render import FACE_COLOR_ATTRIBUTE
-
     attr = mesh.color_attributes.new(FACE_COLOR_ATTRIBUTE, "FLOAT_COLOR", "CORNER")
     attr.data.foreach_set("color", np.tile([*BACKGROUND, 1.0], 4).astype(np.float32))
     mesh.color_attributes.active_color = attr
@@ -210,8 +239,6 @@ def apply_look(scene, objects, engine: str = "WORKBENCH", color: str = "auto", g
     str
         The colour mode used, ``"FACES"`` or ``"PLAIN"``.
     """
-    from .render import FACE_COLOR_ATTRIBUTE, ensure_face_colors
-
     color = choose_color(objects, color)
     meshes = [ob for ob in objects if ob.type == "MESH"]
     for ob in meshes:

@@ -14,25 +14,18 @@ from bpy.props import BoolProperty, EnumProperty
 
 from .. import core
 from . import bridge
-from .settings import CENTER_ITEMS, METHOD_ITEMS, ORIGINAL_ITEMS, placement_property, repair_properties
+from .base import SimplexOperator, poll_mesh_object
+from .settings import (
+    CENTER_ITEMS,
+    METHOD_ITEMS,
+    ORIGINAL_ITEMS,
+    convert_properties,
+    draw_convert_options,
+    with_properties,
+)
 
 # above this many triangles the window manager shows progress (no-op headless)
 PROGRESS_THRESHOLD = 50_000
-
-
-def poll_mesh_object(cls, context) -> bool:
-    """Shared poll: an active mesh object in Object Mode, else a message saying what is missing."""
-    obj = context.active_object
-    if obj is None:
-        cls.poll_message_set("No active object: select a mesh object")
-        return False
-    if obj.type != "MESH":
-        cls.poll_message_set(f"Active object {obj.name!r} is a {obj.type.lower()}, not a mesh")
-        return False
-    if context.mode != "OBJECT":
-        cls.poll_message_set("Switch to Object Mode first")
-        return False
-    return True
 
 
 def counts_text(counts: dict) -> str:
@@ -121,22 +114,15 @@ class _Progress:
         return False
 
 
-class OBJECT_OT_simplex_convert(bpy.types.Operator):
+@with_properties(convert_properties())
+class OBJECT_OT_simplex_convert(SimplexOperator, bpy.types.Operator):
     """Make a simplex mesh (the dual of the triangles) as a new object beside the active one"""
 
     bl_idname = "object.simplex_convert"
     bl_label = "Convert to Simplex Mesh"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot convert {obj.name!r}"  # the error report's start (SimplexOperator)
 
-    placement: placement_property()
-    apply_modifiers: BoolProperty(
-        name="Apply Modifiers", default=True, description="Convert the mesh as evaluated, modifiers applied"
-    )
-    repair: repair_properties()["repair"]
-    weld: repair_properties()["weld"]
-    weld_distance: repair_properties()["weld_distance"]
-    fix_winding: repair_properties()["fix_winding"]
-    remove_degenerate: repair_properties()["remove_degenerate"]
     store_curvature: BoolProperty(
         name="Store Curvature", default=False,
         description="Also store each node's simplex angle and mean curvature as attributes "
@@ -157,22 +143,7 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
         return poll_mesh_object(cls, context)
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.prop(self, "placement")
-        layout.prop(self, "apply_modifiers")
-        layout.prop(self, "store_curvature")
-        layout.prop(self, "original")
-        layout.prop(self, "repair")
-        col = layout.column()
-        col.enabled = self.repair
-        row = col.row(heading="Weld")
-        row.prop(self, "weld", text="")
-        sub = row.row()
-        sub.enabled = self.weld
-        sub.prop(self, "weld_distance", text="")
-        col.prop(self, "fix_winding")
-        col.prop(self, "remove_degenerate")
+        draw_convert_options(self.layout, self, "original").prop(self, "store_curvature")
 
     def _read(self, context, obj):
         # the evaluated mesh is a copy: take it only when it can differ (modifiers, shape keys)
@@ -181,7 +152,7 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
                 return bridge.read_triangles(mesh)
         return bridge.read_triangles(obj)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
         messages = []
         if not self.convert_simplex and (bridge.is_simplex(obj) or looks_like_simplex(obj)):
@@ -190,35 +161,31 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
                                    "to work on it as a simplex mesh, or turn on Convert a Simplex Mesh")
             return {"CANCELLED"}
         with _Progress(context, len(obj.data.polygons), 4) as progress:
-            try:
-                points, triangles, edge_ids = self._read(context, obj)
-                progress.step(1)
-                if self.repair:
-                    points, triangles, rep = core.repair_triangles(
-                        points,
-                        triangles,
-                        # off: no weld; 0: relative to the mesh's size; else at least that
-                        weld_distance=(self.weld_distance or None) if self.weld else 0.0,
-                        fix_winding=self.fix_winding,
-                        remove_degenerate=self.remove_degenerate,
-                    )
-                    edge_ids = None  # the triangles may have changed: pair edges by sorting
-                    messages.append(rep.summary())
-                simplex, info = core.from_triangles(
-                    points, triangles, placement=self.placement, edge_ids=edge_ids, return_info=True,
-                    allow_seams=bool(self.repair and rep.split),  # split sheets meet at coincident vertices
+            points, triangles, edge_ids = self._read(context, obj)
+            progress.step(1)
+            if self.repair:
+                points, triangles, rep = core.repair_triangles(
+                    points,
+                    triangles,
+                    # off: no weld; 0: relative to the mesh's size; else at least that
+                    weld_distance=(self.weld_distance or None) if self.weld else 0.0,
+                    fix_winding=self.fix_winding,
+                    remove_degenerate=self.remove_degenerate,
                 )
-                progress.step(2)
-                floats, ints = node_attributes(simplex, info, curvature=self.store_curvature)
-                # every end is driven by its ring (contour force, curvature held): without it a solve
-                # lets an open mesh collapse
-                ends = core.end_contour_specs(simplex)
-                pts, offsets, face_vertices, _ = core.to_polygons(simplex, copy=False)  # read-only below
-                edges, corner_edges = core.to_polygon_edges(simplex)
-                progress.step(3)
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot convert {obj.name!r}: {exc}")
-                return {"CANCELLED"}
+                edge_ids = None  # the triangles may have changed: pair edges by sorting
+                messages.append(rep.summary())
+            simplex, info = core.from_triangles(
+                points, triangles, placement=self.placement, edge_ids=edge_ids, return_info=True,
+                allow_seams=bool(self.repair and rep.split),  # split sheets meet at coincident vertices
+            )
+            progress.step(2)
+            floats, ints = node_attributes(simplex, info, curvature=self.store_curvature)
+            # every end is driven by its ring (contour force, curvature held): without it a solve
+            # lets an open mesh collapse
+            ends = core.end_contour_specs(simplex)
+            pts, offsets, face_vertices, _ = core.to_polygons(simplex, copy=False)  # read-only below
+            edges, corner_edges = core.to_polygon_edges(simplex)
+            progress.step(3)
             # nothing above touched the file; from here on nothing is expected to fail
             mesh = bridge.write_polygons(obj.name + "_simplex", pts, offsets, face_vertices, edges, corner_edges)
             bridge.write_point_attributes(mesh, floats, ints)
@@ -247,12 +214,13 @@ class OBJECT_OT_simplex_convert(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class OBJECT_OT_simplex_to_triangles(bpy.types.Operator):
+class OBJECT_OT_simplex_to_triangles(SimplexOperator, bpy.types.Operator):
     """Make a triangle mesh from the active simplex mesh as a new object"""
 
     bl_idname = "object.simplex_to_triangles"
     bl_label = "Simplex Mesh to Triangles"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot triangulate {obj.name!r}"  # the error report's start (SimplexOperator)
 
     method: EnumProperty(name="Method", items=METHOD_ITEMS, default="DUAL", description="How the triangles are made")
     fan_centers: EnumProperty(
@@ -272,20 +240,16 @@ class OBJECT_OT_simplex_to_triangles(bpy.types.Operator):
         layout.prop(self, "method")
         layout.prop(self, "fan_centers" if self.method == "FAN" else "dual_centers")
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
         with _Progress(context, len(obj.data.vertices), 3) as progress:
-            try:
-                simplex = bridge.read_simplex_mesh(obj)
-                progress.step(1)
-                if self.method == "FAN":
-                    verts, tris = core.to_triangles(simplex, centers=self.fan_centers)
-                else:
-                    verts, tris = core.to_triangulation(simplex, centers=self.dual_centers)
-                progress.step(2)
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot triangulate {obj.name!r}: {exc}")
-                return {"CANCELLED"}
+            simplex = bridge.read_simplex_mesh(obj)
+            progress.step(1)
+            if self.method == "FAN":
+                verts, tris = core.to_triangles(simplex, centers=self.fan_centers)
+            else:
+                verts, tris = core.to_triangulation(simplex, centers=self.dual_centers)
+            progress.step(2)
             mesh = bridge.write_triangles(obj.name + "_tris", verts, tris)
             new = bridge.link_object_like(context, obj, obj.name + "_tris", mesh)
             progress.step(3)
@@ -293,25 +257,22 @@ class OBJECT_OT_simplex_to_triangles(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class OBJECT_OT_simplex_refresh(bpy.types.Operator):
+class OBJECT_OT_simplex_refresh(SimplexOperator, bpy.types.Operator):
     """Read the active mesh as a simplex mesh: check it, recount it, recompute its node attributes"""
 
     bl_idname = "object.simplex_refresh"
     bl_label = "Refresh Simplex Mesh"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "{obj.name!r} is not a simplex mesh"  # the error report's start (SimplexOperator)
 
     @classmethod
     def poll(cls, context):
         return poll_mesh_object(cls, context)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
-        try:
-            simplex = bridge.read_simplex_mesh(obj)
-            floats, _ = node_attributes(simplex)
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"{obj.name!r} is not a simplex mesh: {exc}")
-            return {"CANCELLED"}
+        simplex = bridge.read_simplex_mesh(obj)
+        floats, _ = node_attributes(simplex)
         bridge.write_point_attributes(obj.data, floats)
         counts = bridge.mark_simplex(obj.data, simplex)
         self.report({"INFO"}, f"{obj.name}: {counts_text(counts)}")

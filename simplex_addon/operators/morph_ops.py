@@ -14,11 +14,11 @@ import numpy as np
 from .. import core
 from . import bridge
 from .bake import bake_frame_properties, bake_shape_keys, bake_start_frame, finish_bake_range
-from .mesh_ops import poll_mesh_object
+from .base import poll_mesh_object
 from .solve_ops import TimerModal, _set_status
 from .solve_settings import SOLVER_ATTR
+from .store import MORPH_PREFIX
 
-MORPH_PREFIX = "simplex_morph"
 
 
 def target_points_in(obj, target, target_mesh) -> np.ndarray:
@@ -119,8 +119,7 @@ class _MorphOperator(TimerModal):
                 m.step()
                 wm.progress_update(m.k)
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot morph {self._obj.name!r} into {self._target_name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot morph {self._obj.name!r} into {self._target_name!r}")
         finally:
             wm.progress_end()
         return self._bake(context, m)

@@ -12,7 +12,7 @@ from .mesh_ops import (
     counts_text,
     looks_like_simplex,
 )
-from .settings import SETTINGS_ATTR
+from .settings import CONVERT_OPTIONS, SETTINGS_ATTR, draw_convert_options
 
 
 class SimplexSubPanel:
@@ -67,25 +67,9 @@ class VIEW3D_PT_simplex(bpy.types.Panel):
             box.label(text=f"{obj.name}: not a simplex mesh", icon="MESH_DATA")
             box.label(text=f"{len(obj.data.vertices)} vertices, {len(obj.data.polygons)} faces")
 
-        col = layout.column()
-        col.use_property_split = True
-        col.use_property_decorate = False
-        col.prop(settings, "placement")
-        col.prop(settings, "convert_original")
-        col.prop(settings, "apply_modifiers")
-        col.prop(settings, "repair")
-        sub = col.column()
-        sub.enabled = settings.repair
-        row = sub.row(heading="Weld")
-        row.prop(settings, "weld", text="")
-        rs = row.row()
-        rs.enabled = settings.weld
-        rs.prop(settings, "weld_distance", text="")
-        sub.prop(settings, "fix_winding")
-        sub.prop(settings, "remove_degenerate")
+        draw_convert_options(layout, settings, "convert_original")
         op = layout.operator(OBJECT_OT_simplex_convert.bl_idname, icon="MESH_ICOSPHERE", text="Convert")
-        for name in ("placement", "apply_modifiers", "repair", "weld", "weld_distance", "fix_winding",
-                     "remove_degenerate"):
+        for name in CONVERT_OPTIONS:
             setattr(op, name, getattr(settings, name))
         op.original = settings.convert_original
 

@@ -15,7 +15,12 @@ from pathlib import Path
 import bpy
 import numpy as np
 
+from . import look
+from .look import ensure_face_colors
+from .store import FACE_COLOR_ATTRIBUTE
+
 __all__ = [
+    "FACE_COLOR_ATTRIBUTE",
     "ensure_face_colors",
     "setup_render",
     "setup_turntable",
@@ -26,7 +31,6 @@ __all__ = [
 ]
 
 ENGINES = ("WORKBENCH", "CYCLES", "EEVEE")
-FACE_COLOR_ATTRIBUTE = "simplex_face_color"
 #: above this many faces, ``color="auto"`` renders a plain colour: face colours would be noise
 FACE_COLOR_LIMIT = 6000  # (the look's, :data:`look.FACE_COLOR_LIMIT`)
 
@@ -78,40 +82,6 @@ def _vec(c):
     return Vector(c)
 
 
-def ensure_face_colors(mesh, seed: int = 0, saturation: float = 0.55, value: float = 0.95) -> str:
-    """Give every polygon a soft random colour (a face-corner colour attribute).
-
-    Workbench shows it with ``color_type = 'VERTEX'``; it makes the faces of
-    a simplex mesh readable in a render. Returns the attribute name.
-    """
-    n_poly = len(mesh.polygons)
-    rng = np.random.default_rng(seed)
-    h = rng.random(n_poly)
-    # vectorised HSV -> RGB
-    i = np.floor(h * 6).astype(int) % 6
-    f = h * 6 - np.floor(h * 6)
-    p = value * (1 - saturation)
-    q = value * (1 - f * saturation)
-    t = value * (1 - (1 - f) * saturation)
-    v = np.full(n_poly, value)
-    table = np.stack(
-        [np.stack([v, t, np.full(n_poly, p)], 1), np.stack([q, v, np.full(n_poly, p)], 1),
-         np.stack([np.full(n_poly, p), v, t], 1), np.stack([np.full(n_poly, p), q, v], 1),
-         np.stack([t, np.full(n_poly, p), v], 1), np.stack([v, np.full(n_poly, p), q], 1)], 0
-    )
-    rgb = table[i, np.arange(n_poly)]
-    sizes = np.empty(n_poly, dtype=np.int32)
-    mesh.polygons.foreach_get("loop_total", sizes)
-    corner_rgb = np.repeat(rgb, sizes, axis=0)
-    rgba = np.concatenate([corner_rgb, np.ones((len(corner_rgb), 1))], axis=1).astype(np.float32)
-    attr = mesh.color_attributes.get(FACE_COLOR_ATTRIBUTE)
-    if attr is None:
-        attr = mesh.color_attributes.new(FACE_COLOR_ATTRIBUTE, "FLOAT_COLOR", "CORNER")
-    attr.data.foreach_set("color", rgba.ravel())
-    mesh.color_attributes.active_color = attr
-    return FACE_COLOR_ATTRIBUTE
-
-
 def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, color="FACES", objects=None):
     """Engine and resolution; with ``objects``, the presentation look around them (:mod:`.look`).
 
@@ -142,7 +112,6 @@ def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, c
         scene.eevee.taa_render_samples = int(samples)
     scene.view_settings.view_transform = "Standard"
     if objects is not None:
-        from . import look
 
         return look.apply_look(scene, objects, engine, "auto" if color not in ("FACES", "PLAIN") else color)
     return color
@@ -469,7 +438,6 @@ def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WOR
     (``1 .. n_frames``, or from the scene's start with ``"play"``).
     """
     from .. import core
-    from . import look
 
     if n_frames < 1:
         raise core.ParameterError(f"a turntable needs at least 1 frame; got {n_frames}")
@@ -520,7 +488,6 @@ def evolution_sheet(blend_path, out_png, n_tiles=6, resolution=(320, 240), colum
         shapes.append(_world_points(obs))
     scene.frame_set(last)
     bpy.context.view_layer.update()
-    from . import look
 
     look.apply_look(scene, obs, "WORKBENCH", "PLAIN")
     cam, pivot = setup_turntable(scene, obs, n_frames=1, elevation_deg=elevation, points=np.concatenate(shapes))

@@ -6,6 +6,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty
 
 from .. import core
+from .store import SETTINGS_ATTR
 
 PLACEMENT_ITEMS = [
     ("centroid", "Centroid", "Node at the triangle's centroid (exactly invertible)"),
@@ -60,18 +61,58 @@ def repair_properties():
     }
 
 
+def convert_properties() -> dict:
+    """The Convert options, declared once: ``name -> property`` for the scene settings and the operator alike."""
+    return {
+        "placement": placement_property(),
+        "apply_modifiers": BoolProperty(
+            name="Apply Modifiers", default=True, description="Convert the mesh as evaluated, modifiers applied"
+        ),
+        **repair_properties(),
+    }
+
+
+#: the Convert options the panel hands from the scene settings to the operator (``original`` apart: its name differs)
+CONVERT_OPTIONS = tuple(convert_properties())
+
+
+def with_properties(props: dict):
+    """Class decorator: add Blender properties (``name -> property``) to a class's annotations before it is
+    registered (Blender reads them from ``__annotations__``), so one declaration serves several classes."""
+
+    def add(cls):
+        cls.__annotations__ = {**props, **cls.__dict__.get("__annotations__", {})}
+        return cls
+
+    return add
+
+
+def draw_convert_options(layout, owner, original: str):
+    """Draw the Convert options of ``owner`` (the scene settings or the operator), ``original`` naming its
+    property of what happens to the original object. Returns the column (an operator adds its own below)."""
+    col = layout.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    col.prop(owner, "placement")
+    col.prop(owner, original)
+    col.prop(owner, "apply_modifiers")
+    col.prop(owner, "repair")
+    sub = col.column()
+    sub.enabled = owner.repair
+    row = sub.row(heading="Weld")
+    row.prop(owner, "weld", text="")
+    rs = row.row()
+    rs.enabled = owner.weld
+    rs.prop(owner, "weld_distance", text="")
+    sub.prop(owner, "fix_winding")
+    sub.prop(owner, "remove_degenerate")
+    return col
+
+
+@with_properties(convert_properties())
 class SIMPLEX_PG_settings(bpy.types.PropertyGroup):
     """Options the Simplex panel passes to its operators."""
 
-    placement: placement_property()
-    apply_modifiers: BoolProperty(
-        name="Apply Modifiers", default=True, description="Convert the mesh as evaluated, modifiers applied"
-    )
-    repair: repair_properties()["repair"]
-    weld: repair_properties()["weld"]
-    weld_distance: repair_properties()["weld_distance"]
-    fix_winding: repair_properties()["fix_winding"]
-    remove_degenerate: repair_properties()["remove_degenerate"]
     convert_original: EnumProperty(
         name="Original", items=ORIGINAL_ITEMS, default="HIDE",
         description="What Convert does with the original object, which the simplex mesh would overlap",
@@ -88,7 +129,6 @@ class SIMPLEX_PG_settings(bpy.types.PropertyGroup):
     )
 
 
-SETTINGS_ATTR = "simplex_settings"  # bpy.types.Scene.<this>
 
 
 def register_settings():

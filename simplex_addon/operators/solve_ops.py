@@ -32,11 +32,12 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
 from .. import core
 from ..core import fitting
+from ..core.geometry import curvature_colors
 from . import bake, bridge
 from .bake import bake_shape_keys
 from .contour_ops import contour_solver_hooks
-from .mesh_ops import poll_mesh_object
-from .solve_settings import SOLVER_ATTR
+from .base import SimplexOperator, poll_mesh_object
+from .solve_settings import SOLVER_ATTR, solver_params
 
 __all__ = [
     "SolveSession",
@@ -57,20 +58,6 @@ TIMER_STEP = 1.0 / 60.0  # seconds between TIMER events of an interactive solve
 
 
 # =============================================================================== session
-def solver_params(settings) -> core.SolverParams:
-    """:class:`core.SolverParams` from an object's settings (validated: raises ParameterError)."""
-    return core.SolverParams(
-        alpha_tangent=settings.alpha_tangent,
-        alpha_normal=settings.alpha_normal,
-        gamma=settings.gamma,
-        rigidity=settings.rigidity,
-        continuity=settings.continuity,
-        phi_target=settings.phi_target,
-        eps_target=settings.eps_target,
-        max_step=settings.max_step,
-    )
-
-
 @dataclass(frozen=True)
 class NodeConstraints:
     """Per-node constraints read from the object's vertex groups (all index arrays int64).
@@ -312,7 +299,7 @@ def _set_status(context, text):
         ws.status_text_set(text)
 
 
-class TimerModal:
+class TimerModal(SimplexOperator):
     """What every interactive operator shares: ``invoke``, the timer and the keys.
 
     Headless, ``invoke`` runs ``execute`` (no events, no timers there). In a
@@ -398,8 +385,7 @@ class _SolverOperator(TimerModal):
             info = advance(session, self._total_steps(session.obj))
         except core.SimplexError as exc:
             session.restore()
-            self.report({"ERROR"}, f"Cannot {self.verb} {session.obj.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot {self.verb} {session.obj.name!r}")
         self._done_report(session, info)
         return {"FINISHED"}
 
@@ -468,25 +454,22 @@ class OBJECT_OT_simplex_fit(_SolverOperator, bpy.types.Operator):
 
 
 # =============================================================================== rest shape
-class OBJECT_OT_simplex_capture_rest(bpy.types.Operator):
+class OBJECT_OT_simplex_capture_rest(SimplexOperator, bpy.types.Operator):
     """Remember the active simplex mesh's current shape (metric parameters and angles) as its rest shape"""
 
     bl_idname = "object.simplex_capture_rest"
     bl_label = "Capture Rest Shape"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot capture the rest shape of {obj.name!r}"  # the error report's start (SimplexOperator)
 
     @classmethod
     def poll(cls, context):
         return poll_mesh_object(cls, context)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
-        try:
-            simplex = bridge.read_simplex_mesh(obj)
-            rest = core.capture_rest_shape(simplex)
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot capture the rest shape of {obj.name!r}: {exc}")
-            return {"CANCELLED"}
+        simplex = bridge.read_simplex_mesh(obj)
+        rest = core.capture_rest_shape(simplex)
         bridge.write_rest_shape(obj.data, rest)
         self.report({"INFO"}, f"{obj.name}: rest shape of {len(rest.phi)} nodes stored")
         return {"FINISHED"}
@@ -578,8 +561,7 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
                 self._record()
                 wm.progress_update(self._k)
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot bake the {self._verb} of {self._session.obj.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot bake the {self._verb} of {self._session.obj.name!r}")
         finally:
             wm.progress_end()
         return self._finish(context)
@@ -629,7 +611,7 @@ INIT_SHAPE_ITEMS = [
 ]
 
 
-class OBJECT_OT_simplex_init_sphere(bpy.types.Operator):
+class OBJECT_OT_simplex_init_sphere(SimplexOperator, bpy.types.Operator):
     """Make a new simplex sphere/ellipsoid around the active mesh, set up to be fitted to it"""
 
     bl_idname = "object.simplex_init_sphere"
@@ -659,8 +641,7 @@ class OBJECT_OT_simplex_init_sphere(bpy.types.Operator):
             pts, offsets, face_vertices, _ = core.to_polygons(simplex)
             edges, corner_edges = core.to_polygon_edges(simplex)
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot make a sphere around {target.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot make a sphere around {target.name!r}")
         name = target.name + "_fit"
         mesh = bridge.write_polygons(name, pts, offsets, face_vertices, edges, corner_edges)
         counts = bridge.mark_simplex(mesh, simplex)
@@ -690,37 +671,13 @@ KIND_COLORS = {
     "nailed": (0.15, 0.15, 0.15, 1.0),
     "dragged": (0.95, 0.90, 0.10, 1.0),
 }
-_BLUE = np.array([0.23, 0.30, 0.75])
-_WHITE = np.array([0.87, 0.87, 0.87])
-_RED = np.array([0.71, 0.02, 0.15])
-
-
-def curvature_colors(values, percentile: float = 98.0) -> np.ndarray:
-    """A diverging colormap (blue - white - red) centred at 0, ``(n, 4) float32`` RGBA.
-
-    The scale is the ``percentile`` of ``|values|`` (robust: a few spikes do
-    not wash out the rest); values beyond it saturate. Non-finite values are white.
-    """
-    v = np.asarray(values, dtype=np.float64)
-    finite = np.isfinite(v)
-    scale = float(np.percentile(np.abs(v[finite]), percentile)) if finite.any() else 0.0
-    t = np.zeros_like(v)
-    if scale > 0:
-        t[finite] = np.clip(v[finite] / scale, -1.0, 1.0)
-    pos = np.maximum(t, 0.0)[:, None]
-    neg = np.maximum(-t, 0.0)[:, None]
-    rgb = _WHITE + pos * (_RED - _WHITE) + neg * (_BLUE - _WHITE)
-    out = np.ones((len(v), 4), dtype=np.float32)
-    out[:, :3] = rgb
-    return out
-
-
-class OBJECT_OT_simplex_show_curvature(bpy.types.Operator):
+class OBJECT_OT_simplex_show_curvature(SimplexOperator, bpy.types.Operator):
     """Colour the nodes by mean curvature or by constraint kind (the active colour attribute)"""
 
     bl_idname = "object.simplex_show_curvature"
     bl_label = "Show Curvature / Constraints"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot colour {obj.name!r}"  # the error report's start (SimplexOperator)
 
     mode: EnumProperty(name="Colour By", items=COLOR_MODE_ITEMS, default="CURVATURE",
                        description="What the node colours show")
@@ -729,23 +686,19 @@ class OBJECT_OT_simplex_show_curvature(bpy.types.Operator):
     def poll(cls, context):
         return poll_mesh_object(cls, context)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
         settings = getattr(obj, SOLVER_ATTR)
-        try:
-            simplex = bridge.read_simplex_mesh(obj)
-            if self.mode == "CURVATURE":
-                geo = core.local_geometry(simplex.points, simplex.neighbors)
-                colors = curvature_colors(geo.mean_curvature)
-            else:
-                cons = node_constraints(obj, settings)
-                colors = np.tile(np.array(KIND_COLORS[settings.phi_target], dtype=np.float32), (simplex.n_nodes, 1))
-                colors[cons.angle_nodes] = KIND_COLORS["user"]
-                colors[cons.drag_nodes] = KIND_COLORS["dragged"]
-                colors[cons.nailed] = KIND_COLORS["nailed"]
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot colour {obj.name!r}: {exc}")
-            return {"CANCELLED"}
+        simplex = bridge.read_simplex_mesh(obj)
+        if self.mode == "CURVATURE":
+            geo = core.local_geometry(simplex.points, simplex.neighbors)
+            colors = curvature_colors(geo.mean_curvature)
+        else:
+            cons = node_constraints(obj, settings)
+            colors = np.tile(np.array(KIND_COLORS[settings.phi_target], dtype=np.float32), (simplex.n_nodes, 1))
+            colors[cons.angle_nodes] = KIND_COLORS["user"]
+            colors[cons.drag_nodes] = KIND_COLORS["dragged"]
+            colors[cons.nailed] = KIND_COLORS["nailed"]
         bridge.write_point_colors(obj.data, bridge.ATTR_CURVATURE_COLOR, colors)
         self.report({"INFO"}, f"{obj.name}: {bridge.ATTR_CURVATURE_COLOR} ({self.mode.lower()}) is the active colour")
         return {"FINISHED"}

@@ -10,12 +10,15 @@ still build ``SolverParams`` from them, so such values end in a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import bpy
 from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
+from .. import core
 from ..core import solver as core_solver
+from .store import SOLVER_ATTR
 
 PHI_TARGET_ITEMS = [
     ("continuity", "Smooth", "Curvature continuity: the mean of the neighbourhood (Smoothness Reach)"),
@@ -36,9 +39,45 @@ CONTINUITY_ITEMS = [
 assert tuple(i[0] for i in PHI_TARGET_ITEMS) == core_solver.PHI_KINDS
 assert tuple(i[0] for i in EPS_TARGET_ITEMS) == core_solver.EPS_KINDS
 
-SOLVER_ATTR = "simplex_solver"  # bpy.types.Object.<this>
 # |phi*| < pi in the core; the user range stops a little short of it
 ANGLE_LIMIT = math.pi - 1e-3
+
+
+#: The artist's words for the :class:`core.SolverParams` fields the sidebar shows: ``name -> (label, tooltip,
+#: enum items or None)``. Defaults and ranges are not restated here: :func:`solver_property` reads them from
+#: the dataclass (its fields' ``metadata``), so the settings and the core cannot drift apart.
+SOLVER_WORDS = {
+    "alpha_tangent": ("Spacing Strength", "How strongly nodes slide along the surface toward their Spacing (the "
+                      "paper's alpha, tangential weight of the internal force)", None),
+    "alpha_normal": ("Shape Strength", "How strongly the surface is pulled toward its Shape Target (the paper's "
+                     "alpha, normal weight of the internal force, acting on the simplex angle)", None),
+    "gamma": ("Damping", "How quickly motion dies down: 1 - damping of the last step's velocity is kept "
+              "(the paper's gamma)", None),
+    "rigidity": ("Smoothness Reach", "How many rings of neighbours Smooth evens out over: larger keeps bigger "
+                 "features smooth (the paper's rigidity; 1: the three neighbours)", None),
+    "continuity": ("Smooth By", "What Smooth evens out between neighbours (the paper's curvature continuity)",
+                   CONTINUITY_ITEMS),
+    "phi_target": ("Shape Target", "The shape the surface is pulled toward (the paper's simplex-angle target phi*)",
+                   PHI_TARGET_ITEMS),
+    "eps_target": ("Spacing", "How the nodes space out on the surface (the paper's metric-parameter target "
+                   "epsilon*)", EPS_TARGET_ITEMS),
+    "max_step": ("Max Move", "The farthest a node moves in one step, in local edge lengths (a safety limit)", None),
+}
+_PARAM_FIELDS = {f.name: f for f in dataclasses.fields(core.SolverParams)}
+
+
+def solver_property(name: str):
+    """The Blender property of the :class:`core.SolverParams` field ``name``: its default, its range (the
+    smallest value the core accepts where the closed range's end is refused) and its words from SOLVER_WORDS."""
+    f, (label, tip, items) = _PARAM_FIELDS[name], SOLVER_WORDS[name]
+    if items is not None:
+        assert tuple(i[0] for i in items) == tuple(f.metadata["choices"]), name  # the enum follows the core
+        return EnumProperty(name=label, items=items, default=f.default, description=tip)
+    lo, hi = f.metadata["range"]
+    lo = f.metadata.get("least", lo)
+    if isinstance(f.default, int):
+        return IntProperty(name=label, default=f.default, min=lo, max=hi, description=tip)
+    return FloatProperty(name=label, default=f.default, min=lo, max=hi, description=tip)
 
 
 def _poll_fit_target(self, obj):
@@ -49,43 +88,15 @@ def _poll_fit_target(self, obj):
 class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
     """How the solver, the fit and the bake treat this object."""
 
-    # ---- dynamics (core.SolverParams)
-    alpha_tangent: FloatProperty(
-        name="Spacing Strength", default=0.3, min=0.0, max=0.5,
-        description="How strongly nodes slide along the surface toward their Spacing (the paper's alpha, "
-        "tangential weight of the internal force)",
-    )
-    alpha_normal: FloatProperty(
-        name="Shape Strength", default=0.3, min=0.0, max=0.5,
-        description="How strongly the surface is pulled toward its Shape Target (the paper's alpha, normal "
-        "weight of the internal force, acting on the simplex angle)",
-    )
-    gamma: FloatProperty(
-        name="Damping", default=0.35, min=core_solver.MIN_GAMMA, max=1.0,
-        description="How quickly motion dies down: 1 - damping of the last step's velocity is kept "
-        "(the paper's gamma)",
-    )
-    rigidity: IntProperty(
-        name="Smoothness Reach", default=1, min=1, max=10,
-        description="How many rings of neighbours Smooth evens out over: larger keeps bigger features smooth "
-        "(the paper's rigidity; 1: the three neighbours)",
-    )
-    continuity: EnumProperty(
-        name="Smooth By", items=CONTINUITY_ITEMS, default="curvature",
-        description="What Smooth evens out between neighbours (the paper's curvature continuity)",
-    )
-    phi_target: EnumProperty(
-        name="Shape Target", items=PHI_TARGET_ITEMS, default="continuity",
-        description="The shape the surface is pulled toward (the paper's simplex-angle target phi*)",
-    )
-    eps_target: EnumProperty(
-        name="Spacing", items=EPS_TARGET_ITEMS, default="even",
-        description="How the nodes space out on the surface (the paper's metric-parameter target epsilon*)",
-    )
-    max_step: FloatProperty(
-        name="Max Move", default=0.5, min=0.001, max=1.0,
-        description="The farthest a node moves in one step, in local edge lengths (a safety limit)",
-    )
+    # ---- dynamics (core.SolverParams: defaults and ranges from the dataclass, words from SOLVER_WORDS)
+    alpha_tangent: solver_property("alpha_tangent")
+    alpha_normal: solver_property("alpha_normal")
+    gamma: solver_property("gamma")
+    rigidity: solver_property("rigidity")
+    continuity: solver_property("continuity")
+    phi_target: solver_property("phi_target")
+    eps_target: solver_property("eps_target")
+    max_step: solver_property("max_step")
     # ---- run
     steps: IntProperty(
         name="Steps", default=100, min=1, soft_max=5000,
@@ -239,3 +250,8 @@ def register_settings():
 def unregister_settings():
     if hasattr(bpy.types.Object, SOLVER_ATTR):
         delattr(bpy.types.Object, SOLVER_ATTR)
+
+
+def solver_params(settings) -> core.SolverParams:
+    """:class:`core.SolverParams` from an object's settings (validated: raises ParameterError)."""
+    return core.SolverParams(**{name: getattr(settings, name) for name in SOLVER_WORDS})

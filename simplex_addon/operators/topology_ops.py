@@ -50,7 +50,22 @@ import numpy as np
 from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
 from .. import core
+from ..core.contours import _encloses_end, remap_contours
+from ..core.topology.records import fill_created
 from . import bridge
+from .base import SimplexOperator
+from .store import (
+    ATTR_FACE_ID,
+    ATTR_NODE_ID,
+    PROP_FUSE,
+    PROP_LOG,
+    LogError,
+    fresh_log,
+    load_joints,
+    load_log,
+    log_groups,
+    log_problem,
+)
 from .contour_ops import (
     GROUP_PREFIX,
     contours_to_json,
@@ -72,88 +87,6 @@ __all__ = [
     "fill_created",
     "classes",
 ]
-
-PROP_LOG = "simplex_log"  # string custom property on the Mesh (JSON)
-PROP_FUSE = "simplex_fuse_sources"  # group on the Mesh: log group -> the objects a fuse was made of (ID pointers)
-ATTR_NODE_ID = "simplex_node_id"  # INT, POINT: editor id of every node
-ATTR_FACE_ID = "simplex_face_id"  # INT, FACE: editor id of every polygon
-_FORMAT = "simplex-log"
-_VERSION = 1
-
-
-class LogError(core.SimplexError):
-    """The transformation log cannot be used on this mesh (missing, stale, damaged)."""
-
-
-# =============================================================================== log state
-def load_log(obj_or_mesh):
-    """The stored log as a dict, or None. Raises LogError if it is not a log document."""
-    mesh = getattr(obj_or_mesh, "data", obj_or_mesh)
-    text = mesh.get(PROP_LOG)
-    if text is None:
-        return None
-    try:
-        doc = json.loads(text)
-    except (TypeError, json.JSONDecodeError) as exc:
-        raise LogError(f"{mesh.name!r}: the transformation log is not valid JSON ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
-        raise LogError(f"{mesh.name!r}: {PROP_LOG!r} is not a transformation log")
-    problem = _log_problem(doc)
-    if problem:
-        raise LogError(f"{mesh.name!r}: the transformation log is damaged: {problem}; clear it (Clear Topology Log)")
-    return doc
-
-
-def _is_int(x) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool)
-
-
-def _log_problem(doc: dict) -> str:
-    """What is wrong with a log document ("" if it validates): the keys and types every reader relies on."""
-    groups = doc.get("groups")
-    if not isinstance(groups, list):
-        return f"'groups' is {type(groups).__name__ if 'groups' in doc else 'missing'}, not a list"
-    for k, g in enumerate(groups):
-        if not isinstance(g, dict):
-            return f"group {k} is a {type(g).__name__}, not an object"
-        for key, kind in (("label", str), ("transformation", dict), ("contours", dict)):
-            if not isinstance(g.get(key), kind):
-                what = "missing" if key not in g else f"a {type(g[key]).__name__}"
-                return f"group {k}: {key!r} is {what}, not a {kind.__name__}"
-        ops = g["transformation"].get("operations")
-        if not isinstance(ops, list) or not all(isinstance(op, dict) for op in ops):
-            return f"group {k}: its transformation has no list of operations"
-    for key in ("n_node_ids", "n_face_ids"):
-        if not _is_int(doc.get(key)) or doc[key] < 0:
-            return f"{key!r} is {doc.get(key)!r}, not a count"
-    ends = doc.get("end_faces")
-    if not isinstance(ends, list) or not all(isinstance(e, list) and len(e) == 3 and all(map(_is_int, e)) for e in ends):
-        return "'end_faces' is not a list of [node, node, face] ids"
-    sig = doc.get("signature")
-    if not isinstance(sig, list) or not all(map(_is_int, sig)) or len(sig) not in (0, 4):
-        return "'signature' is not a list of 4 counts"
-    if not isinstance(doc.get("start"), dict):
-        return "'start' is missing"
-    return ""
-
-
-def log_problem(obj_or_mesh) -> str:
-    """Why the stored log cannot be used ("" if it can, or there is none): for panels and polls."""
-    try:
-        load_log(obj_or_mesh)
-    except LogError as exc:
-        return str(exc)
-    return ""
-
-
-def log_groups(obj_or_mesh) -> list:
-    """Labels of the logged operator runs, oldest first ([] without a log, or with a damaged one)."""
-    try:
-        doc = load_log(obj_or_mesh)
-    except LogError:
-        return []
-    return [g["label"] for g in doc["groups"]] if doc else []
-
 
 def _end_keys(mesh: core.SimplexMesh):
     """(smallest node, its successor) of every end face, and the end faces (a few: Python is fine)."""
@@ -208,8 +141,7 @@ class EditorState:
 
 
 def _fresh_doc(simplex):
-    return {"format": _FORMAT, "version": _VERSION, "groups": [], "n_node_ids": 0, "n_face_ids": 0,
-            "end_faces": [], "signature": [], "start": {"nodes": simplex.n_nodes, "faces": simplex.n_faces}}
+    return fresh_log(simplex)
 
 
 def editor_state(obj, simplex, strict: bool) -> EditorState:
@@ -254,41 +186,6 @@ def editor_state(obj, simplex, strict: bool) -> EditorState:
 
 
 # =============================================================================== carrying data
-def fill_created(values, known, neighbors, mean: bool = True, max_rounds: int = 16):
-    """Give created nodes values from their neighbours (vectorised rounds, no loop over nodes).
-
-    Each round, every unknown node with known neighbours takes their mean
-    (``mean``) or the first known neighbour's value; nodes with no known
-    neighbour wait for the next round. Values left after ``max_rounds`` stay.
-
-    Parameters
-    ----------
-    values : (n, w) array
-    known : (n,) bool
-    neighbors : (n, 3) int
-    """
-    v = np.array(values, copy=True)
-    known = np.array(known, dtype=bool, copy=True)
-    nb = np.asarray(neighbors, dtype=np.int64)
-    for _ in range(max_rounds):
-        todo = np.flatnonzero(~known)
-        if not len(todo):
-            break
-        kn = known[nb[todo]]  # (t, 3)
-        ok = kn.any(axis=1)
-        if not ok.any():
-            break
-        rows, cnt = todo[ok], kn[ok]
-        vals = v[nb[rows]]  # (r, 3, w)
-        if mean:
-            w = cnt[..., None].astype(np.float64)
-            v[rows] = ((vals * w).sum(axis=1) / w.sum(axis=1)).astype(v.dtype)
-        else:
-            v[rows] = vals[np.arange(len(rows)), np.argmax(cnt, axis=1)]
-        known[rows] = True
-    return v
-
-
 def _carry_points(values, idm, neighbors, dtype_is_float):
     v = values.reshape(len(values), -1)
     out = idm.carry(v, fill=0)
@@ -630,7 +527,7 @@ def merge_carried(ca: Carried, cb: Carried, a: core.SimplexMesh, b: core.Simplex
             ref = xa or xb
             dtype, width = ref.values.dtype, ref.values.shape[1]
 
-            def side(x, n, mesh, which):
+            def side(x, n, mesh, which, name=name, ref=ref, dtype=dtype, width=width):  # called at once
                 if x is not None and x.values.shape[1] == width:
                     if x.data_type != ref.data_type:
                         notes.append(f"{name!r} of {which} converted to {ref.data_type}")
@@ -670,35 +567,6 @@ def merge_carried(ca: Carried, cb: Carried, a: core.SimplexMesh, b: core.Simplex
     return union, list(dict.fromkeys(notes))
 
 
-def remap_contours(contours: dict, idm: core.IdMap, out: core.SimplexMesh) -> dict:
-    """Contours after an edit (node indices through the id map), validated on the new mesh.
-
-    Raises
-    ------
-    core.TopologyError
-        A contour lost a node or is no longer a closed path (naming it).
-    """
-    new = {}
-    for name, spec in contours.items():
-        d = dict(spec)
-        try:
-            d["nodes"] = core.Contour(spec["nodes"]).remap(idm).nodes
-        except core.TopologyError as exc:
-            raise core.TopologyError(f"the edit would delete nodes of contour {name!r}: {exc}") from None
-        d["end"] = _encloses_end(out, d["nodes"])
-        new[name] = d
-    try:
-        validate_stored(out, new)
-    except core.ContourError as exc:
-        raise core.TopologyError(f"the edit would break a contour: {exc}") from None
-    return new
-
-
-def _encloses_end(mesh, nodes):
-    f = core.enclosed_face(mesh, nodes)
-    return bool(f >= 0 and mesh.face_is_end[f])
-
-
 def selected_face_ids(obj, state: EditorState, expect=None) -> np.ndarray:
     """Editor ids of the selected polygons.
 
@@ -719,40 +587,37 @@ def selected_face_ids(obj, state: EditorState, expect=None) -> np.ndarray:
 
 
 # =============================================================================== operators
-class _TopologyOperator:
+class _TopologyOperator(SimplexOperator):
     """Shared run: read, edit (``edit()``), check, rewrite, log; errors leave the mesh as it was."""
 
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot {op.verb} {obj.name!r}"  # the error report's start (SimplexOperator)
     verb = "edit"
 
     @classmethod
     def poll(cls, context):
         return poll_simplex_object(cls, context)
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
         if obj.data.shape_keys is not None:
             self.report({"ERROR"}, f"Cannot {self.verb} {obj.name!r}: it has shape keys (e.g. a bake), which a "
                         "topology edit cannot carry; remove them first")
             return {"CANCELLED"}
         with object_mode(context, obj):
-            try:
-                simplex = bridge.read_simplex_mesh(obj)
-                state = editor_state(obj, simplex, strict=False)
-                contours = load_contours(obj)
-                ed = state.editor()
-                locked = [state.node_ids[spec["nodes"]] for spec in contours.values()]
-                if locked:
-                    ed.lock(np.concatenate(locked))
-                label = self.edit(context, obj, state, ed)
-                if not ed.log:
-                    raise core.TopologyError(f"{self.verb}: nothing was changed")
-                out, idm = ed.to_mesh()
-                out.validate()
-                new_contours = self.contours_after(remap_contours, contours, idm, out, ed)
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot {self.verb} {obj.name!r}: {exc}")
-                return {"CANCELLED"}
+            simplex = bridge.read_simplex_mesh(obj)
+            state = editor_state(obj, simplex, strict=False)
+            contours = load_contours(obj)
+            ed = state.editor()
+            locked = [state.node_ids[spec["nodes"]] for spec in contours.values()]
+            if locked:
+                ed.lock(np.concatenate(locked))
+            label = self.edit(context, obj, state, ed)
+            if not ed.log:
+                raise core.TopologyError(f"{self.verb}: nothing was changed")
+            out, idm = ed.to_mesh()
+            out.validate()
+            new_contours = self.contours_after(remap_contours, contours, idm, out, ed)
             if state.reset_reason:
                 self.report({"WARNING"}, f"a new transformation log was started: {state.reset_reason}")
             doc = state.doc
@@ -840,7 +705,6 @@ class OBJECT_OT_simplex_cut(_TopologyOperator, bpy.types.Operator):
         if self.contour not in contours:
             have = ", ".join(repr(k) for k in contours) or "none"
             raise core.ContourError(f"no contour named {self.contour!r} (contours: {have})")
-        from .joint_ops import load_joints  # (joint_ops imports this module's neighbours)
 
         users = [j["name"] for j in load_joints(obj) if self.contour in (j["moving"], j["reference"])]
         if users:
@@ -910,7 +774,7 @@ class OBJECT_OT_simplex_adapt(_TopologyOperator, bpy.types.Operator):
         return f"adapt: {int((k == 2).sum())} T5, {int((k == 1).sum())} T6"
 
 
-class OBJECT_OT_simplex_connect(bpy.types.Operator):
+class OBJECT_OT_simplex_connect(SimplexOperator, bpy.types.Operator):
     """Join two selected faces (T3): of one object a handle; of two objects (one face each) one fused mesh"""
 
     bl_idname = "object.simplex_connect"
@@ -967,8 +831,7 @@ class OBJECT_OT_simplex_connect(bpy.types.Operator):
             new_contours = remap_contours(contours, idm, out)
             carried, notes = merge_carried(read_carried(obj, a), read_carried(other, b), a, b)
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot fuse {obj.name!r} and {other.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot fuse {obj.name!r} and {other.name!r}")
         # the union is the log's new start; the two objects as they were are kept (out of the
         # scene, held by an ID property of the fused mesh) so that undo gives them back exactly
         before = obj.data
@@ -1079,12 +942,13 @@ class _HandleRun(_TopologyOperator):
         return f"T3 handle ({len(steps) - 1} equalising T2)"
 
 
-class OBJECT_OT_simplex_log_undo(bpy.types.Operator):
+class OBJECT_OT_simplex_log_undo(SimplexOperator, bpy.types.Operator):
     """Undo the last logged topology operation (apply its inverse) and drop it from the log"""
 
     bl_idname = "object.simplex_log_undo"
     bl_label = "Undo Last Topology Step"
     bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot undo on {obj.name!r}"  # the error report's start (SimplexOperator)
 
     @classmethod
     def poll(cls, context):
@@ -1099,29 +963,25 @@ class OBJECT_OT_simplex_log_undo(bpy.types.Operator):
             return False
         return True
 
-    def execute(self, context):
+    def run(self, context):
         obj = context.active_object
-        try:
-            check_log_fresh(obj)
-            simplex = bridge.read_simplex_mesh(obj)
-            state = editor_state(obj, simplex, strict=True)
-            doc = state.doc
-            group = doc["groups"][-1]
-            if "fuse" in group:
-                other = undo_fuse(context, obj, doc)
-                self.report({"INFO"}, f"{obj.name}: undid {group['label']}: {other} is back")
-                return {"FINISHED"}
-            T = core.Transformation.from_json(json.dumps(group["transformation"]))
-            ed = state.editor()
-            ed.record = False
-            T.inverse().apply(ed)
-            out, idm = ed.to_mesh()
-            out.validate()
-            contours = {k: dict(v, nodes=np.asarray(v["nodes"], dtype=np.int32)) for k, v in group["contours"].items()}
-            validate_stored(out, contours)
-        except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot undo on {obj.name!r}: {exc}")
-            return {"CANCELLED"}
+        check_log_fresh(obj)
+        simplex = bridge.read_simplex_mesh(obj)
+        state = editor_state(obj, simplex, strict=True)
+        doc = state.doc
+        group = doc["groups"][-1]
+        if "fuse" in group:
+            other = undo_fuse(context, obj, doc)
+            self.report({"INFO"}, f"{obj.name}: undid {group['label']}: {other} is back")
+            return {"FINISHED"}
+        T = core.Transformation.from_json(json.dumps(group["transformation"]))
+        ed = state.editor()
+        ed.record = False
+        T.inverse().apply(ed)
+        out, idm = ed.to_mesh()
+        out.validate()
+        contours = {k: dict(v, nodes=np.asarray(v["nodes"], dtype=np.int32)) for k, v in group["contours"].items()}
+        validate_stored(out, contours)
         doc["groups"].pop()
         write_state(obj, simplex, out, idm, contours, doc, old_ids=(state.node_ids, state.face_ids),
                     restore=group.get("lost"))
@@ -1129,7 +989,7 @@ class OBJECT_OT_simplex_log_undo(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class OBJECT_OT_simplex_log_replay(bpy.types.Operator):
+class OBJECT_OT_simplex_log_replay(SimplexOperator, bpy.types.Operator):
     """Apply the active object's transformation log to the other selected objects (same structure)"""
 
     bl_idname = "object.simplex_log_replay"
@@ -1185,8 +1045,7 @@ class OBJECT_OT_simplex_log_replay(bpy.types.Operator):
                 contours = load_contours(tgt)
                 plans.append((tgt, simplex, state, ed, out, idm, contours, remap_contours(contours, idm, out)))
         except core.SimplexError as exc:
-            self.report({"ERROR"}, f"Cannot replay the log of {src.name!r}: {exc}")
-            return {"CANCELLED"}
+            return self.refuse(exc, f"Cannot replay the log of {src.name!r}")
         for tgt, simplex, state, ed, out, idm, contours, new_contours in plans:
             tdoc = state.doc
             tdoc["groups"].append({"label": f"replay of {len(doc['groups'])} steps of {src.name!r}",

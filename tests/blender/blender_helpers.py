@@ -33,6 +33,25 @@ def icosphere(subdivisions=0):
     return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
 
 
+def simplex_ball(subdivisions=2, name="Ball", offset=(0.0, 0.0, 0.0), scale=(1.0, 1.0, 1.0),
+                 vertex_noise=0.0, node_noise=0.0, seed=0):
+    """An icosphere ``name`` (scaled, then offset; ``vertex_noise``: its vertices jittered) converted with
+    ``object.simplex_convert``; ``node_noise`` jitters the simplex mesh's nodes after. Returns the converted
+    object ``<name>_simplex``, the active one."""
+    v, t = icosphere(subdivisions)
+    v = v * np.asarray(scale) + np.asarray(offset)
+    if vertex_noise:
+        v = v + vertex_noise * np.random.default_rng(seed).standard_normal(v.shape)
+    add_mesh_object(name, v, t)
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    obj = bpy.data.objects[name + "_simplex"]
+    bpy.context.view_layer.objects.active = obj
+    if node_noise:
+        p = bridge.read_mesh_arrays(obj).points
+        bridge.write_positions(obj, p + node_noise * np.random.default_rng(seed).standard_normal(p.shape))
+    return obj
+
+
 def snapshot(obj):
     """Everything a conversion must not change about an object, as plain arrays."""
     a = bridge.read_mesh_arrays(obj)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import bpy
 import numpy as np
-from blender_helpers import add_mesh_object, icosphere
+from blender_helpers import add_mesh_object, icosphere, simplex_ball
 
 from simplex_addon import core
 from simplex_addon.operators import bridge
@@ -15,9 +15,7 @@ from simplex_addon.operators.topology_ops import OBJECT_OT_simplex_cut, OBJECT_O
 
 
 def ball():
-    add_mesh_object("Ball", *icosphere(2))
-    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
-    return bpy.context.active_object
+    return simplex_ball(2)
 
 
 class WindowManager:

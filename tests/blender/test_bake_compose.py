@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 import pytest
-from blender_helpers import add_mesh_object, icosphere
+from blender_helpers import add_mesh_object, icosphere, simplex_ball
 
 from simplex_addon.operators import bake, bridge
 from simplex_addon.operators.bake import bake_segments, bake_shape_keys, baked_key_names, shape_at_frame
@@ -19,14 +19,7 @@ def evaluated_points(obj):
 
 
 def simplex_object(name="Ball", subdivisions=2, noise=0.0):
-    v, t = icosphere(subdivisions)
-    if noise:
-        v = v + noise * np.random.default_rng(0).standard_normal(v.shape)
-    add_mesh_object(name, v, t)
-    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
-    obj = bpy.data.objects[name + "_simplex"]
-    bpy.context.view_layer.objects.active = obj
-    return obj
+    return simplex_ball(subdivisions, name, vertex_noise=noise)
 
 
 def shot(start=1, end=120, current=1):

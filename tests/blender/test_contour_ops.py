@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from blender_helpers import add_mesh_object, icosphere
+from blender_helpers import add_mesh_object, icosphere, simplex_ball
 from conftest_paths import REPO
 
 import bpy
@@ -16,10 +16,7 @@ from simplex_addon.operators import bridge, contour_ops, render, solve_ops
 
 
 def ball(subdivisions=2, name="Ball"):
-    v, t = icosphere(subdivisions)
-    add_mesh_object(name, v, t)
-    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
-    return bpy.data.objects[name + "_simplex"]
+    return simplex_ball(subdivisions, name)
 
 
 def hexagon(mesh, k=0):

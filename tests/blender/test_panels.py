@@ -6,7 +6,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 import pytest
-from blender_helpers import add_mesh_object, icosphere
+from blender_helpers import add_mesh_object, icosphere, simplex_ball
 
 from simplex_addon import core
 from simplex_addon.operators import bridge, solve_panel
@@ -53,9 +53,7 @@ def props(log):
 
 
 def simplex_object(subdivisions=2):
-    add_mesh_object("Ball", *icosphere(subdivisions))
-    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
-    return bpy.context.active_object
+    return simplex_ball(subdivisions)
 
 
 def test_the_sub_panels_are_split_by_task_and_only_solve_shows_for_a_plain_mesh():

@@ -12,7 +12,7 @@ import bmesh
 import bpy
 import numpy as np
 import pytest
-from blender_helpers import add_mesh_object, icosphere
+from blender_helpers import add_mesh_object, icosphere, simplex_ball
 
 import simplex_addon
 from simplex_addon import core
@@ -22,16 +22,7 @@ from simplex_addon.operators import bridge, solve_ops
 
 # ------------------------------------------------------------------ helpers
 def simplex_object(subdivisions=2, scale=(1.0, 1.0, 1.0), noise=0.0, name="Ball", seed=0):
-    v, t = icosphere(subdivisions)
-    v = v * np.asarray(scale)
-    add_mesh_object(name, v, t)
-    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
-    obj = bpy.data.objects[name + "_simplex"]
-    if noise:
-        p = bridge.read_mesh_arrays(obj).points
-        rng = np.random.default_rng(seed)
-        bridge.write_positions(obj, p + noise * rng.standard_normal(p.shape))
-    return obj
+    return simplex_ball(subdivisions, name, scale=scale, node_noise=noise, seed=seed)
 
 
 def positions(obj):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from blender_helpers import add_mesh_object, icosphere
+from blender_helpers import add_mesh_object, icosphere, simplex_ball
 
 import bpy
 import simplex_addon
@@ -19,10 +19,7 @@ TOPOLOGY_OPS = ("simplex_refine", "simplex_coarsen", "simplex_connect", "simplex
 
 # ------------------------------------------------------------------ helpers
 def ball(subdivisions=2, name="Ball", offset=(0.0, 0.0, 0.0)):
-    v, t = icosphere(subdivisions)
-    add_mesh_object(name, v + np.asarray(offset), t)
-    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
-    return bpy.data.objects[name + "_simplex"]
+    return simplex_ball(subdivisions, name, offset=offset)
 
 
 def make_active(obj, *others):

@@ -90,6 +90,12 @@ def test_core_has_no_import_cycle():
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
 
 
+def test_addon_has_no_import_cycle():
+    # the whole package: the Blender half too (its lazy imports counted like the core's)
+    cycles = _cycles(PKG)
+    assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
 def test_the_cycle_finder_finds_a_cycle(tmp_path, monkeypatch):
     # the check above must be able to fail: two modules importing each other lazily
     pkg = tmp_path / "simplex_addon" / "core"
