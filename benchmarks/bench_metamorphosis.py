@@ -11,6 +11,9 @@ Printed as a markdown table:
 - the morph's end shape distance to the copy, and the held volume's largest relative error;
 - folded nodes (core.fitting.fold_count) of the start, of the copy, and the most on any
   recorded frame of the morph;
+- the same morph in two legs through the membranes (A -> the copy before the handles, then
+  the copy with the handles joined there -> the copy): folds on the first, worst and last
+  frame of each leg (the genus changes between the legs, at the membranes);
 - where the handles are on A (the two joined faces' centroids, as fractions of A's size);
 - time of the plan and of the morph.
 
@@ -112,6 +115,16 @@ def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
     except SimplexError as exc:
         row["morph_s"] = time.perf_counter() - t1
         row["morph_error"] = str(exc).split(":")[0]
+    if plan.membrane_start is not None:  # the two legs through the membranes (the genus changes between them)
+        legs = []
+        for s0, s1 in ((plan.membrane_start, plan.membrane_points), (plan.membrane_joined, plan.target_points)):
+            try:
+                r = core.morph(s0, s1, steps=steps, record_every=max(1, steps // 12))
+                f = [fold_count(s0, x) for x in r.states]
+                legs.append(f"{f[0]}..{max(f)}..{f[-1]}")
+            except SimplexError as exc:
+                legs.append("failed: " + str(exc).split(":")[0])
+        row["legs"] = " ; ".join(legs)
     return row
 
 
@@ -119,7 +132,7 @@ def _fmt(row: dict) -> str:
     head = f"| {row['pair']} | {row['a_nodes']:,} | {row['b_tris']:,} |"
     if "refused" in row:
         return (
-            head + f" - | {row['g_a']} -> - (B {row['g_b']}) | {row['refused'][:110]}... | | | | | "
+            head + f" - | {row['g_a']} -> - (B {row['g_b']}) | {row['refused'][:110]}... | | | | | | "
             f"{row['plan_s']:.1f} |"
         )
     acc = row["acc"]
@@ -137,14 +150,15 @@ def _fmt(row: dict) -> str:
     where = "; ".join(row["where"]) or "-"
     return (
         head + f" {row['start_nodes']:,} | {row['g_a']} -> {row['g_after']} (B {row['g_b']}) | {accs} | {end}| "
-        f"{folds} | {where} | {row['plan_s']:.1f} + {row['morph_s']:.1f} |"
+        f"{folds} | {row.get('legs', '-')} | {where} | {row['plan_s']:.1f} + {row['morph_s']:.1f} |"
     )
 
 
 HEADER = (
     "| pair | A nodes | B triangles | start nodes | genus A -> start (B) | copy -> B mean / p95 ; B -> copy mean / p95 "
-    "(% diag) | end shape distance | volume error | folds start / copy / worst frame | handles on A (centroids / "
-    "size) | time plan + morph (s) |\n|---|---|---|---|---|---|---|---|---|---|---|"
+    "(% diag) | end shape distance | volume error | folds start / copy / worst frame | two legs via the membranes: "
+    "folds first..worst..last per leg | handles on A (centroids / size) | time plan + morph (s) |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 

@@ -84,6 +84,19 @@ class MorphPlan:
         ``operations`` (T2 + T3 steps).
     folds : int
         Folded nodes of the copy (:func:`~.fitting.fold_count` of ``target_points``).
+    change_step : int
+        Where the genus changes in T: ``transformation[:change_step]`` is the fit's T5/T6,
+        the rest the handles' T2/T3 and the refits' T5 (-1: no handle).
+    membrane_start, membrane_points, membrane_joined
+        With handles, the morph may pass through the fitted copy *before* the join, where
+        the handles' faces face each other across B's tunnels a short gap apart, instead of
+        linking far-apart faces of A through its inside: ``membrane_start`` is A in the
+        structure before the handles (``transformation[:change_step]`` applied to A),
+        ``membrane_points`` the copy then (B's shape with membranes across its tunnels), and
+        ``membrane_joined`` the copy then with the rest of T applied (the handles joined
+        there, new nodes on its edges): the structure of ``start``. A morph in two legs,
+        ``membrane_start -> membrane_points`` then ``membrane_joined -> target_points``,
+        changes the genus between them, at the membranes. None without handles.
     """
 
     start: SimplexMesh
@@ -96,6 +109,10 @@ class MorphPlan:
     stages: list = field(default_factory=list)
     handles: list = field(default_factory=list)
     folds: int = 0
+    change_step: int = -1
+    membrane_start: SimplexMesh | None = None
+    membrane_points: np.ndarray | None = None
+    membrane_joined: SimplexMesh | None = None
 
 
 def _sample_surface(vertices, triangles, n: int, seed: int = 0) -> np.ndarray:
@@ -217,6 +234,34 @@ def _face_geometry(mesh: SimplexMesh, points=None):
     return cen, area / np.maximum(norm, 1e-300), sizes
 
 
+#: Rays round the gap between two membranes, and how many must meet B for it to be a tunnel.
+RAYS = 12
+RAYS_HIT = 11
+
+
+def _encircled(target: MeshTarget, centre, axis, diag: float, samples: int = 96) -> bool:
+    """Whether B goes round ``centre`` across ``axis``: RAYS rays perpendicular to it, marched to B's size.
+
+    A ray meets B when one of its sample points comes within half a sample spacing of B's
+    surface. In a tunnel every ray meets the tunnel's wall; across a groove or between two
+    limbs some escape.
+    """
+    u = np.asarray(axis, dtype=np.float64)
+    u = u / max(np.linalg.norm(u), 1e-300)
+    e = np.eye(3)[int(np.argmin(np.abs(u)))]
+    v = np.cross(u, e)
+    v /= np.linalg.norm(v)
+    w = np.cross(u, v)
+    ang = 2.0 * np.pi * np.arange(RAYS) / RAYS
+    dirs = np.cos(ang)[:, None] * v + np.sin(ang)[:, None] * w
+    step = diag / samples
+    t = step * np.arange(1, samples + 1)
+    pts = np.asarray(centre, dtype=np.float64) + (dirs[:, None, :] * t[None, :, None]).reshape(-1, 3)
+    _, d = target.closest(pts)
+    hit = (d.reshape(RAYS, samples) < 0.5 * step).any(axis=1)
+    return int(hit.sum()) >= RAYS_HIT
+
+
 def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1, far: float | None = None) -> list:
     """Pairs of faces of a fitted copy that span one of B's tunnels as two facing membranes.
 
@@ -228,6 +273,9 @@ def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1,
     face is the deepest of one patch (farthest from B), the second the face of the
     other patch nearest to it with a normal against the first's; pairs are taken
     by their gap less both faces' depths (central and close first), each patch once.
+    A pair counts only where B goes round the gap between its faces (rays perpendicular
+    to the pair's axis (its normals' difference) from the gap's middle meet B, :data:`RAYS_HIT` of :data:`RAYS`):
+    membranes on both sides of a groove, or between two limbs, are not a tunnel.
 
     Parameters
     ----------
@@ -254,6 +302,7 @@ def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1,
         far = max(edge, 10.0 * float(np.percentile(d_node, 75)))
     cen, nrm, _ = _face_geometry(mesh)
     _, d_face = target.closest(cen)
+    diag = float(np.linalg.norm(np.ptp(target.vertices, axis=0)))
     is_far = d_face > far
     nf = len(cen)
     if not is_far.any():
@@ -283,6 +332,9 @@ def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1,
             gaps = np.linalg.norm(cen[other] - cen[f0], axis=1)
             f1 = int(other[np.argmin(gaps)])
             gap = float(gaps.min())
+            # the tunnel's axis from the two faces' normals (collapsed membranes may lie side by side)
+            if not _encircled(target, 0.5 * (cen[f0] + cen[f1]), nrm[f0] - nrm[f1], diag):
+                continue  # a groove or a dent spanned on both sides, not a tunnel: B does not go round the gap
             # central and close: the membranes' middles, facing each other across the tunnel
             candidates.append((gap - float(d_face[f0] + d_face[f1]), gap, i, j, f0, f1))
     candidates.sort()
@@ -389,7 +441,13 @@ def plan_morph(
         )
     handles = []
     missing = int(cb.genus - ca.genus)
+    membrane = {}
+    change_step = -1
     if missing:
+        change_step = len(transformation)
+        membrane = dict(membrane_start=start, membrane_points=fitted.points.copy())
+        fit_map = id_map
+        membrane_mesh = fitted
         fitted, id_map, t3, handles, refit_report = _add_handles(
             mesh, transformation, start, fitted, id_map, target, missing, callback
         )
@@ -398,6 +456,7 @@ def plan_morph(
         start, _ = transformation.apply(mesh)
         if not np.array_equal(start.neighbors, fitted.neighbors):
             raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
+        membrane["membrane_joined"], _ = t3.apply(membrane_mesh, fit_map)
     start.validate()
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
@@ -415,6 +474,8 @@ def plan_morph(
         stages=stages,
         handles=handles,
         folds=int(fold_count(fitted)),
+        change_step=change_step,
+        **membrane,
     )
 
 

@@ -106,6 +106,26 @@ def test_a_sphere_gets_the_torus_handle_by_a_computed_t3(torus_plan):
     assert res.converged and res.size_error < 1e-9
 
 
+def test_the_genus_may_change_at_the_membranes_between_two_legs(torus_plan):
+    plan, a = torus_plan, sphere(3)
+    k = plan.change_step
+    assert 0 < k < len(plan.transformation)
+    assert set(plan.transformation.kinds[:k]) <= {1, 2} and 3 in set(plan.transformation.kinds[k:])
+    # leg 1 keeps A's genus: A (with the fit's T5) into the copy with membranes across the hole
+    head, _ = Transformation(plan.transformation.operations[:k]).apply(a)
+    np.testing.assert_array_equal(head.neighbors, plan.membrane_start.neighbors)
+    assert plan.membrane_start.counts.genus == 0 and fold_count(plan.membrane_start) == 0
+    assert plan.membrane_points.shape == (plan.membrane_start.n_nodes, 3)
+    # leg 2 starts from the membranes joined where they face each other: the start's structure, genus 1
+    np.testing.assert_array_equal(plan.membrane_joined.neighbors, plan.start.neighbors)
+    assert plan.membrane_joined.counts.genus == 1
+    gap = plan.handles[0]["gap"]
+    size = np.linalg.norm(np.ptp(plan.target_points, axis=0))
+    assert gap < 0.25 * size  # a short handle there, where on A it would cross the sphere
+    for s0, s1 in ((plan.membrane_start, plan.membrane_points), (plan.membrane_joined, plan.target_points)):
+        assert morph(s0, s1, steps=30, record_every=10).converged
+
+
 def test_a_sphere_gets_both_handles_of_the_eight():
     v, f = load_triangle_mesh(shared_file("closed/eight.off"))
     plan = plan_morph(sphere(3), v, f, nodes=2000)
