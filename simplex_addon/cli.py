@@ -313,6 +313,8 @@ def cmd_morph(args) -> dict:
                    f"lies {100 * acc['mean_to_target']:.3f} % (p95 {100 * acc['p95_to_target']:.3f} %) from the "
                    f"target and the target {100 * acc['mean_from_target']:.3f} % (p95 "
                    f"{100 * acc['p95_from_target']:.3f} %) from it, of its diagonal ({plan.seconds:.1f} s)")
+        for w in plan.warnings:
+            _log(args, f"warning: {w}")
         if args.transformation:
             from .core.io import atomic_path
 
@@ -339,6 +341,7 @@ def cmd_morph(args) -> dict:
            "states": len(res.states), "seconds": round(seconds, 2), "warnings": list(res.warnings)}
     if plan is not None:
         out["across_structures"] = {"operations": len(plan.transformation), "genus": plan.genus,
+                                    "handles": len(plan.handles), "warnings": list(plan.warnings),
                                     "fit_seconds": round(plan.seconds, 2), **plan.accuracy}
         if args.transformation:
             out["transformation"] = str(args.transformation)

@@ -28,6 +28,14 @@ editing by hand. :func:`plan_morph` computes it:
 
 T keeps A's ends, and never lowers the genus: a target with fewer handles (a T4 cut
 and closing is not done here), or with ends, is refused with both counts.
+
+Measured (benchmarks/bench_metamorphosis.py): the genus and the copy's accuracy are
+reached on the torus and the eight from a sphere; the copy is **not** fold-free where a
+membrane was pulled onto the tunnel's wall (sphere -> torus.off: 149 folded nodes of
+2,640), and the start with T replayed on A links faces across A's inside (121 folded
+nodes). The two legs through the membranes start fold-free on A. Where B has many
+concavities (the kitten), membranes over them can pass the tunnel test and the handle
+goes to the wrong place: the accuracy then tells (``accuracy``), nothing is hidden.
 """
 
 from __future__ import annotations
@@ -97,6 +105,10 @@ class MorphPlan:
         there, new nodes on its edges): the structure of ``start``. A morph in two legs,
         ``membrane_start -> membrane_points`` then ``membrane_joined -> target_points``,
         changes the genus between them, at the membranes. None without handles.
+    warnings : tuple of str
+        What did not reach the issue's figures: the copy farther from B than
+        :data:`MEAN_TOL` / :data:`P95_TOL` either way (a handle misplaced shows so), or a
+        folded copy (the morph's last frames fold there too).
     """
 
     start: SimplexMesh
@@ -113,6 +125,7 @@ class MorphPlan:
     membrane_start: SimplexMesh | None = None
     membrane_points: np.ndarray | None = None
     membrane_joined: SimplexMesh | None = None
+    warnings: tuple = ()
 
 
 def _sample_surface(vertices, triangles, n: int, seed: int = 0) -> np.ndarray:
@@ -402,8 +415,8 @@ def plan_morph(
     Raises
     ------
     TopologyError
-        A and B of different genus or with ends (a genus change needs T3/T4, not done here),
-        or several components.
+        B of a lower genus than A (T4 not done), A or B with ends, several components, or
+        B with tunnels the fitted copy does not span as facing membranes (no T3 found).
     MeshInputError
         B is not a valid closed triangle mesh (non-manifold, degenerate ...).
     """
@@ -463,6 +476,21 @@ def plan_morph(
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
     va, ta = to_triangles(fitted)
     accuracy = surface_distances(va, ta, vb, tb)
+    folds = int(fold_count(fitted))
+    notes = []
+    for way in ("to_target", "from_target"):
+        mean, p95 = accuracy[f"mean_{way}"], accuracy[f"p95_{way}"]
+        if mean > MEAN_TOL or p95 > P95_TOL:
+            notes.append(
+                f"the copy {'lies' if way == 'to_target' else 'misses the target'} {100 * mean:.2f} % "
+                f"(p95 {100 * p95:.2f} %) of the target's diagonal {way.replace('_', ' ')}: above "
+                f"{100 * MEAN_TOL:.1f} % / {100 * P95_TOL:.0f} %"
+                + (f" (with {len(handles)} handle(s): one may be misplaced)" if handles else "")
+            )
+    if folds:
+        notes.append(
+            f"the fitted copy has {folds} folded nodes of {fitted.n_nodes}: the morph's last frames fold there"
+        )
     return MorphPlan(
         start=start,
         target_points=fitted.points.copy(),
@@ -473,8 +501,9 @@ def plan_morph(
         seconds=time.perf_counter() - t0,
         stages=stages,
         handles=handles,
-        folds=int(fold_count(fitted)),
+        folds=folds,
         change_step=change_step,
+        warnings=tuple(notes),
         **membrane,
     )
 

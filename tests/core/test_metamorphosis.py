@@ -52,7 +52,8 @@ def test_a_sphere_takes_spots_shape_through_a_computed_transformation(plan, spot
     r0 = np.linalg.norm(a.points - a.points.mean(0), axis=1)
     assert r.min() > 0.95 * r0.min() and r.max() < 1.001 * r0.max()
     # the copy is unfolded, so the morph has a clean target, and the morph lands on it
-    assert fold_count(plan.start, plan.target_points) == 0
+    assert fold_count(plan.start, plan.target_points) == 0 == plan.folds
+    assert plan.warnings == ()
     res = morph(plan.start, plan.target_points, steps=60, record_every=10)
     assert res.converged and res.distance < 1e-12 and res.size_error < 1e-9
 
@@ -95,6 +96,8 @@ def test_a_sphere_gets_the_torus_handle_by_a_computed_t3(torus_plan):
     acc = plan.accuracy
     assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
     assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
+    # within the accuracy, so the only warning may be the copy's folds (not fold-free yet), counted
+    assert all(f"{plan.folds} folded nodes" in w for w in plan.warnings) and len(plan.warnings) == (plan.folds > 0)
     # one replayable, invertible T: its inverse brings the start back to A exactly
     ed = MeshEditor(a)
     plan.transformation.apply(ed)
