@@ -19,7 +19,8 @@ Printed as a markdown table:
 
 A pair that is refused (a genus lowered, or a tunnel no membrane spans) gets the message.
 
-Run:  .venv/bin/python benchmarks/bench_metamorphosis.py [--only NAME ...] [--steps 60]
+Run:  .venv/bin/python benchmarks/bench_metamorphosis.py [--only A:B ...] [--steps 60]
+      (the 20,480-node pair of the issue's time target: --only sphere20k:torus)
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ def _file(rel: str):
 
 SOURCES = {
     "sphere": lambda: _icosphere(3),
+    "sphere20k": lambda: _icosphere(5),
     "spot": lambda: _file("closed/spot_triangulated.obj"),
     "bob": lambda: _file("closed/bob_tri.obj"),
     "torus": lambda: _file("closed/torus.off"),
@@ -76,7 +78,10 @@ PAIRS = [
     ("bunny", "spot", None),
     ("sphere", "fertility", 5000),
     ("torus", "sphere", None),
+    ("sphere20k", "torus", 20480),  # the issue's size target: only with --only sphere20k:torus (about 2 min)
 ]
+#: Pairs run only when asked for by --only.
+ON_REQUEST = {("sphere20k", "torus")}
 
 
 def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
@@ -167,7 +172,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", help="pairs as A:B (e.g. sphere:torus)")
     ap.add_argument("--steps", type=int, default=60, help="morph steps")
     args = ap.parse_args(argv)
-    pairs = PAIRS
+    pairs = [p for p in PAIRS if (p[0], p[1]) not in ON_REQUEST]
     if args.only:
         want = {tuple(s.split(":")) for s in args.only}
         pairs = [p for p in PAIRS if (p[0], p[1]) in want]
