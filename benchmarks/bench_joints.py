@@ -148,7 +148,7 @@ def table_live(quick):
     import hand
 
     from simplex_addon import register
-    from simplex_addon.operators import joint_ops
+    from simplex_addon.operators.ops import joints as joint_ops
 
     register()
     print(
@@ -203,7 +203,7 @@ def build_hand_object(bpy, mesh, joints, contours):
     from blender_helpers import add_mesh_object  # noqa: F401  (tests/blender on the path below)
 
     from simplex_addon.operators import bridge
-    from simplex_addon.operators.contour_ops import save_contours
+    from simplex_addon.operators.ops.contours import save_contours
 
     pts, off, fv, _ = core.to_polygons(mesh)
     edges, corner_edges = core.to_polygon_edges(mesh)
@@ -239,8 +239,8 @@ def table_bake(quick):
     import bpy
     import hand
 
-    from simplex_addon.operators import joint_ops
     from simplex_addon.operators.bake import baked_key_names
+    from simplex_addon.operators.ops import joints as joint_ops
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     mesh = hand.hand_mesh()

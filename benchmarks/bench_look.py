@@ -25,7 +25,8 @@ import trimesh  # noqa: E402
 
 from simplex_addon.core import from_triangles, to_polygons  # noqa: E402
 from simplex_addon.core.io import load_triangle_mesh, write_polygons  # noqa: E402
-from simplex_addon.operators import look, render  # noqa: E402
+from simplex_addon.operators import render  # noqa: E402
+from simplex_addon.operators.render import look  # noqa: E402
 
 
 def main():

@@ -49,7 +49,8 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
 import simplex_addon  # noqa: E402
-from simplex_addon.operators import bridge, solve_ops  # noqa: E402
+from simplex_addon.operators import bridge  # noqa: E402
+from simplex_addon.operators.ops import solve as solve_ops  # noqa: E402
 
 
 def simplex_object(name, vertices, faces):
@@ -145,14 +146,20 @@ def main():
                 step, write, update, dg, whole = time_ticks(obj, args.ticks, fit=True)
                 rows.append((f"{label}, {what}", n, step, write, update, whole, 1e3 / whole, dg, 1e3 / (whole + dg)))
         starts.append((label, n, *time_start(obj, args.repeat)))
-    print(f"bpy {bpy.app.version_string}, numpy {np.__version__}; median of {args.ticks} ticks, one solver step per tick")
+    print(
+        f"bpy {bpy.app.version_string}, numpy {np.__version__}; median of {args.ticks} ticks, one solver step per tick"
+    )
     print()
-    print("| mesh | nodes | step ms | float32 + foreach_set ms | mesh.update ms | tick ms | ticks/s "
-          "| + depsgraph eval ms | ticks/s with eval |")
+    print(
+        "| mesh | nodes | step ms | float32 + foreach_set ms | mesh.update ms | tick ms | ticks/s "
+        "| + depsgraph eval ms | ticks/s with eval |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for label, n, step, write, update, whole, tps, dg, tps_dg in rows:
-        print(f"| {label} | {n:,} | {step:.2f} | {write:.2f} | {update:.2f} | {whole:.2f} | {tps:.1f} "
-              f"| {dg:.2f} | {tps_dg:.1f} |")
+        print(
+            f"| {label} | {n:,} | {step:.2f} | {write:.2f} | {update:.2f} | {whole:.2f} | {tps:.1f} "
+            f"| {dg:.2f} | {tps_dg:.1f} |"
+        )
     print()
     print("| mesh | nodes | session start ms (read + Solver) | read one vertex group ms (v.groups) |")
     print("|---|---|---|---|")

@@ -38,7 +38,8 @@ import trimesh  # noqa: E402
 
 import simplex_addon  # noqa: E402
 from simplex_addon import core  # noqa: E402
-from simplex_addon.operators import bridge, mesh_ops  # noqa: E402
+from simplex_addon.operators import bridge  # noqa: E402
+from simplex_addon.operators.ops import convert as mesh_ops  # noqa: E402
 
 
 def best(fn, repeat, cleanup=None):
@@ -131,18 +132,21 @@ def run(subdivisions, repeat):
         bpy.ops.object.simplex_convert(store_curvature=True)
 
     rows["simplex_convert (store_curvature=True)"] = best(
-        convert_curv, repeat, lambda: remove_results("Sphere_simplex"))
+        convert_curv, repeat, lambda: remove_results("Sphere_simplex")
+    )
 
     # parts of the operator
     rows["  read (foreach_get)"] = best(lambda: bridge.read_triangles(src), repeat)
     pts, tris, eids = bridge.read_triangles(src)
     rows["  core.from_triangles"] = best(
-        lambda: core.from_triangles(pts, tris, edge_ids=eids, return_info=True), repeat)
+        lambda: core.from_triangles(pts, tris, edge_ids=eids, return_info=True), repeat
+    )
     simplex, info = core.from_triangles(pts, tris, edge_ids=eids, return_info=True)
     rows["  node attributes (local_geometry)"] = best(lambda: mesh_ops.node_attributes(simplex, info), repeat)
     out = core.to_polygons(simplex)
     rows["  polygons and edges (to_polygons, to_polygon_edges)"] = best(
-        lambda: (core.to_polygons(simplex), core.to_polygon_edges(simplex)), repeat)
+        lambda: (core.to_polygons(simplex), core.to_polygon_edges(simplex)), repeat
+    )
     edges = core.to_polygon_edges(simplex)
 
     def write():

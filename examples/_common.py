@@ -24,9 +24,13 @@ def parse_args(default_name: str, argv=None):
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "images" / default_name)
     ap.add_argument("--width", type=int, default=960)
     ap.add_argument("--height", type=int, default=540)
-    ap.add_argument("--engine", choices=("WORKBENCH", "CYCLES"), default="WORKBENCH",
-                    help="Workbench (seconds) or Cycles on the CPU (the look's lights and soft ground shadow; "
-                    "the README's pictures)")
+    ap.add_argument(
+        "--engine",
+        choices=("WORKBENCH", "CYCLES"),
+        default="WORKBENCH",
+        help="Workbench (seconds) or Cycles on the CPU (the look's lights and soft ground shadow; "
+        "the README's pictures)",
+    )
     ap.add_argument("--samples", type=int, default=32, help="Cycles samples")
     args = ap.parse_args(argv)
     RENDER.update(engine=args.engine, samples=args.samples)
@@ -57,9 +61,10 @@ def add_simplex_object(name, simplex, location=(0.0, 0.0, 0.0), rotation=(0.0, 0
     return obj
 
 
-def render_objects(objects, out: Path, width: int, height: int, elevation=25.0, lens=55.0, margin=1.05,
-                   engine=None, color="auto"):
-    """A still of the objects in the add-on's shared look (:mod:`simplex_addon.operators.look`) to ``out``.
+def render_objects(
+    objects, out: Path, width: int, height: int, elevation=25.0, lens=55.0, margin=1.05, engine=None, color="auto"
+):
+    """A still of the objects in the add-on's shared look (:mod:`simplex_addon.operators.render.look`) to ``out``.
 
     ``engine`` None: the one ``--engine`` chose (:data:`RENDER`).
     """
@@ -68,8 +73,9 @@ def render_objects(objects, out: Path, width: int, height: int, elevation=25.0, 
     from simplex_addon.operators import render
 
     scene = bpy.context.scene
-    render.setup_render(scene, engine or RENDER["engine"], (width, height), RENDER["samples"], color=color,
-                        objects=objects)
+    render.setup_render(
+        scene, engine or RENDER["engine"], (width, height), RENDER["samples"], color=color, objects=objects
+    )
     scene.display.shading.show_backface_culling = False
     render.setup_turntable(scene, objects, n_frames=1, elevation_deg=elevation, lens=lens, margin=margin)
     scene.frame_set(1)

@@ -20,7 +20,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
-
 import numpy as np  # noqa: E402
 
 
@@ -44,7 +43,9 @@ def main(out=None, width=960, height=400, steps=300, render=True):
 
     import simplex_addon
     from simplex_addon import core
-    from simplex_addon.operators import bridge, render as rnd, topology_ops
+    from simplex_addon.operators import bridge
+    from simplex_addon.operators import render as rnd
+    from simplex_addon.operators.ops import topology as topology_ops
 
     if not hasattr(bpy.types, "OBJECT_OT_simplex_solve"):
         simplex_addon.register()
@@ -76,10 +77,15 @@ def main(out=None, width=960, height=400, steps=300, render=True):
     bpy.ops.object.simplex_solve()
     cut = bridge.read_simplex_mesh(a).validate()
     parts = cut.counts
-    result = {"fused": {"components": int(fused.n_components), "genus": int(fused.genus)},
-              "cut": {"components": int(parts.n_components), "genus": int(parts.genus),
-                      "genus_per_component": [int(g) for g in cut.genus_per_component()]},
-              "log": topology_ops.log_groups(a)}
+    result = {
+        "fused": {"components": int(fused.n_components), "genus": int(fused.genus)},
+        "cut": {
+            "components": int(parts.n_components),
+            "genus": int(parts.genus),
+            "genus_per_component": [int(g) for g in cut.genus_per_component()],
+        },
+        "log": topology_ops.log_groups(a),
+    }
     print(result)
     if render:
         # pull the two pieces apart along x to show the cut

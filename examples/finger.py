@@ -22,7 +22,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402  (sets sys.path and the Blender user folder)
-
 import numpy as np  # noqa: E402
 
 
@@ -53,6 +52,7 @@ def finger_joints(mesh):
 
 def crease_turn(mesh, points, contour) -> float:
     """Degrees between the crease's plane normal at rest and in ``points``."""
+
     def normal(p):
         q = p[contour.nodes]
         c = q.mean(axis=0)
@@ -74,15 +74,19 @@ def main(argv=None, max_edge=0.1, relax_steps=300):
     poses = [(0.0, 0.0), (angle, 0.0), (angle, angle)]
     # the paper's kernel with the creases held where they bisect (examples/hand.py uses the default
     # Laplacian solve, which lets a crease slide into the bend)
-    states = [core.pose_joints(mesh, joints, a, rest=rest, relax_steps=relax_steps, regions=regions, relax="paper")
-              for a in poses]
+    states = [
+        core.pose_joints(mesh, joints, a, rest=rest, relax_steps=relax_steps, regions=regions, relax="paper")
+        for a in poses
+    ]
     v0 = core.mesh_volume(mesh)
     volumes = [core.mesh_volume(mesh, p) / v0 for p in states]
     turns = [[crease_turn(mesh, p, j.moving) for j in joints] for p in states]
     print(f"finger: {mesh.n_nodes} nodes, {len(joints)} joints")
     for a, t, vol in zip(poses, turns, volumes):
-        print(f"angles {np.degrees(a[0]):.0f}, {np.degrees(a[1]):.0f} deg: crease turns "
-              f"{t[0]:.2f}, {t[1]:.2f} deg; volume {vol:.4f} of the straight finger's")
+        print(
+            f"angles {np.degrees(a[0]):.0f}, {np.degrees(a[1]):.0f} deg: crease turns "
+            f"{t[0]:.2f}, {t[1]:.2f} deg; volume {vol:.4f} of the straight finger's"
+        )
 
     import bpy
 

@@ -33,7 +33,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402  (sets sys.path and the Blender user folder)
-
 import numpy as np  # noqa: E402
 
 HAND = _common.REPO.parent / "shared" / "data" / "closed" / "hand_surface.off"
@@ -114,14 +113,14 @@ def find_fingers(mesh, wrist_axis=1):
             radii.append(float(np.linalg.norm(p[ring] - c, axis=1).mean()))
         s_values, centres, radii = np.array(s_values), np.array(centres), np.array(radii)
         r0 = float(np.median(radii[(s_values > 0.25 * length) & (s_values < 0.75 * length)]))
-        digits.append({"tip": int(tip), "s": s_values, "centres": centres, "radius": r0,
-                       "length": length, "dist": g})
+        digits.append({"tip": int(tip), "s": s_values, "centres": centres, "radius": r0, "length": length, "dist": g})
     # the thumb: its tip farthest from the others'; then across the hand from it
     tip_points = p[[dg["tip"] for dg in digits]]
     spread = [np.linalg.norm(tp - np.delete(tip_points, k, axis=0).mean(axis=0)) for k, tp in enumerate(tip_points)]
     thumb = int(np.argmax(spread))
-    rest = sorted((k for k in range(len(digits)) if k != thumb),
-                  key=lambda k: np.linalg.norm(tip_points[k] - tip_points[thumb]))
+    rest = sorted(
+        (k for k in range(len(digits)) if k != thumb), key=lambda k: np.linalg.norm(tip_points[k] - tip_points[thumb])
+    )
     digits = [digits[thumb]] + [digits[k] for k in rest]
     return digits
 
@@ -154,7 +153,7 @@ def hand_joints(mesh, digits=None):
     e = mesh.edges
     edge = float(np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1).mean())
     for name, dg in zip(FINGERS, digits):
-        L, R = dg["length"], dg["radius"]
+        L = dg["length"]
         if name == "thumb":  # its crotch (the web to the index) lies deep in the palm: its base is short of it
             L *= 0.8
         tip_face = int(mesh.corner_faces[dg["tip"], 0])
@@ -168,12 +167,12 @@ def hand_joints(mesh, digits=None):
 
         g = dg["dist"]
 
-        def level(s, key, push=0.0):
+        def level(s, key, push=0.0, dg=dg, g=g, name=name):  # called in this iteration only
             """The loop around the digit at geodesic distance ``s`` from its tip.
 
             A loop that meets one made before is moved by ``push`` (a length) either way, up to twice.
             """
-            for k in ((0, 1, -1, 2, -2) if push else (0,)):
+            for k in (0, 1, -1, 2, -2) if push else (0,):
                 at = s + k * push
                 c, t = _centre(dg, at)
                 cont = contour_from_level(mesh, g - at, near=c)
@@ -182,8 +181,9 @@ def hand_joints(mesh, digits=None):
                 if not clash:
                     break
             else:
-                raise core.ContourError(f"{name}.{key} (at {s:.3f} from the tip) shares {clash[0][1]} nodes "
-                                        f"with {clash[0][0]}")
+                raise core.ContourError(
+                    f"{name}.{key} (at {s:.3f} from the tip) shares {clash[0][1]} nodes with {clash[0][0]}"
+                )
             contours[f"{name}.{key}"] = cont
             return cont, t
 
@@ -192,15 +192,24 @@ def hand_joints(mesh, digits=None):
             ref = level(s + band, key + "_ref", push=edge)[0]
             if key == "base":  # abduction: the same two contours, the hinge along the palm's normal
                 side = np.cross(t, PALM)
-                joints.append(core.Joint(mov, ref, tip_face, propose_axis_vertices(mesh, mov, ref, tip_face, bend=side),
-                                         limits=(-np.radians(30), np.radians(30)), name=f"{name}.abduct"))
+                joints.append(
+                    core.Joint(
+                        mov,
+                        ref,
+                        tip_face,
+                        propose_axis_vertices(mesh, mov, ref, tip_face, bend=side),
+                        limits=(-np.radians(30), np.radians(30)),
+                        name=f"{name}.abduct",
+                    )
+                )
             bend = PALM
             if name == "thumb":  # the thumb flexes across the palm, towards the index finger's tip
                 across = index_tip - p[mov.nodes].mean(axis=0)
                 bend = PALM + across / np.linalg.norm(across)
             axis = propose_axis_vertices(mesh, mov, ref, tip_face, bend=bend, offset=HINGE_SHIFT)
-            joints.append(core.Joint(mov, ref, tip_face, axis, limits=(-np.radians(10), np.radians(lim)),
-                                     name=f"{name}.{key}"))
+            joints.append(
+                core.Joint(mov, ref, tip_face, axis, limits=(-np.radians(10), np.radians(lim)), name=f"{name}.{key}")
+            )
     from simplex_addon.core.contours import validate_contours
 
     validate_contours(mesh, list(contours.values()))  # disjoint closed paths
@@ -208,12 +217,27 @@ def hand_joints(mesh, digits=None):
 
 
 POSES = {  # degrees per digit: (abduction, base, middle, end)
-    "open": {"thumb": (0, 0, 0, 0), "index": (0, 0, 0, 0), "middle": (0, 0, 0, 0), "ring": (0, 0, 0, 0),
-             "little": (0, 0, 0, 0)},
-    "grasp": {"thumb": (-10, 30, 25, 20), "index": (5, 35, 45, 30), "middle": (0, 35, 45, 30),
-              "ring": (-5, 35, 45, 30), "little": (-10, 35, 45, 30)},
-    "fist": {"thumb": (-20, 45, 60, 60), "index": (0, 85, 100, 70), "middle": (0, 85, 100, 70),
-             "ring": (0, 85, 100, 70), "little": (0, 85, 100, 70)},
+    "open": {
+        "thumb": (0, 0, 0, 0),
+        "index": (0, 0, 0, 0),
+        "middle": (0, 0, 0, 0),
+        "ring": (0, 0, 0, 0),
+        "little": (0, 0, 0, 0),
+    },
+    "grasp": {
+        "thumb": (-10, 30, 25, 20),
+        "index": (5, 35, 45, 30),
+        "middle": (0, 35, 45, 30),
+        "ring": (-5, 35, 45, 30),
+        "little": (-10, 35, 45, 30),
+    },
+    "fist": {
+        "thumb": (-20, 45, 60, 60),
+        "index": (0, 85, 100, 70),
+        "middle": (0, 85, 100, 70),
+        "ring": (0, 85, 100, 70),
+        "little": (0, 85, 100, 70),
+    },
 }
 
 
@@ -248,7 +272,7 @@ def build_in_blender(context=None):
     import trimesh
 
     from simplex_addon.operators import bridge
-    from simplex_addon.operators.joint_ops import PROP_ARMATURE, core_joints, load_joints
+    from simplex_addon.operators.ops.joints import PROP_ARMATURE, core_joints, load_joints
 
     context = context or bpy.context
     m = trimesh.load(HAND, process=False)
@@ -262,14 +286,22 @@ def build_in_blender(context=None):
     mesh = bridge.read_simplex_mesh(obj)
     joints, contours = hand_joints(mesh)
     for name, c in contours.items():
-        assert bpy.ops.object.simplex_contour_add(name=name, source="LOOP",
-                                                  nodes=", ".join(str(int(x)) for x in c.nodes)) == {"FINISHED"}
+        assert bpy.ops.object.simplex_contour_add(
+            name=name, source="LOOP", nodes=", ".join(str(int(x)) for x in c.nodes)
+        ) == {"FINISHED"}
     names = {id(c): k for k, c in contours.items()}
     for j in joints:
         a, b = j.axis_vertices
         assert bpy.ops.object.simplex_joint_add(
-            name=j.name, moving=names[id(j.moving)], reference=names[id(j.reference)], face=j.face,
-            axis_a=a, axis_b=b, limit_min=j.limits[0], limit_max=j.limits[1]) == {"FINISHED"}
+            name=j.name,
+            moving=names[id(j.moving)],
+            reference=names[id(j.reference)],
+            face=j.face,
+            axis_a=a,
+            axis_b=b,
+            limit_min=j.limits[0],
+            limit_max=j.limits[1],
+        ) == {"FINISHED"}
     arm = obj[PROP_ARMATURE]
     specs = load_joints(obj)
     for pose, frame in POSE_FRAMES.items():
@@ -296,8 +328,12 @@ def main(argv=None):
     ap = __import__("argparse").ArgumentParser(description=__doc__)
     ap.add_argument("--out", type=Path, default=_common.REPO / "docs" / "images" / "hand.png")
     ap.add_argument("--turntable", type=Path, default=None, help="an MP4 turntable of the grasp (e.g. out/hand.mp4)")
-    ap.add_argument("--sheet", type=Path, default=None,
-                    help="a PNG of eight turntable frames of the grasp (e.g. docs/images/hand_turntable.png)")
+    ap.add_argument(
+        "--sheet",
+        type=Path,
+        default=None,
+        help="a PNG of eight turntable frames of the grasp (e.g. docs/images/hand_turntable.png)",
+    )
     ap.add_argument("--width", type=int, default=960)
     ap.add_argument("--height", type=int, default=540)
     args = ap.parse_args(argv)
@@ -311,24 +347,31 @@ def main(argv=None):
     simplex_addon.register()
     t = __import__("time").perf_counter()
     obj, mesh, joints = build_in_blender()
-    print(f"hand: {mesh.n_nodes} nodes, {len(joints)} joints, rigged and baked through the operators in "
-          f"{__import__('time').perf_counter() - t:.1f} s")
+    print(
+        f"hand: {mesh.n_nodes} nodes, {len(joints)} joints, rigged and baked through the operators in "
+        f"{__import__('time').perf_counter() - t:.1f} s"
+    )
     regions = [core.joint_regions(mesh, j) for j in joints]
     states, reports = {}, {}
     for pose, frame in POSE_FRAMES.items():
         bpy.context.scene.frame_set(frame)
         states[pose] = evaluated_points(obj)
         r = reports[pose] = joint_report(mesh, mesh.points, states[pose], joints, regions)
-        print(f"{pose:6s}: {r['n_folded']} folded nodes, crease bisection error max "
-              f"{max(r['bisection_deg']):.2f} deg, band roughness {r['roughness_deg']:.1f} deg "
-              f"(rest {r['rest_roughness_deg']:.1f})")
+        print(
+            f"{pose:6s}: {r['n_folded']} folded nodes, crease bisection error max "
+            f"{max(r['bisection_deg']):.2f} deg, band roughness {r['roughness_deg']:.1f} deg "
+            f"(rest {r['rest_roughness_deg']:.1f})"
+        )
     for o in list(bpy.data.objects):  # the picture: the three baked poses side by side
         bpy.data.objects.remove(o)
     objects = []
     for k, (pose, p) in enumerate(states.items()):
         posed = core.SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-        objects.append(_common.add_simplex_object(f"hand_{pose}", posed, location=(1.4 * k, 0.0, 0.0),
-                                                  rotation=(np.radians(75), 0.0, 0.0)))
+        objects.append(
+            _common.add_simplex_object(
+                f"hand_{pose}", posed, location=(1.4 * k, 0.0, 0.0), rotation=(np.radians(75), 0.0, 0.0)
+            )
+        )
     _common.render_objects(objects, args.out, args.width, args.height, elevation=10.0, lens=60.0, margin=0.95)
     print(f"wrote {args.out}")
     if args.turntable is not None or args.sheet is not None:

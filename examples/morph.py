@@ -20,7 +20,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402  (sets sys.path and the Blender user folder)
-
 import numpy as np  # noqa: E402
 
 SPOT = _common.REPO / "examples" / "data" / "spot_triangulated.obj"
@@ -51,22 +50,26 @@ def main(argv=None, steps=200):
     volumes = np.array([core.mesh_volume(blob, s) / v0 for s in res.states])
     distances = np.array([core.shape_distance(s, spot.points) for s in res.states])
     print(f"Spot: {spot.n_nodes} nodes; morph: {res.steps} steps (at rest: {res.converged})")
-    print(f"shape distance to Spot: blob {distances[0]:.2e}, end {distances[-1]:.2e} "
-          f"({distances[-1] / distances[0]:.1%} of the start)")
+    print(
+        f"shape distance to Spot: blob {distances[0]:.2e}, end {distances[-1]:.2e} "
+        f"({distances[-1] / distances[0]:.1%} of the start)"
+    )
     print(f"volume / blob volume over {len(volumes)} states: {volumes.min():.9f} .. {volumes.max():.9f}")
 
     import bpy
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    last = len(res.states) - 1
     # the recorded states nearest to five evenly spaced steps of the path
     picks = sorted({int(np.argmin(np.abs(res.recorded - k))) for k in np.linspace(0, res.steps, 5)})
     width = float(np.ptp(spot.points[:, 0]))
     objects = []
     for j, k in enumerate(picks):
         state = core.SimplexMesh(res.states[k], spot.neighbors, spot.corner_faces, spot.face_is_end)
-        objects.append(_common.add_simplex_object(f"morph_{k:03d}", state, location=(1.25 * width * j, 0.0, 0.0),
-                                                  rotation=(np.pi / 2, 0.0, -0.5)))
+        objects.append(
+            _common.add_simplex_object(
+                f"morph_{k:03d}", state, location=(1.25 * width * j, 0.0, 0.0), rotation=(np.pi / 2, 0.0, -0.5)
+            )
+        )
     _common.render_objects(objects, args.out, args.width, args.height, elevation=15.0, lens=95.0, margin=0.9)
     print(f"wrote {args.out}")
     return {"distances": distances, "volumes": volumes, "steps": res.steps, "picks": picks, "image": args.out}

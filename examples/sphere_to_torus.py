@@ -26,7 +26,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
-
 import numpy as np  # noqa: E402
 
 
@@ -57,7 +56,9 @@ def main(out=None, width=960, height=480, steps=1000, subdivisions=2, render=Tru
 
     import simplex_addon
     from simplex_addon import core
-    from simplex_addon.operators import bridge, render as rnd, topology_ops
+    from simplex_addon.operators import bridge
+    from simplex_addon.operators import render as rnd
+    from simplex_addon.operators.ops import topology as topology_ops
 
     if not hasattr(bpy.types, "OBJECT_OT_simplex_solve"):
         simplex_addon.register()
@@ -78,8 +79,12 @@ def main(out=None, width=960, height=480, steps=1000, subdivisions=2, render=Tru
     bpy.ops.object.simplex_solve()
     torus = bridge.read_simplex_mesh(obj).validate()
     c = torus.counts
-    result = {"genus": int(c.genus), "components": int(c.n_components), "nodes": int(c.n_nodes),
-              "log": topology_ops.log_groups(obj)}
+    result = {
+        "genus": int(c.genus),
+        "components": int(c.n_components),
+        "nodes": int(c.n_nodes),
+        "log": topology_ops.log_groups(obj),
+    }
     print(result)
     if render:
         rnd.ensure_face_colors(obj.data)
@@ -102,7 +107,7 @@ def _mark_faces(mesh, faces):
     mesh.polygons.foreach_get("loop_start", starts)
     mesh.polygons.foreach_get("loop_total", sizes)
     for f in faces:
-        rgba[starts[f]:starts[f] + sizes[f], :3] = 0.12
+        rgba[starts[f] : starts[f] + sizes[f], :3] = 0.12
     attr.data.foreach_set("color", rgba.ravel())
 
 

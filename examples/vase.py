@@ -26,7 +26,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402  (sets sys.path and the Blender user folder)
-
 import numpy as np  # noqa: E402
 
 WAVE = 0.12  # height of the wavy contours' saddle
@@ -79,13 +78,12 @@ def build(sections=48, rings=40):
     specs = {}
     for name, z0, amp, angle in (("lower", 0.35, WAVE, math.pi / 4), ("upper", 1.65, -WAVE, -math.pi / 4)):
         c, curve = core.contour_from_control_points(mesh, wavy_points(z0, amp), n_picks=24)
-        specs[name] = {"nodes": up(c), "constraint": "tangent", "angle": angle, "end": False,
-                       "curve": curve.ravel()}
+        specs[name] = {"nodes": up(c), "constraint": "tangent", "angle": angle, "end": False, "curve": curve.ravel()}
     for k, z in enumerate((0.6, 1.0, 1.4)):
         c = core.contour_from_plane(mesh, [0, 0, z], [0, 0, 1])
         specs[f"circle{k + 1}"] = {"nodes": up(c), "constraint": "curvature", "angle": 0.0, "end": False}
     for k, f in enumerate(np.flatnonzero(mesh.face_is_end)):
-        ring = mesh.face_vertices[mesh.face_offsets[f]:mesh.face_offsets[f + 1]]
+        ring = mesh.face_vertices[mesh.face_offsets[f] : mesh.face_offsets[f + 1]]
         specs[f"rim{k + 1}"] = {"nodes": np.asarray(ring), "constraint": "none", "angle": 0.0, "end": True}
     return mesh, specs
 
@@ -99,14 +97,19 @@ def measure(mesh, specs, points):
     for name, spec in specs.items():
         if spec["constraint"] == "tangent":
             ang = np.degrees(core.tangent_angles(mesh, spec["nodes"], points))
-            out[name] = {"target_deg": math.degrees(spec["angle"]), "mean_deg": float(ang.mean()),
-                         "max_error_deg": float(np.abs(ang - math.degrees(spec["angle"])).max())}
+            out[name] = {
+                "target_deg": math.degrees(spec["angle"]),
+                "mean_deg": float(ang.mean()),
+                "max_error_deg": float(np.abs(ang - math.degrees(spec["angle"])).max()),
+            }
         elif spec["constraint"] == "curvature":
             nodes, _ = core.curvature_constraint(mesh, core.Contour(spec["nodes"]))
             phi, H = geo.phi[nodes], geo.mean_curvature[nodes]
-            out[name] = {"phi_target": spec["angle"],
-                         "phi_max_rel_error": float(np.abs(phi - spec["angle"]).max() / abs(spec["angle"])),
-                         "H_spread": float((H.max() - H.min()) / abs(H.mean()))}
+            out[name] = {
+                "phi_target": spec["angle"],
+                "phi_max_rel_error": float(np.abs(phi - spec["angle"]).max() / abs(spec["angle"])),
+                "H_spread": float((H.max() - H.min()) / abs(H.mean())),
+            }
     return out
 
 
@@ -116,7 +119,8 @@ def main(out=None, width=960, height=540, steps=1500, render=True):
 
     import simplex_addon
     from simplex_addon import core
-    from simplex_addon.operators import bridge, contour_ops
+    from simplex_addon.operators import bridge
+    from simplex_addon.operators.ops import contours as contour_ops
 
     if not hasattr(bpy.types, "OBJECT_OT_simplex_solve"):
         simplex_addon.register()

@@ -47,8 +47,11 @@ def picture_convert(out: Path, width=1200, height=440):
     back_mesh = bridge.write_triangles("spot_back", back_v, back_t)
     for me in (tri_mesh, simplex_mesh, back_mesh):
         render.ensure_face_colors(me)
-    objs = [add_object("spot", tri_mesh, (-1.25, 0, 0)), add_object("spot_simplex", simplex_mesh, (0, 0, 0)),
-            add_object("spot_back", back_mesh, (1.25, 0, 0))]
+    objs = [
+        add_object("spot", tri_mesh, (-1.25, 0, 0)),
+        add_object("spot_simplex", simplex_mesh, (0, 0, 0)),
+        add_object("spot_back", back_mesh, (1.25, 0, 0)),
+    ]
     for ob in objs:
         ob.rotation_euler = (math.pi / 2, 0, math.radians(-35))
     sc = bpy.context.scene

@@ -1,61 +1,58 @@
-"""The Blender half of the add-on: operators, panel, settings (imports bpy)."""
+"""The Blender half of the add-on (imports bpy): each job in its own place.
+
+- ``ops/``: the operators by task; ``ui/``: panels and the menu; ``props/``: the property groups;
+- ``store.py``: everything kept in the .blend; ``bridge.py``: bpy <-> numpy; ``bake.py``: shape-key baking;
+- ``base.py``: what every operator shares (polls, the one error report);
+- ``render/``: headless rendering and the shared look (the CLI and the examples use it too).
+
+Each module lists its Blender classes in ``classes``; :func:`register` registers them module by module in
+the order below (a sub-panel after its parent panel).
+"""
 
 from __future__ import annotations
 
 import bpy
 
-from . import (
-    bake,
-    bridge,
-    contour_ops,
-    joint_ops,
-    mesh_ops,
-    morph_ops,
-    panel,
+from . import bake, bridge
+from .ops import contours, convert, joints, morph, solve, topology
+from .props import settings, solver
+from .ui import menu, panel, solve_panel, topology_panel
+
+#: the modules whose ``classes`` are registered, in order
+modules = (
     settings,
-    solve_ops,
-    solve_panel,
-    solve_settings,
-    topology_ops,
-    topology_panel,
+    convert,
+    menu,
+    panel,
+    solver,
+    solve,
+    bake,
+    morph,
+    joints,
+    solve_panel,  # after their parent VIEW3D_PT_simplex
+    contours,
+    topology,
+    topology_panel,  # after its parent VIEW3D_PT_simplex
 )
+classes = tuple(cls for module in modules for cls in module.classes)
 
-classes = (
-    settings.SIMPLEX_PG_settings,
-    mesh_ops.OBJECT_OT_simplex_convert,
-    mesh_ops.OBJECT_OT_simplex_to_triangles,
-    mesh_ops.OBJECT_OT_simplex_refresh,
-    mesh_ops.VIEW3D_MT_simplex,
-    panel.VIEW3D_PT_simplex,
-    solve_settings.SIMPLEX_PG_solver,
-    solve_settings.OBJECT_OT_simplex_preset,
-    *solve_ops.classes,
-    *bake.classes,
-    *morph_ops.classes,
-    *joint_ops.classes,
-    *solve_panel.classes,  # after their parent VIEW3D_PT_simplex
-    *contour_ops.classes,
-    *topology_ops.classes,
-    topology_panel.VIEW3D_PT_simplex_topology,  # after its parent VIEW3D_PT_simplex
-)
-
-__all__ = ["bridge", "classes", "register", "unregister"]
+__all__ = ["bridge", "classes", "modules", "register", "unregister"]
 
 
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     settings.register_settings()
-    solve_settings.register_settings()
-    joint_ops.register_live()
-    bpy.types.VIEW3D_MT_object.append(mesh_ops.menu_func)
+    solver.register_settings()
+    joints.register_live()
+    bpy.types.VIEW3D_MT_object.append(menu.menu_func)
 
 
 def unregister():
     """Remove everything :func:`register` added, in reverse order."""
-    bpy.types.VIEW3D_MT_object.remove(mesh_ops.menu_func)
-    joint_ops.unregister_live()
-    solve_settings.unregister_settings()
+    bpy.types.VIEW3D_MT_object.remove(menu.menu_func)
+    joints.unregister_live()
+    solver.unregister_settings()
     settings.unregister_settings()
     for cls in reversed(classes):
         if getattr(cls, "is_registered", False):

@@ -190,7 +190,7 @@ def compose_bakes(obj) -> None:
     order = sorted(segments, key=lambda p: (segments[p][0], segments[p][3]))
     for i, prefix in enumerate(order):
         start, step, m, _ = segments[prefix]
-        later = [segments[q][0] for q in order[i + 1:]]
+        later = [segments[q][0] for q in order[i + 1 :]]
         cut = later[0] if later else None
         has_before = any(segments[q][0] < start for q in order[:i])
         frames = start + step * np.arange(m)
@@ -328,21 +328,30 @@ def finish_bake_range(op, scene, first: int, last: int) -> str:
     outside = first < scene.frame_start or last > scene.frame_end
     return f"frames {first}-{last}" + (
         f" (beyond the scene's {scene.frame_start}-{scene.frame_end}: turn on Extend Range to widen it)"
-        if outside else "")
+        if outside
+        else ""
+    )
+
+
+def bake_frame_property(name: str):
+    """One of :func:`bake_frame_properties` (a call, not a subscript, in a class body's annotation)."""
+    return bake_frame_properties()[name]
 
 
 def bake_frame_properties():
     """The frame properties every bake operator shares (annotations for a class body)."""
     return {
         "frame_start": bpy.props.IntProperty(
-            name="Frame Start", default=1,
+            name="Frame Start",
+            default=1,
             description="Frame of the first recorded state (unset: the current frame)",
         ),
         "frame_step": bpy.props.IntProperty(
             name="Frame Step", default=1, min=1, description="Frames between two recorded states"
         ),
         "extend_range": bpy.props.BoolProperty(
-            name="Extend Range", default=False,
+            name="Extend Range",
+            default=False,
             description="Widen the scene's frame range to hold the bake (it is never shrunk; off: the "
             "shot's range is left as it is)",
         ),
@@ -414,9 +423,12 @@ class OBJECT_OT_simplex_bake_apply(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     frame: bpy.props.EnumProperty(
-        name="Shape", default="FINAL",
-        items=[("FINAL", "Final", "The last state of the bake that ends last"),
-               ("CURRENT", "Current Frame", "The bakes' shape at the current frame")],
+        name="Shape",
+        default="FINAL",
+        items=[
+            ("FINAL", "Final", "The last state of the bake that ends last"),
+            ("CURRENT", "Current Frame", "The bakes' shape at the current frame"),
+        ],
         description="Which baked shape becomes the mesh",
     )
 
@@ -447,8 +459,11 @@ class OBJECT_OT_simplex_bake_apply(bpy.types.Operator):
                 kept += 1
 
         bridge.write_positions(obj, shape)
-        self.report({"INFO"}, f"{obj.name}: the baked shape of frame {frame} is the mesh now; {n} baked keys "
-                              f"removed" + (f", {kept} other shape keys moved with it" if kept else ""))
+        self.report(
+            {"INFO"},
+            f"{obj.name}: the baked shape of frame {frame} is the mesh now; {n} baked keys "
+            f"removed" + (f", {kept} other shape keys moved with it" if kept else ""),
+        )
         return {"FINISHED"}
 
 

@@ -42,8 +42,6 @@ def poll_simplex_object(cls, context, edit_ok: bool = True) -> bool:
     return True
 
 
-
-
 class SimplexOperator:
     """Mixin of the add-on's operators (never registered itself: Blender refuses to register a subclass of a
     registered operator): ``execute`` runs :meth:`run` and turns a core error into one report.

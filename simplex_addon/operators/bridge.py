@@ -19,7 +19,7 @@ import bpy
 import numpy as np
 
 from .. import core
-from .store import (  # the names, declared in store.py (re-exported: this module's public face)
+from .store import (
     ATTR_CURVATURE_COLOR,
     ATTR_MEAN_CURVATURE,
     ATTR_PHI,
@@ -33,7 +33,6 @@ from .store import (  # the names, declared in store.py (re-exported: this modul
     PROP_MARK,
     PROP_REST,
 )
-
 
 __all__ = [
     "ATTR_CURVATURE_COLOR",
@@ -108,9 +107,7 @@ def _mesh_of(obj_or_mesh) -> bpy.types.Mesh:
         return obj_or_mesh
     if isinstance(obj_or_mesh, bpy.types.Object):
         if obj_or_mesh.type != "MESH":
-            raise core.MeshInputError(
-                f"object {obj_or_mesh.name!r} is a {obj_or_mesh.type.lower()}, not a mesh"
-            )
+            raise core.MeshInputError(f"object {obj_or_mesh.name!r} is a {obj_or_mesh.type.lower()}, not a mesh")
         if obj_or_mesh.mode == "EDIT":
             obj_or_mesh.update_from_editmode()  # edit-mode changes live in the BMesh until then
         return obj_or_mesh.data
@@ -635,19 +632,44 @@ def world_matrix(obj) -> np.ndarray:
 
 # --------------------------------------------------------------------------- topology traffic
 # (topology_ops.py, contour_ops.py: selections, every carried attribute, in-place rewrites)
-_FIELD = {"FLOAT": "value", "INT": "value", "INT8": "value", "BOOLEAN": "value",
-          "FLOAT_VECTOR": "vector", "FLOAT_COLOR": "color", "FLOAT2": "vector", "INT32_2D": "value",
-          "INT16_2D": "value", "QUATERNION": "value", "FLOAT4X4": "value", "BYTE_COLOR": "color"}
-_DTYPE = {"FLOAT": (np.float32, 1), "INT": (np.int32, 1), "INT8": (np.int8, 1), "BOOLEAN": (bool, 1),
-          "FLOAT_VECTOR": (np.float32, 3), "FLOAT_COLOR": (np.float32, 4), "FLOAT2": (np.float32, 2),
-          "INT32_2D": (np.int32, 2), "INT16_2D": (np.int32, 2), "QUATERNION": (np.float32, 4),
-          "FLOAT4X4": (np.float32, 16), "BYTE_COLOR": (np.float32, 4)}
+_FIELD = {
+    "FLOAT": "value",
+    "INT": "value",
+    "INT8": "value",
+    "BOOLEAN": "value",
+    "FLOAT_VECTOR": "vector",
+    "FLOAT_COLOR": "color",
+    "FLOAT2": "vector",
+    "INT32_2D": "value",
+    "INT16_2D": "value",
+    "QUATERNION": "value",
+    "FLOAT4X4": "value",
+    "BYTE_COLOR": "color",
+}
+_DTYPE = {
+    "FLOAT": (np.float32, 1),
+    "INT": (np.int32, 1),
+    "INT8": (np.int8, 1),
+    "BOOLEAN": (bool, 1),
+    "FLOAT_VECTOR": (np.float32, 3),
+    "FLOAT_COLOR": (np.float32, 4),
+    "FLOAT2": (np.float32, 2),
+    "INT32_2D": (np.int32, 2),
+    "INT16_2D": (np.int32, 2),
+    "QUATERNION": (np.float32, 4),
+    "FLOAT4X4": (np.float32, 16),
+    "BYTE_COLOR": (np.float32, 4),
+}
 
 
 def domain_size(mesh, domain: str) -> int:
     """Number of elements of an attribute domain (``POINT``, ``EDGE``, ``FACE``, ``CORNER``)."""
-    return {"POINT": len(mesh.vertices), "EDGE": len(mesh.edges), "FACE": len(mesh.polygons),
-            "CORNER": len(mesh.loops)}[domain]
+    return {
+        "POINT": len(mesh.vertices),
+        "EDGE": len(mesh.edges),
+        "FACE": len(mesh.polygons),
+        "CORNER": len(mesh.loops),
+    }[domain]
 
 
 @dataclass(frozen=True)

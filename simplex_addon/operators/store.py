@@ -53,6 +53,11 @@ LIVE_KEY = "simplex_joint_live"  # the shape key the live joints write
 FACE_COLOR_ATTRIBUTE = "simplex_face_color"  # FLOAT_COLOR, CORNER: a soft random colour a face
 CLAY_ATTRIBUTE = "simplex_clay_color"  # the plain colour as a point colour attribute (what Workbench shows)
 LOOK_PREFIX = "simplex_look_"  # the look's lights, world and materials
+WORLD_NAME = "simplex_world"  # the World a render sets up
+TURNTABLE_CAMERA = "simplex_turntable_camera"  # the turntable's camera (object and camera data)
+TURNTABLE_PIVOT = "simplex_turntable_pivot"  # the empty the camera turns with
+PROP_TURNTABLE_FRAMES = "simplex_frames"  # on the pivot: [first, last] frame of the turntable
+CONTACT_SHEET_IMAGE = "simplex_contact_sheet"  # the Image a contact sheet is composed in
 
 # =============================================================================== contours
 PROP_CONTOURS = "simplex_contours"  # IDProperty group on the Mesh
@@ -73,9 +78,12 @@ def load_contours(obj_or_mesh) -> dict:
     group = mesh.get(PROP_CONTOURS)
     if group is None:
         return {}
+
     def damaged(what):
-        return core.ContourError(f"{mesh.name!r}: the stored contours ({PROP_CONTOURS!r}) are damaged: {what}; "
-                                 "remove the property or the contour")
+        return core.ContourError(
+            f"{mesh.name!r}: the stored contours ({PROP_CONTOURS!r}) are damaged: {what}; "
+            "remove the property or the contour"
+        )
 
     try:
         raw = group.to_dict() if hasattr(group, "to_dict") else dict(group)
@@ -262,7 +270,9 @@ def _log_problem(doc: dict) -> str:
         if not _is_int(doc.get(key)) or doc[key] < 0:
             return f"{key!r} is {doc.get(key)!r}, not a count"
     ends = doc.get("end_faces")
-    if not isinstance(ends, list) or not all(isinstance(e, list) and len(e) == 3 and all(map(_is_int, e)) for e in ends):
+    if not isinstance(ends, list) or not all(
+        isinstance(e, list) and len(e) == 3 and all(map(_is_int, e)) for e in ends
+    ):
         return "'end_faces' is not a list of [node, node, face] ids"
     sig = doc.get("signature")
     if not isinstance(sig, list) or not all(map(_is_int, sig)) or len(sig) not in (0, 4):
@@ -292,5 +302,13 @@ def log_groups(obj_or_mesh) -> list:
 
 def fresh_log(simplex) -> dict:
     """An empty log document for ``simplex``."""
-    return {"format": _FORMAT, "version": _VERSION, "groups": [], "n_node_ids": 0, "n_face_ids": 0,
-            "end_faces": [], "signature": [], "start": {"nodes": simplex.n_nodes, "faces": simplex.n_faces}}
+    return {
+        "format": _FORMAT,
+        "version": _VERSION,
+        "groups": [],
+        "n_node_ids": 0,
+        "n_face_ids": 0,
+        "end_faces": [],
+        "signature": [],
+        "start": {"nodes": simplex.n_nodes, "faces": simplex.n_faces},
+    }

@@ -15,8 +15,14 @@ from pathlib import Path
 
 # Put the extension's private site-packages first so the add-on's `import scipy` proves the
 # bundled wheels work (the test venv has scipy too, later on sys.path).
-site = Path(os.environ["BLENDER_USER_RESOURCES"], "extensions", ".local", "lib",
-            f"python{sys.version_info[0]}.{sys.version_info[1]}", "site-packages")
+site = Path(
+    os.environ["BLENDER_USER_RESOURCES"],
+    "extensions",
+    ".local",
+    "lib",
+    f"python{sys.version_info[0]}.{sys.version_info[1]}",
+    "site-packages",
+)
 site.mkdir(parents=True, exist_ok=True)
 sys.path.insert(0, str(site))
 # The zip carries no networkx: make sure nothing the add-on runs needs it (the test venv has it).
@@ -31,8 +37,9 @@ result = {"python": list(sys.version_info[:2]), "blender": list(bpy.app.version)
 
 
 def install():
-    return sorted(bpy.ops.extensions.package_install_files(
-        filepath=sys.argv[1], repo="user_default", enable_on_install=True))
+    return sorted(
+        bpy.ops.extensions.package_install_files(filepath=sys.argv[1], repo="user_default", enable_on_install=True)
+    )
 
 
 def ico(name, subdivisions=2, scale=(1.0, 1.0, 1.0)):
@@ -84,7 +91,7 @@ bpy.context.view_layer.objects.active = ball
 ball.simplex_solver.morph_target = egg
 ball.simplex_solver.morph_steps, ball.simplex_solver.morph_every = 300, 100
 result["morph"] = sorted(bpy.ops.object.simplex_morph())
-morph_ops = sys.modules[PKG + ".simplex_addon.operators.morph_ops"]
+morph_ops = sys.modules[PKG + ".simplex_addon.operators.ops.morph"]
 result["morph_keys"] = len(bake.baked_key_names(ball, morph_ops.MORPH_PREFIX))
 dims = np.ptp(bridge.read_mesh_arrays(ball).points, axis=0)
 key = ball.data.shape_keys.key_blocks[bake.baked_key_names(ball, morph_ops.MORPH_PREFIX)[-1]]

@@ -33,8 +33,9 @@ def icosphere(subdivisions=0):
     return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
 
 
-def simplex_ball(subdivisions=2, name="Ball", offset=(0.0, 0.0, 0.0), scale=(1.0, 1.0, 1.0),
-                 vertex_noise=0.0, node_noise=0.0, seed=0):
+def simplex_ball(
+    subdivisions=2, name="Ball", offset=(0.0, 0.0, 0.0), scale=(1.0, 1.0, 1.0), vertex_noise=0.0, node_noise=0.0, seed=0
+):
     """An icosphere ``name`` (scaled, then offset; ``vertex_noise``: its vertices jittered) converted with
     ``object.simplex_convert``; ``node_noise`` jitters the simplex mesh's nodes after. Returns the converted
     object ``<name>_simplex``, the active one."""

@@ -18,8 +18,9 @@ os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="simplex
 
 bpy = pytest.importorskip("bpy", reason="tests/blender need the PyPI bpy module (pip install bpy==5.0.1)")
 
-import simplex_addon  # noqa: E402
 from blender_helpers import icosphere  # noqa: E402
+
+import simplex_addon  # noqa: E402
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import bpy
 import numpy as np
-from blender_helpers import add_mesh_object, icosphere, simplex_ball
+from blender_helpers import simplex_ball
 
 from simplex_addon import core
 from simplex_addon.operators import bridge
-from simplex_addon.operators.contour_ops import OBJECT_OT_simplex_contour_move, OBJECT_OT_simplex_contour_set_constraint
 from simplex_addon.operators.bake import OBJECT_OT_simplex_bake_clear
-from simplex_addon.operators.topology_ops import OBJECT_OT_simplex_cut, OBJECT_OT_simplex_log_clear
+from simplex_addon.operators.ops.contours import (
+    OBJECT_OT_simplex_contour_move,
+    OBJECT_OT_simplex_contour_set_constraint,
+)
+from simplex_addon.operators.ops.topology import OBJECT_OT_simplex_cut, OBJECT_OT_simplex_log_clear
 
 
 def ball():
@@ -35,9 +38,13 @@ class WindowManager:
 
 def test_cut_set_constraint_move_clear_log_and_clear_bakes_ask_first():
     # headless, invoke runs execute; a window's invoke is the class's own: call it with a stand-in window manager
-    for cls, kind in ((OBJECT_OT_simplex_cut, "dialog"), (OBJECT_OT_simplex_contour_set_constraint, "dialog"),
-                      (OBJECT_OT_simplex_contour_move, "dialog"), (OBJECT_OT_simplex_log_clear, "confirm"),
-                      (OBJECT_OT_simplex_bake_clear, "confirm")):
+    for cls, kind in (
+        (OBJECT_OT_simplex_cut, "dialog"),
+        (OBJECT_OT_simplex_contour_set_constraint, "dialog"),
+        (OBJECT_OT_simplex_contour_move, "dialog"),
+        (OBJECT_OT_simplex_log_clear, "confirm"),
+        (OBJECT_OT_simplex_bake_clear, "confirm"),
+    ):
         wm = WindowManager()
         context = type("C", (), {"window_manager": wm})()
         assert cls.invoke(object(), context, None) == {"RUNNING_MODAL"}, cls.bl_idname

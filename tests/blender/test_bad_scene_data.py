@@ -11,9 +11,10 @@ from blender_helpers import add_mesh_object, icosphere
 from test_joint_ops import finger  # noqa: F401  (fixture)
 from test_solve_ops import DrivenSolve, Event, simplex_object
 
-from simplex_addon.operators import bridge, topology_ops
-from simplex_addon.operators.joint_ops import PROP_ARMATURE, PROP_JOINTS, load_joints
-from simplex_addon.operators.topology_panel import VIEW3D_PT_simplex_topology
+from simplex_addon.operators import bridge
+from simplex_addon.operators.ops import topology as topology_ops
+from simplex_addon.operators.store import PROP_ARMATURE, PROP_JOINTS, load_joints
+from simplex_addon.operators.ui.topology_panel import VIEW3D_PT_simplex_topology
 
 
 class _Layout:
@@ -132,16 +133,19 @@ def _logged_ball():
     return obj
 
 
-@pytest.mark.parametrize("damage", [
-    lambda d: d.pop("groups"),
-    lambda d: d.update(groups="three"),
-    lambda d: d["groups"][0].pop("label"),
-    lambda d: d["groups"][0].update(label=7),
-    lambda d: d["groups"][0].update(transformation=[]),
-    lambda d: d.update(n_node_ids="many"),
-    lambda d: d.update(end_faces=[[1, 2]]),
-    lambda d: d.update(signature=None),
-])
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda d: d.pop("groups"),
+        lambda d: d.update(groups="three"),
+        lambda d: d["groups"][0].pop("label"),
+        lambda d: d["groups"][0].update(label=7),
+        lambda d: d["groups"][0].update(transformation=[]),
+        lambda d: d.update(n_node_ids="many"),
+        lambda d: d.update(end_faces=[[1, 2]]),
+        lambda d: d.update(signature=None),
+    ],
+)
 def test_a_damaged_log_gives_a_poll_message_and_the_panel_still_draws(damage):
     obj = _logged_ball()
     doc = json.loads(obj.data[topology_ops.PROP_LOG])
@@ -163,7 +167,9 @@ def test_a_damaged_log_gives_a_poll_message_and_the_panel_still_draws(damage):
 def test_a_log_of_the_wrong_type_and_damaged_contours_do_not_break_the_panel():
     obj = _logged_ball()
     obj.data[topology_ops.PROP_LOG] = 42
-    assert "not valid JSON" in topology_ops.log_problem(obj) or "not a transformation log" in topology_ops.log_problem(obj)
+    assert "not valid JSON" in topology_ops.log_problem(obj) or "not a transformation log" in topology_ops.log_problem(
+        obj
+    )
     obj.data["simplex_contours"] = {"ring": {"nodes": "abc"}}
     labels = draw_topology_panel()
     assert any("stored contours" in text and icon == "ERROR" for text, icon in labels)
@@ -174,14 +180,17 @@ def test_a_log_of_the_wrong_type_and_damaged_contours_do_not_break_the_panel():
 # ------------------------------------------------------------------ sizes checked before allocating
 def test_a_bake_of_a_billion_recorded_steps_is_refused_with_the_figure():
     obj = simplex_object()
-    with pytest.raises(RuntimeError, match=r"the bake of 1,000,000,001 states of 320 nodes .* would need 7\.\d TiB; "
-                                           r"this machine can spare"):
+    with pytest.raises(
+        RuntimeError,
+        match=r"the bake of 1,000,000,001 states of 320 nodes .* would need 7\.\d TiB; "
+        r"this machine can spare",
+    ):
         bpy.ops.object.simplex_bake(steps=10**9, every=1)
     assert obj.data.shape_keys is None  # nothing was started
 
 
 def test_damaged_counts_cache_and_rest_signature_are_handled():
-    from simplex_addon.operators.panel import counts_label
+    from simplex_addon.operators.ui.panel import counts_label
 
     obj = simplex_object()
     obj.data[bridge.PROP_COUNTS] = "garbage"
@@ -241,8 +250,18 @@ def _odd_scene(kind):
             me["simplex_counts"], me["simplex_rest"] = 1, [1]
 
 
-@pytest.mark.parametrize("kind", ["empty scene", "camera active", "empty mesh", "triangle mesh", "simplex mesh",
-                                  "simplex in edit mode", "simplex with damaged data"])
+@pytest.mark.parametrize(
+    "kind",
+    [
+        "empty scene",
+        "camera active",
+        "empty mesh",
+        "triangle mesh",
+        "simplex mesh",
+        "simplex in edit mode",
+        "simplex with damaged data",
+    ],
+)
 def test_every_operator_in_an_odd_scene_refuses_in_one_line_never_a_traceback(kind, capfd):
     ops = sorted(n for n in dir(bpy.ops.object) if n.startswith("simplex_"))
     assert len(ops) >= 20

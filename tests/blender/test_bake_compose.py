@@ -9,7 +9,7 @@ from blender_helpers import add_mesh_object, icosphere, simplex_ball
 
 from simplex_addon.operators import bake, bridge
 from simplex_addon.operators.bake import bake_segments, bake_shape_keys, baked_key_names, shape_at_frame
-from simplex_addon.operators.morph_ops import MORPH_PREFIX
+from simplex_addon.operators.ops.morph import MORPH_PREFIX
 
 
 def evaluated_points(obj):
@@ -43,12 +43,13 @@ def test_a_bake_starts_at_the_current_frame_and_leaves_the_shots_range():
 
 
 def test_a_frame_start_given_is_used_and_the_range_is_extended_only_on_request():
-    obj = simplex_object()
+    simplex_object()
     scene = shot(1, 120, current=7)
     assert bpy.ops.object.simplex_bake(steps=20, every=5, frame_start=110, frame_step=5) == {"FINISHED"}
     assert (scene.frame_start, scene.frame_end) == (1, 120)  # the bake runs to 130, the range stays
-    assert bpy.ops.object.simplex_bake(steps=20, every=5, frame_start=110, frame_step=5,
-                                       extend_range=True) == {"FINISHED"}
+    assert bpy.ops.object.simplex_bake(steps=20, every=5, frame_start=110, frame_step=5, extend_range=True) == {
+        "FINISHED"
+    }
     assert (scene.frame_start, scene.frame_end) == (1, 130)  # widened, never shrunk
     assert bpy.ops.object.simplex_bake(steps=10, every=5, frame_start=3, extend_range=True) == {"FINISHED"}
     assert (scene.frame_start, scene.frame_end) == (1, 130)
@@ -85,8 +86,16 @@ def test_a_solve_bake_after_a_morph_cuts_it_and_only_one_weighs_in():
     solve_states = np.stack([final + 0.01 * k for k in range(4)])  # frames 15..18
     bake_shape_keys(obj, solve_states, frame_start=15, frame_step=1)
     scene = bpy.context.scene
-    for f, want in ((1, morph_states[0]), (5, morph_states[2]), (9, final), (12, final), (14, final),
-                    (15, solve_states[0]), (17, solve_states[2]), (40, solve_states[-1])):
+    for f, want in (
+        (1, morph_states[0]),
+        (5, morph_states[2]),
+        (9, final),
+        (12, final),
+        (14, final),
+        (15, solve_states[0]),
+        (17, solve_states[2]),
+        (40, solve_states[-1]),
+    ):
         scene.frame_set(f)
         np.testing.assert_allclose(evaluated_points(obj), want, atol=1e-5, err_msg=f"frame {f}")
         np.testing.assert_allclose(shape_at_frame(obj, f), want, atol=1e-5, err_msg=f"frame {f}")
@@ -181,14 +190,15 @@ def test_the_interactive_bake_steps_on_timers_and_escape_leaves_the_scene_as_it_
 
 
 def _driven_bake(**props):
-    from simplex_addon.operators.solve_ops import OBJECT_OT_simplex_bake
+    from simplex_addon.operators.base import SimplexOperator
+    from simplex_addon.operators.ops.solve import OBJECT_OT_simplex_bake
 
-    class DrivenBake:
-        """The bake operator's own methods on a plain object (reports collected)."""
+    class DrivenBake(SimplexOperator):
+        """The bake operator's own methods on a plain object (reports collected; the mixin's report path)."""
 
     for name in ("_prepare", "_record", "_finish", "prepare_modal", "_status", "_tick", "_end"):
         setattr(DrivenBake, name, getattr(OBJECT_OT_simplex_bake, name))
-    from simplex_addon.operators.solve_ops import TimerModal
+    from simplex_addon.operators.ops.solve import TimerModal
 
     DrivenBake.modal = TimerModal.modal
     DrivenBake._stop_timer = TimerModal._stop_timer

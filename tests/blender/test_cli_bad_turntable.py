@@ -14,8 +14,20 @@ MESHES = sorted(p for p in BAD.iterdir() if p.suffix in (".obj", ".ply"))
 @pytest.mark.parametrize("bad", MESHES, ids=[p.name for p in MESHES])
 def test_turntable_of_a_bad_file_is_one_error_and_no_frames(bad, tmp_path, capfd):
     out = tmp_path / "frames"
-    code = cli.main(["-q", "turntable", str(bad), str(out), "--frames", "2", "--resolution", "32x32",
-                     "--contact-sheet", str(tmp_path / "sheet.png")])
+    code = cli.main(
+        [
+            "-q",
+            "turntable",
+            str(bad),
+            str(out),
+            "--frames",
+            "2",
+            "--resolution",
+            "32x32",
+            "--contact-sheet",
+            str(tmp_path / "sheet.png"),
+        ]
+    )
     err = capfd.readouterr().err
     lines = [ln for ln in err.splitlines() if ln.startswith("error: ")]
     assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
@@ -24,7 +36,6 @@ def test_turntable_of_a_bad_file_is_one_error_and_no_frames(bad, tmp_path, capfd
 
 
 def _simplex_file(tmp_path):
-    import numpy as np
     import trimesh
 
     from simplex_addon.core import from_triangles, to_polygons
@@ -42,8 +53,21 @@ def test_turntable_frames_land_in_the_folder_given_only_when_all_are_rendered(tm
 
     src = _simplex_file(tmp_path)
     out = tmp_path / "frames"
-    code = cli.main(["--json", "-q", "turntable", str(src), str(out), "--frames", "3", "--resolution", "32x32",
-                     "--contact-sheet", str(tmp_path / "sheet.png")])
+    code = cli.main(
+        [
+            "--json",
+            "-q",
+            "turntable",
+            str(src),
+            str(out),
+            "--frames",
+            "3",
+            "--resolution",
+            "32x32",
+            "--contact-sheet",
+            str(tmp_path / "sheet.png"),
+        ]
+    )
     res = json.loads(capfd.readouterr().out)
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == ["frame_0001.png", "frame_0002.png", "frame_0003.png"]

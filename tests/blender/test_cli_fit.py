@@ -21,8 +21,26 @@ CONF = REPO / "examples" / "data" / "bunny_scans" / "bun.conf"
 def test_fit_scans_writes_mesh_and_a_blend_that_replays_the_fit(tmp_path, capsys):
     out = tmp_path / "bunny.ply"
     blend = tmp_path / "bunny.blend"
-    argv = ["--json", "fit", str(out), "--scans", str(CONF), "--names", "bun000.ply", "bun045.ply",
-            "--resolution", "3", "--steps", "30", "--blend", str(blend), "--bake-every", "10", "--up", "Y"]
+    argv = [
+        "--json",
+        "fit",
+        str(out),
+        "--scans",
+        str(CONF),
+        "--names",
+        "bun000.ply",
+        "bun045.ply",
+        "--resolution",
+        "3",
+        "--steps",
+        "30",
+        "--blend",
+        str(blend),
+        "--bake-every",
+        "10",
+        "--up",
+        "Y",
+    ]
     assert main(argv) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["nodes"] == 1280 and len(result["stages"]) == 1
@@ -63,8 +81,23 @@ def test_fit_stage_schedules():
 def test_fit_adaptive_schedule_bakes_through_the_refinement(tmp_path, capsys):
     out = tmp_path / "bunny.ply"
     blend = tmp_path / "bunny.blend"
-    argv = ["--json", "fit", str(out), "--scans", str(CONF), "--names", "bun000.ply", "--schedule", "adaptive",
-            "--steps", "4", "--blend", str(blend), "--bake-every", "4"]
+    argv = [
+        "--json",
+        "fit",
+        str(out),
+        "--scans",
+        str(CONF),
+        "--names",
+        "bun000.ply",
+        "--schedule",
+        "adaptive",
+        "--steps",
+        "4",
+        "--blend",
+        str(blend),
+        "--bake-every",
+        "4",
+    ]
     assert main(argv) == 0
     result = json.loads(capsys.readouterr().out)
     assert len(result["stages"]) == 6
@@ -97,8 +130,26 @@ def test_morph_blend_replays_the_morph(tmp_path, capsys):
     trimesh.Trimesh(m.vertices, m.faces, process=False).export(ball)
     trimesh.Trimesh(m.vertices * [1.0, 0.7, 0.5], m.faces, process=False).export(egg)
     out, blend = tmp_path / "morphed.obj", tmp_path / "morph.blend"
-    assert main(["--json", "morph", str(ball), str(egg), str(out), "--steps", "400", "--every", "100",
-                 "--blend", str(blend), "--frame-step", "1"]) == 0
+    assert (
+        main(
+            [
+                "--json",
+                "morph",
+                str(ball),
+                str(egg),
+                str(out),
+                "--steps",
+                "400",
+                "--every",
+                "100",
+                "--blend",
+                str(blend),
+                "--frame-step",
+                "1",
+            ]
+        )
+        == 0
+    )
     result = json.loads(capsys.readouterr().out)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     ob = bpy.data.objects["morphed"]

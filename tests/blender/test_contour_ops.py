@@ -5,14 +5,16 @@ from __future__ import annotations
 import math
 import sys
 
+import bpy
 import numpy as np
 import pytest
-from blender_helpers import add_mesh_object, icosphere, simplex_ball
+from blender_helpers import simplex_ball
 from conftest_paths import REPO
 
-import bpy
 from simplex_addon import core
-from simplex_addon.operators import bridge, contour_ops, render, solve_ops
+from simplex_addon.operators import bridge, render
+from simplex_addon.operators.ops import contours as contour_ops
+from simplex_addon.operators.ops import solve as solve_ops
 
 
 def ball(subdivisions=2, name="Ball"):
@@ -21,7 +23,7 @@ def ball(subdivisions=2, name="Ball"):
 
 def hexagon(mesh, k=0):
     f = int(np.flatnonzero(mesh.face_sizes == 6)[k])
-    return f, mesh.face_vertices[mesh.face_offsets[f]:mesh.face_offsets[f + 1]]
+    return f, mesh.face_vertices[mesh.face_offsets[f] : mesh.face_offsets[f + 1]]
 
 
 def select_edges_of_loop(obj, loop):
@@ -109,7 +111,7 @@ def test_set_constraint_remove_and_unknown_names():
     bpy.ops.object.simplex_contour_set_constraint(name="eq", constraint="tangent", angle=-0.5)
     spec = contour_ops.load_contours(obj)["eq"]
     assert spec["constraint"] == "tangent" and spec["angle"] == pytest.approx(-0.5)
-    from simplex_addon.operators.topology_panel import contour_rows
+    from simplex_addon.operators.ui.topology_panel import contour_rows
 
     assert contour_rows(obj) == [("eq", len(eq), "tangent", pytest.approx(math.degrees(-0.5)), False)]
     with pytest.raises(RuntimeError, match="no contour named 'nope' \\(contours: 'eq'\\)"):
@@ -125,8 +127,9 @@ def test_move_translates_a_contour_rigidly_and_the_surface_follows():
     eq = equator(m)
     bpy.ops.object.simplex_contour_add(name="eq", nodes=",".join(map(str, eq)))
     before = m.points.copy()
-    assert bpy.ops.object.simplex_contour_move(name="eq", translation=(0, 0, 0.3), axis=(1, 0, 0),
-                                               angle=0.2, follow_steps=0) == {"FINISHED"}
+    assert bpy.ops.object.simplex_contour_move(
+        name="eq", translation=(0, 0, 0.3), axis=(1, 0, 0), angle=0.2, follow_steps=0
+    ) == {"FINISHED"}
     after = bridge.read_mesh_arrays(obj).points
     d0 = np.linalg.norm(before[eq][:, None] - before[eq][None], axis=2)
     d1 = np.linalg.norm(after[eq][:, None] - after[eq][None], axis=2)

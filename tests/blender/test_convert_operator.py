@@ -28,7 +28,11 @@ def test_icosahedron_becomes_dodecahedron(ico):
     assert not mesh.validate(verbose=False)  # validate() returns True when it had to fix something
     counts, fresh = bridge.cached_counts(obj)
     assert fresh and {k: counts[k] for k in ("nodes", "faces", "ends", "genus")} == {
-        "nodes": 20, "faces": 12, "ends": 0, "genus": 0}
+        "nodes": 20,
+        "faces": 12,
+        "ends": 0,
+        "genus": 0,
+    }
     assert bridge.is_simplex(obj) and not bridge.is_simplex(src)
     # node i sits at the centroid of triangle i (centroid placement, the default)
     v, t = ico
@@ -118,12 +122,16 @@ def test_open_mesh_ends_are_holes(ico):
 
 @pytest.mark.parametrize(
     "rel, genus, ends",
-    [("closed/torus.off", 1, 0), ("closed/eight.off", 2, 0), ("closed/bunny.off", 0, 0),
-     ("open/lion.off", 0, 1), ("open/halftunnel.off", 0, 3)],
+    [
+        ("closed/torus.off", 1, 0),
+        ("closed/eight.off", 2, 0),
+        ("closed/bunny.off", 0, 0),
+        ("open/lion.off", 0, 1),
+        ("open/halftunnel.off", 0, 3),
+    ],
 )
 def test_shared_data(rel, genus, ends):
     import trimesh
-
     from conftest_paths import shared_file
 
     m = trimesh.load(shared_file(rel), process=False)
@@ -140,6 +148,7 @@ def test_shared_data(rel, genus, ends):
 
 
 # ------------------------------------------------------------------------- bad input
+
 
 def _non_manifold():
     v, t = icosphere(0)
@@ -231,6 +240,7 @@ def test_poll_fails_in_edit_mode(ico):
 
 # ---------------------------------------------------------------------------- repair
 
+
 def test_repair_fixes_flipped_winding_and_reports_it(capfd):
     v, t, _ = _flipped()
     src = add_mesh_object("Flip", v, t)
@@ -311,7 +321,10 @@ def test_default_convert_writes_its_own_edges_and_no_curvature(ico):
     assert {tuple(sorted(e)) for e in a.edges.tolist()} == {tuple(sorted(e)) for e in b.edges.tolist()}
     # each corner's edge joins it to the next corner of its polygon
     fid = np.repeat(np.arange(len(a.face_offsets) - 1), np.diff(a.face_offsets))
-    nxt = a.face_offsets[:-1][fid] + (np.arange(len(a.face_vertices)) - a.face_offsets[:-1][fid] + 1) % np.diff(a.face_offsets)[fid]
+    nxt = (
+        a.face_offsets[:-1][fid]
+        + (np.arange(len(a.face_vertices)) - a.face_offsets[:-1][fid] + 1) % np.diff(a.face_offsets)[fid]
+    )
     pairs = np.sort(np.stack([a.face_vertices, a.face_vertices[nxt]], 1), axis=1)
     np.testing.assert_array_equal(np.sort(a.edges[a.corner_edges], axis=1), pairs)
 

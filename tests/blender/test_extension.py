@@ -43,7 +43,9 @@ BE = blender_ext()
 
 
 def wheels_for(platform):
-    return [w for w in MANIFEST["wheels"] if BE.blender_platform_compatible_with_wheel_platform_from_filepath(platform, w)]
+    return [
+        w for w in MANIFEST["wheels"] if BE.blender_platform_compatible_with_wheel_platform_from_filepath(platform, w)
+    ]
 
 
 def python_versions(wheels):
@@ -54,15 +56,28 @@ def python_versions(wheels):
 
 
 #: What pip prints when it cannot reach the index (name resolution, refused or timed-out connections).
-NETWORK_ERRORS = ("NewConnectionError", "Failed to establish a new connection", "Temporary failure in name resolution",
-                  "Name or service not known", "ConnectTimeoutError", "Network is unreachable", "ProxyError")
+NETWORK_ERRORS = (
+    "NewConnectionError",
+    "Failed to establish a new connection",
+    "Temporary failure in name resolution",
+    "Name or service not known",
+    "ConnectTimeoutError",
+    "Network is unreachable",
+    "ProxyError",
+)
 
 
 def build(platforms, out_dir):
     had_wheels = all((REPO / w).is_file() for p in platforms for w in wheels_for(p))
     env = dict(os.environ, PYTHON=sys.executable, OUT_DIR=str(out_dir))
-    proc = subprocess.run([str(REPO / "scripts" / "build_extension.sh"), *platforms], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [str(REPO / "scripts" / "build_extension.sh"), *platforms],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     # Skip only where PyPI could not be reached (a developer offline), never in CI, and never for
     # any other build failure that happens to mention pip.
     offline = any(s in proc.stderr for s in NETWORK_ERRORS)
@@ -164,11 +179,16 @@ def test_every_platform_zip(tmp_path):
 
 def test_installed_extension_runs(linux_zip, tmp_path):
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
-    proc = subprocess.run([sys.executable, str(Path(__file__).with_name("_installed_extension_check.py")), str(linux_zip)],
-                          env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).with_name("_installed_extension_check.py")), str(linux_zip)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
-    r = json.loads(lines[-1][len("RESULT "):])
+    r = json.loads(lines[-1][len("RESULT ") :])
     assert r["python"] == list(sys.version_info[:2])
     assert r["install"] == ["FINISHED"]
     assert "bl_ext.user_default.simplex_mesh" in r["addons"]
@@ -181,7 +201,11 @@ def test_installed_extension_runs(linux_zip, tmp_path):
     # convert
     assert r["convert"] == ["FINISHED"] and r["name"] == "Icosphere_simplex"
     assert {k: r["counts"][k] for k in ("nodes", "faces", "ends", "genus")} == {
-        "nodes": 80, "faces": 42, "ends": 0, "genus": 0}
+        "nodes": 80,
+        "faces": 42,
+        "ends": 0,
+        "genus": 0,
+    }
     assert r["degrees"] == [3]
     # solve, bake
     assert r["solve"] == ["FINISHED"] and r["solve_moved"] > 1e-4

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 from test_topology_ops import _snapshot, ball, far_faces, make_active, select_faces
 
-from simplex_addon import core
 from simplex_addon.core.contours import contour_from_plane
-from simplex_addon.operators import bridge, topology_ops
-from simplex_addon.operators.contour_ops import load_contours, save_contours, validate_stored
-from simplex_addon.operators.joint_ops import PROP_ARMATURE, core_joints, load_joints
+from simplex_addon.operators import bridge
+from simplex_addon.operators.ops import topology as topology_ops
+from simplex_addon.operators.ops.contours import load_contours, save_contours, validate_stored
+from simplex_addon.operators.ops.joints import PROP_ARMATURE, core_joints, load_joints
 
 
 def _same(a, b):
@@ -41,8 +41,13 @@ def _scene():
     a = ball(3, "A")
     m = bridge.read_simplex_mesh(a)
     spec = lambda c: {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": False}  # noqa: E731
-    save_contours(a, {"crease": spec(contour_from_plane(m, [0, 0, 0.35], [0, 0, 1])),
-                      "hold": spec(contour_from_plane(m, [0, 0, -0.35], [0, 0, 1]))})
+    save_contours(
+        a,
+        {
+            "crease": spec(contour_from_plane(m, [0, 0, 0.35], [0, 0, 1])),
+            "hold": spec(contour_from_plane(m, [0, 0, -0.35], [0, 0, 1])),
+        },
+    )
     make_active(a)
     assert bpy.ops.object.simplex_joint_add(name="hinge", moving="crease", reference="hold") == {"FINISHED"}
     make_active(a)
@@ -100,7 +105,9 @@ def _check_invariants(a, start, n0, arm):
     for name in ("my_weight", "my_label"):
         np.testing.assert_array_equal(now[("POINT", name)][old], start[("POINT", name)][ids[old]], err_msg=name)
     g = now["groups"][0].index("grp")
-    np.testing.assert_array_equal(now["groups"][1][old, g], start["groups"][1][ids[old], start["groups"][0].index("grp")])
+    np.testing.assert_array_equal(
+        now["groups"][1][old, g], start["groups"][1][ids[old], start["groups"][0].index("grp")]
+    )
     assert np.isfinite(now[("POINT", "my_weight")]).all() and np.isfinite(now[("CORNER", "UVMap")]).all()
 
 
@@ -115,7 +122,7 @@ def _random_step(a, rng, steps_done):
         return kind, bpy.ops.object.simplex_connect
     if kind == "contour":
         f = int(rng.integers(m.n_faces - m.counts.n_ends))
-        ring = m.face_vertices[m.face_offsets[f]:m.face_offsets[f + 1]]
+        ring = m.face_vertices[m.face_offsets[f] : m.face_offsets[f + 1]]
         name = f"ring{steps_done}"
         return kind, lambda: bpy.ops.object.simplex_contour_add(name=name, nodes=",".join(map(str, ring)))
     faces = rng.choice(len(a.data.polygons), size=int(rng.integers(1, 4)), replace=False)
@@ -186,8 +193,9 @@ def test_random_operator_sequences_keep_everything(seed, tmp_path):
                 np.testing.assert_array_equal(x, y)
             continue
         if key[0] == "EDGE":  # the converter and the rewrite number edges differently: compare by edge
-            np.testing.assert_array_equal(_by_edge(end[key], end_edges), _by_edge(start[key], start_edges),
-                                          err_msg=str(key))
+            np.testing.assert_array_equal(
+                _by_edge(end[key], end_edges), _by_edge(start[key], start_edges), err_msg=str(key)
+            )
             continue
         np.testing.assert_array_equal(end[key], start[key], err_msg=str(key))
 

@@ -14,8 +14,8 @@ hand = pytest.importorskip("hand")
 
 from simplex_addon import core  # noqa: E402
 from simplex_addon.core.joint_checks import joint_report  # noqa: E402
-from simplex_addon.operators import joint_ops  # noqa: E402
 from simplex_addon.operators.bake import baked_key_names  # noqa: E402
+from simplex_addon.operators.ops import joints as joint_ops  # noqa: E402
 
 if not hand.HAND.exists():  # the shared data set sits beside the repository
     pytest.skip(f"{hand.HAND} is missing", allow_module_level=True)

@@ -15,8 +15,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "core"))
 from _joint_fixtures import capsule_triangles  # noqa: E402
 
 from simplex_addon.operators import bridge  # noqa: E402
-from simplex_addon.operators.contour_ops import load_contours  # noqa: E402
-from simplex_addon.operators.joint_ops import core_joints, load_joints  # noqa: E402
+from simplex_addon.operators.ops.contours import load_contours  # noqa: E402
+from simplex_addon.operators.ops.joints import core_joints, load_joints  # noqa: E402
 
 
 @pytest.fixture

@@ -14,8 +14,8 @@ from simplex_addon import core
 from simplex_addon.core.contours import contour_from_plane
 from simplex_addon.operators import bridge
 from simplex_addon.operators.bake import baked_key_names
-from simplex_addon.operators.contour_ops import save_contours
-from simplex_addon.operators.joint_ops import JOINT_PREFIX, PROP_ARMATURE, core_joints, load_joints
+from simplex_addon.operators.ops.contours import save_contours
+from simplex_addon.operators.ops.joints import JOINT_PREFIX, PROP_ARMATURE, core_joints, load_joints
 
 
 def evaluated_points(obj):
@@ -33,10 +33,15 @@ def finger():
     obj = bpy.data.objects["Finger_simplex"]
     mesh = bridge.read_simplex_mesh(obj)
     spec = lambda c: {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": False}  # noqa: E731
-    save_contours(obj, {"knuckle": spec(contour_from_plane(mesh, [0, 0, 0], [0, 0, 1])),
-                        "palm": spec(contour_from_plane(mesh, [0, 0, -0.8], [0, 0, 1])),
-                        "middle": spec(contour_from_plane(mesh, [0, 0, 1.2], [0, 0, 1])),
-                        "below_middle": spec(contour_from_plane(mesh, [0, 0, 0.6], [0, 0, 1]))})
+    save_contours(
+        obj,
+        {
+            "knuckle": spec(contour_from_plane(mesh, [0, 0, 0], [0, 0, 1])),
+            "palm": spec(contour_from_plane(mesh, [0, 0, -0.8], [0, 0, 1])),
+            "middle": spec(contour_from_plane(mesh, [0, 0, 1.2], [0, 0, 1])),
+            "below_middle": spec(contour_from_plane(mesh, [0, 0, 0.6], [0, 0, 1])),
+        },
+    )
     return obj, mesh
 
 
@@ -122,8 +127,8 @@ def test_a_joint_beyond_another_follows_its_bone(finger):
 # ------------------------------------------------------------------ the paper's joint, live, bake, edit
 from mathutils import Vector  # noqa: E402
 
-from simplex_addon.operators import joint_ops  # noqa: E402
-from simplex_addon.operators.joint_ops import LIVE_ATTR, LIVE_KEY, save_joints  # noqa: E402
+from simplex_addon.operators.ops import joints as joint_ops  # noqa: E402
+from simplex_addon.operators.ops.joints import LIVE_ATTR, LIVE_KEY, save_joints  # noqa: E402
 
 
 def _rig(obj):
@@ -183,8 +188,9 @@ def test_the_live_rig_is_rebuilt_when_the_bind_pose_moves(finger):
 
 def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm",
-                                            limit_min=-0.2, limit_max=0.6) == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(
+        name="knuckle", moving="knuckle", reference="palm", limit_min=-0.2, limit_max=0.6
+    ) == {"FINISHED"}
     arm = obj[PROP_ARMATURE]
     setattr(obj, LIVE_ATTR, True)
     arm.pose.bones["knuckle"].rotation_euler = (1.5, 0.0, 0.0)
@@ -192,12 +198,14 @@ def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
     rig, _ = _rig(obj)
     np.testing.assert_allclose(evaluated_points(obj), rig.pose([0.6], clamp=False), atol=1e-5)
     bone_before = np.array(arm.data.bones["knuckle"].head_local)
-    assert bpy.ops.object.simplex_joint_edit(name="knuckle", moving="middle", reference="below_middle",
-                                             limit_min=-1.0, limit_max=1.0, tangent=True) == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_edit(
+        name="knuckle", moving="middle", reference="below_middle", limit_min=-1.0, limit_max=1.0, tangent=True
+    ) == {"FINISHED"}
     (spec,) = load_joints(obj)
     assert spec["moving"] == "middle" and spec["limits"] == [-1.0, 1.0] and spec["tangent"] == 1
-    assert spec["bone"] == "knuckle" and np.linalg.norm(np.array(arm.data.bones["knuckle"].head_local)
-                                                        - bone_before) > 0.5  # the bone moved to the new crease
+    assert (
+        spec["bone"] == "knuckle" and np.linalg.norm(np.array(arm.data.bones["knuckle"].head_local) - bone_before) > 0.5
+    )  # the bone moved to the new crease
     with pytest.raises(RuntimeError, match="no joint 'nope'"):
         bpy.ops.object.simplex_joint_edit(name="nope")
     with pytest.raises(RuntimeError, match="not on the moving contour"):
@@ -294,7 +302,7 @@ def test_old_joint_entries_still_load_and_pose(finger):
 
 
 def load_contours_nodes(obj, name):
-    from simplex_addon.operators.contour_ops import load_contours
+    from simplex_addon.operators.ops.contours import load_contours
 
     return load_contours(obj)[name]["nodes"]
 
@@ -303,7 +311,9 @@ def test_a_face_renumbered_by_an_edit_falls_back_to_the_side_away_from_the_refer
     obj, mesh = finger
     low = int(mesh.corner_faces[int(np.argmin(mesh.points[:, 2])), 0])  # the fixed side's end
     top = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm", face=top) == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm", face=top) == {
+        "FINISHED"
+    }
     (spec,) = load_joints(obj)
     spec["face"] = low  # as if a topology edit renumbered the faces under it
     save_joints(obj, [spec])
@@ -328,7 +338,7 @@ def test_a_cut_that_would_consume_a_joints_contour_refuses_naming_it(finger):
     with pytest.raises(RuntimeError, match="joint 'knuckle' uses contour 'palm'"):
         bpy.ops.object.simplex_contour_remove(name="palm")
     assert [j["name"] for j in load_joints(obj)] == ["knuckle"]
-    from simplex_addon.operators.contour_ops import load_contours
+    from simplex_addon.operators.ops.contours import load_contours
 
     assert "palm" in load_contours(obj)
 
@@ -337,8 +347,9 @@ def test_the_joints_panel_shows_each_joints_articulation_angle_and_limits(finger
     from test_panels import Layout
 
     obj, _ = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm",
-                                            limit_min=-0.5, limit_max=1.5) == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(
+        name="knuckle", moving="knuckle", reference="palm", limit_min=-0.5, limit_max=1.5
+    ) == {"FINISHED"}
     setattr(obj, LIVE_ATTR, True)
     obj[PROP_ARMATURE].pose.bones["knuckle"].rotation_euler = (math.radians(60), 0.0, 0.0)
     bpy.context.view_layer.update()

@@ -13,8 +13,9 @@ from blender_helpers import icosphere
 from simplex_addon.cli import main
 from simplex_addon.core import from_triangles, to_polygons
 from simplex_addon.core.io import write_polygons
-from simplex_addon.operators import bridge, look, render
+from simplex_addon.operators import bridge, render
 from simplex_addon.operators.bake import bake_shape_keys
+from simplex_addon.operators.render import look
 
 
 def simplex_file(path, subdivisions=2, scale=(1.0, 1.0, 1.0)):
@@ -73,8 +74,10 @@ def test_a_turntable_of_a_bake_shows_the_final_shape_and_leaves_the_shot(tmp_pat
 def test_turntable_frame_flag_and_its_default(tmp_path, capfd):
     path, _ = baked_blend(tmp_path)
     capfd.readouterr()
-    assert main(["turntable", str(path), str(tmp_path / "tt"), "--frames", "1", "--resolution", "48x36",
-                 "--json", "-q"]) == 0
+    assert (
+        main(["turntable", str(path), str(tmp_path / "tt"), "--frames", "1", "--resolution", "48x36", "--json", "-q"])
+        == 0
+    )
     out = json.loads(capfd.readouterr().out)
     assert out["shape_frame"] == 9 and out["color"] == "FACES"
     assert main(["turntable", str(path), str(tmp_path / "t2"), "--frame", "soon", "-q"]) == 2
@@ -161,13 +164,47 @@ def test_y_up_files_stand_up_in_turntable_and_in_a_morph_blend(tmp_path, capsys)
     a = simplex_file(tmp_path / "a.ply", subdivisions=1, scale=(0.5, 2.0, 0.5))
     b = simplex_file(tmp_path / "b.ply", subdivisions=1, scale=(0.6, 1.8, 0.6))
     blend = tmp_path / "m.blend"
-    assert main(["-q", "morph", str(a), str(b), str(tmp_path / "out.ply"), "--steps", "4", "--every", "2",
-                 "--blend", str(blend)]) == 0
+    assert (
+        main(
+            [
+                "-q",
+                "morph",
+                str(a),
+                str(b),
+                str(tmp_path / "out.ply"),
+                "--steps",
+                "4",
+                "--every",
+                "2",
+                "--blend",
+                str(blend),
+            ]
+        )
+        == 0
+    )
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     ob = bpy.data.objects["out"]
     assert tuple(ob.rotation_euler) == pytest.approx((math.pi / 2, 0.0, 0.0))
-    assert main(["-q", "morph", str(a), str(b), str(tmp_path / "z.ply"), "--steps", "4", "--every", "2",
-                 "--blend", str(tmp_path / "z.blend"), "--up", "Z"]) == 0
+    assert (
+        main(
+            [
+                "-q",
+                "morph",
+                str(a),
+                str(b),
+                str(tmp_path / "z.ply"),
+                "--steps",
+                "4",
+                "--every",
+                "2",
+                "--blend",
+                str(tmp_path / "z.blend"),
+                "--up",
+                "Z",
+            ]
+        )
+        == 0
+    )
     bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "z.blend"))
     assert tuple(bpy.data.objects["z"].rotation_euler) == pytest.approx((0.0, 0.0, 0.0))
 

@@ -10,8 +10,9 @@ from blender_helpers import add_mesh_object, icosphere
 import simplex_addon.operators as ops
 from simplex_addon.core import from_triangles, to_polygons
 from simplex_addon.core.io import write_polygons
-from simplex_addon.operators import bridge, mesh_ops
-from simplex_addon.operators.mesh_ops import VIEW3D_MT_simplex, looks_like_simplex, menu_operators
+from simplex_addon.operators import bridge
+from simplex_addon.operators.ops.convert import looks_like_simplex
+from simplex_addon.operators.ui.menu import VIEW3D_MT_simplex, menu_func, menu_operators
 
 
 def imported_simplex(tmp_path):
@@ -41,8 +42,11 @@ def test_an_imported_simplex_mesh_is_recognised_refused_by_convert_and_refreshed
 def test_triangle_meshes_and_tetrahedra_are_not_taken_for_simplex_meshes():
     obj = add_mesh_object("ball", *icosphere(1))
     assert not looks_like_simplex(obj)
-    tet = add_mesh_object("tet", np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1.0]]),
-                          np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]]))
+    tet = add_mesh_object(
+        "tet",
+        np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1.0]]),
+        np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]]),
+    )
     assert not looks_like_simplex(tet)  # every vertex of degree 3, but triangles: convert it
     bpy.ops.mesh.primitive_cube_add()
     assert not looks_like_simplex(bpy.context.active_object)  # quads: the default cube converts
@@ -95,8 +99,15 @@ def test_the_simplex_menu_draws_every_operator_of_the_addon():
     assert "Other" not in menu.layout.labels  # every operator has its section
     assert [row[0] for row in menu_operators()][0] == "Mesh"
     # the Object menu holds the add-on's menu
-    holder = type("H", (), {"layout": type("L", (), {"menu": lambda s, name, **k: s.__dict__.setdefault("m", name),
-                                                     "separator": lambda s: None})()})()
-    mesh_ops.menu_func(holder, bpy.context)
+    holder = type(
+        "H",
+        (),
+        {
+            "layout": type(
+                "L", (), {"menu": lambda s, name, **k: s.__dict__.setdefault("m", name), "separator": lambda s: None}
+            )()
+        },
+    )()
+    menu_func(holder, bpy.context)
     assert holder.layout.m == "VIEW3D_MT_simplex"
     assert hasattr(bpy.types, "VIEW3D_MT_simplex")

@@ -10,8 +10,8 @@ from blender_helpers import add_mesh_object, assert_same, icosphere, scene_state
 from simplex_addon import core
 from simplex_addon.operators import bridge
 from simplex_addon.operators.bake import BAKE_PREFIX, bake_shape_keys, baked_key_names
-from simplex_addon.operators import morph_ops
-from simplex_addon.operators.morph_ops import MORPH_PREFIX
+from simplex_addon.operators.ops import morph as morph_ops
+from simplex_addon.operators.ops.morph import MORPH_PREFIX
 
 
 def evaluated_points(obj):

@@ -9,8 +9,9 @@ import pytest
 from blender_helpers import add_mesh_object, icosphere, simplex_ball
 
 from simplex_addon import core
-from simplex_addon.operators import bridge, solve_panel
-from simplex_addon.operators.solve_settings import PRESETS
+from simplex_addon.operators import bridge
+from simplex_addon.operators.props.solver import PRESETS
+from simplex_addon.operators.ui import solve_panel
 
 
 class Layout:
@@ -57,8 +58,15 @@ def simplex_object(subdivisions=2):
 
 
 def test_the_sub_panels_are_split_by_task_and_only_solve_shows_for_a_plain_mesh():
-    assert [p.bl_label for p in solve_panel.classes] == ["Solve", "Shape", "Constraints", "Fit", "Morph",
-                                                         "Joints", "Bake"]
+    assert [p.bl_label for p in solve_panel.classes] == [
+        "Solve",
+        "Shape",
+        "Constraints",
+        "Fit",
+        "Morph",
+        "Joints",
+        "Bake",
+    ]
     add_mesh_object("Tris", *icosphere(1))
     shown = {p.bl_label: drawn(p) for p in solve_panel.classes}
     assert ("label", "Not a simplex mesh: convert it first") in shown["Solve"]
@@ -101,10 +109,16 @@ def test_every_drawn_setting_exists_and_artist_labels_keep_the_papers_term():
         if panel is not solve_panel.VIEW3D_PT_simplex_joints:  # joint_ops draws that one, with its own settings
             drawn_names |= props(drawn(panel) or [])
     assert len(drawn_names) > 20 and drawn_names <= set(rna.keys()), drawn_names - set(rna.keys())
-    for name, label, term in (("alpha_tangent", "Spacing Strength", "alpha"), ("alpha_normal", "Shape Strength", "alpha"),
-                              ("beta", "Pull to Data", "beta"), ("gamma", "Damping", "gamma"),
-                              ("phi_target", "Shape Target", "phi*"), ("eps_target", "Spacing", "epsilon*"),
-                              ("rigidity", "Smoothness Reach", "rigidity"), ("data_range", "Reach", "range D")):
+    for name, label, term in (
+        ("alpha_tangent", "Spacing Strength", "alpha"),
+        ("alpha_normal", "Shape Strength", "alpha"),
+        ("beta", "Pull to Data", "beta"),
+        ("gamma", "Damping", "gamma"),
+        ("phi_target", "Shape Target", "phi*"),
+        ("eps_target", "Spacing", "epsilon*"),
+        ("rigidity", "Smoothness Reach", "rigidity"),
+        ("data_range", "Reach", "range D"),
+    ):
         assert rna[name].name == label and term in rna[name].description, name
 
 
@@ -115,12 +129,12 @@ def test_an_imported_simplex_mesh_gets_a_refresh_button(tmp_path):
     add_mesh_object("imported", p, (off, fv))
     log = drawn(solve_panel.VIEW3D_PT_simplex_solve)
     assert ("op", "object.simplex_refresh") in log
-    from simplex_addon.operators.panel import VIEW3D_PT_simplex
+    from simplex_addon.operators.ui.panel import VIEW3D_PT_simplex
 
     log = []
     VIEW3D_PT_simplex.draw(type("Self", (), {"layout": Layout(log)})(), bpy.context)
     assert ("op", "object.simplex_refresh") in log
-    from simplex_addon.operators.topology_panel import VIEW3D_PT_simplex_topology
+    from simplex_addon.operators.ui.topology_panel import VIEW3D_PT_simplex_topology
 
     assert ("op", "object.simplex_refresh") in drawn(VIEW3D_PT_simplex_topology)
 

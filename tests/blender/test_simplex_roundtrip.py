@@ -9,9 +9,9 @@ import pytest
 from blender_helpers import add_mesh_object, icosphere
 
 import simplex_addon
-from simplex_addon import core
-from simplex_addon import operators
-from simplex_addon.operators import bridge, panel
+from simplex_addon import core, operators
+from simplex_addon.operators import bridge
+from simplex_addon.operators.ui import panel
 
 
 def converted(v, t, name="Src", **kw):
@@ -47,7 +47,9 @@ def test_fan_triangles(ico, centers):
     tri = bpy.data.objects["Src_simplex_tris"]
     assert (len(tri.data.vertices), len(tri.data.polygons)) == (20 + 12, 60)
     assert not tri.data.validate(verbose=False)
-    m = core.from_triangles(bridge.read_mesh_arrays(tri).points, bridge.read_mesh_arrays(tri).face_vertices.reshape(-1, 3))
+    m = core.from_triangles(
+        bridge.read_mesh_arrays(tri).points, bridge.read_mesh_arrays(tri).face_vertices.reshape(-1, 3)
+    )
     assert m.genus == 0  # a closed, outward, consistently wound surface
 
 
@@ -139,8 +141,12 @@ def test_settings_on_scene_match_core(addon):
 
 
 def test_unregister_removes_everything_and_register_again(ico):
-    names = ["OBJECT_OT_simplex_convert", "OBJECT_OT_simplex_to_triangles", "OBJECT_OT_simplex_refresh",
-             "VIEW3D_PT_simplex"]
+    names = [
+        "OBJECT_OT_simplex_convert",
+        "OBJECT_OT_simplex_to_triangles",
+        "OBJECT_OT_simplex_refresh",
+        "VIEW3D_PT_simplex",
+    ]
     menu_draw = bpy.types.VIEW3D_MT_object._dyn_ui_initialize()
     assert any(getattr(f, "__name__", "") == "menu_func" for f in menu_draw)
     simplex_addon.unregister()
@@ -150,7 +156,9 @@ def test_unregister_removes_everything_and_register_again(ico):
         assert not any(cls.is_registered for cls in operators.classes)
         assert not hasattr(bpy.types.Scene, "simplex_settings")
         assert "simplex_settings" not in bpy.types.Scene.bl_rna.properties
-        assert not any(getattr(f, "__name__", "") == "menu_func" for f in bpy.types.VIEW3D_MT_object._dyn_ui_initialize())
+        assert not any(
+            getattr(f, "__name__", "") == "menu_func" for f in bpy.types.VIEW3D_MT_object._dyn_ui_initialize()
+        )
         add_mesh_object("Ico", *ico)
         with pytest.raises(AttributeError):
             bpy.ops.object.simplex_convert()

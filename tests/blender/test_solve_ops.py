@@ -17,7 +17,8 @@ from blender_helpers import add_mesh_object, icosphere, simplex_ball
 import simplex_addon
 from simplex_addon import core
 from simplex_addon.core import fitting
-from simplex_addon.operators import bridge, solve_ops
+from simplex_addon.operators import bridge
+from simplex_addon.operators.ops import solve as solve_ops
 
 
 # ------------------------------------------------------------------ helpers
@@ -92,8 +93,9 @@ def test_solve_keeps_everything_of_the_user():
     bpy.ops.object.simplex_solve()
     assert sorted(a.name for a in obj.data.attributes) == attrs
     assert [g.name for g in obj.vertex_groups] == ["mine"]
-    np.testing.assert_allclose(bridge.read_vertex_group_weights(obj, "mine"),
-                               np.linspace(0, 1, len(obj.data.vertices)), atol=1e-6)
+    np.testing.assert_allclose(
+        bridge.read_vertex_group_weights(obj, "mine"), np.linspace(0, 1, len(obj.data.vertices)), atol=1e-6
+    )
     again = bridge.read_rest_shape(obj)
     np.testing.assert_array_equal(again.phi, rest.phi)
     np.testing.assert_array_equal(bridge.read_point_attribute(obj, "my_float"), np.arange(len(obj.data.vertices)))
@@ -278,8 +280,11 @@ def test_rest_target_without_capture_or_after_an_edit_is_an_error():
     bmesh.ops.delete(bm, geom=[bm.faces[0]], context="FACES_ONLY")  # a hole: one face fewer
     bmesh.update_edit_mesh(obj.data)
     bpy.ops.object.mode_set(mode="OBJECT")
-    with pytest.raises(RuntimeError, match=r"captured on 80 vertices, 120 edges, 42 faces; the mesh now has "
-                                           r"80 vertices, 120 edges, 41 faces: capture it again"):
+    with pytest.raises(
+        RuntimeError,
+        match=r"captured on 80 vertices, 120 edges, 42 faces; the mesh now has "
+        r"80 vertices, 120 edges, 41 faces: capture it again",
+    ):
         bpy.ops.object.simplex_solve()
 
 
@@ -394,8 +399,12 @@ def test_constraint_colors_mark_nailed_nodes():
 def test_non_simplex_mesh_is_refused_and_left_alone(ico):
     obj = add_mesh_object("Ico", *ico)
     before = positions(obj)
-    for op in (bpy.ops.object.simplex_solve, bpy.ops.object.simplex_capture_rest,
-               bpy.ops.object.simplex_bake, bpy.ops.object.simplex_show_curvature):
+    for op in (
+        bpy.ops.object.simplex_solve,
+        bpy.ops.object.simplex_capture_rest,
+        bpy.ops.object.simplex_bake,
+        bpy.ops.object.simplex_show_curvature,
+    ):
         with pytest.raises(RuntimeError, match=r"Error: Cannot .*'Ico'.*not a simplex mesh: 12 vertices"):
             op()
     np.testing.assert_array_equal(positions(obj), before)
@@ -424,7 +433,9 @@ def test_out_of_range_parameters_are_reported_by_name():
     assert s.alpha_tangent == 0.5
     before = positions(obj)
     s["alpha_tangent"] = 0.9  # an ID property does not (scripts, other files)
-    with pytest.raises(RuntimeError, match=r"Error: Cannot solve 'Ball_simplex': alpha_tangent must be in \[0.0, 0.5\]"):
+    with pytest.raises(
+        RuntimeError, match=r"Error: Cannot solve 'Ball_simplex': alpha_tangent must be in \[0.0, 0.5\]"
+    ):
         bpy.ops.object.simplex_solve()
     s.alpha_tangent = 0.3
     s["gamma"] = -1.0
@@ -471,8 +482,13 @@ def test_unregister_removes_the_settings_and_register_restores_them():
     simplex_addon.unregister()
     try:
         assert not hasattr(bpy.types.Object, "simplex_solver")
-        for name in ("OBJECT_OT_simplex_solve", "OBJECT_OT_simplex_fit", "OBJECT_OT_simplex_bake",
-                     "VIEW3D_PT_simplex_solve", "SIMPLEX_PG_solver"):
+        for name in (
+            "OBJECT_OT_simplex_solve",
+            "OBJECT_OT_simplex_fit",
+            "OBJECT_OT_simplex_bake",
+            "VIEW3D_PT_simplex_solve",
+            "SIMPLEX_PG_solver",
+        ):
             assert not hasattr(bpy.types, name), name
     finally:
         simplex_addon.register()
@@ -488,7 +504,7 @@ def test_panel_draws_only_settings_that_exist():
     import inspect
     import re
 
-    from simplex_addon.operators import solve_panel
+    from simplex_addon.operators.ui import solve_panel
 
     src = inspect.getsource(solve_panel)  # every sub-panel of the deforming tasks
     names = set(re.findall(r'prop(?:_search)?\(s, "(\w+)"', src))
@@ -501,7 +517,7 @@ def test_fit_target_poll_offers_meshes_but_not_the_object_itself():
     obj = simplex_object(subdivisions=1)
     other = add_mesh_object("Other", *icosphere(0))
     bpy.ops.object.empty_add()
-    from simplex_addon.operators.solve_settings import _poll_fit_target
+    from simplex_addon.operators.props.solver import _poll_fit_target
 
     s = obj.simplex_solver
     assert _poll_fit_target(s, other) and not _poll_fit_target(s, obj)
@@ -530,7 +546,7 @@ def test_a_converted_open_mesh_keeps_its_ends_as_contours_and_its_area_in_a_defa
     assert bpy.ops.object.simplex_convert() == {"FINISHED"}
     obj = bpy.data.objects["Cap_simplex"]
     assert "contour.end.0" in obj.vertex_groups
-    from simplex_addon.operators.contour_ops import load_contours
+    from simplex_addon.operators.ops.contours import load_contours
 
     stored = load_contours(obj)
     assert list(stored) == ["end.0"] and stored["end.0"]["end"] and stored["end.0"]["constraint"] == "curvature"

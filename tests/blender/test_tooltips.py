@@ -38,4 +38,6 @@ def test_every_property_has_a_tooltip():
 
 
 def test_every_operator_has_a_tooltip():
-    assert [c.bl_idname for c in ops.classes if issubclass(c, bpy.types.Operator) and not (c.__doc__ or "").strip()] == []
+    assert [
+        c.bl_idname for c in ops.classes if issubclass(c, bpy.types.Operator) and not (c.__doc__ or "").strip()
+    ] == []

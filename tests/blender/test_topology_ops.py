@@ -2,19 +2,32 @@
 
 from __future__ import annotations
 
+import bpy
 import numpy as np
 import pytest
 from blender_helpers import add_mesh_object, icosphere, simplex_ball
 
-import bpy
 import simplex_addon
 from simplex_addon import core
 from simplex_addon.core.geometry import face_centroids
-from simplex_addon.operators import bridge, contour_ops, topology_ops
+from simplex_addon.operators import bridge
+from simplex_addon.operators.ops import contours as contour_ops
+from simplex_addon.operators.ops import topology as topology_ops
 
-TOPOLOGY_OPS = ("simplex_refine", "simplex_coarsen", "simplex_connect", "simplex_cut", "simplex_adapt",
-                "simplex_log_undo", "simplex_log_replay", "simplex_log_clear", "simplex_contour_add",
-                "simplex_contour_remove", "simplex_contour_set_constraint", "simplex_contour_move")
+TOPOLOGY_OPS = (
+    "simplex_refine",
+    "simplex_coarsen",
+    "simplex_connect",
+    "simplex_cut",
+    "simplex_adapt",
+    "simplex_log_undo",
+    "simplex_log_replay",
+    "simplex_log_clear",
+    "simplex_contour_add",
+    "simplex_contour_remove",
+    "simplex_contour_set_constraint",
+    "simplex_contour_move",
+)
 
 
 # ------------------------------------------------------------------ helpers
@@ -113,8 +126,9 @@ def test_refine_records_and_log_undo_restores_exactly():
     assert_same_state(state(obj), before)
     assert topology_ops.log_groups(obj) == []
     assert obj.data.attributes.get(topology_ops.ATTR_NODE_ID) is None  # ids are indices again
-    np.testing.assert_allclose(bridge.read_vertex_group_weights(obj, "mine"),
-                               np.linspace(0, 1, len(obj.data.vertices)), atol=1e-6)
+    np.testing.assert_allclose(
+        bridge.read_vertex_group_weights(obj, "mine"), np.linspace(0, 1, len(obj.data.vertices)), atol=1e-6
+    )
 
 
 def test_coarsen_removes_faces_and_undoes_exactly():
@@ -203,9 +217,12 @@ def test_uv_map_and_edge_crease_follow_a_refine_and_undo():
     crease = np.random.default_rng(2).random(len(me.edges)).astype(np.float32)
     bridge.write_attribute(me, "crease_edge", "EDGE", "FLOAT", crease)
     a0 = bridge.read_mesh_arrays(obj)
-    corner_key = {(int(f), int(v)): tuple(uvs.reshape(-1, 2)[c])
-                  for c, (f, v) in enumerate(zip(np.repeat(np.arange(len(me.polygons)), np.diff(a0.face_offsets)),
-                                                 a0.face_vertices))}
+    corner_key = {
+        (int(f), int(v)): tuple(uvs.reshape(-1, 2)[c])
+        for c, (f, v) in enumerate(
+            zip(np.repeat(np.arange(len(me.polygons)), np.diff(a0.face_offsets)), a0.face_vertices)
+        )
+    }
     edge_key = {tuple(sorted(map(int, e))): float(w) for e, w in zip(a0.edges, crease)}
     select_faces(obj, [0, 7])
     assert bpy.ops.object.simplex_refine() == {"FINISHED"}
@@ -224,8 +241,11 @@ def test_uv_map_and_edge_crease_follow_a_refine_and_undo():
     assert kept >= k - 20 and np.isfinite(uv1).all()
     cr = bridge.read_attributes(me, "EDGE")[0]
     cr = next(x for x in cr if x.name == "crease_edge").values[:, 0]
-    same = [cr[j] == edge_key[tuple(sorted(map(int, e)))] for j, e in enumerate(a1.edges)
-            if tuple(sorted(map(int, e))) in edge_key]
+    same = [
+        cr[j] == edge_key[tuple(sorted(map(int, e)))]
+        for j, e in enumerate(a1.edges)
+        if tuple(sorted(map(int, e))) in edge_key
+    ]
     assert len(same) >= len(edge_key) - 10 and all(same)
     assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}
     uv2 = np.empty(2 * k, dtype=np.float32)
@@ -256,7 +276,7 @@ def test_coarsen_then_undo_gives_back_the_deleted_nodes_and_faces_values():
 def test_a_contour_survives_a_refine_and_is_locked_against_coarsening():
     obj = ball(2)
     m = bridge.read_simplex_mesh(obj)
-    ring = m.face_vertices[m.face_offsets[10]:m.face_offsets[11]]
+    ring = m.face_vertices[m.face_offsets[10] : m.face_offsets[11]]
     assert bpy.ops.object.simplex_contour_add(name="ring", nodes=",".join(map(str, ring))) == {"FINISHED"}
     p0 = m.points[ring]
     # refine the contour's own face and its neighbours
@@ -331,7 +351,7 @@ def test_cut_with_an_unknown_contour_or_a_non_zigzag_is_an_error():
     with pytest.raises(RuntimeError, match="no contour named 'nope'"):
         bpy.ops.object.simplex_cut(contour="nope")
     f = int(np.flatnonzero(m.face_sizes == 6)[0])
-    ring = m.face_vertices[m.face_offsets[f]:m.face_offsets[f + 1]]
+    ring = m.face_vertices[m.face_offsets[f] : m.face_offsets[f + 1]]
     bpy.ops.object.simplex_contour_add(name="ring", nodes=",".join(map(str, ring)))
     with pytest.raises(RuntimeError, match="not a zig-zag"):
         bpy.ops.object.simplex_cut(contour="ring")
@@ -379,13 +399,14 @@ def test_fuse_two_objects_into_one_and_cut_them_apart_again():
 
 def _decorate(obj):
     """A rest shape, a user point attribute, a face attribute, a UV map and a vertex group."""
-    n = len(obj.data.vertices)
     p = bridge.read_mesh_arrays(obj).points
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.object.simplex_capture_rest() == {"FINISHED"}
     bridge.write_point_attributes(obj.data, {"my_weight": p[:, 2] + (10.0 if obj.name.startswith("B") else 0.0)})
     nf = len(obj.data.polygons)
-    bridge.write_attribute(obj.data, "my_face", "FACE", "INT", np.arange(nf) + (1000 if obj.name.startswith("B") else 0))
+    bridge.write_attribute(
+        obj.data, "my_face", "FACE", "INT", np.arange(nf) + (1000 if obj.name.startswith("B") else 0)
+    )
     uv = obj.data.uv_layers.new(name="UVMap")
     k = len(obj.data.loops)
     uv.data.foreach_set("uv", np.random.default_rng(len(obj.name)).random(2 * k).astype(np.float32))
@@ -420,7 +441,8 @@ def test_fuse_keeps_every_attribute_uv_and_group_and_undo_gives_both_objects_bac
     assert np.isfinite(w).all() and (w[~old] != 0).all()  # the tube's nodes got their neighbours' mean
     faces = bridge.read_face_ints(a, "my_face")
     assert set(before_b[("FACE", "my_face")][:, 0].tolist()) - set(faces.tolist()) <= {
-        int(x) for x in before_b[("FACE", "my_face")][:, 0]}  # (the joined face is gone)
+        int(x) for x in before_b[("FACE", "my_face")][:, 0]
+    }  # (the joined face is gone)
     assert (faces >= 1000).sum() >= mb.n_faces - 1 and (faces < 1000).sum() >= ma.n_faces - 1
     rest = bridge.read_rest_shape(a)  # carried and signed for the union: a solve with it runs
     assert len(rest.phi) == len(a.data.vertices) and np.isfinite(rest.phi).all()
@@ -528,7 +550,7 @@ def test_log_contours_and_settings_survive_save_and_reopen(tmp_path):
     obj = ball(2)
     before = state(obj)
     m = bridge.read_simplex_mesh(obj)
-    ring = m.face_vertices[m.face_offsets[12]:m.face_offsets[13]]
+    ring = m.face_vertices[m.face_offsets[12] : m.face_offsets[13]]
     bpy.ops.object.simplex_contour_add(name="ring", nodes=",".join(map(str, ring)))
     bpy.ops.object.simplex_contour_set_constraint(name="ring", constraint="tangent", angle=0.3)
     select_faces(obj, far_faces(obj))
@@ -603,8 +625,9 @@ def test_morph_example_brings_the_blob_back_towards_spot_at_constant_volume(tmp_
 
 
 def test_finger_example_creases_turn_by_half_their_joints(tmp_path):
-    r = _example("finger").main(["--out", str(tmp_path / "f.png"), "--width", "64", "--height", "48"],
-                                max_edge=0.3, relax_steps=30)
+    r = _example("finger").main(
+        ["--out", str(tmp_path / "f.png"), "--width", "64", "--height", "48"], max_edge=0.3, relax_steps=30
+    )
     (s0, s1), (b0, b1), (c0, c1) = r["turns"]
     assert (s0, s1) == (0.0, 0.0)
     assert b0 == pytest.approx(25.0, abs=1e-6) and b1 == pytest.approx(50.0, abs=1e-6)  # carried by the lower

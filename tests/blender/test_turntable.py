@@ -51,7 +51,10 @@ def test_turntable_camera_turns_once(simplex_file, tmp_path):
 
 
 def test_turntable_command_line_and_its_errors(simplex_file, tmp_path, capsys):
-    assert main(["-q", "turntable", str(simplex_file), str(tmp_path / "cli"), "--frames", "1", "--resolution", "64x48"]) == 0
+    assert (
+        main(["-q", "turntable", str(simplex_file), str(tmp_path / "cli"), "--frames", "1", "--resolution", "64x48"])
+        == 0
+    )
     assert (tmp_path / "cli" / "frame_0001.png").exists()
     assert main(["-q", "turntable", str(simplex_file), str(tmp_path / "x"), "--resolution", "big"]) == 2
     assert "resolution must look like 640x480" in capsys.readouterr().err

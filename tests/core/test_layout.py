@@ -107,7 +107,19 @@ def test_the_cycle_finder_finds_a_cycle(tmp_path, monkeypatch):
     assert _cycles(pkg) == [["simplex_addon.core.a", "simplex_addon.core.b", "simplex_addon.core.a"]]
 
 
-@pytest.mark.parametrize("folder", ["core", "core/solver", "core/topology", "operators"])
+@pytest.mark.parametrize(
+    "folder",
+    [
+        "core",
+        "core/solver",
+        "core/topology",
+        "operators",
+        "operators/ops",
+        "operators/ui",
+        "operators/props",
+        "operators/render",
+    ],
+)
 def test_every_folder_says_what_lives_there(folder):
     init = PKG / folder / "__init__.py"
     doc = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8")))

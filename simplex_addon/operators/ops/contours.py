@@ -30,13 +30,13 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
 
-from .. import core
-from ..core import contours as core_contours
-from ..core.contours import order_loop, tangent_angles
-from . import bridge
-from .base import SimplexOperator, poll_simplex_object
-from .solve_settings import SOLVER_ATTR, solver_params
-from .store import GROUP_PREFIX, PROP_CONTOURS, contours_to_json, load_contours, load_joints
+from ... import core
+from ...core import contours as core_contours
+from ...core.contours import order_loop, tangent_angles
+from .. import bridge
+from ..base import SimplexOperator, poll_simplex_object
+from ..props.solver import SOLVER_ATTR, solver_params
+from ..store import GROUP_PREFIX, PROP_CONTOURS, contours_to_json, load_contours, load_joints
 
 __all__ = [
     "order_loop",
@@ -72,7 +72,7 @@ def save_contours(obj, contours: dict) -> None:
     mesh[PROP_CONTOURS] = contours_to_json(contours)
     n = len(mesh.vertices)
     for vg in list(obj.vertex_groups):
-        if vg.name.startswith(GROUP_PREFIX) and vg.name[len(GROUP_PREFIX):] not in contours:
+        if vg.name.startswith(GROUP_PREFIX) and vg.name[len(GROUP_PREFIX) :] not in contours:
             obj.vertex_groups.remove(vg)
     for name, spec in contours.items():
         w = np.zeros(n)
@@ -146,7 +146,11 @@ def order_by_angle(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
 
 SOURCE_ITEMS = [
     ("LOOP", "Edge Loop", "The selected edges, one closed loop, in loop order"),
-    ("NODES", "Picked Nodes", "The selected vertices joined by shortest mesh paths (ordered by angle about their centre)"),
+    (
+        "NODES",
+        "Picked Nodes",
+        "The selected vertices joined by shortest mesh paths (ordered by angle about their centre)",
+    ),
     ("FACE", "Face Boundary", "The boundary of the one selected face"),
 ]
 
@@ -160,10 +164,15 @@ class OBJECT_OT_simplex_contour_add(SimplexOperator, bpy.types.Operator):
     failure = "Cannot add a contour to {obj.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Name", default="contour", description="Name of the contour (made unique)")
-    source: EnumProperty(name="From", items=SOURCE_ITEMS, default="LOOP",
-                         description="What the contour is made from: a selected edge loop, nodes or a face")
+    source: EnumProperty(
+        name="From",
+        items=SOURCE_ITEMS,
+        default="LOOP",
+        description="What the contour is made from: a selected edge loop, nodes or a face",
+    )
     nodes: StringProperty(
-        name="Nodes", default="",
+        name="Nodes",
+        default="",
         description="Node ids instead of the selection, e.g. '3, 17, 40' (the loop in order, or the picks in order)",
     )
 
@@ -174,7 +183,7 @@ class OBJECT_OT_simplex_contour_add(SimplexOperator, bpy.types.Operator):
     def run(self, context):
         obj = context.active_object
         with object_mode(context, obj):
-            simplex = bridge.read_simplex_mesh(obj)
+            simplex = self.read_simplex(obj)
             contours = load_contours(obj)
             nodes = self._nodes(obj, simplex)
             c = core.validate_contour(simplex, nodes, contour_list(contours))
@@ -199,7 +208,7 @@ class OBJECT_OT_simplex_contour_add(SimplexOperator, bpy.types.Operator):
             if len(sel) != 1:
                 raise core.ContourError(f"select exactly one face; {len(sel)} selected")
             f = int(sel[0])
-            return simplex.face_vertices[simplex.face_offsets[f]:simplex.face_offsets[f + 1]]
+            return simplex.face_vertices[simplex.face_offsets[f] : simplex.face_offsets[f + 1]]
         if given is not None:
             return core.contour_from_loop(simplex, given).nodes
         edges = bridge.read_mesh_arrays(obj).edges[bridge.read_selection(obj, "EDGE")]
@@ -254,9 +263,11 @@ class OBJECT_OT_simplex_contour_remove(SimplexOperator, bpy.types.Operator):
             _need_contour(contours, self.name)
             users = [j["name"] for j in load_joints(obj) if self.name in (j["moving"], j["reference"])]
             if users:
-                raise core.ContourError(f"joint {users[0]!r} uses contour {self.name!r}"
-                                        f"{f' (and {len(users) - 1} more joints)' if len(users) > 1 else ''}: "
-                                        "remove the joint or edit it onto another contour first")
+                raise core.ContourError(
+                    f"joint {users[0]!r} uses contour {self.name!r}"
+                    f"{f' (and {len(users) - 1} more joints)' if len(users) > 1 else ''}: "
+                    "remove the joint or edit it onto another contour first"
+                )
         except core.SimplexError as exc:
             return self.refuse(exc, "Cannot remove")
         del contours[self.name]
@@ -274,19 +285,31 @@ class OBJECT_OT_simplex_contour_set_constraint(SimplexOperator, bpy.types.Operat
     failure = "Cannot constrain contour {op.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Contour", default="", description="Name of the stored contour")
-    constraint: EnumProperty(name="Constraint", items=CONSTRAINT_ITEMS, default="curvature",
-                             description="What the surface holds along the contour in a solve")
+    constraint: EnumProperty(
+        name="Constraint",
+        items=CONSTRAINT_ITEMS,
+        default="curvature",
+        description="What the surface holds along the contour in a solve",
+    )
     angle: FloatProperty(
-        name="Angle", default=0.0, min=-math.pi / 2, max=math.pi / 2, subtype="ANGLE",
+        name="Angle",
+        default=0.0,
+        min=-math.pi / 2,
+        max=math.pi / 2,
+        subtype="ANGLE",
         description="Curvature: the simplex angle of the surface next to the contour; tangent: the signed "
         "angle of the surface's tangent plane from the contour's normal (positive: opens along the normal)",
     )
     use_current: BoolProperty(
-        name="Use Current", default=False,
+        name="Use Current",
+        default=False,
         description="Curvature: hold the mean curvature the surface next to the contour has now",
     )
     curvature: FloatProperty(
-        name="Mean Curvature", default=0.0, soft_min=-100.0, soft_max=100.0,
+        name="Mean Curvature",
+        default=0.0,
+        soft_min=-100.0,
+        soft_max=100.0,
         description="Curvature: the mean curvature (1 / length, positive where convex) the surface next to "
         "the contour holds; 0 makes it flat there",
     )
@@ -303,7 +326,7 @@ class OBJECT_OT_simplex_contour_set_constraint(SimplexOperator, bpy.types.Operat
         contours = load_contours(obj)
         spec = _need_contour(contours, self.name)
         angle = float(self.angle)
-        simplex = bridge.read_simplex_mesh(obj)
+        simplex = self.read_simplex(obj)
         c = core.validate_contour(simplex, spec["nodes"])
         curvature = None
         if self.constraint == "curvature":
@@ -337,13 +360,26 @@ class OBJECT_OT_simplex_contour_move(SimplexOperator, bpy.types.Operator):
     failure = "Cannot move contour {op.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Contour", default="", description="Name of the stored contour")
-    translation: FloatVectorProperty(name="Translate", size=3, default=(0.0, 0.0, 0.0), subtype="TRANSLATION",
-                                     description="How far the contour moves (object space)")
-    axis: FloatVectorProperty(name="Axis", size=3, default=(0.0, 0.0, 1.0), subtype="DIRECTION",
-                              description="The axis the contour turns about, through its centre")
+    translation: FloatVectorProperty(
+        name="Translate",
+        size=3,
+        default=(0.0, 0.0, 0.0),
+        subtype="TRANSLATION",
+        description="How far the contour moves (object space)",
+    )
+    axis: FloatVectorProperty(
+        name="Axis",
+        size=3,
+        default=(0.0, 0.0, 1.0),
+        subtype="DIRECTION",
+        description="The axis the contour turns about, through its centre",
+    )
     angle: FloatProperty(name="Angle", default=0.0, subtype="ANGLE", description="How far the contour turns")
     follow_steps: IntProperty(
-        name="Follow Steps", default=0, min=0, soft_max=2000,
+        name="Follow Steps",
+        default=0,
+        min=0,
+        soft_max=2000,
         description="Then solve this many steps with the moved contour held (0: leave it to a later Solve)",
     )
 
@@ -361,7 +397,7 @@ class OBJECT_OT_simplex_contour_move(SimplexOperator, bpy.types.Operator):
             return {"CANCELLED"}
         contours = load_contours(obj)
         spec = _need_contour(contours, self.name)
-        simplex = bridge.read_simplex_mesh(obj)
+        simplex = self.read_simplex(obj)
         c = core.validate_contour(simplex, spec["nodes"])
         R = None
         if self.angle:
@@ -403,7 +439,7 @@ PLANE_ORIGINS = [
 
 
 class OBJECT_OT_simplex_contour_from_plane(SimplexOperator, bpy.types.Operator):
-    """Add a contour following a plane section: through the 3D cursor or a picked node, along an axis, the view or across the limb"""
+    """Add a contour following a plane section: through the 3D cursor or a picked node, along an axis, the view or across the limb"""  # noqa: E501  (the tooltip: one line)
 
     bl_idname = "object.simplex_contour_from_plane"
     bl_label = "Contour from Plane"
@@ -411,15 +447,31 @@ class OBJECT_OT_simplex_contour_from_plane(SimplexOperator, bpy.types.Operator):
     failure = "Cannot add a contour to {obj.name!r}"  # the error report's start (SimplexOperator)
 
     name: StringProperty(name="Name", default="contour", description="Name of the contour (made unique)")
-    origin: EnumProperty(name="Through", items=PLANE_ORIGINS, default="CURSOR",
-                         description="The point the plane goes through (the loop nearest it is taken)")
-    axis: EnumProperty(name="Normal", items=PLANE_AXES, default="LIMB",
-                       description="The plane's normal: an axis, the view, across the limb, or a direction given")
-    direction: FloatVectorProperty(name="Direction", default=(0.0, 0.0, 1.0), size=3,
-                                   description="The plane's normal when Normal is Custom (object space)")
-    limb_radius: FloatProperty(name="Limb Radius", default=0.0, min=0.0,
-                               description="Across the Limb: the nodes within this distance of the origin give "
-                                           "the limb's direction (0: ten mean edge lengths)")
+    origin: EnumProperty(
+        name="Through",
+        items=PLANE_ORIGINS,
+        default="CURSOR",
+        description="The point the plane goes through (the loop nearest it is taken)",
+    )
+    axis: EnumProperty(
+        name="Normal",
+        items=PLANE_AXES,
+        default="LIMB",
+        description="The plane's normal: an axis, the view, across the limb, or a direction given",
+    )
+    direction: FloatVectorProperty(
+        name="Direction",
+        default=(0.0, 0.0, 1.0),
+        size=3,
+        description="The plane's normal when Normal is Custom (object space)",
+    )
+    limb_radius: FloatProperty(
+        name="Limb Radius",
+        default=0.0,
+        min=0.0,
+        description="Across the Limb: the nodes within this distance of the origin give "
+        "the limb's direction (0: ten mean edge lengths)",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -428,7 +480,7 @@ class OBJECT_OT_simplex_contour_from_plane(SimplexOperator, bpy.types.Operator):
     def run(self, context):
         obj = context.active_object
         with object_mode(context, obj):
-            simplex = bridge.read_simplex_mesh(obj)
+            simplex = self.read_simplex(obj)
             contours = load_contours(obj)
             origin, node = self._origin(context, obj, simplex)
             normal = self._normal(context, obj, simplex, origin, node)
@@ -494,19 +546,26 @@ class OBJECT_OT_simplex_contour_from_band(SimplexOperator, bpy.types.Operator):
     def run(self, context):
         obj = context.active_object
         with object_mode(context, obj):
-            simplex = bridge.read_simplex_mesh(obj)
+            simplex = self.read_simplex(obj)
             contours = load_contours(obj)
             rims = core_contours.face_band_boundaries(simplex, bridge.read_selection(obj, "FACE"))
-            rims = core.validate_contours(simplex, contour_list(contours) + [r.nodes for r in rims])[len(contours):]
+            rims = core.validate_contours(simplex, contour_list(contours) + [r.nodes for r in rims])[len(contours) :]
             names = []
             for k, c in enumerate(rims):
                 name = _unique(f"{self.name.strip() or 'band'}.{'abcdefghijklmnopqrstuvwxyz'[k % 26]}", contours)
-                contours[name] = {"nodes": c.nodes, "constraint": "none", "angle": 0.0,
-                                  "end": _is_end(simplex, c.nodes)}
+                contours[name] = {
+                    "nodes": c.nodes,
+                    "constraint": "none",
+                    "angle": 0.0,
+                    "end": _is_end(simplex, c.nodes),
+                }
                 names.append(name)
             save_contours(obj, contours)
-        self.report({"INFO"}, f"{obj.name}: {len(names)} contour(s) {', '.join(repr(n) for n in names)} "
-                              f"({', '.join(str(len(c)) for c in rims)} nodes)")
+        self.report(
+            {"INFO"},
+            f"{obj.name}: {len(names)} contour(s) {', '.join(repr(n) for n in names)} "
+            f"({', '.join(str(len(c)) for c in rims)} nodes)",
+        )
         return {"FINISHED"}
 
 

@@ -12,10 +12,10 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty
 
-from .. import core
-from . import bridge
-from .base import SimplexOperator, poll_mesh_object
-from .settings import (
+from ... import core
+from .. import bridge
+from ..base import SimplexOperator, poll_mesh_object
+from ..props.settings import (
     CENTER_ITEMS,
     METHOD_ITEMS,
     ORIGINAL_ITEMS,
@@ -124,16 +124,20 @@ class OBJECT_OT_simplex_convert(SimplexOperator, bpy.types.Operator):
     failure = "Cannot convert {obj.name!r}"  # the error report's start (SimplexOperator)
 
     store_curvature: BoolProperty(
-        name="Store Curvature", default=False,
+        name="Store Curvature",
+        default=False,
         description="Also store each node's simplex angle and mean curvature as attributes "
         "(a second pass over the mesh; Refresh computes them later too)",
     )
     original: EnumProperty(
-        name="Original", items=ORIGINAL_ITEMS, default="HIDE",
+        name="Original",
+        items=ORIGINAL_ITEMS,
+        default="HIDE",
         description="What happens to the original object, which the simplex mesh would overlap",
     )
     convert_simplex: BoolProperty(
-        name="Convert a Simplex Mesh", default=False,
+        name="Convert a Simplex Mesh",
+        default=False,
         description="Convert even a mesh that is already a simplex mesh (every vertex has three neighbours): "
         "the result is the dual of the dual, a triangle-like mesh; off: such a mesh is refused (use Refresh)",
     )
@@ -156,9 +160,12 @@ class OBJECT_OT_simplex_convert(SimplexOperator, bpy.types.Operator):
         obj = context.active_object
         messages = []
         if not self.convert_simplex and (bridge.is_simplex(obj) or looks_like_simplex(obj)):
-            self.report({"ERROR"}, f"Cannot convert {obj.name!r}: it is a simplex mesh already (every vertex has "
-                                   "three neighbours), and converting it would make the dual of the dual; use Refresh "
-                                   "to work on it as a simplex mesh, or turn on Convert a Simplex Mesh")
+            self.report(
+                {"ERROR"},
+                f"Cannot convert {obj.name!r}: it is a simplex mesh already (every vertex has "
+                "three neighbours), and converting it would make the dual of the dual; use Refresh "
+                "to work on it as a simplex mesh, or turn on Convert a Simplex Mesh",
+            )
             return {"CANCELLED"}
         with _Progress(context, len(obj.data.polygons), 4) as progress:
             points, triangles, edge_ids = self._read(context, obj)
@@ -175,7 +182,11 @@ class OBJECT_OT_simplex_convert(SimplexOperator, bpy.types.Operator):
                 edge_ids = None  # the triangles may have changed: pair edges by sorting
                 messages.append(rep.summary())
             simplex, info = core.from_triangles(
-                points, triangles, placement=self.placement, edge_ids=edge_ids, return_info=True,
+                points,
+                triangles,
+                placement=self.placement,
+                edge_ids=edge_ids,
+                return_info=True,
                 allow_seams=bool(self.repair and rep.split),  # split sheets meet at coincident vertices
             )
             progress.step(2)
@@ -192,12 +203,14 @@ class OBJECT_OT_simplex_convert(SimplexOperator, bpy.types.Operator):
             counts = bridge.mark_simplex(mesh, simplex)
             new = bridge.link_object_like(context, obj, obj.name + "_simplex", mesh)
             if ends:
-                from .contour_ops import save_contours
+                from .contours import save_contours
 
                 save_contours(new, ends)
-                messages.append(f"{len(ends)} end{'s' if len(ends) > 1 else ''} stored as contours "
-                                f"({', '.join('contour.' + k for k in list(ends)[:3])}{', ...' if len(ends) > 3 else ''})"
-                                " with their curvature held")
+                messages.append(
+                    f"{len(ends)} end{'s' if len(ends) > 1 else ''} stored as contours "
+                    f"({', '.join('contour.' + k for k in list(ends)[:3])}{', ...' if len(ends) > 3 else ''})"
+                    " with their curvature held"
+                )
             placed = place_result(context, obj, new, self.original)
             if placed:
                 messages.append(placed)
@@ -208,8 +221,11 @@ class OBJECT_OT_simplex_convert(SimplexOperator, bpy.types.Operator):
             used = np.zeros(len(points), dtype=bool)
             used[np.asarray(triangles).ravel()] = True
             first = int(np.flatnonzero(~used)[0]) if (~used).any() else -1
-            self.report({"WARNING"}, f"{info.n_unreferenced} vertices of {obj.name!r} are in no face (loose vertices "
-                                     f"or edges; first: vertex {first}) and were left out")
+            self.report(
+                {"WARNING"},
+                f"{info.n_unreferenced} vertices of {obj.name!r} are in no face (loose vertices "
+                f"or edges; first: vertex {first}) and were left out",
+            )
         self.report({"INFO"}, f"{new.name}: {counts_text(counts)}")
         return {"FINISHED"}
 
@@ -243,7 +259,7 @@ class OBJECT_OT_simplex_to_triangles(SimplexOperator, bpy.types.Operator):
     def run(self, context):
         obj = context.active_object
         with _Progress(context, len(obj.data.vertices), 3) as progress:
-            simplex = bridge.read_simplex_mesh(obj)
+            simplex = self.read_simplex(obj)
             progress.step(1)
             if self.method == "FAN":
                 verts, tris = core.to_triangles(simplex, centers=self.fan_centers)
@@ -271,7 +287,7 @@ class OBJECT_OT_simplex_refresh(SimplexOperator, bpy.types.Operator):
 
     def run(self, context):
         obj = context.active_object
-        simplex = bridge.read_simplex_mesh(obj)
+        simplex = self.read_simplex(obj)
         floats, _ = node_attributes(simplex)
         bridge.write_point_attributes(obj.data, floats)
         counts = bridge.mark_simplex(obj.data, simplex)
@@ -279,50 +295,4 @@ class OBJECT_OT_simplex_refresh(SimplexOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-#: the Simplex menu's sections: (heading, operator modules), in order
-MENU_SECTIONS = (
-    ("Mesh", ("mesh_ops",)),
-    ("Deform", ("solve_settings", "solve_ops", "morph_ops")),
-    ("Bake", ("bake",)),
-    ("Contours and Joints", ("contour_ops", "joint_ops")),
-    ("Topology", ("topology_ops",)),
-)
-
-
-def menu_operators() -> list:
-    """``(section, bl_idname, label)`` of every operator the add-on registers, in the menu's order."""
-    from . import classes
-
-    ops = [c for c in classes if issubclass(c, bpy.types.Operator)]
-    rows, seen = [], set()
-    for heading, modules in MENU_SECTIONS:
-        for cls in ops:
-            if cls.__module__.rsplit(".", 1)[-1] in modules:
-                rows.append((heading, cls.bl_idname, cls.bl_label))
-                seen.add(cls)
-    rows += [("Other", c.bl_idname, c.bl_label) for c in ops if c not in seen]  # none left out
-    return rows
-
-
-class VIEW3D_MT_simplex(bpy.types.Menu):
-    """Every operator of the Simplex Mesh add-on (Object > Simplex)"""
-
-    bl_idname = "VIEW3D_MT_simplex"
-    bl_label = "Simplex"
-
-    def draw(self, context):
-        layout = self.layout
-        layout.operator_context = "INVOKE_DEFAULT"  # operators with a dialog open it
-        last = None
-        for heading, idname, label in menu_operators():
-            if heading != last:
-                if last is not None:
-                    layout.separator()
-                layout.label(text=heading)
-                last = heading
-            layout.operator(idname, text=label)
-
-
-def menu_func(self, context):
-    self.layout.separator()
-    self.layout.menu(VIEW3D_MT_simplex.bl_idname, icon="MESH_ICOSPHERE")
+classes = (OBJECT_OT_simplex_convert, OBJECT_OT_simplex_to_triangles, OBJECT_OT_simplex_refresh)

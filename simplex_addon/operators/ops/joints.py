@@ -35,22 +35,22 @@ import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 from mathutils import Vector
 
-from .. import core
-from ..core.joints import DEFAULT_LIMITS, JointRig, axis_vertices_along, propose_axis_vertices
-from . import bridge
-from .base import SimplexOperator
-from .contour_ops import GROUP_PREFIX, load_contours, poll_simplex_object
-from .solve_settings import SOLVER_ATTR, solver_params
-from .store import (
+from ... import core
+from ...core.joints import DEFAULT_LIMITS, JointRig, axis_vertices_along, propose_axis_vertices
+from .. import bridge
+from ..base import SimplexOperator
+from ..props.solver import SOLVER_ATTR, solver_params
+from ..store import (
     JOINT_PREFIX,
     LIVE_ATTR,
     LIVE_KEY,
     PROP_ARMATURE,
-    PROP_JOINTS,  # noqa: F401  (re-exported: its old path)
     joint_problem,
     load_joints,
     save_joints,
 )
+from .contours import GROUP_PREFIX, PROP_CONTOURS, load_contours, poll_simplex_object
+
 
 def axis_nodes(nodes, offset: int) -> tuple:
     """The hinge's two nodes on a contour: node ``offset`` and the one halfway round."""
@@ -81,10 +81,17 @@ def core_joints(obj, joints: list, n_faces: int | None = None) -> list:
                 raise core.ContourError(f"joint {j['name']!r}: its {key} contour {j[key]!r} is gone")
         moving = contours[j["moving"]]["nodes"]
         face = int(j.get("face", -1))
-        out.append(core.Joint(core.Contour(moving), core.Contour(contours[j["reference"]]["nodes"]),
-                              face if 0 <= face < n_faces else None,
-                              axis_vertices=spec_axis(j, moving), limits=tuple(j.get("limits", DEFAULT_LIMITS)),
-                              name=j["name"], tangent=bool(j.get("tangent", 0))))
+        out.append(
+            core.Joint(
+                core.Contour(moving),
+                core.Contour(contours[j["reference"]]["nodes"]),
+                face if 0 <= face < n_faces else None,
+                axis_vertices=spec_axis(j, moving),
+                limits=tuple(j.get("limits", DEFAULT_LIMITS)),
+                name=j["name"],
+                tangent=bool(j.get("tangent", 0)),
+            )
+        )
     return out
 
 
@@ -98,7 +105,7 @@ def axis_positions(moving_nodes, a: int, b: int) -> list:
 
 
 def _contour_name(text: str) -> str:
-    return text[len(GROUP_PREFIX):] if text.startswith(GROUP_PREFIX) else text
+    return text[len(GROUP_PREFIX) :] if text.startswith(GROUP_PREFIX) else text
 
 
 def stored_armature(context, obj):
@@ -121,11 +128,15 @@ def stored_armature(context, obj):
     if arm is None:
         return None, ""
     if not isinstance(arm, bpy.types.Object):
-        raise core.ParameterError(f"{obj.name!r}: its {PROP_ARMATURE!r} property is a {type(arm).__name__}, "
-                                  "not an armature object; delete the property to start the joints' armature anew")
+        raise core.ParameterError(
+            f"{obj.name!r}: its {PROP_ARMATURE!r} property is a {type(arm).__name__}, "
+            "not an armature object; delete the property to start the joints' armature anew"
+        )
     if arm.type != "ARMATURE":
-        raise core.ParameterError(f"{obj.name!r}: its joint armature {arm.name!r} is a {arm.type.lower()} object, not "
-                                  f"an armature; delete the {PROP_ARMATURE!r} property or point it at the armature")
+        raise core.ParameterError(
+            f"{obj.name!r}: its joint armature {arm.name!r} is a {arm.type.lower()} object, not "
+            f"an armature; delete the {PROP_ARMATURE!r} property or point it at the armature"
+        )
     note = ""
     if arm.name not in context.view_layer.objects:
         for coll in list(obj.users_collection) or [context.scene.collection]:
@@ -221,8 +232,11 @@ def sync_axes_from_bones(obj, arm, specs: list, points) -> list:
         moving = contours[j["moving"]]["nodes"]
         a, b = spec_axis(j, moving)
         x = bone_hinge(arm, obj, j["bone"])
-        y = np.asarray(obj.matrix_world.to_3x3().inverted() @ (arm.matrix_world.to_3x3()
-                       @ arm.data.bones[j["bone"]].matrix_local.to_3x3().col[1]), dtype=np.float64)
+        y = np.asarray(
+            obj.matrix_world.to_3x3().inverted()
+            @ (arm.matrix_world.to_3x3() @ arm.data.bones[j["bone"]].matrix_local.to_3x3().col[1]),
+            dtype=np.float64,
+        )
         y /= np.linalg.norm(y)
         u = points[b] - points[a]
         u = u - (u @ y) * y  # the bone's X axis was made from the hinge square to the bone
@@ -253,8 +267,13 @@ def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
         spec["axis"] = axis_positions(moving, op.axis_a, op.axis_b)
     elif "axis" not in spec and "axis_offset" not in spec or op.axis_a == -2:
         face = spec["face"] if 0 <= spec["face"] < len(mesh.face_offsets) - 1 else None
-        a, b = propose_axis_vertices(mesh, core.Contour(moving), core.Contour(contours[spec["reference"]]["nodes"]),
-                                     face, offset=float(op.axis_shift))
+        a, b = propose_axis_vertices(
+            mesh,
+            core.Contour(moving),
+            core.Contour(contours[spec["reference"]]["nodes"]),
+            face,
+            offset=float(op.axis_shift),
+        )
         spec["axis"] = axis_positions(moving, a, b)
     if "axis" in spec:
         spec.pop("axis_offset", None)
@@ -263,27 +282,55 @@ def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
 
 class _JointProps:
     face: IntProperty(
-        name="Face", default=-1, min=-1,
+        name="Face",
+        default=-1,
+        min=-1,
         description="A face (polygon index) on the moving side: it says which side turns. -1: the side beyond "
-                    "the moving contour, away from the reference one")
+        "the moving contour, away from the reference one",
+    )
     axis_a: IntProperty(
-        name="Axis Vertex A", default=-1, min=-2,
+        name="Axis Vertex A",
+        default=-1,
+        min=-2,
         description="First of the two vertices (on the moving contour) whose line is the hinge. -1 keeps the "
-                    "stored axis or proposes one for a new joint; -2 proposes one again from the limb's geometry")
-    axis_b: IntProperty(name="Axis Vertex B", default=-1, min=-1,
-                        description="Second hinge vertex (on the moving contour); -1 with Axis Vertex A")
+        "stored axis or proposes one for a new joint; -2 proposes one again from the limb's geometry",
+    )
+    axis_b: IntProperty(
+        name="Axis Vertex B",
+        default=-1,
+        min=-1,
+        description="Second hinge vertex (on the moving contour); -1 with Axis Vertex A",
+    )
     axis_shift: FloatProperty(
-        name="Hinge Shift", default=0.5, soft_min=-1.0, soft_max=1.0,
+        name="Hinge Shift",
+        default=0.5,
+        soft_min=-1.0,
+        soft_max=1.0,
         description="Where a proposed hinge crosses the limb: 0 through its centre, 1 at its surface on the "
-                    "side it bends towards (fingers hinge nearer the palm; keeps the crease from folding)")
-    limit_min: FloatProperty(name="Min Angle", default=DEFAULT_LIMITS[0], subtype="ANGLE", soft_min=-math.pi,
-                             soft_max=math.pi, description="Lowest turn of the joint: poses are clamped to it")
-    limit_max: FloatProperty(name="Max Angle", default=DEFAULT_LIMITS[1], subtype="ANGLE", soft_min=-math.pi,
-                             soft_max=math.pi, description="Highest turn of the joint: poses are clamped to it")
+        "side it bends towards (fingers hinge nearer the palm; keeps the crease from folding)",
+    )
+    limit_min: FloatProperty(
+        name="Min Angle",
+        default=DEFAULT_LIMITS[0],
+        subtype="ANGLE",
+        soft_min=-math.pi,
+        soft_max=math.pi,
+        description="Lowest turn of the joint: poses are clamped to it",
+    )
+    limit_max: FloatProperty(
+        name="Max Angle",
+        default=DEFAULT_LIMITS[1],
+        subtype="ANGLE",
+        soft_min=-math.pi,
+        soft_max=math.pi,
+        description="Highest turn of the joint: poses are clamped to it",
+    )
     tangent: BoolProperty(
-        name="Tangent Ends", default=False,
+        name="Tangent Ends",
+        default=False,
         description="Tangent end condition at the moving contour: the rings either side turn with it, "
-                    "a sharp crease (wrinkles) instead of a smooth bend")
+        "a sharp crease (wrinkles) instead of a smooth bend",
+    )
 
 
 class _JointAdd(SimplexOperator, _JointProps):
@@ -294,9 +341,11 @@ class _JointAdd(SimplexOperator, _JointProps):
     moving: StringProperty(name="Moving Contour", description="The crease (a contour's name or its vertex group)")
     reference: StringProperty(name="Reference Contour", description="Holds still; bounds the relaxed band")
     axis_offset: IntProperty(
-        name="Axis Node (old)", default=-1, min=-1,
+        name="Axis Node (old)",
+        default=-1,
+        min=-1,
         description="Deprecated: the hinge from this node of the moving contour to the one halfway round "
-                    "(-1: use the axis vertices or propose them)",
+        "(-1: use the axis vertices or propose them)",
     )
 
     @classmethod
@@ -331,7 +380,7 @@ class _JointAdd(SimplexOperator, _JointProps):
                 if cname not in contours:
                     have = ", ".join(contours) or "none"
                     raise core.ContourError(f"no {key} contour {cname!r} (contours: {have})")
-            mesh = bridge.read_simplex_mesh(obj)
+            mesh = self.read_simplex(obj)
             spec = {"name": self.name, "moving": moving, "reference": reference, "bone": ""}
             if self.axis_offset >= 0:
                 spec["axis_offset"] = int(self.axis_offset)
@@ -346,8 +395,9 @@ class _JointAdd(SimplexOperator, _JointProps):
             head, tail, x_axis = core.joint_bone(mesh, joint, reg)
             arm, note = joint_armature(context, obj)
             if parent and parent not in arm.data.bones:
-                raise core.ParameterError(f"the armature {arm.name!r} lost bone {parent!r} of the joint this one "
-                                          "sits beyond")
+                raise core.ParameterError(
+                    f"the armature {arm.name!r} lost bone {parent!r} of the joint this one sits beyond"
+                )
         except core.SimplexError as exc:
             return self.refuse(exc, f"Cannot add joint to {obj.name!r}")
         if note:
@@ -355,21 +405,27 @@ class _JointAdd(SimplexOperator, _JointProps):
         spec["bone"] = add_bone(context, arm, self.name, head, tail, x_axis, parent=parent)
         save_joints(obj, joints + [spec])
         _RIGS.clear()
-        self.report({"INFO"}, f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
-                              f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}")
+        self.report(
+            {"INFO"},
+            f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
+            f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}",
+        )
         return {"FINISHED"}
 
 
 BEND_ITEMS = [
     ("AUTO", "Thinner Way", "The limb bends its thinner way (the moving contour's least spread), as a finger"),
-    ("X", "X", "Towards the object's +X"), ("Y", "Y", "Towards the object's +Y"), ("Z", "Z", "Towards the object's +Z"),
-    ("NX", "-X", "Towards the object's -X"), ("NY", "-Y", "Towards the object's -Y"),
+    ("X", "X", "Towards the object's +X"),
+    ("Y", "Y", "Towards the object's +Y"),
+    ("Z", "Z", "Towards the object's +Z"),
+    ("NX", "-X", "Towards the object's -X"),
+    ("NY", "-Y", "Towards the object's -Y"),
     ("NZ", "-Z", "Towards the object's -Z"),
 ]
 
 
 class OBJECT_OT_simplex_joint_add(_JointAdd, bpy.types.Operator):
-    """Make a joint from two contours, a face and two axis vertices: the Moving contour turns by half the angle, the Reference one holds"""
+    """Make a joint from two contours, a face and two axis vertices: the Moving contour turns by half the angle, the Reference one holds"""  # noqa: E501  (the tooltip: one line)
 
     bl_idname = "object.simplex_joint_add"
     bl_label = "Add Joint"
@@ -377,22 +433,26 @@ class OBJECT_OT_simplex_joint_add(_JointAdd, bpy.types.Operator):
 
 
 class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
-    """Make a joint from the selection: the two contours with the most selected vertices (the nearer the selected face moves), the selected face, and two selected vertices on the moving contour as the hinge, or a hinge proposed across the limb, square to its bending plane"""
+    """Make a joint from the selection: the two contours with the most selected vertices (the nearer the selected face moves), the selected face, and two selected vertices on the moving contour as the hinge, or a hinge proposed across the limb, square to its bending plane"""  # noqa: E501  (the tooltip: one line)
 
     bl_idname = "object.simplex_joint_from_selection"
     bl_label = "Joint from Selection"
     bl_options = {"REGISTER", "UNDO"}
     failure = "Cannot make a joint from the selection of {obj.name!r}"  # the error report's start (SimplexOperator)
 
-    bend: EnumProperty(name="Bends Towards", items=BEND_ITEMS, default="AUTO",
-                       description="Where a proposed hinge lets the limb bend (the hinge is square to that plane)")
+    bend: EnumProperty(
+        name="Bends Towards",
+        items=BEND_ITEMS,
+        default="AUTO",
+        description="Where a proposed hinge lets the limb bend (the hinge is square to that plane)",
+    )
 
     def invoke(self, context, event):
         return self.execute(context)
 
     def run(self, context):
         obj = context.active_object
-        mesh = bridge.read_simplex_mesh(obj)
+        mesh = self.read_simplex(obj)
         contours = load_contours(obj)
         vsel = bridge.read_selection(obj, "VERT")
         fsel = np.flatnonzero(bridge.read_selection(obj, "FACE"))
@@ -402,11 +462,13 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
         picked = [name for k, name in counts if k > 0][:2]
         if not self.moving or not self.reference:
             if len(picked) < 2:
-                raise core.ContourError(f"select vertices on two contours (the crease and the reference); "
-                                        f"{len(picked)} contour(s) have selected vertices")
+                raise core.ContourError(
+                    f"select vertices on two contours (the crease and the reference); "
+                    f"{len(picked)} contour(s) have selected vertices"
+                )
             a, b = picked
             if len(fsel):  # the moving contour is the one nearer the selected face
-                fc = mesh.points[mesh.face_vertices[mesh.face_offsets[fsel[0]]:mesh.face_offsets[fsel[0] + 1]]]
+                fc = mesh.points[mesh.face_vertices[mesh.face_offsets[fsel[0]] : mesh.face_offsets[fsel[0] + 1]]]
                 d = [np.linalg.norm(mesh.points[contours[x]["nodes"]].mean(axis=0) - fc.mean(axis=0)) for x in (a, b)]
                 a, b = (a, b) if d[0] <= d[1] else (b, a)
             self.moving, self.reference = self.moving or a, self.reference or b
@@ -418,12 +480,23 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
             if len(on) == 2:  # two picked vertices on the crease: they are the hinge
                 self.axis_a, self.axis_b = int(on[0]), int(on[1])
             elif self.bend != "AUTO" and self.moving in contours and _contour_name(self.reference) in contours:
-                bend = {"X": (1, 0, 0), "Y": (0, 1, 0), "Z": (0, 0, 1), "NX": (-1, 0, 0), "NY": (0, -1, 0),
-                        "NZ": (0, 0, -1)}[self.bend]
+                bend = {
+                    "X": (1, 0, 0),
+                    "Y": (0, 1, 0),
+                    "Z": (0, 0, 1),
+                    "NX": (-1, 0, 0),
+                    "NY": (0, -1, 0),
+                    "NZ": (0, 0, -1),
+                }[self.bend]
                 face = self.face if self.face >= 0 else None
-                a, b = propose_axis_vertices(mesh, core.Contour(moving["nodes"]),
-                                             core.Contour(contours[_contour_name(self.reference)]["nodes"]),
-                                             face, bend=bend, offset=float(self.axis_shift))
+                a, b = propose_axis_vertices(
+                    mesh,
+                    core.Contour(moving["nodes"]),
+                    core.Contour(contours[_contour_name(self.reference)]["nodes"]),
+                    face,
+                    bend=bend,
+                    offset=float(self.axis_shift),
+                )
                 self.axis_a, self.axis_b = a, b
         if self.name == "joint":
             self.name = f"{_contour_name(self.moving)}"
@@ -473,7 +546,7 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
                     spec.pop("axis", None)
                     spec.pop("axis_offset", None)  # a new crease: its hinge is proposed anew
                 spec[key] = new
-        mesh = bridge.read_simplex_mesh(obj)
+        mesh = self.read_simplex(obj)
         spec = _props_to_spec(self, spec, mesh, contours)
         (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1)
         reg = core.joint_regions(mesh, joint)
@@ -489,8 +562,11 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
         joints[k] = spec
         save_joints(obj, joints)
         _RIGS.clear()
-        self.report({"INFO"}, f"{obj.name}: joint {self.name!r} changed ({int(reg.moving_side.sum())} nodes turn, "
-                              f"{int(reg.band.sum())} relax)")
+        self.report(
+            {"INFO"},
+            f"{obj.name}: joint {self.name!r} changed ({int(reg.moving_side.sum())} nodes turn, "
+            f"{int(reg.band.sum())} relax)",
+        )
         return {"FINISHED"}
 
 
@@ -551,9 +627,15 @@ def _rig_for(obj, arm, relax: str = "laplacian"):
     missing = [j["bone"] for j in specs if j["bone"] not in arm.pose.bones]
     if missing:
         raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")
+
     def key_now():  # the bind positions' bytes too: an edit that moves vertices makes a new rig
-        return (bridge.mesh_signature(obj.data), hash(bridge.read_positions32(obj).tobytes()), repr(specs),
-                repr(obj.data.get("simplex_contours")), relax)
+        return (
+            bridge.mesh_signature(obj.data),
+            hash(bridge.read_positions32(obj).tobytes()),
+            repr(specs),
+            repr(obj.data.get(PROP_CONTOURS)),
+            relax,
+        )
 
     hit = _RIGS.get(obj.name)
     if hit is not None and hit[0] == key_now():  # the cheap path of every live update: no mesh read
@@ -582,8 +664,10 @@ def _rig_for(obj, arm, relax: str = "laplacian"):
             regions.append(core.joint_regions(mesh, joints[k]))
             specs[k]["face"] = -1
             save_joints(obj, specs)
-            print(f"simplex joints: {obj.name!r}: joint {jt.name!r}: its face {jt.face} no longer lies on the "
-                  "moving side (the faces were renumbered); the side away from the reference contour is used")
+            print(
+                f"simplex joints: {obj.name!r}: joint {jt.name!r}: its face {jt.face} no longer lies on the "
+                "moving side (the faces were renumbered); the side away from the reference contour is used"
+            )
     rig = JointRig(mesh, joints, relax=relax, regions=regions)
     _RIGS[obj.name] = (key, rig, specs)
     return rig, specs
@@ -666,10 +750,17 @@ def _live_toggled(self, context):
 
 def register_live():
     """The Object property and the two handlers of live posing (called by the add-on's register)."""
-    setattr(bpy.types.Object, LIVE_ATTR, BoolProperty(
-        name="Live Joints", default=False, update=_live_toggled,
-        description="Pose the mesh from its joint bones as they move (pose mode, keyframes, playback), "
-                    "into the shape key 'simplex_joint_live'; off: back to the bind pose"))
+    setattr(
+        bpy.types.Object,
+        LIVE_ATTR,
+        BoolProperty(
+            name="Live Joints",
+            default=False,
+            update=_live_toggled,
+            description="Pose the mesh from its joint bones as they move (pose mode, keyframes, playback), "
+            "into the shape key 'simplex_joint_live'; off: back to the bind pose",
+        ),
+    )
     for h in (bpy.app.handlers.frame_change_post, bpy.app.handlers.depsgraph_update_post):
         if _on_change not in h:
             h.append(_on_change)
@@ -709,7 +800,7 @@ def bake_distinct_poses(obj, poses, pose_ids, frame_start: int) -> list:
 
     Returns the new keys' names.
     """
-    from .bake import _channelbag, remove_baked_keys
+    from ..bake import _channelbag, remove_baked_keys
 
     remove_baked_keys(obj, JOINT_PREFIX)
     if obj.data.shape_keys is None:
@@ -734,24 +825,41 @@ def bake_distinct_poses(obj, poses, pose_ids, frame_start: int) -> list:
 
 
 class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
-    """Pose the mesh from its joint bones over the scene's frames and bake one shape key per distinct pose (Esc cancels)"""
+    """Pose the mesh from its joint bones over the scene's frames and bake one shape key per distinct pose (Esc cancels)"""  # noqa: E501  (the tooltip: one line)
 
     bl_idname = "object.simplex_joint_bake"
     bl_label = "Bake Joints"
     bl_options = {"REGISTER", "UNDO"}
 
-    relax_steps: IntProperty(name="Relax Steps", default=200, min=0, soft_max=2000,
-                             description="Steps of the Paper and Star relaxations of each band, every pose")
+    relax_steps: IntProperty(
+        name="Relax Steps",
+        default=200,
+        min=0,
+        soft_max=2000,
+        description="Steps of the Paper and Star relaxations of each band, every pose",
+    )
     relax: EnumProperty(
-        name="Relax", default="laplacian",
-        items=[("laplacian", "Laplacian", "The band keeps its rest Laplacian coordinates, turned with it: one "
-                "prefactorised sparse solve a pose (holds to 120 degrees without folds)"),
-               ("bilaplacian", "Bi-Laplacian", "The same coordinates in least squares, the crease held where it "
-                "bisects the angle (exact bisection; more folds on a hand)"),
-               ("none", "Blend", "The band's nodes turn by their harmonic share of the angle, nothing more"),
-               ("paper", "Paper", "The paper's (eps, phi) shape memory, Relax Steps explicit steps"),
-               ("star", "Star", "The star shape memory, Relax Steps explicit steps (slow)")],
-        description="How the band around each crease keeps its shape")
+        name="Relax",
+        default="laplacian",
+        items=[
+            (
+                "laplacian",
+                "Laplacian",
+                "The band keeps its rest Laplacian coordinates, turned with it: one "
+                "prefactorised sparse solve a pose (holds to 120 degrees without folds)",
+            ),
+            (
+                "bilaplacian",
+                "Bi-Laplacian",
+                "The same coordinates in least squares, the crease held where it "
+                "bisects the angle (exact bisection; more folds on a hand)",
+            ),
+            ("none", "Blend", "The band's nodes turn by their harmonic share of the angle, nothing more"),
+            ("paper", "Paper", "The paper's (eps, phi) shape memory, Relax Steps explicit steps"),
+            ("star", "Star", "The star shape memory, Relax Steps explicit steps (slow)"),
+        ],
+        description="How the band around each crease keeps its shape",
+    )
 
     @classmethod
     def poll(cls, context):
@@ -772,11 +880,14 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
         if self.relax in ("paper", "star"):
             rig.relax_steps = int(self.relax_steps)
             rig.params = solver_params(getattr(obj, SOLVER_ATTR))
-        from ..core.limits import check_allocation
+        from ...core.limits import check_allocation
 
         n_frames = scene.frame_end - scene.frame_start + 1
-        check_allocation(2.0 * n_frames * rig.mesh.n_nodes * 24, f"baking {n_frames:,} frames of "
-                         f"{rig.mesh.n_nodes:,} nodes", "shorten the scene's frame range")
+        check_allocation(
+            2.0 * n_frames * rig.mesh.n_nodes * 24,
+            f"baking {n_frames:,} frames of {rig.mesh.n_nodes:,} nodes",
+            "shorten the scene's frame range",
+        )
         self._was_live = bool(getattr(obj, LIVE_ATTR, False))
         if self._was_live:  # the bake plays the poses; live posing would add them twice
             setattr(obj, LIVE_ATTR, False)
@@ -805,8 +916,11 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
         context.scene.frame_set(self._keep_frame)
         obj = self._obj
         names = bake_distinct_poses(obj, self._poses, self._ids, self._frames[0])
-        self.report({"INFO"}, f"{obj.name}: {len(self._specs)} joint(s) baked to {len(names)} shape keys "
-                              f"(one per distinct pose), frames {self._frames[0]}-{self._frames[-1]}")
+        self.report(
+            {"INFO"},
+            f"{obj.name}: {len(self._specs)} joint(s) baked to {len(names)} shape keys "
+            f"(one per distinct pose), frames {self._frames[0]}-{self._frames[-1]}",
+        )
         return {"FINISHED"}
 
     def execute(self, context):
@@ -844,8 +958,11 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
             if getattr(self, "_was_live", False):
                 setattr(self._obj, LIVE_ATTR, True)  # as it was
             context.scene.frame_set(self._keep_frame)
-            self.report({"WARNING"}, f"joint bake cancelled at frame {self._frames[self._i - 1] if self._i else '-'}: "
-                                     "nothing was baked, the earlier bake (if any) is kept")
+            self.report(
+                {"WARNING"},
+                f"joint bake cancelled at frame {self._frames[self._i - 1] if self._i else '-'}: "
+                "nothing was baked, the earlier bake (if any) is kept",
+            )
             return {"CANCELLED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
@@ -908,5 +1025,10 @@ def draw_joints(layout, context) -> None:
         layout.prop(obj, LIVE_ATTR, icon="PLAY")
 
 
-classes = (OBJECT_OT_simplex_joint_add, OBJECT_OT_simplex_joint_from_selection, OBJECT_OT_simplex_joint_edit,
-           OBJECT_OT_simplex_joint_remove, OBJECT_OT_simplex_joint_bake)
+classes = (
+    OBJECT_OT_simplex_joint_add,
+    OBJECT_OT_simplex_joint_from_selection,
+    OBJECT_OT_simplex_joint_edit,
+    OBJECT_OT_simplex_joint_remove,
+    OBJECT_OT_simplex_joint_bake,
+)

@@ -11,14 +11,13 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from .. import core
-from . import bridge
-from .bake import bake_frame_properties, bake_shape_keys, bake_start_frame, finish_bake_range
-from .base import poll_mesh_object
-from .solve_ops import TimerModal, _set_status
-from .solve_settings import SOLVER_ATTR
-from .store import MORPH_PREFIX
-
+from ... import core
+from .. import bridge
+from ..bake import bake_frame_property, bake_shape_keys, bake_start_frame, finish_bake_range
+from ..base import poll_mesh_object
+from ..props.solver import SOLVER_ATTR
+from ..store import MORPH_PREFIX
+from .solve import TimerModal, _set_status
 
 
 def target_points_in(obj, target, target_mesh) -> np.ndarray:
@@ -45,19 +44,26 @@ class _MorphOperator(TimerModal):
     bl_options = {"REGISTER", "UNDO"}
 
     steps: bpy.props.IntProperty(
-        name="Steps", default=0, min=0, soft_max=2000,
+        name="Steps",
+        default=0,
+        min=0,
+        soft_max=2000,
         description="Steps from this shape to the target's (0: the object's Morph Steps)",
     )
-    hold: bpy.props.EnumProperty(name="Hold", items=HOLD_ITEMS, default="OBJECT",
-                                 description="What stays constant along the morph")
+    hold: bpy.props.EnumProperty(
+        name="Hold", items=HOLD_ITEMS, default="OBJECT", description="What stays constant along the morph"
+    )
     every: bpy.props.IntProperty(
-        name="Every", default=0, min=0, soft_max=500,
+        name="Every",
+        default=0,
+        min=0,
+        soft_max=500,
         description="Record a shape key at least every k steps (0: the object's Morph Every); the path itself "
         "needs no damping or weights, so steps, hold and this are all it takes",
     )
-    frame_start: bake_frame_properties()["frame_start"]
-    frame_step: bake_frame_properties()["frame_step"]
-    extend_range: bake_frame_properties()["extend_range"]
+    frame_start: bake_frame_property("frame_start")
+    frame_step: bake_frame_property("frame_step")
+    extend_range: bake_frame_property("extend_range")
 
     @classmethod
     def poll(cls, context):
@@ -73,11 +79,12 @@ class _MorphOperator(TimerModal):
             self.report({"ERROR"}, f"Cannot morph {obj.name!r}: choose a Morph Target in the Deform panel")
             return None
         try:
-            mesh = bridge.read_simplex_mesh(obj)
-            goal = bridge.read_simplex_mesh(target)
+            mesh = self.read_simplex(obj)
+            goal = self.read_simplex(target)
             # the target's shape seen from this object's space (the core checks the structures)
-            goal = core.SimplexMesh(target_points_in(obj, target, goal), goal.neighbors,
-                                    goal.corner_faces, goal.face_is_end)
+            goal = core.SimplexMesh(
+                target_points_in(obj, target, goal), goal.neighbors, goal.corner_faces, goal.face_is_end
+            )
             hold = s.morph_hold if self.hold == "OBJECT" else self.hold
             steps = self.steps if self.steps > 0 else s.morph_steps
             every = self.every if self.every > 0 else s.morph_every
@@ -95,12 +102,18 @@ class _MorphOperator(TimerModal):
         first = self._start_frame
         names = bake_shape_keys(obj, res.states, frame_start=first, frame_step=self.frame_step, prefix=MORPH_PREFIX)
         frames = finish_bake_range(self, context.scene, first, first + self.frame_step * (len(names) - 1))
-        held = {"volume": "volume held", "area": "area held", "target": "grown to the target's size",
-                "none": "size free"}[self._hold]
+        held = {
+            "volume": "volume held",
+            "area": "area held",
+            "target": "grown to the target's size",
+            "none": "size free",
+        }[self._hold]
         state = "landed" if res.converged else "not landed"
-        msg = (f"{obj.name}: morphed into {self._target_name}'s shape in {res.steps} steps ({state}, shape distance "
-               f"{res.distance:.2e}, {held}, size error {res.size_error:.1e}); {len(names)} states baked to "
-               f"{frames}")
+        msg = (
+            f"{obj.name}: morphed into {self._target_name}'s shape in {res.steps} steps ({state}, shape distance "
+            f"{res.distance:.2e}, {held}, size error {res.size_error:.1e}); {len(names)} states baked to "
+            f"{frames}"
+        )
         if res.warnings:
             self.report({"WARNING"}, msg + "; " + "; ".join(res.warnings))
         else:
@@ -139,8 +152,10 @@ class _MorphOperator(TimerModal):
 
     def _status(self):
         m = self._morph
-        return (f"Simplex morph: step {m.k}/{m.steps}, shape distance {m.distance:.2e}"
-                "   Enter/LMB: keep and bake   Esc/RMB: cancel")
+        return (
+            f"Simplex morph: step {m.k}/{m.steps}, shape distance {m.distance:.2e}"
+            "   Enter/LMB: keep and bake   Esc/RMB: cancel"
+        )
 
     def _tick(self, context):
         m = self._morph
@@ -177,7 +192,7 @@ class _MorphOperator(TimerModal):
 
 
 class OBJECT_OT_simplex_morph(_MorphOperator, bpy.types.Operator):
-    """Morph the active simplex mesh into the Morph Target's shape and bake it as shape keys (interactive: Enter keeps and bakes, Esc cancels)"""
+    """Morph the active simplex mesh into the Morph Target's shape and bake it as shape keys (interactive: Enter keeps and bakes, Esc cancels)"""  # noqa: E501  (the tooltip: one line)
 
     bl_idname = "object.simplex_morph"
     bl_label = "Morph to Target"

@@ -30,14 +30,14 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
-from .. import core
-from ..core import fitting
-from ..core.geometry import curvature_colors
-from . import bake, bridge
-from .bake import bake_shape_keys
-from .contour_ops import contour_solver_hooks
-from .base import SimplexOperator, poll_mesh_object
-from .solve_settings import SOLVER_ATTR, solver_params
+from ... import core
+from ...core import fitting
+from ...core.geometry import curvature_colors
+from .. import bake, bridge
+from ..bake import bake_shape_keys
+from ..base import SimplexOperator, poll_mesh_object
+from ..props.solver import SOLVER_ATTR, solver_params
+from .contours import contour_solver_hooks
 
 __all__ = [
     "SolveSession",
@@ -374,7 +374,9 @@ class _SolverOperator(TimerModal):
         text = f"{session.obj.name}: {info.step} steps, residual {info.residual:.3e}"
         if session.data_force is not None:
             target = getattr(session.obj, SOLVER_ATTR).fit_target  # None once the target is deleted
-            text += f", mean distance to {target.name if target is not None else 'the fit target'} {session.distance():.4g}"
+            text += (
+                f", mean distance to {target.name if target is not None else 'the fit target'} {session.distance():.4g}"
+            )
         self.report({"INFO"}, text)
 
     def execute(self, context):
@@ -468,7 +470,7 @@ class OBJECT_OT_simplex_capture_rest(SimplexOperator, bpy.types.Operator):
 
     def run(self, context):
         obj = context.active_object
-        simplex = bridge.read_simplex_mesh(obj)
+        simplex = self.read_simplex(obj)
         rest = core.capture_rest_shape(simplex)
         bridge.write_rest_shape(obj.data, rest)
         self.report({"INFO"}, f"{obj.name}: rest shape of {len(rest.phi)} nodes stored")
@@ -477,7 +479,7 @@ class OBJECT_OT_simplex_capture_rest(SimplexOperator, bpy.types.Operator):
 
 # =============================================================================== bake
 class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
-    """Record the solver's evolution as shape keys played back from the current frame (interactive: Esc cancels, Enter bakes what is recorded)"""
+    """Record the solver's evolution as shape keys played back from the current frame (interactive: Esc cancels, Enter bakes what is recorded)"""  # noqa: E501  (the tooltip: one line)
 
     bl_idname = "object.simplex_bake"
     bl_label = "Bake Simplex Solve"
@@ -485,12 +487,13 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
 
     steps: IntProperty(name="Steps", default=0, min=0, description="Steps to run (0: the object's Steps)")
     every: IntProperty(name="Every", default=0, min=0, description="Record every k steps (0: the object's Bake Every)")
-    frame_start: bake.bake_frame_properties()["frame_start"]
-    frame_step: bake.bake_frame_properties()["frame_step"]
-    extend_range: bake.bake_frame_properties()["extend_range"]
+    frame_start: bake.bake_frame_property("frame_start")
+    frame_step: bake.bake_frame_property("frame_step")
+    extend_range: bake.bake_frame_property("extend_range")
     use_fit: BoolProperty(name="Fit", default=False, description="Bake a fit to the Fit Target (data force on)")
     clean: BoolProperty(
-        name="Clean Re-bake", default=False,
+        name="Clean Re-bake",
+        default=False,
         description="Remove every simplex bake of the object first (solve, fit, morph, joints) and start from its "
         "Basis; off: only this kind's bake is replaced and the bake starts from the shape shown at its first frame",
     )
@@ -511,11 +514,13 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
                 raise core.ParameterError(f"steps ({steps}) is less than bake every ({every}): nothing to record")
             session = build_session(context, obj, fit=self.use_fit)
             n_rec = steps // every
-            from ..core.limits import check_allocation  # (sizes checked before allocating)
+            from ...core.limits import check_allocation  # (sizes checked before allocating)
 
-            check_allocation(2.0 * (n_rec + 1) * session.solver.n * 12, f"the bake of {n_rec + 1:,} states of "
-                             f"{session.solver.n:,} nodes (the states and their shape keys)",
-                             "record fewer states (raise Every, or lower Steps)")
+            check_allocation(
+                2.0 * (n_rec + 1) * session.solver.n * 12,
+                f"the bake of {n_rec + 1:,} states of {session.solver.n:,} nodes (the states and their shape keys)",
+                "record fewer states (raise Every, or lower Steps)",
+            )
             self._start_frame = bake.bake_start_frame(self, context.scene)
             states = np.empty((n_rec + 1, session.solver.n, 3), dtype=np.float32)
             states[0] = session.original
@@ -546,8 +551,10 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
         names = bake_shape_keys(obj, states, frame_start=self._start_frame, frame_step=self.frame_step)
         first = self._start_frame
         frames = bake.finish_bake_range(self, context.scene, first, first + self.frame_step * self._k)
-        self.report({"INFO"}, f"{obj.name}: {len(names)} states ({self._k * self._every} steps, every "
-                              f"{self._every}) baked to {frames}")
+        self.report(
+            {"INFO"},
+            f"{obj.name}: {len(names)} states ({self._k * self._every} steps, every {self._every}) baked to {frames}",
+        )
         return {"FINISHED"}
 
     def execute(self, context):
@@ -577,8 +584,10 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
 
     def _status(self) -> str:
         n_rec = len(self._states) - 1
-        return (f"Simplex bake ({self._verb}): state {self._k}/{n_rec}, step {self._k * self._every}"
-                "   Esc/RMB: cancel (nothing is baked)   Enter: bake the states so far")
+        return (
+            f"Simplex bake ({self._verb}): state {self._k}/{n_rec}, step {self._k * self._every}"
+            "   Esc/RMB: cancel (nothing is baked)   Enter: bake the states so far"
+        )
 
     def _tick(self, context):
         stop = _why_stop(self._session)
@@ -671,6 +680,8 @@ KIND_COLORS = {
     "nailed": (0.15, 0.15, 0.15, 1.0),
     "dragged": (0.95, 0.90, 0.10, 1.0),
 }
+
+
 class OBJECT_OT_simplex_show_curvature(SimplexOperator, bpy.types.Operator):
     """Colour the nodes by mean curvature or by constraint kind (the active colour attribute)"""
 
@@ -679,8 +690,9 @@ class OBJECT_OT_simplex_show_curvature(SimplexOperator, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
     failure = "Cannot colour {obj.name!r}"  # the error report's start (SimplexOperator)
 
-    mode: EnumProperty(name="Colour By", items=COLOR_MODE_ITEMS, default="CURVATURE",
-                       description="What the node colours show")
+    mode: EnumProperty(
+        name="Colour By", items=COLOR_MODE_ITEMS, default="CURVATURE", description="What the node colours show"
+    )
 
     @classmethod
     def poll(cls, context):
@@ -689,7 +701,7 @@ class OBJECT_OT_simplex_show_curvature(SimplexOperator, bpy.types.Operator):
     def run(self, context):
         obj = context.active_object
         settings = getattr(obj, SOLVER_ATTR)
-        simplex = bridge.read_simplex_mesh(obj)
+        simplex = self.read_simplex(obj)
         if self.mode == "CURVATURE":
             geo = core.local_geometry(simplex.points, simplex.neighbors)
             colors = curvature_colors(geo.mean_curvature)

@@ -49,12 +49,12 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
-from .. import core
-from ..core.contours import _encloses_end, remap_contours
-from ..core.topology.records import fill_created
-from . import bridge
-from .base import SimplexOperator
-from .store import (
+from ... import core
+from ...core.contours import _encloses_end, remap_contours
+from ...core.topology.records import fill_created
+from .. import bridge
+from ..base import SimplexOperator
+from ..store import (
     ATTR_FACE_ID,
     ATTR_NODE_ID,
     PROP_FUSE,
@@ -66,7 +66,7 @@ from .store import (
     log_groups,
     log_problem,
 )
-from .contour_ops import (
+from .contours import (
     GROUP_PREFIX,
     contours_to_json,
     load_contours,
@@ -88,13 +88,14 @@ __all__ = [
     "classes",
 ]
 
+
 def _end_keys(mesh: core.SimplexMesh):
     """(smallest node, its successor) of every end face, and the end faces (a few: Python is fine)."""
     ends = np.flatnonzero(mesh.face_is_end)
     off, fv = mesh.face_offsets, mesh.face_vertices
     keys = []
     for f in ends:
-        ring = fv[off[f]:off[f + 1]]
+        ring = fv[off[f] : off[f + 1]]
         k = int(np.argmin(ring))
         keys.append((int(ring[k]), int(ring[(k + 1) % len(ring)])))
     return keys, ends
@@ -155,8 +156,9 @@ def editor_state(obj, simplex, strict: bool) -> EditorState:
     """
     mesh = obj.data
     n, nf = simplex.n_nodes, simplex.n_faces
-    fresh = EditorState(simplex, np.arange(n, dtype=np.int32), np.arange(nf, dtype=np.int32), n, nf,
-                        _fresh_doc(simplex))
+    fresh = EditorState(
+        simplex, np.arange(n, dtype=np.int32), np.arange(nf, dtype=np.int32), n, nf, _fresh_doc(simplex)
+    )
     try:
         doc = load_log(mesh)
         if doc is None or not doc["groups"]:
@@ -176,8 +178,9 @@ def editor_state(obj, simplex, strict: bool) -> EditorState:
         face_ids[ends] = [stored[k] for k in keys]
         if len(np.unique(node_ids)) != n or len(np.unique(face_ids)) != nf:
             raise LogError(f"{obj.name!r}: the log's node or face ids repeat (the mesh was edited)")
-        return EditorState(simplex, node_ids.astype(np.int32), face_ids, int(doc["n_node_ids"]),
-                           int(doc["n_face_ids"]), doc)
+        return EditorState(
+            simplex, node_ids.astype(np.int32), face_ids, int(doc["n_node_ids"]), int(doc["n_face_ids"]), doc
+        )
     except LogError as exc:
         if strict:
             raise
@@ -236,15 +239,25 @@ def read_carried(obj, old: core.SimplexMesh) -> Carried:
         "uv": mesh.uv_layers.active.name if mesh.uv_layers.active else None,
         "uv_render": next((u.name for u in mesh.uv_layers if u.active_render), None),
         "color": mesh.color_attributes.active_color_name or None,
-        "color_render": (mesh.color_attributes[mesh.color_attributes.render_color_index].name
-                         if 0 <= mesh.color_attributes.render_color_index < len(mesh.color_attributes) else None),
+        "color_render": (
+            mesh.color_attributes[mesh.color_attributes.render_color_index].name
+            if 0 <= mesh.color_attributes.render_color_index < len(mesh.color_attributes)
+            else None
+        ),
     }
     return Carried(
-        points=points, faces=[_pad_faces(a, old.n_faces) for a in faces], corners=corners,
+        points=points,
+        faces=[_pad_faces(a, old.n_faces) for a in faces],
+        corners=corners,
         corner_faces=np.repeat(np.arange(len(sizes), dtype=np.int64), sizes),
-        corner_nodes=arrays.face_vertices.astype(np.int64), edges=edges, edge_nodes=arrays.edges.astype(np.int64),
-        group_names=names, weights=weights, had_rest=mesh.get(bridge.PROP_REST) is not None,
-        not_carried=o1 + o2 + o3 + o4, active=active,
+        corner_nodes=arrays.face_vertices.astype(np.int64),
+        edges=edges,
+        edge_nodes=arrays.edges.astype(np.int64),
+        group_names=names,
+        weights=weights,
+        had_rest=mesh.get(bridge.PROP_REST) is not None,
+        not_carried=o1 + o2 + o3 + o4,
+        active=active,
     )
 
 
@@ -287,8 +300,10 @@ def _carry_corners(carried, idm, n_old, face_ids_of_polys, new_off, new_fv):
             on_safe = np.where(on >= 0, on, 0)
             passes = [(carried.corner_nodes[lost], a.values[lost], on_safe, on >= 0, n_old)]
             if a.values.dtype.kind == "f":
-                passes += [(poly, None, poly, None, len(sizes)), (new_fv.astype(np.int64), None,
-                                                                 new_fv.astype(np.int64), None, n_new)]
+                passes += [
+                    (poly, None, poly, None, len(sizes)),
+                    (new_fv.astype(np.int64), None, new_fv.astype(np.int64), None, n_new),
+                ]
             for keys_src, vals_src, keys_dst, ok, size in passes:
                 if vals_src is None:
                     keys_src, vals_src = keys_dst[hit], vals[hit]
@@ -339,18 +354,28 @@ def _lost_record(carried, idm, old_ids, corner_src, edge_src) -> dict:
     gone_e = np.flatnonzero(gone_e)
 
     def values(attrs, rows):
-        return {a.name: a.values[rows].astype(np.float64 if a.values.dtype.kind == "f" else np.int64).tolist()
-                for a in attrs}
+        return {
+            a.name: a.values[rows].astype(np.float64 if a.values.dtype.kind == "f" else np.int64).tolist()
+            for a in attrs
+        }
 
     return {
-        "points": {"ids": node_ids[gone_n].tolist(), "attrs": values(carried.points, gone_n),
-                   "groups": {g: carried.weights[gone_n, k].tolist() for k, g in enumerate(carried.group_names)}},
+        "points": {
+            "ids": node_ids[gone_n].tolist(),
+            "attrs": values(carried.points, gone_n),
+            "groups": {g: carried.weights[gone_n, k].tolist() for k, g in enumerate(carried.group_names)},
+        },
         "faces": {"ids": face_ids[gone_f].tolist(), "attrs": values(carried.faces, gone_f)},
-        "corners": {"keys": np.stack([face_ids[carried.corner_faces[gone_c]],
-                                      node_ids[carried.corner_nodes[gone_c]]], axis=1).tolist(),
-                    "attrs": values(carried.corners, gone_c)},
-        "edges": {"keys": np.sort(node_ids[carried.edge_nodes[gone_e]], axis=1).tolist(),
-                  "attrs": values(carried.edges, gone_e)},
+        "corners": {
+            "keys": np.stack(
+                [face_ids[carried.corner_faces[gone_c]], node_ids[carried.corner_nodes[gone_c]]], axis=1
+            ).tolist(),
+            "attrs": values(carried.corners, gone_c),
+        },
+        "edges": {
+            "keys": np.sort(node_ids[carried.edge_nodes[gone_e]], axis=1).tolist(),
+            "attrs": values(carried.edges, gone_e),
+        },
     }
 
 
@@ -377,8 +402,17 @@ def _pair_keys(pairs, base):
     return p[:, 0] * base + p[:, 1]
 
 
-def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdMap, contours: dict, doc: dict,
-                carried: Carried = None, old_ids=None, restore: dict = None) -> list:
+def write_state(
+    obj,
+    old: core.SimplexMesh,
+    out: core.SimplexMesh,
+    idm: core.IdMap,
+    contours: dict,
+    doc: dict,
+    carried: Carried = None,
+    old_ids=None,
+    restore: dict = None,
+) -> list:
     """Rewrite the object's mesh as ``out``: geometry, carried data, contours, ids and log.
 
     Parameters
@@ -419,8 +453,9 @@ def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdM
     # ---- write
     face_ids_of_polys = bridge.rewrite_simplex_mesh(obj, out)
     arrays = bridge.read_mesh_arrays(mesh)
-    new_corners, corner_src = _carry_corners(carried, idm, old.n_nodes, face_ids_of_polys, arrays.face_offsets,
-                                             arrays.face_vertices)
+    new_corners, corner_src = _carry_corners(
+        carried, idm, old.n_nodes, face_ids_of_polys, arrays.face_offsets, arrays.face_vertices
+    )
     new_edges, edge_src = _carry_edges(carried, idm, old.n_nodes, arrays.edges)
     if doc["groups"] and "lost" not in doc["groups"][-1] and "fuse" not in doc["groups"][-1]:
         doc["groups"][-1]["lost"] = _lost_record(carried, idm, old_ids, corner_src, edge_src)
@@ -431,9 +466,16 @@ def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdM
         pts = restore.get("points", {})
         _restore_lost({a.name: v for a, v in new_points}, pts, nid, np.asarray(pts.get("ids", []), dtype=np.int64))
         if names and pts.get("groups"):
-            _restore_lost({"w": new_weights}, {"attrs": {"w": np.array(
-                [pts["groups"].get(g, [0.0] * len(pts.get("ids", []))) for g in names]).T.tolist()}},
-                nid, np.asarray(pts.get("ids", []), dtype=np.int64))
+            _restore_lost(
+                {"w": new_weights},
+                {
+                    "attrs": {
+                        "w": np.array([pts["groups"].get(g, [0.0] * len(pts.get("ids", []))) for g in names]).T.tolist()
+                    }
+                },
+                nid,
+                np.asarray(pts.get("ids", []), dtype=np.int64),
+            )
         fc = restore.get("faces", {})
         _restore_lost({a.name: v for a, v in new_faces}, fc, fid, np.asarray(fc.get("ids", []), dtype=np.int64))
         sizes = np.diff(arrays.face_offsets)
@@ -443,8 +485,12 @@ def write_state(obj, old: core.SimplexMesh, out: core.SimplexMesh, idm: core.IdM
         _restore_lost({a.name: v for a, v in new_corners}, cn, ckeys, _pair_keys(cn.get("keys", []), base))
         ed_ = restore.get("edges", {})
         ekeys = np.sort(nid[np.asarray(arrays.edges, dtype=np.int64)], axis=1)
-        _restore_lost({a.name: v for a, v in new_edges}, ed_, ekeys[:, 0] * base + ekeys[:, 1],
-                      _pair_keys(ed_.get("keys", []), base))
+        _restore_lost(
+            {a.name: v for a, v in new_edges},
+            ed_,
+            ekeys[:, 0] * base + ekeys[:, 1],
+            _pair_keys(ed_.get("keys", []), base),
+        )
     for a, vals in new_points:
         bridge.write_attribute(mesh, a.name, "POINT", a.data_type, vals)
     for a, vals in new_faces:
@@ -551,7 +597,7 @@ def merge_carried(ca: Carried, cb: Carried, a: core.SimplexMesh, b: core.Simplex
         if g in ca.group_names:
             w[: a.n_nodes, k] = ca.weights[:, ca.group_names.index(g)]
         if g in cb.group_names:
-            w[a.n_nodes:, k] = cb.weights[:, cb.group_names.index(g)]
+            w[a.n_nodes :, k] = cb.weights[:, cb.group_names.index(g)]
     union = Carried(
         points=merge(ca.points, cb.points, a.n_nodes, b.n_nodes, "POINT", a, b),
         faces=merge(ca.faces, cb.faces, a.n_faces, b.n_faces, "FACE"),
@@ -560,7 +606,9 @@ def merge_carried(ca: Carried, cb: Carried, a: core.SimplexMesh, b: core.Simplex
         corner_nodes=np.r_[ca.corner_nodes, cb.corner_nodes + a.n_nodes],
         edges=merge(ca.edges, cb.edges, len(ca.edge_nodes), len(cb.edge_nodes), "EDGE"),
         edge_nodes=np.r_[ca.edge_nodes, cb.edge_nodes + a.n_nodes].reshape(-1, 2),
-        group_names=groups, weights=w, had_rest=ca.had_rest or cb.had_rest,
+        group_names=groups,
+        weights=w,
+        had_rest=ca.had_rest or cb.had_rest,
         not_carried=ca.not_carried + [n for n in cb.not_carried if n not in ca.not_carried],
         active=ca.active,
     )
@@ -601,11 +649,14 @@ class _TopologyOperator(SimplexOperator):
     def run(self, context):
         obj = context.active_object
         if obj.data.shape_keys is not None:
-            self.report({"ERROR"}, f"Cannot {self.verb} {obj.name!r}: it has shape keys (e.g. a bake), which a "
-                        "topology edit cannot carry; remove them first")
+            self.report(
+                {"ERROR"},
+                f"Cannot {self.verb} {obj.name!r}: it has shape keys (e.g. a bake), which a "
+                "topology edit cannot carry; remove them first",
+            )
             return {"CANCELLED"}
         with object_mode(context, obj):
-            simplex = bridge.read_simplex_mesh(obj)
+            simplex = self.read_simplex(obj)
             state = editor_state(obj, simplex, strict=False)
             contours = load_contours(obj)
             ed = state.editor()
@@ -621,15 +672,23 @@ class _TopologyOperator(SimplexOperator):
             if state.reset_reason:
                 self.report({"WARNING"}, f"a new transformation log was started: {state.reset_reason}")
             doc = state.doc
-            doc["groups"].append({"label": label, "transformation": json.loads(ed.transformation().to_json()),
-                                  "contours": contours_to_json(contours)})
-            dropped = write_state(obj, simplex, out, idm, new_contours, doc,
-                                  old_ids=(state.node_ids, state.face_ids))
+            doc["groups"].append(
+                {
+                    "label": label,
+                    "transformation": json.loads(ed.transformation().to_json()),
+                    "contours": contours_to_json(contours),
+                }
+            )
+            dropped = write_state(obj, simplex, out, idm, new_contours, doc, old_ids=(state.node_ids, state.face_ids))
         if dropped:
-            self.report({"WARNING"}, f"attributes that cannot follow a topology edit were dropped: {', '.join(dropped)}")
+            self.report(
+                {"WARNING"}, f"attributes that cannot follow a topology edit were dropped: {', '.join(dropped)}"
+            )
         c = out.counts
-        self.report({"INFO"}, f"{obj.name}: {label}: {c.n_nodes} nodes, {c.n_faces - c.n_ends} faces, "
-                    f"{c.n_ends} ends, genus {c.genus}")
+        self.report(
+            {"INFO"},
+            f"{obj.name}: {label}: {c.n_nodes} nodes, {c.n_faces - c.n_ends} faces, {c.n_ends} ends, genus {c.genus}",
+        )
         return {"FINISHED"}
 
     def contours_after(self, remap, contours, idm, out, ed):
@@ -708,9 +767,11 @@ class OBJECT_OT_simplex_cut(_TopologyOperator, bpy.types.Operator):
 
         users = [j["name"] for j in load_joints(obj) if self.contour in (j["moving"], j["reference"])]
         if users:
-            raise core.TopologyError(f"the cut would consume contour {self.contour!r}, which joint "
-                                     f"{users[0]!r} uses{f' (and {len(users) - 1} more)' if len(users) > 1 else ''}; "
-                                     "remove or edit the joint first")
+            raise core.TopologyError(
+                f"the cut would consume contour {self.contour!r}, which joint "
+                f"{users[0]!r} uses{f' (and {len(users) - 1} more)' if len(users) > 1 else ''}; "
+                "remove or edit the joint first"
+            )
         nodes = state.node_ids[contours[self.contour]["nodes"]]
         self._rec = ed.cut_contour(nodes.tolist(), ends=(self.open_ends, self.open_ends))
         return f"T4 cut along {self.contour!r}"
@@ -724,8 +785,12 @@ class OBJECT_OT_simplex_cut(_TopologyOperator, bpy.types.Operator):
         old_of_id = {int(i): k for k, i in enumerate(idm.node_ids)}
         for suffix, ring in (("a", c[0::2]), ("b", c[1::2])):
             nodes = np.asarray([old_of_id[int(i)] for i in ring], dtype=np.int32)
-            new[f"{self.contour}.{suffix}"] = {"nodes": nodes, "constraint": "none", "angle": 0.0,
-                                               "end": _encloses_end(out, nodes)}
+            new[f"{self.contour}.{suffix}"] = {
+                "nodes": nodes,
+                "constraint": "none",
+                "angle": 0.0,
+                "end": _encloses_end(out, nodes),
+            }
         try:
             validate_stored(out, new)
         except core.ContourError as exc:
@@ -742,15 +807,24 @@ class OBJECT_OT_simplex_adapt(_TopologyOperator, bpy.types.Operator):
     verb = "adapt"
 
     threshold: FloatProperty(
-        name="Refine Above", default=0.15, min=0.0, soft_max=1.0, precision=3,
+        name="Refine Above",
+        default=0.15,
+        min=0.0,
+        soft_max=1.0,
+        precision=3,
         description="Refine faces with a node whose |H| x edge length (about the angle turned per edge) is above this",
     )
     coarsen_below: FloatProperty(
-        name="Coarsen Below", default=0.0, min=0.0, soft_max=1.0, precision=3,
+        name="Coarsen Below",
+        default=0.0,
+        min=0.0,
+        soft_max=1.0,
+        precision=3,
         description="Coarsen faces whose nodes are all below this (0: no coarsening)",
     )
-    passes: IntProperty(name="Passes", default=1, min=1, max=10,
-                        description="Refine/coarsen rounds, each on the mesh the last one left")
+    passes: IntProperty(
+        name="Passes", default=1, min=1, max=10, description="Refine/coarsen rounds, each on the mesh the last one left"
+    )
     max_operations: IntProperty(name="Max Operations", default=0, min=0, description="0: no limit")
 
     def edit(self, context, obj, state, ed):
@@ -804,16 +878,18 @@ class OBJECT_OT_simplex_connect(SimplexOperator, bpy.types.Operator):
                 self.report({"ERROR"}, f"Cannot connect: {o.name!r} has shape keys, remove them first")
                 return {"CANCELLED"}
         try:
-            a = bridge.read_simplex_mesh(obj)
-            b = bridge.read_simplex_mesh(other)
+            a = self.read_simplex(obj)
+            b = self.read_simplex(other)
             fa = _one_selected(obj)
             fb = _one_selected(other)
             # the other object's nodes in the active object's space
             m = np.linalg.inv(bridge.world_matrix(obj)) @ bridge.world_matrix(other)
             pb = b.points @ m[:3, :3].T + m[:3, 3]
             union = core.SimplexMesh(
-                np.r_[a.points, pb], np.r_[a.neighbors, b.neighbors + a.n_nodes],
-                np.r_[a.corner_faces, b.corner_faces + a.n_faces], np.r_[a.face_is_end, b.face_is_end],
+                np.r_[a.points, pb],
+                np.r_[a.neighbors, b.neighbors + a.n_nodes],
+                np.r_[a.corner_faces, b.corner_faces + a.n_faces],
+                np.r_[a.face_is_end, b.face_is_end],
             )
             ca, cb = load_contours(obj), load_contours(other)
             contours = dict(ca)
@@ -844,22 +920,30 @@ class OBJECT_OT_simplex_connect(SimplexOperator, bpy.types.Operator):
         for coll in list(other.users_collection):
             coll.objects.unlink(other)
         doc = _fresh_doc(union)
-        doc["groups"].append({"label": f"T3 fuse with {other.name!r}",
-                              "transformation": json.loads(ed.transformation().to_json()),
-                              "contours": contours_to_json(contours),
-                              "fuse": {"object": other.name, "mesh": mesh_name}})
+        doc["groups"].append(
+            {
+                "label": f"T3 fuse with {other.name!r}",
+                "transformation": json.loads(ed.transformation().to_json()),
+                "contours": contours_to_json(contours),
+                "fuse": {"object": other.name, "mesh": mesh_name},
+            }
+        )
         if PROP_FUSE in fused:
             del fused[PROP_FUSE]  # the copy's own history belongs to `before`
         dropped = write_state(obj, union, out, idm, new_contours, doc, carried=carried)
-        fused[PROP_FUSE] = {"0": {"object": other, "mesh": before, "mesh_name": mesh_name,
-                                  "collections": collections}}
+        fused[PROP_FUSE] = {"0": {"object": other, "mesh": before, "mesh_name": mesh_name, "collections": collections}}
         if dropped:
-            self.report({"WARNING"}, f"attributes that cannot follow a topology edit were dropped: {', '.join(dropped)}")
+            self.report(
+                {"WARNING"}, f"attributes that cannot follow a topology edit were dropped: {', '.join(dropped)}"
+            )
         if notes:
             self.report({"WARNING"}, "; ".join(notes))
         c = out.counts
-        self.report({"INFO"}, f"{obj.name}: fused with {other.name}: {c.n_nodes} nodes, genus {c.genus}, "
-                    f"{c.n_components} component{'s' if c.n_components > 1 else ''}")
+        self.report(
+            {"INFO"},
+            f"{obj.name}: fused with {other.name}: {c.n_nodes} nodes, genus {c.genus}, "
+            f"{c.n_components} component{'s' if c.n_components > 1 else ''}",
+        )
         return {"FINISHED"}
 
 
@@ -896,8 +980,10 @@ def undo_fuse(context, obj, doc) -> str:
     before = held.get("mesh") if held is not None else None
     other = held.get("object") if held is not None else None
     if not isinstance(before, bpy.types.Mesh) or not isinstance(other, bpy.types.Object):
-        raise LogError(f"{obj.name!r}: the two objects as they were before the fuse are no longer stored "
-                       f"(key {PROP_FUSE!r} of the mesh); undo cannot give them back")
+        raise LogError(
+            f"{obj.name!r}: the two objects as they were before the fuse are no longer stored "
+            f"(key {PROP_FUSE!r} of the mesh); undo cannot give them back"
+        )
     mesh_name = str(held.get("mesh_name", before.name))
     names = list(held.get("collections", []))
     fused.name = mesh_name + ".fused"
@@ -966,7 +1052,7 @@ class OBJECT_OT_simplex_log_undo(SimplexOperator, bpy.types.Operator):
     def run(self, context):
         obj = context.active_object
         check_log_fresh(obj)
-        simplex = bridge.read_simplex_mesh(obj)
+        simplex = self.read_simplex(obj)
         state = editor_state(obj, simplex, strict=True)
         doc = state.doc
         group = doc["groups"][-1]
@@ -983,8 +1069,9 @@ class OBJECT_OT_simplex_log_undo(SimplexOperator, bpy.types.Operator):
         contours = {k: dict(v, nodes=np.asarray(v["nodes"], dtype=np.int32)) for k, v in group["contours"].items()}
         validate_stored(out, contours)
         doc["groups"].pop()
-        write_state(obj, simplex, out, idm, contours, doc, old_ids=(state.node_ids, state.face_ids),
-                    restore=group.get("lost"))
+        write_state(
+            obj, simplex, out, idm, contours, doc, old_ids=(state.node_ids, state.face_ids), restore=group.get("lost")
+        )
         self.report({"INFO"}, f"{obj.name}: undid {group['label']}; {len(doc['groups'])} logged steps left")
         return {"FINISHED"}
 
@@ -1027,7 +1114,7 @@ class OBJECT_OT_simplex_log_replay(SimplexOperator, bpy.types.Operator):
                     raise core.MeshInputError(f"{tgt.name!r} is not a simplex mesh")
                 if tgt.data.shape_keys is not None:
                     raise core.MeshInputError(f"{tgt.name!r} has shape keys; remove them first")
-                simplex = bridge.read_simplex_mesh(tgt)
+                simplex = self.read_simplex(tgt)
                 start = doc.get("start", {})
                 if simplex.n_nodes != start.get("nodes") or simplex.n_faces != start.get("faces"):
                     raise core.TopologyError(
@@ -1048,9 +1135,13 @@ class OBJECT_OT_simplex_log_replay(SimplexOperator, bpy.types.Operator):
             return self.refuse(exc, f"Cannot replay the log of {src.name!r}")
         for tgt, simplex, state, ed, out, idm, contours, new_contours in plans:
             tdoc = state.doc
-            tdoc["groups"].append({"label": f"replay of {len(doc['groups'])} steps of {src.name!r}",
-                                   "transformation": json.loads(ed.transformation().to_json()),
-                                   "contours": contours_to_json(contours)})
+            tdoc["groups"].append(
+                {
+                    "label": f"replay of {len(doc['groups'])} steps of {src.name!r}",
+                    "transformation": json.loads(ed.transformation().to_json()),
+                    "contours": contours_to_json(contours),
+                }
+            )
             write_state(tgt, simplex, out, idm, new_contours, tdoc, old_ids=(state.node_ids, state.face_ids))
         self.report({"INFO"}, f"replayed {len(T)} operations of {src.name} on {len(plans)} objects")
         return {"FINISHED"}
@@ -1087,8 +1178,9 @@ class OBJECT_OT_simplex_log_clear(bpy.types.Operator):
             if prop in mesh:
                 del mesh[prop]
         steps = "a damaged log" if n_steps is None else f"{n_steps} step{'s' if n_steps != 1 else ''}"
-        self.report({"INFO"}, f"{obj.name}: topology log cleared ({steps}; node and face ids removed, the mesh "
-                              "is unchanged)")
+        self.report(
+            {"INFO"}, f"{obj.name}: topology log cleared ({steps}; node and face ids removed, the mesh is unchanged)"
+        )
         return {"FINISHED"}
 
 

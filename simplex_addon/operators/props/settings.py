@@ -5,8 +5,8 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty
 
-from .. import core
-from .store import SETTINGS_ATTR
+from ... import core
+from ..store import SETTINGS_ATTR
 
 PLACEMENT_ITEMS = [
     ("centroid", "Centroid", "Node at the triangle's centroid (exactly invertible)"),
@@ -42,17 +42,22 @@ def placement_property(**kw):
 def repair_properties():
     """The repair options shared by the settings and the convert operator."""
     return {
-        "repair": BoolProperty(
-            name="Repair", default=False, description="Repair the triangles before converting"
-        ),
+        "repair": BoolProperty(name="Repair", default=False, description="Repair the triangles before converting"),
         "weld": BoolProperty(name="Weld", default=True, description="Merge vertices closer than the distance"),
         "weld_distance": FloatProperty(
-            name="Distance", default=0.0, min=0.0, soft_max=0.1, precision=6, subtype="DISTANCE",
-            unit="LENGTH", description="Merge vertices closer than this (object space); 0: 1e-7 of the mesh's "
+            name="Distance",
+            default=0.0,
+            min=0.0,
+            soft_max=0.1,
+            precision=6,
+            subtype="DISTANCE",
+            unit="LENGTH",
+            description="Merge vertices closer than this (object space); 0: 1e-7 of the mesh's "
             "size (an absolute default would weld a small mesh into a point)",
         ),
         "fix_winding": BoolProperty(
-            name="Fix Winding", default=True,
+            name="Fix Winding",
+            default=True,
             description="Make the winding consistent and the normals of closed bodies point outward",
         ),
         "remove_degenerate": BoolProperty(
@@ -114,7 +119,9 @@ class SIMPLEX_PG_settings(bpy.types.PropertyGroup):
     """Options the Simplex panel passes to its operators."""
 
     convert_original: EnumProperty(
-        name="Original", items=ORIGINAL_ITEMS, default="HIDE",
+        name="Original",
+        items=ORIGINAL_ITEMS,
+        default="HIDE",
         description="What Convert does with the original object, which the simplex mesh would overlap",
     )
     triangles_method: EnumProperty(
@@ -124,17 +131,21 @@ class SIMPLEX_PG_settings(bpy.types.PropertyGroup):
         name="Centers", items=CENTER_ITEMS, default="sphere", description="Centre of each face's triangle fan"
     )
     dual_centers: EnumProperty(
-        name="Centers", items=CENTER_ITEMS, default="inverse",
+        name="Centers",
+        items=CENTER_ITEMS,
+        default="inverse",
         description="Position of the triangle vertex each face becomes",
     )
 
 
+classes = (SIMPLEX_PG_settings,)
 
 
 def register_settings():
     bpy.types.Scene.simplex_settings = bpy.props.PointerProperty(
-        type=SIMPLEX_PG_settings, name="Simplex Settings", description="Options the Simplex panel passes to Convert "
-        "and To Triangles"
+        type=SIMPLEX_PG_settings,
+        name="Simplex Settings",
+        description="Options the Simplex panel passes to Convert and To Triangles",
     )
 
 

@@ -16,9 +16,9 @@ import math
 import bpy
 from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from .. import core
-from ..core import solver as core_solver
-from .store import SOLVER_ATTR
+from ... import core
+from ...core import solver as core_solver
+from ..store import ATTR_REST_PHI, SOLVER_ATTR
 
 PHI_TARGET_ITEMS = [
     ("continuity", "Smooth", "Curvature continuity: the mean of the neighbourhood (Smoothness Reach)"),
@@ -47,20 +47,44 @@ ANGLE_LIMIT = math.pi - 1e-3
 #: enum items or None)``. Defaults and ranges are not restated here: :func:`solver_property` reads them from
 #: the dataclass (its fields' ``metadata``), so the settings and the core cannot drift apart.
 SOLVER_WORDS = {
-    "alpha_tangent": ("Spacing Strength", "How strongly nodes slide along the surface toward their Spacing (the "
-                      "paper's alpha, tangential weight of the internal force)", None),
-    "alpha_normal": ("Shape Strength", "How strongly the surface is pulled toward its Shape Target (the paper's "
-                     "alpha, normal weight of the internal force, acting on the simplex angle)", None),
-    "gamma": ("Damping", "How quickly motion dies down: 1 - damping of the last step's velocity is kept "
-              "(the paper's gamma)", None),
-    "rigidity": ("Smoothness Reach", "How many rings of neighbours Smooth evens out over: larger keeps bigger "
-                 "features smooth (the paper's rigidity; 1: the three neighbours)", None),
-    "continuity": ("Smooth By", "What Smooth evens out between neighbours (the paper's curvature continuity)",
-                   CONTINUITY_ITEMS),
-    "phi_target": ("Shape Target", "The shape the surface is pulled toward (the paper's simplex-angle target phi*)",
-                   PHI_TARGET_ITEMS),
-    "eps_target": ("Spacing", "How the nodes space out on the surface (the paper's metric-parameter target "
-                   "epsilon*)", EPS_TARGET_ITEMS),
+    "alpha_tangent": (
+        "Spacing Strength",
+        "How strongly nodes slide along the surface toward their Spacing (the "
+        "paper's alpha, tangential weight of the internal force)",
+        None,
+    ),
+    "alpha_normal": (
+        "Shape Strength",
+        "How strongly the surface is pulled toward its Shape Target (the paper's "
+        "alpha, normal weight of the internal force, acting on the simplex angle)",
+        None,
+    ),
+    "gamma": (
+        "Damping",
+        "How quickly motion dies down: 1 - damping of the last step's velocity is kept (the paper's gamma)",
+        None,
+    ),
+    "rigidity": (
+        "Smoothness Reach",
+        "How many rings of neighbours Smooth evens out over: larger keeps bigger "
+        "features smooth (the paper's rigidity; 1: the three neighbours)",
+        None,
+    ),
+    "continuity": (
+        "Smooth By",
+        "What Smooth evens out between neighbours (the paper's curvature continuity)",
+        CONTINUITY_ITEMS,
+    ),
+    "phi_target": (
+        "Shape Target",
+        "The shape the surface is pulled toward (the paper's simplex-angle target phi*)",
+        PHI_TARGET_ITEMS,
+    ),
+    "eps_target": (
+        "Spacing",
+        "How the nodes space out on the surface (the paper's metric-parameter target epsilon*)",
+        EPS_TARGET_ITEMS,
+    ),
     "max_step": ("Max Move", "The farthest a node moves in one step, in local edge lengths (a safety limit)", None),
 }
 _PARAM_FIELDS = {f.name: f for f in dataclasses.fields(core.SolverParams)}
@@ -99,69 +123,104 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
     max_step: solver_property("max_step")
     # ---- run
     steps: IntProperty(
-        name="Steps", default=100, min=1, soft_max=5000,
+        name="Steps",
+        default=100,
+        min=1,
+        soft_max=5000,
         description="Steps of a solve from a script or in the background, and the length of an interactive one",
     )
     steps_per_tick: IntProperty(
-        name="Steps per Tick", default=1, min=1, max=100,
+        name="Steps per Tick",
+        default=1,
+        min=1,
+        max=100,
         description="Solver steps between two viewport updates of an interactive solve",
     )
     # ---- per-node constraints (vertex groups)
     nail_group: StringProperty(
-        name="Pinned", default="", description="Vertex group of nodes that never move (weight > 0; the paper's "
-        "nailed nodes)"
+        name="Pinned",
+        default="",
+        description="Vertex group of nodes that never move (weight > 0; the paper's nailed nodes)",
     )
     angle_group: StringProperty(
-        name="Angle Group", default="",
+        name="Angle Group",
+        default="",
         description="Vertex group whose nodes get a user angle target: weight 0..1 maps to Angle Min..Max",
     )
     angle_min: FloatProperty(
-        name="Angle Min", default=0.0, min=-ANGLE_LIMIT, max=ANGLE_LIMIT, subtype="ANGLE",
+        name="Angle Min",
+        default=0.0,
+        min=-ANGLE_LIMIT,
+        max=ANGLE_LIMIT,
+        subtype="ANGLE",
         description="Target simplex angle at weight 0 of the Angle Group",
     )
     angle_max: FloatProperty(
-        name="Angle Max", default=math.radians(60.0), min=-ANGLE_LIMIT, max=ANGLE_LIMIT, subtype="ANGLE",
+        name="Angle Max",
+        default=math.radians(60.0),
+        min=-ANGLE_LIMIT,
+        max=ANGLE_LIMIT,
+        subtype="ANGLE",
         description="Target simplex angle at weight 1 of the Angle Group (positive: a convex crease or cone)",
     )
     drag_group: StringProperty(
-        name="Drag Group", default="",
+        name="Drag Group",
+        default="",
         description="Vertex group of nodes moved with the Drag Target (displacement times weight)",
     )
     drag_target: PointerProperty(
-        name="Drag Target", type=bpy.types.Object,
+        name="Drag Target",
+        type=bpy.types.Object,
         description="The Drag Group's centroid is moved onto this object's origin (follow it live while solving)",
     )
     drag_steps: IntProperty(
-        name="Drag Steps", default=10, min=1, soft_max=1000,
+        name="Drag Steps",
+        default=10,
+        min=1,
+        soft_max=1000,
         description="Steps over which dragged nodes reach their target",
     )
     # ---- fitting (core.fitting.DataForce)
     fit_target: PointerProperty(
-        name="Fit Target", type=bpy.types.Object, poll=_poll_fit_target,
+        name="Fit Target",
+        type=bpy.types.Object,
+        poll=_poll_fit_target,
         description="Mesh to fit to: its surface, or its vertices if it has no faces (a point cloud)",
     )
     beta: FloatProperty(
-        name="Pull to Data", default=0.3, min=0.0, max=1.0,
+        name="Pull to Data",
+        default=0.3,
+        min=0.0,
+        max=1.0,
         description="How strongly the data pulls the surface (the paper's beta, weight of the data force; "
         "above 1 a step would overshoot)",
     )
     data_range: FloatProperty(
-        name="Reach", default=3.0, min=0.01, soft_max=50.0,
+        name="Reach",
+        default=3.0,
+        min=0.01,
+        soft_max=50.0,
         description="How far the data pulls from, in mean edge lengths (the paper's range D of the data force: "
         "data farther than 1.5 D does not pull)",
     )
     attraction: FloatProperty(
-        name="Fill Thin Parts", default=0.0, min=0.0, max=1.0,
-        description="Each data point also pulls its closest node, drawing the surface into thin parts "
-        "(ears, fingers)",
+        name="Fill Thin Parts",
+        default=0.0,
+        min=0.0,
+        max=1.0,
+        description="Each data point also pulls its closest node, drawing the surface into thin parts (ears, fingers)",
     )
     # ---- metamorphosis (core.morph)
     morph_target: PointerProperty(
-        name="Morph Target", type=bpy.types.Object, poll=_poll_fit_target,
+        name="Morph Target",
+        type=bpy.types.Object,
+        poll=_poll_fit_target,
         description="Simplex mesh with this object's structure whose shape this object takes on",
     )
     morph_hold: EnumProperty(
-        name="Hold", default="volume", description="What stays constant along the morph",
+        name="Hold",
+        default="volume",
+        description="What stays constant along the morph",
         items=[
             ("volume", "Volume", "Keep this object's enclosed volume while its shape changes"),
             ("area", "Area", "Keep this object's surface area while its shape changes"),
@@ -170,11 +229,17 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         ],
     )
     morph_steps: IntProperty(
-        name="Morph Steps", default=200, min=1, soft_max=2000,
+        name="Morph Steps",
+        default=200,
+        min=1,
+        soft_max=2000,
         description="Steps from this shape to the target's; the last lands on it exactly",
     )
     morph_every: IntProperty(
-        name="Morph Every", default=10, min=1, soft_max=500,
+        name="Morph Every",
+        default=10,
+        min=1,
+        soft_max=500,
         description="Record a shape key at least every k steps (more often where a blend would miss the held size)",
     )
     # ---- bake
@@ -186,28 +251,66 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
 # ------------------------------------------------------------------ presets
 #: (identifier, label, tooltip, settings); a preset sets only the settings it names
 PRESETS = (
-    ("RELAX", "Relax Without Shrinking",
-     "Even out spacing and bumps while the overall size stays (curvature continuity: any sphere is at rest)",
-     {"phi_target": "continuity", "continuity": "curvature", "eps_target": "even", "rigidity": 1,
-      "alpha_tangent": 0.3, "alpha_normal": 0.3, "gamma": 0.35}),
-    ("INFLATE", "Inflate",
-     "Blow the surface up while solving: every node's angle target is +25 degrees, bulging outward "
-     "(an Angle Group, if set, still maps its weights)",
-     {"phi_target": "user", "angle_min": 0.436332, "angle_max": 1.047198, "eps_target": "even",
-      "alpha_tangent": 0.3, "alpha_normal": 0.3, "gamma": 0.35}),
-    ("SHAPE_MEMORY", "Shape Memory",
-     "Return to the captured rest shape after a deformation (both angles and spacing remembered; "
-     "Capture Rest Shape first)",
-     {"phi_target": "rest", "eps_target": "rest", "alpha_tangent": 0.3, "alpha_normal": 0.3, "gamma": 0.35}),
-    ("FIT_SCAN", "Fit a Scan",
-     "Settings for Fit to a range scan or point cloud: a firm pull from a few edges away, smooth in between, "
-     "thin parts filled",
-     {"phi_target": "continuity", "continuity": "curvature", "eps_target": "even", "alpha_tangent": 0.3,
-      "alpha_normal": 0.3, "gamma": 0.35, "beta": 0.3, "data_range": 3.0, "attraction": 0.2}),
-    ("SHARP_EDGES", "Keep Sharp Edges",
-     "Even out the spacing while creases and corners keep their angles (the captured rest shape's angles; "
-     "Capture Rest Shape first)",
-     {"phi_target": "rest", "eps_target": "even", "alpha_tangent": 0.4, "alpha_normal": 0.3, "gamma": 0.35}),
+    (
+        "RELAX",
+        "Relax Without Shrinking",
+        "Even out spacing and bumps while the overall size stays (curvature continuity: any sphere is at rest)",
+        {
+            "phi_target": "continuity",
+            "continuity": "curvature",
+            "eps_target": "even",
+            "rigidity": 1,
+            "alpha_tangent": 0.3,
+            "alpha_normal": 0.3,
+            "gamma": 0.35,
+        },
+    ),
+    (
+        "INFLATE",
+        "Inflate",
+        "Blow the surface up while solving: every node's angle target is +25 degrees, bulging outward "
+        "(an Angle Group, if set, still maps its weights)",
+        {
+            "phi_target": "user",
+            "angle_min": 0.436332,
+            "angle_max": 1.047198,
+            "eps_target": "even",
+            "alpha_tangent": 0.3,
+            "alpha_normal": 0.3,
+            "gamma": 0.35,
+        },
+    ),
+    (
+        "SHAPE_MEMORY",
+        "Shape Memory",
+        "Return to the captured rest shape after a deformation (both angles and spacing remembered; "
+        "Capture Rest Shape first)",
+        {"phi_target": "rest", "eps_target": "rest", "alpha_tangent": 0.3, "alpha_normal": 0.3, "gamma": 0.35},
+    ),
+    (
+        "FIT_SCAN",
+        "Fit a Scan",
+        "Settings for Fit to a range scan or point cloud: a firm pull from a few edges away, smooth in between, "
+        "thin parts filled",
+        {
+            "phi_target": "continuity",
+            "continuity": "curvature",
+            "eps_target": "even",
+            "alpha_tangent": 0.3,
+            "alpha_normal": 0.3,
+            "gamma": 0.35,
+            "beta": 0.3,
+            "data_range": 3.0,
+            "attraction": 0.2,
+        },
+    ),
+    (
+        "SHARP_EDGES",
+        "Keep Sharp Edges",
+        "Even out the spacing while creases and corners keep their angles (the captured rest shape's angles; "
+        "Capture Rest Shape first)",
+        {"phi_target": "rest", "eps_target": "even", "alpha_tangent": 0.4, "alpha_normal": 0.3, "gamma": 0.35},
+    ),
 )
 
 
@@ -236,9 +339,15 @@ class OBJECT_OT_simplex_preset(bpy.types.Operator):
         for name, value in values.items():
             setattr(s, name, value)
         self.report({"INFO"}, f"{obj.name}: preset {label} ({len(changed)} settings changed)")
-        if "rest" in (s.phi_target, s.eps_target) and obj.data.attributes.get("simplex_rest_phi") is None:
+        if "rest" in (s.phi_target, s.eps_target) and obj.data.attributes.get(ATTR_REST_PHI) is None:
             self.report({"WARNING"}, f"{obj.name} has no rest shape yet: Capture Rest Shape before solving")
         return {"FINISHED"}
+
+
+classes = (
+    SIMPLEX_PG_solver,
+    OBJECT_OT_simplex_preset,
+)
 
 
 def register_settings():

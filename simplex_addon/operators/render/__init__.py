@@ -15,9 +15,16 @@ from pathlib import Path
 import bpy
 import numpy as np
 
+from ..store import (
+    CONTACT_SHEET_IMAGE,
+    FACE_COLOR_ATTRIBUTE,
+    PROP_TURNTABLE_FRAMES,
+    TURNTABLE_CAMERA,
+    TURNTABLE_PIVOT,
+    WORLD_NAME,
+)
 from . import look
 from .look import ensure_face_colors
-from .store import FACE_COLOR_ATTRIBUTE
 
 __all__ = [
     "FACE_COLOR_ATTRIBUTE",
@@ -60,7 +67,7 @@ def _world_points(objects) -> np.ndarray:
 
     Objects without vertices (empties, lights) give their bounding-box corners.
     """
-    from . import bridge
+    from .. import bridge
 
     dg = bpy.context.evaluated_depsgraph_get()
     parts = []
@@ -95,7 +102,7 @@ def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, c
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = False
     if scene.world is None:
-        scene.world = bpy.data.worlds.new("simplex_world")
+        scene.world = bpy.data.worlds.new(WORLD_NAME)
     scene.world.color = (0.86, 0.87, 0.9)  # light grey: Workbench and Cycles both use it
     if engine == "WORKBENCH":
         sh = scene.display.shading
@@ -112,7 +119,6 @@ def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, c
         scene.eevee.taa_render_samples = int(samples)
     scene.view_settings.view_transform = "Standard"
     if objects is not None:
-
         return look.apply_look(scene, objects, engine, "auto" if color not in ("FACES", "PLAIN") else color)
     return color
 
@@ -121,8 +127,7 @@ def setup_render(scene, engine="WORKBENCH", resolution=(640, 480), samples=16, c
 STILL_BORDER = 1.06
 
 
-def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, margin=1.0, frame_start=1,
-                    points=None):
+def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, margin=1.0, frame_start=1, points=None):
     """Camera on an empty that turns once around the objects over ``n_frames`` frames.
 
     A turntable fits the cylinder the objects turn in; a still (``n_frames``
@@ -146,11 +151,11 @@ def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, 
     r_xy = float(np.sqrt(((pts[:, :2] - center[:2]) ** 2).sum(axis=1).max())) or 1.0
     h_z = 0.5 * float(hi[2] - lo[2])
     radius = float(np.hypot(r_xy, h_z))
-    cam_data = bpy.data.cameras.new("simplex_turntable_camera")
+    cam_data = bpy.data.cameras.new(TURNTABLE_CAMERA)
     cam_data.lens = lens
     cam_data.sensor_fit = "HORIZONTAL"
-    cam = bpy.data.objects.new("simplex_turntable_camera", cam_data)
-    pivot = bpy.data.objects.new("simplex_turntable_pivot", None)
+    cam = bpy.data.objects.new(TURNTABLE_CAMERA, cam_data)
+    pivot = bpy.data.objects.new(TURNTABLE_PIVOT, None)
     scene.collection.objects.link(cam)
     scene.collection.objects.link(pivot)
     pivot.location = center.tolist()
@@ -171,9 +176,13 @@ def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, 
         forward = np.array([0.0, math.cos(el), -math.sin(el)])
         up = np.array([0.0, math.sin(el), math.cos(el)])
         depth = rel @ forward  # beyond the centre, seen from the camera
-        dist = float(max((m * np.abs(rel[:, 0]) / math.tan(hfov / 2) - depth).max(),
-                         (m * np.abs(rel @ up) / math.tan(vfov / 2) - depth).max(),
-                         (-depth).max() + 1e-3 * radius))
+        dist = float(
+            max(
+                (m * np.abs(rel[:, 0]) / math.tan(hfov / 2) - depth).max(),
+                (m * np.abs(rel @ up) / math.tan(vfov / 2) - depth).max(),
+                (-depth).max() + 1e-3 * radius,
+            )
+        )
     cam.location = (0.0, -dist * math.cos(el), dist * math.sin(el))
     cam.rotation_euler = (math.pi / 2 - el, 0.0, 0.0)
     cam_data.clip_start = max(dist - 3 * radius, 1e-4 * dist)
@@ -181,7 +190,7 @@ def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, 
     scene.camera = cam
     # one full turn over n_frames + 1 keys, the last equal to the first
     first = int(frame_start)
-    pivot["simplex_frames"] = [first, first + int(n_frames) - 1]
+    pivot[PROP_TURNTABLE_FRAMES] = [first, first + int(n_frames) - 1]
     pivot.rotation_euler = (0.0, 0.0, 0.0)
     pivot.keyframe_insert("rotation_euler", index=2, frame=first)
     pivot.rotation_euler = (0.0, 0.0, 2 * math.pi)
@@ -192,9 +201,9 @@ def setup_turntable(scene, objects, n_frames=36, elevation_deg=20.0, lens=50.0, 
 
 def turntable_frames(scene) -> list:
     """The frames of the scene's turntable rig (its pivot's ``simplex_frames``), else the scene's range."""
-    pivot = bpy.data.objects.get("simplex_turntable_pivot")
-    if pivot is not None and "simplex_frames" in pivot:
-        first, last = (int(x) for x in pivot["simplex_frames"])
+    pivot = bpy.data.objects.get(TURNTABLE_PIVOT)
+    if pivot is not None and PROP_TURNTABLE_FRAMES in pivot:
+        first, last = (int(x) for x in pivot[PROP_TURNTABLE_FRAMES])
         return list(range(first, last + 1))
     return list(range(scene.frame_start, scene.frame_end + 1))
 
@@ -316,8 +325,8 @@ def contact_sheet(paths, out_path, columns=6):
     sheet[:] = tiles[0][0, 0]  # empty tiles take the background colour
     for k, t in enumerate(tiles):  # a few dozen tiles, not a hot path
         r, c = divmod(k, columns)
-        sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = t
-    img = bpy.data.images.new("simplex_contact_sheet", columns * w, rows * h, alpha=True)
+        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = t
+    img = bpy.data.images.new(CONTACT_SHEET_IMAGE, columns * w, rows * h, alpha=True)
     try:
         img.pixels.foreach_set(sheet[::-1].ravel())
         img.filepath_raw = str(out_path)
@@ -339,9 +348,9 @@ def load_scene_objects(path, object_names=None, up="auto"):
     """
     from pathlib import Path as _P
 
-    from .. import core
-    from ..core.io import load_triangle_mesh, read_polygons
-    from . import bridge
+    from ... import core
+    from ...core.io import load_triangle_mesh, read_polygons
+    from .. import bridge
 
     p = _P(path)
     if not p.exists():
@@ -358,7 +367,7 @@ def load_scene_objects(path, object_names=None, up="auto"):
         if not obs:
             raise core.MeshInputError(f"{p.name} has no visible mesh object to render")
         # a turntable rig of an earlier run is replaced, not stacked
-        for name in ("simplex_turntable_camera", "simplex_turntable_pivot"):
+        for name in (TURNTABLE_CAMERA, TURNTABLE_PIVOT):
             ob = bpy.data.objects.get(name)
             if ob is not None:
                 bpy.data.objects.remove(ob)
@@ -379,7 +388,7 @@ def load_scene_objects(path, object_names=None, up="auto"):
         mesh = bridge.write_triangles(p.stem, v, t)
     ob = bpy.data.objects.new(p.stem, mesh)
     bpy.context.scene.collection.objects.link(ob)
-    from ..core.io import up_axis
+    from ...core.io import up_axis
 
     if up_axis(p, up) == "Y":
         ob.rotation_euler = (math.pi / 2, 0.0, 0.0)
@@ -390,7 +399,7 @@ def load_scene_objects(path, object_names=None, up="auto"):
 def shape_animation_end(objects):
     """The last frame of the objects' shape animation: the end of their simplex bakes, else
     their shape keys' last keyframe (None if nothing animates their shape)."""
-    from .bake import action_fcurves, final_bake_frame
+    from ..bake import action_fcurves, final_bake_frame
 
     ends = []
     for ob in objects:
@@ -411,7 +420,7 @@ def pin_shapes(scene, objects, frame) -> int:
     The shape-key values are set to their values at ``frame`` and the
     F-curves that animate them are muted (nothing is deleted). Returns the frame.
     """
-    from .bake import action_fcurves
+    from ..bake import action_fcurves
 
     scene.frame_set(int(frame))
     for ob in objects:
@@ -426,9 +435,23 @@ def pin_shapes(scene, objects, frame) -> int:
     return int(frame)
 
 
-def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WORKBENCH", samples=16,
-                  png=True, mp4=False, sheet=None, object_names=None, elevation=20.0, progress=None, up="auto",
-                  color="auto", frame="final"):
+def turntable_job(
+    path,
+    out_dir,
+    n_frames=36,
+    resolution=(640, 480),
+    engine="WORKBENCH",
+    samples=16,
+    png=True,
+    mp4=False,
+    sheet=None,
+    object_names=None,
+    elevation=20.0,
+    progress=None,
+    up="auto",
+    color="auto",
+    frame="final",
+):
     """Load, rig, render: the ``turntable`` command (see :mod:`simplex_addon.cli`).
 
     ``frame`` is the shape shown while the camera turns: ``"final"`` (the end
@@ -437,7 +460,7 @@ def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WOR
     the turn, from the scene's first frame). The turn renders its own frames
     (``1 .. n_frames``, or from the scene's start with ``"play"``).
     """
-    from .. import core
+    from ... import core
 
     if n_frames < 1:
         raise core.ParameterError(f"a turntable needs at least 1 frame; got {n_frames}")
@@ -468,8 +491,9 @@ def turntable_job(path, out_dir, n_frames=36, resolution=(640, 480), engine="WOR
     return res
 
 
-def evolution_sheet(blend_path, out_png, n_tiles=6, resolution=(320, 240), columns=None, object_names=None,
-                    elevation=15.0):
+def evolution_sheet(
+    blend_path, out_png, n_tiles=6, resolution=(320, 240), columns=None, object_names=None, elevation=15.0
+):
     """Render a baked .blend at ``n_tiles`` evenly spaced frames from one camera, tiled in a row.
 
     Returns the PNG path.

@@ -38,7 +38,7 @@ import math
 import bpy
 import numpy as np
 
-from .store import CLAY_ATTRIBUTE, FACE_COLOR_ATTRIBUTE, LOOK_PREFIX
+from ..store import CLAY_ATTRIBUTE, FACE_COLOR_ATTRIBUTE, LOOK_PREFIX, WORLD_NAME
 
 __all__ = ["apply_look", "choose_color", "BACKGROUND", "CLAY", "FACE_COLOR_LIMIT", "LOOK_PREFIX"]
 
@@ -89,7 +89,7 @@ def _remove_look_objects():
 def _world(scene):
     """The world's node tree: camera rays see the background, the rest a quarter of it."""
     if scene.world is None:
-        scene.world = bpy.data.worlds.new("simplex_world")
+        scene.world = bpy.data.worlds.new(WORLD_NAME)
     world = scene.world
     world.color = BACKGROUND  # what Workbench shows
     if bpy.app.version < (5, 0, 0) or world.node_tree is None:  # 5.0+ worlds always use their nodes
@@ -129,9 +129,15 @@ def ensure_face_colors(mesh, seed: int = 0, saturation: float = 0.55, value: flo
     t = value * (1 - (1 - f) * saturation)
     v = np.full(n_poly, value)
     table = np.stack(
-        [np.stack([v, t, np.full(n_poly, p)], 1), np.stack([q, v, np.full(n_poly, p)], 1),
-         np.stack([np.full(n_poly, p), v, t], 1), np.stack([np.full(n_poly, p), q, v], 1),
-         np.stack([t, np.full(n_poly, p), v], 1), np.stack([v, np.full(n_poly, p), q], 1)], 0
+        [
+            np.stack([v, t, np.full(n_poly, p)], 1),
+            np.stack([q, v, np.full(n_poly, p)], 1),
+            np.stack([np.full(n_poly, p), v, t], 1),
+            np.stack([np.full(n_poly, p), q, v], 1),
+            np.stack([t, np.full(n_poly, p), v], 1),
+            np.stack([v, np.full(n_poly, p), q], 1),
+        ],
+        0,
     )
     rgb = table[i, np.arange(n_poly)]
     sizes = np.empty(n_poly, dtype=np.int32)
@@ -186,7 +192,7 @@ def _lights(scene, center, radius):
         data = bpy.data.lights.new(LOOK_PREFIX + name, "AREA")
         dist = 4.0 * radius
         data.size = size * radius
-        data.energy = KEY_POWER * power * (dist / radius) ** 2 * radius ** 2
+        data.energy = KEY_POWER * power * (dist / radius) ** 2 * radius**2
         data.color = (1.0, 0.97, 0.92) if name == "key" else (0.92, 0.95, 1.0)
         ob = bpy.data.objects.new(LOOK_PREFIX + name, data)
         scene.collection.objects.link(ob)
@@ -201,15 +207,22 @@ def _lights(scene, center, radius):
 
 
 def _ground(scene, center, lo, radius, color: str):
-    from . import bridge
+    from .. import bridge
 
     size = 30.0 * radius
     z = float(lo[2]) - 1e-3 * radius
     c = np.array([center[0], center[1]])
-    pts = np.array([[c[0] - size, c[1] - size, z], [c[0] + size, c[1] - size, z],
-                    [c[0] + size, c[1] + size, z], [c[0] - size, c[1] + size, z]])
-    mesh = bridge.write_polygons(LOOK_PREFIX + "ground", pts, np.array([0, 4], dtype=np.int32),
-                                 np.arange(4, dtype=np.int32))
+    pts = np.array(
+        [
+            [c[0] - size, c[1] - size, z],
+            [c[0] + size, c[1] - size, z],
+            [c[0] + size, c[1] + size, z],
+            [c[0] - size, c[1] + size, z],
+        ]
+    )
+    mesh = bridge.write_polygons(
+        LOOK_PREFIX + "ground", pts, np.array([0, 4], dtype=np.int32), np.arange(4, dtype=np.int32)
+    )
     attr = mesh.color_attributes.new(FACE_COLOR_ATTRIBUTE, "FLOAT_COLOR", "CORNER")
     attr.data.foreach_set("color", np.tile([*BACKGROUND, 1.0], 4).astype(np.float32))
     mesh.color_attributes.active_color = attr

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import bpy
 
-from . import bridge
-from .mesh_ops import (
+from .. import bridge
+from ..ops.convert import (
     OBJECT_OT_simplex_convert,
     OBJECT_OT_simplex_refresh,
     OBJECT_OT_simplex_to_triangles,
     counts_text,
     looks_like_simplex,
 )
-from .settings import CONVERT_OPTIONS, SETTINGS_ATTR, draw_convert_options
+from ..props.settings import CONVERT_OPTIONS, SETTINGS_ATTR, draw_convert_options
 
 
 class SimplexSubPanel:
@@ -91,3 +91,6 @@ def counts_label(obj) -> str:
     if counts is None:
         return ""
     return counts_text(counts) + ("" if fresh else " (edited since counted)")
+
+
+classes = (VIEW3D_PT_simplex,)

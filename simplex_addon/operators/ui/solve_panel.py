@@ -13,18 +13,19 @@ from __future__ import annotations
 
 import bpy
 
-from . import bridge, contour_ops, joint_ops
-from .bake import OBJECT_OT_simplex_bake_apply, OBJECT_OT_simplex_bake_clear, bake_segments
-from .joint_ops import (
+from .. import bridge
+from ..bake import OBJECT_OT_simplex_bake_apply, OBJECT_OT_simplex_bake_clear, bake_segments
+from ..ops import contours as contour_ops
+from ..ops import joints as joint_ops
+from ..ops.convert import OBJECT_OT_simplex_refresh, looks_like_simplex
+from ..ops.joints import (
     OBJECT_OT_simplex_joint_add,
     OBJECT_OT_simplex_joint_bake,
     OBJECT_OT_simplex_joint_remove,
     load_joints,
 )
-from .mesh_ops import OBJECT_OT_simplex_refresh, looks_like_simplex
-from .morph_ops import OBJECT_OT_simplex_morph
-from .panel import SimplexSubPanel
-from .solve_ops import (
+from ..ops.morph import OBJECT_OT_simplex_morph
+from ..ops.solve import (
     OBJECT_OT_simplex_bake,
     OBJECT_OT_simplex_capture_rest,
     OBJECT_OT_simplex_fit,
@@ -32,7 +33,8 @@ from .solve_ops import (
     OBJECT_OT_simplex_show_curvature,
     OBJECT_OT_simplex_solve,
 )
-from .solve_settings import SOLVER_ATTR, OBJECT_OT_simplex_preset
+from ..props.solver import SOLVER_ATTR, OBJECT_OT_simplex_preset
+from .panel import SimplexSubPanel
 
 
 def _column(layout):
@@ -214,8 +216,9 @@ class VIEW3D_PT_simplex_bake(_SimplexOnly, bpy.types.Panel):
         sub.operator(OBJECT_OT_simplex_bake.bl_idname, text="Bake Fit").use_fit = True
         segments = bake_segments(obj.data.shape_keys)
         for prefix, (start, step, m, _) in sorted(segments.items(), key=lambda kv: kv[1][0]):
-            layout.label(text=f"{prefix.replace('simplex_', '')}: frames {start}-{start + step * (m - 1)}",
-                         icon="KEYFRAME")
+            layout.label(
+                text=f"{prefix.replace('simplex_', '')}: frames {start}-{start + step * (m - 1)}", icon="KEYFRAME"
+            )
         if segments:
             row = layout.row(align=True)
             row.operator(OBJECT_OT_simplex_bake_apply.bl_idname, text="Apply Final Shape").frame = "FINAL"

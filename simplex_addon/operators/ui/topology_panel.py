@@ -6,18 +6,17 @@ import math
 
 import bpy
 
-from .. import core
-from . import bridge
-from .mesh_ops import OBJECT_OT_simplex_refresh, looks_like_simplex
-from .panel import SimplexSubPanel
-from .contour_ops import (
+from ... import core
+from .. import bridge
+from ..ops.contours import (
     OBJECT_OT_simplex_contour_add,
     OBJECT_OT_simplex_contour_move,
     OBJECT_OT_simplex_contour_remove,
     OBJECT_OT_simplex_contour_set_constraint,
     load_contours,
 )
-from .topology_ops import (
+from ..ops.convert import OBJECT_OT_simplex_refresh, looks_like_simplex
+from ..ops.topology import (
     OBJECT_OT_simplex_adapt,
     OBJECT_OT_simplex_coarsen,
     OBJECT_OT_simplex_connect,
@@ -29,6 +28,7 @@ from .topology_ops import (
     log_groups,
     log_problem,
 )
+from .panel import SimplexSubPanel
 
 #: at most this many log entries are listed (the newest)
 LOG_LINES = 8
@@ -36,8 +36,10 @@ LOG_LINES = 8
 
 def contour_rows(obj) -> list:
     """``(name, nodes, constraint, angle in degrees, end)`` per stored contour: what the panel lists."""
-    return [(name, len(spec["nodes"]), spec["constraint"], math.degrees(spec["angle"]), spec["end"])
-            for name, spec in load_contours(obj).items()]
+    return [
+        (name, len(spec["nodes"]), spec["constraint"], math.degrees(spec["angle"]), spec["end"])
+        for name, spec in load_contours(obj).items()
+    ]
 
 
 class VIEW3D_PT_simplex_topology(SimplexSubPanel, bpy.types.Panel):
@@ -103,3 +105,6 @@ class VIEW3D_PT_simplex_topology(SimplexSubPanel, bpy.types.Panel):
         row.operator(OBJECT_OT_simplex_log_undo.bl_idname, text="Undo Step", icon="LOOP_BACK")
         row.operator(OBJECT_OT_simplex_log_replay.bl_idname, text="Replay", icon="PLAY")
         row.operator(OBJECT_OT_simplex_log_clear.bl_idname, text="", icon="TRASH")
+
+
+classes = (VIEW3D_PT_simplex_topology,)
