@@ -40,13 +40,13 @@ SOLVER_ATTR = "simplex_solver"  # bpy.types.Object.<this>: the solver settings
 LIVE_ATTR = "simplex_joints_live"  # bpy.types.Object.<this>: BoolProperty, live joints
 
 # =============================================================================== shape keys (bakes)
-BAKE_PREFIX = "simplex_bake"
-#: the prefixes the add-on's bakes use (solve/fit, morph, joints)
-BAKE_PREFIXES = ("simplex_bake", "simplex_morph", "simplex_joint")
-#: ID property of the Key data-block: {prefix: [first frame, frame step, states, order]}
-SEGMENTS_PROP = "simplex_bake_segments"
+BAKE_PREFIX = "simplex_bake"  # the solve's and the fit's baked shape keys
 MORPH_PREFIX = "simplex_morph"  # the morph's baked shape keys
 JOINT_PREFIX = "simplex_joint"  # the joint bake's shape keys
+#: the prefixes the add-on's bakes use (solve/fit, morph, joints)
+BAKE_PREFIXES = (BAKE_PREFIX, MORPH_PREFIX, JOINT_PREFIX)
+#: ID property of the Key data-block: {prefix: [first frame, frame step, states, order]}
+SEGMENTS_PROP = "simplex_bake_segments"
 LIVE_KEY = "simplex_joint_live"  # the shape key the live joints write
 
 # =============================================================================== the look (renders)
