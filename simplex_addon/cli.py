@@ -59,8 +59,11 @@ def cmd_convert(args) -> dict:
     mesh, info = from_triangles(vertices, triangles, placement=args.placement, return_info=True, allow_seams=seams)
     if info.n_unreferenced:
         loose = np.setdiff1d(np.arange(len(vertices)), np.asarray(triangles).ravel())
-        _log(args, f"warning: {info.n_unreferenced} vertices are used by no face and were left out "
-                   f"(first: vertex {int(loose[0]) if len(loose) else '?'}; loose points or edges)")
+        _log(
+            args,
+            f"warning: {info.n_unreferenced} vertices are used by no face and were left out "
+            f"(first: vertex {int(loose[0]) if len(loose) else '?'}; loose points or edges)",
+        )
     points, off, fv, _ = to_polygons(mesh)
     write_polygons(args.output, points, off, fv)
     c = mesh.counts
@@ -118,8 +121,10 @@ def _export_trimesh(path, verts, tris) -> None:
     if suffix in (".stl", ".glb", ".gltf", ".3mf"):
         big = np.abs(verts).max(initial=0.0)
         if not big < np.finfo(np.float32).max:
-            raise MeshInputError(f"cannot write {path.name}: {suffix} stores float32 positions and the largest "
-                                 f"coordinate is {big:.3g}; use .ply or .obj (float64)")
+            raise MeshInputError(
+                f"cannot write {path.name}: {suffix} stores float32 positions and the largest "
+                f"coordinate is {big:.3g}; use .ply or .obj (float64)"
+            )
     with atomic_path(path) as tmp:
         trimesh.Trimesh(verts, tris, process=False).export(str(tmp), file_type=suffix[1:])
 
@@ -143,8 +148,10 @@ def cmd_info(args) -> dict:
     c = mesh.counts
     out = {"input": str(args.input), "kind": kind, **c.__dict__}
     if not args.json:
-        print(f"{args.input}: {kind}: {c.n_nodes} nodes, {c.n_faces} faces ({c.n_ends} ends), "
-              f"{c.n_components} component(s), genus {c.genus}")
+        print(
+            f"{args.input}: {kind}: {c.n_nodes} nodes, {c.n_faces} faces ({c.n_ends} ends), "
+            f"{c.n_components} component(s), genus {c.genus}"
+        )
     return out
 
 
@@ -180,9 +187,14 @@ def cmd_turntable(args) -> dict:
         frame=args.frame,
         progress=(None if args.quiet else lambda i, n: _log(args, f"frame {i}/{n}")),
     )
-    _log(args, f"rendered {len(res['frames'])} frames to {args.output}" + (f", video {res['video']}" if res["video"] else ""))
-    return {k: ([str(x) for x in v] if isinstance(v, list) else str(v) if isinstance(v, Path) else v)
-            for k, v in res.items()}
+    _log(
+        args,
+        f"rendered {len(res['frames'])} frames to {args.output}" + (f", video {res['video']}" if res["video"] else ""),
+    )
+    return {
+        k: ([str(x) for x in v] if isinstance(v, list) else str(v) if isinstance(v, Path) else v)
+        for k, v in res.items()
+    }
 
 
 def _fit_stages(resolution: int, steps=None, schedule: str = "smooth"):
@@ -202,8 +214,15 @@ def _fit_stages(resolution: int, steps=None, schedule: str = "smooth"):
         stages = [replace(base[0], subdivisions=resolution)]
     while stages[-1].subdivisions < resolution:  # finer than the defaults: shorter range, less pull
         last = stages[-1]
-        stages.append(replace(last, subdivisions=last.subdivisions + 1, steps=max(last.steps // 2, 50),
-                              range_edges=max(last.range_edges * 0.75, 2.0), attraction=last.attraction * 0.5))
+        stages.append(
+            replace(
+                last,
+                subdivisions=last.subdivisions + 1,
+                steps=max(last.steps // 2, 50),
+                range_edges=max(last.range_edges * 0.75, 2.0),
+                attraction=last.attraction * 0.5,
+            )
+        )
     if steps is not None:
         if steps < 1:
             raise ParameterError(f"steps must be at least 1; got {steps}")
@@ -216,10 +235,16 @@ def cmd_fit(args) -> dict:
     import numpy as np
 
     from .core import SimplexError, to_polygons
-    from .core.fitting import MeshTarget, PointCloudTarget, fit, load_points, load_range_scans, load_target_mesh
+    from .core.fitting import (
+        MeshTarget,
+        PointCloudTarget,
+        check_fit_points,
+        fit,
+        load_points,
+        load_range_scans,
+        load_target_mesh,
+    )
     from .core.io import write_polygons
-
-    from .core.fitting import check_fit_points
 
     sources = [x for x in (args.scans, args.points, args.target) if x]
     if len(sources) != 1:
@@ -230,10 +255,15 @@ def cmd_fit(args) -> dict:
         missing = []
         pts = load_range_scans(args.scans, names=args.names, missing=missing)
         if missing:
-            _log(args, f"warning: {len(missing)} scans listed in {args.scans.name} are not there and were left out: "
-                       f"{', '.join(missing)}")
+            _log(
+                args,
+                f"warning: {len(missing)} scans listed in {args.scans.name} are not there and were left out: "
+                f"{', '.join(missing)}",
+            )
         data = PointCloudTarget(check_fit_points(pts, f"the scans of {args.scans.name}"))
-        what = f"{len(pts)} scan points from {args.scans}" + (f" ({len(missing)} listed scans missing)" if missing else "")
+        what = f"{len(pts)} scan points from {args.scans}" + (
+            f" ({len(missing)} listed scans missing)" if missing else ""
+        )
     elif args.points:
         pts = np.concatenate([load_points(p) for p in args.points])
         data = PointCloudTarget(check_fit_points(pts, f"--points ({', '.join(p.name for p in args.points)})"))
@@ -260,12 +290,14 @@ def cmd_fit(args) -> dict:
     mesh = res.mesh
     points, off, fv, _ = to_polygons(mesh)
     write_polygons(args.output, points, off, fv)
-    out = {"output": str(args.output), "nodes": mesh.n_nodes, "seconds": round(res.seconds, 2),
-           "stages": res.stages}
+    out = {"output": str(args.output), "nodes": mesh.n_nodes, "seconds": round(res.seconds, 2), "stages": res.stages}
     if args.scans:
         out["missing_scans"] = missing
-    _log(args, f"wrote {args.output}: {mesh.n_nodes} nodes, fit in {res.seconds:.1f} s, "
-               f"mean node-to-data distance {res.stages[-1]['mean_distance']:.4g}")
+    _log(
+        args,
+        f"wrote {args.output}: {mesh.n_nodes} nodes, fit in {res.seconds:.1f} s, "
+        f"mean node-to-data distance {res.stages[-1]['mean_distance']:.4g}",
+    )
     if args.blend:
         out["blend"] = str(_bake_fit_blend(args, res, stages, start is not None))
     return out
@@ -286,12 +318,10 @@ def _read_simplex_or_dual(path):
 
 def cmd_morph(args) -> dict:
     """Morph a simplex mesh into the shape of another with the same structure."""
-    from .core import morph, to_polygons
-    from .core.io import write_polygons
-
     import numpy as np
 
-    from .core import plan_morph, to_triangles
+    from .core import morph, plan_morph, to_polygons, to_triangles
+    from .core.io import write_polygons
 
     start = _read_simplex_or_dual(args.start)
     target = _read_simplex_or_dual(args.target)
@@ -309,10 +339,13 @@ def cmd_morph(args) -> dict:
         tv, tt = to_triangles(target)
         plan = plan_morph(start, tv, tt, nodes=args.nodes, callback=fit_progress)
         acc = plan.accuracy
-        _log(args, f"T(start -> target): {len(plan.transformation)} operations, {plan.start.n_nodes} nodes; the copy "
-                   f"lies {100 * acc['mean_to_target']:.3f} % (p95 {100 * acc['p95_to_target']:.3f} %) from the "
-                   f"target and the target {100 * acc['mean_from_target']:.3f} % (p95 "
-                   f"{100 * acc['p95_from_target']:.3f} %) from it, of its diagonal ({plan.seconds:.1f} s)")
+        _log(
+            args,
+            f"T(start -> target): {len(plan.transformation)} operations, {plan.start.n_nodes} nodes; the copy "
+            f"lies {100 * acc['mean_to_target']:.3f} % (p95 {100 * acc['p95_to_target']:.3f} %) from the "
+            f"target and the target {100 * acc['mean_from_target']:.3f} % (p95 "
+            f"{100 * acc['p95_from_target']:.3f} %) from it, of its diagonal ({plan.seconds:.1f} s)",
+        )
         for w in plan.warnings:
             _log(args, f"warning: {w}")
         if args.transformation:
@@ -334,15 +367,32 @@ def cmd_morph(args) -> dict:
     mesh.points[:] = res.states[-1]
     points, off, fv, _ = to_polygons(mesh)
     write_polygons(args.output, points, off, fv)
-    _log(args, f"wrote {args.output}: {res.steps} steps in {seconds:.1f} s, shape distance {res.distance:.3g}"
-               f"{'' if res.converged else ' (not landed)'}, size error {res.size_error:.1e}")
-    out = {"output": str(args.output), "nodes": start.n_nodes, "steps": res.steps, "converged": res.converged,
-           "shape_distance": res.distance, "size_error": res.size_error, "blend_error": res.blend_error,
-           "states": len(res.states), "seconds": round(seconds, 2), "warnings": list(res.warnings)}
+    _log(
+        args,
+        f"wrote {args.output}: {res.steps} steps in {seconds:.1f} s, shape distance {res.distance:.3g}"
+        f"{'' if res.converged else ' (not landed)'}, size error {res.size_error:.1e}",
+    )
+    out = {
+        "output": str(args.output),
+        "nodes": start.n_nodes,
+        "steps": res.steps,
+        "converged": res.converged,
+        "shape_distance": res.distance,
+        "size_error": res.size_error,
+        "blend_error": res.blend_error,
+        "states": len(res.states),
+        "seconds": round(seconds, 2),
+        "warnings": list(res.warnings),
+    }
     if plan is not None:
-        out["across_structures"] = {"operations": len(plan.transformation), "genus": plan.genus,
-                                    "handles": len(plan.handles), "warnings": list(plan.warnings),
-                                    "fit_seconds": round(plan.seconds, 2), **plan.accuracy}
+        out["across_structures"] = {
+            "operations": len(plan.transformation),
+            "genus": plan.genus,
+            "handles": len(plan.handles),
+            "warnings": list(plan.warnings),
+            "fit_seconds": round(plan.seconds, 2),
+            **plan.accuracy,
+        }
         if args.transformation:
             out["transformation"] = str(args.transformation)
     if args.blend:
@@ -359,8 +409,9 @@ def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
     if from_given_mesh:
         states = np.stack([s[2] for s in res.states])
     else:
-        states = lift_fit_states(res.states, [st.subdivisions for st in stages], res.adapt_maps,
-                                 [st.transfer for st in stages])
+        states = lift_fit_states(
+            res.states, [st.subdivisions for st in stages], res.adapt_maps, [st.transfer for st in stages]
+        )
     return _write_bake_blend(args, res.mesh, states, "the fit")
 
 
@@ -386,8 +437,10 @@ def _write_bake_blend(args, simplex, states, what: str):
     states = np.asarray(states)
     big = float(np.abs(states).max(initial=0.0))
     if not big < np.finfo(np.float32).max:  # Blender stores float32: such positions would become inf
-        raise SimplexError(f"--blend: the states reach {big:.3g}, beyond Blender's float32 positions; "
-                           "scale the data down or leave --blend out")
+        raise SimplexError(
+            f"--blend: the states reach {big:.3g}, beyond Blender's float32 positions; "
+            "scale the data down or leave --blend out"
+        )
     _log(args, f"baking {len(states)} states to shape keys")
     bpy.ops.wm.read_factory_settings(use_empty=True)
     mesh = simplex.copy()
@@ -438,8 +491,10 @@ COMMANDS = {
 }
 
 
-UP_HELP = ("the data's up axis in the .blend or render (auto: Z for STL, 3MF and .blend, Y for every other file: "
-           "OBJ, glTF, PLY, OFF, scans; a Y-up object is stood up by +90 degrees about X)")
+UP_HELP = (
+    "the data's up axis in the .blend or render (auto: Z for STL, 3MF and .blend, Y for every other file: "
+    "OBJ, glTF, PLY, OFF, scans; a Y-up object is stood up by +90 degrees about X)"
+)
 
 
 def _shape_frame(text: str):
@@ -456,9 +511,20 @@ def _data_up(args) -> str:
     """The up axis of a command's data (:func:`core.io.up_axis` of its first input)."""
     from .core.io import up_axis
 
-    source = next((x for x in (getattr(args, "start", None), args.__dict__.get("scans"), args.__dict__.get("target"),
-                               (args.__dict__.get("points") or [None])[0], args.__dict__.get("init_mesh"))
-                   if x is not None), None)
+    source = next(
+        (
+            x
+            for x in (
+                getattr(args, "start", None),
+                args.__dict__.get("scans"),
+                args.__dict__.get("target"),
+                (args.__dict__.get("points") or [None])[0],
+                args.__dict__.get("init_mesh"),
+            )
+            if x is not None
+        ),
+        None,
+    )
     return up_axis(source if source is not None else "data.ply", args.up)
 
 
@@ -468,11 +534,13 @@ def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)  # also accepted after the command
     for parser, default in ((ap, False), (common, argparse.SUPPRESS)):
         parser.add_argument("-q", "--quiet", action="store_true", default=default, help="no progress lines on stderr")
-        parser.add_argument("--json", action="store_true", default=default,
-                            help="print the result (or the error) as JSON on stdout")
+        parser.add_argument(
+            "--json", action="store_true", default=default, help="print the result (or the error) as JSON on stdout"
+        )
         parser.add_argument("--debug", action="store_true", default=default, help="show the traceback of an error")
-        parser.add_argument("--overwrite", action="store_true", default=default,
-                            help="allow an output to be one of the inputs")
+        parser.add_argument(
+            "--overwrite", action="store_true", default=default, help="allow an output to be one of the inputs"
+        )
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add = sub.add_parser
     sub.add_parser = lambda *a, **k: _add(*a, parents=[common], formatter_class=_HelpFormatter, **k)
@@ -481,19 +549,34 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("input", type=Path)
     c.add_argument("output", type=Path, help=".obj or .ply")
     c.add_argument("--placement", choices=PLACEMENTS, default="centroid", help="where each triangle's node goes")
-    c.add_argument("--repair", action="store_true",
-                   help="weld duplicates (within 1e-7 of the size), drop zero-area and duplicate triangles, split "
-                        "non-manifold edges and vertices into separate sheets, fix winding; every change reported")
-    c.add_argument("--weld-distance", type=float, default=None,
-                   help="weld vertices closer than this (at least 1e-7 of the size; implies --repair)")
+    c.add_argument(
+        "--repair",
+        action="store_true",
+        help="weld duplicates (within 1e-7 of the size), drop zero-area and duplicate triangles, split "
+        "non-manifold edges and vertices into separate sheets, fix winding; every change reported",
+    )
+    c.add_argument(
+        "--weld-distance",
+        type=float,
+        default=None,
+        help="weld vertices closer than this (at least 1e-7 of the size; implies --repair)",
+    )
 
     t = sub.add_parser("triangulate", help="simplex mesh (.obj/.ply n-gons) -> triangles")
     t.add_argument("input", type=Path)
     t.add_argument("output", type=Path, help="any format trimesh writes (.obj, .ply, .stl, .glb)")
-    t.add_argument("--method", choices=("dual", "fan"), default="dual",
-                   help="dual: a triangle per node (exact inverse of convert); fan: fan from each face centre")
-    t.add_argument("--centers", choices=CENTER_METHODS, default=None,
-                   help="where each face's point goes (default: inverse for dual, sphere for fan)")
+    t.add_argument(
+        "--method",
+        choices=("dual", "fan"),
+        default="dual",
+        help="dual: a triangle per node (exact inverse of convert); fan: fan from each face centre",
+    )
+    t.add_argument(
+        "--centers",
+        choices=CENTER_METHODS,
+        default=None,
+        help="where each face's point goes (default: inverse for dual, sphere for fan)",
+    )
 
     i = sub.add_parser("info", help="counts of a mesh file")
     i.add_argument("input", type=Path)
@@ -508,28 +591,54 @@ def build_parser() -> argparse.ArgumentParser:
     fp.add_argument("--initial", choices=("pca", "box", "sphere"), default="pca", help="initial shape from the data")
     fp.add_argument("--resolution", type=int, default=5, help="final icosphere subdivision (5: 20,480 nodes)")
     fp.add_argument("--steps", type=int, default=None, help="steps per stage (default: the stage defaults)")
-    fp.add_argument("--schedule", choices=("smooth", "accurate", "adaptive"), default="smooth",
-                    help="smooth: intermediate shapes stay smooth (for a bake); accurate: the closest fit on the "
-                         "icosphere; adaptive: refined (T5) where the fit asks, about 45,000 nodes from --resolution 5")
+    fp.add_argument(
+        "--schedule",
+        choices=("smooth", "accurate", "adaptive"),
+        default="smooth",
+        help="smooth: intermediate shapes stay smooth (for a bake); accurate: the closest fit on the "
+        "icosphere; adaptive: refined (T5) where the fit asks, about 45,000 nodes from --resolution 5",
+    )
     fp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the fit")
     fp.add_argument("--bake-every", type=int, default=25, help="record a state every k steps for the bake")
     fp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
     fp.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help=UP_HELP)
 
-    mp = sub.add_parser("morph", help="morph a simplex mesh into another's shape (any structure of the same genus); "
-                                      "optional .blend bake")
+    mp = sub.add_parser(
+        "morph",
+        help="morph a simplex mesh into another's shape (any structure of the same genus); optional .blend bake",
+    )
     mp.add_argument("start", type=Path, help="simplex mesh (.obj/.ply n-gons) or a triangle mesh (its dual)")
-    mp.add_argument("target", type=Path, help="the shape to take on: a mesh of the same structure, or of another "
-                                              "structure and the same genus (a copy of the start is fitted onto it)")
-    mp.add_argument("--nodes", type=int, default=None, help="across structures: nodes of the fitted copy (default: "
-                                                            "the start's, raised towards the target's detail)")
-    mp.add_argument("--transformation", type=Path, default=None, help="across structures: write T(start -> target) "
-                                                                      "here (JSON, replayable and invertible)")
+    mp.add_argument(
+        "target",
+        type=Path,
+        help="the shape to take on: a mesh of the same structure, or of another "
+        "structure and the same genus (a copy of the start is fitted onto it)",
+    )
+    mp.add_argument(
+        "--nodes",
+        type=int,
+        default=None,
+        help="across structures: nodes of the fitted copy (default: the start's, raised towards the target's detail)",
+    )
+    mp.add_argument(
+        "--transformation",
+        type=Path,
+        default=None,
+        help="across structures: write T(start -> target) here (JSON, replayable and invertible)",
+    )
     mp.add_argument("output", type=Path, help="the final shape, .obj or .ply")
-    mp.add_argument("--steps", type=int, default=200, help="steps from the start's shape to the target's (the last lands on it)")
-    mp.add_argument("--every", type=int, default=10, help="record a state at least every k steps (denser where blends need it)")
-    mp.add_argument("--hold", choices=("volume", "area", "target", "none"), default="volume",
-                    help="held at every step: the start's volume or area, the target's size, or nothing")
+    mp.add_argument(
+        "--steps", type=int, default=200, help="steps from the start's shape to the target's (the last lands on it)"
+    )
+    mp.add_argument(
+        "--every", type=int, default=10, help="record a state at least every k steps (denser where blends need it)"
+    )
+    mp.add_argument(
+        "--hold",
+        choices=("volume", "area", "target", "none"),
+        default="volume",
+        help="held at every step: the start's volume or area, the target's size, or nothing",
+    )
     mp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the morph")
     mp.add_argument("--frame-step", type=int, default=2, help="frames between baked states")
     mp.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help=UP_HELP)
@@ -539,20 +648,34 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("output", type=Path, help="folder for frame_####.png and turntable_*.mp4")
     r.add_argument("--frames", type=int, default=36, help="frames of one full turn")
     r.add_argument("--resolution", default="640x480", help="width x height in pixels")
-    r.add_argument("--engine", choices=("WORKBENCH", "CYCLES", "EEVEE"), default="WORKBENCH",
-                   help="Workbench (fast), Cycles on the CPU, or EEVEE (slow without a GPU)")
+    r.add_argument(
+        "--engine",
+        choices=("WORKBENCH", "CYCLES", "EEVEE"),
+        default="WORKBENCH",
+        help="Workbench (fast), Cycles on the CPU, or EEVEE (slow without a GPU)",
+    )
     r.add_argument("--samples", type=int, default=16, help="Cycles samples")
     r.add_argument("--mp4", action="store_true", help="also write an H.264 MP4")
     r.add_argument("--no-png", action="store_true", help="no PNG frames (with --mp4)")
     r.add_argument("--contact-sheet", type=Path, default=None, help="tile the frames into this PNG")
-    r.add_argument("--object", action="append", default=None, help="object(s) to frame in a .blend (default: all meshes)")
+    r.add_argument(
+        "--object", action="append", default=None, help="object(s) to frame in a .blend (default: all meshes)"
+    )
     r.add_argument("--elevation", type=float, default=20.0, help="camera elevation in degrees")
     r.add_argument("--up", choices=("auto", "Y", "Z"), default="auto", help=UP_HELP)
-    r.add_argument("--color", choices=("auto", "FACES", "PLAIN"), default="auto",
-                   help="random colour per face, or plain clay (auto: faces up to 6,000 faces)")
-    r.add_argument("--frame", type=_shape_frame, default="final",
-                   help="the shape shown while the camera turns: a frame number, final (the end of the "
-                        "file's bake or shape animation) or play (the animation plays during the turn)")
+    r.add_argument(
+        "--color",
+        choices=("auto", "FACES", "PLAIN"),
+        default="auto",
+        help="random colour per face, or plain clay (auto: faces up to 6,000 faces)",
+    )
+    r.add_argument(
+        "--frame",
+        type=_shape_frame,
+        default="final",
+        help="the shape shown while the camera turns: a frame number, final (the end of the "
+        "file's bake or shape animation) or play (the animation plays during the turn)",
+    )
 
     _extend_parser(sub)
     return ap
@@ -598,8 +721,13 @@ class _HelpFormatter(argparse.HelpFormatter):
     def _get_help_string(self, action):
         text = action.help or ""
         default = action.default
-        if (action.option_strings and "%(default)" not in text and default is not None
-                and default is not argparse.SUPPRESS and default is not False):
+        if (
+            action.option_strings
+            and "%(default)" not in text
+            and default is not None
+            and default is not argparse.SUPPRESS
+            and default is not False
+        ):
             text += f" (default: {default})"
         return text
 
@@ -640,18 +768,39 @@ class _Parser(argparse.ArgumentParser):
 
 
 #: arguments that name files read, and files or folders written, by attribute
-_INPUTS = {"input": "IN", "start": "START", "target": "--target", "scans": "--scans",
-           "points": "--points", "init_mesh": "--init-mesh"}
-_OUTPUTS = {"output": "OUT", "blend": "--blend", "contact_sheet": "--contact-sheet",
-            "transformation": "--transformation"}
+_INPUTS = {
+    "input": "IN",
+    "start": "START",
+    "target": "--target",
+    "scans": "--scans",
+    "points": "--points",
+    "init_mesh": "--init-mesh",
+}
+_OUTPUTS = {
+    "output": "OUT",
+    "blend": "--blend",
+    "contact_sheet": "--contact-sheet",
+    "transformation": "--transformation",
+}
 _SUFFIXES = {
-    ("convert", "output"): (".obj", ".ply"), ("fit", "output"): (".obj", ".ply"),
-    ("morph", "output"): (".obj", ".ply"), ("triangulate", "output"): None,  # filled below
-    ("fit", "blend"): (".blend",), ("morph", "blend"): (".blend",), ("turntable", "contact_sheet"): (".png",),
+    ("convert", "output"): (".obj", ".ply"),
+    ("fit", "output"): (".obj", ".ply"),
+    ("morph", "output"): (".obj", ".ply"),
+    ("triangulate", "output"): None,  # filled below
+    ("fit", "blend"): (".blend",),
+    ("morph", "blend"): (".blend",),
+    ("turntable", "contact_sheet"): (".png",),
     ("morph", "transformation"): (".json",),
 }
-_POSITIVE = {"steps": "--steps", "every": "--every", "frame_step": "--frame-step", "bake_every": "--bake-every",
-             "frames": "--frames", "samples": "--samples", "nodes": "--nodes"}
+_POSITIVE = {
+    "steps": "--steps",
+    "every": "--every",
+    "frame_step": "--frame-step",
+    "bake_every": "--bake-every",
+    "frames": "--frames",
+    "samples": "--samples",
+    "nodes": "--nodes",
+}
 
 
 def _paths(value):
@@ -743,11 +892,14 @@ class _Staged:
                     os.replace(child, final / child.name)
             elif staged.exists():
                 os.replace(staged, final)
-        return _replace_paths(result, {str(st): str(fi) for st, fi, _ in self.moves}
-                              | {str(st.resolve()): str(fi.resolve()) for st, fi, _ in self.moves})
+        return _replace_paths(
+            result,
+            {str(st): str(fi) for st, fi, _ in self.moves}
+            | {str(st.resolve()): str(fi.resolve()) for st, fi, _ in self.moves},
+        )
 
     def __exit__(self, *exc):
-        for staged, final, tmpdir in self.moves:
+        for _staged, _final, tmpdir in self.moves:
             shutil.rmtree(tmpdir, ignore_errors=True)
         for attr in _OUTPUTS:  # the names the user gave, for messages
             for staged, final, _ in self.moves:
@@ -816,8 +968,9 @@ def main(argv=None) -> int:
     except Exception as exc:  # a bug, or a library's failure on odd input: one line, the traceback behind --debug
         if debug:
             traceback.print_exc()
-        return _error(f"{args.command} failed: {type(exc).__name__}: {exc} (run with --debug for the traceback)",
-                      as_json)
+        return _error(
+            f"{args.command} failed: {type(exc).__name__}: {exc} (run with --debug for the traceback)", as_json
+        )
     if args.json:
         print(json.dumps(result, indent=2))
     return 0

@@ -89,7 +89,7 @@ class Contour:
         """(l, 2) int32: consecutive node pairs, the closing one last."""
         return np.stack([self.nodes, np.roll(self.nodes, -1)], axis=1)
 
-    def remap(self, id_map) -> "Contour":
+    def remap(self, id_map) -> Contour:
         """The same contour after a topology edit (``IdMap.node_old_to_new``).
 
         Raises
@@ -99,7 +99,7 @@ class Contour:
         """
         return Contour(id_map.map_nodes(self.nodes))
 
-    def reversed(self) -> "Contour":
+    def reversed(self) -> Contour:
         return Contour(self.nodes[::-1])
 
 
@@ -131,8 +131,7 @@ def path_problem(nodes, are_neighbors, min_length: int = 3):
     for pos in range(L - 1):
         if not are_neighbors(c[pos], c[pos + 1]):
             return (
-                f"consecutive contour nodes {c[pos]} and {c[pos + 1]} (positions {pos}, {pos + 1}) "
-                "are not neighbours"
+                f"consecutive contour nodes {c[pos]} and {c[pos + 1]} (positions {pos}, {pos + 1}) are not neighbours"
             )
     if not are_neighbors(c[-1], c[0]):
         return f"contour is not closed: its last node {c[-1]} is not a neighbour of its first node {c[0]}"
@@ -163,7 +162,9 @@ def validate_contour(mesh, nodes, others=()) -> Contour:
     n = mesh.n_nodes
     bad = (c < 0) | (c >= n)
     if bad.any():
-        raise ContourError(f"contour node out of range: {int(bad.sum())} ids outside [0, {n}) (first: {int(c[bad][0])})")
+        raise ContourError(
+            f"contour node out of range: {int(bad.sum())} ids outside [0, {n}) (first: {int(c[bad][0])})"
+        )
     nb = mesh.neighbors
     msg = path_problem(c, lambda i, j: bool((nb[i] == j).any()))
     if msg:
@@ -173,8 +174,7 @@ def validate_contour(mesh, nodes, others=()) -> Contour:
         both = np.intersect1d(c, o)
         if len(both):
             raise ContourError(
-                f"node {int(both[0])} is on two contours (this one and contour {k}; "
-                f"{len(both)} shared nodes)"
+                f"node {int(both[0])} is on two contours (this one and contour {k}; {len(both)} shared nodes)"
             )
     return Contour(c)
 
@@ -207,7 +207,6 @@ def contour_from_loop(mesh, nodes) -> Contour:
 
 
 def _edge_graph(mesh, weights=None):
-    from scipy.sparse import csr_matrix
 
     e = mesh.edges
     p = mesh.points
@@ -359,8 +358,10 @@ def contour_from_level(mesh, values, near=None) -> Contour:
     """
     values = np.asarray(values, dtype=np.float64).ravel()
     if values.shape != (mesh.n_nodes,) or not np.isfinite(values).all():
-        raise ParameterError(f"level values must be {mesh.n_nodes} finite numbers (one per node); got "
-                             f"{values.size}{'' if np.isfinite(values).all() else ', not all finite'}")
+        raise ParameterError(
+            f"level values must be {mesh.n_nodes} finite numbers (one per node); got "
+            f"{values.size}{'' if np.isfinite(values).all() else ', not all finite'}"
+        )
     p = mesh.points
     pos = values > 0
     off = mesh.face_offsets
@@ -573,7 +574,7 @@ def _window_mean(x, s: int):
     ext = x[idx]
     cs = np.cumsum(ext, axis=0)
     cs = np.concatenate([np.zeros((1,) + x.shape[1:]), cs], axis=0)
-    return (cs[2 * s + 1 :] - cs[: L]) / (2 * s + 1)
+    return (cs[2 * s + 1 :] - cs[:L]) / (2 * s + 1)
 
 
 def _newell(P):
@@ -696,9 +697,8 @@ def contour_force(points, contour, params: ContourParams | None = None, phi_targ
             raise ParameterError(f"phi_target has {len(phi_s)} values for {len(c)} contour nodes")
     L = height_from_angle(g.r, 0.0, phi_s)
     L = np.where(np.isfinite(L), L, g.h)
-    F = (
-        prm.alpha_tangent * (-g.e)[:, None] * g.tangent
-        + prm.alpha_normal * ((L - g.h)[:, None] * g.normal - g.w[:, None] * g.binormal)
+    F = prm.alpha_tangent * (-g.e)[:, None] * g.tangent + prm.alpha_normal * (
+        (L - g.h)[:, None] * g.normal - g.w[:, None] * g.binormal
     )
     return F
 
@@ -1141,10 +1141,15 @@ def end_contour_specs(mesh, points=None) -> dict:
     fv = np.asarray(mesh.face_vertices)
     out = {}
     for k, f in enumerate(np.flatnonzero(mesh.face_is_end)):
-        nodes = fv[off[f]:off[f + 1]].astype(np.int32)
+        nodes = fv[off[f] : off[f + 1]].astype(np.int32)
         _, hs = ring_curvature_target(mesh, nodes, points=points)
-        out[f"{END_PREFIX}{k}"] = {"nodes": nodes, "constraint": "curvature", "angle": 0.0,
-                                   "curvature": float(hs[0]) if len(hs) else 0.0, "end": True}
+        out[f"{END_PREFIX}{k}"] = {
+            "nodes": nodes,
+            "constraint": "curvature",
+            "angle": 0.0,
+            "curvature": float(hs[0]) if len(hs) else 0.0,
+            "end": True,
+        }
     return out
 
 

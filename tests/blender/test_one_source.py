@@ -60,11 +60,6 @@ def test_the_solver_settings_take_defaults_ranges_and_choices_from_solver_params
         assert getattr(got, name) == (w if isinstance(w, str) else pytest.approx(w, rel=1e-6)), name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known, kept as it was (no change in behaviour in the layout work): "
-    "Blender stores the least Damping, 0.01, as the float32 0.0099999998, which SolverParams refuses",
-)
 def test_the_least_value_the_ui_offers_is_one_the_core_accepts():
     obj = simplex_ball(1)
     s = getattr(obj, store.SOLVER_ATTR)

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
 
-from simplex_addon.core import from_triangles
 from simplex_addon.core.contours import (
-    Contour,
     ContourError,
     ContourParams,
+    _newell,
     contour_extra_force,
     contour_force,
     contour_from_control_points,
@@ -28,7 +26,6 @@ from simplex_addon.core.contours import (
     tangent_constraint,
     validate_contour,
     validate_contours,
-    _newell,
 )
 from simplex_addon.core.errors import ParameterError
 from simplex_addon.core.geometry import local_geometry
@@ -185,9 +182,12 @@ def test_a_noisy_free_3d_contour_becomes_a_planar_circle_without_shrinking():
     # no shrinkage: the enclosed (vector) area and the length of the underlying
     # noise-free loop are kept within 5 %; the noisy length itself must drop
     # (the noise is a zig-zag), so it is not the reference
-    area = lambda X: np.linalg.norm(_newell(X))
-    assert abs(area(Q) / area(P) - 1) < 0.05
+    assert abs(_loop_area(Q) / _loop_area(P) - 1) < 0.05
     assert abs(_length(Q) / _length(base) - 1) < 0.05
+
+
+def _loop_area(x):
+    return np.linalg.norm(_newell(x))
 
 
 def test_laplacian_smoothing_shrinks_where_the_contour_force_does_not():
@@ -195,8 +195,7 @@ def test_laplacian_smoothing_shrinks_where_the_contour_force_does_not():
     Q = P.copy()
     for _ in range(2500):  # the baseline the spec compares against
         Q = Q + 0.3 * (0.5 * (np.roll(Q, 1, 0) + np.roll(Q, -1, 0)) - Q)
-    area = lambda X: np.linalg.norm(_newell(X))
-    assert area(Q) < 0.5 * area(P)
+    assert _loop_area(Q) < 0.5 * _loop_area(P)
 
 
 def test_contour_force_parameter_errors():
@@ -238,7 +237,10 @@ def test_tangent_constraint_on_a_sphere_equator():
     assert np.median(np.abs(tc.phi - geo.phi[c.nodes])) < 0.1
     flat = tangent_constraint(m, c, np.pi / 2)
     # pi/2: the surface continues in the contour's plane: targets at the contour's height
-    assert np.abs(flat.targets[:, 2] - m.points[c.nodes, 2]).max() < 0.05 * r.max() + 0.2 * np.abs(m.points[c.nodes, 2]).max() + 1e-9
+    assert (
+        np.abs(flat.targets[:, 2] - m.points[c.nodes, 2]).max()
+        < 0.05 * r.max() + 0.2 * np.abs(m.points[c.nodes, 2]).max() + 1e-9
+    )
     with pytest.raises(ParameterError, match="tangent angle"):
         tangent_constraint(m, c, 2.0)
 

@@ -92,8 +92,10 @@ def test_remap_contours_follows_a_refinement_and_refuses_a_lost_node():
     specs = {"equator": {"nodes": c.nodes, "constraint": "curvature", "angle": 0.0, "end": False, "extra": 1}}
     ed = core.MeshEditor(mesh)
     # the face highest above the equator: T5 there keeps every contour node
-    tops = [mesh.points[mesh.face_vertices[mesh.face_offsets[f] : mesh.face_offsets[f + 1]], 2].mean()
-            for f in range(mesh.n_faces)]
+    tops = [
+        mesh.points[mesh.face_vertices[mesh.face_offsets[f] : mesh.face_offsets[f + 1]], 2].mean()
+        for f in range(mesh.n_faces)
+    ]
     ed.refine_face(int(np.argmax(tops)))
     out, idm = ed.to_mesh()
     assert out.n_nodes > mesh.n_nodes

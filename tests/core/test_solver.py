@@ -301,6 +301,17 @@ def test_user_angle_makes_a_conic_point():
     assert np.linalg.norm(sol.points[node] - sol.points.mean(0)) > 1.05
 
 
+def test_a_bound_given_through_float32_is_the_bound():
+    # Blender's FloatProperty keeps 0.01 as the float32 0.0099999998: the least damping the panel
+    # offers must be accepted, as the bound itself, while a value really below it is still refused
+    least = float(np.float32(0.01))
+    assert least < 0.01
+    assert SolverParams(gamma=least).gamma == 0.01
+    assert SolverParams(alpha_normal=float(np.float32(0.5))).alpha_normal == 0.5
+    with pytest.raises(ParameterError, match="gamma"):
+        SolverParams(gamma=0.0099)
+
+
 def _angular_velocity(x0, x1):
     """The rigid rotation (rad a step) that best explains the step x0 -> x1."""
     q = x0 - x0.mean(0)

@@ -40,6 +40,18 @@ HEALTH_EVERY = 16
 _NO_NODES = np.zeros(0, dtype=np.intp)
 
 
+#: A value within this relative distance of a bound is the bound: Blender's FloatProperty keeps
+#: numbers as float32 (the least Damping the panel offers, 0.01, arrives as 0.0099999998).
+FLOAT32_SLACK = 2.0 * float(np.finfo(np.float32).eps)
+
+
+def _snap(v: float, bound: float) -> float:
+    """``bound`` itself where ``v`` is within float32 rounding of it, else ``v``."""
+    if np.isfinite(v) and abs(v - bound) <= FLOAT32_SLACK * max(abs(bound), 1e-30):
+        return float(bound)
+    return v
+
+
 def _check_range(name, value, lo, hi, integer=False):
     if isinstance(value, (bool, np.bool_, str, bytes)):
         raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}")
@@ -47,6 +59,8 @@ def _check_range(name, value, lo, hi, integer=False):
         v = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name} must be a number in [{lo}, {hi}]; got {value!r}") from None
+    if not integer:
+        v = _snap(_snap(v, lo), hi)
     if not np.isfinite(v) or v < lo or v > hi:
         raise ParameterError(f"{name} must be in [{lo}, {hi}]; got {value!r}")
     if integer and v != int(v):
@@ -121,18 +135,21 @@ class SolverParams:
         return next(f for f in fields(cls) if f.name == name).metadata["range"]
 
     def __post_init__(self):
-        object.__setattr__(self, "alpha_tangent", _check_range("alpha_tangent", self.alpha_tangent,
-                                                               *self.bounds("alpha_tangent")))
-        object.__setattr__(self, "alpha_normal", _check_range("alpha_normal", self.alpha_normal,
-                                                              *self.bounds("alpha_normal")))
-        object.__setattr__(self, "gamma", _check_range("gamma", self.gamma, *self.bounds("gamma")))
+        object.__setattr__(
+            self, "alpha_tangent", _check_range("alpha_tangent", self.alpha_tangent, *self.bounds("alpha_tangent"))
+        )
+        object.__setattr__(
+            self, "alpha_normal", _check_range("alpha_normal", self.alpha_normal, *self.bounds("alpha_normal"))
+        )
+        object.__setattr__(self, "gamma", _snap(_check_range("gamma", self.gamma, *self.bounds("gamma")), MIN_GAMMA))
         if self.gamma < MIN_GAMMA:
             raise ParameterError(
                 f"gamma (damping) must be at least {MIN_GAMMA} with the explicit scheme; got {self.gamma!r}: "
                 "without damping it keeps its momentum and never settles"
             )
-        object.__setattr__(self, "rigidity", _check_range("rigidity", self.rigidity, *self.bounds("rigidity"),
-                                                          integer=True))
+        object.__setattr__(
+            self, "rigidity", _check_range("rigidity", self.rigidity, *self.bounds("rigidity"), integer=True)
+        )
         if self.continuity not in next(f for f in fields(self) if f.name == "continuity").metadata["choices"]:
             raise ParameterError(f"unknown continuity {self.continuity!r}; choose curvature or angle")
         if self.phi_target not in PHI_KINDS:
