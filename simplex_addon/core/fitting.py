@@ -492,6 +492,15 @@ def data_range_function(x, tail: float = 0.5):
 
 
 # ----------------------------------------------------------------------------- force
+#: The data force's weights as :class:`DataForce` takes them: ``name -> (default, least, most)``, the
+#: closed range it checks (one source: the add-on's fit settings read their defaults and ranges here).
+DATA_FORCE_PARAMS = {
+    "beta": (0.3, 0.0, 1.0),
+    "range_edges": (3.0, 1e-9, 1e9),
+    "attraction": (0.0, 0.0, 1.0),
+}
+
+
 class DataForce:
     """External force pulling a simplex mesh onto data (SIMPLEX_MATH.md 4).
 
@@ -573,9 +582,9 @@ class DataForce:
         attraction_cap: float = 0.0,
     ):
         self.target = target
-        self.beta = _check_range("beta", beta, 0.0, 1.0)
-        self.range_edges = _check_range("range_edges", range_edges, 1e-9, 1e9)
-        self.attraction = _check_range("attraction", attraction, 0.0, 1.0)
+        self.beta = _check_range("beta", beta, *DATA_FORCE_PARAMS["beta"][1:])
+        self.range_edges = _check_range("range_edges", range_edges, *DATA_FORCE_PARAMS["range_edges"][1:])
+        self.attraction = _check_range("attraction", attraction, *DATA_FORCE_PARAMS["attraction"][1:])
         self.requery = _check_range("requery", requery, 0.0, 1e9)
         self.attraction_every = _check_range("attraction_every", attraction_every, 1, 10**9, integer=True)
         self.tail = _check_range("tail", tail, 1e-9, 1e9)

@@ -106,6 +106,18 @@ def test_cycles_renders_a_lit_object_on_a_light_ground_with_a_shadow(tmp_path):
     assert below.mean() < px[-1, 0].mean() - 0.02  # the ground darkens under the ball: its shadow
 
 
+def test_eevee_renders_the_look_too(tmp_path):
+    # the other engine of the look: lit, on the light ground (one small frame: 3 s quiet, 27 s loaded)
+    path = simplex_file(tmp_path / "ball.ply")
+    res = render.turntable_job(path, tmp_path / "e", n_frames=1, resolution=(48, 36), engine="EEVEE")
+    assert bpy.context.scene.render.engine.startswith("BLENDER_EEVEE")
+    lights = sorted(o.name for o in bpy.context.scene.objects if o.type == "LIGHT")
+    assert lights == ["simplex_look_fill", "simplex_look_key", "simplex_look_rim"]
+    px, mask = object_mask(res["frames"][0])
+    assert mask.sum() > 20  # the ball is in the frame
+    assert px.mean() > 0.5 and px[mask].mean() > 0.3  # not a dark silhouette
+
+
 def test_the_look_chooses_face_colours_or_clay_and_frames_tightly(tmp_path):
     small = simplex_file(tmp_path / "small.ply", subdivisions=1)
     res = render.turntable_job(small, tmp_path / "s", n_frames=1, resolution=(96, 72))

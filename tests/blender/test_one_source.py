@@ -12,6 +12,7 @@ import simplex_addon.core as core
 from simplex_addon import operators
 from simplex_addon.operators import store
 from simplex_addon.operators.base import SimplexOperator
+from simplex_addon.operators.props import settings as settings_props
 from simplex_addon.operators.props import solver as solver_props
 
 
@@ -110,3 +111,46 @@ def test_every_operator_with_the_mixin_runs_its_own_code_and_the_mixin_is_not_re
     add_mesh_object("Tris", *icosphere(1))
     with pytest.raises(RuntimeError, match="'Tris' is not a simplex mesh: "):
         bpy.ops.object.simplex_refresh()
+
+
+# ------------------------------------------------------------------------------ options declared once
+def _rna_signature(rna, name):
+    p = rna.properties[name]
+    items = tuple((i.identifier, i.name, i.description) for i in p.enum_items) if p.type == "ENUM" else ()
+    return p.type, p.name, p.description, getattr(p, "default", None), items
+
+
+@pytest.mark.parametrize(
+    "operator, pairs",
+    [
+        (
+            "simplex_to_triangles",
+            {"triangles_method": "method", "fan_centers": "fan_centers", "dual_centers": "dual_centers"},
+        ),
+        ("simplex_convert", {name: name for name in settings_props.CONVERT_OPTIONS}),
+    ],
+)
+def test_the_panels_options_and_the_operators_are_one_declaration(operator, pairs):
+    scene_rna = bpy.context.scene.simplex_settings.bl_rna
+    op_rna = getattr(bpy.ops.object, operator).get_rna_type()
+    for scene_name, op_name in pairs.items():
+        assert _rna_signature(scene_rna, scene_name) == _rna_signature(op_rna, op_name), (scene_name, op_name)
+
+
+def test_the_fit_settings_take_defaults_and_ranges_from_the_data_force():
+    import inspect
+
+    from simplex_addon.core.fitting import DATA_FORCE_PARAMS, DataForce, FitStage
+
+    rna = solver_props.SIMPLEX_PG_solver.bl_rna
+    sig = inspect.signature(DataForce).parameters
+    stage = {f.name: f.default for f in dataclasses.fields(FitStage)}
+    for setting, (core_name, *_rest) in solver_props.FIT_WORDS.items():
+        default, lo, hi = DATA_FORCE_PARAMS[core_name]
+        # the core's own defaults agree with the table, and the setting takes them
+        assert sig[core_name].default == default == stage[core_name], core_name
+        p = rna.properties[setting]
+        assert p.default == pytest.approx(default) and p.hard_min >= lo - 1e-7, setting
+        assert p.hard_max <= hi + 1e-7 or hi >= 1e6, setting
+        # the least value the panel offers is one the core accepts
+        core.fitting._check_range(core_name, float(p.hard_min), lo, hi)

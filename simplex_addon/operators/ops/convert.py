@@ -16,11 +16,11 @@ from ... import core
 from .. import bridge
 from ..base import SimplexOperator, poll_mesh_object
 from ..props.settings import (
-    CENTER_ITEMS,
-    METHOD_ITEMS,
     ORIGINAL_ITEMS,
     convert_properties,
     draw_convert_options,
+    draw_triangles_options,
+    triangles_properties,
     with_properties,
 )
 
@@ -230,6 +230,7 @@ class OBJECT_OT_simplex_convert(SimplexOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
+@with_properties(triangles_properties())
 class OBJECT_OT_simplex_to_triangles(SimplexOperator, bpy.types.Operator):
     """Make a triangle mesh from the active simplex mesh as a new object"""
 
@@ -238,23 +239,12 @@ class OBJECT_OT_simplex_to_triangles(SimplexOperator, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
     failure = "Cannot triangulate {obj.name!r}"  # the error report's start (SimplexOperator)
 
-    method: EnumProperty(name="Method", items=METHOD_ITEMS, default="DUAL", description="How the triangles are made")
-    fan_centers: EnumProperty(
-        name="Centers", items=CENTER_ITEMS, default="sphere", description="Centre of each face's fan"
-    )
-    dual_centers: EnumProperty(
-        name="Centers", items=CENTER_ITEMS, default="inverse", description="Position of each face's vertex"
-    )
-
     @classmethod
     def poll(cls, context):
         return poll_mesh_object(cls, context)
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.prop(self, "method")
-        layout.prop(self, "fan_centers" if self.method == "FAN" else "dual_centers")
+        draw_triangles_options(self.layout, self)
 
     def run(self, context):
         obj = context.active_object

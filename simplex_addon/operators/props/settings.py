@@ -81,6 +81,35 @@ def convert_properties() -> dict:
 CONVERT_OPTIONS = tuple(convert_properties())
 
 
+def triangles_properties(method: str = "method") -> dict:
+    """The To Triangles options, declared once: ``method`` names the choice of method (the scene settings
+    call it ``triangles_method``, beside Convert's own options)."""
+    return {
+        method: EnumProperty(
+            name="Method", items=METHOD_ITEMS, default="DUAL", description="How To Triangles makes its triangles"
+        ),
+        "fan_centers": EnumProperty(
+            name="Centers", items=CENTER_ITEMS, default="sphere", description="Centre of each face's triangle fan"
+        ),
+        "dual_centers": EnumProperty(
+            name="Centers",
+            items=CENTER_ITEMS,
+            default="inverse",
+            description="Position of the triangle vertex each face becomes",
+        ),
+    }
+
+
+def draw_triangles_options(layout, owner, method: str = "method"):
+    """Draw the To Triangles options of ``owner`` (the scene settings or the operator)."""
+    col = layout.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    col.prop(owner, method)
+    col.prop(owner, "fan_centers" if getattr(owner, method) == "FAN" else "dual_centers")
+    return col
+
+
 def with_properties(props: dict):
     """Class decorator: add Blender properties (``name -> property``) to a class's annotations before it is
     registered (Blender reads them from ``__annotations__``), so one declaration serves several classes."""
@@ -114,7 +143,7 @@ def draw_convert_options(layout, owner, original: str):
     return col
 
 
-@with_properties(convert_properties())
+@with_properties({**convert_properties(), **triangles_properties("triangles_method")})
 class SIMPLEX_PG_settings(bpy.types.PropertyGroup):
     """Options the Simplex panel passes to its operators."""
 
@@ -123,18 +152,6 @@ class SIMPLEX_PG_settings(bpy.types.PropertyGroup):
         items=ORIGINAL_ITEMS,
         default="HIDE",
         description="What Convert does with the original object, which the simplex mesh would overlap",
-    )
-    triangles_method: EnumProperty(
-        name="Method", items=METHOD_ITEMS, default="DUAL", description="How To Triangles makes its triangles"
-    )
-    fan_centers: EnumProperty(
-        name="Centers", items=CENTER_ITEMS, default="sphere", description="Centre of each face's triangle fan"
-    )
-    dual_centers: EnumProperty(
-        name="Centers",
-        items=CENTER_ITEMS,
-        default="inverse",
-        description="Position of the triangle vertex each face becomes",
     )
 
 

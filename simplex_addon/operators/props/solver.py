@@ -18,6 +18,7 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty,
 
 from ... import core
 from ...core import solver as core_solver
+from ...core.fitting import DATA_FORCE_PARAMS
 from ..store import ATTR_REST_PHI, SOLVER_ATTR
 
 PHI_TARGET_ITEMS = [
@@ -104,6 +105,44 @@ def solver_property(name: str):
     return FloatProperty(name=label, default=f.default, min=lo, max=hi, description=tip)
 
 
+#: The artist's words for the data force's weights: ``setting -> (DataForce argument, label, tooltip, UI limits)``.
+#: Defaults and ranges come from :data:`core.fitting.DATA_FORCE_PARAMS`; the UI limits only narrow them.
+FIT_WORDS = {
+    "beta": (
+        "beta",
+        "Pull to Data",
+        "How strongly the data pulls the surface (the paper's beta, weight of the data force; "
+        "above 1 a step would overshoot)",
+        {},
+    ),
+    "data_range": (
+        "range_edges",
+        "Reach",
+        "How far the data pulls from, in mean edge lengths (the paper's range D of the data force: "
+        "data farther than 1.5 D does not pull)",
+        {"min": 0.01, "soft_max": 50.0},
+    ),
+    "attraction": (
+        "attraction",
+        "Fill Thin Parts",
+        "Each data point also pulls its closest node, drawing the surface into thin parts (ears, fingers)",
+        {},
+    ),
+}
+
+
+def fit_property(name: str):
+    """The Blender property of the data force's weight ``name`` (default and range from the core)."""
+    core_name, label, tip, ui = FIT_WORDS[name]
+    default, lo, hi = DATA_FORCE_PARAMS[core_name]
+    kw = {"min": max(lo, ui.get("min", lo))}
+    if "soft_max" in ui:
+        kw["soft_max"] = ui["soft_max"]
+    if hi < 1e6:
+        kw["max"] = hi
+    return FloatProperty(name=label, default=default, description=tip, **kw)
+
+
 def _poll_fit_target(self, obj):
     # meshes, with faces (closest surface point) or without (a point cloud); not the object itself
     return obj.type == "MESH" and obj != self.id_data
@@ -187,29 +226,10 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         poll=_poll_fit_target,
         description="Mesh to fit to: its surface, or its vertices if it has no faces (a point cloud)",
     )
-    beta: FloatProperty(
-        name="Pull to Data",
-        default=0.3,
-        min=0.0,
-        max=1.0,
-        description="How strongly the data pulls the surface (the paper's beta, weight of the data force; "
-        "above 1 a step would overshoot)",
-    )
-    data_range: FloatProperty(
-        name="Reach",
-        default=3.0,
-        min=0.01,
-        soft_max=50.0,
-        description="How far the data pulls from, in mean edge lengths (the paper's range D of the data force: "
-        "data farther than 1.5 D does not pull)",
-    )
-    attraction: FloatProperty(
-        name="Fill Thin Parts",
-        default=0.0,
-        min=0.0,
-        max=1.0,
-        description="Each data point also pulls its closest node, drawing the surface into thin parts (ears, fingers)",
-    )
+    # ---- the data force (core.fitting.DataForce: defaults and ranges from DATA_FORCE_PARAMS)
+    beta: fit_property("beta")
+    data_range: fit_property("data_range")
+    attraction: fit_property("attraction")
     # ---- metamorphosis (core.morph)
     morph_target: PointerProperty(
         name="Morph Target",

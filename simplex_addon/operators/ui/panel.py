@@ -12,7 +12,7 @@ from ..ops.convert import (
     counts_text,
     looks_like_simplex,
 )
-from ..props.settings import CONVERT_OPTIONS, SETTINGS_ATTR, draw_convert_options
+from ..props.settings import CONVERT_OPTIONS, SETTINGS_ATTR, draw_convert_options, draw_triangles_options
 
 
 class SimplexSubPanel:
@@ -74,11 +74,7 @@ class VIEW3D_PT_simplex(bpy.types.Panel):
         op.original = settings.convert_original
 
         layout.separator()
-        col = layout.column()
-        col.use_property_split = True
-        col.use_property_decorate = False
-        col.prop(settings, "triangles_method")
-        col.prop(settings, "fan_centers" if settings.triangles_method == "FAN" else "dual_centers")
+        draw_triangles_options(layout, settings, "triangles_method")
         op = layout.operator(OBJECT_OT_simplex_to_triangles.bl_idname, icon="MESH_DATA", text="To Triangles")
         op.method = settings.triangles_method
         op.fan_centers = settings.fan_centers
