@@ -310,6 +310,10 @@ def test_a_bound_given_through_float32_is_the_bound():
     assert SolverParams(alpha_normal=float(np.float32(0.5))).alpha_normal == 0.5
     with pytest.raises(ParameterError, match="gamma"):
         SolverParams(gamma=0.0099)
+    # an open end stays open: a finite value under an infinite bound is itself
+    from simplex_addon.core.solver.params import _check_range
+
+    assert _check_range("tol", 1e-10, 0.0, np.inf) == 1e-10
 
 
 def _angular_velocity(x0, x1):

@@ -47,7 +47,7 @@ FLOAT32_SLACK = 2.0 * float(np.finfo(np.float32).eps)
 
 def _snap(v: float, bound: float) -> float:
     """``bound`` itself where ``v`` is within float32 rounding of it, else ``v``."""
-    if np.isfinite(v) and abs(v - bound) <= FLOAT32_SLACK * max(abs(bound), 1e-30):
+    if np.isfinite(v) and np.isfinite(bound) and abs(v - bound) <= FLOAT32_SLACK * max(abs(bound), 1e-30):
         return float(bound)
     return v
 
