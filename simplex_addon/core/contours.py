@@ -28,6 +28,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.spatial import cKDTree
 
 from .errors import ParameterError, TopologyError
 from .geometry import height_from_angle, local_geometry
@@ -216,8 +220,6 @@ def _edge_graph(mesh, weights=None):
 
 def _shortest_cycle_through(mesh, picks, edge_weights=None) -> np.ndarray:
     """Join picked nodes cyclically by shortest paths that avoid each other."""
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import dijkstra
 
     picks = [int(x) for x in picks]
     # drop consecutive duplicates (cyclically)
@@ -461,7 +463,6 @@ def interpolate_closed_curve(control_points, n_samples: int = 200) -> np.ndarray
     ParameterError
         Fewer than 3 points, or two consecutive points coincide.
     """
-    from scipy.interpolate import CubicSpline
 
     q = np.asarray(control_points, dtype=np.float64).reshape(-1, 3)
     if len(q) < 3:
@@ -495,7 +496,6 @@ def contour_from_control_points(mesh, control_points, n_picks: int = 16, n_sampl
     ------
     ContourError, ParameterError
     """
-    from scipy.spatial import cKDTree
 
     curve = interpolate_closed_curve(control_points, n_samples)
     p = mesh.points
@@ -515,7 +515,6 @@ def contour_from_control_points(mesh, control_points, n_picks: int = 16, n_sampl
 
 def curve_targets(points, contour, curve) -> np.ndarray:
     """(l, 3) float64: closest curve sample to every contour node (pull targets)."""
-    from scipy.spatial import cKDTree
 
     c = _nodes_of(contour)
     _, k = cKDTree(np.asarray(curve, dtype=np.float64)).query(np.asarray(points)[c])
@@ -1279,8 +1278,6 @@ def face_band_boundaries(mesh, faces) -> list:
     s = np.where(common, sel[fi], False).sum(axis=1)
     edge = (s == 1) & (i < j)  # one of the edge's two faces selected
     a, b = i[edge], j[edge]
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import connected_components
 
     g = csr_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
     g = g + g.T

@@ -16,8 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix, diags, identity
 from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import cg
+from scipy.spatial import cKDTree
 
 from . import parallel
 from .errors import MeshInputError
@@ -641,7 +643,6 @@ def _check_boundary_duplicates(v, bverts, extent):
     """Refuse boundary vertices that coincide with another boundary vertex (unwelded seams)."""
     if len(bverts) < 2:
         return
-    from scipy.spatial import cKDTree
 
     tol = max(COINCIDENT * extent, 1e-300)
     pairs = cKDTree(v[bverts]).query_pairs(tol, output_type="ndarray")
@@ -1004,8 +1005,6 @@ def _inverse_centers(
     iterations. Stopping there is the usual CG regularisation: a smoother
     result within 0.02 % of the optimal fit, 10 times sooner at 327k nodes.
     """
-    from scipy.sparse import csr_matrix, diags, identity
-    from scipy.sparse.linalg import cg
 
     # solve about the mesh's middle: CG's tolerances are relative to the right-hand side, which
     # a mesh far from the origin would fill with its offset (a sphere at 4e6 came back 5e-3 off)

@@ -15,8 +15,12 @@ resolutions, so they are computed once and reused for every state.
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import csr_matrix, identity
+from scipy.sparse.linalg import splu
 
+from .convert import face_centers, from_triangles
 from .errors import ParameterError
+from .fitting import TRANSFER_CENTERS, MeshTarget, _icosphere
 
 __all__ = ["StateLifter", "lift_fit_states"]
 
@@ -36,11 +40,6 @@ class StateLifter:
     """
 
     def __init__(self, coarse_subdivisions: int, fine_subdivisions: int, centers: str = "inverse"):
-        from scipy.sparse import csr_matrix, identity
-        from scipy.sparse.linalg import splu
-
-        from .convert import from_triangles
-        from .fitting import TRANSFER_CENTERS, MeshTarget, _icosphere
 
         cs, fs = int(coarse_subdivisions), int(fine_subdivisions)
         if fs < cs:
@@ -76,8 +75,6 @@ class StateLifter:
             return p.copy()
         t = self._cf
         if self.centers != "inverse":  # coarse vertices at the faces' centres (face j is vertex j)
-            from .convert import face_centers
-
             verts = face_centers(self._coarse, self.centers, points=p)
         else:
             # coarse vertex positions whose triangle centroids are the nodes (exact inverse dual)

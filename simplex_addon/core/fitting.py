@@ -18,16 +18,25 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from time import perf_counter as _perf
 
 import numpy as np
+from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
-from .errors import MeshInputError, ParameterError
+from .convert import from_triangles, to_triangulation
+from .errors import MeshInputError, ParameterError, TopologyError
+from .geometry import fan_triangles, local_geometry
+from .io import load_triangle_mesh
+from .limits import check_allocation
 from .solver import Solver, SolverParams, _check_range
+from .topology import MeshEditor, Transformation
+from .transform import adapt_resolution, refinement_criterion
 
 __all__ = [
     "PointCloudTarget",
@@ -445,7 +454,6 @@ def fold_count(mesh, points=None) -> int:
     ParameterError
         ``points`` of the wrong shape.
     """
-    from .geometry import fan_triangles
 
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
     if p.shape != (mesh.n_nodes, 3):
@@ -770,7 +778,6 @@ def load_target_mesh(path):
     ------
     MeshInputError
     """
-    from .io import load_triangle_mesh
 
     try:
         v, faces = load_triangle_mesh(path)
@@ -814,7 +821,6 @@ def load_range_scans(conf_path, names=None, return_parts: bool = False, missing:
         Unreadable or binary conf, a malformed line (naming it), a zero
         quaternion, a missing scan, an unknown name, or no scan listed.
     """
-    from scipy.spatial.transform import Rotation
 
     conf_path = Path(conf_path)
     if conf_path.is_dir():
@@ -929,7 +935,6 @@ def initial_mesh(points=None, subdivisions: int = 3, shape: str = "pca", scale: 
         Data a shape cannot be put around: fewer than 4 points, coincident,
         on a line or in a plane (box, pca); coincident points (sphere).
     """
-    from .convert import from_triangles
 
     s = _check_range("subdivisions", subdivisions, 0, 9, integer=True)
     scale = _check_range("scale", scale, 1e-9, 1e9)
@@ -1011,7 +1016,6 @@ def transfer_to_finer(coarse_mesh, coarse_subdivisions: int, fine_subdivisions: 
         The coarse mesh does not have ``20 * 4^coarse_subdivisions`` nodes, or
         fine <= coarse, or an unknown ``centers``.
     """
-    from .convert import from_triangles, to_triangulation
 
     cs = _check_range("coarse_subdivisions", coarse_subdivisions, 0, 9, integer=True)
     fs = _check_range("fine_subdivisions", fine_subdivisions, 0, 9, integer=True)
@@ -1270,9 +1274,6 @@ def fit(
     MeshInputError
         Bad data.
     """
-    import time
-
-    from .topology import MeshEditor, Transformation
 
     t0 = time.perf_counter()
     if isinstance(data, (PointCloudTarget, MeshTarget)):
@@ -1312,8 +1313,6 @@ def fit(
     if record_every < 0:
         raise ParameterError(f"record_every must be >= 0; got {record_every}")
     if record_every > 0:  # the recorded states, and the lifted ones a bake makes of them (finest size)
-        from .limits import check_allocation
-
         n_fine = 20 * 4 ** int(stages[-1].subdivisions) if mesh is None else current.n_nodes
         n_fine = max(n_fine, current.n_nodes, max(st.adapt_nodes for st in stages))
         n_states = sum(st.steps // record_every + 2 for st in stages)
@@ -1347,7 +1346,6 @@ def fit(
             by_id = np.zeros(ed.n_node_ids)
             by_id[ids_before] = crit
             n_t5 = max(0, (int(st.adapt_nodes) - current.n_nodes) // 2)
-            from .transform import adapt_resolution
 
             step_tr = Transformation()
             if n_t5:
@@ -1455,8 +1453,6 @@ def adaptation_criterion(points, neighbors, target) -> np.ndarray:
     -------
     (n,) float64, finite (0 where the geometry is degenerate)
     """
-    from .geometry import local_geometry
-    from .transform import refinement_criterion
 
     p = np.asarray(points, dtype=np.float64)
     nb = np.asarray(neighbors)
@@ -1472,8 +1468,6 @@ def adaptation_criterion(points, neighbors, target) -> np.ndarray:
 
 def _coarsen_flat(editor, crit_by_id, below: float):
     """T6 on faces all of whose nodes are below ``below`` (lowest first), away from this pass's edits."""
-    from .errors import TopologyError
-    from .topology import Transformation
 
     start = len(editor.log)
     cf = editor.corner_faces
@@ -1509,7 +1503,6 @@ def _adaptation_map(transformation, ids_before, ids_after):
         A step that is not a T1 or a T2 with ``at`` fractions (its positions
         would not be a linear function of the old ones).
     """
-    from scipy.sparse import csr_matrix
 
     rows = {int(i): {k: 1.0} for k, i in enumerate(np.asarray(ids_before))}
     for op in transformation:  # one entry per T5/T6 (thousands), each a few dict updates

@@ -44,6 +44,8 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from .convert import from_triangles, to_triangles
 from .errors import ParameterError, TopologyError
@@ -320,8 +322,6 @@ def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1,
     nf = len(cen)
     if not is_far.any():
         return []
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
 
     cf = np.asarray(mesh.corner_faces, dtype=np.int64)
     fa = cf.ravel()

@@ -9,7 +9,7 @@ so a threaded run gives exactly the serial run's numbers.
 from __future__ import annotations
 
 import os
-from concurrent.futures import wait
+from concurrent.futures import ThreadPoolExecutor, wait
 
 __all__ = ["available", "submit", "split"]
 
@@ -34,8 +34,6 @@ class _Done:
 def _pool():
     global _POOL
     if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
-
         _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="simplex-core")
     return _POOL
 

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+from scipy.spatial import cKDTree
 
 from .convert import _check_vertices
 from .errors import MeshInputError, ParameterError
@@ -331,7 +332,6 @@ def _orient(t, links):
     n_cut : int
     where : str
     """
-    from scipy.sparse.csgraph import breadth_first_order
 
     n = len(t)
     ha, hb, same = links
@@ -417,7 +417,6 @@ def _repeats_vertex(t):
 
 def _weld(v, t, distance):
     """Merge vertices within ``distance`` (transitively); keep lowest-index positions."""
-    from scipy.spatial import cKDTree
 
     m = len(v)
     pairs = cKDTree(v).query_pairs(distance, output_type="ndarray")

@@ -66,6 +66,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
+from scipy.spatial.transform import Rotation
 
 from .errors import ParameterError
 from .mesh import back_slots
@@ -467,7 +468,6 @@ class MorphPath:
             raise ParameterError(f"target points must be finite with shape {a.shape}; got {b.shape}")
         if not np.ptp(b, axis=0).max() > 0:
             raise ParameterError("the target has zero size: every node is at one point")
-        from scipy.spatial.transform import Rotation
 
         n = len(a)
         self.n = n
