@@ -17,17 +17,50 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import re
 import shutil
 import sys
 import tempfile
 import time
 import traceback
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from .core import CENTER_METHODS, PLACEMENTS, SimplexError
+from .core import (
+    CENTER_METHODS,
+    PLACEMENTS,
+    MeshInputError,
+    ParameterError,
+    SimplexError,
+    from_polygons,
+    from_triangles,
+    morph,
+    plan_morph,
+    to_polygon_edges,
+    to_polygons,
+    to_triangles,
+    to_triangulation,
+)
+from .core import SimplexError as _E
+from .core.fit_evolution import lift_fit_states
+from .core.fitting import (
+    MeshTarget,
+    PointCloudTarget,
+    adaptive_stages,
+    check_fit_points,
+    default_stages,
+    fit,
+    load_points,
+    load_range_scans,
+    load_target_mesh,
+    smooth_stages,
+)
+from .core.io import atomic_path, load_triangle_mesh, read_polygons, up_axis, write_polygons
+from .core.repair import repair_triangles
 
 __all__ = ["main", "build_parser"]
 
@@ -40,16 +73,12 @@ def _log(args, msg: str) -> None:
 
 
 def cmd_convert(args) -> dict:
-    from .core import from_triangles, to_polygons
-    from .core.io import load_triangle_mesh, write_polygons
 
     t0 = time.perf_counter()
     vertices, triangles = load_triangle_mesh(args.input)
     _log(args, f"read {args.input}: {len(vertices)} vertices, {len(triangles)} triangles")
     repair_report = None
     if args.repair or args.weld_distance is not None:
-        from .core.repair import repair_triangles
-
         vertices, triangles, repair_report = repair_triangles(
             vertices, triangles, weld_distance=args.weld_distance, fix_winding=True, remove_degenerate=True
         )
@@ -92,8 +121,6 @@ TRIANGLE_FORMATS = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf", ".3mf", ".d
 
 
 def cmd_triangulate(args) -> dict:
-    from .core import from_polygons, to_triangles, to_triangulation
-    from .core.io import read_polygons, write_polygons
 
     points, off, fv = read_polygons(args.input)
     mesh = from_polygons(points, off, fv)
@@ -114,9 +141,6 @@ def _export_trimesh(path, verts, tris) -> None:
     """Other formats through trimesh, refused where its float32 storage cannot hold the positions."""
     import trimesh
 
-    from .core import MeshInputError
-    from .core.io import atomic_path
-
     suffix = path.suffix.lower()
     if suffix in (".stl", ".glb", ".gltf", ".3mf"):
         big = np.abs(verts).max(initial=0.0)
@@ -130,8 +154,6 @@ def _export_trimesh(path, verts, tris) -> None:
 
 
 def cmd_info(args) -> dict:
-    from .core import from_polygons, from_triangles
-    from .core.io import load_triangle_mesh, read_polygons
 
     kind = "simplex"
     mesh = None
@@ -157,15 +179,11 @@ def cmd_info(args) -> dict:
 
 def cmd_turntable(args) -> dict:
     """Render a turntable of a .blend or a mesh file (needs the bpy module)."""
-    import os
-    import tempfile
 
     os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="simplex-blender-"))
     try:
         import bpy  # noqa: F401
     except ImportError as exc:
-        from .core import SimplexError as _E
-
         raise _E(f"turntable needs Blender's Python module (pip install bpy==5.0.1): {exc}") from exc
     from .operators import render
 
@@ -199,10 +217,6 @@ def cmd_turntable(args) -> dict:
 
 def _fit_stages(resolution: int, steps=None, schedule: str = "smooth"):
     """The bunny stages (``accurate`` or ``smooth``), cut or extended to end at ``resolution``."""
-    from dataclasses import replace
-
-    from .core import ParameterError
-    from .core.fitting import adaptive_stages, default_stages, smooth_stages
 
     if not 1 <= resolution <= 7:
         raise ParameterError(f"resolution must be an icosphere subdivision in 1..7; got {resolution}")
@@ -232,19 +246,6 @@ def _fit_stages(resolution: int, steps=None, schedule: str = "smooth"):
 
 def cmd_fit(args) -> dict:
     """Fit a sphere (or a given mesh) to range scans, point clouds or a target mesh."""
-    import numpy as np
-
-    from .core import SimplexError, to_polygons
-    from .core.fitting import (
-        MeshTarget,
-        PointCloudTarget,
-        check_fit_points,
-        fit,
-        load_points,
-        load_range_scans,
-        load_target_mesh,
-    )
-    from .core.io import write_polygons
 
     sources = [x for x in (args.scans, args.points, args.target) if x]
     if len(sources) != 1:
@@ -305,8 +306,6 @@ def cmd_fit(args) -> dict:
 
 def _read_simplex_or_dual(path):
     """A simplex mesh file (n-gons, holes as ends), or else the dual of a triangle mesh file."""
-    from .core import from_polygons, from_triangles
-    from .core.io import load_triangle_mesh, read_polygons
 
     try:
         p, off, fv = read_polygons(path)
@@ -318,11 +317,6 @@ def _read_simplex_or_dual(path):
 
 def cmd_morph(args) -> dict:
     """Morph a simplex mesh into the shape of another with the same structure."""
-    import numpy as np
-
-    from .core import morph, plan_morph, to_polygons, to_triangles
-    from .core.io import write_polygons
-
     start = _read_simplex_or_dual(args.start)
     target = _read_simplex_or_dual(args.target)
     _log(args, f"morph {args.start} ({start.n_nodes} nodes) into the shape of {args.target}")
@@ -349,8 +343,6 @@ def cmd_morph(args) -> dict:
         for w in plan.warnings:
             _log(args, f"warning: {w}")
         if args.transformation:
-            from .core.io import atomic_path
-
             with atomic_path(args.transformation) as tmp:
                 Path(tmp).write_text(plan.transformation.to_json(indent=1))
         start, target = plan.start, plan.target_points
@@ -402,10 +394,6 @@ def cmd_morph(args) -> dict:
 
 def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
     """Write a .blend whose shape keys replay the fit (needs bpy)."""
-    import numpy as np
-
-    from .core.fit_evolution import lift_fit_states
-
     if from_given_mesh:
         states = np.stack([s[2] for s in res.states])
     else:
@@ -417,20 +405,12 @@ def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
 
 def _write_bake_blend(args, simplex, states, what: str):
     """Write ``args.blend``: one object with ``simplex``'s structure whose shape keys play ``states``."""
-    import math
-    import os
-    import tempfile
 
     os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="simplex-blender-"))
     try:
         import bpy
     except ImportError as exc:
-        from .core import SimplexError as _E
-
         raise _E(f"--blend needs Blender's Python module (pip install bpy==5.0.1): {exc}") from exc
-    import numpy as np
-
-    from .core import to_polygon_edges, to_polygons
     from .operators import bridge, render
     from .operators.bake import bake_shape_keys
 
@@ -471,12 +451,8 @@ def _resolution(text: str):
     try:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
-        from .core import ParameterError
-
         raise ParameterError(f"resolution must look like 640x480; got {text!r}") from None
     if w < 16 or h < 16 or w > 8192 or h > 8192:
-        from .core import ParameterError
-
         raise ParameterError(f"resolution {w}x{h} is outside 16..8192 pixels")
     return w, h
 
@@ -509,7 +485,6 @@ def _shape_frame(text: str):
 
 def _data_up(args) -> str:
     """The up axis of a command's data (:func:`core.io.up_axis` of its first input)."""
-    from .core.io import up_axis
 
     source = next(
         (
@@ -751,7 +726,6 @@ _FLAG_WORDS = (
 
 def flag_words(message: str) -> str:
     """A core error message in the command line's words: its flags, not the code's parameter names."""
-    import re
 
     for pattern, flag in _FLAG_WORDS:
         message = re.sub(pattern, flag, message)
@@ -811,7 +785,6 @@ def _paths(value):
 
 def _check_args(args) -> None:
     """Refuse bad arguments before anything is read or written, naming the flag or file."""
-    from .core import ParameterError
 
     for attr, flag in _POSITIVE.items():
         v = getattr(args, attr, None)
