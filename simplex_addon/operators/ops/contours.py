@@ -29,6 +29,7 @@ from contextlib import contextmanager
 import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
+from mathutils import Vector
 
 from ... import core
 from ...core import contours as core_contours
@@ -516,7 +517,6 @@ class OBJECT_OT_simplex_contour_from_plane(SimplexOperator, bpy.types.Operator):
             rv3d = getattr(context, "region_data", None)
             if rv3d is None or not hasattr(rv3d, "view_rotation"):
                 raise core.ParameterError("no 3D view to take the direction from: pick an axis or Custom")
-            from mathutils import Vector
 
             d = rv3d.view_rotation @ Vector((0.0, 0.0, -1.0))
             return np.asarray(obj.matrix_world.to_3x3().inverted() @ d, dtype=np.float64)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from contextlib import contextmanager
+from dataclasses import replace
 
 import bpy
 import numpy as np
@@ -37,7 +38,9 @@ from mathutils import Vector
 
 from ... import core
 from ...core.joints import DEFAULT_LIMITS, JointRig, axis_vertices_along, propose_axis_vertices
+from ...core.limits import check_allocation
 from .. import bridge
+from ..bake import _channelbag, remove_baked_keys
 from ..base import SimplexOperator
 from ..props.solver import SOLVER_ATTR, solver_params
 from ..store import (
@@ -658,7 +661,6 @@ def _rig_for(obj, arm, relax: str = "laplacian"):
                 raise
             # a topology edit renumbered the faces: the side the face named is the side away from
             # the reference contour (the only one a face on the moving side can name), so it is kept
-            from dataclasses import replace
 
             joints[k] = replace(jt, face=None)
             regions.append(core.joint_regions(mesh, joints[k]))
@@ -800,7 +802,6 @@ def bake_distinct_poses(obj, poses, pose_ids, frame_start: int) -> list:
 
     Returns the new keys' names.
     """
-    from ..bake import _channelbag, remove_baked_keys
 
     remove_baked_keys(obj, JOINT_PREFIX)
     if obj.data.shape_keys is None:
@@ -880,7 +881,6 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
         if self.relax in ("paper", "star"):
             rig.relax_steps = int(self.relax_steps)
             rig.params = solver_params(getattr(obj, SOLVER_ATTR))
-        from ...core.limits import check_allocation
 
         n_frames = scene.frame_end - scene.frame_start + 1
         check_allocation(

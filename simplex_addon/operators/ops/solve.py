@@ -33,6 +33,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 from ... import core
 from ...core import fitting
 from ...core.geometry import curvature_colors
+from ...core.limits import check_allocation
 from .. import bake, bridge
 from ..bake import bake_shape_keys
 from ..base import SimplexOperator, poll_mesh_object
@@ -514,7 +515,6 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
                 raise core.ParameterError(f"steps ({steps}) is less than bake every ({every}): nothing to record")
             session = build_session(context, obj, fit=self.use_fit)
             n_rec = steps // every
-            from ...core.limits import check_allocation  # (sizes checked before allocating)
 
             check_allocation(
                 2.0 * (n_rec + 1) * session.solver.n * 12,

@@ -10,11 +10,18 @@ the object's bounding sphere by itself.
 from __future__ import annotations
 
 import math
+import tempfile
 from pathlib import Path
+from pathlib import Path as _P
 
 import bpy
 import numpy as np
+from mathutils import Vector
 
+from ... import core
+from ...core.io import load_triangle_mesh, read_polygons, up_axis
+from .. import bridge
+from ..bake import action_fcurves, final_bake_frame
 from ..store import (
     CONTACT_SHEET_IMAGE,
     FACE_COLOR_ATTRIBUTE,
@@ -67,7 +74,6 @@ def _world_points(objects) -> np.ndarray:
 
     Objects without vertices (empties, lights) give their bounding-box corners.
     """
-    from .. import bridge
 
     dg = bpy.context.evaluated_depsgraph_get()
     parts = []
@@ -84,7 +90,6 @@ def _world_points(objects) -> np.ndarray:
 
 
 def _vec(c):
-    from mathutils import Vector
 
     return Vector(c)
 
@@ -346,11 +351,6 @@ def load_scene_objects(path, object_names=None, up="auto"):
 
     Returns the list of objects to frame.
     """
-    from pathlib import Path as _P
-
-    from ... import core
-    from ...core.io import load_triangle_mesh, read_polygons
-    from .. import bridge
 
     p = _P(path)
     if not p.exists():
@@ -388,7 +388,6 @@ def load_scene_objects(path, object_names=None, up="auto"):
         mesh = bridge.write_triangles(p.stem, v, t)
     ob = bpy.data.objects.new(p.stem, mesh)
     bpy.context.scene.collection.objects.link(ob)
-    from ...core.io import up_axis
 
     if up_axis(p, up) == "Y":
         ob.rotation_euler = (math.pi / 2, 0.0, 0.0)
@@ -399,7 +398,6 @@ def load_scene_objects(path, object_names=None, up="auto"):
 def shape_animation_end(objects):
     """The last frame of the objects' shape animation: the end of their simplex bakes, else
     their shape keys' last keyframe (None if nothing animates their shape)."""
-    from ..bake import action_fcurves, final_bake_frame
 
     ends = []
     for ob in objects:
@@ -420,7 +418,6 @@ def pin_shapes(scene, objects, frame) -> int:
     The shape-key values are set to their values at ``frame`` and the
     F-curves that animate them are muted (nothing is deleted). Returns the frame.
     """
-    from ..bake import action_fcurves
 
     scene.frame_set(int(frame))
     for ob in objects:
@@ -460,7 +457,6 @@ def turntable_job(
     the turn, from the scene's first frame). The turn renders its own frames
     (``1 .. n_frames``, or from the scene's start with ``"play"``).
     """
-    from ... import core
 
     if n_frames < 1:
         raise core.ParameterError(f"a turntable needs at least 1 frame; got {n_frames}")
@@ -498,8 +494,6 @@ def evolution_sheet(
 
     Returns the PNG path.
     """
-    import tempfile
-    from pathlib import Path as _P
 
     obs = load_scene_objects(blend_path, object_names)
     scene = bpy.context.scene

@@ -37,7 +37,9 @@ import math
 
 import bpy
 import numpy as np
+from mathutils import Vector
 
+from .. import bridge
 from ..store import CLAY_ATTRIBUTE, FACE_COLOR_ATTRIBUTE, LOOK_PREFIX, WORLD_NAME
 
 __all__ = ["apply_look", "choose_color", "BACKGROUND", "CLAY", "FACE_COLOR_LIMIT", "LOOK_PREFIX"]
@@ -69,7 +71,6 @@ def choose_color(objects, color: str = "auto") -> str:
 
 
 def _bounds(objects):
-    from mathutils import Vector
 
     pts = np.array([ob.matrix_world @ Vector(c) for ob in objects for c in ob.bound_box], dtype=np.float64)
     return pts.min(axis=0), pts.max(axis=0)
@@ -201,13 +202,11 @@ def _lights(scene, center, radius):
         d = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
         ob.location = (center + dist * d).tolist()
         # an area light shines along its local -Z: point it at the centre
-        from mathutils import Vector
 
         ob.rotation_euler = Vector((-d).tolist()).to_track_quat("-Z", "Y").to_euler()
 
 
 def _ground(scene, center, lo, radius, color: str):
-    from .. import bridge
 
     size = 30.0 * radius
     z = float(lo[2]) - 1e-3 * radius
