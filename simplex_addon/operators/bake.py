@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import bpy
 import numpy as np
+from bpy_extras import anim_utils
 
 from . import bridge
 from .base import poll_mesh_object
@@ -82,8 +83,6 @@ def _channelbag(key, create: bool):
         ad.action = action
     if not SLOTTED:
         return action  # has .fcurves
-    from bpy_extras import anim_utils
-
     slot = ad.action_slot
     if slot is None:
         if not create:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty
+from mathutils import Matrix, Vector
 
 from ... import core
 from .. import bridge
@@ -23,6 +24,7 @@ from ..props.settings import (
     triangles_properties,
     with_properties,
 )
+from .contours import save_contours
 
 # above this many triangles the window manager shows progress (no-op headless)
 PROGRESS_THRESHOLD = 50_000
@@ -82,8 +84,6 @@ def place_result(context, original, new, how: str) -> str:
         original.hide_set(True)
         return f"{original.name} hidden"
     if how == "OFFSET":
-        from mathutils import Matrix, Vector
-
         corners = [original.matrix_world @ Vector(c) for c in original.bound_box]
         width = max(c.x for c in corners) - min(c.x for c in corners)
         dx = 1.25 * (width or 1.0)
@@ -203,8 +203,6 @@ class OBJECT_OT_simplex_convert(SimplexOperator, bpy.types.Operator):
             counts = bridge.mark_simplex(mesh, simplex)
             new = bridge.link_object_like(context, obj, obj.name + "_simplex", mesh)
             if ends:
-                from .contours import save_contours
-
                 save_contours(new, ends)
                 messages.append(
                     f"{len(ends)} end{'s' if len(ends) > 1 else ''} stored as contours "
