@@ -131,17 +131,12 @@ class MorphPlan:
 
 
 def _sample_surface(vertices, triangles, n: int, seed: int = 0) -> np.ndarray:
-    """About ``n`` points on a triangle surface, by area, plus every vertex."""
+    """About ``n`` points on a triangle surface, by area (trimesh's sampler), plus every vertex."""
+    import trimesh  # lazily: 0.45 s to import, like the rest of core
+
     v = np.asarray(vertices, dtype=np.float64)
-    t = np.asarray(triangles, dtype=np.int64)
-    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    rng = np.random.default_rng(seed)
-    pick = rng.choice(len(t), size=int(n), p=area / area.sum())
-    u, w = rng.random(len(pick)), rng.random(len(pick))
-    flip = u + w > 1.0
-    u[flip], w[flip] = 1.0 - u[flip], 1.0 - w[flip]
-    pts = a[pick] + u[:, None] * (b[pick] - a[pick]) + w[:, None] * (c[pick] - a[pick])
+    surface = trimesh.Trimesh(v, np.asarray(triangles, dtype=np.int64), process=False)
+    pts, _ = trimesh.sample.sample_surface(surface, int(n), seed=seed)
     return np.vstack([v, pts])
 
 
