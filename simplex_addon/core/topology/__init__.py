@@ -30,7 +30,10 @@ Operators
   faces of equal size (:meth:`MeshEditor.join_faces_equalized` equalises
   sizes first with recorded T2s).
 - **T4** :meth:`MeshEditor.cut_contour`: cut along a zig-zag contour (the
-  inverse of T3).
+  inverse of T3); :meth:`MeshEditor.cut_cycle` cuts along any closed path, made a
+  zig-zag by recorded T2s first.
+- :meth:`MeshEditor.merge_faces`: a patch of faces merged into one by recorded T1s (a
+  membrane removed before a T3 joins its rim).
 - **T5** :meth:`MeshEditor.refine_face`: a face is duplicated (split into
   two) by one T2 across two roughly opposite edges.
 - **T6** :meth:`MeshEditor.coarsen_face`: a face is removed (merged into a
@@ -46,13 +49,16 @@ Layout
 - :mod:`.editor`: :class:`MeshEditor` (storage, queries, replay, compaction, check) and
   :class:`Transformation`, the ordered log it records;
 - :mod:`.euler` (T1, T2), :mod:`.handles` (T3, T4), :mod:`.resolution` (T5, T6): the
-  operators, functions of the editor bound to it as its methods.
+  operators, functions of the editor bound to it as its methods;
+- :mod:`.cycles`: a Z2 cohomology basis by tree-cotree and the shortest non-separating cycle
+  (a handle's thinnest loop, where a T4 removes it).
 
 Adaptive refinement (a T5/T6 policy) lives in :mod:`simplex_addon.core.transform`.
 """
 
 from __future__ import annotations
 
+from .cycles import cycle_classes, edge_classes, shortest_nonseparating_cycle
 from .editor import MeshEditor, Transformation, apply_transformation
 from .records import INVERSE_KIND, OP_NAMES, IdMap, Operation, fill_created
 
@@ -65,4 +71,7 @@ __all__ = [
     "INVERSE_KIND",
     "OP_NAMES",
     "fill_created",
+    "cycle_classes",
+    "edge_classes",
+    "shortest_nonseparating_cycle",
 ]

@@ -362,6 +362,8 @@ class MeshEditor:
     _roll_back = handles._roll_back
     _grow_face = handles._grow_face
     cut_contour = handles.cut_contour
+    merge_faces = handles.merge_faces
+    cut_cycle = handles.cut_cycle
     refine_face = resolution.refine_face
     coarsen_face = resolution.coarsen_face
 

@@ -11,7 +11,7 @@ from ..contours import ContourError, path_problem
 from ..errors import TopologyError
 from .records import Operation
 
-__all__ = ["join_faces", "join_faces_equalized", "cut_contour"]
+__all__ = ["join_faces", "join_faces_equalized", "cut_contour", "cut_cycle", "merge_faces"]
 
 
 def _ring(ed, f, start, op):
@@ -348,6 +348,154 @@ def cut_contour(ed, contour, *, new_faces=None, ends=(False, False)) -> Operatio
     )
     ed._push(rec)
     return rec
+
+
+def _third_side(ed, prev, node, nxt) -> bool:
+    """True when ``node``'s third neighbour (not ``prev``, not ``nxt``) lies on the contour's 'a' side (T4's test)."""
+    return (ed._slot(node, nxt) + 1) % 3 == ed._slot(node, prev)
+
+
+def cut_cycle(ed, cycle, *, ends=(False, False)) -> list:
+    """T4 along any closed path of nodes: T2s first make it a zig-zag, then the cut (handle removal).
+
+    A T4 cuts along a zig-zag contour, whose nodes have their third neighbour alternately on
+    either side. Where two consecutive nodes of ``cycle`` have theirs on the same side, a T2
+    splits the face on the other side across the edge between them and an edge of that face
+    off the path: its new node on the path has its third neighbour on the other side. The
+    path becomes a zig-zag (an even number of nodes, alternating) and T4 cuts along it; the
+    two new faces close the cut (``ends`` False) or become ends. Every step is recorded with
+    group ``"T4"``; all or nothing.
+
+    Parameters
+    ----------
+    cycle : sequence of int
+        Editor node ids, consecutive ones neighbours, the last next to the first, no repeat.
+    ends : (bool, bool)
+
+    Returns
+    -------
+    list of Operation
+        The T2s, then the T4.
+
+    Raises
+    ------
+    TopologyError
+        A path that is not closed or repeats a node, a face along it that no T2 can split, or
+        the T4's own refusals (a face along the cut that would drop below three nodes).
+    """
+    c = [ed._need_node(x, "T4") for x in cycle]
+    if len(set(c)) != len(c) or len(c) < 3:
+        raise TopologyError(f"T4 refused: the cycle of {len(c)} nodes repeats a node or is too short")
+    for i in range(len(c)):
+        if ed._slot(c[i], c[(i + 1) % len(c)]) < 0:
+            raise TopologyError(f"T4 refused: nodes {c[i]} and {c[(i + 1) % len(c)]} of the cycle are not neighbours")
+    out = []
+    prev = ed._group
+    mark = (ed._n, ed._nf, len(ed.log))
+    ed._group = "T4"
+    try:
+        i = 0
+        while i < len(c):  # one pass; an insertion lengthens the path behind i, never ahead
+            L = len(c)
+            x, y = c[i], c[(i + 1) % L]
+            sx = _third_side(ed, c[i - 1], x, y)
+            sy = _third_side(ed, x, y, c[(i + 2) % L])
+            if sx != sy:
+                i += 1
+                continue
+            # the face along x-y without x's third neighbour: both x's and y's path corners are in it
+            tx = [v for v in ed._nb[x] if v not in (c[i - 1], y)][0]
+            f_xy = int(ed._cff[3 * x + ed._slot(x, y)])  # holds x -> y counter-clockwise
+            f_yx = int(ed._cff[3 * y + ed._slot(y, x)])
+            face, e1 = (f_xy, (x, y)) if tx not in ed.face_nodes(f_xy) else (f_yx, (y, x))
+            ring = ed.face_nodes(face)
+            m = len(ring)
+            k = ring.index(e1[0])
+            on_path = set(c)
+            split = None
+            for off in sorted(range(1, m), key=lambda o: abs(o - m // 2)):
+                a2, b2 = ring[(k + off) % m], ring[(k + off + 1) % m]
+                if (a2, b2) == e1 or (a2 in on_path and b2 in on_path):
+                    continue
+                try:
+                    split = ed.split_face(face, e1, (a2, b2))
+                    break
+                except TopologyError:
+                    continue
+            if split is None:
+                raise TopologyError(f"T4 refused: face {face} along the cycle cannot be split to make it a zig-zag")
+            out.append(split)
+            c.insert(i + 1, int(split.args["new_nodes"][0]))
+            i += 1
+        out.append(ed.cut_contour(c, ends=ends))
+    except TopologyError:
+        ed._roll_back(out, mark)
+        raise
+    finally:
+        ed._group = prev
+    return out
+
+
+# ------------------------------------------------------- merging a patch
+def merge_faces(ed, faces, seed=None) -> list:
+    """Merge a patch of faces into one face by recorded T1s (each the inverse of a T2).
+
+    The seed face absorbs a patch face across an edge they share: ``T1(y, x)`` for an edge
+    ``x -> y`` of the seed's ring (counter-clockwise), which deletes ``x`` and ``y`` and keeps
+    the seed's id (docs/MATH.md 6: the two faces along the edge merge, the faces at the far
+    corners lose a node each). Faces that T1 refuses (the merge would pass through a node
+    twice, a far face would drop below three nodes) wait for a later round; rounds go on
+    until none succeeds. The seed's ring ends up the patch's boundary, where the patch is a
+    disk. Every step is recorded with group ``"T3"``: the merge is part of a handle.
+
+    Parameters
+    ----------
+    faces : sequence of int
+        The patch (editor face ids, no ends).
+    seed : int, optional
+        The face that keeps its id (default: the first of ``faces``).
+
+    Returns
+    -------
+    list of Operation
+        The T1 steps, in order.
+
+    Raises
+    ------
+    TopologyError
+        A face of the patch that does not exist or is an end.
+    """
+    patch = [ed._need_face(f, "merge") for f in faces]
+    big = patch[0] if seed is None else ed._need_face(seed, "merge")
+    for f in set(patch) | {big}:
+        if ed._fend[f]:
+            raise TopologyError(f"merge refused: face {f} is an end")
+    todo = set(patch) - {big}
+    out = []
+    prev = ed._group
+    ed._group = "T3"
+    try:
+        progress = True
+        while todo and progress:
+            progress = False
+            ring = ed.face_nodes(big)
+            m = len(ring)
+            for i in range(m):
+                x, y = ring[i], ring[(i + 1) % m]
+                if not (ed.is_node(x) and ed.is_node(y)) or ed._slot(x, y) < 0:
+                    continue  # the ring changed under an earlier merge of this round
+                across = int(ed._cff[3 * y + ed._slot(y, x)])
+                if across not in todo or int(ed._cff[3 * x + ed._slot(x, y)]) != big:
+                    continue
+                try:
+                    out.append(ed.remove_edge(y, x))
+                except TopologyError:
+                    continue
+                todo.discard(across)
+                progress = True
+    finally:
+        ed._group = prev
+    return out
 
 
 # ------------------------------------------------------------- T5 / T6
