@@ -17,13 +17,20 @@ orientation is the paper's "about its centre"; about the hinge its centre
 follows the bend, which keeps the band continuous where the hinge is off the
 contour's centre).
 
-The band (the nodes between the two contours, and as many rings beyond the
-moving contour) blends between the two: each band node turns by ``w dtheta``
-with ``w`` harmonic on the band's node graph (0 at the reference contour,
-1/2 at the crease, 1 where the moving side turns rigidly). The band then
-keeps its shape, by one of (``relax``):
+The band (the nodes between the two contours, and beyond the moving contour
+as far along the surface as the reference contour lies from it) blends
+between the two: each band node turns by ``w dtheta`` with ``w`` harmonic on
+the band's node graph (0 at the reference contour, 1/2 at the crease, 1 where
+the moving side turns rigidly). The band then keeps its shape, by one of
+(``relax``):
 
-- ``"laplacian"`` (default): the rest shape's Laplacian coordinates (each
+- ``"plane"`` (default): the Laplacian solve below with each crease held in
+  the plane that bisects the angle, free to slide and shrink within it (the
+  inner side of a bend must shorten, through the crease too). The crease
+  bisects (measured within 1.5 degrees on the hand's fingers to 60 degrees,
+  where the free solve is 5-10 degrees off) and folds no more than the free
+  solve;
+- ``"laplacian"``: the rest shape's Laplacian coordinates (each
   node's offset from its neighbours' mean: the discrete mean-curvature
   vector), turned with their nodes, are solved for in one sparse solve of
   the band's nodes, crease included, factorised once per rig. The crease
@@ -43,6 +50,13 @@ keeps its shape, by one of (``relax``):
 - ``"star"``: the same steps under the star shape memory
   (:mod:`.shape_memory`, the rest shape with its points).
 
+**Folds are geometry first.** :func:`fold_free_range` gives the turns past
+which no relaxation can keep a band unfolded: the skin between the band's two
+rigid ends must shorten, and past ``tan(theta / 2) = (L1 + L2) / (2 rho)`` (the
+band's reach either side of the hinge over twice the skin's offset beyond it)
+it would have to run backwards. :class:`JointRig` lists the joints whose limits
+go past it in ``warnings``.
+
 ``Joint.tangent`` is the paper's tangent end condition at the moving contour:
 the ring of nodes either side of the crease turns with it (by exactly half the
 angle) and holds, so the surface leaves the crease square to the contour's
@@ -61,7 +75,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.sparse import csr_matrix, diags
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.sparse.linalg import splu
 
 from .contours import Contour, ContourError
@@ -76,13 +90,14 @@ __all__ = [
     "DEFAULT_LIMITS",
     "articulation_angle",
     "axis_vertices_along",
+    "fold_free_range",
     "joint_bone",
     "joint_regions",
     "pose_joints",
     "propose_axis_vertices",
 ]
 
-RELAX_KINDS = ("laplacian", "bilaplacian", "none", "paper", "star")
+RELAX_KINDS = ("plane", "laplacian", "bilaplacian", "none", "paper", "star")
 DEFAULT_LIMITS = (-2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0)  # radians: the turns checked fold-free
 
 
@@ -279,22 +294,16 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
     inside = np.isin(lab, list(between))
     band = inside | barrier
     band[r] = False
-    # as many rings beyond the crease as the band has between the contours
-    depth, front, seen = 0, m, np.zeros(n, dtype=bool)
-    seen[m] = True
-    while True:
-        nxt = np.unique(nb[front].ravel())
-        nxt = nxt[inside[nxt] & ~seen[nxt]]
-        if not len(nxt):
-            break
-        seen[nxt] = True
-        front, depth = nxt, depth + 1
-    front = m
-    for _ in range(max(depth, 1)):
-        nxt = np.unique(nb[front].ravel())
-        nxt = nxt[side[nxt] & ~band[nxt]]
-        band[nxt] = True
-        front = nxt
+    # beyond the crease the band reaches as far (along the surface) as the reference contour lies
+    # from it, so the crease sits halfway along the band and a free band bends evenly either side
+    # (a crease off the band's middle tilts towards the shorter half and stops bisecting); at least
+    # one ring
+    e = np.asarray(mesh.edges, dtype=np.int64)
+    lengths = np.linalg.norm(mesh.points[e[:, 0]] - mesh.points[e[:, 1]], axis=1)
+    graph = csr_matrix((lengths, (e[:, 0], e[:, 1])), shape=(n, n))
+    reach = dijkstra(graph, directed=False, indices=m, min_only=True)
+    band |= side & (reach < float(np.mean(reach[r])))
+    band[np.unique(nb[m].ravel())[side[np.unique(nb[m].ravel())]]] = True
     held = np.zeros(n, dtype=bool)
     held[m] = True
     if joint.tangent:
@@ -318,6 +327,21 @@ def _rotate_vectors(v, u, angles):
     return v * c + np.cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
 
 
+def _newell(points, nodes) -> np.ndarray:
+    q = points[nodes]
+    c = q.mean(axis=0)
+    nrm = np.cross(q - c, np.roll(q, -1, axis=0) - c).sum(axis=0)
+    return nrm / np.linalg.norm(nrm)
+
+
+def _frame(normal) -> np.ndarray:
+    """(3, 3) rows: an orthonormal frame whose third row is ``normal`` (a unit vector)."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(a, normal)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(normal, x), normal])
+
+
 def articulation_angle(mesh, joint: Joint, points=None, regions: JointRegions | None = None) -> float:
     """The paper's articulation angle (radians, in [0, pi]).
 
@@ -335,6 +359,57 @@ def articulation_angle(mesh, joint: Joint, points=None, regions: JointRegions | 
         cf = p[reg.moving_side].mean(axis=0)
     x, y = cf - cm, cr - cm
     return float(math.atan2(np.linalg.norm(np.cross(x, y)), float(x @ y)))
+
+
+def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, points=None) -> tuple:
+    """The turns (radians, low < 0 < high) beyond which no band can bend without folding.
+
+    In the bending plane (square to the hinge ``u``, through the hinge point ``H``), with ``e``
+    the limb's direction (the crease's normal made square to ``u``) and ``b = u x e`` the way a
+    positive turn bends it, let the band reach ``L1`` from the hinge towards the reference
+    contour and ``L2`` towards the moving side (along ``e``), and let the skin lie up to ``rho``
+    beyond the hinge towards ``b``. The band's ends are rigid: ``A = H - L1 e + rho b`` holds
+    still and ``B = H + R(theta) (L2 e + rho b)`` turns with the moving side. A band node is
+    folded when its normal turns against the halfway motion ``R(theta / 2)``, that is when the
+    tangent of the skin's line from ``A`` to ``B`` turns against ``h = R(theta / 2) e``. Along a
+    fold-free line every tangent has ``t . h >= 0``, so ``(B - A) . h >= 0``:
+
+        ``(B - A) . h = (L1 + L2) cos(theta / 2) - 2 rho sin(theta / 2)``,
+
+    which is negative for ``tan(theta / 2) > (L1 + L2) / (2 rho)``, whatever relaxes the band (and
+    the same with the other side's ``rho`` for negative turns). The inner side of a bend must
+    shorten from ``L1 + L2`` to ``|B - A|``; past that bound it would have to turn back. A hinge at
+    the skin (``rho <= 0``) has no bound. The bound is necessary, not sufficient: a discrete band
+    near it has slivers (``benchmarks/bench_joints.py`` measures how close each relaxation gets).
+
+    Returns
+    -------
+    (float, float)
+        ``(-2 atan((L1 + L2) / (2 rho_-)), 2 atan((L1 + L2) / (2 rho_+)))``, each ``pi`` in size
+        where the skin does not reach beyond the hinge.
+    """
+    p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
+    reg = joint_regions(mesh, joint) if regions is None else regions
+    a, b = joint.axis_vertices
+    u = p[b] - p[a]
+    u /= np.linalg.norm(u)
+    crease = np.asarray(reg.crease, dtype=np.int64)
+    n = _newell(p, crease)
+    side = p[reg.moving_side].mean(axis=0) - p[crease].mean(axis=0)
+    e = n if n @ side > 0 else -n
+    e = e - (e @ u) * u
+    e /= np.linalg.norm(e)
+    bend = np.cross(u, e)
+    h = p[a]
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    outer = reg.band & reg.moving_side & (~reg.band[nb]).any(axis=1)
+    l1 = float(np.mean((h - p[_nodes(joint.reference)]) @ e))
+    l2 = float(np.mean((p[outer] - h) @ e)) if outer.any() else float(np.max((p[reg.band] - h) @ e))
+    y = (p[crease] - h) @ bend
+    reach = max(l1 + l2, 0.0)
+    hi = 2.0 * math.atan2(reach, 2.0 * float(y.max())) if y.max() > 0 else math.pi
+    lo = -2.0 * math.atan2(reach, 2.0 * float(-y.min())) if y.min() < 0 else -math.pi
+    return lo, hi
 
 
 def _order(joints, regions):
@@ -383,7 +458,7 @@ class JointRig:
         self,
         mesh,
         joints,
-        relax: str = "laplacian",
+        relax: str = "plane",
         relax_steps: int = 200,
         params: SolverParams | None = None,
         rest: RestShape | None = None,
@@ -396,6 +471,17 @@ class JointRig:
         self.relax, self.relax_steps, self.params, self.rest = relax, int(relax_steps), params, rest
         self.regions = list(regions) if regions is not None else [joint_regions(mesh, j) for j in self.joints]
         self.order = _order(self.joints, self.regions)
+        # the turns past which no relaxation can keep a band unfolded, and the joints whose
+        # limits go past them (the operators report these)
+        self.fold_free = [fold_free_range(mesh, j, r) for j, r in zip(self.joints, self.regions)]
+        self.warnings = [
+            f"joint {j.name!r} folds past {math.degrees(lo if j.limits[0] < lo else hi):.0f} deg "
+            f"(its limit is {math.degrees(j.limits[0] if j.limits[0] < lo else j.limits[1]):.0f} deg): "
+            "its band is too short for its hinge; move the reference contour further from the crease, "
+            "or the hinge towards the bend"
+            for j, (lo, hi) in zip(self.joints, self.fold_free)
+            if j.limits[0] < lo - 1e-9 or j.limits[1] > hi + 1e-9
+        ]
         self.bind = np.array(mesh.points, dtype=np.float64)
         n = mesh.n_nodes
         self.affected = [np.flatnonzero(reg.weights > 0) for reg in self.regions]
@@ -407,7 +493,10 @@ class JointRig:
             held |= reg.held
         self.band, self.held = band, held
         self._lu = None
-        if relax == "laplacian" and len(self.joints):
+        self._plane = None
+        if relax == "plane" and len(self.joints):
+            self._factorise_plane()
+        elif relax == "laplacian" and len(self.joints):
             self._factorise()
         elif relax == "bilaplacian" and len(self.joints):
             self._factorise_bi()
@@ -444,6 +533,113 @@ class JointRig:
             w = reg.weights[idx]
             e = np.flatnonzero(w > 0)
             self.node_turns.append((e, w[e]))
+
+    def _factorise_plane(self):
+        """The Laplacian solve of :meth:`_factorise`, each crease held in its bisecting plane.
+
+        Every node of the band is an unknown, the crease's too, but each crease's offsets along
+        its plane's normal are those of the half turn, up to one common shift: the crease's plane
+        is the bisecting one, and within that plane the crease is free to slide and shrink (the
+        inner side of a bend has to shorten through the crease; a crease held whole kinks and folds
+        the band, see ``benchmarks/bench_joints.py``). The bands of different joints are apart
+        (connected components of the band); in the frame of its crease's plane (z along the
+        normal) each component's x and y rows are the plain Laplacian system and its z rows the
+        same system with the crease tied, so both matrices are factorised once, whatever the pose.
+        A component holding no crease, or two, or a crease held by the tangent condition, gets
+        no tie.
+        """
+        nb = np.asarray(self.mesh.neighbors, dtype=np.int64)
+        n = len(nb)
+        held = np.zeros(n, dtype=bool)
+        for jt, reg in zip(self.joints, self.regions):
+            if jt.tangent:
+                held |= reg.held
+        free = self.band & ~held
+        idx = np.flatnonzero(free)
+        self.free = idx
+        i = np.repeat(np.arange(n), 3)
+        j = nb.ravel()
+        ok = free[i] & free[j]
+        _, comp = connected_components(
+            csr_matrix((np.ones(int(ok.sum())), (i[ok], j[ok])), shape=(n, n)), directed=False
+        )
+        col = np.full(n, -1, dtype=np.int64)
+        col[idx] = np.arange(len(idx))
+        # which crease ties each component: exactly one distinct free crease inside it
+        creases = {}
+        for reg in self.regions:
+            cr = np.asarray(reg.crease, dtype=np.int64)
+            if not free[cr].all():
+                continue
+            c = int(comp[cr[0]])
+            if not (comp[cr] == c).all():
+                continue
+            key = tuple(sorted(cr.tolist()))
+            creases.setdefault(c, {})[key] = cr
+        tied = {c: next(iter(d.values())) for c, d in creases.items() if len(d) == 1}
+        comps = sorted(set(comp[idx].tolist()))
+        where = {c: k for k, c in enumerate(comps)}
+        self._node_comp = np.array([where[c] for c in comp[idx]], dtype=np.int64)
+        self._comp_crease = [tied.get(c) for c in comps]
+        tie_nodes = np.concatenate([cr for cr in tied.values()]) if tied else np.zeros(0, dtype=np.int64)
+        tie_comp = np.concatenate([np.full(len(cr), where[c]) for c, cr in tied.items()]) if tied else tie_nodes
+        rows = np.repeat(np.arange(len(idx)), 3)
+        nbr = nb[idx].ravel()
+        inside = col[nbr] >= 0
+        a = (
+            csr_matrix(
+                (np.full(int(inside.sum()), -1.0 / 3.0), (rows[inside], col[nbr[inside]])), shape=(len(idx),) * 2
+            )
+            + diags(np.ones(len(idx)))
+        ).tocsc()
+        self._plane_a = a
+        self._lu = splu(a)
+        self._known_rows, self._known_cols = rows[~inside], nbr[~inside]
+        # z unknowns: the untied nodes, then one shift per component (tied nodes: target + shift)
+        untied = np.ones(len(idx), dtype=bool)
+        untied[col[tie_nodes]] = False
+        u_cols = np.flatnonzero(untied)
+        e = csr_matrix(
+            (
+                np.ones(len(u_cols) + len(tie_nodes)),
+                (
+                    np.concatenate([u_cols, col[tie_nodes]]),
+                    np.concatenate([np.arange(len(u_cols)), len(u_cols) + tie_comp]),
+                ),
+            ),
+            shape=(len(idx), len(u_cols) + len(comps)),
+        ).tocsc()
+        # components without a tie get a shift column of zeros: pin it
+        pin = np.ones(len(comps))
+        pin[np.unique(tie_comp).astype(np.int64)] = 0.0
+        m = (e.T @ a @ e).tocsc() + diags(np.concatenate([np.zeros(len(u_cols)), pin])).tocsc()
+        self._plane_e = e
+        self._plane_lu = splu(m.tocsc())
+        self._tie_cols = col[tie_nodes]
+        self._tie_nodes = tie_nodes
+        self._tie_comp = tie_comp.astype(np.int64)
+        self._plane = True
+        self.delta = self.bind[idx] - self.bind[nb[idx]].mean(axis=1)
+        self.node_turns = []
+        for reg in self.regions:
+            w = reg.weights[idx]
+            ee = np.flatnonzero(w > 0)
+            self.node_turns.append((ee, w[ee]))
+
+    def _solve_plane(self, p, d):
+        """The plane-tied solve (see :meth:`_factorise_plane`) at the blended positions ``p``."""
+        rhs = d.copy()
+        np.add.at(rhs, self._known_rows, p[self._known_cols] / 3.0)
+        q = np.empty((len(self._comp_crease), 3, 3))
+        for k, cr in enumerate(self._comp_crease):
+            q[k] = np.eye(3) if cr is None else _frame(_newell(p, cr))
+        qn = q[self._node_comp]
+        loc = np.einsum("nij,nj->ni", qn, rhs)
+        xy = self._lu.solve(np.ascontiguousarray(loc[:, :2]))
+        zc = np.zeros(len(self.free))
+        zc[self._tie_cols] = np.einsum("nj,nj->n", q[self._tie_comp, 2], p[self._tie_nodes])
+        z = self._plane_e @ self._plane_lu.solve(self._plane_e.T @ (loc[:, 2] - self._plane_a @ zc)) + zc
+        return np.einsum("nji,nj->ni", qn, np.column_stack([xy, z]))
 
     def _factorise_bi(self):
         """Least squares of the turned Laplacian coordinates over the band and one ring around it,
@@ -508,6 +704,7 @@ class JointRig:
         if not np.any(angles != 0):
             return p  # a straight rig moves nothing (exactly)
         bi = getattr(self, "_bi_lu", None) is not None
+        plane = self._plane is not None
         lap = self._lu is not None or bi
         d = self.delta.copy() if lap else None
         for k in self.order:
@@ -527,7 +724,9 @@ class JointRig:
             if lap:
                 e, we = self.node_turns[k]
                 d[e] = _rotate_vectors(d[e], u, theta * we)
-        if bi:
+        if plane:
+            p[self.free] = self._solve_plane(p, d)
+        elif bi:
             rhs = self._bi_lu_cols.T @ (d - self._bi_known @ p[self._bi_known_idx])
             p[self.free] = self._bi_lu.solve(rhs)
         elif lap:
@@ -563,7 +762,7 @@ def pose_joints(
     relax_steps: int = 200,
     params: SolverParams | None = None,
     regions=None,
-    relax: str = "laplacian",
+    relax: str = "plane",
     clamp: bool = True,
 ) -> np.ndarray:
     """The mesh with its joints turned by ``angles`` (radians), the bands keeping their shape.

@@ -20,6 +20,7 @@ from simplex_addon.core.joints import (
     JointRig,
     articulation_angle,
     axis_vertices_along,
+    fold_free_range,
     joint_bone,
     joint_regions,
     pose_joints,
@@ -27,7 +28,7 @@ from simplex_addon.core.joints import (
 )
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _joint_fixtures import capsule_mesh  # noqa: E402
+from _joint_fixtures import HAND, capsule_mesh  # noqa: E402
 
 R = 0.5
 
@@ -293,3 +294,106 @@ def test_a_hinge_is_proposed_on_a_round_limb_without_a_bend(capsule):
     a, b = propose_axis_vertices(mesh, moving, ref, face)
     u = mesh.points[b] - mesh.points[a]
     assert a != b and abs(u[2]) < 0.2 * np.linalg.norm(u) and np.linalg.norm(u) > 0.8  # across the 0.5 radius
+
+
+def _dihedral_bisection_deg(p0, p, crease, reference, far_ring):
+    """How much more the crease's plane turned from one side's ring than from the other's (degrees).
+
+    From the three rings' planes alone (Newell normals of the positions): the change of the angle
+    between the crease and the reference contour minus that between the crease and the band's far
+    ring; 0 when the crease bisects.
+    """
+
+    def angles(q):
+        c, r, f = (plane_normal(q, x) for x in (crease, reference, far_ring))
+        return [math.degrees(math.acos(np.clip(abs(c @ y), -1.0, 1.0))) for y in (r, f)]
+
+    (r0, f0), (r1, f1) = angles(p0), angles(p)
+    return abs((r1 - r0) - (f1 - f0))
+
+
+def _far_ring(mesh, reg):
+    """The first ring past the band on the moving side (rigid), ordered round the limb."""
+    nb = np.asarray(mesh.neighbors)
+    ring = np.flatnonzero(~reg.band & reg.moving_side & reg.band[nb].any(axis=1))
+    c = mesh.points[ring].mean(axis=0)
+    n = plane_normal(mesh.points, reg.crease)
+    x = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    y = np.cross(n, x)
+    q = mesh.points[ring] - c
+    return ring[np.argsort(np.arctan2(q @ y, q @ x))]
+
+
+@pytest.mark.parametrize("degrees", [30, 60, 90, 120])
+def test_the_crease_bisects_measured_from_the_rings(capsule, degrees):
+    """The crease's plane makes equal angles with the reference contour's and the band's far ring's
+    (their planes fitted from positions, not the rotation the rig applied), and nothing folds."""
+    mesh = capsule[0]
+    j = capsule_joint(capsule)
+    rig = JointRig(mesh, [j])
+    reg = rig.regions[0]
+    far = _far_ring(mesh, reg)
+    p = rig.pose([math.radians(degrees)])
+    assert _dihedral_bisection_deg(mesh.points, p, reg.crease, j.reference.nodes, far) < 0.5
+    rep = joint_report(mesh, mesh.points, p, [j], rig.regions)
+    assert rep["n_folded"] == 0 and rep["bisection_deg"][0] < 0.5 and rep["roughness_deg"] < 30.0
+
+
+def test_the_fold_bound_of_the_issues_capsule(capsule):
+    """Band 0.6 radius each side, hinge through the centre: the skin's line from the still end to the
+    turned one runs backwards past 2 atan(0.6) = 62 degrees, so no relaxation can avoid folds there;
+    the rig says so, and below the bound it does not fold."""
+    mesh, moving, _, face = capsule
+    short = contour_from_plane(mesh, [0, 0, 0.5 - 0.6 * R], [0, 0, 1])
+    axis = propose_axis_vertices(mesh, moving, short, face, bend=[1, 0, 0], offset=0.0)
+    j = Joint(moving, short, face, axis_vertices=axis, name="short")
+    lo, hi = fold_free_range(mesh, j)
+    assert 50 < math.degrees(hi) < 62 and 50 < -math.degrees(lo) < 62  # symmetric: the hinge at the centre
+    rig = JointRig(mesh, [j])
+    assert len(rig.warnings) == 1 and "'short' folds past" in rig.warnings[0]
+    for kind in ("plane", "laplacian", "none"):
+        rig = JointRig(mesh, [j], relax=kind)
+        below = joint_report(mesh, mesh.points, rig.pose([0.75 * hi]), [j], rig.regions)
+        above = joint_report(mesh, mesh.points, rig.pose([math.radians(90)]), [j], rig.regions)
+        assert below["n_folded"] == 0 and above["n_folded"] > 50, kind
+    # the hinge half a radius towards the bend, band 1.2 radii: the bound is past 120 degrees
+    # (bending the other way its skin is 1.5 radii past the hinge: the bound is 79 degrees there)
+    lo, hi = (math.degrees(x) for x in fold_free_range(mesh, capsule_joint(capsule)))
+    assert hi > 125 and -85 < lo < -70
+    assert JointRig(mesh, [capsule_joint(capsule, limits=(-1.0, math.radians(120)))]).warnings == []
+    assert "past -79 deg" in JointRig(mesh, [capsule_joint(capsule)]).warnings[0]
+
+
+@pytest.fixture(scope="module")
+def hand_rig():
+    if not HAND.exists():
+        pytest.skip(f"{HAND} is missing")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
+    import hand
+
+    mesh = hand.hand_mesh()
+    joints, _ = hand.hand_joints(mesh)
+    flex = np.array([j.name.split(".")[1] != "abduct" and not j.name.startswith("thumb") for j in joints])
+    return mesh, joints, flex, JointRig(mesh, joints)
+
+
+@pytest.mark.parametrize("degrees", [30, 60])
+def test_the_hands_creases_bisect_without_folds(hand_rig, degrees):
+    """hand_surface.off, the twelve finger flexion joints at once: no fold, and each crease within 1.5
+    degrees of bisecting (the free Laplacian solve was 5-10 degrees off here)."""
+    mesh, joints, flex, rig = hand_rig
+    p = rig.pose(np.where(flex, math.radians(degrees), 0.0))
+    rep = joint_report(mesh, mesh.points, p, joints, rig.regions)
+    assert rep["n_folded"] == 0
+    assert max(b for b, f in zip(rep["bisection_deg"], flex) if f) < 1.5
+    free = JointRig(mesh, joints, relax="laplacian", regions=rig.regions)
+    loose = joint_report(mesh, mesh.points, free.pose(np.where(flex, math.radians(degrees), 0.0)), joints, rig.regions)
+    assert max(loose["bisection_deg"]) > 3.0  # the measure can tell the two apart
+
+
+def test_the_hands_fold_bounds_name_the_short_bands(hand_rig):
+    mesh, joints, flex, rig = hand_rig
+    assert all(lo < 0 < hi for lo, hi in rig.fold_free)
+    named = {w.split("'")[1] for w in rig.warnings}
+    over = {j.name for j, (lo, hi) in zip(joints, rig.fold_free) if j.limits[1] > hi or j.limits[0] < lo}
+    assert named == over and over  # some of the hand's end joints are limited past their bound

@@ -616,7 +616,7 @@ _LAST: dict = {}  # object name -> the angles last written live
 _BUSY = [False]
 
 
-def _rig_for(obj, arm, relax: str = "laplacian"):
+def _rig_for(obj, arm, relax: str = "plane"):
     """The object's cached rig, its joint specs and the armature (rebuilt when anything it depends on changed).
 
     Raises
@@ -841,13 +841,20 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
     )
     relax: EnumProperty(
         name="Relax",
-        default="laplacian",
+        default="plane",
         items=[
+            (
+                "plane",
+                "Bisecting",
+                "The band keeps its rest Laplacian coordinates, turned with it, and the crease "
+                "stays in the plane that bisects the angle (free to slide and shrink in it): two "
+                "prefactorised sparse solves a pose",
+            ),
             (
                 "laplacian",
                 "Laplacian",
-                "The band keeps its rest Laplacian coordinates, turned with it: one "
-                "prefactorised sparse solve a pose (holds to 120 degrees without folds)",
+                "The same coordinates with the crease free: it may tilt off the bisecting plane "
+                "(5-20 degrees on a hand)",
             ),
             (
                 "bilaplacian",
