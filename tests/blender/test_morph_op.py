@@ -106,12 +106,15 @@ def test_refusals_leave_the_object_untouched(sphere_and_egg):
     before, state = snapshot(a), scene_state()
     with pytest.raises(RuntimeError, match="Cannot morph 'Ball_simplex': choose a Morph Target"):
         bpy.ops.object.simplex_morph()
-    v, t = icosphere(2)
-    other = simplex_object("Small", v, t)  # another structure: 320 nodes, not 1280
+    # another structure goes through T(A -> B) now (test_morph_any_topology.py); a target without faces is refused
+    cloud = bpy.data.meshes.new("Cloud")
+    cloud.vertices.add(3)
+    other = bpy.data.objects.new("Cloud", cloud)
+    bpy.context.scene.collection.objects.link(other)
     bpy.context.view_layer.objects.active = a
     a.simplex_solver.morph_target = other
     state = scene_state()
-    with pytest.raises(RuntimeError, match="different structures: the mesh has 1280 nodes, the target 320"):
+    with pytest.raises(RuntimeError, match="the target 'Cloud' has no faces \\(3 vertices\\)"):
         bpy.ops.object.simplex_morph()
     assert a.data.shape_keys is None and scene_state() == state
     assert_same(before, snapshot(a))

@@ -1,30 +1,72 @@
-"""Metamorphosis (SIMPLEX_MATH.md section 7): the active simplex mesh takes on another's shape.
+"""Metamorphosis (docs/MATH.md section 7): the active object takes on another object's shape.
 
-The core (:func:`core.morph`) gives every node the target's shape parameters as
-its rest shape and lets shape memory carry the mesh there, holding its volume
-or area; this operator bakes the evolution as shape keys ``simplex_morph.*``
-(the solver's own bakes and the user's keys are left alone).
+Two paths, chosen by the pair:
+
+- **The same structure** (two simplex meshes, node for node): :class:`core.Morph`
+  gives every node the target's shape and carries the mesh there, holding its
+  volume or area, live in the viewport.
+- **Any other pair** (triangles or simplex, other node counts, another genus):
+  :func:`core.plan_morph` computes T(A -> B) by fitting a copy of A onto B (T5
+  refinement, T3 handles where B has tunnels A lacks). The operator records T
+  in A's transformation log as one group (as the topology operators do, so
+  ``Undo Last Topology Step`` gives A's structure back once the bake is
+  cleared), replays it on A's mesh (attributes and vertex groups carried,
+  contours remapped or dropped with a report), then morphs A in B's structure
+  into the fitted copy's shape. The fit runs in a worker thread while the
+  status bar shows its progress; Esc cancels and leaves the scene as it was:
+  nothing is written before the plan and the morph are complete. A start
+  object of triangles is converted first (``object.simplex_convert``; undone
+  on a cancel or a refusal).
+
+Either way the evolution is baked as shape keys ``simplex_morph.*`` (the
+solver's own bakes and the user's keys are left alone on the same-structure
+path; across structures the start must have no shape keys, which a change of
+structure cannot carry).
 """
 
 from __future__ import annotations
+
+import json
+import threading
 
 import bpy
 import numpy as np
 
 from ... import core
+from ...core.contours import remap_contours
 from .. import bridge
 from ..bake import bake_frame_property, bake_shape_keys, bake_start_frame, finish_bake_range
 from ..base import poll_mesh_object
 from ..props.solver import SOLVER_ATTR
-from ..store import MORPH_PREFIX
+from ..store import MORPH_PREFIX, load_joints
+from .contours import contours_to_json, load_contours
 from .solve import TimerModal, _set_status
+from .topology import editor_state, write_state
 
 
 def target_points_in(obj, target, target_mesh) -> np.ndarray:
     """The target's node positions in ``obj``'s object space (world through both transforms)."""
-    to_local = np.linalg.inv(bridge.world_matrix(obj)) @ bridge.world_matrix(target)
-    p = target_mesh.points
+    return points_in(obj, target, target_mesh.points)
+
+
+def points_in(obj, other, points) -> np.ndarray:
+    """``other``'s object-space ``points`` in ``obj``'s object space (world through both transforms)."""
+    to_local = np.linalg.inv(bridge.world_matrix(obj)) @ bridge.world_matrix(other)
+    p = np.asarray(points, dtype=np.float64)
     return p @ to_local[:3, :3].T + to_local[:3, 3]
+
+
+def _cyclic_rows(neighbors) -> np.ndarray:
+    """Each node's neighbour triple rotated so its smallest entry comes first (the cyclic order kept)."""
+    nb = np.asarray(neighbors, dtype=np.int64)
+    k = np.argmin(nb, axis=1)
+    idx = (k[:, None] + np.arange(3)) % 3
+    return np.take_along_axis(nb, idx, axis=1)
+
+
+def same_structure(a: core.SimplexMesh, b: core.SimplexMesh) -> bool:
+    """Node for node the same mesh: the same count and every node's neighbours in the same cyclic order."""
+    return a.n_nodes == b.n_nodes and np.array_equal(_cyclic_rows(a.neighbors), _cyclic_rows(b.neighbors))
 
 
 HOLD_ITEMS = [
@@ -36,6 +78,161 @@ HOLD_ITEMS = [
 ]
 #: Path steps per timer tick of the interactive morph.
 STEPS_PER_TICK = 2
+#: Where T's editor ids name what: node ids and face ids in :class:`core.Operation` arguments (T1-T4).
+_NODE_ARGS = ("edge", "edge1", "edge2", "new_nodes", "start", "contour")
+_FACE_ARGS = ("face", "new_face", "faces", "new_faces")
+
+
+class _Cancelled(Exception):
+    """Esc during the plan (raised in the fit's callback, caught by the job)."""
+
+
+# =============================================================================== T in the object's ids
+def _relabel(args: dict, node, face) -> dict:
+    out = dict(args)
+    for key in _NODE_ARGS:
+        if key in out and out[key] is not None:
+            v = out[key]
+            out[key] = [int(node(int(x))) for x in v] if isinstance(v, (list, tuple)) else int(node(int(v)))
+    for key in _FACE_ARGS:
+        if key in out and out[key] is not None:
+            v = out[key]
+            out[key] = [int(face(int(x))) for x in v] if isinstance(v, (list, tuple)) else int(face(int(v)))
+    return out
+
+
+def transformation_in_ids(transformation, node_ids, face_ids, n_node_ids: int, n_face_ids: int):
+    """T recorded against a fresh editor of a mesh (ids = indices), in the editor ids the mesh has in its log.
+
+    Node ``i`` of the mesh is ``node_ids[i]`` in the log; an id T creates (``n`` and above, ``n`` the
+    mesh's node count) becomes the log's next fresh id (``n_node_ids + (id - n)``); faces likewise.
+    The identity when the mesh has no log.
+    """
+    nid = np.asarray(node_ids, dtype=np.int64)
+    fid = np.asarray(face_ids, dtype=np.int64)
+    n, nf = len(nid), len(fid)
+    if np.array_equal(nid, np.arange(n)) and np.array_equal(fid, np.arange(nf)) and (n_node_ids, n_face_ids) == (n, nf):
+        return transformation
+
+    def node(i):
+        return nid[i] if i < n else n_node_ids + (i - n)
+
+    def face(f):
+        return fid[f] if f < nf else n_face_ids + (f - nf)
+
+    ops = [
+        core.Operation(op.kind, _relabel(op.args, node, face), _relabel(op.undo, node, face), op.group)
+        for op in transformation.operations
+    ]
+    return core.Transformation(ops)
+
+
+def _fresh_order(idm, node_ids, n: int, n_node_ids: int) -> np.ndarray:
+    """For every node of the edited mesh, its index in the plan's start (whose order is T's fresh ids)."""
+    nid = np.asarray(node_ids, dtype=np.int64)
+    ids = np.asarray(idm.node_ids, dtype=np.int64)
+    inv = np.full(max(int(n_node_ids), int(nid.max(initial=-1)) + 1), -1, dtype=np.int64)
+    inv[nid] = np.arange(n)
+    # ids below the log's count are the mesh's own nodes; those above, the ones T created (in order)
+    fresh = np.where(ids >= n_node_ids, n + ids - n_node_ids, inv[np.minimum(ids, len(inv) - 1)])
+    return np.argsort(np.argsort(fresh, kind="stable"), kind="stable")
+
+
+# =============================================================================== the plan, off the main thread
+class AcrossJob:
+    """The plan (:func:`core.plan_morph`) and the morph of its start into the copy, as one cancellable job.
+
+    ``run()`` computes everything and touches no Blender data, so it can run in a worker thread;
+    ``progress`` holds ``(fraction, text)`` for the status bar and ``cancel`` stops it at the fit's
+    next step (or the morph's).
+    """
+
+    def __init__(self, start, target_vertices, target_triangles, *, nodes, steps, every, hold, on_progress=None):
+        self.start = start
+        self.target_vertices = target_vertices
+        self.target_triangles = target_triangles
+        self.nodes = nodes
+        self.steps, self.every, self.hold = steps, every, hold
+        self.on_progress = on_progress
+        self.cancel = threading.Event()
+        self.progress = (0.0, "fitting a copy of the object onto the target")
+        self.plan = None
+        self.result = None
+        self.error = None
+        self.cancelled = False
+        self.done = False
+        self.notes = []
+        self._fits = 0
+        self._thread = None
+
+    def _say(self, fraction, text):
+        self.progress = (float(fraction), text)
+        if self.on_progress is not None:
+            self.on_progress(*self.progress)
+
+    def _fit_callback(self, stage, step, n_steps, info):
+        if self.cancel.is_set():
+            raise _Cancelled()
+        if step <= 10:
+            self._fits += 1
+        # the plan runs a dozen fits or so (stages, handle refits): 90 % of the bar, growing slower as it goes
+        frac = 0.9 * (1.0 - 0.85 ** (self._fits - 1 + step / max(n_steps, 1)))
+        self._say(frac, f"fitting a copy onto the target: fit {self._fits}, step {step}/{n_steps}")
+        return False
+
+    def run(self):
+        try:
+            self.plan = core.plan_morph(
+                self.start,
+                self.target_vertices,
+                self.target_triangles,
+                nodes=self.nodes,
+                callback=self._fit_callback,
+            )
+            try:
+                self.result = self._morph(self.hold)
+            except core.ParameterError as exc:
+                # a handle T3 placed links faces of A across its inside: on the way the enclosed volume can pass
+                # through zero, where no rescaling holds it (core.morph refuses: "turned the mesh inside out");
+                # the area stays positive there
+                if self.hold not in ("volume", "target") or "inside out" not in str(exc):
+                    raise
+                self.notes.append(f"holding the volume failed ({exc}); the area was held instead")
+                self.hold = "area"
+                self.result = self._morph("area")
+        except _Cancelled:
+            self.cancelled = True
+        except Exception as exc:  # noqa: BLE001  (a core refusal is reported; anything else is re-raised by the caller)
+            self.error = exc
+        finally:
+            self.done = True
+
+    def _morph(self, hold):
+        plan = self.plan
+        m = core.Morph(plan.start, plan.target_points, steps=self.steps, record_every=self.every, hold=hold)
+        while not m.done:
+            if self.cancel.is_set():
+                raise _Cancelled()
+            m.step(STEPS_PER_TICK)
+            self._say(0.9 + 0.1 * m.k / m.steps, f"morphing in the target's structure: step {m.k}/{m.steps}")
+        return m.result()
+
+    def start_thread(self):
+        self._thread = threading.Thread(target=self.run, name="simplex-morph-plan", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 30.0):
+        """Ask the job to stop and wait for the worker (it stops at the fit's next step)."""
+        self.cancel.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+
+def _refusal_of(exc: Exception):
+    """A core error is the user's to read; any other error is a bug and goes on."""
+    if isinstance(exc, core.SimplexError):
+        return exc
+    raise exc
 
 
 class _MorphOperator(TimerModal):
@@ -61,6 +258,14 @@ class _MorphOperator(TimerModal):
         description="Record a shape key at least every k steps (0: the object's Morph Every); the path itself "
         "needs no damping or weights, so steps, hold and this are all it takes",
     )
+    nodes: bpy.props.IntProperty(
+        name="Nodes",
+        default=0,
+        min=0,
+        soft_max=100000,
+        description="Across structures: nodes of the copy fitted onto the target (0: the object's Morph Nodes, "
+        "whose 0 lets the target's size decide); more nodes render the target more precisely, slower",
+    )
     frame_start: bake_frame_property("frame_start")
     frame_step: bake_frame_property("frame_step")
     extend_range: bake_frame_property("extend_range")
@@ -70,31 +275,183 @@ class _MorphOperator(TimerModal):
         return poll_mesh_object(cls, context)
 
     # ------------------------------------------------------------------ shared
+    def _settings(self, s):
+        hold = s.morph_hold if self.hold == "OBJECT" else self.hold
+        steps = self.steps if self.steps > 0 else s.morph_steps
+        every = self.every if self.every > 0 else s.morph_every
+        nodes = getattr(self, "nodes", 0) or getattr(s, "morph_nodes", 0)  # (a stand-in operator may lack it)
+        return hold, steps, every, (int(nodes) if nodes > 0 else None)
+
     def _begin(self, context):
-        """The core Morph for the active object, or None (reported)."""
+        """The core Morph (same structure) or an :class:`AcrossJob` for the active object, or None (reported)."""
         obj = context.active_object
         s = getattr(obj, SOLVER_ATTR)
         target = s.morph_target
         if target is None:
             self.report({"ERROR"}, f"Cannot morph {obj.name!r}: choose a Morph Target in the Deform panel")
             return None
+        self._obj, self._target_name, self._converted = obj, target.name, None
+        hold, steps, every, nodes = self._settings(s)
+        self._hold = hold
         try:
-            mesh = self.read_simplex(obj)
-            goal = self.read_simplex(target)
-            # the target's shape seen from this object's space (the core checks the structures)
-            goal = core.SimplexMesh(
-                target_points_in(obj, target, goal), goal.neighbors, goal.corner_faces, goal.face_is_end
-            )
-            hold = s.morph_hold if self.hold == "OBJECT" else self.hold
-            steps = self.steps if self.steps > 0 else s.morph_steps
-            every = self.every if self.every > 0 else s.morph_every
-            m = core.Morph(mesh, goal, steps=steps, record_every=every, hold=hold)
+            if target == obj:
+                raise core.ParameterError("the target is the object itself")
+            if target.type != "MESH" or not len(target.data.polygons):
+                raise core.MeshInputError(
+                    f"the target {target.name!r} has no faces ({len(target.data.vertices)} vertices): a morph needs "
+                    "a closed surface"
+                )
+            if bridge.is_simplex(obj) and bridge.is_simplex(target):
+                mesh = self.read_simplex(obj)
+                goal = self.read_simplex(target)
+                if same_structure(mesh, goal):
+                    # the target's shape seen from this object's space (the direct path of the same structure)
+                    goal = core.SimplexMesh(
+                        target_points_in(obj, target, goal), goal.neighbors, goal.corner_faces, goal.face_is_end
+                    )
+                    m = core.Morph(mesh, goal, steps=steps, record_every=every, hold=hold)
+                    self._start_frame = bake_start_frame(self, context.scene)
+                    return m
+            return self._begin_across(context, obj, target, steps=steps, every=every, hold=hold, nodes=nodes)
         except core.SimplexError as exc:
+            self._undo_convert(context)
             self.report({"ERROR"}, f"Cannot morph {obj.name!r} into {target.name!r}: {exc}")
             return None
-        self._obj, self._target_name, self._hold = obj, target.name, hold
+
+    # ------------------------------------------------------------------ across structures: read
+    def _begin_across(self, context, obj, target, *, steps, every, hold, nodes):
+        if obj.data.shape_keys is not None:
+            n_keys = len(obj.data.shape_keys.key_blocks)
+            raise core.TopologyError(
+                f"the target has another structure, so {obj.name!r} must take its structure, but it has "
+                f"{n_keys} shape keys (a bake, or your own), which a change of structure cannot carry: clear "
+                "the bakes (Bake > Clear Bakes) or remove the keys first"
+            )
+        joints = load_joints(obj) if bridge.is_simplex(obj) else []
+        if joints:
+            raise core.TopologyError(
+                f"the target has another structure, so {obj.name!r} must take its structure, but it has "
+                f"{len(joints)} joints ({', '.join(j['name'] for j in joints[:3])}), which a change of "
+                "structure cannot carry: remove them first"
+            )
+        # the target's triangles in this object's space: a simplex target by its fan triangulation
+        if bridge.is_simplex(target):
+            tv, tt = core.to_triangles(self.read_simplex(target))
+        else:
+            tv, tt, _ = bridge.read_triangles(target)
+        tv = points_in(obj, target, tv)
+        if not bridge.is_simplex(obj):
+            obj = self._convert(context, obj)
+        start = self.read_simplex(obj)
+        self._obj = obj
+        self._start = start
         self._start_frame = bake_start_frame(self, context.scene)
-        return m
+        return AcrossJob(start, tv, np.asarray(tt, dtype=np.int64), nodes=nodes, steps=steps, every=every, hold=hold)
+
+    def _convert(self, context, obj):
+        """A triangle start becomes a simplex mesh first (the convert operator: a new object, the original hidden)."""
+        before = {
+            "active": context.view_layer.objects.active,
+            "selected": list(context.selected_objects),
+            "hidden": obj.hide_get(),
+            "objects": set(bpy.data.objects),
+        }
+        with context.temp_override(active_object=obj, object=obj, selected_objects=[obj]):
+            result = bpy.ops.object.simplex_convert(original="HIDE")
+        new = [o for o in bpy.data.objects if o not in before["objects"]]
+        if result != {"FINISHED"} or len(new) != 1:
+            raise core.MeshInputError(f"{obj.name!r} could not be converted to a simplex mesh")
+        self._converted = (new[0], obj, before)
+        return new[0]
+
+    def _undo_convert(self, context):
+        """Remove the object a triangle start was converted to, and show the original as it was."""
+        conv = getattr(self, "_converted", None)
+        if not conv:
+            return
+        new, original, before = conv
+        self._converted = None
+        mesh = new.data
+        bpy.data.objects.remove(new)
+        if mesh.users == 0:
+            bpy.data.meshes.remove(mesh)
+        original.hide_set(before["hidden"])
+        for o in context.view_layer.objects:
+            o.select_set(o in before["selected"])
+        context.view_layer.objects.active = before["active"]
+        self._obj = original
+
+    # ------------------------------------------------------------------ across structures: write
+    def _apply_across(self, context, job):
+        """Record T in the start's log, replay it on its mesh, bake the morph (the only writes)."""
+        obj, start, plan, res = self._obj, self._start, job.plan, job.result
+        state = editor_state(obj, start, strict=False)
+        contours = load_contours(obj)
+        T = transformation_in_ids(
+            plan.transformation, state.node_ids, state.face_ids, state.n_node_ids, state.n_face_ids
+        )
+        ed = state.editor()
+        T.apply(ed)
+        out, idm = ed.to_mesh()
+        out.validate()
+        order = _fresh_order(idm, state.node_ids, start.n_nodes, state.n_node_ids)
+        if out.n_nodes != plan.start.n_nodes or not np.allclose(out.points, plan.start.points[order], atol=1e-6):
+            raise core.TopologyError(
+                f"T replayed on {obj.name!r} did not give the plan's start ({out.n_nodes} nodes against "
+                f"{plan.start.n_nodes}): the object's log ids disagree with its mesh"
+            )
+        kept, dropped = {}, []
+        for name, spec in contours.items():
+            try:
+                kept.update(remap_contours({name: spec}, idm, out))
+            except core.SimplexError:
+                dropped.append(name)
+        if state.reset_reason:
+            self.report({"WARNING"}, f"a new transformation log was started: {state.reset_reason}")
+        c0 = start.counts
+        label = (
+            f"morph T({obj.name} -> {self._target_name}): {len(T)} operations, {len(plan.handles)} handle(s), "
+            f"genus {c0.genus} -> {plan.genus}"
+        )
+        doc = state.doc
+        doc["groups"].append(
+            {"label": label, "transformation": json.loads(T.to_json()), "contours": contours_to_json(contours)}
+        )
+        not_carried = write_state(obj, start, out, idm, kept, doc, old_ids=(state.node_ids, state.face_ids))
+        states = res.states[:, order]
+        first = self._start_frame
+        names = bake_shape_keys(obj, states, frame_start=first, frame_step=self.frame_step, prefix=MORPH_PREFIX)
+        frames = finish_bake_range(self, context.scene, first, first + self.frame_step * (len(names) - 1))
+        self._converted = None  # kept: the converted start is the morphed object now
+        acc = plan.accuracy
+        c1 = out.counts
+        self._hold = job.hold  # what was held in the end (see AcrossJob.run)
+        msg = (
+            f"{obj.name}: morphed into {self._target_name}'s shape across structures: T(A -> B) of {len(T)} "
+            f"operations ({len(plan.handles)} handle(s)) recorded in its log, {c0.n_nodes} -> {c1.n_nodes} nodes, "
+            f"genus {c0.genus} -> {c1.genus}; the copy lies {100 * acc['mean_to_target']:.2f} % (p95 "
+            f"{100 * acc['p95_to_target']:.2f} %) from the target and the target {100 * acc['mean_from_target']:.2f} %"
+            f" (p95 {100 * acc['p95_from_target']:.2f} %) from it, of its diagonal; {self._held_text()}, size error "
+            f"{res.size_error:.1e}; {len(names)} states baked to {frames}"
+        )
+        warnings = list(job.notes) + list(plan.warnings) + list(res.warnings)
+        if dropped:
+            warnings.append(f"contours that cannot follow the change of structure were dropped: {', '.join(dropped)}")
+        if not_carried:
+            warnings.append(f"attributes that cannot follow a topology edit were dropped: {', '.join(not_carried)}")
+        if warnings:
+            self.report({"WARNING"}, msg + "; " + "; ".join(warnings))
+        else:
+            self.report({"INFO"}, msg)
+        return {"FINISHED"}
+
+    def _held_text(self):
+        return {
+            "volume": "volume held",
+            "area": "area held",
+            "target": "grown to the target's size",
+            "none": "size free",
+        }[self._hold]
 
     def _bake(self, context, m):
         obj = self._obj
@@ -102,16 +459,10 @@ class _MorphOperator(TimerModal):
         first = self._start_frame
         names = bake_shape_keys(obj, res.states, frame_start=first, frame_step=self.frame_step, prefix=MORPH_PREFIX)
         frames = finish_bake_range(self, context.scene, first, first + self.frame_step * (len(names) - 1))
-        held = {
-            "volume": "volume held",
-            "area": "area held",
-            "target": "grown to the target's size",
-            "none": "size free",
-        }[self._hold]
         state = "landed" if res.converged else "not landed"
         msg = (
             f"{obj.name}: morphed into {self._target_name}'s shape in {res.steps} steps ({state}, shape distance "
-            f"{res.distance:.2e}, {held}, size error {res.size_error:.1e}); {len(names)} states baked to "
+            f"{res.distance:.2e}, {self._held_text()}, size error {res.size_error:.1e}); {len(names)} states baked to "
             f"{frames}"
         )
         if res.warnings:
@@ -120,12 +471,36 @@ class _MorphOperator(TimerModal):
             self.report({"INFO"}, msg)
         return {"FINISHED"}
 
+    def _finish_job(self, context, job):
+        """After the job: bake it, or report why not (and undo a conversion)."""
+        what = f"Cannot morph {self._obj.name!r} into {self._target_name!r}"
+        if job.cancelled:
+            self._undo_convert(context)
+            self.report({"INFO"}, f"{self._obj.name}: morph cancelled, nothing changed")
+            return {"CANCELLED"}
+        if job.error is not None:
+            self._undo_convert(context)
+            return self.refuse(_refusal_of(job.error), what)
+        try:
+            return self._apply_across(context, job)
+        except core.SimplexError as exc:  # checked before the first write (T replayed, structures compared)
+            self._undo_convert(context)
+            return self.refuse(exc, what)
+
     # ------------------------------------------------------------------ synchronous
     def execute(self, context):
         m = self._begin(context)
         if m is None:
             return {"CANCELLED"}
         wm = context.window_manager
+        if isinstance(m, AcrossJob):
+            wm.progress_begin(0, 1000)
+            m.on_progress = lambda frac, text: wm.progress_update(int(1000 * frac))
+            try:
+                m.run()
+            finally:
+                wm.progress_end()
+            return self._finish_job(context, m)
         wm.progress_begin(0, m.steps)
         try:
             while not m.done:
@@ -143,10 +518,18 @@ class _MorphOperator(TimerModal):
         m = self._begin(context)
         if m is None:
             return False
+        self._timer = None
+        if isinstance(m, AcrossJob):
+            self._job, self._morph = m, None
+            m.start_thread()
+            self._progress = context.window_manager
+            self._progress.progress_begin(0, 1000)
+            _set_status(context, self._job_status())
+            return True
+        self._job = None
         self._morph = m
         self._original = bridge.read_positions32(self._obj)
         self._buffer = np.empty_like(self._original)
-        self._timer = None
         _set_status(context, self._status())
         return True
 
@@ -156,6 +539,44 @@ class _MorphOperator(TimerModal):
             f"Simplex morph: step {m.k}/{m.steps}, shape distance {m.distance:.2e}"
             "   Enter/LMB: keep and bake   Esc/RMB: cancel"
         )
+
+    def _job_status(self):
+        frac, text = self._job.progress
+        return f"Simplex morph into {self._target_name}: {text} ({100 * frac:.0f} %)   Esc/RMB: cancel"
+
+    def modal(self, context, event):
+        if getattr(self, "_job", None) is None:
+            return super().modal(context, event)
+        # across structures: nothing to keep half-way (the object is written once, at the end)
+        if event.type == "TIMER":
+            return self._tick_job(context)
+        if event.value == "PRESS" and event.type in {"ESC", "RIGHTMOUSE"}:
+            self._job.stop()
+            self._job.cancelled = True  # even if it had just finished: Esc leaves the scene as it was
+            return self._end_job(context, self._finish_job(context, self._job))
+        return {"PASS_THROUGH"}
+
+    def _tick_job(self, context):
+        job = self._job
+        if not job.done:
+            self._progress.progress_update(int(1000 * job.progress[0]))
+            _set_status(context, self._job_status())
+            return {"RUNNING_MODAL"}
+        try:
+            alive = self._obj.mode == "OBJECT"
+        except ReferenceError:
+            self.report({"WARNING"}, "Simplex morph stopped: the object was deleted")
+            return self._end_job(context, {"CANCELLED"})
+        if not alive:
+            self._undo_convert(context)
+            self.report({"WARNING"}, f"Simplex morph stopped: {self._obj.name!r} left Object Mode; nothing changed")
+            return self._end_job(context, {"CANCELLED"})
+        return self._end_job(context, self._finish_job(context, job))
+
+    def _end_job(self, context, result):
+        self._stop_timer(context)
+        self._progress.progress_end()
+        return result
 
     def _tick(self, context):
         m = self._morph
@@ -192,7 +613,7 @@ class _MorphOperator(TimerModal):
 
 
 class OBJECT_OT_simplex_morph(_MorphOperator, bpy.types.Operator):
-    """Morph the active simplex mesh into the Morph Target's shape and bake it as shape keys (interactive: Enter keeps and bakes, Esc cancels)"""  # noqa: E501  (the tooltip: one line)
+    """Morph the active mesh into the Morph Target's shape and bake it as shape keys: the same structure directly, any other closed mesh through T(A -> B) computed by a fit (interactive: Esc cancels)"""  # noqa: E501  (the tooltip: one line)
 
     bl_idname = "object.simplex_morph"
     bl_label = "Morph to Target"

@@ -235,7 +235,9 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         name="Morph Target",
         type=bpy.types.Object,
         poll=_poll_fit_target,
-        description="Simplex mesh with this object's structure whose shape this object takes on",
+        description="Mesh whose shape this object takes on: a simplex mesh of this object's structure directly; "
+        "any other closed mesh (triangles, other node counts, another genus) through T(A -> B), computed by "
+        "fitting a copy of this object onto it",
     )
     morph_hold: EnumProperty(
         name="Hold",
@@ -261,6 +263,14 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
         min=1,
         soft_max=500,
         description="Record a shape key at least every k steps (more often where a blend would miss the held size)",
+    )
+    morph_nodes: IntProperty(
+        name="Morph Nodes",
+        default=0,
+        min=0,
+        soft_max=100000,
+        description="Across structures: nodes of the copy fitted onto the target, at least this object's (0: from "
+        "the target's size, at most four times this object's); more render the target more precisely, slower",
     )
     # ---- bake
     bake_every: IntProperty(

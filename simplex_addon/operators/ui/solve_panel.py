@@ -152,20 +152,33 @@ class VIEW3D_PT_simplex_fit(SimplexSubPanel, bpy.types.Panel):
         row.operator(OBJECT_OT_simplex_bake.bl_idname, icon="SHAPEKEY_DATA", text="Bake Fit").use_fit = True
 
 
+def _morph_across(obj, target) -> bool:
+    """Whether the morph goes across structures (cheap: the cached counts, no walk of the mesh)."""
+    if not bridge.is_simplex(target):
+        return True
+    mine, _ = bridge.cached_counts(obj)
+    theirs, _ = bridge.cached_counts(target)
+    return mine is None or theirs is None or mine["nodes"] != theirs["nodes"]
+
+
 class VIEW3D_PT_simplex_morph(_SimplexOnly, bpy.types.Panel):
-    """Take on the shape of another simplex mesh of the same structure."""
+    """Take on the shape of another mesh: of the same structure directly, of any other through T(A -> B)."""
 
     bl_label = "Morph"
 
     def draw(self, context):
         layout = self.layout
-        s = getattr(context.active_object, SOLVER_ATTR)
+        obj = context.active_object
+        s = getattr(obj, SOLVER_ATTR)
         col = _column(layout)
         col.prop(s, "morph_target")
         if s.morph_target is not None:
             col.prop(s, "morph_hold")
             col.prop(s, "morph_steps")
             col.prop(s, "morph_every")
+            if _morph_across(obj, s.morph_target):
+                col.prop(s, "morph_nodes")
+                layout.label(text="Another structure: T(A -> B) by a fit, logged", icon="INFO")
         row = layout.row()
         row.enabled = s.morph_target is not None
         row.operator(OBJECT_OT_simplex_morph.bl_idname, icon="SHAPEKEY_DATA")

@@ -1,0 +1,294 @@
+"""object.simplex_morph across structures under the real bpy: T(A -> B) computed, logged, replayed, baked.
+
+Coarse meshes (an 80-node ball, a 768-triangle torus) keep every plan to a few seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import bpy
+import numpy as np
+import pytest
+import trimesh
+from blender_helpers import add_mesh_object, assert_same, icosphere, scene_state, simplex_ball, snapshot
+
+from simplex_addon import core
+from simplex_addon.core.fitting import MeshTarget
+from simplex_addon.operators import bridge
+from simplex_addon.operators.bake import baked_key_names, remove_all_bakes
+from simplex_addon.operators.ops import morph as morph_ops
+from simplex_addon.operators.store import MORPH_PREFIX, load_log, log_groups
+
+STEPS, EVERY = 40, 10
+
+
+def coarse_torus(name="Torus", location=(3.0, 0.0, 0.0)):
+    m = trimesh.creation.torus(1.0, 0.35, major_sections=32, minor_sections=12)
+    obj = add_mesh_object(name, np.asarray(m.vertices), np.asarray(m.faces))
+    obj.location = location
+    obj.rotation_euler = (0.3, 0.0, 0.5)  # the target may sit anywhere, turned
+    bpy.context.view_layer.update()
+    return obj
+
+
+def euler_genus(obj) -> int:
+    """Genus from V - E + F = 2 - 2g of the Blender mesh itself (one closed piece)."""
+    me = obj.data
+    chi = len(me.vertices) - len(me.edges) + len(me.polygons)
+    assert chi % 2 == 0
+    return (2 - chi) // 2
+
+
+def degrees(obj) -> np.ndarray:
+    ev = np.empty(2 * len(obj.data.edges), dtype=np.int32)
+    obj.data.edges.foreach_get("vertices", ev)
+    return np.bincount(ev, minlength=len(obj.data.vertices))
+
+
+def world(obj, points):
+    m = bridge.world_matrix(obj)
+    return points @ m[:3, :3].T + m[:3, 3]
+
+
+def frame_points(obj, frame):
+    bpy.context.scene.frame_set(frame)
+    dg = bpy.context.evaluated_depsgraph_get()
+    with bridge.evaluated_mesh(obj, dg) as me:
+        return bridge.read_mesh_arrays(me).points
+
+
+def _principal_frame(points):
+    """Centroid, principal axes (largest first) and RMS radius of a point set."""
+    c = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - c, full_matrices=False)
+    if np.linalg.det(vt) < 0:
+        vt[2] *= -1.0
+    return c, vt, float(np.sqrt(((points - c) ** 2).sum(axis=1).mean()))
+
+
+def distance_to(obj_points_world, target):
+    """Mean distance of a shape to a triangle object's surface, up to a similarity, over its diagonal.
+
+    The morph turns B onto A (the best rotation of the whole) and holds A's size, so the last frame is
+    B's shape, not B where it sits: both are put in their principal frames at one RMS radius first
+    (the four proper sign choices of the axes, the best kept).
+    """
+    v, t, _ = bridge.read_triangles(target)
+    wv = world(target, v)
+    cb, rb, sb = _principal_frame(wv)
+    ca, ra, sa = _principal_frame(obj_points_world)
+    tv = (wv - cb) @ rb.T / sb
+    mt = MeshTarget(tv, t)
+    diag = float(np.linalg.norm(np.ptp(tv, axis=0)))
+    best = np.inf
+    for flip in ([1, 1, 1], [-1, -1, 1], [-1, 1, -1], [1, -1, -1]):
+        pa = (obj_points_world - ca) @ ra.T / sa * np.asarray(flip, dtype=float)
+        for _ in range(20):  # a few rounds of closest points and the best similarity (ICP) refine the frame
+            q, d = mt.closest(pa)
+            pc, qc = pa - pa.mean(axis=0), q - q.mean(axis=0)
+            u, sv, wt = np.linalg.svd(qc.T @ pc)
+            r = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ wt))]) @ wt
+            pa = (pc @ r.T) * (sv.sum() / (pc**2).sum()) + q.mean(axis=0)
+        _, d = mt.closest(pa)
+        best = min(best, float(d.mean()) / diag)
+    return best
+
+
+def setup_morph(obj, target, **kw):
+    s = obj.simplex_solver
+    s.morph_target = target
+    s.morph_steps, s.morph_every = STEPS, EVERY
+    for k, v in kw.items():
+        setattr(s, k, v)
+    bpy.context.view_layer.objects.active = obj
+
+
+def test_sphere_into_torus_takes_its_genus_logs_t_and_bakes_at_its_own_size(capfd):
+    torus = coarse_torus()
+    ball = simplex_ball(1)  # 80 nodes, genus 0
+    w = np.linspace(0.0, 1.0, len(ball.data.vertices))
+    bridge.write_vertex_group(ball, "mine", w)
+    a = bridge.read_simplex_mesh(ball)
+    setup_morph(ball, torus)
+    assert bpy.ops.object.simplex_morph(frame_start=1, frame_step=2) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "across structures" in out and "genus 0 -> 1" in out
+    # the start object itself took the torus's structure: genus by Euler's relation, three neighbours a node
+    assert euler_genus(ball) == 1
+    assert (degrees(ball) == 3).all()
+    mesh = bridge.read_simplex_mesh(ball)
+    assert mesh.counts.genus == 1 and mesh.n_nodes > a.n_nodes
+    # T is in its log, one group, replayable: its length and the label
+    assert len(log_groups(ball)) == 1 and log_groups(ball)[0].startswith("morph T(")
+    group = load_log(ball)["groups"][0]
+    T = core.Transformation.from_json(json.dumps(group["transformation"]))
+    assert len(T) > 0 and 3 in set(T.kinds.tolist())  # a T3 handle among the steps
+    # the vertex group followed (created nodes get their neighbours' mean)
+    assert "mine" in ball.vertex_groups
+    # baked: the last frame lies on the torus, every frame at the start's volume
+    names = baked_key_names(ball, MORPH_PREFIX)
+    assert len(names) >= 3
+    last = 1 + 2 * (len(names) - 1)
+    assert distance_to(world(ball, frame_points(ball, last)), torus) < 0.02
+    # the volume held, or (where holding it failed on the way, which the report says) the area
+    held = "area" if "the area was held instead" in out else "volume"
+    assert f"{held} held" in out
+    measure = core.mesh_volume if held == "volume" else core.mesh_area
+    m0 = measure(mesh, frame_points(ball, 1))
+    for f in range(1, last + 1):
+        assert measure(mesh, frame_points(ball, f)) == pytest.approx(m0, rel=2e-3), f
+    # frame 1 is T replayed on the ball: the ball's own nodes (editor ids below 80) where they were
+    ids = bridge.read_point_attribute(ball, "simplex_node_id")
+    own = ids < a.n_nodes
+    assert own.sum() >= 0.5 * a.n_nodes
+    np.testing.assert_allclose(frame_points(ball, 1)[own], a.points[ids[own]], atol=1e-6)
+
+
+def test_a_triangle_start_of_another_node_count_is_converted_and_morphed():
+    v, t = icosphere(2)
+    u = v / np.linalg.norm(v, axis=1)[:, None]
+    add_mesh_object("Egg", v * (1.0 + 0.3 * u[:, 2:3]) * [1.0, 0.8, 1.2], t)
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    target = bpy.data.objects["Egg_simplex"]  # a simplex target of 320 nodes, genus 0
+    target.location = (4.0, 0.0, 0.0)
+    v1, t1 = icosphere(1)
+    start = add_mesh_object("Pebble", v1, t1)  # triangles: 42 vertices, converted to 80 nodes first
+    setup_morph(start, target)
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    new = bpy.data.objects["Pebble_simplex"]
+    assert start.hide_get() and bpy.context.view_layer.objects.active == new
+    assert start.data.shape_keys is None  # the user's triangles are untouched
+    assert euler_genus(new) == 0 and (degrees(new) == 3).all()
+    assert len(new.data.vertices) >= 80
+    names = baked_key_names(new, MORPH_PREFIX)
+    v_t, t_t = core.to_triangles(bridge.read_simplex_mesh(target))
+    tri = add_mesh_object("EggTris", v_t, t_t)
+    tri.matrix_world = target.matrix_world
+    bpy.context.view_layer.update()
+    assert distance_to(world(new, frame_points(new, len(names))), tri) < 0.01
+
+
+def test_the_same_structure_keeps_the_direct_path():
+    a = simplex_ball(1, name="A")
+    b = simplex_ball(1, name="B", scale=(1.0, 0.7, 1.4), offset=(3.0, 0.0, 0.0))
+    setup_morph(a, b)
+    n = len(a.data.vertices)
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    assert len(a.data.vertices) == n and not log_groups(a)  # no T, no log: node for node
+
+
+def test_refusals_say_what_and_leave_the_scene_as_it_was():
+    torus = coarse_torus()
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    ring = bpy.data.objects["Torus_simplex"]
+    ball = simplex_ball(1)
+    # genus down (a handle to remove) while the core refuses it
+    setup_morph(ring, ball)
+    before, state = snapshot(ring), scene_state()
+    try:
+        bpy.ops.object.simplex_morph()
+    except RuntimeError as exc:
+        assert "Cannot morph 'Torus_simplex' into 'Ball_simplex'" in str(exc) and "genus 1" in str(exc)
+        assert_same(before, snapshot(ring))
+        assert scene_state() == state and ring.data.shape_keys is None and not log_groups(ring)
+    else:  # the core lowers the genus now: then it must be right
+        assert euler_genus(ring) == 0
+    # a non-manifold target: three triangles on one edge
+    bad = add_mesh_object(
+        "Fan",
+        np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1.0]]),
+        np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]]),
+    )
+    setup_morph(ball, bad)
+    before, state = snapshot(ball), scene_state()
+    with pytest.raises(RuntimeError, match="Cannot morph 'Ball_simplex' into 'Fan'"):
+        bpy.ops.object.simplex_morph()
+    assert_same(before, snapshot(ball))
+    assert scene_state() == state and ball.data.shape_keys is None
+    # shape keys a change of structure cannot carry: refused, the keys kept
+    ball.shape_key_add(name="Basis")
+    ball.shape_key_add(name="smile")
+    setup_morph(ball, torus)
+    with pytest.raises(RuntimeError, match="2 shape keys"):
+        bpy.ops.object.simplex_morph()
+    assert [k.name for k in ball.data.shape_keys.key_blocks] == ["Basis", "smile"]
+
+
+class Event:
+    """Stand-in for bpy.types.Event: only what modal() reads."""
+
+    def __init__(self, type, value="NOTHING"):
+        self.type, self.value = type, value
+
+
+class DrivenMorph(morph_ops._MorphOperator):
+    """The morph operator's own invoke/modal code on a plain object (reports collected)."""
+
+    def __init__(self):
+        self.steps, self.hold, self.every, self.nodes = 0, "OBJECT", 0, 0
+        self.frame_start, self.frame_step, self.extend_range = 1, 1, False
+        self.reports = []
+
+    def report(self, kind, text):
+        self.reports.append((set(kind), text))
+
+
+def test_escape_during_the_plan_leaves_the_scene_exactly_as_it_was():
+    torus = coarse_torus()
+    v, t = icosphere(1)
+    start = add_mesh_object("Pebble", v, t)  # triangles: the conversion is undone too
+    setup_morph(start, torus)
+    before, state = snapshot(start), scene_state()
+    op = DrivenMorph()
+    assert op.prepare_modal(bpy.context)
+    assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    assert op.modal(bpy.context, Event("MOUSEMOVE")) == {"PASS_THROUGH"}
+    assert op.modal(bpy.context, Event("ESC", "PRESS")) == {"CANCELLED"}
+    assert scene_state() == state  # the converted object and its mesh are gone
+    assert_same(before, snapshot(start))
+    assert not start.hide_get() and start.data.shape_keys is None
+    assert bpy.context.view_layer.objects.active == start
+    assert any("cancelled, nothing changed" in text for _, text in op.reports)
+
+
+def test_the_live_morph_across_structures_runs_to_the_end_and_bakes():
+    torus = coarse_torus()
+    ball = simplex_ball(1)
+    setup_morph(ball, torus)
+    op = DrivenMorph()
+    assert op.prepare_modal(bpy.context)
+    result = {"RUNNING_MODAL"}
+    t0 = time.monotonic()
+    while result == {"RUNNING_MODAL"} and time.monotonic() - t0 < 120:
+        time.sleep(0.05)
+        result = op.modal(bpy.context, Event("TIMER"))
+    assert result == {"FINISHED"}
+    assert euler_genus(ball) == 1 and baked_key_names(ball, MORPH_PREFIX)
+
+
+def test_undo_the_logged_t_gives_the_ball_back_bit_for_bit():
+    torus = coarse_torus()
+    ball = simplex_ball(1)
+    bridge.write_vertex_group(ball, "mine", np.linspace(0.0, 1.0, len(ball.data.vertices)))
+    before = snapshot(ball)
+    weights = bridge.read_vertex_group_weights(ball, "mine")
+    setup_morph(ball, torus)
+    op = bpy.types.OBJECT_OT_simplex_morph
+    assert {"REGISTER", "UNDO"} <= set(op.bl_options)  # one Blender undo step for the whole morph
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    assert euler_genus(ball) == 1
+    # T is invertible: with the bake cleared, undoing the logged step gives A's structure and data back
+    remove_all_bakes(ball)
+    ball.shape_key_clear()
+    assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}
+    assert euler_genus(ball) == 0
+    after = snapshot(ball)
+    np.testing.assert_allclose(after.pop("points"), before.pop("points"), atol=1e-6)
+    after.pop("props"), before.pop("props")  # the (now empty) log's properties may differ
+    after.pop("attributes"), before.pop("attributes")
+    edges_after, edges_before = after.pop("edges"), before.pop("edges")  # the same edges, maybe in another order
+    assert sorted(map(tuple, np.sort(edges_after, axis=1))) == sorted(map(tuple, np.sort(edges_before, axis=1)))
+    assert_same(before, after)
+    np.testing.assert_allclose(bridge.read_vertex_group_weights(ball, "mine"), weights, atol=1e-6)
