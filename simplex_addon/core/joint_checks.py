@@ -73,7 +73,9 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
         crease normal against the halfway motion); ``turn_deg`` per joint (the
         fitted turn of the moving part against the fixed one);
         ``roughness_deg``: the largest angle between the normals of two
-        neighbouring band nodes, ``rest_roughness_deg`` the same at rest.
+        neighbouring band nodes, ``rest_roughness_deg`` the same at rest;
+        ``join_roughness_deg`` and ``rest_join_roughness_deg``: the same over the
+        band and the ring round it (the band's joins to the rigid parts).
     """
     p0 = np.asarray(rest_points, dtype=np.float64)
     p1 = np.asarray(posed_points, dtype=np.float64)
@@ -124,8 +126,11 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
     local = np.einsum("ij,ij->i", n1, n1[nb].mean(axis=1)) < 0
     folded = flipped | local
 
-    def rough(nrm):
-        e = band[i] & band[j]
+    joined = band.copy()
+    joined[nb[band].ravel()] = True  # the band and the ring round it: its joins to the rigid parts
+
+    def rough(nrm, mask=band):
+        e = mask[i] & mask[j]
         if not e.any():
             return 0.0
         c = np.clip(np.einsum("ij,ij->i", nrm[i[e]], nrm[j[e]]), -1.0, 1.0)
@@ -138,4 +143,6 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
         "turn_deg": turns,
         "roughness_deg": rough(n1),
         "rest_roughness_deg": rough(n0),
+        "join_roughness_deg": rough(n1, joined),
+        "rest_join_roughness_deg": rough(n0, joined),
     }

@@ -99,6 +99,8 @@ __all__ = [
 
 RELAX_KINDS = ("plane", "laplacian", "bilaplacian", "none", "paper", "star")
 DEFAULT_LIMITS = (-2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0)  # radians: the turns checked fold-free
+UNTANGLE_COS = 0.5  # a node whose normal turned past 60 degrees from its neighbours' mean is a crumple
+UNTANGLE_STEPS = 20
 
 
 def _nodes(c) -> np.ndarray:
@@ -445,6 +447,9 @@ class JointRig:
         Their rest shape (default: the bind pose's).
     regions : sequence of JointRegions, optional
         Precomputed :func:`joint_regions`.
+    untangle : bool
+        After the relaxation, smooth the one- or two-node crumples a hard-compressed band
+        leaves (:meth:`_untangle_inplace`).
 
     Raises
     ------
@@ -463,6 +468,7 @@ class JointRig:
         params: SolverParams | None = None,
         rest: RestShape | None = None,
         regions=None,
+        untangle: bool = True,
     ):
         if relax not in RELAX_KINDS:
             raise ParameterError(f"relax must be one of {', '.join(RELAX_KINDS)}; got {relax!r}")
@@ -492,6 +498,8 @@ class JointRig:
             band |= reg.band
             held |= reg.held
         self.band, self.held = band, held
+        self.untangle = bool(untangle)
+        self._prepare_untangle()
         self._lu = None
         self._plane = None
         if relax == "plane" and len(self.joints):
@@ -533,6 +541,66 @@ class JointRig:
             w = reg.weights[idx]
             e = np.flatnonzero(w > 0)
             self.node_turns.append((e, w[e]))
+
+    def _prepare_untangle(self):
+        nb = np.asarray(self.mesh.neighbors, dtype=np.int64)
+        n = len(nb)
+        crease = np.zeros(n, dtype=bool)
+        for reg in self.regions:
+            crease[reg.crease] = True
+        # the band and the ring round it move (a crumple at the band's edge involves the rigid
+        # node next to it; measured on the hand, fixing it from the band alone leaves it), the
+        # creases in their bisecting planes and the held rings excepted
+        movable = self.band.copy()
+        movable[nb[self.band].ravel()] = True
+        movable &= ~self.held & ~crease
+        check = movable.copy()
+        check[nb[movable].ravel()] = True
+        watch = check.copy()
+        watch[nb[check].ravel()] = True
+        self._u_nb = nb
+        self._u_movable = movable
+        self._u_check = np.flatnonzero(check)
+        w = np.flatnonzero(watch)
+        self._u_watch = w
+        at = np.full(n, -1, dtype=np.int64)
+        at[w] = np.arange(len(w))
+        self._u_at_check = at[self._u_check]  # the checked nodes and their neighbours among the watched
+        self._u_at_nb = at[nb[self._u_check]]
+        self._u_wnb = nb[w]
+        self._u_rest = self._sharpness(self.bind)
+
+    def _sharpness(self, p) -> np.ndarray:
+        """Cosine between each checked node's normal and its neighbours' mean normal."""
+        q = self._u_wnb
+        p0 = p[q[:, 0]]
+        x = np.cross(p[q[:, 1]] - p0, p[q[:, 2]] - p0)
+        x /= np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
+        m = x[self._u_at_nb].sum(axis=1)
+        return np.einsum("ij,ij->i", x[self._u_at_check], m) / 3.0
+
+    def _untangle_inplace(self, p, iterations: int = UNTANGLE_STEPS) -> int:
+        """Smooth where the posed band crumples; the number of passes taken.
+
+        A node whose normal has turned more than 60 degrees from its neighbours' mean normal (and
+        further than at rest) is a crumple of one or two nodes, a sliver the linear solve leaves
+        where a band compresses hard. It and its neighbours in the band or the ring round it (the
+        creases and held nodes excepted) move to their neighbours' mean, the umbrella step that
+        flattens a crumple, until none is left (at most ``iterations`` passes).
+        """
+        nb = self._u_nb
+        for k in range(iterations):
+            c = self._sharpness(p)
+            bad = self._u_check[(c < UNTANGLE_COS) & (c < self._u_rest)]
+            if not len(bad):
+                return k
+            sel = np.zeros(len(nb), dtype=bool)
+            sel[bad] = True
+            sel[nb[bad].ravel()] = True
+            sel &= self._u_movable
+            idx = np.flatnonzero(sel)
+            p[idx] = p[nb[idx]].mean(axis=1)
+        return iterations
 
     def _factorise_plane(self):
         """The Laplacian solve of :meth:`_factorise`, each crease held in its bisecting plane.
@@ -735,6 +803,8 @@ class JointRig:
             p[self.free] = self._lu.solve(rhs)
         elif self.relax in ("paper", "star") and self.relax_steps > 0:
             p = self._relax_explicit(p)
+        if self.untangle:
+            self._untangle_inplace(p)
         return p
 
     def _relax_explicit(self, p):

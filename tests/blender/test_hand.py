@@ -21,7 +21,7 @@ if not hand.HAND.exists():  # the shared data set sits beside the repository
     pytest.skip(f"{hand.HAND} is missing", allow_module_level=True)
 
 
-def test_twenty_joint_hand_open_and_grasp_fold_free_fist_bounded():
+def test_twenty_joint_hand_fold_free_in_every_pose():
     obj, mesh, joints = hand.build_in_blender()
     assert len(joints) == 20 and len(joint_ops.load_joints(obj)) == 20
     # the bones' keys interpolate, so every one of the 40 frames is a pose of its own (a held pose
@@ -37,11 +37,9 @@ def test_twenty_joint_hand_open_and_grasp_fold_free_fist_bounded():
         folds[pose] = r["n_folded"]
         moved = np.linalg.norm(p - mesh.points, axis=1).max()
         assert (moved > 0.1) == (pose != "open")
-    assert folds["open"] == 0 and folds["grasp"] == 0
-    # the fist (85/100/70 degrees at the fingers' three flexion joints) leaves a handful of folded
-    # nodes (5 when measured, of 9,556) where the little finger's middle joint and the index's base
-    # crowd; this bounds it so that a regression shows
-    assert folds["fist"] <= 10
+    # the fist: 85/100/70 degrees at the fingers' three flexion joints (5 folded nodes before the
+    # bisecting-plane solve and the untangling of crumples)
+    assert folds == {"open": 0, "grasp": 0, "fist": 0}
     # live posing gives what the bake gives
     setattr(obj, joint_ops.LIVE_ATTR, True)
     keys = obj.data.shape_keys.key_blocks
