@@ -14,10 +14,11 @@ Printed as a markdown table:
 - the same morph in two legs through the membranes (A -> the copy before the handles, then
   the copy with the handles joined there -> the copy): folds on the first, worst and last
   frame of each leg (the genus changes between the legs, at the membranes);
-- where the handles are on A (the two joined faces' centroids, as fractions of A's size);
+- the topology changes (MorphPlan.events): ends closed, handles removed (T4) or added (T3), the
+  step of T, when (frame 0, or between the legs) and where on A (centroids as fractions of A's size);
 - time of the plan and of the morph.
 
-A pair that is refused (a genus lowered, or a tunnel no membrane spans) gets the message.
+A pair that is refused (a target with ends, or a tunnel no membrane spans) gets the message.
 
 Run:  .venv/bin/python benchmarks/bench_metamorphosis.py [--only A:B ...] [--steps 60]
       (the 20,480-node pair of the issue's time target: --only sphere20k:torus)
@@ -64,20 +65,28 @@ SOURCES = {
     "armadillo": lambda: _file("closed/armadillo_1k.off"),
     "bunny": lambda: _file("closed/bunny.off"),
     "fertility": lambda: _file("closed/fertility.off"),
+    "eight.hole": lambda: _file("open/eight.hole.off"),
+    "face": lambda: _file("open/face.obj"),
+    "halftunnel": lambda: _file("open/halftunnel.off"),
 }
 
 #: (A, B, nodes of the copy or None for plan_morph's default)
 PAIRS = [
     ("sphere", "torus", 2000),
     ("sphere", "eight", 2000),
+    ("torus", "sphere", None),  # genus down: a T4 cut
+    ("eight", "sphere", None),  # two cuts
+    ("eight", "torus", None),  # one cut of two
+    ("torus", "eight", None),
+    ("eight.hole", "eight", 2500),  # an end closed
+    ("face", "spot", None),  # an end closed
+    ("halftunnel", "sphere", None),  # three ends closed
     ("armadillo", "torus", 2000),
     ("spot", "bob", None),
-    ("torus", "eight", None),
     ("bob", "torus", None),
     ("sphere", "kitten", 5000),
     ("bunny", "spot", None),
     ("sphere", "fertility", 5000),
-    ("torus", "sphere", None),
     ("sphere20k", "torus", 20480),  # the issue's size target: only with --only sphere20k:torus (about 2 min)
 ]
 #: Pairs run only when asked for by --only.
@@ -107,9 +116,14 @@ def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
     row["folds_copy"] = plan.folds
     size = float(np.linalg.norm(np.ptp(a.points, axis=0)))
     centre = a.points.mean(axis=0)
+    row["ends"] = (a.counts.n_ends, plan.start.counts.n_ends)
+
+    def _at(c):
+        return "(" + ", ".join(f"{x:+.2f}" for x in (np.asarray(c) - centre) / size) + ")"
+
     row["where"] = [
-        " / ".join("(" + ", ".join(f"{x:+.2f}" for x in (np.asarray(c) - centre) / size) + ")" for c in h["on_start"])
-        for h in plan.handles
+        f"{ev['kind']} @T[{ev['step']}] ({ev['when']}) on A " + " / ".join(_at(c) for c in ev["on_start"])
+        for ev in plan.events
     ]
     t1 = time.perf_counter()
     try:
@@ -154,15 +168,18 @@ def _fmt(row: dict) -> str:
     folds = f"{row['folds_start']} / {row['folds_copy']} / {frames}"
     where = "; ".join(row["where"]) or "-"
     return (
-        head + f" {row['start_nodes']:,} | {row['g_a']} -> {row['g_after']} (B {row['g_b']}) | {accs} | {end}| "
+        head + f" {row['start_nodes']:,} | {row['g_a']} -> {row['g_after']} (B {row['g_b']}) ; ends "
+        f"{row['ends'][0]} -> {row['ends'][1]} | {accs} | {end}| "
         f"{folds} | {row.get('legs', '-')} | {where} | {row['plan_s']:.1f} + {row['morph_s']:.1f} |"
     )
 
 
 HEADER = (
-    "| pair | A nodes | B triangles | start nodes | genus A -> start (B) | copy -> B mean / p95 ; B -> copy mean / p95 "
-    "(% diag) | end shape distance | volume error | folds start / copy / worst frame | two legs via the membranes: "
-    "folds first..worst..last per leg | handles on A (centroids / size) | time plan + morph (s) |\n"
+    "| pair | A nodes | B triangles | start nodes | genus A -> start (B) ; ends | copy -> B mean / p95 ; "
+    "B -> copy mean / p95 (% diag) | end shape distance | volume error | folds start / copy / worst frame | "
+    "two legs via the membranes: folds first..worst..last per leg | "
+    "topology changes: where in T, when, where on A (centroids / size) | "
+    "time plan + morph (s) |\n"
     "|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 

@@ -1,17 +1,26 @@
-"""Metamorphosis across structures: T(A -> B) computed by fitting A's copy onto B (docs/MATH.md 7.8).
+"""Metamorphosis across structures: T(A -> B) computed by fitting A's copy onto B (docs/MATH.md 6, 7.4).
 
 The paper morphs A into an object B of another structure in three steps: apply a
 transformation T(A -> B) so that A has B's structure, give every node B's shape,
 and let the internal force carry A there. It finds T by fitting A onto B and
 editing by hand. :func:`plan_morph` computes it:
 
+0. **A's structure first, where B has less.** A's ends are closed where B has none
+   (a T2 across each end with both pieces no ends, then T5s: its inverse T1 opens the
+   end again). A's handles that B lacks are cut (T4) along the shortest non-separating
+   cycle of A's edges (:func:`~.topology.shortest_nonseparating_cycle`, a Z2 cohomology
+   basis by tree-cotree): the loop round the handle's thinnest part, where the cut is
+   least visible. :meth:`~.topology.MeshEditor.cut_cycle` makes it a zig-zag by T2s, the
+   T4's two new faces close the cut and T5s split them. A cut torus is a bent tube, no
+   blob: its copy starts from a spherical embedding (Tutte in a disk, onto the sphere).
 1. **A copy of A is fitted onto B's surface.** The copy is first relaxed into a
    blob under curvature continuity (A's own structure, none of its detail) and
    stretched onto the ellipsoid of B's principal axes that encloses B, like a fit's
    starting ellipsoid; then three stages pull it onto B (closest points on B's
    triangles, a wide range and strong attraction first, short range last).
 2. **Resolution where B asks.** Adaptive stages apply T5 where the surface turns
-   or the copy is far from B, recorded as :class:`~.topology.Transformation` T.
+   or the copy is far from B, in the editor ids of step 0, so that T is one
+   :class:`~.topology.Transformation` of A.
 3. **The start, in B's structure.** T replayed on A itself gives A's shape with the
    copy's structure; the copy's positions are B's shape in that structure. The
    ordinary morph (:func:`~.morph.morph`) then carries one into the other.
@@ -26,33 +35,42 @@ editing by hand. :func:`plan_morph` computes it:
    invertible :class:`~.topology.Transformation`. A refit that keeps the structure
    then opens the handle into B's tunnel. One round per missing handle at most.
 
-T keeps A's ends, and never lowers the genus: a target with fewer handles (a T4 cut
-and closing is not done here), or with ends, is refused with both counts.
+5. **Back, by T's inverse.** :meth:`MorphPlan.reverse` is the plan B -> A: T's inverse
+   applied to the copy (B's shape in A's structure: handles cut again, cuts joined,
+   ends open), morphed into A. :attr:`MorphPlan.events` says where (on A and on the
+   copy) and when (frame 0, or between the two legs through the membranes) each change of
+   topology happens.
+
+A target with ends is refused with both counts (opening ends and fitting an open
+surface are not done).
 
 Measured (benchmarks/bench_metamorphosis.py): the genus and the copy's accuracy are
-reached on the torus and the eight from a sphere; the copy is **not** fold-free where a
-membrane was pulled onto the tunnel's wall (sphere -> torus.off: 149 folded nodes of
-2,640), and the start with T replayed on A links faces across A's inside (121 folded
-nodes). The two legs through the membranes start fold-free on A. Where B has many
-concavities (the kitten), membranes over them can pass the tunnel test and the handle
-goes to the wrong place: the accuracy then tells (``accuracy``), nothing is hidden.
+reached on the torus and the eight from a sphere, and back from the torus to a sphere;
+the copy is **not** fold-free where a membrane was pulled onto the tunnel's wall
+(sphere -> torus.off: 149 folded nodes of 2,640: a pleat of faces turned against B's
+normal along the tunnel's inner equator, which neither a harmonic nor a tangential
+relaxation on B undoes), and the start with T replayed on A links faces across A's
+inside (121 folded nodes). The two legs through the membranes start fold-free on A.
+Where B has many concavities (the kitten), membranes over them can pass the tunnel
+test and the handle goes to the wrong place: the accuracy then tells (``accuracy``),
+nothing is hidden.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .convert import from_triangles, to_triangles
-from .errors import ParameterError, TopologyError
+from .errors import DivergenceError, ParameterError, TopologyError
 from .fitting import FitStage, MeshTarget, adaptation_criterion, fit, fold_count, mean_edge_length
 from .mesh import SimplexMesh
 from .solver import Solver, SolverParams
-from .topology import MeshEditor, Transformation
+from .topology import IdMap, MeshEditor, Operation, Transformation, shortest_nonseparating_cycle
 from .transform import adapt_resolution
 
 __all__ = ["MorphPlan", "find_tunnel_faces", "plan_morph", "surface_distances"]
@@ -111,6 +129,24 @@ class MorphPlan:
         What did not reach the issue's figures: the copy farther from B than
         :data:`MEAN_TOL` / :data:`P95_TOL` either way (a handle misplaced shows so), or a
         folded copy (the morph's last frames fold there too).
+    events : tuple of dict
+        Where and when the topology changes, one per change, in T's order: ``kind``
+        (``"end closed"``, ``"handle removed"``, ``"handle added"``), ``step`` (the index in
+        ``transformation`` of its T2 / T4 / T3), ``sides`` (the nodes in T's editor ids: the
+        end's ring; the cut's two sides, the rings of its two closing faces; empty for a handle
+        added), ``on_start`` (where on A: a list of points, the centroid of each side, or of
+        each of the two joined faces), ``on_target`` (the same on the copy, B's shape),
+        ``size`` (the end's ring's length, the cycle's length or the handle's gap), and
+        ``when``: ``"frame 0"`` (T applied to A before the morph: the lid of a closed end
+        appears there; a cut's two closing faces lie on each other there, unseen) or
+        ``"between the legs"`` (a handle, joined where the copy's membranes face each other:
+        ``membrane_points -> membrane_joined``; with the direct morph, frame 0).
+    start_id_map : IdMap or None
+        The ids ``start``'s nodes and faces have in T's editor (for ``transformation.inverse()``
+        on the start's structure, :meth:`reverse`).
+    removed : list of dict
+        One per handle of A removed by a T4: ``cycle`` (its nodes, A's indices: the shortest
+        non-separating cycle, where the handle is thinnest), ``length``, ``operations``.
     """
 
     start: SimplexMesh
@@ -128,6 +164,74 @@ class MorphPlan:
     membrane_points: np.ndarray | None = None
     membrane_joined: SimplexMesh | None = None
     warnings: tuple = ()
+    events: tuple = ()
+    start_id_map: IdMap | None = None
+    removed: list = field(default_factory=list)
+
+    def undo(self, points) -> SimplexMesh:
+        """``transformation.inverse()`` applied to the start's structure at ``points``: A's structure.
+
+        Parameters
+        ----------
+        points : (n, 3) array-like
+            Positions in the start's structure (the copy, a morph's state).
+
+        Returns
+        -------
+        SimplexMesh
+            A's structure (A's node count, genus and ends); the nodes A has keep their positions
+            in ``points``, T's nodes are removed, its cuts joined back, its closed ends opened.
+
+        Raises
+        ------
+        ParameterError
+            ``points`` of the wrong shape.
+        """
+        p = np.asarray(points, dtype=np.float64)
+        if p.shape != (self.start.n_nodes, 3):
+            raise ParameterError(f"points must have shape ({self.start.n_nodes}, 3); got {p.shape}")
+        at = SimplexMesh(p, self.start.neighbors, self.start.corner_faces, self.start.face_is_end)
+        if not len(self.transformation):
+            return at
+        return self.transformation.inverse().apply(at, self.start_id_map)[0]
+
+    def reverse(self) -> MorphPlan:
+        """The plan of the morph back, B -> A, by T's inverse (the paper's Inv(1)=2, Inv(3)=4).
+
+        Its start is B's shape (the copy) with ``transformation.inverse()`` applied: A's
+        structure, B's shape (handles T3 added cut again by T4 where they were joined, cuts joined
+        back by T3, closed ends open again, T5 nodes removed). Its ``target_points`` are A's
+        points. The morph of one into the other is a same-structure morph (:func:`~.morph.morph`).
+        Its ``transformation`` is the inverse, recorded in T's editor ids (it applies to the
+        forward plan's start with ``start_id_map``).
+        """
+        inv = self.transformation.inverse()
+        back_b = self.undo(self.target_points)
+        back_a = self.undo(self.start.points)
+        events = tuple(
+            dict(ev, kind=_REVERSE_KIND[ev["kind"]], step=len(self.transformation) - 1 - ev["step"])
+            for ev in reversed(self.events)
+        )
+        return MorphPlan(
+            start=back_b,
+            target_points=back_a.points.copy(),
+            transformation=inv,
+            accuracy=dict(self.accuracy),
+            genus=int(back_a.counts.genus),
+            ends=int(back_a.counts.n_ends),
+            seconds=0.0,
+            handles=[],
+            folds=int(fold_count(back_b)),
+            events=events,
+        )
+
+
+_REVERSE_KIND = {
+    "end closed": "end opened",
+    "end opened": "end closed",
+    "handle removed": "handle added",
+    "handle added": "handle removed",
+}
 
 
 def _sample_surface(vertices, triangles, n: int, seed: int = 0) -> np.ndarray:
@@ -191,6 +295,77 @@ def _enclosing_blob(mesh: SimplexMesh, target_vertices: np.ndarray, scale: float
     half = 0.5 * np.ptp(local, axis=0)
     half = np.maximum(half, 1e-3 * half.max())
     # grow the ellipsoid until it holds every vertex of B
+    k = max(1.0, float(np.sqrt((((local - mid) / half) ** 2).sum(axis=1)).max()))
+    if np.linalg.det(vxt) * np.linalg.det(vbt) < 0:
+        y[:, 2] *= -1.0  # principal axes come with either handedness: never mirror the copy (inside out)
+    return cb + ((y * half * k * scale) + mid) @ vbt
+
+
+#: Rounds of the spherical relaxation (Laplacian, recentred, back onto the sphere) after the Tutte start.
+SPHERE_ROUNDS = 300
+
+
+def _spherical_embedding(mesh: SimplexMesh) -> np.ndarray:
+    """A genus-0 mesh laid on the unit sphere without folds: Tutte in a disk, then onto the sphere, then relaxed.
+
+    The largest face's ring is put on a circle and every other node at the mean of its
+    neighbours (Tutte's embedding: convex faces for a 3-connected planar graph, one sparse
+    solve); the inverse stereographic projection of the disk scaled by 4 puts the ring near
+    the south pole, and :data:`SPHERE_ROUNDS` rounds of "neighbour mean, recentred, normalised"
+    even out the spacing. Used where A's own shape is no blob (a torus cut open is a bent tube:
+    curvature continuity straightens it far too slowly).
+    """
+    from scipy.sparse import identity
+    from scipy.sparse.linalg import splu
+
+    n = mesh.n_nodes
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    f0 = int(np.argmax(np.diff(off)))
+    ring = fv[off[f0] : off[f0 + 1]]
+    ang = 2.0 * np.pi * np.arange(len(ring)) / len(ring)
+    fixed = np.zeros(n, dtype=bool)
+    fixed[ring] = True
+    uv = np.zeros((n, 2))
+    uv[ring, 0], uv[ring, 1] = np.cos(ang), np.sin(ang)
+    free = np.flatnonzero(~fixed)
+    loc = np.full(n, -1)
+    loc[free] = np.arange(len(free))
+    rows = np.repeat(np.arange(len(free)), 3)
+    cols = nb[free].ravel()
+    inner = loc[cols] >= 0
+    a = coo_matrix(
+        (np.full(int(inner.sum()), 1.0 / 3.0), (rows[inner], loc[cols[inner]])), shape=(len(free), len(free))
+    )
+    rhs = np.zeros((len(free), 2))
+    np.add.at(rhs, rows[~inner], uv[cols[~inner]] / 3.0)
+    lu = splu((identity(len(free)) - a).tocsc())
+    uv[free] = lu.solve(rhs)
+    w = 4.0 * uv
+    r2 = (w**2).sum(axis=1)
+    x = np.column_stack([2 * w[:, 0], 2 * w[:, 1], r2 - 1.0]) / (1.0 + r2)[:, None]
+    for _ in range(SPHERE_ROUNDS):  # vectorised over the nodes
+        x = x[nb].mean(axis=1)
+        x -= x.mean(axis=0)
+        x /= np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
+    return x
+
+
+def _onto_ellipsoid(x: np.ndarray, target_vertices: np.ndarray, scale: float = 1.1) -> np.ndarray:
+    """A blob (points round their centroid) stretched onto the ellipsoid enclosing B on B's principal axes."""
+    cx = x.mean(axis=0)
+    _, sx, vxt = np.linalg.svd(x - cx, full_matrices=False)
+    y = (x - cx) @ vxt.T
+    y /= np.sqrt((y**2).mean(axis=0))
+    y /= np.linalg.norm(y, axis=1).max()
+    vb = np.asarray(target_vertices, dtype=np.float64)
+    cb = vb.mean(axis=0)
+    _, _, vbt = np.linalg.svd(vb - cb, full_matrices=False)
+    local = (vb - cb) @ vbt.T
+    mid = 0.5 * (local.max(axis=0) + local.min(axis=0))
+    half = 0.5 * np.ptp(local, axis=0)
+    half = np.maximum(half, 1e-3 * half.max())
     k = max(1.0, float(np.sqrt((((local - mid) / half) ** 2).sum(axis=1)).max()))
     if np.linalg.det(vxt) * np.linalg.det(vbt) < 0:
         y[:, 2] *= -1.0  # principal axes come with either handedness: never mirror the copy (inside out)
@@ -359,6 +534,7 @@ def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1,
                 gap=gap,
                 centroids=cen[[f0, f1]].copy(),
                 patches=(len(patches[i]), len(patches[j])),
+                patch_faces=(patches[i].copy(), patches[j].copy()),
             )
         )
     return out
@@ -386,15 +562,184 @@ def _refit_stages() -> list:
     ]
 
 
+#: Faces made by a cut or a closed end are split (T5) until none has more nodes than this.
+MAX_NEW_FACE = 8
+
+
+def _refine_faces(ed: MeshEditor, faces, max_size: int = MAX_NEW_FACE) -> int:
+    """T5 on the given faces and on their pieces until none has more than ``max_size`` nodes; the count."""
+    todo = [int(f) for f in faces]
+    done = 0
+    while todo:  # each T5 halves a face: about 2 p / max_size splits for a face of p nodes
+        f = todo.pop()
+        if not ed.is_face(f) or int(ed._fsize[f]) <= max_size:
+            continue
+        try:
+            op = ed.refine_face(f)
+        except TopologyError:
+            continue
+        done += 1
+        todo += [f, int(op.args["new_face"])]
+    return done
+
+
+def _lay_lid(ed: MeshEditor, first: int) -> None:
+    """Put the nodes made inside a closed end (the T2s from log entry ``first`` on) where the lid is smooth.
+
+    The T5s put new nodes at the middles of chords across the end, where several land on
+    one another. The lid's inner nodes (all three corners in faces made by the closing) are
+    moved to the mean of their neighbours (a harmonic disk spanning the end's ring, one
+    sparse solve), and the T2 records are given those positions explicitly, so a replay of
+    T on A builds the same lid.
+    """
+    from scipy.sparse import identity
+    from scipy.sparse.linalg import spsolve
+
+    ops = ed.log[first:]
+    faces = {int(ops[0].args["face"])} | {int(op.args["new_face"]) for op in ops}
+    made = np.array([u for op in ops for u in op.args["new_nodes"]], dtype=np.int64)
+    in_lid = np.isin(ed.corner_faces[made], list(faces)).all(axis=1)
+    inner = made[in_lid]
+    if not len(inner):
+        return
+    loc = np.full(ed.n_node_ids, -1)
+    loc[inner] = np.arange(len(inner))
+    nb = ed.neighbors[inner].astype(np.int64)
+    rows = np.repeat(np.arange(len(inner)), 3)
+    cols = nb.ravel()
+    free = loc[cols] >= 0
+    a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(inner),) * 2)
+    rhs = np.zeros((len(inner), 3))
+    np.add.at(rhs, rows[~free], ed.points[cols[~free]] / 3.0)
+    ed.points[inner] = np.asarray(spsolve((identity(len(inner)) - a).tocsc(), rhs)).reshape(-1, 3)
+    for k, op in enumerate(ops):
+        args = {key: v for key, v in op.args.items() if key != "at"}
+        args["positions"] = ed.points[list(op.args["new_nodes"])].tolist()
+        ed.log[first + k] = Operation(op.kind, args, op.undo, op.group)
+
+
+def _close_ends(ed: MeshEditor, mesh: SimplexMesh) -> list:
+    """Close every end of ``mesh`` (editor ids = its indices): a T2 across it with both pieces no ends, then T5s.
+
+    The T2's inverse (a T1) merges the pieces back into an end, so the closing is recorded and
+    undone like any step of T.
+    """
+    events = []
+    ends = np.flatnonzero(mesh.face_is_end)
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    for f in ends:  # one T2 per end (a handful)
+        ring = ed.face_nodes(int(f))
+        m = len(ring)
+        h = m // 2
+        step = len(ed.log)
+        try:
+            ed.split_face(int(f), (ring[0], ring[1]), (ring[h], ring[(h + 1) % m]), ends=(False, False))
+        except TopologyError as exc:
+            raise TopologyError(f"end {int(f)} ({m} nodes) could not be closed: {exc}") from None
+        _refine_faces(ed, [int(f), int(ed.log[step].args["new_face"])])
+        _lay_lid(ed, step)
+        p = mesh.points[fv[off[f] : off[f + 1]]]
+        events.append(
+            dict(
+                kind="end closed",
+                step=step,
+                sides=[[int(x) for x in ring]],
+                on_start=[p.mean(axis=0).tolist()],
+                size=float(np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1).sum()),
+                when="frame 0",
+            )
+        )
+    return events
+
+
+def _cut_handles(ed: MeshEditor, mesh: SimplexMesh, n_cuts: int) -> tuple:
+    """Remove ``n_cuts`` handles of A by T4 cuts along its shortest non-separating cycles, the cuts closed.
+
+    Each cut is the shortest cycle of edges (on A's positions) that does not separate the
+    surface (:func:`~.topology.shortest_nonseparating_cycle`): the loop round the thinnest
+    part of a handle, where the cut is least visible. :meth:`~.topology.MeshEditor.cut_cycle`
+    makes it a zig-zag (T2s) and cuts it (T4); the two new faces close the cut (no ends), and
+    T5s split them to the size of their neighbours.
+    """
+    events, removed = [], []
+    for _k in range(n_cuts):
+        cur, id_map = ed.to_mesh()
+        ids = np.asarray(id_map.node_ids)
+        cycle = shortest_nonseparating_cycle(cur)
+        p = cur.points[cycle]
+        length = float(np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1).sum())
+        mark = len(ed.log)
+        ops = ed.cut_cycle(ids[cycle])
+        t4 = ops[-1]
+        _refine_faces(ed, t4.args["new_faces"])
+        contour = [int(x) for x in t4.args["contour"]]
+        pts = ed.points
+        events.append(
+            dict(
+                kind="handle removed",
+                step=mark + len(ops) - 1,
+                sides=[contour[0::2], contour[1::2]],
+                on_start=[pts[contour[0::2]].mean(axis=0).tolist(), pts[contour[1::2]].mean(axis=0).tolist()],
+                size=length,
+                when="frame 0",
+            )
+        )
+        removed.append(dict(cycle=[int(x) for x in ids[cycle]], length=length, operations=len(ed.log) - mark))
+    return events, removed
+
+
+def _fit_stages(copy: SimplexMesh, id_map, target, stages, callback):
+    """:func:`~.fitting.fit` stage by stage, the adaptive stages' T5 done here in T's editor ids.
+
+    The same refinement as the fit's own adaptive stages (T5 on the faces of the highest
+    :func:`~.fitting.adaptation_criterion` above its 25th percentile, up to the stage's node
+    budget), but in an editor that keeps the ids T has given so far
+    (:meth:`~.topology.MeshEditor.from_id_map`): T stays one transformation of A whatever was
+    done to A before the fit (ends closed, handles cut).
+    """
+    cur = copy
+    ops = Transformation()
+    report = []
+    for st in stages:
+        if st.adapt_nodes > cur.n_nodes + 1:
+            ed = MeshEditor(cur) if id_map is None else MeshEditor.from_id_map(cur, id_map)
+            ids = np.arange(cur.n_nodes) if id_map is None else np.asarray(id_map.node_ids)
+            crit = adaptation_criterion(cur.points, cur.neighbors, target)
+            by_id = np.zeros(ed.n_node_ids)
+            by_id[ids] = crit
+            ops = ops + adapt_resolution(
+                ed,
+                refine_above=float(np.percentile(crit, 25)),
+                residual=by_id,
+                max_operations=(int(st.adapt_nodes) - cur.n_nodes) // 2,
+            )
+            cur, id_map = ed.to_mesh()
+        res = fit(target, [replace(st, adapt_nodes=0)], mesh=cur, callback=callback)
+        cur = res.mesh
+        report += res.stages
+    return cur, id_map, ops, report
+
+
+def _replay(mesh: SimplexMesh, transformation: Transformation):
+    """T applied to A: the structure and the id map of the result."""
+    ed = MeshEditor(mesh)
+    transformation.apply(ed)
+    return ed.to_mesh()
+
+
 def plan_morph(
     mesh: SimplexMesh, target_vertices, target_triangles, *, nodes: int | None = None, callback=None
 ) -> MorphPlan:
     """Compute T(A -> B) for a morph of ``mesh`` (A) into a triangle surface B of another structure.
 
+    T is, in order: A's ends closed (where B has none), A's extra handles cut (T4 along the
+    shortest non-separating cycles), the fit's T5s, and B's extra tunnels joined (T3).
+
     Parameters
     ----------
     mesh : SimplexMesh
-        A: closed (no ends), one component.
+        A: one component, any genus; with ends only if B has none (they are closed).
     target_vertices, target_triangles : array-like
         B's triangles (closed and manifold).
     nodes : int, optional
@@ -410,8 +755,9 @@ def plan_morph(
     Raises
     ------
     TopologyError
-        B of a lower genus than A (T4 not done), A or B with ends, several components, or
-        B with tunnels the fitted copy does not span as facing membranes (no T3 found).
+        B with ends (opening ends is not done), several components, B with tunnels the fitted
+        copy does not span as facing membranes (no T3 found), or a handle of A that cannot be
+        cut.
     MeshInputError
         B is not a valid closed triangle mesh (non-manifold, degenerate ...).
     """
@@ -425,50 +771,91 @@ def plan_morph(
             f"a morph across structures takes one piece each: the mesh has {ca.n_components} "
             f"components, the target {cb.n_components}"
         )
-    if ca.genus > cb.genus or ca.n_ends != cb.n_ends:
+    if cb.n_ends:
         raise TopologyError(
             f"the mesh has genus {ca.genus} and {ca.n_ends} ends, the target genus {cb.genus} and "
-            f"{cb.n_ends} ends: removing handles (T4 cuts and closing) and opening or closing ends are not "
-            "done yet; give a target of the same or a higher genus without ends, or a mesh with the "
-            "target's structure"
+            f"{cb.n_ends} ends: a target with ends (opening ends, and a fit onto an open surface) is not "
+            "done yet; give a closed target (ends of the mesh are closed, handles added or removed)"
         )
+    # ---- T before the fit, on A itself: ends closed, extra handles cut (both seen at frame 0)
+    ed = MeshEditor(mesh)
+    events = _close_ends(ed, mesh) if ca.n_ends else []
+    removed = []
+    if ca.genus > cb.genus:
+        cut_events, removed = _cut_handles(ed, mesh, ca.genus - cb.genus)
+        events += cut_events
+    pre = ed.transformation()
+    cur, id_map = ed.to_mesh() if len(pre) else (mesh.copy(), None)
     n = int(nodes) if nodes is not None else int(min(4 * mesh.n_nodes, max(mesh.n_nodes, 2 * len(tb) // 3)))
     if n < mesh.n_nodes:
         raise ParameterError(f"nodes must be at least the mesh's {mesh.n_nodes}; got {n}")
+    n = max(n, cur.n_nodes)
     target = MeshTarget(vb, tb)
-    copy = SimplexMesh(_enclosing_blob(mesh, vb), mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-    result = fit(target, _stages(mesh.n_nodes, n), mesh=copy, callback=callback)
-    fitted = result.mesh
-    stages = list(result.stages)
-    transformation = result.transformation or Transformation()
-    start, id_map = transformation.apply(mesh) if len(transformation) else (mesh.copy(), None)
+    blob = None
+    if len(pre) and cur.counts.genus == 0:
+        # A cut open or closed: a bent tube or a lidded shell, no blob; the copy starts from a sphere
+        sphere_points = _spherical_embedding(cur)
+        if fold_count(cur, sphere_points) == 0:
+            blob = _onto_ellipsoid(sphere_points, vb)
+    if blob is None:
+        try:
+            blob = _enclosing_blob(cur, vb)
+        except DivergenceError:
+            if cur.counts.genus:
+                raise
+            blob = _onto_ellipsoid(_spherical_embedding(cur), vb)
+    copy = SimplexMesh(blob, cur.neighbors, cur.corner_faces, cur.face_is_end)
+    fitted, id_map, t_fit, stages = _fit_stages(copy, id_map, target, _stages(cur.n_nodes, n), callback)
+    transformation = pre + t_fit
+    start, start_map = _replay(mesh, transformation)
     if start.n_nodes != fitted.n_nodes or not np.array_equal(start.neighbors, fitted.neighbors):
         raise TopologyError(
             "the recorded transformation did not give the fitted copy's structure "
             f"({start.n_nodes} nodes against {fitted.n_nodes})"
         )
     handles = []
-    missing = int(cb.genus - ca.genus)
+    missing = int(cb.genus - min(ca.genus, cb.genus))
     membrane = {}
     change_step = -1
     if missing:
         change_step = len(transformation)
         membrane = dict(membrane_start=start, membrane_points=fitted.points.copy())
-        fit_map = id_map
+        fit_map = start_map
         membrane_mesh = fitted
         fitted, id_map, t3, handles, refit_report = _add_handles(
-            mesh, transformation, start, fitted, id_map, target, missing, callback
+            mesh, transformation, start, fitted, start_map, target, missing, callback
         )
         stages += refit_report
+        base = len(transformation)
         transformation = transformation + t3
-        start, _ = transformation.apply(mesh)
+        start, start_map = _replay(mesh, transformation)
         if not np.array_equal(start.neighbors, fitted.neighbors):
             raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
         membrane["membrane_joined"], _ = t3.apply(membrane_mesh, fit_map)
+        for h in handles:
+            h["step"] = base + h.pop("t3_index")
+            events.append(
+                dict(
+                    kind="handle added",
+                    step=h["step"],
+                    sides=[],
+                    on_start=[list(c) for c in h["on_start"]],
+                    on_target=[list(c) for c in h["on_target"]],
+                    size=h["gap"],
+                    when="between the legs",
+                )
+            )
     start.validate()
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
+    # where each change is on the copy (B's shape): the centroid of its nodes that survive in the start
+    node_row = np.full(int(start_map.n_node_ids), -1)
+    node_row[np.asarray(start_map.node_ids)] = np.arange(start.n_nodes)
+    for ev in events:
+        if "on_target" not in ev:
+            rows = [node_row[np.asarray(side, dtype=np.int64)] for side in ev["sides"]]
+            ev["on_target"] = [fitted.points[r[r >= 0]].mean(axis=0).tolist() for r in rows]
     va, ta = to_triangles(fitted)
     accuracy = surface_distances(va, ta, vb, tb)
     folds = int(fold_count(fitted))
@@ -492,13 +879,16 @@ def plan_morph(
         transformation=transformation,
         accuracy=accuracy,
         genus=genus,
-        ends=int(ca.n_ends),
+        ends=int(fitted.counts.n_ends),
         seconds=time.perf_counter() - t0,
         stages=stages,
         handles=handles,
         folds=folds,
         change_step=change_step,
         warnings=tuple(notes),
+        events=tuple(events),
+        start_id_map=start_map,
+        removed=removed,
         **membrane,
     )
 
@@ -528,6 +918,7 @@ def _add_handles(mesh, t_fit, start, fitted, id_map, target, missing: int, callb
             ed.join_faces_equalized(f0, f1)
             handles.append(
                 dict(
+                    t3_index=len(ops) + len(ed.log) - 1,
                     faces=(f0, f1),
                     on_target=pair["centroids"].tolist(),
                     on_start=cen_a[list(pair["faces"])].tolist(),

@@ -121,9 +121,12 @@ def test_cli_morph_gives_the_target_shape_or_one_clear_error(tmp_path):
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout)
     assert info["converged"] and info["across_structures"]["mean_from_target"] < 0.005
-    # a genus lowered (no T4 yet): one clear error, nothing written (a genus raised takes T3 handles)
-    torus = tmp_path / "torus.ply"
-    trimesh.creation.torus(major_radius=1.0, minor_radius=0.4, major_sections=16, minor_sections=8).export(torus)
-    r = run_cli("morph", torus, ball, tmp_path / "no.obj")
-    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: the mesh has genus 1")
+    # a target with ends (opening ends not done; a genus lowered takes T4 cuts, a genus raised T3 handles):
+    # one clear error, nothing written
+    cap = tmp_path / "cap.ply"
+    keep = m.vertices[m.faces].mean(axis=1)[:, 2] < 0.6
+    trimesh.Trimesh(m.vertices, m.faces[keep], process=False).export(cap)
+    r = run_cli("morph", ball, cap, tmp_path / "no.obj")
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: the mesh has genus 0")
+    assert "1 ends" in r.stderr
     assert not (tmp_path / "no.obj").exists()

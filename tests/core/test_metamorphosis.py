@@ -11,11 +11,15 @@ import trimesh
 from simplex_addon import cli
 from simplex_addon.core import (
     MeshInputError,
+    SimplexMesh,
     TopologyError,
     Transformation,
     from_triangles,
     morph,
     plan_morph,
+    shape_distance,
+    surface_distances,
+    to_triangles,
 )
 from simplex_addon.core.fitting import fold_count
 from simplex_addon.core.io import load_triangle_mesh
@@ -145,9 +149,98 @@ def test_a_sphere_gets_both_handles_of_the_eight():
     assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
 
 
-def test_a_target_of_a_lower_genus_is_refused_with_both_counts():
-    with pytest.raises(TopologyError, match="genus 1 and 0 ends, the target genus 0 and 0 ends: removing handles"):
-        plan_morph(from_triangles(*_torus()), *ico_triangles(3))
+@pytest.fixture(scope="module")
+def torus_to_sphere():
+    a = from_triangles(*load_triangle_mesh(shared_file("closed/torus.off")))
+    return a, plan_morph(a, *ico_triangles(3))
+
+
+def test_a_torus_loses_its_handle_by_a_t4_cut_where_it_is_thinnest(torus_to_sphere):
+    a, plan = torus_to_sphere
+    # genus by Euler's relation: the torus (chi 0) has become a sphere (chi 2); every node keeps three neighbours
+    assert a.counts.euler_characteristic == 0
+    assert plan.start.counts.genus == 0 == plan.genus and plan.start.counts.euler_characteristic == 2
+    plan.start.validate()
+    kinds = plan.transformation.kinds
+    assert (kinds == 4).sum() == 1 and 3 not in kinds
+    # the cut is the shortest non-separating cycle: round the tube (torus.off: radius 0.25, 2 pi r = 1.57),
+    # not round the hole (2 pi 0.75 at the least); its two closing faces are split to ordinary sizes
+    (cut,) = plan.removed
+    assert 1.5 < cut["length"] < 2.5
+    ring = a.points[cut["cycle"]]
+    r_axis = np.hypot(ring[:, 0], ring[:, 1])
+    assert np.ptp(r_axis) > 0.4  # it goes from the inner wall to the outer one
+    assert plan.start.face_sizes.max() <= 12
+    # where and when: the event names the T4's step, both sides on A (one place) and on the copy
+    (ev,) = plan.events
+    assert ev["kind"] == "handle removed" and kinds[ev["step"]] == 4 and ev["when"] == "frame 0"
+    assert np.linalg.norm(np.subtract(*ev["on_start"])) < 0.1
+    assert len(ev["on_target"]) == 2
+    # the copy renders the sphere within the issue's tolerance both ways
+    acc = plan.accuracy
+    assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
+    assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
+    # and the start (the cut torus, its closing faces on each other) morphs into it
+    res = morph(plan.start, plan.target_points, steps=30, record_every=10)
+    assert res.converged and res.size_error < 1e-9
+
+
+def test_the_round_trip_comes_back_by_the_inverse_of_t(torus_to_sphere):
+    a, plan = torus_to_sphere
+    there = morph(plan.start, plan.target_points, steps=30, record_every=10)
+    back_plan = plan.reverse()
+    # B -> A by T's inverse: the sphere-shaped copy in A's structure (the cut joined again by a T3), genus 1
+    assert back_plan.start.n_nodes == a.n_nodes and back_plan.start.counts.genus == 1 == back_plan.genus
+    np.testing.assert_array_equal(back_plan.start.neighbors, a.neighbors)
+    assert (back_plan.transformation.kinds == 3).sum() == 1
+    assert back_plan.events[0]["kind"] == "handle added"
+    # the morph's end state, taken back through T's inverse, is B's shape in A's structure
+    at_b = plan.undo(there.states[-1])
+    np.testing.assert_array_equal(at_b.neighbors, a.neighbors)
+    back = morph(at_b, back_plan.target_points, steps=30, record_every=10)
+    assert back.converged
+    # A again, up to the similarity the morph leaves free (it holds B's volume): within the fit tolerance
+    end = SimplexMesh(back.states[-1], a.neighbors, a.corner_faces, a.face_is_end)
+    assert shape_distance(end.points, a.points) < 1e-12
+    va, ta = to_triangles(end)
+    vb, tb = to_triangles(a)
+    size = similarity_scale(end.points, a.points)
+    acc = surface_distances(va * size[0] + size[1], ta, vb, tb, samples=4000)
+    assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
+
+
+def similarity_scale(points, reference):
+    """Scale and offset that put ``points`` on ``reference`` (the morph's end is similar to it, unturned)."""
+    x, y = np.asarray(points), np.asarray(reference)
+    s = np.sqrt(((y - y.mean(0)) ** 2).sum() / ((x - x.mean(0)) ** 2).sum())
+    return s, y.mean(0) - s * x.mean(0)
+
+
+def test_an_open_mesh_gets_its_end_closed(tmp_path):
+    v, f = load_triangle_mesh(shared_file("open/eight.hole.off"))
+    a = from_triangles(v, f)
+    assert a.counts.n_ends == 1 and a.counts.genus == 2
+    vb, tb = load_triangle_mesh(shared_file("closed/eight.off"))
+    plan = plan_morph(a, vb, tb, nodes=2500)
+    assert plan.start.counts.n_ends == 0 == plan.ends and plan.start.counts.genus == 2 == plan.genus
+    assert plan.start.counts.euler_characteristic == -2
+    plan.start.validate()
+    (ev,) = plan.events
+    assert ev["kind"] == "end closed" and plan.transformation.kinds[ev["step"]] == 2
+    # the closing is recorded: T's inverse opens the end again, exactly A
+    back = plan.undo(plan.start.points)
+    assert back.counts.n_ends == 1
+    np.testing.assert_array_equal(back.neighbors, a.neighbors)
+    np.testing.assert_array_equal(back.face_is_end, a.face_is_end)
+    np.testing.assert_allclose(back.points, a.points, atol=1e-12)
+    acc = plan.accuracy
+    assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
+
+
+def test_a_target_with_ends_is_refused_with_both_counts():
+    v, f = ico_triangles(3)
+    with pytest.raises(TopologyError, match="genus 0 and 0 ends, the target genus 0 and 1 ends: a target with ends"):
+        plan_morph(sphere(2), v, f[1:])
 
 
 def test_a_target_whose_tunnels_the_copy_does_not_span_is_refused():
@@ -164,12 +257,6 @@ def test_a_non_manifold_target_is_refused_before_any_fit():
     other = np.array([[0, 4, 5], [0, 6, 4], [0, 5, 6], [4, 6, 5]])
     with pytest.raises(MeshInputError, match="not manifold"):
         plan_morph(sphere(2), v, np.vstack([tet, other]))
-
-
-def test_open_meshes_are_refused():
-    v, f = ico_triangles(2)
-    with pytest.raises(TopologyError, match="ends"):
-        plan_morph(from_triangles(v, f[1:]), v, f)
 
 
 def test_the_command_line_morphs_across_structures(tmp_path, spot, capfd):
@@ -199,8 +286,10 @@ def test_the_command_line_morphs_across_structures(tmp_path, spot, capfd):
     assert report["across_structures"]["mean_to_target"] < 0.005
     t = Transformation.from_json(tj.read_text())
     assert len(t) == report["across_structures"]["operations"] > 0
-    # and the refusal of a genus lowered (no T4 yet) comes out as one clear line
-    torus = shared_file("closed/torus.off")
-    code = cli.main(["morph", str(torus), str(start), str(tmp_path / "x.obj")])
+    # and the refusal of a target with ends comes out as one clear line
+    v, f = ico_triangles(3)
+    cap = tmp_path / "cap.obj"
+    trimesh.Trimesh(v, f[1:], process=False).export(cap)
+    code = cli.main(["morph", str(start), str(cap), str(tmp_path / "x.obj")])
     err = capfd.readouterr().err
-    assert code == 2 and "genus 1" in err and "genus 0" in err and not (tmp_path / "x.obj").exists()
+    assert code == 2 and "1 ends" in err and not (tmp_path / "x.obj").exists()
