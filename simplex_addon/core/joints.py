@@ -414,6 +414,36 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     return lo, hi
 
 
+def _check_hinges(joints, regions) -> None:
+    """Refuse hinges that another joint would bend: both axis vertices must ride one rigid part.
+
+    The paper's two vertices may be any nodes of the mesh (on the crease, beside it, on the
+    moving or the fixed side): the hinge is the line through their current positions, taken
+    after the joints before it turned them (their blends: each node turns about that joint's
+    hinge by its share of the angle). What breaks it is another joint turning the two by
+    different shares (one on its moving side and the other not, or in its band at different
+    weights): the line would then change length and direction with that joint.
+
+    Raises
+    ------
+    ParameterError
+        Naming both joints and the vertex.
+    """
+    for jt in joints:
+        a, b = jt.axis_vertices
+        for other, reg in zip(joints, regions):
+            if other is jt:
+                continue
+            wa, wb = float(reg.weights[a]), float(reg.weights[b])
+            if abs(wa - wb) > 1e-9:
+                raise ParameterError(
+                    f"joint {jt.name!r}: its axis vertices {a} and {b} would be moved apart by joint "
+                    f"{other.name!r}, which turns them by {wa:.2f} and {wb:.2f} of its angle: a hinge must "
+                    "ride one rigid part; pick two vertices on the same side of every other joint, outside "
+                    "the other joints' bands"
+                )
+
+
 def _order(joints, regions):
     """Indices of the joints, those nearer the body first (a joint whose crease another turns comes after it)."""
     k = len(joints)
@@ -477,6 +507,7 @@ class JointRig:
         self.relax, self.relax_steps, self.params, self.rest = relax, int(relax_steps), params, rest
         self.regions = list(regions) if regions is not None else [joint_regions(mesh, j) for j in self.joints]
         self.order = _order(self.joints, self.regions)
+        _check_hinges(self.joints, self.regions)
         # the turns past which no relaxation can keep a band unfolded, and the joints whose
         # limits go past them (the operators report these)
         self.fold_free = [fold_free_range(mesh, j, r) for j, r in zip(self.joints, self.regions)]

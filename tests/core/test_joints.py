@@ -409,3 +409,37 @@ def test_the_hands_fold_bounds_name_the_short_bands(hand_rig):
     named = {w.split("'")[1] for w in rig.warnings}
     over = {j.name for j, (lo, hi) in zip(joints, rig.fold_free) if j.limits[1] > hi or j.limits[0] < lo}
     assert named == over and over  # some of the hand's end joints are limited past their bound
+
+
+def test_axis_vertices_anywhere_on_the_mesh(capsule):
+    """The paper's two vertices need not lie on the crease: the rigid part turns about their line."""
+    mesh, moving, ref, face = capsule
+    p0 = mesh.points
+    a = int(np.argmin(np.linalg.norm(p0 - [0.3, 0.4, 0.2], axis=1)))  # in the band, off both contours
+    b = int(np.argmin(np.linalg.norm(p0 - [0.3, -0.4, 0.3], axis=1)))
+    assert a not in moving.nodes and b not in moving.nodes
+    j = Joint(moving, ref, face, axis_vertices=(a, b))
+    reg = joint_regions(mesh, j)
+    theta = math.radians(50)
+    p = pose_joints(mesh, [j], [theta])
+    u = (p0[b] - p0[a]) / np.linalg.norm(p0[b] - p0[a])
+    rigid = reg.moving_side & ~reg.band
+    rigid &= ~reg.band[mesh.neighbors].any(axis=1)  # (the ring next to the band may be untangled)
+    want = Rotation.from_rotvec(theta * u).apply(p0[rigid] - p0[a]) + p0[a]
+    np.testing.assert_allclose(p[rigid], want, atol=1e-12)
+    rep = joint_report(mesh, p0, p, [j], [reg])
+    assert rep["n_folded"] == 0 and rep["bisection_deg"][0] < 0.5
+
+
+def test_a_hinge_another_joint_would_bend_is_refused(capsule):
+    mesh, moving, ref, face = capsule
+    j = capsule_joint(capsule, offset=0.0)
+    m2 = contour_from_plane(mesh, [0, 0, 1.6], [0, 0, 1])
+    r2 = contour_from_plane(mesh, [0, 0, 1.25], [0, 0, 1])
+    p0 = mesh.points
+    up = int(np.argmin(np.linalg.norm(p0 - [0.0, 0.5, 1.4], axis=1)))  # turned rigidly by j
+    low = int(np.argmin(np.linalg.norm(p0 - [0.0, -0.5, -0.5], axis=1)))  # below j: holds still
+    k = Joint(m2, r2, face, axis_vertices=(up, low), name="k")
+    with pytest.raises(ParameterError, match="'k'.*moved apart by joint 'joint'.*one rigid part"):
+        JointRig(mesh, [j, k])
+    JointRig(mesh, [k])  # alone, any two vertices will do
