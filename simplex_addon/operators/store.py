@@ -38,6 +38,7 @@ LAYOUT_VERSION = 1
 SETTINGS_ATTR = "simplex_settings"  # bpy.types.Scene.<this>: the convert settings
 SOLVER_ATTR = "simplex_solver"  # bpy.types.Object.<this>: the solver settings
 LIVE_ATTR = "simplex_joints_live"  # bpy.types.Object.<this>: BoolProperty, live joints
+ANGLES_ATTR = "simplex_joint_angles"  # bpy.types.Object.<this>: the joints' keyable angles, by joint name
 
 # =============================================================================== shape keys (bakes)
 BAKE_PREFIX = "simplex_bake"  # the solve's and the fit's baked shape keys
@@ -147,8 +148,13 @@ def _entry_problem(j) -> str:
             v = v.to_list() if hasattr(v, "to_list") else v
             if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(isinstance(x, (int, float)) for x in v):
                 return f"{key!r} is {v!r}, not two numbers"
-    if "axis" not in j and "axis_offset" not in j:
-        return "neither 'axis' nor 'axis_offset' is stored"
+    if "axis_nodes" in j:  # two vertices anywhere on the mesh, with the points they were at
+        v = j["axis_nodes"]
+        v = v.to_list() if hasattr(v, "to_list") else v
+        if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(isinstance(x, int) for x in v):
+            return f"'axis_nodes' is {v!r}, not two vertex indices"
+    if "axis" not in j and "axis_offset" not in j and "axis_nodes" not in j:
+        return "neither 'axis', 'axis_nodes' nor 'axis_offset' is stored"
     return ""
 
 
@@ -194,7 +200,7 @@ def load_joints(obj, strict: bool = False) -> list:
 
 def _plain(j) -> dict:
     d = dict(j)
-    for key in ("axis", "limits"):
+    for key in ("axis", "limits", "axis_nodes", "axis_points"):
         if key in d and hasattr(d[key], "to_list"):
             d[key] = d[key].to_list()
     return d
@@ -204,7 +210,10 @@ def save_joints(obj, joints: list) -> None:
     out = []
     for j in joints:
         d = {"name": j["name"], "moving": j["moving"], "reference": j["reference"], "bone": j["bone"]}
-        if "axis" in j:
+        if "axis_nodes" in j:  # the hinge through two vertices off the moving contour
+            d["axis_nodes"] = [int(x) for x in j["axis_nodes"]]
+            d["axis_points"] = [float(x) for x in np.ravel(j["axis_points"])]
+        elif "axis" in j:
             d["axis"] = [int(x) for x in j["axis"]]
         else:
             d["axis_offset"] = int(j["axis_offset"])  # an old entry stays as it was

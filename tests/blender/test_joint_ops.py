@@ -16,6 +16,7 @@ from simplex_addon.operators import bridge
 from simplex_addon.operators.bake import baked_key_names
 from simplex_addon.operators.ops.contours import save_contours
 from simplex_addon.operators.ops.joints import JOINT_PREFIX, PROP_ARMATURE, core_joints, load_joints
+from simplex_addon.operators.store import ANGLES_ATTR
 
 
 def evaluated_points(obj):
@@ -208,8 +209,8 @@ def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
     )  # the bone moved to the new crease
     with pytest.raises(RuntimeError, match="no joint 'nope'"):
         bpy.ops.object.simplex_joint_edit(name="nope")
-    with pytest.raises(RuntimeError, match="not on the moving contour"):
-        bpy.ops.object.simplex_joint_edit(name="knuckle", axis_a=0, axis_b=1)
+    with pytest.raises(RuntimeError, match="not a vertex of the mesh"):
+        bpy.ops.object.simplex_joint_edit(name="knuckle", axis_a=0, axis_b=10**7)
     assert load_joints(obj) == [spec]  # a refused edit changes nothing
 
 
@@ -362,3 +363,71 @@ def test_the_joints_panel_shows_each_joints_articulation_angle_and_limits(finger
     want = math.degrees(rig.articulation_angles(evaluated_points(obj))[0])
     assert shown == pytest.approx(want, abs=0.6) and shown < 170  # bent: the paper's angle is below 180
     assert ("op", "object.simplex_joint_edit") in log and ("prop", LIVE_ATTR) in log
+
+
+def test_the_joint_angle_is_keyable_and_poses_live_and_bakes(finger):
+    """obj.simplex_joint_angles[name].angle: keyed like any property, it turns the joint (plus the bone's turn)."""
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(
+        name="knuckle", moving="knuckle", reference="palm", limit_min=-0.5, limit_max=1.2
+    ) == {"FINISHED"}
+    item = getattr(obj, ANGLES_ATTR)["knuckle"]
+    assert item.angle == 0.0
+    for frame, angle in ((1, 0.0), (10, 1.0), (20, 2.0)):  # 2.0 is past the limit: clamped to 1.2
+        item.angle = angle
+        item.keyframe_insert("angle", frame=frame)
+    fc = obj.animation_data.action.fcurves if hasattr(obj.animation_data.action, "fcurves") else None
+    assert fc is None or any(c.data_path == f'{ANGLES_ATTR}["knuckle"].angle' for c in fc)
+    scene = bpy.context.scene
+    setattr(obj, LIVE_ATTR, True)
+    joints = core_joints(obj, load_joints(obj))
+    rig = core.JointRig(mesh, joints)
+    for frame, want in ((10, 1.0), (20, 1.2)):
+        scene.frame_set(frame)
+        assert item.angle == pytest.approx(min(2.0, frame / 10.0), abs=1e-6)
+        np.testing.assert_allclose(evaluated_points(obj), rig.pose([want]), atol=1e-5)
+    # the bone's turn adds to it
+    pb = obj[PROP_ARMATURE].pose.bones["knuckle"]
+    scene.frame_set(10)
+    pb.rotation_euler = (-0.3, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    np.testing.assert_allclose(evaluated_points(obj), rig.pose([0.7]), atol=1e-5)
+    pb.rotation_euler = (0.0, 0.0, 0.0)
+    setattr(obj, LIVE_ATTR, False)
+    scene.frame_start, scene.frame_end = 1, 20
+    assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
+    scene.frame_set(15)
+    np.testing.assert_allclose(evaluated_points(obj), rig.pose([1.2]), atol=1e-5)  # 1.5, clamped
+    # the angles follow the joints: removing the joint drops its angle
+    assert bpy.ops.object.simplex_joint_remove(name="knuckle") == {"FINISHED"}
+    assert "knuckle" not in getattr(obj, ANGLES_ATTR)
+
+
+def test_axis_vertices_off_the_moving_contour(finger):
+    """The paper's two vertices, anywhere: stored with their points, the part turns about their line."""
+    obj, mesh = finger
+    contours = {
+        k: v["nodes"]
+        for k, v in __import__("simplex_addon.operators.store", fromlist=["load_contours"]).load_contours(obj).items()
+    }
+    p = mesh.points
+    off = np.ones(len(p), dtype=bool)
+    for nodes in contours.values():
+        off[nodes] = False
+    d = lambda q: np.where(off, np.linalg.norm(p - q, axis=1), np.inf)  # noqa: E731
+    a, b = int(np.argmin(d([0.45, 0.2, 0.3]))), int(np.argmin(d([0.45, -0.2, 0.3])))  # beside the crease
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm", axis_a=a, axis_b=b) == {
+        "FINISHED"
+    }
+    (spec,) = load_joints(obj)
+    assert spec["axis_nodes"] == [a, b] and "axis" not in spec
+    np.testing.assert_allclose(np.reshape(spec["axis_points"], (2, 3)), p[[a, b]])
+    (joint,) = core_joints(obj, [spec])
+    assert joint.axis_vertices == (a, b)
+    # a stored index that no longer holds its vertex (a topology edit renumbered them) is found again
+    moved = dict(spec, axis_nodes=[b, a])  # the indices swapped: each stored point names the other vertex
+    (found,) = core_joints(obj, [moved])
+    assert found.axis_vertices == (a, b)
+    getattr(obj, ANGLES_ATTR)["knuckle"].angle = 0.8
+    setattr(obj, LIVE_ATTR, True)
+    np.testing.assert_allclose(evaluated_points(obj), core.JointRig(mesh, [joint]).pose([0.8]), atol=1e-5)

@@ -37,13 +37,14 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from mathutils import Vector
 
 from ... import core
-from ...core.joints import DEFAULT_LIMITS, JointRig, axis_vertices_along, propose_axis_vertices
+from ...core.joints import DEFAULT_LIMITS, JointRig, axis_vertices_along, fold_free_range, propose_axis_vertices
 from ...core.limits import check_allocation
 from .. import bridge
 from ..bake import _channelbag, remove_baked_keys
 from ..base import SimplexOperator
 from ..props.solver import SOLVER_ATTR, solver_params
 from ..store import (
+    ANGLES_ATTR,
     JOINT_PREFIX,
     LIVE_ATTR,
     LIVE_KEY,
@@ -61,22 +62,45 @@ def axis_nodes(nodes, offset: int) -> tuple:
     return int(nodes[k]), int(nodes[(k + len(nodes) // 2) % len(nodes)])
 
 
-def spec_axis(spec, moving_nodes) -> tuple:
-    """A stored joint's two axis vertices (node indices) on its moving contour."""
+def spec_axis(spec, moving_nodes, points=None) -> tuple:
+    """A stored joint's two axis vertices (node indices).
+
+    ``"axis"``: positions along the moving contour (they follow it through topology edits).
+    ``"axis_nodes"``: any two vertices, stored with the points they were at; where a topology
+    edit renumbered the vertices (the index is gone, or its vertex is elsewhere), the vertex
+    nearest the stored point is taken (``points``: the mesh's bind positions).
+    """
+    if "axis_nodes" in spec:
+        nodes = [int(x) for x in spec["axis_nodes"]]
+        if points is None:
+            return tuple(nodes)
+        p = np.asarray(points, dtype=np.float64)
+        at = np.asarray(spec.get("axis_points", []), dtype=np.float64).reshape(-1, 3)
+        if len(at) != 2:
+            return tuple(nodes)
+        size = float(np.ptp(p, axis=0).max()) or 1.0
+        for k in range(2):
+            if not (0 <= nodes[k] < len(p)) or np.linalg.norm(p[nodes[k]] - at[k]) > 1e-6 * size:
+                nodes[k] = int(np.argmin(np.einsum("ij,ij->i", p - at[k], p - at[k])))
+        return tuple(nodes)
     if "axis" in spec:
         k = len(moving_nodes)
         return tuple(int(moving_nodes[int(x) % k]) for x in spec["axis"])
     return axis_nodes(moving_nodes, spec["axis_offset"])
 
 
-def core_joints(obj, joints: list, n_faces: int | None = None) -> list:
+def core_joints(obj, joints: list, n_faces: int | None = None, points=None) -> list:
     """The stored joints as :class:`core.Joint` (their contours read from the mesh).
 
     A stored face beyond ``n_faces`` (a topology edit renumbered the faces)
-    falls back to the side away from the reference contour.
+    falls back to the side away from the reference contour. Axis vertices off
+    the moving contour are found again by their stored points (``points``: the
+    bind positions; read from the mesh when not given).
     """
     contours = load_contours(obj)
     n_faces = len(obj.data.polygons) if n_faces is None else n_faces
+    if points is None and any("axis_nodes" in j for j in joints):
+        points = bridge.read_positions32(obj).astype(np.float64)
     out = []
     for j in joints:
         for key in ("moving", "reference"):
@@ -89,7 +113,7 @@ def core_joints(obj, joints: list, n_faces: int | None = None) -> list:
                 core.Contour(moving),
                 core.Contour(contours[j["reference"]]["nodes"]),
                 face if 0 <= face < n_faces else None,
-                axis_vertices=spec_axis(j, moving),
+                axis_vertices=spec_axis(j, moving, points),
                 limits=tuple(j.get("limits", DEFAULT_LIMITS)),
                 name=j["name"],
                 tangent=bool(j.get("tangent", 0)),
@@ -233,7 +257,7 @@ def sync_axes_from_bones(obj, arm, specs: list, points) -> list:
         if j["bone"] not in arm.data.bones or j["moving"] not in contours:
             continue
         moving = contours[j["moving"]]["nodes"]
-        a, b = spec_axis(j, moving)
+        a, b = spec_axis(j, moving, points)
         x = bone_hinge(arm, obj, j["bone"])
         y = np.asarray(
             obj.matrix_world.to_3x3().inverted()
@@ -254,10 +278,23 @@ def sync_axes_from_bones(obj, arm, specs: list, points) -> list:
             a, b = axis_vertices_along(points, moving, x, offset=mid - c)
         except core.SimplexError:
             continue
-        j["axis"] = axis_positions(moving, a, b)
-        j.pop("axis_offset", None)
+        j["axis"] = axis_positions(moving, a, b)  # a rolled bone picks its hinge across the crease
+        for key in ("axis_offset", "axis_nodes", "axis_points"):
+            j.pop(key, None)
         changed.append(j["name"])
     return changed
+
+
+def _report_fold_bound(op, mesh, joint, reg) -> None:
+    """Warn when the joint's limits go past the turn where its band must fold (core.fold_free_range)."""
+    lo, hi = fold_free_range(mesh, joint, reg)
+    if joint.limits[0] < lo - 1e-9 or joint.limits[1] > hi + 1e-9:
+        op.report(
+            {"WARNING"},
+            f"joint {joint.name!r}: its band folds past {math.degrees(lo):.0f}° / {math.degrees(hi):.0f}° "
+            f"(limits {math.degrees(joint.limits[0]):.0f}° / {math.degrees(joint.limits[1]):.0f}°): move the "
+            "reference contour further from the crease or the hinge towards the bend, or narrow the limits",
+        )
 
 
 def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
@@ -267,8 +304,19 @@ def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
     spec["limits"] = [float(op.limit_min), float(op.limit_max)]
     spec["tangent"] = int(bool(op.tangent))
     if op.axis_a >= 0 and op.axis_b >= 0:
-        spec["axis"] = axis_positions(moving, op.axis_a, op.axis_b)
-    elif "axis" not in spec and "axis_offset" not in spec or op.axis_a == -2:
+        n = mesh.n_nodes
+        for v in (op.axis_a, op.axis_b):
+            if v >= n:
+                raise core.ParameterError(f"axis vertex {v} is not a vertex of the mesh (it has {n})")
+        on = set(int(x) for x in moving)
+        for key in ("axis", "axis_nodes", "axis_points", "axis_offset"):
+            spec.pop(key, None)
+        if int(op.axis_a) in on and int(op.axis_b) in on:  # on the crease: stored along it
+            spec["axis"] = axis_positions(moving, op.axis_a, op.axis_b)
+        else:  # the paper's two vertices, anywhere: stored with their points
+            spec["axis_nodes"] = [int(op.axis_a), int(op.axis_b)]
+            spec["axis_points"] = mesh.points[[op.axis_a, op.axis_b]].ravel().tolist()
+    elif ("axis" not in spec and "axis_offset" not in spec and "axis_nodes" not in spec) or op.axis_a == -2:
         face = spec["face"] if 0 <= spec["face"] < len(mesh.face_offsets) - 1 else None
         a, b = propose_axis_vertices(
             mesh,
@@ -277,6 +325,8 @@ def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
             face,
             offset=float(op.axis_shift),
         )
+        for key in ("axis_nodes", "axis_points"):
+            spec.pop(key, None)
         spec["axis"] = axis_positions(moving, a, b)
     if "axis" in spec:
         spec.pop("axis_offset", None)
@@ -295,14 +345,15 @@ class _JointProps:
         name="Axis Vertex A",
         default=-1,
         min=-2,
-        description="First of the two vertices (on the moving contour) whose line is the hinge. -1 keeps the "
-        "stored axis or proposes one for a new joint; -2 proposes one again from the limb's geometry",
+        description="First of the two vertices whose line is the hinge (any vertex: on the moving contour it "
+        "follows the contour through topology edits). -1 keeps the stored axis or proposes one for a new "
+        "joint; -2 proposes one again from the limb's geometry",
     )
     axis_b: IntProperty(
         name="Axis Vertex B",
         default=-1,
         min=-1,
-        description="Second hinge vertex (on the moving contour); -1 with Axis Vertex A",
+        description="Second hinge vertex (any vertex); -1 with Axis Vertex A",
     )
     axis_shift: FloatProperty(
         name="Hinge Shift",
@@ -388,11 +439,11 @@ class _JointAdd(SimplexOperator, _JointProps):
             if self.axis_offset >= 0:
                 spec["axis_offset"] = int(self.axis_offset)
             spec = _props_to_spec(self, spec, mesh, contours)
-            (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1)
+            (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1, mesh.points)
             reg = core.joint_regions(mesh, joint)
             # the joint this one sits beyond (the last such): its bone carries this one's
             parent = ""
-            for other, jt in zip(joints, core_joints(obj, joints)):
+            for other, jt in zip(joints, core_joints(obj, joints, points=mesh.points)):
                 if core.joint_regions(mesh, jt).moving_side[reg.crease].all():
                     parent = other["bone"]
             head, tail, x_axis = core.joint_bone(mesh, joint, reg)
@@ -405,8 +456,10 @@ class _JointAdd(SimplexOperator, _JointProps):
             return self.refuse(exc, f"Cannot add joint to {obj.name!r}")
         if note:
             self.report({"WARNING"}, note)
+        _report_fold_bound(self, mesh, joint, reg)
         spec["bone"] = add_bone(context, arm, self.name, head, tail, x_axis, parent=parent)
         save_joints(obj, joints + [spec])
+        ensure_angle_items(obj, joints + [spec])
         _RIGS.clear()
         self.report(
             {"INFO"},
@@ -551,12 +604,13 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
                 spec[key] = new
         mesh = self.read_simplex(obj)
         spec = _props_to_spec(self, spec, mesh, contours)
-        (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1)
+        (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1, mesh.points)
         reg = core.joint_regions(mesh, joint)
         head, tail, x_axis = core.joint_bone(mesh, joint, reg)
         arm, note = stored_armature(context, obj)
         if note:
             self.report({"WARNING"}, note)
+        _report_fold_bound(self, mesh, joint, reg)
         if arm is not None and spec["bone"] in arm.data.bones:
             with armature_edit(context, arm) as bones:
                 eb = bones[spec["bone"]]
@@ -605,6 +659,7 @@ class OBJECT_OT_simplex_joint_remove(bpy.types.Operator):
             with armature_edit(context, arm) as bones:
                 bones.remove(bones[gone["bone"]])
         save_joints(obj, keep)
+        ensure_angle_items(obj, keep)
         _RIGS.clear()
         self.report({"INFO"}, f"{obj.name}: joint {self.name!r} removed")
         return {"FINISHED"}
@@ -651,7 +706,7 @@ def _rig_for(obj, arm, relax: str = "plane"):
         if sync_axes_from_bones(obj, arm, specs, mesh.points):
             save_joints(obj, specs)
     key = key_now()
-    joints = core_joints(obj, specs, len(mesh.face_offsets) - 1)
+    joints = core_joints(obj, specs, len(mesh.face_offsets) - 1, mesh.points)
     regions = []
     for k, jt in enumerate(joints):
         try:
@@ -671,12 +726,66 @@ def _rig_for(obj, arm, relax: str = "plane"):
                 "moving side (the faces were renumbered); the side away from the reference contour is used"
             )
     rig = JointRig(mesh, joints, relax=relax, regions=regions)
+    items = getattr(obj, ANGLES_ATTR, None)
+    if items is not None and [i.name for i in items] != [j["name"] for j in specs]:
+        ensure_angle_items(obj, specs)  # joints stored before the keyable angles get theirs
     _RIGS[obj.name] = (key, rig, specs)
     return rig, specs
 
 
 def bone_angles(arm, specs) -> np.ndarray:
     return np.array([bone_angle(arm.pose.bones[j["bone"]]) for j in specs])
+
+
+def keyed_angles(obj, specs) -> np.ndarray:
+    """Each joint's own keyable angle (``obj.simplex_joint_angles[name].angle``; 0 where there is none)."""
+    items = getattr(obj, ANGLES_ATTR, None)
+    if items is None:
+        return np.zeros(len(specs))
+    return np.array([items[j["name"]].angle if j["name"] in items else 0.0 for j in specs], dtype=np.float64)
+
+
+def joint_angles(obj, arm, specs) -> np.ndarray:
+    """The turn of every joint: its bone's turn about the bone's X axis plus its own keyed angle."""
+    return bone_angles(arm, specs) + keyed_angles(obj, specs)
+
+
+def ensure_angle_items(obj, specs) -> None:
+    """One keyable angle per joint (added where missing, dropped where its joint is gone)."""
+    items = getattr(obj, ANGLES_ATTR, None)
+    if items is None:
+        return
+    names = [j["name"] for j in specs]
+    for k in reversed(range(len(items))):
+        if items[k].name not in names:
+            items.remove(k)
+    for name in names:
+        if name not in items:
+            items.add().name = name
+
+
+def _angle_changed(self, context):
+    obj = self.id_data
+    if getattr(obj, LIVE_ATTR, False):
+        try:
+            live_update(obj)
+        except core.SimplexError as exc:
+            print(f"simplex joints: cannot pose {obj.name!r} live: {exc}")
+
+
+class SIMPLEX_PG_joint_angle(bpy.types.PropertyGroup):
+    """A joint's keyable angle (its ``name`` is the joint's)."""
+
+    angle: FloatProperty(
+        name="Angle",
+        default=0.0,
+        subtype="ANGLE",
+        soft_min=-math.pi,
+        soft_max=math.pi,
+        update=_angle_changed,
+        description="The joint's turn, keyable (hover and press I, or right-click > Insert Keyframe): added "
+        "to its bone's turn and clamped to the joint's limits. Live Joints shows it in the viewport",
+    )
 
 
 def _live_key(obj):
@@ -705,7 +814,7 @@ def live_update(obj, force: bool = False) -> bool:
     if arm is None:
         raise core.ParameterError("the joint armature is gone: remove the joints and add them again")
     rig, specs = _rig_for(obj, arm)
-    angles = rig.clamp(bone_angles(arm, specs))
+    angles = rig.clamp(joint_angles(obj, arm, specs))
     last = _LAST.get(obj.name)
     if not force and last is not None and last.shape == angles.shape and np.array_equal(last, angles):
         return False
@@ -751,7 +860,18 @@ def _live_toggled(self, context):
 
 
 def register_live():
-    """The Object property and the two handlers of live posing (called by the add-on's register)."""
+    """The Object properties (live posing, the joints' keyable angles) and the two handlers of live
+    posing (called by the add-on's register)."""
+    bpy.utils.register_class(SIMPLEX_PG_joint_angle)
+    setattr(
+        bpy.types.Object,
+        ANGLES_ATTR,
+        bpy.props.CollectionProperty(
+            type=SIMPLEX_PG_joint_angle,
+            name="Joint Angles",
+            description="Each joint's keyable angle, by joint name",
+        ),
+    )
     setattr(
         bpy.types.Object,
         LIVE_ATTR,
@@ -774,6 +894,10 @@ def unregister_live():
             h.remove(_on_change)
     if hasattr(bpy.types.Object, LIVE_ATTR):
         delattr(bpy.types.Object, LIVE_ATTR)
+    if hasattr(bpy.types.Object, ANGLES_ATTR):
+        delattr(bpy.types.Object, ANGLES_ATTR)
+    if SIMPLEX_PG_joint_angle.is_registered:
+        bpy.utils.unregister_class(SIMPLEX_PG_joint_angle)
     _RIGS.clear()
     _LAST.clear()
 
@@ -909,7 +1033,7 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
         scene = context.scene
         f = self._frames[self._i]
         scene.frame_set(f)
-        angles = tuple(np.round(self._rig.clamp(bone_angles(self._arm, self._specs)), 12).tolist())
+        angles = tuple(np.round(self._rig.clamp(joint_angles(self._obj, self._arm, self._specs)), 12).tolist())
         if angles not in self._index:  # held poses are computed once
             self._index[angles] = len(self._poses)
             self._poses.append(self._rig.pose(angles, clamp=False))
@@ -1023,6 +1147,15 @@ def draw_joints(layout, context) -> None:
         op = row.operator(OBJECT_OT_simplex_joint_edit.bl_idname, text="", icon="GREASEPENCIL")
         op.name = j["name"]
         row.operator(OBJECT_OT_simplex_joint_remove.bl_idname, text="", icon="X").name = j["name"]
+        items = getattr(obj, ANGLES_ATTR, None)
+        if items is not None and j["name"] in items:  # the keyable angle, with the joint's limits
+            lo, hi = j.get("limits", DEFAULT_LIMITS)
+            sub = layout.row(align=True)
+            sub.prop(items[j["name"]], "angle", text=f"{j['name']} angle")
+            sub.label(text=f"limits {math.degrees(lo):.0f}° to {math.degrees(hi):.0f}°")
+    if hit is not None:
+        for w in hit[1].warnings:  # limits past the turn where the band must fold
+            layout.label(text=w, icon="ERROR")
     row = layout.row(align=True)
     row.operator_context = "INVOKE_DEFAULT"
     row.operator(OBJECT_OT_simplex_joint_add.bl_idname, icon="ADD")
