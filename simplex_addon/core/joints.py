@@ -617,14 +617,22 @@ class JointRig:
         further than at rest) is a crumple of one or two nodes, a sliver the linear solve leaves
         where a band compresses hard. It and its neighbours in the band or the ring round it (the
         creases and held nodes excepted) move to their neighbours' mean, the umbrella step that
-        flattens a crumple, until none is left (at most ``iterations`` passes).
+        flattens a crumple, until none is left (at most ``iterations`` passes, and three passes
+        after their count last fell).
         """
         nb = self._u_nb
+        fewest, stalled = None, 0
         for k in range(iterations):
             c = self._sharpness(p)
             bad = self._u_check[(c < UNTANGLE_COS) & (c < self._u_rest)]
             if not len(bad):
                 return k
+            if fewest is not None and len(bad) >= fewest:
+                stalled += 1
+                if stalled >= 3:  # past a band's fold bound crumples stay: stop smoothing
+                    return k
+            else:
+                fewest, stalled = len(bad), 0
             sel = np.zeros(len(nb), dtype=bool)
             sel[bad] = True
             sel[nb[bad].ravel()] = True
