@@ -17,13 +17,17 @@ contour, a reference contour, a face on the moving side, two axis vertices):
 The fingers are found from the mesh alone (:func:`find_fingers`): the tips
 are the local maxima of the geodesic distance from the wrist, and each
 finger's centre line is followed back from its tip by the geodesic distance
-from the tip. Contours are plane sections square to the centre line (the
-abduction's reference, on the palm, is the loop of nodes at one geodesic
-distance from the tip); the hinge vertices are proposed by
-:func:`propose_axis_vertices` (across the finger, square to its bending
+from the tip. Contours are loops of nodes at one geodesic distance from the
+tip (:func:`core.contours.contour_from_level`), each reference contour a
+tenth of the digit's length from its crease; the hinge vertices are proposed
+by :func:`propose_axis_vertices` (across the finger, square to its bending
 plane, 0.9 of the radius towards the palm). Three poses (open, grasp, fist)
 are keyed on the bones, baked, checked for folds
-(:func:`core.joint_checks.joint_report`),, read back at their frames, checked and rendered side by side.
+(:func:`core.joint_checks.joint_report`), read back at their frames and
+rendered side by side. The joints whose limits pass their band's fold bound
+(:func:`core.joints.fold_free_range`: past it no relaxation can keep the band
+unfolded) are listed; on this mesh thumb.end, ring.end, little.middle and
+little.end (bounds 90-104 degrees against limits of 100-120).
 """
 
 from __future__ import annotations
@@ -352,6 +356,8 @@ def main(argv=None):
         f"{__import__('time').perf_counter() - t:.1f} s"
     )
     regions = [core.joint_regions(mesh, j) for j in joints]
+    for w in core.JointRig(mesh, joints, regions=regions).warnings:
+        print(f"warning: {w}")
     states, reports = {}, {}
     for pose, frame in POSE_FRAMES.items():
         bpy.context.scene.frame_set(frame)

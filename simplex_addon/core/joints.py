@@ -329,6 +329,16 @@ def _rotate_vectors(v, u, angles):
     return v * c + np.cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
 
 
+def _sharpness_at(p, nb, nodes) -> np.ndarray:
+    """Cosine between each of ``nodes``' normal and its neighbours' mean normal (neighbour triangles)."""
+    ring = np.concatenate([nodes[:, None], nb[nodes]], axis=1)  # (k, 4): the node, then its neighbours
+    q = nb[ring]  # (k, 4, 3): their neighbour triangles
+    p0 = p[q[:, :, 0]]
+    x = np.cross(p[q[:, :, 1]] - p0, p[q[:, :, 2]] - p0)
+    x /= np.maximum(np.linalg.norm(x, axis=2, keepdims=True), 1e-300)
+    return np.einsum("ij,ij->i", x[:, 0], x[:, 1:].sum(axis=1)) / 3.0
+
+
 def _newell(points, nodes) -> np.ndarray:
     q = points[nodes]
     c = q.mean(axis=0)
@@ -600,6 +610,9 @@ class JointRig:
         self._u_at_nb = at[nb[self._u_check]]
         self._u_wnb = nb[w]
         self._u_rest = self._sharpness(self.bind)
+        self._u_checked = check
+        self._u_rest_all = np.zeros(n)
+        self._u_rest_all[self._u_check] = self._u_rest
 
     def _sharpness(self, p) -> np.ndarray:
         """Cosine between each checked node's normal and its neighbours' mean normal."""
@@ -622,9 +635,10 @@ class JointRig:
         """
         nb = self._u_nb
         fewest, stalled = None, 0
+        check, rest = self._u_check, self._u_rest
+        c = self._sharpness(p)
         for k in range(iterations):
-            c = self._sharpness(p)
-            bad = self._u_check[(c < UNTANGLE_COS) & (c < self._u_rest)]
+            bad = check[(c < UNTANGLE_COS) & (c < rest)]
             if not len(bad):
                 return k
             if fewest is not None and len(bad) >= fewest:
@@ -639,6 +653,15 @@ class JointRig:
             sel &= self._u_movable
             idx = np.flatnonzero(sel)
             p[idx] = p[nb[idx]].mean(axis=1)
+            # only nodes near the ones moved can change: check those again (two rings, as a node's
+            # sharpness reads its neighbours' neighbour triangles)
+            near = sel.copy()
+            near[nb[sel].ravel()] = True
+            near[nb[near].ravel()] = True
+            near &= self._u_checked
+            check = np.flatnonzero(near)
+            rest = self._u_rest_all[check]
+            c = _sharpness_at(p, nb, check)
         return iterations
 
     def _factorise_plane(self):
