@@ -292,3 +292,31 @@ def test_undo_the_logged_t_gives_the_ball_back_bit_for_bit():
     assert sorted(map(tuple, np.sort(edges_after, axis=1))) == sorted(map(tuple, np.sort(edges_before, axis=1)))
     assert_same(before, after)
     np.testing.assert_allclose(bridge.read_vertex_group_weights(ball, "mine"), weights, atol=1e-6)
+
+
+def test_a_start_with_a_log_gets_t_in_its_own_ids_and_both_steps_undo():
+    """A coarsened ball's editor ids are not its indices: T is recorded in them, and undoes in turn."""
+    torus = coarse_torus()
+    ball = simplex_ball(2)  # 320 nodes
+    before = snapshot(ball)
+    sel = np.zeros(len(ball.data.polygons), dtype=bool)
+    sel[[3, 20, 40]] = True
+    ball.data.polygons.foreach_set("select", sel)
+    assert bpy.ops.object.simplex_coarsen() == {"FINISHED"}  # T6: six ids dead, the rest keep theirs
+    ids = bridge.read_point_attribute(ball, "simplex_node_id")
+    assert not np.array_equal(ids, np.arange(len(ids)))
+    setup_morph(ball, torus, morph_nodes=400)
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    assert euler_genus(ball) == 1 and len(log_groups(ball)) == 2
+    doc = load_log(ball)
+    assert doc["n_node_ids"] >= len(ball.data.vertices)
+    remove_all_bakes(ball)
+    ball.shape_key_clear()
+    assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}  # T(A -> B)
+    assert euler_genus(ball) == 0 and len(log_groups(ball)) == 1
+    assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}  # the coarsening
+    after = snapshot(ball)
+    np.testing.assert_allclose(after.pop("points"), before.pop("points"), atol=1e-6)
+    for key in ("props", "attributes", "edges"):
+        after.pop(key), before.pop(key)
+    assert_same(before, after)

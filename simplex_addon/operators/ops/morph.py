@@ -414,8 +414,11 @@ class _MorphOperator(TimerModal):
             f"genus {c0.genus} -> {plan.genus}"
         )
         doc = state.doc
+        # the steps as replayed on this mesh: their inverses put back what they delete where it was on the mesh
+        # (the plan's own record holds the fitted copy's positions there)
+        replayed = ed.transformation()
         doc["groups"].append(
-            {"label": label, "transformation": json.loads(T.to_json()), "contours": contours_to_json(contours)}
+            {"label": label, "transformation": json.loads(replayed.to_json()), "contours": contours_to_json(contours)}
         )
         not_carried = write_state(obj, start, out, idm, kept, doc, old_ids=(state.node_ids, state.face_ids))
         states = res.states[:, order]
@@ -435,6 +438,9 @@ class _MorphOperator(TimerModal):
             f"{res.size_error:.1e}; {len(names)} states baked to {frames}"
         )
         warnings = list(job.notes) + list(plan.warnings) + list(res.warnings)
+        end_volume = core.mesh_volume(out, states[-1])
+        if not end_volume > 0:  # the area held lets a mesh pass through itself: say it, the next morph refuses it
+            warnings.insert(0, f"the last frame is inside out (enclosed volume {end_volume:.3g})")
         if dropped:
             warnings.append(f"contours that cannot follow the change of structure were dropped: {', '.join(dropped)}")
         if not_carried:
