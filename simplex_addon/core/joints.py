@@ -658,6 +658,7 @@ class JointRig:
             near = sel.copy()
             near[nb[sel].ravel()] = True
             near[nb[near].ravel()] = True
+            near[bad] = True  # a crumple nothing could move stays counted (the stall test below)
             near &= self._u_checked
             check = np.flatnonzero(near)
             rest = self._u_rest_all[check]
