@@ -70,7 +70,14 @@ from .errors import DivergenceError, ParameterError, TopologyError
 from .fitting import FitStage, MeshTarget, adaptation_criterion, fit, fold_count, mean_edge_length
 from .mesh import SimplexMesh
 from .solver import Solver, SolverParams
-from .topology import IdMap, MeshEditor, Operation, Transformation, shortest_nonseparating_cycle
+from .topology import (
+    IdMap,
+    MeshEditor,
+    Operation,
+    Transformation,
+    homology_basis,
+    shortest_nonseparating_cycle,
+)
 from .transform import adapt_resolution
 
 __all__ = ["MorphPlan", "find_tunnel_faces", "plan_morph", "surface_distances"]
@@ -168,13 +175,32 @@ class MorphPlan:
     start_id_map: IdMap | None = None
     removed: list = field(default_factory=list)
 
-    def undo(self, points) -> SimplexMesh:
+    @property
+    def legs(self) -> list:
+        """The morph as legs of one structure each: ``[(mesh, target_points), ...]``, to morph in turn.
+
+        With handles added: A (with T's steps before the handles) into the copy spanning B's
+        tunnels as membranes (``membrane_start -> membrane_points``, A's genus), then the copy
+        with the handles joined at the membranes into B's shape (``membrane_joined ->
+        target_points``, B's genus): the genus changes between the legs, where the membranes
+        face each other. Otherwise one leg, ``start -> target_points``.
+        """
+        if self.membrane_start is not None and self.membrane_joined is not None:
+            return [(self.membrane_start, self.membrane_points), (self.membrane_joined, self.target_points)]
+        return [(self.start, self.target_points)]
+
+    def undo(self, points, refill: bool | None = None) -> SimplexMesh:
         """``transformation.inverse()`` applied to the start's structure at ``points``: A's structure.
 
         Parameters
         ----------
         points : (n, 3) array-like
             Positions in the start's structure (the copy, a morph's state).
+        refill : bool, optional
+            Nodes of A that T deleted (a membrane merged away before a handle's join) come back
+            at their positions on A (False), or at the mean of their neighbours (True: a harmonic
+            patch, where ``points`` are not A's shape). Default: False for the start's own
+            points (then the result is A to the bit), True otherwise.
 
         Returns
         -------
@@ -193,7 +219,15 @@ class MorphPlan:
         at = SimplexMesh(p, self.start.neighbors, self.start.corner_faces, self.start.face_is_end)
         if not len(self.transformation):
             return at
-        return self.transformation.inverse().apply(at, self.start_id_map)[0]
+        out, back_map = self.transformation.inverse().apply(at, self.start_id_map)
+        if refill is None:
+            refill = not np.array_equal(p, self.start.points)
+        if refill:
+            known = np.isin(np.asarray(back_map.node_ids), np.asarray(self.start_id_map.node_ids))
+            out = SimplexMesh(
+                _harmonic_fill(out.points, out.neighbors, ~known), out.neighbors, out.corner_faces, out.face_is_end
+            )
+        return out
 
     def reverse(self) -> MorphPlan:
         """The plan of the morph back, B -> A, by T's inverse (the paper's Inv(1)=2, Inv(3)=4).
@@ -447,7 +481,63 @@ def _encircled(target: MeshTarget, centre, axis, diag: float, samples: int = 96)
     return int(hit.sum()) >= RAYS_HIT
 
 
-def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1, far: float | None = None) -> list:
+def linking_number(curve_a, curve_b) -> float:
+    """Gauss linking number of two closed polygons (exact for polygons: Klenin and Langowski 2000).
+
+    For every pair of segments ``p1 -> p2`` of A and ``p3 -> p4`` of B, the solid angle
+    ``Omega`` swept (the sum of four arcsines of the normals of the quadrilateral
+    ``p1 p3 p2 p4``'s faces) signed by ``((p4 - p3) x (p2 - p1)) . (p3 - p1)``; the sum over
+    all pairs divided by ``4 pi`` is the linking number, an integer up to round-off where the
+    two polygons do not meet. Vectorised over the pairs.
+
+    Parameters
+    ----------
+    curve_a, curve_b : (m, 3), (k, 3) array-like
+        The polygons' vertices in order (each closes back to its first vertex).
+
+    Returns
+    -------
+    float
+    """
+    a = np.asarray(curve_a, dtype=np.float64)
+    b = np.asarray(curve_b, dtype=np.float64)
+    p1, p2 = a[:, None, :], np.roll(a, -1, axis=0)[:, None, :]
+    p3, p4 = b[None, :, :], np.roll(b, -1, axis=0)[None, :, :]
+    r13, r14, r23, r24 = p3 - p1, p4 - p1, p3 - p2, p4 - p2
+
+    def unit(v):
+        return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+
+    n1, n2 = unit(np.cross(r13, r14)), unit(np.cross(r14, r24))
+    n3, n4 = unit(np.cross(r24, r23)), unit(np.cross(r23, r13))
+
+    def asin_dot(x, y):
+        return np.arcsin(np.clip((x * y).sum(axis=-1), -1.0, 1.0))
+
+    omega = asin_dot(n1, n2) + asin_dot(n2, n3) + asin_dot(n3, n4) + asin_dot(n4, n1)
+    sign = np.sign((np.cross(p4 - p3, p2 - p1) * r13).sum(axis=-1))
+    return float((omega * sign).sum() / (4.0 * np.pi))
+
+
+def _tunnel_curve(c0, n0, c1, n1, diag: float) -> np.ndarray:
+    """The closed polygon through a pair's gap: out along one face's normal, across the gap, out along the other's.
+
+    From ``c0`` far out along ``n0`` (the membrane's outward normal, away from the gap) and
+    from ``c1`` along ``n1``, then round far away: outside a ball of ``10 diag`` round B,
+    where the closure cannot change a linking number with curves on B.
+    """
+    far = 10.0 * diag
+    c0, c1 = np.asarray(c0, dtype=np.float64), np.asarray(c1, dtype=np.float64)
+    p0, p1 = c0 + far * np.asarray(n0), c1 + far * np.asarray(n1)
+    u = p1 - p0
+    w = np.cross(u, np.eye(3)[int(np.argmin(np.abs(u)))])
+    w *= 3.0 * far / max(np.linalg.norm(w), 1e-300)
+    return np.array([c0, c1, p1, p1 + w, p0 + w, p0])
+
+
+def find_tunnel_faces(
+    mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1, far: float | None = None, loops=None
+) -> list:
     """Pairs of faces of a fitted copy that span one of B's tunnels as two facing membranes.
 
     A face is *far* when its centroid lies farther from B than ``far`` (default: the
@@ -472,6 +562,12 @@ def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1,
         At most this many pairs.
     far : float, optional
         The distance from B above which a face is part of a membrane.
+    loops : list of (L, 3) arrays, optional
+        A basis of B's cycles (:func:`~.topology.homology_basis` on B's dual mesh, as points).
+        Given, a pair counts only where the curve through its gap (out along one face's
+        normal, across, out along the other's, closed far away) links one of them
+        (:func:`linking_number`): it passes through a tunnel of B, which a groove or the gap
+        between two limbs never does. Without, the rays' test (:data:`RAYS_HIT`).
 
     Returns
     -------
@@ -516,7 +612,11 @@ def find_tunnel_faces(mesh: SimplexMesh, target: MeshTarget, max_pairs: int = 1,
             f1 = int(other[np.argmin(gaps)])
             gap = float(gaps.min())
             # the tunnel's axis from the two faces' normals (collapsed membranes may lie side by side)
-            if not _encircled(target, 0.5 * (cen[f0] + cen[f1]), nrm[f0] - nrm[f1], diag):
+            if loops is not None:
+                curve = _tunnel_curve(cen[f0], nrm[f0], cen[f1], nrm[f1], diag)
+                if max(abs(linking_number(curve, loop)) for loop in loops) < 0.5:
+                    continue  # the gap's curve links no cycle of B: a groove or a dent, not a tunnel
+            elif not _encircled(target, 0.5 * (cen[f0] + cen[f1]), nrm[f0] - nrm[f1], diag):
                 continue  # a groove or a dent spanned on both sides, not a tunnel: B does not go round the gap
             # central and close: the membranes' middles, facing each other across the tunnel
             candidates.append((gap - float(d_face[f0] + d_face[f1]), gap, i, j, f0, f1))
@@ -728,6 +828,40 @@ def _replay(mesh: SimplexMesh, transformation: Transformation):
     return ed.to_mesh()
 
 
+def _replayed_on(mesh: SimplexMesh, transformation: Transformation) -> Transformation:
+    """T as recorded by its replay on A: the same steps, their undo records taken on A's positions.
+
+    A T1 recorded on the copy (a membrane merged away) keeps the copy's positions of the
+    nodes it deletes, for its inverse T2 to put them back; replayed on A it keeps A's, so
+    that T's inverse brings the start back to A exactly.
+    """
+    ed = MeshEditor(mesh)
+    transformation.apply(ed)
+    return Transformation(list(ed.log))
+
+
+def _harmonic_fill(points: np.ndarray, neighbors, unknown: np.ndarray) -> np.ndarray:
+    """``points`` with the ``unknown`` rows at the mean of their neighbours (one sparse solve, the rest fixed)."""
+    from scipy.sparse import identity
+    from scipy.sparse.linalg import spsolve
+
+    idx = np.flatnonzero(unknown)
+    if not len(idx):
+        return points
+    nb = np.asarray(neighbors, dtype=np.int64)
+    loc = np.full(len(points), -1)
+    loc[idx] = np.arange(len(idx))
+    rows = np.repeat(np.arange(len(idx)), 3)
+    cols = nb[idx].ravel()
+    free = loc[cols] >= 0
+    a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
+    rhs = np.zeros((len(idx), 3))
+    np.add.at(rhs, rows[~free], points[cols[~free]] / 3.0)
+    out = points.copy()
+    out[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(-1, 3)
+    return out
+
+
 def plan_morph(
     mesh: SimplexMesh, target_vertices, target_triangles, *, nodes: int | None = None, callback=None
 ) -> MorphPlan:
@@ -805,46 +939,69 @@ def plan_morph(
                 raise
             blob = _onto_ellipsoid(_spherical_embedding(cur), vb)
     copy = SimplexMesh(blob, cur.neighbors, cur.corner_faces, cur.face_is_end)
-    fitted, id_map, t_fit, stages = _fit_stages(copy, id_map, target, _stages(cur.n_nodes, n), callback)
-    transformation = pre + t_fit
-    start, start_map = _replay(mesh, transformation)
-    if start.n_nodes != fitted.n_nodes or not np.array_equal(start.neighbors, fitted.neighbors):
-        raise TopologyError(
-            "the recorded transformation did not give the fitted copy's structure "
-            f"({start.n_nodes} nodes against {fitted.n_nodes})"
-        )
-    handles = []
+    plan_stages = _stages(cur.n_nodes, n)
     missing = int(cb.genus - min(ca.genus, cb.genus))
+    handles = []
     membrane = {}
     change_step = -1
+    # B's cycles (a homology basis on its dual mesh): a membrane pair is a tunnel where its gap's curve links one
+    loops = [b_mesh.points[c] for c in homology_basis(b_mesh)] if missing else None
+    early = None
     if missing:
-        change_step = len(transformation)
-        membrane = dict(membrane_start=start, membrane_points=fitted.points.copy())
-        fit_map = start_map
-        membrane_mesh = fitted
-        fitted, id_map, t3, handles, refit_report = _add_handles(
-            mesh, transformation, start, fitted, start_map, target, missing, callback
-        )
-        stages += refit_report
-        base = len(transformation)
-        transformation = transformation + t3
+        early = _early_handles(mesh, pre, copy, id_map, target, missing, plan_stages[0], callback, loops)
+    if early is not None:
+        # the handles joined at the probe (membranes removed, rims joined), then the rest of the fit
+        joined, j_map, t3, handles, probe_points, stages = early
+        change_step = len(pre)
+        rest = [replace(plan_stages[0], steps=plan_stages[0].steps - PROBE_STEPS, attraction=0.0)] + plan_stages[1:]
+        fitted, id_map, t_fit, more = _fit_stages(joined, j_map, target, rest, callback)
+        stages += more
+        transformation = pre + t3 + t_fit
         start, start_map = _replay(mesh, transformation)
         if not np.array_equal(start.neighbors, fitted.neighbors):
             raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
-        membrane["membrane_joined"], _ = t3.apply(membrane_mesh, fit_map)
-        for h in handles:
-            h["step"] = base + h.pop("t3_index")
-            events.append(
-                dict(
-                    kind="handle added",
-                    step=h["step"],
-                    sides=[],
-                    on_start=[list(c) for c in h["on_start"]],
-                    on_target=[list(c) for c in h["on_target"]],
-                    size=h["gap"],
-                    when="between the legs",
-                )
+        membrane = dict(
+            membrane_start=_replay(mesh, pre)[0],
+            membrane_points=probe_points,
+            membrane_joined=_unfold_locally(t_fit.apply(joined, j_map)[0] if len(t_fit) else joined),
+        )
+    else:
+        fitted, id_map, t_fit, stages = _fit_stages(copy, id_map, target, plan_stages, callback)
+        transformation = pre + t_fit
+        start, start_map = _replay(mesh, transformation)
+        if start.n_nodes != fitted.n_nodes or not np.array_equal(start.neighbors, fitted.neighbors):
+            raise TopologyError(
+                "the recorded transformation did not give the fitted copy's structure "
+                f"({start.n_nodes} nodes against {fitted.n_nodes})"
             )
+        if missing:
+            change_step = len(transformation)
+            membrane = dict(membrane_start=start, membrane_points=fitted.points.copy())
+            fit_map = start_map
+            membrane_mesh = fitted
+            fitted, id_map, t3, handles, refit_report = _add_handles(
+                mesh, transformation, start, fitted, start_map, target, missing, callback, loops
+            )
+            stages += refit_report
+            transformation = transformation + t3
+            start, start_map = _replay(mesh, transformation)
+            if not np.array_equal(start.neighbors, fitted.neighbors):
+                raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
+            membrane["membrane_joined"], _ = t3.apply(membrane_mesh, fit_map)
+    transformation = _replayed_on(mesh, transformation)
+    for h in handles:
+        h["step"] = change_step + h.pop("t3_index")
+        events.append(
+            dict(
+                kind="handle added",
+                step=h["step"],
+                sides=[],
+                on_start=[list(c) for c in h["on_start"]],
+                on_target=[list(c) for c in h["on_target"]],
+                size=h["gap"],
+                when="between the legs",
+            )
+        )
     start.validate()
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
@@ -893,7 +1050,128 @@ def plan_morph(
     )
 
 
-def _add_handles(mesh, t_fit, start, fitted, id_map, target, missing: int, callback):
+#: Steps of the probe: the first fit stage without attraction, from the blob, to where the copy spans B's
+#: tunnels as membranes and is still fold-free (torus.off, eight.off: 0 folded nodes at 200 steps).
+PROBE_STEPS = 200
+
+
+def _unfold_locally(mesh: SimplexMesh, max_rings: int = 3) -> SimplexMesh:
+    """The folded nodes and up to ``max_rings`` rings round them moved to the mean of their neighbours.
+
+    One sparse solve (a harmonic patch spanning the unfolded nodes around it, Tutte's
+    embedding where the patch is a disk); the smallest neighbourhood that leaves no folded
+    node is kept, or the one with the fewest. For the first frame of the second leg (the
+    handles just joined between the rims, whose tubes' faces are stretched across the gap).
+    """
+    from scipy.sparse import identity
+    from scipy.sparse.linalg import spsolve
+
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    p0 = np.asarray(mesh.points, dtype=np.float64)
+    folded = _folded_nodes(mesh, p0)
+    if not folded.any():
+        return mesh
+    best = (int(folded.sum()), p0)
+    region = folded.copy()
+    for _ring in range(max_rings):
+        region = region | region[nb].any(axis=1)
+        idx = np.flatnonzero(region)
+        loc = np.full(len(p0), -1)
+        loc[idx] = np.arange(len(idx))
+        rows = np.repeat(np.arange(len(idx)), 3)
+        cols = nb[idx].ravel()
+        free = loc[cols] >= 0
+        a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
+        rhs = np.zeros((len(idx), 3))
+        np.add.at(rhs, rows[~free], p0[cols[~free]] / 3.0)
+        p = p0.copy()
+        p[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(-1, 3)
+        k = int(fold_count(mesh, p))
+        if k < best[0]:
+            best = (k, p)
+        if k == 0:
+            break
+    return SimplexMesh(best[1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+
+
+def _folded_nodes(mesh: SimplexMesh, p: np.ndarray) -> np.ndarray:
+    """(n,) bool: the nodes :func:`~.fitting.fold_count` counts (corners of fan triangles against their face)."""
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    fo = np.repeat(np.arange(len(sizes)), sizes)
+    cen, nrm, _ = _face_geometry(mesh, p)
+    nxt = np.arange(1, len(fv) + 1)
+    nxt[off[1:] - 1] = off[:-1]
+    tri = np.cross(p[fv] - cen[fo], p[fv[nxt]] - cen[fo])
+    bad = (np.einsum("ij,ij->i", tri, nrm[fo]) < 0) & ~np.asarray(mesh.face_is_end)[fo]
+    out = np.zeros(len(p), dtype=bool)
+    out[fv[bad]] = True
+    out[fv[nxt][bad]] = True
+    return out
+
+
+def _early_handles(mesh, pre, copy, id_map, target, missing: int, stage0: FitStage, callback, loops=None):
+    """T3 handles placed early, at the probe, where the membranes span B's tunnels and nothing has folded yet.
+
+    The probe fits the blob for :data:`PROBE_STEPS` steps without attraction. Each pair of
+    facing membranes (:func:`find_tunnel_faces`) is first merged into one face per side by
+    T1s (:meth:`~.topology.MeshEditor.merge_faces`: the membrane's nodes are removed, the
+    face's ring is the membrane's rim, near the tunnel's wall), then the two rims are joined
+    (T2s to equal sizes, then T3). Later in the fit the membranes would be pulled onto the
+    tunnel's wall, and their surface, with nowhere to go, would fold there: a pleat of faces
+    turned against B's normal along the tunnel's inner equator (sphere -> torus.off: 149
+    folded nodes with the handle joined after the fit; none so). Where a merge or a join is
+    refused the pair is joined without the merge; where the probe finds fewer pairs than
+    missing handles, None (the handles are then joined after the fit).
+
+    Returns
+    -------
+    (joined, id_map, transformation, handles, probe_points, stages) or None
+    """
+    probe = fit(target, [replace(stage0, steps=PROBE_STEPS, attraction=0.0)], mesh=copy, callback=callback)
+    state = probe.mesh
+    pairs = find_tunnel_faces(state, target, max_pairs=missing, loops=loops)
+    if len(pairs) < missing:
+        return None
+    ed = MeshEditor(state) if id_map is None else MeshEditor.from_id_map(state, id_map)
+    face_ids = np.arange(state.n_faces) if id_map is None else np.asarray(id_map.face_ids)
+    cen_a, _, _ = _face_geometry(_replay(mesh, pre)[0])
+    handles = []
+    for pair in pairs:  # one per missing handle
+        f0, f1 = (int(face_ids[f]) for f in pair["faces"])
+        p0, p1 = (face_ids[np.asarray(f)] for f in pair["patch_faces"])
+        mark = (ed._n, ed._nf, len(ed.log))
+        try:
+            ed.merge_faces(p0, seed=f0)
+            ed.merge_faces(p1, seed=f1)
+            ed.join_faces_equalized(f0, f1)
+            merged = True
+        except TopologyError:
+            ed._roll_back(ed.log[mark[2] :], mark)
+            try:
+                ed.join_faces_equalized(f0, f1)
+            except TopologyError:
+                ed._roll_back(ed.log[mark[2] :], mark)
+                return None
+            merged = False
+        handles.append(
+            dict(
+                t3_index=len(ed.log) - 1,
+                faces=(f0, f1),
+                on_target=pair["centroids"].tolist(),
+                on_start=cen_a[list(pair["faces"])].tolist(),
+                depth=pair["depth"],
+                gap=pair["gap"],
+                operations=len(ed.log) - mark[2],
+                membrane_faces=(len(p0), len(p1)) if merged else (0, 0),
+            )
+        )
+    joined, j_map = ed.to_mesh()
+    return joined, j_map, ed.transformation(), handles, state.points.copy(), list(probe.stages)
+
+
+def _add_handles(mesh, t_fit, start, fitted, id_map, target, missing: int, callback, loops=None):
     """T3 handles across B's tunnels on the fitted copy, in T's editor ids, and the refits that open them.
 
     One round per missing handle at most: find the membrane pairs, join as many as are
@@ -904,7 +1182,7 @@ def _add_handles(mesh, t_fit, start, fitted, id_map, target, missing: int, callb
     report = []
     found_last = 0
     for _round in range(missing):
-        pairs = find_tunnel_faces(fitted, target, max_pairs=missing - len(handles))
+        pairs = find_tunnel_faces(fitted, target, max_pairs=missing - len(handles), loops=loops)
         found_last = len(pairs)
         if not pairs:
             break

@@ -100,8 +100,9 @@ def test_a_sphere_gets_the_torus_handle_by_a_computed_t3(torus_plan):
     acc = plan.accuracy
     assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
     assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
-    # within the accuracy, so the only warning may be the copy's folds (not fold-free yet), counted
-    assert all(f"{plan.folds} folded nodes" in w for w in plan.warnings) and len(plan.warnings) == (plan.folds > 0)
+    # the handle was joined at the probe, its membranes merged away: the copy is fold-free, no warning
+    assert plan.folds == 0 == fold_count(plan.start, plan.target_points) and plan.warnings == ()
+    assert plan.handles[0]["membrane_faces"][0] > 1 and plan.handles[0]["membrane_faces"][1] > 1
     # one replayable, invertible T: its inverse brings the start back to A exactly
     ed = MeshEditor(a)
     plan.transformation.apply(ed)
@@ -113,24 +114,32 @@ def test_a_sphere_gets_the_torus_handle_by_a_computed_t3(torus_plan):
     assert res.converged and res.size_error < 1e-9
 
 
-def test_the_genus_may_change_at_the_membranes_between_two_legs(torus_plan):
+def test_the_genus_changes_at_the_membranes_between_two_fold_free_legs(torus_plan):
     plan, a = torus_plan, sphere(3)
     k = plan.change_step
-    assert 0 < k < len(plan.transformation)
+    assert 0 <= k < len(plan.transformation)
     assert set(plan.transformation.kinds[:k]) <= {1, 2} and 3 in set(plan.transformation.kinds[k:])
-    # leg 1 keeps A's genus: A (with the fit's T5) into the copy with membranes across the hole
+    # leg 1 keeps A's genus: A (with T's steps before the handles) into the probe's copy, membranes across the hole
     head, _ = Transformation(plan.transformation.operations[:k]).apply(a)
     np.testing.assert_array_equal(head.neighbors, plan.membrane_start.neighbors)
     assert plan.membrane_start.counts.genus == 0 and fold_count(plan.membrane_start) == 0
     assert plan.membrane_points.shape == (plan.membrane_start.n_nodes, 3)
-    # leg 2 starts from the membranes joined where they face each other: the start's structure, genus 1
+    # leg 2 starts from the membranes' rims joined where they face each other: the start's structure, genus 1
     np.testing.assert_array_equal(plan.membrane_joined.neighbors, plan.start.neighbors)
     assert plan.membrane_joined.counts.genus == 1
     gap = plan.handles[0]["gap"]
     size = np.linalg.norm(np.ptp(plan.target_points, axis=0))
     assert gap < 0.25 * size  # a short handle there, where on A it would cross the sphere
-    for s0, s1 in ((plan.membrane_start, plan.membrane_points), (plan.membrane_joined, plan.target_points)):
-        assert morph(s0, s1, steps=30, record_every=10).converged
+    # the event says so: the T3's step, between the legs
+    (ev,) = plan.events
+    assert ev["kind"] == "handle added" and plan.transformation.kinds[ev["step"]] == 3
+    assert ev["when"] == "between the legs" and len(ev["on_start"]) == 2
+    # every recorded frame of both legs is a valid surface: no folded node
+    assert [len(leg) for leg in (plan.legs[0], plan.legs[1])] == [2, 2]
+    for s0, s1 in plan.legs:
+        res = morph(s0, s1, steps=30, record_every=5)
+        assert res.converged
+        assert max(fold_count(s0, x) for x in res.states) == 0
 
 
 def test_a_sphere_gets_both_handles_of_the_eight():
@@ -143,8 +152,12 @@ def test_a_sphere_gets_both_handles_of_the_eight():
     # the two handles are in different tunnels (the eight's holes are about 1.4 apart)
     c = [np.mean(h["on_target"], axis=0) for h in plan.handles]
     assert np.linalg.norm(c[0] - c[1]) > 0.5
-    # the copy renders the eight within the issue's tolerance both ways (measured 0.29 % / 1.5 %, 0.10 % / 0.44 %)
+    # the copy renders the eight within the issue's tolerance both ways (measured 0.045 % / 0.14 %, 0.05 % / 0.14 %)
     acc = plan.accuracy
+    assert plan.folds == 0
+    for s0, s1 in plan.legs:
+        res = morph(s0, s1, steps=30, record_every=5)
+        assert res.converged and max(fold_count(s0, x) for x in res.states) == 0
     assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
     assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
 

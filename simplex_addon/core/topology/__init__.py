@@ -58,7 +58,7 @@ Adaptive refinement (a T5/T6 policy) lives in :mod:`simplex_addon.core.transform
 
 from __future__ import annotations
 
-from .cycles import cycle_classes, edge_classes, shortest_nonseparating_cycle
+from .cycles import cycle_classes, edge_classes, homology_basis, shortest_nonseparating_cycle
 from .editor import MeshEditor, Transformation, apply_transformation
 from .records import INVERSE_KIND, OP_NAMES, IdMap, Operation, fill_created
 
@@ -73,5 +73,6 @@ __all__ = [
     "fill_created",
     "cycle_classes",
     "edge_classes",
+    "homology_basis",
     "shortest_nonseparating_cycle",
 ]

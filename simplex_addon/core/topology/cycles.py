@@ -18,7 +18,7 @@ from scipy.sparse.csgraph import breadth_first_order, dijkstra
 from ..errors import TopologyError
 from ..mesh import SimplexMesh
 
-__all__ = ["cycle_classes", "edge_classes", "shortest_nonseparating_cycle"]
+__all__ = ["cycle_classes", "edge_classes", "homology_basis", "shortest_nonseparating_cycle"]
 
 
 def _edge_index(mesh: SimplexMesh) -> csr_matrix:
@@ -145,6 +145,41 @@ def edge_classes(mesh: SimplexMesh) -> tuple[np.ndarray, np.ndarray, int]:
     return edges, bits, n_classes
 
 
+def homology_basis(mesh: SimplexMesh) -> list:
+    """``2 g`` cycles of edges whose classes mod 2 are independent: a basis of the mesh's first homology.
+
+    The fundamental cycles of the tree-cotree's leftover edges ``X`` (:func:`edge_classes`):
+    edge ``x_k`` closed through the BFS tree of the nodes. Cycle ``k`` has class ``1 << k``
+    (cocycle ``k`` is 1 on ``x_k`` only, and 0 on the tree), so they are independent.
+
+    Returns
+    -------
+    list of (L,) int64
+        Each cycle's nodes in order, the last next to the first.
+    """
+    edges, bits, n_classes = edge_classes(mesh)
+    n = mesh.n_nodes
+    g = csr_matrix((np.ones(3 * n), mesh.neighbors.ravel(), np.arange(0, 3 * n + 1, 3)), shape=(n, n))
+    _, pred = breadth_first_order(g, 0, directed=False, return_predecessors=True)
+    pr = np.where(pred >= 0, pred, np.arange(n)).astype(np.int64)
+    out = []
+    for k in range(n_classes):  # 2 g cycles
+        j = int(np.flatnonzero(bits == np.left_shift(np.uint64(1), np.uint64(k)))[0])
+        out.append(_close(pr, int(edges[j, 0]), int(edges[j, 1])))
+    return out
+
+
+def _close(pred: np.ndarray, u: int, v: int) -> np.ndarray:
+    """The cycle of the edge ``u-v`` through a tree (root -> u, u-v, v -> root), its shared stem removed."""
+    path_u = _walk_up(pred, u)
+    path_v = _walk_up(pred, v)
+    k = 0
+    while k < min(len(path_u), len(path_v)) and path_u[-1 - k] == path_v[-1 - k]:
+        k += 1
+    meet = path_u[len(path_u) - k]
+    return np.r_[path_u[: len(path_u) - k], meet, path_v[: len(path_v) - k][::-1]].astype(np.int64)
+
+
 def cycle_classes(mesh: SimplexMesh, cycles) -> np.ndarray:
     """Class (bits of :func:`edge_classes`) of closed node paths; 0 exactly for separating cycles."""
     _, bits, _ = edge_classes(mesh)
@@ -221,15 +256,7 @@ def shortest_nonseparating_cycle(mesh: SimplexMesh, points=None, roots: int = 24
         if not ok.any():
             continue
         j = int(np.flatnonzero(ok)[np.argmin(total[ok])])
-        u, v = int(e[j, 0]), int(e[j, 1])
-        path_u = _walk_up(pr, u)
-        path_v = _walk_up(pr, v)
-        # drop the shared stem: both paths end at the root
-        k = 0
-        while k < min(len(path_u), len(path_v)) and path_u[-1 - k] == path_v[-1 - k]:
-            k += 1
-        meet = path_u[len(path_u) - k]
-        cyc = np.r_[path_u[: len(path_u) - k], meet, path_v[: len(path_v) - k][::-1]]
+        cyc = _close(pr, int(e[j, 0]), int(e[j, 1]))  # the shared stem (both paths end at the root) dropped
         L = float(np.linalg.norm(p[cyc] - p[np.roll(cyc, -1)], axis=1).sum())
         if L < best[0]:
             best = (L, cyc, root, j)
