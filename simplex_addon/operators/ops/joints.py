@@ -6,9 +6,14 @@ list of ``{"name", "moving", "reference", "bone"}`` (contour names as in
 vertices as positions along the moving contour, so they follow the contour
 through topology edits), ``"face"`` (a polygon of the moving side, -1: the
 side away from the reference contour), ``"limits"`` (radians) and
-``"tangent"``. Older entries have ``"axis_offset"`` instead of ``"axis"``
+``"tangent"``. A hinge through two vertices off the moving contour (the
+paper allows any two) is stored as ``"axis_nodes"`` (their indices) and
+``"axis_points"`` (where they were), and found again by position after a
+topology edit. Older entries have ``"axis_offset"`` instead of ``"axis"``
 (the hinge from that node to the one halfway round): they still load, and
-Edit Joint rewrites them. The object property
+Edit Joint rewrites them. Each joint's keyable angle is
+``Object.simplex_joint_angles[<joint name>].angle``: the joint turns by its
+bone's turn plus that angle, clamped to its limits. The object property
 ``simplex_joint_armature`` pointing at the armature object
 ``<object>_joints`` whose bone per joint sits at the crease's centre, pointing
 at the moving side, its local X axis along the hinge. Turning a bone about
