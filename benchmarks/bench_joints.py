@@ -7,15 +7,19 @@ Tables:
 1. A capsule (9,312 nodes, radius 0.5) bent at one joint by 30, 60, 90 and 120 degrees:
    folded nodes (``core.joint_checks.joint_report``: a node's neighbour triangle turned
    against its region's rigid motion, fitted from the positions), the crease's bisection
-   error, the band's roughness (largest angle between neighbouring normals in the band) and
-   the time of a pose, for each band relaxation (``relax``): the blend alone, the Laplacian
-   solve (the default), its least-squares form with the crease held (bilaplacian), the paper's
-   ``(eps, phi)`` kernel (200 steps, the previous default:
-   the time baseline) and the star shape memory (200 steps). Two joint layouts: the one the
-   issue measured (band 0.6 radius each side, hinge through the centre) and a band of 1.2
-   radii with the hinge half a radius towards the bend.
+   error, the band's roughness (largest angle between neighbouring normals in the band, and
+   with the ring round it: its joins to the rigid parts) and the time of a pose, for each band
+   relaxation (``relax``): the blend alone, the Laplacian solve with the crease in its
+   bisecting plane (``plane``, the default), the free Laplacian solve, its least-squares form
+   with the crease held (bilaplacian), the paper's ``(eps, phi)`` kernel (200 steps: the time
+   baseline) and the star shape memory (200 steps). Three joint layouts: the one the issue
+   measured (band 0.6 radius each side, hinge through the centre), the same band with the
+   hinge half a radius towards the bend, and a band of 1.2 radii with that hinge; each with
+   its fold bound (``core.joints.fold_free_range``), past which no relaxation can keep the
+   band unfolded.
 2. The hand (``examples/hand.py``): the flexion joints of the four fingers all at 30, 60,
-   90, 120 degrees, the same measures.
+   90, 120 degrees, the example's fist, and every one at its upper limit; the same measures,
+   and the joints whose limits pass their fold bound.
 3. Live posing of the 20-joint hand at about 5k, 20k and 80k nodes (quadric decimations of
    the subdivided hand): a pose of the rig alone and a whole live update under bpy
    (the pose, the shape key written with ``foreach_set``, the depsgraph evaluated), updates a
@@ -49,7 +53,7 @@ from _joint_fixtures import capsule_mesh  # noqa: E402
 from simplex_addon import core  # noqa: E402
 from simplex_addon.core.contours import contour_from_plane  # noqa: E402
 from simplex_addon.core.joint_checks import joint_report  # noqa: E402
-from simplex_addon.core.joints import Joint, JointRig, propose_axis_vertices  # noqa: E402
+from simplex_addon.core.joints import Joint, JointRig, fold_free_range, propose_axis_vertices  # noqa: E402
 
 ANGLES = (30, 60, 90, 120)
 
@@ -70,21 +74,23 @@ def table_capsule(quick):
     moving = contour_from_plane(mesh, [0, 0, 0.5], [0, 0, 1])
     print(
         f"\n1. Capsule, {mesh.n_nodes:,} nodes, one joint: folded nodes / bisection error (deg) / band "
-        "roughness (deg) / ms a pose"
+        "roughness / with its joins (deg) / ms a pose"
     )
     kinds = (
-        ("none", "laplacian", "bilaplacian", "paper")
+        ("none", "plane", "laplacian", "bilaplacian", "paper")
         if quick
-        else ("none", "laplacian", "bilaplacian", "paper", "star")
+        else ("none", "plane", "laplacian", "bilaplacian", "paper", "star")
     )
-    for band, shift in ((0.6, 0.0), (1.2, 0.5)):
+    for band, shift in ((0.6, 0.0), (0.6, 0.5), (1.2, 0.5)):
         ref = contour_from_plane(mesh, [0, 0, 0.5 - band * R], [0, 0, 1])
         axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], offset=shift)
         j = Joint(moving, ref, face, axis_vertices=axis)
         rest = joint_report(mesh, mesh.points, mesh.points, [j], [core.joint_regions(mesh, j)])
+        lo, hi = fold_free_range(mesh, j)
         print(
             f"   band {band} radius each side, hinge {shift} radius towards the bend "
-            f"(rest roughness {rest['rest_roughness_deg']:.0f} deg)"
+            f"(rest roughness {rest['rest_roughness_deg']:.0f} deg; fold bound {math.degrees(hi):.0f} deg, "
+            f"2 atan(L / rho) = {math.degrees(2 * math.atan(band / (1 - shift))):.0f} deg for a round limb)"
         )
         print(f"   {'relax':12s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
         base_ms = None
@@ -95,7 +101,8 @@ def table_capsule(quick):
                 dt, p = timed(lambda rig=rig, a=a: rig.pose([math.radians(a)]), 1 if kind in ("paper", "star") else 3)
                 r = joint_report(mesh, mesh.points, p, [j], rig.regions)
                 cells.append(
-                    f"{r['n_folded']:5d} {r['bisection_deg'][0]:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}"
+                    f"{r['n_folded']:5d} {r['bisection_deg'][0]:6.2f} {r['roughness_deg']:4.0f}/"
+                    f"{r['join_roughness_deg']:<4.0f}{dt * 1e3:6.1f}"
                 )
                 if kind == "paper":
                     base_ms = base_ms or dt
@@ -113,19 +120,44 @@ def table_hand(quick):
     )
     print(
         f"\n2. The hand's fingers ({mesh.n_nodes:,} nodes, {len(joints)} joints): the twelve finger flexion "
-        "joints at once; folded nodes / largest bisection error (deg) / roughness (deg) / ms"
+        "joints at once (the fist: examples/hand.py's; limits: each at its upper limit, 100/120/100 deg); "
+        "folded nodes / largest bisection error (deg) / roughness / with its joins (deg) / ms; "
+        "'plane, raw': without the untangling"
     )
-    print(f"   {'relax':12s}" + "".join(f"{a:>26d} deg" for a in ANGLES))
-    for kind in ("none", "laplacian", "bilaplacian") if quick else ("none", "laplacian", "bilaplacian", "paper"):
-        rig = JointRig(mesh, joints, relax=kind, relax_steps=200)
-        cells = []
-        for a in ANGLES:
-            angles = np.where(flex, math.radians(a), 0.0)
-            dt, p = timed(lambda rig=rig, angles=angles: rig.pose(angles, clamp=False), 1 if kind == "paper" else 3)
-            r = joint_report(mesh, mesh.points, p, joints, rig.regions)
-            worst = max(b for b, f in zip(r["bisection_deg"], flex) if f)
-            cells.append(f"{r['n_folded']:5d} {worst:6.2f} {r['roughness_deg']:5.0f} {dt * 1e3:7.1f}")
-        print(f"   {kind:12s}" + "".join(f"{c:>30s}" for c in cells))
+    cols = [*ANGLES, "fist", "limits"]
+    print(f"   {'relax':12s}" + "".join(f"{str(a):>26s} deg" if isinstance(a, int) else f"{a:>30s}" for a in cols))
+    kinds = ("none", "plane", "laplacian", "bilaplacian")
+    for kind in kinds if quick else (*kinds, "paper"):
+        for untangle in (True, False) if kind == "plane" else (True,):
+            rig = JointRig(mesh, joints, relax=kind, relax_steps=200, untangle=untangle)
+            cells = []
+            for a in cols:
+                if a == "fist":
+                    angles, clamp = hand.pose_angles(joints, "fist"), True
+                elif a == "limits":  # every finger flexion joint at its upper limit
+                    angles, clamp = np.where(flex, 10.0, 0.0), True
+                else:
+                    angles, clamp = np.where(flex, math.radians(a), 0.0), False
+                dt, p = timed(
+                    lambda rig=rig, angles=angles, clamp=clamp: rig.pose(angles, clamp=clamp),
+                    1 if kind == "paper" else 3,
+                )
+                r = joint_report(mesh, mesh.points, p, joints, rig.regions)
+                worst = max(b for b, f in zip(r["bisection_deg"], flex) if f)
+                cells.append(
+                    f"{r['n_folded']:5d} {worst:6.2f} {r['roughness_deg']:4.0f}/{r['join_roughness_deg']:<4.0f}"
+                    f"{dt * 1e3:6.1f}"
+                )
+            label = kind if untangle or kind != "plane" else "plane, raw"
+            print(f"   {label:12s}" + "".join(f"{c:>30s}" for c in cells))
+    rig = JointRig(mesh, joints)
+    print("   fold bounds (core.joints.fold_free_range) below the upper limit:")
+    for j, (lo, hi) in zip(joints, rig.fold_free):
+        if j.limits[1] > hi or j.limits[0] < lo:
+            print(
+                f"     {j.name:14s} limits {math.degrees(j.limits[0]):5.0f} / {math.degrees(j.limits[1]):4.0f} deg, "
+                f"bound {math.degrees(lo):5.0f} / {math.degrees(hi):4.0f} deg"
+            )
 
 
 def hand_at(n_target):
