@@ -210,10 +210,10 @@ def hand_joints(mesh, digits=None):
             if name == "thumb":  # the thumb flexes across the palm, towards the index finger's tip
                 across = index_tip - p[mov.nodes].mean(axis=0)
                 bend = PALM + across / np.linalg.norm(across)
-            axis = propose_axis_vertices(mesh, mov, ref, tip_face, bend=bend, offset=HINGE_SHIFT)
-            joints.append(
-                core.Joint(mov, ref, tip_face, axis, limits=(-np.radians(10), np.radians(lim)), name=f"{name}.{key}")
-            )
+            limits = (-np.radians(10), np.radians(lim))
+            # at least HINGE_SHIFT towards the palm, further where the band's fold bound needs it
+            axis = propose_axis_vertices(mesh, mov, ref, tip_face, bend=bend, offset=HINGE_SHIFT, limits=limits)
+            joints.append(core.Joint(mov, ref, tip_face, axis, limits=limits, name=f"{name}.{key}"))
     from simplex_addon.core.contours import validate_contours
 
     validate_contours(mesh, list(contours.values()))  # disjoint closed paths

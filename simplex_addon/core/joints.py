@@ -1018,7 +1018,9 @@ def axis_vertices_along(points, contour, direction, offset=None) -> tuple:
     return int(nodes[ia]), int(nodes[ib])
 
 
-def propose_axis_vertices(mesh, moving, reference, face=None, bend=None, offset: float = 0.0) -> tuple:
+def propose_axis_vertices(
+    mesh, moving, reference, face=None, bend=None, offset: float = 0.0, limits=None, regions=None
+) -> tuple:
     """The axis vertices a "joint from selection" proposes: across the limb, square to its bending plane.
 
     The limb runs from the reference contour's centre to the moving one's
@@ -1027,6 +1029,14 @@ def propose_axis_vertices(mesh, moving, reference, face=None, bend=None, offset:
     of the moving contour, its thinner way, as a finger bends towards its palm).
     The hinge is square to that plane, on the moving contour, moved by
     ``offset`` (a fraction of the contour's radius) towards the bend.
+
+    With ``limits`` (radians, low and high), the hinge moves further towards
+    the bend, by steps of 0.05 of the radius up to 1.5, until the band's fold
+    bound (:func:`fold_free_range`) covers the limits with 5 % to spare: the
+    nearer the hinge lies to the skin on the bend's side, the less that skin
+    must shorten. If no shift covers them, the one with the widest bound on
+    the limits' worse side is returned. ``regions``: the joint's
+    :func:`joint_regions` if known (they do not depend on the hinge).
 
     Returns
     -------
@@ -1062,4 +1072,20 @@ def propose_axis_vertices(mesh, moving, reference, face=None, bend=None, offset:
     bend /= np.linalg.norm(bend)
     hinge = np.cross(limb, bend)
     radius = float(np.linalg.norm(flat, axis=1).mean())
-    return axis_vertices_along(p, m, hinge, offset=offset * radius * bend)
+    if limits is None:
+        return axis_vertices_along(p, m, hinge, offset=offset * radius * bend)
+    lo, hi = (float(x) for x in limits)
+    if regions is None:
+        regions = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=(int(m[0]), int(m[len(m) // 2]))))
+    best, best_margin = None, -np.inf
+    for shift in np.arange(offset, max(offset, 1.5) + 1e-9, 0.05):
+        axis = axis_vertices_along(p, m, hinge, offset=shift * radius * bend)
+        if axis[0] == axis[1]:
+            continue
+        b_lo, b_hi = fold_free_range(mesh, Joint(moving, reference, face, axis_vertices=axis), regions)
+        margin = min(b_hi / 1.05 - hi, lo - b_lo / 1.05)
+        if margin >= 0:
+            return axis
+        if margin > best_margin:
+            best, best_margin = axis, margin
+    return best if best is not None else axis_vertices_along(p, m, hinge, offset=offset * radius * bend)

@@ -404,11 +404,25 @@ def test_the_hands_creases_bisect_without_folds(hand_rig, degrees):
 
 
 def test_the_hands_fold_bounds_name_the_short_bands(hand_rig):
+    """With the hinges 0.9 radius towards the palm, some end joints' bands must fold before their limits
+    (their bound is below 100 degrees); proposed for the limits, the hinge moves towards the palm until
+    the bound covers them, and the rig has no warning."""
+    import hand
+
     mesh, joints, flex, rig = hand_rig
-    assert all(lo < 0 < hi for lo, hi in rig.fold_free)
-    named = {w.split("'")[1] for w in rig.warnings}
-    over = {j.name for j, (lo, hi) in zip(joints, rig.fold_free) if j.limits[1] > hi or j.limits[0] < lo}
-    assert named == over and over  # some of the hand's end joints are limited past their bound
+    assert rig.warnings == [] and all(
+        lo < j.limits[0] and j.limits[1] < hi for j, (lo, hi) in zip(joints, rig.fold_free)
+    )
+    short = []
+    for j in joints:
+        if j.name.startswith("thumb") or not j.name.endswith(("middle", "end")):
+            continue
+        plain = propose_axis_vertices(mesh, j.moving, j.reference, j.face, bend=hand.PALM, offset=hand.HINGE_SHIFT)
+        k = Joint(j.moving, j.reference, j.face, axis_vertices=plain, limits=j.limits, name=j.name)
+        if fold_free_range(mesh, k)[1] < j.limits[1]:
+            short.append(j.name)
+            assert JointRig(mesh, [k]).warnings and f"{j.name!r} folds past" in JointRig(mesh, [k]).warnings[0]
+    assert short  # ring.end, little.middle and little.end when measured
 
 
 def test_axis_vertices_anywhere_on_the_mesh(capsule):
