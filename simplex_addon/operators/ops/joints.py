@@ -329,6 +329,7 @@ def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
             core.Contour(contours[spec["reference"]]["nodes"]),
             face,
             offset=float(op.axis_shift),
+            limits=(float(op.limit_min), float(op.limit_max)),
         )
         for key in ("axis_nodes", "axis_points"):
             spec.pop(key, None)
@@ -365,8 +366,9 @@ class _JointProps:
         default=0.5,
         soft_min=-1.0,
         soft_max=1.0,
-        description="Where a proposed hinge crosses the limb: 0 through its centre, 1 at its surface on the "
-        "side it bends towards (fingers hinge nearer the palm; keeps the crease from folding)",
+        description="Where a proposed hinge crosses the limb, at least: 0 through its centre, 1 at its surface "
+        "on the side it bends towards. It moves further that way where the limits need it, so the band "
+        "can bend that far without folding (fingers hinge near the palm)",
     )
     limit_min: FloatProperty(
         name="Min Angle",
@@ -557,6 +559,7 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
                     face,
                     bend=bend,
                     offset=float(self.axis_shift),
+                    limits=(float(self.limit_min), float(self.limit_max)),
                 )
                 self.axis_a, self.axis_b = a, b
         if self.name == "joint":
