@@ -320,3 +320,25 @@ def test_a_start_with_a_log_gets_t_in_its_own_ids_and_both_steps_undo():
     for key in ("props", "attributes", "edges"):
         after.pop(key), before.pop(key)
     assert_same(before, after)
+
+
+def test_contours_follow_the_change_of_structure_or_are_dropped_with_their_names(capfd):
+    torus = coarse_torus()
+    ball = simplex_ball(1)
+    mesh = bridge.read_simplex_mesh(ball)
+    ring = core.contour_from_plane(mesh, (0.0, 0.0, 0.0), (0.0, 0.0, 1.0))
+    nodes = ", ".join(str(int(i)) for i in ring.nodes)
+    assert bpy.ops.object.simplex_contour_add(source="LOOP", nodes=nodes, name="equator") == {"FINISHED"}
+    setup_morph(ball, torus)
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    out = capfd.readouterr().out
+    contours = morph_ops.load_contours(ball)
+    if "equator" in contours:  # remapped: a valid closed path of the new mesh, its vertex group rewritten
+        core.validate_contour(bridge.read_simplex_mesh(ball), contours["equator"]["nodes"])
+        w = bridge.read_vertex_group_weights(ball, "contour.equator")
+        assert int((w > 0.5).sum()) == len(contours["equator"]["nodes"])
+    else:  # dropped, by name, with its vertex group
+        assert "contours that cannot follow the change of structure were dropped: equator" in out
+        assert "contour.equator" not in ball.vertex_groups
+    # the group log keeps the contour as it was, so undoing T brings it back
+    assert "equator" in load_log(ball)["groups"][-1]["contours"]

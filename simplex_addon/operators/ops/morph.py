@@ -445,10 +445,10 @@ class _MorphOperator(TimerModal):
             warnings.append(f"contours that cannot follow the change of structure were dropped: {', '.join(dropped)}")
         if not_carried:
             warnings.append(f"attributes that cannot follow a topology edit were dropped: {', '.join(not_carried)}")
-        if warnings:
-            self.report({"WARNING"}, msg + "; " + "; ".join(warnings))
-        else:
-            self.report({"INFO"}, msg)
+        # one report a warning: Blender cuts a long report short where it prints it
+        self.report({"WARNING"} if warnings else {"INFO"}, msg)
+        for w in warnings:
+            self.report({"WARNING"}, f"{obj.name}: {w}")
         return {"FINISHED"}
 
     def _held_text(self):
@@ -559,7 +559,7 @@ class _MorphOperator(TimerModal):
         if event.value == "PRESS" and event.type in {"ESC", "RIGHTMOUSE"}:
             self._job.stop()
             self._job.cancelled = True  # even if it had just finished: Esc leaves the scene as it was
-            return self._end_job(context, self._finish_job(context, self._job))
+            return self._finish_modal(context)
         return {"PASS_THROUGH"}
 
     def _tick_job(self, context):
@@ -577,7 +577,13 @@ class _MorphOperator(TimerModal):
             self._undo_convert(context)
             self.report({"WARNING"}, f"Simplex morph stopped: {self._obj.name!r} left Object Mode; nothing changed")
             return self._end_job(context, {"CANCELLED"})
-        return self._end_job(context, self._finish_job(context, job))
+        return self._finish_modal(context)
+
+    def _finish_modal(self, context):
+        try:  # the timer and the progress go even if finishing raises (a bug: its traceback shows)
+            return self._finish_job(context, self._job)
+        finally:
+            self._end_job(context, None)
 
     def _end_job(self, context, result):
         self._stop_timer(context)
