@@ -951,10 +951,12 @@ def plan_morph(
         early = _early_handles(mesh, pre, copy, id_map, target, missing, plan_stages[0], callback, loops)
     if early is not None:
         # the handles joined at the probe (membranes removed, rims joined), then the rest of the fit
-        joined, j_map, t3, handles, probe_points, stages = early
+        joined, j_map, t3, handles, probe_points, stages, probe_steps = early
         change_step = len(pre)
-        rest = [replace(plan_stages[0], steps=plan_stages[0].steps - PROBE_STEPS, attraction=0.0)] + plan_stages[1:]
-        fitted, id_map, t_fit, more = _fit_stages(joined, j_map, target, rest, callback)
+        for h in handles:
+            h["step"] = change_step + h.pop("t3_index")
+        rest = [replace(plan_stages[0], steps=max(1, plan_stages[0].steps - probe_steps), attraction=0.0)]
+        fitted, id_map, t_fit, more = _fit_stages(joined, j_map, target, rest + plan_stages[1:], callback)
         stages += more
         transformation = pre + t3 + t_fit
         start, start_map = _replay(mesh, transformation)
@@ -965,6 +967,21 @@ def plan_morph(
             membrane_points=probe_points,
             membrane_joined=_unfold_locally(t_fit.apply(joined, j_map)[0] if len(t_fit) else joined),
         )
+        if len(handles) < missing:  # the tunnels no probe found: joined after the fit
+            base = len(transformation)
+            fitted, id_map, t3b, late, refit_report = _add_handles(
+                mesh, transformation, start, fitted, start_map, target, missing - len(handles), callback, loops
+            )
+            for h in late:
+                h["step"] = base + h.pop("t3_index")
+            stages += refit_report
+            handles += late
+            transformation = transformation + t3b
+            start, start_map = _replay(mesh, transformation)
+            if not np.array_equal(start.neighbors, fitted.neighbors):
+                raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
+            joined_all = membrane["membrane_joined"]
+            membrane["membrane_joined"] = t3b.apply(joined_all, _replay(mesh, pre + t3 + t_fit)[1])[0]
     else:
         fitted, id_map, t_fit, stages = _fit_stages(copy, id_map, target, plan_stages, callback)
         transformation = pre + t_fit
@@ -982,6 +999,8 @@ def plan_morph(
             fitted, id_map, t3, handles, refit_report = _add_handles(
                 mesh, transformation, start, fitted, start_map, target, missing, callback, loops
             )
+            for h in handles:
+                h["step"] = change_step + h.pop("t3_index")
             stages += refit_report
             transformation = transformation + t3
             start, start_map = _replay(mesh, transformation)
@@ -990,7 +1009,6 @@ def plan_morph(
             membrane["membrane_joined"], _ = t3.apply(membrane_mesh, fit_map)
     transformation = _replayed_on(mesh, transformation)
     for h in handles:
-        h["step"] = change_step + h.pop("t3_index")
         events.append(
             dict(
                 kind="handle added",
@@ -1051,8 +1069,10 @@ def plan_morph(
 
 
 #: Steps of the probe: the first fit stage without attraction, from the blob, to where the copy spans B's
-#: tunnels as membranes and is still fold-free (torus.off, eight.off: 0 folded nodes at 200 steps).
+#: tunnels as membranes and is still fold-free (torus.off, eight.off: 0 folded nodes at 200 steps);
+#: where it finds fewer tunnels than missing, further probes every PROBE_MORE steps to the stage's end.
 PROBE_STEPS = 200
+PROBE_MORE = 100
 
 
 def _unfold_locally(mesh: SimplexMesh, max_rings: int = 3) -> SimplexMesh:
@@ -1127,13 +1147,24 @@ def _early_handles(mesh, pre, copy, id_map, target, missing: int, stage0: FitSta
 
     Returns
     -------
-    (joined, id_map, transformation, handles, probe_points, stages) or None
+    (joined, id_map, transformation, handles, probe_points, stages, probe_steps) or None
+        Fewer handles than missing where no probe found them all (the rest are joined after
+        the fit); None where no probe found any.
     """
-    probe = fit(target, [replace(stage0, steps=PROBE_STEPS, attraction=0.0)], mesh=copy, callback=callback)
-    state = probe.mesh
-    pairs = find_tunnel_faces(state, target, max_pairs=missing, loops=loops)
-    if len(pairs) < missing:
+    state, best, probe_stages, done = copy, None, [], 0
+    while done < stage0.steps:  # probes at 200, 300, 400 steps: the first that finds every tunnel, or the most found
+        steps = PROBE_STEPS if done == 0 else min(PROBE_MORE, stage0.steps - done)
+        probe = fit(target, [replace(stage0, steps=steps, attraction=0.0)], mesh=state, callback=callback)
+        state, done = probe.mesh, done + steps
+        probe_stages += probe.stages
+        pairs = find_tunnel_faces(state, target, max_pairs=missing, loops=loops)
+        if pairs and (best is None or len(pairs) > len(best[1])):
+            best = (state, pairs, done)
+        if len(pairs) >= missing:
+            break
+    if best is None:
         return None
+    state, pairs, done = best
     ed = MeshEditor(state) if id_map is None else MeshEditor.from_id_map(state, id_map)
     face_ids = np.arange(state.n_faces) if id_map is None else np.asarray(id_map.face_ids)
     cen_a, _, _ = _face_geometry(_replay(mesh, pre)[0])
@@ -1168,7 +1199,7 @@ def _early_handles(mesh, pre, copy, id_map, target, missing: int, stage0: FitSta
             )
         )
     joined, j_map = ed.to_mesh()
-    return joined, j_map, ed.transformation(), handles, state.points.copy(), list(probe.stages)
+    return joined, j_map, ed.transformation(), handles, state.points.copy(), probe_stages, done
 
 
 def _add_handles(mesh, t_fit, start, fitted, id_map, target, missing: int, callback, loops=None):

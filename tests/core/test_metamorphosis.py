@@ -23,7 +23,8 @@ from simplex_addon.core import (
 )
 from simplex_addon.core.fitting import fold_count
 from simplex_addon.core.io import load_triangle_mesh
-from simplex_addon.core.topology import MeshEditor
+from simplex_addon.core.metamorphosis import linking_number
+from simplex_addon.core.topology import MeshEditor, cycle_classes, homology_basis, shortest_nonseparating_cycle
 from tests.conftest import shared_file
 from tests.meshes import ico_triangles, sphere
 
@@ -71,8 +72,6 @@ def test_the_transformation_is_invertible(plan):
 
 def _id_map_of(plan):
     # the start is the compacted output of T on A: its ids are those T's editor gave it
-    from simplex_addon.core.topology import MeshEditor
-
     ed = MeshEditor(sphere(3))
     plan.transformation.apply(ed)
     return ed.to_mesh()[1]
@@ -270,6 +269,49 @@ def test_a_non_manifold_target_is_refused_before_any_fit():
     other = np.array([[0, 4, 5], [0, 6, 4], [0, 5, 6], [4, 6, 5]])
     with pytest.raises(MeshInputError, match="not manifold"):
         plan_morph(sphere(2), v, np.vstack([tet, other]))
+
+
+def test_cycle_classes_tell_separating_cycles_from_handles():
+    m = from_triangles(*load_triangle_mesh(shared_file("closed/eight.off")))
+    # a face's boundary separates (class 0); the basis has 2 g independent classes; the thinnest loop does not separate
+    off, fv = m.face_offsets, m.face_vertices
+    faces = [fv[off[f] : off[f + 1]] for f in (0, 7, 100)]
+    assert (cycle_classes(m, faces) == 0).all()
+    basis = homology_basis(m)
+    assert len(basis) == 4
+    assert sorted(cycle_classes(m, basis).tolist()) == [1, 2, 4, 8]
+    loop = shortest_nonseparating_cycle(m)
+    assert cycle_classes(m, [loop])[0] != 0 and len(set(loop.tolist())) == len(loop)
+
+
+def test_cut_cycle_removes_every_handle_and_its_inverse_gives_the_mesh_back():
+    m = from_triangles(*load_triangle_mesh(shared_file("closed/eight.off")))
+    ed = MeshEditor(m)
+    for g in (2, 1):
+        cur, id_map = ed.to_mesh()
+        assert cur.counts.genus == g
+        ops = ed.cut_cycle(np.asarray(id_map.node_ids)[shortest_nonseparating_cycle(cur)])
+        assert ops[-1].kind == 4 and all(op.kind == 2 for op in ops[:-1])
+    out = ed.check()
+    assert out.counts.genus == 0 and out.counts.n_ends == 0
+    back, _ = ed.transformation().inverse().apply(out, ed.to_mesh()[1])
+    np.testing.assert_array_equal(back.neighbors, m.neighbors)
+    np.testing.assert_array_equal(back.points, m.points)
+    # a path that is not closed is refused, nothing recorded
+    n_log = len(ed.log)
+    with pytest.raises(TopologyError, match="not neighbours"):
+        ed.cut_cycle([0, 1, 2])
+    assert len(ed.log) == n_log
+
+
+def test_linking_numbers_of_circles():
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    ring = np.c_[np.cos(t), np.sin(t), 0 * t]
+    through = np.c_[1 + np.cos(t), 0 * t, np.sin(t)]
+    beside = np.c_[3 + np.cos(t), 0 * t, np.sin(t)]
+    assert abs(abs(linking_number(ring, through)) - 1) < 1e-9
+    assert linking_number(ring, through) == pytest.approx(-linking_number(ring, through[::-1]))
+    assert abs(linking_number(ring, beside)) < 1e-9
 
 
 def test_the_command_line_morphs_across_structures(tmp_path, spot, capfd):
