@@ -191,6 +191,58 @@ class PointCloudTarget:
         d, i = self.tree.query(q, workers=workers or _workers(len(q)))
         return self.points[i], d
 
+    def closest_and_mean(self, queries, k: int, workers: int = 0):
+        """Closest data point of each query and the centroid of its ``k`` nearest.
+
+        Parameters
+        ----------
+        queries : (m, 3) array-like of float64
+        k : int >= 1
+
+        Returns
+        -------
+        closest : (m, 3) float64
+        dist : (m,) float64
+            Distance to ``closest``.
+        mean : (m, 3) float64
+            Centroid of the ``k`` nearest data points (``closest`` when ``k == 1``
+            or the cloud has one point).
+        """
+        q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
+        k = int(min(max(1, k), len(self.points)))
+        d, i = self.tree.query(q, k=k, workers=workers or _workers(len(q)))
+        if k == 1:
+            return self.points[i], d, self.points[i]
+        i = np.asarray(i).reshape(len(q), k)
+        X = self.points.T
+        mean = np.stack([np.take(X[j], i).mean(axis=1) for j in range(3)], axis=1)
+        return self.points[i[:, 0]], np.asarray(d).reshape(len(q), k)[:, 0], mean
+
+    def closest_and_plane(self, queries, k: int, workers: int = 0):
+        """Closest data point, its distance, and the plane of the ``k`` nearest (centroid, unit normal).
+
+        The normal is the direction of least spread of the ``k`` points (the
+        eigenvector of their covariance with the smallest eigenvalue, one
+        batched ``eigh`` of 3x3 matrices); its sign is arbitrary.
+
+        Returns
+        -------
+        closest : (m, 3) float64
+        dist : (m,) float64
+        mean : (m, 3) float64
+        normal : (m, 3) float64
+        """
+        q = np.asarray(queries, dtype=np.float64).reshape(-1, 3)
+        k = int(min(max(3, k), len(self.points)))
+        d, i = self.tree.query(q, k=k, workers=workers or _workers(len(q)))
+        i = np.asarray(i).reshape(len(q), k)
+        nbrs = self.points[i]  # (m, k, 3)
+        mean = nbrs.mean(axis=1)
+        off = nbrs - mean[:, None, :]
+        cov = np.einsum("mki,mkj->mij", off, off)
+        normal = np.linalg.eigh(cov)[1][:, :, 0]
+        return nbrs[:, 0], np.asarray(d).reshape(len(q), k)[:, 0], mean, normal
+
 
 class MeshTarget:
     """Closest points on the surface of a triangle mesh (not only its vertices).
@@ -561,6 +613,60 @@ class DataForce:
     attraction_every : int >= 1
     tail : float > 0
         Width of G's fall-off beyond 1.
+    data_k : int >= 1
+        Point clouds: ``Q`` in the normal term is the centroid of the node's
+        ``data_k`` nearest data points (1: the closest point itself). The range
+        ``G`` and the lookup bounds keep the distance to the closest point; only
+        the pull along the normal, ``((Q - P).n)``, averages the ``data_k``
+        points, which averages the scanner's noise where the data are denser
+        than the mesh (a mean over a disc of radius ``rho`` lies ``rho^2 / 4R``
+        inside a surface of radius ``R``).
+    data_cap : float >= 0
+        Longest step of the node-to-data term, in mean edge lengths (0: no
+        cap). A mesh far from its data moves its nodes along their normals,
+        which converge where the front is concave; a step much longer than
+        the tangential force can even out bunches the nodes and folds faces.
+    smooth_rings : int >= 0
+        Smooth both terms over the mesh before they act: ``k`` passes of
+        ``(x + mean of the three neighbours) / 2`` (0: off). The data pull
+        differs from node to node where the closest points jump (two fronts
+        meeting, thin parts, holes in the data); those differences, not the
+        pull itself, fold the faces. Smoothed, the force moves neighbourhoods
+        of about ``k`` rings together; the fit then resolves nothing finer
+        than that, which suits the coarse stages.
+    attraction_gap : float >= 0
+        Only data points farther than this many mean edges from their closest
+        node pull in the attraction (0: all within range). Data the mesh
+        covers already needs no reverse term: the node-to-data term holds
+        the mesh there, and what is left of the attraction reaches into the
+        parts the mesh has not found (thin protrusions).
+    lateral_edges : float >= 0
+        The node-to-data term also falls off with the closest point's
+        distance from the node's normal line: ``G(lateral / (lateral_edges l
+        + |h|))``, ``l`` the mean edge and ``h`` the closest point's height
+        along the normal (0: off): the pull keeps a cone of 45 degrees about
+        the normal, widened by ``lateral_edges`` edges. On a mesh that lies on
+        its data the closest point is nearly along the normal; one far to the
+        side is the rim of a hole in the data seen from beyond it, and its
+        pull drags the mesh up into the hole.
+    normal_rings : int >= 0
+        The normals the force acts along, smoothed over the mesh first
+        (``normal_rings`` lazy-mean passes, renormalised; 0: each node's
+        own). A node's normal comes from its three neighbours; on a refined
+        or noisy mesh it tilts from node to node, and a strong pull along
+        tilted normals moves nodes sideways, into one another.
+    data_plane : bool
+        Pull each node onto the plane of its ``data_k`` nearest data points,
+        along that plane's normal (point-to-plane, as in ICP), instead of
+        along the mesh normal. The data's plane is fitted to many points and
+        turns slowly from node to node; the mesh normal of a refined or
+        noisy mesh tilts, and a strong pull along tilted normals moves nodes
+        sideways, into one another.
+    attraction_normal : bool
+        Keep only the attraction's component along the node's normal. The
+        tangential part of the data-to-node pull bunches nodes toward dense
+        data and folds faces; the tangential spacing is the internal force's
+        job.
 
     Attributes
     ----------
@@ -588,6 +694,14 @@ class DataForce:
         requery_fraction: float = 0.0,
         attraction_weights=None,
         attraction_cap: float = 0.0,
+        data_k: int = 1,
+        attraction_normal: bool = False,
+        data_cap: float = 0.0,
+        smooth_rings: int = 0,
+        attraction_gap: float = 0.0,
+        lateral_edges: float = 0.0,
+        normal_rings: int = 0,
+        data_plane: bool = False,
     ):
         self.target = target
         self.beta = _check_range("beta", beta, *DATA_FORCE_PARAMS["beta"][1:])
@@ -609,9 +723,27 @@ class DataForce:
             attraction_weights = w
         self.attraction_weights = attraction_weights
         self.attraction_cap = _check_range("attraction_cap", attraction_cap, 0.0, 1e9)
+        self.data_k = _check_range("data_k", data_k, 1, 1024, integer=True)
+        if self.data_k > 1 and not hasattr(target, "closest_and_mean"):
+            raise ParameterError(f"data_k ({self.data_k}) averages point-cloud data; the target is a mesh surface")
+        self.attraction_normal = bool(attraction_normal)
+        self.data_cap = _check_range("data_cap", data_cap, 0.0, 1e9)
+        self.smooth_rings = _check_range("smooth_rings", smooth_rings, 0, 1000, integer=True)
+        self.attraction_gap = _check_range("attraction_gap", attraction_gap, 0.0, 1e9)
+        self.lateral_edges = _check_range("lateral_edges", lateral_edges, 0.0, 1e9)
+        self.normal_rings = _check_range("normal_rings", normal_rings, 0, 1000, integer=True)
+        self.data_plane = bool(data_plane)
+        if self.data_plane and (self.data_k < 3 or not hasattr(target, "closest_and_plane")):
+            raise ParameterError(
+                f"data_plane fits a plane to the data_k nearest points of a point cloud: it needs data_k >= 3 "
+                f"(got {self.data_k}) and a point-cloud target"
+            )
+        self._qn = None
+        self._edge = 1.0
         self.seconds = {"query": 0.0, "attraction": 0.0, "total": 0.0}
         self.neighbors = None  # set by attach(); needed for the mean edge length
         self._nb0 = None
+        self._nbT = None
         self._q = None
         self._at = None
         self._calls = 0
@@ -621,6 +753,7 @@ class DataForce:
         """Register on a solver (appends to its ``extra_forces``) and return self."""
         self.neighbors = solver.neighbors
         self._nb0 = None
+        self._nbT = None
         self._q = None
         self._at = None
         solver.extra_forces.append(self)
@@ -654,7 +787,10 @@ class DataForce:
         if self._q is None or len(self._q) != n or self.requery <= 0:
             t = _perf()
             self._qp = p.copy()
-            self._q, self._qd = self.target.closest(p)
+            self._qn = None
+            self._q, self._qd, self._qm, nd = self._lookup(p)
+            if nd is not None:
+                self._qn[:] = nd
             self._qd0 = self._qd.copy()
             self._qok = np.ones(n, dtype=bool)
             self.n_queries += n
@@ -681,7 +817,9 @@ class DataForce:
                 idx = pending[need]
                 if len(idx):
                     t = _perf()
-                    self._q[idx], self._qd[idx] = self.target.closest(self._qp[idx])
+                    self._q[idx], self._qd[idx], self._qm[idx], nd = self._lookup(self._qp[idx])
+                    if nd is not None:
+                        self._qn[idx] = nd
                     self._qd0[idx] = self._qd[idx]
                     self._qok[idx] = True
                     self.n_queries += len(idx)
@@ -692,13 +830,35 @@ class DataForce:
         g = data_range_function(dist / D, self.tail)
         if pending is not None and len(pending):
             g[pending] = 0.0  # out of range (their Q is stale, the force is 0 either way)
-        # ((Q - P).n) n, weighted (SIMPLEX_MATH.md 4)
-        proj = np.einsum("ij,ij->i", diff, normals) * (self.beta * g)
+        if self.data_plane:
+            normals = self._qn  # onto the data's own plane, along its normal (point-to-plane)
+        elif self.normal_rings:
+            normals = self._smooth_normals(normals)
+        # ((Q - P).n) n, weighted (SIMPLEX_MATH.md 4); Q the mean of the data_k nearest points
+        along = diff if self.data_k == 1 else self._qm - p
+        dn = np.einsum("ij,ij->i", along, normals)
+        if self.lateral_edges > 0:
+            # a closest point off to the side is the edge of the data seen from beyond it (a hole,
+            # an undercut), not the surface in front of the node: it does not pull (the pairs an
+            # ICP rejects at boundaries)
+            hn = dn if self.data_k == 1 else np.einsum("ij,ij->i", diff, normals)
+            lat = np.sqrt(np.maximum(dist * dist - hn * hn, 0.0))
+            g = g * data_range_function(lat / (self.lateral_edges * edge + np.abs(hn)), self.tail)
+        proj = dn * (self.beta * g)
+        proj = self._smooth(proj)
+        if self.data_cap > 0:
+            cap = self.data_cap * edge
+            np.clip(proj, -cap, cap, out=proj)
         force = normals * proj[:, None]
         if self.attraction > 0:
             if self._at is None or self._calls % self.attraction_every == 0:
                 t = _perf()
+                self._edge = edge
                 self._at = self._attraction(p, D)
+                if self.attraction_normal:
+                    self._at = normals * self._smooth(np.einsum("ij,ij->i", self._at, normals))[:, None]
+                elif self.smooth_rings:
+                    self._at = np.ascontiguousarray(self._smooth(np.ascontiguousarray(self._at.T)).T)
                 if self.attraction_cap > 0:
                     length = np.sqrt(np.einsum("ij,ij->i", self._at, self._at))
                     cap = self.attraction_cap * edge
@@ -710,12 +870,64 @@ class DataForce:
         self.seconds["total"] += _perf() - t_call
         return force
 
+    def _smooth(self, values, passes=None):
+        """``smooth_rings`` (or ``passes``) passes of ``(x + mean of the three neighbours) / 2``.
+
+        ``values``: (n,) or coordinate rows (k, n); a new array of the same shape.
+        """
+        passes = self.smooth_rings if passes is None else passes
+        if not passes or self.neighbors is None:
+            return values
+        n = values.shape[-1]
+        if self._nbT is None or self._nbT.shape[1] != n:
+            self._nbT = np.ascontiguousarray(np.asarray(self.neighbors, dtype=np.intp).T)
+        a, b, c = self._nbT
+        x = np.asarray(values, dtype=np.float64)
+        ax = x.ndim - 1
+        for _ in range(passes):
+            # the lazy mean (x + mean of the neighbours) / 2: eigenvalues in [0, 1]. The plain mean
+            # over the node and its neighbours has -1/2 on the alternating mode of the (nearly
+            # bipartite) three-regular graph, which turns the data pull around there and grows it.
+            y = np.take(x, a, axis=ax)
+            y += np.take(x, b, axis=ax)
+            y += np.take(x, c, axis=ax)
+            y += 3.0 * x
+            y *= 1.0 / 6.0
+            x = y
+        return x
+
+    def _smooth_normals(self, normals):
+        """The normals after ``normal_rings`` lazy-mean passes, renormalised ((n, 3) -> new (n, 3))."""
+        rows = self._smooth(np.ascontiguousarray(normals.T), self.normal_rings)  # (3, n): one gather a pass
+        length = np.sqrt(np.einsum("ij,ij->j", rows, rows))
+        bad = ~(length > 1e-12)
+        length[bad] = 1.0
+        rows /= length
+        out = rows.T
+        if bad.any():
+            out[bad] = normals[bad]
+        return out
+
+    def _lookup(self, queries):
+        """Closest data point, its distance, and the point the normal term pulls to (see ``data_k``)."""
+        if self.data_plane:
+            q, d, m, nd = self.target.closest_and_plane(queries, self.data_k)
+            if self._qn is None or len(self._qn) != len(self._qp):
+                self._qn = np.zeros_like(self._qp)
+            return q, d, m, nd
+        if self.data_k > 1:
+            return (*self.target.closest_and_mean(queries, self.data_k), None)
+        q, d = self.target.closest(queries)
+        return q, d, q, None
+
     def _attraction(self, p, D):
         """Each data point pulls its closest node: mean of (Q_j - P) per node."""
         d, node = cKDTree(p, **_FAR_QUERY_TREE).query(
             self.attraction_points, workers=_workers(len(self.attraction_points))
         )
         w = data_range_function(d / D, self.tail)
+        if self.attraction_gap > 0:  # data the mesh covers already does not pull
+            w[d <= self.attraction_gap * self._edge] = 0.0
         if self.attraction_weights is not None:
             w = w * self.attraction_weights
         keep = w > 0
@@ -1082,6 +1294,13 @@ class FitStage:
     transfer : {"inverse", "centroid", "sphere"}
         How this stage's start is made from the previous stage's fit
         (:func:`transfer_to_finer`'s ``centers``).
+    data_k, attraction_normal, attraction_every, data_cap, smooth_rings, attraction_gap, requery, lateral_edges,
+    normal_rings, data_plane
+        See :class:`DataForce`.
+    flat_beyond : float >= 0
+        Nodes farther than this many mean edges from the data at the stage's
+        start get the flattening target ``phi* = 0`` (0: none). Where the
+        data have a hole, the mesh spans it as a flat patch.
     """
 
     subdivisions: int
@@ -1099,6 +1318,17 @@ class FitStage:
     adapt_coarsen: float = 0.0
     attraction_cap: float = 0.0
     transfer: str = "inverse"
+    data_k: int = 1
+    attraction_normal: bool = False
+    attraction_every: int = 5
+    data_cap: float = 0.0
+    smooth_rings: int = 0
+    attraction_gap: float = 0.0
+    requery: float = 0.1
+    flat_beyond: float = 0.0
+    lateral_edges: float = 0.0
+    normal_rings: int = 0
+    data_plane: bool = False
 
 
 @dataclass
@@ -1181,52 +1411,85 @@ def smooth_stages():
 
 
 def adaptive_stages():
-    """Stages for the closest fit in the fewest nodes: icosphere 3 -> 5, then T5/T6 where the fit asks.
+    """Stages for the closest fit in the fewest nodes: icosphere 3 -> 5, then T5 where the fit asks.
 
-    The icosphere stages fit voxel means of the data (about 16, 8 and 4 per
-    node, :meth:`PointCloudTarget.subsampled`: fewer points, and less of the
-    scanner's noise) and keep a node's closest point while it moves less
-    than a quarter of its distance to the data (``requery_fraction``). From
-    20,480 nodes the mesh is refined three times (T5 where the surface turns
-    or the data are far along the normal) to 28,000, 37,000 and 48,000
-    nodes, each followed by a short relaxation that holds the nodes close to
-    all the data (a weak normal smoothing against a strong data force). The
-    refinement is recorded in :attr:`FitResult.transformation`.
+    Measured on the six bunny scans (``benchmarks/bench_fit_bunny.py``, the
+    README's table). Three icosphere stages (1,280, 5,120, 20,480 nodes) fit
+    voxel means of the data, about 4 per node, and keep every state smooth:
+
+    - the data pull is capped at 0.1 edge a step (``data_cap``), so the
+      tangential force keeps the nodes spread while the mesh lands;
+    - both terms are smoothed over 8, 4 and 2 rings (``smooth_rings``): the
+      closest points jump where fronts meet and at holes in the data, and
+      the differences between neighbours' pulls, not the pull, fold faces;
+    - the reverse (data-to-node) term comes only from data more than an edge
+      from the mesh (``attraction_gap``): what reaches into the ears, with
+      no tangential drag where the mesh covers the data already;
+    - closest points far off a node's normal line do not pull
+      (``lateral_edges``): at the rim of a hole they drag the mesh into it;
+    - each stage starts from the previous one's fit through its face
+      centroids (``transfer="centroid"``; the exact inverse amplifies
+      node-scale roughness).
+
+    From 20,480 nodes the mesh is refined twice, to 35,000 and 48,000 nodes
+    (T5 where the surface turns or the data are far along the normal,
+    recorded in :attr:`FitResult.transformation`), each followed by a short
+    relaxation on all the data: each node pulled to the centroid of its 8
+    nearest scan points (``data_k``, the scanner's noise averaged) along its
+    normal smoothed over 4 rings (``normal_rings``), under a weak normal
+    smoothing (``alpha_normal`` 0.03) and a weak attraction from every
+    k-th point.
     """
-    rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
+    rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.3, rigidity=4)
+    mid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
     soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.15, gamma=0.3, rigidity=1)
     close = SolverParams(alpha_tangent=0.3, alpha_normal=0.03, gamma=0.3, rigidity=1)
+    smooth = dict(
+        data_cap=0.1, attraction_cap=0.1, attraction_gap=1.0, requery=0.25, requery_fraction=0.25, data_sample=4
+    )
+    # a centroid of 8 points moves little when its node does: looked up again after half an edge
+    # (0.25: twice the lookups, the same fit)
+    fine = dict(
+        beta=0.5,
+        range_edges=3.0,
+        attraction=0.1,
+        attraction_sample=2,
+        data_k=8,
+        normal_rings=4,
+        lateral_edges=1.0,
+        requery=0.5,
+        requery_fraction=0.25,
+        params=close,
+    )
     return [
+        FitStage(3, steps=200, beta=0.3, range_edges=30.0, attraction=0.5, smooth_rings=8, params=rigid, **smooth),
         FitStage(
-            3,
-            steps=400,
-            beta=0.3,
-            range_edges=30.0,
-            attraction=0.5,
-            params=rigid,
-            data_sample=16,
-            requery_fraction=0.25,
+            4,
+            steps=100,
+            beta=0.4,
+            range_edges=6.0,
+            attraction=0.3,
+            smooth_rings=4,
+            params=mid,
+            transfer="centroid",
+            lateral_edges=1.0,
+            **smooth,
         ),
         FitStage(
-            4, steps=200, beta=0.4, range_edges=6.0, attraction=0.3, params=soft, data_sample=8, requery_fraction=0.25
+            5,
+            steps=80,
+            beta=0.5,
+            range_edges=3.0,
+            attraction=0.2,
+            smooth_rings=2,
+            params=soft,
+            transfer="centroid",
+            lateral_edges=1.0,
+            attraction_every=10,
+            **{**smooth, "data_sample": 2},
         ),
-        FitStage(
-            5, steps=150, beta=0.6, range_edges=3.0, attraction=0.2, params=soft, data_sample=4, requery_fraction=0.25
-        ),
-        # three refinements (T5 where the fit asks) with a short relaxation each: 0.0475 % / 0.107 % at
-        # 48,000 nodes, where one to 41k gave 0.065 % / 0.131 % (bench_fit_bunny); all the data for the
-        # closest points, a weak attraction (0.2 folded three times the nodes and fitted worse) from
-        # every k-th point, about 2 a node (0.041 % / 0.098 % in the same trial, every point 0.0475 %,
-        # about 4 a node 0.067 %: the outcome moves by that much with small changes)
-        FitStage(
-            5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=28000, attraction_sample=2
-        ),
-        FitStage(
-            5, steps=60, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=37000, attraction_sample=2
-        ),
-        FitStage(
-            5, steps=80, beta=0.8, range_edges=3.0, attraction=0.1, params=close, adapt_nodes=48000, attraction_sample=2
-        ),
+        FitStage(5, steps=40, adapt_nodes=35000, **fine),
+        FitStage(5, steps=60, adapt_nodes=48000, attraction_every=10, **fine),
     ]
 
 
@@ -1367,6 +1630,17 @@ def fit(
         if st.data_sample > 0:
             stage_target = target.subsampled(st.data_sample * current.n_nodes)
         solver = Solver(current, st.params)
+        n_flat = 0
+        if st.flat_beyond > 0:
+            # where the data have a hole (the bunny's base, between the ears) nothing holds the
+            # mesh: flatten it there (phi* = 0), a flat patch across the hole, as the scans'
+            # neighbours would close it, instead of a bulge curvature continuity carries over it
+            far = stage_target.closest(current.points)[1] > st.flat_beyond * mean_edge_length(
+                current.points, current.neighbors
+            )
+            n_flat = int(far.sum())
+            if n_flat:
+                solver.set_phi_target("flat", np.flatnonzero(far))
         apts, aw = None, None
         if st.data_sample > 0 and stage_target is not target:
             apts, aw = stage_target.points, getattr(stage_target, "weights", None)
@@ -1382,6 +1656,16 @@ def fit(
             attraction_weights=aw,
             requery_fraction=st.requery_fraction,
             attraction_cap=st.attraction_cap,
+            data_k=st.data_k,
+            attraction_normal=st.attraction_normal,
+            attraction_every=st.attraction_every,
+            data_cap=st.data_cap,
+            smooth_rings=st.smooth_rings,
+            attraction_gap=st.attraction_gap,
+            requery=st.requery,
+            lateral_edges=st.lateral_edges,
+            normal_rings=st.normal_rings,
+            data_plane=st.data_plane,
         ).attach(solver)
         done = 0
         t_steps = 0.0
@@ -1415,6 +1699,7 @@ def fit(
                 refine_seconds=t_refine,
                 refined=n_refined,
                 coarsened=n_coarsened,
+                flattened=n_flat,
                 data_seconds=force.seconds["query"],
                 attraction_seconds=force.seconds["attraction"],
                 force_seconds=force.seconds["total"],
@@ -1497,6 +1782,11 @@ def _coarsen_flat(editor, crit_by_id, below: float):
 def _adaptation_map(transformation, ids_before, ids_after):
     """Sparse (n_after, n_before) map of node positions through T5 (T2 at fixed fractions) and T6 (T1) steps.
 
+    Each new node is ``(1 - t) x + t y`` of two nodes that exist when it is made
+    (old ones, or new ones of earlier steps). One sparse matrix ``B`` holds those
+    rows (and the identity for the old nodes); ``R <- B R`` until no row refers to
+    a new node resolves the chains, a few products however many steps there are.
+
     Raises
     ------
     ParameterError
@@ -1504,28 +1794,34 @@ def _adaptation_map(transformation, ids_before, ids_after):
         would not be a linear function of the old ones).
     """
 
-    rows = {int(i): {k: 1.0} for k, i in enumerate(np.asarray(ids_before))}
-    for op in transformation:  # one entry per T5/T6 (thousands), each a few dict updates
+    ids_before = np.asarray(ids_before, dtype=np.int64)
+    ids_after = np.asarray(ids_after, dtype=np.int64)
+    news, srcs, wts = [], [], []
+    for op in transformation:  # one record per T5/T6: read the arguments only
         if op.kind == 1:
             continue  # T1 deletes two nodes; the others keep their positions
         if op.kind != 2 or "at" not in op.args:
             raise ParameterError(f"cannot carry positions through a T{op.kind} step with explicit positions")
         (x1, y1), (x2, y2) = op.args["edge1"], op.args["edge2"]
         t1, t2 = op.args["at"]
-        for u, x, y, t in ((op.args["new_nodes"][0], x1, y1, t1), (op.args["new_nodes"][1], x2, y2, t2)):
-            row = {}
-            for src, w in ((x, 1.0 - t), (y, t)):
-                for k, v in rows[int(src)].items():
-                    row[k] = row.get(k, 0.0) + w * v
-            rows[int(u)] = row
-    indptr = [0]
-    cols, vals = [], []
-    for i in np.asarray(ids_after):
-        r = rows[int(i)]
-        cols.extend(r.keys())
-        vals.extend(r.values())
-        indptr.append(len(cols))
-    return csr_matrix(
-        (np.array(vals, dtype=np.float64), np.array(cols, dtype=np.int64), np.array(indptr)),
-        shape=(len(ids_after), len(ids_before)),
-    )
+        u, v = op.args["new_nodes"]
+        news += [u, u, v, v]
+        srcs += [x1, y1, x2, y2]
+        wts += [1.0 - t1, t1, 1.0 - t2, t2]
+    n_ids = int(max([ids_before.max(initial=-1), ids_after.max(initial=-1)] + news + srcs)) + 1
+    is_old = np.zeros(n_ids, dtype=bool)
+    is_old[ids_before] = True
+    col = np.full(n_ids, -1, dtype=np.int64)
+    col[ids_before] = np.arange(len(ids_before))
+    news = np.asarray(news, dtype=np.int64)
+    rows = np.concatenate([ids_before, news])
+    cols = np.concatenate([ids_before, np.asarray(srcs, dtype=np.int64)])
+    vals = np.concatenate([np.ones(len(ids_before)), np.asarray(wts, dtype=np.float64)])
+    B = csr_matrix((vals, (rows, cols)), shape=(n_ids, n_ids))
+    R = B
+    for _ in range(len(news) + 1):  # each product resolves one level of new-on-new chains
+        if not (~is_old[R.indices]).any():
+            break
+        R = (B @ R).tocsr()
+    R = R[ids_after].tocoo()
+    return csr_matrix((R.data, (R.row, col[R.col])), shape=(len(ids_after), len(ids_before)))
