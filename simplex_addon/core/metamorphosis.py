@@ -662,6 +662,11 @@ def _refit_stages() -> list:
     ]
 
 
+#: Where the genus changes and A's is above 0, cut all of A's handles and join all of B's (else only the
+#: difference). Off: measured, eight -> torus.off went from 2.8 % / 13 % (copy to B, mean / p95) and 5.6 % / 13 %
+#: (B to copy) to 0.42 % / 2.0 % and 0.57 % / 3.5 %, but torus.off -> eight from 0.15 % / 0.39 % to 7.3 % / 22 % B to
+#: copy (the cut torus's spherical start is crowded at the cut's faces, and the probe misses a tunnel).
+CUT_ALL = False
 #: Faces made by a cut or a closed end are split (T5) until none has more nodes than this.
 MAX_NEW_FACE = 8
 
@@ -915,8 +920,10 @@ def plan_morph(
     ed = MeshEditor(mesh)
     events = _close_ends(ed, mesh) if ca.n_ends else []
     removed = []
-    if ca.genus > cb.genus:
-        cut_events, removed = _cut_handles(ed, mesh, ca.genus - cb.genus)
+    # with CUT_ALL, a genus changed from a genus above 0 goes through 0: every handle of A cut, B's joined
+    n_cuts = ca.genus if (ca.genus != cb.genus and CUT_ALL) else max(0, ca.genus - cb.genus)
+    if n_cuts:
+        cut_events, removed = _cut_handles(ed, mesh, n_cuts)
         events += cut_events
     pre = ed.transformation()
     cur, id_map = ed.to_mesh() if len(pre) else (mesh.copy(), None)
@@ -940,7 +947,7 @@ def plan_morph(
             blob = _onto_ellipsoid(_spherical_embedding(cur), vb)
     copy = SimplexMesh(blob, cur.neighbors, cur.corner_faces, cur.face_is_end)
     plan_stages = _stages(cur.n_nodes, n)
-    missing = int(cb.genus - min(ca.genus, cb.genus))
+    missing = int(cb.genus - cur.counts.genus)
     handles = []
     membrane = {}
     change_step = -1
@@ -952,6 +959,7 @@ def plan_morph(
     if early is not None:
         # the handles joined at the probe (membranes removed, rims joined), then the rest of the fit
         joined, j_map, t3, handles, probe_points, stages, probe_steps = early
+        joined_base = _replay(mesh, pre)[0]  # the probe's structure: A with T's steps before the handles
         change_step = len(pre)
         for h in handles:
             h["step"] = change_step + h.pop("t3_index")
@@ -963,8 +971,10 @@ def plan_morph(
         if not np.array_equal(start.neighbors, fitted.neighbors):
             raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
         membrane = dict(
-            membrane_start=_replay(mesh, pre)[0],
-            membrane_points=probe_points,
+            membrane_start=joined_base,
+            membrane_points=_unfold_locally(
+                SimplexMesh(probe_points, joined_base.neighbors, joined_base.corner_faces, joined_base.face_is_end)
+            ).points,
             membrane_joined=_unfold_locally(t_fit.apply(joined, j_map)[0] if len(t_fit) else joined),
         )
         if len(handles) < missing:  # the tunnels no probe found: joined after the fit
@@ -1021,6 +1031,9 @@ def plan_morph(
             )
         )
     start.validate()
+    # folded nodes of the copy moved onto harmonic patches (none of the accuracy lost: torus.off -> a sphere's
+    # 85 folded nodes, crowded where the cut's faces were, and the kitten's 6 go with 0.001 % of the diagonal)
+    fitted = _unfold_locally(fitted, target=target, tol=UNFOLD_TOL * float(np.linalg.norm(np.ptp(vb, axis=0))))
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
@@ -1068,6 +1081,8 @@ def plan_morph(
     )
 
 
+#: How far from B (a fraction of its diagonal) the copy's harmonic patches over folded nodes may go.
+UNFOLD_TOL = 0.002
 #: Steps of the probe: the first fit stage without attraction, from the blob, to where the copy spans B's
 #: tunnels as membranes and is still fold-free (torus.off, eight.off: 0 folded nodes at 200 steps);
 #: where it finds fewer tunnels than missing, further probes every PROBE_MORE steps to the stage's end.
@@ -1075,43 +1090,60 @@ PROBE_STEPS = 200
 PROBE_MORE = 100
 
 
-def _unfold_locally(mesh: SimplexMesh, max_rings: int = 3) -> SimplexMesh:
-    """The folded nodes and up to ``max_rings`` rings round them moved to the mean of their neighbours.
+def _unfold_locally(
+    mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, target=None, tol: float = np.inf
+) -> SimplexMesh:
+    """The folded nodes and rings round them moved to the mean of their neighbours, in a few rounds.
 
-    One sparse solve (a harmonic patch spanning the unfolded nodes around it, Tutte's
-    embedding where the patch is a disk); the smallest neighbourhood that leaves no folded
-    node is kept, or the one with the fewest. For the first frame of the second leg (the
-    handles just joined between the rims, whose tubes' faces are stretched across the gap).
+    Each round is one sparse solve per neighbourhood tried (a harmonic patch spanning the
+    unfolded nodes around it, Tutte's embedding where the patch is a disk): the smallest of
+    ``rings`` that leaves no folded node, or the one with the fewest. Rounds go on while the
+    count falls. For the first frame of the second leg (the handles just joined between the
+    rims, whose tubes' faces are stretched across the gap). Measured on sphere -> kitten's
+    (5,000 nodes): 130 folded nodes with 3 rings in one round, 33 so. With a ``target``, a
+    patch whose nodes leave B's surface by more than ``tol`` is not taken (the copy keeps its
+    accuracy; on spot -> bob the 12-ring patches over its 153 folded nodes took the copy to
+    6 % p95).
     """
     from scipy.sparse import identity
     from scipy.sparse.linalg import spsolve
 
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
     p0 = np.asarray(mesh.points, dtype=np.float64)
-    folded = _folded_nodes(mesh, p0)
-    if not folded.any():
-        return mesh
-    best = (int(folded.sum()), p0)
-    region = folded.copy()
-    for _ring in range(max_rings):
-        region = region | region[nb].any(axis=1)
-        idx = np.flatnonzero(region)
-        loc = np.full(len(p0), -1)
-        loc[idx] = np.arange(len(idx))
-        rows = np.repeat(np.arange(len(idx)), 3)
-        cols = nb[idx].ravel()
-        free = loc[cols] >= 0
-        a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
-        rhs = np.zeros((len(idx), 3))
-        np.add.at(rhs, rows[~free], p0[cols[~free]] / 3.0)
-        p = p0.copy()
-        p[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(-1, 3)
-        k = int(fold_count(mesh, p))
-        if k < best[0]:
-            best = (k, p)
-        if k == 0:
+    count = int(fold_count(mesh, p0))
+    for _round in range(rounds):
+        if count == 0:
             break
-    return SimplexMesh(best[1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+        folded = _folded_nodes(mesh, p0)
+        best = (count, p0)
+        region = folded.copy()
+        grown = 0
+        for r in rings:
+            for _ in range(r - grown):
+                region = region | region[nb].any(axis=1)
+            grown = r
+            idx = np.flatnonzero(region)
+            loc = np.full(len(p0), -1)
+            loc[idx] = np.arange(len(idx))
+            rows = np.repeat(np.arange(len(idx)), 3)
+            cols = nb[idx].ravel()
+            free = loc[cols] >= 0
+            a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
+            rhs = np.zeros((len(idx), 3))
+            np.add.at(rhs, rows[~free], p0[cols[~free]] / 3.0)
+            p = p0.copy()
+            p[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(-1, 3)
+            if target is not None and float(target.closest(p[idx])[1].max()) > tol:
+                break  # larger patches leave B further still
+            k = int(fold_count(mesh, p))
+            if k < best[0]:
+                best = (k, p)
+            if k == 0:
+                break
+        if best[0] >= count:
+            break
+        count, p0 = best
+    return SimplexMesh(p0, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
 
 
 def _folded_nodes(mesh: SimplexMesh, p: np.ndarray) -> np.ndarray:
