@@ -188,7 +188,8 @@ def test_a_torus_loses_its_handle_by_a_t4_cut_where_it_is_thinnest(torus_to_sphe
     assert ev["kind"] == "handle removed" and kinds[ev["step"]] == 4 and ev["when"] == "frame 0"
     assert np.linalg.norm(np.subtract(*ev["on_start"])) < 0.1
     assert len(ev["on_target"]) == 2
-    # the copy renders the sphere within the tolerance both ways
+    # the copy renders the sphere within the tolerance both ways, unfolded
+    assert plan.folds == 0
     acc = plan.accuracy
     assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
     assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
@@ -253,6 +254,18 @@ def test_a_target_with_ends_is_refused_with_both_counts():
     v, f = ico_triangles(3)
     with pytest.raises(TopologyError, match="genus 0 and 0 ends, the target genus 0 and 1 ends: a target with ends"):
         plan_morph(sphere(2), v, f[1:])
+
+
+def test_the_kittens_handle_lands_in_its_tunnel():
+    # the kitten's concavities span membranes too; only the pair whose gap's curve links a cycle of the kitten
+    # (its homology basis) is a tunnel: with the handle there, the copy renders the kitten both ways
+    v, f = load_triangle_mesh(shared_file("closed/kitten.nf20k.off"))
+    plan = plan_morph(sphere(3), v, f, nodes=2000)
+    assert plan.genus == 1 == plan.start.counts.genus and len(plan.handles) == 1
+    acc = plan.accuracy
+    assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
+    assert acc["p95_to_target"] < 0.02 and acc["p95_from_target"] < 0.02, acc
+    assert not any("misplaced" in w for w in plan.warnings)
 
 
 def test_a_target_whose_tunnels_the_copy_does_not_span_is_refused():
