@@ -1,4 +1,6 @@
-"""Issue 15: voxel-mean data, the bounded-error re-query, adaptive stages (T5/T6 in the log), folds, time by part."""
+"""Issue 15: voxel-mean data, the bounded-error re-query, adaptive stages (T5/T6 in the log), folds, time by part,
+and the data force's options for a smooth, accurate adaptive fit (data_k, data_plane, caps, ring smoothing, gaps,
+lateral rejection, smoothed normals, flattening over holes)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from simplex_addon.core.fit_evolution import lift_fit_states
 from simplex_addon.core.fitting import (
     DataForce,
     FitStage,
+    MeshTarget,
     PointCloudTarget,
     adaptation_criterion,
     fit,
@@ -246,3 +249,212 @@ def test_states_lift_through_centroid_transfers():
     i_end0 = max(k for k, (s, _, _) in enumerate(res.states) if s == 0)
     assert np.abs(lifted[i_end0] - lifted[i_end0 + 1]).max() < 1e-9  # stage 0's end is where stage 1 started
     assert np.allclose(lifted[-1], res.mesh.points)
+
+
+# ----------------------------------------------------------------------------- issue 15, second round:
+# the data force's options for a smooth and accurate adaptive fit
+def plane_points(n=4000, noise=0.0, seed=0, half=False):
+    """Points on z = 0 in [-1, 1]^2 (x <= 0 only with ``half``), with Gaussian noise along z."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-1.0, 1.0, size=(n, 2))
+    if half:
+        xy[:, 0] = -np.abs(xy[:, 0])
+    return np.column_stack([xy, noise * rng.standard_normal(n)])
+
+
+def one_node_force(force, p, normal):
+    """The force on one node (a mesh of one node: no neighbours, mean edge 1)."""
+    p = np.asarray(p, dtype=np.float64).reshape(1, 3)
+    return np.asarray(force(p, p, np.asarray(normal, dtype=np.float64).reshape(1, 3)))[0]
+
+
+def test_closest_and_mean_and_plane_match_brute_force():
+    pts = plane_points(3000, noise=0.01, seed=1)
+    pts[:, 2] += 0.3 * pts[:, 0]  # a tilted plane: normal along (-0.3, 0, 1)
+    tgt = PointCloudTarget(pts)
+    q = np.random.default_rng(2).uniform(-0.5, 0.5, size=(50, 3))
+    closest, dist, mean = tgt.closest_and_mean(q, 8)
+    d_all = np.linalg.norm(pts[None, :, :] - q[:, None, :], axis=2)
+    order = np.argsort(d_all, axis=1)
+    assert np.allclose(dist, d_all[np.arange(50), order[:, 0]])
+    assert np.allclose(closest, pts[order[:, 0]])
+    assert np.allclose(mean, pts[order[:, :8]].mean(axis=1))
+    c2, d2, m2, normal = tgt.closest_and_plane(q, 16)
+    assert np.allclose(c2, closest) and np.allclose(d2, dist)
+    assert np.allclose(m2, pts[order[:, :16]].mean(axis=1))
+    want = np.array([-0.3, 0.0, 1.0]) / np.linalg.norm([-0.3, 0.0, 1.0])
+    assert np.allclose(np.linalg.norm(normal, axis=1), 1.0)
+    assert np.abs(normal @ want).min() > 0.95  # the plane's normal, either sign
+    # k = 1 is the closest point itself
+    c1, d1, m1 = tgt.closest_and_mean(q, 1)
+    assert np.allclose(m1, closest) and np.allclose(d1, dist)
+
+
+def test_data_k_averages_the_noise_along_the_normal():
+    pts = plane_points(20000, noise=0.02, seed=3)
+    tgt = PointCloudTarget(pts)
+    rng = np.random.default_rng(4)
+    # nodes on the surface (where a fit ends): the nearest points of a node off it are biased
+    # toward it, one point or sixteen
+    nodes = np.column_stack([rng.uniform(-0.8, 0.8, (300, 2)), np.zeros(300)])
+    errs = {}
+    for k in (1, 16):
+        f = DataForce(tgt, beta=1.0, range_edges=10.0, data_k=k)
+        out = np.array([one_node_force(f, p, (0, 0, 1)) for p in nodes])
+        assert np.allclose(out[:, :2], 0.0)  # along the normal only
+        errs[k] = np.abs(out[:, 2]).mean()  # the plane is where every node is
+    assert errs[16] < 0.6 * errs[1]  # measured 0.47
+    with pytest.raises(ParameterError, match="data_k"):
+        DataForce(MeshTarget(*trimesh_box()), data_k=4)
+    with pytest.raises(ParameterError, match="data_plane"):
+        DataForce(tgt, data_plane=True, data_k=2)
+
+
+def trimesh_box():
+    import trimesh
+
+    box = trimesh.creation.box()
+    return np.asarray(box.vertices), np.asarray(box.faces)
+
+
+def test_data_plane_pulls_along_the_data_normal_not_the_mesh_normal():
+    pts = plane_points(5000, seed=5)
+    f = DataForce(PointCloudTarget(pts), beta=1.0, range_edges=10.0, data_k=16, data_plane=True)
+    tilted = np.array([0.5, 0.0, 1.0]) / np.linalg.norm([0.5, 0.0, 1.0])
+    out = one_node_force(f, (0.1, 0.2, 0.3), tilted)
+    # onto the plane z = 0 along its own normal, whatever the node's normal
+    assert np.allclose(out[:2], 0.0, atol=0.02) and abs(out[2] + 0.3) < 0.02
+
+
+def test_data_cap_bounds_the_normal_pull():
+    pts = ellipsoid_points(5000)
+    mesh = initial_mesh(pts, 2, "sphere", scale=1.6)
+    for cap in (0.0, 0.05):
+        sol = Solver(mesh, PARAMS)
+        f = DataForce(PointCloudTarget(pts), beta=1.0, range_edges=40.0, data_cap=cap).attach(sol)
+        p = sol.points
+        length = np.linalg.norm(f(p, p, sol.normals()), axis=1)
+        edge = f.mean_edge(p)
+        if cap == 0:
+            assert length.max() > 0.5 * edge  # far from the data: long pulls uncapped
+        else:
+            assert length.max() <= cap * edge * (1 + 1e-12)
+    with pytest.raises(ParameterError, match="data_cap"):
+        DataForce(PointCloudTarget(pts), data_cap=-1.0)
+
+
+def test_smooth_rings_is_the_lazy_mean_and_cannot_grow_a_mode():
+    mesh = initial_mesh(None, 3, "sphere", center=(0, 0, 0), radius=1.0)
+    sol = Solver(mesh, PARAMS)
+    f = DataForce(PointCloudTarget(mesh.points), smooth_rings=3).attach(sol)
+    n = mesh.n_nodes
+    assert np.allclose(f._smooth(np.ones(n)), 1.0)  # a constant is kept
+    impulse = np.zeros(n)
+    impulse[5] = 1.0
+    s = f._smooth(impulse)
+    assert abs(s.sum() - 1.0) < 1e-12  # three-regular: the lazy mean keeps the total
+    assert s[5] < 1.0 and (s > 0).sum() > 4  # and spreads it over rings
+    one = f._smooth(impulse, passes=1)
+    assert np.isclose(one[5], 0.5) and np.allclose(one[mesh.neighbors[5]], 1.0 / 6.0)
+    # no mode grows, none turns around: the operator's eigenvalues lie in [0, 1]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x = rng.standard_normal(n)
+        y = f._smooth(x, passes=1)
+        assert np.linalg.norm(y) <= np.linalg.norm(x) + 1e-12
+        assert float(x @ y) >= -1e-12
+    rows = f._smooth(np.stack([impulse, 2 * impulse]))  # coordinate rows at once
+    assert np.allclose(rows[1], 2 * s)
+
+
+def test_attraction_gap_leaves_covered_data_alone():
+    pts = ellipsoid_points(6000)
+    mesh = initial_mesh(pts, 3, "sphere", scale=1.0)
+    sol = Solver(mesh, PARAMS)
+    # the mesh's own nodes as data: every point is on a node, nothing is uncovered
+    near = np.vstack([mesh.points, mesh.points[:1] * 1.2])  # one point a fifth of the radius outside
+    f = DataForce(PointCloudTarget(near), beta=0.0, range_edges=100.0, attraction=1.0, attraction_gap=1.0).attach(sol)
+    p = sol.points
+    out = f(p, p, sol.normals())
+    moved = np.flatnonzero(np.linalg.norm(out, axis=1) > 0)
+    assert list(moved) == [int(np.argmin(np.linalg.norm(p - near[-1], axis=1)))]
+    f0 = DataForce(PointCloudTarget(near + 1e-3), beta=0.0, range_edges=100.0, attraction=1.0)
+    f0.attach(Solver(mesh, PARAMS))
+    assert (np.linalg.norm(f0(p, p, sol.normals()), axis=1) > 0).sum() > 0.9 * mesh.n_nodes  # without the gap
+
+
+def test_attraction_normal_keeps_only_the_normal_part():
+    pts = ellipsoid_points(8000)
+    mesh = initial_mesh(pts, 2, "sphere", scale=1.3)
+    sol = Solver(mesh, PARAMS)
+    f = DataForce(PointCloudTarget(pts), beta=0.0, range_edges=40.0, attraction=1.0, attraction_normal=True).attach(sol)
+    p, nrm = sol.points, sol.normals()
+    out = f(p, p, nrm)
+    assert np.abs(out).max() > 0
+    tangential = out - nrm * np.einsum("ij,ij->i", out, nrm)[:, None]
+    assert np.abs(tangential).max() < 1e-12
+
+
+def test_lateral_edges_reject_the_rim_seen_from_beyond():
+    pts = plane_points(20000, half=True, seed=6)  # data only where x <= 0
+    f = DataForce(PointCloudTarget(pts), beta=1.0, range_edges=100.0, lateral_edges=0.05)
+    up = (0.0, 0.0, 1.0)
+    over = one_node_force(f, (-0.5, 0.0, 0.1), up)  # above the data: pulled down as before
+    assert abs(over[2] + 0.1) < 1e-2
+    beyond = one_node_force(f, (0.6, 0.0, 0.1), up)  # past the rim: its closest point is 0.6 to the side
+    assert np.allclose(beyond, 0.0)
+    plain = DataForce(PointCloudTarget(pts), beta=1.0, range_edges=100.0)
+    assert one_node_force(plain, (0.6, 0.0, 0.1), up)[2] < -0.05  # the rim drags it without the test
+
+
+def test_normal_rings_smooth_the_direction_of_the_pull():
+    mesh = initial_mesh(None, 3, "sphere", center=(0, 0, 0), radius=1.0)
+    pts = initial_mesh(None, 5, "sphere", center=(0, 0, 0), radius=0.9).points
+    rng = np.random.default_rng(7)
+    sol = Solver(mesh, PARAMS)
+    f = DataForce(PointCloudTarget(pts), beta=1.0, range_edges=40.0, normal_rings=4).attach(sol)
+    p = sol.points
+    radial = p / np.linalg.norm(p, axis=1, keepdims=True)
+    noisy = radial + 0.2 * rng.standard_normal(p.shape)
+    noisy /= np.linalg.norm(noisy, axis=1, keepdims=True)
+    out = f(p, p, noisy)
+    direction = out / np.linalg.norm(out, axis=1, keepdims=True)
+    # the pull follows the smoothed normals, much closer to the true (radial) ones than the noisy normals
+    assert np.abs(np.einsum("ij,ij->i", direction, radial)).mean() > np.einsum("ij,ij->i", noisy, radial).mean()
+    assert np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", direction, radial)), 0, 1)).max() < 0.5
+
+
+def test_flat_beyond_flattens_the_nodes_over_a_hole():
+    pts = ellipsoid_points(6000)
+    pts = pts[pts[:, 0] < 1.2]  # a hole: one end of the long axis has no data
+    stages = [
+        FitStage(2, steps=60, beta=0.4, range_edges=10.0, params=PARAMS),
+        FitStage(3, steps=20, beta=0.5, range_edges=2.0, params=PARAMS, flat_beyond=1.5),
+    ]
+    res = fit(pts, stages)
+    assert res.stages[0]["flattened"] == 0
+    assert res.stages[1]["flattened"] > 0
+    far = PointCloudTarget(pts).closest(res.mesh.points)[1] > 0.3
+    assert far.any() and (res.mesh.points[far, 0] > 1.0).all()  # the flattened side is the hole's
+
+
+def test_adaptation_map_gives_the_refined_positions():
+    pts = ellipsoid_points()
+    res = fit(pts, adaptive_stages(n_adapt=700))
+    first = fit(pts, adaptive_stages()[:1])
+    m = res.adapt_maps[1]
+    assert m.shape == (res.stage_meshes[1].n_nodes, first.mesh.n_nodes)
+    # new nodes at their edges' midpoints, chains of T5 on T5 nodes resolved to the old nodes
+    assert np.abs(m @ first.mesh.points - res.stage_meshes[1].points).max() < 1e-12
+    assert np.allclose(np.asarray(m.sum(axis=1)).ravel(), 1.0)
+
+
+def test_the_adaptive_schedule_stays_within_the_node_budget_and_is_the_clis():
+    from simplex_addon.cli import _fit_stages
+    from simplex_addon.core.fitting import adaptive_stages as schedule
+
+    st = schedule()
+    assert [s.subdivisions for s in st] == [3, 4, 5, 5, 5]
+    assert max(s.adapt_nodes for s in st) <= 50_000
+    assert all(s.transfer == "centroid" for s in st[1:3])
+    assert _fit_stages(5, None, "adaptive") == st
