@@ -1438,7 +1438,7 @@ def adaptive_stages():
     nearest scan points (``data_k``, the scanner's noise averaged) along its
     normal smoothed over 4 rings (``normal_rings``), under a weak normal
     smoothing (``alpha_normal`` 0.03) and a weak attraction from every
-    k-th point.
+    k-th point (about 2 a node).
     """
     rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.3, rigidity=4)
     mid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
@@ -1489,7 +1489,9 @@ def adaptive_stages():
             **{**smooth, "data_sample": 2},
         ),
         FitStage(5, steps=40, adapt_nodes=35000, **fine),
-        FitStage(5, steps=60, adapt_nodes=48000, attraction_every=10, **fine),
+        # a stronger last attraction reaches the underside of the base (0.0306 % / 0.0807 % where 0.1 gave
+        # 0.0326 % / 0.0817 %; 0.15 in both refinements folded 1,354 nodes, 0.2 folded 2,927)
+        FitStage(5, steps=60, adapt_nodes=48000, attraction_every=10, **{**fine, "attraction": 0.15}),
     ]
 
 
