@@ -25,35 +25,36 @@ editing by hand. :func:`plan_morph` computes it:
    copy's structure; the copy's positions are B's shape in that structure. The
    ordinary morph (:func:`~.morph.morph`) then carries one into the other.
 
-4. **Handles where B has tunnels A lacks (T3, computed).** A fitted copy of a
-   genus-0 A over a torus spans B's hole with two *membranes*: patches of faces far
-   from B (against the fit's own residuals and the edge length), one on each side of
-   the hole, whose normals are opposite. :func:`find_tunnel_faces` finds them and
-   picks one face on each, the membrane's deepest face and the face of the other
-   membrane nearest to it; :meth:`~.topology.MeshEditor.join_faces_equalized` joins
-   them (T2s then T3) in the id space of the fit's T, so T stays one replayable,
-   invertible :class:`~.topology.Transformation`. A refit that keeps the structure
-   then opens the handle into B's tunnel. One round per missing handle at most.
-
-5. **Back, by T's inverse.** :meth:`MorphPlan.reverse` is the plan B -> A: T's inverse
-   applied to the copy (B's shape in A's structure: handles cut again, cuts joined,
-   ends open), morphed into A. :attr:`MorphPlan.events` says where (on A and on the
-   copy) and when (frame 0, or between the two legs through the membranes) each change of
-   topology happens.
+4. **Handles where B has tunnels A lacks (T3, computed), early.** A probe fits the blob
+   for :data:`PROBE_STEPS` steps without attraction: the copy then spans each tunnel of B
+   as two facing *membranes* (patches of faces far from B, normals opposite) and has not
+   folded yet. :func:`find_tunnel_faces` finds them; a pair counts only where the curve
+   through its gap links a cycle of B's homology basis (:func:`linking_number`,
+   :func:`~.topology.homology_basis`): a groove or the gap between two limbs links none.
+   Both membranes are merged into one face each by T1s (their surface removed), the two
+   rims joined (T2s, T3), and the fit goes on with the handle. Joined after the fit, the
+   membranes had been squeezed onto the tunnel's wall into a pleat of faces turned against
+   B's normal (sphere -> torus.off: 149 folded nodes; none so). Tunnels no probe finds are
+   joined after the fit (:func:`_add_handles`, the old way).
+5. **Two legs, and back.** :attr:`MorphPlan.legs`: A into the probe's copy (A's genus),
+   then the copy with the handles joined at the membranes into B's shape; the genus changes
+   between them. :meth:`MorphPlan.reverse` is B -> A by T's inverse (B's shape in A's
+   structure morphed into A); :attr:`MorphPlan.events` says where and when each change of
+   topology happens. Folded nodes left on the copy and on the second leg's start are moved
+   onto harmonic patches (:func:`_unfold_locally`), on the copy only within
+   :data:`UNFOLD_TOL` of B.
 
 A target with ends is refused with both counts (opening ends and fitting an open
 surface are not done).
 
-Measured (benchmarks/bench_metamorphosis.py): the genus and the copy's accuracy are
-reached on the torus and the eight from a sphere, and back from the torus to a sphere;
-the copy is **not** fold-free where a membrane was pulled onto the tunnel's wall
-(sphere -> torus.off: 149 folded nodes of 2,640: a pleat of faces turned against B's
-normal along the tunnel's inner equator, which neither a harmonic nor a tangential
-relaxation on B undoes), and the start with T replayed on A links faces across A's
-inside (121 folded nodes). The two legs through the membranes start fold-free on A.
-Where B has many concavities (the kitten), membranes over them can pass the tunnel
-test and the handle goes to the wrong place: the accuracy then tells (``accuracy``),
-nothing is hidden.
+Measured (benchmarks/bench_metamorphosis.py, the README's table): sphere -> torus.off,
+sphere -> eight.off, sphere -> kitten and sphere -> fertility reach the genus and the
+issue's accuracy (0.03-0.24 % mean both ways), the first two with no folded node on the
+copy or on any frame of either leg. Not reached: the direct morph ``start ->
+target_points`` links A's faces through A's inside (its first frames fold: morph the legs);
+the genus changed between two positive genera (eight -> torus, torus -> eight) lands
+tunnels poorly; spot -> bob is above the p95 target; copies are fold-free only where the
+harmonic patches stay on B.
 """
 
 from __future__ import annotations
@@ -113,25 +114,29 @@ class MorphPlan:
         The fit's per-stage report (the refits after the handles included).
     handles : list of dict
         One per T3 handle added: ``faces`` (the two faces joined, in T's editor ids),
-        ``on_target`` (their two centroids on the fitted copy, across B's tunnel, before
-        the join), ``on_start`` (the same faces' centroids on A), ``depth`` (how far the
+        ``on_target`` (their two centroids on the copy where they were joined, across B's
+        tunnel), ``on_start`` (the same faces' centroids on A), ``depth`` (how far the
         first face was from B), ``gap`` (the two faces' distance across the tunnel),
-        ``operations`` (T2 + T3 steps).
+        ``operations`` (T1 + T2 + T3 steps), ``step`` (the T3's index in T) and, for a
+        handle joined at the probe, ``membrane_faces`` (the faces of each membrane merged
+        away; (0, 0) where the merge was refused and the faces were joined as they were).
     folds : int
         Folded nodes of the copy (:func:`~.fitting.fold_count` of ``target_points``).
     change_step : int
-        Where the genus changes in T: ``transformation[:change_step]`` is the fit's T5/T6,
-        the rest the handles' T2/T3 and the refits' T5 (-1: no handle).
+        Where the genus rises in T: ``transformation[:change_step]`` comes before the
+        handles (ends closed, cuts; the fit's T5 too where the handles were joined after
+        the fit), the rest after (-1: no handle added).
     membrane_start, membrane_points, membrane_joined
-        With handles, the morph may pass through the fitted copy *before* the join, where
-        the handles' faces face each other across B's tunnels a short gap apart, instead of
-        linking far-apart faces of A through its inside: ``membrane_start`` is A in the
-        structure before the handles (``transformation[:change_step]`` applied to A),
-        ``membrane_points`` the copy then (B's shape with membranes across its tunnels), and
-        ``membrane_joined`` the copy then with the rest of T applied (the handles joined
-        there, new nodes on its edges): the structure of ``start``. A morph in two legs,
-        ``membrane_start -> membrane_points`` then ``membrane_joined -> target_points``,
-        changes the genus between them, at the membranes. None without handles.
+        With handles, the morph passes through the copy spanning B's tunnels as membranes,
+        where the handles' rims face each other a short gap apart, instead of linking
+        far-apart faces of A through its inside: ``membrane_start`` is A in the structure
+        before the handles (``transformation[:change_step]`` applied to A),
+        ``membrane_points`` the copy then (the probe's state: membranes across B's
+        tunnels, no fold), and ``membrane_joined`` the copy then with the rest of T applied
+        (membranes merged away, the rims joined, the fit's new nodes on its edges, folded
+        nodes moved onto harmonic patches): the structure of ``start``. :attr:`legs` gives
+        the two legs, ``membrane_start -> membrane_points`` then ``membrane_joined ->
+        target_points``; the genus changes between them. None without handles.
     warnings : tuple of str
         What did not reach the issue's figures: the copy farther from B than
         :data:`MEAN_TOL` / :data:`P95_TOL` either way (a handle misplaced shows so), or a
@@ -867,6 +872,101 @@ def _harmonic_fill(points: np.ndarray, neighbors, unknown: np.ndarray) -> np.nda
     return out
 
 
+def _fit_with_handles(mesh, pre, copy, id_map, target, missing, plan_stages, callback, loops, probe=True) -> dict:
+    """The fit of the copy and the handles B's tunnels ask for: joined at the probe (``probe``), else after the fit."""
+    handles = []
+    membrane = {}
+    change_step = -1
+    early = None
+    if missing and probe:
+        early = _early_handles(mesh, pre, copy, id_map, target, missing, plan_stages[0], callback, loops)
+    if early is not None:
+        # the handles joined at the probe (membranes removed, rims joined), then the rest of the fit
+        joined, j_map, t3, handles, probe_points, stages, probe_steps = early
+        joined_base = _replay(mesh, pre)[0]  # the probe's structure: A with T's steps before the handles
+        change_step = len(pre)
+        for h in handles:
+            h["step"] = change_step + h.pop("t3_index")
+        rest = [replace(plan_stages[0], steps=max(1, plan_stages[0].steps - probe_steps), attraction=0.0)]
+        fitted, id_map, t_fit, more = _fit_stages(joined, j_map, target, rest + plan_stages[1:], callback)
+        stages += more
+        transformation = pre + t3 + t_fit
+        start, start_map = _replay(mesh, transformation)
+        if not np.array_equal(start.neighbors, fitted.neighbors):
+            raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
+        membrane = dict(
+            membrane_start=joined_base,
+            membrane_points=_unfold_locally(
+                SimplexMesh(probe_points, joined_base.neighbors, joined_base.corner_faces, joined_base.face_is_end)
+            ).points,
+            membrane_joined=_unfold_locally(t_fit.apply(joined, j_map)[0] if len(t_fit) else joined),
+        )
+        if len(handles) < missing:  # the tunnels no probe found: joined after the fit
+            base = len(transformation)
+            fitted, id_map, t3b, late, refit_report = _add_handles(
+                mesh, transformation, start, fitted, start_map, target, missing - len(handles), callback, loops
+            )
+            for h in late:
+                h["step"] = base + h.pop("t3_index")
+            stages += refit_report
+            handles += late
+            transformation = transformation + t3b
+            start, start_map = _replay(mesh, transformation)
+            if not np.array_equal(start.neighbors, fitted.neighbors):
+                raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
+            joined_all = membrane["membrane_joined"]
+            membrane["membrane_joined"] = t3b.apply(joined_all, _replay(mesh, pre + t3 + t_fit)[1])[0]
+    else:
+        fitted, id_map, t_fit, stages = _fit_stages(copy, id_map, target, plan_stages, callback)
+        transformation = pre + t_fit
+        start, start_map = _replay(mesh, transformation)
+        if start.n_nodes != fitted.n_nodes or not np.array_equal(start.neighbors, fitted.neighbors):
+            raise TopologyError(
+                "the recorded transformation did not give the fitted copy's structure "
+                f"({start.n_nodes} nodes against {fitted.n_nodes})"
+            )
+        if missing:
+            change_step = len(transformation)
+            membrane = dict(membrane_start=start, membrane_points=fitted.points.copy())
+            fit_map = start_map
+            membrane_mesh = fitted
+            fitted, id_map, t3, handles, refit_report = _add_handles(
+                mesh, transformation, start, fitted, start_map, target, missing, callback, loops
+            )
+            for h in handles:
+                h["step"] = change_step + h.pop("t3_index")
+            stages += refit_report
+            transformation = transformation + t3
+            start, start_map = _replay(mesh, transformation)
+            if not np.array_equal(start.neighbors, fitted.neighbors):
+                raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
+            membrane["membrane_joined"], _ = t3.apply(membrane_mesh, fit_map)
+    return dict(
+        fitted=fitted,
+        id_map=id_map,
+        transformation=transformation,
+        start=start,
+        start_map=start_map,
+        handles=handles,
+        membrane=membrane,
+        change_step=change_step,
+        stages=stages,
+        probed=early is not None,
+    )
+
+
+def _shortfall(fitted: SimplexMesh, vb, tb) -> float:
+    """How far the copy is from the issue's accuracy: the largest of mean / MEAN_TOL and p95 / P95_TOL, both ways."""
+    va, ta = to_triangles(fitted)
+    acc = surface_distances(va, ta, vb, tb, samples=5000)
+    return max(
+        acc["mean_to_target"] / MEAN_TOL,
+        acc["mean_from_target"] / MEAN_TOL,
+        acc["p95_to_target"] / P95_TOL,
+        acc["p95_from_target"] / P95_TOL,
+    )
+
+
 def plan_morph(
     mesh: SimplexMesh, target_vertices, target_triangles, *, nodes: int | None = None, callback=None
 ) -> MorphPlan:
@@ -948,75 +1048,26 @@ def plan_morph(
     copy = SimplexMesh(blob, cur.neighbors, cur.corner_faces, cur.face_is_end)
     plan_stages = _stages(cur.n_nodes, n)
     missing = int(cb.genus - cur.counts.genus)
-    handles = []
-    membrane = {}
-    change_step = -1
     # B's cycles (a homology basis on its dual mesh): a membrane pair is a tunnel where its gap's curve links one
     loops = [b_mesh.points[c] for c in homology_basis(b_mesh)] if missing else None
-    early = None
-    if missing:
-        early = _early_handles(mesh, pre, copy, id_map, target, missing, plan_stages[0], callback, loops)
-    if early is not None:
-        # the handles joined at the probe (membranes removed, rims joined), then the rest of the fit
-        joined, j_map, t3, handles, probe_points, stages, probe_steps = early
-        joined_base = _replay(mesh, pre)[0]  # the probe's structure: A with T's steps before the handles
-        change_step = len(pre)
-        for h in handles:
-            h["step"] = change_step + h.pop("t3_index")
-        rest = [replace(plan_stages[0], steps=max(1, plan_stages[0].steps - probe_steps), attraction=0.0)]
-        fitted, id_map, t_fit, more = _fit_stages(joined, j_map, target, rest + plan_stages[1:], callback)
-        stages += more
-        transformation = pre + t3 + t_fit
-        start, start_map = _replay(mesh, transformation)
-        if not np.array_equal(start.neighbors, fitted.neighbors):
-            raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
-        membrane = dict(
-            membrane_start=joined_base,
-            membrane_points=_unfold_locally(
-                SimplexMesh(probe_points, joined_base.neighbors, joined_base.corner_faces, joined_base.face_is_end)
-            ).points,
-            membrane_joined=_unfold_locally(t_fit.apply(joined, j_map)[0] if len(t_fit) else joined),
-        )
-        if len(handles) < missing:  # the tunnels no probe found: joined after the fit
-            base = len(transformation)
-            fitted, id_map, t3b, late, refit_report = _add_handles(
-                mesh, transformation, start, fitted, start_map, target, missing - len(handles), callback, loops
-            )
-            for h in late:
-                h["step"] = base + h.pop("t3_index")
-            stages += refit_report
-            handles += late
-            transformation = transformation + t3b
-            start, start_map = _replay(mesh, transformation)
-            if not np.array_equal(start.neighbors, fitted.neighbors):
-                raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
-            joined_all = membrane["membrane_joined"]
-            membrane["membrane_joined"] = t3b.apply(joined_all, _replay(mesh, pre + t3 + t_fit)[1])[0]
-    else:
-        fitted, id_map, t_fit, stages = _fit_stages(copy, id_map, target, plan_stages, callback)
-        transformation = pre + t_fit
-        start, start_map = _replay(mesh, transformation)
-        if start.n_nodes != fitted.n_nodes or not np.array_equal(start.neighbors, fitted.neighbors):
-            raise TopologyError(
-                "the recorded transformation did not give the fitted copy's structure "
-                f"({start.n_nodes} nodes against {fitted.n_nodes})"
-            )
-        if missing:
-            change_step = len(transformation)
-            membrane = dict(membrane_start=start, membrane_points=fitted.points.copy())
-            fit_map = start_map
-            membrane_mesh = fitted
-            fitted, id_map, t3, handles, refit_report = _add_handles(
-                mesh, transformation, start, fitted, start_map, target, missing, callback, loops
-            )
-            for h in handles:
-                h["step"] = change_step + h.pop("t3_index")
-            stages += refit_report
-            transformation = transformation + t3
-            start, start_map = _replay(mesh, transformation)
-            if not np.array_equal(start.neighbors, fitted.neighbors):
-                raise TopologyError("the transformation with its handles did not give the fitted copy's structure")
-            membrane["membrane_joined"], _ = t3.apply(membrane_mesh, fit_map)
+    args = (mesh, pre, copy, id_map, target, missing, plan_stages, callback, loops)
+    res = _fit_with_handles(*args)
+    tried = ""
+    if res["probed"]:
+        # where the copy misses B with the handles joined at the probe, the old way (after the fit) is tried too
+        # and the better copy kept (armadillo -> torus.off: 2.0 % / p95 11 % at the probe, 0.32 % / 1.4 % after)
+        first = _shortfall(res["fitted"], vb, tb)
+        if first > 1.0:
+            try:
+                alt = _fit_with_handles(*args, probe=False)
+            except TopologyError:
+                alt = None
+            if alt is not None and _shortfall(alt["fitted"], vb, tb) < first:
+                res = alt
+                tried = "the handles joined at the probe gave a worse copy; they were joined after the fit"
+    fitted, id_map, transformation = res["fitted"], res["id_map"], res["transformation"]
+    start, start_map, handles = res["start"], res["start_map"], res["handles"]
+    membrane, change_step, stages = res["membrane"], res["change_step"], res["stages"]
     transformation = _replayed_on(mesh, transformation)
     for h in handles:
         events.append(
@@ -1057,6 +1108,8 @@ def plan_morph(
                 f"{100 * MEAN_TOL:.1f} % / {100 * P95_TOL:.0f} %"
                 + (f" (with {len(handles)} handle(s): one may be misplaced)" if handles else "")
             )
+    if tried:
+        notes.append(tried)
     if folds:
         notes.append(
             f"the fitted copy has {folds} folded nodes of {fitted.n_nodes}: the morph's last frames fold there"
