@@ -1473,11 +1473,12 @@ def adaptive_stages():
             params=mid,
             transfer="centroid",
             lateral_edges=1.0,
+            attraction_every=10,
             **smooth,
         ),
         FitStage(
             5,
-            steps=80,
+            steps=60,
             beta=0.5,
             range_edges=3.0,
             attraction=0.2,
@@ -1488,10 +1489,12 @@ def adaptive_stages():
             attraction_every=10,
             **{**smooth, "data_sample": 2},
         ),
-        FitStage(5, steps=40, adapt_nodes=35000, **fine),
+        # short relaxations: 60/30/50 steps in the last three stages fitted closer (0.0286 % / 0.0786 %)
+        # than 80/40/60 (0.0306 % / 0.0807 %), in less time
+        FitStage(5, steps=30, adapt_nodes=35000, **fine),
         # a stronger last attraction reaches the underside of the base (0.0306 % / 0.0807 % where 0.1 gave
         # 0.0326 % / 0.0817 %; 0.15 in both refinements folded 1,354 nodes, 0.2 folded 2,927)
-        FitStage(5, steps=60, adapt_nodes=48000, attraction_every=10, **{**fine, "attraction": 0.15}),
+        FitStage(5, steps=50, adapt_nodes=48000, attraction_every=10, **{**fine, "attraction": 0.15}),
     ]
 
 
