@@ -24,7 +24,10 @@ Per fit stage it prints the time by part: the move to the stage's resolution
 (transfer, or T5/T6 refinement), closest-point lookups, the data-to-node
 attraction, and the solver steps without the data force. With ``--folds`` the
 fit records a state every 25 steps (what a bake records) and counts folded
-nodes (:func:`fold_count`) in every one.
+nodes (:func:`fold_count`) in every one, on its stage's own structure and as
+baked (lifted to the final structure, :func:`lift_fit_states`). A second
+table splits the distances by the height of the reference vertex: the base
+(lowest 10 %), the body, the ears (top 30 %).
 
     .venv/bin/python benchmarks/bench_fit_bunny.py [--schedules adaptive,accurate] [--resolution 5]
         [--depths 7,8] [--folds] [--no-poisson] [--ablation adaptive]
@@ -48,6 +51,7 @@ sys.path.insert(0, str(REPO))
 
 from simplex_addon.cli import _fit_stages  # noqa: E402
 from simplex_addon.core import to_triangles  # noqa: E402
+from simplex_addon.core.fit_evolution import lift_fit_states  # noqa: E402
 from simplex_addon.core.fitting import (  # noqa: E402
     MeshTarget,
     PointCloudTarget,
@@ -76,7 +80,16 @@ class Metric:
 
     def __call__(self, vertices, triangles):
         d = MeshTarget(vertices, triangles).closest(self.vertices)[1]
+        self.last = d
         return 100 * d.mean() / self.diag, 100 * np.percentile(d, 95) / self.diag
+
+    def regions(self, d=None):
+        """Mean and p95 (% of the diagonal) of the last distances by height: base, body, ears."""
+        d = self.last if d is None else d
+        y = self.vertices[:, 1]  # the bunny's up axis
+        h = (y - y.min()) / np.ptp(y)
+        parts = {"base (lowest 10 %)": h < 0.1, "body": (h >= 0.1) & (h <= 0.7), "ears (top 30 %)": h > 0.7}
+        return {k: (100 * d[m].mean() / self.diag, 100 * np.percentile(d[m], 95) / self.diag) for k, m in parts.items()}
 
 
 def read_conf(conf: Path):
@@ -116,8 +129,10 @@ def poisson_rows(conf: Path, parts, depths, metric):
         t = time.perf_counter() - t1
         v, tri = np.asarray(m.vertices), np.asarray(m.triangles)
         mean, p95 = metric(v, tri)
+        regions = metric.regions()
         rows.append(
             dict(
+                regions=regions,
                 name=f"screened Poisson, Open3D {o3d.__version__}, depth {depth}",
                 size=len(v),
                 mean=mean,
@@ -138,6 +153,7 @@ def fit_row(schedule, resolution, data_target, metric, folds: bool):
     v, tri = to_triangles(res.mesh, centers="sphere")
     mean, p95 = metric(v, tri)
     row = dict(
+        regions=metric.regions(),
         name=f"this project, `--schedule {schedule} --resolution {resolution}`",
         size=res.mesh.n_nodes,
         mean=mean,
@@ -151,6 +167,11 @@ def fit_row(schedule, resolution, data_target, metric, folds: bool):
         for si, _, p in res.states:
             per_stage.setdefault(si, []).append(fold_count(_stage_mesh(res, stages, si), p))
         row["folds"] = per_stage
+        # what a bake plays: every state lifted to the final structure (cli fit --blend)
+        lifted = lift_fit_states(
+            res.states, [st.subdivisions for st in stages], res.adapt_maps, [st.transfer for st in stages]
+        )
+        row["baked_folds"] = [fold_count(res.mesh, p) for p in lifted]
     return row
 
 
@@ -261,6 +282,12 @@ def main():
         )
     if p7:
         print(f"\n(Poisson times are the reconstruction alone; the normals took {p7['normals']:.1f} s more.)")
+    names = list(rows[0]["regions"]) if rows else []
+    print("\nwhere the distances are (mean / p95 by height of the reference vertex)")
+    print("| fit | " + " | ".join(names) + " |")
+    print("|---|" + "---:|" * len(names))
+    for r in rows:
+        print(f"| {r['name']} | " + " | ".join(f"{a:.4f} % / {b:.4f} %" for a, b in r["regions"].values()) + " |")
     for r in rows:
         if "stages" not in r:
             continue
@@ -300,6 +327,11 @@ def main():
             print(
                 "folded nodes in the recorded states, per stage: "
                 + "; ".join(f"stage {si}: max {max(v)} over {len(v)} states" for si, v in r["folds"].items())
+            )
+            b = r["baked_folds"]
+            print(
+                f"folded nodes in the baked states (lifted to the final structure, what `fit --blend` plays): "
+                f"max {max(b)} over {len(b)} states, {sum(1 for x in b if x == 0)} states with none"
             )
     print(
         "\n| target (issue 15) | "

@@ -1,6 +1,9 @@
 """Render the README's pictures in the add-on's shared look (run with the venv's python; needs bpy).
 
     .venv/bin/python scripts/make_pictures.py [--out docs/images] [--engine CYCLES|WORKBENCH] [--samples 32]
+        [--only convert,genus,fit]
+
+``fit`` is the adaptive fit's evolution (``bunny_fit_evolution.png``, Workbench like ``run.sh``'s strip).
 
 Cycles (on the CPU) by default: the look's lights and the ground's soft shadow are Cycles'
 (Workbench, much faster, has the studio light only).
@@ -90,16 +93,50 @@ def picture_genus(out: Path, width=1200, height=400):
     render.render_still(sc, out / "genus_duals.png")
 
 
+def picture_fit_evolution(out: Path, n_tiles=6, tile=(240, 240)):
+    """The adaptive fit of the bundled bunny scans, baked like the CLI's ``fit --blend``, six states in a row.
+
+    Every baked state is counted for folded nodes (:func:`core.fitting.fold_count` on the final structure,
+    where the bake plays them) and the counts are printed, so the caption can say what the strip shows.
+    """
+    import tempfile
+
+    import numpy as np
+
+    from simplex_addon import cli
+    from simplex_addon.core.fit_evolution import lift_fit_states
+    from simplex_addon.core.fitting import adaptive_stages, fit, fold_count, load_range_scans
+
+    tmp = Path(tempfile.mkdtemp(prefix="simplex-fit-picture-"))
+    conf = REPO / "examples" / "data" / "bunny_scans" / "bun.conf"
+    blend = tmp / "bunny_fit.blend"
+    argv = ["fit", str(tmp / "bunny_fit.obj"), "--scans", str(conf), "--schedule", "adaptive", "--blend", str(blend)]
+    if cli.main(argv + ["--up", "Y"]) != 0:
+        raise SystemExit("the fit for the evolution picture failed")
+    render.evolution_sheet(blend, out / "bunny_fit_evolution.png", n_tiles=n_tiles, resolution=tile)
+    # the same fit in this process, for the fold counts of what was baked
+    stages = adaptive_stages()
+    res = fit(load_range_scans(conf, missing=[]), stages, record_every=25)
+    lifted = lift_fit_states(res.states, [s.subdivisions for s in stages], res.adapt_maps, [s.transfer for s in stages])
+    folds = [fold_count(res.mesh, s) for s in lifted]
+    print(f"evolution: {len(lifted)} baked states, folded nodes per state {folds}")
+    print(f"evolution: at most {max(folds)} folded nodes in a baked state, {folds[-1]} in the last")
+    return np.asarray(folds)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "images")
     ap.add_argument("--engine", choices=("CYCLES", "WORKBENCH"), default="CYCLES")
     ap.add_argument("--samples", type=int, default=32, help="Cycles samples")
+    ap.add_argument("--only", default="", help="comma-separated pictures to make: convert, genus, fit (default: all)")
     args = ap.parse_args()
     ENGINE.update(engine=args.engine, samples=args.samples)
     args.out.mkdir(parents=True, exist_ok=True)
-    picture_convert(args.out)
-    picture_genus(args.out)
+    ap_only = [a for a in args.only.split(",") if a] if args.only else None
+    for name, fn in (("convert", picture_convert), ("genus", picture_genus), ("fit", picture_fit_evolution)):
+        if ap_only is None or name in ap_only:
+            fn(args.out)
     print(f"pictures in {args.out}")
 
 
