@@ -1060,7 +1060,7 @@ def plan_morph(
         if first > 1.0:
             try:
                 alt = _fit_with_handles(*args, probe=False)
-            except TopologyError:
+            except (TopologyError, DivergenceError):  # no tunnel found that way, or its fit diverged (spot -> bob)
                 alt = None
             if alt is not None and _shortfall(alt["fitted"], vb, tb) < first:
                 res = alt
