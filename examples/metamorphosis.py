@@ -1,7 +1,8 @@
 """The paper's figure 13: one mesh morphs through a chain of objects of different genus, on one timeline.
 
-    .venv/bin/python examples/metamorphosis.py --engine CYCLES --samples 12 \\
+    .venv/bin/python examples/metamorphosis.py --engine CYCLES --samples 8 \\
         --out docs/images/metamorphosis_strip.png --turntable docs/images/metamorphosis_turntable.mp4
+        [--chain Spot,Bob,Torus,Eight] [--mp4-size 320x240] [--mp4-step 2]
 
 The chain is a sphere -> Spot (genus 0) -> Bob (genus 1) -> the torus (genus 1) -> the eight (genus 2).
 Everything in Blender goes through the add-on's operators: Convert (the sphere), then for every link
@@ -11,6 +12,13 @@ mesh lacks), records it in the mesh's transformation log, replays it on the mesh
 as shape keys from the link's first frame. The next link starts from a copy of that object holding
 its final shape (its bake left out), so its log holds every T of the chain so far; each link's
 object is shown over its own frames only (keyed visibility), so the chain plays on one timeline.
+
+The core's plan is sensitive to its input (a node count more or less, a rounding of the positions:
+its fit can diverge, miss a tunnel or misplace a handle). So a link the core refuses, or whose copy
+misses the issue's accuracy (0.5 % mean, 2 % p95 of the target's diagonal, either way), is undone
+through the operators (Clear Bakes, then Undo Last Topology Step: the mesh comes back bit for bit)
+and planned again at another node count (:data:`GROW_TRIES`); the best is kept, and every try is in
+the printed table. A link refused at every node count is left out and the chain goes on.
 
 What the core cannot do yet, said plainly (docs/MATH.md 7.x, ``core/metamorphosis.py``): it does not
 lower the genus (T4 cuts), so the chain only keeps or raises it; the frames are not fold-free where a
@@ -274,6 +282,9 @@ def print_table(figures, refused):
         )
     for r in refused:
         print(f"| {r['link']} | refused: {'; '.join(r['tries'])} | | | | | | |")
+    for f in figures:
+        if f["refused_tries"]:
+            print(f"{f['link']}, tried before: {'; '.join(t.splitlines()[0] for t in f['refused_tries'])}")
 
 
 def render_strip(objects, figures, out: Path, width: int, height: int):
