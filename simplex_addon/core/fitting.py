@@ -1345,7 +1345,8 @@ class FitResult:
         (moving to the stage's resolution), ``refine_seconds`` (T5/T6 of an
         adaptive stage), ``data_seconds`` (closest points), ``attraction_seconds``,
         ``force_seconds`` (the whole data force), ``solver_seconds`` (the steps
-        without the data force), ``refined``/``coarsened`` (T5/T6 counts).
+        without the data force), ``refined``/``coarsened`` (T5/T6 counts), ``flattened`` (nodes given
+        ``phi* = 0`` by ``FitStage.flat_beyond``).
     seconds : float
     states : list of (int, int, (n_s, 3) float64)
         ``(stage_index, step, points)`` recorded with ``record_every``; the
