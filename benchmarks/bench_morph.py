@@ -164,25 +164,36 @@ def table_stability(quick: bool):
         rels = rels[:2]
     print("\n## Stability of shape memory (1e-6-edge perturbation, 1,000 steps, default weights)\n")
     print(
-        "| mesh | nodes | nodes eps < 0 | nodes d > r | force at rest / edge | drift at start | drift after 1,000 | "
-        "ms / step |"
+        "Drift: the largest node distance from the rest shape after the best similarity, in mean edges. "
+        "Newton: `memory_step='auto'` (the default; Newton's step every 4 steps below 25,000 nodes); "
+        "explicit: `memory_step='explicit'` (the stars' force alone). ms / step includes Newton's "
+        "factorisation, spread over the 1,000 steps.\n"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    print(
+        "| mesh | nodes | nodes eps < 0 | nodes d > r | force at rest / edge | drift at start | "
+        "after 1,000: Newton | explicit | ms / step: Newton | explicit |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for rel in rels:
         m = converted(rel)
         g = core.local_geometry(m.points, m.neighbors)
         e = mean_edge(m)
-        s = core.Solver(m, core.SolverParams(phi_target="rest", eps_target="rest"))
-        f = np.abs(s.internal_force()).max() / e
-        s.set_points(m.points + 1e-6 * e * np.random.default_rng(0).uniform(-1, 1, m.points.shape))
-        d0 = core.similarity_deviation(s.points, m.points) / e
-        t0 = time.perf_counter()
-        s.step(1000)
-        ms = time.perf_counter() - t0
-        d1 = core.similarity_deviation(s.points, m.points) / e
+        start = m.points + 1e-6 * e * np.random.default_rng(0).uniform(-1, 1, m.points.shape)
+        cells = []
+        for mode in ("auto", "explicit"):
+            s = core.Solver(m, core.SolverParams(phi_target="rest", eps_target="rest", memory_step=mode))
+            f = np.abs(s.internal_force()).max() / e
+            s.set_points(start)
+            d0 = core.similarity_deviation(s.points, m.points) / e
+            t0 = time.perf_counter()
+            s.step(1000)
+            ms = time.perf_counter() - t0
+            cells.append((core.similarity_deviation(s.points, m.points) / e, ms))
+        (dn, msn), (de, mse) = cells
         print(
             f"| {Path(rel).stem} | {m.n_nodes:,} | {int((g.eps.min(1) < 0).sum())} | {int((g.d > g.radii).sum())} "
-            f"| {f:.1e} | {d0:.1e} | {d1:.1e} | {ms:.2f} |"
+            f"| {f:.1e} | {d0:.1e} | {dn:.1e} | {de:.1e} | {msn:.2f} | {mse:.2f} |",
+            flush=True,
         )
 
 

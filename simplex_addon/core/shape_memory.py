@@ -41,11 +41,16 @@ neighbours') of ``xbar_c + s R_c y_ci``:
   solve. Stars still turning after :data:`MAX_ITERATIONS` (far turns, flat
   stars) and a cold start get the exact polar factor by batched SVD.
 
-Two ways to move towards the goals share the stars:
+Three ways to move towards the goals share the stars:
 
 - :meth:`ShapeMemory.goals`, explicit: the solver's internal force at shape
   memory nodes becomes ``alpha (goal - P)``. Local, stable, cheap, but slow
   to undo large deformations (information spreads a ring a step).
+- :class:`NewtonMemory`, Newton's step: the residual multiplied by ``4 H^-1``,
+  ``H`` the stars' Hessian at the rest shape (:func:`star_hessian`). Every mode
+  comes back at one rate, so a perturbed rest shape returns to round-off where
+  the explicit force leaves its bends (docs/MATH.md 7.3). The solver takes it
+  every few steps below ``NEWTON_LIMIT`` nodes.
 - :meth:`ShapeMemory.implicit_step`, the same force taken implicitly in its
   linear part (projective dynamics): ``(I + alpha (I - A)) x' = rhs +
   alpha b(R)``, with the sparse matrix factorised once per ``alpha``. With a
@@ -71,7 +76,7 @@ from scipy.spatial.transform import Rotation
 from .errors import ParameterError
 from .mesh import back_slots
 
-__all__ = ["MorphPath", "ShapeMemory", "fit_rotations", "star_offsets"]
+__all__ = ["MorphPath", "NewtonMemory", "ShapeMemory", "fit_rotations", "star_hessian", "star_offsets"]
 
 #: Stars per block in :meth:`ShapeMemory.fit` (a block's temporaries stay in cache).
 BLOCK = 8192
@@ -191,7 +196,7 @@ def fit_rotations(m: np.ndarray, r: np.ndarray | None = None, iterations: int = 
             om[1] += rk[2] * mk[0] - rk[0] * mk[2]
             om[2] += rk[0] * mk[1] - rk[1] * mk[0]
             den += rk[0] * mk[0] + rk[1] * mk[1] + rk[2] * mk[2]
-        om /= np.abs(den) + tiny
+        _newton_polish(om, den, m, r, tiny)
         ang = np.sqrt(om[0] ** 2 + om[1] ** 2 + om[2] ** 2)
         big = ang > ROTATION_TOL
         if not big.any():
@@ -219,6 +224,52 @@ def fit_rotations(m: np.ndarray, r: np.ndarray | None = None, iterations: int = 
         if len(left):
             r[:, :, left] = _polar_svd(m[:, :, left])
     return r
+
+
+def _newton_polish(om: np.ndarray, den: np.ndarray, m: np.ndarray, r: np.ndarray, tiny: np.ndarray) -> None:
+    """Turn the numerators ``om = sum_k r_k x m_k`` into rotation updates, in place.
+
+    The update that maximises ``tr((Q R)^T M)`` to second order in ``Q = exp([w]x)`` is
+    ``w = (tr(T) I - sym(T))^-1 om`` with ``T = M R^T``: Newton's step, quadratic where it
+    converges. Müller et al.'s iteration replaces the matrix by its trace, ``|tr T|`` (robust
+    for far turns, but linear, and slow for flat or stretched stars, whose ``T`` is far from a
+    multiple of the identity: there the update angle stops far above the error left). Newton's
+    step is taken where it is small (below 0.5 rad) and its matrix well conditioned, so an
+    iteration that stops at ``ROTATION_TOL`` leaves an error of its square, and shape memory's
+    goals are exact to round-off (the Newton-preconditioned memory step needs that: it
+    multiplies an error in the slow modes by the inverse of their stiffness).
+    """
+    # T = M R^T, symmetric part: t_ab = sum_k m[a, k] r[b, k]
+    t = np.empty((3, 3, m.shape[2]))
+    for a in range(3):
+        for b in range(a, 3):
+            v = m[a, 0] * r[b, 0] + m[a, 1] * r[b, 1] + m[a, 2] * r[b, 2]
+            if a != b:
+                v += m[b, 0] * r[a, 0] + m[b, 1] * r[a, 1] + m[b, 2] * r[a, 2]
+                v *= 0.5
+            t[a, b] = v
+    tr = t[0, 0] + t[1, 1] + t[2, 2]
+    # D = tr(T) I - sym(T); its adjugate solves D w = om
+    d00, d11, d22 = tr - t[0, 0], tr - t[1, 1], tr - t[2, 2]
+    d01, d02, d12 = -t[0, 1], -t[0, 2], -t[1, 2]
+    c00 = d11 * d22 - d12 * d12
+    c01 = d02 * d12 - d01 * d22
+    c02 = d01 * d12 - d02 * d11
+    c11 = d00 * d22 - d02 * d02
+    c12 = d01 * d02 - d00 * d12
+    c22 = d00 * d11 - d01 * d01
+    det = d00 * c00 + d01 * c01 + d02 * c02
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        inv = 1.0 / det
+        w0 = (c00 * om[0] + c01 * om[1] + c02 * om[2]) * inv
+        w1 = (c01 * om[0] + c11 * om[1] + c12 * om[2]) * inv
+        w2 = (c02 * om[0] + c12 * om[1] + c22 * om[2]) * inv
+        ok = (det > 1e-6 * np.abs(tr) ** 3) & (tr > 0) & (w0 * w0 + w1 * w1 + w2 * w2 < 0.25)
+    om /= np.abs(den) + tiny
+    if ok.any():
+        om[0] = np.where(ok, w0, om[0])
+        om[1] = np.where(ok, w1, om[1])
+        om[2] = np.where(ok, w2, om[2])
 
 
 def _polar_svd(m: np.ndarray) -> np.ndarray:
@@ -420,6 +471,118 @@ class ShapeMemory:
         b += rhs_t
         lu = self._factor(alpha)
         return np.ascontiguousarray(lu.solve(np.ascontiguousarray(b.T)).T)
+
+
+def _cross_matrices(v: np.ndarray) -> np.ndarray:
+    """(..., 3, 3): ``[v]x`` for (..., 3) vectors (``[v]x u = v x u``)."""
+    z = np.zeros(v.shape[:-1] + (3, 3))
+    z[..., 0, 1], z[..., 0, 2] = -v[..., 2], v[..., 1]
+    z[..., 1, 0], z[..., 1, 2] = v[..., 2], -v[..., 0]
+    z[..., 2, 0], z[..., 2, 1] = -v[..., 1], v[..., 0]
+    return z
+
+
+def star_hessian(neighbors, rest_points) -> sp.csc_matrix:
+    """(3n, 3n): the Hessian of the stars' energy at the rest shape, over 2 (docs/MATH.md 7.3).
+
+    ``E(x) = sum_c min_R |x_c - xbar_c - R y_c|^2``. At the rest shape each star's best
+    rotation is the identity, and to second order ``E = sum_c |C d_c - Pi_c d_c|^2``: ``C``
+    centres the star's four displacements, ``Pi_c`` projects them on the star's infinitesimal
+    rotations ``w x y_cj``. So ``H = sum_c C - Pi_c`` (a sum of orthogonal projections:
+    symmetric, positive semi-definite, null on the rigid motions). Node-major coordinates:
+    row ``3 i + a`` is node ``i``'s coordinate ``a``. Vectorised over the stars.
+    """
+    nb = np.asarray(neighbors, dtype=np.intp).reshape(-1, 3)
+    y = np.asarray(rest_points, dtype=np.float64)
+    n = len(nb)
+    stars = np.vstack([np.arange(n, dtype=np.intp), nb.T])  # (4, n)
+    off = y[stars]
+    off -= off.mean(axis=0)
+    b = -_cross_matrices(np.swapaxes(off, 0, 1)).reshape(n, 12, 3)  # d = b w: the star turned by w
+    g = np.einsum("nki,nkj->nij", b, b)
+    gi = np.linalg.pinv(g, hermitian=True)  # a star on one line turns freely about it
+    hc = np.kron(np.eye(4) - 0.25, np.eye(3))[None] - np.einsum("nai,nij,nbj->nab", b, gi, b)
+    dof = (3 * stars.T[:, :, None] + np.arange(3)).reshape(n, 12)
+    rows = np.repeat(dof, 12, axis=1).ravel()
+    cols = np.tile(dof, (1, 12)).ravel()
+    return sp.csc_matrix((hc.ravel(), (rows, cols)), shape=(3 * n, 3 * n))
+
+
+class NewtonMemory:
+    """Newton's step for shape memory: ``dx = 4 H^-1 (goal - x)``, with ``H`` at the rest shape.
+
+    Near the rest shape the goals' residual is ``goal - x = -H d / 4`` for a displacement
+    ``d`` (``H`` of :func:`star_hessian`; the stars' global scale follows the size, which adds
+    the rank-one term that makes uniform scaling free too). The explicit force
+    ``alpha (goal - x)`` therefore moves each mode by ``alpha lambda / 4`` of its size a step,
+    and the slowest modes (bending of flat or open parts, ``lambda`` down to 1e-6 of the
+    largest on a scanned face) take millions of steps. Multiplied by ``4 H^-1``, every mode
+    moves by ``alpha`` of its size: the perturbation of a rest shape decays at the rate of the
+    stiffest mode, on any mesh.
+
+    ``H`` is the Hessian in the rest shape's frame; the residual is turned into it by the best
+    rotation of the current shape onto the rest, and the step turned back (``R H R^T`` is the
+    Hessian of the turned shape). ``H`` is factorised once per set of free nodes (the others,
+    nailed, dragged or without shape memory, are held where they are). With every node free,
+    the rigid motions are its null space: they are projected out of the step, and the centroid
+    and spin are the solver's to keep.
+    """
+
+    def __init__(self, neighbors, rest_points):
+        self.rest = np.asarray(rest_points, dtype=np.float64)
+        self.n = len(self.rest)
+        self._rest_c = self.rest - self.rest.mean(axis=0)
+        self._h = star_hessian(neighbors, self.rest)
+        self._lu = {}
+        yc = self._rest_c
+        basis = [np.tile(np.eye(3)[a], (self.n, 1)).ravel() for a in range(3)]
+        basis += [np.cross(np.eye(3)[a], yc).ravel() for a in range(3)]
+        self._rigid, _ = np.linalg.qr(np.stack(basis, axis=1))
+
+    def _factor(self, free: np.ndarray | None):
+        key = None if free is None else free.tobytes()
+        if key not in self._lu:
+            h = self._h if free is None else self._h[free][:, free]
+            ridge = 1e-10 * float(h.diagonal().mean()) if h.shape[0] else 0.0
+            self._lu = {k: v for k, v in self._lu.items() if k is None}  # one mask kept beside the full set
+            self._lu[key] = _factorise(h + ridge * sp.identity(h.shape[0], format="csc"))
+        return self._lu[key]
+
+    def rotation(self, points_t: np.ndarray) -> np.ndarray:
+        """(3, 3): the best rotation of the rest shape onto ``points_t`` (Kabsch, no reflection)."""
+        m = (points_t - points_t.mean(axis=1, keepdims=True)) @ self._rest_c
+        u, _, vt = np.linalg.svd(m)
+        if np.linalg.det(u @ vt) < 0:
+            u[:, -1] *= -1.0
+        return u @ vt
+
+    def direction(self, residual_t: np.ndarray, points_t: np.ndarray, free_nodes: np.ndarray | None = None):
+        """(3, n): ``4 R H^-1 R^T residual`` over the free nodes (0 at the others).
+
+        Parameters
+        ----------
+        residual_t : (3, n) float64
+            ``goal - x``, coordinates as rows.
+        points_t : (3, n) float64
+            Current positions (for the frame).
+        free_nodes : (n,) bool, optional
+            The nodes that move; default: all.
+        """
+        r = self.rotation(points_t)
+        rr = (r.T @ residual_t).T.ravel() * 4.0  # node-major, in the rest frame
+        full = free_nodes is None or bool(np.all(free_nodes))
+        out = np.zeros(3 * self.n)
+        if full:
+            q = self._rigid
+            rr -= q @ (q.T @ rr)
+            d = self._factor(None).solve(rr)
+            d -= q @ (q.T @ d)
+            out[:] = d
+        else:
+            dof = np.flatnonzero(np.repeat(np.asarray(free_nodes, dtype=bool), 3))
+            if len(dof):
+                out[dof] = self._factor(dof).solve(rr[dof])
+        return r @ out.reshape(self.n, 3).T
 
 
 def _similarity_onto(fixed: np.ndarray, moving: np.ndarray) -> np.ndarray:

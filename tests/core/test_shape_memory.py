@@ -7,6 +7,8 @@ paper's (eps, phi) shape memory does not hold the rest shape.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import trimesh
@@ -27,7 +29,7 @@ from simplex_addon.core import (
 )
 from simplex_addon.core.errors import DivergenceError
 from simplex_addon.core.io import load_triangle_mesh
-from simplex_addon.core.shape_memory import MorphPath, ShapeMemory, fit_rotations
+from simplex_addon.core.shape_memory import MorphPath, NewtonMemory, ShapeMemory, fit_rotations, star_hessian
 from tests.conftest import shared_file
 
 MEMORY = SolverParams(phi_target="rest", eps_target="rest")
@@ -80,18 +82,80 @@ def test_rotation_fit_recovers_rotations_from_any_start():
     ],
 )
 def test_a_captured_shape_is_at_rest_and_comes_back_from_a_perturbation(rel):
+    """The issue's target: a 1e-6-edge perturbation is gone (below 1e-8 edges) within 1,000 steps.
+
+    Newton's step (the default below NEWTON_LIMIT nodes) gets there within 300 on every mesh;
+    the explicit force alone leaves 1-5e-7 edges after 1,000 (the slow bending modes).
+    """
     m = converted(rel)
     edge = mean_edge(m)
     sol = Solver(m, MEMORY)
     assert np.abs(sol.internal_force()).max() < 1e-12 * edge  # a fixed point, every node
     rng = np.random.default_rng(0)
-    sol.set_points(m.points + 1e-6 * edge * rng.uniform(-1.0, 1.0, m.points.shape))
+    start = m.points + 1e-6 * edge * rng.uniform(-1.0, 1.0, m.points.shape)
+    sol.set_points(start)
     before = similarity_deviation(sol.points, m.points)
-    # an open sheet bends softly (its slowest modes decay over thousands of steps)
-    sol.step(1000 if m.n_ends else 300)
+    sol.step(300)
     after = similarity_deviation(sol.points, m.points)
     assert np.isfinite(sol.points).all()
-    assert after < 0.6 * before, (before / edge, after / edge)  # it decays, never drifts
+    assert after < 1e-8 * edge, (before / edge, after / edge)
+    # the paper's explicit scheme on the same stars decays too, but slowly: it never drifts
+    slow = Solver(m, replace(MEMORY, memory_step="explicit"), rest=capture_rest_shape(m))
+    slow.set_points(start)
+    slow.step(300)
+    assert 1e-8 * edge < similarity_deviation(slow.points, m.points) < before
+
+
+def test_the_default_rest_shape_is_the_initial_one_even_after_set_points():
+    """A solver given no rest shape remembers the positions it was made with, not later ones."""
+    m = converted("closed/armadillo_1k.off")
+    edge = mean_edge(m)
+    sol = Solver(m, MEMORY)
+    sol.set_points(m.points + 0.05 * edge * np.random.default_rng(5).uniform(-1, 1, m.points.shape))
+    sol.step(200)
+    assert similarity_deviation(sol.points, m.points) < 1e-8 * edge
+
+
+def test_newton_step_is_the_inverse_hessian_of_the_stars_on_a_real_mesh():
+    """H of star_hessian is the Jacobian of the goals' residual, up to the scale's rank-one term."""
+    m = converted("open/face.obj")
+    y = m.points
+    n = len(y)
+    h = star_hessian(m.neighbors, y)
+    assert abs(h - h.T).max() < 1e-12
+    rigid = np.cross([0.3, -0.2, 0.5], y - y.mean(0)) + [1.0, 2.0, 3.0]
+    assert np.abs(h @ rigid.ravel()).max() < 1e-10 * np.abs(rigid).max()
+    memory = ShapeMemory(m.neighbors, y)
+    delta = 1e-7 * mean_edge(m) * np.random.default_rng(2).standard_normal((n, 3))
+    x = np.ascontiguousarray((y + delta).T)
+    resid = memory.goals(x) - x
+    pred = -(h @ delta.ravel()).reshape(n, 3).T / 4.0
+    assert np.abs(resid - pred).max() < 0.01 * np.abs(resid).max()
+    # Newton's steps undo the displacement, up to a similarity (the rigid motions and the size are
+    # free), to the round-off floor of the face's softest bending (1e-6 of the stiffest mode)
+    newton = NewtonMemory(m.neighbors, y)
+    x = np.ascontiguousarray((y + 10.0 * delta).T)  # 1e-6 edges
+    before = similarity_deviation(x.T, y)
+    for _ in range(2):
+        x = x + newton.direction(memory.goals(x) - x, x)
+    assert similarity_deviation(x.T, y) < 1e-8 * mean_edge(m) < 0.01 * before
+
+
+def test_newton_holds_nails_and_a_partly_remembered_mesh():
+    m = converted("closed/bunny.off")
+    edge = mean_edge(m)
+    sol = Solver(m, MEMORY)
+    start = m.points + 0.02 * edge * np.random.default_rng(4).uniform(-1, 1, m.points.shape)
+    sol.set_points(start)
+    nails = np.arange(0, m.n_nodes, 97)
+    sol.nail(nails)
+    sol.step(300)
+    np.testing.assert_array_equal(sol.points[nails], start[nails])
+    # the nailed nodes are off the rest shape, so the rest cannot be reached exactly; the others
+    # settle: Newton's system holds the nails where they are
+    info = sol.step(1)
+    assert info.residual < 1e-9
+    assert similarity_deviation(sol.points, m.points) < 0.05 * edge
 
 
 def test_a_fit_of_real_data_holds_its_own_shape(fitted_sphere):
@@ -104,7 +168,8 @@ def test_a_fit_of_real_data_holds_its_own_shape(fitted_sphere):
     sol.set_points(m.points + 1e-6 * edge * np.random.default_rng(1).uniform(-1, 1, m.points.shape))
     before = similarity_deviation(sol.points, m.points)
     sol.step(500)
-    assert similarity_deviation(sol.points, m.points) < 0.5 * before  # the paper's force drifted hundreds of edges
+    # the paper's force drifted hundreds of edges; Newton's step brings it back to round-off
+    assert similarity_deviation(sol.points, m.points) < 1e-8 * edge < 0.01 * before
 
 
 def test_shape_memory_brings_a_dragged_fit_back_and_is_free_of_similarity(fitted_sphere):
@@ -122,9 +187,13 @@ def test_shape_memory_brings_a_dragged_fit_back_and_is_free_of_similarity(fitted
     d1 = similarity_deviation(sol.points, m.points)
     sol.step(1000)
     d2 = similarity_deviation(sol.points, m.points)
-    # the local force undoes a large drag over thousands of steps (its slowest modes swing whole
-    # parts), but steadily: measured 0.154 -> 0.025 in 1,500 steps
-    assert d2 < d1 < 0.5 * d0 and d2 < 0.25 * d0
+    # Newton's step undoes a large drag in a few hundred steps: measured 0.154 -> 1.7e-11 in 500
+    # (the explicit force alone: 0.025 after 1,500, its slowest modes swing whole parts)
+    assert d1 < 1e-8 * np.ptp(moved) and d2 < 1e-8 * np.ptp(moved)
+    slow = Solver(m, replace(MEMORY, memory_step="explicit"), rest=capture_rest_shape(m))
+    slow.set_points(pulled)
+    slow.step(500)
+    assert 1e-3 * d0 < similarity_deviation(slow.points, m.points) < 0.5 * d0
 
 
 def test_a_conic_point_and_a_ridge_settle():

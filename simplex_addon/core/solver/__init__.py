@@ -51,7 +51,11 @@ from .params import DEGENERATE as DEGENERATE
 from .params import EPS_KINDS, PHI_KINDS, RunResult, SolverParams, StepInfo
 from .params import GROWTH_LIMIT as GROWTH_LIMIT
 from .params import HEALTH_EVERY as HEALTH_EVERY
+from .params import MEMORY_STEPS as MEMORY_STEPS
 from .params import MIN_GAMMA as MIN_GAMMA
+from .params import NEWTON_EVERY as NEWTON_EVERY
+from .params import NEWTON_LIMIT as NEWTON_LIMIT
+from .params import NEWTON_REACH as NEWTON_REACH
 from .params import PHI_MARGIN as PHI_MARGIN
 from .params import REF_FACTOR as REF_FACTOR
 from .params import _check_range as _check_range

@@ -14,6 +14,17 @@ __all__ = ["SolverParams", "StepInfo", "RunResult", "PHI_KINDS", "EPS_KINDS", "M
 PHI_KINDS = ("continuity", "rest", "user", "flat")
 #: ``eps*`` choices, in the order of their int8 codes.
 EPS_KINDS = ("even", "current", "rest")
+#: How shape memory moves its nodes (:attr:`SolverParams.memory_step`).
+MEMORY_STEPS = ("auto", "newton", "explicit")
+#: ``memory_step="auto"`` takes Newton's step up to this many free shape-memory nodes (its sparse
+#: factor costs about 6 s and 280 MB at 20,000 nodes) and the explicit force beyond.
+NEWTON_LIMIT = 25_000
+#: Newton's step is taken every NEWTON_EVERY steps, the explicit force in between: the explicit
+#: steps damp the stiff modes, Newton's the slow ones (measured: the same 1e-9 floor within 100
+#: steps on a scanned face and on Spot, at about half the cost of Newton at every step).
+NEWTON_EVERY = 4
+#: A Newton step moves no node more than this many mean edge lengths (scaled as a whole).
+NEWTON_REACH = 0.1
 
 _PHI_CONT, _PHI_REST, _PHI_USER, _PHI_FLAT = range(4)
 _EPS_EVEN, _EPS_CURRENT, _EPS_REST = range(3)
@@ -110,6 +121,16 @@ class SolverParams:
     height_limit : float in (0, 100]
         ``|L|`` is clamped to ``height_limit`` local edge lengths: near-collinear
         neighbours have a huge circumradius, and with it a huge ``L``.
+    memory_step : {"auto", "newton", "explicit"}
+        How shape memory moves its nodes. ``"explicit"``: the force
+        ``alpha (goal - P)`` of the stars (docs/MATH.md 7.3), whose slowest
+        modes (bending of flat and open parts) barely move in thousands of
+        steps. ``"newton"``: every :data:`NEWTON_EVERY` steps, that force
+        multiplied by the inverse Hessian of the stars' energy at the rest
+        shape, so every mode moves by ``alpha`` of its size in such a step
+        and a perturbed rest shape comes back to round-off
+        (:class:`~..shape_memory.NewtonMemory`). ``"auto"``: Newton up to
+        :data:`NEWTON_LIMIT` free shape-memory nodes, explicit beyond.
 
     Raises
     ------
@@ -128,6 +149,7 @@ class SolverParams:
     eps_target: str = field(default="even", metadata={"choices": EPS_KINDS})
     max_step: float | None = field(default=0.5, metadata={"range": (0.0, 1.0), "least": 0.001})
     height_limit: float = field(default=4.0, metadata={"range": (0.0, 100.0)})
+    memory_step: str = field(default="auto", metadata={"choices": MEMORY_STEPS})
 
     @classmethod
     def bounds(cls, name: str) -> tuple:
@@ -156,6 +178,8 @@ class SolverParams:
             raise ParameterError(f"unknown phi_target {self.phi_target!r}; choose one of {', '.join(PHI_KINDS)}")
         if self.eps_target not in EPS_KINDS:
             raise ParameterError(f"unknown eps_target {self.eps_target!r}; choose one of {', '.join(EPS_KINDS)}")
+        if self.memory_step not in MEMORY_STEPS:
+            raise ParameterError(f"unknown memory_step {self.memory_step!r}; choose one of {', '.join(MEMORY_STEPS)}")
         if self.max_step is not None:
             v = _check_range("max_step", self.max_step, *self.bounds("max_step"))
             if v == 0.0:

@@ -16,7 +16,7 @@ from scipy.linalg.blas import daxpy as _axpy
 from .. import parallel
 from ..errors import DivergenceError, ParameterError
 from ..geometry import FanMeasure
-from ..shape_memory import ShapeMemory
+from ..shape_memory import NewtonMemory, ShapeMemory
 from . import kernel as _kernel
 from .kernel import SERIAL_CHUNK, THREAD_CHUNK, THREAD_MIN_NODES
 from .kernel import Workspace as _Workspace
@@ -30,6 +30,9 @@ from .params import (
     EPS_KINDS,
     GROWTH_LIMIT,
     HEALTH_EVERY,
+    NEWTON_EVERY,
+    NEWTON_LIMIT,
+    NEWTON_REACH,
     PHI_KINDS,
     PHI_MARGIN,
     REF_FACTOR,
@@ -118,6 +121,7 @@ class Solver:
         self._X = np.ascontiguousarray(pts.T)  # (3, n) P(t)
         self._Xp = self._X.copy()  # (3, n) P(t-1)
         self._rest = rest
+        self._initial = None if rest is not None else pts.copy()  # the default rest shape's points
         if rest is not None:
             self._check_rest(rest)
         self.extra_forces: list[ExtraForce] = []
@@ -136,6 +140,7 @@ class Solver:
         self._A_rigidity = None
         self._sm = self._sm_rest = None
         self._star_mask = None
+        self._newton = None  # NewtonMemory of _sm_rest, built on the first Newton step
         #: Stop with a DivergenceError when the state blows up (see GROWTH_LIMIT); False disables.
         self.check_health = True
         #: With no nails, drags or outside forces, keep the centroid's momentum (see _finish_step).
@@ -189,7 +194,10 @@ class Solver:
     def rest(self) -> RestShape:
         """The shape memory (captured from the initial positions if never set)."""
         if self._rest is None:
-            self._rest = capture_rest_shape(self._X.T, self.neighbors)
+            # the initial positions, not the current ones: a state set or stepped since is
+            # what shape memory is to undo
+            self._rest = capture_rest_shape(self._initial, self.neighbors)
+            self._initial = None
         return self._rest
 
     def set_rest_shape(self, rest: RestShape | None = None, points=None) -> RestShape:
@@ -215,6 +223,7 @@ class Solver:
             rest = capture_rest_shape(src, self.neighbors)
         self._check_rest(rest)
         self._rest = rest
+        self._initial = None
         self._dirty = True
         return rest
 
@@ -490,6 +499,7 @@ class Solver:
             if self._sm is None or self._sm_rest is not rest:
                 self._sm = ShapeMemory(self.neighbors, rest.points)
                 self._sm_rest = rest
+                self._newton = None
             self._star_mask = pk == _PHI_REST
         # static parts of the targets; dynamic nodes are filled each step
         phs = np.zeros(n)
@@ -854,25 +864,61 @@ class Solver:
             for ci in range(len(self._chunks)):
                 self._advance(ci, hs, out_force=out)
             if self._star_mask is not None:
-                out += self._star_force()
+                out += self._star_force(newton=False)
         return np.ascontiguousarray(out.T)
 
-    def _star_force(self) -> np.ndarray:
+    def _star_force(self, newton: bool = True) -> np.ndarray:
         """(3, n): shape memory's force at its nodes, 0 elsewhere (needs this step's normals).
 
         ``alpha_t (g - P)_tangent + alpha_n (g - P)_normal`` with ``g`` the
         goal of the node's rotation-fitted stars (:meth:`.ShapeMemory.goals`):
-        the paper's two weights, split along the neighbour-plane normal.
+        the paper's two weights, split along the neighbour-plane normal. With
+        ``newton`` (the step's; :meth:`internal_force` reports the force itself)
+        and ``memory_step`` allowing it, ``goal - P`` is first multiplied by
+        Newton's ``4 H^-1`` (:class:`~..shape_memory.NewtonMemory`).
         """
         p = self.params
         d = self._sm.goals(self._X)
         d -= self._X
+        free = self._newton_free() if newton else None
+        if free is not None:
+            d[:, ~free] = 0.0
+            if self._newton is None:
+                self._newton = NewtonMemory(self.neighbors, self._sm_rest.points)
+            d = self._newton.direction(d, self._X, free)
+            # Newton's step is exact near the rest shape, where the slow modes are what is left to
+            # undo. Far from it (a drag of several edges) the rest shape's Hessian is not the
+            # state's, and its full step overshoots: the step is scaled as a whole (its direction
+            # kept) so that no node moves more than NEWTON_REACH mean edges.
+            reach = NEWTON_REACH * np.sqrt(float(self._l2 @ self._ones) / self.n)
+            big = float(np.sqrt(np.einsum("ij,ij->j", d, d).max())) * max(p.alpha_tangent, p.alpha_normal)
+            if big > reach:
+                d *= reach / big
         nrm = self._N
         dn = np.einsum("ij,ij->j", d, nrm)
         d *= p.alpha_tangent
         d += (p.alpha_normal - p.alpha_tangent) * dn * nrm
         d[:, ~self._star_mask] = 0.0
         return d
+
+    def _newton_free(self):
+        """(n,) bool: the shape-memory nodes Newton's step moves, or None for the explicit force.
+
+        Nailed, dragged and outside-force-only nodes are held in Newton's system (their
+        positions are given); nodes without shape memory follow their own forces.
+        """
+        kind = self.params.memory_step
+        if kind == "explicit" or self._sm_rest is None or self._sm_rest.points is None:
+            return None
+        if self.step_count % NEWTON_EVERY:
+            return None  # the explicit force between Newton's steps
+        free = self._star_mask & ~self._nailed & ~self.external_only
+        if len(self._drag_idx):
+            free[self._drag_idx] = False
+        k = int(free.sum())
+        if k == 0 or (kind == "auto" and k > NEWTON_LIMIT):
+            return None
+        return free
 
     def normals(self) -> np.ndarray:
         """(n, 3) float64: unit normals at the current positions (0 at degenerate nodes)."""

@@ -36,6 +36,16 @@ CONTINUITY_ITEMS = [
     ("curvature", "Mean Curvature", "Average the mean curvature sin(phi)/r (any sphere is at rest)"),
     ("angle", "Angle", "Average the simplex angle itself (the paper's literal rule)"),
 ]
+MEMORY_STEP_ITEMS = [
+    ("auto", "Automatic", "Newton's step up to 25,000 remembering nodes, the explicit force beyond"),
+    (
+        "newton",
+        "Newton",
+        "Every mode of the Rest Shape comes back at one rate: a perturbed shape returns to round-off "
+        "(factorises the shape's stiffness once: seconds and hundreds of MB at 20,000 nodes)",
+    ),
+    ("explicit", "Explicit", "The paper's explicit force only: cheap, but bent flat or open parts return slowly"),
+]
 # the enums must stay in step with the core's accepted values
 assert tuple(i[0] for i in PHI_TARGET_ITEMS) == core_solver.PHI_KINDS
 assert tuple(i[0] for i in EPS_TARGET_ITEMS) == core_solver.EPS_KINDS
@@ -85,6 +95,12 @@ SOLVER_WORDS = {
         "Spacing",
         "How the nodes space out on the surface (the paper's metric-parameter target epsilon*)",
         EPS_TARGET_ITEMS,
+    ),
+    "memory_step": (
+        "Memory Step",
+        "How the Rest Shape pulls the surface back (Newton's step on the shape-memory stars, or the "
+        "paper's explicit force)",
+        MEMORY_STEP_ITEMS,
     ),
     "max_step": ("Max Move", "The farthest a node moves in one step, in local edge lengths (a safety limit)", None),
 }
@@ -160,6 +176,7 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
     phi_target: solver_property("phi_target")
     eps_target: solver_property("eps_target")
     max_step: solver_property("max_step")
+    memory_step: solver_property("memory_step")
     # ---- run
     steps: IntProperty(
         name="Steps",

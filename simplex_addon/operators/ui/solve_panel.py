@@ -100,6 +100,7 @@ class VIEW3D_PT_simplex_shape(_SimplexOnly, bpy.types.Panel):
         col.prop(s, "eps_target")
         col.prop(s, "alpha_tangent")
         if "rest" in (s.phi_target, s.eps_target):
+            col.prop(s, "memory_step")
             row = layout.row(align=True)
             row.operator(OBJECT_OT_simplex_capture_rest.bl_idname, icon="PINNED")
             has_rest = obj.data.attributes.get(bridge.ATTR_REST_PHI) is not None
