@@ -662,6 +662,8 @@ class DataForce:
         turns slowly from node to node; the mesh normal of a refined or
         noisy mesh tilts, and a strong pull along tilted normals moves nodes
         sideways, into one another.
+    attraction_rings : int >= 0, optional
+        Passes of the ring smoothing for the attraction alone (default: ``smooth_rings``).
     attraction_normal : bool
         Keep only the attraction's component along the node's normal. The
         tangential part of the data-to-node pull bunches nodes toward dense
@@ -702,6 +704,7 @@ class DataForce:
         lateral_edges: float = 0.0,
         normal_rings: int = 0,
         data_plane: bool = False,
+        attraction_rings: int | None = None,
     ):
         self.target = target
         self.beta = _check_range("beta", beta, *DATA_FORCE_PARAMS["beta"][1:])
@@ -733,6 +736,9 @@ class DataForce:
         self.lateral_edges = _check_range("lateral_edges", lateral_edges, 0.0, 1e9)
         self.normal_rings = _check_range("normal_rings", normal_rings, 0, 1000, integer=True)
         self.data_plane = bool(data_plane)
+        if attraction_rings is not None:
+            attraction_rings = _check_range("attraction_rings", attraction_rings, 0, 1000, integer=True)
+        self.attraction_rings = attraction_rings
         if self.data_plane and (self.data_k < 3 or not hasattr(target, "closest_and_plane")):
             raise ParameterError(
                 f"data_plane fits a plane to the data_k nearest points of a point cloud: it needs data_k >= 3 "
@@ -855,10 +861,11 @@ class DataForce:
                 t = _perf()
                 self._edge = edge
                 self._at = self._attraction(p, D)
+                rings = self.smooth_rings if self.attraction_rings is None else self.attraction_rings
                 if self.attraction_normal:
-                    self._at = normals * self._smooth(np.einsum("ij,ij->i", self._at, normals))[:, None]
-                elif self.smooth_rings:
-                    self._at = np.ascontiguousarray(self._smooth(np.ascontiguousarray(self._at.T)).T)
+                    self._at = normals * self._smooth(np.einsum("ij,ij->i", self._at, normals), rings)[:, None]
+                elif rings:
+                    self._at = np.ascontiguousarray(self._smooth(np.ascontiguousarray(self._at.T), rings).T)
                 if self.attraction_cap > 0:
                     length = np.sqrt(np.einsum("ij,ij->i", self._at, self._at))
                     cap = self.attraction_cap * edge
@@ -1295,7 +1302,7 @@ class FitStage:
         How this stage's start is made from the previous stage's fit
         (:func:`transfer_to_finer`'s ``centers``).
     data_k, attraction_normal, attraction_every, data_cap, smooth_rings, attraction_gap, requery, lateral_edges,
-    normal_rings, data_plane
+    normal_rings, data_plane, attraction_rings
         See :class:`DataForce`.
     flat_beyond : float >= 0
         Nodes farther than this many mean edges from the data at the stage's
@@ -1329,6 +1336,7 @@ class FitStage:
     lateral_edges: float = 0.0
     normal_rings: int = 0
     data_plane: bool = False
+    attraction_rings: int | None = None
 
 
 @dataclass
@@ -1439,7 +1447,7 @@ def adaptive_stages():
     nearest scan points (``data_k``, the scanner's noise averaged) along its
     normal smoothed over 4 rings (``normal_rings``), under a weak normal
     smoothing (``alpha_normal`` 0.03) and a weak attraction from every
-    k-th point (about 2 a node).
+    k-th point (about 2 a node), smoothed over 2 rings (``attraction_rings``).
     """
     rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.3, rigidity=4)
     mid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
@@ -1457,6 +1465,7 @@ def adaptive_stages():
         attraction_sample=2,
         data_k=8,
         normal_rings=4,
+        attraction_rings=2,  # the pull of a few points moves a neighbourhood (folds 960 at most, 1,214 without)
         lateral_edges=1.0,
         requery=0.5,
         requery_fraction=0.25,
@@ -1672,6 +1681,7 @@ def fit(
             lateral_edges=st.lateral_edges,
             normal_rings=st.normal_rings,
             data_plane=st.data_plane,
+            attraction_rings=st.attraction_rings,
         ).attach(solver)
         done = 0
         t_steps = 0.0

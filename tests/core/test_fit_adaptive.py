@@ -383,6 +383,25 @@ def test_attraction_gap_leaves_covered_data_alone():
     assert (np.linalg.norm(f0(p, p, sol.normals()), axis=1) > 0).sum() > 0.9 * mesh.n_nodes  # without the gap
 
 
+def test_attraction_rings_smooth_the_attraction_alone():
+    pts = ellipsoid_points(8000)
+    mesh = initial_mesh(pts, 2, "sphere", scale=1.3)
+    out = {}
+    for rings in (None, 0, 3):
+        sol = Solver(mesh, PARAMS)
+        f = DataForce(PointCloudTarget(pts), beta=0.0, range_edges=40.0, attraction=1.0, attraction_rings=rings)
+        f.attach(sol)
+        p = sol.points
+        out[rings] = np.asarray(f(p, p, sol.normals()))
+        if rings == 3:
+            raw = f._attraction(p, f.range_edges * f.mean_edge(p))
+            assert np.allclose(out[3], f._smooth(np.ascontiguousarray(raw.T), 3).T)
+    assert np.array_equal(out[None], out[0])  # default: smooth_rings, here 0
+    assert not np.allclose(out[3], out[0])
+    with pytest.raises(ParameterError, match="attraction_rings"):
+        DataForce(PointCloudTarget(pts), attraction_rings=-1)
+
+
 def test_attraction_normal_keeps_only_the_normal_part():
     pts = ellipsoid_points(8000)
     mesh = initial_mesh(pts, 2, "sphere", scale=1.3)
