@@ -524,8 +524,10 @@ class NewtonMemory:
     rotation of the current shape onto the rest, and the step turned back (``R H R^T`` is the
     Hessian of the turned shape). ``H`` is factorised once per set of free nodes (the others,
     nailed, dragged or without shape memory, are held where they are). With every node free,
-    the rigid motions are its null space: they are projected out of the step, and the centroid
-    and spin are the solver's to keep.
+    the rigid motions are its null space, and the size is free too (the stars' scale follows
+    it): the seven are projected out of the residual and the step, so Newton's step neither
+    moves, turns nor resizes the mesh (a noisy copy comes back at its own size, not at the
+    size its noise spread it to); the centroid and spin are the solver's to keep.
     """
 
     def __init__(self, neighbors, rest_points):
@@ -537,6 +539,7 @@ class NewtonMemory:
         yc = self._rest_c
         basis = [np.tile(np.eye(3)[a], (self.n, 1)).ravel() for a in range(3)]
         basis += [np.cross(np.eye(3)[a], yc).ravel() for a in range(3)]
+        basis.append(yc.ravel())  # the size: the stars' scale follows it, so it is free as well
         self._rigid, _ = np.linalg.qr(np.stack(basis, axis=1))
 
     def _factor(self, free: np.ndarray | None):
