@@ -1445,14 +1445,14 @@ def adaptive_stages():
     recorded in :attr:`FitResult.transformation`), each followed by a short
     relaxation on all the data: each node pulled to the centroid of its 8
     nearest scan points (``data_k``, the scanner's noise averaged) along its
-    normal smoothed over 4 rings (``normal_rings``), under a weak normal
-    smoothing (``alpha_normal`` 0.03) and a weak attraction from every
+    normal smoothed over 4 rings (``normal_rings``) and capped at 0.2 edge
+    a step, under a weak normal smoothing (``alpha_normal`` 0.06) and a weak attraction from every
     k-th point (about 2 a node), smoothed over 2 rings (``attraction_rings``).
     """
     rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.3, rigidity=4)
     mid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
     soft = SolverParams(alpha_tangent=0.3, alpha_normal=0.15, gamma=0.3, rigidity=1)
-    close = SolverParams(alpha_tangent=0.3, alpha_normal=0.03, gamma=0.3, rigidity=1)
+    close = SolverParams(alpha_tangent=0.3, alpha_normal=0.06, gamma=0.3, rigidity=1)
     smooth = dict(
         data_cap=0.1, attraction_cap=0.1, attraction_gap=1.0, requery=0.25, requery_fraction=0.25, data_sample=4
     )
@@ -1469,6 +1469,9 @@ def adaptive_stages():
         lateral_edges=1.0,
         requery=0.5,
         requery_fraction=0.25,
+        # with a 0.2-edge cap and alpha_normal 0.06 (against none and 0.03): 0.0291 % / 0.0771 % and at
+        # most 766 folded nodes, where 0.0288 % / 0.0782 % and 960
+        data_cap=0.2,
         params=close,
     )
     return [
