@@ -41,8 +41,7 @@ editing by hand. :func:`plan_morph` computes it:
    between them. :meth:`MorphPlan.reverse` is B -> A by T's inverse (B's shape in A's
    structure morphed into A); :attr:`MorphPlan.events` says where and when each change of
    topology happens. Folded nodes left on the copy and on the second leg's start are moved
-   onto harmonic patches (:func:`_unfold_locally`), on the copy only within
-   :data:`UNFOLD_TOL` of B.
+   onto harmonic patches (:func:`_unfold_locally`), on the copy put back onto B.
 
 A target with ends is refused with both counts (opening ends and fitting an open
 surface are not done).
@@ -1082,9 +1081,9 @@ def plan_morph(
             )
         )
     start.validate()
-    # folded nodes of the copy moved onto harmonic patches (none of the accuracy lost: torus.off -> a sphere's
-    # 85 folded nodes, crowded where the cut's faces were, and the kitten's 6 go with 0.001 % of the diagonal)
-    fitted = _unfold_locally(fitted, target=target, tol=UNFOLD_TOL * float(np.linalg.norm(np.ptp(vb, axis=0))))
+    # folded nodes of the copy moved onto harmonic patches put back onto B (torus.off -> a sphere's 85 folded
+    # nodes, crowded where the cut's faces were, and the kitten's 6 go with no accuracy lost)
+    fitted = _unfold_locally(fitted, target=target)
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
@@ -1134,8 +1133,6 @@ def plan_morph(
     )
 
 
-#: How far from B (a fraction of its diagonal) the copy's harmonic patches over folded nodes may go.
-UNFOLD_TOL = 0.002
 #: Steps of the probe: the first fit stage without attraction, from the blob, to where the copy spans B's
 #: tunnels as membranes and is still fold-free (torus.off, eight.off: 0 folded nodes at 200 steps);
 #: where it finds fewer tunnels than missing, further probes every PROBE_MORE steps to the stage's end.
@@ -1143,9 +1140,7 @@ PROBE_STEPS = 200
 PROBE_MORE = 100
 
 
-def _unfold_locally(
-    mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, target=None, tol: float = np.inf
-) -> SimplexMesh:
+def _unfold_locally(mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, target=None) -> SimplexMesh:
     """The folded nodes and rings round them moved to the mean of their neighbours, in a few rounds.
 
     Each round is one sparse solve per neighbourhood tried (a harmonic patch spanning the
@@ -1153,10 +1148,12 @@ def _unfold_locally(
     ``rings`` that leaves no folded node, or the one with the fewest. Rounds go on while the
     count falls. For the first frame of the second leg (the handles just joined between the
     rims, whose tubes' faces are stretched across the gap). Measured on sphere -> kitten's
-    (5,000 nodes): 130 folded nodes with 3 rings in one round, 33 so. With a ``target``, a
-    patch whose nodes leave B's surface by more than ``tol`` is not taken (the copy keeps its
-    accuracy; on spot -> bob the 12-ring patches over its 153 folded nodes took the copy to
-    6 % p95).
+    (5,000 nodes): 130 folded nodes with 3 rings in one round, 33 so. With a ``target`` (the
+    copy), the patch is put back onto B by closest points before its folds are counted, so
+    the copy keeps its accuracy (left off B, the patches over spot -> bob's 153 folded nodes
+    took the copy to 6 % p95). Where B is convex that projection spreads the patch and
+    unfolds it (sphere20k -> torus.off's outer equator: 340 folded nodes, crumpled as the
+    flat enclosing ellipsoid's rim shrank onto it); where B is concave it may fold it again.
     """
     from scipy.sparse import identity
     from scipy.sparse.linalg import spsolve
@@ -1186,8 +1183,8 @@ def _unfold_locally(
             np.add.at(rhs, rows[~free], p0[cols[~free]] / 3.0)
             p = p0.copy()
             p[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(-1, 3)
-            if target is not None and float(target.closest(p[idx])[1].max()) > tol:
-                break  # larger patches leave B further still
+            if target is not None:
+                p[idx] = target.closest(p[idx])[0]  # the patch back onto B, by closest points
             k = int(fold_count(mesh, p))
             if k < best[0]:
                 best = (k, p)
