@@ -411,6 +411,37 @@ class ShapeMemory:
         g *= 0.25
         return g
 
+    def laplacian_direction(self, residual_t: np.ndarray, free_nodes: np.ndarray | None = None) -> np.ndarray:
+        """(3, n): ``(I - A)^-1 residual`` over the free nodes (0 at the others): projective dynamics' step.
+
+        ``x + (I - A)^-1 (goal - x)`` is the as-rigid-as-possible global step with the
+        rotations of ``goal`` (``4 (I - A)`` is its matrix): the stars' energy for fixed
+        rotations, minimised at once. The same matrix for the three coordinates and any
+        orientation; factorised once per set of free nodes (the others held).
+        """
+        n = self.n
+        full = free_nodes is None or bool(np.all(free_nodes))
+        key = "full" if full else np.asarray(free_nodes, dtype=bool).tobytes()
+        cache = getattr(self, "_lap_lu", None)
+        if cache is None or cache[0] != key:
+            lap = sp.identity(n, format="csc") - self.averaging_operator().tocsc()
+            idx = None if full else np.flatnonzero(free_nodes)
+            if idx is not None:
+                lap = lap[idx][:, idx]
+            # the translations are the null space of the full matrix: a ridge far below its
+            # smallest other eigenvalue pins them (the residual has no translation part)
+            lu = _factorise(lap + 1e-9 * sp.identity(lap.shape[0], format="csc")) if lap.shape[0] else None
+            self._lap_lu = cache = (key, idx, lu)
+        _, idx, lu = cache
+        out = np.zeros((3, n))
+        if lu is None:
+            return out
+        if idx is None:
+            out[:] = lu.solve(np.ascontiguousarray(residual_t.T)).T
+        else:
+            out[:, idx] = lu.solve(np.ascontiguousarray(residual_t[:, idx].T)).T
+        return out
+
     # ---------------------------------------------------------------- global step
     def _incidence(self):
         if self._P is None:

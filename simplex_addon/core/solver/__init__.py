@@ -57,6 +57,7 @@ from .params import NEWTON_EVERY as NEWTON_EVERY
 from .params import NEWTON_LIMIT as NEWTON_LIMIT
 from .params import NEWTON_REACH as NEWTON_REACH
 from .params import PHI_MARGIN as PHI_MARGIN
+from .params import PROJECTIVE_MOMENTUM as PROJECTIVE_MOMENTUM
 from .params import REF_FACTOR as REF_FACTOR
 from .params import _check_range as _check_range
 from .rest import RestShape, averaging_matrix, capture_rest_shape

@@ -15,7 +15,7 @@ PHI_KINDS = ("continuity", "rest", "user", "flat")
 #: ``eps*`` choices, in the order of their int8 codes.
 EPS_KINDS = ("even", "current", "rest")
 #: How shape memory moves its nodes (:attr:`SolverParams.memory_step`).
-MEMORY_STEPS = ("auto", "newton", "explicit")
+MEMORY_STEPS = ("auto", "newton", "projective", "explicit")
 #: ``memory_step="auto"`` takes Newton's step up to this many free shape-memory nodes (its sparse
 #: factor costs about 6 s and 280 MB at 20,000 nodes) and the explicit force beyond.
 NEWTON_LIMIT = 25_000
@@ -25,6 +25,9 @@ NEWTON_LIMIT = 25_000
 NEWTON_EVERY = 4
 #: A Newton step moves no node more than this many mean edge lengths (scaled as a whole).
 NEWTON_REACH = 0.1
+#: ``memory_step="projective"`` keeps this much of a free shape-memory node's velocity (the
+#: heavy ball that makes the global step reach the slow modes; the solver's own is 1 - gamma).
+PROJECTIVE_MOMENTUM = 0.9
 
 _PHI_CONT, _PHI_REST, _PHI_USER, _PHI_FLAT = range(4)
 _EPS_EVEN, _EPS_CURRENT, _EPS_REST = range(3)
@@ -129,8 +132,12 @@ class SolverParams:
         multiplied by the inverse Hessian of the stars' energy at the rest
         shape, so every mode moves by ``alpha`` of its size in such a step
         and a perturbed rest shape comes back to round-off
-        (:class:`~..shape_memory.NewtonMemory`). ``"auto"``: Newton up to
-        :data:`NEWTON_LIMIT` free shape-memory nodes, explicit beyond.
+        (:class:`~..shape_memory.NewtonMemory`). ``"projective"``: at every
+        step the force multiplied by ``(I - A)^-1``, the as-rigid-as-possible
+        global step (one sparse factor of the node graph, cheap at any size),
+        with the free nodes keeping :data:`PROJECTIVE_MOMENTUM` of their
+        velocity. ``"auto"``: Newton up to :data:`NEWTON_LIMIT` free
+        shape-memory nodes, projective beyond.
 
     Raises
     ------

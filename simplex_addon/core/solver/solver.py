@@ -35,6 +35,7 @@ from .params import (
     NEWTON_REACH,
     PHI_KINDS,
     PHI_MARGIN,
+    PROJECTIVE_MOMENTUM,
     REF_FACTOR,
     RunResult,
     SolverParams,
@@ -880,12 +881,15 @@ class Solver:
         p = self.params
         d = self._sm.goals(self._X)
         d -= self._X
-        free = self._newton_free() if newton else None
+        kind, free = self._memory_step() if newton else ("explicit", None)
         if free is not None:
             d[:, ~free] = 0.0
-            if self._newton is None:
-                self._newton = NewtonMemory(self.neighbors, self._sm_rest.points)
-            d = self._newton.direction(d, self._X, free)
+            if kind == "newton":
+                if self._newton is None:
+                    self._newton = NewtonMemory(self.neighbors, self._sm_rest.points)
+                d = self._newton.direction(d, self._X, free)
+            else:
+                d = self._sm.laplacian_direction(d, free)
             # Newton's step is exact near the rest shape, where the slow modes are what is left to
             # undo. Far from it (a drag of several edges) the rest shape's Hessian is not the
             # state's, and its full step overshoots: the step is scaled as a whole (its direction
@@ -898,27 +902,34 @@ class Solver:
         dn = np.einsum("ij,ij->j", d, nrm)
         d *= p.alpha_tangent
         d += (p.alpha_normal - p.alpha_tangent) * dn * nrm
+        if kind == "projective" and free is not None:
+            extra = PROJECTIVE_MOMENTUM - (1.0 - p.gamma)  # the heavy ball on top of the scheme's own
+            if extra > 0:
+                d[:, free] += extra * (self._X[:, free] - self._Xp[:, free])
         d[:, ~self._star_mask] = 0.0
         return d
 
-    def _newton_free(self):
-        """(n,) bool: the shape-memory nodes Newton's step moves, or None for the explicit force.
+    def _memory_step(self):
+        """``(kind, free)``: this step's way to move the shape-memory nodes, and which move.
 
-        Nailed, dragged and outside-force-only nodes are held in Newton's system (their
-        positions are given); nodes without shape memory follow their own forces.
+        ``kind`` is ``"newton"``, ``"projective"`` or ``"explicit"`` (``free`` None). Nailed,
+        dragged and outside-force-only nodes are held in the global systems (their positions
+        are given); nodes without shape memory follow their own forces.
         """
         kind = self.params.memory_step
         if kind == "explicit" or self._sm_rest is None or self._sm_rest.points is None:
-            return None
-        if self.step_count % NEWTON_EVERY:
-            return None  # the explicit force between Newton's steps
+            return "explicit", None
         free = self._star_mask & ~self._nailed & ~self.external_only
         if len(self._drag_idx):
             free[self._drag_idx] = False
         k = int(free.sum())
-        if k == 0 or (kind == "auto" and k > NEWTON_LIMIT):
-            return None
-        return free
+        if k == 0:
+            return "explicit", None
+        if kind == "auto":
+            kind = "newton" if k <= NEWTON_LIMIT else "projective"
+        if kind == "newton" and self.step_count % NEWTON_EVERY:
+            return "explicit", None  # the explicit force between Newton's steps
+        return kind, free
 
     def normals(self) -> np.ndarray:
         """(n, 3) float64: unit normals at the current positions (0 at degenerate nodes)."""

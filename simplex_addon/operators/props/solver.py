@@ -37,12 +37,18 @@ CONTINUITY_ITEMS = [
     ("angle", "Angle", "Average the simplex angle itself (the paper's literal rule)"),
 ]
 MEMORY_STEP_ITEMS = [
-    ("auto", "Automatic", "Newton's step up to 25,000 remembering nodes, the explicit force beyond"),
+    ("auto", "Automatic", "Newton's step up to 25,000 remembering nodes, Projective beyond"),
     (
         "newton",
         "Newton",
         "Every mode of the Rest Shape comes back at one rate: a perturbed shape returns to round-off "
         "(factorises the shape's stiffness once: seconds and hundreds of MB at 20,000 nodes)",
+    ),
+    (
+        "projective",
+        "Projective",
+        "The as-rigid-as-possible global step with momentum: cheap at any size; closed shapes come back "
+        "to round-off, open sheets slowly",
     ),
     ("explicit", "Explicit", "The paper's explicit force only: cheap, but bent flat or open parts return slowly"),
 ]
