@@ -73,8 +73,8 @@ def test_fit_stage_schedules():
     with pytest.raises(ParameterError, match="resolution must be an icosphere subdivision in 1..7; got 9"):
         _fit_stages(9)
     adaptive = _fit_stages(5, schedule="adaptive")
-    assert [s.subdivisions for s in adaptive] == [3, 4, 5, 5, 5, 5]
-    assert [s.adapt_nodes for s in adaptive] == [0, 0, 0, 28000, 37000, 48000]
+    assert [s.subdivisions for s in adaptive] == [3, 4, 5, 5, 5]
+    assert [s.adapt_nodes for s in adaptive] == [0, 0, 0, 35000, 48000]
     assert all(s.adapt_nodes == 0 for s in _fit_stages(4, schedule="adaptive"))  # refinement starts at 5
 
 
@@ -100,14 +100,14 @@ def test_fit_adaptive_schedule_bakes_through_the_refinement(tmp_path, capsys):
     ]
     assert main(argv) == 0
     result = json.loads(capsys.readouterr().out)
-    assert len(result["stages"]) == 6
-    assert [s["refined"] > 0 for s in result["stages"]] == [False] * 3 + [True] * 3
+    assert len(result["stages"]) == 5
+    assert [s["refined"] > 0 for s in result["stages"]] == [False] * 3 + [True] * 2
     assert 44000 <= result["nodes"] <= 48000
     p, off, fv = read_polygons(out)
     assert from_polygons(p, off, fv).validate(check_orientation=False).n_nodes == result["nodes"]
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     ob = bpy.data.objects["bunny"]
-    assert len(baked_key_names(ob)) == 12  # start and end of six stages
+    assert len(baked_key_names(ob)) == 10  # start and end of five stages
     scene = bpy.context.scene
     scene.frame_set(scene.frame_end)
     with bridge.evaluated_mesh(ob, bpy.context.evaluated_depsgraph_get()) as me:
