@@ -1133,6 +1133,8 @@ def plan_morph(
     )
 
 
+#: Farthest a harmonic patch over the copy's folded nodes may move a node, in mean edge lengths.
+UNFOLD_MOVE = 4.0
 #: Steps of the probe: the first fit stage without attraction, from the blob, to where the copy spans B's
 #: tunnels as membranes and is still fold-free (torus.off, eight.off: 0 folded nodes at 200 steps);
 #: where it finds fewer tunnels than missing, further probes every PROBE_MORE steps to the stage's end.
@@ -1154,12 +1156,16 @@ def _unfold_locally(mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, 
     took the copy to 6 % p95). Where B is convex that projection spreads the patch and
     unfolds it (sphere20k -> torus.off's outer equator: 340 folded nodes, crumpled as the
     flat enclosing ellipsoid's rim shrank onto it); where B is concave it may fold it again.
+    A patch that moves a node more than :data:`UNFOLD_MOVE` mean edges is not taken: over a
+    badly fitted copy (eight -> torus.off) the patches grow over most of it, and their closest
+    points on B would collapse it (40 % of the diagonal from B to the copy).
     """
     from scipy.sparse import identity
     from scipy.sparse.linalg import spsolve
 
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
     p0 = np.asarray(mesh.points, dtype=np.float64)
+    edge = mean_edge_length(p0, nb)
     count = int(fold_count(mesh, p0))
     for _round in range(rounds):
         if count == 0:
@@ -1185,6 +1191,8 @@ def _unfold_locally(mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, 
             p[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(-1, 3)
             if target is not None:
                 p[idx] = target.closest(p[idx])[0]  # the patch back onto B, by closest points
+                if float(np.linalg.norm(p[idx] - p0[idx], axis=1).max()) > UNFOLD_MOVE * edge:
+                    break  # a patch that far from the copy redraws it (and larger ones further still)
             k = int(fold_count(mesh, p))
             if k < best[0]:
                 best = (k, p)
