@@ -394,26 +394,29 @@ def subsample_points(points, n_max: int):
     lo = p.min(axis=0)
     ext = float(np.ptp(p, axis=0).max()) or 1.0
 
-    def occupied(h):
+    def cell_keys(h):
         cells = np.floor((p - lo) / h).astype(np.int64)
-        key = (cells[:, 0] * 2097152 + cells[:, 1]) * 2097152 + cells[:, 2]
-        return np.unique(key, return_inverse=True, return_counts=True)
+        return (cells[:, 0] * 2097152 + cells[:, 1]) * 2097152 + cells[:, 2]
+
+    def n_occupied(h):
+        # a plain sort (no inverse, no counts) in the bisection: 3x cheaper than the full unique
+        key = np.sort(cell_keys(h))
+        return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
     # bisection on the cube size (log scale) between one that gives too many cells and one that gives few enough
     small, big = ext * 1e-6, ext * 2.0
     h = ext * np.sqrt(6.0 / n_max)  # a surface sampled by n_max cells: about sqrt(area / n_max)
-    best = occupied(big)
+    best = big
     for _ in range(12):
-        cur = occupied(h)
-        k = len(cur[0])
+        k = n_occupied(h)
         if k > n_max:
             small = h
         else:
-            big, best = h, cur
+            big, best = h, h
             if k >= 0.95 * n_max:
                 break
         h = np.sqrt(small * big)
-    uniq, inv, counts = best
+    uniq, inv, counts = np.unique(cell_keys(best), return_inverse=True, return_counts=True)
     means = np.stack([np.bincount(inv, weights=p[:, j], minlength=len(uniq)) for j in range(3)], axis=1)
     means /= counts[:, None]
     return means, counts.astype(np.int64)
