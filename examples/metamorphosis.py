@@ -344,7 +344,9 @@ def render_turntable(objects, figures, out: Path, engine: str, samples: int, res
     ]
     scene.frame_set(1)
     render.setup_render(scene, engine, resolution, samples, objects=objects)
-    render.setup_turntable(scene, objects, n_frames=last, elevation_deg=15.0, lens=50.0, points=np.concatenate(shapes))
+    render.setup_turntable(
+        scene, objects, n_frames=last, elevation_deg=15.0, lens=50.0, margin=0.75, points=np.concatenate(shapes)
+    )
     scene.frame_step = int(step)  # the animation render skips frames: minutes on 2 cores, not an hour
     scene.render.fps = max(1, 24 // int(step))
     with tempfile.TemporaryDirectory() as tmp:
