@@ -159,6 +159,8 @@ def table_stability(quick: bool):
         "open/halftunnel.off",
         "open/lion.off",
         "open/tum_rabbit.ply",
+        "open/bun_zipper.ply",
+        "fit:closed/spot_triangulated.obj",
     ]
     if quick:
         rels = rels[:2]
@@ -166,8 +168,8 @@ def table_stability(quick: bool):
     print(
         "Drift: the largest node distance from the rest shape after the best similarity, in mean edges. "
         "Newton: `memory_step='auto'` (the default; Newton's step every 4 steps below 25,000 nodes); "
-        "explicit: `memory_step='explicit'` (the stars' force alone). ms / step includes Newton's "
-        "factorisation, spread over the 1,000 steps.\n"
+        "projective beyond (bun_zipper); explicit: `memory_step='explicit'` (the stars' force alone). "
+        "ms / step includes the factorisation, spread over the 1,000 steps.\n"
     )
     print(
         "| mesh | nodes | nodes eps < 0 | nodes d > r | force at rest / edge | drift at start | "
@@ -175,7 +177,11 @@ def table_stability(quick: bool):
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for rel in rels:
-        m = converted(rel)
+        if rel.startswith("fit:"):  # a sphere fitted to the mesh: a third of its nodes have an eps < 0
+            m = sphere_and_fit(rel[4:])[1]
+            rel = f"fit of {Path(rel).stem} (5,120-node sphere)"
+        else:
+            m = converted(rel)
         g = core.local_geometry(m.points, m.neighbors)
         e = mean_edge(m)
         start = m.points + 1e-6 * e * np.random.default_rng(0).uniform(-1, 1, m.points.shape)
@@ -235,8 +241,13 @@ def table_constraints():
 
 def table_open():
     print("\n## Open meshes: area after 1,000 default steps\n")
-    print("| mesh | nodes | ends | no contours | ends as contours (convert's default) | rims nailed |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print(
+        "With the ends as contours (convert's default) the solver holds the area (scaled about the "
+        "centroid after every step); shape: the Procrustes distance of that result to the start "
+        "(what the smoothing changed); unheld: the area with `Solver.hold_area = False`.\n"
+    )
+    print("| mesh | nodes | ends | no contours | ends as contours | shape | unheld | rims nailed |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     import trimesh
 
     ico = trimesh.creation.icosphere(subdivisions=3)
@@ -259,14 +270,21 @@ def table_open():
     for name, m in meshes:
         a0 = core.mesh_area(m)
         out = []
-        for mode in ("none", "contours", "nailed"):
+        held = m.points
+        for mode in ("none", "contours", "shape", "unheld", "nailed"):
             s = core.Solver(m, core.SolverParams())
-            if mode == "contours":
+            if mode in ("contours", "unheld"):
                 core.install_contours(m, s, core.end_contour_specs(m))
+                s.hold_area = mode == "contours"
             elif mode == "nailed":
                 for spec in core.end_contour_specs(m).values():
                     s.nail(spec["nodes"])
+            if mode == "shape":
+                out.append(f"{core.shape_distance(held, m.points):.1e}")
+                continue
             s.step(1000)
+            if mode == "contours":
+                held = s.points
             out.append(f"{core.mesh_area(m, s.points) / a0 - 1.0:+.2%}")
         print(f"| {name} | {m.n_nodes:,} | {m.n_ends} | " + " | ".join(out) + " |")
 

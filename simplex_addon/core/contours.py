@@ -1081,6 +1081,9 @@ def contour_extra_force(contour, n_nodes: int, params: ContourParams | None = No
         out[c] = F
         return out
 
+    # the contour's own force is the mesh's (the solver may still hold an open mesh's area); a
+    # pull towards a control curve fixes the size from outside
+    force.internal = tg is None or not beta
     return force
 
 
@@ -1221,6 +1224,7 @@ def _tangent_force(mesh, contour, angle, n):
         out[tc.surface_nodes] = TANGENT_BETA * (tc.targets - points[tc.surface_nodes])
         return out
 
+    force.internal = True  # the mesh's own constraint: the solver may still hold an open mesh's area
     return force
 
 

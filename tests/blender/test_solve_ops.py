@@ -555,3 +555,31 @@ def test_a_converted_open_mesh_keeps_its_ends_as_contours_and_its_area_in_a_defa
     obj.simplex_solver.steps = 1000
     assert bpy.ops.object.simplex_solve() == {"FINISHED"}
     assert core.mesh_area(mesh, positions(obj)) == pytest.approx(a0, rel=0.01)
+
+
+def test_solve_keeps_a_converted_scans_area_and_hold_area_lets_it_go():
+    """A converted open scan: its ends become contours, and a default Solve keeps its area.
+
+    Curvature continuity smooths the face's detail away (1.0 % of its area in 100 steps, 2.4 %
+    in 300 with the rim driven); Hold Area scales it back after every step, and off it lets go.
+    """
+    from simplex_addon.core.io import load_triangle_mesh
+    from tests.conftest import shared_file
+
+    v, t = load_triangle_mesh(shared_file("open/face.obj"))
+    add_mesh_object("Face", v, t)
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    obj = bpy.data.objects["Face_simplex"]
+    assert [g.name for g in obj.vertex_groups if g.name.startswith("contour.end.")] == ["contour.end.0"]
+    mesh = bridge.read_simplex_mesh(obj)
+    start = positions(obj).astype(np.float64)
+    a0 = core.mesh_area(mesh, start)
+    obj.simplex_solver.steps = 300
+    assert bpy.ops.object.simplex_solve() == {"FINISHED"}
+    held = positions(obj).astype(np.float64)
+    assert core.mesh_area(mesh, held) == pytest.approx(a0, rel=1e-3)
+    assert core.shape_distance(held, start) > 1e-4  # it did smooth
+    bridge.write_positions(obj, start)
+    obj.simplex_solver.hold_area = False
+    assert bpy.ops.object.simplex_solve() == {"FINISHED"}
+    assert core.mesh_area(mesh, positions(obj).astype(np.float64)) < 0.99 * a0

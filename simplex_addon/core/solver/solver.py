@@ -147,8 +147,14 @@ class Solver:
         #: With no nails, drags or outside forces, keep the centroid's momentum (see _finish_step).
         self.hold_centroid = True
         self._volume = None  # a bare structure without faces gets the size checks only
+        #: Hold an open mesh's area (see _hold_area_applies); False lets it change.
+        self.hold_area = True
+        self._area = None
+        self._ref_area = None
         if hasattr(mesh, "face_offsets") and hasattr(mesh, "face_is_end") and n:
             self._volume = FanMeasure(mesh, "volume")
+            if np.asarray(mesh.face_is_end).any():
+                self._area = FanMeasure(mesh, "area")
         self._dirty = True
         self._alloc()
         self._set_reference_length()
@@ -437,6 +443,8 @@ class Solver:
         self._set_reference_length()
         self._prev_centroid = self._Xp.mean(axis=1)
         self._omega = np.zeros(3)
+        if not keep_velocity:
+            self._ref_area = None  # a new state: its area is the one held
         if keep_velocity:
             mom, inertia, _ = self._spin_moments(self._Xp, self._X)
             try:
@@ -698,6 +706,8 @@ class Solver:
             self._prev_centroid = c_old
         else:
             self._prev_centroid = self._centroid(old)
+        if self._hold_area_applies():
+            m_sum = self._hold_the_area(new, m_sum)
         self.step_count += 1
         if self.check_health and (self.step_count % HEALTH_EVERY == 0 or not np.isfinite(m_sum)):
             self._check_health()
@@ -712,6 +722,35 @@ class Solver:
         )
         self.last_info = info
         return info
+
+    def _hold_area_applies(self) -> bool:
+        """An open mesh that nothing outside holds keeps its area (``hold_area``).
+
+        Curvature continuity smooths detail away, and an open mesh has no volume to hold: a
+        scanned face lost 4.4 % of its area in 1,000 default steps with its rim driven by its
+        contour, and as much with the rim nailed. So, as a morph holds its size, the state is
+        scaled about its centroid after every step to the area it started the solve with. Not
+        with nails, drags or outside forces (they fix the size). Only with the ends driven by
+        their contours (:func:`~..contours.install_contours`; their forces and tangent
+        constraints are the mesh's own, marked ``internal``): an end nothing drives collapses,
+        and scaling would only hide it.
+        """
+        if not self.hold_area or self._area is None or len(self._nail_idx) or len(self._drag_idx):
+            return False
+        return bool(self.extra_forces) and all(getattr(f, "internal", False) for f in self.extra_forces)
+
+    def _hold_the_area(self, new, m_sum):
+        a = float(self._area(new.T))
+        if self._ref_area is None:
+            self._ref_area = float(self._area(self._Xp.T))  # the state this solve started from
+        if not (a > 0 and self._ref_area > 0):
+            return m_sum
+        f = np.sqrt(self._ref_area / a)
+        c = self._centroid(new)
+        new -= c[:, None]
+        new *= f
+        new += c[:, None]
+        return m_sum
 
     def _centroid(self, rows) -> np.ndarray:
         """(3,) mean of (3, n) coordinate rows: one BLAS matrix-vector product (a third of ``mean``'s time)."""

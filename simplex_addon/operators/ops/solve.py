@@ -264,6 +264,7 @@ def build_session(context, obj, fit: bool = False) -> SolveSession:
     if drag_target is not None and drag_target == obj:
         raise core.ParameterError(f"Drag Target {drag_target.name!r} is the object being solved")
     solver = core.Solver(simplex, params, rest)
+    solver.hold_area = bool(settings.hold_area)
     if len(cons.angle_nodes):
         solver.set_phi_target("user", cons.angle_nodes, cons.angle_values)
     if len(cons.nailed):

@@ -14,7 +14,7 @@ import dataclasses
 import math
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from ... import core
 from ...core import solver as core_solver
@@ -183,6 +183,12 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
     eps_target: solver_property("eps_target")
     max_step: solver_property("max_step")
     memory_step: solver_property("memory_step")
+    hold_area: BoolProperty(
+        name="Hold Area",
+        default=True,
+        description="An open mesh whose ends are driven by their contours keeps its area: scaled about its "
+        "centre after every step, so smoothing its detail does not shrink it (not with pins, drags or a fit)",
+    )
     # ---- run
     steps: IntProperty(
         name="Steps",

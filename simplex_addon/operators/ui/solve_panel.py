@@ -75,6 +75,7 @@ class VIEW3D_PT_simplex_solve(SimplexSubPanel, bpy.types.Panel):
         col.prop(s, "steps_per_tick")
         col.prop(s, "gamma")
         col.prop(s, "max_step")
+        col.prop(s, "hold_area")
         layout.operator(OBJECT_OT_simplex_solve.bl_idname, icon="PLAY", text="Solve")
         row = layout.row(align=True)
         row.operator(OBJECT_OT_simplex_show_curvature.bl_idname, text="Show Curvature").mode = "CURVATURE"
