@@ -954,6 +954,51 @@ def _fit_with_handles(mesh, pre, copy, id_map, target, missing, plan_stages, cal
     )
 
 
+#: A face of the copy is too large for B where its centroid lies farther than this from B (a fraction of B's
+#: diagonal) while its nodes are on B; FACE_ROUNDS rounds of T5 on such faces, each of at most FACE_FRACTION of
+#: the nodes and followed by a short refit (eight.hole -> eight.off: p95 from the copy to B 2.8 % -> 0.5 %).
+FACE_TOL = 0.005
+FACE_ROUNDS = 3
+FACE_FRACTION = 0.05
+
+
+def _refine_far_faces(fitted: SimplexMesh, id_map, target, callback):
+    """T5 on the copy's faces whose centroid is off B, the farthest first, then a refit; in T's editor ids.
+
+    Returns
+    -------
+    (fitted, transformation, stages)
+    """
+    diag = float(np.linalg.norm(np.ptp(target.vertices, axis=0)))
+    ops = Transformation()
+    report = []
+    cur = fitted
+    for _round in range(FACE_ROUNDS):
+        cen, _, _ = _face_geometry(cur)
+        _, d = target.closest(cen)
+        far = np.flatnonzero((d > FACE_TOL * diag) & ~np.asarray(cur.face_is_end))
+        if not len(far):
+            break
+        far = far[np.argsort(-d[far])][: max(1, int(FACE_FRACTION * cur.n_nodes))]
+        ed = MeshEditor.from_id_map(cur, id_map)
+        face_ids = np.asarray(id_map.face_ids)
+        mark = len(ed.log)
+        for f in face_ids[far]:  # a few dozen faces
+            if ed.is_face(int(f)):
+                try:
+                    ed.refine_face(int(f))
+                except TopologyError:
+                    continue
+        if len(ed.log) == mark:
+            break
+        ops = ops + ed.transformation()
+        cur, id_map = ed.to_mesh()
+        res = fit(target, [replace(_refit_stages()[-1], steps=100)], mesh=cur, callback=callback)
+        cur = res.mesh
+        report += res.stages
+    return cur, ops, report
+
+
 def _shortfall(fitted: SimplexMesh, vb, tb) -> float:
     """How far the copy is from the issue's accuracy: the largest of mean / MEAN_TOL and p95 / P95_TOL, both ways."""
     va, ta = to_triangles(fitted)
@@ -1067,6 +1112,16 @@ def plan_morph(
     fitted, id_map, transformation = res["fitted"], res["id_map"], res["transformation"]
     start, start_map, handles = res["start"], res["start_map"], res["handles"]
     membrane, change_step, stages = res["membrane"], res["change_step"], res["stages"]
+    # faces whose centroid is off B though their nodes are on it (too large for B's curvature): T5 and a refit
+    fitted, t_faces, more = _refine_far_faces(fitted, start_map, target, callback)
+    if len(t_faces):
+        stages += more
+        if membrane.get("membrane_joined") is not None:
+            membrane["membrane_joined"] = _unfold_locally(t_faces.apply(membrane["membrane_joined"], start_map)[0])
+        transformation = transformation + t_faces
+        start, start_map = _replay(mesh, transformation)
+        if not np.array_equal(start.neighbors, fitted.neighbors):
+            raise TopologyError("the transformation with its last T5s did not give the fitted copy's structure")
     transformation = _replayed_on(mesh, transformation)
     for h in handles:
         events.append(
