@@ -1113,8 +1113,11 @@ def plan_morph(
     start, start_map, handles = res["start"], res["start_map"], res["handles"]
     membrane, change_step, stages = res["membrane"], res["change_step"], res["stages"]
     # faces whose centroid is off B though their nodes are on it (too large for B's curvature): T5 and a refit
-    fitted, t_faces, more = _refine_far_faces(fitted, start_map, target, callback)
+    refined, t_faces, more = _refine_far_faces(fitted, start_map, target, callback)
+    if len(t_faces) and _shortfall(refined, vb, tb) > _shortfall(fitted, vb, tb):
+        t_faces = Transformation()  # the refit lost more than the T5s gained (torus.off -> eight: B to copy p95 5 %)
     if len(t_faces):
+        fitted = refined
         stages += more
         if membrane.get("membrane_joined") is not None:
             membrane["membrane_joined"] = _unfold_locally(t_faces.apply(membrane["membrane_joined"], start_map)[0])
