@@ -582,6 +582,13 @@ class NewtonMemory:
             self._lu[key] = _factorise(h + ridge * sp.identity(h.shape[0], format="csc"))
         return self._lu[key]
 
+    def prepare(self, free_nodes: np.ndarray | None = None) -> None:
+        """Factorise now the system :meth:`direction` solves for these free nodes."""
+        if free_nodes is None or bool(np.all(free_nodes)):
+            self._factor(None)
+        else:
+            self._factor(np.flatnonzero(np.repeat(np.asarray(free_nodes, dtype=bool), 3)))
+
     def rotation(self, points_t: np.ndarray) -> np.ndarray:
         """(3, 3): the best rotation of the rest shape onto ``points_t`` (Kabsch, no reflection)."""
         m = (points_t - points_t.mean(axis=1, keepdims=True)) @ self._rest_c

@@ -583,3 +583,20 @@ def test_solve_keeps_a_converted_scans_area_and_hold_area_lets_it_go():
     obj.simplex_solver.hold_area = False
     assert bpy.ops.object.simplex_solve() == {"FINISHED"}
     assert core.mesh_area(mesh, positions(obj).astype(np.float64)) < 0.99 * a0
+
+
+def test_a_modal_shape_memory_solve_prepares_its_factor_on_the_first_tick():
+    """The stiffness is factorised in a tick of its own, with the status saying so, before any step."""
+    obj = simplex_object(subdivisions=2, name="Memo")
+    assert bpy.ops.object.simplex_capture_rest() == {"FINISHED"}
+    s = obj.simplex_solver
+    s.phi_target, s.eps_target, s.steps = "rest", "rest", 8
+    op = DrivenSolve(fit=False, steps=8)
+    assert op.prepare_modal(bpy.context)
+    assert op._memory_pending
+    solver = op._session.solver
+    assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    assert solver.step_count == 0 and solver._newton is not None and solver._newton._lu  # built, no step
+    assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    assert solver.step_count >= 1
+    assert op.modal(bpy.context, Event("RET", "PRESS")) == {"FINISHED"}

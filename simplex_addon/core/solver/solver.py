@@ -948,7 +948,28 @@ class Solver:
         d[:, ~self._star_mask] = 0.0
         return d
 
-    def _memory_step(self):
+    def prepare_memory(self) -> str | None:
+        """Build shape memory's global factor now (Newton's or the projective step's), if a step would.
+
+        The first step of a shape-memory solve factorises the stars' stiffness (about 2 s at
+        6,000 nodes, 6 s at 20,000 for Newton's); an interactive caller can say so and do it
+        here first. Returns what was built (``"newton"``, ``"projective"``) or None.
+        """
+        self._prepare()
+        if self._star_mask is None:
+            return None
+        kind, free = self._memory_step(every=False)
+        if free is None:
+            return None
+        if kind == "newton":
+            if self._newton is None:
+                self._newton = NewtonMemory(self.neighbors, self._sm_rest.points)
+            self._newton.prepare(free)
+        else:
+            self._sm.laplacian_direction(np.zeros((3, self.n)), free)
+        return kind
+
+    def _memory_step(self, every: bool = True):
         """``(kind, free)``: this step's way to move the shape-memory nodes, and which move.
 
         ``kind`` is ``"newton"``, ``"projective"`` or ``"explicit"`` (``free`` None). Nailed,
@@ -966,7 +987,7 @@ class Solver:
             return "explicit", None
         if kind == "auto":
             kind = "newton" if k <= NEWTON_LIMIT else "projective"
-        if kind == "newton" and self.step_count % NEWTON_EVERY:
+        if kind == "newton" and every and self.step_count % NEWTON_EVERY:
             return "explicit", None  # the explicit force between Newton's steps
         return kind, free
 

@@ -402,7 +402,15 @@ class _SolverOperator(TimerModal):
         self._total = self._total_steps(session.obj)
         self._timer = None
         self._last_info = None
-        _set_status(context, _status_text(session, None, self._total, self.verb))
+        text = _status_text(session, None, self._total, self.verb)
+        # shape memory's stiffness is factorised before the first step (seconds on big meshes):
+        # the first tick shows that, the second builds it
+        self._memory_pending = session.solver.params.memory_step != "explicit" and (
+            "rest" in (session.solver.params.phi_target, session.solver.params.eps_target)
+        )
+        if self._memory_pending:
+            text = f"Simplex {self.verb}: preparing shape memory ({session.solver.n:,} nodes)"
+        _set_status(context, text)
         return True
 
     def _tick(self, context):
@@ -412,6 +420,14 @@ class _SolverOperator(TimerModal):
             # the mesh cannot be written (or restored) any more: keep what was done
             self.report({"WARNING"}, f"Simplex {self.verb} stopped at step {session.solver.step_count}: {stop}")
             return self._end(context, keep=True, restore_possible=False)
+        if getattr(self, "_memory_pending", False):
+            self._memory_pending = False
+            try:
+                session.solver.prepare_memory()
+            except core.SimplexError as exc:
+                self.report({"ERROR"}, f"Cannot {self.verb} {session.obj.name!r}: {exc}")
+                return self._end(context, keep=False)
+            return {"RUNNING_MODAL"}
         left = self._total - session.solver.step_count
         try:
             info = advance(session, min(getattr(session.obj, SOLVER_ATTR).steps_per_tick, max(left, 1)))
