@@ -51,7 +51,12 @@ def main():
     configs = [
         ("continuity (curvature), even", SolverParams(), None),
         ("continuity (angle), even", SolverParams(continuity="angle"), None),
-        ("shape memory (stars)", SolverParams(phi_target="rest", eps_target="rest"), None),
+        ("shape memory (stars, default: projective here)", SolverParams(phi_target="rest", eps_target="rest"), None),
+        (
+            "shape memory (stars, explicit)",
+            SolverParams(phi_target="rest", eps_target="rest", memory_step="explicit"),
+            None,
+        ),
         ("shape memory (paper's targets)", SolverParams(phi_target="rest", eps_target="rest"), "params"),
         ("continuity (curvature), one thread", SolverParams(), 1),
     ]
