@@ -377,7 +377,8 @@ def test_the_joint_angle_is_keyable_and_poses_live_and_bakes(finger):
         item.angle = angle
         item.keyframe_insert("angle", frame=frame)
     fc = obj.animation_data.action.fcurves if hasattr(obj.animation_data.action, "fcurves") else None
-    assert fc is None or any(c.data_path == f'{ANGLES_ATTR}["knuckle"].angle' for c in fc)
+    # the F-curve's path is Blender's own for the item (by name from 4.4 on, by index in 4.2)
+    assert fc is None or any(c.data_path == item.path_from_id("angle") for c in fc)
     scene = bpy.context.scene
     setattr(obj, LIVE_ATTR, True)
     joints = core_joints(obj, load_joints(obj))
