@@ -51,7 +51,8 @@ def main():
     configs = [
         ("continuity (curvature), even", SolverParams(), None),
         ("continuity (angle), even", SolverParams(continuity="angle"), None),
-        ("shape memory (stars, default: projective here)", SolverParams(phi_target="rest", eps_target="rest"), None),
+        # the explicit force of the stars (the default past NEWTON_LIMIT; Newton's step below it
+        # is measured in bench_morph.py's stability table)
         (
             "shape memory (stars, explicit)",
             SolverParams(phi_target="rest", eps_target="rest", memory_step="explicit"),

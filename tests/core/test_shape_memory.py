@@ -106,19 +106,18 @@ def test_a_captured_shape_is_at_rest_and_comes_back_from_a_perturbation(rel):
     assert 1e-8 * edge < similarity_deviation(slow.points, m.points) < before
 
 
-def test_projective_memory_holds_a_closed_mesh_and_auto_takes_it_past_the_newton_limit(monkeypatch):
-    """Beyond NEWTON_LIMIT free nodes "auto" takes the global as-rigid-as-possible step with momentum.
+def test_projective_memory_holds_a_closed_mesh_and_auto_goes_explicit_past_the_newton_limit(monkeypatch):
+    """The projective step (asked for) reaches the 1e-8 target on closed meshes.
 
-    It reaches the 1e-8 target on closed meshes (measured 1.5e-9 edges after 1,000 steps on the
-    armadillo); on open sheets it stalls near the explicit force's figures.
+    Measured 1.5e-9 edges after 1,000 steps on the armadillo; on open sheets it stalls near the
+    explicit force's figures. Beyond NEWTON_LIMIT free nodes "auto" takes the explicit force.
     """
     from simplex_addon.core.solver import solver as solver_module
 
     m = converted("closed/armadillo_1k.off")
     edge = mean_edge(m)
     start = m.points + 1e-6 * edge * np.random.default_rng(0).uniform(-1, 1, m.points.shape)
-    monkeypatch.setattr(solver_module, "NEWTON_LIMIT", 100)
-    sol = Solver(m, MEMORY)
+    sol = Solver(m, replace(MEMORY, memory_step="projective"))
     sol.set_points(start)
     sol.step(1)
     assert sol._memory_step()[0] == "projective"
@@ -131,6 +130,10 @@ def test_projective_memory_holds_a_closed_mesh_and_auto_takes_it_past_the_newton
     sol.step(200)
     np.testing.assert_array_equal(sol.points[nails], start[nails])
     assert np.isfinite(sol.points).all()
+    monkeypatch.setattr(solver_module, "NEWTON_LIMIT", 100)
+    auto = Solver(m, MEMORY)
+    auto.step(1)
+    assert auto._memory_step()[0] == "explicit" and auto._newton is None
 
 
 def test_the_default_rest_shape_is_the_initial_one_even_after_set_points():

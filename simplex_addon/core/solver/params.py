@@ -136,8 +136,10 @@ class SolverParams:
         step the force multiplied by ``(I - A)^-1``, the as-rigid-as-possible
         global step (one sparse factor of the node graph, cheap at any size),
         with the free nodes keeping :data:`PROJECTIVE_MOMENTUM` of their
-        velocity. ``"auto"``: Newton up to :data:`NEWTON_LIMIT` free
-        shape-memory nodes, projective beyond.
+        velocity; its factor's cost is hard to foresee on large meshes
+        (1.3 s at 69,674 nodes, 150 s on an 81,920-node icosphere dual), so
+        it is only taken when asked for. ``"auto"``: Newton up to
+        :data:`NEWTON_LIMIT` free shape-memory nodes, explicit beyond.
 
     Raises
     ------

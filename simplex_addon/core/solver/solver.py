@@ -986,7 +986,7 @@ class Solver:
         if k == 0:
             return "explicit", None
         if kind == "auto":
-            kind = "newton" if k <= NEWTON_LIMIT else "projective"
+            kind = "newton" if k <= NEWTON_LIMIT else "explicit"
         if kind == "newton" and every and self.step_count % NEWTON_EVERY:
             return "explicit", None  # the explicit force between Newton's steps
         return kind, free

@@ -37,7 +37,7 @@ CONTINUITY_ITEMS = [
     ("angle", "Angle", "Average the simplex angle itself (the paper's literal rule)"),
 ]
 MEMORY_STEP_ITEMS = [
-    ("auto", "Automatic", "Newton's step up to 25,000 remembering nodes, Projective beyond"),
+    ("auto", "Automatic", "Newton's step up to 25,000 remembering nodes, Explicit beyond"),
     (
         "newton",
         "Newton",
@@ -47,8 +47,8 @@ MEMORY_STEP_ITEMS = [
     (
         "projective",
         "Projective",
-        "The as-rigid-as-possible global step with momentum: cheap at any size; closed shapes come back "
-        "to round-off, open sheets slowly",
+        "The as-rigid-as-possible global step with momentum: closed shapes come back to round-off, "
+        "open sheets slowly (its factor takes from a second to minutes on large meshes)",
     ),
     ("explicit", "Explicit", "The paper's explicit force only: cheap, but bent flat or open parts return slowly"),
 ]
