@@ -318,25 +318,7 @@ def _enclosing_blob(mesh: SimplexMesh, target_vertices: np.ndarray, scale: float
     """A's copy relaxed into a blob and stretched onto the ellipsoid enclosing B on B's principal axes."""
     s = Solver(mesh, SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=3))
     s.step(BLOB_STEPS)
-    x = s.points
-    # the blob on its own principal axes, made round (unit RMS along each), then put on B's axes
-    cx = x.mean(axis=0)
-    _, sx, vxt = np.linalg.svd(x - cx, full_matrices=False)
-    y = (x - cx) @ vxt.T
-    y /= np.sqrt((y**2).mean(axis=0))
-    y /= np.linalg.norm(y, axis=1).max()
-    vb = np.asarray(target_vertices, dtype=np.float64)
-    cb = vb.mean(axis=0)
-    _, _, vbt = np.linalg.svd(vb - cb, full_matrices=False)
-    local = (vb - cb) @ vbt.T
-    mid = 0.5 * (local.max(axis=0) + local.min(axis=0))
-    half = 0.5 * np.ptp(local, axis=0)
-    half = np.maximum(half, 1e-3 * half.max())
-    # grow the ellipsoid until it holds every vertex of B
-    k = max(1.0, float(np.sqrt((((local - mid) / half) ** 2).sum(axis=1)).max()))
-    if np.linalg.det(vxt) * np.linalg.det(vbt) < 0:
-        y[:, 2] *= -1.0  # principal axes come with either handedness: never mirror the copy (inside out)
-    return cb + ((y * half * k * scale) + mid) @ vbt
+    return _onto_ellipsoid(s.points, target_vertices, scale)
 
 
 #: Rounds of the spherical relaxation (Laplacian, recentred, back onto the sphere) after the Tutte start.

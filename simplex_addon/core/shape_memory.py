@@ -318,6 +318,7 @@ class ShapeMemory:
         self.set_rest(y)
         self._r = None  # (3, 3, n) rotations, warm start
         self._lu = {}
+        self._lap_lu = None  # (free-set key, free indices, factor) of laplacian_direction
         self._P = None
 
     # ---------------------------------------------------------------- rest
@@ -422,7 +423,7 @@ class ShapeMemory:
         n = self.n
         full = free_nodes is None or bool(np.all(free_nodes))
         key = "full" if full else np.asarray(free_nodes, dtype=bool).tobytes()
-        cache = getattr(self, "_lap_lu", None)
+        cache = self._lap_lu
         if cache is None or cache[0] != key:
             lap = sp.identity(n, format="csc") - self.averaging_operator().tocsc()
             idx = None if full else np.flatnonzero(free_nodes)
