@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The main job, results in out/ (or the folder given):
 #  1. convert the bundled Spot model to its simplex dual and back (exact round trip);
-#  2. fit a sphere to the six bundled Stanford bunny range scans, coarse to fine, bake the
-#     fit's evolution to shape keys in a .blend, write the fitted mesh;
+#  2. fit a sphere to the six bundled Stanford bunny range scans, coarse to fine, with the
+#     adaptive schedule (the one docs/images/bunny_fit_evolution.png shows: 1,280 -> 20,480 nodes
+#     on icospheres, then T5 to 48,000), bake the fit's evolution to shape keys in a .blend, write
+#     the fitted mesh;
 #  3. render a turntable video of the fit and a contact sheet, and a strip of the evolution.
 # Creates the pinned environment on first use; nothing needs installing by hand.
 set -euo pipefail
@@ -22,7 +24,7 @@ cli triangulate "$out/spot_simplex.obj" "$out/spot_back.ply" --method dual
 cli --json info "$out/spot_simplex.obj" > "$out/spot_simplex.json"
 
 echo "== 2/3 fit: a sphere to the Stanford bunny range scans"
-cli --json fit "$out/bunny_fit.obj" --scans examples/data/bunny_scans/bun.conf \
+cli --json fit "$out/bunny_fit.obj" --scans examples/data/bunny_scans/bun.conf --schedule adaptive \
     --blend "$out/bunny_fit.blend" --up Y 2> >(quiet_blender >&2) > "$out/bunny_fit.json"
 
 echo "== 3/3 render: turntable video, contact sheet, evolution strip"

@@ -509,14 +509,20 @@ def fold_count(mesh, points=None) -> int:
     ParameterError
         ``points`` of the wrong shape.
     """
+    return int(folded_nodes(mesh, points).sum())
+
+
+def folded_nodes(mesh, points=None) -> np.ndarray:
+    """(n,) bool: the nodes :func:`fold_count` counts (same parameters and errors)."""
 
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
     if p.shape != (mesh.n_nodes, 3):
         raise ParameterError(f"fold_count: points must have shape ({mesh.n_nodes}, 3); got {p.shape}")
     keep = ~np.asarray(mesh.face_is_end, dtype=bool)
     corners, fid = fan_triangles(mesh.face_offsets, mesh.face_vertices, keep)
+    folded = np.zeros(len(p), dtype=bool)
     if len(corners) == 0:
-        return 0
+        return folded
     off = np.asarray(mesh.face_offsets, dtype=np.int64)
     sizes = np.diff(off)
     fv = np.asarray(mesh.face_vertices, dtype=np.int64)
@@ -530,9 +536,8 @@ def fold_count(mesh, points=None) -> int:
     a = area[fid]
     flat = np.einsum("ij,ij->i", a, a) <= 1e-24 * np.einsum("ij,ij->i", tri_n, tri_n).max()
     flipped = (np.einsum("ij,ij->i", tri_n, a) < 0) | flat
-    folded = np.zeros(len(p), dtype=bool)
     folded[corners[flipped].ravel()] = True
-    return int(folded.sum())
+    return folded
 
 
 def mean_edge_length(points, neighbors) -> float:
@@ -1366,11 +1371,13 @@ class FitResult:
         The T5/T6 steps of the adaptive stages, in the ids of the editor that
         made them: replayed on the last icosphere stage's mesh
         (``Transformation.apply``) it gives the final mesh's structure.
-    adapt_maps : dict of int to scipy.sparse.csr_matrix
-        For each adaptive stage, the linear map from the previous stage's node
-        positions to its own (new nodes on edges, removed nodes dropped): how
-        a recorded state is carried through the refinement
-        (:func:`~.fit_evolution.lift_fit_states`).
+    adapt_maps : dict of int to RefinementMap
+        For each adaptive stage, the map from the previous stage's node
+        positions to its own (``map @ points``: new nodes on the curved
+        surface through their edges, removed nodes dropped; ``map.linear``
+        the chord-midpoint matrix): how the stage's start was made from the
+        previous fit, and how a recorded state is carried through the
+        refinement (:func:`~.fit_evolution.lift_fit_states`).
     stage_meshes : dict of int to SimplexMesh
         Every adaptive stage's mesh as refined, before its steps (its states' structure).
     """
@@ -1626,6 +1633,7 @@ def fit(
                 stage_target = target.subsampled(st.data_sample * max(current.n_nodes, int(st.adapt_nodes)))
             ed = MeshEditor(current) if id_map is None else MeshEditor.from_id_map(current, id_map)
             ids_before = np.arange(current.n_nodes) if id_map is None else np.asarray(id_map.node_ids)
+            before_points, before_neighbors = current.points.copy(), current.neighbors.copy()
             crit = adaptation_criterion(current.points, current.neighbors, stage_target)
             by_id = np.zeros(ed.n_node_ids)
             by_id[ids_before] = crit
@@ -1643,7 +1651,8 @@ def fit(
             n_refined = int(sum(1 for op in step_tr if op.group == "T5"))
             n_coarsened = int(sum(1 for op in step_tr if op.group == "T6"))
             current, id_map = ed.to_mesh()
-            adapt_maps[si] = _adaptation_map(step_tr, ids_before, np.asarray(id_map.node_ids))
+            adapt_maps[si] = RefinementMap(step_tr, ids_before, np.asarray(id_map.node_ids), before_neighbors)
+            current.points[:] = adapt_maps[si] @ before_points  # the T5 nodes on the curved surface
             stage_meshes[si] = current.copy()
             transformation = transformation + step_tr
             t_refine = time.perf_counter() - tr
@@ -1799,6 +1808,101 @@ def _coarsen_flat(editor, crit_by_id, below: float):
         touched[rec.undo["edge1"] + rec.undo["edge2"]] = True
         touched[ring] = True
     return Transformation(list(editor.log[start:]))
+
+
+class RefinementMap:
+    """How node positions go through one adaptive stage's T5/T6 steps: new nodes on the curved surface.
+
+    T5 puts its new nodes at chord midpoints (T2 at fixed fractions ``t``),
+    inside a curved surface: on a sphere of ``R`` by ``|d|^2 / 8R`` for a
+    chord ``d``, enough to turn the fan triangles of a refined face over
+    where faces are small against that sagitta. This map places every new
+    node as the circle through its edge's ends with their normals does
+    (docs/MATH.md, the fit's T5 placement): ``(1 - t) x + t y + t (1 - t) / 2
+    ((n_y - n_x) . (y - x)) n``, ``n`` the normalised blend ``(1 - t) n_x + t
+    n_y`` (also the new node's normal, for T5s on T5 nodes). On a sphere,
+    with its radial normals, that is the arc's point to second order in
+    ``|d| / R``; on a plane it is the chord's; it does not depend on which way
+    the normals point. The normals are the simplex mesh's own (the normal of
+    the plane of each node's three neighbours), smoothed over
+    :data:`REFINE_NORMAL_RINGS` lazy-mean passes. T6 nodes are dropped; old
+    nodes keep their positions.
+
+    The fit starts an adaptive stage from this map of the previous fit, and
+    :func:`~.fit_evolution.lift_fit_states` carries every earlier state through
+    it, so a state is refined by the rule the fit used on its own result.
+
+    Attributes
+    ----------
+    shape : (int, int)
+        ``(n_after, n_before)``.
+    linear : scipy.sparse.csr_matrix
+        The chord-midpoint map (:func:`_adaptation_map`).
+    """
+
+    def __init__(self, transformation, ids_before, ids_after, neighbors_before):
+        self.linear = _adaptation_map(transformation, ids_before, ids_after)
+        self.shape = self.linear.shape
+        ids_before = np.asarray(ids_before, dtype=np.int64)
+        ids_after = np.asarray(ids_after, dtype=np.int64)
+        self._nb = np.asarray(neighbors_before, dtype=np.int64)
+        news, xs, ys, ts = [], [], [], []
+        for op in transformation:  # one record per T5 (read by _adaptation_map already: valid)
+            if op.kind != 2:
+                continue
+            (x1, y1), (x2, y2) = op.args["edge1"], op.args["edge2"]
+            t1, t2 = op.args["at"]
+            u, v = op.args["new_nodes"]
+            news += [u, v]
+            xs += [x1, x2]
+            ys += [y1, y2]
+            ts += [t1, t2]
+        n_ids = int(max([ids_before.max(initial=-1), ids_after.max(initial=-1)] + news + xs + ys)) + 1
+        news, xs, ys = (np.asarray(a, dtype=np.int64) for a in (news, xs, ys))
+        ts = np.asarray(ts, dtype=np.float64)
+        # level of a node: 0 if old, else one more than its edge's ends' (a T5 on T5 nodes waits for them)
+        level = np.zeros(n_ids, dtype=np.int64)
+        order = np.arange(len(news))
+        lv = np.zeros(len(news), dtype=np.int64)
+        for _ in range(len(news) + 1):  # each pass settles one level of new-on-new chains
+            nl = np.maximum(level[xs], level[ys]) + 1
+            if np.array_equal(nl, lv):
+                break
+            lv = nl
+            level[news] = lv
+        self._levels = [order[lv == k] for k in range(1, int(lv.max(initial=0)) + 1)]
+        self._news, self._xs, self._ys, self._ts = news, xs, ys, ts
+        self._ids_before, self._ids_after, self._n_ids = ids_before, ids_after, n_ids
+
+    def __matmul__(self, points) -> np.ndarray:
+        """(n_after, 3) float64: positions ``points`` (n_before, 3) carried through the steps."""
+        p = np.asarray(points, dtype=np.float64)
+        if p.shape != (self.shape[1], 3):
+            raise ParameterError(f"RefinementMap: points must have shape ({self.shape[1]}, 3); got {p.shape}")
+        nrm = local_geometry(p, self._nb).normals
+        nb = self._nb
+        for _ in range(REFINE_NORMAL_RINGS):
+            nrm = (3.0 * nrm + nrm[nb[:, 0]] + nrm[nb[:, 1]] + nrm[nb[:, 2]]) / 6.0
+        length = np.linalg.norm(nrm, axis=1)
+        nrm = np.where((length > 1e-12)[:, None], nrm / np.maximum(length, 1e-300)[:, None], 0.0)
+        P = np.zeros((self._n_ids, 3))
+        N = np.zeros((self._n_ids, 3))
+        P[self._ids_before] = p
+        N[self._ids_before] = nrm
+        for k in self._levels:  # a few levels; each is vectorised
+            u, x, y, t = self._news[k], self._xs[k], self._ys[k], self._ts[k][:, None]
+            d = P[y] - P[x]
+            n = (1.0 - t) * N[x] + t * N[y]
+            ln = np.linalg.norm(n, axis=1, keepdims=True)
+            n = np.where(ln > 1e-12, n / np.maximum(ln, 1e-300), 0.0)
+            bulge = 0.5 * t * (1.0 - t) * np.einsum("ij,ij->i", N[y] - N[x], d)[:, None]
+            P[u] = P[x] + t * d + bulge * n
+            N[u] = n
+        return P[self._ids_after]
+
+
+#: Lazy-mean passes smoothing the normals :class:`RefinementMap` bends its new nodes along.
+REFINE_NORMAL_RINGS = 2
 
 
 def _adaptation_map(transformation, ids_before, ids_after):

@@ -14,11 +14,13 @@ from simplex_addon.core.fitting import (
     FitStage,
     MeshTarget,
     PointCloudTarget,
+    RefinementMap,
     adaptation_criterion,
     fit,
     fold_count,
     initial_mesh,
     load_range_scans,
+    mean_edge_length,
     subsample_points,
 )
 from simplex_addon.core.solver import Solver, SolverParams
@@ -463,9 +465,18 @@ def test_adaptation_map_gives_the_refined_positions():
     first = fit(pts, adaptive_stages()[:1])
     m = res.adapt_maps[1]
     assert m.shape == (res.stage_meshes[1].n_nodes, first.mesh.n_nodes)
-    # new nodes at their edges' midpoints, chains of T5 on T5 nodes resolved to the old nodes
+    # the stage starts from the map of the previous fit
     assert np.abs(m @ first.mesh.points - res.stage_meshes[1].points).max() < 1e-12
-    assert np.allclose(np.asarray(m.sum(axis=1)).ravel(), 1.0)
+    # its linear part: new nodes at their edges' midpoints, chains of T5 on T5 nodes resolved to the old nodes
+    lin = m.linear
+    assert lin.shape == m.shape
+    assert np.allclose(np.asarray(lin.sum(axis=1)).ravel(), 1.0)
+    # old nodes keep their positions; new ones are off the chords by at most a quarter of the edge
+    chord = lin @ first.mesh.points
+    old = np.asarray((lin == 1.0).sum(axis=1)).ravel() == 1
+    assert np.array_equal((m @ first.mesh.points)[old], chord[old])
+    off = np.linalg.norm((m @ first.mesh.points) - chord, axis=1)
+    assert off[~old].max() > 0 and off.max() < 0.25 * mean_edge_length(first.mesh.points, first.mesh.neighbors)
 
 
 def test_the_adaptive_schedule_stays_within_the_node_budget_and_is_the_clis():
@@ -477,3 +488,27 @@ def test_the_adaptive_schedule_stays_within_the_node_budget_and_is_the_clis():
     assert max(s.adapt_nodes for s in st) <= 50_000
     assert all(s.transfer == "centroid" for s in st[1:3])
     assert _fit_stages(5, None, "adaptive") == st
+
+
+def test_refinement_map_puts_t5_nodes_on_the_sphere_and_unfolds_what_chord_midpoints_fold():
+    from simplex_addon.core.topology import MeshEditor
+    from simplex_addon.core.transform import adapt_resolution
+
+    m = initial_mesh(None, 3, "sphere", center=(0, 0, 0), radius=1.0)
+    m.points[:] /= np.linalg.norm(m.points, axis=1)[:, None]
+    ed = MeshEditor(m)
+    rng = np.random.default_rng(0)
+    steps = None
+    for _ in range(4):  # T5 on T5 nodes: chains of several levels
+        t = adapt_resolution(ed, refine_above=0.5, residual=rng.random(ed.n_node_ids), max_operations=m.n_nodes // 3)
+        steps = t if steps is None else steps + t
+    out, idm = ed.to_mesh()
+    rm = RefinementMap(steps, np.arange(m.n_nodes), np.asarray(idm.node_ids), m.neighbors)
+    chord, curved = rm.linear @ m.points, rm @ m.points
+    assert np.allclose(chord, out.points)  # the editor put them at the midpoints
+    radius_error = lambda q: np.abs(np.linalg.norm(q, axis=1) - 1.0).max()  # noqa: E731
+    assert radius_error(curved) < 0.1 * radius_error(chord)
+    assert fold_count(out, chord) > 40  # small faces beside refined ones turn over on the chords
+    assert fold_count(out, curved) == 0
+    with pytest.raises(ParameterError, match="points must have shape"):
+        rm @ np.zeros((3, 3))
