@@ -36,7 +36,7 @@ from .io import load_triangle_mesh
 from .limits import check_allocation
 from .solver import Solver, SolverParams, _check_range
 from .topology import MeshEditor, Transformation
-from .transform import adapt_resolution, refinement_criterion
+from .transform import refinement_criterion
 
 __all__ = [
     "PointCloudTarget",
@@ -1641,9 +1641,7 @@ def fit(
 
             step_tr = Transformation()
             if n_t5:
-                step_tr = adapt_resolution(
-                    ed, refine_above=float(np.percentile(crit, 25)), residual=by_id, max_operations=n_t5
-                )
+                step_tr = _refine_highest(ed, by_id, float(np.percentile(crit, 25)), n_t5)
             if st.adapt_coarsen > 0:
                 by_id = np.full(ed.n_node_ids, np.inf)  # nodes made by the refinement stay
                 by_id[ids_before] = crit
@@ -1780,6 +1778,27 @@ def adaptation_criterion(points, neighbors, target) -> np.ndarray:
         res = np.abs(np.einsum("ij,ij->i", q - p, n)) / lengths
     res = np.where(np.isfinite(res), res, 0.0)
     return curv + res
+
+
+def _refine_highest(editor, crit_by_id, above: float, n: int):
+    """T5 on the ``n`` faces whose highest node criterion is highest (above ``above``), batched.
+
+    The faces :func:`~.transform.adapt_resolution` would refine with the same
+    criterion and budget (non-end faces with a node above ``above``, the
+    highest first), refined by :meth:`~.topology.MeshEditor.refine_faces`.
+    """
+
+    start = len(editor.log)
+    cf = editor.corner_faces
+    ids = np.flatnonzero(editor.alive_nodes())
+    crit = np.where(np.isfinite(crit_by_id[ids]), crit_by_id[ids], 0.0)
+    fmax = np.full(editor.n_face_ids, -np.inf)
+    np.maximum.at(fmax, cf[ids].ravel(), np.repeat(crit, 3))
+    ok = editor.alive_faces() & ~editor.face_is_end & (fmax > above)
+    faces = np.flatnonzero(ok)
+    faces = faces[np.argsort(-fmax[faces], kind="stable")][: int(n)]
+    editor.refine_faces(faces)
+    return Transformation(list(editor.log[start:]))
 
 
 def _coarsen_flat(editor, crit_by_id, below: float):

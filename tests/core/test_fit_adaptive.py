@@ -512,3 +512,33 @@ def test_refinement_map_puts_t5_nodes_on_the_sphere_and_unfolds_what_chord_midpo
     assert fold_count(out, curved) == 0
     with pytest.raises(ParameterError, match="points must have shape"):
         rm @ np.zeros((3, 3))
+
+
+def test_refine_faces_batches_t5_that_replay_one_by_one():
+    from simplex_addon.core.errors import TopologyError
+    from simplex_addon.core.topology import MeshEditor, Transformation
+
+    m = initial_mesh(None, 3, "sphere", center=(0, 0, 0), radius=1.0)
+    faces = np.random.default_rng(3).permutation(m.n_faces)[: int(0.7 * m.n_faces)]
+    ed = MeshEditor(m)
+    recs = ed.refine_faces(faces)
+    out = ed.check()  # valid and oriented
+    assert len(recs) == len(faces) and out.n_nodes == m.n_nodes + 2 * len(faces)
+    assert sorted(r.args["face"] for r in recs) == sorted(faces.tolist())  # every listed face, once
+    assert {(r.kind, r.group) for r in recs} == {(2, "T5")}
+    # no two T5s of one round touch a node, so the records replay one by one to the same mesh
+    replayed, _ = Transformation(recs).apply(m)
+    assert np.array_equal(replayed.neighbors, out.neighbors)
+    assert np.array_equal(replayed.points, out.points)
+    back, _ = Transformation(recs).inverse().apply(out)
+    assert np.array_equal(back.neighbors, m.neighbors) and np.allclose(back.points, m.points)
+    # each split across a pair of opposite edges, as refine_face splits: the sizes stay balanced
+    one = MeshEditor(m)
+    for f in faces:
+        one.refine_face(int(f))
+    sizes, sizes_one = np.diff(out.face_offsets), np.diff(one.check().face_offsets)
+    assert sizes.max() <= sizes_one.max() + 1 and abs(sizes.std() - sizes_one.std()) < 0.1
+    with pytest.raises(TopologyError, match="listed twice"):
+        MeshEditor(m).refine_faces([1, 1])
+    with pytest.raises(TopologyError, match="does not exist"):
+        MeshEditor(m).refine_faces([0, 10**6])

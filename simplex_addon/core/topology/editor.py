@@ -365,6 +365,7 @@ class MeshEditor:
     merge_faces = handles.merge_faces
     cut_cycle = handles.cut_cycle
     refine_face = resolution.refine_face
+    refine_faces = resolution.refine_faces
     coarsen_face = resolution.coarsen_face
 
     # --------------------------------------------------------------- replay
