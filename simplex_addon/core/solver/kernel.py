@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ParameterError
 from .params import _NO_NODES, D_MARGIN, DEGENERATE, PHI_MARGIN
 
 __all__ = ["Workspace", "block_geometry", "block_advance", "THREAD_MIN_NODES", "SERIAL_CHUNK", "THREAD_CHUNK"]
@@ -24,13 +25,48 @@ THREAD_CHUNK = 32768
 
 
 class Workspace:
-    """Scratch arrays for one chunk of ``c`` nodes (one per thread working on chunks)."""
+    """Scratch arrays for one chunk of ``c`` nodes (one per thread working on chunks).
+
+    ``G`` holds, per coordinate, four blocks of ``c``: the gathered ``P1 | P2 | P3``
+    (overwritten by ``q | a | b``) and ``w``, so that one ``einsum`` over its
+    ``(3, 4, c)`` view gives four Gram products at once.
+    """
 
     def __init__(self, c: int):
-        self.G = np.empty((3, 3 * c))
+        self.c = c
+        self.G = np.empty((3, 4 * c))
         self.b = np.empty(c, dtype=bool)
-        self.v = {k: np.empty((3, c)) for k in ("w", "t")}
-        self.s = {k: np.empty(c) for k in "aa bb ab ww qa qb qw e2 e3 x s1 s2 s3".split()}
+        self.t = np.empty((3, c))
+        self.U = np.empty((2, c))
+        self.S = np.empty(8 * c)  # |q|^2 |a|^2 |b|^2 |w|^2 | q.a q.b q.w | a.b
+        self.s = {k: np.empty(c) for k in "e2 e3 x s1 s2 s3 s4".split()}
+        self._views = {}
+
+    def views(self, c: int):
+        """(G as (3, 4, c), S4 as (4, c), S3 as (3, c), a.b) for a chunk of ``c <= self.c`` nodes."""
+        v = self._views.get(c)
+        if v is None:
+            G4 = self.G[:, : 4 * c].reshape(3, 4, c)
+            S = self.S[: 8 * c]
+            v = (G4, S[: 4 * c].reshape(4, c), S[4 * c : 7 * c].reshape(3, c), S[7 * c :])
+            assert np.shares_memory(G4, self.G)  # a view, never a copy
+            self._views[c] = v
+        return v
+
+
+def _check_gather(slv):
+    """Once per gather index: every neighbour index is a node (the takes run with mode="wrap")."""
+    g = slv._chunk_gather
+    if slv.__dict__.get("_gather_checked") is not g:
+        nb = slv.neighbors
+        if len(nb) and (int(nb.min()) < 0 or int(nb.max()) >= slv.n):
+            bad = (nb < 0) | (nb >= slv.n)
+            i = int(np.flatnonzero(bad.any(axis=1))[0])
+            raise ParameterError(
+                f"neighbour index out of range: {int(bad.sum())} entries outside [0, {slv.n}) "
+                f"(first: node {i} has neighbours {nb[i].tolist()})"
+            )
+        slv._gather_checked = g
 
 
 def block_geometry(slv, ci: int, wi: int = 0):
@@ -56,17 +92,22 @@ def block_geometry(slv, ci: int, wi: int = 0):
     X = slv._X
     mul, add, sub, ein = np.multiply, np.add, np.subtract, np.einsum
     work = slv._work[wi]
-    v, s = work.v, work.s
-    G = work.G[:3, : 3 * c]
-    w, t = v["w"][:, :c], v["t"][:, :c]
-    aa, bb, ab, ww, qa, qb, qw = (s[k][:c] for k in ("aa", "bb", "ab", "ww", "qa", "qb", "qw"))
+    s = work.s
+    G4, S4, S3, ab = work.views(c)
+    t = work.t[:, :c]
+    qq, aa, bb, ww = S4
+    qa, qb, qw = S3
     e2, e3, x, s1, s2, s3 = (s[k][:c] for k in ("e2", "e3", "x", "s1", "s2", "s3"))
+    cl = slv._cl_cur[ci]
+    _check_gather(slv)
     g = slv._chunk_gather[ci]
-    for k in range(3):  # the three neighbours of every node (1-D takes: faster than axis=1)
-        np.take(X[k], g, out=G[k])
-    P1, P2, P3 = G[:, :c], G[:, c : 2 * c], G[:, 2 * c :]
-    # a, b, q overwrite P2, P3, P1 (a small workspace stays in cache)
-    a, b, q = P2, P3, P1
+    G = work.G
+    for k in range(3):  # the three neighbours of every node (1-D takes: faster than axis=1;
+        # "wrap" skips the bounds test, _check_gather has made it: twice as fast as "raise")
+        np.take(X[k], g, out=G[k, : 3 * c], mode="wrap")
+    # q, a, b overwrite P1, P2, P3 (a small workspace stays in cache); w is the fourth block
+    q, a, b, w = G4[:, 0], G4[:, 1], G4[:, 2], G4[:, 3]
+    P1, P2, P3 = q, a, b
     sub(P2, P1, out=a)
     sub(P3, P1, out=b)
     sub(X[:, lo:hi], P1, out=q)
@@ -80,13 +121,13 @@ def block_geometry(slv, ci: int, wi: int = 0):
     mul(a[0], b[1], out=w[2])
     mul(a[1], b[0], out=t[2])
     sub(w[2], t[2], out=w[2])
-    ein("ij,ij->j", a, a, out=aa)
-    ein("ij,ij->j", b, b, out=bb)
+    # the Gram products in three calls: |q|^2 (only for x below), |a|^2, |b|^2, |w|^2; q.a, q.b, q.w; a.b
+    if slv._has_cont or len(cl):
+        ein("ikj,ikj->kj", G4, G4, out=S4)
+    else:
+        ein("ikj,ikj->kj", G4[:, 1:], G4[:, 1:], out=S4[1:])
+    ein("ij,ikj->kj", q, G4[:, 1:], out=S3)
     ein("ij,ij->j", a, b, out=ab)
-    ein("ij,ij->j", w, w, out=ww)
-    ein("ij,ij->j", q, a, out=qa)
-    ein("ij,ij->j", q, b, out=qb)
-    ein("ij,ij->j", q, w, out=qw)
     # degenerate neighbour triangles: collinear or coincident neighbours
     mul(aa, bb, out=s1)
     mul(s1, DEGENERATE, out=s2)
@@ -110,22 +151,18 @@ def block_geometry(slv, ci: int, wi: int = 0):
     inv_wn = np.sqrt(inv_ww, out=s2)
     h = mul(qw, inv_wn, out=slv._h[lo:hi])  # signed height (P - P1).n
     mul(w, inv_wn, out=slv._N[:, lo:hi])
-    cl = slv._cl_cur[ci]
     if slv._has_cont or len(cl):
         # x = (r^2 - d^2 - h^2) / 2 = (r^2 - |P - C|^2) / 2 = (P - P1).(C - P1) - |P - P1|^2 / 2,
         # with (P - P1).(C - P1) = (F - P1).(C - P1) = (e2 |a|^2 + e3 |b|^2) / 2 and the foot's
         # barycentric e2 = (|b|^2 q.a - a.b q.b) / |w|^2, e3 = (|a|^2 q.b - a.b q.a) / |w|^2:
-        # 2 x = (|a|^2 |b|^2 (q.a + q.b) - a.b (|a|^2 q.b + |b|^2 q.a)) / |w|^2 - |q|^2
-        add(qa, qb, out=x)
-        mul(x, s1, out=x)
-        mul(aa, qb, out=s1)
-        mul(bb, qa, out=e2)
-        add(s1, e2, out=s1)
-        mul(s1, ab, out=s1)
-        sub(x, s1, out=x)
+        # 2 x = (|b|^2 (|a|^2 - a.b) q.a + |a|^2 (|b|^2 - a.b) q.b) / |w|^2 - |q|^2
+        U = work.U[:, :c]
+        sub(S4[1:3], ab, out=U)  # |a|^2 - a.b, |b|^2 - a.b: one call on the two rows
+        mul(U, S4[2:0:-1], out=U)  # times |b|^2, |a|^2
+        mul(U, S3[:2], out=U)
+        add(U[0], U[1], out=x)
         mul(x, inv_ww, out=x)
-        ein("ij,ij->j", q, q, out=s1)
-        sub(x, s1, out=x)
+        sub(x, qq, out=x)
         mul(x, 0.5, out=x)
     if slv._has_cont:
         Hc = slv._H[lo:hi]
@@ -170,10 +207,8 @@ def block_geometry(slv, ci: int, wi: int = 0):
     Ft = slv._Ft[:, lo:hi]
     if slv._eps_uniform_even:
         at = p.alpha_tangent  # (per-node weights only come with remembered eps*)
-        add(a, b, out=t)
-        mul(t, at / 3.0, out=t)  # T* - P1 = (a + b) / 3
-        mul(q, at, out=Ft)
-        sub(t, Ft, out=Ft)
+        # T* - P = (a + b) / 3 - q: one weighted sum over the q, a, b blocks
+        ein("ikj,k->ij", G4[:, :3], np.array([-at, at / 3.0, at / 3.0]), out=Ft)
     else:
         at = p.alpha_tangent if slv._at is None else slv._at[lo:hi]
         mul(a, slv._e2_static[lo:hi], out=t)
@@ -284,12 +319,14 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
     # F_int = alpha_t (T* - F) + alpha_n (L - h) n = _Ft + (alpha_t h + alpha_n (L - h)) n
     if slv._at is None:
         mul(L, p.alpha_normal, out=L)  # alpha_n L + (alpha_t - alpha_n) h
-        mul(h, p.alpha_tangent - p.alpha_normal, out=den)
+        if p.alpha_tangent != p.alpha_normal:  # (equal by default: no h term)
+            mul(h, p.alpha_tangent - p.alpha_normal, out=den)
+            add(L, den, out=L)
     else:
         sub(L, h, out=L)
         mul(L, p.alpha_normal, out=L)
         mul(h, slv._at[lo:hi], out=den)
-    add(L, den, out=L)
+        add(L, den, out=L)
     mul(slv._N[:, lo:hi], L, out=F)
     add(F, slv._Ft[:, lo:hi], out=F)
     if slv._eo_idx is not None:
