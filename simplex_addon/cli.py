@@ -25,7 +25,7 @@ import sys
 import tempfile
 import time
 import traceback
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +46,7 @@ from .core import (
     to_triangulation,
 )
 from .core import SimplexError as _E
+from .core import errors as _errors
 from .core.fit_evolution import lift_fit_states
 from .core.fitting import (
     MeshTarget,
@@ -315,13 +316,176 @@ def _read_simplex_or_dual(path):
         return from_triangles(v, t)
 
 
+#: Across structures, the shortest leg of a two-leg morph gets at least this fraction of the steps.
+MIN_LEG_SHARE = 0.2
+
+
+@dataclass
+class LegsMorph:
+    """A morph across structures baked leg by leg (:attr:`MorphPlan.legs`): one structure per leg.
+
+    Attributes
+    ----------
+    legs : list of (SimplexMesh, MorphResult)
+        Each leg's structure (its start's positions as morphed from) and its morph; leg ``i + 1``
+        starts where leg ``i`` ended, in pose and size (the plan's leg start moved by the
+        similarity that carried leg ``i``'s target to its last state).
+    hold : str
+        What was held (``"area"`` where holding the volume failed: :attr:`notes` says so).
+    notes : list of str
+    """
+
+    legs: list
+    hold: str
+    notes: list = field(default_factory=list)
+
+    @property
+    def n_states(self) -> int:
+        return sum(len(r.states) for _, r in self.legs)
+
+    @property
+    def switches(self) -> list:
+        """For every leg after the first, the index (in all the legs' states in turn) of its first state."""
+        counts = np.cumsum([len(r.states) for _, r in self.legs])
+        return [int(c) for c in counts[:-1]]
+
+    @property
+    def steps(self) -> int:
+        return sum(r.steps for _, r in self.legs)
+
+    @property
+    def size_error(self) -> float:
+        return max(r.size_error for _, r in self.legs)
+
+    @property
+    def distance(self) -> float:
+        return float(self.legs[-1][1].distance)
+
+    @property
+    def converged(self) -> bool:
+        return all(r.converged for _, r in self.legs)
+
+    @property
+    def warnings(self) -> tuple:
+        return tuple(w for _, r in self.legs for w in r.warnings)
+
+
+def _similarity(src: np.ndarray, dst: np.ndarray):
+    """``(s, R, t)`` with ``s R src + t`` the least-squares fit of ``dst`` (Umeyama, no reflection)."""
+    cs, cd = src.mean(axis=0), dst.mean(axis=0)
+    xs, xd = src - cs, dst - cd
+    u, sv, vt = np.linalg.svd(xd.T @ xs)
+    d = np.ones(3)
+    d[2] = np.sign(np.linalg.det(u @ vt)) or 1.0
+    r = (u * d) @ vt
+    s = float((sv * d).sum() / max((xs * xs).sum(), 1e-300))
+    return s, r, cd - s * cs @ r.T
+
+
+def leg_steps(legs, steps: int) -> list:
+    """``steps`` shared between the legs by how far each one's shape travels (each at least MIN_LEG_SHARE)."""
+    if len(legs) == 1:
+        return [int(steps)]
+    from .core.morph import shape_distance
+
+    far = np.sqrt([max(shape_distance(m.points, goal), 1e-12) for m, goal in legs])
+    least = max(1, int(round(MIN_LEG_SHARE * steps)))
+    share = np.maximum(least, np.round(steps * far / far.sum())).astype(int)
+    share[int(np.argmax(share))] += int(steps) - int(share.sum())
+    return [max(1, int(k)) for k in share]
+
+
+def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_step=None) -> LegsMorph:
+    """Morph a plan's legs in turn (the genus changes between them), each leg in its own structure.
+
+    ``hold`` is held within each leg (the volume, the area, or growing into the leg target's size);
+    where holding the volume (or growing into the target's) turns a leg inside out, every leg is
+    morphed again holding the area, and :attr:`LegsMorph.notes` says so. ``should_stop()`` (True:
+    stop) is asked between steps; ``on_step(fraction)`` is told the progress.
+    """
+    from .core import Morph, SimplexMesh
+
+    def run(hold):
+        legs = plan.legs
+        ks = leg_steps(legs, steps)
+        total, done = float(sum(ks)), 0
+        out, prev = [], None
+        for (mesh, goal), k in zip(legs, ks):
+            if prev is not None:  # where the last leg ended: its target's pose and size carried over
+                s, r, t = _similarity(np.asarray(prev[0], dtype=np.float64), prev[1])
+                p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
+                mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+            m = Morph(mesh, goal, steps=k, record_every=every, hold=hold)
+            while not m.done:
+                if should_stop is not None and should_stop():
+                    raise _Stopped()
+                m.step(2)
+                if on_step is not None:
+                    on_step((done + m.k) / total)
+            res = m.result()
+            out.append((mesh, res))
+            prev = (goal, res.states[-1])
+            done += k
+        return out
+
+    try:
+        return LegsMorph(run(hold), hold)
+    except ParameterError as exc:
+        # a leg whose path passes through zero volume (a handle's leg, a folded copy): no rescaling holds it,
+        # the area stays positive
+        text = str(exc)
+        inside_out = isinstance(exc, getattr(_errors, "InsideOutError", ())) or "inside out" in text
+        if hold not in ("volume", "target") or not (inside_out or "nothing to hold" in text):
+            raise
+        return LegsMorph(run("area"), "area", [f"holding the volume failed ({text}); the area was held instead"])
+
+
+def morph_events(plan, first: int, switches) -> list:
+    """:attr:`core.MorphPlan.events` with the frame each change shows at: ``frame 0`` changes at the
+    bake's first frame, ``between the legs`` ones at the first frame of the leg after the change."""
+    out = []
+    for ev in plan.events:
+        frame = int(switches[0]) if ev.get("when") == "between the legs" and len(switches) else int(first)
+        out.append(
+            {
+                "kind": str(ev["kind"]),
+                "frame": frame,
+                "step": int(ev["step"]),
+                "when": str(ev.get("when", "")),
+                "on_start": [[round(float(x), 4) for x in c] for c in ev.get("on_start", [])],
+                "size": float(ev.get("size", 0.0)),
+            }
+        )
+    return out
+
+
+def event_text(ev: dict) -> str:
+    """One change of structure in a few words: what, at which frame, where on the start (object space)."""
+    where = " and ".join("(" + ", ".join(f"{x:.2f}" for x in c) + ")" for c in ev["on_start"])
+    return (
+        f"{ev['kind']} at frame {ev['frame']} (T step {ev['step']}, {ev['when']})"
+        + (f", on the start at {where}" if where else "")
+        + (f", size {ev['size']:.3g}" if ev.get("size") else "")
+    )
+
+
+class _Stopped(Exception):
+    """``should_stop()`` said stop (morph_legs)."""
+
+
 def cmd_morph(args) -> dict:
-    """Morph a simplex mesh into the shape of another with the same structure."""
+    """Morph a simplex mesh into the shape of another: the same structure directly, any other by T(A -> B)
+    and the plan's legs (one structure each; the genus changes between them)."""
     start = _read_simplex_or_dual(args.start)
     target = _read_simplex_or_dual(args.target)
     _log(args, f"morph {args.start} ({start.n_nodes} nodes) into the shape of {args.target}")
     plan = None
     t0 = time.perf_counter()
+
+    def progress(step, state):
+        if step % max(1, args.steps // 10) == 0:
+            _log(args, f"step {step}/{args.steps}")
+
     if start.n_nodes != target.n_nodes or not np.array_equal(start.neighbors, target.neighbors):
         # another structure: T(start -> target) by fitting the start's copy onto the target (core.plan_morph)
         _log(args, f"the target has another structure ({target.n_nodes} nodes): fitting a copy of the start onto it")
@@ -345,18 +509,25 @@ def cmd_morph(args) -> dict:
         if args.transformation:
             with atomic_path(args.transformation) as tmp:
                 Path(tmp).write_text(plan.transformation.to_json(indent=1))
-        start, target = plan.start, plan.target_points
+        last_said = [-1]
 
-    def progress(step, state):
-        if step % max(1, args.steps // 10) == 0:
-            _log(args, f"step {step}/{args.steps}")
+        def leg_progress(frac):
+            if int(10 * frac) > last_said[0]:
+                last_said[0] = int(10 * frac)
+                _log(args, f"morph {100 * frac:.0f} % ({len(plan.legs)} leg(s))")
 
-    res = morph(start, target, steps=args.steps, record_every=args.every, hold=args.hold, callback=progress)
+        res = morph_legs(plan, steps=args.steps, every=args.every, hold=args.hold, on_step=leg_progress)
+        for note in res.notes:
+            _log(args, f"warning: {note}")
+        legs = [(mesh, r.states) for mesh, r in res.legs]
+    else:
+        res = morph(start, target, steps=args.steps, record_every=args.every, hold=args.hold, callback=progress)
+        legs = [(start, res.states)]
     for w in res.warnings:
         _log(args, f"warning: {w}")
     seconds = time.perf_counter() - t0
-    mesh = start.copy()
-    mesh.points[:] = res.states[-1]
+    mesh = legs[-1][0].copy()
+    mesh.points[:] = legs[-1][1][-1]
     points, off, fv, _ = to_polygons(mesh)
     write_polygons(args.output, points, off, fv)
     _log(
@@ -366,29 +537,48 @@ def cmd_morph(args) -> dict:
     )
     out = {
         "output": str(args.output),
-        "nodes": start.n_nodes,
+        "nodes": mesh.n_nodes,
         "steps": res.steps,
         "converged": res.converged,
         "shape_distance": res.distance,
         "size_error": res.size_error,
-        "blend_error": res.blend_error,
-        "states": len(res.states),
+        "states": sum(len(s) for _, s in legs),
         "seconds": round(seconds, 2),
         "warnings": list(res.warnings),
     }
+    if plan is None:
+        out["blend_error"] = res.blend_error
+    # the frames of the .blend: state i at 1 + i * frame_step, leg after leg
+    counts = [len(s) for _, s in legs]
+    starts = [1 + args.frame_step * int(c) for c in np.concatenate([[0], np.cumsum(counts)[:-1]])]
     if plan is not None:
+        out["held"] = res.hold
+        out["blend_error"] = max(r.blend_error for _, r in res.legs)
+        out["legs"] = [
+            {
+                "nodes": int(m.n_nodes),
+                "genus": int(m.counts.genus),
+                "states": len(s),
+                "frames": [f, f + args.frame_step * (len(s) - 1)],
+            }
+            for (m, s), f in zip(legs, starts)
+        ]
+        out["events"] = morph_events(plan, 1, starts[1:])
+        for ev in out["events"]:
+            _log(args, f"topology change: {event_text(ev)}")
         out["across_structures"] = {
             "operations": len(plan.transformation),
             "genus": plan.genus,
             "handles": len(plan.handles),
-            "warnings": list(plan.warnings),
+            "warnings": list(plan.warnings) + list(res.notes),
             "fit_seconds": round(plan.seconds, 2),
             **plan.accuracy,
         }
         if args.transformation:
             out["transformation"] = str(args.transformation)
     if args.blend:
-        out["blend"] = str(_write_bake_blend(args, mesh, res.states, "the morph"))
+        events = out.get("events", [])
+        out["blend"] = str(_write_legs_blend(args, legs, "the morph", events=events))
     return out
 
 
@@ -405,6 +595,16 @@ def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
 
 def _write_bake_blend(args, simplex, states, what: str):
     """Write ``args.blend``: one object with ``simplex``'s structure whose shape keys play ``states``."""
+    return _write_legs_blend(args, [(simplex, states)], what)
+
+
+def _write_legs_blend(args, legs, what: str, events=()):
+    """Write ``args.blend``: one object a leg ``(simplex, states)``, whose shape keys play its states.
+
+    Legs follow each other on the timeline (state ``i`` of all in turn at frame ``1 + i *
+    frame_step``); with several, the objects take turns by keyed visibility (viewport and render),
+    the earlier ones parented to the last, as ``Morph to Target`` leaves them.
+    """
 
     os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="simplex-blender-"))
     try:
@@ -412,32 +612,50 @@ def _write_bake_blend(args, simplex, states, what: str):
     except ImportError as exc:
         raise _E(f"--blend needs Blender's Python module (pip install bpy==5.0.1): {exc}") from exc
     from .operators import bridge, render
-    from .operators.bake import bake_shape_keys
+    from .operators.bake import MORPH_LEG_OF_PROP, MORPH_LEGS_PROP, bake_shape_keys, key_leg_visibility
 
-    states = np.asarray(states)
-    big = float(np.abs(states).max(initial=0.0))
+    legs = [(simplex, np.asarray(states)) for simplex, states in legs]
+    big = max(float(np.abs(states).max(initial=0.0)) for _, states in legs)
     if not big < np.finfo(np.float32).max:  # Blender stores float32: such positions would become inf
         raise SimplexError(
             f"--blend: the states reach {big:.3g}, beyond Blender's float32 positions; "
             "scale the data down or leave --blend out"
         )
-    _log(args, f"baking {len(states)} states to shape keys")
+    n_states = sum(len(s) for _, s in legs)
+    _log(args, f"baking {n_states} states to shape keys" + (f" ({len(legs)} legs)" if len(legs) > 1 else ""))
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    mesh = simplex.copy()
-    mesh.points[:] = states[0]
-    pts, off, fv, _ = to_polygons(mesh)
-    edges, corner_edges = to_polygon_edges(mesh)
-    me = bridge.write_polygons(args.output.stem, pts, off, fv, edges, corner_edges)
-    bridge.mark_simplex(me, mesh)
-    render.ensure_face_colors(me)
-    ob = bpy.data.objects.new(args.output.stem, me)
-    bpy.context.scene.collection.objects.link(ob)
-    if _data_up(args) == "Y":  # the data's up axis is Y (scans, OBJ): stand the object up in Blender's Z-up world
-        ob.rotation_euler = (math.pi / 2, 0.0, 0.0)
-    bake_shape_keys(ob, states, frame_start=1, frame_step=args.frame_step)
     scene = bpy.context.scene
+    objects, frame = [], 1
+    starts = []
+    for i, (simplex, states) in enumerate(legs):
+        name = args.output.stem if i == len(legs) - 1 else f"{args.output.stem}.leg{i + 1}"
+        mesh = simplex.copy()
+        mesh.points[:] = states[0]
+        pts, off, fv, _ = to_polygons(mesh)
+        edges, corner_edges = to_polygon_edges(mesh)
+        me = bridge.write_polygons(name, pts, off, fv, edges, corner_edges)
+        bridge.mark_simplex(me, mesh)
+        render.ensure_face_colors(me)
+        ob = bpy.data.objects.new(name, me)
+        scene.collection.objects.link(ob)
+        bake_shape_keys(ob, states, frame_start=frame, frame_step=args.frame_step)
+        objects.append(ob)
+        starts.append(frame)
+        frame += args.frame_step * len(states)
+    main = objects[-1]
+    if _data_up(args) == "Y":  # the data's up axis is Y (scans, OBJ): stand the object up in Blender's Z-up world
+        main.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    last = 1 + args.frame_step * (n_states - 1)
+    if len(objects) > 1:
+        for ob in objects[:-1]:
+            ob.parent = main
+            ob[MORPH_LEG_OF_PROP] = main.name
+        key_leg_visibility(objects, starts[1:])
+        main[MORPH_LEGS_PROP] = json.dumps(
+            {"objects": [o.name for o in objects], "switches": starts[1:], "frames": [1, last], "events": list(events)}
+        )
     scene.frame_start = 1
-    scene.frame_end = 1 + args.frame_step * (len(states) - 1)
+    scene.frame_end = last
     scene.frame_set(scene.frame_end)
     path = args.blend.resolve()
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -51,6 +51,9 @@ __all__ = [
     "bake_start_frame",
     "finish_bake_range",
     "final_bake_frame",
+    "key_leg_visibility",
+    "morph_legs_of",
+    "remove_morph_legs",
 ]
 
 SLOTTED = bpy.app.version >= (4, 4, 0)
@@ -413,6 +416,101 @@ def bake_shape_keys(obj, states, frame_start: int = 1, frame_step: int = 1, pref
     return names
 
 
+# ------------------------------------------------------------------ a morph across structures: one object a leg
+#: Custom property (JSON) on the object a morph across structures ends in: its legs' objects and the switches.
+MORPH_LEGS_PROP = "simplex_morph_legs"
+#: Custom property on a leg's object before the last: the name of the object the morph ends in.
+MORPH_LEG_OF_PROP = "simplex_morph_leg_of"
+_VISIBILITY = ("hide_viewport", "hide_render")
+
+
+def key_leg_visibility(objects, switches) -> None:
+    """Key ``objects`` (one a leg, in order) to take turns: leg ``i`` shows from ``switches[i - 1]`` to
+    ``switches[i] - 1`` (the first from the start of time, the last to its end), hidden otherwise.
+
+    Both the viewport and the render visibility are keyed (booleans: constant between keys), so the
+    swap plays back, renders headless and is saved with the file; no handler is needed.
+    """
+    switches = [int(f) for f in switches]
+    if len(switches) != len(objects) - 1:
+        raise ValueError(f"{len(objects)} legs need {len(objects) - 1} switch frames; got {len(switches)}")
+    for i, ob in enumerate(objects):
+        on = switches[i - 1] if i else None
+        off = switches[i] if i < len(switches) else None
+        keys = ([(on - 1, True), (on, False)] if on is not None else []) + (
+            [(off - 1, False), (off, True)] if off is not None else []
+        )
+        for attr in _VISIBILITY:
+            for frame, hidden in keys:
+                setattr(ob, attr, hidden)
+                ob.keyframe_insert(attr, frame=frame)
+            setattr(ob, attr, False)  # the keys decide; the stored value is only seen without them
+
+
+def _object_fcurves(ob):
+    ad = ob.animation_data
+    if ad is None or ad.action is None:
+        return None
+    action = ad.action
+    if not SLOTTED:
+        return action.fcurves
+    slot = ad.action_slot
+    if slot is None:
+        return None
+    if hasattr(anim_utils, "action_get_channelbag_for_slot"):
+        bag = anim_utils.action_get_channelbag_for_slot(action, slot)
+    else:
+        bag = _channelbag_44(action, slot, create=False)
+    return None if bag is None else bag.fcurves
+
+
+def morph_legs_of(obj):
+    """``(main, record)``: the object a morph across structures ends in and its record, from it or a leg's
+    object (a leg is parented to the object it belongs to); ``(None, None)`` without a rig."""
+    if obj is None:
+        return None, None
+    main = obj.parent if obj.get(MORPH_LEG_OF_PROP) is not None and obj.parent is not None else obj
+    raw = main.get(MORPH_LEGS_PROP)
+    if raw is None:
+        return None, None
+    import json
+
+    try:
+        return main, json.loads(raw)
+    except (TypeError, ValueError):
+        return None, None
+
+
+def _legs_of(main) -> list:
+    """The leg objects of ``main``'s rig: its children marked as legs (a duplicate of ``main`` has none)."""
+    return [ob for ob in main.children if ob.get(MORPH_LEG_OF_PROP) is not None]
+
+
+def remove_morph_legs(obj) -> int:
+    """Undo a morph's legs rig: the legs' objects before the last removed, the last's visibility keys
+    dropped (it shows on every frame again). ``obj`` is the last leg's object or another leg's.
+    Returns the number of objects removed."""
+    main, record = morph_legs_of(obj)
+    if main is None:
+        return 0
+    removed = 0
+    for ob in _legs_of(main):
+        mesh = ob.data
+        bpy.data.objects.remove(ob)
+        if mesh is not None and mesh.users == 0:
+            bpy.data.meshes.remove(mesh)
+        removed += 1
+    curves = _object_fcurves(main)
+    if curves is not None:
+        for fc in list(curves):
+            if fc.data_path in _VISIBILITY:
+                curves.remove(fc)
+    for attr in _VISIBILITY:
+        setattr(main, attr, False)
+    del main[MORPH_LEGS_PROP]
+    return removed
+
+
 # ------------------------------------------------------------------ operators
 class OBJECT_OT_simplex_bake_apply(bpy.types.Operator):
     """Make a bake's shape the mesh itself (its final state, or the current frame's) and remove the simplex bakes"""
@@ -449,6 +547,9 @@ class OBJECT_OT_simplex_bake_apply(bpy.types.Operator):
         ref.data.foreach_get("co", old)
         delta = shape.ravel() - old
         n = remove_all_bakes(obj)
+        main, _ = morph_legs_of(obj)
+        if main == obj:  # the object a morph across structures ends in: its earlier legs go with the bake
+            remove_morph_legs(obj)
         co = np.empty_like(old)
         kept = 0
         for kb in obj.data.shape_keys.key_blocks:  # the user's keys keep their offsets from the Basis
@@ -483,12 +584,22 @@ class OBJECT_OT_simplex_bake_clear(bpy.types.Operator):
 
     def execute(self, context):
         obj = context.active_object
+        main, _ = morph_legs_of(obj)
+        if main is not None and main != obj:  # a leg's object of a morph across structures: the rig goes whole
+            obj = main
         kinds = sorted(bake_segments(obj.data.shape_keys))
         n = remove_all_bakes(obj)
-        if not n:
+        legs = remove_morph_legs(obj) if main is not None else 0
+        if not n and main is None:
             self.report({"INFO"}, f"{obj.name}: no simplex bake to clear")
             return {"CANCELLED"}
-        self.report({"INFO"}, f"{obj.name}: {n} baked shape keys removed ({', '.join(kinds) or 'simplex bakes'})")
+        if legs and context.view_layer.objects.active is None:
+            context.view_layer.objects.active = obj
+        self.report(
+            {"INFO"},
+            f"{obj.name}: {n} baked shape keys removed ({', '.join(kinds) or 'simplex bakes'})"
+            + (f", and the morph's {legs} earlier leg object(s) with its keyed visibility" if main is not None else ""),
+        )
         return {"FINISHED"}
 
 

@@ -13,11 +13,13 @@ import numpy as np
 import pytest
 import trimesh
 from blender_helpers import add_mesh_object, assert_same, icosphere, scene_state, simplex_ball, snapshot
+from conftest_paths import shared_file
 
 from simplex_addon import core
-from simplex_addon.core.fitting import MeshTarget
+from simplex_addon.core.fitting import MeshTarget, fold_count
+from simplex_addon.core.io import load_triangle_mesh, read_polygons
 from simplex_addon.operators import bridge
-from simplex_addon.operators.bake import baked_key_names, remove_all_bakes
+from simplex_addon.operators.bake import MORPH_LEGS_PROP, baked_key_names, final_bake_frame, remove_all_bakes
 from simplex_addon.operators.ops import morph as morph_ops
 from simplex_addon.operators.store import MORPH_PREFIX, load_log, log_groups
 
@@ -96,6 +98,28 @@ def distance_to(obj_points_world, target):
     return best
 
 
+def legs_record(obj):
+    """The legs rig the morph across structures recorded on the object it ends in."""
+    return json.loads(obj[MORPH_LEGS_PROP])
+
+
+def visible(obj, frame) -> bool:
+    """Shown at ``frame`` in the viewport and the render (the keyed visibility evaluated there)."""
+    bpy.context.scene.frame_set(frame)
+    return not obj.hide_viewport and not obj.hide_render
+
+
+def rig_objects(obj):
+    return [bpy.data.objects[n] for n in legs_record(obj)["objects"]]
+
+
+def shown_at(objects, frame):
+    """The one object of a legs rig shown at ``frame`` (fails if none or several are)."""
+    shown = [o for o in objects if visible(o, frame)]
+    assert len(shown) == 1, (frame, [o.name for o in shown])
+    return shown[0]
+
+
 def setup_morph(obj, target, **kw):
     s = obj.simplex_solver
     s.morph_target = target
@@ -107,7 +131,7 @@ def setup_morph(obj, target, **kw):
 
 def test_sphere_into_torus_takes_its_genus_logs_t_and_bakes_at_its_own_size(capfd):
     torus = coarse_torus()
-    ball = simplex_ball(1)  # 80 nodes, genus 0
+    ball = simplex_ball(2)  # 320 nodes, genus 0
     w = np.linspace(0.0, 1.0, len(ball.data.vertices))
     bridge.write_vertex_group(ball, "mine", w)
     a = bridge.read_simplex_mesh(ball)
@@ -127,23 +151,37 @@ def test_sphere_into_torus_takes_its_genus_logs_t_and_bakes_at_its_own_size(capf
     assert len(T) > 0 and 3 in set(T.kinds.tolist())  # a T3 handle among the steps
     # the vertex group followed (created nodes get their neighbours' mean)
     assert "mine" in ball.vertex_groups
-    # baked: the last frame lies on the torus, every frame at the start's volume
+    # baked leg by leg: the last frame lies on the torus, every frame of a leg at its start's volume
+    rig = legs_record(ball)
+    assert rig["objects"][-1] == ball.name and len(rig["objects"]) == 2 and len(rig["switches"]) == 1
+    leg1 = bpy.data.objects[rig["objects"][0]]
+    assert euler_genus(leg1) == 0 and (degrees(leg1) == 3).all()
     names = baked_key_names(ball, MORPH_PREFIX)
     assert len(names) >= 3
-    last = 1 + 2 * (len(names) - 1)
+    first, last = rig["frames"]
+    assert last == final_bake_frame(ball) and first == 1
     assert distance_to(world(ball, frame_points(ball, last)), torus) < 0.02
     # the volume held, or (where holding it failed on the way, which the report says) the area
     held = "area" if "the area was held instead" in out else "volume"
     assert f"{held} held" in out
     measure = core.mesh_volume if held == "volume" else core.mesh_area
-    m0 = measure(mesh, frame_points(ball, 1))
-    for f in range(1, last + 1):
-        assert measure(mesh, frame_points(ball, f)) == pytest.approx(m0, rel=2e-3), f
-    # frame 1 is T replayed on the ball: the ball's own nodes (editor ids below 80) where they were
-    ids = bridge.read_point_attribute(ball, "simplex_node_id")
+    e = rig["switches"][0]
+    for leg, frames in ((leg1, range(first, e)), (ball, range(e, last + 1))):
+        m = bridge.read_simplex_mesh(leg)
+        m0 = measure(m, frame_points(leg, frames[0]))
+        for f in frames:
+            assert measure(m, frame_points(leg, f)) == pytest.approx(m0, rel=2e-3), (leg.name, f)
+    # the change of structure is reported with its frame, and shown in the record (the panel's)
+    assert f"topology change: handle added at frame {e}" in out
+    assert [ev["frame"] for ev in rig["events"]] == [e] and rig["events"][0]["kind"] == "handle added"
+    # frame 1 shows T's steps before the handle replayed on the ball (on the leg's object): the ball's own
+    # nodes (editor ids below 320) where they were
+    assert visible(leg1, 1) and not visible(ball, 1) and visible(ball, e) and not visible(leg1, e)
+    ids = bridge.read_point_attribute(leg1, "simplex_node_id")  # None: no step before the handle, the ball as it was
+    ids = np.arange(a.n_nodes) if ids is None else ids
     own = ids < a.n_nodes
     assert own.sum() >= 0.5 * a.n_nodes
-    np.testing.assert_allclose(frame_points(ball, 1)[own], a.points[ids[own]], atol=1e-6)
+    np.testing.assert_allclose(frame_points(leg1, 1)[own], a.points[ids[own]], atol=1e-6)
 
 
 def test_a_triangle_start_of_another_node_count_is_converted_and_morphed():
@@ -342,3 +380,107 @@ def test_contours_follow_the_change_of_structure_or_are_dropped_with_their_names
         assert "contour.equator" not in ball.vertex_groups
     # the group log keeps the contour as it was, so undoing T brings it back
     assert "equator" in load_log(ball)["groups"][-1]["contours"]
+
+
+# ------------------------------------------------------------------ the bake follows the plan's legs
+def fold_free_bake(obj):
+    """Every frame of a legs rig (the keys and the blends between them): the one object shown there, its
+    folded nodes by the independent counter (core.fitting.fold_count), its genus by Euler's relation."""
+    objects = rig_objects(obj)
+    first, last = legs_record(obj)["frames"]
+    structures = {o.name: bridge.read_simplex_mesh(o) for o in objects}
+    folds, genus = {}, {}
+    for f in range(first, last + 1):
+        o = shown_at(objects, f)
+        folds[f] = int(fold_count(structures[o.name], frame_points(o, f)))
+        genus[f] = euler_genus(o)
+    return folds, genus
+
+
+@pytest.mark.parametrize(
+    "target_file, subdivisions, nodes, genus",
+    [("coarse torus", 2, 0, 1), ("closed/torus.off", 2, 600, 1), ("closed/eight.off", 3, 2000, 2)],
+)
+def test_every_baked_frame_is_fold_free_across_the_change_of_genus(target_file, subdivisions, nodes, genus):
+    """Sphere -> torus and sphere -> eight: leg 1 on the sphere's structure up to the change, leg 2 on B's.
+
+    The old bake (the direct path, B's structure from frame 1: the handle drilled through the sphere)
+    folds on its first frames (48 folded nodes at frame 1 for the coarse torus, 103 for the eight).
+    """
+    if target_file == "coarse torus":
+        target = coarse_torus()
+    else:
+        v, t = load_triangle_mesh(str(shared_file(target_file)))
+        v = np.asarray(v, dtype=np.float64)
+        v = (v - v.mean(axis=0)) * (3.0 / np.linalg.norm(np.ptp(v, axis=0)))
+        target = add_mesh_object("Target", v, t)
+        target.location = (4.0, 0.0, 0.0)
+        bpy.context.view_layer.update()
+    ball = simplex_ball(subdivisions)
+    setup_morph(ball, target, morph_nodes=nodes)
+    assert bpy.ops.object.simplex_morph(frame_start=1, frame_step=2) == {"FINISHED"}
+    folds, g = fold_free_bake(ball)
+    assert {f for f, n in folds.items() if n} == set(), folds
+    first, last = legs_record(ball)["frames"]
+    e = legs_record(ball)["switches"][0]
+    assert g[first] == 0 and g[e - 1] == 0 and g[e] == genus and g[last] == genus
+
+
+def test_the_cli_bakes_the_same_legs_to_a_blend_that_plays_them_fold_free(tmp_path, capsys):
+    from simplex_addon.cli import main
+
+    m = trimesh.creation.torus(1.0, 0.35, major_sections=32, minor_sections=12)
+    v, t = icosphere(2)
+    ball, ring = tmp_path / "ball.ply", tmp_path / "ring.ply"
+    trimesh.Trimesh(v, t, process=False).export(ball)
+    trimesh.Trimesh(m.vertices, m.faces, process=False).export(ring)
+    out, blend = tmp_path / "morphed.obj", tmp_path / "morph.blend"
+    argv = ["--json", "morph", str(ball), str(ring), str(out), "--steps", "40", "--blend", str(blend), "--up", "Z"]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    r = type("R", (), {"stdout": cap.out, "stderr": cap.err, "returncode": 0})
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert [leg["genus"] for leg in info["legs"]] == [0, 1]
+    e = info["legs"][1]["frames"][0]
+    assert [ev["frame"] for ev in info["events"]] == [e] and info["events"][0]["kind"] == "handle added"
+    assert "topology change: handle added at frame" in r.stderr
+    p, off, fv = read_polygons(out)
+    assert core.from_polygons(p, off, fv).counts.genus == 1
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    main = bpy.data.objects["morphed"]
+    assert legs_record(main)["switches"] == [e]
+    folds, g = fold_free_bake(main)
+    assert not any(folds.values()) and g[1] == 0 and g[e] == 1
+
+
+def test_the_legs_survive_save_and_reload_and_clear_bakes_removes_them(tmp_path):
+    torus = coarse_torus()
+    ball = simplex_ball(2)
+    before = snapshot(ball)
+    setup_morph(ball, torus)
+    assert bpy.ops.object.simplex_morph(frame_start=5) == {"FINISHED"}
+    rig = legs_record(ball)
+    e = rig["switches"][0]
+    path = tmp_path / "legs.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), check_existing=False)
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    ball = bpy.data.objects["Ball_simplex"]
+    leg1 = bpy.data.objects[rig["objects"][0]]
+    assert legs_record(ball) == rig
+    assert shown_at([leg1, ball], 5) == leg1 and shown_at([leg1, ball], e - 1) == leg1
+    assert shown_at([leg1, ball], e) == ball and shown_at([leg1, ball], rig["frames"][1] + 10) == ball
+    assert leg1.parent == ball  # moving the object moves every leg
+    # Clear Bakes on a leg's object clears the whole rig: the leg objects go, the object shows on every frame
+    bpy.context.view_layer.objects.active = leg1
+    assert bpy.ops.object.simplex_bake_clear() == {"FINISHED"}
+    assert rig["objects"][0] not in bpy.data.objects and MORPH_LEGS_PROP not in ball
+    assert visible(ball, 1) and visible(ball, e + 3)
+    assert not baked_key_names(ball, MORPH_PREFIX)
+    ball.shape_key_clear()
+    bpy.context.view_layer.objects.active = ball
+    assert bpy.ops.object.simplex_log_undo() == {"FINISHED"}
+    after = snapshot(ball)
+    np.testing.assert_allclose(after.pop("points"), before.pop("points"), atol=1e-6)
+    assert len(after["vertices"] if "vertices" in after else ball.data.vertices) == len(ball.data.vertices)
+    assert euler_genus(ball) == 0

@@ -121,12 +121,41 @@ def test_cli_morph_gives_the_target_shape_or_one_clear_error(tmp_path):
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout)
     assert info["converged"] and info["across_structures"]["mean_from_target"] < 0.005
+    # the same genus: one leg, no change of structure on the way
+    assert len(info["legs"]) == 1 and info["events"] == [] and info["legs"][0]["frames"][0] == 1
     # a target with ends (opening ends not done; a genus lowered takes T4 cuts, a genus raised T3 handles):
     # one clear error, nothing written
     cap = tmp_path / "cap.ply"
     keep = m.vertices[m.faces].mean(axis=1)[:, 2] < 0.6
     trimesh.Trimesh(m.vertices, m.faces[keep], process=False).export(cap)
     r = run_cli("morph", ball, cap, tmp_path / "no.obj")
-    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: the mesh has genus 0")
-    assert "1 ends" in r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert r.returncode == 2 and last.startswith("error: ") and "genus 0" in last  # what: the pair, the ends
+    assert "1 ends" in last and "not done yet" in last
     assert not (tmp_path / "no.obj").exists()
+
+
+def test_cli_morph_across_genus_bakes_the_plans_legs_and_says_where_the_structure_changes(tmp_path):
+    """Sphere -> torus: leg 1 on the sphere's structure (genus 0), leg 2 on the torus's (genus 1), the change
+    reported with its frame; the written end shape fold-free (every baked frame: tests/blender, --blend)."""
+    from simplex_addon.core.fitting import fold_count
+
+    m = trimesh.creation.icosphere(subdivisions=2)
+    t = trimesh.creation.torus(1.0, 0.35, major_sections=32, minor_sections=12)
+    ball, ring = tmp_path / "ball.ply", tmp_path / "ring.ply"
+    trimesh.Trimesh(m.vertices, m.faces, process=False).export(ball)
+    trimesh.Trimesh(t.vertices, t.faces, process=False).export(ring)
+    out = tmp_path / "ring_morph.obj"
+    r = run_cli("--json", "morph", ball, ring, out, "--steps", "40", "--frame-step", "3")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    legs = info["legs"]
+    assert [leg["genus"] for leg in legs] == [0, 1] and legs[0]["nodes"] == 320
+    assert legs[0]["frames"][0] == 1 and legs[1]["frames"][0] == legs[0]["frames"][1] + 3
+    assert info["states"] == sum(leg["states"] for leg in legs)
+    (ev,) = info["events"]
+    assert ev["kind"] == "handle added" and ev["frame"] == legs[1]["frames"][0] and ev["when"] == "between the legs"
+    assert f"topology change: handle added at frame {ev['frame']}" in r.stderr
+    p, off, fv = read_polygons(out)
+    end = from_polygons(p, off, fv)
+    assert end.counts.genus == 1 and end.n_nodes == legs[1]["nodes"] and fold_count(end) == 0

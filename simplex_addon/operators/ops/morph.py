@@ -22,10 +22,29 @@ Either way the evolution is baked as shape keys ``simplex_morph.*`` (the
 solver's own bakes and the user's keys are left alone on the same-structure
 path; across structures the start must have no shape keys, which a change of
 structure cannot carry).
+
+Across structures the bake follows the plan's legs (:attr:`core.MorphPlan.legs`),
+one structure each, so that every frame is a valid surface: where a handle is
+added, leg 1 morphs A (with T's steps before the handle) into the copy spanning
+B's tunnel as a membrane, and leg 2, in B's structure, opens the tunnel from
+there. One object's shape keys cannot hold two structures, so each leg before
+the last gets an object of its own, ``<name>.leg1``: a copy of the start (its
+materials and modifiers, T's first steps replayed on it), parented to the start
+with no offset and linked in its collections. The start itself takes B's
+structure, the whole T and the last leg. Their viewport and render visibility
+is keyed (constant keys) to swap at the first frame of leg 2, the frame where
+the structure changes, so the morph plays back, renders headless and is saved
+with the file without a handler; Blender's undo takes the leg objects away with
+the rest. The object's ``simplex_morph_legs`` property records the legs'
+objects, the switch frames and :attr:`core.MorphPlan.events` with the frame
+each change shows at (the report and the Morph panel list them). Clear Bakes,
+on the start or on a leg's object, removes the leg objects and the keyed
+visibility with the bake.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import threading
 
@@ -33,9 +52,19 @@ import bpy
 import numpy as np
 
 from ... import core
+from ...cli import event_text, morph_events
 from ...core.contours import remap_contours
 from .. import bridge
-from ..bake import bake_frame_property, bake_shape_keys, bake_start_frame, finish_bake_range
+from ..bake import (
+    MORPH_LEG_OF_PROP,
+    MORPH_LEGS_PROP,
+    bake_frame_property,
+    bake_shape_keys,
+    bake_start_frame,
+    finish_bake_range,
+    key_leg_visibility,
+    remove_morph_legs,
+)
 from ..base import poll_mesh_object
 from ..props.solver import SOLVER_ATTR
 from ..store import MORPH_PREFIX, load_joints
@@ -189,17 +218,9 @@ class AcrossJob:
                 nodes=self.nodes,
                 callback=self._fit_callback,
             )
-            try:
-                self.result = self._morph(self.hold)
-            except core.ParameterError as exc:
-                # a handle T3 placed links faces of A across its inside: on the way the enclosed volume can pass
-                # through zero, where no rescaling holds it (core.morph refuses: "turned the mesh inside out");
-                # the area stays positive there
-                if self.hold not in ("volume", "target") or "inside out" not in str(exc):
-                    raise
-                self.notes.append(f"holding the volume failed ({exc}); the area was held instead")
-                self.hold = "area"
-                self.result = self._morph("area")
+            self.result = self._morph(self.hold)
+            self.hold = self.result.hold
+            self.notes += self.result.notes
         except _Cancelled:
             self.cancelled = True
         except Exception as exc:  # noqa: BLE001  (a core refusal is reported; anything else is re-raised by the caller)
@@ -208,14 +229,18 @@ class AcrossJob:
             self.done = True
 
     def _morph(self, hold):
-        plan = self.plan
-        m = core.Morph(plan.start, plan.target_points, steps=self.steps, record_every=self.every, hold=hold)
-        while not m.done:
-            if self.cancel.is_set():
-                raise _Cancelled()
-            m.step(STEPS_PER_TICK)
-            self._say(0.9 + 0.1 * m.k / m.steps, f"morphing in the target's structure: step {m.k}/{m.steps}")
-        return m.result()
+        """The plan's legs morphed in turn (one structure each: the genus changes between them)."""
+        from ...cli import _Stopped, morph_legs
+
+        def said(frac):
+            self._say(0.9 + 0.1 * frac, f"morphing leg by leg in the target's structure: {100 * frac:.0f} %")
+
+        try:
+            return morph_legs(
+                self.plan, steps=self.steps, every=self.every, hold=hold, should_stop=self.cancel.is_set, on_step=said
+            )
+        except _Stopped:
+            raise _Cancelled() from None
 
     def start_thread(self):
         self._thread = threading.Thread(target=self.run, name="simplex-morph-plan", daemon=True)
@@ -382,24 +407,101 @@ class _MorphOperator(TimerModal):
         self._obj = original
 
     # ------------------------------------------------------------------ across structures: write
+    def _replayed_leg(self, state, T, k: int, leg_start):
+        """T's first ``k`` steps replayed on the start's editor: ``(editor, mesh, id map, order)``, checked
+        against the plan's structure of that leg (``order``: each node's index in the plan's leg mesh)."""
+        obj, start = self._obj, self._start
+        ed = state.editor()
+        core.Transformation(list(T.operations[:k])).apply(ed)
+        out, idm = ed.to_mesh()
+        out.validate()
+        order = _fresh_order(idm, state.node_ids, start.n_nodes, state.n_node_ids)
+        if out.n_nodes != leg_start.n_nodes or not np.allclose(out.points, leg_start.points[order], atol=1e-6):
+            raise core.TopologyError(
+                f"T's first {k} steps replayed on {obj.name!r} did not give the plan's leg start ({out.n_nodes} "
+                f"nodes against {leg_start.n_nodes}): the object's log ids disagree with its mesh"
+            )
+        return ed, out, idm, order
+
+    def _leg_object(self, context, obj, name):
+        """A copy of the start object (its data, materials, modifiers) to hold an earlier leg: no animation
+        or constraints of its own, parented to the start with no offset, in the start's collections."""
+        leg = obj.copy()
+        leg.data = obj.data.copy()
+        leg.animation_data_clear()
+        for c in list(leg.constraints):
+            leg.constraints.remove(c)
+        for prop in (MORPH_LEGS_PROP, MORPH_LEG_OF_PROP):
+            if prop in leg:
+                del leg[prop]
+        leg.name = name
+        leg.data.name = name
+        for coll in obj.users_collection:
+            coll.objects.link(leg)
+        leg.parent = obj
+        leg.matrix_parent_inverse.identity()
+        leg.matrix_basis.identity()
+        leg.hide_set(False)
+        leg.select_set(False)
+        return leg
+
     def _apply_across(self, context, job):
-        """Record T in the start's log, replay it on its mesh, bake the morph (the only writes)."""
+        """Record T in the start's log, replay it on its mesh, bake the legs (the only writes).
+
+        With the genus changing between two legs (a handle added at the copy's membranes), the legs
+        before the last go on copies of the start in their own structure (T's steps before the change
+        replayed), shown up to the frame where the structure changes; the start object takes B's
+        structure, the whole T and the last leg, and shows from that frame on (keyed visibility).
+        """
         obj, start, plan, res = self._obj, self._start, job.plan, job.result
         state = editor_state(obj, start, strict=False)
         contours = load_contours(obj)
         T = transformation_in_ids(
             plan.transformation, state.node_ids, state.face_ids, state.n_node_ids, state.n_face_ids
         )
-        ed = state.editor()
-        T.apply(ed)
-        out, idm = ed.to_mesh()
-        out.validate()
-        order = _fresh_order(idm, state.node_ids, start.n_nodes, state.n_node_ids)
-        if out.n_nodes != plan.start.n_nodes or not np.allclose(out.points, plan.start.points[order], atol=1e-6):
-            raise core.TopologyError(
-                f"T replayed on {obj.name!r} did not give the plan's start ({out.n_nodes} nodes against "
-                f"{plan.start.n_nodes}): the object's log ids disagree with its mesh"
+        plan_legs = plan.legs
+        steps_of = [plan.change_step] * (len(plan_legs) - 1) + [len(T)]
+        # everything replayed and checked before the first write
+        # (A's own positions in each leg's structure: the first legs' starts, and the plan's start for the last)
+        leg_starts = [leg[0] for leg in plan_legs[:-1]] + [plan.start]
+        replayed = [self._replayed_leg(state, T, k, mesh) for k, mesh in zip(steps_of, leg_starts)]
+        ed, out, idm, order = replayed[-1]
+        c0 = start.counts
+        label = (
+            f"morph T({obj.name} -> {self._target_name}): {len(T)} operations, {len(plan.handles)} handle(s), "
+            f"genus {c0.genus} -> {plan.genus}"
+        )
+        first, step = self._start_frame, self.frame_step
+        counts = [len(r.states) for _, r in res.legs]
+        starts = [first + step * int(c) for c in np.concatenate([[0], np.cumsum(counts)[:-1]])]
+        last_frame = first + step * (sum(counts) - 1)
+        # the legs before the last: their own objects (an earlier morph's rig, its keys gone, goes first)
+        if obj.get(MORPH_LEGS_PROP) is not None:
+            remove_morph_legs(obj)
+        leg_objects = []
+        for i, (ed_i, out_i, idm_i, order_i) in enumerate(replayed[:-1]):
+            leg = self._leg_object(context, obj, f"{obj.name}.leg{i + 1}")
+            doc_i = copy.deepcopy(state.doc)
+            if len(ed_i.transformation()):
+                doc_i["groups"].append(
+                    {
+                        "label": f"{label}: leg {i + 1} of {len(plan_legs)}, before the change of structure",
+                        "transformation": json.loads(ed_i.transformation().to_json()),
+                        "contours": contours_to_json(contours),
+                    }
+                )
+                kept_i = {}
+                for name, spec in contours.items():
+                    try:
+                        kept_i.update(remap_contours({name: spec}, idm_i, out_i))
+                    except core.SimplexError:
+                        pass
+                write_state(leg, start, out_i, idm_i, kept_i, doc_i, old_ids=(state.node_ids, state.face_ids))
+            bake_shape_keys(
+                leg, res.legs[i][1].states[:, order_i], frame_start=starts[i], frame_step=step, prefix=MORPH_PREFIX
             )
+            leg[MORPH_LEG_OF_PROP] = obj.name
+            leg_objects.append(leg)
         kept, dropped = {}, []
         for name, spec in contours.items():
             try:
@@ -408,34 +510,51 @@ class _MorphOperator(TimerModal):
                 dropped.append(name)
         if state.reset_reason:
             self.report({"WARNING"}, f"a new transformation log was started: {state.reset_reason}")
-        c0 = start.counts
-        label = (
-            f"morph T({obj.name} -> {self._target_name}): {len(T)} operations, {len(plan.handles)} handle(s), "
-            f"genus {c0.genus} -> {plan.genus}"
-        )
         doc = state.doc
         # the steps as replayed on this mesh: their inverses put back what they delete where it was on the mesh
         # (the plan's own record holds the fitted copy's positions there)
-        replayed = ed.transformation()
         doc["groups"].append(
-            {"label": label, "transformation": json.loads(replayed.to_json()), "contours": contours_to_json(contours)}
+            {
+                "label": label,
+                "transformation": json.loads(ed.transformation().to_json()),
+                "contours": contours_to_json(contours),
+            }
         )
         not_carried = write_state(obj, start, out, idm, kept, doc, old_ids=(state.node_ids, state.face_ids))
-        states = res.states[:, order]
-        first = self._start_frame
-        names = bake_shape_keys(obj, states, frame_start=first, frame_step=self.frame_step, prefix=MORPH_PREFIX)
-        frames = finish_bake_range(self, context.scene, first, first + self.frame_step * (len(names) - 1))
+        states = res.legs[-1][1].states[:, order]
+        bake_shape_keys(obj, states, frame_start=starts[-1], frame_step=step, prefix=MORPH_PREFIX)
+        frames = finish_bake_range(self, context.scene, first, last_frame)
+        switches = starts[1:]
+        if leg_objects:
+            key_leg_visibility(leg_objects + [obj], switches)
+        events = morph_events(plan, first, switches)
+        obj[MORPH_LEGS_PROP] = json.dumps(
+            {
+                "objects": [o.name for o in leg_objects] + [obj.name],
+                "switches": switches,
+                "frames": [first, last_frame],
+                "events": events,
+            }
+        )
+        context.scene.frame_set(context.scene.frame_current)  # the keyed visibility as of the current frame
         self._converted = None  # kept: the converted start is the morphed object now
         acc = plan.accuracy
         c1 = out.counts
         self._hold = job.hold  # what was held in the end (see AcrossJob.run)
+        n_states = sum(counts)
+        how = (
+            f"{len(plan_legs)} legs ({', '.join(o.name for o in leg_objects)} until frame {switches[0] - 1}, then "
+            f"{obj.name}: keyed visibility)"
+            if leg_objects
+            else "one leg"
+        )
         msg = (
             f"{obj.name}: morphed into {self._target_name}'s shape across structures: T(A -> B) of {len(T)} "
             f"operations ({len(plan.handles)} handle(s)) recorded in its log, {c0.n_nodes} -> {c1.n_nodes} nodes, "
             f"genus {c0.genus} -> {c1.genus}; the copy lies {100 * acc['mean_to_target']:.2f} % (p95 "
             f"{100 * acc['p95_to_target']:.2f} %) from the target and the target {100 * acc['mean_from_target']:.2f} %"
             f" (p95 {100 * acc['p95_from_target']:.2f} %) from it, of its diagonal; {self._held_text()}, size error "
-            f"{res.size_error:.1e}; {len(names)} states baked to {frames}"
+            f"{res.size_error:.1e}; {n_states} states in {how} baked to {frames}"
         )
         warnings = list(job.notes) + list(plan.warnings) + list(res.warnings)
         end_volume = core.mesh_volume(out, states[-1])
@@ -447,6 +566,8 @@ class _MorphOperator(TimerModal):
             warnings.append(f"attributes that cannot follow a topology edit were dropped: {', '.join(not_carried)}")
         # one report a warning: Blender cuts a long report short where it prints it
         self.report({"WARNING"} if warnings else {"INFO"}, msg)
+        for ev in events:
+            self.report({"INFO"}, f"{obj.name}: topology change: {event_text(ev)}")
         for w in warnings:
             self.report({"WARNING"}, f"{obj.name}: {w}")
         return {"FINISHED"}

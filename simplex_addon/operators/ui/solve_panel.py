@@ -14,7 +14,7 @@ from __future__ import annotations
 import bpy
 
 from .. import bridge
-from ..bake import OBJECT_OT_simplex_bake_apply, OBJECT_OT_simplex_bake_clear, bake_segments
+from ..bake import OBJECT_OT_simplex_bake_apply, OBJECT_OT_simplex_bake_clear, bake_segments, morph_legs_of
 from ..ops import contours as contour_ops
 from ..ops import joints as joint_ops
 from ..ops.convert import OBJECT_OT_simplex_refresh, looks_like_simplex
@@ -184,6 +184,23 @@ class VIEW3D_PT_simplex_morph(_SimplexOnly, bpy.types.Panel):
         row = layout.row()
         row.enabled = s.morph_target is not None
         row.operator(OBJECT_OT_simplex_morph.bl_idname, icon="SHAPEKEY_DATA")
+        _draw_morph_legs(layout, obj)
+
+
+def _draw_morph_legs(layout, obj):
+    """The last morph across structures: its legs' objects and frames, where and when the structure changes."""
+    main, record = morph_legs_of(obj)
+    if record is None:
+        return
+    box = layout.box()
+    objects, switches = record.get("objects", []), record.get("switches", [])
+    first, last = record.get("frames", [None, None])
+    bounds = [first] + list(switches) + [None]
+    for i, name in enumerate(objects):
+        end = (bounds[i + 1] - 1) if bounds[i + 1] is not None else last
+        box.label(text=f"Leg {i + 1}: {name}, frames {bounds[i]}-{end}", icon="OBJECT_DATA")
+    for ev in record.get("events", []):
+        box.label(text=f"Frame {ev['frame']}: {ev['kind']} ({ev['when']})", icon="MOD_MESHDEFORM")
 
 
 def draw_joints_default(layout, context):
