@@ -55,3 +55,34 @@ def test_bad_records():
         lift_fit_states([(0, 0, np.zeros((7, 3)))], [1])
     with pytest.raises(ParameterError, match="record_every must be >= 0"):
         fit(ellipsoid_points(), [FitStage(1, steps=1)], record_every=-1)
+
+
+def test_every_baked_state_of_a_refined_fit_is_fold_free():
+    """Three T5 refinements after an icosphere stage: every state lifted to the final structure has no fold.
+
+    Lifted with the T5 nodes at their chord midpoints (the linear part of the maps), the
+    icosphere stage's states fold (small faces beside refined ones turn over inside the
+    curved surface); lifted as the fit refines (:class:`~.fitting.RefinementMap`), none does.
+    """
+    from simplex_addon.core.fitting import fold_count
+
+    params = SolverParams(alpha_tangent=0.3, alpha_normal=0.2, gamma=0.3)
+    stages = [FitStage(2, steps=60, beta=0.4, range_edges=10.0, params=params)] + [
+        FitStage(2, steps=20, beta=0.5, range_edges=4.0, params=params, adapt_nodes=n) for n in (800, 1600, 3000)
+    ]
+    res = fit(ellipsoid_points(6000), stages, record_every=10)
+    assert res.mesh.n_nodes > 2000
+    lifted = lift_fit_states(res.states, [2] * 4, res.adapt_maps)
+    folds = [fold_count(res.mesh, q) for q in lifted]
+    assert len(folds) == 16 and folds == [0] * 16
+    # each stage's own states are fold-free too
+    sphere = initial_mesh(None, 2, "sphere", center=(0, 0, 0), radius=1.0)
+    assert all(fold_count(res.stage_meshes[s] if s else sphere, p) == 0 for s, _, p in res.states)
+
+    def chords(p, s):
+        for j in sorted(res.adapt_maps):
+            if j > s:
+                p = res.adapt_maps[j].linear @ p
+        return p
+
+    assert min(fold_count(res.mesh, chords(p, s)) for s, _, p in res.states if s == 0) > 10
