@@ -12,8 +12,18 @@ the posed surface with those fits.
   motion: a band turned by up to 120 degrees has every true normal within
   60 degrees of it). A node whose normal points against the mean of its
   three neighbours' normals is folded too (a crumple smaller than a region).
+- A node already folded at rest (a mesh from a remesher can have a few: their
+  neighbour triangle points against their neighbours' normals before any
+  joint turns) is not the joint's doing: ``joint_folded`` leaves them out.
 - The *bisection error* of a joint is the angle between the posed crease's
   plane normal and the rest one turned by that halfway rotation.
+- The *kink* of a joint is how far its band's surface turns away from the
+  rigid parts where it meets them: at each band node next to a rigid part,
+  the angle between its normal and its rest normal turned by that part's
+  fitted rotation (the rigid surface continued one ring into the band). It is
+  0 at rest and under any rigid motion; a band that joins its rigid parts with
+  continuous tangents keeps it small (of the order of the bend over one ring),
+  a band that meets them at a crease shows the crease's angle.
 """
 
 from __future__ import annotations
@@ -69,13 +79,18 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
     Returns
     -------
     dict
-        ``folded`` (n,) bool; ``n_folded``; ``bisection_deg`` per joint (the
+        ``folded`` (n,) bool; ``n_folded``; ``rest_folded`` (n,) bool, the nodes folded at
+        rest (the same test on ``rest_points`` against themselves) and ``n_rest_folded``;
+        ``joint_folded``, folded now but not at rest, and ``n_joint_folded``; ``bisection_deg`` per joint (the
         crease normal against the halfway motion); ``turn_deg`` per joint (the
         fitted turn of the moving part against the fixed one);
         ``roughness_deg``: the largest angle between the normals of two
         neighbouring band nodes, ``rest_roughness_deg`` the same at rest;
         ``join_roughness_deg`` and ``rest_join_roughness_deg``: the same over the
-        band and the ring round it (the band's joins to the rigid parts).
+        band and the ring round it (the band's joins to the rigid parts);
+        ``kink_deg`` per joint: the largest angle, over the band's nodes next to
+        a rigid part, between the node's normal and the part's motion of its
+        rest normal.
     """
     p0 = np.asarray(rest_points, dtype=np.float64)
     p1 = np.asarray(posed_points, dtype=np.float64)
@@ -122,9 +137,20 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
         c0, c1 = plane_normal(p0, reg.crease), plane_normal(p1, reg.crease)
         bis.append(_angle(c1, half @ c0))
         turns.append(float(np.degrees(Rotation.from_matrix(ra.T @ rb).magnitude())))
+    kinks = []
+    for reg in regions:
+        edge = reg.band[i] & (seg[j] >= 0)  # band node i beside rigid node j
+        worst = 0.0
+        for s in np.unique(seg[j[edge]]):
+            nodes = np.unique(i[edge][seg[j[edge]] == s])
+            c = np.clip(np.einsum("ij,ij->i", n1[nodes], n0[nodes] @ rot[int(s)].T), -1.0, 1.0)
+            worst = max(worst, float(np.degrees(np.arccos(c)).max()))
+        kinks.append(worst)
     flipped = mask & (np.einsum("ij,ij->i", n1, expected) < 0)
     local = np.einsum("ij,ij->i", n1, n1[nb].mean(axis=1)) < 0
     folded = flipped | local
+    rest_folded = np.einsum("ij,ij->i", n0, n0[nb].mean(axis=1)) < 0  # against itself only the local test bites
+    joint_folded = folded & ~rest_folded
 
     joined = band.copy()
     joined[nb[band].ravel()] = True  # the band and the ring round it: its joins to the rigid parts
@@ -139,8 +165,13 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
     return {
         "folded": folded,
         "n_folded": int(folded.sum()),
+        "rest_folded": rest_folded,
+        "n_rest_folded": int(rest_folded.sum()),
+        "joint_folded": joint_folded,
+        "n_joint_folded": int(joint_folded.sum()),
         "bisection_deg": bis,
         "turn_deg": turns,
+        "kink_deg": kinks,
         "roughness_deg": rough(n1),
         "rest_roughness_deg": rough(n0),
         "join_roughness_deg": rough(n1, joined),
