@@ -24,7 +24,20 @@ the band's node graph (0 at the reference contour, 1/2 at the crease, 1 where
 the moving side turns rigidly). The band then keeps its shape, by one of
 (``relax``):
 
-- ``"plane"`` (default): the Laplacian solve below with each crease held in
+- ``"smooth"`` (default): the ``"plane"`` solve, then made tangent to the rigid
+  parts where the band meets them (:meth:`JointRig._smooth_inplace`: a
+  least-squares, bi-Laplacian step that keeps the plane solution's Laplacian
+  coordinates over the band and asks the ring of rigid nodes round it for
+  their own, so both rings either side of each junction agree; the crease
+  stays in its bisecting plane). Each band then takes the first of these that
+  turns no node's normal against the motion it should follow: the smooth
+  surface, the plane solve, each a fifth, two fifths... of the way to the
+  blend, the blend. What still turns against is flattened locally
+  (:meth:`JointRig._repair_inplace`). Measured in ``benchmarks/bench_joints.py``:
+  on a capsule the junction's kink drops from 67 to 9 degrees at 90 degrees
+  (core.joint_checks' ``kink_deg``), and the hand's folded nodes from 30 to 3
+  with its twelve finger flexion joints at 120 degrees;
+- ``"plane"``: the Laplacian solve below with each crease held in
   the plane that bisects the angle, free to slide and shrink within it (the
   inner side of a bend must shorten, through the crease too). The crease
   bisects (measured within 1.5 degrees on the hand's fingers to 60 degrees,
@@ -97,10 +110,13 @@ __all__ = [
     "propose_axis_vertices",
 ]
 
-RELAX_KINDS = ("plane", "laplacian", "bilaplacian", "none", "paper", "star")
+RELAX_KINDS = ("smooth", "plane", "laplacian", "bilaplacian", "none", "paper", "star")
 DEFAULT_LIMITS = (-2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0)  # radians: the turns checked fold-free
 UNTANGLE_COS = 0.5  # a node whose normal turned past 60 degrees from its neighbours' mean is a crumple
 UNTANGLE_STEPS = 20
+MIX_STEPS = (0.2, 0.4, 0.6, 0.8)  # relax="smooth": the candidates between a band's solve and its blend
+REPAIR_PASSES = 6  # relax="smooth": passes of the local repair of what still turns against
+REPAIR_RINGS = 2  # rings round the repaired nodes' neighbours in its first pass
 
 
 def _nodes(c) -> np.ndarray:
@@ -339,6 +355,13 @@ def _sharpness_at(p, nb, nodes) -> np.ndarray:
     return np.einsum("ij,ij->i", x[:, 0], x[:, 1:].sum(axis=1)) / 3.0
 
 
+def _normals_at(p, nb, nodes) -> np.ndarray:
+    """Unit normals of the neighbour triangles of ``nodes`` (any shape) at positions ``p``."""
+    q = nb[nodes]
+    x = np.cross(p[q[..., 1]] - p[q[..., 0]], p[q[..., 2]] - p[q[..., 0]])
+    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-300)
+
+
 def _newell(points, nodes) -> np.ndarray:
     q = points[nodes]
     c = q.mean(axis=0)
@@ -503,7 +526,7 @@ class JointRig:
         self,
         mesh,
         joints,
-        relax: str = "plane",
+        relax: str = "smooth",
         relax_steps: int = 200,
         params: SolverParams | None = None,
         rest: RestShape | None = None,
@@ -543,8 +566,11 @@ class JointRig:
         self._prepare_untangle()
         self._lu = None
         self._plane = None
-        if relax == "plane" and len(self.joints):
+        self._smooth = None
+        if relax in ("plane", "smooth") and len(self.joints):
             self._factorise_plane()
+            if relax == "smooth":
+                self._factorise_smooth()
         elif relax == "laplacian" and len(self.joints):
             self._factorise()
         elif relax == "bilaplacian" and len(self.joints):
@@ -772,6 +798,253 @@ class JointRig:
         z = self._plane_e @ self._plane_lu.solve(self._plane_e.T @ (loc[:, 2] - self._plane_a @ zc)) + zc
         return np.einsum("nji,nj->ni", qn, np.column_stack([xy, z]))
 
+    def _factorise_smooth(self):
+        """The smooth joins' correction (``relax="smooth"``), factorised once; see :meth:`_smooth_inplace`.
+
+        Rows: the band's nodes and the ring of rigid nodes round it; unknowns: the band's free
+        nodes (those of the plane solve). The normal equations ``L_u^T L_u`` are split by their
+        connected components (one per band), each solved in its crease's frame with the crease
+        tied to its bisecting plane up to one shift, as in :meth:`_factorise_plane`.
+        """
+        nb = np.asarray(self.mesh.neighbors, dtype=np.int64)
+        n = len(nb)
+        idx = self.free
+        free = np.zeros(n, dtype=bool)
+        free[idx] = True
+        rows_mask = self.band.copy()
+        rows_mask[nb[self.band].ravel()] = True
+        r_idx = np.flatnonzero(rows_mask)
+        ri = np.repeat(np.arange(len(r_idx)), 4)
+        ci = np.concatenate([r_idx[:, None], nb[r_idx]], axis=1).ravel()
+        vals = np.tile([1.0, -1.0 / 3.0, -1.0 / 3.0, -1.0 / 3.0], len(r_idx))
+        lap = csr_matrix((vals, (ri, ci)), shape=(len(r_idx), n)).tocsc()
+        known = np.flatnonzero(~free)
+        l_u = lap[:, idx].tocsr()
+        m = (l_u.T @ l_u).tocsc()
+        _, comp = connected_components(m, directed=False)
+        col = np.full(n, -1, dtype=np.int64)
+        col[idx] = np.arange(len(idx))
+        creases = {}
+        for reg in self.regions:
+            cr = np.asarray(reg.crease, dtype=np.int64)
+            if not free[cr].all() or not (comp[col[cr]] == comp[col[cr[0]]]).all():
+                continue
+            creases.setdefault(int(comp[col[cr[0]]]), {})[tuple(sorted(cr.tolist()))] = cr
+        tied = {c: next(iter(d.values())) for c, d in creases.items() if len(d) == 1}
+        n_comp = int(comp.max()) + 1 if len(comp) else 0
+        tie_nodes = np.concatenate(list(tied.values())) if tied else np.zeros(0, dtype=np.int64)
+        tie_comp = (
+            np.concatenate([np.full(len(cr), c) for c, cr in tied.items()]).astype(np.int64) if tied else tie_nodes
+        )
+        untied = np.ones(len(idx), dtype=bool)
+        untied[col[tie_nodes]] = False
+        u_cols = np.flatnonzero(untied)
+        e = csr_matrix(
+            (
+                np.ones(len(u_cols) + len(tie_nodes)),
+                (
+                    np.concatenate([u_cols, col[tie_nodes]]),
+                    np.concatenate([np.arange(len(u_cols)), len(u_cols) + tie_comp]),
+                ),
+            ),
+            shape=(len(idx), len(u_cols) + n_comp),
+        ).tocsc()
+        pin = np.ones(n_comp)
+        pin[np.unique(tie_comp)] = 0.0
+        mz = (e.T @ m @ e).tocsc() + diags(np.concatenate([np.zeros(len(u_cols)), pin])).tocsc()
+        # each row (a band node or a rigid one beside it) belongs to the component of an unknown it touches
+        touch = l_u.tocoo()
+        row_comp = np.full(len(r_idx), -1, dtype=np.int64)
+        row_comp[touch.row] = comp[touch.col]
+        ring = ~self.band[r_idx]
+        need = np.unique(np.concatenate([r_idx, nb[r_idx].ravel()]))
+        at_need = np.full(n, -1, dtype=np.int64)
+        at_need[need] = np.arange(len(need))
+        movable = rows_mask.copy()
+        for jt, reg in zip(self.joints, self.regions):
+            movable[reg.crease] = False
+            if jt.tangent:
+                movable[reg.held] = False
+        self._smooth = {
+            "movable": movable,
+            "tri": nb[need],
+            "need": need,  # the rows and their neighbours: the normals the fold test reads
+            "row_at": at_need[r_idx],
+            "nbr_at": at_need[nb[r_idx]],
+            "lap": lap.tocsr(),
+            "lt": l_u.T.tocsr(),
+            "known": lap[:, known].tocsr(),
+            "known_idx": known,
+            "m": m,
+            "lu": splu(m),
+            "e": e,
+            "elu": splu(mz.tocsc()),
+            "comp": comp.astype(np.int64),
+            "n_comp": n_comp,
+            "crease": [tied.get(c) for c in range(n_comp)],
+            "tie_cols": col[tie_nodes],
+            "tie_nodes": tie_nodes,
+            "tie_comp": tie_comp,
+            "rows": r_idx,
+            "ring": ring,
+            "row_comp": row_comp,
+            # the rigid ring's rest Laplacian coordinates, turned with their parts at each pose
+            "delta": self.bind[r_idx[ring]] - self.bind[nb[r_idx[ring]]].mean(axis=1),
+            # each row's rest normal and the share of each joint's turn it should follow: a band's
+            # half, a rigid part's whole (what core.joint_checks measures against)
+            "normals": _normals_at(self.bind, nb, r_idx),
+            "half": [
+                (np.flatnonzero(h > 0), h[h > 0])
+                for h in (np.where(reg.band[r_idx], 0.5, reg.weights[r_idx]) for reg in self.regions)
+            ],
+            "turns": [
+                (np.flatnonzero(reg.weights[r_idx[ring]] > 0), reg.weights[r_idx[ring]][reg.weights[r_idx[ring]] > 0])
+                for reg in self.regions
+            ],
+        }
+
+    def _smooth_inplace(self, p, angles, axes, blend=None):
+        """Smooth joins: the band made tangent to the rigid parts where it meets them (``relax="smooth"``).
+
+        The plane solve matches positions at the band's two ends, not tangents: its surface meets
+        the rigid parts at a kink. This least-squares step keeps the plane solution's Laplacian
+        coordinates over the band (its shape, the inner side's shortening included) and asks the
+        ring of rigid nodes round the band for their own rest ones turned with their part (the
+        rigid surface continued into the band: the same tangents either side), the crease held in
+        its bisecting plane up to a shift: a discrete bi-Laplacian (fourth-order) problem with
+        two rings of boundary values, so the band joins its rigid parts with continuous tangents.
+        A band where the corrected surface turns any normal against the motion it should follow
+        (a node of the band against the joint's half turn, of the ring against its part's turn,
+        or against its neighbours' normals: a band bent near its fold bound, where a surface with
+        both ends' tangents would have to buckle) keeps the plane solution.
+        """
+        sm = self._smooth
+        ring = sm["ring"]
+        d = np.asarray(sm["lap"] @ p)
+        # the ring's targets: its rest coordinates turned as its nodes were (the blend leaves rigid
+        # nodes rigid), joint after joint as pose() turned them
+        dr = sm["delta"].copy()
+        expected = sm["normals"].copy()
+        for k, u in axes:
+            theta = angles[k]
+            e, we = sm["turns"][k]
+            dr[e] = _rotate_vectors(dr[e], u, theta * we)
+            e, we = sm["half"][k]
+            expected[e] = _rotate_vectors(expected[e], u, theta * we)
+        d[ring] = dr
+        rhs = sm["lt"] @ (d - sm["known"] @ p[sm["known_idx"]])
+        q = np.empty((sm["n_comp"], 3, 3))
+        for k, cr in enumerate(sm["crease"]):
+            q[k] = np.eye(3) if cr is None else _frame(_newell(p, cr))
+        qn = q[sm["comp"]]
+        loc = np.einsum("nij,nj->ni", qn, rhs)
+        xy = sm["lu"].solve(np.ascontiguousarray(loc[:, :2]))
+        zc = np.zeros(len(self.free))
+        zc[sm["tie_cols"]] = np.einsum("nj,nj->n", q[sm["tie_comp"], 2], p[sm["tie_nodes"]])
+        z = sm["e"] @ sm["elu"].solve(sm["e"].T @ (loc[:, 2] - sm["m"] @ zc)) + zc
+        smooth = np.einsum("nji,nj->ni", qn, np.column_stack([xy, z]))
+        # per band, the first candidate that turns no normal against the motion the band should
+        # follow (its half turn; the rigid ring's own turn) nor against its neighbours' normals:
+        # the smooth surface, the plane solve, halfway to the blend, the blend; if none is clear,
+        # the one that turns the fewest
+        row_comp = sm["row_comp"]
+        ok = row_comp >= 0
+
+        def against(points, remaining):
+            """Per component, how many of its rows turn against (only ``remaining`` components counted)."""
+            bad = self._rows_against(points, expected)
+            sel = ok & remaining[np.maximum(row_comp, 0)]
+            return np.bincount(row_comp[sel], weights=bad[sel], minlength=sm["n_comp"])
+
+        plane = p[self.free]
+        bl = None if blend is None else blend[self.free]
+        cands = [(smooth, None, 0.0), (plane, None, 0.0)]
+        if bl is not None:  # towards the blend from either, a fifth of the way at a time
+            for t in MIX_STEPS:
+                cands += [(smooth, bl, t), (plane, bl, t)]
+            cands.append((bl, None, 0.0))
+        trial = p.copy()
+        n_comp = sm["n_comp"]
+        pick = np.full(n_comp, -1, dtype=np.int64)
+        fewest = np.full(n_comp, np.inf)
+        least = np.zeros(n_comp, dtype=np.int64)
+        for k, (x0, x1, t) in enumerate(cands):
+            remaining = pick < 0
+            if not remaining.any():
+                break
+            trial[self.free] = x0 if x1 is None else (1.0 - t) * x0 + t * x1
+            count = against(trial, remaining)
+            better = remaining & (count < fewest)
+            fewest[better], least[better] = count[better], k
+            pick[remaining & (count == 0)] = k
+        pick = np.where(pick < 0, least, pick)
+        self.last_choice = pick
+        at = pick[sm["comp"]]
+        for k in np.unique(pick):
+            x0, x1, t = cands[k]
+            sel = at == k
+            p[self.free[sel]] = x0[sel] if x1 is None else (1.0 - t) * x0[sel] + t * x1[sel]
+        self._repair_inplace(p, expected)
+
+    def _rows_against(self, points, expected) -> np.ndarray:
+        """Which rows (band nodes and the ring round them) turn against: their normal against
+        ``expected`` (the motion they should follow) or against their neighbours' normals."""
+        sm = self._smooth
+        tri = sm["tri"]
+        q0 = points[tri[:, 0]]
+        a, b = points[tri[:, 1]] - q0, points[tri[:, 2]] - q0
+        x = np.column_stack(
+            [
+                a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+            ]
+        )
+        x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), 1e-300)[:, None]
+        nrm = x[sm["row_at"]]
+        return (np.einsum("ij,ij->i", nrm, expected) < 0.0) | (
+            np.einsum("ij,ij->i", nrm, x[sm["nbr_at"]].sum(axis=1)) < 0.0
+        )
+
+    def _repair_inplace(self, p, expected, passes: int = REPAIR_PASSES) -> int:
+        """Flatten what still turns against: the number of passes taken.
+
+        A node whose normal turns against the motion it should follow is a bump the solve left
+        (a band's inner side, compressed, bulging near its ends). Its neighbours (its normal is
+        their triangle's), and ``REPAIR_RINGS`` rings more (one more each pass), move to the
+        membrane through the patch's boundary: each node the mean of its neighbours, one sparse
+        solve of the patch. The creases (they bisect) and the rings the tangent condition holds
+        stay where they are, and so does everything outside the band and the ring round it.
+        """
+        sm = self._smooth
+        nb = self._u_nb
+        rows, movable = sm["rows"], sm["movable"]
+        for k in range(passes):
+            bad = rows[self._rows_against(p, expected)]
+            if not len(bad):
+                return k
+            patch = np.zeros(len(nb), dtype=bool)
+            patch[bad] = True
+            patch[nb[bad].ravel()] = True
+            for _ in range(REPAIR_RINGS + k):
+                patch[nb[patch].ravel()] = True
+            patch &= movable
+            idx = np.flatnonzero(patch)
+            if not len(idx):
+                return k
+            col = np.full(len(nb), -1, dtype=np.int64)
+            col[idx] = np.arange(len(idx))
+            r = np.repeat(np.arange(len(idx)), 3)
+            c = nb[idx].ravel()
+            inside = col[c] >= 0
+            a = csr_matrix(
+                (np.full(int(inside.sum()), -1.0 / 3.0), (r[inside], col[c[inside]])), shape=(len(idx),) * 2
+            ) + diags(np.ones(len(idx)))
+            rhs = np.zeros((len(idx), 3))
+            np.add.at(rhs, r[~inside], p[c[~inside]] / 3.0)
+            p[idx] = splu(a.tocsc()).solve(rhs)
+        return passes
+
     def _factorise_bi(self):
         """Least squares of the turned Laplacian coordinates over the band and one ring around it,
         the crease (and the tangent rings) held: the normal equations, factorised once."""
@@ -838,6 +1111,7 @@ class JointRig:
         plane = self._plane is not None
         lap = self._lu is not None or bi
         d = self.delta.copy() if lap else None
+        axes = []  # (joint, hinge direction) in the order turned
         for k in self.order:
             theta = angles[k]
             if theta == 0.0:
@@ -849,6 +1123,7 @@ class JointRig:
             if not length > 0:
                 raise ParameterError(f"joint {jt.name!r}: its axis vertices {a} and {b} coincide")
             u = u / length
+            axes.append((k, u))
             idx, w = self.affected[k], self.turns[k]
             ang = theta * w
             p[idx] = _rotate(p[idx], p[a].copy(), u, ang)
@@ -856,7 +1131,10 @@ class JointRig:
                 e, we = self.node_turns[k]
                 d[e] = _rotate_vectors(d[e], u, theta * we)
         if plane:
+            blend = p.copy() if self._smooth is not None else None
             p[self.free] = self._solve_plane(p, d)
+            if self._smooth is not None:
+                self._smooth_inplace(p, angles, axes, blend)
         elif bi:
             rhs = self._bi_lu_cols.T @ (d - self._bi_known @ p[self._bi_known_idx])
             p[self.free] = self._bi_lu.solve(rhs)
@@ -866,7 +1144,7 @@ class JointRig:
             p[self.free] = self._lu.solve(rhs)
         elif self.relax in ("paper", "star") and self.relax_steps > 0:
             p = self._relax_explicit(p)
-        if self.untangle:
+        if self.untangle and self._smooth is None:  # relax="smooth" repairs folds its own way
             self._untangle_inplace(p)
         return p
 
@@ -895,7 +1173,7 @@ def pose_joints(
     relax_steps: int = 200,
     params: SolverParams | None = None,
     regions=None,
-    relax: str = "plane",
+    relax: str = "smooth",
     clamp: bool = True,
 ) -> np.ndarray:
     """The mesh with its joints turned by ``angles`` (radians), the bands keeping their shape.

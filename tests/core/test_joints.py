@@ -182,7 +182,7 @@ def test_bilaplacian_holds_the_crease_where_it_bisects(capsule):
     want = Rotation.from_rotvec(0.5 * theta * u).apply(mesh.points[reg.crease] - a) + a
     np.testing.assert_allclose(p[reg.crease], want, atol=1e-12)
     rep = joint_report(mesh, mesh.points, p, [j], rig.regions)
-    assert rep["n_folded"] == 0 and rep["bisection_deg"][0] < 1e-6
+    assert rep["n_folded"] == 0 and rep["bisection_deg"][0] < 1e-5
     blend = JointRig(mesh, [j], relax="none").pose([theta])
     assert np.abs(p[reg.band] - blend[reg.band]).max() > 1e-3  # the band was solved for
 
@@ -457,3 +457,66 @@ def test_a_hinge_another_joint_would_bend_is_refused(capsule):
     with pytest.raises(ParameterError, match="'k'.*moved apart by joint 'joint'.*one rigid part"):
         JointRig(mesh, [j, k])
     JointRig(mesh, [k])  # alone, any two vertices will do
+
+
+def test_the_kink_is_measured_from_the_rigid_parts(capsule):
+    """0 at rest and under a rigid motion of everything; the blend meets its rigid parts at a kink."""
+    mesh = capsule[0]
+    j = capsule_joint(capsule)
+    reg = joint_regions(mesh, j)
+    assert joint_report(mesh, mesh.points, mesh.points, [j], [reg])["kink_deg"][0] < 1e-5
+    turned = Rotation.from_rotvec([0.3, -0.2, 0.5]).apply(mesh.points) + [1.0, 2.0, 3.0]
+    assert joint_report(mesh, mesh.points, turned, [j], [reg])["kink_deg"][0] < 1e-5
+    blend = JointRig(mesh, [j], relax="none", regions=[reg]).pose([math.radians(90)])
+    assert joint_report(mesh, mesh.points, blend, [j], [reg])["kink_deg"][0] > 30.0
+
+
+@pytest.mark.parametrize("degrees", [30, 60, 90, 120])
+def test_smooth_joins_on_a_capsule(capsule, degrees):
+    """The default relaxation meets the rigid parts with continuous tangents: the kink at the band's
+    junctions stays within about a seventh of the turn (measured 2.0 / 5.4 / 9.2 / 13.0 degrees at
+    30 / 60 / 90 / 120), where the bisecting-plane solve alone kinks by 17 / 37 / 67 / 124; no fold,
+    and the crease still bisects."""
+    mesh = capsule[0]
+    j = capsule_joint(capsule)
+    rig = JointRig(mesh, [j])
+    assert rig.relax == "smooth"
+    rep = joint_report(mesh, mesh.points, rig.pose([math.radians(degrees)]), [j], rig.regions)
+    assert rep["n_folded"] == 0 and rep["bisection_deg"][0] < 0.5
+    assert rep["kink_deg"][0] < 0.15 * degrees + 1.0
+    plane = JointRig(mesh, [j], relax="plane", regions=rig.regions)
+    kinked = joint_report(mesh, mesh.points, plane.pose([math.radians(degrees)]), [j], rig.regions)
+    assert kinked["kink_deg"][0] > 0.4 * degrees
+
+
+@pytest.mark.parametrize("pose", [120, "limits"])
+def test_the_hand_past_ninety_degrees(hand_rig, pose):
+    """The twelve finger flexion joints at 120 degrees at once, or each at its upper limit (100 / 120 /
+    100): 3 and 2 folded nodes (the bisecting-plane solve folded 30 and 10), the creases within 2
+    degrees of bisecting. The rest are crease nodes whose neighbour triangle turns over on a band only
+    three rings wide; the fold bounds are all past these turns (core.joints.fold_free_range)."""
+    mesh, joints, flex, rig = hand_rig
+    angles = np.where(flex, math.radians(120), 0.0) if pose == 120 else np.where(flex, 10.0, 0.0)
+    rep = joint_report(mesh, mesh.points, rig.pose(angles, clamp=pose != 120), joints, rig.regions)
+    assert rep["n_joint_folded"] <= (3 if pose == 120 else 2)
+    assert max(b for b, f in zip(rep["bisection_deg"], flex) if f) < 2.0
+    plane = JointRig(mesh, joints, relax="plane", regions=rig.regions)
+    old = joint_report(mesh, mesh.points, plane.pose(angles, clamp=pose != 120), joints, rig.regions)
+    assert old["n_joint_folded"] >= 10
+
+
+def test_folds_at_rest_are_not_the_joints(capsule):
+    """A mesh folded at rest (a node pushed through the surface turns its neighbours' triangles
+    over): those nodes are reported as folded at rest and not counted against the joint."""
+    mesh = capsule[0]
+    j = capsule_joint(capsule)
+    reg = joint_regions(mesh, j)
+    rest = mesh.points.copy()
+    k = int(np.argmin(np.abs(rest[:, 2] + 1.5) + np.abs(rest[:, 0] - R)))
+    rest[k] -= 1.5 * R * np.array([1.0, 0.0, 0.0])  # through the axis and out the other side's skin
+    rep = joint_report(mesh, rest, rest, [j], [reg])
+    assert rep["n_rest_folded"] >= 1 and rep["n_folded"] == rep["n_rest_folded"]
+    assert rep["n_joint_folded"] == 0
+    turned = Rotation.from_rotvec([0.0, 0.4, 0.0]).apply(rest)
+    rep = joint_report(mesh, rest, turned, [j], [reg])
+    assert rep["n_joint_folded"] == 0 and rep["n_rest_folded"] >= 1

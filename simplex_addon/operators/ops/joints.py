@@ -679,7 +679,7 @@ _LAST: dict = {}  # object name -> the angles last written live
 _BUSY = [False]
 
 
-def _rig_for(obj, arm, relax: str = "plane"):
+def _rig_for(obj, arm, relax: str = "smooth"):
     """The object's cached rig, its joint specs and the armature (rebuilt when anything it depends on changed).
 
     Raises
@@ -973,8 +973,15 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
     )
     relax: EnumProperty(
         name="Relax",
-        default="plane",
+        default="smooth",
         items=[
+            (
+                "smooth",
+                "Smooth",
+                "Bisecting, then made tangent to the rigid parts where the band meets them (a "
+                "bi-Laplacian step); a band that would fold that way keeps the bisecting solve or "
+                "goes towards the blend, and what still folds is flattened locally",
+            ),
             (
                 "plane",
                 "Bisecting",
