@@ -598,7 +598,7 @@ class OBJECT_OT_simplex_bake_clear(bpy.types.Operator):
         self.report(
             {"INFO"},
             f"{obj.name}: {n} baked shape keys removed ({', '.join(kinds) or 'simplex bakes'})"
-            + (f", and the morph's {legs} earlier leg object(s) with its keyed visibility" if main is not None else ""),
+            + (f", and the morph's {legs} earlier leg object(s) with its keyed visibility" if legs else ""),
         )
         return {"FINISHED"}
 

@@ -6,6 +6,7 @@ Coarse meshes (an 80-node ball, a 768-triangle torus) keep every plan to a few s
 from __future__ import annotations
 
 import json
+import re
 import time
 
 import bpy
@@ -484,3 +485,32 @@ def test_the_legs_survive_save_and_reload_and_clear_bakes_removes_them(tmp_path)
     np.testing.assert_allclose(after.pop("points"), before.pop("points"), atol=1e-6)
     assert len(after["vertices"] if "vertices" in after else ball.data.vertices) == len(ball.data.vertices)
     assert euler_genus(ball) == 0
+
+
+def test_a_target_with_ends_is_refused_saying_how_many_and_where_or_morphed_to_its_ends():
+    """Two holes cut in a sphere: refused while the core does not open ends (what, how many, where)."""
+    v, t = icosphere(3)
+    c = v[t].mean(axis=1)
+    keep = (c[:, 2] < 0.8) & (c[:, 0] < 0.85)  # one hole at the top, one at +x
+    cap = add_mesh_object("Cap", v, t[keep])
+    cap.location = (3.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    ball = simplex_ball(2)
+    setup_morph(ball, cap)
+    before, state = snapshot(ball), scene_state()
+    try:
+        bpy.ops.object.simplex_morph()
+    except RuntimeError as exc:
+        text = str(exc)
+        assert "Cannot morph 'Ball_simplex' into 'Cap'" in text and "2 ends" in text
+        assert "the target has 2 open end(s)" in text and "world space" in text
+        # where: the two boundaries' centres, world space (the target sits 3 along x)
+        centres = [tuple(float(x) for x in m) for m in re.findall(r"around \(([-\d.]+), ([-\d.]+), ([-\d.]+)\)", text)]
+        assert len(centres) == 2
+        assert any(abs(z - 0.8) < 0.15 and abs(x - 3.0) < 0.15 for x, _, z in centres)  # the top hole
+        assert any(abs(x - 3.85) < 0.15 for x, _, _ in centres)  # the one at +x
+        assert_same(before, snapshot(ball))
+        assert scene_state() == state and ball.data.shape_keys is None and not log_groups(ball)
+    else:  # the core opens ends now: the morph must end with the target's two ends
+        mesh = bridge.read_simplex_mesh(ball)
+        assert mesh.counts.n_ends == 2 and (degrees(ball) == 3).all()

@@ -167,6 +167,43 @@ def _fresh_order(idm, node_ids, n: int, n_node_ids: int) -> np.ndarray:
     return np.argsort(np.argsort(fresh, kind="stable"), kind="stable")
 
 
+def open_boundaries(vertices, triangles) -> list:
+    """A triangle surface's open boundaries (its ends): edges of one triangle only, by connection.
+
+    Returns ``[{"edges": int, "centre": (3,) array}, ...]``, the longest first (empty for a closed surface).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    v = np.asarray(vertices, dtype=np.float64)
+    t = np.asarray(triangles, dtype=np.int64)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(e, axis=0, return_counts=True)
+    b = uniq[counts == 1]
+    if not len(b):
+        return []
+    nodes, inv = np.unique(b, return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    g = coo_matrix((np.ones(len(b)), (inv[:, 0], inv[:, 1])), shape=(len(nodes), len(nodes)))
+    k, label = connected_components(g, directed=False)
+    n_edges = np.bincount(label[inv[:, 0]], minlength=k)
+    centres = np.stack([np.bincount(label, weights=v[nodes, j], minlength=k) for j in range(3)], axis=1)
+    centres /= np.bincount(label, minlength=k)[:, None]
+    order = np.argsort(-n_edges, kind="stable")
+    return [{"edges": int(n_edges[i]), "centre": centres[i]} for i in order]
+
+
+def ends_text(boundaries, matrix, limit: int = 4) -> str:
+    """Where a target's ends are, in a few words: how many, their boundary edges and centres (world space)."""
+    m = np.asarray(matrix, dtype=np.float64)
+    parts = []
+    for b in boundaries[:limit]:
+        c = m[:3, :3] @ b["centre"] + m[:3, 3]
+        parts.append(f"{b['edges']} edges around ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f})")
+    more = f" and {len(boundaries) - limit} more" if len(boundaries) > limit else ""
+    return f"the target has {len(boundaries)} open end(s): {'; '.join(parts)}{more} (world space)"
+
+
 # =============================================================================== the plan, off the main thread
 class AcrossJob:
     """The plan (:func:`core.plan_morph`) and the morph of its start into the copy, as one cancellable job.
@@ -365,6 +402,7 @@ class _MorphOperator(TimerModal):
         else:
             tv, tt, _ = bridge.read_triangles(target)
         tv = points_in(obj, target, tv)
+        self._target_ends = open_boundaries(tv, tt)
         if not bridge.is_simplex(obj):
             obj = self._convert(context, obj)
         start = self.read_simplex(obj)
@@ -607,7 +645,15 @@ class _MorphOperator(TimerModal):
             return {"CANCELLED"}
         if job.error is not None:
             self._undo_convert(context)
-            return self.refuse(_refusal_of(job.error), what)
+            exc = _refusal_of(job.error)
+            ends = getattr(self, "_target_ends", None)
+            if ends and "ends" in str(exc):  # where they are, for the artist to close them (or pick another)
+                text = f"{exc}; {ends_text(ends, bridge.world_matrix(self._obj))}"
+                try:
+                    exc = type(exc)(text)
+                except TypeError:  # an error type that takes more than a message
+                    exc = core.TopologyError(text)
+            return self.refuse(exc, what)
         try:
             return self._apply_across(context, job)
         except core.SimplexError as exc:  # checked before the first write (T replayed, structures compared)
