@@ -36,6 +36,7 @@ from .core import (
     MeshInputError,
     ParameterError,
     SimplexError,
+    TopologyError,
     from_polygons,
     from_triangles,
     morph,
@@ -473,6 +474,22 @@ class _Stopped(Exception):
     """``should_stop()`` said stop (morph_legs)."""
 
 
+def _ends_where(mesh, limit: int = 4) -> str:
+    """Where a simplex mesh's ends are: how many, each one's nodes and centre (the file's coordinates)."""
+    ends = np.flatnonzero(np.asarray(mesh.face_is_end, dtype=bool))
+    if not len(ends):
+        return ""
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    parts = []
+    for f in ends[:limit]:
+        ring = fv[off[f] : off[f + 1]]
+        c = mesh.points[ring].mean(axis=0)
+        parts.append(f"{len(ring)} nodes around ({c[0]:.3g}, {c[1]:.3g}, {c[2]:.3g})")
+    more = f" and {len(ends) - limit} more" if len(ends) > limit else ""
+    return f"the target has {len(ends)} end(s): {'; '.join(parts)}{more}"
+
+
 def cmd_morph(args) -> dict:
     """Morph a simplex mesh into the shape of another: the same structure directly, any other by T(A -> B)
     and the plan's legs (one structure each; the genus changes between them)."""
@@ -495,7 +512,16 @@ def cmd_morph(args) -> dict:
                 _log(args, f"fit stage {stage + 1}: {n_steps} steps")
 
         tv, tt = to_triangles(target)
-        plan = plan_morph(start, tv, tt, nodes=args.nodes, callback=fit_progress)
+        try:
+            plan = plan_morph(start, tv, tt, nodes=args.nodes, callback=fit_progress)
+        except SimplexError as exc:
+            where = _ends_where(target)
+            if not where or "ends" not in str(exc):
+                raise
+            try:
+                raise type(exc)(f"{exc}; {where}") from exc
+            except TypeError:  # an error type that takes more than a message
+                raise TopologyError(f"{exc}; {where}") from exc
         acc = plan.accuracy
         _log(
             args,

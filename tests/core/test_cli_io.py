@@ -132,6 +132,7 @@ def test_cli_morph_gives_the_target_shape_or_one_clear_error(tmp_path):
     last = r.stderr.strip().splitlines()[-1]
     assert r.returncode == 2 and last.startswith("error: ") and "genus 0" in last  # what: the pair, the ends
     assert "1 ends" in last and "not done yet" in last
+    assert "the target has 1 end(s): 24 nodes around (0, 0, 0.6" in last  # where: the cap's rim, z = 0.6
     assert not (tmp_path / "no.obj").exists()
 
 
