@@ -952,9 +952,9 @@ class JointRig:
 
         def against(points, remaining):
             """Per component, how many of its rows turn against (only ``remaining`` components counted)."""
-            bad = self._rows_against(points, expected)
-            sel = ok & remaining[np.maximum(row_comp, 0)]
-            return np.bincount(row_comp[sel], weights=bad[sel], minlength=sm["n_comp"])
+            sel = np.flatnonzero(ok & remaining[np.maximum(row_comp, 0)])
+            bad = self._rows_against(points, expected, sel)
+            return np.bincount(row_comp[sel], weights=bad, minlength=sm["n_comp"])
 
         plane = p[self.free]
         bl = None if blend is None else blend[self.free]
@@ -986,11 +986,21 @@ class JointRig:
             p[self.free[sel]] = x0[sel] if x1 is None else (1.0 - t) * x0[sel] + t * x1[sel]
         self._repair_inplace(p, expected)
 
-    def _rows_against(self, points, expected) -> np.ndarray:
-        """Which rows (band nodes and the ring round them) turn against: their normal against
-        ``expected`` (the motion they should follow) or against their neighbours' normals."""
+    def _rows_against(self, points, expected, sel=None) -> np.ndarray:
+        """Which rows (band nodes and the ring round them; ``sel``: those of them, indices into
+        the rows) turn against: their normal against ``expected`` (the motion they should
+        follow) or against their neighbours' normals."""
         sm = self._smooth
-        tri = sm["tri"]
+        row_at, nbr_at = sm["row_at"], sm["nbr_at"]
+        if sel is not None:
+            row_at, nbr_at, expected = row_at[sel], nbr_at[sel], expected[sel]
+            at = np.unique(np.concatenate([row_at, nbr_at.ravel()]))
+            where = np.zeros(len(sm["need"]), dtype=np.int64)
+            where[at] = np.arange(len(at))
+            row_at, nbr_at = where[row_at], where[nbr_at]
+            tri = sm["tri"][at]
+        else:
+            tri = sm["tri"]
         q0 = points[tri[:, 0]]
         a, b = points[tri[:, 1]] - q0, points[tri[:, 2]] - q0
         x = np.column_stack(
@@ -1001,10 +1011,8 @@ class JointRig:
             ]
         )
         x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), 1e-300)[:, None]
-        nrm = x[sm["row_at"]]
-        return (np.einsum("ij,ij->i", nrm, expected) < 0.0) | (
-            np.einsum("ij,ij->i", nrm, x[sm["nbr_at"]].sum(axis=1)) < 0.0
-        )
+        nrm = x[row_at]
+        return (np.einsum("ij,ij->i", nrm, expected) < 0.0) | (np.einsum("ij,ij->i", nrm, x[nbr_at].sum(axis=1)) < 0.0)
 
     def _repair_inplace(self, p, expected, passes: int = REPAIR_PASSES) -> int:
         """Flatten what still turns against: the number of passes taken.
@@ -1018,11 +1026,22 @@ class JointRig:
         """
         sm = self._smooth
         nb = self._u_nb
-        rows, movable = sm["rows"], sm["movable"]
+        rows, movable, row_comp = sm["rows"], sm["movable"], sm["row_comp"]
+        sel = np.flatnonzero(row_comp >= 0)  # rows no free node touches cannot change
+        fewest, stalled = np.inf, 0
         for k in range(passes):
-            bad = rows[self._rows_against(p, expected)]
+            flag = self._rows_against(p, expected, sel)
+            bad = rows[sel[flag]]
             if not len(bad):
                 return k
+            if len(bad) >= fewest:
+                stalled += 1
+                if stalled >= 2:  # what is left does not flatten: stop
+                    return k
+            else:
+                fewest, stalled = len(bad), 0
+            # from now on only the bands that still turn against
+            sel = sel[np.isin(row_comp[sel], np.unique(row_comp[sel[flag]]))]
             patch = np.zeros(len(nb), dtype=bool)
             patch[bad] = True
             patch[nb[bad].ravel()] = True
