@@ -7,10 +7,12 @@ Tables:
 1. A capsule (9,312 nodes, radius 0.5) bent at one joint by 30, 60, 90 and 120 degrees:
    folded nodes (``core.joint_checks.joint_report``: a node's neighbour triangle turned
    against its region's rigid motion, fitted from the positions), the crease's bisection
-   error, the band's roughness (largest angle between neighbouring normals in the band, and
-   with the ring round it: its joins to the rigid parts) and the time of a pose, for each band
-   relaxation (``relax``): the blend alone, the Laplacian solve with the crease in its
-   bisecting plane (``plane``, the default), the free Laplacian solve, its least-squares form
+   error, the kink where the band meets the rigid parts (``kink_deg``: the largest angle
+   between a junction node's normal and the rigid part's motion of its rest normal) and the
+   time of a pose, for each band relaxation (``relax``): ``smooth`` (the default: the plane
+   solve made tangent to the rigid parts, a band that would fold that way going back towards
+   the plane solve or the blend, and a local repair), the blend alone, the Laplacian solve
+   with the crease in its bisecting plane (``plane``), the free Laplacian solve, its least-squares form
    with the crease held (bilaplacian), the paper's ``(eps, phi)`` kernel (200 steps: the time
    baseline) and the star shape memory (200 steps). Three joint layouts: the one the issue
    measured (band 0.6 radius each side, hinge through the centre), the same band with the
@@ -18,12 +20,16 @@ Tables:
    its fold bound (``core.joints.fold_free_range``), past which no relaxation can keep the
    band unfolded.
 2. The hand (``examples/hand.py``): the flexion joints of the four fingers all at 30, 60,
-   90, 120 degrees, the example's fist, and every one at its upper limit; the same measures,
-   and the joints whose limits pass their fold bound.
+   90, 120 degrees, the example's fist, and every one at its upper limit; the same measures
+   (folds counted against the rest state: ``n_joint_folded``), and the joints whose limits
+   pass their fold bound.
 3. Live posing of the 20-joint hand at about 5k, 20k and 80k nodes (quadric decimations of
    the subdivided hand): a pose of the rig alone and a whole live update under bpy
    (the pose, the shape key written with ``foreach_set``, the depsgraph evaluated), updates a
-   second; the baseline is one pose by the previous default (the paper's kernel, 200 steps).
+   second; the baseline is one pose by the paper's kernel (200 steps). And the fist's folded
+   nodes on these remeshed hands, counted against the rest state (the decimated meshes have
+   nodes folded before any joint turns: those are not the joints' doing), for ``smooth`` and
+   ``plane``.
    (about 5k: at 5,000 nodes the thumb's loops touch; the first size that fits is used.)
 4. The bake of a 250-frame keyed hand animation (open -> grasp -> fist -> open) through
    ``object.simplex_joint_bake``: seconds and shape keys, against 10 frames baked with the
@@ -73,13 +79,13 @@ def table_capsule(quick):
     face = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
     moving = contour_from_plane(mesh, [0, 0, 0.5], [0, 0, 1])
     print(
-        f"\n1. Capsule, {mesh.n_nodes:,} nodes, one joint: folded nodes / bisection error (deg) / band "
-        "roughness / with its joins (deg) / ms a pose"
+        f"\n1. Capsule, {mesh.n_nodes:,} nodes, one joint: folded nodes / bisection error (deg) / kink "
+        "at the junctions (deg) / ms a pose"
     )
     kinds = (
-        ("none", "plane", "laplacian", "bilaplacian", "paper")
+        ("smooth", "none", "plane", "laplacian", "bilaplacian", "paper")
         if quick
-        else ("none", "plane", "laplacian", "bilaplacian", "paper", "star")
+        else ("smooth", "none", "plane", "laplacian", "bilaplacian", "paper", "star")
     )
     for band, shift in ((0.6, 0.0), (0.6, 0.5), (1.2, 0.5)):
         ref = contour_from_plane(mesh, [0, 0, 0.5 - band * R], [0, 0, 1])
@@ -100,10 +106,7 @@ def table_capsule(quick):
             for a in ANGLES:
                 dt, p = timed(lambda rig=rig, a=a: rig.pose([math.radians(a)]), 1 if kind in ("paper", "star") else 3)
                 r = joint_report(mesh, mesh.points, p, [j], rig.regions)
-                cells.append(
-                    f"{r['n_folded']:5d} {r['bisection_deg'][0]:6.2f} {r['roughness_deg']:4.0f}/"
-                    f"{r['join_roughness_deg']:<4.0f}{dt * 1e3:6.1f}"
-                )
+                cells.append(f"{r['n_folded']:5d} {r['bisection_deg'][0]:6.2f} {r['kink_deg'][0]:6.1f}{dt * 1e3:7.1f}")
                 if kind == "paper":
                     base_ms = base_ms or dt
             print(f"   {kind:12s}" + "".join(f"{c:>30s}" for c in cells))
@@ -121,12 +124,12 @@ def table_hand(quick):
     print(
         f"\n2. The hand's fingers ({mesh.n_nodes:,} nodes, {len(joints)} joints): the twelve finger flexion "
         "joints at once (the fist: examples/hand.py's; limits: each at its upper limit, 100/120/100 deg); "
-        "folded nodes / largest bisection error (deg) / roughness / with its joins (deg) / ms; "
+        "folded nodes (not folded at rest) / largest bisection error (deg) / largest kink (deg) / ms; "
         "'plane, raw': without the untangling"
     )
     cols = [*ANGLES, "fist", "limits"]
     print(f"   {'relax':12s}" + "".join(f"{str(a):>26s} deg" if isinstance(a, int) else f"{a:>30s}" for a in cols))
-    kinds = ("none", "plane", "laplacian", "bilaplacian")
+    kinds = ("smooth", "none", "plane", "laplacian", "bilaplacian")
     for kind in kinds if quick else (*kinds, "paper"):
         for untangle in (True, False) if kind == "plane" else (True,):
             rig = JointRig(mesh, joints, relax=kind, relax_steps=200, untangle=untangle)
@@ -144,10 +147,8 @@ def table_hand(quick):
                 )
                 r = joint_report(mesh, mesh.points, p, joints, rig.regions)
                 worst = max(b for b, f in zip(r["bisection_deg"], flex) if f)
-                cells.append(
-                    f"{r['n_folded']:5d} {worst:6.2f} {r['roughness_deg']:4.0f}/{r['join_roughness_deg']:<4.0f}"
-                    f"{dt * 1e3:6.1f}"
-                )
+                kink = max(k for k, f in zip(r["kink_deg"], flex) if f)
+                cells.append(f"{r['n_joint_folded']:5d} {worst:6.2f} {kink:6.1f}{dt * 1e3:7.1f}")
             label = kind if untangle or kind != "plane" else "plane, raw"
             print(f"   {label:12s}" + "".join(f"{c:>30s}" for c in cells))
     rig = JointRig(mesh, joints)
@@ -187,7 +188,10 @@ def table_live(quick):
         "\n3. Live posing, 20 joints (the hand remeshed): a pose / a whole live update under bpy; "
         "updates a second; baseline: a pose by the paper's kernel (200 steps)"
     )
-    print(f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}")
+    print(
+        f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}"
+        "   fist: folded at rest, by the joints (smooth / plane)"
+    )
     sizes = [5000, 20000] if quick else [5000, 20000, 80000]
     while sizes:
         n = sizes.pop(0)
@@ -227,7 +231,16 @@ def table_live(quick):
             base = f"{t_paper * 1e3:9.0f} {t_paper / t_upd:6.0f}x"
         except core.SimplexError as exc:  # the explicit kernel can diverge on a finer hand
             base = f"{'diverged':>9s} (at {time.perf_counter() - t:.1f} s: {str(exc)[:40]}...)"
-        print(f"   {mesh.n_nodes:8,d} {t_pose * 1e3:9.1f} {t_upd * 1e3:10.1f} {1.0 / t_upd:10.1f} {base}")
+        fist = hand.pose_angles(rig.joints, "fist")
+        counts = []
+        for kind in ("smooth", "plane"):
+            other = rig if kind == rig.relax else JointRig(mesh, rig.joints, relax=kind, regions=rig.regions)
+            r = joint_report(mesh, mesh.points, other.pose(fist), rig.joints, rig.regions)
+            counts.append(r["n_joint_folded"])
+        print(
+            f"   {mesh.n_nodes:8,d} {t_pose * 1e3:9.1f} {t_upd * 1e3:10.1f} {1.0 / t_upd:10.1f} {base}"
+            f"   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}"
+        )
 
 
 def build_hand_object(bpy, mesh, joints, contours):

@@ -26,8 +26,10 @@ are keyed on the bones, baked, checked for folds
 (:func:`core.joint_checks.joint_report`), read back at their frames and
 rendered side by side. The joints whose limits pass their band's fold bound
 (:func:`core.joints.fold_free_range`: past it no relaxation can keep the band
-unfolded) are listed; on this mesh thumb.end, ring.end, little.middle and
-little.end (bounds 90-104 degrees against limits of 100-120).
+unfolded) are listed; with the hinges proposed for the limits there are none
+(proposed 0.9 of the radius towards the palm without them: thumb.end,
+ring.end, little.middle and little.end, bounds 90-104 degrees against limits
+of 100-120). The bands relax by the default ``relax="smooth"``.
 """
 
 from __future__ import annotations
@@ -364,9 +366,9 @@ def main(argv=None):
         states[pose] = evaluated_points(obj)
         r = reports[pose] = joint_report(mesh, mesh.points, states[pose], joints, regions)
         print(
-            f"{pose:6s}: {r['n_folded']} folded nodes, crease bisection error max "
-            f"{max(r['bisection_deg']):.2f} deg, band roughness {r['roughness_deg']:.1f} deg "
-            f"(rest {r['rest_roughness_deg']:.1f})"
+            f"{pose:6s}: {r['n_folded']} folded nodes ({r['n_rest_folded']} at rest), crease bisection error "
+            f"max {max(r['bisection_deg']):.2f} deg, kink at the junctions max {max(r['kink_deg']):.1f} deg, "
+            f"band roughness {r['roughness_deg']:.1f} deg (rest {r['rest_roughness_deg']:.1f})"
         )
     for o in list(bpy.data.objects):  # the picture: the three baked poses side by side
         bpy.data.objects.remove(o)
