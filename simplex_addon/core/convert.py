@@ -162,7 +162,7 @@ def _next_in_triangle(t: np.ndarray) -> np.ndarray:
     return out
 
 
-def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
+def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None, dst=None):
     """Opposite half-edge of every half-edge, or -1 on the boundary.
 
     Half-edge ``3 i + k`` of triangle ``i`` runs from ``t[i, k]`` to ``t[i, k+1]``.
@@ -174,6 +174,9 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
         Id of the undirected edge of each half-edge (Blender's ``.corner_edge``
         for an all-triangle mesh). Pairs then come from an O(n) scatter
         instead of a sort.
+    dst : (3 t,) int, optional
+        ``_next_in_triangle(t).ravel()`` if the caller has it (not modified, and
+        read by ``verify`` until it has run).
 
     Returns
     -------
@@ -188,7 +191,8 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
         Without edge ids they ran already.
     """
     src = t.ravel()
-    dst = _next_in_triangle(t).ravel()
+    if dst is None:
+        dst = _next_in_triangle(t).ravel()
     h = len(src)
     if edge_ids is not None:
         e = np.asarray(edge_ids).ravel()
@@ -200,18 +204,18 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None):
         # Each edge has two slots, one per direction (from its smaller vertex or not).
         # On a manifold, consistently wound mesh every slot holds one half-edge at
         # most; the other slot of an edge holds the opposite half-edge (or -1).
-        slot = e.astype(t.dtype, copy=True)
-        slot *= 2
+        slot = np.left_shift(e, 1, dtype=t.dtype, casting="unsafe")  # 2 e (ids < 2^30 where t is int32)
         slot += src > dst
         table = np.full(2 * n_e, -1, dtype=t.dtype)
         idx = np.arange(h, dtype=t.dtype)
         table[slot] = idx
-        opp = table.take(slot ^ 1)  # always in range, right or wrong: verify() says which
+        # every slot is in [0, 2 n_e): the takes need no bounds test ("wrap": twice as fast)
+        opp = table.take(slot ^ 1, mode="wrap")  # right or wrong: verify() says which
 
         def verify():
-            if not (table.take(slot) == idx).all():
+            if not (table.take(slot, mode="wrap") == idx).all():
                 _diagnose_edges(t)  # two half-edges one way along an edge: a winding flip, or > 2 sides
-            ok = src.take(opp) == dst  # boundary entries (-1) read the last vertex: excused below
+            ok = src.take(opp, mode="wrap") == dst  # boundary entries (-1) read the last vertex: excused below
             ok |= opp < 0
             if not ok.all():
                 _diagnose_edges(t)  # ids that do not match the vertices
@@ -304,12 +308,16 @@ def from_triangles(
     extent = float((hi - lo).max())
     # one blocked pass over the corners (area check, volume check, placement) runs on a
     # second core while this one pairs the edges and walks the faces
-    geometry = parallel.submit(_triangle_geometry, vt, t, placement, 0.5 * (lo + hi), big=n_tri >= _THREAD_MIN)
-    pairing_checked = None
+    big = n_tri >= _THREAD_MIN
+    geometry = parallel.submit(_triangle_geometry, vt, t, placement, 0.5 * (lo + hi), big=big)
+    pairing_checked = walk = None
     try:
-        opp, edge_table, verify = _pair_half_edges(t, m, edge_ids)
+        # corner k of triangle i lies at vertex t[i, k+1], where its half-edge ends
+        t_next = _next_in_triangle(t)
+        dst = t_next.ravel()
+        opp, edge_table, verify = _pair_half_edges(t, m, edge_ids, dst=dst)
         if verify is not None:
-            pairing_checked = parallel.submit(verify, big=n_tri >= _THREAD_MIN)
+            pairing_checked = parallel.submit(verify, big=big)
         boundary = np.flatnonzero(opp < 0)
         n_b = len(boundary)
         n = n_tri + n_b
@@ -326,14 +334,12 @@ def from_triangles(
             back_flat[opp < 0] = 0  # a boundary node holds its triangle in slot 0 (nb_flat is set below)
         corner_faces = np.empty((n, 3), dtype=np.int32)
         # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
-        corner_faces[:n_tri, 0] = t[:, 1]  # column copies: far cheaper than a fancy column reorder
-        corner_faces[:n_tri, 1] = t[:, 2]
-        corner_faces[:n_tri, 2] = t[:, 0]
+        corner_faces[:n_tri] = t_next  # (a copy: verify() may still be reading dst)
 
         n_loops, end_labels, bedges, loops = 0, None, np.zeros((0, 2), dtype=np.int32), None
         if n_b:
             n_loops, end_labels, bedges, loops = _link_boundary_nodes(
-                t, boundary, v, neighbors, back, corner_faces, extent, allow_seams
+                t, boundary, v, neighbors, back, corner_faces, extent, allow_seams, dst=dst
             )
 
         # faces: referenced vertices (compacted, in order), then one end per loop
@@ -351,16 +357,37 @@ def from_triangles(
         face_is_end[n_vfaces:] = True
 
         # each vertex's corners must form one fan: otherwise the vertex is non-manifold
-        nxt_c = next_corners(neighbors, back)
+        if n_b:
+            nxt_c = next_corners(neighbors, back)
+        else:
+            # closed: every node is a triangle and 3 neighbors + back is the pairing itself, so
+            # next_corners' 3 neighbors + (back + 2) % 3 is opp - 1, plus 3 where back is 0
+            nxt_c = np.subtract(opp, 1, dtype=np.int32 if 3 * n < 2**31 else np.int64)
+            np.add(nxt_c, 3, out=nxt_c, where=back_flat == 0)
         labels = corner_faces.ravel()
         # labels are vertex ids carried across consistently paired edges: only cycles need checking
         if n_b:  # boundary vertices also hold a corner of each of their two boundary nodes
             fsize = np.bincount(labels, minlength=n_faces)
         else:  # one corner per triangle at the vertex
             fsize = valence if all_used else valence[used]
-        faces = trace_faces(nxt_c, labels, n_faces, trust_labels=True, sizes=fsize)
+        # the face walk (numpy passes: they let go of the GIL) goes to the second core after the
+        # geometry and the pairing checks; this one meanwhile labels the components (scipy's
+        # traversal holds the GIL) and numbers the dual's edges
+        walk = parallel.submit(trace_faces, nxt_c, labels, n_faces, True, fsize, big=big)
+        cache = {"back": back}
+        if check_orientation:
+            SimplexMesh.components(_Bare(neighbors, cache))  # fills cache["components"]
+        if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
+            # every source edge is an edge of a triangle: dual edge j crosses source edge j
+            cache["dart_edges"] = _dual_edges_from_source(edge_table, edge_ids, n_tri, boundary, loops)
+        faces = walk.result()
         _check_fans(faces[2], nxt_c, labels, fsize, used, n_vfaces, v)
     except (MeshInputError, IndexError, ValueError):
+        if walk is not None:  # let the walk finish (its arrays are its own; nothing to report from it)
+            try:
+                walk.result()
+            except Exception:  # noqa: BLE001, S110 - the error being raised is the one to report
+                pass
         # report in the order of a serial run: zero-area triangles, then the pairing
         _check_areas(geometry.result()[0], extent, t, v)
         if pairing_checked is not None:
@@ -381,10 +408,8 @@ def from_triangles(
     mesh.neighbors = neighbors
     mesh.corner_faces = labels.reshape(n, 3)
     mesh.face_is_end = face_is_end
-    mesh._cache = {"back": back, "faces": faces}
-    if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
-        # every source edge is an edge of a triangle: dual edge j crosses source edge j
-        mesh._cache["dart_edges"] = _dual_edges_from_source(edge_table, edge_ids, n_tri, boundary, loops)
+    cache["faces"] = faces
+    mesh._cache = cache
     if check_orientation:
         _check_outward(mesh, six_volumes, n_tri)
     if not return_info:
@@ -397,7 +422,16 @@ def from_triangles(
     return mesh, info
 
 
-def _link_boundary_nodes(t, boundary, v, neighbors, back, corner_faces, extent, allow_seams):
+class _Bare:
+    """The two fields :meth:`SimplexMesh.components` reads, before the mesh has its points."""
+
+    def __init__(self, neighbors, cache):
+        self.neighbors = neighbors
+        self.n_nodes = len(neighbors)
+        self._cache = cache
+
+
+def _link_boundary_nodes(t, boundary, v, neighbors, back, corner_faces, extent, allow_seams, dst=None):
     """Fill in the nodes on the boundary edges (rows ``n_tri ..``) and find their loops.
 
     Node ``n_tri + b`` sits on boundary half-edge ``boundary[b]``; its neighbours
@@ -427,7 +461,7 @@ def _link_boundary_nodes(t, boundary, v, neighbors, back, corner_faces, extent, 
     n_b = len(boundary)
     nb_flat = neighbors[:n_tri].reshape(-1)
     src = t.ravel()[boundary]
-    dst = _next_in_triangle(t).ravel()[boundary]
+    dst = (_next_in_triangle(t).ravel() if dst is None else dst)[boundary]
     bnode = n_tri + np.arange(n_b)
     nb_flat[boundary] = bnode
     # each boundary vertex must start exactly one boundary half-edge and end one

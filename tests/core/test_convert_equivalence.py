@@ -1,0 +1,121 @@
+"""``from_triangles`` after issue 15's speed work: the same dual, whichever core does what.
+
+Past ``convert._THREAD_MIN`` triangles the conversion runs the geometry pass, the
+pairing checks and the face walk on a second core while the caller labels the
+components and numbers the dual's edges; a closed mesh's corner successors come
+straight from the pairing. These tests hold that to the plain path: the same
+arrays and caches with everything on one thread, the caches equal to what a
+fresh :class:`SimplexMesh` computes from the bare arrays, and errors found while
+the walk runs reported as before.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from simplex_addon.core import MeshInputError, SimplexMesh, convert, from_triangles
+from simplex_addon.core.io import load_triangle_mesh
+from simplex_addon.core.mesh import back_slots, next_corners, trace_faces
+from tests.conftest import shared_file
+from tests.meshes import ico_triangles
+
+
+def edge_ids_of(t):
+    """Undirected edge id per half-edge, as Blender's ``.corner_edge`` gives them."""
+    t = np.asarray(t, dtype=np.int64)
+    src = t.ravel()
+    dst = np.roll(t, -1, axis=1).ravel()
+    lo = np.minimum(src, dst)
+    _, inv = np.unique(lo * (t.max() + 1) + (src + dst - lo), return_inverse=True)
+    return inv.ravel()
+
+
+def _two_spheres():
+    v, t = ico_triangles(4)
+    return np.vstack([v, v + [3.0, 0.0, 0.0]]), np.vstack([t, t + len(v)])
+
+
+def _inputs():
+    v, t = ico_triangles(6)  # 81,920 triangles: past _THREAD_MIN
+    yield "icosphere", v, t
+    yield "open icosphere", v, t[1:]
+    yield "two spheres", *_two_spheres()
+    yield "armadillo", *load_triangle_mesh(shared_file("closed/armadillo_1k.off"))
+    yield "open bunny", *load_triangle_mesh(shared_file("open/bun_zipper.ply"))
+
+
+def _same(a, b, what):
+    assert type(a) is type(b), what
+    if isinstance(a, tuple):
+        assert len(a) == len(b), what
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same(x, y, f"{what}[{i}]")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and np.array_equal(a, b), what
+    else:
+        assert a == b, what
+
+
+@pytest.mark.parametrize("with_ids", [False, True])
+@pytest.mark.parametrize("name", ["icosphere", "open icosphere", "two spheres", "armadillo", "open bunny"])
+def test_threaded_and_serial_conversions_agree_to_the_bit(name, with_ids, monkeypatch):
+    v, t = next((v, t) for n, v, t in _inputs() if n == name)
+    eids = edge_ids_of(t) if with_ids else None
+    runs = []
+    for threshold in (0, 10**12):  # everything past the threshold on two threads / all on one
+        monkeypatch.setattr(convert, "_THREAD_MIN", threshold)
+        runs.append(from_triangles(v, t, edge_ids=eids, return_info=True))
+    (a, ia), (b, ib) = runs
+    for k in ("points", "neighbors", "corner_faces", "face_is_end"):
+        _same(getattr(a, k), getattr(b, k), k)
+    assert set(a._cache) == set(b._cache)
+    for k in a._cache:
+        _same(a._cache[k], b._cache[k], f"cache {k}")
+    for f in dataclasses.fields(ia):
+        _same(getattr(ia, f.name), getattr(ib, f.name), f"info {f.name}")
+
+
+@pytest.mark.parametrize("name", ["icosphere", "open icosphere", "two spheres", "armadillo", "open bunny"])
+def test_cached_faces_and_components_are_what_the_bare_mesh_gives(name):
+    v, t = next((v, t) for n, v, t in _inputs() if n == name)
+    m = from_triangles(v, t, edge_ids=edge_ids_of(t))
+    bare = SimplexMesh(m.points, m.neighbors, m.corner_faces, m.face_is_end)  # recomputes everything
+    _same(m.components(), bare.components(), "components")
+    _same(m._cache["back"], back_slots(m.neighbors), "back")
+    nxt = next_corners(m.neighbors)
+    fresh = trace_faces(nxt, m.corner_faces.ravel(), len(m.face_is_end), trust_labels=True)
+    _same(m._cache["faces"], fresh, "faces")
+    assert m.counts == bare.counts
+    if name == "two spheres":
+        assert m.counts.n_components == 2
+
+
+def test_a_bad_fan_found_while_the_walk_runs_is_reported_and_the_worker_is_free(monkeypatch):
+    monkeypatch.setattr(convert, "_THREAD_MIN", 0)
+    v, t = _two_spheres()
+    n1 = len(v) // 2
+    # the second sphere touches the first at one vertex: two fans meet there
+    v = v.copy()
+    v[n1:] += v[0] - v[n1]
+    t = np.where(t == n1, 0, t)
+    for eids in (None, edge_ids_of(t)):
+        with pytest.raises(MeshInputError, match="separate fans of triangles meet.*first: vertex 0"):
+            from_triangles(v, t, edge_ids=eids)
+    # the worker is idle again: the next conversion runs normally
+    vv, tt = ico_triangles(3)
+    assert from_triangles(vv, tt).n_nodes == len(tt)
+
+
+def test_inward_normals_still_refused_with_the_components_labelled_beside_the_walk(monkeypatch):
+    monkeypatch.setattr(convert, "_THREAD_MIN", 0)
+    v, t = _two_spheres()
+    t = t.copy()
+    t[len(t) // 2 :] = t[len(t) // 2 :, ::-1]  # the second sphere wound inward
+    with pytest.raises(MeshInputError, match="normals point inward: 1 closed components"):
+        from_triangles(v, t, edge_ids=edge_ids_of(t))
+    m = from_triangles(v, t, edge_ids=edge_ids_of(t), check_orientation=False)
+    assert "components" not in m._cache  # labelled only when the orientation is checked
+    assert m.counts.n_components == 2
