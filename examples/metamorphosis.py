@@ -13,20 +13,26 @@ as shape keys from the link's first frame. The next link starts from a copy of t
 its final shape (its bake left out), so its log holds every T of the chain so far; each link's
 object is shown over its own frames only (keyed visibility), so the chain plays on one timeline.
 
+Across structures the operator bakes the plan's legs (``MorphPlan.legs``), so every frame is a valid
+surface: where a handle is added, leg 1 morphs the mesh in its own structure into the copy spanning the
+target's tunnel as a membrane (on a leg object ``<name>.leg1``), then leg 2, in the target's structure
+(the object itself), opens the tunnel from there; the two objects' visibility is keyed to swap at the
+frame where the structure changes. Each link's objects are shown over the link's frames only (the same
+keyed visibility), so the chain plays on one timeline.
+
 The core's plan is sensitive to its input (a node count more or less, a rounding of the positions:
 its fit can diverge, miss a tunnel or misplace a handle). So a link the core refuses, or whose copy
 misses the issue's accuracy (0.5 % mean, 2 % p95 of the target's diagonal, either way), is undone
-through the operators (Clear Bakes, then Undo Last Topology Step: the mesh comes back bit for bit)
-and planned again at another node count (:data:`GROW_TRIES`); the best is kept, and every try is in
-the printed table. A link refused at every node count is left out and the chain goes on.
+through the operators (Clear Bakes, which removes the legs' objects too, then Undo Last Topology Step:
+the mesh comes back bit for bit) and planned again at another node count (:data:`GROW_TRIES`); the
+best is kept, and every try is in the printed table. A link refused at every node count is left out
+and the chain goes on.
 
-What the core cannot do yet, said plainly (docs/MATH.md 7.x, ``core/metamorphosis.py``): it does not
-lower the genus (T4 cuts), so the chain only keeps or raises it; the frames are not fold-free where a
-handle opens (its T3 joins two faces of the start through its inside: the start frame shows the
-tunnel drilled through it, and the copy folds where a membrane was pulled onto the tunnel's wall);
-where holding the volume turns such a mesh inside out on the way, the operator holds the area
-instead and says so. The printed table gives every link's figures: nodes, genus (Euler's relation on
-the Blender mesh), the fit's accuracy from the operator's report, folded nodes of the last frame, time.
+The printed table gives every link's figures: nodes, genus (Euler's relation on the Blender mesh at
+the link's first and last frame), the copy's accuracy from the operator's report, what was held, the
+frame where the structure changes (``MorphPlan.events``), folded nodes (``core.fitting.fold_count``,
+the counter the benchmark and the tests use) on the worst of every frame of the link and on its last
+frame, the frames and the time.
 
 Data: Spot ships in ``examples/data``; Bob (``bob_tri.obj``, CC0), ``torus.off`` and ``eight.off`` (MIT,
 cfwen/geometry-processing-package) are read from ``examples/data`` if they are there, else from the
@@ -37,6 +43,7 @@ stops and says which file is missing.**
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import shutil
 import sys
@@ -111,13 +118,47 @@ def euler_genus(obj) -> int:
     return (2 - (len(me.vertices) - len(me.edges) + len(me.polygons))) // 2
 
 
-def key_visibility(obj, first: int, last: int | None) -> None:
-    """Show ``obj`` from ``first`` to ``last`` (None: to the end), hidden before and after (constant keys)."""
-    for attr in ("hide_viewport", "hide_render"):
-        for frame, hidden in ((1, first > 1), (first, False)) + (((last + 1, True),) if last is not None else ()):
-            setattr(obj, attr, hidden)
-            obj.keyframe_insert(attr, frame=frame)
-    obj.hide_viewport = False
+def rig_of(obj):
+    """The objects of one link in the order they show (the legs' objects, then the link's object) and their
+    switch frames (the first frame of every object after the first)."""
+    import json
+
+    import bpy
+
+    from simplex_addon.operators.bake import MORPH_LEGS_PROP
+
+    raw = obj.get(MORPH_LEGS_PROP)
+    if raw is None:  # the same structure: one object
+        return [obj], []
+    record = json.loads(raw)
+    return [bpy.data.objects[n] for n in record["objects"]], list(record["switches"])
+
+
+def shown_at(objects, frame: int):
+    """The object of ``objects`` shown at ``frame`` (keyed visibility evaluated there)."""
+    import bpy
+
+    bpy.context.scene.frame_set(frame)
+    shown = [o for o in objects if not o.hide_render]
+    if len(shown) != 1:
+        raise RuntimeError(f"frame {frame}: {len(shown)} of the chain's objects are shown, not one")
+    return shown[0]
+
+
+def key_chain_visibility(links) -> None:
+    """Every link's objects take turns on the one timeline: a link's first object from the link's first
+    frame, its legs' objects as the operator keyed them, the last one until the next link starts."""
+    from simplex_addon.operators.bake import key_leg_visibility
+
+    objects, switches = [], []
+    for k, link in enumerate(links):
+        if k:
+            switches.append(link["frames"][0])
+        objects += link["objects"]
+        switches += link["switches"]
+    for o in objects:
+        o.animation_data_clear()
+    key_leg_visibility(objects, switches)
 
 
 class Reports:
@@ -162,10 +203,9 @@ def morph_chain(targets):
     """Run the chain through the operators; returns the objects (one a link) and a figure per link."""
     import bpy
 
-    from simplex_addon import core
     from simplex_addon.core.fitting import fold_count
     from simplex_addon.operators import bridge
-    from simplex_addon.operators.bake import bake_segments
+    from simplex_addon.operators.bake import MORPH_LEGS_PROP, bake_segments
     from simplex_addon.operators.store import MORPH_PREFIX
 
     scene = bpy.context.scene
@@ -177,7 +217,7 @@ def morph_chain(targets):
     assert bpy.ops.object.simplex_convert() == {"FINISHED"}
     sphere.hide_render = True  # Convert hid it in the viewport
     obj = bpy.context.view_layer.objects.active
-    objects, figures, refused, frame = [], [], [], 1
+    links, figures, refused, frame = [], [], [], 1
     names = ["Sphere"]  # the shapes the chain went through
     for k, target in enumerate(targets):
         s = obj.simplex_solver
@@ -219,12 +259,24 @@ def morph_chain(targets):
             continue
         seconds = time.perf_counter() - t0
         assert result == {"FINISHED"}
-        start, step, n_keys, _ = bake_segments(obj.data.shape_keys)[MORPH_PREFIX]
-        last = start + step * (n_keys - 1)
-        mesh = bridge.read_simplex_mesh(obj)
+        rig, switches = rig_of(obj)
+        record = json.loads(obj[MORPH_LEGS_PROP]) if MORPH_LEGS_PROP in obj else None
+        if record is not None:
+            start, last = record["frames"]
+        else:  # the same structure: one object, one segment
+            start, step, n_keys, _ = bake_segments(obj.data.shape_keys)[MORPH_PREFIX]
+            last = start + step * (n_keys - 1)
+        # every frame of the link on the object shown there: folded nodes by the independent counter
+        structures = {o.name: bridge.read_simplex_mesh(o) for o in rig}
+        folds = {}
+        for f in range(start, last + 1):
+            o = shown_at(rig, f)
+            m = structures[o.name]
+            folds[f] = int(fold_count(m, evaluated_points(o, f)))
         end = evaluated_points(obj, last)
         acc = _accuracy(rep.text())
         held = re.search(r"(volume held|area held|grown to the target's size|size free)", rep.text())
+        events = record["events"] if record is not None else []
         figures.append(
             {
                 "link": f"{names[-1]} -> {target.name}",
@@ -232,74 +284,86 @@ def morph_chain(targets):
                 "genus": (g0, euler_genus(obj)),
                 "accuracy": acc,
                 "held": held.group(1) if held else "?",
-                "folds_end": int(
-                    fold_count(core.SimplexMesh(end, mesh.neighbors, mesh.corner_faces, mesh.face_is_end))
-                ),
+                "folds_worst": max(folds.values()),
+                "folded_frames": sum(1 for n in folds.values() if n),
+                "folds_end": folds[last],
+                "n_frames": len(folds),
+                "events": [f"{ev['kind']} at frame {ev['frame']}" for ev in events],
                 "frames": (start, last),
                 "seconds": seconds,
                 "warning": "Warning:" in rep.text(),
                 "refused_tries": tries,
             }
         )
-        objects.append(obj)
+        links.append({"objects": rig, "switches": switches, "frames": (start, last)})
         names.append(target.name)
         frame = last + PAUSE
         if k + 1 < len(targets):  # the next link starts from this one's final shape, in a copy without the bake
             nxt = obj.copy()
             nxt.data = obj.data.copy()  # its log too: the next T is appended to the chain's
             nxt.animation_data_clear()
+            if MORPH_LEGS_PROP in nxt:  # this link's legs are not the next one's
+                del nxt[MORPH_LEGS_PROP]
             if nxt.data.shape_keys is not None:
                 nxt.data.shape_keys.animation_data_clear()  # the copied keys share the bake's action: let go first
                 nxt.shape_key_clear()
             nxt.name = f"Morph{k + 2}"
             scene.collection.objects.link(nxt)
             bridge.write_positions(nxt, end)
+            nxt.hide_viewport = nxt.hide_render = False
             for o in bpy.context.selected_objects:
                 o.select_set(False)
             bpy.context.view_layer.objects.active = nxt
             nxt.select_set(True)
             obj = nxt
-    if objects and obj.name != objects[-1].name:  # the copy made for a link the core refused
+    if links and obj.name != links[-1]["objects"][-1].name:  # the copy made for a link the core refused
         bpy.data.objects.remove(obj)
-    for k, o in enumerate(objects):
-        first = 1 if k == 0 else figures[k]["frames"][0]
-        key_visibility(o, first, figures[k + 1]["frames"][0] - 1 if k + 1 < len(objects) else None)
-    return objects, figures, refused
+    key_chain_visibility(links)
+    return links, figures, refused
 
 
 def print_table(figures, refused):
     print(
         "| link | nodes | genus (Euler) | copy to target / target to copy, mean (p95) % diag | held | "
-        "folded nodes, last frame | frames | seconds |"
+        "structure changes | folded nodes: worst frame / last frame (frames with any) | frames | seconds |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for f in figures:
         acc = f["accuracy"]
         a = f"{acc[0]:.2f} ({acc[1]:.2f}) / {acc[2]:.2f} ({acc[3]:.2f})" if acc else "?"
         print(
             f"| {f['link']} | {f['nodes'][0]} -> {f['nodes'][1]} | {f['genus'][0]} -> {f['genus'][1]} | {a} | "
-            f"{f['held']} | {f['folds_end']} | {f['frames'][0]}-{f['frames'][1]} | {f['seconds']:.0f} |"
+            f"{f['held']} | {', '.join(f['events']) or '-'} | {f['folds_worst']} / {f['folds_end']} "
+            f"({f['folded_frames']} of {f['n_frames']}) | {f['frames'][0]}-{f['frames'][1]} | {f['seconds']:.0f} |"
         )
     for r in refused:
-        print(f"| {r['link']} | refused: {'; '.join(r['tries'])} | | | | | | |")
+        tries = "; ".join(" ".join(t.split()) for t in r["tries"])  # one line each: a table row
+        print(f"| {r['link']} | refused: {tries} | | | | | | | |")
     for f in figures:
         if f["refused_tries"]:
             print(f"{f['link']}, tried before: {'; '.join(t.splitlines()[0] for t in f['refused_tries'])}")
 
 
-def render_strip(objects, figures, out: Path, width: int, height: int):
-    """The chain's shapes side by side: the start, every link's middle and its end."""
+def _strip_frames(link):
+    """A link's frames for the strip: where the structure changes (the last frame before it: the copy
+    spanning the target's tunnels), else the middle; and the end."""
+    first, last = link["frames"]
+    return [link["switches"][0] - 1 if link["switches"] else (first + last) // 2, last]
+
+
+def render_strip(links, out: Path, width: int, height: int):
+    """The chain's shapes side by side: the start, every link's frame before its change (or middle) and its end."""
     import bpy
 
     from simplex_addon import core
     from simplex_addon.operators import bridge
 
-    picks = [(objects[0], figures[0]["frames"][0])]
-    for o, f in zip(objects, figures):
-        first, last = f["frames"]
-        picks += [(o, (first + last) // 2), (o, last)]
+    picks = [(links[0]["objects"], links[0]["frames"][0])]
+    for link in links:
+        picks += [(link["objects"], f) for f in _strip_frames(link)]
     tiles, x, last_half = [], 0.0, None
-    for j, (o, frame) in enumerate(picks):
+    for j, (rig, frame) in enumerate(picks):
+        o = shown_at(rig, frame)
         mesh = bridge.read_simplex_mesh(o)
         p = evaluated_points(o, frame)
         p = p - 0.5 * (p.min(axis=0) + p.max(axis=0))
@@ -309,9 +373,10 @@ def render_strip(objects, figures, out: Path, width: int, height: int):
         last_half = half
         shape = core.SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
         tiles.append(_common.add_simplex_object(f"strip_{j:02d}", shape, location=(x, 0.0, 0.0)))
-    for o in objects:  # only the tiles in the still
-        o.animation_data_clear()
-        o.hide_render = True
+    for link in links:  # only the tiles in the still
+        for o in link["objects"]:
+            o.animation_data_clear()
+            o.hide_render = True
     bpy.context.scene.frame_set(1)
     _common.render_objects(tiles, out, width, height, elevation=12.0, lens=80.0, margin=0.9)
     for t in tiles:
@@ -319,7 +384,7 @@ def render_strip(objects, figures, out: Path, width: int, height: int):
     return out
 
 
-def render_turntable(objects, figures, out: Path, engine: str, samples: int, resolution=(320, 240), step: int = 2):
+def render_turntable(links, out: Path, engine: str, samples: int, resolution=(320, 240), step: int = 2):
     """The timeline (every link in turn) with the camera going once round it, as an MP4 of every ``step``-th frame."""
     import bpy
 
@@ -329,19 +394,14 @@ def render_turntable(objects, figures, out: Path, engine: str, samples: int, res
     for o in list(bpy.data.objects):  # the still's camera rig and lights: the turntable makes its own
         if o.type in ("CAMERA", "LIGHT", "EMPTY") or o.name.startswith("simplex_"):
             bpy.data.objects.remove(o)
-    for k, o in enumerate(objects):
-        o.hide_render = False
-        key_visibility(
-            o,
-            1 if k == 0 else figures[k]["frames"][0],
-            figures[k + 1]["frames"][0] - 1 if k + 1 < len(objects) else None,
-        )
-    last = figures[-1]["frames"][1] + PAUSE
-    shapes = [
-        evaluated_points(o, f) @ np.asarray(o.matrix_world)[:3, :3].T
-        for o, fig in zip(objects, figures)
-        for f in fig["frames"]
-    ]
+    key_chain_visibility(links)
+    objects = [o for link in links for o in link["objects"]]
+    last = links[-1]["frames"][1] + PAUSE
+    shapes = []
+    for link in links:
+        for f in (link["frames"][0], *_strip_frames(link)):
+            o = shown_at(link["objects"], f)
+            shapes.append(evaluated_points(o, f) @ np.asarray(o.matrix_world)[:3, :3].T)
     scene.frame_set(1)
     render.setup_render(scene, engine, resolution, samples, objects=objects)
     render.setup_turntable(
@@ -388,19 +448,20 @@ def main(argv=None):
     simplex_addon.register()
     targets = [add_target(name, p, OBJECTS[name][1]) for name, p in zip(chain, paths)]
     t0 = time.perf_counter()
-    objects, figures, refused = morph_chain(targets)
+    links, figures, refused = morph_chain(targets)
     print(f"chain of {len(figures)} links morphed and baked in {time.perf_counter() - t0:.0f} s")
     print_table(figures, refused)
-    log = __import__("json").loads(objects[-1].data["simplex_log"])
+    final = links[-1]["objects"][-1]
+    log = json.loads(final.data["simplex_log"])
     print(
-        f"{objects[-1].name}'s transformation log: {len(log['groups'])} groups: "
+        f"{final.name}'s transformation log: {len(log['groups'])} groups: "
         + "; ".join(g["label"] for g in log["groups"])
     )
-    render_strip(objects, figures, args.out, args.width, args.height)
+    render_strip(links, args.out, args.width, args.height)
     print(f"wrote {args.out}")
     if args.turntable is not None:
         size = tuple(int(x) for x in args.mp4_size.lower().split("x"))
-        render_turntable(objects, figures, args.turntable, args.engine, args.samples, size, args.mp4_step)
+        render_turntable(links, args.turntable, args.engine, args.samples, size, args.mp4_step)
         print(f"wrote {args.turntable}")
     return {"figures": figures, "image": args.out, "video": args.turntable}
 

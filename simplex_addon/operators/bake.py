@@ -35,7 +35,7 @@ from bpy_extras import anim_utils
 
 from . import bridge
 from .base import poll_mesh_object
-from .store import BAKE_PREFIX, BAKE_PREFIXES, SEGMENTS_PROP
+from .store import BAKE_PREFIX, BAKE_PREFIXES, MORPH_LEG_OF_PROP, MORPH_LEGS_PROP, SEGMENTS_PROP
 
 __all__ = [
     "BAKE_PREFIX",
@@ -417,10 +417,6 @@ def bake_shape_keys(obj, states, frame_start: int = 1, frame_step: int = 1, pref
 
 
 # ------------------------------------------------------------------ a morph across structures: one object a leg
-#: Custom property (JSON) on the object a morph across structures ends in: its legs' objects and the switches.
-MORPH_LEGS_PROP = "simplex_morph_legs"
-#: Custom property on a leg's object before the last: the name of the object the morph ends in.
-MORPH_LEG_OF_PROP = "simplex_morph_leg_of"
 _VISIBILITY = ("hide_viewport", "hide_render")
 
 

@@ -48,6 +48,10 @@ JOINT_PREFIX = "simplex_joint"  # the joint bake's shape keys
 BAKE_PREFIXES = (BAKE_PREFIX, MORPH_PREFIX, JOINT_PREFIX)
 #: ID property of the Key data-block: {prefix: [first frame, frame step, states, order]}
 SEGMENTS_PROP = "simplex_bake_segments"
+#: JSON on the object a morph across structures ends in: its legs' objects, switch frames, frames, events
+MORPH_LEGS_PROP = "simplex_morph_legs"
+#: on a leg's object before the last: the name of the object the morph ends in (its parent)
+MORPH_LEG_OF_PROP = "simplex_morph_leg_of"
 LIVE_KEY = "simplex_joint_live"  # the shape key the live joints write
 
 # =============================================================================== the look (renders)
