@@ -204,7 +204,8 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None, dst=None):
         # Each edge has two slots, one per direction (from its smaller vertex or not).
         # On a manifold, consistently wound mesh every slot holds one half-edge at
         # most; the other slot of an edge holds the opposite half-edge (or -1).
-        slot = np.left_shift(e, 1, dtype=t.dtype, casting="unsafe")  # 2 e (ids < 2^30 where t is int32)
+        # intp: the scatter and the takes below would convert any other index type, every time
+        slot = np.left_shift(e, 1, dtype=np.intp, casting="unsafe")
         slot += src > dst
         table = np.full(2 * n_e, -1, dtype=t.dtype)
         idx = np.arange(h, dtype=t.dtype)
@@ -363,7 +364,9 @@ def from_triangles(
             # closed: every node is a triangle and 3 neighbors + back is the pairing itself, so
             # next_corners' 3 neighbors + (back + 2) % 3 is opp - 1, plus 3 where back is 0
             nxt_c = np.subtract(opp, 1, dtype=np.int32 if 3 * n < 2**31 else np.int64)
-            np.add(nxt_c, 3, out=nxt_c, where=back_flat == 0)
+            at0 = np.equal(back_flat, 0).view(np.int8)  # 0 or 1 (a masked add is 6x slower)
+            at0 *= 3
+            nxt_c += at0
         labels = corner_faces.ravel()
         # labels are vertex ids carried across consistently paired edges: only cycles need checking
         if n_b:  # boundary vertices also hold a corner of each of their two boundary nodes
@@ -625,18 +628,47 @@ def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np
         Node positions (:func:`_place_nodes`).
     """
     n = len(t)
-    tt = np.ascontiguousarray(t.T)
+    # intp indices (a take converts any other index type first, every call) and "wrap" takes:
+    # the indices were checked, so the takes need no bounds test
+    tt = np.ascontiguousarray(t.T, dtype=np.intp)
     area2 = np.empty(n)
     six = np.empty(n)
     points = np.empty((n, 3))
+    b0 = min(n, _BLOCK)
+    # per-block scratch, allocated once (fresh arrays this size are mapped and faulted in anew)
+    G = np.empty((3, 3, b0))  # G[coordinate, corner, triangle]
+    U, V, W, C = (np.empty((3, b0)) for _ in range(4))
+    tmp = np.empty(b0)
+    mul, sub, add = np.multiply, np.subtract, np.add
     for s in range(0, n, _BLOCK):
         sl = slice(s, s + _BLOCK)
+        b = min(n, s + _BLOCK) - s
+        g = G[:, :, :b]
         idx = tt[:, sl]
-        g = np.stack([vt[0].take(idx), vt[1].take(idx), vt[2].take(idx)])  # g[coordinate, corner, triangle]
+        for k in range(3):
+            np.take(vt[k], idx, out=g[k], mode="wrap")
         c0 = g[:, 0]
-        cr = cross_rows(g[:, 1] - c0, g[:, 2] - c0)
-        np.sqrt(_dot(cr, cr), out=area2[sl])
-        six[sl] = _dot(c0 - origin[:, None], cr)
+        u, v, w, cr, tm = U[:, :b], V[:, :b], W[:, :b], C[:, :b], tmp[:b]
+        sub(g[:, 1], c0, out=u)
+        sub(g[:, 2], c0, out=v)
+        # cr = u x v, as cross_rows forms it (the same roundings)
+        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+            mul(u[j], v[k], out=cr[i])
+            mul(u[k], v[j], out=tm)
+            sub(cr[i], tm, out=cr[i])
+        # |cr| and (c0 - origin) . cr, summed as _dot does
+        a = area2[sl]
+        mul(cr[0], cr[0], out=a)
+        for i in (1, 2):
+            mul(cr[i], cr[i], out=tm)
+            add(a, tm, out=a)
+        np.sqrt(a, out=a)
+        sub(c0, origin[:, None], out=w)
+        sx = six[sl]
+        mul(w[0], cr[0], out=sx)
+        for i in (1, 2):
+            mul(w[i], cr[i], out=tm)
+            add(sx, tm, out=sx)
         x, y, z = g
         p = points[sl]
         if placement == "centroid":
