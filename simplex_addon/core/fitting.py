@@ -1306,6 +1306,10 @@ class FitStage:
     adapt_coarsen : float >= 0
         With ``adapt_nodes``: also remove (T6) faces all of whose nodes have a
         criterion below this (flat, and the data agree).
+    adapt_reverse : bool
+        With ``adapt_nodes``: the criterion also counts the data the mesh
+        misses (:func:`adaptation_criterion`'s ``reverse_points``, the stage's
+        data): T5 goes where the mesh spans across a hollow it has not reached.
     transfer : {"inverse", "centroid", "sphere"}
         How this stage's start is made from the previous stage's fit
         (:func:`transfer_to_finer`'s ``centers``).
@@ -1345,6 +1349,7 @@ class FitStage:
     normal_rings: int = 0
     data_plane: bool = False
     attraction_rings: int | None = None
+    adapt_reverse: bool = False
 
 
 @dataclass
@@ -1451,13 +1456,16 @@ def adaptive_stages():
       node-scale roughness).
 
     From 20,480 nodes the mesh is refined twice, to 35,000 and 48,000 nodes
-    (T5 where the surface turns or the data are far along the normal,
-    recorded in :attr:`FitResult.transformation`), each followed by a short
-    relaxation on all the data: each node pulled to the centroid of its 8
-    nearest scan points (``data_k``, the scanner's noise averaged) along its
-    normal smoothed over 4 rings (``normal_rings``) and capped at 0.2 edge
-    a step, under a weak normal smoothing (``alpha_normal`` 0.06) and a weak attraction from every
-    k-th point (about 2 a node), smoothed over 2 rings (``attraction_rings``).
+    (T5 where the surface turns, the data are far along the normal, or the
+    mesh misses data, ``adapt_reverse``; the new nodes on the curved surface,
+    :class:`RefinementMap`; recorded in :attr:`FitResult.transformation`),
+    each followed by a short relaxation on all the data: each node pulled to
+    the centroid of its 8 nearest scan points (``data_k``, the scanner's noise
+    averaged) along its normal smoothed over 4 rings (``normal_rings``) and
+    capped at 0.2 edge a step, under a weak normal smoothing (``alpha_normal``
+    0.06) and a weak attraction from every k-th point (about 2 a node) more
+    than an edge from the mesh (``attraction_gap``, as in the coarse stages),
+    smoothed over 2 rings (``attraction_rings``).
     """
     rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.3, rigidity=4)
     mid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
@@ -1483,6 +1491,11 @@ def adaptive_stages():
         # most 766 folded nodes, where 0.0288 % / 0.0782 % and 960
         data_cap=0.2,
         params=close,
+        # the reverse term from the data the mesh has not reached only, and T5 where it misses data:
+        # 0.0270 % / 0.0764 % and at most 777 folded nodes per baked state, where (both off, the same run)
+        # 0.0294 % / 0.0780 % and 871
+        attraction_gap=1.0,
+        adapt_reverse=True,
     )
     return [
         FitStage(3, steps=200, beta=0.3, range_edges=30.0, attraction=0.5, smooth_rings=8, params=rigid, **smooth),
@@ -1634,7 +1647,12 @@ def fit(
             ed = MeshEditor(current) if id_map is None else MeshEditor.from_id_map(current, id_map)
             ids_before = np.arange(current.n_nodes) if id_map is None else np.asarray(id_map.node_ids)
             before_points, before_neighbors = current.points.copy(), current.neighbors.copy()
-            crit = adaptation_criterion(current.points, current.neighbors, stage_target)
+            crit = adaptation_criterion(
+                current.points,
+                current.neighbors,
+                stage_target,
+                reverse_points=stage_target.points if st.adapt_reverse and hasattr(stage_target, "points") else None,
+            )
             by_id = np.zeros(ed.n_node_ids)
             by_id[ids_before] = crit
             n_t5 = max(0, (int(st.adapt_nodes) - current.n_nodes) // 2)
@@ -1748,7 +1766,7 @@ def fit(
     )
 
 
-def adaptation_criterion(points, neighbors, target) -> np.ndarray:
+def adaptation_criterion(points, neighbors, target, reverse_points=None) -> np.ndarray:
     """Where a fit asks for more resolution: turn per edge plus residual per edge.
 
     ``|H| l + |(Q - P).n| / l`` per node: the surface's turn over one edge
@@ -1757,11 +1775,18 @@ def adaptation_criterion(points, neighbors, target) -> np.ndarray:
     its three edges). Both are free of scale; both are small where the
     surface is flat and the data agree.
 
+    With ``reverse_points`` (data points), the residual is the larger of
+    that and the data the mesh misses: each point's height over its closest
+    node's tangent plane, in that node's edge lengths, the largest per node. Where the mesh
+    spans across a hollow (an undercut it closed over), the nodes nearest the
+    unreached data rank high; where the data have a hole no point asks.
+
     Parameters
     ----------
     points : (n, 3) float64
     neighbors : (n, 3) int
     target : PointCloudTarget or MeshTarget
+    reverse_points : (m, 3) float64, optional
 
     Returns
     -------
@@ -1777,6 +1802,17 @@ def adaptation_criterion(points, neighbors, target) -> np.ndarray:
         lengths = np.linalg.norm(p[nb] - p[:, None, :], axis=2).mean(axis=1)
         res = np.abs(np.einsum("ij,ij->i", q - p, n)) / lengths
     res = np.where(np.isfinite(res), res, 0.0)
+    if reverse_points is not None and len(reverse_points):
+        # data the mesh misses: each point's height over its closest node's tangent plane, in that
+        # node's edges, the largest per node (where the mesh spans across a hollow it has not
+        # reached; the points the node covers lie on its plane up to the curvature)
+        rp = np.asarray(reverse_points, dtype=np.float64)
+        _, node = cKDTree(p, **_FAR_QUERY_TREE).query(rp, workers=_workers(len(rp)))
+        miss = np.zeros(len(p))
+        with np.errstate(all="ignore"):
+            h = np.abs(np.einsum("ij,ij->i", rp - p[node], n[node])) / lengths[node]
+            np.maximum.at(miss, node, np.where(np.isfinite(h), h, 0.0))
+        res = np.maximum(res, np.where(np.isfinite(miss), miss, 0.0))
     return curv + res
 
 

@@ -542,3 +542,24 @@ def test_refine_faces_batches_t5_that_replay_one_by_one():
         MeshEditor(m).refine_faces([1, 1])
     with pytest.raises(TopologyError, match="does not exist"):
         MeshEditor(m).refine_faces([0, 10**6])
+
+
+def test_adaptation_criterion_counts_the_data_the_mesh_misses():
+    m = initial_mesh(None, 3, "sphere", center=(0, 0, 0), radius=1.0)
+    p = m.points / np.linalg.norm(m.points, axis=1, keepdims=True)
+    rng = np.random.default_rng(0)
+    on = rng.standard_normal((20000, 3))
+    on /= np.linalg.norm(on, axis=1, keepdims=True)
+    hollow = np.array([0.8, 0.0, 0.0]) + 0.02 * rng.standard_normal((50, 3))  # under the surface, unreached
+    data = np.concatenate([on, hollow])
+    target = PointCloudTarget(data)
+    plain = adaptation_criterion(p, m.neighbors, target)
+    both = adaptation_criterion(p, m.neighbors, target, reverse_points=data)
+    over = p[:, 0] > 0.95  # the nodes over the hollow
+    # each node's closest data point is on the sphere: the plain residual does not see the hollow
+    assert plain[over].max() < 2 * np.median(plain)
+    # the hollow lies ~0.2 (several edges) under the tangent plane of its closest node, one over it
+    assert over[np.argmax(both)] and both.max() > 2 * both[~over].max()
+    # elsewhere the data lie on the tangent planes up to the curvature: little added
+    far = p[:, 0] < 0.5
+    assert np.abs(both[far] - plain[far]).max() < 0.1
