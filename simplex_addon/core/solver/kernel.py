@@ -149,7 +149,9 @@ def block_geometry(slv, ci: int, wi: int = 0):
     mul(r2, inv_ww, out=r2)
     mul(r2, 0.25, out=r2)
     inv_wn = np.sqrt(inv_ww, out=s2)
-    h = mul(qw, inv_wn, out=slv._h[lo:hi])  # signed height (P - P1).n
+    # signed height (P - P1).n; pass 2 reads it only for alpha_t != alpha_n (else it stays here)
+    h_keep = slv._at is not None or p.alpha_tangent != p.alpha_normal
+    h = mul(qw, inv_wn, out=slv._h[lo:hi] if h_keep else s["s4"][:c])
     mul(w, inv_wn, out=slv._N[:, lo:hi])
     if slv._has_cont or len(cl):
         # x = (r^2 - d^2 - h^2) / 2 = (r^2 - |P - C|^2) / 2 = (P - P1).(C - P1) - |P - P1|^2 / 2,
