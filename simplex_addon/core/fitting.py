@@ -1651,7 +1651,9 @@ def fit(
                 current.points,
                 current.neighbors,
                 stage_target,
-                reverse_points=stage_target.points if st.adapt_reverse and hasattr(stage_target, "points") else None,
+                reverse_points=_strided(stage_target.points, 4 * current.n_nodes)
+                if st.adapt_reverse and hasattr(stage_target, "points")
+                else None,
             )
             by_id = np.zeros(ed.n_node_ids)
             by_id[ids_before] = crit
@@ -1814,6 +1816,12 @@ def adaptation_criterion(points, neighbors, target, reverse_points=None) -> np.n
             np.maximum.at(miss, node, np.where(np.isfinite(h), h, 0.0))
         res = np.maximum(res, np.where(np.isfinite(miss), miss, 0.0))
     return curv + res
+
+
+def _strided(points, n_max: int) -> np.ndarray:
+    """Every k-th point, ``k = ceil(len / n_max)`` (at most about ``n_max``; all if fewer)."""
+    k = int(np.ceil(len(points) / max(int(n_max), 1)))
+    return points[::k] if k > 1 else points
 
 
 def _refine_highest(editor, crit_by_id, above: float, n: int):
