@@ -902,6 +902,7 @@ class JointRig:
                 for reg in self.regions
             ],
         }
+        self._smooth["rest_bad"] = self._rows_against(self.bind, self._smooth["normals"])
 
     def _smooth_inplace(self, p, angles, axes, blend=None):
         """Smooth joins: the band made tangent to the rigid parts where it meets them (``relax="smooth"``).
@@ -972,7 +973,8 @@ class JointRig:
             remaining = pick < 0
             if not remaining.any():
                 break
-            trial[self.free] = x0 if x1 is None else (1.0 - t) * x0 + t * x1
+            f = np.flatnonzero(remaining[sm["comp"]])  # only the undecided bands' nodes change
+            trial[self.free[f]] = x0[f] if x1 is None else (1.0 - t) * x0[f] + t * x1[f]
             count = against(trial, remaining)
             better = remaining & (count < fewest)
             fewest[better], least[better] = count[better], k
@@ -992,14 +994,19 @@ class JointRig:
         follow) or against their neighbours' normals."""
         sm = self._smooth
         row_at, nbr_at = sm["row_at"], sm["nbr_at"]
-        if sel is not None:
+        if sel is not None and len(sel) < len(row_at):
             row_at, nbr_at, expected = row_at[sel], nbr_at[sel], expected[sel]
-            at = np.unique(np.concatenate([row_at, nbr_at.ravel()]))
+            mask = np.zeros(len(sm["need"]), dtype=bool)
+            mask[row_at] = True
+            mask[nbr_at.ravel()] = True
+            at = np.flatnonzero(mask)
             where = np.zeros(len(sm["need"]), dtype=np.int64)
             where[at] = np.arange(len(at))
             row_at, nbr_at = where[row_at], where[nbr_at]
             tri = sm["tri"][at]
         else:
+            if sel is not None:
+                expected = expected[sel]
             tri = sm["tri"]
         q0 = points[tri[:, 0]]
         a, b = points[tri[:, 1]] - q0, points[tri[:, 2]] - q0
@@ -1012,7 +1019,11 @@ class JointRig:
         )
         x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), 1e-300)[:, None]
         nrm = x[row_at]
-        return (np.einsum("ij,ij->i", nrm, expected) < 0.0) | (np.einsum("ij,ij->i", nrm, x[nbr_at].sum(axis=1)) < 0.0)
+        bad = (np.einsum("ij,ij->i", nrm, expected) < 0.0) | (np.einsum("ij,ij->i", nrm, x[nbr_at].sum(axis=1)) < 0.0)
+        rest = sm.get("rest_bad")  # rows already turned against at rest are not the joints' doing
+        if rest is not None:
+            bad &= ~(rest if sel is None else rest[sel])
+        return bad
 
     def _repair_inplace(self, p, expected, passes: int = REPAIR_PASSES) -> int:
         """Flatten what still turns against: the number of passes taken.
