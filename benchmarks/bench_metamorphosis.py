@@ -14,6 +14,9 @@ Printed as a markdown table:
 - the same morph in two legs through the membranes (A -> the copy before the handles, then
   the copy with the handles joined there -> the copy): folds on the first, worst and last
   frame of each leg (the genus changes between the legs, at the membranes);
+- self-intersections (core.intersect: crossing triangle pairs of the centroid fans): of A and B
+  (the input, where they have none none may appear), of the copy, and the most on any recorded frame of
+  the direct morph and of each leg;
 - the topology changes (MorphPlan.events): ends closed, handles removed (T4) or added (T3), the
   step of T, when (frame 0, or between the legs) and where on A (centroids as fractions of A's size);
 - time of the plan and of the morph.
@@ -41,6 +44,7 @@ from simplex_addon import core  # noqa: E402
 from simplex_addon.core.errors import SimplexError  # noqa: E402
 from simplex_addon.core.fitting import fold_count  # noqa: E402
 from simplex_addon.core.io import load_triangle_mesh  # noqa: E402
+from simplex_addon.core.metamorphosis import check_frames  # noqa: E402
 
 
 def _icosphere(s: int):
@@ -114,6 +118,7 @@ def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
     row.update(start_nodes=plan.start.n_nodes, g_after=plan.start.counts.genus, acc=plan.accuracy)
     row["folds_start"] = fold_count(plan.start)
     row["folds_copy"] = plan.folds
+    row["x"] = plan.intersections
     size = float(np.linalg.norm(np.ptp(a.points, axis=0)))
     centre = a.points.mean(axis=0)
     row["ends"] = (a.counts.n_ends, plan.start.counts.n_ends)
@@ -130,17 +135,20 @@ def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
         res = core.morph(plan.start, plan.target_points, steps=steps, record_every=max(1, steps // 12))
         row["morph_s"] = time.perf_counter() - t1
         row.update(distance=res.distance, size_error=res.size_error)
-        row["folds_frames"] = max(fold_count(plan.start, s) for s in res.states)
+        checks = check_frames(plan.start, res.states)
+        row["folds_frames"] = max(c["folds"] for c in checks)
+        row["x_frames"] = max(c["intersections"] for c in checks)
     except SimplexError as exc:
         row["morph_s"] = time.perf_counter() - t1
         row["morph_error"] = str(exc).split(":")[0]
     if plan.membrane_start is not None:  # the two legs through the membranes (the genus changes between them)
         legs = []
-        for s0, s1 in ((plan.membrane_start, plan.membrane_points), (plan.membrane_joined, plan.target_points)):
+        for s0, s1 in plan.legs:
             try:
                 r = core.morph(s0, s1, steps=steps, record_every=max(1, steps // 12))
-                f = [fold_count(s0, x) for x in r.states]
-                legs.append(f"{f[0]}..{max(f)}..{f[-1]}")
+                c = check_frames(s0, r.states)
+                f = [x["folds"] for x in c]
+                legs.append(f"{f[0]}..{max(f)}..{f[-1]} (x {max(x['intersections'] for x in c)})")
             except SimplexError as exc:
                 legs.append("failed: " + str(exc).split(":")[0])
         row["legs"] = " ; ".join(legs)
@@ -151,7 +159,7 @@ def _fmt(row: dict) -> str:
     head = f"| {row['pair']} | {row['a_nodes']:,} | {row['b_tris']:,} |"
     if "refused" in row:
         return (
-            head + f" - | {row['g_a']} -> - (B {row['g_b']}) | {row['refused'][:110]}... | | | | | | "
+            head + f" - | {row['g_a']} -> - (B {row['g_b']}) | {row['refused'][:160]}... | | | | | | | "
             f"{row['plan_s']:.1f} |"
         )
     acc = row["acc"]
@@ -166,21 +174,24 @@ def _fmt(row: dict) -> str:
         end = f"{row['distance']:.1e} | {row['size_error']:.1e} "
         frames = f"{row['folds_frames']}"
     folds = f"{row['folds_start']} / {row['folds_copy']} / {frames}"
+    x = row["x"]
+    xs = f"{x['mesh']} ; {x['target']} / {x['copy']} / {row.get('x_frames', '-')}"
     where = "; ".join(row["where"]) or "-"
     return (
         head + f" {row['start_nodes']:,} | {row['g_a']} -> {row['g_after']} (B {row['g_b']}) ; ends "
         f"{row['ends'][0]} -> {row['ends'][1]} | {accs} | {end}| "
-        f"{folds} | {row.get('legs', '-')} | {where} | {row['plan_s']:.1f} + {row['morph_s']:.1f} |"
+        f"{folds} | {xs} | {row.get('legs', '-')} | {where} | {row['plan_s']:.1f} + {row['morph_s']:.1f} |"
     )
 
 
 HEADER = (
     "| pair | A nodes | B triangles | start nodes | genus A -> start (B) ; ends | copy -> B mean / p95 ; "
     "B -> copy mean / p95 (% diag) | end shape distance | volume error | folds start / copy / worst frame | "
-    "two legs via the membranes: folds first..worst..last per leg | "
+    "self-intersections A ; B / copy / worst frame | "
+    "two legs via the membranes: folds first..worst..last (x: most self-intersections) per leg | "
     "topology changes: where in T, when, where on A (centroids / size) | "
     "time plan + morph (s) |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 

@@ -41,3 +41,32 @@ def first_where(mask, limit: int = 1):
     """Indices of the first ``limit`` True entries of a boolean mask."""
     idx = np.flatnonzero(mask)
     return idx[:limit]
+
+
+class InsideOutError(DivergenceError, ParameterError):
+    """A morph or solve turned the mesh inside out: its held volume (or area) went through zero.
+
+    A :class:`DivergenceError` and, as :func:`~.morph.morph` raised before it had a type of its
+    own, a :class:`ParameterError`: handlers of either still catch it. ``step`` is the step it
+    happened at, ``size`` the volume or area seen there (None where unknown).
+    """
+
+    def __init__(self, message: str, *, step: int | None = None, size: float | None = None):
+        super().__init__(message)
+        self.step = step
+        self.size = size
+
+
+class PlanError(TopologyError):
+    """:func:`~.metamorphosis.plan_morph` found no T(A -> B) at one of its steps.
+
+    The message names the pair (A's and B's node or triangle counts, genus and ends) and the
+    step (``"closing the mesh's ends"``, ``"cutting the mesh's handles"``, ``"fitting the copy
+    and joining the target's tunnels"`` ...), then the cause. ``pair`` and ``step`` hold them;
+    the error it wraps is ``__cause__``.
+    """
+
+    def __init__(self, message: str, *, pair: str = "", step: str = ""):
+        super().__init__(message)
+        self.pair = pair
+        self.step = step

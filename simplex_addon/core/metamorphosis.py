@@ -40,8 +40,16 @@ editing by hand. :func:`plan_morph` computes it:
    then the copy with the handles joined at the membranes into B's shape; the genus changes
    between them. :meth:`MorphPlan.reverse` is B -> A by T's inverse (B's shape in A's
    structure morphed into A); :attr:`MorphPlan.events` says where and when each change of
-   topology happens. Folded nodes left on the copy and on the second leg's start are moved
-   onto harmonic patches (:func:`_unfold_locally`), on the copy put back onto B.
+   topology happens. The legs' middle states are put on the fitted copy
+   (:func:`_legs_on_copy`): the nodes the copy keeps at its positions, the membranes a
+   harmonic disc across each tunnel; the probe's own state had strips rolled over B's thin
+   parts, turned inside out, that the morph turned over and back (sphere20k -> torus.off: 143
+   and 80 folded nodes half-way, none so). Folded nodes left on the copy and on the legs'
+   middle states are moved onto harmonic patches (:func:`_unfold_locally`), on the copy put
+   back onto B. Frames are checked for folds and self-intersections (:func:`check_frames`,
+   :mod:`.intersect`; :meth:`MorphPlan.morph_legs` morphs and checks both legs).
+6. **Errors.** A TopologyError inside any step comes out as a :class:`~.errors.PlanError`
+   naming the pair and the step.
 
 A target with ends is refused with both counts (opening ends and fitting an open
 surface are not done).
@@ -66,7 +74,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .convert import from_triangles, to_triangles
-from .errors import DivergenceError, ParameterError, TopologyError
+from .errors import DivergenceError, ParameterError, PlanError, TopologyError
 from .fitting import FitStage, MeshTarget, adaptation_criterion, fit, fold_count, mean_edge_length
 from .mesh import SimplexMesh
 from .solver import Solver, SolverParams
@@ -80,7 +88,32 @@ from .topology import (
 )
 from .transform import adapt_resolution
 
-__all__ = ["MorphPlan", "find_tunnel_faces", "plan_morph", "surface_distances"]
+__all__ = ["MorphPlan", "check_frames", "find_tunnel_faces", "plan_morph", "surface_distances"]
+
+
+def check_frames(mesh: SimplexMesh, states) -> list:
+    """Folded nodes and self-intersections of each state on ``mesh``'s structure (a morph's frames).
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+        The structure.
+    states : (k, n, 3) array-like
+        Positions, one state per row (:attr:`~.morph.MorphResult.states`).
+
+    Returns
+    -------
+    list of dict
+        ``{"folds": fold_count, "intersections": crossing triangle pairs}`` per state
+        (:func:`~.fitting.fold_count`, :func:`~.intersect.mesh_self_intersections`).
+    """
+    from .intersect import mesh_self_intersections
+
+    return [
+        dict(folds=int(fold_count(mesh, x)), intersections=int(mesh_self_intersections(mesh, x).count))
+        for x in np.asarray(states, dtype=np.float64)
+    ]
+
 
 #: Steps of curvature continuity that turn A's copy into a blob before it is stretched onto B.
 BLOB_STEPS = 300
@@ -158,6 +191,12 @@ class MorphPlan:
     removed : list of dict
         One per handle of A removed by a T4: ``cycle`` (its nodes, A's indices: the shortest
         non-separating cycle, where the handle is thinnest), ``length``, ``operations``.
+    intersections : dict
+        Crossing triangle pairs (:func:`~.intersect.mesh_self_intersections`, the centroid fans
+        :func:`~.fitting.fold_count` checks): ``"mesh"`` (A as given), ``"target"`` (B's
+        triangles), ``"start"``, ``"copy"`` (``target_points`` on the start's structure) and,
+        with legs, ``"membrane_points"`` and ``"membrane_joined"``. The frames between are
+        counted by :meth:`morph_legs` (:func:`check_frames`).
     """
 
     start: SimplexMesh
@@ -178,6 +217,45 @@ class MorphPlan:
     events: tuple = ()
     start_id_map: IdMap | None = None
     removed: list = field(default_factory=list)
+    intersections: dict = field(default_factory=dict)
+
+    def morph_legs(
+        self, steps: int = 60, record_every: int = 5, hold: str = "volume", check: bool = True, callback=None
+    ) -> list:
+        """Each of :attr:`legs` morphed (:func:`~.morph.morph`), and every recorded frame checked.
+
+        Parameters
+        ----------
+        steps, record_every, hold
+            :func:`~.morph.morph`'s, for every leg.
+        check : bool
+            Count folded nodes and self-intersections on every recorded state (:func:`check_frames`).
+        callback : callable, optional
+            ``callback(leg, step, state)``; True stops (the legs so far are returned).
+
+        Returns
+        -------
+        list of dict
+            One per leg: ``mesh`` (its structure), ``result`` (the :class:`~.morph.MorphResult`),
+            ``frames`` (:func:`check_frames` of ``result.states``; empty without ``check``).
+        """
+        from .morph import morph
+
+        out = []
+        for i, (m, pts) in enumerate(self.legs):
+            stop = []
+
+            def cb(k, x, i=i, stop=stop):
+                if callback is not None and callback(i, k, x):
+                    stop.append(True)
+                    return True
+                return False
+
+            res = morph(m, pts, steps=steps, record_every=record_every, hold=hold, callback=cb)
+            out.append(dict(mesh=m, result=res, frames=check_frames(m, res.states) if check else []))
+            if stop:
+                break
+        return out
 
     @property
     def legs(self) -> list:
@@ -936,6 +1014,49 @@ def _fit_with_handles(mesh, pre, copy, id_map, target, missing, plan_stages, cal
     )
 
 
+def _legs_on_copy(mesh, transformation, change_step, membrane, start, start_map, copy_points) -> dict:
+    """The two legs' middle states moved onto the fitted copy: B's surface with membranes across its tunnels.
+
+    The probe's copy (the first leg's end before) spans B's tunnels, but where B is thin its
+    surface has not reached B yet: round a flat target the enclosing ellipsoid's rim is rolled
+    over B's outer equator, a strip turned inside out (sphere20k -> torus.off: 4,026 nodes
+    facing against B's normals, which :func:`~.fitting.fold_count` does not see: each face is
+    whole). A morph into it must turn that strip over and the next one back: its stars rotate
+    by about 180 degrees, and the as-rigid-as-possible path stands them on edge half-way
+    (143 and 80 folded nodes at t = 0.5, the same with the path solved exactly at every step).
+
+    Here every node of the membranes' structure that the copy keeps takes its place on the
+    copy, the membranes' own nodes (merged away by T's T1s) a harmonic disc spanning their rim
+    (one sparse solve), and the rest of T (from ``change_step``: the membranes merged, the rims
+    joined by T3, the fit's T5s) is replayed on that state for the second leg's start. Folded
+    nodes left on either (a disc's rim meets the wall at a crease) are moved onto harmonic
+    patches (:func:`_unfold_locally`). The first leg then carries A onto B's surface with
+    membranes, the genus changes there, and the second leg only opens the handle. Where the
+    replay does not give the start's structure, the legs are left as they were.
+    """
+    m_start = membrane["membrane_start"]
+    t_pre = Transformation(list(transformation.operations[:change_step]))
+    t_rest = Transformation(list(transformation.operations[change_step:]))
+    pre_map = _replay(mesh, t_pre)[1] if len(t_pre) else None
+    pre_ids = np.arange(m_start.n_nodes) if pre_map is None else np.asarray(pre_map.node_ids)
+    fin_ids = np.asarray(start_map.node_ids)
+    row_of = np.full(int(max(fin_ids.max(), pre_ids.max())) + 1, -1)
+    row_of[fin_ids] = np.arange(len(fin_ids))
+    rows = row_of[pre_ids]
+    known = rows >= 0
+    p = m_start.points.copy()
+    p[known] = copy_points[rows[known]]
+    p = _harmonic_fill(p, m_start.neighbors, ~known)
+    spanned = _unfold_locally(SimplexMesh(p, m_start.neighbors, m_start.corner_faces, m_start.face_is_end))
+    try:
+        joined, _ = t_rest.apply(spanned, pre_map)
+    except TopologyError:
+        return membrane
+    if not np.array_equal(joined.neighbors, start.neighbors):
+        return membrane
+    return dict(membrane, membrane_points=spanned.points.copy(), membrane_joined=_unfold_locally(joined))
+
+
 #: A face of the copy is too large for B where its centroid lies farther than this from B (a fraction of B's
 #: diagonal) while its nodes are on B; FACE_ROUNDS rounds of T5 on such faces, each of at most FACE_FRACTION of
 #: the nodes and followed by a short refit (eight.hole -> eight.off: p95 from the copy to B 2.8 % -> 0.5 %).
@@ -998,6 +1119,35 @@ def plan_morph(
 ) -> MorphPlan:
     """Compute T(A -> B) for a morph of ``mesh`` (A) into a triangle surface B of another structure.
 
+    See :func:`_plan_morph` for the steps. A :class:`~.errors.TopologyError` raised inside one
+    of them (a T1-T4 refused deep in the editor, a tunnel not found) comes out as a
+    :class:`~.errors.PlanError` (a TopologyError too) whose message names the pair (both
+    node or triangle counts, genus and ends) and the step, then the cause.
+
+    Raises
+    ------
+    PlanError
+        No T found (B with ends, several components, a tunnel of B no membrane spans, a handle
+        of A that cannot be cut, a T3 refused ...): ``pair`` and ``step`` say where.
+    MeshInputError
+        B is not a valid closed triangle mesh (non-manifold, degenerate ...).
+    """
+    where = {"step": "reading the target", "pair": f"the mesh ({mesh.n_nodes:,} nodes) -> the target"}
+    try:
+        return _plan_morph(mesh, target_vertices, target_triangles, nodes=nodes, callback=callback, where=where)
+    except PlanError:
+        raise
+    except TopologyError as exc:
+        raise PlanError(
+            f"no T(A -> B) for {where['pair']}, at {where['step']}: {exc}", pair=where["pair"], step=where["step"]
+        ) from exc
+
+
+def _plan_morph(
+    mesh: SimplexMesh, target_vertices, target_triangles, *, nodes: int | None = None, callback=None, where=None
+) -> MorphPlan:
+    """Compute T(A -> B) for a morph of ``mesh`` (A) into a triangle surface B of another structure.
+
     T is, in order: A's ends closed (where B has none), A's extra handles cut (T4 along the
     shortest non-separating cycles), the fit's T5s, and B's extra tunnels joined (T3).
 
@@ -1027,10 +1177,16 @@ def plan_morph(
         B is not a valid closed triangle mesh (non-manifold, degenerate ...).
     """
     t0 = time.perf_counter()
+    where = {} if where is None else where
     vb = np.asarray(target_vertices, dtype=np.float64)
     tb = np.asarray(target_triangles, dtype=np.int64)
     b_mesh = from_triangles(vb, tb)  # validates B: non-manifold, degenerate and bad indices are refused here
     ca, cb = mesh.counts, b_mesh.counts
+    where["pair"] = (
+        f"the mesh ({mesh.n_nodes:,} nodes, genus {ca.genus}, {ca.n_ends} ends) -> the target "
+        f"({len(tb):,} triangles, genus {cb.genus}, {cb.n_ends} ends)"
+    )
+    where["step"] = "checking the pair"
     if ca.n_components != 1 or cb.n_components != 1:
         raise TopologyError(
             f"a morph across structures takes one piece each: the mesh has {ca.n_components} "
@@ -1044,11 +1200,13 @@ def plan_morph(
         )
     # ---- T before the fit, on A itself: ends closed, extra handles cut (both seen at frame 0)
     ed = MeshEditor(mesh)
+    where["step"] = f"closing the mesh's {ca.n_ends} end(s) (T2)"
     events = _close_ends(ed, mesh) if ca.n_ends else []
     removed = []
     # with CUT_ALL, a genus changed from a genus above 0 goes through 0: every handle of A cut, B's joined
     n_cuts = ca.genus if (ca.genus != cb.genus and CUT_ALL) else max(0, ca.genus - cb.genus)
     if n_cuts:
+        where["step"] = f"cutting {n_cuts} of the mesh's handles (T4 along the shortest non-separating cycles)"
         cut_events, removed = _cut_handles(ed, mesh, n_cuts)
         events += cut_events
     pre = ed.transformation()
@@ -1058,6 +1216,7 @@ def plan_morph(
         raise ParameterError(f"nodes must be at least the mesh's {mesh.n_nodes}; got {n}")
     n = max(n, cur.n_nodes)
     target = MeshTarget(vb, tb)
+    where["step"] = "the copy's starting blob"
     blob = None
     if len(pre) and cur.counts.genus == 0:
         # A cut open or closed: a bent tube or a lidded shell, no blob; the copy starts from a sphere
@@ -1077,6 +1236,9 @@ def plan_morph(
     # B's cycles (a homology basis on its dual mesh): a membrane pair is a tunnel where its gap's curve links one
     loops = [b_mesh.points[c] for c in homology_basis(b_mesh)] if missing else None
     args = (mesh, pre, copy, id_map, target, missing, plan_stages, callback, loops)
+    where["step"] = "fitting the copy (T5)" + (
+        f" and joining {missing} tunnel(s) of the target (T1, T2, T3)" * bool(missing)
+    )
     res = _fit_with_handles(*args)
     tried = ""
     if res["probed"]:
@@ -1095,6 +1257,7 @@ def plan_morph(
     start, start_map, handles = res["start"], res["start_map"], res["handles"]
     membrane, change_step, stages = res["membrane"], res["change_step"], res["stages"]
     # faces whose centroid is off B though their nodes are on it (too large for B's curvature): T5 and a refit
+    where["step"] = "refining the copy's faces off the target (T5)"
     refined, t_faces, more = _refine_far_faces(fitted, start_map, target, callback)
     if len(t_faces) and _shortfall(refined, vb, tb) > _shortfall(fitted, vb, tb):
         t_faces = Transformation()  # the refit lost more than the T5s gained (torus.off -> eight: B to copy p95 5 %)
@@ -1107,6 +1270,7 @@ def plan_morph(
         start, start_map = _replay(mesh, transformation)
         if not np.array_equal(start.neighbors, fitted.neighbors):
             raise TopologyError("the transformation with its last T5s did not give the fitted copy's structure")
+    where["step"] = "replaying T on the mesh"
     transformation = _replayed_on(mesh, transformation)
     for h in handles:
         events.append(
@@ -1127,6 +1291,9 @@ def plan_morph(
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
+    if membrane.get("membrane_start") is not None and change_step >= 0:
+        where["step"] = "the legs' states on the fitted copy"
+        membrane = _legs_on_copy(mesh, transformation, change_step, membrane, start, start_map, fitted.points)
     # where each change is on the copy (B's shape): the centroid of its nodes that survive in the start
     node_row = np.full(int(start_map.n_node_ids), -1)
     node_row[np.asarray(start_map.node_ids)] = np.arange(start.n_nodes)
@@ -1153,6 +1320,21 @@ def plan_morph(
         notes.append(
             f"the fitted copy has {folds} folded nodes of {fitted.n_nodes}: the morph's last frames fold there"
         )
+    from .intersect import mesh_self_intersections, triangle_self_intersections
+
+    crossings = {
+        "mesh": mesh_self_intersections(mesh).count,
+        "target": triangle_self_intersections(vb, tb).count,
+        "start": mesh_self_intersections(start).count,
+        "copy": mesh_self_intersections(start, fitted.points).count,
+    }
+    if membrane.get("membrane_start") is not None:
+        crossings["membrane_points"] = mesh_self_intersections(
+            membrane["membrane_start"], membrane["membrane_points"]
+        ).count
+        crossings["membrane_joined"] = mesh_self_intersections(membrane["membrane_joined"]).count
+    if crossings["copy"] and not crossings["target"]:
+        notes.append(f"the fitted copy crosses itself ({crossings['copy']} triangle pairs) where the target does not")
     return MorphPlan(
         start=start,
         target_points=fitted.points.copy(),
@@ -1169,6 +1351,7 @@ def plan_morph(
         events=tuple(events),
         start_id_map=start_map,
         removed=removed,
+        intersections=crossings,
         **membrane,
     )
 

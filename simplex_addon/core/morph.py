@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import procrustes
 
-from .errors import ParameterError, TopologyError
+from .errors import InsideOutError, ParameterError, TopologyError
 from .geometry import FanMeasure
 from .shape_memory import MorphPath, ShapeMemory
 from .solver import RestShape
@@ -165,9 +165,11 @@ class _Size:
             return x
         size = self.measure(x)
         if not size > 0:  # NaN too
-            raise ParameterError(
+            raise InsideOutError(
                 f"the morph turned the mesh inside out at step {step} ({self.kind} {size:.6g}): "
-                "the target is folded (nodes whose neighbour triangles flip); relax the target first"
+                "the target is folded (nodes whose neighbour triangles flip); relax the target first",
+                step=step,
+                size=float(size),
             )
         c = x.mean(axis=0)
         return (x - c) * (self.want(t) / size) ** (1.0 / self.power) + c
@@ -444,8 +446,11 @@ def morph(
     ParameterError
         Bad ``steps``, ``record_every``, ``hold`` or ``tol``, a target of the
         wrong shape, non-finite or of zero size, a rest shape without points,
-        a start of zero size, more states than memory allows, or a morph that
-        turned the mesh inside out.
+        a start of zero size, or more states than memory allows.
+    InsideOutError
+        The morph turned the mesh inside out (its held volume or area went through zero): a
+        :class:`~.errors.ParameterError` and a :class:`~.errors.DivergenceError` both, with
+        ``step`` and ``size``.
     """
     if params is not None:
         warnings.warn(
