@@ -470,6 +470,64 @@ def event_text(ev: dict) -> str:
     )
 
 
+#: Node-states (nodes times states) checked for self-intersections at most; beyond, every k-th state is.
+CHECK_BUDGET = 600_000
+
+
+def check_bake(legs, budget: int = CHECK_BUDGET) -> dict:
+    """Is every baked state a valid surface? Folded nodes (:func:`core.fitting.fold_count`) of every state
+    of every leg ``(mesh, states)``, and crossing triangle pairs (``core.intersect``, where the core has
+    it) of every state, or of every k-th one beyond ``budget`` node-states; the states as baked (float32,
+    as Blender and the .blend keep them).
+
+    Returns ``{"states", "folds_max", "folded_states", "intersections_max", "intersecting_states",
+    "checked"}`` (``intersections_max`` None where the core has no self-intersection test).
+    """
+    from .core.fitting import fold_count
+
+    try:
+        from .core.intersect import mesh_self_intersections
+    except ImportError:
+        mesh_self_intersections = None
+    folds, crossings, total = [], [], 0
+    work = sum(m.n_nodes * len(st) for m, st in legs)
+    every = max(1, int(np.ceil(work / max(budget, 1))))
+    for m, states in legs:
+        # as baked: Blender keeps float32 positions (a face left flat by a join can fold or not by rounding)
+        for i, x in enumerate(np.asarray(states, dtype=np.float32).astype(np.float64)):
+            folds.append(int(fold_count(m, x)))
+            last = i == len(states) - 1
+            if mesh_self_intersections is not None and (total % every == 0 or last):
+                crossings.append(int(mesh_self_intersections(m, x).count))
+            total += 1
+    return {
+        "states": total,
+        "folds_max": max(folds, default=0),
+        "folded_states": sum(1 for f in folds if f),
+        "intersections_max": max(crossings, default=0) if mesh_self_intersections is not None else None,
+        "intersecting_states": sum(1 for c in crossings if c),
+        "checked": len(crossings),
+    }
+
+
+def check_text(check: dict) -> str:
+    """:func:`check_bake` in a few words for a report."""
+    text = (
+        f"every baked state fold-free ({check['states']} states)"
+        if not check["folds_max"]
+        else f"{check['folded_states']} of {check['states']} baked states fold (at most {check['folds_max']} "
+        "folded nodes)"
+    )
+    if check["intersections_max"] is None:
+        return text
+    if not check["intersections_max"]:
+        return text + f", none crossing itself ({check['checked']} checked)"
+    return text + (
+        f", {check['intersecting_states']} of {check['checked']} checked cross themselves (at most "
+        f"{check['intersections_max']} triangle pairs)"
+    )
+
+
 class _Stopped(Exception):
     """``should_stop()`` said stop (morph_legs)."""
 
@@ -590,6 +648,8 @@ def cmd_morph(args) -> dict:
             for (m, s), f in zip(legs, starts)
         ]
         out["events"] = morph_events(plan, 1, starts[1:])
+        out["frames_check"] = check_bake(legs)
+        _log(args, check_text(out["frames_check"]))
         for ev in out["events"]:
             _log(args, f"topology change: {event_text(ev)}")
         out["across_structures"] = {

@@ -402,7 +402,7 @@ def fold_free_bake(obj):
     "target_file, subdivisions, nodes, genus",
     [("coarse torus", 2, 0, 1), ("closed/torus.off", 2, 600, 1), ("closed/eight.off", 3, 2000, 2)],
 )
-def test_every_baked_frame_is_fold_free_across_the_change_of_genus(target_file, subdivisions, nodes, genus):
+def test_every_baked_frame_is_fold_free_across_the_change_of_genus(target_file, subdivisions, nodes, genus, capfd):
     """Sphere -> torus and sphere -> eight: leg 1 on the sphere's structure up to the change, leg 2 on B's.
 
     The old bake (the direct path, B's structure from frame 1: the handle drilled through the sphere)
@@ -420,6 +420,8 @@ def test_every_baked_frame_is_fold_free_across_the_change_of_genus(target_file, 
     ball = simplex_ball(subdivisions)
     setup_morph(ball, target, morph_nodes=nodes)
     assert bpy.ops.object.simplex_morph(frame_start=1, frame_step=2) == {"FINISHED"}
+    assert "every baked state fold-free" in capfd.readouterr().out  # the operator's own check, reported
+    assert legs_record(ball)["check"]["folds_max"] == 0
     folds, g = fold_free_bake(ball)
     assert {f for f, n in folds.items() if n} == set(), folds
     first, last = legs_record(ball)["frames"]
@@ -446,6 +448,7 @@ def test_the_cli_bakes_the_same_legs_to_a_blend_that_plays_them_fold_free(tmp_pa
     e = info["legs"][1]["frames"][0]
     assert [ev["frame"] for ev in info["events"]] == [e] and info["events"][0]["kind"] == "handle added"
     assert "topology change: handle added at frame" in r.stderr
+    assert info["frames_check"]["folds_max"] == 0 and info["frames_check"]["states"] == info["states"]
     p, off, fv = read_polygons(out)
     assert core.from_polygons(p, off, fv).counts.genus == 1
     bpy.ops.wm.open_mainfile(filepath=str(blend))

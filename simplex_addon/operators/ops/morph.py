@@ -52,7 +52,7 @@ import bpy
 import numpy as np
 
 from ... import core
-from ...cli import event_text, morph_events
+from ...cli import check_bake, check_text, event_text, morph_events
 from ...core.contours import remap_contours
 from .. import bridge
 from ..bake import (
@@ -228,6 +228,7 @@ class AcrossJob:
         self.cancelled = False
         self.done = False
         self.notes = []
+        self.check = None
         self._fits = 0
         self._thread = None
 
@@ -258,6 +259,8 @@ class AcrossJob:
             self.result = self._morph(self.hold)
             self.hold = self.result.hold
             self.notes += self.result.notes
+            self._say(1.0, "checking every baked state (folds, self-intersections)")
+            self.check = check_bake([(m, r.states) for m, r in self.result.legs])
         except _Cancelled:
             self.cancelled = True
         except Exception as exc:  # noqa: BLE001  (a core refusal is reported; anything else is re-raised by the caller)
@@ -572,6 +575,7 @@ class _MorphOperator(TimerModal):
                 "switches": switches,
                 "frames": [first, last_frame],
                 "events": events,
+                "check": job.check,
             }
         )
         context.scene.frame_set(context.scene.frame_current)  # the keyed visibility as of the current frame
@@ -606,6 +610,9 @@ class _MorphOperator(TimerModal):
         self.report({"WARNING"} if warnings else {"INFO"}, msg)
         for ev in events:
             self.report({"INFO"}, f"{obj.name}: topology change: {event_text(ev)}")
+        if job.check is not None:
+            bad = job.check["folds_max"] or job.check["intersections_max"]
+            self.report({"WARNING"} if bad else {"INFO"}, f"{obj.name}: {check_text(job.check)}")
         for w in warnings:
             self.report({"WARNING"}, f"{obj.name}: {w}")
         return {"FINISHED"}

@@ -201,6 +201,16 @@ def _draw_morph_legs(layout, obj):
         box.label(text=f"Leg {i + 1}: {name}, frames {bounds[i]}-{end}", icon="OBJECT_DATA")
     for ev in record.get("events", []):
         box.label(text=f"Frame {ev['frame']}: {ev['kind']} ({ev['when']})", icon="MOD_MESHDEFORM")
+    check = record.get("check")
+    if check:
+        folds, crossings = check.get("folds_max"), check.get("intersections_max")
+        ok = not folds and not crossings
+        text = (
+            f"Every frame valid ({check['states']} states)"
+            if ok
+            else f"{check['folded_states']} folded, {check['intersecting_states']} crossing of {check['states']}"
+        )
+        box.label(text=text, icon="CHECKMARK" if ok else "ERROR")
 
 
 def draw_joints_default(layout, context):
