@@ -32,7 +32,8 @@ The printed table gives every link's figures: nodes, genus (Euler's relation on 
 the link's first and last frame), the copy's accuracy from the operator's report, what was held, the
 frame where the structure changes (``MorphPlan.events``), folded nodes (``core.fitting.fold_count``,
 the counter the benchmark and the tests use) on the worst of every frame of the link and on its last
-frame, the frames and the time.
+frame, crossing triangle pairs of the worst baked state (the operator's check, ``core.intersect``),
+the frames and the time.
 
 Data: Spot ships in ``examples/data``; Bob (``bob_tri.obj``, CC0), ``torus.off`` and ``eight.off`` (MIT,
 cfwen/geometry-processing-package) are read from ``examples/data`` if they are there, else from the
@@ -289,6 +290,7 @@ def morph_chain(targets):
                 "folds_end": folds[last],
                 "n_frames": len(folds),
                 "events": [f"{ev['kind']} at frame {ev['frame']}" for ev in events],
+                "check": record.get("check") if record is not None else None,
                 "frames": (start, last),
                 "seconds": seconds,
                 "warning": "Warning:" in rep.text(),
@@ -325,23 +327,32 @@ def morph_chain(targets):
 def print_table(figures, refused):
     print(
         "| link | nodes | genus (Euler) | copy to target / target to copy, mean (p95) % diag | held | "
-        "structure changes | folded nodes: worst frame / last frame (frames with any) | frames | seconds |"
+        "structure changes | folded nodes: worst frame / last frame (frames with any) | "
+        "crossing triangle pairs: worst baked state (states with any / checked) | frames | seconds |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for f in figures:
         acc = f["accuracy"]
         a = f"{acc[0]:.2f} ({acc[1]:.2f}) / {acc[2]:.2f} ({acc[3]:.2f})" if acc else "?"
         print(
             f"| {f['link']} | {f['nodes'][0]} -> {f['nodes'][1]} | {f['genus'][0]} -> {f['genus'][1]} | {a} | "
             f"{f['held']} | {', '.join(f['events']) or '-'} | {f['folds_worst']} / {f['folds_end']} "
-            f"({f['folded_frames']} of {f['n_frames']}) | {f['frames'][0]}-{f['frames'][1]} | {f['seconds']:.0f} |"
+            f"({f['folded_frames']} of {f['n_frames']}) | {_crossings(f['check'])} | "
+            f"{f['frames'][0]}-{f['frames'][1]} | {f['seconds']:.0f} |"
         )
     for r in refused:
         tries = "; ".join(" ".join(t.split()) for t in r["tries"])  # one line each: a table row
-        print(f"| {r['link']} | refused: {tries} | | | | | | | |")
+        print(f"| {r['link']} | refused: {tries} | | | | | | | | |")
     for f in figures:
         if f["refused_tries"]:
             print(f"{f['link']}, tried before: {'; '.join(t.splitlines()[0] for t in f['refused_tries'])}")
+
+
+def _crossings(check) -> str:
+    """The operator's check of the baked states (``core.intersect``): the worst state's crossing pairs."""
+    if not check or check.get("intersections_max") is None:
+        return "-"
+    return f"{check['intersections_max']} ({check['intersecting_states']} / {check['checked']})"
 
 
 def _strip_frames(link):
