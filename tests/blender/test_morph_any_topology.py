@@ -517,3 +517,19 @@ def test_a_target_with_ends_is_refused_saying_how_many_and_where_or_morphed_to_i
     else:  # the core opens ends now: the morph must end with the target's two ends
         mesh = bridge.read_simplex_mesh(ball)
         assert mesh.counts.n_ends == 2 and (degrees(ball) == 3).all()
+
+
+def test_a_later_same_structure_morph_replaces_the_legs_rig():
+    torus = coarse_torus()
+    ball = simplex_ball(2)
+    setup_morph(ball, torus)
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    leg1 = rig_objects(ball)[0].name
+    twin = bpy.data.objects.new("Twin", ball.data.copy())  # the torus structure, another shape
+    bpy.context.scene.collection.objects.link(twin)
+    twin.shape_key_clear()
+    bridge.write_positions(twin, bridge.read_mesh_arrays(twin).points * np.array([1.0, 1.3, 0.8], dtype=np.float32))
+    setup_morph(ball, twin)
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    assert leg1 not in bpy.data.objects and MORPH_LEGS_PROP not in ball
+    assert visible(ball, 1) and visible(ball, 200)

@@ -628,6 +628,9 @@ class _MorphOperator(TimerModal):
     def _bake(self, context, m):
         obj = self._obj
         res = m.result()
+        if obj.get(MORPH_LEGS_PROP) is not None:  # this bake replaces the last leg of a morph across structures
+            n = remove_morph_legs(obj)
+            self.report({"WARNING"}, f"{obj.name}: the earlier morph's {n} leg object(s) and keyed visibility removed")
         first = self._start_frame
         names = bake_shape_keys(obj, res.states, frame_start=first, frame_step=self.frame_step, prefix=MORPH_PREFIX)
         frames = finish_bake_range(self, context.scene, first, first + self.frame_step * (len(names) - 1))
