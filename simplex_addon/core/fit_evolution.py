@@ -96,13 +96,16 @@ def lift_fit_states(states, stage_subdivisions, adapt_maps=None, transfers=None)
         ``FitResult.states``.
     stage_subdivisions : sequence of int
         Icosphere subdivision of each stage, in stage order.
-    adapt_maps : dict of int to sparse (n_after, n_before) matrix, optional
-        ``FitResult.adapt_maps``: the adaptive stages (the last ones of a
-        fit, each refining the mesh before it). A state of an icosphere stage
-        is lifted to the last icosphere stage's resolution, then carried
-        through every adaptive stage's map (its T5 nodes on the edges they
-        split, its T6 nodes dropped); a state of an adaptive stage through the
-        maps of the adaptive stages after it.
+    adapt_maps : dict of int to map, optional
+        ``FitResult.adapt_maps`` (:class:`~.fitting.RefinementMap`, or any
+        ``(n_after, n_before)`` operand of ``@`` with a ``shape``, e.g. its
+        ``linear`` matrix): the adaptive stages (the last ones of a fit, each
+        refining the mesh before it). A state of an icosphere stage is lifted
+        to the last icosphere stage's resolution, then carried through every
+        adaptive stage's map (its T5 nodes on the curved surface through the
+        edges they split, placed on this state as the fit placed them on its
+        own result; its T6 nodes dropped); a state of an adaptive stage
+        through the maps of the adaptive stages after it.
     transfers : sequence of str, optional
         Each stage's ``FitStage.transfer`` (default all ``"inverse"``): a
         state is lifted the way the fit moved out of its stage.
