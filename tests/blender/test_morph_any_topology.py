@@ -533,3 +533,34 @@ def test_a_later_same_structure_morph_replaces_the_legs_rig():
     assert bpy.ops.object.simplex_morph() == {"FINISHED"}
     assert leg1 not in bpy.data.objects and MORPH_LEGS_PROP not in ball
     assert visible(ball, 1) and visible(ball, 200)
+
+
+def test_a_headless_render_shows_the_leg_of_the_frame(tmp_path):
+    """The keyed render visibility: leg 1 (moved aside for the test) renders before the change, the object after."""
+    torus = coarse_torus()
+    ball = simplex_ball(2)
+    setup_morph(ball, torus)
+    assert bpy.ops.object.simplex_morph(frame_start=1) == {"FINISHED"}
+    for o in (torus, bpy.data.objects["Ball"]):
+        o.hide_render = True
+    rig = legs_record(ball)
+    leg1 = bpy.data.objects[rig["objects"][0]]
+    leg1.location = (0.0, -3.0, 0.0)  # its parent's space: leg 1 on the picture's left, the object on its right
+    scene = bpy.context.scene
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    scene.collection.objects.link(cam)
+    cam.location, cam.rotation_euler = (12.0, -1.5, 0.0), (np.pi / 2, 0.0, np.pi / 2)
+    cam.data.type, cam.data.ortho_scale = "ORTHO", 8.0
+    scene.camera = cam
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 64, 32, 100
+    scene.render.film_transparent = True
+    e = rig["switches"][0]
+    for frame, shown in ((1, "left"), (e - 1, "left"), (e, "right"), (rig["frames"][1], "right")):
+        scene.frame_set(frame)
+        scene.render.filepath = str(tmp_path / f"f{frame}.png")
+        bpy.ops.render.render(write_still=True)
+        img = bpy.data.images.load(scene.render.filepath)
+        alpha = np.array(img.pixels[:]).reshape(32, 64, 4)[..., 3] > 0.5
+        left, right = int(alpha[:, :26].sum()), int(alpha[:, 38:].sum())  # (the middle left out: the shapes' rims)
+        assert (left > 50 and right == 0) if shown == "left" else (right > 50 and left == 0), (frame, left, right)
