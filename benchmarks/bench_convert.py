@@ -7,6 +7,12 @@ everything a caller needs), with Blender-style edge ids (the operator's fast
 path) and without, the time per triangle, and the growth against n log n from
 the smallest size. Baseline measured in the same run: one numpy argsort of the
 3t half-edge keys, the cheapest sort-based pairing could be.
+
+From 50,000 triangles the conversion puts the geometry pass, the pairing checks
+and the face walk on a second core; the "caller CPU" column is the CPU time of
+the calling thread alone (``time.thread_time``) on the edge-ids path, which a
+busy machine disturbs less than the wall time. The comparison with Geometry
+Nodes' Dual Mesh, through the whole operator, is ``bench_operator.py``.
 """
 
 from __future__ import annotations
@@ -24,12 +30,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from simplex_addon.core import from_triangles  # noqa: E402
 
 
-def best_of(fn, repeat):
+def best_of(fn, repeat, clock=time.perf_counter):
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
@@ -63,17 +69,26 @@ def main():
 
         keys = t.ravel() * len(v) + np.roll(t, -1, axis=1).ravel()
         base = best_of(lambda keys=keys: np.argsort(keys), args.repeat)
-        rows.append((len(t), best_of(full, args.repeat), best_of(fast, args.repeat), base))
+        rows.append(
+            (
+                len(t),
+                best_of(full, args.repeat),
+                best_of(fast, args.repeat),
+                best_of(fast, args.repeat, time.thread_time),
+                base,
+            )
+        )
     n0, t0 = rows[0][0], rows[0][1]
     print(
-        "| triangles | core convert (s) | with edge ids (s) | us / triangle | growth vs n log n "
-        "| argsort baseline (s) | convert / argsort |"
+        "| triangles | core convert (s) | with edge ids (s) | with edge ids, caller CPU (s) | us / triangle "
+        "| growth vs n log n | argsort baseline (s) | convert / argsort |"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|")
-    for n, tf, te, tb in rows:
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n, tf, te, tc, tb in rows:
         nlogn = (n * np.log(n)) / (n0 * np.log(n0))
         print(
-            f"| {n:,} | {tf:.3f} | {te:.3f} | {1e6 * tf / n:.2f} | {tf / t0 / nlogn:.2f} | {tb:.3f} | {tf / tb:.1f} |"
+            f"| {n:,} | {tf:.3f} | {te:.3f} | {tc:.3f} | {1e6 * tf / n:.2f} | {tf / t0 / nlogn:.2f} | {tb:.3f} "
+            f"| {tf / tb:.1f} |"
         )
     print("\ntarget: core conversion of 1.3M triangles under 2 s; growth vs n log n should stay near 1")
 
