@@ -760,8 +760,10 @@ class DataForce:
         self._nbT = None
         self._q = None
         self._at = None
+        self._at_node = None
         self._calls = 0
         self.n_queries = 0
+        self.n_attraction_lookups = 0
 
     def attach(self, solver: Solver) -> DataForce:
         """Register on a solver (appends to its ``extra_forces``) and return self."""
@@ -770,6 +772,7 @@ class DataForce:
         self._nbT = None
         self._q = None
         self._at = None
+        self._at_node = None
         solver.extra_forces.append(self)
         return self
 
@@ -936,13 +939,30 @@ class DataForce:
         return q, d, q, None
 
     def _attraction(self, p, D):
-        """Each data point pulls its closest node: mean of (Q_j - P) per node."""
-        d, node = cKDTree(p, **_FAR_QUERY_TREE).query(
-            self.attraction_points, workers=_workers(len(self.attraction_points))
-        )
+        """Each data point pulls its closest node: mean of (Q_j - P) per node.
+
+        With ``attraction_gap``, a point still within the gap of the node that
+        was its closest at the last refresh is within the gap of the mesh
+        (its closest node is at most that far), so it does not pull and is not
+        looked up: only the others are. The same forces as looking every point
+        up; after the mesh lands, most points are skipped.
+        """
+        A = self.attraction_points
+        gap = self.attraction_gap * self._edge
+        if self.attraction_gap > 0 and self._at_node is not None and len(self._at_node) == len(A):
+            diff = A - p[self._at_node]
+            look = np.flatnonzero(np.einsum("ij,ij->i", diff, diff) > gap * gap)
+        else:
+            look = np.arange(len(A))
+            self._at_node = np.zeros(len(A), dtype=np.intp)
+        d = np.zeros(len(A))  # within the gap where not looked up
+        if len(look):
+            d[look], self._at_node[look] = cKDTree(p, **_FAR_QUERY_TREE).query(A[look], workers=_workers(len(look)))
+        self.n_attraction_lookups += len(look)
+        node = self._at_node
         w = data_range_function(d / D, self.tail)
         if self.attraction_gap > 0:  # data the mesh covers already does not pull
-            w[d <= self.attraction_gap * self._edge] = 0.0
+            w[d <= gap] = 0.0
         if self.attraction_weights is not None:
             w = w * self.attraction_weights
         keep = w > 0
@@ -1743,6 +1763,7 @@ def fit(
                 mean_distance=float(d.mean()),
                 max_distance=float(d.max()),
                 queries=force.n_queries,
+                attraction_lookups=force.n_attraction_lookups,
                 data_points=len(stage_target.points) if isinstance(stage_target, PointCloudTarget) else len(pts),
                 transfer_seconds=t_transfer,
                 refine_seconds=t_refine,

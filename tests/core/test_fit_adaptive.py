@@ -563,3 +563,25 @@ def test_adaptation_criterion_counts_the_data_the_mesh_misses():
     # elsewhere the data lie on the tangent planes up to the curvature: little added
     far = p[:, 0] < 0.5
     assert np.abs(both[far] - plain[far]).max() < 0.1
+
+
+def test_gap_attraction_skips_the_points_within_the_gap_and_gives_the_same_pull():
+    m = initial_mesh(None, 3, "sphere", center=(0, 0, 0), radius=1.0)
+    rng = np.random.default_rng(5)
+    data = rng.standard_normal((8000, 3))
+    data /= np.linalg.norm(data, axis=1, keepdims=True)
+    data[:400] *= 1.3  # a part the mesh has not reached
+    solver = Solver(m, PARAMS)
+    kept = DataForce(PointCloudTarget(data), beta=0.0, attraction=0.5, attraction_gap=1.0).attach(solver)
+    kept.attraction_every = 1  # refreshed every call
+    p = m.points.copy()
+    for _ in range(6):
+        p = p + 0.01 * rng.standard_normal(p.shape)  # the mesh moves between refreshes
+        n = p / np.linalg.norm(p, axis=1, keepdims=True)
+        got = kept(p, p, n)
+        fresh = DataForce(PointCloudTarget(data), beta=0.0, attraction=0.5, attraction_gap=1.0)
+        fresh.neighbors = m.neighbors
+        want = fresh(p, p, n)
+        assert np.array_equal(got, want) and np.abs(got).max() > 0
+    # after the first refresh only the points beyond the gap of their last node are looked up
+    assert kept.n_attraction_lookups < len(data) + 5 * 0.1 * len(data)  # 8,000 + 5 x ~480
