@@ -6,7 +6,8 @@ the posed surface with those fits.
 
 - A node is *folded* when its neighbour triangle (the triangle of its three
   neighbours, whose normal is the node's surface normal) points against its
-  region's rigid motion: ``n_posed . (R n_rest) < 0``, with ``R`` the fitted
+  region's rigid motion (a region of fewer than four nodes, an island between
+  two bands, has its motion fitted with the ring round it): ``n_posed . (R n_rest) < 0``, with ``R`` the fitted
   rotation of its rigid part, or, for a band node, the rotation halfway
   between the fits of the parts either side of its joint (the bisecting
   motion: a band turned by up to 120 degrees has every true normal within
@@ -106,8 +107,13 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
     seg = np.where(band, -1, seg)
     rot = {}
     for s in np.unique(seg[seg >= 0]):
-        idx = np.flatnonzero(seg == s)
-        rot[int(s)] = fit_rotation(p0[idx], p1[idx]) if len(idx) >= 3 else np.eye(3)
+        fit = np.flatnonzero(seg == s)
+        while len(fit) < 4:  # an island of a node or two between bands: fit it with its surroundings
+            grow = np.zeros(n, dtype=bool)
+            grow[fit] = True
+            grow[nb[fit].ravel()] = True
+            fit = np.flatnonzero(grow)
+        rot[int(s)] = fit_rotation(p0[fit], p1[fit])
     n0, n1 = neighbour_normals(p0, nb), neighbour_normals(p1, nb)
     expected = np.empty_like(n0)
     mask = seg >= 0

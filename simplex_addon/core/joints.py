@@ -322,6 +322,14 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
     reach = dijkstra(graph, directed=False, indices=m, min_only=True)
     band |= side & (reach < float(np.mean(reach[r])))
     band[np.unique(nb[m].ravel())[side[np.unique(nb[m].ravel())]]] = True
+    # on an irregular mesh the reach test can leave islands of a node or two beyond the crease
+    # that the band encloses: they would turn with the whole moving part in the middle of the
+    # blend (a spike). The moving part is the largest piece left; the islands join the band.
+    rigid = side & ~band
+    if rigid.any():
+        _, piece = connected_components(_graph(nb, rigid), directed=False)
+        main = int(np.bincount(piece[rigid]).argmax())
+        band |= rigid & (piece != main)
     held = np.zeros(n, dtype=bool)
     held[m] = True
     if joint.tangent:

@@ -17,6 +17,7 @@ from simplex_addon.core.contours import contour_from_plane
 from simplex_addon.core.joint_checks import fit_rotation, joint_report, plane_normal
 from simplex_addon.core.joints import (
     Joint,
+    JointRegions,
     JointRig,
     articulation_angle,
     axis_vertices_along,
@@ -520,3 +521,22 @@ def test_folds_at_rest_are_not_the_joints(capsule):
     turned = Rotation.from_rotvec([0.0, 0.4, 0.0]).apply(rest)
     rep = joint_report(mesh, rest, turned, [j], [reg])
     assert rep["n_joint_folded"] == 0 and rep["n_rest_folded"] >= 1
+
+
+def test_an_island_between_bands_moves_with_its_surroundings(capsule):
+    """A rigid part of one node (a band enclosing it, as decimated meshes leave between two bands)
+    cannot fix a rotation alone: it is fitted with the ring round it, so a rigid turn of the whole
+    mesh folds nothing (fitted alone it kept the rest orientation and came out folded)."""
+    mesh = capsule[0]
+    j = capsule_joint(capsule)
+    reg = joint_regions(mesh, j)
+    nb = np.asarray(mesh.neighbors)
+    k = int(np.argmin(np.abs(mesh.points[:, 2] + 1.5)))
+    ring = np.zeros(mesh.n_nodes, dtype=bool)
+    ring[nb[k]] = True
+    ring[nb[nb[k]].ravel()] = True
+    ring[k] = False
+    island = JointRegions(reg.moving_side, reg.crease, reg.band | ring, reg.weights, reg.held)
+    turned = Rotation.from_rotvec([0.0, 2.0, 0.0]).apply(mesh.points)  # 115 degrees
+    rep = joint_report(mesh, mesh.points, turned, [j], [island])
+    assert not rep["folded"][k] and rep["n_folded"] == 0
