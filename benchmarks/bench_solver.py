@@ -17,7 +17,8 @@ thread, for comparison.
 and adds the spread of each ratio over the runs: on a shared machine one run's
 ratio says little. ``--previous`` adds the default step with the kernel as it
 was before issue 15 (``tests/core/kernel_reference.py``), taking its turns with
-the others.
+the others. ``--thread-chunks 8192,32768`` adds the default step on two threads
+with each block size.
 """
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ def main():
     ap.add_argument("--repeat", type=int, default=10)
     ap.add_argument("--runs", type=int, default=1, help="repeat the whole measurement; print the spread")
     ap.add_argument("--previous", action="store_true", help="add the default step with the kernel before issue 15")
+    ap.add_argument(
+        "--thread-chunks", default="", help="comma-separated block sizes: add the default step on two threads with each"
+    )
     args = ap.parse_args()
     configs = [
         ("continuity (curvature), even", SolverParams(), None),
@@ -77,6 +81,8 @@ def main():
     ]
     if args.previous:
         configs.append(("continuity (curvature), kernel before issue 15", SolverParams(), "previous"))
+    for c in (int(x) for x in args.thread_chunks.split(",") if x.strip()):
+        configs.append((f"continuity (curvature), two threads, blocks of {c}", SolverParams(), ("chunk", c)))
     print(f"Targets at ~330k nodes: {configs[0][0]} step / gather <= {TARGET_RATIO} (issue 15), < 0.15 us per node.")
     print(f"best of {args.repeat} interleaved rounds (the gather and the configs take turns), {args.runs} run(s)")
     print()
@@ -95,6 +101,8 @@ def main():
                 if threads == "params":  # a rest shape given by its parameters only: the paper's kernel
                     r = capture_rest_shape(mesh)
                     fns[name] = Solver(mesh, prm, rest=RestShape(eps=r.eps, phi=r.phi)).step
+                elif isinstance(threads, tuple):
+                    fns[name] = Solver(mesh, prm, threads=2, chunk=threads[1]).step
                 elif threads == "previous":
                     from tests.core.kernel_reference import KernelReferenceSolver
 
