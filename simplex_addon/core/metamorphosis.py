@@ -1132,19 +1132,106 @@ def plan_morph(
     MeshInputError
         B is not a valid closed triangle mesh (non-manifold, degenerate ...).
     """
+    t0 = time.perf_counter()
     where = {"step": "reading the target", "pair": f"the mesh ({mesh.n_nodes:,} nodes) -> the target"}
-    try:
-        return _plan_morph(mesh, target_vertices, target_triangles, nodes=nodes, callback=callback, where=where)
-    except PlanError:
-        raise
-    except TopologyError as exc:
+    g_a = mesh.counts.genus
+    g_b = from_triangles(target_vertices, target_triangles).counts.genus  # bad targets are refused here
+    variants = [v for v in _VARIANTS if _variant_applies(v, g_a, g_b)]
+    best, tried, first_error = None, [], None
+    for variant in variants:
+        try:
+            plan = _plan_morph(
+                mesh, target_vertices, target_triangles, nodes=nodes, callback=callback, where=where, **variant
+            )
+        except (TopologyError, DivergenceError) as exc:  # another start may still find a T
+            if first_error is None:
+                first_error = (exc, dict(where))
+            continue
+        tried.append((variant, plan))
+        if best is None or _badness(plan) < _badness(best):
+            best = plan
+        if _badness(best)[:3] == (0, 0, 0):
+            break  # within the accuracy, no fold, no self-intersection: no other start is tried
+    if best is None:
+        exc, at = first_error
+        if not isinstance(exc, TopologyError) or isinstance(exc, PlanError):
+            raise exc
         raise PlanError(
-            f"no T(A -> B) for {where['pair']}, at {where['step']}: {exc}", pair=where["pair"], step=where["step"]
+            f"no T(A -> B) for {at['pair']}, at {at['step']}: {exc}", pair=at["pair"], step=at["step"]
         ) from exc
+    notes = list(best.warnings)
+    if len(tried) > 1 or first_error is not None:
+        kept = next(v for v, p in tried if p is best)
+        notes.append(
+            "starts tried: "
+            + "; ".join(f"{_variant_name(v)} {_badness_text(p)}" for v, p in tried)
+            + (f"; one failed: {first_error[0]}" if first_error is not None else "")
+            + f"; kept {_variant_name(kept)}"
+        )
+    return replace(best, seconds=time.perf_counter() - t0, warnings=tuple(notes))
+
+
+#: The starts :func:`plan_morph` tries in turn, while the copy is not clean (:func:`_badness`): the relaxed
+#: blob (A's structure, none of its detail), A's own shape on B's principal frame (where A keeps a handle: its
+#: handles then start where A has them, which a blob of a positive genus loses: eight.hole -> eight's blob copy
+#: wrapped the eight 2.6 times over), and every handle of A cut first (through genus 0, B's tunnels joined by T3).
+_VARIANTS = (dict(start="blob", cut_all=False), dict(start="own", cut_all=False), dict(start="blob", cut_all=True))
+
+
+def _variant_name(v) -> str:
+    return {"blob": "blob", "own": "A's own shape"}[v["start"]] + (", all of A's handles cut" if v["cut_all"] else "")
+
+
+def _variant_applies(variant, g_a: int, g_b: int) -> bool:
+    """Whether a start differs from the first one for genera ``g_a -> g_b``.
+
+    A's own shape only where A keeps a handle uncut (``0 < g_a <= g_b``: a blob of a positive genus loses
+    where its handles are; a cut A starts from a sphere either way); all of A's handles cut only where
+    both genera are positive (else the first start cuts as many).
+    """
+    if variant["cut_all"]:
+        return g_a > 0 and g_b > 0
+    if variant["start"] == "own":
+        return 0 < g_a <= g_b
+    return True
+
+
+def _badness(plan) -> tuple:
+    """How far a plan's copy is from clean, to compare starts: crossings where B has none, the accuracy, folds.
+
+    ``(crosses, above the accuracy, folded, shortfall)``: the first three 0 or 1, the shortfall the largest of
+    mean / :data:`MEAN_TOL` and p95 / :data:`P95_TOL` both ways. Tuples compare in that order.
+    """
+    acc = plan.accuracy
+    short = max(
+        acc["mean_to_target"] / MEAN_TOL,
+        acc["mean_from_target"] / MEAN_TOL,
+        acc["p95_to_target"] / P95_TOL,
+        acc["p95_from_target"] / P95_TOL,
+    )
+    x = plan.intersections
+    crosses = int(x.get("copy", 0) > x.get("target", 0))
+    return (crosses, int(short > 1.0), int(plan.folds > 0), float(short) + plan.folds / max(1, plan.start.n_nodes))
+
+
+def _badness_text(plan) -> str:
+    a = plan.accuracy
+    return (
+        f"({100 * a['mean_to_target']:.2f} / {100 * a['p95_to_target']:.2f} %, {100 * a['mean_from_target']:.2f} / "
+        f"{100 * a['p95_from_target']:.2f} %, {plan.folds} folded nodes, {plan.intersections.get('copy', 0)} crossings)"
+    )
 
 
 def _plan_morph(
-    mesh: SimplexMesh, target_vertices, target_triangles, *, nodes: int | None = None, callback=None, where=None
+    mesh: SimplexMesh,
+    target_vertices,
+    target_triangles,
+    *,
+    nodes: int | None = None,
+    callback=None,
+    where=None,
+    start: str = "blob",
+    cut_all: bool = CUT_ALL,
 ) -> MorphPlan:
     """Compute T(A -> B) for a morph of ``mesh`` (A) into a triangle surface B of another structure.
 
@@ -1187,6 +1274,7 @@ def _plan_morph(
         f"({len(tb):,} triangles, genus {cb.genus}, {cb.n_ends} ends)"
     )
     where["step"] = "checking the pair"
+    where["b_genus"] = cb.genus
     if ca.n_components != 1 or cb.n_components != 1:
         raise TopologyError(
             f"a morph across structures takes one piece each: the mesh has {ca.n_components} "
@@ -1204,7 +1292,7 @@ def _plan_morph(
     events = _close_ends(ed, mesh) if ca.n_ends else []
     removed = []
     # with CUT_ALL, a genus changed from a genus above 0 goes through 0: every handle of A cut, B's joined
-    n_cuts = ca.genus if (ca.genus != cb.genus and CUT_ALL) else max(0, ca.genus - cb.genus)
+    n_cuts = ca.genus if (ca.genus and cb.genus and cut_all) else max(0, ca.genus - cb.genus)
     if n_cuts:
         where["step"] = f"cutting {n_cuts} of the mesh's handles (T4 along the shortest non-separating cycles)"
         cut_events, removed = _cut_handles(ed, mesh, n_cuts)
@@ -1218,7 +1306,9 @@ def _plan_morph(
     target = MeshTarget(vb, tb)
     where["step"] = "the copy's starting blob"
     blob = None
-    if len(pre) and cur.counts.genus == 0:
+    if start == "own" and not n_cuts:
+        blob = _onto_ellipsoid(cur.points, vb)  # A's own shape (its handles where A has them) on B's frame
+    elif len(pre) and cur.counts.genus == 0:
         # A cut open or closed: a bent tube or a lidded shell, no blob; the copy starts from a sphere
         sphere_points = _spherical_embedding(cur)
         if fold_count(cur, sphere_points) == 0:

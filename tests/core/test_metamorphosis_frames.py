@@ -125,3 +125,25 @@ def test_a_plan_that_finds_no_t_names_the_pair_and_the_step():
     with pytest.raises(PlanError, match="at checking the pair: the mesh has genus 0") as info:
         plan_morph(from_triangles(*ico_triangles(2)), v, f[1:])
     assert "1 ends" in info.value.pair
+
+
+def test_an_eight_with_a_hole_is_fitted_from_its_own_shape_not_wrapped_twice_round_the_eight():
+    # the relaxed blob of a genus-2 mesh loses where its handles are: its copy wrapped the eight 2.6 times over
+    # (13,510 crossing triangle pairs, 93 folded nodes, p95 1.5 %); A's own shape on B's frame lands once
+    a = from_triangles(*load_triangle_mesh(shared_file("open/eight.hole.off")))
+    vb, tb = load_triangle_mesh(shared_file("closed/eight.off"))
+    plan = plan_morph(a, vb, tb, nodes=2500)
+    assert plan.genus == 2 == plan.start.counts.genus and plan.ends == 0
+    assert plan.intersections["copy"] == 0 == plan.intersections["target"]
+    assert plan.folds == 0
+    from simplex_addon.core import SimplexMesh, to_triangles
+
+    v, t = to_triangles(SimplexMesh(plan.target_points, plan.start.neighbors, plan.start.corner_faces))
+
+    def area(v, t):
+        return 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1).sum()
+
+    assert abs(area(v, t) / area(vb, tb) - 1.0) < 0.05
+    acc = plan.accuracy
+    assert max(acc["mean_to_target"], acc["mean_from_target"]) < 0.005, acc
+    assert max(acc["p95_to_target"], acc["p95_from_target"]) < 0.02, acc
