@@ -117,6 +117,10 @@ UNTANGLE_STEPS = 20
 MIX_STEPS = (0.2, 0.4, 0.6, 0.8)  # relax="smooth": the candidates between a band's solve and its blend
 REPAIR_PASSES = 6  # relax="smooth": passes of the local repair of what still turns against
 REPAIR_RINGS = 2  # rings round the repaired nodes' neighbours in its first pass
+UNTANGLE_ROW_STEPS = 60  # relax="smooth": descent steps of the untangling of what the repair leaves
+UNTANGLE_ROW_RINGS = 2  # rings round the untangled rows' neighbours that may move
+UNTANGLE_ROW_MARGIN = 0.15  # the barrier weighs rows whose normal is within asin(0.15) ~ 9 deg of turning against
+UNTANGLE_ROW_STEP = 0.1  # the largest move a step, in the moving node's shortest edges
 
 
 def _nodes(c) -> np.ndarray:
@@ -520,7 +524,8 @@ class JointRig:
         Precomputed :func:`joint_regions`.
     untangle : bool
         After the relaxation, smooth the one- or two-node crumples a hard-compressed band
-        leaves (:meth:`_untangle_inplace`).
+        leaves (:meth:`_untangle_inplace`; with ``relax="smooth"``, :meth:`_untangle_rows`,
+        which may slide the creases within their planes).
 
     Raises
     ------
@@ -873,8 +878,11 @@ class JointRig:
             movable[reg.crease] = False
             if jt.tangent:
                 movable[reg.held] = False
+        # the repair moves no node with a neighbour beyond the rows: the normals it changes are all
+        # tested (a ring node moved by the membrane could turn over a rigid node's normal beyond)
+        repair_movable = movable & rows_mask[nb].all(axis=1)
         self._smooth = {
-            "movable": movable,
+            "movable": repair_movable,
             "tri": nb[need],
             "need": need,  # the rows and their neighbours: the normals the fold test reads
             "row_at": at_need[r_idx],
@@ -911,6 +919,18 @@ class JointRig:
             ],
         }
         self._smooth["rest_bad"] = self._rows_against(self.bind, self._smooth["normals"])
+        # the untangling (:meth:`_untangle_rows`): which crease each node lies on (its joint's
+        # index; -1 off the creases and on creases the tangent condition holds), each row's index
+        # by node, and the nodes it may move (the band and its ring whose own neighbours are all
+        # rows, so that every normal a move changes is tested; the free creases in their planes)
+        crease_of = np.full(n, -1, dtype=np.int64)
+        for k, (jt, reg) in enumerate(zip(self.joints, self.regions)):
+            if not jt.tangent:
+                crease_of[reg.crease] = k
+        row_of = np.full(n, -1, dtype=np.int64)
+        row_of[r_idx] = np.arange(len(r_idx))
+        slide = movable | (crease_of >= 0)
+        self._smooth.update(crease_of=crease_of, row_of=row_of, slide=slide)
 
     def _smooth_inplace(self, p, angles, axes, blend=None):
         """Smooth joins: the band made tangent to the rigid parts where it meets them (``relax="smooth"``).
@@ -995,6 +1015,7 @@ class JointRig:
             sel = at == k
             p[self.free[sel]] = x0[sel] if x1 is None else (1.0 - t) * x0[sel] + t * x1[sel]
         self._repair_inplace(p, expected)
+        self.last_untangled = self._untangle_rows(p, expected, angles, axes) if self.untangle else None
 
     def _rows_against(self, points, expected, sel=None) -> np.ndarray:
         """Which rows (band nodes and the ring round them; ``sel``: those of them, indices into
@@ -1082,6 +1103,137 @@ class JointRig:
             np.add.at(rhs, r[~inside], p[c[~inside]] / 3.0)
             p[idx] = splu(a.tocsc()).solve(rhs)
         return passes
+
+    def _untangle_rows(self, p, expected, angles, axes, iterations: int = UNTANGLE_ROW_STEPS) -> int:
+        """Untangle what the repair left turned against; the number of rows still turned against.
+
+        The membrane repair cannot move the creases, and a band three or four rings wide has
+        little else to move: a node next to a crease keeps a neighbour triangle turned over.
+        Here every row still turned against, with ``UNTANGLE_ROW_RINGS`` rings round its
+        neighbours, is moved down the gradient of a barrier on the rows nearby,
+
+            ``E = sum_r max(0, tau - n_r . e_r)^2 + max(0, tau - n_r . m_r)^2``,
+
+        ``n_r`` a row's normal (its neighbour triangle's), ``e_r`` the motion it should follow
+        and ``m_r`` its neighbours' mean normal (held per step), ``tau = UNTANGLE_ROW_MARGIN``:
+        only the rows near turning against weigh, so the rest of the band keeps its shape. A
+        crease node moves only within its crease's plane (its offset along the plane's normal
+        is kept), so the crease keeps bisecting; the tangent condition's rings and everything
+        outside the band and its ring stay. Each step moves the fastest node by at most a
+        tenth of its shortest edge, halved when the barrier grows. The positions with the fewest
+        rows turned against are kept (never more than before).
+        """
+        sm = self._smooth
+        rows, row_of, slide, crease_of = sm["rows"], sm["row_of"], sm["slide"], sm["crease_of"]
+        nb = self._u_nb
+        sel = np.flatnonzero(sm["row_comp"] >= 0)
+        flag = self._rows_against(p, expected, sel)
+        bad = rows[sel[flag]]
+        if not len(bad):
+            return 0
+        patch = np.zeros(len(nb), dtype=bool)
+        patch[nb[bad].ravel()] = True
+        for _ in range(UNTANGLE_ROW_RINGS):
+            patch[nb[patch].ravel()] = True
+        patch &= slide
+        idx = np.flatnonzero(patch)
+        if not len(idx):
+            return len(bad)
+        # the rows whose normal a move of the patch changes: those with a patch node in their triangle
+        watch = np.zeros(len(nb), dtype=bool)
+        watch[nb[idx].ravel()] = True  # a node's triangle holds its neighbours: the patch's neighbours
+        w = np.flatnonzero(watch)
+        wr = row_of[w]
+        keep = wr < 0
+        keep[~keep] = ~sm["rest_bad"][wr[~keep]]
+        w, wr = w[keep], wr[keep]
+        e = np.empty((len(w), 3))
+        e[wr >= 0] = expected[wr[wr >= 0]]
+        out = np.flatnonzero(wr < 0)  # rigid nodes beyond the ring (a patch at the band's edge): their part's turn
+        if len(out):
+            nodes = w[out]
+            e[out] = _normals_at(self.bind, nb, nodes)
+            for k, u in axes:
+                turn = self.regions[k].weights[nodes]
+                e[out] = _rotate_vectors(e[out], u, angles[k] * turn)
+            rest_ok = _sharpness_at(self.bind, nb, nodes) >= 0.0  # folded at rest: not the joints' doing
+            w, e = (
+                w[np.concatenate([np.flatnonzero(wr >= 0), out[rest_ok]])],
+                np.concatenate([e[wr >= 0], e[out[rest_ok]]]),
+            )
+        tri = nb[w]
+        at = np.full(len(nb), -1, dtype=np.int64)
+        at[idx] = np.arange(len(idx))
+        tri_at = at[tri]  # (k, 3) patch index of each triangle corner, -1 where it is held
+        # each crease node's plane normal (the crease's Newell normal, kept along the steps)
+        ck = crease_of[idx]
+        plane_n = np.zeros((len(idx), 3))
+        for k in np.unique(ck[ck >= 0]):
+            plane_n[ck == k] = _newell(p, self.regions[int(k)].crease)
+        near = nb[idx]
+        h = np.linalg.norm(p[near] - p[idx][:, None], axis=2).min(axis=1)
+        tau = UNTANGLE_ROW_MARGIN
+        wnb = nb[w]
+
+        def state(x):
+            q0 = x[tri[:, 0]]
+            a, b = x[tri[:, 1]] - q0, x[tri[:, 2]] - q0
+            big = np.cross(a, b)
+            size = np.maximum(np.linalg.norm(big, axis=1), 1e-300)
+            nrm = big / size[:, None]
+            allx = _normals_at(x, nb, wnb)  # (k, 3, 3): the rows' neighbours' normals
+            m = allx.sum(axis=1)
+            m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-300)
+            g1 = np.einsum("ij,ij->i", nrm, e)
+            g2 = np.einsum("ij,ij->i", nrm, m)
+            energy = float((np.maximum(0.0, tau - g1) ** 2).sum() + (np.maximum(0.0, tau - g2) ** 2).sum())
+            count = int(((g1 < 0.0) | (g2 < 0.0)).sum())
+            return energy, count, nrm, size, g1, g2, m
+
+        x = p.copy()
+        energy, count, nrm, size, g1, g2, m = state(x)
+        best, best_count = x[idx].copy(), count
+        step = UNTANGLE_ROW_STEP
+        for _ in range(iterations):
+            if energy == 0.0:
+                break
+            # dE/dN for each row's unnormalised normal N = (b - a) x (c - a)
+            v = -2.0 * np.maximum(0.0, tau - g1)[:, None] * (e - g1[:, None] * nrm)
+            v += -2.0 * np.maximum(0.0, tau - g2)[:, None] * (m - g2[:, None] * nrm)
+            v /= size[:, None]
+            q = x[tri]
+            grads = (
+                np.cross(q[:, 1] - q[:, 2], v),  # dE/da = (b - c) x v
+                np.cross(q[:, 2] - q[:, 0], v),  # dE/db = (c - a) x v
+                np.cross(q[:, 0] - q[:, 1], v),  # dE/dc = (a - b) x v
+            )
+            grad = np.zeros((len(idx), 3))
+            for corner, gc in enumerate(grads):
+                ok = tri_at[:, corner] >= 0
+                np.add.at(grad, tri_at[ok, corner], gc[ok])
+            grad -= np.einsum("ij,ij->i", grad, plane_n)[:, None] * plane_n  # creases slide in their planes
+            gmax = np.linalg.norm(grad, axis=1)
+            scale = np.max(gmax / np.maximum(h, 1e-300))
+            if not scale > 0:
+                break
+            trial = x.copy()
+            trial[idx] = x[idx] - (step / scale) * grad
+            t_energy, t_count, *rest = state(trial)
+            if t_energy >= energy:
+                step *= 0.5
+                if step < 1e-4:
+                    break
+                continue
+            x = trial
+            energy, count = t_energy, t_count
+            nrm, size, g1, g2, m = rest
+            step = min(step * 1.5, UNTANGLE_ROW_STEP)
+            if count < best_count or (count == best_count and count == 0):
+                best, best_count = x[idx].copy(), count
+        if best_count >= state(p)[1]:
+            return len(bad)  # no better: keep the repair's positions
+        p[idx] = best
+        return int(self._rows_against(p, expected, sel).sum())
 
     def _factorise_bi(self):
         """Least squares of the turned Laplacian coordinates over the band and one ring around it,

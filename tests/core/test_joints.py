@@ -493,14 +493,19 @@ def test_smooth_joins_on_a_capsule(capsule, degrees):
 @pytest.mark.parametrize("pose", [120, "limits"])
 def test_the_hand_past_ninety_degrees(hand_rig, pose):
     """The twelve finger flexion joints at 120 degrees at once, or each at its upper limit (100 / 120 /
-    100): 3 and 2 folded nodes (the bisecting-plane solve folded 30 and 10), the creases within 2
-    degrees of bisecting. The rest are crease nodes whose neighbour triangle turns over on a band only
-    three rings wide; the fold bounds are all past these turns (core.joints.fold_free_range)."""
+    100): no folded node, the creases within 2 degrees of bisecting. Without the untangling of what
+    the repair leaves (crease nodes and their neighbours on bands three rings wide) 3 and 2 nodes
+    stayed folded, and the bisecting-plane solve folded 30 and 10. The untangling slides creases only
+    within their planes: the bisection does not change."""
     mesh, joints, flex, rig = hand_rig
     angles = np.where(flex, math.radians(120), 0.0) if pose == 120 else np.where(flex, 10.0, 0.0)
     rep = joint_report(mesh, mesh.points, rig.pose(angles, clamp=pose != 120), joints, rig.regions)
-    assert rep["n_joint_folded"] <= (3 if pose == 120 else 2)
+    assert rep["n_joint_folded"] == 0
     assert max(b for b, f in zip(rep["bisection_deg"], flex) if f) < 2.0
+    tangled = JointRig(mesh, joints, regions=rig.regions, untangle=False)
+    before = joint_report(mesh, mesh.points, tangled.pose(angles, clamp=pose != 120), joints, rig.regions)
+    assert before["n_joint_folded"] >= 2  # the untangling is what clears them
+    assert np.allclose(before["bisection_deg"], rep["bisection_deg"], atol=0.1)
     plane = JointRig(mesh, joints, relax="plane", regions=rig.regions)
     old = joint_report(mesh, mesh.points, plane.pose(angles, clamp=pose != 120), joints, rig.regions)
     assert old["n_joint_folded"] >= 10
