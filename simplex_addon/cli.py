@@ -474,7 +474,7 @@ def event_text(ev: dict) -> str:
 CHECK_BUDGET = 600_000
 
 
-def check_bake(legs, budget: int = CHECK_BUDGET) -> dict:
+def check_bake(legs, budget: int = CHECK_BUDGET, should_stop=None) -> dict:
     """Is every baked state a valid surface? Folded nodes (:func:`core.fitting.fold_count`) of every state
     of every leg ``(mesh, states)``, and crossing triangle pairs (``core.intersect``, where the core has
     it) of every state, or of every k-th one beyond ``budget`` node-states; the states as baked (float32,
@@ -482,6 +482,7 @@ def check_bake(legs, budget: int = CHECK_BUDGET) -> dict:
 
     Returns ``{"states", "folds_max", "folded_states", "intersections_max", "intersecting_states",
     "checked"}`` (``intersections_max`` None where the core has no self-intersection test).
+    ``should_stop()`` (True: stop, raising the same stop as :func:`morph_legs`) is asked between states.
     """
     from .core.fitting import fold_count
 
@@ -495,6 +496,8 @@ def check_bake(legs, budget: int = CHECK_BUDGET) -> dict:
     for m, states in legs:
         # as baked: Blender keeps float32 positions (a face left flat by a join can fold or not by rounding)
         for i, x in enumerate(np.asarray(states, dtype=np.float32).astype(np.float64)):
+            if should_stop is not None and should_stop():
+                raise _Stopped()
             folds.append(int(fold_count(m, x)))
             last = i == len(states) - 1
             if mesh_self_intersections is not None and (total % every == 0 or last):

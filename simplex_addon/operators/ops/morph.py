@@ -260,7 +260,7 @@ class AcrossJob:
             self.hold = self.result.hold
             self.notes += self.result.notes
             self._say(1.0, "checking every baked state (folds, self-intersections)")
-            self.check = check_bake([(m, r.states) for m, r in self.result.legs])
+            self.check = self._check()
         except _Cancelled:
             self.cancelled = True
         except Exception as exc:  # noqa: BLE001  (a core refusal is reported; anything else is re-raised by the caller)
@@ -279,6 +279,15 @@ class AcrossJob:
             return morph_legs(
                 self.plan, steps=self.steps, every=self.every, hold=hold, should_stop=self.cancel.is_set, on_step=said
             )
+        except _Stopped:
+            raise _Cancelled() from None
+
+    def _check(self):
+        """:func:`check_bake` of the legs' states (Esc stops it too)."""
+        from ...cli import _Stopped
+
+        try:
+            return check_bake([(m, r.states) for m, r in self.result.legs], should_stop=self.cancel.is_set)
         except _Stopped:
             raise _Cancelled() from None
 
