@@ -238,6 +238,13 @@ def _face_nodes(mesh, f: int) -> np.ndarray:
     return np.asarray(mesh.face_vertices[off[f] : off[f + 1]], dtype=np.int64)
 
 
+def _spd_lu(m):
+    """``splu`` of a symmetric positive definite matrix: a symmetric ordering (minimum degree on
+    ``M + M^T``) and diagonal pivots, fewer fill-ins than the default column ordering (the smooth
+    relaxation's factor at 80k nodes: 1.74M -> 1.29M entries, its back substitution faster by as much)."""
+    return splu(m.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+
+
 def _harmonic(nb: np.ndarray, free: np.ndarray, values: np.ndarray) -> np.ndarray:
     """``values`` with its ``free`` entries replaced by the graph-harmonic interpolation of the rest."""
     out = values.astype(np.float64).copy()
@@ -355,6 +362,22 @@ def _rotate(points, origin, u, angles):
 def _rotate_vectors(v, u, angles):
     c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
     return v * c + np.cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
+
+
+def _class_rotations(shares, angles, axes) -> np.ndarray:
+    """(c, 3, 3): for each row of ``shares`` (its share of each joint's turn), the joints' turns
+    by those shares about their hinge directions, composed in the order of ``axes`` ((joint, u)
+    pairs, the order :meth:`JointRig.pose` turns them)."""
+    m = np.broadcast_to(np.eye(3), (len(shares), 3, 3)).copy()
+    for k, u in axes:
+        t = angles[k] * shares[:, k]
+        if not np.any(t):
+            continue
+        c, s = np.cos(t)[:, None, None], np.sin(t)[:, None, None]
+        ux = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        r = c * np.eye(3) + s * ux + (1.0 - c) * np.outer(u, u)
+        m = r @ m
+    return m
 
 
 def _sharpness_at(p, nb, nodes) -> np.ndarray:
@@ -567,14 +590,26 @@ class JointRig:
         ]
         self.bind = np.array(mesh.points, dtype=np.float64)
         n = mesh.n_nodes
-        self.affected = [np.flatnonzero(reg.weights > 0) for reg in self.regions]
-        self.turns = [reg.weights[idx] for reg, idx in zip(self.regions, self.affected)]
         band = np.zeros(n, dtype=bool)
         held = np.zeros(n, dtype=bool)
         for reg in self.regions:
             band |= reg.band
             held |= reg.held
         self.band, self.held = band, held
+        # the nodes each joint turns: those of the bands one by one (each by its own share), the
+        # rigid ones (shares 0 or 1 of every joint) by part: the parts' rigid motions are composed
+        # joint after joint and applied once at the end
+        weights = np.stack([reg.weights for reg in self.regions], axis=1) if self.regions else np.zeros((n, 0))
+        moved = (weights > 0).any(axis=1)
+        self.affected = [np.flatnonzero((reg.weights > 0) & band) for reg in self.regions]
+        self.turns = [reg.weights[idx] for reg, idx in zip(self.regions, self.affected)]
+        self._rigid_nodes = np.flatnonzero(moved & ~band)
+        parts, self._rigid_part = np.unique(weights[self._rigid_nodes] > 0, axis=0, return_inverse=True)
+        self._rigid_part = self._rigid_part.ravel()
+        self._part_turns = [np.flatnonzero(parts[:, k]) for k in range(len(self.regions))]
+        self._n_parts = len(parts)
+        self._node_part = np.full(n, -1, dtype=np.int64)
+        self._node_part[self._rigid_nodes] = self._rigid_part
         self.untangle = bool(untangle)
         self._prepare_untangle()
         self._lu = None
@@ -763,7 +798,7 @@ class JointRig:
             + diags(np.ones(len(idx)))
         ).tocsc()
         self._plane_a = a
-        self._lu = splu(a)
+        self._lu = _spd_lu(a)
         self._known_rows, self._known_cols = rows[~inside], nbr[~inside]
         # z unknowns: the untied nodes, then one shift per component (tied nodes: target + shift)
         untied = np.ones(len(idx), dtype=bool)
@@ -784,7 +819,7 @@ class JointRig:
         pin[np.unique(tie_comp).astype(np.int64)] = 0.0
         m = (e.T @ a @ e).tocsc() + diags(np.concatenate([np.zeros(len(u_cols)), pin])).tocsc()
         self._plane_e = e
-        self._plane_lu = splu(m.tocsc())
+        self._plane_lu = _spd_lu(m)
         self._tie_cols = col[tie_nodes]
         self._tie_nodes = tie_nodes
         self._tie_comp = tie_comp.astype(np.int64)
@@ -892,9 +927,9 @@ class JointRig:
             "known": lap[:, known].tocsr(),
             "known_idx": known,
             "m": m,
-            "lu": splu(m),
+            "lu": _spd_lu(m),
             "e": e,
-            "elu": splu(mz.tocsc()),
+            "elu": _spd_lu(mz),
             "comp": comp.astype(np.int64),
             "n_comp": n_comp,
             "crease": [tied.get(c) for c in range(n_comp)],
@@ -909,15 +944,15 @@ class JointRig:
             # each row's rest normal and the share of each joint's turn it should follow: a band's
             # half, a rigid part's whole (what core.joint_checks measures against)
             "normals": _normals_at(self.bind, nb, r_idx),
-            "half": [
-                (np.flatnonzero(h > 0), h[h > 0])
-                for h in (np.where(reg.band[r_idx], 0.5, reg.weights[r_idx]) for reg in self.regions)
-            ],
-            "turns": [
-                (np.flatnonzero(reg.weights[r_idx[ring]] > 0), reg.weights[r_idx[ring]][reg.weights[r_idx[ring]] > 0])
-                for reg in self.regions
-            ],
         }
+        # the rows' shares of each joint's turn come in few distinct combinations (a band's half,
+        # each rigid part's whole): one rotation per combination (class) at each pose, composed
+        # joint after joint as pose() turns them, then one product per row
+        half = np.stack([np.where(reg.band[r_idx], 0.5, reg.weights[r_idx]) for reg in self.regions], axis=1)
+        whole = np.stack([reg.weights[r_idx[ring]] for reg in self.regions], axis=1)
+        shares, cls = np.unique(np.concatenate([half, whole]), axis=0, return_inverse=True)
+        cls = cls.ravel()
+        self._smooth.update(shares=shares, half_cls=cls[: len(r_idx)], turn_cls=cls[len(r_idx) :])
         self._smooth["rest_bad"] = self._rows_against(self.bind, self._smooth["normals"])
         # the untangling (:meth:`_untangle_rows`): which crease each node lies on (its joint's
         # index; -1 off the creases and on creases the tangent condition holds), each row's index
@@ -952,14 +987,9 @@ class JointRig:
         d = np.asarray(sm["lap"] @ p)
         # the ring's targets: its rest coordinates turned as its nodes were (the blend leaves rigid
         # nodes rigid), joint after joint as pose() turned them
-        dr = sm["delta"].copy()
-        expected = sm["normals"].copy()
-        for k, u in axes:
-            theta = angles[k]
-            e, we = sm["turns"][k]
-            dr[e] = _rotate_vectors(dr[e], u, theta * we)
-            e, we = sm["half"][k]
-            expected[e] = _rotate_vectors(expected[e], u, theta * we)
+        turn = _class_rotations(sm["shares"], angles, axes)
+        dr = np.einsum("nij,nj->ni", turn[sm["turn_cls"]], sm["delta"])
+        expected = np.einsum("nij,nj->ni", turn[sm["half_cls"]], sm["normals"])
         d[ring] = dr
         rhs = sm["lt"] @ (d - sm["known"] @ p[sm["known_idx"]])
         q = np.empty((sm["n_comp"], 3, 3))
@@ -981,9 +1011,14 @@ class JointRig:
 
         def against(points, remaining):
             """Per component, how many of its rows turn against (only ``remaining`` components counted)."""
-            sel = np.flatnonzero(ok & remaining[np.maximum(row_comp, 0)])
-            bad = self._rows_against(points, expected, sel)
-            return np.bincount(row_comp[sel], weights=bad, minlength=sm["n_comp"])
+            if remaining.sum() * 2 > sm["n_comp"]:
+                sel = np.flatnonzero(ok & remaining[np.maximum(row_comp, 0)])
+                bad = self._rows_against(points, expected, sel)
+                return np.bincount(row_comp[sel], weights=bad, minlength=sm["n_comp"])
+            count = np.zeros(sm["n_comp"])
+            for c in np.flatnonzero(remaining):  # a few bands left: each from its own precomputed rows
+                count[c] = self._comp_against(points, expected, int(c)).sum()
+            return count
 
         plane = p[self.free]
         bl = None if blend is None else blend[self.free]
@@ -1007,15 +1042,43 @@ class JointRig:
             better = remaining & (count < fewest)
             fewest[better], least[better] = count[better], k
             pick[remaining & (count == 0)] = k
-        pick = np.where(pick < 0, least, pick)
+        unclear = pick < 0  # the bands no candidate cleared: only their rows can still turn against
+        pick = np.where(unclear, least, pick)
         self.last_choice = pick
         at = pick[sm["comp"]]
         for k in np.unique(pick):
             x0, x1, t = cands[k]
             sel = at == k
             p[self.free[sel]] = x0[sel] if x1 is None else (1.0 - t) * x0[sel] + t * x1[sel]
-        self._repair_inplace(p, expected)
-        self.last_untangled = self._untangle_rows(p, expected, angles, axes) if self.untangle else None
+        self.last_untangled = 0
+        if not unclear.any():
+            return
+        left = self._repair_inplace(p, expected, unclear)
+        if self.untangle:
+            self.last_untangled = self._untangle_rows(p, expected, angles, axes, left)
+
+    def _comp_against(self, points, expected, c: int) -> np.ndarray:
+        """:meth:`_rows_against` for the rows of one component (band) ``c``, from index arrays made
+        once per band (the candidates' loop tests the bands still undecided one by one)."""
+        sm = self._smooth
+        cache = sm.setdefault("comp_rows", {})
+        hit = cache.get(c)
+        if hit is None:
+            sel = np.flatnonzero(sm["row_comp"] == c)
+            row_at, nbr_at = sm["row_at"][sel], sm["nbr_at"][sel]
+            at, inv = np.unique(np.concatenate([row_at, nbr_at.ravel()]), return_inverse=True)
+            inv = inv.ravel()
+            hit = (sel, sm["tri"][at], inv[: len(sel)], inv[len(sel) :].reshape(-1, 3), sm["rest_bad"][sel])
+            cache[c] = hit
+        sel, tri, row_at, nbr_at, rest = hit
+        q0 = points[tri[:, 0]]
+        x = np.cross(points[tri[:, 1]] - q0, points[tri[:, 2]] - q0)
+        x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), 1e-300)[:, None]
+        nrm = x[row_at]
+        bad = (np.einsum("ij,ij->i", nrm, expected[sel]) < 0.0) | (
+            np.einsum("ij,ij->i", nrm, x[nbr_at].sum(axis=1)) < 0.0
+        )
+        return bad & ~rest
 
     def _rows_against(self, points, expected, sel=None) -> np.ndarray:
         """Which rows (band nodes and the ring round them; ``sel``: those of them, indices into
@@ -1054,8 +1117,10 @@ class JointRig:
             bad &= ~(rest if sel is None else rest[sel])
         return bad
 
-    def _repair_inplace(self, p, expected, passes: int = REPAIR_PASSES) -> int:
-        """Flatten what still turns against: the number of passes taken.
+    def _repair_inplace(self, p, expected, comps=None, passes: int = REPAIR_PASSES):
+        """Flatten what still turns against (in the bands ``comps``, a mask over the components;
+        default all): the rows (indices into them) still turned against, or None where the last
+        pass did not check.
 
         A node whose normal turns against the motion it should follow is a bump the solve left
         (a band's inner side, compressed, bulging near its ends). Its neighbours (its normal is
@@ -1068,16 +1133,18 @@ class JointRig:
         nb = self._u_nb
         rows, movable, row_comp = sm["rows"], sm["movable"], sm["row_comp"]
         sel = np.flatnonzero(row_comp >= 0)  # rows no free node touches cannot change
+        if comps is not None:
+            sel = sel[comps[row_comp[sel]]]
         fewest, stalled = np.inf, 0
         for k in range(passes):
             flag = self._rows_against(p, expected, sel)
             bad = rows[sel[flag]]
             if not len(bad):
-                return k
+                return sel[flag]
             if len(bad) >= fewest:
                 stalled += 1
                 if stalled >= 2:  # what is left does not flatten: stop
-                    return k
+                    return sel[flag]
             else:
                 fewest, stalled = len(bad), 0
             # from now on only the bands that still turn against
@@ -1090,7 +1157,7 @@ class JointRig:
             patch &= movable
             idx = np.flatnonzero(patch)
             if not len(idx):
-                return k
+                return sel[flag]
             col = np.full(len(nb), -1, dtype=np.int64)
             col[idx] = np.arange(len(idx))
             r = np.repeat(np.arange(len(idx)), 3)
@@ -1102,9 +1169,9 @@ class JointRig:
             rhs = np.zeros((len(idx), 3))
             np.add.at(rhs, r[~inside], p[c[~inside]] / 3.0)
             p[idx] = splu(a.tocsc()).solve(rhs)
-        return passes
+        return None
 
-    def _untangle_rows(self, p, expected, angles, axes, iterations: int = UNTANGLE_ROW_STEPS) -> int:
+    def _untangle_rows(self, p, expected, angles, axes, left=None, iterations: int = UNTANGLE_ROW_STEPS) -> int:
         """Untangle what the repair left turned against; the number of rows still turned against.
 
         The membrane repair cannot move the creases, and a band three or four rings wide has
@@ -1127,8 +1194,9 @@ class JointRig:
         rows, row_of, slide, crease_of = sm["rows"], sm["row_of"], sm["slide"], sm["crease_of"]
         nb = self._u_nb
         sel = np.flatnonzero(sm["row_comp"] >= 0)
-        flag = self._rows_against(p, expected, sel)
-        bad = rows[sel[flag]]
+        if left is None:  # not known: test
+            left = sel[self._rows_against(p, expected, sel)]
+        bad = rows[left]
         if not len(bad):
             return 0
         patch = np.zeros(len(nb), dtype=bool)
@@ -1302,12 +1370,21 @@ class JointRig:
         lap = self._lu is not None or bi
         d = self.delta.copy() if lap else None
         axes = []  # (joint, hinge direction) in the order turned
+        pm = np.broadcast_to(np.eye(3), (self._n_parts, 3, 3)).copy()  # each rigid part's motion x -> pm x + pt
+        pt = np.zeros((self._n_parts, 3))
+        node_part = self._node_part
+
+        def at(i):  # a node's position now (a rigid one through its part's motion so far)
+            c = node_part[i]
+            return p[i] if c < 0 else pm[c] @ self.bind[i] + pt[c]
+
         for k in self.order:
             theta = angles[k]
             if theta == 0.0:
                 continue
             jt = self.joints[k]
             a, b = jt.axis_vertices
+            p[a], p[b] = at(a), at(b)
             u = p[b] - p[a]
             length = np.linalg.norm(u)
             if not length > 0:
@@ -1316,10 +1393,20 @@ class JointRig:
             axes.append((k, u))
             idx, w = self.affected[k], self.turns[k]
             ang = theta * w
-            p[idx] = _rotate(p[idx], p[a].copy(), u, ang)
+            origin = p[a].copy()
+            p[idx] = _rotate(p[idx], origin, u, ang)
+            sel = self._part_turns[k]
+            if len(sel):  # the rigid parts beyond: their motion composed with this turn
+                r = _rotate_vectors(np.eye(3), u, np.full(3, theta)).T  # columns: the turned axes
+                pm[sel] = r @ pm[sel]
+                pt[sel] = (pt[sel] - origin) @ r.T + origin
             if lap:
                 e, we = self.node_turns[k]
                 d[e] = _rotate_vectors(d[e], u, theta * we)
+        if len(self._rigid_nodes):
+            q = self.bind[self._rigid_nodes]
+            c = self._rigid_part
+            p[self._rigid_nodes] = np.einsum("nij,nj->ni", pm[c], q) + pt[c]
         if plane:
             blend = p.copy() if self._smooth is not None else None
             p[self.free] = self._solve_plane(p, d)
