@@ -518,26 +518,51 @@ def folded_nodes(mesh, points=None) -> np.ndarray:
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
     if p.shape != (mesh.n_nodes, 3):
         raise ParameterError(f"fold_count: points must have shape ({mesh.n_nodes}, 3); got {p.shape}")
-    keep = ~np.asarray(mesh.face_is_end, dtype=bool)
-    corners, fid = fan_triangles(mesh.face_offsets, mesh.face_vertices, keep)
-    folded = np.zeros(len(p), dtype=bool)
-    if len(corners) == 0:
+    return FoldTest(mesh)(p)
+
+
+class FoldTest:
+    """:func:`folded_nodes` for many positions on one structure (the fans and sums built once).
+
+    ``FoldTest(mesh)(points)`` is ``folded_nodes(mesh, points)``, with the
+    fan triangles, the corner-to-face map and the face sizes precomputed and
+    every sum a ``bincount``: cheap enough to test every solver step.
+    """
+
+    def __init__(self, mesh):
+        self.n = int(mesh.n_nodes)
+        keep = ~np.asarray(mesh.face_is_end, dtype=bool)
+        self.corners, self.fid = fan_triangles(mesh.face_offsets, mesh.face_vertices, keep)
+        off = np.asarray(mesh.face_offsets, dtype=np.int64)
+        self.sizes = np.diff(off)
+        self.fv = np.asarray(mesh.face_vertices, dtype=np.intp)
+        self.face_of_corner = np.repeat(np.arange(len(self.sizes)), self.sizes)
+        self.c0 = np.ascontiguousarray(self.corners[:, 0], dtype=np.intp)
+        self.c1 = np.ascontiguousarray(self.corners[:, 1], dtype=np.intp)
+
+    def __call__(self, points) -> np.ndarray:
+        p = np.asarray(points, dtype=np.float64)
+        if p.shape != (self.n, 3):
+            raise ParameterError(f"fold_count: points must have shape ({self.n}, 3); got {p.shape}")
+        folded = np.zeros(self.n, dtype=bool)
+        if len(self.fid) == 0:
+            return folded
+        nf = len(self.sizes)
+        cen = np.empty((nf, 3))
+        for j in range(3):
+            cen[:, j] = np.bincount(self.face_of_corner, weights=p[self.fv, j], minlength=nf)
+        cen /= np.maximum(self.sizes, 1)[:, None]
+        c = cen[self.fid]
+        tri_n = np.cross(p[self.c0] - c, p[self.c1] - c)
+        area = np.empty((nf, 3))
+        for j in range(3):
+            area[:, j] = np.bincount(self.fid, weights=tri_n[:, j], minlength=nf)
+        a = area[self.fid]
+        flat = np.einsum("ij,ij->i", a, a) <= 1e-24 * np.einsum("ij,ij->i", tri_n, tri_n).max()
+        flipped = (np.einsum("ij,ij->i", tri_n, a) < 0) | flat
+        folded[self.c0[flipped]] = True
+        folded[self.c1[flipped]] = True
         return folded
-    off = np.asarray(mesh.face_offsets, dtype=np.int64)
-    sizes = np.diff(off)
-    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
-    face_of_corner = np.repeat(np.arange(len(sizes)), sizes)
-    centres = np.stack([np.bincount(face_of_corner, weights=p[fv, j], minlength=len(sizes)) for j in range(3)], axis=1)
-    centres /= np.maximum(sizes, 1)[:, None]
-    c = centres[fid]
-    tri_n = np.cross(p[corners[:, 0]] - c, p[corners[:, 1]] - c)
-    area = np.zeros((len(sizes), 3))
-    np.add.at(area, fid, tri_n)
-    a = area[fid]
-    flat = np.einsum("ij,ij->i", a, a) <= 1e-24 * np.einsum("ij,ij->i", tri_n, tri_n).max()
-    flipped = (np.einsum("ij,ij->i", tri_n, a) < 0) | flat
-    folded[corners[flipped].ravel()] = True
-    return folded
 
 
 def mean_edge_length(points, neighbors) -> float:
@@ -775,6 +800,42 @@ class DataForce:
         self._at_node = None
         solver.extra_forces.append(self)
         return self
+
+    def carry_lookups(self, other, rows_other, rows_self, points) -> int:
+        """Start from ``other``'s closest points for the nodes the two meshes share; the number carried.
+
+        An adaptive stage's mesh is the previous one with T5 nodes added
+        (old nodes keep their positions): with the same target and the same
+        lookup (``data_k``, ``data_plane``), the old nodes' closest points,
+        distances and the positions they were looked up at are ``other``'s,
+        under the same re-query rules as if this force had made them; the
+        nodes not carried are looked up at the first call. ``rows_other[i]``
+        of ``other`` is ``rows_self[i]`` of this force; ``points`` this
+        force's starting positions. Nothing is carried (0) when ``other`` has
+        no lookups yet, or looks up other data or another way.
+        """
+        if (
+            other is None
+            or other._q is None
+            or other.target is not self.target
+            or (other.data_k, other.data_plane) != (self.data_k, self.data_plane)
+            or self.requery <= 0
+        ):
+            return 0
+        a = np.asarray(rows_other, dtype=np.intp)
+        b = np.asarray(rows_self, dtype=np.intp)
+        p = np.array(points, dtype=np.float64)
+        n = len(p)
+        self._qp = p
+        self._q = np.zeros((n, 3))
+        self._qm = np.zeros((n, 3))
+        self._qd = np.full(n, -np.inf)  # a lower bound of the distance: looked up at the first call
+        self._qd0 = np.zeros(n)
+        self._qok = np.zeros(n, dtype=bool)
+        self._qn = None if other._qn is None else np.zeros((n, 3))
+        for name in ("_qp", "_q", "_qm", "_qd", "_qd0", "_qok") + (("_qn",) if self._qn is not None else ()):
+            getattr(self, name)[b] = getattr(other, name)[a]
+        return len(b)
 
     def mean_edge(self, points) -> float:
         """Mean length of the edges from every node to its first neighbour.
@@ -1387,7 +1448,8 @@ class FitResult:
         adaptive stage), ``data_seconds`` (closest points), ``attraction_seconds``,
         ``force_seconds`` (the whole data force), ``solver_seconds`` (the steps
         without the data force), ``refined``/``coarsened`` (T5/T6 counts), ``flattened`` (nodes given
-        ``phi* = 0`` by ``FitStage.flat_beyond``).
+        ``phi* = 0`` by ``FitStage.flat_beyond``), ``carried_lookups`` (an adaptive stage's old
+        nodes whose closest points came from the stage before, :meth:`DataForce.carry_lookups`).
     seconds : float
     states : list of (int, int, (n_s, 3) float64)
         ``(stage_index, step, points)`` recorded with ``record_every``; the
@@ -1651,6 +1713,8 @@ def fit(
     adapt_maps = {}
     stage_meshes = {}
     id_map = None
+    force = None
+    carry = None  # (rows before, rows after) of the nodes an adaptive stage keeps
     stop = False
     for si, st in enumerate(stages):
         ts = time.perf_counter()
@@ -1689,6 +1753,10 @@ def fit(
             n_refined = int(sum(1 for op in step_tr if op.group == "T5"))
             n_coarsened = int(sum(1 for op in step_tr if op.group == "T6"))
             current, id_map = ed.to_mesh()
+            row_of = np.full(ed.n_node_ids, -1, dtype=np.intp)
+            row_of[np.asarray(id_map.node_ids)] = np.arange(current.n_nodes)
+            kept = row_of[ids_before]
+            carry = (np.flatnonzero(kept >= 0), kept[kept >= 0])
             adapt_maps[si] = RefinementMap(step_tr, ids_before, np.asarray(id_map.node_ids), before_neighbors)
             current.points[:] = adapt_maps[si] @ before_points  # the T5 nodes on the curved surface
             stage_meshes[si] = current.copy()
@@ -1698,6 +1766,7 @@ def fit(
         if st.data_sample > 0:
             stage_target = target.subsampled(st.data_sample * current.n_nodes)
         solver = Solver(current, st.params)
+        previous_force, force = force, None
         n_flat = 0
         if st.flat_beyond > 0:
             # where the data have a hole (the bunny's base, between the ears) nothing holds the
@@ -1736,6 +1805,10 @@ def fit(
             data_plane=st.data_plane,
             attraction_rings=st.attraction_rings,
         ).attach(solver)
+        n_carried = 0
+        if adaptive[si] and carry is not None:  # the old nodes' closest points (same positions, same data)
+            n_carried = force.carry_lookups(previous_force, carry[0], carry[1], current.points)
+        carry = None
         done = 0
         t_steps = 0.0
         if record_every > 0:
@@ -1764,6 +1837,7 @@ def fit(
                 max_distance=float(d.max()),
                 queries=force.n_queries,
                 attraction_lookups=force.n_attraction_lookups,
+                carried_lookups=n_carried,
                 data_points=len(stage_target.points) if isinstance(stage_target, PointCloudTarget) else len(pts),
                 transfer_seconds=t_transfer,
                 refine_seconds=t_refine,

@@ -585,3 +585,76 @@ def test_gap_attraction_skips_the_points_within_the_gap_and_gives_the_same_pull(
         assert np.array_equal(got, want) and np.abs(got).max() > 0
     # after the first refresh only the points beyond the gap of their last node are looked up
     assert kept.n_attraction_lookups < len(data) + 5 * 0.1 * len(data)  # 8,000 + 5 x ~480
+
+
+def _folded_reference(mesh, p):
+    """folded_nodes written out plainly (np.add.at sums), to check FoldTest's bincounts against."""
+    from simplex_addon.core.geometry import fan_triangles
+
+    corners, fid = fan_triangles(mesh.face_offsets, mesh.face_vertices, ~np.asarray(mesh.face_is_end))
+    sizes = np.diff(mesh.face_offsets)
+    cen = np.zeros((len(sizes), 3))
+    np.add.at(cen, np.repeat(np.arange(len(sizes)), sizes), p[mesh.face_vertices])
+    cen /= sizes[:, None]
+    tri = np.cross(p[corners[:, 0]] - cen[fid], p[corners[:, 1]] - cen[fid])
+    area = np.zeros((len(sizes), 3))
+    np.add.at(area, fid, tri)
+    flipped = np.einsum("ij,ij->i", tri, area[fid]) < 0
+    out = np.zeros(len(p), dtype=bool)
+    out[corners[flipped].ravel()] = True
+    return out
+
+
+def test_fold_test_reused_on_many_states_is_folded_nodes():
+    from simplex_addon.core.fitting import FoldTest, folded_nodes
+
+    m = initial_mesh(None, 3, "sphere", center=(0, 0, 0), radius=1.0)
+    test = FoldTest(m)
+    rng = np.random.default_rng(1)
+    for scale in (0.0, 0.03, 0.05, 0.2):
+        p = m.points + rng.normal(scale=scale, size=m.points.shape)
+        want = _folded_reference(m, p)
+        assert np.array_equal(test(p), want) and np.array_equal(folded_nodes(m, p), want)
+        assert (want.sum() == 0) == (scale == 0.0)
+    with pytest.raises(ParameterError, match="points must have shape"):
+        test(np.zeros((3, 3)))
+
+
+def test_an_adaptive_stage_carries_the_old_nodes_closest_points():
+    from simplex_addon.core.topology import MeshEditor
+
+    m = initial_mesh(None, 3, "sphere", center=(0, 0, 0), radius=1.05)
+    rng = np.random.default_rng(2)
+    data = rng.standard_normal((20000, 3))
+    data /= np.linalg.norm(data, axis=1, keepdims=True)
+    target = PointCloudTarget(data)
+    opts = dict(beta=0.5, data_k=8, requery=0.5)
+    before = DataForce(target, **opts).attach(Solver(m, PARAMS))
+    nrm = m.points / np.linalg.norm(m.points, axis=1, keepdims=True)
+    before(m.points, m.points, nrm)
+    ed = MeshEditor(m)
+    ed.refine_faces(rng.permutation(m.n_faces)[:200])
+    out, idm = ed.to_mesh()
+    row_of = np.full(ed.n_node_ids, -1)
+    row_of[np.asarray(idm.node_ids)] = np.arange(out.n_nodes)
+    rows = row_of[np.arange(m.n_nodes)]
+    assert (rows >= 0).all() and np.allclose(out.points[rows], m.points)  # old nodes kept, where they were
+    carried = DataForce(target, **opts).attach(Solver(out, PARAMS))
+    assert carried.carry_lookups(before, np.arange(m.n_nodes), rows, out.points) == m.n_nodes
+    fresh = DataForce(target, **opts).attach(Solver(out, PARAMS))
+    n2 = out.points / np.linalg.norm(out.points, axis=1, keepdims=True)
+    got, want = carried(out.points, out.points, n2), fresh(out.points, out.points, n2)
+    assert np.array_equal(got, want)  # the same closest points: the old nodes have not moved
+    assert carried.n_queries == out.n_nodes - m.n_nodes and fresh.n_queries == out.n_nodes
+    # other data, or another lookup: nothing carried
+    assert DataForce(PointCloudTarget(data), **opts).carry_lookups(before, [0], [0], out.points) == 0
+    assert DataForce(target, beta=0.5, data_k=1).carry_lookups(before, [0], [0], out.points) == 0
+    # in a fit: the second adaptive stage looks up fewer nodes than it has at its first step
+    pts = ellipsoid_points(20000)
+    stages = adaptive_stages() + [FitStage(2, steps=1, beta=0.5, range_edges=4.0, params=PARAMS, adapt_nodes=800)]
+    res = fit(pts, stages)
+    assert res.stages[2]["carried_lookups"] == res.stages[1]["nodes"]
+    # the new nodes, and the old ones that moved over the re-query distance in stage 1's last step
+    assert res.stages[2]["nodes"] - res.stages[1]["nodes"] <= res.stages[2]["queries"] < res.stages[2]["nodes"]
+    assert res.stages[1]["carried_lookups"] == res.stages[0]["nodes"]  # from the icosphere stage: the same data
+    assert res.stages[0]["carried_lookups"] == 0
