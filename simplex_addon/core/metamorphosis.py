@@ -1148,7 +1148,7 @@ def plan_morph(
                 first_error = (exc, dict(where))
             continue
         tried.append((variant, plan))
-        if best is None or _badness(plan) < _badness(best):
+        if best is None or _better(plan, best):
             best = plan
         if _badness(best)[:3] == (0, 0, 0):
             break  # within the accuracy, no fold, no self-intersection: no other start is tried
@@ -1212,6 +1212,19 @@ def _badness(plan) -> tuple:
     x = plan.intersections
     crosses = int(x.get("copy", 0) > x.get("target", 0))
     return (crosses, int(short > 1.0), int(plan.folds > 0), float(short) + plan.folds / max(1, plan.start.n_nodes))
+
+
+def _better(plan, than) -> bool:
+    """Whether ``plan``'s copy replaces ``than``'s: cleaner by :func:`_badness`, and crossing itself no more often.
+
+    A copy that crosses itself is no valid surface whatever its accuracy: between two such copies the first
+    start's is kept (torus.off -> eight: A's own shape reached the accuracy but wrapped the eight twice, 12,942
+    crossing pairs against the blob's 7,967, and its morph turned inside out).
+    """
+    a, b = _badness(plan), _badness(than)
+    if a[:3] == b[:3]:
+        return a[3] < b[3] and not a[0]
+    return a[:3] < b[:3] and plan.intersections.get("copy", 0) <= than.intersections.get("copy", 0)
 
 
 def _badness_text(plan) -> str:
