@@ -319,6 +319,8 @@ def _read_simplex_or_dual(path):
 
 #: Across structures, the shortest leg of a two-leg morph gets at least this fraction of the steps.
 MIN_LEG_SHARE = 0.2
+#: ... and at least this many recorded intervals (a key at least every steps / MIN_LEG_KEYS steps of the leg).
+MIN_LEG_KEYS = 4
 
 
 @dataclass
@@ -416,7 +418,8 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 s, r, t = _similarity(np.asarray(prev[0], dtype=np.float64), prev[1])
                 p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
                 mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-            m = Morph(mesh, goal, steps=k, record_every=every, hold=hold)
+            # a short leg (a tunnel opening) still gets a few keys, not a jump between two
+            m = Morph(mesh, goal, steps=k, record_every=min(int(every), max(1, k // MIN_LEG_KEYS)), hold=hold)
             while not m.done:
                 if should_stop is not None and should_stop():
                     raise _Stopped()
