@@ -75,6 +75,7 @@ from scipy.spatial.transform import Rotation
 
 from .errors import ParameterError
 from .mesh import back_slots
+from .ordering import ND_MIN_NODES, dof_order, nested_dissection, node_graph
 
 __all__ = ["MorphPath", "NewtonMemory", "ShapeMemory", "fit_rotations", "star_hessian", "star_offsets"]
 
@@ -94,14 +95,40 @@ PATH_NODES = (15, 25)
 PATH_TOL = 1e-10
 
 
-def _factorise(m):
-    """LU of a symmetric positive (semi-)definite sparse matrix, ordered and pivoted as one.
+class _OrderedFactor:
+    """A factor of ``m[o][:, o]``, solving ``m x = b`` (the order ``o`` undone)."""
 
-    SuperLU's symmetric mode (minimum degree on ``A^T + A``, diagonal pivots) keeps the fill
-    of a mesh Laplacian small: 0.4 s and a 19 ms solve at 20,000 nodes, where the default
-    threshold pivoting took 15 s and 260 ms with the same ordering.
+    __slots__ = ("lu", "order")
+
+    def __init__(self, lu, order):
+        self.lu, self.order = lu, order
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        o = self.order
+        x = np.empty_like(b, dtype=np.float64)
+        x[o] = self.lu.solve(np.ascontiguousarray(b[o]))
+        return x
+
+
+def _factorise(m, points=None):
+    """LU of a symmetric positive (semi-)definite sparse matrix over the nodes at ``points``.
+
+    ``m`` is ``n x n`` or ``3n x 3n`` (node-major) over the ``n`` nodes at ``points``. With
+    ``points``, the nodes are ordered by nested dissection (:mod:`.ordering`) and SuperLU keeps
+    that order: 17 s for the stars' Hessian of the dual of an 81,920-face icosphere and of the
+    69,674-node open bunny, where its own minimum degree took 73 s on the bunny and 150 s for
+    the icosphere's far smaller ``I - A``. Diagonal pivots in symmetric mode: the default
+    threshold pivoting took 15 s and a 260 ms solve at 20,000 nodes, against 0.4 s and 19 ms.
+    Without ``points`` (or below ``ND_MIN_NODES`` nodes, where it fills less), SuperLU's
+    minimum degree on ``A^T + A``.
     """
-    return splu(sp.csc_matrix(m), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    m = sp.csc_matrix(m)
+    opts = dict(diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    if points is None or len(points) < ND_MIN_NODES:
+        return splu(m, permc_spec="MMD_AT_PLUS_A", **opts)
+    n = len(points)
+    order = dof_order(nested_dissection(points, node_graph(m, n)), m.shape[0], n)
+    return _OrderedFactor(splu(sp.csc_matrix(m[order][:, order]), permc_spec="NATURAL", **opts), order)
 
 
 def star_offsets(points_t: np.ndarray, stars: np.ndarray):
@@ -324,7 +351,8 @@ class ShapeMemory:
     # ---------------------------------------------------------------- rest
     def set_rest(self, rest_points) -> None:
         """Remember another shape of the same structure (rotations reset)."""
-        y = np.ascontiguousarray(np.asarray(rest_points, dtype=np.float64).T)
+        self._order_points = np.asarray(rest_points, dtype=np.float64)  # for the factors' ordering only
+        y = np.ascontiguousarray(self._order_points.T)
         _, self._y_off = star_offsets(y, self.stars)
         self._y2 = float(np.einsum("jan,jan->", self._y_off, self._y_off))
         if not self._y2 > 0:
@@ -431,7 +459,8 @@ class ShapeMemory:
                 lap = lap[idx][:, idx]
             # the translations are the null space of the full matrix: a ridge far below its
             # smallest other eigenvalue pins them (the residual has no translation part)
-            lu = _factorise(lap + 1e-9 * sp.identity(lap.shape[0], format="csc")) if lap.shape[0] else None
+            pts = self._order_points if idx is None else self._order_points[idx]
+            lu = _factorise(lap + 1e-9 * sp.identity(lap.shape[0], format="csc"), pts) if lap.shape[0] else None
             self._lap_lu = cache = (key, idx, lu)
         _, idx, lu = cache
         out = np.zeros((3, n))
@@ -461,7 +490,7 @@ class ShapeMemory:
         if key not in self._lu:
             a = self.averaging_operator()
             m = (1.0 + alpha) * sp.identity(self.n, format="csc") - alpha * a.tocsc()
-            self._lu[key] = _factorise(m)
+            self._lu[key] = _factorise(m, self._order_points)
         return self._lu[key]
 
     def implicit_step(
@@ -580,7 +609,8 @@ class NewtonMemory:
             h = self._h if free is None else self._h[free][:, free]
             ridge = 1e-10 * float(h.diagonal().mean()) if h.shape[0] else 0.0
             self._lu = {k: v for k, v in self._lu.items() if k is None}  # one mask kept beside the full set
-            self._lu[key] = _factorise(h + ridge * sp.identity(h.shape[0], format="csc"))
+            pts = self.rest if free is None else self.rest[free[0::3] // 3]
+            self._lu[key] = _factorise(h + ridge * sp.identity(h.shape[0], format="csc"), pts)
         return self._lu[key]
 
     def prepare(self, free_nodes: np.ndarray | None = None) -> None:
@@ -694,7 +724,7 @@ class MorphPath:
         k = (4.0 * sp.identity(n) - (p.T @ p) / 4.0).tocsc()
         # K's null space is the translations: a tiny ridge pins the centroid (set exactly after)
         self._reg = 1e-13 * 4.0
-        self._lu = _factorise(k + self._reg * sp.identity(n, format="csc"))
+        self._lu = _factorise(k + self._reg * sp.identity(n, format="csc"), a)
         self._a = a
         self._b0 = self._rhs(0.0)
         self._x = None

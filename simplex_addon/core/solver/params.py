@@ -16,9 +16,10 @@ PHI_KINDS = ("continuity", "rest", "user", "flat")
 EPS_KINDS = ("even", "current", "rest")
 #: How shape memory moves its nodes (:attr:`SolverParams.memory_step`).
 MEMORY_STEPS = ("auto", "newton", "projective", "explicit")
-#: ``memory_step="auto"`` takes Newton's step up to this many free shape-memory nodes (its sparse
-#: factor costs about 6 s and 280 MB at 20,000 nodes) and the explicit force beyond.
-NEWTON_LIMIT = 25_000
+#: ``memory_step="auto"`` takes Newton's step up to this many free shape-memory nodes and the
+#: explicit force beyond. Its sparse factor, ordered by nested dissection (core.ordering), costs
+#: about 3 s at 20,000 nodes and 17 s and 3 GB at 70,000-82,000 (about 45 KB a node).
+NEWTON_LIMIT = 100_000
 #: Newton's step is taken every NEWTON_EVERY steps, the explicit force in between: the explicit
 #: steps damp the stiff modes, Newton's the slow ones (measured: the same 1e-9 floor within 100
 #: steps on a scanned face and on Spot, at about half the cost of Newton at every step).
@@ -124,7 +125,7 @@ class SolverParams:
     height_limit : float in (0, 100]
         ``|L|`` is clamped to ``height_limit`` local edge lengths: near-collinear
         neighbours have a huge circumradius, and with it a huge ``L``.
-    memory_step : {"auto", "newton", "explicit"}
+    memory_step : {"auto", "newton", "projective", "explicit"}
         How shape memory moves its nodes. ``"explicit"``: the force
         ``alpha (goal - P)`` of the stars (docs/MATH.md 7.3), whose slowest
         modes (bending of flat and open parts) barely move in thousands of
@@ -136,9 +137,8 @@ class SolverParams:
         step the force multiplied by ``(I - A)^-1``, the as-rigid-as-possible
         global step (one sparse factor of the node graph, cheap at any size),
         with the free nodes keeping :data:`PROJECTIVE_MOMENTUM` of their
-        velocity; its factor's cost is hard to foresee on large meshes
-        (1.3 s at 69,674 nodes, 150 s on an 81,920-node icosphere dual), so
-        it is only taken when asked for. ``"auto"``: Newton up to
+        velocity (its factor is a ninth of Newton's; only taken when asked
+        for: it leaves open meshes at 2e-8 of an edge). ``"auto"``: Newton up to
         :data:`NEWTON_LIMIT` free shape-memory nodes, explicit beyond.
 
     Raises

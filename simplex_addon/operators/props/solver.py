@@ -37,7 +37,7 @@ CONTINUITY_ITEMS = [
     ("angle", "Angle", "Average the simplex angle itself (the paper's literal rule)"),
 ]
 MEMORY_STEP_ITEMS = [
-    ("auto", "Automatic", "Newton's step up to 25,000 remembering nodes, Explicit beyond"),
+    ("auto", "Automatic", "Newton's step up to 100,000 remembering nodes, Explicit beyond"),
     (
         "newton",
         "Newton",
