@@ -15,6 +15,8 @@ Tables:
 3. A conic point and a ridge under curvature continuity: residual and volume.
 4. Open meshes: area after 1,000 default steps, with the ends driven by their contours and
    without.
+5. Shape memory's sparse factors: SuperLU's minimum degree ordering against nested
+   dissection (core.ordering), seconds and fill.
 """
 
 from __future__ import annotations
@@ -167,8 +169,8 @@ def table_stability(quick: bool):
     print("\n## Stability of shape memory (1e-6-edge perturbation, 1,000 steps, default weights)\n")
     print(
         "Drift: the largest node distance from the rest shape after the best similarity, in mean edges. "
-        "Newton: `memory_step='auto'` (the default; Newton's step every 4 steps below 25,000 nodes); "
-        "projective beyond (bun_zipper); explicit: `memory_step='explicit'` (the stars' force alone). "
+        "Newton: `memory_step='auto'` (the default; Newton's step every 4 steps up to 100,000 nodes); "
+        "explicit: `memory_step='explicit'` (the stars' force alone). "
         "ms / step includes the factorisation, spread over the 1,000 steps.\n"
     )
     print(
@@ -212,14 +214,15 @@ def table_constraints():
     g0 = core.local_geometry(m.points, m.neighbors)
     v0 = core.mesh_volume(m)
     ridge = np.flatnonzero(np.abs(m.points[:, 2]) < 0.08)
-    marks = (5000, 10000, 20000, 40000)
+    marks = (5000, 10000, 20000, 40000, 80000, 160000)
     print("\n## A conic point and a ridge (curvature continuity, alpha 0.3 / 0.5, damping 0.2)\n")
     print(
         "residual (RMS step / edge) and volume / start after " + ", ".join(f"{k:,}" for k in marks) + " steps; "
-        "spin: the mesh's angular velocity at the end (rad a step)\n"
+        "spin: the mesh's angular velocity at the end (rad a step); growth: the volume's change a step "
+        "over the last 10,000\n"
     )
-    print("| constraint | " + " | ".join(f"{k // 1000}k" for k in marks) + " | spin |")
-    print("|---|" + "---:|" * (len(marks) + 1))
+    print("| constraint | " + " | ".join(f"{k // 1000}k" for k in marks) + " | spin | growth |")
+    print("|---|" + "---:|" * (len(marks) + 2))
     for name, nodes, values in (
         ("conic point (phi* + 0.6)", [0], g0.phi[[0]] + 0.6),
         ("equatorial ridge (phi* = 0.6)", ridge, 0.6),
@@ -228,15 +231,20 @@ def table_constraints():
         s.set_phi_target("user", nodes, values=values)
         cells, done = [], 0
         for k in marks:
+            if k == marks[-1]:
+                s.step(k - 10000 - done)
+                done = k - 10000
+                v_before = core.mesh_volume(m, s.points) / v0
             info = s.step(k - done)
             done = k
             cells.append(f"{info.residual:.1e} / {core.mesh_volume(m, s.points) / v0:.4f}")
+        growth = (core.mesh_volume(m, s.points) / v0 - v_before) / 10000
         x0 = s.points
         s.step(1)
         q = x0 - x0.mean(0)
         basis = np.stack([np.cross(e, q).ravel() for e in np.eye(3)], axis=1)
         w = np.linalg.lstsq(basis, (s.points - x0).ravel(), rcond=None)[0]
-        print(f"| {name} | " + " | ".join(cells) + f" | {np.linalg.norm(w):.0e} |")
+        print(f"| {name} | " + " | ".join(cells) + f" | {np.linalg.norm(w):.0e} | {growth:.1e} |", flush=True)
 
 
 def table_open():
@@ -289,10 +297,65 @@ def table_open():
         print(f"| {name} | {m.n_nodes:,} | {m.n_ends} | " + " | ".join(out) + " |")
 
 
+def table_factor(quick: bool):
+    """Shape memory's factors: SuperLU's minimum degree against nested dissection (core.ordering)."""
+    import resource
+
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from simplex_addon.core.ordering import dof_order, nested_dissection, node_graph
+    from simplex_addon.core.shape_memory import ShapeMemory, star_hessian
+
+    cases = [("closed/kitten.nf20k.off", None), ("ico 5", 5), ("open/bun_zipper.ply", None), ("ico 6", 6)]
+    if quick:
+        cases = cases[:2]
+    print("\n## Shape memory's sparse factors: minimum degree (SuperLU) against nested dissection\n")
+    print(
+        "Newton's matrix is the stars' Hessian (3n x 3n), the projective step's and the morph path's "
+        "`I - A` (n x n). Seconds to order and factorise, and the factor's entries a row (L + U). "
+        "ico k: the dual of a k-times subdivided icosphere (the structure of every fit). Minimum degree "
+        "on the Hessian of ico 6 is not run (over 10 minutes expected from the Laplacian's).\n"
+    )
+    print("| mesh | nodes | matrix | min. degree s | entries / row | nested dissection s | entries / row | ratio |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|")
+    opts = dict(diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    for rel, sub in cases:
+        if sub is None:
+            m = converted(rel)
+            name = Path(rel).stem
+        else:
+            m = core.initial_mesh(np.random.default_rng(0).normal(size=(100, 3)), sub, "sphere")
+            name = rel
+        n = m.n_nodes
+        h = star_hessian(m.neighbors, m.points)
+        h = (h + 1e-10 * h.diagonal().mean() * sp.identity(3 * n)).tocsc()
+        lap = (sp.identity(n) * (1.0 + 1e-9) - ShapeMemory(m.neighbors, m.points).averaging_operator()).tocsc()
+        for label, a in (("Hessian", h), ("I - A", lap)):
+            row = []
+            for kind in ("mmd", "nd"):
+                if kind == "mmd" and label == "Hessian" and sub == 6:
+                    row.append(None)
+                    continue
+                t0 = time.perf_counter()
+                if kind == "mmd":
+                    lu = splu(a, permc_spec="MMD_AT_PLUS_A", **opts)
+                else:
+                    o = dof_order(nested_dissection(m.points, node_graph(a, n)), a.shape[0], n)
+                    lu = splu(sp.csc_matrix(a[o][:, o]), permc_spec="NATURAL", **opts)
+                row.append((time.perf_counter() - t0, (lu.L.nnz + lu.U.nnz) / a.shape[0]))
+                del lu
+            mmd, nd = row
+            left = "not run | -" if mmd is None else f"{mmd[0]:.2f} | {mmd[1]:.0f}"
+            ratio = "-" if mmd is None else f"{mmd[0] / nd[0]:.1f}x"
+            print(f"| {name} | {n:,} | {label} | {left} | {nd[0]:.2f} | {nd[1]:.0f} | {ratio} |", flush=True)
+    print(f"\npeak memory of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6:.1f} GB")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two meshes per table")
-    ap.add_argument("--only", choices=("morph", "stability", "constraints", "open"), default=None)
+    ap.add_argument("--only", choices=("morph", "stability", "constraints", "open", "factor"), default=None)
     args = ap.parse_args()
     if not DATA.is_dir():
         sys.exit(f"needs ../shared/data beside the repository ({DATA} is missing)")
@@ -304,6 +367,8 @@ def main():
         table_constraints()
     if args.only in (None, "open"):
         table_open()
+    if args.only in (None, "factor"):
+        table_factor(args.quick)
 
 
 if __name__ == "__main__":

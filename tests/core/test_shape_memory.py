@@ -227,7 +227,8 @@ def test_shape_memory_brings_a_dragged_fit_back_and_is_free_of_similarity(fitted
 
 
 def test_a_conic_point_and_a_ridge_settle():
-    """User angles stay out of the continuity means: the volume stays bounded and stops changing.
+    """User angles stay out of the continuity means, and the size does not leak: the volume stays
+    bounded and stops changing.
 
     Before, the constrained nodes fed their neighbours' means: a conic point's volume grew
     1.2x -> 6.3x between 2k and 18k steps, a phi* = 0.6 ridge's radius 4.6 -> 90 in 2k steps.
@@ -243,7 +244,8 @@ def test_a_conic_point_and_a_ridge_settle():
         sol.set_phi_target("user", nodes, values=values)
         res = sol.run(30000 if settles else 18000, tol=1e-6)
         v1 = mesh_volume(m, sol.points)
-        assert 0.9 * v0 < v1 < 2.0 * v0
+        # bounded: the size is held (Solver._hold_size), the ridge's lens is 0.86 of the sphere
+        assert 0.5 * v0 < v1 < 2.0 * v0
         if settles:
             assert res.converged, res.last.residual  # an equilibrium, not a transient
         sol.step(2000)

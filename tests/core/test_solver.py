@@ -360,6 +360,44 @@ def test_a_free_mesh_keeps_the_spin_it_was_given():
     assert w[2] == pytest.approx(1e-3 * 0.8, rel=1e-3)
 
 
+def _growth_rate(x0, x1):
+    """The uniform growth about the centroid (a fraction a step) that best explains x0 -> x1."""
+    q = x0 - x0.mean(0)
+    return float(np.sum(q * ((x1 - x1.mean(0)) - q)) / np.sum(q * q))
+
+
+@pytest.mark.parametrize("kind", ["conic point", "flattened cap"])
+def test_one_sided_constraints_do_not_grow_a_free_mesh(kind):
+    # the internal force is scale-invariant, so the size is free like the position and the
+    # orientation: a conic point's sphere grew 1.4e-8 of its volume a step, faster and faster
+    m = sphere_mesh(2)
+    sol = Solver(m, SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.2))
+    if kind == "conic point":
+        sol.set_phi_target("user", [0], values=local_geometry(m.points, m.neighbors).phi[[0]] + 0.6)
+    else:
+        sol.set_phi_target("flat", np.flatnonzero(m.points @ [0.3, 0.5, 1.0] > 0.6))
+    sol.step(3000)
+    x0 = sol.points
+    sol.step(1)
+    assert abs(_growth_rate(x0, sol.points)) < 1e-12
+    if kind == "conic point":  # the shape is the constraint's: the hold only takes out the growth
+        g = local_geometry(sol.points, m.neighbors)
+        assert g.phi[0] == pytest.approx(local_geometry(m.points, m.neighbors).phi[0] + 0.6, abs=0.02)
+
+
+def test_a_free_mesh_keeps_the_growth_it_was_given():
+    # as with the spin: the rate it had is kept, damped, not stopped dead
+    m = sphere_mesh(2, radius=1.0)
+    sol = Solver(m, SolverParams(gamma=0.2))
+    sol.set_phi_target("user", [0], values=local_geometry(m.points, m.neighbors).phi[[0]])
+    sol.set_points(m.points * 1.001, keep_velocity=False)
+    sol._Xp[...] = m.points.T  # one step ago: 0.1 % smaller
+    sol._sigma = 1e-3
+    p0 = sol.points
+    sol.step(1)
+    assert _growth_rate(p0, sol.points) == pytest.approx(1e-3 * 0.8, rel=1e-3)
+
+
 def test_flattening_and_current_eps_targets():
     m = sphere_mesh(3)
     top = np.flatnonzero(m.points[:, 2] > 0.6)

@@ -161,6 +161,7 @@ class Solver:
         self._ones = np.ones(self.n)
         self._prev_centroid = self._X.mean(axis=1)
         self._omega = np.zeros(3)  # the angular velocity kept by _hold_spin
+        self._sigma = 0.0  # the rate of growth kept by _hold_size
 
     # ---------------------------------------------------------------- set-up
     def _alloc(self):
@@ -443,6 +444,7 @@ class Solver:
         self._set_reference_length()
         self._prev_centroid = self._Xp.mean(axis=1)
         self._omega = np.zeros(3)
+        self._sigma = 0.0
         if not keep_velocity:
             self._ref_area = None  # a new state: its area is the one held
         if keep_velocity:
@@ -451,6 +453,7 @@ class Solver:
                 self._omega = np.linalg.solve(inertia, mom)
             except np.linalg.LinAlgError:
                 pass
+            self._sigma = self._size_moments(self._Xp, self._X)[0]
         if self._sm is not None:
             self._sm.reset()  # the stars' rotations start afresh from the new positions
 
@@ -703,6 +706,8 @@ class Solver:
             m_sum = max(0.0, m_sum + self.n * (2.0 * float(shift @ (c_new - c_old)) + float(shift @ shift)))
             if self._one_sided:
                 m_sum = self._hold_spin(old, new, m_sum)
+                if self._has_cont and not self._has_curv:
+                    m_sum = self._hold_size(old, new, m_sum)
             self._prev_centroid = c_old
         else:
             self._prev_centroid = self._centroid(old)
@@ -804,6 +809,45 @@ class Solver:
         self._omega = keep
         # |D + dw x q|^2 summed: |D|^2 + 2 dw . (q x D) + dw^T I dw, with sum q x D = mom
         return max(0.0, m_sum + 2.0 * float(dw @ mom) + float(dw @ inertia @ dw))
+
+    def _size_moments(self, old, new):
+        """``(sigma, sum q . D, sum |q|^2)``: the step's uniform growth rate about the centroid.
+
+        ``q = old - c``, ``D = new - old``; ``sigma`` is the least-squares ``s`` of ``D = s q``.
+        From row dot products: ``sum q . D = sum old . new - n c . c_new - sum |q|^2``.
+        """
+        n = self.n
+        c, cn = self._centroid(old), self._centroid(new)
+        qq = float(np.einsum("ij,ij->", old, old)) - n * float(c @ c)
+        qd = float(np.einsum("ij,ij->", old, new)) - n * float(c @ cn) - qq
+        if not qq > 0:
+            return 0.0, qd, qq
+        return qd / qq, qd, qq
+
+    def _hold_size(self, old, new, m_sum):
+        """Let the mesh grow or shrink with its own damped rate only (no growth from inside).
+
+        The internal force is invariant under scaling (its targets, ``eps*`` and ``phi*``, are
+        ratios and angles), so the size is as free as the position and the orientation: a
+        shape with no exact equilibrium leaks its residual into it. Measured: a conic point's
+        sphere (1,280 nodes) grew 1.4e-8 of its volume a step, faster and faster (1.0035 after
+        160k steps), while its residual fell. As with the centroid and the spin, the growth
+        rate is kept as it was, damped; the shape is untouched. Run with the spin's hold
+        (one-sided constraints on a mesh nothing outside acts on), and only where the
+        constraints are local features among curvature-continuity nodes: a user curvature
+        sets a size (it is a length), and angle targets on every node (the Inflate preset)
+        blow the mesh up through exactly this freedom, as they are meant to.
+        """
+        sigma, qd, qq = self._size_moments(old, new)
+        keep = self._sigma * (1.0 - self.params.gamma)
+        ds = keep - sigma
+        if not (qq > 0 and np.isfinite(ds)):
+            return m_sum
+        c = self._centroid(old)
+        new += ds * (old - c[:, None])
+        self._sigma = keep
+        # |D + ds q|^2 summed: |D|^2 + 2 ds sum q . D + ds^2 sum |q|^2
+        return max(0.0, m_sum + 2.0 * ds * qd + ds * ds * qq)
 
     def _check_health(self):
         """Raise :class:`DivergenceError` when the state blew up (see :data:`GROWTH_LIMIT`)."""
