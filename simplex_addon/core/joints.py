@@ -238,6 +238,15 @@ def _face_nodes(mesh, f: int) -> np.ndarray:
     return np.asarray(mesh.face_vertices[off[f] : off[f + 1]], dtype=np.int64)
 
 
+def _cross(a, b) -> np.ndarray:
+    """``np.cross`` over the last axis (length 3), without its axis juggling (a tenth of the time
+    on the few-node arrays a pose makes by the hundred)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _spd_lu(m):
     """``splu`` of a symmetric positive definite matrix: a symmetric ordering (minimum degree on
     ``M + M^T``) and diagonal pivots, fewer fill-ins than the default column ordering (the smooth
@@ -356,12 +365,12 @@ def _rotate(points, origin, u, angles):
     """Rodrigues: ``points`` turned about the line ``origin + t u`` by per-point ``angles``."""
     v = points - origin
     c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
-    return origin + v * c + np.cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
+    return origin + v * c + _cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
 
 
 def _rotate_vectors(v, u, angles):
     c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
-    return v * c + np.cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
+    return v * c + _cross(u, v) * s + np.outer(v @ u, u) * (1.0 - c)
 
 
 def _class_rotations(shares, angles, axes) -> np.ndarray:
@@ -385,7 +394,7 @@ def _sharpness_at(p, nb, nodes) -> np.ndarray:
     ring = np.concatenate([nodes[:, None], nb[nodes]], axis=1)  # (k, 4): the node, then its neighbours
     q = nb[ring]  # (k, 4, 3): their neighbour triangles
     p0 = p[q[:, :, 0]]
-    x = np.cross(p[q[:, :, 1]] - p0, p[q[:, :, 2]] - p0)
+    x = _cross(p[q[:, :, 1]] - p0, p[q[:, :, 2]] - p0)
     x /= np.maximum(np.linalg.norm(x, axis=2, keepdims=True), 1e-300)
     return np.einsum("ij,ij->i", x[:, 0], x[:, 1:].sum(axis=1)) / 3.0
 
@@ -393,23 +402,50 @@ def _sharpness_at(p, nb, nodes) -> np.ndarray:
 def _normals_at(p, nb, nodes) -> np.ndarray:
     """Unit normals of the neighbour triangles of ``nodes`` (any shape) at positions ``p``."""
     q = nb[nodes]
-    x = np.cross(p[q[..., 1]] - p[q[..., 0]], p[q[..., 2]] - p[q[..., 0]])
+    x = _cross(p[q[..., 1]] - p[q[..., 0]], p[q[..., 2]] - p[q[..., 0]])
     return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-300)
 
 
 def _newell(points, nodes) -> np.ndarray:
     q = points[nodes]
     c = q.mean(axis=0)
-    nrm = np.cross(q - c, np.roll(q, -1, axis=0) - c).sum(axis=0)
+    nrm = _cross(q - c, np.roll(q, -1, axis=0) - c).sum(axis=0)
     return nrm / np.linalg.norm(nrm)
+
+
+def _crease_frames(p, creases, cache) -> np.ndarray:
+    """(k, 3, 3): :func:`_frame` of each crease's :func:`_newell` normal (the identity where a
+    crease is None), all at once; ``cache`` keeps the index arrays between poses."""
+    if "nodes" not in cache:
+        some = [np.asarray(cr, dtype=np.int64) for cr in creases if cr is not None]
+        cache["which"] = np.array([k for k, cr in enumerate(creases) if cr is not None], dtype=np.int64)
+        cache["nodes"] = np.concatenate(some) if some else np.zeros(0, dtype=np.int64)
+        cache["next"] = np.concatenate([np.roll(cr, -1) for cr in some]) if some else cache["nodes"]
+        cache["seg"] = np.repeat(np.arange(len(some)), [len(cr) for cr in some]).astype(np.int64)
+        cache["count"] = np.array([len(cr) for cr in some], dtype=np.float64)
+    q = np.broadcast_to(np.eye(3), (len(creases), 3, 3)).copy()
+    which = cache["which"]
+    if not len(which):
+        return q
+    seg, k = cache["seg"], len(which)
+    pts, nxt = p[cache["nodes"]], p[cache["next"]]
+    c = np.stack([np.bincount(seg, weights=pts[:, i], minlength=k) for i in range(3)], axis=1) / cache["count"][:, None]
+    x = _cross(pts - c[seg], nxt - c[seg])
+    nrm = np.stack([np.bincount(seg, weights=x[:, i], minlength=k) for i in range(3)], axis=1)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    a = np.where(np.abs(nrm[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    ex = _cross(a, nrm)
+    ex /= np.linalg.norm(ex, axis=1, keepdims=True)
+    q[which] = np.stack([ex, _cross(nrm, ex), nrm], axis=1)
+    return q
 
 
 def _frame(normal) -> np.ndarray:
     """(3, 3) rows: an orthonormal frame whose third row is ``normal`` (a unit vector)."""
     a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(a, normal)
+    x = _cross(a, normal)
     x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(normal, x), normal])
+    return np.stack([x, _cross(normal, x), normal])
 
 
 def articulation_angle(mesh, joint: Joint, points=None, regions: JointRegions | None = None) -> float:
@@ -428,7 +464,7 @@ def articulation_angle(mesh, joint: Joint, points=None, regions: JointRegions | 
         reg = joint_regions(mesh, joint) if regions is None else regions
         cf = p[reg.moving_side].mean(axis=0)
     x, y = cf - cm, cr - cm
-    return float(math.atan2(np.linalg.norm(np.cross(x, y)), float(x @ y)))
+    return float(math.atan2(np.linalg.norm(_cross(x, y)), float(x @ y)))
 
 
 def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, points=None) -> tuple:
@@ -469,7 +505,7 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     e = n if n @ side > 0 else -n
     e = e - (e @ u) * u
     e /= np.linalg.norm(e)
-    bend = np.cross(u, e)
+    bend = _cross(u, e)
     h = p[a]
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
     outer = reg.band & reg.moving_side & (~reg.band[nb]).any(axis=1)
@@ -692,7 +728,7 @@ class JointRig:
         """Cosine between each checked node's normal and its neighbours' mean normal."""
         q = self._u_wnb
         p0 = p[q[:, 0]]
-        x = np.cross(p[q[:, 1]] - p0, p[q[:, 2]] - p0)
+        x = _cross(p[q[:, 1]] - p0, p[q[:, 2]] - p0)
         x /= np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
         m = x[self._u_at_nb].sum(axis=1)
         return np.einsum("ij,ij->i", x[self._u_at_check], m) / 3.0
@@ -835,9 +871,7 @@ class JointRig:
         """The plane-tied solve (see :meth:`_factorise_plane`) at the blended positions ``p``."""
         rhs = d.copy()
         np.add.at(rhs, self._known_rows, p[self._known_cols] / 3.0)
-        q = np.empty((len(self._comp_crease), 3, 3))
-        for k, cr in enumerate(self._comp_crease):
-            q[k] = np.eye(3) if cr is None else _frame(_newell(p, cr))
+        q = _crease_frames(p, self._comp_crease, self.__dict__.setdefault("_plane_frames", {}))
         qn = q[self._node_comp]
         loc = np.einsum("nij,nj->ni", qn, rhs)
         xy = self._lu.solve(np.ascontiguousarray(loc[:, :2]))
@@ -913,9 +947,7 @@ class JointRig:
             movable[reg.crease] = False
             if jt.tangent:
                 movable[reg.held] = False
-        # the repair moves no node with a neighbour beyond the rows: the normals it changes are all
-        # tested (a ring node moved by the membrane could turn over a rigid node's normal beyond)
-        repair_movable = movable & rows_mask[nb].all(axis=1)
+        repair_movable = movable
         self._smooth = {
             "movable": repair_movable,
             "tri": nb[need],
@@ -965,7 +997,25 @@ class JointRig:
         row_of = np.full(n, -1, dtype=np.int64)
         row_of[r_idx] = np.arange(len(r_idx))
         slide = movable | (crease_of >= 0)
-        self._smooth.update(crease_of=crease_of, row_of=row_of, slide=slide)
+        # the rigid nodes just beyond the rows: the repair moves the ring, which turns their normals
+        # too (their triangles hold ring nodes); tested against their parts' turns after it
+        beyond = np.zeros(n, dtype=bool)
+        beyond[nb[r_idx[ring]].ravel()] = True
+        beyond &= ~rows_mask
+        outer = np.flatnonzero(beyond)
+        outer = outer[_sharpness_at(self.bind, nb, outer) >= 0.0]  # folded at rest: not the joints' doing
+        o_shares, o_cls = np.unique(
+            np.stack([reg.weights[outer] for reg in self.regions], axis=1), axis=0, return_inverse=True
+        )
+        self._smooth.update(
+            crease_of=crease_of,
+            row_of=row_of,
+            slide=slide,
+            outer=outer,
+            outer_shares=o_shares,
+            outer_cls=o_cls.ravel(),
+            outer_normals=_normals_at(self.bind, nb, outer),
+        )
 
     def _smooth_inplace(self, p, angles, axes, blend=None):
         """Smooth joins: the band made tangent to the rigid parts where it meets them (``relax="smooth"``).
@@ -992,9 +1042,7 @@ class JointRig:
         expected = np.einsum("nij,nj->ni", turn[sm["half_cls"]], sm["normals"])
         d[ring] = dr
         rhs = sm["lt"] @ (d - sm["known"] @ p[sm["known_idx"]])
-        q = np.empty((sm["n_comp"], 3, 3))
-        for k, cr in enumerate(sm["crease"]):
-            q[k] = np.eye(3) if cr is None else _frame(_newell(p, cr))
+        q = _crease_frames(p, sm["crease"], sm.setdefault("frames", {}))
         qn = q[sm["comp"]]
         loc = np.einsum("nij,nj->ni", qn, rhs)
         xy = sm["lu"].solve(np.ascontiguousarray(loc[:, :2]))
@@ -1072,7 +1120,7 @@ class JointRig:
             cache[c] = hit
         sel, tri, row_at, nbr_at, rest = hit
         q0 = points[tri[:, 0]]
-        x = np.cross(points[tri[:, 1]] - q0, points[tri[:, 2]] - q0)
+        x = _cross(points[tri[:, 1]] - q0, points[tri[:, 2]] - q0)
         x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), 1e-300)[:, None]
         nrm = x[row_at]
         bad = (np.einsum("ij,ij->i", nrm, expected[sel]) < 0.0) | (
@@ -1197,6 +1245,13 @@ class JointRig:
         if left is None:  # not known: test
             left = sel[self._rows_against(p, expected, sel)]
         bad = rows[left]
+        outer = sm["outer"]
+        if len(outer):  # the rigid nodes beyond the ring the repair may have turned over
+            turn = _class_rotations(sm["outer_shares"], angles, axes)
+            e_out = np.einsum("nij,nj->ni", turn[sm["outer_cls"]], sm["outer_normals"])
+            n_out = _normals_at(p, nb, outer)
+            over = (np.einsum("ij,ij->i", n_out, e_out) < 0.0) | (_sharpness_at(p, nb, outer) < 0.0)
+            bad = np.concatenate([bad, outer[over]])
         if not len(bad):
             return 0
         patch = np.zeros(len(nb), dtype=bool)
@@ -1246,7 +1301,7 @@ class JointRig:
         def state(x):
             q0 = x[tri[:, 0]]
             a, b = x[tri[:, 1]] - q0, x[tri[:, 2]] - q0
-            big = np.cross(a, b)
+            big = _cross(a, b)
             size = np.maximum(np.linalg.norm(big, axis=1), 1e-300)
             nrm = big / size[:, None]
             allx = _normals_at(x, nb, wnb)  # (k, 3, 3): the rows' neighbours' normals
@@ -1271,9 +1326,9 @@ class JointRig:
             v /= size[:, None]
             q = x[tri]
             grads = (
-                np.cross(q[:, 1] - q[:, 2], v),  # dE/da = (b - c) x v
-                np.cross(q[:, 2] - q[:, 0], v),  # dE/db = (c - a) x v
-                np.cross(q[:, 0] - q[:, 1], v),  # dE/dc = (a - b) x v
+                _cross(q[:, 1] - q[:, 2], v),  # dE/da = (b - c) x v
+                _cross(q[:, 2] - q[:, 0], v),  # dE/db = (c - a) x v
+                _cross(q[:, 0] - q[:, 1], v),  # dE/dc = (a - b) x v
             )
             grad = np.zeros((len(idx), 3))
             for corner, gc in enumerate(grads):
@@ -1553,7 +1608,7 @@ def axis_vertices_along(points, contour, direction, offset=None) -> tuple:
     nodes = _nodes(contour)
     q = p[nodes]
     c = q.mean(axis=0)
-    nrm = np.cross(q - c, np.roll(q, -1, axis=0) - c).sum(axis=0)
+    nrm = _cross(q - c, np.roll(q, -1, axis=0) - c).sum(axis=0)
     nrm /= np.linalg.norm(nrm)
     d = np.asarray(direction, dtype=np.float64)
     d = d - (d @ nrm) * nrm
@@ -1561,7 +1616,7 @@ def axis_vertices_along(points, contour, direction, offset=None) -> tuple:
         raise ParameterError("the hinge direction runs along the contour's normal: no hinge across the contour")
     d /= np.linalg.norm(d)
     o = c if offset is None else c + np.asarray(offset, dtype=np.float64)
-    side = np.cross(nrm, d)  # in the plane, square to the hinge
+    side = _cross(nrm, d)  # in the plane, square to the hinge
     x = (q - o) @ d
     y = (q - o) @ side
     # nearest the line on either end (small |y| relative to the contour's size), far along it
@@ -1625,7 +1680,7 @@ def propose_axis_vertices(
     bend = np.asarray(bend, dtype=np.float64)
     bend = bend - (bend @ limb) * limb
     bend /= np.linalg.norm(bend)
-    hinge = np.cross(limb, bend)
+    hinge = _cross(limb, bend)
     radius = float(np.linalg.norm(flat, axis=1).mean())
     if limits is None:
         return axis_vertices_along(p, m, hinge, offset=offset * radius * bend)

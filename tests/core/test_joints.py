@@ -545,3 +545,24 @@ def test_an_island_between_bands_moves_with_its_surroundings(capsule):
     turned = Rotation.from_rotvec([0.0, 2.0, 0.0]).apply(mesh.points)  # 115 degrees
     rep = joint_report(mesh, mesh.points, turned, [j], [island])
     assert not rep["folded"][k] and rep["n_folded"] == 0
+
+
+def test_the_untangling_clears_a_short_band_and_keeps_the_crease(capsule):
+    """The issue's capsule layout (band 0.6 radius each side, hinge through the centre) at 60 degrees,
+    just past its fold bound (58): the relaxation and the membrane repair leave 12 nodes folded; the
+    untangling (a barrier on the nearby normals, creases sliding only within their planes) clears
+    them, and the crease bisects as before. Where nothing is left to clear (the long band), it
+    changes nothing."""
+    mesh, moving, _, face = capsule
+    ref = contour_from_plane(mesh, [0, 0, 0.5 - 0.6 * R], [0, 0, 1])
+    j = Joint(moving, ref, face, axis_vertices=propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0]))
+    rig = JointRig(mesh, [j])
+    tangled = JointRig(mesh, [j], regions=rig.regions, untangle=False)
+    a = [math.radians(60)]
+    rep = joint_report(mesh, mesh.points, rig.pose(a), [j], rig.regions)
+    before = joint_report(mesh, mesh.points, tangled.pose(a), [j], rig.regions)
+    assert before["n_joint_folded"] >= 5 and rep["n_joint_folded"] == 0
+    assert rep["bisection_deg"][0] < 0.05 and abs(rep["bisection_deg"][0] - before["bisection_deg"][0]) < 0.05
+    long = capsule_joint(capsule)
+    a, b = JointRig(mesh, [long]), JointRig(mesh, [long], untangle=False)
+    assert np.array_equal(a.pose([math.radians(90)]), b.pose([math.radians(90)]))
