@@ -585,18 +585,39 @@ def test_solve_keeps_a_converted_scans_area_and_hold_area_lets_it_go():
     assert core.mesh_area(mesh, positions(obj).astype(np.float64)) < 0.99 * a0
 
 
-def test_a_modal_shape_memory_solve_prepares_its_factor_on_the_first_tick():
-    """The stiffness is factorised in a tick of its own, with the status saying so, before any step."""
-    obj = simplex_object(subdivisions=2, name="Memo")
+def _memory_op(name):
+    obj = simplex_object(subdivisions=2, name=name)
     assert bpy.ops.object.simplex_capture_rest() == {"FINISHED"}
     s = obj.simplex_solver
     s.phi_target, s.eps_target, s.steps = "rest", "rest", 8
     op = DrivenSolve(fit=False, steps=8)
     assert op.prepare_modal(bpy.context)
     assert op._memory_pending
+    return obj, op
+
+
+def test_a_modal_shape_memory_solve_prepares_its_factor_before_any_step():
+    """The stiffness is factorised in a worker thread, the status saying so, before any step."""
+    obj, op = _memory_op("Memo")
     solver = op._session.solver
     assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    job = op._memory_job
+    assert job is not None and job["thread"].name == "simplex-shape-memory"
+    job["thread"].join(60)
+    assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}  # collects the factor
     assert solver.step_count == 0 and solver._newton is not None and solver._newton._lu  # built, no step
+    assert not op._memory_pending
     assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
     assert solver.step_count >= 1
     assert op.modal(bpy.context, Event("RET", "PRESS")) == {"FINISHED"}
+
+
+def test_esc_while_shape_memory_is_prepared_leaves_the_mesh_as_it_was():
+    obj, op = _memory_op("MemoEsc")
+    before = positions(obj).copy()
+    assert op.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    job = op._memory_job
+    assert op.modal(bpy.context, Event("ESC", "PRESS")) == {"CANCELLED"}
+    job["thread"].join(60)  # the factor is dropped with the session
+    assert op._session.solver.step_count == 0
+    assert np.array_equal(positions(obj), before)

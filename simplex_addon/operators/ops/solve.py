@@ -24,6 +24,8 @@ original positions.
 
 from __future__ import annotations
 
+import threading
+import time
 from dataclasses import dataclass
 
 import bpy
@@ -421,13 +423,7 @@ class _SolverOperator(TimerModal):
             self.report({"WARNING"}, f"Simplex {self.verb} stopped at step {session.solver.step_count}: {stop}")
             return self._end(context, keep=True, restore_possible=False)
         if getattr(self, "_memory_pending", False):
-            self._memory_pending = False
-            try:
-                session.solver.prepare_memory()
-            except core.SimplexError as exc:
-                self.report({"ERROR"}, f"Cannot {self.verb} {session.obj.name!r}: {exc}")
-                return self._end(context, keep=False)
-            return {"RUNNING_MODAL"}
+            return self._prepare_memory_tick(context, session)
         left = self._total - session.solver.step_count
         try:
             info = advance(session, min(getattr(session.obj, SOLVER_ATTR).steps_per_tick, max(left, 1)))
@@ -438,6 +434,39 @@ class _SolverOperator(TimerModal):
         _set_status(context, _status_text(session, info, self._total, self.verb))
         if session.solver.step_count >= self._total:
             return self._end(context, keep=True)
+        return {"RUNNING_MODAL"}
+
+    def _prepare_memory_tick(self, context, session):
+        """Shape memory's factor is built in a worker thread (SuperLU lets go of the GIL), so
+        Blender stays responsive and Esc works: seconds at 20,000 nodes, up to a minute or
+        more near 100,000. The ticks show the time it has taken; no step runs until it is done."""
+        job = getattr(self, "_memory_job", None)
+        if job is None:
+            job = self._memory_job = {"error": None, "start": time.perf_counter()}
+
+            def build():
+                try:
+                    session.solver.prepare_memory()
+                except Exception as exc:  # reported on the main thread
+                    job["error"] = exc
+
+            job["thread"] = threading.Thread(target=build, name="simplex-shape-memory", daemon=True)
+            job["thread"].start()
+        if job["thread"].is_alive():
+            _set_status(
+                context,
+                f"Simplex {self.verb}: preparing shape memory ({session.solver.n:,} nodes, "
+                f"{time.perf_counter() - job['start']:.0f} s; Esc cancels)",
+            )
+            return {"RUNNING_MODAL"}
+        self._memory_pending = False
+        self._memory_job = None
+        exc = job["error"]
+        if exc is not None:
+            if not isinstance(exc, core.SimplexError):
+                raise exc
+            self.report({"ERROR"}, f"Cannot {self.verb} {session.obj.name!r}: {exc}")
+            return self._end(context, keep=False)
         return {"RUNNING_MODAL"}
 
     def _end(self, context, keep: bool, restore_possible: bool = True):
