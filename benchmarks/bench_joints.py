@@ -190,7 +190,7 @@ def table_live(quick):
     )
     print(
         f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}"
-        "   fist: folded at rest, by the joints (smooth / plane)"
+        "   pose CPU ms smooth / plane   fist: folded at rest, by the joints (smooth / plane)"
     )
     sizes = [5000, 20000] if quick else [5000, 20000, 80000]
     while sizes:
@@ -233,13 +233,24 @@ def table_live(quick):
             base = f"{'diverged':>9s} (at {time.perf_counter() - t:.1f} s: {str(exc)[:40]}...)"
         fist = hand.pose_angles(rig.joints, "fist")
         counts = []
+        plane_rig = JointRig(mesh, rig.joints, relax="plane", regions=rig.regions)
         for kind in ("smooth", "plane"):
-            other = rig if kind == rig.relax else JointRig(mesh, rig.joints, relax=kind, regions=rig.regions)
+            other = rig if kind == rig.relax else plane_rig
             r = joint_report(mesh, mesh.points, other.pose(fist), rig.joints, rig.regions)
             counts.append(r["n_joint_folded"])
+        # the pose's CPU time (thread_time: less disturbed by a shared machine than the wall
+        # clock), smooth against plane in turns over the same live series of poses
+        cpu = {"smooth": [], "plane": []}
+        for k in range(10):
+            angles = (0.5 + 0.5 * math.sin(0.3 * (k + 1))) * grasp
+            for kind, r_ in (("smooth", rig), ("plane", plane_rig)):
+                t = time.thread_time()
+                r_.pose(angles)
+                cpu[kind].append(time.thread_time() - t)
+        c_s, c_p = (float(np.median(cpu[k])) * 1e3 for k in ("smooth", "plane"))
         print(
             f"   {mesh.n_nodes:8,d} {t_pose * 1e3:9.1f} {t_upd * 1e3:10.1f} {1.0 / t_upd:10.1f} {base}"
-            f"   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}"
+            f"   {c_s:6.1f} / {c_p:6.1f} ({c_s / c_p:4.2f}x)   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}"
         )
 
 
@@ -304,13 +315,17 @@ def table_bake(quick):
     assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
     t_bake = time.perf_counter() - t
     n_keys = len(baked_key_names(obj, joint_ops.JOINT_PREFIX))
+    t = time.perf_counter()
+    assert bpy.ops.object.simplex_joint_bake(relax="plane") == {"FINISHED"}
+    t_plane = time.perf_counter() - t
     scene.frame_end = 10
     t = time.perf_counter()
     assert bpy.ops.object.simplex_joint_bake(relax="paper", relax_steps=200) == {"FINISHED"}
     t_paper = (time.perf_counter() - t) * 25.0
     print(
         f"\n4. Bake, the hand ({mesh.n_nodes:,} nodes, 20 joints), 250 keyed frames: {t_bake:.2f} s, "
-        f"{n_keys} shape keys (one per distinct pose); the paper's kernel: {t_paper:.0f} s "
+        f"{n_keys} shape keys (one per distinct pose); relax='plane' in the same run: {t_plane:.2f} s "
+        f"({t_bake / t_plane:.2f}x); the paper's kernel: {t_paper:.0f} s "
         f"(10 frames x 25), {t_paper / t_bake:.0f}x"
     )
 
