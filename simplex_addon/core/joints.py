@@ -33,10 +33,12 @@ the moving side turns rigidly). The band then keeps its shape, by one of
   turns no node's normal against the motion it should follow: the smooth
   surface, the plane solve, each a fifth, two fifths... of the way to the
   blend, the blend. What still turns against is flattened locally
-  (:meth:`JointRig._repair_inplace`). Measured in ``benchmarks/bench_joints.py``:
-  on a capsule the junction's kink drops from 67 to 9 degrees at 90 degrees
-  (core.joint_checks' ``kink_deg``), and the hand's folded nodes from 30 to 3
-  with its twelve finger flexion joints at 120 degrees;
+  (:meth:`JointRig._repair_inplace`), and what that leaves is untangled
+  (:meth:`JointRig._untangle_rows`: a barrier on the nearby normals, the creases
+  sliding only within their planes, so they keep bisecting). Measured in
+  ``benchmarks/bench_joints.py``: on a capsule the junction's kink drops from 67
+  to 9 degrees at 90 degrees (core.joint_checks' ``kink_deg``), and the hand's
+  folded nodes from 30 to 0 with its twelve finger flexion joints at 120 degrees;
 - ``"plane"``: the Laplacian solve below with each crease held in
   the plane that bisects the angle, free to slide and shrink within it (the
   inner side of a bend must shorten, through the crease too). The crease
