@@ -962,18 +962,23 @@ class DataForce:
             self._nbT = np.ascontiguousarray(np.asarray(self.neighbors, dtype=np.intp).T)
         a, b, c = self._nbT
         x = np.asarray(values, dtype=np.float64)
-        ax = x.ndim - 1
-        for _ in range(passes):
-            # the lazy mean (x + mean of the neighbours) / 2: eigenvalues in [0, 1]. The plain mean
-            # over the node and its neighbours has -1/2 on the alternating mode of the (nearly
-            # bipartite) three-regular graph, which turns the data pull around there and grows it.
-            y = np.take(x, a, axis=ax)
-            y += np.take(x, b, axis=ax)
-            y += np.take(x, c, axis=ax)
-            y += 3.0 * x
-            y *= 1.0 / 6.0
-            x = y
-        return x
+        rows = [x] if x.ndim == 1 else list(x)
+        out = np.empty_like(x)
+        for j, r in enumerate(rows):  # one coordinate row at a time: 1-D takes (a third faster than axis=1)
+            for _ in range(passes):
+                # the lazy mean (x + mean of the neighbours) / 2: eigenvalues in [0, 1]. The plain mean
+                # over the node and its neighbours has -1/2 on the alternating mode of the (nearly
+                # bipartite) three-regular graph, which turns the data pull around there and grows it.
+                y = r.take(a)
+                y += r.take(b)
+                y += r.take(c)
+                y += 3.0 * r
+                y *= 1.0 / 6.0
+                r = y
+            if x.ndim == 1:
+                return r
+            out[j] = r
+        return out
 
     def _smooth_normals(self, normals):
         """The normals after ``normal_rings`` lazy-mean passes, renormalised ((n, 3) -> new (n, 3))."""
