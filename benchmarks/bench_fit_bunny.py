@@ -53,6 +53,7 @@ from simplex_addon.cli import _fit_stages  # noqa: E402
 from simplex_addon.core import to_triangles  # noqa: E402
 from simplex_addon.core.fit_evolution import lift_fit_states  # noqa: E402
 from simplex_addon.core.fitting import (  # noqa: E402
+    FoldTest,
     MeshTarget,
     PointCloudTarget,
     check_fit_points,
@@ -171,7 +172,8 @@ def fit_row(schedule, resolution, data_target, metric, folds: bool):
         lifted = lift_fit_states(
             res.states, [st.subdivisions for st in stages], res.adapt_maps, [st.transfer for st in stages]
         )
-        row["baked_folds"] = [fold_count(res.mesh, p) for p in lifted]
+        baked = FoldTest(res.mesh)  # the fans built once for every baked state
+        row["baked_folds"] = [int(baked(p).sum()) for p in lifted]
     return row
 
 
@@ -294,7 +296,7 @@ def main():
         print(f"\n{r['name']}: time by stage and part (s)")
         print(
             "| stage | subdiv | nodes | data points | steps | total | transfer / refine (T5, T6) | closest points "
-            "(lookups) | attraction | solver | mean node-data mm |"
+            "(lookups; carried from the stage before) | attraction | solver | mean node-data mm |"
         )
         print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for i, s in enumerate(r["stages"]):
@@ -303,10 +305,12 @@ def main():
                 if s["refined"] or s["coarsened"]
                 else f"{s['transfer_seconds']:.2f}"
             )
+            n_carried = s.get("carried_lookups", 0)
+            carried = f"; {n_carried:,} carried" if n_carried else ""
             print(
                 f"| {i} | {s['subdivisions']} | {s['nodes']:,} | {s['data_points']:,} | {s['steps']} "
                 f"| {s['seconds']:.2f} "
-                f"| {move} | {s['data_seconds']:.2f} ({s['queries']:,}) | {s['attraction_seconds']:.2f} "
+                f"| {move} | {s['data_seconds']:.2f} ({s['queries']:,}{carried}) | {s['attraction_seconds']:.2f} "
                 f"| {s['solver_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |"
             )
         tot = {
