@@ -987,6 +987,19 @@ class JointRig:
         shares, cls = np.unique(np.concatenate([half, whole]), axis=0, return_inverse=True)
         cls = cls.ravel()
         self._smooth.update(shares=shares, half_cls=cls[: len(r_idx)], turn_cls=cls[len(r_idx) :])
+        # which joints each band's candidates depend on: those turning any node within two rings
+        # of its rows (the rows' triangles and their neighbours'), its hinge's and the chain's
+        reads = np.zeros((n_comp, n), dtype=bool)
+        hit = row_comp >= 0
+        reads[row_comp[hit], r_idx[hit]] = True
+        for _ in range(2):
+            cc, nn = np.nonzero(reads)
+            reads[np.repeat(cc, 3), nb[nn].ravel()] = True
+        relevant = np.zeros((n_comp, len(self.regions)), dtype=bool)
+        for k, (jt, reg) in enumerate(zip(self.joints, self.regions)):
+            relevant[:, k] = (reads & (reg.weights > 0)[None, :]).any(axis=1)
+            relevant[:, k] |= reads[:, list(jt.axis_vertices)].any(axis=1)
+        self._smooth["relevant"] = relevant
         self._smooth["rest_bad"] = self._rows_against(self.bind, self._smooth["normals"])
         # the untangling (:meth:`_untangle_rows`): which crease each node lies on (its joint's
         # index; -1 off the creases and on creases the tangent condition holds), each row's index
@@ -1080,6 +1093,15 @@ class JointRig:
         trial = p.copy()
         n_comp = sm["n_comp"]
         pick = np.full(n_comp, -1, dtype=np.int64)
+        # a band every input of which is as at a pose already posed (the angles of every joint that
+        # turns a node its rows read) has the same candidates to the bit: the one that cleared
+        # then clears now, and is not tested again (live posing of one bone tests its bands only)
+        keys = [np.asarray(angles)[sm["relevant"][c]].tobytes() for c in range(n_comp)]
+        cache = sm.setdefault("picks", {})
+        for c in range(n_comp):
+            hit = cache.get(c)
+            if hit is not None and hit[0] == keys[c]:
+                pick[c] = hit[1]
         fewest = np.full(n_comp, np.inf)
         least = np.zeros(n_comp, dtype=np.int64)
         for k, (x0, x1, t) in enumerate(cands):
@@ -1093,6 +1115,11 @@ class JointRig:
             fewest[better], least[better] = count[better], k
             pick[remaining & (count == 0)] = k
         unclear = pick < 0  # the bands no candidate cleared: only their rows can still turn against
+        for c in range(n_comp):
+            if unclear[c]:
+                cache.pop(c, None)
+            else:
+                cache[c] = (keys[c], int(pick[c]))
         pick = np.where(unclear, least, pick)
         self.last_choice = pick
         at = pick[sm["comp"]]

@@ -566,3 +566,32 @@ def test_the_untangling_clears_a_short_band_and_keeps_the_crease(capsule):
     long = capsule_joint(capsule)
     a, b = JointRig(mesh, [long]), JointRig(mesh, [long], untangle=False)
     assert np.array_equal(a.pose([math.radians(90)]), b.pose([math.radians(90)]))
+
+
+def test_bands_whose_inputs_hold_are_not_tested_again(hand_rig):
+    """Live posing of one bone: the bands no turned joint reaches keep the surface they cleared at
+    the previous pose without being tested again, and the result is the same to the bit as a fresh
+    rig's (the candidates of a band whose inputs hold are the same)."""
+    mesh, joints, flex, rig = hand_rig
+    import hand
+
+    base = hand.pose_angles(joints, "grasp")
+    k = [j.name for j in joints].index("index.middle")
+    cached = JointRig(mesh, joints, regions=rig.regions)
+    tested = []
+    real = cached._rows_against
+
+    def counting(points, expected, sel=None):
+        tested.append(len(cached._smooth["rows"]) if sel is None else len(sel))
+        return real(points, expected, sel)
+
+    cached._rows_against = counting
+    cached.pose(base)
+    first = sum(tested)
+    for step in (0.1, 0.2, 0.3):
+        angles = base.copy()
+        angles[k] += step
+        tested.clear()
+        fresh = JointRig(mesh, joints, regions=rig.regions)
+        assert np.array_equal(cached.pose(angles), fresh.pose(angles))
+        assert sum(tested) < 0.5 * first  # the other fingers' bands are not tested again
