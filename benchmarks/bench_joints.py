@@ -190,7 +190,7 @@ def table_live(quick):
     )
     print(
         f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}"
-        "   pose CPU ms smooth / plane   fist: folded at rest, by the joints (smooth / plane)"
+        "   pose CPU ms smooth / plane: all bones, one bone   fist: folded at rest, by the joints (smooth / plane)"
     )
     sizes = [5000, 20000] if quick else [5000, 20000, 80000]
     while sizes:
@@ -248,9 +248,22 @@ def table_live(quick):
                 r_.pose(angles)
                 cpu[kind].append(time.thread_time() - t)
         c_s, c_p = (float(np.median(cpu[k])) * 1e3 for k in ("smooth", "plane"))
+        # one bone moving (index.middle), the others held at the grasp: the bands it does not
+        # reach are not tested again
+        one = {"smooth": [], "plane": []}
+        k_one = [j.name for j in rig.joints].index("index.middle")
+        for k in range(10):
+            angles = grasp.copy()
+            angles[k_one] *= 0.5 + 0.5 * math.sin(0.3 * (k + 1))
+            for kind, r_ in (("smooth", rig), ("plane", plane_rig)):
+                t = time.thread_time()
+                r_.pose(angles)
+                one[kind].append(time.thread_time() - t)
+        o_s, o_p = (float(np.median(one[k])) * 1e3 for k in ("smooth", "plane"))
         print(
             f"   {mesh.n_nodes:8,d} {t_pose * 1e3:9.1f} {t_upd * 1e3:10.1f} {1.0 / t_upd:10.1f} {base}"
-            f"   {c_s:6.1f} / {c_p:6.1f} ({c_s / c_p:4.2f}x)   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}"
+            f"   {c_s:6.1f} / {c_p:6.1f} ({c_s / c_p:4.2f}x)   {o_s:6.1f} / {o_p:6.1f} ({o_s / o_p:4.2f}x)"
+            f"   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}"
         )
 
 
