@@ -190,7 +190,8 @@ def table_live(quick):
     )
     print(
         f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}"
-        "   pose CPU ms smooth / plane: all bones, one bone   fist: folded at rest, by the joints (smooth / plane)"
+        "   pose CPU ms smooth / plane: all bones, one bone   fist: folded at rest, by the joints (smooth / plane); "
+        "every finger flexion joint at its upper limit (smooth)"
     )
     sizes = [5000, 20000] if quick else [5000, 20000, 80000]
     while sizes:
@@ -238,6 +239,10 @@ def table_live(quick):
             other = rig if kind == rig.relax else plane_rig
             r = joint_report(mesh, mesh.points, other.pose(fist), rig.joints, rig.regions)
             counts.append(r["n_joint_folded"])
+        flex = np.array(
+            [j.name.split(".")[1] in ("base", "middle", "end") and not j.name.startswith("thumb") for j in rig.joints]
+        )
+        at_limits = joint_report(mesh, mesh.points, rig.pose(np.where(flex, 10.0, 0.0)), rig.joints, rig.regions)
         # the pose's CPU time (thread_time: less disturbed by a shared machine than the wall
         # clock), smooth against plane in turns over the same live series of poses
         cpu = {"smooth": [], "plane": []}
@@ -263,7 +268,7 @@ def table_live(quick):
         print(
             f"   {mesh.n_nodes:8,d} {t_pose * 1e3:9.1f} {t_upd * 1e3:10.1f} {1.0 / t_upd:10.1f} {base}"
             f"   {c_s:6.1f} / {c_p:6.1f} ({c_s / c_p:4.2f}x)   {o_s:6.1f} / {o_p:6.1f} ({o_s / o_p:4.2f}x)"
-            f"   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}"
+            f"   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}; limits {at_limits['n_joint_folded']}"
         )
 
 
