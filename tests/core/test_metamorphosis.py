@@ -217,16 +217,24 @@ def test_the_round_trip_comes_back_by_the_inverse_of_t(torus_to_sphere):
     assert shape_distance(end.points, a.points) < 1e-12
     va, ta = to_triangles(end)
     vb, tb = to_triangles(a)
-    size = similarity_scale(end.points, a.points)
-    acc = surface_distances(va * size[0] + size[1], ta, vb, tb, samples=4000)
+    acc = surface_distances(similarity_onto(va, vb), ta, vb, tb, samples=4000)
     assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
 
 
-def similarity_scale(points, reference):
-    """Scale and offset that put ``points`` on ``reference`` (the morph's end is similar to it, unturned)."""
-    x, y = np.asarray(points), np.asarray(reference)
-    s = np.sqrt(((y - y.mean(0)) ** 2).sum() / ((x - x.mean(0)) ** 2).sum())
-    return s, y.mean(0) - s * x.mean(0)
+def similarity_onto(points, reference):
+    """``points`` moved onto ``reference`` by the best similarity (Umeyama: turn, scale, shift).
+
+    The morph leaves the whole similarity free (B is turned onto A and holds a volume), and
+    the best turn of A onto a sphere-shaped start is barely determined: the roundings of the
+    solver alone turned the round trip's end by a few degrees, so it is compared turned.
+    """
+    x, y = np.asarray(points, dtype=np.float64), np.asarray(reference, dtype=np.float64)
+    xc, yc = x - x.mean(0), y - y.mean(0)
+    u, sv, vt = np.linalg.svd(xc.T @ yc)
+    d = np.sign(np.linalg.det(u @ vt))
+    u[:, -1] *= d
+    sv[-1] *= d
+    return (sv.sum() / (xc**2).sum()) * xc @ (u @ vt) + y.mean(0)
 
 
 def test_an_open_mesh_gets_its_end_closed(tmp_path):
