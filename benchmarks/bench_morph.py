@@ -74,6 +74,15 @@ def sphere_and_fit(rel):
     return sphere, res.mesh
 
 
+def scans_fit(rel):
+    from simplex_addon.cli import _fit_stages
+    from simplex_addon.core.fitting import PointCloudTarget, check_fit_points, load_range_scans
+
+    scans = load_range_scans(DATA / rel, missing=[])
+    target = PointCloudTarget(check_fit_points(scans, "the scans"))
+    return core.fit(target, _fit_stages(5, None, "adaptive"), initial="pca", scale=1.1).mesh
+
+
 def solver_step_seconds(m, repeat=50):
     s = core.Solver(m, core.SolverParams())
     s.step(3)
@@ -163,6 +172,7 @@ def table_stability(quick: bool):
         "open/tum_rabbit.ply",
         "open/bun_zipper.ply",
         "fit:closed/spot_triangulated.obj",
+        "scans:range_scans/stanford_bunny/bun.conf",
     ]
     if quick:
         rels = rels[:2]
@@ -182,6 +192,9 @@ def table_stability(quick: bool):
         if rel.startswith("fit:"):  # a sphere fitted to the mesh: a third of its nodes have an eps < 0
             m = sphere_and_fit(rel[4:])[1]
             rel = f"fit of {Path(rel).stem} (5,120-node sphere)"
+        elif rel.startswith("scans:"):  # the range scans fitted as `fit --scans --schedule adaptive` does
+            m = scans_fit(rel[6:])
+            rel = "fit of the bunny scans (adaptive)"
         else:
             m = converted(rel)
         g = core.local_geometry(m.points, m.neighbors)
@@ -205,7 +218,7 @@ def table_stability(quick: bool):
         )
 
 
-def table_constraints():
+def table_constraints(long: bool = False):
     import trimesh
 
     ico = trimesh.creation.icosphere(subdivisions=3)
@@ -214,7 +227,7 @@ def table_constraints():
     g0 = core.local_geometry(m.points, m.neighbors)
     v0 = core.mesh_volume(m)
     ridge = np.flatnonzero(np.abs(m.points[:, 2]) < 0.08)
-    marks = (5000, 10000, 20000, 40000, 80000, 160000)
+    marks = (5000, 10000, 20000, 40000, 80000, 160000) + ((400000, 800000) if long else ())
     print("\n## A conic point and a ridge (curvature continuity, alpha 0.3 / 0.5, damping 0.2)\n")
     print(
         "residual (RMS step / edge) and volume / start after " + ", ".join(f"{k:,}" for k in marks) + " steps; "
@@ -355,6 +368,7 @@ def table_factor(quick: bool):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two meshes per table")
+    ap.add_argument("--long", action="store_true", help="constraints: run on to 800,000 steps (about 15 minutes)")
     ap.add_argument("--only", choices=("morph", "stability", "constraints", "open", "factor"), default=None)
     args = ap.parse_args()
     if not DATA.is_dir():
@@ -364,7 +378,7 @@ def main():
     if args.only in (None, "stability"):
         table_stability(args.quick)
     if args.only in (None, "constraints"):
-        table_constraints()
+        table_constraints(args.long)
     if args.only in (None, "open"):
         table_open()
     if args.only in (None, "factor"):
