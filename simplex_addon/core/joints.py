@@ -565,6 +565,32 @@ def _order(joints, regions):
     return order
 
 
+def _tied_system(a, n_rows: int, tied_cols: np.ndarray, tie_comp: np.ndarray, n_comp: int):
+    """``(E, E^T A E + pins, untied columns)``: unknowns for the untied nodes and one shift a component.
+
+    A tied node's unknown is its component's shift (it sits at its target plus that shift):
+    ``x = E z`` with ``z`` the untied nodes' values followed by one shift per component. A
+    component without a tie gets a shift column of zeros, pinned by a unit diagonal.
+    """
+    untied = np.ones(n_rows, dtype=bool)
+    untied[tied_cols] = False
+    u_cols = np.flatnonzero(untied)
+    e = csr_matrix(
+        (
+            np.ones(len(u_cols) + len(tied_cols)),
+            (
+                np.concatenate([u_cols, tied_cols]),
+                np.concatenate([np.arange(len(u_cols)), len(u_cols) + tie_comp]),
+            ),
+        ),
+        shape=(n_rows, len(u_cols) + n_comp),
+    ).tocsc()
+    pin = np.ones(n_comp)
+    pin[np.unique(tie_comp).astype(np.int64)] = 0.0
+    m = (e.T @ a @ e).tocsc() + diags(np.concatenate([np.zeros(len(u_cols)), pin])).tocsc()
+    return e, m, u_cols
+
+
 class JointRig:
     """Joints of one mesh, precomputed for fast posing (the live update, the bake).
 
@@ -839,23 +865,7 @@ class JointRig:
         self._lu = _spd_lu(a)
         self._known_rows, self._known_cols = rows[~inside], nbr[~inside]
         # z unknowns: the untied nodes, then one shift per component (tied nodes: target + shift)
-        untied = np.ones(len(idx), dtype=bool)
-        untied[col[tie_nodes]] = False
-        u_cols = np.flatnonzero(untied)
-        e = csr_matrix(
-            (
-                np.ones(len(u_cols) + len(tie_nodes)),
-                (
-                    np.concatenate([u_cols, col[tie_nodes]]),
-                    np.concatenate([np.arange(len(u_cols)), len(u_cols) + tie_comp]),
-                ),
-            ),
-            shape=(len(idx), len(u_cols) + len(comps)),
-        ).tocsc()
-        # components without a tie get a shift column of zeros: pin it
-        pin = np.ones(len(comps))
-        pin[np.unique(tie_comp).astype(np.int64)] = 0.0
-        m = (e.T @ a @ e).tocsc() + diags(np.concatenate([np.zeros(len(u_cols)), pin])).tocsc()
+        e, m, u_cols = _tied_system(a, len(idx), col[tie_nodes], tie_comp, len(comps))
         self._plane_e = e
         self._plane_lu = _spd_lu(m)
         self._tie_cols = col[tie_nodes]
@@ -920,22 +930,7 @@ class JointRig:
         tie_comp = (
             np.concatenate([np.full(len(cr), c) for c, cr in tied.items()]).astype(np.int64) if tied else tie_nodes
         )
-        untied = np.ones(len(idx), dtype=bool)
-        untied[col[tie_nodes]] = False
-        u_cols = np.flatnonzero(untied)
-        e = csr_matrix(
-            (
-                np.ones(len(u_cols) + len(tie_nodes)),
-                (
-                    np.concatenate([u_cols, col[tie_nodes]]),
-                    np.concatenate([np.arange(len(u_cols)), len(u_cols) + tie_comp]),
-                ),
-            ),
-            shape=(len(idx), len(u_cols) + n_comp),
-        ).tocsc()
-        pin = np.ones(n_comp)
-        pin[np.unique(tie_comp)] = 0.0
-        mz = (e.T @ m @ e).tocsc() + diags(np.concatenate([np.zeros(len(u_cols)), pin])).tocsc()
+        e, mz, u_cols = _tied_system(m, len(idx), col[tie_nodes], tie_comp, n_comp)
         # each row (a band node or a rigid one beside it) belongs to the component of an unknown it touches
         touch = l_u.tocoo()
         row_comp = np.full(len(r_idx), -1, dtype=np.int64)

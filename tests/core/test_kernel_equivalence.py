@@ -19,6 +19,7 @@ import pytest
 from simplex_addon.core import ParameterError
 from simplex_addon.core.solver import RestShape, Solver, SolverParams, capture_rest_shape
 from tests.core.kernel_reference import KernelReferenceSolver
+from tests.core.test_solver_equivalence import mean_edge, mixed_kinds
 from tests.meshes import converted, sphere
 
 REL = 1e-12  # of the bounding-box diagonal
@@ -26,21 +27,6 @@ REL = 1e-12  # of the bounding-box diagonal
 
 def diag(p):
     return float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
-
-
-def mean_edge(m, p):
-    return float(np.linalg.norm(p[m.neighbors[:, 0]] - p, axis=1).mean())
-
-
-def mixed_kinds(s, n):
-    s.set_phi_target("rest", np.arange(0, n, 5))
-    s.set_phi_target("user", np.arange(2, n, 9), values=0.3)
-    s.set_phi_target("flat", np.arange(4, n, 13))
-    s.set_eps_target("current", np.arange(1, n, 7))
-    s.set_eps_target("rest", np.arange(3, n, 11))
-    s.nail([3, 50])
-    s.external_only[[11, 12]] = True
-    s.drag([20], [[0.0, 0.0, 2.0]], steps=10)
 
 
 CASES = {
