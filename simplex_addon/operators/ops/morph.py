@@ -52,8 +52,8 @@ import bpy
 import numpy as np
 
 from ... import core
-from ...cli import check_bake, check_text, event_text, morph_events
 from ...core.contours import remap_contours
+from ...core.morph_legs import check_bake, check_text, event_text, morph_events
 from .. import bridge
 from ..bake import (
     MORPH_LEG_OF_PROP,
@@ -270,7 +270,7 @@ class AcrossJob:
 
     def _morph(self, hold):
         """The plan's legs morphed in turn (one structure each: the genus changes between them)."""
-        from ...cli import _Stopped, morph_legs
+        from ...core.morph_legs import _Stopped, morph_legs
 
         def said(frac):
             self._say(0.9 + 0.1 * frac, f"morphing leg by leg in the target's structure: {100 * frac:.0f} %")
@@ -284,7 +284,7 @@ class AcrossJob:
 
     def _check(self):
         """:func:`check_bake` of the legs' states (Esc stops it too)."""
-        from ...cli import _Stopped
+        from ...core.morph_legs import _Stopped
 
         try:
             return check_bake([(m, r.states) for m, r in self.result.legs], should_stop=self.cancel.is_set)
