@@ -873,8 +873,10 @@ class Solver:
                 f"the solve diverged at step {self.step_count}: the mesh grew to {diag / self._ref_diag:.2f} "
                 f"times its size; {hint}"
             )
-        if self._volume is not None and not self.extra_forces:
-            # (only for the internal force alone: a fit's data may crumple the mesh on the way)
+        if self._volume is not None and self._area is None and not self.extra_forces:
+            # (only for the internal force alone: a fit's data may crumple the mesh on the way;
+            # and only for a closed mesh: an open surface's fan "volume" is measured from the
+            # origin, and a hemisphere whose rim nothing holds passes through 0 as it flattens)
             v = self._volume(X.T)
             if self._ref_volume is None:
                 self._ref_volume = v
