@@ -1486,8 +1486,6 @@ def _unfold_locally(mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, 
     badly fitted copy (eight -> torus.off) the patches grow over most of it, and their closest
     points on B would collapse it (40 % of the diagonal from B to the copy).
     """
-    from scipy.sparse import identity
-    from scipy.sparse.linalg import spsolve
 
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
     p0 = np.asarray(mesh.points, dtype=np.float64)
@@ -1505,16 +1503,7 @@ def _unfold_locally(mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, 
                 region = region | region[nb].any(axis=1)
             grown = r
             idx = np.flatnonzero(region)
-            loc = np.full(len(p0), -1)
-            loc[idx] = np.arange(len(idx))
-            rows = np.repeat(np.arange(len(idx)), 3)
-            cols = nb[idx].ravel()
-            free = loc[cols] >= 0
-            a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
-            rhs = np.zeros((len(idx), 3))
-            np.add.at(rhs, rows[~free], p0[cols[~free]] / 3.0)
-            p = p0.copy()
-            p[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(-1, 3)
+            p = _harmonic_fill(p0, nb, region)
             if target is not None:
                 p[idx] = target.closest(p[idx])[0]  # the patch back onto B, by closest points
                 if float(np.linalg.norm(p[idx] - p0[idx], axis=1).max()) > UNFOLD_MOVE * edge:
