@@ -61,7 +61,15 @@ from .convert import (
     to_triangulation,
     triangulate_polygons,
 )
-from .errors import MeshInputError, ParameterError, SimplexError, TopologyError
+from .errors import (
+    DivergenceError,
+    InsideOutError,
+    MeshInputError,
+    ParameterError,
+    PlanError,
+    SimplexError,
+    TopologyError,
+)
 from .fitting import (
     DataForce,
     FitResult,
@@ -85,6 +93,7 @@ from .geometry import (
     mesh_area,
     mesh_volume,
 )
+from .intersect import SelfIntersections, mesh_self_intersections, triangle_self_intersections
 from .joints import (
     Joint,
     JointRegions,
@@ -122,6 +131,9 @@ __all__ = [
     "MeshInputError",
     "ParameterError",
     "TopologyError",
+    "DivergenceError",
+    "InsideOutError",
+    "PlanError",
     # conversion
     "from_triangles",
     "from_polygons",
@@ -219,6 +231,9 @@ __all__ = [
     "plan_morph",
     "MorphPlan",
     "surface_distances",
+    "mesh_self_intersections",
+    "triangle_self_intersections",
+    "SelfIntersections",
     # joints
     "Joint",
     "JointRegions",

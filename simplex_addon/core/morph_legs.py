@@ -12,8 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import errors as _errors
-from .errors import ParameterError
+from .errors import InsideOutError, ParameterError
 from .mesh import SimplexMesh
 from .morph import Morph, shape_distance
 
@@ -151,7 +150,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
         # a leg whose path passes through zero volume (a handle's leg, a folded copy): no rescaling holds it,
         # the area stays positive
         text = str(exc)
-        inside_out = isinstance(exc, getattr(_errors, "InsideOutError", ())) or "inside out" in text
+        inside_out = isinstance(exc, InsideOutError)
         if hold not in ("volume", "target") or not (inside_out or "nothing to hold" in text):
             raise
         return LegsMorph(run("area"), "area", [f"holding the volume failed ({text}); the area was held instead"])

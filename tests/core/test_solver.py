@@ -474,3 +474,21 @@ def test_copy_points_to_writes_the_callers_buffer():
     for bad in (np.empty((m.n_nodes, 3), dtype=np.int32), np.empty((m.n_nodes - 1, 3)), [[0.0, 0.0, 0.0]]):
         with pytest.raises(ParameterError, match="copy_points_to"):
             sol.copy_points_to(bad)
+
+
+def test_a_solve_turned_inside_out_raises_the_typed_error():
+    # A closed mesh whose enclosed volume goes through zero between two steps stops with an
+    # InsideOutError (a DivergenceError) that carries the step and the volume, not only a message.
+    from simplex_addon.core.errors import DivergenceError, InsideOutError
+    from tests.meshes import converted
+
+    from simplex_addon.core.solver.params import HEALTH_EVERY
+
+    s = Solver(converted("closed/spot_triangulated.obj"))
+    s.step(HEALTH_EVERY)  # the first check records the volume it must keep the sign of
+    for X in (s._X, s._Xp):  # mirror the state in place: the same surface, turned inside out
+        X[0] *= -1.0
+    with pytest.raises(InsideOutError, match="inside out at step") as info:
+        s.step(HEALTH_EVERY)
+    assert isinstance(info.value, DivergenceError)
+    assert info.value.step == s.step_count and info.value.size < 0

@@ -14,7 +14,7 @@ import scipy.sparse as sp
 from scipy.linalg.blas import daxpy as _axpy
 
 from .. import parallel
-from ..errors import DivergenceError, ParameterError
+from ..errors import DivergenceError, InsideOutError, ParameterError
 from ..geometry import FanMeasure
 from ..shape_memory import NewtonMemory, ShapeMemory
 from . import kernel as _kernel
@@ -881,9 +881,11 @@ class Solver:
             if self._ref_volume is None:
                 self._ref_volume = v
             elif self._ref_volume > 0 and not v > 0:
-                raise DivergenceError(
+                raise InsideOutError(
                     f"the solve turned the mesh inside out at step {self.step_count} (volume {v:.3g}, was "
-                    f"{self._ref_volume:.3g}); {hint}"
+                    f"{self._ref_volume:.3g}); {hint}",
+                    step=self.step_count,
+                    size=float(v),
                 )
 
     def step(self, k: int = 1) -> StepInfo:
