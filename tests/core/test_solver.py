@@ -480,9 +480,8 @@ def test_a_solve_turned_inside_out_raises_the_typed_error():
     # A closed mesh whose enclosed volume goes through zero between two steps stops with an
     # InsideOutError (a DivergenceError) that carries the step and the volume, not only a message.
     from simplex_addon.core.errors import DivergenceError, InsideOutError
-    from tests.meshes import converted
-
     from simplex_addon.core.solver.params import HEALTH_EVERY
+    from tests.meshes import converted
 
     s = Solver(converted("closed/spot_triangulated.obj"))
     s.step(HEALTH_EVERY)  # the first check records the volume it must keep the sign of
