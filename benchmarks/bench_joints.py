@@ -1,6 +1,6 @@
 """Articulated joints (issue 11): folds, the crease's bisection, live posing speed, the bake.
 
-    .venv/bin/python benchmarks/bench_joints.py [--quick]
+    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only capsule|hand|live|bake ...]
 
 Tables:
 
@@ -191,7 +191,8 @@ def table_live(quick):
     print(
         f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}"
         "   pose CPU ms smooth / plane: all bones, one bone   fist: folded at rest, by the joints (smooth / plane); "
-        "every finger flexion joint at its upper limit (smooth)"
+        "every finger flexion joint at its upper limit (smooth)   "
+        "the cache check of an update (CPU ms, share of the update's wall time)"
     )
     sizes = [5000, 20000] if quick else [5000, 20000, 80000]
     while sizes:
@@ -224,6 +225,14 @@ def table_live(quick):
             bpy.context.view_layer.update()  # the depsgraph handler poses and writes; evaluated here
 
         t_upd = min(timed(one_update, 1)[0] for _ in range(8))
+        # the cache check every live update makes before it poses (a hit of _rig_for: the joints,
+        # contours and positions compared with the cached rig's), CPU time
+        checks = []
+        for _ in range(20):
+            t = time.thread_time()
+            joint_ops._rig_for(obj, arm)
+            checks.append(time.thread_time() - t)
+        t_check = float(np.median(checks))
         paper = JointRig(mesh, rig.joints, relax="paper", relax_steps=200)
         t = time.perf_counter()
         try:
@@ -269,6 +278,7 @@ def table_live(quick):
             f"   {mesh.n_nodes:8,d} {t_pose * 1e3:9.1f} {t_upd * 1e3:10.1f} {1.0 / t_upd:10.1f} {base}"
             f"   {c_s:6.1f} / {c_p:6.1f} ({c_s / c_p:4.2f}x)   {o_s:6.1f} / {o_p:6.1f} ({o_s / o_p:4.2f}x)"
             f"   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}; limits {at_limits['n_joint_folded']}"
+            f"   check {t_check * 1e3:.2f} ms ({t_check / t_upd * 100:.1f} % of an update)"
         )
 
 
@@ -351,12 +361,13 @@ def table_bake(quick):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer rows (no star memory, no 80k hand)")
+    tables = {"capsule": table_capsule, "hand": table_hand, "live": table_live, "bake": table_bake}
+    ap.add_argument("--only", choices=sorted(tables), action="append", help="only these tables (repeatable)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(REPO / "tests" / "blender"))
-    table_capsule(args.quick)
-    table_hand(args.quick)
-    table_live(args.quick)
-    table_bake(args.quick)
+    for name, table in tables.items():
+        if not args.only or name in args.only:
+            table(args.quick)
 
 
 if __name__ == "__main__":

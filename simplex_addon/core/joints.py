@@ -119,7 +119,9 @@ UNTANGLE_STEPS = 20
 MIX_STEPS = (0.2, 0.4, 0.6, 0.8)  # relax="smooth": the candidates between a band's solve and its blend
 REPAIR_PASSES = 6  # relax="smooth": passes of the local repair of what still turns against
 REPAIR_RINGS = 2  # rings round the repaired nodes' neighbours in its first pass
-UNTANGLE_ROW_STEPS = 60  # relax="smooth": descent steps of the untangling of what the repair leaves
+UNTANGLE_ROW_STEPS = 400  # relax="smooth": the most descent steps of the untangling of what the repair leaves
+UNTANGLE_ROW_STALL = 60  # ... which stops when the fewest rows turned against has not fallen for this many steps
+UNTANGLE_ROW_SETTLE = 20  # ... and this many steps after none is (the barrier's margin grows)
 UNTANGLE_ROW_RINGS = 2  # rings round the untangled rows' neighbours that may move
 UNTANGLE_ROW_MARGIN = 0.15  # the barrier weighs rows whose normal is within asin(0.15) ~ 9 deg of turning against
 UNTANGLE_ROW_STEP = 0.1  # the largest move a step, in the moving node's shortest edges
@@ -1050,6 +1052,7 @@ class JointRig:
         turn = _class_rotations(sm["shares"], angles, axes)
         dr = np.einsum("nij,nj->ni", turn[sm["turn_cls"]], sm["delta"])
         expected = np.einsum("nij,nj->ni", turn[sm["half_cls"]], sm["normals"])
+        self.last_expected = expected  # each row's normal as it should turn (what the untangling tests)
         d[ring] = dr
         rhs = sm["lt"] @ (d - sm["known"] @ p[sm["known_idx"]])
         q = _crease_frames(p, sm["crease"], sm.setdefault("frames", {}))
@@ -1259,11 +1262,16 @@ class JointRig:
         crease node moves only within its crease's plane (its offset along the plane's normal
         is kept), so the crease keeps bisecting; the tangent condition's rings and everything
         outside the band and its ring stay. Each step moves the fastest node by at most a
-        tenth of its shortest edge, halved when the barrier grows. The positions with the fewest
-        rows turned against are kept (never more than before).
+        tenth of its shortest edge, halved when the barrier grows. The descent runs until the
+        barrier is 0, ``UNTANGLE_ROW_SETTLE`` steps after no row is turned against, or
+        ``UNTANGLE_ROW_STALL`` steps after the fewest turned against last fell (at most
+        ``iterations``): a fixed count of 60 steps stopped the 80k-node hand's index.middle at
+        its limit one row short (it clears at step 79; the count a band needs grows with its
+        rings). The positions with the fewest rows turned against are kept (never more than
+        before).
         """
         sm = self._smooth
-        rows, row_of, slide, crease_of = sm["rows"], sm["row_of"], sm["slide"], sm["crease_of"]
+        rows, slide = sm["rows"], sm["slide"]
         nb = self._u_nb
         sel = np.flatnonzero(sm["row_comp"] >= 0)
         if left is None:  # not known: test
@@ -1283,9 +1291,23 @@ class JointRig:
         for _ in range(UNTANGLE_ROW_RINGS):
             patch[nb[patch].ravel()] = True
         patch &= slide
-        idx = np.flatnonzero(patch)
-        if not len(idx):
+        if not patch.any():
             return len(bad)
+        # each connected piece of the patch descends by itself: one global step, limited by the
+        # stiffest node anywhere, slowed every band by the worst one (the 80k hand's index.middle
+        # stayed folded with the other fingers' bands past their limits)
+        _, piece = connected_components(_graph(nb, patch), directed=False)
+        idx_all = np.flatnonzero(patch)
+        for k in np.unique(piece[idx_all]):
+            self._untangle_piece(p, expected, angles, axes, idx_all[piece[idx_all] == k], iterations)
+        return int(self._rows_against(p, expected, sel).sum())
+
+    def _untangle_piece(self, p, expected, angles, axes, idx, iterations: int) -> None:
+        """The descent of :meth:`_untangle_rows` over one connected piece ``idx`` of its patch (``p``
+        changed in place, only if fewer rows nearby are turned against)."""
+        sm = self._smooth
+        row_of, crease_of = sm["row_of"], sm["crease_of"]
+        nb = self._u_nb
         # the rows whose normal a move of the patch changes: those with a patch node in their triangle
         watch = np.zeros(len(nb), dtype=bool)
         watch[nb[idx].ravel()] = True  # a node's triangle holds its neighbours: the patch's neighbours
@@ -1341,8 +1363,12 @@ class JointRig:
         energy, count, nrm, size, g1, g2, m = state(x)
         best, best_count = x[idx].copy(), count
         step = UNTANGLE_ROW_STEP
+        since = 0  # steps since the fewest rows turned against last fell (or since it reached 0)
         for _ in range(iterations):
             if energy == 0.0:
+                break
+            since += 1
+            if since > (UNTANGLE_ROW_SETTLE if best_count == 0 else UNTANGLE_ROW_STALL):
                 break
             # dE/dN for each row's unnormalised normal N = (b - a) x (c - a)
             v = -2.0 * np.maximum(0.0, tau - g1)[:, None] * (e - g1[:, None] * nrm)
@@ -1375,12 +1401,12 @@ class JointRig:
             energy, count = t_energy, t_count
             nrm, size, g1, g2, m = rest
             step = min(step * 1.5, UNTANGLE_ROW_STEP)
-            if count < best_count or (count == best_count and count == 0):
-                best, best_count = x[idx].copy(), count
-        if best_count >= state(p)[1]:
-            return len(bad)  # no better: keep the repair's positions
-        p[idx] = best
-        return int(self._rows_against(p, expected, sel).sum())
+            if count < best_count:
+                best, best_count, since = x[idx].copy(), count, 0
+            elif count == best_count == 0:
+                best = x[idx].copy()
+        if best_count < state(p)[1]:  # else no better: keep the repair's positions
+            p[idx] = best
 
     def _factorise_bi(self):
         """Least squares of the turned Laplacian coordinates over the band and one ring around it,
@@ -1482,6 +1508,7 @@ class JointRig:
             if lap:
                 e, we = self.node_turns[k]
                 d[e] = _rotate_vectors(d[e], u, theta * we)
+        self.last_axes = axes
         if len(self._rigid_nodes):
             q = self.bind[self._rigid_nodes]
             c = self._rigid_part

@@ -595,3 +595,29 @@ def test_bands_whose_inputs_hold_are_not_tested_again(hand_rig):
         fresh = JointRig(mesh, joints, regions=rig.regions)
         assert np.array_equal(cached.pose(angles), fresh.pose(angles))
         assert sum(tested) < 0.5 * first  # the other fingers' bands are not tested again
+
+
+def test_the_untangling_runs_until_the_crumple_clears(hand_rig, monkeypatch):
+    """hand_surface.off at its limits, a node beside index.middle's crease pushed in by twice its
+    edges (two rows turned against), the descent's steps ten times shorter than the default (as a
+    band of many more rings needs: the 80k-node hand's index.middle cleared at step 79): the
+    untangling runs until no row is turned against. A fixed count of 60 steps left one (and the
+    80k hand folded one node at its limits)."""
+    from simplex_addon.core import joints as joints_module
+
+    mesh, joints, flex, rig = hand_rig
+    angles = rig.clamp(np.where(flex, 10.0, 0.0))
+    p = rig.pose(angles)
+    expected, axes = rig.last_expected, rig.last_axes
+    sm, nb = rig._smooth, np.asarray(mesh.neighbors)
+    reg = rig.regions[[j.name for j in joints].index("index.middle")]
+    beside = np.setdiff1d(np.unique(nb[reg.crease].ravel()), reg.crease)
+    beside = beside[reg.band[beside] & sm["slide"][beside]]
+    x = int(beside[np.argmax(p[beside] @ (-expected[sm["row_of"][beside]]).sum(axis=0))])
+    q = p.copy()
+    q[x] -= 2.0 * np.linalg.norm(q[nb[x]] - q[x], axis=1).mean() * expected[sm["row_of"][x]]
+    rows = np.flatnonzero(sm["row_comp"] >= 0)
+    assert rig._rows_against(q, expected, rows).sum() == 2
+    monkeypatch.setattr(joints_module, "UNTANGLE_ROW_STEP", 0.01)
+    assert rig._untangle_rows(q, expected, angles, axes) == 0
+    assert joint_report(mesh, mesh.points, q, joints, rig.regions)["n_joint_folded"] == 0
