@@ -1391,6 +1391,9 @@ def _plan_morph(
     # folded nodes of the copy moved onto harmonic patches put back onto B (torus.off -> a sphere's 85 folded
     # nodes, crowded where the cut's faces were, and the kitten's 6 go with no accuracy lost)
     fitted = _unfold_locally(fitted, target=target)
+    from .untangle import untangle_copy
+
+    fitted = untangle_copy(fitted, target)  # folds and crossings relaxed out on B (issue 12, item 3)
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
