@@ -72,6 +72,8 @@ SOURCES = {
     "eight.hole": lambda: _file("open/eight.hole.off"),
     "face": lambda: _file("open/face.obj"),
     "halftunnel": lambda: _file("open/halftunnel.off"),
+    "blub": lambda: _file("closed/blub_triangulated.obj"),
+    "hand": lambda: _file("closed/hand_surface.off"),
 }
 
 #: (A, B, nodes of the copy or None for plan_morph's default)
@@ -92,9 +94,12 @@ PAIRS = [
     ("bunny", "spot", None),
     ("sphere", "fertility", 5000),
     ("sphere20k", "torus", 20480),  # the size target: only with --only sphere20k:torus (about 2 min)
+    ("armadillo", "kitten", None),  # further pairs for the copy's untangling (core.untangle), on request
+    ("blub", "bob", None),
+    ("hand", "spot", None),
 ]
 #: Pairs run only when asked for by --only.
-ON_REQUEST = {("sphere20k", "torus")}
+ON_REQUEST = {("sphere20k", "torus"), ("armadillo", "kitten"), ("blub", "bob"), ("hand", "spot")}
 
 
 def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
