@@ -1293,12 +1293,13 @@ def _plan_morph(
             f"a morph across structures takes one piece each: the mesh has {ca.n_components} "
             f"components, the target {cb.n_components}"
         )
-    if cb.n_ends:
-        raise TopologyError(
-            f"the mesh has genus {ca.genus} and {ca.n_ends} ends, the target genus {cb.genus} and "
-            f"{cb.n_ends} ends: a target with ends (opening ends, and a fit onto an open surface) is not "
-            "done yet; give a closed target (ends of the mesh are closed, handles added or removed)"
-        )
+    if cb.n_ends:  # B's holes capped, the closed plan, the lids opened as ends (core.morph_ends)
+        from .morph_ends import plan_open_target
+
+        def closed(v, t):
+            return _plan_morph(mesh, v, t, nodes=nodes, callback=callback, where=where, start=start, cut_all=cut_all)
+
+        return plan_open_target(mesh, vb, tb, closed, callback=callback, where=where)
     # ---- T before the fit, on A itself: ends closed, extra handles cut (both seen at frame 0)
     ed = MeshEditor(mesh)
     where["step"] = f"closing the mesh's {ca.n_ends} end(s) (T2)"
