@@ -14,7 +14,7 @@ from simplex_addon import core
 from simplex_addon.core.contours import contour_from_plane
 from simplex_addon.operators import bridge
 from simplex_addon.operators.bake import baked_key_names
-from simplex_addon.operators.ops.contours import save_contours
+from simplex_addon.operators.ops.contours import PROP_CONTOURS, save_contours
 from simplex_addon.operators.ops.joints import JOINT_PREFIX, PROP_ARMATURE, core_joints, load_joints
 from simplex_addon.operators.store import ANGLES_ATTR
 
@@ -187,6 +187,25 @@ def test_the_live_rig_is_rebuilt_when_the_bind_pose_moves(finger):
     np.testing.assert_allclose(evaluated_points(obj)[low], second.bind[low], atol=1e-6)
 
 
+def test_the_live_rig_is_rebuilt_when_a_contour_is_redefined_under_its_name(finger):
+    """The cache key held the stored contours' group by its repr (its address): a reference contour
+    redefined in place under the same name kept the old rig and its band."""
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    setattr(obj, LIVE_ATTR, True)
+    arm = obj[PROP_ARMATURE]
+    arm.pose.bones["knuckle"].rotation_euler = (0.3, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    first, _ = _rig(obj)
+    assert _rig(obj)[0] is first  # nothing changed: the cached rig
+    lower = contour_from_plane(mesh, [0, 0, -1.4], [0, 0, 1])
+    obj.data[PROP_CONTOURS]["palm"]["nodes"] = lower.nodes.tolist()  # in place: the same group
+    second, _ = _rig(obj)
+    assert second is not first
+    assert second.regions[0].band.sum() > first.regions[0].band.sum()  # the band reaches the new contour
+    np.testing.assert_array_equal(np.sort(second.joints[0].reference.nodes), np.sort(lower.nodes))
+
+
 def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
     obj, mesh = finger
     assert bpy.ops.object.simplex_joint_add(
@@ -228,6 +247,29 @@ def test_rolling_the_bone_turns_the_hinge(finger):
     setattr(obj, LIVE_ATTR, True)  # the live rig picks the hinge again along the rolled bone
     (joint,) = core_joints(obj, load_joints(obj))
     a, b = joint.axis_vertices
+    after = mesh.points[b] - mesh.points[a]
+    assert abs(after @ x) / np.linalg.norm(after) > math.cos(math.radians(10))
+
+
+def test_rolling_the_bone_while_posing_live_turns_the_hinge(finger):
+    """The live rig is cached: a roll in edit mode after it was built still turns the hinge (the
+    cache check keys on the rest bones, so it skips the hinge sync only while they hold)."""
+    obj, mesh = finger
+    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    arm = obj[PROP_ARMATURE]
+    setattr(obj, LIVE_ATTR, True)
+    arm.pose.bones["knuckle"].rotation_euler = (0.3, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    first, _ = _rig(obj)
+    assert _rig(obj)[0] is first
+    with joint_ops.armature_edit(bpy.context, arm) as bones:
+        bones["knuckle"].roll += math.radians(90)
+    x = joint_ops.bone_hinge(arm, obj, "knuckle")
+    arm.pose.bones["knuckle"].rotation_euler = (0.4, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    second, _ = _rig(obj)
+    assert second is not first
+    a, b = second.joints[0].axis_vertices
     after = mesh.points[b] - mesh.points[a]
     assert abs(after @ x) / np.linalg.norm(after) > math.cos(math.radians(10))
 

@@ -58,7 +58,7 @@ from ..store import (
     load_joints,
     save_joints,
 )
-from .contours import GROUP_PREFIX, PROP_CONTOURS, load_contours, poll_simplex_object
+from .contours import GROUP_PREFIX, load_contours, poll_simplex_object
 
 
 def axis_nodes(nodes, offset: int) -> tuple:
@@ -249,14 +249,14 @@ def bone_hinge(arm, obj, bone: str) -> np.ndarray:
     return np.asarray(obj.matrix_world.to_3x3().inverted() @ x, dtype=np.float64)
 
 
-def sync_axes_from_bones(obj, arm, specs: list, points) -> list:
+def sync_axes_from_bones(obj, arm, specs: list, points, contours=None) -> list:
     """Names of the joints whose hinge was turned to follow their bone's roll (the specs are updated).
 
     A bone rolled in edit mode no longer has its X axis on its joint's hinge:
     the axis vertices are picked again on the moving contour along the bone's
-    X axis (:func:`core.joints.axis_vertices_along`).
+    X axis (:func:`core.joints.axis_vertices_along`). ``contours``: the stored ones, if already loaded.
     """
-    contours = load_contours(obj)
+    contours = load_contours(obj) if contours is None else contours
     changed = []
     for j in specs:
         if j["bone"] not in arm.data.bones or j["moving"] not in contours:
@@ -674,7 +674,7 @@ class OBJECT_OT_simplex_joint_remove(bpy.types.Operator):
 
 
 # =============================================================================== posing (live and bake)
-_RIGS: dict = {}  # object name -> (key, JointRig, specs); rebuilt when the joints or the mesh change
+_RIGS: dict = {}  # object name -> (key, JointRig, specs, positions, bones); rebuilt when the joints or the mesh change
 _LAST: dict = {}  # object name -> the angles last written live
 _BUSY = [False]
 
@@ -694,24 +694,35 @@ def _rig_for(obj, arm, relax: str = "smooth"):
     if missing:
         raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")
 
-    def key_now():  # the bind positions' bytes too: an edit that moves vertices makes a new rig
+    contours = load_contours(obj)
+    positions = bridge.read_positions32(obj)  # one foreach_get: a memory copy, no hash
+
+    def key_now():
+        # the joints, the nodes of the contours they use (the stored group's repr is only its
+        # address: a contour redefined under its name went unseen), the topology's counts
+        used = sorted({j[k] for j in specs for k in ("moving", "reference")} & set(contours))
         return (
             bridge.mesh_signature(obj.data),
-            hash(bridge.read_positions32(obj).tobytes()),
             repr(specs),
-            repr(obj.data.get(PROP_CONTOURS)),
+            tuple((name, contours[name]["nodes"].tobytes()) for name in used),
             relax,
         )
 
     hit = _RIGS.get(obj.name)
-    if hit is not None and hit[0] == key_now():  # the cheap path of every live update: no mesh read
-        if not sync_axes_from_bones(obj, arm, specs, hit[1].bind):
+    # the cheap path of every live update: the positions compared with the rig's (an edit that
+    # moves vertices makes a new rig), no mesh read
+    if hit is not None and hit[0] == key_now() and np.array_equal(hit[3], positions):
+        bones = _bones_key(obj, arm)
+        if bones == hit[4]:  # no bone moved in edit mode, nor either object: no roll to follow
+            return hit[1], hit[2]
+        if not sync_axes_from_bones(obj, arm, specs, hit[1].bind, contours):
+            _RIGS[obj.name] = (*hit[:4], bones)
             return hit[1], hit[2]
         save_joints(obj, specs)
         mesh = hit[1].mesh
     else:
         mesh = bridge.read_simplex_mesh(obj)
-        if sync_axes_from_bones(obj, arm, specs, mesh.points):
+        if sync_axes_from_bones(obj, arm, specs, mesh.points, contours):
             save_joints(obj, specs)
     key = key_now()
     joints = core_joints(obj, specs, len(mesh.face_offsets) - 1, mesh.points)
@@ -737,8 +748,19 @@ def _rig_for(obj, arm, relax: str = "smooth"):
     items = getattr(obj, ANGLES_ATTR, None)
     if items is not None and [i.name for i in items] != [j["name"] for j in specs]:
         ensure_angle_items(obj, specs)  # joints stored before the keyable angles get theirs
-    _RIGS[obj.name] = (key, rig, specs)
+    _RIGS[obj.name] = (key, rig, specs, positions, _bones_key(obj, arm))
     return rig, specs
+
+
+def _bones_key(obj, arm) -> bytes:
+    """The armature's rest bones (their ``matrix_local``, one ``foreach_get``) and both objects'
+    world matrices: what :func:`sync_axes_from_bones` reads, as bytes."""
+    bones = arm.data.bones
+    m = np.empty(16 * len(bones), dtype=np.float32)
+    if len(bones):
+        bones.foreach_get("matrix_local", m)
+    worlds = [np.asarray(o.matrix_world, dtype=np.float32).ravel() for o in (obj, arm)]
+    return b"".join([m.tobytes(), *(w.tobytes() for w in worlds)])
 
 
 def bone_angles(arm, specs) -> np.ndarray:
