@@ -336,10 +336,10 @@ def untangle(
             break
     folds, inv = check(p)[1:]
     cross = int(mesh_self_intersections(mesh, p).count) if (p != p0).any() else cross0
-    if folds > folds0 or inv > inv0 or cross > cross0 or (folds, inv, cross) == (folds0, inv0, cross0):
+    if folds > folds0 or cross > cross0 or (folds, cross) == (folds0, cross0):
         res.note = (
-            "no relaxation on the target lowered the folded nodes, turned faces and crossings without "
-            f"raising one (it gave {folds} folds, {inv} turned faces, {cross} crossings)"
+            "no relaxation on the target lowered the folded nodes or the crossings without raising the other "
+            f"(it gave {folds} folds, {inv} turned faces, {cross} crossings)"
         )
         res.seconds = time.perf_counter() - t0
         return res
