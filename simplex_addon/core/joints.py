@@ -1131,6 +1131,19 @@ class JointRig:
         left = self._repair_inplace(p, expected, unclear)
         if self.untangle:
             self.last_untangled = self._untangle_rows(p, expected, angles, axes, left)
+            if self.last_untangled:
+                # rows still turned against (a band past its fold bound: some must turn against the
+                # half turn): untangle the crumples against the neighbours' normals alone, kept if
+                # no more rows turn against either way (the issue's capsule at 120 degrees: 30
+                # crumples -> 0, the same 189 nodes against the half turn)
+                keep = p.copy()
+                self._untangle_rows(p, expected, angles, axes, local_only=True)
+                rows = np.flatnonzero(self._smooth["row_comp"] >= 0)
+                after = int(self._rows_against(p, expected, rows).sum())
+                if after > self.last_untangled:
+                    p[:] = keep
+                else:
+                    self.last_untangled = after
 
     def _comp_against(self, points, expected, c: int) -> np.ndarray:
         """:meth:`_rows_against` for the rows of one component (band) ``c``, from index arrays made
@@ -1155,10 +1168,10 @@ class JointRig:
         )
         return bad & ~rest
 
-    def _rows_against(self, points, expected, sel=None) -> np.ndarray:
+    def _rows_against(self, points, expected, sel=None, local_only: bool = False) -> np.ndarray:
         """Which rows (band nodes and the ring round them; ``sel``: those of them, indices into
         the rows) turn against: their normal against ``expected`` (the motion they should
-        follow) or against their neighbours' normals."""
+        follow) or against their neighbours' normals (``local_only``: the latter alone)."""
         sm = self._smooth
         row_at, nbr_at = sm["row_at"], sm["nbr_at"]
         if sel is not None and len(sel) < len(row_at):
@@ -1186,7 +1199,9 @@ class JointRig:
         )
         x /= np.maximum(np.sqrt(np.einsum("ij,ij->i", x, x)), 1e-300)[:, None]
         nrm = x[row_at]
-        bad = (np.einsum("ij,ij->i", nrm, expected) < 0.0) | (np.einsum("ij,ij->i", nrm, x[nbr_at].sum(axis=1)) < 0.0)
+        bad = np.einsum("ij,ij->i", nrm, x[nbr_at].sum(axis=1)) < 0.0
+        if not local_only:
+            bad |= np.einsum("ij,ij->i", nrm, expected) < 0.0
         rest = sm.get("rest_bad")  # rows already turned against at rest are not the joints' doing
         if rest is not None:
             bad &= ~(rest if sel is None else rest[sel])
@@ -1246,7 +1261,9 @@ class JointRig:
             p[idx] = splu(a.tocsc()).solve(rhs)
         return None
 
-    def _untangle_rows(self, p, expected, angles, axes, left=None, iterations: int = UNTANGLE_ROW_STEPS) -> int:
+    def _untangle_rows(
+        self, p, expected, angles, axes, left=None, iterations: int = UNTANGLE_ROW_STEPS, local_only: bool = False
+    ) -> int:
         """Untangle what the repair left turned against; the number of rows still turned against.
 
         The membrane repair cannot move the creases, and a band three or four rings wide has
@@ -1275,14 +1292,16 @@ class JointRig:
         nb = self._u_nb
         sel = np.flatnonzero(sm["row_comp"] >= 0)
         if left is None:  # not known: test
-            left = sel[self._rows_against(p, expected, sel)]
+            left = sel[self._rows_against(p, expected, sel, local_only)]
         bad = rows[left]
         outer = sm["outer"]
         if len(outer):  # the rigid nodes beyond the ring the repair may have turned over
             turn = _class_rotations(sm["outer_shares"], angles, axes)
             e_out = np.einsum("nij,nj->ni", turn[sm["outer_cls"]], sm["outer_normals"])
             n_out = _normals_at(p, nb, outer)
-            over = (np.einsum("ij,ij->i", n_out, e_out) < 0.0) | (_sharpness_at(p, nb, outer) < 0.0)
+            over = _sharpness_at(p, nb, outer) < 0.0
+            if not local_only:
+                over |= np.einsum("ij,ij->i", n_out, e_out) < 0.0
             bad = np.concatenate([bad, outer[over]])
         if not len(bad):
             return 0
@@ -1299,10 +1318,10 @@ class JointRig:
         _, piece = connected_components(_graph(nb, patch), directed=False)
         idx_all = np.flatnonzero(patch)
         for k in np.unique(piece[idx_all]):
-            self._untangle_piece(p, expected, angles, axes, idx_all[piece[idx_all] == k], iterations)
-        return int(self._rows_against(p, expected, sel).sum())
+            self._untangle_piece(p, expected, angles, axes, idx_all[piece[idx_all] == k], iterations, local_only)
+        return int(self._rows_against(p, expected, sel, local_only).sum())
 
-    def _untangle_piece(self, p, expected, angles, axes, idx, iterations: int) -> None:
+    def _untangle_piece(self, p, expected, angles, axes, idx, iterations: int, local_only: bool = False) -> None:
         """The descent of :meth:`_untangle_rows` over one connected piece ``idx`` of its patch (``p``
         changed in place, only if fewer rows nearby are turned against)."""
         sm = self._smooth
@@ -1353,7 +1372,7 @@ class JointRig:
             allx = _normals_at(x, nb, wnb)  # (k, 3, 3): the rows' neighbours' normals
             m = allx.sum(axis=1)
             m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-300)
-            g1 = np.einsum("ij,ij->i", nrm, e)
+            g1 = np.einsum("ij,ij->i", nrm, e) if not local_only else np.full(len(nrm), 2.0)  # no weight
             g2 = np.einsum("ij,ij->i", nrm, m)
             energy = float((np.maximum(0.0, tau - g1) ** 2).sum() + (np.maximum(0.0, tau - g2) ** 2).sum())
             count = int(((g1 < 0.0) | (g2 < 0.0)).sum())

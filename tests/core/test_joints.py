@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 
 from simplex_addon.core import ContourError, ParameterError, from_triangles
 from simplex_addon.core.contours import contour_from_plane
-from simplex_addon.core.joint_checks import fit_rotation, joint_report, plane_normal
+from simplex_addon.core.joint_checks import fit_rotation, joint_report, neighbour_normals, plane_normal
 from simplex_addon.core.joints import (
     Joint,
     JointRegions,
@@ -621,3 +621,21 @@ def test_the_untangling_runs_until_the_crumple_clears(hand_rig, monkeypatch):
     monkeypatch.setattr(joints_module, "UNTANGLE_ROW_STEP", 0.01)
     assert rig._untangle_rows(q, expected, angles, axes) == 0
     assert joint_report(mesh, mesh.points, q, joints, rig.regions)["n_joint_folded"] == 0
+
+
+def test_past_its_bound_a_band_turns_against_the_half_turn_without_crumpling(capsule):
+    """The issue's capsule (band 0.6 radius each side, hinge through the centre) at 120 degrees, twice
+    its fold bound: the band must turn against the half turn somewhere, but no node's normal turns
+    against its neighbours' (the purely local test, which needs no region); 30 did before the
+    untangling of crumples alone, with as many nodes against the half turn either way."""
+    mesh, moving, _, face = capsule
+    short = contour_from_plane(mesh, [0, 0, 0.5 - 0.6 * R], [0, 0, 1])
+    axis = propose_axis_vertices(mesh, moving, short, face, bend=[1, 0, 0], offset=0.0)
+    j = Joint(moving, short, face, axis_vertices=axis, name="short")
+    rig = JointRig(mesh, [j])
+    rep = joint_report(mesh, mesh.points, rig.pose([math.radians(120)]), [j], rig.regions)
+    assert rep["n_joint_folded"] > 50  # past the bound
+    nrm = neighbour_normals(rig.pose([math.radians(120)]), mesh.neighbors)
+    local = np.einsum("ij,ij->i", nrm, nrm[mesh.neighbors].mean(axis=1)) < 0
+    assert not (local & ~rep["rest_folded"]).any()
+    assert rep["n_joint_folded"] <= 190
