@@ -83,12 +83,18 @@ def boundary_loops(triangles) -> list:
     return loops
 
 
-def cap_loops(vertices, triangles, loops=None, max_rings: int = 12):
+#: A cap's height over its loop's plane, as a fraction of the loop's radius (a paraboloid away from B).
+CAP_DOME = 0.3
+
+
+def cap_loops(vertices, triangles, loops=None, max_rings: int = 12, dome: float = CAP_DOME):
     """B with every boundary loop closed by a cap: ``(vertices, triangles, cap_of_triangle)``.
 
-    Each cap is rings of the loop drawn in towards its centroid ``c`` (``c + (1 - r/R)(loop - c)``,
-    ``R`` rings about one boundary edge apart, at most ``max_rings``) and ``c`` itself: triangles
-    about B's boundary edge in size, oriented as B. ``cap_of_triangle`` is -1 on B's own triangles
+    Each cap is rings of the loop drawn in towards its centroid ``c`` (``c + f (loop - c)``, ``f = 1 - r/R``,
+    ``R`` rings about one boundary edge apart, at most ``max_rings``) lifted off the loop's plane by
+    ``dome * radius * (1 - f^2)`` on the side away from B's triangles next to the loop, and the apex:
+    triangles about B's boundary edge in size, oriented as B. Nested loops in one plane (the half tunnel's
+    mouth) get nested domes, not two flat caps through each other. ``cap_of_triangle`` is -1 on B's own triangles
     and ``k`` on cap ``k``'s.
     """
     v = np.asarray(vertices, dtype=np.float64)
@@ -104,13 +110,21 @@ def cap_loops(vertices, triangles, loops=None, max_rings: int = 12):
         radius = float(np.linalg.norm(p - c, axis=1).mean())
         rings = int(np.clip(round(radius / max(edge, 1e-300)), 1, max_rings))
         # ring 0 is the loop itself (B's vertices); rings 1 .. rings-1 new; then the centre
+        # a dome away from B's surface next to the loop (nested loops in one plane, the half tunnel's, get
+        # nested domes, not two flat caps through each other): height dome * radius * (1 - f^2) at fraction f
+        _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+        normal = vt[2]
+        near = np.isin(t, loop).any(axis=1)
+        side = float(((v[t[near]].reshape(-1, 3) - c) @ normal).mean()) if near.any() else 0.0
+        up = -np.sign(side) * normal if side else normal
         ids = [loop]
         new = []
         for r in range(1, rings):
-            new.append(c + (1.0 - r / rings) * (p - c))
+            f = 1.0 - r / rings
+            new.append(c + f * (p - c) + (dome * radius * (1.0 - f * f)) * up)
             ids.append(nv + np.arange(m) + (r - 1) * m)
         centre = nv + (rings - 1) * m
-        new.append(c[None, :])
+        new.append((c + dome * radius * up)[None, :])
         j = np.arange(m)
         jn = (j + 1) % m
         tk = []
@@ -470,7 +484,9 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
     va, ta = to_triangles(fitted)
     accuracy = surface_distances(va, ta, vb, tb)
     folds = int(fold_count(fitted))
-    notes = [w for w in closed.warnings if "of the target's diagonal" not in w]
+    # the closed copy's own figures (accuracy, folds, crossings on the capped B) are replaced by the open copy's
+    notes = [w for w in closed.warnings if "of the target's diagonal" not in w and not w.startswith("the fitted copy")]
+
     for way in ("to_target", "from_target"):
         mean, p95 = accuracy[f"mean_{way}"], accuracy[f"p95_{way}"]
         if mean > MEAN_TOL or p95 > P95_TOL:
@@ -492,6 +508,8 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
     )
     if membrane:
         crossings["membrane_joined"] = mesh_self_intersections(membrane["membrane_joined"]).count
+    if crossings["copy"] and not crossings["target"]:
+        notes.append(f"the open copy crosses itself ({crossings['copy']} triangle pairs) where the target does not")
     return replace(
         closed,
         start=start,
