@@ -21,7 +21,9 @@ Printed as a markdown table:
   step of T, when (frame 0, or between the legs) and where on A (centroids as fractions of A's size);
 - time of the plan and of the morph.
 
-A pair that is refused (a target with ends, or a tunnel no membrane spans) gets the message.
+A pair that is refused (a tunnel no membrane spans, a non-manifold target) gets the message. A target with
+ends is capped, planned closed and its lids opened as ends (core.morph_ends): the events say where and how
+large each lid is, on A and on the copy.
 
 Run:  .venv/bin/python benchmarks/bench_metamorphosis.py [--only A:B ...] [--steps 60]
       (the 20,480-node pair of the issue's time target: --only sphere20k:torus)
@@ -74,6 +76,9 @@ SOURCES = {
     "halftunnel": lambda: _file("open/halftunnel.off"),
     "blub": lambda: _file("closed/blub_triangulated.obj"),
     "hand": lambda: _file("closed/hand_surface.off"),
+    "lion": lambda: _file("open/lion.off"),
+    "rabbit": lambda: _file("open/tum_rabbit.ply"),
+    "bun_zipper": lambda: _file("open/bun_zipper.ply"),
 }
 
 #: (A, B, nodes of the copy or None for plan_morph's default)
@@ -97,9 +102,25 @@ PAIRS = [
     ("armadillo", "kitten", None),  # further pairs for the copy's untangling (core.untangle), on request
     ("blub", "bob", None),
     ("hand", "spot", None),
+    ("sphere", "face", None),  # targets with ends (core.morph_ends): an end opened
+    ("sphere", "halftunnel", None),  # three ends opened
+    ("eight", "eight.hole", None),  # genus 2 with an end
+    ("torus", "eight.hole", None),  # a handle added and an end opened
+    ("halftunnel", "face", None),  # open -> open: three ends closed, one opened
+    ("face", "lion", None),
+    ("sphere", "rabbit", None),
+    ("sphere", "bun_zipper", 5000),  # five small holes
 ]
 #: Pairs run only when asked for by --only.
-ON_REQUEST = {("sphere20k", "torus"), ("armadillo", "kitten"), ("blub", "bob"), ("hand", "spot")}
+ON_REQUEST = {
+    ("sphere20k", "torus"),
+    ("armadillo", "kitten"),
+    ("blub", "bob"),
+    ("hand", "spot"),
+    ("face", "lion"),
+    ("sphere", "rabbit"),
+    ("sphere", "bun_zipper"),
+}
 
 
 def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
@@ -132,7 +153,13 @@ def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
         return "(" + ", ".join(f"{x:+.2f}" for x in (np.asarray(c) - centre) / size) + ")"
 
     row["where"] = [
-        f"{ev['kind']} @T[{ev['step']}] ({ev['when']}) on A " + " / ".join(_at(c) for c in ev["on_start"])
+        f"{ev['kind']} @T[{ev['step']}] ({ev['when']}) on A "
+        + " / ".join(_at(c) for c in ev["on_start"])
+        + (
+            f" lid {100 * ev['lid_area'][0]:.1f} % of A, {100 * ev['lid_area'][1]:.1f} % of the copy"
+            if "lid_area" in ev
+            else ""
+        )
         for ev in plan.events
     ]
     t1 = time.perf_counter()
