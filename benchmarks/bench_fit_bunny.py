@@ -169,11 +169,16 @@ def fit_row(schedule, resolution, data_target, metric, folds: bool):
             per_stage.setdefault(si, []).append(fold_count(_stage_mesh(res, stages, si), p))
         row["folds"] = per_stage
         # what a bake plays: every state lifted to the final structure (cli fit --blend)
-        lifted = lift_fit_states(
-            res.states, [st.subdivisions for st in stages], res.adapt_maps, [st.transfer for st in stages]
-        )
+        args = (res.states, [st.subdivisions for st in stages], res.adapt_maps, [st.transfer for st in stages])
         baked = FoldTest(res.mesh)  # the fans built once for every baked state
+        row["lifted_folds"] = [int(baked(p).sum()) for p in lift_fit_states(*args)]
+        t1 = time.perf_counter()
+        lifted = lift_fit_states(*args, relax_on=res.mesh)  # what the CLI bakes
+        row["bake_seconds"] = time.perf_counter() - t1
         row["baked_folds"] = [int(baked(p).sum()) for p in lifted]
+        # how far relaxing moved each baked state (mean node move, mm): the shapes are the fit's
+        raw = lift_fit_states(*args)
+        row["baked_move"] = [float(np.linalg.norm(a - b, axis=1).mean()) for a, b in zip(lifted, raw)]
     return row
 
 
@@ -296,9 +301,10 @@ def main():
         print(f"\n{r['name']}: time by stage and part (s)")
         print(
             "| stage | subdiv | nodes | data points | steps | total | transfer / refine (T5, T6) | closest points "
-            "(lookups; carried from the stage before) | attraction | solver | mean node-data mm |"
+            "(lookups; carried from the stage before) | attraction | solver | fold relaxation (folds left) "
+            "| mean node-data mm |"
         )
-        print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+        print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for i, s in enumerate(r["stages"]):
             move = (
                 f"{s['refine_seconds']:.2f} ({s['refined']}, {s['coarsened']})"
@@ -311,19 +317,22 @@ def main():
                 f"| {i} | {s['subdivisions']} | {s['nodes']:,} | {s['data_points']:,} | {s['steps']} "
                 f"| {s['seconds']:.2f} "
                 f"| {move} | {s['data_seconds']:.2f} ({s['queries']:,}{carried}) | {s['attraction_seconds']:.2f} "
-                f"| {s['solver_seconds']:.2f} | {s['mean_distance'] * 1000:.3f} |"
+                f"| {s['solver_seconds']:.2f} "
+                + (f"| {s['relax_seconds']:.2f} ({s['folds_left']}) " if s.get("folds_left") is not None else "| - ")
+                + f"| {s['mean_distance'] * 1000:.3f} |"
             )
         tot = {
             k: sum(s[k] for s in r["stages"])
             for k in ("transfer_seconds", "refine_seconds", "data_seconds", "attraction_seconds", "solver_seconds")
         }
         print(
-            "| all | | | | | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | |".format(
+            "| all | | | | | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | {:.2f} | |".format(
                 r["seconds"],
                 tot["transfer_seconds"] + tot["refine_seconds"],
                 tot["data_seconds"],
                 tot["attraction_seconds"],
                 tot["solver_seconds"],
+                sum(s.get("relax_seconds", 0.0) for s in r["stages"]),
             )
         )
         print(f"folded nodes in the final mesh: {r['final_folds']}")
@@ -332,10 +341,16 @@ def main():
                 "folded nodes in the recorded states, per stage: "
                 + "; ".join(f"stage {si}: max {max(v)} over {len(v)} states" for si, v in r["folds"].items())
             )
-            b = r["baked_folds"]
+            b, lf = r["baked_folds"], r["lifted_folds"]
             print(
-                f"folded nodes in the baked states (lifted to the final structure, what `fit --blend` plays): "
-                f"max {max(b)} over {len(b)} states, {sum(1 for x in b if x == 0)} states with none"
+                f"folded nodes in the states lifted to the final structure, before relaxing: max {max(lf)} over "
+                f"{len(lf)} states, {sum(1 for x in lf if x == 0)} with none"
+            )
+            print(
+                f"folded nodes in the baked states (lifted and relaxed, what `fit --blend` plays): "
+                f"max {max(b)} over {len(b)} states, {sum(1 for x in b if x == 0)} states with none; "
+                f"relaxing moved the nodes by {1000 * max(r['baked_move']):.3f} mm at most on average per state; "
+                f"lifting and relaxing took {r['bake_seconds']:.1f} s"
             )
     print(
         "\n| target (issue 15) | "

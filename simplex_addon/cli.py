@@ -49,6 +49,7 @@ from .core import (
 from .core import SimplexError as _E
 from .core.fit_evolution import lift_fit_states
 from .core.fitting import (
+    FoldRelaxer,
     MeshTarget,
     PointCloudTarget,
     adaptive_stages,
@@ -224,7 +225,10 @@ def cmd_turntable(args) -> dict:
 
 
 def _fit_stages(resolution: int, steps=None, schedule: str = "smooth"):
-    """The bunny stages (``accurate`` or ``smooth``), cut or extended to end at ``resolution``."""
+    """The bunny stages (``accurate``, ``smooth`` or ``adaptive``), cut or extended to end at ``resolution``.
+
+    The last stage ends with its folded nodes relaxed out (``FitStage.relax_folds``).
+    """
 
     if not 1 <= resolution <= 7:
         raise ParameterError(f"resolution must be an icosphere subdivision in 1..7; got {resolution}")
@@ -249,6 +253,8 @@ def _fit_stages(resolution: int, steps=None, schedule: str = "smooth"):
         if steps < 1:
             raise ParameterError(f"steps must be at least 1; got {steps}")
         stages = [replace(st, steps=int(steps)) for st in stages]
+    # the fit ends without folded nodes, whatever the schedule (FitStage.relax_folds)
+    stages[-1] = replace(stages[-1], relax_folds=True)
     return stages
 
 
@@ -461,11 +467,17 @@ def cmd_morph(args) -> dict:
 
 def _bake_fit_blend(args, res, stages, from_given_mesh: bool):
     """Write a .blend whose shape keys replay the fit (needs bpy)."""
+    # every baked state without folded nodes (FoldRelaxer on the final structure; docs/MATH.md 4.4)
     if from_given_mesh:
-        states = np.stack([s[2] for s in res.states])
+        relax = FoldRelaxer(res.mesh)
+        states = np.stack([relax(s[2])[0] for s in res.states])
     else:
         states = lift_fit_states(
-            res.states, [st.subdivisions for st in stages], res.adapt_maps, [st.transfer for st in stages]
+            res.states,
+            [st.subdivisions for st in stages],
+            res.adapt_maps,
+            [st.transfer for st in stages],
+            relax_on=res.mesh,
         )
     return _write_bake_blend(args, res.mesh, states, "the fit")
 

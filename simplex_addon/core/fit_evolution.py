@@ -20,7 +20,7 @@ from scipy.sparse.linalg import splu
 
 from .convert import face_centers, from_triangles
 from .errors import ParameterError
-from .fitting import TRANSFER_CENTERS, MeshTarget, _icosphere
+from .fitting import TRANSFER_CENTERS, FoldRelaxer, MeshTarget, _icosphere
 
 __all__ = ["StateLifter", "lift_fit_states"]
 
@@ -87,7 +87,7 @@ class StateLifter:
         return (fine_verts[ft[:, 0]] + fine_verts[ft[:, 1]] + fine_verts[ft[:, 2]]) / 3.0
 
 
-def lift_fit_states(states, stage_subdivisions, adapt_maps=None, transfers=None) -> np.ndarray:
+def lift_fit_states(states, stage_subdivisions, adapt_maps=None, transfers=None, relax_on=None) -> np.ndarray:
     """Every recorded fit state at the last stage's resolution.
 
     Parameters
@@ -109,6 +109,11 @@ def lift_fit_states(states, stage_subdivisions, adapt_maps=None, transfers=None)
     transfers : sequence of str, optional
         Each stage's ``FitStage.transfer`` (default all ``"inverse"``): a
         state is lifted the way the fit moved out of its stage.
+    relax_on : SimplexMesh, optional
+        The final structure (``FitResult.mesh``): every lifted state's folded
+        nodes are taken out on it (:class:`~.fitting.FoldRelaxer`, the faces
+        round them matched to regular polygons), so each baked state is a
+        surface without folds. The states' shapes are the fit's elsewhere.
 
     Returns
     -------
@@ -147,4 +152,13 @@ def lift_fit_states(states, stage_subdivisions, adapt_maps=None, transfers=None)
         for j in sorted(k for k in maps if si < k <= last_stage):
             p = maps[j] @ p
         out.append(p)
-    return np.stack(out)
+    out = np.stack(out)
+    if relax_on is not None:
+        if out.shape[1] != relax_on.n_nodes:
+            raise ParameterError(
+                f"relax_on has {relax_on.n_nodes} nodes; the lifted states have {out.shape[1]} (the fit's final mesh?)"
+            )
+        relax = FoldRelaxer(relax_on)
+        for i in range(len(out)):
+            out[i] = relax(out[i])[0]
+    return out

@@ -191,13 +191,18 @@ class PointCloudTarget:
         d, i = self.tree.query(q, workers=workers or _workers(len(q)))
         return self.points[i], d
 
-    def closest_and_mean(self, queries, k: int, workers: int = 0):
+    def closest_and_mean(self, queries, k: int, workers: int = 0, weighting: str = "mean"):
         """Closest data point of each query and the centroid of its ``k`` nearest.
 
         Parameters
         ----------
         queries : (m, 3) array-like of float64
         k : int >= 1
+        weighting : {"mean", "gauss"}
+            ``"mean"``: the plain centroid. ``"gauss"``: each of the ``k`` points
+            weighted by ``exp(-(d_j / s)^2)``, ``d_j`` its distance from the query
+            and ``s`` the distance of the ``k // 2``-th nearest (the kernel's width
+            follows the local density; the closest points count most).
 
         Returns
         -------
@@ -214,9 +219,16 @@ class PointCloudTarget:
         if k == 1:
             return self.points[i], d, self.points[i]
         i = np.asarray(i).reshape(len(q), k)
+        d = np.asarray(d).reshape(len(q), k)
         X = self.points.T
-        mean = np.stack([np.take(X[j], i).mean(axis=1) for j in range(3)], axis=1)
-        return self.points[i[:, 0]], np.asarray(d).reshape(len(q), k)[:, 0], mean
+        if weighting == "gauss":
+            s = np.maximum(d[:, k // 2 : k // 2 + 1], 1e-300)
+            w = np.exp(-np.square(d / s))
+            w /= w.sum(axis=1, keepdims=True)
+            mean = np.stack([np.einsum("mk,mk->m", np.take(X[j], i), w) for j in range(3)], axis=1)
+        else:
+            mean = np.stack([np.take(X[j], i).mean(axis=1) for j in range(3)], axis=1)
+        return self.points[i[:, 0]], d[:, 0], mean
 
     def closest_and_plane(self, queries, k: int, workers: int = 0):
         """Closest data point, its distance, and the plane of the ``k`` nearest (centroid, unit normal).
@@ -565,6 +577,148 @@ class FoldTest:
         return folded
 
 
+class FoldRelaxer:
+    """Takes the folds out of positions on one structure by shape matching its faces to regular polygons.
+
+    Each sweep, every face touching the region (the folded nodes of :class:`FoldTest`, grown by
+    ``rings``) is matched to a regular polygon of its own size: the polygon's centre is the
+    face's centroid, its plane the face's vector area, its edge the face's mean edge, and its
+    turn the best one about that centre (the 2-D Procrustes rotation, one complex sum); its
+    corners go in the face's order. Each node of the region moves ``step`` of the way to the
+    mean of its three faces' corners, in 3-D, so pinched faces open up in their plane and
+    pleats straighten out of it. The nodes outside the region stay. A regular face is
+    star-shaped from its centroid, so a face whose nodes reach its polygon has no flipped fan
+    triangle (docs/MATH.md 4.4). The region is taken again each sweep, so it follows the folds
+    and shrinks as they go.
+    """
+
+    def __init__(self, mesh):
+        off = np.asarray(mesh.face_offsets, dtype=np.int64)
+        fv = np.asarray(mesh.face_vertices, dtype=np.intp)
+        sizes = np.diff(off)
+        keep = ~np.asarray(mesh.face_is_end, dtype=bool)
+        self.n = int(mesh.n_nodes)
+        self.nb = np.asarray(mesh.neighbors, dtype=np.intp)
+        self.corner_faces = np.asarray(mesh.corner_faces, dtype=np.intp)
+        self.fold = FoldTest(mesh)
+        nf = len(sizes)
+        self.group_of = np.full(nf, -1, dtype=np.intp)
+        self.row_of = np.zeros(nf, dtype=np.intp)
+        self.groups = []
+        for g, k in enumerate(np.unique(sizes[keep])):
+            f = np.flatnonzero((sizes == k) & keep)
+            self.group_of[f] = g
+            self.row_of[f] = np.arange(len(f))
+            ring = fv[off[f][:, None] + np.arange(k)[None, :]]
+            corners = np.exp(2j * np.pi * np.arange(k) / k)
+            self.groups.append((ring, corners, 0.5 / np.sin(np.pi / k)))
+
+    def _targets(self, p, faces):
+        """Sum of the regular-polygon corners over ``faces`` per node, and their counts."""
+        acc = np.zeros((self.n, 3))
+        cnt = np.zeros(self.n)
+        rows, xs = [], []
+        g_of = self.group_of[faces]
+        for g, (ring_all, corners, radius) in enumerate(self.groups):
+            ring = ring_all[self.row_of[faces[g_of == g]]]
+            if not len(ring):
+                continue
+            q = p[ring]  # (f, k, 3)
+            c = q.mean(axis=1)
+            z = q - c[:, None, :]
+            a = np.cross(z, np.roll(z, -1, axis=1)).sum(axis=1)
+            a /= np.maximum(np.linalg.norm(a, axis=1), 1e-300)[:, None]
+            u = z[:, 0] - np.einsum("fj,fj->f", z[:, 0], a)[:, None] * a
+            un = np.linalg.norm(u, axis=1)
+            flat_u = ~(un > 1e-300)  # first corner on the normal line: any direction in the plane
+            u[flat_u] = np.cross(a[flat_u], [1.0, 0.0, 0.0]) + np.cross(a[flat_u], [0.0, 1.0, 0.0]) * 1e-3
+            u /= np.maximum(np.linalg.norm(u, axis=1), 1e-300)[:, None]
+            w = np.cross(a, u)
+            zc = np.einsum("fkj,fj->fk", z, u) + 1j * np.einsum("fkj,fj->fk", z, w)
+            turn = (zc * np.conj(corners)[None, :]).sum(axis=1)
+            turn = np.where(np.abs(turn) > 1e-300, turn / np.maximum(np.abs(turn), 1e-300), 1.0)
+            edge = np.linalg.norm(z - np.roll(z, -1, axis=1), axis=2).mean(axis=1)
+            t = (radius * edge * turn)[:, None] * corners[None, :]
+            x = c[:, None, :] + t.real[..., None] * u[:, None, :] + t.imag[..., None] * w[:, None, :]
+            rows.append(ring.ravel())
+            xs.append(x.reshape(-1, 3))
+        if rows:
+            r, x = np.concatenate(rows), np.concatenate(xs)
+            for j in range(3):
+                acc[:, j] = np.bincount(r, weights=x[:, j], minlength=self.n)
+            cnt = np.bincount(r, minlength=self.n).astype(np.float64)
+        return acc, cnt
+
+    def _flipped(self, p, faces):
+        """(len(faces),) bool: faces with a fan triangle against the face's vector area (or no area)."""
+        out = np.zeros(len(faces), dtype=bool)
+        g_of = self.group_of[faces]
+        for g, (ring_all, _, _) in enumerate(self.groups):
+            sel = np.flatnonzero(g_of == g)
+            if not len(sel):
+                continue
+            q = p[ring_all[self.row_of[faces[sel]]]]
+            z = q - q.mean(axis=1)[:, None, :]
+            tri = np.cross(z, np.roll(z, -1, axis=1))  # (f, k, 3) fan normals from the centroid
+            a = tri.sum(axis=1)
+            aa = np.einsum("fj,fj->f", a, a)
+            flat = aa <= 1e-24 * np.einsum("fkj,fkj->fk", tri, tri).max(initial=0.0)
+            out[sel] = (np.einsum("fkj,fj->fk", tri, a) < 0).any(axis=1) | flat
+        return out
+
+    def __call__(self, points, rings=(2, 4, 8, 16), sweeps: int = 40, step: float = 0.5, umbrella: float = 0.5):
+        """``(points, folded nodes left)``: a relaxed copy of ``points`` (the input if nothing is folded).
+
+        Rounds of at most ``sweeps`` sweeps, one per entry of ``rings`` (the region: the nodes of
+        the flipped faces grown by that many rings), while folds are left. In the second half of
+        every round after the first, each node's target is blended with its neighbours' mean
+        (weight ``umbrella``):
+        a face twisted across a thin part (an ear's rim) has no good plane of its own, and the
+        umbrella step flattens it with its neighbourhood. Only the faces round the region are
+        tested again after a sweep (the others did not move).
+        """
+        p0 = np.asarray(points, dtype=np.float64)
+        folded = self.fold(p0)
+        if not folded.any():
+            return p0, 0
+        x = p0.copy()
+        nb = self.nb
+        flipped = np.zeros(len(self.group_of), dtype=bool)
+        bad = np.unique(self.corner_faces[folded])
+        flipped[bad] = self._flipped(x, bad)
+        for round_, r in enumerate((rings,) if np.isscalar(rings) else rings):
+            for k in range(int(sweeps)):
+                # the region follows the folds (taken again every sweep)
+                region = np.zeros(self.n, dtype=bool)
+                region[self._face_nodes(np.flatnonzero(flipped))] = True
+                for _ in range(int(r)):
+                    region |= region[nb].any(axis=1)
+                idx = np.flatnonzero(region)
+                faces = np.unique(self.corner_faces[idx])
+                acc, cnt = self._targets(x, faces)
+                move = idx[cnt[idx] > 0]
+                target = acc[move] / cnt[move, None]
+                if umbrella > 0 and round_ > 0 and 2 * k >= int(sweeps):
+                    target = (1.0 - umbrella) * target + umbrella * x[nb[move]].mean(axis=1)
+                x[move] += step * (target - x[move])
+                flipped[faces] = self._flipped(x, faces)
+                if not flipped.any():
+                    return x, 0
+        return x, int(self.fold(x).sum())
+
+    def _face_nodes(self, faces):
+        g_of = self.group_of[faces]
+        return np.concatenate(
+            [ring_all[self.row_of[faces[g_of == g]]].ravel() for g, (ring_all, _, _) in enumerate(self.groups)]
+        )
+
+
+def relax_folds(mesh, points=None, rings: int = 2, sweeps: int = 60, step: float = 0.5):
+    """:class:`FoldRelaxer` once: ``(points, folded nodes left)`` for ``points`` (default ``mesh.points``)."""
+    p = mesh.points if points is None else points
+    return FoldRelaxer(mesh)(p, rings=rings, sweeps=sweeps, step=step)
+
+
 def mean_edge_length(points, neighbors) -> float:
     """Mean length of the simplex mesh's edges (each counted twice, which is harmless)."""
     p = np.asarray(points, dtype=np.float64)
@@ -697,6 +851,11 @@ class DataForce:
         sideways, into one another.
     attraction_rings : int >= 0, optional
         Passes of the ring smoothing for the attraction alone (default: ``smooth_rings``).
+    data_weighting : {"mean", "gauss"}
+        With ``data_k > 1``: the plain centroid of the ``data_k`` points, or
+        their Gaussian-weighted mean (:meth:`PointCloudTarget.closest_and_mean`):
+        more points average more noise, and the weights keep the far ones of
+        a sparse neighbourhood from dragging the centroid off the surface.
     attraction_normal : bool
         Keep only the attraction's component along the node's normal. The
         tangential part of the data-to-node pull bunches nodes toward dense
@@ -738,6 +897,7 @@ class DataForce:
         normal_rings: int = 0,
         data_plane: bool = False,
         attraction_rings: int | None = None,
+        data_weighting: str = "mean",
     ):
         self.target = target
         self.beta = _check_range("beta", beta, *DATA_FORCE_PARAMS["beta"][1:])
@@ -769,6 +929,9 @@ class DataForce:
         self.lateral_edges = _check_range("lateral_edges", lateral_edges, 0.0, 1e9)
         self.normal_rings = _check_range("normal_rings", normal_rings, 0, 1000, integer=True)
         self.data_plane = bool(data_plane)
+        if data_weighting not in ("mean", "gauss"):
+            raise ParameterError(f"data_weighting must be 'mean' or 'gauss'; got {data_weighting!r}")
+        self.data_weighting = data_weighting
         if attraction_rings is not None:
             attraction_rings = _check_range("attraction_rings", attraction_rings, 0, 1000, integer=True)
         self.attraction_rings = attraction_rings
@@ -818,7 +981,8 @@ class DataForce:
             other is None
             or other._q is None
             or other.target is not self.target
-            or (other.data_k, other.data_plane) != (self.data_k, self.data_plane)
+            or (other.data_k, other.data_plane, other.data_weighting)
+            != (self.data_k, self.data_plane, self.data_weighting)
             or self.requery <= 0
         ):
             return 0
@@ -1000,7 +1164,7 @@ class DataForce:
                 self._qn = np.zeros_like(self._qp)
             return q, d, m, nd
         if self.data_k > 1:
-            return (*self.target.closest_and_mean(queries, self.data_k), None)
+            return (*self.target.closest_and_mean(queries, self.data_k, weighting=self.data_weighting), None)
         q, d = self.target.closest(queries)
         return q, d, q, None
 
@@ -1400,12 +1564,16 @@ class FitStage:
         How this stage's start is made from the previous stage's fit
         (:func:`transfer_to_finer`'s ``centers``).
     data_k, attraction_normal, attraction_every, data_cap, smooth_rings, attraction_gap, requery, lateral_edges,
-    normal_rings, data_plane, attraction_rings
+    normal_rings, data_plane, attraction_rings, data_weighting
         See :class:`DataForce`.
     flat_beyond : float >= 0
         Nodes farther than this many mean edges from the data at the stage's
         start get the flattening target ``phi* = 0`` (0: none). Where the
         data have a hole, the mesh spans it as a flat patch.
+    relax_folds : bool
+        At the stage's end, take the folded nodes out (:class:`FoldRelaxer`:
+        the faces round them matched to regular polygons); the stage's last
+        recorded state is the relaxed one.
     """
 
     subdivisions: int
@@ -1436,6 +1604,8 @@ class FitStage:
     data_plane: bool = False
     attraction_rings: int | None = None
     adapt_reverse: bool = False
+    data_weighting: str = "mean"
+    relax_folds: bool = False
 
 
 @dataclass
@@ -1454,7 +1624,8 @@ class FitResult:
         ``force_seconds`` (the whole data force), ``solver_seconds`` (the steps
         without the data force), ``refined``/``coarsened`` (T5/T6 counts), ``flattened`` (nodes given
         ``phi* = 0`` by ``FitStage.flat_beyond``), ``carried_lookups`` (an adaptive stage's old
-        nodes whose closest points came from the stage before, :meth:`DataForce.carry_lookups`).
+        nodes whose closest points came from the stage before, :meth:`DataForce.carry_lookups`),
+        ``relax_seconds`` and ``folds_left`` (:attr:`FitStage.relax_folds`; ``folds_left`` None when off).
     seconds : float
     states : list of (int, int, (n_s, 3) float64)
         ``(stage_index, step, points)`` recorded with ``record_every``; the
@@ -1617,7 +1788,7 @@ def adaptive_stages():
         FitStage(5, steps=30, adapt_nodes=35000, **fine),
         # a stronger last attraction reaches the underside of the base (0.0306 % / 0.0807 % where 0.1 gave
         # 0.0326 % / 0.0817 %; 0.15 in both refinements folded 1,354 nodes, 0.2 folded 2,927)
-        FitStage(5, steps=50, adapt_nodes=48000, attraction_every=10, **{**fine, "attraction": 0.15}),
+        FitStage(5, steps=50, adapt_nodes=48000, attraction_every=10, relax_folds=True, **{**fine, "attraction": 0.15}),
     ]
 
 
@@ -1809,6 +1980,7 @@ def fit(
             normal_rings=st.normal_rings,
             data_plane=st.data_plane,
             attraction_rings=st.attraction_rings,
+            data_weighting=st.data_weighting,
         ).attach(solver)
         n_carried = 0
         if adaptive[si] and carry is not None:  # the old nodes' closest points (same positions, same data)
@@ -1831,6 +2003,14 @@ def fit(
                     break
         current = current.copy()
         current.points[:] = solver.points
+        t_relax, folds_left = 0.0, None
+        if st.relax_folds:  # the stage's end without folded nodes (FoldRelaxer; the fit kept)
+            tr = time.perf_counter()
+            relaxed, folds_left = FoldRelaxer(current)(current.points)
+            current.points[:] = relaxed
+            if record_every > 0 and states and states[-1][0] == si:
+                states[-1] = (si, done, current.points.copy())
+            t_relax = time.perf_counter() - tr
         d = force.distances(current.points)
         report.append(
             dict(
@@ -1853,6 +2033,8 @@ def fit(
                 attraction_seconds=force.seconds["attraction"],
                 force_seconds=force.seconds["total"],
                 solver_seconds=t_steps - force.seconds["total"],
+                relax_seconds=t_relax,
+                folds_left=folds_left,
             )
         )
         if stop:
