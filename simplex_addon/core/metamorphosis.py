@@ -450,6 +450,76 @@ def _spherical_embedding(mesh: SimplexMesh) -> np.ndarray:
     return x
 
 
+#: With every handle of A cut (the start through genus 0), the copy starts from the evened spherical embedding
+#: (:func:`_even_on_sphere`); a copy with only A's extra handles cut keeps the harmonic one.
+EVEN_CUT_START = True
+#: With every handle of A cut, a fit stage that more than doubles the copy's crossing triangle pairs (and adds more
+#: than this many) is undone and the fit stops there (:func:`_fit_stages`).
+UNCROSSED_SLACK = 50
+#: Rounds of :func:`_even_on_sphere` at most, its weights' exponent per round, its relaxation sweeps per round,
+#: and how many rounds in a row may lose ground before it stops (the feedback overshoots past its best state).
+EVEN_ROUNDS = 40
+EVEN_GAMMA = 0.2
+EVEN_SWEEPS = 30
+EVEN_PATIENCE = 3
+
+
+def _node_areas(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
+    """(n,) each node's share of the surface at ``x``: every face's fan area split evenly among its nodes."""
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    fo = np.repeat(np.arange(len(sizes)), sizes)
+    cen = np.stack([np.bincount(fo, weights=x[fv, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    cen /= sizes[:, None]
+    nxt = np.arange(1, len(fv) + 1)
+    nxt[off[1:] - 1] = off[:-1]
+    cr = np.cross(x[fv] - cen[fo], x[fv[nxt]] - cen[fo])
+    vec = np.stack([np.bincount(fo, weights=cr[:, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    share = 0.5 * np.linalg.norm(vec, axis=1) / sizes
+    return np.bincount(fv, weights=share[fo], minlength=len(x))
+
+
+def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
+    """A spherical embedding with the nodes' areas evened out: weighted neighbour means, the weights fed back.
+
+    The harmonic embedding of :func:`_spherical_embedding` is nearly conformal, and a conformal
+    map of a handle cut open (a tube of length L round a circumference C) crowds its ends by
+    about exp(2 pi L / C): the cut torus.off's median node had 1 % of the mean area, its
+    smallest 2e-6, and the fit could not spread the crowd before the probe (one of the eight's
+    tunnels missed). Here every node goes to the mean of its neighbours weighted by a per-node
+    weight (a convex combination, as in Floater's embedding, so no face turns over while the
+    weights are positive), recentred and back onto the sphere; after each round of
+    :data:`EVEN_SWEEPS` sweeps every weight is multiplied by (its node's area / the mean) **
+    :data:`EVEN_GAMMA`: the neighbours of a crowded node pull it less, so crowded regions open.
+    The feedback overshoots after its best state: the fold-free state with the largest 5th
+    percentile of the areas is kept (the cut torus.off: 0.81 of the mean at round 12; the twice
+    cut eight.off 0.81 at round 25).
+    """
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    w = np.ones(len(x))
+    best, worse = None, 0
+    for _round in range(EVEN_ROUNDS):
+        q = _node_areas(mesh, x)
+        q /= q.mean()
+        score = float(np.percentile(q, 5))
+        if fold_count(mesh, x) == 0 and (best is None or score > best[0]):
+            best, worse = (score, x.copy()), 0
+        else:
+            worse += 1
+            if worse >= EVEN_PATIENCE:
+                break
+        w = np.clip(w * np.maximum(q, 1e-12) ** EVEN_GAMMA, 1e-8, 1e8)
+        w /= np.exp(np.log(w).mean())
+        wn = w[nb]
+        wn /= wn.sum(axis=1, keepdims=True)
+        for _ in range(EVEN_SWEEPS):  # vectorised over the nodes
+            x = np.einsum("ijk,ij->ik", x[nb], wn)
+            x -= x.mean(axis=0)
+            x /= np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
+    return x if best is None else best[1]
+
+
 def _onto_ellipsoid(x: np.ndarray, target_vertices: np.ndarray, scale: float = 1.1) -> np.ndarray:
     """A blob (points round their centroid) stretched onto the ellipsoid enclosing B on B's principal axes."""
     cx = x.mean(axis=0)
@@ -858,7 +928,7 @@ def _cut_handles(ed: MeshEditor, mesh: SimplexMesh, n_cuts: int) -> tuple:
     return events, removed
 
 
-def _fit_stages(copy: SimplexMesh, id_map, target, stages, callback):
+def _fit_stages(copy: SimplexMesh, id_map, target, stages, callback, uncrossed: bool = False):
     """:func:`~.fitting.fit` stage by stage, the adaptive stages' T5 done here in T's editor ids.
 
     The same refinement as the fit's own adaptive stages (T5 on the faces of the highest
@@ -884,9 +954,19 @@ def _fit_stages(copy: SimplexMesh, id_map, target, stages, callback):
                 max_operations=(int(st.adapt_nodes) - cur.n_nodes) // 2,
             )
             cur, id_map = ed.to_mesh()
+        before = cur
         res = fit(target, [replace(st, adapt_nodes=0)], mesh=cur, callback=callback)
         cur = res.mesh
         report += res.stages
+        if uncrossed:
+            from .intersect import mesh_self_intersections
+
+            was, now = mesh_self_intersections(before).count, mesh_self_intersections(cur).count
+            if now > max(2 * was, was + UNCROSSED_SLACK) and before.n_nodes == cur.n_nodes:
+                # a stage that crossed the copy over: its start kept and the fit stopped (with A's handles all
+                # cut, torus.off -> eight: 52 crossing pairs after the second stage, 1,123 after the third)
+                report[-1] = dict(report[-1], undone=f"crossings {was} -> {now}")
+                return before, id_map, ops, report
     return cur, id_map, ops, report
 
 
@@ -931,14 +1011,18 @@ def _harmonic_fill(points: np.ndarray, neighbors, unknown: np.ndarray) -> np.nda
     return out
 
 
-def _fit_with_handles(mesh, pre, copy, id_map, target, missing, plan_stages, callback, loops, probe=True) -> dict:
+def _fit_with_handles(
+    mesh, pre, copy, id_map, target, missing, plan_stages, callback, loops, probe=True, until_unfolded=False
+) -> dict:
     """The fit of the copy and the handles B's tunnels ask for: joined at the probe (``probe``), else after the fit."""
     handles = []
     membrane = {}
     change_step = -1
     early = None
     if missing and probe:
-        early = _early_handles(mesh, pre, copy, id_map, target, missing, plan_stages[0], callback, loops)
+        early = _early_handles(
+            mesh, pre, copy, id_map, target, missing, plan_stages[0], callback, loops, until_unfolded=until_unfolded
+        )
     if early is not None:
         # the handles joined at the probe (membranes removed, rims joined), then the rest of the fit
         joined, j_map, t3, handles, probe_points, stages, probe_steps = early
@@ -947,7 +1031,9 @@ def _fit_with_handles(mesh, pre, copy, id_map, target, missing, plan_stages, cal
         for h in handles:
             h["step"] = change_step + h.pop("t3_index")
         rest = [replace(plan_stages[0], steps=max(1, plan_stages[0].steps - probe_steps), attraction=0.0)]
-        fitted, id_map, t_fit, more = _fit_stages(joined, j_map, target, rest + plan_stages[1:], callback)
+        fitted, id_map, t_fit, more = _fit_stages(
+            joined, j_map, target, rest + plan_stages[1:], callback, uncrossed=until_unfolded
+        )
         stages += more
         transformation = pre + t3 + t_fit
         start, start_map = _replay(mesh, transformation)
@@ -1102,6 +1188,13 @@ def _refine_far_faces(fitted: SimplexMesh, id_map, target, callback):
     return cur, ops, report
 
 
+def _crosses_more(mesh: SimplexMesh, than: SimplexMesh) -> bool:
+    """Whether ``mesh`` has more crossing triangle pairs than ``than`` (:func:`~.intersect.mesh_self_intersections`)."""
+    from .intersect import mesh_self_intersections
+
+    return mesh_self_intersections(mesh).count > mesh_self_intersections(than).count
+
+
 def _shortfall(fitted: SimplexMesh, vb, tb) -> float:
     """How far the copy is from the issue's accuracy: the largest of mean / MEAN_TOL and p95 / P95_TOL, both ways."""
     va, ta = to_triangles(fitted)
@@ -1136,7 +1229,7 @@ def plan_morph(
     where = {"step": "reading the target", "pair": f"the mesh ({mesh.n_nodes:,} nodes) -> the target"}
     g_a = mesh.counts.genus
     g_b = from_triangles(target_vertices, target_triangles).counts.genus  # bad targets are refused here
-    variants = [v for v in _VARIANTS if _variant_applies(v, g_a, g_b)]
+    variants = _variants_for(g_a, g_b)
     best, tried, first_error = None, [], None
     for variant in variants:
         try:
@@ -1180,6 +1273,19 @@ _VARIANTS = (dict(start="blob", cut_all=False), dict(start="own", cut_all=False)
 
 def _variant_name(v) -> str:
     return {"blob": "blob", "own": "A's own shape"}[v["start"]] + (", all of A's handles cut" if v["cut_all"] else "")
+
+
+def _variants_for(g_a: int, g_b: int) -> list:
+    """The starts :func:`plan_morph` tries for genera ``g_a -> g_b``, in order.
+
+    Between two different positive genera every handle of A cut comes first (the copy goes through genus 0,
+    B's tunnels joined as from a sphere): a blob or A's own shape keeping some of A's handles wrapped B more
+    than once from every start (eight -> torus.off 8,160 crossing pairs, torus.off -> eight 7,340).
+    """
+    variants = [v for v in _VARIANTS if _variant_applies(v, g_a, g_b)]
+    if 0 < g_a != g_b > 0:
+        variants.sort(key=lambda v: not v["cut_all"])
+    return variants
 
 
 def _variant_applies(variant, g_a: int, g_b: int) -> bool:
@@ -1325,6 +1431,8 @@ def _plan_morph(
     elif len(pre) and cur.counts.genus == 0:
         # A cut open or closed: a bent tube or a lidded shell, no blob; the copy starts from a sphere
         sphere_points = _spherical_embedding(cur)
+        if n_cuts and cut_all and EVEN_CUT_START:
+            sphere_points = _even_on_sphere(cur, sphere_points)  # a cut handle's tube crowds its ends conformally
         if fold_count(cur, sphere_points) == 0:
             blob = _onto_ellipsoid(sphere_points, vb)
     if blob is None:
@@ -1343,7 +1451,7 @@ def _plan_morph(
     where["step"] = "fitting the copy (T5)" + (
         f" and joining {missing} tunnel(s) of the target (T1, T2, T3)" * bool(missing)
     )
-    res = _fit_with_handles(*args)
+    res = _fit_with_handles(*args, until_unfolded=bool(n_cuts and cut_all))
     tried = ""
     if res["probed"]:
         # where the copy misses B with the handles joined at the probe, the old way (after the fit) is tried too
@@ -1365,6 +1473,8 @@ def _plan_morph(
     refined, t_faces, more = _refine_far_faces(fitted, start_map, target, callback)
     if len(t_faces) and _shortfall(refined, vb, tb) > _shortfall(fitted, vb, tb):
         t_faces = Transformation()  # the refit lost more than the T5s gained (torus.off -> eight: B to copy p95 5 %)
+    if len(t_faces) and n_cuts and cut_all and _crosses_more(refined, fitted):
+        t_faces = Transformation()  # the refit crossed the copy (A's handles all cut: torus.off -> eight)
     if len(t_faces):
         fitted = refined
         stages += more
@@ -1470,6 +1580,10 @@ UNFOLD_MOVE = 4.0
 #: where it finds fewer tunnels than missing, further probes every PROBE_MORE steps to the stage's end.
 PROBE_STEPS = 200
 PROBE_MORE = 100
+#: A copy with every handle of A cut probes up to PROBE_PATIENCE times the first stage's steps while its state has
+#: more than PROBE_FOLDS_OK of its nodes folded (:func:`_early_handles`).
+PROBE_PATIENCE = 3
+PROBE_FOLDS_OK = 0.005
 
 
 def _unfold_locally(mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, target=None) -> SimplexMesh:
@@ -1540,7 +1654,9 @@ def _folded_nodes(mesh: SimplexMesh, p: np.ndarray) -> np.ndarray:
     return out
 
 
-def _early_handles(mesh, pre, copy, id_map, target, missing: int, stage0: FitStage, callback, loops=None):
+def _early_handles(
+    mesh, pre, copy, id_map, target, missing: int, stage0: FitStage, callback, loops=None, until_unfolded=False
+):
     """T3 handles placed early, at the probe, where the membranes span B's tunnels and nothing has folded yet.
 
     The probe fits the blob for :data:`PROBE_STEPS` steps without attraction. Each pair of
@@ -1559,21 +1675,31 @@ def _early_handles(mesh, pre, copy, id_map, target, missing: int, stage0: FitSta
     (joined, id_map, transformation, handles, probe_points, stages, probe_steps) or None
         Fewer handles than missing where no probe found them all (the rest are joined after
         the fit); None where no probe found any.
+
+    With ``until_unfolded`` (a copy of A with every handle cut, from :func:`_even_on_sphere`), the
+    probe goes on past the stage's steps, up to :data:`PROBE_PATIENCE` times them, while its state
+    has folded nodes, and the state with every tunnel and the fewest folded nodes is taken: the
+    cut torus.off's copy on the eight had 484 folded nodes and 11,299 crossing triangle pairs at
+    200 steps (both tunnels found), 19 and none at 800. Handles joined on a crossed probe kept
+    its crossings to the end of the fit (12,606 crossing pairs on the copy).
     """
     state, best, probe_stages, done = copy, None, [], 0
-    while done < stage0.steps:  # probes at 200, 300, 400 steps: the first that finds every tunnel, or the most found
-        steps = PROBE_STEPS if done == 0 else min(PROBE_MORE, stage0.steps - done)
+    limit = stage0.steps * (PROBE_PATIENCE if until_unfolded else 1)
+    while done < limit:  # probes at 200, 300, 400 steps: the first that finds every tunnel, or the most found
+        steps = PROBE_STEPS if done == 0 else min(PROBE_MORE, limit - done)
         probe = fit(target, [replace(stage0, steps=steps, attraction=0.0)], mesh=state, callback=callback)
         state, done = probe.mesh, done + steps
         probe_stages += probe.stages
         pairs = find_tunnel_faces(state, target, max_pairs=missing, loops=loops)
-        if pairs and (best is None or len(pairs) > len(best[1])):
-            best = (state, pairs, done)
-        if len(pairs) >= missing:
+        folds = int(fold_count(state)) if until_unfolded else 0
+        key = (len(pairs), -folds)
+        if pairs and (best is None or key > best[3]):
+            best = (state, pairs, done, key)
+        if len(pairs) >= missing and (not until_unfolded or folds <= PROBE_FOLDS_OK * state.n_nodes):
             break
     if best is None:
         return None
-    state, pairs, done = best
+    state, pairs, done, _key = best
     ed = MeshEditor(state) if id_map is None else MeshEditor.from_id_map(state, id_map)
     face_ids = np.arange(state.n_faces) if id_map is None else np.asarray(id_map.face_ids)
     cen_a, _, _ = _face_geometry(_replay(mesh, pre)[0])
