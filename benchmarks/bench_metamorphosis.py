@@ -98,6 +98,11 @@ PAIRS = [
     ("sphere", "kitten", 5000),
     ("bunny", "spot", None),
     ("sphere", "fertility", 5000),
+    ("bob", "eight", None),  # positive genera both: A's handle cut, B's two joined
+    ("kitten", "bob", None),  # the same genus: the direct path where it is clean
+    ("eight", "kitten", None),
+    ("torus", "fertility", None),
+    ("eight", "fertility", None),
     ("sphere20k", "torus", 20480),  # the size target: only with --only sphere20k:torus (about 2 min)
     ("armadillo", "kitten", None),  # further pairs for the copy's untangling (core.untangle), on request
     ("blub", "bob", None),
