@@ -330,7 +330,9 @@ def from_triangles(
         # back slots come free from the pairing: half-edge 3 j + s is slot s of node j
         back = np.empty((n, 3), dtype=np.int32)
         back_flat = back[:n_tri].reshape(-1)
-        np.divmod(opp, 3, out=(nb_flat, back_flat))
+        np.floor_divide(opp, 3, out=nb_flat)  # (divmod's integer loop: 5x the time of these three)
+        np.multiply(nb_flat, 3, out=back_flat)
+        np.subtract(opp, back_flat, out=back_flat)
         if n_b:
             back_flat[opp < 0] = 0  # a boundary node holds its triangle in slot 0 (nb_flat is set below)
         corner_faces = np.empty((n, 3), dtype=np.int32)

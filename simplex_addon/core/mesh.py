@@ -26,6 +26,14 @@ import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+try:
+    # scipy's labelling of an undirected graph given its rows and its transpose's: the neighbour
+    # rows are symmetric, so they are both, and the public call's transpose (or its strong
+    # components' bookkeeping) is not needed. Private: fall back on the public call without it.
+    from scipy.sparse.csgraph._traversal import _connected_components_undirected as _components_undirected
+except ImportError:  # pragma: no cover - every scipy since 0.11 has it
+    _components_undirected = None
+
 from .errors import TopologyError
 from .geometry import component_volumes
 
@@ -128,6 +136,11 @@ def trace_faces(
     pos = offsets[:-1].copy()
     head = first
     min_size, max_size = int(sizes.min()), int(sizes.max())
+    # every successor a corner: the takes need no bounds test ("wrap" skips it, and the
+    # conversion of the int32 indices it makes on every call); else numpy's checks as ever
+    h = len(next_corner)
+    in_range = h == len(labels) and 0 <= int(next_corner.min()) and int(next_corner.max()) < h
+    mode = "wrap" if in_range else "raise"
     for step in range(max_size):
         if step >= min_size:
             keep = sizes[faces] > step if faces is not None else sizes > step
@@ -141,7 +154,7 @@ def trace_faces(
             consistent = False  # a walk closed before it met all its face's corners
         face_corners[pos] = cur
         pos += 1
-        cur = next_corner.take(cur)
+        cur = next_corner.take(cur, mode=mode)
     # every walk still open must be back where it began
     if not np.array_equal(cur, head):
         consistent = False
@@ -152,6 +165,48 @@ def trace_faces(
     ):
         consistent = False
     return offsets.astype(np.int32), face_corners, consistent
+
+
+def _label_components_public(neighbors: np.ndarray) -> tuple[int, np.ndarray]:
+    """:func:`_label_components` through scipy's public ``connected_components``."""
+    n = len(neighbors)
+    # the neighbour rows are already a symmetric adjacency list: CSR as is
+    g = csr_matrix(
+        # float64 data: scipy's csgraph converts anything else first (a copy)
+        (np.ones(3 * n), neighbors.ravel(), np.arange(0, 3 * n + 1, 3, dtype=neighbors.dtype)),
+        shape=(n, n),
+    )
+    # the graph is symmetric: strong components are the components, and
+    # directed=True spares scipy a transpose
+    k, lab = connected_components(g, directed=True, connection="strong")
+    return int(k), lab.astype(np.int32)
+
+
+def _label_components(neighbors: np.ndarray) -> tuple[int, np.ndarray]:
+    """``(k, labels)``: the components of the node graph of (n >= 1, 3) int32 neighbour rows.
+
+    Labels are numbered in order of each component's first node, as scipy's public call
+    numbers them (``test_convert_equivalence`` holds the two to the same labels). The rows
+    are symmetric, so they serve as the graph and as its transpose in scipy's undirected
+    labelling: 0.6 of the strong-components call's time at 327,680 nodes.
+    """
+    nb = neighbors.ravel()
+    if (
+        _components_undirected is None
+        or nb.dtype != np.int32
+        or not nb.flags.c_contiguous
+        # the private loop reads whatever index it is given: rows out of range go the old way
+        or int(nb.min()) < 0
+        or int(nb.max()) >= len(neighbors)
+    ):
+        return _label_components_public(neighbors)
+    indptr = np.arange(0, len(nb) + 1, 3, dtype=np.int32)
+    labels = np.empty(len(neighbors), dtype=np.int32)
+    try:
+        k = _components_undirected(nb, indptr, nb, indptr, labels)
+    except (TypeError, ValueError):  # pragma: no cover - a scipy whose private signature changed
+        return _label_components_public(neighbors)
+    return int(k), labels
 
 
 @dataclass(frozen=True)
@@ -287,16 +342,7 @@ class SimplexMesh:
             if n == 0:
                 self._cache["components"] = (0, np.zeros(0, dtype=np.int32))
             else:
-                # the neighbour rows are already a symmetric adjacency list: CSR as is
-                g = csr_matrix(
-                    # float64 data: scipy's csgraph converts anything else first (a copy)
-                    (np.ones(3 * n), self.neighbors.ravel(), np.arange(0, 3 * n + 1, 3, dtype=self.neighbors.dtype)),
-                    shape=(n, n),
-                )
-                # the graph is symmetric: strong components are the components, and
-                # directed=True spares scipy a transpose
-                k, lab = connected_components(g, directed=True, connection="strong")
-                self._cache["components"] = (int(k), lab.astype(np.int32))
+                self._cache["components"] = _label_components(self.neighbors)
         return self._cache["components"]
 
     def genus_per_component(self) -> np.ndarray:

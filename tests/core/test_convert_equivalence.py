@@ -119,3 +119,44 @@ def test_inward_normals_still_refused_with_the_components_labelled_beside_the_wa
     m = from_triangles(v, t, edge_ids=edge_ids_of(t), check_orientation=False)
     assert "components" not in m._cache  # labelled only when the orientation is checked
     assert m.counts.n_components == 2
+
+
+def test_components_are_labelled_as_scipys_public_call_labels_them():
+    # the labelling runs scipy's undirected traversal on the neighbour rows (they are symmetric);
+    # it must give the count and the labels of the public strong-components call it replaced,
+    # here on five spheres whose triangles are shuffled so that the components interleave
+    from simplex_addon.core import mesh as mesh_module
+
+    v, t = ico_triangles(3)
+    vs = np.vstack([v + [3.0 * i, 0.0, 0.0] for i in range(5)])
+    ts = np.vstack([t + i * len(v) for i in range(5)])
+    ts = ts[np.random.default_rng(7).permutation(len(ts))]
+    for m in (from_triangles(vs, ts), from_triangles(*load_triangle_mesh(shared_file("open/bun_zipper.ply")))):
+        k, lab = mesh_module._label_components(m.neighbors)
+        assert mesh_module._components_undirected is not None  # the fast path is the one tested
+        _same((k, lab), mesh_module._label_components_public(m.neighbors), "components")
+        assert (k, len(np.unique(lab))) == ((5, 5) if m.n_nodes == 5 * len(t) else (k, k))
+
+
+def test_components_of_rows_out_of_range_never_reach_the_unchecked_traversal(monkeypatch):
+    # scipy's private traversal reads any index it is given: rows out of range take the public
+    # call, as every row did before
+    from simplex_addon.core import mesh as mesh_module
+
+    def private(*args):
+        raise AssertionError("the unchecked traversal was given rows out of range")
+
+    nb = from_triangles(*ico_triangles(2)).neighbors.copy()
+    monkeypatch.setattr(mesh_module, "_components_undirected", private)
+    monkeypatch.setattr(mesh_module, "_label_components_public", lambda nb: ("public", len(nb)))
+    for bad in (len(nb), -1):
+        nb[5, 1] = bad
+        assert mesh_module._label_components(nb) == ("public", len(nb))
+
+
+def test_the_face_walk_with_a_successor_out_of_range_raises_as_before():
+    m = from_triangles(*ico_triangles(2))
+    nxt = next_corners(m.neighbors)
+    nxt[7] = len(nxt) + 3  # out of range: the walk takes with numpy's bounds test
+    with pytest.raises(IndexError):
+        trace_faces(nxt, m.corner_faces.ravel(), len(m.face_is_end), trust_labels=True)
