@@ -58,7 +58,7 @@ from ..store import (
     load_joints,
     save_joints,
 )
-from .contours import GROUP_PREFIX, load_contours, poll_simplex_object
+from .contours import GROUP_PREFIX, PROP_CONTOURS, load_contours, poll_simplex_object
 
 
 def axis_nodes(nodes, offset: int) -> tuple:
@@ -694,27 +694,22 @@ def _rig_for(obj, arm, relax: str = "smooth"):
     if missing:
         raise core.ParameterError(f"the armature {arm.name!r} lost bone(s) {', '.join(missing)}")
 
-    contours = load_contours(obj)
     positions = bridge.read_positions32(obj)  # one foreach_get: a memory copy, no hash
 
     def key_now():
-        # the joints, the nodes of the contours they use (the stored group's repr is only its
-        # address: a contour redefined under its name went unseen), the topology's counts
-        used = sorted({j[k] for j in specs for k in ("moving", "reference")} & set(contours))
-        return (
-            bridge.mesh_signature(obj.data),
-            repr(specs),
-            tuple((name, contours[name]["nodes"].tobytes()) for name in used),
-            relax,
-        )
+        # the joints, the nodes of the contours they use (read through the stored arrays' buffers;
+        # the stored group's repr is only its address: a contour redefined in place went unseen),
+        # the topology's counts
+        return (bridge.mesh_signature(obj.data), repr(specs), _contour_key(obj, specs), relax)
 
     hit = _RIGS.get(obj.name)
     # the cheap path of every live update: the positions compared with the rig's (an edit that
-    # moves vertices makes a new rig), no mesh read
+    # moves vertices makes a new rig), no mesh read, no contour loaded
     if hit is not None and hit[0] == key_now() and np.array_equal(hit[3], positions):
         bones = _bones_key(obj, arm)
         if bones == hit[4]:  # no bone moved in edit mode, nor either object: no roll to follow
             return hit[1], hit[2]
+        contours = load_contours(obj)
         if not sync_axes_from_bones(obj, arm, specs, hit[1].bind, contours):
             _RIGS[obj.name] = (*hit[:4], bones)
             return hit[1], hit[2]
@@ -722,6 +717,7 @@ def _rig_for(obj, arm, relax: str = "smooth"):
         mesh = hit[1].mesh
     else:
         mesh = bridge.read_simplex_mesh(obj)
+        contours = load_contours(obj)
         if sync_axes_from_bones(obj, arm, specs, mesh.points, contours):
             save_joints(obj, specs)
     key = key_now()
@@ -750,6 +746,24 @@ def _rig_for(obj, arm, relax: str = "smooth"):
         ensure_angle_items(obj, specs)  # joints stored before the keyable angles get theirs
     _RIGS[obj.name] = (key, rig, specs, positions, _bones_key(obj, arm))
     return rig, specs
+
+
+def _contour_key(obj, specs) -> tuple:
+    """The stored nodes of the contours the joints use, as bytes (each array's buffer: no copy into
+    Python lists, a microsecond a contour)."""
+    group = obj.data.get(PROP_CONTOURS)
+    out = []
+    for name in sorted({j[k] for j in specs for k in ("moving", "reference")}):
+        try:
+            nodes = group[name]["nodes"]
+        except (KeyError, TypeError):
+            out.append((name, None))  # gone: the rebuild says so
+            continue
+        try:
+            out.append((name, bytes(memoryview(nodes))))
+        except TypeError:  # not an array (a damaged store): its values
+            out.append((name, repr(list(nodes))))
+    return tuple(out)
 
 
 def _bones_key(obj, arm) -> bytes:
