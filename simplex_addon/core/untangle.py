@@ -30,7 +30,7 @@ from .errors import ParameterError
 from .fitting import FoldTest, MeshTarget
 from .mesh import SimplexMesh
 
-__all__ = ["UntangleResult", "bad_nodes", "untangle", "untangle_copy"]
+__all__ = ["UntangleResult", "bad_nodes", "target_cover", "untangle", "untangle_copy"]
 
 #: Rings the bad nodes are grown by, tried in turn in each round (the first that clears them is kept).
 RINGS = (2, 4, 8, 16)
@@ -41,6 +41,10 @@ SWEEPS = 60
 #: The copy's signed cover of B above which it is not repaired: it wraps B more than once (a
 #: positions-only repair within regions cannot unwind that; armadillo -> torus.off's copy: 2.49).
 MAX_COVER = 1.25
+#: Share of the nodes bad (folded, turned against B or on crossing faces) above which the copy is not repaired:
+#: the regions would be the whole copy (sphere -> fertility.off's copy, 57 %: 112 s of relaxation, which
+#: traded folds for crossings, 613 -> 650 and 16,657 -> 13,480).
+MAX_BAD = 0.4
 #: Part of the way to the neighbours' mean each sweep moves a node.
 STEP = 0.6
 #: The fit's targets (issue 12): mean and 95th percentile, both ways, as fractions of B's diagonal.
@@ -57,10 +61,10 @@ class UntangleResult:
     mesh : SimplexMesh
         The repaired mesh (the input itself when nothing was repaired or the repair was not taken).
     folds, crossings, inverted : tuple of int
-        Folded nodes, crossing triangle pairs and faces facing against B, before and after.
+        Folded nodes, crossing triangle pairs and faces facing against B, before and after
+        (``crossings`` empty when not counted: a copy wrapping B more than once).
     cover : tuple of float
-        (signed, unsigned) cover of B by the input (the faces' vector areas along B's normal, over
-        B's area): 1 for a copy covering B once; empty when there was nothing to repair.
+        (signed, unsigned) cover of B by the input (:func:`target_cover`).
     accuracy : tuple of dict
         :func:`~.metamorphosis.surface_distances` before and after (empty when not measured).
     moved : int
@@ -161,6 +165,20 @@ class _Check:
         return bad, folds, len(inv)
 
 
+def target_cover(mesh: SimplexMesh, target, points=None) -> tuple:
+    """(signed, unsigned) cover of B by a mesh lying on it: its faces' vector areas along B's normal, over B's area.
+
+    1 for a surface covering B once (a fitted copy; the simplex dual of B itself reads a little
+    below 1, its faces cut B's corners). Above 1: the mesh wraps B more than once (sheets piled
+    on sheets facing the same way, which no fold test sees); the unsigned figure above the
+    signed one: sheets turned against B.
+    """
+    if not isinstance(target, MeshTarget):
+        target = MeshTarget(*target)
+    p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
+    return _Check(mesh, target).cover(p)
+
+
 def bad_nodes(mesh: SimplexMesh, points=None, fold_test: FoldTest | None = None) -> tuple:
     """(bad, folds, crossings): the folded nodes and the nodes of faces that cross another face.
 
@@ -242,6 +260,7 @@ def untangle(
     rounds: int = ROUNDS,
     sweeps: int = SWEEPS,
     max_cover: float = MAX_COVER,
+    max_bad: float = MAX_BAD,
     check_fit: bool = True,
 ) -> UntangleResult:
     """Remove the folded nodes and self-intersections of a mesh fitted onto ``target``, staying on it.
@@ -260,6 +279,8 @@ def untangle(
         Umbrella sweeps on B per local relaxation.
     max_cover : float
         Signed cover (:meth:`_Check.cover`) above which nothing is tried.
+    max_bad : float
+        Share of bad nodes above which nothing is tried.
     check_fit : bool
         Measure the fit both ways before and after, and refuse a repair that worsens it past the
         targets (:data:`MEAN_TOL`, :data:`P95_TOL`).
@@ -289,19 +310,26 @@ def untangle(
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
     check = _Check(mesh, target)
     bad, folds0, inv0 = check(p0)
+    res = UntangleResult(mesh, (folds0, folds0), (), inverted=(inv0, inv0), cover=check.cover(p0))
+    if res.cover[0] > max_cover:  # before the crossings are counted: a multiple cover has a great many
+        res.note = (
+            f"the copy covers the target {res.cover[0]:.2f} times (signed area over the target's): it wraps it "
+            "more than once, which moving nodes within regions cannot unwind; left as it is"
+        )
+        res.seconds = time.perf_counter() - t0
+        return res
     x0 = mesh_self_intersections(mesh, p0)
     cross0 = int(x0.count)
-    res = UntangleResult(mesh, (folds0, folds0), (cross0, cross0), inverted=(inv0, inv0))
+    res.crossings = (cross0, cross0)
     if x0.count:
         bad[_face_nodes(mesh, x0.faces)] = True
     if not bad.any():
         res.seconds = time.perf_counter() - t0
         return res
-    res.cover = check.cover(p0)
-    if res.cover[0] > max_cover:
+    if bad.mean() > max_bad:
         res.note = (
-            f"the copy covers the target {res.cover[0]:.2f} times (signed area over the target's): it wraps it "
-            "more than once, which moving nodes within regions cannot unwind; left as it is"
+            f"{int(bad.sum())} of the copy's {len(bad)} nodes are folded, turned against the target or on crossing "
+            f"faces (above {100 * max_bad:.0f} %): the tangle is the copy's, not a region's; left as it is"
         )
         res.seconds = time.perf_counter() - t0
         return res
