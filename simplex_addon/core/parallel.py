@@ -9,6 +9,7 @@ so a threaded run gives exactly the serial run's numbers.
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor, wait
 
 __all__ = ["available", "submit", "split"]
@@ -49,22 +50,39 @@ def submit(fn, *args, big: bool = True):
 
 
 def split(fn, items, big: bool = True) -> list:
-    """``[fn(item, w) for item in items]``, the odd items on the worker (``w = 1``).
+    """``[fn(item, w) for item in items]``, the items shared between the caller and the worker.
 
-    The caller takes the even items (``w = 0``); ``w`` lets ``fn`` pick a
-    scratch space of its own. Results come back in the order of ``items``.
+    Each thread takes the next item not yet taken, so a thread the shared machine holds
+    back takes fewer (a fixed half each left the other waiting for it). ``w`` says which
+    thread runs the call (0: the caller, 1: the worker), so that ``fn`` can pick a scratch
+    space of its own; ``fn(item, w)`` must give the same result whichever ``w`` runs it.
+    Results come back in the order of ``items``.
     """
     items = list(items)
     if not big or len(items) < 2 or not available():
         return [fn(item, 0) for item in items]
-    theirs = _pool().submit(lambda: [fn(item, 1) for item in items[1::2]])
+    out = [None] * len(items)
+    lock = threading.Lock()
+    state = {"next": 0, "stop": False}
+
+    def work(w):
+        while True:
+            with lock:
+                i = state["next"]
+                if i >= len(items) or state["stop"]:
+                    return
+                state["next"] = i + 1
+            try:
+                out[i] = fn(items[i], w)
+            except BaseException:
+                state["stop"] = True  # the other thread takes no new item
+                raise
+
+    theirs = _pool().submit(work, 1)
     try:
-        mine = [fn(item, 0) for item in items[0::2]]
+        work(0)
     except BaseException:
         wait([theirs])  # never leave the worker writing into the caller's arrays
         raise
-    other = theirs.result()
-    out = [None] * len(items)
-    out[0::2] = mine
-    out[1::2] = other
+    theirs.result()
     return out

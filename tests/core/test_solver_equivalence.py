@@ -183,19 +183,49 @@ def test_split_waits_for_the_worker_when_the_caller_fails():
 
     if not parallel.available():
         pytest.skip("one core: split runs everything on the caller")
-    done = threading.Event()
+    started, done = threading.Event(), threading.Event()
+    taken = []
 
     def work(item, wi):
+        taken.append(item)
         if wi == 0:
-            raise RuntimeError("caller's half failed")
+            started.wait(10.0)  # fail while the worker is inside an item
+            raise RuntimeError("caller's item failed")
+        started.set()
         time.sleep(0.05)
         done.set()
         return item
 
-    with pytest.raises(RuntimeError, match="caller's half"):
-        parallel.split(work, range(4))
-    assert done.is_set()  # the worker's half had finished before split returned
-    assert parallel.split(lambda i, w: (i, w), range(5)) == [(0, 0), (1, 1), (2, 0), (3, 1), (4, 0)]
+    with pytest.raises(RuntimeError, match="caller's item"):
+        parallel.split(work, range(8))
+    assert done.is_set()  # the worker's item had finished before split returned
+    assert len(taken) < 8  # and it took no new item once the caller's had failed
+    out = parallel.split(lambda i, w: (i, w), range(5))
+    assert [i for i, _ in out] == list(range(5)) and {w for _, w in out} <= {0, 1}
+
+
+def test_split_gives_a_held_back_thread_fewer_items():
+    # each thread takes the next item not yet taken: while the caller is held on its first
+    # item, the worker takes all the others (a fixed half each would leave them waiting)
+    import threading
+
+    from simplex_addon.core import parallel
+
+    if not parallel.available():
+        pytest.skip("one core: split runs everything on the caller")
+    n = 6
+    rest_done = threading.Event()
+
+    def work(item, wi):
+        if wi == 0:
+            assert rest_done.wait(10.0)
+        elif item == n - 1:
+            rest_done.set()
+        return item, wi
+
+    out = parallel.split(work, range(n))
+    assert [i for i, _ in out] == list(range(n))
+    assert [w for _, w in out].count(0) == 1  # the caller's one item; the worker took the rest
 
 
 def test_threads_default_by_size_and_refuse_nonsense():

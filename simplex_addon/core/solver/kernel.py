@@ -15,13 +15,35 @@ import numpy as np
 from ..errors import ParameterError
 from .params import _NO_NODES, D_MARGIN, DEGENERATE, PHI_MARGIN
 
-__all__ = ["Workspace", "block_geometry", "block_advance", "THREAD_MIN_NODES", "SERIAL_CHUNK", "THREAD_CHUNK"]
+__all__ = [
+    "Workspace",
+    "block_geometry",
+    "block_advance",
+    "THREAD_MIN_NODES",
+    "SERIAL_CHUNK",
+    "THREAD_CHUNK",
+    "MEANS_BY_CHUNK",
+]
 
 #: Meshes with at least this many nodes step their chunks on two threads.
 THREAD_MIN_NODES = 50_000
 #: Nodes per chunk on one thread, and on two (see :class:`Solver`'s ``chunk``).
 SERIAL_CHUNK = 8192
 THREAD_CHUNK = 32768
+
+
+class _MeansByChunk:
+    """The ``hs`` pass 2 is given when it forms the continuity means itself (see :func:`block_advance`)."""
+
+    def __repr__(self):
+        return "MEANS_BY_CHUNK"
+
+
+#: Passed as ``hs`` to :func:`block_advance`: continuity at every node, and each chunk forms
+#: its nodes' means of ``_H`` itself, by its rows of the averaging matrix
+#: (``Solver._A_chunks``), on its thread; the same sums in the same order as the whole
+#: product that ran between the passes on one thread.
+MEANS_BY_CHUNK = _MeansByChunk()
 
 
 class Workspace:
@@ -253,7 +275,12 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
     np.sqrt(r2, out=r)
     # phi* as (sin phi*, cos phi*)
     if slv._has_cont:
-        hsc = hs[lo:hi]
+        if hs is MEANS_BY_CHUNK:
+            # this chunk's rows of the averaging matrix times _H (pass 1 has filled it
+            # everywhere); scipy's product lets go of the GIL, so the chunks' products overlap
+            hsc = slv._A_chunks[ci] @ slv._H
+        else:
+            hsc = hs[lo:hi]
         if p.continuity == "curvature":
             # sin(phi*) = r H*, cos(phi*) >= 0: the smooth surface through the
             # neighbours. (Keeping the sign of the current cos(phi) lets a folded node,
@@ -315,8 +342,9 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
     l2c = slv._l2[lo:hi]
     mul(L, L, out=cs)
     mul(l2c, p.height_limit**2, out=r)
-    high = np.flatnonzero(np.greater(cs, r, out=work.b[:c]))
-    if len(high):
+    high = np.greater(cs, r, out=work.b[:c])
+    if high.any():
+        high = np.flatnonzero(high)
         L[high] = np.copysign(np.sqrt(l2c[high]) * p.height_limit, L[high])
     # F_int = alpha_t (T* - F) + alpha_n (L - h) n = _Ft + (alpha_t h + alpha_n (L - h)) n
     if slv._at is None:
@@ -359,13 +387,25 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
         # linearly, never exponentially to overflow
         lim2 = np.minimum(slv._l2[lo:hi], slv._ref_l2, out=den)
         mul(lim2, p.max_step**2, out=lim2)
-        over = np.flatnonzero(~(m2 <= lim2))  # NaN counts as over
-        n_clamped = len(over)
-        if n_clamped:
+        ok = np.less_equal(m2, lim2, out=work.b[:c])  # NaN counts as over
+        if not ok.all():
+            over = np.flatnonzero(~ok)
+            n_clamped = len(over)
             with np.errstate(divide="ignore", invalid="ignore"):
                 fac = np.sqrt(lim2[over] / m2[over])
             fac[~np.isfinite(fac)] = 0.0
             D[:, over] *= fac
             m2[over] *= fac * fac
     add(X, D, out=Xp)  # P(t+1) overwrites P(t-1)
+    # the chunk's sums of P(t) and of the move, while both are in cache: the centroids of the
+    # momentum hold (Solver._finish_step) without two more passes over the whole state
+    sums = slv._row_sums[ci]
+    np.add.reduce(X, axis=1, out=sums[0])
+    np.add.reduce(D, axis=1, out=sums[1])
     return e_sum, float(m2.sum()), float(m2.max()), n_clamped
+
+
+#: What :func:`block_advance` does beyond the bare pass (the Solver asks, so that a kernel
+#: bound in its place, e.g. the tests' reference, is driven the way it was).
+block_advance.means_by_chunk = True
+block_advance.sums_rows = True

@@ -18,7 +18,7 @@ from ..errors import DivergenceError, InsideOutError, ParameterError
 from ..geometry import FanMeasure
 from ..shape_memory import NewtonMemory, ShapeMemory
 from . import kernel as _kernel
-from .kernel import SERIAL_CHUNK, THREAD_CHUNK, THREAD_MIN_NODES
+from .kernel import MEANS_BY_CHUNK, SERIAL_CHUNK, THREAD_CHUNK, THREAD_MIN_NODES
 from .kernel import Workspace as _Workspace
 from .params import (
     _EPS_CURRENT,
@@ -138,6 +138,7 @@ class Solver:
         self._drag_target = np.zeros((3, 0))
         self._drag_left = np.zeros(0, dtype=np.int64)
         self._A = None
+        self._A_chunks = self._A_chunks_of = None  # A's rows chunk by chunk (_phi_means)
         self._A_rigidity = None
         self._sm = self._sm_rest = None
         self._star_mask = None
@@ -191,6 +192,8 @@ class Solver:
         self._h, self._r2, self._ds2 = e(n), e(n), e(n)
         self._l2, self._H = e(n), e(n)
         self._E = None
+        # per chunk: the sums of P(t)'s rows and of the move's (pass 2 fills them, if it does)
+        self._row_sums = np.zeros((len(self._chunks), 2, 3))
 
     def _check_rest(self, rest: RestShape):
         if rest.eps.shape != (self.n, 3) or rest.phi.shape != (self.n,):
@@ -607,6 +610,12 @@ class Solver:
         if not self._has_cont:
             return None
         if self._A_rows is None:
+            if getattr(type(self)._advance, "means_by_chunk", False):
+                # pass 2 forms each chunk's means by the chunk's rows of A, on its thread
+                if self._A_chunks_of is not self._A:
+                    self._A_chunks = [self._A[lo:hi] for lo, hi in self._chunks]
+                    self._A_chunks_of = self._A
+                return MEANS_BY_CHUNK
             return self._A @ self._H
         hs = np.zeros(self.n)
         hs[self._cont_idx] = self._A_rows @ self._H[self._cont_idx]
@@ -683,6 +692,14 @@ class Solver:
         # roll the buffers: the new positions were written over P(t-1)
         self._X, self._Xp = Xp, X
         new, old = self._X, self._Xp
+        # P(t)'s centroid and the mean move from pass 2's per-chunk sums (summed in chunk order:
+        # the same on one thread or two), else from the rows
+        if getattr(type(self)._advance, "sums_rows", False):
+            sums = self._row_sums.sum(axis=0) / self.n
+            c_old, mean_move = sums[0], sums[1]
+        else:
+            c_old = self._centroid(old)
+            mean_move = None
         if len(self._nail_idx):
             new[:, self._nail_idx] = old[:, self._nail_idx]
         if len(self._drag_idx):
@@ -699,18 +716,19 @@ class Solver:
             # zero (a one-sided constraint, a conic point, pushes the whole mesh along): measured,
             # a conic point's sphere swam at 4.6e-7 edges a step for ever. The centroid moves on
             # with its own velocity only (momentum is conserved), the shape is untouched.
-            c_old, c_new = self._centroid(old), self._centroid(new)
-            shift = (c_old - self._prev_centroid) * (1.0 - self.params.gamma) + c_old - c_new
+            if mean_move is None:
+                mean_move = self._centroid(new) - c_old
+            shift = (c_old - self._prev_centroid) * (1.0 - self.params.gamma) - mean_move
             new += shift[:, None]
             # the step's figures after the shift: sum |D + s|^2 = sum |D|^2 + 2 s . n (c_new - c_old) + n |s|^2
-            m_sum = max(0.0, m_sum + self.n * (2.0 * float(shift @ (c_new - c_old)) + float(shift @ shift)))
+            m_sum = max(0.0, m_sum + self.n * (2.0 * float(shift @ mean_move) + float(shift @ shift)))
             if self._one_sided:
                 m_sum = self._hold_spin(old, new, m_sum)
                 if self._has_cont and not self._has_curv:
                     m_sum = self._hold_size(old, new, m_sum)
             self._prev_centroid = c_old
         else:
-            self._prev_centroid = self._centroid(old)
+            self._prev_centroid = c_old
         if self._hold_area_applies():
             m_sum = self._hold_the_area(new, m_sum)
         self.step_count += 1
