@@ -18,12 +18,19 @@ in three steps, on top of the closed planner (:func:`~.metamorphosis.plan_morph`
    refits of the closed planner, which keep the structure): the end's ring is pulled onto B's
    boundary loop, the rest onto B.
 
-The plan's legs: with one leg, the ends open at frame 0 on A (T's last steps on A: the lid
-is A's surface over B's hole, the faces a fit puts there); with two legs (a handle joined
-between them), the ends open between the legs too, on the copy's second leg start.
-:attr:`~.metamorphosis.MorphPlan.events` records each as ``"end opened"``: its step in T,
-the ring, the lid's centroid on A and on the copy, the ring's length, and the lid's area on
-A and on the copy (``lid_area``), as a fraction of the surface's.
+The plan's legs: the ends open where their lids are smaller. With a handle joined between two
+legs, the ends open there too (on the second leg's start). Otherwise at frame 0 on A (T's last
+steps on A: the lid is A's surface over B's hole, one leg), or, where the lids take less of the
+copy than of A (sphere -> face.obj: 47 % against 53 %), once the closed morph has carried A onto
+the capped B: leg 1 is the closed morph, leg 2 the open copy's own fit from there.
+:attr:`~.metamorphosis.MorphPlan.events` records each as ``"end opened"``: its step in T, the
+ring, the lid's centroid on A and on the copy, the ring's length, the lid's area on A and on the
+copy (``lid_area``, fractions of each surface), its faces and T1s, and ``when``.
+
+Measured (benchmarks/bench_metamorphosis.py): sphere -> face.obj 0.03 / 0.12 % and 0.04 / 0.14 %
+(mean / p95 of B's diagonal, copy to B and B to copy), sphere -> halftunnel.off (3 ends) 0.04 /
+0.13 % and 0.04 / 0.15 %, eight -> eight.hole.off (genus 2, 1 end) 0.06 / 0.17 % and 0.06 / 0.18 %,
+each with no folded node and no crossing on the copy.
 """
 
 from __future__ import annotations
@@ -436,9 +443,31 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
     if not np.array_equal(start.neighbors, fitted.neighbors):
         raise TopologyError("the transformation with its opened ends did not give the open copy's structure")
     start.validate()
-    # legs: one leg opens at frame 0 (T on A); with two, the second leg's start opens
+    # the lids' areas on A (the closed start) and on the copy, as fractions of each surface
+    cs = closed.start
+    face_row = np.full(int(closed.start_id_map.n_face_ids), -1)
+    face_row[np.asarray(closed.start_id_map.face_ids)] = np.arange(cs.n_faces)
+    node_row = np.full(int(start_map.n_node_ids), -1)
+    node_row[np.asarray(start_map.node_ids)] = np.arange(start.n_nodes)
+    area_a = _surface_area(cs, cs.points)
+    area_b = _surface_area(cs, closed.target_points)
+    lids = []
+    for d in info:
+        rows = face_row[np.asarray(d["faces"], dtype=np.int64)]
+        rows = rows[rows >= 0]
+        lids.append(
+            (
+                _fan_area(cs, cs.points, rows) / max(area_a, 1e-300),
+                _fan_area(cs, closed.target_points, rows) / max(area_b, 1e-300),
+            )
+        )
+    # legs: the ends open where their lids are smaller. With the handles' two legs, between them (on the
+    # second leg's start). Else at frame 0 (T on A: one leg), or, where the lids are smaller on the copy
+    # than on A, once the closed morph has carried A onto the capped B (two legs: the closed morph, then
+    # the open copy's own fit from there)
     membrane = {}
     when = "frame 0"
+    change_step = closed.change_step
     if closed.membrane_joined is not None:
         joined, _ = t_open.apply(closed.membrane_joined, closed.start_id_map)
         if np.array_equal(joined.neighbors, start.neighbors):
@@ -448,18 +477,12 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
                 membrane_joined=_unfold_locally(joined),
             )
             when = "between the legs"
-    # the lid's area on A (the closed start) and on the copy, as fractions of each surface
-    cs = closed.start
-    face_row = np.full(int(closed.start_id_map.n_face_ids), -1)
-    face_row[np.asarray(closed.start_id_map.face_ids)] = np.arange(cs.n_faces)
-    node_row = np.full(int(start_map.n_node_ids), -1)
-    node_row[np.asarray(start_map.node_ids)] = np.arange(start.n_nodes)
-    area_a = _surface_area(cs, cs.points)
-    area_b = _surface_area(cs, closed.target_points)
+    elif sum(b for _, b in lids) < sum(a for a, _ in lids) and np.array_equal(opened.neighbors, start.neighbors):
+        membrane = dict(membrane_start=cs, membrane_points=closed.target_points.copy(), membrane_joined=opened)
+        when = "between the legs"
+        change_step = base
     events = list(closed.events)
-    for d in info:
-        rows = face_row[np.asarray(d["faces"], dtype=np.int64)]
-        rows = rows[rows >= 0]
+    for d, lid in zip(info, lids):
         ring = node_row[np.asarray(d["ring"], dtype=np.int64)]
         ring = ring[ring >= 0]
         p_a, p_b = start.points[ring], fitted.points[ring]
@@ -471,10 +494,7 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
                 on_start=[p_a.mean(axis=0).tolist()],
                 on_target=[p_b.mean(axis=0).tolist()],
                 size=float(np.linalg.norm(p_b - np.roll(p_b, -1, axis=0), axis=1).sum()),
-                lid_area=(
-                    _fan_area(cs, cs.points, rows) / max(area_a, 1e-300),
-                    _fan_area(cs, closed.target_points, rows) / max(area_b, 1e-300),
-                ),
+                lid_area=lid,
                 lid_faces=len(d["faces"]),
                 t1=d["t1"],
                 left=d["left"],
@@ -521,6 +541,7 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
         folds=folds,
         warnings=tuple(notes),
         events=tuple(events),
+        change_step=change_step,
         start_id_map=start_map,
         intersections=crossings,
         **(membrane or dict(membrane_start=None, membrane_points=None, membrane_joined=None)),
