@@ -462,6 +462,11 @@ EVEN_ROUNDS = 40
 EVEN_GAMMA = 0.2
 EVEN_SWEEPS = 30
 EVEN_PATIENCE = 3
+#: :func:`_even_on_sphere` stops at the first fold-free state whose 5th percentile of node areas is this share of
+#: the mean. Even areas cost isotropy (a tube's rings keep their node counts on the sphere): evened to 0.72, the
+#: twice-cut eight.off's probe on torus.off kept about 300 folded nodes to 800 steps; to 0.12, none at 400 (median
+#: longest / shortest edge 2.05 against 3.55); the cut torus.off's on the eight none at 200 (0.14; 484 at 0.81).
+EVEN_ENOUGH = 0.1
 
 
 def _node_areas(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
@@ -492,9 +497,9 @@ def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
     weights are positive), recentred and back onto the sphere; after each round of
     :data:`EVEN_SWEEPS` sweeps every weight is multiplied by (its node's area / the mean) **
     :data:`EVEN_GAMMA`: the neighbours of a crowded node pull it less, so crowded regions open.
-    The feedback overshoots after its best state: the fold-free state with the largest 5th
-    percentile of the areas is kept (the cut torus.off: 0.81 of the mean at round 12; the twice
-    cut eight.off 0.81 at round 25).
+    It stops at the first fold-free state whose 5th percentile of the areas reaches
+    :data:`EVEN_ENOUGH` of the mean (the cut torus.off: 1.5e-5 -> 0.14, in 1 s); should the
+    feedback overshoot first, the fold-free state with the largest 5th percentile is kept.
     """
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
     w = np.ones(len(x))
@@ -503,7 +508,10 @@ def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
         q = _node_areas(mesh, x)
         q /= q.mean()
         score = float(np.percentile(q, 5))
-        if fold_count(mesh, x) == 0 and (best is None or score > best[0]):
+        unfolded = fold_count(mesh, x) == 0
+        if unfolded and score >= EVEN_ENOUGH:
+            return x  # even enough: further evening stretches the faces (see EVEN_ENOUGH)
+        if unfolded and (best is None or score > best[0]):
             best, worse = (score, x.copy()), 0
         else:
             worse += 1

@@ -1,21 +1,19 @@
 """Issue 12: metamorphosis between two positive genera (core.plan_morph through genus 0: A's handles cut, B's joined).
 
-The two pair tests plan one real pair of ../shared/data each (torus.off: 2,400 nodes, eight.off: 1,536) with
-plan_morph's first start only: about a minute each on an idle core (plan_morph itself tries two more starts while
-the copy is not clean). Both are strict xfails: they say what is not reached, and XPASS once it is.
+The two pair tests plan one real pair of ../shared/data each (torus.off: 2,400 nodes, eight.off: 1,536): about a
+minute each on an idle core, as the first start (every handle of A cut) is clean and plan_morph tries no other.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from simplex_addon.core import from_triangles
+from simplex_addon.core import from_triangles, morph, plan_morph
 from simplex_addon.core.io import load_triangle_mesh
 from simplex_addon.core.metamorphosis import (
+    EVEN_ENOUGH,
     _even_on_sphere,
     _node_areas,
-    _plan_morph,
     _spherical_embedding,
     _variants_for,
 )
@@ -47,7 +45,7 @@ def test_every_handle_is_cut_first_between_two_positive_genera():
 
 def test_a_cut_handle_is_spread_evenly_on_the_sphere():
     # the harmonic embedding of the cut torus crowds the cut's ends (a conformal map of a tube): the median node
-    # had 1 % of the mean area; the evened one gives every node at least a good share
+    # had 1 % of the mean area, the 5th percentile 1.5e-5; evened, the 5th percentile is a tenth of the mean
     from simplex_addon.core.fitting import fold_count
     from simplex_addon.core.metamorphosis import _cut_handles
 
@@ -61,22 +59,15 @@ def test_a_cut_handle_is_spread_evenly_on_the_sphere():
     x = _even_on_sphere(cut, x0)
     q = _node_areas(cut, x)
     assert np.percentile(q0 / q0.mean(), 5) < 0.01
-    assert np.percentile(q / q.mean(), 5) > 0.5
+    assert np.percentile(q / q.mean(), 5) >= EVEN_ENOUGH
     assert fold_count(cut, x) == 0
     np.testing.assert_allclose(np.linalg.norm(x, axis=1), 1.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="torus.off -> eight through genus 0 reaches 0.37 / 1.43 % and 0.49 / 2.00 % (p95 at the bound) but its "
-    "copy keeps 52 crossing triangle pairs and 31 folded nodes (measured 00:08, 24 Dec)",
-)
 def test_a_torus_becomes_an_eight_through_genus_0():
     a = from_triangles(*load_triangle_mesh(shared_file("closed/torus.off")))
     vb, tb = load_triangle_mesh(shared_file("closed/eight.off"))
-    # plan_morph's first start for these genera (test_every_handle_is_cut_first_between_two_positive_genera);
-    # planned alone, as plan_morph would try the other two starts too while the copy is not clean (minutes)
-    plan = _plan_morph(a, vb, tb, **_variants_for(1, 2)[0])
+    plan = plan_morph(a, vb, tb)
     # B's genus by Euler's relation; every node keeps three neighbours
     assert _euler_genus(a) == 1
     assert _euler_genus(plan.start) == 2 == plan.genus == plan.start.counts.genus
@@ -87,19 +78,26 @@ def test_a_torus_becomes_an_eight_through_genus_0():
     # the copy renders the eight both ways within the issue's tolerance and never crosses itself
     _assert_within_tolerance(plan)
     assert plan.intersections["copy"] == 0 == plan.intersections["target"]
+    assert plan.folds == 0  # measured 0.05 / 0.16 %, 0.06 / 0.18 %
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="eight.off -> torus.off: the twice-cut eight's probe never leaves its folds (about 300 folded nodes "
-    "at 200-800 steps) and its membranes are found off the torus's hole; no start gives a clean copy yet",
-)
 def test_an_eight_becomes_a_torus():
     a = from_triangles(*load_triangle_mesh(shared_file("closed/eight.off")))
     vb, tb = load_triangle_mesh(shared_file("closed/torus.off"))
-    plan = _plan_morph(a, vb, tb, **_variants_for(2, 1)[0])
+    plan = plan_morph(a, vb, tb)
     assert _euler_genus(a) == 2
-    assert _euler_genus(plan.start) == 1 == plan.genus
+    assert _euler_genus(plan.start) == 1 == plan.genus == plan.start.counts.genus
     plan.start.validate()
+    # through genus 0: both of the eight's handles cut (T4), the torus's joined (T3); measured 0.06 / 0.16 %,
+    # 0.07 / 0.17 %, no folded node, no crossing
+    kinds = plan.transformation.kinds
+    assert (kinds == 4).sum() == 2 and (kinds == 3).sum() == 1
     _assert_within_tolerance(plan)
-    assert plan.intersections["copy"] == 0
+    assert plan.intersections["copy"] == 0 == plan.intersections["target"]
+    assert plan.folds == 0
+    # the legs (the genus changes between them) morph without turning inside out, and B -> A is T's inverse
+    for s0, s1 in plan.legs:
+        res = morph(s0, s1, steps=20, record_every=10)
+        assert res.converged
+    back = plan.reverse()
+    assert back.genus == 2 and back.start.n_nodes == a.n_nodes
