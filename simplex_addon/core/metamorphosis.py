@@ -13,6 +13,11 @@ editing by hand. :func:`plan_morph` computes it:
    least visible. :meth:`~.topology.MeshEditor.cut_cycle` makes it a zig-zag by T2s, the
    T4's two new faces close the cut and T5s split them. A cut torus is a bent tube, no
    blob: its copy starts from a spherical embedding (Tutte in a disk, onto the sphere).
+   Between two different positive genera *every* handle of A is cut first (the copy goes
+   through genus 0, and B's tunnels are all joined as from a sphere: :func:`_variants_for`);
+   that copy's embedding is evened (:func:`_even_on_sphere`: the harmonic one crowds a cut
+   tube's ends), its probe goes on while folded, and a fit stage that crosses it over is
+   undone.
 1. **A copy of A is fitted onto B's surface.** The copy is first relaxed into a
    blob under curvature continuity (A's own structure, none of its detail) and
    stretched onto the ellipsoid of B's principal axes that encloses B, like a fit's
@@ -59,9 +64,9 @@ sphere -> eight.off, sphere -> kitten and sphere -> fertility reach the genus an
 issue's accuracy (0.03-0.24 % mean both ways), the first two with no folded node on the
 copy or on any frame of either leg. Not reached: the direct morph ``start ->
 target_points`` links A's faces through A's inside (its first frames fold: morph the legs);
-the genus changed between two positive genera (eight -> torus, torus -> eight) lands
-tunnels poorly; spot -> bob is above the p95 target; copies are fold-free only where the
-harmonic patches stay on B.
+spot -> bob is above the p95 target; copies are fold-free only where the harmonic patches
+stay on B. Between two positive genera through genus 0: torus.off -> eight and eight ->
+torus.off within 0.05-0.07 % mean and 0.16-0.18 % p95 both ways, no fold, no crossing.
 """
 
 from __future__ import annotations
