@@ -1,22 +1,29 @@
 """Untangling a fitted simplex mesh on its target: no folded node, no self-intersection (issue 12, item 3).
 
 A metamorphosis's copy (A's mesh fitted onto B, :func:`~.metamorphosis.plan_morph`) can lie on
-B and still be no valid surface: folded nodes (:func:`~.fitting.fold_count`), and sheets of
-the copy piled onto one part of B and crossing each other (:mod:`~.intersect`). The morph's
-last frames are the copy, so they fold and cross there too.
+B and still be no valid surface: folded nodes (:func:`~.fitting.fold_count`), sheets turned
+over on B (faces whose vector area points against B's normal: the middle sheet of an S-fold,
+which the fold test does not see), and sheets crossing each other (:mod:`~.intersect`). The
+morph's last frames are the copy, so they fold and cross there too.
 
 :func:`untangle` moves positions only (every node keeps its three neighbours). The bad nodes
-(folded, or on a face whose fan crosses another face's) are grown by a few rings into regions;
-inside each region, with the rim held, the nodes are relaxed *on B*: each sweep moves every
-node of the region part of the way to the mean of its three neighbours (the umbrella step),
-then back onto B by closest points. With the rim held this converges to a discrete harmonic
-map of the region onto B (Tutte's embedding in a chart of B, where the region is a disc with
-a convex rim), which spreads the piled sheets over the part of B the rim encloses and unfolds
-the creases. A region's new positions are kept only if they lower the count of folded nodes
-plus crossing pairs; regions grow while that count falls. At the end the fit is measured both
-ways (:func:`~.metamorphosis.surface_distances`): a repair that takes it past the issue's
-targets (mean 0.5 %, p95 2 % of B's diagonal), or, for a copy already past them, makes it
-worse, is not taken. A copy with nothing to repair comes back unchanged (the same array).
+(folded, on a face turned against B, or on a face whose fan crosses another face's) are grown
+by 2, 4, 8 or 16 rings into regions; inside each region, with the rim held, the nodes are
+relaxed *on B*: each sweep moves every node of the region part of the way to the mean of its
+three neighbours (the umbrella step), then back onto B by closest points. With the rim held
+this tends to a discrete harmonic map of the region onto B (Tutte's embedding in a chart of B,
+where the region is a disc with a convex rim), which spreads a sheet piled onto its neighbours
+and turns a mirrored one back. A region's new positions are kept where it has fewer bad nodes;
+rounds go on while some region is kept. The repair as a whole is kept only if neither the
+folded nodes nor the crossing pairs rose and one fell, and if the fit both ways
+(:func:`~.metamorphosis.surface_distances`) stays within the issue's targets (mean 0.5 %, p95
+2 % of B's diagonal), or, for a copy already past them, is no worse.
+
+Not repaired (the input comes back, with a note): a copy that covers B more than once
+(:func:`target_cover`: its faces' vector areas along B's normal over B's area; the copies of
+spot -> bob and armadillo -> torus.off read 2.4, wrapping B with their sheets facing the same
+way), which no move of nodes within regions unwinds, and a copy with most of its nodes bad. A
+copy with nothing bad comes back as the same object.
 """
 
 from __future__ import annotations
@@ -39,7 +46,7 @@ ROUNDS = 6
 #: Umbrella sweeps on B per relaxation (about the square of the region's width in rings).
 SWEEPS = 60
 #: The copy's signed cover of B above which it is not repaired: it wraps B more than once (a
-#: positions-only repair within regions cannot unwind that; armadillo -> torus.off's copy: 2.49).
+#: positions-only repair within regions cannot unwind that; armadillo -> torus.off's copy: 2.38).
 MAX_COVER = 1.25
 #: Share of the nodes bad (folded, turned against B or on crossing faces) above which the copy is not repaired:
 #: the regions would be the whole copy (sphere -> fertility.off's copy, 57 %: 112 s of relaxation, which
@@ -219,7 +226,7 @@ class _Components:
         return out
 
 
-def _nearest_region(region: np.ndarray, watch: np.ndarray, nb: np.ndarray, lab: np.ndarray) -> np.ndarray:
+def _nearest_region(region: np.ndarray, watch: np.ndarray, nb: np.ndarray) -> np.ndarray:
     """(n,) index of a node of ``region`` each watched node is attached to (by growing the labels ring by ring)."""
     owner = np.where(region, np.arange(len(region)), -1)
     for _ in range(4):
@@ -227,8 +234,7 @@ def _nearest_region(region: np.ndarray, watch: np.ndarray, nb: np.ndarray, lab: 
         if not len(miss):
             break
         cand = owner[nb[miss]]
-        got = cand.max(axis=1)
-        owner[miss] = got
+        owner[miss] = cand.max(axis=1)
     return np.where(owner >= 0, owner, 0)
 
 
@@ -347,7 +353,7 @@ def untangle(
             # each region (a connected component) kept where it has fewer bad nodes than before
             lab = labels(region)
             watch = _grow(region, nb, 2)
-            wlab = lab[_nearest_region(region, watch, nb, lab)]
+            wlab = lab[_nearest_region(region, watch, nb)]
             k = int(lab.max()) + 1
             before = np.bincount(wlab[watch & bad], minlength=k)
             after = np.bincount(wlab[watch & b], minlength=k)
