@@ -812,7 +812,9 @@ def _refit_stages() -> list:
 #: Where the genus changes and A's is above 0, cut all of A's handles and join all of B's (else only the
 #: difference). Off: measured, eight -> torus.off went from 2.8 % / 13 % (copy to B, mean / p95) and 5.6 % / 13 %
 #: (B to copy) to 0.42 % / 2.0 % and 0.57 % / 3.5 %, but torus.off -> eight from 0.15 % / 0.39 % to 7.3 % / 22 % B to
-#: copy (the cut torus's spherical start is crowded at the cut's faces, and the probe misses a tunnel).
+#: copy (the cut torus's spherical start is crowded at the cut's faces, and the probe misses a tunnel). The default
+#: of :func:`_plan_morph` only: :func:`plan_morph` tries the cut-all start first between two different positive
+#: genera (:func:`_variants_for`), whose start is now evened (:func:`_even_on_sphere`).
 CUT_ALL = False
 #: Faces made by a cut or a closed end are split (T5) until none has more nodes than this.
 MAX_NEW_FACE = 8
