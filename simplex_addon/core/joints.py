@@ -489,8 +489,16 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     which is negative for ``tan(theta / 2) > (L1 + L2) / (2 rho)``, whatever relaxes the band (and
     the same with the other side's ``rho`` for negative turns). The inner side of a bend must
     shorten from ``L1 + L2`` to ``|B - A|``; past that bound it would have to turn back. A hinge at
-    the skin (``rho <= 0``) has no bound. The bound is necessary, not sufficient: a discrete band
-    near it has slivers (``benchmarks/bench_joints.py`` measures how close each relaxation gets).
+    the skin (``rho <= 0``) has no bound.
+
+    This is proved for a round, straight limb (rest normals along ``b`` on the inner skin, the
+    same section at both ends) whose sections keep their normals on their outer side (a skin
+    that tucks sideways is not covered), and for a continuous surface. On the issue's capsule
+    the round-limb value ``2 atan(0.6) = 62`` degrees holds (no fold at 60, 31 nodes at 64); the
+    discrete reach gives 58 here. On a tapered limb it is an estimate: every joint of
+    ``examples/hand.py`` turns 5 degrees past its bound towards the palm without a fold. Near
+    the bound a discrete band has slivers (``benchmarks/bench_joints.py`` measures how close
+    each relaxation gets).
 
     Returns
     -------
