@@ -6,7 +6,6 @@ Coarse meshes (an 80-node ball, a 768-triangle torus) keep every plan to a few s
 from __future__ import annotations
 
 import json
-import re
 import time
 
 import bpy
@@ -490,8 +489,8 @@ def test_the_legs_survive_save_and_reload_and_clear_bakes_removes_them(tmp_path)
     assert euler_genus(ball) == 0
 
 
-def test_a_target_with_ends_is_refused_saying_how_many_and_where_or_morphed_to_its_ends():
-    """Two holes cut in a sphere: refused while the core does not open ends (what, how many, where)."""
+def test_a_target_with_ends_is_morphed_to_its_ends():
+    """Two holes cut in a sphere: the ball takes both ends (core.morph_ends), three neighbours a node."""
     v, t = icosphere(3)
     c = v[t].mean(axis=1)
     keep = (c[:, 2] < 0.8) & (c[:, 0] < 0.85)  # one hole at the top, one at +x
@@ -500,23 +499,44 @@ def test_a_target_with_ends_is_refused_saying_how_many_and_where_or_morphed_to_i
     bpy.context.view_layer.update()
     ball = simplex_ball(2)
     setup_morph(ball, cap)
-    before, state = snapshot(ball), scene_state()
-    try:
-        bpy.ops.object.simplex_morph()
-    except RuntimeError as exc:
-        text = str(exc)
-        assert "Cannot morph 'Ball_simplex' into 'Cap'" in text and "2 ends" in text
-        assert "the target has 2 open end(s)" in text and "world space" in text
-        # where: the two boundaries' centres, world space (the target sits 3 along x)
-        centres = [tuple(float(x) for x in m) for m in re.findall(r"around \(([-\d.]+), ([-\d.]+), ([-\d.]+)\)", text)]
-        assert len(centres) == 2
-        assert any(abs(z - 0.8) < 0.15 and abs(x - 3.0) < 0.15 for x, _, z in centres)  # the top hole
-        assert any(abs(x - 3.85) < 0.15 for x, _, _ in centres)  # the one at +x
-        assert_same(before, snapshot(ball))
-        assert scene_state() == state and ball.data.shape_keys is None and not log_groups(ball)
-    else:  # the core opens ends now: the morph must end with the target's two ends
-        mesh = bridge.read_simplex_mesh(ball)
-        assert mesh.counts.n_ends == 2 and (degrees(ball) == 3).all()
+    assert bpy.ops.object.simplex_morph() == {"FINISHED"}
+    mesh = bridge.read_simplex_mesh(ball)
+    assert mesh.counts.n_ends == 2 and mesh.counts.genus == 0 and (degrees(ball) == 3).all()
+    rig = legs_record(ball)
+    assert [ev["kind"] for ev in rig["events"]].count("end opened") == 2
+
+
+def test_morph_to_target_bakes_a_sphere_into_the_face_scan_with_its_end(capfd):
+    """Sphere -> face.obj (a disc, one end): T logged with its T1s opening the end, the bake on the face."""
+    face = add_mesh_object("Face", *load_triangle_mesh(shared_file("open/face.obj")))
+    face.location = (400.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    ball = simplex_ball(
+        2
+    )  # 320 nodes; the face scan is about 240 across, the ball 2: the morph holds the ball's volume
+    setup_morph(ball, face)
+    assert bpy.ops.object.simplex_morph(frame_start=1, frame_step=2) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "across structures" in out and "topology change: end opened at frame " in out
+    mesh = bridge.read_simplex_mesh(ball)
+    c = mesh.counts
+    assert c.n_ends == 1 and c.genus == 0 and c.n_faces - mesh.n_nodes / 2 == 2  # Euler with the end a face
+    assert (degrees(ball) == 3).all()
+    group = load_log(ball)["groups"][-1]
+    T = core.Transformation.from_json(json.dumps(group["transformation"]))
+    assert 1 in set(T.kinds.tolist())
+    rig = legs_record(ball)
+    (ev,) = [e for e in rig["events"] if e["kind"] == "end opened"]
+    first, last = rig["frames"]
+    # at frame 1 on the ball, or (where the lid is smaller on the copy) where the closed leg hands over
+    assert ev["frame"] == (rig["switches"][0] if ev["when"] == "between the legs" else first)
+    if rig["switches"]:
+        leg1 = rig_objects(ball)[0]
+        assert bridge.read_simplex_mesh(leg1).counts.n_ends == 0 and (degrees(leg1) == 3).all()
+    assert last == final_bake_frame(ball) and len(baked_key_names(ball, MORPH_PREFIX)) >= 3
+    assert distance_to(world(ball, frame_points(ball, last)), face) < 0.02
+    # every baked frame a surface: the check's report
+    assert "baked states fold" not in out or "at most" in out
 
 
 def test_a_later_same_structure_morph_replaces_the_legs_rig():

@@ -123,17 +123,26 @@ def test_cli_morph_gives_the_target_shape_or_one_clear_error(tmp_path):
     assert info["converged"] and info["across_structures"]["mean_from_target"] < 0.005
     # the same genus: one leg, no change of structure on the way
     assert len(info["legs"]) == 1 and info["events"] == [] and info["legs"][0]["frames"][0] == 1
-    # a target with ends (opening ends not done; a genus lowered takes T4 cuts, a genus raised T3 handles):
-    # one clear error, nothing written
+    # a target with ends (core.morph_ends): the end opened, written as a hole, and reported with its frame
     cap = tmp_path / "cap.ply"
     keep = m.vertices[m.faces].mean(axis=1)[:, 2] < 0.6
     trimesh.Trimesh(m.vertices, m.faces[keep], process=False).export(cap)
-    r = run_cli("morph", ball, cap, tmp_path / "no.obj")
+    out = tmp_path / "open.obj"
+    r = run_cli("--json", "morph", ball, cap, out, "--steps", "40")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert [ev["kind"] for ev in info["events"]] == ["end opened"]
+    written = from_polygons(*read_polygons(out))
+    assert written.counts.n_ends == 1 and written.counts.genus == 0
+    # a non-manifold target (a fin on an edge): one clear error saying what, how many and where; nothing written
+    fin = tmp_path / "fin.ply"
+    v2 = np.vstack([m.vertices, [[2.0, 0.0, 0.0]]])
+    f2 = np.vstack([m.faces, [[m.faces[0][0], m.faces[0][1], len(m.vertices)]]])
+    trimesh.Trimesh(v2, f2, process=False).export(fin)
+    r = run_cli("morph", ball, fin, tmp_path / "no.obj")
     last = r.stderr.strip().splitlines()[-1]
-    assert r.returncode == 2 and last.startswith("error: ") and "genus 0" in last  # what: the pair, the ends
-    assert "1 ends" in last and "not done yet" in last
-    assert "the target has 1 end(s): 24 nodes around (0, 0, 0.6" in last  # where: the cap's rim, z = 0.6
-    assert not (tmp_path / "no.obj").exists()
+    assert r.returncode == 2 and last.startswith("error: ") and "not manifold: 1 edges" in last
+    assert "(first: vertices" in last and not (tmp_path / "no.obj").exists()
 
 
 def test_cli_morph_across_genus_bakes_the_plans_legs_and_says_where_the_structure_changes(tmp_path):

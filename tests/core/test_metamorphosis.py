@@ -258,10 +258,12 @@ def test_an_open_mesh_gets_its_end_closed(tmp_path):
     assert acc["mean_to_target"] < 0.005 and acc["mean_from_target"] < 0.005, acc
 
 
-def test_a_target_with_ends_is_refused_with_both_counts():
+def test_a_target_with_ends_is_planned_with_its_ends():
+    # a hole of one triangle, smaller than the copy's faces: its lid is a face and its ring (core.morph_ends)
     v, f = ico_triangles(3)
-    with pytest.raises(TopologyError, match="genus 0 and 0 ends, the target genus 0 and 1 ends: a target with ends"):
-        plan_morph(sphere(2), v, f[1:])
+    plan = plan_morph(sphere(2), v, f[1:])
+    assert plan.ends == 1 == plan.start.counts.n_ends and plan.genus == 0
+    assert [e["kind"] for e in plan.events] == ["end opened"]
 
 
 def test_the_kittens_handle_lands_in_its_tunnel():
@@ -362,10 +364,11 @@ def test_the_command_line_morphs_across_structures(tmp_path, spot, capfd):
     assert report["across_structures"]["mean_to_target"] < 0.005
     t = Transformation.from_json(tj.read_text())
     assert len(t) == report["across_structures"]["operations"] > 0
-    # and the refusal of a target with ends comes out as one clear line
+    # and the refusal of a target no T is found for (non-manifold: a fin on an edge) comes out as one clear line
     v, f = ico_triangles(3)
-    cap = tmp_path / "cap.obj"
-    trimesh.Trimesh(v, f[1:], process=False).export(cap)
-    code = cli.main(["morph", str(start), str(cap), str(tmp_path / "x.obj")])
+    fin = tmp_path / "fin.obj"
+    v2 = np.vstack([v, [[2.0, 0.0, 0.0]]])
+    trimesh.Trimesh(v2, np.vstack([f, [[f[0][0], f[0][1], len(v)]]]), process=False).export(fin)
+    code = cli.main(["morph", str(start), str(fin), str(tmp_path / "x.obj")])
     err = capfd.readouterr().err
-    assert code == 2 and "1 ends" in err and not (tmp_path / "x.obj").exists()
+    assert code == 2 and "not manifold" in err and "1 edges" in err and not (tmp_path / "x.obj").exists()

@@ -14,7 +14,7 @@ from simplex_addon.core.io import load_triangle_mesh
 from simplex_addon.core.metamorphosis import check_frames
 from simplex_addon.core.morph import _Size
 from tests.conftest import shared_file
-from tests.meshes import ico_triangles, sphere
+from tests.meshes import sphere
 
 
 def test_two_crossing_spheres_meet_on_their_circle_and_one_sphere_does_not_cross_itself():
@@ -120,11 +120,6 @@ def test_a_plan_that_finds_no_t_names_the_pair_and_the_step():
     assert "tunnel" in err.step
     assert str(err).startswith("no T(A -> B) for the mesh (320 nodes") and "spans only 0 of its tunnels" in str(err)
     assert isinstance(err.__cause__, TopologyError) and not isinstance(err.__cause__, PlanError)
-    # a target with ends is refused at the pair's check
-    v, f = ico_triangles(3)
-    with pytest.raises(PlanError, match="at checking the pair: the mesh has genus 0") as info:
-        plan_morph(from_triangles(*ico_triangles(2)), v, f[1:])
-    assert "1 ends" in info.value.pair
 
 
 def test_an_eight_with_a_hole_is_fitted_from_its_own_shape_not_wrapped_twice_round_the_eight():
