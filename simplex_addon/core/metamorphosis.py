@@ -56,8 +56,8 @@ editing by hand. :func:`plan_morph` computes it:
 6. **Errors.** A TopologyError inside any step comes out as a :class:`~.errors.PlanError`
    naming the pair and the step.
 
-A target with ends is refused with both counts (opening ends and fitting an open
-surface are not done).
+A target with ends is capped, planned closed, and the copy's lids over the caps are opened
+as ends by recorded T1s (:mod:`.morph_ends`).
 
 Measured (benchmarks/bench_metamorphosis.py, the README's table): sphere -> torus.off,
 sphere -> eight.off, sphere -> kitten and sphere -> fertility reach the genus and the
@@ -1235,7 +1235,7 @@ def plan_morph(
     Raises
     ------
     PlanError
-        No T found (B with ends, several components, a tunnel of B no membrane spans, a handle
+        No T found (several components, a tunnel of B no membrane spans, a handle
         of A that cannot be cut, a T3 refused ...): ``pair`` and ``step`` say where.
     MeshInputError
         B is not a valid closed triangle mesh (non-manifold, degenerate ...).
@@ -1375,7 +1375,7 @@ def _plan_morph(
     Parameters
     ----------
     mesh : SimplexMesh
-        A: one component, any genus; with ends only if B has none (they are closed).
+        A: one component, any genus, with or without ends (closed where B has none).
     target_vertices, target_triangles : array-like
         B's triangles (closed and manifold).
     nodes : int, optional
@@ -1391,7 +1391,7 @@ def _plan_morph(
     Raises
     ------
     TopologyError
-        B with ends (opening ends is not done), several components, B with tunnels the fitted
+        Several components, B with tunnels the fitted
         copy does not span as facing membranes (no T3 found), or a handle of A that cannot be
         cut.
     MeshInputError
