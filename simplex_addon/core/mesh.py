@@ -126,7 +126,8 @@ def trace_faces(
     if n_faces == 0:
         return offsets.astype(np.int32), face_corners, True
     first = np.empty(n_faces, dtype=dtype)
-    first[labels] = np.arange(len(labels), dtype=dtype)  # any corner of each face
+    # any corner of each face (intp indices: numpy's own cast of int32 ones takes longer)
+    first[labels.astype(np.intp, copy=False)] = np.arange(len(labels), dtype=dtype)
     consistent = True
     # Walk all faces a step at a time. While every face is still walking, the
     # write positions are the face starts plus the step (in order: cache
