@@ -1,6 +1,6 @@
 """Articulated joints (issue 11): folds, the crease's bisection, live posing speed, the bake.
 
-    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only capsule|hand|live|bake ...]
+    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only capsule|hand|live|bake|limbs ...]
 
 Tables:
 
@@ -34,6 +34,13 @@ Tables:
 4. The bake of a 250-frame keyed hand animation (open -> grasp -> fist -> open) through
    ``object.simplex_joint_bake``: seconds and shape keys, against 10 frames baked with the
    paper's kernel (the previous default) scaled to 250.
+5. Other limbs (issue 11's general check), one joint each with the hinge Joint from Selection
+   proposes (``propose_axis_vertices`` for limits -10 / 120 degrees): capsules of radius 0.3,
+   0.5 and 0.8 with bands of 0.6 to 1.5 radii (folded nodes / nodes folded under the local test
+   alone), and the tips of the armadillo (subdivided once; twice without ``--quick``), bob and
+   spot (subdivided once): the tips are the local maxima of the geodesic distance from the node
+   nearest the centroid, the crease at 0.3 of that distance from the tip, the reference contour
+   1.2 limb radii further.
 """
 
 from __future__ import annotations
@@ -358,10 +365,132 @@ def table_bake(quick):
     )
 
 
+def _data_mesh(name, subdivisions=0):
+    """A closed mesh of ``../shared/data/closed`` (OBJ read by hand: their textures need PIL)."""
+    import trimesh
+
+    path = REPO.parent / "shared" / "data" / "closed" / name
+    if path.suffix == ".obj":
+        vs, fs = [], []
+        for line in path.read_text().splitlines():
+            t = line.split()
+            if t and t[0] == "v":
+                vs.append([float(x) for x in t[1:4]])
+            elif t and t[0] == "f":
+                fs.append([int(x.split("/")[0]) - 1 for x in t[1:4]])
+        m = trimesh.Trimesh(np.array(vs), np.array(fs), process=True)
+    else:
+        m = trimesh.load(path, process=True, force="mesh")
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    for _ in range(subdivisions):
+        v, f = trimesh.remesh.subdivide(v, f)
+    return core.from_triangles(v, f)
+
+
+def _geodesic(mesh, source):
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    e, p = mesh.edges, mesh.points
+    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    g = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
+    return dijkstra(g, directed=False, indices=[int(source)], min_only=True)
+
+
+def _limb_joint(mesh, tip, s, band, limits):
+    """A joint at geodesic distance ``s`` from ``tip``, its reference contour ``band`` further, the
+    hinge proposed for ``limits`` (Joint from Selection's ``propose_axis_vertices``)."""
+    from simplex_addon.core.contours import contour_from_level
+
+    g = _geodesic(mesh, tip)
+    p, e = mesh.points, mesh.edges
+    edge = float(np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1).mean())
+
+    def loop(at):
+        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * edge].mean(axis=0))
+
+    mov, ref = loop(s), loop(s + band)
+    face = int(mesh.corner_faces[int(tip), 0])
+    axis = propose_axis_vertices(mesh, mov, ref, face, limits=limits)
+    return Joint(mov, ref, face, axis_vertices=axis, limits=limits, name=f"tip {tip}")
+
+
+def table_limbs(quick):
+    """Joints on other limbs: folded nodes at 30/60/90/120 deg with the proposed hinge."""
+    from simplex_addon.core.joint_checks import neighbour_normals
+
+    limits = (-math.radians(10), math.radians(120))
+    print(
+        "\n5. Other limbs, one joint each, the hinge from propose_axis_vertices for limits -10 / 120 deg: "
+        "folded nodes (n_joint_folded) at 30 / 60 / 90 / 120 deg, and (capsules) those whose normal points "
+        "against their neighbours' mean (the local test alone)"
+    )
+    for radius, height, sections in ((0.5, 4.0, 48), (0.3, 4.0, 32), (0.8, 5.0, 64), (0.5, 4.0, 24)):
+        mesh = capsule_mesh(radius=radius, height=height, sections=sections)
+        nb = np.asarray(mesh.neighbors)
+        face = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
+        moving = contour_from_plane(mesh, [0, 0, 0.3], [0, 0, 1])
+        for band in (0.6, 0.8, 1.0, 1.5):
+            ref = contour_from_plane(mesh, [0, 0, 0.3 - band * radius], [0, 0, 1])
+            axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], limits=limits)
+            j = Joint(moving, ref, face, axis_vertices=axis, limits=limits)
+            rig = JointRig(mesh, [j])
+            cells = []
+            for a in ANGLES:
+                p = rig.pose([math.radians(a)])
+                r = joint_report(mesh, mesh.points, p, [j], rig.regions)
+                n1 = neighbour_normals(p, nb)
+                local = (np.einsum("ij,ij->i", n1, n1[nb].mean(axis=1)) < 0) & ~r["rest_folded"]
+                cells.append(f"{r['n_joint_folded']}/{int(local.sum())}")
+            print(
+                f"   capsule radius {radius}, {mesh.n_nodes:,} nodes, band {band} radii, hinge "
+                f"{mesh.points[list(axis)].mean(axis=0)[0] / radius:+.2f} radius, bound "
+                f"{math.degrees(rig.fold_free[0][1]):.0f} deg: " + " / ".join(cells)
+            )
+    meshes = [("armadillo_1k.off", 1), ("bob_tri.obj", 0), ("spot_triangulated.obj", 1)]
+    if not quick:
+        meshes.insert(1, ("armadillo_1k.off", 2))
+    for name, sub in meshes:
+        mesh = _data_mesh(name, sub)
+        p, nb = mesh.points, np.asarray(mesh.neighbors)
+        body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+        g = _geodesic(mesh, body)
+        top = g.copy()
+        for _ in range(8):  # the tips: local maxima of the distance from the body over 8 rings
+            top = np.maximum(top, top[nb].max(axis=1))
+        tips = np.flatnonzero(g >= top - 1e-12)
+        tips = tips[np.argsort(-g[tips])][:8]
+        print(f"   {name}, subdivided {sub}x: {mesh.n_nodes:,} nodes, {len(tips)} tips")
+        for tip in tips:
+            s = 0.3 * g[tip]  # the crease at 0.3 of the tip's distance from the body
+            try:
+                first = _limb_joint(mesh, tip, s, 0.3 * s, limits)
+                q = p[first.moving.nodes]
+                r0 = float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean())
+                j = _limb_joint(mesh, tip, s, 1.2 * r0, limits)  # band 1.2 limb radii
+                rig = JointRig(mesh, [j])
+            except core.SimplexError as exc:
+                print(f"     tip {tip}: no joint ({str(exc)[:70]})")
+                continue
+            cells = [
+                joint_report(mesh, p, rig.pose([math.radians(a)]), [j], rig.regions)["n_joint_folded"] for a in ANGLES
+            ]
+            print(
+                f"     tip {tip} (radius {r0:.3f}, band {int(rig.regions[0].band.sum())} nodes, bound "
+                f"{math.degrees(rig.fold_free[0][1]):.0f} deg): " + " / ".join(str(c) for c in cells)
+            )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer rows (no star memory, no 80k hand)")
-    tables = {"capsule": table_capsule, "hand": table_hand, "live": table_live, "bake": table_bake}
+    tables = {
+        "capsule": table_capsule,
+        "hand": table_hand,
+        "live": table_live,
+        "bake": table_bake,
+        "limbs": table_limbs,
+    }
     ap.add_argument("--only", choices=sorted(tables), action="append", help="only these tables (repeatable)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(REPO / "tests" / "blender"))
