@@ -678,7 +678,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("smooth", "accurate", "adaptive"),
         default="smooth",
         help="smooth: intermediate shapes stay smooth (for a bake); accurate: the closest fit on the "
-        "icosphere; adaptive: refined (T5) where the fit asks, 48,000 nodes from --resolution 5",
+        "icosphere; adaptive: refined (T5) where the fit asks, 49,800 nodes from --resolution 5",
     )
     fp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the fit")
     fp.add_argument("--bake-every", type=int, default=25, help="record a state every k steps for the bake")

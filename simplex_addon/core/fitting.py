@@ -577,6 +577,13 @@ class FoldTest:
         return folded
 
 
+def _cross3(a, b):
+    """``np.cross`` over the last axis of two broadcastable (..., 3) arrays, without its axis shuffles."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 class FoldRelaxer:
     """Takes the folds out of positions on one structure by shape matching its faces to regular polygons.
 
@@ -613,69 +620,66 @@ class FoldRelaxer:
             corners = np.exp(2j * np.pi * np.arange(k) / k)
             self.groups.append((ring, corners, 0.5 / np.sin(np.pi / k)))
 
-    def _targets(self, p, faces):
-        """Sum of the regular-polygon corners over ``faces`` per node, and their counts."""
-        acc = np.zeros((self.n, 3))
-        cnt = np.zeros(self.n)
+    def _faces(self, p, faces, targets: bool = True):
+        """For ``faces``: which are flipped (a fan triangle against the face's vector area, or no
+        area), and the sum of their regular-polygon corners per node with the counts."""
+        flipped = np.zeros(len(faces), dtype=bool)
         rows, xs = [], []
         g_of = self.group_of[faces]
         for g, (ring_all, corners, radius) in enumerate(self.groups):
-            ring = ring_all[self.row_of[faces[g_of == g]]]
-            if not len(ring):
+            sel = np.flatnonzero(g_of == g)
+            if not len(sel):
                 continue
+            ring = ring_all[self.row_of[faces[sel]]]
             q = p[ring]  # (f, k, 3)
             c = q.mean(axis=1)
             z = q - c[:, None, :]
-            a = np.cross(z, np.roll(z, -1, axis=1)).sum(axis=1)
-            a /= np.maximum(np.linalg.norm(a, axis=1), 1e-300)[:, None]
+            zn = z[:, np.r_[1 : z.shape[1], 0], :]
+            tri = _cross3(z, zn)  # the fan's normals from the centroid
+            a = tri.sum(axis=1)
+            aa = np.einsum("fj,fj->f", a, a)
+            flat = aa <= 1e-24 * np.einsum("fkj,fkj->fk", tri, tri).max(initial=0.0)
+            flipped[sel] = (np.einsum("fkj,fj->fk", tri, a) < 0).sum(axis=1, dtype=np.intp) > 0
+            flipped[sel] |= flat
+            if not targets:
+                continue
+            a /= np.sqrt(np.maximum(aa, 1e-300))[:, None]
             u = z[:, 0] - np.einsum("fj,fj->f", z[:, 0], a)[:, None] * a
-            un = np.linalg.norm(u, axis=1)
+            un = np.sqrt(np.einsum("fj,fj->f", u, u))
             flat_u = ~(un > 1e-300)  # first corner on the normal line: any direction in the plane
-            u[flat_u] = np.cross(a[flat_u], [1.0, 0.0, 0.0]) + np.cross(a[flat_u], [0.0, 1.0, 0.0]) * 1e-3
-            u /= np.maximum(np.linalg.norm(u, axis=1), 1e-300)[:, None]
-            w = np.cross(a, u)
+            if flat_u.any():
+                u[flat_u] = _cross3(a[flat_u], np.array([1.0, 1e-3, 0.0]))
+                un[flat_u] = np.sqrt(np.einsum("fj,fj->f", u[flat_u], u[flat_u]))
+            u /= np.maximum(un, 1e-300)[:, None]
+            w = _cross3(a, u)
             zc = np.einsum("fkj,fj->fk", z, u) + 1j * np.einsum("fkj,fj->fk", z, w)
-            turn = (zc * np.conj(corners)[None, :]).sum(axis=1)
-            turn = np.where(np.abs(turn) > 1e-300, turn / np.maximum(np.abs(turn), 1e-300), 1.0)
-            edge = np.linalg.norm(z - np.roll(z, -1, axis=1), axis=2).mean(axis=1)
+            turn = zc @ np.conj(corners)
+            at = np.abs(turn)
+            turn = np.where(at > 1e-300, turn / np.maximum(at, 1e-300), 1.0)
+            e = z - zn
+            edge = np.sqrt(np.einsum("fkj,fkj->fk", e, e)).mean(axis=1)
             t = (radius * edge * turn)[:, None] * corners[None, :]
             x = c[:, None, :] + t.real[..., None] * u[:, None, :] + t.imag[..., None] * w[:, None, :]
             rows.append(ring.ravel())
             xs.append(x.reshape(-1, 3))
+        acc = np.zeros((self.n, 3))
+        cnt = np.zeros(self.n)
         if rows:
             r, x = np.concatenate(rows), np.concatenate(xs)
             for j in range(3):
                 acc[:, j] = np.bincount(r, weights=x[:, j], minlength=self.n)
             cnt = np.bincount(r, minlength=self.n).astype(np.float64)
-        return acc, cnt
+        return flipped, acc, cnt
 
-    def _flipped(self, p, faces):
-        """(len(faces),) bool: faces with a fan triangle against the face's vector area (or no area)."""
-        out = np.zeros(len(faces), dtype=bool)
-        g_of = self.group_of[faces]
-        for g, (ring_all, _, _) in enumerate(self.groups):
-            sel = np.flatnonzero(g_of == g)
-            if not len(sel):
-                continue
-            q = p[ring_all[self.row_of[faces[sel]]]]
-            z = q - q.mean(axis=1)[:, None, :]
-            tri = np.cross(z, np.roll(z, -1, axis=1))  # (f, k, 3) fan normals from the centroid
-            a = tri.sum(axis=1)
-            aa = np.einsum("fj,fj->f", a, a)
-            flat = aa <= 1e-24 * np.einsum("fkj,fkj->fk", tri, tri).max(initial=0.0)
-            out[sel] = (np.einsum("fkj,fj->fk", tri, a) < 0).any(axis=1) | flat
-        return out
-
-    def __call__(self, points, rings=(2, 4, 8, 16), sweeps: int = 40, step: float = 0.5, umbrella: float = 0.5):
+    def __call__(self, points, rings=(2, 4, 8, 16), sweeps: int = 60, step: float = 0.8, umbrella: float = 0.5):
         """``(points, folded nodes left)``: a relaxed copy of ``points`` (the input if nothing is folded).
 
         Rounds of at most ``sweeps`` sweeps, one per entry of ``rings`` (the region: the nodes of
         the flipped faces grown by that many rings), while folds are left. In the second half of
         every round after the first, each node's target is blended with its neighbours' mean
-        (weight ``umbrella``):
-        a face twisted across a thin part (an ear's rim) has no good plane of its own, and the
-        umbrella step flattens it with its neighbourhood. Only the faces round the region are
-        tested again after a sweep (the others did not move).
+        (weight ``umbrella``): a face twisted across a thin part (an ear's rim) has no good plane
+        of its own, and the umbrella step flattens it with its neighbourhood. Only the faces round
+        the region are tested again after a sweep (the others did not move).
         """
         p0 = np.asarray(points, dtype=np.float64)
         folded = self.fold(p0)
@@ -683,25 +687,27 @@ class FoldRelaxer:
             return p0, 0
         x = p0.copy()
         nb = self.nb
+        nb0, nb1, nb2 = (np.ascontiguousarray(nb[:, j]) for j in range(3))
         flipped = np.zeros(len(self.group_of), dtype=bool)
         bad = np.unique(self.corner_faces[folded])
-        flipped[bad] = self._flipped(x, bad)
+        flipped[bad] = self._faces(x, bad, targets=False)[0]
         for round_, r in enumerate((rings,) if np.isscalar(rings) else rings):
             for k in range(int(sweeps)):
                 # the region follows the folds (taken again every sweep)
                 region = np.zeros(self.n, dtype=bool)
                 region[self._face_nodes(np.flatnonzero(flipped))] = True
-                for _ in range(int(r)):
-                    region |= region[nb].any(axis=1)
+                for _ in range(int(r)):  # one ring: a node or one of its three neighbours (no axis reduce)
+                    region = region | region[nb0] | region[nb1] | region[nb2]
                 idx = np.flatnonzero(region)
                 faces = np.unique(self.corner_faces[idx])
-                acc, cnt = self._targets(x, faces)
+                _, acc, cnt = self._faces(x, faces)
                 move = idx[cnt[idx] > 0]
                 target = acc[move] / cnt[move, None]
                 if umbrella > 0 and round_ > 0 and 2 * k >= int(sweeps):
                     target = (1.0 - umbrella) * target + umbrella * x[nb[move]].mean(axis=1)
                 x[move] += step * (target - x[move])
-                flipped[faces] = self._flipped(x, faces)
+                # every face that moved is tested again (one may flip at the region's rim)
+                flipped[faces] = self._faces(x, faces, targets=False)[0]
                 if not flipped.any():
                     return x, 0
         return x, int(self.fold(x).sum())
@@ -713,10 +719,13 @@ class FoldRelaxer:
         )
 
 
-def relax_folds(mesh, points=None, rings: int = 2, sweeps: int = 60, step: float = 0.5):
-    """:class:`FoldRelaxer` once: ``(points, folded nodes left)`` for ``points`` (default ``mesh.points``)."""
+def relax_folds(mesh, points=None, **options):
+    """:class:`FoldRelaxer` once: ``(points, folded nodes left)`` for ``points`` (default ``mesh.points``).
+
+    ``options``: those of :meth:`FoldRelaxer.__call__` (``rings``, ``sweeps``, ``step``, ``umbrella``).
+    """
     p = mesh.points if points is None else points
-    return FoldRelaxer(mesh)(p, rings=rings, sweeps=sweeps, step=step)
+    return FoldRelaxer(mesh)(p, **options)
 
 
 def mean_edge_length(points, neighbors) -> float:
@@ -1713,13 +1722,14 @@ def adaptive_stages():
       centroids (``transfer="centroid"``; the exact inverse amplifies
       node-scale roughness).
 
-    From 20,480 nodes the mesh is refined twice, to 35,000 and 48,000 nodes
+    From 20,480 nodes the mesh is refined twice, to 35,000 and 49,800 nodes
     (T5 where the surface turns, the data are far along the normal, or the
     mesh misses data, ``adapt_reverse``; the new nodes on the curved surface,
     :class:`RefinementMap`; recorded in :attr:`FitResult.transformation`),
-    each followed by a short relaxation on all the data: each node pulled to
-    the centroid of its 8 nearest scan points (``data_k``, the scanner's noise
-    averaged) along its normal smoothed over 4 rings (``normal_rings``) and
+    each followed by a short relaxation on all the data and ending with its
+    folded nodes relaxed out (``relax_folds``): each node pulled to the
+    Gaussian-weighted mean of its 16 nearest scan points (``data_k``,
+    ``data_weighting``: the scanner's noise averaged) along its normal smoothed over 4 rings (``normal_rings``) and
     capped at 0.2 edge a step, under a weak normal smoothing (``alpha_normal``
     0.06) and a weak attraction from every k-th point (about 2 a node) more
     than an edge from the mesh (``attraction_gap``, as in the coarse stages),
@@ -1739,7 +1749,11 @@ def adaptive_stages():
         range_edges=3.0,
         attraction=0.1,
         attraction_sample=2,
-        data_k=8,
+        # the Gaussian-weighted mean of 16 points (the 8th nearest's distance the width), not the plain
+        # centroid of 8: 0.0267 % / 0.0749 % (5.13 % of the vertices over 0.074 %) against 0.0268 % /
+        # 0.0760 % (5.22 %) in the same run
+        data_k=16,
+        data_weighting="gauss",
         normal_rings=4,
         attraction_rings=2,  # the pull of a few points moves a neighbourhood (folds 960 at most, 1,214 without)
         lateral_edges=1.0,
@@ -1785,10 +1799,14 @@ def adaptive_stages():
         ),
         # short relaxations: 60/30/50 steps in the last three stages fitted closer (0.0286 % / 0.0786 %)
         # than 80/40/60 (0.0306 % / 0.0807 %), in less time
-        FitStage(5, steps=30, adapt_nodes=35000, **fine),
+        # each refinement ends with its folds relaxed out (FoldRelaxer): the second starts from a mesh
+        # without them, and ends closer (with the weighted mean and 49,800 nodes: 4.83-5.03 % of the
+        # vertices over 0.074 % in four runs with the node counts 49,700-49,900 and 34,500-35,000,
+        # against 5.09 % without the first relaxation)
+        FitStage(5, steps=30, adapt_nodes=35000, relax_folds=True, **fine),
         # a stronger last attraction reaches the underside of the base (0.0306 % / 0.0807 % where 0.1 gave
         # 0.0326 % / 0.0817 %; 0.15 in both refinements folded 1,354 nodes, 0.2 folded 2,927)
-        FitStage(5, steps=50, adapt_nodes=48000, attraction_every=10, relax_folds=True, **{**fine, "attraction": 0.15}),
+        FitStage(5, steps=50, adapt_nodes=49800, attraction_every=10, relax_folds=True, **{**fine, "attraction": 0.15}),
     ]
 
 

@@ -10,6 +10,7 @@ import pytest
 
 from simplex_addon.cli import _fit_stages, main
 from simplex_addon.core import ParameterError, from_polygons
+from simplex_addon.core.fitting import fold_count
 from simplex_addon.core.io import read_polygons
 from simplex_addon.operators import bridge
 from simplex_addon.operators.bake import baked_key_names
@@ -74,7 +75,8 @@ def test_fit_stage_schedules():
         _fit_stages(9)
     adaptive = _fit_stages(5, schedule="adaptive")
     assert [s.subdivisions for s in adaptive] == [3, 4, 5, 5, 5]
-    assert [s.adapt_nodes for s in adaptive] == [0, 0, 0, 35000, 48000]
+    assert [s.adapt_nodes for s in adaptive] == [0, 0, 0, 35000, 49800]
+    assert [s.relax_folds for s in _fit_stages(5)] == [False, False, True]  # every schedule ends unfolded
     assert all(s.adapt_nodes == 0 for s in _fit_stages(4, schedule="adaptive"))  # refinement starts at 5
 
 
@@ -102,7 +104,7 @@ def test_fit_adaptive_schedule_bakes_through_the_refinement(tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     assert len(result["stages"]) == 5
     assert [s["refined"] > 0 for s in result["stages"]] == [False] * 3 + [True] * 2
-    assert 44000 <= result["nodes"] <= 48000
+    assert 44000 <= result["nodes"] <= 49800
     p, off, fv = read_polygons(out)
     assert from_polygons(p, off, fv).validate(check_orientation=False).n_nodes == result["nodes"]
     bpy.ops.wm.open_mainfile(filepath=str(blend))
@@ -113,6 +115,15 @@ def test_fit_adaptive_schedule_bakes_through_the_refinement(tmp_path, capsys):
     with bridge.evaluated_mesh(ob, bpy.context.evaluated_depsgraph_get()) as me:
         final = bridge.read_mesh_arrays(me).points
     np.testing.assert_allclose(final, p, atol=1e-5)  # the refined states replay onto the final structure
+    # every baked state is a surface without folded nodes (issue 15, item 3)
+    simplex = from_polygons(p, off, fv)
+    keys = ob.data.shape_keys.key_blocks
+    co = np.empty(3 * len(ob.data.vertices), dtype=np.float32)
+    folds = []
+    for name in baked_key_names(ob):
+        keys[name].data.foreach_get("co", co)
+        folds.append(fold_count(simplex, co.reshape(-1, 3).astype(np.float64)))
+    assert folds == [0] * len(folds)
 
 
 def test_fit_errors_are_one_line(tmp_path, capsys):
