@@ -639,3 +639,19 @@ def test_past_its_bound_a_band_turns_against_the_half_turn_without_crumpling(cap
     local = np.einsum("ij,ij->i", nrm, nrm[mesh.neighbors].mean(axis=1)) < 0
     assert not (local & ~rep["rest_folded"]).any()
     assert rep["n_joint_folded"] <= 190
+
+
+def test_past_its_bound_a_finger_joint_does_not_crumple(hand_rig):
+    """hand_surface.off, little.abduct turned alone to 90 degrees (its fold bound is 50, its limit
+    30): its band turns against the half turn, but no node's normal against its neighbours'
+    (12 did, and 50 nodes were folded against 44, before the second untangling)."""
+    mesh, joints, flex, rig = hand_rig
+    k = [j.name for j in joints].index("little.abduct")
+    assert math.degrees(rig.fold_free[k][1]) < 60
+    angles = np.zeros(len(joints))
+    angles[k] = math.radians(90)
+    p = rig.pose(angles, clamp=False)
+    rep = joint_report(mesh, mesh.points, p, joints, rig.regions)
+    nrm = neighbour_normals(p, mesh.neighbors)
+    local = (np.einsum("ij,ij->i", nrm, nrm[mesh.neighbors].mean(axis=1)) < 0) & ~rep["rest_folded"]
+    assert 0 < rep["n_joint_folded"] <= 44 and not local.any()
