@@ -17,7 +17,9 @@ into a Blender mesh with foreach_set. Rows:
 Best of ``--repeat`` runs after one warm-up (the operator's new object is
 deleted, untimed, after each run); ratios against the GN evaluation of the
 same mesh. The operator's default run and the GN evaluation take turns, round
-after round, so a slow stretch of the shared machine hits both.
+after round, so a slow stretch of the shared machine hits both. The last line
+gives the two's CPU time (all the process's threads), which load disturbs less
+than the wall time (the target's measure).
 """
 
 from __future__ import annotations
@@ -55,21 +57,27 @@ def best(fn, repeat, cleanup=None):
     return min(times)
 
 
-def interleaved(fns, repeat):
+def interleaved(fns, repeat, cpu=None):
     """Best time of each ``(fn, cleanup)`` over ``repeat`` rounds, the fns taking turns.
 
     Taking turns keeps a slow stretch of a shared machine from landing on one
-    side of a ratio only. Round 0 is a warm-up.
+    side of a ratio only. Round 0 is a warm-up. ``cpu``, a list, receives the
+    least process CPU time (every thread of the process) of each fn.
     """
     times = [[] for _ in fns]
+    cpus = [[] for _ in fns]
     for i in range(repeat + 1):
         for k, (fn, cleanup) in enumerate(fns):
+            c = time.process_time()
             t = time.perf_counter()
             fn()
             if i:
                 times[k].append(time.perf_counter() - t)
+                cpus[k].append(time.process_time() - c)
             if cleanup is not None:
                 cleanup()
+    if cpu is not None:
+        cpu[:] = [min(cs) for cs in cpus]
     return [min(ts) for ts in times]
 
 
@@ -124,7 +132,10 @@ def run(subdivisions, repeat):
     n_nodes = len(bpy.data.objects["Sphere_simplex"].data.vertices)
     remove_results("Sphere_simplex")
     # the headline ratio: the operator and Dual Mesh taking turns
-    op_time, gn_time = interleaved([(convert, lambda: remove_results("Sphere_simplex")), (gn_eval, None)], repeat)
+    cpu = []
+    op_time, gn_time = interleaved(
+        [(convert, lambda: remove_results("Sphere_simplex")), (gn_eval, None)], repeat, cpu=cpu
+    )
     rows["simplex_convert (operator, defaults)"] = op_time
 
     def convert_curv():
@@ -169,7 +180,7 @@ def run(subdivisions, repeat):
     rows["GN dual (eval)"] = gn_time
     rows["GN dual (eval + new mesh)"] = best(gn_keep, repeat)
     assert gn_nodes == n_nodes == len(t), (gn_nodes, n_nodes, len(t))
-    return len(t), rows
+    return len(t), rows, cpu
 
 
 def main():
@@ -180,12 +191,18 @@ def main():
     simplex_addon.register()
     print(f"bpy {bpy.app.version_string}, numpy {np.__version__}, best of {args.repeat}")
     for s in args.sizes:
-        n_tri, rows = run(s, args.repeat)
+        n_tri, rows, (op_cpu, gn_cpu) = run(s, args.repeat)
         base = rows["GN dual (eval)"]
         print(f"\nicosphere subdivisions={s}: {n_tri:,} triangles -> {n_tri:,} nodes")
         print(f"{'step':52s} {'ms':>10s} {'x GN eval':>10s}")
         for name, sec in rows.items():
             print(f"{name:52s} {1e3 * sec:10.1f} {sec / base:10.2f}")
+        # the process's CPU time (all its threads) in the same rounds: what a busy machine
+        # disturbs less than the wall time, though it is not the target (the wall time is)
+        print(
+            f"CPU time, least of the rounds: operator {1e3 * op_cpu:.1f} ms, GN dual (eval) {1e3 * gn_cpu:.1f} ms "
+            f"({op_cpu / gn_cpu:.2f}x)"
+        )
     simplex_addon.unregister()
 
 
