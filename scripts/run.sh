@@ -3,7 +3,7 @@
 #  1. convert the bundled Spot model to its simplex dual and back (exact round trip);
 #  2. fit a sphere to the six bundled Stanford bunny range scans, coarse to fine, with the
 #     adaptive schedule (the one docs/images/bunny_fit_evolution.png shows: 1,280 -> 20,480 nodes
-#     on icospheres, then T5 to 48,000), bake the fit's evolution to shape keys in a .blend, write
+#     on icospheres, then T5 to 49,800), bake the fit's evolution to shape keys in a .blend, write
 #     the fitted mesh;
 #  3. render a turntable video of the fit and a contact sheet, and a strip of the evolution.
 # Creates the pinned environment on first use; nothing needs installing by hand.
