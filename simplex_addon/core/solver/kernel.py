@@ -261,6 +261,10 @@ def block_geometry(slv, ci: int, wi: int = 0):
 def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
     """Pass 2 on chunk ``ci``: normal force, then the explicit update into ``_Xp``.
 
+    ``hs`` holds the continuity means (``Solver._phi_means``), or is
+    :data:`MEANS_BY_CHUNK` (the chunk forms its own). The update also leaves
+    the chunk's sums of ``P(t)`` and of the move in ``_row_sums[ci]``.
+
     Returns (sum |F_int|^2, sum |dP|^2, max |dP|^2, clamped count).
     """
     lo, hi = slv._chunks[ci]

@@ -606,7 +606,11 @@ class Solver:
         return n_deg, self._phi_means()
 
     def _phi_means(self):
-        """(n,) means of ``_H`` for the continuity nodes (0 elsewhere), or None."""
+        """(n,) means of ``_H`` for the continuity nodes (0 elsewhere), or None.
+
+        With continuity at every node and a kernel that can (``block_advance.means_by_chunk``),
+        :data:`~.kernel.MEANS_BY_CHUNK` instead: pass 2 forms each chunk's means itself.
+        """
         if not self._has_cont:
             return None
         if self._A_rows is None:
