@@ -2,7 +2,9 @@
 
 The scans are read through the original ``bun.conf`` exactly as
 ``cli fit --scans`` reads them (the scans it lists that are not distributed
-are left out, as the CLI does with a warning), the stages are the CLI's
+are left out, as the CLI does with a warning; the benchmark prints how many of
+the conf's scans it found and read, and names the missing ones: six of ten
+are distributed, ``top2``, ``top3``, ``chin`` and ``ear_back`` are not), the stages are the CLI's
 (``cli._fit_stages(resolution, None, schedule)``), and the fit is
 :func:`simplex_addon.core.fitting.fit`, all in this process.
 
@@ -262,10 +264,17 @@ def main():
     scans, parts = load_range_scans(conf, missing=missing, return_parts=True)
     t_load = time.perf_counter() - t0
     metric = Metric(data, scans)
+    found = [name for name, _, _ in read_conf(conf)]
+    listed = len(found) + len(missing)
     print(
-        f"{len(parts)} scans, {len(scans):,} points (bun.conf lists {len(parts) + len(missing)}; not distributed: "
-        f"{', '.join(missing) or 'none'}); loaded in {t_load:.1f} s"
+        f"bun.conf lists {listed} scans; found and read {len(found)} of them ({', '.join(found)}): "
+        f"{len(scans):,} points, loaded in {t_load:.1f} s"
     )
+    if missing:
+        print(
+            f"MISSING {len(missing)} of bun.conf's {listed} scans (not in {conf.parent}): {', '.join(missing)}. "
+            f"Every figure below is on {len(found)} scans, not all {listed} (issue 15 asks for all ten)."
+        )
     print(
         f"metric: {len(metric.vertices):,} of {metric.n_all:,} bun_zipper vertices have scan data within 1 mm; "
         f"diagonal {metric.diag * 1000:.1f} mm"
@@ -363,6 +372,7 @@ def main():
     def line(label, ok):
         print(f"| {label} | " + " | ".join("yes" if ok(r) else "no" for r in fits) + " |")
 
+    print(f"| scans read (of bun.conf's {listed}) | " + " | ".join(str(len(found)) for _ in fits) + " |")
     line(f"nodes <= {TARGET_NODES:,}", lambda r: r["size"] <= TARGET_NODES)
     line(f"mean <= {TARGET_MEAN} %", lambda r: r["mean"] <= TARGET_MEAN)
     line(f"p95 <= {TARGET_P95} %", lambda r: r["p95"] <= TARGET_P95)

@@ -117,7 +117,9 @@ def picture_fit_evolution(out: Path, n_tiles=6, tile=(240, 240)):
     # the same fit in this process, for the fold counts of what was baked
     stages = adaptive_stages()
     res = fit(load_range_scans(conf, missing=[]), stages, record_every=25)
-    lifted = lift_fit_states(res.states, [s.subdivisions for s in stages], res.adapt_maps, [s.transfer for s in stages])
+    lifted = lift_fit_states(
+        res.states, [s.subdivisions for s in stages], res.adapt_maps, [s.transfer for s in stages], relax_on=res.mesh
+    )  # as fit --blend bakes them: each state's folds relaxed out on the final structure
     folds = [fold_count(res.mesh, s) for s in lifted]
     print(f"evolution: {len(lifted)} baked states, folded nodes per state {folds}")
     print(f"evolution: at most {max(folds)} folded nodes in a baked state, {folds[-1]} in the last")
