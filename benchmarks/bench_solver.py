@@ -19,6 +19,16 @@ ratio says little. ``--previous`` adds the default step with the kernel as it
 was before issue 15 (``tests/core/kernel_reference.py``), taking its turns with
 the others. ``--thread-chunks 8192,32768`` adds the default step on two threads
 with each block size.
+
+``--count gather|step --calls K`` builds the mesh of ``--max-subdiv`` and makes K
+gathers or default steps (one more step first, to prepare), untimed, for an
+instruction count that the machine's load does not change:
+
+    valgrind --tool=callgrind --separate-threads=yes .venv/bin/python benchmarks/bench_solver.py \
+        --max-subdiv 7 --count step --calls 10
+
+and the same with ``--calls 0`` and with ``--count gather``: (10 calls - 0 calls) / 10 is one
+call, per thread (the ``-01`` file is the calling thread, ``-02`` the worker).
 """
 
 from __future__ import annotations
@@ -65,7 +75,18 @@ def main():
     ap.add_argument(
         "--thread-chunks", default="", help="comma-separated block sizes: add the default step on two threads with each"
     )
+    ap.add_argument("--count", choices=("gather", "step"), help="untimed calls, for callgrind (see the docstring)")
+    ap.add_argument("--calls", type=int, default=10, help="with --count: how many")
     args = ap.parse_args()
+    if args.count:
+        ico = trimesh.creation.icosphere(subdivisions=args.max_subdiv)
+        mesh = from_triangles(ico.vertices, ico.faces)
+        p, nb = mesh.points, mesh.neighbors
+        fn = (lambda: p[nb]) if args.count == "gather" else Solver(mesh, SolverParams()).step
+        fn()  # (the first step prepares the targets and the averaging matrix)
+        for _ in range(args.calls):
+            fn()
+        return
     configs = [
         ("continuity (curvature), even", SolverParams(), None),
         ("continuity (angle), even", SolverParams(continuity="angle"), None),
