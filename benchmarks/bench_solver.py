@@ -24,7 +24,8 @@ with each block size.
 gathers or default steps (one more step first, to prepare), untimed, for an
 instruction count that the machine's load does not change:
 
-    valgrind --tool=callgrind --separate-threads=yes .venv/bin/python benchmarks/bench_solver.py \
+    OPENBLAS_NUM_THREADS=1 valgrind --tool=callgrind --separate-threads=yes \
+        .venv/bin/python benchmarks/bench_solver.py
         --max-subdiv 7 --count step --calls 10
 
 and the same with ``--calls 0`` and with ``--count gather``: (10 calls - 0 calls) / 10 is one
