@@ -25,7 +25,7 @@ gathers or default steps (one more step first, to prepare), untimed, for an
 instruction count that the machine's load does not change:
 
     OPENBLAS_NUM_THREADS=1 valgrind --tool=callgrind --separate-threads=yes \
-        .venv/bin/python benchmarks/bench_solver.py
+        .venv/bin/python benchmarks/bench_solver.py \
         --max-subdiv 7 --count step --calls 10
 
 and the same with ``--calls 0`` and with ``--count gather``: (10 calls - 0 calls) / 10 is one
