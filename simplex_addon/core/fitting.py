@@ -1800,9 +1800,9 @@ def adaptive_stages():
         # short relaxations: 60/30/50 steps in the last three stages fitted closer (0.0286 % / 0.0786 %)
         # than 80/40/60 (0.0306 % / 0.0807 %), in less time
         # each refinement ends with its folds relaxed out (FoldRelaxer): the second starts from a mesh
-        # without them, and ends closer (with the weighted mean and 49,800 nodes: 4.83-5.03 % of the
-        # vertices over 0.074 % in four runs with the node counts 49,700-49,900 and 34,500-35,000,
-        # against 5.09 % without the first relaxation)
+        # without them, and ends closer (with the weighted mean and 49,800 nodes: 0.0261 % / 0.0730 %,
+        # 4.88 % of the vertices over 0.074 %, against 5.09 % without the first relaxation). A knife
+        # edge, not a margin: 49,600 / 49,700 / 49,900 nodes gave 0.0742 / 0.0728 / 0.0743 % (p95)
         FitStage(5, steps=30, adapt_nodes=35000, relax_folds=True, **fine),
         # a stronger last attraction reaches the underside of the base (0.0306 % / 0.0807 % where 0.1 gave
         # 0.0326 % / 0.0817 %; 0.15 in both refinements folded 1,354 nodes, 0.2 folded 2,927)
