@@ -105,6 +105,7 @@ __all__ = [
     "DEFAULT_LIMITS",
     "articulation_angle",
     "axis_vertices_along",
+    "fold_bound_remedy",
     "fold_free_range",
     "joint_bone",
     "joint_regions",
@@ -471,7 +472,7 @@ def articulation_angle(mesh, joint: Joint, points=None, regions: JointRegions | 
     return float(math.atan2(np.linalg.norm(_cross(x, y)), float(x @ y)))
 
 
-def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, points=None) -> tuple:
+def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, points=None, parts: bool = False) -> tuple:
     """The turns (radians, low < 0 < high) beyond which no band can bend without folding.
 
     In the bending plane (square to the hinge ``u``, through the hinge point ``H``), with ``e``
@@ -500,11 +501,17 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     the bound a discrete band has slivers (``benchmarks/bench_joints.py`` measures how close
     each relaxation gets).
 
+    A band whose rim lies past the crease along the limb (a level contour across a short,
+    conical leg that reaches round its side beyond the crease's plane) is bounded further by
+    its backward chords (:func:`_chord_range`): on spot's hind legs the reach gives 127 and 129
+    degrees, the chords 72 (with the hinge proposed for them), and they fold 5 and 7 nodes at 90.
+
     Returns
     -------
     (float, float)
         ``(-2 atan((L1 + L2) / (2 rho_-)), 2 atan((L1 + L2) / (2 rho_+)))``, each ``pi`` in size
-        where the skin does not reach beyond the hinge.
+        where the skin does not reach beyond the hinge, or the chords' range where narrower;
+        with ``parts``, the two ranges ``((lo, hi), (chord_lo, chord_hi))``.
     """
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
     reg = joint_regions(mesh, joint) if regions is None else regions
@@ -527,7 +534,104 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     reach = max(l1 + l2, 0.0)
     hi = 2.0 * math.atan2(reach, 2.0 * float(y.max())) if y.max() > 0 else math.pi
     lo = -2.0 * math.atan2(reach, 2.0 * float(-y.min())) if y.min() < 0 else -math.pi
-    return lo, hi
+    c_lo, c_hi = _chord_range(p, h, u, e, crease, _nodes(joint.reference), np.flatnonzero(outer))
+    if parts:
+        return (lo, hi), (c_lo, c_hi)
+    return max(lo, c_lo), min(hi, c_hi)
+
+
+def fold_bound_remedy(mesh, joint: Joint, regions: JointRegions | None = None) -> str:
+    """What to change when ``joint``'s limits go past :func:`fold_free_range` ("" when they do not).
+
+    Past the limb's reach bound the band is too short for its hinge; past the
+    bound of its backward chords a rim of the band lies beyond the crease along
+    the limb (the crease sits where the limb meets a part that hangs past it,
+    as a cow's hind leg meets its udder), and neither a longer band nor another
+    hinge helps much: the crease must move further along the limb.
+    """
+    (lo, hi), (c_lo, c_hi) = fold_free_range(mesh, joint, regions, parts=True)
+    low, high = joint.limits
+    reach = (low < lo - 1e-9 and lo >= c_lo) or (high > hi + 1e-9 and hi <= c_hi)
+    chord = (low < c_lo - 1e-9 and c_lo > lo) or (high > c_hi + 1e-9 and c_hi < hi)
+    if chord and not reach:
+        return (
+            "its reference side reaches past the crease along the limb; move the moving contour (the crease) "
+            "further along the limb"
+        )
+    if reach:
+        return (
+            "its band is too short for its hinge; move the reference contour further from the crease, "
+            "or the hinge towards the bend"
+        )
+    return ""
+
+
+CHORD_STEP = math.radians(0.5)  # the turns _chord_range tries
+
+
+def _chord_range(p, h, u, e, crease, fixed, moved) -> tuple:
+    """The turns (radians) within which no band rim that lies past the crease is swept over by it.
+
+    The crease turns by half the joint's turn (about the hinge through ``h``
+    along ``u``; ``e`` is the limb's way), the reference contour ``fixed``
+    holds still and the band's rim on the moving side, ``moved``, turns with
+    the moving side. Each crease node ``C`` is paired with its nearest rim
+    node ``A`` on each side, and each rim node with its nearest crease node.
+    A pair whose rim node lies past the crease along the limb (``(C - A) . e
+    < 0`` on the reference side, ``> 0`` on the moving side: a level contour
+    tilted across a short, conical leg reaches round its side beyond the
+    crease's plane) has its chord ``d0 = C - A`` turned against its halfway
+    motion when ``(C' - A') . R(theta / 2) d0 < 0``; then some tangent of any
+    skin from ``A`` to ``C`` is too (the skin's tangents average to the
+    chord), whatever relaxes the band with the crease in its plane. Chords
+    that run forward, as on a round limb, are left to the reach bound of
+    :func:`fold_free_range`, which lets the two halves of a band share the
+    turn (a half chord test would bound the hand's thumb.middle at 118 and
+    little.end at 81 degrees, which turn fold-free to 120 and 100).
+
+    Returns
+    -------
+    (float, float)
+        The turns, by steps of ``CHORD_STEP``, ``-pi`` and ``pi`` where no pair runs backwards.
+    """
+    from scipy.spatial import cKDTree
+
+    c0 = p[crease] - h
+    pairs = []  # (crease node, rim node, the rim's share of the turn less the crease's)
+    for rim, share in ((fixed, -0.5), (moved, 0.5)):
+        if len(rim):
+            r0 = p[rim] - h
+            _, k = cKDTree(r0).query(c0)
+            _, kc = cKDTree(c0).query(r0)
+            cc = np.concatenate([c0, c0[kc]])
+            rr = np.concatenate([r0[k], r0])
+            back = share * ((cc - rr) @ e) > 0  # the rim node lies past the crease, along the limb
+            if back.any():
+                pairs.append((cc[back], rr[back], (cc - rr)[back], share))
+
+    def against(t) -> bool:  # some chord turned against its halfway motion at the turns t (m,)?
+        for cc, rr, d0, share in pairs:
+            a = (share * t)[:, None, None]
+            along = (rr @ u)[None, :, None] * u
+            turned = rr * np.cos(a) + _cross(u, rr) * np.sin(a) + along * (1.0 - np.cos(a))
+            if ((np.einsum("mij,ij->mi", cc - turned, d0) < 0) & (np.einsum("ij,ij->i", d0, d0) > 0)).any(axis=1).any():
+                return True
+        return False
+
+    def first_against(sign) -> float:  # the last turn (by CHORD_STEP) before a chord turns against
+        coarse = np.arange(1, 37) * (math.pi / 36)
+        lo = 0.0
+        for t in coarse:
+            if against(np.array([sign * t])):
+                fine = lo + np.arange(1, int(round((t - lo) / CHORD_STEP)) + 1) * CHORD_STEP
+                for f in fine:
+                    if against(np.array([sign * f])):
+                        return f - CHORD_STEP
+                return t - CHORD_STEP
+            lo = t
+        return math.pi
+
+    return -first_against(-1.0), first_against(1.0)
 
 
 def _check_hinges(joints, regions) -> None:
@@ -657,9 +761,8 @@ class JointRig:
         self.warnings = [
             f"joint {j.name!r} folds past {math.degrees(lo if j.limits[0] < lo else hi):.0f} deg "
             f"(its limit is {math.degrees(j.limits[0] if j.limits[0] < lo else j.limits[1]):.0f} deg): "
-            "its band is too short for its hinge; move the reference contour further from the crease, "
-            "or the hinge towards the bend"
-            for j, (lo, hi) in zip(self.joints, self.fold_free)
+            + fold_bound_remedy(mesh, j, r)
+            for j, r, (lo, hi) in zip(self.joints, self.regions, self.fold_free)
             if j.limits[0] < lo - 1e-9 or j.limits[1] > hi + 1e-9
         ]
         self.bind = np.array(mesh.points, dtype=np.float64)

@@ -367,7 +367,8 @@ def test_the_fold_bound_of_the_issues_capsule(capsule):
     lo, hi = (math.degrees(x) for x in fold_free_range(mesh, capsule_joint(capsule)))
     assert hi > 125 and -85 < lo < -70
     assert JointRig(mesh, [capsule_joint(capsule, limits=(-1.0, math.radians(120)))]).warnings == []
-    assert "past -79 deg" in JointRig(mesh, [capsule_joint(capsule)]).warnings[0]
+    # -79 by the limb's reach, -78 by its chords (the crease is not halfway along this band)
+    assert any(f"past -{d} deg" in JointRig(mesh, [capsule_joint(capsule)]).warnings[0] for d in (78, 79))
 
 
 @pytest.fixture(scope="module")
@@ -655,3 +656,65 @@ def test_past_its_bound_a_finger_joint_does_not_crumple(hand_rig):
     nrm = neighbour_normals(p, mesh.neighbors)
     local = (np.einsum("ij,ij->i", nrm, nrm[mesh.neighbors].mean(axis=1)) < 0) & ~rep["rest_folded"]
     assert 0 < rep["n_joint_folded"] <= 44 and not local.any()
+
+
+SPOT = HAND.parent / "spot_triangulated.obj"
+
+
+def test_a_reference_rim_past_the_crease_bounds_the_turn_on_spots_hind_leg():
+    """spot's hind leg, as ``bench_joints.py --only limbs`` builds it: the crease at 0.3 of the hoof's
+    geodesic distance from the body, the reference contour a level of that distance 1.2 leg radii
+    further, which on this short, conical leg reaches round the leg's side past the crease's plane
+    (up to a radius beyond it). ``fold_free_range`` said 127 degrees while the leg folded 8 nodes
+    at 90 and 46 at 120: the turn is bounded by the chords from the crease to that rim, which must
+    turn back past it. Every turn within the bound (the proposed hinge) is fold-free, and the crease
+    moved further along the leg turns to 120 degrees without a fold."""
+    if not SPOT.exists():
+        pytest.skip(f"{SPOT} is missing")
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from simplex_addon.core.contours import contour_from_level
+    from simplex_addon.core.io import load_triangle_mesh
+
+    v, f = load_triangle_mesh(SPOT)
+    m = trimesh.Trimesh(v, f, process=True)
+    mesh = from_triangles(*trimesh.remesh.subdivide(np.asarray(m.vertices), np.asarray(m.faces)))
+    p, e = mesh.points, mesh.edges
+    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
+
+    def geodesic(source):
+        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
+
+    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+    hoof = 7619  # a hind hoof: the farthest node from the body within 8 rings
+    nb = np.asarray(mesh.neighbors)
+    g_body = geodesic(body)
+    assert g_body[hoof] >= g_body[nb[hoof]].max()
+    g, s = geodesic(hoof), 0.3 * g_body[hoof]
+
+    def loop(at):
+        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
+
+    def leg_rig(at):
+        moving = loop(at)
+        q = p[moving.nodes]
+        radius = float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean())
+        ref = loop(at + 1.2 * radius)
+        face = int(mesh.corner_faces[hoof, 0])
+        limits = (-math.radians(10), math.radians(120))
+        axis = propose_axis_vertices(mesh, moving, ref, face, limits=limits)
+        return JointRig(mesh, [Joint(moving, ref, face, axis_vertices=axis, limits=limits, name="hind")])
+
+    rig = leg_rig(s)
+    hi = rig.fold_free[0][1]
+    assert math.radians(60) < hi < math.radians(90)
+    assert "reaches past the crease" in rig.warnings[0]
+    within = joint_report(mesh, p, rig.pose([hi - math.radians(1)]), rig.joints, rig.regions)
+    past = joint_report(mesh, p, rig.pose([math.radians(90)]), rig.joints, rig.regions)
+    assert within["n_joint_folded"] == 0 and past["n_joint_folded"] > 0
+    # the remedy it names: the crease further along the leg (below the udder) turns to 120 fold-free
+    rig = leg_rig(0.2 * g_body[hoof])
+    assert rig.warnings == [] and rig.fold_free[0][1] > math.radians(120)
+    assert joint_report(mesh, p, rig.pose([math.radians(120)]), rig.joints, rig.regions)["n_joint_folded"] == 0
