@@ -459,7 +459,7 @@ def _spherical_embedding(mesh: SimplexMesh) -> np.ndarray:
 #: (:func:`_even_on_sphere`); a copy with only A's extra handles cut keeps the harmonic one.
 EVEN_CUT_START = True
 #: With every handle of A cut, a fit stage that more than doubles the copy's crossing triangle pairs (and adds more
-#: than this many) is undone and the fit stops there (:func:`_fit_stages`).
+#: than this many) is undone, and the fit goes on from its start (:func:`_fit_stages`).
 UNCROSSED_SLACK = 50
 #: Rounds of :func:`_even_on_sphere` at most, its weights' exponent per round, its relaxation sweeps per round,
 #: and how many rounds in a row may lose ground before it stops (the feedback overshoots past its best state).
@@ -977,11 +977,12 @@ def _fit_stages(copy: SimplexMesh, id_map, target, stages, callback, uncrossed: 
             from .intersect import mesh_self_intersections
 
             was, now = mesh_self_intersections(before).count, mesh_self_intersections(cur).count
-            if now > max(2 * was, was + UNCROSSED_SLACK) and before.n_nodes == cur.n_nodes:
-                # a stage that crossed the copy over: its start kept and the fit stopped (with A's handles all
-                # cut, torus.off -> eight: 52 crossing pairs after the second stage, 1,123 after the third)
+            if now > max(2 * was, was + UNCROSSED_SLACK):
+                # a stage that crossed the copy over is undone (its T5s kept) and the fit goes on from its start
+                # (with A's handles all cut, torus.off -> eight: 52 crossing pairs after the second stage, 1,123
+                # after the third); stopping there instead left eight -> kitten at 1,560 of 6,144 nodes
                 report[-1] = dict(report[-1], undone=f"crossings {was} -> {now}")
-                return before, id_map, ops, report
+                cur = before
     return cur, id_map, ops, report
 
 
@@ -1519,7 +1520,7 @@ def _plan_morph(
     fitted = _unfold_locally(fitted, target=target)
     from .untangle import untangle_copy
 
-    fitted = untangle_copy(fitted, target)  # folds and crossings relaxed out on B (issue 12, item 3)
+    fitted = untangle_copy(fitted, target, surface_distances)  # folds and crossings relaxed out on B (issue 12)
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
