@@ -1,7 +1,9 @@
 """The step kernel after issue 15's speed work gives the positions of the kernel before it.
 
 The reference (``kernel_reference.KernelReferenceSolver``) is ``kernel.py`` as it
-was at d405b39, bound to the current :class:`Solver`. The new kernel gathers with
+was at d405b39, bound to the current :class:`Solver` (which then forms the continuity
+means and the centroids on the whole arrays, as it did: the reference's pass 2 does
+neither). The new kernel gathers with
 ``take(mode="wrap")`` after one range check, forms the Gram products in three
 ``einsum`` calls, the tangential force as one weighted sum, and ``x``, ``l^2`` and
 ``r^2`` from ``|a|^2 - a.b`` and ``|b|^2 - a.b``: the same formulas rearranged, so
@@ -138,3 +140,32 @@ def test_neighbour_index_out_of_range_is_refused_before_the_gather():
     s = Solver(bare, SolverParams(phi_target="flat"))
     with pytest.raises(ParameterError, match=r"neighbour index out of range: 1 entries outside \[0, 80\).*node 3"):
         s.step()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_means_by_chunk_and_row_sums_match_the_serial_passes(threads, monkeypatch):
+    # pass 2 forms the continuity means from each chunk's rows of A (the same sums, in the same
+    # order, as the whole product between the passes) and sums P(t) and the move for the
+    # centroid hold: switched off, the Solver does both the old way, on the whole arrays
+    from simplex_addon.core.solver import kernel
+
+    m = converted("closed/armadillo_1k.off")
+    start = _noisy(m, 0.2, seed=8)
+    runs = []
+    for fused in (True, False):
+        monkeypatch.setattr(kernel.block_advance, "means_by_chunk", fused)
+        monkeypatch.setattr(kernel.block_advance, "sums_rows", fused)
+        s = Solver(m, SolverParams(rigidity=2), chunk=97, threads=threads)
+        s.set_points(start)
+        force = s.internal_force()
+        assert (s._phi_means() is kernel.MEANS_BY_CHUNK) == fused
+        pts = []
+        for _ in range(30):
+            s.step()
+            pts.append(s.points)
+        runs.append((force, pts))
+    (f1, p1), (f2, p2) = runs
+    np.testing.assert_array_equal(f1, f2)  # the means: the same bits
+    tol = REL * diag(start)
+    for k, (a, b) in enumerate(zip(p1, p2)):  # the centroids: summed in another order
+        np.testing.assert_allclose(a, b, rtol=0, atol=tol, err_msg=f"step {k + 1}")
