@@ -37,6 +37,7 @@ from simplex_addon import core  # noqa: E402
 from simplex_addon.core import untangle as un  # noqa: E402
 from simplex_addon.core.fitting import MeshTarget  # noqa: E402
 from simplex_addon.core.mesh import SimplexMesh  # noqa: E402
+from simplex_addon.core.metamorphosis import surface_distances  # noqa: E402
 
 CRUMPLED = [
     ("closed/torus.off", "mirror", 4),
@@ -80,7 +81,7 @@ def copy_of(a_name: str, b_name: str, nodes):
     va, ta = bm.SOURCES[a_name]()
     vb, tb = bm.SOURCES[b_name]()
     keep = un.untangle_copy
-    un.untangle_copy = lambda mesh, target: mesh  # the plan's hook off: the copy as the fit left it
+    un.untangle_copy = lambda mesh, target, distances: mesh  # the plan's hook off: the copy as the fit left it
     try:
         plan = core.plan_morph(core.from_triangles(va, ta), vb, tb, nodes=nodes)
     finally:
@@ -91,13 +92,13 @@ def copy_of(a_name: str, b_name: str, nodes):
 
 def row(name: str, mesh: SimplexMesh, target) -> str:
     t0 = time.perf_counter()
-    res = un.untangle(mesh, target)
+    res = un.untangle(mesh, target, distances=surface_distances)
     dt = time.perf_counter() - t0
     if res.accuracy[0]:
         before, after = res.accuracy
     else:
         t = target if isinstance(target, MeshTarget) else MeshTarget(*target)
-        before = after = un._fit(mesh, t)
+        before = after = un.fit_of(mesh, t, surface_distances)
 
     def fit(way):
         b = f"{100 * before['mean_' + way]:.3f} / {100 * before['p95_' + way]:.3f}"

@@ -37,7 +37,7 @@ from .errors import ParameterError
 from .fitting import FoldTest, MeshTarget
 from .mesh import SimplexMesh
 
-__all__ = ["UntangleResult", "bad_nodes", "target_cover", "untangle", "untangle_copy"]
+__all__ = ["UntangleResult", "bad_nodes", "fit_of", "target_cover", "untangle", "untangle_copy"]
 
 #: Rings the bad nodes are grown by, tried in turn in each round (the first that clears them is kept).
 RINGS = (2, 4, 8, 16)
@@ -267,6 +267,7 @@ def untangle(
     sweeps: int = SWEEPS,
     max_cover: float = MAX_COVER,
     max_bad: float = MAX_BAD,
+    distances=None,
     check_fit: bool = True,
 ) -> UntangleResult:
     """Remove the folded nodes and self-intersections of a mesh fitted onto ``target``, staying on it.
@@ -287,6 +288,9 @@ def untangle(
         Signed cover (:meth:`_Check.cover`) above which nothing is tried.
     max_bad : float
         Share of bad nodes above which nothing is tried.
+    distances : callable
+        The fit's measure, :func:`~.metamorphosis.surface_distances` (passed in, as
+        :mod:`~.metamorphosis` imports this module); needed with ``check_fit``.
     check_fit : bool
         Measure the fit both ways before and after, and refuse a repair that worsens it past the
         targets (:data:`MEAN_TOL`, :data:`P95_TOL`).
@@ -298,11 +302,16 @@ def untangle(
     Raises
     ------
     ParameterError
-        Non-finite positions, or a target that is not a triangle surface.
+        Non-finite positions, a target that is not a triangle surface, or ``check_fit`` with no
+        ``distances``.
     """
     from .intersect import mesh_self_intersections
 
     t0 = time.perf_counter()
+    if check_fit and distances is None:
+        raise ParameterError(
+            "untangle checks the fit with distances=core.metamorphosis.surface_distances (or give check_fit=False)"
+        )
     if not isinstance(target, MeshTarget):
         try:
             vb, tb = target
@@ -382,7 +391,7 @@ def untangle(
     trial.moved = int((p != p0).any(axis=1).sum())
     trial.cover = res.cover
     if check_fit:
-        before, after = _fit(mesh, target), _fit(out, target)
+        before, after = fit_of(mesh, target, distances), fit_of(out, target, distances)
         trial.accuracy = res.accuracy = (before, after)
         worse = [k for k in after if after[k] > _limit(k, before[k])]
         if worse:
@@ -403,14 +412,14 @@ def _limit(key: str, before: float) -> float:
     return max(tol, before)
 
 
-def _fit(mesh: SimplexMesh, target: MeshTarget) -> dict:
+def fit_of(mesh: SimplexMesh, target: MeshTarget, distances) -> dict:
+    """``distances`` (:func:`~.metamorphosis.surface_distances`) between the mesh as rendered and B."""
     from .convert import to_triangles
-    from .metamorphosis import surface_distances
 
     va, ta = to_triangles(mesh)
-    return surface_distances(va, ta, target.vertices, target.triangles)
+    return distances(va, ta, target.vertices, target.triangles)
 
 
-def untangle_copy(mesh: SimplexMesh, target) -> SimplexMesh:
+def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
     """:func:`untangle`'s mesh (the hook in :func:`~.metamorphosis.plan_morph`: the copy as finished)."""
-    return untangle(mesh, target).mesh
+    return untangle(mesh, target, distances=distances).mesh

@@ -18,6 +18,7 @@ from simplex_addon.core.fitting import MeshTarget, fold_count
 from simplex_addon.core.intersect import mesh_self_intersections
 from simplex_addon.core.io import load_triangle_mesh
 from simplex_addon.core.mesh import SimplexMesh
+from simplex_addon.core.metamorphosis import surface_distances
 from simplex_addon.core.untangle import MEAN_TOL, P95_TOL, _grow, untangle
 from tests.conftest import shared_file
 from tests.meshes import converted
@@ -64,7 +65,7 @@ def test_a_crumpled_fit_of_a_real_mesh_is_relaxed_out_on_its_target(rel, how, ri
     bad, disc = _crumpled(mesh, target, how, rings)
     folds0, cross0 = fold_count(bad), mesh_self_intersections(bad).count
     assert folds0 > 5 and cross0 > 20  # the crumple is a real one
-    res = untangle(bad, target)
+    res = untangle(bad, target, distances=surface_distances)
     out = res.mesh
     assert res.taken and res.folds == (folds0, 0) and res.crossings == (cross0, 0)
     assert fold_count(out) == 0 and mesh_self_intersections(out).count == 0
@@ -83,7 +84,7 @@ def test_a_crumpled_fit_of_a_real_mesh_is_relaxed_out_on_its_target(rel, how, ri
 def test_a_clean_fit_comes_back_unchanged():
     mesh, target = _fit_on_itself("closed/torus.off")
     assert fold_count(mesh) == 0 and mesh_self_intersections(mesh).count == 0
-    res = untangle(mesh, target)
+    res = untangle(mesh, target, distances=surface_distances)
     assert res.mesh is mesh and not res.taken and res.moved == 0
     assert res.folds == (0, 0) and res.crossings == (0, 0)
 
@@ -95,7 +96,7 @@ def test_a_copy_wrapping_the_target_twice_is_left_as_it_is():
     theta, rho = np.arctan2(y, x), np.hypot(x, y) - 1.0  # torus.off: R = 1, r = 0.25 round z
     p = np.stack([(1.0 + rho) * np.cos(2 * theta), (1.0 + rho) * np.sin(2 * theta), z], axis=1)
     wrapped = SimplexMesh(target.closest(p)[0], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-    res = untangle(wrapped, target)
+    res = untangle(wrapped, target, distances=surface_distances)
     assert res.cover[0] == pytest.approx(2.0, abs=0.1)
     assert res.mesh is wrapped and not res.taken and "wraps it more than once" in res.note
 
@@ -105,6 +106,9 @@ def test_bad_positions_and_target_are_refused():
     p = mesh.points.copy()
     p[[3, 7]] = np.nan
     with pytest.raises(ParameterError, match="2 node positions are not finite.*node 3"):
-        untangle(SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end), target)
+        bad = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+        untangle(bad, target, distances=surface_distances)
     with pytest.raises(ParameterError, match="MeshTarget or"):
-        untangle(mesh, 5)
+        untangle(mesh, 5, distances=surface_distances)
+    with pytest.raises(ParameterError, match="distances=core.metamorphosis.surface_distances"):
+        untangle(mesh, target)
