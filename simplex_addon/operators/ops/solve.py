@@ -167,10 +167,13 @@ class SolveSession:
         The positions as Blender stored them before the solve (restored exactly by :meth:`restore`).
     data_force : fitting.DataForce or None
     drag : DragHandle or None
+    mesh : core.SimplexMesh or None
+        The structure the solver runs on (as read when the session was built).
     """
 
-    def __init__(self, obj, solver, original, data_force=None, drag=None):
+    def __init__(self, obj, solver, original, data_force=None, drag=None, mesh=None):
         self.obj = obj
+        self.mesh = mesh
         self.solver = solver
         self.original = original
         self.positions32 = np.empty_like(original)  # write-back buffer (Solver.copy_points_to)
@@ -280,7 +283,7 @@ def build_session(context, obj, fit: bool = False) -> SolveSession:
     drag = None
     if len(cons.drag_nodes) and drag_target is not None:
         drag = DragHandle(obj, drag_target, cons.drag_nodes, cons.drag_weights, simplex.points, settings.drag_steps)
-    return SolveSession(obj, solver, bridge.read_positions32(obj), force, drag)
+    return SolveSession(obj, solver, bridge.read_positions32(obj), force, drag, mesh=simplex)
 
 
 # =============================================================================== modal solve
@@ -525,6 +528,53 @@ class OBJECT_OT_simplex_capture_rest(SimplexOperator, bpy.types.Operator):
 
 
 # =============================================================================== bake
+class StateRelaxer:
+    """The folds taken out of recorded states before they are keyed (:class:`fitting.FoldRelaxer`), counted.
+
+    ``relax(state)`` relaxes one ``(n, 3)`` state in place (float32 as recorded; left as it is when no node
+    is folded) and adds to the counts: ``keys`` states seen, ``folded_keys`` of them with folded nodes
+    before, ``folded_nodes`` those nodes in all, ``left_keys`` / ``left_nodes`` folded after.
+    """
+
+    def __init__(self, mesh):
+        self._relax = fitting.FoldRelaxer(mesh)
+        self.keys = self.folded_keys = self.folded_nodes = self.left_keys = self.left_nodes = 0
+        self.seconds = 0.0
+
+    def relax(self, state) -> int:
+        """Relax ``state`` in place; the folded nodes left in it."""
+        t = time.perf_counter()
+        self.keys += 1
+        folded = int(self._relax.fold(state).sum())
+        left = 0
+        if folded:
+            relaxed, left = self._relax(state)
+            state[:] = relaxed
+            self.folded_keys += 1
+            self.folded_nodes += folded
+            if left:
+                self.left_keys += 1
+                self.left_nodes += left
+        self.seconds += time.perf_counter() - t
+        return left
+
+    def summary(self) -> str:
+        text = f"relaxed {self.folded_nodes:,} folded nodes in {self.folded_keys} of {self.keys} keys"
+        if self.left_nodes:
+            text += f" ({self.left_nodes:,} left in {self.left_keys}: raise Bake Every's steps or lower Max Move)"
+        return text
+
+
+def _relax_choice(op, settings) -> bool:
+    """The bake's Relax Folds: the operator's if set, else the object's (written back, so a redo keeps it)."""
+    props = getattr(op, "properties", None)  # None: a plain object standing in for the operator (tests)
+    if props is None:
+        return bool(getattr(op, "relax_folds", settings.bake_relax_folds))
+    if not props.is_property_set("relax_folds"):
+        op.relax_folds = settings.bake_relax_folds
+    return bool(op.relax_folds)
+
+
 class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
     """Record the solver's evolution as shape keys played back from the current frame (interactive: Esc cancels, Enter bakes what is recorded)"""  # noqa: E501  (the tooltip: one line)
 
@@ -538,6 +588,12 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
     frame_step: bake.bake_frame_property("frame_step")
     extend_range: bake.bake_frame_property("extend_range")
     use_fit: BoolProperty(name="Fit", default=False, description="Bake a fit to the Fit Target (data force on)")
+    relax_folds: BoolProperty(
+        name="Relax Folds",
+        default=True,
+        description="Fit bakes: relax the folded nodes out of every recorded state before it is keyed (the fit "
+        "runs on unchanged; unset: the object's Relax Folds)",
+    )
     clean: BoolProperty(
         name="Clean Re-bake",
         default=False,
@@ -556,6 +612,7 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
         steps = self.steps or settings.steps
         every = self.every or settings.bake_every
         self._verb = "fit" if self.use_fit else "solve"
+        relax = _relax_choice(self, settings)
         try:
             if steps < every:
                 raise core.ParameterError(f"steps ({steps}) is less than bake every ({every}): nothing to record")
@@ -577,17 +634,24 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
                 if not np.array_equal(shown, session.original):
                     session.solver.set_points(shown)
                     states[0] = shown
+            relaxer = StateRelaxer(session.mesh) if self.use_fit and relax else None
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot bake the {self._verb} of {obj.name!r}: {exc}")
             return False
         self._session, self._states, self._every, self._k = session, states, every, 0
+        self._relaxer = relaxer
+        if relaxer is not None:
+            relaxer.relax(states[0])
         return True
 
     def _record(self) -> None:
-        """Run ``every`` steps and record the next state."""
+        """Run ``every`` steps and record the next state (relaxed if Relax Folds is on; the solver's own
+        positions are not)."""
         advance(self._session, self._every, write=False)
         self._k += 1
         self._session.solver.copy_points_to(self._states[self._k])
+        if self._relaxer is not None:
+            self._relaxer.relax(self._states[self._k])
 
     def _finish(self, context):
         obj = self._session.obj
@@ -597,10 +661,13 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
         names = bake_shape_keys(obj, states, frame_start=self._start_frame, frame_step=self.frame_step)
         first = self._start_frame
         frames = bake.finish_bake_range(self, context.scene, first, first + self.frame_step * self._k)
-        self.report(
-            {"INFO"},
-            f"{obj.name}: {len(names)} states ({self._k * self._every} steps, every {self._every}) baked to {frames}",
-        )
+        text = f"{obj.name}: {len(names)} states ({self._k * self._every} steps, every {self._every}) baked to {frames}"
+        level = "INFO"
+        if self._relaxer is not None:
+            text += "; " + self._relaxer.summary()
+            if self._relaxer.left_nodes:
+                level = "WARNING"
+        self.report({level}, text)
         return {"FINISHED"}
 
     def execute(self, context):
@@ -630,10 +697,22 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
 
     def _status(self) -> str:
         n_rec = len(self._states) - 1
+        relaxed = "" if self._relaxer is None else f", {self._relaxer.summary()}"
         return (
-            f"Simplex bake ({self._verb}): state {self._k}/{n_rec}, step {self._k * self._every}"
+            f"Simplex bake ({self._verb}): state {self._k}/{n_rec}, step {self._k * self._every}{relaxed}"
             "   Esc/RMB: cancel (nothing is baked)   Enter: bake the states so far"
         )
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        for name in ("steps", "every", "frame_start", "frame_step", "extend_range", "use_fit"):
+            layout.prop(self, name)
+        row = layout.row()
+        row.active = self.use_fit  # a solve bake keys the solver's states as they are
+        row.prop(self, "relax_folds")
+        layout.prop(self, "clean")
 
     def _tick(self, context):
         stop = _why_stop(self._session)

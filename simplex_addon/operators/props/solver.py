@@ -305,6 +305,13 @@ class SIMPLEX_PG_solver(bpy.types.PropertyGroup):
     bake_every: IntProperty(
         name="Bake Every", default=5, min=1, soft_max=100, description="Record a shape key every k steps"
     )
+    bake_relax_folds: BoolProperty(
+        name="Relax Folds",
+        default=True,
+        description="Fit bakes: relax the folded nodes out of every recorded state before it is keyed, so each "
+        "frame is a smooth surface (each face matched to a regular polygon where the surface turns back on "
+        "itself); the fit itself runs on unchanged, and the mesh is left as it is",
+    )
 
 
 # ------------------------------------------------------------------ presets

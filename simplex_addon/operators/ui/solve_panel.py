@@ -251,6 +251,9 @@ class VIEW3D_PT_simplex_bake(_SimplexOnly, bpy.types.Panel):
         s = getattr(obj, SOLVER_ATTR)
         col = _column(layout)
         col.prop(s, "bake_every")
+        sub = col.row()
+        sub.active = s.fit_target is not None  # fit bakes only
+        sub.prop(s, "bake_relax_folds")
         row = layout.row(align=True)
         row.operator(OBJECT_OT_simplex_bake.bl_idname, text="Bake Solve", icon="SHAPEKEY_DATA").use_fit = False
         sub = row.row(align=True)
