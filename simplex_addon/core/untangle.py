@@ -49,9 +49,10 @@ SWEEPS = 60
 #: positions-only repair within regions cannot unwind that; armadillo -> torus.off's copy: 2.38).
 MAX_COVER = 1.25
 #: Share of the nodes bad (folded, turned against B or on crossing faces) above which the copy is not repaired:
-#: the regions would be the whole copy (sphere -> fertility.off's copy, 57 %: 112 s of relaxation, which
-#: traded folds for crossings, 613 -> 650 and 16,657 -> 13,480).
-MAX_BAD = 0.4
+#: the regions would be the whole copy. Two runs' sphere -> fertility.off copies: at 57 %, 112 s of relaxation
+#: that traded folds for crossings (613 -> 650, 16,657 -> 13,480: not kept); at 42 %, 89 s for 376 -> 346
+#: folded nodes and 10,993 -> 8,523 crossings (kept, within the fit's targets).
+MAX_BAD = 0.5
 #: Part of the way to the neighbours' mean each sweep moves a node.
 STEP = 0.6
 #: The fit's targets (issue 12): mean and 95th percentile, both ways, as fractions of B's diagonal.
