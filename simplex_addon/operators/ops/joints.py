@@ -42,7 +42,14 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from mathutils import Vector
 
 from ... import core
-from ...core.joints import DEFAULT_LIMITS, JointRig, axis_vertices_along, fold_free_range, propose_axis_vertices
+from ...core.joints import (
+    DEFAULT_LIMITS,
+    JointRig,
+    axis_vertices_along,
+    fold_bound_remedy,
+    fold_free_range,
+    propose_axis_vertices,
+)
 from ...core.limits import check_allocation
 from .. import bridge
 from ..bake import _channelbag, remove_baked_keys
@@ -297,8 +304,8 @@ def _report_fold_bound(op, mesh, joint, reg) -> None:
         op.report(
             {"WARNING"},
             f"joint {joint.name!r}: its band folds past {math.degrees(lo):.0f}° / {math.degrees(hi):.0f}° "
-            f"(limits {math.degrees(joint.limits[0]):.0f}° / {math.degrees(joint.limits[1]):.0f}°): move the "
-            "reference contour further from the crease or the hinge towards the bend, or narrow the limits",
+            f"(limits {math.degrees(joint.limits[0]):.0f}° / {math.degrees(joint.limits[1]):.0f}°): "
+            f"{fold_bound_remedy(mesh, joint, reg)}, or narrow the limits",
         )
 
 
