@@ -596,10 +596,16 @@ class FoldRelaxer:
     pleats straighten out of it. The nodes outside the region stay. A regular face is
     star-shaped from its centroid, so a face whose nodes reach its polygon has no flipped fan
     triangle (docs/MATH.md 4.4). The region is taken again each sweep, so it follows the folds
-    and shrinks as they go.
+    and shrinks as they go. Nodes marked ``fixed`` ((n,) bool, e.g. a solve's nailed nodes) never
+    move; the region's other nodes relax round them.
     """
 
-    def __init__(self, mesh):
+    def __init__(self, mesh, fixed=None):
+        self.fixed = None
+        if fixed is not None:
+            self.fixed = np.asarray(fixed, dtype=bool)
+            if self.fixed.shape != (int(mesh.n_nodes),):
+                raise ParameterError(f"FoldRelaxer: fixed must have shape ({mesh.n_nodes},); got {self.fixed.shape}")
         off = np.asarray(mesh.face_offsets, dtype=np.int64)
         fv = np.asarray(mesh.face_vertices, dtype=np.intp)
         sizes = np.diff(off)
@@ -701,7 +707,7 @@ class FoldRelaxer:
                 idx = np.flatnonzero(region)
                 faces = np.unique(self.corner_faces[idx])
                 _, acc, cnt = self._faces(x, faces)
-                move = idx[cnt[idx] > 0]
+                move = idx[cnt[idx] > 0] if self.fixed is None else idx[(cnt[idx] > 0) & ~self.fixed[idx]]
                 target = acc[move] / cnt[move, None]
                 if umbrella > 0 and round_ > 0 and 2 * k >= int(sweeps):
                     target = (1.0 - umbrella) * target + umbrella * x[nb[move]].mean(axis=1)
