@@ -167,3 +167,26 @@ def test_fit_bake_to_a_range_scan_point_cloud_has_no_folded_key(every):
     assert max(raw) > 0, raw
     assert bpy.ops.object.simplex_bake(use_fit=True) == {"FINISHED"}
     assert folds_per_key(obj) == [0] * len(raw)
+
+
+def test_nailed_nodes_stay_nailed_in_the_relaxed_keys():
+    obj = spot_fit_sphere()
+    n = len(obj.data.vertices)
+    weights = np.zeros(n)
+    weights[::5] = 1.0  # a fifth of the nodes nailed where Sphere Around put them
+    bridge.write_vertex_group(obj, "pins", weights)
+    obj.simplex_solver.nail_group = "pins"
+    start = bridge.read_positions32(obj).copy()
+    nailed = weights > 0
+    assert bpy.ops.object.simplex_bake(use_fit=True, relax_folds=False) == {"FINISHED"}
+    raw = key_states(obj)
+    mesh = bridge.read_simplex_mesh(obj)
+    # the plain relaxer would move nailed nodes (so the check below can fail)
+    assert any((fitting.FoldRelaxer(mesh)(k)[0][nailed] != k[nailed]).any() for k in raw if fitting.fold_count(mesh, k))
+    assert bpy.ops.object.simplex_bake(use_fit=True) == {"FINISHED"}
+    relaxed = key_states(obj)
+    for k in relaxed:
+        np.testing.assert_array_equal(k[nailed], start[nailed])
+    # a fifth of the nodes held makes a crumpled fit (about 500 folded nodes a key): the free ones unfold it
+    assert min(fitting.fold_count(mesh, k) for k in raw[1:]) > 100
+    assert folds_per_key(obj) == [0] * len(raw)

@@ -532,12 +532,13 @@ class StateRelaxer:
     """The folds taken out of recorded states before they are keyed (:class:`fitting.FoldRelaxer`), counted.
 
     ``relax(state)`` relaxes one ``(n, 3)`` state in place (float32 as recorded; left as it is when no node
-    is folded) and adds to the counts: ``keys`` states seen, ``folded_keys`` of them with folded nodes
-    before, ``folded_nodes`` those nodes in all, ``left_keys`` / ``left_nodes`` folded after.
+    is folded; ``fixed`` nodes, the nailed and dragged ones, never move) and adds to the counts: ``keys``
+    states seen, ``folded_keys`` of them with folded nodes before, ``folded_nodes`` those nodes in all,
+    ``left_keys`` / ``left_nodes`` folded after.
     """
 
-    def __init__(self, mesh):
-        self._relax = fitting.FoldRelaxer(mesh)
+    def __init__(self, mesh, fixed=None):
+        self._relax = fitting.FoldRelaxer(mesh, fixed=fixed)
         self.keys = self.folded_keys = self.folded_nodes = self.left_keys = self.left_nodes = 0
         self.seconds = 0.0
 
@@ -634,7 +635,12 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
                 if not np.array_equal(shown, session.original):
                     session.solver.set_points(shown)
                     states[0] = shown
-            relaxer = StateRelaxer(session.mesh) if self.use_fit and relax else None
+            relaxer = None
+            if self.use_fit and relax:
+                fixed = session.solver.nailed  # the nailed nodes (and the contours'), and the dragged ones
+                if session.drag is not None:
+                    fixed[session.drag.nodes] = True
+                relaxer = StateRelaxer(session.mesh, fixed=fixed)
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot bake the {self._verb} of {obj.name!r}: {exc}")
             return False
