@@ -40,7 +40,9 @@ Tables:
    alone), and the tips of the armadillo (subdivided once; twice without ``--quick``), bob and
    spot (subdivided once): the tips are the local maxima of the geodesic distance from the node
    nearest the centroid, the crease at 0.3 of that distance from the tip, the reference contour
-   1.2 limb radii further.
+   1.2 limb radii further. A joint whose reference side reaches past its crease along the limb
+   (``core.fold_bound_remedy``: spot's hind legs, beside the udder) is measured again with the
+   crease at 0.2 of the distance, the change the warning names.
 """
 
 from __future__ import annotations
@@ -479,6 +481,18 @@ def table_limbs(quick):
                 f"     tip {tip} (radius {r0:.3f}, band {int(rig.regions[0].band.sum())} nodes, bound "
                 f"{math.degrees(rig.fold_free[0][1]):.0f} deg): " + " / ".join(str(c) for c in cells)
             )
+            if rig.warnings and "reaches past the crease" in rig.warnings[0]:
+                # the remedy the warning names: the crease further along the limb (0.2 of the distance)
+                j = _limb_joint(mesh, tip, 0.2 * g[tip], 1.2 * r0, limits)
+                rig = JointRig(mesh, [j])
+                cells = [
+                    joint_report(mesh, p, rig.pose([math.radians(a)]), [j], rig.regions)["n_joint_folded"]
+                    for a in ANGLES
+                ]
+                print(
+                    f"       its reference side reaches past the crease; the crease at 0.2 of the distance: "
+                    f"bound {math.degrees(rig.fold_free[0][1]):.0f} deg: " + " / ".join(str(c) for c in cells)
+                )
 
 
 def main(argv=None):

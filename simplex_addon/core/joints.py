@@ -547,23 +547,23 @@ def fold_bound_remedy(mesh, joint: Joint, regions: JointRegions | None = None) -
     bound of its backward chords a rim of the band lies beyond the crease along
     the limb (the crease sits where the limb meets a part that hangs past it,
     as a cow's hind leg meets its udder), and neither a longer band nor another
-    hinge helps much: the crease must move further along the limb.
+    hinge helps much: the crease must move further along the limb. Both are
+    named when both bind (a hinge proposed to balance them, as on spot's hind legs).
     """
     (lo, hi), (c_lo, c_hi) = fold_free_range(mesh, joint, regions, parts=True)
     low, high = joint.limits
-    reach = (low < lo - 1e-9 and lo >= c_lo) or (high > hi + 1e-9 and hi <= c_hi)
-    chord = (low < c_lo - 1e-9 and c_lo > lo) or (high > c_hi + 1e-9 and c_hi < hi)
-    if chord and not reach:
-        return (
+    said = []
+    if low < c_lo - 1e-9 or high > c_hi + 1e-9:
+        said.append(
             "its reference side reaches past the crease along the limb; move the moving contour (the crease) "
             "further along the limb"
         )
-    if reach:
-        return (
+    if low < lo - 1e-9 or high > hi + 1e-9:
+        said.append(
             "its band is too short for its hinge; move the reference contour further from the crease, "
             "or the hinge towards the bend"
         )
-    return ""
+    return "; ".join(said)
 
 
 CHORD_STEP = math.radians(0.5)  # the turns _chord_range tries
