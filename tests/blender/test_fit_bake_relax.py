@@ -190,3 +190,46 @@ def test_nailed_nodes_stay_nailed_in_the_relaxed_keys():
     # a fifth of the nodes held makes a crumpled fit (about 500 folded nodes a key): the free ones unfold it
     assert min(fitting.fold_count(mesh, k) for k in raw[1:]) > 100
     assert folds_per_key(obj) == [0] * len(raw)
+
+
+def test_the_fit_operator_relaxes_its_result_only_when_asked():
+    obj = spot_fit_sphere()
+    start = bridge.read_positions32(obj).copy()
+    mesh = bridge.read_simplex_mesh(obj)
+    assert bpy.ops.object.simplex_fit(steps=60) == {"FINISHED"}  # off by default: the fit's own positions
+    plain = bridge.read_positions32(obj).copy()
+    assert fitting.fold_count(mesh, plain) > 0
+    bridge.write_positions(obj, start)
+    assert bpy.ops.object.simplex_fit(steps=60, relax_folds=True) == {"FINISHED"}
+    relaxed = bridge.read_positions32(obj)
+    assert fitting.fold_count(mesh, relaxed) == 0
+    assert (np.abs(relaxed - plain).max(axis=1) > 0).mean() < 0.5  # the same fit, only round its folds
+
+
+def test_the_interactive_fit_relaxes_the_shape_it_keeps_and_escape_restores_it():
+    from simplex_addon.operators.ops import solve as solve_ops
+
+    class DrivenFit(solve_ops._SolverOperator):
+        use_fit, verb, steps, relax_folds = True, "fit", 60, True
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, text):
+            self.reports.append((set(kind), text))
+
+    obj = spot_fit_sphere()
+    obj.simplex_solver.steps_per_tick = 20
+    start = bridge.read_positions32(obj).copy()
+    mesh = bridge.read_simplex_mesh(obj)
+    op = DrivenFit()
+    assert op.prepare_modal(bpy.context)
+    op.modal(bpy.context, Event("TIMER"))
+    assert op.modal(bpy.context, Event("ESC", "PRESS")) == {"CANCELLED"}
+    np.testing.assert_array_equal(bridge.read_positions32(obj), start)  # nothing relaxed, nothing kept
+    op = DrivenFit()
+    op.prepare_modal(bpy.context)
+    assert [op.modal(bpy.context, Event("TIMER")) for _ in range(3)][-1] == {"FINISHED"}
+    assert fitting.fold_count(mesh, op._session.solver.points) > 0  # the fit's own positions fold
+    assert fitting.fold_count(mesh, bridge.read_positions32(obj)) == 0  # the kept shape does not
+    assert "folded nodes relaxed" in op.reports[-1][1]

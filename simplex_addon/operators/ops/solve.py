@@ -378,13 +378,29 @@ class _SolverOperator(TimerModal):
         return session
 
     def _done_report(self, session, info):
+        relaxed = self._relax_result(session)
         text = f"{session.obj.name}: {info.step} steps, residual {info.residual:.3e}"
         if session.data_force is not None:
             target = getattr(session.obj, SOLVER_ATTR).fit_target  # None once the target is deleted
             text += (
                 f", mean distance to {target.name if target is not None else 'the fit target'} {session.distance():.4g}"
             )
-        self.report({"INFO"}, text)
+        if relaxed is not None:  # the distance above is the fit's own positions'
+            text += f"; {relaxed.folded_nodes:,} folded nodes relaxed" + (
+                f", {relaxed.left_nodes:,} left" if relaxed.left_nodes else ""
+            )
+        self.report({"WARNING" if relaxed is not None and relaxed.left_nodes else "INFO"}, text)
+
+    def _relax_result(self, session):
+        """With the Fit's Relax Folds on: the kept shape's folds relaxed out and written (its StateRelaxer)."""
+        if not (self.use_fit and getattr(self, "relax_folds", False)):
+            return None
+        relaxer = StateRelaxer(session.mesh, fixed=_fixed_nodes(session))
+        state = session.solver.copy_points_to(session.positions32)
+        relaxer.relax(state)
+        if relaxer.folded_keys:
+            bridge.write_positions(session.obj, state)
+        return relaxer
 
     def execute(self, context):
         session = self._start(context)
@@ -504,6 +520,13 @@ class OBJECT_OT_simplex_fit(_SolverOperator, bpy.types.Operator):
     use_fit = True
     verb = "fit"
 
+    relax_folds: BoolProperty(
+        name="Relax Folds",
+        default=False,
+        description="When the fit ends, relax the folded nodes out of the shape it keeps (the nailed and dragged "
+        "nodes stay); off: the fit's own positions",
+    )
+
 
 # =============================================================================== rest shape
 class OBJECT_OT_simplex_capture_rest(SimplexOperator, bpy.types.Operator):
@@ -564,6 +587,14 @@ class StateRelaxer:
         if self.left_nodes:
             text += f" ({self.left_nodes:,} left in {self.left_keys}: raise Bake Every's steps or lower Max Move)"
         return text
+
+
+def _fixed_nodes(session) -> np.ndarray:
+    """(n,) bool: the nodes a relaxation must not move: the nailed ones (and the contours'), the dragged ones."""
+    fixed = session.solver.nailed
+    if session.drag is not None:
+        fixed[session.drag.nodes] = True
+    return fixed
 
 
 def _relax_choice(op, settings) -> bool:
@@ -635,12 +666,7 @@ class OBJECT_OT_simplex_bake(TimerModal, bpy.types.Operator):
                 if not np.array_equal(shown, session.original):
                     session.solver.set_points(shown)
                     states[0] = shown
-            relaxer = None
-            if self.use_fit and relax:
-                fixed = session.solver.nailed  # the nailed nodes (and the contours'), and the dragged ones
-                if session.drag is not None:
-                    fixed[session.drag.nodes] = True
-                relaxer = StateRelaxer(session.mesh, fixed=fixed)
+            relaxer = StateRelaxer(session.mesh, fixed=_fixed_nodes(session)) if self.use_fit and relax else None
         except core.SimplexError as exc:
             self.report({"ERROR"}, f"Cannot bake the {self._verb} of {obj.name!r}: {exc}")
             return False
