@@ -233,3 +233,19 @@ def test_the_interactive_fit_relaxes_the_shape_it_keeps_and_escape_restores_it()
     assert fitting.fold_count(mesh, op._session.solver.points) > 0  # the fit's own positions fold
     assert fitting.fold_count(mesh, bridge.read_positions32(obj)) == 0  # the kept shape does not
     assert "folded nodes relaxed" in op.reports[-1][1]
+
+
+def test_a_fine_fit_whose_keys_fold_by_thousands_is_baked_without_a_fold():
+    """20,480 nodes pulled from far (Data Range 10): ~4,700-9,400 folded nodes a key, more than one
+    FoldRelaxer pass clears in the worst keys; the bake's further passes clear them."""
+    obj = spot_fit_sphere(subdivisions=5)
+    s = obj.simplex_solver
+    s.steps, s.bake_every, s.data_range = 30, 10, 10.0
+    assert bpy.ops.object.simplex_bake(use_fit=True, relax_folds=False) == {"FINISHED"}
+    mesh = bridge.read_simplex_mesh(obj)
+    raw = key_states(obj)
+    relaxer = fitting.FoldRelaxer(mesh)
+    assert min(fitting.fold_count(mesh, k) for k in raw[1:]) > 1000
+    assert max(relaxer(k)[1] for k in raw[2:]) > 0  # one pass leaves some (so the check below can fail)
+    assert bpy.ops.object.simplex_bake(use_fit=True) == {"FINISHED"}
+    assert folds_per_key(obj) == [0] * len(raw)

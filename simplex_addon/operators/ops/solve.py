@@ -560,6 +560,8 @@ class StateRelaxer:
     ``left_keys`` / ``left_nodes`` folded after.
     """
 
+    passes = 4  # FoldRelaxer calls at most per state
+
     def __init__(self, mesh, fixed=None):
         self._relax = fitting.FoldRelaxer(mesh, fixed=fixed)
         self.keys = self.folded_keys = self.folded_nodes = self.left_keys = self.left_nodes = 0
@@ -572,8 +574,19 @@ class StateRelaxer:
         folded = int(self._relax.fold(state).sum())
         left = 0
         if folded:
+            # a pass that leaves a few (a state with thousands of folded nodes) is followed by another,
+            # which starts again from the narrow region round them, while that helps
             relaxed, left = self._relax(state)
+            for _ in range(self.passes - 1):
+                if not left:
+                    break
+                relaxed, again = self._relax(relaxed)
+                if again >= left:
+                    break
+                left = again
             state[:] = relaxed
+            if left == 0:  # counted again as stored (float32)
+                left = int(self._relax.fold(state).sum())
             self.folded_keys += 1
             self.folded_nodes += folded
             if left:
@@ -585,7 +598,7 @@ class StateRelaxer:
     def summary(self) -> str:
         text = f"relaxed {self.folded_nodes:,} folded nodes in {self.folded_keys} of {self.keys} keys"
         if self.left_nodes:
-            text += f" ({self.left_nodes:,} left in {self.left_keys}: raise Bake Every's steps or lower Max Move)"
+            text += f" ({self.left_nodes:,} still folded in {self.left_keys})"
         return text
 
 
