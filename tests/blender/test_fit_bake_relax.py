@@ -249,3 +249,22 @@ def test_a_fine_fit_whose_keys_fold_by_thousands_is_baked_without_a_fold():
     assert max(relaxer(k)[1] for k in raw[2:]) > 0  # one pass leaves some (so the check below can fail)
     assert bpy.ops.object.simplex_bake(use_fit=True) == {"FINISHED"}
     assert folds_per_key(obj) == [0] * len(raw)
+
+
+def test_a_stored_contours_nodes_are_left_to_their_curve_in_the_relaxed_keys():
+    from simplex_addon import core
+
+    obj = spot_fit_sphere()
+    mesh = bridge.read_simplex_mesh(obj)
+    ring = core.contour_from_plane(mesh, mesh.points.mean(axis=0), [0, 0, 1]).nodes
+    assert bpy.ops.object.simplex_contour_add(name="belt", nodes=",".join(map(str, ring))) == {"FINISHED"}
+    assert bpy.ops.object.simplex_bake(use_fit=True, relax_folds=False) == {"FINISHED"}
+    raw = key_states(obj)
+    relaxer = fitting.FoldRelaxer(mesh)
+    assert any((relaxer(k)[0][ring] != k[ring]).any() for k in raw)  # the plain relaxer moves them
+    assert bpy.ops.object.simplex_bake(use_fit=True) == {"FINISHED"}
+    relaxed = key_states(obj)
+    np.testing.assert_array_equal(relaxed[:, ring], raw[:, ring])
+    # held, the contour keeps the folds that sit on it (18 of 1,010 here, in 4 keys; the report says so)
+    before = sum(fitting.fold_count(mesh, k) for k in raw)
+    assert sum(folds_per_key(obj)) < 0.05 * before, (folds_per_key(obj), before)

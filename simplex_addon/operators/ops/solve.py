@@ -603,8 +603,9 @@ class StateRelaxer:
 
 
 def _fixed_nodes(session) -> np.ndarray:
-    """(n,) bool: the nodes a relaxation must not move: the nailed ones (and the contours'), the dragged ones."""
-    fixed = session.solver.nailed
+    """(n,) bool: the nodes a relaxation must not move: the nailed ones, the dragged ones, and the stored
+    contours' (moved by their curves' forces alone: ``Solver.external_only``)."""
+    fixed = session.solver.nailed | session.solver.external_only
     if session.drag is not None:
         fixed[session.drag.nodes] = True
     return fixed
