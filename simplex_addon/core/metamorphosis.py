@@ -986,11 +986,31 @@ def _fit_stages(copy: SimplexMesh, id_map, target, stages, callback, uncrossed: 
     return cur, id_map, ops, report
 
 
-def _replay(mesh: SimplexMesh, transformation: Transformation):
-    """T applied to A: the structure and the id map of the result."""
+def _replay(mesh: SimplexMesh, transformation: Transformation, place: bool = False):
+    """T applied to A: the structure and the id map of the result.
+
+    With ``place``, T's new nodes (the fit's T5s replayed on A's chords) are moved off the folds
+    and turned faces they make there, along A's surface, A's own nodes kept (:func:`_placed`).
+    """
     ed = MeshEditor(mesh)
     transformation.apply(ed)
-    return ed.to_mesh()
+    out, id_map = ed.to_mesh()
+    return (_placed(mesh, out, id_map), id_map) if place else (out, id_map)
+
+
+def _placed(mesh: SimplexMesh, start: SimplexMesh, id_map) -> SimplexMesh:
+    """The start (T replayed on A) with T's new nodes laid out on A without folds (:mod:`.morph_start`).
+
+    A's nodes (editor ids below A's node count) stay where they are, so T's inverse gives A
+    back to the bit. sphere -> face.obj's capped start: 234 folded nodes, 17 faces turned
+    against A, 85 crossing pairs -> 2, 0, 0.
+    """
+    from .morph_start import place_new_nodes
+
+    if id_map is None:
+        return start
+    new = np.asarray(id_map.node_ids) >= mesh.n_nodes
+    return place_new_nodes(mesh, start, new)[0]
 
 
 def _replayed_on(mesh: SimplexMesh, transformation: Transformation) -> Transformation:
@@ -1042,7 +1062,7 @@ def _fit_with_handles(
     if early is not None:
         # the handles joined at the probe (membranes removed, rims joined), then the rest of the fit
         joined, j_map, t3, handles, probe_points, stages, probe_steps = early
-        joined_base = _replay(mesh, pre)[0]  # the probe's structure: A with T's steps before the handles
+        joined_base = _replay(mesh, pre, place=True)[0]  # the probe's structure: A with T's steps before the handles
         change_step = len(pre)
         for h in handles:
             h["step"] = change_step + h.pop("t3_index")
@@ -1088,7 +1108,7 @@ def _fit_with_handles(
             )
         if missing:
             change_step = len(transformation)
-            membrane = dict(membrane_start=start, membrane_points=fitted.points.copy())
+            membrane = dict(membrane_start=_placed(mesh, start, start_map), membrane_points=fitted.points.copy())
             fit_map = start_map
             membrane_mesh = fitted
             fitted, id_map, t3, handles, refit_report = _add_handles(
@@ -1502,6 +1522,7 @@ def _plan_morph(
             raise TopologyError("the transformation with its last T5s did not give the fitted copy's structure")
     where["step"] = "replaying T on the mesh"
     transformation = _replayed_on(mesh, transformation)
+    start = _placed(mesh, start, start_map)  # T's new nodes laid out on A without folds
     for h in handles:
         events.append(
             dict(
