@@ -439,7 +439,7 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
     fitted = _unfold_locally(fitted, target=target)
     base = len(closed.transformation)
     transformation = _replayed_on(mesh, closed.transformation + t_open)
-    start, start_map = _replay(mesh, transformation)
+    start, start_map = _replay(mesh, transformation, place=True)  # T's new nodes laid out on A without folds
     if not np.array_equal(start.neighbors, fitted.neighbors):
         raise TopologyError("the transformation with its opened ends did not give the open copy's structure")
     start.validate()
