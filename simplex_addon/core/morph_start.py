@@ -14,8 +14,17 @@ inverse gives A back to the bit) by shape matching of the faces round the bad no
 of **A's** normal at the face's centroid, its corners turning about that normal: a face turned
 over is turned back (the relaxer on its own makes it regular, still turned over), and a
 pleat of faces spreads out along A. The nodes stay near A: each is pulled towards its faces'
-planes through their centroids, which lie near A. Positions are kept only if they have fewer
-folded nodes and turned faces and no more crossing pairs than the replay's.
+planes through their centroids, which lie near A. A face round a held node that is bad is
+shifted so that its held corners sit on their nodes (the free ones come round it). Each
+connected region of moved nodes is kept only where it has fewer bad nodes and no more nodes on
+crossing faces than the replay (:func:`_by_region`), and the whole only if it is better.
+
+Measured (folded nodes / crossing pairs, the replay -> placed; benchmarks/bench_metamorphosis.py
+pairs): sphere -> face.obj start 87 / 19 -> 0 / 0 and the first leg's start 234 / 85 -> 2 / 0;
+sphere(2) -> face.obj 64 / 18 -> 0 / 0 and 117 / 50 -> 10 / 14; halftunnel -> face.obj 145 / 51 ->
+35 / 45. Left: faces off A (closed ends' lids, a handle joined through A's inside on the direct
+start: sphere -> kitten.off 301 / 193 -> 179 / 127, sphere -> torus.off's 47 folds unchanged) take
+their own smoothed orientation and are mostly left as the replay put them.
 """
 
 from __future__ import annotations
