@@ -1377,6 +1377,23 @@ def _badness_text(plan) -> str:
     )
 
 
+def _ends_parts():
+    """The planner's pieces :func:`.morph_ends.plan_open_target` uses, passed in (it cannot import this module)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(
+        face_geometry=_face_geometry,
+        harmonic_fill=_harmonic_fill,
+        refit_stages=_refit_stages,
+        replay=_replay,
+        replayed_on=_replayed_on,
+        unfold_locally=_unfold_locally,
+        surface_distances=surface_distances,
+        mean_tol=MEAN_TOL,
+        p95_tol=P95_TOL,
+    )
+
+
 def _plan_morph(
     mesh: SimplexMesh,
     target_vertices,
@@ -1441,7 +1458,7 @@ def _plan_morph(
         def closed(v, t):
             return _plan_morph(mesh, v, t, nodes=nodes, callback=callback, where=where, start=start, cut_all=cut_all)
 
-        return plan_open_target(mesh, vb, tb, closed, callback=callback, where=where)
+        return plan_open_target(mesh, vb, tb, closed, parts=_ends_parts(), callback=callback, where=where)
     # ---- T before the fit, on A itself: ends closed, extra handles cut (both seen at frame 0)
     ed = MeshEditor(mesh)
     where["step"] = f"closing the mesh's {ca.n_ends} end(s) (T2)"

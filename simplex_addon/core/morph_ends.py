@@ -252,7 +252,7 @@ def _surface_area(mesh: SimplexMesh, points) -> float:
 MIN_LID_FACES = 4
 
 
-def open_lids(copy: SimplexMesh, id_map, vertices, triangles, capped_v, capped_t, cap_of):
+def open_lids(copy: SimplexMesh, id_map, vertices, triangles, capped_v, capped_t, cap_of, *, parts):
     """The faces of ``copy`` over each cap of B merged into one end (:func:`_merge_as_end`), in T's editor ids.
 
     Returns
@@ -267,9 +267,7 @@ def open_lids(copy: SimplexMesh, id_map, vertices, triangles, capped_v, capped_t
     TopologyError
         No face of the copy lies over a cap (the copy does not span B's hole).
     """
-    from .metamorphosis import _face_geometry
-
-    cen, _, _ = _face_geometry(copy)
+    cen, _, _ = parts.face_geometry(copy)
     _, d_open = MeshTarget(vertices, triangles).closest(cen)
     _, _, tri, _ = MeshTarget(capped_v, capped_t).closest(cen, return_triangles=True)
     over = cap_of[tri]
@@ -344,7 +342,7 @@ def ring_on_loop(ring_points: np.ndarray, loop_points: np.ndarray) -> np.ndarray
     return out
 
 
-def _open_fit(mesh: SimplexMesh, vertices, triangles, rings, loops, callback=None) -> SimplexMesh:
+def _open_fit(mesh: SimplexMesh, vertices, triangles, rings, loops, callback=None, *, parts) -> SimplexMesh:
     """The opened copy fitted to B's own triangles, the ends' rings laid along B's loops and nailed there.
 
     ``rings[k]`` (node rows of ``mesh``) goes onto ``loops[k]`` (B's vertex indices) by
@@ -353,7 +351,6 @@ def _open_fit(mesh: SimplexMesh, vertices, triangles, rings, loops, callback=Non
     the structure kept) with the rings nailed.
     """
     from .fitting import DataForce
-    from .metamorphosis import _harmonic_fill, _refit_stages
     from .solver import Solver
 
     v = np.asarray(vertices, dtype=np.float64)
@@ -367,10 +364,10 @@ def _open_fit(mesh: SimplexMesh, vertices, triangles, rings, loops, callback=Non
     band = nailed.copy()
     for _ in range(3):
         band[nb[band].ravel()] = True
-    p = _harmonic_fill(p, nb, band & ~nailed)
+    p = parts.harmonic_fill(p, nb, band & ~nailed)
     cur = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
     target = MeshTarget(v, triangles)
-    for st in _refit_stages():
+    for st in parts.refit_stages():
         solver = Solver(cur, st.params)
         DataForce(target, beta=st.beta, range_edges=st.range_edges, attraction=st.attraction).attach(solver)
         solver.nail(np.flatnonzero(nailed))
@@ -382,7 +379,7 @@ def _open_fit(mesh: SimplexMesh, vertices, triangles, rings, loops, callback=Non
     return cur
 
 
-def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, callback=None, where=None):
+def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, parts, callback=None, where=None):
     """T(A -> B) for a target B with ends: B capped, the closed plan, the lids opened as ends, the open fit.
 
     Parameters
@@ -396,6 +393,11 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
         (:func:`~.metamorphosis._plan_morph` with the caller's start).
     callback : callable, optional
         :func:`~.fitting.fit`'s.
+    parts : namespace
+        The planner's own pieces this module uses, passed in by :mod:`.metamorphosis` (which
+        imports this module, so this one cannot import it): ``face_geometry``,
+        ``harmonic_fill``, ``refit_stages``, ``replay``, ``replayed_on``, ``unfold_locally``,
+        ``surface_distances``, ``mean_tol`` and ``p95_tol`` (:func:`~.metamorphosis._ends_parts`).
     where : dict, optional
         The planner's ``step`` for its errors.
 
@@ -406,14 +408,10 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
         and ``genus`` are B's; the events end with one ``"end opened"`` per loop of B.
     """
     from .intersect import mesh_self_intersections, triangle_self_intersections
-    from .metamorphosis import (
-        MEAN_TOL,
-        P95_TOL,
-        _replay,
-        _replayed_on,
-        _unfold_locally,
-        surface_distances,
-    )
+
+    MEAN_TOL, P95_TOL = parts.mean_tol, parts.p95_tol
+    _replay, _replayed_on, _unfold_locally = parts.replay, parts.replayed_on, parts.unfold_locally
+    surface_distances = parts.surface_distances
 
     where = {} if where is None else where
     vb = np.asarray(vertices, dtype=np.float64)
@@ -429,12 +427,12 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, cal
     copy = SimplexMesh(
         closed.target_points, closed.start.neighbors, closed.start.corner_faces, closed.start.face_is_end
     )
-    opened, open_map, t_open, info = open_lids(copy, closed.start_id_map, vb, tb, vc, tc, cap_of)
+    opened, open_map, t_open, info = open_lids(copy, closed.start_id_map, vb, tb, vc, tc, cap_of, parts=parts)
     where["step"] = "fitting the open copy to the target"
     row = np.full(int(open_map.n_node_ids), -1)
     row[np.asarray(open_map.node_ids)] = np.arange(opened.n_nodes)
     rings = [row[np.asarray(d["ring"], dtype=np.int64)] for d in info]
-    fitted = _open_fit(opened, vb, tb, rings, [loops[d["loop"]] for d in info], callback)
+    fitted = _open_fit(opened, vb, tb, rings, [loops[d["loop"]] for d in info], callback, parts=parts)
     target = MeshTarget(vb, tb)
     fitted = _unfold_locally(fitted, target=target)
     base = len(closed.transformation)
