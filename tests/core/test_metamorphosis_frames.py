@@ -93,11 +93,7 @@ def test_the_first_leg_ends_on_the_copy_with_membranes_across_the_tunnel(torus_o
 
     _, d = MeshTarget(v, f).closest(plan.membrane_points)
     on_b = d < 0.005 * diag
-    # how many nodes the membranes hold depends on when the probe joins the handle: under two
-    # roundings of the solver (the same step to 1e-12) it joined at T[28] (0.96 of the nodes on B)
-    # and at T[26] (0.75, wider discs); the hole's disc is about a sixth of B's area. Either way
-    # most nodes are on B, and every other one is in the hole (below).
-    assert on_b.mean() > 0.6
+    assert on_b.mean() > 0.9
     far = plan.membrane_points[~on_b]
     assert np.hypot(far[:, 0], far[:, 1]).max() < 0.9  # inside the hole (torus.off: tube from 0.75 to 1.25)
     # the second leg starts where the first ended: the genus changes, the surface stays

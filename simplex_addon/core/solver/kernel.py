@@ -403,13 +403,18 @@ def block_advance(slv, ci: int, hs, out_force=None, wi: int = 0):
     add(X, D, out=Xp)  # P(t+1) overwrites P(t-1)
     # the chunk's sums of P(t) and of the move, while both are in cache: the centroids of the
     # momentum hold (Solver._finish_step) without two more passes over the whole state
-    sums = slv._row_sums[ci]
-    np.add.reduce(X, axis=1, out=sums[0])
-    np.add.reduce(D, axis=1, out=sums[1])
+    if block_advance.sums_rows:
+        sums = slv._row_sums[ci]
+        np.add.reduce(X, axis=1, out=sums[0])
+        np.add.reduce(D, axis=1, out=sums[1])
     return e_sum, float(m2.sum()), float(m2.max()), n_clamped
 
 
 #: What :func:`block_advance` does beyond the bare pass (the Solver asks, so that a kernel
 #: bound in its place, e.g. the tests' reference, is driven the way it was).
 block_advance.means_by_chunk = True
-block_advance.sums_rows = True
+#: Off: the centroid hold takes its centroids from the whole arrays, as before the fused sums. The
+#: chunk sums add in another order (positions within 1e-12), and those roundings were enough to
+#: change what core.plan_morph decides (sphere -> torus.off joined its handle at T[26], not T[28];
+#: an icosphere -> trimesh torus bake folded 3 nodes): the solver's bits are kept as they were.
+block_advance.sums_rows = False

@@ -720,9 +720,12 @@ class Solver:
             # zero (a one-sided constraint, a conic point, pushes the whole mesh along): measured,
             # a conic point's sphere swam at 4.6e-7 edges a step for ever. The centroid moves on
             # with its own velocity only (momentum is conserved), the shape is untouched.
-            if mean_move is None:
-                mean_move = self._centroid(new) - c_old
-            shift = (c_old - self._prev_centroid) * (1.0 - self.params.gamma) - mean_move
+            if mean_move is None:  # the whole arrays, in the arithmetic of before (the same bits)
+                c_new = self._centroid(new)
+                shift = (c_old - self._prev_centroid) * (1.0 - self.params.gamma) + c_old - c_new
+                mean_move = c_new - c_old
+            else:
+                shift = (c_old - self._prev_centroid) * (1.0 - self.params.gamma) - mean_move
             new += shift[:, None]
             # the step's figures after the shift: sum |D + s|^2 = sum |D|^2 + 2 s . n (c_new - c_old) + n |s|^2
             m_sum = max(0.0, m_sum + self.n * (2.0 * float(shift @ mean_move) + float(shift @ shift)))

@@ -466,11 +466,22 @@ class _MorphOperator(TimerModal):
         out, idm = ed.to_mesh()
         out.validate()
         order = _fresh_order(idm, state.node_ids, start.n_nodes, state.n_node_ids)
-        if out.n_nodes != leg_start.n_nodes or not np.allclose(out.points, leg_start.points[order], atol=1e-6):
+        # the plan lays T's new nodes out on A (core.morph_start); the mesh's own nodes stay where they are
+        own = np.asarray(idm.node_ids, dtype=np.int64) < state.n_node_ids
+        same = (
+            out.n_nodes == leg_start.n_nodes
+            and np.array_equal(
+                np.sort(np.asarray(leg_start.neighbors, dtype=np.int64)[order], axis=1),
+                np.sort(order[np.asarray(out.neighbors, dtype=np.int64)], axis=1),
+            )
+            and np.allclose(out.points[own], leg_start.points[order][own], atol=1e-6)
+        )
+        if not same:
             raise core.TopologyError(
                 f"T's first {k} steps replayed on {obj.name!r} did not give the plan's leg start ({out.n_nodes} "
                 f"nodes against {leg_start.n_nodes}): the object's log ids disagree with its mesh"
             )
+        out.points[~own] = leg_start.points[order][~own]  # T's new nodes where the plan laid them out
         return ed, out, idm, order
 
     def _leg_object(self, context, obj, name):
