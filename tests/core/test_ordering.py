@@ -73,6 +73,8 @@ def test_an_ordered_factor_solves_its_system(kind):
     x = f.solve(b)
     assert np.linalg.norm(a @ x - b) < 1e-8 * np.linalg.norm(b)
     x1 = f.solve(b[:, 0])
-    assert np.allclose(x1, x[:, 0], rtol=1e-12, atol=1e-12)
+    # one right-hand side or three: the same solve up to roundings of the solution's size (SuperLU takes
+    # another BLAS path for several; on an AMD EPYC the two differ by 2e-15 of max |x|)
+    assert np.allclose(x1, x[:, 0], rtol=0, atol=1e-12 * np.abs(x).max())
     ref = _factorise(a)  # SuperLU's own ordering: the same solution
     assert np.allclose(ref.solve(b), x, rtol=1e-7, atol=1e-9 * np.abs(x).max())

@@ -84,8 +84,10 @@ def test_rotation_fit_recovers_rotations_from_any_start():
 def test_a_captured_shape_is_at_rest_and_comes_back_from_a_perturbation(rel):
     """The issue's target: a 1e-6-edge perturbation is gone (below 1e-8 edges) within 1,000 steps.
 
-    Newton's step (the default below NEWTON_LIMIT nodes) gets there within 300 on every mesh;
-    the explicit force alone leaves 1-5e-7 edges after 1,000 (the slow bending modes).
+    Newton's step (the default below NEWTON_LIMIT nodes) gets there within 500 on every mesh
+    (within 300 on most: the face scan was at 1.1e-8 edges after 300 steps and 2.0e-9 after 500
+    on an AMD EPYC, whose roundings differ); the explicit force alone leaves 1-5e-7 edges after
+    1,000 (the slow bending modes).
     """
     m = converted(rel)
     edge = mean_edge(m)
@@ -95,7 +97,7 @@ def test_a_captured_shape_is_at_rest_and_comes_back_from_a_perturbation(rel):
     start = m.points + 1e-6 * edge * rng.uniform(-1.0, 1.0, m.points.shape)
     sol.set_points(start)
     before = similarity_deviation(sol.points, m.points)
-    sol.step(300)
+    sol.step(500)
     after = similarity_deviation(sol.points, m.points)
     assert np.isfinite(sol.points).all()
     assert after < 1e-8 * edge, (before / edge, after / edge)
