@@ -474,18 +474,27 @@ EVEN_PATIENCE = 3
 EVEN_ENOUGH = 0.1
 
 
-def _node_areas(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
-    """(n,) each node's share of the surface at ``x``: every face's fan area split evenly among its nodes."""
+def _face_fans(mesh: SimplexMesh, p: np.ndarray):
+    """Every face's centroid and vector area (the sum of its centroid fan's cross products) at ``p``.
+
+    Returns ``(centroids, vector areas, sizes, face_vertices, face of each corner)``.
+    """
     off = np.asarray(mesh.face_offsets, dtype=np.int64)
     fv = np.asarray(mesh.face_vertices, dtype=np.int64)
     sizes = np.diff(off)
     fo = np.repeat(np.arange(len(sizes)), sizes)
-    cen = np.stack([np.bincount(fo, weights=x[fv, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    cen = np.stack([np.bincount(fo, weights=p[fv, k], minlength=len(sizes)) for k in range(3)], axis=1)
     cen /= sizes[:, None]
     nxt = np.arange(1, len(fv) + 1)
     nxt[off[1:] - 1] = off[:-1]
-    cr = np.cross(x[fv] - cen[fo], x[fv[nxt]] - cen[fo])
+    cr = np.cross(p[fv] - cen[fo], p[fv[nxt]] - cen[fo])
     vec = np.stack([np.bincount(fo, weights=cr[:, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    return cen, vec, sizes, fv, fo
+
+
+def _node_areas(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
+    """(n,) each node's share of the surface at ``x``: every face's fan area split evenly among its nodes."""
+    _, vec, sizes, fv, fo = _face_fans(mesh, x)
     share = 0.5 * np.linalg.norm(vec, axis=1) / sizes
     return np.bincount(fv, weights=share[fo], minlength=len(x))
 
@@ -586,16 +595,7 @@ def _stages(n_nodes: int, adapt_to: int) -> list:
 def _face_geometry(mesh: SimplexMesh, points=None):
     """Centroid, unit normal (from the fan's vector area) and size of every face."""
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
-    off = np.asarray(mesh.face_offsets, dtype=np.int64)
-    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
-    sizes = np.diff(off)
-    fo = np.repeat(np.arange(len(sizes)), sizes)
-    cen = np.stack([np.bincount(fo, weights=p[fv, k], minlength=len(sizes)) for k in range(3)], axis=1)
-    cen /= sizes[:, None]
-    nxt = np.arange(1, len(fv) + 1)
-    nxt[off[1:] - 1] = off[:-1]
-    cr = np.cross(p[fv] - cen[fo], p[fv[nxt]] - cen[fo])
-    area = np.stack([np.bincount(fo, weights=cr[:, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    cen, area, sizes, _, _ = _face_fans(mesh, p)
     norm = np.linalg.norm(area, axis=1, keepdims=True)
     return cen, area / np.maximum(norm, 1e-300), sizes
 
