@@ -1377,6 +1377,20 @@ def _badness_text(plan) -> str:
     )
 
 
+def _accuracy_notes(accuracy: dict, copy: str, extra: str = "") -> list:
+    """The warnings for a copy whose :func:`surface_distances` are above :data:`MEAN_TOL` / :data:`P95_TOL`."""
+    notes = []
+    for way in ("to_target", "from_target"):
+        mean, p95 = accuracy[f"mean_{way}"], accuracy[f"p95_{way}"]
+        if mean > MEAN_TOL or p95 > P95_TOL:
+            notes.append(
+                f"{copy} {'lies' if way == 'to_target' else 'misses the target'} {100 * mean:.2f} % "
+                f"(p95 {100 * p95:.2f} %) of the target's diagonal {way.replace('_', ' ')}: above "
+                f"{100 * MEAN_TOL:.1f} % / {100 * P95_TOL:.0f} %" + extra
+            )
+    return notes
+
+
 def _ends_parts():
     """The planner's pieces :func:`.morph_ends.plan_open_target` uses, passed in (it cannot import this module)."""
     from types import SimpleNamespace
@@ -1389,8 +1403,7 @@ def _ends_parts():
         replayed_on=_replayed_on,
         unfold_locally=_unfold_locally,
         surface_distances=surface_distances,
-        mean_tol=MEAN_TOL,
-        p95_tol=P95_TOL,
+        accuracy_notes=_accuracy_notes,
     )
 
 
@@ -1575,16 +1588,9 @@ def _plan_morph(
     va, ta = to_triangles(fitted)
     accuracy = surface_distances(va, ta, vb, tb)
     folds = int(fold_count(fitted))
-    notes = []
-    for way in ("to_target", "from_target"):
-        mean, p95 = accuracy[f"mean_{way}"], accuracy[f"p95_{way}"]
-        if mean > MEAN_TOL or p95 > P95_TOL:
-            notes.append(
-                f"the copy {'lies' if way == 'to_target' else 'misses the target'} {100 * mean:.2f} % "
-                f"(p95 {100 * p95:.2f} %) of the target's diagonal {way.replace('_', ' ')}: above "
-                f"{100 * MEAN_TOL:.1f} % / {100 * P95_TOL:.0f} %"
-                + (f" (with {len(handles)} handle(s): one may be misplaced)" if handles else "")
-            )
+    notes = _accuracy_notes(
+        accuracy, "the copy", f" (with {len(handles)} handle(s): one may be misplaced)" if handles else ""
+    )
     if tried:
         notes.append(tried)
     if folds:

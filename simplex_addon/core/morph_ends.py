@@ -397,7 +397,7 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, par
         The planner's own pieces this module uses, passed in by :mod:`.metamorphosis` (which
         imports this module, so this one cannot import it): ``face_geometry``,
         ``harmonic_fill``, ``refit_stages``, ``replay``, ``replayed_on``, ``unfold_locally``,
-        ``surface_distances``, ``mean_tol`` and ``p95_tol`` (:func:`~.metamorphosis._ends_parts`).
+        ``surface_distances`` and ``accuracy_notes`` (:func:`~.metamorphosis._ends_parts`).
     where : dict, optional
         The planner's ``step`` for its errors.
 
@@ -409,7 +409,6 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, par
     """
     from .intersect import mesh_self_intersections, triangle_self_intersections
 
-    MEAN_TOL, P95_TOL = parts.mean_tol, parts.p95_tol
     _replay, _replayed_on, _unfold_locally = parts.replay, parts.replayed_on, parts.unfold_locally
     surface_distances = parts.surface_distances
 
@@ -504,15 +503,7 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, par
     folds = int(fold_count(fitted))
     # the closed copy's own figures (accuracy, folds, crossings on the capped B) are replaced by the open copy's
     notes = [w for w in closed.warnings if "of the target's diagonal" not in w and not w.startswith("the fitted copy")]
-
-    for way in ("to_target", "from_target"):
-        mean, p95 = accuracy[f"mean_{way}"], accuracy[f"p95_{way}"]
-        if mean > MEAN_TOL or p95 > P95_TOL:
-            notes.append(
-                f"the open copy {'lies' if way == 'to_target' else 'misses the target'} {100 * mean:.2f} % "
-                f"(p95 {100 * p95:.2f} %) of the target's diagonal {way.replace('_', ' ')}: above "
-                f"{100 * MEAN_TOL:.1f} % / {100 * P95_TOL:.0f} %"
-            )
+    notes += parts.accuracy_notes(accuracy, "the open copy")
     left = sum(d["left"] for d in info)
     if left:
         notes.append(f"{left} face(s) of the lids over the target's ends could not be merged into them")
