@@ -17,9 +17,14 @@ into a Blender mesh with foreach_set. Rows:
 Best of ``--repeat`` runs after one warm-up (the operator's new object is
 deleted, untimed, after each run); ratios against the GN evaluation of the
 same mesh. The operator's default run and the GN evaluation take turns, round
-after round, so a slow stretch of the shared machine hits both. The last line
-gives the two's CPU time (all the process's threads), which load disturbs less
-than the wall time (the target's measure).
+after round (``--rounds``, default ``--repeat``), so a slow stretch of the
+shared machine hits both. Below the table those rounds are summed up: the
+minimum and the median of each side, the ratio of the minima (the table's), of
+the medians, and the median of the per-round ratios (each round's operator
+over the GN evaluation right after it: what the load shifts least), the same
+for the CPU time (all the process's threads), and the load average before and
+after. The target's measure is the wall time; on a shared machine read the
+medians.
 """
 
 from __future__ import annotations
@@ -57,28 +62,55 @@ def best(fn, repeat, cleanup=None):
     return min(times)
 
 
-def interleaved(fns, repeat, cpu=None):
-    """Best time of each ``(fn, cleanup)`` over ``repeat`` rounds, the fns taking turns.
+def interleaved(fns, rounds):
+    """Wall and CPU times of each ``(fn, cleanup)`` over ``rounds`` rounds, the fns taking turns.
 
     Taking turns keeps a slow stretch of a shared machine from landing on one
-    side of a ratio only. Round 0 is a warm-up. ``cpu``, a list, receives the
-    least process CPU time (every thread of the process) of each fn.
+    side of a ratio only. Round 0 is a warm-up (not returned). The CPU time is
+    the process's (every thread of it). Returns ``(wall, cpu)``, each a
+    ``(len(fns), rounds)`` array in seconds.
     """
-    times = [[] for _ in fns]
-    cpus = [[] for _ in fns]
-    for i in range(repeat + 1):
+    wall = np.zeros((len(fns), rounds))
+    cpu = np.zeros((len(fns), rounds))
+    for i in range(rounds + 1):
         for k, (fn, cleanup) in enumerate(fns):
             c = time.process_time()
             t = time.perf_counter()
             fn()
             if i:
-                times[k].append(time.perf_counter() - t)
-                cpus[k].append(time.process_time() - c)
+                wall[k, i - 1] = time.perf_counter() - t
+                cpu[k, i - 1] = time.process_time() - c
             if cleanup is not None:
                 cleanup()
-    if cpu is not None:
-        cpu[:] = [min(cs) for cs in cpus]
-    return [min(ts) for ts in times]
+    return wall, cpu
+
+
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages, or "?" where the system does not say."""
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "?"
+
+
+def round_summary(wall, cpu, names=("operator", "GN dual (eval)")) -> list[str]:
+    """Lines summing up the alternating rounds of two fns (rows of ``wall`` and ``cpu``)."""
+    lines = [f"{len(wall[0])} alternating rounds, {names[0]} then {names[1]}:"]
+    lines.append(f"  {'':16s} {'wall min':>9s} {'median':>9s} {'CPU min':>9s} {'median':>9s}   (ms)")
+    for name, w, c in zip(names, wall, cpu):
+        ms = [1e3 * x for x in (w.min(), np.median(w), c.min(), np.median(c))]
+        lines.append(f"  {name:16s} " + " ".join(f"{x:9.1f}" for x in ms))
+    (wa, wb), (ca, cb) = wall, cpu
+    lines.append(
+        f"  wall ratio: of minima {wa.min() / wb.min():.2f}, of medians {np.median(wa) / np.median(wb):.2f}, "
+        f"median of per-round ratios {np.median(wa / wb):.2f} (rounds {wa.size}, per-round range "
+        f"{(wa / wb).min():.2f}-{(wa / wb).max():.2f})"
+    )
+    lines.append(
+        f"  CPU ratio:  of minima {ca.min() / cb.min():.2f}, of medians {np.median(ca) / np.median(cb):.2f}, "
+        f"median of per-round ratios {np.median(ca / cb):.2f}"
+    )
+    return lines
 
 
 def remove_results(prefix):
@@ -99,7 +131,7 @@ def dual_mesh_group():
     return ng
 
 
-def run(subdivisions, repeat):
+def run(subdivisions, repeat, rounds=None):
     bpy.ops.wm.read_factory_settings(use_empty=True)
     m = trimesh.creation.icosphere(subdivisions=subdivisions)
     v, t = np.asarray(m.vertices), np.asarray(m.faces)
@@ -132,10 +164,9 @@ def run(subdivisions, repeat):
     n_nodes = len(bpy.data.objects["Sphere_simplex"].data.vertices)
     remove_results("Sphere_simplex")
     # the headline ratio: the operator and Dual Mesh taking turns
-    cpu = []
-    op_time, gn_time = interleaved(
-        [(convert, lambda: remove_results("Sphere_simplex")), (gn_eval, None)], repeat, cpu=cpu
-    )
+    load_before = load_average()
+    wall, cpu = interleaved([(convert, lambda: remove_results("Sphere_simplex")), (gn_eval, None)], rounds or repeat)
+    op_time, gn_time = wall.min(axis=1)
     rows["simplex_convert (operator, defaults)"] = op_time
 
     def convert_curv():
@@ -180,29 +211,34 @@ def run(subdivisions, repeat):
     rows["GN dual (eval)"] = gn_time
     rows["GN dual (eval + new mesh)"] = best(gn_keep, repeat)
     assert gn_nodes == n_nodes == len(t), (gn_nodes, n_nodes, len(t))
-    return len(t), rows, cpu
+    summary = round_summary(wall, cpu)
+    summary.append(f"  load average (1, 5, 15 min): {load_before} before the rounds, {load_average()} at the end")
+    return len(t), rows, summary
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 6, 7, 8], help="icosphere subdivisions")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs of every row (best of them)")
+    ap.add_argument(
+        "--rounds",
+        type=int,
+        default=None,
+        help="alternating rounds of the operator and Dual Mesh for the headline ratio (default: --repeat)",
+    )
     args = ap.parse_args()
     simplex_addon.register()
-    print(f"bpy {bpy.app.version_string}, numpy {np.__version__}, best of {args.repeat}")
+    print(f"bpy {bpy.app.version_string}, numpy {np.__version__}, best of {args.repeat}; load average {load_average()}")
     for s in args.sizes:
-        n_tri, rows, (op_cpu, gn_cpu) = run(s, args.repeat)
+        n_tri, rows, summary = run(s, args.repeat, args.rounds)
         base = rows["GN dual (eval)"]
         print(f"\nicosphere subdivisions={s}: {n_tri:,} triangles -> {n_tri:,} nodes")
         print(f"{'step':52s} {'ms':>10s} {'x GN eval':>10s}")
         for name, sec in rows.items():
             print(f"{name:52s} {1e3 * sec:10.1f} {sec / base:10.2f}")
-        # the process's CPU time (all its threads) in the same rounds: what a busy machine
-        # disturbs less than the wall time, though it is not the target (the wall time is)
-        print(
-            f"CPU time, least of the rounds: operator {1e3 * op_cpu:.1f} ms, GN dual (eval) {1e3 * gn_cpu:.1f} ms "
-            f"({op_cpu / gn_cpu:.2f}x)"
-        )
+        # the wall time is the target's measure; the medians and per-round ratios are what a
+        # shared machine disturbs least, and the CPU time (all threads) is given beside them
+        print("\n".join(summary))
     simplex_addon.unregister()
 
 

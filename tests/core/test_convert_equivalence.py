@@ -160,3 +160,84 @@ def test_the_face_walk_with_a_successor_out_of_range_raises_as_before():
     nxt[7] = len(nxt) + 3  # out of range: the walk takes with numpy's bounds test
     with pytest.raises(IndexError):
         trace_faces(nxt, m.corner_faces.ravel(), len(m.face_is_end), trust_labels=True)
+
+
+# ---------------------------------------------------------------- the same bits as before
+# SHA-256 (first 16 hex digits) of every array from_triangles returns, caches and its polygons
+# give, per input, as the conversion gave them before issue 15's speed work of session 21 (the
+# metamorphosis plans turn on roundings of 1e-12, so the dual must not change by a bit). If a
+# change of the dual is meant, say so in the commit and put the new digests here.
+def _digest(m, info) -> str:
+    import hashlib
+
+    from simplex_addon.core import to_polygon_edges, to_polygons
+
+    d = hashlib.sha256()
+
+    def feed(x):
+        if isinstance(x, (tuple, list)):
+            for y in x:
+                feed(y)
+        elif isinstance(x, np.ndarray):
+            d.update(f"{x.dtype.str}{x.shape}".encode())
+            d.update(np.ascontiguousarray(x).tobytes())
+        else:
+            d.update(repr(x).encode())
+
+    feed([m.points, m.neighbors, m.corner_faces, m.face_is_end])
+    for k in ("back", "faces", "components", "dart_edges"):
+        feed([k, m._cache.get(k)])
+    feed([getattr(info, f.name) for f in dataclasses.fields(info)])
+    feed([to_polygons(m), to_polygon_edges(m), repr(m.counts)])
+    return d.hexdigest()[:16]
+
+
+def _golden_inputs():
+    v, t = ico_triangles(6)
+    yield "icosphere", v, t
+    yield "open icosphere", v, t[1:]
+    yield "two spheres", *_two_spheres()
+    v3, t3 = ico_triangles(3)
+    yield "loose vertex", np.vstack([v3, [[5.0, 5.0, 5.0]]]), t3.astype(np.int32)
+    for name in ("closed/armadillo_1k.off", "closed/kitten.nf20k.off", "open/bun_zipper.ply", "open/face.obj"):
+        yield name, *load_triangle_mesh(shared_file(name))
+
+
+GOLDEN = {
+    ("icosphere", False): "a2171798208ea62c",
+    ("icosphere", True): "06130e40dc7b12ab",
+    ("open icosphere", False): "daf60db78471c8c9",
+    ("open icosphere", True): "3fe0397327a654e5",
+    ("two spheres", False): "a327ac2d4e76074a",
+    ("two spheres", True): "d97015e84969a3a3",
+    ("loose vertex", False): "d064ff430309a883",
+    ("loose vertex", True): "a224bfec8d7abb35",
+    ("closed/armadillo_1k.off", False): "155cdb955f41e08b",
+    ("closed/armadillo_1k.off", True): "0b234cb46b86066f",
+    ("closed/kitten.nf20k.off", False): "60f67f708f2dfa39",
+    ("closed/kitten.nf20k.off", True): "0104f20385a7d911",
+    ("open/bun_zipper.ply", False): "ba27962e9775456f",
+    ("open/bun_zipper.ply", True): "d7cfbf5a27b02c38",
+    ("open/face.obj", False): "60ebe198ce17af60",
+    ("open/face.obj", True): "7724f3e43f7bbb10",
+}
+
+
+@pytest.mark.parametrize("with_ids", [False, True])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "icosphere",
+        "open icosphere",
+        "two spheres",
+        "loose vertex",
+        "closed/armadillo_1k.off",
+        "closed/kitten.nf20k.off",
+        "open/bun_zipper.ply",
+        "open/face.obj",
+    ],
+)
+def test_the_dual_has_the_same_bits_as_before_the_speed_work(name, with_ids):
+    v, t = next((v, t) for n, v, t in _golden_inputs() if n == name)
+    m, info = from_triangles(v, t, edge_ids=edge_ids_of(t) if with_ids else None, return_info=True)
+    assert _digest(m, info) == GOLDEN[name, with_ids], "the dual's arrays changed"
