@@ -155,11 +155,34 @@ def _diagnose_edges(t: np.ndarray) -> None:
 
 
 def _next_in_triangle(t: np.ndarray) -> np.ndarray:
-    """``t`` rolled by one corner: ``out[i, k] = t[i, (k + 1) % 3]`` (column copies, no fancy index)."""
+    """``t`` rolled by one corner: ``out[i, k] = t[i, (k + 1) % 3]``.
+
+    Flat, every entry is the next one of ``t`` but every third, which is the triangle's first:
+    one contiguous copy and one strided copy of a third (ten times faster than column copies).
+    """
+    t = np.ascontiguousarray(t)
     out = np.empty_like(t)
-    out[:, :2] = t[:, 1:]
-    out[:, 2] = t[:, 0]
+    flat, src = out.reshape(-1), t.reshape(-1)
+    flat[:-1] = src[1:]
+    flat[2::3] = src[0::3]
     return out
+
+
+def _edge_slots(e: np.ndarray, src: np.ndarray, dst: np.ndarray, n_e: int) -> np.ndarray:
+    """``2 e + (src > dst)`` as intp (the scatter and the take it indexes convert any other type, every call).
+
+    In 32-bit arithmetic where it fits: ``(dst - src) >> 31`` is -1 exactly where ``src > dst``
+    (both in ``[0, 2**31)``), which spares the bool-to-integer conversion of the comparison.
+    """
+    if 2 * n_e < 2**31 and src.dtype == np.int32 and dst.dtype == np.int32:
+        slot = np.left_shift(e, 1, dtype=np.int32, casting="unsafe")
+        d = np.subtract(dst, src)
+        d >>= 31
+        slot -= d
+        return slot.astype(np.intp)
+    slot = np.left_shift(e, 1, dtype=np.intp, casting="unsafe")
+    slot += src > dst
+    return slot
 
 
 def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None, dst=None):
@@ -204,18 +227,19 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None, dst=None):
         # Each edge has two slots, one per direction (from its smaller vertex or not).
         # On a manifold, consistently wound mesh every slot holds one half-edge at
         # most; the other slot of an edge holds the opposite half-edge (or -1).
-        # intp: the scatter and the takes below would convert any other index type, every time
-        slot = np.left_shift(e, 1, dtype=np.intp, casting="unsafe")
-        slot += src > dst
+        slot = _edge_slots(e, src, dst, n_e)
         table = np.full(2 * n_e, -1, dtype=t.dtype)
-        idx = np.arange(h, dtype=t.dtype)
-        table[slot] = idx
-        # every slot is in [0, 2 n_e): the takes need no bounds test ("wrap": twice as fast)
-        opp = table.take(slot ^ 1, mode="wrap")  # right or wrong: verify() says which
+        table[slot] = np.arange(h, dtype=t.dtype)
+        # every slot is in [0, 2 n_e): the take needs no bounds test ("wrap": twice as fast)
+        np.bitwise_xor(slot, 1, out=slot)  # the other slot of each half-edge's edge
+        opp = table.take(slot, mode="wrap")  # right or wrong: verify() says which
+        del slot
 
         def verify():
-            if not (table.take(slot, mode="wrap") == idx).all():
-                _diagnose_edges(t)  # two half-edges one way along an edge: a winding flip, or > 2 sides
+            # h half-edges fill h slots unless two went one way along an edge (a winding flip,
+            # or > 2 sides): a count, where reading every half-edge's slot back was a gather
+            if np.count_nonzero(table >= 0) != h:
+                _diagnose_edges(t)
             ok = src.take(opp, mode="wrap") == dst  # boundary entries (-1) read the last vertex: excused below
             ok |= opp < 0
             if not ok.all():
@@ -639,8 +663,10 @@ def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np
     b0 = min(n, _BLOCK)
     # per-block scratch, allocated once (fresh arrays this size are mapped and faulted in anew)
     G = np.empty((3, 3, b0))  # G[coordinate, corner, triangle]
-    U, V, W, C = (np.empty((3, b0)) for _ in range(4))
-    tmp = np.empty(b0)
+    # the edge vectors' rows run x y z x y: the cross product's rotated rows are views, so it
+    # takes three whole-block passes where it took nine row passes
+    U, V = np.empty((5, b0)), np.empty((5, b0))
+    C, S = np.empty((3, b0)), np.empty((3, b0))
     mul, sub, add = np.multiply, np.subtract, np.add
     for s in range(0, n, _BLOCK):
         sl = slice(s, s + _BLOCK)
@@ -650,35 +676,28 @@ def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np
         for k in range(3):
             np.take(vt[k], idx, out=g[k], mode="wrap")
         c0 = g[:, 0]
-        u, v, w, cr, tm = U[:, :b], V[:, :b], W[:, :b], C[:, :b], tmp[:b]
-        sub(g[:, 1], c0, out=u)
-        sub(g[:, 2], c0, out=v)
-        # cr = u x v, as cross_rows forms it (the same roundings)
-        for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-            mul(u[j], v[k], out=cr[i])
-            mul(u[k], v[j], out=tm)
-            sub(cr[i], tm, out=cr[i])
-        # |cr| and (c0 - origin) . cr, summed as _dot does
+        u, v, cr, sq = U[:, :b], V[:, :b], C[:, :b], S[:, :b]
+        sub(g[:, 1], c0, out=u[:3])
+        u[3:] = u[:2]
+        sub(g[:, 2], c0, out=v[:3])
+        v[3:] = v[:2]
+        # cr = u x v, as cross_rows forms it (row i: u[i+1] v[i+2] - u[i+2] v[i+1], the same roundings)
+        mul(u[1:4], v[2:5], out=cr)
+        mul(u[2:5], v[1:4], out=sq)
+        sub(cr, sq, out=cr)
+        # |cr| and (c0 - origin) . cr, summed as _dot does (rows in order: x + y, then + z)
         a = area2[sl]
-        mul(cr[0], cr[0], out=a)
-        for i in (1, 2):
-            mul(cr[i], cr[i], out=tm)
-            add(a, tm, out=a)
+        mul(cr, cr, out=sq)
+        add.reduce(sq, axis=0, out=a)
         np.sqrt(a, out=a)
-        sub(c0, origin[:, None], out=w)
-        sx = six[sl]
-        mul(w[0], cr[0], out=sx)
-        for i in (1, 2):
-            mul(w[i], cr[i], out=tm)
-            add(sx, tm, out=sx)
-        x, y, z = g
+        sub(c0, origin[:, None], out=sq)
+        mul(sq, cr, out=sq)
+        add.reduce(sq, axis=0, out=six[sl])
         p = points[sl]
         if placement == "centroid":
-            np.add.reduce(x, axis=0, out=p[:, 0])
-            np.add.reduce(y, axis=0, out=p[:, 1])
-            np.add.reduce(z, axis=0, out=p[:, 2])
+            add.reduce(g, axis=1, out=p.T)  # corners summed in order, as a + b + c
         else:
-            corners = np.stack([x, y, z], axis=2)  # (3, b, 3)
+            corners = np.stack([g[0], g[1], g[2]], axis=2)  # (3, b, 3)
             p[:] = _place_nodes(corners[0], corners[1], corners[2], placement)
     if placement == "centroid":
         points /= 3.0
