@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from . import parallel
 from .errors import MeshInputError
 from .geometry import _dot, cross_rows, face_centroids, fan_triangles, local_geometry
-from .mesh import SimplexMesh, _label_cycles, back_slots, next_corners, trace_faces
+from .mesh import SimplexMesh, _label_cycles, back_slots, face_starts, next_corners, trace_faces
 from .tolerances import COINCIDENT, ZERO_AREA
 
 __all__ = [
@@ -323,26 +323,22 @@ def from_triangles(
     n_tri = len(t)
     m = len(v)
 
-    # valence of every vertex: which are used, and the size of their dual faces
-    valence = np.bincount(t.ravel(), minlength=m)
-    used = valence > 0
-    all_used = bool(used.all())
-    vt = np.ascontiguousarray(v.T)  # (3, m): coordinates as rows, for fast reductions and gathers
-    box = vt if all_used else vt[:, used]
-    lo, hi = box.min(axis=1), box.max(axis=1)
-    extent = float((hi - lo).max())
-    # one blocked pass over the corners (area check, volume check, placement) runs on a
-    # second core while this one pairs the edges and walks the faces
+    # Two threads past _THREAD_MIN triangles (numpy lets go of the GIL in its passes). The
+    # second core counts the vertices' valences, then makes the blocked geometry pass (area
+    # check, volume check, placement: a thousand short passes). This one pairs the edges, walks
+    # the faces and checks the pairing (few long passes, so the two hardly wait for the GIL),
+    # and labels the components last: scipy's traversal holds the GIL, and by then the geometry
+    # pass is done or nearly.
     big = n_tri >= _THREAD_MIN
-    geometry = parallel.submit(_triangle_geometry, vt, t, placement, 0.5 * (lo + hi), big=big)
-    pairing_checked = walk = None
+    prep = parallel.submit(_vertex_use, v, t, big=big)
+    geometry = parallel.submit(_geometry_after, prep, t, placement, big=big)
+    verify = None  # the pairing check while it has not run: errors are reported as a serial run's
+    extent = None
     try:
         # corner k of triangle i lies at vertex t[i, k+1], where its half-edge ends
         t_next = _next_in_triangle(t)
         dst = t_next.ravel()
         opp, edge_table, verify = _pair_half_edges(t, m, edge_ids, dst=dst)
-        if verify is not None:
-            pairing_checked = parallel.submit(verify, big=big)
         boundary = np.flatnonzero(opp < 0)
         n_b = len(boundary)
         n = n_tri + n_b
@@ -361,8 +357,11 @@ def from_triangles(
             back_flat[opp < 0] = 0  # a boundary node holds its triangle in slot 0 (nb_flat is set below)
         corner_faces = np.empty((n, 3), dtype=np.int32)
         # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
-        corner_faces[:n_tri] = t_next  # (a copy: verify() may still be reading dst)
+        corner_faces[:n_tri] = t_next  # (a copy: verify() reads dst)
 
+        # valence of every vertex: which are used, and the size of their dual faces
+        valence, used, all_used, _, lo, hi, first = prep.result()
+        extent = float((hi - lo).max())
         n_loops, end_labels, bedges, loops = 0, None, np.zeros((0, 2), dtype=np.int32), None
         if n_b:
             n_loops, end_labels, bedges, loops = _link_boundary_nodes(
@@ -399,33 +398,30 @@ def from_triangles(
             fsize = np.bincount(labels, minlength=n_faces)
         else:  # one corner per triangle at the vertex
             fsize = valence if all_used else valence[used]
-        # the face walk (numpy passes: they let go of the GIL) goes to the second core after the
-        # geometry and the pairing checks; this one meanwhile labels the components (scipy's
-        # traversal holds the GIL) and numbers the dual's edges
-        walk = parallel.submit(trace_faces, nxt_c, labels, n_faces, True, fsize, big=big)
-        cache = {"back": back}
-        if check_orientation:
-            SimplexMesh.components(_Bare(neighbors, cache))  # fills cache["components"]
+        # closed: each face starts where the second core's scatter of the corners' vertices says
+        start = None if n_b else (first if all_used else first[used])
+        faces = trace_faces(nxt_c, labels, n_faces, True, fsize, start)
+        if verify is not None:
+            verify()  # raises if the pairing is wrong, before anything reads it as right
+            verify = None
+        _check_fans(faces[2], nxt_c, labels, fsize, used, n_vfaces, v)
+        cache = {"back": back, "faces": faces}
         if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
             # every source edge is an edge of a triangle: dual edge j crosses source edge j
             cache["dart_edges"] = _dual_edges_from_source(edge_table, edge_ids, n_tri, boundary, loops)
-        faces = walk.result()
-        _check_fans(faces[2], nxt_c, labels, fsize, used, n_vfaces, v)
+        if check_orientation:
+            SimplexMesh.components(_Bare(neighbors, cache))  # fills cache["components"]
     except (MeshInputError, IndexError, ValueError):
-        if walk is not None:  # let the walk finish (its arrays are its own; nothing to report from it)
-            try:
-                walk.result()
-            except Exception:  # noqa: BLE001, S110 - the error being raised is the one to report
-                pass
         # report in the order of a serial run: zero-area triangles, then the pairing
+        if extent is None:
+            _, _, _, _, lo, hi, _ = prep.result()
+            extent = float((hi - lo).max())
         _check_areas(geometry.result()[0], extent, t, v)
-        if pairing_checked is not None:
-            pairing_checked.result()
+        if verify is not None:
+            verify()
         raise
     area2, six_volumes, tri_points = geometry.result()
     _check_areas(area2, extent, t, v)
-    if pairing_checked is not None:
-        pairing_checked.result()
 
     # node positions
     points = tri_points
@@ -437,7 +433,6 @@ def from_triangles(
     mesh.neighbors = neighbors
     mesh.corner_faces = labels.reshape(n, 3)
     mesh.face_is_end = face_is_end
-    cache["faces"] = faces
     mesh._cache = cache
     if check_orientation:
         _check_outward(mesh, six_volumes, n_tri)
@@ -449,6 +444,31 @@ def from_triangles(
     fsrc[:n_vfaces] = np.flatnonzero(used).astype(np.int32)
     info = DualInfo(node_tri, bedges, fsrc, int(m - n_vfaces), int(n_loops))
     return mesh, info
+
+
+def _vertex_use(v: np.ndarray, t: np.ndarray):
+    """``(valence, used, all_used, vt, lo, hi, first)`` of the source vertices.
+
+    Each vertex's triangle count, which are used, the coordinates as rows (``v.T``,
+    C-contiguous: fast gathers), the used vertices' box, and where the face walk of a closed
+    mesh starts each vertex's face (:func:`mesh.face_starts` of the triangle corners' vertices,
+    unused vertices included: the walk takes the used ones).
+    """
+    valence = np.bincount(t.ravel(), minlength=len(v))
+    used = valence > 0
+    all_used = bool(used.all())
+    vt = np.ascontiguousarray(v.T)
+    box = vt if all_used else vt[:, used]
+    h = 3 * len(t)
+    first = face_starts(_next_in_triangle(t).ravel(), len(v), np.int32 if h < 2**31 else np.int64)
+    return valence, used, all_used, vt, box.min(axis=1), box.max(axis=1), first
+
+
+def _geometry_after(prep, t: np.ndarray, placement: str):
+    """:func:`_triangle_geometry` about the middle of the used vertices' box, once ``prep``
+    (:func:`_vertex_use`, submitted before it to the same worker) has given it."""
+    _, _, _, vt, lo, hi, _ = prep.result()
+    return _triangle_geometry(vt, t, placement, 0.5 * (lo + hi))
 
 
 class _Bare:

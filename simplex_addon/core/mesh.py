@@ -37,7 +37,7 @@ except ImportError:  # pragma: no cover - every scipy since 0.11 has it
 from .errors import TopologyError
 from .geometry import component_volumes
 
-__all__ = ["SimplexMesh", "next_corners", "back_slots", "trace_faces", "MeshCounts"]
+__all__ = ["SimplexMesh", "next_corners", "back_slots", "face_starts", "trace_faces", "MeshCounts"]
 
 
 def back_slots(neighbors: np.ndarray) -> np.ndarray:
@@ -84,12 +84,27 @@ def next_corners(neighbors: np.ndarray, back: np.ndarray | None = None) -> np.nd
 _PREV_SLOT = np.array([2, 0, 1], dtype=np.int32)
 
 
+def face_starts(labels: np.ndarray, n_faces: int, dtype) -> np.ndarray:
+    """Where :func:`trace_faces` starts each face: the last corner with its label.
+
+    Returns
+    -------
+    (n_faces,) ``dtype``
+        ``first[labels] = arange(len(labels))``.
+    """
+    first = np.empty(n_faces, dtype=dtype)
+    # intp indices: numpy's own cast of int32 ones takes longer
+    first[labels.astype(np.intp, copy=False)] = np.arange(len(labels), dtype=dtype)
+    return first
+
+
 def trace_faces(
     next_corner: np.ndarray,
     labels: np.ndarray,
     n_faces: int,
     trust_labels: bool = False,
     sizes: np.ndarray | None = None,
+    first: np.ndarray | None = None,
 ):
     """Order the corners of every face into compressed rows.
 
@@ -106,6 +121,9 @@ def trace_faces(
         only the one-cycle-per-face condition is checked then.
     sizes : (n_faces,) int, optional
         ``np.bincount(labels, minlength=n_faces)`` if the caller has it.
+    first : (n_faces,) int, the dtype of ``next_corner``, optional
+        Each face's starting corner if the caller has it: the last corner with the face's label,
+        ``first[labels] = arange(len(labels))`` (read, not modified).
 
     Returns
     -------
@@ -125,9 +143,8 @@ def trace_faces(
     face_corners = np.empty(len(labels), dtype=dtype)
     if n_faces == 0:
         return offsets.astype(np.int32), face_corners, True
-    first = np.empty(n_faces, dtype=dtype)
-    # any corner of each face (intp indices: numpy's own cast of int32 ones takes longer)
-    first[labels.astype(np.intp, copy=False)] = np.arange(len(labels), dtype=dtype)
+    if first is None:
+        first = face_starts(labels, n_faces, dtype)
     consistent = True
     # Walk all faces a step at a time. While every face is still walking, the
     # write positions are the face starts plus the step (in order: cache

@@ -241,3 +241,45 @@ def test_the_dual_has_the_same_bits_as_before_the_speed_work(name, with_ids):
     v, t = next((v, t) for n, v, t in _golden_inputs() if n == name)
     m, info = from_triangles(v, t, edge_ids=edge_ids_of(t) if with_ids else None, return_info=True)
     assert _digest(m, info) == GOLDEN[name, with_ids], "the dual's arrays changed"
+
+
+def _bad_inputs():
+    v, t = ico_triangles(4)
+    flip = t.copy()
+    flip[7] = flip[7, ::-1]  # one triangle wound the other way
+    yield "winding", v, flip, "inconsistent winding"
+    yield "third side", v, np.vstack([t, t[:1] + 0]), "edges shared by more than two triangles"
+    flat = v.copy()
+    a, b, c = t[3]
+    flat[c] = 0.5 * (flat[a] + flat[b])  # triangle 3 has no area (and the winding is flipped too)
+    yield "zero area and winding", flat, flip, "zero-area triangles"
+    yield "inward", v, t[:, ::-1], "normals point inward"
+    w, s = ico_triangles(3)
+    yield "two open sheets touching", *_touching_sheets(w, s), "several boundary\nloops touch|boundary loops touch"
+
+
+def _touching_sheets(v, t):
+    # two open spheres (a triangle off each) whose holes share a vertex: boundary loops touch
+    a = t[1:]
+    b = t[1:] + len(v)
+    vv = np.vstack([v, v + [3.0, 0.0, 0.0]])
+    b = np.where(b == t[0, 0] + len(v), t[0, 0], b)
+    return vv, np.vstack([a, b])
+
+
+@pytest.mark.parametrize(
+    "name", ["winding", "third side", "zero area and winding", "inward", "two open sheets touching"]
+)
+def test_bad_meshes_are_refused_with_the_same_words_on_one_thread_and_two(name, monkeypatch):
+    # the pairing check runs after the face walk now: whatever fails first, the report is the one
+    # a serial run gives (zero-area triangles, then the pairing, then the rest)
+    v, t, words = next((v, t, w) for n, v, t, w in _bad_inputs() if n == name)
+    for eids in (None, edge_ids_of(t)):
+        msgs = []
+        for threshold in (0, 10**12):
+            monkeypatch.setattr(convert, "_THREAD_MIN", threshold)
+            with pytest.raises(MeshInputError) as err:
+                from_triangles(v, t, edge_ids=eids)
+            msgs.append(str(err.value))
+        assert msgs[0] == msgs[1]
+        assert any(w in msgs[0] for w in words.split("|")), msgs[0]
