@@ -324,21 +324,24 @@ def from_triangles(
     m = len(v)
 
     # Two threads past _THREAD_MIN triangles (numpy lets go of the GIL in its passes). The
-    # second core counts the vertices' valences, then makes the blocked geometry pass (area
-    # check, volume check, placement: a thousand short passes). This one pairs the edges, walks
-    # the faces and checks the pairing (few long passes, so the two hardly wait for the GIL),
-    # and labels the components last: scipy's traversal holds the GIL, and by then the geometry
-    # pass is done or nearly.
+    # second core counts the vertices' valences and scatters the face starts, makes the blocked
+    # geometry pass (area check, volume check, placement), then checks the pairing. This one
+    # pairs the edges, walks the faces and labels the components last: scipy's traversal holds
+    # the GIL, so the other thread waits while it runs, and by then it has little left to do.
     big = n_tri >= _THREAD_MIN
     prep = parallel.submit(_vertex_use, v, t, big=big)
     geometry = parallel.submit(_geometry_after, prep, t, placement, big=big)
-    verify = None  # the pairing check while it has not run: errors are reported as a serial run's
+    checked = None  # the pairing check (with edge ids): errors are reported as a serial run's
     extent = None
     try:
         # corner k of triangle i lies at vertex t[i, k+1], where its half-edge ends
         t_next = _next_in_triangle(t)
         dst = t_next.ravel()
         opp, edge_table, verify = _pair_half_edges(t, m, edge_ids, dst=dst)
+        if verify is not None:
+            # nothing below trusts the pairing before this says it is right: a wrong one can make
+            # the walk fail (reported as this check's error) and the labelling checks its range
+            checked = parallel.submit(verify, big=big)
         boundary = np.flatnonzero(opp < 0)
         n_b = len(boundary)
         n = n_tri + n_b
@@ -357,7 +360,7 @@ def from_triangles(
             back_flat[opp < 0] = 0  # a boundary node holds its triangle in slot 0 (nb_flat is set below)
         corner_faces = np.empty((n, 3), dtype=np.int32)
         # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
-        corner_faces[:n_tri] = t_next  # (a copy: verify() reads dst)
+        corner_faces[:n_tri] = t_next  # (a copy: verify() may still be reading dst)
 
         # valence of every vertex: which are used, and the size of their dual faces
         valence, used, all_used, _, lo, hi, first = prep.result()
@@ -401,9 +404,6 @@ def from_triangles(
         # closed: each face starts where the second core's scatter of the corners' vertices says
         start = None if n_b else (first if all_used else first[used])
         faces = trace_faces(nxt_c, labels, n_faces, True, fsize, start)
-        if verify is not None:
-            verify()  # raises if the pairing is wrong, before anything reads it as right
-            verify = None
         _check_fans(faces[2], nxt_c, labels, fsize, used, n_vfaces, v)
         cache = {"back": back, "faces": faces}
         if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
@@ -417,11 +417,13 @@ def from_triangles(
             _, _, _, _, lo, hi, _ = prep.result()
             extent = float((hi - lo).max())
         _check_areas(geometry.result()[0], extent, t, v)
-        if verify is not None:
-            verify()
+        if checked is not None:
+            checked.result()
         raise
     area2, six_volumes, tri_points = geometry.result()
     _check_areas(area2, extent, t, v)
+    if checked is not None:
+        checked.result()
 
     # node positions
     points = tri_points
