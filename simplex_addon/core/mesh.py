@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 try:
     # scipy's labelling of an undirected graph given its rows and its transpose's: the neighbour
@@ -205,21 +205,30 @@ def _label_components(neighbors: np.ndarray) -> tuple[int, np.ndarray]:
 
     Labels are numbered in order of each component's first node, as scipy's public call
     numbers them (``test_convert_equivalence`` holds the two to the same labels). The rows
-    are symmetric, so they serve as the graph and as its transpose in scipy's undirected
-    labelling: 0.6 of the strong-components call's time at 327,680 nodes.
+    are symmetric, so they serve as the graph as they are. A mesh is mostly one piece: one
+    breadth-first sweep from node 0 (public) says so when it reaches every node (0.8 of the
+    undirected labelling's time at 327,680 nodes). Otherwise scipy's undirected labelling, run
+    with the rows as the graph and as its transpose (private, 0.4 of the strong-components
+    call's time), or that public call.
     """
     nb = neighbors.ravel()
+    n = len(neighbors)
     if (
-        _components_undirected is None
-        or nb.dtype != np.int32
+        nb.dtype != np.int32
         or not nb.flags.c_contiguous
-        # the private loop reads whatever index it is given: rows out of range go the old way
+        # scipy's traversals read whatever index they are given: rows out of range go the old way
         or int(nb.min()) < 0
-        or int(nb.max()) >= len(neighbors)
+        or int(nb.max()) >= n
     ):
         return _label_components_public(neighbors)
     indptr = np.arange(0, len(nb) + 1, 3, dtype=np.int32)
-    labels = np.empty(len(neighbors), dtype=np.int32)
+    # float64 data: scipy's csgraph converts anything else first (a copy)
+    g = csr_matrix((np.ones(len(nb)), nb, indptr), shape=(n, n))
+    if len(breadth_first_order(g, 0, directed=True, return_predecessors=False)) == n:
+        return 1, np.zeros(n, dtype=np.int32)
+    if _components_undirected is None:  # pragma: no cover - every scipy since 0.11 has it
+        return _label_components_public(neighbors)
+    labels = np.empty(n, dtype=np.int32)
     try:
         k = _components_undirected(nb, indptr, nb, indptr, labels)
     except (TypeError, ValueError):  # pragma: no cover - a scipy whose private signature changed

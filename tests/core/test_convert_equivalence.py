@@ -131,7 +131,14 @@ def test_components_are_labelled_as_scipys_public_call_labels_them():
     vs = np.vstack([v + [3.0 * i, 0.0, 0.0] for i in range(5)])
     ts = np.vstack([t + i * len(v) for i in range(5)])
     ts = ts[np.random.default_rng(7).permutation(len(ts))]
-    for m in (from_triangles(vs, ts), from_triangles(*load_triangle_mesh(shared_file("open/bun_zipper.ply")))):
+    meshes = (
+        from_triangles(vs, ts),
+        from_triangles(*load_triangle_mesh(shared_file("open/bun_zipper.ply"))),
+        # one piece: the breadth-first sweep from node 0 reaches every node and is the labelling
+        from_triangles(*ico_triangles(5)),
+        from_triangles(*load_triangle_mesh(shared_file("closed/kitten.nf20k.off"))),
+    )
+    for m in meshes:
         k, lab = mesh_module._label_components(m.neighbors)
         assert mesh_module._components_undirected is not None  # the fast path is the one tested
         _same((k, lab), mesh_module._label_components_public(m.neighbors), "components")
