@@ -8,7 +8,10 @@ the posed surface with those fits.
   neighbours, whose normal is the node's surface normal) points against its
   region's rigid motion (a region of fewer than four nodes, an island between
   two bands, has its motion fitted with the ring round it): ``n_posed . (R n_rest) < 0``, with ``R`` the fitted
-  rotation of its rigid part, or, for a band node, the rotation halfway
+  rotation of its rigid part (fitted on the part's nodes that are not next to a
+  band where there are four or more: the smooth relaxation may bend that junction
+  ring, and on a short tip of 15 nodes, 10 of them junction, moving it by an eighth
+  of the limb's radius turned the fit 15 degrees off the joint's turn), or, for a band node, the rotation halfway
   between the fits of the parts either side of its joint (the bisecting
   motion: a band turned by up to 120 degrees has every true normal within
   60 degrees of it). A node whose normal points against the mean of its
@@ -106,8 +109,13 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
     _, seg = connected_components(csr_matrix((np.ones(int(ok.sum())), (i[ok], j[ok])), shape=(n, n)), directed=False)
     seg = np.where(band, -1, seg)
     rot = {}
+    junction = np.zeros(n, dtype=bool)
+    junction[i[band[j]]] = True  # rigid nodes next to a band: the joins a relaxation may bend
     for s in np.unique(seg[seg >= 0]):
-        fit = np.flatnonzero(seg == s)
+        part = seg == s
+        fit = np.flatnonzero(part & ~junction)  # the part's motion from what it moves rigidly
+        if len(fit) < 4:
+            fit = np.flatnonzero(part)
         while len(fit) < 4:  # an island of a node or two between bands: fit it with its surroundings
             grow = np.zeros(n, dtype=bool)
             grow[fit] = True
