@@ -35,7 +35,9 @@ the moving side turns rigidly). The band then keeps its shape, by one of
   blend, the blend. What still turns against is flattened locally
   (:meth:`JointRig._repair_inplace`), and what that leaves is untangled
   (:meth:`JointRig._untangle_rows`: a barrier on the nearby normals, the creases
-  sliding only within their planes, so they keep bisecting). Measured in
+  sliding only within their planes, so they keep bisecting; where that leaves
+  a crumple, a node whose normal points against its neighbours', it is tried
+  once more without adding one, kept per band past its fold bound). Measured in
   ``benchmarks/bench_joints.py``: on a capsule the junction's kink drops from 67
   to 9 degrees at 90 degrees (core.joint_checks' ``kink_deg``), and the hand's
   folded nodes from 30 to 0 with its twelve finger flexion joints at 120 degrees;
@@ -69,8 +71,10 @@ the moving side turns rigidly). The band then keeps its shape, by one of
 which no relaxation can keep a band unfolded: the skin between the band's two
 rigid ends must shorten, and past ``tan(theta / 2) = (L1 + L2) / (2 rho)`` (the
 band's reach either side of the hinge over twice the skin's offset beyond it)
-it would have to run backwards. :class:`JointRig` lists the joints whose limits
-go past it in ``warnings``.
+it would have to run backwards. For a band as long either side of the crease
+on a round limb, that turn is also where the moving part's rim meets the
+reference part's: past it the rigid parts themselves overlap.
+:class:`JointRig` lists the joints whose limits go past it in ``warnings``.
 
 ``Joint.tangent`` is the paper's tangent end condition at the moving contour:
 the ring of nodes either side of the crease turns with it (by exactly half the
@@ -759,8 +763,8 @@ class JointRig:
         # limits go past them (the operators report these)
         self.fold_free = [fold_free_range(mesh, j, r) for j, r in zip(self.joints, self.regions)]
         self.warnings = [
-            f"joint {j.name!r} folds past {math.degrees(lo if j.limits[0] < lo else hi):.0f} deg "
-            f"(its limit is {math.degrees(j.limits[0] if j.limits[0] < lo else j.limits[1]):.0f} deg): "
+            f"joint {j.name!r} folds past {math.degrees(lo):.0f} / {math.degrees(hi):.0f} deg "
+            f"(its limits are {math.degrees(j.limits[0]):.0f} / {math.degrees(j.limits[1]):.0f} deg): "
             + fold_bound_remedy(mesh, j, r)
             for j, r, (lo, hi) in zip(self.joints, self.regions, self.fold_free)
             if j.limits[0] < lo - 1e-9 or j.limits[1] > hi + 1e-9
@@ -1241,20 +1245,57 @@ class JointRig:
             return
         left = self._repair_inplace(p, expected, unclear)
         if self.untangle:
-            self.last_untangled = self._untangle_rows(p, expected, angles, axes, left)
-            if self.last_untangled:
-                # rows still turned against (a band past its fold bound: some must turn against the
-                # half turn): untangle the crumples against the neighbours' normals alone, kept if
-                # no more rows turn against either way (the issue's capsule at 120 degrees: 30
-                # crumples -> 0, the same 189 nodes against the half turn)
-                keep = p.copy()
-                self._untangle_rows(p, expected, angles, axes, local_only=True)
-                rows = np.flatnonzero(self._smooth["row_comp"] >= 0)
-                after = int(self._rows_against(p, expected, rows).sum())
-                if after > self.last_untangled:
-                    p[:] = keep
-                else:
-                    self.last_untangled = after
+            start = p.copy()
+            self.last_untangled = self._untangle_tries(p, expected, angles, axes, left)
+            rows = np.flatnonzero(row_comp >= 0)
+            crumpled = self._rows_against(p, expected, rows, local_only=True)
+            if crumpled.any():
+                # the descent can trade rows turned against the half turn for crumples (a band past
+                # its fold bound, the issue's capsule at 90 degrees: 223 rows and no crumple ->
+                # 212 and 6); once more from the repair, never adding a crumple, and per band the
+                # one with fewer crumples kept where its joint is past its fold bound (its band
+                # must turn against there) or it turns no more rows against
+                other = start
+                self._untangle_tries(other, expected, angles, axes, None, keep_crumples=True)
+                self._pick_fewer_crumples(p, other, expected, angles, rows[crumpled])
+                self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+
+    def _untangle_tries(self, p, expected, angles, axes, left, keep_crumples: bool = False) -> int:
+        """The untangling, then (rows still turned against) the crumples untangled against their
+        neighbours' normals alone, kept if no more rows turn against either way (the issue's
+        capsule at 120 degrees: 30 crumples -> 0, the same 189 nodes against the half turn)."""
+        count = self._untangle_rows(p, expected, angles, axes, left, keep_crumples=keep_crumples)
+        if count:
+            keep = p.copy()
+            self._untangle_rows(p, expected, angles, axes, local_only=True)
+            rows = np.flatnonzero(self._smooth["row_comp"] >= 0)
+            after = int(self._rows_against(p, expected, rows).sum())
+            if after > count:
+                p[:] = keep
+            else:
+                count = after
+        return count
+
+    def _pick_fewer_crumples(self, p, other, expected, angles, crumpled_rows) -> None:
+        """Per band with a crumple in ``p``, ``other``'s positions where they have fewer crumples and
+        its joint is past its fold bound or they turn no more rows against."""
+        sm = self._smooth
+        rows, row_comp = sm["rows"], sm["row_comp"]
+        for c in np.unique(row_comp[crumpled_rows]):
+            sel = np.flatnonzero(row_comp == c)
+            mine, theirs = (
+                (int(self._rows_against(x, expected, sel, True).sum()), int(self._rows_against(x, expected, sel).sum()))
+                for x in (p, other)
+            )
+            if theirs[0] >= mine[0]:
+                continue
+            nodes = rows[sel]
+            past = any(
+                reg.band[nodes].any() and not (lo <= a <= hi)
+                for reg, (lo, hi), a in zip(self.regions, self.fold_free, angles)
+            )
+            if past or theirs[1] <= mine[1]:
+                p[nodes] = other[nodes]
 
     def _comp_against(self, points, expected, c: int) -> np.ndarray:
         """:meth:`_rows_against` for the rows of one component (band) ``c``, from index arrays made
@@ -1373,7 +1414,15 @@ class JointRig:
         return None
 
     def _untangle_rows(
-        self, p, expected, angles, axes, left=None, iterations: int = UNTANGLE_ROW_STEPS, local_only: bool = False
+        self,
+        p,
+        expected,
+        angles,
+        axes,
+        left=None,
+        iterations: int = UNTANGLE_ROW_STEPS,
+        local_only: bool = False,
+        keep_crumples: bool = False,
     ) -> int:
         """Untangle what the repair left turned against; the number of rows still turned against.
 
@@ -1396,7 +1445,11 @@ class JointRig:
         ``iterations``): a fixed count of 60 steps stopped the 80k-node hand's index.middle at
         its limit one row short (it clears at step 79; the count a band needs grows with its
         rings). The positions with the fewest rows turned against are kept (never more than
-        before).
+        before). With ``keep_crumples``, only positions with no more rows against their
+        neighbours' normals than at the start are kept (the descent can trade rows turned
+        against the half turn for crumples: the issue's capsule at 90 degrees, 223 rows and no
+        crumple -> 212 and 6; :meth:`_smooth_inplace` tries it that way too where a crumple is
+        left, and keeps it per band past its fold bound).
         """
         sm = self._smooth
         rows, slide = sm["rows"], sm["slide"]
@@ -1429,10 +1482,14 @@ class JointRig:
         _, piece = connected_components(_graph(nb, patch), directed=False)
         idx_all = np.flatnonzero(patch)
         for k in np.unique(piece[idx_all]):
-            self._untangle_piece(p, expected, angles, axes, idx_all[piece[idx_all] == k], iterations, local_only)
+            self._untangle_piece(
+                p, expected, angles, axes, idx_all[piece[idx_all] == k], iterations, local_only, keep_crumples
+            )
         return int(self._rows_against(p, expected, sel, local_only).sum())
 
-    def _untangle_piece(self, p, expected, angles, axes, idx, iterations: int, local_only: bool = False) -> None:
+    def _untangle_piece(
+        self, p, expected, angles, axes, idx, iterations: int, local_only: bool = False, keep_crumples: bool = False
+    ) -> None:
         """The descent of :meth:`_untangle_rows` over one connected piece ``idx`` of its patch (``p``
         changed in place, only if fewer rows nearby are turned against)."""
         sm = self._smooth
@@ -1486,12 +1543,14 @@ class JointRig:
             g1 = np.einsum("ij,ij->i", nrm, e) if not local_only else np.full(len(nrm), 2.0)  # no weight
             g2 = np.einsum("ij,ij->i", nrm, m)
             energy = float((np.maximum(0.0, tau - g1) ** 2).sum() + (np.maximum(0.0, tau - g2) ** 2).sum())
-            count = int(((g1 < 0.0) | (g2 < 0.0)).sum())
+            against = g2 < 0.0
+            count = (int((against | (g1 < 0.0)).sum()), int(against.sum()))  # turned against, crumples
             return energy, count, nrm, size, g1, g2, m
 
         x = p.copy()
         energy, count, nrm, size, g1, g2, m = state(x)
-        best, best_count = x[idx].copy(), count
+        best, best_count = x[idx].copy(), count[0]
+        crumples = count[1]  # rows against their neighbours' normals (keep_crumples: no more than these)
         step = UNTANGLE_ROW_STEP
         since = 0  # steps since the fewest rows turned against last fell (or since it reached 0)
         for _ in range(iterations):
@@ -1531,11 +1590,13 @@ class JointRig:
             energy, count = t_energy, t_count
             nrm, size, g1, g2, m = rest
             step = min(step * 1.5, UNTANGLE_ROW_STEP)
-            if count < best_count:
-                best, best_count, since = x[idx].copy(), count, 0
-            elif count == best_count == 0:
+            if keep_crumples and count[1] > crumples:
+                continue
+            if count[0] < best_count:
+                best, best_count, since = x[idx].copy(), count[0], 0
+            elif count[0] == best_count == 0:
                 best = x[idx].copy()
-        if best_count < state(p)[1]:  # else no better: keep the repair's positions
+        if best_count < state(p)[1][0]:  # else no better: keep the repair's positions
             p[idx] = best
 
     def _factorise_bi(self):

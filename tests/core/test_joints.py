@@ -368,7 +368,8 @@ def test_the_fold_bound_of_the_issues_capsule(capsule):
     assert hi > 125 and -85 < lo < -70
     assert JointRig(mesh, [capsule_joint(capsule, limits=(-1.0, math.radians(120)))]).warnings == []
     # -79 by the limb's reach, -78 by its chords (the crease is not halfway along this band)
-    assert any(f"past -{d} deg" in JointRig(mesh, [capsule_joint(capsule)]).warnings[0] for d in (78, 79))
+    said = JointRig(mesh, [capsule_joint(capsule)]).warnings[0]
+    assert any(f"past -{d} / " in said for d in (78, 79)) and "its limits are -120 / 120 deg" in said
 
 
 @pytest.fixture(scope="module")
