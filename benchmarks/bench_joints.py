@@ -1,6 +1,6 @@
 """Articulated joints (issue 11): folds, the crease's bisection, live posing speed, the bake.
 
-    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only capsule|hand|live|bake|limbs ...]
+    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only capsule|hand|live|bake|limbs|sizes ...]
 
 Tables:
 
@@ -43,6 +43,10 @@ Tables:
    1.2 limb radii further. A joint whose reference side reaches past its crease along the limb
    (``core.fold_bound_remedy``: spot's hind legs, beside the udder) is measured again with the
    crease at 0.2 of the distance, the change the warning names.
+6. The hand remeshed at 7k-120k nodes (``--quick``: 20k and 40k): folded nodes at the finger
+   flexion joints' limits, in the fist and all at 120 degrees, and at 120 degrees again with
+   those twelve hinges proposed for limits of 120 degrees; the joints whose fold bound is below
+   120 degrees either way.
 """
 
 from __future__ import annotations
@@ -495,6 +499,65 @@ def table_limbs(quick):
                 )
 
 
+def table_sizes(quick):
+    """The hand remeshed: folded nodes at its limits, in the fist and with every finger flexion joint at 120 deg."""
+    import hand
+
+    print(
+        "\n6. The hand remeshed (quadric decimations of the subdivided hand, as in table 3; 9.6k: "
+        "hand_surface.off itself): folded nodes (n_joint_folded) with every finger flexion joint at its "
+        "upper limit (100 / 120 / 100 deg), in the fist, with all twelve at 120 deg; then the same twelve "
+        "with their hinges proposed for limits of -10 / 120 deg (propose_axis_vertices, the rest as "
+        "examples/hand.py): at 120 deg, and the flexion joints whose fold bound is below 120 deg"
+    )
+    lim = (-math.radians(10), math.radians(120))
+    for n_target in (20_000, 40_000) if quick else (None, 7_000, 20_000, 40_000, 80_000, 120_000):
+        mesh = hand.hand_mesh() if n_target is None else core.from_triangles(*hand_at(n_target))
+        try:
+            joints, _ = hand.hand_joints(mesh)
+        except core.SimplexError as exc:
+            print(f"   {mesh.n_nodes:7,d} nodes: no hand ({str(exc)[:60]})")
+            continue
+        flex = np.array(
+            [j.name.split(".")[1] in ("base", "middle", "end") and not j.name.startswith("thumb") for j in joints]
+        )
+        cells = []
+        for js in (joints, None):
+            if js is None:  # the flexion joints' hinges proposed for 120 deg
+                js = [
+                    Joint(
+                        j.moving,
+                        j.reference,
+                        j.face,
+                        propose_axis_vertices(
+                            mesh, j.moving, j.reference, j.face, bend=hand.PALM, offset=hand.HINGE_SHIFT, limits=lim
+                        ),
+                        limits=lim,
+                        name=j.name,
+                    )
+                    if f
+                    else j
+                    for j, f in zip(joints, flex)
+                ]
+            rig = JointRig(mesh, js)
+            poses = [(np.where(flex, math.radians(120), 0.0), False)]
+            if js is joints:
+                poses = [(np.where(flex, 10.0, 0.0), True), (hand.pose_angles(joints, "fist"), True), *poses]
+            for angles, clamp in poses:
+                p = rig.pose(angles, clamp=clamp)
+                cells.append(joint_report(mesh, mesh.points, p, rig.joints, rig.regions)["n_joint_folded"])
+            short = [
+                f"{j.name} {math.degrees(hi):.0f}"
+                for j, f, (_, hi) in zip(rig.joints, flex, rig.fold_free)
+                if f and hi < math.radians(120)
+            ]
+            cells.append(", ".join(short) or "none")
+        print(
+            f"   {mesh.n_nodes:7,d} nodes: limits {cells[0]}, fist {cells[1]}, 120 deg {cells[2]} "
+            f"(bounds below 120: {cells[3]}); hinges for 120: 120 deg {cells[4]} (bounds below 120: {cells[5]})"
+        )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer rows (no star memory, no 80k hand)")
@@ -504,6 +567,7 @@ def main(argv=None):
         "live": table_live,
         "bake": table_bake,
         "limbs": table_limbs,
+        "sizes": table_sizes,
     }
     ap.add_argument("--only", choices=sorted(tables), action="append", help="only these tables (repeatable)")
     args = ap.parse_args(argv)
