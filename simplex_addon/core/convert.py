@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from . import parallel
 from .errors import MeshInputError
 from .geometry import _dot, cross_rows, face_centroids, fan_triangles, local_geometry
-from .mesh import SimplexMesh, _label_cycles, back_slots, face_starts, next_corners, trace_faces
+from .mesh import SimplexMesh, _label_cycles, back_slots, next_corners, trace_faces
 from .tolerances import COINCIDENT, ZERO_AREA
 
 __all__ = [
@@ -174,18 +174,18 @@ def _edge_slots(e: np.ndarray, src: np.ndarray, dst: np.ndarray, n_e: int) -> np
     In 32-bit arithmetic where it fits: ``(dst - src) >> 31`` is -1 exactly where ``src > dst``
     (both in ``[0, 2**31)``), which spares the bool-to-integer conversion of the comparison.
     """
-    if 2 * n_e < 2**31 and src.dtype == np.int32 and dst.dtype == np.int32:
-        slot = np.left_shift(e, 1, dtype=np.int32, casting="unsafe")
+    if src.dtype == np.int32 and dst.dtype == np.int32:
+        slot = np.left_shift(e, 1, dtype=np.intp, casting="unsafe")
         d = np.subtract(dst, src)
         d >>= 31
-        slot -= d
-        return slot.astype(np.intp)
+        np.subtract(slot, d, out=slot)  # (d's cast to intp is buffered: no whole-array copy)
+        return slot
     slot = np.left_shift(e, 1, dtype=np.intp, casting="unsafe")
     slot += src > dst
     return slot
 
 
-def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None, dst=None):
+def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None, dst=None, ids=None):
     """Opposite half-edge of every half-edge, or -1 on the boundary.
 
     Half-edge ``3 i + k`` of triangle ``i`` runs from ``t[i, k]`` to ``t[i, k+1]``.
@@ -200,6 +200,8 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None, dst=None):
     dst : (3 t,) int, optional
         ``_next_in_triangle(t).ravel()`` if the caller has it (not modified, and
         read by ``verify`` until it has run).
+    ids : (3 t,) int, optional
+        ``arange(3 t)`` if the caller has it (read only).
 
     Returns
     -------
@@ -229,7 +231,7 @@ def _pair_half_edges(t: np.ndarray, n_vertices: int, edge_ids=None, dst=None):
         # most; the other slot of an edge holds the opposite half-edge (or -1).
         slot = _edge_slots(e, src, dst, n_e)
         table = np.full(2 * n_e, -1, dtype=t.dtype)
-        table[slot] = np.arange(h, dtype=t.dtype)
+        table[slot] = ids if ids is not None and ids.dtype == t.dtype else np.arange(h, dtype=t.dtype)
         # every slot is in [0, 2 n_e): the take needs no bounds test ("wrap": twice as fast)
         np.bitwise_xor(slot, 1, out=slot)  # the other slot of each half-edge's edge
         opp = table.take(slot, mode="wrap")  # right or wrong: verify() says which
@@ -329,7 +331,9 @@ def from_triangles(
     # pairs the edges, walks the faces and labels the components last: scipy's traversal holds
     # the GIL, so the other thread waits while it runs, and by then it has little left to do.
     big = n_tri >= _THREAD_MIN
-    prep = parallel.submit(_vertex_use, v, t, big=big)
+    # corner ids: the pairing scatters them, and so do the face starts (the walk's dtype)
+    ids = np.arange(3 * n_tri, dtype=np.int32 if 3 * n_tri < 2**31 else np.int64)
+    prep = parallel.submit(_vertex_use, v, t, ids, big=big)
     geometry = parallel.submit(_geometry_after, prep, t, placement, big=big)
     checked = None  # the pairing check (with edge ids): errors are reported as a serial run's
     extent = None
@@ -337,7 +341,7 @@ def from_triangles(
         # corner k of triangle i lies at vertex t[i, k+1], where its half-edge ends
         t_next = _next_in_triangle(t)
         dst = t_next.ravel()
-        opp, edge_table, verify = _pair_half_edges(t, m, edge_ids, dst=dst)
+        opp, edge_table, verify = _pair_half_edges(t, m, edge_ids, dst=dst, ids=ids)
         if verify is not None:
             # nothing below trusts the pairing before this says it is right: a wrong one can make
             # the walk fail (reported as this check's error) and the labelling checks its range
@@ -358,12 +362,14 @@ def from_triangles(
         np.subtract(opp, back_flat, out=back_flat)
         if n_b:
             back_flat[opp < 0] = 0  # a boundary node holds its triangle in slot 0 (nb_flat is set below)
-        corner_faces = np.empty((n, 3), dtype=np.int32)
-        # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
-        corner_faces[:n_tri] = t_next  # (a copy: verify() may still be reading dst)
-
         # valence of every vertex: which are used, and the size of their dual faces
-        valence, used, all_used, _, lo, hi, first = prep.result()
+        valence, used, all_used, _, lo, hi, first, _ = prep.result()
+        # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
+        if n_b == 0 and all_used and t_next.dtype == np.int32:
+            corner_faces = t_next  # nothing below writes it (verify() reads it as dst)
+        else:
+            corner_faces = np.empty((n, 3), dtype=np.int32)
+            corner_faces[:n_tri] = t_next  # (a copy: verify() may still be reading dst)
         extent = float((hi - lo).max())
         n_loops, end_labels, bedges, loops = 0, None, np.zeros((0, 2), dtype=np.int32), None
         if n_b:
@@ -414,7 +420,7 @@ def from_triangles(
     except (MeshInputError, IndexError, ValueError):
         # report in the order of a serial run: zero-area triangles, then the pairing
         if extent is None:
-            _, _, _, _, lo, hi, _ = prep.result()
+            _, _, _, _, lo, hi, _, _ = prep.result()
             extent = float((hi - lo).max())
         _check_areas(geometry.result()[0], extent, t, v)
         if checked is not None:
@@ -448,29 +454,38 @@ def from_triangles(
     return mesh, info
 
 
-def _vertex_use(v: np.ndarray, t: np.ndarray):
-    """``(valence, used, all_used, vt, lo, hi, first)`` of the source vertices.
+def _vertex_use(v: np.ndarray, t: np.ndarray, ids: np.ndarray):
+    """``(valence, used, all_used, vt, lo, hi, first, rolled)`` of the source vertices.
 
     Each vertex's triangle count, which are used, the coordinates as rows (``v.T``,
-    C-contiguous: fast gathers), the used vertices' box, and where the face walk of a closed
-    mesh starts each vertex's face (:func:`mesh.face_starts` of the triangle corners' vertices,
-    unused vertices included: the walk takes the used ones).
+    C-contiguous: fast gathers), the used vertices' box, where the face walk of a closed mesh
+    starts each vertex's face (:func:`mesh.face_starts` of the triangle corners' vertices,
+    unused vertices included: the walk takes the used ones), and those corners' vertices
+    (``_next_in_triangle(t).ravel()``) as intp, which the geometry pass gathers by.
+
+    ``ids`` is ``arange(3 len(t))`` in the walk's corner dtype (shared with the pairing).
     """
-    valence = np.bincount(t.ravel(), minlength=len(v))
+    # corner c = 3 i + k lies at vertex t[i, k + 1]: the rolled triangles, made intp once (the
+    # count, the scatter and the gathers would each convert int32 indices)
+    flat = t.reshape(-1)
+    rolled = np.empty(len(flat), dtype=np.intp)
+    rolled[:-1] = flat[1:]
+    rolled[2::3] = flat[0::3]
+    valence = np.bincount(rolled, minlength=len(v))  # each triangle's vertices, rolled: the same counts
     used = valence > 0
     all_used = bool(used.all())
     vt = np.ascontiguousarray(v.T)
     box = vt if all_used else vt[:, used]
-    h = 3 * len(t)
-    first = face_starts(_next_in_triangle(t).ravel(), len(v), np.int32 if h < 2**31 else np.int64)
-    return valence, used, all_used, vt, box.min(axis=1), box.max(axis=1), first
+    first = np.empty(len(v), dtype=ids.dtype)
+    first[rolled] = ids  # mesh.face_starts of the corners' vertices (the same scatter)
+    return valence, used, all_used, vt, box.min(axis=1), box.max(axis=1), first, rolled
 
 
 def _geometry_after(prep, t: np.ndarray, placement: str):
     """:func:`_triangle_geometry` about the middle of the used vertices' box, once ``prep``
     (:func:`_vertex_use`, submitted before it to the same worker) has given it."""
-    _, _, _, vt, lo, hi, _ = prep.result()
-    return _triangle_geometry(vt, t, placement, 0.5 * (lo + hi))
+    _, _, _, vt, lo, hi, _, rolled = prep.result()
+    return _triangle_geometry(vt, t, placement, 0.5 * (lo + hi), rolled)
 
 
 class _Bare:
@@ -654,7 +669,7 @@ def _dual_edges_from_source(table, edge_ids, n_tri, boundary, loops):
 _BLOCK = 8192
 
 
-def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np.ndarray):
+def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np.ndarray, rolled=None):
     """Doubled areas, six signed volumes and node positions of all triangles, blockwise.
 
     Parameters
@@ -665,6 +680,9 @@ def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np
     placement : one of PLACEMENTS
     origin : (3,) float64
         Apex of the volume tetrahedra (near the mesh keeps the sum well conditioned).
+    rolled : (3 n,) intp, optional
+        ``_next_in_triangle(t).ravel()`` as intp if the caller has it: the gathers' indices come
+        from it block by block (no intp copy of the whole of ``t``).
 
     Returns
     -------
@@ -678,7 +696,11 @@ def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np
     n = len(t)
     # intp indices (a take converts any other index type first, every call) and "wrap" takes:
     # the indices were checked, so the takes need no bounds test
-    tt = np.ascontiguousarray(t.T, dtype=np.intp)
+    if rolled is None:
+        tt = np.ascontiguousarray(t.T, dtype=np.intp)
+    else:
+        rolled = rolled.reshape(n, 3)  # rolled[:, k] is t[:, k + 1]
+        IDX = np.empty((3, min(n, _BLOCK)), dtype=np.intp)
     area2 = np.empty(n)
     six = np.empty(n)
     points = np.empty((n, 3))
@@ -694,7 +716,12 @@ def _triangle_geometry(vt: np.ndarray, t: np.ndarray, placement: str, origin: np
         sl = slice(s, s + _BLOCK)
         b = min(n, s + _BLOCK) - s
         g = G[:, :, :b]
-        idx = tt[:, sl]
+        if rolled is None:
+            idx = tt[:, sl]
+        else:
+            idx = IDX[:, :b]
+            for k in range(3):
+                idx[k] = rolled[sl, k - 1]  # corner k of t is rolled corner k - 1
         for k in range(3):
             np.take(vt[k], idx, out=g[k], mode="wrap")
         c0 = g[:, 0]

@@ -222,8 +222,9 @@ def _label_components(neighbors: np.ndarray) -> tuple[int, np.ndarray]:
     ):
         return _label_components_public(neighbors)
     indptr = np.arange(0, len(nb) + 1, 3, dtype=np.int32)
-    # float64 data: scipy's csgraph converts anything else first (a copy)
-    g = csr_matrix((np.ones(len(nb)), nb, indptr), shape=(n, n))
+    # float64 data (scipy's csgraph converts anything else first, a copy), which the sweep does not
+    # read: one value seen through a zero stride, not 3 n ones written out
+    g = csr_matrix((np.broadcast_to(np.float64(1.0), nb.shape), nb, indptr), shape=(n, n))
     if len(breadth_first_order(g, 0, directed=True, return_predecessors=False)) == n:
         return 1, np.zeros(n, dtype=np.int32)
     if _components_undirected is None:  # pragma: no cover - every scipy since 0.11 has it
