@@ -415,6 +415,11 @@ def from_triangles(
         if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
             # every source edge is an edge of a triangle: dual edge j crosses source edge j
             cache["dart_edges"] = _dual_edges_from_source(edge_table, edge_ids, n_tri, boundary, loops)
+            # what Blender is handed next (to_polygons, to_polygon_edges), made while the second
+            # core may still be busy: the labelling below holds the GIL
+            corners = faces[1] if not n_loops else faces[1][np.repeat(~face_is_end, np.diff(faces[0]))]
+            cache["face_vertices"] = (faces[1] // 3).astype(np.int32, copy=False)
+            cache["polygon_corner_edges"] = cache["dart_edges"][1].take(corners)
         if check_orientation:
             SimplexMesh.components(_Bare(neighbors, cache))  # fills cache["components"]
     except (MeshInputError, IndexError, ValueError):
@@ -1029,6 +1034,8 @@ def to_polygon_edges(mesh: SimplexMesh):
         order), the edge from its node to the next node of its polygon.
     """
     cached = mesh._cache.get("dart_edges")
+    if cached is not None and "polygon_corner_edges" in mesh._cache:  # made by from_triangles
+        return cached[0], mesh._cache["polygon_corner_edges"]
     if cached is not None:
         edges, dart_edge = cached
     else:

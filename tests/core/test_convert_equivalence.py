@@ -88,6 +88,10 @@ def test_cached_faces_and_components_are_what_the_bare_mesh_gives(name):
     nxt = next_corners(m.neighbors)
     fresh = trace_faces(nxt, m.corner_faces.ravel(), len(m.face_is_end), trust_labels=True)
     _same(m._cache["faces"], fresh, "faces")
+    # what the write to Blender reads next, made beside the labelling: as a fresh mesh gives it
+    _same(m._cache["face_vertices"], (fresh[1] // 3).astype(np.int32), "face_vertices")
+    corners = fresh[1][np.repeat(~m.face_is_end, np.diff(fresh[0]))]
+    _same(m._cache["polygon_corner_edges"], m._cache["dart_edges"][1].take(corners), "polygon corner edges")
     assert m.counts == bare.counts
     if name == "two spheres":
         assert m.counts.n_components == 2
