@@ -18,6 +18,7 @@ Nodes' Dual Mesh, through the whole operator, is ``bench_operator.py``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -53,6 +54,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--max-subdivisions", type=int, default=8)
     args = ap.parse_args()
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     rows = []
     for sub in range(5, args.max_subdivisions + 1):
         ico = trimesh.creation.icosphere(subdivisions=sub)
@@ -91,6 +93,7 @@ def main():
             f"| {tf / tb:.1f} |"
         )
     print("\ntarget: core conversion of 1.3M triangles under 2 s; growth vs n log n should stay near 1")
+    print(f"load average (1, 5, 15 min): {load} before, {' '.join(f'{x:.2f}' for x in os.getloadavg())} after")
 
 
 if __name__ == "__main__":
