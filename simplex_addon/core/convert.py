@@ -346,6 +346,7 @@ def from_triangles(
             # nothing below trusts the pairing before this says it is right: a wrong one can make
             # the walk fail (reported as this check's error) and the labelling checks its range
             checked = parallel.submit(verify, big=big)
+            verify = None
         boundary = np.flatnonzero(opp < 0)
         n_b = len(boundary)
         n = n_tri + n_b
@@ -364,6 +365,10 @@ def from_triangles(
             back_flat[opp < 0] = 0  # a boundary node holds its triangle in slot 0 (nb_flat is set below)
         # valence of every vertex: which are used, and the size of their dual faces
         valence, used, all_used, _, lo, hi, first, _ = prep.result()
+        # Temporaries go as soon as they are read: freed blocks are reused by the next arrays, so
+        # the heap grows less, and glibc gives back what it grew by after every call (a page fault
+        # per 4 KiB the next call touches: some 20 ms of kernel time at 327,680 triangles).
+        del ids
         # corner k of triangle node i lies between slots k and k+1, at vertex t[i, k+1]
         if n_b == 0 and all_used and t_next.dtype == np.int32:
             corner_faces = t_next  # nothing below writes it (verify() reads it as dst)
@@ -401,6 +406,8 @@ def from_triangles(
             at0 = np.equal(back_flat, 0).view(np.int8)  # 0 or 1 (a masked add is 6x slower)
             at0 *= 3
             nxt_c += at0
+            del at0
+        del opp
         labels = corner_faces.ravel()
         # labels are vertex ids carried across consistently paired edges: only cycles need checking
         if n_b:  # boundary vertices also hold a corner of each of their two boundary nodes
@@ -410,11 +417,14 @@ def from_triangles(
         # closed: each face starts where the second core's scatter of the corners' vertices says
         start = None if n_b else (first if all_used else first[used])
         faces = trace_faces(nxt_c, labels, n_faces, True, fsize, start)
+        del first, start
         _check_fans(faces[2], nxt_c, labels, fsize, used, n_vfaces, v)
+        del nxt_c
         cache = {"back": back, "faces": faces}
         if edge_table is not None and len(edge_table) == 3 * n_tri + n_b:
             # every source edge is an edge of a triangle: dual edge j crosses source edge j
             cache["dart_edges"] = _dual_edges_from_source(edge_table, edge_ids, n_tri, boundary, loops)
+            edge_table = None
             # what Blender is handed next (to_polygons, to_polygon_edges), made while the second
             # core may still be busy: the labelling below holds the GIL
             corners = faces[1] if not n_loops else faces[1][np.repeat(~face_is_end, np.diff(faces[0]))]
@@ -483,14 +493,18 @@ def _vertex_use(v: np.ndarray, t: np.ndarray, ids: np.ndarray):
     box = vt if all_used else vt[:, used]
     first = np.empty(len(v), dtype=ids.dtype)
     first[rolled] = ids  # mesh.face_starts of the corners' vertices (the same scatter)
-    return valence, used, all_used, vt, box.min(axis=1), box.max(axis=1), first, rolled
+    # a list: the geometry pass drops vt and rolled from it once it has gathered by them
+    return [valence, used, all_used, vt, box.min(axis=1), box.max(axis=1), first, rolled]
 
 
 def _geometry_after(prep, t: np.ndarray, placement: str):
     """:func:`_triangle_geometry` about the middle of the used vertices' box, once ``prep``
     (:func:`_vertex_use`, submitted before it to the same worker) has given it."""
-    _, _, _, vt, lo, hi, _, rolled = prep.result()
-    return _triangle_geometry(vt, t, placement, 0.5 * (lo + hi), rolled)
+    use = prep.result()
+    _, _, _, vt, lo, hi, _, rolled = use
+    out = _triangle_geometry(vt, t, placement, 0.5 * (lo + hi), rolled)
+    use[3] = use[7] = None  # 8 MB each at 327,680 triangles, read by nothing else
+    return out
 
 
 class _Bare:
