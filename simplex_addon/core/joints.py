@@ -514,7 +514,9 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     -------
     (float, float)
         ``(-2 atan((L1 + L2) / (2 rho_-)), 2 atan((L1 + L2) / (2 rho_+)))``, each ``pi`` in size
-        where the skin does not reach beyond the hinge, or the chords' range where narrower;
+        where the skin does not reach beyond the hinge or where the reference contour's centre
+        does not lie behind the crease's along the limb (no straight limb: the chords alone
+        bound it), or the chords' range where narrower;
         with ``parts``, the two ranges ``((lo, hi), (chord_lo, chord_hi))``.
     """
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
@@ -538,6 +540,12 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     reach = max(l1 + l2, 0.0)
     hi = 2.0 * math.atan2(reach, 2.0 * float(y.max())) if y.max() > 0 else math.pi
     lo = -2.0 * math.atan2(reach, 2.0 * float(-y.min())) if y.min() < 0 else -math.pi
+    if float((p[crease].mean(axis=0) - p[_nodes(joint.reference)].mean(axis=0)) @ e) <= 0.0:
+        # the reference contour does not lie behind the crease along the limb (it loops round
+        # another part beside or ahead of it): there is no straight limb from A to the crease, the
+        # reach argument says nothing (its L1 + L2 <= 0 gave a bound of 0 degrees on joints that
+        # fold 0 at 30-120), and only the chords bound the turn
+        lo, hi = -math.pi, math.pi
     c_lo, c_hi = _chord_range(p, h, u, e, crease, _nodes(joint.reference), np.flatnonzero(outer))
     if parts:
         return (lo, hi), (c_lo, c_hi)

@@ -1,0 +1,71 @@
+"""The fold bound where the reach argument does not apply (issue 11)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from simplex_addon.core import from_triangles
+from simplex_addon.core.joint_checks import joint_report
+from simplex_addon.core.joints import Joint, JointRig, fold_free_range, joint_regions, propose_axis_vertices
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _joint_fixtures import HAND  # noqa: E402
+
+SPOT = HAND.parent / "spot_triangulated.obj"
+
+
+def test_a_reference_contour_ahead_of_the_crease_has_no_reach_bound_of_zero():
+    """spot's head, as ``bench_joints.py --only limbs`` builds it (the crease at 0.3 of the tip's
+    geodesic distance from the body, the reference contour a level of that distance 1.2 radii
+    further): that level loops round the neck so that its centre lies ahead of the crease along
+    the limb, and the reach ``L1 + L2`` was negative, a bound of 0 degrees (Add Joint would say
+    the joint cannot bend at all). The reach says nothing there; the chords bound it, and the
+    head turns fold-free within that bound."""
+    if not SPOT.exists():
+        pytest.skip(f"{SPOT} is missing")
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from simplex_addon.core.contours import contour_from_level
+    from simplex_addon.core.io import load_triangle_mesh
+
+    v, f = load_triangle_mesh(SPOT)
+    m = trimesh.Trimesh(v, f, process=True)
+    mesh = from_triangles(*trimesh.remesh.subdivide(np.asarray(m.vertices), np.asarray(m.faces)))
+    p, e = mesh.points, mesh.edges
+    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
+
+    def geodesic(source):
+        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
+
+    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+    tip = 22752  # the head: a farthest node from the body within 8 rings
+    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
+
+    def loop(at):
+        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
+
+    moving = loop(s)
+    q = p[moving.nodes]
+    ref = loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
+    face = int(mesh.corner_faces[tip, 0])
+    limits = (-math.radians(10), math.radians(120))
+    # the hinge the old bound proposed (and for which the bound said 0)
+    old = Joint(moving, ref, face, axis_vertices=(8679, 20401), limits=limits, name="head")
+    reg = joint_regions(mesh, old)
+    (lo, hi), (c_lo, c_hi) = fold_free_range(mesh, old, reg, parts=True)
+    assert (lo, hi) == (-math.pi, math.pi)
+    assert math.radians(60) < c_hi < math.radians(120)
+    axis = propose_axis_vertices(mesh, moving, ref, face, limits=limits)
+    rig = JointRig(mesh, [Joint(moving, ref, face, axis_vertices=axis, limits=limits, name="head")])
+    hi = rig.fold_free[0][1]
+    assert hi > math.radians(90)
+    for a in (math.radians(60), min(hi, math.radians(120)) - math.radians(1)):
+        assert joint_report(mesh, p, rig.pose([a]), rig.joints, rig.regions)["n_joint_folded"] == 0
