@@ -12,7 +12,10 @@ Metric (issues 3 and 15): for every vertex of ``open/bun_zipper.ply`` that
 has scan data within 1 mm, its distance to the fitted surface (the simplex
 mesh rendered as triangle fans from sphere-lifted face centres,
 :func:`to_triangles`; Poisson's triangles as they are). Mean and 95th
-percentile as fractions of the bunny's bounding-box diagonal.
+percentile as fractions of the bunny's bounding-box diagonal. Every row also gives the p95 over
+the reference vertices where our scans agree with the reference (within 0.04 % of the diagonal
+of the plane of their 16 nearest scan points, about 88 % of them): the reference is zippered from
+all ten scans, and where it and our six disagree the distance measures the data, not the fit.
 
 Screened Poisson (Open3D, a benchmark-only dependency: ``.venv/bin/pip install
 open3d-cpu``; never imported by the add-on or the tests) runs on the same
@@ -32,7 +35,14 @@ table splits the distances by the height of the reference vertex: the base
 (lowest 10 %), the body, the ears (top 30 %).
 
     .venv/bin/python benchmarks/bench_fit_bunny.py [--schedules adaptive,accurate] [--resolution 5]
-        [--depths 7,8] [--folds] [--no-poisson] [--ablation adaptive]
+        [--depths 7,8] [--folds] [--no-poisson] [--ablation adaptive] [--spread=-300,-200,-100,0,100,200] [--floor]
+
+With ``--spread`` the adaptive stages are rerun from the icosphere stages' fit with the last
+refinement's node budget moved by each offset (at most 50,000 nodes): the p95's spread over
+nearby budgets, which says whether a target is met with a margin or at one lucky budget. With
+``--floor`` it also measures the scans' own local surfaces (a least-squares plane and quadric of
+each reference vertex's nearest scan points) at the reference vertices: what a surface that
+follows these scans can reach.
 
 Targets (issue 15, never asserted in tests): at most 50,000 nodes, mean <=
 0.032 % and p95 <= 0.074 % of the diagonal, time <= 5x Poisson depth 7's in
@@ -80,11 +90,17 @@ class Metric:
         self.diag = float(np.linalg.norm(np.ptp(zv, axis=0)))
         self.n_all = len(zv)
         self.vertices = zv[PointCloudTarget(scans).closest(zv)[1] <= 1e-3]
+        self.agree = _scans_agree(self.vertices, scans, AGREE * self.diag)
 
     def __call__(self, vertices, triangles):
         d = MeshTarget(vertices, triangles).closest(self.vertices)[1]
         self.last = d
         return 100 * d.mean() / self.diag, 100 * np.percentile(d, 95) / self.diag
+
+    def p95_agree(self, d=None):
+        """The p95 (% of the diagonal) of the last distances, over the vertices where the scans agree."""
+        d = self.last if d is None else d
+        return 100 * np.percentile(d[self.agree], 95) / self.diag
 
     def regions(self, d=None):
         """Mean and p95 (% of the diagonal) of the last distances by height: base, body, ears."""
@@ -93,6 +109,27 @@ class Metric:
         h = (y - y.min()) / np.ptp(y)
         parts = {"base (lowest 10 %)": h < 0.1, "body": (h >= 0.1) & (h <= 0.7), "ears (top 30 %)": h > 0.7}
         return {k: (100 * d[m].mean() / self.diag, 100 * np.percentile(d[m], 95) / self.diag) for k, m in parts.items()}
+
+
+AGREE = 0.04 / 100  # of the diagonal: a reference vertex this close to its scans' local plane "agrees"
+
+
+def _scans_agree(vertices, scans, tol: float, k: int = 16) -> np.ndarray:
+    """Reference vertices within ``tol`` of the Gaussian-weighted plane of their ``k`` nearest scan points.
+
+    Elsewhere the reference (zippered from all of bun.conf's scans, four of which are not
+    distributed) and the scans we have disagree, and a surface that follows our scans is off the
+    reference whatever the method: a p95 over the agreeing vertices measures the fit, not the data.
+    """
+    from scipy.spatial import cKDTree
+
+    dd, ii = cKDTree(scans).query(vertices, k=k)
+    P = scans[ii]
+    w = np.exp(-np.square(dd / np.maximum(dd[:, k // 2 : k // 2 + 1], 1e-300)))
+    c = np.einsum("nk,nki->ni", w, P) / w.sum(axis=1)[:, None]
+    X = (P - c[:, None]) * np.sqrt(w)[:, :, None]
+    n = np.linalg.eigh(np.einsum("nki,nkj->nij", X, X))[1][:, :, 0]
+    return np.abs(np.einsum("ij,ij->i", vertices - c, n)) <= tol
 
 
 def read_conf(conf: Path):
@@ -133,6 +170,7 @@ def poisson_rows(conf: Path, parts, depths, metric):
         v, tri = np.asarray(m.vertices), np.asarray(m.triangles)
         mean, p95 = metric(v, tri)
         regions = metric.regions()
+        p95_agree = metric.p95_agree()
         rows.append(
             dict(
                 regions=regions,
@@ -140,6 +178,7 @@ def poisson_rows(conf: Path, parts, depths, metric):
                 size=len(v),
                 mean=mean,
                 p95=p95,
+                p95_agree=p95_agree,
                 seconds=t,
                 normals=t_normals,
                 depth=depth,
@@ -161,6 +200,7 @@ def fit_row(schedule, resolution, data_target, metric, folds: bool):
         size=res.mesh.n_nodes,
         mean=mean,
         p95=p95,
+        p95_agree=metric.p95_agree(),
         seconds=t,
         stages=res.stages,
         final_folds=fold_count(res.mesh),
@@ -197,6 +237,116 @@ def _stage_mesh(res, stages, si):
     if s not in _MESH_CACHE:
         _MESH_CACHE[s] = initial_mesh(None, s, "sphere", center=(0, 0, 0), radius=1.0)
     return _MESH_CACHE[s]
+
+
+def data_floor(metric, scans, ks=(16, 32)):
+    """What the scans themselves say at each reference vertex: the metric against the data's own local surfaces.
+
+    For every reference vertex, the plane and the quadric height field fitted (least squares,
+    Gaussian weights ``exp(-(d / s)^2)``, ``s`` the ``k // 2``-th nearest's distance) to its ``k``
+    nearest scan points, and the vertex's distance to each, evaluated where the vertex is. Each
+    vertex gets its own best surface, which no single mesh can match everywhere: a surface that
+    follows the scans does not beat these figures by much. Where they exceed a target, the
+    reference (zippered from other scans too) and the scans we have disagree.
+    """
+    from scipy.spatial import cKDTree
+
+    V, diag = metric.vertices, metric.diag
+    tree = cKDTree(scans)
+    print("\nthe scans' own local surfaces at the reference vertices (a floor for any surface that follows the scans)")
+    print("| k nearest | plane: mean / p95 | quadric: mean / p95 | the better of the two: p95 / share over target |")
+    print("|---:|---:|---:|---:|")
+    for k in ks:
+        dd, ii = tree.query(V, k=k)
+        P = scans[ii]
+        w = np.exp(-np.square(dd / np.maximum(dd[:, k // 2 : k // 2 + 1], 1e-300)))
+        c = np.einsum("nk,nki->ni", w, P) / w.sum(axis=1)[:, None]
+        L = P - c[:, None]
+        X = L * np.sqrt(w)[:, :, None]
+        _, U = np.linalg.eigh(np.einsum("nki,nkj->nij", X, X))
+        n, t1, t2 = U[:, :, 0], U[:, :, 2], U[:, :, 1]
+        x, y, z = (np.einsum("nki,ni->nk", L, t) for t in (t1, t2, n))
+        A = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1) * np.sqrt(w)[:, :, None]
+        co = np.linalg.solve(
+            np.einsum("nki,nkj->nij", A, A) + 1e-18 * np.eye(6), np.einsum("nki,nk->ni", A, z * np.sqrt(w))[..., None]
+        )[..., 0]
+        lv = V - c
+        xv, yv, zv = (np.einsum("ij,ij->i", lv, t) for t in (t1, t2, n))
+        plane = np.abs(zv)
+        quad = np.abs(
+            zv
+            - (co[:, 0] + co[:, 1] * xv + co[:, 2] * yv + co[:, 3] * xv * xv + co[:, 4] * xv * yv + co[:, 5] * yv * yv)
+        )
+        best = np.minimum(plane, quad)
+
+        def pc(d):
+            return f"{100 * d.mean() / diag:.4f} % / {100 * np.percentile(d, 95) / diag:.4f} %"
+
+        print(
+            f"| {k} | {pc(plane)} | {pc(quad)} | {100 * np.percentile(best, 95) / diag:.4f} % / "
+            f"{100 * (best > TARGET_P95 / 100 * diag).mean():.2f} % |"
+        )
+
+
+def budget_spread(schedule, resolution, data_target, metric, offsets):
+    """The fit's accuracy as the last refinement's node budget moves a little: a margin, or luck.
+
+    The icosphere stages are fitted once; the adaptive stages then run from that fit (the same
+    arithmetic as the whole schedule, which starts them from the same mesh) with the last one's
+    ``adapt_nodes`` moved by each offset (kept at or under the target's node count). A p95 that
+    meets the target at one budget and not at its neighbours is on a knife edge: on other data
+    the schedule lands anywhere in that spread. Returns one row per budget.
+    """
+    from dataclasses import replace
+
+    stages = _fit_stages(resolution, None, schedule)
+    k = next((i for i, st in enumerate(stages) if st.adapt_nodes > 0), None)
+    if k is None or k == 0:
+        print(f"\n--spread: `--schedule {schedule}` has no adaptive stage after an icosphere one; skipped")
+        return []
+    start = fit(data_target, stages[:k], initial="pca", scale=1.1).mesh
+    last = stages[-1]
+    rows = []
+    for off in offsets:
+        n = min(last.adapt_nodes + off, TARGET_NODES)
+        if any(r["budget"] == n for r in rows):
+            continue
+        r = fit(data_target, stages[k:-1] + [replace(last, adapt_nodes=n)], mesh=start.copy())
+        v, tri = to_triangles(r.mesh, centers="sphere")
+        mean, p95 = metric(v, tri)
+        over = 100 * float((metric.last > TARGET_P95 / 100 * metric.diag).mean())
+        rows.append(
+            dict(
+                budget=n,
+                nodes=r.mesh.n_nodes,
+                mean=mean,
+                p95=p95,
+                over=over,
+                regions=metric.regions(),
+                p95_agree=metric.p95_agree(),
+            )
+        )
+    print(f"\n`--schedule {schedule}`: the last refinement's node budget moved (the icosphere stages fitted once)")
+    print(
+        f"| budget | nodes | mean | p95 | vertices over {TARGET_P95} % | base p95 | body p95 | ears p95 "
+        "| p95 where the scans agree |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        reg = [b for _, b in r["regions"].values()]
+        print(
+            f"| {r['budget']:,} | {r['nodes']:,} | {r['mean']:.4f} % | {r['p95']:.4f} % | {r['over']:.2f} % | "
+            + " | ".join(f"{b:.4f} %" for b in reg)
+            + f" | {r['p95_agree']:.4f} % |"
+        )
+    p = np.array([r["p95"] for r in rows])
+    m = np.array([r["mean"] for r in rows])
+    print(
+        f"p95 over {len(rows)} budgets: mean {p.mean():.4f} %, min {p.min():.4f} %, max {p.max():.4f} % "
+        f"(target {TARGET_P95} %: met at {int((p <= TARGET_P95).sum())} of {len(rows)}); "
+        f"mean distance {m.mean():.4f} % ({m.min():.4f}-{m.max():.4f} %)"
+    )
+    return rows
 
 
 def ablation(scans, schedule, resolution):
@@ -251,6 +401,18 @@ def main():
     ap.add_argument("--no-poisson", action="store_true")
     ap.add_argument("--folds", action="store_true", help="record every 25 steps and count folded nodes per state")
     ap.add_argument(
+        "--floor",
+        action="store_true",
+        help="also measure the scans' own local surfaces (plane, quadric) at the reference vertices",
+    )
+    ap.add_argument(
+        "--spread",
+        default=None,
+        metavar="OFFSETS",
+        help="also rerun the adaptive stages with the last refinement's node budget moved by these comma-separated "
+        "offsets (e.g. --spread=-300,-200,-100,0,100,200; the = is needed): the p95's spread, a margin or luck",
+    )
+    ap.add_argument(
         "--ablation",
         default=None,
         metavar="SCHEDULE",
@@ -289,13 +451,18 @@ def main():
         rows.append(fit_row(schedule, args.resolution, target, metric, args.folds))
     p7 = next((r for r in rows if r.get("depth") == 7), None)
 
-    print("| fit | nodes / vertices | mean | p95 | time | time / Poisson d7 |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("| fit | nodes / vertices | mean | p95 | p95 where the scans agree | time | time / Poisson d7 |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         ratio = f"{r['seconds'] / p7['seconds']:.1f}x" if p7 else "-"
         print(
-            f"| {r['name']} | {r['size']:,} | {r['mean']:.4f} % | {r['p95']:.4f} % | {r['seconds']:.1f} s | {ratio} |"
+            f"| {r['name']} | {r['size']:,} | {r['mean']:.4f} % | {r['p95']:.4f} % | {r['p95_agree']:.4f} % "
+            f"| {r['seconds']:.1f} s | {ratio} |"
         )
+    print(
+        f"(the scans agree with the reference at {100 * metric.agree.mean():.1f} % of its vertices: within "
+        f"{100 * AGREE:.2f} % of the diagonal of their 16 nearest scan points' plane)"
+    )
     if p7:
         print(f"\n(Poisson times are the reconstruction alone; the normals took {p7['normals']:.1f} s more.)")
     names = list(rows[0]["regions"]) if rows else []
@@ -361,6 +528,13 @@ def main():
                 f"relaxing moved the nodes by {1000 * max(r['baked_move']):.3f} mm at most on average per state; "
                 f"lifting and relaxing took {r['bake_seconds']:.1f} s"
             )
+    if args.floor:
+        data_floor(metric, scans)
+    if args.spread:
+        offsets = [int(x) for x in args.spread.split(",")]
+        for schedule in args.schedules.split(","):
+            target = PointCloudTarget(check_fit_points(scans, "the scans"))
+            budget_spread(schedule, args.resolution, target, metric, offsets)
     print(
         "\n| target (issue 15) | "
         + " | ".join(r["name"].split("`")[1] if "`" in r["name"] else r["name"] for r in rows if "stages" in r)
