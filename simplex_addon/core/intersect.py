@@ -25,8 +25,10 @@ from .errors import ParameterError
 
 __all__ = ["SelfIntersections", "mesh_self_intersections", "triangle_self_intersections"]
 
-#: Candidate pairs tested at once (bounds the narrow phase's memory: about 1 kB per pair).
+#: Candidate pairs listed and tested at once (bounds the memory: about 1 kB per pair, whatever the total).
 CHUNK = 200_000
+#: Pairs within the first class listed at once by ``query_pairs`` (about 150 B each) when known to be no more.
+PAIRS_AT_ONCE = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -46,62 +48,104 @@ class SelfIntersections:
         One point on each crossing (where the first crossing edge meets the other triangle).
     candidates : int
         Pairs the broad phase handed to the exact test.
+    complete : bool
+        Every pair was tested (False: the search stopped past a ``limit``, and ``count`` is a
+        lower bound).
     """
 
     pairs: np.ndarray
     faces: np.ndarray
     points: np.ndarray
     candidates: int
+    complete: bool = True
 
     @property
     def count(self) -> int:
         return int(len(self.pairs))
 
 
-def _candidate_pairs(centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
-    """(k, 2) pairs i < j whose bounding spheres meet (a superset of the crossing pairs).
+def _blocks(counts: np.ndarray, budget: int):
+    """Consecutive slices of queries whose result counts sum to at most ``budget`` (one query at least)."""
+    total = np.cumsum(counts)
+    s = 0
+    while s < len(counts):
+        base = total[s - 1] if s else 0
+        e = int(np.searchsorted(total, base + budget, side="right"))
+        e = max(e, s + 1)
+        yield slice(s, e)
+        s = e
+
+
+def _candidate_chunks(centre: np.ndarray, radius: np.ndarray, budget: int = CHUNK):
+    """Pairs i < j whose bounding spheres meet (a superset of the crossing pairs), in chunks of about ``budget``.
 
     The triangles are put in classes of radius doubling from the 90th percentile's; each
     class is queried against every class up to its own with its own radius plus that class's
     largest (``query_pairs`` within the first class): a few large triangles never widen the
-    search of the many small ones.
+    search of the many small ones. The pairs are counted first (``return_length``,
+    ``count_neighbors``) and listed a block of queries at a time, so memory stays bounded by
+    ``budget`` pairs however many there are (a crumpled copy whose large faces span the whole
+    surface has hundreds of millions).
     """
+    from itertools import chain
+
     from scipy.spatial import cKDTree
 
     n = len(centre)
     if n < 2:
-        return np.zeros((0, 2), dtype=np.int64)
+        return
     typical = max(float(np.percentile(radius, 90)), 1e-300)
     level = np.maximum(0, np.ceil(np.log2(np.maximum(radius / typical, 1e-300)))).astype(np.int64)
     members = [np.flatnonzero(level == k) for k in range(int(level.max()) + 1)]
     trees = [cKDTree(centre[m]) if len(m) else None for m in members]
-    out = []
+
+    def meet(a, b):
+        p = np.sort(np.stack([a, b], axis=1), axis=1)
+        d = np.linalg.norm(centre[p[:, 0]] - centre[p[:, 1]], axis=1)
+        return p[d <= radius[p[:, 0]] + radius[p[:, 1]]]
+
     for j, mj in enumerate(members):  # a class against itself and every smaller one: a few dozen queries
         if not len(mj):
             continue
         r_j = float(radius[mj].max())
-        if j == 0:
-            p = trees[0].query_pairs(2.0 * r_j, output_type="ndarray")
-            if len(p):
-                out.append(mj[p])
-            continue
         for i in range(j + 1):
             mi = members[i]
             if not len(mi):
                 continue
-            lists = trees[i].query_ball_point(centre[mj], radius[mj] + float(radius[mi].max()))
-            sizes = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(mj))
-            if not sizes.sum():
+            if i == j == 0:
+                # query_pairs lists them all at once: only where they are known to be few enough (a sample's
+                # count first, then the exact one; ordered pairs, each point with itself too)
+                sample = trees[0].data[:: max(1, len(mj) // 2048)]
+                few = cKDTree(sample).count_neighbors(trees[0], 2.0 * r_j) * len(mj) / len(sample) / 2
+                if few > PAIRS_AT_ONCE / 4:
+                    few = (int(trees[0].count_neighbors(trees[0], 2.0 * r_j)) - len(mj)) // 2
+                if few <= PAIRS_AT_ONCE:
+                    p = trees[0].query_pairs(2.0 * r_j, output_type="ndarray")
+                    if len(p):
+                        yield meet(mj[p[:, 0]], mj[p[:, 1]])
+                    continue
+            reach = radius[mj] + float(radius[mi].max())
+            counts = np.asarray(trees[i].query_ball_point(centre[mj], reach, return_length=True), dtype=np.int64)
+            if not counts.sum():
                 continue
-            a = np.repeat(mj, sizes)
-            b = mi[np.concatenate([np.asarray(x, dtype=np.int64) for x in lists if len(x)])]
-            keep = a != b if i < j else a < b  # a pair within one class once
-            out.append(np.stack([a[keep], b[keep]], axis=1))
+            for blk in _blocks(counts, budget):
+                lists = trees[i].query_ball_point(centre[mj[blk]], reach[blk])
+                k = int(counts[blk].sum())
+                if not k:
+                    continue
+                a = np.repeat(mj[blk], counts[blk])
+                b = mi[np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=k)]
+                keep = a != b if i < j else a < b  # a pair within one class once
+                if keep.any():
+                    yield meet(a[keep], b[keep])
+
+
+def _candidate_pairs(centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """(k, 2) pairs i < j whose bounding spheres meet, all at once (:func:`_candidate_chunks`)."""
+    out = list(_candidate_chunks(centre, radius))
     if not out:
         return np.zeros((0, 2), dtype=np.int64)
-    pairs = np.sort(np.concatenate(out), axis=1)
-    d = np.linalg.norm(centre[pairs[:, 0]] - centre[pairs[:, 1]], axis=1)
-    return pairs[d <= radius[pairs[:, 0]] + radius[pairs[:, 1]]]
+    return np.concatenate(out)
 
 
 def _segments_hit(o, e, v0, v1, v2):
@@ -121,13 +165,17 @@ def _segments_hit(o, e, v0, v1, v2):
     return hit, o + t[:, None] * e
 
 
-def triangle_self_intersections(vertices, triangles) -> SelfIntersections:
+def triangle_self_intersections(vertices, triangles, limit: int | None = None) -> SelfIntersections:
     """The pairs of triangles of one surface that cross each other (sharing no vertex).
 
     Parameters
     ----------
     vertices : (n, 3) array-like of float
     triangles : (t, 3) array-like of int
+    limit : int, optional
+        Stop once more than this many crossing pairs are found (a caller that only needs to
+        know whether a count exceeds a bound): the result then has ``complete`` False and
+        ``count`` is a lower bound, above ``limit``.
 
     Returns
     -------
@@ -155,38 +203,45 @@ def triangle_self_intersections(vertices, triangles) -> SelfIntersections:
     corner = v[t]  # (t, 3, 3)
     centre = corner.mean(axis=1)
     radius = np.linalg.norm(corner - centre[:, None, :], axis=2).max(axis=1)
-    pairs = _candidate_pairs(centre, radius)
     lo, hi = corner.min(axis=1), corner.max(axis=1)
     found, where = [], []
-    n_cand = 0
-    for s in range(0, len(pairs), CHUNK):
-        p = pairs[s : s + CHUNK]
-        a, b = p[:, 0], p[:, 1]
-        box = ((lo[a] <= hi[b]) & (lo[b] <= hi[a])).all(axis=1)
-        shared = (t[a][:, :, None] == t[b][:, None, :]).any(axis=(1, 2))
-        p = p[box & ~shared]
-        n_cand += len(p)
-        if not len(p):
-            continue
-        a, b = p[:, 0], p[:, 1]
-        hit = np.zeros(len(p), dtype=bool)
-        point = np.zeros((len(p), 3))
-        for x, y in ((a, b), (b, a)):  # the edges of one against the other triangle, both ways
-            for k in range(3):
-                o = corner[x, k]
-                h, q = _segments_hit(o, corner[x, (k + 1) % 3] - o, corner[y, 0], corner[y, 1], corner[y, 2])
-                new = h & ~hit
-                point[new] = q[new]
-                hit |= h
-        found.append(p[hit])
-        where.append(point[hit])
-    if not found:
-        return SelfIntersections(empty.pairs, empty.faces, empty.points, n_cand)
+    n_cand = n_found = 0
+    complete = True
+    for chunk in _candidate_chunks(centre, radius):
+        for s in range(0, len(chunk), CHUNK):
+            p = chunk[s : s + CHUNK]
+            a, b = p[:, 0], p[:, 1]
+            box = ((lo[a] <= hi[b]) & (lo[b] <= hi[a])).all(axis=1)
+            shared = (t[a][:, :, None] == t[b][:, None, :]).any(axis=(1, 2))
+            p = p[box & ~shared]
+            n_cand += len(p)
+            if not len(p):
+                continue
+            a, b = p[:, 0], p[:, 1]
+            hit = np.zeros(len(p), dtype=bool)
+            point = np.zeros((len(p), 3))
+            for x, y in ((a, b), (b, a)):  # the edges of one against the other triangle, both ways
+                for k in range(3):
+                    o = corner[x, k]
+                    h, q = _segments_hit(o, corner[x, (k + 1) % 3] - o, corner[y, 0], corner[y, 1], corner[y, 2])
+                    new = h & ~hit
+                    point[new] = q[new]
+                    hit |= h
+            found.append(p[hit])
+            where.append(point[hit])
+            n_found += int(hit.sum())
+            if limit is not None and n_found > limit:
+                complete = False
+                break
+        if not complete:
+            break
+    if not n_found:
+        return SelfIntersections(empty.pairs, empty.faces, empty.points, n_cand, complete)
     pairs = np.concatenate(found)
-    return SelfIntersections(pairs, np.unique(pairs), np.concatenate(where), n_cand)
+    return SelfIntersections(pairs, np.unique(pairs), np.concatenate(where), n_cand, complete)
 
 
-def mesh_self_intersections(mesh, points=None) -> SelfIntersections:
+def mesh_self_intersections(mesh, points=None, limit: int | None = None) -> SelfIntersections:
     """Crossing face pairs of a simplex mesh as rendered (centroid fans, ends left open).
 
     Parameters
@@ -195,6 +250,8 @@ def mesh_self_intersections(mesh, points=None) -> SelfIntersections:
         The structure (and the positions, unless ``points`` is given).
     points : (n, 3) array-like, optional
         Positions to test on ``mesh``'s structure (a morph's frame).
+    limit : int, optional
+        Stop past this many crossing pairs (:func:`triangle_self_intersections`).
 
     Returns
     -------
@@ -216,7 +273,7 @@ def mesh_self_intersections(mesh, points=None) -> SelfIntersections:
             raise ParameterError(f"points must have shape ({mesh.n_nodes}, 3); got {p.shape}")
         mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
     verts, tris = to_triangles(mesh, "centroid")
-    res = triangle_self_intersections(verts, tris)
+    res = triangle_self_intersections(verts, tris, limit=limit)
     face_of = np.flatnonzero(~np.asarray(mesh.face_is_end))[tris[:, 0] - mesh.n_nodes]
     faces = np.unique(face_of[res.pairs]) if res.count else np.zeros(0, np.int64)
-    return SelfIntersections(res.pairs, faces, res.points, res.candidates)
+    return SelfIntersections(res.pairs, faces, res.points, res.candidates, res.complete)
