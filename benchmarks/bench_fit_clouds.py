@@ -10,10 +10,18 @@ fit -> data (each node's distance to its closest point; large where the mesh spa
 not got, e.g. the unseen side of a partial view).
 
     .venv/bin/python benchmarks/bench_fit_clouds.py [--cases milk,bunny3,rabbit] [--schedule smooth]
+        [--sampled blub,spot]
 
 Cases (``../shared/data``): ``milk`` (point_clouds/pcl/milk.ply, a partial view), ``bunny3``
 (three of the bunny's range scans through bun.conf), ``rabbit`` (open/tum_rabbit.ply's vertices
 as a cloud).
+
+``--sampled`` adds clouds with a known surface: a closed mesh of ``closed/`` sampled uniformly
+(200,000 points, Gaussian noise of 0.02 % of the diagonal, a fixed seed), fitted with the schedule
+and measured against the mesh itself (30,000 other points of its surface to the fit: mean / p95 %
+of the diagonal). Screened Poisson (Open3D, depth 7, with the mesh's true normals; skipped without
+Open3D) runs on the same points in the same process: the fit's accuracy and time against it where
+the data are complete and agree with the reference, unlike the bunny's six of ten scans.
 """
 
 from __future__ import annotations
@@ -84,18 +92,75 @@ def run(name: str, schedule: str) -> None:
     )
 
 
+SAMPLED = {"blub": "closed/blub_triangulated.obj", "spot": "closed/spot_triangulated.obj", "bunny": "closed/bunny.off"}
+
+
+def run_sampled(name: str, schedule: str, n_points: int = 200_000, noise: float = 0.02) -> None:
+    import trimesh
+
+    from simplex_addon.core.io import load_triangle_mesh
+
+    v0, f0 = load_triangle_mesh(DATA / SAMPLED[name])[:2]
+    surface = trimesh.Trimesh(np.asarray(v0, dtype=np.float64), np.asarray(f0), process=False)
+    diag = float(np.linalg.norm(np.ptp(surface.vertices, axis=0)))
+    pts, face = trimesh.sample.sample_surface(surface, n_points, seed=1)
+    pts = pts + np.random.default_rng(1).normal(scale=noise / 100 * diag, size=pts.shape)
+    ref = trimesh.sample.sample_surface(surface, 30_000, seed=2)[0]
+
+    def pc(v, t):
+        d = MeshTarget(v, t).closest(ref)[1]
+        return f"{100 * d.mean() / diag:.4f} % / {100 * np.percentile(d, 95) / diag:.4f} %"
+
+    poisson, t_p = "-", None
+    try:
+        import open3d as o3d
+
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        cloud.normals = o3d.utility.Vector3dVector(surface.face_normals[face])
+        t0 = time.perf_counter()
+        m, _ = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=7)
+        t_p = time.perf_counter() - t0
+        poisson = f"{pc(np.asarray(m.vertices), np.asarray(m.triangles))} ({len(m.vertices):,} vertices, {t_p:.1f} s)"
+    except ImportError as exc:
+        poisson = f"skipped ({exc})"
+    stages = _fit_stages(5, None, schedule)
+    t0 = time.perf_counter()
+    res = fit(PointCloudTarget(check_fit_points(pts, name)), stages)
+    t_fit = time.perf_counter() - t0
+    v, tri = to_triangles(res.mesh, centers="sphere")
+    ratio = f" ({t_fit / t_p:.1f}x Poisson)" if t_p else ""
+    print(
+        f"| {name}: {SAMPLED[name]} sampled, {n_points:,} points, noise {noise} % | `--schedule {schedule}` "
+        f"| {res.mesh.n_nodes:,} | {pc(v, tri)} | {t_fit:.1f} s{ratio} | {poisson} | {fold_count(res.mesh)} |",
+        flush=True,
+    )
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated: " + ", ".join(CASES))
     ap.add_argument("--schedule", default="smooth", choices=("smooth", "accurate", "adaptive"))
+    ap.add_argument(
+        "--sampled",
+        default="",
+        help="also fit clouds sampled from these closed meshes, against the mesh and Poisson d7: " + ", ".join(SAMPLED),
+    )
     args = ap.parse_args()
     print(
         "| data | points | schedule | nodes | fit time | data -> fit mean / p95 | fit nodes -> data mean / p95 "
         "| most folded nodes in a baked state, before -> after relaxing (relax time) | final mesh folded |"
     )
     print("|---|---:|---|---:|---:|---:|---:|---:|---:|")
-    for name in args.cases.split(","):
+    for name in filter(None, args.cases.split(",")):
         run(name, args.schedule)
+    if args.sampled:
+        print(
+            "\n| data (a known surface) | schedule | nodes | surface -> fit mean / p95 | fit time "
+            "| Poisson d7 (true normals): surface -> it mean / p95 | final mesh folded |"
+        )
+        print("|---|---|---:|---:|---:|---:|---:|")
+        for name in args.sampled.split(","):
+            run_sampled(name, args.schedule)
 
 
 if __name__ == "__main__":
