@@ -129,13 +129,16 @@ def _get_elem(collection, dtype, width, field, size):
     return out.reshape(-1, width) if width > 1 else out
 
 
-def read_mesh_arrays(obj_or_mesh) -> MeshArrays:
+def read_mesh_arrays(obj_or_mesh, edges: bool = True) -> MeshArrays:
     """Read positions, faces, corner edges and edges of a mesh.
 
     Parameters
     ----------
     obj_or_mesh : bpy.types.Object or bpy.types.Mesh
         An object must be a mesh object; in edit mode its edits are flushed first.
+    edges : bool
+        Also read ``.edge_verts`` (else ``edges`` is an empty ``(0, 2)`` array: a caller that
+        needs only the faces spares a read, and its fresh pages, of ``2 e`` integers).
 
     Returns
     -------
@@ -147,7 +150,7 @@ def read_mesh_arrays(obj_or_mesh) -> MeshArrays:
         The object is not a mesh.
     """
     mesh = _mesh_of(obj_or_mesh)
-    n, k, f, e = len(mesh.vertices), len(mesh.loops), len(mesh.polygons), len(mesh.edges)
+    n, k, f, e = len(mesh.vertices), len(mesh.loops), len(mesh.polygons), len(mesh.edges) if edges else 0
     if mesh.is_editmode:
         # in edit mode `attributes` lists the BMesh layers (no "position"); the element
         # collections hold what update_from_editmode() just wrote, same dtypes
@@ -191,7 +194,7 @@ def read_triangles(obj_or_mesh):
         :func:`core.from_triangles`), else None.
     """
     mesh = _mesh_of(obj_or_mesh)
-    arrays = read_mesh_arrays(mesh)
+    arrays = read_mesh_arrays(mesh, edges=False)  # the faces and their corner edges are enough
     if arrays.all_triangles:
         return arrays.points, arrays.face_vertices.reshape(-1, 3), arrays.corner_edges
     tris = np.empty(3 * len(mesh.loop_triangles), dtype=np.int32)
