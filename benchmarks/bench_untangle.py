@@ -14,8 +14,15 @@ folded nodes, faces turned against B, crossing triangle pairs, before -> after; 
 (mean / p95, % of B's diagonal) before -> after; nodes moved; whether the repair was kept (or why
 not); seconds of the repair (one run on a shared machine: compare within a run only).
 
+3. ``--starts A:B ...``: which start covers B once. The copy of ``_plan_morph`` from A's relaxed
+   blob alone with no cover check on its last T5s (the plan before the evened sphere start and the
+   cover in ``_badness``), against ``core.plan_morph`` (every start it tries, the copy kept): nodes of
+   A and of the copy, the fit both ways, the cover (signed / unsigned), folded nodes, crossing pairs
+   and seconds, and the starts tried.
+
 Run:  .venv/bin/python benchmarks/bench_untangle.py [--crumpled-only] [--only A:B ...]
       (--only takes the pairs of bench_metamorphosis.py, e.g. sphere20k:torus spot:bob)
+      .venv/bin/python benchmarks/bench_untangle.py --starts spot:bob armadillo:torus
 """
 
 from __future__ import annotations
@@ -114,11 +121,57 @@ def row(name: str, mesh: SimplexMesh, target) -> str:
     )
 
 
+STARTS_HEADER = (
+    "| pair | plan | A nodes | copy nodes | copy -> B mean / p95 | B -> copy mean / p95 | cover | folds | crossings "
+    "| s |\n|---|---|---|---|---|---|---|---|---|---|"
+)
+
+
+def starts_row(a_name: str, b_name: str, nodes, before: bool) -> str:
+    """One plan of table 3: the blob alone, no cover check (``before``), or ``plan_morph`` as it is."""
+    from simplex_addon.core import metamorphosis as mm
+
+    va, ta = bm.SOURCES[a_name]()
+    vb, tb = bm.SOURCES[b_name]()
+    a = core.from_triangles(va, ta)
+    t0 = time.perf_counter()
+    if before:
+        keep = mm._covers_more
+        mm._covers_more = lambda *args: False
+        try:
+            plan = mm._plan_morph(a, vb, tb, nodes=nodes, start="blob")
+        finally:
+            mm._covers_more = keep
+    else:
+        plan = core.plan_morph(a, vb, tb, nodes=nodes)
+    dt = time.perf_counter() - t0
+    s = plan.start
+    copy = SimplexMesh(plan.target_points, s.neighbors, s.corner_faces, s.face_is_end)
+    acc = plan.accuracy
+    cover = un.target_cover(copy, MeshTarget(vb, tb))
+    tried = [w for w in plan.warnings if w.startswith("starts tried")]
+    return (
+        f"| {a_name} -> {b_name} | {'blob alone' if before else 'plan_morph'} | {a.n_nodes:,} | {copy.n_nodes:,} | "
+        f"{100 * acc['mean_to_target']:.3f} / {100 * acc['p95_to_target']:.3f} | "
+        f"{100 * acc['mean_from_target']:.3f} / {100 * acc['p95_from_target']:.3f} | {cover[0]:.2f} / {cover[1]:.2f} | "
+        f"{plan.folds} | {plan.intersections.get('copy', 0):,} | {dt:.0f} |" + (f"\n\n{tried[0]}\n" if tried else "")
+    )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", default=[], help="metamorphosis pairs as A:B (from bench_metamorphosis.py)")
     ap.add_argument("--crumpled-only", action="store_true", help="only the crumpled fits")
+    ap.add_argument("--starts", nargs="*", default=[], help="table 3 only: the blob alone against plan_morph, A:B")
     args = ap.parse_args(argv)
+    if args.starts:
+        nodes_of = {(a, b): n for a, b, n in bm.PAIRS}
+        print(STARTS_HEADER, flush=True)
+        for pair in args.starts:
+            a_name, b_name = pair.split(":")
+            for before in (True, False):
+                print(starts_row(a_name, b_name, nodes_of.get((a_name, b_name)), before), flush=True)
+        return 0
     print(HEADER, flush=True)
     for rel, how, rings in CRUMPLED:
         mesh, target = crumpled(rel, how, rings)

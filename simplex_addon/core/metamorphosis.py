@@ -202,6 +202,9 @@ class MorphPlan:
         triangles), ``"start"``, ``"copy"`` (``target_points`` on the start's structure) and,
         with legs, ``"membrane_points"`` and ``"membrane_joined"``. The frames between are
         counted by :meth:`morph_legs` (:func:`check_frames`).
+    cover : tuple
+        (signed, unsigned) cover of B by the copy (:func:`~.untangle.target_cover`): 1 where it covers B
+        once, above where it wraps B more than once (no valid surface, whatever its accuracy).
     """
 
     start: SimplexMesh
@@ -223,6 +226,7 @@ class MorphPlan:
     start_id_map: IdMap | None = None
     removed: list = field(default_factory=list)
     intersections: dict = field(default_factory=dict)
+    cover: tuple = ()
 
     def morph_legs(
         self, steps: int = 60, record_every: int = 5, hold: str = "volume", check: bool = True, callback=None
@@ -499,7 +503,7 @@ def _node_areas(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
     return np.bincount(fv, weights=share[fo], minlength=len(x))
 
 
-def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
+def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray, patience: int = EVEN_PATIENCE) -> np.ndarray:
     """A spherical embedding with the nodes' areas evened out: weighted neighbour means, the weights fed back.
 
     The harmonic embedding of :func:`_spherical_embedding` is nearly conformal, and a conformal
@@ -514,6 +518,9 @@ def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
     It stops at the first fold-free state whose 5th percentile of the areas reaches
     :data:`EVEN_ENOUGH` of the mean (the cut torus.off: 1.5e-5 -> 0.14, in 1 s); should the
     feedback overshoot first, the fold-free state with the largest 5th percentile is kept.
+    ``patience`` rounds in a row without a better fold-free state stop it: the evening of a genus-0 A with
+    limbs passes through folded rounds before it is even (spot: folded at rounds 4-13, fold-free with the 5th
+    percentile 0.28 at round 14; :data:`SPHERE_PATIENCE`).
     """
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
     w = np.ones(len(x))
@@ -529,7 +536,7 @@ def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
             best, worse = (score, x.copy()), 0
         else:
             worse += 1
-            if worse >= EVEN_PATIENCE:
+            if worse >= patience:
                 break
         w = np.clip(w * np.maximum(q, 1e-12) ** EVEN_GAMMA, 1e-8, 1e8)
         w /= np.exp(np.log(w).mean())
@@ -540,6 +547,32 @@ def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
             x -= x.mean(axis=0)
             x /= np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300)
     return x if best is None else best[1]
+
+
+#: Rounds without gain :func:`_even_on_sphere` waits for on the ``"sphere"`` start (a genus-0 copy on its evened
+#: spherical embedding): spot's evening folds at rounds 4-13 and is fold-free and even (0.28) at 14.
+SPHERE_PATIENCE = 15
+#: Signed cover (:func:`~.untangle.target_cover`) above which a copy wraps B more than once (B's own simplex dual
+#: reads 0.96-0.97; the wrapped copies of spot -> bob and armadillo -> torus.off 1.9-3.5).
+WRAP_COVER = 1.1
+#: The copy's last T5s on faces off B (:func:`_refine_far_faces`) are dropped where their refit raises its signed
+#: cover by more than this: each round's refit spreads a pile further (spot -> bob's copy 1.83 -> 2.04 -> 2.36 ->
+#: 2.42 in its three rounds, its accuracy within the targets).
+COVER_SLACK = 0.05
+
+
+def _sphere_start(mesh: SimplexMesh, target_vertices: np.ndarray) -> np.ndarray:
+    """A genus-0 copy's start on B's enclosing ellipsoid from its evened spherical embedding (one sheet round B).
+
+    A's relaxed blob (:func:`_enclosing_blob`) keeps A's limbs (spot's blob fills 0.63 of its convex hull, the
+    armadillo's 0.40), and the probe drags them onto whatever part of B is nearest: spot -> bob's probe
+    covered B 1.24 times (a fifth of B bare, a twentieth under more than 3.5 sheets) and its fit 2.42 times.
+    On the sphere every ray from the centre meets the copy once, as from an icosphere (sphere -> bob: 0.99).
+    The harmonic embedding crowds A's limbs (spot's 5th percentile of node areas 8e-5 of the mean), so it
+    is evened first (:func:`_even_on_sphere`, :data:`SPHERE_PATIENCE`).
+    """
+    x = _even_on_sphere(mesh, _spherical_embedding(mesh), patience=SPHERE_PATIENCE)
+    return _onto_ellipsoid(x, target_vertices)
 
 
 def _onto_ellipsoid(x: np.ndarray, target_vertices: np.ndarray, scale: float = 1.1) -> np.ndarray:
@@ -1224,6 +1257,13 @@ def _refine_far_faces(fitted: SimplexMesh, id_map, target, callback):
     return cur, ops, report
 
 
+def _covers_more(mesh: SimplexMesh, than: SimplexMesh, target) -> bool:
+    """Whether ``mesh``'s signed cover of B (:func:`~.untangle.target_cover`) is above ``than``'s + COVER_SLACK."""
+    from .untangle import target_cover
+
+    return target_cover(mesh, target)[0] > target_cover(than, target)[0] + COVER_SLACK
+
+
 def _crosses_more(mesh: SimplexMesh, than: SimplexMesh) -> bool:
     """Whether ``mesh`` has more crossing triangle pairs than ``than`` (:func:`~.intersect.mesh_self_intersections`)."""
     from .intersect import mesh_self_intersections
@@ -1268,6 +1308,8 @@ def plan_morph(
     variants = _variants_for(g_a, g_b)
     best, tried, first_error = None, [], None
     for variant in variants:
+        if variant["start"] == "sphere" and best is not None and not _badness(best)[0]:
+            continue  # A's evened sphere only for a copy that wraps B (the blob's limbs dragged over it)
         try:
             plan = _plan_morph(
                 mesh, target_vertices, target_triangles, nodes=nodes, callback=callback, where=where, **variant
@@ -1279,7 +1321,7 @@ def plan_morph(
         tried.append((variant, plan))
         if best is None or _better(plan, best):
             best = plan
-        if _badness(best)[:3] == (0, 0, 0):
+        if _badness(best)[:4] == (0, 0, 0, 0):
             break  # within the accuracy, no fold, no self-intersection: no other start is tried
     if best is None:
         exc, at = first_error
@@ -1303,12 +1345,20 @@ def plan_morph(
 #: The starts :func:`plan_morph` tries in turn, while the copy is not clean (:func:`_badness`): the relaxed
 #: blob (A's structure, none of its detail), A's own shape on B's principal frame (where A keeps a handle: its
 #: handles then start where A has them, which a blob of a positive genus loses: eight.hole -> eight's blob copy
-#: wrapped the eight 2.6 times over), and every handle of A cut first (through genus 0, B's tunnels joined by T3).
-_VARIANTS = (dict(start="blob", cut_all=False), dict(start="own", cut_all=False), dict(start="blob", cut_all=True))
+#: wrapped the eight 2.6 times over), every handle of A cut first (through genus 0, B's tunnels joined by T3), and
+#: a genus-0 copy started from its evened spherical embedding (:func:`_sphere_start`: A's limbs, which the blob
+#: keeps and the probe drags onto the nearest part of B, laid out round B once).
+_VARIANTS = (
+    dict(start="blob", cut_all=False),
+    dict(start="own", cut_all=False),
+    dict(start="blob", cut_all=True),
+    dict(start="sphere", cut_all=False),
+)
 
 
 def _variant_name(v) -> str:
-    return {"blob": "blob", "own": "A's own shape"}[v["start"]] + (", all of A's handles cut" if v["cut_all"] else "")
+    name = {"blob": "blob", "own": "A's own shape", "sphere": "A's evened sphere"}[v["start"]]
+    return name + (", all of A's handles cut" if v["cut_all"] else "")
 
 
 def _variants_for(g_a: int, g_b: int) -> list:
@@ -1329,20 +1379,27 @@ def _variant_applies(variant, g_a: int, g_b: int) -> bool:
 
     A's own shape only where A keeps a handle uncut (``0 < g_a <= g_b``: a blob of a positive genus loses
     where its handles are; a cut A starts from a sphere either way); all of A's handles cut only where
-    both genera are positive (else the first start cuts as many).
+    both genera are positive (else the first start cuts as many); A's evened sphere where the copy is of
+    genus 0 before B's tunnels are joined (A of genus 0, or all its handles cut for a genus-0 B).
     """
     if variant["cut_all"]:
         return g_a > 0 and g_b > 0
     if variant["start"] == "own":
         return 0 < g_a <= g_b
+    if variant["start"] == "sphere":
+        return g_a == 0 or g_b == 0  # the copy is of genus 0 before B's tunnels are joined
     return True
 
 
 def _badness(plan) -> tuple:
-    """How far a plan's copy is from clean, to compare starts: crossings where B has none, the accuracy, folds.
+    """How far a plan's copy is from clean, to compare starts: wrapping B, crossings B lacks, the accuracy, folds.
 
-    ``(crosses, above the accuracy, folded, shortfall)``: the first three 0 or 1, the shortfall the largest of
-    mean / :data:`MEAN_TOL` and p95 / :data:`P95_TOL` both ways. Tuples compare in that order.
+    ``(wraps, crosses, above the accuracy, folded, shortfall)``: the first four 0 or 1, the shortfall the largest
+    of mean / :data:`MEAN_TOL` and p95 / :data:`P95_TOL` both ways. Tuples compare in that order. ``wraps``: the
+    copy's signed cover of B (:attr:`MorphPlan.cover`) above :data:`WRAP_COVER`. Such a copy lies on B within the
+    accuracy (spot -> bob's blob copy: 0.25 / 1.1 % and 0.03 / 0.08 %) but covers it 2.4 times, its sheets
+    crossing (16,220 pairs), which no repair of positions undoes; a copy covering B once that crosses itself
+    (the same pair from A's evened sphere: 6,660 pairs) is the better start.
     """
     acc = plan.accuracy
     short = max(
@@ -1353,7 +1410,14 @@ def _badness(plan) -> tuple:
     )
     x = plan.intersections
     crosses = int(x.get("copy", 0) > x.get("target", 0))
-    return (crosses, int(short > 1.0), int(plan.folds > 0), float(short) + plan.folds / max(1, plan.start.n_nodes))
+    wraps = int(bool(plan.cover) and plan.cover[0] > WRAP_COVER)
+    return (
+        wraps,
+        crosses,
+        int(short > 1.0),
+        int(plan.folds > 0),
+        float(short) + plan.folds / max(1, plan.start.n_nodes),
+    )
 
 
 def _better(plan, than) -> bool:
@@ -1364,16 +1428,19 @@ def _better(plan, than) -> bool:
     crossing pairs against the blob's 7,967, and its morph turned inside out).
     """
     a, b = _badness(plan), _badness(than)
-    if a[:3] == b[:3]:
-        return a[3] < b[3] and not a[0]
-    return a[:3] < b[:3] and plan.intersections.get("copy", 0) <= than.intersections.get("copy", 0)
+    if a[:4] == b[:4]:
+        return a[4] < b[4] and not a[1]
+    if a[0] < b[0]:
+        return True  # a single cover replaces a copy wrapping B, however much each crosses itself
+    return a[:4] < b[:4] and plan.intersections.get("copy", 0) <= than.intersections.get("copy", 0)
 
 
 def _badness_text(plan) -> str:
     a = plan.accuracy
     return (
         f"({100 * a['mean_to_target']:.2f} / {100 * a['p95_to_target']:.2f} %, {100 * a['mean_from_target']:.2f} / "
-        f"{100 * a['p95_from_target']:.2f} %, {plan.folds} folded nodes, {plan.intersections.get('copy', 0)} crossings)"
+        f"{100 * a['p95_from_target']:.2f} %, {plan.folds} folded nodes, {plan.intersections.get('copy', 0)} crossings"
+        + (f", covers the target {plan.cover[0]:.2f} times)" if plan.cover else ")")
     )
 
 
@@ -1492,7 +1559,9 @@ def _plan_morph(
     target = MeshTarget(vb, tb)
     where["step"] = "the copy's starting blob"
     blob = None
-    if start == "own" and not n_cuts:
+    if start == "sphere" and cur.counts.genus == 0:
+        blob = _sphere_start(cur, vb)  # one sheet round B, A's limbs laid out on the sphere
+    elif start == "own" and not n_cuts:
         blob = _onto_ellipsoid(cur.points, vb)  # A's own shape (its handles where A has them) on B's frame
     elif len(pre) and cur.counts.genus == 0:
         # A cut open or closed: a bent tube or a lidded shell, no blob; the copy starts from a sphere
@@ -1541,6 +1610,8 @@ def _plan_morph(
         t_faces = Transformation()  # the refit lost more than the T5s gained (torus.off -> eight: B to copy p95 5 %)
     if len(t_faces) and n_cuts and cut_all and _crosses_more(refined, fitted):
         t_faces = Transformation()  # the refit crossed the copy (A's handles all cut: torus.off -> eight)
+    if len(t_faces) and _covers_more(refined, fitted, target):
+        t_faces = Transformation()  # the refit spread a pile over B (spot -> bob's blob copy: cover 1.83 -> 2.42)
     if len(t_faces):
         fitted = refined
         stages += more
@@ -1569,9 +1640,10 @@ def _plan_morph(
     # folded nodes of the copy moved onto harmonic patches put back onto B (torus.off -> a sphere's 85 folded
     # nodes, crowded where the cut's faces were, and the kitten's 6 go with no accuracy lost)
     fitted = _unfold_locally(fitted, target=target)
-    from .untangle import untangle_copy
+    from .untangle import target_cover, untangle_copy
 
     fitted = untangle_copy(fitted, target, surface_distances)  # folds and crossings relaxed out on B (issue 12)
+    cover = target_cover(fitted, target)
     genus = int(fitted.counts.genus)
     if genus != cb.genus:
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
@@ -1612,6 +1684,11 @@ def _plan_morph(
         crossings["membrane_joined"] = mesh_self_intersections(membrane["membrane_joined"]).count
     if crossings["copy"] and not crossings["target"]:
         notes.append(f"the fitted copy crosses itself ({crossings['copy']} triangle pairs) where the target does not")
+    if cover[0] > WRAP_COVER:
+        notes.append(
+            f"the fitted copy covers the target {cover[0]:.2f} times (its faces' area along the target's normal over "
+            "the target's area): it wraps the target more than once, so the morph's last frames fold and cross"
+        )
     return MorphPlan(
         start=start,
         target_points=fitted.points.copy(),
@@ -1629,6 +1706,7 @@ def _plan_morph(
         start_id_map=start_map,
         removed=removed,
         intersections=crossings,
+        cover=cover,
         **membrane,
     )
 
