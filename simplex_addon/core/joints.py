@@ -110,6 +110,7 @@ __all__ = [
     "articulation_angle",
     "axis_vertices_along",
     "fold_bound_remedy",
+    "fold_bound_unknown",
     "fold_free_range",
     "joint_bone",
     "joint_regions",
@@ -124,6 +125,7 @@ UNTANGLE_STEPS = 20
 MIX_STEPS = (0.2, 0.4, 0.6, 0.8)  # relax="smooth": the candidates between a band's solve and its blend
 REPAIR_PASSES = 6  # relax="smooth": passes of the local repair of what still turns against
 REPAIR_RINGS = 2  # rings round the repaired nodes' neighbours in its first pass
+CREASE_PASSES = 6  # relax="smooth": passes of the crease polygon's smoothing within its plane
 UNTANGLE_ROW_STEPS = 400  # relax="smooth": the most descent steps of the untangling of what the repair leaves
 UNTANGLE_ROW_STALL = 60  # ... which stops when the fewest rows turned against has not fallen for this many steps
 UNTANGLE_ROW_SETTLE = 20  # ... and this many steps after none is (the barrier's margin grows)
@@ -522,14 +524,8 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
     reg = joint_regions(mesh, joint) if regions is None else regions
     a, b = joint.axis_vertices
-    u = p[b] - p[a]
-    u /= np.linalg.norm(u)
+    u, e = _limb_frame(p, joint, reg)
     crease = np.asarray(reg.crease, dtype=np.int64)
-    n = _newell(p, crease)
-    side = p[reg.moving_side].mean(axis=0) - p[crease].mean(axis=0)
-    e = n if n @ side > 0 else -n
-    e = e - (e @ u) * u
-    e /= np.linalg.norm(e)
     bend = _cross(u, e)
     h = p[a]
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
@@ -540,7 +536,7 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     reach = max(l1 + l2, 0.0)
     hi = 2.0 * math.atan2(reach, 2.0 * float(y.max())) if y.max() > 0 else math.pi
     lo = -2.0 * math.atan2(reach, 2.0 * float(-y.min())) if y.min() < 0 else -math.pi
-    if float((p[crease].mean(axis=0) - p[_nodes(joint.reference)].mean(axis=0)) @ e) <= 0.0:
+    if _reference_ahead(p, joint, reg, e):
         # the reference contour does not lie behind the crease along the limb (it loops round
         # another part beside or ahead of it): there is no straight limb from A to the crease, the
         # reach argument says nothing (its L1 + L2 <= 0 gave a bound of 0 degrees on joints that
@@ -550,6 +546,47 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     if parts:
         return (lo, hi), (c_lo, c_hi)
     return max(lo, c_lo), min(hi, c_hi)
+
+
+def _limb_frame(p, joint: Joint, reg: JointRegions) -> tuple:
+    """The hinge's direction ``u`` and the limb's ``e`` (the crease's normal towards the moving
+    side, made square to ``u``)."""
+    a, b = joint.axis_vertices
+    u = p[b] - p[a]
+    u /= np.linalg.norm(u)
+    crease = np.asarray(reg.crease, dtype=np.int64)
+    n = _newell(p, crease)
+    side = p[reg.moving_side].mean(axis=0) - p[crease].mean(axis=0)
+    e = n if n @ side > 0 else -n
+    e = e - (e @ u) * u
+    return u, e / np.linalg.norm(e)
+
+
+def _reference_ahead(p, joint: Joint, reg: JointRegions, e) -> bool:
+    """Does the reference contour's centre not lie behind the crease's along the limb ``e``?"""
+    return float((p[reg.crease].mean(axis=0) - p[_nodes(joint.reference)].mean(axis=0)) @ e) <= 0.0
+
+
+def fold_bound_unknown(mesh, joint: Joint, regions: JointRegions | None = None) -> str:
+    """Why :func:`fold_free_range` cannot estimate ``joint``'s range ("" when it can).
+
+    The reach argument needs a limb from the reference contour to the crease: the reference
+    contour's centre behind the crease's along the limb (the crease's normal towards the moving
+    side). Where it lies beside or ahead (a level contour that loops round the neck or another
+    part), only the chords bound the turn, and they are not a fold-free range: on spot's head
+    the chords gave 82 degrees and the head folded 74 nodes at 90, with another hinge 133 and 0
+    folded at 120; on fertility's tip 739 they give 136 and it folds 23 nodes at 75.
+    """
+    p = np.asarray(mesh.points, dtype=np.float64)
+    reg = joint_regions(mesh, joint) if regions is None else regions
+    _, e = _limb_frame(p, joint, reg)
+    if not _reference_ahead(p, joint, reg, e):
+        return ""
+    return (
+        f"joint {joint.name!r}: its reference contour's centre does not lie behind its crease's along the "
+        "limb (the crease's normal), so its fold-free range is not known; check its poses for folds, or "
+        "take a reference contour across the limb behind the crease"
+    )
 
 
 def fold_bound_remedy(mesh, joint: Joint, regions: JointRegions | None = None) -> str:
@@ -777,6 +814,7 @@ class JointRig:
             for j, r, (lo, hi) in zip(self.joints, self.regions, self.fold_free)
             if j.limits[0] < lo - 1e-9 or j.limits[1] > hi + 1e-9
         ]
+        self.warnings += [w for w in (fold_bound_unknown(mesh, j, r) for j, r in zip(self.joints, self.regions)) if w]
         self.bind = np.array(mesh.points, dtype=np.float64)
         n = mesh.n_nodes
         band = np.zeros(n, dtype=bool)
@@ -1267,6 +1305,79 @@ class JointRig:
                 self._untangle_tries(other, expected, angles, axes, None, keep_crumples=True)
                 self._pick_fewer_crumples(p, other, expected, angles, rows[crumpled])
                 self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+            if self._smooth_creases_inplace(p, expected, angles):
+                self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+
+    def _smooth_creases_inplace(self, p, expected, angles) -> bool:
+        """Smooth a crease polygon within its plane where its nodes still turn against.
+
+        A crease node's normal is the triangle of its two crease neighbours and one node off the
+        crease. Where the contour zigzags within its plane (an edge loop of a fine mesh: the 80k
+        hand's little.end), the node off the crease lies almost on the line of the other two, and
+        a small slide of the band turns that triangle over (2 crease nodes at 120 degrees, inside
+        a bound of 133, whatever the untangling did). Each crease node turned against or beside a
+        node turned against, and its two polygon neighbours, moves towards the midpoint of its
+        polygon neighbours (both in the bisecting plane; only its part within the plane: the
+        crease's offsets along the plane's normal, which the solve holds, are kept, and so is its
+        bisection), up to ``CREASE_PASSES``
+        times; per band, the positions with the fewest rows turned against are kept (never more
+        than before, nor more crumples). A joint past its fold bound is left alone (its band must
+        turn against there), and the passes stop after three that do not improve.
+        """
+        sm = self._smooth
+        rows, row_comp, crease_of = sm["rows"], sm["row_comp"], sm["crease_of"]
+        sel = np.flatnonzero(row_comp >= 0)
+        bad = rows[sel[self._rows_against(p, expected, sel)]]
+        bad = np.concatenate([bad, self._u_nb[bad].ravel()])  # a crease node's move turns its neighbours
+        bad = bad[crease_of[bad] >= 0]
+        if not len(bad):
+            return False
+        changed = False
+        for k in np.unique(crease_of[bad]):
+            lo, hi = self.fold_free[k]
+            if not lo <= angles[k] <= hi:
+                continue
+            cr = np.asarray(self.regions[k].crease, dtype=np.int64)
+            m = len(cr)
+            prv, nxt = np.roll(cr, 1), np.roll(cr, -1)
+            if m < 4 or not (self._u_nb[cr] == nxt[:, None]).any(axis=1).all():
+                continue  # not a loop of neighbours in order
+            pos = np.full(len(p), -1, dtype=np.int64)
+            pos[cr] = np.arange(m)
+            comp = np.unique(row_comp[np.isin(rows, cr) & (row_comp >= 0)])
+            csel = sel[np.isin(row_comp[sel], comp)]
+
+            def score(x, csel=csel):
+                return int(self._rows_against(x, expected, csel).sum()), int(
+                    self._rows_against(x, expected, csel, True).sum()
+                )
+
+            n = _newell(p, cr)
+            best, best_score, stalled = None, score(p), 0
+            q = p.copy()
+            for _ in range(CREASE_PASSES):
+                if stalled >= 3:
+                    break
+                hit = rows[csel[self._rows_against(q, expected, csel)]]
+                hit = np.concatenate([hit, self._u_nb[hit].ravel()])
+                at = pos[hit[pos[hit] >= 0]]
+                if not len(at):
+                    break
+                at = np.unique(np.concatenate([at, (at - 1) % m, (at + 1) % m]))
+                shift = 0.5 * (q[prv[at]] + q[nxt[at]]) - q[cr[at]]
+                q[cr[at]] += shift - np.outer(shift @ n, n)  # within the plane: offsets along n kept
+                now = score(q)
+                if now[0] < best_score[0] and now[1] <= best_score[1]:
+                    best, best_score, stalled = q.copy(), now, 0
+                    if now[0] == 0:
+                        break
+                else:
+                    stalled += 1
+            if best is not None:
+                nodes = np.unique(np.concatenate([cr, rows[csel]]))
+                p[nodes] = best[nodes]
+                changed = True
+        return changed
 
     def _untangle_tries(self, p, expected, angles, axes, left, keep_crumples: bool = False) -> int:
         """The untangling, then (rows still turned against) the crumples untangled against their

@@ -12,7 +12,14 @@ import trimesh
 
 from simplex_addon.core import from_triangles
 from simplex_addon.core.joint_checks import joint_report
-from simplex_addon.core.joints import Joint, JointRig, fold_free_range, joint_regions, propose_axis_vertices
+from simplex_addon.core.joints import (
+    Joint,
+    JointRig,
+    fold_bound_unknown,
+    fold_free_range,
+    joint_regions,
+    propose_axis_vertices,
+)
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _joint_fixtures import HAND  # noqa: E402
@@ -63,9 +70,39 @@ def test_a_reference_contour_ahead_of_the_crease_has_no_reach_bound_of_zero():
     (lo, hi), (c_lo, c_hi) = fold_free_range(mesh, old, reg, parts=True)
     assert (lo, hi) == (-math.pi, math.pi)
     assert math.radians(60) < c_hi < math.radians(120)
+    # the warning says the range is not known (the chords alone are no fold-free range: here the
+    # head folds 74 nodes at 90 degrees, past the chords' 82; with the proposed hinge, 0 to 120)
+    assert fold_bound_unknown(mesh, old, reg).startswith("joint 'head': its reference contour's centre")
     axis = propose_axis_vertices(mesh, moving, ref, face, limits=limits)
     rig = JointRig(mesh, [Joint(moving, ref, face, axis_vertices=axis, limits=limits, name="head")])
+    assert any("is not known" in w for w in rig.warnings)
     hi = rig.fold_free[0][1]
     assert hi > math.radians(90)
     for a in (math.radians(60), min(hi, math.radians(120)) - math.radians(1)):
         assert joint_report(mesh, p, rig.pose([a]), rig.joints, rig.regions)["n_joint_folded"] == 0
+
+
+def test_a_limb_joint_has_a_known_range():
+    """The issue's capsule: its reference contour lies behind the crease, the reach bound holds."""
+    from _joint_fixtures import capsule_mesh
+
+    from simplex_addon.core.contours import contour_from_plane
+
+    mesh = capsule_mesh()
+    face = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
+    j = Joint(
+        contour_from_plane(mesh, [0, 0, 0.3], [0, 0, 1]),
+        contour_from_plane(mesh, [0, 0, 0.0], [0, 0, 1]),
+        face,
+        axis_vertices=propose_axis_vertices(
+            mesh,
+            contour_from_plane(mesh, [0, 0, 0.3], [0, 0, 1]),
+            contour_from_plane(mesh, [0, 0, 0.0], [0, 0, 1]),
+            face,
+            bend=[1, 0, 0],
+        ),
+    )
+    reg = joint_regions(mesh, j)
+    assert fold_bound_unknown(mesh, j, reg) == ""
+    (lo, hi), _ = fold_free_range(mesh, j, reg, parts=True)
+    assert math.radians(30) < hi < math.radians(120) and -math.radians(120) < lo < -math.radians(30)
