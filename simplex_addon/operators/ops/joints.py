@@ -47,6 +47,7 @@ from ...core.joints import (
     JointRig,
     axis_vertices_along,
     fold_bound_remedy,
+    fold_bound_unknown,
     fold_free_range,
     propose_axis_vertices,
 )
@@ -307,6 +308,9 @@ def _report_fold_bound(op, mesh, joint, reg) -> None:
             f"(limits {math.degrees(joint.limits[0]):.0f}° / {math.degrees(joint.limits[1]):.0f}°): "
             f"{fold_bound_remedy(mesh, joint, reg)}, or narrow the limits",
         )
+    note = fold_bound_unknown(mesh, joint, reg)  # no limb from the reference contour to the crease
+    if note:
+        op.report({"WARNING"}, note)
 
 
 def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
