@@ -77,7 +77,15 @@ from .errors import ParameterError
 from .mesh import back_slots
 from .ordering import ND_MIN_NODES, dof_order, nested_dissection, node_graph
 
-__all__ = ["MorphPath", "NewtonMemory", "ShapeMemory", "fit_rotations", "star_hessian", "star_offsets"]
+__all__ = [
+    "MorphPath",
+    "NewtonMemory",
+    "ShapeMemory",
+    "fit_rotations",
+    "star_hessian",
+    "star_offsets",
+    "unwrap_rotations",
+]
 
 #: Stars per block in :meth:`ShapeMemory.fit` (a block's temporaries stay in cache).
 BLOCK = 8192
@@ -667,6 +675,55 @@ def _similarity_onto(fixed: np.ndarray, moving: np.ndarray) -> np.ndarray:
     return b @ (u @ vt) + fixed.mean(axis=0)
 
 
+def unwrap_rotations(rotvec, neighbors) -> np.ndarray:
+    """Rotation vectors of one rotation field, each on the branch nearest its neighbours'.
+
+    A star's best rotation comes as a rotation vector of angle at most pi; the same rotation is
+    ``w + 2 pi k w / |w|`` for every whole ``k``. Where a field's angles pass pi (a tube unrolled
+    into a ball, a region turned half over), neighbours on either side of that level get vectors
+    of opposite direction, and ``R^t`` turns them opposite ways: the stars stand on edge against
+    each other half-way. Here the branches are chosen breadth first from each component's least
+    turned star: a node takes, of ``k`` in -1, 0, 1, the vector nearest the mean of its
+    neighbours one BFS level nearer the seed. The rotations themselves (``t = 1``) are unchanged.
+
+    Parameters
+    ----------
+    rotvec : (n, 3) float
+    neighbors : (n, 3) int
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    from scipy.sparse.csgraph import connected_components, dijkstra
+
+    w = np.array(rotvec, dtype=np.float64)
+    nb = np.asarray(neighbors, dtype=np.int64)
+    n = len(w)
+    if n < 2:
+        return w
+    ang = np.linalg.norm(w, axis=1)
+    if not (ang > 0.5 * np.pi).any():  # no angle near pi: every branch but the first is farther
+        return w
+    axis = w / np.maximum(ang, 1e-300)[:, None]
+    g = sp.csr_matrix((np.ones(3 * n), (np.repeat(np.arange(n), 3), nb.ravel())), shape=(n, n))
+    n_comp, comp = connected_components(g, directed=False)
+    seeds = [int(np.flatnonzero(comp == c)[np.argmin(ang[comp == c])]) for c in range(n_comp)]
+    level = dijkstra(g, directed=False, indices=seeds, unweighted=True, min_only=True).astype(np.int64)
+    order = np.argsort(level, kind="stable")
+    bounds = np.searchsorted(level[order], np.arange(int(level.max()) + 2))
+    ks = 2.0 * np.pi * np.array([-1.0, 0.0, 1.0])
+    for lv in range(1, int(level.max()) + 1):
+        ids = order[bounds[lv] : bounds[lv + 1]]
+        nbi = nb[ids]
+        near = level[nbi] < lv  # at least the BFS parent
+        ref = (w[nbi] * near[:, :, None]).sum(axis=1) / near.sum(axis=1)[:, None]
+        cand = w[ids][:, None, :] + ks[None, :, None] * axis[ids][:, None, :]  # (m, 3 branches, 3)
+        best = np.argmin(np.linalg.norm(cand - ref[:, None, :], axis=2), axis=1)
+        w[ids] = cand[np.arange(len(ids)), best]
+    return w
+
+
 class MorphPath:
     """Shapes between A and B of one structure, star by star (as-rigid-as-possible interpolation).
 
@@ -717,7 +774,7 @@ class MorphPath:
         d = np.sign(np.linalg.det(u @ vt))
         u[:, :, -1] *= d[:, None]
         rot = u @ vt  # (n, 3, 3)
-        self._rotvec = Rotation.from_matrix(rot).as_rotvec()
+        self._rotvec = unwrap_rotations(Rotation.from_matrix(rot).as_rotvec(), neighbors)
         self._q = np.einsum("nba,jbn->jan", rot, yb, optimize=False)  # R^T y_B, (4, 3, n)
         self._Rotation = Rotation
         p = self.memory._incidence()
