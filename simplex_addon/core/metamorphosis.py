@@ -1009,8 +1009,11 @@ def _fit_stages(copy: SimplexMesh, id_map, target, stages, callback, uncrossed: 
         if uncrossed:
             from .intersect import mesh_self_intersections
 
-            was, now = mesh_self_intersections(before).count, mesh_self_intersections(cur).count
-            if now > max(2 * was, was + UNCROSSED_SLACK):
+            was = mesh_self_intersections(before).count
+            bound = max(2 * was, was + UNCROSSED_SLACK)
+            crossed = mesh_self_intersections(cur, limit=bound)  # stops past the bound (a crumpled stage has millions)
+            now = f"{crossed.count}" if crossed.complete else f"more than {bound}"
+            if crossed.count > bound:
                 # a stage that crossed the copy over is undone (its T5s kept) and the fit goes on from its start
                 # (with A's handles all cut, torus.off -> eight: 52 crossing pairs after the second stage, 1,123
                 # after the third); stopping there instead left eight -> kitten at 1,560 of 6,144 nodes
@@ -1268,7 +1271,8 @@ def _crosses_more(mesh: SimplexMesh, than: SimplexMesh) -> bool:
     """Whether ``mesh`` has more crossing triangle pairs than ``than`` (:func:`~.intersect.mesh_self_intersections`)."""
     from .intersect import mesh_self_intersections
 
-    return mesh_self_intersections(mesh).count > mesh_self_intersections(than).count
+    bound = mesh_self_intersections(than).count
+    return mesh_self_intersections(mesh, limit=bound).count > bound  # stops past it: a crumpled copy has millions
 
 
 def _shortfall(fitted: SimplexMesh, vb, tb) -> float:
