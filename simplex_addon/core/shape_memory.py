@@ -738,7 +738,9 @@ class MorphPath:
     not). The shape at ``t`` is the least-squares fit of all stars,
     the global step of :class:`ShapeMemory` (the same matrix ``K = 4 (I - A)``,
     factorised once). At ``t = 0`` it is A, at ``t = 1`` B itself: the path
-    ends on the target exactly, not near it.
+    ends on the target exactly, not near it. The rotation vectors are first put on the
+    branches nearest their neighbours' (:func:`unwrap_rotations`): where the angles pass pi,
+    neighbours are then turned the same way, not opposite ways.
 
     Parameters
     ----------
