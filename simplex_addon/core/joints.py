@@ -515,7 +515,8 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     Returns
     -------
     (float, float)
-        ``(-2 atan((L1 + L2) / (2 rho_-)), 2 atan((L1 + L2) / (2 rho_+)))``, each ``pi`` in size
+        ``(-2 atan((L1 + L2) / (2 rho_-)), 2 atan((L1 + L2) / (2 rho_+)))`` (``rho_1 + rho_2``, the
+        reference contour's and the moving rim's heights, for ``2 rho`` where larger), each ``pi`` in size
         where the skin does not reach beyond the hinge or where the reference contour's centre
         does not lie behind the crease's along the limb (no straight limb: the chords alone
         bound it), or the chords' range where narrower;
@@ -534,8 +535,16 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     l2 = float(np.mean((p[outer] - h) @ e)) if outer.any() else float(np.max((p[reg.band] - h) @ e))
     y = (p[crease] - h) @ bend
     reach = max(l1 + l2, 0.0)
-    hi = 2.0 * math.atan2(reach, 2.0 * float(y.max())) if y.max() > 0 else math.pi
-    lo = -2.0 * math.atan2(reach, 2.0 * float(-y.min())) if y.min() < 0 else -math.pi
+    # the band's two rigid ends at their own heights (rho_1 + rho_2, the reference contour's and
+    # the moving rim's) where they stand higher than the crease's 2 rho: a limb that widens away
+    # from the crease (the armadillo's tip 6969 at 27.6k: 2 rho gives 129 degrees, the ends 110,
+    # and it folds 2 / 9 / 23 nodes at 110 / 115 / 120 with that hinge)
+    yr = (p[_nodes(joint.reference)] - h) @ bend
+    yo = (p[outer] - h) @ bend if outer.any() else y
+    top = max(2.0 * float(y.max()), float(yr.max() + yo.max()))
+    bottom = max(-2.0 * float(y.min()), -float(yr.min() + yo.min()))
+    hi = 2.0 * math.atan2(reach, top) if y.max() > 0 else math.pi
+    lo = -2.0 * math.atan2(reach, bottom) if y.min() < 0 else -math.pi
     if _reference_ahead(p, joint, reg, e):
         # the reference contour does not lie behind the crease along the limb (it loops round
         # another part beside or ahead of it): there is no straight limb from A to the crease, the

@@ -106,3 +106,52 @@ def test_a_limb_joint_has_a_known_range():
     assert fold_bound_unknown(mesh, j, reg) == ""
     (lo, hi), _ = fold_free_range(mesh, j, reg, parts=True)
     assert math.radians(30) < hi < math.radians(120) and -math.radians(120) < lo < -math.radians(30)
+
+
+ARMADILLO = HAND.parent / "armadillo_1k.off"
+
+
+def test_a_limb_that_widens_beyond_the_crease_is_bounded_by_its_ends_heights():
+    """The armadillo subdivided twice (27.6k nodes), tip 6969 as ``bench_joints.py --only limbs``
+    builds it: the band's moving rim stands 2.3 times as far beyond the hinge as the crease does
+    (the limb widens past the crease). With the crease's height at both ends the bound was 129
+    degrees and the tip folded 2 / 11 / 22 nodes at 110 / 115 / 120; with the two ends' own
+    heights (``rho_1 + rho_2``) it is 110 for that hinge, and the hinge proposed for it turns to
+    115 degrees without a fold."""
+    if not ARMADILLO.exists():
+        pytest.skip(f"{ARMADILLO} is missing")
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from simplex_addon.core.contours import contour_from_level
+
+    m = trimesh.load(ARMADILLO, process=True, force="mesh")
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    for _ in range(2):
+        v, f = trimesh.remesh.subdivide(v, f)
+    mesh = from_triangles(v, f)
+    p, e = mesh.points, mesh.edges
+    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
+
+    def geodesic(source):
+        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
+
+    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+    tip = 6969
+    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
+
+    def loop(at):
+        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
+
+    moving, face = loop(s), int(mesh.corner_faces[tip, 0])
+    limits = (-math.radians(10), math.radians(120))
+    q = p[moving.nodes]
+    ref = loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
+    old = Joint(moving, ref, face, axis_vertices=(4616, 10793), limits=limits, name="tip")
+    (lo, hi), _ = fold_free_range(mesh, old, parts=True)
+    assert math.radians(100) < hi < math.radians(115)
+    axis = propose_axis_vertices(mesh, moving, ref, face, limits=limits)
+    rig = JointRig(mesh, [Joint(moving, ref, face, axis_vertices=axis, limits=limits, name="tip")])
+    assert rig.fold_free[0][1] > math.radians(120)
+    assert joint_report(mesh, p, rig.pose([math.radians(115)]), rig.joints, rig.regions)["n_joint_folded"] == 0
