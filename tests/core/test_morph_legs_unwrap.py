@@ -67,3 +67,34 @@ def test_a_twist_past_half_a_turn_morphs_without_folds_and_lands(monkeypatch):
     old = morph(a, q, steps=20, record_every=2)
     f, x = worst(old)
     assert f > 50 and x > 500
+
+
+def test_the_cut_torus_unrolls_into_its_ball_with_few_folds(monkeypatch):
+    """torus.off cut along its shortest non-separating cycle (T4) morphed into its evened spherical
+    embedding: the first half of the first leg through genus 0 (docs/MATH.md 7.4a), where it folded."""
+    from simplex_addon.core import from_triangles
+    from simplex_addon.core.io import load_triangle_mesh
+    from simplex_addon.core.metamorphosis import _cut_handles, _even_on_sphere, _spherical_embedding
+    from simplex_addon.core.topology.editor import MeshEditor
+    from tests.conftest import shared_file
+
+    a = from_triangles(*load_triangle_mesh(shared_file("closed/torus.off")))
+    ed = MeshEditor(a)
+    _cut_handles(ed, a, 1)
+    cut = ed.to_mesh()[0]
+    assert cut.counts.genus == 0
+    ball = _even_on_sphere(cut, _spherical_embedding(cut)) * 0.5 * float(np.ptp(a.points, axis=0).max())
+    assert fold_count(cut, ball) == 0
+
+    def worst(res):
+        return max(fold_count(cut, x) for x in res.states), max(
+            mesh_self_intersections(cut, x).count for x in res.states
+        )
+
+    res = morph(cut, ball, steps=16, record_every=2)
+    assert res.distance < 1e-12
+    f, x = worst(res)
+    assert f <= 30 and x <= 40  # measured 12 and 6 at 20 steps (83 and 550 with the principal branches)
+    monkeypatch.setattr(shape_memory, "unwrap_rotations", lambda w, nb: np.array(w))
+    f0, x0 = worst(morph(cut, ball, steps=16, record_every=2))
+    assert f0 > 2 * f and x0 > 200
