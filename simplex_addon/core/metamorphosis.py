@@ -1261,10 +1261,11 @@ def _refine_far_faces(fitted: SimplexMesh, id_map, target, callback):
 
 
 def _covers_more(mesh: SimplexMesh, than: SimplexMesh, target) -> bool:
-    """Whether ``mesh``'s signed cover of B (:func:`~.untangle.target_cover`) is above ``than``'s + COVER_SLACK."""
+    """Whether ``mesh`` piles more over B than ``than``: its signed cover (:func:`~.untangle.target_cover`) above both
+    ``than``'s and 1 by :data:`COVER_SLACK` (a rise towards 1, of a copy that misses part of B, is no pile)."""
     from .untangle import target_cover
 
-    return target_cover(mesh, target)[0] > target_cover(than, target)[0] + COVER_SLACK
+    return target_cover(mesh, target)[0] > max(target_cover(than, target)[0], 1.0) + COVER_SLACK
 
 
 def _crosses_more(mesh: SimplexMesh, than: SimplexMesh) -> bool:
