@@ -10,7 +10,7 @@ fit -> data (each node's distance to its closest point; large where the mesh spa
 not got, e.g. the unseen side of a partial view).
 
     .venv/bin/python benchmarks/bench_fit_clouds.py [--cases milk,bunny3,rabbit] [--schedule smooth]
-        [--sampled blub,spot]
+        [--sampled blub,spot] [--sampled-points N] [--sampled-noise PCT] [--points-per-node P]
 
 Cases (``../shared/data``): ``milk`` (point_clouds/pcl/milk.ply, a partial view), ``bunny3``
 (three of the bunny's range scans through bun.conf), ``rabbit`` (open/tum_rabbit.ply's vertices
@@ -22,6 +22,12 @@ and measured against the mesh itself (30,000 other points of its surface to the 
 of the diagonal). Screened Poisson (Open3D, depth 7, with the mesh's true normals; skipped without
 Open3D) runs on the same points in the same process: the fit's accuracy and time against it where
 the data are complete and agree with the reference, unlike the bunny's six of ten scans.
+``--sampled-points`` / ``--sampled-noise`` set their size and noise.
+
+``--points-per-node P`` caps the adaptive refinement at (data points / P) nodes
+(``FitStage.adapt_points_per_node``, as ``fit --points-per-node``); the nodes column says when it
+binds. The schedule has no cap: with 12,000 sampled points on spot and blub, a cap of 4 (20,480
+nodes, no refinement) fits their surface 2-9 % less closely than 49,800 nodes, in about half the time.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -63,10 +70,27 @@ CASES = {
 }
 
 
-def run(name: str, schedule: str) -> None:
+def stages_for(schedule: str, points_per_node):
+    """The CLI's stages, with the adaptive stages' data budget moved (``None``: the schedule's own)."""
+    stages = _fit_stages(5, None, schedule)
+    if points_per_node is not None:
+        stages = [replace(st, adapt_points_per_node=points_per_node) if st.adapt_nodes else st for st in stages]
+    return stages
+
+
+def nodes_cell(res) -> str:
+    """The node count, and the data budget where it capped the refinement (as the CLI warns)."""
+    capped = [s for s in res.stages if s["node_budget"] < s["nodes_asked"]]
+    if not capped:
+        return f"{res.mesh.n_nodes:,}"
+    last = capped[-1]
+    return f"{res.mesh.n_nodes:,} (capped by the data: budget {last['node_budget']:,} of {last['nodes_asked']:,})"
+
+
+def run(name: str, schedule: str, points_per_node=None) -> None:
     what, load = CASES[name]
     pts = check_fit_points(load(), name)
-    stages = _fit_stages(5, None, schedule)
+    stages = stages_for(schedule, points_per_node)
     t0 = time.perf_counter()
     res = fit(PointCloudTarget(pts), stages, record_every=25)
     t_fit = time.perf_counter() - t0
@@ -85,7 +109,7 @@ def run(name: str, schedule: str) -> None:
         return f"{100 * d.mean() / diag:.3f} % / {100 * np.percentile(d, 95) / diag:.3f} %"
 
     print(
-        f"| {name}: {what} | {len(pts):,} | `--schedule {schedule}` | {res.mesh.n_nodes:,} | {t_fit:.1f} s | "
+        f"| {name}: {what} | {len(pts):,} | `--schedule {schedule}` | {nodes_cell(res)} | {t_fit:.1f} s | "
         f"{pc(to_fit)} | {pc(to_data)} | {max(raw):,} -> {max(baked)} ({len(baked)} states, {t_bake:.1f} s) "
         f"| {fold_count(res.mesh)} |",
         flush=True,
@@ -95,7 +119,7 @@ def run(name: str, schedule: str) -> None:
 SAMPLED = {"blub": "closed/blub_triangulated.obj", "spot": "closed/spot_triangulated.obj", "bunny": "closed/bunny.off"}
 
 
-def run_sampled(name: str, schedule: str, n_points: int = 200_000, noise: float = 0.02) -> None:
+def run_sampled(name: str, schedule: str, n_points: int = 200_000, noise: float = 0.02, points_per_node=None) -> None:
     import trimesh
 
     from simplex_addon.core.io import load_triangle_mesh
@@ -123,7 +147,7 @@ def run_sampled(name: str, schedule: str, n_points: int = 200_000, noise: float 
         poisson = f"{pc(np.asarray(m.vertices), np.asarray(m.triangles))} ({len(m.vertices):,} vertices, {t_p:.1f} s)"
     except ImportError as exc:
         poisson = f"skipped ({exc})"
-    stages = _fit_stages(5, None, schedule)
+    stages = stages_for(schedule, points_per_node)
     t0 = time.perf_counter()
     res = fit(PointCloudTarget(check_fit_points(pts, name)), stages)
     t_fit = time.perf_counter() - t0
@@ -131,7 +155,7 @@ def run_sampled(name: str, schedule: str, n_points: int = 200_000, noise: float 
     ratio = f" ({t_fit / t_p:.1f}x Poisson)" if t_p else ""
     print(
         f"| {name}: {SAMPLED[name]} sampled, {n_points:,} points, noise {noise} % | `--schedule {schedule}` "
-        f"| {res.mesh.n_nodes:,} | {pc(v, tri)} | {t_fit:.1f} s{ratio} | {poisson} | {fold_count(res.mesh)} |",
+        f"| {nodes_cell(res)} | {pc(v, tri)} | {t_fit:.1f} s{ratio} | {poisson} | {fold_count(res.mesh)} |",
         flush=True,
     )
 
@@ -145,6 +169,14 @@ def main():
         default="",
         help="also fit clouds sampled from these closed meshes, against the mesh and Poisson d7: " + ", ".join(SAMPLED),
     )
+    ap.add_argument("--sampled-points", type=int, default=200_000, help="points sampled from each --sampled mesh")
+    ap.add_argument("--sampled-noise", type=float, default=0.02, help="their Gaussian noise, %% of the diagonal")
+    ap.add_argument(
+        "--points-per-node",
+        type=float,
+        default=None,
+        help="the adaptive stages' data budget (FitStage.adapt_points_per_node; default the schedule's, 0: no cap)",
+    )
     args = ap.parse_args()
     print(
         "| data | points | schedule | nodes | fit time | data -> fit mean / p95 | fit nodes -> data mean / p95 "
@@ -152,7 +184,7 @@ def main():
     )
     print("|---|---:|---|---:|---:|---:|---:|---:|---:|")
     for name in filter(None, args.cases.split(",")):
-        run(name, args.schedule)
+        run(name, args.schedule, args.points_per_node)
     if args.sampled:
         print(
             "\n| data (a known surface) | schedule | nodes | surface -> fit mean / p95 | fit time "
@@ -160,7 +192,9 @@ def main():
         )
         print("|---|---|---:|---:|---:|---:|---:|")
         for name in args.sampled.split(","):
-            run_sampled(name, args.schedule)
+            run_sampled(
+                name, args.schedule, args.sampled_points, args.sampled_noise, points_per_node=args.points_per_node
+            )
 
 
 if __name__ == "__main__":

@@ -295,6 +295,11 @@ def cmd_fit(args) -> dict:
         stages = _fit_stages(args.resolution, args.steps, args.schedule)[-1:]  # a given mesh keeps its resolution
     else:
         stages = _fit_stages(args.resolution, args.steps, args.schedule)
+    # the refinement's node budget from the data (FitStage.adapt_points_per_node)
+    if getattr(args, "points_per_node", 0):
+        if args.points_per_node < 0:
+            raise ParameterError(f"--points-per-node must be >= 0; got {args.points_per_node:g}")
+        stages = [replace(st, adapt_points_per_node=args.points_per_node) if st.adapt_nodes else st for st in stages]
 
     def progress(stage, step, n_steps, info):
         if step % 50 == 0 or step == n_steps:
@@ -303,6 +308,13 @@ def cmd_fit(args) -> dict:
     record = args.bake_every if args.blend else 0
     res = fit(data, stages, initial=args.initial, callback=progress, mesh=start, record_every=record)
     mesh = res.mesh
+    capped = [s for s in res.stages if s["node_budget"] < s["nodes_asked"]]
+    if capped:  # FitStage.adapt_points_per_node: a small cloud is not refined past what it supports
+        _log(
+            args,
+            f"warning: the data ({len(data.points):,} points) support about {capped[-1]['node_budget']:,} nodes; "
+            f"the refinement stopped at {mesh.n_nodes:,} nodes, not the schedule's {capped[-1]['nodes_asked']:,}",
+        )
     points, off, fv, _ = to_polygons(mesh)
     write_polygons(args.output, points, off, fv)
     out = {"output": str(args.output), "nodes": mesh.n_nodes, "seconds": round(res.seconds, 2), "stages": res.stages}
@@ -679,6 +691,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="smooth",
         help="smooth: intermediate shapes stay smooth (for a bake); accurate: the closest fit on the "
         "icosphere; adaptive: refined (T5) where the fit asks, 49,800 nodes from --resolution 5",
+    )
+    fp.add_argument(
+        "--points-per-node",
+        type=float,
+        default=0.0,
+        help="adaptive: refine to at most (data points / P) nodes, with a warning when that binds (faster on a "
+        "small cloud, slightly less close; default 0: no cap)",
     )
     fp.add_argument("--blend", type=Path, default=None, help="also write a .blend whose shape keys replay the fit")
     fp.add_argument("--bake-every", type=int, default=25, help="record a state every k steps for the bake")

@@ -54,6 +54,7 @@ __all__ = [
     "transfer_to_finer",
     "fit",
     "adaptive_stages",
+    "data_node_budget",
     "adaptation_criterion",
     "data_range_function",
     "mean_edge_length",
@@ -1571,6 +1572,12 @@ class FitStage:
     adapt_coarsen : float >= 0
         With ``adapt_nodes``: also remove (T6) faces all of whose nodes have a
         criterion below this (flat, and the data agree).
+    adapt_points_per_node : float >= 0
+        With ``adapt_nodes`` and a point cloud: the refinement stops at
+        ``m / adapt_points_per_node`` nodes for ``m`` data points, if that is
+        fewer (0: no cap): less time on a small cloud, at some accuracy
+        (measured in :func:`adaptive_stages`); the stage reports the cap
+        (``node_budget``, ``nodes_asked``; :func:`data_node_budget`).
     adapt_reverse : bool
         With ``adapt_nodes``: the criterion also counts the data the mesh
         misses (:func:`adaptation_criterion`'s ``reverse_points``, the stage's
@@ -1621,6 +1628,7 @@ class FitStage:
     adapt_reverse: bool = False
     data_weighting: str = "mean"
     relax_folds: bool = False
+    adapt_points_per_node: float = 0.0
 
 
 @dataclass
@@ -1640,7 +1648,10 @@ class FitResult:
         without the data force), ``refined``/``coarsened`` (T5/T6 counts), ``flattened`` (nodes given
         ``phi* = 0`` by ``FitStage.flat_beyond``), ``carried_lookups`` (an adaptive stage's old
         nodes whose closest points came from the stage before, :meth:`DataForce.carry_lookups`),
-        ``relax_seconds`` and ``folds_left`` (:attr:`FitStage.relax_folds`; ``folds_left`` None when off).
+        ``relax_seconds`` and ``folds_left`` (:attr:`FitStage.relax_folds`; ``folds_left`` None when off),
+        ``nodes_asked`` and ``node_budget`` (an adaptive stage's ``adapt_nodes`` and the target it
+        refined to, fewer where the data cannot support more, :attr:`FitStage.adapt_points_per_node`;
+        0 for an icosphere stage).
     seconds : float
     states : list of (int, int, (n_s, 3) float64)
         ``(stage_index, step, points)`` recorded with ``record_every``; the
@@ -1707,6 +1718,18 @@ def smooth_stages():
     ]
 
 
+def data_node_budget(target, asked: int, points_per_node: float) -> int:
+    """The nodes an adaptive stage may refine to: ``asked``, or fewer where the data cannot support them.
+
+    ``min(asked, floor(m / points_per_node))`` for a point cloud of ``m`` points; ``asked`` for a
+    target surface (it has every point) or ``points_per_node <= 0``.
+    """
+    asked = int(asked)
+    if points_per_node <= 0 or not isinstance(target, PointCloudTarget):
+        return asked
+    return min(asked, int(len(target.points) // points_per_node))
+
+
 def adaptive_stages():
     """Stages for the closest fit in the fewest nodes: icosphere 3 -> 5, then T5 where the fit asks.
 
@@ -1740,6 +1763,14 @@ def adaptive_stages():
     0.06) and a weak attraction from every k-th point (about 2 a node) more
     than an edge from the mesh (``attraction_gap``, as in the coarse stages),
     smoothed over 2 rings (``attraction_rings``).
+
+    The refinement is not capped by the data's size (``adapt_points_per_node``
+    0): on clouds sampled from a known surface (12,000 points on spot and
+    blub, ``benchmarks/bench_fit_clouds.py --sampled-points``) the 49,800
+    nodes fit the surface closer than 20,480 (a cap of 4 points a node),
+    with 0.02 % noise (mean / p95 7-9 % / 6-8 % lower) and with 0.2 %
+    (2-5 % / 2-6 % lower), in about twice the time. ``fit --points-per-node``
+    trades that accuracy for the time.
     """
     rigid = SolverParams(alpha_tangent=0.3, alpha_normal=0.5, gamma=0.3, rigidity=4)
     mid = SolverParams(alpha_tangent=0.3, alpha_normal=0.3, gamma=0.3, rigidity=2)
@@ -1920,6 +1951,7 @@ def fit(
         ts = time.perf_counter()
         t_transfer = t_refine = 0.0
         n_refined = n_coarsened = 0
+        budget = data_node_budget(target, st.adapt_nodes, st.adapt_points_per_node) if adaptive[si] else 0
         if si > 0 and not adaptive[si]:
             current = transfer_to_finer(current, stages[si - 1].subdivisions, st.subdivisions, st.transfer)
             t_transfer = time.perf_counter() - ts
@@ -1927,7 +1959,7 @@ def fit(
             tr = time.perf_counter()
             stage_target = target
             if st.data_sample > 0:  # the criterion's data: the stage's, at the size the budget asks
-                stage_target = target.subsampled(st.data_sample * max(current.n_nodes, int(st.adapt_nodes)))
+                stage_target = target.subsampled(st.data_sample * max(current.n_nodes, budget))
             ed = MeshEditor(current) if id_map is None else MeshEditor.from_id_map(current, id_map)
             ids_before = np.arange(current.n_nodes) if id_map is None else np.asarray(id_map.node_ids)
             before_points, before_neighbors = current.points.copy(), current.neighbors.copy()
@@ -1941,7 +1973,7 @@ def fit(
             )
             by_id = np.zeros(ed.n_node_ids)
             by_id[ids_before] = crit
-            n_t5 = max(0, (int(st.adapt_nodes) - current.n_nodes) // 2)
+            n_t5 = max(0, (budget - current.n_nodes) // 2)
 
             step_tr = Transformation()
             if n_t5:
@@ -2059,6 +2091,8 @@ def fit(
                 solver_seconds=t_steps - force.seconds["total"],
                 relax_seconds=t_relax,
                 folds_left=folds_left,
+                nodes_asked=int(st.adapt_nodes),
+                node_budget=budget,
             )
         )
         if stop:

@@ -126,6 +126,21 @@ def test_fit_adaptive_schedule_bakes_through_the_refinement(tmp_path, capsys):
     assert folds == [0] * len(folds)
 
 
+def test_fit_points_per_node_caps_the_refinement_and_says_so(tmp_path, capsys):
+    out = tmp_path / "bunny.ply"
+    argv = ["--json", "fit", str(out), "--scans", str(CONF), "--names", "bun000.ply", "--schedule", "adaptive"]
+    assert main([*argv, "--steps", "2", "--points-per-node", "4"]) == 0
+    captured = capsys.readouterr()
+    result = json.loads(captured.out)
+    # one scan (40,256 points) supports 10,064 nodes at 4 a node: no refinement past the 20,480-node icosphere
+    assert [s["node_budget"] for s in result["stages"]] == [0, 0, 0, 10064, 10064]
+    assert [s["refined"] for s in result["stages"]] == [0] * 5 and result["nodes"] == 20480
+    assert "warning: the data (40,256 points) support about 10,064 nodes" in captured.err
+    assert "not the schedule's 49,800" in captured.err
+    assert main([*argv, "--points-per-node", "-1"]) == 2
+    assert "--points-per-node must be >= 0; got -1" in capsys.readouterr().err
+
+
 def test_fit_errors_are_one_line(tmp_path, capsys):
     assert main(["fit", str(tmp_path / "x.obj")]) == 2
     assert "exactly one data source" in capsys.readouterr().err

@@ -658,3 +658,34 @@ def test_an_adaptive_stage_carries_the_old_nodes_closest_points():
     assert res.stages[2]["nodes"] - res.stages[1]["nodes"] <= res.stages[2]["queries"] < res.stages[2]["nodes"]
     assert res.stages[1]["carried_lookups"] == res.stages[0]["nodes"]  # from the icosphere stage: the same data
     assert res.stages[0]["carried_lookups"] == 0
+
+
+# ----------------------------------------------------------------------------- the data's node budget
+def test_a_small_cloud_is_not_refined_past_what_its_points_support(shared):
+    from dataclasses import replace
+
+    from simplex_addon.core.fitting import adaptive_stages as schedule
+    from simplex_addon.core.fitting import data_node_budget, load_points
+
+    refine = [st for st in schedule() if st.adapt_nodes]
+    assert [st.adapt_points_per_node for st in refine] == [0.0, 0.0]  # the schedule itself is not capped
+    # at 4 points a node the six bunny scans (218,020 points) keep the schedule's budget: the same fit, bit for bit
+    scans = PointCloudTarget(load_range_scans(shared("range_scans/stanford_bunny/bun.conf"), missing=[]))
+    assert len(scans.points) == 218020
+    assert [data_node_budget(scans, st.adapt_nodes, 4.0) for st in refine] == [35000, 49800]
+    # a partial view of 13,704 points gets fewer nodes than points (none past the icosphere's 20,480)
+    milk = PointCloudTarget(load_points(shared("point_clouds/pcl/milk.ply")))
+    budgets = [data_node_budget(milk, st.adapt_nodes, 4.0) for st in refine]
+    assert budgets == [3426, 3426] and budgets[0] < len(milk.points) == 13704
+    # a surface has every point; no cap asked: no cap
+    assert data_node_budget(MeshTarget(*trimesh_box()), 49800, 4.0) == 49800
+    assert data_node_budget(milk, 49800, 0.0) == 49800
+
+    # in the fit: 1,000 points, asked 600 nodes from 320, at most 2 points a node -> 500, reported
+    pts = ellipsoid_points(1000)
+    capped = fit(pts, [adaptive_stages()[0], replace(adaptive_stages()[1], adapt_points_per_node=2.0)])
+    assert 480 <= capped.mesh.n_nodes <= 500
+    assert (capped.stages[1]["nodes_asked"], capped.stages[1]["node_budget"]) == (600, 500)
+    assert capped.stages[0]["node_budget"] == capped.stages[0]["nodes_asked"] == 0
+    free = fit(pts, adaptive_stages())  # without the cap
+    assert free.mesh.n_nodes > 560 and free.stages[1]["node_budget"] == 600
