@@ -506,11 +506,13 @@ def test_the_hand_past_ninety_degrees(hand_rig, pose):
     assert max(b for b, f in zip(rep["bisection_deg"], flex) if f) < 2.0
     tangled = JointRig(mesh, joints, regions=rig.regions, untangle=False)
     before = joint_report(mesh, mesh.points, tangled.pose(angles, clamp=pose != 120), joints, rig.regions)
-    assert before["n_joint_folded"] >= 2  # the untangling is what clears them
+    # the untangling is what clears them (2 at the limits before middle.middle's hinge moved by a
+    # node, when the reference half got its own bound: 1 now)
+    assert before["n_joint_folded"] >= 1
     assert np.allclose(before["bisection_deg"], rep["bisection_deg"], atol=0.1)
     plane = JointRig(mesh, joints, relax="plane", regions=rig.regions)
     old = joint_report(mesh, mesh.points, plane.pose(angles, clamp=pose != 120), joints, rig.regions)
-    assert old["n_joint_folded"] >= 10
+    assert old["n_joint_folded"] >= 5  # 9 at the limits (10 before middle.middle's hinge moved a node)
 
 
 def test_folds_at_rest_are_not_the_joints(capsule):

@@ -155,3 +155,53 @@ def test_a_limb_that_widens_beyond_the_crease_is_bounded_by_its_ends_heights():
     rig = JointRig(mesh, [Joint(moving, ref, face, axis_vertices=axis, limits=limits, name="tip")])
     assert rig.fold_free[0][1] > math.radians(120)
     assert joint_report(mesh, p, rig.pose([math.radians(115)]), rig.joints, rig.regions)["n_joint_folded"] == 0
+
+
+BLUB = HAND.parent / "blub_triangulated.obj"
+
+
+def test_each_half_of_a_band_bends_by_itself():
+    """blub (14.2k nodes), tip 7181 as ``bench_joints.py --only limbs`` builds it. Its reference
+    half is short under a high inner skin and its moving half long: the whole band's reach said
+    129 degrees, but the crease is held at half the turn, so the halves cannot share it, and with
+    that hinge it folded 61 nodes at 110. Section by section, the reference half's skin (its rest
+    chord turned against the halfway motion) bounds it at 105.5; it folds none at the bound; the
+    hinge proposed for that bound turns to 120 without a fold."""
+    if not BLUB.exists():
+        pytest.skip(f"{BLUB} is missing")
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from simplex_addon.core.contours import contour_from_level
+    from simplex_addon.core.io import load_triangle_mesh
+
+    v, f = load_triangle_mesh(BLUB)
+    m = trimesh.Trimesh(v, f, process=True)
+    mesh = from_triangles(np.asarray(m.vertices), np.asarray(m.faces))
+    p, e = mesh.points, mesh.edges
+    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
+
+    def geodesic(source):
+        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
+
+    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+    tip = 7181
+    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
+
+    def loop(at):
+        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
+
+    moving, face = loop(s), int(mesh.corner_faces[tip, 0])
+    limits = (-math.radians(10), math.radians(120))
+    q = p[moving.nodes]
+    ref = loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
+    old = JointRig(mesh, [Joint(moving, ref, face, axis_vertices=(13403, 13193), limits=limits, name="tip")])
+    hi = old.fold_free[0][1]
+    assert math.radians(100) < hi < math.radians(110)
+    assert any("too short for its hinge" in x for x in old.warnings)
+    assert joint_report(mesh, p, old.pose([hi]), old.joints, old.regions)["n_joint_folded"] == 0
+    axis = propose_axis_vertices(mesh, moving, ref, face, limits=limits)
+    rig = JointRig(mesh, [Joint(moving, ref, face, axis_vertices=axis, limits=limits, name="tip")])
+    assert rig.fold_free[0][1] > math.radians(120) and rig.warnings == []
+    assert joint_report(mesh, p, rig.pose([math.radians(120)]), rig.joints, rig.regions)["n_joint_folded"] == 0
