@@ -23,7 +23,9 @@ Not repaired (the input comes back, with a note): a copy that covers B more than
 (:func:`target_cover`: its faces' vector areas along B's normal over B's area; the copies of
 spot -> bob and armadillo -> torus.off read 2.4, wrapping B with their sheets facing the same
 way), which no move of nodes within regions unwinds, and a copy with most of its nodes bad. A
-copy with nothing bad comes back as the same object.
+copy with nothing bad comes back as the same object. (:func:`~.metamorphosis.plan_morph` now plans
+a genus-0 copy that wraps B again from A's evened spherical embedding, ``_sphere_start``, and keeps
+the copy covering B once: spot -> bob 0.99.)
 """
 
 from __future__ import annotations
