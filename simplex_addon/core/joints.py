@@ -502,7 +502,7 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     same section at both ends) whose sections keep their normals on their outer side (a skin
     that tucks sideways is not covered), and for a continuous surface. On the issue's capsule
     the round-limb value ``2 atan(0.6) = 62`` degrees holds (no fold at 60, 31 nodes at 64); the
-    discrete reach gives 58 here. On a tapered limb it is an estimate: every joint of
+    discrete reach gives 58 here (56 with the halves below). On a tapered limb it is an estimate: every joint of
     ``examples/hand.py`` turns 5 degrees past its bound towards the palm without a fold. Near
     the bound a discrete band has slivers (``benchmarks/bench_joints.py`` measures how close
     each relaxation gets).
