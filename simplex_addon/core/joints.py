@@ -562,8 +562,10 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
         # the reference contour does not lie behind the crease along the limb (it loops round
         # another part beside or ahead of it): there is no straight limb from A to the crease, the
         # reach argument says nothing (its L1 + L2 <= 0 gave a bound of 0 degrees on joints that
-        # fold 0 at 30-120), and only the chords bound the turn
-        lo, hi = -math.pi, math.pi
+        # fold 0 at 30-120). The halves still bound it where, section by section, the reference
+        # contour's top lies behind the crease's (they use forward chords only): fertility's tip
+        # 739, 55 degrees with its old hinge, folds 0 at 65 and 23 at 75. Elsewhere only the chords
+        lo, hi = s_lo, s_hi
     c_lo, c_hi = _chord_range(p, h, u, e, crease, _nodes(joint.reference), np.flatnonzero(outer))
     if parts:
         return (lo, hi), (c_lo, c_hi)
@@ -593,10 +595,13 @@ def _half_range(p, h, u, e, crease, fixed, moved, nb) -> tuple:
     two halves add up to the reach's ``(L1 + L2) cos x - (rho_1 + rho_2) sin x``. It is the
     chords' test of :func:`_chord_range` on the forward chords, each end paired with the other's
     top in its section, not with its nearest node (which bounds the hand's little.end at 81
-    degrees, fold-free to 100). Only the sections whose three tops face the bend (their rest
-    normal nearer to ``b`` than to ``u`` or ``e``) are used: elsewhere a section's top is the
-    limb's side, and the skin need not run in the section's plane; chords that run backwards
-    at rest are :func:`_chord_range`'s.
+    degrees, fold-free to 100). The chord is taken in 3D: its part along the hinge, which no
+    turn moves, adds ``|d0 . u|^2``. Only the sections whose tops lie where the skin runs in
+    the section's plane (their rest normal nearer to that plane than to ``u``) and does not
+    face away from the bend (``n . b > -|n . e|``, so a wall of the reference contour facing
+    back along the limb counts, as on fertility's tip 739) are used: elsewhere a section's top
+    is the limb's side, and the skin need not run in the section's plane; chords that run
+    backwards at rest are :func:`_chord_range`'s.
 
     Only the reference half is used (``MOVING_HALF`` False): the moving half's test, as valid,
     keeps the hand's 20 bounds above their limits too, but moves six of its proposed hinges, one
@@ -631,7 +636,7 @@ def _half_range(p, h, u, e, crease, fixed, moved, nb) -> tuple:
 
     out = []
     for sign in (1.0, -1.0):
-        tops = []  # per slab: (e, b) of the part's top, nan where none or where it does not face the bend
+        tops = []  # per slab: (e, b, u) of the part's top, nan where none or where it does not face the bend
         for q, w in zip(q3, nrm):
             k = np.minimum(((q @ u - t0) / width).astype(np.int64), n_bins - 1)
             y = sign * (q @ bend)
@@ -640,17 +645,20 @@ def _half_range(p, h, u, e, crease, fixed, moved, nb) -> tuple:
             pick = np.full(n_bins, -1)
             hit = y >= top[k]
             pick[k[hit]] = np.flatnonzero(hit)
-            faces = sign * (w @ bend) > np.maximum(np.abs(w @ u), np.abs(w @ e))
+            # the skin runs in the section's plane (the normal nearer to it than to the hinge), on
+            # the bend's side or along the limb (a wall of the reference contour that faces back:
+            # fertility's tip 739)
+            faces = (np.abs(w @ u) < np.hypot(w @ e, w @ bend)) & (sign * (w @ bend) > -np.abs(w @ e))
             ok = pick >= 0
             ok[ok] = faces[pick[ok]]
-            tops.append(np.where(ok[:, None], np.c_[q @ e, y][np.maximum(pick, 0)], np.nan))
+            tops.append(np.where(ok[:, None], np.c_[q @ e, y, q @ u][np.maximum(pick, 0)], np.nan))
         half = np.inf
         for (pp, qq), k0, k1 in halves(tops):
             d0 = qq - pp
             use = np.isfinite(d0).all(axis=1) & (d0[:, 0] > 0)  # both tops face the bend, run forward
             if not use.any():
                 continue
-            (pe, pb), (qe, qb), (de, db) = (z[use].T[:, None, :] for z in (pp, qq, d0))
+            (pe, pb, _), (qe, qb, _), (de, db, du) = (z[use].T[:, None, :] for z in (pp, qq, d0))
             c1, s1 = np.cos((1 - k1) * x)[:, None], np.sin((1 - k1) * x)[:, None]
             c0, s0 = np.cos((1 - k0) * x)[:, None], np.sin((1 - k0) * x)[:, None]
             f = (
@@ -658,6 +666,7 @@ def _half_range(p, h, u, e, crease, fixed, moved, nb) -> tuple:
                 + qb * (de * s1 + db * c1)
                 - pe * (de * c0 - db * s0)
                 - pb * (de * s0 + db * c0)
+                + du * du  # the chord's part along the hinge, which no turn moves
             )
             bad = (f < 0).any(axis=1)
             if bad.any():
@@ -691,14 +700,19 @@ def fold_bound_unknown(mesh, joint: Joint, regions: JointRegions | None = None) 
     The reach argument needs a limb from the reference contour to the crease: the reference
     contour's centre behind the crease's along the limb (the crease's normal towards the moving
     side). Where it lies beside or ahead (a level contour that loops round the neck or another
-    part), only the chords bound the turn, and they are not a fold-free range: on spot's head
-    the chords gave 82 degrees and the head folded 74 nodes at 90, with another hinge 133 and 0
-    folded at 120; on fertility's tip 739 they give 136 and it folds 23 nodes at 75.
+    part), the reach says nothing. Where no section of the band has the reference contour's top
+    behind the crease's either (:func:`_half_range` binds nowhere), only the chords bound the
+    turn, and they are not a fold-free range: on spot's head the chords gave 82 degrees and the
+    head folded 74 nodes at 90, with another hinge 133 and 0 folded at 120. (Fertility's tip 739,
+    whose chords give 136 and which folds 23 nodes at 75, is bounded by its halves: 55.)
     """
     p = np.asarray(mesh.points, dtype=np.float64)
     reg = joint_regions(mesh, joint) if regions is None else regions
     _, e = _limb_frame(p, joint, reg)
     if not _reference_ahead(p, joint, reg, e):
+        return ""
+    (lo, hi), _ = fold_free_range(mesh, joint, reg, parts=True)
+    if (lo, hi) != (-math.pi, math.pi):  # the halves bound it, where the reference lies behind the crease
         return ""
     return (
         f"joint {joint.name!r}: its reference contour's centre does not lie behind its crease's along the "
