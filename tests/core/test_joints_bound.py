@@ -205,3 +205,50 @@ def test_each_half_of_a_band_bends_by_itself():
     rig = JointRig(mesh, [Joint(moving, ref, face, axis_vertices=axis, limits=limits, name="tip")])
     assert rig.fold_free[0][1] > math.radians(120) and rig.warnings == []
     assert joint_report(mesh, p, rig.pose([math.radians(120)]), rig.joints, rig.regions)["n_joint_folded"] == 0
+
+
+def test_a_reference_contour_ahead_of_the_crease_is_bounded_by_its_halves():
+    """fertility's tip 739, as ``bench_joints.py --only limbs`` would build it: its reference
+    level loops round the body ahead of the crease (the reach says nothing), but section by
+    section the reference contour's top lies behind the crease's, and the halves bound the turn.
+    The range was "not known" (the chords gave 136 degrees) and the joint folded 23 nodes at 75;
+    the halves give 55, and it folds none there."""
+    path = HAND.parent / "fertility.off"
+    if not path.exists():
+        pytest.skip(f"{path} is missing")
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from simplex_addon.core.contours import contour_from_level
+
+    m = trimesh.load(path, process=True, force="mesh")
+    mesh = from_triangles(np.asarray(m.vertices), np.asarray(m.faces))
+    p, e = mesh.points, mesh.edges
+    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
+
+    def geodesic(source):
+        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
+
+    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+    tip = 739
+    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
+
+    def loop(at):
+        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
+
+    q = p[loop(s).nodes]
+    moving, ref = loop(s), loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
+    face = int(mesh.corner_faces[tip, 0])
+    limits = (-math.radians(10), math.radians(120))
+    # the hinge proposed before the halves bounded it
+    j = Joint(moving, ref, face, axis_vertices=(3666, 6036), limits=limits, name="tip 739")
+    reg = joint_regions(mesh, j)
+    assert fold_bound_unknown(mesh, j, reg) == ""
+    (lo, hi), (c_lo, c_hi) = fold_free_range(mesh, j, reg, parts=True)
+    assert c_hi > math.radians(120)  # the chords alone would allow it
+    assert math.radians(45) < hi < math.radians(70)
+    rig = JointRig(mesh, [j])
+    assert rig.fold_free[0][1] == hi
+    assert joint_report(mesh, p, rig.pose([hi]), [j], rig.regions)["n_joint_folded"] == 0
+    assert joint_report(mesh, p, rig.pose([math.radians(90)]), [j], rig.regions)["n_joint_folded"] > 0
