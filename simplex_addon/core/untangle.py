@@ -39,7 +39,7 @@ from .errors import ParameterError
 from .fitting import FoldTest, MeshTarget
 from .mesh import SimplexMesh
 
-__all__ = ["UntangleResult", "bad_nodes", "fit_of", "target_cover", "untangle", "untangle_copy"]
+__all__ = ["UntangleResult", "bad_nodes", "even_crowd", "fit_of", "target_cover", "untangle", "untangle_copy"]
 
 #: Rings the bad nodes are grown by, tried in turn in each round (the first that clears them is kept).
 RINGS = (2, 4, 8, 16)
@@ -57,6 +57,13 @@ MAX_COVER = 1.25
 MAX_BAD = 0.5
 #: Part of the way to the neighbours' mean each sweep moves a node.
 STEP = 0.6
+#: :func:`even_crowd`: rings around the bad nodes evened, rounds, sweeps a round, the weights' feedback exponent, and
+#: rounds between counts of the folds and crossings (spot -> bob's copy: 166 folds / 6,660 crossings).
+EVEN_RINGS = 4
+EVEN_ROUNDS = 30
+EVEN_SWEEPS = 40
+EVEN_GAMMA = 0.5
+EVEN_CHECK = 3
 #: The fit's targets (issue 12): mean and 95th percentile, both ways, as fractions of B's diagonal.
 MEAN_TOL = 0.005
 P95_TOL = 0.02
@@ -423,6 +430,96 @@ def fit_of(mesh: SimplexMesh, target: MeshTarget, distances) -> dict:
     return distances(va, ta, target.vertices, target.triangles)
 
 
+def _even_region(p: np.ndarray, mesh: SimplexMesh, nb: np.ndarray, region: np.ndarray, target: MeshTarget, w):
+    """One round of :func:`even_crowd`: the weights fed back by the nodes' areas, then weighted sweeps on B."""
+    from .metamorphosis import _node_areas
+
+    q = _node_areas(mesh, p)
+    q /= np.median(q)
+    w = np.clip(w * np.maximum(q, 1e-12) ** EVEN_GAMMA, 1e-8, 1e8)
+    w /= np.exp(np.log(w).mean())
+    idx = np.flatnonzero(region)
+    wn = w[nb[idx]]
+    wn /= wn.sum(axis=1, keepdims=True)
+    p = p.copy()
+    for _ in range(EVEN_SWEEPS):
+        m = np.einsum("ijk,ij->ik", p[nb[idx]], wn)
+        p[idx] = target.closest(p[idx] + STEP * (m - p[idx]))[0]
+    return p, w
+
+
+def even_crowd(mesh: SimplexMesh, target, *, distances=None, rounds: int = EVEN_ROUNDS) -> UntangleResult:
+    """Even out the nodes' areas on B around the bad nodes (a crowded copy's folds and crossings).
+
+    Where the fit crowds A's limbs onto a small part of B (spot -> bob: 29 % of the nodes on 0.6 % of the
+    copy's area), the umbrella relaxation of :func:`untangle` keeps the crowd: its rest is the
+    unweighted mean. Here, within :data:`EVEN_RINGS` rings of the bad nodes (the rim held), every node
+    goes part of the way to its neighbours' mean weighted by a per-node weight, then back onto B; after
+    each round every weight is multiplied by (its node's area / the median) ** :data:`EVEN_GAMMA`, so
+    the neighbours of a crowded node pull it less and the crowd opens (as
+    :func:`~.metamorphosis._even_on_sphere` does on the sphere). Every :data:`EVEN_CHECK` rounds the
+    folded nodes and crossing pairs are counted; the best state is kept if neither count rose and one
+    fell, and (with ``distances``) if the fit both ways stays within the targets (or no worse).
+    Otherwise the input comes back (``taken`` False, with a note).
+    """
+    from .intersect import mesh_self_intersections
+
+    t0 = time.perf_counter()
+    if not isinstance(target, MeshTarget):
+        target = MeshTarget(*target)
+    p0 = np.asarray(mesh.points, dtype=np.float64)
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    check = _Check(mesh, target)
+    res = UntangleResult(mesh, cover=check.cover(p0))
+    if res.cover[0] > MAX_COVER:
+        res.note = f"the copy covers the target {res.cover[0]:.2f} times: not evened"
+        return res
+    bad, folds0, cross0 = bad_nodes(mesh, p0, fold_test=check.fold)
+    res.folds, res.crossings = (folds0, folds0), (cross0, cross0)
+    if not bad.any() or bad.mean() > MAX_BAD:
+        res.note = "nothing to even" if not bad.any() else "most of the copy is bad: not evened"
+        res.seconds = time.perf_counter() - t0
+        return res
+    region = _grow(bad, nb, EVEN_RINGS)
+    p, w = p0, np.ones(len(p0))
+    best = None
+    for r in range(rounds):
+        p, w = _even_region(p, mesh, nb, region, target, w)
+        if r % EVEN_CHECK == EVEN_CHECK - 1 or r == rounds - 1:
+            f = int(check.fold(p).sum())
+            c = int(mesh_self_intersections(mesh, p).count)
+            if f <= folds0 and c <= cross0 and (f, c) != (folds0, cross0) and (best is None or f + c < best[0]):
+                best = (f + c, f, c, p)
+    res.seconds = time.perf_counter() - t0
+    if best is None:
+        res.note = "no round of evening lowered the folded nodes or the crossings without raising the other"
+        return res
+    _, f, c, p = best
+    out = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+    if distances is not None:
+        before, after = fit_of(mesh, target, distances), fit_of(out, target, distances)
+        res.accuracy = (before, after)
+        worse = [k for k in after if after[k] > _limit(k, before[k])]
+        if worse:
+            res.note = "the evening would worsen the fit (" + ", ".join(worse) + ")"
+            res.seconds = time.perf_counter() - t0
+            return res
+    res.mesh, res.folds, res.crossings, res.taken = out, (folds0, f), (cross0, c), True
+    res.moved = int((p != p0).any(axis=1).sum())
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
 def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
-    """:func:`untangle`'s mesh (the hook in :func:`~.metamorphosis.plan_morph`: the copy as finished)."""
-    return untangle(mesh, target, distances=distances).mesh
+    """The hook in :func:`~.metamorphosis.plan_morph` (the copy as finished).
+
+    :func:`untangle`, then :func:`even_crowd` and, if the evening was kept, :func:`untangle` again (spot -> bob's copy:
+    166 folds / 6,660 crossings -> 97 / 376 evened -> 78 / 292 relaxed again, the fit unchanged).
+    """
+    if not isinstance(target, MeshTarget):
+        target = MeshTarget(*target)
+    mesh = untangle(mesh, target, distances=distances).mesh
+    even = even_crowd(mesh, target, distances=distances)
+    if not even.taken:
+        return mesh
+    return untangle(even.mesh, target, distances=distances).mesh  # the crowd opened, the umbrella clears more

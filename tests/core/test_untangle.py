@@ -19,7 +19,16 @@ from simplex_addon.core.intersect import mesh_self_intersections
 from simplex_addon.core.io import load_triangle_mesh
 from simplex_addon.core.mesh import SimplexMesh
 from simplex_addon.core.metamorphosis import surface_distances
-from simplex_addon.core.untangle import MEAN_TOL, P95_TOL, _grow, untangle
+from simplex_addon.core.untangle import (
+    EVEN_RINGS,
+    MEAN_TOL,
+    P95_TOL,
+    _grow,
+    bad_nodes,
+    even_crowd,
+    untangle,
+    untangle_copy,
+)
 from tests.conftest import shared_file
 from tests.meshes import converted
 
@@ -112,3 +121,30 @@ def test_bad_positions_and_target_are_refused():
         untangle(mesh, 5, distances=surface_distances)
     with pytest.raises(ParameterError, match="distances=core.metamorphosis.surface_distances"):
         untangle(mesh, target)
+
+
+def test_a_crowd_is_evened_on_the_target_around_its_bad_nodes():
+    """even_crowd: the areas evened within EVEN_RINGS rings of the bad nodes lower the folds and crossings."""
+    mesh, target = _fit_on_itself("closed/torus.off")
+    bad, _ = _crumpled(mesh, target, "shove", 8)
+    folds0, cross0 = fold_count(bad), mesh_self_intersections(bad).count
+    res = even_crowd(bad, target, distances=surface_distances)
+    out = res.mesh
+    assert res.taken and res.folds[0] == folds0 and res.crossings[0] == cross0
+    assert fold_count(out) == res.folds[1] <= folds0 and mesh_self_intersections(out).count == res.crossings[1]
+    assert res.crossings[1] <= cross0
+    assert res.folds[1] + res.crossings[1] < 0.5 * (folds0 + cross0)
+    assert np.array_equal(out.neighbors, bad.neighbors)
+    for way in ("to_target", "from_target"):
+        assert res.accuracy[1][f"mean_{way}"] < MEAN_TOL and res.accuracy[1][f"p95_{way}"] < P95_TOL
+    # only the region moved: the bad nodes grown by EVEN_RINGS rings
+    was_bad = bad_nodes(bad)[0]
+    far = ~_grow(was_bad, np.asarray(mesh.neighbors), EVEN_RINGS)
+    assert np.array_equal(out.points[far], bad.points[far]) and res.moved > 0
+
+
+def test_untangle_copy_leaves_a_clean_fit_as_it_is():
+    mesh, target = _fit_on_itself("closed/torus.off")
+    assert untangle_copy(mesh, target, surface_distances) is mesh
+    res = even_crowd(mesh, target, distances=surface_distances)
+    assert res.mesh is mesh and not res.taken and res.note == "nothing to even"
