@@ -555,6 +555,10 @@ SPHERE_PATIENCE = 15
 #: Signed cover (:func:`~.untangle.target_cover`) above which a copy wraps B more than once (B's own simplex dual
 #: reads 0.96-0.97; the wrapped copies of spot -> bob and armadillo -> torus.off 1.9-3.5).
 WRAP_COVER = 1.1
+#: A copy whose signed cover of B is below this share of its unsigned cover is turned over on B (a third or more of
+#: its area facing against B's normal): blub -> bob's copy read 0.21 / 1.12, a single cover 0.99 / 0.99. It counts
+#: as wrapping B in :func:`_badness`, so A's evened sphere is tried.
+TURNED_COVER = 0.5
 #: The copy's last T5s on faces off B (:func:`_refine_far_faces`) are dropped where their refit raises its signed
 #: cover by more than this: each round's refit spreads a pile further (spot -> bob's copy 1.83 -> 2.04 -> 2.36 ->
 #: 2.42 in its three rounds, its accuracy within the targets).
@@ -1401,7 +1405,8 @@ def _badness(plan) -> tuple:
 
     ``(wraps, crosses, above the accuracy, folded, shortfall)``: the first four 0 or 1, the shortfall the largest
     of mean / :data:`MEAN_TOL` and p95 / :data:`P95_TOL` both ways. Tuples compare in that order. ``wraps``: the
-    copy's signed cover of B (:attr:`MorphPlan.cover`) above :data:`WRAP_COVER`. Such a copy lies on B within the
+    copy's signed cover of B (:attr:`MorphPlan.cover`) above :data:`WRAP_COVER`, or below :data:`TURNED_COVER` of its
+    unsigned cover (turned over on B). Such a copy lies on B within the
     accuracy (spot -> bob's blob copy: 0.25 / 1.1 % and 0.03 / 0.08 %) but covers it 2.4 times, its sheets
     crossing (16,220 pairs), which no repair of positions undoes; a copy covering B once that crosses itself
     (the same pair from A's evened sphere: 6,660 pairs) is the better start.
@@ -1415,7 +1420,7 @@ def _badness(plan) -> tuple:
     )
     x = plan.intersections
     crosses = int(x.get("copy", 0) > x.get("target", 0))
-    wraps = int(bool(plan.cover) and plan.cover[0] > WRAP_COVER)
+    wraps = int(bool(plan.cover) and (plan.cover[0] > WRAP_COVER or plan.cover[0] < TURNED_COVER * plan.cover[1]))
     return (
         wraps,
         crosses,

@@ -20,6 +20,7 @@ from simplex_addon.core.io import load_triangle_mesh
 from simplex_addon.core.mesh import SimplexMesh
 from simplex_addon.core.metamorphosis import (
     PROBE_STEPS,
+    TURNED_COVER,
     WRAP_COVER,
     _badness,
     _better,
@@ -85,6 +86,17 @@ def test_a_copy_wrapping_the_target_ranks_below_one_covering_it_once():
     unmeasured = _plan(1.0, 0)
     unmeasured.cover = ()  # no cover measured: not taken for a wrap
     assert _badness(unmeasured)[0] == 0
+
+
+def test_a_copy_turned_over_on_the_target_counts_as_wrapping_it():
+    turned = _plan(0.21, 30499, folds=379)
+    turned.cover = (0.21, 1.12)  # blub -> bob's copy: half of it facing against bob's normal
+    assert _badness(turned)[0] == 1
+    once = _plan(0.99, 2272, folds=130)
+    assert _better(once, turned) and not _better(turned, once)
+    sheet = _plan(0.81, 2478, folds=219)
+    sheet.cover = (0.81, 0.97)  # torus.off -> fertility's copy: a few turned sheets, not turned over
+    assert _badness(sheet)[0] == 0 and TURNED_COVER * 0.97 < 0.81
 
 
 def test_the_evened_sphere_is_tried_where_the_copy_is_of_genus_0():
