@@ -521,10 +521,8 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     Returns
     -------
     (float, float)
-        ``(-2 atan((L1 + L2) / (rho_1 + rho_2)_-), 2 atan((L1 + L2) / (rho_1 + rho_2)_+))``
-        (``rho_1``, ``rho_2`` the reference contour's and the moving rim's heights: ``2 rho`` on a
-        straight limb; where the crease stands higher, ``2 rho > rho_1 + rho_2``, its height enters
-        through :func:`_half_range`, both halves tested), each ``pi`` in size
+        ``(-2 atan((L1 + L2) / (2 rho_-)), 2 atan((L1 + L2) / (2 rho_+)))`` (``rho_1 + rho_2``, the
+        reference contour's and the moving rim's heights, for ``2 rho`` where larger), each ``pi`` in size
         where the skin does not reach beyond the hinge or where the reference contour's centre
         does not lie behind the crease's along the limb (no straight limb: the chords alone
         bound it), the halves' range (:func:`_half_range`) where narrower, or the chords' range
@@ -545,24 +543,20 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     y = (p[crease] - h) @ bend
     reach = max(l1 + l2, 0.0)
     # the band's two rigid ends at their own heights (rho_1 + rho_2, the reference contour's and
-    # the moving rim's): the two halves' tests with their chords along the limb add up to them,
-    # not to the crease's 2 rho (the crease, turned by half the turn, lies on the hinge's plane).
-    # A limb that widens away from the crease: the armadillo's tip 6969 at 27.6k, 2 rho gives 129
-    # degrees, the ends 110, and it folds 2 / 9 / 23 nodes at 110 / 115 / 120 with that hinge. A
-    # band that bulges at its crease (2 rho > rho_1 + rho_2): the crease's height enters through
-    # the halves, section by section, the moving half included (fertility's tip 2372: 2 rho gave
-    # 64 degrees, the ends none, its moving half 131.5, and it folds 0 at 90-150)
+    # the moving rim's) where they stand higher than the crease's 2 rho: a limb that widens away
+    # from the crease (the armadillo's tip 6969 at 27.6k: 2 rho gives 129 degrees, the ends 110,
+    # and it folds 2 / 9 / 23 nodes at 110 / 115 / 120 with that hinge)
     yr = (p[_nodes(joint.reference)] - h) @ bend
     yo = (p[outer] - h) @ bend if outer.any() else y
-    top, bottom = float(yr.max() + yo.max()), -float(yr.min() + yo.min())
-    bulge = (-2.0 * float(y.min()) > bottom, 2.0 * float(y.max()) > top)  # (negative, positive turns)
-    hi = 2.0 * math.atan2(reach, top) if y.max() > 0 and top > 0 else math.pi
-    lo = -2.0 * math.atan2(reach, bottom) if y.min() < 0 and bottom > 0 else -math.pi
+    top = max(2.0 * float(y.max()), float(yr.max() + yo.max()))
+    bottom = max(-2.0 * float(y.min()), -float(yr.min() + yo.min()))
+    hi = 2.0 * math.atan2(reach, top) if y.max() > 0 else math.pi
+    lo = -2.0 * math.atan2(reach, bottom) if y.min() < 0 else -math.pi
     # the crease is held at half the turn, so each half of the band must bend by itself: section
     # by section along the hinge, the skin from the reference contour to the crease, and from
     # the crease to the moving rim (blub's tip 7181: the reach gives 129 degrees, its reference
     # half 99.5 where its inner skin stands high over a short half, and it folds 61 nodes at 110)
-    s_lo, s_hi = _half_range(p, h, u, e, crease, _nodes(joint.reference), np.flatnonzero(outer), nb, bulge)
+    s_lo, s_hi = _half_range(p, h, u, e, crease, _nodes(joint.reference), np.flatnonzero(outer), nb)
     lo, hi = max(lo, s_lo), min(hi, s_hi)
     if _reference_ahead(p, joint, reg, e):
         # the reference contour does not lie behind the crease along the limb (it loops round
@@ -581,7 +575,7 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
 MOVING_HALF = False  # _half_range tests the crease-to-rim half too
 
 
-def _half_range(p, h, u, e, crease, fixed, moved, nb, moving=(False, False)) -> tuple:
+def _half_range(p, h, u, e, crease, fixed, moved, nb) -> tuple:
     """The turns (radians) within which each half of the band can bend by itself, section by section.
 
     The crease is held at half the turn, so the two halves of the band cannot share the turn as
@@ -609,11 +603,7 @@ def _half_range(p, h, u, e, crease, fixed, moved, nb, moving=(False, False)) -> 
     is the limb's side, and the skin need not run in the section's plane; chords that run
     backwards at rest are :func:`_chord_range`'s.
 
-    ``moving`` (negative turns, positive turns): test the moving half too, as
-    :func:`fold_free_range` asks where the crease stands higher over the hinge than the band's
-    ends (their heights, not the crease's, then bound the whole band's reach; fertility's tip
-    2372: 64 degrees from the crease's height, 131.5 from its moving half, 0 folded at 90-150).
-    Elsewhere only the reference half is used (``MOVING_HALF`` False): the moving half's test, as valid,
+    Only the reference half is used (``MOVING_HALF`` False): the moving half's test, as valid,
     keeps the hand's 20 bounds above their limits too, but moves six of its proposed hinges, one
     of which (middle.middle, by one node) bisects the fist's crease 1.76 degrees off (the tests
     ask 1.5); it is left for when the hinge proposal is less sensitive.
@@ -641,8 +631,8 @@ def _half_range(p, h, u, e, crease, fixed, moved, nb, moving=(False, False)) -> 
     n_bins = int(math.ceil((max(float((q @ u).max()) for q in q3) - t0) / max(width, 1e-300))) + 1
     x = np.arange(1, int(math.pi / CHORD_STEP) + 1) * (0.5 * CHORD_STEP)  # half turns, up to pi / 2
 
-    def halves(tops, with_moving):  # (still end, turned end), their turns in x
-        return [((tops[0], tops[1]), 0.0, 1.0)] + ([((tops[1], tops[2]), 1.0, 2.0)] if with_moving else [])
+    def halves(tops):  # (still end, turned end), their turns in x: the reference half only (see above)
+        return [((tops[0], tops[1]), 0.0, 1.0)] + ([((tops[1], tops[2]), 1.0, 2.0)] if MOVING_HALF else [])
 
     out = []
     for sign in (1.0, -1.0):
@@ -663,7 +653,7 @@ def _half_range(p, h, u, e, crease, fixed, moved, nb, moving=(False, False)) -> 
             ok[ok] = faces[pick[ok]]
             tops.append(np.where(ok[:, None], np.c_[q @ e, y, q @ u][np.maximum(pick, 0)], np.nan))
         half = np.inf
-        for (pp, qq), k0, k1 in halves(tops, MOVING_HALF or moving[int(sign > 0)]):
+        for (pp, qq), k0, k1 in halves(tops):
             d0 = qq - pp
             use = np.isfinite(d0).all(axis=1) & (d0[:, 0] > 0)  # both tops face the bend, run forward
             if not use.any():

@@ -207,8 +207,12 @@ def test_each_half_of_a_band_bends_by_itself():
     assert joint_report(mesh, p, rig.pose([math.radians(120)]), rig.joints, rig.regions)["n_joint_folded"] == 0
 
 
-def _fertility_tip(tip: int):
-    """fertility's limb at ``tip`` as ``bench_joints.py --only limbs`` builds it: (mesh, moving, reference, face)."""
+def test_a_reference_contour_ahead_of_the_crease_is_bounded_by_its_halves():
+    """fertility's tip 739, as ``bench_joints.py --only limbs`` would build it: its reference
+    level loops round the body ahead of the crease (the reach says nothing), but section by
+    section the reference contour's top lies behind the crease's, and the halves bound the turn.
+    The range was "not known" (the chords gave 136 degrees) and the joint folded 23 nodes at 75;
+    the halves give 55, and it folds none there."""
     path = HAND.parent / "fertility.off"
     if not path.exists():
         pytest.skip(f"{path} is missing")
@@ -227,6 +231,7 @@ def _fertility_tip(tip: int):
         return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
 
     body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+    tip = 739
     g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
 
     def loop(at):
@@ -234,17 +239,7 @@ def _fertility_tip(tip: int):
 
     q = p[loop(s).nodes]
     moving, ref = loop(s), loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
-    return mesh, moving, ref, int(mesh.corner_faces[tip, 0])
-
-
-def test_a_reference_contour_ahead_of_the_crease_is_bounded_by_its_halves():
-    """fertility's tip 739, as ``bench_joints.py --only limbs`` would build it: its reference
-    level loops round the body ahead of the crease (the reach says nothing), but section by
-    section the reference contour's top lies behind the crease's, and the halves bound the turn.
-    The range was "not known" (the chords gave 136 degrees) and the joint folded 23 nodes at 75;
-    the halves give 55, and it folds none there."""
-    mesh, moving, ref, face = _fertility_tip(739)
-    p = mesh.points
+    face = int(mesh.corner_faces[tip, 0])
     limits = (-math.radians(10), math.radians(120))
     # the hinge proposed before the halves bounded it
     j = Joint(moving, ref, face, axis_vertices=(3666, 6036), limits=limits, name="tip 739")
@@ -257,22 +252,3 @@ def test_a_reference_contour_ahead_of_the_crease_is_bounded_by_its_halves():
     assert rig.fold_free[0][1] == hi
     assert joint_report(mesh, p, rig.pose([hi]), [j], rig.regions)["n_joint_folded"] == 0
     assert joint_report(mesh, p, rig.pose([math.radians(90)]), [j], rig.regions)["n_joint_folded"] > 0
-
-
-def test_a_band_that_bulges_at_its_crease_is_bounded_by_its_ends_and_halves():
-    """fertility's tip 2372: its crease stands higher over the hinge (24) than its reference
-    contour (below the hinge) and its moving rim (8) do. The whole band's reach with the
-    crease's height for both ends (``2 rho``) gave 64 degrees, and the joint folds none at 120
-    to 150; the two halves with their chords along the limb add up to the ends' heights, and
-    the crease's height enters through the halves section by section (the moving half too):
-    131.5 degrees, where it folds none."""
-    mesh, moving, ref, face = _fertility_tip(2372)
-    p = mesh.points
-    limits = (-math.radians(10), math.radians(120))
-    j = Joint(moving, ref, face, axis_vertices=(7025, 7493), limits=limits, name="tip 2372")
-    reg = joint_regions(mesh, j)
-    (lo, hi), _ = fold_free_range(mesh, j, reg, parts=True)
-    assert math.radians(120) < hi < math.radians(150)
-    rig = JointRig(mesh, [j])
-    assert rig.warnings == []
-    assert joint_report(mesh, p, rig.pose([rig.fold_free[0][1]]), [j], rig.regions)["n_joint_folded"] == 0

@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from simplex_addon.core.joint_checks import joint_report
-from simplex_addon.core.joints import Joint, JointRig, _newell
+from simplex_addon.core.joints import Joint, JointRig, _newell, propose_axis_vertices
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _joint_fixtures import HAND  # noqa: E402
 
 
 def test_a_crease_node_turned_over_within_its_plane_is_smoothed_back():
-    """hand_surface.off's little.end, its hinge as proposed for 120 degrees, at 100 degrees (0 folded).
+    """hand_surface.off's little.end, its hinge proposed for 120 degrees, at 100 degrees (0 folded).
     A crease that zigzags within its plane can leave a crease node's triangle (its two crease
     neighbours and one node off the crease) turned over: 2 crease nodes of the 80k hand's little.end
     at 120 degrees, inside a bound of 133, whatever the untangling did (``bench_joints.py --only
@@ -33,9 +33,9 @@ def test_a_crease_node_turned_over_within_its_plane_is_smoothed_back():
     joints, _ = hand.hand_joints(mesh)
     j = joints[[x.name for x in joints].index("little.end")]
     lim = (-math.radians(10), math.radians(120))
-    # the hinge propose_axis_vertices gave for 120 degrees when this was written (it now gives
-    # (4249, 4270), one node over, where fewer of the crease nodes folded below turn against)
-    axis = (4248, 4270)
+    axis = propose_axis_vertices(
+        mesh, j.moving, j.reference, j.face, bend=hand.PALM, offset=hand.HINGE_SHIFT, limits=lim
+    )
     j = Joint(j.moving, j.reference, j.face, axis_vertices=axis, limits=lim, name=j.name)
     rig = JointRig(mesh, [j])
     angles = np.array([math.radians(100)])
