@@ -27,6 +27,35 @@ from _joint_fixtures import HAND  # noqa: E402
 SPOT = HAND.parent / "spot_triangulated.obj"
 
 
+def _tip_layout(mesh, tip):
+    """A joint at ``tip`` as ``bench_joints.py --only limbs`` builds it: the moving contour a level of
+    the geodesic distance from the tip at 0.3 of the tip's distance from the body, the reference
+    contour a level 1.2 limb radii further, the face at the tip, limits -10 / 120 degrees.
+    Returns (moving, reference, face, limits)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from simplex_addon.core.contours import contour_from_level
+
+    p, e = mesh.points, mesh.edges
+    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
+    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
+
+    def geodesic(source):
+        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
+
+    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
+
+    def loop(at):
+        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
+
+    moving = loop(s)
+    q = p[moving.nodes]
+    ref = loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
+    return moving, ref, int(mesh.corner_faces[tip, 0]), (-math.radians(10), math.radians(120))
+
+
 def test_a_reference_contour_ahead_of_the_crease_has_no_reach_bound_of_zero():
     """spot's head, as ``bench_joints.py --only limbs`` builds it (the crease at 0.3 of the tip's
     geodesic distance from the body, the reference contour a level of that distance 1.2 radii
@@ -36,34 +65,14 @@ def test_a_reference_contour_ahead_of_the_crease_has_no_reach_bound_of_zero():
     head turns fold-free within that bound."""
     if not SPOT.exists():
         pytest.skip(f"{SPOT} is missing")
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    from simplex_addon.core.contours import contour_from_level
     from simplex_addon.core.io import load_triangle_mesh
 
     v, f = load_triangle_mesh(SPOT)
     m = trimesh.Trimesh(v, f, process=True)
     mesh = from_triangles(*trimesh.remesh.subdivide(np.asarray(m.vertices), np.asarray(m.faces)))
-    p, e = mesh.points, mesh.edges
-    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
-    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
-
-    def geodesic(source):
-        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
-
-    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
-    tip = 22752  # the head: a farthest node from the body within 8 rings
-    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
-
-    def loop(at):
-        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
-
-    moving = loop(s)
-    q = p[moving.nodes]
-    ref = loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
-    face = int(mesh.corner_faces[tip, 0])
-    limits = (-math.radians(10), math.radians(120))
+    p = mesh.points
+    # the head: a farthest node from the body within 8 rings
+    moving, ref, face, limits = _tip_layout(mesh, 22752)
     # the hinge the old bound proposed (and for which the bound said 0)
     old = Joint(moving, ref, face, axis_vertices=(8679, 20401), limits=limits, name="head")
     reg = joint_regions(mesh, old)
@@ -120,34 +129,13 @@ def test_a_limb_that_widens_beyond_the_crease_is_bounded_by_its_ends_heights():
     115 degrees without a fold."""
     if not ARMADILLO.exists():
         pytest.skip(f"{ARMADILLO} is missing")
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    from simplex_addon.core.contours import contour_from_level
-
     m = trimesh.load(ARMADILLO, process=True, force="mesh")
     v, f = np.asarray(m.vertices), np.asarray(m.faces)
     for _ in range(2):
         v, f = trimesh.remesh.subdivide(v, f)
     mesh = from_triangles(v, f)
-    p, e = mesh.points, mesh.edges
-    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
-    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
-
-    def geodesic(source):
-        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
-
-    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
-    tip = 6969
-    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
-
-    def loop(at):
-        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
-
-    moving, face = loop(s), int(mesh.corner_faces[tip, 0])
-    limits = (-math.radians(10), math.radians(120))
-    q = p[moving.nodes]
-    ref = loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
+    p = mesh.points
+    moving, ref, face, limits = _tip_layout(mesh, 6969)
     old = Joint(moving, ref, face, axis_vertices=(4616, 10793), limits=limits, name="tip")
     (lo, hi), _ = fold_free_range(mesh, old, parts=True)
     assert math.radians(100) < hi < math.radians(115)
@@ -169,33 +157,13 @@ def test_each_half_of_a_band_bends_by_itself():
     hinge proposed for that bound turns to 120 without a fold."""
     if not BLUB.exists():
         pytest.skip(f"{BLUB} is missing")
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    from simplex_addon.core.contours import contour_from_level
     from simplex_addon.core.io import load_triangle_mesh
 
     v, f = load_triangle_mesh(BLUB)
     m = trimesh.Trimesh(v, f, process=True)
     mesh = from_triangles(np.asarray(m.vertices), np.asarray(m.faces))
-    p, e = mesh.points, mesh.edges
-    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
-    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
-
-    def geodesic(source):
-        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
-
-    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
-    tip = 7181
-    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
-
-    def loop(at):
-        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
-
-    moving, face = loop(s), int(mesh.corner_faces[tip, 0])
-    limits = (-math.radians(10), math.radians(120))
-    q = p[moving.nodes]
-    ref = loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
+    p = mesh.points
+    moving, ref, face, limits = _tip_layout(mesh, 7181)
     old = JointRig(mesh, [Joint(moving, ref, face, axis_vertices=(13403, 13193), limits=limits, name="tip")])
     hi = old.fold_free[0][1]
     assert math.radians(100) < hi < math.radians(110)
@@ -216,31 +184,10 @@ def test_a_reference_contour_ahead_of_the_crease_is_bounded_by_its_halves():
     path = HAND.parent / "fertility.off"
     if not path.exists():
         pytest.skip(f"{path} is missing")
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    from simplex_addon.core.contours import contour_from_level
-
     m = trimesh.load(path, process=True, force="mesh")
     mesh = from_triangles(np.asarray(m.vertices), np.asarray(m.faces))
-    p, e = mesh.points, mesh.edges
-    w = np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1)
-    graph = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(mesh.n_nodes,) * 2)
-
-    def geodesic(source):
-        return dijkstra(graph, directed=False, indices=[int(source)], min_only=True)
-
-    body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
-    tip = 739
-    g, s = geodesic(tip), 0.3 * geodesic(body)[tip]
-
-    def loop(at):
-        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * w.mean()].mean(axis=0))
-
-    q = p[loop(s).nodes]
-    moving, ref = loop(s), loop(s + 1.2 * float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean()))
-    face = int(mesh.corner_faces[tip, 0])
-    limits = (-math.radians(10), math.radians(120))
+    p = mesh.points
+    moving, ref, face, limits = _tip_layout(mesh, 739)
     # the hinge proposed before the halves bounded it
     j = Joint(moving, ref, face, axis_vertices=(3666, 6036), limits=limits, name="tip 739")
     reg = joint_regions(mesh, j)
