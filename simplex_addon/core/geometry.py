@@ -28,6 +28,8 @@ __all__ = [
     "component_volumes",
     "FanMeasure",
     "curvature_colors",
+    "face_fans",
+    "node_areas",
 ]
 
 
@@ -392,3 +394,28 @@ def curvature_colors(values, percentile: float = 98.0) -> np.ndarray:
     out = np.ones((len(v), 4), dtype=np.float32)
     out[:, :3] = rgb
     return out
+
+
+def face_fans(mesh, p: np.ndarray):
+    """Every face's centroid and vector area (the sum of its centroid fan's cross products) at ``p``.
+
+    Returns ``(centroids, vector areas, sizes, face_vertices, face of each corner)``.
+    """
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    fo = np.repeat(np.arange(len(sizes)), sizes)
+    cen = np.stack([np.bincount(fo, weights=p[fv, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    cen /= sizes[:, None]
+    nxt = np.arange(1, len(fv) + 1)
+    nxt[off[1:] - 1] = off[:-1]
+    cr = np.cross(p[fv] - cen[fo], p[fv[nxt]] - cen[fo])
+    vec = np.stack([np.bincount(fo, weights=cr[:, k], minlength=len(sizes)) for k in range(3)], axis=1)
+    return cen, vec, sizes, fv, fo
+
+
+def node_areas(mesh, x: np.ndarray) -> np.ndarray:
+    """(n,) each node's share of the surface at ``x``: every face's fan area split evenly among its nodes."""
+    _, vec, sizes, fv, fo = face_fans(mesh, x)
+    share = 0.5 * np.linalg.norm(vec, axis=1) / sizes
+    return np.bincount(fv, weights=share[fo], minlength=len(x))

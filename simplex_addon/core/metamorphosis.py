@@ -81,6 +81,8 @@ from scipy.sparse.csgraph import connected_components
 from .convert import from_triangles, to_triangles
 from .errors import DivergenceError, ParameterError, PlanError, TopologyError
 from .fitting import FitStage, MeshTarget, adaptation_criterion, fit, fold_count, mean_edge_length
+from .geometry import face_fans as _face_fans
+from .geometry import node_areas as _node_areas
 from .mesh import SimplexMesh
 from .solver import Solver, SolverParams
 from .topology import (
@@ -476,31 +478,6 @@ EVEN_PATIENCE = 3
 #: twice-cut eight.off's probe on torus.off kept about 300 folded nodes to 800 steps; to 0.12, none at 400 (median
 #: longest / shortest edge 2.05 against 3.55); the cut torus.off's on the eight none at 200 (0.14; 484 at 0.81).
 EVEN_ENOUGH = 0.1
-
-
-def _face_fans(mesh: SimplexMesh, p: np.ndarray):
-    """Every face's centroid and vector area (the sum of its centroid fan's cross products) at ``p``.
-
-    Returns ``(centroids, vector areas, sizes, face_vertices, face of each corner)``.
-    """
-    off = np.asarray(mesh.face_offsets, dtype=np.int64)
-    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
-    sizes = np.diff(off)
-    fo = np.repeat(np.arange(len(sizes)), sizes)
-    cen = np.stack([np.bincount(fo, weights=p[fv, k], minlength=len(sizes)) for k in range(3)], axis=1)
-    cen /= sizes[:, None]
-    nxt = np.arange(1, len(fv) + 1)
-    nxt[off[1:] - 1] = off[:-1]
-    cr = np.cross(p[fv] - cen[fo], p[fv[nxt]] - cen[fo])
-    vec = np.stack([np.bincount(fo, weights=cr[:, k], minlength=len(sizes)) for k in range(3)], axis=1)
-    return cen, vec, sizes, fv, fo
-
-
-def _node_areas(mesh: SimplexMesh, x: np.ndarray) -> np.ndarray:
-    """(n,) each node's share of the surface at ``x``: every face's fan area split evenly among its nodes."""
-    _, vec, sizes, fv, fo = _face_fans(mesh, x)
-    share = 0.5 * np.linalg.norm(vec, axis=1) / sizes
-    return np.bincount(fv, weights=share[fo], minlength=len(x))
 
 
 def _even_on_sphere(mesh: SimplexMesh, x: np.ndarray, patience: int = EVEN_PATIENCE) -> np.ndarray:

@@ -37,6 +37,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .fitting import FoldTest, MeshTarget
+from .geometry import node_areas
 from .mesh import SimplexMesh
 
 __all__ = ["UntangleResult", "bad_nodes", "even_crowd", "fit_of", "target_cover", "untangle", "untangle_copy"]
@@ -432,9 +433,7 @@ def fit_of(mesh: SimplexMesh, target: MeshTarget, distances) -> dict:
 
 def _even_region(p: np.ndarray, mesh: SimplexMesh, nb: np.ndarray, region: np.ndarray, target: MeshTarget, w):
     """One round of :func:`even_crowd`: the weights fed back by the nodes' areas, then weighted sweeps on B."""
-    from .metamorphosis import _node_areas
-
-    q = _node_areas(mesh, p)
+    q = node_areas(mesh, p)
     q /= np.median(q)
     w = np.clip(w * np.maximum(q, 1e-12) ** EVEN_GAMMA, 1e-8, 1e8)
     w /= np.exp(np.log(w).mean())
