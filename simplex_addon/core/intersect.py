@@ -23,12 +23,24 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["SelfIntersections", "mesh_self_intersections", "triangle_self_intersections"]
+__all__ = [
+    "FRAME_CAP",
+    "SelfIntersections",
+    "frame_crossings",
+    "frames_cap",
+    "mesh_self_intersections",
+    "triangle_self_intersections",
+]
 
 #: Candidate pairs listed and tested at once (bounds the memory: about 1 kB per pair, whatever the total).
 CHUNK = 200_000
 #: Pairs within the first class listed at once by ``query_pairs`` (about 150 B each) when known to be no more.
 PAIRS_AT_ONCE = 2_000_000
+#: A per-frame check (a morph's frames, a bake) counts crossing pairs up to at least this many, then stops
+#: with a lower bound (a crumpled 20k-node frame has about 1.9 billion candidate pairs: an hour in full).
+FRAME_CAP = 1000
+#: ... or up to this many times the count of the frames' start, where that is more.
+FRAME_CAP_FACTOR = 10
 
 
 @dataclass(frozen=True)
@@ -76,7 +88,7 @@ def _blocks(counts: np.ndarray, budget: int):
         s = e
 
 
-def _candidate_chunks(centre: np.ndarray, radius: np.ndarray, budget: int = CHUNK):
+def _candidate_chunks(centre: np.ndarray, radius: np.ndarray, budget: int = CHUNK, lazy: bool = False):
     """Pairs i < j whose bounding spheres meet (a superset of the crossing pairs), in chunks of about ``budget``.
 
     The triangles are put in classes of radius doubling from the 90th percentile's; each
@@ -86,6 +98,11 @@ def _candidate_chunks(centre: np.ndarray, radius: np.ndarray, budget: int = CHUN
     ``count_neighbors``) and listed a block of queries at a time, so memory stays bounded by
     ``budget`` pairs however many there are (a crumpled copy whose large faces span the whole
     surface has hundreds of millions).
+
+    ``lazy``: the same pairs, counted a growing slice of queries at a time (256, doubling) and never all
+    at once (``query_pairs`` only where a sample says they are few), so a caller that stops early (a
+    limit) does not first count them all (a crumpled 20k frame: 1.8 billion, about 20 s); the chunks
+    come in another order and size.
     """
     from itertools import chain
 
@@ -114,30 +131,35 @@ def _candidate_chunks(centre: np.ndarray, radius: np.ndarray, budget: int = CHUN
                 continue
             if i == j == 0:
                 # query_pairs lists them all at once: only where they are known to be few enough (a sample's
-                # count first, then the exact one; ordered pairs, each point with itself too)
+                # count first, then the exact one; ordered pairs, each point with itself too; lazy: the
+                # sample's alone, with a margin, never counting them all)
                 sample = trees[0].data[:: max(1, len(mj) // 2048)]
                 few = cKDTree(sample).count_neighbors(trees[0], 2.0 * r_j) * len(mj) / len(sample) / 2
-                if few > PAIRS_AT_ONCE / 4:
+                if few > PAIRS_AT_ONCE / 4 and not lazy:
                     few = (int(trees[0].count_neighbors(trees[0], 2.0 * r_j)) - len(mj)) // 2
-                if few <= PAIRS_AT_ONCE:
+                if few <= PAIRS_AT_ONCE / (4 if lazy else 1):
                     p = trees[0].query_pairs(2.0 * r_j, output_type="ndarray")
                     if len(p):
                         yield meet(mj[p[:, 0]], mj[p[:, 1]])
                     continue
-            reach = radius[mj] + float(radius[mi].max())
-            counts = np.asarray(trees[i].query_ball_point(centre[mj], reach, return_length=True), dtype=np.int64)
-            if not counts.sum():
-                continue
-            for blk in _blocks(counts, budget):
-                lists = trees[i].query_ball_point(centre[mj[blk]], reach[blk])
-                k = int(counts[blk].sum())
-                if not k:
+            reach_all = radius[mj] + float(radius[mi].max())
+            s, step = 0, (256 if lazy else len(mj))
+            while s < len(mj):
+                q, reach = mj[s : s + step], reach_all[s : s + step]
+                s, step = s + step, 2 * step
+                counts = np.asarray(trees[i].query_ball_point(centre[q], reach, return_length=True), dtype=np.int64)
+                if not counts.sum():
                     continue
-                a = np.repeat(mj[blk], counts[blk])
-                b = mi[np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=k)]
-                keep = a != b if i < j else a < b  # a pair within one class once
-                if keep.any():
-                    yield meet(a[keep], b[keep])
+                for blk in _blocks(counts, budget):
+                    lists = trees[i].query_ball_point(centre[q[blk]], reach[blk])
+                    k = int(counts[blk].sum())
+                    if not k:
+                        continue
+                    a = np.repeat(q[blk], counts[blk])
+                    b = mi[np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=k)]
+                    keep = a != b if i < j else a < b  # a pair within one class once
+                    if keep.any():
+                        yield meet(a[keep], b[keep])
 
 
 def _candidate_pairs(centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -165,7 +187,7 @@ def _segments_hit(o, e, v0, v1, v2):
     return hit, o + t[:, None] * e
 
 
-def triangle_self_intersections(vertices, triangles, limit: int | None = None) -> SelfIntersections:
+def triangle_self_intersections(vertices, triangles, limit: int | None = None, lazy: bool = False) -> SelfIntersections:
     """The pairs of triangles of one surface that cross each other (sharing no vertex).
 
     Parameters
@@ -176,6 +198,10 @@ def triangle_self_intersections(vertices, triangles, limit: int | None = None) -
         Stop once more than this many crossing pairs are found (a caller that only needs to
         know whether a count exceeds a bound): the result then has ``complete`` False and
         ``count`` is a lower bound, above ``limit``.
+    lazy : bool
+        List the candidate pairs a small slice at a time, never counting them all first (the same
+        pairs when complete; with ``limit``, a crumpled surface stops in seconds, not after counting
+        its billions of candidates; which pairs a stopped search found differs).
 
     Returns
     -------
@@ -207,7 +233,7 @@ def triangle_self_intersections(vertices, triangles, limit: int | None = None) -
     found, where = [], []
     n_cand = n_found = 0
     complete = True
-    for chunk in _candidate_chunks(centre, radius):
+    for chunk in _candidate_chunks(centre, radius, lazy=lazy):
         for s in range(0, len(chunk), CHUNK):
             p = chunk[s : s + CHUNK]
             a, b = p[:, 0], p[:, 1]
@@ -241,7 +267,7 @@ def triangle_self_intersections(vertices, triangles, limit: int | None = None) -
     return SelfIntersections(pairs, np.unique(pairs), np.concatenate(where), n_cand, complete)
 
 
-def mesh_self_intersections(mesh, points=None, limit: int | None = None) -> SelfIntersections:
+def mesh_self_intersections(mesh, points=None, limit: int | None = None, lazy: bool = False) -> SelfIntersections:
     """Crossing face pairs of a simplex mesh as rendered (centroid fans, ends left open).
 
     Parameters
@@ -252,6 +278,8 @@ def mesh_self_intersections(mesh, points=None, limit: int | None = None) -> Self
         Positions to test on ``mesh``'s structure (a morph's frame).
     limit : int, optional
         Stop past this many crossing pairs (:func:`triangle_self_intersections`).
+    lazy : bool
+        The candidates a slice at a time (:func:`triangle_self_intersections`).
 
     Returns
     -------
@@ -273,7 +301,22 @@ def mesh_self_intersections(mesh, points=None, limit: int | None = None) -> Self
             raise ParameterError(f"points must have shape ({mesh.n_nodes}, 3); got {p.shape}")
         mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
     verts, tris = to_triangles(mesh, "centroid")
-    res = triangle_self_intersections(verts, tris, limit=limit)
+    res = triangle_self_intersections(verts, tris, limit=limit, lazy=lazy)
     face_of = np.flatnonzero(~np.asarray(mesh.face_is_end))[tris[:, 0] - mesh.n_nodes]
     faces = np.unique(face_of[res.pairs]) if res.count else np.zeros(0, np.int64)
     return SelfIntersections(res.pairs, faces, res.points, res.candidates, res.complete)
+
+
+def frames_cap(mesh, start=None) -> int:
+    """The count past which a per-frame check stops: ``max(FRAME_CAP, FRAME_CAP_FACTOR x`` the crossings of
+    ``start`` (positions on ``mesh``'s structure; default ``mesh``'s own)``)``, the start itself counted up
+    to ``FRAME_CAP_FACTOR * FRAME_CAP`` at most (a start crumpled past it gives a cap of that times ten)."""
+    c = mesh_self_intersections(mesh, start, limit=FRAME_CAP_FACTOR * FRAME_CAP, lazy=True).count
+    return max(FRAME_CAP, FRAME_CAP_FACTOR * int(c))
+
+
+def frame_crossings(mesh, points, cap: int) -> tuple[int, bool]:
+    """Crossing pairs of one frame ``points`` on ``mesh``'s structure, counted up to past ``cap``:
+    ``(count, complete)``; ``complete`` False: ``count`` is a lower bound (at least that many cross)."""
+    res = mesh_self_intersections(mesh, points, limit=cap, lazy=True)
+    return int(res.count), bool(res.complete)

@@ -98,28 +98,37 @@ from .transform import adapt_resolution
 __all__ = ["MorphPlan", "check_frames", "find_tunnel_faces", "plan_morph", "surface_distances"]
 
 
-def check_frames(mesh: SimplexMesh, states) -> list:
+def check_frames(mesh: SimplexMesh, states, cap: int | None = None) -> list:
     """Folded nodes and self-intersections of each state on ``mesh``'s structure (a morph's frames).
 
     Parameters
     ----------
     mesh : SimplexMesh
-        The structure.
+        The structure (its own positions: the frames' start, for the cap).
     states : (k, n, 3) array-like
         Positions, one state per row (:attr:`~.morph.MorphResult.states`).
+    cap : int, optional
+        Count each frame's crossings up to past this many, then stop (default
+        :func:`~.intersect.frames_cap`: ``max(1000, 10 x`` the start's count``)``): a crumpled frame
+        costs seconds, not the hour of its billions of candidate pairs.
 
     Returns
     -------
     list of dict
-        ``{"folds": fold_count, "intersections": crossing triangle pairs}`` per state
-        (:func:`~.fitting.fold_count`, :func:`~.intersect.mesh_self_intersections`).
+        ``{"folds": fold_count, "intersections": crossing triangle pairs, "complete": bool}`` per state
+        (:func:`~.fitting.fold_count`, :func:`~.intersect.mesh_self_intersections`); ``complete`` False:
+        ``intersections`` is a lower bound (at least that many pairs cross).
     """
-    from .intersect import mesh_self_intersections
+    from .intersect import frame_crossings, frames_cap
 
-    return [
-        dict(folds=int(fold_count(mesh, x)), intersections=int(mesh_self_intersections(mesh, x).count))
-        for x in np.asarray(states, dtype=np.float64)
-    ]
+    states = np.asarray(states, dtype=np.float64)
+    if cap is None:
+        cap = frames_cap(mesh)
+    out = []
+    for x in states:
+        c, complete = frame_crossings(mesh, x, cap)
+        out.append(dict(folds=int(fold_count(mesh, x)), intersections=c, complete=complete))
+    return out
 
 
 #: Steps of curvature continuity that turn A's copy into a blob before it is stretched onto B.

@@ -189,47 +189,58 @@ def event_text(ev: dict) -> str:
 CHECK_BUDGET = 600_000
 
 
-def check_bake(legs, budget: int = CHECK_BUDGET, should_stop=None) -> dict:
+def check_bake(legs, budget: int = CHECK_BUDGET, should_stop=None, cap: int | None = None) -> dict:
     """Is every baked state a valid surface? Folded nodes (:func:`core.fitting.fold_count`) of every state
     of every leg ``(mesh, states)``, and crossing triangle pairs (``core.intersect``, where the core has
     it) of every state, or of every k-th one beyond ``budget`` node-states; the states as baked (float32,
-    as Blender and the .blend keep them).
+    as Blender and the .blend keep them). Each state's crossings are counted up to past ``cap`` (default
+    :func:`core.intersect.frames_cap` of the leg's first state: ``max(1000, 10 x`` its count``)``), then
+    the count is a lower bound: a crumpled state costs seconds, not the hour of its billions of pairs.
 
     Returns ``{"states", "folds_max", "folded_states", "intersections_max", "intersecting_states",
-    "checked"}`` (``intersections_max`` None where the core has no self-intersection test).
+    "checked", "intersections_complete"}`` (``intersections_max`` None where the core has no
+    self-intersection test; ``intersections_complete`` False: some state's count, and so maybe
+    ``intersections_max``, is a lower bound).
     ``should_stop()`` (True: stop, raising the same stop as :func:`morph_legs`) is asked between states.
     """
     from .fitting import fold_count
 
     try:
-        from .intersect import mesh_self_intersections
+        from .intersect import frame_crossings, frames_cap
     except ImportError:
-        mesh_self_intersections = None
-    folds, crossings, total = [], [], 0
+        frame_crossings = frames_cap = None
+    folds, crossings, total, complete = [], [], 0, True
     work = sum(m.n_nodes * len(st) for m, st in legs)
     every = max(1, int(np.ceil(work / max(budget, 1))))
     for m, states in legs:
         # as baked: Blender keeps float32 positions (a face left flat by a join can fold or not by rounding)
-        for i, x in enumerate(np.asarray(states, dtype=np.float32).astype(np.float64)):
+        baked = np.asarray(states, dtype=np.float32).astype(np.float64)
+        leg_cap = cap
+        if frame_crossings is not None and leg_cap is None and len(baked):
+            leg_cap = frames_cap(m, baked[0])
+        for i, x in enumerate(baked):
             if should_stop is not None and should_stop():
                 raise _Stopped()
             folds.append(int(fold_count(m, x)))
             last = i == len(states) - 1
-            if mesh_self_intersections is not None and (total % every == 0 or last):
-                crossings.append(int(mesh_self_intersections(m, x).count))
+            if frame_crossings is not None and (total % every == 0 or last):
+                c, done = frame_crossings(m, x, leg_cap)
+                crossings.append(c)
+                complete &= done
             total += 1
     return {
         "states": total,
         "folds_max": max(folds, default=0),
         "folded_states": sum(1 for f in folds if f),
-        "intersections_max": max(crossings, default=0) if mesh_self_intersections is not None else None,
+        "intersections_max": max(crossings, default=0) if frame_crossings is not None else None,
         "intersecting_states": sum(1 for c in crossings if c),
         "checked": len(crossings),
+        "intersections_complete": complete,
     }
 
 
 def check_text(check: dict) -> str:
-    """:func:`check_bake` in a few words for a report."""
+    """:func:`check_bake` in a few words for a report (a count that is a lower bound says "at least")."""
     text = (
         f"every baked state fold-free ({check['states']} states)"
         if not check["folds_max"]
@@ -240,10 +251,12 @@ def check_text(check: dict) -> str:
         return text
     if not check["intersections_max"]:
         return text + f", none crossing itself ({check['checked']} checked)"
-    return text + (
-        f", {check['intersecting_states']} of {check['checked']} checked cross themselves (at most "
-        f"{check['intersections_max']} triangle pairs)"
+    most = (
+        f"at most {check['intersections_max']} triangle pairs"
+        if check.get("intersections_complete", True)
+        else f"at least {check['intersections_max']} triangle pairs in the worst: counts stopped there"
     )
+    return text + f", {check['intersecting_states']} of {check['checked']} checked cross themselves ({most})"
 
 
 class Stopped(Exception):

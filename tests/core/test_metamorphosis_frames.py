@@ -81,7 +81,8 @@ def test_both_legs_to_torus_off_are_fold_free_and_never_cross_themselves(torus_o
     # check_frames is fold_count and the crossing count, frame by frame
     s0, s1 = plan.legs[1]
     (c,) = check_frames(s0, [s1])
-    assert c == dict(folds=fold_count(s0, s1), intersections=mesh_self_intersections(s0, s1).count)
+    x = mesh_self_intersections(s0, s1)
+    assert c == dict(folds=fold_count(s0, s1), intersections=x.count, complete=True) and x.complete
 
 
 def test_the_first_leg_ends_on_the_copy_with_membranes_across_the_tunnel(torus_off_plan):
