@@ -541,12 +541,14 @@ SPHERE_PATIENCE = 15
 #: Signed cover (:func:`~.untangle.target_cover`) above which a copy wraps B more than once (B's own simplex dual
 #: reads 0.96-0.97; the wrapped copies of spot -> bob and armadillo -> torus.off 1.9-3.5).
 WRAP_COVER = 1.1
-#: A copy whose signed cover of B is below this share of its unsigned cover is turned over on B (a third or more of
-#: its area facing against B's normal): blub -> bob's copy read 0.21 / 1.12, a single cover 0.99 / 0.99. It counts
+#: A copy whose signed cover of B is below this share of its unsigned cover is turned over on B (its area facing
+#: against B's normal above a third of that facing along it, about a quarter of the whole): blub -> bob's copy read
+#: 0.21 / 1.12, a single cover 0.99 / 0.99. It counts
 #: as wrapping B in :func:`_badness`, so A's evened sphere is tried.
 TURNED_COVER = 0.5
 #: The copy's last T5s on faces off B (:func:`_refine_far_faces`) are dropped where their refit raises its signed
-#: cover by more than this: each round's refit spreads a pile further (spot -> bob's copy 1.83 -> 2.04 -> 2.36 ->
+#: cover more than this above the larger of its cover before and 1 (:func:`_covers_more`; a rise towards 1 is no
+#: pile): each round's refit spreads a pile further (spot -> bob's copy 1.83 -> 2.04 -> 2.36 ->
 #: 2.42 in its three rounds, its accuracy within the targets).
 COVER_SLACK = 0.05
 
