@@ -37,7 +37,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial.transform import Rotation, Slerp
 
-__all__ = ["fit_rotation", "neighbour_normals", "plane_normal", "joint_report"]
+__all__ = ["FoldCheck", "fit_rotation", "neighbour_normals", "plane_normal", "joint_report"]
 
 
 def neighbour_normals(points, neighbors) -> np.ndarray:
@@ -70,6 +70,111 @@ def _angle(x, y) -> float:
     return float(np.degrees(np.arctan2(np.linalg.norm(np.cross(x, y)), float(x @ y))))
 
 
+class FoldCheck:
+    """:func:`joint_report`'s fold test with its rest-side work done once (many poses of one rig).
+
+    The parts' segmentation, the nodes each part's motion is fitted on, the rest normals and the
+    nodes folded at rest depend on the topology and the rest positions only;
+    :func:`~.joint_range.measured_fold_range` poses one joint at many turns and counts
+    ``n_joint_folded`` through :meth:`joint_folded` (:func:`joint_report` uses the same code).
+
+    Parameters
+    ----------
+    mesh : SimplexMesh
+    rest_points : (n, 3) array-like
+    joints, regions : sequences of Joint and JointRegions
+    """
+
+    def __init__(self, mesh, rest_points, joints, regions):
+        p0 = np.asarray(rest_points, dtype=np.float64)
+        nb = np.asarray(mesh.neighbors, dtype=np.int64)
+        n = len(nb)
+        band = np.zeros(n, dtype=bool)
+        for reg in regions:
+            band |= reg.band
+        i = np.repeat(np.arange(n), 3)
+        j = nb.ravel()
+        ok = ~band[i] & ~band[j]
+        _, seg = connected_components(
+            csr_matrix((np.ones(int(ok.sum())), (i[ok], j[ok])), shape=(n, n)), directed=False
+        )
+        seg = np.where(band, -1, seg)
+        junction = np.zeros(n, dtype=bool)
+        junction[i[band[j]]] = True  # rigid nodes next to a band: the joins a relaxation may bend
+        fits = {}
+        for s in np.unique(seg[seg >= 0]):
+            part = seg == s
+            fit = np.flatnonzero(part & ~junction)  # the part's motion from what it moves rigidly
+            if len(fit) < 4:
+                fit = np.flatnonzero(part)
+            while len(fit) < 4:  # an island of a node or two between bands: fit it with its surroundings
+                grow = np.zeros(n, dtype=bool)
+                grow[fit] = True
+                grow[nb[fit].ravel()] = True
+                fit = np.flatnonzero(grow)
+            fits[int(s)] = fit
+        n0 = neighbour_normals(p0, nb)
+
+        def label_of(nodes):
+            lab = seg[nodes]
+            lab = lab[lab >= 0]
+            return int(np.bincount(lab).argmax()) if len(lab) else None
+
+        pairs, sels = [], []
+        done = np.zeros(n, dtype=bool)
+        mask = seg >= 0
+        for jt, reg in zip(joints, regions):
+            ref = label_of(np.asarray(jt.reference.nodes))
+            outer = reg.moving_side & ~reg.band
+            edge = np.flatnonzero(outer & reg.band[nb].any(axis=1))  # beyond this band, not a later one
+            mov = label_of(edge) if len(edge) else label_of(np.flatnonzero(outer))
+            pairs.append((ref, mov))
+            sel = reg.band & ~done
+            sels.append(sel)
+            done |= reg.band
+            mask |= sel
+        self.p0, self.nb, self.n, self.band, self.seg, self.fits = p0, nb, n, band, seg, fits
+        self.i, self.j = i, j
+        self.n0, self.pairs, self.sels, self.mask = n0, pairs, sels, mask
+        self.regions = list(regions)
+        self.rest_folded = (
+            np.einsum("ij,ij->i", n0, n0[nb].mean(axis=1)) < 0
+        )  # against itself only the local test bites
+
+    def motions(self, posed_points) -> tuple:
+        """Each part's fitted rotation (a dict by part label) and each joint's ``(ra, rb, half)``:
+        the fixed and moving parts' rotations and the halfway one between them."""
+        p1 = np.asarray(posed_points, dtype=np.float64)
+        rot = {s: fit_rotation(self.p0[fit], p1[fit]) for s, fit in self.fits.items()}
+        out = []
+        for ref, mov in self.pairs:
+            ra = rot.get(ref, np.eye(3)) if ref is not None else np.eye(3)
+            rb = rot.get(mov, ra) if mov is not None else ra
+            half = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([ra, rb])))([0.5]).as_matrix()[0]
+            out.append((ra, rb, half))
+        return rot, out
+
+    def folded(self, posed_points, n1=None, motions=None) -> np.ndarray:
+        """(n,) bool: the nodes folded at ``posed_points`` (see the module's docstring)."""
+        p1 = np.asarray(posed_points, dtype=np.float64)
+        nb, seg, n0 = self.nb, self.seg, self.n0
+        n1 = neighbour_normals(p1, nb) if n1 is None else n1
+        rot, joint_motions = self.motions(p1) if motions is None else motions
+        expected = np.empty_like(n0)
+        for s, r in rot.items():
+            sel = seg == s
+            expected[sel] = n0[sel] @ r.T
+        for sel, (_, _, half) in zip(self.sels, joint_motions):
+            expected[sel] = n0[sel] @ half.T
+        flipped = self.mask & (np.einsum("ij,ij->i", n1, expected) < 0)
+        local = np.einsum("ij,ij->i", n1, n1[nb].mean(axis=1)) < 0
+        return flipped | local
+
+    def joint_folded(self, posed_points) -> np.ndarray:
+        """(n,) bool: folded at ``posed_points`` but not at rest (``joint_report``'s ``joint_folded``)."""
+        return self.folded(posed_points) & ~self.rest_folded
+
+
 def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
     """Folds, bisection errors and roughness of a posed mesh.
 
@@ -96,58 +201,14 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
         a rigid part, between the node's normal and the part's motion of its
         rest normal.
     """
-    p0 = np.asarray(rest_points, dtype=np.float64)
-    p1 = np.asarray(posed_points, dtype=np.float64)
-    nb = np.asarray(mesh.neighbors, dtype=np.int64)
-    n = len(nb)
-    band = np.zeros(n, dtype=bool)
-    for reg in regions:
-        band |= reg.band
-    i = np.repeat(np.arange(n), 3)
-    j = nb.ravel()
-    ok = ~band[i] & ~band[j]
-    _, seg = connected_components(csr_matrix((np.ones(int(ok.sum())), (i[ok], j[ok])), shape=(n, n)), directed=False)
-    seg = np.where(band, -1, seg)
-    rot = {}
-    junction = np.zeros(n, dtype=bool)
-    junction[i[band[j]]] = True  # rigid nodes next to a band: the joins a relaxation may bend
-    for s in np.unique(seg[seg >= 0]):
-        part = seg == s
-        fit = np.flatnonzero(part & ~junction)  # the part's motion from what it moves rigidly
-        if len(fit) < 4:
-            fit = np.flatnonzero(part)
-        while len(fit) < 4:  # an island of a node or two between bands: fit it with its surroundings
-            grow = np.zeros(n, dtype=bool)
-            grow[fit] = True
-            grow[nb[fit].ravel()] = True
-            fit = np.flatnonzero(grow)
-        rot[int(s)] = fit_rotation(p0[fit], p1[fit])
-    n0, n1 = neighbour_normals(p0, nb), neighbour_normals(p1, nb)
-    expected = np.empty_like(n0)
-    mask = seg >= 0
-    for s, r in rot.items():
-        sel = seg == s
-        expected[sel] = n0[sel] @ r.T
+    check = FoldCheck(mesh, rest_points, joints, regions)
+    p0, p1 = check.p0, np.asarray(posed_points, dtype=np.float64)
+    nb, band, seg, i, j = check.nb, check.band, check.seg, check.i, check.j
+    n0, n1 = check.n0, neighbour_normals(p1, nb)
+    rot, joint_motions = check.motions(p1)
+    folded = check.folded(p1, n1, (rot, joint_motions))
     bis, turns = [], []
-    done = np.zeros(n, dtype=bool)
-
-    def label_of(nodes):
-        lab = seg[nodes]
-        lab = lab[lab >= 0]
-        return int(np.bincount(lab).argmax()) if len(lab) else None
-
-    for jt, reg in zip(joints, regions):
-        ref = label_of(np.asarray(jt.reference.nodes))
-        outer = reg.moving_side & ~reg.band
-        edge = np.flatnonzero(outer & reg.band[nb].any(axis=1))  # beyond this band, not a later one
-        mov = label_of(edge) if len(edge) else label_of(np.flatnonzero(outer))
-        ra = rot.get(ref, np.eye(3)) if ref is not None else np.eye(3)
-        rb = rot.get(mov, ra) if mov is not None else ra
-        half = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([ra, rb])))([0.5]).as_matrix()[0]
-        sel = reg.band & ~done
-        expected[sel] = n0[sel] @ half.T
-        done |= reg.band
-        mask |= sel
+    for reg, (ra, rb, half) in zip(regions, joint_motions):
         c0, c1 = plane_normal(p0, reg.crease), plane_normal(p1, reg.crease)
         bis.append(_angle(c1, half @ c0))
         turns.append(float(np.degrees(Rotation.from_matrix(ra.T @ rb).magnitude())))
@@ -160,10 +221,7 @@ def joint_report(mesh, rest_points, posed_points, joints, regions) -> dict:
             c = np.clip(np.einsum("ij,ij->i", n1[nodes], n0[nodes] @ rot[int(s)].T), -1.0, 1.0)
             worst = max(worst, float(np.degrees(np.arccos(c)).max()))
         kinks.append(worst)
-    flipped = mask & (np.einsum("ij,ij->i", n1, expected) < 0)
-    local = np.einsum("ij,ij->i", n1, n1[nb].mean(axis=1)) < 0
-    folded = flipped | local
-    rest_folded = np.einsum("ij,ij->i", n0, n0[nb].mean(axis=1)) < 0  # against itself only the local test bites
+    rest_folded = check.rest_folded
     joint_folded = folded & ~rest_folded
 
     joined = band.copy()

@@ -1,0 +1,146 @@
+"""A joint's fold-free range measured by posing it (core.joint_range, issue 11).
+
+The estimate (``fold_free_range``) is wrong both ways on real meshes; the measurement poses the
+joint with the posing code itself and counts folds with ``joint_report``'s test, so posing at
+the measured limit folds nothing and just past it folds.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from simplex_addon.core import ParameterError, from_triangles
+from simplex_addon.core.contours import contour_from_plane
+from simplex_addon.core.joint_checks import FoldCheck, joint_report
+from simplex_addon.core.joint_range import measured_fold_range
+from simplex_addon.core.joints import Joint, JointRig, fold_free_range, propose_axis_vertices
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _joint_fixtures import HAND, capsule_mesh  # noqa: E402
+from test_joints_bound import _tip_layout  # noqa: E402
+
+DATA = HAND.parent
+
+
+def _folds(mesh, joint, theta):
+    """Nodes folded with ``joint`` alone at ``theta`` (a rig of its own: nothing kept from the measurement)."""
+    rig = JointRig(mesh, [joint])
+    return joint_report(mesh, mesh.points, rig.pose([theta], clamp=False), rig.joints, rig.regions)["n_joint_folded"]
+
+
+def _issue_capsule():
+    """The issue's layout (``bench_joints.py --only capsule``'s first): a band of 0.6 radius each side of
+    the crease, the hinge through the limb's centre."""
+    mesh = capsule_mesh()
+    face = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
+    moving = contour_from_plane(mesh, [0, 0, 0.5], [0, 0, 1])
+    ref = contour_from_plane(mesh, [0, 0, 0.5 - 0.6 * 0.5], [0, 0, 1])
+    axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], offset=0.0)
+    return mesh, Joint(moving, ref, face, axis_vertices=axis)
+
+
+def _tip(name, tip, subdivisions=0):
+    m = trimesh.load(DATA / name, process=True, force="mesh")
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    for _ in range(subdivisions):
+        v, f = trimesh.remesh.subdivide(v, f)
+    mesh = from_triangles(v, f)
+    moving, ref, face, limits = _tip_layout(mesh, tip)
+    axis = propose_axis_vertices(mesh, moving, ref, face, limits=limits)
+    return mesh, Joint(moving, ref, face, axis_vertices=axis, limits=limits, name=f"tip {tip}")
+
+
+def test_the_issue_capsule_measures_where_its_rims_meet():
+    """Its estimate (the halves' 56 degrees, the rims meeting at 58) and j11's scan (0 folds at 60,
+    31 at 64) put the bend's end at about 58-62 degrees: the measurement finds it there, folding
+    none at its limit and some within a degree past it."""
+    mesh, j = _issue_capsule()
+    m = measured_fold_range(mesh, j, max_degrees=(0, 90))
+    assert not m.high_reached and m.high_fold is not None and m.high_folds > 0
+    assert math.radians(56) <= m.high <= math.radians(64)
+    assert 0 < m.high_fold - m.high <= math.radians(1.0) + 1e-9
+    _, hi = fold_free_range(mesh, j)
+    assert abs(m.high - hi) < math.radians(8)  # the estimate is about right on a round limb
+    assert _folds(mesh, j, m.high) == 0
+    assert _folds(mesh, j, m.high_fold) > 0
+    assert m.low == 0.0 and m.low_reached  # the low side was not asked for
+    assert "folds from" in m.describe() and f"{math.degrees(m.high_fold):.0f}°" in m.describe()
+
+
+KITTEN = DATA / "kitten.nf20k.off"
+
+
+def test_a_kitten_tip_folds_inside_its_estimated_bound_and_the_measurement_says_so():
+    """kitten tip 14 as ``bench_joints.py --only limbs`` lays it out (the hinge proposed for -10 /
+    120 degrees): the estimate says 129 degrees, but the joint folds from about 103 (104-120 fold
+    5-18 nodes). The measured range stops short of the estimate, posing there folds nothing, and
+    posing at the first fold found (within a degree past it) folds."""
+    if not KITTEN.exists():
+        pytest.skip(f"{KITTEN} is missing")
+    mesh, j = _tip("kitten.nf20k.off", 14)
+    _, hi = fold_free_range(mesh, j)
+    assert hi > math.radians(125)  # the estimate: too high here
+    m = measured_fold_range(mesh, j, max_degrees=(0, 120))
+    assert not m.high_reached and m.high < hi - math.radians(5)
+    assert _folds(mesh, j, m.high) == 0
+    assert _folds(mesh, j, m.high_fold) > 0 and m.high_fold - m.high <= math.radians(1.0) + 1e-9
+    # every turn the measurement posed below its limit folded none
+    assert all(n == 0 for a, n in m.samples if 0 < a <= m.high)
+
+
+FERTILITY = DATA / "fertility.off"
+
+
+def test_a_fertility_tip_estimated_too_low_measures_fold_free_to_120():
+    """fertility tip 2372: the estimate says 64 degrees (Add Joint warned for nothing), the joint
+    folds none up to 120."""
+    if not FERTILITY.exists():
+        pytest.skip(f"{FERTILITY} is missing")
+    mesh, j = _tip("fertility.off", 2372)
+    _, hi = fold_free_range(mesh, j)
+    assert hi < math.radians(70)
+    m = measured_fold_range(mesh, j, max_degrees=(0, 120))
+    assert m.high_reached and m.high == pytest.approx(math.radians(120)) and m.high_fold is None
+    assert m.covers((0.0, math.radians(120))) and not m.covers((0.0, math.radians(121)))
+    assert _folds(mesh, j, math.radians(120)) == 0
+    assert m.describe().startswith("no fold from 0° to 120°")
+
+
+def test_progress_stops_the_measurement_and_bad_settings_refuse():
+    mesh, j = _issue_capsule()
+    seen = []
+    m = measured_fold_range(mesh, j, max_degrees=(0, 90), progress=lambda f: seen.append(f) or len(seen) >= 3)
+    assert m.cancelled and len(m.samples) == 3 and not m.high_reached and len(seen) == 3
+    assert m.high == pytest.approx(math.radians(15)) and 0 < seen[0] < seen[-1] <= 1
+    with pytest.raises(ParameterError, match="step_degrees"):
+        measured_fold_range(mesh, j, step_degrees=0)
+    with pytest.raises(ParameterError, match="max_degrees"):
+        measured_fold_range(mesh, j, max_degrees=(10, 200))
+
+
+def test_scan_all_records_every_step_and_keeps_the_first_fold():
+    """Past the first fold the samples go on (folds may come and go); the range is the first fold's."""
+    mesh, j = _issue_capsule()
+    first = measured_fold_range(mesh, j, step_degrees=10, max_degrees=(0, 90))
+    every = measured_fold_range(mesh, j, step_degrees=10, max_degrees=(0, 90), scan_all=True)
+    assert (every.high, every.high_fold) == (first.high, first.high_fold)
+    coarse = [round(math.degrees(a), 6) for a, _ in every.samples]
+    assert set(range(10, 91, 10)) <= set(coarse)  # every coarse step posed
+    assert len(first.samples) < len(every.samples)
+
+
+def test_the_fold_check_counts_what_joint_report_counts():
+    """FoldCheck (the rest side done once, what the measurement calls) is joint_report's test."""
+    mesh, j = _issue_capsule()
+    rig = JointRig(mesh, [j])
+    check = FoldCheck(mesh, mesh.points, rig.joints, rig.regions)
+    for a in (60, 90, 120):
+        p = rig.pose([math.radians(a)], clamp=False)
+        r = joint_report(mesh, mesh.points, p, rig.joints, rig.regions)
+        np.testing.assert_array_equal(check.joint_folded(p), r["joint_folded"])
