@@ -207,7 +207,27 @@ def _plain(j) -> dict:
     for key in ("axis", "limits", "axis_nodes", "axis_points"):
         if key in d and hasattr(d[key], "to_list"):
             d[key] = d[key].to_list()
+    if "measured" in d:  # the measured fold-free range (ops/joints.py); a damaged one is dropped, not trusted
+        m = d["measured"].to_dict() if hasattr(d["measured"], "to_dict") else d["measured"]
+        d["measured"] = m if _measured_ok(m) else None
+        if d["measured"] is None:
+            del d["measured"]
     return d
+
+
+_MEASURED_PAIRS = ("range", "reached", "fold", "folds", "extent")
+
+
+def _measured_ok(m) -> bool:
+    """A stored measured range as ops/joints.py writes it: ``key`` (str), ``seconds``, ``step`` and pairs of numbers."""
+    if not isinstance(m, dict) or not isinstance(m.get("key"), str):
+        return False
+    for key in _MEASURED_PAIRS:
+        v = m.get(key)
+        v = v.to_list() if hasattr(v, "to_list") else v
+        if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(isinstance(x, (int, float)) for x in v):
+            return False
+    return all(isinstance(m.get(k, 0.0), (int, float)) for k in ("seconds", "step"))
 
 
 def save_joints(obj, joints: list) -> None:
@@ -224,6 +244,12 @@ def save_joints(obj, joints: list) -> None:
         d["face"] = int(j.get("face", -1))
         d["limits"] = [float(x) for x in j.get("limits", DEFAULT_LIMITS)]
         d["tangent"] = int(bool(j.get("tangent", 0)))
+        m = j.get("measured")
+        if _measured_ok(m):  # the measured fold-free range and what it was measured on
+            d["measured"] = {k: float(m.get(k, 0.0)) for k in ("seconds", "step")}
+            d["measured"]["key"] = m["key"]
+            for key in _MEASURED_PAIRS:
+                d["measured"][key] = [float(x) for x in (m[key].to_list() if hasattr(m[key], "to_list") else m[key])]
         out.append(d)
     obj.data[PROP_JOINTS] = out
 
