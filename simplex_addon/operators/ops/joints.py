@@ -9,7 +9,11 @@ side away from the reference contour), ``"limits"`` (radians) and
 ``"tangent"``. A hinge through two vertices off the moving contour (the
 paper allows any two) is stored as ``"axis_nodes"`` (their indices) and
 ``"axis_points"`` (where they were), and found again by position after a
-topology edit. Older entries have ``"axis_offset"`` instead of ``"axis"``
+topology edit. ``"measured"``: the fold-free range Add / Edit Joint measured by posing the joint
+(:func:`core.joint_range.measured_fold_range`: ``"range"``, ``"fold"``, ``"folds"``, ``"reached"``,
+``"extent"`` per side, ``"step"``, ``"seconds"``) with the ``"key"`` of what it was measured on
+(:func:`measure_key`: the bind positions, the contours' nodes, the hinge, face and tangent ends); the
+panel shows it while the key holds. Older entries have ``"axis_offset"`` instead of ``"axis"``
 (the hinge from that node to the one halfway round): they still load, and
 Edit Joint rewrites them. Each joint's keyable angle is
 ``Object.simplex_joint_angles[<joint name>].angle``: the joint turns by its
@@ -32,6 +36,7 @@ its joint's hinge: the axis vertices are picked again along the bone's X axis.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from contextlib import contextmanager
 from dataclasses import replace
@@ -42,6 +47,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from mathutils import Vector
 
 from ... import core
+from ...core.joint_range import MEASURE_STEP, measured_fold_range
 from ...core.joints import (
     DEFAULT_LIMITS,
     JointRig,
@@ -298,19 +304,142 @@ def sync_axes_from_bones(obj, arm, specs: list, points, contours=None) -> list:
     return changed
 
 
-def _report_fold_bound(op, mesh, joint, reg) -> None:
-    """Warn when the joint's limits go past the turn where its band must fold (core.fold_free_range)."""
-    lo, hi = fold_free_range(mesh, joint, reg)
-    if joint.limits[0] < lo - 1e-9 or joint.limits[1] > hi + 1e-9:
+def positions_digest(obj) -> bytes:
+    """The mesh's bind positions (as Blender stores them) and its counts, hashed: what a measured
+    range was measured on (one ``foreach_get`` and a hash, about a millisecond at 80k nodes)."""
+    h = hashlib.blake2b(repr(bridge.mesh_signature(obj.data)).encode(), digest_size=16)
+    h.update(bridge.read_positions32(obj).tobytes())
+    return h.digest()
+
+
+def measure_key(obj, spec, digest: bytes | None = None) -> str:
+    """What a joint's measured range depends on: the bind positions, the two contours' nodes and
+    the stored hinge, face and tangent ends (not the limits: the poses measured are not clamped)."""
+    h = hashlib.blake2b(positions_digest(obj) if digest is None else digest, digest_size=16)
+    fields = [spec.get(k) for k in ("moving", "reference", "axis", "axis_nodes", "axis_points", "axis_offset")]
+    h.update(repr((fields, int(spec.get("face", -1)), int(bool(spec.get("tangent", 0))))).encode())
+    h.update(repr(_contour_key(obj, [spec])).encode())
+    return h.hexdigest()
+
+
+def stored_measure(obj, spec, digest: bytes | None = None):
+    """The joint's stored measured range if it was measured on the mesh and joint as they are (else None)."""
+    m = spec.get("measured")
+    if not isinstance(m, dict) or m.get("key") != measure_key(obj, spec, digest):
+        return None
+    return m
+
+
+def _measure_extent(limits) -> tuple:
+    """How far each way to measure (degrees): to the limits, at most 180."""
+    lo, hi = (float(x) for x in limits)
+    return min(180.0, max(0.0, -math.degrees(lo))), min(180.0, max(0.0, math.degrees(hi)))
+
+
+def _measure_covers(m, extent) -> bool:
+    """A stored measurement answers for ``extent``: each side found its first fold or went that far."""
+    return all(m["fold"][k] != 0.0 or math.degrees(m["extent"][k]) >= extent[k] - 1e-6 for k in range(2))
+
+
+def measure_joint(context, obj, mesh, joint, reg, spec, step: float = MEASURE_STEP):
+    """The joint's fold-free range measured by posing it (core.joint_range.measured_fold_range) every
+    ``step`` degrees up to its limits, stored in ``spec["measured"]``; a stored one still valid for
+    this mesh and joint, measured as finely, is reused. Shows progress on the cursor. ``step`` 0:
+    none is measured (a stored one is dropped) and None is returned."""
+    if not step > 0:
+        spec.pop("measured", None)
+        return None
+    extent = _measure_extent(joint.limits)
+    key = measure_key(obj, spec)
+    m = spec.get("measured")
+    if (
+        isinstance(m, dict)
+        and m.get("key") == key
+        and m.get("step", math.inf) <= step + 1e-9
+        and _measure_covers(m, extent)
+    ):
+        return m
+    wm = context.window_manager
+    wm.progress_begin(0, 1000)
+    try:
+        r = measured_fold_range(
+            mesh,
+            joint,
+            reg,
+            step_degrees=float(step),
+            max_degrees=extent,
+            progress=lambda f: wm.progress_update(int(1000 * f)),
+        )
+    finally:
+        wm.progress_end()
+    m = {
+        "key": key,
+        "range": [r.low, r.high],
+        "reached": [float(r.low_reached), float(r.high_reached)],
+        "fold": [r.low_fold or 0.0, r.high_fold or 0.0],  # 0: none found
+        "folds": [float(r.low_folds), float(r.high_folds)],
+        "extent": list(r.extent),
+        "seconds": r.seconds,
+        "step": float(step),
+    }
+    spec["measured"] = m
+    return m
+
+
+def measure_covers_limits(m, limits) -> bool:
+    """The stored measured range holds the limits: no fold was found between them."""
+    lo, hi = (float(x) for x in limits)
+    return m["range"][0] <= lo + 1e-9 and hi <= m["range"][1] + 1e-9
+
+
+def measured_text(m, limits) -> str:
+    """A stored measured range in words, against the limits: "folds from 112° (3 nodes)" or "no fold"."""
+    lo, hi = (math.degrees(x) for x in limits)
+    said = []
+    for k in (1, 0):
+        if m["fold"][k] != 0.0:
+            n = int(m["folds"][k])
+            said.append(f"folds from {math.degrees(m['fold'][k]):.0f}° ({n} node{'s' if n != 1 else ''})")
+    if said:
+        a, b = (math.degrees(x) for x in m["range"])
+        return f"{' and '.join(said)} on this mesh, fold-free {a:.0f}° to {b:.0f}°; limits {lo:.0f}° to {hi:.0f}°"
+    return f"no fold from {lo:.0f}° to {hi:.0f}° (its limits) on this mesh"
+
+
+def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
+    """Measure the joint's fold-free range (:func:`measure_joint`) and warn when its limits pass it.
+
+    The warning says the measured figure; the analytic estimate (core.fold_free_range) is kept as
+    advice only: what to change (:func:`core.joints.fold_bound_remedy`). Returns the measured
+    range in words for the operator's report.
+    """
+    m = measure_joint(context, obj, mesh, joint, reg, spec, float(op.measure_step))
+    if m is None:  # not measured: the estimate from the band's shape, as before
+        lo, hi = fold_free_range(mesh, joint, reg)
+        if joint.limits[0] < lo - 1e-9 or joint.limits[1] > hi + 1e-9:
+            op.report(
+                {"WARNING"},
+                f"joint {joint.name!r}: its band is estimated to fold past {math.degrees(lo):.0f}° / "
+                f"{math.degrees(hi):.0f}° (limits {math.degrees(joint.limits[0]):.0f}° / "
+                f"{math.degrees(joint.limits[1]):.0f}°; not measured): {fold_bound_remedy(mesh, joint, reg)}, "
+                "or narrow the limits",
+            )
+        note = fold_bound_unknown(mesh, joint, reg)  # no limb from the reference contour to the crease
+        if note:
+            op.report({"WARNING"}, note)
+        return "fold-free range not measured"
+    text = measured_text(m, joint.limits)
+    if not measure_covers_limits(m, joint.limits):
+        a, b = (math.degrees(x) for x in m["range"])
+        advice = fold_bound_remedy(mesh, joint, reg) or (
+            "move the reference contour further from the crease, or the hinge towards the bend (Hinge Shift)"
+        )
         op.report(
             {"WARNING"},
-            f"joint {joint.name!r}: its band folds past {math.degrees(lo):.0f}° / {math.degrees(hi):.0f}° "
-            f"(limits {math.degrees(joint.limits[0]):.0f}° / {math.degrees(joint.limits[1]):.0f}°): "
-            f"{fold_bound_remedy(mesh, joint, reg)}, or narrow the limits",
+            f"joint {joint.name!r}: {text} (measured by posing it): {advice}, or narrow the limits to "
+            f"{a:.0f}° to {b:.0f}°",
         )
-    note = fold_bound_unknown(mesh, joint, reg)  # no limb from the reference contour to the crease
-    if note:
-        op.report({"WARNING"}, note)
+    return f"measured every {m['step']:g}°: {text} ({m['seconds']:.1f} s)"
 
 
 def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
@@ -397,6 +526,15 @@ class _JointProps:
         soft_max=math.pi,
         description="Highest turn of the joint: poses are clamped to it",
     )
+    measure_step: FloatProperty(
+        name="Measure Every",
+        default=MEASURE_STEP,
+        min=0.0,
+        soft_max=30.0,
+        description="Measure the joint's fold-free range by posing it every this many degrees up to its limits "
+        "(then bisected to 1 degree; about 0.1 s a pose at 20k nodes). A fold that comes and goes between two "
+        "samples can be missed: a smaller step misses less. 0: do not measure",
+    )
     tangent: BoolProperty(
         name="Tangent Ends",
         default=False,
@@ -434,7 +572,7 @@ class _JointAdd(SimplexOperator, _JointProps):
         layout.prop(self, "name")
         layout.prop_search(self, "moving", obj, "vertex_groups")
         layout.prop_search(self, "reference", obj, "vertex_groups")
-        for key in ("face", "axis_a", "axis_b", "axis_shift", "limit_min", "limit_max", "tangent"):
+        for key in ("face", "axis_a", "axis_b", "axis_shift", "limit_min", "limit_max", "tangent", "measure_step"):
             layout.prop(self, key)
 
     def run(self, context):  # (SimplexOperator.execute runs it)
@@ -465,6 +603,7 @@ class _JointAdd(SimplexOperator, _JointProps):
                 if core.joint_regions(mesh, jt).moving_side[reg.crease].all():
                     parent = other["bone"]
             head, tail, x_axis = core.joint_bone(mesh, joint, reg)
+            measured = _report_fold_range(self, context, obj, mesh, joint, reg, spec)  # before any armature edit
             arm, note = joint_armature(context, obj)
             if parent and parent not in arm.data.bones:
                 raise core.ParameterError(
@@ -474,7 +613,6 @@ class _JointAdd(SimplexOperator, _JointProps):
             return self.refuse(exc, f"Cannot add joint to {obj.name!r}")
         if note:
             self.report({"WARNING"}, note)
-        _report_fold_bound(self, mesh, joint, reg)
         spec["bone"] = add_bone(context, arm, self.name, head, tail, x_axis, parent=parent)
         save_joints(obj, joints + [spec])
         ensure_angle_items(obj, joints + [spec])
@@ -482,7 +620,7 @@ class _JointAdd(SimplexOperator, _JointProps):
         self.report(
             {"INFO"},
             f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
-            f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}",
+            f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}; {measured}",
         )
         return {"FINISHED"}
 
@@ -629,7 +767,7 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
         arm, note = stored_armature(context, obj)
         if note:
             self.report({"WARNING"}, note)
-        _report_fold_bound(self, mesh, joint, reg)
+        measured = _report_fold_range(self, context, obj, mesh, joint, reg, spec)
         if arm is not None and spec["bone"] in arm.data.bones:
             with armature_edit(context, arm) as bones:
                 eb = bones[spec["bone"]]
@@ -641,7 +779,7 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
         self.report(
             {"INFO"},
             f"{obj.name}: joint {self.name!r} changed ({int(reg.moving_side.sum())} nodes turn, "
-            f"{int(reg.band.sum())} relax)",
+            f"{int(reg.band.sum())} relax); {measured}",
         )
         return {"FINISHED"}
 
@@ -1196,7 +1334,10 @@ def draw_joints(layout, context) -> None:
         points = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
         obj.data.shape_keys.key_blocks[LIVE_KEY].data.foreach_get("co", points)
         points = points.reshape(-1, 3).astype(np.float64)
-    for k, j in enumerate(load_joints(obj)):
+    specs = load_joints(obj)
+    digest = positions_digest(obj) if any("measured" in j for j in specs) else None
+    measured = {}  # joint name -> its stored measured range, where it is for the mesh as it is
+    for k, j in enumerate(specs):
         row = layout.row(align=True)
         text = f"{j['name']}: {j['moving']} / {j['reference']}"
         if hit is not None and k < len(hit[1].joints):  # the cached rig: no recomputation on redraw
@@ -1215,9 +1356,18 @@ def draw_joints(layout, context) -> None:
             sub = layout.row(align=True)
             sub.prop(items[j["name"]], "angle", text=f"{j['name']} angle")
             sub.label(text=f"limits {math.degrees(lo):.0f}° to {math.degrees(hi):.0f}°")
+        m = stored_measure(obj, j, digest) if digest is not None else None
+        if m is not None:  # measured by Add / Edit Joint: never recomputed here
+            measured[j["name"]] = m
+            folds = not measure_covers_limits(m, j.get("limits", DEFAULT_LIMITS))
+            layout.label(
+                text=f"{measured_text(m, j.get('limits', DEFAULT_LIMITS))} (measured every {m['step']:g}°)",
+                icon="ERROR" if folds else "CHECKMARK",
+            )
     if hit is not None:
-        for w in hit[1].warnings:  # limits past the turn where the band must fold
-            layout.label(text=w, icon="ERROR")
+        for w in hit[1].warnings:  # limits past the estimated turn where the band must fold
+            if not any(w.startswith(f"joint {name!r}") for name in measured):  # measured: that says it
+                layout.label(text=w, icon="ERROR")
     row = layout.row(align=True)
     row.operator_context = "INVOKE_DEFAULT"
     row.operator(OBJECT_OT_simplex_joint_add.bl_idname, icon="ADD")

@@ -1,0 +1,115 @@
+"""Add / Edit Joint measure the joint's fold-free range by posing it; the warning and the panel say the figure."""
+
+from __future__ import annotations
+
+import math
+
+import bpy
+import numpy as np
+import pytest
+import trimesh
+from blender_helpers import add_mesh_object
+
+from simplex_addon.core.contours import contour_from_plane
+from simplex_addon.core.joint_checks import joint_report
+from simplex_addon.core.joints import JointRig
+from simplex_addon.operators import bridge
+from simplex_addon.operators.ops import joints as joint_ops
+from simplex_addon.operators.ops.contours import save_contours
+from simplex_addon.operators.ops.joints import core_joints, load_joints
+
+
+@pytest.fixture
+def limb():
+    """A capsule of radius 0.5 with the issue's layout: the crease at z = 0, the reference contour
+    0.6 radius below, so a hinge through the limb's centre bends it only to about 60 degrees
+    before the rigid parts' rims meet."""
+    cap = trimesh.creation.capsule(height=4.0, radius=0.5, count=[24, 24])
+    v, f = trimesh.remesh.subdivide_to_size(cap.vertices, cap.faces, max_edge=0.2)
+    m = trimesh.Trimesh(v, f, process=True)
+    add_mesh_object("Limb", m.vertices, m.faces)
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    obj = bpy.data.objects["Limb_simplex"]
+    mesh = bridge.read_simplex_mesh(obj)
+    spec = lambda c: {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": False}  # noqa: E731
+    crease = contour_from_plane(mesh, [0, 0, 0], [0, 0, 1])
+    save_contours(obj, {"crease": spec(crease), "ref": spec(contour_from_plane(mesh, [0, 0, -0.3], [0, 0, 1]))})
+    q = mesh.points[crease.nodes]
+    a, b = int(crease.nodes[np.argmax(q[:, 1])]), int(crease.nodes[np.argmin(q[:, 1])])  # the hinge along y
+    return obj, mesh, (a, b)
+
+
+def _folds(mesh, joint, theta):
+    rig = JointRig(mesh, [joint])
+    return joint_report(mesh, mesh.points, rig.pose([theta], clamp=False), rig.joints, rig.regions)["n_joint_folded"]
+
+
+def test_add_joint_warns_with_the_measured_figure_and_the_panel_shows_it(limb, capfd, monkeypatch):
+    from test_panels import Layout
+
+    obj, mesh, (a, b) = limb
+    top = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow",
+        moving="crease",
+        reference="ref",
+        face=top,
+        axis_a=a,
+        axis_b=b,
+        limit_min=0.0,
+        limit_max=math.radians(120),
+    ) == {"FINISHED"}
+    out = capfd.readouterr().out
+    (spec,) = load_joints(obj)
+    m = spec["measured"]
+    fold = math.degrees(m["fold"][1])
+    assert 40 < fold < 90 and m["folds"][1] > 0 and m["step"] == 5.0
+    # the warning names the measured figure (not the estimate's) and keeps the estimate's advice
+    assert f"folds from {fold:.0f}°" in out and "measured by posing it" in out and "narrow the limits" in out
+    # the figure is honest: posing there folds, at the measured limit it does not
+    (joint,) = core_joints(obj, [spec])
+    assert _folds(mesh, joint, m["fold"][1]) > 0
+    assert _folds(mesh, joint, m["range"][1]) == 0
+    # the panel shows it from the stored range: drawing measures nothing
+    monkeypatch.setattr(joint_ops, "measured_fold_range", None)
+    log = []
+    joint_ops.draw_joints(Layout(log), bpy.context)
+    assert any(kind == "label" and f"folds from {fold:.0f}°" in t for kind, t in log)
+    # Edit Joint narrowing the limits reuses the stored measurement (same mesh, same hinge)
+    assert bpy.ops.object.simplex_joint_edit(name="elbow", face=top, limit_min=0.0, limit_max=math.radians(30)) == {
+        "FINISHED"
+    }
+    (spec,) = load_joints(obj)
+    assert spec["measured"] == m
+    assert "folds from" not in capfd.readouterr().out.split("changed")[0]  # within its limits now: no warning
+    log = []
+    joint_ops.draw_joints(Layout(log), bpy.context)
+    assert any(kind == "label" and f"folds from {fold:.0f}°" in t for kind, t in log)
+    # a moved vertex: the stored range no longer describes the mesh, and the panel stops showing it
+    v = obj.data.vertices[0]
+    v.co.x += 0.01
+    log = []
+    joint_ops.draw_joints(Layout(log), bpy.context)
+    assert not any(kind == "label" and "measured every" in t for kind, t in log)
+
+
+def test_edit_joint_measures_again_when_the_hinge_changes_and_step_0_does_not_measure(limb, capfd):
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow",
+        moving="crease",
+        reference="ref",
+        axis_a=a,
+        axis_b=b,
+        limit_min=0.0,
+        limit_max=1.0,
+        measure_step=0.0,
+    ) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert "measured" not in spec and "not measured" in capfd.readouterr().out
+    # a hinge proposed for the limits moves towards the bend: measured anew, it bends further
+    assert bpy.ops.object.simplex_joint_edit(name="elbow", axis_a=-2, limit_min=0.0, limit_max=1.0) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    m = spec["measured"]
+    assert m["reached"][1] == 1.0 and m["range"][1] == pytest.approx(1.0)  # fold-free to its limit
+    assert "no fold from 0° to 57°" in capfd.readouterr().out
