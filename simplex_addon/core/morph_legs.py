@@ -15,9 +15,12 @@ import numpy as np
 from .errors import InsideOutError, ParameterError
 from .mesh import SimplexMesh
 from .morph import Morph, shape_distance
+from .shape_memory import MorphPath
 
 __all__ = [
     "CHECK_BUDGET",
+    "GRADED",
+    "GradedPath",
     "LegsMorph",
     "MIN_LEG_KEYS",
     "MIN_LEG_SHARE",
@@ -111,6 +114,51 @@ def leg_steps(legs, steps: int) -> list:
     return [max(1, int(k)) for k in share]
 
 
+#: A leg's stars change size geometrically (:class:`GradedPath`), not linearly. Off: the plain
+#: :class:`~.shape_memory.MorphPath`, whose linear blend folds where the target crowds stars (a cut's ends).
+GRADED = True
+
+
+class GradedPath(MorphPath):
+    """:class:`~.shape_memory.MorphPath` with every star's size blended geometrically (docs/MATH.md 7.4a).
+
+    MorphPath blends each star's offsets linearly, ``(1 - t) y_A + t q``: a star that shrinks by a
+    factor ``s`` has size ``1 - t (1 - s)``, so where B crowds stars (a cut handle's ends on the copy:
+    torus.off -> eight's rims 20-70 times smaller than on A, their neighbours less) every star there
+    keeps about the same size until late, and then all shrink at once, by different factors side by
+    side: the fit of the stars folds the rings round the cut (33 folded nodes, 57 crossing pairs half-way).
+    Here a star's offsets are ``|y_A|^(1-t) |q|^t ((1 - t) y_A / |y_A| + t q / |q|)``: its shape blends
+    as before, its size (the root of the sum of its squared offsets) goes as ``s^t``, so that
+    neighbouring stars shrinking by different factors keep their ratio's path smooth (the same
+    fraction of their ratio at every ``t``), like a surface scaled down and not a row of
+    collapsing stars. The rotations, ``t = 0`` (A, to the bit) and ``t = 1`` (B's stars, to the
+    bit) are MorphPath's.
+    """
+
+    def _rhs(self, t: float) -> np.ndarray:
+        if t <= 0.0 or t >= 1.0 or not hasattr(self, "_q"):
+            return super()._rhs(t)
+        if not hasattr(self, "_sizes"):
+            self._sizes = (
+                np.maximum(np.sqrt((self._ya**2).sum(axis=(0, 1))), 1e-300),
+                np.maximum(np.sqrt((self._q**2).sum(axis=(0, 1))), 1e-300),
+            )
+        a, b = self._sizes
+        r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()  # (n, 3, 3)
+        blend = (a ** (1.0 - t) * b**t) * ((1.0 - t) * self._ya / a + t * self._q / b)
+        off = np.einsum("nab,jbn->jan", r, blend, optimize=False)  # (4, 3, n)
+        idx = self.memory.stars.ravel()
+        return np.stack([np.bincount(idx, weights=off[:, k, :].ravel(), minlength=self.n) for k in range(3)], axis=1)
+
+
+def _leg_morph(mesh: SimplexMesh, goal, **kw) -> Morph:
+    """A :class:`~.morph.Morph` of one leg, on :class:`GradedPath` (:data:`GRADED`)."""
+    m = Morph(mesh, goal, **kw)
+    if GRADED and not m.done:
+        m._path = GradedPath(mesh.neighbors, m.state, m.target_points)  # the path Morph makes on its first step
+    return m
+
+
 def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_step=None) -> LegsMorph:
     """Morph a plan's legs in turn (the genus changes between them), each leg in its own structure.
 
@@ -131,7 +179,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
                 mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
             # a short leg (a tunnel opening) still gets a few keys, not a jump between two
-            m = Morph(mesh, goal, steps=k, record_every=min(int(every), max(1, k // MIN_LEG_KEYS)), hold=hold)
+            m = _leg_morph(mesh, goal, steps=k, record_every=min(int(every), max(1, k // MIN_LEG_KEYS)), hold=hold)
             while not m.done:
                 if should_stop is not None and should_stop():
                     raise _Stopped()

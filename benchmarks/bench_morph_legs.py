@@ -1,0 +1,106 @@
+"""The baked legs of a morph across structures (issue 12 item 3): worst-frame folds and crossings, and the iris.
+
+For each pair A -> B (names as in bench_metamorphosis.py), the plan is computed once (and kept in a pickle
+under --cache, so that the legs can be morphed again without planning), then the legs are morphed as
+``cli morph`` bakes them (core.morph_legs.morph_legs) and every baked state is checked
+(core.morph_legs.check_bake: folded nodes, crossing triangle pairs, float32 as Blender keeps them).
+Printed per pair, on the plain MorphPath (before) and on GradedPath (core.morph_legs.GRADED) in the same
+run: the worst frame of each leg (folded nodes / crossing pairs), the end distance, the morph's time;
+then the topology changes with the frame they show at (core.morph_legs.morph_events).
+
+Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pickle
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from bench_metamorphosis import PAIRS, SOURCES  # noqa: E402
+
+from simplex_addon import core  # noqa: E402
+from simplex_addon.core.fitting import fold_count  # noqa: E402
+from simplex_addon.core.intersect import mesh_self_intersections  # noqa: E402
+from simplex_addon.core.morph_legs import event_text, morph_events, morph_legs  # noqa: E402
+
+morph_legs_module = importlib.import_module("simplex_addon.core.morph_legs")
+
+
+def plan_of(a_name: str, b_name: str, cache: Path | None):
+    nodes = dict(((a, b), n) for a, b, n in PAIRS).get((a_name, b_name))
+    path = None if cache is None else cache / f"{a_name}__{b_name}.pickle"
+    if path is not None and path.exists():
+        with open(path, "rb") as fh:
+            return pickle.load(fh), 0.0
+    va, ta = SOURCES[a_name]()
+    vb, tb = SOURCES[b_name]()
+    a = core.from_triangles(va, ta)
+    t0 = time.perf_counter()
+    plan = core.plan_morph(a, vb, tb, nodes=nodes)
+    sec = time.perf_counter() - t0
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:
+            pickle.dump(plan, fh)
+    return plan, sec
+
+
+def worst(mesh, states):
+    """(most folded nodes, most crossing pairs, the state with the most folds) over the states as baked (float32)."""
+    baked = [np.asarray(x, dtype=np.float32).astype(np.float64) for x in states]
+    f = [int(fold_count(mesh, x)) for x in baked]
+    x = [mesh_self_intersections(mesh, s).count for s in baked]
+    return max(f), max(x), int(np.argmax(f))
+
+
+def run(a_name, b_name, steps, cache, hold):
+    """The pair's legs morphed on the plain path (GRADED off) and on GradedPath, in one run."""
+    plan, plan_s = plan_of(a_name, b_name, cache)
+    print(f"## {a_name} -> {b_name} (plan {plan_s:.0f} s{', cached' if not plan_s else ''})")
+    for graded in (False, True):
+        morph_legs_module.GRADED = graded
+        t0 = time.perf_counter()
+        res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
+        morph_s = time.perf_counter() - t0
+        per, frame, tot = [], 0, [0, 0]
+        for k, (m, r) in enumerate(res.legs):
+            f, x, i = worst(m, r.states)
+            per.append(f"leg {k} ({m.n_nodes} nodes, genus {m.counts.genus}, {len(r.states)} states): {f} / {x}")
+            tot = [max(tot[0], f), max(tot[1], x)]
+            frame += len(r.states)
+        name = "GradedPath" if graded else "MorphPath (before)"
+        print(
+            f"  {name}: worst frame {tot[0]} folded nodes / {tot[1]} crossing pairs; "
+            + "; ".join(per)
+            + f"; end distance {res.distance:.1e}, morph {morph_s:.1f} s"
+        )
+    for ev in morph_events(plan, 0, res.switches):
+        print("  " + event_text(ev))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="+", required=True, help="pairs as A:B (e.g. torus:eight)")
+    ap.add_argument("--steps", type=int, default=60)
+    ap.add_argument("--hold", default="volume")
+    ap.add_argument("--cache", default="/tmp/bench_morph_legs", help="directory of pickled plans ('' for none)")
+    args = ap.parse_args(argv)
+    cache = Path(args.cache) if args.cache else None
+    for pair in args.only:
+        a, b = pair.split(":")
+        run(a, b, args.steps, cache, args.hold)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
