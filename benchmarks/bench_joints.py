@@ -1,6 +1,6 @@
 """Articulated joints (issue 11): folds, the crease's bisection, live posing speed, the bake.
 
-    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only capsule|hand|live|bake|limbs|sizes ...]
+    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only capsule|hand|live|bake|limbs|sizes|measured ...]
 
 Tables:
 
@@ -47,6 +47,12 @@ Tables:
    flexion joints' limits, in the fist and all at 120 degrees, and at 120 degrees again with
    those twelve hinges proposed for limits of 120 degrees; the joints whose fold bound is below
    120 degrees either way.
+7. The fold-free range measured by posing (``core.joint_range.measured_fold_range``, what Add /
+   Edit Joint now report) against the estimate (``fold_free_range``): for table 5's limbs (and the
+   issue's capsule layout), the kitten, bunny, blub and fertility tips the notes name, and four
+   joints of the hand at 7k / 20k (/ 80k without ``--quick``) nodes: the measured bound, the folded
+   nodes when posed at the estimate, and the seconds a measurement takes; without ``--quick``, the
+   named tips are also scanned every degree (the folds 5-degree steps miss where they come and go).
 """
 
 from __future__ import annotations
@@ -558,6 +564,122 @@ def table_sizes(quick):
         )
 
 
+NAMED_TIPS = (  # the tips issue 11's notes name: the estimate too high (folds inside it) or too low
+    ("kitten.nf20k.off", 0, (14, 15666, 12584, 12512)),
+    ("bunny.off", 0, (308,)),
+    ("blub_triangulated.obj", 0, (9514,)),
+    ("fertility.off", 0, (2372, 8227)),
+)
+
+
+def _measured_row(mesh, j, label, fine=False):
+    """One row of table 7: the estimate, the measurement, the folds at the estimate, the seconds
+    (``fine``: and the first fold of a scan every degree of the high side, what the 5-degree steps
+    can miss where folds come and go)."""
+    from simplex_addon.core.joint_range import measured_fold_range
+
+    lo_limit, hi_limit = j.limits
+    t = time.perf_counter()
+    reg = core.joint_regions(mesh, j)
+    lo, hi = fold_free_range(mesh, j, reg)
+    t_est = time.perf_counter() - t
+    m = measured_fold_range(mesh, j, reg, max_degrees=(-math.degrees(lo_limit), math.degrees(hi_limit)))
+    rig = JointRig(mesh, [j], regions=[reg])
+    at = min(hi, math.pi)
+    n_at = joint_report(mesh, mesh.points, rig.pose([at], clamp=False), [j], rig.regions)["n_joint_folded"]
+    if m.high_reached:
+        said = f">= {math.degrees(m.high):.0f} (none to the limit)"
+    else:
+        said = f"{math.degrees(m.high):5.1f} ({m.high_folds} at {math.degrees(m.high_fold):.1f})"
+    low = "" if m.low_reached else f", low side folds from {math.degrees(m.low_fold):.1f}"
+    if n_at > 0:
+        verdict = "too high: folds at it"
+    elif hi > m.high + math.radians(1.5) and not m.high_reached:
+        verdict = "too high: folds inside"
+    elif hi < m.high - math.radians(1.5):
+        verdict = "too low"
+    elif m.high_reached:
+        verdict = "holds to the limit"
+    else:
+        verdict = "agrees"
+    print(
+        f"     {label:38s} estimate {math.degrees(hi):5.1f}  measured {said:26s} folds at the estimate "
+        f"{n_at:4d}  estimate {verdict:22s} {m.seconds:5.1f} s ({len(m.samples)} poses; "
+        f"estimate {t_est * 1e3:.0f} ms){low}"
+    )
+    if fine:
+        f = measured_fold_range(mesh, j, reg, step_degrees=1.0, max_degrees=(0.0, math.degrees(hi_limit)))
+        first = "none" if f.high_fold is None else f"{math.degrees(f.high_fold):.0f} ({f.high_folds} nodes)"
+        print(f"       every degree: first fold {first}, {f.seconds:.1f} s ({len(f.samples)} poses)")
+    return m
+
+
+def table_measured(quick):
+    """The fold-free range measured by posing (core.joint_range) against the estimate (fold_free_range)."""
+    limits = (-math.radians(10), math.radians(120))
+    print(
+        "\n7. The fold-free range measured by posing each joint alone (core.joint_range.measured_fold_range: "
+        "every 5 deg up to the limits -10 / 120 deg, then bisected to 1 deg) against the estimate "
+        "(fold_free_range), the folded nodes when posed at the estimate, and the seconds to measure (the "
+        "rig built once). The limbs of table 5 (the hinge proposed for the limits), the tips the notes name, "
+        "then hand joints"
+    )
+    for radius, height, sections in ((0.5, 4.0, 48), (0.3, 4.0, 32), (0.8, 5.0, 64), (0.5, 4.0, 24)):
+        mesh = capsule_mesh(radius=radius, height=height, sections=sections)
+        face = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
+        moving = contour_from_plane(mesh, [0, 0, 0.3], [0, 0, 1])
+        print(f"   capsule radius {radius}, {mesh.n_nodes:,} nodes")
+        for band in (0.6, 0.8, 1.0, 1.5):
+            ref = contour_from_plane(mesh, [0, 0, 0.3 - band * radius], [0, 0, 1])
+            axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], limits=limits)
+            _measured_row(mesh, Joint(moving, ref, face, axis_vertices=axis, limits=limits), f"band {band} radii")
+        if radius == 0.5 and sections == 48:  # the issue's layout: band 0.6 radius, hinge through the centre
+            ref = contour_from_plane(mesh, [0, 0, 0.3 - 0.6 * radius], [0, 0, 1])
+            axis = propose_axis_vertices(mesh, moving, ref, face, bend=[1, 0, 0], offset=0.0)
+            _measured_row(mesh, Joint(moving, ref, face, axis_vertices=axis, limits=limits), "the issue's layout")
+    meshes = [("armadillo_1k.off", 1, None), ("bob_tri.obj", 0, None), ("spot_triangulated.obj", 1, None)]
+    if not quick:
+        meshes.insert(1, ("armadillo_1k.off", 2, None))
+    meshes += NAMED_TIPS
+    for name, sub, named in meshes:
+        mesh = _data_mesh(name, sub)
+        p, nb = mesh.points, np.asarray(mesh.neighbors)
+        body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+        g = _geodesic(mesh, body)
+        if named is None:
+            top = g.copy()
+            for _ in range(8):  # the tips as table 5 finds them
+                top = np.maximum(top, top[nb].max(axis=1))
+            tips = np.flatnonzero(g >= top - 1e-12)
+            tips = tips[np.argsort(-g[tips])][:8]
+        else:
+            tips = np.asarray(named)
+        print(f"   {name}, subdivided {sub}x: {mesh.n_nodes:,} nodes" + (" (the named tips)" if named else ""))
+        for tip in tips:
+            s = 0.3 * g[tip]
+            try:
+                first = _limb_joint(mesh, tip, s, 0.3 * s, limits)
+                q = p[first.moving.nodes]
+                r0 = float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean())
+                j = _limb_joint(mesh, tip, s, 1.2 * r0, limits)
+                _measured_row(mesh, j, f"tip {tip}", fine=named is not None and not quick)
+            except core.SimplexError as exc:
+                print(f"     tip {tip}: no joint ({str(exc)[:70]})")
+    import hand
+
+    for n_target in (7_000, 20_000) if quick else (7_000, 20_000, 80_000):
+        mesh = core.from_triangles(*hand_at(n_target))
+        try:
+            joints, _ = hand.hand_joints(mesh)
+        except core.SimplexError as exc:
+            print(f"   hand {mesh.n_nodes:,} nodes: no hand ({str(exc)[:60]})")
+            continue
+        print(f"   the hand, {mesh.n_nodes:,} nodes (examples/hand.py's joints and limits)")
+        for j in joints:
+            if j.name in ("index.base", "index.end", "thumb.base", "little.middle"):
+                _measured_row(mesh, j, f"{j.name} [{math.degrees(j.limits[0]):.0f}, {math.degrees(j.limits[1]):.0f}]")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer rows (no star memory, no 80k hand)")
@@ -568,6 +690,7 @@ def main(argv=None):
         "bake": table_bake,
         "limbs": table_limbs,
         "sizes": table_sizes,
+        "measured": table_measured,
     }
     ap.add_argument("--only", choices=sorted(tables), action="append", help="only these tables (repeatable)")
     args = ap.parse_args(argv)
