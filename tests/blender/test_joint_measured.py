@@ -113,3 +113,21 @@ def test_edit_joint_measures_again_when_the_hinge_changes_and_step_0_does_not_me
     m = spec["measured"]
     assert m["reached"][1] == 1.0 and m["range"][1] == pytest.approx(1.0)  # fold-free to its limit
     assert "no fold from 0° to 57°" in capfd.readouterr().out
+
+
+def test_a_damaged_stored_range_is_dropped_not_trusted(limb):
+    from test_panels import Layout
+
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow", moving="crease", reference="ref", axis_a=a, axis_b=b, limit_min=0.0, limit_max=0.5
+    ) == {"FINISHED"}
+    assert "measured" in load_joints(obj)[0]
+    obj.data["simplex_joints"][0]["measured"] = {"key": 3, "range": "wide"}
+    (spec,) = load_joints(obj, strict=True)  # the joint itself still loads
+    assert "measured" not in spec
+    log = []
+    joint_ops.draw_joints(Layout(log), bpy.context)
+    assert not any(kind == "label" and "measured every" in t for kind, t in log)
+    assert bpy.ops.object.simplex_joint_edit(name="elbow", limit_min=0.0, limit_max=0.5) == {"FINISHED"}
+    assert load_joints(obj)[0]["measured"]["range"][1] == pytest.approx(0.5)  # measured again
