@@ -132,6 +132,7 @@ UNTANGLE_ROW_SETTLE = 20  # ... and this many steps after none is (the barrier's
 UNTANGLE_ROW_RINGS = 2  # rings round the untangled rows' neighbours that may move
 UNTANGLE_ROW_MARGIN = 0.15  # the barrier weighs rows whose normal is within asin(0.15) ~ 9 deg of turning against
 UNTANGLE_ROW_STEP = 0.1  # the largest move a step, in the moving node's shortest edges
+RIGID_KEEP = 4  # relax="smooth": a rigid part this big with fewer nodes off the band's ring keeps its ring still
 
 
 def _nodes(c) -> np.ndarray:
@@ -516,7 +517,8 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     A band whose rim lies past the crease along the limb (a level contour across a short,
     conical leg that reaches round its side beyond the crease's plane) is bounded further by
     its backward chords (:func:`_chord_range`): on spot's hind legs the reach gives 127 and 129
-    degrees, the chords 72 (with the hinge proposed for them), and they fold 5 and 7 nodes at 90.
+    degrees, the chords 72 (with the hinge proposed for them), and they fold 1 and 3 nodes at 90
+    (5 and 6 before the repair kept its best positions; ``bench_joints.py --quick --only limbs``).
 
     Returns
     -------
@@ -544,8 +546,9 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     reach = max(l1 + l2, 0.0)
     # the band's two rigid ends at their own heights (rho_1 + rho_2, the reference contour's and
     # the moving rim's) where they stand higher than the crease's 2 rho: a limb that widens away
-    # from the crease (the armadillo's tip 6969 at 27.6k: 2 rho gives 129 degrees, the ends 110,
-    # and it folds 2 / 9 / 23 nodes at 110 / 115 / 120 with that hinge)
+    # from the crease (the armadillo's tip 6969 at 27.6k with its old hinge 4616-10793: 2 rho gave
+    # 129 degrees, the ends 110; its bound is now 105.5 (the halves), and it folds 2 / 11 / 21
+    # nodes at 110 / 115 / 120, re-measured at the repair's best-kept positions)
     yr = (p[_nodes(joint.reference)] - h) @ bend
     yo = (p[outer] - h) @ bend if outer.any() else y
     top = max(2.0 * float(y.max()), float(yr.max() + yo.max()))
@@ -554,8 +557,9 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
     lo = -2.0 * math.atan2(reach, bottom) if y.min() < 0 else -math.pi
     # the crease is held at half the turn, so each half of the band must bend by itself: section
     # by section along the hinge, the skin from the reference contour to the crease, and from
-    # the crease to the moving rim (blub's tip 7181: the reach gives 129 degrees, its reference
-    # half 99.5 where its inner skin stands high over a short half, and it folds 61 nodes at 110)
+    # the crease to the moving rim (blub's tip 7181 with its old hinge 13403-13193: the reach gives
+    # 129 degrees, its reference half 105.5 where its inner skin stands high over a short half, and
+    # it folds 0 nodes at 105 and 62 at 110, re-measured)
     s_lo, s_hi = _half_range(p, h, u, e, crease, _nodes(joint.reference), np.flatnonzero(outer), nb)
     lo, hi = max(lo, s_lo), min(hi, s_hi)
     if _reference_ahead(p, joint, reg, e):
@@ -1239,6 +1243,18 @@ class JointRig:
             movable[reg.crease] = False
             if jt.tangent:
                 movable[reg.held] = False
+        # a rigid part of RIGID_KEEP nodes or more but fewer than that off the ring round the band
+        # (the tip of a short limb the band nearly covers) keeps its ring where it is: the repair
+        # and the untangling moving its few nodes left nothing that turns rigidly (bunny's ear, tip
+        # 308, at 85 degrees: its 5 rigid nodes, all on the ring, fitted a turn of 121). A smaller
+        # part (a node or two at the band's tip: bob's tip 4869) has no motion of its own to keep
+        # and moves with the band
+        rigid = ~self.band
+        _, part = connected_components(_graph(nb, rigid), directed=False)
+        size = np.bincount(part[rigid], minlength=int(part.max()) + 1)
+        off_ring = np.bincount(part[rigid & ~rows_mask], minlength=len(size))
+        small = (off_ring < RIGID_KEEP) & (size >= RIGID_KEEP)
+        movable &= ~(rows_mask & rigid & small[part])
         repair_movable = movable
         self._smooth = {
             "movable": repair_movable,
@@ -1421,24 +1437,53 @@ class JointRig:
         self.last_untangled = 0
         if not unclear.any():
             return
-        left = self._repair_inplace(p, expected, unclear)
-        if self.untangle:
-            start = p.copy()
-            self.last_untangled = self._untangle_tries(p, expected, angles, axes, left)
-            rows = np.flatnonzero(row_comp >= 0)
-            crumpled = self._rows_against(p, expected, rows, local_only=True)
-            if crumpled.any():
-                # the descent can trade rows turned against the half turn for crumples (a band past
-                # its fold bound, the issue's capsule at 90 degrees: 223 rows and no crumple ->
-                # 212 and 6); once more from the repair, never adding a crumple, and per band the
-                # one with fewer crumples kept where its joint is past its fold bound (its band
-                # must turn against there) or it turns no more rows against
-                other = start
-                self._untangle_tries(other, expected, angles, axes, None, keep_crumples=True)
-                self._pick_fewer_crumples(p, other, expected, angles, rows[crumpled])
-                self.last_untangled = int(self._rows_against(p, expected, rows).sum())
-            if self._smooth_creases_inplace(p, expected, angles):
-                self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+        last = p.copy()
+        left = self._repair_inplace(p, expected, unclear, last=last)
+        if not self.untangle:
+            return
+        rows = np.flatnonzero(row_comp >= 0)
+        self.last_untangled = self._untangle_all(p, expected, angles, axes, left)
+        if self.last_untangled and not np.array_equal(last[self.free], p[self.free]):
+            # the untangling is a descent: from the repair's last pass (which may turn more rows
+            # against than its best) it can end with fewer. Both are tried, and per band the one
+            # with fewer rows turned against kept, then fewer crumples (kitten tip 12584 at 120
+            # degrees: 1 from the last pass, 3 from the best)
+            self._untangle_all(last, expected, angles, axes, None)
+            for c in np.flatnonzero(unclear):
+                sel = rows[row_comp[rows] == c]
+                mine, theirs = (
+                    (
+                        int(self._rows_against(x, expected, sel).sum()),
+                        int(self._rows_against(x, expected, sel, True).sum()),
+                    )
+                    for x in (p, last)
+                )
+                if theirs < mine:
+                    nodes = sm["rows"][sel]
+                    p[nodes] = last[nodes]
+            self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+
+    def _untangle_all(self, p, expected, angles, axes, left) -> int:
+        """The untangling of what the repair left (``left``: its rows still turned against, None: not
+        known), the crumples tried again and the creases smoothed; the rows still turned against."""
+        row_comp = self._smooth["row_comp"]
+        start = p.copy()
+        count = self._untangle_tries(p, expected, angles, axes, left)
+        rows = np.flatnonzero(row_comp >= 0)
+        crumpled = self._rows_against(p, expected, rows, local_only=True)
+        if crumpled.any():
+            # the descent can trade rows turned against the half turn for crumples (a band past
+            # its fold bound, the issue's capsule at 90 degrees: 223 rows and no crumple ->
+            # 212 and 6); once more from the repair, never adding a crumple, and per band the
+            # one with fewer crumples kept where its joint is past its fold bound (its band
+            # must turn against there) or it turns no more rows against
+            other = start
+            self._untangle_tries(other, expected, angles, axes, None, keep_crumples=True)
+            self._pick_fewer_crumples(p, other, expected, angles, rows[crumpled])
+            count = int(self._rows_against(p, expected, rows).sum())
+        if self._smooth_creases_inplace(p, expected, angles):
+            count = int(self._rows_against(p, expected, rows).sum())
+        return count
 
     def _smooth_creases_inplace(self, p, expected, angles) -> bool:
         """Smooth a crease polygon within its plane where its nodes still turn against.
@@ -1610,10 +1655,9 @@ class JointRig:
             bad &= ~(rest if sel is None else rest[sel])
         return bad
 
-    def _repair_inplace(self, p, expected, comps=None, passes: int = REPAIR_PASSES):
+    def _repair_inplace(self, p, expected, comps=None, passes: int = REPAIR_PASSES, last=None):
         """Flatten what still turns against (in the bands ``comps``, a mask over the components;
-        default all): the rows (indices into them) still turned against, or None where the last
-        pass did not check.
+        default all): the rows (indices into them) still turned against.
 
         A node whose normal turns against the motion it should follow is a bump the solve left
         (a band's inner side, compressed, bulging near its ends). Its neighbours (its normal is
@@ -1621,6 +1665,11 @@ class JointRig:
         membrane through the patch's boundary: each node the mean of its neighbours, one sparse
         solve of the patch. The creases (they bisect) and the rings the tangent condition holds
         stay where they are, and so does everything outside the band and the ring round it.
+
+        Per band, the positions with the fewest rows turned against over the passes are kept,
+        the candidate's own included: a membrane patch can turn more over than it flattens (a
+        kitten tip at 105 degrees, 3 rows -> 8, which the untangling then left at 5). ``last``, if
+        given, receives the last pass's positions (of the rows of ``comps``).
         """
         sm = self._smooth
         nb = self._u_nb
@@ -1628,16 +1677,34 @@ class JointRig:
         sel = np.flatnonzero(row_comp >= 0)  # rows no free node touches cannot change
         if comps is not None:
             sel = sel[comps[row_comp[sel]]]
+        n_comp = sm["n_comp"]
+        best = p.copy()
+        best_count = np.full(n_comp, np.inf)
+        first = sel
+
+        def keep_best(flag):
+            """Per band among ``sel``, this pass's positions where fewer rows turn against."""
+            hit = row_comp[sel]
+            count = np.bincount(hit[flag], minlength=n_comp).astype(float)
+            live = np.zeros(n_comp, dtype=bool)
+            live[hit] = True
+            better = live & (count < best_count)
+            if better.any():
+                nodes = rows[first[better[row_comp[first]]]]
+                best[nodes] = p[nodes]
+                best_count[better] = count[better]
+
         fewest, stalled = np.inf, 0
-        for k in range(passes):
+        for k in range(passes + 1):
             flag = self._rows_against(p, expected, sel)
+            keep_best(flag)
             bad = rows[sel[flag]]
-            if not len(bad):
-                return sel[flag]
+            if not len(bad) or k == passes:
+                break
             if len(bad) >= fewest:
                 stalled += 1
                 if stalled >= 2:  # what is left does not flatten: stop
-                    return sel[flag]
+                    break
             else:
                 fewest, stalled = len(bad), 0
             # from now on only the bands that still turn against
@@ -1650,7 +1717,7 @@ class JointRig:
             patch &= movable
             idx = np.flatnonzero(patch)
             if not len(idx):
-                return sel[flag]
+                break
             col = np.full(len(nb), -1, dtype=np.int64)
             col[idx] = np.arange(len(idx))
             r = np.repeat(np.arange(len(idx)), 3)
@@ -1662,7 +1729,11 @@ class JointRig:
             rhs = np.zeros((len(idx), 3))
             np.add.at(rhs, r[~inside], p[c[~inside]] / 3.0)
             p[idx] = splu(a.tocsc()).solve(rhs)
-        return None
+        nodes = rows[first]
+        if last is not None:  # the last pass's positions too
+            last[nodes] = p[nodes]
+        p[nodes] = best[nodes]
+        return first[self._rows_against(p, expected, first)]
 
     def _untangle_rows(
         self,
