@@ -132,6 +132,7 @@ UNTANGLE_ROW_SETTLE = 20  # ... and this many steps after none is (the barrier's
 UNTANGLE_ROW_RINGS = 2  # rings round the untangled rows' neighbours that may move
 UNTANGLE_ROW_MARGIN = 0.15  # the barrier weighs rows whose normal is within asin(0.15) ~ 9 deg of turning against
 UNTANGLE_ROW_STEP = 0.1  # the largest move a step, in the moving node's shortest edges
+UNTANGLE_RESTARTS = 2  # relax="smooth": the untangling started again round what it left, while it clears more
 RIGID_KEEP = 4  # relax="smooth": a rigid part this big with fewer nodes off the band's ring keeps its ring still
 
 
@@ -1483,7 +1484,37 @@ class JointRig:
             count = int(self._rows_against(p, expected, rows).sum())
         if self._smooth_creases_inplace(p, expected, angles):
             count = int(self._rows_against(p, expected, rows).sum())
+        # the descent stops when its count stalls; started again round what it left (a patch of
+        # fresh rings, a fresh step), it can clear more (kitten tip 12584 at 120 degrees: 1 -> 0).
+        # Only bands within their joints' fold bounds (past it a band must turn against), while
+        # the count falls, at most UNTANGLE_RESTARTS times
+        for _ in range(UNTANGLE_RESTARTS):
+            if not count:
+                break
+            sel = rows[self._rows_against(p, expected, rows)]
+            sel = sel[self._within_bounds(angles)[row_comp[sel]]]
+            if not len(sel):
+                break
+            keep = p.copy()
+            self._untangle_rows(p, expected, angles, axes, sel)
+            now = int(self._rows_against(p, expected, rows).sum())
+            if now >= count:
+                p[:] = keep
+                break
+            count = now
         return count
+
+    def _within_bounds(self, angles) -> np.ndarray:
+        """(n_comp,) bool: the bands whose every joint is turned within its fold bound."""
+        sm = self._smooth
+        row_comp, rows = sm["row_comp"], sm["rows"]
+        ok = np.ones(sm["n_comp"], dtype=bool)
+        for reg, (lo, hi), a in zip(self.regions, self.fold_free, angles):
+            if lo <= a <= hi:
+                continue
+            hit = row_comp[reg.band[rows] & (row_comp >= 0)]
+            ok[np.unique(hit)] = False
+        return ok
 
     def _smooth_creases_inplace(self, p, expected, angles) -> bool:
         """Smooth a crease polygon within its plane where its nodes still turn against.

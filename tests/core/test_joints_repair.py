@@ -97,3 +97,11 @@ def test_a_tip_the_band_nearly_covers_keeps_its_rigid_nodes():
         r = joint_report(mesh, mesh.points, rig.pose([math.radians(a)]), rig.joints, rig.regions)
         assert r["n_joint_folded"] == 0
         assert abs(r["turn_deg"][0] - a) < 0.5
+
+
+def test_the_untangling_starts_again_round_what_it_left(kitten):
+    """kitten tip 12584 at 120 degrees (bound 127): the untangling's descent stalled with 1 node
+    folded; started again round it (fresh rings, a fresh step) it clears it."""
+    rig = _tip_rig(kitten, 12584)
+    assert rig.fold_free[0][1] > math.radians(120) and rig.warnings == []
+    assert _folded(kitten, rig, 120) == 0
