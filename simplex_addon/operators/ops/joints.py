@@ -436,8 +436,8 @@ def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
         )
         op.report(
             {"WARNING"},
-            f"joint {joint.name!r}: {text} (measured by posing it): {advice}, or narrow the limits to "
-            f"{a:.0f}° to {b:.0f}°",
+            f"joint {joint.name!r}: {text} (measured by posing it every {m['step']:g}°): {advice}, or narrow "
+            f"the limits to {a:.0f}° to {b:.0f}°",
         )
     return f"measured every {m['step']:g}°: {text} ({m['seconds']:.1f} s)"
 
