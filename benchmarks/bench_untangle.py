@@ -20,9 +20,17 @@ not); seconds of the repair (one run on a shared machine: compare within a run o
    A and of the copy, the fit both ways, the cover (signed / unsigned), folded nodes, crossing pairs
    and seconds, and the starts tried.
 
+4. ``--copies A:B ...``: the plan's repair before and after, in one run, on the same copy. ``core.plan_morph``
+   runs with its hook (``untangle_copy``) recording what it is handed; on the copy of the start the plan keeps,
+   ``relax_copy`` (the 3-D relaxations on B alone, the repair before ``chart_untangle``) and ``untangle_copy``
+   (the charts first) are timed: folded nodes, crossing pairs, the fit both ways (mean / p95, % of B's
+   diagonal) and seconds. ``--save DIR`` keeps the copies handed to the hook (``A_B_k_in.npz``, the target and
+   ``A_B_info.json``), ``--load DIR`` reads them back instead of planning (the plan takes minutes).
+
 Run:  .venv/bin/python benchmarks/bench_untangle.py [--crumpled-only] [--only A:B ...]
       (--only takes the pairs of bench_metamorphosis.py, e.g. sphere20k:torus spot:bob)
       .venv/bin/python benchmarks/bench_untangle.py --starts spot:bob armadillo:torus
+      .venv/bin/python benchmarks/bench_untangle.py --copies spot:bob armadillo:torus [--save DIR | --load DIR]
 """
 
 from __future__ import annotations
@@ -158,12 +166,103 @@ def starts_row(a_name: str, b_name: str, nodes, before: bool) -> str:
     )
 
 
+COPIES_HEADER = (
+    "| pair | copy nodes | repair | folds | crossings | copy -> B mean / p95 | B -> copy mean / p95 | s |\n"
+    "|---|---|---|---|---|---|---|---|"
+)
+
+
+def _save_mesh(path: Path, mesh: SimplexMesh) -> None:
+    np.savez(
+        path, points=mesh.points, neighbors=mesh.neighbors, corner_faces=mesh.corner_faces, face_is_end=mesh.face_is_end
+    )
+
+
+def _load_mesh(path: Path) -> SimplexMesh:
+    d = np.load(path)
+    return SimplexMesh(d["points"], d["neighbors"], d["corner_faces"], d["face_is_end"])
+
+
+def planned_copy(a_name: str, b_name: str, nodes, save: Path | None = None, load: Path | None = None):
+    """(the copy the plan's hook was handed for the start it kept, B as a MeshTarget, the plan's seconds or None)."""
+    import json
+
+    stem = f"{a_name}_{b_name}"
+    if load is not None:
+        info = json.loads((load / f"{stem}_info.json").read_text())
+        t = np.load(load / f"{stem}_target.npz")
+        return _load_mesh(load / f"{stem}_{info['kept'][-1]}_in.npz"), MeshTarget(t["vertices"], t["triangles"]), None
+    va, ta = bm.SOURCES[a_name]()
+    vb, tb = bm.SOURCES[b_name]()
+    handed, keep = [], un.untangle_copy
+
+    def hook(mesh, target, distances):
+        out = keep(mesh, target, distances)
+        handed.append((mesh, out))
+        return out
+
+    un.untangle_copy = hook
+    t0 = time.perf_counter()
+    try:
+        plan = core.plan_morph(core.from_triangles(va, ta), vb, tb, nodes=nodes)
+    finally:
+        un.untangle_copy = keep
+    dt = time.perf_counter() - t0
+    kept = [k for k, (_, out) in enumerate(handed) if np.array_equal(out.points, plan.target_points)]
+    if not kept:
+        raise RuntimeError(f"{stem}: the plan's copy is none of the hook's outputs")
+    if save is not None:
+        import json
+
+        save.mkdir(parents=True, exist_ok=True)
+        np.savez(save / f"{stem}_target.npz", vertices=vb, triangles=tb)
+        for k, (mesh, _) in enumerate(handed):
+            _save_mesh(save / f"{stem}_{k}_in.npz", mesh)
+        (save / f"{stem}_info.json").write_text(json.dumps(dict(kept=kept, plan_s=dt)))
+    return handed[kept[-1]][0], MeshTarget(vb, tb), dt
+
+
+def copies_rows(a_name: str, b_name: str, nodes, save=None, load=None) -> str:
+    """Table 4: ``relax_copy`` (before) and ``untangle_copy`` (after) on the same copy."""
+    from simplex_addon.core.fitting import fold_count
+    from simplex_addon.core.intersect import mesh_self_intersections
+
+    mesh, target, plan_s = planned_copy(a_name, b_name, nodes, save, load)
+    rows = []
+
+    def line(name, m, s):
+        acc = un.fit_of(m, target, surface_distances)
+        return (
+            f"| {a_name} -> {b_name} | {mesh.n_nodes:,} | {name} | {fold_count(m)} | "
+            f"{mesh_self_intersections(m).count:,} | {100 * acc['mean_to_target']:.3f} / "
+            f"{100 * acc['p95_to_target']:.3f} | {100 * acc['mean_from_target']:.3f} / "
+            f"{100 * acc['p95_from_target']:.3f} | {s} |"
+        )
+
+    rows.append(line("none (the fit's copy)", mesh, f"plan {plan_s:.0f}" if plan_s else "-"))
+    for name, fn in (("relax_copy (before)", un.relax_copy), ("untangle_copy (after)", un.untangle_copy)):
+        t0 = time.perf_counter()
+        out = fn(mesh, target, surface_distances)
+        rows.append(line(name, out, f"{time.perf_counter() - t0:.1f}"))
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", default=[], help="metamorphosis pairs as A:B (from bench_metamorphosis.py)")
     ap.add_argument("--crumpled-only", action="store_true", help="only the crumpled fits")
     ap.add_argument("--starts", nargs="*", default=[], help="table 3 only: the blob alone against plan_morph, A:B")
+    ap.add_argument("--copies", nargs="*", default=[], help="table 4 only: the plan's repair before and after, A:B")
+    ap.add_argument("--save", type=Path, default=None, help="with --copies: keep the copies handed to the hook here")
+    ap.add_argument("--load", type=Path, default=None, help="with --copies: read the copies from here (no plan)")
     args = ap.parse_args(argv)
+    if args.copies:
+        nodes_of = {(a, b): n for a, b, n in bm.PAIRS}
+        print(COPIES_HEADER, flush=True)
+        for pair in args.copies:
+            a_name, b_name = pair.split(":")
+            print(copies_rows(a_name, b_name, nodes_of.get((a_name, b_name)), args.save, args.load), flush=True)
+        return 0
     if args.starts:
         nodes_of = {(a, b): n for a, b, n in bm.PAIRS}
         print(STARTS_HEADER, flush=True)

@@ -26,6 +26,16 @@ way), which no move of nodes within regions unwinds, and a copy with most of its
 copy with nothing bad comes back as the same object. (:func:`~.metamorphosis.plan_morph` now plans
 a genus-0 copy that wraps B again from A's evened spherical embedding, ``_sphere_start``, and keeps
 the copy covering B once: spot -> bob 0.99.)
+
+The 3-D relaxations keep the order of sheets that the fit piled on a curved part of B (a limb of A
+crowded there): closest points are no chart, so the piled sheets fold again. :func:`chart_untangle`,
+which the plan's hook :func:`untangle_copy` runs first, lays each bad patch out in a real chart of B:
+B's triangles within some rings of the patch's closest triangles, if they form a disc, are flattened
+one-to-one (the rim on a circle, Floater's mean-value weights inside), the copy's nodes on them are
+put at their neighbours' mean there (Tutte's layout, the rim held) and lifted back onto B through
+the chart. Measured on the plan's copies (benchmarks/bench_untangle.py --copies, one run): spot ->
+bob 166 folds / 6,660 crossings -> 0 / 0 in 20 s (the relaxations alone: 78 / 292 in 237 s);
+armadillo -> torus.off 255 / 2,458 -> 2 / 30 in 72 s (the relaxations alone: unchanged, 144 s).
 """
 
 from __future__ import annotations
@@ -40,7 +50,17 @@ from .fitting import FoldTest, MeshTarget
 from .geometry import node_areas
 from .mesh import SimplexMesh
 
-__all__ = ["UntangleResult", "bad_nodes", "even_crowd", "fit_of", "target_cover", "untangle", "untangle_copy"]
+__all__ = [
+    "UntangleResult",
+    "bad_nodes",
+    "chart_untangle",
+    "even_crowd",
+    "fit_of",
+    "relax_copy",
+    "target_cover",
+    "untangle",
+    "untangle_copy",
+]
 
 #: Rings the bad nodes are grown by, tried in turn in each round (the first that clears them is kept).
 RINGS = (2, 4, 8, 16)
@@ -509,11 +529,11 @@ def even_crowd(mesh: SimplexMesh, target, *, distances=None, rounds: int = EVEN_
     return res
 
 
-def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
-    """The hook in :func:`~.metamorphosis.plan_morph` (the copy as finished).
+def relax_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
+    """The 3-D relaxations on B: :func:`untangle`, :func:`even_crowd` and, if kept, :func:`untangle` again.
 
-    :func:`untangle`, then :func:`even_crowd` and, if the evening was kept, :func:`untangle` again (spot -> bob's copy:
-    166 folds / 6,660 crossings -> 97 / 376 evened -> 78 / 292 relaxed again, the fit unchanged).
+    (The plan's repair before :func:`chart_untangle`: spot -> bob's copy 166 folds / 6,660 crossings -> 97 / 376
+    evened -> 78 / 292 relaxed again, the fit unchanged.)
     """
     if not isinstance(target, MeshTarget):
         target = MeshTarget(*target)
@@ -522,3 +542,366 @@ def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
     if not even.taken:
         return mesh
     return untangle(even.mesh, target, distances=distances).mesh  # the crowd opened, the umbrella clears more
+
+
+def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
+    """The hook in :func:`~.metamorphosis.plan_morph` (the copy as finished).
+
+    :func:`chart_untangle` (each bad patch laid out again in a flattened chart of B); where folds or
+    crossings are left, :func:`relax_copy`'s 3-D relaxations, and the charts again if those moved anything.
+    spot -> bob's copy: 166 folds / 6,660 crossings -> 0 / 0 (the relaxations alone: 78 / 292);
+    armadillo -> torus.off: 255 / 2,458 -> 2 / 30 (the relaxations: unchanged).
+    """
+    if not isinstance(target, MeshTarget):
+        target = MeshTarget(*target)
+    chart = chart_untangle(mesh, target, distances=distances)
+    if chart.cover[0] > MAX_COVER or (chart.folds[1] == 0 and chart.crossings[1] == 0):
+        return chart.mesh  # nothing left (or nothing to do: a multiple cover, which no repair unwinds)
+    mesh = chart.mesh
+    relaxed = relax_copy(mesh, target, distances)
+    if relaxed is mesh:
+        return mesh
+    return chart_untangle(relaxed, target, distances=distances).mesh
+
+
+#: :func:`chart_untangle`: rings of B's triangles round a bad patch's, tried in turn, and passes over them.
+CHART_GROW = (4, 8, 16, 32)
+CHART_PASSES = 3
+#: Halvings of a cluster of bad nodes whose patch of B is no disc (round a tube of B's, or across a handle).
+CHART_SPLITS = 4
+#: Candidate triangles of B tested per point when lifting a chart point back onto B.
+CHART_CANDIDATES = 12
+
+
+class _TargetCharts:
+    """B's triangles and their adjacency: disc patches of B flattened onto a plane, and points lifted back."""
+
+    def __init__(self, target: MeshTarget):
+        from scipy.sparse import coo_matrix
+
+        self.target = target
+        v, t = target.vertices, target.triangles
+        self.v, self.t = v, t
+        e = np.sort(t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        key = e[:, 0] * len(v) + e[:, 1]
+        tri = np.repeat(np.arange(len(t)), 3)
+        order = np.argsort(key, kind="stable")
+        ks, to = key[order], tri[order]
+        same = np.flatnonzero(ks[1:] == ks[:-1])
+        i, j = to[same], to[same + 1]
+        self.adj = coo_matrix((np.ones(2 * len(i)), (np.r_[i, j], np.r_[j, i])), shape=(len(t),) * 2).tocsr()
+
+    def rings(self, seeds: np.ndarray, k: int) -> np.ndarray:
+        """(triangles,) int: each triangle's rings from ``seeds`` (by edges), -1 past ``k``."""
+        out = np.full(len(self.t), -1, dtype=np.int64)
+        front = np.zeros(len(self.t), dtype=bool)
+        front[seeds] = True
+        out[front] = 0
+        for r in range(1, k + 1):
+            front = (self.adj @ front.astype(np.float64) > 0) & (out < 0)
+            if not front.any():
+                break
+            out[front] = r
+        return out
+
+    def flatten(self, patch: np.ndarray):
+        """(vertex -> row, (V, 2) chart) of a disc of B's triangles, rim on the unit circle, mean-value weights inside.
+
+        Floater's mean-value weights are positive, so with the rim on a circle the chart is one-to-one
+        (Tutte-Floater). None where the patch is no disc (Euler characteristic not 1, or not one rim loop).
+        """
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.linalg import spsolve
+
+        t = self.t[patch]
+        vid, tl = np.unique(t, return_inverse=True)
+        tl = tl.reshape(-1, 3)
+        nv = len(vid)
+        e = tl[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        und = np.sort(e, axis=1)
+        key = und[:, 0] * nv + und[:, 1]
+        uk, cnt = np.unique(key, return_counts=True)
+        if (cnt > 2).any() or nv - len(uk) + len(tl) != 1:
+            return None
+        once = np.isin(key, uk[cnt == 1])
+        be = e[once]  # directed rim edges, in the triangles' order
+        nxt = np.full(nv, -1)
+        nxt[be[:, 0]] = be[:, 1]
+        if len(np.unique(be[:, 0])) != len(be):
+            return None
+        loop = [int(be[0, 0])]
+        for _ in range(len(be)):
+            loop.append(int(nxt[loop[-1]]))
+            if loop[-1] == loop[0] or loop[-1] < 0:
+                break
+        if loop[-1] != loop[0] or len(loop) - 1 != len(be):
+            return None
+        loop = np.array(loop[:-1])
+        x = self.v[vid]
+        seg = np.linalg.norm(x[np.roll(loop, -1)] - x[loop], axis=1)
+        ang = -2.0 * np.pi * np.r_[0.0, np.cumsum(seg)[:-1]] / max(seg.sum(), 1e-300)  # clockwise: the disc's outer rim
+        uv = np.zeros((nv, 2))
+        uv[loop] = np.column_stack([np.cos(ang), np.sin(ang)])
+        # mean-value weights: triangle (a, b, c) gives w_ab, w_ac of tan(angle at a / 2) / length
+        rows, cols, vals = [], [], []
+        for s in range(3):
+            a, b, c = tl[:, s], tl[:, (s + 1) % 3], tl[:, (s + 2) % 3]
+            ab, ac = x[b] - x[a], x[c] - x[a]
+            lb, lc = np.linalg.norm(ab, axis=1), np.linalg.norm(ac, axis=1)
+            cos = np.clip(np.einsum("ij,ij->i", ab, ac) / np.maximum(lb * lc, 1e-300), -1.0, 1.0)
+            th = np.tan(np.arccos(cos) / 2.0)
+            rows += [a, a]
+            cols += [b, c]
+            vals += [th / np.maximum(lb, 1e-300), th / np.maximum(lc, 1e-300)]
+        rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        inner = np.ones(nv, dtype=bool)
+        inner[loop] = False
+        ii = np.flatnonzero(inner)
+        if len(ii):
+            w = coo_matrix((vals, (rows, cols)), shape=(nv, nv)).tocsr()
+            d = np.asarray(w.sum(axis=1)).ravel()
+            lap = (coo_matrix((d, (np.arange(nv), np.arange(nv))), shape=(nv, nv)).tocsr() - w)[ii]
+            a_in = lap[:, ii].tocsc()
+            rhs = -(lap[:, loop] @ uv[loop])
+            uv[ii] = np.column_stack([spsolve(a_in, rhs[:, k]) for k in range(2)])
+        row = np.full(len(self.v), -1)
+        row[vid] = np.arange(nv)
+        return row, uv
+
+    def to_chart(self, row, uv, tri, bary) -> np.ndarray:
+        """Chart points of points of B given as (triangle, barycentric coordinates)."""
+        return np.einsum("mj,mjk->mk", bary, uv[row[self.t[tri]]])
+
+    def lift(self, patch: np.ndarray, row, uv, xy: np.ndarray) -> tuple:
+        """((m, 3) the points of B's ``patch`` at the chart points ``xy``, (m,) found)."""
+        from scipy.spatial import cKDTree
+
+        tri = np.flatnonzero(patch)
+        c2 = uv[row[self.t[tri]]]  # (k, 3, 2)
+        kq = int(min(CHART_CANDIDATES, len(tri)))
+        _, cand = cKDTree(c2.mean(axis=1)).query(xy, kq)
+        cand = cand.reshape(len(xy), kq)
+        a, b, c = c2[cand, 0], c2[cand, 1], c2[cand, 2]  # (m, kq, 2)
+        d = (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+        rx, ry = xy[:, None, 0] - a[..., 0], xy[:, None, 1] - a[..., 1]
+        d = np.where(np.abs(d) > 1e-300, d, 1e-300)
+        l1 = (rx * (c[..., 1] - a[..., 1]) - ry * (c[..., 0] - a[..., 0])) / d
+        l2 = ((b[..., 0] - a[..., 0]) * ry - (b[..., 1] - a[..., 1]) * rx) / d
+        lam = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)  # (m, kq, 3)
+        inside = (lam >= -1e-9).all(axis=-1)
+        first = np.argmax(inside, axis=1)
+        rows = np.arange(len(xy))
+        found = inside[rows, first]
+        k = tri[cand[rows, first]]
+        lam = lam[rows, first]
+        for m in np.flatnonzero(~found):  # a point among many small triangles: all of the patch's tested
+            a, b, c = c2[:, 0], c2[:, 1], c2[:, 2]
+            d = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+            d = np.where(np.abs(d) > 1e-300, d, 1e-300)
+            rx, ry = xy[m, 0] - a[:, 0], xy[m, 1] - a[:, 1]
+            l1 = (rx * (c[:, 1] - a[:, 1]) - ry * (c[:, 0] - a[:, 0])) / d
+            l2 = ((b[:, 0] - a[:, 0]) * ry - (b[:, 1] - a[:, 1]) * rx) / d
+            mu = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+            hit = np.flatnonzero((mu >= -1e-9).all(axis=1))
+            if len(hit):
+                k[m], lam[m], found[m] = tri[hit[0]], mu[hit[0]], True
+        return np.einsum("mj,mjk->mk", lam, self.v[self.t[k]]), found
+
+
+def _tutte(nb: np.ndarray, region: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """The ``region``'s chart positions solving each node = its three neighbours' mean, the others held at ``xy``."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import spsolve
+
+    idx = np.flatnonzero(region)
+    row = np.full(len(region), -1)
+    row[idx] = np.arange(len(idx))
+    nbi = nb[idx]
+    inner = region[nbi]
+    i = np.repeat(np.arange(len(idx)), 3)[inner.ravel()]
+    j = row[nbi[inner]]
+    m = len(idx)
+    a = coo_matrix((np.r_[np.full(m, 3.0), -np.ones(len(i))], (np.r_[np.arange(m), i], np.r_[np.arange(m), j])), (m, m))
+    held = np.where(inner[..., None], 0.0, xy[nbi]).sum(axis=1)
+    out = xy.copy()
+    out[idx] = np.column_stack([spsolve(a.tocsc(), held[:, k]) for k in range(2)])
+    return out
+
+
+def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labels):
+    """One chart over a cluster of bad nodes: (region mask, the region's new positions) or None.
+
+    B's patch is the triangles within ``rings`` rings (by edges) of the cluster's closest triangles,
+    flattened (:meth:`_TargetCharts.flatten`); the region is the copy's nodes whose closest
+    triangles are within ``rings - 2`` of them (joined to the cluster), and its rim is held where it is.
+    """
+    s = np.flatnonzero(cluster)
+    tri, bary = near
+    depth = charts.rings(np.unique(tri[s]), rings)
+    patch = depth >= 0
+    flat = charts.flatten(patch)
+    if flat is None:
+        return None
+    row, uv = flat
+    on = (depth[tri] >= 0) & (depth[tri] <= rings - 1)
+    inside = on & on[nb].all(axis=1) & ~held  # the rim (the region's outside neighbours) lies on the patch too
+    lab = labels(inside)
+    keep = np.unique(lab[s])
+    region = np.isin(lab, keep[keep >= 0]) & inside
+    if not region.any():
+        return None
+    rim = np.zeros(len(region), dtype=bool)
+    rim[nb[region].ravel()] = True
+    rim &= ~region
+    if not rim.any():
+        return None
+    xy = np.zeros((len(p), 2))
+    on = region | rim
+    xy[on] = charts.to_chart(row, uv, tri[on], bary[on])
+    new = _tutte(nb, region, xy)
+    pts, found = charts.lift(patch, row, uv, new[region])
+    if not found.all():
+        return None
+    return region, pts
+
+
+def _halves(cluster: np.ndarray, p: np.ndarray) -> tuple:
+    """The cluster's nodes split in two across their principal axis (a patch of B that is no disc, cut)."""
+    idx = np.flatnonzero(cluster)
+    x = p[idx] - p[idx].mean(axis=0)
+    axis = np.linalg.svd(x, full_matrices=False)[2][0]
+    side = x @ axis < np.median(x @ axis)
+    a, b = np.zeros_like(cluster), np.zeros_like(cluster)
+    a[idx[side]] = True
+    b[idx[~side]] = True
+    return a, b
+
+
+def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW, passes: int = CHART_PASSES):
+    """Lay each patch of bad nodes out again in a chart of B: Tutte's embedding over a plane, lifted onto B.
+
+    :func:`untangle` and :func:`even_crowd` relax the copy in 3-D and project back onto B by closest
+    points, which is no chart: where the fit piled a limb of A's onto a small part of B, the piled
+    sheets keep their order and fold. Here, for each connected patch of bad nodes (folded, on a face
+    turned against B or on a crossing face), B's triangles round it that face within ~73 deg of the
+    patch's mean normal (:data:`CHART_NORMAL`), joined to it and within a radius, form a height field
+    over that normal's plane; the copy's nodes lying on them within the radius (and connected to the
+    patch) are the region, their outside neighbours the rim, held. In the plane, every region node
+    is put at its three neighbours' mean (one sparse solve: Tutte's barycentric embedding, which for a
+    disc with a convex rim has every face convex, so no fold and no overlap), then lifted along the
+    normal onto B. A face convex in the plane has its centroid's fan all turning one way there, and
+    two fans with disjoint shadows cannot cross, so on a height field the region comes out with no
+    fold and no crossing inside; the rim's shadow is only nearly convex, so each region is kept only
+    where its folded nodes and its nodes on crossing faces (two rings round it) both do not rise and
+    one falls. The charts grow by :data:`CHART_GROW` over the passes. The whole is kept under
+    :func:`even_crowd`'s rule (neither count rises, one falls, the fit within the targets or no worse).
+    """
+    from .intersect import mesh_self_intersections
+
+    t0 = time.perf_counter()
+    if not isinstance(target, MeshTarget):
+        target = MeshTarget(*target)
+    p0 = np.asarray(mesh.points, dtype=np.float64)
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    check = _Check(mesh, target)
+    res = UntangleResult(mesh, cover=check.cover(p0))
+    if res.cover[0] > MAX_COVER:
+        res.note = f"the copy covers the target {res.cover[0]:.2f} times: not charted"
+        return res
+    charts = _TargetCharts(target)
+    labels = _Components(nb)
+    held = np.zeros(len(p0), dtype=bool)
+    ends = np.flatnonzero(np.asarray(mesh.face_is_end, dtype=bool))
+    held[_face_nodes(mesh, ends)] = True
+
+    def state(x):
+        fold = check.fold(x)
+        inv = np.flatnonzero(check.inverted(x))
+        if len(inv):
+            fold = fold.copy()
+            fold[_face_nodes(mesh, inv)] = True
+        xs = mesh_self_intersections(mesh, x)
+        cross = np.zeros(len(x), dtype=bool)
+        if xs.count:
+            cross[_face_nodes(mesh, xs.faces)] = True
+        return fold, cross, int(check.fold(x).sum()), int(xs.count)
+
+    fold, cross, folds0, cross0 = state(p0)
+    res.folds, res.crossings = (folds0, folds0), (cross0, cross0)
+    if not (fold | cross).any():
+        res.note = "nothing to chart"
+        res.seconds = time.perf_counter() - t0
+        return res
+    fits = None
+    if distances is not None:
+        before = fit_of(mesh, target, distances)
+
+        def fits(x):
+            after = fit_of(SimplexMesh(x, mesh.neighbors, mesh.corner_faces, mesh.face_is_end), target, distances)
+            fits.last = (x, after)
+            return all(after[k] <= _limit(k, before[k]) for k in after)
+
+    p = p0.copy()
+    for _ in range(passes):
+        gained = False
+        for factor in grow:
+            bad = fold | cross
+            if not bad.any():
+                break
+            lab = labels(_grow(bad, nb, 1))
+            near = target.closest(p, return_triangles=True)[2:]
+            q = p.copy()
+            taken = np.zeros(len(p), dtype=bool)
+            regions = []
+            todo = [(lab == k, 0) for k in range(int(lab.max()) + 1)]
+            while todo:
+                cluster, depth = todo.pop()
+                got = _chart_region(p, nb, cluster, charts, near, held, factor, labels)
+                if got is None:
+                    if depth < CHART_SPLITS and cluster.sum() > 1:
+                        todo += [(half, depth + 1) for half in _halves(cluster, p)]
+                    continue
+                if (got[0] & taken).any():
+                    continue
+                region, pts = got
+                q[region] = pts
+                taken |= _grow(region, nb, 2)
+                regions.append(region)
+            if not regions:
+                continue
+            fq, cq, _, _ = state(q)
+            keep = np.zeros(len(p), dtype=bool)
+            for region in regions:
+                watch = _grow(region, nb, 2)
+                bf, bc = int((fold & watch).sum()), int((cross & watch).sum())
+                af, ac = int((fq & watch).sum()), int((cq & watch).sum())
+                if af <= bf and ac <= bc and af + ac < bf + bc:
+                    keep |= region
+            if keep.any():
+                trial = np.where(keep[:, None], q, p)
+                if fits is not None and not fits(trial):
+                    continue  # a region left part of B uncovered (a rim whose shadow is not simple): not this pass
+                p = trial
+                fold, cross = state(p)[:2]
+                gained = True
+        if not gained:
+            break
+    _, _, f, c = state(p)
+    res.seconds = time.perf_counter() - t0
+    if f > folds0 or c > cross0 or (f, c) == (folds0, cross0):
+        res.note = f"no chart lowered the folded nodes or the crossings without raising the other ({f}, {c})"
+        return res
+    out = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+    if distances is not None:
+        seen = getattr(fits, "last", None)  # the last pass's trial is measured already
+        after = seen[1] if seen is not None and np.array_equal(seen[0], p) else fit_of(out, target, distances)
+        res.accuracy = (before, after)
+        worse = [k for k in after if after[k] > _limit(k, before[k])]
+        if worse:
+            res.note = "the charts would worsen the fit (" + ", ".join(worse) + ")"
+            res.seconds = time.perf_counter() - t0
+            return res
+    res.mesh, res.folds, res.crossings, res.taken = out, (folds0, f), (cross0, c), True
+    res.moved = int((p != p0).any(axis=1).sum())
+    res.seconds = time.perf_counter() - t0
+    return res
