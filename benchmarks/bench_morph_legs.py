@@ -2,10 +2,11 @@
 
 For each pair A -> B (names as in bench_metamorphosis.py), the plan is computed once (and kept in a pickle
 under --cache, so that the legs can be morphed again without planning), then the legs are morphed as
-``cli morph`` bakes them (core.morph_legs.morph_legs) and every baked state is checked
-(core.morph_legs.check_bake: folded nodes, crossing triangle pairs, float32 as Blender keeps them).
-Printed per pair, on the plain MorphPath (before) and on GradedPath (core.morph_legs.GRADED) in the same
-run: the worst frame of each leg (folded nodes / crossing pairs), the end distance, the morph's time;
+``cli morph`` bakes them (core.morph_legs.morph_legs) and every baked state is checked (folded nodes,
+crossing triangle pairs counted in full: no cap, float32 as Blender keeps them).
+Printed per pair, on the plain MorphPath (before), on GradedPath (core.morph_legs.GRADED), and on GradedPath
+with the closing's iris (core.morph_legs.IRIS_CLOSING), in the same run: the worst frame of each leg (folded
+nodes / crossing pairs), the end distance, the morph's time;
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
 Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
@@ -67,8 +68,8 @@ def run(a_name, b_name, steps, cache, hold):
     """The pair's legs morphed on the plain path (GRADED off) and on GradedPath, in one run."""
     plan, plan_s = plan_of(a_name, b_name, cache)
     print(f"## {a_name} -> {b_name} (plan {plan_s:.0f} s{', cached' if not plan_s else ''})")
-    for graded in (False, True):
-        morph_legs_module.GRADED = graded
+    for graded, iris in ((False, False), (True, False), (True, True)):
+        morph_legs_module.GRADED, morph_legs_module.IRIS_CLOSING = graded, iris
         t0 = time.perf_counter()
         res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
         morph_s = time.perf_counter() - t0
@@ -78,13 +79,24 @@ def run(a_name, b_name, steps, cache, hold):
             per.append(f"leg {k} ({m.n_nodes} nodes, genus {m.counts.genus}, {len(r.states)} states): {f} / {x}")
             tot = [max(tot[0], f), max(tot[1], x)]
             frame += len(r.states)
-        name = "GradedPath" if graded else "MorphPath (before)"
+        name = ("GradedPath" if graded else "MorphPath (before)") + (", the iris" if iris else "")
         print(
             f"  {name}: worst frame {tot[0]} folded nodes / {tot[1]} crossing pairs; "
             + "; ".join(per)
             + f"; end distance {res.distance:.1e}, morph {morph_s:.1f} s"
         )
-    for ev in morph_events(plan, 0, res.switches):
+        for d in res.iris:
+            ev = plan.events[d["event"]]
+            m0 = res.legs[0][0]
+            c = m0.points[d["nodes"]].mean(axis=0)
+            print(
+                f"    iris: {ev['kind']} (event {d['event']}, T step {ev['step']}): {len(d['nodes'])} lid nodes round "
+                f"({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) drawn in to {d['ratio']:g} over states {d['states'][0]}.."
+                f"{d['states'][1]} of leg 0, the lids showing after"
+            )
+        for note in res.notes:
+            print(f"    note: {note}")
+    for ev in morph_events(plan, 0, res.switches, legs=res):
         print("  " + event_text(ev))
 
 

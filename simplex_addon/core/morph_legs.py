@@ -12,25 +12,32 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InsideOutError, ParameterError
+from .errors import InsideOutError, ParameterError, TopologyError
 from .mesh import SimplexMesh
-from .morph import Morph, shape_distance
+from .morph import Morph, MorphResult, shape_distance
 from .shape_memory import MorphPath
 
 __all__ = [
     "CHECK_BUDGET",
     "GRADED",
     "GradedPath",
+    "IRIS_CHECKS",
+    "IRIS_CLOSING",
+    "IRIS_REACH",
+    "IRIS_RING",
+    "IRIS_SHARE",
     "LegsMorph",
     "MIN_LEG_KEYS",
     "MIN_LEG_SHARE",
     "Stopped",
     "check_bake",
     "check_text",
+    "closing_rings",
     "event_text",
     "leg_steps",
     "morph_events",
     "morph_legs",
+    "pinched",
 ]
 
 
@@ -53,11 +60,16 @@ class LegsMorph:
     hold : str
         What was held (``"area"`` where holding the volume failed: :attr:`notes` says so).
     notes : list of str
+    iris : list of dict
+        One per ring drawn in before its lids show (:data:`IRIS_CLOSING`): ``event`` (its index in the
+        plan's events), ``nodes`` (the lids' node rows in the first leg's structure), ``states`` (the
+        first leg's states ``[0, k]`` over which it is drawn in), ``ratio``.
     """
 
     legs: list
     hold: str
     notes: list = field(default_factory=list)
+    iris: list = field(default_factory=list)
 
     @property
     def n_states(self) -> int:
@@ -151,12 +163,188 @@ class GradedPath(MorphPath):
         return np.stack([np.bincount(idx, weights=off[:, k, :].ravel(), minlength=self.n) for k in range(3)], axis=1)
 
 
-def _leg_morph(mesh: SimplexMesh, goal, **kw) -> Morph:
-    """A :class:`~.morph.Morph` of one leg, on :class:`GradedPath` (:data:`GRADED`)."""
+def _leg_morph(mesh: SimplexMesh, goal, straight: bool = False, **kw) -> Morph:
+    """A :class:`~.morph.Morph` of one leg, on :class:`GradedPath` (:data:`GRADED`), or on straight lines."""
     m = Morph(mesh, goal, **kw)
-    if GRADED and not m.done:
+    if straight and not m.done:
+        m._path = _Straight(m.state, m.target_points)
+    elif GRADED and not m.done:
         m._path = GradedPath(mesh.neighbors, m.state, m.target_points)  # the path Morph makes on its first step
     return m
+
+
+#: A cut handle's waist (or an end closed at frame 0) is drawn in before its lids show (an iris, docs/MATH.md
+#: 7.4a): the first leg goes A -> A with every such ring drawn in to IRIS_RING of its size (:func:`pinched`,
+#: straight lines; the lids, on each other inside the waist, unseen) -> its target. Kept where no baked
+#: state of it folds or crosses itself more than the leg without it (:func:`morph_legs`).
+IRIS_CLOSING = True
+#: The drawn-in ring's size, as a fraction of the ring's (its mean distance from its centroid, in its plane).
+IRIS_RING = 0.2
+#: How far from the ring the surface follows it, along the surface, in the ring's radius.
+IRIS_REACH = 4.0
+#: The share of the first leg's steps spent drawing the rings in.
+IRIS_SHARE = 0.3
+
+
+def _fill(values: np.ndarray, neighbors, unknown: np.ndarray) -> np.ndarray:
+    """``values`` with the ``unknown`` rows at the mean of their neighbours' (one sparse solve, the rest fixed)."""
+    from scipy.sparse import coo_matrix, identity
+    from scipy.sparse.linalg import spsolve
+
+    idx = np.flatnonzero(unknown)
+    if not len(idx):
+        return values
+    nb = np.asarray(neighbors, dtype=np.int64)
+    loc = np.full(len(values), -1)
+    loc[idx] = np.arange(len(idx))
+    rows = np.repeat(np.arange(len(idx)), 3)
+    cols = nb[idx].ravel()
+    free = loc[cols] >= 0
+    a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
+    rhs = np.zeros((len(idx), values.shape[1]))
+    np.add.at(rhs, rows[~free], values[cols[~free]] / 3.0)
+    out = values.copy()
+    out[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(len(idx), -1)
+    return out
+
+
+def pinched(mesh: SimplexMesh, points, rings, ratio: float | None = None, reach: float | None = None) -> np.ndarray:
+    """``points`` with every ring (node rows) drawn in towards its centroid, in its plane, to ``ratio`` of its size.
+
+    A ring's nodes move by ``(ratio - 1) P (p - c)`` (``c`` its centroid, ``P`` the projection onto its
+    best plane: a cut's two interleaved sides keep their offset across it, so the lids on them do not
+    pass through each other). The surface within ``reach`` ring radii of a ring (along its edges)
+    follows by a harmonic fill of the displacement (zero beyond): a tube cut across narrows to a
+    waist, its detail kept. Defaults :data:`IRIS_RING`, :data:`IRIS_REACH`.
+    """
+    ratio = IRIS_RING if ratio is None else float(ratio)
+    reach = IRIS_REACH if reach is None else float(reach)
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    p = np.asarray(points, dtype=np.float64)
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    n = len(p)
+    rows, cols = np.repeat(np.arange(n), 3), nb.ravel()
+    graph = csr_matrix((np.linalg.norm(p[rows] - p[cols], axis=1) + 1e-300, (rows, cols)), shape=(n, n))
+    delta = np.zeros_like(p)
+    fixed = np.zeros(n, dtype=bool)
+    band = np.zeros(n, dtype=bool)
+    for ring in rings:  # a handful of rings
+        ring = np.unique(np.asarray(ring, dtype=np.int64))
+        if len(ring) < 3:
+            continue
+        c = p[ring].mean(axis=0)
+        r = float(np.linalg.norm(p[ring] - c, axis=1).mean())
+        off = p[ring] - c
+        normal = np.linalg.svd(off, full_matrices=False)[2][2]
+        delta[ring] = (ratio - 1.0) * (off - np.outer(off @ normal, normal))
+        fixed[ring] = True
+        d = dijkstra(graph, directed=False, indices=ring, min_only=True, limit=reach * r)
+        band |= np.isfinite(d)
+    return p + _fill(delta, nb, band & ~fixed)
+
+
+def closing_rings(plan) -> list:
+    """The rings closed at frame 0, in the first leg's structure: ``[(event index, node rows), ...]``.
+
+    A cut handle's closing (its T4's two new faces) or an end closed (its T2's two pieces), with
+    the T5 pieces they were split into: every node of those lids (their rings, on A's cut or end,
+    and any inside). Found by one replay of T on A (the lids' faces followed through their T5s).
+    Empty where the replay does not give the first leg's structure.
+    """
+    events = list(plan.events)
+    closed_at = {
+        int(ev["step"]): i
+        for i, ev in enumerate(events)
+        if ev["kind"] in ("handle removed", "end closed") and ev.get("when") == "frame 0"
+    }
+    if not closed_at or plan.start_id_map is None or not len(plan.transformation):
+        return []
+    from .topology import MeshEditor
+
+    ops = plan.transformation.operations
+    first = plan.legs[0][0]
+    k0 = len(ops) if len(plan.legs) == 1 else int(plan.change_step)
+    lid_of = {}  # lid face id -> the event closing it
+    try:
+        ed = MeshEditor(plan.undo(plan.start.points))
+        for k, op in enumerate(ops[:k0]):  # the steps before the change (a few hundred)
+            if k in closed_at:
+                new = op.args["new_faces"] if "new_faces" in op.args else [op.args["face"], op.args["new_face"]]
+                lid_of.update({int(f): closed_at[k] for f in new})
+            elif op.kind == 2 and int(op.args.get("face", -1)) in lid_of:  # a lid face split (T5)
+                lid_of[int(op.args["new_face"])] = lid_of[int(op.args["face"])]
+            ed.apply(op)
+        mesh, id_map = ed.to_mesh() if k0 < len(ops) else (plan.start, plan.start_id_map)
+    except (TopologyError, ParameterError, KeyError):
+        return []
+    if not np.array_equal(mesh.neighbors, first.neighbors):
+        return []
+    off = np.asarray(first.face_offsets, dtype=np.int64)
+    fv = np.asarray(first.face_vertices, dtype=np.int64)
+    face_row = np.full(int(id_map.n_face_ids), -1)
+    face_row[np.asarray(id_map.face_ids, dtype=np.int64)] = np.arange(first.n_faces)
+    out = []
+    for i in sorted(set(closed_at.values())):
+        faces = [face_row[f] for f, j in lid_of.items() if j == i and f < len(face_row) and face_row[f] >= 0]
+        if faces:
+            out.append((i, np.unique(np.concatenate([fv[off[f] : off[f + 1]] for f in faces]))))
+    return out
+
+
+def _joined(first: MorphResult, second: MorphResult, goal) -> MorphResult:
+    """Two morphs of one leg in turn (its iris, then on to its target) as one result: states, steps, errors."""
+    states = np.concatenate([first.states, second.states[1:]])
+    dist = np.concatenate([[shape_distance(x, goal) for x in first.states], second.distances[1:]])
+    return MorphResult(
+        states=states,
+        steps=first.steps + second.steps,
+        converged=second.converged,
+        distance=second.distance,
+        size_error=max(first.size_error, second.size_error),
+        blend_error=max(first.blend_error, second.blend_error),
+        recorded=np.concatenate([first.recorded, second.recorded[1:] + first.steps]),
+        distances=dist,
+        warnings=tuple(w for w in first.warnings + second.warnings if "not landed" not in w or w in second.warnings),
+    )
+
+
+class _Straight:
+    """A path of straight lines from each node's start to its end (:class:`~.morph.Morph` asks ``shape(t)``)."""
+
+    def __init__(self, start, end):
+        self._a = np.asarray(start, dtype=np.float64)
+        self._d = np.asarray(end, dtype=np.float64) - self._a
+
+    def shape(self, t: float) -> np.ndarray:
+        return self._a + float(min(max(t, 0.0), 1.0)) * self._d
+
+
+#: States of a leg (spread over it, its most folded among them) whose crossings decide whether the iris is kept.
+IRIS_CHECKS = 12
+
+
+def _worst_states(mesh: SimplexMesh, states, cap: int | None = None) -> tuple:
+    """(most folded nodes over ``states``, most crossing pairs over :data:`IRIS_CHECKS` of them), as baked
+    (float32): every state's folds (cheap), the crossings of states spread over the leg and of its most folded
+    one, each counted up to ``cap`` (default :func:`~.intersect.frames_cap` of the first)."""
+    from .fitting import fold_count
+    from .intersect import frames_cap, mesh_self_intersections
+
+    baked = np.asarray(states, dtype=np.float32).astype(np.float64)
+    folds = [int(fold_count(mesh, x)) for x in baked]
+    cap = frames_cap(mesh, baked[0]) if cap is None else cap
+    picks = set(np.linspace(0, len(baked) - 1, min(IRIS_CHECKS, len(baked))).round().astype(int).tolist())
+    picks.add(int(np.argmax(folds)))
+    return max(folds), max(mesh_self_intersections(mesh, baked[i], limit=cap).count for i in picks)
+
+
+def _worse(mesh: SimplexMesh, states, than) -> bool:
+    """Whether a leg's baked states fold or cross themselves more than ``than``'s (:func:`_worst_states`)."""
+    base = _worst_states(mesh, than)
+    new = _worst_states(mesh, states, cap=base[1] + 1)
+    return new[0] > base[0] or new[1] > base[1]
 
 
 def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_step=None) -> LegsMorph:
@@ -168,32 +356,61 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
     stop) is asked between steps; ``on_step(fraction)`` is told the progress.
     """
 
+    rings = closing_rings(plan) if IRIS_CLOSING else []
+    iris = []
+
     def run(hold):
         legs = plan.legs
         ks = leg_steps(legs, steps)
-        total, done = float(sum(ks)), 0
-        out, prev = [], None
-        for (mesh, goal), k in zip(legs, ks):
-            if prev is not None:  # where the last leg ended: its target's pose and size carried over
-                s, r, t = _similarity(np.asarray(prev[0], dtype=np.float64), prev[1])
-                p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
-                mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+        total, done = float(sum(ks) + (ks[0] if rings else 0)), [0]
+
+        def leg(mesh, goal, k, straight=False):
             # a short leg (a tunnel opening) still gets a few keys, not a jump between two
-            m = _leg_morph(mesh, goal, steps=k, record_every=min(int(every), max(1, k // MIN_LEG_KEYS)), hold=hold)
+            every_k = min(int(every), max(1, k // MIN_LEG_KEYS))
+            m = _leg_morph(mesh, goal, straight, steps=k, record_every=every_k, hold=hold)
             while not m.done:
                 if should_stop is not None and should_stop():
                     raise _Stopped()
                 m.step(2)
                 if on_step is not None:
-                    on_step((done + m.k) / total)
-            res = m.result()
+                    on_step((done[0] + m.k) / total)
+            done[0] += k
+            return m.result()
+
+        out, prev = [], None
+        iris.clear()
+        for i, ((mesh, goal), k) in enumerate(zip(legs, ks)):
+            if prev is not None:  # where the last leg ended: its target's pose and size carried over
+                s, r, t = _similarity(np.asarray(prev[0], dtype=np.float64), prev[1])
+                p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
+                mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+            res = leg(mesh, goal, k)
+            if i == 0 and rings and k >= 2:
+                # the rings closed at frame 0 drawn in first (straight lines: the lids stay flat and apart, unseen
+                # inside the waist), then on to the target; kept where no baked state is worse than without
+                via = pinched(mesh, mesh.points, [nodes for _, nodes in rings])
+                k1 = min(k - 1, max(1, int(round(IRIS_SHARE * k))))
+                drawn = leg(mesh, via, k1, straight=True)
+                mid = SimplexMesh(drawn.states[-1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+                with_iris = _joined(drawn, leg(mid, goal, k - k1), goal)
+                if not _worse(mesh, with_iris.states, res.states):
+                    res = with_iris
+                    iris.extend(
+                        dict(event=e, nodes=nodes, states=[0, len(drawn.states) - 1], ratio=IRIS_RING)
+                        for e, nodes in rings
+                    )
             out.append((mesh, res))
             prev = (goal, res.states[-1])
-            done += k
         return out
 
+    def made(legs, hold, notes=()):
+        notes = list(notes)
+        if rings and not iris:
+            notes.append("the cut's or end's ring was not drawn in before its lids show: that folded or crossed more")
+        return LegsMorph(legs, hold, notes, list(iris))
+
     try:
-        return LegsMorph(run(hold), hold)
+        return made(run(hold), hold)
     except ParameterError as exc:
         # a leg whose path passes through zero volume (a handle's leg, a folded copy): no rescaling holds it,
         # the area stays positive
@@ -201,14 +418,19 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
         inside_out = isinstance(exc, InsideOutError)
         if hold not in ("volume", "target") or not (inside_out or "nothing to hold" in text):
             raise
-        return LegsMorph(run("area"), "area", [f"holding the volume failed ({text}); the area was held instead"])
+        return made(run("area"), "area", [f"holding the volume failed ({text}); the area was held instead"])
 
 
-def morph_events(plan, first: int, switches) -> list:
+def morph_events(plan, first: int, switches, legs=None, frame_step: int = 1) -> list:
     """:attr:`core.MorphPlan.events` with the frame each change shows at: ``frame 0`` changes at the
-    bake's first frame, ``between the legs`` ones at the first frame of the leg after the change."""
+    bake's first frame, ``between the legs`` ones at the first frame of the leg after the change.
+
+    With ``legs`` (the :class:`LegsMorph` baked, states ``frame_step`` frames apart), a ring drawn in
+    before its lids show (:attr:`LegsMorph.iris`) adds ``drawn_in`` (its first and last frame: the
+    lids show from the last), ``lid_nodes`` (how many) and ``ratio``."""
+    iris = {d["event"]: d for d in (legs.iris if legs is not None else ())}
     out = []
-    for ev in plan.events:
+    for i, ev in enumerate(plan.events):
         frame = int(switches[0]) if ev.get("when") == "between the legs" and len(switches) else int(first)
         out.append(
             {
@@ -220,6 +442,13 @@ def morph_events(plan, first: int, switches) -> list:
                 "size": float(ev.get("size", 0.0)),
             }
         )
+        if i in iris:
+            a, b = iris[i]["states"]
+            out[-1].update(
+                drawn_in=[int(first) + int(frame_step) * a, int(first) + int(frame_step) * b],
+                lid_nodes=len(iris[i]["nodes"]),
+                ratio=float(iris[i]["ratio"]),
+            )
     return out
 
 
@@ -230,6 +459,12 @@ def event_text(ev: dict) -> str:
         f"{ev['kind']} at frame {ev['frame']} (T step {ev['step']}, {ev['when']})"
         + (f", on the start at {where}" if where else "")
         + (f", size {ev['size']:.3g}" if ev.get("size") else "")
+        + (
+            f"; its ring drawn in to {ev['ratio']:g} of its size over frames {ev['drawn_in'][0]}-{ev['drawn_in'][1]},"
+            f" the lids ({ev['lid_nodes']} nodes) showing from there"
+            if "drawn_in" in ev
+            else ""
+        )
     )
 
 
