@@ -140,11 +140,11 @@ class GradedPath(MorphPath):
     keeps about the same size until late, and then all shrink at once, by different factors side by
     side: the fit of the stars folds the rings round the cut (33 folded nodes, 57 crossing pairs half-way).
     Here a star's offsets are ``|y_A|^(1-t) |q|^t ((1 - t) y_A / |y_A| + t q / |q|)``: its shape blends
-    as before, its size (the root of the sum of its squared offsets) goes as ``s^t``, so that
-    neighbouring stars shrinking by different factors keep their ratio's path smooth (the same
-    fraction of their ratio at every ``t``), like a surface scaled down and not a row of
-    collapsing stars. The rotations, ``t = 0`` (A, to the bit) and ``t = 1`` (B's stars, to the
-    bit) are MorphPath's.
+    as before, its size (the root of the sum of its squared offsets) goes as ``s^t``. Neighbours
+    shrinking by different factors then shrink at a steady rate each in log scale, so the crowd
+    forms from the start, like a surface being scaled down, instead of a row of stars collapsing
+    late. The rotations, ``t = 0`` (A, to the bit) and ``t = 1`` (B's stars, to the bit) are
+    MorphPath's. Measured in benchmarks/bench_morph_legs.py.
     """
 
     def _rhs(self, t: float) -> np.ndarray:
