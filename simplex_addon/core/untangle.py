@@ -590,16 +590,22 @@ class _TargetCharts:
         same = np.flatnonzero(ks[1:] == ks[:-1])
         i, j = to[same], to[same + 1]
         self.adj = coo_matrix((np.ones(2 * len(i)), (np.r_[i, j], np.r_[j, i])), shape=(len(t),) * 2).tocsr()
+        # each triangle's neighbours across its edges, -1 padded (a triangle of a non-manifold edge: the first ones)
+        deg = np.diff(self.adj.indptr)
+        self.tri_nb = np.full((len(t), max(3, int(deg.max()) if len(deg) else 3)), -1, dtype=np.int64)
+        col = np.arange(len(self.adj.indices)) - np.repeat(self.adj.indptr[:-1], deg)
+        self.tri_nb[np.repeat(np.arange(len(t)), deg), col] = self.adj.indices
 
     def rings(self, seeds: np.ndarray, k: int) -> np.ndarray:
         """(triangles,) int: each triangle's rings from ``seeds`` (by edges), -1 past ``k``."""
         out = np.full(len(self.t), -1, dtype=np.int64)
-        front = np.zeros(len(self.t), dtype=bool)
-        front[seeds] = True
+        front = np.unique(np.asarray(seeds, dtype=np.int64))
         out[front] = 0
         for r in range(1, k + 1):
-            front = (self.adj @ front.astype(np.float64) > 0) & (out < 0)
-            if not front.any():
+            cand = self.tri_nb[front].ravel()
+            cand = cand[cand >= 0]
+            front = np.unique(cand[out[cand] < 0])
+            if not len(front):
                 break
             out[front] = r
         return out
@@ -881,8 +887,11 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
                 trial = np.where(keep[:, None], q, p)
                 if fits is not None and not fits(trial):
                     continue  # a region left part of B uncovered (a rim whose shadow is not simple): not this pass
-                p = trial
-                fold, cross = state(p)[:2]
+                if np.array_equal(trial, q):
+                    p, fold, cross = trial, fq, cq  # every region kept: the trial's state is the copy's
+                else:
+                    p = trial
+                    fold, cross = state(p)[:2]
                 gained = True
         if not gained:
             break
