@@ -133,6 +133,7 @@ UNTANGLE_ROW_RINGS = 2  # rings round the untangled rows' neighbours that may mo
 UNTANGLE_ROW_MARGIN = 0.15  # the barrier weighs rows whose normal is within asin(0.15) ~ 9 deg of turning against
 UNTANGLE_ROW_STEP = 0.1  # the largest move a step, in the moving node's shortest edges
 UNTANGLE_RESTARTS = 2  # relax="smooth": the untangling started again round what it left, while it clears more
+CANDIDATE_STARTS = 3  # relax="smooth": the further candidates a band still turned against is repaired from
 RIGID_KEEP = 4  # relax="smooth": a rigid part this big with fewer nodes off the band's ring keeps its ring still
 
 
@@ -1412,6 +1413,7 @@ class JointRig:
                 pick[c] = hit[1]
         fewest = np.full(n_comp, np.inf)
         least = np.zeros(n_comp, dtype=np.int64)
+        counts = np.full((len(cands), n_comp), np.inf)  # each candidate's rows against, per band tested
         for k, (x0, x1, t) in enumerate(cands):
             remaining = pick < 0
             if not remaining.any():
@@ -1419,6 +1421,7 @@ class JointRig:
             f = np.flatnonzero(remaining[sm["comp"]])  # only the undecided bands' nodes change
             trial[self.free[f]] = x0[f] if x1 is None else (1.0 - t) * x0[f] + t * x1[f]
             count = against(trial, remaining)
+            counts[k, remaining] = count[remaining]
             better = remaining & (count < fewest)
             fewest[better], least[better] = count[better], k
             pick[remaining & (count == 0)] = k
@@ -1439,6 +1442,7 @@ class JointRig:
         if not unclear.any():
             return
         last = p.copy()
+        start = p.copy()  # the candidates taken, before the repair
         left = self._repair_inplace(p, expected, unclear, last=last)
         if not self.untangle:
             return
@@ -1463,6 +1467,52 @@ class JointRig:
                     nodes = sm["rows"][sel]
                     p[nodes] = last[nodes]
             self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+        if self.last_untangled:
+            self._other_starts(p, start, expected, angles, axes, cands, counts, unclear & (counts < np.inf).all(axis=0))
+            self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+
+    def _other_starts(self, p, start, expected, angles, axes, cands, counts, bands) -> None:
+        """Per band of ``bands`` (a mask) still turned against and within its joints' fold bounds, the
+        repair and the untangling again from the next ``CANDIDATE_STARTS`` candidates by their count
+        (``counts``: rows turned against, candidates x bands); per band the positions with the
+        fewest rows turned against kept, then the fewest crumples.
+
+        Which candidate the descent starts from decides where it ends: kitten tip 14 at 120 degrees
+        folds 2 nodes from the fewest candidate's start and 0 from others, tip 15666 1 and 0.
+        """
+        sm = self._smooth
+        row_comp, comp = sm["row_comp"], sm["comp"]
+        rows = np.flatnonzero(row_comp >= 0)
+        within = self._within_bounds(angles)
+        for c in np.flatnonzero(bands & within):
+            sel = rows[row_comp[rows] == c]
+            nodes = sm["rows"][sel]
+
+            def score(x, sel=sel):
+                return (
+                    int(self._rows_against(x, expected, sel).sum()),
+                    int(self._rows_against(x, expected, sel, True).sum()),
+                )
+
+            mine = score(p)
+            if not mine[0]:
+                continue
+            f = np.flatnonzero(comp == c)
+            mask = np.zeros(sm["n_comp"], dtype=bool)
+            mask[c] = True
+            order = np.argsort(counts[:, c], kind="stable")[1 : 1 + CANDIDATE_STARTS]
+            for k in order:
+                q = p.copy()
+                q[nodes] = start[nodes]
+                x0, x1, t = cands[k]
+                q[self.free[f]] = x0[f] if x1 is None else (1.0 - t) * x0[f] + t * x1[f]
+                left = self._repair_inplace(q, expected, mask)
+                self._untangle_all(q, expected, angles, axes, left)
+                theirs = score(q)
+                if theirs < mine:
+                    p[nodes], mine = q[nodes], theirs
+                    if not mine[0]:
+                        break
 
     def _untangle_all(self, p, expected, angles, axes, left) -> int:
         """The untangling of what the repair left (``left``: its rows still turned against, None: not

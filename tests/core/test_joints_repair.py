@@ -48,21 +48,24 @@ def test_the_repair_does_not_keep_a_patch_that_turns_more_over(kitten):
     """kitten tip 14 (20k nodes) at 105 degrees, inside its bound of 129: the candidate the band took
     turned 3 rows against its halfway motion, the membrane repair 8, and the untangling from there
     left 5 folded nodes on the stretched outer side. The repair now keeps, per band, the positions
-    with the fewest rows turned against (its start included): 0 folded at 105, and 2 at 120 (was 7)."""
+    with the fewest rows turned against (its start included): 0 folded at 105. At 120 (7 folded)
+    that left 2, on the outer side just past the crease; repaired and untangled from the next
+    candidates too (``CANDIDATE_STARTS``), 0."""
     rig = _tip_rig(kitten, 14)
     assert rig.fold_free[0][1] > math.radians(120) and rig.warnings == []
     assert _folded(kitten, rig, 105) == 0
-    assert _folded(kitten, rig, 120) <= 2
+    assert _folded(kitten, rig, 120) == 0
 
 
 def test_a_band_past_the_hinges_reach_is_not_left_crumpled(kitten):
     """kitten tip 15666 at 120 degrees (bound 131): the repair's last pass left the untangling 12
     folded nodes near the reference contour, 1.2-1.5 limb radii along the hinge past the crease's
-    end; from the repair's best positions (and its last, the better kept per band) it leaves 1."""
+    end; from the repair's best positions (and its last, the better kept per band) it leaves 1, a
+    sliver triangle on the reference side's ring, and from the next candidates 0."""
     rig = _tip_rig(kitten, 15666)
     assert rig.fold_free[0][1] > math.radians(120) and rig.warnings == []
     assert _folded(kitten, rig, 105) == 0
-    assert _folded(kitten, rig, 120) <= 1
+    assert _folded(kitten, rig, 120) == 0
 
 
 def test_blubs_fin_turns_to_120_without_a_fold():
