@@ -41,6 +41,7 @@ armadillo -> torus.off 255 / 2,458 -> 2 / 30 in 72 s (the relaxations alone: unc
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -670,6 +671,8 @@ class _TargetCharts:
             a_in = lap[:, ii].tocsc()
             rhs = -(lap[:, loop] @ uv[loop])
             uv[ii] = np.column_stack([spsolve(a_in, rhs[:, k]) for k in range(2)])
+        if not np.isfinite(uv).all():
+            return None  # degenerate triangles of B (a zero angle's weight): no chart
         row = np.full(len(self.v), -1)
         row[vid] = np.arange(nv)
         return row, uv
@@ -745,7 +748,9 @@ def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labe
     tri, bary = near
     depth = charts.rings(np.unique(tri[s]), rings)
     patch = depth >= 0
-    flat = charts.flatten(patch)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        flat = charts.flatten(patch)
     if flat is None:
         return None
     row, uv = flat
@@ -764,9 +769,13 @@ def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labe
     xy = np.zeros((len(p), 2))
     on = region | rim
     xy[on] = charts.to_chart(row, uv, tri[on], bary[on])
-    new = _tutte(nb, region, xy)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # scipy's MatrixRankWarning for a singular system, caught just below
+        new = _tutte(nb, region, xy)
+    if not np.isfinite(new[region]).all():
+        return None  # a piece of the region with no rim (a singular system)
     pts, found = charts.lift(patch, row, uv, new[region])
-    if not found.all():
+    if not found.all() or not np.isfinite(pts).all():
         return None
     return region, pts
 
