@@ -73,25 +73,63 @@ def test_the_issue_capsule_measures_where_its_rims_meet():
     assert "folds from" in m.describe() and f"{math.degrees(m.high_fold):.0f}°" in m.describe()
 
 
+def _assert_honest(mesh, j, m):
+    """What a measured range promises: every turn posed up to its limit folded none, posing at
+    the limit (a rig of its own) folds none, and either the extent was reached or posing at the
+    first fold found, within a degree past the limit, folds."""
+    assert all(n == 0 for a, n in m.samples if 0 < a <= m.high + 1e-12)
+    assert _folds(mesh, j, m.high) == 0
+    if m.high_reached:
+        assert m.high == pytest.approx(m.extent[1]) and m.high_fold is None
+    else:
+        assert m.high_fold - m.high <= math.radians(1.0) + 1e-9
+        assert _folds(mesh, j, m.high_fold) > 0
+
+
+def _tip_obj(name, tip):
+    from simplex_addon.core.io import load_triangle_mesh
+
+    v, f = load_triangle_mesh(DATA / name)
+    m = trimesh.Trimesh(v, f, process=True)
+    mesh = from_triangles(np.asarray(m.vertices), np.asarray(m.faces))
+    moving, ref, face, limits = _tip_layout(mesh, tip)
+    axis = propose_axis_vertices(mesh, moving, ref, face, limits=limits)
+    return mesh, Joint(moving, ref, face, axis_vertices=axis, limits=limits, name=f"tip {tip}")
+
+
+BOB = DATA / "bob_tri.obj"
+
+
+def test_a_tip_estimated_too_high_measures_its_first_fold():
+    """bob tip 4869 as ``bench_joints.py --only limbs`` lays it out (the hinge proposed for -10 /
+    120 degrees): the estimate says 140 degrees, but the joint folds a node from about 97 (table
+    7 at f441bc8). The measured range stops there: posing at its limit folds nothing, at the first
+    fold found (within a degree past it) it folds. (Should the posing code come to pose this tip
+    fold-free, pick another row of table 7 whose estimate is too high.)"""
+    if not BOB.exists():
+        pytest.skip(f"{BOB} is missing")
+    mesh, j = _tip_obj("bob_tri.obj", 4869)
+    _, hi = fold_free_range(mesh, j)
+    assert hi > math.radians(130)  # the estimate
+    m = measured_fold_range(mesh, j, max_degrees=(0, 120))
+    assert not m.high_reached and m.high < hi - math.radians(20)  # the estimate is too high here
+    _assert_honest(mesh, j, m)
+
+
 KITTEN = DATA / "kitten.nf20k.off"
 
 
-def test_a_kitten_tip_folds_inside_its_estimated_bound_and_the_measurement_says_so():
-    """kitten tip 14 as ``bench_joints.py --only limbs`` lays it out (the hinge proposed for -10 /
-    120 degrees): the estimate says 129 degrees, but the joint folds from about 103 (104-120 fold
-    5-18 nodes). The measured range stops short of the estimate, posing there folds nothing, and
-    posing at the first fold found (within a degree past it) folds."""
+def test_a_kitten_tip_whose_folds_the_posing_code_changed_is_measured_either_way():
+    """kitten tip 14: the estimate says 129 degrees; with 86094fa's posing code it folded from 103
+    (5-18 nodes at 104-120), with f441bc8's it folds none up to 120. Whatever the posing code
+    does, the measurement says it honestly."""
     if not KITTEN.exists():
         pytest.skip(f"{KITTEN} is missing")
     mesh, j = _tip("kitten.nf20k.off", 14)
     _, hi = fold_free_range(mesh, j)
-    assert hi > math.radians(125)  # the estimate: too high here
+    assert hi > math.radians(125)
     m = measured_fold_range(mesh, j, max_degrees=(0, 120))
-    assert not m.high_reached and m.high < hi - math.radians(5)
-    assert _folds(mesh, j, m.high) == 0
-    assert _folds(mesh, j, m.high_fold) > 0 and m.high_fold - m.high <= math.radians(1.0) + 1e-9
-    # every turn the measurement posed below its limit folded none
-    assert all(n == 0 for a, n in m.samples if 0 < a <= m.high)
+    _assert_honest(mesh, j, m)
 
 
 FERTILITY = DATA / "fertility.off"
