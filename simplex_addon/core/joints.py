@@ -37,7 +37,11 @@ the moving side turns rigidly). The band then keeps its shape, by one of
   (:meth:`JointRig._untangle_rows`: a barrier on the nearby normals, the creases
   sliding only within their planes, so they keep bisecting; where that leaves
   a crumple, a node whose normal points against its neighbours', it is tried
-  once more without adding one, kept per band past its fold bound). Measured in
+  once more without adding one, kept per band past its fold bound). The repair
+  keeps its best positions; within its fold bound a band still turned against
+  is untangled again round what is left and from its next candidates, the best
+  kept per band (:meth:`JointRig._other_starts`); a rigid part the band nearly
+  covers keeps its ring still (``RIGID_KEEP``). Measured in
   ``benchmarks/bench_joints.py``: on a capsule the junction's kink drops from 67
   to 9 degrees at 90 degrees (core.joint_checks' ``kink_deg``), and the hand's
   folded nodes from 30 to 0 with its twelve finger flexion joints at 120 degrees;
