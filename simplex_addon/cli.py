@@ -456,7 +456,7 @@ def cmd_morph(args) -> dict:
             }
             for (m, s), f in zip(legs, starts)
         ]
-        out["events"] = morph_events(plan, 1, starts[1:])
+        out["events"] = morph_events(plan, 1, starts[1:], legs=res, frame_step=args.frame_step)
         out["frames_check"] = check_bake(legs)
         _log(args, check_text(out["frames_check"]))
         for ev in out["events"]:

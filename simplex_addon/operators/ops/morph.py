@@ -588,7 +588,7 @@ class _MorphOperator(TimerModal):
         switches = starts[1:]
         if leg_objects:
             key_leg_visibility(leg_objects + [obj], switches)
-        events = morph_events(plan, first, switches)
+        events = morph_events(plan, first, switches, legs=res, frame_step=step)
         obj[MORPH_LEGS_PROP] = json.dumps(
             {
                 "objects": [o.name for o in leg_objects] + [obj.name],
