@@ -793,22 +793,22 @@ def _halves(cluster: np.ndarray, p: np.ndarray) -> tuple:
 
 
 def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW, passes: int = CHART_PASSES):
-    """Lay each patch of bad nodes out again in a chart of B: Tutte's embedding over a plane, lifted onto B.
+    """Lay each patch of bad nodes out again in a chart of B: Tutte's layout in B's flattened patch, lifted back.
 
     :func:`untangle` and :func:`even_crowd` relax the copy in 3-D and project back onto B by closest
     points, which is no chart: where the fit piled a limb of A's onto a small part of B, the piled
     sheets keep their order and fold. Here, for each connected patch of bad nodes (folded, on a face
-    turned against B or on a crossing face), B's triangles round it that face within ~73 deg of the
-    patch's mean normal (:data:`CHART_NORMAL`), joined to it and within a radius, form a height field
-    over that normal's plane; the copy's nodes lying on them within the radius (and connected to the
-    patch) are the region, their outside neighbours the rim, held. In the plane, every region node
-    is put at its three neighbours' mean (one sparse solve: Tutte's barycentric embedding, which for a
-    disc with a convex rim has every face convex, so no fold and no overlap), then lifted along the
-    normal onto B. A face convex in the plane has its centroid's fan all turning one way there, and
-    two fans with disjoint shadows cannot cross, so on a height field the region comes out with no
-    fold and no crossing inside; the rim's shadow is only nearly convex, so each region is kept only
-    where its folded nodes and its nodes on crossing faces (two rings round it) both do not rise and
-    one falls. The charts grow by :data:`CHART_GROW` over the passes. The whole is kept under
+    turned against B or on a crossing face, grown by one ring), B's triangles within k rings of the
+    nodes' closest triangles (k from :data:`CHART_GROW`, a pass each) are flattened one-to-one when
+    they form a disc (:meth:`_TargetCharts.flatten`; a patch that is no disc is halved, at most
+    :data:`CHART_SPLITS` times). The copy's nodes whose closest triangles (and their neighbours') lie
+    within k - 1 rings, joined to the patch, are the region; their outside neighbours, the rim, are
+    held. In the chart every region node is put at its three neighbours' mean (one sparse solve:
+    Tutte's barycentric embedding, which for a disc with a convex rim has every face convex, so no
+    fold and no overlap), then lifted onto B through the chart. The rim's image is only nearly
+    convex and a face's fan is straight in 3-D, so each region is kept only where its folded nodes
+    and its nodes on crossing faces (two rings round it) both do not rise and one falls, and a pass
+    only if the fit both ways stays within the targets (or no worse). The whole is kept under
     :func:`even_crowd`'s rule (neither count rises, one falls, the fit within the targets or no worse).
     """
     from .intersect import mesh_self_intersections
