@@ -277,7 +277,7 @@ def closing_rings(plan) -> list:
                 lid_of[int(op.args["new_face"])] = lid_of[int(op.args["face"])]
             ed.apply(op)
         mesh, id_map = ed.to_mesh() if k0 < len(ops) else (plan.start, plan.start_id_map)
-    except (TopologyError, ParameterError, KeyError):
+    except (TopologyError, ParameterError, KeyError, IndexError, ValueError):  # no iris, the morph goes on
         return []
     if not np.array_equal(mesh.neighbors, first.neighbors):
         return []
