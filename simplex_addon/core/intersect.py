@@ -17,6 +17,8 @@ chunks. No Python loop over triangles.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,8 +36,16 @@ __all__ = [
 
 #: Candidate pairs listed and tested at once (bounds the memory: about 1 kB per pair, whatever the total).
 CHUNK = 200_000
-#: Pairs within the first class listed at once by ``query_pairs`` (about 150 B each) when known to be no more.
-PAIRS_AT_ONCE = 2_000_000
+#: Searches remembered (by a digest of their input, :func:`triangle_self_intersections`): a plan counts the same
+#: surface's crossings more than once (spot -> bob: 5 of 29 searches repeated one before).
+CACHED = 8
+_RESULTS: OrderedDict = OrderedDict()
+_LOCK = threading.Lock()
+#: The broad phase's classes of triangles double in radius from this percentile's (:func:`_candidate_chunks`).
+BASE_PERCENTILE = 10
+#: Pairs within a class listed at once by ``query_pairs`` (16 B each, twice while listed) when a sample says
+#: they are no more; past it, blocks of queries (``sparse_distance_matrix``, about ``CHUNK`` pairs each).
+PAIRS_AT_ONCE = 4_000_000
 #: A per-frame check (a morph's frames, a bake) counts crossing pairs up to at least this many, then stops
 #: with a lower bound (a crumpled 20k-node frame has about 1.9 billion candidate pairs: an hour in full).
 FRAME_CAP = 1000
@@ -76,90 +86,88 @@ class SelfIntersections:
         return int(len(self.pairs))
 
 
-def _blocks(counts: np.ndarray, budget: int):
-    """Consecutive slices of queries whose result counts sum to at most ``budget`` (one query at least)."""
-    total = np.cumsum(counts)
-    s = 0
-    while s < len(counts):
-        base = total[s - 1] if s else 0
-        e = int(np.searchsorted(total, base + budget, side="right"))
-        e = max(e, s + 1)
-        yield slice(s, e)
-        s = e
-
-
-def _candidate_chunks(centre: np.ndarray, radius: np.ndarray, budget: int = CHUNK, lazy: bool = False):
+def _candidate_chunks(
+    centre: np.ndarray, radius: np.ndarray, budget: int = CHUNK, lazy: bool = False, boxes: tuple | None = None
+):
     """Pairs i < j whose bounding spheres meet (a superset of the crossing pairs), in chunks of about ``budget``.
 
-    The triangles are put in classes of radius doubling from the 90th percentile's; each
-    class is queried against every class up to its own with its own radius plus that class's
-    largest (``query_pairs`` within the first class): a few large triangles never widen the
-    search of the many small ones. The pairs are counted first (``return_length``,
-    ``count_neighbors``) and listed a block of queries at a time, so memory stays bounded by
-    ``budget`` pairs however many there are (a crumpled copy whose large faces span the whole
-    surface has hundreds of millions).
+    The triangles are put in classes of radius doubling from the :data:`BASE_PERCENTILE` th percentile's; each
+    class is queried against itself and every smaller class with the two classes' largest radii: a few large
+    triangles never widen the search of the many small ones, and a crowded copy's many tiny fans (spot -> bob's:
+    a median radius half the 90th percentile's) are not searched at the larger ones' reach. Within a class the
+    pairs are listed at once (``query_pairs``) where a sample of its queries says they are fewer than
+    :data:`PAIRS_AT_ONCE`; else, and between classes, a block of queries at a time in the tree's leaf order
+    (neighbours together), each block's pairs listed in C (``sparse_distance_matrix``: no Python list per
+    query), its size from the sample's count so that a block gives about ``budget`` pairs: memory stays bounded
+    however many there are (a crumpled copy whose large faces span the whole surface has hundreds of millions).
+    Every chunk handed on is at most ``budget`` pairs.
 
-    ``lazy``: the same pairs, counted a growing slice of queries at a time (256, doubling) and never all
-    at once (``query_pairs`` only where a sample says they are few), so a caller that stops early (a
-    limit) does not first count them all (a crumpled 20k frame: 1.8 billion, about 20 s); the chunks
-    come in another order and size.
+    ``lazy``: the same pairs, the blocks growing from 256 queries (doubling) and the sample alone deciding
+    (with a margin) where a class is listed at once, so a caller that stops early (a limit) does not first list
+    them all (a crumpled 20k frame: 1.8 billion); the chunks come in another order and size.
+
+    ``boxes``: ``(lo, hi)``, the triangles' axis-aligned boxes, (n, 3) each: only the pairs whose boxes meet too
+    are given (the test :func:`triangle_self_intersections` makes, made here first, an axis at a time on
+    1-D arrays, before the spheres' distances).
     """
-    from itertools import chain
-
     from scipy.spatial import cKDTree
 
     n = len(centre)
     if n < 2:
         return
-    typical = max(float(np.percentile(radius, 90)), 1e-300)
-    level = np.maximum(0, np.ceil(np.log2(np.maximum(radius / typical, 1e-300)))).astype(np.int64)
+    base = max(float(np.percentile(radius, BASE_PERCENTILE)), 1e-300)
+    level = np.maximum(0, np.ceil(np.log2(np.maximum(radius / base, 1e-300)))).astype(np.int64)
     members = [np.flatnonzero(level == k) for k in range(int(level.max()) + 1)]
-    trees = [cKDTree(centre[m]) if len(m) else None for m in members]
+    members = [m for m in members if len(m)]
+    trees = [cKDTree(centre[m]) for m in members]
+    r_max = [float(radius[m].max()) for m in members]
+    axes = (
+        None
+        if boxes is None
+        else [(np.ascontiguousarray(boxes[0][:, k]), np.ascontiguousarray(boxes[1][:, k])) for k in range(3)]
+    )
 
     def meet(a, b):
-        p = np.sort(np.stack([a, b], axis=1), axis=1)
-        d = np.linalg.norm(centre[p[:, 0]] - centre[p[:, 1]], axis=1)
-        return p[d <= radius[p[:, 0]] + radius[p[:, 1]]]
+        """The pairs (a < b) whose boxes (an axis at a time) and spheres meet, as (k, 2)."""
+        for lo_k, hi_k in axes or ():
+            keep = (lo_k[a] <= hi_k[b]) & (lo_k[b] <= hi_k[a])
+            a, b = a[keep], b[keep]
+        d = np.linalg.norm(centre[a] - centre[b], axis=1)
+        keep = d <= radius[a] + radius[b]
+        return np.stack([a[keep], b[keep]], axis=1)
+
+    def handed(a, b):
+        """``meet`` over slices of at most ``budget`` pairs (each given as (smaller, larger) already)."""
+        for e in range(0, len(a), budget):
+            out = meet(a[e : e + budget], b[e : e + budget])
+            if len(out):
+                yield out
 
     for j, mj in enumerate(members):  # a class against itself and every smaller one: a few dozen queries
-        if not len(mj):
-            continue
-        r_j = float(radius[mj].max())
         for i in range(j + 1):
-            mi = members[i]
-            if not len(mi):
+            mi, reach = members[i], r_max[j] + r_max[i]
+            # the pairs a block of queries gives, from a sample of the class's (ordered, each with itself
+            # within a class: an over-estimate)
+            sample = trees[j].data[:: max(1, len(mj) // 2048)]
+            per_query = cKDTree(sample).count_neighbors(trees[i], reach) / len(sample)
+            if i == j and per_query * len(mj) / 2 <= PAIRS_AT_ONCE / (4 if lazy else 1):
+                p = trees[j].query_pairs(reach, output_type="ndarray")  # i < j; mj increasing
+                yield from handed(mj[p[:, 0]], mj[p[:, 1]])
                 continue
-            if i == j == 0:
-                # query_pairs lists them all at once: only where they are known to be few enough (a sample's
-                # count first, then the exact one; ordered pairs, each point with itself too; lazy: the
-                # sample's alone, with a margin, never counting them all)
-                sample = trees[0].data[:: max(1, len(mj) // 2048)]
-                few = cKDTree(sample).count_neighbors(trees[0], 2.0 * r_j) * len(mj) / len(sample) / 2
-                if few > PAIRS_AT_ONCE / 4 and not lazy:
-                    few = (int(trees[0].count_neighbors(trees[0], 2.0 * r_j)) - len(mj)) // 2
-                if few <= PAIRS_AT_ONCE / (4 if lazy else 1):
-                    p = trees[0].query_pairs(2.0 * r_j, output_type="ndarray")
-                    if len(p):
-                        yield meet(mj[p[:, 0]], mj[p[:, 1]])
-                    continue
-            reach_all = radius[mj] + float(radius[mi].max())
-            s, step = 0, (256 if lazy else len(mj))
-            while s < len(mj):
-                q, reach = mj[s : s + step], reach_all[s : s + step]
-                s, step = s + step, 2 * step
-                counts = np.asarray(trees[i].query_ball_point(centre[q], reach, return_length=True), dtype=np.int64)
-                if not counts.sum():
-                    continue
-                for blk in _blocks(counts, budget):
-                    lists = trees[i].query_ball_point(centre[q[blk]], reach[blk])
-                    k = int(counts[blk].sum())
-                    if not k:
-                        continue
-                    a = np.repeat(q[blk], counts[blk])
-                    b = mi[np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=k)]
-                    keep = a != b if i < j else a < b  # a pair within one class once
-                    if keep.any():
-                        yield meet(a[keep], b[keep])
+            order = trees[j].indices
+            step = 256 if lazy else max(256, int(budget / max(per_query, 1e-300)))
+            s = 0
+            while s < len(order):
+                q = order[s : s + step]
+                s, step = s + step, (2 * step if lazy else step)
+                sd = cKDTree(trees[j].data[q]).sparse_distance_matrix(trees[i], reach, output_type="ndarray")
+                a, b = mj[q[sd["i"]]], mi[sd["j"]]
+                if i == j:  # found from both sides: kept from the smaller index's
+                    keep = a < b
+                    a, b = a[keep], b[keep]
+                else:
+                    a, b = np.minimum(a, b), np.maximum(a, b)
+                yield from handed(a, b)
 
 
 def _candidate_pairs(centre: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -226,6 +234,50 @@ def triangle_self_intersections(vertices, triangles, limit: int | None = None, l
     empty = SelfIntersections(np.zeros((0, 2), np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), 0)
     if len(t) < 2:
         return empty
+    key = _cache_key(v, t, lazy)
+    known = _recall(key, limit)
+    if known is not None:
+        return known
+    res = _search(v, t, limit, lazy, empty)
+    _remember(key, limit, res)
+    return res
+
+
+def _cache_key(v: np.ndarray, t: np.ndarray, lazy: bool) -> tuple:
+    """The search's inputs as a digest (positions and triangles to the bit, the search's constants)."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for a in (np.ascontiguousarray(v), np.ascontiguousarray(t)):
+        h.update(str(a.shape).encode())
+        h.update(a.view(np.uint8).ravel())  # no copy of a contiguous array
+    return (h.hexdigest(), bool(lazy), CHUNK, PAIRS_AT_ONCE, BASE_PERCENTILE)
+
+
+def _recall(key: tuple, limit: int | None):
+    """A result the same search gave before: a complete one answers any limit it stays within (the same
+    search with that limit never stops, so gives the same pairs in the same order); one stopped past a
+    limit answers that limit only."""
+    with _LOCK:
+        for lim, res in _RESULTS.get(key, ()):
+            if (res.complete and (limit is None or res.count <= limit)) or (not res.complete and lim == limit):
+                _RESULTS.move_to_end(key)
+                return res
+    return None
+
+
+def _remember(key: tuple, limit: int | None, res: SelfIntersections) -> None:
+    for a in (res.pairs, res.faces, res.points):
+        a.flags.writeable = False  # shared with later calls: read-only
+    with _LOCK:
+        _RESULTS.setdefault(key, []).append((limit, res))
+        _RESULTS.move_to_end(key)
+        while len(_RESULTS) > CACHED:
+            _RESULTS.popitem(last=False)
+
+
+def _search(v: np.ndarray, t: np.ndarray, limit: int | None, lazy: bool, empty: SelfIntersections):
+    """:func:`triangle_self_intersections` on checked input, not cached."""
     corner = v[t]  # (t, 3, 3)
     centre = corner.mean(axis=1)
     radius = np.linalg.norm(corner - centre[:, None, :], axis=2).max(axis=1)
@@ -233,13 +285,12 @@ def triangle_self_intersections(vertices, triangles, limit: int | None = None, l
     found, where = [], []
     n_cand = n_found = 0
     complete = True
-    for chunk in _candidate_chunks(centre, radius, lazy=lazy):
+    for chunk in _candidate_chunks(centre, radius, lazy=lazy, boxes=(lo, hi)):  # the boxes meet too
         for s in range(0, len(chunk), CHUNK):
             p = chunk[s : s + CHUNK]
-            a, b = p[:, 0], p[:, 1]
-            box = ((lo[a] <= hi[b]) & (lo[b] <= hi[a])).all(axis=1)
-            shared = (t[a][:, :, None] == t[b][:, None, :]).any(axis=(1, 2))
-            p = p[box & ~shared]
+            ta, tb = t[p[:, 0]], t[p[:, 1]]
+            shared = (ta[:, :, None] == tb[:, None, :]).any(axis=(1, 2))
+            p = p[~shared]
             n_cand += len(p)
             if not len(p):
                 continue

@@ -1003,7 +1003,8 @@ def _fit_stages(copy: SimplexMesh, id_map, target, stages, callback, uncrossed: 
 
             was = mesh_self_intersections(before).count
             bound = max(2 * was, was + UNCROSSED_SLACK)
-            crossed = mesh_self_intersections(cur, limit=bound)  # stops past the bound (a crumpled stage has millions)
+            # stops past the bound, listing its candidates lazily (a crumpled stage has millions: none counted first)
+            crossed = mesh_self_intersections(cur, limit=bound, lazy=True)
             now = f"{crossed.count}" if crossed.complete else f"more than {bound}"
             if crossed.count > bound:
                 # a stage that crossed the copy over is undone (its T5s kept) and the fit goes on from its start
@@ -1265,7 +1266,8 @@ def _crosses_more(mesh: SimplexMesh, than: SimplexMesh) -> bool:
     from .intersect import mesh_self_intersections
 
     bound = mesh_self_intersections(than).count
-    return mesh_self_intersections(mesh, limit=bound).count > bound  # stops past it: a crumpled copy has millions
+    # stops past it, its candidates listed lazily (a crumpled copy has millions: kitten -> bob's refit, 85 s eager)
+    return mesh_self_intersections(mesh, limit=bound, lazy=True).count > bound
 
 
 def _shortfall(fitted: SimplexMesh, vb, tb) -> float:
