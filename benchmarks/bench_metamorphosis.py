@@ -27,6 +27,8 @@ large each lid is, on A and on the copy.
 
 Run:  .venv/bin/python benchmarks/bench_metamorphosis.py [--only A:B ...] [--steps 60]
       (the 20,480-node pair of the issue's time target: --only sphere20k:torus)
+      plan_morph alone, timed in several checkouts one after the other (an old commit: git worktree add):
+      .venv/bin/python benchmarks/bench_metamorphosis.py --only spot:bob --trees /tmp/old /work/main
 """
 
 from __future__ import annotations
@@ -128,6 +130,13 @@ ON_REQUEST = {
 }
 
 
+def most_crossings(checks) -> str:
+    """The most crossing pairs on any frame (:func:`check_frames`), as text: ``"at least N"`` where some frame's
+    count stopped at its cap (``complete`` False: that frame may cross more than any count printed)."""
+    most = max(int(c["intersections"]) for c in checks)
+    return f"{most:,}" if all(c.get("complete", True) for c in checks) else f"at least {most:,}"
+
+
 def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
     va, ta = SOURCES[a_name]()
     vb, tb = SOURCES[b_name]()
@@ -174,7 +183,7 @@ def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
         row.update(distance=res.distance, size_error=res.size_error)
         checks = check_frames(plan.start, res.states)
         row["folds_frames"] = max(c["folds"] for c in checks)
-        row["x_frames"] = max(c["intersections"] for c in checks)
+        row["x_frames"] = most_crossings(checks)
     except SimplexError as exc:
         row["morph_s"] = time.perf_counter() - t1
         row["morph_error"] = str(exc).split(":")[0]
@@ -185,7 +194,7 @@ def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
                 r = core.morph(s0, s1, steps=steps, record_every=max(1, steps // 12))
                 c = check_frames(s0, r.states)
                 f = [x["folds"] for x in c]
-                legs.append(f"{f[0]}..{max(f)}..{f[-1]} (x {max(x['intersections'] for x in c)})")
+                legs.append(f"{f[0]}..{max(f)}..{f[-1]} (x {most_crossings(c)})")
             except SimplexError as exc:
                 legs.append("failed: " + str(exc).split(":")[0])
         row["legs"] = " ; ".join(legs)
@@ -232,15 +241,98 @@ HEADER = (
 )
 
 
+#: The plan alone, run in a child process on another checkout (``--trees``): its seconds and its figures as JSON.
+_PLAN_CHILD = """
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from simplex_addon import core
+z = np.load(sys.argv[2])
+a = core.from_triangles(z["va"], z["ta"])
+nodes = None if int(z["nodes"]) < 0 else int(z["nodes"])
+t0 = time.perf_counter()
+plan = core.plan_morph(a, z["vb"], z["tb"], nodes=nodes)
+out = dict(plan_s=time.perf_counter() - t0, nodes=plan.start.n_nodes, genus=plan.genus, folds=plan.folds,
+           accuracy=plan.accuracy, intersections=plan.intersections, cover=list(plan.cover or ()))
+print("PLAN " + json.dumps(out))
+"""
+
+
+def compare_trees(pairs, trees) -> None:
+    """``plan_morph`` of each pair in each checkout of ``trees`` (child processes, one after the other, the order
+    turned round from pair to pair), as a markdown table: seconds and the copy's figures side by side."""
+    import json
+    import subprocess
+    import tempfile
+
+    names = [Path(t).name for t in trees]
+    print(
+        "| pair | "
+        + " | ".join(f"plan s ({n})" for n in names)
+        + " | ratio | same figures | "
+        + " ; ".join(names)
+        + ": copy -> B / B -> copy mean, p95 (%), folds, crossings of the copy, cover |"
+    )
+    print("|---|" + "---|" * len(names) + "---|---|---|")
+    for k, (a_name, b_name, nodes) in enumerate(pairs):
+        va, ta = SOURCES[a_name]()
+        vb, tb = SOURCES[b_name]()
+        with tempfile.TemporaryDirectory() as tmp:
+            f = Path(tmp) / "pair.npz"
+            np.savez(f, va=va, ta=ta, vb=vb, tb=tb, nodes=-1 if nodes is None else nodes)
+            order = list(range(len(trees)))[:: -1 if k % 2 else 1]
+            got = {}
+            for i in order:
+                run = subprocess.run(
+                    [sys.executable, "-c", _PLAN_CHILD, str(trees[i]), str(f)], capture_output=True, text=True
+                )
+                line = [x for x in run.stdout.splitlines() if x.startswith("PLAN ")]
+                got[i] = (
+                    json.loads(line[-1][5:]) if line else dict(error=(run.stderr.strip().splitlines() or ["?"])[-1])
+                )
+
+        def figures(r):
+            if "error" in r:
+                return r["error"][:80]
+            a = r["accuracy"]
+            return (
+                f"{100 * a['mean_to_target']:.3f} / {100 * a['p95_to_target']:.3f} ; {100 * a['mean_from_target']:.3f}"
+                f" / {100 * a['p95_from_target']:.3f}, {r['folds']}, {r['intersections'].get('copy')}, "
+                + (f"{r['cover'][0]:.3f}" if r["cover"] else "-")
+            )
+
+        secs = [got[i].get("plan_s") for i in range(len(trees))]
+        ratio = f"{secs[-1] / secs[0]:.2f}x" if None not in secs else "-"
+        keys = ("nodes", "genus", "folds", "accuracy", "intersections", "cover")
+        same = all({x: got[i].get(x) for x in keys} == {x: got[0].get(x) for x in keys} for i in range(len(trees)))
+        print(
+            f"| {a_name} -> {b_name} | "
+            + " | ".join("-" if x is None else f"{x:.1f}" for x in secs)
+            + f" | {ratio} | {'yes' if same else 'NO'} | "
+            + " ; ".join(figures(got[i]) for i in range(len(trees)))
+            + " |",
+            flush=True,
+        )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="pairs as A:B (e.g. sphere:torus)")
     ap.add_argument("--steps", type=int, default=60, help="morph steps")
+    ap.add_argument(
+        "--trees",
+        nargs="+",
+        help="checkouts to time plan_morph in, one after the other per pair (e.g. an old commit's git worktree, "
+        "then this one): seconds, their ratio (last / first) and whether the plans' figures are the same",
+    )
     args = ap.parse_args(argv)
     pairs = [p for p in PAIRS if (p[0], p[1]) not in ON_REQUEST]
     if args.only:
-        want = {tuple(s.split(":")) for s in args.only}
-        pairs = [p for p in PAIRS if (p[0], p[1]) in want]
+        want = [tuple(s.split(":")) for s in args.only]
+        pairs = [p for w in want for p in PAIRS if (p[0], p[1]) == w]  # in the order asked
+    if args.trees:
+        compare_trees(pairs, args.trees)
+        return 0
     print(HEADER, flush=True)
     for a_name, b_name, nodes in pairs:
         print(_fmt(run_pair(a_name, b_name, nodes, args.steps)), flush=True)
