@@ -1451,8 +1451,10 @@ class JointRig:
         if not self.untangle:
             return
         rows = np.flatnonzero(row_comp >= 0)
+        moved = sm["rows"][rows]
+        same = np.array_equal(last[moved], p[moved])  # the repair's last pass was its best
         self.last_untangled = self._untangle_all(p, expected, angles, axes, left)
-        if self.last_untangled and not np.array_equal(last[self.free], p[self.free]):
+        if self.last_untangled and not same:
             # the untangling is a descent: from the repair's last pass (which may turn more rows
             # against than its best) it can end with fewer. Both are tried, and per band the one
             # with fewer rows turned against kept, then fewer crumples (kitten tip 12584 at 120
