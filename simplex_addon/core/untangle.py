@@ -556,7 +556,7 @@ def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
     if not isinstance(target, MeshTarget):
         target = MeshTarget(*target)
     chart = chart_untangle(mesh, target, distances=distances)
-    if chart.cover[0] > MAX_COVER or (chart.folds[1] == 0 and chart.crossings[1] == 0):
+    if chart.cover[0] > CHART_MAX_COVER or (chart.folds[1] == 0 and chart.crossings[1] == 0):
         return chart.mesh  # nothing left (or nothing to do: a multiple cover, which no repair unwinds)
     mesh = chart.mesh
     relaxed = relax_copy(mesh, target, distances)
@@ -568,6 +568,9 @@ def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
 #: :func:`chart_untangle`: rings of B's triangles round a bad patch's, tried in turn, and passes over them.
 CHART_GROW = (4, 8, 16, 32)
 CHART_PASSES = 3
+#: Signed cover above which no chart is tried. The charts judge each region on its own, so a copy that wraps part
+#: of B (bob -> eight's kept copy, 1.27) still has patches they clear: 711 folds / 8,011 crossings -> 25 / 4,690.
+CHART_MAX_COVER = 1.5
 #: Halvings of a cluster of bad nodes whose patch of B is no disc (round a tube of B's, or across a handle).
 CHART_SPLITS = 4
 #: Candidate triangles of B tested per point when lifting a chart point back onto B.
@@ -820,7 +823,7 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
     nb = np.asarray(mesh.neighbors, dtype=np.int64)
     check = _Check(mesh, target)
     res = UntangleResult(mesh, cover=check.cover(p0))
-    if res.cover[0] > MAX_COVER:
+    if res.cover[0] > CHART_MAX_COVER:
         res.note = f"the copy covers the target {res.cover[0]:.2f} times: not charted"
         return res
     charts = _TargetCharts(target)
