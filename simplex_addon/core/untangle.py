@@ -556,8 +556,10 @@ def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
     if not isinstance(target, MeshTarget):
         target = MeshTarget(*target)
     chart = chart_untangle(mesh, target, distances=distances)
-    if chart.cover[0] > CHART_MAX_COVER or (chart.folds[1] == 0 and chart.crossings[1] == 0):
-        return chart.mesh  # nothing left (or nothing to do: a multiple cover, which no repair unwinds)
+    if chart.cover[0] > CHART_MAX_COVER:
+        return mesh  # a multiple cover, which no repair unwinds (relax_copy's own limit is lower)
+    if chart.note == "nothing to chart" or (chart.taken and chart.folds[1] == 0 and chart.crossings[1] == 0):
+        return chart.mesh  # nothing bad left
     mesh = chart.mesh
     relaxed = relax_copy(mesh, target, distances)
     if relaxed is mesh:
@@ -571,6 +573,9 @@ CHART_PASSES = 3
 #: Signed cover above which no chart is tried. The charts judge each region on its own, so a copy that wraps part
 #: of B (bob -> eight's kept copy, 1.27) still has patches they clear: 711 folds / 8,011 crossings -> 25 / 4,690.
 CHART_MAX_COVER = 1.5
+#: Signed cover below this share of the unsigned one: the copy is turned over on B (much of it facing against B;
+#: kitten -> bob's copy -0.09 / 2.71, 110 s of charts for nothing), which no chart turns back.
+CHART_TURNED = 0.5
 #: Halvings of a cluster of bad nodes whose patch of B is no disc (round a tube of B's, or across a handle).
 CHART_SPLITS = 4
 #: Candidate triangles of B tested per point when lifting a chart point back onto B.
@@ -825,6 +830,12 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
     res = UntangleResult(mesh, cover=check.cover(p0))
     if res.cover[0] > CHART_MAX_COVER:
         res.note = f"the copy covers the target {res.cover[0]:.2f} times: not charted"
+        return res
+    if res.cover[0] < CHART_TURNED * res.cover[1]:
+        res.note = (
+            f"the copy is turned over on the target (signed cover {res.cover[0]:.2f}, unsigned {res.cover[1]:.2f}): "
+            "no chart turns a whole sheet back; not charted"
+        )
         return res
     charts = _TargetCharts(target)
     labels = _Components(nb)

@@ -71,3 +71,13 @@ def test_a_disc_of_the_target_flattens_one_to_one_and_a_tube_is_refused():
     vt, tt = load_triangle_mesh(shared_file("closed/torus.off"))
     tor = _TargetCharts(MeshTarget(vt, tt))
     assert tor.flatten(np.ones(len(tt), dtype=bool)) is None
+
+
+def test_a_copy_turned_over_on_its_target_is_not_charted():
+    """torus.off's dual mirrored through z = 0 (torus.off's plane of symmetry): on B, every face facing against it."""
+    mesh, target = _fit_on_itself("closed/torus.off")
+    p = mesh.points * np.array([1.0, 1.0, -1.0])
+    turned = type(mesh)(target.closest(p)[0], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+    res = chart_untangle(turned, target, distances=surface_distances)
+    assert res.cover[0] < -0.9 and res.cover[1] > 0.9
+    assert res.mesh is turned and not res.taken and "turned over on the target" in res.note
