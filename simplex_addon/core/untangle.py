@@ -856,6 +856,7 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
         return fold, cross, int(check.fold(x).sum()), int(xs.count)
 
     fold, cross, folds0, cross0 = state(p0)
+    f, c = folds0, cross0
     res.folds, res.crossings = (folds0, folds0), (cross0, cross0)
     if not (fold | cross).any():
         res.note = "nothing to chart"
@@ -898,7 +899,7 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
                 regions.append(region)
             if not regions:
                 continue
-            fq, cq, _, _ = state(q)
+            fq, cq, fqn, cqn = state(q)
             keep = np.zeros(len(p), dtype=bool)
             for region in regions:
                 watch = _grow(region, nb, 2)
@@ -911,14 +912,13 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
                 if fits is not None and not fits(trial):
                     continue  # a region left part of B uncovered (a rim whose shadow is not simple): not this pass
                 if np.array_equal(trial, q):
-                    p, fold, cross = trial, fq, cq  # every region kept: the trial's state is the copy's
+                    p, fold, cross, f, c = trial, fq, cq, fqn, cqn  # every region kept: the trial's state
                 else:
                     p = trial
-                    fold, cross = state(p)[:2]
+                    fold, cross, f, c = state(p)
                 gained = True
         if not gained:
             break
-    _, _, f, c = state(p)
     res.seconds = time.perf_counter() - t0
     if f > folds0 or c > cross0 or (f, c) == (folds0, cross0):
         res.note = f"no chart lowered the folded nodes or the crossings without raising the other ({f}, {c})"
