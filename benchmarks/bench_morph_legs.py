@@ -5,7 +5,7 @@ under --cache, so that the legs can be morphed again without planning), then the
 ``cli morph`` bakes them (core.morph_legs.morph_legs) and every baked state is checked (folded nodes,
 crossing triangle pairs counted in full: no cap, float32 as Blender keeps them).
 Printed per pair, on the plain MorphPath (before), on GradedPath (core.morph_legs.GRADED), and on GradedPath
-with the closing's iris (core.morph_legs.IRIS_CLOSING), in the same run: the worst frame of each leg (folded
+with the iris (core.morph_legs.IRIS_CLOSING and IRIS_OPENING), in the same run: the worst frame of each leg (folded
 nodes / crossing pairs), the end distance, the morph's time;
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
@@ -69,7 +69,7 @@ def run(a_name, b_name, steps, cache, hold):
     plan, plan_s = plan_of(a_name, b_name, cache)
     print(f"## {a_name} -> {b_name} (plan {plan_s:.0f} s{', cached' if not plan_s else ''})")
     for graded, iris in ((False, False), (True, False), (True, True)):
-        morph_legs_module.GRADED, morph_legs_module.IRIS_CLOSING = graded, iris
+        morph_legs_module.GRADED, morph_legs_module.IRIS_CLOSING, morph_legs_module.IRIS_OPENING = graded, iris, iris
         t0 = time.perf_counter()
         res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
         morph_s = time.perf_counter() - t0
@@ -87,12 +87,14 @@ def run(a_name, b_name, steps, cache, hold):
         )
         for d in res.iris:
             ev = plan.events[d["event"]]
-            m0 = res.legs[0][0]
-            c = m0.points[d["nodes"]].mean(axis=0)
+            m = res.legs[d["leg"]][0]
+            c = m.points[d["nodes"]].mean(axis=0)
+            what = "lid nodes" if d["leg"] == 0 else "rim nodes"
+            how = "drawn in to" if d["leg"] == 0 else "opened from a hole of"
             print(
-                f"    iris: {ev['kind']} (event {d['event']}, T step {ev['step']}): {len(d['nodes'])} lid nodes round "
-                f"({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) drawn in to {d['ratio']:g} over states {d['states'][0]}.."
-                f"{d['states'][1]} of leg 0, the lids showing after"
+                f"    iris: {ev['kind']} (event {d['event']}, T step {ev['step']}): {len(d['nodes'])} {what} round "
+                f"({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) {how} {d['ratio']:g} over states {d['states'][0]}.."
+                f"{d['states'][1]} of leg {d['leg']}"
             )
         for note in res.notes:
             print(f"    note: {note}")

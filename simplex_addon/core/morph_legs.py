@@ -23,6 +23,9 @@ __all__ = [
     "GradedPath",
     "IRIS_CHECKS",
     "IRIS_CLOSING",
+    "IRIS_HOLE",
+    "IRIS_OPENING",
+    "IRIS_RINGS",
     "IRIS_REACH",
     "IRIS_RING",
     "IRIS_SHARE",
@@ -37,6 +40,7 @@ __all__ = [
     "leg_steps",
     "morph_events",
     "morph_legs",
+    "opening_start",
     "pinched",
 ]
 
@@ -63,7 +67,10 @@ class LegsMorph:
     iris : list of dict
         One per ring drawn in before its lids show (:data:`IRIS_CLOSING`): ``event`` (its index in the
         plan's events), ``nodes`` (the lids' node rows in the first leg's structure), ``states`` (the
-        first leg's states ``[0, k]`` over which it is drawn in), ``ratio``.
+        first leg's states ``[0, k]`` over which it is drawn in), ``ratio``, ``leg`` (0); and one per
+        rim opened from a small hole (:data:`IRIS_OPENING`): ``nodes`` (the rim's rows in the last leg's
+        structure), ``states`` (that leg's, over which the hole widens), ``ratio`` (:data:`IRIS_HOLE`),
+        ``leg``.
     """
 
     legs: list
@@ -178,6 +185,13 @@ def _leg_morph(mesh: SimplexMesh, goal, straight: bool = False, **kw) -> Morph:
 #: straight lines; the lids, on each other inside the waist, unseen) -> its target. Kept where no baked
 #: state of it folds or crosses itself more than the leg without it (:func:`morph_legs`).
 IRIS_CLOSING = True
+#: ... and a handle joined (T3) or an end opened between the legs opens as one: the second leg starts from the
+#: membranes with a hole IRIS_HOLE of their rim's size at their centre (:func:`opening_start`).
+IRIS_OPENING = True
+#: The hole an opening starts from, as a fraction of its rim's size.
+IRIS_HOLE = 0.1
+#: Rings of faces round an opening's rim laid over its membrane (the rest of the surface stays).
+IRIS_RINGS = 4
 #: The drawn-in ring's size, as a fraction of the ring's (its mean distance from its centroid, in its plane).
 IRIS_RING = 0.2
 #: How far from the ring the surface follows it, along the surface, in the ring's radius.
@@ -293,6 +307,135 @@ def closing_rings(plan) -> list:
     return out
 
 
+def _ring_distance(neighbors: np.ndarray, sources: np.ndarray, n: int, most: int) -> np.ndarray:
+    """Rings of edges from ``sources`` to every node, up to ``most`` (beyond: a large number)."""
+    d = np.full(n, 1 << 30)
+    d[sources] = 0
+    for j in range(1, most + 1):  # a few rings
+        reached = np.zeros(n, dtype=bool)
+        reached[neighbors[d == j - 1].ravel()] = True
+        d[reached & (d > j)] = j
+    return d
+
+
+def opening_start(plan, hole: float | None = None, rings: int | None = None):
+    """The second leg's start with every opening shown as a small hole in its membrane, or None.
+
+    An opening between the legs (a T3's two faces, an end opened) has, at the first leg's end
+    (``membrane_points``), a membrane (the faces T's T1s merged away) spanning its rim; at the second
+    leg's start the membrane is gone and the rim is open. Here the ``rings`` rings of faces round each
+    rim (on its side, not the other rim's) are laid over the membrane and the ring of faces next to it:
+    in polar coordinates about the rim's centroid, in its best plane, the first leg's end is charted with
+    the membrane inside radius 1/2 and ring ``j`` of faces at ``1/2 + j / (2 (rings + 1))``, and the second
+    leg's ring ``j`` is put where the chart has radius ``h + (1 - h) j / (rings + 1)``, ``h = hole / 2`` (linear
+    interpolation over the chart's Delaunay triangles), its angle kept. The rim is then a ring ``hole``
+    of the membrane's size at its centre and the surface shows the membrane with a small hole, which
+    the second leg widens. None where T's replay does not give the legs' structures.
+
+    Returns
+    -------
+    (points, list of (event index, rim rows)) or None
+    """
+    from scipy.interpolate import LinearNDInterpolator
+
+    from .topology import MeshEditor
+
+    hole = IRIS_HOLE if hole is None else float(hole)
+    rings = IRIS_RINGS if rings is None else int(rings)
+    legs = plan.legs
+    events = list(plan.events)
+    t3_at = {int(ev["step"]): i for i, ev in enumerate(events) if ev["kind"] == "handle added"}
+    ends = {i for i, ev in enumerate(events) if ev["kind"] == "end opened" and ev.get("when") == "between the legs"}
+    if len(legs) != 2 or plan.start_id_map is None or not (t3_at or ends):
+        return None
+    (first, p0), (second, _) = legs
+    p0 = np.asarray(p0, dtype=np.float64)
+    p1 = np.asarray(second.points, dtype=np.float64)
+    sides = {i: [ev["sides"][0]] for i, ev in enumerate(events) if i in ends}
+    map0 = None
+    try:
+        ed = MeshEditor(plan.undo(plan.start.points))
+        for k, op in enumerate(plan.transformation.operations):  # one replay of T on A
+            if k == plan.change_step:
+                m0, map0 = ed.to_mesh()
+                if not np.array_equal(m0.neighbors, first.neighbors):
+                    return None
+            if k in t3_at:
+                sides[t3_at[k]] = [list(ed.face_nodes(int(f))) for f in op.args["faces"]]
+            ed.apply(op)
+    except (TopologyError, ParameterError, KeyError, IndexError, ValueError):  # no iris, the morph goes on
+        return None
+    if map0 is None:
+        return None
+    ids0 = np.asarray(map0.node_ids, dtype=np.int64)
+    ids1 = np.asarray(plan.start_id_map.node_ids, dtype=np.int64)
+    size = int(max(ids0.max(), ids1.max(), int(map0.n_node_ids), int(plan.start_id_map.n_node_ids))) + 1
+    row0, row1 = np.full(size, -1), np.full(size, -1)
+    row0[ids0], row1[ids1] = np.arange(len(ids0)), np.arange(len(ids1))
+    nb0, nb1 = np.asarray(first.neighbors, dtype=np.int64), np.asarray(second.neighbors, dtype=np.int64)
+    n0, n1 = len(ids0), len(ids1)
+    gone = row1[ids0] < 0  # the first leg's nodes merged away (the membranes)
+    from .fitting import fold_count
+    from .intersect import mesh_self_intersections
+
+    def bad(points):
+        return int(fold_count(second, points)), mesh_self_intersections(second, points, limit=10_000).count
+
+    out, done = p1.copy(), []
+    base = bad(out)
+    for i, rims in sorted(sides.items()):  # one opening at a time, kept where the start folds and crosses no more
+        trial, trial_done = out.copy(), []
+        rows = [row1[np.asarray(r, dtype=np.int64)] for r in rims]
+        rows = [r[r >= 0] for r in rows]
+        dist = [_ring_distance(nb1, r, n1, rings + 1) for r in rows]
+        for k, rim in enumerate(rows):
+            if len(rim) < 3:
+                continue
+            d1 = dist[k].copy()
+            for j, other in enumerate(dist):
+                if j != k:
+                    d1[(other < d1) | (other == 0)] = 1 << 30  # the other rim's side
+            c = p1[rim].mean(axis=0)
+            _, _, vt = np.linalg.svd(p1[rim] - c, full_matrices=False)
+            radius = float(np.linalg.norm(p1[rim] - c, axis=1).mean())
+            # this rim's membrane: the nodes merged away, reached from the rim through merged-away nodes
+            rim0 = row0[ids1[rim]]
+            front = np.zeros(n0, dtype=bool)
+            front[nb0[rim0[rim0 >= 0]].ravel()] = True
+            front &= gone
+            disc = np.zeros(n0, dtype=bool)
+            while front.any():  # breadth first over the membrane (a few rings)
+                disc |= front
+                nxt = np.zeros(n0, dtype=bool)
+                nxt[nb0[front].ravel()] = True
+                front = nxt & gone & ~disc
+            d0 = np.full(n0, 1 << 30)
+            kept = np.flatnonzero(~gone)
+            d0[kept] = d1[row1[ids0[kept]]]
+            chart = np.concatenate([np.flatnonzero(d0 <= rings + 1), np.flatnonzero(disc)])
+            if not disc.any() or len(chart) < 4:
+                continue
+            q0 = p0[chart] - c
+            flat = np.linalg.norm(np.stack([q0 @ vt[0], q0 @ vt[1]], axis=1), axis=1) / max(radius, 1e-300)
+            rad0 = np.where(disc[chart], 0.5 * np.clip(flat, 0.0, 0.98), 0.5 + 0.5 * d0[chart] / (rings + 1))
+            th0 = np.arctan2(q0 @ vt[1], q0 @ vt[0])
+            uv0 = np.vstack([np.stack([rad0 * np.cos(th0), rad0 * np.sin(th0)], axis=1), [[0.0, 0.0]]])
+            chart_points = LinearNDInterpolator(uv0, np.vstack([p0[chart], [c]]))
+            band = np.flatnonzero(d1 <= rings)
+            q1 = p1[band] - c
+            th1 = np.arctan2(q1 @ vt[1], q1 @ vt[0])
+            rad1 = 0.5 * hole + (1.0 - 0.5 * hole) * d1[band] / (rings + 1)  # the rim (chart radius 1/2) at hole
+            x = chart_points(np.stack([rad1 * np.cos(th1), rad1 * np.sin(th1)], axis=1))
+            ok = np.isfinite(x).all(axis=1)
+            trial[band[ok]] = x[ok]
+            trial_done.append((i, rim))
+        if trial_done:
+            now = bad(trial)
+            if now[0] <= base[0] and now[1] <= base[1]:
+                out, done = trial, done + trial_done
+    return (out, done) if done else None
+
+
 def _joined(first: MorphResult, second: MorphResult, goal) -> MorphResult:
     """Two morphs of one leg in turn (its iris, then on to its target) as one result: states, steps, errors."""
     states = np.concatenate([first.states, second.states[1:]])
@@ -357,12 +500,13 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
     """
 
     rings = closing_rings(plan) if IRIS_CLOSING else []
+    opening = opening_start(plan) if IRIS_OPENING else None
     iris = []
 
     def run(hold):
         legs = plan.legs
         ks = leg_steps(legs, steps)
-        total, done = float(sum(ks) + (ks[0] if rings else 0)), [0]
+        total, done = float(sum(ks) + (ks[0] if rings else 0) + (ks[-1] if opening else 0)), [0]
 
         def leg(mesh, goal, k, straight=False):
             # a short leg (a tunnel opening) still gets a few keys, not a jump between two
@@ -385,6 +529,17 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
                 mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
             res = leg(mesh, goal, k)
+            if opening is not None and i == len(legs) - 1 and i > 0:
+                # the membranes with a small hole, widened by the leg; kept where no baked state is worse
+                p = s * opening[0] @ r.T + t
+                small = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+                widened = leg(small, goal, k)
+                if not _worse(mesh, widened.states, res.states):
+                    res, mesh = widened, small
+                    iris.extend(
+                        dict(event=e, nodes=rim, states=[0, len(widened.states) - 1], ratio=IRIS_HOLE, leg=i)
+                        for e, rim in opening[1]
+                    )
             if i == 0 and rings and k >= 2:
                 # the rings closed at frame 0 drawn in first (straight lines: the lids stay flat and apart, unseen
                 # inside the waist), then on to the target; kept where no baked state is worse than without
@@ -396,7 +551,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 if not _worse(mesh, with_iris.states, res.states):
                     res = with_iris
                     iris.extend(
-                        dict(event=e, nodes=nodes, states=[0, len(drawn.states) - 1], ratio=IRIS_RING)
+                        dict(event=e, nodes=nodes, states=[0, len(drawn.states) - 1], ratio=IRIS_RING, leg=0)
                         for e, nodes in rings
                     )
             out.append((mesh, res))
@@ -405,8 +560,10 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
 
     def made(legs, hold, notes=()):
         notes = list(notes)
-        if rings and not iris:
+        if rings and not any(d["leg"] == 0 for d in iris):
             notes.append("the cut's or end's ring was not drawn in before its lids show: that folded or crossed more")
+        if opening is not None and not any(d["leg"] > 0 for d in iris):
+            notes.append("the new tunnel or end was not opened from a small hole: that folded or crossed more")
         return LegsMorph(legs, hold, notes, list(iris))
 
     try:
@@ -427,8 +584,11 @@ def morph_events(plan, first: int, switches, legs=None, frame_step: int = 1) -> 
 
     With ``legs`` (the :class:`LegsMorph` baked, states ``frame_step`` frames apart), a ring drawn in
     before its lids show (:attr:`LegsMorph.iris`) adds ``drawn_in`` (its first and last frame: the
-    lids show from the last), ``lid_nodes`` (how many) and ``ratio``."""
-    iris = {d["event"]: d for d in (legs.iris if legs is not None else ())}
+    lids show from the last), ``lid_nodes`` (how many) and ``ratio``; one opened from a small hole adds
+    ``opened_over`` (the frames over which the hole widens), ``rim_nodes`` and ``ratio``."""
+    iris = {}
+    for d in legs.iris if legs is not None else ():
+        iris.setdefault(d["event"], d)
     out = []
     for i, ev in enumerate(plan.events):
         frame = int(switches[0]) if ev.get("when") == "between the legs" and len(switches) else int(first)
@@ -443,12 +603,15 @@ def morph_events(plan, first: int, switches, legs=None, frame_step: int = 1) -> 
             }
         )
         if i in iris:
-            a, b = iris[i]["states"]
-            out[-1].update(
-                drawn_in=[int(first) + int(frame_step) * a, int(first) + int(frame_step) * b],
-                lid_nodes=len(iris[i]["nodes"]),
-                ratio=float(iris[i]["ratio"]),
-            )
+            d = iris[i]
+            a, b = d["states"]
+            at = int(first) if not d.get("leg") else int(switches[d["leg"] - 1])
+            frames = [at + int(frame_step) * a, at + int(frame_step) * b]
+            if d.get("leg"):
+                rims = [len(x["nodes"]) for x in legs.iris if x["event"] == i]
+                out[-1].update(opened_over=frames, rim_nodes=rims, ratio=float(d["ratio"]))
+            else:
+                out[-1].update(drawn_in=frames, lid_nodes=len(d["nodes"]), ratio=float(d["ratio"]))
     return out
 
 
@@ -463,6 +626,12 @@ def event_text(ev: dict) -> str:
             f"; its ring drawn in to {ev['ratio']:g} of its size over frames {ev['drawn_in'][0]}-{ev['drawn_in'][1]},"
             f" the lids ({ev['lid_nodes']} nodes) showing from there"
             if "drawn_in" in ev
+            else ""
+        )
+        + (
+            f"; opened from a hole {ev['ratio']:g} of its rim's size at the membrane's centre, widening over frames "
+            f"{ev['opened_over'][0]}-{ev['opened_over'][1]} (rims of {' and '.join(map(str, ev['rim_nodes']))} nodes)"
+            if "opened_over" in ev
             else ""
         )
     )

@@ -77,8 +77,9 @@ def test_torus_to_eight_closes_its_cut_as_an_iris_and_no_frame_folds(torus_to_ei
     rings = morph_legs.closing_rings(plan)
     assert [plan.events[i]["kind"] for i, _ in rings] == ["handle removed"]
     res = morph_legs.morph_legs(plan, steps=60, every=5, hold="volume")
-    assert len(res.iris) == 1 and not res.notes
-    d = res.iris[0]
+    closing = [d for d in res.iris if d["leg"] == 0]
+    assert len(closing) == 1 and not res.notes
+    d = closing[0]
     m0, r0 = res.legs[0]
     k = d["states"][1]
     nodes = d["nodes"]
@@ -92,7 +93,43 @@ def test_torus_to_eight_closes_its_cut_as_an_iris_and_no_frame_folds(torus_to_ei
     assert "drawn in to 0.2 of its size over frames 1-" in morph_legs.event_text(ev)
     monkeypatch.setattr(morph_legs, "IRIS_CLOSING", False)
     plain = morph_legs.morph_legs(plan, steps=60, every=5, hold="volume")
-    assert not plain.iris
+    assert not [d for d in plain.iris if d["leg"] == 0]
     r = plain.legs[0][1]
     # without it the ring keeps most of its width over the same states
     assert _radius(r.states[k][nodes]) > 0.6 * _radius(r.states[0][nodes])
+
+
+@pytest.fixture(scope="module")
+def sphere_to_torus():
+    from tests.meshes import sphere
+
+    v, f = load_triangle_mesh(shared_file("closed/torus.off"))
+    return plan_morph(sphere(3), v, f, nodes=2000)
+
+
+def test_a_new_tunnel_opens_from_a_small_hole_in_its_membranes(sphere_to_torus, monkeypatch):
+    """sphere -> torus.off: the first leg ends on the copy with two membranes across the hole (rims 0.75
+    wide, 0.01 apart); the second leg started with them gone. Now it starts from the membranes with a
+    hole a tenth of their rim's size at their centre, and widens it."""
+    plan = sphere_to_torus
+    assert [ev["kind"] for ev in plan.events] == ["handle added"]
+    small, rims = morph_legs.opening_start(plan)
+    second = plan.legs[1][0]
+    assert len(rims) == 2  # the T3's two faces' rims, each laid over its membrane
+    assert fold_count(second, small) == 0 and mesh_self_intersections(second, small).count == 0
+    for _, rim in rims:  # each rim a small ring at its membrane's centre
+        assert _radius(small[rim]) < 0.15 * _radius(second.points[rim])
+    res = morph_legs.morph_legs(plan, steps=60, every=5, hold="volume")
+    assert [d["leg"] for d in res.iris] == [1, 1] and not res.notes
+    m1, r1 = res.legs[1]
+    for _, rim in rims:  # the leg starts with the small hole and widens it
+        assert _radius(r1.states[0][rim]) < 0.15 * _radius(r1.states[-1][rim])
+    assert _worst(res) == (0, 0)  # measured 0 / 0
+    assert res.distance < 1e-12 and len(r1.states) > 5  # it gets its frames (5 before)
+    ev = morph_legs.morph_events(plan, 1, res.switches, legs=res)[0]
+    assert ev["opened_over"] == [res.switches[0], res.switches[0] + len(r1.states) - 1]
+    assert "opened from a hole 0.1 of its rim's size" in morph_legs.event_text(ev)
+    monkeypatch.setattr(morph_legs, "IRIS_OPENING", False)
+    plain = morph_legs.morph_legs(plan, steps=60, every=5, hold="volume")
+    r = plain.legs[1][1]
+    assert not plain.iris and all(_radius(r.states[0][rim]) > 0.8 * _radius(r.states[-1][rim]) for _, rim in rims)
