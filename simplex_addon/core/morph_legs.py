@@ -562,7 +562,11 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
         notes = list(notes)
         if rings and not any(d["leg"] == 0 for d in iris):
             notes.append("the cut's or end's ring was not drawn in before its lids show: that folded or crossed more")
-        if opening is not None and not any(d["leg"] > 0 for d in iris):
+        opens = any(
+            ev["kind"] == "handle added" or (ev["kind"] == "end opened" and ev.get("when") == "between the legs")
+            for ev in plan.events
+        )
+        if IRIS_OPENING and opens and len(plan.legs) == 2 and not any(d["leg"] > 0 for d in iris):
             notes.append("the new tunnel or end was not opened from a small hole: that folded or crossed more")
         return LegsMorph(legs, hold, notes, list(iris))
 
