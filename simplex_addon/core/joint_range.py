@@ -31,13 +31,23 @@ import numpy as np
 
 from .errors import ParameterError
 from .joint_checks import FoldCheck
-from .joints import JointRig, joint_regions
+from .joints import Joint, JointRig, hinge_candidates, joint_regions
 
-__all__ = ["MeasuredRange", "measured_fold_range", "MEASURE_STEP", "MEASURE_TOLERANCE", "MEASURE_MAX"]
+__all__ = [
+    "MeasuredRange",
+    "measured_fold_range",
+    "HingeProposal",
+    "propose_measured_axis",
+    "MEASURE_STEP",
+    "MEASURE_TOLERANCE",
+    "MEASURE_MAX",
+    "PROPOSE_CANDIDATES",
+]
 
 MEASURE_STEP = 5.0  # degrees between the coarse samples
 MEASURE_TOLERANCE = 1.0  # degrees: the bisection stops when the last clean and first folded turns are this close
 MEASURE_MAX = 120.0  # degrees each way, by default
+PROPOSE_CANDIDATES = 17  # hinges propose_measured_axis measures at most: the geometric one and the 0-1.5 radius grid
 
 
 @dataclass(frozen=True)
@@ -231,6 +241,148 @@ def measured_fold_range(
         high_folds=hi_n,
         extent=(math.radians(ext[0]), math.radians(ext[1])),
         samples=tuple(sorted(samples.items())),
+        seconds=time.perf_counter() - t0,
+        cancelled=stop[0],
+    )
+
+
+@dataclass(frozen=True)
+class HingeProposal:
+    """What :func:`propose_measured_axis` chose, and why.
+
+    Attributes
+    ----------
+    axis : (int, int)
+        The axis vertices chosen.
+    chosen : int
+        Its index in ``candidates`` (0: the geometric hinge).
+    candidates : tuple of (float, (int, int), MeasuredRange or None)
+        Each hinge tried, in order: its shift towards the bend (a fraction of the moving contour's
+        radius), its axis vertices, its measured range (None: not measured, ``measured=False``).
+    covers : bool
+        The chosen hinge's measured range holds the limits (False: none did; the widest is chosen).
+    seconds : float
+    cancelled : bool
+        ``progress`` asked to stop; the best measured so far is chosen.
+    """
+
+    axis: tuple
+    chosen: int
+    candidates: tuple
+    covers: bool
+    seconds: float
+    cancelled: bool = False
+
+    def describe(self) -> str:
+        """E.g. "hinge moved 0.2 of the radius further towards the bend: fold-free -10° to 120° (the
+        geometric hinge: to 112°, 15 nodes at 117°)"."""
+
+        def rng(m):
+            if m is None:
+                return "not measured"
+            lo, hi = math.degrees(m.low), math.degrees(m.high)
+            t = f"fold-free {lo:.0f}° to {hi:.0f}°"
+            for fold, n in ((m.high_fold, m.high_folds), (m.low_fold, m.low_folds)):
+                if fold is not None:
+                    t += f", {n} node{'s' if n != 1 else ''} at {math.degrees(fold):.0f}°"
+            return t
+
+        s0, _, m0 = self.candidates[0]
+        s, _, m = self.candidates[self.chosen]
+        if self.chosen == 0:
+            head = f"the geometric hinge ({s0:.2f} of the radius towards the bend): {rng(m0)}"
+        else:
+            head = (
+                f"hinge {s:.2f} of the radius towards the bend (the geometric one {s0:.2f}): {rng(m)} "
+                f"(the geometric hinge: {rng(m0)})"
+            )
+        others = [
+            f"{sh:.2f}: to {math.degrees(mm.high):.0f}°"
+            for k, (sh, _, mm) in enumerate(self.candidates)
+            if k not in (0, self.chosen)
+        ]
+        if others:
+            head += f"; {len(others)} more tried (" + ", ".join(others) + ")"
+        if not self.covers and m is not None:
+            head += "; no hinge tried is fold-free over the limits"
+        if self.cancelled:
+            head += " (stopped before the end)"
+        return head
+
+
+def propose_measured_axis(
+    mesh,
+    moving,
+    reference,
+    face=None,
+    bend=None,
+    offset: float = 0.0,
+    limits=None,
+    regions=None,
+    *,
+    measured: bool | None = None,
+    n_candidates: int = PROPOSE_CANDIDATES,
+    relax: str = "smooth",
+    step_degrees: float = MEASURE_STEP,
+    tangent: bool = False,
+    progress=None,
+) -> HingeProposal:
+    """Joint from Selection's hinge: the first candidate whose *measured* fold-free range holds the limits.
+
+    The candidates are :func:`~.joints.hinge_candidates`' (the geometric hinge
+    :func:`~.joints.propose_axis_vertices` gives, then hinges moved further along the bend). Each
+    is posed alone (:func:`measured_fold_range`, up to the limits only) until one is fold-free
+    over ``limits``; that one is chosen, else the one fold-free furthest on the limits' worse side
+    (the smaller fraction of its limit reached). At most ``n_candidates`` are measured; each costs
+    one rig and up to ``limits / step + 3`` poses a side.
+
+    ``measured`` False (the default without ``limits``): the geometric hinge, nothing posed.
+    ``progress(fraction)``: as :func:`measured_fold_range` (a true return stops: the best so far).
+
+    Returns
+    -------
+    HingeProposal
+    """
+    t0 = time.perf_counter()
+    if measured is None:
+        measured = limits is not None
+    if measured and limits is None:
+        raise ParameterError("a measured hinge proposal needs the joint's limits (low, high) in radians")
+    n = max(1, int(n_candidates)) if measured else 1
+    cands = hinge_candidates(mesh, moving, reference, face, bend, offset, limits, regions, n_more=n - 1)
+    if not measured:
+        return HingeProposal(cands[0][1], 0, ((cands[0][0], cands[0][1], None),), False, time.perf_counter() - t0)
+    lo, hi = (float(x) for x in limits)
+    ext = (min(180.0, max(0.0, -math.degrees(lo))), min(180.0, max(0.0, math.degrees(hi))))
+    if regions is None:
+        regions = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=cands[0][1]))
+    done, stop = [], [False]
+    for k, (shift, axis) in enumerate(cands):
+
+        def step(f, k=k):
+            if progress is not None and progress(min(1.0, (k + f) / len(cands))):
+                stop[0] = True
+                return True
+            return False
+
+        j = Joint(moving, reference, face, axis_vertices=axis, limits=(lo, hi), tangent=tangent)
+        m = measured_fold_range(
+            mesh, j, regions, relax=relax, step_degrees=step_degrees, max_degrees=ext, progress=step
+        )
+        done.append((shift, axis, m))
+        if (m.covers((lo, hi)) and not m.cancelled) or stop[0]:
+            break
+
+    def reach(m):  # the fraction of its limit each side is fold-free to, the worse side first
+        f = [m.low / lo if lo < 0 else 1.0, m.high / hi if hi > 0 else 1.0]
+        return (min(f), max(f))
+
+    k = max(range(len(done)), key=lambda i: (done[i][2].covers((lo, hi)), reach(done[i][2]), -i))
+    return HingeProposal(
+        axis=done[k][1],
+        chosen=k,
+        candidates=tuple(done),
+        covers=bool(done[k][2].covers((lo, hi))),
         seconds=time.perf_counter() - t0,
         cancelled=stop[0],
     )

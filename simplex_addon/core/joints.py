@@ -120,6 +120,7 @@ __all__ = [
     "joint_regions",
     "pose_joints",
     "propose_axis_vertices",
+    "hinge_candidates",
 ]
 
 RELAX_KINDS = ("smooth", "plane", "laplacian", "bilaplacian", "none", "paper", "star")
@@ -2310,6 +2311,32 @@ def propose_axis_vertices(
     ParameterError
         No limb to go across (the contours' centres and the face's coincide).
     """
+    return hinge_candidates(mesh, moving, reference, face, bend, offset, limits, regions, n_more=0)[0][1]
+
+
+HINGE_STEP = 0.1  # of the contour's radius: between the candidate hinges hinge_candidates offers past the first
+HINGE_MAX_SHIFT = 1.5  # of the radius: the furthest a hinge moves towards the bend
+
+
+def hinge_candidates(
+    mesh, moving, reference, face=None, bend=None, offset: float = 0.0, limits=None, regions=None, n_more: int = 4
+) -> list:
+    """The hinge :func:`propose_axis_vertices` proposes, then up to ``n_more`` others along the bend.
+
+    The first is the geometric proposal (for ``limits``: the first shift whose estimated fold
+    bound covers them, see :func:`propose_axis_vertices`). The others are the hinges at shifts
+    ``offset, offset + HINGE_STEP, ...`` up to :data:`HINGE_MAX_SHIFT` of the contour's radius
+    towards the bend, then ``offset - HINGE_STEP, ...`` down to the limb's centre (last: ``offset``
+    is the shift asked for at least), each a pair of nodes not offered before.
+    The estimate is no guide among them (measured on bob's tip 4869, the hinges at 0.1-0.2 of the
+    radius pose fold-free to 120 degrees, the one at 0.3 folds at 81, the estimate's 0.75 at 97),
+    so a caller measuring each (:func:`~.joint_range.propose_measured_axis`) picks one.
+
+    Returns
+    -------
+    list of (float, (int, int))
+        The shift (a fraction of the radius towards the bend) and the axis vertices.
+    """
     p = np.asarray(mesh.points, dtype=np.float64)
     m = _nodes(moving)
     if np.intersect1d(m, _nodes(reference)).size:
@@ -2333,20 +2360,40 @@ def propose_axis_vertices(
     bend /= np.linalg.norm(bend)
     hinge = _cross(limb, bend)
     radius = float(np.linalg.norm(flat, axis=1).mean())
-    if limits is None:
-        return axis_vertices_along(p, m, hinge, offset=offset * radius * bend)
-    lo, hi = (float(x) for x in limits)
-    if regions is None:
-        regions = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=(int(m[0]), int(m[len(m) // 2]))))
-    best, best_margin = None, -np.inf
-    for shift in np.arange(offset, max(offset, 1.5) + 1e-9, 0.05):
-        axis = axis_vertices_along(p, m, hinge, offset=shift * radius * bend)
-        if axis[0] == axis[1]:
-            continue
-        b_lo, b_hi = fold_free_range(mesh, Joint(moving, reference, face, axis_vertices=axis), regions)
-        margin = min(b_hi / 1.05 - hi, lo - b_lo / 1.05)
-        if margin >= 0:
-            return axis
-        if margin > best_margin:
-            best, best_margin = axis, margin
-    return best if best is not None else axis_vertices_along(p, m, hinge, offset=offset * radius * bend)
+
+    def at(shift):
+        return axis_vertices_along(p, m, hinge, offset=shift * radius * bend)
+
+    first_shift, first = float(offset), at(offset)
+    if limits is not None:
+        lo, hi = (float(x) for x in limits)
+        if regions is None:
+            regions = joint_regions(
+                mesh, Joint(moving, reference, face, axis_vertices=(int(m[0]), int(m[len(m) // 2])))
+            )
+        best, best_margin = None, -np.inf
+        for shift in np.arange(offset, max(offset, HINGE_MAX_SHIFT) + 1e-9, 0.05):
+            axis = at(shift)
+            if axis[0] == axis[1]:
+                continue
+            b_lo, b_hi = fold_free_range(mesh, Joint(moving, reference, face, axis_vertices=axis), regions)
+            margin = min(b_hi / 1.05 - hi, lo - b_lo / 1.05)
+            if margin >= 0:
+                best, best_margin = (float(shift), axis), margin
+                break
+            if margin > best_margin:
+                best, best_margin = (float(shift), axis), margin
+        if best is not None:
+            first_shift, first = best
+    out, seen = [(first_shift, first)], {first}
+    if n_more > 0:
+        grid = np.arange(offset, max(offset, HINGE_MAX_SHIFT) + 1e-9, HINGE_STEP)
+        below = np.arange(offset - HINGE_STEP, -1e-9, -HINGE_STEP) if offset > 0 else np.zeros(0)
+        for shift in list(grid) + list(below):
+            axis = at(shift)
+            if axis[0] != axis[1] and axis not in seen:
+                out.append((float(shift), axis))
+                seen.add(axis)
+            if len(out) > n_more:
+                break
+    return out

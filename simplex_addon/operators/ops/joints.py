@@ -47,7 +47,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from mathutils import Vector
 
 from ... import core
-from ...core.joint_range import MEASURE_STEP, measured_fold_range
+from ...core.joint_range import MEASURE_STEP, measured_fold_range, propose_measured_axis
 from ...core.joints import (
     DEFAULT_LIMITS,
     JointRig,
@@ -372,8 +372,15 @@ def measure_joint(context, obj, mesh, joint, reg, spec, step: float = MEASURE_ST
         )
     finally:
         wm.progress_end()
-    m = {
-        "key": key,
+    m = _measured_dict(obj, spec, r, step, key)
+    spec["measured"] = m
+    return m
+
+
+def _measured_dict(obj, spec, r, step: float, key: str | None = None) -> dict:
+    """A MeasuredRange as :func:`measure_joint` stores it in the joint's spec."""
+    return {
+        "key": measure_key(obj, spec) if key is None else key,
         "range": [r.low, r.high],
         "reached": [float(r.low_reached), float(r.high_reached)],
         "fold": [r.low_fold or 0.0, r.high_fold or 0.0],  # 0: none found
@@ -382,8 +389,6 @@ def measure_joint(context, obj, mesh, joint, reg, spec, step: float = MEASURE_ST
         "seconds": r.seconds,
         "step": float(step),
     }
-    spec["measured"] = m
-    return m
 
 
 def measure_covers_limits(m, limits) -> bool:
@@ -508,7 +513,8 @@ class _JointProps:
         soft_max=1.0,
         description="Where a proposed hinge crosses the limb, at least: 0 through its centre, 1 at its surface "
         "on the side it bends towards. It moves further that way where the limits need it, so the band "
-        "can bend that far without folding (fingers hinge near the palm)",
+        "can bend that far without folding (fingers hinge near the palm). Joint from Selection's measured "
+        "proposal goes nearer the centre only where no hinge from here out is measured fold-free",
     )
     limit_min: FloatProperty(
         name="Min Angle",
@@ -603,6 +609,9 @@ class _JointAdd(SimplexOperator, _JointProps):
                 if core.joint_regions(mesh, jt).moving_side[reg.crease].all():
                     parent = other["bone"]
             head, tail, x_axis = core.joint_bone(mesh, joint, reg)
+            r = getattr(self, "_hinge_range", None)  # the proposal measured this hinge already: kept, not redone
+            if r is not None and tuple(joint.axis_vertices) == tuple(self._hinge_axis):
+                spec["measured"] = _measured_dict(obj, spec, r, float(self.measure_step))
             measured = _report_fold_range(self, context, obj, mesh, joint, reg, spec)  # before any armature edit
             arm, note = joint_armature(context, obj)
             if parent and parent not in arm.data.bones:
@@ -620,7 +629,8 @@ class _JointAdd(SimplexOperator, _JointProps):
         self.report(
             {"INFO"},
             f"{obj.name}: joint {self.name!r} ({int(reg.moving_side.sum())} nodes turn, "
-            f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}; {measured}",
+            f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}; {measured}"
+            + (f"; {self._hinge_note}" if getattr(self, "_hinge_note", "") else ""),
         )
         return {"FINISHED"}
 
@@ -659,10 +669,19 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
         description="Where a proposed hinge lets the limb bend (the hinge is square to that plane)",
     )
 
+    hinge_measured: BoolProperty(
+        name="Measure Hinges",
+        default=True,
+        description="Propose the hinge by posing: of the geometric hinge and hinges moved along the bend, the "
+        "first measured fold-free over the limits (else the widest; the report names each one's range). "
+        "Off: the geometric hinge alone, from the estimated fold bound",
+    )
+
     def invoke(self, context, event):
         return self.execute(context)
 
     def run(self, context):
+        self._hinge_note, self._hinge_range, self._hinge_axis = "", None, None
         obj = context.active_object
         mesh = self.read_simplex(obj)
         contours = load_contours(obj)
@@ -691,8 +710,9 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
             on = np.asarray(moving["nodes"])[vsel[moving["nodes"]]]
             if len(on) == 2:  # two picked vertices on the crease: they are the hinge
                 self.axis_a, self.axis_b = int(on[0]), int(on[1])
-            elif self.bend != "AUTO" and self.moving in contours and _contour_name(self.reference) in contours:
+            elif (self.bend != "AUTO" or self.hinge_measured) and _contour_name(self.reference) in contours:
                 bend = {
+                    "AUTO": None,
                     "X": (1, 0, 0),
                     "Y": (0, 1, 0),
                     "Z": (0, 0, 1),
@@ -701,15 +721,34 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
                     "NZ": (0, 0, -1),
                 }[self.bend]
                 face = self.face if self.face >= 0 else None
-                a, b = propose_axis_vertices(
+                args = (
                     mesh,
                     core.Contour(moving["nodes"]),
                     core.Contour(contours[_contour_name(self.reference)]["nodes"]),
                     face,
-                    bend=bend,
-                    offset=float(self.axis_shift),
-                    limits=(float(self.limit_min), float(self.limit_max)),
                 )
+                limits = (float(self.limit_min), float(self.limit_max))
+                if self.hinge_measured and self.measure_step > 0:
+                    wm = context.window_manager
+                    wm.progress_begin(0, 1000)
+                    try:
+                        hp = propose_measured_axis(
+                            *args,
+                            bend=bend,
+                            offset=float(self.axis_shift),
+                            limits=limits,
+                            tangent=bool(self.tangent),
+                            step_degrees=float(self.measure_step),
+                            progress=lambda f: wm.progress_update(int(1000 * f)),
+                        )
+                    finally:
+                        wm.progress_end()
+                    a, b = hp.axis
+                    if not hp.cancelled:
+                        self._hinge_range, self._hinge_axis = hp.candidates[hp.chosen][2], hp.axis
+                    self._hinge_note = f"hinge by measuring {len(hp.candidates)} ({hp.seconds:.1f} s): {hp.describe()}"
+                else:
+                    a, b = propose_axis_vertices(*args, bend=bend, offset=float(self.axis_shift), limits=limits)
                 self.axis_a, self.axis_b = a, b
         if self.name == "joint":
             self.name = f"{_contour_name(self.moving)}"
