@@ -91,20 +91,23 @@ def _candidate_chunks(
 ):
     """Pairs i < j whose bounding spheres meet (a superset of the crossing pairs), in chunks of about ``budget``.
 
-    The triangles are put in classes of radius doubling from the :data:`BASE_PERCENTILE` th percentile's; each
-    class is queried against itself and every smaller class with the two classes' largest radii: a few large
-    triangles never widen the search of the many small ones, and a crowded copy's many tiny fans (spot -> bob's:
-    a median radius half the 90th percentile's) are not searched at the larger ones' reach. Within a class the
-    pairs are listed at once (``query_pairs``) where a sample of its queries says they are fewer than
-    :data:`PAIRS_AT_ONCE`; else, and between classes, a block of queries at a time in the tree's leaf order
-    (neighbours together), each block's pairs listed in C (``sparse_distance_matrix``: no Python list per
-    query), its size from the sample's count so that a block gives about ``budget`` pairs: memory stays bounded
-    however many there are (a crumpled copy whose large faces span the whole surface has hundreds of millions).
-    Every chunk handed on is at most ``budget`` pairs.
+    The triangles are put in classes of radius doubling from the :data:`BASE_PERCENTILE` th percentile's;
+    each class is queried against itself and every smaller class with the two classes' largest radii: a few
+    large triangles never widen the search of the many small ones, and a crowded copy's many tiny fans (spot
+    -> bob's: a median radius half the 90th percentile's) are not searched at the larger ones' reach.
 
-    ``lazy``: the same pairs, the blocks growing from 256 queries (doubling) and the sample alone deciding
-    (with a margin) where a class is listed at once, so a caller that stops early (a limit) does not first list
-    them all (a crumpled 20k frame: 1.8 billion); the chunks come in another order and size.
+    Within a class the pairs are listed at once (``query_pairs``) where a sample of its queries (or, near
+    the bound, the exact count) says they are at most :data:`PAIRS_AT_ONCE`. Else, and between classes, a
+    block of queries at a time in the tree's leaf order (neighbours together): each block's pairs are
+    counted (``count_neighbors``), then listed in C (``sparse_distance_matrix``: no Python list per query).
+    A block is sized from the last one's count (the sample's at first) to give about ``budget`` pairs, and
+    one counted above twice that is made smaller before it is listed: memory stays bounded however many
+    there are (a crumpled copy whose large faces span the whole surface has hundreds of millions). Every
+    chunk handed on is at most ``budget`` pairs.
+
+    ``lazy``: the same pairs, the blocks growing from 256 queries (doubling, up to that size) and the sample
+    deciding (with a margin) where a class is listed at once, so a caller that stops early (a limit) does not
+    first list them all (a crumpled 20k frame: 1.8 billion); the chunks come in another order and size.
 
     ``boxes``: ``(lo, hi)``, the triangles' axis-aligned boxes, (n, 3) each: only the pairs whose boxes meet too
     are given (the test :func:`triangle_self_intersections` makes, made here first, an axis at a time on
@@ -150,17 +153,30 @@ def _candidate_chunks(
             # within a class: an over-estimate)
             sample = trees[j].data[:: max(1, len(mj) // 2048)]
             per_query = cKDTree(sample).count_neighbors(trees[i], reach) / len(sample)
-            if i == j and per_query * len(mj) / 2 <= PAIRS_AT_ONCE / (4 if lazy else 1):
+            few = per_query * len(mj) / 2
+            if i == j and not lazy and PAIRS_AT_ONCE / 4 < few <= 4 * PAIRS_AT_ONCE:  # near the bound: counted
+                few = (int(trees[j].count_neighbors(trees[j], reach)) - len(mj)) / 2
+            if i == j and few <= PAIRS_AT_ONCE / (4 if lazy else 1):
                 p = trees[j].query_pairs(reach, output_type="ndarray")  # i < j; mj increasing
                 yield from handed(mj[p[:, 0]], mj[p[:, 1]])
                 continue
             order = trees[j].indices
-            step = 256 if lazy else max(256, int(budget / max(per_query, 1e-300)))
+            step = max(1, int(budget / max(per_query, 1e-300)))
+            step = min(256, step) if lazy else step
             s = 0
             while s < len(order):
                 q = order[s : s + step]
-                s, step = s + step, (2 * step if lazy else step)
-                sd = cKDTree(trees[j].data[q]).sparse_distance_matrix(trees[i], reach, output_type="ndarray")
+                block = cKDTree(trees[j].data[q])
+                c = int(block.count_neighbors(trees[i], reach))  # counted in C first: the memory stays bounded
+                if c > 2 * budget and len(q) > 1:  # denser here than the sample: a smaller block
+                    step = max(1, int(len(q) * budget / c))
+                    continue
+                s += len(q)
+                fit = max(1, int(budget * len(q) / max(c, 1)))  # the block that gives about a chunk here
+                step = min(2 * len(q), fit) if lazy else fit
+                if not c:
+                    continue
+                sd = block.sparse_distance_matrix(trees[i], reach, output_type="ndarray")
                 a, b = mj[q[sd["i"]]], mi[sd["j"]]
                 if i == j:  # found from both sides: kept from the smaller index's
                     keep = a < b

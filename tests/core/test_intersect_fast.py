@@ -172,3 +172,38 @@ def test_the_bench_says_at_least_where_a_frame_stopped_at_its_cap():
     assert bench.most_crossings(exact) == "1,200"
     capped = [dict(folds=0, intersections=4_000, complete=True), dict(folds=9, intersections=1_001, complete=False)]
     assert bench.most_crossings(capped) == "at least 4,000"  # the stopped frame may cross more than 4,000
+
+
+def test_each_block_listed_at_once_stays_within_twice_the_budget(monkeypatch):
+    """A crumpled sphere's fans: the blocks are sized from a sample, and a block denser than it is counted and made
+    smaller before its pairs are listed (no block lists more than twice the budget, lazily or not)."""
+    import scipy.spatial
+
+    from tests.meshes import sphere
+
+    m = sphere(2)
+    rng = np.random.default_rng(4)
+    p = 0.05 * m.points + rng.normal(scale=0.3 * np.ptp(m.points) * 0.05, size=m.points.shape)
+    p[: len(p) // 8] *= 0.2  # an eighth of the nodes far denser than the sample of the rest
+    v, t, c, centre, radius = _fans(m, p)
+    listed = []
+
+    class Spy(scipy.spatial.cKDTree):
+        def sparse_distance_matrix(self, other, max_distance, *args, **kwargs):
+            out = super().sparse_distance_matrix(other, max_distance, *args, **kwargs)
+            listed.append((self.n, len(out)))
+            return out
+
+    monkeypatch.setattr(scipy.spatial, "cKDTree", Spy)
+    monkeypatch.setattr(intersect, "PAIRS_AT_ONCE", 4_000)  # every class in blocks
+    budget = 3_000
+    want = {(int(a), int(b)) for a, b in _all_pairs_meeting(c, centre, radius)}
+    for lazy in (False, True):
+        listed.clear()
+        lo, hi = c.min(axis=1), c.max(axis=1)
+        got = np.concatenate(
+            list(intersect._candidate_chunks(centre, radius, budget=budget, lazy=lazy, boxes=(lo, hi)))
+        )
+        assert {(int(a), int(b)) for a, b in got} == want and len(got) == len(want)
+        assert len(listed) > 10  # in blocks
+        assert all(k <= 2 * budget or n == 1 for n, k in listed)
