@@ -1,6 +1,7 @@
 """Articulated joints (issue 11): folds, the crease's bisection, live posing speed, the bake.
 
-    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only capsule|hand|live|bake|limbs|sizes|measured ...]
+    .venv/bin/python benchmarks/bench_joints.py [--quick] [--only TABLE ...] (TABLE: capsule, hand, live, bake, limbs,
+    sizes, measured, propose, propose_hand)
 
 Tables:
 
@@ -53,6 +54,13 @@ Tables:
    joints of the hand at 7k / 20k (/ 80k without ``--quick``) nodes: the measured bound, the folded
    nodes when posed at the estimate, and the seconds a measurement takes; without ``--quick``, the
    named tips are also scanned every degree (the folds 5-degree steps miss where they come and go).
+8. The hinge Joint from Selection proposes (``--only propose``): ``propose_axis_vertices`` (the
+   geometric hinge, from the estimate) against ``core.joint_range.propose_measured_axis`` (the
+   first of the geometric hinge and hinges along the bend measured fold-free over the limits):
+   folded nodes at 90 / 105 / 120 degrees for each, their measured ranges, how many were
+   measured and the seconds, on table 5/7's limbs and the named tips (limits -10 / 120), then
+   (``--only propose_hand``, 8b) on the hand's 20 joints with examples/hand.py's own bends,
+   shifts and limits (20k; and 40k without ``--quick``).
 """
 
 from __future__ import annotations
@@ -680,6 +688,111 @@ def table_measured(quick):
                 _measured_row(mesh, j, f"{j.name} [{math.degrees(j.limits[0]):.0f}, {math.degrees(j.limits[1]):.0f}]")
 
 
+def _propose_row(mesh, moving, ref, face, label, limits, bend=None, offset=0.0):
+    """One row of table 8: the geometric hinge against the measured choice (propose_measured_axis)."""
+    from simplex_addon.core.joint_range import propose_measured_axis
+
+    t = time.perf_counter()
+    geo = propose_axis_vertices(mesh, moving, ref, face, bend=bend, offset=offset, limits=limits)
+    t_geo = time.perf_counter() - t
+    hp = propose_measured_axis(mesh, moving, ref, face, bend=bend, offset=offset, limits=limits)
+    assert hp.candidates[0][1] == geo, (hp.candidates[0][1], geo)
+    angles = [a for a in (90, 105, 120) if math.radians(a) <= limits[1] + 1e-9] or [math.degrees(limits[1])]
+    cells = []
+    for axis in (geo, hp.axis):
+        j = Joint(moving, ref, face, axis_vertices=axis, limits=limits)
+        rig = JointRig(mesh, [j])
+        n = [
+            joint_report(mesh, mesh.points, rig.pose([math.radians(a)], clamp=False), [j], rig.regions)[
+                "n_joint_folded"
+            ]
+            for a in angles
+        ]
+        cells.append("/".join(str(x) for x in n))
+    m0 = hp.candidates[0][2]
+    m1 = hp.candidates[hp.chosen][2]
+    print(
+        f"     {label:34s} at {'/'.join(f'{a:.0f}' for a in angles)}: geometric {cells[0]:9s} measured-choice "
+        f"{cells[1]:9s} range geometric {math.degrees(m0.low):.0f}..{math.degrees(m0.high):.1f}, chosen "
+        f"[{hp.chosen}: shift {hp.candidates[hp.chosen][0]:.2f}] "
+        f"{math.degrees(m1.low):.0f}..{math.degrees(m1.high):.1f}"
+        f" ({'covers' if hp.covers else 'NONE covers'}); {len(hp.candidates)} measured in {hp.seconds:.1f} s "
+        f"(geometric alone {t_geo:.2f} s)",
+        flush=True,
+    )
+    return hp
+
+
+def table_propose(quick):
+    """Joint from Selection's hinge: the geometric proposal against the first measured fold-free one."""
+    limits = (-math.radians(10), math.radians(120))
+    print(
+        "\n8. The proposed hinge: propose_axis_vertices (geometric: the estimate's shift) against "
+        "core.joint_range.propose_measured_axis (the first of the geometric hinge and the 0-1.5 radius grid "
+        "along the bend whose measured fold-free range covers the limits, else the widest): folded nodes "
+        "(n_joint_folded) at 90/105/120 deg (those within the limits), measured ranges, seconds. Limbs of "
+        "tables 5/7 and the named tips for limits -10/120, then the hand's 20 joints (their own limits)"
+    )
+    meshes = [("armadillo_1k.off", 1, None), ("bob_tri.obj", 0, None), ("spot_triangulated.obj", 1, None)]
+    meshes += list(NAMED_TIPS)
+    if not quick:
+        meshes.insert(1, ("armadillo_1k.off", 2, None))
+    for name, sub, named in meshes:
+        mesh = _data_mesh(name, sub)
+        p, nb = mesh.points, np.asarray(mesh.neighbors)
+        body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+        g = _geodesic(mesh, body)
+        if named is None:
+            top = g.copy()
+            for _ in range(8):
+                top = np.maximum(top, top[nb].max(axis=1))
+            tips = np.flatnonzero(g >= top - 1e-12)
+            tips = tips[np.argsort(-g[tips])][:8]
+        else:
+            tips = np.asarray(named)
+        print(f"   {name}, subdivided {sub}x: {mesh.n_nodes:,} nodes", flush=True)
+        for tip in tips:
+            s = 0.3 * g[tip]
+            try:
+                first = _limb_joint(mesh, tip, s, 0.3 * s, limits)
+                q = p[first.moving.nodes]
+                r0 = float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean())
+                j = _limb_joint(mesh, tip, s, 1.2 * r0, limits)
+                _propose_row(mesh, j.moving, j.reference, j.face, f"tip {tip}", limits)
+            except core.SimplexError as exc:
+                print(f"     tip {tip}: no joint ({str(exc)[:70]})")
+    table_propose_hand(quick)
+
+
+def table_propose_hand(quick):
+    """Table 8's hand rows alone: each of examples/hand.py's 20 joints, its own bend, shift and limits."""
+    import hand
+
+    import simplex_addon.core.joints as core_joints
+
+    print("\n8b. The proposed hinge on the hand (as table 8)")
+    for n_target in (20_000,) if quick else (20_000, 40_000):
+        mesh = core.from_triangles(*hand_at(n_target))
+        calls, plain = [], core_joints.propose_axis_vertices
+
+        def record(*args, _calls=calls, _plain=plain, **kw):  # hand.py's proposals, in its joints' order
+            _calls.append((args, kw))
+            return _plain(*args, **kw)
+
+        core_joints.propose_axis_vertices = record
+        try:
+            joints, _ = hand.hand_joints(mesh)
+        finally:
+            core_joints.propose_axis_vertices = plain
+        print(f"   the hand, {mesh.n_nodes:,} nodes (examples/hand.py's joints, bends and limits)", flush=True)
+        for j, (args, kw) in zip(joints, calls):
+            m, r, f = args[1:4]
+            assert plain(*args, **kw) == tuple(j.axis_vertices)
+            lim = tuple(j.limits)  # abduction: hand.py proposes without limits; measured for the joint's
+            label = f"{j.name} [{math.degrees(lim[0]):.0f}, {math.degrees(lim[1]):.0f}]"
+            _propose_row(mesh, m, r, f, label, lim, bend=kw.get("bend"), offset=kw.get("offset", 0.0))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer rows (no star memory, no 80k hand)")
@@ -691,6 +804,8 @@ def main(argv=None):
         "limbs": table_limbs,
         "sizes": table_sizes,
         "measured": table_measured,
+        "propose": table_propose,
+        "propose_hand": table_propose_hand,
     }
     ap.add_argument("--only", choices=sorted(tables), action="append", help="only these tables (repeatable)")
     args = ap.parse_args(argv)
