@@ -88,6 +88,12 @@ def closest_points_on_triangles(points, a, b, c):
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     c = np.asarray(c, dtype=np.float64)
+    q, v, w, d2 = _closest_on_triangles(p, a, b, c)
+    return q, np.stack([1.0 - v - w, v, w], axis=1), d2
+
+
+def _closest_on_triangles(p, a, b, c):
+    """:func:`closest_points_on_triangles` without the barycentric stack: ``(closest, v, w, dist2)``."""
     ab, ac, ap = b - a, c - a, p - a
     dot = lambda u, v: np.einsum("ij,ij->i", u, v)  # noqa: E731
     d1, d2 = dot(ab, ap), dot(ac, ap)
@@ -138,7 +144,7 @@ def closest_points_on_triangles(points, a, b, c):
     w[bad] = 0.0
     q = a + v[:, None] * ab + w[:, None] * ac
     diff = p - q
-    return q, np.stack([1.0 - v - w, v, w], axis=1), dot(diff, diff)
+    return q, v, w, dot(diff, diff)
 
 
 class PointCloudTarget:
@@ -291,6 +297,7 @@ class MeshTarget:
         v = self.vertices
         self._a, self._b, self._c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
         centroids = (self._a + self._b + self._c) / 3.0
+        self._abc = np.ascontiguousarray(np.hstack([self._a, self._b, self._c]))
         self.tree = cKDTree(centroids)
         # radius of each triangle's ball around its centroid: |Q - centroid| - radius is a
         # lower bound of the distance to the triangle (used to skip hopeless candidates)
@@ -305,6 +312,27 @@ class MeshTarget:
         self._vt = order // 3
         self._vt_off = np.zeros(len(v) + 1, dtype=np.int64)
         np.cumsum(np.bincount(flat, minlength=len(v)), out=self._vt_off[1:])
+        self._deg = np.diff(self._vt_off)
+        # the same rows padded with -1 to the largest degree, built once (closest() takes its rows by
+        # fancy indexing): only while the padding stays small (a fan of a thousand triangles around one
+        # vertex would make every row that long; closest() then assembles its rows from the compressed ones)
+        width = int(self._deg.max())
+        self._ring_table = None
+        if width * len(v) <= 4 * len(flat) + 1024:
+            self._ring_table = np.full((len(v), width), -1, dtype=np.int64)
+            self._ring_table[np.arange(width)[None, :] < self._deg[:, None]] = self._vt  # row-major: the CSR order
+
+    def _ring(self, vi, width):
+        """(k, width) triangles around vertices ``vi`` (increasing indices), padded with -1."""
+        if self._ring_table is not None:
+            return self._ring_table[vi, :width]
+        deg = self._deg[vi]
+        ring = np.full((len(vi), width), -1, dtype=np.int64)
+        take = np.arange(width)[None, :] < deg[:, None]
+        ring[take] = self._vt[
+            np.repeat(self._vt_off[vi], deg) + (np.arange(int(deg.sum())) - np.repeat(np.cumsum(deg) - deg, deg))
+        ]
+        return ring
 
     def closest(self, queries, workers: int = 0, return_triangles: bool = False):
         """Closest surface point of each query.
@@ -333,15 +361,24 @@ class MeshTarget:
         dc = np.asarray(dc).reshape(k, -1)
         # the ring of the nearest vertex: catches large triangles whose centroid is far
         dv, vi = self.vertex_tree.query(q, workers=workers)
-        deg = self._vt_off[vi + 1] - self._vt_off[vi]
-        width = int(deg.max())
-        ring = np.full((k, width), -1, dtype=np.int64)
-        col = np.arange(width)
-        take = col[None, :] < deg[:, None]
-        ring[take] = self._vt[
-            np.repeat(self._vt_off[vi], deg) + (np.arange(int(deg.sum())) - np.repeat(np.cumsum(deg) - deg, deg))
+        width = int(self._deg[vi].max())
+        # in blocks of queries: the pairs' temporaries (some forty arrays) stay in the cache; a call of 20,000
+        # queries spent 3 to 4 times longer per pair in the triangle tests than one of 500
+        parts = [
+            self._closest_block(q[s:e], dc[s:e], cand[s:e], dv[s:e], vi[s:e], width)
+            for s, e in zip(range(0, k, _CLOSEST_BLOCK), [*range(_CLOSEST_BLOCK, k, _CLOSEST_BLOCK), k])
         ]
-        ring = np.where(take, ring, cand[:, :1])
+        out, dist, tri, v, w = (np.concatenate(x) for x in zip(*parts)) if len(parts) > 1 else parts[0]
+        if return_triangles:
+            return out, dist, tri, np.stack([1.0 - v - w, v, w], axis=1)
+        return out, dist
+
+    def _closest_block(self, q, dc, cand, dv, vi, width):
+        """:meth:`closest` of queries ``q`` given their candidates and nearest vertices: (closest, dist, tri, v, w)."""
+        k = len(q)
+        deg = self._deg[vi]
+        ring = self._ring(vi, width)
+        ring = np.where(ring >= 0, ring, cand[:, :1])
         # Pairs actually tested (the answer is the same as testing all of [cand, ring] and
         # taking the first minimum): ring entries that repeat a candidate (or pad the ring)
         # are dropped, and candidates whose lower bound |Q - centroid| - radius exceeds the
@@ -357,20 +394,19 @@ class MeshTarget:
             keep[:] = True
         rows, cols = np.nonzero(keep)  # row-major: each row's pairs in [cand, ring] order
         tri = np.concatenate([cand, ring], axis=1)[rows, cols]
-        cp, bary, d2 = closest_points_on_triangles(q[rows], self._a[tri], self._b[tri], self._c[tri])
-        # first minimum of each row
-        starts = np.zeros(k, dtype=np.int64)
-        np.cumsum(keep.sum(axis=1)[:-1], out=starts[1:])
-        rowmin = np.minimum.reduceat(d2, starts)
-        hit = np.flatnonzero(d2 == rowmin[rows])
-        first = np.ones(len(hit), dtype=bool)
-        first[1:] = rows[hit[1:]] != rows[hit[:-1]]
-        sel = hit[first]
-        out = cp[sel]
-        dist = np.sqrt(d2[sel])
-        if return_triangles:
-            return out, dist, tri[sel], bary[sel]
-        return out, dist
+        abc = np.take(self._abc, tri, axis=0)  # one gather of the three corners (faster than three of (t, 3))
+        cp, v, w, d2 = _closest_on_triangles(np.take(q, rows, axis=0), abc[:, 0:3], abc[:, 3:6], abc[:, 6:9])
+        # the first minimum of each row: argmin of the row's distances, inf where a pair is not tested
+        full = np.full(keep.shape, np.inf)
+        full[rows, cols] = d2
+        pos = np.zeros(keep.shape, dtype=np.int64)
+        pos[rows, cols] = np.arange(len(rows))
+        sel = pos[np.arange(k), np.argmin(full, axis=1)]
+        return cp[sel], np.sqrt(d2[sel]), tri[sel], v[sel], w[sel]
+
+
+#: Queries per block of :meth:`MeshTarget.closest` (about 4,000 triangle tests: their arrays fit in the cache).
+_CLOSEST_BLOCK = 512
 
 
 def subsample_points(points, n_max: int):

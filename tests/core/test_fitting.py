@@ -205,6 +205,33 @@ def test_mesh_target_pruned_search_gives_the_unpruned_answer():
     np.testing.assert_allclose(d, np.sqrt(d2.reshape(len(q), len(f)).min(axis=1)), atol=1e-12)
 
 
+def test_mesh_target_blocks_and_ring_table_change_no_bit(shared, monkeypatch):
+    # closest() works in blocks of queries (_CLOSEST_BLOCK) and takes the rings of the nearest vertices
+    # from a padded table built once (or from the compressed rows when a vertex has a huge fan): blocks
+    # of 7 queries, or one block, with or without the table, give the same bits, triangles and bary too
+    from simplex_addon.core import fitting
+
+    v, f = load_target_mesh(shared("closed/kitten.nf20k.off"))
+    rng = np.random.default_rng(8)
+    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+    tri = rng.integers(0, len(f), 1200)
+    q = np.einsum("ni,nij->nj", rng.dirichlet([1.0, 1.0, 1.0], len(tri)), v[f[tri]])
+    q = np.concatenate([q, q[:600] + rng.normal(size=(600, 3)) * 0.01 * diag, rng.normal(size=(200, 3)) * diag])
+    tgt = MeshTarget(v, f)
+    assert tgt._ring_table is not None
+    monkeypatch.setattr(fitting, "_CLOSEST_BLOCK", 10**9)
+    one = tgt.closest(q, return_triangles=True)
+    monkeypatch.setattr(fitting, "_CLOSEST_BLOCK", 7)
+    blocks = tgt.closest(q, return_triangles=True)
+    tgt._ring_table = None
+    rows = tgt.closest(q, return_triangles=True)
+    for a, b, c in zip(one, blocks, rows):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+    _, _, d2 = closest_points_on_triangles(q, v[f[one[2], 0]], v[f[one[2], 1]], v[f[one[2], 2]])
+    np.testing.assert_array_equal(np.sqrt(d2), one[1])
+
+
 def reference_data_force(force, target, points_seq, normals):
     """The data force with every due lookup done (the rule before out-of-range lookups were skipped)."""
     q = qp = None
