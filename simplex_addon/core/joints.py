@@ -340,15 +340,28 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
                 f"joint {joint.name!r}: face {joint.face} lies {where}, not on the moving side "
                 "(beyond the moving contour, away from the reference one)"
             )
-        beyond_m = side_labels
-    if len(beyond_m) != 1 or not between:
+        chosen = side_labels
+    else:
+        chosen = beyond_m
+    inside = np.isin(lab, list(between))
+    # a moving contour that zigzags can touch itself and enclose a pocket of a node or two that
+    # only it bounds: a part beyond it that is not the moving side. Held at rest while the crease
+    # round it turns by half the angle, the pocket would be a dent a third of an edge deep (the
+    # 40k hand's ring.end at 35 degrees). The moving side is the face's part (without a face, the
+    # largest); smaller parts beyond the crease alone, together fewer nodes than the band between
+    # the contours, are pockets: they join the moving side, so the band takes them in below.
+    sizes = {s: int(np.count_nonzero(lab == s)) for s in beyond_m}
+    main = max(chosen, key=sizes.get) if chosen else None
+    pockets = beyond_m - {main}
+    if sum(sizes[s] for s in pockets) >= np.count_nonzero(inside):
+        pockets = set()  # not pockets: a face keeps its part, without one this is ambiguous
+    if main is None or not between or not (chosen - {main}) <= pockets:
         raise ContourError(
             f"joint {joint.name!r}: the contours must cut the mesh into three parts (beyond the moving "
-            f"contour, between the two, beyond the reference one); found {len(beyond_m)} part(s) beyond "
+            f"contour, between the two, beyond the reference one); found {len(chosen)} part(s) beyond "
             f"the moving contour and {len(between)} between"
         )
-    side = lab == beyond_m.pop()
-    inside = np.isin(lab, list(between))
+    side = np.isin(lab, [main, *pockets])
     band = inside | barrier
     band[r] = False
     # beyond the crease the band reaches as far (along the surface) as the reference contour lies
@@ -1463,20 +1476,21 @@ class JointRig:
             self._untangle_all(last, expected, angles, axes, None)
             for c in np.flatnonzero(unclear):
                 sel = rows[row_comp[rows] == c]
-                mine, theirs = (
-                    (
-                        int(self._rows_against(x, expected, sel).sum()),
-                        int(self._rows_against(x, expected, sel, True).sum()),
-                    )
-                    for x in (p, last)
-                )
+                nodes = sm["rows"][sel]
+                near = self._outer_near(nodes)
+                mine, theirs = (self._band_score(x, expected, angles, axes, sel, near) for x in (p, last))
                 if theirs < mine:
-                    nodes = sm["rows"][sel]
                     p[nodes] = last[nodes]
-            self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+        # the rows turned against, and the rigid nodes beyond their ring turned over (the kept
+        # last pass can move the ring far)
+        self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
+            self._outer_over(p, angles, axes).sum()
+        )
         if self.last_untangled:
             self._other_starts(p, start, expected, angles, axes, cands, counts, unclear & (counts < np.inf).all(axis=0))
-            self.last_untangled = int(self._rows_against(p, expected, rows).sum())
+            self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
+                self._outer_over(p, angles, axes).sum()
+            )
 
     def _other_starts(self, p, start, expected, angles, axes, cands, counts, bands) -> None:
         """Per band of ``bands`` (a mask) still turned against and within its joints' fold bounds, the
@@ -1494,12 +1508,10 @@ class JointRig:
         for c in np.flatnonzero(bands & within):
             sel = rows[row_comp[rows] == c]
             nodes = sm["rows"][sel]
+            near = self._outer_near(nodes)
 
-            def score(x, sel=sel):
-                return (
-                    int(self._rows_against(x, expected, sel).sum()),
-                    int(self._rows_against(x, expected, sel, True).sum()),
-                )
+            def score(x, sel=sel, near=near):
+                return self._band_score(x, expected, angles, axes, sel, near)
 
             mine = score(p)
             if not mine[0]:
@@ -1870,13 +1882,7 @@ class JointRig:
         bad = rows[left]
         outer = sm["outer"]
         if len(outer):  # the rigid nodes beyond the ring the repair may have turned over
-            turn = _class_rotations(sm["outer_shares"], angles, axes)
-            e_out = np.einsum("nij,nj->ni", turn[sm["outer_cls"]], sm["outer_normals"])
-            n_out = _normals_at(p, nb, outer)
-            over = _sharpness_at(p, nb, outer) < 0.0
-            if not local_only:
-                over |= np.einsum("ij,ij->i", n_out, e_out) < 0.0
-            bad = np.concatenate([bad, outer[over]])
+            bad = np.concatenate([bad, outer[self._outer_over(p, angles, axes, None, local_only)]])
         if not len(bad):
             return 0
         patch = np.zeros(len(nb), dtype=bool)
@@ -1896,6 +1902,40 @@ class JointRig:
                 p, expected, angles, axes, idx_all[piece[idx_all] == k], iterations, local_only, keep_crumples
             )
         return int(self._rows_against(p, expected, sel, local_only).sum())
+
+    def _outer_near(self, nodes) -> np.ndarray:
+        """Indices into ``outer`` (the rigid nodes beyond the bands' ring) of those whose triangle
+        has a corner among ``nodes`` (a band's rows)."""
+        outer = self._smooth["outer"]
+        if not len(outer):
+            return np.zeros(0, dtype=np.int64)
+        return np.flatnonzero(np.isin(self._u_nb[outer], nodes).any(axis=1))
+
+    def _band_score(self, x, expected, angles, axes, sel, near) -> tuple:
+        """A band's rows ``sel`` at positions ``x``: (turned against, crumples), the first with the
+        rigid nodes ``near`` beyond its ring that are turned over. Where the repair's last pass or
+        another start moves the ring far, it can turn a node beyond it over, which the rows alone
+        do not show (the 20k hand's thumb.middle at 115 degrees: a ring node moved by two edges
+        and its neighbour beyond turned over, from the kept last pass)."""
+        return (
+            int(self._rows_against(x, expected, sel).sum()) + int(self._outer_over(x, angles, axes, near).sum()),
+            int(self._rows_against(x, expected, sel, True).sum()),
+        )
+
+    def _outer_over(self, p, angles, axes, which=None, local_only: bool = False) -> np.ndarray:
+        """Which of the rigid nodes beyond the band's ring (``which``: indices into them, None: all)
+        are turned over: against their neighbours' normals or (unless ``local_only``) against their
+        part's turn."""
+        sm = self._smooth
+        nb = self._u_nb
+        sel = slice(None) if which is None else which
+        outer = sm["outer"][sel]
+        turn = _class_rotations(sm["outer_shares"], angles, axes)
+        e_out = np.einsum("nij,nj->ni", turn[sm["outer_cls"][sel]], sm["outer_normals"][sel])
+        over = _sharpness_at(p, nb, outer) < 0.0
+        if not local_only:
+            over |= np.einsum("ij,ij->i", _normals_at(p, nb, outer), e_out) < 0.0
+        return over
 
     def _untangle_piece(
         self, p, expected, angles, axes, idx, iterations: int, local_only: bool = False, keep_crumples: bool = False
