@@ -29,6 +29,7 @@ __all__ = [
     "FanMeasure",
     "curvature_colors",
     "face_fans",
+    "harmonic_fill",
     "node_areas",
 ]
 
@@ -419,3 +420,25 @@ def node_areas(mesh, x: np.ndarray) -> np.ndarray:
     _, vec, sizes, fv, fo = face_fans(mesh, x)
     share = 0.5 * np.linalg.norm(vec, axis=1) / sizes
     return np.bincount(fv, weights=share[fo], minlength=len(x))
+
+
+def harmonic_fill(values: np.ndarray, neighbors, unknown: np.ndarray) -> np.ndarray:
+    """``values`` (one row a node, any number of columns) with the ``unknown`` rows at the mean of their
+    neighbours' (one sparse solve, the other rows held)."""
+    from scipy.sparse.linalg import spsolve
+
+    idx = np.flatnonzero(unknown)
+    if not len(idx):
+        return values
+    nb = np.asarray(neighbors, dtype=np.int64)
+    loc = np.full(len(values), -1)
+    loc[idx] = np.arange(len(idx))
+    rows = np.repeat(np.arange(len(idx)), 3)
+    cols = nb[idx].ravel()
+    free = loc[cols] >= 0
+    a = sp.coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
+    rhs = np.zeros((len(idx), values.shape[1]))
+    np.add.at(rhs, rows[~free], values[cols[~free]] / 3.0)
+    out = values.copy()
+    out[idx] = np.asarray(spsolve((sp.identity(len(idx)) - a).tocsc(), rhs)).reshape(len(idx), -1)
+    return out

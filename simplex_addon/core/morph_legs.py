@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InsideOutError, ParameterError, TopologyError
+from .geometry import harmonic_fill
 from .mesh import SimplexMesh
 from .morph import Morph, MorphResult, shape_distance
 from .shape_memory import MorphPath
@@ -200,28 +201,6 @@ IRIS_REACH = 4.0
 IRIS_SHARE = 0.3
 
 
-def _fill(values: np.ndarray, neighbors, unknown: np.ndarray) -> np.ndarray:
-    """``values`` with the ``unknown`` rows at the mean of their neighbours' (one sparse solve, the rest fixed)."""
-    from scipy.sparse import coo_matrix, identity
-    from scipy.sparse.linalg import spsolve
-
-    idx = np.flatnonzero(unknown)
-    if not len(idx):
-        return values
-    nb = np.asarray(neighbors, dtype=np.int64)
-    loc = np.full(len(values), -1)
-    loc[idx] = np.arange(len(idx))
-    rows = np.repeat(np.arange(len(idx)), 3)
-    cols = nb[idx].ravel()
-    free = loc[cols] >= 0
-    a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
-    rhs = np.zeros((len(idx), values.shape[1]))
-    np.add.at(rhs, rows[~free], values[cols[~free]] / 3.0)
-    out = values.copy()
-    out[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(len(idx), -1)
-    return out
-
-
 def pinched(mesh: SimplexMesh, points, rings, ratio: float | None = None, reach: float | None = None) -> np.ndarray:
     """``points`` with every ring (node rows) drawn in towards its centroid, in its plane, to ``ratio`` of its size.
 
@@ -256,7 +235,7 @@ def pinched(mesh: SimplexMesh, points, rings, ratio: float | None = None, reach:
         fixed[ring] = True
         d = dijkstra(graph, directed=False, indices=ring, min_only=True, limit=reach * r)
         band |= np.isfinite(d)
-    return p + _fill(delta, nb, band & ~fixed)
+    return p + harmonic_fill(delta, nb, band & ~fixed)
 
 
 def closing_rings(plan) -> list:
