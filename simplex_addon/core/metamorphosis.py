@@ -82,6 +82,7 @@ from .convert import from_triangles, to_triangles
 from .errors import DivergenceError, ParameterError, PlanError, TopologyError
 from .fitting import FitStage, MeshTarget, adaptation_criterion, fit, fold_count, mean_edge_length
 from .geometry import face_fans as _face_fans
+from .geometry import harmonic_fill as _harmonic_fill
 from .geometry import node_areas as _node_areas
 from .mesh import SimplexMesh
 from .solver import Solver, SolverParams
@@ -1052,28 +1053,6 @@ def _replayed_on(mesh: SimplexMesh, transformation: Transformation) -> Transform
     ed = MeshEditor(mesh)
     transformation.apply(ed)
     return Transformation(list(ed.log))
-
-
-def _harmonic_fill(points: np.ndarray, neighbors, unknown: np.ndarray) -> np.ndarray:
-    """``points`` with the ``unknown`` rows at the mean of their neighbours (one sparse solve, the rest fixed)."""
-    from scipy.sparse import identity
-    from scipy.sparse.linalg import spsolve
-
-    idx = np.flatnonzero(unknown)
-    if not len(idx):
-        return points
-    nb = np.asarray(neighbors, dtype=np.int64)
-    loc = np.full(len(points), -1)
-    loc[idx] = np.arange(len(idx))
-    rows = np.repeat(np.arange(len(idx)), 3)
-    cols = nb[idx].ravel()
-    free = loc[cols] >= 0
-    a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
-    rhs = np.zeros((len(idx), 3))
-    np.add.at(rhs, rows[~free], points[cols[~free]] / 3.0)
-    out = points.copy()
-    out[idx] = np.asarray(spsolve((identity(len(idx)) - a).tocsc(), rhs)).reshape(-1, 3)
-    return out
 
 
 def _fit_with_handles(

@@ -143,3 +143,20 @@ def test_inverse_centres_of_noisy_nodes_stop_once_the_fit_settles():
     optimum = convert._inverse_centers(mesh, mesh.points, cen, settle=0.0, rtol=1e-12)
     assert misfit(optimum) <= misfit(settled) <= 1.001 * misfit(optimum)
     assert misfit(settled) < 0.5 * misfit(cen)  # far better than the centroids it started from
+
+
+@pytest.mark.parametrize("columns", [1, 3, 4])
+def test_harmonic_fill_holds_known_rows_and_puts_unknown_at_their_neighbours_mean(columns):
+    from simplex_addon.core.geometry import harmonic_fill
+
+    mesh = sphere_mesh(2)
+    rng = np.random.default_rng(7)
+    values = rng.normal(size=(mesh.n_nodes, columns))
+    unknown = rng.random(mesh.n_nodes) < 0.4
+    out = harmonic_fill(values, mesh.neighbors, unknown)
+    assert out.shape == values.shape
+    np.testing.assert_array_equal(out[~unknown], values[~unknown])
+    mean = out[np.asarray(mesh.neighbors)].mean(axis=1)
+    np.testing.assert_allclose(out[unknown], mean[unknown], atol=1e-12)
+    assert not np.allclose(out[unknown], values[unknown])
+    assert harmonic_fill(values, mesh.neighbors, np.zeros(mesh.n_nodes, bool)) is values
