@@ -30,12 +30,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError
-from .joint_checks import FoldCheck
+from .joint_checks import FoldCheck, neighbour_normals
 from .joints import Joint, JointRig, hinge_candidates, joint_regions
 
 __all__ = [
     "MeasuredRange",
     "measured_fold_range",
+    "FoldRangeMeasurement",
     "HingeProposal",
     "propose_measured_axis",
     "MEASURE_STEP",
@@ -47,6 +48,7 @@ __all__ = [
 MEASURE_STEP = 5.0  # degrees between the coarse samples
 MEASURE_TOLERANCE = 1.0  # degrees: the bisection stops when the last clean and first folded turns are this close
 MEASURE_MAX = 120.0  # degrees each way, by default
+MEASURE_SAFETY = 1.0  # the check between samples: how much steeper than seen a fold value may change
 PROPOSE_CANDIDATES = 17  # hinges propose_measured_axis measures at most: the geometric one and the 0-1.5 radius grid
 
 
@@ -74,6 +76,8 @@ class MeasuredRange:
     cancelled : bool
         ``progress`` asked to stop: the sides not finished are not ``reached`` and their
         ``low`` / ``high`` is the furthest clean turn posed so far.
+    between : int
+        Poses the check between the coarse samples added (``measured_fold_range``'s ``between``).
     """
 
     low: float
@@ -88,6 +92,7 @@ class MeasuredRange:
     samples: tuple
     seconds: float
     cancelled: bool = False
+    between: int = 0
 
     @property
     def complete(self) -> bool:
@@ -129,6 +134,213 @@ def _extent(max_degrees) -> tuple:
     return float(m[0]), float(m[1])
 
 
+def _fold_values(check, p1) -> np.ndarray:
+    """(n,) the smaller of :class:`~.joint_checks.FoldCheck`'s two dot products at every node: its
+    neighbour triangle's normal against its region's motion of the rest normal, and against its
+    neighbours' normals (``+inf`` at the nodes folded at rest). A node folds where this is negative:
+    ``_fold_values(check, p) < 0`` is ``check.joint_folded(p)``; how far above 0 it is says how near
+    the node is to folding."""
+    p1 = np.asarray(p1, dtype=np.float64)
+    nb, seg, n0 = check.nb, check.seg, check.n0
+    n1 = neighbour_normals(p1, nb)
+    rot, joint_motions = check.motions(p1)
+    expected = np.zeros_like(n0)
+    for s, r in rot.items():
+        sel = seg == s
+        expected[sel] = n0[sel] @ r.T
+    for sel, (_, _, half) in zip(check.sels, joint_motions):
+        expected[sel] = n0[sel] @ half.T
+    flip = np.where(check.mask, np.einsum("ij,ij->i", n1, expected), np.inf)
+    d = np.minimum(flip, np.einsum("ij,ij->i", n1, n1[nb].mean(axis=1)))
+    d[check.rest_folded] = np.inf
+    return d
+
+
+class FoldRangeMeasurement:
+    """:func:`measured_fold_range` one pose at a time, for a caller that must stay responsive (a
+    modal operator measures a pose per timer event and stops on Esc).
+
+    ``step()`` does the next piece (the rig's construction, then one pose and its check) and returns
+    True when the measurement is complete; ``fraction`` is how far it got (0-1), ``posed`` whether the
+    last step posed; ``cancel()`` stops it, and ``result()`` gives the :class:`MeasuredRange` so far
+    (``cancelled`` when it was stopped before the end). The parameters are
+    :func:`measured_fold_range`'s.
+    """
+
+    def __init__(
+        self,
+        mesh,
+        joint,
+        regions=None,
+        *,
+        relax: str = "smooth",
+        step_degrees: float = MEASURE_STEP,
+        tolerance_degrees: float = MEASURE_TOLERANCE,
+        max_degrees=MEASURE_MAX,
+        scan_all: bool = False,
+        between: bool = True,
+    ):
+        if not (np.isfinite(step_degrees) and step_degrees > 0):
+            raise ParameterError(f"step_degrees must be a positive number; got {step_degrees!r}")
+        if not (np.isfinite(tolerance_degrees) and tolerance_degrees > 0):
+            raise ParameterError(f"tolerance_degrees must be a positive number; got {tolerance_degrees!r}")
+        self.ext = _extent(max_degrees)
+        self.mesh, self.joint, self.regions, self.relax = mesh, joint, regions, relax
+        self.step_degrees, self.tolerance = float(step_degrees), float(tolerance_degrees)
+        self.scan_all, self.between = bool(scan_all), bool(between)
+        self.samples: dict = {}  # turn (radians) -> folded nodes
+        self.n_between = 0  # poses the check between the coarse samples added
+        # per side: [ok (degrees), first fold found (degrees) or None, its folded nodes, finished]
+        self._sides = [[0.0, None, 0, e == 0] for e in self.ext]
+        n_bisect = max(0, math.ceil(math.log2(max(self.step_degrees / self.tolerance, 1.0))))
+        self._budget = sum(math.ceil(e / self.step_degrees) + (n_bisect if e > 0 else 0) for e in self.ext) or 1
+        self.done, self.cancelled, self.posed = False, False, False
+        self._seconds = 0.0
+        self._gen = self._run()
+
+    @property
+    def fraction(self) -> float:
+        return 1.0 if self.done else min(0.99, len(self.samples) / self._budget)
+
+    def step(self) -> bool:
+        """The next piece of the measurement; True when it is complete (or was cancelled)."""
+        if self.done or self.cancelled:
+            return True
+        t = time.perf_counter()
+        n = len(self.samples)
+        try:
+            next(self._gen)
+        except StopIteration:
+            self.done = True
+        self.posed = len(self.samples) > n
+        self._seconds += time.perf_counter() - t
+        return self.done
+
+    def cancel(self) -> None:
+        """Stop here: :meth:`result` is the range measured so far (``cancelled`` unless it was complete)."""
+        if not self.done:
+            self.cancelled = True
+
+    def run(self) -> MeasuredRange:
+        """Every step at once (what :func:`measured_fold_range` does without ``progress``)."""
+        while not self.step():
+            pass
+        return self.result()
+
+    def _pose(self, theta: float):
+        """Folded nodes at ``theta`` and the watched nodes' fold values (the caller yields after it)."""
+        if theta in self._values:
+            return self.samples[theta], self._values[theta]
+        p = self._rig.pose([theta], clamp=False)
+        bad = ~np.isfinite(p).all(axis=1)
+        if bad.any():  # a pose that blew up counts as folded there
+            n, d = int(bad.sum()), np.full(len(self._watch), -np.inf)
+        else:
+            full = _fold_values(self._check, p)
+            n, d = int((full < 0).sum()), full[self._watch]
+        self.samples[theta] = n
+        self._values[theta] = d
+        return n, d
+
+    def _window(self, sign: float, a: float, da, b: float, db, coarse: bool = True):
+        """A fold between two clean turns ``a < b`` (degrees) that the samples missed, looked for where
+        a node's fold value could reach 0 between them: each watched node's value is taken to change
+        by at most MEASURE_SAFETY times the steepest change seen at that node so far (this interval
+        included), a degree, so it cannot reach 0 in between where ``da + db > slope * (b - a)``.
+        Elsewhere the midpoint is posed, and each half checked in turn, down to ``tolerance``. Returns
+        (last clean turn, first folded turn, folded nodes) or None (a generator: it yields after each
+        pose)."""
+        h = b - a
+        ok = np.isfinite(da) & np.isfinite(db)
+        if coarse:  # the slopes come from the coarse samples (a jump seen over a short interval is no slope)
+            np.maximum(self._slope, np.where(ok, np.abs(db - da), 0.0) / h, out=self._slope)
+        if h <= 2.0 * self.tolerance + 1e-9 or not ok.any():
+            return None
+        if not ((da + db)[ok] <= MEASURE_SAFETY * self._slope[ok] * h).any():
+            return None
+        m = 0.5 * (a + b)
+        n, dm = self._pose(sign * math.radians(m))
+        self.n_between += 1
+        yield
+        if n:
+            return a, m, n
+        hit = yield from self._window(sign, a, da, m, dm, False)
+        if hit is None:
+            hit = yield from self._window(sign, m, dm, b, db, False)
+        return hit
+
+    def _run(self):
+        mesh, joint = self.mesh, self.joint
+        reg = self.regions if self.regions is not None else joint_regions(mesh, joint)
+        self._rig = JointRig(mesh, [joint], relax=self.relax, regions=[reg])  # built once: every pose reuses it
+        self._check = FoldCheck(mesh, self._rig.bind, self._rig.joints, self._rig.regions)
+        nb = np.asarray(mesh.neighbors)
+        watch = reg.band.copy()
+        for _ in range(2):  # the band and two rings round it: the nodes whose fold values a pose changes
+            watch[nb[watch].ravel()] = True
+        self._watch = np.flatnonzero(watch)
+        self._values: dict = {}
+        self._slope = np.zeros(len(self._watch))  # the steepest change of each watched node's fold value seen, a degree
+        rest = _fold_values(self._check, self._rig.bind)[self._watch]
+        yield  # the rig built: the poses follow
+        step, tol = self.step_degrees, self.tolerance
+        for side, (sign, extent) in enumerate(((-1.0, self.ext[0]), (1.0, self.ext[1]))):
+            st = self._sides[side]
+            if extent > 0:
+                prev, d_prev = 0.0, rest
+                for k in range(1, math.ceil(extent / step - 1e-9) + 1):
+                    a = min(k * step, extent)
+                    n, d = self._pose(sign * math.radians(a))
+                    window = not n and st[1] is None and self.between  # clean: was a fold stepped over?
+                    if n and st[1] is None:
+                        st[1], st[2] = a, n
+                    elif st[1] is None and not window:
+                        st[0] = a
+                    yield
+                    if window:  # ``a`` counts as clean once the turns before it are checked
+                        hit = yield from self._window(sign, prev, d_prev, a, d)
+                        if hit is not None:
+                            st[0], st[1], st[2] = hit
+                        else:
+                            st[0] = a
+                    if st[1] is not None and not self.scan_all:
+                        break
+                    prev, d_prev = a, d
+                while st[1] is not None and st[1] - st[0] > tol + 1e-9:
+                    mid = 0.5 * (st[0] + st[1])
+                    n, _ = self._pose(sign * math.radians(mid))
+                    if n:
+                        st[1], st[2] = mid, n
+                    else:
+                        st[0] = mid
+                    yield
+            st[3] = True
+
+    def result(self) -> MeasuredRange:
+        out = []
+        for (sign, extent), (ok, bad, n_bad, finished) in zip(((-1.0, self.ext[0]), (1.0, self.ext[1])), self._sides):
+            reached = finished and bad is None and (extent == 0 or ok >= extent - 1e-9)
+            out.append(
+                (sign * math.radians(ok) + 0.0, reached, None if bad is None else sign * math.radians(bad), n_bad)
+            )
+        (lo, lo_r, lo_f, lo_n), (hi, hi_r, hi_f, hi_n) = out
+        return MeasuredRange(
+            low=lo,
+            high=hi,
+            low_reached=lo_r,
+            high_reached=hi_r,
+            low_fold=lo_f,
+            high_fold=hi_f,
+            low_folds=lo_n,
+            high_folds=hi_n,
+            extent=(math.radians(self.ext[0]), math.radians(self.ext[1])),
+            samples=tuple(sorted(self.samples.items())),
+            seconds=self._seconds,
+            cancelled=self.cancelled,
+            between=self.n_between,
+        )
+
+
 def measured_fold_range(
     mesh,
     joint,
@@ -139,6 +351,7 @@ def measured_fold_range(
     tolerance_degrees: float = MEASURE_TOLERANCE,
     max_degrees=MEASURE_MAX,
     scan_all: bool = False,
+    between: bool = True,
     progress=None,
 ) -> MeasuredRange:
     """The turns each way up to which ``joint``, posed alone, folds no node (measured).
@@ -162,6 +375,11 @@ def measured_fold_range(
     scan_all : bool
         Pose every coarse sample up to the extent even past the first fold (the samples then
         show whether folds come and go); the range is the same.
+    between : bool
+        Look for a fold between two clean coarse samples where the nodes' fold values could reach
+        0 between them (see :class:`FoldRangeMeasurement`; ``MeasuredRange.between`` counts the
+        poses it added). False: the coarse samples alone, which miss a fold that comes and goes
+        within a step.
     progress : callable, optional
         ``progress(fraction)`` after each pose (a fraction of the most poses the measurement
         can take); a true return stops it (``cancelled``).
@@ -177,73 +395,22 @@ def measured_fold_range(
     ContourError
         See :func:`~.joints.joint_regions`.
     """
-    t0 = time.perf_counter()
-    if not (np.isfinite(step_degrees) and step_degrees > 0):
-        raise ParameterError(f"step_degrees must be a positive number; got {step_degrees!r}")
-    if not (np.isfinite(tolerance_degrees) and tolerance_degrees > 0):
-        raise ParameterError(f"tolerance_degrees must be a positive number; got {tolerance_degrees!r}")
-    ext = _extent(max_degrees)
-    reg = regions if regions is not None else joint_regions(mesh, joint)
-    rig = JointRig(mesh, [joint], relax=relax, regions=[reg])  # built once: every pose reuses it
-    check = FoldCheck(mesh, rig.bind, rig.joints, rig.regions)  # joint_report's test, its rest side once
-    samples: dict = {}
-    # the most poses: every coarse sample each way, and the bisections
-    n_bisect = max(0, math.ceil(math.log2(max(step_degrees / tolerance_degrees, 1.0))))
-    budget = sum(math.ceil(e / step_degrees) + (n_bisect if e > 0 else 0) for e in ext) or 1
-    stop = [False]
-
-    def folds(theta: float) -> int:
-        if theta in samples:
-            return samples[theta]
-        p = rig.pose([theta], clamp=False)
-        bad = ~np.isfinite(p).all(axis=1)
-        if bad.any():  # a pose that blew up counts as folded there
-            n = int(bad.sum())
-        else:
-            n = int(check.joint_folded(p).sum())
-        samples[theta] = n
-        if progress is not None and progress(min(1.0, len(samples) / budget)):
-            stop[0] = True
-        return n
-
-    sides = []
-    for sign, extent in ((-1.0, ext[0]), (1.0, ext[1])):
-        ok, bad, n_bad = 0.0, None, 0
-        if extent > 0 and not stop[0]:
-            k_max = math.ceil(extent / step_degrees - 1e-9)
-            for k in range(1, k_max + 1):
-                a = min(k * step_degrees, extent)
-                n = folds(sign * math.radians(a))
-                if n and bad is None:
-                    bad, n_bad = a, n
-                elif bad is None:
-                    ok = a
-                if stop[0] or (bad is not None and not scan_all):
-                    break
-            while bad is not None and bad - ok > tolerance_degrees + 1e-9 and not stop[0]:
-                mid = 0.5 * (ok + bad)
-                n = folds(sign * math.radians(mid))
-                if n:
-                    bad, n_bad = mid, n
-                else:
-                    ok = mid
-        reached = bad is None and (extent == 0 or ok >= extent - 1e-9)
-        sides.append((sign * math.radians(ok) + 0.0, reached, None if bad is None else sign * math.radians(bad), n_bad))
-    (lo, lo_r, lo_f, lo_n), (hi, hi_r, hi_f, hi_n) = sides
-    return MeasuredRange(
-        low=lo,
-        high=hi,
-        low_reached=lo_r,
-        high_reached=hi_r,
-        low_fold=lo_f,
-        high_fold=hi_f,
-        low_folds=lo_n,
-        high_folds=hi_n,
-        extent=(math.radians(ext[0]), math.radians(ext[1])),
-        samples=tuple(sorted(samples.items())),
-        seconds=time.perf_counter() - t0,
-        cancelled=stop[0],
+    m = FoldRangeMeasurement(
+        mesh,
+        joint,
+        regions,
+        relax=relax,
+        step_degrees=step_degrees,
+        tolerance_degrees=tolerance_degrees,
+        max_degrees=max_degrees,
+        scan_all=scan_all,
+        between=between,
     )
+    while not m.step():
+        if m.posed and progress is not None and progress(m.fraction):
+            m.cancel()
+            break
+    return m.result()
 
 
 @dataclass(frozen=True)

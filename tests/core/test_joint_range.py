@@ -153,7 +153,9 @@ def test_a_fertility_tip_estimated_too_low_measures_fold_free_to_120():
 def test_progress_stops_the_measurement_and_bad_settings_refuse():
     mesh, j = _issue_capsule()
     seen = []
-    m = measured_fold_range(mesh, j, max_degrees=(0, 90), progress=lambda f: seen.append(f) or len(seen) >= 3)
+    m = measured_fold_range(
+        mesh, j, max_degrees=(0, 90), between=False, progress=lambda f: seen.append(f) or len(seen) >= 3
+    )
     assert m.cancelled and len(m.samples) == 3 and not m.high_reached and len(seen) == 3
     assert m.high == pytest.approx(math.radians(15)) and 0 < seen[0] < seen[-1] <= 1
     with pytest.raises(ParameterError, match="step_degrees"):
@@ -182,3 +184,77 @@ def test_the_fold_check_counts_what_joint_report_counts():
         p = rig.pose([math.radians(a)], clamp=False)
         r = joint_report(mesh, mesh.points, p, rig.joints, rig.regions)
         np.testing.assert_array_equal(check.joint_folded(p), r["joint_folded"])
+
+
+def test_fold_values_are_the_fold_check():
+    """The per-node values the check between samples reads: negative exactly where FoldCheck folds."""
+    from simplex_addon.core.joint_range import _fold_values
+
+    mesh, j = _issue_capsule()
+    rig = JointRig(mesh, [j])
+    check = FoldCheck(mesh, rig.bind, rig.joints, rig.regions)
+    for a in (30, 62, 90, 120):
+        p = rig.pose([math.radians(a)], clamp=False)
+        np.testing.assert_array_equal(_fold_values(check, p) < 0, check.joint_folded(p))
+    assert (_fold_values(check, rig.bind) > 0).all()
+
+
+def test_the_stepwise_measurement_is_the_one_shot_and_stops_where_told():
+    """FoldRangeMeasurement (what the modal operator runs, a pose a step) gives measured_fold_range's
+    result; cancelled after a few steps it says so and claims only the clean turns posed."""
+    from simplex_addon.core.joint_range import FoldRangeMeasurement
+
+    mesh, j = _issue_capsule()
+    whole = measured_fold_range(mesh, j, max_degrees=(10, 90))
+    run = FoldRangeMeasurement(mesh, j, max_degrees=(10, 90))
+    steps = 0
+    while not run.step():
+        steps += 1
+        assert 0 <= run.fraction < 1
+    r = run.result()
+    assert (r.low, r.high, r.low_fold, r.high_fold, r.samples) == (
+        whole.low,
+        whole.high,
+        whole.low_fold,
+        whole.high_fold,
+        whole.samples,
+    )
+    assert not r.cancelled and steps == len(r.samples) + 1 and run.fraction == 1.0  # the rig, then a pose a step
+    part = FoldRangeMeasurement(mesh, j, max_degrees=(10, 90))
+    for _ in range(6):
+        part.step()
+    part.cancel()
+    c = part.result()
+    assert c.cancelled and not c.high_reached and c.high < whole.high
+    assert all(n == 0 for a, n in c.samples if 0 < a <= c.high + 1e-12)
+
+
+def test_a_fold_window_narrower_than_the_step_is_found_between_samples(monkeypatch):
+    """A fold that comes and goes between two coarse samples (here made so: a node's fold value
+    dips below 0 from 31 to 34 degrees and is above 0 at 30 and 35): the samples every 5 degrees
+    alone step over it; the check between samples, where the node's value comes within reach of 0
+    at the rate it changed, poses there and finds it (kitten tip 12512 on 86094fa's posing code: 3
+    nodes from 97 degrees, the 5-degree steps found 106)."""
+    from simplex_addon.core import joint_range as jr
+
+    mesh, j = _issue_capsule()
+    real_values, real_pose = jr._fold_values, jr.JointRig.pose
+    last = [0.0]
+
+    def pose(self, angles, clamp=True):
+        last[0] = math.degrees(float(angles[0]))
+        return real_pose(self, angles, clamp=clamp)
+
+    def values(check, p):
+        d = real_values(check, p)
+        node = int(np.flatnonzero(check.regions[0].band)[0])
+        d[node] = (abs(last[0] - 32.5) - 1.5) / 10.0  # 0.1 at 30 and 35, 0.6 at 25, below 0 within 31-34
+        return d
+
+    monkeypatch.setattr(jr.JointRig, "pose", pose)
+    monkeypatch.setattr(jr, "_fold_values", values)
+    coarse = measured_fold_range(mesh, j, max_degrees=(0, 50), between=False)
+    assert coarse.high_fold is None or coarse.high_fold > math.radians(50)  # stepped over (the capsule: to 61)
+    found = measured_fold_range(mesh, j, max_degrees=(0, 50))
+    assert found.high_fold is not None and math.radians(31) <= found.high_fold <= math.radians(34)
+    assert found.high < found.high_fold <= found.high + math.radians(1) + 1e-9 and found.between > 0
