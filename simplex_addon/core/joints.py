@@ -167,6 +167,12 @@ class Joint:
     name : str
     tangent : bool
         Tangent end condition at the moving contour (a sharp crease).
+    widen : float
+        How far the band reaches past the reference contour into the fixed side, as a fraction of
+        the band's length between the two contours (0, the default: the paper's band, bounded by
+        the reference contour). A wider band lets the limb's root take part of the bend where the
+        band alone folds (:func:`~.joint_range.propose_measured_axis` tries it when no hinge
+        clears the limits); the reference contour's nodes then move too.
 
     Notes
     -----
@@ -182,6 +188,7 @@ class Joint:
     limits: tuple = DEFAULT_LIMITS
     name: str = "joint"
     tangent: bool = False
+    widen: float = 0.0
 
     def __post_init__(self):
         face, axis = self.face, self.axis_vertices
@@ -203,6 +210,10 @@ class Joint:
         if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
             raise ParameterError(f"joint {self.name!r}: limits must be finite with low <= high; got {lo}, {hi}")
         object.__setattr__(self, "limits", (lo, hi))
+        widen = float(self.widen)
+        if not (np.isfinite(widen) and widen >= 0):
+            raise ParameterError(f"joint {self.name!r}: widen must be a number >= 0; got {self.widen!r}")
+        object.__setattr__(self, "widen", widen)
         for key in ("moving", "reference"):
             c = getattr(self, key)
             if not isinstance(c, Contour):
@@ -372,7 +383,33 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
     lengths = np.linalg.norm(mesh.points[e[:, 0]] - mesh.points[e[:, 1]], axis=1)
     graph = csr_matrix((lengths, (e[:, 0], e[:, 1])), shape=(n, n))
     reach = dijkstra(graph, directed=False, indices=m, min_only=True)
-    band |= side & (reach < float(np.mean(reach[r])))
+    length = float(np.mean(reach[r]))  # the band's length between the contours
+    band |= side & (reach < length)
+    if joint.widen > 0:
+        # the band widened past the reference contour into the fixed side, by ``widen`` of its length
+        # (along the fixed side's surface): the deformation takes more of the limb's root, where the
+        # band between the contours cannot absorb the angle (bench_joints table 9). The crease keeps
+        # its reach on the moving side: widening that side too folds sooner (bunny tip 308 at
+        # widen 0.5 both ways folds from 75 deg, the reference side alone none to 120).
+        fixed = ~side & ~inside & ~barrier
+        keep = fixed.copy()
+        keep[r] = True
+        ee = e[keep[e[:, 0]] & keep[e[:, 1]]]
+        w_e = np.linalg.norm(mesh.points[ee[:, 0]] - mesh.points[ee[:, 1]], axis=1)
+        rr = dijkstra(csr_matrix((w_e, (ee[:, 0], ee[:, 1])), shape=(n, n)), directed=False, indices=r, min_only=True)
+        wide = fixed & (rr < joint.widen * length)
+        if not (fixed & ~wide).any():
+            raise ContourError(
+                f"joint {joint.name!r}: widened by {joint.widen:g} of its band's length, the band would take "
+                f"the whole fixed side ({int(fixed.sum())} nodes): nothing would hold still"
+            )
+        band |= wide
+        band[r] = True
+        # fixed nodes the widened band encloses (a wiggly reference contour's bays) join it: held
+        # at rest in the middle of the blend they would be dents
+        still = ~side & ~band
+        _, piece = connected_components(_graph(nb, still), directed=False)
+        band |= still & (piece != int(np.bincount(piece[still]).argmax()))
     band[np.unique(nb[m].ravel())[side[np.unique(nb[m].ravel())]]] = True
     # on an irregular mesh the reach test can leave islands of a node or two beyond the crease
     # that the band encloses: they would turn with the whole moving part in the middle of the
