@@ -131,3 +131,102 @@ def test_a_damaged_stored_range_is_dropped_not_trusted(limb):
     assert not any(kind == "label" and "measured every" in t for kind, t in log)
     assert bpy.ops.object.simplex_joint_edit(name="elbow", limit_min=0.0, limit_max=0.5) == {"FINISHED"}
     assert load_joints(obj)[0]["measured"]["range"][1] == pytest.approx(0.5)  # measured again
+
+
+def test_the_panel_says_a_stale_range_and_measure_measures_it_again(limb):
+    """A range made stale by an edit is said to be stale, with a Measure button (per joint, and for
+    all stale ones); Measure (here synchronously: the background has no events) stores it anew."""
+    from test_panels import Layout
+
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow", moving="crease", reference="ref", axis_a=a, axis_b=b, limit_min=0.0, limit_max=0.5
+    ) == {"FINISHED"}
+    first = load_joints(obj)[0]["measured"]
+
+    def panel():
+        log = []
+        joint_ops.draw_joints(Layout(log), bpy.context)
+        return log
+
+    assert not any(kind == "op" and t == "object.simplex_joint_measure" for kind, t in panel())
+    obj.data.vertices[0].co.x += 0.01  # the mesh moved: the stored range no longer describes it
+    log = panel()
+    assert any(kind == "label" and "fold-free range of 'elbow' stale: the mesh" in t for kind, t in log)
+    assert ("op", "object.simplex_joint_measure") in log
+    assert bpy.ops.object.simplex_joint_measure(name="elbow") == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert joint_ops.measure_state(obj, spec)[0] == "measured" and spec["measured"]["key"] != first["key"]
+    assert any(kind == "label" and "measured every 5°" in t for kind, t in panel())
+    # limits widened past what was measured (not through Edit Joint): stale too, and measured to them
+    joints = load_joints(obj)
+    joints[0]["limits"] = [0.0, 1.0]
+    joint_ops.save_joints(obj, joints)
+    assert any(kind == "label" and "its limits now reach past" in t for kind, t in panel())
+    assert bpy.ops.object.simplex_joint_measure() == {"FINISHED"}  # no name: every stale joint
+    m = load_joints(obj)[0]["measured"]
+    assert m["extent"][1] == pytest.approx(1.0) and not any(kind == "op" and "measure" in t for kind, t in panel())
+    with pytest.raises(RuntimeError, match="no joint 'knee'"):
+        bpy.ops.object.simplex_joint_measure(name="knee")
+
+
+def test_measuring_in_the_ui_takes_esc_and_the_joint_keeps_the_estimate(limb, capfd):
+    """The modal measurement (what Add / Edit Joint and the panel's Measure start in Blender's UI): a
+    timer event does a slice of poses, Esc stops it and stores nothing; run to the end it stores what
+    the synchronous one does."""
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow",
+        moving="crease",
+        reference="ref",
+        axis_a=a,
+        axis_b=b,
+        limit_min=0.0,
+        limit_max=math.radians(70),
+        measure_step=0.0,
+    ) == {"FINISHED"}
+    assert "measured" not in load_joints(obj)[0]
+
+    class Event:
+        def __init__(self, kind):
+            self.type = kind
+
+    op = joint_ops.OBJECT_OT_simplex_joint_measure
+
+    class Stand:  # the operator's methods on a plain object (a bpy operator cannot be made by hand)
+        _targets, _setup, _begin, _store, _summary, _status, _end, modal = (
+            op._targets,
+            op._setup,
+            op._begin,
+            op._store,
+            op._summary,
+            op._status,
+            op._end,
+            op.modal,
+        )
+        refuse, failure, name, measure_step, _timer = op.refuse, op.failure, "", 5.0, None
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, msg):
+            self.reports.append((kind, msg))
+
+    self = Stand()
+    self._setup(bpy.context)
+    assert self._todo == ["elbow"]  # never measured: measured by the panel's Measure Stale
+    assert self.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    assert self.modal(bpy.context, Event("MOUSEMOVE")) == {"PASS_THROUGH"}  # the UI goes on meanwhile
+    assert self.modal(bpy.context, Event("ESC")) == {"CANCELLED"}
+    assert "measured" not in load_joints(obj)[0]
+    assert any("'elbow' keep(s) the estimate" in msg for _, msg in self.reports)
+    self = Stand()
+    self._setup(bpy.context)
+    for _ in range(1000):
+        if self.modal(bpy.context, Event("TIMER")) == {"FINISHED"}:
+            break
+    m = load_joints(obj)[0]["measured"]
+    assert any(kind == {"WARNING"} and "folds from" in msg for kind, msg in self.reports)  # the capsule folds at ~61
+    assert bpy.ops.object.simplex_joint_measure(name="elbow", measure_step=5.0) == {"FINISHED"}
+    again = load_joints(obj)[0]["measured"]
+    assert again["range"] == m["range"] and again["fold"] == m["fold"] and again["key"] == m["key"]

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import time
 from contextlib import contextmanager
 from dataclasses import replace
 
@@ -47,7 +48,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from mathutils import Vector
 
 from ... import core
-from ...core.joint_range import MEASURE_STEP, measured_fold_range, propose_measured_axis
+from ...core.joint_range import MEASURE_STEP, FoldRangeMeasurement, measured_fold_range, propose_measured_axis
 from ...core.joints import (
     DEFAULT_LIMITS,
     JointRig,
@@ -341,23 +342,33 @@ def _measure_covers(m, extent) -> bool:
     return all(m["fold"][k] != 0.0 or math.degrees(m["extent"][k]) >= extent[k] - 1e-6 for k in range(2))
 
 
-def measure_joint(context, obj, mesh, joint, reg, spec, step: float = MEASURE_STEP):
-    """The joint's fold-free range measured by posing it (core.joint_range.measured_fold_range) every
-    ``step`` degrees up to its limits, stored in ``spec["measured"]``; a stored one still valid for
-    this mesh and joint, measured as finely, is reused. Shows progress on the cursor. ``step`` 0:
-    none is measured (a stored one is dropped) and None is returned."""
-    if not step > 0:
-        spec.pop("measured", None)
-        return None
-    extent = _measure_extent(joint.limits)
-    key = measure_key(obj, spec)
+def _reusable(obj, spec, joint, step: float, key: str | None = None):
+    """The joint's stored measured range if it answers for it as it is: measured on this mesh and
+    joint, as finely as ``step``, up to its limits (else None)."""
     m = spec.get("measured")
+    key = measure_key(obj, spec) if key is None else key
     if (
         isinstance(m, dict)
         and m.get("key") == key
         and m.get("step", math.inf) <= step + 1e-9
-        and _measure_covers(m, extent)
+        and _measure_covers(m, _measure_extent(joint.limits))
     ):
+        return m
+    return None
+
+
+def measure_joint(context, obj, mesh, joint, reg, spec, step: float = MEASURE_STEP):
+    """The joint's fold-free range measured by posing it (core.joint_range.measured_fold_range) every
+    ``step`` degrees up to its limits, stored in ``spec["measured"]``; a stored one still valid for
+    this mesh and joint, measured as finely, is reused. Shows progress on the cursor (synchronous:
+    scripts and background; the UI measures with :class:`OBJECT_OT_simplex_joint_measure`, which
+    takes Esc). ``step`` 0: none is measured (a stored one is dropped) and None is returned."""
+    if not step > 0:
+        spec.pop("measured", None)
+        return None
+    key = measure_key(obj, spec)
+    m = _reusable(obj, spec, joint, step, key)
+    if m is not None:
         return m
     wm = context.window_manager
     wm.progress_begin(0, 1000)
@@ -367,7 +378,7 @@ def measure_joint(context, obj, mesh, joint, reg, spec, step: float = MEASURE_ST
             joint,
             reg,
             step_degrees=float(step),
-            max_degrees=extent,
+            max_degrees=_measure_extent(joint.limits),
             progress=lambda f: wm.progress_update(int(1000 * f)),
         )
     finally:
@@ -375,6 +386,21 @@ def measure_joint(context, obj, mesh, joint, reg, spec, step: float = MEASURE_ST
     m = _measured_dict(obj, spec, r, step, key)
     spec["measured"] = m
     return m
+
+
+def measure_state(obj, spec, digest: bytes | None = None) -> tuple:
+    """Whether the joint's stored measured range holds for it as it is: ``("measured", m, "")``,
+    ``("stale", m, why)`` (measured, then the mesh, its contours, the hinge or face changed, or the
+    limits were widened past what was measured) or ``("none", None, "")`` (never measured, or Measure
+    Every was 0). For the panel: hashing only, nothing is posed."""
+    m = spec.get("measured")
+    if not isinstance(m, dict):
+        return "none", None, ""
+    if m.get("key") != measure_key(obj, spec, digest):
+        return "stale", m, "the mesh, its contours or the joint changed since it was measured"
+    if not _measure_covers(m, _measure_extent(spec.get("limits", DEFAULT_LIMITS))):
+        return "stale", m, "its limits now reach past what was measured"
+    return "measured", m, ""
 
 
 def _measured_dict(obj, spec, r, step: float, key: str | None = None) -> dict:
@@ -411,28 +437,24 @@ def measured_text(m, limits) -> str:
     return f"no fold from {lo:.0f}° to {hi:.0f}° (its limits) on this mesh"
 
 
-def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
-    """Measure the joint's fold-free range (:func:`measure_joint`) and warn when its limits pass it.
+def _warn_estimate(op, mesh, joint, reg, why: str = "not measured") -> None:
+    """Warn when the joint's limits pass the band's estimated fold bound (core.fold_free_range)."""
+    lo, hi = fold_free_range(mesh, joint, reg)
+    if joint.limits[0] < lo - 1e-9 or joint.limits[1] > hi + 1e-9:
+        op.report(
+            {"WARNING"},
+            f"joint {joint.name!r}: its band is estimated to fold past {math.degrees(lo):.0f}° / "
+            f"{math.degrees(hi):.0f}° (limits {math.degrees(joint.limits[0]):.0f}° / "
+            f"{math.degrees(joint.limits[1]):.0f}°; {why}): {fold_bound_remedy(mesh, joint, reg)}, "
+            "or narrow the limits",
+        )
+    note = fold_bound_unknown(mesh, joint, reg)  # no limb from the reference contour to the crease
+    if note:
+        op.report({"WARNING"}, note)
 
-    The warning says the measured figure; the analytic estimate (core.fold_free_range) is kept as
-    advice only: what to change (:func:`core.joints.fold_bound_remedy`). Returns the measured
-    range in words for the operator's report.
-    """
-    m = measure_joint(context, obj, mesh, joint, reg, spec, float(op.measure_step))
-    if m is None:  # not measured: the estimate from the band's shape, as before
-        lo, hi = fold_free_range(mesh, joint, reg)
-        if joint.limits[0] < lo - 1e-9 or joint.limits[1] > hi + 1e-9:
-            op.report(
-                {"WARNING"},
-                f"joint {joint.name!r}: its band is estimated to fold past {math.degrees(lo):.0f}° / "
-                f"{math.degrees(hi):.0f}° (limits {math.degrees(joint.limits[0]):.0f}° / "
-                f"{math.degrees(joint.limits[1]):.0f}°; not measured): {fold_bound_remedy(mesh, joint, reg)}, "
-                "or narrow the limits",
-            )
-        note = fold_bound_unknown(mesh, joint, reg)  # no limb from the reference contour to the crease
-        if note:
-            op.report({"WARNING"}, note)
-        return "fold-free range not measured"
+
+def _warn_measured(op, mesh, joint, reg, m) -> str:
+    """Warn when the joint's limits pass its measured fold-free range; the range in words."""
     text = measured_text(m, joint.limits)
     if not measure_covers_limits(m, joint.limits):
         a, b = (math.degrees(x) for x in m["range"])
@@ -445,6 +467,45 @@ def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
             f"the limits to {a:.0f}° to {b:.0f}°",
         )
     return f"measured every {m['step']:g}°: {text} ({m['seconds']:.1f} s)"
+
+
+def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
+    """Measure the joint's fold-free range (:func:`measure_joint`) and warn when its limits pass it.
+
+    The warning says the measured figure; the analytic estimate (core.fold_free_range) is kept as
+    advice only: what to change (:func:`core.joints.fold_bound_remedy`). Returns the measured
+    range in words for the operator's report.
+
+    From the dialog in Blender's UI (``op._interactive``, not in the background) a range that must be
+    measured anew is not measured here: ``op._measure_after`` is set, the estimate is reported, and
+    the operator starts :class:`OBJECT_OT_simplex_joint_measure` once the joint is stored (progress in
+    the status bar, Esc stops it; the joint keeps the estimate until then).
+    """
+    step = float(op.measure_step)
+    op._measure_after = False
+    if step > 0 and getattr(op, "_interactive", False) and not bpy.app.background:
+        m = _reusable(obj, spec, joint, step)
+        if m is None:
+            op._measure_after = True
+            _warn_estimate(op, mesh, joint, reg, "measuring it now")
+            lo, hi = fold_free_range(mesh, joint, reg)
+            return (
+                f"fold-free range estimated {math.degrees(lo):.0f}° to {math.degrees(hi):.0f}°; measuring it by "
+                "posing (progress in the status bar, Esc stops: the joint keeps the estimate)"
+            )
+    m = measure_joint(context, obj, mesh, joint, reg, spec, step)
+    if m is None:  # not measured: the estimate from the band's shape, as before
+        _warn_estimate(op, mesh, joint, reg)
+        return "fold-free range not measured"
+    return _warn_measured(op, mesh, joint, reg, m)
+
+
+def _start_measuring(op, context, name: str) -> None:
+    """After Add / Edit Joint stored the joint: measure it in the background if :func:`_report_fold_range`
+    deferred it (a modal operator; Esc stops it)."""
+    if getattr(op, "_measure_after", False):
+        op._measure_after = False
+        bpy.ops.object.simplex_joint_measure("INVOKE_DEFAULT", name=name, measure_step=float(op.measure_step))
 
 
 def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
@@ -569,6 +630,7 @@ class _JointAdd(SimplexOperator, _JointProps):
         return poll_simplex_object(cls, context, edit_ok=False)
 
     def invoke(self, context, event):
+        self._interactive = True  # the dialog's OK runs execute: measure in a modal operator after it
         return context.window_manager.invoke_props_dialog(self)
 
     def draw(self, context):
@@ -632,6 +694,7 @@ class _JointAdd(SimplexOperator, _JointProps):
             f"{int(reg.band.sum())} relax), bone {spec['bone']!r} of {arm.name}; {measured}"
             + (f"; {self._hinge_note}" if getattr(self, "_hinge_note", "") else ""),
         )
+        _start_measuring(self, context, self.name)
         return {"FINISHED"}
 
 
@@ -778,6 +841,7 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
             lo, hi = spec.get("limits", DEFAULT_LIMITS)
             self.limit_min, self.limit_max = lo, hi
             self.tangent = bool(spec.get("tangent", 0))
+        self._interactive = True  # the dialog's OK runs execute: measure in a modal operator after it
         return context.window_manager.invoke_props_dialog(self)
 
     def run(self, context):
@@ -820,7 +884,172 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
             f"{obj.name}: joint {self.name!r} changed ({int(reg.moving_side.sum())} nodes turn, "
             f"{int(reg.band.sum())} relax); {measured}",
         )
+        _start_measuring(self, context, self.name)
         return {"FINISHED"}
+
+
+class OBJECT_OT_simplex_joint_measure(SimplexOperator, bpy.types.Operator):
+    """Measure a joint's fold-free range by posing it (no joint named: every joint whose measured range is stale or missing); Esc stops, the joint keeps the estimate"""  # noqa: E501  (the tooltip: one line)
+
+    bl_idname = "object.simplex_joint_measure"
+    bl_label = "Measure Joint"
+    bl_options = {"REGISTER", "UNDO"}
+    failure = "Cannot measure the joints of {obj.name!r}"  # the error report's start (SimplexOperator)
+
+    name: StringProperty(
+        name="Joint",
+        description="The joint to measure (empty: every joint whose measured range is stale or missing)",
+    )
+    measure_step: FloatProperty(
+        name="Measure Every",
+        default=MEASURE_STEP,
+        min=0.1,
+        soft_max=30.0,
+        description="Pose the joint every this many degrees up to its limits (then bisected to 1 degree, and "
+        "finer where a node comes near folding between two samples)",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return poll_simplex_object(cls, context, edit_ok=False)
+
+    def _targets(self, obj) -> list:
+        """The joints to measure: the one named, else those whose stored range is stale or missing."""
+        specs = load_joints(obj, strict=True)
+        if self.name:
+            if not any(j["name"] == self.name for j in specs):
+                have = ", ".join(repr(j["name"]) for j in specs) or "none"
+                raise core.ParameterError(f"no joint {self.name!r} (joints: {have})")
+            return [self.name]
+        digest = positions_digest(obj)
+        return [j["name"] for j in specs if measure_state(obj, j, digest)[0] != "measured"]
+
+    def _setup(self, context) -> None:
+        obj = context.active_object
+        self._obj, self._todo = obj, self._targets(obj)
+        self._n, self._job, self._done, self._mesh = len(self._todo), None, [], None
+
+    def _begin(self) -> None:
+        """The next joint's measurement (a core.joint_range.FoldRangeMeasurement, nothing posed yet)."""
+        obj, name = self._obj, self._todo.pop(0)
+        if self._mesh is None:
+            self._mesh = bridge.read_simplex_mesh(obj)
+        mesh = self._mesh
+        spec = next((j for j in load_joints(obj, strict=True) if j["name"] == name), None)
+        if spec is None:
+            raise core.ParameterError(f"joint {name!r} was removed")
+        (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1, mesh.points)
+        reg = core.joint_regions(mesh, joint)
+        step = float(self.measure_step)
+        run = FoldRangeMeasurement(mesh, joint, reg, step_degrees=step, max_degrees=_measure_extent(joint.limits))
+        self._job = (name, measure_key(obj, spec), run, joint, reg)
+
+    def _store(self) -> None:
+        """The finished joint's range stored on it (if the mesh and joint are still what was measured) and reported."""
+        name, key, run, joint, reg = self._job
+        self._job = None
+        obj = self._obj
+        specs = load_joints(obj, strict=True)
+        spec = next((j for j in specs if j["name"] == name), None)
+        if spec is None or obj.mode != "OBJECT" or measure_key(obj, spec) != key:
+            self.report({"WARNING"}, f"joint {name!r} changed while it was measured: not stored, measure it again")
+            return
+        spec["measured"] = _measured_dict(obj, spec, run.result(), float(self.measure_step), key)
+        save_joints(obj, specs)
+        self._done.append(f"joint {name!r} {_warn_measured(self, self._mesh, joint, reg, spec['measured'])}")
+
+    def _summary(self) -> str:
+        return f"{self._obj.name}: " + ("; ".join(self._done) or "nothing measured")
+
+    def run(self, context):  # execute: all at once (scripts, the background)
+        self._setup(context)
+        if not self._todo:
+            self.report({"INFO"}, f"{self._obj.name}: every joint's measured range holds; nothing to measure")
+            return {"FINISHED"}
+        wm = context.window_manager
+        wm.progress_begin(0, 1000)
+        try:
+            while self._todo:
+                self._begin()
+                run, k = self._job[2], self._n - len(self._todo) - 1
+                while not run.step():
+                    wm.progress_update(int(1000 * (k + run.fraction) / self._n))
+                self._store()
+        finally:
+            wm.progress_end()
+        self.report({"INFO"}, self._summary())
+        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        if bpy.app.background:  # no events: measure at once
+            return self.execute(context)
+        try:
+            self._setup(context)
+        except core.SimplexError as exc:
+            return self.refuse(exc, self.failure.format(op=self, obj=context.active_object))
+        if not self._todo:
+            self.report({"INFO"}, f"{self._obj.name}: every joint's measured range holds; nothing to measure")
+            return {"FINISHED"}
+        wm = context.window_manager
+        wm.progress_begin(0, 1000)
+        self._timer = wm.event_timer_add(0.01, window=context.window)
+        wm.modal_handler_add(self)
+        self._status(context)
+        return {"RUNNING_MODAL"}
+
+    def _status(self, context, text=None) -> None:
+        if text is None and self._job is not None:
+            k = self._n - len(self._todo)
+            text = (
+                f"Measuring joint {self._job[0]!r} ({k}/{self._n}) by posing it: {100 * self._job[2].fraction:.0f} %"
+                " (Esc stops; the joint keeps the estimate)"
+            )
+        workspace = getattr(context, "workspace", None)
+        if workspace is not None:
+            workspace.status_text_set(text)
+
+    def _end(self, context) -> None:
+        timer = getattr(self, "_timer", None)
+        if timer is not None:
+            context.window_manager.event_timer_remove(timer)
+            self._timer = None
+        context.window_manager.progress_end()
+        self._status(context, None)
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            left = ([self._job[0]] if self._job is not None else []) + list(self._todo)
+            at = f" at {100 * self._job[2].fraction:.0f} % of {self._job[0]!r}" if self._job is not None else ""
+            self._job = None
+            self._end(context)
+            self.report(
+                {"WARNING"},
+                f"measuring stopped{at} (Esc): {', '.join(repr(n) for n in left)} keep(s) the estimate; "
+                "Measure in the Joints panel measures again"
+                + (f"; measured: {'; '.join(self._done)}" if self._done else ""),
+            )
+            return {"FINISHED"} if self._done else {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        try:
+            t = time.perf_counter()
+            while time.perf_counter() - t < 0.05:  # a few poses a tick where they are fast, one where slow
+                if self._job is None:
+                    if not self._todo:
+                        self._end(context)
+                        self.report({"INFO"}, self._summary())
+                        return {"FINISHED"}
+                    self._begin()
+                if self._job[2].step():
+                    self._store()
+            k = self._n - len(self._todo) - (self._job is not None)
+            frac = (k + (self._job[2].fraction if self._job is not None else 0.0)) / self._n
+            context.window_manager.progress_update(int(1000 * frac))
+            self._status(context)
+        except (core.SimplexError, ReferenceError) as exc:
+            self._end(context)
+            return self.refuse(exc, "Cannot measure the joints" + (f" ({'; '.join(self._done)})" if self._done else ""))
+        return {"RUNNING_MODAL"}
 
 
 class OBJECT_OT_simplex_joint_remove(bpy.types.Operator):
@@ -1376,6 +1605,7 @@ def draw_joints(layout, context) -> None:
     specs = load_joints(obj)
     digest = positions_digest(obj) if any("measured" in j for j in specs) else None
     measured = {}  # joint name -> its stored measured range, where it is for the mesh as it is
+    stale = 0  # joints whose stored range is stale or missing
     for k, j in enumerate(specs):
         row = layout.row(align=True)
         text = f"{j['name']}: {j['moving']} / {j['reference']}"
@@ -1395,18 +1625,35 @@ def draw_joints(layout, context) -> None:
             sub = layout.row(align=True)
             sub.prop(items[j["name"]], "angle", text=f"{j['name']} angle")
             sub.label(text=f"limits {math.degrees(lo):.0f}° to {math.degrees(hi):.0f}°")
-        m = stored_measure(obj, j, digest) if digest is not None else None
-        if m is not None:  # measured by Add / Edit Joint: never recomputed here
+        state, m, why = measure_state(obj, j, digest)  # hashing only: drawing never measures
+        sub = layout.row(align=True)
+        if state == "measured":  # measured by Add / Edit Joint or Measure
             measured[j["name"]] = m
             folds = not measure_covers_limits(m, j.get("limits", DEFAULT_LIMITS))
-            layout.label(
+            sub.label(
                 text=f"{measured_text(m, j.get('limits', DEFAULT_LIMITS))} (measured every {m['step']:g}°)",
                 icon="ERROR" if folds else "CHECKMARK",
             )
+        else:
+            stale += 1
+            text = (
+                f"fold-free range of {j['name']!r} stale: {why}"
+                if state == "stale"
+                else f"fold-free range of {j['name']!r} not measured (the estimate only)"
+            )
+            sub.label(text=text, icon="TIME")
+        if state != "measured":
+            op = sub.operator(OBJECT_OT_simplex_joint_measure.bl_idname, text="Measure", icon="FILE_REFRESH")
+            op.name = j["name"]
     if hit is not None:
         for w in hit[1].warnings:  # limits past the estimated turn where the band must fold
             if not any(w.startswith(f"joint {name!r}") for name in measured):  # measured: that says it
                 layout.label(text=w, icon="ERROR")
+    if stale > 1:
+        row = layout.row(align=True)
+        row.operator_context = "INVOKE_DEFAULT"
+        op = row.operator(OBJECT_OT_simplex_joint_measure.bl_idname, text=f"Measure {stale} Stale", icon="FILE_REFRESH")
+        op.name = ""
     row = layout.row(align=True)
     row.operator_context = "INVOKE_DEFAULT"
     row.operator(OBJECT_OT_simplex_joint_add.bl_idname, icon="ADD")
@@ -1421,5 +1668,6 @@ classes = (
     OBJECT_OT_simplex_joint_from_selection,
     OBJECT_OT_simplex_joint_edit,
     OBJECT_OT_simplex_joint_remove,
+    OBJECT_OT_simplex_joint_measure,
     OBJECT_OT_simplex_joint_bake,
 )
