@@ -89,7 +89,9 @@ def test_joint_from_selection_takes_the_five_items(capsule):
     fsel = np.zeros(len(obj.data.polygons), dtype=bool)
     fsel[face] = True
     obj.data.polygons.foreach_set("select", fsel)
-    assert bpy.ops.object.simplex_joint_from_selection() == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_from_selection(measure_step=0.0) == {
+        "FINISHED"
+    }  # (measuring: test_joint_propose_op)
     (spec,) = load_joints(obj)
     assert spec["moving"] == "crease" and spec["reference"] == "ref" and spec["face"] == face
     (joint,) = core_joints(obj, [spec])
@@ -97,7 +99,7 @@ def test_joint_from_selection_takes_the_five_items(capsule):
     # no vertices on the crease: a hinge proposed across the limb, square to the bend (towards +x)
     select_verts(obj, [int(crease[3]), int(ref[0])])
     assert bpy.ops.object.simplex_joint_remove(name="crease") == {"FINISHED"}
-    assert bpy.ops.object.simplex_joint_from_selection(bend="X") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_from_selection(bend="X", measure_step=0.0) == {"FINISHED"}
     (joint,) = core_joints(obj, load_joints(obj))
     u = mesh.points[joint.axis_vertices[1]] - mesh.points[joint.axis_vertices[0]]
     assert abs(u[1]) / np.linalg.norm(u) > math.cos(math.radians(10))  # across the limb along y

@@ -48,7 +48,9 @@ def finger():
 
 def test_joint_makes_a_bone_on_the_hinge_and_its_keyframes_bake(finger, capfd):
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="contour.knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(
+        measure_step=0.0, name="knuckle", moving="contour.knuckle", reference="palm"
+    ) == {"FINISHED"}
     assert "joint 'knuckle'" in capfd.readouterr().out
     (spec,) = load_joints(obj)
     arm = obj[PROP_ARMATURE]
@@ -83,14 +85,16 @@ def test_joint_makes_a_bone_on_the_hinge_and_its_keyframes_bake(finger, capfd):
 def test_joint_refusals_leave_the_object_alone(finger):
     obj, _ = finger
     with pytest.raises(RuntimeError, match="no moving contour 'nail'"):
-        bpy.ops.object.simplex_joint_add(name="j", moving="nail", reference="palm")
+        bpy.ops.object.simplex_joint_add(measure_step=0.0, name="j", moving="nail", reference="palm")
     with pytest.raises(RuntimeError, match="no joints"):
         bpy.ops.object.simplex_joint_bake()
-    assert bpy.ops.object.simplex_joint_add(name="j", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="j", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     with pytest.raises(RuntimeError, match="a joint named 'j' exists"):
-        bpy.ops.object.simplex_joint_add(name="j", moving="knuckle", reference="palm")
+        bpy.ops.object.simplex_joint_add(measure_step=0.0, name="j", moving="knuckle", reference="palm")
     with pytest.raises(RuntimeError, match="share nodes"):
-        bpy.ops.object.simplex_joint_add(name="k", moving="knuckle", reference="knuckle")
+        bpy.ops.object.simplex_joint_add(measure_step=0.0, name="k", moving="knuckle", reference="knuckle")
     assert [j["name"] for j in load_joints(obj)] == ["j"] and obj.data.shape_keys is None
     assert bpy.ops.object.simplex_joint_remove(name="j") == {"FINISHED"}
     assert load_joints(obj) == [] and len(obj[PROP_ARMATURE].data.bones) == 0
@@ -99,7 +103,9 @@ def test_joint_refusals_leave_the_object_alone(finger):
 def test_joints_follow_a_topology_edit(finger):
     """A refinement elsewhere renumbers nodes: the joint, kept by contour names, still bakes."""
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     a = bridge.read_mesh_arrays(obj)
     centres = np.add.reduceat(a.points[a.face_vertices], a.face_offsets[:-1]) / np.diff(a.face_offsets)[:, None]
     sel = np.zeros(len(a.face_offsets) - 1, dtype=bool)
@@ -119,8 +125,12 @@ def test_joints_follow_a_topology_edit(finger):
 
 def test_a_joint_beyond_another_follows_its_bone(finger):
     obj, _ = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
-    assert bpy.ops.object.simplex_joint_add(name="middle", moving="middle", reference="below_middle") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
+    assert bpy.ops.object.simplex_joint_add(
+        measure_step=0.0, name="middle", moving="middle", reference="below_middle"
+    ) == {"FINISHED"}
     bones = obj[PROP_ARMATURE].data.bones
     assert bones["middle"].parent == bones["knuckle"] and bones["knuckle"].parent is None
 
@@ -139,7 +149,9 @@ def _rig(obj):
 
 def test_live_posing_follows_the_bone_and_playback_without_a_bake(finger):
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     arm = obj[PROP_ARMATURE]
     setattr(obj, LIVE_ATTR, True)
     assert LIVE_KEY in obj.data.shape_keys.key_blocks
@@ -169,7 +181,9 @@ def test_live_posing_follows_the_bone_and_playback_without_a_bake(finger):
 
 def test_the_live_rig_is_rebuilt_when_the_bind_pose_moves(finger):
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     setattr(obj, LIVE_ATTR, True)
     arm = obj[PROP_ARMATURE]
     arm.pose.bones["knuckle"].rotation_euler = (0.3, 0.0, 0.0)
@@ -191,7 +205,9 @@ def test_the_live_rig_is_rebuilt_when_a_contour_is_redefined_under_its_name(fing
     """The cache key held the stored contours' group by its repr (its address): a reference contour
     redefined in place under the same name kept the old rig and its band."""
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     setattr(obj, LIVE_ATTR, True)
     arm = obj[PROP_ARMATURE]
     arm.pose.bones["knuckle"].rotation_euler = (0.3, 0.0, 0.0)
@@ -209,7 +225,7 @@ def test_the_live_rig_is_rebuilt_when_a_contour_is_redefined_under_its_name(fing
 def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
     obj, mesh = finger
     assert bpy.ops.object.simplex_joint_add(
-        name="knuckle", moving="knuckle", reference="palm", limit_min=-0.2, limit_max=0.6
+        measure_step=0.0, name="knuckle", moving="knuckle", reference="palm", limit_min=-0.2, limit_max=0.6
     ) == {"FINISHED"}
     arm = obj[PROP_ARMATURE]
     setattr(obj, LIVE_ATTR, True)
@@ -219,7 +235,13 @@ def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
     np.testing.assert_allclose(evaluated_points(obj), rig.pose([0.6], clamp=False), atol=1e-5)
     bone_before = np.array(arm.data.bones["knuckle"].head_local)
     assert bpy.ops.object.simplex_joint_edit(
-        name="knuckle", moving="middle", reference="below_middle", limit_min=-1.0, limit_max=1.0, tangent=True
+        measure_step=0.0,
+        name="knuckle",
+        moving="middle",
+        reference="below_middle",
+        limit_min=-1.0,
+        limit_max=1.0,
+        tangent=True,
     ) == {"FINISHED"}
     (spec,) = load_joints(obj)
     assert spec["moving"] == "middle" and spec["limits"] == [-1.0, 1.0] and spec["tangent"] == 1
@@ -227,15 +249,17 @@ def test_limits_clamp_the_live_pose_and_edit_changes_a_joint_in_place(finger):
         spec["bone"] == "knuckle" and np.linalg.norm(np.array(arm.data.bones["knuckle"].head_local) - bone_before) > 0.5
     )  # the bone moved to the new crease
     with pytest.raises(RuntimeError, match="no joint 'nope'"):
-        bpy.ops.object.simplex_joint_edit(name="nope")
+        bpy.ops.object.simplex_joint_edit(measure_step=0.0, name="nope")
     with pytest.raises(RuntimeError, match="not a vertex of the mesh"):
-        bpy.ops.object.simplex_joint_edit(name="knuckle", axis_a=0, axis_b=10**7)
+        bpy.ops.object.simplex_joint_edit(measure_step=0.0, name="knuckle", axis_a=0, axis_b=10**7)
     assert load_joints(obj) == [spec]  # a refused edit changes nothing
 
 
 def test_rolling_the_bone_turns_the_hinge(finger):
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     arm = obj[PROP_ARMATURE]
     (joint,) = core_joints(obj, load_joints(obj))
     a, b = joint.axis_vertices
@@ -255,7 +279,9 @@ def test_rolling_the_bone_while_posing_live_turns_the_hinge(finger):
     """The live rig is cached: a roll in edit mode after it was built still turns the hinge (the
     cache check keys on the rest bones, so it skips the hinge sync only while they hold)."""
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     arm = obj[PROP_ARMATURE]
     setattr(obj, LIVE_ATTR, True)
     arm.pose.bones["knuckle"].rotation_euler = (0.3, 0.0, 0.0)
@@ -276,7 +302,9 @@ def test_rolling_the_bone_while_posing_live_turns_the_hinge(finger):
 
 def test_bake_keys_one_shape_key_per_distinct_pose(finger):
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     pb = obj[PROP_ARMATURE].pose.bones["knuckle"]
     for frame, angle in ((1, 0.0), (10, 0.0), (11, 1.0), (30, 1.0)):  # held, a jump, held
         pb.rotation_euler = (angle, 0.0, 0.0)
@@ -294,7 +322,9 @@ def test_bake_keys_one_shape_key_per_distinct_pose(finger):
 
 def test_bake_modal_takes_esc_and_keeps_the_earlier_bake(finger):
     obj, _ = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, 3
     assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
@@ -325,7 +355,9 @@ def test_bake_modal_takes_esc_and_keeps_the_earlier_bake(finger):
 
 def test_old_joint_entries_still_load_and_pose(finger):
     obj, mesh = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     (spec,) = load_joints(obj)
     old = {k: spec[k] for k in ("name", "moving", "reference", "bone")}
     old["axis_offset"] = 3
@@ -354,14 +386,14 @@ def test_a_face_renumbered_by_an_edit_falls_back_to_the_side_away_from_the_refer
     obj, mesh = finger
     low = int(mesh.corner_faces[int(np.argmin(mesh.points[:, 2])), 0])  # the fixed side's end
     top = int(mesh.corner_faces[int(np.argmax(mesh.points[:, 2])), 0])
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm", face=top) == {
-        "FINISHED"
-    }
+    assert bpy.ops.object.simplex_joint_add(
+        measure_step=0.0, name="knuckle", moving="knuckle", reference="palm", face=top
+    ) == {"FINISHED"}
     (spec,) = load_joints(obj)
     spec["face"] = low  # as if a topology edit renumbered the faces under it
     save_joints(obj, [spec])
     with pytest.raises(RuntimeError, match="lies on the reference side"):
-        bpy.ops.object.simplex_joint_edit(name="knuckle", face=low)
+        bpy.ops.object.simplex_joint_edit(measure_step=0.0, name="knuckle", face=low)
     obj[PROP_ARMATURE].pose.bones["knuckle"].rotation_euler = (0.5, 0.0, 0.0)
     scene = bpy.context.scene
     scene.frame_start = scene.frame_end = 1
@@ -375,7 +407,9 @@ def test_a_face_renumbered_by_an_edit_falls_back_to_the_side_away_from_the_refer
 
 def test_a_cut_that_would_consume_a_joints_contour_refuses_naming_it(finger):
     obj, _ = finger
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
+        "FINISHED"
+    }
     with pytest.raises(RuntimeError, match="joint 'knuckle' uses"):
         bpy.ops.object.simplex_cut(contour="palm")
     with pytest.raises(RuntimeError, match="joint 'knuckle' uses contour 'palm'"):
@@ -391,7 +425,7 @@ def test_the_joints_panel_shows_each_joints_articulation_angle_and_limits(finger
 
     obj, _ = finger
     assert bpy.ops.object.simplex_joint_add(
-        name="knuckle", moving="knuckle", reference="palm", limit_min=-0.5, limit_max=1.5
+        measure_step=0.0, name="knuckle", moving="knuckle", reference="palm", limit_min=-0.5, limit_max=1.5
     ) == {"FINISHED"}
     setattr(obj, LIVE_ATTR, True)
     obj[PROP_ARMATURE].pose.bones["knuckle"].rotation_euler = (math.radians(60), 0.0, 0.0)
@@ -411,7 +445,7 @@ def test_the_joint_angle_is_keyable_and_poses_live_and_bakes(finger):
     """obj.simplex_joint_angles[name].angle: keyed like any property, it turns the joint (plus the bone's turn)."""
     obj, mesh = finger
     assert bpy.ops.object.simplex_joint_add(
-        name="knuckle", moving="knuckle", reference="palm", limit_min=-0.5, limit_max=1.2
+        measure_step=0.0, name="knuckle", moving="knuckle", reference="palm", limit_min=-0.5, limit_max=1.2
     ) == {"FINISHED"}
     item = getattr(obj, ANGLES_ATTR)["knuckle"]
     assert item.angle == 0.0
@@ -459,9 +493,9 @@ def test_axis_vertices_off_the_moving_contour(finger):
         off[nodes] = False
     d = lambda q: np.where(off, np.linalg.norm(p - q, axis=1), np.inf)  # noqa: E731
     a, b = int(np.argmin(d([0.45, 0.2, 0.3]))), int(np.argmin(d([0.45, -0.2, 0.3])))  # beside the crease
-    assert bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm", axis_a=a, axis_b=b) == {
-        "FINISHED"
-    }
+    assert bpy.ops.object.simplex_joint_add(
+        measure_step=0.0, name="knuckle", moving="knuckle", reference="palm", axis_a=a, axis_b=b
+    ) == {"FINISHED"}
     (spec,) = load_joints(obj)
     assert spec["axis_nodes"] == [a, b] and "axis" not in spec
     np.testing.assert_allclose(np.reshape(spec["axis_points"], (2, 3)), p[[a, b]])
