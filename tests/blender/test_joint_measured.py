@@ -230,3 +230,42 @@ def test_measuring_in_the_ui_takes_esc_and_the_joint_keeps_the_estimate(limb, ca
     assert bpy.ops.object.simplex_joint_measure(name="elbow", measure_step=5.0) == {"FINISHED"}
     again = load_joints(obj)[0]["measured"]
     assert again["range"] == m["range"] and again["fold"] == m["fold"] and again["key"] == m["key"]
+
+
+def test_add_joint_from_its_dialog_defers_measuring_to_the_modal_one(limb, monkeypatch):
+    """From the dialog in Blender's UI, Add / Edit Joint report the estimate and leave the measuring
+    to Measure Joint (started after the joint is stored); a range still valid is reused at once."""
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow",
+        moving="crease",
+        reference="ref",
+        axis_a=a,
+        axis_b=b,
+        limit_min=0.0,
+        limit_max=0.5,
+        measure_step=0.0,
+    ) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    (joint,) = core_joints(obj, [spec])
+    reg = joint_ops.core.joint_regions(mesh, joint)
+
+    class Stand:
+        measure_step, _interactive = 5.0, True
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, msg):
+            self.reports.append(msg)
+
+    monkeypatch.setattr(joint_ops, "_ui_running", lambda: True)
+    op = Stand()
+    text = joint_ops._report_fold_range(op, bpy.context, obj, mesh, joint, reg, spec)
+    assert op._measure_after and "measuring it by posing" in text and "Esc stops" in text
+    assert "measured" not in spec  # nothing was posed: the joint is stored with the estimate
+    assert bpy.ops.object.simplex_joint_measure(name="elbow") == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    op = Stand()
+    text = joint_ops._report_fold_range(op, bpy.context, obj, mesh, joint, reg, spec)
+    assert not op._measure_after and text.startswith("measured every 5°")  # still valid: reused, not deferred

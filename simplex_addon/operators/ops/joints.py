@@ -469,6 +469,11 @@ def _warn_measured(op, mesh, joint, reg, m) -> str:
     return f"measured every {m['step']:g}°: {text} ({m['seconds']:.1f} s)"
 
 
+def _ui_running() -> bool:
+    """Blender runs with its UI (events reach a modal operator); False in the background."""
+    return not bpy.app.background
+
+
 def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
     """Measure the joint's fold-free range (:func:`measure_joint`) and warn when its limits pass it.
 
@@ -483,7 +488,7 @@ def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
     """
     step = float(op.measure_step)
     op._measure_after = False
-    if step > 0 and getattr(op, "_interactive", False) and not bpy.app.background:
+    if step > 0 and getattr(op, "_interactive", False) and _ui_running():
         m = _reusable(obj, spec, joint, step)
         if m is None:
             op._measure_after = True
