@@ -1,7 +1,7 @@
 """Articulated joints (issue 11): folds, the crease's bisection, live posing speed, the bake.
 
     .venv/bin/python benchmarks/bench_joints.py [--quick] [--only TABLE ...] (TABLE: capsule, hand, live, bake, limbs,
-    sizes, measured, propose, propose_hand)
+    sizes, measured, propose, propose_hand, band)
 
 Tables:
 
@@ -61,6 +61,11 @@ Tables:
    measured and the seconds, on table 5/7's limbs and the named tips (limits -10 / 120), then
    (``--only propose_hand``, 8b) on the hand's 20 joints with examples/hand.py's own bends,
    shifts and limits (20k; and 40k without ``--quick``).
+9. The band proposed with the hinge (``--only band``, ``core.joint_band.propose_measured_joint``): on
+   the tips where no hinge clears -10 / 120 degrees, bands widened past the reference contour
+   (``Joint.widen``); folded nodes at 30-120 degrees, the crease's bisection, the junction's kink
+   and the band's roughness, the hinge search's choice against the proposal's; then tips of
+   meshes the notes do not name, with a shorter band (0.8 limb radii).
 """
 
 from __future__ import annotations
@@ -580,6 +585,9 @@ NAMED_TIPS = (  # the tips issue 11's notes name: the estimate too high (folds i
 )
 
 
+_BETWEEN_COST = [0.0, 0.0, 0, 0]  # table 7: seconds and poses without / with the check between samples
+
+
 def _measured_row(mesh, j, label, fine=False):
     """One row of table 7: the estimate, the measurement, the folds at the estimate, the seconds
     (``fine``: and the first fold of a scan every degree of the high side, what the 5-degree steps
@@ -591,7 +599,13 @@ def _measured_row(mesh, j, label, fine=False):
     reg = core.joint_regions(mesh, j)
     lo, hi = fold_free_range(mesh, j, reg)
     t_est = time.perf_counter() - t
-    m = measured_fold_range(mesh, j, reg, max_degrees=(-math.degrees(lo_limit), math.degrees(hi_limit)))
+    ext = (-math.degrees(lo_limit), math.degrees(hi_limit))
+    m0 = measured_fold_range(mesh, j, reg, max_degrees=ext, between=False)  # the coarse samples alone
+    m = measured_fold_range(mesh, j, reg, max_degrees=ext)  # and the check between them (the default)
+    _BETWEEN_COST[0] += m0.seconds
+    _BETWEEN_COST[1] += m.seconds
+    _BETWEEN_COST[2] += len(m0.samples)
+    _BETWEEN_COST[3] += len(m.samples)
     rig = JointRig(mesh, [j], regions=[reg])
     at = min(hi, math.pi)
     n_at = joint_report(mesh, mesh.points, rig.pose([at], clamp=False), [j], rig.regions)["n_joint_folded"]
@@ -610,13 +624,21 @@ def _measured_row(mesh, j, label, fine=False):
         verdict = "holds to the limit"
     else:
         verdict = "agrees"
+    coarse = (
+        "same"
+        if (m0.high, m0.low) == (m.high, m.low)
+        else (f"steps alone {math.degrees(m0.low):.1f} / {math.degrees(m0.high):.1f}")
+    )
     print(
         f"     {label:38s} estimate {math.degrees(hi):5.1f}  measured {said:26s} folds at the estimate "
-        f"{n_at:4d}  estimate {verdict:22s} {m.seconds:5.1f} s ({len(m.samples)} poses; "
+        f"{n_at:4d}  estimate {verdict:22s} {m.seconds:5.1f} s ({len(m.samples)} poses, {m.between} between; "
+        f"without the check between samples {len(m0.samples)} poses {m0.seconds:.1f} s, {coarse}; "
         f"estimate {t_est * 1e3:.0f} ms){low}"
     )
     if fine:
-        f = measured_fold_range(mesh, j, reg, step_degrees=1.0, max_degrees=(0.0, math.degrees(hi_limit)))
+        f = measured_fold_range(
+            mesh, j, reg, step_degrees=1.0, max_degrees=(0.0, math.degrees(hi_limit)), between=False
+        )
         first = "none" if f.high_fold is None else f"{math.degrees(f.high_fold):.0f} ({f.high_folds} nodes)"
         print(f"       every degree: first fold {first}, {f.seconds:.1f} s ({len(f.samples)} poses)")
     return m
@@ -686,6 +708,11 @@ def table_measured(quick):
         for j in joints:
             if j.name in ("index.base", "index.end", "thumb.base", "little.middle"):
                 _measured_row(mesh, j, f"{j.name} [{math.degrees(j.limits[0]):.0f}, {math.degrees(j.limits[1]):.0f}]")
+    s0, s1, p0, p1 = _BETWEEN_COST
+    print(
+        f"   the check between samples (measured_fold_range's between): {p1} poses against {p0} for the 5-deg "
+        f"steps alone ({p1 / max(p0, 1):.2f}x), {s1:.1f} s against {s0:.1f} s ({s1 / max(s0, 1e-9):.2f}x, one run)"
+    )
 
 
 def _propose_row(mesh, moving, ref, face, label, limits, bend=None, offset=0.0):
@@ -793,6 +820,77 @@ def table_propose_hand(quick):
             _propose_row(mesh, m, r, f, label, lim, bend=kw.get("bend"), offset=kw.get("offset", 0.0))
 
 
+BAND_TIPS = (  # (mesh, subdivisions, tip, band in limb radii): where no hinge along the bend clears -10 / 120
+    ("bunny.off", 0, 308, 1.2),
+    ("spot_triangulated.obj", 1, 7619, 1.2),
+    ("spot_triangulated.obj", 1, 1770, 1.2),
+    ("fertility.off", 0, 739, 1.2),
+    ("../open/lion.off", 0, 8794, 1.2),
+)
+BAND_OTHERS = (  # meshes and layouts nobody tuned for: a shorter band (0.8 limb radii)
+    ("blub_triangulated.obj", 0, 5665, 0.8),
+    ("blub_triangulated.obj", 0, 9514, 0.8),
+    ("kitten.nf20k.off", 0, 14, 0.8),
+    ("kitten.nf20k.off", 0, 12512, 0.8),
+)
+
+
+def _band_cells(mesh, joint, degrees):
+    rig = JointRig(mesh, [joint])
+    folds, bis = [], []
+    for a in degrees:
+        r = joint_report(mesh, mesh.points, rig.pose([math.radians(a)], clamp=False), [joint], rig.regions)
+        folds.append(r["n_joint_folded"])
+        bis.append(r["bisection_deg"][0])
+    return (
+        f"{'/'.join(str(x) for x in folds):14s} bisection at 90/120 {bis[2]:4.1f}/{bis[-1]:4.1f} deg, kink at 120 "
+        f"{r['kink_deg'][0]:3.0f}, roughness at 120 {r['roughness_deg']:3.0f} (rest {r['rest_roughness_deg']:3.0f})"
+    )
+
+
+def table_band(quick):
+    """Table 9: the band widened past the reference contour (Joint.widen, core.joint_band.propose_measured_joint)."""
+    from simplex_addon.core.joint_band import propose_measured_joint
+
+    limits = (-math.radians(10), math.radians(120))
+    degrees = (30, 60, 90, 105, 120)
+    print(
+        "\n9. The band proposed with the hinge (core.joint_band.propose_measured_joint): where no hinge along the "
+        "bend measures fold-free over -10 / 120 deg, bands widened past the reference contour (0.5 / 1.0 / 1.5 of "
+        "their length). Folded nodes (n_joint_folded) at 30/60/90/105/120 deg with the hinge search's choice "
+        "(widen 0) -> the proposal's, the crease's bisection error, the junction's kink and the band's roughness "
+        "(the largest angle between neighbouring band normals); the tips the notes name (band 1.2 limb radii), "
+        "then others with a band of 0.8 radii"
+    )
+    cache = {}
+    for name, sub, tip, band in BAND_TIPS + BAND_OTHERS:
+        if (name, sub) not in cache:
+            cache.clear()
+            cache[(name, sub)] = _data_mesh(name, sub)
+        mesh = cache[(name, sub)]
+        p = mesh.points
+        body = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+        s = 0.3 * _geodesic(mesh, body).ravel()[tip]
+        first = _limb_joint(mesh, tip, s, 0.3 * s, limits)
+        q = p[first.moving.nodes]
+        r0 = float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean())
+        j = _limb_joint(mesh, tip, s, band * r0, limits)
+        bp = propose_measured_joint(mesh, j.moving, j.reference, j.face, limits=limits)
+        m0 = bp.hinge.candidates[bp.hinge.chosen][2]
+        before = Joint(j.moving, j.reference, j.face, axis_vertices=bp.hinge.axis, limits=limits)
+        after = Joint(j.moving, j.reference, j.face, axis_vertices=bp.axis, limits=limits, widen=bp.widen)
+        print(
+            f"   {Path(name).stem} tip {tip} ({mesh.n_nodes:,} nodes, band {band} radii): hinge search to "
+            f"{math.degrees(m0.high):.1f} ({len(bp.hinge.candidates)} hinges), proposal widen {bp.widen:g} to "
+            f"{math.degrees(bp.measured.high):.1f} ({'covers' if bp.covers else 'NONE covers'}; "
+            f"{len(bp.widened)} widened joints; {bp.seconds:.0f} s in all)",
+            flush=True,
+        )
+        print(f"     widen 0:     {_band_cells(mesh, before, degrees)}", flush=True)
+        if bp.widen > 0:
+            print(f"     widen {bp.widen:<4g} {_band_cells(mesh, after, degrees)}", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer rows (no star memory, no 80k hand)")
@@ -806,6 +904,7 @@ def main(argv=None):
         "measured": table_measured,
         "propose": table_propose,
         "propose_hand": table_propose_hand,
+        "band": table_band,
     }
     ap.add_argument("--only", choices=sorted(tables), action="append", help="only these tables (repeatable)")
     args = ap.parse_args(argv)
