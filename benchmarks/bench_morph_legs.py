@@ -4,12 +4,14 @@ For each pair A -> B (names as in bench_metamorphosis.py), the plan is computed 
 under --cache, so that the legs can be morphed again without planning), then the legs are morphed as
 ``cli morph`` bakes them (core.morph_legs.morph_legs) and every baked state is checked (folded nodes,
 crossing triangle pairs counted in full: no cap, float32 as Blender keeps them).
-Printed per pair, on the plain MorphPath (before), on GradedPath (core.morph_legs.GRADED), and on GradedPath
-with the iris (core.morph_legs.IRIS_CLOSING and IRIS_OPENING), in the same run: the worst frame of each leg (folded
-nodes / crossing pairs), the end distance, the morph's time;
+Printed per pair, in the same run: on the plain MorphPath, on GradedPath with every star weighted alike
+(core.morph_legs.RELATIVE 0), on that with the iris (core.morph_legs.IRIS_CLOSING and IRIS_OPENING), and on
+GradedPath with the stars weighted by their sizes (RELATIVE, the default) and the iris (``--variants`` picks some):
+the worst frame of each leg (folded nodes / crossing pairs), the end distance, the morph's time;
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
 Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
+      [--variants plain even even+iris relative+iris]
 """
 
 from __future__ import annotations
@@ -64,12 +66,29 @@ def worst(mesh, states):
     return max(f), max(x), int(np.argmax(f))
 
 
-def run(a_name, b_name, steps, cache, hold):
-    """The pair's legs morphed on the plain path (GRADED off) and on GradedPath, in one run."""
+#: name -> (GRADED, RELATIVE, the iris), the path variants a pair is morphed on
+VARIANTS = {
+    "plain": (False, 0.0, False),
+    "even": (True, 0.0, False),
+    "even+iris": (True, 0.0, True),
+    "relative+iris": (True, morph_legs_module.RELATIVE, True),
+}
+NAMES = {
+    "plain": "MorphPath",
+    "even": "GradedPath, stars alike",
+    "even+iris": "GradedPath, stars alike, the iris",
+    "relative+iris": "GradedPath, stars by size, the iris",
+}
+
+
+def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
+    """The pair's legs morphed on each of ``variants`` (:data:`VARIANTS`), in one run."""
     plan, plan_s = plan_of(a_name, b_name, cache)
     print(f"## {a_name} -> {b_name} (plan {plan_s:.0f} s{', cached' if not plan_s else ''})")
-    for graded, iris in ((False, False), (True, False), (True, True)):
-        morph_legs_module.GRADED, morph_legs_module.IRIS_CLOSING, morph_legs_module.IRIS_OPENING = graded, iris, iris
+    for variant in variants:
+        graded, relative, iris = VARIANTS[variant]
+        morph_legs_module.GRADED, morph_legs_module.RELATIVE = graded, relative
+        morph_legs_module.IRIS_CLOSING = morph_legs_module.IRIS_OPENING = iris
         t0 = time.perf_counter()
         res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
         morph_s = time.perf_counter() - t0
@@ -79,7 +98,7 @@ def run(a_name, b_name, steps, cache, hold):
             per.append(f"leg {k} ({m.n_nodes} nodes, genus {m.counts.genus}, {len(r.states)} states): {f} / {x}")
             tot = [max(tot[0], f), max(tot[1], x)]
             frame += len(r.states)
-        name = ("GradedPath" if graded else "MorphPath (before)") + (", the iris" if iris else "")
+        name = NAMES[variant]
         print(
             f"  {name}: worst frame {tot[0]} folded nodes / {tot[1]} crossing pairs; "
             + "; ".join(per)
@@ -108,11 +127,12 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=60)
     ap.add_argument("--hold", default="volume")
     ap.add_argument("--cache", default="/tmp/bench_morph_legs", help="directory of pickled plans ('' for none)")
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     args = ap.parse_args(argv)
     cache = Path(args.cache) if args.cache else None
     for pair in args.only:
         a, b = pair.split(":")
-        run(a, b, args.steps, cache, args.hold)
+        run(a, b, args.steps, cache, args.hold, args.variants)
     return 0
 
 

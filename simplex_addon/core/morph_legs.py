@@ -11,12 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from .errors import InsideOutError, ParameterError, TopologyError
 from .geometry import harmonic_fill
 from .mesh import SimplexMesh
 from .morph import Morph, MorphResult, shape_distance
-from .shape_memory import MorphPath
+from .shape_memory import PATH_NODES, PATH_TOL, MorphPath
 
 __all__ = [
     "CHECK_BUDGET",
@@ -33,6 +34,7 @@ __all__ = [
     "LegsMorph",
     "MIN_LEG_KEYS",
     "MIN_LEG_SHARE",
+    "RELATIVE",
     "Stopped",
     "check_bake",
     "check_text",
@@ -137,10 +139,14 @@ def leg_steps(legs, steps: int) -> list:
 #: A leg's stars change size geometrically (:class:`GradedPath`), not linearly. Off: the plain
 #: :class:`~.shape_memory.MorphPath`, whose linear blend folds where the target crowds stars (a cut's ends).
 GRADED = True
+#: On :class:`GradedPath`, star ``c``'s misfit is weighted by ``size_c(t)^-RELATIVE`` in the fit of all stars
+#: (2: every star's misfit counts relative to its own size). 0: every star counts alike (MorphPath's fit).
+RELATIVE = 2.0
 
 
 class GradedPath(MorphPath):
-    """:class:`~.shape_memory.MorphPath` with every star's size blended geometrically (docs/MATH.md 7.4a).
+    """:class:`~.shape_memory.MorphPath` with every star's size blended geometrically and every star's
+    misfit weighted by its size (docs/MATH.md 7.4a).
 
     MorphPath blends each star's offsets linearly, ``(1 - t) y_A + t q``: a star that shrinks by a
     factor ``s`` has size ``1 - t (1 - s)``, so where B crowds stars (a cut handle's ends on the copy:
@@ -151,33 +157,112 @@ class GradedPath(MorphPath):
     as before, its size (the root of the sum of its squared offsets) goes as ``s^t``. Neighbours
     shrinking by different factors then shrink at a steady rate each in log scale, so the crowd
     forms from the start, like a surface being scaled down, instead of a row of stars collapsing
-    late. The rotations, ``t = 0`` (A, to the bit) and ``t = 1`` (B's stars, to the bit) are
-    MorphPath's. Measured in benchmarks/bench_morph_legs.py.
+    late.
+
+    Between the ends the stars disagree (each turns by its own rotation, ``R_c^t``, and B's neighbouring
+    stars differ by 0.4 rad at the median on a fitted copy), and the shape is the least-squares
+    compromise. With every star weighted alike, that compromise is in absolute lengths: a star 20-250
+    times smaller than its neighbours (a crowd, where the stars also turn by about half a turn) has
+    misfits 400-60,000 times cheaper, so its neighbours' disagreement is put on it and it folds
+    (eight -> torus.off's first leg: 18 folded nodes, 58 crossing pairs). Here star ``c``'s misfit is
+    weighted by ``w_c = size_c(t)^-RELATIVE`` (normalised to mean 1): with 2, each star's misfit counts
+    relative to its own size, as a fold does. The fit is ``K_w x = b_w``, ``K_w = diag(P^T w) - P^T W P / 4``
+    (``P`` the stars' incidence; ``w = 1``: MorphPath's ``K``), factorised at each of the path's
+    interpolation times. Both ends are consistent stars (every misfit zero, whatever the weights):
+    ``t = 0`` is A and ``t = 1`` B's stars, to the bit (MorphPath's solves). Measured in
+    benchmarks/bench_morph_legs.py.
+
+    ``relative`` is the weights' exponent (default :data:`RELATIVE`; 0: MorphPath's fit, sizes still ``s^t``).
     """
 
-    def _rhs(self, t: float) -> np.ndarray:
-        if t <= 0.0 or t >= 1.0 or not hasattr(self, "_q"):
-            return super()._rhs(t)
+    def __init__(self, neighbors, start, target, relative: float | None = None):
+        self.relative = float(RELATIVE if relative is None else relative)
+        super().__init__(neighbors, start, target)
+
+    def _star_sizes(self):
         if not hasattr(self, "_sizes"):
             self._sizes = (
                 np.maximum(np.sqrt((self._ya**2).sum(axis=(0, 1))), 1e-300),
                 np.maximum(np.sqrt((self._q**2).sum(axis=(0, 1))), 1e-300),
             )
-        a, b = self._sizes
+        return self._sizes
+
+    def _offsets(self, t: float):
+        """(4, 3, n) offsets of every star at ``t`` (turned, shape blended, size ``s^t``) and (n,) their sizes."""
+        a, b = self._star_sizes()
         r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()  # (n, 3, 3)
-        blend = (a ** (1.0 - t) * b**t) * ((1.0 - t) * self._ya / a + t * self._q / b)
-        off = np.einsum("nab,jbn->jan", r, blend, optimize=False)  # (4, 3, n)
+        size = a ** (1.0 - t) * b**t
+        blend = size * ((1.0 - t) * self._ya / a + t * self._q / b)
+        return np.einsum("nab,jbn->jan", r, blend, optimize=False), size
+
+    def _gather(self, off: np.ndarray) -> np.ndarray:
         idx = self.memory.stars.ravel()
         return np.stack([np.bincount(idx, weights=off[:, k, :].ravel(), minlength=self.n) for k in range(3)], axis=1)
 
+    def _rhs(self, t: float) -> np.ndarray:
+        if t <= 0.0 or t >= 1.0 or not hasattr(self, "_q"):
+            return super()._rhs(t)
+        return self._gather(self._offsets(t)[0])
 
-def _leg_morph(mesh: SimplexMesh, goal, straight: bool = False, **kw) -> Morph:
-    """A :class:`~.morph.Morph` of one leg, on :class:`GradedPath` (:data:`GRADED`), or on straight lines."""
+    def _delta(self, t: float) -> np.ndarray:
+        """(n, 3): the shape at ``t`` minus A, by its own solve (not re-centred)."""
+        if t <= 0.0:
+            return np.zeros(self._a.shape, order="F")  # laid out as a solve gives it: the centring sums alike
+        if t >= 1.0 or not self.relative:
+            return self._lu.solve(self._rhs(t) - self._b0)
+        from .shape_memory import _factorise
+
+        off, size = self._offsets(t)
+        w = size**-self.relative
+        w /= w.mean()
+        p = self.memory._incidence()  # (stars, nodes)
+        k = sp.diags(np.asarray(p.T @ w).ravel()) - (p.T @ sp.diags(w) @ p) / 4.0
+        # K_w's null space is the translations: a ridge pins the centroid, as small against the lightest stars
+        # as MorphPath's is against its (a larger one pulls the nodes of light stars towards the origin)
+        lu = _factorise((k + self._reg * float(w.min()) * sp.identity(self.n)).tocsc(), self._a)
+        return lu.solve(self._gather(off * w)) - self._a
+
+    def exact(self, t: float) -> np.ndarray:
+        """(n, 3) float64: the shape at ``t`` by its own solve (what :meth:`shape` interpolates)."""
+        t = float(min(max(t, 0.0), 1.0))
+        x = self._delta(t)
+        x += self._a
+        x += self.center - x.mean(axis=0)
+        return x
+
+    def _interpolate(self) -> None:
+        """MorphPath's: the path solved at Chebyshev-Lobatto times, checked between them."""
+        n = self.n
+        size = float(np.ptp(self._a, axis=0).max()) + float(np.ptp(self._q, axis=(0, 2)).max())
+        for m in PATH_NODES:
+            j = np.arange(m)
+            nodes = 0.5 - 0.5 * np.cos(np.pi * j / (m - 1))
+            nodes[0], nodes[-1] = 0.0, 1.0
+            w = np.where(j % 2 == 0, 1.0, -1.0)
+            w[0] *= 0.5
+            w[-1] *= 0.5
+            x = np.empty((m, n * 3))
+            for k in range(m):
+                x[k] = self._delta(nodes[k]).reshape(-1)
+            self._nodes, self._w, self._x = nodes, w, x
+            err = max(
+                float(np.abs(self._combine(t) - (self.exact(t) - self._a)).max())
+                for t in (0.5 * (nodes[0] + nodes[1]), 0.5 * (nodes[m // 2 - 1] + nodes[m // 2]))
+            )
+            if err <= PATH_TOL * size:
+                return
+        self._x = None  # solve every step instead
+
+
+def _leg_morph(mesh: SimplexMesh, goal, straight: bool = False, relative: float | None = None, **kw) -> Morph:
+    """A :class:`~.morph.Morph` of one leg, on :class:`GradedPath` (:data:`GRADED`; its weights' exponent
+    ``relative``, default :data:`RELATIVE`), or on straight lines."""
     m = Morph(mesh, goal, **kw)
     if straight and not m.done:
         m._path = _Straight(m.state, m.target_points)
     elif GRADED and not m.done:
-        m._path = GradedPath(mesh.neighbors, m.state, m.target_points)  # the path Morph makes on its first step
+        # the path Morph makes on its first step
+        m._path = GradedPath(mesh.neighbors, m.state, m.target_points, relative=relative)
     return m
 
 
@@ -357,8 +442,9 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None):
     from .fitting import fold_count
     from .intersect import mesh_self_intersections
 
-    def bad(points):
-        return int(fold_count(second, points)), mesh_self_intersections(second, points, limit=10_000).count
+    def bad(points):  # crossings past 10,000 all even (a count stopped there depends on the order it met them)
+        res = mesh_self_intersections(second, points, limit=10_000, lazy=True)
+        return int(fold_count(second, points)), min(int(res.count), 10_001) if res.complete else 10_001
 
     out, done = p1.copy(), []
     base = bad(out)
@@ -450,23 +536,46 @@ IRIS_CHECKS = 12
 def _worst_states(mesh: SimplexMesh, states, cap: int | None = None) -> tuple:
     """(most folded nodes over ``states``, most crossing pairs over :data:`IRIS_CHECKS` of them), as baked
     (float32): every state's folds (cheap), the crossings of states spread over the leg and of its most folded
-    one, each counted up to ``cap`` (default :func:`~.intersect.frames_cap` of the first)."""
+    one, each counted up to past ``cap`` (default :func:`~.intersect.frames_cap` of the first) and a count past
+    it given as ``cap + 1``: a count that stopped there is a lower bound that depends on the order in which the
+    candidates were met, so every count past the cap is taken as the same, and two legs compare alike however
+    their counts stopped."""
     from .fitting import fold_count
     from .intersect import frames_cap, mesh_self_intersections
 
     baked = np.asarray(states, dtype=np.float32).astype(np.float64)
     folds = [int(fold_count(mesh, x)) for x in baked]
-    cap = frames_cap(mesh, baked[0]) if cap is None else cap
+    cap = frames_cap(mesh, baked[0]) if cap is None else int(cap)
     picks = set(np.linspace(0, len(baked) - 1, min(IRIS_CHECKS, len(baked))).round().astype(int).tolist())
     picks.add(int(np.argmax(folds)))
-    return max(folds), max(mesh_self_intersections(mesh, baked[i], limit=cap).count for i in picks)
+    most = 0
+    for i in sorted(picks):
+        res = mesh_self_intersections(mesh, baked[i], limit=cap, lazy=True)
+        most = max(most, cap + 1 if not res.complete or res.count > cap else int(res.count))
+        if most > cap:
+            break
+    return max(folds), most
+
+
+def _clean(mesh: SimplexMesh, states) -> bool:
+    """Whether no baked state folds and none of :func:`_worst_states`' picks crosses itself."""
+    from .fitting import fold_count
+
+    baked = np.asarray(states, dtype=np.float32).astype(np.float64)
+    return not any(fold_count(mesh, x) for x in baked) and _worst_states(mesh, baked, cap=0)[1] == 0
 
 
 def _worse(mesh: SimplexMesh, states, than) -> bool:
-    """Whether a leg's baked states fold or cross themselves more than ``than``'s (:func:`_worst_states`)."""
-    base = _worst_states(mesh, than)
-    new = _worst_states(mesh, states, cap=base[1] + 1)
-    return new[0] > base[0] or new[1] > base[1]
+    """Whether a leg's baked states fold or cross themselves more than ``than``'s (:func:`_worst_states`),
+    the crossings of both counted to the same cap (:func:`~.intersect.frames_cap` of ``than``'s first state):
+    past it the two are even. A leg is never worse than itself."""
+    from .intersect import frames_cap
+
+    cap = frames_cap(mesh, np.asarray(than[0], dtype=np.float32).astype(np.float64))
+    base = _worst_states(mesh, than, cap=cap)
+    # counted only as far as deciding needs: past the base's count (or the cap) is worse (or even)
+    new = _worst_states(mesh, states, cap=min(cap, base[1]))
+    return new[0] > base[0] or (new[1] > base[1] and base[1] <= cap)
 
 
 def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_step=None) -> LegsMorph:
@@ -487,16 +596,16 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
         ks = leg_steps(legs, steps)
         total, done = float(sum(ks) + (ks[0] if rings else 0) + (ks[-1] if opening else 0)), [0]
 
-        def leg(mesh, goal, k, straight=False):
+        def leg(mesh, goal, k, straight=False, relative=None):
             # a short leg (a tunnel opening) still gets a few keys, not a jump between two
             every_k = min(int(every), max(1, k // MIN_LEG_KEYS))
-            m = _leg_morph(mesh, goal, straight, steps=k, record_every=every_k, hold=hold)
+            m = _leg_morph(mesh, goal, straight, relative, steps=k, record_every=every_k, hold=hold)
             while not m.done:
                 if should_stop is not None and should_stop():
                     raise _Stopped()
                 m.step(2)
                 if on_step is not None:
-                    on_step((done[0] + m.k) / total)
+                    on_step(min(1.0, (done[0] + m.k) / total))
             done[0] += k
             return m.result()
 
@@ -507,12 +616,19 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 s, r, t = _similarity(np.asarray(prev[0], dtype=np.float64), prev[1])
                 p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
                 mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-            res = leg(mesh, goal, k)
+            res, rel = leg(mesh, goal, k), None
+            if GRADED and RELATIVE and not _clean(mesh, res.states):
+                # the fit weighted by the stars' sizes keeps crowds unfolded but can fold elsewhere (a large
+                # flat lid shrinking fast): where its leg is not clean, the even fit is morphed too and kept
+                # where the weighted one folds or crosses more
+                even = leg(mesh, goal, k, relative=0.0)
+                if _worse(mesh, res.states, even.states):
+                    res, rel = even, 0.0
             if opening is not None and i == len(legs) - 1 and i > 0:
                 # the membranes with a small hole, widened by the leg; kept where no baked state is worse
                 p = s * opening[0] @ r.T + t
                 small = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-                widened = leg(small, goal, k)
+                widened = leg(small, goal, k, relative=rel)
                 if not _worse(mesh, widened.states, res.states):
                     res, mesh = widened, small
                     iris.extend(
@@ -526,7 +642,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 k1 = min(k - 1, max(1, int(round(IRIS_SHARE * k))))
                 drawn = leg(mesh, via, k1, straight=True)
                 mid = SimplexMesh(drawn.states[-1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-                with_iris = _joined(drawn, leg(mid, goal, k - k1), goal)
+                with_iris = _joined(drawn, leg(mid, goal, k - k1, relative=rel), goal)
                 if not _worse(mesh, with_iris.states, res.states):
                     res = with_iris
                     iris.extend(
