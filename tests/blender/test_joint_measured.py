@@ -264,7 +264,11 @@ def test_add_joint_from_its_dialog_defers_measuring_to_the_modal_one(limb, monke
     text = joint_ops._report_fold_range(op, bpy.context, obj, mesh, joint, reg, spec)
     assert op._measure_after and "measuring it by posing" in text and "Esc stops" in text
     assert "measured" not in spec  # nothing was posed: the joint is stored with the estimate
-    assert bpy.ops.object.simplex_joint_measure(name="elbow") == {"FINISHED"}
+    joint_ops._start_measuring(op, bpy.context, "elbow")  # (INVOKE_DEFAULT; in the background it runs at once)
+    assert not op._measure_after and "measured" in load_joints(obj)[0]
+    op._measure_after = True
+    joint_ops._start_measuring(op, bpy.context, "knee")  # a refusal is a warning: the joint is stored already
+    assert any("joint 'knee' not measured" in msg for msg in op.reports)
     (spec,) = load_joints(obj)
     op = Stand()
     text = joint_ops._report_fold_range(op, bpy.context, obj, mesh, joint, reg, spec)

@@ -510,7 +510,10 @@ def _start_measuring(op, context, name: str) -> None:
     deferred it (a modal operator; Esc stops it)."""
     if getattr(op, "_measure_after", False):
         op._measure_after = False
-        bpy.ops.object.simplex_joint_measure("INVOKE_DEFAULT", name=name, measure_step=float(op.measure_step))
+        try:
+            bpy.ops.object.simplex_joint_measure("INVOKE_DEFAULT", name=name, measure_step=float(op.measure_step))
+        except RuntimeError as exc:  # the joint is stored either way: it keeps the estimate
+            op.report({"WARNING"}, f"joint {name!r} not measured ({exc}); Measure in the Joints panel measures it")
 
 
 def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
