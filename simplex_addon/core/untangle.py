@@ -35,7 +35,9 @@ one-to-one (the rim on a circle, Floater's mean-value weights inside), the copy'
 put at their neighbours' mean there (Tutte's layout, the rim held) and lifted back onto B through
 the chart. Measured on the plan's copies (benchmarks/bench_untangle.py --copies, one run): spot ->
 bob 166 folds / 6,660 crossings -> 0 / 0 in 20 s (the relaxations alone: 78 / 292 in 237 s);
-armadillo -> torus.off 255 / 2,458 -> 2 / 30 in 72 s (the relaxations alone: unchanged, 144 s).
+armadillo -> torus.off 255 / 2,458 -> 2 / 30 in 72 s (the relaxations alone: unchanged, 144 s). Where
+B's patch is a band round a tube (no disc), it is laid on a flat cylinder instead, and copy faces wound
+round the tube are unwound: armadillo -> torus.off 2 / 30 -> 0 / 0.
 """
 
 from __future__ import annotations
@@ -580,6 +582,58 @@ CHART_TURNED = 0.5
 CHART_SPLITS = 4
 #: Candidate triangles of B tested per point when lifting a chart point back onto B.
 CHART_CANDIDATES = 12
+#: The longest cylinder an annulus of B is laid on (its conformal modulus, height over circumference times 2 pi):
+#: the plane's annulus e^s keeps its rims within e^6 of each other.
+CHART_MAX_MODULUS = 6.0
+
+
+def _mean_value(x: np.ndarray, tl: np.ndarray) -> tuple:
+    """Floater's mean-value weights of triangles ``tl`` at ``x``: (rows, cols, vals), corner by corner.
+
+    Triangle (a, b, c) gives w_ab and w_ac of tan(angle at a / 2) / length; the arrays hold, for each
+    corner s = 0, 1, 2 in turn, the w_ab of every triangle then its w_ac.
+    """
+    rows, cols, vals = [], [], []
+    for s in range(3):
+        a, b, c = tl[:, s], tl[:, (s + 1) % 3], tl[:, (s + 2) % 3]
+        ab, ac = x[b] - x[a], x[c] - x[a]
+        lb, lc = np.linalg.norm(ab, axis=1), np.linalg.norm(ac, axis=1)
+        cos = np.clip(np.einsum("ij,ij->i", ab, ac) / np.maximum(lb * lc, 1e-300), -1.0, 1.0)
+        th = np.tan(np.arccos(cos) / 2.0)
+        rows += [a, a]
+        cols += [b, c]
+        vals += [th / np.maximum(lb, 1e-300), th / np.maximum(lc, 1e-300)]
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+
+def _find(lab: list, a: int) -> int:
+    """Union-find's root of ``a`` (paths halved)."""
+    while lab[a] != a:
+        lab[a] = lab[lab[a]]
+        a = lab[a]
+    return a
+
+
+def _rim_loops(be: np.ndarray, nv: int):
+    """The rim's loops (arrays of vertices in the triangles' order) from its directed edges, or None if not loops."""
+    nxt = np.full(nv, -1)
+    nxt[be[:, 0]] = be[:, 1]
+    left = set(int(v) for v in be[:, 0])
+    loops = []
+    while left:
+        loop = [min(left)]
+        for _ in range(len(be) + 1):
+            loop.append(int(nxt[loop[-1]]))
+            if loop[-1] == loop[0] or loop[-1] < 0:
+                break
+        if loop[-1] != loop[0]:
+            return None
+        loop = loop[:-1]
+        if not set(loop) <= left:
+            return None
+        left -= set(loop)
+        loops.append(np.array(loop))
+    return loops
 
 
 class _TargetCharts:
@@ -657,18 +711,7 @@ class _TargetCharts:
         ang = -2.0 * np.pi * np.r_[0.0, np.cumsum(seg)[:-1]] / max(seg.sum(), 1e-300)  # clockwise: the disc's outer rim
         uv = np.zeros((nv, 2))
         uv[loop] = np.column_stack([np.cos(ang), np.sin(ang)])
-        # mean-value weights: triangle (a, b, c) gives w_ab, w_ac of tan(angle at a / 2) / length
-        rows, cols, vals = [], [], []
-        for s in range(3):
-            a, b, c = tl[:, s], tl[:, (s + 1) % 3], tl[:, (s + 2) % 3]
-            ab, ac = x[b] - x[a], x[c] - x[a]
-            lb, lc = np.linalg.norm(ab, axis=1), np.linalg.norm(ac, axis=1)
-            cos = np.clip(np.einsum("ij,ij->i", ab, ac) / np.maximum(lb * lc, 1e-300), -1.0, 1.0)
-            th = np.tan(np.arccos(cos) / 2.0)
-            rows += [a, a]
-            cols += [b, c]
-            vals += [th / np.maximum(lb, 1e-300), th / np.maximum(lc, 1e-300)]
-        rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        rows, cols, vals = _mean_value(x, tl)  # mean-value weights
         inner = np.ones(nv, dtype=bool)
         inner[loop] = False
         ii = np.flatnonzero(inner)
@@ -684,6 +727,162 @@ class _TargetCharts:
         row = np.full(len(self.v), -1)
         row[vid] = np.arange(nv)
         return row, uv
+
+    def fill(self, patch: np.ndarray) -> np.ndarray:
+        """The patch with its holes filled: every piece of B outside it but the largest, if no larger than the patch.
+
+        A patch grown round scattered closest triangles can have holes (a Euler characteristic below 1
+        where B is a disc there); a band round a sphere's waist is closed on its smaller side. What is
+        left outside is the largest piece (the rest of B), so on a torus a band round the tube stays a band.
+        """
+        from scipy.sparse.csgraph import connected_components
+
+        out = ~patch
+        if not out.any() or not patch.any():
+            return patch
+        sub = self.adj[out][:, out]
+        _, lab = connected_components(sub, directed=False)
+        size = np.bincount(lab)
+        if len(size) < 2:
+            return patch
+        small = (np.arange(len(size)) != np.argmax(size)) & (size <= int(patch.sum()))
+        filled = patch.copy()
+        filled[np.flatnonzero(out)[small[lab]]] = True
+        return filled
+
+    def flatten_annulus(self, patch: np.ndarray):
+        """An annulus of B's triangles on a flat cylinder: ``(row, uv, corners)`` or None.
+
+        ``s`` is harmonic (Floater's mean-value weights) from 0 on one rim to ``M`` on the other, ``M``
+        the annulus's conformal modulus (2 pi over the Dirichlet energy of the harmonic function from 0
+        to 1); ``theta`` is harmonic with the rims parametrised by arc length, once round, and a jump
+        of 2 pi across a shortest path from rim to rim. ``corners`` (triangles, 3, 2) are each patch
+        triangle's corners at (s, theta), the jump taken inside the triangle (so every triangle is a
+        plain triangle of the cylinder's cover); ``uv`` is the plane's annulus e^s (cos theta, sin
+        theta) at the vertices, where points are lifted back (:meth:`lift`). None where the patch is
+        no annulus (Euler characteristic 0 and two rim loops) or a triangle turns over on the cylinder.
+        """
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+        from scipy.sparse.linalg import spsolve
+
+        tri = np.flatnonzero(patch)
+        t = self.t[tri]
+        vid, tl = np.unique(t, return_inverse=True)
+        tl = tl.reshape(-1, 3)
+        nv = len(vid)
+        e = tl[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        und = np.sort(e, axis=1)
+        key = und[:, 0] * nv + und[:, 1]
+        uk, cnt = np.unique(key, return_counts=True)
+        if (cnt > 2).any() or nv - len(uk) + len(tl) != 0:
+            return None
+        be = e[np.isin(key, uk[cnt == 1])]
+        if len(np.unique(be[:, 0])) != len(be):
+            return None
+        loops = _rim_loops(be, nv)
+        if loops is None or len(loops) != 2:
+            return None
+        x = self.v[vid]
+        rows, cols, vals = _mean_value(x, tl)
+        w = coo_matrix((vals, (rows, cols)), shape=(nv, nv)).tocsr()
+        d = np.asarray(w.sum(axis=1)).ravel()
+        lap = coo_matrix((d, (np.arange(nv), np.arange(nv))), shape=(nv, nv)).tocsr() - w
+        rim = np.zeros(nv, dtype=bool)
+        rim[np.concatenate(loops)] = True
+        ii = np.flatnonzero(~rim)
+        if not len(ii):
+            return None
+        a_in = lap[ii][:, ii].tocsc()
+        u = np.zeros(nv)
+        u[loops[1]] = 1.0
+        u[ii] = spsolve(a_in, -(lap[ii][:, rim] @ u[rim]))
+        # the cut: a shortest path of edges from the first rim to the second
+        el = np.linalg.norm(x[und[:, 0]] - x[und[:, 1]], axis=1)
+        g = coo_matrix((np.r_[el, el], (np.r_[und[:, 0], und[:, 1]], np.r_[und[:, 1], und[:, 0]])), (nv, nv)).tocsr()
+        dist, pred, src = dijkstra(g, indices=loops[0], min_only=True, return_predecessors=True)
+        end = int(loops[1][np.argmin(dist[loops[1]])])
+        if not np.isfinite(dist[end]):
+            return None
+        path = [end]
+        while path[-1] != src[end]:
+            path.append(int(pred[path[-1]]))
+        path = path[::-1]  # first rim -> second rim
+        # each triangle round a path vertex on the path's left (its directed edge v_k -> v_k+1 there) or right
+        left = np.zeros((len(tl), 3), dtype=bool)
+        pos = {v: k for k, v in enumerate(path)}
+        inc = [[] for _ in range(nv)]
+        for ti, tr in enumerate(tl):
+            for c in range(3):
+                if int(tr[c]) in pos:
+                    inc[int(tr[c])].append((ti, c))
+        for k, v in enumerate(path):
+            cut = {path[k - 1]} if k else set()
+            if k + 1 < len(path):
+                cut.add(path[k + 1])
+            fan = inc[v]
+            lab = list(range(len(fan)))  # union of the fan's triangles across edges (v, w), w off the path
+            other = [set(int(z) for z in tl[ti] if int(z) != v) for ti, _ in fan]
+            for i in range(len(fan)):
+                for j in range(i + 1, len(fan)):
+                    shared = other[i] & other[j]
+                    if shared and not shared <= cut:
+                        lab[_find(lab, i)] = _find(lab, j)
+            a, b = (v, path[k + 1]) if k + 1 < len(path) else (path[k - 1], v)
+            seed = None
+            for i, (ti, _c) in enumerate(fan):
+                tr = list(tl[ti])
+                if a in tr and b in tr and tr[(tr.index(a) + 1) % 3] == b:
+                    seed = _find(lab, i)
+            if seed is None:
+                return None
+            for i, (ti, c) in enumerate(fan):
+                if _find(lab, i) == seed:
+                    left[ti, c] = True
+        theta = np.zeros(nv)
+        for lp, start in ((loops[0], path[0]), (loops[1], path[-1])):
+            lp = np.roll(lp, -int(np.flatnonzero(lp == start)[0]))
+            first = [ti for ti, c in inc[start] if lp[1] in tl[ti]]
+            if first and left[first[0], list(tl[first[0]]).index(start)]:
+                lp = np.r_[lp[:1], lp[1:][::-1]]  # walk into the right side: theta rises to 2 pi on the left
+            seg = np.linalg.norm(x[np.roll(lp, -1)] - x[lp], axis=1)
+            theta[lp] = 2.0 * np.pi * np.r_[0.0, np.cumsum(seg)[:-1]] / max(seg.sum(), 1e-300)
+        # theta's jump: triangle (a, b, c) adds w_ab (theta_a + 2 pi l_a - theta_b - 2 pi l_b) to a's equation
+        jump = np.zeros(nv)
+        for s in range(3):
+            a, b, c = tl[:, s], tl[:, (s + 1) % 3], tl[:, (s + 2) % 3]
+            n = len(tl)
+            wab, wac = vals[2 * s * n : (2 * s + 1) * n], vals[(2 * s + 1) * n : (2 * s + 2) * n]
+            la, lb, lc = left[:, s], left[:, (s + 1) % 3], left[:, (s + 2) % 3]
+            jump += np.bincount(a, wab * (la.astype(float) - lb) + wac * (la.astype(float) - lc), nv)
+        theta[ii] = spsolve(a_in, -(lap[ii][:, rim] @ theta[rim]) - 2.0 * np.pi * jump[ii])
+        ct = theta[tl] + 2.0 * np.pi * left
+        # the modulus: the Dirichlet energy of u, by the triangles' gradients
+        p0, p1, p2 = x[tl[:, 0]], x[tl[:, 1]], x[tl[:, 2]]
+        nrm = np.cross(p1 - p0, p2 - p0)
+        a2 = np.einsum("ij,ij->i", nrm, nrm)
+        grad = (
+            np.cross(nrm, p2 - p1) * u[tl[:, 0], None]
+            + np.cross(nrm, p0 - p2) * u[tl[:, 1], None]
+            + np.cross(nrm, p1 - p0) * u[tl[:, 2], None]
+        ) / np.maximum(a2, 1e-300)[:, None]
+        energy = float((np.einsum("ij,ij->i", grad, grad) * np.sqrt(a2) / 2.0).sum())
+        mod = float(np.clip(2.0 * np.pi / max(energy, 1e-300), 1e-3, CHART_MAX_MODULUS))
+        cs = np.stack([mod * u[tl], ct], axis=-1)  # (k, 3, 2)
+        e1, e2 = cs[:, 1] - cs[:, 0], cs[:, 2] - cs[:, 0]
+        signed = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        on_rim = np.zeros((2, nv), dtype=bool)
+        on_rim[0, loops[0]], on_rim[1, loops[1]] = True, True
+        ear = on_rim[0][tl].all(axis=1) | on_rim[1][tl].all(axis=1)  # flat on the cylinder's straight rim
+        signed = signed[~ear]
+        if not np.isfinite(cs).all() or not ((signed > 0).all() or (signed < 0).all()):
+            return None
+        uv = np.exp(mod * u)[:, None] * np.column_stack([np.cos(theta), np.sin(theta)])
+        row = np.full(len(self.v), -1)
+        row[vid] = np.arange(nv)
+        corners = np.zeros((len(self.t), 3, 2))
+        corners[tri] = cs
+        return row, uv, corners
 
     def to_chart(self, row, uv, tri, bary) -> np.ndarray:
         """Chart points of points of B given as (triangle, barycentric coordinates)."""
@@ -745,7 +944,109 @@ def _tutte(nb: np.ndarray, region: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return out
 
 
-def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labels):
+def _turns(nb: np.ndarray, on: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """(n, 3) int: for each edge i -> nb[i, c] among the ``on`` nodes, the whole turns K added to the neighbour's
+    angle so that it lies within half a turn of node i's (0 elsewhere)."""
+    k = np.zeros(nb.shape, dtype=np.int64)
+    idx = np.flatnonzero(on)
+    d = theta[nb[idx]] - theta[idx, None]
+    k[idx] = -np.round(d / (2.0 * np.pi)).astype(np.int64)
+    k[~on[nb]] = 0
+    return k
+
+
+def _unwind(mesh: SimplexMesh, nb: np.ndarray, region: np.ndarray, on: np.ndarray, turns: np.ndarray) -> bool:
+    """Cancel the copy's faces that wind round the cylinder (a face spanning a tube of B), in place.
+
+    A face's winding is the sum of its edges' turns (each edge's angle difference within half a turn);
+    a face of the copy is a disc, so on B it must be 0. A face winding once one way is joined to the
+    nearest face winding the other way by a path of faces across edges with a node in the region, and
+    each edge crossed has its turns moved by one (so each face on the way keeps its winding and the two
+    ends cancel): the edges then go round the tube the other way, and the layout unwraps the faces.
+    False when some winding finds no partner (the region's faces do not sum to 0).
+    """
+    from collections import deque
+
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    fo = np.repeat(np.arange(len(sizes)), sizes)
+    nxt = np.arange(1, len(fv) + 1)
+    nxt[off[1:] - 1] = off[:-1]
+    a, b = fv, fv[nxt]
+    full = np.bincount(fo, ~on[a], len(sizes)) == 0
+    touch = np.bincount(fo, region[a], len(sizes)) > 0
+    faces = full & touch
+    slot = np.argmax(nb[a] == b[:, None], axis=1)  # edge a -> b is nb[a, slot]
+    sel = faces[fo]
+    wind = np.bincount(fo[sel], turns[a[sel], slot[sel]], len(sizes))
+    bad = np.flatnonzero(faces & (wind != 0))
+    if not len(bad):
+        return True
+    if wind[bad].sum() != 0:
+        return False
+    # the faces' dual graph across edges with a node in the region: edge (a, b) -> the face on its other side
+    other = {}
+    for corner in np.flatnonzero(sel & (region[a] | region[b])):
+        other[(int(a[corner]), int(b[corner]))] = int(fo[corner])
+    wind = wind.copy()
+    for _ in range(int(np.abs(wind[bad]).sum())):
+        pos = [int(f) for f in bad if wind[f] > 0]
+        if not pos:
+            break
+        start = pos[0]
+        prev = {start: None}
+        q = deque([start])
+        end = None
+        while q:
+            f = q.popleft()
+            if wind[f] < 0:
+                end = f
+                break
+            for corner in range(off[f], off[f + 1]):
+                g = other.get((int(b[corner]), int(a[corner])))  # the face across this corner's edge
+                if g is not None and g not in prev:
+                    prev[g] = (f, corner)
+                    q.append(g)
+        if end is None:
+            return False
+        g = end
+        while prev[g] is not None:
+            f, corner = prev[g]
+            i, j = int(a[corner]), int(b[corner])
+            turns[i, int(slot[corner])] -= 1  # f's winding falls by one, g's (which runs j -> i) rises by one
+            turns[j, int(np.flatnonzero(nb[j] == i)[0])] += 1
+            g = f
+        wind[start] -= 1
+        wind[end] += 1
+    return not (wind[bad] != 0).any()
+
+
+def _tutte_periodic(nb: np.ndarray, region: np.ndarray, cyl: np.ndarray, turns: np.ndarray) -> np.ndarray:
+    """:func:`_tutte` on a cylinder (s, theta): neighbour j of node i counts at theta_j + 2 pi turns[i, c]."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import spsolve
+
+    idx = np.flatnonzero(region)
+    row = np.full(len(region), -1)
+    row[idx] = np.arange(len(idx))
+    nbi = nb[idx]
+    inner = region[nbi]
+    i = np.repeat(np.arange(len(idx)), 3)[inner.ravel()]
+    j = row[nbi[inner]]
+    m = len(idx)
+    a = coo_matrix((np.r_[np.full(m, 3.0), -np.ones(len(i))], (np.r_[np.arange(m), i], np.r_[np.arange(m), j])), (m, m))
+    seen = cyl[nbi].copy()
+    seen[..., 1] += 2.0 * np.pi * turns[idx]
+    held = np.where(inner[..., None], 0.0, seen).sum(axis=1)
+    held[:, 1] += 2.0 * np.pi * np.where(inner, turns[idx], 0).sum(axis=1)
+    out = cyl.copy()
+    a = a.tocsc()
+    out[idx] = np.column_stack([spsolve(a, held[:, k]) for k in range(2)])
+    return out
+
+
+def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labels, mesh=None):
     """One chart over a cluster of bad nodes: (region mask, the region's new positions) or None.
 
     B's patch is the triangles within ``rings`` rings (by edges) of the cluster's closest triangles,
@@ -756,12 +1057,24 @@ def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labe
     tri, bary = near
     depth = charts.rings(np.unique(tri[s]), rings)
     patch = depth >= 0
+    corners = None
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         flat = charts.flatten(patch)
+        if flat is None and mesh is not None:
+            filled = charts.fill(patch)
+            if (filled != patch).any():  # holes between scattered closest triangles: filled, inside the region's reach
+                depth = np.where(filled & ~patch, 0, depth)
+                patch = filled
+                flat = charts.flatten(patch)
+            if flat is None:
+                flat = charts.flatten_annulus(patch)  # a band round a tube of B: a chart on a cylinder
+                if flat is not None:
+                    row, uv, corners = flat
     if flat is None:
         return None
-    row, uv = flat
+    if corners is None:
+        row, uv = flat
     on = (depth[tri] >= 0) & (depth[tri] <= rings - 1)
     inside = on & on[nb].all(axis=1) & ~held  # the rim (the region's outside neighbours) lies on the patch too
     lab = labels(inside)
@@ -776,13 +1089,27 @@ def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labe
         return None
     xy = np.zeros((len(p), 2))
     on = region | rim
-    xy[on] = charts.to_chart(row, uv, tri[on], bary[on])
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # scipy's MatrixRankWarning for a singular system, caught just below
-        new = _tutte(nb, region, xy)
-    if not np.isfinite(new[region]).all():
-        return None  # a piece of the region with no rim (a singular system)
-    pts, found = charts.lift(patch, row, uv, new[region])
+    if corners is None:
+        xy[on] = charts.to_chart(row, uv, tri[on], bary[on])
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # scipy's MatrixRankWarning for a singular system, caught just below
+            new = _tutte(nb, region, xy)
+        if not np.isfinite(new[region]).all():
+            return None  # a piece of the region with no rim (a singular system)
+        at = new[region]
+    else:
+        xy[on] = np.einsum("mj,mjk->mk", bary[on], corners[tri[on]])
+        turns = _turns(nb, on, xy[:, 1])
+        if not _unwind(mesh, nb, region, on, turns):
+            return None
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            new = _tutte_periodic(nb, region, xy, turns)
+        if not np.isfinite(new[region]).all():
+            return None
+        s_, th = new[region, 0], new[region, 1]
+        at = np.exp(s_)[:, None] * np.column_stack([np.cos(th), np.sin(th)])
+    pts, found = charts.lift(patch, row, uv, at)
     if not found.all() or not np.isfinite(pts).all():
         return None
     return region, pts
@@ -818,6 +1145,14 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
     and its nodes on crossing faces (two rings round it) both do not rise and one falls, and a pass
     only if the fit both ways stays within the targets (or no worse). The whole is kept under
     :func:`even_crowd`'s rule (neither count rises, one falls, the fit within the targets or no worse).
+
+    What the discs leave is charted again, wider: a patch with holes (scattered closest triangles) has
+    them filled (:meth:`_TargetCharts.fill`), and a patch that is a band round a tube of B (Euler
+    characteristic 0, two rims) is laid on a flat cylinder (:meth:`_TargetCharts.flatten_annulus`), where
+    the copy's nodes are put at their neighbours' mean with the angle taken round the cylinder
+    (:func:`_tutte_periodic`); a copy face that winds round the tube is first cancelled against one
+    winding the other way (:func:`_unwind`). This second stage is kept only where it leaves fewer folds
+    or crossings than the discs did and neither more (armadillo -> torus.off: 2 / 30 -> 0 / 0).
     """
     from .intersect import mesh_self_intersections
 
@@ -872,53 +1207,64 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
             return all(after[k] <= _limit(k, before[k]) for k in after)
 
     p = p0.copy()
-    for _ in range(passes):
-        gained = False
-        for factor in grow:
-            bad = fold | cross
-            if not bad.any():
+    # first discs alone (the charts as they were); then, on what is left, holes filled and cylinders, kept only
+    # where they leave fewer folds or crossings and neither more than the discs did
+    for wide in (False, True):
+        if wide:
+            if not (fold | cross).any():
                 break
-            lab = labels(_grow(bad, nb, 1))
-            near = target.closest(p, return_triangles=True)[2:]
-            q = p.copy()
-            taken = np.zeros(len(p), dtype=bool)
-            regions = []
-            todo = [(lab == k, 0) for k in range(int(lab.max()) + 1)]
-            while todo:
-                cluster, depth = todo.pop()
-                got = _chart_region(p, nb, cluster, charts, near, held, factor, labels)
-                if got is None:
-                    if depth < CHART_SPLITS and cluster.sum() > 1:
-                        todo += [(half, depth + 1) for half in _halves(cluster, p)]
+            stage = (p, fold, cross, f, c, getattr(fits, "last", None))
+        for _ in range(passes):
+            gained = False
+            for factor in grow:
+                bad = fold | cross
+                if not bad.any():
+                    break
+                lab = labels(_grow(bad, nb, 1))
+                near = target.closest(p, return_triangles=True)[2:]
+                q = p.copy()
+                taken = np.zeros(len(p), dtype=bool)
+                regions = []
+                todo = [(lab == k, 0) for k in range(int(lab.max()) + 1)]
+                while todo:
+                    cluster, depth = todo.pop()
+                    got = _chart_region(p, nb, cluster, charts, near, held, factor, labels, mesh if wide else None)
+                    if got is None:
+                        if depth < CHART_SPLITS and cluster.sum() > 1:
+                            todo += [(half, depth + 1) for half in _halves(cluster, p)]
+                        continue
+                    if (got[0] & taken).any():
+                        continue
+                    region, pts = got
+                    q[region] = pts
+                    taken |= _grow(region, nb, 2)
+                    regions.append(region)
+                if not regions:
                     continue
-                if (got[0] & taken).any():
-                    continue
-                region, pts = got
-                q[region] = pts
-                taken |= _grow(region, nb, 2)
-                regions.append(region)
-            if not regions:
-                continue
-            fq, cq, fqn, cqn = state(q)
-            keep = np.zeros(len(p), dtype=bool)
-            for region in regions:
-                watch = _grow(region, nb, 2)
-                bf, bc = int((fold & watch).sum()), int((cross & watch).sum())
-                af, ac = int((fq & watch).sum()), int((cq & watch).sum())
-                if af <= bf and ac <= bc and af + ac < bf + bc:
-                    keep |= region
-            if keep.any():
-                trial = np.where(keep[:, None], q, p)
-                if fits is not None and not fits(trial):
-                    continue  # a region left part of B uncovered (a rim whose shadow is not simple): not this pass
-                if np.array_equal(trial, q):
-                    p, fold, cross, f, c = trial, fq, cq, fqn, cqn  # every region kept: the trial's state
-                else:
-                    p = trial
-                    fold, cross, f, c = state(p)
-                gained = True
-        if not gained:
-            break
+                fq, cq, fqn, cqn = state(q)
+                keep = np.zeros(len(p), dtype=bool)
+                for region in regions:
+                    watch = _grow(region, nb, 2)
+                    bf, bc = int((fold & watch).sum()), int((cross & watch).sum())
+                    af, ac = int((fq & watch).sum()), int((cq & watch).sum())
+                    if af <= bf and ac <= bc and af + ac < bf + bc:
+                        keep |= region
+                if keep.any():
+                    trial = np.where(keep[:, None], q, p)
+                    if fits is not None and not fits(trial):
+                        continue  # a region left part of B uncovered (a rim whose shadow is not simple): not this pass
+                    if np.array_equal(trial, q):
+                        p, fold, cross, f, c = trial, fq, cq, fqn, cqn  # every region kept: the trial's state
+                    else:
+                        p = trial
+                        fold, cross, f, c = state(p)
+                    gained = True
+            if not gained:
+                break
+        if wide and (f > stage[3] or c > stage[4] or (f, c) == stage[3:5]):
+            p, fold, cross, f, c = stage[:5]
+            if fits is not None:
+                fits.last = stage[5]
     res.seconds = time.perf_counter() - t0
     if f > folds0 or c > cross0 or (f, c) == (folds0, cross0):
         res.note = f"no chart lowered the folded nodes or the crossings without raising the other ({f}, {c})"
