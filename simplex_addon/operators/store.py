@@ -137,6 +137,7 @@ PROP_ARMATURE = "simplex_joint_armature"  # on the Object: the armature object
 
 _JOINT_KEYS = {"name": str, "moving": str, "reference": str, "bone": str}
 _OPTIONAL_KEYS = {"axis_offset": int, "face": int, "tangent": int}  # bools are stored as ints
+_OPTIONAL_NUMBERS = ("widen",)  # floats (an int is a float here): the band past the reference contour
 
 
 def _entry_problem(j) -> str:
@@ -146,6 +147,9 @@ def _entry_problem(j) -> str:
     for key, kind in _OPTIONAL_KEYS.items():
         if key in j and not isinstance(j[key], (kind, bool)):
             return f"{key!r} is {j[key]!r}"
+    for key in _OPTIONAL_NUMBERS:
+        if key in j and (isinstance(j[key], bool) or not isinstance(j[key], (int, float)) or not j[key] >= 0):
+            return f"{key!r} is {j[key]!r}, not a number >= 0"
     for key in ("axis", "limits"):
         if key in j:
             v = j[key]
@@ -244,6 +248,8 @@ def save_joints(obj, joints: list) -> None:
         d["face"] = int(j.get("face", -1))
         d["limits"] = [float(x) for x in j.get("limits", DEFAULT_LIMITS)]
         d["tangent"] = int(bool(j.get("tangent", 0)))
+        if float(j.get("widen", 0.0)) > 0:  # stored only where the band is widened
+            d["widen"] = float(j["widen"])
         m = j.get("measured")
         if _measured_ok(m):  # the measured fold-free range and what it was measured on
             d["measured"] = {k: float(m.get(k, 0.0)) for k in ("seconds", "step")}

@@ -74,3 +74,36 @@ def test_joint_from_selection_geometric_hinge_when_not_measuring(capfd):
     (joint,) = core_joints(obj, [spec])
     assert set(joint.axis_vertices) == set(geo)
     assert "hinge by measuring" not in capfd.readouterr().out
+
+
+def _fertility_tip(tip=739):
+    v, f = load_triangle_mesh(HAND.parent / "fertility.off")
+    m = trimesh.Trimesh(v, f, process=True)
+    add_mesh_object("Fertility", m.vertices, m.faces)
+    assert bpy.ops.object.simplex_convert() == {"FINISHED"}
+    obj = bpy.data.objects["Fertility_simplex"]
+    mesh = bridge.read_simplex_mesh(obj)
+    moving, ref, face, limits = _tip_layout(mesh, tip)
+    spec = lambda c: {"nodes": c.nodes, "constraint": "none", "angle": 0.0, "end": False}  # noqa: E731
+    save_contours(obj, {"crease": spec(moving), "ref": spec(ref)})
+    return obj, mesh, (moving, ref, face, limits)
+
+
+def test_joint_from_selection_widens_the_band_where_no_hinge_clears(capfd):
+    """fertility tip 739: every hinge along the bend folds from 66-75 degrees with the paper's band;
+    Joint from Selection widens the band past the reference contour (0.5 of its length), stores the
+    widening with the joint (the live rig and Edit Joint read it) and its measured range, fold-free
+    to 120. With Measure Hinges off, a widening typed in is stored as it is."""
+    obj, mesh, (moving, ref, face, limits) = _fertility_tip()
+    assert _from_selection(face, limits) == {"FINISHED"}
+    out = capfd.readouterr().out
+    (spec,) = load_joints(obj)
+    (joint,) = core_joints(obj, [spec])
+    assert spec["widen"] == 0.5 and joint.widen == 0.5
+    assert [_folds(mesh, joint, math.radians(a)) for a in (90, 105, 120)] == [0, 0, 0]
+    assert "widened past the reference contour by 0.5" in out and "fold-free -10° to 120°" in out
+    assert spec["measured"]["range"][1] >= limits[1] - 1e-9
+    assert bpy.ops.object.simplex_joint_remove(name="tip") == {"FINISHED"}
+    assert _from_selection(face, limits, hinge_measured=False, band_widen=0.25) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert spec["widen"] == 0.25 and core_joints(obj, [spec])[0].widen == 0.25

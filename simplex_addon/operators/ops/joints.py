@@ -48,7 +48,8 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from mathutils import Vector
 
 from ... import core
-from ...core.joint_range import MEASURE_STEP, FoldRangeMeasurement, measured_fold_range, propose_measured_axis
+from ...core.joint_band import WIDEN_STEPS, propose_measured_joint
+from ...core.joint_range import MEASURE_STEP, FoldRangeMeasurement, measured_fold_range
 from ...core.joints import (
     DEFAULT_LIMITS,
     JointRig,
@@ -137,6 +138,7 @@ def core_joints(obj, joints: list, n_faces: int | None = None, points=None) -> l
                 limits=tuple(j.get("limits", DEFAULT_LIMITS)),
                 name=j["name"],
                 tangent=bool(j.get("tangent", 0)),
+                widen=float(j.get("widen", 0.0)),
             )
         )
     return out
@@ -319,6 +321,8 @@ def measure_key(obj, spec, digest: bytes | None = None) -> str:
     h = hashlib.blake2b(positions_digest(obj) if digest is None else digest, digest_size=16)
     fields = [spec.get(k) for k in ("moving", "reference", "axis", "axis_nodes", "axis_points", "axis_offset")]
     h.update(repr((fields, int(spec.get("face", -1)), int(bool(spec.get("tangent", 0))))).encode())
+    if float(spec.get("widen", 0.0)) > 0:  # the band past the reference contour (Joint from Selection's)
+        h.update(repr(("widen", float(spec["widen"]))).encode())
     h.update(repr(_contour_key(obj, [spec])).encode())
     return h.hexdigest()
 
@@ -522,6 +526,11 @@ def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
     spec["face"] = int(op.face)
     spec["limits"] = [float(op.limit_min), float(op.limit_max)]
     spec["tangent"] = int(bool(op.tangent))
+    if hasattr(op, "band_widen"):  # Joint from Selection's band proposal
+        if float(op.band_widen) > 0:
+            spec["widen"] = float(op.band_widen)
+        else:
+            spec.pop("widen", None)
     if op.axis_a >= 0 and op.axis_b >= 0:
         n = mesh.n_nodes
         for v in (op.axis_a, op.axis_b):
@@ -607,8 +616,8 @@ class _JointProps:
         min=0.0,
         soft_max=30.0,
         description="Measure the joint's fold-free range by posing it every this many degrees up to its limits "
-        "(then bisected to 1 degree; about 0.1 s a pose at 20k nodes). A fold that comes and goes between two "
-        "samples can be missed: a smaller step misses less. 0: do not measure",
+        "(then bisected to 1 degree; about 0.1 s a pose at 20k nodes), and between two samples where a node comes "
+        "near folding. In Blender's window it runs after the dialog, Esc stops it. 0: do not measure (the estimate)",
     )
     tangent: BoolProperty(
         name="Tangent Ends",
@@ -748,6 +757,22 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
         "Off: the geometric hinge alone, from the estimated fold bound",
     )
 
+    band_measured: BoolProperty(
+        name="Widen Band",
+        default=True,
+        description="Where no hinge measures fold-free over the limits, widen the band past the reference "
+        "contour (by 0.5, 1 or 1.5 of its length), measured the same way, so the limb's root takes part of "
+        "the bend (needs Measure Hinges)",
+    )
+
+    band_widen: FloatProperty(
+        name="Band Widened",
+        default=0.0,
+        min=0.0,
+        description="How far the band reaches past the reference contour, a fraction of its length "
+        "(0: the paper's band; set by Widen Band)",
+    )
+
     def invoke(self, context, event):
         return self.execute(context)
 
@@ -803,21 +828,25 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
                     wm = context.window_manager
                     wm.progress_begin(0, 1000)
                     try:
-                        hp = propose_measured_axis(
+                        bp = propose_measured_joint(
                             *args,
                             bend=bend,
                             offset=float(self.axis_shift),
                             limits=limits,
                             tangent=bool(self.tangent),
                             step_degrees=float(self.measure_step),
+                            widen_steps=WIDEN_STEPS if self.band_measured else (),
                             progress=lambda f: wm.progress_update(int(1000 * f)),
                         )
                     finally:
                         wm.progress_end()
-                    a, b = hp.axis
-                    if not hp.cancelled:
-                        self._hinge_range, self._hinge_axis = hp.candidates[hp.chosen][2], hp.axis
-                    self._hinge_note = f"hinge by measuring {len(hp.candidates)} ({hp.seconds:.1f} s): {hp.describe()}"
+                    hp = bp.hinge
+                    a, b = bp.axis
+                    self.band_widen = bp.widen
+                    if not bp.cancelled:
+                        self._hinge_range, self._hinge_axis = bp.measured, bp.axis
+                    n = len(hp.candidates) + len(bp.widened)
+                    self._hinge_note = f"hinge by measuring {n} ({bp.seconds:.1f} s): {bp.describe()}"
                 else:
                     a, b = propose_axis_vertices(*args, bend=bend, offset=float(self.axis_shift), limits=limits)
                 self.axis_a, self.axis_b = a, b
