@@ -142,6 +142,8 @@ GRADED = True
 #: On :class:`GradedPath`, star ``c``'s misfit is weighted by ``size_c(t)^-RELATIVE`` in the fit of all stars
 #: (2: every star's misfit counts relative to its own size). 0: every star counts alike (MorphPath's fit).
 RELATIVE = 2.0
+#: The weighted path's interpolation times (Chebyshev-Lobatto; the first's among the second's, solved once).
+RELATIVE_NODES = (17, 33)
 
 
 class GradedPath(MorphPath):
@@ -210,8 +212,6 @@ class GradedPath(MorphPath):
             return np.zeros(self._a.shape, order="F")  # laid out as a solve gives it: the centring sums alike
         if t >= 1.0 or not self.relative:
             return self._lu.solve(self._rhs(t) - self._b0)
-        from .shape_memory import _factorise
-
         off, size = self._offsets(t)
         w = size**-self.relative
         w /= w.mean()
@@ -219,8 +219,24 @@ class GradedPath(MorphPath):
         k = sp.diags(np.asarray(p.T @ w).ravel()) - (p.T @ sp.diags(w) @ p) / 4.0
         # K_w's null space is the translations: a ridge pins the centroid, as small against the lightest stars
         # as MorphPath's is against its (a larger one pulls the nodes of light stars towards the origin)
-        lu = _factorise((k + self._reg * float(w.min()) * sp.identity(self.n)).tocsc(), self._a)
+        lu = self._factor((k + self._reg * float(w.min()) * sp.identity(self.n)).tocsc())
         return lu.solve(self._gather(off * w)) - self._a
+
+    def _factor(self, k):
+        """LU of one ``K_w``: every ``K_w`` has ``K``'s pattern, so the nodes' order is found once (nested
+        dissection, as :func:`~.shape_memory._factorise` orders them, or SuperLU's own below ND_MIN_NODES)."""
+        from scipy.sparse.linalg import splu
+
+        from .ordering import ND_MIN_NODES, dof_order, nested_dissection, node_graph
+        from .shape_memory import _OrderedFactor
+
+        opts = dict(diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        if self.n < ND_MIN_NODES:
+            return splu(k, permc_spec="MMD_AT_PLUS_A", **opts)
+        if getattr(self, "_order", None) is None:
+            self._order = dof_order(nested_dissection(self._a, node_graph(k, self.n)), self.n, self.n)
+        o = self._order
+        return _OrderedFactor(splu(sp.csc_matrix(k[o][:, o]), permc_spec="NATURAL", **opts), o)
 
     def exact(self, t: float) -> np.ndarray:
         """(n, 3) float64: the shape at ``t`` by its own solve (what :meth:`shape` interpolates)."""
@@ -234,7 +250,8 @@ class GradedPath(MorphPath):
         """MorphPath's: the path solved at Chebyshev-Lobatto times, checked between them."""
         n = self.n
         size = float(np.ptp(self._a, axis=0).max()) + float(np.ptp(self._q, axis=(0, 2)).max())
-        for m in PATH_NODES:
+        known = {}  # weighted, each solve costs a factorisation: nested node sets share theirs
+        for m in PATH_NODES if not self.relative else RELATIVE_NODES:
             j = np.arange(m)
             nodes = 0.5 - 0.5 * np.cos(np.pi * j / (m - 1))
             nodes[0], nodes[-1] = 0.0, 1.0
@@ -242,8 +259,16 @@ class GradedPath(MorphPath):
             w[0] *= 0.5
             w[-1] *= 0.5
             x = np.empty((m, n * 3))
+            fine = RELATIVE_NODES[-1] - 1  # a time's key: its index among the finest set's
+            every = fine // (m - 1) if fine % (m - 1) == 0 else None
             for k in range(m):
-                x[k] = self._delta(nodes[k]).reshape(-1)
+                key = None if every is None else k * every
+                if key is None or key not in known:
+                    x[k] = self._delta(nodes[k]).reshape(-1)
+                    if key is not None:
+                        known[key] = x[k]
+                else:
+                    x[k] = known[key]
             self._nodes, self._w, self._x = nodes, w, x
             err = max(
                 float(np.abs(self._combine(t) - (self.exact(t) - self._a)).max())
