@@ -13,7 +13,9 @@ topology edit. ``"measured"``: the fold-free range Add / Edit Joint measured by 
 (:func:`core.joint_range.measured_fold_range`: ``"range"``, ``"fold"``, ``"folds"``, ``"reached"``,
 ``"extent"`` per side, ``"step"``, ``"seconds"``) with the ``"key"`` of what it was measured on
 (:func:`measure_key`: the bind positions, the contours' nodes, the hinge, face and tangent ends); the
-panel shows it while the key holds. Older entries have ``"axis_offset"`` instead of ``"axis"``
+panel shows it while the key holds and says it is stale after (:func:`measure_state`), with a Measure
+button (:class:`OBJECT_OT_simplex_joint_measure`, modal in the UI: Esc stops it).
+Older entries have ``"axis_offset"`` instead of ``"axis"``
 (the hinge from that node to the one halfway round): they still load, and
 Edit Joint rewrites them. Each joint's keyable angle is
 ``Object.simplex_joint_angles[<joint name>].angle``: the joint turns by its
@@ -325,14 +327,6 @@ def measure_key(obj, spec, digest: bytes | None = None) -> str:
         h.update(repr(("widen", float(spec["widen"]))).encode())
     h.update(repr(_contour_key(obj, [spec])).encode())
     return h.hexdigest()
-
-
-def stored_measure(obj, spec, digest: bytes | None = None):
-    """The joint's stored measured range if it was measured on the mesh and joint as they are (else None)."""
-    m = spec.get("measured")
-    if not isinstance(m, dict) or m.get("key") != measure_key(obj, spec, digest):
-        return None
-    return m
 
 
 def _measure_extent(limits) -> tuple:
