@@ -164,6 +164,31 @@ class _Faces:
         return cen, area
 
 
+class _Near:
+    """``target.closest(x, return_triangles=True)`` of positions that change in a few rows at a time.
+
+    The rows equal to the last call's are not asked again (a query's answer does not depend on the
+    others asked with it, so the answers are the same bits): the charts and the faces' checks move a
+    few regions of the copy between calls.
+    """
+
+    def __init__(self, target: MeshTarget):
+        self.target = target
+        self.x = None
+
+    def __call__(self, x: np.ndarray) -> tuple:
+        """(triangle, barycentric coordinates) of each row's closest point on B."""
+        if self.x is None or self.x.shape != x.shape:
+            tri, bary = self.target.closest(x, return_triangles=True)[2:]
+        else:
+            tri, bary = self.tri.copy(), self.bary.copy()
+            ch = np.flatnonzero((x != self.x).any(axis=1))
+            if len(ch):
+                tri[ch], bary[ch] = self.target.closest(x[ch], return_triangles=True)[2:]
+        self.x, self.tri, self.bary = x.copy(), tri, bary
+        return tri, bary
+
+
 class _Check:
     """Cheap badness of positions on one structure over B: folded nodes and faces facing against B.
 
@@ -177,6 +202,7 @@ class _Check:
         self.fold = FoldTest(mesh)
         self.faces = _Faces(mesh)
         self.target = target
+        self.near = _Near(target)
         v, t = target.vertices, target.triangles
         n = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
         self.area = float(np.linalg.norm(n, axis=1).sum() / 2.0)
@@ -185,13 +211,13 @@ class _Check:
     def inverted(self, p) -> np.ndarray:
         """(faces,) bool: the non-end faces facing against B."""
         cen, area = self.faces(p)
-        _, _, tri, _ = self.target.closest(cen, return_triangles=True)
+        tri = self.near(cen)[0]
         return (np.einsum("ij,ij->i", area, self.normals[tri]) < 0) & self.faces.keep
 
     def cover(self, p) -> tuple:
         """(signed, unsigned) area of the faces along B's normal, over B's area (1, 1 covering B once)."""
         cen, area = self.faces(p)
-        _, _, tri, _ = self.target.closest(cen, return_triangles=True)
+        tri = self.near(cen)[0]
         s = np.einsum("ij,ij->i", area, self.normals[tri])[self.faces.keep] / 2.0
         return float(s.sum() / self.area), float(np.abs(s).sum() / self.area)
 
@@ -606,6 +632,17 @@ def _mean_value(x: np.ndarray, tl: np.ndarray) -> tuple:
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
 
+def _solve2(a, rhs: np.ndarray) -> np.ndarray:
+    """``a x = rhs`` for the two columns of ``rhs``: one LU factorisation (SuperLU), both columns solved with it."""
+    from scipy.sparse.linalg import splu
+
+    try:
+        lu = splu(a.tocsc())
+    except RuntimeError:  # exactly singular (a piece with no rim): no positions, as spsolve's NaNs
+        return np.full((a.shape[0], 2), np.nan)
+    return np.column_stack([lu.solve(np.ascontiguousarray(rhs[:, k])) for k in range(2)])
+
+
 def _find(lab: list, a: int) -> int:
     """Union-find's root of ``a`` (paths halved)."""
     while lab[a] != a:
@@ -680,7 +717,6 @@ class _TargetCharts:
         (Tutte-Floater). None where the patch is no disc (Euler characteristic not 1, or not one rim loop).
         """
         from scipy.sparse import coo_matrix
-        from scipy.sparse.linalg import spsolve
 
         t = self.t[patch]
         vid, tl = np.unique(t, return_inverse=True)
@@ -721,7 +757,7 @@ class _TargetCharts:
             lap = (coo_matrix((d, (np.arange(nv), np.arange(nv))), shape=(nv, nv)).tocsr() - w)[ii]
             a_in = lap[:, ii].tocsc()
             rhs = -(lap[:, loop] @ uv[loop])
-            uv[ii] = np.column_stack([spsolve(a_in, rhs[:, k]) for k in range(2)])
+            uv[ii] = _solve2(a_in, rhs)
         if not np.isfinite(uv).all():
             return None  # degenerate triangles of B (a zero angle's weight): no chart
         row = np.full(len(self.v), -1)
@@ -810,12 +846,12 @@ class _TargetCharts:
         path = path[::-1]  # first rim -> second rim
         # each triangle round a path vertex on the path's left (its directed edge v_k -> v_k+1 there) or right
         left = np.zeros((len(tl), 3), dtype=bool)
-        pos = {v: k for k, v in enumerate(path)}
-        inc = [[] for _ in range(nv)]
-        for ti, tr in enumerate(tl):
-            for c in range(3):
-                if int(tr[c]) in pos:
-                    inc[int(tr[c])].append((ti, c))
+        on_path = np.zeros(nv, dtype=bool)
+        on_path[path] = True
+        ti_, c_ = np.nonzero(on_path[tl])  # the corners at path vertices
+        inc = {v: [] for v in path}
+        for ti, c in zip(ti_.tolist(), c_.tolist()):
+            inc[int(tl[ti, c])].append((ti, c))
         for k, v in enumerate(path):
             cut = {path[k - 1]} if k else set()
             if k + 1 < len(path):
@@ -927,7 +963,6 @@ class _TargetCharts:
 def _tutte(nb: np.ndarray, region: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """The ``region``'s chart positions solving each node = its three neighbours' mean, the others held at ``xy``."""
     from scipy.sparse import coo_matrix
-    from scipy.sparse.linalg import spsolve
 
     idx = np.flatnonzero(region)
     row = np.full(len(region), -1)
@@ -940,7 +975,7 @@ def _tutte(nb: np.ndarray, region: np.ndarray, xy: np.ndarray) -> np.ndarray:
     a = coo_matrix((np.r_[np.full(m, 3.0), -np.ones(len(i))], (np.r_[np.arange(m), i], np.r_[np.arange(m), j])), (m, m))
     held = np.where(inner[..., None], 0.0, xy[nbi]).sum(axis=1)
     out = xy.copy()
-    out[idx] = np.column_stack([spsolve(a.tocsc(), held[:, k]) for k in range(2)])
+    out[idx] = _solve2(a.tocsc(), held)
     return out
 
 
@@ -1025,7 +1060,6 @@ def _unwind(mesh: SimplexMesh, nb: np.ndarray, region: np.ndarray, on: np.ndarra
 def _tutte_periodic(nb: np.ndarray, region: np.ndarray, cyl: np.ndarray, turns: np.ndarray) -> np.ndarray:
     """:func:`_tutte` on a cylinder (s, theta): neighbour j of node i counts at theta_j + 2 pi turns[i, c]."""
     from scipy.sparse import coo_matrix
-    from scipy.sparse.linalg import spsolve
 
     idx = np.flatnonzero(region)
     row = np.full(len(region), -1)
@@ -1042,7 +1076,7 @@ def _tutte_periodic(nb: np.ndarray, region: np.ndarray, cyl: np.ndarray, turns: 
     held[:, 1] += 2.0 * np.pi * np.where(inner, turns[idx], 0).sum(axis=1)
     out = cyl.copy()
     a = a.tocsc()
-    out[idx] = np.column_stack([spsolve(a, held[:, k]) for k in range(2)])
+    out[idx] = _solve2(a, held)
     return out
 
 
@@ -1173,6 +1207,7 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
         )
         return res
     charts = _TargetCharts(target)
+    nodes_near = _Near(target)
     labels = _Components(nb)
     held = np.zeros(len(p0), dtype=bool)
     ends = np.flatnonzero(np.asarray(mesh.face_is_end, dtype=bool))
@@ -1221,7 +1256,7 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
                 if not bad.any():
                     break
                 lab = labels(_grow(bad, nb, 1))
-                near = target.closest(p, return_triangles=True)[2:]
+                near = nodes_near(p)
                 q = p.copy()
                 taken = np.zeros(len(p), dtype=bool)
                 regions = []
