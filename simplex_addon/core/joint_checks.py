@@ -124,7 +124,14 @@ class FoldCheck:
         done = np.zeros(n, dtype=bool)
         mask = seg >= 0
         for jt, reg in zip(joints, regions):
-            ref = label_of(np.asarray(jt.reference.nodes))
+            r_nodes = np.asarray(jt.reference.nodes)
+            ref = label_of(r_nodes)
+            if reg.band[r_nodes].any():
+                # a widened band (Joint.widen) takes in the reference contour: the fixed part is the one
+                # just beyond the band on the fixed side (labelled None by the contour's nodes, it was
+                # taken as still: wrong where another joint further in moves it)
+                inner = np.flatnonzero(~reg.moving_side & ~reg.band & reg.band[nb].any(axis=1))
+                ref = label_of(inner) if len(inner) else ref
             outer = reg.moving_side & ~reg.band
             edge = np.flatnonzero(outer & reg.band[nb].any(axis=1))  # beyond this band, not a later one
             mov = label_of(edge) if len(edge) else label_of(np.flatnonzero(outer))
