@@ -26,10 +26,12 @@ __all__ = [
     "IRIS_CHECKS",
     "IRIS_CLOSING",
     "IRIS_HOLE",
+    "IRIS_OPENINGS",
     "IRIS_OPENING",
     "IRIS_RINGS",
     "IRIS_REACH",
     "IRIS_RING",
+    "IRIS_RATIOS",
     "IRIS_SHARE",
     "LegsMorph",
     "MIN_LEG_KEYS",
@@ -39,6 +41,7 @@ __all__ = [
     "check_bake",
     "check_text",
     "closing_rings",
+    "iris_ratios",
     "event_text",
     "leg_steps",
     "morph_events",
@@ -70,10 +73,10 @@ class LegsMorph:
     iris : list of dict
         One per ring drawn in before its lids show (:data:`IRIS_CLOSING`): ``event`` (its index in the
         plan's events), ``nodes`` (the lids' node rows in the first leg's structure), ``states`` (the
-        first leg's states ``[0, k]`` over which it is drawn in), ``ratio``, ``leg`` (0); and one per
-        rim opened from a small hole (:data:`IRIS_OPENING`): ``nodes`` (the rim's rows in the last leg's
-        structure), ``states`` (that leg's, over which the hole widens), ``ratio`` (:data:`IRIS_HOLE`),
-        ``leg``.
+        first leg's states ``[0, k]`` over which it is drawn in), ``ratio`` (:data:`IRIS_RING` or one of
+        :data:`IRIS_RATIOS`), ``leg`` (0); and one per rim opened from a small hole (:data:`IRIS_OPENING`):
+        ``nodes`` (the rim's rows in the last leg's structure), ``states`` (that leg's, over which the hole
+        widens), ``ratio`` (the hole: :data:`IRIS_HOLE` or one of :data:`IRIS_OPENINGS`), ``leg``.
     """
 
     legs: list
@@ -303,16 +306,24 @@ IRIS_OPENING = True
 IRIS_HOLE = 0.1
 #: Rings of faces round an opening's rim laid over its membrane (the rest of the surface stays).
 IRIS_RINGS = 4
+#: ... and, where an opening's start with IRIS_HOLE and IRIS_RINGS folds or crosses more than the second leg's
+#: own start, the (hole, rings) tried after it in turn, the first that does not kept (:func:`opening_start`).
+IRIS_OPENINGS = ((0.1, 2), (0.3, 4), (0.3, 2), (0.5, 2))
 #: The drawn-in ring's size, as a fraction of the ring's (its mean distance from its centroid, in its plane).
 IRIS_RING = 0.2
+#: ... or, where drawing a ring in that far folds or crosses the surface round it more than the start does (a wide
+#: open end on a bent sheet: halftunnel's 83-node rim folds 95 nodes at 0.2), the first of these that does not
+#: (:func:`iris_ratios`); a ring none of them draws in cleanly is not drawn in.
+IRIS_RATIOS = (0.2, 0.35, 0.5)
 #: How far from the ring the surface follows it, along the surface, in the ring's radius.
 IRIS_REACH = 4.0
 #: The share of the first leg's steps spent drawing the rings in.
 IRIS_SHARE = 0.3
 
 
-def pinched(mesh: SimplexMesh, points, rings, ratio: float | None = None, reach: float | None = None) -> np.ndarray:
-    """``points`` with every ring (node rows) drawn in towards its centroid, in its plane, to ``ratio`` of its size.
+def pinched(mesh: SimplexMesh, points, rings, ratio=None, reach: float | None = None) -> np.ndarray:
+    """``points`` with every ring (node rows) drawn in towards its centroid, in its plane, to ``ratio`` of its size
+    (one ratio, or one per ring).
 
     A ring's nodes move by ``(ratio - 1) P (p - c)`` (``c`` its centroid, ``P`` the projection onto its
     best plane: a cut's two interleaved sides keep their offset across it, so the lids on them do not
@@ -320,7 +331,9 @@ def pinched(mesh: SimplexMesh, points, rings, ratio: float | None = None, reach:
     follows by a harmonic fill of the displacement (zero beyond): a tube cut across narrows to a
     waist, its detail kept. Defaults :data:`IRIS_RING`, :data:`IRIS_REACH`.
     """
-    ratio = IRIS_RING if ratio is None else float(ratio)
+    rings = list(rings)
+    ratio = IRIS_RING if ratio is None else ratio
+    ratios = np.broadcast_to(np.asarray(ratio, dtype=np.float64), (len(rings),))
     reach = IRIS_REACH if reach is None else float(reach)
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
@@ -333,7 +346,7 @@ def pinched(mesh: SimplexMesh, points, rings, ratio: float | None = None, reach:
     delta = np.zeros_like(p)
     fixed = np.zeros(n, dtype=bool)
     band = np.zeros(n, dtype=bool)
-    for ring in rings:  # a handful of rings
+    for ring, ratio in zip(rings, ratios):  # a handful of rings
         ring = np.unique(np.asarray(ring, dtype=np.int64))
         if len(ring) < 3:
             continue
@@ -346,6 +359,31 @@ def pinched(mesh: SimplexMesh, points, rings, ratio: float | None = None, reach:
         d = dijkstra(graph, directed=False, indices=ring, min_only=True, limit=reach * r)
         band |= np.isfinite(d)
     return p + harmonic_fill(delta, nb, band & ~fixed)
+
+
+def iris_ratios(mesh: SimplexMesh, rings, ratios=None) -> list:
+    """For each ring (node rows), the first of ``ratios`` (default :data:`IRIS_RATIOS`) to which
+    :func:`pinched` draws it in (alone, from ``mesh``'s positions) with no more folded nodes and no more
+    crossing pairs than ``mesh`` has; None where none does."""
+    from .fitting import fold_count
+    from .intersect import mesh_self_intersections
+
+    ratios = IRIS_RATIOS if ratios is None else tuple(ratios)
+    p = np.asarray(mesh.points, dtype=np.float64)
+    folds = int(fold_count(mesh, p))
+    crossings = int(mesh_self_intersections(mesh, p, limit=10_000, lazy=True).count)
+    out = []
+    for ring in rings:  # a handful of rings, a few ratios
+        chosen = None
+        for ratio in ratios:
+            q = pinched(mesh, p, [ring], ratio=ratio)
+            if fold_count(mesh, q) <= folds:
+                res = mesh_self_intersections(mesh, q, limit=crossings, lazy=True)
+                if res.complete and res.count <= crossings:
+                    chosen = float(ratio)
+                    break
+        out.append(chosen)
+    return out
 
 
 def closing_rings(plan) -> list:
@@ -423,7 +461,9 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None):
 
     Returns
     -------
-    (points, list of (event index, rim rows)) or None
+    (points, list of (event index, rim rows, hole)) or None
+        ``hole`` as asked for, or the first of :data:`IRIS_OPENINGS` to give that opening a start that folds
+        and crosses itself no more than the second leg's own (tried in turn where the one asked for does).
     """
     from scipy.interpolate import LinearNDInterpolator
 
@@ -473,7 +513,9 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None):
 
     out, done = p1.copy(), []
     base = bad(out)
-    for i, rims in sorted(sides.items()):  # one opening at a time, kept where the start folds and crosses no more
+
+    def attempt(out, i, rims, hole, rings):
+        """``out`` with opening ``i``'s rims laid over their membranes (a hole ``hole``, ``rings`` rings)."""
         trial, trial_done = out.copy(), []
         rows = [row1[np.asarray(r, dtype=np.int64)] for r in rims]
         rows = [r[r >= 0] for r in rows]
@@ -518,11 +560,19 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None):
             x = chart_points(np.stack([rad1 * np.cos(th1), rad1 * np.sin(th1)], axis=1))
             ok = np.isfinite(x).all(axis=1)
             trial[band[ok]] = x[ok]
-            trial_done.append((i, rim))
-        if trial_done:
-            now = bad(trial)
-            if now[0] <= base[0] and now[1] <= base[1]:
-                out, done = trial, done + trial_done
+            trial_done.append((i, rim, hole))
+        return trial, trial_done
+
+    for i, rims in sorted(sides.items()):  # one opening at a time, kept where the start folds and crosses no more
+        # the hole and rings asked for first, then the others of IRIS_OPENINGS (a rim whose membrane is
+        # charted badly with four rings of faces may open cleanly with two, or from a larger hole)
+        for h, rg in dict.fromkeys([(hole, rings), *IRIS_OPENINGS]):
+            trial, trial_done = attempt(out, i, rims, h, rg)
+            if trial_done:
+                now = bad(trial)
+                if now[0] <= base[0] and now[1] <= base[1]:
+                    out, done = trial, done + trial_done
+                    break
     return (out, done) if done else None
 
 
@@ -657,13 +707,18 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 if not _worse(mesh, widened.states, res.states):
                     res, mesh = widened, small
                     iris.extend(
-                        dict(event=e, nodes=rim, states=[0, len(widened.states) - 1], ratio=IRIS_HOLE, leg=i)
-                        for e, rim in opening[1]
+                        dict(event=e, nodes=rim, states=[0, len(widened.states) - 1], ratio=h, leg=i)
+                        for e, rim, h in opening[1]
                     )
+            drawable = []
             if i == 0 and rings and k >= 2:
+                # each ring as far in as it draws cleanly (IRIS_RATIOS), those that do not left as they are
+                ratios = iris_ratios(mesh, [nodes for _, nodes in rings])
+                drawable = [(e, nodes, q) for (e, nodes), q in zip(rings, ratios) if q is not None]
+            if drawable:
                 # the rings closed at frame 0 drawn in first (straight lines: the lids stay flat and apart, unseen
                 # inside the waist), then on to the target; kept where no baked state is worse than without
-                via = pinched(mesh, mesh.points, [nodes for _, nodes in rings])
+                via = pinched(mesh, mesh.points, [nodes for _, nodes, _ in drawable], [q for *_, q in drawable])
                 k1 = min(k - 1, max(1, int(round(IRIS_SHARE * k))))
                 drawn = leg(mesh, via, k1, straight=True)
                 mid = SimplexMesh(drawn.states[-1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
@@ -671,8 +726,8 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 if not _worse(mesh, with_iris.states, res.states):
                     res = with_iris
                     iris.extend(
-                        dict(event=e, nodes=nodes, states=[0, len(drawn.states) - 1], ratio=IRIS_RING, leg=0)
-                        for e, nodes in rings
+                        dict(event=e, nodes=nodes, states=[0, len(drawn.states) - 1], ratio=q, leg=0)
+                        for e, nodes, q in drawable
                     )
             out.append((mesh, res))
             prev = (goal, res.states[-1])
@@ -680,8 +735,14 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
 
     def made(legs, hold, notes=()):
         notes = list(notes)
-        if rings and not any(d["leg"] == 0 for d in iris):
+        drawn = {d["event"] for d in iris if d["leg"] == 0}
+        if rings and not drawn:
             notes.append("the cut's or end's ring was not drawn in before its lids show: that folded or crossed more")
+        elif len(drawn) < len(rings):
+            notes.append(
+                f"{len(rings) - len(drawn)} of {len(rings)} cut or end rings were not drawn in before their lids show:"
+                " that folded or crossed the surface round them more"
+            )
         opens = any(
             ev["kind"] == "handle added" or (ev["kind"] == "end opened" and ev.get("when") == "between the legs")
             for ev in plan.events

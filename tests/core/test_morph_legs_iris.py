@@ -117,12 +117,12 @@ def test_a_new_tunnel_opens_from_a_small_hole_in_its_membranes(sphere_to_torus, 
     second = plan.legs[1][0]
     assert len(rims) == 2  # the T3's two faces' rims, each laid over its membrane
     assert fold_count(second, small) == 0 and mesh_self_intersections(second, small).count == 0
-    for _, rim in rims:  # each rim a small ring at its membrane's centre
-        assert _radius(small[rim]) < 0.15 * _radius(second.points[rim])
+    for _, rim, hole in rims:  # each rim a small ring at its membrane's centre
+        assert hole == 0.1 and _radius(small[rim]) < 0.15 * _radius(second.points[rim])
     res = morph_legs.morph_legs(plan, steps=60, every=5, hold="volume")
     assert [d["leg"] for d in res.iris] == [1, 1] and not res.notes
     m1, r1 = res.legs[1]
-    for _, rim in rims:  # the leg starts with the small hole and widens it
+    for _, rim, _ in rims:  # the leg starts with the small hole and widens it
         assert _radius(r1.states[0][rim]) < 0.15 * _radius(r1.states[-1][rim])
     assert _worst(res) == (0, 0)  # measured 0 / 0
     assert res.distance < 1e-12 and len(r1.states) > 5  # it gets its frames (5 before)
@@ -132,4 +132,4 @@ def test_a_new_tunnel_opens_from_a_small_hole_in_its_membranes(sphere_to_torus, 
     monkeypatch.setattr(morph_legs, "IRIS_OPENING", False)
     plain = morph_legs.morph_legs(plan, steps=60, every=5, hold="volume")
     r = plain.legs[1][1]
-    assert not plain.iris and all(_radius(r.states[0][rim]) > 0.8 * _radius(r.states[-1][rim]) for _, rim in rims)
+    assert not plain.iris and all(_radius(r.states[0][rim]) > 0.8 * _radius(r.states[-1][rim]) for _, rim, _ in rims)
