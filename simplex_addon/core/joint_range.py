@@ -39,6 +39,7 @@ __all__ = [
     "FoldRangeMeasurement",
     "HingeProposal",
     "propose_measured_axis",
+    "HingeSearch",
     "MEASURE_STEP",
     "MEASURE_TOLERANCE",
     "MEASURE_MAX",
@@ -477,6 +478,150 @@ class HingeProposal:
         return head
 
 
+def _reach(m, lo: float, hi: float) -> tuple:
+    """The fraction of its limit each side is fold-free to, the worse side first."""
+    f = [m.low / lo if lo < 0 else 1.0, m.high / hi if hi > 0 else 1.0]
+    return (min(f), max(f))
+
+
+class HingeSearch:
+    """:func:`propose_measured_axis` one pose at a time, for a caller that must stay responsive
+    (Joint from Selection's modal operator steps it on timer events and stops on Esc).
+
+    ``step()`` does the next piece (the candidates, then each candidate's rig and poses, a
+    :class:`FoldRangeMeasurement` each) and returns True when the search is complete;
+    ``fraction`` says how far it got (0-1), ``posed`` whether the last step posed; ``cancel()``
+    stops it and ``result()`` gives the :class:`HingeProposal` so far: the best hinge measured,
+    the measurement stopped half-way included (``cancelled``), or the geometric hinge unmeasured
+    where nothing was posed yet. Stepped to the end it is :func:`propose_measured_axis`'s answer,
+    to the bit (that function runs it). The parameters are :func:`propose_measured_axis`'s.
+    """
+
+    def __init__(
+        self,
+        mesh,
+        moving,
+        reference,
+        face=None,
+        bend=None,
+        offset: float = 0.0,
+        limits=None,
+        regions=None,
+        *,
+        measured: bool | None = None,
+        n_candidates: int = PROPOSE_CANDIDATES,
+        relax: str = "smooth",
+        step_degrees: float = MEASURE_STEP,
+        tangent: bool = False,
+    ):
+        if measured is None:
+            measured = limits is not None
+        if measured and limits is None:
+            raise ParameterError("a measured hinge proposal needs the joint's limits (low, high) in radians")
+        if measured and not (np.isfinite(step_degrees) and step_degrees > 0):
+            raise ParameterError(f"step_degrees must be a positive number; got {step_degrees!r}")
+        self._args = (mesh, moving, reference, face, bend, offset, limits, regions)
+        self.measured, self.relax, self.step_degrees, self.tangent = bool(measured), relax, step_degrees, tangent
+        self.n = max(1, int(n_candidates)) if measured else 1
+        self.limits = None if limits is None else tuple(float(x) for x in limits)
+        self.candidates: list | None = None  # hinge_candidates' (shift, axis) pairs, once computed
+        self.regions = regions  # the plain band's regions every candidate is measured with
+        self.done: list = []  # (shift, axis, MeasuredRange) of each candidate measured
+        self.current = None  # (k, shift, axis, FoldRangeMeasurement) being measured
+        self.finished, self.cancelled, self.posed = False, False, False
+        self._t0 = time.perf_counter()
+        self._seconds = None
+        self._gen = self._run()
+
+    @property
+    def fraction(self) -> float:
+        if self.finished:
+            return 1.0
+        if not self.candidates:
+            return 0.0
+        k = len(self.done) + (self.current[3].fraction if self.current is not None else 0.0)
+        return min(1.0, k / len(self.candidates))
+
+    def step(self) -> bool:
+        """The next piece of the search; True when it is complete (or was cancelled)."""
+        if self.finished or self.cancelled:
+            return True
+        self.posed = False
+        try:
+            next(self._gen)
+        except StopIteration:
+            self.finished = True
+            self._seconds = time.perf_counter() - self._t0
+        return self.finished
+
+    def cancel(self) -> None:
+        """Stop here (the measurement under way is stopped too and counts as measured so far)."""
+        if self.finished or self.cancelled:
+            return
+        self.cancelled = True
+        if self.current is not None:
+            _, shift, axis, m = self.current
+            m.cancel()
+            self.done.append((shift, axis, m.result()))
+            self.current = None
+        self._seconds = time.perf_counter() - self._t0
+
+    def run(self) -> HingeProposal:
+        """Every step at once."""
+        while not self.step():
+            pass
+        return self.result()
+
+    def _run(self):
+        mesh, moving, reference, face, bend, offset, limits, regions = self._args
+        self.candidates = cands = hinge_candidates(
+            mesh, moving, reference, face, bend, offset, limits, regions, n_more=self.n - 1
+        )
+        if not self.measured:
+            return
+        lo, hi = self.limits
+        ext = (min(180.0, max(0.0, -math.degrees(lo))), min(180.0, max(0.0, math.degrees(hi))))
+        if self.regions is None:
+            self.regions = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=cands[0][1]))
+        yield
+        for k, (shift, axis) in enumerate(cands):
+            j = Joint(moving, reference, face, axis_vertices=axis, limits=(lo, hi), tangent=self.tangent)
+            m = FoldRangeMeasurement(
+                mesh, j, self.regions, relax=self.relax, step_degrees=self.step_degrees, max_degrees=ext
+            )
+            self.current = (k, shift, axis, m)
+            while not m.step():
+                self.posed = m.posed
+                yield
+            self.current = None
+            r = m.result()
+            self.done.append((shift, axis, r))
+            if r.covers((lo, hi)) and not r.cancelled:
+                break
+
+    def result(self) -> HingeProposal:
+        """The hinge chosen so far: the first measured fold-free over the limits, else the one fold-free
+        furthest on the limits' worse side (the earlier on ties); unmeasured, the geometric hinge."""
+        seconds = self._seconds if self._seconds is not None else time.perf_counter() - self._t0
+        if self.candidates is None:  # stopped before the candidates were computed: the geometric one
+            mesh, moving, reference, face, bend, offset, limits, regions = self._args
+            self.candidates = hinge_candidates(mesh, moving, reference, face, bend, offset, limits, regions, n_more=0)
+        done = self.done
+        if not done:
+            s0, a0 = self.candidates[0]
+            return HingeProposal(a0, 0, ((s0, a0, None),), False, seconds, self.cancelled)
+        lo, hi = self.limits
+        k = max(range(len(done)), key=lambda i: (done[i][2].covers((lo, hi)), _reach(done[i][2], lo, hi), -i))
+        return HingeProposal(
+            axis=done[k][1],
+            chosen=k,
+            candidates=tuple(done),
+            covers=bool(done[k][2].covers((lo, hi))),
+            seconds=seconds,
+            cancelled=self.cancelled,
+        )
+
+
 def propose_measured_axis(
     mesh,
     moving,
@@ -501,55 +646,33 @@ def propose_measured_axis(
     is posed alone (:func:`measured_fold_range`, up to the limits only) until one is fold-free
     over ``limits``; that one is chosen, else the one fold-free furthest on the limits' worse side
     (the smaller fraction of its limit reached). At most ``n_candidates`` are measured; each costs
-    one rig and up to ``limits / step + 3`` poses a side.
+    one rig and up to ``limits / step + 3`` poses a side. :class:`HingeSearch` is the same search a
+    pose at a time (this function runs it).
 
     ``measured`` False (the default without ``limits``): the geometric hinge, nothing posed.
-    ``progress(fraction)``: as :func:`measured_fold_range` (a true return stops: the best so far).
+    ``progress(fraction)``: after each pose; a true return stops the search (the best so far).
 
     Returns
     -------
     HingeProposal
     """
-    t0 = time.perf_counter()
-    if measured is None:
-        measured = limits is not None
-    if measured and limits is None:
-        raise ParameterError("a measured hinge proposal needs the joint's limits (low, high) in radians")
-    n = max(1, int(n_candidates)) if measured else 1
-    cands = hinge_candidates(mesh, moving, reference, face, bend, offset, limits, regions, n_more=n - 1)
-    if not measured:
-        return HingeProposal(cands[0][1], 0, ((cands[0][0], cands[0][1], None),), False, time.perf_counter() - t0)
-    lo, hi = (float(x) for x in limits)
-    ext = (min(180.0, max(0.0, -math.degrees(lo))), min(180.0, max(0.0, math.degrees(hi))))
-    if regions is None:
-        regions = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=cands[0][1]))
-    done, stop = [], [False]
-    for k, (shift, axis) in enumerate(cands):
-
-        def step(f, k=k):
-            if progress is not None and progress(min(1.0, (k + f) / len(cands))):
-                stop[0] = True
-                return True
-            return False
-
-        j = Joint(moving, reference, face, axis_vertices=axis, limits=(lo, hi), tangent=tangent)
-        m = measured_fold_range(
-            mesh, j, regions, relax=relax, step_degrees=step_degrees, max_degrees=ext, progress=step
-        )
-        done.append((shift, axis, m))
-        if (m.covers((lo, hi)) and not m.cancelled) or stop[0]:
-            break
-
-    def reach(m):  # the fraction of its limit each side is fold-free to, the worse side first
-        f = [m.low / lo if lo < 0 else 1.0, m.high / hi if hi > 0 else 1.0]
-        return (min(f), max(f))
-
-    k = max(range(len(done)), key=lambda i: (done[i][2].covers((lo, hi)), reach(done[i][2]), -i))
-    return HingeProposal(
-        axis=done[k][1],
-        chosen=k,
-        candidates=tuple(done),
-        covers=bool(done[k][2].covers((lo, hi))),
-        seconds=time.perf_counter() - t0,
-        cancelled=stop[0],
+    search = HingeSearch(
+        mesh,
+        moving,
+        reference,
+        face,
+        bend,
+        offset,
+        limits,
+        regions,
+        measured=measured,
+        n_candidates=n_candidates,
+        relax=relax,
+        step_degrees=step_degrees,
+        tangent=tangent,
     )
+    while not search.step():
+        if search.posed and progress is not None and progress(search.fraction):
+            search.cancel()
+            break
+    return search.result()

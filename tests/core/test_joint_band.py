@@ -111,3 +111,123 @@ def test_propose_measured_joint_widens_only_where_no_hinge_clears(bunny_ear):
     assert "widened past the reference contour by 0.5" in bp.describe()
     with pytest.raises(ParameterError, match="limits"):
         propose_measured_joint(mesh, moving, ref, face)
+
+
+# --- the search a pose at a time (BandSearch / HingeSearch: Joint from Selection's modal operator) ---
+
+
+def _one_shot(mesh, moving, reference, face, limits, n_candidates, offset=0.5):
+    """The one-shot search as it was before the step-wise one (8b91a23's propose_measured_axis and
+    propose_measured_joint, written out with the measurement they call): the oracle."""
+    from simplex_addon.core.joint_band import WIDEN_HINGES, WIDEN_STEPS
+    from simplex_addon.core.joint_range import measured_fold_range
+    from simplex_addon.core.joints import hinge_candidates
+
+    lo, hi = limits
+    ext = (min(180.0, max(0.0, -math.degrees(lo))), min(180.0, max(0.0, math.degrees(hi))))
+
+    def reach(m):
+        f = [m.low / lo if lo < 0 else 1.0, m.high / hi if hi > 0 else 1.0]
+        return (min(f), max(f))
+
+    cands = hinge_candidates(mesh, moving, reference, face, None, offset, limits, None, n_more=n_candidates - 1)
+    reg = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=cands[0][1]))
+    done = []
+    for shift, axis in cands:
+        m = measured_fold_range(
+            mesh, Joint(moving, reference, face, axis_vertices=axis, limits=limits), reg, max_degrees=ext
+        )
+        done.append((shift, axis, m))
+        if m.covers(limits):
+            break
+    k = max(range(len(done)), key=lambda i: (done[i][2].covers(limits), reach(done[i][2]), -i))
+    widened = []
+    if not done[k][2].covers(limits):
+        ranked = sorted(range(len(done)), key=lambda i: (i != k, tuple(-x for x in reach(done[i][2]))))[:WIDEN_HINGES]
+        for w in WIDEN_STEPS:
+            wreg = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=done[0][1], widen=w))
+            for i in ranked:
+                j = Joint(moving, reference, face, axis_vertices=done[i][1], limits=limits, widen=w)
+                widened.append((w, done[i][0], done[i][1], measured_fold_range(mesh, j, wreg, max_degrees=ext)))
+                if widened[-1][3].covers(limits):
+                    break
+            if widened and widened[-1][3].covers(limits):
+                break
+    options = [(0.0, done[k][1], done[k][2])] + [(w, a, m) for w, _, a, m in widened]
+    c = max(range(len(options)), key=lambda i: (options[i][2].covers(limits), reach(options[i][2]), -i))
+    return done, k, widened, options[c]
+
+
+def _same_range(a, b):
+    fields = ("low", "high", "low_fold", "high_fold", "low_folds", "high_folds", "samples", "between", "cancelled")
+    return all(getattr(a, f) == getattr(b, f) for f in fields)
+
+
+@pytest.fixture(scope="module")
+def bob_tip():
+    """bob's tip 4869: no hinge of the first four clears -10 / 120, the band widened once or twice does."""
+    mesh = _mesh("bob_tri.obj")
+    moving, ref, face, limits = _tip_layout(mesh, 4869)
+    return mesh, moving, ref, face, limits
+
+
+def test_the_search_a_pose_at_a_time_is_the_one_shot_search_to_the_bit(bob_tip):
+    """BandSearch stepped to the end (what propose_measured_joint runs) gives what the one-shot search
+    gave: the same hinges measured in the same order with the same samples, the same widened joints,
+    the same choice; its fraction rises from 0 to 1, and no step poses more than once."""
+    from simplex_addon.core.joint_band import BandSearch
+
+    mesh, moving, ref, face, limits = bob_tip
+    done, k, widened, (widen, axis, m) = _one_shot(mesh, moving, ref, face, limits, 4)
+    assert widened  # the layout takes the search into its second half
+    search = BandSearch(mesh, moving, ref, face, offset=0.5, limits=limits, n_candidates=4)
+    fractions, poses = [search.fraction], 0
+    while not search.step():
+        fractions.append(search.fraction)
+        poses += search.posed
+    bp = search.result()
+    assert fractions[0] == 0.0 and search.fraction == 1.0 and np.all(np.diff(fractions) >= -1e-12)
+    assert [(s, a) for s, a, _ in bp.hinge.candidates] == [(s, a) for s, a, _ in done] and bp.hinge.chosen == k
+    assert all(_same_range(x[2], y[2]) for x, y in zip(bp.hinge.candidates, done))
+    assert [(w, s, a) for w, s, a, _ in bp.widened] == [(w, s, a) for w, s, a, _ in widened]
+    assert all(_same_range(x[3], y[3]) for x, y in zip(bp.widened, widened))
+    assert (bp.widen, bp.axis) == (widen, axis) and _same_range(bp.measured, m) and not bp.cancelled
+    n_samples = sum(len(x[2].samples) for x in done) + sum(len(x[3].samples) for x in widened)
+    assert poses == n_samples  # a pose a step: what a timer tick of the operator does at most once
+
+
+def test_a_search_stopped_keeps_the_best_so_far(bob_tip):
+    """Stopped before anything is posed: the geometric hinge, unmeasured. Stopped in the hinge search:
+    the hinges measured so far, the one under way counted as far as it got. Stopped while a widened
+    band is measured: the best of the hinge search's choice and the bands measured; the words say
+    it stopped."""
+    from simplex_addon.core.joint_band import BandSearch
+
+    mesh, moving, ref, face, limits = bob_tip
+    geo = propose_axis_vertices(mesh, moving, ref, face, offset=0.5, limits=limits)
+    kw = dict(offset=0.5, limits=limits, n_candidates=4)
+    first = BandSearch(mesh, moving, ref, face, **kw)
+    first.cancel()
+    bp = first.result()
+    assert bp.cancelled and bp.axis == geo and bp.widen == 0.0 and bp.measured is None and not bp.covers
+    assert "not measured" in bp.describe() and "stopped" in bp.describe()
+
+    mid = BandSearch(mesh, moving, ref, face, **kw)
+    poses = 0
+    while poses < 30 and not mid.step():
+        poses += mid.posed
+    assert mid.phase == "hinge"
+    mid.cancel()
+    assert mid.step()  # nothing more is done once stopped
+    bp = mid.result()
+    assert bp.cancelled and bp.hinge.cancelled and not bp.widened and bp.hinge.candidates[-1][2].cancelled
+    assert bp.axis in [a for _, a, _ in bp.hinge.candidates] and "stopped before the end" in bp.describe()
+
+    late = BandSearch(mesh, moving, ref, face, **kw)
+    while late.phase == "hinge" or not late.posed:
+        assert not late.step()
+    late.cancel()
+    bp = late.result()
+    assert bp.cancelled and not bp.hinge.cancelled and len(bp.widened) == 1 and bp.widened[0][3].cancelled
+    assert bp.widen == 0.0 and bp.axis == bp.hinge.axis and bp.measured is bp.hinge.candidates[bp.hinge.chosen][2]
+    assert "stopped before the end" in bp.describe()
