@@ -598,6 +598,9 @@ def untangle_copy(mesh: SimplexMesh, target, distances) -> SimplexMesh:
 #: :func:`chart_untangle`: rings of B's triangles round a bad patch's, tried in turn, and passes over them.
 CHART_GROW = (4, 8, 16, 32)
 CHART_PASSES = 3
+#: :func:`chart_untangle`'s stages, in turn: ``"disc"`` (discs of B), ``"wide"`` (patches that are no disc: holes
+#: filled, bands on cylinders), ``"own"`` (every chart again, the nodes that are not bad keeping their place).
+CHART_STAGES = ("disc", "wide", "own")
 #: Signed cover above which no chart is tried. The charts judge each region on its own, so a copy that wraps part
 #: of B (bob -> eight's kept copy, 1.27) still has patches they clear: 711 folds / 8,011 crossings -> 25 / 4,690.
 CHART_MAX_COVER = 1.5
@@ -606,6 +609,9 @@ CHART_MAX_COVER = 1.5
 CHART_TURNED = 0.5
 #: Halvings of a cluster of bad nodes whose patch of B is no disc (round a tube of B's, or across a handle).
 CHART_SPLITS = 4
+#: The smallest barycentric coordinate a node may have among its neighbours in the chart to keep its place in the
+#: last stage of :func:`chart_untangle` (:func:`_own_weights`).
+CHART_OWN_MIN = 0.02
 #: Candidate triangles of B tested per point when lifting a chart point back onto B.
 CHART_CANDIDATES = 12
 #: The longest cylinder an annulus of B is laid on (its conformal modulus, height over circumference times 2 pi):
@@ -960,8 +966,28 @@ class _TargetCharts:
         return np.einsum("mj,mjk->mk", lam, self.v[self.t[k]]), found
 
 
-def _tutte(nb: np.ndarray, region: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """The ``region``'s chart positions solving each node = its three neighbours' mean, the others held at ``xy``."""
+def _own_weights(x: np.ndarray, seen: np.ndarray, allow: np.ndarray) -> np.ndarray:
+    """(m, 3) each node's barycentric coordinates among its three neighbours (``seen``, (m, 3, 2)) in the chart,
+    where all are above :data:`CHART_OWN_MIN` and ``allow``; a third each elsewhere (a folded or crossing node,
+    or one outside its neighbours' triangle)."""
+    a, b, c = seen[:, 0], seen[:, 1], seen[:, 2]
+    d = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    rx, ry = x[:, 0] - a[:, 0], x[:, 1] - a[:, 1]
+    with np.errstate(all="ignore"):
+        l1 = (rx * (c[:, 1] - a[:, 1]) - ry * (c[:, 0] - a[:, 0])) / d
+        l2 = ((b[:, 0] - a[:, 0]) * ry - (b[:, 1] - a[:, 1]) * rx) / d
+    lam = np.stack([1.0 - l1 - l2, l1, l2], axis=1)
+    ok = allow & np.isfinite(lam).all(axis=1) & (lam > CHART_OWN_MIN).all(axis=1)
+    return np.where(ok[:, None], lam, 1.0 / 3.0)
+
+
+def _tutte(nb: np.ndarray, region: np.ndarray, xy: np.ndarray, own: np.ndarray | None = None) -> np.ndarray:
+    """The ``region``'s chart positions solving each node = its three neighbours' mean, the others held at ``xy``.
+
+    With ``own`` (an (n,) mask of the nodes that may keep their place), the mean is weighted by each such
+    node's barycentric coordinates among its neighbours at ``xy`` (:func:`_own_weights`): Floater's
+    embedding with positive weights, which leaves a node where it is when its neighbours stay.
+    """
     from scipy.sparse import coo_matrix
 
     idx = np.flatnonzero(region)
@@ -972,8 +998,14 @@ def _tutte(nb: np.ndarray, region: np.ndarray, xy: np.ndarray) -> np.ndarray:
     i = np.repeat(np.arange(len(idx)), 3)[inner.ravel()]
     j = row[nbi[inner]]
     m = len(idx)
-    a = coo_matrix((np.r_[np.full(m, 3.0), -np.ones(len(i))], (np.r_[np.arange(m), i], np.r_[np.arange(m), j])), (m, m))
-    held = np.where(inner[..., None], 0.0, xy[nbi]).sum(axis=1)
+    if own is None:
+        ij = (np.r_[np.arange(m), i], np.r_[np.arange(m), j])
+        a = coo_matrix((np.r_[np.full(m, 3.0), -np.ones(len(i))], ij), (m, m))
+        held = np.where(inner[..., None], 0.0, xy[nbi]).sum(axis=1)
+    else:
+        w = _own_weights(xy[idx], xy[nbi], own[idx])
+        a = coo_matrix((np.r_[np.ones(m), -w[inner]], (np.r_[np.arange(m), i], np.r_[np.arange(m), j])), (m, m))
+        held = (np.where(inner[..., None], 0.0, xy[nbi]) * w[..., None]).sum(axis=1)
     out = xy.copy()
     out[idx] = _solve2(a.tocsc(), held)
     return out
@@ -1057,7 +1089,7 @@ def _unwind(mesh: SimplexMesh, nb: np.ndarray, region: np.ndarray, on: np.ndarra
     return not (wind[bad] != 0).any()
 
 
-def _tutte_periodic(nb: np.ndarray, region: np.ndarray, cyl: np.ndarray, turns: np.ndarray) -> np.ndarray:
+def _tutte_periodic(nb: np.ndarray, region: np.ndarray, cyl: np.ndarray, turns: np.ndarray, own=None) -> np.ndarray:
     """:func:`_tutte` on a cylinder (s, theta): neighbour j of node i counts at theta_j + 2 pi turns[i, c]."""
     from scipy.sparse import coo_matrix
 
@@ -1069,23 +1101,31 @@ def _tutte_periodic(nb: np.ndarray, region: np.ndarray, cyl: np.ndarray, turns: 
     i = np.repeat(np.arange(len(idx)), 3)[inner.ravel()]
     j = row[nbi[inner]]
     m = len(idx)
-    a = coo_matrix((np.r_[np.full(m, 3.0), -np.ones(len(i))], (np.r_[np.arange(m), i], np.r_[np.arange(m), j])), (m, m))
     seen = cyl[nbi].copy()
     seen[..., 1] += 2.0 * np.pi * turns[idx]
-    held = np.where(inner[..., None], 0.0, seen).sum(axis=1)
-    held[:, 1] += 2.0 * np.pi * np.where(inner, turns[idx], 0).sum(axis=1)
+    if own is None:  # each neighbour a third (the sums times 3)
+        ij = (np.r_[np.arange(m), i], np.r_[np.arange(m), j])
+        a = coo_matrix((np.r_[np.full(m, 3.0), -np.ones(len(i))], ij), (m, m))
+        held = np.where(inner[..., None], 0.0, seen).sum(axis=1)
+        held[:, 1] += 2.0 * np.pi * np.where(inner, turns[idx], 0).sum(axis=1)
+    else:
+        w = _own_weights(cyl[idx], seen, own[idx])
+        a = coo_matrix((np.r_[np.ones(m), -w[inner]], (np.r_[np.arange(m), i], np.r_[np.arange(m), j])), (m, m))
+        held = (np.where(inner[..., None], 0.0, seen) * w[..., None]).sum(axis=1)
+        held[:, 1] += 2.0 * np.pi * (np.where(inner, turns[idx], 0) * w).sum(axis=1)
     out = cyl.copy()
-    a = a.tocsc()
-    out[idx] = _solve2(a, held)
+    out[idx] = _solve2(a.tocsc(), held)
     return out
 
 
-def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labels, mesh=None):
-    """One chart over a cluster of bad nodes: (region mask, the region's new positions) or None.
+def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labels, mesh=None, own=None, new=False):
+    """One chart over a cluster of bad nodes: (region mask, the region's new positions), or None.
 
     B's patch is the triangles within ``rings`` rings (by edges) of the cluster's closest triangles,
     flattened (:meth:`_TargetCharts.flatten`); the region is the copy's nodes whose closest
     triangles are within ``rings - 2`` of them (joined to the cluster), and its rim is held where it is.
+    With ``mesh``, a patch that is no disc has its holes filled or is laid on a cylinder; with ``new``
+    as well, a patch that is a disc as it is gives False (the discs' stage has judged it: not again).
     """
     s = np.flatnonzero(cluster)
     tri, bary = near
@@ -1095,6 +1135,8 @@ def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labe
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         flat = charts.flatten(patch)
+        if flat is not None and new:
+            return False
         if flat is None and mesh is not None:
             filled = charts.fill(patch)
             if (filled != patch).any():  # holes between scattered closest triangles: filled, inside the region's reach
@@ -1127,7 +1169,7 @@ def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labe
         xy[on] = charts.to_chart(row, uv, tri[on], bary[on])
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore")  # scipy's MatrixRankWarning for a singular system, caught just below
-            new = _tutte(nb, region, xy)
+            new = _tutte(nb, region, xy, own)
         if not np.isfinite(new[region]).all():
             return None  # a piece of the region with no rim (a singular system)
         at = new[region]
@@ -1138,7 +1180,7 @@ def _chart_region(p, nb, cluster, charts: _TargetCharts, near, held, rings, labe
             return None
         with np.errstate(all="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            new = _tutte_periodic(nb, region, xy, turns)
+            new = _tutte_periodic(nb, region, xy, turns, own)
         if not np.isfinite(new[region]).all():
             return None
         s_, th = new[region, 0], new[region, 1]
@@ -1161,7 +1203,9 @@ def _halves(cluster: np.ndarray, p: np.ndarray) -> tuple:
     return a, b
 
 
-def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW, passes: int = CHART_PASSES):
+def chart_untangle(
+    mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW, passes: int = CHART_PASSES, stages=CHART_STAGES
+):
     """Lay each patch of bad nodes out again in a chart of B: Tutte's layout in B's flattened patch, lifted back.
 
     :func:`untangle` and :func:`even_crowd` relax the copy in 3-D and project back onto B by closest
@@ -1186,7 +1230,12 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
     the copy's nodes are put at their neighbours' mean with the angle taken round the cylinder
     (:func:`_tutte_periodic`); a copy face that winds round the tube is first cancelled against one
     winding the other way (:func:`_unwind`). This second stage is kept only where it leaves fewer folds
-    or crossings than the discs did and neither more (armadillo -> torus.off: 2 / 30 -> 0 / 0).
+    or crossings than the discs did and neither more (armadillo -> torus.off: 2 / 30 -> 0 / 0). A third
+    stage charts every patch again with the nodes that are not bad keeping their barycentric
+    coordinates among their neighbours as weights (:func:`_own_weights`; positive, so still Floater's
+    embedding), which does not even a fine copy out into folds at the held rim (face -> lion's patch on
+    B: 2 folds -> 0, where the uniform layout gave 10), kept under the same rule. ``stages`` picks them
+    (:data:`CHART_STAGES`).
     """
     from .intersect import mesh_self_intersections
 
@@ -1242,9 +1291,11 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
             return all(after[k] <= _limit(k, before[k]) for k in after)
 
     p = p0.copy()
-    # first discs alone (the charts as they were); then, on what is left, holes filled and cylinders, kept only
-    # where they leave fewer folds or crossings and neither more than the discs did
-    for wide in (False, True):
+    # three stages, each on what the last left, and kept only where it leaves fewer folds or crossings and neither
+    # more: discs (the charts as they were); the patches that are no disc, holes filled or on cylinders; every
+    # chart again with the nodes that are not bad keeping their place among their neighbours (_own_weights)
+    for kind in stages:
+        wide, keeps = kind != "disc", kind == "own"
         if wide:
             if not (fold | cross).any():
                 break
@@ -1263,7 +1314,10 @@ def chart_untangle(mesh: SimplexMesh, target, *, distances=None, grow=CHART_GROW
                 todo = [(lab == k, 0) for k in range(int(lab.max()) + 1)]
                 while todo:
                     cluster, depth = todo.pop()
-                    got = _chart_region(p, nb, cluster, charts, near, held, factor, labels, mesh if wide else None)
+                    kind = dict(mesh=mesh if wide else None, own=~bad if keeps else None, new=wide and not keeps)
+                    got = _chart_region(p, nb, cluster, charts, near, held, factor, labels, **kind)
+                    if got is False:
+                        continue
                     if got is None:
                         if depth < CHART_SPLITS and cluster.sum() > 1:
                             todo += [(half, depth + 1) for half in _halves(cluster, p)]

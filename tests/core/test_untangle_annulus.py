@@ -98,3 +98,34 @@ def test_a_copy_face_wound_once_round_the_tube_is_unwound():
     assert res.taken and fold_count(res.mesh) == 0 and mesh_self_intersections(res.mesh).count == 0
     acc = fit_of(res.mesh, target, surface_distances)
     assert acc["p95_to_target"] < P95_TOL and acc["p95_from_target"] < P95_TOL
+
+
+def test_own_weights_keep_a_valid_layout_and_move_only_the_bad_node():
+    """Tutte with each good node's own barycentric weights (the last stage of chart_untangle) reproduces a valid
+    layout where it is (the uniform layout moves every node) and puts a bad node inside its neighbours' triangle."""
+    from simplex_addon.core.untangle import _grow, _tutte
+
+    mesh = converted("closed/torus.off")
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    seed = np.zeros(mesh.n_nodes, dtype=bool)
+    seed[0] = True
+    region = _grow(seed, nb, 4)
+    on = _grow(region, nb, 1)
+    c = mesh.points[0]
+    e1 = np.cross(c, [0.0, 0.0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(c / np.linalg.norm(c), e1)
+    xy = np.zeros((mesh.n_nodes, 2))
+    xy[on] = np.column_stack([(mesh.points[on] - c) @ e1, (mesh.points[on] - c) @ e2])  # a valid chart near node 0
+    uniform = _tutte(nb, region, xy)
+    assert np.abs(uniform[region] - xy[region]).max() > 1e-3
+    kept = _tutte(nb, region, xy, own=np.ones(mesh.n_nodes, dtype=bool))
+    assert np.abs(kept[region] - xy[region]).max() < 1e-9
+    moved = xy.copy()
+    moved[0] = xy[nb[0, 0]] + 3.0 * (xy[nb[0, 0]] - xy[0])  # node 0 thrown outside its neighbours' triangle
+    bad = np.ones(mesh.n_nodes, dtype=bool)
+    bad[0] = False
+    fixed = _tutte(nb, region, moved, own=bad)
+    a, b, d = fixed[nb[0]]
+    lam = np.linalg.solve(np.array([[b[0] - a[0], d[0] - a[0]], [b[1] - a[1], d[1] - a[1]]]), fixed[0] - a)
+    assert (lam > 0).all() and lam.sum() < 1  # inside its neighbours' triangle again
