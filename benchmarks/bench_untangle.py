@@ -27,6 +27,11 @@ not); seconds of the repair (one run on a shared machine: compare within a run o
    diagonal) and seconds. ``--save DIR`` keeps the copies handed to the hook (``A_B_k_in.npz``, the target and
    ``A_B_info.json``), ``--load DIR`` reads them back instead of planning (the plan takes minutes).
 
+5. ``--figure PATH``: the cylinder chart's figure (docs/images/annulus_chart.png): a band of torus.off round its
+   tube in the plane's annulus e^s (cos theta, sin theta), with one 6-node face of torus.off's dual spread round
+   the tube (red) before and after ``chart_untangle``. ``--no-relax`` (with ``--copies``): only the fit's copy and
+   ``untangle_copy``, not ``relax_copy``.
+
 Run:  .venv/bin/python benchmarks/bench_untangle.py [--crumpled-only] [--only A:B ...]
       (--only takes the pairs of bench_metamorphosis.py, e.g. sphere20k:torus spot:bob)
       .venv/bin/python benchmarks/bench_untangle.py --starts spot:bob armadillo:torus
@@ -222,7 +227,75 @@ def planned_copy(a_name: str, b_name: str, nodes, save: Path | None = None, load
     return handed[kept[-1]][0], MeshTarget(vb, tb), dt
 
 
-def copies_rows(a_name: str, b_name: str, nodes, save=None, load=None) -> str:
+def _png(path: Path, img: np.ndarray) -> None:
+    """An (h, w, 3) uint8 image as a PNG (zlib, no imaging library)."""
+    import struct
+    import zlib
+
+    h, w, _ = img.shape
+    raw = b"".join(b"\x00" + img[y].tobytes() for y in range(h))
+
+    def chunk(tag, data):
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+    head = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    Path(path).write_bytes(
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", head) + chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b"")
+    )
+
+
+def _lines(img, a, b, colour, left, scale, size, width=1):
+    """Segments a[k] -> b[k] (chart coordinates) drawn into the panel starting at column ``left``."""
+    for (x0, y0), (x1, y1) in zip(a, b):
+        t = np.linspace(0.0, 1.0, int(max(abs(x1 - x0), abs(y1 - y0)) * scale) + 2)
+        xs = (left + size / 2 + scale * (x0 + t * (x1 - x0))).astype(int)
+        ys = (size / 2 - scale * (y0 + t * (y1 - y0))).astype(int)
+        for dx in range(width):
+            for dy in range(width):
+                ok = (xs + dx >= 0) & (xs + dx < img.shape[1]) & (ys + dy >= 0) & (ys + dy < img.shape[0])
+                img[ys[ok] + dy, xs[ok] + dx] = colour
+
+
+def figure(path: Path, size: int = 420) -> str:
+    """Table 5's figure: B's band on its cylinder chart; a face wound round the tube, before and after the charts."""
+    vb, tb = bm.load_triangle_mesh(str(bm.DATA / "closed/torus.off"))
+    target, mesh = MeshTarget(vb, tb), core.from_triangles(vb, tb)
+    p = mesh.points.copy()
+    off, fv = np.asarray(mesh.face_offsets), np.asarray(mesh.face_vertices)
+    cen = np.array([p[fv[off[f] : off[f + 1]]].mean(axis=0) for f in range(len(off) - 1)])
+    f = int(np.argmax(cen[:, 0]))
+    n = fv[off[f] : off[f + 1]]
+    rho = np.hypot(p[n, 0], p[n, 1])
+    psi, r = np.arctan2(p[n, 1], p[n, 0]), np.hypot(p[n, 2], rho - 1.0)
+    phi = np.arctan2(p[n, 2], rho - 1.0).mean() + 2 * np.pi * np.arange(len(n)) / len(n)
+    p[n] = np.column_stack([(1 + r * np.cos(phi)) * np.cos(psi), (1 + r * np.cos(phi)) * np.sin(psi), r * np.sin(phi)])
+    bad = SimplexMesh(target.closest(p)[0], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+    res = un.chart_untangle(bad, target, distances=surface_distances)
+    c = vb[tb].mean(axis=1)
+    band = (np.abs(np.arctan2(c[:, 1], c[:, 0])) < 0.3) & (c[:, 0] > 0)
+    row, uv, _ = un._TargetCharts(target).flatten_annulus(band)
+    scale = (size / 2 - 8) / (np.abs(uv).max() * 1.05)
+    img = np.full((size, 3 * size, 3), 255, dtype=np.uint8)
+    tt = tb[band]
+    e = np.r_[tt[:, [0, 1]], tt[:, [1, 2]], tt[:, [2, 0]]]
+    wound = np.zeros(mesh.n_nodes, dtype=bool)
+    wound[n] = True
+    for panel, m in enumerate([None, bad, res.mesh]):
+        _lines(img, uv[row[e[:, 0]]], uv[row[e[:, 1]]], (200, 200, 200), panel * size, scale, size)
+        if m is None:
+            continue
+        tri, bary = target.closest(m.points, return_triangles=True)[2:]
+        xy = np.einsum("mj,mjk->mk", bary, uv[row[tb[tri]]])
+        i, j = np.repeat(np.arange(m.n_nodes), 3), np.asarray(m.neighbors).ravel()
+        ok = band[tri][i] & band[tri][j] & (i < j)
+        red = ok & wound[i] & wound[j]
+        _lines(img, xy[i[ok & ~red]], xy[j[ok & ~red]], (30, 60, 160), panel * size, scale, size)
+        _lines(img, xy[i[red]], xy[j[red]], (220, 30, 30), panel * size, scale, size, 2)
+    _png(path, img)
+    return f"{path}: folds / crossings {res.folds[0]} / {res.crossings[0]} -> {res.folds[1]} / {res.crossings[1]}"
+
+
+def copies_rows(a_name: str, b_name: str, nodes, save=None, load=None, relax=True) -> str:
     """Table 4: ``relax_copy`` (before) and ``untangle_copy`` (after) on the same copy."""
     from simplex_addon.core.fitting import fold_count
     from simplex_addon.core.intersect import mesh_self_intersections
@@ -240,7 +313,8 @@ def copies_rows(a_name: str, b_name: str, nodes, save=None, load=None) -> str:
         )
 
     rows.append(line("none (the fit's copy)", mesh, f"plan {plan_s:.0f}" if plan_s else "-"))
-    for name, fn in (("relax_copy (before)", un.relax_copy), ("untangle_copy (after)", un.untangle_copy)):
+    runs = (("relax_copy (before)", un.relax_copy), ("untangle_copy (after)", un.untangle_copy))
+    for name, fn in runs if relax else runs[1:]:
         t0 = time.perf_counter()
         out = fn(mesh, target, surface_distances)
         rows.append(line(name, out, f"{time.perf_counter() - t0:.1f}"))
@@ -255,13 +329,19 @@ def main(argv=None) -> int:
     ap.add_argument("--copies", nargs="*", default=[], help="table 4 only: the plan's repair before and after, A:B")
     ap.add_argument("--save", type=Path, default=None, help="with --copies: keep the copies handed to the hook here")
     ap.add_argument("--load", type=Path, default=None, help="with --copies: read the copies from here (no plan)")
+    ap.add_argument("--no-relax", action="store_true", help="with --copies: untangle_copy only, not relax_copy")
+    ap.add_argument("--figure", type=Path, default=None, help="only the cylinder chart's figure, written here")
     args = ap.parse_args(argv)
+    if args.figure is not None:
+        print(figure(args.figure))
+        return 0
     if args.copies:
         nodes_of = {(a, b): n for a, b, n in bm.PAIRS}
         print(COPIES_HEADER, flush=True)
         for pair in args.copies:
             a_name, b_name = pair.split(":")
-            print(copies_rows(a_name, b_name, nodes_of.get((a_name, b_name)), args.save, args.load), flush=True)
+            rows = copies_rows(a_name, b_name, nodes_of.get((a_name, b_name)), args.save, args.load, not args.no_relax)
+            print(rows, flush=True)
         return 0
     if args.starts:
         nodes_of = {(a, b): n for a, b, n in bm.PAIRS}
