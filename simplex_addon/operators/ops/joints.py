@@ -50,7 +50,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from mathutils import Vector
 
 from ... import core
-from ...core.joint_band import WIDEN_STEPS, propose_measured_joint
+from ...core.joint_band import WIDEN_STEPS, BandSearch
 from ...core.joint_range import MEASURE_STEP, FoldRangeMeasurement, measured_fold_range
 from ...core.joints import (
     DEFAULT_LIMITS,
@@ -515,12 +515,13 @@ def _start_measuring(op, context, name: str) -> None:
 
 
 def _props_to_spec(op, spec: dict, mesh, contours) -> dict:
-    """The spec with the operator's face, axis, limits and tangent applied (axis -1: proposed)."""
+    """The spec with the operator's face, axis, limits, tangent and band widening applied (axis -1:
+    proposed; Band Widened not given: the stored widening kept)."""
     moving = contours[spec["moving"]]["nodes"]
     spec["face"] = int(op.face)
     spec["limits"] = [float(op.limit_min), float(op.limit_max)]
     spec["tangent"] = int(bool(op.tangent))
-    if hasattr(op, "band_widen"):  # Joint from Selection's band proposal
+    if op.properties.is_property_set("band_widen") or "widen" not in spec:  # not given: the stored one kept
         if float(op.band_widen) > 0:
             spec["widen"] = float(op.band_widen)
         else:
@@ -619,6 +620,16 @@ class _JointProps:
         description="Tangent end condition at the moving contour: the rings either side turn with it, "
         "a sharp crease (wrinkles) instead of a smooth bend",
     )
+    band_widen: FloatProperty(
+        name="Band Widened",
+        default=0.0,
+        min=0.0,
+        soft_max=2.0,
+        description="How far the band reaches past the reference contour into the fixed side, a fraction of "
+        "its length between the contours (0: the paper's band, bounded by the reference contour). Joint from "
+        "Selection's Widen Band sets it where no hinge measures fold-free; Edit Joint keeps the stored one "
+        "unless it is changed (a change makes the measured range stale)",
+    )
 
 
 class _JointAdd(SimplexOperator, _JointProps):
@@ -651,7 +662,8 @@ class _JointAdd(SimplexOperator, _JointProps):
         layout.prop(self, "name")
         layout.prop_search(self, "moving", obj, "vertex_groups")
         layout.prop_search(self, "reference", obj, "vertex_groups")
-        for key in ("face", "axis_a", "axis_b", "axis_shift", "limit_min", "limit_max", "tangent", "measure_step"):
+        keys = ("face", "axis_a", "axis_b", "axis_shift", "limit_min", "limit_max", "tangent", "band_widen")
+        for key in keys + ("measure_step",):
             layout.prop(self, key)
 
     def run(self, context):  # (SimplexOperator.execute runs it)
@@ -759,18 +771,28 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
         "the bend (needs Measure Hinges)",
     )
 
-    band_widen: FloatProperty(
-        name="Band Widened",
-        default=0.0,
-        min=0.0,
-        description="How far the band reaches past the reference contour, a fraction of its length "
-        "(0: the paper's band; set by Widen Band)",
-    )
+    def draw(self, context):  # the redo panel: the shared properties, then the search's
+        _JointAdd.draw(self, context)
+        for key in ("bend", "hinge_measured", "band_measured"):
+            self.layout.prop(self, key)
 
-    def invoke(self, context, event):
-        return self.execute(context)
+    def run(self, context):  # execute: the search at once (scripts, tests, the background, redo)
+        search = self._prepare(context)
+        if search is not None:
+            wm = context.window_manager
+            wm.progress_begin(0, 1000)
+            try:
+                while not search.step():
+                    if search.posed:
+                        wm.progress_update(int(1000 * search.fraction))
+            finally:
+                wm.progress_end()
+            self._apply(search.result())
+        return self._add(context)
 
-    def run(self, context):
+    def _prepare(self, context):
+        """The selection read into the operator's contours, face and hinge; the measured search still to
+        run (a core.joint_band.BandSearch, nothing posed yet), or None where nothing is to be measured."""
         self._hinge_note, self._hinge_range, self._hinge_axis = "", None, None
         obj = context.active_object
         mesh = self.read_simplex(obj)
@@ -795,62 +817,179 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
             self.moving, self.reference = self.moving or a, self.reference or b
         if self.face < 0 and len(fsel):
             self.face = int(fsel[0])
-        moving = contours.get(_contour_name(self.moving))
-        if moving is not None and self.axis_a == -1:
-            on = np.asarray(moving["nodes"])[vsel[moving["nodes"]]]
-            if len(on) == 2:  # two picked vertices on the crease: they are the hinge
-                self.axis_a, self.axis_b = int(on[0]), int(on[1])
-            elif (self.bend != "AUTO" or self.hinge_measured) and _contour_name(self.reference) in contours:
-                bend = {
-                    "AUTO": None,
-                    "X": (1, 0, 0),
-                    "Y": (0, 1, 0),
-                    "Z": (0, 0, 1),
-                    "NX": (-1, 0, 0),
-                    "NY": (0, -1, 0),
-                    "NZ": (0, 0, -1),
-                }[self.bend]
-                face = self.face if self.face >= 0 else None
-                args = (
-                    mesh,
-                    core.Contour(moving["nodes"]),
-                    core.Contour(contours[_contour_name(self.reference)]["nodes"]),
-                    face,
-                )
-                limits = (float(self.limit_min), float(self.limit_max))
-                if self.hinge_measured and self.measure_step > 0:
-                    wm = context.window_manager
-                    wm.progress_begin(0, 1000)
-                    try:
-                        bp = propose_measured_joint(
-                            *args,
-                            bend=bend,
-                            offset=float(self.axis_shift),
-                            limits=limits,
-                            tangent=bool(self.tangent),
-                            step_degrees=float(self.measure_step),
-                            widen_steps=WIDEN_STEPS if self.band_measured else (),
-                            progress=lambda f: wm.progress_update(int(1000 * f)),
-                        )
-                    finally:
-                        wm.progress_end()
-                    hp = bp.hinge
-                    a, b = bp.axis
-                    self.band_widen = bp.widen
-                    if not bp.cancelled:
-                        self._hinge_range, self._hinge_axis = bp.measured, bp.axis
-                    n = len(hp.candidates) + len(bp.widened)
-                    self._hinge_note = f"hinge by measuring {n} ({bp.seconds:.1f} s): {bp.describe()}"
-                else:
-                    a, b = propose_axis_vertices(*args, bend=bend, offset=float(self.axis_shift), limits=limits)
-                self.axis_a, self.axis_b = a, b
         if self.name == "joint":
             self.name = f"{_contour_name(self.moving)}"
-        return self._add(context)
+        moving = contours.get(_contour_name(self.moving))
+        if moving is None or self.axis_a != -1:
+            return None
+        on = np.asarray(moving["nodes"])[vsel[moving["nodes"]]]
+        if len(on) == 2:  # two picked vertices on the crease: they are the hinge
+            self.axis_a, self.axis_b = int(on[0]), int(on[1])
+            return None
+        if not ((self.bend != "AUTO" or self.hinge_measured) and _contour_name(self.reference) in contours):
+            return None
+        bend = {
+            "AUTO": None,
+            "X": (1, 0, 0),
+            "Y": (0, 1, 0),
+            "Z": (0, 0, 1),
+            "NX": (-1, 0, 0),
+            "NY": (0, -1, 0),
+            "NZ": (0, 0, -1),
+        }[self.bend]
+        face = self.face if self.face >= 0 else None
+        args = (
+            mesh,
+            core.Contour(moving["nodes"]),
+            core.Contour(contours[_contour_name(self.reference)]["nodes"]),
+            face,
+        )
+        limits = (float(self.limit_min), float(self.limit_max))
+        if not (self.hinge_measured and self.measure_step > 0):
+            self.axis_a, self.axis_b = propose_axis_vertices(
+                *args, bend=bend, offset=float(self.axis_shift), limits=limits
+            )
+            return None
+        return BandSearch(
+            *args,
+            bend=bend,
+            offset=float(self.axis_shift),
+            limits=limits,
+            tangent=bool(self.tangent),
+            step_degrees=float(self.measure_step),
+            widen_steps=WIDEN_STEPS if self.band_measured else (),
+        )
+
+    def _apply(self, bp) -> None:
+        """The search's choice (a core.joint_band.BandProposal) into the operator: the hinge, the band's
+        widening, the chosen joint's measured range (kept as the joint's where it is complete) and the
+        report's words."""
+        hp = bp.hinge
+        self.axis_a, self.axis_b = (int(x) for x in bp.axis)
+        self.band_widen = bp.widen
+        if bp.measured is not None and not bp.measured.cancelled:
+            self._hinge_range, self._hinge_axis = bp.measured, bp.axis
+        n = sum(m is not None for _, _, m in hp.candidates) + len(bp.widened)
+        self._hinge_note = f"hinge by measuring {n} ({bp.seconds:.1f} s): {bp.describe()}"
+
+    # -- in Blender's window: the search a pose a timer tick (Esc stops it; the best so far is kept) --
+
+    def invoke(self, context, event):
+        if not _ui_running():  # no events: search at once
+            return self.execute(context)
+        obj = context.active_object
+        try:
+            search = self._prepare(context)
+            digest = positions_digest(obj) if search is not None else None
+        except core.SimplexError as exc:
+            return self.refuse(exc, self.failure.format(op=self, obj=obj))
+        if search is None:
+            return self._add(context)
+        self._search, self._obj, self._digest = search, obj, digest
+        wm = context.window_manager
+        wm.progress_begin(0, 1000)
+        self._timer = wm.event_timer_add(0.01, window=context.window)
+        wm.modal_handler_add(self)
+        self._status(context)
+        return {"RUNNING_MODAL"}
+
+    def _status(self, context, text=None) -> None:
+        search = getattr(self, "_search", None)
+        if text is None and search is not None:
+            if search.phase == "hinge":
+                hs = search.hinge
+                k = len(hs.done) + (hs.current is not None)
+                what = f"hinge {max(k, 1)} of up to {hs.n}"
+            else:
+                cur = search.current
+                what = f"the band widened by {cur[0]:g}" if cur is not None else "the widened band"
+            text = (
+                f"Joint from Selection: measuring {what} by posing it, {100 * search.fraction:.0f} % "
+                "(Esc stops: the best hinge found so far is kept)"
+            )
+        workspace = getattr(context, "workspace", None)
+        if workspace is not None:
+            workspace.status_text_set(text)
+
+    def _end(self, context) -> None:
+        timer = getattr(self, "_timer", None)
+        if timer is not None:
+            context.window_manager.event_timer_remove(timer)
+            self._timer = None
+        context.window_manager.progress_end()
+        self._status(context, None)
+        self._search = None
+
+    def _finish(self, context, stopped: bool):
+        """The search's choice applied and the joint added (its measured range kept where complete; after
+        Esc an incomplete one is not measured again here: the joint keeps the estimate)."""
+        search, obj = self._search, self._obj
+        bp = search.result()
+        self._end(context)
+        try:
+            if context.active_object != obj or context.mode != "OBJECT":
+                raise core.ParameterError(
+                    f"the active object or mode changed while the hinge was searched ({obj.name!r} in Object "
+                    "Mode is needed): nothing added, run Joint from Selection again"
+                )
+            if positions_digest(obj) != self._digest:
+                raise core.ParameterError(
+                    f"{obj.name!r} changed while the hinge was searched: nothing added, run Joint from Selection again"
+                )
+        except ReferenceError:
+            self.report({"ERROR"}, "the object was removed while the hinge was searched: nothing added")
+            return {"CANCELLED"}
+        except core.SimplexError as exc:
+            return self.refuse(exc, self.failure.format(op=self, obj=obj))
+        self._apply(bp)
+        if not stopped:
+            return self._add(context)
+        kept = "the geometric hinge, unmeasured" if bp.measured is None else "the best hinge found so far"
+        if bp.widen > 0:
+            kept = f"the best joint found so far (the band widened by {bp.widen:g})"
+        step = float(self.measure_step)
+        if self._hinge_range is None:
+            self.measure_step = 0.0  # not measured now: Esc asked to stop posing (the joint keeps the estimate)
+        try:
+            out = self._add(context)
+        finally:
+            self.measure_step = step
+        if out == {"FINISHED"}:
+            self.report(
+                {"WARNING"},
+                f"the hinge search was stopped (Esc) at {100 * search.fraction:.0f} % after {bp.seconds:.1f} s: "
+                f"joint {self.name!r} has {kept}"
+                + (
+                    "; its fold-free range is not measured (the estimate), Measure in the Joints panel measures it"
+                    if self._hinge_range is None
+                    else "; its measured range is kept"
+                ),
+            )
+        return out
+
+    def modal(self, context, event):
+        if getattr(self, "_search", None) is None:
+            return {"CANCELLED"}
+        if event.type == "ESC" and event.value == "PRESS":
+            self._search.cancel()
+            return self._finish(context, stopped=True)
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        try:
+            t = time.perf_counter()
+            while time.perf_counter() - t < 0.05:  # a few poses a tick where they are fast, one where slow
+                if self._search.step():
+                    return self._finish(context, stopped=False)
+            context.window_manager.progress_update(int(1000 * self._search.fraction))
+            self._status(context)
+        except (core.SimplexError, ReferenceError) as exc:
+            self._end(context)
+            return self.refuse(exc, "Cannot make a joint from the selection")
+        return {"RUNNING_MODAL"}
 
 
 class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Operator):
-    """Change a joint (contours, face, hinge, limits, tangent ends) without removing it; its bone follows"""
+    """Change a joint (contours, face, hinge, limits, tangent ends, band widening) without removing it; its bone follows"""  # noqa: E501  (the tooltip: one line)
 
     bl_idname = "object.simplex_joint_edit"
     bl_label = "Edit Joint"
@@ -872,6 +1011,7 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
             lo, hi = spec.get("limits", DEFAULT_LIMITS)
             self.limit_min, self.limit_max = lo, hi
             self.tangent = bool(spec.get("tangent", 0))
+            self.band_widen = float(spec.get("widen", 0.0))
         self._interactive = True  # the dialog's OK runs execute: measure in a modal operator after it
         return context.window_manager.invoke_props_dialog(self)
 
@@ -917,6 +1057,21 @@ class OBJECT_OT_simplex_joint_edit(SimplexOperator, _JointProps, bpy.types.Opera
         )
         _start_measuring(self, context, self.name)
         return {"FINISHED"}
+
+
+#: seconds of posing a timer tick of Measure Joint: as long as the UI took between two ticks (its redraw,
+#: other handlers), within these. A fixed 0.05 s measured at 5 % of the time where a redraw takes 1 s
+#: (Blender 4.3 with software GL, scripts/check_ui_window.sh); on a desktop it stays 0.05 s
+MODAL_SLICE = (0.05, 0.25)
+
+
+def modal_slice(ui_seconds: float) -> float:
+    """The posing time of the next tick, given how long the UI took since the last one ended."""
+    lo, hi = MODAL_SLICE
+    return min(hi, max(lo, float(ui_seconds)))
+
+
+_clock = time.perf_counter  # (a test gives a clock of its own)
 
 
 class OBJECT_OT_simplex_joint_measure(SimplexOperator, bpy.types.Operator):
@@ -1024,6 +1179,7 @@ class OBJECT_OT_simplex_joint_measure(SimplexOperator, bpy.types.Operator):
         wm = context.window_manager
         wm.progress_begin(0, 1000)
         self._timer = wm.event_timer_add(0.01, window=context.window)
+        self._tick_end = None  # when the last tick's posing ended (the UI's time is from there)
         wm.modal_handler_add(self)
         self._status(context)
         return {"RUNNING_MODAL"}
@@ -1063,8 +1219,10 @@ class OBJECT_OT_simplex_joint_measure(SimplexOperator, bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
         try:
-            t = time.perf_counter()
-            while time.perf_counter() - t < 0.05:  # a few poses a tick where they are fast, one where slow
+            t = _clock()
+            end = getattr(self, "_tick_end", None)
+            budget = modal_slice(t - end if end is not None else 0.0)
+            while _clock() - t < budget:  # a few poses a tick where they are fast, one where slow
                 if self._job is None:
                     if not self._todo:
                         self._end(context)
@@ -1077,6 +1235,7 @@ class OBJECT_OT_simplex_joint_measure(SimplexOperator, bpy.types.Operator):
             frac = (k + (self._job[2].fraction if self._job is not None else 0.0)) / self._n
             context.window_manager.progress_update(int(1000 * frac))
             self._status(context)
+            self._tick_end = _clock()
         except (core.SimplexError, ReferenceError) as exc:
             self._end(context)
             return self.refuse(exc, "Cannot measure the joints" + (f" ({'; '.join(self._done)})" if self._done else ""))

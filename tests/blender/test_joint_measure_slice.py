@@ -1,0 +1,99 @@
+"""Measure Joint's timer ticks pose for as long as the UI took between them (MODAL_SLICE).
+
+In a real Blender 4.3 window with software GL (scripts/check_ui_window.sh) a redraw took about a
+second, and a fixed 0.05 s of posing a tick left the measurement at 5 % of the wall time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import bpy
+from test_joint_measured import limb  # noqa: F401  (the fixture)
+
+from simplex_addon.operators.ops import joints as joint_ops
+from simplex_addon.operators.ops.joints import load_joints
+
+
+class Event:
+    def __init__(self, kind):
+        self.type = kind
+
+
+class Clock:
+    """A clock that moves 0.01 s each time it is read, and by ``wait`` when the UI takes time."""
+
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        self.now += 0.01
+        return self.now
+
+    def wait(self, seconds):
+        self.now += seconds
+
+
+def _stand():
+    op = joint_ops.OBJECT_OT_simplex_joint_measure
+
+    class Stand:  # the operator's methods on a plain object (a bpy operator cannot be made by hand)
+        _targets, _setup, _begin, _store, _summary, _status, _end, modal = (
+            op._targets,
+            op._setup,
+            op._begin,
+            op._store,
+            op._summary,
+            op._status,
+            op._end,
+            op.modal,
+        )
+        refuse, failure, name, measure_step, _timer, _tick_end = op.refuse, op.failure, "", 1.0, None, None
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, msg):
+            self.reports.append((kind, msg))
+
+    return Stand()
+
+
+def test_a_tick_poses_as_long_as_the_ui_took_within_bounds(limb, monkeypatch):  # noqa: F811
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow",
+        moving="crease",
+        reference="ref",
+        axis_a=a,
+        axis_b=b,
+        limit_min=0.0,
+        limit_max=math.radians(120),
+        measure_step=0.0,
+    ) == {"FINISHED"}
+    clock = Clock()
+    monkeypatch.setattr(joint_ops, "_clock", clock)
+    self = _stand()
+    self._setup(bpy.context)
+
+    def tick(ui_seconds):
+        clock.wait(ui_seconds)
+        run = self._job[2] if self._job is not None else None
+        before = len(run.samples) if run is not None else 0
+        assert self.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+        return len(self._job[2].samples) - (before if run is self._job[2] else 0)
+
+    fast = tick(0.0)  # the first tick, and a UI that redraws at once: the floor, 0.05 s
+    slow = tick(0.2)  # a UI that took 0.2 s (a slow redraw): as long
+    capped = tick(30.0)  # however slow the UI, a tick stays within 0.25 s
+    again = tick(0.001)
+    lo, hi = joint_ops.MODAL_SLICE
+    assert (lo, hi) == (0.05, 0.25)
+    assert 3 <= fast <= 6 and 3 <= again <= 6, (fast, again)  # 0.01 s a read of the clock
+    assert 17 <= slow <= 22 and 22 <= capped <= 26, (slow, capped)
+    assert joint_ops.modal_slice(-1.0) == lo and joint_ops.modal_slice(math.inf) == hi
+    for _ in range(1000):  # to the end: the range is stored as before
+        clock.wait(0.3)
+        if self.modal(bpy.context, Event("TIMER")) == {"FINISHED"}:
+            break
+    assert "measured" in load_joints(obj)[0]
