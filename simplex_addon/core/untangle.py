@@ -1314,8 +1314,8 @@ def chart_untangle(
                 todo = [(lab == k, 0) for k in range(int(lab.max()) + 1)]
                 while todo:
                     cluster, depth = todo.pop()
-                    kind = dict(mesh=mesh if wide else None, own=~bad if keeps else None, new=wide and not keeps)
-                    got = _chart_region(p, nb, cluster, charts, near, held, factor, labels, **kind)
+                    how = dict(mesh=mesh if wide else None, own=~bad if keeps else None, new=wide and not keeps)
+                    got = _chart_region(p, nb, cluster, charts, near, held, factor, labels, **how)
                     if got is False:
                         continue
                     if got is None:
