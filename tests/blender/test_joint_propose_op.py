@@ -17,8 +17,9 @@ from simplex_addon.core.io import load_triangle_mesh
 from simplex_addon.core.joint_checks import joint_report
 from simplex_addon.core.joints import JointRig, propose_axis_vertices
 from simplex_addon.operators import bridge
+from simplex_addon.operators.ops import joints as joint_ops
 from simplex_addon.operators.ops.contours import save_contours
-from simplex_addon.operators.ops.joints import core_joints, load_joints
+from simplex_addon.operators.ops.joints import core_joints, load_joints, measure_key, measure_state, save_joints
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "core"))
 from _joint_fixtures import HAND  # noqa: E402
@@ -107,3 +108,168 @@ def test_joint_from_selection_widens_the_band_where_no_hinge_clears(capfd):
     assert _from_selection(face, limits, hinge_measured=False, band_widen=0.25) == {"FINISHED"}
     (spec,) = load_joints(obj)
     assert spec["widen"] == 0.25 and core_joints(obj, [spec])[0].widen == 0.25
+
+
+# --- Joint from Selection in Blender's window: the search a pose a timer tick, Esc keeps the best so far ---
+
+
+class _Event:
+    def __init__(self, kind, value="PRESS"):
+        self.type, self.value = kind, value
+
+
+def _stand(**props):
+    """Joint from Selection's methods on a plain object (a bpy operator cannot be made by hand), with
+    its properties' defaults and ``props``; ``properties.is_property_set`` as Blender answers it (a
+    property given or assigned)."""
+    op = joint_ops.OBJECT_OT_simplex_joint_from_selection
+    names = "run _prepare _apply invoke _status _end _finish modal _add read_simplex refuse report".split()
+    defaults = {
+        "name": "joint",
+        "moving": "",
+        "reference": "",
+        "axis_offset": -1,
+        "face": -1,
+        "axis_a": -1,
+        "axis_b": -1,
+        "axis_shift": 0.5,
+        "limit_min": joint_ops.DEFAULT_LIMITS[0],
+        "limit_max": joint_ops.DEFAULT_LIMITS[1],
+        "measure_step": 5.0,
+        "tangent": False,
+        "band_widen": 0.0,
+        "bend": "AUTO",
+        "hinge_measured": True,
+        "band_measured": True,
+    }
+
+    class Props:
+        def __init__(self, stand):
+            self.stand = stand
+
+        def is_property_set(self, key):
+            return key in self.stand._given
+
+    class Stand:
+        failure = op.failure
+
+        def __init__(self):
+            object.__setattr__(self, "_given", set())
+            self.reports, self.properties, self._timer = [], Props(self), None
+            for k, v in defaults.items():
+                object.__setattr__(self, k, float(np.float32(v)) if isinstance(v, float) else v)
+            for k, v in props.items():
+                setattr(self, k, v)
+
+        def __setattr__(self, key, value):
+            if key in defaults:
+                self._given.add(key)
+                if isinstance(defaults[key], float):
+                    value = float(np.float32(value))  # as a FloatProperty holds it
+            object.__setattr__(self, key, value)
+
+        def report(self, kind, msg):
+            self.reports.append((set(kind), msg))
+
+    for n in names:
+        if n != "report":
+            setattr(Stand, n, getattr(op, n))
+    return Stand()
+
+
+def _modal_start(stand, obj):
+    stand._search = stand._prepare(bpy.context)
+    stand._obj, stand._digest = obj, joint_ops.positions_digest(obj)
+    assert stand._search is not None
+
+
+def test_joint_from_selection_in_the_window_searches_a_pose_a_tick_as_the_script_does(capfd):
+    """bob tip 4869: the modal search (a slice of poses a timer event, other events passed through)
+    run to the end adds the joint the synchronous operator adds: the same hinge, widening and
+    measured range, the range not measured twice."""
+    obj, mesh, (moving, ref, face, limits) = _bob_tip()
+    kw = dict(name="tip", moving="crease", reference="ref", face=face, limit_min=limits[0], limit_max=limits[1])
+    stand = _stand(**kw)
+    _modal_start(stand, obj)
+    ticks = 0
+    while True:
+        out = stand.modal(bpy.context, _Event("TIMER"))
+        ticks += 1
+        if out != {"RUNNING_MODAL"}:
+            break
+        if ticks == 2:
+            assert stand.modal(bpy.context, _Event("MOUSEMOVE")) == {"PASS_THROUGH"}  # the UI goes on
+    assert out == {"FINISHED"} and ticks > 10
+    assert not any(kind == {"ERROR"} for kind, _ in stand.reports)
+    (modal_spec,) = load_joints(obj)
+    assert bpy.ops.object.simplex_joint_remove(name="tip") == {"FINISHED"}
+    assert _from_selection(face, limits) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    for key in ("axis", "axis_nodes", "widen", "face", "limits"):
+        assert modal_spec.get(key) == spec.get(key), key
+    m0, m1 = modal_spec["measured"], spec["measured"]
+    assert m0["range"] == m1["range"] and m0["fold"] == m1["fold"] and m0["key"] == m1["key"]
+    assert any("hinge by measuring" in msg and "fold-free -10° to 120°" in msg for _, msg in stand.reports)
+
+
+def test_joint_from_selection_stopped_by_esc_keeps_the_best_hinge_so_far(capfd):
+    """Esc before anything is posed: the geometric hinge, added with the estimate (not measured: the
+    user asked to stop posing), and the report says so. Esc half-way through the second hinge: the
+    better of the two measured so far, its complete measurement stored as the joint's range."""
+    obj, mesh, (moving, ref, face, limits) = _bob_tip()
+    geo = propose_axis_vertices(mesh, moving, ref, face, offset=0.5, limits=limits)
+    kw = dict(moving="crease", reference="ref", face=face, limit_min=limits[0], limit_max=limits[1])
+    stand = _stand(name="first", **kw)
+    _modal_start(stand, obj)
+    assert stand.modal(bpy.context, _Event("ESC")) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert set(core_joints(obj, [spec])[0].axis_vertices) == set(geo) and "measured" not in spec
+    assert stand.measure_step == 5.0  # the setting is kept for the next run
+    said = " ".join(msg for _, msg in stand.reports)
+    assert "stopped (Esc)" in said and "the geometric hinge, unmeasured" in said and "not measured" in said
+
+    assert bpy.ops.object.simplex_joint_remove(name="first") == {"FINISHED"}
+    stand = _stand(name="second", **kw)
+    _modal_start(stand, obj)
+    while len(stand._search.hinge.done) < 1 or stand._search.hinge.current is None:
+        assert stand.modal(bpy.context, _Event("TIMER")) == {"RUNNING_MODAL"}
+    first = stand._search.hinge.done[0]
+    assert stand.modal(bpy.context, _Event("ESC")) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    (joint,) = core_joints(obj, [spec])
+    assert set(joint.axis_vertices) == set(first[1])  # the geometric hinge (97 degrees) beats a half-measured one
+    assert spec["measured"]["range"] == [first[2].low, first[2].high]  # kept, complete: not measured again
+    said = " ".join(msg for _, msg in stand.reports)
+    assert "stopped (Esc)" in said and "its measured range is kept" in said and "stopped before the end" in said
+
+
+def test_edit_and_add_joint_set_the_band_widening_and_an_edit_of_it_makes_the_range_stale():
+    """Band Widened in Add and Edit Joint: Add stores it; Edit keeps the stored one where it is not
+    given and changes it where it is (0: the paper's band again); a joint's measured range is stale
+    once its widening changes (it was measured on another band), and Edit measures it again."""
+    obj, mesh, (moving, ref, face, limits) = _bob_tip()
+    a, b = propose_axis_vertices(mesh, moving, ref, face, offset=0.5, limits=limits)
+    kw = dict(face=face, limit_min=limits[0], limit_max=limits[1])
+    assert bpy.ops.object.simplex_joint_add(
+        name="tip", moving="crease", reference="ref", axis_a=a, axis_b=b, band_widen=0.25, measure_step=5.0, **kw
+    ) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert spec["widen"] == 0.25 and core_joints(obj, [spec])[0].widen == 0.25
+    measured = spec["measured"]
+    assert measure_state(obj, spec)[0] == "measured"
+    assert bpy.ops.object.simplex_joint_edit(name="tip", measure_step=0.0, **kw) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert spec["widen"] == 0.25  # not given: kept
+    assert bpy.ops.object.simplex_joint_edit(name="tip", band_widen=0.5, measure_step=0.0, **kw) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert spec["widen"] == 0.5 and core_joints(obj, [spec])[0].widen == 0.5
+    spec["measured"] = measured  # the range measured on the band widened by 0.25
+    save_joints(obj, [spec])
+    assert measure_state(obj, load_joints(obj)[0])[0] == "stale"
+    assert bpy.ops.object.simplex_joint_edit(name="tip", band_widen=0.5, measure_step=5.0, **kw) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert spec["measured"]["key"] == measure_key(obj, spec) != measured["key"]
+    assert measure_state(obj, spec)[0] == "measured"
+    assert bpy.ops.object.simplex_joint_edit(name="tip", band_widen=0.0, measure_step=0.0, **kw) == {"FINISHED"}
+    (spec,) = load_joints(obj)
+    assert "widen" not in spec and core_joints(obj, [spec])[0].widen == 0.0

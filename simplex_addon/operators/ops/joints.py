@@ -885,7 +885,7 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
             return self.refuse(exc, self.failure.format(op=self, obj=obj))
         if search is None:
             return self._add(context)
-        self._search, self._obj, self._digest = search, obj, digest
+        self._search, self._obj, self._digest, self._tick_end = search, obj, digest, None
         wm = context.window_manager
         wm.progress_begin(0, 1000)
         self._timer = wm.event_timer_add(0.01, window=context.window)
@@ -976,12 +976,15 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
         try:
-            t = time.perf_counter()
-            while time.perf_counter() - t < 0.05:  # a few poses a tick where they are fast, one where slow
+            t = _clock()
+            end = getattr(self, "_tick_end", None)
+            budget = modal_slice(t - end if end is not None else 0.0)  # as Measure Joint's ticks
+            while _clock() - t < budget:  # a few poses a tick where they are fast, one where slow
                 if self._search.step():
                     return self._finish(context, stopped=False)
             context.window_manager.progress_update(int(1000 * self._search.fraction))
             self._status(context)
+            self._tick_end = _clock()
         except (core.SimplexError, ReferenceError) as exc:
             self._end(context)
             return self.refuse(exc, "Cannot make a joint from the selection")
