@@ -76,8 +76,8 @@ def test_sphere_around_one_two_or_three_vertices_is_refused_clearly(n):
 
 
 # ------------------------------------------------------------------ joints with an odd armature
-def _add_joint():
-    return bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm")
+def _add_joint():  # measure_step 0: the estimate (measuring is tested in test_joint_measured.py)
+    return bpy.ops.object.simplex_joint_add(name="knuckle", moving="knuckle", reference="palm", measure_step=0.0)
 
 
 def test_joint_armature_unlinked_from_the_scene_is_linked_back(finger, capfd):  # noqa: F811
@@ -87,7 +87,9 @@ def test_joint_armature_unlinked_from_the_scene_is_linked_back(finger, capfd):  
     for c in list(arm.users_collection):
         c.objects.unlink(arm)
     capfd.readouterr()
-    assert bpy.ops.object.simplex_joint_add(name="mid", moving="middle", reference="below_middle") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(
+        name="mid", moving="middle", reference="below_middle", measure_step=0.0
+    ) == {"FINISHED"}
     assert "was not in the scene: linked it back" in capfd.readouterr().out
     assert arm.name in bpy.context.view_layer.objects and "mid" in arm.data.bones
     for c in list(arm.users_collection):
@@ -106,7 +108,7 @@ def test_a_mesh_where_the_armature_should_be_is_refused_and_left_alone(finger): 
     obj[PROP_ARMATURE] = imposter
     bpy.context.view_layer.objects.active = obj
     with pytest.raises(RuntimeError, match="joint armature 'NotAnArmature' is a mesh object, not an armature"):
-        bpy.ops.object.simplex_joint_add(name="mid", moving="middle", reference="below_middle")
+        bpy.ops.object.simplex_joint_add(name="mid", moving="middle", reference="below_middle", measure_step=0.0)
     with pytest.raises(RuntimeError, match="is a mesh object, not an armature"):
         bpy.ops.object.simplex_joint_bake()
     n_verts = len(imposter.data.vertices)

@@ -49,7 +49,9 @@ def _scene():
         },
     )
     make_active(a)
-    assert bpy.ops.object.simplex_joint_add(name="hinge", moving="crease", reference="hold") == {"FINISHED"}
+    assert bpy.ops.object.simplex_joint_add(  # measure_step 0: the estimate (measuring is not what is fuzzed)
+        name="hinge", moving="crease", reference="hold", measure_step=0.0
+    ) == {"FINISHED"}
     make_active(a)
     assert bpy.ops.object.simplex_capture_rest() == {"FINISHED"}
     n, nf, k = len(a.data.vertices), len(a.data.polygons), len(a.data.loops)
