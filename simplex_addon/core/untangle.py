@@ -50,7 +50,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .fitting import FoldTest, MeshTarget
-from .geometry import node_areas
+from .geometry import face_fans, node_areas
 from .mesh import SimplexMesh
 
 __all__ = [
@@ -143,25 +143,15 @@ def _face_nodes(mesh: SimplexMesh, faces: np.ndarray) -> np.ndarray:
 
 
 class _Faces:
-    """Each face's centroid and vector area (the sum of its centroid fan's normals), by bincounts."""
+    """Each face's centroid and vector area (the sum of its centroid fan's normals): :func:`~.geometry.face_fans`,
+    with the mask of the faces that are not ends."""
 
     def __init__(self, mesh: SimplexMesh):
-        off = np.asarray(mesh.face_offsets, dtype=np.int64)
-        self.fv = np.asarray(mesh.face_vertices, dtype=np.int64)
-        self.sizes = np.diff(off)
-        self.nf = len(self.sizes)
-        self.fo = np.repeat(np.arange(self.nf), self.sizes)
-        nxt = np.arange(1, len(self.fv) + 1)
-        nxt[off[1:] - 1] = off[:-1]
-        self.nxt = self.fv[nxt]
+        self.mesh = mesh
         self.keep = ~np.asarray(mesh.face_is_end, dtype=bool)
 
     def __call__(self, p):
-        cen = np.stack([np.bincount(self.fo, p[self.fv, j], self.nf) for j in range(3)], axis=1)
-        cen /= np.maximum(self.sizes, 1)[:, None]
-        tri = np.cross(p[self.fv] - cen[self.fo], p[self.nxt] - cen[self.fo])
-        area = np.stack([np.bincount(self.fo, tri[:, j], self.nf) for j in range(3)], axis=1)
-        return cen, area
+        return face_fans(self.mesh, p)[:2]
 
 
 class _Near:
