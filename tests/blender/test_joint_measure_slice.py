@@ -97,3 +97,21 @@ def test_a_tick_poses_as_long_as_the_ui_took_within_bounds(limb, monkeypatch):  
         if self.modal(bpy.context, Event("TIMER")) == {"FINISHED"}:
             break
     assert "measured" in load_joints(obj)[0]
+
+
+def test_an_undo_while_measuring_stops_it_with_a_warning_not_an_error(limb):  # noqa: F811
+    """An undo (or a change in the redo panel of Add Joint, which undoes first) reloads the scene
+    under a running Measure Joint: it stops at the next tick and says so (in a real 4.3.2 window it
+    measured to the end of the joint on the old data, then reported "Cannot measure the joints:
+    StructRNA of type Object has been removed")."""
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow", moving="crease", reference="ref", axis_a=a, axis_b=b, limit_max=1.0, measure_step=0.0
+    ) == {"FINISHED"}
+    self = _stand()
+    self._setup(bpy.context)
+    assert self.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    bpy.data.objects.remove(obj)  # what an undo does to the object the operator holds
+    assert self.modal(bpy.context, Event("TIMER")) == {"CANCELLED"}
+    ((kind, msg),) = self.reports
+    assert kind == {"WARNING"} and "the scene was reloaded" in msg and "'elbow' keep(s) the estimate" in msg

@@ -1222,6 +1222,7 @@ class OBJECT_OT_simplex_joint_measure(SimplexOperator, bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
         try:
+            self._obj.name  # noqa: B018  (an undo reloaded the scene: ReferenceError, below)
             t = _clock()
             end = getattr(self, "_tick_end", None)
             budget = modal_slice(t - end if end is not None else 0.0)
@@ -1239,7 +1240,18 @@ class OBJECT_OT_simplex_joint_measure(SimplexOperator, bpy.types.Operator):
             context.window_manager.progress_update(int(1000 * frac))
             self._status(context)
             self._tick_end = _clock()
-        except (core.SimplexError, ReferenceError) as exc:
+        except ReferenceError:  # an undo, or a change in the redo panel (it undoes first), reloaded the scene
+            left = ([self._job[0]] if self._job is not None else []) + list(self._todo)
+            self._job = None
+            self._end(context)
+            self.report(
+                {"WARNING"},
+                "measuring stopped: the scene was reloaded (undo, or a change in the redo panel); "
+                f"{', '.join(repr(n) for n in left) or 'the joints'} keep(s) the estimate; Measure in the Joints "
+                "panel measures again",
+            )
+            return {"CANCELLED"}
+        except core.SimplexError as exc:
             self._end(context)
             return self.refuse(exc, "Cannot measure the joints" + (f" ({'; '.join(self._done)})" if self._done else ""))
         return {"RUNNING_MODAL"}
