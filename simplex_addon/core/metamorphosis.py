@@ -217,6 +217,8 @@ class MorphPlan:
     cover : tuple
         (signed, unsigned) cover of B by the copy (:func:`~.untangle.target_cover`): 1 where it covers B
         once, above where it wraps B more than once (no valid surface, whatever its accuracy).
+    start_inside : float or None
+        Share of the copy's starting nodes inside B (:func:`inside_share`; 0 for a start round B).
     """
 
     start: SimplexMesh
@@ -239,44 +241,48 @@ class MorphPlan:
     removed: list = field(default_factory=list)
     intersections: dict = field(default_factory=dict)
     cover: tuple = ()
+    start_inside: float | None = None
 
     def morph_legs(
         self, steps: int = 60, record_every: int = 5, hold: str = "volume", check: bool = True, callback=None
     ) -> list:
-        """Each of :attr:`legs` morphed (:func:`~.morph.morph`), and every recorded frame checked.
+        """Each of :attr:`legs` morphed as ``cli morph`` and Morph to Target bake them; every recorded frame checked.
+
+        The morph is :func:`.morph_legs.morph_legs`'s (each leg on its graded path, the closing and opening iris, the
+        steps shared out between the legs, each leg starting where the last ended, the area held where the volume
+        fails), not a plain :func:`~.morph.morph` per leg.
 
         Parameters
         ----------
-        steps, record_every, hold
-            :func:`~.morph.morph`'s, for every leg.
+        steps : int
+            Steps in all (shared out between the legs, :func:`.morph_legs.leg_steps`).
+        record_every, hold
+            Keys every ``record_every`` steps; what is held (``"volume"``, ``"area"`` or ``"target"``).
         check : bool
             Count folded nodes and self-intersections on every recorded state (:func:`check_frames`).
         callback : callable, optional
-            ``callback(leg, step, state)``; True stops (the legs so far are returned).
+            ``callback(fraction)`` with the progress; True stops (:class:`.morph_legs.Stopped` is raised).
 
         Returns
         -------
         list of dict
-            One per leg: ``mesh`` (its structure), ``result`` (the :class:`~.morph.MorphResult`),
-            ``frames`` (:func:`check_frames` of ``result.states``; empty without ``check``).
+            One per leg: ``mesh`` (its structure, at the positions it was morphed from), ``result`` (the
+            :class:`~.morph.MorphResult`), ``frames`` (:func:`check_frames` of ``result.states``; empty without
+            ``check``), ``hold`` (what was held), ``notes`` (:attr:`.morph_legs.LegsMorph.notes`).
         """
-        from .morph import morph
+        from .morph_legs import morph_legs
 
-        out = []
-        for i, (m, pts) in enumerate(self.legs):
-            stop = []
+        stop = [False]
 
-            def cb(k, x, i=i, stop=stop):
-                if callback is not None and callback(i, k, x):
-                    stop.append(True)
-                    return True
-                return False
+        def on_step(fraction):
+            if callback is not None and callback(fraction):
+                stop[0] = True
 
-            res = morph(m, pts, steps=steps, record_every=record_every, hold=hold, callback=cb)
-            out.append(dict(mesh=m, result=res, frames=check_frames(m, res.states) if check else []))
-            if stop:
-                break
-        return out
+        res = morph_legs(self, steps=steps, every=record_every, hold=hold, should_stop=lambda: stop[0], on_step=on_step)
+        return [
+            dict(mesh=m, result=r, frames=check_frames(m, r.states) if check else [], hold=res.hold, notes=res.notes)
+            for m, r in res.legs
+        ]
 
     @property
     def legs(self) -> list:
@@ -554,7 +560,7 @@ TURNED_COVER = 0.5
 COVER_SLACK = 0.05
 
 
-def _sphere_start(mesh: SimplexMesh, target_vertices: np.ndarray) -> np.ndarray:
+def _sphere_start(mesh: SimplexMesh, target_vertices: np.ndarray, radial: bool = False) -> np.ndarray:
     """A genus-0 copy's start on B's enclosing ellipsoid from its evened spherical embedding (one sheet round B).
 
     A's relaxed blob (:func:`_enclosing_blob`) keeps A's limbs (spot's blob fills 0.63 of its convex hull, the
@@ -562,19 +568,80 @@ def _sphere_start(mesh: SimplexMesh, target_vertices: np.ndarray) -> np.ndarray:
     covered B 1.24 times (a fifth of B bare, a twentieth under more than 3.5 sheets) and its fit 2.42 times.
     On the sphere every ray from the centre meets the copy once, as from an icosphere (sphere -> bob: 0.99).
     The harmonic embedding crowds A's limbs (spot's 5th percentile of node areas 8e-5 of the mean), so it
-    is evened first (:func:`_even_on_sphere`, :data:`SPHERE_PATIENCE`).
+    is evened first (:func:`_even_on_sphere`, :data:`SPHERE_PATIENCE`). ``radial``: see :func:`_onto_ellipsoid`.
     """
     x = _even_on_sphere(mesh, _spherical_embedding(mesh), patience=SPHERE_PATIENCE)
-    return _onto_ellipsoid(x, target_vertices)
+    return _onto_ellipsoid(x, target_vertices, radial=radial)
 
 
-def _onto_ellipsoid(x: np.ndarray, target_vertices: np.ndarray, scale: float = 1.1) -> np.ndarray:
-    """A blob (points round their centroid) stretched onto the ellipsoid enclosing B on B's principal axes."""
+#: Share of a start's nodes inside B (:func:`inside_share`) at most which it counts as enclosing B: a spherical start
+#: evened by its axes' RMS (:func:`_onto_ellipsoid`) that leaves more inside is also tried laid radially on the
+#: ellipsoid, where its copy is not clean (:func:`_tried_starts`).
+INSIDE_OK = 0.01
+
+
+def inside_share(points, target: MeshTarget) -> float:
+    """Share of ``points`` inside the closed triangle surface ``target``, by the side of their closest point.
+
+    The side is read against the angle-weighted pseudo-normal of the closest point's feature (the
+    triangle's normal inside it, the sum of the two triangles' normals on an edge, the angle-weighted
+    normal at a vertex), which gives the right sign for any point (Baerentzen and Aanaes 2005).
+    """
+    p = np.asarray(points, dtype=np.float64)
+    v, t = target.vertices, target.triangles
+    c, _, tri, bary = target.closest(p, return_triangles=True)
+    fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    # angle-weighted vertex normals
+    vn = np.zeros_like(v)
+    for k in range(3):
+        e1 = v[t[:, (k + 1) % 3]] - v[t[:, k]]
+        e2 = v[t[:, (k + 2) % 3]] - v[t[:, k]]
+        cos = np.einsum("ij,ij->i", e1, e2) / np.maximum(
+            np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300
+        )
+        np.add.at(vn, t[:, k], np.arccos(np.clip(cos, -1.0, 1.0))[:, None] * fn)
+    # edge normals: the two triangles' normals summed, per undirected edge
+    ea = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+    eb = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+    key = np.minimum(ea, eb) * len(v) + np.maximum(ea, eb)
+    keys, inv = np.unique(key, return_inverse=True)
+    en = np.zeros((len(keys), 3))
+    np.add.at(en, inv, np.tile(fn, (3, 1)))
+    tol = 1e-9
+    n = fn[tri].copy()
+    on = bary > tol  # the corners the closest point is not opposite to (3: inside the triangle)
+    cnt = on.sum(axis=1)
+    at_v = cnt == 1
+    if at_v.any():
+        corner = t[tri[at_v], np.argmax(on[at_v], axis=1)]
+        n[at_v] = vn[corner]
+    at_e = cnt == 2
+    if at_e.any():
+        off = np.argmin(on[at_e], axis=1)  # the corner opposite the edge
+        tt = t[tri[at_e]]
+        i0 = tt[np.arange(len(tt)), (off + 1) % 3]
+        i1 = tt[np.arange(len(tt)), (off + 2) % 3]
+        n[at_e] = en[np.searchsorted(keys, np.minimum(i0, i1) * len(v) + np.maximum(i0, i1))]
+    return float((np.einsum("ij,ij->i", p - c, n) < 0).mean()) if len(p) else 0.0
+
+
+def _onto_ellipsoid(x: np.ndarray, target_vertices: np.ndarray, scale: float = 1.1, radial: bool = False) -> np.ndarray:
+    """A blob (points round their centroid) stretched onto the ellipsoid enclosing B on B's principal axes.
+
+    ``radial``: ``x`` is a spherical embedding, and every node goes onto the ellipsoid along its direction from
+    the centre, so every node lies round B. Otherwise the blob's axes are evened by their RMS and its farthest
+    node put on the ellipsoid, which for a sphere sampled unevenly (a cut handle's crowded ends) squashes it and
+    leaves many nodes inside it, and so inside B (:func:`inside_share`: the cut kitten's sphere on bob 57 %).
+    """
     cx = x.mean(axis=0)
     _, sx, vxt = np.linalg.svd(x - cx, full_matrices=False)
     y = (x - cx) @ vxt.T
-    y /= np.sqrt((y**2).mean(axis=0))
-    y /= np.linalg.norm(y, axis=1).max()
+    if radial:
+        y /= np.maximum(np.linalg.norm(y, axis=1, keepdims=True), 1e-300)
+    else:
+        y /= np.sqrt((y**2).mean(axis=0))
+        y /= np.linalg.norm(y, axis=1).max()
     vb = np.asarray(target_vertices, dtype=np.float64)
     cb = vb.mean(axis=0)
     _, _, vbt = np.linalg.svd(vb - cb, full_matrices=False)
@@ -1283,7 +1350,7 @@ def plan_morph(
     where = {"step": "reading the target", "pair": f"the mesh ({mesh.n_nodes:,} nodes) -> the target"}
     g_a = mesh.counts.genus
     g_b = from_triangles(target_vertices, target_triangles).counts.genus  # bad targets are refused here
-    variants = _variants_for(g_a, g_b)
+    variants = _tried_starts(g_a, g_b)
     best, tried, first_error = None, [], None
     for variant in variants:
         if variant["start"] == "sphere" and best is not None and not _badness(best)[0]:
@@ -1292,6 +1359,8 @@ def plan_morph(
             plan = _plan_morph(
                 mesh, target_vertices, target_triangles, nodes=nodes, callback=callback, where=where, **variant
             )
+        except _SameStart:
+            continue  # a radial twin where the start is no sphere, or its evened placement already encloses B
         except (TopologyError, DivergenceError) as exc:  # another start may still find a T
             if first_error is None:
                 first_error = (exc, dict(where))
@@ -1334,9 +1403,13 @@ _VARIANTS = (
 )
 
 
+class _SameStart(Exception):
+    """A radial twin of a start (:func:`_variants_for`) that would repeat it: no sphere, or one already round B."""
+
+
 def _variant_name(v) -> str:
     name = {"blob": "blob", "own": "A's own shape", "sphere": "A's evened sphere"}[v["start"]]
-    return name + (", all of A's handles cut" if v["cut_all"] else "")
+    return name + (", all of A's handles cut" if v["cut_all"] else "") + (", laid round B" if v.get("radial") else "")
 
 
 def _variants_for(g_a: int, g_b: int) -> list:
@@ -1350,6 +1423,22 @@ def _variants_for(g_a: int, g_b: int) -> list:
     if 0 < g_a != g_b > 0:
         variants.sort(key=lambda v: not v["cut_all"])
     return variants
+
+
+def _tried_starts(g_a: int, g_b: int) -> list:
+    """:func:`_variants_for`'s starts, each that may be a sphere followed by its twin laid round B (``radial``).
+
+    A start that is a sphere (A cut to genus 0, or A's evened sphere) whose RMS-evened placement leaves more than
+    :data:`INSIDE_OK` of its nodes inside B (measured in :func:`_plan_morph`; else the twin is skipped) is tried
+    again, while the copy is not clean, with every node laid round B (radially on the enclosing ellipsoid,
+    :func:`_onto_ellipsoid`), and :func:`_better` keeps the cleaner copy. A start through B is pulled onto it from
+    both sides and may turn over (kitten -> bob's cut sphere: 57 % of its nodes inside bob, the copy's cover
+    -0.09 / 2.71; laid round bob 0.99, clean), but not always (torus.off -> fertility's radial copy was the worse,
+    and torus.off -> eight's evened cut start, 51 % inside, gives a clean copy whose legs open as an iris; from the
+    radial one the opening was refused). The twin comes after its start, so a pair whose copy is clean is unchanged.
+    """
+    variants = _variants_for(g_a, g_b)
+    return [w for v in variants for w in (v, dict(v, radial=True)) if v["start"] != "own" or w is v]
 
 
 def _variant_applies(variant, g_a: int, g_b: int) -> bool:
@@ -1419,7 +1508,8 @@ def _badness_text(plan) -> str:
     return (
         f"({100 * a['mean_to_target']:.2f} / {100 * a['p95_to_target']:.2f} %, {100 * a['mean_from_target']:.2f} / "
         f"{100 * a['p95_from_target']:.2f} %, {plan.folds} folded nodes, {plan.intersections.get('copy', 0)} crossings"
-        + (f", covers the target {plan.cover[0]:.2f} times)" if plan.cover else ")")
+        + (f", covers the target {plan.cover[0]:.2f} times" if plan.cover else "")
+        + (f", {100 * plan.start_inside:.0f} % of its start inside it)" if plan.start_inside is not None else ")")
     )
 
 
@@ -1463,6 +1553,7 @@ def _plan_morph(
     where=None,
     start: str = "blob",
     cut_all: bool = CUT_ALL,
+    radial: bool = False,
 ) -> MorphPlan:
     """Compute T(A -> B) for a morph of ``mesh`` (A) into a triangle surface B of another structure.
 
@@ -1515,7 +1606,9 @@ def _plan_morph(
         from .morph_ends import plan_open_target
 
         def closed(v, t):
-            return _plan_morph(mesh, v, t, nodes=nodes, callback=callback, where=where, start=start, cut_all=cut_all)
+            return _plan_morph(
+                mesh, v, t, nodes=nodes, callback=callback, where=where, start=start, cut_all=cut_all, radial=radial
+            )
 
         return plan_open_target(mesh, vb, tb, closed, parts=_ends_parts(), callback=callback, where=where)
     # ---- T before the fit, on A itself: ends closed, extra handles cut (both seen at frame 0)
@@ -1537,9 +1630,10 @@ def _plan_morph(
     n = max(n, cur.n_nodes)
     target = MeshTarget(vb, tb)
     where["step"] = "the copy's starting blob"
-    blob = None
+    blob, sphere_points = None, None
     if start == "sphere" and cur.counts.genus == 0:
-        blob = _sphere_start(cur, vb)  # one sheet round B, A's limbs laid out on the sphere
+        # one sheet round B, A's limbs laid out on the sphere (_sphere_start)
+        sphere_points = _even_on_sphere(cur, _spherical_embedding(cur), patience=SPHERE_PATIENCE)
     elif start == "own" and not n_cuts:
         blob = _onto_ellipsoid(cur.points, vb)  # A's own shape (its handles where A has them) on B's frame
     elif len(pre) and cur.counts.genus == 0:
@@ -1547,8 +1641,19 @@ def _plan_morph(
         sphere_points = _spherical_embedding(cur)
         if n_cuts and cut_all and EVEN_CUT_START:
             sphere_points = _even_on_sphere(cur, sphere_points)  # a cut handle's tube crowds its ends conformally
-        if fold_count(cur, sphere_points) == 0:
-            blob = _onto_ellipsoid(sphere_points, vb)
+        if fold_count(cur, sphere_points) != 0:
+            sphere_points = None
+    start_inside = None
+    if sphere_points is not None:
+        blob = _onto_ellipsoid(sphere_points, vb)
+        start_inside = inside_share(blob, target)
+        if radial:
+            if start_inside <= INSIDE_OK:
+                raise _SameStart("the evened spherical start already encloses the target")
+            blob = _onto_ellipsoid(sphere_points, vb, radial=True)  # every node round B (kitten -> bob: 57 % -> 0)
+            start_inside = inside_share(blob, target)
+    elif radial:
+        raise _SameStart("no spherical start here")
     if blob is None:
         try:
             blob = _enclosing_blob(cur, vb)
@@ -1556,6 +1661,8 @@ def _plan_morph(
             if cur.counts.genus:
                 raise
             blob = _onto_ellipsoid(_spherical_embedding(cur), vb)
+    if start_inside is None:
+        start_inside = inside_share(blob, target)
     copy = SimplexMesh(blob, cur.neighbors, cur.corner_faces, cur.face_is_end)
     plan_stages = _stages(cur.n_nodes, n)
     missing = int(cb.genus - cur.counts.genus)
@@ -1686,6 +1793,7 @@ def _plan_morph(
         removed=removed,
         intersections=crossings,
         cover=cover,
+        start_inside=float(start_inside),
         **membrane,
     )
 
