@@ -8,15 +8,17 @@ Printed as a markdown table:
 - nodes of A, triangles of B, nodes of the start (A in the copy's structure);
 - genus before (A) -> after (the start, by Euler's relation) and B's genus;
 - the copy's accuracy both ways, mean / p95 as % of B's bounding-box diagonal;
-- the morph's end shape distance to the copy, and the held volume's largest relative error;
+- the morph as `cli morph` and Morph to Target bake it (MorphPlan.morph_legs, i.e. core.morph_legs.morph_legs:
+  each leg on its graded path, with the iris, the steps shared out between the legs): the end shape distance
+  to the copy, and the held volume's largest relative error;
 - folded nodes (core.fitting.fold_count) of the start, of the copy, and the most on any
   recorded frame of the morph;
-- the same morph in two legs through the membranes (A -> the copy before the handles, then
+- where the plan has two legs through the membranes (A -> the copy before the handles, then
   the copy with the handles joined there -> the copy): folds on the first, worst and last
   frame of each leg (the genus changes between the legs, at the membranes);
 - self-intersections (core.intersect: crossing triangle pairs of the centroid fans): of A and B
   (the input, where they have none none may appear), of the copy, and the most on any recorded frame of
-  the direct morph and of each leg;
+  the morph and of each leg;
 - the topology changes (MorphPlan.events): ends closed, handles removed (T4) or added (T3), the
   step of T, when (frame 0, or between the legs) and where on A (centroids as fractions of A's size);
 - time of the plan and of the morph.
@@ -48,7 +50,6 @@ from simplex_addon import core  # noqa: E402
 from simplex_addon.core.errors import SimplexError  # noqa: E402
 from simplex_addon.core.fitting import fold_count  # noqa: E402
 from simplex_addon.core.io import load_triangle_mesh  # noqa: E402
-from simplex_addon.core.metamorphosis import check_frames  # noqa: E402
 
 
 def _icosphere(s: int):
@@ -117,6 +118,8 @@ PAIRS = [
     ("face", "lion", None),
     ("sphere", "rabbit", None),
     ("sphere", "bun_zipper", 5000),  # five small holes
+    ("bunny", "torus", None),  # spherical starts laid round B (issue 12: starts partly inside B), on request
+    ("blub", "eight", None),
 ]
 #: Pairs run only when asked for by --only.
 ON_REQUEST = {
@@ -127,6 +130,8 @@ ON_REQUEST = {
     ("face", "lion"),
     ("sphere", "rabbit"),
     ("sphere", "bun_zipper"),
+    ("bunny", "torus"),
+    ("blub", "eight"),
 }
 
 
@@ -177,27 +182,22 @@ def run_pair(a_name: str, b_name: str, nodes, steps: int) -> dict:
         for ev in plan.events
     ]
     t1 = time.perf_counter()
-    try:
-        res = core.morph(plan.start, plan.target_points, steps=steps, record_every=max(1, steps // 12))
+    try:  # the legs as cli morph and Morph to Target bake them (graded paths, the iris): MorphPlan.morph_legs
+        legs = plan.morph_legs(steps=steps, record_every=max(1, steps // 12))
         row["morph_s"] = time.perf_counter() - t1
-        row.update(distance=res.distance, size_error=res.size_error)
-        checks = check_frames(plan.start, res.states)
+        row.update(distance=legs[-1]["result"].distance, size_error=max(leg["result"].size_error for leg in legs))
+        checks = [c for leg in legs for c in leg["frames"]]
         row["folds_frames"] = max(c["folds"] for c in checks)
         row["x_frames"] = most_crossings(checks)
+        if len(legs) > 1:  # per leg (the genus changes between them)
+            row["legs"] = " ; ".join(
+                f"{f[0]}..{max(f)}..{f[-1]} (x {most_crossings(leg['frames'])})"
+                for leg in legs
+                for f in [[x["folds"] for x in leg["frames"]]]
+            )
     except SimplexError as exc:
         row["morph_s"] = time.perf_counter() - t1
         row["morph_error"] = str(exc).split(":")[0]
-    if plan.membrane_start is not None:  # the two legs through the membranes (the genus changes between them)
-        legs = []
-        for s0, s1 in plan.legs:
-            try:
-                r = core.morph(s0, s1, steps=steps, record_every=max(1, steps // 12))
-                c = check_frames(s0, r.states)
-                f = [x["folds"] for x in c]
-                legs.append(f"{f[0]}..{max(f)}..{f[-1]} (x {most_crossings(c)})")
-            except SimplexError as exc:
-                legs.append("failed: " + str(exc).split(":")[0])
-        row["legs"] = " ; ".join(legs)
     return row
 
 
@@ -253,7 +253,9 @@ nodes = None if int(z["nodes"]) < 0 else int(z["nodes"])
 t0 = time.perf_counter()
 plan = core.plan_morph(a, z["vb"], z["tb"], nodes=nodes)
 out = dict(plan_s=time.perf_counter() - t0, nodes=plan.start.n_nodes, genus=plan.genus, folds=plan.folds,
-           accuracy=plan.accuracy, intersections=plan.intersections, cover=list(plan.cover or ()))
+           accuracy=plan.accuracy, intersections=plan.intersections, cover=list(plan.cover or ()),
+           inside=getattr(plan, "start_inside", None),
+           kept=next((w.rsplit("; kept ", 1)[-1] for w in plan.warnings if w.startswith("starts tried")), None))
 print("PLAN " + json.dumps(out))
 """
 
@@ -271,7 +273,7 @@ def compare_trees(pairs, trees) -> None:
         + " | ".join(f"plan s ({n})" for n in names)
         + " | ratio | same figures | "
         + " ; ".join(names)
-        + ": copy -> B / B -> copy mean, p95 (%), folds, crossings of the copy, cover |"
+        + ": copy -> B / B -> copy mean, p95 (%), folds, crossings of the copy, cover (start inside B, start kept) |"
     )
     print("|---|" + "---|" * len(names) + "---|---|---|")
     for k, (a_name, b_name, nodes) in enumerate(pairs):
@@ -299,6 +301,8 @@ def compare_trees(pairs, trees) -> None:
                 f"{100 * a['mean_to_target']:.3f} / {100 * a['p95_to_target']:.3f} ; {100 * a['mean_from_target']:.3f}"
                 f" / {100 * a['p95_from_target']:.3f}, {r['folds']}, {r['intersections'].get('copy')}, "
                 + (f"{r['cover'][0]:.3f}" if r["cover"] else "-")
+                + (f", start {100 * r['inside']:.0f} % inside B" if r.get("inside") is not None else "")
+                + (f", kept {r['kept']}" if r.get("kept") else "")
             )
 
         secs = [got[i].get("plan_s") for i in range(len(trees))]
