@@ -574,15 +574,20 @@ class HingeSearch:
 
     def _run(self):
         mesh, moving, reference, face, bend, offset, limits, regions = self._args
+        if self.measured and self.regions is None and limits is not None:
+            # the plain band's regions (they do not depend on the hinge), once: hinge_candidates'
+            # estimate and every candidate's measurement use them (a step of its own)
+            m = np.asarray(getattr(moving, "nodes", moving)).ravel()
+            hinge = (int(m[0]), int(m[len(m) // 2]))  # any two nodes: hinge_candidates' own choice
+            self.regions = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=hinge))
+            yield
         self.candidates = cands = hinge_candidates(
-            mesh, moving, reference, face, bend, offset, limits, regions, n_more=self.n - 1
+            mesh, moving, reference, face, bend, offset, limits, self.regions, n_more=self.n - 1
         )
         if not self.measured:
             return
         lo, hi = self.limits
         ext = (min(180.0, max(0.0, -math.degrees(lo))), min(180.0, max(0.0, math.degrees(hi))))
-        if self.regions is None:
-            self.regions = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=cands[0][1]))
         yield
         for k, (shift, axis) in enumerate(cands):
             j = Joint(moving, reference, face, axis_vertices=axis, limits=(lo, hi), tangent=self.tangent)

@@ -917,8 +917,8 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
             context.window_manager.event_timer_remove(timer)
             self._timer = None
         context.window_manager.progress_end()
-        self._status(context, None)
         self._search = None
+        self._status(context, None)  # (after: with a search, None would mean "say how far it got")
 
     def _finish(self, context, stopped: bool):
         """The search's choice applied and the joint added (its measured range kept where complete; after
