@@ -23,7 +23,10 @@ exit code of the .sh):
    the end is the new joint's.
 5. A second joint added from its dialog while the first is being measured: two Measure Joints run
    side by side and both ranges are stored.
-6. With ``hand``: the same Add Joint from the dialog and full measurement on one finger joint of
+6. Add Joint redone while its Measure Joint runs (``ed.undo_redo``, what a change in its redo panel
+   does): the measurement on the reloaded scene stops with a warning, the joint is stored once and
+   measured again.
+7. With ``hand``: the same Add Joint from the dialog and full measurement on one finger joint of
    ../shared/data/closed/hand_surface.off (examples/hand.py's contours and hinge).
 """
 
@@ -321,8 +324,42 @@ def steps():
         f"{states}; {seconds:.1f} s, longest UI gap {gap:.2f} s",
     )
 
+    yield from redo_steps()
     if WITH_HAND:
         yield from hand_steps()
+
+
+def redo_steps():
+    """Add Joint redone (ed.undo_redo: what a change in its redo panel does) while its Measure Joint runs."""
+    for name, z in (("crease3", 1.6), ("ref3", 1.3)):
+        bpy.context.scene.cursor.location = (0.0, 0.0, z)
+        op("object.simplex_contour_from_plane", name=name, origin="CURSOR", axis="Z")
+    with override():
+        bpy.ops.ed.undo_push(message="contours")  # (operators a script calls push no undo step)
+    yield from dialog(
+        "object.simplex_joint_add",
+        name="tip",
+        moving="crease3",
+        reference="ref3",
+        limit_min=0.0,
+        limit_max=math.radians(90),
+        measure_step=1.0,
+    )
+    check("Measure Joint runs after Add Joint 'tip'", measuring())
+    n0 = len(reports().splitlines())
+    with override():
+        r = bpy.ops.ed.undo_redo()
+    yield 0.5
+    seconds, n, gap = yield from wait_measure()
+    obj = bpy.data.objects["Limb_simplex"]
+    new = reports().splitlines()[n0:]
+    said = [x for x in new if "measuring stopped" in x or "Cannot measure" in x]
+    check("redo while measuring: Add Joint runs again", r == {"FINISHED"}, r)
+    check("... the measurement on the old scene stops with a warning", said and "scene was reloaded" in said[0], said)
+    specs = joint_ops.load_joints(obj)
+    names = [j["name"] for j in specs]
+    state = joint_ops.measure_state(obj, specs[-1])[0] if names.count("tip") == 1 else None
+    check("... 'tip' stored once and measured", names.count("tip") == 1 and state == "measured", f"{names}, {state}")
 
 
 def slices(obj):
