@@ -14,7 +14,10 @@ the posed surface with those fits.
   of the limb's radius turned the fit 15 degrees off the joint's turn), or, for a band node, the rotation halfway
   between the fits of the parts either side of its joint (the bisecting
   motion: a band turned by up to 120 degrees has every true normal within
-  60 degrees of it). A node whose normal points against the mean of its
+  60 degrees of it). The parts either side are the ones just beyond the band
+  (the fixed one found from the reference contour, or, for a widened band that
+  takes the contour in, from the nodes just beyond it: down a chain that part
+  moves with the joints further in). A node whose normal points against the mean of its
   three neighbours' normals is folded too (a crumple smaller than a region).
 - A node already folded at rest (a mesh from a remesher can have a few: their
   neighbour triangle points against their neighbours' normals before any
