@@ -26,7 +26,9 @@ exit code of the .sh):
 6. Add Joint redone while its Measure Joint runs (``ed.undo_redo``, what a change in its redo panel
    does): the measurement on the reloaded scene stops with a warning, the joint is stored once and
    measured again.
-7. With ``hand``: the same Add Joint from the dialog and full measurement on one finger joint of
+7. Bake Joints from the UI (modal): Esc cancels it and nothing is baked; run to the end it makes a
+   shape key per distinct pose (12 frames, 7 still at the end: 6-8 keys).
+8. With ``hand``: the same Add Joint from the dialog and full measurement on one finger joint of
    ../shared/data/closed/hand_surface.off (examples/hand.py's contours and hinge).
 """
 
@@ -325,6 +327,7 @@ def steps():
     )
 
     yield from redo_steps()
+    yield from bake_steps()
     if WITH_HAND:
         yield from hand_steps()
 
@@ -378,6 +381,45 @@ def slices(obj):
     m = joint_ops.load_joints(obj)[0]["measured"]
     text = ", ".join(f"{k} {' / '.join(f'{x:.1f}' for x in v)} s" for k, v in walls.items())
     check("measured again (slices)", True, f"wall {text}; posing {m['seconds']:.1f} s")
+
+
+def bake_steps():
+    """Bake Joints from the UI (modal, a frame a tick): Esc cancels and keeps nothing; run to the end it
+    makes one shape key per distinct pose."""
+    obj = bpy.data.objects["Limb_simplex"]
+    arm = obj[joint_ops.PROP_ARMATURE]
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 12
+    specs = joint_ops.load_joints(obj)
+    for frame, angle in ((1, 0.0), (6, 0.8), (12, 0.8)):  # frames 6-12 hold still: one key for them
+        for spec in specs:
+            pb = arm.pose.bones[spec["bone"]]
+            pb.rotation_mode = "XYZ"
+            pb.rotation_euler = (angle, 0.0, 0.0)
+            pb.keyframe_insert("rotation_euler", frame=frame)
+    bpy.context.view_layer.objects.active = obj
+    running = lambda: [o.bl_idname for o in view3d()[0].modal_operators if "joint_bake" in o.bl_idname]  # noqa: E731
+    r = op("object.simplex_joint_bake", "INVOKE_DEFAULT")
+    check("Bake Joints runs modal", r == {"RUNNING_MODAL"} and running(), r)
+    yield 1.5
+    press("ESC")
+    yield 0.5
+    baked = lambda: [
+        k
+        for k in (obj.data.shape_keys.key_blocks.keys() if obj.data.shape_keys else [])
+        if k.startswith(joint_ops.JOINT_PREFIX)
+    ]  # noqa: E501, E731
+    check("Esc cancels the bake, nothing baked", not running() and not baked(), baked())
+    r = op("object.simplex_joint_bake", "INVOKE_DEFAULT")
+    start = time.perf_counter()
+    while running() and time.perf_counter() - start < 600:
+        yield 0.3
+    keys = baked()
+    check(
+        "the bake runs to the end: a key per distinct pose",
+        not running() and 6 <= len(keys) <= 8,
+        f"{len(keys)} keys for 12 frames, {time.perf_counter() - start:.1f} s",
+    )
 
 
 def hand_steps():
