@@ -27,7 +27,8 @@ exit code of the .sh):
    does): the measurement on the reloaded scene stops with a warning, the joint is stored once and
    measured again.
 7. Bake Joints from the UI (modal): Esc cancels it and nothing is baked; run to the end it makes a
-   shape key per distinct pose (12 frames, 7 still at the end: 6-8 keys).
+   shape key per distinct pose (24 frames, the last 19 still: 6 keys), a frame a tick (as before
+   MODAL_SLICE) and with MODAL_SLICE (wall seconds each, in the detail).
 8. With ``hand``: the same Add Joint from the dialog and full measurement on one finger joint of
    ../shared/data/closed/hand_surface.off (examples/hand.py's contours and hinge).
 """
@@ -399,27 +400,36 @@ def bake_steps():
             pb.keyframe_insert("rotation_euler", frame=frame)
     bpy.context.view_layer.objects.active = obj
     running = lambda: [o.bl_idname for o in view3d()[0].modal_operators if "joint_bake" in o.bl_idname]  # noqa: E731
+    scene.frame_end = 60  # long enough to be stopped by Esc
     r = op("object.simplex_joint_bake", "INVOKE_DEFAULT")
     check("Bake Joints runs modal", r == {"RUNNING_MODAL"} and running(), r)
     yield 1.5
     press("ESC")
     yield 0.5
-    baked = lambda: [
-        k
-        for k in (obj.data.shape_keys.key_blocks.keys() if obj.data.shape_keys else [])
-        if k.startswith(joint_ops.JOINT_PREFIX)
-    ]  # noqa: E501, E731
+
+    def baked():
+        keys = obj.data.shape_keys.key_blocks.keys() if obj.data.shape_keys else []
+        return [k for k in keys if k.startswith(joint_ops.JOINT_PREFIX)]
+
     check("Esc cancels the bake, nothing baked", not running() and not baked(), baked())
-    r = op("object.simplex_joint_bake", "INVOKE_DEFAULT")
-    start = time.perf_counter()
-    while running() and time.perf_counter() - start < 600:
-        yield 0.3
-    keys = baked()
-    check(
-        "the bake runs to the end: a key per distinct pose",
-        not running() and 6 <= len(keys) <= 8,
-        f"{len(keys)} keys for 12 frames, {time.perf_counter() - start:.1f} s",
-    )
+    scene.frame_end = 24
+    keep, walls = joint_ops.MODAL_SLICE, {"a frame a tick": [], "MODAL_SLICE": []}
+    try:  # a frame a tick (as before MODAL_SLICE) and MODAL_SLICE, alternated: wall seconds each
+        for label, bounds in (("a frame a tick", (0.0, 0.0)), ("MODAL_SLICE", keep)):
+            joint_ops.MODAL_SLICE = bounds
+            r = op("object.simplex_joint_bake", "INVOKE_DEFAULT")
+            start = time.perf_counter()
+            while running() and time.perf_counter() - start < 600:
+                yield 0.3
+            walls[label].append(time.perf_counter() - start)
+            keys = baked()
+            check(
+                f"the bake runs to the end ({label}): a key per distinct pose",
+                not running() and 6 <= len(keys) <= 8,
+                f"{len(keys)} keys for 24 frames, {walls[label][-1]:.1f} s",
+            )
+    finally:
+        joint_ops.MODAL_SLICE = keep
 
 
 def hand_steps():

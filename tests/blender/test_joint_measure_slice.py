@@ -115,3 +115,40 @@ def test_an_undo_while_measuring_stops_it_with_a_warning_not_an_error(limb):  # 
     assert self.modal(bpy.context, Event("TIMER")) == {"CANCELLED"}
     ((kind, msg),) = self.reports
     assert kind == {"WARNING"} and "the scene was reloaded" in msg and "'elbow' keep(s) the estimate" in msg
+
+
+def test_a_bake_tick_bakes_frames_for_as_long_as_the_ui_took(limb, monkeypatch):  # noqa: F811
+    """Bake Joints' timer ticks too (it did one frame a tick: 24 frames in 24.6 s in a real 4.3.2
+    window with software GL, 2.4 s with MODAL_SLICE, scripts/check_ui_window.sh)."""
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow", moving="crease", reference="ref", axis_a=a, axis_b=b, limit_max=1.0, measure_step=0.0
+    ) == {"FINISHED"}
+    bpy.context.scene.frame_start, bpy.context.scene.frame_end = 1, 60
+    clock = Clock()
+    monkeypatch.setattr(joint_ops, "_clock", clock)
+    op = joint_ops.OBJECT_OT_simplex_joint_bake
+
+    class Stand:
+        _start, _tick, _finish, _stop, modal, refuse = op._start, op._tick, op._finish, op._stop, op.modal, op.refuse
+        relax, relax_steps, _timer, _tick_end = "smooth", 200, None, None
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, msg):
+            self.reports.append((kind, msg))
+
+    self = Stand()
+    self._start(bpy.context)
+    bpy.context.window_manager.progress_begin(0, len(self._frames))
+    frames = []
+    for ui in (0.0, 0.2, 30.0):
+        clock.wait(ui)
+        i = self._i
+        assert self.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+        frames.append(self._i - i)
+    assert 4 <= frames[0] <= 7 and 18 <= frames[1] <= 23 and 22 <= frames[2] <= 27, frames
+    while self.modal(bpy.context, Event("TIMER")) != {"FINISHED"}:
+        clock.wait(0.3)
+    assert len([k for k in obj.data.shape_keys.key_blocks.keys() if k.startswith(joint_ops.JOINT_PREFIX)]) == 1

@@ -1752,6 +1752,7 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
         wm = context.window_manager
         wm.progress_begin(0, len(self._frames))
         self._timer = wm.event_timer_add(0.001, window=context.window)
+        self._tick_end = None  # when the last tick's frames ended (the UI's time is from there)
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
@@ -1771,7 +1772,13 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
         try:
+            t = _clock()
+            end = getattr(self, "_tick_end", None)
+            budget = modal_slice(t - end if end is not None else 0.0)  # as Measure Joint: frames for that long
             done = self._tick(context)
+            while not done and _clock() - t < budget:
+                done = self._tick(context)
+            self._tick_end = _clock()
         except core.SimplexError as exc:
             self._stop(context)
             context.window_manager.progress_end()
