@@ -152,3 +152,37 @@ def test_a_bake_tick_bakes_frames_for_as_long_as_the_ui_took(limb, monkeypatch):
     while self.modal(bpy.context, Event("TIMER")) != {"FINISHED"}:
         clock.wait(0.3)
     assert len([k for k in obj.data.shape_keys.key_blocks.keys() if k.startswith(joint_ops.JOINT_PREFIX)]) == 1
+
+
+def test_an_undo_while_baking_stops_it_with_a_warning(limb, monkeypatch):  # noqa: F811
+    """An undo reloads the scene under a running Bake Joints: it stops, its timer removed, and says so
+    (it raised ReferenceError from its modal, which left its timer firing)."""
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow", moving="crease", reference="ref", axis_a=a, axis_b=b, limit_max=1.0, measure_step=0.0
+    ) == {"FINISHED"}
+    bpy.context.scene.frame_start, bpy.context.scene.frame_end = 1, 30
+    monkeypatch.setattr(joint_ops, "_clock", Clock())  # a few frames a tick
+    op = joint_ops.OBJECT_OT_simplex_joint_bake
+    wm = bpy.context.window_manager
+
+    class Stand:
+        _start, _tick, _finish, _stop, modal, refuse = op._start, op._tick, op._finish, op._stop, op.modal, op.refuse
+        relax, relax_steps, _tick_end = "smooth", 200, None
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, msg):
+            self.reports.append((kind, msg))
+
+    self = Stand()
+    self._start(bpy.context)
+    wm.progress_begin(0, len(self._frames))
+    self._timer = wm.event_timer_add(1.0, window=bpy.context.window)
+    assert self.modal(bpy.context, Event("TIMER")) == {"RUNNING_MODAL"}
+    bpy.data.objects.remove(obj)  # what an undo does to the object the operator holds
+    assert self.modal(bpy.context, Event("TIMER")) == {"CANCELLED"}
+    assert self._timer is None
+    ((kind, msg),) = self.reports
+    assert kind == {"WARNING"} and "the scene was reloaded" in msg and "nothing was baked" in msg

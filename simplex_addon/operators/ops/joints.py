@@ -1779,6 +1779,15 @@ class OBJECT_OT_simplex_joint_bake(SimplexOperator, bpy.types.Operator):
             while not done and _clock() - t < budget:
                 done = self._tick(context)
             self._tick_end = _clock()
+        except ReferenceError:  # an undo reloaded the scene under it
+            self._stop(context)
+            context.window_manager.progress_end()
+            self.report(
+                {"WARNING"},
+                "joint bake stopped: the scene was reloaded (undo, or a change in a redo panel); nothing was baked, "
+                "the earlier bake (if any) is kept; Bake Joints bakes again",
+            )
+            return {"CANCELLED"}
         except core.SimplexError as exc:
             self._stop(context)
             context.window_manager.progress_end()
