@@ -273,3 +273,16 @@ def test_edit_and_add_joint_set_the_band_widening_and_an_edit_of_it_makes_the_ra
     assert bpy.ops.object.simplex_joint_edit(name="tip", band_widen=0.0, measure_step=0.0, **kw) == {"FINISHED"}
     (spec,) = load_joints(obj)
     assert "widen" not in spec and core_joints(obj, [spec])[0].widen == 0.0
+
+
+def test_joint_from_selection_stops_when_the_scene_is_reloaded_under_it():
+    """An undo while the search runs reloads the scene (the object the search was for is gone): the
+    next timer event stops it with a warning, nothing is added and nothing is left running."""
+    obj, mesh, (moving, ref, face, limits) = _bob_tip()
+    stand = _stand(name="tip", moving="crease", reference="ref", face=face, limit_min=limits[0], limit_max=limits[1])
+    _modal_start(stand, obj)
+    assert stand.modal(bpy.context, _Event("TIMER")) == {"RUNNING_MODAL"}
+    bpy.data.objects.remove(obj)  # what an undo does to the Python reference
+    assert stand.modal(bpy.context, _Event("TIMER")) == {"CANCELLED"}
+    assert stand._search is None
+    assert any(kind == {"WARNING"} and "nothing added" in msg for kind, msg in stand.reports)

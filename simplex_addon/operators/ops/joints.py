@@ -937,7 +937,10 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
                     f"{obj.name!r} changed while the hinge was searched: nothing added, run Joint from Selection again"
                 )
         except ReferenceError:
-            self.report({"ERROR"}, "the object was removed while the hinge was searched: nothing added")
+            self.report(
+                {"WARNING"},
+                "the scene was reloaded (undo) or the object removed while the hinge was searched: nothing added",
+            )
             return {"CANCELLED"}
         except core.SimplexError as exc:
             return self.refuse(exc, self.failure.format(op=self, obj=obj))
@@ -976,6 +979,7 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
         try:
+            self._obj.name  # noqa: B018  (an undo reloaded the scene: ReferenceError, below)
             t = _clock()
             end = getattr(self, "_tick_end", None)
             budget = modal_slice(t - end if end is not None else 0.0)  # as Measure Joint's ticks
@@ -985,7 +989,15 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
             context.window_manager.progress_update(int(1000 * self._search.fraction))
             self._status(context)
             self._tick_end = _clock()
-        except (core.SimplexError, ReferenceError) as exc:
+        except ReferenceError:  # an undo (or another operator's redo panel) reloaded the scene
+            self._end(context)
+            self.report(
+                {"WARNING"},
+                "Joint from Selection stopped: the scene was reloaded (undo) or the object removed while the hinge "
+                "was searched; nothing added, run it again",
+            )
+            return {"CANCELLED"}
+        except core.SimplexError as exc:
             self._end(context)
             return self.refuse(exc, "Cannot make a joint from the selection")
         return {"RUNNING_MODAL"}
