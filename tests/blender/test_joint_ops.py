@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import bpy
@@ -320,8 +321,9 @@ def test_bake_keys_one_shape_key_per_distinct_pose(finger):
     assert joint_ops.distinct_pose_keys([0, 0, 1, 1, 1, 0])[1][0].tolist() == [0, 1, 2, 4, 5]
 
 
-def test_bake_modal_takes_esc_and_keeps_the_earlier_bake(finger):
+def test_bake_modal_takes_esc_and_keeps_the_earlier_bake(finger, monkeypatch):
     obj, _ = finger
+    monkeypatch.setattr(joint_ops, "_clock", itertools.count(step=1.0).__next__)  # 1 s a read: a frame a tick
     assert bpy.ops.object.simplex_joint_add(measure_step=0.0, name="knuckle", moving="knuckle", reference="palm") == {
         "FINISHED"
     }
