@@ -591,6 +591,10 @@ CHART_PASSES = 3
 #: :func:`chart_untangle`'s stages, in turn: ``"disc"`` (discs of B), ``"wide"`` (patches that are no disc: holes
 #: filled, bands on cylinders), ``"own"`` (every chart again, the nodes that are not bad keeping their place).
 CHART_STAGES = ("disc", "wide", "own")
+#: Signed cover above which only the discs' stage runs (:data:`CHART_STAGES`): the copy wraps part of B (the plan's
+#: ``_badness`` calls it wrapping above ``metamorphosis.WRAP_COVER``, 1.1), and what the discs leave is that wrap
+#: (bob -> eight's kept copy, 1.27: the two later stages took 25 / 4,690 to 25 / 4,688 in 4 times the discs' time).
+CHART_WIDE_MAX_COVER = 1.1
 #: Signed cover above which no chart is tried. The charts judge each region on its own, so a copy that wraps part
 #: of B (bob -> eight's kept copy, 1.27) still has patches they clear: 711 folds / 8,011 crossings -> 25 / 4,690.
 CHART_MAX_COVER = 1.5
@@ -1287,8 +1291,8 @@ def chart_untangle(
     for kind in stages:
         wide, keeps = kind != "disc", kind == "own"
         if wide:
-            if not (fold | cross).any():
-                break
+            if not (fold | cross).any() or res.cover[0] > CHART_WIDE_MAX_COVER:
+                break  # a copy wrapping B: what the discs leave is the wrap, which no chart unwinds
             stage = (p, fold, cross, f, c, getattr(fits, "last", None))
         for _ in range(passes):
             gained = False
