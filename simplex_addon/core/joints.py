@@ -121,12 +121,14 @@ __all__ = [
     "pose_joints",
     "propose_axis_vertices",
     "hinge_candidates",
+    "rim_dent",
 ]
 
 RELAX_KINDS = ("smooth", "plane", "laplacian", "bilaplacian", "none", "paper", "star")
 DEFAULT_LIMITS = (-2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0)  # radians: the turns checked fold-free
 UNTANGLE_COS = 0.5  # a node whose normal turned past 60 degrees from its neighbours' mean is a crumple
 UNTANGLE_STEPS = 20
+RIM_BULGE = 1.0  # a widened band's weight profile at its rim (_rim_profile)
 MIX_STEPS = (0.2, 0.4, 0.6, 0.8)  # relax="smooth": the candidates between a band's solve and its blend
 REPAIR_PASSES = 6  # relax="smooth": passes of the local repair of what still turns against
 REPAIR_RINGS = 2  # rings round the repaired nodes' neighbours in its first pass
@@ -172,7 +174,9 @@ class Joint:
         the band's length between the two contours (0, the default: the paper's band, bounded by
         the reference contour). A wider band lets the limb's root take part of the bend where the
         band alone folds (:func:`~.joint_range.propose_measured_axis` tries it when no hinge
-        clears the limits); the reference contour's nodes then move too.
+        clears the limits); the reference contour's nodes then move too. On a widened band the
+        weights of its fixed half fall to 0 with zero slope at the rim (:func:`_rim_profile`), so
+        it meets the body without a dent (:func:`rim_dent`); widen 0 keeps the harmonic weights.
 
     Notes
     -----
@@ -427,7 +431,69 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
     values = np.where(side & ~band, 1.0, 0.0)
     values[held] = 0.5
     weights = _harmonic(nb, band & ~held, values)
+    if joint.widen > 0:
+        weights = _rim_profile(weights, band & ~side & ~held, float(np.mean(weights[r])))
     return JointRegions(side, m, band, weights, held)
+
+
+def _rim_profile(weights, fixed_half, level: float) -> np.ndarray:
+    """A widened band's weights reshaped below ``level`` to fall to 0 with zero slope at the rim.
+
+    ``fixed_half``: the band's nodes on the fixed side (weights in [0, 1/2]); ``level``: the
+    reference contour's mean weight, so the part reshaped is the widened one (with the end of the
+    band between the contours where the contour's weights dip below it). There
+    ``w' = level g(w / level)``, ``g(s) = 2 s^2 - s^3 + b s^2 (1 - s)^2`` with ``b = RIM_BULGE``:
+    ``g(0) = g'(0) = 0`` (the rim), ``g(1) = g'(1) = 1`` (continuous in value and slope at
+    ``level``; above it the harmonic weights are kept), and ``b`` lifts the middle back towards
+    the harmonic share (its mean over ``s`` is ``5/12 + b/30``).
+
+    A harmonic weight meets the fixed side at a slope, so each rim node turns by ``w theta`` about
+    the hinge while its still neighbour does not: a kink of ``theta |grad w| rho`` at a lever arm
+    ``rho``. The paper's band ends near the hinge; a widened one ends on the body (1.3 limb radii
+    out on bunny's ear, where that kink was a one-ring dent: 3 rim nodes turned 66-114 deg at 120).
+    """
+    out = weights.copy()
+    if not level > 0:
+        return out
+    sel = fixed_half & (out < level)
+    t = np.clip(out[sel] / level, 0.0, 1.0)
+    out[sel] = level * (t * t * (2.0 - t) + RIM_BULGE * t * t * (1.0 - t) ** 2)
+    return out
+
+
+def rim_dent(mesh, posed_points, regions, rest_points=None, over: float = 30.0) -> list:
+    """How sharply each band's fixed rim bends, posed against rest: a dent the fold checks miss.
+
+    The rim is the band's nodes on the fixed side next to a still node (neither band nor moving
+    side), with those still nodes. A node's bend is the angle between its normal (its neighbour
+    triangle's) and its neighbours' mean normal; its dent, the bend posed less the bend at rest
+    (a turn relative to its neighbours, independent of where the part moved). A fold check that
+    compares a node with its region's motion does not see a rim node turned 114 deg beside still
+    neighbours, as long as its turn stays within 90 deg of the halfway motion it is held to.
+
+    Returns
+    -------
+    list of dict, one per region: ``dent_deg`` the largest dent over the rim, ``n_dented`` the rim
+    nodes dented more than ``over`` degrees, ``n_rim`` the rim's nodes.
+    """
+    nb = np.asarray(mesh.neighbors)
+    p1 = np.asarray(posed_points, dtype=np.float64)
+    p0 = mesh.points if rest_points is None else np.asarray(rest_points, dtype=np.float64)
+
+    def bend(p, idx):
+        n = _normals_at(p, nb, np.concatenate([idx[:, None], nb[idx]], axis=1))  # (k, 4, 3)
+        mean = n[:, 1:].sum(axis=1)
+        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+        return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n[:, 0], mean), -1.0, 1.0)))
+
+    out = []
+    for reg in regions:
+        still = ~reg.band & ~reg.moving_side
+        rim = (reg.band & ~reg.moving_side & still[nb].any(axis=1)) | (still & reg.band[nb].any(axis=1))
+        idx = np.flatnonzero(rim)
+        d = bend(p1, idx) - bend(p0, idx) if len(idx) else np.zeros(0)
+        out.append({"dent_deg": float(d.max(initial=0.0)), "n_dented": int((d > over).sum()), "n_rim": len(idx)})
+    return out
 
 
 def _rotate(points, origin, u, angles):
