@@ -26,7 +26,7 @@ exit code of the .sh):
 6. Add Joint redone while its Measure Joint runs (``ed.undo_redo``, what a change in its redo panel
    does): the measurement on the reloaded scene stops with a warning, the joint is stored once and
    measured again.
-7. Bake Joints from the UI (modal): Esc cancels it and nothing is baked; run to the end it makes a
+7. Bake Joints from the UI (modal): Esc cancels it (400 frames) and nothing is baked; run to the end it makes a
    shape key per distinct pose (24 frames, the last 19 still: 6 keys), a frame a tick (as before
    MODAL_SLICE) and with MODAL_SLICE (wall seconds each, in the detail).
 8. With ``hand``: the same Add Joint from the dialog and full measurement on one finger joint of
@@ -400,10 +400,10 @@ def bake_steps():
             pb.keyframe_insert("rotation_euler", frame=frame)
     bpy.context.view_layer.objects.active = obj
     running = lambda: [o.bl_idname for o in view3d()[0].modal_operators if "joint_bake" in o.bl_idname]  # noqa: E731
-    scene.frame_end = 60  # long enough to be stopped by Esc
+    scene.frame_end = 400  # long enough to be stopped by Esc
     r = op("object.simplex_joint_bake", "INVOKE_DEFAULT")
     check("Bake Joints runs modal", r == {"RUNNING_MODAL"} and running(), r)
-    yield 1.5
+    yield 0.5
     press("ESC")
     yield 0.5
 
