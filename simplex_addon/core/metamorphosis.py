@@ -1353,8 +1353,8 @@ def plan_morph(
     variants = _tried_starts(g_a, g_b)
     best, tried, first_error = None, [], None
     for variant in variants:
-        if variant["start"] == "sphere" and best is not None and not _badness(best)[0]:
-            continue  # A's evened sphere only for a copy that wraps B (the blob's limbs dragged over it)
+        if (variant["start"] == "sphere" or variant.get("radial")) and best is not None and not _badness(best)[0]:
+            continue  # A's evened sphere, or a start laid round B, only for a copy that wraps B or is turned over
         try:
             plan = _plan_morph(
                 mesh, target_vertices, target_triangles, nodes=nodes, callback=callback, where=where, **variant
@@ -1430,10 +1430,12 @@ def _tried_starts(g_a: int, g_b: int) -> list:
 
     A start that is a sphere (A cut to genus 0, or A's evened sphere) whose RMS-evened placement leaves more than
     :data:`INSIDE_OK` of its nodes inside B (measured in :func:`_plan_morph`; else the twin is skipped) is tried
-    again, while the copy is not clean, with every node laid round B (radially on the enclosing ellipsoid,
-    :func:`_onto_ellipsoid`), and :func:`_better` keeps the cleaner copy. A start through B is pulled onto it from
+    again, where the copy kept so far wraps B or is turned over on it (:func:`_badness`'s first term, as for A's
+    evened sphere), with every node laid round B (radially on the enclosing ellipsoid, :func:`_onto_ellipsoid`),
+    and :func:`_better` keeps the cleaner copy. A start through B is pulled onto it from
     both sides and may turn over (kitten -> bob's cut sphere: 57 % of its nodes inside bob, the copy's cover
     -0.09 / 2.71; laid round bob 0.99, clean), but not always (torus.off -> fertility's radial copy was the worse,
+    and its evened copy, 219 folded nodes and 2,478 crossing pairs but covering B once, 0.81 / 0.97, is no wrap,
     and torus.off -> eight's evened cut start, 51 % inside, gives a clean copy whose legs open as an iris; from the
     radial one the opening was refused). The twin comes after its start, so a pair whose copy is clean is unchanged.
     """

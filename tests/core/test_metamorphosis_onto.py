@@ -128,8 +128,8 @@ def _fake_plan(cover, crossings, folds, inside):
     )
 
 
-@pytest.mark.parametrize("evened_clean", [False, True])
-def test_the_plan_tries_the_start_laid_round_the_target_after_a_turned_copy(monkeypatch, evened_clean):
+@pytest.mark.parametrize("evened", ["turned", "clean", "once"])
+def test_the_plan_tries_the_start_laid_round_the_target_after_a_turned_copy(monkeypatch, evened):
     """kitten -> bob's starts: blob, A's own shape and the evened cut sphere all turned over on bob."""
     calls = []
 
@@ -140,14 +140,20 @@ def test_the_plan_tries_the_start_laid_round_the_target_after_a_turned_copy(monk
         if radial:
             return _fake_plan((0.993, 0.993), 0, 0, 0.0)  # laid round bob: clean
         if cut_all:
-            return _fake_plan((0.99, 0.99), 0, 0, 0.57) if evened_clean else _fake_plan((-0.09, 2.71), 38344, 329, 0.57)
+            return dict(
+                turned=_fake_plan((-0.09, 2.71), 38344, 329, 0.57),
+                clean=_fake_plan((0.99, 0.99), 0, 0, 0.57),
+                once=_fake_plan((0.81, 0.97), 2478, 219, 0.23),  # torus.off -> fertility's: tangled, not turned
+            )[evened]
         return _fake_plan((0.58, 2.33), 20000, 300, 0.36)
 
     monkeypatch.setattr(metamorphosis, "_plan_morph", fake)
     vb, tb = load_triangle_mesh(shared_file("closed/torus.off"))
     plan = metamorphosis.plan_morph(converted("closed/torus.off"), vb, tb)
-    if evened_clean:  # a clean copy from the evened start: the twin is not tried, the plan is as before
+    if evened == "clean":  # a clean copy from the evened start: the twin is not tried, the plan is as before
         assert ("blob", True, True) not in calls and plan.start_inside == 0.57
+    elif evened == "once":  # a copy covering B once, tangled: the twin is not tried (no wrap to undo)
+        assert ("blob", True, True) not in calls and plan.start_inside == 0.23
     else:
         assert calls[-2:] == [("blob", True, False), ("blob", True, True)]
         assert plan.start_inside == 0.0 and plan.folds == 0 and plan.cover[0] > 0.9
