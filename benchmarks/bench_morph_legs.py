@@ -6,7 +6,9 @@ under --cache, so that the legs can be morphed again without planning), then the
 crossing triangle pairs counted in full: no cap, float32 as Blender keeps them).
 Printed per pair, in the same run: on the plain MorphPath, on GradedPath with every star weighted alike
 (core.morph_legs.RELATIVE 0), on that with the iris (core.morph_legs.IRIS_CLOSING and IRIS_OPENING), and on
-GradedPath with the stars weighted by their sizes (RELATIVE, the default) and the iris (``--variants`` picks some):
+GradedPath with the stars weighted by their sizes (RELATIVE, the default) and the iris (``--variants`` picks some;
+``polar`` / ``polar+recount``: the openings charted in polar coordinates only, core.morph_legs.OPENING_CHARTS, and
+with each leg's counts found afresh, COUNT_ONCE off, as at 3297dfe):
 the worst frame of each leg (folded nodes / crossing pairs), the end distance, the morph's time;
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
@@ -66,19 +68,26 @@ def worst(mesh, states):
     return max(f), max(x), int(np.argmax(f))
 
 
-#: name -> (GRADED, RELATIVE, the iris), the path variants a pair is morphed on
+#: name -> (GRADED, RELATIVE, the iris[, OPENING_CHARTS, COUNT_ONCE]), the path variants a pair is morphed on
 VARIANTS = {
     "plain": (False, 0.0, False),
     "even": (True, 0.0, False),
     "even+iris": (True, 0.0, True),
     "relative+iris": (True, morph_legs_module.RELATIVE, True),
+    # the default's openings charted in polar coordinates only, each leg's counts found afresh (as at 3297dfe)
+    "polar+recount": (True, morph_legs_module.RELATIVE, True, ("polar",), False),
+    # ... in polar coordinates only, the counts found once
+    "polar": (True, morph_legs_module.RELATIVE, True, ("polar",), True),
 }
 NAMES = {
     "plain": "MorphPath",
     "even": "GradedPath, stars alike",
     "even+iris": "GradedPath, stars alike, the iris",
     "relative+iris": "GradedPath, stars by size, the iris",
+    "polar+recount": "stars by size, the iris, openings charted polar only, counts found afresh",
+    "polar": "stars by size, the iris, openings charted polar only",
 }
+DEFAULTS = (morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE)
 
 
 def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
@@ -86,8 +95,10 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
     plan, plan_s = plan_of(a_name, b_name, cache)
     print(f"## {a_name} -> {b_name} (plan {plan_s:.0f} s{', cached' if not plan_s else ''})")
     for variant in variants:
-        graded, relative, iris = VARIANTS[variant]
+        graded, relative, iris, *rest = VARIANTS[variant]
+        charts, once = rest or DEFAULTS
         morph_legs_module.GRADED, morph_legs_module.RELATIVE = graded, relative
+        morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE = charts, once
         morph_legs_module.IRIS_CLOSING = morph_legs_module.IRIS_OPENING = iris
         t0 = time.perf_counter()
         res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)

@@ -33,6 +33,7 @@ __all__ = [
     "IRIS_RING",
     "IRIS_RATIOS",
     "IRIS_SHARE",
+    "OPENING_CHARTS",
     "LegsMorph",
     "MIN_LEG_KEYS",
     "MIN_LEG_SHARE",
@@ -46,6 +47,7 @@ __all__ = [
     "leg_steps",
     "morph_events",
     "morph_legs",
+    "opening_notes",
     "opening_start",
     "pinched",
 ]
@@ -309,6 +311,10 @@ IRIS_RINGS = 4
 #: ... and, where an opening's start with IRIS_HOLE and IRIS_RINGS folds or crosses more than the second leg's
 #: own start, the (hole, rings) tried after it in turn, the first that does not kept (:func:`opening_start`).
 IRIS_OPENINGS = ((0.1, 2), (0.3, 4), (0.3, 2), (0.5, 2))
+#: The charts an opening's membrane is laid out in, each with every (hole, rings) in turn (:func:`opening_start`):
+#: ``"tutte"`` (Tutte's layout of the disc, one-to-one whatever its shape) and ``"polar"`` (polar coordinates about
+#: the rim's centroid in its plane: one-to-one only over a membrane that is a graph over that plane).
+OPENING_CHARTS = ("polar", "tutte")
 #: The drawn-in ring's size, as a fraction of the ring's (its mean distance from its centroid, in its plane).
 IRIS_RING = 0.2
 #: ... or, where drawing a ring in that far folds or crosses the surface round it more than the start does (a wide
@@ -445,7 +451,7 @@ def _ring_distance(neighbors: np.ndarray, sources: np.ndarray, n: int, most: int
     return d
 
 
-def opening_start(plan, hole: float | None = None, rings: int | None = None):
+def opening_start(plan, hole: float | None = None, rings: int | None = None, charts=None):
     """The second leg's start with every opening shown as a small hole in its membrane, or None.
 
     An opening between the legs (a T3's two faces, an end opened) has, at the first leg's end
@@ -458,6 +464,15 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None):
     interpolation over the chart's Delaunay triangles), its angle kept. The rim is then a ring ``hole``
     of the membrane's size at its centre and the surface shows the membrane with a small hole, which
     the second leg widens. None where T's replay does not give the legs' structures.
+
+    That polar chart is one-to-one only where the membrane is a graph over its rim's plane. So each
+    (hole, rings) is also tried in a chart that is one-to-one for any disc (``charts``, default
+    :data:`OPENING_CHARTS`: every (hole, rings) in polar coordinates first, then each in ``"tutte"``):
+    the membrane and the rings of faces round the rim laid out by Tutte's layout
+    (:func:`~.geometry.harmonic_fill`, each node at its neighbours' mean) with their outer ring on the
+    unit circle; in the second leg's structure the rim is put on a circle ``hole`` of the rim's chart
+    size about its chart centroid, the outer ring where the chart has it, and the rings between by the
+    same layout (an annulus); each node is lifted through the chart's triangles.
 
     Returns
     -------
@@ -514,6 +529,108 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None):
     out, done = p1.copy(), []
     base = bad(out)
 
+    def no_worse(points) -> bool:
+        """``bad(points)`` no more than ``base`` either way, counted only as far as deciding needs (the same answer)."""
+        if not COUNT_ONCE:
+            now = bad(points)
+            return now[0] <= base[0] and now[1] <= base[1]
+        if int(fold_count(second, points)) > base[0]:
+            return False
+        if base[1] > 10_000:  # past 10,000 all even
+            return True
+        res = mesh_self_intersections(second, points, limit=base[1], lazy=True)
+        return bool(res.complete) and int(res.count) <= base[1]
+
+    def sides_of(rims, rings):
+        """Per rim of an opening: its rows in the second leg and their rings of edges (the other rims' side off)."""
+        rows = [row1[np.asarray(r, dtype=np.int64)] for r in rims]
+        rows = [r[r >= 0] for r in rows]
+        dist = [_ring_distance(nb1, r, n1, rings + 1) for r in rows]
+        out = []
+        for k, d in enumerate(dist):
+            d = d.copy()
+            for j, other in enumerate(dist):
+                if j != k:
+                    d[(other < d) | (other == 0)] = 1 << 30  # the other rim's side
+            out.append(d)
+        return rows, out
+
+    def membrane(rim):
+        """The first leg's nodes merged away reached from ``rim`` (second leg rows) through merged-away nodes."""
+        rim0 = row0[ids1[rim]]
+        front = np.zeros(n0, dtype=bool)
+        front[nb0[rim0[rim0 >= 0]].ravel()] = True
+        front &= gone
+        disc = np.zeros(n0, dtype=bool)
+        while front.any():  # breadth first over the membrane (a few rings)
+            disc |= front
+            nxt = np.zeros(n0, dtype=bool)
+            nxt[nb0[front].ravel()] = True
+            front = nxt & gone & ~disc
+        return disc
+
+    def attempt_tutte(out, i, rims, hole, rings):
+        """As ``attempt``, in a chart of the membrane and its rings of faces by Tutte's layout."""
+        from scipy.spatial import Delaunay
+
+        trial, trial_done = out.copy(), []
+        rows, dist = sides_of(rims, rings)
+        kept = np.flatnonzero(~gone)
+        for k, rim in enumerate(rows):
+            if len(rim) < 3:
+                continue
+            d1 = dist[k]
+            disc = membrane(rim)
+            d0 = np.full(n0, 1 << 30)
+            d0[kept] = d1[row1[ids0[kept]]]
+            region = disc | (d0 <= rings + 1)
+            if not disc.any() or region.sum() < 8:
+                continue
+            # the chart's rim: its nodes with a neighbour outside it, on the unit circle at their angle about the
+            # rim's centroid in its best plane (the outer ring of faces, whose order that angle keeps)
+            outer = region & ~region[nb0].all(axis=1)
+            c = p1[rim].mean(axis=0)
+            vt = np.linalg.svd(p1[rim] - c, full_matrices=False)[2]
+            q = p0[outer] - c
+            th = np.arctan2(q @ vt[1], q @ vt[0])
+            uv0 = np.zeros((n0, 2))
+            uv0[outer] = np.stack([np.cos(th), np.sin(th)], axis=1)
+            uv0 = harmonic_fill(uv0, nb0, region & ~outer)
+            rim0 = row0[ids1[rim]]
+            if (rim0 < 0).any():
+                continue
+            centre = uv0[rim0].mean(axis=0)
+            off = uv0[rim0] - centre
+            size = float(np.linalg.norm(off, axis=1).mean())
+            # the second leg's side: the rim on a circle `hole` of its chart size about its centre, the rings
+            # laid between it and the outer ring (held where the chart has it) by the same layout
+            band = d1 <= rings
+            r0 = row0[ids1]
+            has = r0 >= 0
+            has[has] = region[r0[has]]
+            held = band & has & (d1 > 0)  # the band's nodes on the chart's rim stay where they are
+            held[held] = outer[r0[held]]
+            free = band & (d1 > 0) & ~held
+            uv1 = np.zeros((n1, 2))
+            uv1[has] = uv0[r0[has]]
+            uv1[rim] = centre + hole * size * off / np.maximum(np.linalg.norm(off, axis=1), 1e-300)[:, None]
+            need = np.zeros(n1, dtype=bool)
+            need[nb1[free].ravel()] = True
+            need &= ~band & ~has
+            if need.any():  # across the tube (its nodes new, or on the other rim's side): at the hole's nearest point
+                from scipy.spatial import cKDTree
+
+                uv1[need] = uv1[rim[cKDTree(p1[rim]).query(p1[need])[1]]]
+            uv1 = harmonic_fill(uv1, nb1, free)
+            inside = np.flatnonzero(region)
+            lift = LinearNDInterpolator(Delaunay(uv0[inside]), p0[inside])
+            at = np.flatnonzero(band)
+            x = lift(uv1[at])
+            ok = np.isfinite(x).all(axis=1)
+            trial[at[ok]] = x[ok]
+            trial_done.append((i, rim, hole))
+        return trial, trial_done
+
     def attempt(out, i, rims, hole, rings):
         """``out`` with opening ``i``'s rims laid over their membranes (a hole ``hole``, ``rings`` rings)."""
         trial, trial_done = out.copy(), []
@@ -566,13 +683,17 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None):
     for i, rims in sorted(sides.items()):  # one opening at a time, kept where the start folds and crosses no more
         # the hole and rings asked for first, then the others of IRIS_OPENINGS (a rim whose membrane is
         # charted badly with four rings of faces may open cleanly with two, or from a larger hole)
-        for h, rg in dict.fromkeys([(hole, rings), *IRIS_OPENINGS]):
-            trial, trial_done = attempt(out, i, rims, h, rg)
-            if trial_done:
-                now = bad(trial)
-                if now[0] <= base[0] and now[1] <= base[1]:
-                    out, done = trial, done + trial_done
-                    break
+        # (every one in polar coordinates, then every one in Tutte's layout: OPENING_CHARTS)
+        tries = [
+            (how, h, rg)
+            for how in (OPENING_CHARTS if charts is None else charts)
+            for h, rg in dict.fromkeys([(hole, rings), *IRIS_OPENINGS])
+        ]
+        for how, h, rg in tries:
+            trial, trial_done = (attempt_tutte if how == "tutte" else attempt)(out, i, rims, h, rg)
+            if trial_done and no_worse(trial):
+                out, done = trial, done + trial_done
+                break
     return (out, done) if done else None
 
 
@@ -608,19 +729,53 @@ class _Straight:
 IRIS_CHECKS = 12
 
 
-def _worst_states(mesh: SimplexMesh, states, cap: int | None = None) -> tuple:
+#: A leg's counts (folds of every state, crossings to a cap, the cap of its first state) are found once per
+#: :func:`morph_legs` run and reused by every comparison of that leg (:class:`_Counts`; the same answers).
+#: Off: each comparison counts afresh (as before).
+COUNT_ONCE = True
+
+
+class _Counts:
+    """The counts of the legs compared in one :func:`morph_legs` run, each found once per states array.
+
+    Crossings are kept as ``(C, v)``: :func:`_worst_states`' crossings counted to the largest cap ``C`` asked so
+    far. Any cap ``c <= C`` follows from it: ``v <= C`` is every pick's exact largest count, so ``v`` if ``v <= c``
+    else ``c + 1``; ``v = C + 1`` means some pick has more than ``C``, so ``c + 1``."""
+
+    def __init__(self):
+        self._legs = {}
+
+    def entry(self, states) -> dict:
+        e = self._legs.get(id(states))
+        if e is None or e["states"] is not states:  # (the entry holds the array: its id is not reused meanwhile)
+            e = dict(states=states, baked=np.asarray(states, dtype=np.float32).astype(np.float64))
+            self._legs[id(states)] = e
+        return e
+
+
+def _worst_states(mesh: SimplexMesh, states, cap: int | None = None, counts: _Counts | None = None) -> tuple:
     """(most folded nodes over ``states``, most crossing pairs over :data:`IRIS_CHECKS` of them), as baked
     (float32): every state's folds (cheap), the crossings of states spread over the leg and of its most folded
     one, each counted up to past ``cap`` (default :func:`~.intersect.frames_cap` of the first) and a count past
     it given as ``cap + 1``: a count that stopped there is a lower bound that depends on the order in which the
     candidates were met, so every count past the cap is taken as the same, and two legs compare alike however
-    their counts stopped."""
+    their counts stopped. ``counts`` (:class:`_Counts`): what was counted of ``states`` before, reused."""
     from .fitting import fold_count
     from .intersect import frames_cap, mesh_self_intersections
 
-    baked = np.asarray(states, dtype=np.float32).astype(np.float64)
-    folds = [int(fold_count(mesh, x)) for x in baked]
-    cap = frames_cap(mesh, baked[0]) if cap is None else int(cap)
+    e = (_Counts() if counts is None else counts).entry(states)
+    baked = e["baked"]
+    if "folds" not in e:
+        e["folds"] = [int(fold_count(mesh, x)) for x in baked]
+    folds = e["folds"]
+    if cap is None:
+        if "first_cap" not in e:
+            e["first_cap"] = frames_cap(mesh, baked[0])
+        cap = e["first_cap"]
+    cap = int(cap)
+    if "most" in e and e["most"][0] >= cap:
+        c, v = e["most"]
+        return max(folds), (v if v <= cap else cap + 1)
     picks = set(np.linspace(0, len(baked) - 1, min(IRIS_CHECKS, len(baked))).round().astype(int).tolist())
     picks.add(int(np.argmax(folds)))
     most = 0
@@ -629,27 +784,33 @@ def _worst_states(mesh: SimplexMesh, states, cap: int | None = None) -> tuple:
         most = max(most, cap + 1 if not res.complete or res.count > cap else int(res.count))
         if most > cap:
             break
+    e["most"] = (cap, most)
     return max(folds), most
 
 
-def _clean(mesh: SimplexMesh, states) -> bool:
+def _clean(mesh: SimplexMesh, states, counts: _Counts | None = None) -> bool:
     """Whether no baked state folds and none of :func:`_worst_states`' picks crosses itself."""
     from .fitting import fold_count
 
-    baked = np.asarray(states, dtype=np.float32).astype(np.float64)
-    return not any(fold_count(mesh, x) for x in baked) and _worst_states(mesh, baked, cap=0)[1] == 0
+    e = (_Counts() if counts is None else counts).entry(states)
+    if "folds" not in e:
+        e["folds"] = [int(fold_count(mesh, x)) for x in e["baked"]]
+    return not any(e["folds"]) and _worst_states(mesh, states, cap=0, counts=counts)[1] == 0
 
 
-def _worse(mesh: SimplexMesh, states, than) -> bool:
+def _worse(mesh: SimplexMesh, states, than, counts: _Counts | None = None) -> bool:
     """Whether a leg's baked states fold or cross themselves more than ``than``'s (:func:`_worst_states`),
     the crossings of both counted to the same cap (:func:`~.intersect.frames_cap` of ``than``'s first state):
     past it the two are even. A leg is never worse than itself."""
     from .intersect import frames_cap
 
-    cap = frames_cap(mesh, np.asarray(than[0], dtype=np.float32).astype(np.float64))
-    base = _worst_states(mesh, than, cap=cap)
+    e = (_Counts() if counts is None else counts).entry(than)
+    if "first_cap" not in e:
+        e["first_cap"] = frames_cap(mesh, e["baked"][0])
+    cap = e["first_cap"]
+    base = _worst_states(mesh, than, cap=cap, counts=counts)
     # counted only as far as deciding needs: past the base's count (or the cap) is worse (or even)
-    new = _worst_states(mesh, states, cap=min(cap, base[1]))
+    new = _worst_states(mesh, states, cap=min(cap, base[1]), counts=counts)
     return new[0] > base[0] or (new[1] > base[1] and base[1] <= cap)
 
 
@@ -686,25 +847,26 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
 
         out, prev = [], None
         iris.clear()
+        counts = _Counts() if COUNT_ONCE else None  # each leg's counts found once, whatever compares it
         for i, ((mesh, goal), k) in enumerate(zip(legs, ks)):
             if prev is not None:  # where the last leg ended: its target's pose and size carried over
                 s, r, t = _similarity(np.asarray(prev[0], dtype=np.float64), prev[1])
                 p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
                 mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
             res, rel = leg(mesh, goal, k), None
-            if GRADED and RELATIVE and not _clean(mesh, res.states):
+            if GRADED and RELATIVE and not _clean(mesh, res.states, counts):
                 # the fit weighted by the stars' sizes keeps crowds unfolded but can fold elsewhere (a large
                 # flat lid shrinking fast): where its leg is not clean, the even fit is morphed too and kept
                 # where the weighted one folds or crosses more
                 even = leg(mesh, goal, k, relative=0.0)
-                if _worse(mesh, res.states, even.states):
+                if _worse(mesh, res.states, even.states, counts):
                     res, rel = even, 0.0
             if opening is not None and i == len(legs) - 1 and i > 0:
                 # the membranes with a small hole, widened by the leg; kept where no baked state is worse
                 p = s * opening[0] @ r.T + t
                 small = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
                 widened = leg(small, goal, k, relative=rel)
-                if not _worse(mesh, widened.states, res.states):
+                if not _worse(mesh, widened.states, res.states, counts):
                     res, mesh = widened, small
                     iris.extend(
                         dict(event=e, nodes=rim, states=[0, len(widened.states) - 1], ratio=h, leg=i)
@@ -723,7 +885,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 drawn = leg(mesh, via, k1, straight=True)
                 mid = SimplexMesh(drawn.states[-1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
                 with_iris = _joined(drawn, leg(mid, goal, k - k1, relative=rel), goal)
-                if not _worse(mesh, with_iris.states, res.states):
+                if not _worse(mesh, with_iris.states, res.states, counts):
                     res = with_iris
                     iris.extend(
                         dict(event=e, nodes=nodes, states=[0, len(drawn.states) - 1], ratio=q, leg=0)
@@ -743,12 +905,8 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 f"{len(rings) - len(drawn)} of {len(rings)} cut or end rings were not drawn in before their lids show:"
                 " that folded or crossed the surface round them more"
             )
-        opens = any(
-            ev["kind"] == "handle added" or (ev["kind"] == "end opened" and ev.get("when") == "between the legs")
-            for ev in plan.events
-        )
-        if IRIS_OPENING and opens and len(plan.legs) == 2 and not any(d["leg"] > 0 for d in iris):
-            notes.append("the new tunnel or end was not opened from a small hole: that folded or crossed more")
+        if IRIS_OPENING:
+            notes.extend(opening_notes(plan, iris))
         return LegsMorph(legs, hold, notes, list(iris))
 
     try:
@@ -761,6 +919,24 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
         if hold not in ("volume", "target") or not (inside_out or "nothing to hold" in text):
             raise
         return made(run("area"), "area", [f"holding the volume failed ({text}); the area was held instead"])
+
+
+def opening_notes(plan, iris) -> list:
+    """One note for each tunnel joined or end opened between a two-leg plan's legs that :func:`morph_legs` did not
+    open from a small hole (none of ``iris``' entries after the first leg names its event): it shows at once."""
+    if len(plan.legs) != 2:
+        return []
+    opened = {d["event"] for d in iris if d["leg"] > 0}
+    notes = []
+    for i, ev in enumerate(plan.events):
+        if ev["kind"] == "handle added" or (ev["kind"] == "end opened" and ev.get("when") == "between the legs"):
+            if i not in opened:
+                what = "tunnel" if ev["kind"] == "handle added" else "end"
+                notes.append(
+                    f"the new {what} (T step {int(ev['step'])}) was not opened from a small hole: that folded or"
+                    " crossed more, so it opens at once"
+                )
+    return notes
 
 
 def morph_events(plan, first: int, switches, legs=None, frame_step: int = 1) -> list:
