@@ -63,9 +63,9 @@ Tables:
    shifts and limits (20k; and 40k without ``--quick``).
 9. The band proposed with the hinge (``--only band``, ``core.joint_band.propose_measured_joint``): on
    the tips where no hinge clears -10 / 120 degrees, bands widened past the reference contour
-   (``Joint.widen``); folded nodes at 30-120 degrees, the crease's bisection, the junction's kink
-   and the band's roughness, the hinge search's choice against the proposal's; then tips of
-   meshes the notes do not name, with a shorter band (0.8 limb radii).
+   (``Joint.widen``); folded nodes at 30-120 degrees, the fixed rim's dent (``rim_dent``), the crease's
+   bisection, the junction's kink and the band's roughness, the hinge search's choice against the
+   proposal's; then tips of meshes the notes do not name, with a shorter band (0.8 limb radii).
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ from _joint_fixtures import capsule_mesh  # noqa: E402
 from simplex_addon import core  # noqa: E402
 from simplex_addon.core.contours import contour_from_plane  # noqa: E402
 from simplex_addon.core.joint_checks import joint_report  # noqa: E402
-from simplex_addon.core.joints import Joint, JointRig, fold_free_range, propose_axis_vertices  # noqa: E402
+from simplex_addon.core.joints import Joint, JointRig, fold_free_range, propose_axis_vertices, rim_dent  # noqa: E402
 
 ANGLES = (30, 60, 90, 120)
 
@@ -837,14 +837,19 @@ BAND_OTHERS = (  # meshes and layouts nobody tuned for: a shorter band (0.8 limb
 
 def _band_cells(mesh, joint, degrees):
     rig = JointRig(mesh, [joint])
-    folds, bis = [], []
+    folds, bis, dents = [], [], []
     for a in degrees:
-        r = joint_report(mesh, mesh.points, rig.pose([math.radians(a)], clamp=False), [joint], rig.regions)
+        posed = rig.pose([math.radians(a)], clamp=False)
+        r = joint_report(mesh, mesh.points, posed, [joint], rig.regions)
         folds.append(r["n_joint_folded"])
         bis.append(r["bisection_deg"][0])
+        dents.append(rim_dent(mesh, posed, rig.regions)[0])
     return (
-        f"{'/'.join(str(x) for x in folds):14s} bisection at 90/120 {bis[2]:4.1f}/{bis[-1]:4.1f} deg, kink at 120 "
-        f"{r['kink_deg'][0]:3.0f}, roughness at 120 {r['roughness_deg']:3.0f} (rest {r['rest_roughness_deg']:3.0f})"
+        f"{'/'.join(str(x) for x in folds):14s} rim dent at 90/120 {dents[2]['dent_deg']:3.0f}/"
+        f"{dents[-1]['dent_deg']:3.0f} deg ({dents[-1]['n_dented']} of {dents[-1]['n_rim']} rim nodes > 30), "
+        f"bisection at 90/120 "
+        f"{bis[2]:4.1f}/{bis[-1]:4.1f} deg, kink at 120 {r['kink_deg'][0]:3.0f}, roughness at 120 "
+        f"{r['roughness_deg']:3.0f} (rest {r['rest_roughness_deg']:3.0f})"
     )
 
 
@@ -858,7 +863,9 @@ def table_band(quick):
         "\n9. The band proposed with the hinge (core.joint_band.propose_measured_joint): where no hinge along the "
         "bend measures fold-free over -10 / 120 deg, bands widened past the reference contour (0.5 / 1.0 / 1.5 of "
         "their length). Folded nodes (n_joint_folded) at 30/60/90/105/120 deg with the hinge search's choice "
-        "(widen 0) -> the proposal's, the crease's bisection error, the junction's kink and the band's roughness "
+        "(widen 0) -> the proposal's; the fixed rim's dent (core.joints.rim_dent: the largest rise, posed against "
+        "rest, of a rim node's angle to its neighbours' mean normal; the fold check does not see it); the crease's "
+        "bisection error, the junction's kink and the band's roughness "
         "(the largest angle between neighbouring band normals); the tips the notes name (band 1.2 limb radii), "
         "then others with a band of 0.8 radii"
     )
@@ -881,7 +888,8 @@ def table_band(quick):
         after = Joint(j.moving, j.reference, j.face, axis_vertices=bp.axis, limits=limits, widen=bp.widen)
         print(
             f"   {Path(name).stem} tip {tip} ({mesh.n_nodes:,} nodes, band {band} radii): hinge search to "
-            f"{math.degrees(m0.high):.1f} ({len(bp.hinge.candidates)} hinges), proposal widen {bp.widen:g} to "
+            f"{math.degrees(m0.high):.1f} ({len(bp.hinge.candidates)} hinges, axis {tuple(bp.hinge.axis)}), proposal "
+            f"widen {bp.widen:g}, axis {tuple(bp.axis)}, to "
             f"{math.degrees(bp.measured.high):.1f} ({'covers' if bp.covers else 'NONE covers'}; "
             f"{len(bp.widened)} widened joints; {bp.seconds:.0f} s in all)",
             flush=True,
