@@ -186,3 +186,34 @@ def test_an_undo_while_baking_stops_it_with_a_warning(limb, monkeypatch):  # noq
     assert self._timer is None
     ((kind, msg),) = self.reports
     assert kind == {"WARNING"} and "the scene was reloaded" in msg and "nothing was baked" in msg
+
+
+def test_an_error_mid_joint_clears_the_status_bar(limb, monkeypatch):  # noqa: F811
+    """A refusal while a joint is being measured ends the modal with the status bar cleared (it kept
+    "Measuring joint ..." because the job was still set when the status was redrawn)."""
+    obj, mesh, (a, b) = limb
+    assert bpy.ops.object.simplex_joint_add(
+        name="elbow", moving="crease", reference="ref", axis_a=a, axis_b=b, limit_max=1.0, measure_step=0.0
+    ) == {"FINISHED"}
+    texts = []
+
+    class Workspace:
+        def status_text_set(self, text):
+            texts.append(text)
+
+    class Ctx:  # the real window manager, a workspace that records the status bar's text
+        window_manager = bpy.context.window_manager
+        workspace = Workspace()
+
+    self = _stand()
+    self._setup(bpy.context)
+    assert self.modal(Ctx, Event("TIMER")) == {"RUNNING_MODAL"}
+    assert self._job is not None and texts and texts[-1].startswith("Measuring joint 'elbow'")
+
+    def fail():
+        raise joint_ops.core.TopologyError("the contour 'crease' lost 3 nodes")
+
+    monkeypatch.setattr(self._job[2], "step", fail)
+    assert self.modal(Ctx, Event("TIMER")) == {"CANCELLED"}
+    assert texts[-1] is None, texts[-3:]
+    assert any("Cannot measure the joints" in m for _, m in self.reports)

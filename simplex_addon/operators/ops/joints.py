@@ -1216,7 +1216,9 @@ class OBJECT_OT_simplex_joint_measure(SimplexOperator, bpy.types.Operator):
             context.window_manager.event_timer_remove(timer)
             self._timer = None
         context.window_manager.progress_end()
-        self._status(context, None)
+        workspace = getattr(context, "workspace", None)
+        if workspace is not None:
+            workspace.status_text_set(None)  # cleared whatever the job's state (an error mid-joint)
 
     def modal(self, context, event):
         if event.type == "ESC":
