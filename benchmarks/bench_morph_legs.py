@@ -13,7 +13,7 @@ the worst frame of each leg (folded nodes / crossing pairs), the end distance, t
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
 Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
-      [--variants plain even even+iris relative+iris]
+      [--variants plain even even+iris relative+iris polar polar+recount] [--cost]
 """
 
 from __future__ import annotations
@@ -132,6 +132,51 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
         print("  " + event_text(ev))
 
 
+def cost(a_name, b_name, steps, cache, hold, repeats=2):
+    """morph_legs with each leg's counts found afresh (core.morph_legs.COUNT_ONCE off, as at 3297dfe) and once,
+    alternated ``repeats`` times in one run (openings charted polar only, as at 3297dfe): its time, the calls
+    to and time in the crossing and fold counts, and whether both give the same states, notes and iris."""
+    from simplex_addon.core import fitting, intersect
+
+    plan, _ = plan_of(a_name, b_name, cache)
+    real_x, real_f = intersect.mesh_self_intersections, fitting.fold_count
+    stat = dict.fromkeys(("x", "xt", "f", "ft"), 0)
+
+    def timed(fn, n, t):
+        def call(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                stat[n] += 1
+                stat[t] += time.perf_counter() - t0
+
+        return call
+
+    intersect.mesh_self_intersections = timed(real_x, "x", "xt")
+    fitting.fold_count = timed(real_f, "f", "ft")
+    morph_legs_module.OPENING_CHARTS = ("polar",)
+    got = {}
+    try:
+        for once in (False, True) * repeats:
+            morph_legs_module.COUNT_ONCE = once
+            stat.update(dict.fromkeys(stat, 0))
+            t0 = time.perf_counter()
+            res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
+            sec = time.perf_counter() - t0
+            key = [r.states.tobytes() for _, r in res.legs], res.notes, [(d["event"], d["ratio"]) for d in res.iris]
+            got.setdefault(once, key)
+            print(
+                f"  {a_name} -> {b_name}, counts {'once' if once else 'afresh'}: morph_legs {sec:.1f} s; crossings"
+                f" {stat['x']} calls, {stat['xt']:.1f} s; folds {stat['f']} calls, {stat['ft']:.1f} s",
+                flush=True,
+            )
+    finally:
+        intersect.mesh_self_intersections, fitting.fold_count = real_x, real_f
+        morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE = DEFAULTS
+    print(f"  identical states, notes and iris: {got[False] == got[True]}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", required=True, help="pairs as A:B (e.g. torus:eight)")
@@ -139,11 +184,17 @@ def main(argv=None) -> int:
     ap.add_argument("--hold", default="volume")
     ap.add_argument("--cache", default="/tmp/bench_morph_legs", help="directory of pickled plans ('' for none)")
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument(
+        "--cost", action="store_true", help="time morph_legs with its counts found afresh and once, alternated"
+    )
     args = ap.parse_args(argv)
     cache = Path(args.cache) if args.cache else None
     for pair in args.only:
         a, b = pair.split(":")
-        run(a, b, args.steps, cache, args.hold, args.variants)
+        if args.cost:
+            cost(a, b, args.steps, cache, args.hold)
+        else:
+            run(a, b, args.steps, cache, args.hold, args.variants)
     return 0
 
 
