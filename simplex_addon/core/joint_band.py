@@ -29,19 +29,13 @@ from dataclasses import dataclass
 
 from .contours import ContourError
 from .errors import ParameterError
-from .joint_range import FoldRangeMeasurement, HingeProposal, HingeSearch, MeasuredRange
+from .joint_range import FoldRangeMeasurement, HingeProposal, HingeSearch, MeasuredRange, _reach, _SteppedSearch
 from .joints import Joint, joint_regions
 
 __all__ = ["BandProposal", "BandSearch", "propose_measured_joint", "WIDEN_STEPS", "WIDEN_HINGES"]
 
 WIDEN_STEPS = (0.5, 1.0, 1.5)  # the band's widenings tried past the reference contour (fractions of its length)
 WIDEN_HINGES = 3  # hinges measured with each widened band: those the plain band took furthest
-
-
-def _reach(m: MeasuredRange, lo: float, hi: float) -> tuple:
-    """The fraction of its limit each side is fold-free to, the worse side first (as the hinge search)."""
-    f = [m.low / lo if lo < 0 else 1.0, m.high / hi if hi > 0 else 1.0]
-    return (min(f), max(f))
 
 
 @dataclass(frozen=True)
@@ -99,7 +93,7 @@ class BandProposal:
         return text
 
 
-class BandSearch:
+class BandSearch(_SteppedSearch):
     """:func:`propose_measured_joint` one pose at a time, for a caller that must stay responsive
     (Joint from Selection's modal operator steps it on timer events and stops on Esc).
 
@@ -169,18 +163,6 @@ class BandSearch:
     def phase(self) -> str:
         """``"hinge"`` (the hinge search with the paper's band) or ``"band"`` (the widened bands)."""
         return "hinge" if self._hp is None else "band"
-
-    def step(self) -> bool:
-        """The next piece of the search; True when it is complete (or was cancelled)."""
-        if self.finished or self.cancelled:
-            return True
-        self.posed = False
-        try:
-            next(self._gen)
-        except StopIteration:
-            self.finished = True
-            self._seconds = time.perf_counter() - self._t0
-        return self.finished
 
     def cancel(self) -> None:
         """Stop here (the measurement under way is stopped too and counts as measured so far)."""

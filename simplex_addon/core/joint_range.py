@@ -484,7 +484,23 @@ def _reach(m, lo: float, hi: float) -> tuple:
     return (min(f), max(f))
 
 
-class HingeSearch:
+class _SteppedSearch:
+    """A search run a piece at a time: ``self._gen`` yields after each piece (a pose, a rig, the regions)."""
+
+    def step(self) -> bool:
+        """The next piece of the search; True when it is complete (or was cancelled)."""
+        if self.finished or self.cancelled:
+            return True
+        self.posed = False
+        try:
+            next(self._gen)
+        except StopIteration:
+            self.finished = True
+            self._seconds = time.perf_counter() - self._t0
+        return self.finished
+
+
+class HingeSearch(_SteppedSearch):
     """:func:`propose_measured_axis` one pose at a time, for a caller that must stay responsive
     (Joint from Selection's modal operator steps it on timer events and stops on Esc).
 
@@ -541,18 +557,6 @@ class HingeSearch:
             return 0.0
         k = len(self.done) + (self.current[3].fraction if self.current is not None else 0.0)
         return min(1.0, k / len(self.candidates))
-
-    def step(self) -> bool:
-        """The next piece of the search; True when it is complete (or was cancelled)."""
-        if self.finished or self.cancelled:
-            return True
-        self.posed = False
-        try:
-            next(self._gen)
-        except StopIteration:
-            self.finished = True
-            self._seconds = time.perf_counter() - self._t0
-        return self.finished
 
     def cancel(self) -> None:
         """Stop here (the measurement under way is stopped too and counts as measured so far)."""
