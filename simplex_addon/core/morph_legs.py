@@ -647,17 +647,7 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None, cha
             c = p1[rim].mean(axis=0)
             _, _, vt = np.linalg.svd(p1[rim] - c, full_matrices=False)
             radius = float(np.linalg.norm(p1[rim] - c, axis=1).mean())
-            # this rim's membrane: the nodes merged away, reached from the rim through merged-away nodes
-            rim0 = row0[ids1[rim]]
-            front = np.zeros(n0, dtype=bool)
-            front[nb0[rim0[rim0 >= 0]].ravel()] = True
-            front &= gone
-            disc = np.zeros(n0, dtype=bool)
-            while front.any():  # breadth first over the membrane (a few rings)
-                disc |= front
-                nxt = np.zeros(n0, dtype=bool)
-                nxt[nb0[front].ravel()] = True
-                front = nxt & gone & ~disc
+            disc = membrane(rim)  # this rim's membrane: the nodes merged away, reached from the rim
             d0 = np.full(n0, 1 << 30)
             kept = np.flatnonzero(~gone)
             d0[kept] = d1[row1[ids0[kept]]]
