@@ -141,6 +141,8 @@ UNTANGLE_ROW_MARGIN = 0.15  # the barrier weighs rows whose normal is within asi
 UNTANGLE_ROW_STEP = 0.1  # the largest move a step, in the moving node's shortest edges
 UNTANGLE_RESTARTS = 2  # relax="smooth": the untangling started again round what it left, while it clears more
 CANDIDATE_STARTS = 3  # relax="smooth": the further candidates a band still turned against is repaired from
+CREASE_RETRY = True  # relax="smooth": a band still turned against is repaired once more, its crease movable
+CREASE_TILT = 1.0  # degrees: ... and kept only where its crease's plane turns no further than this (it bisects)
 RIGID_KEEP = 4  # relax="smooth": a rigid part this big with fewer nodes off the band's ring keeps its ring still
 
 
@@ -1065,7 +1067,10 @@ class JointRig:
         _check_hinges(self.joints, self.regions)
         # the turns past which no relaxation can keep a band unfolded, and the joints whose
         # limits go past them (the operators report these)
-        self.fold_free = [fold_free_range(mesh, j, r) for j, r in zip(self.joints, self.regions)]
+        bounds = [fold_free_range(mesh, j, r, parts=True) for j, r in zip(self.joints, self.regions)]
+        self.fold_free = [(max(lo, c_lo), min(hi, c_hi)) for (lo, hi), (c_lo, c_hi) in bounds]
+        # the reach's and the halves' part alone (no relaxation bends a band past it unfolded)
+        self.reach_bound = [b[0] for b in bounds]
         self.warnings = [
             f"joint {j.name!r} folds past {math.degrees(lo):.0f} / {math.degrees(hi):.0f} deg "
             f"(its limits are {math.degrees(j.limits[0]):.0f} / {math.degrees(j.limits[1]):.0f} deg): "
@@ -1379,8 +1384,15 @@ class JointRig:
         small = (off_ring < RIGID_KEEP) & (size >= RIGID_KEEP)
         movable &= ~(rows_mask & rigid & small[part])
         repair_movable = movable
+        # the last try (:meth:`_crease_retry`): the same with the free creases movable too
+        crease_movable = movable.copy()
+        for jt, reg in zip(self.joints, self.regions):
+            if not jt.tangent:
+                crease_movable[reg.crease] = True
+        crease_movable &= rows_mask
         self._smooth = {
             "movable": repair_movable,
+            "crease_movable": crease_movable,
             "tri": nb[need],
             "need": need,  # the rows and their neighbours: the normals the fold test reads
             "row_at": at_need[r_idx],
@@ -1594,6 +1606,75 @@ class JointRig:
             self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
                 self._outer_over(p, angles, axes).sum()
             )
+        if self.last_untangled and CREASE_RETRY:
+            self._crease_retry(p, start, expected, angles, axes, unclear)
+            self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
+                self._outer_over(p, angles, axes).sum()
+            )
+
+    def _crease_retry(self, p, start, expected, angles, axes, bands) -> None:
+        """Per band of ``bands`` (a mask) still turned against after everything else, the repair
+        and the untangling once more from its candidate (``start``) with its crease movable in the
+        repair's membrane solves; kept only where the band then scores better (:meth:`_band_score`).
+
+        The repair holds the crease (it bisects), so where the inner side of a bend is compressed
+        right at the crease (the crease nodes and the fixed-side rows beside them, weights
+        0.4-0.5, turned against), it has to flatten the band round a crease that cannot give way:
+        kitten tip 12512 with a 0.8-radius band widened by 1.5, at 120 degrees, 19 nodes folded,
+        all at the crease. Letting the crease nodes take part in the membrane patch clears most
+        of them (19 -> 4). Tried last, and kept only where it turns fewer rows against and no
+        crease's plane turns by more than ``CREASE_TILT`` (the crease still bisects: that kitten
+        joint at 120 degrees 1.6 -> 1.9 degrees; on the paper's bands of bunny 308, spot 7619 /
+        1770, kitten 12512, blub 9514 and lion 8794 the retry cleared folds only by tilting the
+        crease 7-19 degrees off the bisector, and is not kept there). Only bands whose joints are
+        within the reach's and the halves' bound (:func:`fold_free_range`'s first part): past it
+        no surface bends unfolded, and a retry that clears the count there hides the fold (the
+        issue's capsule measured fold-free to 64.4 degrees, past its round-limb bound of 62).
+        """
+        sm = self._smooth
+        row_comp = sm["row_comp"]
+        rows = np.flatnonzero(row_comp >= 0)
+        held = sm["movable"]
+        within = np.ones(sm["n_comp"], dtype=bool)
+        for reg, (lo, hi), a in zip(self.regions, self.reach_bound, angles):
+            if not lo <= a <= hi:
+                within[np.unique(row_comp[reg.band[sm["rows"]] & (row_comp >= 0)])] = False
+        for c in np.flatnonzero(bands & within):
+            sel = rows[row_comp[rows] == c]
+            nodes = sm["rows"][sel]
+            near = self._outer_near(nodes)
+            mine = self._band_score(p, expected, angles, axes, sel, near)
+            if not mine[0]:
+                continue
+            mask = np.zeros(sm["n_comp"], dtype=bool)
+            mask[c] = True
+            q = p.copy()
+            q[nodes] = start[nodes]
+            sm["movable"] = sm["crease_movable"]
+            try:
+                left = self._repair_inplace(q, expected, mask)
+            finally:
+                sm["movable"] = held
+            self._untangle_all(q, expected, angles, axes, left)
+            theirs = self._band_score(q, expected, angles, axes, sel, near)
+            if theirs < mine and self._crease_tilt(p, q, nodes) <= CREASE_TILT:
+                p[nodes] = q[nodes]
+
+    def _crease_tilt(self, p, q, nodes) -> float:
+        """The largest turn (degrees) between a crease's plane at ``p`` and at ``q``, over the free
+        creases among ``nodes`` (0 if none)."""
+        tilt = 0.0
+        crease_of = self._smooth["crease_of"]
+        on = np.isin(np.arange(len(p)), nodes)
+        for k in np.unique(crease_of[nodes]):
+            if k < 0:
+                continue
+            cr = np.asarray(self.regions[k].crease, dtype=np.int64)
+            if not on[cr].all():
+                continue
+            c = float(np.clip(_newell(p, cr) @ _newell(q, cr), -1.0, 1.0))
+            tilt = max(tilt, math.degrees(math.acos(c)))
+        return tilt
 
     def _other_starts(self, p, start, expected, angles, axes, cands, counts, bands) -> None:
         """Per band of ``bands`` (a mask) still turned against and within its joints' fold bounds, the
