@@ -123,7 +123,7 @@ def _stand(**props):
     its properties' defaults and ``props``; ``properties.is_property_set`` as Blender answers it (a
     property given or assigned)."""
     op = joint_ops.OBJECT_OT_simplex_joint_from_selection
-    names = "run _prepare _apply invoke _status _end _finish modal _add read_simplex refuse report".split()
+    names = "run _prepare _apply invoke _status _end _finish modal _add _check_first read_simplex refuse report".split()
     defaults = {
         "name": "joint",
         "moving": "",

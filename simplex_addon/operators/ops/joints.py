@@ -472,6 +472,21 @@ def _ui_running() -> bool:
     return not bpy.app.background
 
 
+def _ui_repeat(op) -> bool:
+    """The operator runs again from its redo panel (Adjust Last Operation) or Repeat Last: Blender's UI
+    waits for it, so it must not pose for seconds (``OperatorOptions.is_repeat`` / ``is_repeat_last``)."""
+    opts = getattr(op, "options", None)
+    return bool(opts is not None and (opts.is_repeat or opts.is_repeat_last)) and _ui_running()
+
+
+def _group_name(obj, name: str) -> str:
+    """A contour's name as its vertex group is named (``contour.<name>``) where that group exists: what
+    the dialog's and the redo panel's contour fields search (a bare name showed red there)."""
+    if name and name not in obj.vertex_groups and GROUP_PREFIX + name in obj.vertex_groups:
+        return GROUP_PREFIX + name
+    return name
+
+
 def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
     """Measure the joint's fold-free range (:func:`measure_joint`) and warn when its limits pass it.
 
@@ -479,14 +494,15 @@ def _report_fold_range(op, context, obj, mesh, joint, reg, spec) -> str:
     advice only: what to change (:func:`core.joints.fold_bound_remedy`). Returns the measured
     range in words for the operator's report.
 
-    From the dialog in Blender's UI (``op._interactive``, not in the background) a range that must be
-    measured anew is not measured here: ``op._measure_after`` is set, the estimate is reported, and
-    the operator starts :class:`OBJECT_OT_simplex_joint_measure` once the joint is stored (progress in
-    the status bar, Esc stops it; the joint keeps the estimate until then).
+    From the dialog in Blender's UI (``op._interactive``, not in the background) or its redo panel
+    (:func:`_ui_repeat`) a range that must be measured anew is not measured here: ``op._measure_after``
+    is set, the estimate is reported, and the operator starts :class:`OBJECT_OT_simplex_joint_measure`
+    once the joint is stored (progress in the status bar, Esc stops it; the joint keeps the estimate
+    until then).
     """
     step = float(op.measure_step)
     op._measure_after = False
-    if step > 0 and getattr(op, "_interactive", False) and _ui_running():
+    if step > 0 and (getattr(op, "_interactive", False) or _ui_repeat(op)) and _ui_running():
         m = _reusable(obj, spec, joint, step)
         if m is None:
             op._measure_after = True
@@ -653,6 +669,8 @@ class _JointAdd(SimplexOperator, _JointProps):
 
     def invoke(self, context, event):
         self._interactive = True  # the dialog's OK runs execute: measure in a modal operator after it
+        obj = context.active_object  # a contour given by its name: shown as the vertex group the field searches
+        self.moving, self.reference = _group_name(obj, self.moving), _group_name(obj, self.reference)
         return context.window_manager.invoke_props_dialog(self)
 
     def draw(self, context):
@@ -669,18 +687,41 @@ class _JointAdd(SimplexOperator, _JointProps):
     def run(self, context):  # (SimplexOperator.execute runs it)
         return self._add(context)
 
+    def _check_first(self, context, obj, mesh, joints, contours, crease):
+        """The refusals that need no posing, made before anything is measured or searched (a script's
+        Add Joint measured first and then refused for a lost bone): the name, the contours, the stored
+        armature and the bone of the joint this one sits beyond (``crease``: the moving contour's nodes).
+        Returns (the stored armature or None, the parent bone or "")."""
+        if any(j["name"] == self.name for j in joints):
+            raise core.ParameterError(f"a joint named {self.name!r} exists; pick another name")
+        for key in ("moving", "reference"):
+            cname = _contour_name(getattr(self, key))
+            if cname not in contours:
+                have = ", ".join(contours) or "none"
+                raise core.ContourError(f"no {key} contour {cname!r} (contours: {have})")
+        arm, note = stored_armature(context, obj)
+        if note:
+            self.report({"WARNING"}, note)
+        if crease is None:
+            return arm, ""
+        # the joint this one sits beyond (the last such): its bone carries this one's
+        parent = ""
+        for other, jt in zip(joints, core_joints(obj, joints, points=mesh.points)):
+            if core.joint_regions(mesh, jt).moving_side[crease].all():
+                parent = other["bone"]
+        if parent and (arm is None or parent not in arm.data.bones):
+            where = f"the armature {arm.name!r}" if arm is not None else f"{obj.name!r}'s joint armature (missing)"
+            raise core.ParameterError(f"{where} lost bone {parent!r} of the joint this one sits beyond")
+        return arm, parent
+
     def _add(self, context):
         obj = context.active_object
         moving, reference = _contour_name(self.moving), _contour_name(self.reference)
         try:
             joints = load_joints(obj, strict=True)
-            if any(j["name"] == self.name for j in joints):
-                raise core.ParameterError(f"a joint named {self.name!r} exists; pick another name")
             contours = load_contours(obj)
-            for key, cname in (("moving", moving), ("reference", reference)):
-                if cname not in contours:
-                    have = ", ".join(contours) or "none"
-                    raise core.ContourError(f"no {key} contour {cname!r} (contours: {have})")
+            self._check_first(context, obj, None, joints, contours, None)  # the name and contours, first
+            self.moving, self.reference = _group_name(obj, self.moving), _group_name(obj, self.reference)
             mesh = self.read_simplex(obj)
             spec = {"name": self.name, "moving": moving, "reference": reference, "bone": ""}
             if self.axis_offset >= 0:
@@ -688,25 +729,16 @@ class _JointAdd(SimplexOperator, _JointProps):
             spec = _props_to_spec(self, spec, mesh, contours)
             (joint,) = core_joints(obj, [spec], len(mesh.face_offsets) - 1, mesh.points)
             reg = core.joint_regions(mesh, joint)
-            # the joint this one sits beyond (the last such): its bone carries this one's
-            parent = ""
-            for other, jt in zip(joints, core_joints(obj, joints, points=mesh.points)):
-                if core.joint_regions(mesh, jt).moving_side[reg.crease].all():
-                    parent = other["bone"]
+            arm, parent = self._check_first(context, obj, mesh, joints, contours, reg.crease)  # before posing
             head, tail, x_axis = core.joint_bone(mesh, joint, reg)
             r = getattr(self, "_hinge_range", None)  # the proposal measured this hinge already: kept, not redone
             if r is not None and tuple(joint.axis_vertices) == tuple(self._hinge_axis):
                 spec["measured"] = _measured_dict(obj, spec, r, float(self.measure_step))
             measured = _report_fold_range(self, context, obj, mesh, joint, reg, spec)  # before any armature edit
-            arm, note = joint_armature(context, obj)
-            if parent and parent not in arm.data.bones:
-                raise core.ParameterError(
-                    f"the armature {arm.name!r} lost bone {parent!r} of the joint this one sits beyond"
-                )
+            if arm is None:
+                arm, _ = joint_armature(context, obj)
         except core.SimplexError as exc:
             return self.refuse(exc, f"Cannot add joint to {obj.name!r}")
-        if note:
-            self.report({"WARNING"}, note)
         spec["bone"] = add_bone(context, arm, self.name, head, tail, x_axis, parent=parent)
         save_joints(obj, joints + [spec])
         ensure_angle_items(obj, joints + [spec])
@@ -820,7 +852,11 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
         if self.name == "joint":
             self.name = f"{_contour_name(self.moving)}"
         moving = contours.get(_contour_name(self.moving))
-        if moving is None or self.axis_a != -1:
+        # the refusals that need no posing, before the search (it can take minutes); _add makes them again
+        self._check_first(
+            context, obj, mesh, load_joints(obj, strict=True), contours, None if moving is None else moving["nodes"]
+        )
+        if self.axis_a != -1:
             return None
         on = np.asarray(moving["nodes"])[vsel[moving["nodes"]]]
         if len(on) == 2:  # two picked vertices on the crease: they are the hinge
@@ -845,10 +881,18 @@ class OBJECT_OT_simplex_joint_from_selection(_JointAdd, bpy.types.Operator):
             face,
         )
         limits = (float(self.limit_min), float(self.limit_max))
-        if not (self.hinge_measured and self.measure_step > 0):
+        repeat = _ui_repeat(self)  # the redo panel waits for execute: no search there (it blocked Blender)
+        if not (self.hinge_measured and self.measure_step > 0) or repeat:
             self.axis_a, self.axis_b = propose_axis_vertices(
                 *args, bend=bend, offset=float(self.axis_shift), limits=limits
             )
+            if repeat and self.hinge_measured and self.measure_step > 0:
+                self.report(
+                    {"WARNING"},
+                    "Axis Vertex A -1 in the redo panel: the hinge proposed from the limb's geometry; it is not "
+                    "searched by measuring here (the panel would hold Blender up): run Joint from Selection again "
+                    "to search",
+                )
             return None
         return BandSearch(
             *args,
