@@ -41,7 +41,9 @@ the moving side turns rigidly). The band then keeps its shape, by one of
   keeps its best positions; within its fold bound a band still turned against
   is untangled again round what is left and from its next candidates, the best
   kept per band (:meth:`JointRig._other_starts`); a rigid part the band nearly
-  covers keeps its ring still (``RIGID_KEEP``). Measured in
+  covers keeps its ring still (``RIGID_KEEP``). Last, a widened band's rim rings
+  are refitted tangent to the still body where that turns no more rows against
+  (:meth:`JointRig._rim_inplace`, the rim pass). Measured in
   ``benchmarks/bench_joints.py``: on a capsule the junction's kink drops from 67
   to 9 degrees at 90 degrees (core.joint_checks' ``kink_deg``), and the hand's
   folded nodes from 30 to 0 with its twelve finger flexion joints at 120 degrees;
@@ -144,6 +146,9 @@ CANDIDATE_STARTS = 3  # relax="smooth": the further candidates a band still turn
 CREASE_RETRY = True  # relax="smooth": a band still turned against is repaired once more, its crease movable
 CREASE_TILT = 1.0  # degrees: ... and kept only where its crease's plane turns no further than this (it bisects)
 RIGID_KEEP = 4  # relax="smooth": a rigid part this big with fewer nodes off the band's ring keeps its ring still
+RIM_RINGS = (2, 4, 8)  # relax="smooth": the widths (rings of a widened band's fixed half) the rim pass tries
+RIM_RESET = True  # relax="smooth": the rim pass also tries the still ring where the repair left it
+RIM_PASS = True  # relax="smooth": a widened band's rim made tangent to the still body (JointRig._rim_inplace)
 
 
 def _nodes(c) -> np.ndarray:
@@ -463,6 +468,26 @@ def _rim_profile(weights, fixed_half, level: float) -> np.ndarray:
     return out
 
 
+def _bend_at(p, nb, idx) -> np.ndarray:
+    """Degrees between each of ``idx``'s normal (its neighbour triangle's) and its neighbours' mean normal."""
+    n = _normals_at(p, nb, np.concatenate([idx[:, None], nb[idx]], axis=1))  # (k, 4, 3)
+    mean = n[:, 1:].sum(axis=1)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+    return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n[:, 0], mean), -1.0, 1.0)))
+
+
+def _rest_variation(p0, nb, idx, bend) -> np.ndarray:
+    """The surface's own variation round each of ``idx`` at rest: the largest bend (:func:`_bend_at`;
+    ``bend``, idx's own) of the node and the nodes within two rings of it."""
+    if not len(idx):
+        return np.zeros(0)
+    at = np.zeros(len(nb))
+    near = np.unique(nb[nb[idx]].ravel())
+    at[near] = _bend_at(p0, nb, near)
+    two = nb[nb[idx]].reshape(len(idx), -1)
+    return np.maximum(bend, np.maximum(at[nb[idx]].max(axis=1), at[two].max(axis=1)))
+
+
 def rim_dent(mesh, posed_points, regions, rest_points=None, over: float = 30.0) -> list:
     """How sharply each band's fixed rim bends, posed against rest: a dent the fold checks miss.
 
@@ -476,25 +501,32 @@ def rim_dent(mesh, posed_points, regions, rest_points=None, over: float = 30.0) 
     Returns
     -------
     list of dict, one per region: ``dent_deg`` the largest dent over the rim, ``n_dented`` the rim
-    nodes dented more than ``over`` degrees, ``n_rim`` the rim's nodes.
+    nodes dented more than ``over`` degrees, ``n_rim`` the rim's nodes; ``n_rough`` the rim nodes
+    dented more than the surface's own variation there (the largest rest bend within two rings of
+    the node: a dent no larger than that is as smooth as the unposed surface), ``rest_deg`` the
+    largest rest bend over the rim.
     """
     nb = np.asarray(mesh.neighbors)
     p1 = np.asarray(posed_points, dtype=np.float64)
     p0 = mesh.points if rest_points is None else np.asarray(rest_points, dtype=np.float64)
-
-    def bend(p, idx):
-        n = _normals_at(p, nb, np.concatenate([idx[:, None], nb[idx]], axis=1))  # (k, 4, 3)
-        mean = n[:, 1:].sum(axis=1)
-        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
-        return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n[:, 0], mean), -1.0, 1.0)))
 
     out = []
     for reg in regions:
         still = ~reg.band & ~reg.moving_side
         rim = (reg.band & ~reg.moving_side & still[nb].any(axis=1)) | (still & reg.band[nb].any(axis=1))
         idx = np.flatnonzero(rim)
-        d = bend(p1, idx) - bend(p0, idx) if len(idx) else np.zeros(0)
-        out.append({"dent_deg": float(d.max(initial=0.0)), "n_dented": int((d > over).sum()), "n_rim": len(idx)})
+        b0 = _bend_at(p0, nb, idx) if len(idx) else np.zeros(0)
+        d = _bend_at(p1, nb, idx) - b0 if len(idx) else np.zeros(0)
+        local = _rest_variation(p0, nb, idx, b0)
+        out.append(
+            {
+                "dent_deg": float(d.max(initial=0.0)),
+                "n_dented": int((d > over).sum()),
+                "n_rim": len(idx),
+                "n_rough": int((d > local).sum()),
+                "rest_deg": float(b0.max(initial=0.0)),
+            }
+        )
     return out
 
 
@@ -1472,6 +1504,67 @@ class JointRig:
             outer_cls=o_cls.ravel(),
             outer_normals=_normals_at(self.bind, nb, outer),
         )
+        self._factorise_rim(nb, rows_mask, r_idx, row_of, row_comp, movable)
+
+    def _factorise_rim(self, nb, rows_mask, r_idx, row_of, row_comp, movable):
+        """The rim pass's systems (:meth:`_rim_inplace`), factorised once, one per width of
+        ``RIM_RINGS``.
+
+        Unknowns: a widened band's fixed-half nodes within that many rings of the still body (the
+        rigid nodes on its joint's fixed side), those the repair may move (no crease, no ring the
+        tangent condition holds); rows: every row (band node or rigid ring node) whose Laplacian
+        touches one. The paper's band (``widen = 0``) is left as it was.
+        """
+        n = len(nb)
+        free = np.zeros(n, dtype=bool)
+        free[self.free] = True
+        lap = self._smooth["lap"]
+        self._rim = []
+        rim_nodes, ring_nodes = [], []
+        ring = np.full(n, np.inf)
+        for jt, reg in zip(self.joints, self.regions):
+            if not jt.widen > 0:
+                continue
+            still = ~self.band & ~reg.moving_side
+            half = reg.band & ~reg.moving_side & free & movable
+            cur = still.copy()
+            for k in range(1, max(RIM_RINGS) + 1):
+                nxt = half & ~cur & cur[nb].any(axis=1)
+                ring[nxt] = np.minimum(ring[nxt], k)
+                cur |= nxt
+            ring_nodes.append(np.flatnonzero(still & reg.band[nb].any(axis=1)))
+            rim_nodes.append(
+                np.flatnonzero(
+                    (reg.band & ~reg.moving_side & still[nb].any(axis=1)) | (still & reg.band[nb].any(axis=1))
+                )
+            )
+        if not rim_nodes:
+            return
+        for width in RIM_RINGS:
+            zi = np.flatnonzero(ring <= width)
+            if not len(zi):
+                continue
+            touch = np.flatnonzero(np.asarray(abs(lap[:, zi]).sum(axis=1)).ravel() > 0)  # rows (into r_idx)
+            lz = lap[touch][:, zi].tocsc()
+            self._rim.append(
+                {
+                    "zone": zi,
+                    "rows": touch,
+                    "lap": lap[touch].tocsr(),
+                    "lz": lz,
+                    "lzt": lz.T.tocsr(),
+                    "lu": _spd_lu((lz.T @ lz).tocsc()),
+                    "comp": row_comp[row_of[zi]],
+                }
+            )
+        # the rim the pass is judged on (core.joints.rim_dent's): its nodes' bends at rest, by band
+        idx = np.unique(np.concatenate(rim_nodes))
+        idx = idx[row_of[idx] >= 0]
+        at = row_comp[row_of[idx]]
+        idx, at = idx[at >= 0], at[at >= 0]
+        bend = _bend_at(self.bind, nb, idx)
+        self._rim_bend = (idx, at, bend, _rest_variation(self.bind, nb, idx, bend))
+        self._rim_ring = np.unique(np.concatenate(ring_nodes))
 
     def _smooth_inplace(self, p, angles, axes, blend=None):
         """Smooth joins: the band made tangent to the rigid parts where it meets them (``relax="smooth"``).
@@ -1573,6 +1666,7 @@ class JointRig:
             p[self.free[sel]] = x0[sel] if x1 is None else (1.0 - t) * x0[sel] + t * x1[sel]
         self.last_untangled = 0
         if not unclear.any():
+            self._rim_inplace(p, d, expected, angles, axes, pick != 0)
             return
         last = p.copy()
         start = p.copy()  # the candidates taken, before the repair
@@ -1611,6 +1705,80 @@ class JointRig:
             self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
                 self._outer_over(p, angles, axes).sum()
             )
+        if self._rim_inplace(p, d, expected, angles, axes, unclear | (pick != 0), start):
+            self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
+                self._outer_over(p, angles, axes).sum()
+            )
+
+    def _rim_inplace(self, p, targets, expected, angles, axes, bands, still=None) -> bool:
+        """The rim pass: per widened band of ``bands`` (a mask), its fixed half's rim rings made
+        tangent to the still body; whether any band changed.
+
+        The candidates other than the smooth one (the plane solve, the blends towards the blend)
+        and the repair's membrane patches match the still body in position only. Where a widened
+        band meets it the surface kinks: a one-ring dent (bunny 308 widened 0.5, at 120 degrees:
+        50 degrees, where the smooth candidate's rim dents 3; that candidate is refused there for
+        rows it turns against near the crease). For each width of ``RIM_RINGS``, the rings of the
+        band's fixed half next to the still body (:meth:`_factorise_rim`) move to the least-squares
+        fit of the smooth solve's Laplacian targets (``targets``: the band's turned rest
+        coordinates, the still ring's own rest ones), everything else held: a local bi-Laplacian
+        patch, so the band leaves the still body with its tangents and joins the rest of the band
+        with the positions and tangents the candidates and the repair gave. Per band, of the widths
+        that turn no more rows against (nor more crumples: :meth:`_band_score`), so that no fold is
+        traded for it, the one whose rim dents least (:func:`rim_dent`'s measure) is kept, and only
+        if it dents less than before.
+        """
+        if not RIM_PASS or not self._rim:
+            return False
+        sm = self._smooth
+        row_comp = sm["row_comp"]
+        rows = np.flatnonzero(row_comp >= 0)
+        ridx, rat, rbend, rsmooth = self._rim_bend
+        nb = self._u_nb
+        todo = [c for c in np.unique(rat) if bands[c]]
+        if not todo:
+            return False
+        starts = [p]
+        if RIM_RESET and still is not None and not np.array_equal(p[self._rim_ring], still[self._rim_ring]):
+            r0 = p.copy()
+            r0[self._rim_ring] = still[self._rim_ring]
+            starts.append(r0)
+        sols = []
+        for x0 in starts:
+            for rim in self._rim:
+                zi = rim["zone"]
+                res = targets[rim["rows"]] - rim["lap"] @ x0 + rim["lz"] @ x0[zi]
+                sols.append((x0, rim, rim["lu"].solve(np.ascontiguousarray(rim["lzt"] @ res))))
+        changed = False
+        for c in todo:
+            sel = rows[row_comp[rows] == c]
+            near = self._outer_near(sm["rows"][sel])
+            on_rim = rat == c
+            dents = _bend_at(p, nb, ridx[on_rim]) - rbend[on_rim]
+            if (dents <= rsmooth[on_rim]).all():  # as smooth as the surface round each rim node at rest
+                continue
+            best = float(dents.max(initial=0.0))
+            ring = self._rim_ring[row_comp[sm["row_of"][self._rim_ring]] == c]
+            tries = []
+            for x0, rim, x in sols:
+                mz = rim["comp"] == c
+                if not mz.any():
+                    continue
+                q = p.copy()
+                q[ring] = x0[ring]
+                q[rim["zone"][mz]] = x[mz]
+                dent = float((_bend_at(q, nb, ridx[on_rim]) - rbend[on_rim]).max(initial=0.0))
+                if dent < best:
+                    tries.append((dent, len(tries), q))
+            if not tries:
+                continue
+            mine = self._band_score(p, expected, angles, axes, sel, near)
+            for _, _, q in sorted(tries, key=lambda t: t[:2]):  # the least dented first that turns no more against
+                if self._band_score(q, expected, angles, axes, sel, near) <= mine:
+                    p[sm["rows"][sel]] = q[sm["rows"][sel]]
+                    changed = True
+                    break
+        return changed
 
     def _crease_retry(self, p, start, expected, angles, axes, bands) -> None:
         """Per band of ``bands`` (a mask) still turned against after everything else, the repair
