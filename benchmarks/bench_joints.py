@@ -224,7 +224,8 @@ def table_live(quick):
         f"   {'nodes':>8s} {'pose ms':>9s} {'update ms':>10s} {'updates/s':>10s} {'paper ms':>9s} {'ratio':>7s}"
         "   pose CPU ms smooth / plane: all bones, one bone   fist: folded at rest, by the joints (smooth / plane); "
         "every finger flexion joint at its upper limit (smooth)   "
-        "the cache check of an update (CPU ms, share of the update's wall time)"
+        "the cache check of an update (CPU ms, share of the update's wall time)   "
+        "a whole update's CPU time (all threads, median of 8) and updates a CPU second"
     )
     sizes = [5000, 20000] if quick else [5000, 20000, 80000]
     while sizes:
@@ -257,6 +258,14 @@ def table_live(quick):
             bpy.context.view_layer.update()  # the depsgraph handler poses and writes; evaluated here
 
         t_upd = min(timed(one_update, 1)[0] for _ in range(8))
+        # the same update's CPU time, every thread of the process (the depsgraph's too): on a shared
+        # machine the wall clock measures the other jobs, this does not (the median of 8)
+        cpu_upd = []
+        for _ in range(8):
+            t = time.process_time()
+            one_update()
+            cpu_upd.append(time.process_time() - t)
+        c_upd = float(np.median(cpu_upd))
         # the cache check every live update makes before it poses (a hit of _rig_for: the joints,
         # contours and positions compared with the cached rig's), CPU time
         checks = []
@@ -311,6 +320,7 @@ def table_live(quick):
             f"   {c_s:6.1f} / {c_p:6.1f} ({c_s / c_p:4.2f}x)   {o_s:6.1f} / {o_p:6.1f} ({o_s / o_p:4.2f}x)"
             f"   {r['n_rest_folded']:4d}, {counts[0]} / {counts[1]}; limits {at_limits['n_joint_folded']}"
             f"   check {t_check * 1e3:.2f} ms ({t_check / t_upd * 100:.1f} % of an update)"
+            f"   update CPU {c_upd * 1e3:.1f} ms ({1.0 / c_upd:.1f} a CPU second)"
         )
 
 
@@ -371,21 +381,22 @@ def table_bake(quick):
             pb.keyframe_insert("rotation_euler", frame=frame)
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, 250
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     assert bpy.ops.object.simplex_joint_bake() == {"FINISHED"}
-    t_bake = time.perf_counter() - t
+    t_bake, c_bake = time.perf_counter() - t, time.process_time() - c  # wall, and CPU (every thread)
     n_keys = len(baked_key_names(obj, joint_ops.JOINT_PREFIX))
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     assert bpy.ops.object.simplex_joint_bake(relax="plane") == {"FINISHED"}
-    t_plane = time.perf_counter() - t
+    t_plane, c_plane = time.perf_counter() - t, time.process_time() - c
     scene.frame_end = 10
     t = time.perf_counter()
     assert bpy.ops.object.simplex_joint_bake(relax="paper", relax_steps=200) == {"FINISHED"}
     t_paper = (time.perf_counter() - t) * 25.0
     print(
-        f"\n4. Bake, the hand ({mesh.n_nodes:,} nodes, 20 joints), 250 keyed frames: {t_bake:.2f} s, "
-        f"{n_keys} shape keys (one per distinct pose); relax='plane' in the same run: {t_plane:.2f} s "
-        f"({t_bake / t_plane:.2f}x); the paper's kernel: {t_paper:.0f} s "
+        f"\n4. Bake, the hand ({mesh.n_nodes:,} nodes, 20 joints), 250 keyed frames: {t_bake:.2f} s "
+        f"(CPU {c_bake:.2f} s), {n_keys} shape keys (one per distinct pose); relax='plane' in the same run: "
+        f"{t_plane:.2f} s (CPU {c_plane:.2f} s; {t_bake / t_plane:.2f}x wall, {c_bake / c_plane:.2f}x CPU); "
+        f"the paper's kernel: {t_paper:.0f} s "
         f"(10 frames x 25), {t_paper / t_bake:.0f}x"
     )
 
@@ -846,7 +857,8 @@ def _band_cells(mesh, joint, degrees):
         dents.append(rim_dent(mesh, posed, rig.regions)[0])
     return (
         f"{'/'.join(str(x) for x in folds):14s} rim dent at 90/120 {dents[2]['dent_deg']:3.0f}/"
-        f"{dents[-1]['dent_deg']:3.0f} deg ({dents[-1]['n_dented']} of {dents[-1]['n_rim']} rim nodes > 30), "
+        f"{dents[-1]['dent_deg']:3.0f} deg ({dents[-1]['n_dented']} of {dents[-1]['n_rim']} rim nodes > 30, "
+        f"{dents[-1]['n_rough']} past the rest bend within two rings), "
         f"bisection at 90/120 "
         f"{bis[2]:4.1f}/{bis[-1]:4.1f} deg, kink at 120 {r['kink_deg'][0]:3.0f}, roughness at 120 "
         f"{r['roughness_deg']:3.0f} (rest {r['rest_roughness_deg']:3.0f})"
