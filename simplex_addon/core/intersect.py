@@ -37,8 +37,10 @@ __all__ = [
 #: Candidate pairs listed and tested at once (bounds the memory: about 1 kB per pair, whatever the total).
 CHUNK = 200_000
 #: Searches remembered (by a digest of their input, :func:`triangle_self_intersections`): a plan counts the same
-#: surface's crossings more than once (spot -> bob: 5 of 29 searches repeated one before).
-CACHED = 8
+#: surface's crossings more than once (spot -> bob: 5 of 29 searches repeated one before), and a bake's check
+#: (:func:`~.morph_legs.check_bake`) counts again the states :func:`~.morph_legs.morph_legs` counted choosing its
+#: legs (up to 13 a leg, and legs morphed in between): 64, each a few kB where the surface is clean.
+CACHED = 64
 _RESULTS: OrderedDict = OrderedDict()
 _LOCK = threading.Lock()
 #: The broad phase's classes of triangles double in radius from this percentile's (:func:`_candidate_chunks`).

@@ -259,7 +259,8 @@ class MorphPlan:
         record_every, hold
             Keys every ``record_every`` steps; what is held (``"volume"``, ``"area"`` or ``"target"``).
         check : bool
-            Count folded nodes and self-intersections on every recorded state (:func:`check_frames`).
+            Count folded nodes and self-intersections on every recorded state as baked (float32, as
+            :func:`.morph_legs.check_bake` counts them; :func:`check_frames`).
         callback : callable, optional
             ``callback(fraction)`` with the progress; True stops (:class:`.morph_legs.Stopped` is raised).
 
@@ -270,6 +271,7 @@ class MorphPlan:
             :class:`~.morph.MorphResult`), ``frames`` (:func:`check_frames` of ``result.states``; empty without
             ``check``), ``hold`` (what was held), ``notes`` (:attr:`.morph_legs.LegsMorph.notes`).
         """
+        from .intersect import frames_cap
         from .morph_legs import morph_legs
 
         stop = [False]
@@ -279,10 +281,13 @@ class MorphPlan:
                 stop[0] = True
 
         res = morph_legs(self, steps=steps, every=record_every, hold=hold, should_stop=lambda: stop[0], on_step=on_step)
-        return [
-            dict(mesh=m, result=r, frames=check_frames(m, r.states) if check else [], hold=res.hold, notes=res.notes)
-            for m, r in res.legs
-        ]
+
+        def frames(m, states):
+            # as baked (float32, as check_bake counts them): the states morph_legs counted are not counted again
+            baked = np.asarray(states, dtype=np.float32).astype(np.float64)
+            return check_frames(m, baked, cap=frames_cap(m, baked[0])) if check and len(baked) else []
+
+        return [dict(mesh=m, result=r, frames=frames(m, r.states), hold=res.hold, notes=res.notes) for m, r in res.legs]
 
     @property
     def legs(self) -> list:

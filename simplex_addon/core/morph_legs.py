@@ -239,7 +239,13 @@ class GradedPath(MorphPath):
         if self.n < ND_MIN_NODES:
             return splu(k, permc_spec="MMD_AT_PLUS_A", **opts)
         if getattr(self, "_order", None) is None:
-            self._order = dof_order(nested_dissection(self._a, node_graph(k, self.n)), self.n, self.n)
+            # MorphPath's K, factorised first, was ordered from the same points and pattern: its order is this one
+            known = getattr(self._lu, "order", None)
+            self._order = (
+                known
+                if known is not None and len(known) == self.n
+                else dof_order(nested_dissection(self._a, node_graph(k, self.n)), self.n, self.n)
+            )
         o = self._order
         return _OrderedFactor(splu(sp.csc_matrix(k[o][:, o]), permc_spec="NATURAL", **opts), o)
 
@@ -778,26 +784,60 @@ def _worst_states(mesh: SimplexMesh, states, cap: int | None = None, counts: _Co
     return max(folds), most
 
 
-def _clean(mesh: SimplexMesh, states, counts: _Counts | None = None) -> bool:
-    """Whether no baked state folds and none of :func:`_worst_states`' picks crosses itself."""
+def _folds(mesh: SimplexMesh, states, counts: _Counts | None = None) -> list:
+    """Folded nodes of every baked state (:class:`_Counts`: found once)."""
     from .fitting import fold_count
 
     e = (_Counts() if counts is None else counts).entry(states)
     if "folds" not in e:
         e["folds"] = [int(fold_count(mesh, x)) for x in e["baked"]]
-    return not any(e["folds"]) and _worst_states(mesh, states, cap=0, counts=counts)[1] == 0
+    return e["folds"]
+
+
+def _first_cap(mesh: SimplexMesh, states, counts: _Counts | None = None) -> int:
+    """:func:`~.intersect.frames_cap` of the first baked state (:class:`_Counts`: found once)."""
+    from .intersect import frames_cap
+
+    e = (_Counts() if counts is None else counts).entry(states)
+    if "first_cap" not in e:
+        e["first_cap"] = frames_cap(mesh, e["baked"][0])
+    return e["first_cap"]
+
+
+def _clean(mesh: SimplexMesh, states, counts: _Counts | None = None) -> bool:
+    """Whether no baked state folds and none of :func:`_worst_states`' picks crosses itself."""
+    return not any(_folds(mesh, states, counts)) and _worst_states(mesh, states, cap=0, counts=counts)[1] == 0
+
+
+def _unbeatable(mesh: SimplexMesh, states, counts: _Counts | None = None) -> bool:
+    """Whether no other leg between the same first and last states can be found less folded or crossed by
+    :func:`_worse`: this leg's worst state (:func:`_worst_states`, crossings to its first state's cap) is no worse
+    than the worse of its two ends, which every such leg has among its states and its picks."""
+    from .intersect import mesh_self_intersections
+
+    folds = _folds(mesh, states, counts)
+    if max(folds) > max(folds[0], folds[-1]):
+        return False
+    cap = _first_cap(mesh, states, counts)
+    most = _worst_states(mesh, states, cap=cap, counts=counts)[1]
+    if not most:
+        return True
+    baked = (_Counts() if counts is None else counts).entry(states)["baked"]
+    ends = []
+    for x in (baked[0], baked[-1]):  # counted as _worst_states counts its picks (the same search: remembered)
+        res = mesh_self_intersections(mesh, x, limit=cap, lazy=True)
+        ends.append(cap + 1 if not res.complete or res.count > cap else int(res.count))
+    return most <= max(ends)
 
 
 def _worse(mesh: SimplexMesh, states, than, counts: _Counts | None = None) -> bool:
     """Whether a leg's baked states fold or cross themselves more than ``than``'s (:func:`_worst_states`),
     the crossings of both counted to the same cap (:func:`~.intersect.frames_cap` of ``than``'s first state):
-    past it the two are even. A leg is never worse than itself."""
-    from .intersect import frames_cap
-
-    e = (_Counts() if counts is None else counts).entry(than)
-    if "first_cap" not in e:
-        e["first_cap"] = frames_cap(mesh, e["baked"][0])
-    cap = e["first_cap"]
+    past it the two are even. A leg is never worse than itself. The folds (cheap) first: a leg that folds more
+    is worse whatever its crossings, which are then not counted."""
+    if max(_folds(mesh, states, counts)) > max(_folds(mesh, than, counts)):
+        return True
+    cap = _first_cap(mesh, than, counts)
     base = _worst_states(mesh, than, cap=cap, counts=counts)
     # counted only as far as deciding needs: past the base's count (or the cap) is worse (or even)
     new = _worst_states(mesh, states, cap=min(cap, base[1]), counts=counts)
@@ -844,10 +884,16 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
                 mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
             res, rel = leg(mesh, goal, k), None
-            if GRADED and RELATIVE and not _clean(mesh, res.states, counts):
+            if (
+                GRADED
+                and RELATIVE
+                and not _clean(mesh, res.states, counts)
+                and not _unbeatable(mesh, res.states, counts)
+            ):
                 # the fit weighted by the stars' sizes keeps crowds unfolded but can fold elsewhere (a large
                 # flat lid shrinking fast): where its leg is not clean, the even fit is morphed too and kept
-                # where the weighted one folds or crosses more
+                # where the weighted one folds or crosses more (not where the leg is no worse than its own
+                # ends, which the even fit's leg starts and ends on too: it cannot be found better)
                 even = leg(mesh, goal, k, relative=0.0)
                 if _worse(mesh, res.states, even.states, counts):
                     res, rel = even, 0.0
