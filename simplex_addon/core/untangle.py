@@ -673,6 +673,30 @@ def _rim_loops(be: np.ndarray, nv: int):
     return loops
 
 
+def _patch_table(t: np.ndarray, euler: int):
+    """A patch of B's triangles ``t`` (global vertex ids) as ``(vid, tl, und, be)``, or None.
+
+    ``vid`` the patch's vertices, ``tl`` its triangles on them, ``und`` each triangle's three edges sorted (local
+    ids), ``be`` the directed rim edges in the triangles' order. None where an edge lies in more than two
+    triangles, the Euler characteristic V - E + F is not ``euler`` (1 a disc, 0 an annulus) or a rim vertex
+    starts two rim edges (the rim pinched). :meth:`_TargetCharts.flatten` and :meth:`~_TargetCharts.flatten_annulus`
+    share it.
+    """
+    vid, tl = np.unique(t, return_inverse=True)
+    tl = tl.reshape(-1, 3)
+    nv = len(vid)
+    e = tl[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    und = np.sort(e, axis=1)
+    key = und[:, 0] * nv + und[:, 1]
+    uk, cnt = np.unique(key, return_counts=True)
+    if (cnt > 2).any() or nv - len(uk) + len(tl) != euler:
+        return None
+    be = e[np.isin(key, uk[cnt == 1])]
+    if len(np.unique(be[:, 0])) != len(be):
+        return None
+    return vid, tl, und, be
+
+
 class _TargetCharts:
     """B's triangles and their adjacency: disc patches of B flattened onto a plane, and points lifted back."""
 
@@ -718,22 +742,13 @@ class _TargetCharts:
         """
         from scipy.sparse import coo_matrix
 
-        t = self.t[patch]
-        vid, tl = np.unique(t, return_inverse=True)
-        tl = tl.reshape(-1, 3)
-        nv = len(vid)
-        e = tl[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-        und = np.sort(e, axis=1)
-        key = und[:, 0] * nv + und[:, 1]
-        uk, cnt = np.unique(key, return_counts=True)
-        if (cnt > 2).any() or nv - len(uk) + len(tl) != 1:
+        table = _patch_table(self.t[patch], 1)
+        if table is None:
             return None
-        once = np.isin(key, uk[cnt == 1])
-        be = e[once]  # directed rim edges, in the triangles' order
+        vid, tl, _und, be = table
+        nv = len(vid)
         nxt = np.full(nv, -1)
         nxt[be[:, 0]] = be[:, 1]
-        if len(np.unique(be[:, 0])) != len(be):
-            return None
         loop = [int(be[0, 0])]
         for _ in range(len(be)):
             loop.append(int(nxt[loop[-1]]))
@@ -803,19 +818,11 @@ class _TargetCharts:
         from scipy.sparse.linalg import spsolve
 
         tri = np.flatnonzero(patch)
-        t = self.t[tri]
-        vid, tl = np.unique(t, return_inverse=True)
-        tl = tl.reshape(-1, 3)
+        table = _patch_table(self.t[tri], 0)
+        if table is None:
+            return None
+        vid, tl, und, be = table
         nv = len(vid)
-        e = tl[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-        und = np.sort(e, axis=1)
-        key = und[:, 0] * nv + und[:, 1]
-        uk, cnt = np.unique(key, return_counts=True)
-        if (cnt > 2).any() or nv - len(uk) + len(tl) != 0:
-            return None
-        be = e[np.isin(key, uk[cnt == 1])]
-        if len(np.unique(be[:, 0])) != len(be):
-            return None
         loops = _rim_loops(be, nv)
         if loops is None or len(loops) != 2:
             return None
