@@ -13,7 +13,7 @@ the worst frame of each leg (folded nodes / crossing pairs), the end distance, t
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
 Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
-      [--variants plain even even+iris relative+iris polar polar+recount] [--cost]
+      [--variants plain even even+iris relative+iris polar polar+recount no-waist] [--cost]
 """
 
 from __future__ import annotations
@@ -78,6 +78,8 @@ VARIANTS = {
     "polar+recount": (True, morph_legs_module.RELATIVE, True, ("polar",), False),
     # ... in polar coordinates only, the counts found once
     "polar": (True, morph_legs_module.RELATIVE, True, ("polar",), True),
+    # the default without a T3's rims drawn in together as one ring (OPENING_CHARTS' "waist"), as at 172f949
+    "no-waist": (True, morph_legs_module.RELATIVE, True, ("polar", "tutte"), True),
 }
 NAMES = {
     "plain": "MorphPath",
@@ -86,6 +88,7 @@ NAMES = {
     "relative+iris": "GradedPath, stars by size, the iris",
     "polar+recount": "stars by size, the iris, openings charted polar only, counts found afresh",
     "polar": "stars by size, the iris, openings charted polar only",
+    "no-waist": "stars by size, the iris, no T3 opened as a waist",
 }
 DEFAULTS = (morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE)
 
@@ -120,7 +123,7 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
             m = res.legs[d["leg"]][0]
             c = m.points[d["nodes"]].mean(axis=0)
             what = "lid nodes" if d["leg"] == 0 else "rim nodes"
-            how = "drawn in to" if d["leg"] == 0 else "opened from a hole of"
+            how = "drawn in to" if d["leg"] == 0 else f"opened ({d.get('how', 'hole')}) from"
             print(
                 f"    iris: {ev['kind']} (event {d['event']}, T step {ev['step']}): {len(d['nodes'])} {what} round "
                 f"({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) {how} {d['ratio']:g} over states {d['states'][0]}.."

@@ -34,6 +34,7 @@ __all__ = [
     "IRIS_RATIOS",
     "IRIS_SHARE",
     "OPENING_CHARTS",
+    "OPENING_WAISTS",
     "LegsMorph",
     "MIN_LEG_KEYS",
     "MIN_LEG_SHARE",
@@ -320,7 +321,12 @@ IRIS_OPENINGS = ((0.1, 2), (0.3, 4), (0.3, 2), (0.5, 2))
 #: The charts an opening's membrane is laid out in, each with every (hole, rings) in turn (:func:`opening_start`):
 #: ``"tutte"`` (Tutte's layout of the disc, one-to-one whatever its shape) and ``"polar"`` (polar coordinates about
 #: the rim's centroid in its plane: one-to-one only over a membrane that is a graph over that plane).
-OPENING_CHARTS = ("polar", "tutte")
+OPENING_CHARTS = ("polar", "tutte", "waist")
+#: ... and ``"waist"``, tried last and for a T3 only: its two rims drawn in together as one ring (:func:`pinched`, one
+#: centroid and plane for both, so the faces between them keep their offset across the ring), the surface round
+#: them following, to ``ratio`` of the ring's size with the surface within ``reach`` ring radii following; these
+#: ``(ratio, reach)`` in turn, the first no worse kept. The tunnel then shows as a waist that the second leg widens.
+OPENING_WAISTS = ((0.3, 1.0), (0.3, 0.5), (0.5, 1.0), (0.5, 0.5), (0.7, 1.0), (0.7, 1.5), (0.7, 0.5))
 #: The drawn-in ring's size, as a fraction of the ring's (its mean distance from its centroid, in its plane).
 IRIS_RING = 0.2
 #: ... or, where drawing a ring in that far folds or crosses the surface round it more than the start does (a wide
@@ -480,11 +486,20 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None, cha
     size about its chart centroid, the outer ring where the chart has it, and the rings between by the
     same layout (an annulus); each node is lifted through the chart's triangles.
 
+    Where no chart of its membranes opens a T3 so, its two rims are drawn in together, as one ring (``"waist"``,
+    tried after every opening has been tried in the others): both rims are one ring of faces zigzagging between
+    the membrane's two sheets, which shrinking each rim in its own chart shears. :func:`pinched` draws the two in
+    towards their common centroid, in their common plane, so each node keeps its offset across the ring, with the
+    surface within ``reach`` ring radii following; the first of :data:`OPENING_WAISTS` (the most drawn in first)
+    no worse than the second leg's own start is kept. The tunnel then shows as a waist, not yet its membranes,
+    and the second leg widens it.
+
     Returns
     -------
-    (points, list of (event index, rim rows, hole)) or None
+    (points, list of (event index, rim rows, hole) or (event index, rim rows, ratio, "waist")) or None
         ``hole`` as asked for, or the first of :data:`IRIS_OPENINGS` to give that opening a start that folds
-        and crosses itself no more than the second leg's own (tried in turn where the one asked for does).
+        and crosses itself no more than the second leg's own (tried in turn where the one asked for does);
+        for a T3 opened as a waist, the ratio it is drawn in to.
     """
     from scipy.interpolate import LinearNDInterpolator
 
@@ -637,6 +652,16 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None, cha
             trial_done.append((i, rim, hole))
         return trial, trial_done
 
+    def attempt_waist(out, i, rims, ratio, reach):
+        """``out`` with a T3's two rims drawn in together, as one ring, to ``ratio`` of its size (:func:`pinched`,
+        the surface within ``reach`` ring radii following): the new tunnel a waist, not yet its membranes."""
+        rows = [row1[np.asarray(r, dtype=np.int64)] for r in rims]
+        rows = [r[r >= 0] for r in rows]
+        if len(rows) != 2 or min(len(r) for r in rows) < 3:
+            return out, []
+        trial = pinched(second, out, [np.concatenate(rows)], ratio=ratio, reach=reach)
+        return trial, [(i, rim, ratio, "waist") for rim in rows]
+
     def attempt(out, i, rims, hole, rings):
         """``out`` with opening ``i``'s rims laid over their membranes (a hole ``hole``, ``rings`` rings)."""
         trial, trial_done = out.copy(), []
@@ -676,20 +701,30 @@ def opening_start(plan, hole: float | None = None, rings: int | None = None, cha
             trial_done.append((i, rim, hole))
         return trial, trial_done
 
-    for i, rims in sorted(sides.items()):  # one opening at a time, kept where the start folds and crosses no more
-        # the hole and rings asked for first, then the others of IRIS_OPENINGS (a rim whose membrane is
-        # charted badly with four rings of faces may open cleanly with two, or from a larger hole)
-        # (every one in polar coordinates, then every one in Tutte's layout: OPENING_CHARTS)
-        tries = [
-            (how, h, rg)
-            for how in (OPENING_CHARTS if charts is None else charts)
-            for h, rg in dict.fromkeys([(hole, rings), *IRIS_OPENINGS])
-        ]
-        for how, h, rg in tries:
-            trial, trial_done = (attempt_tutte if how == "tutte" else attempt)(out, i, rims, h, rg)
-            if trial_done and no_worse(trial):
-                out, done = trial, done + trial_done
-                break
+    charts = OPENING_CHARTS if charts is None else charts
+    opened = set()
+    # every opening through the membranes' charts first, then a T3 none of them opened as a waist (the waists
+    # last: one drawn in before an end is charted would leave the end's chart the waist's surface to pass)
+    for stage in ([c for c in charts if c != "waist"], [c for c in charts if c == "waist"]):
+        for i, rims in sorted(sides.items()):  # one opening at a time, kept where the start folds and crosses no more
+            if i in opened:
+                continue
+            # the hole and rings asked for first, then the others of IRIS_OPENINGS (a rim whose membrane is
+            # charted badly with four rings of faces may open cleanly with two, or from a larger hole)
+            # (every one in polar coordinates, then every one in Tutte's layout: OPENING_CHARTS; a T3's two rims
+            # drawn in together as one ring, the most drawn in first: OPENING_WAISTS)
+            tries = [
+                (how, h, rg)
+                for how in stage
+                for h, rg in (OPENING_WAISTS if how == "waist" else dict.fromkeys([(hole, rings), *IRIS_OPENINGS]))
+            ]
+            for how, h, rg in tries:
+                how = {"tutte": attempt_tutte, "waist": attempt_waist}.get(how, attempt)
+                trial, trial_done = how(out, i, rims, h, rg)
+                if trial_done and no_worse(trial):
+                    out, done = trial, done + trial_done
+                    opened.add(i)
+                    break
     return (out, done) if done else None
 
 
@@ -905,8 +940,15 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 if not _worse(mesh, widened.states, res.states, counts):
                     res, mesh = widened, small
                     iris.extend(
-                        dict(event=e, nodes=rim, states=[0, len(widened.states) - 1], ratio=h, leg=i)
-                        for e, rim, h in opening[1]
+                        dict(
+                            event=e,
+                            nodes=rim,
+                            states=[0, len(widened.states) - 1],
+                            ratio=h,
+                            leg=i,
+                            how=(how or ["hole"])[0],
+                        )
+                        for e, rim, h, *how in opening[1]
                     )
             drawable = []
             if i == 0 and rings and k >= 2:
@@ -969,8 +1011,9 @@ def opening_notes(plan, iris) -> list:
             if i not in opened:
                 what = "tunnel" if ev["kind"] == "handle added" else "end"
                 notes.append(
-                    f"the new {what} (T step {int(ev['step'])}) was not opened from a small hole: that folded or"
-                    " crossed more, so it opens at once"
+                    f"the new {what} (T step {int(ev['step'])}) was not opened from a small hole"
+                    + (" or as a waist" if ev["kind"] == "handle added" else "")
+                    + ": that folded or crossed more, so it opens at once"
                 )
     return notes
 
@@ -1006,7 +1049,9 @@ def morph_events(plan, first: int, switches, legs=None, frame_step: int = 1) -> 
             frames = [at + int(frame_step) * a, at + int(frame_step) * b]
             if d.get("leg"):
                 rims = [len(x["nodes"]) for x in legs.iris if x["event"] == i]
-                out[-1].update(opened_over=frames, rim_nodes=rims, ratio=float(d["ratio"]))
+                out[-1].update(
+                    opened_over=frames, rim_nodes=rims, ratio=float(d["ratio"]), opened_as=d.get("how", "hole")
+                )
             else:
                 out[-1].update(drawn_in=frames, lid_nodes=len(d["nodes"]), ratio=float(d["ratio"]))
     return out
@@ -1026,8 +1071,13 @@ def event_text(ev: dict) -> str:
             else ""
         )
         + (
-            f"; opened from a hole {ev['ratio']:g} of its rim's size at the membrane's centre, widening over frames "
-            f"{ev['opened_over'][0]}-{ev['opened_over'][1]} (rims of {' and '.join(map(str, ev['rim_nodes']))} nodes)"
+            (
+                f"; opened as a waist {ev['ratio']:g} of its rims' size (the two drawn in together)"
+                if ev.get("opened_as") == "waist"
+                else f"; opened from a hole {ev['ratio']:g} of its rim's size at the membrane's centre"
+            )
+            + f", widening over frames {ev['opened_over'][0]}-{ev['opened_over'][1]} (rims of "
+            f"{' and '.join(map(str, ev['rim_nodes']))} nodes)"
             if "opened_over" in ev
             else ""
         )

@@ -102,3 +102,44 @@ def test_an_opening_charted_by_tuttes_layout_opens_from_a_hole_without_folding(s
     polar = morph_legs.opening_start(plan, charts=("polar",))
     default = morph_legs.opening_start(plan)
     assert polar is not None and np.array_equal(polar[0], default[0])
+
+
+def test_a_tunnels_two_rims_are_drawn_in_together_as_one_ring(sphere_to_torus):
+    # eight -> torus.off, bunny -> torus.off and sphere -> eight(.hole)'s new tunnels opened at once: shrinking each of
+    # a T3's rims in its own chart sheared the ring of faces zigzagging between them. Now they can be drawn in
+    # together, as one ring (one centroid, one plane), the tunnel showing as a waist the second leg widens.
+    plan = sphere_to_torus
+    second = plan.legs[1][0]
+    p1 = np.asarray(second.points, dtype=np.float64)
+    got = morph_legs.opening_start(plan, charts=("waist",))  # before: "waist" charted as "polar"
+    assert got is not None
+    small, rims = got
+    assert len(rims) == 2 and all(len(d) == 4 and d[3] == "waist" for d in rims)
+    ratio = rims[0][2]
+    assert ratio == rims[1][2] and ratio in [r for r, _ in morph_legs.OPENING_WAISTS]
+    both = np.concatenate([d[1] for d in rims])
+    c = p1[both].mean(axis=0)
+    normal = np.linalg.svd(p1[both] - c, full_matrices=False)[2][2]
+    before, after = p1[both] - c, small[both] - c
+    # every rim node drawn in towards the one centroid in the one plane, its offset across the ring kept
+    np.testing.assert_allclose(after @ normal, before @ normal, atol=1e-9)
+    flat = lambda q: q - np.outer(q @ normal, normal)  # noqa: E731
+    np.testing.assert_allclose(flat(after), ratio * flat(before), atol=1e-9)
+    assert fold_count(second, small) <= fold_count(second, p1)
+    assert mesh_self_intersections(second, small).count <= mesh_self_intersections(second, p1).count
+    moved = np.linalg.norm(small - p1, axis=1) > 1e-12
+    assert 0 < moved.sum() < second.n_nodes // 2  # the surface round the ring follows, the rest stays
+
+
+def test_a_tunnel_opened_as_a_waist_is_baked_and_reported_so(sphere_to_torus, monkeypatch):
+    plan = sphere_to_torus
+    monkeypatch.setattr(morph_legs, "OPENING_CHARTS", ("waist",))
+    res = morph_legs.morph_legs(plan, steps=8, every=2, hold="volume")
+    opened = [d for d in res.iris if d["leg"] == 1]
+    assert len(opened) == 2 and all(d.get("how") == "waist" for d in opened)  # before: no "how"
+    assert not res.notes
+    check = morph_legs.check_bake([(m, r.states) for m, r in res.legs])
+    assert check["folds_max"] == 0 and check["intersections_max"] == 0
+    (ev,) = [e for e in morph_legs.morph_events(plan, 0, res.switches, legs=res) if "opened_over" in e]
+    assert ev["opened_as"] == "waist"
+    assert "opened as a waist" in morph_legs.event_text(ev) and "membrane's centre" not in morph_legs.event_text(ev)
