@@ -48,6 +48,11 @@ BASE_PERCENTILE = 10
 #: Pairs within a class listed at once by ``query_pairs`` (16 B each, twice while listed) when a sample says
 #: they are no more; past it, blocks of queries (``sparse_distance_matrix``, about ``CHUNK`` pairs each).
 PAIRS_AT_ONCE = 4_000_000
+#: ... divided by this where the candidates are listed lazily (a caller that may stop early): 1, the same bound (a
+#: class within it is listed in about a second; a crumpled frame's class, far past it, still a block at a time). At
+#: 4, a 20k-node frame's 55k-triangle class (1.4 million pairs) was queried in blocks, each pair found from both
+#: sides: 1.27x the time of one listing (three morph frames of sphere20k -> torus, alternated, one run).
+LAZY_MARGIN = 1
 #: A per-frame check (a morph's frames, a bake) counts crossing pairs up to at least this many, then stops
 #: with a lower bound (a crumpled 20k-node frame has about 1.9 billion candidate pairs: an hour in full).
 FRAME_CAP = 1000
@@ -108,8 +113,8 @@ def _candidate_chunks(
     chunk handed on is at most ``budget`` pairs.
 
     ``lazy``: the same pairs, the blocks growing from 256 queries (doubling, up to that size) and the sample
-    deciding (with a margin) where a class is listed at once, so a caller that stops early (a limit) does not
-    first list them all (a crumpled 20k frame: 1.8 billion); the chunks come in another order and size.
+    deciding (within :data:`LAZY_MARGIN`) where a class is listed at once, so a caller that stops early (a limit)
+    does not first list them all (a crumpled 20k frame: 1.8 billion); the chunks come in another order and size.
 
     ``boxes``: ``(lo, hi)``, the triangles' axis-aligned boxes, (n, 3) each: only the pairs whose boxes meet too
     are given (the test :func:`triangle_self_intersections` makes, made here first, an axis at a time on
@@ -158,7 +163,7 @@ def _candidate_chunks(
             few = per_query * len(mj) / 2
             if i == j and not lazy and PAIRS_AT_ONCE / 4 < few <= 4 * PAIRS_AT_ONCE:  # near the bound: counted
                 few = (int(trees[j].count_neighbors(trees[j], reach)) - len(mj)) / 2
-            if i == j and few <= PAIRS_AT_ONCE / (4 if lazy else 1):
+            if i == j and few <= PAIRS_AT_ONCE / (LAZY_MARGIN if lazy else 1):
                 p = trees[j].query_pairs(reach, output_type="ndarray")  # i < j; mj increasing
                 yield from handed(mj[p[:, 0]], mj[p[:, 1]])
                 continue
@@ -269,7 +274,7 @@ def _cache_key(v: np.ndarray, t: np.ndarray, lazy: bool) -> tuple:
     for a in (np.ascontiguousarray(v), np.ascontiguousarray(t)):
         h.update(str(a.shape).encode())
         h.update(a.view(np.uint8).ravel())  # no copy of a contiguous array
-    return (h.hexdigest(), bool(lazy), CHUNK, PAIRS_AT_ONCE, BASE_PERCENTILE)
+    return (h.hexdigest(), bool(lazy), CHUNK, PAIRS_AT_ONCE, BASE_PERCENTILE, LAZY_MARGIN)
 
 
 def _recall(key: tuple, limit: int | None):
