@@ -17,8 +17,11 @@ not (it folds sooner).
 band, ``widen`` 0: nothing changes where a hinge clears the limits) and only
 where none does widens the band by :data:`WIDEN_STEPS`, measuring for each the
 :data:`WIDEN_HINGES` hinges that reached furthest with the plain band, and
-keeps the first fold-free over the limits (else the widest, the smaller
-widening on ties).
+keeps the first fold-free over the limits whose rim is smooth there too (its
+largest :func:`~.joints.rim_dent` at the limits within the rim's largest rest
+bend; a fold-free joint whose rim is not sends the search to the next
+widening, and of the fold-free ones the least dented is kept), else the
+widest, the smaller widening on ties.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from dataclasses import dataclass
 from .contours import ContourError
 from .errors import ParameterError
 from .joint_range import FoldRangeMeasurement, HingeProposal, HingeSearch, MeasuredRange, _reach, _SteppedSearch
-from .joints import Joint, joint_regions
+from .joints import Joint, JointRig, joint_regions, rim_dent
 
 __all__ = ["BandProposal", "BandSearch", "propose_measured_joint", "WIDEN_STEPS", "WIDEN_HINGES"]
 
@@ -143,6 +146,7 @@ class BandSearch(_SteppedSearch):
             kw["step_degrees"] = step_degrees
         self.hinge = HingeSearch(mesh, moving, reference, face, bend, offset, limits, regions, measured=True, **kw)
         self.widened: list = []  # (widen, shift, axis, MeasuredRange) of each widened joint measured
+        self.rim_excess: dict = {}  # index into widened -> its rim dent past the rim's rest bend at the limits (deg)
         self.current = None  # (widen, shift, axis, FoldRangeMeasurement) being measured
         self.finished, self.cancelled, self.posed = False, False, False
         self._hp = None  # the hinge search's HingeProposal once it is complete
@@ -200,6 +204,7 @@ class BandSearch(_SteppedSearch):
         ext = (min(180.0, max(0.0, -math.degrees(lo))), min(180.0, max(0.0, math.degrees(hi))))
         self._total = len(self.steps) * len(ranked)
         kw = {"step_degrees": self.step_degrees} if self.step_degrees is not None else {}
+        order = list(ranked)
         for s, widen in enumerate(self.steps):
             self._index = s * len(ranked)
             try:
@@ -210,7 +215,7 @@ class BandSearch(_SteppedSearch):
             except ContourError:  # a widening that takes the whole fixed side: the larger ones would too
                 return
             yield
-            for r, i in enumerate(ranked):
+            for r, i in enumerate(order):
                 self._index = s * len(ranked) + r
                 shift, axis, _ = hp.candidates[i]
                 j = Joint(
@@ -225,7 +230,24 @@ class BandSearch(_SteppedSearch):
                 res = m.result()
                 self.widened.append((widen, shift, axis, res))
                 if res.covers((lo, hi)) and not res.cancelled:
-                    return
+                    # fold-free over the limits: kept if its rim is smooth there too, else the next
+                    # widening is tried (blub 9514 widened 0.5 dents 32 deg at 120 over a rim whose
+                    # rest bends reach 13: its widened part is 4 rings deep; widened 1.5, 11)
+                    self._index = s * len(ranked) + r + 1  # this joint measured: the progress goes on from it
+                    rig = getattr(m, "_rig", None) or JointRig(mesh, [j], relax=self.relax, regions=[reg])
+                    excess = 0.0
+                    for a in (lo, hi):
+                        if a == 0.0:
+                            continue
+                        d = rim_dent(mesh, rig.pose([a], clamp=False), rig.regions)[0]
+                        excess = max(excess, d["dent_deg"] - d["rest_deg"])
+                        self.posed = True
+                        yield
+                    self.rim_excess[len(self.widened) - 1] = excess
+                    if excess <= 0.0:
+                        return
+                    order = [i] + [x for x in ranked if x != i]  # the next widening tries this hinge first
+                    break
 
     def result(self) -> BandProposal:
         """The joint chosen so far: of the hinge search's choice and the widened joints measured, the first
@@ -237,11 +259,14 @@ class BandSearch(_SteppedSearch):
             return BandProposal(hp.axis, 0.0, chosen, hp, (), hp.covers, seconds, self.cancelled or hp.cancelled)
         lo, hi = self.limits
         options = [(0.0, hp.axis, chosen)] + [(w, a, m) for w, _, a, m in self.widened]
+        # of those fold-free over the limits, the one whose rim dents least past its rest bends
+        excess = [0.0] + [self.rim_excess.get(i, math.inf) for i in range(len(self.widened))]
         k = max(
             range(len(options)),
             key=lambda i: (
                 options[i][2].covers((lo, hi)) and not options[i][2].cancelled,
                 _reach(options[i][2], lo, hi),
+                -max(excess[i], 0.0),
                 -i,
             ),
         )
@@ -282,7 +307,10 @@ def propose_measured_joint(
     is fold-free over ``limits`` (radians, required), that is the answer (``widen`` 0). Otherwise
     for each widening of ``widen_steps`` in turn the ``n_widen_hinges`` hinges the plain band took
     furthest are measured with that band (:func:`~.joint_range.measured_fold_range`) until one is
-    fold-free over the limits. ``progress(fraction)`` after each pose: the hinge search gets the
+    fold-free over the limits with a smooth rim (posed at the limits, its largest
+    :func:`~.joints.rim_dent` within the rim's largest rest bend); a fold-free joint whose rim is
+    not sends the search to the next widening, and of the fold-free joints measured the least
+    dented is kept. ``progress(fraction)`` after each pose: the hinge search gets the
     first half, the widenings the second; a true return stops (the best so far is chosen).
     :class:`BandSearch` is the same search a pose at a time (this function runs it).
 

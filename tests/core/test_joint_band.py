@@ -21,7 +21,7 @@ from scipy.sparse.csgraph import dijkstra
 from simplex_addon.core import ContourError, ParameterError, from_triangles
 from simplex_addon.core.joint_band import propose_measured_joint
 from simplex_addon.core.joint_checks import joint_report
-from simplex_addon.core.joints import Joint, JointRig, joint_regions, propose_axis_vertices
+from simplex_addon.core.joints import Joint, JointRig, joint_regions, propose_axis_vertices, rim_dent
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _joint_fixtures import HAND  # noqa: E402
@@ -113,6 +113,31 @@ def test_propose_measured_joint_widens_only_where_no_hinge_clears(bunny_ear):
         propose_measured_joint(mesh, moving, ref, face)
 
 
+def test_a_fold_free_widening_whose_rim_dents_sends_the_search_on(bunny_ear, monkeypatch):
+    """A widened joint fold-free over the limits whose rim dents past the rim's own rest bends is not the
+    answer: the next widening is measured, and of the fold-free joints the least dented is kept (blub
+    9514: widened by 0.5 its rim dents 32 deg at 120 over rest bends of at most 13; widened by 1.5, 11).
+    Here bunny's ear (the geometric hinge, coarse steps) with its rim reported dented at widen 0.5."""
+    from simplex_addon.core import joint_band
+
+    mesh, moving, ref, face, limits, axis = bunny_ear
+    small = int(joint_regions(mesh, Joint(moving, ref, face, axis_vertices=axis, widen=0.5)).band.sum())
+    real = joint_band.rim_dent
+
+    def dented_at_half(mesh_, posed, regions):
+        out = real(mesh_, posed, regions)
+        if int(regions[0].band.sum()) == small:
+            out[0]["dent_deg"] = out[0]["rest_deg"] + 20.0
+        return out
+
+    monkeypatch.setattr(joint_band, "rim_dent", dented_at_half)
+    bp = propose_measured_joint(
+        mesh, moving, ref, face, limits=limits, n_candidates=1, step_degrees=30.0, n_widen_hinges=1
+    )
+    assert [w for w, *_ in bp.widened] == [0.5, 1.0], bp.widened
+    assert bp.widened[0][3].covers(limits) and bp.covers and bp.widen == 1.0
+
+
 # --- the search a pose at a time (BandSearch / HingeSearch: Joint from Selection's modal operator) ---
 
 
@@ -141,21 +166,32 @@ def _one_shot(mesh, moving, reference, face, limits, n_candidates, offset=0.5):
         if m.covers(limits):
             break
     k = max(range(len(done)), key=lambda i: (done[i][2].covers(limits), reach(done[i][2]), -i))
-    widened = []
+    widened, excess = [], {}
     if not done[k][2].covers(limits):
         ranked = sorted(range(len(done)), key=lambda i: (i != k, tuple(-x for x in reach(done[i][2]))))[:WIDEN_HINGES]
+        order = list(ranked)
         for w in WIDEN_STEPS:
             wreg = joint_regions(mesh, Joint(moving, reference, face, axis_vertices=done[0][1], widen=w))
-            for i in ranked:
+            for i in order:
                 j = Joint(moving, reference, face, axis_vertices=done[i][1], limits=limits, widen=w)
                 widened.append((w, done[i][0], done[i][1], measured_fold_range(mesh, j, wreg, max_degrees=ext)))
                 if widened[-1][3].covers(limits):
+                    # fold-free over the limits: kept if its rim is as smooth as the rest surface
+                    # there, else the next widening is tried
+                    rig = JointRig(mesh, [j], regions=[wreg])
+                    dents = [rim_dent(mesh, rig.pose([a], clamp=False), rig.regions)[0] for a in limits if a != 0]
+                    excess[len(widened) - 1] = max([d["dent_deg"] - d["rest_deg"] for d in dents] + [0.0])
+                    order = [i] + [x for x in ranked if x != i]  # the next widening tries this hinge first
                     break
-            if widened and widened[-1][3].covers(limits):
+            if widened and widened[-1][3].covers(limits) and excess[len(widened) - 1] <= 0:
                 break
     options = [(0.0, done[k][1], done[k][2])] + [(w, a, m) for w, _, a, m in widened]
-    c = max(range(len(options)), key=lambda i: (options[i][2].covers(limits), reach(options[i][2]), -i))
-    return done, k, widened, options[c]
+    over = [0.0] + [excess.get(i, math.inf) for i in range(len(widened))]
+    c = max(
+        range(len(options)),
+        key=lambda i: (options[i][2].covers(limits), reach(options[i][2]), -max(over[i], 0.0), -i),
+    )
+    return done, k, widened, options[c], len(excess)
 
 
 def _same_range(a, b):
@@ -178,7 +214,7 @@ def test_the_search_a_pose_at_a_time_is_the_one_shot_search_to_the_bit(bob_tip):
     from simplex_addon.core.joint_band import BandSearch
 
     mesh, moving, ref, face, limits = bob_tip
-    done, k, widened, (widen, axis, m) = _one_shot(mesh, moving, ref, face, limits, 4)
+    done, k, widened, (widen, axis, m), n_checked = _one_shot(mesh, moving, ref, face, limits, 4)
     assert widened  # the layout takes the search into its second half
     search = BandSearch(mesh, moving, ref, face, offset=0.5, limits=limits, n_candidates=4)
     fractions, poses = [search.fraction], 0
@@ -193,7 +229,10 @@ def test_the_search_a_pose_at_a_time_is_the_one_shot_search_to_the_bit(bob_tip):
     assert all(_same_range(x[3], y[3]) for x, y in zip(bp.widened, widened))
     assert (bp.widen, bp.axis) == (widen, axis) and _same_range(bp.measured, m) and not bp.cancelled
     n_samples = sum(len(x[2].samples) for x in done) + sum(len(x[3].samples) for x in widened)
-    assert poses == n_samples  # a pose a step: what a timer tick of the operator does at most once
+    # a pose a step (what a timer tick of the operator does at most once), with the rim's check at
+    # the two limits of each widened joint fold-free over them
+    assert len(search.rim_excess) == n_checked
+    assert poses == n_samples + 2 * n_checked
 
 
 def test_a_search_stopped_keeps_the_best_so_far(bob_tip):
