@@ -252,12 +252,14 @@ class FoldRangeMeasurement:
         (last clean turn, first folded turn, folded nodes) or None (a generator: it yields after each
         pose)."""
         h = b - a
-        ok = np.isfinite(da) & np.isfinite(db)
+        ok = np.isfinite(da) & np.isfinite(db)  # (+inf: folded at rest; -inf: a pose that blew up)
         if coarse:  # the slopes come from the coarse samples (a jump seen over a short interval is no slope)
-            np.maximum(self._slope, np.where(ok, np.abs(db - da), 0.0) / h, out=self._slope)
+            change = np.zeros_like(self._slope)
+            np.subtract(db, da, out=change, where=ok)  # only where both are finite (inf - inf warned)
+            np.maximum(self._slope, np.abs(change) / h, out=self._slope)
         if h <= 2.0 * self.tolerance + 1e-9 or not ok.any():
             return None
-        if not ((da + db)[ok] <= MEASURE_SAFETY * self._slope[ok] * h).any():
+        if not ((da[ok] + db[ok]) <= MEASURE_SAFETY * self._slope[ok] * h).any():
             return None
         m = 0.5 * (a + b)
         n, dm = self._pose(sign * math.radians(m))
