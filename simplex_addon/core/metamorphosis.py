@@ -1853,6 +1853,8 @@ def _unfold_locally(mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, 
                 region = region | region[nb].any(axis=1)
             grown = r
             idx = np.flatnonzero(region)
+            if not len(idx):
+                break  # folds only fold_count sees (a face of no area): no folded corner to grow a patch from
             p = _harmonic_fill(p0, nb, region)
             if target is not None:
                 p[idx] = target.closest(p[idx])[0]  # the patch back onto B, by closest points

@@ -379,6 +379,24 @@ def _open_fit(mesh: SimplexMesh, vertices, triangles, rings, loops, callback=Non
     return cur
 
 
+def _open_copy(mesh: SimplexMesh, vertices, triangles, rings, loops, callback=None, *, parts) -> SimplexMesh:
+    """The open copy as the plan keeps it: :func:`_open_fit`, its folded nodes moved onto harmonic patches put back
+    onto B, then repaired on B as the closed copy is (:func:`~.untangle.untangle_copy`: charts of B, the ends'
+    rings held on B's loops).
+
+    The open fit with its rings nailed folds next to them where a copy face straddles a bend of B's loop, and how
+    many is rounding's luck: sphere -> face's opened copy folds 0 to 14 nodes (crossing up to 31 pairs) for inputs
+    1e-12 apart, and the plan's own run 22 / 73, which :func:`_unfold_locally` kept. This copy is the morph's last
+    frame, so it is repaired like the closed one (all of those: 0 / 0, the fit unchanged within 0.01 %).
+    """
+    fitted = _open_fit(mesh, vertices, triangles, rings, loops, callback, parts=parts)
+    target = MeshTarget(np.asarray(vertices, dtype=np.float64), np.asarray(triangles, dtype=np.int64))
+    fitted = parts.unfold_locally(fitted, target=target)
+    from . import untangle
+
+    return untangle.untangle_copy(fitted, target, parts.surface_distances)
+
+
 def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, parts, callback=None, where=None):
     """T(A -> B) for a target B with ends: B capped, the closed plan, the lids opened as ends, the open fit.
 
@@ -431,9 +449,7 @@ def plan_open_target(mesh: SimplexMesh, vertices, triangles, plan_closed, *, par
     row = np.full(int(open_map.n_node_ids), -1)
     row[np.asarray(open_map.node_ids)] = np.arange(opened.n_nodes)
     rings = [row[np.asarray(d["ring"], dtype=np.int64)] for d in info]
-    fitted = _open_fit(opened, vb, tb, rings, [loops[d["loop"]] for d in info], callback, parts=parts)
-    target = MeshTarget(vb, tb)
-    fitted = _unfold_locally(fitted, target=target)
+    fitted = _open_copy(opened, vb, tb, rings, [loops[d["loop"]] for d in info], callback, parts=parts)
     base = len(closed.transformation)
     transformation = _replayed_on(mesh, closed.transformation + t_open)
     start, start_map = _replay(mesh, transformation, place=True)  # T's new nodes laid out on A without folds
