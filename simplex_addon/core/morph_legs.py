@@ -333,6 +333,11 @@ IRIS_RING = 0.2
 #: open end on a bent sheet: halftunnel's 83-node rim folds 95 nodes at 0.2), the first of these that does not
 #: (:func:`iris_ratios`); a ring none of them draws in cleanly is not drawn in.
 IRIS_RATIOS = (0.2, 0.35, 0.5)
+#: ... and, where the first leg without the iris folds or crosses itself more than its start (so a ring drawn in
+#: no worse than that leg's worst state cannot make the leg worse), each ring's ratio is also chosen against that
+#: worst state (:func:`iris_ratios`' ``bound``) and that set of ratios tried too (first where it draws more rings).
+#: Off: against the start only (as before).
+IRIS_LEG_BOUND = True
 #: How far from the ring the surface follows it, along the surface, in the ring's radius.
 IRIS_REACH = 4.0
 #: The share of the first leg's steps spent drawing the rings in.
@@ -379,10 +384,12 @@ def pinched(mesh: SimplexMesh, points, rings, ratio=None, reach: float | None = 
     return p + harmonic_fill(delta, nb, band & ~fixed)
 
 
-def iris_ratios(mesh: SimplexMesh, rings, ratios=None) -> list:
+def iris_ratios(mesh: SimplexMesh, rings, ratios=None, bound=None) -> list:
     """For each ring (node rows), the first of ``ratios`` (default :data:`IRIS_RATIOS`) to which
     :func:`pinched` draws it in (alone, from ``mesh``'s positions) with no more folded nodes and no more
-    crossing pairs than ``mesh`` has; None where none does."""
+    crossing pairs than ``mesh`` has, or than ``bound`` (folded nodes, crossing pairs) where that is more (the
+    worst state of the leg the rings are drawn in on: a state no worse than that cannot make the leg worse);
+    None where none does."""
     from .fitting import fold_count
     from .intersect import mesh_self_intersections
 
@@ -390,6 +397,8 @@ def iris_ratios(mesh: SimplexMesh, rings, ratios=None) -> list:
     p = np.asarray(mesh.points, dtype=np.float64)
     folds = int(fold_count(mesh, p))
     crossings = int(mesh_self_intersections(mesh, p, limit=10_000, lazy=True).count)
+    if bound is not None:
+        folds, crossings = max(folds, int(bound[0])), max(crossings, int(bound[1]))
     out = []
     for ring in rings:  # a handful of rings, a few ratios
         chosen = None
@@ -950,12 +959,23 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                         )
                         for e, rim, h, *how in opening[1]
                     )
-            drawable = []
+            tries = []
             if i == 0 and rings and k >= 2:
-                # each ring as far in as it draws cleanly (IRIS_RATIOS), those that do not left as they are
-                ratios = iris_ratios(mesh, [nodes for _, nodes in rings])
+                # each ring as far in as it draws cleanly (IRIS_RATIOS), those that do not left as they are; and,
+                # where the leg itself folds or crosses more than its start, as far in as it draws no worse than
+                # the leg's worst state (IRIS_LEG_BOUND): the ring that folds 2 nodes alone may leave the leg
+                # folding no more than it does without (halftunnel -> sphere's 83-node end: 0.5, the leg 4 / 94)
+                nodes = [n for _, n in rings]
+                tries.append(iris_ratios(mesh, nodes))
+                if IRIS_LEG_BOUND:
+                    wider = iris_ratios(mesh, nodes, bound=_worst_states(mesh, res.states, counts=counts))
+                    drawn_of = [sum(q is not None for q in x) for x in (wider, tries[0])]
+                    if wider != tries[0]:
+                        tries.insert(0 if drawn_of[0] > drawn_of[1] else 1, wider)
+            for ratios in tries:  # one or two sets of ratios, the first kept
                 drawable = [(e, nodes, q) for (e, nodes), q in zip(rings, ratios) if q is not None]
-            if drawable:
+                if not drawable:
+                    continue
                 # the rings closed at frame 0 drawn in first (straight lines: the lids stay flat and apart, unseen
                 # inside the waist), then on to the target; kept where no baked state is worse than without
                 via = pinched(mesh, mesh.points, [nodes for _, nodes, _ in drawable], [q for *_, q in drawable])
@@ -969,6 +989,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                         dict(event=e, nodes=nodes, states=[0, len(drawn.states) - 1], ratio=q, leg=0)
                         for e, nodes, q in drawable
                     )
+                    break
             out.append((mesh, res))
             prev = (goal, res.states[-1])
         return out

@@ -74,3 +74,30 @@ def test_an_end_opened_between_the_legs_opens_from_the_hole_that_fits():
     assert end in opened  # before: the end not opened from a hole (it folded at IRIS_HOLE with IRIS_RINGS rings)
     assert opened[end] in [h for h, _ in morph_legs.IRIS_OPENINGS] + [morph_legs.IRIS_HOLE]
     assert all(opened[e] == morph_legs.IRIS_HOLE for e in opened if e != end)  # the tunnels open as before
+
+
+def test_a_ring_is_drawn_in_as_far_as_the_leg_itself_allows(halftunnel_to_sphere):
+    # halftunnel -> sphere's leg folds 4 nodes without the iris (the start none): its widest end, drawn in alone to
+    # 0.5, folds 2, so against the start it was refused; the other two drawn in left the leg folding more than
+    # without, and all three ends showed at frame 0. Each ring is now also chosen against the leg's worst state.
+    plan = halftunnel_to_sphere
+    rings = morph_legs.closing_rings(plan)
+    mesh = plan.legs[0][0]
+    nodes = [n for _, n in rings]
+    assert morph_legs.iris_ratios(mesh, nodes)[0] is None
+    bound = (fold_count(mesh, mesh.points) + 2, mesh_self_intersections(mesh, mesh.points).count)
+    wider = morph_legs.iris_ratios(mesh, nodes, bound=bound)
+    assert wider[0] is not None and all(r is not None for r in wider)
+    legs = morph_legs.morph_legs(plan, steps=20, every=2, hold="volume")
+    drawn = {d["event"]: d for d in legs.iris if d["leg"] == 0}
+    assert sorted(drawn) == [i for i, _ in rings]  # before: none (the note "... was not drawn in ...")
+    assert not any("not drawn in" in n for n in legs.notes)
+    assert all(d["states"][1] > d["states"][0] for d in drawn.values())  # over several states, not at once
+    m, res = legs.legs[0]
+    old = morph_legs.IRIS_CLOSING
+    try:
+        morph_legs.IRIS_CLOSING = False
+        plain = morph_legs.morph_legs(plan, steps=20, every=2, hold="volume")
+    finally:
+        morph_legs.IRIS_CLOSING = old
+    assert not morph_legs._worse(m, res.states, plain.legs[0][1].states)  # no state worse than the leg without
