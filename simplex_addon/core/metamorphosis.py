@@ -1358,8 +1358,8 @@ def plan_morph(
     variants = _tried_starts(g_a, g_b)
     best, tried, first_error = None, [], None
     for variant in variants:
-        if (variant["start"] == "sphere" or variant.get("radial")) and best is not None and not _badness(best)[0]:
-            continue  # A's evened sphere, or a start laid round B, only for a copy that wraps B or is turned over
+        if (variant["start"] == "sphere" or variant.get("radial")) and best is not None and not _wants_round(best):
+            continue  # A's evened sphere, or a start laid round B, only where the copy wraps, turns over or misses B
         try:
             plan = _plan_morph(
                 mesh, target_vertices, target_triangles, nodes=nodes, callback=callback, where=where, **variant
@@ -1493,6 +1493,20 @@ def _badness(plan) -> tuple:
         int(plan.folds > 0),
         float(short) + plan.folds / max(1, plan.start.n_nodes),
     )
+
+
+def _wants_round(plan) -> bool:
+    """Whether A's evened sphere or a start laid round B (the radial twin) is tried after the copy kept so far.
+
+    Where that copy wraps B or is turned over on it (:func:`_badness`'s first term), or misses B, its accuracy
+    past the targets (the third term). A start partly inside B is pulled onto B from both sides: parts of the copy
+    turn over, or parts of B are left bare. eight -> kitten's cut start (A's two handles cut, the sphere evened
+    by its axes' RMS) left 23 % of kitten's vertices more than 2 % of the diagonal from the copy (cover 0.72,
+    1.07 / 6.66 % and 0.92 / 5.81 %, 402 folded nodes): no wrap, so its twin laid round kitten was never tried,
+    and that twin gives a clean copy (cover 0.99, 0 folds, 0 crossings, 0.021 / 0.075 % and 0.036 / 0.104 %).
+    """
+    bad = _badness(plan)
+    return bool(bad[0] or bad[2])
 
 
 def _better(plan, than) -> bool:
