@@ -5,6 +5,8 @@ Import them as ``from tests.meshes import sphere`` (pytest runs with the reposit
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import trimesh
 
@@ -41,3 +43,18 @@ def open_sphere() -> SimplexMesh:
 def converted(rel: str) -> SimplexMesh:
     """The simplex dual of a mesh in ../shared/data (the test is skipped without the data)."""
     return from_triangles(*load_triangle_mesh(shared_file(rel)))
+
+
+@functools.cache
+def sphere_to_face_plan():
+    """``(a, vb, tb, plan)``: sphere(2) planned onto the face scan (open/face.obj) at 1,500 nodes.
+
+    Planned once per test run (about 20 s) for the test files that check it from different sides
+    (the start in test_morph_start, the end and its round trip in test_morph_ends); callers must not
+    change what it returns.
+    """
+    from simplex_addon.core.metamorphosis import plan_morph
+
+    a = sphere(2)
+    vb, tb = load_triangle_mesh(shared_file("open/face.obj"))
+    return a, vb, tb, plan_morph(a, vb, tb, nodes=1500)

@@ -11,7 +11,7 @@ from simplex_addon.core.io import load_triangle_mesh
 from simplex_addon.core.metamorphosis import plan_morph, surface_distances
 from simplex_addon.core.morph_ends import boundary_loops, cap_loops
 from tests.conftest import shared_file
-from tests.meshes import ico_triangles, sphere
+from tests.meshes import ico_triangles, sphere, sphere_to_face_plan
 
 
 def _open(rel):
@@ -85,9 +85,7 @@ def test_boundary_loops_and_their_caps_close_b_with_its_genus():
 
 
 def test_a_sphere_morphs_into_a_face_scan_with_its_end():
-    a = sphere(2)
-    vb, tb = _open("face.obj")
-    plan = plan_morph(a, vb, tb, nodes=1500)
+    a, vb, tb, plan = sphere_to_face_plan()  # planned once, shared with test_morph_start
     _check_structure(plan, genus=0, ends=1)
     _check_fit(plan, vb, tb)
     (ev,) = _opened(plan, 1)

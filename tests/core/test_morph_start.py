@@ -8,10 +8,10 @@ from simplex_addon.core import from_triangles, to_triangles
 from simplex_addon.core.fitting import fold_count
 from simplex_addon.core.intersect import mesh_self_intersections
 from simplex_addon.core.io import load_triangle_mesh
-from simplex_addon.core.metamorphosis import _replay, plan_morph, surface_distances
+from simplex_addon.core.metamorphosis import _replay, surface_distances
 from simplex_addon.core.topology import MeshEditor
 from tests.conftest import shared_file
-from tests.meshes import sphere
+from tests.meshes import sphere_to_face_plan
 
 
 def _distance_to(mesh, a) -> float:
@@ -63,9 +63,7 @@ def test_a_start_without_anything_bad_comes_back_as_it_is():
 
 
 def test_the_start_of_a_sphere_into_a_face_scan_has_no_fold_and_lies_on_the_sphere():
-    a = sphere(2)
-    vb, tb = load_triangle_mesh(shared_file("open/face.obj"))
-    plan = plan_morph(a, vb, tb, nodes=1500)
+    a, vb, tb, plan = sphere_to_face_plan()  # planned once, shared with test_morph_ends
     # the start (T replayed on A): 64 folded nodes and 18 crossing pairs with T5s on A's chords
     assert fold_count(plan.start) == 0 and mesh_self_intersections(plan.start).count == 0
     assert _distance_to(plan.start, a) < 0.001
