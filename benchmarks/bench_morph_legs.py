@@ -13,7 +13,7 @@ the worst frame of each leg (folded nodes / crossing pairs), the end distance, t
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
 Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
-      [--variants plain even even+iris relative+iris polar polar+recount no-waist] [--cost]
+      [--variants plain even even+iris relative+iris polar polar+recount no-waist no-leg-bound] [--cost]
 """
 
 from __future__ import annotations
@@ -80,6 +80,8 @@ VARIANTS = {
     "polar": (True, morph_legs_module.RELATIVE, True, ("polar",), True),
     # the default without a T3's rims drawn in together as one ring (OPENING_CHARTS' "waist"), as at 172f949
     "no-waist": (True, morph_legs_module.RELATIVE, True, ("polar", "tutte"), True),
+    # the default with each ring closed at frame 0 drawn in only as far as its start allows (IRIS_LEG_BOUND off)
+    "no-leg-bound": (True, morph_legs_module.RELATIVE, True),
 }
 NAMES = {
     "plain": "MorphPath",
@@ -89,6 +91,7 @@ NAMES = {
     "polar+recount": "stars by size, the iris, openings charted polar only, counts found afresh",
     "polar": "stars by size, the iris, openings charted polar only",
     "no-waist": "stars by size, the iris, no T3 opened as a waist",
+    "no-leg-bound": "stars by size, the iris, rings drawn in only as far as the start allows",
 }
 DEFAULTS = (morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE)
 
@@ -103,6 +106,7 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
         morph_legs_module.GRADED, morph_legs_module.RELATIVE = graded, relative
         morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE = charts, once
         morph_legs_module.IRIS_CLOSING = morph_legs_module.IRIS_OPENING = iris
+        morph_legs_module.IRIS_LEG_BOUND = variant != "no-leg-bound"
         t0 = time.perf_counter()
         res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
         morph_s = time.perf_counter() - t0

@@ -335,8 +335,9 @@ IRIS_RING = 0.2
 IRIS_RATIOS = (0.2, 0.35, 0.5)
 #: ... and, where the first leg without the iris folds or crosses itself more than its start (so a ring drawn in
 #: no worse than that leg's worst state cannot make the leg worse), each ring's ratio is also chosen against that
-#: worst state (:func:`iris_ratios`' ``bound``) and that set of ratios tried too (first where it draws more rings).
-#: Off: against the start only (as before).
+#: worst state (:func:`iris_ratios`' ``bound``), and that set of ratios tried after the start-bounded one where that
+#: was refused, or kept a leg that is not clean and the new set draws more rings; the later one is kept only where no
+#: state is worse than the leg kept before it. Off: against the start only (as before).
 IRIS_LEG_BOUND = True
 #: How far from the ring the surface follows it, along the surface, in the ring's radius.
 IRIS_REACH = 4.0
@@ -959,37 +960,43 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                         )
                         for e, rim, h, *how in opening[1]
                     )
-            tries = []
             if i == 0 and rings and k >= 2:
-                # each ring as far in as it draws cleanly (IRIS_RATIOS), those that do not left as they are; and,
-                # where the leg itself folds or crosses more than its start, as far in as it draws no worse than
-                # the leg's worst state (IRIS_LEG_BOUND): the ring that folds 2 nodes alone may leave the leg
-                # folding no more than it does without (halftunnel -> sphere's 83-node end: 0.5, the leg 4 / 94)
+                # each ring as far in as it draws cleanly (IRIS_RATIOS), those that do not left as they are; then,
+                # where that leg is refused or not clean and the leg without the iris folds or crosses more than
+                # its start, as far in as it draws no worse than that leg's worst state (IRIS_LEG_BOUND): a ring
+                # that folds 2 nodes alone may leave the leg folding no more than without (halftunnel -> sphere's
+                # 83-node end at 0.5: the leg 4 / 94 as without; the other two alone fold it 18). Each kept where
+                # no baked state is worse than the leg kept so far, so the second only ever improves on the first.
                 nodes = [n for _, n in rings]
-                tries.append(iris_ratios(mesh, nodes))
-                if IRIS_LEG_BOUND:
-                    wider = iris_ratios(mesh, nodes, bound=_worst_states(mesh, res.states, counts=counts))
-                    drawn_of = [sum(q is not None for q in x) for x in (wider, tries[0])]
-                    if wider != tries[0]:
-                        tries.insert(0 if drawn_of[0] > drawn_of[1] else 1, wider)
-            for ratios in tries:  # one or two sets of ratios, the first kept
-                drawable = [(e, nodes, q) for (e, nodes), q in zip(rings, ratios) if q is not None]
-                if not drawable:
-                    continue
-                # the rings closed at frame 0 drawn in first (straight lines: the lids stay flat and apart, unseen
-                # inside the waist), then on to the target; kept where no baked state is worse than without
-                via = pinched(mesh, mesh.points, [nodes for _, nodes, _ in drawable], [q for *_, q in drawable])
-                k1 = min(k - 1, max(1, int(round(IRIS_SHARE * k))))
-                drawn = leg(mesh, via, k1, straight=True)
-                mid = SimplexMesh(drawn.states[-1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-                with_iris = _joined(drawn, leg(mid, goal, k - k1, relative=rel), goal)
-                if not _worse(mesh, with_iris.states, res.states, counts):
-                    res = with_iris
-                    iris.extend(
-                        dict(event=e, nodes=nodes, states=[0, len(drawn.states) - 1], ratio=q, leg=0)
-                        for e, nodes, q in drawable
-                    )
-                    break
+                plain, kept, chosen = res, None, None
+                for ratios in (iris_ratios(mesh, nodes), None):  # the start's bound, then the leg's
+                    if ratios is None:
+                        if (
+                            not IRIS_LEG_BOUND
+                            or _clean(mesh, plain.states, counts)
+                            or (kept is not None and _clean(mesh, res.states, counts))
+                        ):
+                            break
+                        ratios = iris_ratios(mesh, nodes, bound=_worst_states(mesh, plain.states, counts=counts))
+                        if ratios == chosen or (
+                            kept is not None and sum(q is not None for q in ratios) <= len(kept[0])
+                        ):
+                            break
+                    chosen = ratios
+                    drawable = [(e, n, q) for (e, n), q in zip(rings, ratios) if q is not None]
+                    if not drawable:
+                        continue
+                    # the rings closed at frame 0 drawn in first (straight lines: the lids stay flat and apart,
+                    # unseen inside the waist), then on to the target
+                    via = pinched(mesh, mesh.points, [n for _, n, _ in drawable], [q for *_, q in drawable])
+                    k1 = min(k - 1, max(1, int(round(IRIS_SHARE * k))))
+                    drawn = leg(mesh, via, k1, straight=True)
+                    mid = SimplexMesh(drawn.states[-1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+                    with_iris = _joined(drawn, leg(mid, goal, k - k1, relative=rel), goal)
+                    if not _worse(mesh, with_iris.states, res.states, counts):
+                        res, kept = with_iris, (drawable, len(drawn.states) - 1)
+                if kept is not None:
+                    iris.extend(dict(event=e, nodes=n, states=[0, kept[1]], ratio=q, leg=0) for e, n, q in kept[0])
             out.append((mesh, res))
             prev = (goal, res.states[-1])
         return out
