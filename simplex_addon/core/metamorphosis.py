@@ -1498,15 +1498,19 @@ def _badness(plan) -> tuple:
 def _wants_round(plan) -> bool:
     """Whether A's evened sphere or a start laid round B (the radial twin) is tried after the copy kept so far.
 
-    Where that copy wraps B or is turned over on it (:func:`_badness`'s first term), or misses B, its accuracy
-    past the targets (the third term). A start partly inside B is pulled onto B from both sides: parts of the copy
-    turn over, or parts of B are left bare. eight -> kitten's cut start (A's two handles cut, the sphere evened
-    by its axes' RMS) left 23 % of kitten's vertices more than 2 % of the diagonal from the copy (cover 0.72,
-    1.07 / 6.66 % and 0.92 / 5.81 %, 402 folded nodes): no wrap, so its twin laid round kitten was never tried,
-    and that twin gives a clean copy (cover 0.99, 0 folds, 0 crossings, 0.021 / 0.075 % and 0.036 / 0.104 %).
+    Where that copy wraps B or is turned over on it (:func:`_badness`'s first term), or leaves part of B bare: B's
+    distance to the copy past :data:`MEAN_TOL` / :data:`P95_TOL`. A start partly inside B is pulled onto B from
+    both sides: parts of the copy turn over, or parts of B are left bare. eight -> kitten's cut start (A's two
+    handles cut, the sphere evened by its axes' RMS) left 23 % of kitten's vertices more than 2 % of the diagonal
+    from the copy (cover 0.72, 0.92 / 5.81 % from B, 402 folded nodes): no wrap, so its twin laid round kitten was
+    never tried, and that twin gives a clean copy (cover 0.99, 0 folds, 0 crossings, 0.021 / 0.075 % and 0.036 /
+    0.104 %). A copy that only lies off B (the copy's distance to B past the targets, B itself covered:
+    sphere -> fertility's tangled blob copy, 2.95 % p95 to B, 0.28 % from B; face -> lion's lids) is no start's
+    fault: A's evened sphere tried there gave no better copy for a whole plan more (2,567 s against 755 s).
     """
-    bad = _badness(plan)
-    return bool(bad[0] or bad[2])
+    acc = plan.accuracy
+    bare = acc["mean_from_target"] > MEAN_TOL or acc["p95_from_target"] > P95_TOL
+    return bool(_badness(plan)[0] or bare)
 
 
 def _better(plan, than) -> bool:

@@ -30,6 +30,7 @@ class _Copy:
 
 
 MISSES = dict(mean_to_target=0.0107, p95_to_target=0.0666, mean_from_target=0.0092, p95_from_target=0.0581)
+OFF_B = dict(mean_to_target=0.0044, p95_to_target=0.0295, mean_from_target=0.0009, p95_from_target=0.0028)
 WITHIN = dict(mean_to_target=0.0002, p95_to_target=0.0008, mean_from_target=0.0004, p95_from_target=0.001)
 
 
@@ -59,3 +60,9 @@ def test_a_copy_within_the_accuracy_that_covers_b_once_adds_no_start(monkeypatch
     plan, asked = _run(monkeypatch, shared, (WITHIN, (0.98, 0.99), 3, 0))
     assert ("blob", True, True) not in asked  # no twin: the copy neither wraps, turns over nor misses B
     assert plan.folds == 3
+
+
+def test_a_copy_that_only_lies_off_b_adds_no_start(monkeypatch, shared):
+    """sphere -> fertility's tangled blob copy: 2.95 % p95 to B but B covered (0.28 % p95 from B)."""
+    plan, asked = _run(monkeypatch, shared, (OFF_B, (1.08, 1.31), 431, 10032))
+    assert ("blob", True, True) not in asked
