@@ -1094,7 +1094,12 @@ def event_text(ev: dict) -> str:
         + (f", size {ev['size']:.3g}" if ev.get("size") else "")
         + (
             f"; its ring drawn in to {ev['ratio']:g} of its size over frames {ev['drawn_in'][0]}-{ev['drawn_in'][1]},"
-            f" the lids ({ev['lid_nodes']} nodes) showing from there"
+            + (
+                # an end's lid spans A's open end from the first frame (a cut's two lie on each other, unseen)
+                f" its lid ({ev['lid_nodes']} nodes) spanning it from frame {ev['drawn_in'][0]}"
+                if ev["kind"] == "end closed"
+                else f" the lids ({ev['lid_nodes']} nodes) showing from there"
+            )
             if "drawn_in" in ev
             else ""
         )

@@ -94,3 +94,6 @@ def test_a_ring_is_drawn_in_as_far_as_the_leg_itself_allows(halftunnel_to_sphere
     assert not any("not drawn in" in n for n in legs.notes)
     assert all(d["states"][1] > d["states"][0] for d in drawn.values())  # over several states, not at once
     assert all(d["ratio"] in morph_legs.IRIS_RATIOS for d in drawn.values())
+    texts = [morph_legs.event_text(ev) for ev in morph_legs.morph_events(plan, 0, legs.switches, legs=legs)]
+    # an end's lid spans A's open end from frame 0: the text says so (not "showing from there", a cut's lids)
+    assert all("its ring drawn in" in t and "spanning it from frame 0" in t for t in texts)
