@@ -387,7 +387,8 @@ def _open_copy(mesh: SimplexMesh, vertices, triangles, rings, loops, callback=No
     The open fit with its rings nailed folds next to them where a copy face straddles a bend of B's loop, and how
     many is rounding's luck: sphere -> face's opened copy folds 0 to 14 nodes (crossing up to 31 pairs) for inputs
     1e-12 apart, and the plan's own run 22 / 73, which :func:`_unfold_locally` kept. This copy is the morph's last
-    frame, so it is repaired like the closed one (all of those: 0 / 0, the fit unchanged within 0.01 %).
+    frame, so it is repaired like the closed one (all of those: 0 / 0, within the targets both ways; the plan's own
+    copy 0.033 / 0.120 -> 0.033 / 0.122 % to B, 0.039 / 0.137 -> 0.041 / 0.139 % from B).
     """
     fitted = _open_fit(mesh, vertices, triangles, rings, loops, callback, parts=parts)
     target = MeshTarget(np.asarray(vertices, dtype=np.float64), np.asarray(triangles, dtype=np.int64))
