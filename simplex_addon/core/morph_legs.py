@@ -421,6 +421,14 @@ def closing_rings(plan) -> list:
     the T5 pieces they were split into: every node of those lids (their rings, on A's cut or end,
     and any inside). Found by one replay of T on A (the lids' faces followed through their T5s).
     Empty where the replay does not give the first leg's structure.
+
+    Only what is left of a lid in the first leg counts: where an end opened in the same leg has a
+    membrane (merged by its T1s) over a lid, the lid's faces there are gone. A lid wholly under it gives
+    no ring (its event is closed and opened again by T: that end is part of the opening, never capped on
+    any frame), one partly under it the nodes of its faces left, some on the opening's rim. halftunnel ->
+    face.obj: A's 16-node end's 4 lid faces and all 16 rim nodes merged away (from T step 4389; the opening,
+    31 % of A, done at 4680), so 2 rings of its 3 closed ends; its 32-node end keeps 21 of 33 lid faces
+    (81 nodes, 6 on the opening's rim).
     """
     events = list(plan.events)
     closed_at = {
