@@ -79,3 +79,72 @@ def assert_same(before, after):
 def scene_state():
     """Names of every object and mesh in the file (a failed operator must leave them as they were)."""
     return (sorted(o.name for o in bpy.data.objects), sorted(m.name for m in bpy.data.meshes))
+
+
+class RedoOptions:
+    """OperatorOptions as Blender fills it for a run from the redo panel."""
+
+    is_repeat, is_repeat_last, is_invoke = True, False, True
+
+
+def joint_operator_stand(op_class, methods, *, repeat=False, **props):
+    """A joint operator's ``methods`` on a plain object (a bpy operator cannot be made by hand), with its
+    properties' defaults and ``props``: floats held as a FloatProperty holds them (float32),
+    ``properties.is_property_set`` as Blender answers it (a property given or assigned), ``options`` as
+    for a redo (``repeat``) or a script (None), and ``report`` recorded in ``reports``."""
+    from simplex_addon.operators.ops import joints as joint_ops
+
+    defaults = {
+        "name": "joint",
+        "moving": "",
+        "reference": "",
+        "axis_offset": -1,
+        "face": -1,
+        "axis_a": -1,
+        "axis_b": -1,
+        "axis_shift": 0.5,
+        "limit_min": joint_ops.DEFAULT_LIMITS[0],
+        "limit_max": joint_ops.DEFAULT_LIMITS[1],
+        "measure_step": 5.0,
+        "tangent": False,
+        "band_widen": 0.0,
+        "bend": "AUTO",
+        "hinge_measured": True,
+        "band_measured": True,
+    }
+
+    def held(key, value):
+        return float(np.float32(value)) if isinstance(defaults[key], float) else value
+
+    class Props:
+        def __init__(self, stand):
+            self.stand = stand
+
+        def is_property_set(self, key):
+            return key in self.stand._given
+
+    class Stand:
+        failure = getattr(op_class, "failure", "Cannot {op.name}")
+
+        def __init__(self):
+            object.__setattr__(self, "_given", set())
+            self.reports, self.properties, self._timer = [], Props(self), None
+            self.options = RedoOptions() if repeat else None
+            for k, v in defaults.items():
+                object.__setattr__(self, k, held(k, v))
+            for k, v in props.items():
+                setattr(self, k, v)
+
+        def __setattr__(self, key, value):
+            if key in defaults:
+                self._given.add(key)
+                value = held(key, value)
+            object.__setattr__(self, key, value)
+
+        def report(self, kind, msg):
+            self.reports.append((set(kind), msg))
+
+    for n in methods:
+        if n != "report" and hasattr(op_class, n):
+            setattr(Stand, n, getattr(op_class, n))
+    return Stand()

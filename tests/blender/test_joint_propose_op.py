@@ -10,7 +10,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 import trimesh
-from blender_helpers import add_mesh_object
+from blender_helpers import add_mesh_object, joint_operator_stand
 
 from simplex_addon.core import from_triangles
 from simplex_addon.core.io import load_triangle_mesh
@@ -119,62 +119,9 @@ class _Event:
 
 
 def _stand(**props):
-    """Joint from Selection's methods on a plain object (a bpy operator cannot be made by hand), with
-    its properties' defaults and ``props``; ``properties.is_property_set`` as Blender answers it (a
-    property given or assigned)."""
-    op = joint_ops.OBJECT_OT_simplex_joint_from_selection
-    names = "run _prepare _apply invoke _status _end _finish modal _add _check_first read_simplex refuse report".split()
-    defaults = {
-        "name": "joint",
-        "moving": "",
-        "reference": "",
-        "axis_offset": -1,
-        "face": -1,
-        "axis_a": -1,
-        "axis_b": -1,
-        "axis_shift": 0.5,
-        "limit_min": joint_ops.DEFAULT_LIMITS[0],
-        "limit_max": joint_ops.DEFAULT_LIMITS[1],
-        "measure_step": 5.0,
-        "tangent": False,
-        "band_widen": 0.0,
-        "bend": "AUTO",
-        "hinge_measured": True,
-        "band_measured": True,
-    }
-
-    class Props:
-        def __init__(self, stand):
-            self.stand = stand
-
-        def is_property_set(self, key):
-            return key in self.stand._given
-
-    class Stand:
-        failure = op.failure
-
-        def __init__(self):
-            object.__setattr__(self, "_given", set())
-            self.reports, self.properties, self._timer = [], Props(self), None
-            for k, v in defaults.items():
-                object.__setattr__(self, k, float(np.float32(v)) if isinstance(v, float) else v)
-            for k, v in props.items():
-                setattr(self, k, v)
-
-        def __setattr__(self, key, value):
-            if key in defaults:
-                self._given.add(key)
-                if isinstance(defaults[key], float):
-                    value = float(np.float32(value))  # as a FloatProperty holds it
-            object.__setattr__(self, key, value)
-
-        def report(self, kind, msg):
-            self.reports.append((set(kind), msg))
-
-    for n in names:
-        if n != "report":
-            setattr(Stand, n, getattr(op, n))
-    return Stand()
+    """Joint from Selection's methods on a plain object (tests/blender/blender_helpers.py)."""
+    names = "run _prepare _apply invoke _status _end _finish modal _add _check_first read_simplex refuse".split()
+    return joint_operator_stand(joint_ops.OBJECT_OT_simplex_joint_from_selection, names, **props)
 
 
 def _modal_start(stand, obj):

@@ -9,6 +9,7 @@ import math
 import bpy
 import numpy as np
 import pytest
+from blender_helpers import joint_operator_stand
 from test_joint_measured import limb  # noqa: F401  (the fixture: a capsule, contours 'crease' and 'ref')
 
 from simplex_addon import core
@@ -21,63 +22,10 @@ from simplex_addon.operators.ops.joints import armature_edit, core_joints, load_
 LIMITS = (0.0, math.radians(90))
 
 
-class _Options:  # OperatorOptions as Blender fills it for a run from the redo panel
-    is_repeat, is_repeat_last, is_invoke = True, False, True
-
-
 def _stand(op_class, repeat=False, **props):
-    """The operator's methods on a plain object (a bpy operator cannot be made by hand) with its
-    properties' defaults and ``props``; ``options`` as for a redo (``repeat``) or a script."""
-    defaults = {
-        "name": "joint",
-        "moving": "",
-        "reference": "",
-        "axis_offset": -1,
-        "face": -1,
-        "axis_a": -1,
-        "axis_b": -1,
-        "axis_shift": 0.5,
-        "limit_min": joint_ops.DEFAULT_LIMITS[0],
-        "limit_max": joint_ops.DEFAULT_LIMITS[1],
-        "measure_step": 5.0,
-        "tangent": False,
-        "band_widen": 0.0,
-        "bend": "AUTO",
-        "hinge_measured": True,
-        "band_measured": True,
-    }
-
-    class Props:
-        def __init__(self, stand):
-            self.stand = stand
-
-        def is_property_set(self, key):
-            return key in self.stand._given
-
-    class Stand:
-        failure = getattr(op_class, "failure", "Cannot {op.name}")
-
-        def __init__(self):
-            object.__setattr__(self, "_given", set())
-            self.reports, self.properties = [], Props(self)
-            self.options = _Options() if repeat else None
-            for k, v in defaults.items():
-                object.__setattr__(self, k, v)
-            for k, v in props.items():
-                setattr(self, k, v)
-
-        def __setattr__(self, key, value):
-            if key in defaults:
-                self._given.add(key)
-            object.__setattr__(self, key, value)
-
-        def report(self, kind, msg):
-            self.reports.append((set(kind), msg))
-
-    for n in "run execute _prepare _apply _add _check_first read_simplex refuse".split():
-        if hasattr(op_class, n):
-            setattr(Stand, n, getattr(op_class, n))
-    return Stand()
+    """The operator's methods on a plain object, as a redo (``repeat``) or a script runs them."""
+    methods = "run execute _prepare _apply _add _check_first read_simplex refuse".split()
+    return joint_operator_stand(op_class, methods, repeat=repeat, **props)
 
 
 class Posed(Exception):

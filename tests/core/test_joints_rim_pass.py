@@ -15,24 +15,16 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from simplex_addon.core import joints as joints_mod
 from simplex_addon.core.joint_checks import joint_report
 from simplex_addon.core.joints import Joint, JointRig, joint_regions, rim_dent
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_joint_band import _mesh  # noqa: E402
-from test_joints_bound import _tip_layout  # noqa: E402
+import test_joints_widen_rim  # noqa: E402
 
-BUNNY_AXIS = (3445, 6470)  # the hinge propose_measured_joint chooses for bunny's ear (bench_joints table 9)
-
-
-@pytest.fixture(scope="module")
-def bunny_ear():
-    mesh = _mesh("bunny.off")
-    moving, ref, face, limits = _tip_layout(mesh, 308)
-    return mesh, moving, ref, face, limits
+BUNNY_AXIS = test_joints_widen_rim.BUNNY_AXIS  # the hinge propose_measured_joint chooses for bunny's ear
+bunny_ear = test_joints_widen_rim.bunny_ear  # the fixture: bunny's ear (tip 308), as that file lays it out
 
 
 def test_bunny_ear_widened_rim_is_tangent_to_the_body(bunny_ear):
