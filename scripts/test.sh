@@ -8,4 +8,6 @@ cd "$here"
 # Blender's user folders go somewhere disposable
 export BLENDER_USER_RESOURCES="$(mktemp -d)"
 trap 'rm -rf "$BLENDER_USER_RESOURCES"' EXIT
-exec "$py" -m pytest "$@"
+# two workers (the machine's two cores), each test file on one worker (its module fixtures built once);
+# SIMPLEX_TEST_WORKERS=0 (or -n 0 after the other arguments) runs in this process
+exec "$py" -m pytest -n "${SIMPLEX_TEST_WORKERS:-2}" --dist loadfile "$@"
