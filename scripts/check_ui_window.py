@@ -139,9 +139,10 @@ def ticker():
     return 0.05
 
 
-def wait_measure(limit=600.0):
-    """Yield until Measure Joint ended; the longest gap between the ticker's ticks meanwhile."""
-    start, n0 = time.perf_counter(), len(ticks)
+def wait_measure(limit=600.0, since=None):
+    """Yield until Measure Joint ended; the seconds, the ticker's ticks and the longest gap between them
+    since ``since`` (a ``(perf_counter, len(ticks))`` taken when the measurement started; default now)."""
+    start, n0 = since or (time.perf_counter(), len(ticks))
     while measuring() and time.perf_counter() - start < limit:
         yield 0.2
     gaps = np.diff(ticks[n0:]) if len(ticks) - n0 > 1 else np.array([np.inf])
@@ -468,10 +469,11 @@ def hand_steps():
         limit_min=j.limits[0],
         limit_max=j.limits[1],
     )
+    since = time.perf_counter(), len(ticks)  # the measurement started with the dialog's OK
     check("hand: Measure Joint runs modal after Add Joint's OK", measuring())
     yield 1.0
     screenshot("hand_measuring.png")
-    seconds, n, gap = yield from wait_measure()
+    seconds, n, gap = yield from wait_measure(since=since)
     specs = joint_ops.load_joints(obj)
     ok = specs and joint_ops.measure_state(obj, specs[0])[0] == "measured"
     check(
