@@ -883,6 +883,8 @@ def table_band(quick):
     )
     cache = {}
     for name, sub, tip, band in BAND_TIPS + BAND_OTHERS:
+        if BAND_ONLY and not any(Path(name).stem.startswith(m) and tip == t for m, t in BAND_ONLY):
+            continue
         if (name, sub) not in cache:
             cache.clear()
             cache[(name, sub)] = _data_mesh(name, sub)
@@ -894,7 +896,9 @@ def table_band(quick):
         q = p[first.moving.nodes]
         r0 = float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean())
         j = _limb_joint(mesh, tip, s, band * r0, limits)
+        cpu = time.process_time()
         bp = propose_measured_joint(mesh, j.moving, j.reference, j.face, limits=limits)
+        cpu = time.process_time() - cpu
         m0 = bp.hinge.candidates[bp.hinge.chosen][2]
         before = Joint(j.moving, j.reference, j.face, axis_vertices=bp.hinge.axis, limits=limits)
         after = Joint(j.moving, j.reference, j.face, axis_vertices=bp.axis, limits=limits, widen=bp.widen)
@@ -903,7 +907,7 @@ def table_band(quick):
             f"{math.degrees(m0.high):.1f} ({len(bp.hinge.candidates)} hinges, axis {tuple(bp.hinge.axis)}), proposal "
             f"widen {bp.widen:g}, axis {tuple(bp.axis)}, to "
             f"{math.degrees(bp.measured.high):.1f} ({'covers' if bp.covers else 'NONE covers'}; "
-            f"{len(bp.widened)} widened joints; {bp.seconds:.0f} s in all)",
+            f"{len(bp.widened)} widened joints; {bp.seconds:.0f} s in all, {cpu:.0f} s CPU)",
             flush=True,
         )
         print(f"     widen 0:     {_band_cells(mesh, before, degrees)}", flush=True)
@@ -911,9 +915,27 @@ def table_band(quick):
             print(f"     widen {bp.widen:<4g} {_band_cells(mesh, after, degrees)}", flush=True)
 
 
+BAND_ONLY: list = []  # --tip: table 9's rows to run, (mesh name's start, tip); empty: all
+
+
+def _tip_arg(text):
+    name, _, tip = text.rpartition(":")
+    if not name or not tip.isdigit():
+        raise argparse.ArgumentTypeError(f"--tip wants MESH:TIP (e.g. kitten:12512); got {text!r}")
+    return name, int(tip)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer rows (no star memory, no 80k hand)")
+    ap.add_argument(
+        "--tip",
+        type=_tip_arg,
+        action="append",
+        default=[],
+        help="table 9 (band) only: run this row, MESH:TIP with MESH the start of the mesh file's name "
+        "(e.g. kitten:12512; repeatable)",
+    )
     tables = {
         "capsule": table_capsule,
         "hand": table_hand,
@@ -928,6 +950,7 @@ def main(argv=None):
     }
     ap.add_argument("--only", choices=sorted(tables), action="append", help="only these tables (repeatable)")
     args = ap.parse_args(argv)
+    BAND_ONLY[:] = args.tip
     sys.path.insert(0, str(REPO / "tests" / "blender"))
     for name, table in tables.items():
         if not args.only or name in args.only:
