@@ -39,6 +39,9 @@ __all__ = [
     "MIN_LEG_KEYS",
     "MIN_LEG_SHARE",
     "RELATIVE",
+    "SMOOTH_TURNS",
+    "SMOOTH_TURNS_GAP",
+    "SMOOTH_TURNS_RINGS",
     "Stopped",
     "check_bake",
     "check_text",
@@ -80,12 +83,15 @@ class LegsMorph:
         :data:`IRIS_RATIOS`), ``leg`` (0); and one per rim opened from a small hole (:data:`IRIS_OPENING`):
         ``nodes`` (the rim's rows in the last leg's structure), ``states`` (that leg's, over which the hole
         widens), ``ratio`` (the hole: :data:`IRIS_HOLE` or one of :data:`IRIS_OPENINGS`), ``leg``.
+    smoothed : list of int
+        The legs whose stars turn by smoothed rotations (:data:`SMOOTH_TURNS`: kept where cleaner).
     """
 
     legs: list
     hold: str
     notes: list = field(default_factory=list)
     iris: list = field(default_factory=list)
+    smoothed: list = field(default_factory=list)
 
     @property
     def n_states(self) -> int:
@@ -150,6 +156,16 @@ GRADED = True
 RELATIVE = 2.0
 #: The weighted path's interpolation times (Chebyshev-Lobatto; the first's among the second's, solved once).
 RELATIVE_NODES = (17, 33)
+#: A leg that is not clean (its weights and iris chosen) is morphed again on :class:`GradedPath` with this many
+#: rounds of smoothed turns (neighbour means of the stars' rotation vectors where neighbours turn by rotations
+#: more than SMOOTH_TURNS_GAP apart, each star's B offsets turned back by its smoothed rotation) and the cleaner
+#: kept (:func:`morph_legs`; eight -> torus.off's baked legs: 4 folded nodes / 3 crossing pairs -> 0 / 0).
+#: 0: never, every star turns by its own ``R_c^t``.
+SMOOTH_TURNS = 10
+#: ... the gap (radians, between a star's rotation vector and a neighbour's) that marks it as turning unevenly.
+SMOOTH_TURNS_GAP = 1.0
+#: ... and the rings of stars round those that are smoothed with them.
+SMOOTH_TURNS_RINGS = 2
 
 
 class GradedPath(MorphPath):
@@ -180,12 +196,52 @@ class GradedPath(MorphPath):
     ``t = 0`` is A and ``t = 1`` B's stars, to the bit (MorphPath's solves). Measured in
     benchmarks/bench_morph_legs.py.
 
-    ``relative`` is the weights' exponent (default :data:`RELATIVE`; 0: MorphPath's fit, sizes still ``s^t``).
+    Where neighbouring stars turn by rotations far apart (eight -> torus.off's first leg, its rings drawn in:
+    203 stars, turning by 1-4.1 rad, with a neighbour's rotation vector more than 1 rad away, up to 2.9),
+    they disagree most half-way, and the fit folds there whatever the weights (4 folded nodes, 3 crossing
+    pairs). There the stars turn by smoothed rotations ``S_c`` instead (:meth:`_turns`): over every star
+    whose rotation vector is more than :data:`SMOOTH_TURNS_GAP` from a neighbour's, and
+    :data:`SMOOTH_TURNS_RINGS` rings round them, ``smooth`` rounds of the mean of each star's and its
+    neighbours' vectors, the others held; B's star is turned back by ``S_c`` (``q_c = S_c^T y_B,c``), so
+    the offsets still tend to ``y_B,c``, and the ends are MorphPath's solves as before. On that leg 491 stars are
+    smoothed, the largest gap goes to 0.9 rad, and no baked state folds or crosses itself. Where no two
+    neighbours are that far apart, nothing changes.
+
+    ``relative`` is the weights' exponent (default :data:`RELATIVE`; 0: MorphPath's fit, sizes still ``s^t``);
+    ``smooth`` the rounds of smoothed turns (default 0: every star by its own ``R_c^t``; :func:`morph_legs`
+    tries :data:`SMOOTH_TURNS` on a leg that is not clean).
     """
 
-    def __init__(self, neighbors, start, target, relative: float | None = None):
+    def __init__(self, neighbors, start, target, relative: float | None = None, smooth: int = 0):
         self.relative = float(RELATIVE if relative is None else relative)
+        self.smooth = int(smooth)
         super().__init__(neighbors, start, target)
+
+    def _turns(self):
+        """(n, 3) rotation vectors the stars turn by between the ends, ``s_c``, and (4, 3, n) B's stars turned
+        back by them, ``S_c^T y_B,c``: MorphPath's :attr:`_rotvec` and :attr:`_q` where :attr:`smooth` is 0 or
+        no star's rotation vector is more than :data:`SMOOTH_TURNS_GAP` from a neighbour's; else, over those
+        stars and :data:`SMOOTH_TURNS_RINGS` rings round them, :attr:`smooth` rounds (Jacobi) of the mean of
+        each star's and its three neighbours' vectors, the other stars held. The vectors are averaged as they
+        are (on the branches :func:`~.shape_memory.unwrap_rotations` chose): ``t s_c`` is what the path turns
+        star ``c`` by at ``t``."""
+        if not hasattr(self, "_smoothed"):
+            w, q = self._rotvec, self._q
+            self._smoothed = (w, q)
+            if self.smooth > 0:
+                nb = self.memory.stars[1:]  # (3, n): each star's neighbours
+                rough = (np.linalg.norm(w[nb] - w[None], axis=2) > SMOOTH_TURNS_GAP).any(axis=0)
+                if rough.any():
+                    p = self.memory._incidence()  # star c's row: its node and neighbours
+                    for _ in range(SMOOTH_TURNS_RINGS):
+                        rough = np.asarray(p @ rough.astype(np.float64)).ravel() > 0
+                    s = w.copy()
+                    for _ in range(self.smooth):
+                        s[rough] = (p @ s)[rough] / 4.0
+                    # y_B,c = R_c q_c, so S_c^T y_B,c = (S_c^T R_c) q_c
+                    d = (self._Rotation.from_rotvec(s).inv() * self._Rotation.from_rotvec(w)).as_matrix()
+                    self._smoothed = (s, np.einsum("nab,jbn->jan", d, q, optimize=False))
+        return self._smoothed
 
     def _star_sizes(self):
         if not hasattr(self, "_sizes"):
@@ -198,9 +254,10 @@ class GradedPath(MorphPath):
     def _offsets(self, t: float):
         """(4, 3, n) offsets of every star at ``t`` (turned, shape blended, size ``s^t``) and (n,) their sizes."""
         a, b = self._star_sizes()
-        r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()  # (n, 3, 3)
+        turn, q = self._turns()
+        r = self._Rotation.from_rotvec(t * turn).as_matrix()  # (n, 3, 3)
         size = a ** (1.0 - t) * b**t
-        blend = size * ((1.0 - t) * self._ya / a + t * self._q / b)
+        blend = size * ((1.0 - t) * self._ya / a + t * q / b)
         return np.einsum("nab,jbn->jan", r, blend, optimize=False), size
 
     def _gather(self, off: np.ndarray) -> np.ndarray:
@@ -291,15 +348,18 @@ class GradedPath(MorphPath):
         self._x = None  # solve every step instead
 
 
-def _leg_morph(mesh: SimplexMesh, goal, straight: bool = False, relative: float | None = None, **kw) -> Morph:
+def _leg_morph(
+    mesh: SimplexMesh, goal, straight: bool = False, relative: float | None = None, smooth: int = 0, **kw
+) -> Morph:
     """A :class:`~.morph.Morph` of one leg, on :class:`GradedPath` (:data:`GRADED`; its weights' exponent
-    ``relative``, default :data:`RELATIVE`), or on straight lines."""
+    ``relative``, default :data:`RELATIVE`; its rounds of smoothed turns ``smooth``, default none), or on
+    straight lines."""
     m = Morph(mesh, goal, **kw)
     if straight and not m.done:
         m._path = _Straight(m.state, m.target_points)
     elif GRADED and not m.done:
         # the path Morph makes on its first step
-        m._path = GradedPath(mesh.neighbors, m.state, m.target_points, relative=relative)
+        m._path = GradedPath(mesh.neighbors, m.state, m.target_points, relative=relative, smooth=smooth)
     return m
 
 
@@ -908,17 +968,17 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
 
     rings = closing_rings(plan) if IRIS_CLOSING else []
     opening = opening_start(plan) if IRIS_OPENING else None
-    iris = []
+    iris, turned = [], []
 
     def run(hold):
         legs = plan.legs
         ks = leg_steps(legs, steps)
         total, done = float(sum(ks) + (ks[0] if rings else 0) + (ks[-1] if opening else 0)), [0]
 
-        def leg(mesh, goal, k, straight=False, relative=None):
+        def leg(mesh, goal, k, straight=False, relative=None, smooth=0):
             # a short leg (a tunnel opening) still gets a few keys, not a jump between two
             every_k = min(int(every), max(1, k // MIN_LEG_KEYS))
-            m = _leg_morph(mesh, goal, straight, relative, steps=k, record_every=every_k, hold=hold)
+            m = _leg_morph(mesh, goal, straight, relative, smooth, steps=k, record_every=every_k, hold=hold)
             while not m.done:
                 if should_stop is not None and should_stop():
                     raise _Stopped()
@@ -930,6 +990,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
 
         out, prev = [], None
         iris.clear()
+        turned.clear()
         counts = _Counts() if COUNT_ONCE else None  # each leg's counts found once, whatever compares it
         for i, ((mesh, goal), k) in enumerate(zip(legs, ks)):
             if prev is not None:  # where the last leg ended: its target's pose and size carried over
@@ -937,6 +998,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
                 mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
             res, rel = leg(mesh, goal, k), None
+            kept_from = (mesh, k, None)  # the kept leg's GradedPath: its start, its steps, the iris drawn before
             if (
                 GRADED
                 and RELATIVE
@@ -957,6 +1019,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 widened = leg(small, goal, k, relative=rel)
                 if not _worse(mesh, widened.states, res.states, counts):
                     res, mesh = widened, small
+                    kept_from = (small, k, None)
                     iris.extend(
                         dict(
                             event=e,
@@ -1003,8 +1066,26 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                     with_iris = _joined(drawn, leg(mid, goal, k - k1, relative=rel), goal)
                     if not _worse(mesh, with_iris.states, res.states, counts):
                         res, kept = with_iris, (drawable, len(drawn.states) - 1)
+                        kept_from = (mid, k - k1, drawn)
                 if kept is not None:
                     iris.extend(dict(event=e, nodes=n, states=[0, kept[1]], ratio=q, leg=0) for e, n, q in kept[0])
+            if (
+                GRADED
+                and SMOOTH_TURNS
+                and not _clean(mesh, res.states, counts)
+                and not _unbeatable(mesh, res.states, counts)
+            ):
+                # neighbouring stars turning by rotations far apart disagree most half-way (a crowd turned about
+                # half a turn: eight -> torus.off's first leg); the leg kept (its weights, its iris) is morphed
+                # again with their turns smoothed and kept where it folds or crosses less (not always: the cut
+                # torus unrolled into its ball folds 3 nodes / 3 crossing pairs so, against 2 / 0)
+                start, k2, drawn = kept_from
+                smoothed = leg(start, goal, k2, relative=rel, smooth=SMOOTH_TURNS)
+                if drawn is not None:
+                    smoothed = _joined(drawn, smoothed, goal)
+                if _worse(mesh, res.states, smoothed.states, counts):
+                    res = smoothed
+                    turned.append(i)
             out.append((mesh, res))
             prev = (goal, res.states[-1])
         return out
@@ -1021,7 +1102,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
             )
         if IRIS_OPENING:
             notes.extend(opening_notes(plan, iris))
-        return LegsMorph(legs, hold, notes, list(iris))
+        return LegsMorph(legs, hold, notes, list(iris), list(turned))
 
     try:
         return made(run(hold), hold)
