@@ -6,14 +6,16 @@ under --cache, so that the legs can be morphed again without planning), then the
 crossing triangle pairs counted in full: no cap, float32 as Blender keeps them).
 Printed per pair, in the same run: on the plain MorphPath, on GradedPath with every star weighted alike
 (core.morph_legs.RELATIVE 0), on that with the iris (core.morph_legs.IRIS_CLOSING and IRIS_OPENING), and on
-GradedPath with the stars weighted by their sizes (RELATIVE, the default) and the iris (``--variants`` picks some;
+GradedPath with the stars weighted by their sizes (RELATIVE, the default) and the iris, on that with no leg morphed
+again with its stars' turns smoothed (``no-smooth-turns``: core.morph_legs.SMOOTH_TURNS 0) (``--variants`` picks some;
 ``polar`` / ``polar+recount``: the openings charted in polar coordinates only, core.morph_legs.OPENING_CHARTS, and
 with each leg's counts found afresh, COUNT_ONCE off, as at 3297dfe):
 the worst frame of each leg (folded nodes / crossing pairs), the end distance, the morph's time;
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
 Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
-      [--variants plain even even+iris relative+iris polar polar+recount no-waist no-leg-bound] [--cost]
+      [--variants plain even even+iris relative+iris polar polar+recount no-waist no-leg-bound no-smooth-turns]
+      [--cost]
 """
 
 from __future__ import annotations
@@ -82,6 +84,8 @@ VARIANTS = {
     "no-waist": (True, morph_legs_module.RELATIVE, True, ("polar", "tutte"), True),
     # the default with each ring closed at frame 0 drawn in only as far as its start allows (IRIS_LEG_BOUND off)
     "no-leg-bound": (True, morph_legs_module.RELATIVE, True),
+    # the default with no leg morphed again with its stars' turns smoothed (SMOOTH_TURNS 0), as before
+    "no-smooth-turns": (True, morph_legs_module.RELATIVE, True),
 }
 NAMES = {
     "plain": "MorphPath",
@@ -92,8 +96,10 @@ NAMES = {
     "polar": "stars by size, the iris, openings charted polar only",
     "no-waist": "stars by size, the iris, no T3 opened as a waist",
     "no-leg-bound": "stars by size, the iris, rings drawn in only as far as the start allows",
+    "no-smooth-turns": "stars by size, the iris, every star turning by its own rotation (no smoothed turns)",
 }
 DEFAULTS = (morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE)
+SMOOTH_TURNS = morph_legs_module.SMOOTH_TURNS
 
 
 def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
@@ -107,6 +113,7 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
         morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE = charts, once
         morph_legs_module.IRIS_CLOSING = morph_legs_module.IRIS_OPENING = iris
         morph_legs_module.IRIS_LEG_BOUND = variant != "no-leg-bound"
+        morph_legs_module.SMOOTH_TURNS = 0 if variant == "no-smooth-turns" else SMOOTH_TURNS
         t0 = time.perf_counter()
         res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
         morph_s = time.perf_counter() - t0
@@ -135,6 +142,8 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
             )
         for note in res.notes:
             print(f"    note: {note}")
+        if res.smoothed:
+            print(f"    smoothed turns (core.morph_legs.SMOOTH_TURNS) kept on leg(s) {res.smoothed}")
     for ev in morph_events(plan, 0, res.switches, legs=res):
         print("  " + event_text(ev))
 
