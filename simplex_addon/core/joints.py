@@ -43,7 +43,12 @@ the moving side turns rigidly). The band then keeps its shape, by one of
   kept per band (:meth:`JointRig._other_starts`); a rigid part the band nearly
   covers keeps its ring still (``RIGID_KEEP``). Last, a widened band's rim rings
   are refitted tangent to the still body where that turns no more rows against
-  (:meth:`JointRig._rim_inplace`, the rim pass). Measured in
+  (:meth:`JointRig._rim_inplace`, the rim pass). A band all this leaves turned
+  against whose crease is far from planar (offsets from its plane past
+  ``CREASE_FLAT`` of its radius: a level contour wrapping a limb, kitten tip
+  12512's on the kitten's tail) is posed once more from its crease flattened
+  towards that bound by ``sin^2(theta / 2)`` of its excess, and kept where it
+  turns fewer rows against. Measured in
   ``benchmarks/bench_joints.py``: on a capsule the junction's kink drops from 67
   to 9 degrees at 90 degrees (core.joint_checks' ``kink_deg``), and the hand's
   folded nodes from 30 to 0 with its twelve finger flexion joints at 120 degrees;
@@ -149,6 +154,8 @@ RIGID_KEEP = 4  # relax="smooth": a rigid part this big with fewer nodes off the
 RIM_RINGS = (2, 4, 8)  # relax="smooth": the widths (rings of a widened band's fixed half) the rim pass tries
 RIM_RESET = True  # relax="smooth": the rim pass also tries the still ring where the repair left it
 RIM_PASS = True  # relax="smooth": a widened band's rim made tangent to the still body (JointRig._rim_inplace)
+CREASE_FLAT = 0.5  # relax="smooth": a band left turned against whose crease strays from its plane past this many
+# of its radii is posed again with the excess flattened by sin^2(theta / 2) (JointRig._smooth_inplace); None: never
 
 
 def _nodes(c) -> np.ndarray:
@@ -1295,7 +1302,8 @@ class JointRig:
         col[idx] = np.arange(len(idx))
         # which crease ties each component: exactly one distinct free crease inside it
         creases = {}
-        for reg in self.regions:
+        owner = {}  # a tied crease's joint (its first, for a crease two joints share)
+        for k, reg in enumerate(self.regions):
             cr = np.asarray(reg.crease, dtype=np.int64)
             if not free[cr].all():
                 continue
@@ -1304,6 +1312,7 @@ class JointRig:
                 continue
             key = tuple(sorted(cr.tolist()))
             creases.setdefault(c, {})[key] = cr
+            owner.setdefault(key, k)
         tied = {c: next(iter(d.values())) for c, d in creases.items() if len(d) == 1}
         comps = sorted(set(comp[idx].tolist()))
         where = {c: k for k, c in enumerate(comps)}
@@ -1330,6 +1339,28 @@ class JointRig:
         self._tie_cols = col[tie_nodes]
         self._tie_nodes = tie_nodes
         self._tie_comp = tie_comp.astype(np.int64)
+        # a crease far from planar (a level contour wrapping a limb: kitten tip 12512's strays 0.88 of its
+        # radius off its plane) can be flattened towards its plane as its joint turns (_solve_plane given
+        # the angles; _smooth_inplace asks for it where a band is left turned against): each tied node's
+        # offset along the plane's normal past CREASE_FLAT radii is taken back to that bound by
+        # sin^2(theta / 2) of it (0 at rest, a smooth start; the whole excess at 180 degrees). The blend
+        # turns a crease rigidly, so the excess is the rest one, in the posed crease's frame
+        flat = np.zeros(len(tie_nodes))
+        joint_of = np.zeros(len(tie_nodes), dtype=np.int64)
+        at = 0
+        for cr in tied.values():
+            sl = slice(at, at + len(cr))
+            at += len(cr)
+            joint_of[sl] = owner[tuple(sorted(cr.tolist()))]
+            if CREASE_FLAT is None:
+                continue
+            q = self.bind[cr]
+            c0 = q.mean(axis=0)
+            z = (q - c0) @ _newell(self.bind, cr)
+            bound = float(CREASE_FLAT) * float(np.linalg.norm(q - c0, axis=1).mean())
+            flat[sl] = np.clip(z, -bound, bound) - z
+        self._tie_flat = flat if np.any(flat != 0.0) else None
+        self._tie_joint = joint_of
         self._plane = True
         self.delta = self.bind[idx] - self.bind[nb[idx]].mean(axis=1)
         self.node_turns = []
@@ -1338,8 +1369,9 @@ class JointRig:
             ee = np.flatnonzero(w > 0)
             self.node_turns.append((ee, w[ee]))
 
-    def _solve_plane(self, p, d):
-        """The plane-tied solve (see :meth:`_factorise_plane`) at the blended positions ``p``."""
+    def _solve_plane(self, p, d, angles=None):
+        """The plane-tied solve (see :meth:`_factorise_plane`) at the blended positions ``p``, the joints
+        turned by ``angles`` (their creases flattened as far as that turn says; None: not at all)."""
         rhs = d.copy()
         np.add.at(rhs, self._known_rows, p[self._known_cols] / 3.0)
         q = _crease_frames(p, self._comp_crease, self.__dict__.setdefault("_plane_frames", {}))
@@ -1348,6 +1380,9 @@ class JointRig:
         xy = self._lu.solve(np.ascontiguousarray(loc[:, :2]))
         zc = np.zeros(len(self.free))
         zc[self._tie_cols] = np.einsum("nj,nj->n", q[self._tie_comp, 2], p[self._tie_nodes])
+        if self._tie_flat is not None and angles is not None:
+            turn = np.asarray(angles, dtype=np.float64)[self._tie_joint]
+            zc[self._tie_cols] += np.sin(0.5 * turn) ** 2 * self._tie_flat
         z = self._plane_e @ self._plane_lu.solve(self._plane_e.T @ (loc[:, 2] - self._plane_a @ zc)) + zc
         return np.einsum("nji,nj->ni", qn, np.column_stack([xy, z]))
 
@@ -1566,7 +1601,23 @@ class JointRig:
         self._rim_bend = (idx, at, bend, _rest_variation(self.bind, nb, idx, bend))
         self._rim_ring = np.unique(np.concatenate(ring_nodes))
 
-    def _smooth_inplace(self, p, angles, axes, blend=None):
+    def _solve_smooth(self, p, dr):
+        """The smooth joins' solve from the plane solution ``p``, the rigid ring's targets ``dr``: the
+        rows' targets ``d`` and the band's free nodes' positions (see :meth:`_smooth_inplace`)."""
+        sm = self._smooth
+        d = np.asarray(sm["lap"] @ p)
+        d[sm["ring"]] = dr
+        rhs = sm["lt"] @ (d - sm["known"] @ p[sm["known_idx"]])
+        q = _crease_frames(p, sm["crease"], sm.setdefault("frames", {}))
+        qn = q[sm["comp"]]
+        loc = np.einsum("nij,nj->ni", qn, rhs)
+        xy = sm["lu"].solve(np.ascontiguousarray(loc[:, :2]))
+        zc = np.zeros(len(self.free))
+        zc[sm["tie_cols"]] = np.einsum("nj,nj->n", q[sm["tie_comp"], 2], p[sm["tie_nodes"]])
+        z = sm["e"] @ sm["elu"].solve(sm["e"].T @ (loc[:, 2] - sm["m"] @ zc)) + zc
+        return d, np.einsum("nji,nj->ni", qn, np.column_stack([xy, z]))
+
+    def _smooth_inplace(self, p, angles, axes, blend=None, d_plane=None):
         """Smooth joins: the band made tangent to the rigid parts where it meets them (``relax="smooth"``).
 
         The plane solve matches positions at the band's two ends, not tangents: its surface meets
@@ -1580,26 +1631,23 @@ class JointRig:
         (a node of the band against the joint's half turn, of the ring against its part's turn,
         or against its neighbours' normals: a band bent near its fold bound, where a surface with
         both ends' tangents would have to buckle) keeps the plane solution.
+
+        A band no candidate clears and all the rest (:meth:`_finish_smooth`) leaves turned against,
+        whose crease strays from its plane past ``CREASE_FLAT`` of its radius, is posed again the same
+        way from the plane solve with that crease's excess flattened by ``sin^2(theta / 2)``
+        (:meth:`_solve_plane` given the angles), and the one that turns fewer rows against (then
+        fewer crumples, :meth:`_band_score`) is kept: kitten tip 12512's crease, a level contour
+        wrapping the kitten's tail 0.88 of its radius off its plane, widened by 1.5, folded 3 / 4
+        nodes at 115 / 120 degrees, 0 so. Every other band is posed as before, to the bit.
         """
         sm = self._smooth
-        ring = sm["ring"]
-        d = np.asarray(sm["lap"] @ p)
         # the ring's targets: its rest coordinates turned as its nodes were (the blend leaves rigid
         # nodes rigid), joint after joint as pose() turned them
         turn = _class_rotations(sm["shares"], angles, axes)
         dr = np.einsum("nij,nj->ni", turn[sm["turn_cls"]], sm["delta"])
         expected = np.einsum("nij,nj->ni", turn[sm["half_cls"]], sm["normals"])
         self.last_expected = expected  # each row's normal as it should turn (what the untangling tests)
-        d[ring] = dr
-        rhs = sm["lt"] @ (d - sm["known"] @ p[sm["known_idx"]])
-        q = _crease_frames(p, sm["crease"], sm.setdefault("frames", {}))
-        qn = q[sm["comp"]]
-        loc = np.einsum("nij,nj->ni", qn, rhs)
-        xy = sm["lu"].solve(np.ascontiguousarray(loc[:, :2]))
-        zc = np.zeros(len(self.free))
-        zc[sm["tie_cols"]] = np.einsum("nj,nj->n", q[sm["tie_comp"], 2], p[sm["tie_nodes"]])
-        z = sm["e"] @ sm["elu"].solve(sm["e"].T @ (loc[:, 2] - sm["m"] @ zc)) + zc
-        smooth = np.einsum("nji,nj->ni", qn, np.column_stack([xy, z]))
+        d, smooth = self._solve_smooth(p, dr)
         # per band, the first candidate that turns no normal against the motion the band should
         # follow (its half turn; the rigid ring's own turn) nor against its neighbours' normals:
         # the smooth surface, the plane solve, halfway to the blend, the blend; if none is clear,
@@ -1659,14 +1707,79 @@ class JointRig:
                 cache[c] = (keys[c], int(pick[c]))
         pick = np.where(unclear, least, pick)
         self.last_choice = pick
+        base = p.copy()  # the plane solution, before any band takes a candidate
+        self._finish_smooth(p, pick, unclear, cands, counts, d, expected, angles, axes)
+        if not (unclear.any() and self.untangle and self._tie_flat is not None and d_plane is not None):
+            return
+        # a band none cleared whose crease is far from planar (CREASE_FLAT) and which still turns rows
+        # against: everything again from its crease flattened towards its plane as it turns (the same
+        # candidates from the flattened plane solve), and per band the one that turns fewer against kept
+        rows = np.flatnonzero(row_comp >= 0)
+        flat_comp = np.zeros(n_comp, dtype=bool)
+        flat_comp[np.unique(sm["comp"][np.isin(self.free, self._tie_nodes[self._tie_flat != 0.0])])] = True
+        scores = {}
+        for c in np.flatnonzero(unclear & flat_comp):
+            sel = rows[row_comp[rows] == c]
+            near = self._outer_near(sm["rows"][sel])
+            score = self._band_score(p, expected, angles, axes, sel, near)
+            if score[0]:
+                scores[int(c)] = (sel, near, score)
+        if not scores or bl is None:
+            return
+        again = np.zeros(n_comp, dtype=bool)
+        again[list(scores)] = True
+        flat_at = base.copy()
+        flat_at[self.free] = self._solve_plane(blend, d_plane, angles)
+        d_f, smooth_f = self._solve_smooth(flat_at, dr)
+        plane_f = flat_at[self.free]
+        cands_f = [(smooth_f, None, 0.0), (plane_f, None, 0.0)]
+        for t in MIX_STEPS:
+            cands_f += [(smooth_f, bl, t), (plane_f, bl, t)]
+        cands_f.append((bl, None, 0.0))
+        counts_f = np.full((len(cands_f), n_comp), np.inf)
+        pick_f = np.full(n_comp, -1, dtype=np.int64)
+        for k, (x0, x1, t) in enumerate(cands_f):
+            remaining = again & (pick_f < 0)
+            if not remaining.any():
+                break
+            f = np.flatnonzero(remaining[sm["comp"]])
+            trial[self.free[f]] = x0[f] if x1 is None else (1.0 - t) * x0[f] + t * x1[f]
+            count = against(trial, remaining)
+            counts_f[k, remaining] = count[remaining]
+            pick_f[remaining & (count == 0)] = k
+        unclear_f = again & (pick_f < 0)
+        pick_f = np.where(pick_f < 0, np.argmin(counts_f, axis=0), pick_f)
+        pick_f = np.where(again, pick_f, 0)  # (the other bands are not set again, nor copied back)
+        rows_f = again[np.maximum(row_comp, 0)] & (row_comp >= 0)
+        d2 = d.copy()
+        d2[rows_f] = d_f[rows_f]
+        q = base
+        self._finish_smooth(q, pick_f, unclear_f, cands_f, counts_f, d2, expected, angles, axes, again)
+        for sel, near, score in scores.values():
+            if self._band_score(q, expected, angles, axes, sel, near) < score:
+                nodes = sm["rows"][sel]
+                p[nodes] = q[nodes]
+        self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
+            self._outer_over(p, angles, axes).sum()
+        )
+
+    def _finish_smooth(self, p, pick, unclear, cands, counts, d, expected, angles, axes, only=None):
+        """:meth:`_smooth_inplace` from the candidates picked on: each band's candidate ``cands[pick]`` set
+        into ``p``, then the repair, untangling, other starts and crease retry of the bands ``unclear``
+        (none cleared), and the rim pass (``only``: the bands set and rim-passed, None: all)."""
+        sm = self._smooth
+        row_comp = sm["row_comp"]
         at = pick[sm["comp"]]
         for k in np.unique(pick):
             x0, x1, t = cands[k]
             sel = at == k
+            if only is not None:
+                sel &= only[sm["comp"]]
             p[self.free[sel]] = x0[sel] if x1 is None else (1.0 - t) * x0[sel] + t * x1[sel]
         self.last_untangled = 0
+        rim = pick != 0 if only is None else only & (pick != 0)
         if not unclear.any():
-            self._rim_inplace(p, d, expected, angles, axes, pick != 0)
+            self._rim_inplace(p, d, expected, angles, axes, rim)
             return
         last = p.copy()
         start = p.copy()  # the candidates taken, before the repair
@@ -1705,7 +1818,7 @@ class JointRig:
             self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
                 self._outer_over(p, angles, axes).sum()
             )
-        if self._rim_inplace(p, d, expected, angles, axes, unclear | (pick != 0), start):
+        if self._rim_inplace(p, d, expected, angles, axes, unclear | rim, start):
             self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
                 self._outer_over(p, angles, axes).sum()
             )
@@ -2510,7 +2623,7 @@ class JointRig:
             blend = p.copy() if self._smooth is not None else None
             p[self.free] = self._solve_plane(p, d)
             if self._smooth is not None:
-                self._smooth_inplace(p, angles, axes, blend)
+                self._smooth_inplace(p, angles, axes, blend, d)
         elif bi:
             rhs = self._bi_lu_cols.T @ (d - self._bi_known @ p[self._bi_known_idx])
             p[self.free] = self._bi_lu.solve(rhs)
