@@ -10,7 +10,7 @@ GradedPath with the stars weighted by their sizes (RELATIVE, the default) and th
 again with its stars' turns smoothed (``no-smooth-turns``: core.morph_legs.SMOOTH_TURNS 0) (``--variants`` picks some;
 ``polar`` / ``polar+recount``: the openings charted in polar coordinates only, core.morph_legs.OPENING_CHARTS, and
 with each leg's counts found afresh, COUNT_ONCE off, as at 3297dfe):
-the worst frame of each leg (folded nodes / crossing pairs), the end distance, the morph's time;
+the worst frame of each leg (folded nodes / crossing pairs), the end distance, the morph's time (wall and CPU seconds);
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
 Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
@@ -114,9 +114,9 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
         morph_legs_module.IRIS_CLOSING = morph_legs_module.IRIS_OPENING = iris
         morph_legs_module.IRIS_LEG_BOUND = variant != "no-leg-bound"
         morph_legs_module.SMOOTH_TURNS = 0 if variant == "no-smooth-turns" else SMOOTH_TURNS
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
-        morph_s = time.perf_counter() - t0
+        morph_s, morph_cpu = time.perf_counter() - t0, time.process_time() - c0
         per, frame, tot = [], 0, [0, 0]
         for k, (m, r) in enumerate(res.legs):
             f, x, i = worst(m, r.states)
@@ -127,7 +127,7 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
         print(
             f"  {name}: worst frame {tot[0]} folded nodes / {tot[1]} crossing pairs; "
             + "; ".join(per)
-            + f"; end distance {res.distance:.1e}, morph {morph_s:.1f} s"
+            + f"; end distance {res.distance:.1e}, morph {morph_s:.1f} s (CPU {morph_cpu:.1f} s)"
         )
         for d in res.iris:
             ev = plan.events[d["event"]]
