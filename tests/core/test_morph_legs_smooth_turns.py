@@ -2,9 +2,10 @@
 
 Each star of a leg turns by its own rotation ``R_c^t``; where B's neighbouring stars turn by rotations far apart
 (eight -> torus.off's first leg, its rings drawn in: 203 stars with a neighbour's rotation vector more than
-1 rad away, up to 2.9) the stars disagree most half-way and the fit folds there. ``GradedPath`` now smooths the rotation
-vectors over those stars (``morph_legs.SMOOTH_TURNS`` rounds of neighbour means, the rest held), each star's
-B offsets turned back by the smoothed rotation instead, so that both ends are still A and B's stars to the bit.
+1 rad away, up to 2.9) the stars disagree most half-way and the fit folds there. ``GradedPath(smooth=k)`` smooths
+the rotation vectors over those stars (``k`` rounds of neighbour means, the rest held), each star's B offsets
+turned back by the smoothed rotation instead, so that both ends are still A and B's stars to the bit; and
+``morph_legs`` morphs a leg that is not clean again so (``SMOOTH_TURNS`` rounds), keeping it where cleaner.
 """
 
 from __future__ import annotations
