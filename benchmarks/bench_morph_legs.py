@@ -7,14 +7,16 @@ crossing triangle pairs counted in full: no cap, float32 as Blender keeps them).
 Printed per pair, in the same run: on the plain MorphPath, on GradedPath with every star weighted alike
 (core.morph_legs.RELATIVE 0), on that with the iris (core.morph_legs.IRIS_CLOSING and IRIS_OPENING), and on
 GradedPath with the stars weighted by their sizes (RELATIVE, the default) and the iris, on that with no leg morphed
-again with its stars' turns smoothed (``no-smooth-turns``: core.morph_legs.SMOOTH_TURNS 0) (``--variants`` picks some;
-``polar`` / ``polar+recount``: the openings charted in polar coordinates only, core.morph_legs.OPENING_CHARTS, and
-with each leg's counts found afresh, COUNT_ONCE off, as at 3297dfe):
+again with its stars' turns smoothed (``no-smooth-turns``: core.morph_legs.SMOOTH_TURNS 0), on that with the rotation
+vectors' branches chosen breadth first everywhere (``no-unwrap-tree``: core.morph_legs.UNWRAP_TREE off)
+(``--variants`` picks some; ``polar`` / ``polar+recount``: the openings charted in polar coordinates only,
+core.morph_legs.OPENING_CHARTS, and with each leg's counts found afresh, COUNT_ONCE off, as at 3297dfe):
 the worst frame of each leg (folded nodes / crossing pairs), the end distance, the morph's time (wall and CPU seconds);
 then the topology changes with the frame they show at (core.morph_legs.morph_events).
 
 Run:  .venv/bin/python benchmarks/bench_morph_legs.py --only torus:eight eight:torus [--steps 60] [--cache DIR]
-      [--variants plain even even+iris relative+iris polar polar+recount no-waist no-leg-bound no-smooth-turns]
+      [--variants plain even even+iris relative+iris polar polar+recount no-waist no-leg-bound no-smooth-turns
+       no-unwrap-tree]
       [--cost]
 """
 
@@ -86,6 +88,8 @@ VARIANTS = {
     "no-leg-bound": (True, morph_legs_module.RELATIVE, True),
     # the default with no leg morphed again with its stars' turns smoothed (SMOOTH_TURNS 0), as before
     "no-smooth-turns": (True, morph_legs_module.RELATIVE, True),
+    # the default with the rotation vectors' branches chosen breadth first everywhere (UNWRAP_TREE off), as before
+    "no-unwrap-tree": (True, morph_legs_module.RELATIVE, True),
 }
 NAMES = {
     "plain": "MorphPath",
@@ -97,6 +101,7 @@ NAMES = {
     "no-waist": "stars by size, the iris, no T3 opened as a waist",
     "no-leg-bound": "stars by size, the iris, rings drawn in only as far as the start allows",
     "no-smooth-turns": "stars by size, the iris, every star turning by its own rotation (no smoothed turns)",
+    "no-unwrap-tree": "stars by size, the iris, the rotations' branches breadth first (no unwrapping along the tree)",
 }
 DEFAULTS = (morph_legs_module.OPENING_CHARTS, morph_legs_module.COUNT_ONCE)
 SMOOTH_TURNS = morph_legs_module.SMOOTH_TURNS
@@ -114,6 +119,7 @@ def run(a_name, b_name, steps, cache, hold, variants=tuple(VARIANTS)):
         morph_legs_module.IRIS_CLOSING = morph_legs_module.IRIS_OPENING = iris
         morph_legs_module.IRIS_LEG_BOUND = variant != "no-leg-bound"
         morph_legs_module.SMOOTH_TURNS = 0 if variant == "no-smooth-turns" else SMOOTH_TURNS
+        morph_legs_module.UNWRAP_TREE = variant != "no-unwrap-tree"
         t0, c0 = time.perf_counter(), time.process_time()
         res = morph_legs(plan, steps=steps, every=max(1, steps // 12), hold=hold)
         morph_s, morph_cpu = time.perf_counter() - t0, time.process_time() - c0

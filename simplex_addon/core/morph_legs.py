@@ -42,6 +42,7 @@ __all__ = [
     "SMOOTH_TURNS",
     "SMOOTH_TURNS_GAP",
     "SMOOTH_TURNS_RINGS",
+    "UNWRAP_TREE",
     "Stopped",
     "check_bake",
     "check_text",
@@ -54,6 +55,7 @@ __all__ = [
     "opening_notes",
     "opening_start",
     "pinched",
+    "unwrap_along_tree",
 ]
 
 
@@ -168,6 +170,76 @@ SMOOTH_TURNS_GAP = 1.0
 SMOOTH_TURNS_RINGS = 2
 
 
+#: A leg's stars' rotation vectors are put on their branches along the tree of their most alike neighbours
+#: (:func:`unwrap_along_tree`) where :func:`~.shape_memory.unwrap_rotations`' breadth-first branches leave
+#: neighbours on branches a whole turn apart (a seam: spot -> torus.off's first leg, 70 neighbour pairs whose
+#: rotations are within 1 rad of each other but whose vectors are 2 pi apart, turned opposite ways half-way).
+#: Off: the breadth-first branches everywhere, as before.
+UNWRAP_TREE = True
+
+
+def _seams(w: np.ndarray, neighbors: np.ndarray) -> int:
+    """Neighbour pairs whose rotation vectors are more than pi apart (each pair once)."""
+    return int((np.linalg.norm(w[neighbors] - w[:, None, :], axis=2) > np.pi).sum()) // 2
+
+
+def unwrap_along_tree(rotvec, neighbors) -> np.ndarray:
+    """Rotation vectors of one rotation field, each on the branch nearest its parent's along the minimum spanning
+    tree of the neighbour graph weighted by how far apart neighbouring rotations are (their geodesic distance),
+    from each component's least turned star (quality-guided unwrapping, as in phase unwrapping).
+
+    :func:`~.shape_memory.unwrap_rotations` goes breadth first: where the angles pass pi on a band that ends
+    (a field that reaches a half turn on one side of a region only), its fronts meet round the band's end on
+    branches a whole turn apart, and that seam falls wherever the fronts happen to meet, as long as it comes.
+    Along the tree, branches are carried first between the most alike neighbours, so what seam the field forces
+    is left only between neighbours whose rotations differ most, and it is as short as the tree makes it
+    (spot -> torus.off's first leg: 70 seam pairs -> 34). Each star takes, of ``k`` in -1, 0, 1, the vector
+    ``w + 2 pi k w / |w|`` nearest its parent's. The rotations themselves are unchanged. A field below 90 degrees
+    is returned as it is.
+    """
+    from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+    from scipy.spatial.transform import Rotation
+
+    w0 = np.array(rotvec, dtype=np.float64)
+    nb = np.asarray(neighbors, dtype=np.int64)
+    n = len(w0)
+    ang = np.linalg.norm(w0, axis=1)
+    if n < 2 or not (ang > 0.5 * np.pi).any():
+        return w0
+    axis = w0 / np.maximum(ang, 1e-300)[:, None]
+    i, j = np.repeat(np.arange(n), 3), nb.ravel()
+    one = i < j
+    i, j = i[one], j[one]
+    rot = Rotation.from_rotvec(w0)
+    apart = (rot[i].inv() * rot[j]).magnitude() + 1e-12  # (a zero weight would drop the edge)
+    tree = minimum_spanning_tree(sp.csr_matrix((apart, (i, j)), shape=(n, n)))
+    tree = (tree + tree.T).tocsr()
+    w = w0.copy()
+    ks = 2.0 * np.pi * np.array([-1.0, 0.0, 1.0])
+    n_comp, comp = connected_components(tree, directed=False)
+    for c in range(n_comp):
+        members = np.flatnonzero(comp == c)
+        seed = int(members[np.argmin(ang[members])])
+        order, pred = breadth_first_order(tree, seed, directed=False, return_predecessors=True)
+        # each member's depth in the tree, by pointer jumping (d: the steps from a node to its ancestor up)
+        up = pred[order].astype(np.int64)
+        up[0] = seed
+        where = np.full(n, -1, dtype=np.int64)
+        where[order] = np.arange(len(order))
+        up = where[up]  # positions in order
+        d = (np.arange(len(order)) != 0).astype(np.int64)
+        while (up != 0).any():
+            d, up = d + d[up], up[up]
+        rank = np.argsort(d, kind="stable")
+        bounds = np.searchsorted(d[rank], np.arange(int(d.max()) + 2))
+        for lv in range(1, int(d.max()) + 1):
+            ids = order[rank[bounds[lv] : bounds[lv + 1]]]
+            cand = w0[ids][:, None, :] + ks[None, :, None] * axis[ids][:, None, :]  # (m, 3 branches, 3)
+            best = np.argmin(np.linalg.norm(cand - w[pred[ids]][:, None, :], axis=2), axis=1)
+            w[ids] = cand[np.arange(len(ids)), best]
+    return w
+
+
 class GradedPath(MorphPath):
     """:class:`~.shape_memory.MorphPath` with every star's size blended geometrically and every star's
     misfit weighted by its size (docs/MATH.md 7.4a).
@@ -217,6 +289,21 @@ class GradedPath(MorphPath):
         self.smooth = int(smooth)
         super().__init__(neighbors, start, target)
 
+    def _unwrap(self, rotvec, neighbors) -> np.ndarray:
+        """:func:`~.shape_memory.unwrap_rotations`' branches, or :func:`unwrap_along_tree`'s where those leave
+        neighbours a whole turn apart and the tree's leave fewer (:data:`UNWRAP_TREE`); a field without such a
+        seam keeps the breadth-first branches, to the bit."""
+        from .shape_memory import unwrap_rotations
+
+        w = unwrap_rotations(rotvec, neighbors)
+        nb = np.asarray(neighbors, dtype=np.int64)
+        seams = _seams(w, nb) if UNWRAP_TREE else 0
+        if seams:
+            tree = unwrap_along_tree(rotvec, nb)
+            if _seams(tree, nb) < seams:
+                return tree
+        return w
+
     def _turns(self):
         """(n, 3) rotation vectors the stars turn by between the ends, ``s_c``, and (4, 3, n) B's stars turned
         back by them, ``S_c^T y_B,c``: MorphPath's :attr:`_rotvec` and :attr:`_q` where :attr:`smooth` is 0 or
@@ -229,8 +316,7 @@ class GradedPath(MorphPath):
             w, q = self._rotvec, self._q
             self._smoothed = (w, q)
             if self.smooth > 0:
-                nb = self.memory.stars[1:]  # (3, n): each star's neighbours
-                rough = (np.linalg.norm(w[nb] - w[None], axis=2) > SMOOTH_TURNS_GAP).any(axis=0)
+                rough = self.rough()
                 if rough.any():
                     p = self.memory._incidence()  # star c's row: its node and neighbours
                     for _ in range(SMOOTH_TURNS_RINGS):
@@ -242,6 +328,13 @@ class GradedPath(MorphPath):
                     d = (self._Rotation.from_rotvec(s).inv() * self._Rotation.from_rotvec(w)).as_matrix()
                     self._smoothed = (s, np.einsum("nab,jbn->jan", d, q, optimize=False))
         return self._smoothed
+
+    def rough(self) -> np.ndarray:
+        """(n,) bool: the stars whose rotation vector is more than :data:`SMOOTH_TURNS_GAP` from a neighbour's
+        (none: smoothing the turns changes nothing, the path is the same to the bit)."""
+        w = self._rotvec
+        nb = self.memory.stars[1:]  # (3, n): each star's neighbours
+        return (np.linalg.norm(w[nb] - w[None], axis=2) > SMOOTH_TURNS_GAP).any(axis=0)
 
     def _star_sizes(self):
         if not hasattr(self, "_sizes"):
@@ -979,6 +1072,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
             # a short leg (a tunnel opening) still gets a few keys, not a jump between two
             every_k = min(int(every), max(1, k // MIN_LEG_KEYS))
             m = _leg_morph(mesh, goal, straight, relative, smooth, steps=k, record_every=every_k, hold=hold)
+            last[0] = m._path
             while not m.done:
                 if should_stop is not None and should_stop():
                     raise _Stopped()
@@ -988,7 +1082,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
             done[0] += k
             return m.result()
 
-        out, prev = [], None
+        out, prev, last = [], None, [None]  # last: the path of the leg last morphed
         iris.clear()
         turned.clear()
         counts = _Counts() if COUNT_ONCE else None  # each leg's counts found once, whatever compares it
@@ -998,7 +1092,8 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 p = s * np.asarray(mesh.points, dtype=np.float64) @ r.T + t
                 mesh = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
             res, rel = leg(mesh, goal, k), None
-            kept_from = (mesh, k, None)  # the kept leg's GradedPath: its start, its steps, the iris drawn before
+            # the kept leg's GradedPath: its start, its steps, the iris drawn before, the path itself
+            kept_from = (mesh, k, None, last[0])
             if (
                 GRADED
                 and RELATIVE
@@ -1012,14 +1107,16 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 even = leg(mesh, goal, k, relative=0.0)
                 if _worse(mesh, res.states, even.states, counts):
                     res, rel = even, 0.0
+                    kept_from = (mesh, k, None, last[0])
             if opening is not None and i == len(legs) - 1 and i > 0:
                 # the membranes with a small hole, widened by the leg; kept where no baked state is worse
                 p = s * opening[0] @ r.T + t
                 small = SimplexMesh(p, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
                 widened = leg(small, goal, k, relative=rel)
+                path = last[0]
                 if not _worse(mesh, widened.states, res.states, counts):
                     res, mesh = widened, small
-                    kept_from = (small, k, None)
+                    kept_from = (small, k, None, path)
                     iris.extend(
                         dict(
                             event=e,
@@ -1064,14 +1161,16 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                     drawn = leg(mesh, via, k1, straight=True)
                     mid = SimplexMesh(drawn.states[-1], mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
                     with_iris = _joined(drawn, leg(mid, goal, k - k1, relative=rel), goal)
+                    path = last[0]
                     if not _worse(mesh, with_iris.states, res.states, counts):
                         res, kept = with_iris, (drawable, len(drawn.states) - 1)
-                        kept_from = (mid, k - k1, drawn)
+                        kept_from = (mid, k - k1, drawn, path)
                 if kept is not None:
                     iris.extend(dict(event=e, nodes=n, states=[0, kept[1]], ratio=q, leg=0) for e, n, q in kept[0])
             if (
                 GRADED
                 and SMOOTH_TURNS
+                and not (isinstance(kept_from[3], GradedPath) and not kept_from[3].rough().any())
                 and not _clean(mesh, res.states, counts)
                 and not _unbeatable(mesh, res.states, counts)
             ):
@@ -1079,7 +1178,9 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
                 # half a turn: eight -> torus.off's first leg); the leg kept (its weights, its iris) is morphed
                 # again with their turns smoothed and kept where it folds or crosses less (not always: the cut
                 # torus unrolled into its ball folds 3 nodes / 3 crossing pairs so, against 2 / 0)
-                start, k2, drawn = kept_from
+                # (a kept path with no star turning that far from a neighbour is not morphed again: smoothed, it is
+                # the same path to the bit; bunny -> torus.off's second leg)
+                start, k2, drawn, _ = kept_from
                 smoothed = leg(start, goal, k2, relative=rel, smooth=SMOOTH_TURNS)
                 if drawn is not None:
                     smoothed = _joined(drawn, smoothed, goal)

@@ -776,7 +776,7 @@ class MorphPath:
         d = np.sign(np.linalg.det(u @ vt))
         u[:, :, -1] *= d[:, None]
         rot = u @ vt  # (n, 3, 3)
-        self._rotvec = unwrap_rotations(Rotation.from_matrix(rot).as_rotvec(), neighbors)
+        self._rotvec = self._unwrap(Rotation.from_matrix(rot).as_rotvec(), neighbors)
         self._q = np.einsum("nba,jbn->jan", rot, yb, optimize=False)  # R^T y_B, (4, 3, n)
         self._Rotation = Rotation
         p = self.memory._incidence()
@@ -788,6 +788,10 @@ class MorphPath:
         self._b0 = self._rhs(0.0)
         self._x = None
         self._interpolate()
+
+    def _unwrap(self, rotvec, neighbors) -> np.ndarray:
+        """The stars' rotation vectors on their branches (:func:`unwrap_rotations`; a subclass may choose otherwise)."""
+        return unwrap_rotations(rotvec, neighbors)
 
     def _rhs(self, t: float) -> np.ndarray:
         r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()  # (n, 3, 3)
