@@ -168,6 +168,11 @@ SMOOTH_TURNS = 10
 SMOOTH_TURNS_GAP = 1.0
 #: ... and the rings of stars round those that are smoothed with them.
 SMOOTH_TURNS_RINGS = 2
+#: ... A leg is not morphed again so where its only faults are folded nodes more than this many rings beyond the
+#: stars smoothed (every folded node of every state; its crossings no more than its ends'): bunny -> torus.off's
+#: second leg folds 2 nodes 11-12 rings from its nearest uneven star, eight -> torus.off's and halftunnel ->
+#: sphere's first legs, which the smoothing cleans, fold 0-2 rings from one (:func:`_out_of_reach`).
+SMOOTH_TURNS_REACH = 4
 
 
 #: A leg's stars' rotation vectors are put on their branches along the tree of their most alike neighbours
@@ -1036,6 +1041,43 @@ def _unbeatable(mesh: SimplexMesh, states, counts: _Counts | None = None) -> boo
     return most <= max(ends)
 
 
+def _out_of_reach(mesh: SimplexMesh, states, path, counts: _Counts | None = None) -> bool:
+    """Whether smoothing ``path``'s turns (:class:`GradedPath`, the leg's path) cannot reach what is wrong with the
+    leg: no star is uneven (:meth:`GradedPath.rough`: the smoothed path is the same to the bit), or the leg crosses
+    itself no more than its ends do (counted as :func:`_unbeatable` counts them) and every node folded in any of
+    its baked states is more than SMOOTH_TURNS_RINGS + SMOOTH_TURNS_REACH rings of edges from every uneven star."""
+    from .fitting import FoldTest
+    from .intersect import mesh_self_intersections
+
+    if not isinstance(path, GradedPath) or len(path._a) != mesh.n_nodes:
+        return False
+    rough = path.rough()
+    if not rough.any():
+        return True
+    cap = _first_cap(mesh, states, counts)
+    most = _worst_states(mesh, states, cap=cap, counts=counts)[1]
+    if most:
+        baked = (_Counts() if counts is None else counts).entry(states)["baked"]
+        ends = []
+        for x in (baked[0], baked[-1]):
+            res = mesh_self_intersections(mesh, x, limit=cap, lazy=True)
+            ends.append(cap + 1 if not res.complete or res.count > cap else int(res.count))
+        if most > max(ends):
+            return False
+    folds = _folds(mesh, states, counts)
+    if not any(folds):
+        return True
+    test = FoldTest(mesh)
+    baked = (_Counts() if counts is None else counts).entry(states)["baked"]
+    folded = np.zeros(mesh.n_nodes, dtype=bool)
+    for x, f in zip(baked, folds):
+        if f:
+            folded |= test(x)
+    reach = SMOOTH_TURNS_RINGS + SMOOTH_TURNS_REACH
+    near = _ring_distance(np.asarray(mesh.neighbors), np.flatnonzero(rough), mesh.n_nodes, reach + 1)
+    return bool((near[folded] > reach).all())
+
+
 def _worse(mesh: SimplexMesh, states, than, counts: _Counts | None = None) -> bool:
     """Whether a leg's baked states fold or cross themselves more than ``than``'s (:func:`_worst_states`),
     the crossings of both counted to the same cap (:func:`~.intersect.frames_cap` of ``than``'s first state):
@@ -1170,16 +1212,16 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
             if (
                 GRADED
                 and SMOOTH_TURNS
-                and not (isinstance(kept_from[3], GradedPath) and not kept_from[3].rough().any())
                 and not _clean(mesh, res.states, counts)
                 and not _unbeatable(mesh, res.states, counts)
+                and not _out_of_reach(mesh, res.states, kept_from[3], counts)
             ):
                 # neighbouring stars turning by rotations far apart disagree most half-way (a crowd turned about
                 # half a turn: eight -> torus.off's first leg); the leg kept (its weights, its iris) is morphed
                 # again with their turns smoothed and kept where it folds or crosses less (not always: the cut
                 # torus unrolled into its ball folds 3 nodes / 3 crossing pairs so, against 2 / 0)
-                # (a kept path with no star turning that far from a neighbour is not morphed again: smoothed, it is
-                # the same path to the bit; bunny -> torus.off's second leg)
+                # (not where the smoothing cannot reach the leg's faults, _out_of_reach: no star turns unevenly, or
+                # its only faults are folds far from every uneven star; bunny -> torus.off's second leg)
                 start, k2, drawn, _ = kept_from
                 smoothed = leg(start, goal, k2, relative=rel, smooth=SMOOTH_TURNS)
                 if drawn is not None:

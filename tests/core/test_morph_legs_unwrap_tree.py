@@ -87,3 +87,30 @@ def test_the_leg_folds_less(leg, path):
         for t in np.linspace(0.3, 0.75, 10)
     )
     assert worst <= 40, worst
+
+
+def _folded_at(mesh, node):
+    """A's points with ``node`` moved past one of its neighbours (twice its edge on), folding the faces there."""
+    from simplex_addon.core.fitting import folded_nodes
+
+    p = np.array(mesh.points, dtype=np.float64)
+    j = int(np.asarray(mesh.neighbors)[node, 0])
+    p[node] += 2.0 * (p[j] - p[node])
+    assert folded_nodes(mesh, p).any()
+    return p
+
+
+def test_smoothing_out_of_reach(leg, path):
+    """A leg whose only faults are folds far from every unevenly turning star is not morphed again with smoothed
+    turns (bunny -> torus.off's second leg: 2 folded nodes 11-12 rings away); one folded next to one is."""
+    mesh, goal = leg
+    nb = np.asarray(mesh.neighbors)
+    rough = np.flatnonzero(path.rough())
+    assert len(rough)
+    reach = morph_legs.SMOOTH_TURNS_RINGS + morph_legs.SMOOTH_TURNS_REACH
+    rings = morph_legs._ring_distance(nb, rough, mesh.n_nodes, 30)
+    far, near = int(np.argmax(rings)), int(rough[0])
+    assert rings[far] > reach + 2
+    for node, out in ((far, True), (near, False)):
+        states = np.stack([mesh.points, _folded_at(mesh, node), goal])
+        assert morph_legs._out_of_reach(mesh, states, path) is out
