@@ -643,7 +643,9 @@ def articulation_angle(mesh, joint: Joint, points=None, regions: JointRegions | 
     return float(math.atan2(np.linalg.norm(_cross(x, y)), float(x @ y)))
 
 
-def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, points=None, parts: bool = False) -> tuple:
+def fold_free_range(
+    mesh, joint: Joint, regions: JointRegions | None = None, points=None, parts: bool = False, every_chord: bool = False
+) -> tuple:
     """The turns (radians, low < 0 < high) beyond which no band can bend without folding.
 
     In the bending plane (square to the hinge ``u``, through the hinge point ``H``), with ``e``
@@ -693,7 +695,9 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
         does not lie behind the crease's along the limb (no straight limb: the chords alone
         bound it), the halves' range (:func:`_half_range`) where narrower, or the chords' range
         where narrower;
-        with ``parts``, the two ranges ``((lo, hi), (chord_lo, chord_hi))``.
+        with ``parts``, the two ranges ``((lo, hi), (chord_lo, chord_hi))``. With ``every_chord``
+        the chords count every backward pair, not only those whose ends' skin runs in the bending
+        plane (:func:`_chord_range`): the stricter ranking :func:`propose_axis_vertices` uses.
     """
     p = np.asarray(mesh.points if points is None else points, dtype=np.float64)
     reg = joint_regions(mesh, joint) if regions is None else regions
@@ -734,7 +738,9 @@ def fold_free_range(mesh, joint: Joint, regions: JointRegions | None = None, poi
         # contour's top lies behind the crease's (they use forward chords only): fertility's tip
         # 739, 55 degrees with its old hinge, folds 0 at 65 and 23 at 75. Elsewhere only the chords
         lo, hi = s_lo, s_hi
-    c_lo, c_hi = _chord_range(p, h, u, e, crease, _nodes(joint.reference), np.flatnonzero(outer))
+    c_lo, c_hi = _chord_range(
+        p, h, u, e, crease, _nodes(joint.reference), np.flatnonzero(outer), None if every_chord else nb
+    )
     if parts:
         return (lo, hi), (c_lo, c_hi)
     return max(lo, c_lo), min(hi, c_hi)
@@ -916,9 +922,10 @@ def fold_bound_remedy(mesh, joint: Joint, regions: JointRegions | None = None) -
 
 
 CHORD_STEP = math.radians(0.5)  # the turns _chord_range tries
+CHORD_IN_PLANE = True  # _chord_range counts only pairs whose ends' skin runs in the bending plane
 
 
-def _chord_range(p, h, u, e, crease, fixed, moved) -> tuple:
+def _chord_range(p, h, u, e, crease, fixed, moved, nb=None) -> tuple:
     """The turns (radians) within which no band rim that lies past the crease is swept over by it.
 
     The crease turns by half the joint's turn (about the hinge through ``h``
@@ -938,6 +945,21 @@ def _chord_range(p, h, u, e, crease, fixed, moved) -> tuple:
     turn (a half chord test would bound the hand's thumb.middle at 118 and
     little.end at 81 degrees, which turn fold-free to 120 and 100).
 
+    A tangent turned against is a fold only where the skin runs in the
+    bending plane: a normal along the hinge ``u`` stays where it is as the
+    band turns about ``u``, so that skin (a limb's flank) can bend within
+    its own plane, or tuck sideways, with no node turned against. With
+    ``nb`` (the mesh's neighbours) and ``CHORD_IN_PLANE``, a pair counts
+    only where both its nodes' rest normals (their first neighbour
+    triangle's) lie nearer the bending plane than ``u``, the condition
+    :func:`_half_range` puts on its sections' tops. On kitten tip 12512's
+    tail (a handle, both contours wrapping the tube) the pairs that turned
+    against from 34 degrees have their crease node on the flank (normal
+    0.8-0.97 along ``u``) and a skin 1.6-2.4 times their chord between
+    them (their partner lies across or round the tail): table 9's joint
+    there (hinge 16339-13717, widen 1.5) was estimated at 34 degrees and
+    measures fold-free to 123.8; counting the in-plane pairs only, 101.
+
     Returns
     -------
     (float, float)
@@ -955,6 +977,11 @@ def _chord_range(p, h, u, e, crease, fixed, moved) -> tuple:
             cc = np.concatenate([c0, c0[kc]])
             rr = np.concatenate([r0[k], r0])
             back = share * ((cc - rr) @ e) > 0  # the rim node lies past the crease, along the limb
+            if back.any() and CHORD_IN_PLANE and nb is not None:
+                # both ends on skin that runs in the bending plane (the rest normal nearer to that plane
+                # than to the hinge, as _half_range asks of its tops)
+                ends = (np.r_[crease, crease[kc]][back], np.r_[rim[k], rim][back])
+                back[back] = _in_plane(p, nb, ends[0], u) & _in_plane(p, nb, ends[1], u)
             if back.any():
                 pairs.append((cc[back], rr[back], (cc - rr)[back], share))
 
@@ -981,6 +1008,14 @@ def _chord_range(p, h, u, e, crease, fixed, moved) -> tuple:
         return math.pi
 
     return -first_against(-1.0), first_against(1.0)
+
+
+def _in_plane(p, nb, x, u) -> np.ndarray:
+    """(m,) bool: is node ``x``'s rest normal (its first neighbour triangle's) nearer to the plane
+    square to ``u`` than to ``u``?"""
+    w = _cross(p[nb[x, 1]] - p[nb[x, 0]], p[nb[x, 2]] - p[nb[x, 0]])
+    along = w @ u
+    return np.abs(along) < np.linalg.norm(w - along[:, None] * u, axis=1)
 
 
 def _check_hinges(joints, regions) -> None:
@@ -2881,7 +2916,12 @@ def hinge_candidates(
             axis = at(shift)
             if axis[0] == axis[1]:
                 continue
-            b_lo, b_hi = fold_free_range(mesh, Joint(moving, reference, face, axis_vertices=axis), regions)
+            # every backward chord counts here (every_chord): the in-plane pairs alone move 4 of
+            # bench_joints table 7's 44 geometric hinges, and fertility tip 8227's then folds from
+            # 101.9 degrees (112.5 fold-free before) under an estimate of 102.5
+            b_lo, b_hi = fold_free_range(
+                mesh, Joint(moving, reference, face, axis_vertices=axis), regions, every_chord=True
+            )
             margin = min(b_hi / 1.05 - hi, lo - b_lo / 1.05)
             if margin >= 0:
                 best, best_margin = (float(shift), axis), margin
