@@ -42,6 +42,7 @@ __all__ = [
     "SMOOTH_TURNS",
     "SMOOTH_TURNS_GAP",
     "SMOOTH_TURNS_RINGS",
+    "SMOOTH_TURNS_REACH",
     "UNWRAP_TREE",
     "Stopped",
     "check_bake",
