@@ -3,6 +3,9 @@
     .venv/bin/python benchmarks/bench_joints.py [--quick] [--only TABLE ...] (TABLE: capsule, hand, live, bake, limbs,
     sizes, measured, propose, propose_hand, band)
 
+The remeshed hands (tables 3, 6, 7 and 8) need Open3D, a benchmark-only dependency: ``.venv/bin/pip install
+open3d-cpu``.
+
 Tables:
 
 1. A capsule (9,312 nodes, radius 0.5) bent at one joint by 30, 60, 90 and 120 degrees:
@@ -194,10 +197,18 @@ def table_hand(quick):
 
 
 def hand_at(n_target):
-    """The hand remeshed to about ``n_target`` triangles (= simplex nodes)."""
+    """The hand remeshed to about ``n_target`` triangles (= simplex nodes), by Open3D's quadric decimation
+    (a benchmark-only dependency, not in requirements.txt: ``.venv/bin/pip install open3d-cpu``)."""
     import hand
-    import open3d as o3d
     import trimesh
+
+    try:
+        import open3d as o3d
+    except ImportError as exc:
+        raise SystemExit(
+            f"the remeshed hands (tables 3, 6, 7 and 8) need Open3D, which is not installed ({exc}): "
+            "`.venv/bin/pip install open3d-cpu`, or leave those tables out with --only"
+        ) from exc
 
     m = trimesh.load(hand.HAND, process=False)
     v, f = trimesh.remesh.subdivide(m.vertices, m.faces)
