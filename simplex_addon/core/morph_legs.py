@@ -17,7 +17,7 @@ from .errors import InsideOutError, ParameterError, TopologyError
 from .geometry import harmonic_fill
 from .mesh import SimplexMesh
 from .morph import Morph, MorphResult, shape_distance
-from .shape_memory import PATH_NODES, PATH_TOL, MorphPath
+from .shape_memory import PATH_NODES, PATH_TOL, MorphPath, unwrap_along_tree, unwrap_branches
 
 __all__ = [
     "CHECK_BUDGET",
@@ -177,73 +177,12 @@ SMOOTH_TURNS_REACH = 4
 
 
 #: A leg's stars' rotation vectors are put on their branches along the tree of their most alike neighbours
-#: (:func:`unwrap_along_tree`) where :func:`~.shape_memory.unwrap_rotations`' breadth-first branches leave
-#: neighbours on branches a whole turn apart (a seam: spot -> torus.off's first leg, 70 neighbour pairs whose
+#: (:func:`~.shape_memory.unwrap_along_tree`) where :func:`~.shape_memory.unwrap_rotations`' breadth-first branches
+#: leave neighbours on branches a whole turn apart (a seam: spot -> torus.off's first leg, 70 neighbour pairs whose
 #: rotations are within 1 rad of each other but whose vectors are 2 pi apart, turned opposite ways half-way).
-#: Off: the breadth-first branches everywhere, as before.
+#: Off: the breadth-first branches everywhere on the legs, as before (the direct morph's
+#: :class:`~.shape_memory.MorphPath` follows :data:`.shape_memory.UNWRAP_TREE`).
 UNWRAP_TREE = True
-
-
-def _seams(w: np.ndarray, neighbors: np.ndarray) -> int:
-    """Neighbour pairs whose rotation vectors are more than pi apart (each pair once)."""
-    return int((np.linalg.norm(w[neighbors] - w[:, None, :], axis=2) > np.pi).sum()) // 2
-
-
-def unwrap_along_tree(rotvec, neighbors) -> np.ndarray:
-    """Rotation vectors of one rotation field, each on the branch nearest its parent's along the minimum spanning
-    tree of the neighbour graph weighted by how far apart neighbouring rotations are (their geodesic distance),
-    from each component's least turned star (quality-guided unwrapping, as in phase unwrapping).
-
-    :func:`~.shape_memory.unwrap_rotations` goes breadth first: where the angles pass pi on a band that ends
-    (a field that reaches a half turn on one side of a region only), its fronts meet round the band's end on
-    branches a whole turn apart, and that seam falls wherever the fronts happen to meet, as long as it comes.
-    Along the tree, branches are carried first between the most alike neighbours, so what seam the field forces
-    is left only between neighbours whose rotations differ most, and it is as short as the tree makes it
-    (spot -> torus.off's first leg: 70 seam pairs -> 34). Each star takes, of ``k`` in -1, 0, 1, the vector
-    ``w + 2 pi k w / |w|`` nearest its parent's. The rotations themselves are unchanged. A field below 90 degrees
-    is returned as it is.
-    """
-    from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
-    from scipy.spatial.transform import Rotation
-
-    w0 = np.array(rotvec, dtype=np.float64)
-    nb = np.asarray(neighbors, dtype=np.int64)
-    n = len(w0)
-    ang = np.linalg.norm(w0, axis=1)
-    if n < 2 or not (ang > 0.5 * np.pi).any():
-        return w0
-    axis = w0 / np.maximum(ang, 1e-300)[:, None]
-    i, j = np.repeat(np.arange(n), 3), nb.ravel()
-    one = i < j
-    i, j = i[one], j[one]
-    rot = Rotation.from_rotvec(w0)
-    apart = (rot[i].inv() * rot[j]).magnitude() + 1e-12  # (a zero weight would drop the edge)
-    tree = minimum_spanning_tree(sp.csr_matrix((apart, (i, j)), shape=(n, n)))
-    tree = (tree + tree.T).tocsr()
-    w = w0.copy()
-    ks = 2.0 * np.pi * np.array([-1.0, 0.0, 1.0])
-    n_comp, comp = connected_components(tree, directed=False)
-    for c in range(n_comp):
-        members = np.flatnonzero(comp == c)
-        seed = int(members[np.argmin(ang[members])])
-        order, pred = breadth_first_order(tree, seed, directed=False, return_predecessors=True)
-        # each member's depth in the tree, by pointer jumping (d: the steps from a node to its ancestor up)
-        up = pred[order].astype(np.int64)
-        up[0] = seed
-        where = np.full(n, -1, dtype=np.int64)
-        where[order] = np.arange(len(order))
-        up = where[up]  # positions in order
-        d = (np.arange(len(order)) != 0).astype(np.int64)
-        while (up != 0).any():
-            d, up = d + d[up], up[up]
-        rank = np.argsort(d, kind="stable")
-        bounds = np.searchsorted(d[rank], np.arange(int(d.max()) + 2))
-        for lv in range(1, int(d.max()) + 1):
-            ids = order[rank[bounds[lv] : bounds[lv + 1]]]
-            cand = w0[ids][:, None, :] + ks[None, :, None] * axis[ids][:, None, :]  # (m, 3 branches, 3)
-            best = np.argmin(np.linalg.norm(cand - w[pred[ids]][:, None, :], axis=2), axis=1)
-            w[ids] = cand[np.arange(len(ids)), best]
-    return w
 
 
 class GradedPath(MorphPath):
@@ -296,19 +235,8 @@ class GradedPath(MorphPath):
         super().__init__(neighbors, start, target)
 
     def _unwrap(self, rotvec, neighbors) -> np.ndarray:
-        """:func:`~.shape_memory.unwrap_rotations`' branches, or :func:`unwrap_along_tree`'s where those leave
-        neighbours a whole turn apart and the tree's leave fewer (:data:`UNWRAP_TREE`); a field without such a
-        seam keeps the breadth-first branches, to the bit."""
-        from .shape_memory import unwrap_rotations
-
-        w = unwrap_rotations(rotvec, neighbors)
-        nb = np.asarray(neighbors, dtype=np.int64)
-        seams = _seams(w, nb) if UNWRAP_TREE else 0
-        if seams:
-            tree = unwrap_along_tree(rotvec, nb)
-            if _seams(tree, nb) < seams:
-                return tree
-        return w
+        """:func:`~.shape_memory.unwrap_branches` with the tree where :data:`UNWRAP_TREE` (this module's) says."""
+        return unwrap_branches(rotvec, neighbors, tree=UNWRAP_TREE)
 
     def _turns(self):
         """(n, 3) rotation vectors the stars turn by between the ends, ``s_c``, and (4, 3, n) B's stars turned

@@ -84,7 +84,10 @@ __all__ = [
     "fit_rotations",
     "star_hessian",
     "star_offsets",
+    "unwrap_along_tree",
+    "unwrap_branches",
     "unwrap_rotations",
+    "UNWRAP_TREE",
 ]
 
 #: Stars per block in :meth:`ShapeMemory.fit` (a block's temporaries stay in cache).
@@ -724,6 +727,93 @@ def unwrap_rotations(rotvec, neighbors) -> np.ndarray:
     return w
 
 
+#: :class:`MorphPath` puts its stars' rotation vectors on their branches along the tree of their most alike
+#: neighbours (:func:`unwrap_along_tree`) where :func:`unwrap_rotations`' breadth-first branches leave seams and
+#: the tree fewer (:func:`unwrap_branches`): the direct morph (``core.morph``) as the legs
+#: (:data:`.morph_legs.UNWRAP_TREE`). spot -> torus.off's first leg by ``core.morph``, 60 steps: worst frame
+#: 99 folded nodes / 648 crossing pairs -> 43 / 275. Off: the breadth-first branches, as before.
+UNWRAP_TREE = True
+
+
+def _seams(w: np.ndarray, neighbors: np.ndarray) -> int:
+    """Neighbour pairs whose rotation vectors are more than pi apart (each pair once)."""
+    return int((np.linalg.norm(w[neighbors] - w[:, None, :], axis=2) > np.pi).sum()) // 2
+
+
+def unwrap_along_tree(rotvec, neighbors) -> np.ndarray:
+    """Rotation vectors of one rotation field, each on the branch nearest its parent's along the minimum spanning
+    tree of the neighbour graph weighted by how far apart neighbouring rotations are (their geodesic distance),
+    from each component's least turned star (quality-guided unwrapping, as in phase unwrapping).
+
+    :func:`unwrap_rotations` goes breadth first: where the angles pass pi on a band that ends
+    (a field that reaches a half turn on one side of a region only), its fronts meet round the band's end on
+    branches a whole turn apart, and that seam falls wherever the fronts happen to meet, as long as it comes.
+    Along the tree, branches are carried first between the most alike neighbours, so what seam the field forces
+    is left only between neighbours whose rotations differ most, and it is as short as the tree makes it
+    (spot -> torus.off's first leg: 70 seam pairs -> 34). Each star takes, of ``k`` in -1, 0, 1, the vector
+    ``w + 2 pi k w / |w|`` nearest its parent's. The rotations themselves are unchanged. A field below 90 degrees
+    is returned as it is.
+    """
+    from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+
+    w0 = np.array(rotvec, dtype=np.float64)
+    nb = np.asarray(neighbors, dtype=np.int64)
+    n = len(w0)
+    ang = np.linalg.norm(w0, axis=1)
+    if n < 2 or not (ang > 0.5 * np.pi).any():
+        return w0
+    axis = w0 / np.maximum(ang, 1e-300)[:, None]
+    i, j = np.repeat(np.arange(n), 3), nb.ravel()
+    one = i < j
+    i, j = i[one], j[one]
+    rot = Rotation.from_rotvec(w0)
+    apart = (rot[i].inv() * rot[j]).magnitude() + 1e-12  # (a zero weight would drop the edge)
+    tree = minimum_spanning_tree(sp.csr_matrix((apart, (i, j)), shape=(n, n)))
+    tree = (tree + tree.T).tocsr()
+    w = w0.copy()
+    ks = 2.0 * np.pi * np.array([-1.0, 0.0, 1.0])
+    n_comp, comp = connected_components(tree, directed=False)
+    for c in range(n_comp):
+        members = np.flatnonzero(comp == c)
+        seed = int(members[np.argmin(ang[members])])
+        order, pred = breadth_first_order(tree, seed, directed=False, return_predecessors=True)
+        # each member's depth in the tree, by pointer jumping (d: the steps from a node to its ancestor up)
+        up = pred[order].astype(np.int64)
+        up[0] = seed
+        where = np.full(n, -1, dtype=np.int64)
+        where[order] = np.arange(len(order))
+        up = where[up]  # positions in order
+        d = (np.arange(len(order)) != 0).astype(np.int64)
+        while (up != 0).any():
+            d, up = d + d[up], up[up]
+        rank = np.argsort(d, kind="stable")
+        bounds = np.searchsorted(d[rank], np.arange(int(d.max()) + 2))
+        for lv in range(1, int(d.max()) + 1):
+            ids = order[rank[bounds[lv] : bounds[lv + 1]]]
+            cand = w0[ids][:, None, :] + ks[None, :, None] * axis[ids][:, None, :]  # (m, 3 branches, 3)
+            best = np.argmin(np.linalg.norm(cand - w[pred[ids]][:, None, :], axis=2), axis=1)
+            w[ids] = cand[np.arange(len(ids)), best]
+    return w
+
+
+def unwrap_branches(rotvec, neighbors, tree: bool = True) -> np.ndarray:
+    """The branches :class:`MorphPath` turns its stars by: :func:`unwrap_rotations`' (breadth first), or, with
+    ``tree``, :func:`unwrap_along_tree`'s where the breadth-first ones leave seams (neighbours whose vectors are
+    more than pi apart) and the tree's leave fewer. A field without a seam keeps the breadth-first branches, to
+    the bit (the tree is not even built).
+    """
+    w = unwrap_rotations(rotvec, neighbors)
+    if not tree:
+        return w
+    nb = np.asarray(neighbors, dtype=np.int64)
+    seams = _seams(w, nb)
+    if seams:
+        along = unwrap_along_tree(rotvec, nb)
+        if _seams(along, nb) < seams:
+            return along
+    return w
+
+
 class MorphPath:
     """Shapes between A and B of one structure, star by star (as-rigid-as-possible interpolation).
 
@@ -740,7 +830,10 @@ class MorphPath:
     factorised once). At ``t = 0`` it is A, at ``t = 1`` B itself: the path
     ends on the target exactly, not near it. The rotation vectors are first put on the
     branches nearest their neighbours' (:func:`unwrap_rotations`): where the angles pass pi,
-    neighbours are then turned the same way, not opposite ways.
+    neighbours are then turned the same way, not opposite ways. Where those breadth-first
+    branches still leave neighbours a whole turn apart (a seam), the branches are carried
+    along the tree of the most alike neighbours instead if that leaves fewer
+    (:func:`unwrap_branches`, :data:`UNWRAP_TREE`).
 
     Parameters
     ----------
@@ -790,8 +883,9 @@ class MorphPath:
         self._interpolate()
 
     def _unwrap(self, rotvec, neighbors) -> np.ndarray:
-        """The stars' rotation vectors on their branches (:func:`unwrap_rotations`; a subclass may choose otherwise)."""
-        return unwrap_rotations(rotvec, neighbors)
+        """The stars' rotation vectors on their branches (:func:`unwrap_branches`, the tree where :data:`UNWRAP_TREE`
+        says; a subclass may choose otherwise)."""
+        return unwrap_branches(rotvec, neighbors, tree=UNWRAP_TREE)
 
     def _rhs(self, t: float) -> np.ndarray:
         r = self._Rotation.from_rotvec(t * self._rotvec).as_matrix()  # (n, 3, 3)

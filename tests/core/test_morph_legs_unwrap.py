@@ -64,6 +64,7 @@ def test_a_twist_past_half_a_turn_morphs_without_folds_and_lands(monkeypatch):
     assert worst(res) == (0, 0)
     # the principal branches (the old path) tear the twist where its angle passes pi
     monkeypatch.setattr(shape_memory, "unwrap_rotations", lambda w, nb: np.array(w))
+    monkeypatch.setattr(shape_memory, "UNWRAP_TREE", False)  # (nor along the tree)
     old = morph(a, q, steps=20, record_every=2)
     f, x = worst(old)
     assert f > 50 and x > 500
@@ -96,5 +97,6 @@ def test_the_cut_torus_unrolls_into_its_ball_with_few_folds(monkeypatch):
     f, x = worst(res)
     assert f <= 30 and x <= 40  # measured 12 and 6 at 20 steps (83 and 550 with the principal branches)
     monkeypatch.setattr(shape_memory, "unwrap_rotations", lambda w, nb: np.array(w))
+    monkeypatch.setattr(shape_memory, "UNWRAP_TREE", False)  # (nor along the tree)
     f0, x0 = worst(morph(cut, ball, steps=16, record_every=2))
     assert f0 > 2 * f and x0 > 200
