@@ -58,3 +58,13 @@ def sphere_to_face_plan():
     a = sphere(2)
     vb, tb = load_triangle_mesh(shared_file("open/face.obj"))
     return a, vb, tb, plan_morph(a, vb, tb, nodes=1500)
+
+
+def spot_torus_leg():
+    """``tests/data/spot_torus_leg.npz``: spot -> torus.off's first leg as ``plan_morph`` hands it to
+    ``morph_legs`` (5,856 nodes; A as a SimplexMesh and its target's points, saved as float32), fresh arrays."""
+    from pathlib import Path
+
+    d = np.load(Path(__file__).resolve().parent / "data" / "spot_torus_leg.npz")
+    mesh = SimplexMesh(d["points"].astype(np.float64), d["neighbors"], d["corner_faces"], d["face_is_end"])
+    return mesh, d["goal"].astype(np.float64)

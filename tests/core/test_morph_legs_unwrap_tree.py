@@ -14,35 +14,25 @@ minimum spanning tree of the neighbours weighted by how far apart their rotation
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from simplex_addon.core import morph_legs
 from simplex_addon.core.fitting import fold_count
-from simplex_addon.core.mesh import SimplexMesh
-from simplex_addon.core.shape_memory import unwrap_rotations
-
-DATA = Path(__file__).resolve().parents[1] / "data"
+from simplex_addon.core.shape_memory import _seams, unwrap_rotations
+from tests.meshes import spot_torus_leg
 
 
 @pytest.fixture(scope="module")
 def leg():
-    d = np.load(DATA / "spot_torus_leg.npz")
-    mesh = SimplexMesh(d["points"].astype(np.float64), d["neighbors"], d["corner_faces"], d["face_is_end"])
-    return mesh, d["goal"].astype(np.float64)
+    return spot_torus_leg()
 
 
 @pytest.fixture(scope="module")
 def path(leg):
     mesh, goal = leg
     return morph_legs.GradedPath(mesh.neighbors, mesh.points, goal)
-
-
-def _seams(w, nb):
-    return int((np.linalg.norm(w[nb] - w[:, None, :], axis=2) > np.pi).sum()) // 2
 
 
 def test_the_tree_leaves_fewer_seams_and_the_same_rotations(leg, path):

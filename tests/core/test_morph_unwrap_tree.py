@@ -11,28 +11,19 @@ folded nodes at the worst state.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from simplex_addon.core import morph, shape_memory
 from simplex_addon.core.fitting import fold_count
-from simplex_addon.core.mesh import SimplexMesh
-
-DATA = Path(__file__).resolve().parents[1] / "data"
+from simplex_addon.core.shape_memory import _seams
+from tests.meshes import spot_torus_leg
 
 
 @pytest.fixture(scope="module")
 def leg():
-    d = np.load(DATA / "spot_torus_leg.npz")
-    mesh = SimplexMesh(d["points"].astype(np.float64), d["neighbors"], d["corner_faces"], d["face_is_end"])
-    return mesh, d["goal"].astype(np.float64)
-
-
-def _seams(w, nb):
-    return int((np.linalg.norm(w[nb] - w[:, None, :], axis=2) > np.pi).sum()) // 2
+    return spot_torus_leg()
 
 
 def test_the_direct_path_takes_the_tree_where_it_leaves_fewer_seams(leg):
