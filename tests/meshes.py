@@ -60,11 +60,17 @@ def sphere_to_face_plan():
     return a, vb, tb, plan_morph(a, vb, tb, nodes=1500)
 
 
-def spot_torus_leg():
-    """``tests/data/spot_torus_leg.npz``: spot -> torus.off's first leg as ``plan_morph`` hands it to
-    ``morph_legs`` (5,856 nodes; A as a SimplexMesh and its target's points, saved as float32), fresh arrays."""
+def saved_leg(name: str):
+    """``tests/data/<name>.npz``: a leg as ``plan_morph`` hands it to ``morph_legs`` (A as a SimplexMesh and its
+    target's points), fresh arrays. Saved legs keep a test off the plan's roundings (a plan differs between numpy
+    1 and 2 down to which leg folds)."""
     from pathlib import Path
 
-    d = np.load(Path(__file__).resolve().parent / "data" / "spot_torus_leg.npz")
+    d = np.load(Path(__file__).resolve().parent / "data" / f"{name}.npz")
     mesh = SimplexMesh(d["points"].astype(np.float64), d["neighbors"], d["corner_faces"], d["face_is_end"])
     return mesh, d["goal"].astype(np.float64)
+
+
+def spot_torus_leg():
+    """spot -> torus.off's first leg (5,856 nodes; saved as float32)."""
+    return saved_leg("spot_torus_leg")

@@ -17,10 +17,9 @@ from simplex_addon.core import from_triangles, morph_legs, plan_morph
 from simplex_addon.core.fitting import fold_count
 from simplex_addon.core.intersect import mesh_self_intersections
 from simplex_addon.core.io import load_triangle_mesh
-from simplex_addon.core.mesh import SimplexMesh
 from simplex_addon.core.shape_memory import MorphPath
 from tests.conftest import shared_file
-from tests.meshes import sphere
+from tests.meshes import saved_leg, sphere
 
 
 @pytest.fixture(scope="module")
@@ -31,14 +30,12 @@ def eight_to_torus():
 
 
 @pytest.fixture(scope="module")
-def drawn_in_leg(eight_to_torus):
+def drawn_in_leg():
     """eight -> torus.off's first leg as morph_legs bakes it after the iris: from its start with both cut rings
-    drawn in to 0.2 of their size (the lids unseen inside) to the leg's target."""
-    plan = eight_to_torus
-    mesh, goal = plan.legs[0]
-    nodes = [n for _, n in morph_legs.closing_rings(plan)]
-    via = morph_legs.pinched(mesh, mesh.points, nodes, [0.2] * len(nodes))
-    return SimplexMesh(via, mesh.neighbors, mesh.corner_faces, mesh.face_is_end), goal
+    drawn in to 0.2 of their size (the lids unseen inside) to the leg's target (1,560 nodes, saved from a plan at
+    7fd600c with numpy 1.26: tests/data/eight_torus_leg.npz; under numpy 2 the plan's own first leg comes out
+    clean without the smoothing)."""
+    return saved_leg("eight_torus_leg")
 
 
 def _baked_worst(mesh, states):
@@ -104,7 +101,9 @@ def test_a_leg_whose_stars_turn_alike_is_left_as_it_was():
 
 def test_eight_to_torus_bakes_with_its_first_legs_turns_smoothed(eight_to_torus):
     res = morph_legs.morph_legs(eight_to_torus, steps=30, every=5, hold="volume")
-    assert res.smoothed == [0]  # the first leg, 4 / 3 on its stars' own turns (its rings drawn in), morphed again
+    # clean on both legs: with numpy 1.26 the first leg folds 4 / 3 on its stars' own turns (its rings drawn in)
+    # and is morphed again smoothed (res.smoothed == [0]); under numpy 2 the plan's first leg is clean as it is
     assert [_baked_worst(m, r.states) for m, r in res.legs] == [(0, 0), (0, 0)]
+    assert set(res.smoothed) <= {0}
     assert {d["event"] for d in res.iris if d["leg"] == 0} == {0, 1}  # both cut rings still drawn in
     assert res.distance < 1e-12
