@@ -158,6 +158,18 @@ CREASE_FLAT = 0.5  # relax="smooth": a band left turned against whose crease str
 # of its radii is posed again with the excess flattened by sin^2(theta / 2) (JointRig._smooth_inplace); None: never
 
 
+def _candidates(smooth, plane, blend) -> list:
+    """A band's candidate surfaces in the order tried, as ``(x0, x1, t)`` (``x0`` moved ``t`` of the way to
+    ``x1``): the smooth surface, the plane solve, then towards the blend from either a fifth of the way at a
+    time, and the blend (None: no blend, the first two only)."""
+    cands = [(smooth, None, 0.0), (plane, None, 0.0)]
+    if blend is not None:
+        for t in MIX_STEPS:
+            cands += [(smooth, blend, t), (plane, blend, t)]
+        cands.append((blend, None, 0.0))
+    return cands
+
+
 def _nodes(c) -> np.ndarray:
     return np.asarray(c.nodes if isinstance(c, Contour) else c, dtype=np.int64)
 
@@ -1703,11 +1715,7 @@ class JointRig:
 
         plane = p[self.free]
         bl = None if blend is None else blend[self.free]
-        cands = [(smooth, None, 0.0), (plane, None, 0.0)]
-        if bl is not None:  # towards the blend from either, a fifth of the way at a time
-            for t in MIX_STEPS:
-                cands += [(smooth, bl, t), (plane, bl, t)]
-            cands.append((bl, None, 0.0))
+        cands = _candidates(smooth, plane, bl)
         trial = p.copy()
         n_comp = sm["n_comp"]
         pick = np.full(n_comp, -1, dtype=np.int64)
@@ -1720,27 +1728,14 @@ class JointRig:
             hit = cache.get(c)
             if hit is not None and hit[0] == keys[c]:
                 pick[c] = hit[1]
-        fewest = np.full(n_comp, np.inf)
-        least = np.zeros(n_comp, dtype=np.int64)
-        counts = np.full((len(cands), n_comp), np.inf)  # each candidate's rows against, per band tested
-        for k, (x0, x1, t) in enumerate(cands):
-            remaining = pick < 0
-            if not remaining.any():
-                break
-            f = np.flatnonzero(remaining[sm["comp"]])  # only the undecided bands' nodes change
-            trial[self.free[f]] = x0[f] if x1 is None else (1.0 - t) * x0[f] + t * x1[f]
-            count = against(trial, remaining)
-            counts[k, remaining] = count[remaining]
-            better = remaining & (count < fewest)
-            fewest[better], least[better] = count[better], k
-            pick[remaining & (count == 0)] = k
+        counts = self._try_candidates(cands, trial, pick, against)
         unclear = pick < 0  # the bands no candidate cleared: only their rows can still turn against
         for c in range(n_comp):
             if unclear[c]:
                 cache.pop(c, None)
             else:
                 cache[c] = (keys[c], int(pick[c]))
-        pick = np.where(unclear, least, pick)
+        pick = np.where(unclear, np.argmin(counts, axis=0), pick)  # else the first that turns the fewest
         self.last_choice = pick
         base = p.copy()  # the plane solution, before any band takes a candidate
         self._finish_smooth(p, pick, unclear, cands, counts, d, expected, angles, axes)
@@ -1767,24 +1762,11 @@ class JointRig:
         flat_at[self.free] = self._solve_plane(blend, d_plane, angles)
         d_f, smooth_f = self._solve_smooth(flat_at, dr)
         plane_f = flat_at[self.free]
-        cands_f = [(smooth_f, None, 0.0), (plane_f, None, 0.0)]
-        for t in MIX_STEPS:
-            cands_f += [(smooth_f, bl, t), (plane_f, bl, t)]
-        cands_f.append((bl, None, 0.0))
-        counts_f = np.full((len(cands_f), n_comp), np.inf)
-        pick_f = np.full(n_comp, -1, dtype=np.int64)
-        for k, (x0, x1, t) in enumerate(cands_f):
-            remaining = again & (pick_f < 0)
-            if not remaining.any():
-                break
-            f = np.flatnonzero(remaining[sm["comp"]])
-            trial[self.free[f]] = x0[f] if x1 is None else (1.0 - t) * x0[f] + t * x1[f]
-            count = against(trial, remaining)
-            counts_f[k, remaining] = count[remaining]
-            pick_f[remaining & (count == 0)] = k
-        unclear_f = again & (pick_f < 0)
-        pick_f = np.where(pick_f < 0, np.argmin(counts_f, axis=0), pick_f)
-        pick_f = np.where(again, pick_f, 0)  # (the other bands are not set again, nor copied back)
+        cands_f = _candidates(smooth_f, plane_f, bl)
+        pick_f = np.where(again, -1, 0)  # (the other bands are not set again, nor copied back)
+        counts_f = self._try_candidates(cands_f, trial, pick_f, against)
+        unclear_f = pick_f < 0
+        pick_f = np.where(unclear_f, np.argmin(counts_f, axis=0), pick_f)
         rows_f = again[np.maximum(row_comp, 0)] & (row_comp >= 0)
         d2 = d.copy()
         d2[rows_f] = d_f[rows_f]
@@ -1797,6 +1779,23 @@ class JointRig:
         self.last_untangled = int(self._rows_against(p, expected, rows).sum()) + int(
             self._outer_over(p, angles, axes).sum()
         )
+
+    def _try_candidates(self, cands, trial, pick, against) -> np.ndarray:
+        """Each band still undecided (``pick`` < 0) tries the candidates in turn, set into ``trial``, and takes
+        (in ``pick``) the first that turns none of its rows against (``against``); returns every candidate's
+        count per band tried (inf where not tried)."""
+        sm = self._smooth
+        counts = np.full((len(cands), sm["n_comp"]), np.inf)
+        for k, (x0, x1, t) in enumerate(cands):
+            remaining = pick < 0
+            if not remaining.any():
+                break
+            f = np.flatnonzero(remaining[sm["comp"]])  # only the undecided bands' nodes change
+            trial[self.free[f]] = x0[f] if x1 is None else (1.0 - t) * x0[f] + t * x1[f]
+            count = against(trial, remaining)
+            counts[k, remaining] = count[remaining]
+            pick[remaining & (count == 0)] = k
+        return counts
 
     def _finish_smooth(self, p, pick, unclear, cands, counts, d, expected, angles, axes, only=None):
         """:meth:`_smooth_inplace` from the candidates picked on: each band's candidate ``cands[pick]`` set
