@@ -421,7 +421,11 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
         # band between the contours cannot absorb the angle (bench_joints table 9). The crease keeps
         # its reach on the moving side: widening that side too folds sooner (bunny tip 308 at
         # widen 0.5 both ways folds from 75 deg, the reference side alone none to 120).
-        fixed = ~side & ~inside & ~barrier
+        # the fixed side within the joint's own piece of the mesh: another piece (a teapot's lid, a
+        # scan's fragments) holds still whatever the band does, and a piece the band took in would
+        # have no rim to blend from (bun_zipper_res4: the harmonic weights' factor was singular)
+        _, whole = connected_components(_graph(nb), directed=False)
+        fixed = ~side & ~inside & ~barrier & (whole == whole[m[0]])
         keep = fixed.copy()
         keep[r] = True
         ee = e[keep[e[:, 0]] & keep[e[:, 1]]]
@@ -437,7 +441,7 @@ def joint_regions(mesh, joint: Joint) -> JointRegions:
         band[r] = True
         # fixed nodes the widened band encloses (a wiggly reference contour's bays) join it: held
         # at rest in the middle of the blend they would be dents
-        still = ~side & ~band
+        still = fixed & ~band
         _, piece = connected_components(_graph(nb, still), directed=False)
         band |= still & (piece != int(np.bincount(piece[still]).argmax()))
     band[np.unique(nb[m].ravel())[side[np.unique(nb[m].ravel())]]] = True
