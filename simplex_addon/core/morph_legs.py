@@ -1027,29 +1027,41 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
     ``hold`` is held within each leg (the volume, the area, or growing into the leg target's size);
     where holding the volume (or growing into the target's) turns a leg inside out, every leg is
     morphed again holding the area, and :attr:`LegsMorph.notes` says so. ``should_stop()`` (True:
-    stop) is asked between steps; ``on_step(fraction)`` is told the progress.
+    stop) is asked between steps; ``on_step(fraction)`` is told the progress: it never goes back,
+    stays below 1 while any leg is still to be morphed (the tries that are morphed again, the even fit,
+    the iris, the smoothed turns, the area held after the volume failed, widen the work still to do as
+    they start) and is 1 once, at the end.
     """
 
     rings = closing_rings(plan) if IRIS_CLOSING else []
     opening = opening_start(plan) if IRIS_OPENING else None
     iris, turned = [], []
+    shown = [0.0]  # the progress told so far: it never goes back
+
+    def tell(fraction):
+        if on_step is not None and fraction > shown[0]:
+            shown[0] = fraction
+            on_step(fraction)
 
     def run(hold):
         legs = plan.legs
         ks = leg_steps(legs, steps)
-        total, done = float(sum(ks) + (ks[0] if rings else 0) + (ks[-1] if opening else 0)), [0]
+        # the steps still to morph: the planned legs not yet started (a try started beyond them widens the total)
+        ahead = [sum(ks) + (ks[0] if rings else 0) + (ks[-1] if opening else 0)]
+        total, done = [float(ahead[0])], [0]
 
         def leg(mesh, goal, k, straight=False, relative=None, smooth=0):
             # a short leg (a tunnel opening) still gets a few keys, not a jump between two
             every_k = min(int(every), max(1, k // MIN_LEG_KEYS))
             m = _leg_morph(mesh, goal, straight, relative, smooth, steps=k, record_every=every_k, hold=hold)
             last[0] = m._path
+            ahead[0] = max(0, ahead[0] - k)
+            total[0] = max(total[0], done[0] + k + ahead[0] + 1)  # + 1: below 1 until morph_legs returns
             while not m.done:
                 if should_stop is not None and should_stop():
                     raise _Stopped()
                 m.step(2)
-                if on_step is not None:
-                    on_step(min(1.0, (done[0] + m.k) / total))
+                tell((done[0] + m.k) / total[0])
             done[0] += k
             return m.result()
 
@@ -1177,7 +1189,7 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
         return LegsMorph(legs, hold, notes, list(iris), list(turned))
 
     try:
-        return made(run(hold), hold)
+        out = made(run(hold), hold)
     except ParameterError as exc:
         # a leg whose path passes through zero volume (a handle's leg, a folded copy): no rescaling holds it,
         # the area stays positive
@@ -1185,7 +1197,9 @@ def morph_legs(plan, *, steps: int, every: int, hold: str, should_stop=None, on_
         inside_out = isinstance(exc, InsideOutError)
         if hold not in ("volume", "target") or not (inside_out or "nothing to hold" in text):
             raise
-        return made(run("area"), "area", [f"holding the volume failed ({text}); the area was held instead"])
+        out = made(run("area"), "area", [f"holding the volume failed ({text}); the area was held instead"])
+    tell(1.0)
+    return out
 
 
 def opening_notes(plan, iris) -> list:
