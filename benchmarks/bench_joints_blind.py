@@ -141,6 +141,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--mesh", action="append", default=[], help="only meshes whose file name starts so")
     ap.add_argument("--per-mesh", type=int, default=None, help="tips a mesh (default: MESHES' own)")
+    ap.add_argument("--tip", type=int, action="append", default=[], help="only these tips (node ids)")
     ap.add_argument("--start", type=int, default=0, help="skip this many of each mesh's tips (furthest first)")
     ap.add_argument("--band", type=float, action="append", default=[], help="bands in limb radii (0.8, 1.2)")
     args = ap.parse_args(argv)
@@ -164,6 +165,8 @@ def main(argv=None):
         stem = Path(name).stem
         skip = {t for m, t in known if m == stem}
         g, tips = tips_of(mesh, args.per_mesh or k, skip, args.start)
+        if args.tip:
+            tips = [int(t) for t in args.tip]
         print(f"{name} x{sub}: {mesh.n_nodes:,} nodes, tips {tips}", flush=True)
         for tip in tips:
             s = 0.3 * g[tip]
@@ -177,7 +180,7 @@ def main(argv=None):
                 except Exception as exc:  # noqa: BLE001
                     print(f"  {label:28s} no joint ({type(exc).__name__}: {str(exc)[:90]})", flush=True)
                     continue
-                t = time.perf_counter()
+                t, cpu = time.perf_counter(), time.process_time()
                 try:
                     bp = propose_measured_joint(mesh, j.moving, j.reference, j.face, limits=LIMITS)
                 except Exception as exc:  # noqa: BLE001
@@ -185,7 +188,7 @@ def main(argv=None):
                     print(f"  {label:28s} PROPOSAL ERROR after {dt:.0f} s: {type(exc).__name__}: {exc}", flush=True)
                     traceback.print_exc()
                     continue
-                dt = time.perf_counter() - t
+                dt, cpu = time.perf_counter() - t, time.process_time() - cpu
                 jj = Joint(j.moving, j.reference, j.face, axis_vertices=bp.axis, limits=LIMITS, widen=bp.widen)
                 try:
                     folds, bis, dents, rig = cells(mesh, jj)
@@ -199,7 +202,8 @@ def main(argv=None):
                     f"{tuple(int(x) for x in bp.axis)} measured {math.degrees(m.low):.0f}..{math.degrees(m.high):.1f} "
                     f"({'covers' if bp.covers else 'NOT covered'}) | folds {'/'.join(map(str, folds))} | "
                     f"bis {bis[2]:.1f}/{bis[-1]:.1f} | dent {dents[2]['dent_deg']:.0f}/{dents[-1]['dent_deg']:.0f} "
-                    f"(rest {dents[-1]['rest_deg']:.0f}, rough {dents[-1]['n_rough']}) | {dt:.0f} s"
+                    f"(rest {dents[-1]['rest_deg']:.0f}, rough {dents[-1]['n_rough']}) | {dt:.0f} s, {cpu:.0f} s CPU, "
+                    f"{len(bp.hinge.candidates)} hinges + {len(bp.widened)} widened measured"
                     + (f" | warns: {warn[:160]}" if warn else ""),
                     flush=True,
                 )
