@@ -89,7 +89,6 @@ from .solver import Solver, SolverParams
 from .topology import (
     IdMap,
     MeshEditor,
-    Operation,
     Transformation,
     homology_basis,
     shortest_nonseparating_cycle,
@@ -935,47 +934,16 @@ def _refine_faces(ed: MeshEditor, faces, max_size: int = MAX_NEW_FACE) -> int:
     return done
 
 
-def _lay_lid(ed: MeshEditor, first: int) -> None:
-    """Put the nodes made inside a closed end (the T2s from log entry ``first`` on) where the lid is smooth.
-
-    The T5s put new nodes at the middles of chords across the end, where several land on
-    one another. The lid's inner nodes (all three corners in faces made by the closing) are
-    moved to the mean of their neighbours (a harmonic disk spanning the end's ring, one
-    sparse solve), and the T2 records are given those positions explicitly, so a replay of
-    T on A builds the same lid.
-    """
-    from scipy.sparse import identity
-    from scipy.sparse.linalg import spsolve
-
-    ops = ed.log[first:]
-    faces = {int(ops[0].args["face"])} | {int(op.args["new_face"]) for op in ops}
-    made = np.array([u for op in ops for u in op.args["new_nodes"]], dtype=np.int64)
-    in_lid = np.isin(ed.corner_faces[made], list(faces)).all(axis=1)
-    inner = made[in_lid]
-    if not len(inner):
-        return
-    loc = np.full(ed.n_node_ids, -1)
-    loc[inner] = np.arange(len(inner))
-    nb = ed.neighbors[inner].astype(np.int64)
-    rows = np.repeat(np.arange(len(inner)), 3)
-    cols = nb.ravel()
-    free = loc[cols] >= 0
-    a = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(inner),) * 2)
-    rhs = np.zeros((len(inner), 3))
-    np.add.at(rhs, rows[~free], ed.points[cols[~free]] / 3.0)
-    ed.points[inner] = np.asarray(spsolve((identity(len(inner)) - a).tocsc(), rhs)).reshape(-1, 3)
-    for k, op in enumerate(ops):
-        args = {key: v for key, v in op.args.items() if key != "at"}
-        args["positions"] = ed.points[list(op.args["new_nodes"])].tolist()
-        ed.log[first + k] = Operation(op.kind, args, op.undo, op.group)
-
-
 def _close_ends(ed: MeshEditor, mesh: SimplexMesh) -> list:
-    """Close every end of ``mesh`` (editor ids = its indices): a T2 across it with both pieces no ends, then T5s.
+    """Close every end of ``mesh`` (editor ids = its indices): T2s across it, the pieces no ends (a lid).
 
-    The T2's inverse (a T1) merges the pieces back into an end, so the closing is recorded and
-    undone like any step of T.
+    The lid's cuts and layout are :func:`~.morph_lids.close_end`'s: shortest balanced cuts in the
+    ring's plane down to faces of A's size, laid as a harmonic dome bulging away from A. The first
+    T2's inverse (a T1) merges the pieces back into an end, so the closing is recorded and undone
+    like any step of T.
     """
+    from .morph_lids import close_end
+
     events = []
     ends = np.flatnonzero(mesh.face_is_end)
     off = np.asarray(mesh.face_offsets, dtype=np.int64)
@@ -983,14 +951,10 @@ def _close_ends(ed: MeshEditor, mesh: SimplexMesh) -> list:
     for f in ends:  # one T2 per end (a handful)
         ring = ed.face_nodes(int(f))
         m = len(ring)
-        h = m // 2
-        step = len(ed.log)
-        try:
-            ed.split_face(int(f), (ring[0], ring[1]), (ring[h], ring[(h + 1) % m]), ends=(False, False))
+        try:  # the lid cut into faces of A's size by T2s, laid as a dome away from A (core.morph_lids)
+            step = close_end(ed, mesh, int(f), MAX_NEW_FACE)
         except TopologyError as exc:
             raise TopologyError(f"end {int(f)} ({m} nodes) could not be closed: {exc}") from None
-        _refine_faces(ed, [int(f), int(ed.log[step].args["new_face"])])
-        _lay_lid(ed, step)
         p = mesh.points[fv[off[f] : off[f + 1]]]
         events.append(
             dict(
