@@ -1180,7 +1180,9 @@ def _fit_with_handles(
     )
 
 
-def _legs_on_copy(mesh, transformation, change_step, membrane, start, start_map, copy_points) -> dict:
+def _legs_on_copy(
+    mesh, transformation, change_step, membrane, start, start_map, copy_points, handles=(), tangled=None, target=None
+) -> tuple:
     """The two legs' middle states moved onto the fitted copy: B's surface with membranes across its tunnels.
 
     The probe's copy (the first leg's end before) spans B's tunnels, but where B is thin its
@@ -1199,6 +1201,24 @@ def _legs_on_copy(mesh, transformation, change_step, membrane, start, start_map,
     patches (:func:`_unfold_locally`). The first leg then carries A onto B's surface with
     membranes, the genus changes there, and the second leg only opens the handle. Where the
     replay does not give the start's structure, the legs are left as they were.
+
+    The copy as finished was untangled on B (:func:`~.untangle.untangle_copy`), which spread
+    the handle's tube, piled at the tunnel's waist, over B as it could: its rims, the
+    membranes' rims, came out wound across the tunnel's wall (spot -> torus.off: both round
+    the tube's cross-section from 24 to 347 degrees, through the outer equator), and the discs
+    spanning them crossed the wall and each other (161 crossing pairs on a copy with none).
+    Where the discs cross so, given the copy ``tangled`` as fitted (before the untangling,
+    the rims still at the waist) and ``target``, A's copy without its membranes (T up to the
+    handles without the T3s: an open surface whose ends are the rims, :func:`_opened`) is
+    untangled on its own from there, and the discs span its rims
+    (:func:`_untangled_without_handles`); that state is taken where it crosses itself less
+    and folds no more (spot -> torus.off: 161 -> 0 crossing pairs, no fold).
+
+    Returns
+    -------
+    (membrane, rebuilt)
+        The legs' states, and whether they were made so from the copy without its membranes
+        (:func:`_plan_morph` then refits the copy from the second leg's start, :data:`REJOIN_STEPS`).
     """
     m_start = membrane["membrane_start"]
     t_pre = Transformation(list(transformation.operations[:change_step]))
@@ -1214,13 +1234,100 @@ def _legs_on_copy(mesh, transformation, change_step, membrane, start, start_map,
     p[known] = copy_points[rows[known]]
     p = _harmonic_fill(p, m_start.neighbors, ~known)
     spanned = _unfold_locally(SimplexMesh(p, m_start.neighbors, m_start.corner_faces, m_start.face_is_end))
+    rebuilt = False
+    if tangled is not None and target is not None and handles:
+        from .intersect import mesh_self_intersections
+
+        crossed = mesh_self_intersections(spanned).count
+        if crossed > mesh_self_intersections(start, copy_points).count:
+            other = _untangled_without_handles(
+                m_start, pre_map, pre_ids, t_rest, change_step, handles, start_map, tangled, target
+            )
+            if other is not None:
+                other = _unfold_locally(other)
+                if mesh_self_intersections(other).count < crossed and fold_count(other) <= fold_count(spanned):
+                    spanned, rebuilt = other, True
     try:
         joined, _ = t_rest.apply(spanned, pre_map)
     except TopologyError:
-        return membrane
+        return membrane, False
     if not np.array_equal(joined.neighbors, start.neighbors):
-        return membrane
-    return dict(membrane, membrane_points=spanned.points.copy(), membrane_joined=_unfold_locally(joined))
+        return membrane, False
+    return dict(membrane, membrane_points=spanned.points.copy(), membrane_joined=_unfold_locally(joined)), rebuilt
+
+
+#: Steps of the copy's refit from the second leg's start where the legs' states were made from the copy without
+#: its membranes (:func:`_legs_on_copy`): the fit's last stage's settings (spot -> torus.off: 0 folds, 0 crossings,
+#: closer to B than the untangled copy both ways).
+REJOIN_STEPS = 100
+
+
+def _opened(m_start: SimplexMesh, pre_map, t_rest: Transformation, change_step: int, handles):
+    """A's copy without its membranes: T from ``change_step`` up to the last handle's T3, the T3s left out.
+
+    The membranes merged into one face each (T1s) and the rims equalised (T2s), every rim's face
+    then an end. Returns (open mesh, its node ids) or None where the steps do not replay so.
+    """
+    steps = sorted(int(h["step"]) - change_step for h in handles)
+    if not steps or steps[0] < 0 or steps[-1] >= len(t_rest):
+        return None
+    joins = set(steps)
+    ops = [op for k, op in enumerate(t_rest.operations[: steps[-1] + 1]) if k not in joins]
+    try:
+        opened, o_map = Transformation(ops).apply(m_start, pre_map)
+    except TopologyError:
+        return None
+    row = np.full(int(o_map.n_face_ids), -1)
+    row[np.asarray(o_map.face_ids)] = np.arange(opened.n_faces)
+    rims = row[np.asarray([f for h in handles for f in h["faces"]], dtype=np.int64)]
+    if (rims < 0).any():
+        return None
+    ends = np.asarray(opened.face_is_end).copy()
+    ends[rims] = True
+    return SimplexMesh(opened.points, opened.neighbors, opened.corner_faces, ends), np.asarray(o_map.node_ids)
+
+
+def _untangled_without_handles(m_start, pre_map, pre_ids, t_rest, change_step, handles, start_map, tangled, target):
+    """The membranes' state from A's copy without them (:func:`_opened`) untangled on B from ``tangled``.
+
+    Its nodes at the fitted copy's positions before the copy's untangling (those the copy lacks, a
+    harmonic fill), untangled on B (:func:`~.untangle.untangle_copy`) with the rims free; the
+    membranes' nodes then a harmonic disc across each rim (:func:`_spanned_untangled`). None where it does
+    not replay.
+    """
+    got = _opened(m_start, pre_map, t_rest, change_step, handles)
+    if got is None:
+        return None
+    opened, o_ids = got
+    fin_ids = np.asarray(start_map.node_ids)
+    top = int(max(fin_ids.max(), o_ids.max(), pre_ids.max())) + 1
+    row_of = np.full(top, -1)
+    row_of[fin_ids] = np.arange(len(fin_ids))
+    rows = row_of[o_ids]
+    p = np.asarray(opened.points, dtype=np.float64).copy()
+    p[rows >= 0] = np.asarray(tangled, dtype=np.float64)[rows[rows >= 0]]
+    if (rows < 0).any():
+        p = _harmonic_fill(p, opened.neighbors, rows < 0)
+    loose = SimplexMesh(p, opened.neighbors, opened.corner_faces, opened.face_is_end)
+    open_row = np.full(top, -1)
+    open_row[o_ids] = np.arange(len(o_ids))
+    return _spanned_untangled(m_start, loose, open_row[pre_ids], target)
+
+
+def _spanned_untangled(m_start: SimplexMesh, loose: SimplexMesh, at: np.ndarray, target) -> SimplexMesh:
+    """``m_start``'s structure with the nodes of ``loose`` (row ``at``, -1: a membrane's) untangled on B, discs between.
+
+    ``loose`` is A's copy without its membranes (:func:`_opened`) at the fit's positions; it is untangled on B
+    (:func:`~.untangle.untangle_copy`) with its rims free, and each membrane is a harmonic disc across its rim.
+    """
+    from .untangle import untangle_copy
+
+    free = untangle_copy(loose, target, surface_distances).points
+    at = np.asarray(at, dtype=np.int64)
+    q = np.asarray(m_start.points, dtype=np.float64).copy()
+    q[at >= 0] = free[at[at >= 0]]
+    q = _harmonic_fill(q, m_start.neighbors, at < 0)
+    return SimplexMesh(q, m_start.neighbors, m_start.corner_faces, m_start.face_is_end)
 
 
 #: A face of the copy is too large for B where its centroid lies farther than this from B (a fraction of B's
@@ -1717,6 +1824,7 @@ def _plan_morph(
     fitted = _unfold_locally(fitted, target=target)
     from .untangle import target_cover, untangle_copy
 
+    tangled = fitted.points
     fitted = untangle_copy(fitted, target, surface_distances)  # folds and crossings relaxed out on B (issue 12)
     cover = target_cover(fitted, target)
     genus = int(fitted.counts.genus)
@@ -1724,7 +1832,29 @@ def _plan_morph(
         raise TopologyError(f"the copy came out with genus {genus}, the target has {cb.genus}")
     if membrane.get("membrane_start") is not None and change_step >= 0:
         where["step"] = "the legs' states on the fitted copy"
-        membrane = _legs_on_copy(mesh, transformation, change_step, membrane, start, start_map, fitted.points)
+        membrane, rebuilt = _legs_on_copy(
+            mesh, transformation, change_step, membrane, start, start_map, fitted.points, handles, tangled, target
+        )
+        if rebuilt:
+            # the copy refitted from the second leg's new start (the handles' rims where the membranes' are), so
+            # that leg opens the tube where it is instead of swinging it round to the untangled copy's wound rims
+            # (spot -> torus.off: 8 folded nodes / 84 crossing pairs on that leg so), kept where no worse
+            where["step"] = "refitting the copy from the legs' states"
+            res = fit(
+                target,
+                [replace(_refit_stages()[-1], steps=REJOIN_STEPS)],
+                mesh=membrane["membrane_joined"],
+                callback=callback,
+            )
+            cand = res.mesh
+            if (
+                fold_count(cand) <= fold_count(fitted)
+                and not _crosses_more(cand, fitted)
+                and _shortfall(cand, vb, tb) <= _shortfall(fitted, vb, tb)
+            ):
+                fitted = cand
+                stages += res.stages
+                cover = target_cover(fitted, target)
     # where each change is on the copy (B's shape): the centroid of its nodes that survive in the start
     node_row = np.full(int(start_map.n_node_ids), -1)
     node_row[np.asarray(start_map.node_ids)] = np.arange(start.n_nodes)
