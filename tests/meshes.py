@@ -71,6 +71,14 @@ def saved_leg(name: str):
     return mesh, d["goal"].astype(np.float64)
 
 
+def saved_arrays(name: str, *keys: str) -> list:
+    """Further arrays kept beside a saved leg in ``tests/data/<name>.npz`` (its rings, say), fresh copies."""
+    from pathlib import Path
+
+    d = np.load(Path(__file__).resolve().parent / "data" / f"{name}.npz")
+    return [np.array(d[k]) for k in keys]
+
+
 def spot_torus_leg():
     """spot -> torus.off's first leg (5,856 nodes; saved as float32)."""
     return saved_leg("spot_torus_leg")

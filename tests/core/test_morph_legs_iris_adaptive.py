@@ -10,6 +10,7 @@ that way and opened at once. ``opening_start`` now tries IRIS_OPENINGS in turn.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from simplex_addon.core import from_triangles, morph_legs, plan_morph
@@ -17,6 +18,7 @@ from simplex_addon.core.fitting import fold_count
 from simplex_addon.core.intersect import mesh_self_intersections
 from simplex_addon.core.io import load_triangle_mesh
 from tests.conftest import shared_file
+from tests.meshes import saved_arrays, saved_leg
 
 
 def _plan(a, b):
@@ -76,24 +78,39 @@ def test_an_end_opened_between_the_legs_opens_from_the_hole_that_fits():
     assert all(opened[e] == morph_legs.IRIS_HOLE for e in opened if e != end)  # the tunnels open as before
 
 
-def test_a_ring_is_drawn_in_as_far_as_the_leg_itself_allows(halftunnel_to_sphere):
-    # halftunnel -> sphere's leg folds 4 nodes without the iris (the start none): its widest end, drawn in alone to
-    # 0.5, folds 2, so against the start it was refused; the other two drawn in left the leg folding more than
-    # without, and all three ends showed at frame 0. Each ring is now also chosen against the leg's worst state.
+def test_a_ring_is_drawn_in_as_far_as_the_leg_itself_allows():
+    # halftunnel -> sphere's first leg as planned at c466269 with numpy 1.26 (saved: under numpy 2.5 the plan differs,
+    # see the next test) folds 8 nodes and crosses 94 pairs without the iris (the start none / 94): its widest end
+    # (83 nodes), drawn in alone to 0.5, folds 2, so against the start it was refused; the other two drawn in left
+    # the leg folding more than without, and all three ends showed at frame 0. Each ring is now also chosen
+    # against the leg's worst state.
+    mesh, goal = saved_leg("halftunnel_sphere_leg")
+    nodes = [np.asarray(n) for n in saved_arrays("halftunnel_sphere_leg", "ring0", "ring1", "ring2")]
+    assert [len(n) for n in nodes] == [83, 46, 22]
+    assert morph_legs.iris_ratios(mesh, nodes)[0] is None
+    plain = morph_legs._leg_morph(mesh, goal, steps=20, record_every=2, hold="volume")
+    while not plain.done:
+        plain.step(2)
+    worst = morph_legs._worst_states(mesh, plain.result().states)
+    assert worst[0] >= fold_count(mesh, mesh.points) + 2  # the leg itself folds more than the start
+    wider = morph_legs.iris_ratios(mesh, nodes, bound=worst)
+    assert wider[0] is not None and all(r is not None for r in wider)
+    assert all(r in morph_legs.IRIS_RATIOS for r in wider)
+
+
+def test_the_rings_drawn_in_are_drawn_over_several_states_and_the_others_said(halftunnel_to_sphere):
+    # the plan's own leg, whatever the plan (it differs between numpy 1.26 and 2.5: B is a sphere, its principal
+    # axes LAPACK's arbitrary choice): each ring drawn in goes in over several states at one of IRIS_RATIOS, a
+    # ring left out is said so in a note, and the texts say which (measured: all three drawn in with numpy 1.26)
     plan = halftunnel_to_sphere
     rings = morph_legs.closing_rings(plan)
-    mesh = plan.legs[0][0]
-    nodes = [n for _, n in rings]
-    assert morph_legs.iris_ratios(mesh, nodes)[0] is None
-    bound = (fold_count(mesh, mesh.points) + 2, mesh_self_intersections(mesh, mesh.points).count)
-    wider = morph_legs.iris_ratios(mesh, nodes, bound=bound)
-    assert wider[0] is not None and all(r is not None for r in wider)
     legs = morph_legs.morph_legs(plan, steps=20, every=2, hold="volume")
     drawn = {d["event"]: d for d in legs.iris if d["leg"] == 0}
-    assert sorted(drawn) == [i for i, _ in rings]  # before: none (the note "... was not drawn in ...")
-    assert not any("not drawn in" in n for n in legs.notes)
+    assert set(drawn) <= {i for i, _ in rings}
+    assert (len(drawn) < len(rings)) == any("not drawn in" in n for n in legs.notes)
     assert all(d["states"][1] > d["states"][0] for d in drawn.values())  # over several states, not at once
     assert all(d["ratio"] in morph_legs.IRIS_RATIOS for d in drawn.values())
     texts = [morph_legs.event_text(ev) for ev in morph_legs.morph_events(plan, 0, legs.switches, legs=legs)]
+    assert len(texts) == len(rings) and all(t.startswith("end closed at frame 0") for t in texts)
     # an end's lid spans A's open end from frame 0: the text says so (not "showing from there", a cut's lids)
-    assert all("its ring drawn in" in t and "spanning it from frame 0" in t for t in texts)
+    assert sum("its ring drawn in" in t and "spanning it from frame 0" in t for t in texts) == len(drawn)
