@@ -446,10 +446,13 @@ def _geodesic(mesh, source):
 
 def _limb_joint(mesh, tip, s, band, limits):
     """A joint at geodesic distance ``s`` from ``tip``, its reference contour ``band`` further, the
-    hinge proposed for ``limits`` (Joint from Selection's ``propose_axis_vertices``)."""
+    hinge proposed for ``limits`` (Joint from Selection's ``propose_axis_vertices``). On a mesh of
+    several pieces the level function off the tip's piece (where the geodesic distance is infinite)
+    is taken as far beyond both contours."""
     from simplex_addon.core.contours import contour_from_level
 
-    g = _geodesic(mesh, tip)
+    g = _geodesic(mesh, tip).ravel()
+    g = np.where(np.isfinite(g), g, 2.0 * (s + band) + g[np.isfinite(g)].max())
     p, e = mesh.points, mesh.edges
     edge = float(np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1).mean())
 

@@ -83,26 +83,6 @@ def load(name, sub):
         return core.from_triangles(v, f, allow_seams=bool(rep.split))
 
 
-def limb_joint(mesh, tip, s, band, limits):
-    """``bench_joints._limb_joint`` on a mesh of several pieces too: the level function off the tip's
-    piece (where the geodesic distance is infinite) is taken as far beyond both contours."""
-    from simplex_addon.core.contours import contour_from_level
-    from simplex_addon.core.joints import propose_axis_vertices
-
-    g = bj._geodesic(mesh, tip).ravel()
-    g = np.where(np.isfinite(g), g, 2.0 * (s + band) + g[np.isfinite(g)].max())
-    p, e = mesh.points, mesh.edges
-    edge = float(np.linalg.norm(p[e[:, 0]] - p[e[:, 1]], axis=1).mean())
-
-    def loop(at):
-        return contour_from_level(mesh, g - at, near=p[np.abs(g - at) < 2 * edge].mean(axis=0))
-
-    mov, ref = loop(s), loop(s + band)
-    face = int(mesh.corner_faces[int(tip), 0])
-    axis = propose_axis_vertices(mesh, mov, ref, face, limits=limits)
-    return Joint(mov, ref, face, axis_vertices=axis, limits=limits, name=f"tip {tip}")
-
-
 def tips_of(mesh, k, skip, start=0):
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
@@ -173,10 +153,10 @@ def main(argv=None):
             for band in bands:
                 label = f"{stem} {tip} b{band}"
                 try:
-                    first = limb_joint(mesh, tip, s, 0.3 * s, LIMITS)
+                    first = bj._limb_joint(mesh, tip, s, 0.3 * s, LIMITS)
                     q = mesh.points[first.moving.nodes]
                     r0 = float(np.linalg.norm(q - q.mean(axis=0), axis=1).mean())
-                    j = limb_joint(mesh, tip, s, band * r0, LIMITS)
+                    j = bj._limb_joint(mesh, tip, s, band * r0, LIMITS)
                 except Exception as exc:  # noqa: BLE001
                     print(f"  {label:28s} no joint ({type(exc).__name__}: {str(exc)[:90]})", flush=True)
                     continue
