@@ -15,13 +15,10 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from simplex_addon.core import (
-    FitStage,
-    MeshTarget,
     ParameterError,
     Solver,
     SolverParams,
     capture_rest_shape,
-    fit,
     from_triangles,
     local_geometry,
     mesh_volume,
@@ -29,8 +26,10 @@ from simplex_addon.core import (
 )
 from simplex_addon.core.errors import DivergenceError
 from simplex_addon.core.io import load_triangle_mesh
+from simplex_addon.core.mesh import SimplexMesh
 from simplex_addon.core.shape_memory import MorphPath, NewtonMemory, ShapeMemory, fit_rotations, star_hessian
 from tests.conftest import shared_file
+from tests.meshes import saved_arrays
 
 MEMORY = SolverParams(phi_target="rest", eps_target="rest")
 
@@ -47,16 +46,19 @@ def mean_edge(m, p=None):
 
 @pytest.fixture(scope="module")
 def fitted_sphere():
-    """A 1,280-node sphere fitted to Spot: many nodes with eps < 0 and d > r."""
-    v, f = load_triangle_mesh(shared_file("closed/spot_triangulated.obj"))
-    res = fit(
-        MeshTarget(v, f),
-        [
-            FitStage(2, steps=300, attraction=0.5, range_edges=30.0),
-            FitStage(3, steps=300, attraction=0.3, range_edges=6.0),
-        ],
+    """A 1,280-node sphere fitted to Spot: many nodes with eps < 0 and d > r.
+
+    Saved (tests/data/spot_fitted_sphere.npz) from ``fit(MeshTarget(spot), [FitStage(2, steps=300,
+    attraction=0.5, range_edges=30.0), FitStage(3, steps=300, attraction=0.3, range_edges=6.0)])`` with
+    numpy 1.26.4: a fit is chaotic in its start, and the PCA start's last bits differ under numpy 2.5's
+    LAPACK (1e-15, grown to 0.92 of the mesh by the fit), so fitted here the tests would hold a different
+    shape on each build (on 2.5's, the drag below lands near a second equilibrium of shape memory, two
+    nodes folded, where Newton's step lingers some 450 steps before it comes back).
+    """
+    points, neighbors, corner_faces, face_is_end = saved_arrays(
+        "spot_fitted_sphere", "points", "neighbors", "corner_faces", "face_is_end"
     )
-    return res.mesh
+    return SimplexMesh(points, neighbors, corner_faces, face_is_end)
 
 
 def test_rotation_fit_recovers_rotations_from_any_start():
