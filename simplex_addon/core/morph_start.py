@@ -19,6 +19,17 @@ shifted so that its held corners sit on their nodes (the free ones come round it
 connected region of moved nodes is kept only where it has fewer bad nodes and no more nodes on
 crossing faces than the replay (:func:`_by_region`), and the whole only if it is better.
 
+The relaxation folds faces the replay had right on its way (a face's polygon is sized by its own
+mean edge: a sliver along one old chord is blown up over the small faces next to it), and a
+relaxation is kept where it lowers the bad count overall: sphere -> face.obj's first leg's start
+(the capped face's closed start, 5,126 nodes) came out with 46 folded nodes, 46 of its 48 bad nodes
+good on the replay. What is still bad is then untangled (:meth:`StartPlacement.untangle`): the
+free nodes within 2, 4, then 8 rings of the bad ones are moved by one L-BFGS minimisation so that
+every fan triangle's signed area about the face's reference normal reaches :data:`MARGIN` of the
+region's median, the move off A (along A's normal) costing its square; kept only where it lowers
+the bad count and crosses no more. That start: 224 / 66 (the replay) -> 46 / 0 (relaxed) -> 0 / 0,
+in float32 too; the morph's worst baked frame 47 / 29 -> 0 / 0 (60 steps, both legs 0..0..0).
+
 Measured (folded nodes / crossing pairs, the replay -> placed; benchmarks/bench_metamorphosis.py
 pairs): sphere -> face.obj start 87 / 19 -> 0 / 0 and the first leg's start 234 / 85 -> 2 / 0;
 sphere(2) -> face.obj 64 / 18 -> 0 / 0 and 117 / 50 -> 10 / 14; halftunnel -> face.obj 145 / 51 ->
@@ -46,6 +57,12 @@ NEAR = 0.1
 SMOOTH = 3
 #: Rounds over :data:`RINGS` at most (while one lowers the bad count).
 ROUNDS = 4
+#: Rings round the nodes still bad after the relaxation that :meth:`StartPlacement.untangle` frees, tried in turn.
+UNTANGLE_RINGS = (2, 4, 8)
+#: The fan triangles' signed area :meth:`StartPlacement.untangle` asks for, as a fraction of the region's median.
+MARGIN = 0.05
+#: L-BFGS iterations of one :meth:`StartPlacement.untangle` at most.
+UNTANGLE_ITERATIONS = 3000
 
 
 class StartPlacement:
@@ -185,6 +202,75 @@ class StartPlacement:
         _, f, t = self.bad(p)
         return f + t
 
+    def untangle(self, points, rings: int, margin: float = MARGIN, iterations: int = UNTANGLE_ITERATIONS):
+        """The free nodes within ``rings`` rings of the bad ones moved so that every fan triangle is turned A's way.
+
+        The relaxation (:meth:`__call__`) is kept where it lowers the bad count overall, and on the way it folds
+        faces that the replay had right (sphere -> face.obj's closed start: 46 of the 48 bad nodes it leaves were
+        good on the replay): a face's regular polygon is sized by its own mean edge, so a sliver of nodes along one
+        old chord next to small faces is blown up over them. Here the fans' signed areas about each face's
+        reference normal (:meth:`face_normals`) are pushed up to ``margin`` of the region's median fan area, each
+        short of it costing its squared shortfall, each node's move along A's normal at its closest point costing
+        its square (scaled by the same area) so that the nodes stay on A: one L-BFGS minimisation
+        (scipy.optimize), with the analytic gradient. Returns the positions (the input where nothing is bad).
+        """
+        from scipy.optimize import minimize
+
+        x = np.asarray(points, dtype=np.float64).copy()
+        nrm = self.face_normals(x)
+        bad = self.bad(x, nrm)[0]
+        region = bad.copy()
+        for _ in range(int(rings)):
+            region = region | region[self.nb[:, 0]] | region[self.nb[:, 1]] | region[self.nb[:, 2]]
+        free = np.flatnonzero(region & self.free)
+        if not bad.any() or not len(free):
+            return x
+        faces = np.unique(self.cf[free])
+        faces = faces[self.keep[faces]]
+        corner = np.isin(self.fo, faces)
+        cfo, ci, cj = self.fo[corner], self.fv[corner], self.nxt[corner]
+        n_c = nrm[cfo]
+        inv = 1.0 / np.maximum(self.sizes, 1)
+
+        def fans(p):
+            cen = np.stack([np.bincount(cfo, p[ci, j], self.nf) for j in range(3)], axis=1) * inv[:, None]
+            u, v = p[ci] - cen[cfo], p[cj] - cen[cfo]
+            return np.einsum("ij,ij->i", n_c, np.cross(u, v)), u, v
+
+        scale = float(np.median(np.abs(fans(x)[0])))
+        if not scale > 0.0:
+            return x
+        delta = margin * scale
+        _, _, tri, _ = self.surface.closest(x[free], return_triangles=True)
+        up = self.tri_normals[tri]
+        x_free = x[free].copy()
+
+        def energy(z):
+            p = x.copy()
+            p[free] = z.reshape(-1, 3)
+            a, u, v = fans(p)
+            short = np.maximum(delta - a, 0.0)
+            g_a = -2.0 * short / scale**2
+            gi, gj = np.cross(v, n_c) * g_a[:, None], np.cross(n_c, u) * g_a[:, None]
+            gc = -(gi + gj)  # through the face's centroid, shared out over its corners
+            g_face = np.stack([np.bincount(cfo, gc[:, j], self.nf) for j in range(3)], axis=1) * inv[:, None]
+            g = np.stack(
+                [
+                    np.bincount(ci, gi[:, j], self.n)
+                    + np.bincount(cj, gj[:, j], self.n)
+                    + np.bincount(ci, g_face[cfo, j], self.n)
+                    for j in range(3)
+                ],
+                axis=1,
+            )
+            off = np.einsum("ij,ij->i", p[free] - x_free, up)
+            e = float((short**2).sum()) / scale**2 + float((off**2).sum()) / scale
+            return e, (g[free] + (2.0 * off / scale)[:, None] * up).ravel()
+
+        res = minimize(energy, x_free.ravel(), jac=True, method="L-BFGS-B", options=dict(maxiter=int(iterations)))
+        x[free] = res.x.reshape(-1, 3)
+        return x
+
     def relax(self, points, rings: int, sweeps: int = SWEEPS, step: float = STEP) -> np.ndarray:
         """``sweeps`` sweeps over the free nodes within ``rings`` rings of the bad ones (stops when none is bad)."""
         x = np.asarray(points, dtype=np.float64).copy()
@@ -267,6 +353,14 @@ def place_new_nodes(mesh_a: SimplexMesh, start: SimplexMesh, new) -> tuple:
     p = _by_region(start, placer, p0, placer(p0))
     _, f1, t1 = placer.bad(p)
     x1 = int(mesh_self_intersections(start, p).count)
+    for rings in UNTANGLE_RINGS:  # what the relaxation left (or folded on the way): the fans untangled
+        if not f1 + t1:
+            break
+        q = placer.untangle(p, rings)
+        _, f2, t2 = placer.bad(q)
+        x2 = int(mesh_self_intersections(start, q).count)
+        if f2 + t2 < f1 + t1 and x2 <= x1:
+            p, f1, t1, x1 = q, f2, t2, x2
     report["after"] = (f1, t1, x1)
     if f1 + t1 < f0 + t0 and x1 <= x0 or (f1 + t1 <= f0 + t0 and x1 < x0):
         report["taken"] = True
