@@ -1212,7 +1212,10 @@ def _legs_on_copy(
     handles without the T3s: an open surface whose ends are the rims, :func:`_opened`) is
     untangled on its own from there, and the discs span its rims
     (:func:`_untangled_without_handles`); that state is taken where it crosses itself less
-    and folds no more (spot -> torus.off: 161 -> 0 crossing pairs, no fold).
+    and folds no more (spot -> torus.off: 161 -> 0 crossing pairs, no fold). Before that, where
+    the discs cross, each is bowed outward into a dome (:func:`_membrane_domes`): two rims close
+    together on B's wall span nearly the same flat disc (armadillo -> torus.off: 32 -> 0 pairs);
+    the rebuilt state is still preferred where it crosses and folds no more than the domes.
 
     Returns
     -------
@@ -1232,21 +1235,34 @@ def _legs_on_copy(
     known = rows >= 0
     p = m_start.points.copy()
     p[known] = copy_points[rows[known]]
-    p = _harmonic_fill(p, m_start.neighbors, ~known)
-    spanned = _unfold_locally(SimplexMesh(p, m_start.neighbors, m_start.corner_faces, m_start.face_is_end))
+    harmonic = _harmonic_fill(p, m_start.neighbors, ~known)
+    spanned = _unfold_locally(SimplexMesh(harmonic, m_start.neighbors, m_start.corner_faces, m_start.face_is_end))
     rebuilt = False
-    if tangled is not None and target is not None and handles:
+    if handles and (~known).any():
         from .intersect import mesh_self_intersections
 
         crossed = mesh_self_intersections(spanned).count
         if crossed > mesh_self_intersections(start, copy_points).count:
-            other = _untangled_without_handles(
-                m_start, pre_map, pre_ids, t_rest, change_step, handles, start_map, tangled, target
-            )
-            if other is not None:
-                other = _unfold_locally(other)
-                if mesh_self_intersections(other).count < crossed and fold_count(other) <= fold_count(spanned):
-                    spanned, rebuilt = other, True
+            # the discs bowed outward, away from the gap between them (armadillo -> torus.off: both rims round the
+            # hole's lower wall at one height, the flat discs crossing each other, 32 pairs)
+            best = spanned
+            domed = _unfold_locally(_membrane_domes(m_start, p, ~known))
+            if mesh_self_intersections(domed).count < crossed and fold_count(domed) <= fold_count(spanned):
+                best = domed
+            if tangled is not None and target is not None:
+                other = _untangled_without_handles(
+                    m_start, pre_map, pre_ids, t_rest, change_step, handles, start_map, tangled, target
+                )
+                if other is not None:
+                    other = _unfold_locally(other)
+                    if (
+                        mesh_self_intersections(other).count < crossed
+                        and fold_count(other) <= fold_count(spanned)
+                        and mesh_self_intersections(other).count <= mesh_self_intersections(best).count
+                        and fold_count(other) <= fold_count(best)
+                    ):
+                        best, rebuilt = other, True
+            spanned = best
     try:
         joined, _ = t_rest.apply(spanned, pre_map)
     except TopologyError:
@@ -1254,6 +1270,67 @@ def _legs_on_copy(
     if not np.array_equal(joined.neighbors, start.neighbors):
         return membrane, False
     return dict(membrane, membrane_points=spanned.points.copy(), membrane_joined=_unfold_locally(joined)), rebuilt
+
+
+#: Height of each membrane's dome over its harmonic disc where flat discs cross (:func:`_membrane_domes`), as a
+#: fraction of its rim's mean radius (as a closed end's lid, :data:`~.morph_lids.DOME`). armadillo -> torus.off:
+#: 0.05 to 0.5 all part the discs (32 -> 0 crossing pairs, no fold); at 0.5 the fold relaxation after moves the
+#: fewest of the copy's nodes off B (89, the flat discs 167), and the plain MorphPath's first leg folds least.
+MEMBRANE_DOME = 0.5
+
+
+def _membrane_domes(mesh: SimplexMesh, points: np.ndarray, unknown: np.ndarray, dome: float = MEMBRANE_DOME):
+    """``mesh`` at ``points`` with the ``unknown`` nodes (the membranes') on harmonic discs bowed outward.
+
+    Each connected piece of unknown nodes is a harmonic disc across its rim (one sparse solve) lifted by a
+    bump (the discrete Poisson solution, zero on the rim, 1 at its top) of ``dome`` times its rim's mean
+    radius along the piece's outward vector area (its faces' vector areas summed, signed by the mesh's
+    orientation: outward is away from the gap the two membranes of a tunnel enclose). Two membranes across
+    one tunnel whose rims lie close on B's wall span nearly the same flat disc, and the discs' faces cross
+    (armadillo -> torus.off: both rims, of radius 0.83 and 0.08 rms off their planes, round the hole's
+    lower wall, their centroids 0.023 apart along the axis and 0.26 apart in all, the rims 0.14 apart at
+    the median; the membrane facing up the lower): bowed apart, each along its own outward side, they do not.
+    """
+    from scipy.sparse import identity
+    from scipy.sparse.linalg import spsolve
+
+    q = _harmonic_fill(np.asarray(points, dtype=np.float64), mesh.neighbors, unknown)
+    idx = np.flatnonzero(unknown)
+    if not len(idx) or dome <= 0:
+        return SimplexMesh(q, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
+    nb = np.asarray(mesh.neighbors, dtype=np.int64)
+    loc = np.full(len(q), -1)
+    loc[idx] = np.arange(len(idx))
+    rows = np.repeat(np.arange(len(idx)), 3)
+    cols = nb[idx].ravel()
+    free = loc[cols] >= 0
+    shape = (len(idx),) * 2
+    adj = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=shape)
+    bump = np.asarray(spsolve((identity(len(idx)) - adj).tocsc(), np.ones(len(idx)))).ravel()
+    n_pieces, piece = connected_components(adj, directed=False)
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    face_of = np.repeat(np.arange(len(sizes)), sizes)
+    nxt = np.arange(1, len(fv) + 1)
+    nxt[off[1:] - 1] = off[:-1]
+    cr = 0.5 * np.cross(q[fv], q[fv[nxt]])
+    area = np.stack([np.bincount(face_of, cr[:, j], len(sizes)) for j in range(3)], axis=1)
+    centre = np.stack([np.bincount(face_of, q[fv, j], len(sizes)) for j in range(3)], axis=1) / sizes[:, None]
+    keep = ~np.asarray(mesh.face_is_end, dtype=bool)
+    outward = 1.0 if float(np.einsum("ij,ij->", centre[keep], area[keep])) >= 0 else -1.0
+    rim_piece, rim_node = piece[rows[~free]], cols[~free]
+    for k in range(n_pieces):  # one loop step a membrane piece (two a tunnel), not a node
+        mine = piece == k
+        faces = np.unique(np.asarray(mesh.corner_faces, dtype=np.int64)[idx[mine]])
+        up = outward * area[faces[keep[faces]]].sum(axis=0)
+        rim = q[np.unique(rim_node[rim_piece == k])]
+        if not len(rim) or not np.linalg.norm(up) > 0:
+            continue
+        radius = float(np.linalg.norm(rim - rim.mean(axis=0), axis=1).mean())
+        h = bump[mine] / max(float(bump[mine].max()), 1e-300)
+        q[idx[mine]] += (dome * radius * h)[:, None] * (up / np.linalg.norm(up))
+    return SimplexMesh(q, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
 
 
 #: Steps of the copy's refit from the second leg's start where the legs' states were made from the copy without
