@@ -29,6 +29,8 @@ every fan triangle's signed area about the face's reference normal reaches :data
 region's median, the move off A (along A's normal) costing its square; kept only where it lowers
 the bad count and crosses no more. That start: 224 / 66 (the replay) -> 46 / 0 (relaxed) -> 0 / 0,
 in float32 too; the morph's worst baked frame 47 / 29 -> 0 / 0 (60 steps, both legs 0..0..0).
+halftunnel -> face.obj's worst frame 22 / 12 -> 8 / 3 (its first leg starting with 20 -> 3 folded
+nodes; the open start's 30, on its closed ends' lids off A, unchanged).
 
 Measured (folded nodes / crossing pairs, the replay -> placed; benchmarks/bench_metamorphosis.py
 pairs): sphere -> face.obj start 87 / 19 -> 0 / 0 and the first leg's start 234 / 85 -> 2 / 0;
