@@ -84,6 +84,22 @@ def next_corners(neighbors: np.ndarray, back: np.ndarray | None = None) -> np.nd
 _PREV_SLOT = np.array([2, 0, 1], dtype=np.int32)
 
 
+def face_walk(mesh) -> tuple:
+    """The faces' corners in one flat walk: ``(offsets, nodes, sizes, face, next)``, all int64.
+
+    ``nodes[offsets[f]:offsets[f + 1]]`` is face ``f``'s ring (``mesh.face_vertices``), ``face[c]``
+    the face of corner ``c`` and ``next[c]`` the corner after ``c`` round its face (the last back to
+    the first), so ``p[nodes], p[nodes[next]]`` are every face's edges in order.
+    """
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
+    sizes = np.diff(off)
+    fo = np.repeat(np.arange(len(sizes)), sizes)
+    nxt = np.arange(1, len(fv) + 1)
+    nxt[off[1:] - 1] = off[:-1]
+    return off, fv, sizes, fo, nxt
+
+
 def face_starts(labels: np.ndarray, n_faces: int, dtype) -> np.ndarray:
     """Where :func:`trace_faces` starts each face: the last corner with its label.
 

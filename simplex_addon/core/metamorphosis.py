@@ -84,7 +84,7 @@ from .fitting import FitStage, MeshTarget, adaptation_criterion, fit, fold_count
 from .geometry import face_fans as _face_fans
 from .geometry import harmonic_fill as _harmonic_fill
 from .geometry import node_areas as _node_areas
-from .mesh import SimplexMesh
+from .mesh import SimplexMesh, face_walk
 from .solver import Solver, SolverParams
 from .topology import (
     IdMap,
@@ -1308,12 +1308,7 @@ def _membrane_domes(mesh: SimplexMesh, points: np.ndarray, unknown: np.ndarray, 
     adj = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=shape)
     bump = np.asarray(spsolve((identity(len(idx)) - adj).tocsc(), np.ones(len(idx)))).ravel()
     n_pieces, piece = connected_components(adj, directed=False)
-    off = np.asarray(mesh.face_offsets, dtype=np.int64)
-    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
-    sizes = np.diff(off)
-    face_of = np.repeat(np.arange(len(sizes)), sizes)
-    nxt = np.arange(1, len(fv) + 1)
-    nxt[off[1:] - 1] = off[:-1]
+    off, fv, sizes, face_of, nxt = face_walk(mesh)
     cr = 0.5 * np.cross(q[fv], q[fv[nxt]])
     area = np.stack([np.bincount(face_of, cr[:, j], len(sizes)) for j in range(3)], axis=1)
     centre = np.stack([np.bincount(face_of, q[fv, j], len(sizes)) for j in range(3)], axis=1) / sizes[:, None]
@@ -2062,13 +2057,8 @@ def _unfold_locally(mesh: SimplexMesh, rings=(1, 2, 4, 8, 12), rounds: int = 4, 
 
 def _folded_nodes(mesh: SimplexMesh, p: np.ndarray) -> np.ndarray:
     """(n,) bool: the nodes :func:`~.fitting.fold_count` counts (corners of fan triangles against their face)."""
-    off = np.asarray(mesh.face_offsets, dtype=np.int64)
-    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
-    sizes = np.diff(off)
-    fo = np.repeat(np.arange(len(sizes)), sizes)
+    off, fv, sizes, fo, nxt = face_walk(mesh)
     cen, nrm, _ = _face_geometry(mesh, p)
-    nxt = np.arange(1, len(fv) + 1)
-    nxt[off[1:] - 1] = off[:-1]
     tri = np.cross(p[fv] - cen[fo], p[fv[nxt]] - cen[fo])
     bad = (np.einsum("ij,ij->i", tri, nrm[fo]) < 0) & ~np.asarray(mesh.face_is_end)[fo]
     out = np.zeros(len(p), dtype=bool)

@@ -31,7 +31,7 @@ from scipy.sparse import coo_matrix, identity
 from scipy.sparse.linalg import spsolve
 
 from .errors import TopologyError
-from .mesh import SimplexMesh
+from .mesh import SimplexMesh, face_walk
 
 __all__ = ["BALANCE", "DOME", "LID_FACE", "close_end", "face_area", "lay_dome", "split_lid"]
 
@@ -47,12 +47,7 @@ SIDE_RINGS = 6
 
 def face_area(mesh: SimplexMesh) -> float:
     """A's mean face area (the norm of each face's vector area; ends left out)."""
-    off = np.asarray(mesh.face_offsets, dtype=np.int64)
-    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
-    sizes = np.diff(off)
-    fo = np.repeat(np.arange(len(sizes)), sizes)
-    nxt = np.arange(1, len(fv) + 1)
-    nxt[off[1:] - 1] = off[:-1]
+    off, fv, sizes, fo, nxt = face_walk(mesh)
     p = np.asarray(mesh.points, dtype=np.float64)
     c = np.cross(p[fv], p[fv[nxt]])
     a = np.stack([np.bincount(fo, c[:, j], len(sizes)) for j in range(3)], axis=1)

@@ -51,7 +51,7 @@ import numpy as np
 from .errors import ParameterError
 from .fitting import FoldTest, MeshTarget
 from .geometry import face_fans, node_areas
-from .mesh import SimplexMesh
+from .mesh import SimplexMesh, face_walk
 
 __all__ = [
     "UntangleResult",
@@ -1035,12 +1035,7 @@ def _unwind(mesh: SimplexMesh, nb: np.ndarray, region: np.ndarray, on: np.ndarra
     """
     from collections import deque
 
-    off = np.asarray(mesh.face_offsets, dtype=np.int64)
-    fv = np.asarray(mesh.face_vertices, dtype=np.int64)
-    sizes = np.diff(off)
-    fo = np.repeat(np.arange(len(sizes)), sizes)
-    nxt = np.arange(1, len(fv) + 1)
-    nxt[off[1:] - 1] = off[:-1]
+    off, fv, sizes, fo, nxt = face_walk(mesh)
     a, b = fv, fv[nxt]
     full = np.bincount(fo, ~on[a], len(sizes)) == 0
     touch = np.bincount(fo, region[a], len(sizes)) > 0
