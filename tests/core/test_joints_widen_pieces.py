@@ -11,8 +11,6 @@ was singular (``RuntimeError`` from the proposal, after its hinge search).
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,9 +23,7 @@ from simplex_addon.core.contours import contour_from_level
 from simplex_addon.core.io import load_triangle_mesh
 from simplex_addon.core.joint_checks import joint_report
 from simplex_addon.core.joints import Joint, JointRig, joint_regions, propose_axis_vertices
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from conftest import shared_file  # noqa: E402
+from tests.conftest import shared_file
 
 LIMITS = (-math.radians(10), math.radians(120))
 TIP = 604  # the ear the blind table's tip search finds (the geodesic maxima from the body)

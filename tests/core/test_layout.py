@@ -147,3 +147,19 @@ def test_core_public_names_are_grouped_and_importable():
         .transformation()
         .__class__
     )
+
+
+def test_no_test_imports_a_bare_conftest():
+    """``from conftest import ...`` finds whichever conftest module pytest loaded first under that name:
+    in the whole suite on two workers that is tests/blender's, and a core test importing
+    ``shared_file`` so failed to collect in CI only (test_joints_widen_pieces, fixed). Tests import
+    ``tests.conftest``."""
+    bare = []
+    for path in sorted((REPO / "tests").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 else []  # .conftest is fine
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            if "conftest" in names:
+                bare.append(f"{path.relative_to(REPO)}:{node.lineno}")
+    assert not bare, f"{len(bare)} bare conftest import(s): {', '.join(bare)}"
