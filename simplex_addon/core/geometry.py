@@ -422,23 +422,42 @@ def node_areas(mesh, x: np.ndarray) -> np.ndarray:
     return np.bincount(fv, weights=share[fo], minlength=len(x))
 
 
+def unknown_walk(neighbors, unknown: np.ndarray) -> tuple:
+    """The ``unknown`` nodes' uniform neighbour weights: ``(idx, rows, cols, free, adj)``.
+
+    ``idx`` the unknown nodes; ``rows`` / ``cols`` each unknown node's three neighbour slots (local row,
+    node), ``free`` where that neighbour is unknown too; ``adj`` (coo) the weights 1/3 among the unknown
+    nodes, so ``I - adj`` is the Laplacian the harmonic fill and the Poisson bump solve with.
+    """
+    nb = np.asarray(neighbors, dtype=np.int64)
+    idx = np.flatnonzero(unknown)
+    loc = np.full(len(nb), -1)
+    loc[idx] = np.arange(len(idx))
+    rows = np.repeat(np.arange(len(idx)), 3)
+    cols = nb[idx].ravel()
+    free = loc[cols] >= 0
+    adj = sp.coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
+    return idx, rows, cols, free, adj
+
+
 def harmonic_fill(values: np.ndarray, neighbors, unknown: np.ndarray) -> np.ndarray:
     """``values`` (one row a node, any number of columns) with the ``unknown`` rows at the mean of their
     neighbours' (one sparse solve, the other rows held)."""
     from scipy.sparse.linalg import spsolve
 
-    idx = np.flatnonzero(unknown)
+    idx, rows, cols, free, a = unknown_walk(neighbors, unknown)
     if not len(idx):
         return values
-    nb = np.asarray(neighbors, dtype=np.int64)
-    loc = np.full(len(values), -1)
-    loc[idx] = np.arange(len(idx))
-    rows = np.repeat(np.arange(len(idx)), 3)
-    cols = nb[idx].ravel()
-    free = loc[cols] >= 0
-    a = sp.coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=(len(idx),) * 2)
     rhs = np.zeros((len(idx), values.shape[1]))
     np.add.at(rhs, rows[~free], values[cols[~free]] / 3.0)
     out = values.copy()
     out[idx] = np.asarray(spsolve((sp.identity(len(idx)) - a).tocsc(), rhs)).reshape(len(idx), -1)
     return out
+
+
+def harmonic_bump(adj) -> np.ndarray:
+    """The discrete Poisson bump ``(I - adj) h = 1`` over the unknown nodes of :func:`unknown_walk` (0 beyond)."""
+    from scipy.sparse.linalg import spsolve
+
+    n = adj.shape[0]
+    return np.asarray(spsolve((sp.identity(n) - adj).tocsc(), np.ones(n))).ravel()

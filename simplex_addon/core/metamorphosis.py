@@ -1291,22 +1291,13 @@ def _membrane_domes(mesh: SimplexMesh, points: np.ndarray, unknown: np.ndarray, 
     lower wall, their centroids 0.023 apart along the axis and 0.26 apart in all, the rims 0.14 apart at
     the median; the membrane facing up the lower): bowed apart, each along its own outward side, they do not.
     """
-    from scipy.sparse import identity
-    from scipy.sparse.linalg import spsolve
+    from .geometry import harmonic_bump, unknown_walk
 
     q = _harmonic_fill(np.asarray(points, dtype=np.float64), mesh.neighbors, unknown)
-    idx = np.flatnonzero(unknown)
+    idx, rows, cols, free, adj = unknown_walk(mesh.neighbors, unknown)
     if not len(idx) or dome <= 0:
         return SimplexMesh(q, mesh.neighbors, mesh.corner_faces, mesh.face_is_end)
-    nb = np.asarray(mesh.neighbors, dtype=np.int64)
-    loc = np.full(len(q), -1)
-    loc[idx] = np.arange(len(idx))
-    rows = np.repeat(np.arange(len(idx)), 3)
-    cols = nb[idx].ravel()
-    free = loc[cols] >= 0
-    shape = (len(idx),) * 2
-    adj = coo_matrix((np.full(int(free.sum()), 1.0 / 3.0), (rows[free], loc[cols[free]])), shape=shape)
-    bump = np.asarray(spsolve((identity(len(idx)) - adj).tocsc(), np.ones(len(idx)))).ravel()
+    bump = harmonic_bump(adj)
     n_pieces, piece = connected_components(adj, directed=False)
     off, fv, sizes, face_of, nxt = face_walk(mesh)
     cr = 0.5 * np.cross(q[fv], q[fv[nxt]])
